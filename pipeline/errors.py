@@ -1,0 +1,82 @@
+"""The project's own exceptions.
+
+Every error a user can cause is a :class:`PipelineError`. The command line maps
+:class:`InputError` (bad config, bad path) to exit code 2 and anything else to 1.
+
+- ``InputError``: the user's input is wrong; the message names where (file, key) and what was expected.
+  - ``ConfigError``: a config value or key is wrong.
+  - ``DatasetError``: a dataset directory is missing, foreign or damaged.
+- ``MechanicsError``: a valid input describes a system the method cannot evaluate.
+  - ``SingularArmError``: an arm's tip Jacobian has rank < 2 (status ``singular`` in a sweep).
+"""
+from __future__ import annotations
+
+import difflib
+from collections.abc import Iterable
+
+
+class PipelineError(Exception):
+    """Base class of every error the project raises on purpose."""
+
+
+class InputError(PipelineError):
+    """The user's input (config, path, option) is invalid."""
+
+
+class ConfigError(InputError):
+    """A config key or value is invalid.
+
+    The message reads ``<source>: <key>: <problem>; expected <expected>`` and, when
+    ``choices`` are given, lists them (with a did-you-mean for a near miss).
+    """
+
+    def __init__(self, key: str, problem: str, *, expected: str | None = None,
+                 choices: Iterable[str] | None = None, source: str | None = None,
+                 got: object = None):
+        self.key = key
+        self.problem = problem
+        self.expected = expected
+        self.choices = list(choices) if choices is not None else None
+        self.source = source
+        self.got = got
+        super().__init__(self._format())
+
+    def _format(self) -> str:
+        where = f"{self.source}: " if self.source else ""
+        msg = f"{where}{self.key or '<top>'}: {self.problem}"
+        if self.expected:
+            msg += f"; expected {self.expected}"
+        if self.choices is not None:
+            msg += "; valid choices: " + ", ".join(str(c) for c in self.choices)
+            if isinstance(self.got, str):
+                near = difflib.get_close_matches(self.got, [str(c) for c in self.choices], n=1)
+                if near:
+                    msg += f" (did you mean '{near[0]}'?)"
+        return msg
+
+    def with_source(self, source: str) -> "ConfigError":
+        """Return a copy of this error that names ``source`` (a file path)."""
+        return ConfigError(self.key, self.problem, expected=self.expected,
+                           choices=self.choices, source=source, got=self.got)
+
+    def with_prefix(self, prefix: str) -> "ConfigError":
+        """Return a copy whose key is prefixed by ``prefix`` (a dotted path)."""
+        key = f"{prefix}.{self.key}" if self.key else prefix
+        return ConfigError(key, self.problem, expected=self.expected,
+                           choices=self.choices, source=self.source, got=self.got)
+
+
+class DatasetError(InputError):
+    """A dataset directory is missing, belongs to another config, or is damaged."""
+
+
+class MechanicsError(PipelineError):
+    """A valid system that the method cannot evaluate."""
+
+    status = "error"
+
+
+class SingularArmError(MechanicsError):
+    """An arm's tip Jacobian has rank < 2 at the given posture."""
+
+    status = "singular"
