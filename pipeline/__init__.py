@@ -1,0 +1,36 @@
+"""Acceleration capability of an object carried by cooperating planar arms through frictional
+point contacts, under joint torque limits (the method of ../shared/method.md).
+
+Notebook use::
+
+    import numpy as np, pipeline
+    case = pipeline.case_from_dict(system_dict)      # one system in the YAML shape
+    r = case.radius(np.array([[1.0, 0.0, 0.0]]))     # radial function, (N, 3) -> (N,)
+    case.pieces(), case.area(), case.volume(), case.alpha_max, case.boundary(dirs)
+"""
+from __future__ import annotations
+
+try:
+    from importlib.metadata import version as _version
+    __version__ = _version("pipeline")
+except Exception:  # pragma: no cover - running from a source tree without install
+    __version__ = "0.1.0"
+
+from pipeline.errors import ConfigError, InputError, PipelineError, SingularArmError  # noqa: E402
+
+
+def case_from_dict(d: dict, *, source: str | None = None):
+    """Build a :class:`pipeline.mechanics.case.Case` from one system dict.
+
+    ``d`` has the YAML input shape (robots, object, policy, torque_norm, class_b_pusher,
+    class_b_squeeze); missing options take their defaults. Raises ConfigError for bad
+    input (naming the key) and SingularArmError for a singular arm posture.
+    """
+    from pipeline.config.system import resolve_case
+    from pipeline.mechanics.case import Case
+
+    return Case(resolve_case(d, source=source))
+
+
+__all__ = ["case_from_dict", "ConfigError", "InputError", "PipelineError", "SingularArmError",
+           "__version__"]

@@ -1,0 +1,212 @@
+"""One case: a system plus a policy, and its acceleration set (the core's public object).
+
+``Case(spec)`` builds the system and answers, for any batch of directions d (N, 3) in
+(ax, ay, alpha), the radial function r(d) = sup{ s >= 0 : s d in A } (so r is positively
+homogeneous of degree -1; for unit d it is the distance to the boundary in m/s^2 / rad/s^2
+units), the boundary details, the pieces and region arcs of the alpha = 0 section with their
+areas, the section's area, the 3-D volume and the radii along +-alpha.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from pipeline.mechanics.regions import ZERO_FORCE, RegionArc, region_arcs, region_boundaries_deg, region_labels
+from pipeline.mechanics.sets import integrate_arcs, locate_switches, sphere_integral
+from pipeline.mechanics.spec import PAPER_POLICIES, CaseSpec
+from pipeline.mechanics.system import System
+from pipeline.mechanics import policies as pol
+from pipeline.mechanics import exact
+
+AREA_RTOL = 1e-12
+VOLUME_RTOL = 1e-5
+SWITCH_GRID = 2880
+
+
+@dataclass(frozen=True)
+class Boundary:
+    """Boundary points of N directions. Arrays: directions (N, 3) as given, radius (N,),
+    point (N, 3) = radius * direction, region (N,) str, klass (N,) str ("none" where no
+    admissible distribution), pusher (N,) str, forces (N, 2m) N, torques (N, nw) weighted
+    (dimensionless), internal (N,) N. Forces and torques are those at the boundary point."""
+
+    directions: np.ndarray
+    radius: np.ndarray
+    point: np.ndarray
+    region: np.ndarray
+    klass: np.ndarray
+    pusher: np.ndarray
+    forces: np.ndarray
+    torques: np.ndarray
+    internal: np.ndarray
+
+
+@dataclass(frozen=True)
+class Piece:
+    """A maximal arc of the alpha = 0 section with one region and one realised force map.
+
+    theta in deg (start in [0, 360), end > start); area in m^2/s^4 of the set inside the
+    arc; ellipse_area (alpha = 0 section of the piece map's full ellipsoid) and
+    ellipsoid_volume only for linear-map policies under the l2 norm, else None.
+    """
+
+    piece: int
+    region: str
+    theta_start_deg: float
+    theta_end_deg: float
+    klass: str
+    pusher: str
+    area: float
+    ellipse_area: float | None
+    ellipsoid_volume: float | None
+
+
+class Case:
+    """A case's acceleration set. See the module docstring."""
+
+    def __init__(self, spec: CaseSpec):
+        self.spec = spec
+        self.system = System(spec)
+        self._linear = exact.uses_linear_maps(spec)
+        self._stages = pol.policy_stages(self.system) if self._linear else None
+        self._solver = None if self._linear else exact.make_solver(self.system)
+        # paper policies: a piece is an arc of one linear force map (one ellipsoid part);
+        # exact sets: a piece is a region arc (no single ellipsoid exists)
+        self._map_pieces = spec.policy in PAPER_POLICIES
+
+    # ----- per direction ---------------------------------------------------------------
+    def _select(self, U: np.ndarray) -> pol.Selection:
+        U = np.atleast_2d(np.asarray(U, float))
+        if U.ndim != 2 or U.shape[1] != 3:
+            raise ValueError(f"directions must have shape (N, 3), got {U.shape}")
+        if self._linear:
+            return pol.select(self.system, self._stages, U)
+        return self._solver(U)
+
+    def radius(self, directions) -> np.ndarray:
+        """r(d) for directions (N, 3): (N,) radii; 0 where no admissible distribution."""
+        sel = self._select(directions)
+        with np.errstate(divide="ignore"):
+            return np.where(np.isfinite(sel.norm), 1.0 / sel.norm, 0.0)
+
+    def boundary(self, directions) -> Boundary:
+        """Radii and the boundary details at each direction (see :class:`Boundary`)."""
+        U = np.atleast_2d(np.asarray(directions, float))
+        sel = self._select(U)
+        ok = np.isfinite(sel.norm)
+        with np.errstate(divide="ignore"):
+            r = np.where(ok, 1.0 / sel.norm, 0.0)
+        scale = np.where(np.isfinite(r), r, 0.0)
+        klass = np.array([sel.maps[i].klass if i >= 0 else "none" for i in sel.index], dtype=object)
+        pusher = np.array([sel.maps[i].pusher if i >= 0 else "" for i in sel.index], dtype=object)
+        region = region_labels(self.system.contacts, self.system.object_force(U))
+        forces = sel.forces * scale[:, None]
+        return Boundary(U, r, U * r[:, None], region, klass, pusher, forces,
+                        sel.torques * scale[:, None],
+                        self.system.internal(forces, self.spec.balance))
+
+    def piece_key(self, directions) -> np.ndarray:
+        """Integer code of the realised force map at each direction (-1: none)."""
+        return self._select(directions).index
+
+    # ----- alpha = 0 section -----------------------------------------------------------
+    def regions(self) -> list[RegionArc]:
+        """Region arcs of force direction (method.md section 6)."""
+        return region_arcs(self.system.contacts)
+
+    @staticmethod
+    def _planar(t: np.ndarray) -> np.ndarray:
+        return np.column_stack([np.cos(t), np.sin(t), np.zeros_like(t)])
+
+    @cached_property
+    def _section(self):
+        fixed = np.deg2rad(region_boundaries_deg(self.system.contacts))
+        b0 = fixed[0]
+        fixed = np.unique(np.concatenate([fixed, [b0 + 2 * np.pi]]))
+        grid = b0 + np.linspace(0, 2 * np.pi, SWITCH_GRID, endpoint=False)
+        pts = np.unique(np.concatenate([fixed, grid]))
+        mids = 0.5 * (pts[:-1] + pts[1:])
+        keyf = lambda t: self.piece_key(self._planar(t))
+        keys = keyf(mids)
+        change = np.flatnonzero(keys[:-1] != keys[1:])
+        is_fixed = np.isin(pts[1:-1][change], fixed)
+        change = change[~is_fixed]
+        switches = locate_switches(keyf, mids[change], mids[change + 1]) if change.size else np.zeros(0)
+        breaks = np.unique(np.concatenate([fixed, switches]))
+        lo, hi = breaks[:-1], breaks[1:]
+        mid = 0.5 * (lo + hi)
+        bd = self.boundary(self._planar(mid))
+        keys = self.piece_key(self._planar(mid))
+        f = lambda t: 0.5 * self.radius(self._planar(t)) ** 2
+        sub_area, err = integrate_arcs(f, lo, hi, rtol=AREA_RTOL)
+        # merge sub-arcs into pieces: same region and (for linear-map policies) same map
+        pieces: list[dict] = []
+        for a, b, reg, k, kl, pu, ar in zip(lo, hi, bd.region, keys, bd.klass, bd.pusher, sub_area):
+            pk = (reg, int(k)) if self._map_pieces else (reg,)
+            if pieces and pieces[-1]["key"] == pk:
+                pieces[-1]["end"] = b
+                pieces[-1]["area"] += ar
+            else:
+                pieces.append(dict(key=pk, start=a, end=b, region=reg, klass=kl, pusher=pu,
+                                   area=ar, map=int(k)))
+        out = []
+        for n, p in enumerate(pieces):
+            ell_a = ell_v = None
+            if self._map_pieces and self.spec.torque_norm == "l2" and p["map"] >= 0:
+                ell_a, ell_v = self._ellipse_of(p["map"])
+            s = float(np.mod(np.rad2deg(p["start"]), 360.0))
+            out.append(Piece(n, str(p["region"]), s, s + float(np.rad2deg(p["end"] - p["start"])),
+                             str(p["klass"]),
+                             str(p["pusher"]), float(p["area"]), ell_a, ell_v))
+        nodes_r = self.radius(self._planar(np.linspace(b0, b0 + 2 * np.pi, 4 * SWITCH_GRID, endpoint=False)))
+        return dict(pieces=out, area=float(np.sum(sub_area)), area_error=err, breaks=breaks,
+                    r_min=float(np.min(nodes_r)), r_max=float(np.max(nodes_r)))
+
+    def _ellipse_of(self, index: int) -> tuple[float | None, float | None]:
+        """alpha = 0 ellipse area pi / sqrt(det Q_2) and ellipsoid volume
+        (4 pi / 3) / sqrt(det Q) of the map's full ellipsoid {u : u^T Q u <= 1}, Q = W^T W."""
+        mp = [m for st in self._stages for m in st.maps][index]
+        W = self.system.torque_map_l2(mp.phi)
+        Q = W.T @ W
+        d2, d3 = np.linalg.det(Q[:2, :2]), np.linalg.det(Q)
+        area = float(np.pi / np.sqrt(d2)) if d2 > 1e-300 else None
+        vol = float(4 * np.pi / 3 / np.sqrt(d3)) if d3 > 1e-300 else None
+        return area, vol
+
+    def pieces(self) -> list[Piece]:
+        """Pieces of the alpha = 0 section in increasing angle (see :class:`Piece`)."""
+        return self._section["pieces"]
+
+    def area(self) -> float:
+        """Area of the alpha = 0 section, m^2/s^4 (relative error <= 1e-12 estimated)."""
+        return self._section["area"]
+
+    @cached_property
+    def _volume(self) -> tuple[float, float]:
+        return sphere_integral(lambda d: self.radius(d) ** 3 / 3.0, self._section["breaks"],
+                               rtol=VOLUME_RTOL)
+
+    def volume(self) -> float:
+        """Volume of the 3-D set (m^2 rad / s^6), to ~1e-5 relative (see sets.sphere_integral)."""
+        return self._volume[0]
+
+    @property
+    def alpha_max(self) -> float:
+        """Radius along +alpha, rad/s^2."""
+        return float(self.radius([[0.0, 0.0, 1.0]])[0])
+
+    @property
+    def alpha_min(self) -> float:
+        """Radius along -alpha (a positive number: the set reaches alpha = -alpha_min)."""
+        return float(self.radius([[0.0, 0.0, -1.0]])[0])
+
+    def summary(self, *, volume: bool = True) -> dict:
+        """Scalar results: area, area_error, volume, volume_error, alpha_max, alpha_min,
+        r_min, r_max (extreme radii on the alpha = 0 section)."""
+        s = self._section
+        v, ve = self._volume if volume else (None, None)
+        return dict(area=s["area"], area_error=s["area_error"], volume=v, volume_error=ve,
+                    alpha_max=self.alpha_max, alpha_min=self.alpha_min,
+                    r_min=s["r_min"], r_max=s["r_max"])

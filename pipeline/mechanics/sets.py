@@ -1,0 +1,136 @@
+"""Integrals of a star-shaped set given by its radial function (method.md section 5).
+
+For a set A = { s d : 0 <= s <= r(d) } in (ax, ay, alpha) space:
+
+- area of the alpha = 0 section inside an arc [t_a, t_b] of direction angle t (rad):
+      a = 1/2 int_{t_a}^{t_b} r(cos t, sin t, 0)^2 dt          (m^2/s^4)
+- volume:  V = 1/3 int_{S^2} r(d)^3 dOmega, with d = (cos p cos t, cos p sin t, sin p),
+      dOmega = cos p dp dt                                         (m^2 rad / s^6)
+
+r is smooth between breakpoints (piece boundaries), so both are computed by composite
+Gauss-Legendre quadrature: adaptive bisection of panels for the area (stops when the
+summed panel error estimates are below the requested relative tolerance), and a
+tensor-product rule refined globally for the volume (the difference between the last two
+refinements is the error estimate).
+"""
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(16)
+_GL8_X, _GL8_W = np.polynomial.legendre.leggauss(8)
+MAX_PANEL = 0.1  # rad
+
+
+def _gl(f: Callable[[np.ndarray], np.ndarray], lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    half = 0.5 * (hi - lo)
+    nodes = (0.5 * (hi + lo))[:, None] + half[:, None] * _GL_X[None, :]
+    vals = f(nodes.ravel()).reshape(nodes.shape)
+    return half * (vals @ _GL_W)
+
+
+def integrate_arcs(f: Callable[[np.ndarray], np.ndarray], starts: np.ndarray, ends: np.ndarray,
+                   *, rtol: float = 1e-12, max_iter: int = 60) -> tuple[np.ndarray, float]:
+    """Integrals of f over each arc [starts[i], ends[i]] (rad), f smooth inside each arc.
+
+    Returns (integrals (K,), estimated absolute error of their sum). Panels are at most
+    MAX_PANEL wide and bisected until each one's error estimate |I_1 - I_2| (one 16-point
+    rule against two) is below rtol |I| h / L, so the summed estimate is below rtol |I|.
+    """
+    starts = np.asarray(starts, float)
+    ends = np.asarray(ends, float)
+    owner, lo, hi = [], [], []
+    for k, (a, b) in enumerate(zip(starts, ends)):
+        if b <= a:
+            continue
+        n = max(1, int(np.ceil((b - a) / MAX_PANEL)))
+        edges = np.linspace(a, b, n + 1)
+        owner += [k] * n
+        lo.append(edges[:-1])
+        hi.append(edges[1:])
+    out = np.zeros(len(starts))
+    if not owner:
+        return out, 0.0
+    owner = np.array(owner)
+    lo, hi = np.concatenate(lo), np.concatenate(hi)
+    total_len = float(np.sum(hi - lo))
+    scale = None
+    err_sum = 0.0
+    for _ in range(max_iter):
+        mid = 0.5 * (lo + hi)
+        whole = _gl(f, lo, hi)
+        halves = _gl(f, lo, mid) + _gl(f, mid, hi)
+        if scale is None:
+            scale = abs(float(np.sum(halves)))
+        err = np.abs(whole - halves)
+        tol = rtol * max(scale, 1e-300) * (hi - lo) / total_len
+        done = (err <= tol) | (hi - lo < 1e-13)
+        np.add.at(out, owner[done], halves[done])
+        err_sum += float(np.sum(err[done]))
+        if done.all():
+            return out, err_sum
+        keep = ~done
+        owner = np.concatenate([owner[keep], owner[keep]])
+        lo, hi = np.concatenate([lo[keep], mid[keep]]), np.concatenate([mid[keep], hi[keep]])
+    np.add.at(out, owner, _gl(f, lo, hi))
+    return out, float("inf")
+
+
+def sphere_integral(f: Callable[[np.ndarray], np.ndarray], theta_breaks: np.ndarray, *,
+                    rtol: float = 1e-5, max_level: int = 4) -> tuple[float, float]:
+    """int over S^2 of f(d) dOmega, with breakpoints in longitude t (rad, sorted, cyclic).
+
+    f takes unit directions (M, 3). Tensor 8x8 Gauss-Legendre cells: longitude panels
+    between the breakpoints, latitude panels over [-pi/2, pi/2]; both halved each level
+    until two levels agree to rtol. Returns (value, |last - previous|).
+    """
+    tb = np.sort(np.mod(np.asarray(theta_breaks, float), 2 * np.pi))
+    if tb.size == 0:
+        tb = np.array([0.0])
+    ends = np.append(tb[1:], tb[0] + 2 * np.pi)
+    prev = None
+    for level in range(max_level + 1):
+        panel = MAX_PANEL * 2.0 / 2 ** level
+        t_lo, t_hi = [], []
+        for a, b in zip(tb, ends):
+            n = max(1, int(np.ceil((b - a) / panel)))
+            e = np.linspace(a, b, n + 1)
+            t_lo.append(e[:-1])
+            t_hi.append(e[1:])
+        t_lo, t_hi = np.concatenate(t_lo), np.concatenate(t_hi)
+        n_p = 8 * 2 ** level
+        p_e = np.linspace(-np.pi / 2, np.pi / 2, n_p + 1)
+        t = (0.5 * (t_lo + t_hi))[:, None] + 0.5 * (t_hi - t_lo)[:, None] * _GL8_X
+        wt = 0.5 * (t_hi - t_lo)[:, None] * _GL8_W
+        p = (0.5 * (p_e[:-1] + p_e[1:]))[:, None] + 0.5 * np.diff(p_e)[:, None] * _GL8_X
+        wp = 0.5 * np.diff(p_e)[:, None] * _GL8_W
+        t, wt, p, wp = t.ravel(), wt.ravel(), p.ravel(), wp.ravel()
+        cp, sp = np.cos(p), np.sin(p)
+        d = np.stack([np.outer(cp, np.cos(t)), np.outer(cp, np.sin(t)),
+                      np.outer(sp, np.ones_like(t))], axis=-1).reshape(-1, 3)
+        vals = f(d).reshape(p.size, t.size)
+        val = float((wp * cp) @ vals @ wt)
+        if prev is not None and abs(val - prev) <= rtol * max(abs(val), 1e-300):
+            return val, abs(val - prev)
+        if prev is not None and val == 0.0 and prev == 0.0:
+            return 0.0, 0.0
+        prev_diff = None if prev is None else abs(val - prev)
+        prev = val
+    return prev, float(prev_diff)
+
+
+def locate_switches(key: Callable[[np.ndarray], np.ndarray], lo: np.ndarray, hi: np.ndarray,
+                    *, iters: int = 55) -> np.ndarray:
+    """Bisection for the angle where key(t) changes between lo (key(lo) = k_lo) and hi (rad);
+    vectorised over the intervals. Returns the switch angles (to ~ (hi - lo) 2^-iters)."""
+    lo = np.asarray(lo, float).copy()
+    hi = np.asarray(hi, float).copy()
+    k_lo = key(lo)
+    for _ in range(iters):
+        mid = 0.5 * (lo + hi)
+        same = key(mid) == k_lo
+        lo = np.where(same, mid, lo)
+        hi = np.where(same, hi, mid)
+    return 0.5 * (lo + hi)

@@ -1,0 +1,198 @@
+"""The assembled system: arms, contacts, object, and its linear torque maps (method.md 1-3).
+
+For robot i with n_i joints, at rest, with no slip at its contact:
+
+    B_i = [ I_2 | (-p_iy, p_ix)^T ]                 (2 x 3)   tip acceleration = B_i u
+    qdd_i = J_i^+ B_i u + N_i z_i                     N_i: orthonormal basis of null(J_i)
+    tau_i = M_i qdd_i + J_i^T f_i,   w_i = D_i tau_i,  D_i = diag(1 / taumax_i)
+
+so the weighted torques are affine in the null-space motion z_i:
+
+    w_i = T_i u + S_i f_i + H_i z_i,  T_i = D M J^+ B, S_i = D J^T, H_i = D M N.
+
+For the l2 norms the best z_i is an orthogonal projection, w_i = P_i (T_i u + S_i f_i) with
+P_i = I - H_i H_i^+. For linf it is a Chebyshev (minimax) problem solved exactly by
+:func:`chebyshev`. Units: u in (m/s^2, m/s^2, rad/s^2), f in N, w dimensionless.
+"""
+from __future__ import annotations
+
+from functools import cached_property
+from itertools import combinations, product
+
+import numpy as np
+
+from pipeline.errors import ConfigError
+from pipeline.mechanics.arms import ArmState, arm_state
+from pipeline.mechanics.contacts import Contact
+from pipeline.mechanics.spec import CaseSpec
+
+
+def null_basis(a: np.ndarray, *, rcond: float = 1e-12) -> np.ndarray:
+    """Orthonormal basis (columns) of null(a), a of shape (r, n): returns (n, n - rank)."""
+    _, s, vt = np.linalg.svd(a)
+    rank = int(np.sum(s > rcond * max(s.max(initial=0.0), 1e-300)))
+    return vt[rank:].T.copy()
+
+
+class System:
+    """A case's mechanics: per-robot torque maps and the balance equations.
+
+    Attributes:
+        spec: the CaseSpec.
+        arms: ArmState per robot.  contacts: Contact per robot.
+        m: number of robots.  nw: total number of joints.
+        slices: slice of each robot's joints in the stacked torque vector.
+        T (nw, 3), S (nw, 2m), H list of (n_i, k_i), P list of (n_i, n_i): see module doc.
+    """
+
+    def __init__(self, spec: CaseSpec):
+        self.spec = spec
+        self.m = spec.m
+        self.contacts = [Contact.from_angle(point=r.point, normal_deg=r.normal_deg, mu=r.mu)
+                         for r in spec.robots]
+        pts = np.array([c.point for c in self.contacts])
+        for i, j in combinations(range(self.m), 2):
+            if np.linalg.norm(pts[i] - pts[j]) < 1e-12:
+                raise ConfigError(f"robots.{j}.contact.point",
+                                  f"contact point {pts[j].tolist()} coincides with robot {i + 1}'s",
+                                  expected="distinct contact points")
+        self.arms: list[ArmState] = [arm_state(r, index=i) for i, r in enumerate(spec.robots)]
+        self.m0 = float(spec.object_mass)
+        self.J0 = float(spec.object_inertia)
+        self.I0 = np.diag([self.m0, self.m0, self.J0])
+        sizes = [a.n for a in self.arms]
+        self.nw = int(sum(sizes))
+        offs = np.concatenate([[0], np.cumsum(sizes)])
+        self.slices = [slice(int(offs[i]), int(offs[i + 1])) for i in range(self.m)]
+        self.T = np.zeros((self.nw, 3))
+        self.S = np.zeros((self.nw, 2 * self.m))
+        self.H: list[np.ndarray] = []
+        self.P: list[np.ndarray] = []
+        for i, (arm, c) in enumerate(zip(self.arms, self.contacts)):
+            B = np.array([[1.0, 0.0, -c.point[1]], [0.0, 1.0, c.point[0]]])
+            D = np.diag(1.0 / arm.torque_limit)
+            J, M = arm.jacobian, arm.mass_matrix
+            N = null_basis(J)
+            sl = self.slices[i]
+            self.T[sl] = D @ M @ np.linalg.pinv(J) @ B
+            self.S[sl, 2 * i:2 * i + 2] = D @ J.T
+            H = D @ M @ N
+            self.H.append(H)
+            self.P.append(np.eye(arm.n) - H @ np.linalg.pinv(H) if H.shape[1] else np.eye(arm.n))
+
+    # ----- balance ---------------------------------------------------------------------
+    def balance_matrix(self, balance: str) -> tuple[np.ndarray, np.ndarray]:
+        """(E, b): the balance equations E F = b u for stacked forces F (2m,).
+
+        force:  sum_i f_i = m0 (ax, ay)                          E (2, 2m), b (2, 3)
+        wrench: also sum_i p_i x f_i = J0 alpha, p x f = p_x f_y - p_y f_x   E (3, 2m), b (3, 3)
+        """
+        E = np.hstack([np.eye(2)] * self.m)
+        b = self.I0[:2]
+        if balance == "wrench":
+            mom = np.concatenate([[-c.point[1], c.point[0]] for c in self.contacts])
+            E = np.vstack([E, mom])
+            b = self.I0
+        return E, b
+
+    @cached_property
+    def cone_rows(self) -> tuple[np.ndarray, np.ndarray]:
+        """(K, owner): stacked cone inequalities K F >= 0 over all robots, K (r, 2m),
+        and the robot index owning each row."""
+        rows, owner = [], []
+        for i, c in enumerate(self.contacts):
+            for row in c.cone_rows:
+                full = np.zeros(2 * self.m)
+                full[2 * i:2 * i + 2] = row
+                rows.append(full)
+                owner.append(i)
+        return np.array(rows), np.array(owner)
+
+    def object_force(self, U: np.ndarray) -> np.ndarray:
+        """Q_lin = m0 (ax, ay), shape (N, 2), N."""
+        return self.m0 * np.asarray(U)[:, :2]
+
+    # ----- torques ---------------------------------------------------------------------
+    def torque_map_l2(self, phi: np.ndarray) -> np.ndarray:
+        """Weighted-torque map W (nw, 3) of a linear force map F = phi u (phi: (2m, 3)),
+        with the l2-optimal null-space motion: w = W u."""
+        raw = self.T + self.S @ phi
+        return np.vstack([self.P[i] @ raw[sl] for i, sl in enumerate(self.slices)])
+
+    def torques(self, U: np.ndarray, F: np.ndarray) -> np.ndarray:
+        """Weighted joint torques (N, nw) for directions U (N, 3) and forces F (N, 2m), with
+        the null-space motion chosen to minimise the configured torque norm."""
+        raw = U @ self.T.T + F @ self.S.T
+        out = np.empty_like(raw)
+        linf = self.spec.torque_norm == "linf"
+        for i, sl in enumerate(self.slices):
+            if linf:
+                out[:, sl] = chebyshev(raw[:, sl], self.H[i])[1]
+            else:
+                out[:, sl] = raw[:, sl] @ self.P[i].T
+        return out
+
+    def norm(self, W: np.ndarray) -> np.ndarray:
+        """Torque norm (N,) of weighted torques W (N, nw): ||w||_2 stacked (l2),
+        max_i ||w_i||_2 (l2_per_robot), max_j |w_j| (linf)."""
+        kind = self.spec.torque_norm
+        if kind == "l2":
+            return np.linalg.norm(W, axis=-1)
+        if kind == "l2_per_robot":
+            return np.max(np.stack([np.linalg.norm(W[..., sl], axis=-1) for sl in self.slices], -1), -1)
+        return np.max(np.abs(W), axis=-1)
+
+    def internal(self, F: np.ndarray, balance: str) -> np.ndarray:
+        """Internal-force magnitude ||(I - W^+ W) F|| (N,) for forces F (N, 2m), N, with W
+        the grasp matrix of the balance model (force: 2 x 2m, wrench: 3 x 2m)."""
+        E, _ = self.balance_matrix(balance)
+        proj = np.eye(2 * self.m) - np.linalg.pinv(E) @ E
+        return np.linalg.norm(F @ proj.T, axis=-1)
+
+
+def _chebyshev_maps(n: int, H: np.ndarray) -> np.ndarray:
+    """Linear maps a -> z of every candidate vertex of min_z max_j |a_j + h_j . z|.
+
+    A vertex has k+1 residuals of equal magnitude: a_R + H_R z = sigma t for a row set R
+    (|R| = k + 1) and signs sigma (sigma_0 = +1). Returns (ncand, k, n).
+    """
+    k = H.shape[1]
+    maps = []
+    for rows in combinations(range(n), k + 1):
+        for tail in product((1.0, -1.0), repeat=k):
+            sigma = np.array((1.0,) + tail)
+            A = np.hstack([H[list(rows)], -sigma[:, None]])
+            if abs(np.linalg.det(A)) < 1e-12 * max(1.0, np.abs(A).max()) ** (k + 1):
+                continue
+            sel = np.zeros((k + 1, n))
+            sel[np.arange(k + 1), list(rows)] = 1.0
+            maps.append((-np.linalg.solve(A, sel))[:k])
+    return np.array(maps)
+
+
+_CHEB_CACHE: dict[bytes, np.ndarray] = {}
+
+
+def chebyshev(a: np.ndarray, H: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Exact min over z of max_j |a_j + (H z)_j| for each row of a, vectorised.
+
+    Args:
+        a: (N, n) residual offsets.  H: (n, k) with full column rank (k may be 0).
+    Returns:
+        (value (N,), residual a + H z* (N, n)).
+    The LP min t s.t. |a + H z| <= t has no lineality (H injective), so its optimum is a
+    vertex: one of the candidates of :func:`_chebyshev_maps`; all are evaluated and the best
+    kept, so the answer is exact up to rounding.
+    """
+    if H.shape[1] == 0:
+        return np.max(np.abs(a), axis=-1), a
+    key = H.tobytes() + bytes(str(H.shape), "ascii")
+    maps = _CHEB_CACHE.get(key)
+    if maps is None:
+        maps = _CHEB_CACHE.setdefault(key, _chebyshev_maps(H.shape[0], H))
+    z = np.einsum("ckn,Nn->Nck", maps, a)                    # (N, c, k)
+    res = a[:, None, :] + z @ H.T                            # (N, c, n)
+    val = np.max(np.abs(res), axis=-1)
+    best = np.argmin(val, axis=1)
+    idx = np.arange(a.shape[0])
+    return val[idx, best], res[idx, best]
