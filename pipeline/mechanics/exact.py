@@ -1,7 +1,40 @@
-"""Exact sets that are not a finite choice of linear force maps (placeholder, filled below)."""
+"""Exact sets that are not a finite choice of linear force maps: the ``optimal_force`` and
+``optimal_wrench`` policies under the ``linf`` and ``l2_per_robot`` norms (method.md 3, 5).
+
+Notation (see policies.py): forces satisfying the balance are F = F0 u + N lam; weighted
+torques of robot i are w_i = A_i u + G_i lam + H_i z_i with A = T + S F0, G = S N (unprojected)
+and cones K F >= 0, i.e. C lam >= -K F0 u with C = K N.
+
+linf -- the per-direction problem is the LP
+    t*(u) = min t  s.t.  -t <= A u + G lam + H z <= t,  C lam >= -K F0 u
+in x = (lam, z, t), written R x <= Cu u. Its dual, max -(Cu u)^T y s.t. R^T y = -e_t, y >= 0,
+has a feasible set that does not depend on u, so t*(u) = max_k h_k . u over the dual
+vertices (basic feasible y, enumerated once per case), wherever the primal is feasible.
+Primal feasibility (an admissible force distribution exists) is, by Farkas' lemma,
+y^T K F0 u >= 0 for every extreme ray y of {y >= 0 : (K N)^T y = 0} (also enumerated once).
+The radius is r = 1 / t*; the primal point (forces, torques) at u comes from the basis of
+the maximising dual vertex.
+
+l2_per_robot (m = 2) -- min_lam max(||w_1||, ||w_2||) over the admissible lam equals
+max over theta in [0, 1] of g(theta) = min_lam theta ||w_1||^2 + (1 - theta) ||w_2||^2 (a
+convex-concave minimax), g is concave with g'(theta) = ||w_1||^2 - ||w_2||^2 at the inner
+optimum (Danskin), so theta* is found by bisection on the sign of g' (60 steps); the inner QP
+is solved exactly by active-set enumeration (as for l2), batched over directions.
+"""
 from __future__ import annotations
 
+from itertools import combinations
+from math import comb
+
+import numpy as np
+
+from pipeline.errors import ConfigError
+from pipeline.mechanics.policies import Selection, ForceMap
 from pipeline.mechanics.spec import CaseSpec
+from pipeline.mechanics.system import System, null_basis
+
+#: above this many candidate bases the linf enumeration is refused (clear error)
+MAX_BASES = 3_000_000
 
 
 def uses_linear_maps(spec: CaseSpec) -> bool:
@@ -9,5 +42,212 @@ def uses_linear_maps(spec: CaseSpec) -> bool:
     return spec.policy in ("class_B", "class_C", "min_squeeze") or spec.torque_norm == "l2"
 
 
-def make_solver(system):
-    raise NotImplementedError
+def make_solver(system: System):
+    """Return a function U (N, 3) -> Selection for the case's exact policy."""
+    balance = system.spec.balance
+    if system.spec.torque_norm == "linf":
+        return LinfSolver(system, balance)
+    if system.m != 2:
+        raise ConfigError("torque_norm", f"l2_per_robot with policy {system.spec.policy} is "
+                          f"implemented for 2 robots, got {system.m}",
+                          choices=["l2", "linf"], got="l2_per_robot")
+    return PerRobotSolver(system, balance)
+
+
+def _parametrise(system: System, balance: str):
+    E, b = system.balance_matrix(balance)
+    F0 = np.linalg.pinv(E) @ b
+    N = null_basis(E)
+    K, _ = system.cone_rows
+    return F0, N, K
+
+
+def _feasibility_rays(KN: np.ndarray) -> np.ndarray:
+    """Extreme rays y of {y >= 0 : KN^T y = 0} (rows), KN of shape (r, p)."""
+    r, p = KN.shape
+    rays = []
+    for size in range(1, min(r, p + 1) + 1):
+        for S in combinations(range(r), size):
+            A = KN[list(S)].T                       # (p, size)
+            ns = null_basis(A, rcond=1e-10)
+            if ns.shape[1] != 1:
+                continue
+            y = ns[:, 0]
+            if np.all(y <= 1e-12):
+                y = -y
+            if np.all(y >= -1e-12) and np.all(np.abs(y) > 1e-12):
+                full = np.zeros(r)
+                full[list(S)] = y / np.linalg.norm(y)
+                if not any(np.allclose(full, q, atol=1e-9) for q in rays):
+                    rays.append(full)
+    return np.array(rays).reshape(-1, r)
+
+
+class _ExactBase:
+    def __init__(self, system: System, balance: str):
+        self.system = system
+        self.F0, self.N, self.K = _parametrise(system, balance)
+        self.p = self.N.shape[1]
+        rays = _feasibility_rays(self.K @ self.N)
+        self.feas = rays @ self.K @ self.F0              # feasible iff feas @ u >= 0
+        self.map = ForceMap("opt", "opt", "", np.zeros((2 * system.m, 3)))
+
+    def feasible(self, U: np.ndarray) -> np.ndarray:
+        if self.feas.size == 0:
+            return np.ones(U.shape[0], bool)
+        scale = np.linalg.norm(U, axis=1)[:, None] * np.linalg.norm(self.feas, axis=1)[None, :]
+        return np.all(U @ self.feas.T >= -1e-10 * scale, axis=1)
+
+
+class LinfSolver(_ExactBase):
+    """Exact linf optimal sets by dual-vertex enumeration (see module doc)."""
+
+    def __init__(self, system: System, balance: str):
+        super().__init__(system, balance)
+        s = system
+        ks = [h.shape[1] for h in s.H]
+        dim = self.p + sum(ks) + 1
+        A = s.T + s.S @ self.F0                          # (nw, 3)
+        G = s.S @ self.N                                 # (nw, p)
+        Hz = np.zeros((s.nw, sum(ks)))
+        off = 0
+        for i, sl in enumerate(s.slices):
+            Hz[sl, off:off + ks[i]] = s.H[i]
+            off += ks[i]
+        one = np.ones((s.nw, 1))
+        C = self.K @ self.N
+        R = np.vstack([np.hstack([G, Hz, -one]), np.hstack([-G, -Hz, -one]),
+                       np.hstack([-C, np.zeros((C.shape[0], sum(ks) + 1))])])
+        Cu = np.vstack([-A, A, self.K @ self.F0])
+        nb = comb(R.shape[0], dim)
+        if nb > MAX_BASES:
+            raise ConfigError("torque_norm", f"linf exact set needs {nb} candidate bases "
+                              f"(> {MAX_BASES}); use fewer robots or links",
+                              choices=["l2", "l2_per_robot"], got="linf")
+        e_t = np.zeros(dim)
+        e_t[-1] = 1.0
+        h, bases = [], []
+        combos = np.array(list(combinations(range(R.shape[0]), dim)))
+        for chunk in np.array_split(combos, max(1, len(combos) // 20000)):
+            RB = R[chunk]                                # (c, dim, dim)
+            det = np.linalg.det(RB)
+            good = np.abs(det) > 1e-10
+            if not good.any():
+                continue
+            RB, ch = RB[good], chunk[good]
+            y = np.linalg.solve(np.transpose(RB, (0, 2, 1)), -np.broadcast_to(e_t, (len(RB), dim))[..., None])[..., 0]
+            ok = np.all(y >= -1e-11, axis=1)
+            for yb, cb in zip(y[ok], ch[ok]):
+                h.append(-(yb @ Cu[cb]))
+                bases.append(cb)
+        self.h = np.array(h)                             # t*(u) = max_k h_k . u
+        self.bases = np.array(bases)
+        self.R, self.Cu, self.dim, self.ks = R, Cu, dim, ks
+        # primal point of each dual vertex's basis: x = X_k u
+        self.X = np.linalg.solve(R[self.bases], Cu[self.bases])   # (nv, dim, 3)
+
+    def __call__(self, U: np.ndarray) -> Selection:
+        s = self.system
+        n = U.shape[0]
+        feas = self.feasible(U)
+        vals = U @ self.h.T                              # (N, nv)
+        tmax = vals.max(axis=1)
+        # among (near-)maximising vertices, take one whose primal point is feasible
+        tol = 1e-9 * np.maximum(np.abs(tmax), 1e-300)
+        near = vals >= (tmax - tol)[:, None]
+        x = np.einsum("kdj,Nj->Nkd", self.X, U)          # (N, nv, dim)
+        viol = np.max(np.einsum("rd,Nkd->Nkr", self.R, x) - (U @ self.Cu.T)[:, None, :], axis=2)
+        score = np.where(near, viol, np.inf)
+        k = np.argmin(score, axis=1)
+        xs = x[np.arange(n), k]
+        lam = xs[:, :self.p]
+        F = U @ self.F0.T + lam @ self.N.T
+        W = s.torques(U, F)
+        norm = np.where(feas, s.norm(W), np.inf)
+        index = np.where(feas, k, -1)
+        maps = [self.map] * len(self.h)
+        return Selection(index, F, W, norm, maps)
+
+
+class PerRobotSolver(_ExactBase):
+    """Exact l2_per_robot optimal sets for two robots (see module doc)."""
+
+    ITERS = 60
+
+    def __init__(self, system: System, balance: str):
+        super().__init__(system, balance)
+        s = system
+        A = np.vstack([s.P[i] @ (s.T + s.S @ self.F0)[sl] for i, sl in enumerate(s.slices)])
+        G = np.vstack([s.P[i] @ (s.S @ self.N)[sl] for i, sl in enumerate(s.slices)])
+        self.A = [A[sl] for sl in s.slices]
+        self.G = [G[sl] for sl in s.slices]
+        C = self.K @ self.N
+        self.C, self.KF0 = C, self.K @ self.F0
+        self.subsets = [list(S) for size in range(self.p + 1)
+                        for S in combinations(range(C.shape[0]), size)
+                        if size == 0 or np.linalg.matrix_rank(C[list(S)], tol=1e-10) == size]
+
+    def _inner(self, U: np.ndarray, theta: np.ndarray):
+        """Exact min_lam theta||w1||^2 + (1-theta)||w2||^2 over admissible lam: (lam, index)."""
+        n, p = U.shape[0], self.p
+        th = np.stack([theta, 1.0 - theta], axis=1)                 # (N, 2)
+        GG = sum(th[:, i, None, None] * (self.G[i].T @ self.G[i]) for i in range(2))
+        GA = sum(th[:, i, None, None] * (self.G[i].T @ self.A[i]) for i in range(2))
+        lin = np.einsum("Npj,Nj->Np", GA, U)
+        best = np.full(n, np.inf)
+        lam_best = np.zeros((n, p))
+        idx = np.full(n, -1)
+        c_u = U @ self.KF0.T
+        for j, S in enumerate(self.subsets):
+            q = len(S)
+            kkt = np.zeros((n, p + q, p + q))
+            kkt[:, :p, :p] = GG
+            if q:
+                kkt[:, :p, p:] = self.C[S].T
+                kkt[:, p:, :p] = self.C[S]
+            rhs = np.concatenate([-lin, -c_u[:, S]], axis=1)
+            try:
+                lam = np.linalg.solve(kkt, rhs[..., None])[:, :p, 0]
+            except np.linalg.LinAlgError:
+                continue
+            slack = lam @ self.C.T + c_u
+            scale = np.linalg.norm(U, axis=1) * max(self.system.m0, 1.0)
+            ok = np.all(slack >= -1e-10 * scale[:, None], axis=1)
+            obj = sum(th[:, i] * np.sum((U @ self.A[i].T + lam @ self.G[i].T) ** 2, axis=1)
+                      for i in range(2))
+            better = ok & (obj < best)
+            best = np.where(better, obj, best)
+            lam_best[better] = lam[better]
+            idx = np.where(better, j, idx)
+        return lam_best, idx
+
+    def __call__(self, U: np.ndarray) -> Selection:
+        s = self.system
+        n = U.shape[0]
+        feas = self.feasible(U)
+        lo, hi = np.zeros(n), np.ones(n)
+        for _ in range(self.ITERS):
+            mid = 0.5 * (lo + hi)
+            lam, _ = self._inner(U, mid)
+            w1 = np.sum((U @ self.A[0].T + lam @ self.G[0].T) ** 2, axis=1)
+            w2 = np.sum((U @ self.A[1].T + lam @ self.G[1].T) ** 2, axis=1)
+            up = w1 > w2                                   # g' > 0: move theta up
+            lo = np.where(up, mid, lo)
+            hi = np.where(up, hi, mid)
+        # evaluate at both ends of the final bracket and keep the better primal point
+        cands = [self._inner(U, lo), self._inner(U, hi)]
+        best_norm = np.full(n, np.inf)
+        F_best = np.zeros((n, 2 * s.m))
+        W_best = np.zeros((n, s.nw))
+        idx = np.full(n, -1)
+        for lam, j in cands:
+            F = U @ self.F0.T + lam @ self.N.T
+            W = s.torques(U, F)
+            nm = np.where(j >= 0, s.norm(W), np.inf)
+            better = nm < best_norm
+            best_norm = np.where(better, nm, best_norm)
+            F_best[better], W_best[better] = F[better], W[better]
+            idx = np.where(better, j, idx)
+        best_norm = np.where(feas, best_norm, np.inf)
+        idx = np.where(feas, idx, -1)
+        return Selection(idx, F_best, W_best, best_norm, [self.map] * len(self.subsets))
