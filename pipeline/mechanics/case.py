@@ -71,23 +71,24 @@ class Case:
         self.system = System(spec)
         self._linear = exact.uses_linear_maps(spec)
         self._stages = pol.policy_stages(self.system) if self._linear else None
+        self._compiled = pol.compile_stages(self.system, self._stages) if self._linear else None
         self._solver = None if self._linear else exact.make_solver(self.system)
         # paper policies: a piece is an arc of one linear force map (one ellipsoid part);
         # exact sets: a piece is a region arc (no single ellipsoid exists)
         self._map_pieces = spec.policy in PAPER_POLICIES
 
     # ----- per direction ---------------------------------------------------------------
-    def _select(self, U: np.ndarray) -> pol.Selection:
+    def _select(self, U: np.ndarray, *, details: bool = True) -> pol.Selection:
         U = np.atleast_2d(np.asarray(U, float))
         if U.ndim != 2 or U.shape[1] != 3:
             raise ValueError(f"directions must have shape (N, 3), got {U.shape}")
         if self._linear:
-            return pol.select(self.system, self._stages, U)
+            return pol.select(self.system, self._compiled, U, details=details)
         return self._solver(U)
 
     def radius(self, directions) -> np.ndarray:
         """r(d) for directions (N, 3): (N,) radii; 0 where no admissible distribution."""
-        sel = self._select(directions)
+        sel = self._select(directions, details=False)
         with np.errstate(divide="ignore"):
             return np.where(np.isfinite(sel.norm), 1.0 / sel.norm, 0.0)
 
@@ -109,7 +110,7 @@ class Case:
 
     def piece_key(self, directions) -> np.ndarray:
         """Integer code of the realised force map at each direction (-1: none)."""
-        return self._select(directions).index
+        return self._select(directions, details=False).index
 
     # ----- alpha = 0 section -----------------------------------------------------------
     def regions(self) -> list[RegionArc]:

@@ -188,12 +188,13 @@ class Selection:
     """The realised force map at each of N directions.
 
     Attributes: index (N,) int into ``maps`` (-1: no admissible map, radius 0),
-    forces (N, 2m), torques (N, nw), norm (N,) (inf where inadmissible), maps: all maps.
+    forces (N, 2m) N and torques (N, nw) per unit direction (None when not requested),
+    norm (N,) torque norm of the unit-scaled direction (inf where inadmissible), maps.
     """
 
     index: np.ndarray
-    forces: np.ndarray
-    torques: np.ndarray
+    forces: np.ndarray | None
+    torques: np.ndarray | None
     norm: np.ndarray
     maps: list[ForceMap]
 
@@ -202,65 +203,137 @@ SQUEEZE_RTOL = 1e-9
 ADMISSIBLE_TOL = 1e-10
 
 
-def select(system: System, stages: list[Stage], U: np.ndarray) -> Selection:
-    """Apply the policy's stages to directions U (N, 3)."""
+def monomials(U: np.ndarray) -> np.ndarray:
+    """(N, 6) monomials [x^2, y^2, a^2, 2xy, 2xa, 2ya] of u = (x, y, a): u^T Q u = mono @ q(Q)."""
+    x, y, a = U[:, 0], U[:, 1], U[:, 2]
+    return np.column_stack([x * x, y * y, a * a, 2 * x * y, 2 * x * a, 2 * y * a])
+
+
+def quad_coeffs(Q: np.ndarray) -> np.ndarray:
+    """Coefficients (6,) of u^T Q u in :func:`monomials` for a symmetric Q (3, 3)."""
+    return np.array([Q[0, 0], Q[1, 1], Q[2, 2], Q[0, 1], Q[0, 2], Q[1, 2]])
+
+
+@dataclass
+class CompiledStage:
+    """A stage's maps as stacked arrays for vectorised evaluation.
+
+    adm (c, r, 3): unit rows; map c is admissible at u iff adm[c] @ u >= -tol |u|.
+    quad (6, c) or per-robot (m, 6, c): torque norm^2 as a quadratic form (l2 norms).
+    lin (c, nw, 3): torque maps for linf with non-redundant arms. squeeze (c, 3).
+    """
+
+    stage: Stage
+    offset: int
+    adm: np.ndarray
+    quad: np.ndarray | None
+    quad_robot: np.ndarray | None
+    lin: np.ndarray | None
+    squeeze: np.ndarray
+
+
+def compile_stage(system: System, stage: Stage, offset: int) -> CompiledStage:
+    K, _ = system.cone_rows
+    rows = []
+    for mp in stage.maps:
+        r = np.vstack([K @ mp.phi, mp.guard])
+        nr = np.linalg.norm(r, axis=1)
+        # a row that vanishes identically (an active constraint of this map) is always met
+        live = nr > 1e-12 * max(1.0, system.m0, float(nr.max(initial=0.0)))
+        rows.append(np.where(live[:, None], r / np.where(live, nr, 1.0)[:, None], 0.0))
+    rmax = max((len(r) for r in rows), default=0)
+    adm = np.zeros((len(rows), rmax, 3))
+    for k, r in enumerate(rows):
+        adm[k, :len(r)] = r
+    norm = system.spec.torque_norm
+    quad = quad_robot = lin = None
+    redundant = any(h.shape[1] for h in system.H)
+    if norm in ("l2", "l2_per_robot"):
+        Ws = [system.torque_map_l2(mp.phi) for mp in stage.maps]
+        if norm == "l2":
+            quad = np.array([quad_coeffs(W.T @ W) for W in Ws]).T.reshape(6, -1)
+        else:
+            quad_robot = np.array([[quad_coeffs(W[sl].T @ W[sl]) for W in Ws]
+                                   for sl in system.slices]).transpose(0, 2, 1).reshape(system.m, 6, -1)
+    elif not redundant:
+        lin = np.array([system.T + system.S @ mp.phi for mp in stage.maps]).reshape(-1, system.nw, 3)
+    normals = np.concatenate([c.normal for c in system.contacts])
+    squeeze = np.array([normals @ mp.phi for mp in stage.maps]).reshape(-1, 3)
+    return CompiledStage(stage, offset, adm, quad, quad_robot, lin, squeeze)
+
+
+def compile_stages(system: System, stages: list[Stage]) -> list[CompiledStage]:
+    out, off = [], 0
+    for st in stages:
+        out.append(compile_stage(system, st, off))
+        off += len(st.maps)
+    return out
+
+
+def _stage_norms(system: System, cs: CompiledStage, u: np.ndarray) -> np.ndarray:
+    """Torque norm (n, c) of every map of the stage at directions u (n, 3)."""
+    if cs.quad is not None:
+        return np.sqrt(np.maximum(monomials(u) @ cs.quad, 0.0))
+    if cs.quad_robot is not None:
+        mono = monomials(u)
+        return np.sqrt(np.maximum(np.max(mono @ cs.quad_robot, axis=0), 0.0))
+    if cs.lin is not None:
+        c, w = cs.lin.shape[:2]
+        return np.abs(u @ cs.lin.reshape(c * w, 3).T).reshape(-1, c, w).max(axis=2)
+    out = np.empty((u.shape[0], len(cs.stage.maps)))
+    for k, mp in enumerate(cs.stage.maps):
+        out[:, k] = system.norm(system.torques(u, u @ mp.phi.T))
+    return out
+
+
+def select(system: System, compiled: list[CompiledStage], U: np.ndarray, *,
+           details: bool = True) -> Selection:
+    """Apply the policy's compiled stages to directions U (N, 3).
+
+    With ``details`` the forces and weighted torques of the chosen map are returned too.
+    """
     U = np.asarray(U, float)
     n = U.shape[0]
-    Q = system.object_force(U)
     unorm = np.linalg.norm(U, axis=1)
     zero = np.linalg.norm(U[:, :2], axis=1) <= 1e-12 * unorm
     incone = np.zeros(n, bool)
+    Q = system.object_force(U)
+    qn = np.maximum(np.linalg.norm(Q, axis=1), 1e-300)
     for c in system.contacts:
-        incone |= in_cone(c, Q)
+        incone |= np.all(Q @ c.cone_rows.T >= -ADMISSIBLE_TOL * qn[:, None], axis=1)
     scopes = {"zero": zero, "in_cone": ~zero & incone, "outside": ~zero & ~incone,
               "all": np.ones(n, bool)}
-    all_maps = [mp for st in stages for mp in st.maps]
     index = np.full(n, -1)
-    forces = np.zeros((n, 2 * system.m))
-    torques = np.zeros((n, system.nw))
     norm = np.full(n, np.inf)
-    normals = np.concatenate([c.normal for c in system.contacts])
-    offset = 0
-    for st in stages:
+    for cs in compiled:
+        st = cs.stage
         idx = np.flatnonzero(scopes[st.scope])
-        if idx.size and st.maps:
-            u = U[idx]
-            scale = unorm[idx]
-            best_norm = np.full(idx.size, np.inf)
-            best_sq = np.full(idx.size, np.inf)
-            best = np.full(idx.size, -1)
-            bf = np.zeros((idx.size, 2 * system.m))
-            bw = np.zeros((idx.size, system.nw))
-            for k, mp in enumerate(st.maps):
-                F = u @ mp.phi.T
-                ok = np.ones(idx.size, bool)
-                for i, c in enumerate(system.contacts):
-                    ok &= in_cone(c, F[:, 2 * i:2 * i + 2], tol=ADMISSIBLE_TOL) | (
-                        np.linalg.norm(F[:, 2 * i:2 * i + 2], axis=1) <= 1e-13 * scale * max(system.m0, 1.0))
-                if mp.guard.size:
-                    gs = np.linalg.norm(mp.guard, axis=1)
-                    ok &= np.all(u @ mp.guard.T >= -ADMISSIBLE_TOL * scale[:, None] * gs, axis=1)
-                if not ok.any():
-                    continue
-                W = system.torques(u, F)
-                nm = np.where(ok, system.norm(W), np.inf)
-                if st.rule == "best":
-                    better = nm < best_norm
-                else:
-                    sq = np.where(ok, F @ normals, np.inf)
-                    tol = SQUEEZE_RTOL * (np.abs(best_sq) + system.m0 * scale)
-                    tol = np.where(np.isfinite(tol), tol, 0.0)
-                    with np.errstate(invalid="ignore"):
-                        tie = np.abs(sq - best_sq) <= tol
-                    better = ok & ((sq < best_sq - tol) | (tie & (nm < best_norm)))
-                    best_sq = np.where(better, sq, best_sq)
-                best_norm = np.where(better, nm, best_norm)
-                best = np.where(better, offset + k, best)
-                bf[better] = F[better]
-                bw[better] = W[better]
-            index[idx] = best
-            forces[idx] = bf
-            torques[idx] = bw
-            norm[idx] = best_norm
-        offset += len(st.maps)
-    return Selection(index, forces, torques, norm, all_maps)
+        if not idx.size or not st.maps:
+            continue
+        u = U[idx]
+        tol = ADMISSIBLE_TOL * unorm[idx]
+        c, r = cs.adm.shape[:2]
+        ok = (u @ cs.adm.reshape(c * r, 3).T).reshape(-1, c, r).min(axis=2, initial=np.inf) >= -tol[:, None]
+        nm = np.where(ok, _stage_norms(system, cs, u), np.inf)
+        if st.rule == "best":
+            k = np.argmin(nm, axis=1)
+        else:
+            sq = np.where(ok, u @ cs.squeeze.T, np.inf)
+            smin = np.min(sq, axis=1)
+            stol = SQUEEZE_RTOL * (np.abs(np.where(np.isfinite(smin), smin, 0.0)) + system.m0 * unorm[idx])
+            with np.errstate(invalid="ignore"):
+                tie = sq <= (smin + stol)[:, None]
+            k = np.argmin(np.where(tie, nm, np.inf), axis=1)
+        best = nm[np.arange(idx.size), k]
+        found = np.isfinite(best)
+        index[idx] = np.where(found, cs.offset + k, -1)
+        norm[idx] = best
+    maps = [mp for cs in compiled for mp in cs.stage.maps]
+    forces = torques = None
+    if details:
+        phis = np.array([mp.phi for mp in maps]) if maps else np.zeros((0, 2 * system.m, 3))
+        forces = np.zeros((n, 2 * system.m))
+        has = index >= 0
+        forces[has] = np.einsum("nfj,nj->nf", phis[index[has]], U[has])
+        torques = system.torques(U, forces)
+    return Selection(index, forces, torques, norm, maps)

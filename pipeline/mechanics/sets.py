@@ -118,7 +118,7 @@ def sphere_integral(f: Callable[[np.ndarray], np.ndarray], theta_breaks: np.ndar
             return 0.0, 0.0
         prev_diff = None if prev is None else abs(val - prev)
         prev = val
-    return prev, float(prev_diff)
+    return prev, float("inf") if prev_diff is None else float(prev_diff)
 
 
 def locate_switches(key: Callable[[np.ndarray], np.ndarray], lo: np.ndarray, hi: np.ndarray,
