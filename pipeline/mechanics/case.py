@@ -21,7 +21,7 @@ from pipeline.mechanics import policies as pol
 from pipeline.mechanics import exact
 
 AREA_RTOL = 1e-12
-VOLUME_RTOL = 1e-5
+VOLUME_RTOL = 1e-4
 SWITCH_GRID = 2880
 
 
@@ -187,10 +187,31 @@ class Case:
     @cached_property
     def _volume(self) -> tuple[float, float]:
         return sphere_integral(lambda d: self.radius(d) ** 3 / 3.0, self._section["breaks"],
-                               rtol=VOLUME_RTOL)
+                               planes=self._jump_planes(), rtol=VOLUME_RTOL)
+
+    def _jump_planes(self) -> np.ndarray:
+        """Planes through the origin across which r may jump (or kink): admissibility rows
+        of the linear maps and squeeze ties (linear-map policies), feasibility facets (exact
+        solvers). Rows (P, 3), deduplicated up to sign and scale."""
+        if self._linear:
+            rows = []
+            for cs in self._compiled:
+                rows.append(cs.adm.reshape(-1, 3))
+                if cs.stage.rule == "least_squeeze":
+                    sq = cs.squeeze
+                    rows.append((sq[:, None, :] - sq[None, :, :]).reshape(-1, 3))
+            h = np.vstack(rows) if rows else np.zeros((0, 3))
+        else:
+            h = self._solver.feas
+        h = h[np.linalg.norm(h, axis=1) > 1e-12]
+        h = h / np.linalg.norm(h, axis=1)[:, None]
+        h = h * np.where(h[:, 2:3] < 0, -1.0, 1.0)
+        h = h[np.abs(h[:, 2]) > 1e-12]              # meridian planes are already theta breaks
+        return np.unique(np.round(h, 12), axis=0)
 
     def volume(self) -> float:
-        """Volume of the 3-D set (m^2 rad / s^6), to ~1e-5 relative (see sets.sphere_integral)."""
+        """Volume of the 3-D set (m^2 rad / s^6): two successive refinements agree to 1e-4
+        relative (the returned finer one is more accurate; see sets.sphere_integral)."""
         return self._volume[0]
 
     @property

@@ -79,18 +79,24 @@ def integrate_arcs(f: Callable[[np.ndarray], np.ndarray], starts: np.ndarray, en
 
 
 def sphere_integral(f: Callable[[np.ndarray], np.ndarray], theta_breaks: np.ndarray, *,
-                    rtol: float = 1e-5, max_level: int = 4) -> tuple[float, float]:
-    """int over S^2 of f(d) dOmega, with breakpoints in longitude t (rad, sorted, cyclic).
+                    planes: np.ndarray | None = None, rtol: float = 1e-5,
+                    max_level: int = 4) -> tuple[float, float]:
+    """int over S^2 of f(d) dOmega, f smooth between the given breaks.
 
-    f takes unit directions (M, 3). Tensor 8x8 Gauss-Legendre cells: longitude panels
-    between the breakpoints, latitude panels over [-pi/2, pi/2]; both halved each level
-    until two levels agree to rtol. Returns (value, |last - previous|).
+    Breaks: meridians at longitudes ``theta_breaks`` (rad) and great circles
+    {d : h . d = 0} for each row h of ``planes`` (P, 3) -- the surfaces where f may jump.
+    f takes unit directions (M, 3). Cells: longitude panels between the meridians; on each
+    longitude node, latitude panels over [-pi/2, pi/2] split at the latitudes where the
+    planes cross that meridian (tan p = -(h_xy . c) / h_a); 8-point Gauss-Legendre in both.
+    All panels are halved each level until two levels agree to rtol.
+    Returns (value, |last - previous|).
     """
     tb = np.sort(np.mod(np.asarray(theta_breaks, float), 2 * np.pi))
     if tb.size == 0:
         tb = np.array([0.0])
     ends = np.append(tb[1:], tb[0] + 2 * np.pi)
-    prev = None
+    planes = np.zeros((0, 3)) if planes is None else np.asarray(planes, float).reshape(-1, 3)
+    prev = prev_diff = None
     for level in range(max_level + 1):
         panel = MAX_PANEL * 2.0 / 2 ** level
         t_lo, t_hi = [], []
@@ -100,23 +106,30 @@ def sphere_integral(f: Callable[[np.ndarray], np.ndarray], theta_breaks: np.ndar
             t_lo.append(e[:-1])
             t_hi.append(e[1:])
         t_lo, t_hi = np.concatenate(t_lo), np.concatenate(t_hi)
+        t = ((0.5 * (t_lo + t_hi))[:, None] + 0.5 * (t_hi - t_lo)[:, None] * _GL8_X).ravel()
+        wt = (0.5 * (t_hi - t_lo)[:, None] * _GL8_W).ravel()
         n_p = 8 * 2 ** level
-        p_e = np.linspace(-np.pi / 2, np.pi / 2, n_p + 1)
-        t = (0.5 * (t_lo + t_hi))[:, None] + 0.5 * (t_hi - t_lo)[:, None] * _GL8_X
-        wt = 0.5 * (t_hi - t_lo)[:, None] * _GL8_W
-        p = (0.5 * (p_e[:-1] + p_e[1:]))[:, None] + 0.5 * np.diff(p_e)[:, None] * _GL8_X
-        wp = 0.5 * np.diff(p_e)[:, None] * _GL8_W
-        t, wt, p, wp = t.ravel(), wt.ravel(), p.ravel(), wp.ravel()
+        uniform = np.broadcast_to(np.linspace(-np.pi / 2, np.pi / 2, n_p + 1), (t.size, n_p + 1))
+        if planes.size:
+            ct, st = np.cos(t), np.sin(t)
+            num = -(np.outer(ct, planes[:, 0]) + np.outer(st, planes[:, 1]))
+            with np.errstate(divide="ignore", invalid="ignore"):
+                cross = np.arctan(num / planes[:, 2])
+            cross = np.where(np.abs(planes[:, 2]) > 1e-14, cross, -np.pi / 2)
+            edges = np.sort(np.concatenate([uniform, cross], axis=1), axis=1)
+        else:
+            edges = uniform
+        lo, hi = edges[:, :-1], edges[:, 1:]                          # (T, P)
+        p = (0.5 * (lo + hi))[..., None] + 0.5 * (hi - lo)[..., None] * _GL8_X
+        wp = 0.5 * (hi - lo)[..., None] * _GL8_W                       # (T, P, 8)
         cp, sp = np.cos(p), np.sin(p)
-        d = np.stack([np.outer(cp, np.cos(t)), np.outer(cp, np.sin(t)),
-                      np.outer(sp, np.ones_like(t))], axis=-1).reshape(-1, 3)
-        vals = f(d).reshape(p.size, t.size)
-        val = float((wp * cp) @ vals @ wt)
-        if prev is not None and abs(val - prev) <= rtol * max(abs(val), 1e-300):
-            return val, abs(val - prev)
-        if prev is not None and val == 0.0 and prev == 0.0:
-            return 0.0, 0.0
-        prev_diff = None if prev is None else abs(val - prev)
+        d = np.stack([cp * np.cos(t)[:, None, None], cp * np.sin(t)[:, None, None], sp], axis=-1)
+        vals = f(d.reshape(-1, 3)).reshape(p.shape)
+        val = float(np.sum(np.sum(vals * wp * cp, axis=(1, 2)) * wt))
+        if prev is not None:
+            prev_diff = abs(val - prev)
+            if prev_diff <= rtol * max(abs(val), 1e-300) or (val == 0.0 and prev == 0.0):
+                return val, prev_diff
         prev = val
     return prev, float("inf") if prev_diff is None else float(prev_diff)
 
