@@ -253,8 +253,11 @@ def compile_stage(system: System, stage: Stage, offset: int) -> CompiledStage:
         if norm == "l2":
             quad = np.array([quad_coeffs(W.T @ W) for W in Ws]).T.reshape(6, -1)
         else:
-            quad_robot = np.array([[quad_coeffs(W[sl].T @ W[sl]) for W in Ws]
-                                   for sl in system.slices]).transpose(0, 2, 1).reshape(system.m, 6, -1)
+            # (m, 6, c); built with an explicit shape so that a stage without maps (c = 0) works
+            quad_robot = np.zeros((system.m, 6, len(Ws)))
+            for i, sl in enumerate(system.slices):
+                for k, W in enumerate(Ws):
+                    quad_robot[i, :, k] = quad_coeffs(W[sl].T @ W[sl])
     elif not redundant:
         lin = np.array([system.T + system.S @ mp.phi for mp in stage.maps]).reshape(-1, system.nw, 3)
     normals = np.concatenate([c.normal for c in system.contacts])

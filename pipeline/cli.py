@@ -1,0 +1,123 @@
+"""Command line: ``python -m pipeline {sweep,validate,report} ...``.
+
+Exit codes: 0 success; 2 bad input (config, paths, options -- the message names the file, key
+and what was expected, and nothing is written); 1 unexpected failure; 130 interrupted.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+import traceback
+from collections.abc import Sequence
+from pathlib import Path
+
+from pipeline.errors import DatasetError, InputError
+
+BACKENDS = ("loky", "threading", "dask")
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
+    return value
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    """Validate a config and print how many cases it expands to."""
+    from pipeline.config.sweep import load_sweep
+
+    cfg = load_sweep(args.config)
+    per_system: dict[str, int] = {}
+    for case in cfg.cases:
+        per_system[case.system] = per_system.get(case.system, 0) + 1
+    n_batches = -(-len(cfg.cases) // cfg.parallel.batch_size)
+    systems = ", ".join(f"{k}: {v}" for k, v in per_system.items())
+    print(f"{cfg.source}: ok, {len(cfg.cases)} cases in {n_batches} batches ({systems})")
+    return 0
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    """Validate the whole config and the output directory, then run the sweep."""
+    from pipeline.config.sweep import load_sweep
+
+    cfg = load_sweep(args.config)
+    from pipeline.sweep.runner import check_out_dir, run_sweep  # after validation: fast errors
+
+    out = Path(args.out) if args.out else Path("data") / cfg.name
+    check_out_dir(cfg, out, fresh=args.fresh)
+    result = run_sweep(cfg, out_dir=out, workers=args.workers, backend=args.backend,
+                       address=args.address, fresh=args.fresh, progress=not args.quiet)
+    counts = ", ".join(f"{v} {k}" for k, v in result.status_counts.items())
+    print(f"{cfg.name}: {result.n_cases} cases ({counts}) in {out} "
+          f"[{result.computed_batches} of {result.n_batches} batches computed now]")
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    """Build the report of a dataset with ``pipeline.report.build_report`` (if installed)."""
+    data = Path(args.data_dir)
+    if not (data / "manifest.json").is_file():
+        raise DatasetError(f"{data}: not a dataset directory (no manifest.json)")
+    try:
+        module = importlib.import_module("pipeline.report")
+        build_report = module.build_report
+    except (ImportError, AttributeError) as exc:
+        print(f"error: the report builder is not available ({exc})", file=sys.stderr)
+        return 1
+    out = build_report(data, Path(args.out) if args.out else None)
+    print(f"report of {data} written to {out or args.out}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser (argparse errors exit with code 2)."""
+    parser = argparse.ArgumentParser(prog="python -m pipeline", description=__doc__.split("\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("sweep", help="run a sweep and write its dataset (resumable)")
+    p.add_argument("config", help="sweep YAML file")
+    p.add_argument("--out", help="dataset directory (default data/<name>)")
+    p.add_argument("--workers", type=_positive_int, help="worker processes (default: config)")
+    p.add_argument("--backend", choices=BACKENDS, help="joblib backend (default: config)")
+    p.add_argument("--address", help="dask scheduler address (backend dask; default: config, "
+                                     "else a local cluster)")
+    p.add_argument("--fresh", action="store_true", help="delete the old dataset first")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_sweep)
+
+    p = sub.add_parser("validate", help="validate a sweep config and count its cases")
+    p.add_argument("config", help="sweep YAML file")
+    p.set_defaults(func=cmd_validate)
+
+    p = sub.add_parser("report", help="build figures and tables from a dataset")
+    p.add_argument("data_dir", metavar="DATA_DIR", help="dataset directory")
+    p.add_argument("--out", help="report directory (default: the report builder's, "
+                                 "reports/<dataset name>)")
+    p.set_defaults(func=cmd_report)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; return the exit code."""
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except InputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted; rerun the same command to resume", file=sys.stderr)
+        return 130
+    except Exception as exc:  # noqa: BLE001
+        traceback.print_exc(file=sys.stderr)
+        print(f"error: unexpected failure: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,447 @@
+"""Report figures (matplotlib, Agg backend), drawn from the dataset only.
+
+- :func:`case_figure`: a paper-style figure of one case -- left, the alpha = 0 section in the
+  (ax, ay) plane (boundary, shaded region wedges, friction cones from the origin, the full
+  ellipses of the pieces dashed); right, the (ax, alpha) and (ay, alpha) sections.
+- :func:`overlay_figure`: every policy's alpha = 0 boundary of one system and friction pair.
+- :func:`sweep_figure`: area and volume against one numeric sweep axis, per policy.
+- :func:`friction_heatmaps`: area per policy, and policy ratios, over a (mu_1, mu_2) grid.
+- :func:`policy_bars`: area per policy and friction pair of one system.
+
+Every function returns the :class:`matplotlib.figure.Figure` (the caller saves and closes
+it). The plotted boundary lines carry gids (``boundary-planar``, ``boundary-ax_alpha``,
+``boundary-ay_alpha``, ``ellipse-<piece>``) so they can be read back.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
+from matplotlib.patches import Patch, Wedge  # noqa: E402
+
+from pipeline.report.load import Dataset, friction_label  # noqa: E402
+
+DPI = 200
+FIGSIZE_CASE = (7.0, 3.6)
+RC = {
+    "font.size": 8.5, "axes.titlesize": 9, "axes.labelsize": 8.5, "xtick.labelsize": 8,
+    "ytick.labelsize": 8, "legend.fontsize": 8, "figure.titlesize": 9.5,
+    "pdf.fonttype": 42, "savefig.dpi": DPI,
+}
+REGION_COLOURS = {
+    "C1": "#cfe3f7", "C2": "#fde2c4", "C1C2": "#d9d2ec", "P1": "#d3efd0", "P2": "#f7d3d8",
+    "P1P2": "#e6dcf3", "none": "#e4e4e4", "zero": "#ffffff",
+}
+_EXTRA = ["#f3f0c8", "#cdeeee", "#f0d9c8", "#dfe9c6"]
+ROBOT_COLOURS = ["#1f5fa8", "#c0392b", "#2e8b57", "#8e44ad"]
+POLICY_STYLE = {
+    "class_B": dict(color="#1f77b4", ls="-"),
+    "class_C": dict(color="#d62728", ls="--"),
+    "optimal_force": dict(color="#2ca02c", ls="-."),
+    "optimal_wrench": dict(color="#000000", ls="-"),
+    "min_squeeze": dict(color="#9467bd", ls=":"),
+}
+POLICY_ORDER = list(POLICY_STYLE)
+UNIT_A = "m/s$^2$"
+UNIT_ALPHA = "rad/s$^2$"
+UNIT_AREA = "m$^2$/s$^4$"
+UNIT_VOLUME = "m$^2$ rad/s$^6$"
+
+
+def policy_order(policies) -> list[str]:
+    ps = list(dict.fromkeys(policies))
+    return sorted(ps, key=lambda p: (POLICY_ORDER.index(p) if p in POLICY_ORDER else 99, p))
+
+
+def region_colour(label: str, _cache: dict = {}) -> str:  # noqa: B006 - deliberate cache
+    if label in REGION_COLOURS:
+        return REGION_COLOURS[label]
+    if label not in _cache:
+        _cache[label] = _EXTRA[len(_cache) % len(_EXTRA)]
+    return _cache[label]
+
+
+# ------------------------------------------------------------------------------- geometry
+
+def in_arc(theta_deg, start: float, end: float) -> np.ndarray:
+    """Whether angles theta (deg) lie in the arc [start, end) (end > start, may pass 360)."""
+    width = end - start
+    if width >= 360.0 - 1e-9:
+        return np.ones(np.shape(theta_deg), bool)
+    return np.mod(np.asarray(theta_deg, float) - start, 360.0) < width
+
+
+def planar_samples(b: pd.DataFrame) -> dict:
+    """Angle (deg, of the direction), radius, ax, ay of planar boundary rows (sorted by k)."""
+    if "dx" in b.columns and "dy" in b.columns:
+        theta = np.degrees(np.arctan2(b["dy"].to_numpy(float), b["dx"].to_numpy(float)))
+    else:
+        theta = np.degrees(np.arctan2(b["ay"].to_numpy(float), b["ax"].to_numpy(float)))
+    ax, ay = b["ax"].to_numpy(float), b["ay"].to_numpy(float)
+    r = b["radius"].to_numpy(float) if "radius" in b.columns else np.hypot(ax, ay)
+    return dict(theta=np.mod(theta, 360.0), r=r, ax=ax, ay=ay)
+
+
+def fit_ellipse(theta_deg, r) -> tuple[float, float, float] | None:
+    """Least-squares (a, b, c) of 1/r^2 = a cos^2 t + 2 b cos t sin t + c sin^2 t over samples
+    (theta in deg); exact for samples of one origin-centred ellipse. None if fewer than three
+    usable samples or the fit is not positive definite."""
+    t = np.radians(np.asarray(theta_deg, float))
+    r = np.asarray(r, float)
+    ok = np.isfinite(r) & (r > 0)
+    if ok.sum() < 3:
+        return None
+    t, r = t[ok], r[ok]
+    A = np.column_stack([np.cos(t) ** 2, 2 * np.cos(t) * np.sin(t), np.sin(t) ** 2])
+    sol, *_ = np.linalg.lstsq(A, 1.0 / r ** 2, rcond=None)
+    a, b, c = map(float, sol)
+    if not (a > 0 and c > 0 and a * c - b * b > 0):
+        return None
+    if np.linalg.cond(A) > 1e8:
+        return None
+    return a, b, c
+
+
+def ellipse_xy(abc, n: int = 361) -> tuple[np.ndarray, np.ndarray]:
+    """Points of the ellipse {u : a x^2 + 2 b x y + c y^2 = 1}."""
+    a, b, c = abc
+    t = np.linspace(0, 2 * np.pi, n)
+    q = a * np.cos(t) ** 2 + 2 * b * np.cos(t) * np.sin(t) + c * np.sin(t) ** 2
+    rr = 1.0 / np.sqrt(q)
+    return rr * np.cos(t), rr * np.sin(t)
+
+
+def ellipse_area(abc) -> float:
+    a, b, c = abc
+    return float(np.pi / np.sqrt(a * c - b * b))
+
+
+def region_arcs(regions: pd.DataFrame) -> list[tuple[str, float, float]]:
+    """Merge consecutive pieces of one region into (label, start, end) arcs (deg)."""
+    arcs: list[list] = []
+    for _, p in regions.sort_values("theta_start_deg").iterrows():
+        lab, s, e = str(p["region"]), float(p["theta_start_deg"]), float(p["theta_end_deg"])
+        if arcs and arcs[-1][0] == lab and abs(arcs[-1][2] - s) < 1e-6:
+            arcs[-1][2] = e
+        else:
+            arcs.append([lab, s, e])
+    if len(arcs) > 1 and arcs[0][0] == arcs[-1][0] and abs(arcs[-1][2] - 360.0 - arcs[0][1]) < 1e-6:
+        arcs[0][1] = arcs[-1][1] - 360.0
+        arcs.pop()
+    return [tuple(a) for a in arcs]
+
+
+def cone_edges(spec: dict) -> list[tuple[int, float, float, float]]:
+    """(robot index, normal_deg, edge angle -, edge angle +) per robot from the case JSON."""
+    out = []
+    for i, rob in enumerate(spec.get("robots", []) or []):
+        c = rob.get("contact", {}) or {}
+        if "normal_deg" not in c:
+            continue
+        n = float(c["normal_deg"])
+        mu = float(c.get("mu", 0.0) or 0.0)
+        h = math.degrees(math.atan(mu))
+        out.append((i, n, n - h, n + h))
+    return out
+
+
+def _closed(x, y):
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    if len(x):
+        x, y = np.append(x, x[0]), np.append(y, y[0])
+    return x, y
+
+
+def _mu_override(spec: dict, mu: tuple) -> dict:
+    """The case spec with each contact's mu set to the case's mu (the sweep's value wins)."""
+    if not mu:
+        return spec
+    robots = []
+    for i, r in enumerate(spec.get("robots", []) or []):
+        r = dict(r)
+        c = dict(r.get("contact", {}) or {})
+        if i < len(mu) and np.isfinite(mu[i]):
+            c["mu"] = mu[i]
+        r["contact"] = c
+        robots.append(r)
+    return dict(spec, robots=robots)
+
+
+# ------------------------------------------------------------------------------- case figure
+
+def case_title(row, fig_id: str | None = None) -> str:
+    head = f"{fig_id}: " if fig_id else ""
+    mu = row["mu_pair"]
+    mus = ", ".join(f"$\\mu_{i + 1}$ = {m:g}" for i, m in enumerate(mu))
+    return f"{head}{row['system']}, {row['policy']}, {mus}"
+
+
+def case_figure(ds: Dataset, case_id: str, fig_id: str | None = None,
+                show_ellipses: bool = True) -> plt.Figure:
+    """Paper-style figure of one ok case (see the module docstring)."""
+    row = ds.cases.set_index("case_id").loc[case_id]
+    row = row.copy()
+    row["case_id"] = case_id
+    spec = _mu_override(row["spec"] if isinstance(row["spec"], dict) else {}, row["mu_pair"])
+    pb = ds.boundary_of(case_id, "planar")
+    regs = ds.regions_of(case_id)
+    with plt.rc_context(RC):
+        fig, (axl, axr) = plt.subplots(1, 2, figsize=FIGSIZE_CASE, layout="constrained")
+        fig.suptitle(case_title(row, fig_id))
+        handles: list = []
+        # ---- left: alpha = 0 section
+        s = planar_samples(pb) if len(pb) else None
+        rmax = float(np.nanmax(s["r"])) if s is not None and len(s["r"]) else 1.0
+        if not np.isfinite(rmax) or rmax <= 0:
+            rmax = 1.0
+        R = 1.2 * rmax
+        seen_regions = []
+        for lab, a0, a1 in region_arcs(regs) if len(regs) else []:
+            axl.add_patch(Wedge((0, 0), R * 1.5, a0, a1, facecolor=region_colour(lab),
+                                edgecolor="none", zorder=0))
+            axl.plot([0, R * 1.5 * math.cos(math.radians(a0))],
+                     [0, R * 1.5 * math.sin(math.radians(a0))], color="#b0b0b0", lw=0.4, zorder=0.5)
+            mid = math.radians(0.5 * (a0 + a1))
+            # on a square at 0.9 R: outside the set (which reaches at most R / 1.2)
+            cx, cy = math.cos(mid), math.sin(mid)
+            scale = 0.9 * R / max(abs(cx), abs(cy))
+            axl.text(scale * cx, scale * cy, lab, ha="center", va="center", fontsize=7.5,
+                     color="#333333", zorder=5,
+                     bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.7))
+            if lab not in seen_regions:
+                seen_regions.append(lab)
+        for i, n, lo, hi in cone_edges(spec):
+            col = ROBOT_COLOURS[i % len(ROBOT_COLOURS)]
+            for ang in (lo, hi):
+                axl.plot([0, 1.5 * R * math.cos(math.radians(ang))],
+                         [0, 1.5 * R * math.sin(math.radians(ang))], color=col, lw=0.9, zorder=2)
+            handles.append(Line2D([], [], color=col, lw=0.9, label=f"cone of robot {i + 1}"))
+        n_ell = 0
+        if show_ellipses and s is not None and len(regs):
+            for _, p in regs.iterrows():
+                if not np.isfinite(p.get("ellipse_area", np.nan)):
+                    continue
+                m = in_arc(s["theta"], p["theta_start_deg"], p["theta_end_deg"])
+                abc = fit_ellipse(s["theta"][m], s["r"][m])
+                if abc is None:
+                    continue
+                ex, ey = ellipse_xy(abc)
+                axl.plot(ex, ey, color="#555555", lw=0.6, ls=(0, (4, 3)), zorder=3,
+                         gid=f"ellipse-{int(p['piece'])}")
+                n_ell += 1
+        if n_ell:
+            handles.append(Line2D([], [], color="#555555", lw=0.6, ls=(0, (4, 3)),
+                                  label="full ellipses of the pieces"))
+        if s is not None:
+            x, y = _closed(s["ax"], s["ay"])
+            axl.plot(x, y, color="black", lw=1.4, zorder=4, gid="boundary-planar")
+            handles.insert(0, Line2D([], [], color="black", lw=1.4, label=r"boundary ($\alpha$ = 0)"))
+        else:
+            axl.text(0, 0, "no planar boundary samples", ha="center", va="center")
+        axl.plot([0], [0], marker="+", color="black", ms=5, zorder=5)
+        axl.set_xlim(-R, R)
+        axl.set_ylim(-R, R)
+        axl.set_aspect("equal")
+        axl.set_xlabel(f"$a_x$ ({UNIT_A})")
+        axl.set_ylabel(f"$a_y$ ({UNIT_A})")
+        axl.set_title(r"linear acceleration, $\alpha$ = 0", fontsize=8.5)
+        # ---- right: (ax, alpha) and (ay, alpha) sections
+        bx = ds.boundary_of(case_id, "ax_alpha")
+        by = ds.boundary_of(case_id, "ay_alpha")
+        drew = False
+        ext = []
+        if len(bx):
+            x, y = _closed(bx["ax"], bx["alpha"])
+            axr.plot(x, y, color="#1f5fa8", lw=1.3, gid="boundary-ax_alpha")
+            handles.append(Line2D([], [], color="#1f5fa8", lw=1.3, label=r"($a_x$, $\alpha$) section"))
+            drew = True
+            ext += [np.nanmax(np.abs(x)), np.nanmax(np.abs(y))]
+        if len(by):
+            x, y = _closed(by["ay"], by["alpha"])
+            axr.plot(x, y, color="#c0392b", lw=1.3, ls="--", gid="boundary-ay_alpha")
+            handles.append(Line2D([], [], color="#c0392b", lw=1.3, ls="--",
+                                  label=r"($a_y$, $\alpha$) section"))
+            drew = True
+            ext += [np.nanmax(np.abs(x)), np.nanmax(np.abs(y))]
+        if not drew:
+            axr.text(0.5, 0.5, "no (a, $\\alpha$) section samples\nin this dataset",
+                     ha="center", va="center", transform=axr.transAxes)
+        else:
+            # a_x, a_y and alpha have different units: no equal aspect here, each axis is
+            # scaled to its own data
+            ex = 1.12 * max([v for v in ext[0::2] if np.isfinite(v)] or [1.0])
+            ea = 1.12 * max([v for v in ext[1::2] if np.isfinite(v)] or [1.0])
+            axr.set_xlim(-ex, ex)
+            axr.set_ylim(-ea, ea)
+            axr.axhline(0, color="#999999", lw=0.4, zorder=0)
+            axr.axvline(0, color="#999999", lw=0.4, zorder=0)
+            axr.grid(alpha=0.25, lw=0.4)
+        axr.set_xlabel(f"$a_x$ or $a_y$ ({UNIT_A})")
+        axr.set_ylabel(rf"$\alpha$ ({UNIT_ALPHA})")
+        axr.set_title("angular acceleration sections", fontsize=8.5)
+        # region swatches + lines in one legend below both panels
+        handles += [Patch(facecolor=region_colour(l), edgecolor="#999999", lw=0.4,
+                          label=f"region {l}") for l in seen_regions]
+        fig.legend(handles=handles, loc="outside lower center", ncol=4, frameon=False,
+                   handlelength=2.2, columnspacing=1.2)
+    return fig
+
+
+# ------------------------------------------------------------------------------- overlay
+
+def overlay_figure(ds: Dataset, case_ids: list[str], title: str) -> plt.Figure:
+    """alpha = 0 boundaries of several cases (one per policy) in one (ax, ay) plot."""
+    rows = ds.cases.set_index("case_id").loc[case_ids]
+    with plt.rc_context(RC):
+        fig, ax = plt.subplots(figsize=(5.2, 3.8), layout="constrained")
+        xs, ys = [0.0], [0.0]
+        for cid, row in rows.iterrows():
+            b = ds.boundary_of(cid, "planar")
+            if not len(b):
+                continue
+            s = planar_samples(b)
+            x, y = _closed(s["ax"], s["ay"])
+            st = POLICY_STYLE.get(row["policy"], dict(color="grey", ls="-"))
+            ax.plot(x, y, lw=1.3, label=row["policy"], gid=f"overlay-{cid}", **st)
+            xs += [float(np.nanmin(x)), float(np.nanmax(x))]
+            ys += [float(np.nanmin(y)), float(np.nanmax(y))]
+        # the data's bounding box (with the origin), equal aspect
+        span = max(max(xs) - min(xs), max(ys) - min(ys), 1e-9)
+        m = 0.06 * span
+        lims = []
+        for v in (xs, ys):
+            lo, hi = min(v) - m, max(v) + m
+            short = span / 1.4 + 2 * m - (hi - lo)  # keep the box no longer than 1.4 : 1
+            if short > 0:
+                lo, hi = lo - short / 2, hi + short / 2
+            lims.append((lo, hi))
+        ax.set_xlim(*lims[0])
+        ax.set_ylim(*lims[1])
+        ax.axhline(0, color="#999999", lw=0.4, zorder=0)
+        ax.axvline(0, color="#999999", lw=0.4, zorder=0)
+        ax.set_aspect("equal")
+        ax.set_xlabel(f"$a_x$ ({UNIT_A})")
+        ax.set_ylabel(f"$a_y$ ({UNIT_A})")
+        ax.set_title(title)
+        fig.legend(loc="outside right upper", frameon=False, title="policy")
+    return fig
+
+
+# ------------------------------------------------------------------------------- sweeps
+
+def sweep_figure(df: pd.DataFrame, axis: str, title: str) -> plt.Figure:
+    """Area (and volume, when present) against one numeric axis; one line per series
+    (column ``series``) sorted by axis value. NaN values (failed cases) leave gaps."""
+    has_vol = df["volume"].notna().any()
+    with plt.rc_context(RC):
+        ncols = 2 if has_vol else 1
+        fig, axes = plt.subplots(1, ncols, figsize=(7.0 if has_vol else 5.0, 3.2),
+                                 layout="constrained", squeeze=False)
+        for series, g in df.groupby("series", sort=False):
+            g = g.sort_values(axis)
+            pol = g["policy"].iloc[0]
+            st = POLICY_STYLE.get(pol, dict(color="grey", ls="-"))
+            x = pd.to_numeric(g[axis], errors="coerce")
+            axes[0, 0].plot(x, g["area"], marker="o", ms=2.5, lw=1.1, label=series, **st)
+            if has_vol:
+                axes[0, 1].plot(x, g["volume"], marker="o", ms=2.5, lw=1.1, label=series, **st)
+            bad = g["status"] != "ok"
+            if bad.any():
+                axes[0, 0].plot(x[bad], np.zeros(int(bad.sum())), ls="none", marker="x",
+                                color=st["color"], ms=5)
+        axes[0, 0].set_ylabel(f"area of the $\\alpha$ = 0 section ({UNIT_AREA})")
+        if has_vol:
+            axes[0, 1].set_ylabel(f"volume ({UNIT_VOLUME})")
+        for a in axes[0]:
+            a.set_xlabel(axis_label(axis))
+            a.grid(alpha=0.3, lw=0.4)
+            a.set_ylim(bottom=0)
+        fig.suptitle(title)
+        h, l = axes[0, 0].get_legend_handles_labels()
+        fig.legend(h, l, loc="outside lower center", ncol=min(4, len(l)) or 1, frameon=False)
+    return fig
+
+
+def axis_label(axis: str) -> str:
+    units = {"object.mass": "kg", "object.inertia": "kg m$^2$"}
+    if axis in units:
+        return f"{axis} ({units[axis]})"
+    if "q_deg" in axis or axis.endswith("normal_deg"):
+        return f"{axis} (deg)"
+    if "length" in axis or "point" in axis:
+        return f"{axis} (m)"
+    if "links.mass" in axis:
+        return f"{axis} (kg)"
+    if "torque_limit" in axis:
+        return f"{axis} (N m)"
+    return axis
+
+
+def friction_heatmaps(grid: dict[str, pd.DataFrame], ratios: dict[str, pd.DataFrame],
+                      title: str) -> plt.Figure:
+    """Heat maps over (mu_1, mu_2): area per policy (``grid``: policy -> pivot table with
+    index mu_1 and columns mu_2) and the given ratio tables."""
+    panels = [(f"area, {p}", t, "viridis") for p, t in grid.items()] + \
+             [(name, t, "RdYlBu") for name, t in ratios.items()]
+    n = len(panels)
+    ncols = min(3, n)
+    nrows = math.ceil(n / ncols)
+    with plt.rc_context(RC):
+        fig, axes = plt.subplots(nrows, ncols, figsize=(2.5 * ncols + 0.6, 2.5 * nrows + 0.5),
+                                 layout="constrained", squeeze=False)
+        for a in axes.flat[n:]:
+            a.set_visible(False)
+        for a, (name, t, cmap) in zip(axes.flat, panels):
+            vals = t.to_numpy(float)
+            im = a.imshow(vals, origin="lower", cmap=cmap, aspect="auto")
+            a.set_xticks(range(t.shape[1]), [f"{v:g}" for v in t.columns], rotation=45)
+            a.set_yticks(range(t.shape[0]), [f"{v:g}" for v in t.index])
+            a.set_xlabel(r"$\mu_2$")
+            a.set_ylabel(r"$\mu_1$")
+            a.set_title(name, fontsize=8)
+            if vals.size <= 64:
+                for (i, j), v in np.ndenumerate(vals):
+                    if np.isfinite(v):
+                        a.text(j, i, f"{v:.3g}", ha="center", va="center", fontsize=6.5,
+                               color="white" if cmap == "viridis" and v < np.nanmean(vals) else "black")
+            fig.colorbar(im, ax=a, shrink=0.85,
+                         label=UNIT_AREA if name.startswith("area") else "ratio")
+        fig.suptitle(title)
+    return fig
+
+
+def policy_bars(table: pd.DataFrame, title: str) -> plt.Figure:
+    """Grouped bars: area per friction pair (groups) and policy (bars)."""
+    fr = list(dict.fromkeys(table["friction"]))
+    pols = policy_order(table["policy"])
+    w = 0.8 / max(len(pols), 1)
+    with plt.rc_context(RC):
+        fig, ax = plt.subplots(figsize=(6.0, 3.0), layout="constrained")
+        for j, p in enumerate(pols):
+            g = table[table["policy"] == p].groupby("friction", sort=False)["area"].first()
+            vals = [float(g.get(f, np.nan)) for f in fr]
+            ax.bar(np.arange(len(fr)) + (j - (len(pols) - 1) / 2) * w, vals, width=w,
+                   color=POLICY_STYLE.get(p, {}).get("color", "grey"), label=p)
+        ax.set_xticks(range(len(fr)), [f"$\\mu$ = {f}" for f in fr])
+        ax.set_ylabel(f"area ({UNIT_AREA})")
+        ax.set_title(title)
+        ax.grid(axis="y", alpha=0.3, lw=0.4)
+        fig.legend(loc="outside right upper", frameon=False, title="policy")
+    return fig
+
+
+def save(fig: plt.Figure, out_dir: Path, stem: str) -> dict:
+    """Save PNG (200 dpi) and PDF, close the figure; return {'png': path, 'pdf': path}."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    png, pdf = out_dir / f"{stem}.png", out_dir / f"{stem}.pdf"
+    fig.savefig(png, dpi=DPI, bbox_inches="tight", pad_inches=0.04)
+    fig.savefig(pdf, bbox_inches="tight", pad_inches=0.04)
+    plt.close(fig)
+    return {"png": png, "pdf": pdf}

@@ -1,0 +1,60 @@
+"""Sample directions d = (dax, day, dalpha) at which a case's boundary is evaluated.
+
+All directions are unit vectors in the raw coordinates (ax, ay, alpha) -- m/s^2, m/s^2 and
+rad/s^2 are mixed without scaling, exactly as ``Case.radius`` expects them.
+
+- ``planar``   : d_k = (cos t_k, sin t_k, 0),  t_k = 360 k / N deg, k = 0..N-1.
+- ``ax_alpha`` : d_k = (cos t_k, 0, sin t_k)  (the (ax, alpha) section plane).
+- ``ay_alpha`` : d_k = (0, cos t_k, sin t_k)  (the (ay, alpha) section plane).
+- ``spatial``  : a Fibonacci sphere of N points, deterministic and quasi-uniform:
+  ``z_k = 1 - (2k + 1)/N``, ``rho_k = sqrt(1 - z_k^2)``, ``phi_k = k * pi (3 - sqrt 5)``
+  (the golden angle), ``d_k = (rho_k cos phi_k, rho_k sin phi_k, z_k)``, with z the alpha
+  axis. Every point gets an equal share 4 pi / N of the sphere's area.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+KINDS = ("planar", "spatial", "ax_alpha", "ay_alpha")
+GOLDEN_ANGLE = np.pi * (3.0 - np.sqrt(5.0))
+
+
+def _angles(n: int) -> np.ndarray:
+    """t_k = 2 pi k / n (radians), k = 0..n-1."""
+    return 2.0 * np.pi * np.arange(n) / n
+
+
+def planar(n: int) -> np.ndarray:
+    """``(n, 3)`` directions (cos t_k, sin t_k, 0)."""
+    t = _angles(n)
+    return np.column_stack([np.cos(t), np.sin(t), np.zeros(n)])
+
+
+def section(n: int, *, kind: str) -> np.ndarray:
+    """``(n, 3)`` directions in an alpha plane: ``ax_alpha`` (cos t, 0, sin t) or
+    ``ay_alpha`` (0, cos t, sin t)."""
+    t = _angles(n)
+    zero = np.zeros(n)
+    if kind == "ax_alpha":
+        return np.column_stack([np.cos(t), zero, np.sin(t)])
+    if kind == "ay_alpha":
+        return np.column_stack([zero, np.cos(t), np.sin(t)])
+    raise ValueError(f"unknown section kind {kind!r}; expected ax_alpha or ay_alpha")
+
+
+def spatial(n: int) -> np.ndarray:
+    """``(n, 3)`` Fibonacci-sphere directions (see the module docstring)."""
+    k = np.arange(n)
+    z = 1.0 - (2.0 * k + 1.0) / n if n else np.zeros(0)
+    rho = np.sqrt(np.clip(1.0 - z * z, 0.0, None))
+    phi = k * GOLDEN_ANGLE
+    return np.column_stack([rho * np.cos(phi), rho * np.sin(phi), z])
+
+
+def sample_directions(*, planar_n: int, spatial_n: int, sections_n: int
+                      ) -> list[tuple[str, np.ndarray]]:
+    """The ``(kind, directions)`` sets of a sweep, in table order; empty sets are left out."""
+    sets = [("planar", planar(planar_n)), ("spatial", spatial(spatial_n)),
+            ("ax_alpha", section(sections_n, kind="ax_alpha")),
+            ("ay_alpha", section(sections_n, kind="ay_alpha"))]
+    return [(kind, d) for kind, d in sets if len(d)]

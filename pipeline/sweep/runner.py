@@ -1,0 +1,305 @@
+"""Run a sweep: evaluate every case in batches on joblib workers and write the dataset.
+
+- Cases are assigned to batches in sweep order (``parallel.batch_size`` per batch), so the
+  assignment depends on the config only, never on workers or backend.
+- Workers (:func:`run_batch`) compute a batch's boundary and regions tables and a small
+  outcome per case; the parent writes each batch as it arrives (one part per table) and holds
+  no more than the results in flight (``Parallel(return_as="generator_unordered")``).
+- A case's status: ``ok``; ``infeasible`` when it computes but its area is 0 and its volume 0
+  or not sampled; ``singular`` for :class:`~pipeline.errors.SingularArmError`; ``error`` for
+  any other exception (message = exception text). Failed cases (singular, error) get a cases
+  row with null numbers and no boundary or regions rows.
+- Resume: batches whose parts exist are skipped; see :mod:`pipeline.storage.parquet`.
+"""
+from __future__ import annotations
+
+import contextlib
+import inspect
+import json
+import logging
+import sys
+from collections import Counter
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import joblib
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from pipeline.config.sweep import PlannedCase, Samples, SweepConfig, config_hash
+from pipeline.errors import ConfigError, SingularArmError
+from pipeline.mechanics.spec import CaseSpec
+from pipeline.storage.parquet import (
+    BOUNDARY_SCHEMA,
+    REGIONS_SCHEMA,
+    SUMMARY_KEYS,
+    Dataset,
+    Manifest,
+    boundary_table,
+    cases_schema,
+    code_version,
+    concat,
+    provenance,
+    regions_table,
+)
+from pipeline.sweep.directions import sample_directions
+
+BACKENDS = ("loky", "threading", "dask")
+CaseFactory = Callable[[CaseSpec], object]
+
+
+@dataclass(frozen=True)
+class Batch:
+    """Consecutive planned cases written together as one part per table."""
+
+    index: int
+    cases: tuple[PlannedCase, ...]
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """What the cases table needs from one evaluated case."""
+
+    status: str
+    message: str | None = None
+    summary: dict | None = None
+
+
+@dataclass
+class BatchResult:
+    """A worker's result for one batch (outcomes in batch order)."""
+
+    index: int
+    outcomes: list[Outcome]
+    regions: pa.Table
+    boundary: pa.Table
+
+
+@dataclass
+class RunSummary:
+    """What a run did: totals over the whole dataset and the batches computed this time."""
+
+    out_dir: Path
+    n_cases: int
+    n_batches: int
+    computed_batches: int
+    status_counts: dict[str, int] = field(default_factory=dict)
+
+
+def make_batches(cases: Sequence[PlannedCase], *, batch_size: int) -> list[Batch]:
+    """Split the planned cases, in order, into batches of ``batch_size``."""
+    return [Batch(index=i // batch_size, cases=tuple(cases[i:i + batch_size]))
+            for i in range(0, len(cases), batch_size)]
+
+
+def default_case_factory(spec: CaseSpec):
+    """The mechanics core's ``Case(spec)`` (imported lazily, in the worker)."""
+    from pipeline.mechanics.case import Case
+
+    return Case(spec)
+
+
+# ---------------------------------------------------------------------------------- workers
+
+def _summary(case, *, spatial: bool) -> dict:
+    """The case's scalar results; the (costly) volume only when spatial samples are asked
+    for, else volume and volume_error are null."""
+    takes_volume = "volume" in inspect.signature(case.summary).parameters
+    raw = case.summary(volume=spatial) if takes_volume else case.summary()
+    summary = {k: raw.get(k) for k in SUMMARY_KEYS}
+    if not spatial:
+        summary["volume"] = summary["volume_error"] = None
+    return {k: None if v is None else float(v) for k, v in summary.items()}
+
+
+def _status(summary: dict) -> str:
+    """``infeasible`` when the set is empty wherever sampled (area 0, volume 0 or absent)."""
+    empty = summary.get("area") == 0 and summary.get("volume") in (0, None)
+    return "infeasible" if empty else "ok"
+
+
+def evaluate_case(planned: PlannedCase, *, directions: list, spatial: bool,
+                  factory: CaseFactory) -> tuple[Outcome, list[pa.Table], list[pa.Table]]:
+    """Evaluate one case: ``(outcome, [regions table], [boundary tables])``; a failed case
+    returns its status and message with no tables."""
+    try:
+        case = factory(planned.spec)
+        summary = _summary(case, spatial=spatial)
+        regions = [regions_table(case_id=planned.case_id, pieces=case.pieces())]
+        bounds = [boundary_table(case_id=planned.case_id, kind=kind, boundary=case.boundary(d))
+                  for kind, d in directions]
+    except SingularArmError as exc:
+        return Outcome(status="singular", message=str(exc)), [], []
+    except Exception as exc:  # noqa: BLE001 -- any mechanics failure is a row, not a crash
+        return Outcome(status="error", message=f"{type(exc).__name__}: {exc}"), [], []
+    return Outcome(status=_status(summary), summary=summary), regions, bounds
+
+
+def run_batch(batch: Batch, *, samples: Samples,
+              factory: CaseFactory | None = None) -> BatchResult:
+    """Worker entry point: evaluate every case of ``batch``."""
+    factory = factory or default_case_factory
+    directions = sample_directions(planar_n=samples.planar, spatial_n=samples.spatial,
+                                   sections_n=samples.sections)
+    outcomes, regions, bounds = [], [], []
+    for planned in batch.cases:
+        outcome, r, b = evaluate_case(planned, directions=directions,
+                                      spatial=samples.spatial > 0, factory=factory)
+        outcomes.append(outcome)
+        regions += r
+        bounds += b
+    return BatchResult(index=batch.index, outcomes=outcomes,
+                       regions=concat(regions, REGIONS_SCHEMA),
+                       boundary=concat(bounds, BOUNDARY_SCHEMA))
+
+
+# ---------------------------------------------------------------------------------- cases rows
+
+def _axis_cell(value: object, kind: str) -> object:
+    if kind == "double":
+        return float(value)
+    if kind == "list":
+        return [float(x) for x in value]
+    return str(value)
+
+
+def case_row(planned: PlannedCase, outcome: Outcome, *, batch: int,
+             axis_kinds: dict[str, str]) -> dict:
+    """One cases row: identity, options, status, summary numbers, axis values, case JSON."""
+    spec = planned.spec
+    row = {
+        "case_id": planned.case_id, "case_index": planned.index, "batch": batch,
+        "system": planned.system, "policy": spec.policy, "balance": spec.balance,
+        "torque_norm": spec.torque_norm, "class_b_pusher": spec.class_b_pusher,
+        "class_b_squeeze": spec.class_b_squeeze, "mu": [r.mu for r in spec.robots],
+        "n_robots": spec.m, "status": outcome.status, "message": outcome.message,
+        "case": json.dumps(spec.to_dict()),
+    }
+    row.update({k: (outcome.summary or {}).get(k) for k in SUMMARY_KEYS})
+    for key, kind in axis_kinds.items():
+        if key not in row:
+            value = planned.axis_values.get(key)
+            row[key] = None if value is None else _axis_cell(value, kind)
+    return row
+
+
+def cases_table(batch: Batch, outcomes: Sequence[Outcome], *, schema: pa.Schema,
+                axis_kinds: dict[str, str]) -> pa.Table:
+    rows = [case_row(p, o, batch=batch.index, axis_kinds=axis_kinds)
+            for p, o in zip(batch.cases, outcomes, strict=True)]
+    return pa.Table.from_pylist(rows, schema=schema)
+
+
+# ---------------------------------------------------------------------------------- backends
+
+@contextlib.contextmanager
+def parallel_backend(*, backend: str, workers: int, address: str | None) -> Iterator[int]:
+    """Activate a joblib backend; yield the ``n_jobs`` to pass to ``Parallel``.
+
+    ``dask``: connect to ``address`` (a running scheduler) or start a ``LocalCluster`` of
+    ``workers`` single-threaded processes, then use joblib's dask backend.
+    """
+    if backend not in BACKENDS:
+        raise ConfigError("parallel.backend", f"unknown backend {backend!r}", choices=BACKENDS,
+                          got=backend)
+    if backend != "dask":
+        with joblib.parallel_config(backend=backend, n_jobs=workers):
+            yield workers
+        return
+    from dask.distributed import Client, LocalCluster
+
+    with contextlib.ExitStack() as stack:
+        if address:
+            client = stack.enter_context(Client(address))
+        else:
+            cluster = stack.enter_context(LocalCluster(
+                n_workers=workers, threads_per_worker=1, processes=True,
+                dashboard_address=None, silence_logs=logging.WARNING))
+            client = stack.enter_context(Client(cluster))
+        with joblib.parallel_config(backend="dask"):
+            yield max(1, sum(client.nthreads().values()))
+
+
+def _progress(*, total: int, initial: int, desc: str, enabled: bool):
+    from tqdm import tqdm
+
+    return tqdm(total=total, initial=initial, unit="case", desc=desc, file=sys.stderr,
+                disable=not enabled, dynamic_ncols=True, smoothing=0.1)
+
+
+def _status_counts(dataset: Dataset) -> dict[str, int]:
+    parts = sorted(dataset.table_dir("cases").glob("part-*.parquet"))
+    counts: Counter = Counter()
+    for part in parts:
+        counts.update(pq.read_table(part, columns=["status"]).column("status").to_pylist())
+    return dict(sorted(counts.items()))
+
+
+# ---------------------------------------------------------------------------------- entry
+
+def manifest_for(cfg: SweepConfig, *, code: dict | None = None) -> Manifest:
+    """The manifest that identifies ``cfg``'s dataset (``code``: see ``code_version``)."""
+    n_batches = -(-len(cfg.cases) // cfg.parallel.batch_size)
+    return Manifest(name=cfg.name, config_hash=config_hash(cfg), n_cases=len(cfg.cases),
+                    n_batches=n_batches, batch_size=cfg.parallel.batch_size, code=code or {})
+
+
+def _warn_if_code_changed(previous: dict | None, code: dict, *, n_done: int) -> None:
+    """Resuming with other code mixes results of two versions: say so (each part's metadata
+    records the commit that wrote it; ``--fresh`` recomputes everything)."""
+    before = (previous or {}).get("code")
+    if n_done and before and before != code:
+        print(f"warning: resuming a dataset whose {n_done} finished batches were computed by "
+              f"{before}, this run uses {code}; use --fresh to recompute them",
+              file=sys.stderr)
+
+
+def check_out_dir(cfg: SweepConfig, out_dir: str | Path, *, fresh: bool) -> None:
+    """Raise DatasetError if ``out_dir`` may not receive ``cfg``'s dataset (writes nothing)."""
+    Dataset(out_dir).check(manifest_for(cfg), fresh=fresh)
+
+
+def run_sweep(cfg: SweepConfig, *, out_dir: str | Path, workers: int | None = None,
+              backend: str | None = None, address: str | None = None, fresh: bool = False,
+              progress: bool = True, case_factory: CaseFactory | None = None) -> RunSummary:
+    """Evaluate every case of ``cfg`` not yet in ``out_dir`` and write the dataset.
+
+    ``workers``, ``backend`` and ``address`` default to the config's ``parallel`` section.
+    ``case_factory(spec)`` builds the case object (default: the mechanics core's ``Case``);
+    it must be picklable for process backends.
+    """
+    workers = workers or cfg.parallel.workers
+    backend = backend or cfg.parallel.backend
+    address = address if address is not None else cfg.parallel.address
+    code = code_version()
+    manifest = manifest_for(cfg, code=code)
+    dataset = Dataset(out_dir)
+    previous = dataset.prepare(manifest, fresh=fresh)
+    batches = make_batches(cfg.cases, batch_size=cfg.parallel.batch_size)
+    done = dataset.done_batches([len(b.cases) for b in batches])
+    _warn_if_code_changed(previous, code, n_done=len(done))
+    pending = [b for b in batches if b.index not in done]
+    axis_kinds = cfg.axis_kinds
+    schema = cases_schema(axis_kinds)
+    meta = provenance(config_text=cfg.text, resolved=cfg.resolved(),
+                      config_hash=manifest.config_hash, code=code)
+    by_index = {b.index: b for b in pending}
+    initial = sum(len(b.cases) for b in batches if b.index in done)
+    with _progress(total=len(cfg.cases), initial=initial, desc=cfg.name,
+                   enabled=progress) as bar:
+        if pending:
+            with parallel_backend(backend=backend, workers=workers, address=address) as n_jobs:
+                results = joblib.Parallel(n_jobs=n_jobs, return_as="generator_unordered")(
+                    joblib.delayed(run_batch)(b, samples=cfg.samples, factory=case_factory)
+                    for b in pending)
+                for result in results:
+                    batch = by_index[result.index]
+                    tables = {"cases": cases_table(batch, result.outcomes, schema=schema,
+                                                   axis_kinds=axis_kinds),
+                              "regions": result.regions, "boundary": result.boundary}
+                    dataset.write_batch(batch.index, tables, meta)
+                    bar.update(len(batch.cases))
+    dataset.finish(manifest)
+    return RunSummary(out_dir=Path(out_dir), n_cases=len(cfg.cases), n_batches=len(batches),
+                      computed_batches=len(pending), status_counts=_status_counts(dataset))

@@ -1,0 +1,2 @@
+# expect-key: <top>
+# expect-text: the file is empty

@@ -1,0 +1,4 @@
+# expect-key: systems
+# expect-text: missing required key
+name: bad
+samples: {planar: 36}

@@ -1,0 +1,14 @@
+# expect-key: sweep.polcy
+# expect-text: did you mean 'policy'
+name: bad
+sweep:
+  polcy: [class_B, class_C]
+systems:
+  s:
+    robots:
+      - links: {length: [1, 1], mass: [1, 1]}
+        q_deg: [90, -90]
+        contact: {point: [-0.5, 0.0], normal_deg: 0, mu: 0.5}
+      - links: {length: [1, 1], mass: [1, 1]}
+        q_deg: [90, 90]
+        contact: {point: [0.5, 0.0], normal_deg: 180, mu: 0.5}

@@ -1,0 +1,177 @@
+"""Command line: exit codes, messages, the bad-config corpus, nothing written on bad input."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import types
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from pipeline import cli
+
+ROOT = Path(__file__).resolve().parents[1]
+BAD = sorted((ROOT / "tests" / "bad_configs").glob("*.yaml"))
+
+GOOD = """\
+name: cli-test
+samples: {planar: 8, spatial: 0, sections: 0}
+parallel: {workers: 1, batch_size: 2}
+sweep:
+  policy: [class_B, class_C]
+  robots.0.q_deg.1: [-90, 0]
+systems:
+  s:
+    robots:
+      - links: {length: [1, 1], mass: [1, 1]}
+        q_deg: [90, -90]
+        contact: {point: [-0.5, 0.0], normal_deg: 0, mu: 0.5}
+      - links: {length: [1, 1], mass: [1, 1]}
+        q_deg: [90, 90]
+        contact: {point: [0.5, 0.0], normal_deg: 180, mu: 0.5}
+"""
+
+
+def run_cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")])
+    return subprocess.run([sys.executable, "-m", "pipeline", *map(str, args)], cwd=cwd,
+                          env=env, capture_output=True, text=True, timeout=120)
+
+
+def expectations(path: Path) -> tuple[str, str | None]:
+    """The ``# expect-key:`` and optional ``# expect-text:`` header lines of a bad config."""
+    lines = path.read_text().splitlines()
+    key = next(line.split(":", 1)[1].strip() for line in lines if line.startswith("# expect-key:"))
+    text = next((line.split(":", 1)[1].strip() for line in lines
+                 if line.startswith("# expect-text:")), None)
+    return key, text
+
+
+def test_corpus_is_there():
+    names = {p.stem for p in BAD}
+    for kind in ("unknown_top_key", "wrong_type_samples", "missing_systems", "bad_axis_empty",
+                 "path_into_nothing_index", "unsafe_name", "yaml_syntax", "empty", "one_link",
+                 "length_mismatch", "negative_mu", "nonpositive_mass", "unknown_policy",
+                 "class_b_three_robots", "coincident_contacts"):
+        assert kind in names
+
+
+@pytest.fixture(scope="module")
+def corpus_runs(tmp_path_factory) -> dict:
+    """``sweep BAD --out DIR/out`` for every bad config, run concurrently in subprocesses,
+    each in its own empty working directory: path -> (CompletedProcess, working dir)."""
+    def one(path: Path):
+        cwd = tmp_path_factory.mktemp(path.stem)
+        return path, (run_cli("sweep", path, "--out", cwd / "out", cwd=cwd), cwd)
+
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        return dict(pool.map(one, BAD))
+
+
+@pytest.mark.parametrize("path", BAD, ids=[p.stem for p in BAD])
+def test_bad_config_exits_2_names_the_key_and_writes_nothing(path, corpus_runs):
+    key, text = expectations(path)
+    res, cwd = corpus_runs[path]
+    assert res.returncode == 2, res.stderr
+    assert res.stdout == ""
+    msg = res.stderr.strip()
+    assert msg.startswith(f"error: {path}: "), msg  # names the file
+    assert f" {key}: " in msg, msg                  # names the dotted key
+    if text:
+        assert text in msg, msg
+    assert "Traceback" not in msg
+    assert list(cwd.iterdir()) == []                # no out dir, no data/
+
+
+@pytest.mark.parametrize("path", BAD, ids=[p.stem for p in BAD])
+def test_validate_rejects_the_same_configs(path, capsys):
+    key, _ = expectations(path)
+    assert cli.main(["validate", str(path)]) == 2
+    assert f" {key}: " in capsys.readouterr().err
+
+
+def test_validate_prints_the_number_of_cases(tmp_path, capsys):
+    (tmp_path / "c.yaml").write_text(GOOD)
+    assert cli.main(["validate", str(tmp_path / "c.yaml")]) == 0
+    out = capsys.readouterr().out
+    assert "4 cases in 2 batches" in out
+    assert cli.main(["validate", str(ROOT / "configs" / "paper.yaml")]) == 0
+    assert "35 cases" in capsys.readouterr().out
+
+
+def test_sweep_writes_data_name_by_default_and_resumes(tmp_path):
+    (tmp_path / "c.yaml").write_text(GOOD)
+    res = run_cli("sweep", "c.yaml", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    out = tmp_path / "data" / "cli-test"
+    cases = pd.read_parquet(out / "cases.parquet")
+    assert sorted(cases["status"]) == ["ok", "ok", "singular", "singular"]
+    assert "4 cases (2 ok, 2 singular)" in res.stdout
+    assert "case/s" in res.stderr or "case]" in res.stderr or "it/s" in res.stderr  # tqdm
+    again = run_cli("sweep", "c.yaml", "--quiet", cwd=tmp_path)
+    assert again.returncode == 0 and "0 of 2 batches computed now" in again.stdout
+
+
+def test_foreign_dataset_exits_2_unless_fresh(tmp_path):
+    (tmp_path / "c.yaml").write_text(GOOD)
+    assert cli.main(["sweep", str(tmp_path / "c.yaml"), "--out", str(tmp_path / "d"),
+                     "--quiet"]) == 0
+    (tmp_path / "c2.yaml").write_text(GOOD.replace("planar: 8", "planar: 6"))
+    res = run_cli("sweep", "c2.yaml", "--out", "d", "--quiet", cwd=tmp_path)
+    assert res.returncode == 2 and "another config" in res.stderr and "--fresh" in res.stderr
+    assert len(pd.read_parquet(tmp_path / "d" / "boundary.parquet")) == 2 * 8
+    res = run_cli("sweep", "c2.yaml", "--out", "d", "--quiet", "--fresh", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert len(pd.read_parquet(tmp_path / "d" / "boundary.parquet")) == 2 * 6
+
+
+@pytest.mark.parametrize("argv", [
+    [], ["frobnicate"], ["sweep"], ["sweep", "c.yaml", "--workers", "0"],
+    ["sweep", "c.yaml", "--workers", "two"], ["sweep", "c.yaml", "--backend", "spark"],
+])
+def test_argparse_errors_exit_2(argv, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(argv)
+    assert exc.value.code == 2
+    assert "usage:" in capsys.readouterr().err
+
+
+def test_missing_config_file_exits_2(tmp_path, capsys):
+    assert cli.main(["sweep", str(tmp_path / "nope.yaml"), "--out", str(tmp_path / "o")]) == 2
+    assert "no such config file" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
+def test_unexpected_failure_exits_1(tmp_path, monkeypatch, capsys):
+    import pipeline.sweep.runner as runner
+
+    def broken(*a, **k):
+        raise RuntimeError("mechanics exploded")
+
+    monkeypatch.setattr(runner, "run_sweep", broken)
+    (tmp_path / "c.yaml").write_text(GOOD)
+    assert cli.main(["sweep", str(tmp_path / "c.yaml"), "--out", str(tmp_path / "o")]) == 1
+    assert "unexpected failure: RuntimeError: mechanics exploded" in capsys.readouterr().err
+
+
+def test_report_hook_calls_build_report(tmp_path, monkeypatch, capsys):
+    (tmp_path / "c.yaml").write_text(GOOD)
+    data = tmp_path / "d"
+    assert cli.main(["sweep", str(tmp_path / "c.yaml"), "--out", str(data), "--quiet"]) == 0
+    calls = []
+    fake = types.ModuleType("pipeline.report")
+    fake.build_report = lambda data_dir, out_dir: calls.append((data_dir, out_dir))
+    monkeypatch.setitem(sys.modules, "pipeline.report", fake)
+    assert cli.main(["report", str(data), "--out", str(tmp_path / "r")]) == 0
+    assert calls == [(data, tmp_path / "r")]
+    assert cli.main(["report", str(data)]) == 0
+    assert calls[-1] == (data, None)  # the builder picks its default
+
+
+def test_report_of_a_non_dataset_exits_2(tmp_path, capsys):
+    assert cli.main(["report", str(tmp_path)]) == 2
+    assert "not a dataset directory" in capsys.readouterr().err

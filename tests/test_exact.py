@@ -1,0 +1,154 @@
+"""Exact policies (optimal_force, optimal_wrench, min_squeeze) against conic programs solved
+here with cvxpy + Clarabel from independent kinematics/dynamics (systems.ExactReference),
+and the containments between policies (method.md section 5)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+import systems as S
+from pipeline.mechanics.case import Case
+
+HSET = settings(max_examples=6, deadline=None)
+NORMS = ["l2", "l2_per_robot", "linf"]
+RTOL, ATOL = 1e-7, 1e-9
+
+
+def directions(spec, n=8, seed=0):
+    """Random unit directions plus pure +-alpha and the direction against the summed normals
+    (often outside every admissible force distribution)."""
+    rng = np.random.default_rng(seed)
+    nsum = -sum(S.normal_vec(r) for r in spec.robots)
+    extra = [[0.0, 0.0, 1.0], [0.0, 0.0, -1.0], [*nsum, 0.0], [*nsum, 0.3]]
+    U = np.vstack([S.unit_dirs(rng, n), extra])
+    return U / np.linalg.norm(U, axis=1, keepdims=True)
+
+
+def narrow_spec(policy, torque_norm="l2"):
+    """Two robots pushing roughly upwards (normals 80, 100 deg, mu 0.3): under force balance
+    object forces outside [63.3, 116.7] deg cannot be produced (radius 0)."""
+    return S.case_spec([S.robot((60, 70), (-0.4, -0.3), 80.0, 0.3),
+                        S.robot((120, -70, 30), (0.4, -0.3), 100.0, 0.3)],
+                       policy=policy, torque_norm=torque_norm)
+
+
+def compare(spec, U, *, kind="max"):
+    balance = "force" if spec.policy == "optimal_force" else "wrench"
+    ref = S.ExactReference(spec, balance, spec.torque_norm)
+    got = Case(spec).radius(U)
+    want = np.array([ref.radius(u) if kind == "max" else ref.min_squeeze_radius(u) for u in U])
+    np.testing.assert_allclose(got, want, rtol=RTOL, atol=ATOL)
+    return got, want
+
+
+@pytest.mark.parametrize("norm", NORMS)
+@pytest.mark.parametrize("policy", ["optimal_force", "optimal_wrench"])
+@pytest.mark.parametrize("m", [2, 3])
+def test_optimal_against_clarabel(policy, norm, m):
+    # the linf exact set of three robots is costly (vertex enumeration): fewer, smaller arms
+    heavy = m == 3 and norm == "linf"
+
+    @settings(max_examples=3 if heavy else 6, deadline=None, derandomize=heavy)
+    @given(S.spec_strategy(m=m, n_links=(2, 3) if heavy else (2, 4)))
+    def run(spec):
+        spec = S.with_options(spec, policy=policy, torque_norm=norm)
+        compare(spec, directions(spec))
+    run()
+
+
+@pytest.mark.parametrize("norm", NORMS)
+@pytest.mark.parametrize("policy", ["optimal_force", "optimal_wrench", "min_squeeze"])
+def test_exact_paper_cases_with_infeasible_directions(policy, norm):
+    """Case III and a narrow-cone system; both contain directions with radius 0."""
+    th = np.linspace(0.0, 357.0, 60)
+    U = np.vstack([S.planar(th), S.planar(th[::3], alpha=0.8)])
+    U /= np.linalg.norm(U, axis=1, keepdims=True)
+    zeros = 0
+    for spec in (S.case_III_spec(policy=policy, torque_norm=norm), narrow_spec(policy, norm)):
+        got, want = compare(spec, U, kind="squeeze" if policy == "min_squeeze" else "max")
+        zeros += int(np.sum(want < 1e-9))
+        if policy == "optimal_force" and spec.name == "test":
+            # force directions outside the cone sum [63.3, 116.7] deg are infeasible
+            a = np.rad2deg(np.arctan(0.3))
+            outside = (np.mod(th, 360) < 90 - 10 - a - 1e-6) | (np.mod(th, 360) > 90 + 10 + a + 1e-6)
+            assert np.all(got[:60][outside] == 0) and np.all(got[:60][~outside] > 0)
+    assert zeros > 0
+
+
+@pytest.mark.parametrize("norm", NORMS)
+@pytest.mark.parametrize("m", [2, 3])
+def test_min_squeeze_against_two_stage_clarabel(norm, m):
+    @HSET
+    @given(S.spec_strategy(m=m, n_links=(2, 4)))
+    def run(spec):
+        spec = S.with_options(spec, policy="min_squeeze", torque_norm=norm)
+        U = directions(spec)
+        compare(spec, U, kind="squeeze")
+        # the realised forces: wrench balance, in the cones, least total normal force
+        bd = Case(spec).boundary(U)
+        ref = S.ExactReference(spec, "wrench", norm)
+        for k, u in enumerate(U):
+            if bd.radius[k] == 0:
+                continue
+            fs = bd.forces[k].reshape(-1, 2) / bd.radius[k]
+            np.testing.assert_allclose(fs.sum(0), spec.object_mass * u[:2], atol=1e-9)
+            mom = sum(r.point[0] * f[1] - r.point[1] * f[0] for r, f in zip(spec.robots, fs))
+            assert mom == pytest.approx(spec.object_inertia * u[2], abs=1e-9)
+            assert all(S.in_cone_ref(r, f, tol=1e-8, scale=np.abs(fs).max()) for r, f in zip(spec.robots, fs))
+            sq = sum(S.normal_vec(r) @ f for r, f in zip(spec.robots, fs))
+            assert sq == pytest.approx(ref.least_squeeze(u), rel=1e-7, abs=1e-9)
+    run()
+
+
+@pytest.mark.parametrize("norm", NORMS)
+def test_optimal_boundary_forces_are_admissible(norm):
+    rng = np.random.default_rng(4)
+    for policy, m in (("optimal_force", 2), ("optimal_wrench", 2), ("optimal_force", 3), ("optimal_wrench", 3)):
+        spec = S.random_spec(rng, m=m, n_links=(2, 2) if m == 3 and norm == "linf" else (2, 4),
+                             policy=policy, torque_norm=norm)
+        U = directions(spec)
+        bd = Case(spec).boundary(U)
+        for k, u in enumerate(bd.point):
+            if bd.radius[k] == 0:
+                continue
+            fs = bd.forces[k].reshape(-1, 2)
+            np.testing.assert_allclose(fs.sum(0), spec.object_mass * u[:2], atol=1e-9)
+            if policy == "optimal_wrench":
+                mom = sum(r.point[0] * f[1] - r.point[1] * f[0] for r, f in zip(spec.robots, fs))
+                assert mom == pytest.approx(spec.object_inertia * u[2], abs=1e-9)
+            assert all(S.in_cone_ref(r, f, tol=1e-8, scale=np.abs(fs).max()) for r, f in zip(spec.robots, fs))
+            # the reported torques are those of the reported forces (independent torque maps)
+            assert S.total_norm(spec, u, bd.forces[k], norm) == pytest.approx(1.0, rel=1e-8)
+
+
+@pytest.mark.parametrize("norm", NORMS)
+def test_containment_between_policies(norm):
+    """Every policy's set lies inside the exact set of its balance model, and wrench balance
+    (more constraints) inside force balance: r(B), r(C) <= r(opt_force);
+    r(min_squeeze) <= r(opt_wrench) <= r(opt_force)."""
+    @settings(max_examples=12, deadline=None)
+    @given(S.spec_strategy(m=2, n_links=(2, 4)))
+    def run(spec):
+        U = directions(spec, n=40, seed=1)
+        r = {p: Case(S.with_options(spec, policy=p, torque_norm=norm)).radius(U)
+             for p in ("class_B", "class_C", "optimal_force", "optimal_wrench", "min_squeeze")}
+        slack = 1 + 1e-9
+        assert np.all(r["class_B"] <= r["optimal_force"] * slack + 1e-12)
+        assert np.all(r["class_C"] <= r["optimal_force"] * slack + 1e-12)
+        assert np.all(r["min_squeeze"] <= r["optimal_wrench"] * slack + 1e-12)
+        assert np.all(r["optimal_wrench"] <= r["optimal_force"] * slack + 1e-12)
+    run()
+
+
+@pytest.mark.parametrize("policy", ["class_B", "class_C", "optimal_force", "optimal_wrench", "min_squeeze"])
+@pytest.mark.parametrize("norm", NORMS)
+def test_radius_positively_homogeneous(policy, norm):
+    """r(c d) = r(d) / c for c > 0 (degree -1) over random systems."""
+    @settings(max_examples=10, deadline=None)
+    @given(S.spec_strategy(m=2), st.floats(0.05, 20.0))
+    def run(spec, c):
+        case = Case(S.with_options(spec, policy=policy, torque_norm=norm))
+        U = directions(spec, n=20, seed=2)
+        np.testing.assert_allclose(case.radius(c * U), case.radius(U) / c, rtol=1e-10, atol=0)
+    run()

@@ -1,0 +1,328 @@
+"""The report (pipeline.report) on a small dataset written here with pyarrow in the sweep's
+schema: boundary points from known ellipses (so the plot can be checked against them), a
+friction grid, one numeric sweep axis and one failed case."""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import subprocess
+import sys
+from html.parser import HTMLParser
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+import yaml
+
+from pipeline.errors import DatasetError
+from pipeline.report import build_report
+from pipeline.report import figures as F
+from pipeline.report.claims import claim_class_a, check_claims, identify_systems
+from pipeline.report.load import load_dataset
+
+ROOT = Path(__file__).resolve().parents[1]
+N_PLANAR, N_SECTION = 120, 60
+#: the quadratic form of each policy's ellipse in the (ax, ay) plane, 1/r^2 = a c^2 + 2b cs + c s^2
+ELLIPSES = {"class_B": (4.0, 0.5, 9.0), "class_C": (6.0, -0.8, 12.0),
+            "optimal_force": (3.0, 0.2, 5.0), "optimal_wrench": (3.5, 0.2, 6.0)}
+#: class A piece (cone of robot 1 about +x) shared by every policy
+A_ELLIPSE = (2.0, 0.0, 2.0)
+PIECES = [("C1", -15.0, 15.0, "A", "1"), ("P1", 15.0, 180.0, "B", "1"),
+          ("P2", 180.0, 345.0, "B", "2")]
+
+
+def _r(abc, t):
+    a, b, c = abc
+    return 1.0 / np.sqrt(a * np.cos(t) ** 2 + 2 * b * np.cos(t) * np.sin(t) + c * np.sin(t) ** 2)
+
+
+def _piece_abc(policy, piece, mass):
+    abc = A_ELLIPSE if piece[3] == "A" else ELLIPSES[policy]
+    return tuple(v * mass ** 2 for v in abc)  # radii scale as 1 / mass
+
+
+def _case_json(system, policy, mu, mass):
+    return {"name": system, "object": {"mass": mass, "inertia": 1 / 6}, "policy": policy,
+            "torque_norm": "l2", "class_b_pusher": "best", "class_b_squeeze": "contact_line",
+            "robots": [
+                {"links": {"length": [1, 1]}, "q_deg": [90, -90],
+                 "contact": {"point": [-0.5, 0], "normal_deg": 0, "mu": mu[0]}},
+                {"links": {"length": [1, 1]}, "q_deg": [90, 90],
+                 "contact": {"point": [0.5, 0], "normal_deg": 180, "mu": mu[1]}}]}
+
+
+def make_dataset(root: Path, *, name="demo", figures=None) -> Path:
+    """Write a dataset: system 'demo', object.mass in {1, 2}, a 2 x 2 friction grid, four
+    policies, plus one singular case."""
+    mus = [[0.3, 0.3], [0.3, 0.6], [0.6, 0.3], [0.6, 0.6]]
+    masses = [1.0, 2.0]
+    if figures is None:
+        figures = [{"id": "Fig. A", "system": "demo", "mu": [0.3, 0.6], "policy": "class_B"},
+                   {"id": "Fig. Bad", "system": "demo", "mu": [0.3, 0.3], "policy": "class_B",
+                    "object.mass": 3.0},
+                   {"id": "Fig. Missing", "system": "nope", "mu": [0.3, 0.3], "policy": "class_B"}]
+    config = {"name": name, "sweep": {"mu": mus, "policy": list(ELLIPSES), "object.mass": masses},
+              "systems": {"demo": {"robots": []}}, "report": {"figures": figures}}
+    raw = yaml.safe_dump(config, sort_keys=False)
+    resolved = {"name": name, "sweep": config["sweep"],
+                "systems": {"demo": {"system": {"object": {"mass": 1.0, "inertia": 1 / 6}},
+                                     "sweep": {}}}}
+    meta = {b"pipeline.config_yaml": raw.encode(),
+            b"pipeline.config_resolved": json.dumps(resolved).encode(),
+            b"pipeline.version": b"0.1.0", b"pipeline.git_commit": b"abc1234",
+            b"pipeline.library_versions": json.dumps({"numpy": np.__version__}).encode(),
+            b"pipeline.schema_version": b"1"}
+    cases, regions, bnd = [], [], []
+    t_p = 2 * np.pi * np.arange(N_PLANAR) / N_PLANAR
+    t_s = 2 * np.pi * np.arange(N_SECTION) / N_SECTION
+    i = 0
+    for mass in masses:
+        for mu in mus:
+            for pol in ELLIPSES:
+                cid = f"demo-{i:03d}"
+                i += 1
+                deg = np.degrees(t_p)
+                r = np.zeros(N_PLANAR)
+                lab = np.empty(N_PLANAR, object)
+                kl = np.empty(N_PLANAR, object)
+                area = 0.0
+                for n, pc in enumerate(PIECES):
+                    m = F.in_arc(deg, pc[1] % 360, pc[1] % 360 + pc[2] - pc[1])
+                    abc = _piece_abc(pol, pc, mass)
+                    r[m] = _r(abc, t_p[m])
+                    lab[m], kl[m] = pc[0], pc[3]
+                    # exact piece area of the ellipse sector is not needed: use the samples
+                    parea = float(np.sum(0.5 * r[m] ** 2) * 2 * np.pi / N_PLANAR)
+                    area += parea
+                    regions.append(dict(case_id=cid, piece=n, region=pc[0],
+                                        theta_start_deg=pc[1] % 360,
+                                        theta_end_deg=pc[1] % 360 + pc[2] - pc[1],
+                                        klass=pc[3], pusher=pc[4], area=parea,
+                                        ellipse_area=math.pi / math.sqrt(abc[0] * abc[2] - abc[1] ** 2),
+                                        ellipsoid_volume=1.0))
+                for k in range(N_PLANAR):
+                    d = (math.cos(t_p[k]), math.sin(t_p[k]), 0.0)
+                    bnd.append(dict(case_id=cid, kind="planar", k=k, dx=d[0], dy=d[1], dalpha=0.0,
+                                    radius=r[k], ax=r[k] * d[0], ay=r[k] * d[1], alpha=0.0,
+                                    region=lab[k], klass=kl[k], pusher="1", forces=[0.0] * 4,
+                                    torques=[0.0] * 4, internal=0.0))
+                for kind in ("ax_alpha", "ay_alpha"):
+                    rs = _r((4.0 * mass ** 2, 0.3, 0.25), t_s)
+                    for k in range(N_SECTION):
+                        c, s = math.cos(t_s[k]), math.sin(t_s[k])
+                        d = (c, 0.0, s) if kind == "ax_alpha" else (0.0, c, s)
+                        bnd.append(dict(case_id=cid, kind=kind, k=k, dx=d[0], dy=d[1], dalpha=d[2],
+                                        radius=rs[k], ax=rs[k] * d[0], ay=rs[k] * d[1],
+                                        alpha=rs[k] * d[2], region="P1", klass="B", pusher="1",
+                                        forces=[0.0] * 4, torques=[0.0] * 4, internal=0.0))
+                cases.append(dict(case_id=cid, system="demo", policy=pol,
+                                  balance="wrench" if pol == "optimal_wrench" else "force",
+                                  torque_norm="l2", mu=mu, status="ok", message="", area=area,
+                                  area_error=1e-12, volume=area * 3.0, alpha_max=2.0,
+                                  alpha_min=2.0, r_min=float(r.min()), r_max=float(r.max()),
+                                  **{"object.mass": mass},
+                                  case=json.dumps(_case_json("demo", pol, mu, mass))))
+    cases.append(dict(case_id="demo-bad", system="demo", policy="class_B", balance="force",
+                      torque_norm="l2", mu=[0.3, 0.3], status="singular",
+                      message="robot 1: tip Jacobian has rank 1 < 2", area=None, area_error=None,
+                      volume=None, alpha_max=None, alpha_min=None, r_min=None, r_max=None,
+                      **{"object.mass": 3.0},
+                      case=json.dumps(_case_json("demo", "class_B", [0.3, 0.3], 3.0))))
+    for tname, rows in (("cases", cases), ("regions", regions), ("boundary", bnd)):
+        d = root / f"{tname}.parquet"
+        d.mkdir(parents=True)
+        half = len(rows) // 2  # two part files per table
+        for j, chunk in enumerate((rows[:half], rows[half:])):
+            t = pa.Table.from_pylist(chunk).replace_schema_metadata(meta)
+            pq.write_table(t, d / f"part-{j:05d}.parquet")
+    (root / "manifest.json").write_text(json.dumps(
+        {"format": "pipeline-dataset", "name": name, "schema_version": "1",
+         "config_hash": hashlib.sha256(raw.encode()).hexdigest(), "complete": True}))
+    return root
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory) -> Path:
+    return make_dataset(tmp_path_factory.mktemp("data") / "demo")
+
+
+@pytest.fixture(scope="module")
+def report(dataset, tmp_path_factory) -> Path:
+    return build_report(dataset, tmp_path_factory.mktemp("rep") / "out")
+
+
+class _Parser(HTMLParser):
+    def __init__(self):
+        super().__init__()
+        self.imgs, self.tags, self.links = [], [], []
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        self.tags.append(tag)
+        if tag == "img":
+            self.imgs.append(a.get("src", ""))
+        if tag == "a":
+            self.links.append(a.get("href", ""))
+
+
+def test_every_file_exists_and_opens(report):
+    assert (report / "index.md").is_file() and (report / "index.html").is_file()
+    pngs = sorted((report / "figures").glob("*.png"))
+    pdfs = sorted((report / "figures").glob("*.pdf"))
+    assert pngs and len(pngs) == len(pdfs)
+    for p in pngs:
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", p
+    for p in pdfs:
+        assert p.read_bytes()[:5] == b"%PDF-", p
+    names = {p.stem for p in pngs}
+    assert "fig-a" in names                              # the config's figure
+    assert any(n.startswith("overlay-demo") for n in names)
+    assert "sweep-demo-object-mass" in names             # numeric sweep axis
+    assert "friction-grid-demo" in names                 # 2 x 2 friction grid
+    for stem in ("cases", "regions", "policy_comparison"):
+        for ext in ("csv", "md", "tex"):
+            f = report / "tables" / f"{stem}.{ext}"
+            assert f.is_file() and f.stat().st_size > 0, f
+    tex = (report / "tables" / "cases.tex").read_text()
+    assert "\\begin{tabular}" in tex and "\\end{tabular}" in tex and "class\\_B" in tex
+    # markdown links point at existing files
+    md = (report / "index.md").read_text()
+    import re
+    for link in re.findall(r"\]\(([^)]+)\)", md):
+        assert (report / link).is_file(), link
+    # the HTML parses, embeds every figure and needs no external resource
+    p = _Parser()
+    p.feed((report / "index.html").read_text())
+    p.close()
+    assert "table" in p.tags and p.imgs
+    assert all(src.startswith("data:image/png;base64,") for src in p.imgs)
+    assert len(p.imgs) == len(pngs)
+    # provenance from the Parquet metadata
+    assert "abc1234" in md and "0.1.0" in md
+
+
+def test_tables_content(report, dataset):
+    import pandas as pd
+    ct = pd.read_csv(report / "tables" / "cases.csv")
+    assert len(ct) == 33
+    assert set(ct["status"]) == {"ok", "singular"}
+    ok = ct[ct["status"] == "ok"]
+    assert np.allclose(ok["isotropy"], ok["r_min"] / ok["r_max"])
+    pt = pd.read_csv(report / "tables" / "policy_comparison.csv")
+    ref = pt[pt["policy"] == "optimal_force"]
+    assert np.allclose(ref["area_ratio_to_optimal_force"], 1.0)
+    rt = pd.read_csv(report / "tables" / "regions.csv")
+    assert set(rt["region"]) == {"C1", "P1", "P2"}
+
+
+def test_plotted_boundary_matches_dataset(dataset):
+    ds = load_dataset(dataset)
+    cid = "demo-001"  # class_C, mu (0.3, 0.3), mass 1
+    fig = F.case_figure(ds, cid, "test")
+    lines = {ln.get_gid(): ln for a in fig.axes for ln in a.get_lines() if ln.get_gid()}
+    b = ds.boundary_of(cid, "planar")
+    x, y = lines["boundary-planar"].get_xdata(), lines["boundary-planar"].get_ydata()
+    assert len(x) == N_PLANAR + 1                       # closed loop
+    np.testing.assert_allclose(x[:-1], b["ax"].to_numpy(), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(y[:-1], b["ay"].to_numpy(), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.hypot(x[:-1], y[:-1]), b["radius"].to_numpy(), rtol=1e-12)
+    # the sections
+    bx = ds.boundary_of(cid, "ax_alpha")
+    np.testing.assert_allclose(lines["boundary-ax_alpha"].get_ydata()[:-1], bx["alpha"], atol=1e-12)
+    by = ds.boundary_of(cid, "ay_alpha")
+    np.testing.assert_allclose(lines["boundary-ay_alpha"].get_xdata()[:-1], by["ay"], atol=1e-12)
+    # the dashed full ellipse of piece 1 is the known ellipse of class_C
+    ex, ey = lines["ellipse-1"].get_xdata(), lines["ellipse-1"].get_ydata()
+    a, bb, c = ELLIPSES["class_C"]
+    np.testing.assert_allclose(a * ex ** 2 + 2 * bb * ex * ey + c * ey ** 2, 1.0, rtol=1e-9)
+    assert lines["ellipse-1"].get_linestyle() != "-"
+    # equal aspect on the (ax, ay) panel, units on every axis
+    assert fig.axes[0].get_aspect() == 1.0
+    for ax in fig.axes[:2]:
+        assert "m/s" in ax.get_xlabel() and "/s" in ax.get_ylabel()
+    import matplotlib.pyplot as plt
+    plt.close(fig)
+
+
+def test_fit_ellipse_is_exact():
+    t = np.linspace(0.3, 1.9, 17)
+    abc = (3.0, -0.7, 5.0)
+    got = F.fit_ellipse(np.degrees(t), _r(abc, t))
+    np.testing.assert_allclose(got, abc, rtol=1e-10)
+    assert F.ellipse_area(got) == pytest.approx(math.pi / math.sqrt(15 - 0.49))
+    assert F.fit_ellipse([0, 1], [1, 1]) is None
+
+
+def test_failed_cases_are_listed_not_crashing(report):
+    md = (report / "index.md").read_text()
+    assert "Failed cases" in md
+    assert "demo-bad" in md and "singular" in md and "rank 1 < 2" in md
+    assert "Fig. Bad" in md and "no figure" in md          # the spec on the failed case
+    assert "Fig. Missing" in md and "no case in the dataset matches" in md
+    html = (report / "index.html").read_text()
+    assert 'class="failed"' in html
+
+
+def test_default_out_dir_uses_manifest_name(dataset, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    out = build_report(dataset)
+    assert out == Path("reports") / "demo"
+    assert (tmp_path / "reports" / "demo" / "index.html").is_file()
+
+
+def test_claims_on_synthetic_dataset(dataset):
+    ds = load_dataset(dataset)
+    ids = identify_systems(ds)
+    assert ids.get("I") == "demo"  # 2-link arms, opposed normals
+    cl = claim_class_a(ds, ids)
+    assert cl.verdict == "shown"
+    assert cl.table["same"].all()
+    claims = {c.key: c for c in check_claims(ds)}
+    assert claims["links"].verdict.startswith("not testable")
+    assert claims["p1p2"].verdict.startswith("not testable")
+    # every optimal_force set here is larger than class_B / class_C except class_B (4, 9)
+    # vs optimal_force (3, 5): optimal_force is the larger ellipse, so containment holds
+    assert claims["containment"].verdict == "shown"
+
+
+def test_missing_or_foreign_directory_raises(tmp_path):
+    with pytest.raises(DatasetError, match="no such dataset"):
+        load_dataset(tmp_path / "nope")
+    with pytest.raises(DatasetError, match="no manifest.json"):
+        build_report(tmp_path, tmp_path / "out")
+    (tmp_path / "manifest.json").write_text(json.dumps({"name": "x"}))
+    with pytest.raises(DatasetError, match="missing cases.parquet"):
+        build_report(tmp_path)
+    (tmp_path / "manifest.json").write_text("[1, 2]")
+    with pytest.raises(DatasetError, match="foreign manifest"):
+        build_report(tmp_path)
+    f = tmp_path / "file.txt"
+    f.write_text("x")
+    with pytest.raises(DatasetError, match="not a directory"):
+        build_report(f)
+
+
+def test_foreign_tables_raise(tmp_path):
+    root = tmp_path / "d"
+    root.mkdir()
+    (root / "manifest.json").write_text(json.dumps({"name": "x"}))
+    for t in ("cases", "regions", "boundary"):
+        (root / f"{t}.parquet").mkdir()
+        pq.write_table(pa.table({"foo": [1, 2]}), root / f"{t}.parquet" / "part-0.parquet")
+    with pytest.raises(DatasetError, match="missing columns"):
+        build_report(root)
+
+
+@pytest.mark.skipif(not (ROOT / "pipeline" / "cli.py").is_file(), reason="no CLI yet")
+def test_cli_report_bad_dir_exits_2(tmp_path, dataset):
+    r = subprocess.run([sys.executable, "-m", "pipeline", "report", str(tmp_path / "bad")],
+                       capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 2, r.stderr
+    out = tmp_path / "rep"
+    r = subprocess.run([sys.executable, "-m", "pipeline", "report", str(dataset), "--out",
+                        str(out)], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    assert (out / "index.html").is_file()

@@ -1,0 +1,184 @@
+"""Areas and volumes (sets.py, case.area/volume/pieces) against closed-form ellipse sectors and
+ellipsoid wedges built from hand force maps of case I, and against scipy quadrature of the
+radial function."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.integrate
+
+import systems as S
+from pipeline.mechanics.case import Case
+
+
+def case_I_torque_map(spec, Phi):
+    """W (4, 3) with w = W u for the linear force map F = Phi u, from the textbook M, J."""
+    T, Sm = [], np.zeros((4, 4))
+    for i, r in enumerate(spec.robots):
+        q1, q2 = np.deg2rad(r.q_deg)
+        M = S.mass_matrix_2link(1.0, 1.0, 1.0, 0.5, 0.5, 1 / 12, 1 / 12, q2)
+        J = S.jacobian_2link(1.0, 1.0, q1, q2)
+        B = np.array([[1.0, 0.0, -r.point[1]], [0.0, 1.0, r.point[0]]])
+        T.append(M @ np.linalg.solve(J, B))
+        Sm[2 * i:2 * i + 2, 2 * i:2 * i + 2] = J.T
+    return np.vstack(T) + Sm @ Phi
+
+
+def rows(*r):
+    """Force map Phi (4, 3) from rows written in terms of (Qx, Qy) = (ax, ay) (m0 = 1)."""
+    return np.array([[a, b, 0.0] for a, b in r])
+
+
+def case_I_pieces(mu1, mu2, policy):
+    """[(start_deg, end_deg, Phi)] of case I for the paper policies (m0 = 1)."""
+    a1, a2 = np.rad2deg(np.arctan(mu1)), np.rad2deg(np.arctan(mu2))
+    A1 = rows((1, 0), (0, 1), (0, 0), (0, 0))
+    A2 = rows((0, 0), (0, 0), (1, 0), (0, 1))
+    if policy == "class_B":
+        P1u = rows((0, 1 / mu1), (0, 1), (1, -1 / mu1), (0, 0))     # f1 = (Qy/mu1, Qy), f2 = (Qx - Qy/mu1, 0)
+        P2u = rows((1, 1 / mu2), (0, 0), (0, -1 / mu2), (0, 1))     # f1 = (Qx + Qy/mu2, 0), f2 = (-Qy/mu2, Qy)
+        P2l = rows((1, -1 / mu2), (0, 0), (0, 1 / mu2), (0, 1))
+        P1l = rows((0, -1 / mu1), (0, 1), (1, 1 / mu1), (0, 0))
+        return [(-a1, a1, A1), (a1, 90, P1u), (90, 180 - a2, P2u), (180 - a2, 180 + a2, A2),
+                (180 + a2, 270, P2l), (270, 360 - a1, P1l)]
+    s = mu1 + mu2
+    # upper: f1 = k1 (1, mu1), f2 = k2 (-1, mu2), k1 = (Qy + mu2 Qx)/s, k2 = (Qy - mu1 Qx)/s
+    k1u, k2u = np.array([mu2, 1]) / s, np.array([-mu1, 1]) / s
+    Cu = np.array([[*k1u, 0], [*(mu1 * k1u), 0], [*(-k2u), 0], [*(mu2 * k2u), 0]])
+    k1l, k2l = np.array([mu2, -1]) / s, np.array([-mu1, -1]) / s
+    Cl = np.array([[*k1l, 0], [*(-mu1 * k1l), 0], [*(-k2l), 0], [*(-mu2 * k2l), 0]])
+    return [(-a1, a1, A1), (a1, 180 - a2, Cu), (180 - a2, 180 + a2, A2), (180 + a2, 360 - a1, Cl)]
+
+
+def sector_area(Q2, t0, t1):
+    """1/2 int_{t0}^{t1} dt / (v^T Q2 v), v = (cos t, sin t): (phi(t1) - phi(t0)) / (2 sqrt(det Q2)),
+    phi the continuous angle of (sqrt(D) cos t, c sin t + b cos t)."""
+    a, b, c = Q2[0, 0], Q2[0, 1], Q2[1, 1]
+    D = a * c - b * b
+    ts = np.linspace(t0, t1, int(np.ceil((t1 - t0) / (np.pi / 4))) + 1)
+    z = np.sqrt(D) * np.cos(ts) + 1j * (c * np.sin(ts) + b * np.cos(ts))
+    dphi = np.sum(np.angle(z[1:] / z[:-1]))
+    return dphi / (2 * np.sqrt(D))
+
+
+def wedge_volume(Q, t0, t1):
+    """1/3 int over the wedge t in [t0, t1] of the sphere of (d^T Q d)^(-3/2): integrating the
+    latitude in closed form (x = tan p) gives 2 sqrt(C) / (C v^T Schur v), so the wedge volume is
+    (2 / (3 sqrt(C))) * int dt / (v^T Schur v) = (4 / (3 sqrt C)) * sector_area(Schur)."""
+    C = Q[2, 2]
+    q = Q[:2, 2]
+    schur = Q[:2, :2] - np.outer(q, q) / C
+    return 4.0 / (3.0 * np.sqrt(C)) * sector_area(schur, t0, t1)
+
+
+CASES = [(0.5, 0.5, "class_B"), (0.3, 0.7, "class_B"), (0.5, 0.5, "class_C"), (0.1, 0.9, "class_C")]
+
+
+@pytest.mark.parametrize("mu1,mu2,policy", CASES)
+def test_case_I_area_closed_form_sectors(mu1, mu2, policy):
+    spec = S.case_I_spec(mu1, mu2, policy)
+    case = Case(spec)
+    hand = case_I_pieces(mu1, mu2, policy)
+    total = 0.0
+    want = []
+    for t0, t1, Phi in hand:
+        W = case_I_torque_map(spec, Phi)
+        Q = W.T @ W
+        a = sector_area(Q[:2, :2], np.deg2rad(t0), np.deg2rad(t1))
+        total += a
+        want.append((t0, t1, a, np.pi / np.sqrt(np.linalg.det(Q[:2, :2])),
+                     4 * np.pi / 3 / np.sqrt(np.linalg.det(Q))))
+    assert case.area() == pytest.approx(total, rel=1e-11)
+    got = case.pieces()
+    # class B pieces = the six regions; class C: the four classes (P regions of one half merge? no:
+    # a piece also keeps one region, so the class-C halves split at 90/270)
+    if policy == "class_C":
+        split = []
+        for t0, t1, a, ea, ev in want:
+            if t0 < 90 < t1 or t0 < 270 < t1:
+                mid = 90 if t0 < 90 < t1 else 270
+                Phi = [h for h in hand if h[0] == t0][0][2]
+                Q = (lambda W: W.T @ W)(case_I_torque_map(spec, Phi))
+                for lo, hi in ((t0, mid), (mid, t1)):
+                    split.append((lo, hi, sector_area(Q[:2, :2], np.deg2rad(lo), np.deg2rad(hi)), ea, ev))
+            else:
+                split.append((t0, t1, a, ea, ev))
+        want = split
+    assert len(got) == len(want)
+    k = int(np.argmin([abs(((p.theta_start_deg - want[0][0] + 180) % 360) - 180) for p in got]))
+    got = got[k:] + got[:k]
+    for p, (t0, t1, a, ea, ev) in zip(got, want):
+        assert abs(((p.theta_start_deg - t0 + 180) % 360) - 180) < 1e-9
+        assert p.theta_end_deg - p.theta_start_deg == pytest.approx(t1 - t0, abs=1e-9)
+        assert p.area == pytest.approx(a, rel=1e-10)
+        assert p.ellipse_area == pytest.approx(ea, rel=1e-10)
+        assert p.ellipsoid_volume == pytest.approx(ev, rel=1e-10)
+
+
+@pytest.mark.parametrize("mu1,mu2,policy", [(0.5, 0.5, "class_B"), (0.1, 0.9, "class_C")])
+def test_case_I_volume_closed_form_wedges(mu1, mu2, policy):
+    """Each region's force map depends only on the direction of (ax, ay), so the volume is the
+    sum of closed-form ellipsoid wedges."""
+    spec = S.case_I_spec(mu1, mu2, policy)
+    V = 0.0
+    for t0, t1, Phi in case_I_pieces(mu1, mu2, policy):
+        W = case_I_torque_map(spec, Phi)
+        V += wedge_volume(W.T @ W, np.deg2rad(t0), np.deg2rad(t1))
+    assert Case(spec).volume() == pytest.approx(V, rel=1e-4)
+
+
+def test_wedge_formula_full_turn_is_ellipsoid_volume():
+    # sanity of the reference itself: a full turn gives 4 pi / (3 sqrt det Q)
+    rng = np.random.default_rng(0)
+    A = rng.normal(size=(5, 3))
+    Q = A.T @ A
+    assert wedge_volume(Q, 0.3, 0.3 + 2 * np.pi) == pytest.approx(4 * np.pi / 3 / np.sqrt(np.linalg.det(Q)), rel=1e-12)
+    assert sector_area(Q[:2, :2], -1.0, -1.0 + 2 * np.pi) == pytest.approx(np.pi / np.sqrt(np.linalg.det(Q[:2, :2])),
+                                                                          rel=1e-12)
+
+
+def feasibility_jumps(case, n=7200):
+    """Angles (rad) where r jumps between 0 and > 0 (the edge of the feasible force directions,
+    where r is discontinuous), located by bisection on the predicate r > 0."""
+    planar = lambda t: np.column_stack([np.cos(t), np.sin(t), np.zeros_like(t)])
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    pos = case.radius(planar(t)) > 0
+    k = np.flatnonzero(pos != np.roll(pos, -1))
+    lo, hi = t[k], t[k] + 2 * np.pi / n
+    p_lo = pos[k]
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        same = (case.radius(planar(mid)) > 0) == p_lo
+        lo, hi = np.where(same, mid, lo), np.where(same, hi, mid)
+    return 0.5 * (lo + hi)
+
+
+def quad_area(case, breaks_deg):
+    """scipy quad of 1/2 r^2 between the given breaks and the independently located jumps."""
+    f = lambda t: 0.5 * case.radius(np.array([[np.cos(t), np.sin(t), 0.0]]))[0] ** 2
+    b = np.concatenate([np.deg2rad(breaks_deg), feasibility_jumps(case)])
+    b = np.unique(np.round(np.mod(b, 2 * np.pi), 14))
+    b = np.append(b, b[0] + 2 * np.pi)
+    return sum(scipy.integrate.quad(f, lo, hi, epsabs=0, epsrel=1e-11, limit=200)[0] for lo, hi in zip(b[:-1], b[1:]))
+
+
+@pytest.mark.parametrize("make", [
+    lambda: S.case_III_spec(policy="class_B"),
+    lambda: S.case_III_spec(policy="class_B", class_b_squeeze="normal"),
+    lambda: S.case_II_spec(0.1, 0.9, policy="class_C"),
+    lambda: S.case_III_spec(policy="optimal_wrench"),
+    lambda: S.case_II_spec(policy="optimal_force"),
+    lambda: S.case_III_spec(policy="min_squeeze"),
+    lambda: S.random_spec(np.random.default_rng(2), m=2, policy="class_C"),
+])
+def test_area_against_scipy_quad(make):
+    case = Case(make())
+    pieces = case.pieces()
+    breaks = [p.theta_start_deg for p in pieces]
+    ref = quad_area(case, breaks)
+    assert case.area() == pytest.approx(ref, rel=1e-8)
+    assert sum(p.area for p in pieces) == pytest.approx(case.area(), rel=1e-12)
+    # pieces tile the circle, in increasing angle
+    assert sum(p.theta_end_deg - p.theta_start_deg for p in pieces) == pytest.approx(360.0, abs=1e-9)
+    for p, nxt in zip(pieces, pieces[1:] + pieces[:1]):
+        assert abs(((p.theta_end_deg - nxt.theta_start_deg + 180) % 360) - 180) < 1e-7

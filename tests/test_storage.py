@@ -1,0 +1,270 @@
+"""Dataset storage: readers (pandas, polars, DuckDB), schema, provenance metadata, manifest,
+the ``case`` JSON round trip."""
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+import pipeline
+from pipeline.config import case_id, config_hash, load_sweep, resolve_case
+from pipeline.errors import DatasetError, SingularArmError
+from pipeline.storage import parquet as storage
+from pipeline.storage import read_provenance, read_table
+from pipeline.sweep.runner import run_sweep
+
+ROOT = Path(__file__).resolve().parents[1]
+TABLES = ("cases", "regions", "boundary")
+
+# two systems: case I (2 robots, swept mu x mass x policy) and a 3-robot system whose
+# per-system sweep drops the global policy axis (policy optimal_wrench: 6 forces, 7 torques)
+CONFIG = """\
+name: storage-test
+samples: {planar: 12, spatial: 0, sections: 4}
+parallel: {batch_size: 3}
+sweep:
+  mu: [[0.5, 0.5], [0.1, 0.9]]
+  object.mass: [1.0, 2.0]
+  policy: [class_B, optimal_force]
+systems:
+  pair:
+    robots:
+      - links: {length: [1, 1], mass: [1, 1]}
+        q_deg: [90, -90]
+        contact: {point: [-0.5, 0.0], normal_deg: 0}
+      - links: {length: [1, 1], mass: [1, 1]}
+        q_deg: [90, 90]
+        contact: {point: [0.5, 0.0], normal_deg: 180}
+  trio:
+    policy: optimal_wrench
+    sweep: {policy: null, mu: [[0.5, 0.5, 0.5]]}
+    robots:
+      - links: {length: [1, 1], mass: [1, 1]}
+        q_deg: [90, -90]
+        contact: {point: [-0.5, 0.0], normal_deg: 0}
+      - links: {length: [1, 1], mass: [1, 1]}
+        q_deg: [90, 90]
+        contact: {point: [0.5, 0.0], normal_deg: 180}
+      - links: {length: [1, 1, 1], mass: [1, 1, 1]}
+        q_deg: [0, 90, 45]
+        contact: {point: [0.0, -0.5], normal_deg: 90}
+"""
+N_PAIR, N_TRIO = 8, 2
+N_CASES = N_PAIR + N_TRIO
+ROWS_PER_CASE = 12 + 2 * 4
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("storage")
+    path = tmp / "sweep.yaml"
+    path.write_text(CONFIG)
+    cfg = load_sweep(path)
+    run_sweep(cfg, out_dir=tmp / "data", workers=1, progress=False)
+    return cfg, tmp / "data"
+
+
+def parts(root: Path, table: str) -> list[Path]:
+    return sorted((root / f"{table}.parquet").glob("part-*.parquet"))
+
+
+# ---------------------------------------------------------------------------------- readers
+
+def test_pandas_polars_and_duckdb_read_the_same_tables(dataset):
+    polars = pytest.importorskip("polars")
+    duckdb = pytest.importorskip("duckdb")
+    _, root = dataset
+    for table in TABLES:
+        pdf = pd.read_parquet(root / f"{table}.parquet")
+        pl_dir = polars.read_parquet(root / f"{table}.parquet")
+        pl_glob = polars.read_parquet(str(root / f"{table}.parquet" / "*.parquet"))
+        con = duckdb.connect()
+        ddf = con.sql(f"SELECT * FROM read_parquet('{root}/{table}.parquet/*.parquet')").df()
+        assert len(pdf) == len(pl_dir) == len(pl_glob) == len(ddf) > 0
+        assert list(pdf.columns) == pl_dir.columns == list(ddf.columns)
+        key = {"cases": "case_id", "regions": "case_id", "boundary": "case_id"}[table]
+        assert sorted(pdf[key]) == sorted(pl_dir[key].to_list()) == sorted(ddf[key])
+    assert len(pd.read_parquet(root / "boundary.parquet")) == N_CASES * ROWS_PER_CASE
+
+
+def test_duckdb_can_join_cases_and_boundary(dataset):
+    duckdb = pytest.importorskip("duckdb")
+    _, root = dataset
+    rows = duckdb.sql(f"""
+        SELECT c.system, count(*) AS n, max(b.radius) AS r
+        FROM read_parquet('{root}/cases.parquet/*.parquet') c
+        JOIN read_parquet('{root}/boundary.parquet/*.parquet') b USING (case_id)
+        WHERE b.kind = 'planar' GROUP BY c.system ORDER BY c.system""").fetchall()
+    assert [(s, n) for s, n, _ in rows] == [("pair", N_PAIR * 12), ("trio", N_TRIO * 12)]
+    assert all(r > 0 for _, _, r in rows)
+
+
+def test_a_dataset_of_failed_cases_only_is_still_readable(tmp_path):
+    polars = pytest.importorskip("polars")
+    duckdb = pytest.importorskip("duckdb")
+
+    def singular(spec):
+        raise SingularArmError("always")
+
+    path = tmp_path / "s.yaml"
+    path.write_text(CONFIG)
+    run_sweep(load_sweep(path), out_dir=tmp_path / "d", workers=1, progress=False,
+              case_factory=singular)
+    root = tmp_path / "d"
+    assert len(parts(root, "boundary")) == 4  # empty parts keep the batch bookkeeping
+    assert len(pd.read_parquet(root / "boundary.parquet")) == 0
+    assert polars.read_parquet(root / "regions.parquet").height == 0
+    n = duckdb.sql(f"SELECT count(*) FROM '{root}/cases.parquet/*.parquet' "
+                   "WHERE status = 'singular' AND area IS NULL").fetchall()[0][0]
+    assert n == N_CASES
+
+
+# ---------------------------------------------------------------------------------- schema
+
+def test_columns_and_types(dataset):
+    cfg, root = dataset
+    cases = pq.read_table(root / "cases.parquet")
+    names = cases.schema.names
+    for col in ("case_id", "system", "policy", "balance", "torque_norm", "mu", "status",
+                "message", "area", "volume", "alpha_max", "alpha_min", "r_min", "r_max",
+                "area_error", "object.mass", "case"):
+        assert col in names, col
+    assert names.count("mu") == names.count("policy") == 1  # axes that are columns already
+    assert cases.schema.field("mu").type == pa.list_(pa.float64())
+    assert cases.schema.field("object.mass").type == pa.float64()
+    boundary = pq.read_table(root / "boundary.parquet")
+    assert boundary.schema.equals(storage.BOUNDARY_SCHEMA)
+    assert pq.read_table(root / "regions.parquet").schema.equals(storage.REGIONS_SCHEMA)
+    # every part of a table has the same schema
+    for table in TABLES:
+        schemas = {pq.read_schema(p).remove_metadata().to_string() for p in parts(root, table)}
+        assert len(schemas) == 1, table
+
+
+def test_values_are_consistent(dataset):
+    _, root = dataset
+    cases = read_table(root, "cases").set_index("case_id")
+    assert (cases["status"] == "ok").all() and cases["volume"].isna().all()
+    assert cases.loc[cases.policy == "optimal_wrench", "balance"].eq("wrench").all()
+    assert cases.loc[cases.policy != "optimal_wrench", "balance"].eq("force").all()
+    trio = cases[cases.system == "trio"]
+    assert trio["object.mass"].tolist() == [1.0, 2.0]
+    assert [list(m) for m in trio["mu"]] == [[0.5, 0.5, 0.5]] * 2
+    b = read_table(root, "boundary")
+    b = b.join(cases[["system"]], on="case_id")
+    widths = b.groupby("system").agg(f=("forces", lambda s: {len(x) for x in s}),
+                                     t=("torques", lambda s: {len(x) for x in s}))
+    assert widths.loc["pair", "f"] == {4} and widths.loc["pair", "t"] == {4}
+    assert widths.loc["trio", "f"] == {6} and widths.loc["trio", "t"] == {7}
+    pt = b[["ax", "ay", "alpha"]].to_numpy()
+    d = b[["dx", "dy", "dalpha"]].to_numpy()
+    assert np.allclose(pt, d * b["radius"].to_numpy()[:, None])
+    assert np.allclose(np.linalg.norm(d, axis=1), 1.0)
+    planar = b[b.kind == "planar"]
+    assert np.allclose(planar["dalpha"], 0) and set(planar["k"]) == set(range(12))
+    regions = read_table(root, "regions")
+    per_case = regions.groupby("case_id")["area"].sum()
+    assert np.allclose(per_case.sort_index(), cases["area"].sort_index(), rtol=1e-9)
+
+
+# ---------------------------------------------------------------------------------- provenance
+
+def test_every_part_carries_provenance(dataset):
+    cfg, root = dataset
+    head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True,
+                          text=True)
+    for table in TABLES:
+        for part in parts(root, table):
+            meta = {k.decode(): v.decode() for k, v in pq.read_schema(part).metadata.items()}
+            assert meta["pipeline.schema_version"] == "1"
+            assert meta["pipeline.config_yaml"] == CONFIG
+            resolved = json.loads(meta["pipeline.config_resolved"])
+            assert set(resolved["systems"]) == {"pair", "trio"}
+            assert resolved["sweep"]["object.mass"] == [1.0, 2.0]
+            assert meta["pipeline.version"] == pipeline.__version__
+            assert meta["pipeline.config_hash"] == config_hash(cfg)
+            if head.returncode == 0:
+                assert meta["pipeline.git_commit"] == head.stdout.strip()
+            assert re.fullmatch(r"[0-9a-f]{40}|unknown", meta["pipeline.git_commit"])
+            libs = json.loads(meta["pipeline.library_versions"])
+            assert libs["numpy"] == np.__version__ and libs["pyarrow"] == pa.__version__
+            assert {"pandas", "joblib", "pin"} <= set(libs)
+    assert read_provenance(root)["pipeline.config_yaml"] == CONFIG
+
+
+def test_git_commit_is_unknown_without_git(monkeypatch):
+    monkeypatch.setenv("PATH", "/nonexistent")
+    assert storage.git_commit() == ("unknown", "unknown")
+    meta = storage.provenance(config_text="x", resolved={}, config_hash="h")
+    assert meta["pipeline.git_commit"] == "unknown"
+
+
+def test_manifest_identifies_the_config(dataset):
+    cfg, root = dataset
+    manifest = json.loads((root / "manifest.json").read_text())
+    assert manifest["format"] == "pipeline-dataset" and manifest["schema_version"] == "1"
+    assert manifest["name"] == "storage-test" and manifest["config_hash"] == config_hash(cfg)
+    assert (manifest["n_cases"], manifest["n_batches"], manifest["complete"]) == \
+        (N_CASES, 4, True)
+
+
+# ---------------------------------------------------------------------------------- round trip
+
+def test_case_json_round_trip_rebuilds_the_same_case(dataset):
+    cfg, root = dataset
+    cases = read_table(root, "cases")
+    planned = {c.case_id: c for c in cfg.cases}
+    assert set(cases["case_id"]) == set(planned)
+    for row in cases.itertuples():
+        d = json.loads(row.case)
+        spec = resolve_case(d)
+        assert spec == planned[row.case_id].spec
+        assert case_id(spec, cfg.samples) == row.case_id
+    row = cases[cases.policy == "optimal_force"].iloc[0]
+    rebuilt = pipeline.case_from_dict(json.loads(row["case"]))
+    assert rebuilt.summary(volume=False)["area"] == row["area"]
+
+
+# ---------------------------------------------------------------------------------- writing
+
+def test_parts_are_written_outside_the_table_dirs_then_renamed(tmp_path, monkeypatch):
+    written = []
+    real = storage.pq.write_table
+
+    def spy(table, path, **kw):
+        written.append(Path(path))
+        return real(table, path, **kw)
+
+    monkeypatch.setattr(storage.pq, "write_table", spy)
+    ds = storage.Dataset(tmp_path / "d")
+    manifest = storage.Manifest(name="x", config_hash="h", n_cases=1, n_batches=1,
+                                batch_size=1)
+    ds.prepare(manifest, fresh=False)
+    tables = {"cases": storage.cases_schema({}).empty_table(),
+              "regions": storage.REGIONS_SCHEMA.empty_table(),
+              "boundary": storage.BOUNDARY_SCHEMA.empty_table()}
+    ds.write_batch(0, tables, {"k": "v"})
+    assert [p.parent for p in written] == [tmp_path / "d" / ".tmp"] * 3
+    assert [p.name.split(".")[0] for p in written] == ["boundary", "regions", "cases"]
+    assert all(not p.exists() for p in written)
+    assert pq.read_schema(ds.part_path("cases", 0)).metadata == {b"k": b"v"}
+
+
+def test_read_table_errors(tmp_path):
+    with pytest.raises(ValueError):
+        read_table(tmp_path, "nope")
+    with pytest.raises(DatasetError):
+        read_table(tmp_path, "cases")
+
+
+def test_damaged_manifest_is_a_dataset_error(tmp_path):
+    (tmp_path / "manifest.json").write_text("{not json")
+    with pytest.raises(DatasetError, match="damaged manifest"):
+        storage.Dataset(tmp_path).read_manifest()
