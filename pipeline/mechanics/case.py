@@ -187,7 +187,27 @@ class Case:
     @cached_property
     def _volume(self) -> tuple[float, float]:
         return sphere_integral(lambda d: self.radius(d) ** 3 / 3.0, self._section["breaks"],
-                               planes=self._jump_planes(), rtol=VOLUME_RTOL)
+                               planes=self._jump_planes(), quadrics=self._kink_quadrics(),
+                               rtol=VOLUME_RTOL)
+
+    def _kink_quadrics(self) -> np.ndarray:
+        """Quadric cones d^T D d = 0 where r kinks, for linear-map policies: ties between
+        the robots' norms of one map (l2_per_robot) and between the maps of a paper-policy
+        stage (l2 norms). Shape (Q, 3, 3)."""
+        if not self._linear or self.spec.torque_norm == "linf":
+            return np.zeros((0, 3, 3))
+        forms = []
+        for cs in self._compiled:
+            Ws = [self.system.torque_map_l2(mp.phi) for mp in cs.stage.maps]
+            per_map = [[W[sl].T @ W[sl] for sl in self.system.slices] for W in Ws]
+            if self.spec.torque_norm == "l2_per_robot":
+                for qs in per_map:
+                    forms += [a - b for k, a in enumerate(qs) for b in qs[k + 1:]]
+            if self.spec.policy in PAPER_POLICIES and len(Ws) > 1:
+                tot = ([sum(qs) for qs in per_map] if self.spec.torque_norm == "l2"
+                       else [q for qs in per_map for q in qs])
+                forms += [a - b for k, a in enumerate(tot) for b in tot[k + 1:]]
+        return np.array(forms).reshape(-1, 3, 3)
 
     def _jump_planes(self) -> np.ndarray:
         """Planes through the origin across which r may jump (or kink): admissibility rows

@@ -18,7 +18,7 @@ the maximising dual vertex.
 l2_per_robot (m = 2) -- min_lam max(||w_1||, ||w_2||) over the admissible lam equals
 max over theta in [0, 1] of g(theta) = min_lam theta ||w_1||^2 + (1 - theta) ||w_2||^2 (a
 convex-concave minimax), g is concave with g'(theta) = ||w_1||^2 - ||w_2||^2 at the inner
-optimum (Danskin), so theta* is found by bisection on the sign of g' (60 steps); the inner QP
+optimum (Danskin), so theta* is found by bisection on the sign of g' (45 steps: theta to 3e-14); the inner QP
 is solved exactly by active-set enumeration (as for l2), batched over directions.
 """
 from __future__ import annotations
@@ -172,7 +172,7 @@ class LinfSolver(_ExactBase):
 class PerRobotSolver(_ExactBase):
     """Exact l2_per_robot optimal sets for two robots (see module doc)."""
 
-    ITERS = 60
+    ITERS = 45
 
     def __init__(self, system: System, balance: str):
         super().__init__(system, balance)

@@ -79,12 +79,16 @@ def integrate_arcs(f: Callable[[np.ndarray], np.ndarray], starts: np.ndarray, en
 
 
 def sphere_integral(f: Callable[[np.ndarray], np.ndarray], theta_breaks: np.ndarray, *,
-                    planes: np.ndarray | None = None, rtol: float = 1e-5,
+                    planes: np.ndarray | None = None, quadrics: np.ndarray | None = None,
+                    rtol: float = 1e-5,
                     max_level: int = 4) -> tuple[float, float]:
     """int over S^2 of f(d) dOmega, f smooth between the given breaks.
 
-    Breaks: meridians at longitudes ``theta_breaks`` (rad) and great circles
-    {d : h . d = 0} for each row h of ``planes`` (P, 3) -- the surfaces where f may jump.
+    Breaks: meridians at longitudes ``theta_breaks`` (rad), great circles {d : h . d = 0}
+    for each row h of ``planes`` (P, 3), and cones {d : d^T D d = 0} for each symmetric D of
+    ``quadrics`` (Q, 3, 3) -- the surfaces where f may jump or kink. On the meridian at
+    longitude t, with c = (cos t, sin t) and s = tan p, a quadric crosses where
+    D_33 s^2 + 2 (c . D_12,3) s + c^T D_2 c = 0.
     f takes unit directions (M, 3). Cells: longitude panels between the meridians; on each
     longitude node, latitude panels over [-pi/2, pi/2] split at the latitudes where the
     planes cross that meridian (tan p = -(h_xy . c) / h_a); 8-point Gauss-Legendre in both.
@@ -96,6 +100,8 @@ def sphere_integral(f: Callable[[np.ndarray], np.ndarray], theta_breaks: np.ndar
         tb = np.array([0.0])
     ends = np.append(tb[1:], tb[0] + 2 * np.pi)
     planes = np.zeros((0, 3)) if planes is None else np.asarray(planes, float).reshape(-1, 3)
+    quadrics = (np.zeros((0, 3, 3)) if quadrics is None
+                else np.asarray(quadrics, float).reshape(-1, 3, 3))
     prev = prev_diff = None
     for level in range(max_level + 1):
         panel = MAX_PANEL * 2.0 / 2 ** level
@@ -110,15 +116,27 @@ def sphere_integral(f: Callable[[np.ndarray], np.ndarray], theta_breaks: np.ndar
         wt = (0.5 * (t_hi - t_lo)[:, None] * _GL8_W).ravel()
         n_p = 8 * 2 ** level
         uniform = np.broadcast_to(np.linspace(-np.pi / 2, np.pi / 2, n_p + 1), (t.size, n_p + 1))
+        extra = [uniform]
+        ct, st = np.cos(t), np.sin(t)
         if planes.size:
-            ct, st = np.cos(t), np.sin(t)
             num = -(np.outer(ct, planes[:, 0]) + np.outer(st, planes[:, 1]))
             with np.errstate(divide="ignore", invalid="ignore"):
                 cross = np.arctan(num / planes[:, 2])
-            cross = np.where(np.abs(planes[:, 2]) > 1e-14, cross, -np.pi / 2)
-            edges = np.sort(np.concatenate([uniform, cross], axis=1), axis=1)
-        else:
-            edges = uniform
+            extra.append(np.where(np.abs(planes[:, 2]) > 1e-14, cross, -np.pi / 2))
+        if quadrics.size:
+            qa = (np.outer(ct * ct, quadrics[:, 0, 0]) + np.outer(st * st, quadrics[:, 1, 1])
+                  + 2 * np.outer(ct * st, quadrics[:, 0, 1]))
+            qb = np.outer(ct, quadrics[:, 0, 2]) + np.outer(st, quadrics[:, 1, 2])
+            qc = np.broadcast_to(quadrics[:, 2, 2], qa.shape)
+            disc = qb * qb - qa * qc
+            with np.errstate(divide="ignore", invalid="ignore"):
+                root = np.sqrt(np.where(disc >= 0, disc, np.nan))
+                big = np.abs(qc) > 1e-14
+                s1 = np.where(big, (-qb + root) / qc, -qa / (2 * qb))
+                s2 = np.where(big, (-qb - root) / qc, np.nan)
+            for sr in (s1, s2):
+                extra.append(np.where(np.isfinite(sr), np.arctan(sr), -np.pi / 2))
+        edges = np.sort(np.concatenate(extra, axis=1), axis=1) if len(extra) > 1 else uniform
         lo, hi = edges[:, :-1], edges[:, 1:]                          # (T, P)
         p = (0.5 * (lo + hi))[..., None] + 0.5 * (hi - lo)[..., None] * _GL8_X
         wp = 0.5 * (hi - lo)[..., None] * _GL8_W                       # (T, P, 8)
@@ -135,15 +153,28 @@ def sphere_integral(f: Callable[[np.ndarray], np.ndarray], theta_breaks: np.ndar
 
 
 def locate_switches(key: Callable[[np.ndarray], np.ndarray], lo: np.ndarray, hi: np.ndarray,
-                    *, iters: int = 55) -> np.ndarray:
-    """Bisection for the angle where key(t) changes between lo (key(lo) = k_lo) and hi (rad);
-    vectorised over the intervals. Returns the switch angles (to ~ (hi - lo) 2^-iters)."""
+                    *, iters: int = 55, rounds: int = 16) -> np.ndarray:
+    """Every angle in (lo, hi) where key(t) changes, for intervals lo < hi (rad), vectorised.
+
+    Bisection brackets the first change after lo (to ~ (hi - lo) 2^-iters); if the key just
+    past it still differs from key(hi), the rest of the interval is searched again (up to
+    ``rounds`` changes per interval). Returns the switch angles, sorted.
+    """
     lo = np.asarray(lo, float).copy()
     hi = np.asarray(hi, float).copy()
-    k_lo = key(lo)
-    for _ in range(iters):
-        mid = 0.5 * (lo + hi)
-        same = key(mid) == k_lo
-        lo = np.where(same, mid, lo)
-        hi = np.where(same, hi, mid)
-    return 0.5 * (lo + hi)
+    k_end = key(hi)
+    found = []
+    for _ in range(rounds):
+        if lo.size == 0:
+            break
+        a, b = lo.copy(), hi.copy()
+        k_lo = key(a)
+        for _ in range(iters):
+            mid = 0.5 * (a + b)
+            same = key(mid) == k_lo
+            a = np.where(same, mid, a)
+            b = np.where(same, b, mid)
+        found.append(0.5 * (a + b))
+        more = (key(b) != k_end) & (b < hi)
+        lo, hi, k_end = b[more], hi[more], k_end[more]
+    return np.sort(np.concatenate(found)) if found else np.zeros(0)
