@@ -15,6 +15,10 @@ y^T K F0 u >= 0 for every extreme ray y of {y >= 0 : (K N)^T y = 0} (also enumer
 The radius is r = 1 / t*; the primal point (forces, torques) at u comes from the basis of
 the maximising dual vertex.
 
+l2_per_robot (m >= 3) -- no closed form is used: each direction is one small second-order
+cone program  max s  s.t.  C lam + K F0 d s >= 0,  ||P_i (A_i d s + G_i lam)|| <= 1,  solved with
+Clarabel (tolerances 1e-10). This is the one slow path (about 0.1-0.2 ms a direction).
+
 l2_per_robot (m = 2) -- min_lam max(||w_1||, ||w_2||) over the admissible lam equals
 max over theta in [0, 1] of g(theta) = min_lam theta ||w_1||^2 + (1 - theta) ||w_2||^2 (a
 convex-concave minimax), g is concave with g'(theta) = ||w_1||^2 - ||w_2||^2 at the inner
@@ -48,9 +52,7 @@ def make_solver(system: System):
     if system.spec.torque_norm == "linf":
         return LinfSolver(system, balance)
     if system.m != 2:
-        raise ConfigError("torque_norm", f"l2_per_robot with policy {system.spec.policy} is "
-                          f"implemented for 2 robots, got {system.m}",
-                          choices=["l2", "linf"], got="l2_per_robot")
+        return ConicPerRobotSolver(system, balance)
     return PerRobotSolver(system, balance)
 
 
@@ -251,3 +253,62 @@ class PerRobotSolver(_ExactBase):
         best_norm = np.where(feas, best_norm, np.inf)
         idx = np.where(feas, idx, -1)
         return Selection(idx, F_best, W_best, best_norm, [self.map] * len(self.subsets))
+
+
+class ConicPerRobotSolver(_ExactBase):
+    """l2_per_robot optimal sets for any number of robots, one Clarabel SOCP per direction."""
+
+    def __init__(self, system: System, balance: str):
+        import clarabel
+        from scipy import sparse
+
+        super().__init__(system, balance)
+        self._clarabel, self._sparse = clarabel, sparse
+        s = system
+        A = np.vstack([s.P[i] @ (s.T + s.S @ self.F0)[sl] for i, sl in enumerate(s.slices)])
+        G = np.vstack([s.P[i] @ (s.S @ self.N)[sl] for i, sl in enumerate(s.slices)])
+        self.A, self.G = A, G
+        self.C, self.KF0 = self.K @ self.N, self.K @ self.F0
+        st = clarabel.DefaultSettings()
+        st.verbose = False
+        st.tol_gap_abs = st.tol_gap_rel = st.tol_feas = 1e-10
+        st.max_iter = 200
+        self.settings = st
+
+    def _solve_one(self, d: np.ndarray) -> tuple[float, np.ndarray]:
+        """(s*, lam*) of max s for one direction d (3,)."""
+        s, p = self.system, self.p
+        sp, cl = self._sparse, self._clarabel
+        nx = 1 + p
+        rows = [np.hstack([-(self.KF0 @ d)[:, None], -self.C])]
+        b = [np.zeros(self.C.shape[0])]
+        cones = [cl.NonnegativeConeT(self.C.shape[0])]
+        for sl in s.slices:
+            blk = np.hstack([(self.A[sl] @ d)[:, None], self.G[sl]])
+            rows.append(np.vstack([np.zeros((1, nx)), -blk]))
+            b.append(np.concatenate([[1.0], np.zeros(blk.shape[0])]))
+            cones.append(cl.SecondOrderConeT(blk.shape[0] + 1))
+        Amat = sp.csc_matrix(np.vstack(rows))
+        q = np.zeros(nx)
+        q[0] = -1.0
+        P = sp.csc_matrix((nx, nx))
+        sol = cl.DefaultSolver(P, q, Amat, np.concatenate(b), cones, self.settings).solve()
+        x = np.asarray(sol.x)
+        return max(float(x[0]), 0.0), x[1:]
+
+    def __call__(self, U: np.ndarray) -> Selection:
+        s = self.system
+        n = U.shape[0]
+        feas = self.feasible(U)
+        F = np.zeros((n, 2 * s.m))
+        scale = np.zeros(n)
+        for k in np.flatnonzero(feas):
+            sk, lam = self._solve_one(U[k])
+            if sk > 0:
+                scale[k] = sk
+                F[k] = U[k] @ self.F0.T + lam @ self.N.T / sk
+        ok = scale > 0
+        W = s.torques(U, F)
+        with np.errstate(divide="ignore"):
+            norm = np.where(ok, 1.0 / np.where(ok, scale, 1.0), np.inf)
+        return Selection(np.where(ok, 0, -1), F, W, norm, [self.map])

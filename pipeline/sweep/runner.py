@@ -260,6 +260,21 @@ def check_out_dir(cfg: SweepConfig, out_dir: str | Path, *, fresh: bool) -> None
     Dataset(out_dir).check(manifest_for(cfg), fresh=fresh)
 
 
+def _write_results(results, *, cfg: SweepConfig, pending: Sequence[Batch], dataset: Dataset,
+                   meta: dict[str, str], bar) -> None:
+    """Write each batch's parts as its result arrives (memory: one batch at a time)."""
+    axis_kinds = cfg.axis_kinds
+    schema = cases_schema(axis_kinds)
+    by_index = {b.index: b for b in pending}
+    for result in results:
+        batch = by_index[result.index]
+        tables = {"cases": cases_table(batch, result.outcomes, schema=schema,
+                                       axis_kinds=axis_kinds),
+                  "regions": result.regions, "boundary": result.boundary}
+        dataset.write_batch(batch.index, tables, meta)
+        bar.update(len(batch.cases))
+
+
 def run_sweep(cfg: SweepConfig, *, out_dir: str | Path, workers: int | None = None,
               backend: str | None = None, address: str | None = None, fresh: bool = False,
               progress: bool = True, case_factory: CaseFactory | None = None) -> RunSummary:
@@ -280,11 +295,8 @@ def run_sweep(cfg: SweepConfig, *, out_dir: str | Path, workers: int | None = No
     done = dataset.done_batches([len(b.cases) for b in batches])
     _warn_if_code_changed(previous, code, n_done=len(done))
     pending = [b for b in batches if b.index not in done]
-    axis_kinds = cfg.axis_kinds
-    schema = cases_schema(axis_kinds)
     meta = provenance(config_text=cfg.text, resolved=cfg.resolved(),
                       config_hash=manifest.config_hash, code=code)
-    by_index = {b.index: b for b in pending}
     initial = sum(len(b.cases) for b in batches if b.index in done)
     with _progress(total=len(cfg.cases), initial=initial, desc=cfg.name,
                    enabled=progress) as bar:
@@ -293,13 +305,8 @@ def run_sweep(cfg: SweepConfig, *, out_dir: str | Path, workers: int | None = No
                 results = joblib.Parallel(n_jobs=n_jobs, return_as="generator_unordered")(
                     joblib.delayed(run_batch)(b, samples=cfg.samples, factory=case_factory)
                     for b in pending)
-                for result in results:
-                    batch = by_index[result.index]
-                    tables = {"cases": cases_table(batch, result.outcomes, schema=schema,
-                                                   axis_kinds=axis_kinds),
-                              "regions": result.regions, "boundary": result.boundary}
-                    dataset.write_batch(batch.index, tables, meta)
-                    bar.update(len(batch.cases))
+                _write_results(results, cfg=cfg, pending=pending, dataset=dataset, meta=meta,
+                               bar=bar)
     dataset.finish(manifest)
     return RunSummary(out_dir=Path(out_dir), n_cases=len(cfg.cases), n_batches=len(batches),
                       computed_batches=len(pending), status_counts=_status_counts(dataset))
