@@ -119,6 +119,13 @@ def _mib(x) -> str:
     return "n/a" if not x else f"{x / 2**20:.0f} MiB"
 
 
+def _floor_detail(fl: dict) -> str:
+    if fl.get("plain_write_s") is None:
+        return ""
+    return (f" (plain pq.write_table without fsync/rename {fl['plain_write_s']:.2f} s, "
+            f"encoding to memory only {fl['encode_only_s']:.2f} s)")
+
+
 def _f(x, fmt="{:.3g}") -> str:
     return "n/a" if x is None else fmt.format(x)
 
@@ -297,7 +304,7 @@ def summary_md(res: dict) -> str:
             L.append(f"- Parquet floor at full samples ({fl['n_cases']} cases = the pilot's rows "
                      f"replicated in {fl['n_batches']} batches, {fl['rows']['boundary']} boundary "
                      f"rows, {fl['bytes'] / 2**20:.1f} MiB): {fl['write_s']:.2f} s = "
-                     f"{fl['cases_per_s']:.0f} cases/s\n")
+                     f"{fl['cases_per_s']:.0f} cases/s" + _floor_detail(fl) + "\n")
         L.append(f"{sw['n_cases']} cases, samples {sw['samples']}:\n")
         L.append("| workers | wall s | cases/s | CPU user+sys s (tree) | peak tree RSS | load before |\n"
                  "|---|---|---|---|---|---|")
@@ -310,7 +317,7 @@ def summary_md(res: dict) -> str:
         fl = sw["floor"]
         L.append(f"Parquet floor (same rows, {fl['rows']['boundary']} boundary rows, "
                  f"{fl['bytes'] / 2**20:.1f} MiB in {fl['n_batches']} batches): {fl['write_s']:.2f} s "
-                 f"= {fl['cases_per_s']:.0f} cases/s.\n")
+                 f"= {fl['cases_per_s']:.0f} cases/s" + _floor_detail(fl) + ".\n")
 
     mem = res.get("memory")
     if mem:

@@ -12,7 +12,8 @@ as a subprocess with 1 and 2 workers (loky); cases/s = cases / wall time of the 
 Floor: the same rows (every part of every table of the dataset just written, read back into
 memory first) are written again with the project's own ``Dataset.write_batch`` (zstd, fsync,
 atomic rename, as the runner does), batch by batch; cases/s = cases / median write time of
-3 repeats. At full samples the rows come from the pilot sweep's cases, replicated to the
+3 repeats. Breakdown: the same tables with plain ``pq.write_table`` (no fsync, no rename), and
+encoded to memory only. At full samples the rows come from the pilot sweep's cases, replicated to the
 benchmark's batch size and case count.
 
 Pilot: when the full-sample sweep (planar 720, spatial 642, sections 360) of the requested
@@ -99,16 +100,21 @@ def _meta(table) -> dict:
 
 
 def parquet_floor(batches: list[dict], n_cases: int, workdir: Path, *, repeats: int = 3) -> dict:
-    """Write ``batches`` (dicts table -> pyarrow Table) with ``Dataset.write_batch``."""
-    from pipeline.storage.parquet import Dataset
+    """Write ``batches`` (dicts table -> pyarrow Table) with ``Dataset.write_batch``; for a
+    breakdown also the same tables with plain ``pq.write_table`` (zstd) to files without
+    fsync or rename, and encoded into memory only (``pa.BufferOutputStream``)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    from pipeline.storage.parquet import Dataset, TABLES
 
     meta = _meta(batches[0]["cases"])
-    times = []
+    times, plain, encode = [], [], []
+    bytes_ = 0
     for k in range(repeats):
         target = workdir / f"floor-{k}"
         shutil.rmtree(target, ignore_errors=True)
         ds = Dataset(target)
-        for t in ("cases", "regions", "boundary"):
+        for t in TABLES:
             ds.table_dir(t).mkdir(parents=True, exist_ok=True)
         t0 = time.perf_counter()
         for i, b in enumerate(batches):
@@ -116,9 +122,24 @@ def parquet_floor(batches: list[dict], n_cases: int, workdir: Path, *, repeats: 
         times.append(time.perf_counter() - t0)
         bytes_ = sum(f.stat().st_size for f in target.rglob("*.parquet"))
         shutil.rmtree(target, ignore_errors=True)
-    rows = {t: sum(b[t].num_rows for b in batches) for t in ("cases", "regions", "boundary")}
+        target.mkdir(parents=True)
+        t0 = time.perf_counter()
+        for i, b in enumerate(batches):
+            for t in TABLES:
+                pq.write_table(b[t].replace_schema_metadata(meta), target / f"{t}-{i}.parquet",
+                               compression="zstd")
+        plain.append(time.perf_counter() - t0)
+        shutil.rmtree(target, ignore_errors=True)
+        t0 = time.perf_counter()
+        for b in batches:
+            for t in TABLES:
+                sink = pa.BufferOutputStream()
+                pq.write_table(b[t].replace_schema_metadata(meta), sink, compression="zstd")
+        encode.append(time.perf_counter() - t0)
+    rows = {t: sum(b[t].num_rows for b in batches) for t in TABLES}
     med = statistics.median(times)
     return {"write_s": med, "write_s_min": min(times), "repeats": repeats,
+            "plain_write_s": statistics.median(plain), "encode_only_s": statistics.median(encode),
             "n_cases": n_cases, "n_batches": len(batches), "rows": rows, "bytes": bytes_,
             "cases_per_s": n_cases / med}
 

@@ -247,13 +247,11 @@ def test_class_b_squeeze_case_III():
         np.testing.assert_allclose(r, [S.paper_radius(spec, u) for u in U[::7]], rtol=1e-9, atol=1e-14)
 
 
-@pytest.mark.parametrize("policy", ["class_B", "class_C"])
-@pytest.mark.parametrize("pusher", ["1", "2", "best"])
+@pytest.mark.parametrize("policy, pusher", [("class_B", "1"), ("class_B", "2"), ("class_B", "best"),
+                                            ("class_C", "best")])
 def test_l2_per_robot_is_intersection_of_per_robot_sets(policy, pusher):
     """With the same force map, the l2_per_robot radius is min_i 1/||w_i||. The forces are
     taken from the l2 case at each direction and the torques recomputed independently."""
-    if policy == "class_C" and pusher != "best":
-        pytest.skip("class_b_pusher is a class-B option")
     rng = np.random.default_rng(11)
     for spec in (S.case_I_spec(0.3, 0.7, policy, class_b_pusher=pusher),
                  S.case_III_spec(policy=policy, class_b_pusher=pusher, class_b_squeeze="normal"),

@@ -316,7 +316,6 @@ def test_foreign_tables_raise(tmp_path):
         build_report(root)
 
 
-@pytest.mark.skipif(not (ROOT / "pipeline" / "cli.py").is_file(), reason="no CLI yet")
 def test_cli_report_bad_dir_exits_2(tmp_path, dataset):
     r = subprocess.run([sys.executable, "-m", "pipeline", "report", str(tmp_path / "bad")],
                        capture_output=True, text=True, cwd=ROOT)

@@ -23,6 +23,8 @@ from pipeline.mechanics import exact
 AREA_RTOL = 1e-12
 VOLUME_RTOL = 1e-4
 SWITCH_GRID = 2880
+MAX_KINK_PLANES = 96
+CHUNK = 32768
 
 
 @dataclass(frozen=True)
@@ -82,9 +84,14 @@ class Case:
         U = np.atleast_2d(np.asarray(U, float))
         if U.ndim != 2 or U.shape[1] != 3:
             raise ValueError(f"directions must have shape (N, 3), got {U.shape}")
+        if U.shape[0] > CHUNK:                          # bound the memory of one evaluation
+            parts = [self._select(U[k:k + CHUNK], details=details) for k in range(0, U.shape[0], CHUNK)]
+            cat = lambda name: (None if getattr(parts[0], name) is None
+                                else np.concatenate([getattr(p, name) for p in parts]))
+            return pol.Selection(cat("index"), cat("forces"), cat("torques"), cat("norm"), parts[0].maps)
         if self._linear:
             return pol.select(self.system, self._compiled, U, details=details)
-        return self._solver(U)
+        return self._solver(U, details=details)
 
     def radius(self, directions) -> np.ndarray:
         """r(d) for directions (N, 3): (N,) radii; 0 where no admissible distribution."""
@@ -220,9 +227,28 @@ class Case:
                 if cs.stage.rule == "least_squeeze":
                     sq = cs.squeeze
                     rows.append((sq[:, None, :] - sq[None, :, :]).reshape(-1, 3))
+            kinks = []
+            for cs in self._compiled:
+                if cs.lin is not None:                  # linf kinks: |w_j| = |w_k| in one map
+                    j, k = np.triu_indices(cs.lin.shape[1], 1)
+                    kinks += [(cs.lin[:, j] - cs.lin[:, k]).reshape(-1, 3),
+                              (cs.lin[:, j] + cs.lin[:, k]).reshape(-1, 3)]
             h = np.vstack(rows) if rows else np.zeros((0, 3))
+            kink = np.vstack(kinks) if kinks else np.zeros((0, 3))
         else:
             h = self._solver.feas
+            kink = np.zeros((0, 3))
+            if isinstance(self._solver, exact.LinfSolver):  # t* = max_k h_k . u kinks
+                hk = self._solver.h
+                j, k = np.triu_indices(len(hk), 1)
+                kink = hk[j] - hk[k]
+        h = self._normalise_planes(h)
+        kink = self._normalise_planes(kink)
+        # every plane adds a latitude panel on every meridian: kinks only while they are few
+        return np.vstack([h, kink]) if len(kink) <= MAX_KINK_PLANES else h
+
+    @staticmethod
+    def _normalise_planes(h: np.ndarray) -> np.ndarray:
         h = h[np.linalg.norm(h, axis=1) > 1e-12]
         h = h / np.linalg.norm(h, axis=1)[:, None]
         h = h * np.where(h[:, 2:3] < 0, -1.0, 1.0)

@@ -142,18 +142,22 @@ class LinfSolver(_ExactBase):
             for yb, cb in zip(y[ok], ch[ok]):
                 h.append(-(yb @ Cu[cb]))
                 bases.append(cb)
-        self.h = np.array(h)                             # t*(u) = max_k h_k . u
-        self.bases = np.array(bases)
+        h, keep = np.unique(np.round(np.array(h), 12), axis=0, return_index=True)
+        self.h = np.array(h)                             # t*(u) = max_k h_k . u (distinct)
+        self.bases = np.array(bases)[keep]
         self.R, self.Cu, self.dim, self.ks = R, Cu, dim, ks
         # primal point of each dual vertex's basis: x = X_k u
         self.X = np.linalg.solve(R[self.bases], Cu[self.bases])   # (nv, dim, 3)
 
-    def __call__(self, U: np.ndarray) -> Selection:
+    def __call__(self, U: np.ndarray, *, details: bool = True) -> Selection:
         s = self.system
         n = U.shape[0]
         feas = self.feasible(U)
         vals = U @ self.h.T                              # (N, nv)
         tmax = vals.max(axis=1)
+        if not details:
+            return Selection(np.where(feas, np.argmax(vals, axis=1), -1), None, None,
+                             np.where(feas, tmax, np.inf), [self.map] * len(self.h))
         # among (near-)maximising vertices, take one whose primal point is feasible
         tol = 1e-9 * np.maximum(np.abs(tmax), 1e-300)
         near = vals >= (tmax - tol)[:, None]
@@ -223,7 +227,7 @@ class PerRobotSolver(_ExactBase):
             idx = np.where(better, j, idx)
         return lam_best, idx
 
-    def __call__(self, U: np.ndarray) -> Selection:
+    def __call__(self, U: np.ndarray, *, details: bool = True) -> Selection:
         s = self.system
         n = U.shape[0]
         feas = self.feasible(U)
@@ -296,7 +300,7 @@ class ConicPerRobotSolver(_ExactBase):
         x = np.asarray(sol.x)
         return max(float(x[0]), 0.0), x[1:]
 
-    def __call__(self, U: np.ndarray) -> Selection:
+    def __call__(self, U: np.ndarray, *, details: bool = True) -> Selection:
         s = self.system
         n = U.shape[0]
         feas = self.feasible(U)
