@@ -1,6 +1,6 @@
 """Sweep files: load, validate and expand into cases.
 
-A sweep file (see ``docs/config.md`` for the full reference)::
+A sweep file (see the README for the full reference)::
 
     name: paper                    # [A-Za-z0-9_-]+ ; the dataset goes to data/<name>/
     samples: {planar: 720, spatial: 642, sections: 360}
