@@ -51,13 +51,23 @@ systems:
   case-III:        # 3-link arms, general: robot 1's last link meets the object at 45 deg
     sweep:
       mu: [[0.5, 0.5]]
-    robots:
+    robots: &case_III_robots
       - links: *three_links
         q_deg: [90, -90, 45]
         contact: {point: [-0.5, 0.0], normal_deg: 45}
       - links: *three_links
         q_deg: [90, 45, 45]
         contact: {point: [0.5, 0.0], normal_deg: 180}
+  # Case III with the class-B squeeze along the other robot's normal (method.md section 5):
+  # the reading under which both robots can be class-B pushers in region P1P2. Pushers 1 and
+  # 2 alone give the two class-B boundaries; best is their pointwise larger radius.
+  case-III-normal-squeeze:
+    class_b_squeeze: normal
+    sweep:
+      mu: [[0.5, 0.5]]
+      policy: [class_B]
+      class_b_pusher: [best, "1", "2"]
+    robots: *case_III_robots
 
 report:
   figures:
@@ -71,3 +81,4 @@ report:
     - {id: "Fig. 15b", system: case-II, policy: class_C, mu: [0.1, 0.9]}
     - {id: "Fig. 17", system: case-III, policy: class_B, mu: [0.5, 0.5]}
     - {id: "Fig. 18", system: case-III, policy: class_C, mu: [0.5, 0.5]}
+    - {id: "Fig. 17 (normal squeeze)", system: case-III-normal-squeeze, policy: class_B, class_b_pusher: best, mu: [0.5, 0.5]}

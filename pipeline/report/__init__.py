@@ -184,11 +184,11 @@ def build_report(data_dir, out_dir=None) -> Path:
         if not len(ok):
             blocks.append(("p", f"{system}, mu = {fr}: no ok case; no overlay."))
             continue
-        ids = [ok[ok["policy"] == p]["case_id"].iloc[0] for p in F.policy_order(ok["policy"])]
+        ids = [cid for p in F.policy_order(ok["policy"]) for cid in ok[ok["policy"] == p]["case_id"]]
         fig = F.overlay_figure(ds, ids, title)
         paths = F.save(fig, fig_dir, f"overlay-{_slug(system)}-{_slug(fr)}")
         cap = f"{system}, mu = {fr}: alpha = 0 boundaries of " + ", ".join(
-            F.policy_order(ok["policy"])) + "."
+            F.variant_label(r) for _, r in ok.set_index("case_id").loc[ids].iterrows()) + "."
         if len(bad):
             cap += " Not shown (failed): " + ", ".join(
                 f"{r['policy']} ({r['status']})" for _, r in bad.iterrows()) + "."

@@ -312,8 +312,14 @@ def claim_p1p2(ds: Dataset, ids: dict) -> Claim:
     if "III" not in ids:
         return Claim("p1p2", stmt, NOT_TESTABLE, "case III is missing.")
     s = ids["III"]
-    c = ds.cases[(ds.cases["system"] == s) & (ds.cases["status"] == "ok")
-                 & (ds.cases["policy"] == "class_B")]
+    # case III and every system with the same arms and contacts (e.g. another squeeze option)
+    ok = ds.cases[(ds.cases["status"] == "ok") & (ds.cases["policy"] == "class_B")]
+    ref = next((x for x in ds.cases.loc[ds.cases["system"] == s, "spec"] if x), {})
+    strip = lambda robots: [{**r, "contact": {k: v for k, v in (r.get("contact") or {}).items()
+                                              if k != "mu"}} for r in robots or []]
+    same = {t for t, sp in zip(ok["system"], ok["spec"])
+            if t == s or (sp and strip(sp.get("robots")) == strip(ref.get("robots")))}
+    c = ok[ok["system"].isin(same)]
     if not len(c):
         return Claim("p1p2", stmt, NOT_TESTABLE, "no ok class_B result for case III.")
     rows = []
@@ -353,14 +359,19 @@ def claim_p1p2(ds: Dataset, ids: dict) -> Claim:
     cl = t[t["class_b_squeeze"] == "contact_line"]
     nm = t[t["class_b_squeeze"] == "normal"]
     parts = []
+    # a boundary per pusher: pusher 1 and pusher 2 each realise P1P2 pieces in some case of
+    # the same squeeze option (class_b_pusher best shows only the larger of the two)
+    union = lambda g: {p for x in g["pushers"] for p in str(x).split(", ") if p in ("1", "2")}
+    both = {name: {"1", "2"} <= union(g) for name, g in (("contact_line", cl), ("normal", nm))}
     for name, g in (("contact_line", cl), ("normal", nm)):
         if len(g):
-            parts.append(f"class_b_squeeze {name}: P1P2 pushers {', '.join(sorted(set(g['pushers'])))}"
-                         f" ({int(g['both'].sum())} of {len(g)} cases with both)")
+            per = ", ".join(f"{r['class_b_pusher']} -> {r['pushers']}" for _, r in g.iterrows())
+            parts.append(f"class_b_squeeze {name}: P1P2 pushers by class_b_pusher ({per}); "
+                         f"{'both' if both[name] else 'one'} pusher(s) realised")
     summ = "; ".join(parts) + "." + geom
-    if len(nm) and nm["both"].any():
+    if len(nm) and both["normal"]:
         verdict = SHOWN + " (under class_b_squeeze: normal)"
-        if len(cl) and not cl["both"].any():
+        if len(cl) and not both["contact_line"]:
             summ += " Under the default contact_line squeeze only one pusher is realised."
     elif len(nm):
         verdict = NOT_SHOWN

@@ -296,9 +296,21 @@ def case_figure(ds: Dataset, case_id: str, fig_id: str | None = None,
 
 # ------------------------------------------------------------------------------- overlay
 
+VARIANT_LS = [(0, (1, 1)), (0, (5, 1, 1, 1)), (0, (3, 2))]
+
+
+def variant_label(row) -> str:
+    """The policy name, plus the options that differ from their defaults."""
+    from pipeline.report.load import OPTION_DEFAULTS
+    extra = [f"{k.replace('class_b_', '')} {row[k]}" for k, v in OPTION_DEFAULTS.items()
+             if k in row.index and isinstance(row[k], str) and row[k] and row[k] != v]
+    return row["policy"] + (f" ({', '.join(extra)})" if extra else "")
+
+
 def overlay_figure(ds: Dataset, case_ids: list[str], title: str) -> plt.Figure:
     """alpha = 0 boundaries of several cases (one per policy) in one (ax, ay) plot."""
     rows = ds.cases.set_index("case_id").loc[case_ids]
+    seen: dict[str, int] = {}
     with plt.rc_context(RC):
         fig, ax = plt.subplots(figsize=(5.2, 3.8), layout="constrained")
         xs, ys = [0.0], [0.0]
@@ -308,8 +320,14 @@ def overlay_figure(ds: Dataset, case_ids: list[str], title: str) -> plt.Figure:
                 continue
             s = planar_samples(b)
             x, y = _closed(s["ax"], s["ay"])
-            st = POLICY_STYLE.get(row["policy"], dict(color="grey", ls="-"))
-            ax.plot(x, y, lw=1.3, label=row["policy"], gid=f"overlay-{cid}", **st)
+            st = dict(POLICY_STYLE.get(row["policy"], dict(color="grey", ls="-")))
+            label = variant_label(row)
+            n_before = seen.setdefault(row["policy"], 0)
+            seen[row["policy"]] += 1
+            if n_before:                              # a variant of a policy already drawn
+                st["ls"] = VARIANT_LS[(n_before - 1) % len(VARIANT_LS)]
+                st["alpha"] = 0.8
+            ax.plot(x, y, lw=1.3, label=label, gid=f"overlay-{cid}", **st)
             xs += [float(np.nanmin(x)), float(np.nanmax(x))]
             ys += [float(np.nanmin(y)), float(np.nanmax(y))]
         # the data's bounding box (with the origin), equal aspect

@@ -29,6 +29,9 @@ FIXED_CASE_COLUMNS = (
 )
 #: axes that get their own treatment (friction pairs, policies) rather than sweep line plots
 SPECIAL_AXES = ("mu", "policy")
+#: option axes: variants of a policy (shown side by side, never averaged or masked away)
+OPTION_AXES = ("class_b_pusher", "class_b_squeeze", "torque_norm")
+OPTION_DEFAULTS = {"class_b_pusher": "best", "class_b_squeeze": "contact_line", "torque_norm": "l2"}
 REQUIRED = {
     "cases": ("case_id", "system", "policy", "status"),
     "regions": ("case_id", "region", "theta_start_deg", "theta_end_deg"),
@@ -82,8 +85,9 @@ class Dataset:
         return out
 
     def other_axes(self) -> list[str]:
-        """Sweep axes besides mu and policy that are present as columns (any type)."""
-        return [a for a in self.sweep_axes if a not in SPECIAL_AXES and a in self.cases.columns]
+        """Sweep axes besides mu, policy and the policy options that are present as columns."""
+        return [a for a in self.sweep_axes
+                if a not in SPECIAL_AXES + OPTION_AXES and a in self.cases.columns]
 
     def base_value(self, system: str, axis: str):
         """The system's unswept value of ``axis`` (from the resolved config), or None."""
