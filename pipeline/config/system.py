@@ -26,9 +26,11 @@ from collections.abc import Mapping, Sequence
 
 from pipeline.errors import ConfigError
 from pipeline.mechanics.spec import (
+    BALANCES,
     CLASS_B_PUSHERS,
     CLASS_B_SQUEEZES,
     POLICIES,
+    POLICY_BALANCE,
     TORQUE_NORMS,
     CaseSpec,
     RobotSpec,
@@ -46,7 +48,7 @@ BUILTIN_DEFAULTS = {
 }
 #: top-level keys that set one option of the case (sweepable without a dotted path)
 OPTION_KEYS = ("policy", "torque_norm", "class_b_pusher", "class_b_squeeze", "mu")
-SYSTEM_KEYS = ("name", "object", "robots") + OPTION_KEYS
+SYSTEM_KEYS = ("name", "object", "robots", "balance") + OPTION_KEYS
 OBJECT_KEYS = ("mass", "inertia")
 ROBOT_KEYS = ("links", "q_deg", "contact")
 LINK_KEYS = ("length", "mass", "com", "inertia", "torque_limit")
@@ -324,6 +326,14 @@ def resolve_case(d: Mapping, *, source: str | None = None, key: str = "") -> Cas
     full = merge_defaults(BUILTIN_DEFAULTS, d)
     mass, inertia = _object(full["object"], join_key(key, "object"), source)
     policy = check_choice(full["policy"], join_key(key, "policy"), POLICIES, source=source)
+    if "balance" in full:                      # optional: must agree with the policy's
+        balance = check_choice(full["balance"], join_key(key, "balance"), BALANCES, source=source)
+        if balance != POLICY_BALANCE[policy]:
+            raise ConfigError(join_key(key, "balance"),
+                              f"policy {policy} uses {POLICY_BALANCE[policy]} balance, got {balance}",
+                              expected="the policy's balance (class_B, class_C, optimal_force: "
+                                       "force; optimal_wrench, min_squeeze: wrench) or no key",
+                              source=source)
     robots = _robots(full, key, source)
     if policy in TWO_ROBOT_POLICIES and len(robots) != 2:
         raise ConfigError(join_key(key, "robots"),
