@@ -176,7 +176,9 @@ def targets(res: dict) -> list[dict]:
                         "met": None})
         if sw.get("speedup_2_vs_1") is not None:
             out.append({"target": "2 workers >= 1.8x 1 worker",
-                        "value": f"{sw['speedup_2_vs_1']:.2f}x ({sw['n_cases']} cases, {sw['samples']})",
+                        "value": f"{sw['speedup_2_vs_1']:.2f}x ({sw['n_cases']} cases, {sw['samples']}; "
+                                 f"1-min load before the runs: "
+                                 f"{'/'.join(str((r.get('loadavg_before') or ['?'])[0]) for r in sw['runs'].values())})",
                         "met": sw["speedup_2_vs_1"] >= 1.8})
     mem = res.get("memory")
     if mem and mem.get("runs"):
@@ -306,7 +308,9 @@ def summary_md(res: dict) -> str:
                      f"rows, {fl['bytes'] / 2**20:.1f} MiB): {fl['write_s']:.2f} s = "
                      f"{fl['cases_per_s']:.0f} cases/s" + _floor_detail(fl) + "\n")
         L.append(f"{sw['n_cases']} cases, samples {sw['samples']}:\n")
-        L.append("| workers | wall s | cases/s | CPU user+sys s (tree) | peak tree RSS | load before |\n"
+        L.append("| workers | wall s | cases/s | CPU user+sys s (rusage: the CLI process and the "
+                 "children it waited for; loky workers are not reaped, so not counted) | "
+                 "peak tree RSS | load before |\n"
                  "|---|---|---|---|---|---|")
         for w, r in sw["runs"].items():
             L.append(f"| {w} | {r['wall_s']:.1f} | {r['cases_per_s']:.1f} | "
@@ -356,6 +360,10 @@ def summary_md(res: dict) -> str:
                 L.append(f"| `{e['function']}` | {e['ncalls']} | {e['tottime_s']:.2f} | "
                          f"{e['cumtime_s']:.2f} |")
             L.append("")
+    if res.get("notes"):
+        L.append("## Notes\n")
+        L += [f"- {n}" for n in res["notes"]]
+        L.append("")
     if res.get("errors"):
         L.append("## Errors\n")
         for k, v in res["errors"].items():

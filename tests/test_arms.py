@@ -23,7 +23,7 @@ def arms(draw, n_min=2, n_max=4):
     length = [draw(fl(0.3, 1.5)) for _ in range(n)]
     mass = [draw(fl(0.1, 3.0)) for _ in range(n)]
     com = [l * draw(fl(0.0, 1.0)) for l in length]
-    inertia = [draw(fl(0.0, 0.5)) for _ in range(n)]
+    inertia = [draw(fl(0.01, 0.5)) for _ in range(n)]   # > 0, as the config requires
     tmax = [draw(fl(0.2, 5.0)) for _ in range(n)]
     q = [draw(fl(-179.0, 179.0)) for _ in range(n)]
     sv = np.linalg.svd(S.jacobian(length, np.deg2rad(q)), compute_uv=False)

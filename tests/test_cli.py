@@ -100,7 +100,7 @@ def test_validate_prints_the_number_of_cases(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "4 cases in 2 batches" in out
     assert cli.main(["validate", str(ROOT / "configs" / "paper.yaml")]) == 0
-    assert "35 cases" in capsys.readouterr().out
+    assert "38 cases" in capsys.readouterr().out
 
 
 def test_sweep_writes_data_name_by_default_and_resumes(tmp_path):

@@ -372,7 +372,11 @@ def test_paper_config_has_the_three_case_studies():
     assert per["case-I"][0].spec.object_inertia == pytest.approx(1 / 6, rel=1e-15)
     ids = [f["id"] for f in cfg.report["figures"]]
     assert ids == ["Fig. 11a", "Fig. 11b", "Fig. 12a", "Fig. 12b", "Fig. 14a", "Fig. 14b",
-                   "Fig. 15a", "Fig. 15b", "Fig. 17", "Fig. 18"]
+                   "Fig. 15a", "Fig. 15b", "Fig. 17", "Fig. 18", "Fig. 17 (normal squeeze)"]
+    normal = [c for c in cfg.cases if c.system == "case-III-normal-squeeze"]
+    assert {(c.spec.class_b_squeeze, c.spec.class_b_pusher, c.spec.policy) for c in normal} == {
+        ("normal", p, "class_B") for p in ("best", "1", "2")}
+    assert all(c.spec.robots == iii.robots for c in normal)
 
 
 def test_example_config_validates_with_linspace_and_mass_axes():

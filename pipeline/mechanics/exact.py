@@ -142,9 +142,10 @@ class LinfSolver(_ExactBase):
             for yb, cb in zip(y[ok], ch[ok]):
                 h.append(-(yb @ Cu[cb]))
                 bases.append(cb)
-        h, keep = np.unique(np.round(np.array(h), 12), axis=0, return_index=True)
-        self.h = np.array(h)                             # t*(u) = max_k h_k . u (distinct)
-        self.bases = np.array(bases)[keep]
+        self.h_all = np.array(h)                         # one row per dual-feasible basis
+        self.bases = np.array(bases)
+        # t*(u) = max_k h_k . u over the distinct rows (degenerate bases repeat them)
+        self.h = np.unique(np.round(self.h_all, 12), axis=0)
         self.R, self.Cu, self.dim, self.ks = R, Cu, dim, ks
         # primal point of each dual vertex's basis: x = X_k u
         self.X = np.linalg.solve(R[self.bases], Cu[self.bases])   # (nv, dim, 3)
@@ -158,6 +159,7 @@ class LinfSolver(_ExactBase):
         if not details:
             return Selection(np.where(feas, np.argmax(vals, axis=1), -1), None, None,
                              np.where(feas, tmax, np.inf), [self.map] * len(self.h))
+        vals = U @ self.h_all.T                          # every basis, for its primal point
         # among (near-)maximising vertices, take one whose primal point is feasible
         tol = 1e-9 * np.maximum(np.abs(tmax), 1e-300)
         near = vals >= (tmax - tol)[:, None]
@@ -170,7 +172,7 @@ class LinfSolver(_ExactBase):
         F = U @ self.F0.T + lam @ self.N.T
         W = s.torques(U, F)
         norm = np.where(feas, s.norm(W), np.inf)
-        index = np.where(feas, k, -1)
+        index = np.where(feas, np.argmax(U @ self.h.T, axis=1), -1)
         maps = [self.map] * len(self.h)
         return Selection(index, F, W, norm, maps)
 
