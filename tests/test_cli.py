@@ -64,8 +64,11 @@ def test_corpus_is_there():
 def corpus_runs(tmp_path_factory) -> dict:
     """``sweep BAD --out DIR/out`` for every bad config, run concurrently in subprocesses,
     each in its own empty working directory: path -> (CompletedProcess, working dir)."""
+    # the directories are made here, one at a time: mktemp is not thread-safe
+    cwds = {path: tmp_path_factory.mktemp(path.stem) for path in BAD}
+
     def one(path: Path):
-        cwd = tmp_path_factory.mktemp(path.stem)
+        cwd = cwds[path]
         return path, (run_cli("sweep", path, "--out", cwd / "out", cwd=cwd), cwd)
 
     with ThreadPoolExecutor(max_workers=4) as pool:

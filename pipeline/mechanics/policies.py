@@ -273,64 +273,85 @@ def compile_stages(system: System, stages: list[Stage]) -> list[CompiledStage]:
     return out
 
 
-def _stage_norms(system: System, cs: CompiledStage, u: np.ndarray) -> np.ndarray:
-    """Torque norm (n, c) of every map of the stage at directions u (n, 3)."""
+def _stage_norms(system: System, cs: CompiledStage, u: np.ndarray, mono: np.ndarray) -> np.ndarray:
+    """Squared torque norm (n, c) of every map of the stage at directions u (n, 3);
+    ``mono`` = monomials(u)."""
     if cs.quad is not None:
-        return np.sqrt(np.maximum(monomials(u) @ cs.quad, 0.0))
+        return mono @ cs.quad
     if cs.quad_robot is not None:
-        mono = monomials(u)
-        return np.sqrt(np.maximum(np.max(mono @ cs.quad_robot, axis=0), 0.0))
+        return np.max(mono @ cs.quad_robot, axis=0)
     if cs.lin is not None:
         c, w = cs.lin.shape[:2]
-        return np.abs(u @ cs.lin.reshape(c * w, 3).T).reshape(-1, c, w).max(axis=2)
+        return np.abs(u @ cs.lin.reshape(c * w, 3).T).reshape(-1, c, w).max(axis=2) ** 2
     out = np.empty((u.shape[0], len(cs.stage.maps)))
     for k, mp in enumerate(cs.stage.maps):
-        out[:, k] = system.norm(system.torques(u, u @ mp.phi.T))
+        out[:, k] = system.norm(system.torques(u, u @ mp.phi.T)) ** 2
     return out
+
+
+def _all_rows_ok(values: np.ndarray, groups: int, tol: np.ndarray) -> np.ndarray:
+    """(n, groups) bool: every row of each consecutive group of columns of ``values``
+    (n, groups * r) is >= -tol (tol (n,)). Counted with a matrix product (fast for small r)."""
+    r = values.shape[1] // max(groups, 1)
+    bad = (values < -tol[:, None]).astype(np.float32)
+    if r == 1:
+        return bad == 0
+    return (bad @ np.kron(np.eye(groups, dtype=np.float32), np.ones((r, 1), np.float32))) == 0
 
 
 def select(system: System, compiled: list[CompiledStage], U: np.ndarray, *,
            details: bool = True) -> Selection:
     """Apply the policy's compiled stages to directions U (N, 3).
 
-    With ``details`` the forces and weighted torques of the chosen map are returned too.
+    Every stage is evaluated on all directions (a few matrix products) and its result kept
+    where the direction is in the stage's scope. With ``details`` the forces and weighted
+    torques of the chosen map are returned too.
     """
     U = np.asarray(U, float)
     n = U.shape[0]
-    unorm = np.linalg.norm(U, axis=1)
-    zero = np.linalg.norm(U[:, :2], axis=1) <= 1e-12 * unorm
+    sq_xy = U[:, 0] ** 2 + U[:, 1] ** 2
+    unorm = np.sqrt(sq_xy + U[:, 2] ** 2)
+    zero = np.sqrt(sq_xy) <= 1e-12 * unorm
+    K = np.vstack([c.cone_rows for c in system.contacts])          # rows per contact
+    per = [len(c.cone_rows) for c in system.contacts]
+    kq = U[:, :2] @ K.T                                            # sign only: m0 > 0
+    qtol = ADMISSIBLE_TOL * np.sqrt(sq_xy)
     incone = np.zeros(n, bool)
-    Q = system.object_force(U)
-    qn = np.maximum(np.linalg.norm(Q, axis=1), 1e-300)
-    for c in system.contacts:
-        incone |= np.all(Q @ c.cone_rows.T >= -ADMISSIBLE_TOL * qn[:, None], axis=1)
+    off = 0
+    for r in per:
+        incone |= np.all(kq[:, off:off + r] >= -qtol[:, None], axis=1)
+        off += r
     scopes = {"zero": zero, "in_cone": ~zero & incone, "outside": ~zero & ~incone,
               "all": np.ones(n, bool)}
+    mono = monomials(U)
+    tol = ADMISSIBLE_TOL * unorm
     index = np.full(n, -1)
-    norm = np.full(n, np.inf)
+    norm2 = np.full(n, np.inf)
     for cs in compiled:
         st = cs.stage
-        idx = np.flatnonzero(scopes[st.scope])
-        if not idx.size or not st.maps:
+        scope = scopes[st.scope]
+        if not st.maps or not scope.any():
             continue
-        u = U[idx]
-        tol = ADMISSIBLE_TOL * unorm[idx]
         c, r = cs.adm.shape[:2]
-        ok = (u @ cs.adm.reshape(c * r, 3).T).reshape(-1, c, r).min(axis=2, initial=np.inf) >= -tol[:, None]
-        nm = np.where(ok, _stage_norms(system, cs, u), np.inf)
+        if r:
+            ok = _all_rows_ok(U @ cs.adm.reshape(c * r, 3).T, c, tol)
+        else:
+            ok = np.ones((n, c), bool)
+        nm = np.where(ok, _stage_norms(system, cs, U, mono), np.inf)
         if st.rule == "best":
             k = np.argmin(nm, axis=1)
         else:
-            sq = np.where(ok, u @ cs.squeeze.T, np.inf)
+            sq = np.where(ok, U @ cs.squeeze.T, np.inf)
             smin = np.min(sq, axis=1)
-            stol = SQUEEZE_RTOL * (np.abs(np.where(np.isfinite(smin), smin, 0.0)) + system.m0 * unorm[idx])
+            stol = SQUEEZE_RTOL * (np.abs(np.where(np.isfinite(smin), smin, 0.0)) + system.m0 * unorm)
             with np.errstate(invalid="ignore"):
                 tie = sq <= (smin + stol)[:, None]
             k = np.argmin(np.where(tie, nm, np.inf), axis=1)
-        best = nm[np.arange(idx.size), k]
+        best = np.take_along_axis(nm, k[:, None], axis=1)[:, 0]
         found = np.isfinite(best)
-        index[idx] = np.where(found, cs.offset + k, -1)
-        norm[idx] = best
+        index = np.where(scope, np.where(found, cs.offset + k, -1), index)
+        norm2 = np.where(scope, best, norm2)
+    norm = np.sqrt(np.maximum(norm2, 0.0))
     maps = [mp for cs in compiled for mp in cs.stage.maps]
     forces = torques = None
     if details:

@@ -55,9 +55,13 @@ def region_labels(contacts: list[Contact], forces: np.ndarray) -> np.ndarray:
     """Region label (object array of str, shape (N,)) of each object force (N, 2);
     ZERO_FORCE where the force vanishes."""
     cones, pushes = direction_flags(contacts, forces)
-    labels = np.array([region_label(c, p) for c, p in zip(cones, pushes)], dtype=object)
-    zero = np.linalg.norm(forces, axis=-1) == 0
-    labels[zero] = ZERO_FORCE
+    m = len(contacts)
+    # each distinct flag pattern is labelled once (at most 4^m patterns)
+    code = (cones.astype(np.int64) @ (1 << np.arange(m))) * (1 << m) + pushes.astype(np.int64) @ (1 << np.arange(m))
+    _, first, inv = np.unique(code, return_index=True, return_inverse=True)
+    names = np.array([region_label(cones[i], pushes[i]) for i in first] + [""], dtype=object)
+    labels = names[inv.reshape(-1)]
+    labels[np.linalg.norm(forces, axis=-1) == 0] = ZERO_FORCE
     return labels
 
 
