@@ -24,7 +24,10 @@ AREA_RTOL = 1e-12
 VOLUME_RTOL = 1e-4
 SWITCH_GRID = 2880
 MAX_KINK_PLANES = 96
-CHUNK = 32768
+CHUNK = 8192
+#: evaluations of r allowed for one volume (fast policies / iterative exact solvers)
+VOLUME_BUDGET = 4_000_000
+VOLUME_BUDGET_SLOW = 400_000
 
 
 @dataclass(frozen=True)
@@ -195,7 +198,9 @@ class Case:
     def _volume(self) -> tuple[float, float]:
         return sphere_integral(lambda d: self.radius(d) ** 3 / 3.0, self._section["breaks"],
                                planes=self._jump_planes(), quadrics=self._kink_quadrics(),
-                               rtol=VOLUME_RTOL)
+                               rtol=VOLUME_RTOL,
+                               max_points=VOLUME_BUDGET if self._linear or isinstance(
+                                   self._solver, exact.LinfSolver) else VOLUME_BUDGET_SLOW)
 
     def _kink_quadrics(self) -> np.ndarray:
         """Quadric cones d^T D d = 0 where r kinks, for linear-map policies: ties between
@@ -256,8 +261,9 @@ class Case:
         return np.unique(np.round(h, 12), axis=0)
 
     def volume(self) -> float:
-        """Volume of the 3-D set (m^2 rad / s^6): two successive refinements agree to 1e-4
-        relative (the returned finer one is more accurate; see sets.sphere_integral)."""
+        """Volume of the 3-D set (m^2 rad / s^6): refined until two successive levels agree to
+        1e-4 relative or the evaluation budget is spent; ``summary()['volume_error']`` is the
+        last difference either way (see sets.sphere_integral)."""
         return self._volume[0]
 
     @property

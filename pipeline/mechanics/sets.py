@@ -80,8 +80,8 @@ def integrate_arcs(f: Callable[[np.ndarray], np.ndarray], starts: np.ndarray, en
 
 def sphere_integral(f: Callable[[np.ndarray], np.ndarray], theta_breaks: np.ndarray, *,
                     planes: np.ndarray | None = None, quadrics: np.ndarray | None = None,
-                    rtol: float = 1e-5,
-                    max_level: int = 4) -> tuple[float, float]:
+                    rtol: float = 1e-5, max_level: int = 4,
+                    max_points: int = 4_000_000) -> tuple[float, float]:
     """int over S^2 of f(d) dOmega, f smooth between the given breaks.
 
     Breaks: meridians at longitudes ``theta_breaks`` (rad), great circles {d : h . d = 0}
@@ -92,8 +92,9 @@ def sphere_integral(f: Callable[[np.ndarray], np.ndarray], theta_breaks: np.ndar
     f takes unit directions (M, 3). Cells: longitude panels between the meridians; on each
     longitude node, latitude panels over [-pi/2, pi/2] split at the latitudes where the
     planes cross that meridian (tan p = -(h_xy . c) / h_a); 8-point Gauss-Legendre in both.
-    All panels are halved each level until two levels agree to rtol.
-    Returns (value, |last - previous|).
+    All panels are halved each level until two levels agree to rtol, or the next level would
+    need more than ``max_points`` evaluations of f. Returns (value, |last - previous|): the
+    second number is the error estimate, also when rtol was not reached.
     """
     tb = np.sort(np.mod(np.asarray(theta_breaks, float), 2 * np.pi))
     if tb.size == 0:
@@ -137,6 +138,8 @@ def sphere_integral(f: Callable[[np.ndarray], np.ndarray], theta_breaks: np.ndar
             for sr in (s1, s2):
                 extra.append(np.where(np.isfinite(sr), np.arctan(sr), -np.pi / 2))
         edges = np.sort(np.concatenate(extra, axis=1), axis=1) if len(extra) > 1 else uniform
+        if prev is not None and edges.size * 8 > max_points:
+            break
         lo, hi = edges[:, :-1], edges[:, 1:]                          # (T, P)
         p = (0.5 * (lo + hi))[..., None] + 0.5 * (hi - lo)[..., None] * _GL8_X
         wp = 0.5 * (hi - lo)[..., None] * _GL8_W                       # (T, P, 8)
