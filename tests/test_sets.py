@@ -3,6 +3,8 @@ ellipsoid wedges built from hand force maps of case I, and against scipy quadrat
 radial function."""
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import scipy.integrate
@@ -182,3 +184,22 @@ def test_area_against_scipy_quad(make):
     assert sum(p.theta_end_deg - p.theta_start_deg for p in pieces) == pytest.approx(360.0, abs=1e-9)
     for p, nxt in zip(pieces, pieces[1:] + pieces[:1]):
         assert abs(((p.theta_end_deg - nxt.theta_start_deg + 180) % 360) - 180) < 1e-7
+
+
+def test_volume_against_dense_independent_quadrature_on_random_systems():
+    """The volume (closed form in latitude for the l2 linear-map policies, tensor quadrature
+    otherwise) against a dense midpoint rule in (longitude, latitude) written here:
+    V = 1/3 sum r^3 cos p dp dt. Kinks and jumps limit the dense rule to ~1e-4."""
+    rng = np.random.default_rng(2024)
+    nt, npp = 1200, 600
+    t = (np.arange(nt) + 0.5) * 2 * np.pi / nt
+    p = -np.pi / 2 + (np.arange(npp) + 0.5) * np.pi / npp
+    T, P = np.meshgrid(t, p, indexing="ij")
+    D = np.stack([np.cos(P) * np.cos(T), np.cos(P) * np.sin(T), np.sin(P)], axis=-1).reshape(-1, 3)
+    w = (np.cos(P) * (2 * np.pi / nt) * (np.pi / npp)).ravel()
+    for _ in range(2):
+        base = S.random_spec(rng, m=2)
+        for policy in ("class_B", "class_C", "optimal_force", "optimal_wrench", "min_squeeze"):
+            case = Case(dataclasses.replace(base, policy=policy))
+            dense = float(np.sum(case.radius(D) ** 3 * w) / 3.0)
+            assert case.volume() == pytest.approx(dense, rel=2e-3, abs=1e-9), policy

@@ -14,7 +14,8 @@ from functools import cached_property
 import numpy as np
 
 from pipeline.mechanics.regions import ZERO_FORCE, RegionArc, region_arcs, region_boundaries_deg, region_labels
-from pipeline.mechanics.sets import integrate_arcs, locate_switches, sphere_integral
+from pipeline.mechanics.sets import (ellipsoid_volume_by_meridians, integrate_arcs,
+                                     locate_switches, sphere_integral)
 from pipeline.mechanics.spec import PAPER_POLICIES, CaseSpec
 from pipeline.mechanics.system import System
 from pipeline.mechanics import policies as pol
@@ -22,6 +23,7 @@ from pipeline.mechanics import exact
 
 AREA_RTOL = 1e-12
 VOLUME_RTOL = 1e-4
+VOLUME_RTOL_MERIDIAN = 1e-7
 SWITCH_GRID = 2880
 MAX_KINK_PLANES = 96
 CHUNK = 8192
@@ -196,6 +198,12 @@ class Case:
 
     @cached_property
     def _volume(self) -> tuple[float, float]:
+        if self._linear and self.spec.torque_norm == "l2":
+            # piecewise ellipsoidal: closed form in latitude between the switch surfaces
+            quad = np.vstack([cs.quad.T for cs in self._compiled])
+            return ellipsoid_volume_by_meridians(
+                self.piece_key, quad, self._section["breaks"], planes=self._jump_planes(),
+                quadrics=self._kink_quadrics(), rtol=VOLUME_RTOL_MERIDIAN)
         return sphere_integral(lambda d: self.radius(d) ** 3 / 3.0, self._section["breaks"],
                                planes=self._jump_planes(), quadrics=self._kink_quadrics(),
                                rtol=VOLUME_RTOL,
@@ -229,6 +237,7 @@ class Case:
             rows = []
             for cs in self._compiled:
                 rows.append(cs.adm.reshape(-1, 3))
+                rows += [mp.switch for mp in cs.stage.maps]
                 if cs.stage.rule == "least_squeeze":
                     sq = cs.squeeze
                     rows.append((sq[:, None, :] - sq[None, :, :]).reshape(-1, 3))

@@ -52,6 +52,8 @@ class ForceMap:
         pusher: robot applying the object force ("1"), class-C edge pair ("1+2-"), or "".
         phi: (2m, 3) force map, N per unit acceleration.
         guard: (g, 3) extra linear conditions guard @ u >= 0 for admissibility.
+        switch: (s, 3) planes switch @ u = 0 where the policy may leave this map although it
+            stays admissible (the KKT multipliers of an active set: nu = switch @ u).
     """
 
     key: str
@@ -59,6 +61,7 @@ class ForceMap:
     pusher: str
     phi: np.ndarray
     guard: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    switch: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
 
 
 @dataclass(frozen=True)
@@ -162,10 +165,15 @@ def active_set_maps(system: System, *, balance: str, klass: str) -> list[ForceMa
             except np.linalg.LinAlgError:
                 continue
             phi = F0 + N @ sol[:p]
-            if any(np.allclose(phi, q, rtol=1e-12, atol=1e-12) for q in seen):
+            same = [k for k, q in enumerate(seen) if np.allclose(phi, q, rtol=1e-12, atol=1e-12)]
+            if same:          # one map, reached by several active sets: keep all their planes
+                k = same[0]
+                maps[k] = ForceMap(maps[k].key, klass, "", maps[k].phi,
+                                   switch=np.vstack([maps[k].switch, sol[p:]]))
                 continue
             seen.append(phi)
-            maps.append(ForceMap("S" + ",".join(map(str, rows)), klass, "", phi))
+            maps.append(ForceMap("S" + ",".join(map(str, rows)), klass, "", phi,
+                                 switch=sol[p:].copy()))
     return maps
 
 

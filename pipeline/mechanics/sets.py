@@ -78,6 +78,119 @@ def integrate_arcs(f: Callable[[np.ndarray], np.ndarray], starts: np.ndarray, en
     return out, float("inf")
 
 
+def latitude_breaks(t: np.ndarray, planes: np.ndarray, quadrics: np.ndarray) -> np.ndarray:
+    """Latitudes (T, B) in [-pi/2, pi/2] where the planes h . d = 0 (P, 3) and the quadric
+    cones d^T D d = 0 (Q, 3, 3) cross the meridians at longitudes t (T,) (rad); a missing
+    crossing is reported as -pi/2 (a harmless zero-width panel).
+
+    On the meridian d = (cos p c, sin p), c = (cos t, sin t), s = tan p: a plane crosses at
+    s = -(h_xy . c) / h_a, a quadric where D_33 s^2 + 2 (c . D_12,3) s + c^T D_2 c = 0.
+    """
+    out = [np.zeros((t.size, 0))]
+    ct, st = np.cos(t), np.sin(t)
+    if planes.size:
+        num = -(np.outer(ct, planes[:, 0]) + np.outer(st, planes[:, 1]))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cross = np.arctan(num / planes[:, 2])
+        out.append(np.where(np.abs(planes[:, 2]) > 1e-14, cross, -np.pi / 2))
+    if quadrics.size:
+        qa = (np.outer(ct * ct, quadrics[:, 0, 0]) + np.outer(st * st, quadrics[:, 1, 1])
+              + 2 * np.outer(ct * st, quadrics[:, 0, 1]))
+        qb = np.outer(ct, quadrics[:, 0, 2]) + np.outer(st, quadrics[:, 1, 2])
+        qc = np.broadcast_to(quadrics[:, 2, 2], qa.shape)
+        disc = qb * qb - qa * qc
+        with np.errstate(divide="ignore", invalid="ignore"):
+            root = np.sqrt(np.where(disc >= 0, disc, np.nan))
+            big = np.abs(qc) > 1e-14
+            s1 = np.where(big, (-qb + root) / qc, -qa / (2 * qb))
+            s2 = np.where(big, (-qb - root) / qc, np.nan)
+        for sr in (s1, s2):
+            out.append(np.where(np.isfinite(sr), np.arctan(sr), -np.pi / 2))
+    return np.concatenate(out, axis=1)
+
+
+def _longitude_nodes(tb: np.ndarray, ends: np.ndarray, panel: float) -> tuple[np.ndarray, np.ndarray]:
+    """8-point Gauss-Legendre nodes and weights in longitude, panels <= ``panel`` wide
+    between consecutive breaks."""
+    t_lo, t_hi = [], []
+    for a, b in zip(tb, ends):
+        n = max(1, int(np.ceil((b - a) / panel)))
+        e = np.linspace(a, b, n + 1)
+        t_lo.append(e[:-1])
+        t_hi.append(e[1:])
+    t_lo, t_hi = np.concatenate(t_lo), np.concatenate(t_hi)
+    t = ((0.5 * (t_lo + t_hi))[:, None] + 0.5 * (t_hi - t_lo)[:, None] * _GL8_X).ravel()
+    wt = (0.5 * (t_hi - t_lo)[:, None] * _GL8_W).ravel()
+    return t, wt
+
+
+def ellipsoid_volume_by_meridians(choose: Callable[[np.ndarray], np.ndarray], quad: np.ndarray,
+                                  theta_breaks: np.ndarray, *, planes: np.ndarray,
+                                  quadrics: np.ndarray, rtol: float = 1e-8,
+                                  max_level: int = 6) -> tuple[float, float]:
+    """Volume 1/3 int r^3 dOmega of a set that is, piece by piece, part of an ellipsoid:
+    r(d) = (d^T Q_k d)^(-1/2) with k = choose(d) (-1: r = 0), the choice constant between
+    the given meridians, planes and quadric cones.
+
+    On a meridian at longitude t, with A = c^T Q_2 c, B = c . Q_12,3, C = Q_33, the latitude
+    integral has the closed form
+        int_{p_a}^{p_b} r^3 cos p dp = [ (C sin p + B cos p) / ((AC - B^2) sqrt(q(p))) ],
+        q(p) = A cos^2 p + 2 B sin p cos p + C sin^2 p,
+    applied between consecutive latitude breaks (one ``choose`` call per segment). The
+    longitude integral is 8-point Gauss-Legendre on panels between the meridian breaks,
+    halved until two levels agree to rtol. ``quad``: (K, 6) coefficients
+    [Q00, Q11, Q22, Q01, Q02, Q12] of each map. Returns (value, |last - previous|).
+    """
+    tb = np.sort(np.mod(np.asarray(theta_breaks, float), 2 * np.pi))
+    if tb.size == 0:
+        tb = np.array([0.0])
+    ends = np.append(tb[1:], tb[0] + 2 * np.pi)
+    planes = np.asarray(planes, float).reshape(-1, 3)
+    quadrics = np.asarray(quadrics, float).reshape(-1, 3, 3)
+    prev = prev_diff = None
+    for level in range(max_level + 1):
+        t, wt = _longitude_nodes(tb, ends, MAX_PANEL * 2.0 / 2 ** level)
+        half = np.full((t.size, 1), np.pi / 2)
+        edges = np.sort(np.concatenate([-half, half, latitude_breaks(t, planes, quadrics)], axis=1),
+                        axis=1)
+        lo, hi = edges[:, :-1], edges[:, 1:]
+        mid = 0.5 * (lo + hi)
+        ct, st = np.cos(t)[:, None], np.sin(t)[:, None]
+        d = np.stack([np.cos(mid) * ct, np.cos(mid) * st, np.sin(mid)], axis=-1)
+        k = choose(d.reshape(-1, 3)).reshape(mid.shape)
+        q = quad[np.maximum(k, 0)]                                  # (T, S, 6)
+        A = q[..., 0] * ct ** 2 + q[..., 1] * st ** 2 + 2 * q[..., 3] * ct * st
+        B = q[..., 4] * ct + q[..., 5] * st
+        C = q[..., 2]
+        det = A * C - B * B
+
+        def prim(p):
+            sp, cp = np.sin(p), np.cos(p)
+            qq = np.maximum(A * cp * cp + 2 * B * sp * cp + C * sp * sp, 1e-300)
+            return (C * sp + B * cp) / (det * np.sqrt(qq))
+
+        with np.errstate(divide="ignore", invalid="ignore"):
+            seg = prim(hi) - prim(lo)
+            # a form of rank 1 on this meridian plane (AC = B^2): the closed form degenerates;
+            # r = 1 / |linear| is smooth on the segment, so 16-point Gauss-Legendre serves
+            flat = det <= 1e-9 * (np.abs(A) + np.abs(B) + np.abs(C)) ** 2
+            if flat.any():
+                h2 = 0.5 * (hi - lo)[..., None]
+                pn = 0.5 * (hi + lo)[..., None] + h2 * _GL_X
+                sp, cp = np.sin(pn), np.cos(pn)
+                qn = A[..., None] * cp * cp + 2 * B[..., None] * sp * cp + C[..., None] * sp * sp
+                gl = np.sum(h2 * _GL_W * cp * np.maximum(qn, 1e-300) ** -1.5, axis=-1)
+                seg = np.where(flat, gl, seg)
+            seg = np.where((k >= 0) & (hi > lo), seg, 0.0)
+        val = float(np.sum(seg, axis=1) @ wt) / 3.0
+        if prev is not None:
+            prev_diff = abs(val - prev)
+            if prev_diff <= rtol * max(abs(val), 1e-300) or (val == 0.0 and prev == 0.0):
+                return val, prev_diff
+        prev = val
+    return prev, float("inf") if prev_diff is None else float(prev_diff)
+
+
 def sphere_integral(f: Callable[[np.ndarray], np.ndarray], theta_breaks: np.ndarray, *,
                     planes: np.ndarray | None = None, quadrics: np.ndarray | None = None,
                     rtol: float = 1e-5, max_level: int = 4,
@@ -105,39 +218,10 @@ def sphere_integral(f: Callable[[np.ndarray], np.ndarray], theta_breaks: np.ndar
                 else np.asarray(quadrics, float).reshape(-1, 3, 3))
     prev = prev_diff = None
     for level in range(max_level + 1):
-        panel = MAX_PANEL * 2.0 / 2 ** level
-        t_lo, t_hi = [], []
-        for a, b in zip(tb, ends):
-            n = max(1, int(np.ceil((b - a) / panel)))
-            e = np.linspace(a, b, n + 1)
-            t_lo.append(e[:-1])
-            t_hi.append(e[1:])
-        t_lo, t_hi = np.concatenate(t_lo), np.concatenate(t_hi)
-        t = ((0.5 * (t_lo + t_hi))[:, None] + 0.5 * (t_hi - t_lo)[:, None] * _GL8_X).ravel()
-        wt = (0.5 * (t_hi - t_lo)[:, None] * _GL8_W).ravel()
+        t, wt = _longitude_nodes(tb, ends, MAX_PANEL * 2.0 / 2 ** level)
         n_p = 8 * 2 ** level
         uniform = np.broadcast_to(np.linspace(-np.pi / 2, np.pi / 2, n_p + 1), (t.size, n_p + 1))
-        extra = [uniform]
-        ct, st = np.cos(t), np.sin(t)
-        if planes.size:
-            num = -(np.outer(ct, planes[:, 0]) + np.outer(st, planes[:, 1]))
-            with np.errstate(divide="ignore", invalid="ignore"):
-                cross = np.arctan(num / planes[:, 2])
-            extra.append(np.where(np.abs(planes[:, 2]) > 1e-14, cross, -np.pi / 2))
-        if quadrics.size:
-            qa = (np.outer(ct * ct, quadrics[:, 0, 0]) + np.outer(st * st, quadrics[:, 1, 1])
-                  + 2 * np.outer(ct * st, quadrics[:, 0, 1]))
-            qb = np.outer(ct, quadrics[:, 0, 2]) + np.outer(st, quadrics[:, 1, 2])
-            qc = np.broadcast_to(quadrics[:, 2, 2], qa.shape)
-            disc = qb * qb - qa * qc
-            with np.errstate(divide="ignore", invalid="ignore"):
-                root = np.sqrt(np.where(disc >= 0, disc, np.nan))
-                big = np.abs(qc) > 1e-14
-                s1 = np.where(big, (-qb + root) / qc, -qa / (2 * qb))
-                s2 = np.where(big, (-qb - root) / qc, np.nan)
-            for sr in (s1, s2):
-                extra.append(np.where(np.isfinite(sr), np.arctan(sr), -np.pi / 2))
-        edges = np.sort(np.concatenate(extra, axis=1), axis=1) if len(extra) > 1 else uniform
+        edges = np.sort(np.concatenate([uniform, latitude_breaks(t, planes, quadrics)], axis=1), axis=1)
         if prev is not None and edges.size * 8 > max_points:
             break
         lo, hi = edges[:, :-1], edges[:, 1:]                          # (T, P)
