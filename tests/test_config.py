@@ -409,3 +409,17 @@ def test_report_figures_select_cases_by_options_and_axes():
                 {"id": "x", "system": "s", "mu": [0.5, 1.0]}):
         with pytest.raises(ConfigError, match="matches no case"):
             parse_sweep({**doc, "report": {"figures": [bad]}})
+
+
+def test_planned_cases_by_index_equal_the_expansion_order():
+    """Mixed-radix indexing (used by the lazy plan) gives the same cases as expanding the
+    cartesian products in order; slices and negative indices agree too."""
+    cfg = load_sweep(ROOT / "configs" / "example-sweep.yaml")
+    expanded = [(c.index, c.system, c.case_id, c.axis_values) for c in iter(cfg.cases)]
+    by_index = [(c.index, c.system, c.case_id, c.axis_values)
+                for c in (cfg.cases[i] for i in range(len(cfg.cases)))]
+    assert by_index == expanded and len(expanded) == len(cfg.cases)
+    assert [c.case_id for c in cfg.cases[3:11]] == [e[2] for e in expanded[3:11]]
+    assert cfg.cases[-1].case_id == expanded[-1][2]
+    with pytest.raises(IndexError):
+        cfg.cases[len(cfg.cases)]

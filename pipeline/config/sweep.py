@@ -21,8 +21,10 @@ of the axes in order (the last axis varies fastest).
 """
 from __future__ import annotations
 
+import bisect
 import hashlib
 import itertools
+import math
 import json
 import re
 from collections.abc import Iterator, Mapping, Sequence
@@ -119,7 +121,7 @@ class SweepConfig:
     report: dict
     source: str = "<config>"
     text: str = ""
-    cases: tuple[PlannedCase, ...] = field(default=(), repr=False)
+    cases: Sequence[PlannedCase] = field(default=(), repr=False)   # PlannedCases once planned
 
     @property
     def axis_kinds(self) -> dict[str, str]:
@@ -455,27 +457,75 @@ def _describe_axes(axis_values: Mapping) -> str:
     return ", ".join(f"{k}={json.dumps(v)}" for k, v in axis_values.items()) or "no sweep axes"
 
 
-def plan_cases(cfg: SweepConfig) -> tuple[PlannedCase, ...]:
-    """Resolve every expanded case; raise ConfigError for a bad one or for duplicates."""
-    out, seen = [], {}
-    for index, (case, axis_values) in enumerate(expand_cases(cfg)):
-        name = case["name"]
-        try:
-            spec = resolve_case(case, source=cfg.source, key=f"systems.{name}")
-        except ConfigError as exc:
-            where = f" (in the case {_describe_axes(axis_values)})" if axis_values else ""
-            raise ConfigError(exc.key, f"{exc.problem}{where}",
-                              expected=exc.expected, choices=exc.choices, source=cfg.source,
-                              got=exc.got) from None
-        cid = case_id(spec, cfg.samples)
-        if cid in seen:
-            raise ConfigError("sweep", f"the cases '{name}' {_describe_axes(axis_values)} and "
-                              f"{seen[cid]} are identical", expected="sweep axes that do not "
-                              "override each other", source=cfg.source)
-        seen[cid] = f"'{name}' {_describe_axes(axis_values)}"
-        out.append(PlannedCase(index=index, system=name, axis_values=axis_values, spec=spec,
-                               case_id=cid))
-    return tuple(out)
+def _plan_one(cfg: SweepConfig, index: int, case: dict, axis_values: dict) -> PlannedCase:
+    """Resolve one expanded case (ConfigError names the case's axis values)."""
+    name = case["name"]
+    try:
+        spec = resolve_case(case, source=cfg.source, key=f"systems.{name}")
+    except ConfigError as exc:
+        where = f" (in the case {_describe_axes(axis_values)})" if axis_values else ""
+        raise ConfigError(exc.key, f"{exc.problem}{where}",
+                          expected=exc.expected, choices=exc.choices, source=cfg.source,
+                          got=exc.got) from None
+    return PlannedCase(index=index, system=name, axis_values=axis_values, spec=spec,
+                       case_id=case_id(spec, cfg.samples))
+
+
+class PlannedCases(Sequence):
+    """The sweep's cases in order, computed on demand (never all held in memory).
+
+    Case ``i`` is found by mixed-radix indexing into its system's cartesian product of axes
+    (last axis fastest), so a batch can be planned anywhere (in a worker, on resume) without
+    expanding the cases before it.
+    """
+
+    def __init__(self, cfg: SweepConfig):
+        self.cfg = cfg
+        self.entries = list(cfg.systems.values())
+        sizes = [math.prod(len(a.values) for a in e.axes) for e in self.entries]
+        self.offsets = [0] + list(itertools.accumulate(sizes))
+
+    def __len__(self) -> int:
+        return int(self.offsets[-1])
+
+    def _one(self, i: int) -> PlannedCase:
+        if not 0 <= i < len(self):
+            raise IndexError(i)
+        k = bisect.bisect_right(self.offsets, i) - 1
+        entry, j = self.entries[k], i - int(self.offsets[k])
+        combo = []
+        for axis in reversed(entry.axes):
+            j, d = divmod(j, len(axis.values))
+            combo.append(axis.values[d])
+        combo.reverse()
+        case = plain_copy(entry.system)
+        keys = [a.key for a in entry.axes]
+        for key, value in zip(keys, combo):
+            apply_axis(case, key, value)
+        return _plan_one(self.cfg, i, case, dict(zip(keys, combo)))
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return [self._one(k) for k in range(*i.indices(len(self)))]
+        return self._one(int(i) + len(self) if int(i) < 0 else int(i))
+
+    def __iter__(self):
+        for index, (case, axis_values) in enumerate(expand_cases(self.cfg)):
+            yield _plan_one(self.cfg, index, case, axis_values)
+
+
+def plan_cases(cfg: SweepConfig) -> PlannedCases:
+    """Resolve every expanded case once (streaming); raise ConfigError for a bad one or for
+    duplicates. Returns the lazy sequence of planned cases."""
+    seen: dict[str, str] = {}
+    planned = PlannedCases(cfg)
+    for pc in planned:
+        if pc.case_id in seen:
+            raise ConfigError("sweep", f"the cases '{pc.system}' {_describe_axes(pc.axis_values)} "
+                              f"and {seen[pc.case_id]} are identical", expected="sweep axes that "
+                              "do not override each other", source=cfg.source)
+        seen[pc.case_id] = f"'{pc.system}' {_describe_axes(pc.axis_values)}"
+    return planned
 
 
 # ---------------------------------------------------------------------------------- report
@@ -586,8 +636,9 @@ def config_hash(cfg: SweepConfig) -> str:
     """Hash of everything that defines the dataset's content and layout: the planned cases
     (ids, systems, axis values, in order), the samples and the batch size. Worker counts,
     backends and the report section do not change it."""
-    cases = [[c.case_id, c.system, c.axis_values] for c in cfg.cases]
-    text = canonical_json({"schema_version": SCHEMA_VERSION, "samples": cfg.samples.to_dict(),
-                           "batch_size": cfg.parallel.batch_size, "cases": cases,
-                           "axes": cfg.axis_kinds})
-    return hashlib.sha256(text.encode()).hexdigest()
+    h = hashlib.sha256(canonical_json({
+        "schema_version": SCHEMA_VERSION, "samples": cfg.samples.to_dict(),
+        "batch_size": cfg.parallel.batch_size, "axes": cfg.axis_kinds}).encode())
+    for c in cfg.cases:                                   # streamed: one case at a time
+        h.update(canonical_json([c.case_id, c.system, c.axis_values]).encode())
+    return h.hexdigest()

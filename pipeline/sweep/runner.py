@@ -51,10 +51,22 @@ CaseFactory = Callable[[CaseSpec], object]
 
 @dataclass(frozen=True)
 class Batch:
-    """Consecutive planned cases written together as one part per table."""
+    """Consecutive planned cases written together as one part per table: cases
+    ``start .. stop - 1`` of ``plan``, planned when asked for (in the worker, and again in the
+    parent when its result is written), so no process holds the whole sweep."""
 
     index: int
-    cases: tuple[PlannedCase, ...]
+    plan: Sequence[PlannedCase]
+    start: int
+    stop: int
+
+    @property
+    def size(self) -> int:
+        return self.stop - self.start
+
+    @property
+    def cases(self) -> tuple[PlannedCase, ...]:
+        return tuple(self.plan[self.start:self.stop])
 
 
 @dataclass(frozen=True)
@@ -89,8 +101,9 @@ class RunSummary:
 
 def make_batches(cases: Sequence[PlannedCase], *, batch_size: int) -> list[Batch]:
     """Split the planned cases, in order, into batches of ``batch_size``."""
-    return [Batch(index=i // batch_size, cases=tuple(cases[i:i + batch_size]))
-            for i in range(0, len(cases), batch_size)]
+    n = len(cases)
+    return [Batch(index=i // batch_size, plan=cases, start=i, stop=min(i + batch_size, n))
+            for i in range(0, n, batch_size)]
 
 
 def default_case_factory(spec: CaseSpec):
@@ -143,7 +156,7 @@ def run_batch(batch: Batch, *, samples: Samples,
     directions = sample_directions(planar_n=samples.planar, spatial_n=samples.spatial,
                                    sections_n=samples.sections)
     outcomes, regions, bounds = [], [], []
-    for planned in batch.cases:
+    for planned in batch.cases:     # planned here, in the worker
         outcome, r, b = evaluate_case(planned, directions=directions,
                                       spatial=samples.spatial > 0, factory=factory)
         outcomes.append(outcome)
@@ -272,7 +285,7 @@ def _write_results(results, *, cfg: SweepConfig, pending: Sequence[Batch], datas
                                        axis_kinds=axis_kinds),
                   "regions": result.regions, "boundary": result.boundary}
         dataset.write_batch(batch.index, tables, meta)
-        bar.update(len(batch.cases))
+        bar.update(batch.size)
 
 
 def run_sweep(cfg: SweepConfig, *, out_dir: str | Path, workers: int | None = None,
@@ -292,12 +305,12 @@ def run_sweep(cfg: SweepConfig, *, out_dir: str | Path, workers: int | None = No
     dataset = Dataset(out_dir)
     previous = dataset.prepare(manifest, fresh=fresh)
     batches = make_batches(cfg.cases, batch_size=cfg.parallel.batch_size)
-    done = dataset.done_batches([len(b.cases) for b in batches])
+    done = dataset.done_batches([b.size for b in batches])
     _warn_if_code_changed(previous, code, n_done=len(done))
     pending = [b for b in batches if b.index not in done]
     meta = provenance(config_text=cfg.text, resolved=cfg.resolved(),
                       config_hash=manifest.config_hash, code=code)
-    initial = sum(len(b.cases) for b in batches if b.index in done)
+    initial = sum(b.size for b in batches if b.index in done)
     with _progress(total=len(cfg.cases), initial=initial, desc=cfg.name,
                    enabled=progress) as bar:
         if pending:
