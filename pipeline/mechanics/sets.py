@@ -240,16 +240,19 @@ def sphere_integral(f: Callable[[np.ndarray], np.ndarray], theta_breaks: np.ndar
 
 
 def locate_switches(key: Callable[[np.ndarray], np.ndarray], lo: np.ndarray, hi: np.ndarray,
-                    *, iters: int = 55, rounds: int = 16) -> np.ndarray:
+                    *, iters: int = 14, split: int = 16, rounds: int = 16) -> np.ndarray:
     """Every angle in (lo, hi) where key(t) changes, for intervals lo < hi (rad), vectorised.
 
-    Bisection brackets the first change after lo (to ~ (hi - lo) 2^-iters); if the key just
-    past it still differs from key(hi), the rest of the interval is searched again (up to
-    ``rounds`` changes per interval). Returns the switch angles, sorted.
+    Multisection: each step evaluates the key at ``split - 1`` interior points of every
+    bracket and keeps the sub-bracket of the first change after lo, so ``iters`` steps
+    shrink a bracket by split^iters (16^14 ~ 7e16). If the key just past the change still
+    differs from key(hi), the rest of the interval is searched again (up to ``rounds``
+    changes per interval). Returns the switch angles, sorted.
     """
     lo = np.asarray(lo, float).copy()
     hi = np.asarray(hi, float).copy()
     k_end = key(hi)
+    frac = np.arange(1, split) / split
     found = []
     for _ in range(rounds):
         if lo.size == 0:
@@ -257,10 +260,13 @@ def locate_switches(key: Callable[[np.ndarray], np.ndarray], lo: np.ndarray, hi:
         a, b = lo.copy(), hi.copy()
         k_lo = key(a)
         for _ in range(iters):
-            mid = 0.5 * (a + b)
-            same = key(mid) == k_lo
-            a = np.where(same, mid, a)
-            b = np.where(same, b, mid)
+            pts = a[:, None] + (b - a)[:, None] * frac            # (n, split - 1)
+            ks = key(pts.ravel()).reshape(pts.shape)
+            diff = ks != k_lo[:, None]
+            first = np.where(diff.any(axis=1), np.argmax(diff, axis=1), split - 1)
+            grid = np.concatenate([a[:, None], pts, b[:, None]], axis=1)
+            rows = np.arange(a.size)
+            a, b = grid[rows, first], grid[rows, first + 1]
         found.append(0.5 * (a + b))
         more = (key(b) != k_end) & (b < hi)
         lo, hi, k_end = b[more], hi[more], k_end[more]
