@@ -124,6 +124,19 @@ def _longitude_nodes(tb: np.ndarray, ends: np.ndarray, panel: float) -> tuple[np
     return t, wt
 
 
+def _until_converged(values, *, rtol: float) -> tuple[float, float]:
+    """First value of a refinement sequence that agrees with the previous one to rtol
+    (relative); else the last one. Returns (value, |value - previous|), inf without two."""
+    prev = prev_diff = None
+    for val in values:
+        if prev is not None:
+            prev_diff = abs(val - prev)
+            if prev_diff <= rtol * max(abs(val), 1e-300) or (val == 0.0 and prev == 0.0):
+                return val, prev_diff
+        prev = val
+    return prev, float("inf") if prev_diff is None else float(prev_diff)
+
+
 def ellipsoid_volume_by_meridians(choose: Callable[[np.ndarray], np.ndarray], quad: np.ndarray,
                                   theta_breaks: np.ndarray, *, planes: np.ndarray,
                                   quadrics: np.ndarray, rtol: float = 1e-8,
@@ -147,7 +160,12 @@ def ellipsoid_volume_by_meridians(choose: Callable[[np.ndarray], np.ndarray], qu
     ends = np.append(tb[1:], tb[0] + 2 * np.pi)
     planes = np.asarray(planes, float).reshape(-1, 3)
     quadrics = np.asarray(quadrics, float).reshape(-1, 3, 3)
-    prev = prev_diff = None
+    return _until_converged(_meridian_levels(choose, quad, tb, ends, planes, quadrics, max_level),
+                            rtol=rtol)
+
+
+def _meridian_levels(choose, quad, tb, ends, planes, quadrics, max_level):
+    """Volume estimates of :func:`ellipsoid_volume_by_meridians`, one per refinement level."""
     for level in range(max_level + 1):
         t, wt = _longitude_nodes(tb, ends, MAX_PANEL * 2.0 / 2 ** level)
         half = np.full((t.size, 1), np.pi / 2)
@@ -182,13 +200,7 @@ def ellipsoid_volume_by_meridians(choose: Callable[[np.ndarray], np.ndarray], qu
                 gl = np.sum(h2 * _GL_W * cp * np.maximum(qn, 1e-300) ** -1.5, axis=-1)
                 seg = np.where(flat, gl, seg)
             seg = np.where((k >= 0) & (hi > lo), seg, 0.0)
-        val = float(np.sum(seg, axis=1) @ wt) / 3.0
-        if prev is not None:
-            prev_diff = abs(val - prev)
-            if prev_diff <= rtol * max(abs(val), 1e-300) or (val == 0.0 and prev == 0.0):
-                return val, prev_diff
-        prev = val
-    return prev, float("inf") if prev_diff is None else float(prev_diff)
+        yield float(np.sum(seg, axis=1) @ wt) / 3.0
 
 
 def sphere_integral(f: Callable[[np.ndarray], np.ndarray], theta_breaks: np.ndarray, *,
@@ -216,27 +228,27 @@ def sphere_integral(f: Callable[[np.ndarray], np.ndarray], theta_breaks: np.ndar
     planes = np.zeros((0, 3)) if planes is None else np.asarray(planes, float).reshape(-1, 3)
     quadrics = (np.zeros((0, 3, 3)) if quadrics is None
                 else np.asarray(quadrics, float).reshape(-1, 3, 3))
-    prev = prev_diff = None
+    return _until_converged(_tensor_levels(f, tb, ends, planes, quadrics, max_level, max_points),
+                            rtol=rtol)
+
+
+def _tensor_levels(f, tb, ends, planes, quadrics, max_level, max_points):
+    """Integral estimates of :func:`sphere_integral`, one per refinement level, while the
+    evaluation budget lasts."""
     for level in range(max_level + 1):
         t, wt = _longitude_nodes(tb, ends, MAX_PANEL * 2.0 / 2 ** level)
         n_p = 8 * 2 ** level
         uniform = np.broadcast_to(np.linspace(-np.pi / 2, np.pi / 2, n_p + 1), (t.size, n_p + 1))
         edges = np.sort(np.concatenate([uniform, latitude_breaks(t, planes, quadrics)], axis=1), axis=1)
-        if prev is not None and edges.size * 8 > max_points:
-            break
+        if level and edges.size * 8 > max_points:
+            return
         lo, hi = edges[:, :-1], edges[:, 1:]                          # (T, P)
         p = (0.5 * (lo + hi))[..., None] + 0.5 * (hi - lo)[..., None] * _GL8_X
         wp = 0.5 * (hi - lo)[..., None] * _GL8_W                       # (T, P, 8)
         cp, sp = np.cos(p), np.sin(p)
         d = np.stack([cp * np.cos(t)[:, None, None], cp * np.sin(t)[:, None, None], sp], axis=-1)
         vals = f(d.reshape(-1, 3)).reshape(p.shape)
-        val = float(np.sum(np.sum(vals * wp * cp, axis=(1, 2)) * wt))
-        if prev is not None:
-            prev_diff = abs(val - prev)
-            if prev_diff <= rtol * max(abs(val), 1e-300) or (val == 0.0 and prev == 0.0):
-                return val, prev_diff
-        prev = val
-    return prev, float("inf") if prev_diff is None else float(prev_diff)
+        yield float(np.sum(np.sum(vals * wp * cp, axis=(1, 2)) * wt))
 
 
 def locate_switches(key: Callable[[np.ndarray], np.ndarray], lo: np.ndarray, hi: np.ndarray,
