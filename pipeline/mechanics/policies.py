@@ -213,8 +213,13 @@ ADMISSIBLE_TOL = 1e-10
 
 def monomials(U: np.ndarray) -> np.ndarray:
     """(N, 6) monomials [x^2, y^2, a^2, 2xy, 2xa, 2ya] of u = (x, y, a): u^T Q u = mono @ q(Q)."""
-    x, y, a = U[:, 0], U[:, 1], U[:, 2]
-    return np.column_stack([x * x, y * y, a * a, 2 * x * y, 2 * x * a, 2 * y * a])
+    out = np.empty((U.shape[0], 6))
+    np.multiply(U, U, out=out[:, :3])
+    np.multiply(U[:, 0], U[:, 1], out=out[:, 3])
+    np.multiply(U[:, 0], U[:, 2], out=out[:, 4])
+    np.multiply(U[:, 1], U[:, 2], out=out[:, 5])
+    out[:, 3:] *= 2.0
+    return out
 
 
 def quad_coeffs(Q: np.ndarray) -> np.ndarray:
@@ -238,6 +243,8 @@ class CompiledStage:
     quad_robot: np.ndarray | None
     lin: np.ndarray | None
     squeeze: np.ndarray
+    adm_flat: np.ndarray | None = None        # (c r, 3)^T: admissibility rows for one product
+    group: np.ndarray | None = None           # (c r, c) 0/1: which map each row belongs to
 
 
 def compile_stage(system: System, stage: Stage, offset: int) -> CompiledStage:
@@ -270,7 +277,10 @@ def compile_stage(system: System, stage: Stage, offset: int) -> CompiledStage:
         lin = np.array([system.T + system.S @ mp.phi for mp in stage.maps]).reshape(-1, system.nw, 3)
     normals = np.concatenate([c.normal for c in system.contacts])
     squeeze = np.array([normals @ mp.phi for mp in stage.maps]).reshape(-1, 3)
-    return CompiledStage(stage, offset, adm, quad, quad_robot, lin, squeeze)
+    c, r = adm.shape[:2]
+    adm_flat = adm.reshape(c * r, 3).T.copy() if r else None
+    group = np.kron(np.eye(c, dtype=np.float32), np.ones((r, 1), np.float32)) if r > 1 else None
+    return CompiledStage(stage, offset, adm, quad, quad_robot, lin, squeeze, adm_flat, group)
 
 
 def compile_stages(system: System, stages: list[Stage]) -> list[CompiledStage]:
@@ -297,14 +307,14 @@ def _stage_norms(system: System, cs: CompiledStage, u: np.ndarray, mono: np.ndar
     return out
 
 
-def _all_rows_ok(values: np.ndarray, groups: int, tol: np.ndarray) -> np.ndarray:
-    """(n, groups) bool: every row of each consecutive group of columns of ``values``
-    (n, groups * r) is >= -tol (tol (n,)). Counted with a matrix product (fast for small r)."""
-    r = values.shape[1] // max(groups, 1)
-    bad = (values < -tol[:, None]).astype(np.float32)
-    if r == 1:
-        return bad == 0
-    return (bad @ np.kron(np.eye(groups, dtype=np.float32), np.ones((r, 1), np.float32))) == 0
+def _all_rows_ok(values: np.ndarray, group: np.ndarray | None, tol: np.ndarray) -> np.ndarray:
+    """(n, c) bool: every row of each map is >= -tol (tol (n,)); ``values`` (n, c r) holds the
+    rows map by map and ``group`` (c r, c) says which map a row belongs to (None: r = 1).
+    The violations are counted with a matrix product (fast for small r)."""
+    bad = values < -tol[:, None]
+    if group is None:
+        return ~bad
+    return (bad.astype(np.float32) @ group) == 0
 
 
 def select(system: System, compiled: list[CompiledStage], U: np.ndarray, *,
@@ -320,8 +330,7 @@ def select(system: System, compiled: list[CompiledStage], U: np.ndarray, *,
     sq_xy = U[:, 0] ** 2 + U[:, 1] ** 2
     unorm = np.sqrt(sq_xy + U[:, 2] ** 2)
     zero = np.sqrt(sq_xy) <= 1e-12 * unorm
-    K = np.vstack([c.cone_rows for c in system.contacts])          # rows per contact
-    per = [len(c.cone_rows) for c in system.contacts]
+    K, per = system.force_cone_rows                                # rows per contact
     kq = U[:, :2] @ K.T                                            # sign only: m0 > 0
     qtol = ADMISSIBLE_TOL * np.sqrt(sq_xy)
     incone = np.zeros(n, bool)
@@ -340,9 +349,9 @@ def select(system: System, compiled: list[CompiledStage], U: np.ndarray, *,
         scope = scopes[st.scope]
         if not st.maps or not scope.any():
             continue
-        c, r = cs.adm.shape[:2]
-        if r:
-            ok = _all_rows_ok(U @ cs.adm.reshape(c * r, 3).T, c, tol)
+        c = cs.adm.shape[0]
+        if cs.adm_flat is not None:
+            ok = _all_rows_ok(U @ cs.adm_flat, cs.group, tol)
         else:
             ok = np.ones((n, c), bool)
         nm = np.where(ok, _stage_norms(system, cs, U, mono), np.inf)

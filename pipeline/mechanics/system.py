@@ -108,6 +108,13 @@ class System:
                 owner.append(i)
         return np.array(rows), np.array(owner)
 
+    @cached_property
+    def force_cone_rows(self) -> tuple[np.ndarray, list[int]]:
+        """(K2, counts): every contact's cone rows stacked, K2 (r, 2), applied to one 2-D
+        force, and how many rows each contact has."""
+        return (np.vstack([c.cone_rows for c in self.contacts]),
+                [len(c.cone_rows) for c in self.contacts])
+
     def object_force(self, U: np.ndarray) -> np.ndarray:
         """Q_lin = m0 (ax, ay), shape (N, 2), N."""
         return self.m0 * np.asarray(U)[:, :2]
