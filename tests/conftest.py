@@ -36,3 +36,12 @@ def case_III_spec():
 @pytest.fixture
 def random_spec():
     return systems.random_spec
+
+
+# CI runs the property tests on a fixed sequence of examples (set by CI=true), so that a
+# landing never depends on the draw; locally every run explores new random systems.
+from hypothesis import settings as _hsettings  # noqa: E402
+
+_hsettings.register_profile("ci", derandomize=True)
+if os.environ.get("CI"):
+    _hsettings.load_profile("ci")
