@@ -333,45 +333,62 @@ def _parts(out: Path) -> int:
     return len(list((out / "cases.parquet").glob("part-*.parquet")))
 
 
-def _start(config: Path, out: Path, *, workers: int) -> subprocess.Popen:
-    return subprocess.Popen(
-        [sys.executable, "-m", "pipeline", "sweep", str(config), "--out", str(out),
-         "--workers", str(workers), "--quiet"], env=subprocess_env(), cwd=config.parent,
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+# The sweep CLI, killed (SIGKILL to its whole process group, loky workers included) by itself at
+# an exact point: when the parent writes its K-th part file, either right after the part is in
+# place ("after") or with that part's temp file half written and not yet renamed ("torn").
+KILL_DRIVER = """
+import os, signal, sys
+import pipeline.storage.parquet as storage
+k, mode = int(sys.argv[1]), sys.argv[2]
+real, count = storage._write_atomic, [0]
+
+def write_atomic(path, write, *, tmp_dir):
+    if path.parent.suffix == ".parquet":
+        count[0] += 1
+    if count[0] == k and mode == "torn":
+        tmp_dir.mkdir(parents=True, exist_ok=True)
+        tmp = tmp_dir / f"{path.parent.name}.{path.name}.{os.getpid()}.tmp"
+        write(tmp)
+        with open(tmp, "r+b") as fh:
+            fh.truncate(os.path.getsize(tmp) // 2)
+        os.killpg(os.getpgrp(), signal.SIGKILL)
+    real(path, write, tmp_dir=tmp_dir)
+    if count[0] == k and mode == "after":
+        os.killpg(os.getpgrp(), signal.SIGKILL)
+
+storage._write_atomic = write_atomic
+from pipeline.cli import main
+sys.exit(main(sys.argv[3:]))
+"""
 
 
-def _kill(proc: subprocess.Popen) -> None:
-    """SIGKILL the sweep and its loky workers (its own process group)."""
-    try:
-        os.killpg(proc.pid, signal.SIGKILL)
-    except ProcessLookupError:
-        pass
-    proc.wait(timeout=30)
-
-
-def _wait_for(proc: subprocess.Popen, ready, *, timeout: float = 60) -> None:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline and proc.poll() is None and not ready():
-        time.sleep(0.002)
+def _run_killed(config: Path, out: Path, *, part: int, mode: str, workers: int) -> int:
+    """Run the sweep until it kills itself at its ``part``-th part write; its return code."""
+    proc = subprocess.run(
+        [sys.executable, "-c", KILL_DRIVER, str(part), mode, "sweep", str(config), "--out",
+         str(out), "--workers", str(workers), "--quiet"], env=subprocess_env(),
+        cwd=config.parent, capture_output=True, text=True, timeout=180, start_new_session=True)
+    return proc.returncode
 
 
 def test_sigkill_at_any_moment_then_rerun_equals_a_clean_run(tmp_path):
+    """Parts are written per batch in the order boundary, regions, cases; a batch counts only
+    once its cases part is in place, so after the K-th write exactly K // 3 batches are done
+    ((K - 1) // 3 when the K-th file was torn)."""
     config = write_config(tmp_path, KILL_CONFIG)
     reference = tmp_path / "reference"
     run_sweep(load_sweep(config), out_dir=reference, workers=1, progress=False)
     out = tmp_path / "d"
-    # kill 1: two workers, right after the first batch has landed
-    proc = _start(config, out, workers=2)
-    _wait_for(proc, lambda: out.exists() and _parts(out) >= 1)
-    _kill(proc)
-    first = _parts(out)
-    assert 1 <= first < KILL_BATCHES, "the sweep finished before it could be killed"
-    # kill 2: sequential resume, killed at an arbitrary moment (mid-batch or mid-write)
-    proc = _start(config, out, workers=1)
-    start = time.monotonic()
-    _wait_for(proc, lambda: time.monotonic() - start > 1.2 or _parts(out) > first + 2)
-    _kill(proc)
-    assert _parts(out) < KILL_BATCHES, "the sweep finished before it could be killed"
+    # kill 1: two workers, right after the first batch's cases part has landed
+    assert _run_killed(config, out, part=3, mode="after", workers=2) == -signal.SIGKILL
+    assert _parts(out) == 1
+    # kill 2: the resume dies mid-batch, batch 3's regions part torn in .tmp (boundary in place)
+    assert _run_killed(config, out, part=8, mode="torn", workers=1) == -signal.SIGKILL
+    assert _parts(out) == 1 + 2
+    assert any((out / ".tmp").iterdir())
+    # kill 3: the next resume dies after a boundary part, before its batch's regions and cases
+    assert _run_killed(config, out, part=4, mode="after", workers=2) == -signal.SIGKILL
+    assert _parts(out) == 1 + 2 + 1
     rerun = subprocess.run(
         [sys.executable, "-m", "pipeline", "sweep", str(config), "--out", str(out), "--quiet",
          "--workers", "1"], env=subprocess_env(), cwd=tmp_path, capture_output=True, text=True,

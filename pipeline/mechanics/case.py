@@ -112,13 +112,19 @@ class Case:
         with np.errstate(divide="ignore"):
             r = np.where(ok, 1.0 / sel.norm, 0.0)
         scale = np.where(np.isfinite(r), r, 0.0)
-        klass = np.array([sel.maps[i].klass if i >= 0 else "none" for i in sel.index], dtype=object)
-        pusher = np.array([sel.maps[i].pusher if i >= 0 else "" for i in sel.index], dtype=object)
-        region = region_labels(self.system.contacts, self.system.object_force(U))
+        region, klass, pusher = self._labels(U, sel)
         forces = sel.forces * scale[:, None]
         return Boundary(U, r, U * r[:, None], region, klass, pusher, forces,
                         sel.torques * scale[:, None],
                         self.system.internal(forces, self.spec.balance))
+
+    def _labels(self, U: np.ndarray, sel: pol.Selection) -> tuple[np.ndarray, ...]:
+        """Region, class and pusher (object arrays (N,)) of directions U and their selection;
+        class "none" and pusher "" where no distribution is admissible."""
+        klass = np.array([m.klass for m in sel.maps] + ["none"], dtype=object)
+        pusher = np.array([m.pusher for m in sel.maps] + [""], dtype=object)
+        region = region_labels(self.system.contacts, self.system.object_force(U))
+        return region, klass[sel.index], pusher[sel.index]      # index -1: the appended entry
 
     def piece_key(self, directions) -> np.ndarray:
         """Integer code of the realised force map at each direction (-1: none)."""
@@ -150,13 +156,15 @@ class Case:
         breaks = np.unique(np.concatenate([fixed, switches]))
         lo, hi = breaks[:-1], breaks[1:]
         mid = 0.5 * (lo + hi)
-        bd = self.boundary(self._planar(mid))
-        keys = self.piece_key(self._planar(mid))
+        mid_u = self._planar(mid)
+        sel = self._select(mid_u, details=False)
+        keys = sel.index
+        regions, klasses, pushers = self._labels(mid_u, sel)
         f = lambda t: 0.5 * self.radius(self._planar(t)) ** 2
         sub_area, err = integrate_arcs(f, lo, hi, rtol=AREA_RTOL)
         # merge sub-arcs into pieces: same region and (for linear-map policies) same map
         pieces: list[dict] = []
-        for a, b, reg, k, kl, pu, ar in zip(lo, hi, bd.region, keys, bd.klass, bd.pusher, sub_area):
+        for a, b, reg, k, kl, pu, ar in zip(lo, hi, regions, keys, klasses, pushers, sub_area):
             pk = (reg, int(k)) if self._map_pieces else (reg,)
             if pieces and pieces[-1]["key"] == pk:
                 pieces[-1]["end"] = b
@@ -218,14 +226,16 @@ class Case:
             return np.zeros((0, 3, 3))
         forms = []
         for cs in self._compiled:
-            Ws = [self.system.torque_map_l2(mp.phi) for mp in cs.stage.maps]
-            per_map = [[W[sl].T @ W[sl] for sl in self.system.slices] for W in Ws]
+            c = len(cs.stage.maps)
+            # the stage's compiled norm^2 forms: per robot (m, c) or stacked (1, c)
+            coef = cs.quad_robot if cs.quad_robot is not None else cs.quad[None]
+            per_map = [[pol.quad_matrix(coef[i, :, k]) for i in range(coef.shape[0])]
+                       for k in range(c)]
             if self.spec.torque_norm == "l2_per_robot":
                 for qs in per_map:
                     forms += [a - b for k, a in enumerate(qs) for b in qs[k + 1:]]
-            if self.spec.policy in PAPER_POLICIES and len(Ws) > 1:
-                tot = ([sum(qs) for qs in per_map] if self.spec.torque_norm == "l2"
-                       else [q for qs in per_map for q in qs])
+            if self.spec.policy in PAPER_POLICIES and c > 1:
+                tot = [q for qs in per_map for q in qs]
                 forms += [a - b for k, a in enumerate(tot) for b in tot[k + 1:]]
         return np.array(forms).reshape(-1, 3, 3)
 

@@ -23,7 +23,7 @@ l2_per_robot (m = 2) -- min_lam max(||w_1||, ||w_2||) over the admissible lam eq
 max over theta in [0, 1] of g(theta) = min_lam theta ||w_1||^2 + (1 - theta) ||w_2||^2 (a
 convex-concave minimax), g is concave with g'(theta) = ||w_1||^2 - ||w_2||^2 at the inner
 optimum (Danskin), so theta* is the root of g' (Illinois regula falsi in a bracket, to 1e-13); the inner QP
-is solved exactly by active-set enumeration (as for l2), batched over directions.
+is solved in closed form (interior point, constraint lines, vertices), batched over directions.
 """
 from __future__ import annotations
 
@@ -191,9 +191,10 @@ class PerRobotSolver(_ExactBase):
         self.G = [G[sl] for sl in s.slices]
         C = self.K @ self.N
         self.C, self.KF0 = C, self.K @ self.F0
-        self.subsets = [list(S) for size in range(self.p + 1)
-                        for S in combinations(range(C.shape[0]), size)
-                        if size == 0 or np.linalg.matrix_rank(C[list(S)], tol=1e-10) == size]
+        assert self.p in (1, 2), "two robots: 2 internal-force parameters (force), 1 (wrench)"
+        # active-set codes of _inner_explicit: interior, each constraint line, each vertex
+        r = C.shape[0]
+        self.n_codes = 3 if self.p == 1 else 1 + r + r * (r - 1) // 2
 
     def _prepare(self, U: np.ndarray) -> dict:
         """Per-call data of the explicit inner solvers: b_i = G_i^T A_i u (N, p), the cone
@@ -268,49 +269,12 @@ class PerRobotSolver(_ExactBase):
             code = np.where(better, j, code)
         return lam, code
 
-    def _inner(self, U: np.ndarray, theta: np.ndarray):
-        """Exact min_lam theta||w1||^2 + (1-theta)||w2||^2 over admissible lam: (lam, index)."""
-        n, p = U.shape[0], self.p
-        th = np.stack([theta, 1.0 - theta], axis=1)                 # (N, 2)
-        GG = sum(th[:, i, None, None] * (self.G[i].T @ self.G[i]) for i in range(2))
-        GA = sum(th[:, i, None, None] * (self.G[i].T @ self.A[i]) for i in range(2))
-        lin = np.einsum("Npj,Nj->Np", GA, U)
-        best = np.full(n, np.inf)
-        lam_best = np.zeros((n, p))
-        idx = np.full(n, -1)
-        c_u = U @ self.KF0.T
-        for j, S in enumerate(self.subsets):
-            q = len(S)
-            kkt = np.zeros((n, p + q, p + q))
-            kkt[:, :p, :p] = GG
-            if q:
-                kkt[:, :p, p:] = self.C[S].T
-                kkt[:, p:, :p] = self.C[S]
-            rhs = np.concatenate([-lin, -c_u[:, S]], axis=1)
-            try:
-                lam = np.linalg.solve(kkt, rhs[..., None])[:, :p, 0]
-            except np.linalg.LinAlgError:
-                continue
-            slack = lam @ self.C.T + c_u
-            scale = np.linalg.norm(U, axis=1) * max(self.system.m0, 1.0)
-            ok = np.all(slack >= -1e-10 * scale[:, None], axis=1)
-            obj = sum(th[:, i] * np.sum((U @ self.A[i].T + lam @ self.G[i].T) ** 2, axis=1)
-                      for i in range(2))
-            better = ok & (obj < best)
-            best = np.where(better, obj, best)
-            lam_best[better] = lam[better]
-            idx = np.where(better, j, idx)
-        return lam_best, idx
-
     def __call__(self, U: np.ndarray, *, details: bool = True) -> Selection:
         s = self.system
         n = U.shape[0]
         feas = self.feasible(U)
-        if self.p in (1, 2):
-            pre = self._prepare(U)
-            inner = lambda th: self._inner_explicit(pre, th)
-        else:
-            inner = lambda th: self._inner(U, th)
+        pre = self._prepare(U)
+        inner = lambda th: self._inner_explicit(pre, th)
 
         def slope(th):
             """g'(theta) = ||w1||^2 - ||w2||^2 at the inner optimum, and its scale."""
@@ -358,7 +322,7 @@ class PerRobotSolver(_ExactBase):
         best_norm = np.where(feas, best_norm, np.inf)
         idx = np.where(feas, idx, -1)
         return Selection(idx, F_best, W_best, best_norm,
-                         [self.map] * max(len(self.subsets), int(idx.max(initial=0)) + 1))
+                         [self.map] * self.n_codes)
 
 
 class ConicPerRobotSolver(_ExactBase):

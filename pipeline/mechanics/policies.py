@@ -227,6 +227,11 @@ def quad_coeffs(Q: np.ndarray) -> np.ndarray:
     return np.array([Q[0, 0], Q[1, 1], Q[2, 2], Q[0, 1], Q[0, 2], Q[1, 2]])
 
 
+def quad_matrix(q: np.ndarray) -> np.ndarray:
+    """The symmetric Q (3, 3) of coefficients q (6,) from :func:`quad_coeffs`."""
+    return np.array([[q[0], q[3], q[4]], [q[3], q[1], q[5]], [q[4], q[5], q[2]]])
+
+
 @dataclass
 class CompiledStage:
     """A stage's maps as stacked arrays for vectorised evaluation.
