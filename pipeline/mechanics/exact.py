@@ -15,9 +15,17 @@ y^T K F0 u >= 0 for every extreme ray y of {y >= 0 : (K N)^T y = 0} (also enumer
 The radius is r = 1 / t*; the primal point (forces, torques) at u comes from the basis of
 the maximising dual vertex.
 
-l2_per_robot (m >= 3) -- no closed form is used: each direction is one small second-order
-cone program  max s  s.t.  C lam + K F0 d s >= 0,  ||P_i (A_i d s + G_i lam)|| <= 1,  solved with
-Clarabel (tolerances 1e-10). This is the one slow path (about 0.1-0.2 ms a direction).
+l2_per_robot (m >= 3) -- the per-direction problem is the second-order cone program
+    t*(u) = min t  s.t.  ||a_i + G_i lam|| <= t (i = 1..m),  C lam + c_u >= 0,
+a_i = P_i A_i u, c_u = K F0 u, solved for all directions at once in three exact steps:
+(1) phase I, the LP max sig s.t. C_j lam + c_j >= sig ||C_j||, sig <= 1, by enumerating its
+vertices (a strictly admissible start; sig* = 0 means the admissible set has no interior);
+(2) a log-barrier method (self-concordant barrier -log(t^2 - ||w_i||^2) - sum log l_j,
+parameter nu = 2m + r) to a duality gap nu / tau <= 1e-6 t, which identifies the tight robots
+and the active cone rows; (3) Newton's method on the KKT equations of that active set, to a
+residual of 1e-11, accepted only if the multipliers are >= 0 and every constraint holds.
+The few directions without an interior or without an accepted polish (a degenerate active
+set) are solved one by one with Clarabel (tolerances 1e-10).
 
 l2_per_robot (m = 2) -- min_lam max(||w_1||, ||w_2||) over the admissible lam equals
 max over theta in [0, 1] of g(theta) = min_lam theta ||w_1||^2 + (1 - theta) ||w_2||^2 (a
@@ -52,8 +60,16 @@ def make_solver(system: System):
     if system.spec.torque_norm == "linf":
         return LinfSolver(system, balance)
     if system.m != 2:
-        return ConicPerRobotSolver(system, balance)
+        return BarrierPerRobotSolver(system, balance)
     return PerRobotSolver(system, balance)
+
+
+def _solve(H: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """x (N, d) with H x = g for a stack H (N, d, d); least squares where H is singular."""
+    try:
+        return np.linalg.solve(H, g[..., None])[..., 0]
+    except np.linalg.LinAlgError:
+        return np.einsum("nij,nj->ni", np.linalg.pinv(H), g)
 
 
 def _parametrise(system: System, balance: str):
@@ -325,60 +341,316 @@ class PerRobotSolver(_ExactBase):
                          [self.map] * self.n_codes)
 
 
-class ConicPerRobotSolver(_ExactBase):
-    """l2_per_robot optimal sets for any number of robots, one Clarabel SOCP per direction."""
+class BarrierPerRobotSolver(_ExactBase):
+    """Exact l2_per_robot optimal sets for any number of robots, batched over directions
+    (see module doc): an exact phase-I LP, a log-barrier interior-point method, and Newton's
+    method on the KKT equations of the active set it identifies."""
+
+    #: barrier parameter growth per centring, and the gap nu / tau <= GAP_RTOL t where the
+    #: barrier stops and the active-set polish takes over
+    MU, GAP_RTOL = 16.0, 1e-6
+    #: Newton steps in all (cap) and the Newton decrement^2 that ends a centring
+    NEWTON_MAX, CENTRED = 200, 1e-3
+    #: Newton steps of the polish, and its acceptance tolerance (relative KKT residual)
+    POLISH_STEPS, POLISH_TOL = 8, 1e-11
+    #: a phase-I margin below this (relative) means no interior: Clarabel solves that direction
+    INTERIOR_RTOL = 1e-9
 
     def __init__(self, system: System, balance: str):
-        import clarabel
-        from scipy import sparse
-
         super().__init__(system, balance)
-        self._clarabel, self._sparse = clarabel, sparse
         s = system
-        A = np.vstack([s.P[i] @ (s.T + s.S @ self.F0)[sl] for i, sl in enumerate(s.slices)])
-        G = np.vstack([s.P[i] @ (s.S @ self.N)[sl] for i, sl in enumerate(s.slices)])
-        self.A, self.G = A, G
+        m, p = s.m, self.p
+        self.A = np.vstack([s.P[i] @ (s.T + s.S @ self.F0)[sl] for i, sl in enumerate(s.slices)])
+        self.G = np.vstack([s.P[i] @ (s.S @ self.N)[sl] for i, sl in enumerate(s.slices)])
+        self.slices = s.slices
         self.C, self.KF0 = self.K @ self.N, self.K @ self.F0
-        st = clarabel.DefaultSettings()
-        st.verbose = False
-        st.tol_gap_abs = st.tol_gap_rel = st.tol_feas = 1e-10
-        st.max_iter = 200
-        self.settings = st
+        r = self.C.shape[0]
+        self.nu = 2 * m + r                       # barrier parameter: 2 per cone, 1 per row
+        d = p + 1
+        # robot sums as matrix products: ||w_i||^2 = (W * W) @ ind, G_i^T w_i = (W @ Gblk)_i
+        self.ind = np.zeros((s.nw, m))
+        self.Gblk = np.zeros((s.nw, m * p))
+        self.Dflat = np.zeros((m, d * d))          # -hess(s_i) = blockdiag(2 G_i^T G_i, -2)
+        for i, sl in enumerate(s.slices):
+            self.ind[sl, i] = 1.0
+            self.Gblk[sl, i * p:(i + 1) * p] = self.G[sl]
+            D = np.zeros((d, d))
+            D[:p, :p] = 2.0 * self.G[sl].T @ self.G[sl]
+            D[p, p] = -2.0
+            self.Dflat[i] = D.ravel()
+        # phase I: max sig s.t. C_j lam - sig |C_j| >= -c_j, sig <= 1, in v = (lam, sig);
+        # every candidate vertex is v = Minv_B beta_B(u) for a basis B of p + 1 rows
+        M = np.vstack([np.hstack([self.C, -np.linalg.norm(self.C, axis=1)[:, None]]),
+                       np.append(np.zeros(p), -1.0)])
+        bases = [list(B) for B in combinations(range(r + 1), d)
+                 if abs(np.linalg.det(M[list(B)])) > 1e-12]
+        self.M = M
+        self.phase1_bases = np.array(bases, dtype=int).reshape(-1, d)
+        self.phase1_inv = np.linalg.inv(M[self.phase1_bases]) if bases else np.zeros((0, d, d))
+        self._conic = None
+
+    # ----- phase I ---------------------------------------------------------------------
+    def _interior_point(self, cu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Phase-I LP solved by enumerating its vertices: (lam (N, p), sig (N,)), the point
+        of the admissible polyhedron {lam : C lam + c_u >= 0} deepest inside it (slack
+        sig |C_j| in every row, sig <= 1); sig = -inf where it is empty."""
+        n, p = cu.shape[0], self.p
+        beta = np.hstack([-cu, -np.ones((n, 1))])                       # (N, r + 1)
+        best = np.full(n, -np.inf)
+        lam = np.zeros((n, p))
+        tol = 1e-12 * (1.0 + np.abs(cu).max(axis=1))
+        for B, Minv in zip(self.phase1_bases, self.phase1_inv):
+            v = beta[:, B] @ Minv.T                                     # (N, p + 1)
+            ok = np.all(v @ self.M.T >= beta - tol[:, None], axis=1)
+            better = ok & (v[:, -1] > best)
+            best = np.where(better, v[:, -1], best)
+            lam[better] = v[better, :p]
+        return lam, best
+
+    # ----- phase II --------------------------------------------------------------------
+    def _residuals(self, a: np.ndarray, cu: np.ndarray, x: np.ndarray):
+        """Torques W = a + lam G^T (N, nw), cone slacks s_i = t^2 - ||w_i||^2 (N, m) and
+        row slacks l = c_u + lam C^T (N, r) at x = (lam, t)."""
+        lam, t = x[:, :-1], x[:, -1]
+        W = a + lam @ self.G.T
+        s = (t * t)[:, None] - (W * W) @ self.ind
+        return W, s, cu + lam @ self.C.T
+
+    def _in_domain(self, a, cu, x) -> np.ndarray:
+        _, s, l = self._residuals(a, cu, x)
+        return (x[:, -1] > 0) & np.all(s > 0, axis=1) & np.all(l > 0, axis=1)
+
+    def _barrier_value(self, a, cu, x, tau) -> np.ndarray:
+        """f = tau t - sum_i log s_i - sum_j log l_j (N,), inf outside the domain."""
+        _, s, l = self._residuals(a, cu, x)
+        inside = (x[:, -1] > 0) & np.all(s > 0, axis=1) & np.all(l > 0, axis=1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            f = tau * x[:, -1] - np.log(s).sum(axis=1) - np.log(l).sum(axis=1)
+        return np.where(inside, f, np.inf)
+
+    def _max_step(self, a, cu, x, dx) -> np.ndarray:
+        """Largest alpha (N,) with x + alpha dx in the domain: the ratio test on the rows
+        l + alpha dl > 0, and the first positive root of each cone's quadratic
+        s_i(alpha) = s_i + 2 alpha (t dt - w_i.dw_i) + alpha^2 (dt^2 - ||dw_i||^2)."""
+        W, s, l = self._residuals(a, cu, x)
+        dl = dx[:, :-1] @ self.C.T
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rows = np.where(dl < 0, -l / dl, np.inf).min(axis=1)
+            dW = dx[:, :-1] @ self.G.T
+            t, dt = x[:, -1:], dx[:, -1:]
+            qa = dt * dt - (dW * dW) @ self.ind
+            qb = 2.0 * (t * dt - (W * dW) @ self.ind)
+            disc = np.sqrt(np.maximum(qb * qb - 4.0 * qa * s, 0.0))
+            # roots of qa a^2 + qb a + s with s > 0: the positive one(s); stable forms
+            r1 = np.where(qb < 0, (-qb + disc) / (2 * qa), -2 * s / (qb + disc))
+            r2 = np.where(qb < 0, 2 * s / (-qb + disc), (-qb - disc) / (2 * qa))
+            roots = np.where(r1 > 0, r1, np.inf)
+            roots = np.minimum(roots, np.where(r2 > 0, r2, np.inf))
+            tpos = np.where(dt < 0, -t / dt, np.inf)
+        return np.minimum(rows, np.minimum(np.nan_to_num(roots, nan=np.inf).min(axis=1), tpos[:, 0]))
+
+    def _grad_hess(self, a, cu, x, tau):
+        """Gradient (N, d) and Hessian (N, d, d), d = p + 1, of
+        f = tau t - sum_i log s_i - sum_j log l_j, in x = (lam, t):
+
+            grad = tau e_t - sum_k v_k,   hess = sum_k v_k v_k^T + sum_i D_i / s_i,
+
+        with v_i = grad(s_i) / s_i = (-2 G_i^T w_i, 2 t) / s_i for the cones, v_j = (C_j, 0) / l_j
+        for the rows, and D_i = -hess(s_i) = blockdiag(2 G_i^T G_i, -2)."""
+        n, d = x.shape
+        p, m = d - 1, self.system.m
+        W, s, l = self._residuals(a, cu, x)
+        V = np.empty((n, m + l.shape[1], d))
+        is_ = 1.0 / s
+        V[:, :m, :p] = (W @ self.Gblk).reshape(n, m, p) * (-2.0 * is_)[:, :, None]
+        V[:, :m, p] = 2.0 * x[:, -1:] * is_
+        il = 1.0 / l
+        V[:, m:, :p] = il[:, :, None] * self.C[None]
+        V[:, m:, p] = 0.0
+        g = -V.sum(axis=1)
+        g[:, p] += tau
+        H = np.matmul(V.transpose(0, 2, 1), V) + (is_ @ self.Dflat).reshape(n, d, d)
+        return g, H
+
+    def _barrier(self, a: np.ndarray, cu: np.ndarray, lam: np.ndarray):
+        """Minimise t over {||a_i + G_i lam|| <= t, C lam + c_u >= 0} from a strictly
+        admissible lam (N, p), until nu / tau <= GAP_RTOL t at a centred point (Newton
+        decrement^2 < CENTRED; damped steps 1 / (1 + decrement) while it is > 1/4, which keep
+        a self-concordant barrier in its domain); each direction keeps its own tau. Returns
+        (x = (lam, t) (N, p + 1), strictly admissible; the final tau (N,); whether the gap
+        was reached within NEWTON_MAX steps (N,))."""
+        n, p = lam.shape
+        W, _, _ = self._residuals(a, cu, np.hstack([lam, np.zeros((n, 1))]))
+        t = 1.25 * np.sqrt(((W * W) @ self.ind).max(axis=1)) + 1e-9
+        x = np.hstack([lam, t[:, None]])
+        tau = self.nu / t
+        done = np.zeros(n, bool)
+        active = np.arange(n)
+        for _ in range(self.NEWTON_MAX):
+            xa, ta, aa, ca = x[active], tau[active], a[active], cu[active]
+            g, H = self._grad_hess(aa, ca, xa, ta)
+            step = -_solve(H, g)
+            dec = -np.einsum("nd,nd->n", g, step)                       # Newton decrement^2
+            # the damped step 1 / (1 + sqrt(dec)) decreases f and keeps x in the domain (self-
+            # concordance); the long step 0.99 of the way to the domain's edge is often better
+            damped = np.where(dec > 0.0625, 1.0 / (1.0 + np.sqrt(np.maximum(dec, 0.0))), 1.0)
+            long = np.minimum(1.0, 0.99 * self._max_step(aa, ca, xa, step))
+            f_d = self._barrier_value(aa, ca, xa + damped[:, None] * step, ta)
+            f_l = self._barrier_value(aa, ca, xa + long[:, None] * step, ta)
+            alpha = np.where(f_l < f_d, long, damped)
+            xn = xa + alpha[:, None] * step
+            bad = np.flatnonzero(~np.isfinite(np.minimum(f_d, f_l)))    # rounding guard
+            for _ in range(30):
+                if not bad.size:
+                    break
+                alpha[bad] *= 0.5
+                xn[bad] = xa[bad] + alpha[bad, None] * step[bad]
+                bad = bad[~self._in_domain(aa[bad], ca[bad], xn[bad])]
+            xn[bad] = xa[bad]
+            x[active] = xn
+            centred = dec < self.CENTRED
+            fin = centred & (self.nu / ta <= self.GAP_RTOL * xn[:, -1])
+            tau[active] = np.where(centred & ~fin, ta * self.MU, ta)
+            done[active[fin]] = True
+            active = active[~fin]
+            if not active.size:
+                break
+        return x, tau, done
+
+    def _polish(self, a: np.ndarray, cu: np.ndarray, x: np.ndarray, tau: np.ndarray):
+        """Newton's method on the KKT equations of the active set read off the barrier point:
+        tight robots T (s_i = t^2 - ||w_i||^2 = 0) and active cone rows A (l_j = 0),
+
+            2 sum_T k_i G_i^T w_i - C_A^T mu = 0,   2 t sum_T k_i = 1,   s_T = 0,   l_A = 0,
+
+        started from the barrier multipliers k_i = 1 / (tau s_i), mu_j = 1 / (tau l_j). A
+        constraint is taken as active where its slack is below sqrt(gap) (relative). A
+        direction is accepted when the residual is <= POLISH_TOL, k, mu >= 0 and every
+        constraint holds; returns (lam (N, p), accepted (N,)). Directions are grouped by
+        active set: the Python loop runs over the distinct sets, not the directions."""
+        n, d = x.shape
+        p, m = d - 1, self.system.m
+        _, s, l = self._residuals(a, cu, x)
+        t = x[:, -1]
+        lscale = 1.0 + np.abs(cu).max(axis=1)
+        thr = np.sqrt(self.nu / (tau * t))
+        tight = s < (thr * t * t)[:, None]
+        act = l < (thr * lscale)[:, None]
+        code = np.hstack([tight, act]).astype(np.int64) @ (1 << np.arange(m + l.shape[1]))
+        lam_out = x[:, :p].copy()
+        accepted = np.zeros(n, bool)
+        for c in np.unique(code):
+            sel = np.flatnonzero(code == c)
+            T, A = np.flatnonzero(tight[sel[0]]), np.flatnonzero(act[sel[0]])
+            if T.size == 0:
+                continue
+            z = np.hstack([x[sel], 1.0 / (tau[sel, None] * s[sel][:, T]),
+                           1.0 / (tau[sel, None] * l[sel][:, A])])
+            ai, ci = a[sel], cu[sel]
+            for _ in range(self.POLISH_STEPS):
+                res, J = self._kkt(ai, ci, z, T, A)
+                z = z - _solve(J, res)
+            res, _ = self._kkt(ai, ci, z, T, A)
+            tt, kap, mu = z[:, p], z[:, d:d + T.size], z[:, d + T.size:]
+            _, sz, lz = self._residuals(ai, ci, z[:, :d])
+            tol = self.POLISH_TOL
+            ok = ((np.max(np.abs(res), axis=1) <= tol * (lscale[sel] + tt * tt)) & (tt > 0)
+                  & np.all(kap >= -tol, axis=1) & np.all(mu >= -tol, axis=1)
+                  & np.all(sz >= -tol * (tt * tt)[:, None], axis=1)
+                  & np.all(lz >= -tol * lscale[sel, None], axis=1))
+            lam_out[sel[ok]] = z[ok, :p]
+            accepted[sel[ok]] = True
+        return lam_out, accepted
+
+    def _kkt(self, a, cu, z, T, A):
+        """Residual (N, q) and Jacobian (N, q, q) of the polish's KKT equations in
+        z = (lam, t, k_T, mu_A), q = p + 1 + |T| + |A|."""
+        n, q = z.shape
+        p = self.p
+        d = p + 1
+        lam, t = z[:, :p], z[:, p]
+        kap, mu = z[:, d:d + T.size], z[:, d + T.size:]
+        res = np.zeros((n, q))
+        J = np.zeros((n, q, q))
+        CA = self.C[A]
+        W = a + lam @ self.G.T
+        res[:, :p] = -mu @ CA
+        J[:, :p, d + T.size:] = -CA.T[None]
+        for k, i in enumerate(T):
+            sl = self.slices[i]
+            w, Gi = W[:, sl], self.G[sl]
+            gw = w @ Gi                                                   # (N, p) = G_i^T w_i
+            res[:, :p] += 2.0 * kap[:, k:k + 1] * gw
+            J[:, :p, :p] += 2.0 * kap[:, k, None, None] * (Gi.T @ Gi)[None]
+            J[:, :p, d + k] = 2.0 * gw
+            res[:, d + k] = t * t - np.einsum("nk,nk->n", w, w)
+            J[:, d + k, :p] = -2.0 * gw
+            J[:, d + k, p] = 2.0 * t
+        res[:, p] = 1.0 - 2.0 * t * kap.sum(axis=1)
+        J[:, p, p] = -2.0 * kap.sum(axis=1)
+        J[:, p, d:d + T.size] = -2.0 * t[:, None]
+        res[:, d + T.size:] = cu[:, A] + lam @ CA.T
+        J[:, d + T.size:, :p] = CA[None]
+        return res, J
+
+    # ----- fallback and entry point ----------------------------------------------------
+    def _clarabel(self):
+        """Clarabel (module, scipy.sparse, settings), for the directions whose admissible
+        set has no interior or whose polish was not accepted."""
+        if self._conic is None:
+            import clarabel
+            from scipy import sparse
+            st = clarabel.DefaultSettings()
+            st.verbose = False
+            st.tol_gap_abs = st.tol_gap_rel = st.tol_feas = 1e-10
+            st.max_iter = 200
+            self._conic = (clarabel, sparse, st)
+        return self._conic
 
     def _solve_one(self, d: np.ndarray) -> tuple[float, np.ndarray]:
-        """(s*, lam*) of max s for one direction d (3,)."""
-        s, p = self.system, self.p
-        sp, cl = self._sparse, self._clarabel
-        nx = 1 + p
+        """(s*, lam*) of max s s.t. C lam + K F0 d s >= 0, ||A_i d s + G_i lam|| <= 1, for
+        one direction d (3,)."""
+        cl, sp, settings = self._clarabel()
+        nx = 1 + self.p
         rows = [np.hstack([-(self.KF0 @ d)[:, None], -self.C])]
         b = [np.zeros(self.C.shape[0])]
         cones = [cl.NonnegativeConeT(self.C.shape[0])]
-        for sl in s.slices:
+        for sl in self.slices:
             blk = np.hstack([(self.A[sl] @ d)[:, None], self.G[sl]])
             rows.append(np.vstack([np.zeros((1, nx)), -blk]))
             b.append(np.concatenate([[1.0], np.zeros(blk.shape[0])]))
             cones.append(cl.SecondOrderConeT(blk.shape[0] + 1))
-        Amat = sp.csc_matrix(np.vstack(rows))
         q = np.zeros(nx)
         q[0] = -1.0
-        P = sp.csc_matrix((nx, nx))
-        sol = cl.DefaultSolver(P, q, Amat, np.concatenate(b), cones, self.settings).solve()
+        sol = cl.DefaultSolver(sp.csc_matrix((nx, nx)), q, sp.csc_matrix(np.vstack(rows)),
+                               np.concatenate(b), cones, settings).solve()
         x = np.asarray(sol.x)
         return max(float(x[0]), 0.0), x[1:]
 
     def __call__(self, U: np.ndarray, *, details: bool = True) -> Selection:
         s = self.system
         n = U.shape[0]
-        feas = self.feasible(U)
         F = np.zeros((n, 2 * s.m))
-        scale = np.zeros(n)
-        for k in np.flatnonzero(feas):
-            sk, lam = self._solve_one(U[k])
-            if sk > 0:
-                scale[k] = sk
-                F[k] = U[k] @ self.F0.T + lam @ self.N.T / sk
-        ok = scale > 0
+        ok = self.feasible(U)
+        idx = np.flatnonzero(ok)
+        if idx.size:
+            Uf = U[idx]
+            cu, a = Uf @ self.KF0.T, Uf @ self.A.T
+            lam, sig = self._interior_point(cu)
+            inner = np.flatnonzero(sig > self.INTERIOR_RTOL * (1.0 + np.abs(cu).max(axis=1)))
+            exact_ = np.zeros(idx.size, bool)
+            if inner.size:
+                x, tau, reached = self._barrier(a[inner], cu[inner], lam[inner])
+                lam[inner], polished = self._polish(a[inner], cu[inner], x, tau)
+                exact_[inner] = polished & reached
+            for k in np.flatnonzero(~exact_):                # the rare rest: Clarabel
+                sk, lk = self._solve_one(Uf[k])
+                if sk > 0:
+                    lam[k] = lk / sk
+                else:
+                    ok[idx[k]] = False
+            F[idx] = Uf @ self.F0.T + lam @ self.N.T
+        F[~ok] = 0.0
         W = s.torques(U, F)
-        with np.errstate(divide="ignore"):
-            norm = np.where(ok, 1.0 / np.where(ok, scale, 1.0), np.inf)
+        norm = np.where(ok, s.norm(W), np.inf)
         return Selection(np.where(ok, 0, -1), F, W, norm, [self.map])
