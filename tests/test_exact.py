@@ -46,11 +46,8 @@ def compare(spec, U, *, kind="max"):
 @pytest.mark.parametrize("policy", ["optimal_force", "optimal_wrench"])
 @pytest.mark.parametrize("m", [2, 3])
 def test_optimal_against_clarabel(policy, norm, m):
-    # the linf exact set of three robots is costly (vertex enumeration): fewer, smaller arms
-    heavy = m == 3 and norm == "linf"
-
-    @settings(max_examples=3 if heavy else 6, deadline=None, derandomize=heavy)
-    @given(S.spec_strategy(m=m, n_links=(2, 3) if heavy else (2, 4)))
+    @HSET
+    @given(S.spec_strategy(m=m, n_links=(2, 4)))
     def run(spec):
         spec = S.with_options(spec, policy=policy, torque_norm=norm)
         compare(spec, directions(spec))
@@ -74,6 +71,58 @@ def test_exact_paper_cases_with_infeasible_directions(policy, norm):
             outside = (np.mod(th, 360) < 90 - 10 - a - 1e-6) | (np.mod(th, 360) > 90 + 10 + a + 1e-6)
             assert np.all(got[:60][outside] == 0) and np.all(got[:60][~outside] > 0)
     assert zeros > 0
+
+
+@pytest.mark.parametrize("norm", ["l2_per_robot", "linf"])
+@pytest.mark.parametrize("policy", ["optimal_force", "optimal_wrench"])
+def test_four_robots_with_four_link_arms_against_clarabel(policy, norm):
+    """The general case beyond the paper: m = 4 robots with 4-link arms (linf: found by
+    cutting planes, too many bases to enumerate; l2_per_robot: the batched barrier)."""
+    rng = np.random.default_rng(11)
+    spec = S.random_spec(rng, m=4, n_links=(4, 4), policy=policy, torque_norm=norm)
+    compare(spec, directions(spec, n=12, seed=3))
+
+
+@pytest.mark.parametrize("policy", ["optimal_force", "optimal_wrench"])
+def test_linf_cutting_planes_equal_enumeration(policy, monkeypatch):
+    """The dual vertices found by cutting planes give the same t*(u) as enumerating every
+    dual-feasible basis, on every direction (and the same infeasible ones)."""
+    from pipeline.mechanics import exact
+
+    @settings(max_examples=5, deadline=None)
+    @given(S.spec_strategy(m=3, n_links=(2, 3)))
+    def run(spec):
+        spec = S.with_options(spec, policy=policy, torque_norm="linf")
+        system = Case(spec).system
+        balance = "force" if policy == "optimal_force" else "wrench"
+        enum = exact.LinfSolver(system, balance)
+        with monkeypatch.context() as mp:
+            mp.setattr(exact.LinfSolver, "ENUMERATE_MAX", 0)
+            cuts = exact.LinfSolver(system, balance)
+        assert len(cuts.h) <= len(enum.h)
+        U = S.unit_dirs(np.random.default_rng(5), 3000)
+        a, b = enum(U, details=False).norm, cuts(U, details=False).norm
+        assert np.array_equal(np.isfinite(a), np.isfinite(b))
+        f = np.isfinite(a)
+        np.testing.assert_allclose(b[f], a[f], rtol=1e-10)
+    run()
+
+
+def test_per_robot_barrier_solves_almost_every_direction_itself(monkeypatch):
+    """Three robots, l2_per_robot: the batched barrier and polish solve the directions; the
+    one-by-one Clarabel fallback is for the few without an interior or a clean active set."""
+    from pipeline.mechanics import exact
+    calls = []
+    orig = exact.BarrierPerRobotSolver._solve_one
+    monkeypatch.setattr(exact.BarrierPerRobotSolver, "_solve_one",
+                        lambda self, d: calls.append(1) or orig(self, d))
+    rng = np.random.default_rng(8)
+    for policy in ("optimal_force", "optimal_wrench"):
+        spec = S.random_spec(rng, m=3, n_links=(2, 4), policy=policy, torque_norm="l2_per_robot")
+        U = S.unit_dirs(rng, 2000)
+        r = Case(spec).radius(U)
+        assert np.count_nonzero(r) > 0
+    assert len(calls) <= 0.02 * 4000
 
 
 @pytest.mark.parametrize("norm", NORMS)
@@ -105,8 +154,7 @@ def test_min_squeeze_against_two_stage_clarabel(norm, m):
 def test_optimal_boundary_forces_are_admissible(norm):
     rng = np.random.default_rng(4)
     for policy, m in (("optimal_force", 2), ("optimal_wrench", 2), ("optimal_force", 3), ("optimal_wrench", 3)):
-        spec = S.random_spec(rng, m=m, n_links=(2, 2) if m == 3 and norm == "linf" else (2, 4),
-                             policy=policy, torque_norm=norm)
+        spec = S.random_spec(rng, m=m, n_links=(2, 4), policy=policy, torque_norm=norm)
         U = directions(spec)
         bd = Case(spec).boundary(U)
         for k, u in enumerate(bd.point):

@@ -8,6 +8,7 @@ import dataclasses
 import numpy as np
 import pytest
 import scipy.integrate
+import scipy.spatial
 
 import systems as S
 from pipeline.mechanics.case import Case
@@ -203,3 +204,26 @@ def test_volume_against_dense_independent_quadrature_on_random_systems():
             case = Case(dataclasses.replace(base, policy=policy))
             dense = float(np.sum(case.radius(D) ** 3 * w) / 3.0)
             assert case.volume() == pytest.approx(dense, rel=2e-3, abs=1e-9), policy
+
+
+@pytest.mark.parametrize("m", [2, 3])
+def test_linf_polytope_volume_against_dense_quadrature(m):
+    """linf exact sets are polytopes whose volume is taken from their vertices (qhull);
+    against the dense midpoint rule of 1/3 r^3 written here, and against a convex hull of
+    boundary points r(d) d sampled densely (an inner approximation, so slightly smaller)."""
+    rng = np.random.default_rng(77 + m)
+    nt, npp = 1000, 500
+    t = (np.arange(nt) + 0.5) * 2 * np.pi / nt
+    p = -np.pi / 2 + (np.arange(npp) + 0.5) * np.pi / npp
+    T, P = np.meshgrid(t, p, indexing="ij")
+    D = np.stack([np.cos(P) * np.cos(T), np.cos(P) * np.sin(T), np.sin(P)], axis=-1).reshape(-1, 3)
+    w = (np.cos(P) * (2 * np.pi / nt) * (np.pi / npp)).ravel()
+    for policy in ("optimal_force", "optimal_wrench"):
+        case = Case(S.random_spec(rng, m=m, n_links=(2, 4), policy=policy, torque_norm="linf"))
+        r = case.radius(D)
+        dense = float(np.sum(r ** 3 * w) / 3.0)
+        vol = case.volume()
+        assert vol == pytest.approx(dense, rel=2e-3), policy
+        pts = np.vstack([(r[:, None] * D)[r > 0], np.zeros((1, 3))])
+        inner = scipy.spatial.ConvexHull(pts).volume
+        assert inner <= vol * (1 + 1e-9) and inner == pytest.approx(vol, rel=2e-3), policy

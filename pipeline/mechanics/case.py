@@ -212,6 +212,8 @@ class Case:
             return ellipsoid_volume_by_meridians(
                 self.piece_key, quad, self._section["breaks"], planes=self._jump_planes(),
                 quadrics=self._kink_quadrics(), rtol=VOLUME_RTOL_MERIDIAN)
+        if isinstance(self._solver, exact.LinfSolver):
+            return self._solver.volume(), 0.0            # a polytope: exact
         return sphere_integral(lambda d: self.radius(d) ** 3 / 3.0, self._section["breaks"],
                                planes=self._jump_planes(), quadrics=self._kink_quadrics(),
                                rtol=VOLUME_RTOL,

@@ -40,14 +40,10 @@ from math import comb
 
 import numpy as np
 
-from pipeline.errors import ConfigError
+from pipeline.errors import MechanicsError
 from pipeline.mechanics.policies import Selection, ForceMap
 from pipeline.mechanics.spec import CaseSpec
 from pipeline.mechanics.system import System, null_basis
-
-#: above this many candidate bases the linf enumeration is refused (clear error)
-MAX_BASES = 3_000_000
-
 
 def uses_linear_maps(spec: CaseSpec) -> bool:
     """Whether the case's policy is a finite choice of linear force maps (policies.py)."""
@@ -117,8 +113,161 @@ class _ExactBase:
         return np.all(U @ self.feas.T >= -1e-10 * scale, axis=1)
 
 
+def _enumerate_dual_bases(R: np.ndarray, dim: int) -> np.ndarray:
+    """Every dual-feasible basis of the linf LP (module doc): row sets B (dim,) with R_B
+    invertible and y_B = R_B^{-T} (-e_t) >= 0. Shape (nb, dim)."""
+    e_t = np.zeros(dim)
+    e_t[-1] = 1.0
+    found = []
+    combos = np.array(list(combinations(range(R.shape[0]), dim)))
+    for chunk in np.array_split(combos, max(1, len(combos) // 20000)):
+        RB = R[chunk]                                    # (c, dim, dim)
+        good = np.abs(np.linalg.det(RB)) > 1e-10
+        if not good.any():
+            continue
+        RB, ch = RB[good], chunk[good]
+        y = np.linalg.solve(np.transpose(RB, (0, 2, 1)),
+                            -np.broadcast_to(e_t, (len(RB), dim))[..., None])[..., 0]
+        found.append(ch[np.all(y >= -1e-11, axis=1)])
+    return np.vstack(found) if found else np.zeros((0, dim), int)
+
+
+class _LinfLP:
+    """The linf LP  min t s.t. R x <= Cu u  at one direction, by HiGHS (scipy linprog, dual
+    simplex, so the solution is basic), and an optimal basis read off it."""
+
+    def __init__(self, R: np.ndarray, Cu: np.ndarray):
+        from scipy.optimize import linprog
+        self.R, self.Cu, self._linprog = R, Cu, linprog
+        self.dim = R.shape[1]
+        self.c = np.zeros(self.dim)
+        self.c[-1] = 1.0
+
+    def solve(self, u: np.ndarray):
+        """(t*, x*, y*) at u, or None where the LP is infeasible or fails."""
+        res = self._linprog(self.c, A_ub=self.R, b_ub=self.Cu @ u, bounds=(None, None),
+                            method="highs-ds")
+        if res.status != 0:
+            return None
+        return float(res.fun), np.asarray(res.x), -np.asarray(res.ineqlin.marginals)
+
+    def basis(self, u: np.ndarray):
+        """(t*, B): the optimal value and a dual-feasible basis B (dim rows: those with
+        positive multipliers first, then the tightest rows, as long as they stay independent),
+        or (t*, None) when no such basis is found, or None where the LP is infeasible."""
+        sol = self.solve(u)
+        if sol is None:
+            return None
+        t, x, y = sol
+        b = self.Cu @ u
+        slack = b - self.R @ x
+        tight = np.flatnonzero(slack <= 1e-9 * (1.0 + np.abs(b).max()))
+        order = sorted(tight, key=lambda j: (not y[j] > 1e-12, slack[j]))
+        B: list[int] = []
+        for j in order:
+            if np.linalg.matrix_rank(self.R[B + [j]], tol=1e-10) == len(B) + 1:
+                B.append(j)
+            if len(B) == self.dim:
+                break
+        if len(B) < self.dim:
+            return t, None
+        yB = np.linalg.solve(self.R[B].T, -self.c)
+        return t, (np.array(B) if np.all(yB >= -1e-9) else None)
+
+
+def _ball_vertices(h: np.ndarray, feas: np.ndarray, lim: float):
+    """Vertices (V, 3) of the polytope {u : h_k . u <= 1, feas_j . u >= 0, |u_i| <= lim}
+    (scipy HalfspaceIntersection, qhull, from its Chebyshev centre found by HiGHS), and that
+    centre; None where the polytope has no interior."""
+    from scipy.optimize import linprog
+    from scipy.spatial import HalfspaceIntersection
+
+    halfs = [np.c_[h, -np.ones(len(h))], np.c_[-feas, np.zeros(len(feas))],
+             np.c_[np.vstack([np.eye(3), -np.eye(3)]), -lim * np.ones(6)]]
+    Hs = np.vstack(halfs)
+    norms = np.linalg.norm(Hs[:, :3], axis=1)
+    cheb = linprog(np.r_[0, 0, 0, -1.0], A_ub=np.c_[Hs[:, :3], norms], b_ub=-Hs[:, 3],
+                   bounds=[(None, None)] * 3 + [(0, None)], method="highs")
+    if cheb.status != 0 or cheb.x[3] <= 1e-12 * lim:
+        return None
+    centre = cheb.x[:3]
+    return HalfspaceIntersection(Hs, centre).intersections, centre
+
+
+def _dual_bases_by_cuts(lp: _LinfLP, feas: np.ndarray, rtol: float = 1e-9,
+                        max_rounds: int = 200) -> np.ndarray:
+    """Dual-feasible bases of the linf LP found by cutting planes, for systems too large to
+    enumerate. The unit ball  A = {u : feas u >= 0, t*(u) <= 1}  is a polytope (t* = max_k
+    h_k . u over the dual vertices, module doc). Start from the cuts h . u <= 1 of LP bases at
+    directions spread over the sphere, inside a box; compute the vertices of the current
+    outer polytope (scipy HalfspaceIntersection, qhull); solve the LP at each vertex and add
+    the cut of its basis where t* > 1 + rtol. When every vertex has t* <= 1 + rtol (and none
+    lies on the box, which is then enlarged) the outer polytope is A: every dual vertex that
+    is maximal for some admissible direction has been found. Shape (nb, dim)."""
+    found: dict[tuple, np.ndarray] = {}
+    cuts: list[np.ndarray] = []
+
+    def h_of(B):
+        yB = np.linalg.solve(lp.R[B].T, -lp.c)
+        return -(yB @ lp.Cu[B])
+
+    def add(u) -> float | None:
+        out = lp.basis(u)
+        if out is None:
+            return None
+        t, B = out
+        if B is not None and tuple(B) not in found:
+            found[tuple(B)] = B
+            cuts.append(h_of(B))
+        return t
+
+    n0 = 64                                      # Fibonacci sphere
+    k = np.arange(n0) + 0.5
+    z = 1 - 2 * k / n0
+    ph = np.pi * (1 + 5 ** 0.5) * k
+    for u in np.c_[np.sqrt(1 - z * z) * np.cos(ph), np.sqrt(1 - z * z) * np.sin(ph), z]:
+        if feas.size == 0 or np.all(feas @ u >= 0):
+            add(u)
+    if not cuts:
+        return np.zeros((0, lp.dim), int)
+    box = 10.0 / max(np.linalg.norm(c) for c in cuts)
+    verified: set[tuple] = set()
+    for _ in range(max_rounds):
+        lim = box * 1e3
+        ball = _ball_vertices(np.array(cuts), feas.reshape(-1, 3), lim)
+        if ball is None:
+            break                                 # the admissible cone has no interior
+        verts, centre = ball
+        new = on_box = 0
+        for v in np.unique(np.round(verts, 12), axis=0):
+            key = tuple(np.round(v, 10))
+            if key in verified or np.linalg.norm(v) < 1e-12:
+                continue
+            t = add(v)
+            if t is None:                          # on the feasibility edge: step inside
+                t = add(v + 1e-9 * (centre - v))
+            if t is not None and t <= 1.0 + rtol:
+                verified.add(key)
+                on_box += int(np.max(np.abs(v)) >= lim * (1 - 1e-9))
+            else:
+                new += 1
+        if on_box:
+            box *= 10.0
+            continue
+        if new == 0:
+            break
+    else:
+        raise RuntimeError("linf cutting planes did not converge")
+    return np.array(list(found.values()))
+
+
 class LinfSolver(_ExactBase):
-    """Exact linf optimal sets by dual-vertex enumeration (see module doc)."""
+    """Exact linf optimal sets from the dual vertices of the LP (see module doc): every
+    dual-feasible basis enumerated when there are at most ENUMERATE_MAX candidates, else
+    the bases that cutting planes on the unit ball find (:func:`_dual_bases_by_cuts`)."""
+
+    #: candidate row sets C(rows, dim) up to which the bases are enumerated
+    ENUMERATE_MAX = 200_000
 
     def __init__(self, system: System, balance: str):
         super().__init__(system, balance)
@@ -137,34 +286,44 @@ class LinfSolver(_ExactBase):
         R = np.vstack([np.hstack([G, Hz, -one]), np.hstack([-G, -Hz, -one]),
                        np.hstack([-C, np.zeros((C.shape[0], sum(ks) + 1))])])
         Cu = np.vstack([-A, A, self.K @ self.F0])
-        nb = comb(R.shape[0], dim)
-        if nb > MAX_BASES:
-            raise ConfigError("torque_norm", f"linf exact set needs {nb} candidate bases "
-                              f"(> {MAX_BASES}); use fewer robots or links",
-                              choices=["l2", "l2_per_robot"], got="linf")
+        self.R, self.Cu, self.dim, self.ks = R, Cu, dim, ks
+        self.lp = _LinfLP(R, Cu)
+        if comb(R.shape[0], dim) <= self.ENUMERATE_MAX:
+            bases = _enumerate_dual_bases(R, dim)
+        else:
+            bases = _dual_bases_by_cuts(self.lp, self.feas)
+        self.bases = bases
+        RB = R[bases]                                    # (nb, dim, dim)
         e_t = np.zeros(dim)
         e_t[-1] = 1.0
-        h, bases = [], []
-        combos = np.array(list(combinations(range(R.shape[0]), dim)))
-        for chunk in np.array_split(combos, max(1, len(combos) // 20000)):
-            RB = R[chunk]                                # (c, dim, dim)
-            det = np.linalg.det(RB)
-            good = np.abs(det) > 1e-10
-            if not good.any():
-                continue
-            RB, ch = RB[good], chunk[good]
-            y = np.linalg.solve(np.transpose(RB, (0, 2, 1)), -np.broadcast_to(e_t, (len(RB), dim))[..., None])[..., 0]
-            ok = np.all(y >= -1e-11, axis=1)
-            for yb, cb in zip(y[ok], ch[ok]):
-                h.append(-(yb @ Cu[cb]))
-                bases.append(cb)
-        self.h_all = np.array(h)                         # one row per dual-feasible basis
-        self.bases = np.array(bases)
+        y = np.linalg.solve(np.transpose(RB, (0, 2, 1)),
+                            -np.broadcast_to(e_t, (len(RB), dim))[..., None])[..., 0]
+        self.h_all = -np.einsum("kd,kdj->kj", y, Cu[bases])   # one row per basis
         # t*(u) = max_k h_k . u over the distinct rows (degenerate bases repeat them)
-        self.h = np.unique(np.round(self.h_all, 12), axis=0)
-        self.R, self.Cu, self.dim, self.ks = R, Cu, dim, ks
+        self.h, owner = np.unique(np.round(self.h_all, 12), axis=0, return_inverse=True)
+        owner = owner.ravel()
+        self.vertex_bases = [np.flatnonzero(owner == v) for v in range(len(self.h))]
         # primal point of each dual vertex's basis: x = X_k u
-        self.X = np.linalg.solve(R[self.bases], Cu[self.bases])   # (nv, dim, 3)
+        self.X = np.linalg.solve(RB, Cu[bases])          # (nb, dim, 3)
+
+    def volume(self) -> float:
+        """Volume of the set {u : feas u >= 0, max_k h_k . u <= 1}, a polytope: the convex
+        hull of its vertices (scipy ConvexHull, qhull); 0 where it has no interior."""
+        from scipy.spatial import ConvexHull
+        if len(self.h) == 0:
+            return 0.0
+        lim = 1e3 / np.max(np.linalg.norm(self.h, axis=1))
+        for _ in range(6):                       # a box larger than the set, enlarged as needed
+            ball = _ball_vertices(self.h, self.feas.reshape(-1, 3), lim)
+            if ball is None:
+                return 0.0
+            verts = ball[0]
+            if np.max(np.abs(verts)) < lim * (1 - 1e-9):
+                break
+            lim *= 1e3
+        else:
+            raise MechanicsError("the linf set is unbounded: some direction needs no torque")
+        return float(ConvexHull(verts).volume)
 
     def __call__(self, U: np.ndarray, *, details: bool = True) -> Selection:
         s = self.system
@@ -175,20 +334,30 @@ class LinfSolver(_ExactBase):
         if not details:
             return Selection(np.where(feas, np.argmax(vals, axis=1), -1), None, None,
                              np.where(feas, tmax, np.inf), [self.map] * len(self.h))
-        vals = U @ self.h_all.T                          # every basis, for its primal point
-        # among (near-)maximising vertices, take one whose primal point is feasible
-        tol = 1e-9 * np.maximum(np.abs(tmax), 1e-300)
-        near = vals >= (tmax - tol)[:, None]
-        x = np.einsum("kdj,Nj->Nkd", self.X, U)          # (N, nv, dim)
-        viol = np.max(np.einsum("rd,Nkd->Nkr", self.R, x) - (U @ self.Cu.T)[:, None, :], axis=2)
-        score = np.where(near, viol, np.inf)
-        k = np.argmin(score, axis=1)
-        xs = x[np.arange(n), k]
-        lam = xs[:, :self.p]
+        # primal point: among the bases of the maximising vertex, one whose x = X_k u is
+        # admissible (least violation of R x <= Cu u); grouped by vertex, not by direction
+        best = np.argmax(vals, axis=1)
+        lam = np.zeros((n, self.p))
+        viol = np.full(n, np.inf)
+        b = U @ self.Cu.T                                # (N, rows)
+        for v in np.unique(best[feas]):
+            rows = np.flatnonzero(feas & (best == v))
+            ks = self.vertex_bases[v]
+            x = np.einsum("kdj,nj->nkd", self.X[ks], U[rows])           # (n_v, k_v, dim)
+            vk = np.max(x @ self.R.T - b[rows, None, :], axis=2)
+            j = np.argmin(vk, axis=1)
+            lam[rows] = x[np.arange(rows.size), j, :self.p]
+            viol[rows] = vk[np.arange(rows.size), j]
+        # no known basis gives an admissible primal point (degenerate vertex): solve the LP
+        scale = 1.0 + np.abs(U @ self.Cu.T).max(axis=1)
+        for j in np.flatnonzero(feas & ~(viol <= 1e-9 * scale)):
+            sol = self.lp.solve(U[j])
+            if sol is not None:
+                lam[j] = sol[1][:self.p]
         F = U @ self.F0.T + lam @ self.N.T
         W = s.torques(U, F)
         norm = np.where(feas, s.norm(W), np.inf)
-        index = np.where(feas, np.argmax(U @ self.h.T, axis=1), -1)
+        index = np.where(feas, best, -1)
         maps = [self.map] * len(self.h)
         return Selection(index, F, W, norm, maps)
 
