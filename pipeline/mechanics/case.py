@@ -128,6 +128,10 @@ class Case:
 
     def piece_key(self, directions) -> np.ndarray:
         """Integer code of the realised force map at each direction (-1: none)."""
+        if not self._linear:
+            U = np.atleast_2d(np.asarray(directions, float))
+            return np.concatenate([self._solver.key(U[k:k + CHUNK])
+                                   for k in range(0, U.shape[0], CHUNK)]) if len(U) else np.zeros(0, int)
         return self._select(directions, details=False).index
 
     # ----- alpha = 0 section -----------------------------------------------------------
@@ -143,7 +147,7 @@ class Case:
     def _section(self):
         fixed = np.deg2rad(region_boundaries_deg(self.system.contacts))
         b0 = fixed[0]
-        fixed = np.unique(np.concatenate([fixed, [b0 + 2 * np.pi]]))
+        fixed = np.unique(np.concatenate([fixed, self._feasibility_edges(b0), [b0 + 2 * np.pi]]))
         grid = b0 + np.linspace(0, 2 * np.pi, SWITCH_GRID, endpoint=False)
         pts = np.unique(np.concatenate([fixed, grid]))
         mids = 0.5 * (pts[:-1] + pts[1:])
@@ -184,6 +188,16 @@ class Case:
         nodes_r = self.radius(self._planar(np.linspace(b0, b0 + 2 * np.pi, 4 * SWITCH_GRID, endpoint=False)))
         return dict(pieces=out, area=float(np.sum(sub_area)), area_error=err, breaks=breaks,
                     r_min=float(np.min(nodes_r)), r_max=float(np.max(nodes_r)))
+
+    def _feasibility_edges(self, b0: float) -> np.ndarray:
+        """Angles in [b0, b0 + 2 pi) where the alpha = 0 circle crosses a facet f . u = 0 of
+        the exact solvers' feasible cone (rad): there r jumps to 0, so they are breaks
+        known in closed form, theta = atan2(-f_x, f_y) and that + pi."""
+        if self._linear or self._solver.feas.size == 0:
+            return np.zeros(0)
+        f = self._solver.feas[np.linalg.norm(self._solver.feas[:, :2], axis=1) > 1e-12]
+        th = np.arctan2(-f[:, 0], f[:, 1])
+        return b0 + np.mod(np.concatenate([th, th + np.pi]) - b0, 2 * np.pi)
 
     def _ellipse_of(self, index: int) -> tuple[float | None, float | None]:
         """alpha = 0 ellipse area pi / sqrt(det Q_2) and ellipsoid volume

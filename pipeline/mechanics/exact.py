@@ -61,11 +61,19 @@ def make_solver(system: System):
 
 
 def _solve(H: np.ndarray, g: np.ndarray) -> np.ndarray:
-    """x (N, d) with H x = g for a stack H (N, d, d); least squares where H is singular."""
+    """x (N, d) with H x = g for a stack H (N, d, d): LU where every H is invertible, least
+    squares (SVD) otherwise; NaN rows where H or g is not finite."""
+    out = np.full(g.shape, np.nan)
+    good = np.all(np.isfinite(H), axis=(1, 2)) & np.all(np.isfinite(g), axis=1)
+    Hg, gg = H[good], g[good]
     try:
-        return np.linalg.solve(H, g[..., None])[..., 0]
+        out[good] = np.linalg.solve(Hg, gg[..., None])[..., 0]
     except np.linalg.LinAlgError:
-        return np.einsum("nij,nj->ni", np.linalg.pinv(H), g)
+        try:
+            out[good] = np.einsum("nij,nj->ni", np.linalg.pinv(Hg), gg)
+        except np.linalg.LinAlgError:
+            pass
+    return out
 
 
 def _parametrise(system: System, balance: str):
@@ -106,7 +114,12 @@ class _ExactBase:
         self.feas = rays @ self.K @ self.F0              # feasible iff feas @ u >= 0
         self.map = ForceMap("opt", "opt", "", np.zeros((2 * system.m, 3)))
 
+    def key(self, U: np.ndarray) -> np.ndarray:
+        """Piece code (N,) of each direction: the selection's index (-1: infeasible)."""
+        return self(U, details=False).index
+
     def feasible(self, U: np.ndarray) -> np.ndarray:
+        """Whether an admissible force distribution exists at each direction (N,)."""
         if self.feas.size == 0:
             return np.ones(U.shape[0], bool)
         scale = np.linalg.norm(U, axis=1)[:, None] * np.linalg.norm(self.feas, axis=1)[None, :]
@@ -517,11 +530,13 @@ class BarrierPerRobotSolver(_ExactBase):
 
     #: barrier parameter growth per centring, and the gap nu / tau <= GAP_RTOL t where the
     #: barrier stops and the active-set polish takes over
-    MU, GAP_RTOL = 16.0, 1e-6
+    MU, GAP_RTOL = 50.0, 1e-4
     #: Newton steps in all (cap) and the Newton decrement^2 that ends a centring
     NEWTON_MAX, CENTRED = 200, 1e-3
     #: Newton steps of the polish, and its acceptance tolerance (relative KKT residual)
-    POLISH_STEPS, POLISH_TOL = 8, 1e-11
+    POLISH_STEPS, POLISH_TOL, POLISH_ROUNDS = 8, 1e-11, 9
+    #: rounds that restart from a first active set with the threshold scaled by this
+    RESTARTS = {3: 1e-2, 6: 1e-4}
     #: a phase-I margin below this (relative) means no interior: Clarabel solves that direction
     INTERIOR_RTOL = 1e-9
 
@@ -557,6 +572,7 @@ class BarrierPerRobotSolver(_ExactBase):
         self.phase1_bases = np.array(bases, dtype=int).reshape(-1, d)
         self.phase1_inv = np.linalg.inv(M[self.phase1_bases]) if bases else np.zeros((0, d, d))
         self._conic = None
+        self._code_ids: dict[int, int] = {}             # active-set code -> piece id
 
     # ----- phase I ---------------------------------------------------------------------
     def _interior_point(self, cu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -687,15 +703,20 @@ class BarrierPerRobotSolver(_ExactBase):
         return x, tau, done
 
     def _polish(self, a: np.ndarray, cu: np.ndarray, x: np.ndarray, tau: np.ndarray):
-        """Newton's method on the KKT equations of the active set read off the barrier point:
-        tight robots T (s_i = t^2 - ||w_i||^2 = 0) and active cone rows A (l_j = 0),
+        """Newton's method on the KKT equations of an active set: tight robots T
+        (s_i = t^2 - ||w_i||^2 = 0) and active cone rows A (l_j = 0),
 
             2 sum_T k_i G_i^T w_i - C_A^T mu = 0,   2 t sum_T k_i = 1,   s_T = 0,   l_A = 0,
 
-        started from the barrier multipliers k_i = 1 / (tau s_i), mu_j = 1 / (tau l_j). A
-        constraint is taken as active where its slack is below sqrt(gap) (relative). A
-        direction is accepted when the residual is <= POLISH_TOL, k, mu >= 0 and every
-        constraint holds; returns (lam (N, p), accepted (N,)). Directions are grouped by
+        started from the barrier point and its multipliers k_i = 1 / (tau s_i),
+        mu_j = 1 / (tau l_j). The first active set is the constraints whose slack is below
+        sqrt(gap) (relative). A direction is accepted when the residual is <= POLISH_TOL,
+        k, mu >= 0 and every constraint holds; otherwise its set is corrected by one
+        constraint (drop the most negative multiplier, else add the most violated constraint,
+        else drop the loosest one at the barrier point) and Newton runs again, up to
+        POLISH_ROUNDS sets; RESTARTS start again from a smaller threshold (thin admissible
+        sets near the edge of feasibility, where every slack is small). Returns (lam (N, p),
+        accepted (N,), the accepted active set as a bit code (N,), -1 where not accepted). Directions are grouped by
         active set: the Python loop runs over the distinct sets, not the directions."""
         n, d = x.shape
         p, m = d - 1, self.system.m
@@ -703,33 +724,73 @@ class BarrierPerRobotSolver(_ExactBase):
         t = x[:, -1]
         lscale = 1.0 + np.abs(cu).max(axis=1)
         thr = np.sqrt(self.nu / (tau * t))
-        tight = s < (thr * t * t)[:, None]
-        act = l < (thr * lscale)[:, None]
-        code = np.hstack([tight, act]).astype(np.int64) @ (1 << np.arange(m + l.shape[1]))
+        first = lambda rows, f: np.hstack([s[rows] < (f * thr * t * t)[rows, None],
+                                           l[rows] < (f * thr * lscale)[rows, None]])
+        active = first(slice(None), 1.0)
+        rel_slack = np.hstack([s / (t * t)[:, None], l / lscale[:, None]])
+        k0 = np.hstack([1.0 / (tau[:, None] * s), 1.0 / (tau[:, None] * l)])   # multipliers
+        bits = 1 << np.arange(active.shape[1], dtype=np.int64)
         lam_out = x[:, :p].copy()
         accepted = np.zeros(n, bool)
-        for c in np.unique(code):
-            sel = np.flatnonzero(code == c)
-            T, A = np.flatnonzero(tight[sel[0]]), np.flatnonzero(act[sel[0]])
-            if T.size == 0:
-                continue
-            z = np.hstack([x[sel], 1.0 / (tau[sel, None] * s[sel][:, T]),
-                           1.0 / (tau[sel, None] * l[sel][:, A])])
-            ai, ci = a[sel], cu[sel]
-            for _ in range(self.POLISH_STEPS):
-                res, J = self._kkt(ai, ci, z, T, A)
-                z = z - _solve(J, res)
-            res, _ = self._kkt(ai, ci, z, T, A)
-            tt, kap, mu = z[:, p], z[:, d:d + T.size], z[:, d + T.size:]
-            _, sz, lz = self._residuals(ai, ci, z[:, :d])
-            tol = self.POLISH_TOL
-            ok = ((np.max(np.abs(res), axis=1) <= tol * (lscale[sel] + tt * tt)) & (tt > 0)
-                  & np.all(kap >= -tol, axis=1) & np.all(mu >= -tol, axis=1)
-                  & np.all(sz >= -tol * (tt * tt)[:, None], axis=1)
-                  & np.all(lz >= -tol * lscale[sel, None], axis=1))
-            lam_out[sel[ok]] = z[ok, :p]
-            accepted[sel[ok]] = True
-        return lam_out, accepted
+        code_out = np.full(n, -1, dtype=np.int64)
+        pending = np.arange(n)
+        tol = self.POLISH_TOL
+        for rnd in range(self.POLISH_ROUNDS):
+            if rnd in self.RESTARTS:     # thin admissible sets: a tighter first guess
+                fresh = np.flatnonzero(~accepted)
+                active[fresh] = first(fresh, self.RESTARTS[rnd])
+                pending = fresh
+            code = active[pending].astype(np.int64) @ bits
+            retry = []
+            for c in np.unique(code):
+                sel = pending[code == c]
+                T, A = np.flatnonzero(active[sel[0], :m]), np.flatnonzero(active[sel[0], m:])
+                if T.size == 0:
+                    continue
+                z = np.hstack([x[sel], k0[sel][:, T], k0[sel][:, m + A]])
+                ai, ci = a[sel], cu[sel]
+                with np.errstate(all="ignore"):
+                    for _ in range(self.POLISH_STEPS):
+                        res, J = self._kkt(ai, ci, z, T, A)
+                        z = z - _solve(J, res)
+                    res, _ = self._kkt(ai, ci, z, T, A)
+                    tt, kap, mu = z[:, p], z[:, d:d + T.size], z[:, d + T.size:]
+                    _, sz, lz = self._residuals(ai, ci, z[:, :d])
+                    ok = ((np.max(np.abs(res), axis=1) <= tol * (lscale[sel] + tt * tt)) & (tt > 0)
+                          & np.all(kap >= -tol, axis=1) & np.all(mu >= -tol, axis=1)
+                          & np.all(sz >= -tol * (tt * tt)[:, None], axis=1)
+                          & np.all(lz >= -tol * lscale[sel, None], axis=1))
+                lam_out[sel[ok]] = z[ok, :p]
+                accepted[sel[ok]] = True
+                code_out[sel[ok]] = c
+                # correct the set of the rest, one constraint at a time: drop the most
+                # negative multiplier; else add the most violated constraint; else (Newton
+                # did not converge: too many constraints) drop the loosest at the barrier
+                bad = np.flatnonzero(~ok)
+                if bad.size:
+                    rows = sel[bad]
+                    q = active.shape[1]
+                    mult = np.full((bad.size, q), np.inf)
+                    mult[:, T], mult[:, m + A] = kap[bad], mu[bad]
+                    mult = np.where(np.isfinite(mult), mult, np.inf)
+                    viol = np.hstack([sz[bad] / (tt[bad] ** 2)[:, None], lz[bad] / lscale[rows, None]])
+                    viol = np.where(active[rows] | ~np.isfinite(viol), np.inf, viol)
+                    loose = np.where(active[rows], rel_slack[rows], -np.inf)
+                    neg = mult.min(axis=1) < -tol
+                    add = ~neg & (viol.min(axis=1) < -tol)
+                    drop = ~neg & ~add
+                    r = np.arange(bad.size)
+                    new = active[rows].copy()
+                    new[r[neg], np.argmin(mult, axis=1)[neg]] = False
+                    new[r[add], np.argmin(viol, axis=1)[add]] = True
+                    new[r[drop], np.argmax(loose, axis=1)[drop]] = False
+                    changed = np.any(new != active[rows], axis=1)
+                    active[rows[changed]] = new[changed]
+                    retry.append(rows[changed])
+            pending = np.concatenate(retry) if retry else np.zeros(0, int)
+            if not pending.size and not any(r > rnd for r in self.RESTARTS):
+                break
+        return lam_out, accepted, code_out
 
     def _kkt(self, a, cu, z, T, A):
         """Residual (N, q) and Jacobian (N, q, q) of the polish's KKT equations in
@@ -807,19 +868,41 @@ class BarrierPerRobotSolver(_ExactBase):
             cu, a = Uf @ self.KF0.T, Uf @ self.A.T
             lam, sig = self._interior_point(cu)
             inner = np.flatnonzero(sig > self.INTERIOR_RTOL * (1.0 + np.abs(cu).max(axis=1)))
-            exact_ = np.zeros(idx.size, bool)
+            code = np.full(idx.size, -1, dtype=np.int64)
             if inner.size:
                 x, tau, reached = self._barrier(a[inner], cu[inner], lam[inner])
-                lam[inner], polished = self._polish(a[inner], cu[inner], x, tau)
-                exact_[inner] = polished & reached
-            for k in np.flatnonzero(~exact_):                # the rare rest: Clarabel
+                lam[inner], polished, code[inner] = self._polish(a[inner], cu[inner], x, tau)
+                code[inner[~reached]] = -1
+            # the rest (no interior, or an active set the polish could not settle, as next to
+            # a kink): Clarabel, then the same polish from its solution, whose slacks separate
+            # the active set clearly (threshold 1e-5 instead of sqrt(gap))
+            rest = np.flatnonzero(code < 0)
+            xs = np.zeros((rest.size, self.p + 1))
+            for j, k in enumerate(rest):
                 sk, lk = self._solve_one(Uf[k])
+                xs[j] = np.append(lk / sk, 1.0 / sk) if sk > 0 else np.nan
                 if sk > 0:
                     lam[k] = lk / sk
                 else:
                     ok[idx[k]] = False
+            good = np.all(np.isfinite(xs), axis=1)
+            if good.any():
+                r = rest[good]
+                tau = self.nu / (xs[good, -1] * 1e-10)
+                with np.errstate(all="ignore"):
+                    lam_p, polished, code_p = self._polish(a[r], cu[r], xs[good], tau)
+                lam[r[polished]] = lam_p[polished]
+                code[r] = np.where(polished, code_p, -2)      # -2: Clarabel's own solution
             F[idx] = Uf @ self.F0.T + lam @ self.N.T
+            index = np.full(n, -1)
+            uniq, inv = np.unique(code, return_inverse=True)
+            ids = np.array([self._code_ids.setdefault(int(c), len(self._code_ids)) for c in uniq])
+            index[idx] = ids[inv.ravel()]
+        else:
+            index = np.full(n, -1)
+        index[~ok] = -1
         F[~ok] = 0.0
         W = s.torques(U, F)
         norm = np.where(ok, s.norm(W), np.inf)
-        return Selection(np.where(ok, 0, -1), F, W, norm, [self.map])
+        # one smooth piece per active set (its code's stable id); the maps are all "opt"
+        return Selection(index, F, W, norm, [self.map] * max(1, len(self._code_ids)))
