@@ -248,8 +248,7 @@ class CompiledStage:
     quad_robot: np.ndarray | None
     lin: np.ndarray | None
     squeeze: np.ndarray
-    adm_flat: np.ndarray | None = None        # (c r, 3)^T: admissibility rows for one product
-    group: np.ndarray | None = None           # (c r, c) 0/1: which map each row belongs to
+    adm_flat: np.ndarray | None = None        # (r c, 3)^T: admissibility rows, row-major in r
 
 
 def compile_stage(system: System, stage: Stage, offset: int) -> CompiledStage:
@@ -283,9 +282,9 @@ def compile_stage(system: System, stage: Stage, offset: int) -> CompiledStage:
     normals = np.concatenate([c.normal for c in system.contacts])
     squeeze = np.array([normals @ mp.phi for mp in stage.maps]).reshape(-1, 3)
     c, r = adm.shape[:2]
-    adm_flat = adm.reshape(c * r, 3).T.copy() if r else None
-    group = np.kron(np.eye(c, dtype=np.float32), np.ones((r, 1), np.float32)) if r > 1 else None
-    return CompiledStage(stage, offset, adm, quad, quad_robot, lin, squeeze, adm_flat, group)
+    # row j of every map side by side: U @ adm_flat is (n, r c), block j = row j of all maps
+    adm_flat = adm.transpose(1, 0, 2).reshape(r * c, 3).T.copy() if r else None
+    return CompiledStage(stage, offset, adm, quad, quad_robot, lin, squeeze, adm_flat)
 
 
 def compile_stages(system: System, stages: list[Stage]) -> list[CompiledStage]:
@@ -312,14 +311,14 @@ def _stage_norms(system: System, cs: CompiledStage, u: np.ndarray, mono: np.ndar
     return out
 
 
-def _all_rows_ok(values: np.ndarray, group: np.ndarray | None, tol: np.ndarray) -> np.ndarray:
-    """(n, c) bool: every row of each map is >= -tol (tol (n,)); ``values`` (n, c r) holds the
-    rows map by map and ``group`` (c r, c) says which map a row belongs to (None: r = 1).
-    The violations are counted with a matrix product (fast for small r)."""
-    bad = values < -tol[:, None]
-    if group is None:
-        return ~bad
-    return (bad.astype(np.float32) @ group) == 0
+def _all_rows_ok(values: np.ndarray, c: int, tol: np.ndarray) -> np.ndarray:
+    """(n, c) bool: every row of each of the c maps is >= -tol (tol (n,)); ``values``
+    (n, r c) holds row j of every map in block j, so the least row is r - 1 elementwise
+    minima over contiguous (n, c) blocks."""
+    low = values[:, :c].copy()
+    for j in range(c, values.shape[1], c):
+        np.minimum(low, values[:, j:j + c], out=low)
+    return low >= -tol[:, None]
 
 
 def select(system: System, compiled: list[CompiledStage], U: np.ndarray, *,
@@ -334,17 +333,21 @@ def select(system: System, compiled: list[CompiledStage], U: np.ndarray, *,
     n = U.shape[0]
     sq_xy = U[:, 0] ** 2 + U[:, 1] ** 2
     unorm = np.sqrt(sq_xy + U[:, 2] ** 2)
-    zero = np.sqrt(sq_xy) <= 1e-12 * unorm
-    K, per = system.force_cone_rows                                # rows per contact
-    kq = U[:, :2] @ K.T                                            # sign only: m0 > 0
-    qtol = ADMISSIBLE_TOL * np.sqrt(sq_xy)
-    incone = np.zeros(n, bool)
-    off = 0
-    for r in per:
-        incone |= np.all(kq[:, off:off + r] >= -qtol[:, None], axis=1)
-        off += r
-    scopes = {"zero": zero, "in_cone": ~zero & incone, "outside": ~zero & ~incone,
-              "all": np.ones(n, bool)}
+    scopes = {"all": None}
+    if any(cs.stage.scope != "all" for cs in compiled):
+        zero = np.sqrt(sq_xy) <= 1e-12 * unorm
+        K, per = system.force_cone_rows                            # rows per contact
+        kq = U[:, :2] @ K.T                                        # sign only: m0 > 0
+        qtol = -ADMISSIBLE_TOL * np.sqrt(sq_xy)
+        incone = np.zeros(n, bool)
+        off = 0
+        for r in per:
+            low = kq[:, off].copy()
+            for j in range(off + 1, off + r):
+                np.minimum(low, kq[:, j], out=low)
+            incone |= low >= qtol
+            off += r
+        scopes.update(zero=zero, in_cone=~zero & incone, outside=~zero & ~incone)
     mono = monomials(U)
     tol = ADMISSIBLE_TOL * unorm
     index = np.full(n, -1)
@@ -352,27 +355,29 @@ def select(system: System, compiled: list[CompiledStage], U: np.ndarray, *,
     for cs in compiled:
         st = cs.stage
         scope = scopes[st.scope]
-        if not st.maps or not scope.any():
+        if not st.maps or (scope is not None and not scope.any()):
             continue
         c = cs.adm.shape[0]
+        nm = _stage_norms(system, cs, U, mono)
         if cs.adm_flat is not None:
-            ok = _all_rows_ok(U @ cs.adm_flat, cs.group, tol)
-        else:
-            ok = np.ones((n, c), bool)
-        nm = np.where(ok, _stage_norms(system, cs, U, mono), np.inf)
+            nm[~_all_rows_ok(U @ cs.adm_flat, c, tol)] = np.inf
         if st.rule == "best":
             k = np.argmin(nm, axis=1)
         else:
-            sq = np.where(ok, U @ cs.squeeze.T, np.inf)
+            sq = U @ cs.squeeze.T
+            sq[~np.isfinite(nm)] = np.inf
             smin = np.min(sq, axis=1)
             stol = SQUEEZE_RTOL * (np.abs(np.where(np.isfinite(smin), smin, 0.0)) + system.m0 * unorm)
             with np.errstate(invalid="ignore"):
                 tie = sq <= (smin + stol)[:, None]
             k = np.argmin(np.where(tie, nm, np.inf), axis=1)
         best = np.take_along_axis(nm, k[:, None], axis=1)[:, 0]
-        found = np.isfinite(best)
-        index = np.where(scope, np.where(found, cs.offset + k, -1), index)
-        norm2 = np.where(scope, best, norm2)
+        chosen = np.where(np.isfinite(best), cs.offset + k, -1)
+        if scope is None:
+            index, norm2 = chosen, best
+        else:
+            index = np.where(scope, chosen, index)
+            norm2 = np.where(scope, best, norm2)
     norm = np.sqrt(np.maximum(norm2, 0.0))
     maps = [mp for cs in compiled for mp in cs.stage.maps]
     forces = torques = None
