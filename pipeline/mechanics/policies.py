@@ -311,14 +311,13 @@ def _stage_norms(system: System, cs: CompiledStage, u: np.ndarray, mono: np.ndar
     return out
 
 
-def _all_rows_ok(values: np.ndarray, c: int, tol: np.ndarray) -> np.ndarray:
-    """(n, c) bool: every row of each of the c maps is >= -tol (tol (n,)); ``values``
-    (n, r c) holds row j of every map in block j, so the least row is r - 1 elementwise
-    minima over contiguous (n, c) blocks."""
+def _least_row(values: np.ndarray, c: int) -> np.ndarray:
+    """(n, c): the least admissibility row of each of the c maps; ``values`` (n, r c) holds
+    row j of every map in block j, so this is r - 1 elementwise minima of (n, c) blocks."""
     low = values[:, :c].copy()
     for j in range(c, values.shape[1], c):
         np.minimum(low, values[:, j:j + c], out=low)
-    return low >= -tol[:, None]
+    return low
 
 
 def select(system: System, compiled: list[CompiledStage], U: np.ndarray, *,
@@ -355,19 +354,26 @@ def select(system: System, compiled: list[CompiledStage], U: np.ndarray, *,
     for cs in compiled:
         st = cs.stage
         scope = scopes[st.scope]
-        if not st.maps or (scope is not None and not scope.any()):
+        if scope is None:                     # every direction
+            Us, ms, ts, us = U, mono, tol, unorm
+        else:                                 # only the directions in the stage's scope
+            rows = np.flatnonzero(scope)
+            if not rows.size:
+                continue
+            Us, ms, ts, us = U[rows], mono[rows], tol[rows], unorm[rows]
+        if not st.maps:
             continue
         c = cs.adm.shape[0]
-        nm = _stage_norms(system, cs, U, mono)
-        if cs.adm_flat is not None:
-            nm[~_all_rows_ok(U @ cs.adm_flat, c, tol)] = np.inf
+        nm = _stage_norms(system, cs, Us, ms)
+        if cs.adm_flat is not None:                  # inadmissible maps: norm inf
+            np.copyto(nm, np.inf, where=_least_row(Us @ cs.adm_flat, c) < -ts[:, None])
         if st.rule == "best":
             k = np.argmin(nm, axis=1)
         else:
-            sq = U @ cs.squeeze.T
-            sq[~np.isfinite(nm)] = np.inf
+            sq = Us @ cs.squeeze.T
+            np.copyto(sq, np.inf, where=nm == np.inf)
             smin = np.min(sq, axis=1)
-            stol = SQUEEZE_RTOL * (np.abs(np.where(np.isfinite(smin), smin, 0.0)) + system.m0 * unorm)
+            stol = SQUEEZE_RTOL * (np.abs(np.where(np.isfinite(smin), smin, 0.0)) + system.m0 * us)
             with np.errstate(invalid="ignore"):
                 tie = sq <= (smin + stol)[:, None]
             k = np.argmin(np.where(tie, nm, np.inf), axis=1)
@@ -376,8 +382,7 @@ def select(system: System, compiled: list[CompiledStage], U: np.ndarray, *,
         if scope is None:
             index, norm2 = chosen, best
         else:
-            index = np.where(scope, chosen, index)
-            norm2 = np.where(scope, best, norm2)
+            index[rows], norm2[rows] = chosen, best
     norm = np.sqrt(np.maximum(norm2, 0.0))
     maps = [mp for cs in compiled for mp in cs.stage.maps]
     forces = torques = None
