@@ -750,8 +750,11 @@ class BarrierPerRobotSolver(_ExactBase):
                 z = np.hstack([x[sel], k0[sel][:, T], k0[sel][:, m + A]])
                 ai, ci = a[sel], cu[sel]
                 with np.errstate(all="ignore"):
+                    rscale = tol * (lscale[sel] + z[:, p] ** 2)
                     for _ in range(self.POLISH_STEPS):
                         res, J = self._kkt(ai, ci, z, T, A)
+                        if np.all(np.abs(res).max(axis=1) <= 1e-3 * rscale):
+                            break                  # converged (quadratically) everywhere
                         z = z - _solve(J, res)
                     res, _ = self._kkt(ai, ci, z, T, A)
                     tt, kap, mu = z[:, p], z[:, d:d + T.size], z[:, d + T.size:]
