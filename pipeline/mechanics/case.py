@@ -102,7 +102,7 @@ class Case:
         """r(d) for directions (N, 3): (N,) radii; 0 where no admissible distribution."""
         sel = self._select(directions, details=False)
         with np.errstate(divide="ignore"):
-            return np.where(np.isfinite(sel.norm), 1.0 / sel.norm, 0.0)
+            return 1.0 / sel.norm                  # norm inf (inadmissible) -> radius 0
 
     def boundary(self, directions) -> Boundary:
         """Radii and the boundary details at each direction (see :class:`Boundary`)."""

@@ -314,8 +314,10 @@ def _stage_norms(system: System, cs: CompiledStage, u: np.ndarray, mono: np.ndar
 def _least_row(values: np.ndarray, c: int) -> np.ndarray:
     """(n, c): the least admissibility row of each of the c maps; ``values`` (n, r c) holds
     row j of every map in block j, so this is r - 1 elementwise minima of (n, c) blocks."""
-    low = values[:, :c].copy()
-    for j in range(c, values.shape[1], c):
+    if values.shape[1] == c:
+        return values
+    low = np.minimum(values[:, :c], values[:, c:2 * c])
+    for j in range(2 * c, values.shape[1], c):
         np.minimum(low, values[:, j:j + c], out=low)
     return low
 
