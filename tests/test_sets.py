@@ -187,17 +187,22 @@ def test_area_against_scipy_quad(make):
         assert abs(((p.theta_end_deg - nxt.theta_start_deg + 180) % 360) - 180) < 1e-7
 
 
+def midpoint_sphere(nt: int, npp: int) -> tuple[np.ndarray, np.ndarray]:
+    """Directions (nt npp, 3) and weights of the midpoint rule in (longitude t, latitude p)
+    on the unit sphere: sum w f(d) ~ integral of f dOmega, w = cos p dt dp."""
+    t = (np.arange(nt) + 0.5) * 2 * np.pi / nt
+    p = -np.pi / 2 + (np.arange(npp) + 0.5) * np.pi / npp
+    T, P = np.meshgrid(t, p, indexing="ij")
+    D = np.stack([np.cos(P) * np.cos(T), np.cos(P) * np.sin(T), np.sin(P)], axis=-1).reshape(-1, 3)
+    return D, (np.cos(P) * (2 * np.pi / nt) * (np.pi / npp)).ravel()
+
+
 def test_volume_against_dense_independent_quadrature_on_random_systems():
     """The volume (closed form in latitude for the l2 linear-map policies, tensor quadrature
     otherwise) against a dense midpoint rule in (longitude, latitude) written here:
     V = 1/3 sum r^3 cos p dp dt. Kinks and jumps limit the dense rule to ~1e-4."""
     rng = np.random.default_rng(2024)
-    nt, npp = 1200, 600
-    t = (np.arange(nt) + 0.5) * 2 * np.pi / nt
-    p = -np.pi / 2 + (np.arange(npp) + 0.5) * np.pi / npp
-    T, P = np.meshgrid(t, p, indexing="ij")
-    D = np.stack([np.cos(P) * np.cos(T), np.cos(P) * np.sin(T), np.sin(P)], axis=-1).reshape(-1, 3)
-    w = (np.cos(P) * (2 * np.pi / nt) * (np.pi / npp)).ravel()
+    D, w = midpoint_sphere(1200, 600)
     for _ in range(2):
         base = S.random_spec(rng, m=2)
         for policy in ("class_B", "class_C", "optimal_force", "optimal_wrench", "min_squeeze"):
@@ -212,12 +217,7 @@ def test_linf_polytope_volume_against_dense_quadrature(m):
     against the dense midpoint rule of 1/3 r^3 written here, and against a convex hull of
     boundary points r(d) d sampled densely (an inner approximation, so slightly smaller)."""
     rng = np.random.default_rng(77 + m)
-    nt, npp = 1000, 500
-    t = (np.arange(nt) + 0.5) * 2 * np.pi / nt
-    p = -np.pi / 2 + (np.arange(npp) + 0.5) * np.pi / npp
-    T, P = np.meshgrid(t, p, indexing="ij")
-    D = np.stack([np.cos(P) * np.cos(T), np.cos(P) * np.sin(T), np.sin(P)], axis=-1).reshape(-1, 3)
-    w = (np.cos(P) * (2 * np.pi / nt) * (np.pi / npp)).ravel()
+    D, w = midpoint_sphere(1000, 500)
     for policy in ("optimal_force", "optimal_wrench"):
         case = Case(S.random_spec(rng, m=m, n_links=(2, 4), policy=policy, torque_norm="linf"))
         r = case.radius(D)
