@@ -9,7 +9,9 @@ linf -- the per-direction problem is the LP
     t*(u) = min t  s.t.  -t <= A u + G lam + H z <= t,  C lam >= -K F0 u
 in x = (lam, z, t), written R x <= Cu u. Its dual, max -(Cu u)^T y s.t. R^T y = -e_t, y >= 0,
 has a feasible set that does not depend on u, so t*(u) = max_k h_k . u over the dual
-vertices (basic feasible y, enumerated once per case), wherever the primal is feasible.
+vertices (basic feasible y), wherever the primal is feasible. The vertices are found once
+per case: by enumerating every basis when there are few candidates, else by cutting planes
+on the unit ball {u : t*(u) <= 1}, a polytope (:func:`_dual_bases_by_cuts`).
 Primal feasibility (an admissible force distribution exists) is, by Farkas' lemma,
 y^T K F0 u >= 0 for every extreme ray y of {y >= 0 : (K N)^T y = 0} (also enumerated once).
 The radius is r = 1 / t*; the primal point (forces, torques) at u comes from the basis of
@@ -21,11 +23,12 @@ a_i = P_i A_i u, c_u = K F0 u, solved for all directions at once in three exact 
 (1) phase I, the LP max sig s.t. C_j lam + c_j >= sig ||C_j||, sig <= 1, by enumerating its
 vertices (a strictly admissible start; sig* = 0 means the admissible set has no interior);
 (2) a log-barrier method (self-concordant barrier -log(t^2 - ||w_i||^2) - sum log l_j,
-parameter nu = 2m + r) to a duality gap nu / tau <= 1e-6 t, which identifies the tight robots
+parameter nu = 2m + r) to a duality gap nu / tau <= 1e-4 t, which identifies the tight robots
 and the active cone rows; (3) Newton's method on the KKT equations of that active set, to a
-residual of 1e-11, accepted only if the multipliers are >= 0 and every constraint holds.
-The few directions without an interior or without an accepted polish (a degenerate active
-set) are solved one by one with Clarabel (tolerances 1e-10).
+residual of 1e-11, accepted only if the multipliers are >= 0 and every constraint holds
+(else the set is corrected one constraint at a time). The few directions without an
+interior or without an accepted set are solved one by one with Clarabel (tolerances 1e-10)
+and polished the same way from its solution.
 
 l2_per_robot (m = 2) -- min_lam max(||w_1||, ||w_2||) over the admissible lam equals
 max over theta in [0, 1] of g(theta) = min_lam theta ||w_1||^2 + (1 - theta) ||w_2||^2 (a
