@@ -3,6 +3,8 @@ here with cvxpy + Clarabel from independent kinematics/dynamics (systems.ExactRe
 and the containments between policies (method.md section 5)."""
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
@@ -200,3 +202,18 @@ def test_radius_positively_homogeneous(policy, norm):
         U = directions(spec, n=20, seed=2)
         np.testing.assert_allclose(case.radius(c * U), case.radius(U) / c, rtol=1e-10, atol=0)
     run()
+
+
+@pytest.mark.parametrize("norm", NORMS)
+@pytest.mark.parametrize("m", [2, 3])
+def test_frictionless_contact_against_clarabel(norm, m):
+    """mu = 0 at one contact: its cone is a ray (the +-t rows cancel), so the admissible
+    set has no interior and a Farkas ray of the pair vanishes identically."""
+    rng = np.random.default_rng(60 + m)
+    base = S.random_spec(rng, m=m, n_links=(2, 3))
+    robots = list(base.robots)
+    robots[0] = dataclasses.replace(robots[0], mu=0.0)
+    base = dataclasses.replace(base, robots=tuple(robots))
+    for policy in ("optimal_force", "optimal_wrench", "min_squeeze"):
+        spec = S.with_options(base, policy=policy, torque_norm=norm)
+        compare(spec, directions(spec, n=12, seed=m), kind="squeeze" if policy == "min_squeeze" else "max")

@@ -114,7 +114,11 @@ class _ExactBase:
         self.F0, self.N, self.K = _parametrise(system, balance)
         self.p = self.N.shape[1]
         rays = _feasibility_rays(self.K @ self.N)
-        self.feas = rays @ self.K @ self.F0              # feasible iff feas @ u >= 0
+        feas = rays @ self.K @ self.F0                   # feasible iff feas @ u >= 0
+        # a ray can give an identically zero row (a frictionless contact's opposite cone rows
+        # +-t cancel): only rounding is left of it, and its sign is noise
+        size = np.linalg.norm(feas, axis=1)
+        self.feas = feas[size > 1e-12 * max(1.0, float(np.abs(self.K @ self.F0).max(initial=0.0)))]
         self.map = ForceMap("opt", "opt", "", np.zeros((2 * system.m, 3)))
 
     def key(self, U: np.ndarray) -> np.ndarray:
