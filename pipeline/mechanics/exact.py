@@ -23,7 +23,7 @@ a_i = P_i A_i u, c_u = K F0 u, solved for all directions at once in three exact 
 (1) phase I, the LP max sig s.t. C_j lam + c_j >= sig ||C_j||, sig <= 1, by enumerating its
 vertices (a strictly admissible start; sig* = 0 means the admissible set has no interior);
 (2) a log-barrier method (self-concordant barrier -log(t^2 - ||w_i||^2) - sum log l_j,
-parameter nu = 2m + r) to a duality gap nu / tau <= 1e-4 t, which identifies the tight robots
+parameter nu = 2m + r) to a duality gap nu / tau <= 1e-7 t, which identifies the tight robots
 and the active cone rows; (3) Newton's method on the KKT equations of that active set, to a
 residual of 1e-11, accepted only if the multipliers are >= 0 and every constraint holds
 (else the set is corrected one constraint at a time). The few directions without an
@@ -537,7 +537,7 @@ class BarrierPerRobotSolver(_ExactBase):
 
     #: barrier parameter growth per centring, and the gap nu / tau <= GAP_RTOL t where the
     #: barrier stops and the active-set polish takes over
-    MU, GAP_RTOL = 50.0, 1e-4
+    MU, GAP_RTOL = 16.0, 1e-7
     #: Newton steps in all (cap) and the Newton decrement^2 that ends a centring
     NEWTON_MAX, CENTRED = 200, 1e-3
     #: Newton steps of the polish, and its acceptance tolerance (relative KKT residual)
