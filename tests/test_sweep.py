@@ -19,7 +19,7 @@ from pipeline.errors import DatasetError, SingularArmError
 from pipeline.mechanics.case import Boundary, Piece
 from pipeline.storage import parquet as storage
 from pipeline.storage import read_table
-from pipeline.sweep import directions as dirs
+from pipeline.mechanics import directions as dirs
 from pipeline.sweep.runner import make_batches, run_sweep
 
 ROOT = Path(__file__).resolve().parents[1]

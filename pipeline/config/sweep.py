@@ -60,7 +60,7 @@ AXIS_KINDS = ("double", "list", "string")
 
 @dataclass(frozen=True)
 class Samples:
-    """Boundary sample counts (see :mod:`pipeline.sweep.directions`)."""
+    """Boundary sample counts (see :mod:`pipeline.mechanics.directions`)."""
 
     planar: int = 720
     spatial: int = 0

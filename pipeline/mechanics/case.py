@@ -128,10 +128,6 @@ class Case:
 
     def piece_key(self, directions) -> np.ndarray:
         """Integer code of the realised force map at each direction (-1: none)."""
-        if not self._linear:
-            U = np.atleast_2d(np.asarray(directions, float))
-            return np.concatenate([self._solver.key(U[k:k + CHUNK])
-                                   for k in range(0, U.shape[0], CHUNK)]) if len(U) else np.zeros(0, int)
         return self._select(directions, details=False).index
 
     # ----- alpha = 0 section -----------------------------------------------------------

@@ -44,6 +44,7 @@ from math import comb
 import numpy as np
 
 from pipeline.errors import MechanicsError
+from pipeline.mechanics.directions import spatial
 from pipeline.mechanics.policies import Selection, ForceMap
 from pipeline.mechanics.spec import CaseSpec
 from pipeline.mechanics.system import System, null_basis
@@ -121,10 +122,6 @@ class _ExactBase:
         self.feas = feas[size > 1e-12 * max(1.0, float(np.abs(self.K @ self.F0).max(initial=0.0)))]
         self.map = ForceMap("opt", "opt", "", np.zeros((2 * system.m, 3)))
 
-    def key(self, U: np.ndarray) -> np.ndarray:
-        """Piece code (N,) of each direction: the selection's index (-1: infeasible)."""
-        return self(U, details=False).index
-
     def feasible(self, U: np.ndarray) -> np.ndarray:
         """Whether an admissible force distribution exists at each direction (N,)."""
         if self.feas.size == 0:
@@ -133,22 +130,25 @@ class _ExactBase:
         return np.all(U @ self.feas.T >= -1e-10 * scale, axis=1)
 
 
+def _basis_duals(R: np.ndarray, bases: np.ndarray) -> np.ndarray:
+    """Dual multipliers y_B = R_B^{-T} (-e_t) (nb, dim) of the linf LP for bases (nb, dim)
+    of invertible row sets; y_B >= 0 is dual feasibility, and h = -Cu_B^T y_B the vertex."""
+    RB = R[bases]
+    e_t = np.zeros(R.shape[1])
+    e_t[-1] = 1.0
+    return np.linalg.solve(np.transpose(RB, (0, 2, 1)),
+                           -np.broadcast_to(e_t, RB.shape[:2])[..., None])[..., 0]
+
+
 def _enumerate_dual_bases(R: np.ndarray, dim: int) -> np.ndarray:
     """Every dual-feasible basis of the linf LP (module doc): row sets B (dim,) with R_B
-    invertible and y_B = R_B^{-T} (-e_t) >= 0. Shape (nb, dim)."""
-    e_t = np.zeros(dim)
-    e_t[-1] = 1.0
+    invertible and y_B >= 0 (:func:`_basis_duals`). Shape (nb, dim)."""
     found = []
     combos = np.array(list(combinations(range(R.shape[0]), dim)))
     for chunk in np.array_split(combos, max(1, len(combos) // 20000)):
-        RB = R[chunk]                                    # (c, dim, dim)
-        good = np.abs(np.linalg.det(RB)) > 1e-10
-        if not good.any():
-            continue
-        RB, ch = RB[good], chunk[good]
-        y = np.linalg.solve(np.transpose(RB, (0, 2, 1)),
-                            -np.broadcast_to(e_t, (len(RB), dim))[..., None])[..., 0]
-        found.append(ch[np.all(y >= -1e-11, axis=1)])
+        ch = chunk[np.abs(np.linalg.det(R[chunk])) > 1e-10]
+        if len(ch):
+            found.append(ch[np.all(_basis_duals(R, ch) >= -1e-11, axis=1)])
     return np.vstack(found) if found else np.zeros((0, dim), int)
 
 
@@ -191,8 +191,8 @@ class _LinfLP:
                 break
         if len(B) < self.dim:
             return t, None
-        yB = np.linalg.solve(self.R[B].T, -self.c)
-        return t, (np.array(B) if np.all(yB >= -1e-9) else None)
+        B = np.array(B)
+        return t, (B if np.all(_basis_duals(self.R, B[None]) >= -1e-9) else None)
 
 
 def _ball_vertices(h: np.ndarray, feas: np.ndarray, lim: float):
@@ -227,10 +227,6 @@ def _dual_bases_by_cuts(lp: _LinfLP, feas: np.ndarray, rtol: float = 1e-9,
     found: dict[tuple, np.ndarray] = {}
     cuts: list[np.ndarray] = []
 
-    def h_of(B):
-        yB = np.linalg.solve(lp.R[B].T, -lp.c)
-        return -(yB @ lp.Cu[B])
-
     def add(u) -> float | None:
         out = lp.basis(u)
         if out is None:
@@ -238,15 +234,11 @@ def _dual_bases_by_cuts(lp: _LinfLP, feas: np.ndarray, rtol: float = 1e-9,
         t, B = out
         if B is not None and tuple(B) not in found:
             found[tuple(B)] = B
-            cuts.append(h_of(B))
+            cuts.append(-(_basis_duals(lp.R, B[None])[0] @ lp.Cu[B]))
         return t
 
-    n0 = 64                                      # Fibonacci sphere
-    k = np.arange(n0) + 0.5
-    z = 1 - 2 * k / n0
-    ph = np.pi * (1 + 5 ** 0.5) * k
-    for u in np.c_[np.sqrt(1 - z * z) * np.cos(ph), np.sqrt(1 - z * z) * np.sin(ph), z]:
-        if feas.size == 0 or np.all(feas @ u >= 0):
+    for u in spatial(64):
+        if np.all(feas @ u >= 0):
             add(u)
     if not cuts:
         return np.zeros((0, lp.dim), int)
@@ -254,7 +246,7 @@ def _dual_bases_by_cuts(lp: _LinfLP, feas: np.ndarray, rtol: float = 1e-9,
     verified: set[tuple] = set()
     for _ in range(max_rounds):
         lim = box * 1e3
-        ball = _ball_vertices(np.array(cuts), feas.reshape(-1, 3), lim)
+        ball = _ball_vertices(np.array(cuts), feas, lim)
         if ball is None:
             break                                 # the admissible cone has no interior
         verts, centre = ball
@@ -313,18 +305,13 @@ class LinfSolver(_ExactBase):
         else:
             bases = _dual_bases_by_cuts(self.lp, self.feas)
         self.bases = bases
-        RB = R[bases]                                    # (nb, dim, dim)
-        e_t = np.zeros(dim)
-        e_t[-1] = 1.0
-        y = np.linalg.solve(np.transpose(RB, (0, 2, 1)),
-                            -np.broadcast_to(e_t, (len(RB), dim))[..., None])[..., 0]
-        self.h_all = -np.einsum("kd,kdj->kj", y, Cu[bases])   # one row per basis
+        self.h_all = -np.einsum("kd,kdj->kj", _basis_duals(R, bases), Cu[bases])  # per basis
         # t*(u) = max_k h_k . u over the distinct rows (degenerate bases repeat them)
         self.h, owner = np.unique(np.round(self.h_all, 12), axis=0, return_inverse=True)
         owner = owner.ravel()
         self.vertex_bases = [np.flatnonzero(owner == v) for v in range(len(self.h))]
         # primal point of each dual vertex's basis: x = X_k u
-        self.X = np.linalg.solve(RB, Cu[bases])          # (nb, dim, 3)
+        self.X = np.linalg.solve(R[bases], Cu[bases])    # (nb, dim, 3)
 
     def volume(self) -> float:
         """Volume of the set {u : feas u >= 0, max_k h_k . u <= 1}, a polytope: the convex
@@ -334,7 +321,7 @@ class LinfSolver(_ExactBase):
             return 0.0
         lim = 1e3 / np.max(np.linalg.norm(self.h, axis=1))
         for _ in range(6):                       # a box larger than the set, enlarged as needed
-            ball = _ball_vertices(self.h, self.feas.reshape(-1, 3), lim)
+            ball = _ball_vertices(self.h, self.feas, lim)
             if ball is None:
                 return 0.0
             verts = ball[0]
@@ -369,7 +356,7 @@ class LinfSolver(_ExactBase):
             lam[rows] = x[np.arange(rows.size), j, :self.p]
             viol[rows] = vk[np.arange(rows.size), j]
         # no known basis gives an admissible primal point (degenerate vertex): solve the LP
-        scale = 1.0 + np.abs(U @ self.Cu.T).max(axis=1)
+        scale = 1.0 + np.abs(b).max(axis=1)
         for j in np.flatnonzero(feas & ~(viol <= 1e-9 * scale)):
             sol = self.lp.solve(U[j])
             if sol is not None:
@@ -608,10 +595,6 @@ class BarrierPerRobotSolver(_ExactBase):
         s = (t * t)[:, None] - (W * W) @ self.ind
         return W, s, cu + lam @ self.C.T
 
-    def _in_domain(self, a, cu, x) -> np.ndarray:
-        _, s, l = self._residuals(a, cu, x)
-        return (x[:, -1] > 0) & np.all(s > 0, axis=1) & np.all(l > 0, axis=1)
-
     def _barrier_value(self, a, cu, x, tau) -> np.ndarray:
         """f = tau t - sum_i log s_i - sum_j log l_j (N,), inf outside the domain."""
         _, s, l = self._residuals(a, cu, x)
@@ -697,7 +680,7 @@ class BarrierPerRobotSolver(_ExactBase):
                     break
                 alpha[bad] *= 0.5
                 xn[bad] = xa[bad] + alpha[bad, None] * step[bad]
-                bad = bad[~self._in_domain(aa[bad], ca[bad], xn[bad])]
+                bad = bad[~np.isfinite(self._barrier_value(aa[bad], ca[bad], xn[bad], ta[bad]))]
             xn[bad] = xa[bad]
             x[active] = xn
             centred = dec < self.CENTRED

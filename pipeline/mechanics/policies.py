@@ -343,10 +343,7 @@ def select(system: System, compiled: list[CompiledStage], U: np.ndarray, *,
         incone = np.zeros(n, bool)
         off = 0
         for r in per:
-            low = kq[:, off].copy()
-            for j in range(off + 1, off + r):
-                np.minimum(low, kq[:, j], out=low)
-            incone |= low >= qtol
+            incone |= kq[:, off:off + r].min(axis=1) >= qtol
             off += r
         scopes.update(zero=zero, in_cone=~zero & incone, outside=~zero & ~incone)
     mono = monomials(U)

@@ -43,7 +43,7 @@ from pipeline.storage.parquet import (
     provenance,
     regions_table,
 )
-from pipeline.sweep.directions import sample_directions
+from pipeline.mechanics.directions import sample_directions
 
 BACKENDS = ("loky", "threading", "dask")
 CaseFactory = Callable[[CaseSpec], object]
