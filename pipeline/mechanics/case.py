@@ -85,22 +85,23 @@ class Case:
         self._map_pieces = spec.policy in PAPER_POLICIES
 
     # ----- per direction ---------------------------------------------------------------
-    def _select(self, U: np.ndarray, *, details: bool = True) -> pol.Selection:
+    def _select(self, U: np.ndarray, *, details: bool = True, with_index: bool = True) -> pol.Selection:
+        """The policy at directions U (N, 3); the index may be None unless ``with_index``."""
         U = np.atleast_2d(np.asarray(U, float))
         if U.ndim != 2 or U.shape[1] != 3:
             raise ValueError(f"directions must have shape (N, 3), got {U.shape}")
+        if self._linear:                                # blocked inside select
+            return pol.select(self.system, self._compiled, U, details=details, with_index=with_index)
         if U.shape[0] > CHUNK:                          # bound the memory of one evaluation
             parts = [self._select(U[k:k + CHUNK], details=details) for k in range(0, U.shape[0], CHUNK)]
             cat = lambda name: (None if getattr(parts[0], name) is None
                                 else np.concatenate([getattr(p, name) for p in parts]))
             return pol.Selection(cat("index"), cat("forces"), cat("torques"), cat("norm"), parts[0].maps)
-        if self._linear:
-            return pol.select(self.system, self._compiled, U, details=details)
         return self._solver(U, details=details)
 
     def radius(self, directions) -> np.ndarray:
         """r(d) for directions (N, 3): (N,) radii; 0 where no admissible distribution."""
-        sel = self._select(directions, details=False)
+        sel = self._select(directions, details=False, with_index=False)
         with np.errstate(divide="ignore"):
             return 1.0 / sel.norm                  # norm inf (inadmissible) -> radius 0
 

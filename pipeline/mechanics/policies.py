@@ -211,14 +211,15 @@ SQUEEZE_RTOL = 1e-9
 ADMISSIBLE_TOL = 1e-10
 
 
-def monomials(U: np.ndarray) -> np.ndarray:
-    """(N, 6) monomials [x^2, y^2, a^2, 2xy, 2xa, 2ya] of u = (x, y, a): u^T Q u = mono @ q(Q)."""
-    out = np.empty((U.shape[0], 6))
-    np.multiply(U, U, out=out[:, :3])
-    np.multiply(U[:, 0], U[:, 1], out=out[:, 3])
-    np.multiply(U[:, 0], U[:, 2], out=out[:, 4])
-    np.multiply(U[:, 1], U[:, 2], out=out[:, 5])
-    out[:, 3:] *= 2.0
+def monomials(ut: np.ndarray) -> np.ndarray:
+    """(6, n) monomials [x^2, y^2, a^2, 2xy, 2xa, 2ya] of directions ut = (x, y, a) (3, n):
+    u^T Q u = q(Q) @ mono for q from :func:`quad_coeffs`."""
+    out = np.empty((6, ut.shape[1]))
+    np.multiply(ut, ut, out=out[:3])
+    np.multiply(ut[0], ut[1], out=out[3])
+    np.multiply(ut[0], ut[2], out=out[4])
+    np.multiply(ut[1], ut[2], out=out[5])
+    out[3:] *= 2.0
     return out
 
 
@@ -248,7 +249,9 @@ class CompiledStage:
     quad_robot: np.ndarray | None
     lin: np.ndarray | None
     squeeze: np.ndarray
-    adm_flat: np.ndarray | None = None        # (r c, 3)^T: admissibility rows, row-major in r
+    adm_rows: np.ndarray | None = None        # (r c, 3): block j holds row j of every map
+    quad_t: np.ndarray | None = None          # (c, 6) = quad.T, contiguous
+    quad_robot_t: np.ndarray | None = None    # (m, c, 6)
 
 
 def compile_stage(system: System, stage: Stage, offset: int) -> CompiledStage:
@@ -282,9 +285,12 @@ def compile_stage(system: System, stage: Stage, offset: int) -> CompiledStage:
     normals = np.concatenate([c.normal for c in system.contacts])
     squeeze = np.array([normals @ mp.phi for mp in stage.maps]).reshape(-1, 3)
     c, r = adm.shape[:2]
-    # row j of every map side by side: U @ adm_flat is (n, r c), block j = row j of all maps
-    adm_flat = adm.transpose(1, 0, 2).reshape(r * c, 3).T.copy() if r else None
-    return CompiledStage(stage, offset, adm, quad, quad_robot, lin, squeeze, adm_flat)
+    # row j of every map stacked: adm_rows @ ut is (r c, n), block j = row j of all maps
+    adm_rows = adm.transpose(1, 0, 2).reshape(r * c, 3).copy() if r else None
+    quad_t = None if quad is None else np.ascontiguousarray(quad.T)
+    quad_robot_t = None if quad_robot is None else np.ascontiguousarray(quad_robot.transpose(0, 2, 1))
+    return CompiledStage(stage, offset, adm, quad, quad_robot, lin, squeeze, adm_rows,
+                         quad_t, quad_robot_t)
 
 
 def compile_stages(system: System, stages: list[Stage]) -> list[CompiledStage]:
@@ -295,93 +301,134 @@ def compile_stages(system: System, stages: list[Stage]) -> list[CompiledStage]:
     return out
 
 
-def _stage_norms(system: System, cs: CompiledStage, u: np.ndarray, mono: np.ndarray) -> np.ndarray:
-    """Squared torque norm (n, c) of every map of the stage at directions u (n, 3);
-    ``mono`` = monomials(u)."""
+BLOCK = 4096   # directions per evaluation block: a stage's (rows, BLOCK) arrays stay in cache
+
+
+def _stage_norms(system: System, cs: CompiledStage, ut: np.ndarray, mono: np.ndarray) -> np.ndarray:
+    """Squared torque norm (c, n) of every map of the stage at directions ut (3, n);
+    ``mono`` (6, n) = monomials of ut."""
     if cs.quad is not None:
-        return mono @ cs.quad
+        return cs.quad_t @ mono
     if cs.quad_robot is not None:
-        return np.max(mono @ cs.quad_robot, axis=0)
+        out = cs.quad_robot_t[0] @ mono
+        for q in cs.quad_robot_t[1:]:
+            np.maximum(out, q @ mono, out=out)
+        return out
     if cs.lin is not None:
         c, w = cs.lin.shape[:2]
-        return np.abs(u @ cs.lin.reshape(c * w, 3).T).reshape(-1, c, w).max(axis=2) ** 2
-    out = np.empty((u.shape[0], len(cs.stage.maps)))
+        t = np.abs(cs.lin.reshape(c * w, 3) @ ut).reshape(c, w, -1).max(axis=1)
+        return np.multiply(t, t, out=t)
+    u = ut.T
+    out = np.empty((len(cs.stage.maps), ut.shape[1]))
     for k, mp in enumerate(cs.stage.maps):
-        out[:, k] = system.norm(system.torques(u, u @ mp.phi.T)) ** 2
+        out[k] = system.norm(system.torques(u, u @ mp.phi.T)) ** 2
     return out
 
 
 def _least_row(values: np.ndarray, c: int) -> np.ndarray:
-    """(n, c): the least admissibility row of each of the c maps; ``values`` (n, r c) holds
-    row j of every map in block j, so this is r - 1 elementwise minima of (n, c) blocks."""
-    if values.shape[1] == c:
+    """(c, n): the least admissibility row of each of the c maps; ``values`` (r c, n) holds
+    row j of every map in block j, so this is r - 1 elementwise minima of (c, n) blocks."""
+    if values.shape[0] == c:
         return values
-    low = np.minimum(values[:, :c], values[:, c:2 * c])
-    for j in range(2 * c, values.shape[1], c):
-        np.minimum(low, values[:, j:j + c], out=low)
+    low = np.minimum(values[:c], values[c:2 * c])
+    for j in range(2 * c, values.shape[0], c):
+        np.minimum(low, values[j:j + c], out=low)
     return low
 
 
-def select(system: System, compiled: list[CompiledStage], U: np.ndarray, *,
-           details: bool = True) -> Selection:
-    """Apply the policy's compiled stages to directions U (N, 3).
+def _first_min(key: np.ndarray, best: np.ndarray) -> np.ndarray:
+    """(n,) index of the first row of key (c, n) equal to its column minimum ``best``
+    (-1 where best is inf): argmin along axis 0 without transposing the block."""
+    idx = np.zeros(key.shape[1], int)
+    for k in range(key.shape[0] - 1, 0, -1):
+        idx[key[k] == best] = k
+    idx[best == np.inf] = -1
+    return idx
 
-    Every stage is evaluated on all directions (a few matrix products) and its result kept
-    where the direction is in the stage's scope. With ``details`` the forces and weighted
-    torques of the chosen map are returned too.
-    """
-    U = np.asarray(U, float)
-    n = U.shape[0]
-    sq_xy = U[:, 0] ** 2 + U[:, 1] ** 2
-    unorm = np.sqrt(sq_xy + U[:, 2] ** 2)
-    scopes = {"all": None}
-    if any(cs.stage.scope != "all" for cs in compiled):
-        zero = np.sqrt(sq_xy) <= 1e-12 * unorm
-        K, per = system.force_cone_rows                            # rows per contact
-        kq = U[:, :2] @ K.T                                        # sign only: m0 > 0
-        qtol = -ADMISSIBLE_TOL * np.sqrt(sq_xy)
-        incone = np.zeros(n, bool)
-        off = 0
-        for r in per:
-            incone |= kq[:, off:off + r].min(axis=1) >= qtol
-            off += r
-        scopes.update(zero=zero, in_cone=~zero & incone, outside=~zero & ~incone)
-    mono = monomials(U)
+
+def _scopes(system: System, ut: np.ndarray, unorm: np.ndarray) -> dict:
+    """Boolean (n,) masks of the stage scopes at directions ut (3, n)."""
+    sq_xy = np.hypot(ut[0], ut[1])
+    zero = sq_xy <= 1e-12 * unorm
+    K, per = system.force_cone_rows                            # rows per contact
+    kq = K @ ut[:2]                                            # sign only: m0 > 0
+    qtol = -ADMISSIBLE_TOL * sq_xy
+    incone = np.zeros(ut.shape[1], bool)
+    off = 0
+    for r in per:
+        incone |= kq[off:off + r].min(axis=0) >= qtol
+        off += r
+    return {"all": None, "zero": zero, "in_cone": ~zero & incone, "outside": ~zero & ~incone}
+
+
+def _select_block(system: System, compiled: list[CompiledStage], ut: np.ndarray, *,
+                  with_index: bool = True):
+    """(index, norm^2), both (n,), of the policy at the directions ut (3, n); index None
+    unless ``with_index``."""
+    n = ut.shape[1]
+    mono = monomials(ut)
+    unorm = np.sqrt(mono[0] + mono[1] + mono[2])
     tol = ADMISSIBLE_TOL * unorm
-    index = np.full(n, -1)
+    scoped = any(cs.stage.scope != "all" for cs in compiled)
+    scopes = _scopes(system, ut, unorm) if scoped else {"all": None}
+    index = np.full(n, -1) if with_index else None
     norm2 = np.full(n, np.inf)
     for cs in compiled:
         st = cs.stage
         scope = scopes[st.scope]
-        if scope is None:                     # every direction
-            Us, ms, ts, us = U, mono, tol, unorm
-        else:                                 # only the directions in the stage's scope
-            rows = np.flatnonzero(scope)
-            if not rows.size:
-                continue
-            Us, ms, ts, us = U[rows], mono[rows], tol[rows], unorm[rows]
-        if not st.maps:
+        if not st.maps or (scope is not None and not scope.any()):
             continue
-        c = cs.adm.shape[0]
-        nm = _stage_norms(system, cs, Us, ms)
-        if cs.adm_flat is not None:                  # inadmissible maps: norm inf
-            np.copyto(nm, np.inf, where=_least_row(Us @ cs.adm_flat, c) < -ts[:, None])
+        c = len(st.maps)
+        nm = _stage_norms(system, cs, ut, mono)
+        if cs.adm_rows is not None:                  # inadmissible maps: norm inf
+            low = _least_row(cs.adm_rows @ ut, c)
+            low += tol
+            nm = np.where(low < 0.0, np.inf, nm)
         if st.rule == "best":
-            k = np.argmin(nm, axis=1)
+            key = nm
         else:
-            sq = Us @ cs.squeeze.T
-            np.copyto(sq, np.inf, where=nm == np.inf)
-            smin = np.min(sq, axis=1)
-            stol = SQUEEZE_RTOL * (np.abs(np.where(np.isfinite(smin), smin, 0.0)) + system.m0 * us)
+            sq = np.where(nm == np.inf, np.inf, cs.squeeze @ ut)
+            smin = sq.min(axis=0)
+            stol = SQUEEZE_RTOL * (np.abs(np.where(np.isfinite(smin), smin, 0.0)) + system.m0 * unorm)
             with np.errstate(invalid="ignore"):
-                tie = sq <= (smin + stol)[:, None]
-            k = np.argmin(np.where(tie, nm, np.inf), axis=1)
-        best = np.take_along_axis(nm, k[:, None], axis=1)[:, 0]
-        chosen = np.where(np.isfinite(best), cs.offset + k, -1)
+                tie = sq <= smin + stol
+            key = np.where(tie, nm, np.inf)
+        best = key.min(axis=0)
         if scope is None:
-            index, norm2 = chosen, best
+            norm2 = best
         else:
-            index[rows], norm2[rows] = chosen, best
+            np.copyto(norm2, best, where=scope)
+        if with_index:
+            k = _first_min(key, best)
+            chosen = np.where(k >= 0, cs.offset + k, -1)
+            if scope is None:
+                index = chosen
+            else:
+                np.copyto(index, chosen, where=scope)
+    return (index if with_index else None), norm2
+
+
+def select(system: System, compiled: list[CompiledStage], U: np.ndarray, *,
+           details: bool = True, with_index: bool = True) -> Selection:
+    """Apply the policy's compiled stages to directions U (N, 3).
+
+    The directions are taken in blocks of ``BLOCK``, each as a (3, n) array, so that every
+    map's norms and admissibility rows are contiguous (c, n) arrays. Every stage is
+    evaluated on the whole block (a few matrix products) and its result kept where the
+    direction is in the stage's scope. With ``details`` the forces and weighted torques of
+    the chosen map are returned too; without ``with_index`` (and details) only the norm is
+    (index None), which saves the argmin.
+    """
+    U = np.asarray(U, float)
+    n = U.shape[0]
+    with_index = with_index or details
+    index = np.empty(n, int) if with_index else None
+    norm2 = np.empty(n)
+    for s in range(0, n, BLOCK):
+        ut = np.ascontiguousarray(U[s:s + BLOCK].T)
+        k, norm2[s:s + BLOCK] = _select_block(system, compiled, ut, with_index=with_index)
+        if with_index:
+            index[s:s + BLOCK] = k
     norm = np.sqrt(np.maximum(norm2, 0.0))
     maps = [mp for cs in compiled for mp in cs.stage.maps]
     forces = torques = None
