@@ -110,13 +110,13 @@ def test_linf_cutting_planes_equal_enumeration(policy, monkeypatch):
     run()
 
 
-def test_per_robot_barrier_solves_almost_every_direction_itself(monkeypatch):
-    """Three robots, l2_per_robot: the batched barrier and polish solve the directions; the
+def test_per_robot_interior_point_solves_almost_every_direction_itself(monkeypatch):
+    """Three robots, l2_per_robot: the batched interior-point method and polish solve the directions; the
     one-by-one Clarabel fallback is for the few without an interior or a clean active set."""
     from pipeline.mechanics import exact
     calls = []
-    orig = exact.BarrierPerRobotSolver._solve_one
-    monkeypatch.setattr(exact.BarrierPerRobotSolver, "_solve_one",
+    orig = exact.ConicPerRobotSolver._solve_one
+    monkeypatch.setattr(exact.ConicPerRobotSolver, "_solve_one",
                         lambda self, d: calls.append(1) or orig(self, d))
     rng = np.random.default_rng(8)
     for policy in ("optimal_force", "optimal_wrench"):

@@ -44,6 +44,7 @@ from math import comb
 import numpy as np
 
 from pipeline.errors import MechanicsError
+from pipeline.mechanics import conic
 from pipeline.mechanics.directions import spatial
 from pipeline.mechanics.policies import Selection, ForceMap
 from pipeline.mechanics.spec import CaseSpec
@@ -60,7 +61,7 @@ def make_solver(system: System):
     if system.spec.torque_norm == "linf":
         return LinfSolver(system, balance)
     if system.m != 2:
-        return BarrierPerRobotSolver(system, balance)
+        return ConicPerRobotSolver(system, balance)
     return PerRobotSolver(system, balance)
 
 
@@ -517,16 +518,14 @@ class PerRobotSolver(_ExactBase):
                          [self.map] * self.n_codes)
 
 
-class BarrierPerRobotSolver(_ExactBase):
+class ConicPerRobotSolver(_ExactBase):
     """Exact l2_per_robot optimal sets for any number of robots, batched over directions
-    (see module doc): an exact phase-I LP, a log-barrier interior-point method, and Newton's
-    method on the KKT equations of the active set it identifies."""
+    (see module doc): an exact phase-I LP (is there an interior?), a batched primal-dual
+    interior-point method (conic.py), and Newton's method on the KKT equations of the
+    active set it identifies."""
 
-    #: barrier parameter growth per centring, and the gap nu / tau <= GAP_RTOL t where the
-    #: barrier stops and the active-set polish takes over
-    MU, GAP_RTOL = 16.0, 1e-7
-    #: Newton steps in all (cap) and the Newton decrement^2 that ends a centring
-    NEWTON_MAX, CENTRED = 200, 1e-3
+    #: the interior-point method's stopping tolerances and block size (directions per call)
+    IPM_GAP_RTOL, IPM_FEAS_TOL, IPM_BLOCK = 1e-10, 1e-9, 2048
     #: Newton steps of the polish, and its acceptance tolerance (relative KKT residual)
     POLISH_STEPS, POLISH_TOL, POLISH_ROUNDS = 8, 1e-11, 9
     #: rounds that restart from a first active set with the threshold scaled by this
@@ -545,17 +544,26 @@ class BarrierPerRobotSolver(_ExactBase):
         r = self.C.shape[0]
         self.nu = 2 * m + r                       # barrier parameter: 2 per cone, 1 per row
         d = p + 1
-        # robot sums as matrix products: ||w_i||^2 = (W * W) @ ind, G_i^T w_i = (W @ Gblk)_i
+        # robot sums as matrix products: ||w_i||^2 = (W * W) @ ind
         self.ind = np.zeros((s.nw, m))
-        self.Gblk = np.zeros((s.nw, m * p))
-        self.Dflat = np.zeros((m, d * d))          # -hess(s_i) = blockdiag(2 G_i^T G_i, -2)
         for i, sl in enumerate(s.slices):
             self.ind[sl, i] = 1.0
-            self.Gblk[sl, i * p:(i + 1) * p] = self.G[sl]
-            D = np.zeros((d, d))
-            D[:p, :p] = 2.0 * self.G[sl].T @ self.G[sl]
-            D[p, p] = -2.0
-            self.Dflat[i] = D.ravel()
+        # the cone program in x = (lam, t): min t s.t. C lam + c_u >= 0 (rows s_l = C lam
+        # + c_u) and (t, a_i + G_i lam) in Q per robot, i.e. G_c x + s = h(u)
+        blocks = [np.hstack([-self.C, np.zeros((r, 1))])]
+        for sl in s.slices:
+            blk = np.zeros((1 + sl.stop - sl.start, d))
+            blk[0, p] = -1.0
+            blk[1:, :p] = -self.G[sl]
+            blocks.append(blk)
+        self.conic_G = np.vstack(blocks)
+        self.cones = conic.Cones(r, tuple(1 + sl.stop - sl.start for sl in s.slices))
+        self.conic_c = np.zeros(d)
+        self.conic_c[p] = 1.0
+        # where a_i goes in h: the rows after each cone's first
+        self.h_rows = np.concatenate([np.arange(off + 1, off + 1 + sl.stop - sl.start) for off, sl in
+                                      zip(np.cumsum([r] + [1 + t.stop - t.start for t in s.slices[:-1]]),
+                                          s.slices)])
         # phase I: max sig s.t. C_j lam - sig |C_j| >= -c_j, sig <= 1, in v = (lam, sig);
         # every candidate vertex is v = Minv_B beta_B(u) for a basis B of p + 1 rows
         M = np.vstack([np.hstack([self.C, -np.linalg.norm(self.C, axis=1)[:, None]]),
@@ -595,115 +603,58 @@ class BarrierPerRobotSolver(_ExactBase):
         s = (t * t)[:, None] - (W * W) @ self.ind
         return W, s, cu + lam @ self.C.T
 
-    def _barrier_value(self, a, cu, x, tau) -> np.ndarray:
-        """f = tau t - sum_i log s_i - sum_j log l_j (N,), inf outside the domain."""
+    def _ipm(self, a: np.ndarray, cu: np.ndarray):
+        """The cone program at directions with a_i = A_i u (N, nw) and c_u (N, r), by the
+        batched interior-point method in blocks: (x = (lam, t) (N, p + 1), first multipliers
+        (N, m + r) for the polish, its first active-set threshold (N,), converged (N,))."""
+        n, r, m = a.shape[0], cu.shape[1], self.system.m
+        h = np.zeros((n, self.cones.dim))
+        h[:, :r] = cu
+        h[:, self.h_rows] = a
+        x = np.empty((n, self.p + 1))
+        k0 = np.empty((n, m + r))
+        gap = np.empty(n)
+        conv = np.empty(n, bool)
+        first = np.array([g[0].start + j * g[2] for g in self.cones.groups() for j in range(g[1])])
+        for b in range(0, n, self.IPM_BLOCK):
+            sl = slice(b, b + self.IPM_BLOCK)
+            res = conic.solve_conic(self.conic_c, self.conic_G, h[sl], self.cones,
+                                    gap_rtol=self.IPM_GAP_RTOL, feas_tol=self.IPM_FEAS_TOL)
+            x[sl], conv[sl] = res.x, res.converged
+            t = np.maximum(res.x[:, -1:], 1e-300)
+            # multipliers of the polish's constraints t^2 - ||w_i||^2 >= 0 and l_j >= 0:
+            # kappa_i = z_i0 / (2 t) (the SOC dual's first entry), mu_j = z_j
+            k0[sl] = np.hstack([res.z[:, first] / (2.0 * t), res.z[:, :r]])
+            gap[sl] = np.einsum("nk,nk->n", res.s, res.z)
+        thr = np.sqrt(np.maximum(gap, 1e-300) / np.maximum(x[:, -1], 1e-300))
+        return x, k0, thr, conv
+
+    def _complementary_set(self, a: np.ndarray, cu: np.ndarray, x: np.ndarray,
+                           k0: np.ndarray) -> np.ndarray:
+        """The active set (N, m + r) bool that an interior point x with multipliers k0 shows
+        by strict complementarity: a constraint is active where its relative slack is below
+        its relative multiplier, s_i / t^2 < k_i t (robots) and l_j / c < mu_j c / t (rows,
+        c = 1 + max |c_u|), both products being about gap / nu at the point."""
         _, s, l = self._residuals(a, cu, x)
-        inside = (x[:, -1] > 0) & np.all(s > 0, axis=1) & np.all(l > 0, axis=1)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            f = tau * x[:, -1] - np.log(s).sum(axis=1) - np.log(l).sum(axis=1)
-        return np.where(inside, f, np.inf)
+        t = x[:, -1:]
+        c = 1.0 + np.abs(cu).max(axis=1, keepdims=True)
+        m = self.system.m
+        return np.hstack([s / (t * t) < k0[:, :m] * t, l / c < k0[:, m:] * (c / t)])
 
-    def _max_step(self, a, cu, x, dx) -> np.ndarray:
-        """Largest alpha (N,) with x + alpha dx in the domain: the ratio test on the rows
-        l + alpha dl > 0, and the first positive root of each cone's quadratic
-        s_i(alpha) = s_i + 2 alpha (t dt - w_i.dw_i) + alpha^2 (dt^2 - ||dw_i||^2)."""
-        W, s, l = self._residuals(a, cu, x)
-        dl = dx[:, :-1] @ self.C.T
-        with np.errstate(divide="ignore", invalid="ignore"):
-            rows = np.where(dl < 0, -l / dl, np.inf).min(axis=1)
-            dW = dx[:, :-1] @ self.G.T
-            t, dt = x[:, -1:], dx[:, -1:]
-            qa = dt * dt - (dW * dW) @ self.ind
-            qb = 2.0 * (t * dt - (W * dW) @ self.ind)
-            disc = np.sqrt(np.maximum(qb * qb - 4.0 * qa * s, 0.0))
-            # roots of qa a^2 + qb a + s with s > 0: the positive one(s); stable forms
-            r1 = np.where(qb < 0, (-qb + disc) / (2 * qa), -2 * s / (qb + disc))
-            r2 = np.where(qb < 0, 2 * s / (-qb + disc), (-qb - disc) / (2 * qa))
-            roots = np.where(r1 > 0, r1, np.inf)
-            roots = np.minimum(roots, np.where(r2 > 0, r2, np.inf))
-            tpos = np.where(dt < 0, -t / dt, np.inf)
-        return np.minimum(rows, np.minimum(np.nan_to_num(roots, nan=np.inf).min(axis=1), tpos[:, 0]))
-
-    def _grad_hess(self, a, cu, x, tau):
-        """Gradient (N, d) and Hessian (N, d, d), d = p + 1, of
-        f = tau t - sum_i log s_i - sum_j log l_j, in x = (lam, t):
-
-            grad = tau e_t - sum_k v_k,   hess = sum_k v_k v_k^T + sum_i D_i / s_i,
-
-        with v_i = grad(s_i) / s_i = (-2 G_i^T w_i, 2 t) / s_i for the cones, v_j = (C_j, 0) / l_j
-        for the rows, and D_i = -hess(s_i) = blockdiag(2 G_i^T G_i, -2)."""
-        n, d = x.shape
-        p, m = d - 1, self.system.m
-        W, s, l = self._residuals(a, cu, x)
-        V = np.empty((n, m + l.shape[1], d))
-        is_ = 1.0 / s
-        V[:, :m, :p] = (W @ self.Gblk).reshape(n, m, p) * (-2.0 * is_)[:, :, None]
-        V[:, :m, p] = 2.0 * x[:, -1:] * is_
-        il = 1.0 / l
-        V[:, m:, :p] = il[:, :, None] * self.C[None]
-        V[:, m:, p] = 0.0
-        g = -V.sum(axis=1)
-        g[:, p] += tau
-        H = np.matmul(V.transpose(0, 2, 1), V) + (is_ @ self.Dflat).reshape(n, d, d)
-        return g, H
-
-    def _barrier(self, a: np.ndarray, cu: np.ndarray, lam: np.ndarray):
-        """Minimise t over {||a_i + G_i lam|| <= t, C lam + c_u >= 0} from a strictly
-        admissible lam (N, p), until nu / tau <= GAP_RTOL t at a centred point (Newton
-        decrement^2 < CENTRED; damped steps 1 / (1 + decrement) while it is > 1/4, which keep
-        a self-concordant barrier in its domain); each direction keeps its own tau. Returns
-        (x = (lam, t) (N, p + 1), strictly admissible; the final tau (N,); whether the gap
-        was reached within NEWTON_MAX steps (N,))."""
-        n, p = lam.shape
-        W, _, _ = self._residuals(a, cu, np.hstack([lam, np.zeros((n, 1))]))
-        t = 1.25 * np.sqrt(((W * W) @ self.ind).max(axis=1)) + 1e-9
-        x = np.hstack([lam, t[:, None]])
-        tau = self.nu / t
-        done = np.zeros(n, bool)
-        active = np.arange(n)
-        for _ in range(self.NEWTON_MAX):
-            xa, ta, aa, ca = x[active], tau[active], a[active], cu[active]
-            g, H = self._grad_hess(aa, ca, xa, ta)
-            step = -_solve(H, g)
-            dec = -np.einsum("nd,nd->n", g, step)                       # Newton decrement^2
-            # the damped step 1 / (1 + sqrt(dec)) decreases f and keeps x in the domain (self-
-            # concordance); the long step 0.99 of the way to the domain's edge is often better
-            damped = np.where(dec > 0.0625, 1.0 / (1.0 + np.sqrt(np.maximum(dec, 0.0))), 1.0)
-            long = np.minimum(1.0, 0.99 * self._max_step(aa, ca, xa, step))
-            f_d = self._barrier_value(aa, ca, xa + damped[:, None] * step, ta)
-            f_l = self._barrier_value(aa, ca, xa + long[:, None] * step, ta)
-            alpha = np.where(f_l < f_d, long, damped)
-            xn = xa + alpha[:, None] * step
-            bad = np.flatnonzero(~np.isfinite(np.minimum(f_d, f_l)))    # rounding guard
-            for _ in range(30):
-                if not bad.size:
-                    break
-                alpha[bad] *= 0.5
-                xn[bad] = xa[bad] + alpha[bad, None] * step[bad]
-                bad = bad[~np.isfinite(self._barrier_value(aa[bad], ca[bad], xn[bad], ta[bad]))]
-            xn[bad] = xa[bad]
-            x[active] = xn
-            centred = dec < self.CENTRED
-            fin = centred & (self.nu / ta <= self.GAP_RTOL * xn[:, -1])
-            tau[active] = np.where(centred & ~fin, ta * self.MU, ta)
-            done[active[fin]] = True
-            active = active[~fin]
-            if not active.size:
-                break
-        return x, tau, done
-
-    def _polish(self, a: np.ndarray, cu: np.ndarray, x: np.ndarray, tau: np.ndarray):
+    def _polish(self, a: np.ndarray, cu: np.ndarray, x: np.ndarray, k0: np.ndarray,
+                thr: np.ndarray, first: np.ndarray | None = None):
         """Newton's method on the KKT equations of an active set: tight robots T
         (s_i = t^2 - ||w_i||^2 = 0) and active cone rows A (l_j = 0),
 
             2 sum_T k_i G_i^T w_i - C_A^T mu = 0,   2 t sum_T k_i = 1,   s_T = 0,   l_A = 0,
 
-        started from the barrier point and its multipliers k_i = 1 / (tau s_i),
-        mu_j = 1 / (tau l_j). The first active set is the constraints whose slack is below
-        sqrt(gap) (relative). A direction is accepted when the residual is <= POLISH_TOL,
+        started from a point x = (lam, t) (N, p + 1) near the optimum and multipliers
+        k0 = (k, mu) (N, m + r). The first active set is ``first`` (N, m + r), else the
+        constraints whose relative slack is below ``thr`` (N,) (about sqrt(gap / t) for an
+        interior point at duality gap ``gap``). A direction is accepted when the residual is <= POLISH_TOL,
         k, mu >= 0 and every constraint holds; otherwise its set is corrected by one
         constraint (drop the most negative multiplier, else add the most violated constraint,
-        else drop the loosest one at the barrier point) and Newton runs again, up to
+        else drop the loosest one at the starting point) and Newton runs again, up to
         POLISH_ROUNDS sets; RESTARTS start again from a smaller threshold (thin admissible
         sets near the edge of feasibility, where every slack is small). Returns (lam (N, p),
         accepted (N,), the accepted active set as a bit code (N,), -1 where not accepted). Directions are grouped by
@@ -713,12 +664,10 @@ class BarrierPerRobotSolver(_ExactBase):
         _, s, l = self._residuals(a, cu, x)
         t = x[:, -1]
         lscale = 1.0 + np.abs(cu).max(axis=1)
-        thr = np.sqrt(self.nu / (tau * t))
-        first = lambda rows, f: np.hstack([s[rows] < (f * thr * t * t)[rows, None],
+        below = lambda rows, f: np.hstack([s[rows] < (f * thr * t * t)[rows, None],
                                            l[rows] < (f * thr * lscale)[rows, None]])
-        active = first(slice(None), 1.0)
+        active = below(slice(None), 1.0) if first is None else first.copy()
         rel_slack = np.hstack([s / (t * t)[:, None], l / lscale[:, None]])
-        k0 = np.hstack([1.0 / (tau[:, None] * s), 1.0 / (tau[:, None] * l)])   # multipliers
         bits = 1 << np.arange(active.shape[1], dtype=np.int64)
         lam_out = x[:, :p].copy()
         accepted = np.zeros(n, bool)
@@ -728,7 +677,7 @@ class BarrierPerRobotSolver(_ExactBase):
         for rnd in range(self.POLISH_ROUNDS):
             if rnd in self.RESTARTS:     # thin admissible sets: a tighter first guess
                 fresh = np.flatnonzero(~accepted)
-                active[fresh] = first(fresh, self.RESTARTS[rnd])
+                active[fresh] = below(fresh, self.RESTARTS[rnd])
                 pending = fresh
             code = active[pending].astype(np.int64) @ bits
             retry = []
@@ -863,13 +812,21 @@ class BarrierPerRobotSolver(_ExactBase):
             inner = np.flatnonzero(sig > self.INTERIOR_RTOL * (1.0 + np.abs(cu).max(axis=1)))
             code = np.full(idx.size, -1, dtype=np.int64)
             if inner.size:
-                x, tau, reached = self._barrier(a[inner], cu[inner], lam[inner])
-                lam[inner], polished, code[inner] = self._polish(a[inner], cu[inner], x, tau)
-                code[inner[~reached]] = -1
-            # the rest (no interior, or an active set the polish could not settle, as next to
-            # a kink): Clarabel, then the same polish from its solution, whose slacks separate
-            # the active set clearly (threshold 1e-5 instead of sqrt(gap))
-            rest = np.flatnonzero(code < 0)
+                x, k0, thr, conv = self._ipm(a[inner], cu[inner])
+                first = self._complementary_set(a[inner], cu[inner], x, k0)
+                lam_p, polished, code_p = self._polish(a[inner], cu[inner], x, k0, thr, first)
+                # the piece code: the interior point's active set (one rule for every
+                # converged direction, polished or not: a code that changed with the polish's
+                # corrections next to a kink would make switches that are not there), else
+                # the polish's; neither (rounding, a thin admissible set): Clarabel below
+                bits = 1 << np.arange(first.shape[1], dtype=np.int64)
+                lam[inner] = lam_p                   # x's lam where not polished
+                code[inner] = np.where(conv, first.astype(np.int64) @ bits,
+                                       np.where(polished, code_p, -1))
+            # the rest (no interior, or the interior-point method did not converge):
+            # Clarabel, then the same polish from its solution, whose slacks separate
+            # the active set clearly (threshold 1e-5)
+            rest = np.flatnonzero(code == -1)
             xs = np.zeros((rest.size, self.p + 1))
             for j, k in enumerate(rest):
                 sk, lk = self._solve_one(Uf[k])
@@ -881,11 +838,14 @@ class BarrierPerRobotSolver(_ExactBase):
             good = np.all(np.isfinite(xs), axis=1)
             if good.any():
                 r = rest[good]
-                tau = self.nu / (xs[good, -1] * 1e-10)
-                with np.errstate(all="ignore"):
-                    lam_p, polished, code_p = self._polish(a[r], cu[r], xs[good], tau)
+                _, sr, lr = self._residuals(a[r], cu[r], xs[good])
+                with np.errstate(all="ignore"):     # barrier-like multipliers at gap 1e-10 t
+                    tau = self.nu / (xs[good, -1] * 1e-10)
+                    k0 = np.hstack([1.0 / (tau[:, None] * sr), 1.0 / (tau[:, None] * lr)])
+                    lam_p, polished, code_p = self._polish(a[r], cu[r], xs[good], k0,
+                                                           np.full(r.size, 1e-5))
                 lam[r[polished]] = lam_p[polished]
-                code[r] = np.where(polished, code_p, -2)      # -2: Clarabel's own solution
+                code[r] = np.where(polished, code_p, -2)      # -2: the solver's own solution
             F[idx] = Uf @ self.F0.T + lam @ self.N.T
             index = np.full(n, -1)
             uniq, inv = np.unique(code, return_inverse=True)

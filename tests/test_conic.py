@@ -1,0 +1,139 @@
+"""The batched interior-point method (mechanics/conic.py) against Clarabel on random cone
+programs, and the Jordan-algebra and scaling identities it is built on."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+from hypothesis import given, settings, strategies as st
+
+from pipeline.mechanics import conic
+
+HSET = settings(max_examples=12, deadline=None)
+
+
+def interior_point(rng, cones: conic.Cones, n: int) -> np.ndarray:
+    """n points (n, d) strictly inside K: positive rows, s0 > ||s1|| on each Q."""
+    out = np.empty((n, cones.dim))
+    out[:, :cones.l] = rng.uniform(0.1, 2.0, (n, cones.l))
+    off = cones.l
+    for q in cones.q:
+        v = rng.normal(size=(n, q - 1))
+        out[:, off + 1:off + q] = v
+        out[:, off] = np.linalg.norm(v, axis=1) + rng.uniform(0.1, 2.0, n)
+        off += q
+    return out
+
+
+def random_programs(rng, l: int, q: tuple[int, ...], n: int, count: int):
+    """(c, G, H, cones): programs min c^T x s.t. G x + s = h_k, s in K, with a strictly
+    feasible primal (h = G x + s, s interior) and a strictly feasible dual (c = -G^T z, z
+    interior), hence a finite optimum attained."""
+    cones = conic.Cones(l, q)
+    G = rng.normal(size=(cones.dim, n))
+    z = interior_point(rng, cones, 1)[0]
+    c = -G.T @ z
+    H = rng.normal(size=(count, n)) @ G.T + interior_point(rng, cones, count)
+    return c, G, H, cones
+
+
+def clarabel_optimum(c, G, h, cones) -> float:
+    import clarabel
+    st_ = clarabel.DefaultSettings()
+    st_.verbose = False
+    st_.tol_gap_abs = st_.tol_gap_rel = st_.tol_feas = 1e-10
+    kinds = ([clarabel.NonnegativeConeT(cones.l)] if cones.l else []) + \
+        [clarabel.SecondOrderConeT(k) for k in cones.q]
+    n = G.shape[1]
+    sol = clarabel.DefaultSolver(sp.csc_matrix((n, n)), c, sp.csc_matrix(G), h, kinds, st_).solve()
+    assert str(sol.status) == "Solved"
+    return float(c @ np.asarray(sol.x))
+
+
+@HSET
+@given(seed=st.integers(0, 10_000), l=st.integers(0, 6),
+       q=st.lists(st.integers(1, 4), min_size=0, max_size=4), n=st.integers(1, 5))
+def test_optimum_matches_clarabel(seed, l, q, n):
+    if l + len(q) == 0:
+        q = [3]
+    rng = np.random.default_rng(seed)
+    c, G, H, cones = random_programs(rng, l, tuple(q), n, 40)
+    if np.linalg.matrix_rank(G) < n:
+        return
+    res = conic.solve_conic(c, G, H, cones)
+    assert res.converged.mean() >= 0.9
+    for k in np.flatnonzero(res.converged)[:12]:
+        ref = clarabel_optimum(c, G, H[k], cones)
+        got = float(c @ res.x[k])
+        assert abs(got - ref) <= 1e-7 * max(1.0, abs(ref))
+
+
+def test_converged_points_satisfy_kkt():
+    """Primal and dual feasibility and the gap at every converged program (a certificate
+    that needs no other solver: weak duality bounds the optimum from both sides)."""
+    rng = np.random.default_rng(3)
+    c, G, H, cones = random_programs(rng, 5, (3, 3, 2), 4, 500)
+    res = conic.solve_conic(c, G, H, cones)
+    ok = res.converged
+    assert ok.mean() >= 0.95
+    x, s, z = res.x[ok], res.s[ok], res.z[ok]
+    assert np.abs(x @ G.T + s - H[ok]).max() <= 1e-8 * max(1.0, np.abs(H).max())
+    assert np.abs(z @ G + c).max() <= 1e-8
+    for u in (s, z):                                             # both in K
+        assert u[:, :cones.l].min() >= -1e-12
+        off = cones.l
+        for q in cones.q:
+            assert np.all(u[:, off] - np.linalg.norm(u[:, off + 1:off + q], axis=1) >= -1e-10)
+            off += q
+    pcost, dcost = x @ c, -(H[ok] * z).sum(axis=1)
+    assert np.all(np.abs(pcost - dcost) <= 1e-8 * np.maximum(1.0, np.abs(pcost)))
+
+
+@pytest.mark.parametrize("q", [(3,), (2, 4), (3, 3, 3)])
+def test_jordan_and_scaling_identities(q):
+    rng = np.random.default_rng(1)
+    cones = conic.Cones(3, q)
+    s, z = interior_point(rng, cones, 50), interior_point(rng, cones, 50)
+    st_, zt = s.T.copy(), z.T.copy()
+    # lam o (lam <> r) = r
+    r = rng.normal(size=st_.shape)
+    np.testing.assert_allclose(conic.jordan(cones, st_, conic.jordan_solve(cones, st_, r)), r,
+                               atol=1e-10)
+    # Nesterov-Todd: W z = W^{-1} s, and W W^{-1} = I
+    W = conic._Scaling(cones, st_.copy(), zt.copy())
+    np.testing.assert_allclose(W.apply(zt), W.apply(st_, inverse=True), rtol=1e-10, atol=1e-12)
+    y = rng.normal(size=st_.shape)
+    np.testing.assert_allclose(W.apply(W.apply(y), inverse=True), y, atol=1e-10)
+    # the normal matrix against G^T W^{-1} W^{-1} G built column by column
+    G = rng.normal(size=(cones.dim, 4))
+    GG = (G[:cones.l, :, None] * G[:cones.l, None, :]).reshape(cones.l, 16)
+    WiG = np.stack([W.apply(np.repeat(G[:, j:j + 1], 50, axis=1), inverse=True) for j in range(4)], 1)
+    ref = np.einsum("din,djn->nij", WiG, WiG)
+    np.testing.assert_allclose(W.normal_matrix(G, GG), ref, rtol=1e-9, atol=1e-9)
+
+
+def test_max_step_is_the_cone_boundary():
+    """x + a dx is on the boundary of K at a = max_step (one cone tight), inside before."""
+    rng = np.random.default_rng(2)
+    cones = conic.Cones(2, (3, 4))
+    x = interior_point(rng, cones, 200).T.copy()
+    dx = rng.normal(size=x.shape) * 3
+    a = conic.max_step(cones, x, dx)
+    fin = np.isfinite(a)
+    assert fin.mean() > 0.5
+
+    def margin(y):
+        parts = [y[:cones.l].min(axis=0)]
+        off = cones.l
+        for q in cones.q:
+            parts.append(y[off] - np.linalg.norm(y[off + 1:off + q], axis=0))
+            off += q
+        return np.min(parts, axis=0)
+
+    at = margin(x[:, fin] + a[fin] * dx[:, fin])
+    before = margin(x[:, fin] + 0.999 * a[fin] * dx[:, fin])
+    assert np.abs(at).max() <= 1e-9 * np.abs(x).max()
+    assert before.min() > 0
+    for alpha in (1.0, 10.0, 1e3):                   # a = inf: the whole ray stays inside
+        y = x[:, ~fin] + alpha * dx[:, ~fin]
+        assert np.all(margin(y) >= -1e-12 * np.abs(y).max(initial=1.0))
