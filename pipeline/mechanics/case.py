@@ -30,6 +30,9 @@ CHUNK = 8192
 #: evaluations of r allowed for one volume (fast policies / iterative exact solvers)
 VOLUME_BUDGET = 4_000_000
 VOLUME_BUDGET_SLOW = 400_000
+#: refinement levels of the tensor volume quadrature (each has 4x the points): the budget,
+#: not the level, is what ends a slowly converging volume
+VOLUME_MAX_LEVEL = 8
 
 
 @dataclass(frozen=True)
@@ -227,7 +230,7 @@ class Case:
             return self._solver.volume(), 0.0            # a polytope: exact
         return sphere_integral(lambda d: self.radius(d) ** 3 / 3.0, self._section["breaks"],
                                planes=self._jump_planes(), quadrics=self._kink_quadrics(),
-                               rtol=VOLUME_RTOL,
+                               rtol=VOLUME_RTOL, max_level=VOLUME_MAX_LEVEL,
                                max_points=VOLUME_BUDGET if self._linear or isinstance(
                                    self._solver, exact.LinfSolver) else VOLUME_BUDGET_SLOW)
 

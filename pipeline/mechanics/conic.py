@@ -277,7 +277,7 @@ def solve_conic(c: np.ndarray, G: np.ndarray, h: np.ndarray, cones: Cones, *,
                 """(dx, ds, dz, W^{-1} ds, W dz) for the right-hand side lam <> r_c = qc."""
                 y = Wirz + qc
                 rhs = -rx - G.T @ W.apply(y, inverse=True)
-                dx = _spd_solve(H, rhs.T).T
+                dx = solve_batched(H, rhs.T).T
                 dzs = W.apply(G @ dx, inverse=True) + y
                 dss = qc - dzs
                 return dx, W.apply(dss), W.apply(dzs, inverse=True), dss, dzs
@@ -300,16 +300,26 @@ def solve_conic(c: np.ndarray, G: np.ndarray, h: np.ndarray, cones: Cones, *,
     return ConicResult(x.T.copy(), s.T.copy(), z.T.copy(), converged, it)
 
 
-def _spd_solve(H: np.ndarray, g: np.ndarray) -> np.ndarray:
-    """x (N, n) with H x = g for symmetric positive definite H (N, n, n); NaN rows where
-    H is singular or not finite."""
+def solve_batched(H: np.ndarray, g: np.ndarray, *, least_squares: bool = False) -> np.ndarray:
+    """x (N, n) with H x = g for a stack H (N, n, n), g (N, n), by LU; NaN rows where H or g
+    is not finite. If some H is exactly singular: NaN for those, or with ``least_squares``
+    the least-squares solution (SVD) of the whole stack (the KKT systems of a polish, whose
+    near-singular members are better served by it than by LU)."""
     out = np.full(g.shape, np.nan)
     good = np.all(np.isfinite(H), axis=(1, 2)) & np.all(np.isfinite(g), axis=1)
     try:
         out[good] = np.linalg.solve(H[good], g[good][..., None])[..., 0]
-    except np.linalg.LinAlgError:                  # LU for the invertible ones only
-        idx = np.flatnonzero(good)
-        sign, _ = np.linalg.slogdet(H[idx])
-        idx = idx[sign != 0]
-        out[idx] = np.linalg.solve(H[idx], g[idx][..., None])[..., 0]
+        return out
+    except np.linalg.LinAlgError:
+        pass
+    idx = np.flatnonzero(good)
+    if least_squares:
+        try:
+            out[idx] = np.einsum("nij,nj->ni", np.linalg.pinv(H[idx]), g[idx])
+        except np.linalg.LinAlgError:
+            pass
+        return out
+    sign, _ = np.linalg.slogdet(H[idx])                # LU for the invertible ones only
+    idx = idx[sign != 0]
+    out[idx] = np.linalg.solve(H[idx], g[idx][..., None])[..., 0]
     return out

@@ -22,13 +22,15 @@ l2_per_robot (m >= 3) -- the per-direction problem is the second-order cone prog
 a_i = P_i A_i u, c_u = K F0 u, solved for all directions at once in three exact steps:
 (1) phase I, the LP max sig s.t. C_j lam + c_j >= sig ||C_j||, sig <= 1, by enumerating its
 vertices (a strictly admissible start; sig* = 0 means the admissible set has no interior);
-(2) a log-barrier method (self-concordant barrier -log(t^2 - ||w_i||^2) - sum log l_j,
-parameter nu = 2m + r) to a duality gap nu / tau <= 1e-7 t, which identifies the tight robots
-and the active cone rows; (3) Newton's method on the KKT equations of that active set, to a
-residual of 1e-11, accepted only if the multipliers are >= 0 and every constraint holds
-(else the set is corrected one constraint at a time). The few directions without an
-interior or without an accepted set are solved one by one with Clarabel (tolerances 1e-10)
-and polished the same way from its solution.
+(2) the batched primal-dual interior-point method of conic.py (Nesterov-Todd scaling,
+Mehrotra predictor-corrector) on the cone program in x = (lam, t), to a duality gap of
+1e-10 and residuals of 1e-9; strict complementarity at its point (slack below multiplier)
+gives the tight robots and active cone rows, the direction's piece code; (3) Newton's
+method on the KKT equations of that active set, to a residual of 1e-11, accepted only if
+the multipliers are >= 0 and every constraint holds (else the set is corrected one
+constraint at a time); where it is not accepted the interior point is the solution. The
+few directions without an interior, or where the interior-point method does not converge,
+are solved one by one with Clarabel (tolerances 1e-10) and polished the same way.
 
 l2_per_robot (m = 2) -- min_lam max(||w_1||, ||w_2||) over the admissible lam equals
 max over theta in [0, 1] of g(theta) = min_lam theta ||w_1||^2 + (1 - theta) ||w_2||^2 (a
@@ -63,22 +65,6 @@ def make_solver(system: System):
     if system.m != 2:
         return ConicPerRobotSolver(system, balance)
     return PerRobotSolver(system, balance)
-
-
-def _solve(H: np.ndarray, g: np.ndarray) -> np.ndarray:
-    """x (N, d) with H x = g for a stack H (N, d, d): LU where every H is invertible, least
-    squares (SVD) otherwise; NaN rows where H or g is not finite."""
-    out = np.full(g.shape, np.nan)
-    good = np.all(np.isfinite(H), axis=(1, 2)) & np.all(np.isfinite(g), axis=1)
-    Hg, gg = H[good], g[good]
-    try:
-        out[good] = np.linalg.solve(Hg, gg[..., None])[..., 0]
-    except np.linalg.LinAlgError:
-        try:
-            out[good] = np.einsum("nij,nj->ni", np.linalg.pinv(Hg), gg)
-        except np.linalg.LinAlgError:
-            pass
-    return out
 
 
 def _parametrise(system: System, balance: str):
@@ -542,7 +528,7 @@ class ConicPerRobotSolver(_ExactBase):
         self.slices = s.slices
         self.C, self.KF0 = self.K @ self.N, self.K @ self.F0
         r = self.C.shape[0]
-        self.nu = 2 * m + r                       # barrier parameter: 2 per cone, 1 per row
+        self.nu = 2 * m + r       # 2 per squared cone constraint, 1 per row (Clarabel's polish)
         d = p + 1
         # robot sums as matrix products: ||w_i||^2 = (W * W) @ ind
         self.ind = np.zeros((s.nw, m))
@@ -694,7 +680,7 @@ class ConicPerRobotSolver(_ExactBase):
                         res, J = self._kkt(ai, ci, z, T, A)
                         if np.all(np.abs(res).max(axis=1) <= 1e-3 * rscale):
                             break                  # converged (quadratically) everywhere
-                        z = z - _solve(J, res)
+                        z = z - conic.solve_batched(J, res, least_squares=True)
                     res, _ = self._kkt(ai, ci, z, T, A)
                     tt, kap, mu = z[:, p], z[:, d:d + T.size], z[:, d + T.size:]
                     _, sz, lz = self._residuals(ai, ci, z[:, :d])
@@ -707,7 +693,7 @@ class ConicPerRobotSolver(_ExactBase):
                 code_out[sel[ok]] = c
                 # correct the set of the rest, one constraint at a time: drop the most
                 # negative multiplier; else add the most violated constraint; else (Newton
-                # did not converge: too many constraints) drop the loosest at the barrier
+                # did not converge: too many constraints) drop the loosest at the start
                 bad = np.flatnonzero(~ok)
                 if bad.size:
                     rows = sel[bad]
@@ -715,7 +701,9 @@ class ConicPerRobotSolver(_ExactBase):
                     mult = np.full((bad.size, q), np.inf)
                     mult[:, T], mult[:, m + A] = kap[bad], mu[bad]
                     mult = np.where(np.isfinite(mult), mult, np.inf)
-                    viol = np.hstack([sz[bad] / (tt[bad] ** 2)[:, None], lz[bad] / lscale[rows, None]])
+                    with np.errstate(all="ignore"):
+                        viol = np.hstack([sz[bad] / (tt[bad] ** 2)[:, None],
+                                          lz[bad] / lscale[rows, None]])
                     viol = np.where(active[rows] | ~np.isfinite(viol), np.inf, viol)
                     loose = np.where(active[rows], rel_slack[rows], -np.inf)
                     neg = mult.min(axis=1) < -tol
@@ -839,7 +827,7 @@ class ConicPerRobotSolver(_ExactBase):
             if good.any():
                 r = rest[good]
                 _, sr, lr = self._residuals(a[r], cu[r], xs[good])
-                with np.errstate(all="ignore"):     # barrier-like multipliers at gap 1e-10 t
+                with np.errstate(all="ignore"):     # central-path multipliers at gap 1e-10 t
                     tau = self.nu / (xs[good, -1] * 1e-10)
                     k0 = np.hstack([1.0 / (tau[:, None] * sr), 1.0 / (tau[:, None] * lr)])
                     lam_p, polished, code_p = self._polish(a[r], cu[r], xs[good], k0,
