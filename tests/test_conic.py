@@ -37,7 +37,8 @@ def random_programs(rng, l: int, q: tuple[int, ...], n: int, count: int):
     return c, G, H, cones
 
 
-def clarabel_optimum(c, G, h, cones) -> float:
+def clarabel_optimum(c, G, h, cones) -> float | None:
+    """Clarabel's optimum at tolerances 1e-10; None where it reports less than Solved."""
     import clarabel
     st_ = clarabel.DefaultSettings()
     st_.verbose = False
@@ -46,7 +47,8 @@ def clarabel_optimum(c, G, h, cones) -> float:
         [clarabel.SecondOrderConeT(k) for k in cones.q]
     n = G.shape[1]
     sol = clarabel.DefaultSolver(sp.csc_matrix((n, n)), c, sp.csc_matrix(G), h, kinds, st_).solve()
-    assert str(sol.status) == "Solved"
+    if str(sol.status) != "Solved":
+        return None
     return float(c @ np.asarray(sol.x))
 
 
@@ -62,10 +64,15 @@ def test_optimum_matches_clarabel(seed, l, q, n):
         return
     res = conic.solve_conic(c, G, H, cones)
     assert res.converged.mean() >= 0.9
+    compared = 0
     for k in np.flatnonzero(res.converged)[:12]:
         ref = clarabel_optimum(c, G, H[k], cones)
+        if ref is None:
+            continue
+        compared += 1
         got = float(c @ res.x[k])
         assert abs(got - ref) <= 1e-7 * max(1.0, abs(ref))
+    assert compared >= 6
 
 
 def test_converged_points_satisfy_kkt():

@@ -141,6 +141,10 @@ def max_step(cones: Cones, x: np.ndarray, dx: np.ndarray) -> np.ndarray:
             out = np.where(dl < 0, -xl / dl, np.inf).min(axis=0)
         for g in cones.groups():
             xb, db = _blk(x, *g), _blk(dx, *g)
+            if g[2] == 1:                        # Q^1 = R_+: the ratio test (a double root)
+                x0, d0 = xb[:, 0], db[:, 0]
+                out = np.minimum(out, np.where(d0 < 0, -x0 / d0, np.inf).min(axis=0))
+                continue
             A = db[:, 0] ** 2 - _dot(db[:, 1:], db[:, 1:])
             B = 2.0 * (xb[:, 0] * db[:, 0] - _dot(xb[:, 1:], db[:, 1:]))
             C = xb[:, 0] ** 2 - _dot(xb[:, 1:], xb[:, 1:])
