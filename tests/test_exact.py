@@ -217,3 +217,30 @@ def test_frictionless_contact_against_clarabel(norm, m):
     for policy in ("optimal_force", "optimal_wrench", "min_squeeze"):
         spec = S.with_options(base, policy=policy, torque_norm=norm)
         compare(spec, directions(spec, n=12, seed=m), kind="squeeze" if policy == "min_squeeze" else "max")
+
+
+@pytest.mark.parametrize("frictionless", [1, 3])
+def test_frictionless_contacts_l2_per_robot_three_robots(monkeypatch, frictionless):
+    """l2_per_robot, m = 3, with 1 or all 3 contacts frictionless: the opposite cone rows
+    become equalities of the parametrisation (with all three and wrench balance no internal
+    force is left, p = 0), so the interior-point path solves the directions itself (few
+    Clarabel fallbacks) and agrees with cvxpy + Clarabel."""
+    from pipeline.mechanics import exact
+    calls = []
+    orig = exact.ConicPerRobotSolver._solve_one
+    monkeypatch.setattr(exact.ConicPerRobotSolver, "_solve_one",
+                        lambda self, d: calls.append(1) or orig(self, d))
+    rng = np.random.default_rng(70 + frictionless)
+    base = S.random_spec(rng, m=3, n_links=(2, 3))
+    robots = [dataclasses.replace(r, mu=0.0) if k < frictionless else r
+              for k, r in enumerate(base.robots)]
+    base = dataclasses.replace(base, robots=tuple(robots))
+    n_dirs = 0
+    for policy in ("optimal_force", "optimal_wrench"):
+        spec = S.with_options(base, policy=policy, torque_norm="l2_per_robot")
+        U = directions(spec, n=20, seed=frictionless)
+        compare(spec, U)
+        n_dirs += len(U)
+        if frictionless == 3 and policy == "optimal_wrench":
+            assert Case(spec)._solver.p == 0
+    assert len(calls) <= 0.1 * n_dirs

@@ -17,7 +17,9 @@ y^T K F0 u >= 0 for every extreme ray y of {y >= 0 : (K N)^T y = 0} (also enumer
 The radius is r = 1 / t*; the primal point (forces, torques) at u comes from the basis of
 the maximising dual vertex.
 
-l2_per_robot (m >= 3) -- the per-direction problem is the second-order cone program
+l2_per_robot (m >= 3) -- with a frictionless contact's opposite cone rows taken as an
+equality of the parametrisation (so that the admissible set has an interior wherever it is
+not empty), the per-direction problem is the second-order cone program
     t*(u) = min t  s.t.  ||a_i + G_i lam|| <= t (i = 1..m),  C lam + c_u >= 0,
 a_i = P_i A_i u, c_u = K F0 u, solved for all directions at once in three exact steps:
 (1) phase I, the LP max sig s.t. C_j lam + c_j >= sig ||C_j||, sig <= 1, by enumerating its
@@ -67,12 +69,33 @@ def make_solver(system: System):
     return PerRobotSolver(system, balance)
 
 
-def _parametrise(system: System, balance: str):
+def _parametrise(system: System, balance: str, *, equalities: bool = False):
+    """(F0 (2m, 3), N (2m, p), K (r, 2m), R (e, 3)): the forces F = F0 u + N lam satisfy the
+    balance E F = b u for every lam, K F >= 0 are the cone rows, and R u = 0 is needed for
+    any such F to exist (e = 0 rows unless equalities are given). With ``equalities``, every
+    pair of opposite cone rows (a frictionless contact's +-t: K_j F >= 0 and -K_j F >= 0) is
+    an equality K_j F = 0 put into E and taken out of K, so that the admissible set of lam
+    has an interior wherever it is not empty (what an interior-point method needs)."""
     E, b = system.balance_matrix(balance)
-    F0 = np.linalg.pinv(E) @ b
-    N = null_basis(E)
     K, _ = system.cone_rows
-    return F0, N, K
+    if equalities and len(K):
+        Kn = K / np.maximum(np.linalg.norm(K, axis=1), 1e-300)[:, None]
+        j, k = np.triu_indices(len(K), 1)
+        pair = np.abs(Kn[j] + Kn[k]).max(axis=1) <= 1e-12
+        eq = np.unique(j[pair])
+        drop = np.union1d(j[pair], k[pair])
+        E = np.vstack([E, K[eq]])
+        b = np.vstack([b, np.zeros((eq.size, b.shape[1]))])
+        K = np.delete(K, drop, axis=0)
+    Ep = np.linalg.pinv(E)
+    F0 = Ep @ b
+    N = null_basis(E)
+    # b u must be in the range of E: (I - E E^+) b u = 0
+    resid = b - E @ F0
+    U_, sv, _ = np.linalg.svd(resid, full_matrices=False)
+    keep = sv > 1e-12 * max(1.0, float(np.abs(b).max()))
+    R = (U_[:, keep].T @ resid) if keep.any() else np.zeros((0, 3))
+    return F0, N, K, R
 
 
 def _feasibility_rays(KN: np.ndarray) -> np.ndarray:
@@ -97,16 +120,17 @@ def _feasibility_rays(KN: np.ndarray) -> np.ndarray:
 
 
 class _ExactBase:
-    def __init__(self, system: System, balance: str):
+    def __init__(self, system: System, balance: str, *, equalities: bool = False):
         self.system = system
-        self.F0, self.N, self.K = _parametrise(system, balance)
+        self.F0, self.N, self.K, R = _parametrise(system, balance, equalities=equalities)
         self.p = self.N.shape[1]
         rays = _feasibility_rays(self.K @ self.N)
         feas = rays @ self.K @ self.F0                   # feasible iff feas @ u >= 0
         # a ray can give an identically zero row (a frictionless contact's opposite cone rows
         # +-t cancel): only rounding is left of it, and its sign is noise
         size = np.linalg.norm(feas, axis=1)
-        self.feas = feas[size > 1e-12 * max(1.0, float(np.abs(self.K @ self.F0).max(initial=0.0)))]
+        feas = feas[size > 1e-12 * max(1.0, float(np.abs(self.K @ self.F0).max(initial=0.0)))]
+        self.feas = np.vstack([feas, R, -R])             # R u = 0 as two inequalities
         self.map = ForceMap("opt", "opt", "", np.zeros((2 * system.m, 3)))
 
     def feasible(self, U: np.ndarray) -> np.ndarray:
@@ -520,7 +544,7 @@ class ConicPerRobotSolver(_ExactBase):
     INTERIOR_RTOL = 1e-9
 
     def __init__(self, system: System, balance: str):
-        super().__init__(system, balance)
+        super().__init__(system, balance, equalities=True)
         s = system
         m, p = s.m, self.p
         self.A = np.vstack([s.P[i] @ (s.T + s.S @ self.F0)[sl] for i, sl in enumerate(s.slices)])
