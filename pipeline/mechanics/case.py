@@ -222,7 +222,7 @@ class Case:
     def _volume(self) -> tuple[float, float]:
         if self._linear and self.spec.torque_norm == "l2":
             # piecewise ellipsoidal: closed form in latitude between the switch surfaces
-            quad = np.vstack([cs.quad.T for cs in self._compiled])
+            quad = np.vstack([cs.quad for cs in self._compiled])
             return ellipsoid_volume_by_meridians(
                 self.piece_key, quad, self._section["breaks"], planes=self._jump_planes(),
                 quadrics=self._kink_quadrics(), rtol=VOLUME_RTOL_MERIDIAN)
@@ -243,9 +243,9 @@ class Case:
         forms = []
         for cs in self._compiled:
             c = len(cs.stage.maps)
-            # the stage's compiled norm^2 forms: per robot (m, c) or stacked (1, c)
+            # the stage's compiled norm^2 forms: per robot (m, c, 6) or stacked (1, c, 6)
             coef = cs.quad_robot if cs.quad_robot is not None else cs.quad[None]
-            per_map = [[pol.quad_matrix(coef[i, :, k]) for i in range(coef.shape[0])]
+            per_map = [[pol.quad_matrix(coef[i, k]) for i in range(coef.shape[0])]
                        for k in range(c)]
             if self.spec.torque_norm == "l2_per_robot":
                 for qs in per_map:

@@ -70,12 +70,15 @@ class Cones:
             i = j
         return out
 
+    def heads(self) -> np.ndarray:
+        """Index (len(q),) of each second-order cone's first row (its s0) in the cone vector."""
+        return self.l + np.cumsum((0,) + self.q[:-1]).astype(int) if self.q else np.zeros(0, int)
+
     def identity(self) -> np.ndarray:
         """e (dim,): ones on R_+, (1, 0, ..., 0) on each Q."""
         e = np.zeros(self.dim)
         e[:self.l] = 1.0
-        for sl, k, q in self.groups():
-            e[sl.start:sl.stop:q] = 1.0
+        e[self.heads()] = 1.0
         return e
 
 

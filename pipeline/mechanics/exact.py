@@ -570,10 +570,9 @@ class ConicPerRobotSolver(_ExactBase):
         self.cones = conic.Cones(r, tuple(1 + sl.stop - sl.start for sl in s.slices))
         self.conic_c = np.zeros(d)
         self.conic_c[p] = 1.0
-        # where a_i goes in h: the rows after each cone's first
-        self.h_rows = np.concatenate([np.arange(off + 1, off + 1 + sl.stop - sl.start) for off, sl in
-                                      zip(np.cumsum([r] + [1 + t.stop - t.start for t in s.slices[:-1]]),
-                                          s.slices)])
+        # h(u) = (c_u, (0, a_1), (0, a_2), ...): a_i goes to the rows after each cone's first
+        self.soc_heads = self.cones.heads()
+        self.h_rows = np.setdiff1d(np.arange(r, self.cones.dim), self.soc_heads)
         # phase I: max sig s.t. C_j lam - sig |C_j| >= -c_j, sig <= 1, in v = (lam, sig);
         # every candidate vertex is v = Minv_B beta_B(u) for a basis B of p + 1 rows
         M = np.vstack([np.hstack([self.C, -np.linalg.norm(self.C, axis=1)[:, None]]),
@@ -625,7 +624,6 @@ class ConicPerRobotSolver(_ExactBase):
         k0 = np.empty((n, m + r))
         gap = np.empty(n)
         conv = np.empty(n, bool)
-        first = np.array([g[0].start + j * g[2] for g in self.cones.groups() for j in range(g[1])])
         for b in range(0, n, self.IPM_BLOCK):
             sl = slice(b, b + self.IPM_BLOCK)
             res = conic.solve_conic(self.conic_c, self.conic_G, h[sl], self.cones,
@@ -634,7 +632,7 @@ class ConicPerRobotSolver(_ExactBase):
             t = np.maximum(res.x[:, -1:], 1e-300)
             # multipliers of the polish's constraints t^2 - ||w_i||^2 >= 0 and l_j >= 0:
             # kappa_i = z_i0 / (2 t) (the SOC dual's first entry), mu_j = z_j
-            k0[sl] = np.hstack([res.z[:, first] / (2.0 * t), res.z[:, :r]])
+            k0[sl] = np.hstack([res.z[:, self.soc_heads] / (2.0 * t), res.z[:, :r]])
             gap[sl] = np.einsum("nk,nk->n", res.s, res.z)
         thr = np.sqrt(np.maximum(gap, 1e-300) / np.maximum(x[:, -1], 1e-300))
         return x, k0, thr, conv

@@ -238,7 +238,8 @@ class CompiledStage:
     """A stage's maps as stacked arrays for vectorised evaluation.
 
     adm (c, r, 3): unit rows; map c is admissible at u iff adm[c] @ u >= -tol |u|.
-    quad (6, c) or per-robot (m, 6, c): torque norm^2 as a quadratic form (l2 norms).
+    quad (c, 6) or per-robot (m, c, 6): torque norm^2 as a quadratic form (l2 norms),
+    coefficients of :func:`monomials`.
     lin (c, nw, 3): torque maps for linf with non-redundant arms. squeeze (c, 3).
     """
 
@@ -250,8 +251,6 @@ class CompiledStage:
     lin: np.ndarray | None
     squeeze: np.ndarray
     adm_rows: np.ndarray | None = None        # (r c, 3): block j holds row j of every map
-    quad_t: np.ndarray | None = None          # (c, 6) = quad.T, contiguous
-    quad_robot_t: np.ndarray | None = None    # (m, c, 6)
 
 
 def compile_stage(system: System, stage: Stage, offset: int) -> CompiledStage:
@@ -273,13 +272,13 @@ def compile_stage(system: System, stage: Stage, offset: int) -> CompiledStage:
     if norm in ("l2", "l2_per_robot"):
         Ws = [system.torque_map_l2(mp.phi) for mp in stage.maps]
         if norm == "l2":
-            quad = np.array([quad_coeffs(W.T @ W) for W in Ws]).T.reshape(6, -1)
+            quad = np.array([quad_coeffs(W.T @ W) for W in Ws]).reshape(-1, 6)
         else:
-            # (m, 6, c); built with an explicit shape so that a stage without maps (c = 0) works
-            quad_robot = np.zeros((system.m, 6, len(Ws)))
+            # (m, c, 6); built with an explicit shape so that a stage without maps (c = 0) works
+            quad_robot = np.zeros((system.m, len(Ws), 6))
             for i, sl in enumerate(system.slices):
                 for k, W in enumerate(Ws):
-                    quad_robot[i, :, k] = quad_coeffs(W[sl].T @ W[sl])
+                    quad_robot[i, k] = quad_coeffs(W[sl].T @ W[sl])
     elif not redundant:
         lin = np.array([system.T + system.S @ mp.phi for mp in stage.maps]).reshape(-1, system.nw, 3)
     normals = np.concatenate([c.normal for c in system.contacts])
@@ -287,10 +286,7 @@ def compile_stage(system: System, stage: Stage, offset: int) -> CompiledStage:
     c, r = adm.shape[:2]
     # row j of every map stacked: adm_rows @ ut is (r c, n), block j = row j of all maps
     adm_rows = adm.transpose(1, 0, 2).reshape(r * c, 3).copy() if r else None
-    quad_t = None if quad is None else np.ascontiguousarray(quad.T)
-    quad_robot_t = None if quad_robot is None else np.ascontiguousarray(quad_robot.transpose(0, 2, 1))
-    return CompiledStage(stage, offset, adm, quad, quad_robot, lin, squeeze, adm_rows,
-                         quad_t, quad_robot_t)
+    return CompiledStage(stage, offset, adm, quad, quad_robot, lin, squeeze, adm_rows)
 
 
 def compile_stages(system: System, stages: list[Stage]) -> list[CompiledStage]:
@@ -308,10 +304,10 @@ def _stage_norms(system: System, cs: CompiledStage, ut: np.ndarray, mono: np.nda
     """Squared torque norm (c, n) of every map of the stage at directions ut (3, n);
     ``mono`` (6, n) = monomials of ut."""
     if cs.quad is not None:
-        return cs.quad_t @ mono
+        return cs.quad @ mono
     if cs.quad_robot is not None:
-        out = cs.quad_robot_t[0] @ mono
-        for q in cs.quad_robot_t[1:]:
+        out = cs.quad_robot[0] @ mono
+        for q in cs.quad_robot[1:]:
             np.maximum(out, q @ mono, out=out)
         return out
     if cs.lin is not None:
@@ -348,11 +344,11 @@ def _first_min(key: np.ndarray, best: np.ndarray) -> np.ndarray:
 
 def _scopes(system: System, ut: np.ndarray, unorm: np.ndarray) -> dict:
     """Boolean (n,) masks of the stage scopes at directions ut (3, n)."""
-    sq_xy = np.hypot(ut[0], ut[1])
-    zero = sq_xy <= 1e-12 * unorm
+    rho = np.hypot(ut[0], ut[1])                               # |(ax, ay)|
+    zero = rho <= 1e-12 * unorm
     K, per = system.force_cone_rows                            # rows per contact
     kq = K @ ut[:2]                                            # sign only: m0 > 0
-    qtol = -ADMISSIBLE_TOL * sq_xy
+    qtol = -ADMISSIBLE_TOL * rho
     incone = np.zeros(ut.shape[1], bool)
     off = 0
     for r in per:
@@ -405,7 +401,7 @@ def _select_block(system: System, compiled: list[CompiledStage], ut: np.ndarray,
                 index = chosen
             else:
                 np.copyto(index, chosen, where=scope)
-    return (index if with_index else None), norm2
+    return index, norm2
 
 
 def select(system: System, compiled: list[CompiledStage], U: np.ndarray, *,
