@@ -12,9 +12,8 @@ import traceback
 from collections.abc import Sequence
 from pathlib import Path
 
+from pipeline.config.plan import BACKENDS
 from pipeline.errors import DatasetError, InputError
-
-BACKENDS = ("loky", "threading", "dask")
 
 
 def _positive_int(text: str) -> int:
@@ -29,7 +28,7 @@ def _positive_int(text: str) -> int:
 
 def cmd_validate(args: argparse.Namespace) -> int:
     """Validate a config and print how many cases it expands to."""
-    from pipeline.config.sweep import load_sweep
+    from pipeline.config.load import load_sweep
 
     cfg = load_sweep(args.config)
     per_system: dict[str, int] = {}
@@ -43,7 +42,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     """Validate the whole config and the output directory, then run the sweep."""
-    from pipeline.config.sweep import load_sweep
+    from pipeline.config.load import load_sweep
 
     cfg = load_sweep(args.config)
     from pipeline.sweep.runner import check_out_dir, run_sweep  # after validation: fast errors

@@ -19,7 +19,7 @@ from pipeline.config import (
     parse_sweep,
     resolve_case,
 )
-from pipeline.config.sweep import Samples
+from pipeline.config.plan import Samples
 from pipeline.errors import ConfigError, InputError
 
 ROOT = Path(__file__).resolve().parents[1]

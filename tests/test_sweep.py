@@ -173,7 +173,7 @@ class FakeCase:
     def pieces(self):
         return [Piece(0, "C1", 0.0, 360.0, "A", "1", float(np.pi), None, None)]
 
-    def summary(self):
+    def summary(self, *, volume: bool):
         area = 0.0 if self.kind == 4 else np.pi
         return dict(area=area, area_error=0.0, volume=4.0, volume_error=0.0, alpha_max=1.0,
                     alpha_min=1.0, r_min=1.0, r_max=1.0)

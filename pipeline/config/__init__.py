@@ -1,7 +1,9 @@
-"""Configuration: one system -> :class:`CaseSpec` (:mod:`.system`), sweep files (:mod:`.sweep`)."""
-from pipeline.config.system import BUILTIN_DEFAULTS, merge_defaults, resolve_case
-from pipeline.config.sweep import (
-    Axis,
+"""Configuration: one system -> :class:`CaseSpec` (:mod:`.system`); sweep files: YAML
+(:mod:`.yaml_io`), axes (:mod:`.axes`), the validated config and its cases (:mod:`.plan`),
+report-section checks (:mod:`.report_figures`), and the entry points (:mod:`.load`)."""
+from pipeline.config.axes import Axis
+from pipeline.config.load import load_sweep, parse_sweep
+from pipeline.config.plan import (
     ParallelConfig,
     PlannedCase,
     Samples,
@@ -9,9 +11,8 @@ from pipeline.config.sweep import (
     case_id,
     config_hash,
     expand_cases,
-    load_sweep,
-    parse_sweep,
 )
+from pipeline.config.system import BUILTIN_DEFAULTS, merge_defaults, resolve_case
 
 __all__ = [
     "Axis", "BUILTIN_DEFAULTS", "ParallelConfig", "PlannedCase", "Samples", "SweepConfig",

@@ -29,6 +29,7 @@ from pipeline.mechanics.spec import (
     BALANCES,
     CLASS_B_PUSHERS,
     CLASS_B_SQUEEZES,
+    PAPER_POLICIES,
     POLICIES,
     POLICY_BALANCE,
     TORQUE_NORMS,
@@ -53,8 +54,6 @@ OBJECT_KEYS = ("mass", "inertia")
 ROBOT_KEYS = ("links", "q_deg", "contact")
 LINK_KEYS = ("length", "mass", "com", "inertia", "torque_limit")
 CONTACT_KEYS = ("point", "normal_deg", "mu")
-#: policies defined for exactly two robots (method.md section 5)
-TWO_ROBOT_POLICIES = ("class_B", "class_C")
 #: two contact points closer than this are the same point
 COINCIDENT_TOL = 1e-12
 
@@ -335,7 +334,7 @@ def resolve_case(d: Mapping, *, source: str | None = None, key: str = "") -> Cas
                                        "force; optimal_wrench, min_squeeze: wrench) or no key",
                               source=source)
     robots = _robots(full, key, source)
-    if policy in TWO_ROBOT_POLICIES and len(robots) != 2:
+    if policy in PAPER_POLICIES and len(robots) != 2:
         raise ConfigError(join_key(key, "robots"),
                           f"policy {policy} is defined for two robots, got {len(robots)}",
                           expected="exactly 2 robots, or policy optimal_force, optimal_wrench "

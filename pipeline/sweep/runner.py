@@ -14,20 +14,20 @@
 from __future__ import annotations
 
 import contextlib
-import inspect
 import json
 import logging
 import sys
 from collections import Counter
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, Protocol
 
 import joblib
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from pipeline.config.sweep import PlannedCase, Samples, SweepConfig, config_hash
+from pipeline.config.plan import BACKENDS, PlannedCase, Samples, SweepConfig, config_hash
 from pipeline.errors import ConfigError, SingularArmError
 from pipeline.mechanics.spec import CaseSpec
 from pipeline.storage.parquet import (
@@ -45,8 +45,31 @@ from pipeline.storage.parquet import (
 )
 from pipeline.mechanics.directions import sample_directions
 
-BACKENDS = ("loky", "threading", "dask")
-CaseFactory = Callable[[CaseSpec], object]
+if TYPE_CHECKING:
+    import numpy as np
+
+    from pipeline.mechanics.case import Boundary, Piece
+
+
+class SweepCase(Protocol):
+    """What the runner reads from one evaluated case (the mechanics core's ``Case``; tests
+    inject doubles through ``case_factory``)."""
+
+    def summary(self, *, volume: bool) -> Mapping[str, float | None]:
+        """The scalar results, keys :data:`~pipeline.storage.parquet.SUMMARY_KEYS`; the
+        volume only when ``volume``."""
+
+    def pieces(self) -> Sequence[Piece]:
+        """The planar boundary's pieces (regions table rows)."""
+
+    def boundary(self, directions: np.ndarray) -> Boundary:
+        """The boundary in ``directions`` (N, 3)."""
+
+
+class CaseFactory(Protocol):
+    """Builds the case of a spec (must be picklable for process backends)."""
+
+    def __call__(self, spec: CaseSpec) -> SweepCase: ...
 
 
 @dataclass(frozen=True)
@@ -106,7 +129,7 @@ def make_batches(cases: Sequence[PlannedCase], *, batch_size: int) -> list[Batch
             for i in range(0, n, batch_size)]
 
 
-def default_case_factory(spec: CaseSpec):
+def default_case_factory(spec: CaseSpec) -> SweepCase:
     """The mechanics core's ``Case(spec)`` (imported lazily, in the worker)."""
     from pipeline.mechanics.case import Case
 
@@ -115,11 +138,10 @@ def default_case_factory(spec: CaseSpec):
 
 # ---------------------------------------------------------------------------------- workers
 
-def _summary(case, *, spatial: bool) -> dict:
+def _summary(case: SweepCase, *, spatial: bool) -> dict:
     """The case's scalar results; the (costly) volume only when spatial samples are asked
     for, else volume and volume_error are null."""
-    takes_volume = "volume" in inspect.signature(case.summary).parameters
-    raw = case.summary(volume=spatial) if takes_volume else case.summary()
+    raw = case.summary(volume=spatial)
     summary = {k: raw.get(k) for k in SUMMARY_KEYS}
     if not spatial:
         summary["volume"] = summary["volume_error"] = None
@@ -150,9 +172,8 @@ def evaluate_case(planned: PlannedCase, *, directions: list, spatial: bool,
 
 
 def run_batch(batch: Batch, *, samples: Samples,
-              factory: CaseFactory | None = None) -> BatchResult:
+              factory: CaseFactory = default_case_factory) -> BatchResult:
     """Worker entry point: evaluate every case of ``batch``."""
-    factory = factory or default_case_factory
     directions = sample_directions(planar_n=samples.planar, spatial_n=samples.spatial,
                                    sections_n=samples.sections)
     outcomes, regions, bounds = [], [], []
@@ -290,7 +311,8 @@ def _write_results(results, *, cfg: SweepConfig, pending: Sequence[Batch], datas
 
 def run_sweep(cfg: SweepConfig, *, out_dir: str | Path, workers: int | None = None,
               backend: str | None = None, address: str | None = None, fresh: bool = False,
-              progress: bool = True, case_factory: CaseFactory | None = None) -> RunSummary:
+              progress: bool = True,
+              case_factory: CaseFactory = default_case_factory) -> RunSummary:
     """Evaluate every case of ``cfg`` not yet in ``out_dir`` and write the dataset.
 
     ``workers``, ``backend`` and ``address`` default to the config's ``parallel`` section.

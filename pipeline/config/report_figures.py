@@ -1,0 +1,69 @@
+"""Light checks of a sweep file's ``report`` section against the planned cases."""
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+from pipeline.config.plan import PlannedCase, SweepConfig, canonical_json
+from pipeline.config.system import OPTION_KEYS, check_choice, check_mapping, describe
+from pipeline.errors import ConfigError
+from pipeline.mechanics.spec import POLICIES, CaseSpec
+
+
+def _case_option(spec: CaseSpec, key: str) -> object:
+    if key == "mu":
+        return [r.mu for r in spec.robots]
+    return getattr(spec, key)
+
+
+def _same_value(a: object, b: object) -> bool:
+    """Equality of config values with ints and floats alike (``1 == 1.0``, ``[1] == [1.0]``)."""
+    def norm(v: object) -> object:
+        if isinstance(v, (list, tuple)):
+            return [norm(x) for x in v]
+        if isinstance(v, int) and not isinstance(v, bool):
+            return float(v)
+        return v
+
+    return canonical_json(norm(a)) == canonical_json(norm(b))
+
+
+def _figure_matches(fig: Mapping, case: PlannedCase) -> bool:
+    for k, v in fig.items():
+        if k in OPTION_KEYS:
+            want = str(v) if k == "class_b_pusher" else v
+            if not _same_value(_case_option(case.spec, k), want):
+                return False
+        elif k in case.axis_values and not _same_value(case.axis_values[k], v):
+            return False
+    return True
+
+
+def check_report(report: Mapping, cfg: SweepConfig) -> None:
+    """Light checks: figures are mappings with a unique string ``id``; a figure naming a
+    ``system`` must match at least one case of the sweep (by the options and axis keys it
+    gives; other keys are left to the report)."""
+    figures = report.get("figures")
+    if figures is None:
+        return
+    if not isinstance(figures, list):
+        raise ConfigError("report.figures", f"got {describe(figures)}",
+                          expected="a list of figure mappings", source=cfg.source)
+    ids = set()
+    for i, fig in enumerate(figures):
+        key = f"report.figures.{i}"
+        check_mapping(fig, key, source=cfg.source, required=("id",))
+        if not isinstance(fig["id"], str) or fig["id"] in ids:
+            raise ConfigError(f"{key}.id", f"missing, non-string or duplicate id {fig['id']!r}",
+                              expected="a unique string", source=cfg.source)
+        ids.add(fig["id"])
+        if "policy" in fig:
+            check_choice(fig["policy"], f"{key}.policy", POLICIES, source=cfg.source)
+        if "system" not in fig:
+            continue
+        check_choice(fig["system"], f"{key}.system", list(cfg.systems), source=cfg.source)
+        cases = [c for c in cfg.cases if c.system == fig["system"]]
+        if not any(_figure_matches(fig, c) for c in cases):
+            raise ConfigError(key, f"figure {fig['id']!r} matches no case of system "
+                              f"'{fig['system']}' in the sweep",
+                              expected="policy/mu/axis values that the sweep contains",
+                              source=cfg.source)
