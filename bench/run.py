@@ -21,7 +21,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from bench import common, radial, sweep as sweep_bench, memory as memory_bench  # noqa: E402
+from bench import common, radial, throughput, memory as memory_bench  # noqa: E402
 from bench.common import fmt_rate  # noqa: E402
 
 PARTS = ("radial", "reference", "sweep", "memory")
@@ -31,9 +31,9 @@ QUICK = dict(
     radial=dict(systems=("case-I", "three-robot"), n_random=10_000, call_cap_s=0.05,
                 time_budget_s=0.3, min_n=100),
     reference=dict(systems=("case-I",), n_clarabel=20, n_cvxpy=6),
-    sweep=dict(n_cases=20, samples=SMALL, mus=sweep_bench.MUS[:2]),
-    profile=dict(n_cases=10, samples=SMALL, mus=sweep_bench.MUS[:1]),
-    memory=dict(n_small=20, n_large=60, samples=SMALL, mus=sweep_bench.MUS[:2]),
+    sweep=dict(n_cases=20, samples=SMALL, mus=throughput.MUS[:2]),
+    profile=dict(n_cases=10, samples=SMALL, mus=throughput.MUS[:1]),
+    memory=dict(n_small=20, n_large=60, samples=SMALL, mus=throughput.MUS[:2]),
 )
 FULL = dict(
     radial=dict(n_random=radial.N_RANDOM, call_cap_s=3.0),
@@ -51,11 +51,11 @@ def log(msg: str) -> None:
 def run_sweep_part(quick: bool, workdir: Path) -> dict:
     if quick:
         q = QUICK["sweep"]
-        cfg = sweep_bench.bench_config(workdir / "sweep.yaml", n_cases=q["n_cases"],
+        cfg = throughput.bench_config(workdir / "sweep.yaml", n_cases=q["n_cases"],
                                        samples=q["samples"], mus=q["mus"])
         runs = {}
         for w in (1, 2):
-            res = sweep_bench.run_cli(cfg["path"], workdir / f"sweep-data-{w}", workers=w)
+            res = throughput.run_cli(cfg["path"], workdir / f"sweep-data-{w}", workers=w)
             res["cases_per_s"] = cfg["n_cases"] / res["wall_s"]
             runs[str(w)] = res
             log(f"  sweep  {cfg['n_cases']} cases {q['samples']}, {w} worker(s): "
@@ -63,25 +63,25 @@ def run_sweep_part(quick: bool, workdir: Path) -> dict:
         out = {"n_cases": cfg["n_cases"], "samples": q["samples"], "config": cfg["config"],
                "runs": runs, "speedup_2_vs_1": runs["1"]["wall_s"] / runs["2"]["wall_s"],
                "samples_note": "quick run: reduced samples and case count"}
-        out["floor"] = sweep_bench.parquet_floor(sweep_bench._read_batches(workdir / "sweep-data-2"),
+        out["floor"] = throughput.parquet_floor(throughput._read_batches(workdir / "sweep-data-2"),
                                                  cfg["n_cases"], workdir)
         p = QUICK["profile"]
-        pcfg = sweep_bench.bench_config(workdir / "profile.yaml", n_cases=p["n_cases"],
+        pcfg = throughput.bench_config(workdir / "profile.yaml", n_cases=p["n_cases"],
                                         samples=p["samples"], mus=p["mus"], name="bench-profile")
-        out["profiles"] = {"reduced": sweep_bench.profile_sweep(pcfg["path"], workdir / "prof")}
+        out["profiles"] = {"reduced": throughput.profile_sweep(pcfg["path"], workdir / "prof")}
         return out
     f = FULL["sweep"]
-    out = sweep_bench.throughput(workdir=workdir, n_cases=f["n_cases"], budget_s=f["budget_s"],
+    out = throughput.throughput(workdir=workdir, n_cases=f["n_cases"], budget_s=f["budget_s"],
                                  log=log)
     profiles = {}
     # the full-sample pilot sweep (10 cases: every system x policy), where volumes dominate
-    profiles["full_samples_pilot"] = sweep_bench.profile_sweep(workdir / "pilot.yaml",
+    profiles["full_samples_pilot"] = throughput.profile_sweep(workdir / "pilot.yaml",
                                                                workdir / "prof-full")
     log(f"  profile full-sample pilot: {profiles['full_samples_pilot']['wall_s']:.1f} s")
     # the samples the large sweep used, on 80 cases of its shape
-    pcfg = sweep_bench.bench_config(workdir / "profile.yaml", n_cases=80, samples=out["samples"],
+    pcfg = throughput.bench_config(workdir / "profile.yaml", n_cases=80, samples=out["samples"],
                                     name="bench-profile")
-    profiles["sweep_samples_80"] = sweep_bench.profile_sweep(pcfg["path"], workdir / "prof-red")
+    profiles["sweep_samples_80"] = throughput.profile_sweep(pcfg["path"], workdir / "prof-red")
     log(f"  profile 80 cases {out['samples']}: {profiles['sweep_samples_80']['wall_s']:.1f} s")
     out["profiles"] = profiles
     return out
@@ -95,7 +95,7 @@ def run_memory_part(quick: bool, workdir: Path, sweep_res: dict | None) -> dict:
         res["samples_note"] = "quick run: reduced samples and case counts"
         return res
     f = FULL["memory"]
-    samples = dict((sweep_res or {}).get("samples") or sweep_bench.REDUCED_SAMPLES)
+    samples = dict((sweep_res or {}).get("samples") or throughput.REDUCED_SAMPLES)
     note = None
     two = ((sweep_res or {}).get("runs") or {}).get("2")
     if two:
@@ -158,7 +158,7 @@ def targets(res: dict) -> list[dict]:
                         "met": r["random_dirs_per_s"] >= 8e6})
     sw = res.get("sweep")
     if sw and sw.get("runs"):
-        full = sw.get("samples") == sweep_bench.FULL_SAMPLES
+        full = sw.get("samples") == throughput.FULL_SAMPLES
         two = sw["runs"].get("2")
         pilot2 = ((sw.get("pilot") or {}).get("runs") or {}).get("2")
         if full and two:
@@ -289,7 +289,7 @@ def summary_md(res: dict) -> str:
                  "(start-up, imports, worker start-up and Parquet writing included). Sweep: "
                  "systems case-I and case-II x robot 1 joint 2 linspace(-170, -10) deg x mu "
                  "(0.5,0.5), (0.3,0.7), (0.1,0.9), (0.7,0.3) x the five policies, l2, batch size "
-                 f"{sweep_bench.BATCH_SIZE}. Floor: the same rows written again with "
+                 f"{throughput.BATCH_SIZE}. Floor: the same rows written again with "
                  "`Dataset.write_batch` alone (zstd, fsync, atomic rename), median of 3.\n")
         if sw.get("samples_note"):
             L.append(f"Samples: {sw['samples_note']}.\n")

@@ -39,7 +39,7 @@ from pathlib import Path
 import yaml
 
 from bench.common import ROOT, system_yaml
-from bench.memory import run_monitored
+from bench.monitor import run_monitored
 from pipeline.mechanics.spec import POLICIES
 
 FULL_SAMPLES = {"planar": 720, "spatial": 642, "sections": 360}
@@ -162,7 +162,7 @@ def replicated_batches(data: Path, *, n_cases: int, batch_size: int) -> tuple[li
 
 def profile_sweep(config: Path, out: Path, *, top: int = 25) -> dict:
     """cProfile of run_sweep (one worker, in-process); top entries by cumulative time."""
-    from pipeline.config.sweep import load_sweep
+    from pipeline.config.load import load_sweep
     from pipeline.sweep.runner import run_sweep
 
     cfg = load_sweep(config)
