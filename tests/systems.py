@@ -2,7 +2,8 @@
 
 Builders (plain functions, no downloads): :func:`robot`, :func:`case_I_spec`,
 :func:`case_II_spec`, :func:`case_III_spec`, :func:`random_spec` (numpy Generator) and the
-hypothesis strategy :func:`spec_strategy`.
+hypothesis strategy :func:`spec_strategy`; in the YAML input shape, :func:`robot_dict`,
+:func:`case_I_dict` (a dict) and :func:`case_I_yaml` (the text of its ``robots:`` block).
 
 References (written from textbook formulas, never calling the code under test):
 planar forward kinematics, the analytic tip Jacobian, the mass matrix as the Hessian of the
@@ -61,6 +62,34 @@ def case_III_spec(mu1=0.5, mu2=0.5, policy="class_B", **opts) -> CaseSpec:
     """Paper case III: robot 1 pushes along its last link at 45 deg."""
     return case_spec([robot((90, -90, 45), (-0.5, 0.0), 45.0, mu1),
                       robot((90, 45, 45), (0.5, 0.0), 180.0, mu2)], policy=policy, name="case-III", **opts)
+
+
+def robot_dict(x: float, normal: float, q=(90, -90), mu=0.5, **links) -> dict:
+    """A robot in the YAML shape touching (x, 0) with inward normal ``normal`` deg (two unit
+    links unless ``links`` says otherwise)."""
+    n = len(q)
+    return {"links": {"length": [1.0] * n, "mass": [1.0] * n, **links}, "q_deg": list(q),
+            "contact": {"point": [x, 0.0], "normal_deg": normal, "mu": mu}}
+
+
+def case_I_dict(**extra) -> dict:
+    """Paper case I (as :func:`case_I_spec`) as a system dict in the YAML shape."""
+    return {"robots": [robot_dict(-0.5, 0), robot_dict(0.5, 180, q=(90, 90))], **extra}
+
+
+def case_I_yaml(*, mu: float | None = None, indent: int = 4) -> str:
+    """The ``robots:`` block of paper case I (as :func:`case_I_spec`) as YAML text, indented
+    by ``indent`` spaces to sit under a system name; the contacts give ``mu`` when not None
+    (else the sweep must give it, e.g. by a ``mu`` axis)."""
+    friction = "" if mu is None else f", mu: {mu}"
+    pad = " " * indent
+    return (f"{pad}robots:\n"
+            f"{pad}  - links: {{length: [1, 1], mass: [1, 1]}}\n"
+            f"{pad}    q_deg: [90, -90]\n"
+            f"{pad}    contact: {{point: [-0.5, 0.0], normal_deg: 0{friction}}}\n"
+            f"{pad}  - links: {{length: [1, 1], mass: [1, 1]}}\n"
+            f"{pad}    q_deg: [90, 90]\n"
+            f"{pad}    contact: {{point: [0.5, 0.0], normal_deg: 180{friction}}}\n")
 
 
 def _conditioned(length, q_rad, min_rcond=0.05) -> bool:

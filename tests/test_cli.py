@@ -11,6 +11,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+import systems as S
 from pipeline import cli
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -25,14 +26,7 @@ sweep:
   robots.0.q_deg.1: [-90, 0]
 systems:
   s:
-    robots:
-      - links: {length: [1, 1], mass: [1, 1]}
-        q_deg: [90, -90]
-        contact: {point: [-0.5, 0.0], normal_deg: 0, mu: 0.5}
-      - links: {length: [1, 1], mass: [1, 1]}
-        q_deg: [90, 90]
-        contact: {point: [0.5, 0.0], normal_deg: 180, mu: 0.5}
-"""
+""" + S.case_I_yaml(mu=0.5)
 
 
 def run_cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:

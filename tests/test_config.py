@@ -10,6 +10,7 @@ import pytest
 import yaml
 
 import pipeline
+import systems as S
 from pipeline.config import (
     case_id,
     config_hash,
@@ -25,25 +26,14 @@ from pipeline.errors import ConfigError, InputError
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def robot(x: float, normal: float, q=(90, -90), mu=0.5, **links) -> dict:
-    """A robot dict in the YAML shape (two unit links unless ``links`` says otherwise)."""
-    n = len(q)
-    return {"links": {"length": [1.0] * n, "mass": [1.0] * n, **links}, "q_deg": list(q),
-            "contact": {"point": [x, 0.0], "normal_deg": normal, "mu": mu}}
-
-
-def system(**extra) -> dict:
-    return {"robots": [robot(-0.5, 0), robot(0.5, 180, q=(90, 90))], **extra}
-
-
 def sweep_doc(**extra) -> dict:
-    return {"name": "t", "samples": {"planar": 8}, "systems": {"s": system()}, **extra}
+    return {"name": "t", "samples": {"planar": 8}, "systems": {"s": S.case_I_dict()}, **extra}
 
 
 # ---------------------------------------------------------------------------------- resolve
 
 def test_resolve_fills_documented_defaults():
-    spec = resolve_case(system())
+    spec = resolve_case(S.case_I_dict())
     assert (spec.object_mass, spec.object_inertia) == (1.0, 1.0 / 6.0)
     assert (spec.policy, spec.torque_norm, spec.class_b_pusher, spec.class_b_squeeze) == \
         ("class_B", "l2", "best", "contact_line")
@@ -53,13 +43,13 @@ def test_resolve_fills_documented_defaults():
 
 
 def test_partial_object_takes_the_default_for_the_rest():
-    spec = resolve_case(system(object={"mass": 3.0}))
+    spec = resolve_case(S.case_I_dict(object={"mass": 3.0}))
     assert (spec.object_mass, spec.object_inertia) == (3.0, 1.0 / 6.0)
 
 
 def test_resolve_uses_given_optional_lists_and_three_links():
-    d = system()
-    d["robots"][0] = robot(-0.5, 0, q=(90, -45, -45), com=[0.1, 0.2, 0.3],
+    d = S.case_I_dict()
+    d["robots"][0] = S.robot_dict(-0.5, 0, q=(90, -45, -45), com=[0.1, 0.2, 0.3],
                            inertia=[1, 2, 3], torque_limit=[3, 2, 1])
     r = resolve_case(d).robots[0]
     assert r.n_links == 3 and r.com == (0.1, 0.2, 0.3) and r.inertia == (1.0, 2.0, 3.0)
@@ -67,19 +57,19 @@ def test_resolve_uses_given_optional_lists_and_three_links():
 
 
 def test_resolve_stores_floats_so_int_and_float_spellings_agree():
-    a = resolve_case(system(object={"mass": 1, "inertia": 0.5}))
-    b = resolve_case(system(object={"mass": 1.0, "inertia": 0.5}))
+    a = resolve_case(S.case_I_dict(object={"mass": 1, "inertia": 0.5}))
+    b = resolve_case(S.case_I_dict(object={"mass": 1.0, "inertia": 0.5}))
     assert a == b and isinstance(a.object_mass, float)
     assert case_id(a, Samples()) == case_id(b, Samples())
 
 
 @pytest.mark.parametrize("given, stored", [(1, "1"), (2, "2"), ("2", "2"), ("best", "best")])
 def test_class_b_pusher_accepts_ints(given, stored):
-    assert resolve_case(system(class_b_pusher=given)).class_b_pusher == stored
+    assert resolve_case(S.case_I_dict(class_b_pusher=given)).class_b_pusher == stored
 
 
 def test_system_level_mu_overrides_contact_mu_and_makes_it_optional():
-    d = system(mu=[0.1, 0.9])
+    d = S.case_I_dict(mu=[0.1, 0.9])
     del d["robots"][1]["contact"]["mu"]
     spec = resolve_case(d)
     assert [r.mu for r in spec.robots] == [0.1, 0.9]
@@ -129,7 +119,7 @@ BAD = [
     ("class_b_squeeze", "line", "class_b_squeeze", "contact_line"),
     ("mu", [0.5], "mu", "list of 2 numbers"),
     ("mu", [0.5, float("nan")], "mu.1", "not finite"),
-    ("robots", [robot(-0.5, 0)], "robots", "fewer than two robots"),
+    ("robots", [S.robot_dict(-0.5, 0)], "robots", "fewer than two robots"),
     ("robots", "two", "robots", "a list of robots"),
     ("name", "", "name", "non-empty string"),
     ("polcy", "class_B", "polcy", "did you mean 'policy'"),
@@ -138,7 +128,7 @@ BAD = [
 
 @pytest.mark.parametrize("path, value, key, text", BAD, ids=[f"{b[0]}={b[1]!r}" for b in BAD])
 def test_resolve_rejects_with_key_and_expectation(path, value, key, text):
-    d = _set(system(), path, value)
+    d = _set(S.case_I_dict(), path, value)
     with pytest.raises(ConfigError) as err:
         resolve_case(d, source="f.yaml", key="systems.s")
     msg = str(err.value)
@@ -147,8 +137,8 @@ def test_resolve_rejects_with_key_and_expectation(path, value, key, text):
 
 
 def test_class_b_and_c_need_exactly_two_robots_but_optimal_policies_take_three():
-    three = system()
-    three["robots"].append(robot(0.0, 90, q=(0, 90)))
+    three = S.case_I_dict()
+    three["robots"].append(S.robot_dict(0.0, 90, q=(0, 90)))
     three["robots"][2]["contact"]["point"] = [0.0, -0.5]
     for policy in ("class_B", "class_C"):
         with pytest.raises(ConfigError, match="exactly 2 robots"):
@@ -156,15 +146,31 @@ def test_class_b_and_c_need_exactly_two_robots_but_optimal_policies_take_three()
     assert resolve_case({**three, "policy": "optimal_wrench"}).m == 3
 
 
+def test_coincident_contacts_are_refused_for_every_pair_and_in_swept_cases():
+    # the config layer is the only check: three robots, the third on the first's point
+    three = S.case_I_dict(policy="optimal_wrench")
+    three["robots"].append(S.robot_dict(-0.5, 90, q=(0, 90)))
+    with pytest.raises(ConfigError) as err:
+        resolve_case(three, key="systems.s")
+    assert err.value.key == "systems.s.robots.2.contact.point"
+    assert "coincides with robots.0.contact.point" in str(err.value)
+    # an axis that moves robot 2 onto robot 1 in one case only: the case is named
+    doc = sweep_doc(sweep={"robots.1.contact.point": [[0.5, 0.0], [-0.5, 0.0]]})
+    with pytest.raises(ConfigError) as err:
+        parse_sweep(doc)
+    assert err.value.key == "systems.s.robots.1.contact.point"
+    assert "robots.1.contact.point=[-0.5, 0.0]" in str(err.value)
+
+
 def test_resolve_does_not_modify_its_input():
-    d = system(policy="class_C")
+    d = S.case_I_dict(policy="class_C")
     before = copy.deepcopy(d)
     resolve_case(d)
     assert d == before
 
 
 def test_to_dict_round_trip_through_resolve_and_case_from_dict():
-    spec = resolve_case(system(policy="class_C", class_b_pusher=2, mu=[0.1, 0.9]))
+    spec = resolve_case(S.case_I_dict(policy="class_C", class_b_pusher=2, mu=[0.1, 0.9]))
     again = resolve_case(json.loads(json.dumps(spec.to_dict())))
     assert again == spec
     case = pipeline.case_from_dict(json.loads(json.dumps(spec.to_dict())))
@@ -198,7 +204,7 @@ def test_merge_defaults_unshares_yaml_aliases():
 def test_expand_order_is_systems_then_product_last_axis_fastest():
     doc = sweep_doc(sweep={"policy": ["class_B", "class_C"],
                            "robots.0.q_deg.1": {"linspace": [-150, -30, 3]}})
-    doc["systems"]["t"] = system()
+    doc["systems"]["t"] = S.case_I_dict()
     cfg = parse_sweep(doc)
     got = [(c["name"], v["policy"], v["robots.0.q_deg.1"]) for c, v in expand_cases(cfg)]
     want = [(s, p, q) for s in ("s", "t") for p in ("class_B", "class_C")
@@ -226,8 +232,8 @@ def test_mu_axis_sets_each_robot_and_system_mu_is_overridden_by_axis():
 
 def test_per_system_sweep_overrides_removes_and_adds_axes():
     doc = sweep_doc(sweep={"mu": [[0.5, 0.5], [0.1, 0.9]], "policy": ["class_B", "class_C"]})
-    doc["systems"]["one"] = {**system(), "sweep": {"mu": [[0.5, 0.5]]}}
-    doc["systems"]["none"] = {**system(policy="optimal_wrench"),
+    doc["systems"]["one"] = {**S.case_I_dict(), "sweep": {"mu": [[0.5, 0.5]]}}
+    doc["systems"]["none"] = {**S.case_I_dict(policy="optimal_wrench"),
                               "sweep": {"policy": None, "object.mass": [1.0, 2.0]}}
     cfg = parse_sweep(doc)
     count = {n: sum(c.system == n for c in cfg.cases) for n in cfg.systems}
@@ -307,7 +313,7 @@ def test_singular_posture_is_not_a_config_error():
     ({"name": "a/b"}, "name"),
     ({"name": "a b"}, "name"),
     ({"systems": {}}, "systems"),
-    ({"systems": {"a.b": system()}}, "systems.a.b"),
+    ({"systems": {"a.b": S.case_I_dict()}}, "systems.a.b"),
     ({"report": {"figures": [{"id": "F", "system": "nope"}]}}, "report.figures.0.system"),
     ({"report": {"figures": [{"id": "F"}, {"id": "F"}]}}, "report.figures.1.id"),
     ({"report": {"figures": [{"id": "F", "policy": "class_Z"}]}}, "report.figures.0.policy"),
@@ -333,12 +339,12 @@ def test_parallel_defaults_and_x_keys_are_ignored():
 # ---------------------------------------------------------------------------------- ids, hash
 
 def test_case_id_depends_on_case_and_samples_only():
-    spec = resolve_case(system())
+    spec = resolve_case(S.case_I_dict())
     cid = case_id(spec, Samples(planar=8))
     assert len(cid) == 16 and int(cid, 16) >= 0
-    assert case_id(resolve_case(system()), Samples(planar=8)) == cid
+    assert case_id(resolve_case(S.case_I_dict()), Samples(planar=8)) == cid
     assert case_id(spec, Samples(planar=9)) != cid
-    assert case_id(resolve_case(system(policy="class_C")), Samples(planar=8)) != cid
+    assert case_id(resolve_case(S.case_I_dict(policy="class_C")), Samples(planar=8)) != cid
 
 
 def test_config_hash_ignores_how_to_run_but_not_what_to_compute():

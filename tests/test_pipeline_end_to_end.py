@@ -8,6 +8,7 @@ import numpy as np
 import pandas as pd
 
 import pipeline
+import systems as S
 from pipeline.config import load_sweep
 from pipeline.report import build_report
 from pipeline.sweep.runner import run_sweep
@@ -21,13 +22,7 @@ sweep:
   policy: [class_B, class_C, optimal_force, optimal_wrench]
 systems:
   case-I:
-    robots:
-      - links: {length: [1, 1], mass: [1, 1]}
-        q_deg: [90, -90]
-        contact: {point: [-0.5, 0.0], normal_deg: 0}
-      - links: {length: [1, 1], mass: [1, 1]}
-        q_deg: [90, 90]
-        contact: {point: [0.5, 0.0], normal_deg: 180}
+""" + S.case_I_yaml() + """\
 report:
   figures:
     - {id: "Fig. 11a", system: case-I, policy: class_B, mu: [0.5, 0.5]}

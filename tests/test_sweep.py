@@ -14,6 +14,7 @@ import pandas as pd
 import pyarrow.parquet as pq
 import pytest
 
+import systems as S
 from pipeline.config import load_sweep, parse_sweep
 from pipeline.errors import DatasetError, SingularArmError
 from pipeline.mechanics.case import Boundary, Piece
@@ -38,14 +39,7 @@ sweep:
   robots.0.q_deg.1: [-120, -60, 0]
 systems:
   s:
-    robots:
-      - links: {length: [1, 1], mass: [1, 1]}
-        q_deg: [90, -90]
-        contact: {point: [-0.5, 0.0], normal_deg: 0}
-      - links: {length: [1, 1], mass: [1, 1]}
-        q_deg: [90, 90]
-        contact: {point: [0.5, 0.0], normal_deg: 180}
-"""
+""" + S.case_I_yaml()
 N_CASES, N_BATCHES, N_SINGULAR = 18, 6, 6
 # a longer sweep (48 cases, 12 batches; elbow 0 and -180 singular) that can be killed mid-run
 KILL_CONFIG = CONFIG.replace("batch_size: 3", "batch_size: 4").replace(
@@ -183,10 +177,7 @@ def test_statuses_and_failed_cases_have_null_numbers_and_no_rows(tmp_path):
     text = CONFIG.replace("sweep:\n  policy: [class_B, class_C, optimal_wrench]\n  mu: "
                           "[[0.5, 0.5], [0.1, 0.9]]\n  robots.0.q_deg.1: [-120, -60, 0]",
                           "sweep:\n  object.mass: [1, 2, 3, 4]")
-    text = text.replace("contact: {point: [-0.5, 0.0], normal_deg: 0}",
-                        "contact: {point: [-0.5, 0.0], normal_deg: 0, mu: 0.5}")
-    text = text.replace("contact: {point: [0.5, 0.0], normal_deg: 180}",
-                        "contact: {point: [0.5, 0.0], normal_deg: 180, mu: 0.5}")
+    text = text.replace(S.case_I_yaml(), S.case_I_yaml(mu=0.5))
     cfg = load_sweep(write_config(tmp_path, text))
     run_sweep(cfg, out_dir=tmp_path / "d", workers=1, progress=False, case_factory=FakeCase)
     cases = read_table(tmp_path / "d", "cases").set_index("object.mass")
