@@ -21,7 +21,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from bench import common, radial, throughput, memory as memory_bench  # noqa: E402
+from bench import common, monitor, radial, throughput, memory as memory_bench  # noqa: E402
 from bench.common import fmt_rate  # noqa: E402
 
 PARTS = ("radial", "reference", "sweep", "memory")
@@ -328,7 +328,7 @@ def summary_md(res: dict) -> str:
         L.append("## 4. Peak memory\n")
         L.append("Sweep CLI with 2 workers, same shape as section 3, only the joint-angle grid "
                  "grows. Peak tree RSS: largest sum of RSS over the sweep process and all its "
-                 f"descendants, sampled every {memory_bench.POLL_S} s with psutil; peak process: "
+                 f"descendants, sampled every {monitor.POLL_S} s with psutil; peak process: "
                  "largest single process in those samples; rusage: "
                  "`getrusage(RUSAGE_CHILDREN).ru_maxrss` in a wrapper process (kernel peak of the "
                  "largest single waited-for process). " + (mem.get("samples_note") or "") + "\n")
