@@ -18,10 +18,10 @@ from pipeline.config import case_id, config_hash, load_sweep, resolve_case
 from pipeline.errors import DatasetError, SingularArmError
 from pipeline.storage import parquet as storage
 from pipeline.storage import read_provenance, read_table
+from pipeline.storage.schema import BOUNDARY_SCHEMA, REGIONS_SCHEMA, TABLES, cases_schema
 from pipeline.sweep.runner import run_sweep
 
 ROOT = Path(__file__).resolve().parents[1]
-TABLES = ("cases", "regions", "boundary")
 
 # two systems: case I (2 robots, swept mu x mass x policy) and a 3-robot system whose
 # per-system sweep drops the global policy axis (policy optimal_wrench: 6 forces, 7 torques)
@@ -140,8 +140,8 @@ def test_columns_and_types(dataset):
     assert cases.schema.field("mu").type == pa.list_(pa.float64())
     assert cases.schema.field("object.mass").type == pa.float64()
     boundary = pq.read_table(root / "boundary.parquet")
-    assert boundary.schema.equals(storage.BOUNDARY_SCHEMA)
-    assert pq.read_table(root / "regions.parquet").schema.equals(storage.REGIONS_SCHEMA)
+    assert boundary.schema.equals(BOUNDARY_SCHEMA)
+    assert pq.read_table(root / "regions.parquet").schema.equals(REGIONS_SCHEMA)
     # every part of a table has the same schema
     for table in TABLES:
         schemas = {pq.read_schema(p).remove_metadata().to_string() for p in parts(root, table)}
@@ -243,13 +243,13 @@ def test_parts_are_written_outside_the_table_dirs_then_renamed(tmp_path, monkeyp
         return real(table, path, **kw)
 
     monkeypatch.setattr(storage.pq, "write_table", spy)
-    ds = storage.Dataset(tmp_path / "d")
+    ds = storage.DatasetWriter(tmp_path / "d")
     manifest = storage.Manifest(name="x", config_hash="h", n_cases=1, n_batches=1,
                                 batch_size=1)
     ds.prepare(manifest, fresh=False)
-    tables = {"cases": storage.cases_schema({}).empty_table(),
-              "regions": storage.REGIONS_SCHEMA.empty_table(),
-              "boundary": storage.BOUNDARY_SCHEMA.empty_table()}
+    tables = {"cases": cases_schema({}).empty_table(),
+              "regions": REGIONS_SCHEMA.empty_table(),
+              "boundary": BOUNDARY_SCHEMA.empty_table()}
     ds.write_batch(0, tables, {"k": "v"})
     assert [p.parent for p in written] == [tmp_path / "d" / ".tmp"] * 3
     assert [p.name.split(".")[0] for p in written] == ["boundary", "regions", "cases"]
@@ -267,4 +267,4 @@ def test_read_table_errors(tmp_path):
 def test_damaged_manifest_is_a_dataset_error(tmp_path):
     (tmp_path / "manifest.json").write_text("{not json")
     with pytest.raises(DatasetError, match="damaged manifest"):
-        storage.Dataset(tmp_path).read_manifest()
+        storage.DatasetWriter(tmp_path).read_manifest()

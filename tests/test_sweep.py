@@ -19,11 +19,11 @@ from pipeline.errors import DatasetError, SingularArmError
 from pipeline.mechanics.case import Boundary, Piece
 from pipeline.storage import parquet as storage
 from pipeline.storage import read_table
+from pipeline.storage.schema import TABLES
 from pipeline.mechanics import directions as dirs
 from pipeline.sweep.runner import make_batches, run_sweep
 
 ROOT = Path(__file__).resolve().parents[1]
-TABLES = ("cases", "regions", "boundary")
 SORT_KEYS = {"cases": ["case_id"], "regions": ["case_id", "piece"],
              "boundary": ["case_id", "kind", "k"]}
 

@@ -1,11 +1,18 @@
-"""Dataset storage: Parquet tables as directories of atomically written part files."""
+"""Dataset storage: Parquet tables as directories of atomically written part files.
+
+:mod:`pipeline.storage.schema` defines the tables, columns and metadata keys;
+:mod:`pipeline.storage.parquet` writes (:class:`DatasetWriter`) and reads them.
+"""
 from pipeline.storage.parquet import (
-    SCHEMA_VERSION,
-    TABLES,
-    Dataset,
+    DatasetWriter,
     Manifest,
+    StoredDataset,
+    read_dataset,
+    read_manifest,
     read_provenance,
     read_table,
 )
+from pipeline.storage.schema import SCHEMA_VERSION, TABLES
 
-__all__ = ["SCHEMA_VERSION", "TABLES", "Dataset", "Manifest", "read_provenance", "read_table"]
+__all__ = ["SCHEMA_VERSION", "TABLES", "DatasetWriter", "Manifest", "StoredDataset",
+           "read_dataset", "read_manifest", "read_provenance", "read_table"]

@@ -13,7 +13,9 @@ A part is written to ``DIR/.tmp`` and moved into its table directory with ``os.r
 parts are moved first and the cases part last: a batch is done exactly when its cases part
 exists. On resume, orphan parts (no cases part) and ``.tmp`` are deleted.
 
-Every part file carries the provenance key-value metadata of :func:`provenance`.
+Every part file carries the provenance key-value metadata of :func:`provenance`. The tables'
+columns and types, and the metadata keys, are defined in :mod:`pipeline.storage.schema`;
+:class:`DatasetWriter` writes a dataset, :func:`read_dataset` reads one.
 """
 from __future__ import annotations
 
@@ -24,60 +26,41 @@ import subprocess
 from dataclasses import dataclass, field
 from importlib import metadata as importlib_metadata
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
 from pipeline.errors import DatasetError
+from pipeline.storage.schema import (
+    BOUNDARY_SCHEMA,
+    COLUMNS,
+    FORMAT,
+    MANIFEST,
+    META_CONFIG_HASH,
+    META_CONFIG_RESOLVED,
+    META_CONFIG_YAML,
+    META_GIT_COMMIT,
+    META_GIT_DIRTY,
+    META_LIBRARY_VERSIONS,
+    META_PREFIX,
+    META_SCHEMA_VERSION,
+    META_VERSION,
+    REGIONS_SCHEMA,
+    SCHEMA_VERSION,
+    TABLES,
+    TMP_DIR,
+    WRITE_ORDER,
+)
 
-SCHEMA_VERSION = "1"
-FORMAT = "pipeline-dataset"
-TABLES = ("cases", "regions", "boundary")
-#: write order within a batch: cases last marks the batch done
-WRITE_ORDER = ("boundary", "regions", "cases")
-MANIFEST = "manifest.json"
-TMP_DIR = ".tmp"
+if TYPE_CHECKING:
+    import pandas as pd
+
 LIBRARIES = ("numpy", "pandas", "pyarrow", "joblib", "pin", "scipy", "pyyaml", "dask")
 
-_F64 = pa.float64()
-_STR = pa.string()
-_LIST = pa.list_(pa.float64())
-AXIS_TYPES = {"double": _F64, "list": _LIST, "string": _STR}
 
-#: columns of ``cases`` before the sweep-axis columns
-CASE_FIELDS = [
-    ("case_id", _STR), ("case_index", pa.int64()), ("batch", pa.int32()), ("system", _STR),
-    ("policy", _STR), ("balance", _STR), ("torque_norm", _STR), ("class_b_pusher", _STR),
-    ("class_b_squeeze", _STR), ("mu", _LIST), ("n_robots", pa.int32()), ("status", _STR),
-    ("message", _STR), ("area", _F64), ("area_error", _F64), ("volume", _F64),
-    ("volume_error", _F64), ("alpha_max", _F64), ("alpha_min", _F64), ("r_min", _F64),
-    ("r_max", _F64),
-]
-SUMMARY_KEYS = ("area", "area_error", "volume", "volume_error", "alpha_max", "alpha_min",
-                "r_min", "r_max")
-REGIONS_SCHEMA = pa.schema([
-    ("case_id", _STR), ("piece", pa.int32()), ("region", _STR), ("theta_start_deg", _F64),
-    ("theta_end_deg", _F64), ("klass", _STR), ("pusher", _STR), ("area", _F64),
-    ("ellipse_area", _F64), ("ellipsoid_volume", _F64),
-])
-BOUNDARY_SCHEMA = pa.schema([
-    ("case_id", _STR), ("kind", _STR), ("k", pa.int32()), ("dx", _F64), ("dy", _F64),
-    ("dalpha", _F64), ("radius", _F64), ("ax", _F64), ("ay", _F64), ("alpha", _F64),
-    ("region", _STR), ("klass", _STR), ("pusher", _STR), ("forces", _LIST), ("torques", _LIST),
-    ("internal", _F64),
-])
-
-
-# ---------------------------------------------------------------------------------- schemas
-
-def cases_schema(axis_kinds: dict[str, str]) -> pa.Schema:
-    """The cases schema: fixed columns, one column per sweep axis (named by its key; axes
-    that are fixed columns, e.g. ``policy`` or ``mu``, are not repeated), then ``case``."""
-    fixed = {name for name, _ in CASE_FIELDS}
-    axes = [(k, AXIS_TYPES[kind]) for k, kind in axis_kinds.items() if k not in fixed]
-    return pa.schema(CASE_FIELDS + axes + [("case", _STR)])
-
+# ---------------------------------------------------------------------------------- tables
 
 def _list_array(values: np.ndarray) -> pa.Array:
     """``(N, w)`` floats -> a list<double> array of N rows of w values."""
@@ -183,14 +166,14 @@ def provenance(*, config_text: str, resolved: dict, config_hash: str,
     """Key-value metadata written into every part file (all values are strings)."""
     code = code or code_version()
     return {
-        "pipeline.schema_version": SCHEMA_VERSION,
-        "pipeline.version": code["version"],
-        "pipeline.git_commit": code["git_commit"],
-        "pipeline.git_dirty": code["git_dirty"],
-        "pipeline.config_hash": config_hash,
-        "pipeline.config_yaml": config_text,
-        "pipeline.config_resolved": json.dumps(resolved, sort_keys=True, default=str),
-        "pipeline.library_versions": json.dumps({lib: _version(lib) for lib in LIBRARIES}),
+        META_SCHEMA_VERSION: SCHEMA_VERSION,
+        META_VERSION: code["version"],
+        META_GIT_COMMIT: code["git_commit"],
+        META_GIT_DIRTY: code["git_dirty"],
+        META_CONFIG_HASH: config_hash,
+        META_CONFIG_YAML: config_text,
+        META_CONFIG_RESOLVED: json.dumps(resolved, sort_keys=True, default=str),
+        META_LIBRARY_VERSIONS: json.dumps({lib: _version(lib) for lib in LIBRARIES}),
     }
 
 
@@ -224,8 +207,9 @@ def _write_atomic(path: Path, write, *, tmp_dir: Path) -> None:
     os.replace(tmp, path)
 
 
-class Dataset:
-    """A dataset directory being written (see the module docstring for the layout)."""
+class DatasetWriter:
+    """A dataset directory being written (see the module docstring for the layout; the
+    reader is :func:`read_dataset`)."""
 
     def __init__(self, root: str | Path):
         self.root = Path(root)
@@ -241,13 +225,7 @@ class Dataset:
     # -- manifest
     def read_manifest(self) -> dict | None:
         """The manifest, None if there is none; DatasetError if it is unreadable."""
-        path = self.root / MANIFEST
-        if not path.exists():
-            return None
-        try:
-            return json.loads(path.read_text())
-        except (OSError, ValueError) as exc:
-            raise DatasetError(f"{path}: damaged manifest ({exc}); rerun with --fresh") from None
+        return read_manifest(self.root)
 
     def check(self, manifest: Manifest, *, fresh: bool) -> None:
         """Refuse a directory that is not ours or holds another config's dataset.
@@ -339,7 +317,19 @@ class Dataset:
 
 # ---------------------------------------------------------------------------------- reading
 
-def read_table(root: str | Path, table: str):
+def read_manifest(root: str | Path) -> dict | None:
+    """The manifest of the dataset in ``root``, None if there is none; DatasetError if it is
+    not JSON."""
+    path = Path(root) / MANIFEST
+    if not path.exists():
+        return None
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise DatasetError(f"{path}: damaged manifest ({exc}); rerun with --fresh") from None
+
+
+def read_table(root: str | Path, table: str) -> pd.DataFrame:
     """One table of a dataset as a pandas DataFrame (rows in batch order)."""
     import pandas as pd
 
@@ -352,9 +342,60 @@ def read_table(root: str | Path, table: str):
 
 
 def read_provenance(root: str | Path) -> dict[str, str]:
-    """The provenance metadata of a dataset's first cases part."""
+    """The provenance metadata of a dataset's first cases part (the ``META_*`` keys of
+    :mod:`pipeline.storage.schema` that it has)."""
     parts = sorted((Path(root) / "cases.parquet").glob("part-*.parquet"))
     if not parts:
         raise DatasetError(f"{root}: no cases parts")
     meta = pq.read_schema(parts[0]).metadata or {}
-    return {k.decode(): v.decode() for k, v in meta.items() if k.startswith(b"pipeline.")}
+    prefix = META_PREFIX.encode()
+    return {k.decode(): v.decode() for k, v in meta.items() if k.startswith(prefix)}
+
+
+@dataclass(frozen=True)
+class StoredDataset:
+    """A dataset as read from disk: its manifest, its tables and the provenance metadata
+    of its first cases part (see :func:`read_provenance`)."""
+
+    path: Path
+    manifest: dict
+    cases: pd.DataFrame
+    regions: pd.DataFrame
+    boundary: pd.DataFrame
+    provenance: dict[str, str]
+
+
+def read_dataset(root: str | Path) -> StoredDataset:
+    """Read the dataset in ``root``; DatasetError if it is missing, foreign or damaged (no
+    manifest, a manifest without ``name``, a missing table, or a table that lacks a column
+    of :data:`pipeline.storage.schema.COLUMNS`)."""
+    path = Path(root)
+    if not path.exists():
+        raise DatasetError(f"{path}: no such dataset directory")
+    if not path.is_dir():
+        raise DatasetError(f"{path}: not a directory; expected a dataset directory written "
+                           f"by 'pipeline sweep' ({MANIFEST} + "
+                           + "/".join(TABLES) + ".parquet)")
+    manifest = read_manifest(path)
+    if manifest is None:
+        raise DatasetError(f"{path}: not a pipeline dataset (no {MANIFEST}); expected the "
+                           f"output directory of 'pipeline sweep'")
+    if not isinstance(manifest, dict) or "name" not in manifest:
+        raise DatasetError(f"{path / MANIFEST}: foreign manifest (no 'name' key); expected a "
+                           f"manifest written by 'pipeline sweep'")
+    missing = [t for t in TABLES if not (path / f"{t}.parquet").exists()]
+    if missing:
+        raise DatasetError(f"{path}: dataset is missing "
+                           + ", ".join(f"{t}.parquet" for t in missing))
+    frames = {}
+    for table in TABLES:
+        where = path / f"{table}.parquet"
+        try:
+            frames[table] = read_table(path, table)
+        except (OSError, ValueError, pa.ArrowException) as exc:
+            raise DatasetError(f"{where}: cannot read ({exc})") from None
+        lacking = [c for c in COLUMNS[table] if c not in frames[table].columns]
+        if lacking:
+            raise DatasetError(f"{where}: foreign table, missing columns " + ", ".join(lacking))
+    return StoredDataset(path=path, manifest=manifest, provenance=read_provenance(path),
+                         **frames)

@@ -31,18 +31,15 @@ from pipeline.config.sweep import PlannedCase, Samples, SweepConfig, config_hash
 from pipeline.errors import ConfigError, SingularArmError
 from pipeline.mechanics.spec import CaseSpec
 from pipeline.storage.parquet import (
-    BOUNDARY_SCHEMA,
-    REGIONS_SCHEMA,
-    SUMMARY_KEYS,
-    Dataset,
+    DatasetWriter,
     Manifest,
     boundary_table,
-    cases_schema,
     code_version,
     concat,
     provenance,
     regions_table,
 )
+from pipeline.storage.schema import BOUNDARY_SCHEMA, REGIONS_SCHEMA, SUMMARY_KEYS, cases_schema
 from pipeline.mechanics.directions import sample_directions
 
 BACKENDS = ("loky", "threading", "dask")
@@ -241,7 +238,7 @@ def _progress(*, total: int, initial: int, desc: str, enabled: bool):
                 disable=not enabled, dynamic_ncols=True, smoothing=0.1)
 
 
-def _status_counts(dataset: Dataset) -> dict[str, int]:
+def _status_counts(dataset: DatasetWriter) -> dict[str, int]:
     parts = sorted(dataset.table_dir("cases").glob("part-*.parquet"))
     counts: Counter = Counter()
     for part in parts:
@@ -270,11 +267,11 @@ def _warn_if_code_changed(previous: dict | None, code: dict, *, n_done: int) -> 
 
 def check_out_dir(cfg: SweepConfig, out_dir: str | Path, *, fresh: bool) -> None:
     """Raise DatasetError if ``out_dir`` may not receive ``cfg``'s dataset (writes nothing)."""
-    Dataset(out_dir).check(manifest_for(cfg), fresh=fresh)
+    DatasetWriter(out_dir).check(manifest_for(cfg), fresh=fresh)
 
 
-def _write_results(results, *, cfg: SweepConfig, pending: Sequence[Batch], dataset: Dataset,
-                   meta: dict[str, str], bar) -> None:
+def _write_results(results, *, cfg: SweepConfig, pending: Sequence[Batch],
+                   dataset: DatasetWriter, meta: dict[str, str], bar) -> None:
     """Write each batch's parts as its result arrives (memory: one batch at a time)."""
     axis_kinds = cfg.axis_kinds
     schema = cases_schema(axis_kinds)
@@ -302,7 +299,7 @@ def run_sweep(cfg: SweepConfig, *, out_dir: str | Path, workers: int | None = No
     address = address if address is not None else cfg.parallel.address
     code = code_version()
     manifest = manifest_for(cfg, code=code)
-    dataset = Dataset(out_dir)
+    dataset = DatasetWriter(out_dir)
     previous = dataset.prepare(manifest, fresh=fresh)
     batches = make_batches(cfg.cases, batch_size=cfg.parallel.batch_size)
     done = dataset.done_batches([b.size for b in batches])

@@ -1,0 +1,87 @@
+"""The dataset schema: its tables, their columns and Arrow types, the manifest's name and
+format, and the key-value metadata keys of every part file.
+
+This is the one place that knows the schema: the writer (:mod:`pipeline.storage.parquet`), the
+reader (:func:`pipeline.storage.read_dataset`) and the tests import it from here. It imports
+nothing heavier than pyarrow.
+"""
+from __future__ import annotations
+
+import pyarrow as pa
+
+#: version of the layout and columns below (hashed into every case id: changing it changes them)
+SCHEMA_VERSION = "1"
+#: ``format`` of the manifest
+FORMAT = "pipeline-dataset"
+#: the tables of a dataset, each a directory ``<table>.parquet`` of part files
+TABLES = ("cases", "regions", "boundary")
+#: write order within a batch: cases last marks the batch done
+WRITE_ORDER = ("boundary", "regions", "cases")
+#: the manifest's file name in the dataset directory
+MANIFEST = "manifest.json"
+#: the directory of parts being written (never inside a table directory)
+TMP_DIR = ".tmp"
+
+# key-value metadata of every part file (all values are strings)
+META_SCHEMA_VERSION = "pipeline.schema_version"
+META_VERSION = "pipeline.version"
+META_GIT_COMMIT = "pipeline.git_commit"
+META_GIT_DIRTY = "pipeline.git_dirty"
+META_CONFIG_HASH = "pipeline.config_hash"
+#: the sweep config as written (YAML text)
+META_CONFIG_YAML = "pipeline.config_yaml"
+#: the resolved sweep config (JSON)
+META_CONFIG_RESOLVED = "pipeline.config_resolved"
+#: ``{library: version}`` (JSON)
+META_LIBRARY_VERSIONS = "pipeline.library_versions"
+#: the prefix of every key above (other keys of a part file are not ours)
+META_PREFIX = "pipeline."
+
+_F64 = pa.float64()
+_STR = pa.string()
+_LIST = pa.list_(pa.float64())
+#: Arrow type of a sweep-axis column by the axis's kind of values
+AXIS_TYPES = {"double": _F64, "list": _LIST, "string": _STR}
+
+#: columns of ``cases`` before the sweep-axis columns
+CASE_FIELDS = [
+    ("case_id", _STR), ("case_index", pa.int64()), ("batch", pa.int32()), ("system", _STR),
+    ("policy", _STR), ("balance", _STR), ("torque_norm", _STR), ("class_b_pusher", _STR),
+    ("class_b_squeeze", _STR), ("mu", _LIST), ("n_robots", pa.int32()), ("status", _STR),
+    ("message", _STR), ("area", _F64), ("area_error", _F64), ("volume", _F64),
+    ("volume_error", _F64), ("alpha_max", _F64), ("alpha_min", _F64), ("r_min", _F64),
+    ("r_max", _F64),
+]
+#: the last column of ``cases``: the resolved case as JSON
+CASE_JSON = "case"
+#: the cases columns that are not sweep axes (every other column of ``cases`` is one)
+CASE_FIXED_COLUMNS = tuple(name for name, _ in CASE_FIELDS) + (CASE_JSON,)
+#: the summary numbers of a case (cases columns, null for a failed case)
+SUMMARY_KEYS = ("area", "area_error", "volume", "volume_error", "alpha_max", "alpha_min",
+                "r_min", "r_max")
+REGIONS_SCHEMA = pa.schema([
+    ("case_id", _STR), ("piece", pa.int32()), ("region", _STR), ("theta_start_deg", _F64),
+    ("theta_end_deg", _F64), ("klass", _STR), ("pusher", _STR), ("area", _F64),
+    ("ellipse_area", _F64), ("ellipsoid_volume", _F64),
+])
+BOUNDARY_SCHEMA = pa.schema([
+    ("case_id", _STR), ("kind", _STR), ("k", pa.int32()), ("dx", _F64), ("dy", _F64),
+    ("dalpha", _F64), ("radius", _F64), ("ax", _F64), ("ay", _F64), ("alpha", _F64),
+    ("region", _STR), ("klass", _STR), ("pusher", _STR), ("forces", _LIST), ("torques", _LIST),
+    ("internal", _F64),
+])
+
+
+def cases_schema(axis_kinds: dict[str, str]) -> pa.Schema:
+    """The cases schema: fixed columns, one column per sweep axis (named by its key; axes
+    that are fixed columns, e.g. ``policy`` or ``mu``, are not repeated), then ``case``.
+
+    ``axis_kinds``: axis key -> one of :data:`AXIS_TYPES`."""
+    fixed = {name for name, _ in CASE_FIELDS}
+    axes = [(k, AXIS_TYPES[kind]) for k, kind in axis_kinds.items() if k not in fixed]
+    return pa.schema(CASE_FIELDS + axes + [(CASE_JSON, _STR)])
+
+
+#: the columns every table of a dataset has (``cases`` has the sweep axes besides)
+COLUMNS = {"cases": CASE_FIXED_COLUMNS, "regions": tuple(REGIONS_SCHEMA.names),
+           "boundary": tuple(BOUNDARY_SCHEMA.names)}
