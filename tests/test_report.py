@@ -1,6 +1,7 @@
-"""The report (pipeline.report) on a small dataset written here with pyarrow in the sweep's
-schema: boundary points from known ellipses (so the plot can be checked against them), a
-friction grid, one numeric sweep axis and one failed case."""
+"""The report (pipeline.report) on a small dataset written here with storage's own table
+builders and writer (so its schema is the sweep's): boundary points from known ellipses (so
+the plot can be checked against them), a friction grid, one numeric sweep axis and one failed
+case."""
 from __future__ import annotations
 
 import hashlib
@@ -11,6 +12,8 @@ import sys
 from html.parser import HTMLParser
 from pathlib import Path
 
+from types import SimpleNamespace
+
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -18,10 +21,14 @@ import pytest
 import yaml
 
 from pipeline.errors import DatasetError
-from pipeline.report import build_report
+from pipeline.report import build_report, claims
 from pipeline.report import figures as F
-from pipeline.report.claims import claim_class_a, check_claims, identify_systems
+from pipeline.report import geometry as G
+from pipeline.report.claims import check_claims, claim_class_a, identify_systems
 from pipeline.report.load import load_dataset
+from pipeline.storage import DatasetWriter, Manifest
+from pipeline.storage.parquet import boundary_table, concat, provenance, regions_table
+from pipeline.storage.schema import BOUNDARY_SCHEMA, REGIONS_SCHEMA, TABLES, cases_schema
 
 ROOT = Path(__file__).resolve().parents[1]
 N_PLANAR, N_SECTION = 120, 60
@@ -70,11 +77,6 @@ def make_dataset(root: Path, *, name="demo", figures=None) -> Path:
     resolved = {"name": name, "sweep": config["sweep"],
                 "systems": {"demo": {"system": {"object": {"mass": 1.0, "inertia": 1 / 6}},
                                      "sweep": {}}}}
-    meta = {b"pipeline.config_yaml": raw.encode(),
-            b"pipeline.config_resolved": json.dumps(resolved).encode(),
-            b"pipeline.version": b"0.1.0", b"pipeline.git_commit": b"abc1234",
-            b"pipeline.library_versions": json.dumps({"numpy": np.__version__}).encode(),
-            b"pipeline.schema_version": b"1"}
     cases, regions, bnd = [], [], []
     t_p = 2 * np.pi * np.arange(N_PLANAR) / N_PLANAR
     t_s = 2 * np.pi * np.arange(N_SECTION) / N_SECTION
@@ -83,65 +85,83 @@ def make_dataset(root: Path, *, name="demo", figures=None) -> Path:
         for mu in mus:
             for pol in ELLIPSES:
                 cid = f"demo-{i:03d}"
-                i += 1
                 deg = np.degrees(t_p)
                 r = np.zeros(N_PLANAR)
                 lab = np.empty(N_PLANAR, object)
                 kl = np.empty(N_PLANAR, object)
                 area = 0.0
+                pieces = []
                 for n, pc in enumerate(PIECES):
-                    m = F.in_arc(deg, pc[1] % 360, pc[1] % 360 + pc[2] - pc[1])
+                    m = G.in_arc(deg, pc[1] % 360, pc[1] % 360 + pc[2] - pc[1])
                     abc = _piece_abc(pol, pc, mass)
                     r[m] = _r(abc, t_p[m])
                     lab[m], kl[m] = pc[0], pc[3]
                     # exact piece area of the ellipse sector is not needed: use the samples
                     parea = float(np.sum(0.5 * r[m] ** 2) * 2 * np.pi / N_PLANAR)
                     area += parea
-                    regions.append(dict(case_id=cid, piece=n, region=pc[0],
-                                        theta_start_deg=pc[1] % 360,
-                                        theta_end_deg=pc[1] % 360 + pc[2] - pc[1],
-                                        klass=pc[3], pusher=pc[4], area=parea,
-                                        ellipse_area=math.pi / math.sqrt(abc[0] * abc[2] - abc[1] ** 2),
-                                        ellipsoid_volume=1.0))
-                for k in range(N_PLANAR):
-                    d = (math.cos(t_p[k]), math.sin(t_p[k]), 0.0)
-                    bnd.append(dict(case_id=cid, kind="planar", k=k, dx=d[0], dy=d[1], dalpha=0.0,
-                                    radius=r[k], ax=r[k] * d[0], ay=r[k] * d[1], alpha=0.0,
-                                    region=lab[k], klass=kl[k], pusher="1", forces=[0.0] * 4,
-                                    torques=[0.0] * 4, internal=0.0))
+                    pieces.append(SimpleNamespace(
+                        piece=n, region=pc[0], theta_start_deg=pc[1] % 360,
+                        theta_end_deg=pc[1] % 360 + pc[2] - pc[1], klass=pc[3], pusher=pc[4],
+                        area=parea, ellipsoid_volume=1.0,
+                        ellipse_area=math.pi / math.sqrt(abc[0] * abc[2] - abc[1] ** 2)))
+                regions.append(regions_table(case_id=cid, pieces=pieces))
+                d = np.column_stack([np.cos(t_p), np.sin(t_p), np.zeros(N_PLANAR)])
+                bnd.append(boundary_table(case_id=cid, kind="planar", boundary=_boundary(
+                    d, r, region=lab, klass=kl)))
+                rs = _r((4.0 * mass ** 2, 0.3, 0.25), t_s)
+                zero = np.zeros(N_SECTION)
                 for kind in ("ax_alpha", "ay_alpha"):
-                    rs = _r((4.0 * mass ** 2, 0.3, 0.25), t_s)
-                    for k in range(N_SECTION):
-                        c, s = math.cos(t_s[k]), math.sin(t_s[k])
-                        d = (c, 0.0, s) if kind == "ax_alpha" else (0.0, c, s)
-                        bnd.append(dict(case_id=cid, kind=kind, k=k, dx=d[0], dy=d[1], dalpha=d[2],
-                                        radius=rs[k], ax=rs[k] * d[0], ay=rs[k] * d[1],
-                                        alpha=rs[k] * d[2], region="P1", klass="B", pusher="1",
-                                        forces=[0.0] * 4, torques=[0.0] * 4, internal=0.0))
-                cases.append(dict(case_id=cid, system="demo", policy=pol,
-                                  balance="wrench" if pol == "optimal_wrench" else "force",
-                                  torque_norm="l2", mu=mu, status="ok", message="", area=area,
-                                  area_error=1e-12, volume=area * 3.0, alpha_max=2.0,
-                                  alpha_min=2.0, r_min=float(r.min()), r_max=float(r.max()),
-                                  **{"object.mass": mass},
-                                  case=json.dumps(_case_json("demo", pol, mu, mass))))
-    cases.append(dict(case_id="demo-bad", system="demo", policy="class_B", balance="force",
-                      torque_norm="l2", mu=[0.3, 0.3], status="singular",
-                      message="robot 1: tip Jacobian has rank 1 < 2", area=None, area_error=None,
-                      volume=None, alpha_max=None, alpha_min=None, r_min=None, r_max=None,
-                      **{"object.mass": 3.0},
-                      case=json.dumps(_case_json("demo", "class_B", [0.3, 0.3], 3.0))))
-    for tname, rows in (("cases", cases), ("regions", regions), ("boundary", bnd)):
-        d = root / f"{tname}.parquet"
-        d.mkdir(parents=True)
-        half = len(rows) // 2  # two part files per table
-        for j, chunk in enumerate((rows[:half], rows[half:])):
-            t = pa.Table.from_pylist(chunk).replace_schema_metadata(meta)
-            pq.write_table(t, d / f"part-{j:05d}.parquet")
-    (root / "manifest.json").write_text(json.dumps(
-        {"format": "pipeline-dataset", "name": name, "schema_version": "1",
-         "config_hash": hashlib.sha256(raw.encode()).hexdigest(), "complete": True}))
+                    c, s = np.cos(t_s), np.sin(t_s)
+                    d = np.column_stack([c, zero, s] if kind == "ax_alpha" else [zero, c, s])
+                    bnd.append(boundary_table(case_id=cid, kind=kind, boundary=_boundary(
+                        d, rs, region=["P1"] * N_SECTION, klass=["B"] * N_SECTION)))
+                cases.append(_case_row(cid, i, pol, mu, mass, status="ok", message="",
+                                       area=area, area_error=1e-12, volume=area * 3.0,
+                                       alpha_max=2.0, alpha_min=2.0, r_min=float(r.min()),
+                                       r_max=float(r.max())))
+                i += 1
+    cases.append(_case_row("demo-bad", i, "class_B", [0.3, 0.3], 3.0, status="singular",
+                           message="robot 1: tip Jacobian has rank 1 < 2"))
+    regions.append(REGIONS_SCHEMA.empty_table())
+    bnd.append(BOUNDARY_SCHEMA.empty_table())
+    # two batches, written by storage's writer with its provenance metadata
+    chash = hashlib.sha256(raw.encode()).hexdigest()
+    half = len(cases) // 2
+    writer = DatasetWriter(root)
+    manifest = Manifest(name=name, config_hash=chash, n_cases=len(cases), n_batches=2,
+                        batch_size=half + 1)
+    writer.prepare(manifest, fresh=False)
+    meta = provenance(config_text=raw, resolved=resolved, config_hash=chash,
+                      code={"version": "0.1.0", "git_commit": "abc1234", "git_dirty": "false"})
+    schema = cases_schema({"mu": "list", "policy": "string", "object.mass": "double"})
+    for batch, sl in enumerate((slice(0, half), slice(half, None))):
+        writer.write_batch(batch, {
+            "cases": pa.Table.from_pylist(cases[sl], schema=schema),
+            "regions": concat(regions[sl], REGIONS_SCHEMA),
+            "boundary": concat(bnd[sl], BOUNDARY_SCHEMA)}, meta)
+    writer.finish(manifest)
     return root
+
+
+def _boundary(d, r, *, region, klass):
+    """A boundary sample (the fields ``Case.boundary`` returns) of radii ``r`` along the
+    unit directions ``d`` (N, 3); two robots, zero forces and torques."""
+    n = len(r)
+    return SimpleNamespace(directions=d, radius=r, point=r[:, None] * d, region=region,
+                           klass=klass, pusher=["1"] * n, forces=np.zeros((n, 4)),
+                           torques=np.zeros((n, 4)), internal=np.zeros(n))
+
+
+def _case_row(cid, index, policy, mu, mass, *, status, message, **summary):
+    """A cases row of storage's schema (summary numbers null unless given)."""
+    row = dict(case_id=cid, case_index=index, batch=0, system="demo", policy=policy,
+               balance="wrench" if policy == "optimal_wrench" else "force", torque_norm="l2",
+               class_b_pusher="best", class_b_squeeze="contact_line", mu=mu, n_robots=2,
+               status=status, message=message,
+               case=json.dumps(_case_json("demo", policy, mu, mass)), **{"object.mass": mass})
+    keys = ("area", "area_error", "volume", "volume_error", "alpha_max", "alpha_min",
+            "r_min", "r_max")
+    return row | {k: summary.get(k) for k in keys}
 
 
 @pytest.fixture(scope="module")
@@ -221,7 +241,7 @@ def test_tables_content(report, dataset):
 def test_plotted_boundary_matches_dataset(dataset):
     ds = load_dataset(dataset)
     cid = "demo-001"  # class_C, mu (0.3, 0.3), mass 1
-    fig = F.case_figure(ds, cid, "test")
+    fig = F.case_figure(ds, cid, "test", palette=F.RegionPalette())
     lines = {ln.get_gid(): ln for a in fig.axes for ln in a.get_lines() if ln.get_gid()}
     b = ds.boundary_of(cid, "planar")
     x, y = lines["boundary-planar"].get_xdata(), lines["boundary-planar"].get_ydata()
@@ -250,10 +270,10 @@ def test_plotted_boundary_matches_dataset(dataset):
 def test_fit_ellipse_is_exact():
     t = np.linspace(0.3, 1.9, 17)
     abc = (3.0, -0.7, 5.0)
-    got = F.fit_ellipse(np.degrees(t), _r(abc, t))
+    got = G.fit_ellipse(np.degrees(t), _r(abc, t))
     np.testing.assert_allclose(got, abc, rtol=1e-10)
-    assert F.ellipse_area(got) == pytest.approx(math.pi / math.sqrt(15 - 0.49))
-    assert F.fit_ellipse([0, 1], [1, 1]) is None
+    assert G.ellipse_area(got) == pytest.approx(math.pi / math.sqrt(15 - 0.49))
+    assert G.fit_ellipse([0, 1], [1, 1]) is None
 
 
 def test_failed_cases_are_listed_not_crashing(report):
@@ -280,12 +300,33 @@ def test_claims_on_synthetic_dataset(dataset):
     cl = claim_class_a(ds, ids)
     assert cl.verdict == "shown"
     assert cl.table["same"].all()
-    claims = {c.key: c for c in check_claims(ds)}
-    assert claims["links"].verdict.startswith("not testable")
-    assert claims["p1p2"].verdict.startswith("not testable")
+    found = {c.key: c for c in check_claims(ds, strict=True)}
+    assert found["links"].verdict.startswith("not testable")
+    assert found["p1p2"].verdict.startswith("not testable")
     # every optimal_force set here is larger than class_B / class_C except class_B (4, 9)
     # vs optimal_force (3, 5): optimal_force is the larger ellipse, so containment holds
-    assert claims["containment"].verdict == "shown"
+    assert found["containment"].verdict == "shown"
+
+
+def test_a_failing_claim_raises_when_strict_else_is_an_error_verdict(dataset, monkeypatch):
+    def claim_links(ds, ids):
+        raise RuntimeError("boom")
+
+    monkeypatch.setattr(claims, "claim_links", claim_links)
+    ds = load_dataset(dataset)
+    with pytest.raises(RuntimeError, match="boom"):
+        check_claims(ds, strict=True)
+    shown = {c.key: c for c in check_claims(ds)}
+    assert shown["links"].verdict.startswith("not testable")
+    assert "check failed: RuntimeError: boom" in shown["links"].summary
+
+
+def test_region_palette_is_per_palette():
+    a, b = F.RegionPalette(), F.RegionPalette()
+    assert a.colour("P1") == F.REGION_COLOURS["P1"]
+    first, second = a.colour("X"), a.colour("Y")
+    assert first != second and a.colour("X") == first
+    assert b.colour("Y") == first  # a new palette starts its own cycle
 
 
 def test_missing_or_foreign_directory_raises(tmp_path):
@@ -309,7 +350,7 @@ def test_foreign_tables_raise(tmp_path):
     root = tmp_path / "d"
     root.mkdir()
     (root / "manifest.json").write_text(json.dumps({"name": "x"}))
-    for t in ("cases", "regions", "boundary"):
+    for t in TABLES:
         (root / f"{t}.parquet").mkdir()
         pq.write_table(pa.table({"foo": [1, 2]}), root / f"{t}.parquet" / "part-0.parquet")
     with pytest.raises(DatasetError, match="missing columns"):

@@ -21,9 +21,23 @@ import numpy as np
 import pandas as pd
 
 from pipeline.errors import DatasetError
-from pipeline.report.load import Dataset, load_dataset, provenance
+from pipeline.report import figures as F
+from pipeline.report import tables as T
+from pipeline.report.claims import check_claims, is_paper_dataset
+from pipeline.report.document import (
+    Block,
+    BulletList,
+    Figure,
+    Heading,
+    Paragraph,
+    Preformatted,
+    Table,
+    Verdict,
+)
+from pipeline.report.html import render_html, render_markdown
+from pipeline.report.load import LoadedDataset, load_dataset, provenance
 
-__all__ = ["build_report", "load_dataset", "DatasetError"]
+__all__ = ["DatasetError", "build_report", "load_dataset"]
 
 #: without a figures list in the config, at most this many case figures are drawn
 MAX_AUTO_CASE_FIGURES = 12
@@ -40,7 +54,7 @@ def _mu_match(v, mu) -> bool:
         return False
 
 
-def _figure_specs(ds: Dataset, base: pd.DataFrame) -> tuple[list[dict], str]:
+def _figure_specs(ds: LoadedDataset, base: pd.DataFrame) -> tuple[list[dict], str]:
     specs = ds.report_section().get("figures") or []
     specs = [s for s in specs if isinstance(s, dict)]
     if specs:
@@ -54,7 +68,7 @@ def _figure_specs(ds: Dataset, base: pd.DataFrame) -> tuple[list[dict], str]:
     return out, "auto"
 
 
-def _match_spec(ds: Dataset, spec: dict, base_mask: pd.Series) -> pd.DataFrame:
+def _match_spec(ds: LoadedDataset, spec: dict, base_mask: pd.Series) -> pd.DataFrame:
     c = ds.cases
     m = pd.Series(True, index=c.index)
     for key, val in spec.items():
@@ -93,98 +107,123 @@ def build_report(data_dir, out_dir=None) -> Path:
     Raises:
         DatasetError: ``data_dir`` is missing, not a dataset, or damaged.
     """
-    from pipeline.report import figures as F
-    from pipeline.report import tables as T
-    from pipeline.report.claims import check_claims, is_paper_dataset
-    from pipeline.report.html import render_html, render_markdown
-
     t0 = time.perf_counter()
     ds = load_dataset(data_dir)
     out = Path(out_dir) if out_dir is not None else Path("reports") / ds.name
     fig_dir, tab_dir = out / "figures", out / "tables"
     fig_dir.mkdir(parents=True, exist_ok=True)
     tab_dir.mkdir(parents=True, exist_ok=True)
-    prov = provenance(ds)
     base_mask = ds.base_mask()
-    base = ds.cases[base_mask]
-    base_ok = base[base["status"] == "ok"]
-    blocks: list = []
-    notes: list[str] = []
+    ct, rt, pt = T.cases_table(ds), T.regions_table(ds), T.comparison_table(ds)
+    files = {"cases": T.write_table(ct, tab_dir, "cases", "Cases"),
+             "regions": T.write_table(rt, tab_dir, "regions", "Region pieces"),
+             "comparison": T.write_table(pt, tab_dir, "policy_comparison", "Policy comparison")}
+    figures, notes = _case_figures_section(ds, base_mask, fig_dir)
+    blocks = (_intro_section(ds) + _failed_section(ds) + figures
+              + _overlays_section(ds, base_mask, fig_dir)
+              + _comparison_section(pt, files["comparison"], fig_dir))
+    sweeps = _sweep_section(ds, fig_dir)
+    if sweeps:
+        blocks += [Heading(2, "Sweeps")] + sweeps
+    if is_paper_dataset(ds):
+        blocks += _claims_section(ds, out, tab_dir)
+    blocks += _tables_section(ds, ct, rt, files)
+    blocks += _provenance_section(ds, notes, elapsed=time.perf_counter() - t0)
+    (out / "index.md").write_text(render_markdown(blocks, out))
+    (out / "index.html").write_text(render_html(blocks, out, f"Report: {ds.name}"))
+    return out
 
+
+def _intro_section(ds: LoadedDataset) -> list[Block]:
     n_ok = int((ds.cases["status"] == "ok").sum())
-    blocks += [("h", 1, f"Report: dataset `{ds.name}`"),
-               ("p", f"{len(ds.cases)} cases ({n_ok} ok, {len(ds.cases) - n_ok} failed) in "
-                     f"{len(set(ds.cases['system']))} systems; dataset `{ds.path}`. "
-                     "Everything below is read from the dataset; nothing is recomputed."),
-               ("p", "Units: accelerations a_x, a_y in m/s^2, angular acceleration alpha in "
-                     "rad/s^2, areas of the alpha = 0 section in m^2/s^4, volumes in "
-                     "m^2 rad/s^6; angles in degrees. Force-direction angles are measured from "
-                     "+x, counter-clockwise.")]
+    return [Heading(1, f"Report: dataset `{ds.name}`"),
+            Paragraph(f"{len(ds.cases)} cases ({n_ok} ok, {len(ds.cases) - n_ok} failed) in "
+                      f"{len(set(ds.cases['system']))} systems; dataset `{ds.path}`. "
+                      "Everything below is read from the dataset; nothing is recomputed."),
+            Paragraph("Units: accelerations a_x, a_y in m/s^2, angular acceleration alpha in "
+                      "rad/s^2, areas of the alpha = 0 section in m^2/s^4, volumes in "
+                      "m^2 rad/s^6; angles in degrees. Force-direction angles are measured "
+                      "from +x, counter-clockwise.")]
 
-    # ---------------------------------------------------------------- failed cases
+
+def _failed_section(ds: LoadedDataset) -> list[Block]:
     failed = ds.failed_cases
-    if len(failed):
-        ft = pd.DataFrame({"case_id": failed["case_id"], "system": failed["system"],
-                           "friction": failed["friction"], "policy": failed["policy"],
-                           "status": failed["status"], "message": failed["message"]})
-        blocks += [("h", 2, "Failed cases"),
-                   ("p", f"{len(failed)} case(s) did not produce a set (status != ok). They "
-                         "appear in the tables with their status and are left out of every "
-                         "figure."),
-                   ("table", ft.reset_index(drop=True), "", {}, None)]
+    if not len(failed):
+        return []
+    ft = pd.DataFrame({"case_id": failed["case_id"], "system": failed["system"],
+                       "friction": failed["friction"], "policy": failed["policy"],
+                       "status": failed["status"], "message": failed["message"]})
+    return [Heading(2, "Failed cases"),
+            Paragraph(f"{len(failed)} case(s) did not produce a set (status != ok). They "
+                      "appear in the tables with their status and are left out of every "
+                      "figure."),
+            Table(ft.reset_index(drop=True))]
 
-    # ---------------------------------------------------------------- case figures
-    specs, origin = _figure_specs(ds, base_ok)
-    blocks.append(("h", 2, "Paper-style figures" if origin == "config" else "Case figures"))
-    blocks.append(("p", "Left: the alpha = 0 section in the (a_x, a_y) plane -- the boundary "
-                        "(solid), the region wedges of force direction (shaded, labelled), the "
-                        "friction cones drawn from the origin (edges at normal +- atan(mu)) and, "
-                        "for the paper policies, the full ellipse of each piece (dashed; fitted "
-                        "exactly to the piece's boundary samples). Right: the sections in the "
-                        "(a_x, alpha) and (a_y, alpha) planes."
-                        + ("" if origin == "config" else
-                           f" (The config lists no figures; one figure per system, friction "
-                           f"and policy, at most {MAX_AUTO_CASE_FIGURES}.)")))
+
+def _case_figures_section(ds: LoadedDataset, base_mask: pd.Series,
+                          fig_dir: Path) -> tuple[list[Block], list[str]]:
+    """The config's figures (or one per system, friction and policy), and the notes on the
+    figures that were skipped."""
+    base = ds.cases[base_mask]
+    specs, origin = _figure_specs(ds, base[base["status"] == "ok"])
+    notes: list[str] = []
+    palette = F.RegionPalette()
+    blocks: list[Block] = [
+        Heading(2, "Paper-style figures" if origin == "config" else "Case figures"),
+        Paragraph("Left: the alpha = 0 section in the (a_x, a_y) plane -- the boundary "
+                  "(solid), the region wedges of force direction (shaded, labelled), the "
+                  "friction cones drawn from the origin (edges at normal +- atan(mu)) and, "
+                  "for the paper policies, the full ellipse of each piece (dashed; fitted "
+                  "exactly to the piece's boundary samples). Right: the sections in the "
+                  "(a_x, alpha) and (a_y, alpha) planes."
+                  + ("" if origin == "config" else
+                     f" (The config lists no figures; one figure per system, friction "
+                     f"and policy, at most {MAX_AUTO_CASE_FIGURES}.)"))]
     for spec in specs:
         fid = str(spec.get("id", "figure"))
         hit = _match_spec(ds, spec, base_mask)
         desc = ", ".join(f"{k}={v}" for k, v in spec.items() if k != "id")
         if not len(hit):
             notes.append(f"{fid}: no case matches ({desc}); skipped.")
-            blocks.append(("p", f"**{fid}**: no case in the dataset matches {desc}; skipped."))
+            blocks.append(Paragraph(f"**{fid}**: no case in the dataset matches {desc}; "
+                                    "skipped."))
             continue
         row = hit.iloc[0]
         if row["status"] != "ok":
             notes.append(f"{fid}: case {row['case_id']} failed ({row['status']}); skipped.")
-            blocks.append(("p", f"**{fid}**: case `{row['case_id']}` has status "
-                                f"**{row['status']}** ({row['message'] or 'no message'}); "
-                                "no figure."))
+            blocks.append(Paragraph(f"**{fid}**: case `{row['case_id']}` has status "
+                                    f"**{row['status']}** ({row['message'] or 'no message'}); "
+                                    "no figure."))
             continue
         try:
-            fig = F.case_figure(ds, row["case_id"], fid)
+            fig = F.case_figure(ds, row["case_id"], fid, palette=palette)
             paths = F.save(fig, fig_dir, _slug(fid))
         except Exception as exc:  # noqa: BLE001 - a figure must never break the report
             notes.append(f"{fid}: figure failed ({type(exc).__name__}: {exc}).")
-            blocks.append(("p", f"**{fid}**: the figure could not be drawn ({exc})."))
+            blocks.append(Paragraph(f"**{fid}**: the figure could not be drawn ({exc})."))
             continue
         more = f" ({len(hit)} matching cases, the first shown)" if len(hit) > 1 else ""
         cap = (f"{fid}. {row['system']}, {row['policy']}, mu = {row['friction']} (case "
                f"`{row['case_id']}`){more}: {_caption_numbers(row)}.")
-        blocks.append(("fig", paths["png"], cap, {"pdf": paths["pdf"]}))
+        blocks.append(Figure(paths["png"], cap, {"pdf": paths["pdf"]}))
+    return blocks, notes
 
-    # ---------------------------------------------------------------- overlays
-    blocks += [("h", 2, "All policies, per system and friction pair"),
-               ("p", "The alpha = 0 boundaries of every policy of one system and friction pair. "
-                     "optimal_force contains every force-balance policy; optimal_wrench is the "
-                     "physically consistent capability set (method.md section 5).")]
-    for (system, fr), g in base.groupby(["system", "friction"], sort=False):
+
+def _overlays_section(ds: LoadedDataset, base_mask: pd.Series, fig_dir: Path) -> list[Block]:
+    blocks: list[Block] = [
+        Heading(2, "All policies, per system and friction pair"),
+        Paragraph("The alpha = 0 boundaries of every policy of one system and friction pair. "
+                  "optimal_force contains every force-balance policy; optimal_wrench is the "
+                  "physically consistent capability set (method.md section 5).")]
+    for (system, fr), g in ds.cases[base_mask].groupby(["system", "friction"], sort=False):
         ok = g[g["status"] == "ok"]
         bad = g[g["status"] != "ok"]
         title = f"{system}, $\\mu$ = {fr}: all policies"
         if not len(ok):
-            blocks.append(("p", f"{system}, mu = {fr}: no ok case; no overlay."))
+            blocks.append(Paragraph(f"{system}, mu = {fr}: no ok case; no overlay."))
             continue
-        ids = [cid for p in F.policy_order(ok["policy"]) for cid in ok[ok["policy"] == p]["case_id"]]
+        ids = [cid for p in F.policy_order(ok["policy"])
+               for cid in ok[ok["policy"] == p]["case_id"]]
         fig = F.overlay_figure(ds, ids, title)
         paths = F.save(fig, fig_dir, f"overlay-{_slug(system)}-{_slug(fr)}")
         cap = f"{system}, mu = {fr}: alpha = 0 boundaries of " + ", ".join(
@@ -192,99 +231,88 @@ def build_report(data_dir, out_dir=None) -> Path:
         if len(bad):
             cap += " Not shown (failed): " + ", ".join(
                 f"{r['policy']} ({r['status']})" for _, r in bad.iterrows()) + "."
-        blocks.append(("fig", paths["png"], cap, {"pdf": paths["pdf"]}))
+        blocks.append(Figure(paths["png"], cap, {"pdf": paths["pdf"]}))
+    return blocks
 
-    # ---------------------------------------------------------------- tables
-    ct = T.cases_table(ds)
-    rt = T.regions_table(ds)
-    pt = T.comparison_table(ds)
-    tp = {"cases": T.write_table(ct, tab_dir, "cases", "Cases"),
-          "regions": T.write_table(rt, tab_dir, "regions", "Region pieces"),
-          "comparison": T.write_table(pt, tab_dir, "policy_comparison", "Policy comparison")}
 
-    # ---------------------------------------------------------------- policy comparison
-    blocks += [("h", 2, "Policy comparison"),
-               ("p", "Area of the alpha = 0 section and volume of the 3-D set per system, "
-                     "friction pair and policy, with their ratios to optimal_force of the same "
-                     "system and friction (1 = as large as the optimal force distribution).")]
+def _comparison_section(pt: pd.DataFrame, files: dict, fig_dir: Path) -> list[Block]:
+    blocks: list[Block] = [
+        Heading(2, "Policy comparison"),
+        Paragraph("Area of the alpha = 0 section and volume of the 3-D set per system, "
+                  "friction pair and policy, with their ratios to optimal_force of the same "
+                  "system and friction (1 = as large as the optimal force distribution).")]
     for system, g in pt.groupby("system", sort=False):
         if g["area"].notna().sum() and (g["friction"].nunique() > 1 or g["policy"].nunique() > 1):
             fig = F.policy_bars(g, f"{system}: area per policy")
             paths = F.save(fig, fig_dir, f"bars-{_slug(system)}")
-            blocks.append(("fig", paths["png"], f"{system}: area of the alpha = 0 section per "
-                                                 "friction pair and policy.", {"pdf": paths["pdf"]}))
-    blocks.append(("table", pt, "Policy comparison", {k: v for k, v in tp["comparison"].items()},
-                   None))
+            blocks.append(Figure(paths["png"], f"{system}: area of the alpha = 0 section per "
+                                 "friction pair and policy.", {"pdf": paths["pdf"]}))
+    blocks.append(Table(pt, "Policy comparison", dict(files)))
+    return blocks
 
-    # ---------------------------------------------------------------- sweeps
-    sweep_blocks = _sweep_section(ds, F, fig_dir)
-    if sweep_blocks:
-        blocks += [("h", 2, "Sweeps")] + sweep_blocks
 
-    # ---------------------------------------------------------------- claims
-    claims_rows = []
-    if is_paper_dataset(ds):
-        claims = check_claims(ds)
-        blocks += [("h", 2, "The paper's claims"),
-                   ("p", "Each claim of the paper's text (method.md section 7), checked from the "
-                         "stored results.")]
-        for i, cl in enumerate(claims, 1):
-            blocks += [("h", 3, f"Claim {i}: {cl.key}"), ("p", cl.statement),
-                       ("verdict", cl.verdict, cl.summary)]
-            if cl.table is not None and len(cl.table):
-                stem = f"claim-{i}-{_slug(cl.key)}"
-                tpaths = T.write_table(cl.table, tab_dir, stem, f"Claim {i}: {cl.key}")
-                blocks.append(("table", cl.table, "", {"csv": tpaths["csv"]}, None))
-            claims_rows.append({"claim": i, "key": cl.key, "verdict": cl.verdict,
-                                "statement": cl.statement, "numbers": cl.summary})
-        T.write_table(pd.DataFrame(claims_rows), tab_dir, "claims", "Claims")
-        (out / "claims.json").write_text(json.dumps(claims_rows, indent=2))
+def _claims_section(ds: LoadedDataset, out: Path, tab_dir: Path) -> list[Block]:
+    """The paper's claims, each with its verdict and table; also written to ``claims.json``
+    and ``tables/claims.*``."""
+    blocks: list[Block] = [
+        Heading(2, "The paper's claims"),
+        Paragraph("Each claim of the paper's text (method.md section 7), checked from the "
+                  "stored results.")]
+    rows = []
+    for i, cl in enumerate(check_claims(ds), 1):
+        blocks += [Heading(3, f"Claim {i}: {cl.key}"), Paragraph(cl.statement),
+                   Verdict(cl.verdict, cl.summary)]
+        if cl.table is not None and len(cl.table):
+            stem = f"claim-{i}-{_slug(cl.key)}"
+            paths = T.write_table(cl.table, tab_dir, stem, f"Claim {i}: {cl.key}")
+            blocks.append(Table(cl.table, links={"csv": paths["csv"]}))
+        rows.append({"claim": i, "key": cl.key, "verdict": cl.verdict,
+                     "statement": cl.statement, "numbers": cl.summary})
+    T.write_table(pd.DataFrame(rows), tab_dir, "claims", "Claims")
+    (out / "claims.json").write_text(json.dumps(rows, indent=2))
+    return blocks
 
-    # ---------------------------------------------------------------- tables inline
-    blocks += [("h", 2, "Cases"),
-               ("p", "One row per case. alpha_min/alpha_max: the set reaches alpha = -alpha_min "
-                     "and +alpha_max (rad/s^2); r_min/r_max: smallest and largest radius of the "
-                     "alpha = 0 section (m/s^2); isotropy = r_min / r_max."),
-               ("table", ct.drop(columns=["message"]) if not len(failed) else ct, "Cases",
-                tp["cases"], None),
-               ("h", 2, "Region pieces"),
-               ("p", "One row per piece: a maximal arc of force direction with one region and "
-                     "one realised force map (class A/B/C; pusher: the robot applying the object "
-                     "force, or the class-C edge pair). ellipse_area is the area of the piece's "
-                     "full ellipse (paper policies under the l2 norm only)."),
-               ("table", rt, "Region pieces", tp["regions"], 60)]
 
-    # ---------------------------------------------------------------- provenance
+def _tables_section(ds: LoadedDataset, ct: pd.DataFrame, rt: pd.DataFrame,
+                    files: dict) -> list[Block]:
+    cases = ct.drop(columns=["message"]) if not len(ds.failed_cases) else ct
+    return [Heading(2, "Cases"),
+            Paragraph("One row per case. alpha_min/alpha_max: the set reaches alpha = "
+                      "-alpha_min and +alpha_max (rad/s^2); r_min/r_max: smallest and largest "
+                      "radius of the alpha = 0 section (m/s^2); isotropy = r_min / r_max."),
+            Table(cases, "Cases", files["cases"]),
+            Heading(2, "Region pieces"),
+            Paragraph("One row per piece: a maximal arc of force direction with one region "
+                      "and one realised force map (class A/B/C; pusher: the robot applying the "
+                      "object force, or the class-C edge pair). ellipse_area is the area of the "
+                      "piece's full ellipse (paper policies under the l2 norm only)."),
+            Table(rt, "Region pieces", files["regions"], 60)]
+
+
+def _provenance_section(ds: LoadedDataset, notes: list[str], *, elapsed: float) -> list[Block]:
+    """Where the data comes from, the notes on skipped figures and the config; ``elapsed``
+    (s) is the time the report took to build."""
+    prov = provenance(ds)
     libs = ", ".join(f"{k} {v}" for k, v in sorted(prov["library_versions"].items())) or "unknown"
-    blocks += [("h", 2, "Provenance"),
-               ("list", [f"dataset: `{prov['dataset']}` (name `{prov['name']}`, schema "
-                         f"{prov['schema_version']}, complete: {prov['complete']})",
-                         f"config hash: `{prov['config_hash']}`",
-                         f"pipeline version: {prov['package_version']}",
-                         f"git commit: `{prov['git_commit']}` (dirty: {prov['git_dirty']})",
-                         f"libraries: {libs}",
-                         f"report built in {{BUILD_TIME}} s"])]
+    blocks: list[Block] = [
+        Heading(2, "Provenance"),
+        BulletList([(f"dataset: `{prov['dataset']}` (name `{prov['name']}`, schema "
+                     f"{prov['schema_version']}, complete: {prov['complete']})"),
+                    f"config hash: `{prov['config_hash']}`",
+                    f"pipeline version: {prov['package_version']}",
+                    f"git commit: `{prov['git_commit']}` (dirty: {prov['git_dirty']})",
+                    f"libraries: {libs}",
+                    f"report built in {elapsed:.1f} s"])]
     if notes:
-        blocks += [("h", 3, "Notes"), ("list", notes)]
+        blocks += [Heading(3, "Notes"), BulletList(notes)]
     if prov["config"]:
-        blocks += [("h", 3, "Config"), ("pre", prov["config"])]
-
-    elapsed = time.perf_counter() - t0
-    blocks = [_fill_time(b, elapsed) for b in blocks]
-    (out / "index.md").write_text(render_markdown(blocks, out))
-    (out / "index.html").write_text(render_html(blocks, out, f"Report: {ds.name}"))
-    return out
+        blocks += [Heading(3, "Config"), Preformatted(prov["config"])]
+    return blocks
 
 
-def _fill_time(block, elapsed: float):
-    if block[0] == "list":
-        return ("list", [x.replace("{BUILD_TIME}", f"{elapsed:.1f}") for x in block[1]])
-    return block
-
-
-def _sweep_section(ds: Dataset, F, fig_dir: Path) -> list:
+def _sweep_section(ds: LoadedDataset, fig_dir: Path) -> list[Block]:
     """Figures of area/volume against each numeric sweep axis, and friction-grid heat maps."""
-    blocks: list = []
+    blocks: list[Block] = []
     c = ds.cases
     axes = ds.numeric_axes()
     for axis in axes:
@@ -317,7 +345,7 @@ def _sweep_section(ds: Dataset, F, fig_dir: Path) -> list:
             cap = f"{system}: area (and volume) against {axis}, per policy."
             if nbad:
                 cap += f" {nbad} failed case(s) are marked x at zero and leave gaps."
-            blocks.append(("fig", paths["png"], cap, {"pdf": paths["pdf"]}))
+            blocks.append(Figure(paths["png"], cap, {"pdf": paths["pdf"]}))
     # friction grids
     ok = c[ds.base_mask() & (c["status"] == "ok")]
     for system, g in ok.groupby("system", sort=False):
@@ -343,7 +371,7 @@ def _sweep_section(ds: Dataset, F, fig_dir: Path) -> list:
                         index=ref.index, columns=ref.columns)
         fig = F.friction_heatmaps(grid, ratios, f"{system}: area over the friction grid")
         paths = F.save(fig, fig_dir, f"friction-grid-{_slug(system)}")
-        blocks.append(("fig", paths["png"], f"{system}: area of the alpha = 0 section over "
-                       "(mu_1, mu_2) per policy, and the ratios class_C / optimal_force and "
-                       "optimal_wrench / optimal_force.", {"pdf": paths["pdf"]}))
+        blocks.append(Figure(paths["png"], f"{system}: area of the alpha = 0 section over "
+                             "(mu_1, mu_2) per policy, and the ratios class_C / optimal_force "
+                             "and optimal_wrench / optimal_force.", {"pdf": paths["pdf"]}))
     return blocks

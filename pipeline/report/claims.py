@@ -14,8 +14,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from pipeline.report.figures import in_arc, planar_samples, region_arcs
-from pipeline.report.load import Dataset
+from pipeline.report.geometry import in_arc, planar_samples, region_arcs
+from pipeline.report.load import LoadedDataset
 
 SHOWN, NOT_SHOWN, NOT_TESTABLE = "shown", "not shown", "not testable from this dataset"
 REL_TOL = 1e-6  # relative tolerance of "the same"
@@ -43,7 +43,7 @@ def _normals(spec: dict) -> list[float]:
             for r in spec.get("robots", []) or []]
 
 
-def identify_systems(ds: Dataset) -> dict[str, str]:
+def identify_systems(ds: LoadedDataset) -> dict[str, str]:
     """{'I': system, 'II': ..., 'III': ...} for the paper's case studies found in ds."""
     systems = list(dict.fromkeys(ds.cases["system"]))
     out: dict[str, str] = {}
@@ -69,7 +69,7 @@ def identify_systems(ds: Dataset) -> dict[str, str]:
     return out
 
 
-def _base(ds: Dataset) -> pd.DataFrame:
+def _base(ds: LoadedDataset) -> pd.DataFrame:
     c = ds.cases[ds.base_mask()]
     return c[c["status"] == "ok"]
 
@@ -112,7 +112,7 @@ def _reach(b: pd.DataFrame, lo: float, hi: float) -> float:
 
 # ------------------------------------------------------------------------------- claims
 
-def claim_regions(ds: Dataset, ids: dict) -> Claim:
+def claim_regions(ds: LoadedDataset, ids: dict) -> Claim:
     stmt = ("With opposed normals (case I) the force directions split into six regions; with "
             "the normals of case III into eight, including 'P1P2' and 'none' (method.md 6).")
     rows, ok = [], []
@@ -139,7 +139,7 @@ def claim_regions(ds: Dataset, ids: dict) -> Claim:
     return Claim("regions", stmt, verdict, summ, table=t)
 
 
-def claim_class_a(ds: Dataset, ids: dict) -> Claim:
+def claim_class_a(ds: LoadedDataset, ids: dict) -> Claim:
     stmt = ("Class A regions (the object force inside a friction cone, no internal force) are "
             "the same under both paper policies (class_B and class_C).")
     c = _base(ds)
@@ -194,7 +194,7 @@ def claim_class_a(ds: Dataset, ids: dict) -> Claim:
     return Claim("class_a", stmt, verdict, summ, table=t)
 
 
-def claim_asymmetry(ds: Dataset, ids: dict) -> Claim:
+def claim_asymmetry(ds: LoadedDataset, ids: dict) -> Claim:
     stmt = ("With (mu_1, mu_2) = (0.1, 0.9) the set reaches further on the side where the more "
             "frictional contact can supply the tangential force (Fig. 12b: the upper left reaches "
             "further than the upper right).")
@@ -258,7 +258,7 @@ def claim_asymmetry(ds: Dataset, ids: dict) -> Claim:
                  table=t.drop(columns=["_unequal", "_mu"]))
 
 
-def claim_links(ds: Dataset, ids: dict) -> Claim:
+def claim_links(ds: LoadedDataset, ids: dict) -> Claim:
     stmt = ("The 3-link sets (case II, Figs. 14-15) are smaller than the 2-link ones "
             "(case I, Figs. 11-12).")
     if "I" not in ids or "II" not in ids:
@@ -306,7 +306,7 @@ def claim_links(ds: Dataset, ids: dict) -> Claim:
     return Claim("links", stmt, verdict, summ, table=t)
 
 
-def claim_p1p2(ds: Dataset, ids: dict) -> Claim:
+def claim_p1p2(ds: LoadedDataset, ids: dict) -> Claim:
     stmt = ("In case III region 'P1P2' (both robots can push) has two class-B boundaries, one "
             "per pusher (Figs. 17-18).")
     if "III" not in ids:
@@ -382,7 +382,7 @@ def claim_p1p2(ds: Dataset, ids: dict) -> Claim:
     return Claim("p1p2", stmt, verdict, summ, table=t.drop(columns=["both"]))
 
 
-def claim_containment(ds: Dataset, ids: dict) -> Claim:
+def claim_containment(ds: LoadedDataset, ids: dict) -> Claim:
     """Consistency of the method (method.md 5), not a claim of the paper."""
     stmt = ("Consistency check (method.md section 5, not a claim of the paper): optimal_force "
             "contains the set of every force-balance policy (class_B, class_C), and "
@@ -427,18 +427,23 @@ def claim_containment(ds: Dataset, ids: dict) -> Claim:
     return Claim("containment", stmt, verdict, summ, table=t)
 
 
-def check_claims(ds: Dataset) -> list[Claim]:
+def check_claims(ds: LoadedDataset, *, strict: bool = False) -> list[Claim]:
+    """Every claim's check, in the report's order. A check that raises is re-raised when
+    ``strict`` (tests), else shown as a claim whose verdict is that it is not testable and
+    whose summary is the error (the report)."""
     ids = identify_systems(ds)
     out = []
     for f in (claim_class_a, claim_asymmetry, claim_links, claim_p1p2, claim_regions,
               claim_containment):
         try:
             out.append(f(ds, ids))
-        except Exception as exc:  # noqa: BLE001 - a claim must never break the report
+        except Exception as exc:  # noqa: BLE001 - in the report a claim shows its error
+            if strict:
+                raise
             out.append(Claim(f.__name__.removeprefix("claim_"), f.__doc__ or f.__name__,
                              NOT_TESTABLE, f"check failed: {type(exc).__name__}: {exc}"))
     return out
 
 
-def is_paper_dataset(ds: Dataset) -> bool:
+def is_paper_dataset(ds: LoadedDataset) -> bool:
     return ds.name == "paper" or len(identify_systems(ds)) >= 2

@@ -26,7 +26,15 @@ import pandas as pd  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Patch, Wedge  # noqa: E402
 
-from pipeline.report.load import Dataset, friction_label  # noqa: E402
+from pipeline.report.geometry import (  # noqa: E402
+    cone_edges,
+    ellipse_xy,
+    fit_ellipse,
+    in_arc,
+    planar_samples,
+    region_arcs,
+)
+from pipeline.report.load import OPTION_DEFAULTS, LoadedDataset  # noqa: E402
 
 DPI = 200
 FIGSIZE_CASE = (7.0, 3.6)
@@ -60,96 +68,20 @@ def policy_order(policies) -> list[str]:
     return sorted(ps, key=lambda p: (POLICY_ORDER.index(p) if p in POLICY_ORDER else 99, p))
 
 
-def region_colour(label: str, _cache: dict = {}) -> str:  # noqa: B006 - deliberate cache
-    if label in REGION_COLOURS:
-        return REGION_COLOURS[label]
-    if label not in _cache:
-        _cache[label] = _EXTRA[len(_cache) % len(_EXTRA)]
-    return _cache[label]
+class RegionPalette:
+    """Fill colours of region labels: :data:`REGION_COLOURS`, and for any other label the
+    next colour of a short cycle, in the order the labels are first asked for (one palette
+    per report, so a label keeps its colour across figures)."""
 
+    def __init__(self) -> None:
+        self._extra: dict[str, str] = {}
 
-# ------------------------------------------------------------------------------- geometry
-
-def in_arc(theta_deg, start: float, end: float) -> np.ndarray:
-    """Whether angles theta (deg) lie in the arc [start, end) (end > start, may pass 360)."""
-    width = end - start
-    if width >= 360.0 - 1e-9:
-        return np.ones(np.shape(theta_deg), bool)
-    return np.mod(np.asarray(theta_deg, float) - start, 360.0) < width
-
-
-def planar_samples(b: pd.DataFrame) -> dict:
-    """Angle (deg, of the direction), radius, ax, ay of planar boundary rows (sorted by k)."""
-    if "dx" in b.columns and "dy" in b.columns:
-        theta = np.degrees(np.arctan2(b["dy"].to_numpy(float), b["dx"].to_numpy(float)))
-    else:
-        theta = np.degrees(np.arctan2(b["ay"].to_numpy(float), b["ax"].to_numpy(float)))
-    ax, ay = b["ax"].to_numpy(float), b["ay"].to_numpy(float)
-    r = b["radius"].to_numpy(float) if "radius" in b.columns else np.hypot(ax, ay)
-    return dict(theta=np.mod(theta, 360.0), r=r, ax=ax, ay=ay)
-
-
-def fit_ellipse(theta_deg, r) -> tuple[float, float, float] | None:
-    """Least-squares (a, b, c) of 1/r^2 = a cos^2 t + 2 b cos t sin t + c sin^2 t over samples
-    (theta in deg); exact for samples of one origin-centred ellipse. None if fewer than three
-    usable samples or the fit is not positive definite."""
-    t = np.radians(np.asarray(theta_deg, float))
-    r = np.asarray(r, float)
-    ok = np.isfinite(r) & (r > 0)
-    if ok.sum() < 3:
-        return None
-    t, r = t[ok], r[ok]
-    A = np.column_stack([np.cos(t) ** 2, 2 * np.cos(t) * np.sin(t), np.sin(t) ** 2])
-    sol, *_ = np.linalg.lstsq(A, 1.0 / r ** 2, rcond=None)
-    a, b, c = map(float, sol)
-    if not (a > 0 and c > 0 and a * c - b * b > 0):
-        return None
-    if np.linalg.cond(A) > 1e8:
-        return None
-    return a, b, c
-
-
-def ellipse_xy(abc, n: int = 361) -> tuple[np.ndarray, np.ndarray]:
-    """Points of the ellipse {u : a x^2 + 2 b x y + c y^2 = 1}."""
-    a, b, c = abc
-    t = np.linspace(0, 2 * np.pi, n)
-    q = a * np.cos(t) ** 2 + 2 * b * np.cos(t) * np.sin(t) + c * np.sin(t) ** 2
-    rr = 1.0 / np.sqrt(q)
-    return rr * np.cos(t), rr * np.sin(t)
-
-
-def ellipse_area(abc) -> float:
-    a, b, c = abc
-    return float(np.pi / np.sqrt(a * c - b * b))
-
-
-def region_arcs(regions: pd.DataFrame) -> list[tuple[str, float, float]]:
-    """Merge consecutive pieces of one region into (label, start, end) arcs (deg)."""
-    arcs: list[list] = []
-    for _, p in regions.sort_values("theta_start_deg").iterrows():
-        lab, s, e = str(p["region"]), float(p["theta_start_deg"]), float(p["theta_end_deg"])
-        if arcs and arcs[-1][0] == lab and abs(arcs[-1][2] - s) < 1e-6:
-            arcs[-1][2] = e
-        else:
-            arcs.append([lab, s, e])
-    if len(arcs) > 1 and arcs[0][0] == arcs[-1][0] and abs(arcs[-1][2] - 360.0 - arcs[0][1]) < 1e-6:
-        arcs[0][1] = arcs[-1][1] - 360.0
-        arcs.pop()
-    return [tuple(a) for a in arcs]
-
-
-def cone_edges(spec: dict) -> list[tuple[int, float, float, float]]:
-    """(robot index, normal_deg, edge angle -, edge angle +) per robot from the case JSON."""
-    out = []
-    for i, rob in enumerate(spec.get("robots", []) or []):
-        c = rob.get("contact", {}) or {}
-        if "normal_deg" not in c:
-            continue
-        n = float(c["normal_deg"])
-        mu = float(c.get("mu", 0.0) or 0.0)
-        h = math.degrees(math.atan(mu))
-        out.append((i, n, n - h, n + h))
-    return out
+    def colour(self, label: str) -> str:
+        if label in REGION_COLOURS:
+            return REGION_COLOURS[label]
+        if label not in self._extra:
+            self._extra[label] = _EXTRA[len(self._extra) % len(_EXTRA)]
+        return self._extra[label]
 
 
 def _closed(x, y):
@@ -183,9 +115,10 @@ def case_title(row, fig_id: str | None = None) -> str:
     return f"{head}{row['system']}, {row['policy']}, {mus}"
 
 
-def case_figure(ds: Dataset, case_id: str, fig_id: str | None = None,
-                show_ellipses: bool = True) -> plt.Figure:
-    """Paper-style figure of one ok case (see the module docstring)."""
+def case_figure(ds: LoadedDataset, case_id: str, fig_id: str | None = None, *,
+                palette: RegionPalette, show_ellipses: bool = True) -> plt.Figure:
+    """Paper-style figure of one ok case (see the module docstring); region wedges are filled
+    with ``palette``'s colours."""
     row = ds.cases.set_index("case_id").loc[case_id]
     row = row.copy()
     row["case_id"] = case_id
@@ -204,7 +137,7 @@ def case_figure(ds: Dataset, case_id: str, fig_id: str | None = None,
         R = 1.2 * rmax
         seen_regions = []
         for lab, a0, a1 in region_arcs(regs) if len(regs) else []:
-            axl.add_patch(Wedge((0, 0), R * 1.5, a0, a1, facecolor=region_colour(lab),
+            axl.add_patch(Wedge((0, 0), R * 1.5, a0, a1, facecolor=palette.colour(lab),
                                 edgecolor="none", zorder=0))
             axl.plot([0, R * 1.5 * math.cos(math.radians(a0))],
                      [0, R * 1.5 * math.sin(math.radians(a0))], color="#b0b0b0", lw=0.4, zorder=0.5)
@@ -287,7 +220,7 @@ def case_figure(ds: Dataset, case_id: str, fig_id: str | None = None,
         axr.set_ylabel(rf"$\alpha$ ({UNIT_ALPHA})")
         axr.set_title("angular acceleration sections", fontsize=8.5)
         # region swatches + lines in one legend below both panels
-        handles += [Patch(facecolor=region_colour(l), edgecolor="#999999", lw=0.4,
+        handles += [Patch(facecolor=palette.colour(l), edgecolor="#999999", lw=0.4,
                           label=f"region {l}") for l in seen_regions]
         fig.legend(handles=handles, loc="outside lower center", ncol=4, frameon=False,
                    handlelength=2.2, columnspacing=1.2)
@@ -301,13 +234,12 @@ VARIANT_LS = [(0, (1, 1)), (0, (5, 1, 1, 1)), (0, (3, 2))]
 
 def variant_label(row) -> str:
     """The policy name, plus the options that differ from their defaults."""
-    from pipeline.report.load import OPTION_DEFAULTS
     extra = [f"{k.replace('class_b_', '')} {row[k]}" for k, v in OPTION_DEFAULTS.items()
              if k in row.index and isinstance(row[k], str) and row[k] and row[k] != v]
     return row["policy"] + (f" ({', '.join(extra)})" if extra else "")
 
 
-def overlay_figure(ds: Dataset, case_ids: list[str], title: str) -> plt.Figure:
+def overlay_figure(ds: LoadedDataset, case_ids: list[str], title: str) -> plt.Figure:
     """alpha = 0 boundaries of several cases (one per policy) in one (ax, ay) plot."""
     rows = ds.cases.set_index("case_id").loc[case_ids]
     seen: dict[str, int] = {}

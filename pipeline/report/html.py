@@ -1,15 +1,6 @@
-"""Render the report document (a list of blocks) as ``index.md`` and a self-contained
-``index.html`` (figures embedded as base64 PNG, tables inline, no external resources).
-
-Blocks are tuples:
-
-- ``("h", level, text)``: a heading;
-- ``("p", text)``: a paragraph (``code`` in backticks and **bold** are rendered);
-- ``("list", [text, ...])``: a bullet list;
-- ``("fig", png_path, caption, {"pdf": path, ...})``: a figure;
-- ``("table", DataFrame, caption, {"csv": path, ...}, max_rows)``: a table;
-- ``("pre", text)``: preformatted text (e.g. the config);
-- ``("verdict", verdict, text)``: a claim verdict line.
+"""Render the report document (a list of :mod:`pipeline.report.document` blocks) as
+``index.md`` and a self-contained ``index.html`` (figures embedded as base64 PNG, tables
+inline, no external resources).
 """
 from __future__ import annotations
 
@@ -19,6 +10,16 @@ import os
 import re
 from pathlib import Path
 
+from pipeline.report.document import (
+    Block,
+    BulletList,
+    Figure,
+    Heading,
+    Paragraph,
+    Preformatted,
+    Table,
+    Verdict,
+)
 from pipeline.report.tables import to_html, to_markdown
 
 CSS = """
@@ -58,71 +59,72 @@ def _verdict_class(v: str) -> str:
     return "v-untestable"
 
 
-def render_markdown(blocks: list, base: Path) -> str:
-    out: list[str] = []
-    for b in blocks:
-        kind = b[0]
-        if kind == "h":
-            out.append("#" * b[1] + " " + b[2] + "\n")
-        elif kind == "p":
-            out.append(b[1] + "\n")
-        elif kind == "list":
-            out.append("\n".join(f"- {x}" for x in b[1]) + "\n")
-        elif kind == "fig":
-            _, png, caption, links = b
-            out.append(f"![{caption}]({_rel(png, base)})\n")
-            extra = " ".join(f"[{k.upper()}]({_rel(p, base)})" for k, p in links.items())
-            out.append(f"*{caption}* {extra}\n")
-        elif kind == "table":
-            _, df, caption, links, max_rows = b
-            if caption:
-                out.append(f"**{caption}**\n")
-            out.append(to_markdown(df, max_rows))
-            if links:
-                out.append("Files: " + ", ".join(f"[{k}]({_rel(p, base)})"
-                                                 for k, p in links.items()) + "\n")
-        elif kind == "pre":
-            out.append("```\n" + b[1].rstrip("\n") + "\n```\n")
-        elif kind == "verdict":
-            out.append(f"**Verdict: {b[1]}.** {b[2]}\n")
-    return "\n".join(out)
+def _markdown(b: Block, base: Path) -> list[str]:
+    if isinstance(b, Heading):
+        return ["#" * b.level + " " + b.text + "\n"]
+    if isinstance(b, Paragraph):
+        return [b.text + "\n"]
+    if isinstance(b, BulletList):
+        return ["\n".join(f"- {x}" for x in b.items) + "\n"]
+    if isinstance(b, Figure):
+        extra = " ".join(f"[{k.upper()}]({_rel(p, base)})" for k, p in b.links.items())
+        return [f"![{b.caption}]({_rel(b.png, base)})\n", f"*{b.caption}* {extra}\n"]
+    if isinstance(b, Table):
+        out = [f"**{b.caption}**\n"] if b.caption else []
+        out.append(to_markdown(b.frame, b.max_rows))
+        if b.links:
+            out.append("Files: " + ", ".join(f"[{k}]({_rel(p, base)})"
+                                             for k, p in b.links.items()) + "\n")
+        return out
+    if isinstance(b, Preformatted):
+        return ["```\n" + b.text.rstrip("\n") + "\n```\n"]
+    if isinstance(b, Verdict):
+        return [f"**Verdict: {b.verdict}.** {b.text}\n"]
+    raise TypeError(f"not a report block: {b!r}")
 
 
-def render_html(blocks: list, base: Path, title: str) -> str:
+def _html(b: Block, base: Path) -> list[str]:
+    if isinstance(b, Heading):
+        lvl = min(max(int(b.level), 1), 6)
+        anchor = re.sub(r"[^a-z0-9]+", "-", b.text.lower()).strip("-")
+        return [f'<h{lvl} id="{anchor}">{_inline_html(b.text)}</h{lvl}>']
+    if isinstance(b, Paragraph):
+        return [f"<p>{_inline_html(b.text)}</p>"]
+    if isinstance(b, BulletList):
+        return ["<ul>" + "".join(f"<li>{_inline_html(x)}</li>" for x in b.items) + "</ul>"]
+    if isinstance(b, Figure):
+        data = base64.b64encode(Path(b.png).read_bytes()).decode("ascii")
+        extra = " ".join(f'<a href="{html.escape(_rel(p, base))}">{k.upper()}</a>'
+                         for k, p in b.links.items())
+        return [(f'<figure><img alt="{html.escape(b.caption)}" '
+                 f'src="data:image/png;base64,{data}"><figcaption>'
+                 f'{_inline_html(b.caption)} <span class="links">{extra}</span>'
+                 f"</figcaption></figure>")]
+    if isinstance(b, Table):
+        out = [f"<p><strong>{_inline_html(b.caption)}</strong></p>"] if b.caption else []
+        out.append(to_html(b.frame, b.max_rows))
+        if b.links:
+            out.append('<p class="links">Files: ' + ", ".join(
+                f'<a href="{html.escape(_rel(p, base))}">{html.escape(k)}</a>'
+                for k, p in b.links.items()) + "</p>")
+        return out
+    if isinstance(b, Preformatted):
+        return [f"<pre>{html.escape(b.text)}</pre>"]
+    if isinstance(b, Verdict):
+        return [(f'<p><span class="verdict {_verdict_class(b.verdict)}">Verdict: '
+                 f"{html.escape(b.verdict)}.</span> {_inline_html(b.text)}</p>")]
+    raise TypeError(f"not a report block: {b!r}")
+
+
+def render_markdown(blocks: list[Block], base: Path) -> str:
+    """``index.md`` of ``blocks``; links relative to ``base`` (the report directory)."""
+    return "\n".join(line for b in blocks for line in _markdown(b, base))
+
+
+def render_html(blocks: list[Block], base: Path, title: str) -> str:
+    """Self-contained ``index.html`` of ``blocks``; links relative to ``base``."""
     out = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
            f"<title>{html.escape(title)}</title>", f"<style>{CSS}</style></head><body>"]
-    for b in blocks:
-        kind = b[0]
-        if kind == "h":
-            lvl = min(max(int(b[1]), 1), 6)
-            anchor = re.sub(r"[^a-z0-9]+", "-", b[2].lower()).strip("-")
-            out.append(f'<h{lvl} id="{anchor}">{_inline_html(b[2])}</h{lvl}>')
-        elif kind == "p":
-            out.append(f"<p>{_inline_html(b[1])}</p>")
-        elif kind == "list":
-            out.append("<ul>" + "".join(f"<li>{_inline_html(x)}</li>" for x in b[1]) + "</ul>")
-        elif kind == "fig":
-            _, png, caption, links = b
-            data = base64.b64encode(Path(png).read_bytes()).decode("ascii")
-            extra = " ".join(f'<a href="{html.escape(_rel(p, base))}">{k.upper()}</a>'
-                             for k, p in links.items())
-            out.append(f'<figure><img alt="{html.escape(caption)}" '
-                       f'src="data:image/png;base64,{data}"><figcaption>'
-                       f'{_inline_html(caption)} <span class="links">{extra}</span>'
-                       f"</figcaption></figure>")
-        elif kind == "table":
-            _, df, caption, links, max_rows = b
-            if caption:
-                out.append(f"<p><strong>{_inline_html(caption)}</strong></p>")
-            out.append(to_html(df, max_rows))
-            if links:
-                out.append('<p class="links">Files: ' + ", ".join(
-                    f'<a href="{html.escape(_rel(p, base))}">{html.escape(k)}</a>'
-                    for k, p in links.items()) + "</p>")
-        elif kind == "pre":
-            out.append(f"<pre>{html.escape(b[1])}</pre>")
-        elif kind == "verdict":
-            out.append(f'<p><span class="verdict {_verdict_class(b[1])}">Verdict: '
-                       f"{html.escape(b[1])}.</span> {_inline_html(b[2])}</p>")
+    out += [line for b in blocks for line in _html(b, base)]
     out.append("</body></html>")
     return "\n".join(out) + "\n"

@@ -1,10 +1,7 @@
-"""Read a sweep dataset (cases / regions / boundary Parquet directories + manifest) and its
-provenance, for the report. Reads only; never recomputes mechanics.
+"""The dataset as the report sees it: :func:`pipeline.storage.read_dataset`'s tables,
+manifest and provenance, with derived columns on top. Reads only; never recomputes mechanics.
 
-A dataset directory ``DATA_DIR`` holds ``manifest.json`` and the Parquet directories
-``cases.parquet``, ``regions.parquet`` and ``boundary.parquet`` (each a directory of part files).
-Every part file carries key-value metadata (``config``, ``resolved_config``, ``package_version``,
-``git_commit``, ``library_versions``, ``schema_version``); missing keys are tolerated.
+The schema (tables, columns, metadata keys) is :mod:`pipeline.storage.schema`'s.
 """
 from __future__ import annotations
 
@@ -17,39 +14,41 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from pipeline.errors import DatasetError
-
-TABLES = ("cases", "regions", "boundary")
-#: the cases table's fixed columns; any other column is a sweep axis
-FIXED_CASE_COLUMNS = (
-    "case_id", "system", "policy", "balance", "torque_norm", "mu", "status", "message",
-    "area", "area_error", "volume", "volume_error", "alpha_max", "alpha_min", "r_min", "r_max",
-    "case", "index", "elapsed_s", "seconds", "runtime_s", "worker", "case_index", "batch",
-    "class_b_pusher", "class_b_squeeze", "n_robots",
+from pipeline.config import BUILTIN_DEFAULTS
+from pipeline.storage import read_dataset
+from pipeline.storage.schema import (
+    CASE_FIXED_COLUMNS,
+    CASE_JSON,
+    META_CONFIG_RESOLVED,
+    META_CONFIG_YAML,
+    META_GIT_COMMIT,
+    META_GIT_DIRTY,
+    META_LIBRARY_VERSIONS,
+    META_SCHEMA_VERSION,
+    META_VERSION,
 )
+
 #: axes that get their own treatment (friction pairs, policies) rather than sweep line plots
 SPECIAL_AXES = ("mu", "policy")
-#: option axes: variants of a policy (shown side by side, never averaged or masked away)
-OPTION_AXES = ("class_b_pusher", "class_b_squeeze", "torque_norm")
-OPTION_DEFAULTS = {"class_b_pusher": "best", "class_b_squeeze": "contact_line", "torque_norm": "l2"}
-REQUIRED = {
-    "cases": ("case_id", "system", "policy", "status"),
-    "regions": ("case_id", "region", "theta_start_deg", "theta_end_deg"),
-    "boundary": ("case_id", "kind", "ax", "ay"),
-}
+#: option axes: variants of a policy (shown side by side, never averaged or masked away), in
+#: the order a variant's label names them
+OPTION_AXES = ("class_b_squeeze", "class_b_pusher", "torque_norm")
+#: the value of each option axis when the config does not set it
+OPTION_DEFAULTS = {k: BUILTIN_DEFAULTS[k] for k in OPTION_AXES}
 
 
 @dataclass
-class Dataset:
-    """A loaded dataset. ``cases`` has extra derived columns: ``mu_pair`` (tuple of floats),
-    ``friction`` (label like ``(0.5, 0.5)``) and ``spec`` (the resolved case dict or {})."""
+class LoadedDataset:
+    """A dataset loaded for the report. ``cases`` has extra derived columns: ``mu_pair``
+    (tuple of floats), ``friction`` (label like ``(0.5, 0.5)``) and ``spec`` (the resolved
+    case dict or {})."""
 
     path: Path
     manifest: dict
     cases: pd.DataFrame
     regions: pd.DataFrame
     boundary: pd.DataFrame
-    metadata: dict = field(default_factory=dict)  # str -> str, from the first part file
+    metadata: dict = field(default_factory=dict)  # provenance: META_* key -> str
     config: dict | None = None  # raw YAML config, parsed
     resolved_config: dict | None = None
     sweep_axes: list[str] = field(default_factory=list)
@@ -140,28 +139,15 @@ class Dataset:
     # cached group-bys (the boundary table is the big one)
     def _boundary_groups(self) -> dict:
         if not hasattr(self, "_bg"):
-            b = self.boundary
-            sort = [c for c in ("k",) if c in b.columns]
-            self._bg = {key: (g.sort_values(sort) if sort else g)
-                        for key, g in b.groupby(["case_id", "kind"], sort=False)}
+            self._bg = {key: g.sort_values(["k"])
+                        for key, g in self.boundary.groupby(["case_id", "kind"], sort=False)}
         return self._bg
 
     def _region_groups(self) -> dict:
         if not hasattr(self, "_rg"):
-            r = self.regions
-            sort = "piece" if "piece" in r.columns else "theta_start_deg"
-            self._rg = {key: g.sort_values(sort) for key, g in r.groupby("case_id", sort=False)}
+            self._rg = {key: g.sort_values("piece")
+                        for key, g in self.regions.groupby("case_id", sort=False)}
         return self._rg
-
-
-#: values an option takes when the config does not set it (pipeline.config.system defaults)
-OPTION_DEFAULTS = {"class_b_squeeze": "contact_line", "class_b_pusher": "best",
-                   "torque_norm": "l2"}
-
-
-#: metadata key spellings (after removing a ``pipeline.`` prefix) -> the names used here
-METADATA_ALIASES = {"config_yaml": "config", "config_resolved": "resolved_config",
-                    "version": "package_version"}
 
 
 def _hashable(v):
@@ -175,32 +161,6 @@ def _same(a, b) -> bool:
         return bool(np.allclose(np.asarray(a, float), np.asarray(b, float), rtol=1e-9, atol=1e-12))
     except (TypeError, ValueError):
         return str(a) == str(b)
-
-
-def _decode(v) -> str:
-    return v.decode("utf-8", "replace") if isinstance(v, (bytes, bytearray)) else str(v)
-
-
-def read_metadata(table_dir: Path) -> dict:
-    """Key-value metadata of the first part file of a Parquet directory (str -> str)."""
-    import pyarrow.parquet as pq
-
-    files = sorted(table_dir.rglob("*.parquet")) if table_dir.is_dir() else [table_dir]
-    for f in files:
-        try:
-            md = pq.read_schema(f).metadata or {}
-        except Exception:  # noqa: BLE001 - a damaged part file is reported on read
-            continue
-        out = {}
-        for k, v in md.items():
-            k = _decode(k)
-            if k in ("pandas", "ARROW:schema"):
-                continue
-            out[k] = _decode(v)
-            short = k.removeprefix("pipeline.")
-            out.setdefault(METADATA_ALIASES.get(short, short), out[k])
-        return out
-    return {}
 
 
 def _json(text: str | None):
@@ -249,107 +209,61 @@ def _detect_axes(cases: pd.DataFrame, resolved: dict | None) -> list[str]:
                     if str(k) not in axes:
                         axes.append(str(k))
     for c in cases.columns:
-        if c not in FIXED_CASE_COLUMNS and c not in axes:
+        if c not in CASE_FIXED_COLUMNS and c not in axes:
             axes.append(c)
     return axes
 
 
-def load_dataset(data_dir) -> Dataset:
-    """Read ``data_dir``; raise DatasetError if it is missing, foreign or damaged."""
-    path = Path(data_dir)
-    if not path.exists():
-        raise DatasetError(f"{path}: no such dataset directory")
-    if not path.is_dir():
-        raise DatasetError(f"{path}: not a directory; expected a dataset directory written "
-                           f"by 'pipeline sweep' (manifest.json + cases/regions/boundary.parquet)")
-    mf = path / "manifest.json"
-    if not mf.is_file():
-        raise DatasetError(f"{path}: not a pipeline dataset (no manifest.json); expected the "
-                           f"output directory of 'pipeline sweep'")
-    try:
-        manifest = json.loads(mf.read_text())
-    except ValueError as exc:
-        raise DatasetError(f"{mf}: damaged manifest ({exc})") from None
-    if not isinstance(manifest, dict) or "name" not in manifest:
-        raise DatasetError(f"{mf}: foreign manifest (no 'name' key); expected a manifest "
-                           f"written by 'pipeline sweep'")
-    missing = [t for t in TABLES if not (path / f"{t}.parquet").exists()]
-    if missing:
-        raise DatasetError(f"{path}: dataset is missing "
-                           + ", ".join(f"{t}.parquet" for t in missing))
-    frames = {}
-    for t in TABLES:
-        try:
-            frames[t] = pd.read_parquet(path / f"{t}.parquet")
-        except Exception as exc:  # noqa: BLE001
-            raise DatasetError(f"{path / (t + '.parquet')}: cannot read ({exc})") from None
-        lacking = [c for c in REQUIRED[t] if c not in frames[t].columns]
-        if lacking:
-            raise DatasetError(f"{path / (t + '.parquet')}: foreign table, missing columns "
-                               + ", ".join(lacking))
-    metadata = read_metadata(path / "cases.parquet")
+def load_dataset(data_dir) -> LoadedDataset:
+    """Read ``data_dir`` (:func:`pipeline.storage.read_dataset`) and derive the report's
+    columns; raise DatasetError if it is missing, foreign or damaged."""
+    stored = read_dataset(data_dir)
+    metadata = stored.provenance
     config = None
-    if metadata.get("config"):
+    if metadata.get(META_CONFIG_YAML):
         try:
-            config = yaml.safe_load(metadata["config"])
+            config = yaml.safe_load(metadata[META_CONFIG_YAML])
         except yaml.YAMLError:
             config = None
-    resolved = _json(metadata.get("resolved_config"))
-    cases = frames["cases"].copy()
+    resolved = _json(metadata.get(META_CONFIG_RESOLVED))
+    cases = stored.cases.copy()
     cases["case_id"] = cases["case_id"].astype(str)
-    cases["spec"] = [_case_dict(v) for v in cases["case"]] if "case" in cases.columns \
-        else [{} for _ in range(len(cases))]
-    if "mu" in cases.columns:
-        mus = [_mu_tuple(v) for v in cases["mu"]]
-    else:
-        mus = [()] * len(cases)
-    # fall back to the contacts' mu in the case JSON
-    mus = [m if m else tuple(round(float(r.get("contact", {}).get("mu", float("nan"))), 6)
-                             for r in s.get("robots", []))
-           for m, s in zip(mus, cases["spec"])]
+    cases["spec"] = [_case_dict(v) for v in cases[CASE_JSON]]
+    mus = [_mu_tuple(v) for v in cases["mu"]]
     cases["mu_pair"] = mus
     cases["friction"] = [friction_label(m) for m in mus]
     for c in ("area", "volume", "alpha_max", "alpha_min", "r_min", "r_max", "area_error"):
-        if c not in cases.columns:
-            cases[c] = np.nan
         cases[c] = pd.to_numeric(cases[c], errors="coerce")
-    if "message" not in cases.columns:
-        cases["message"] = ""
     cases["message"] = cases["message"].fillna("").astype(str)
-    regions = frames["regions"].copy()
+    regions = stored.regions.copy()
     regions["case_id"] = regions["case_id"].astype(str)
     for c in ("klass", "pusher"):
-        if c not in regions.columns:
-            regions[c] = ""
         regions[c] = regions[c].fillna("").astype(str)
     for c in ("area", "ellipse_area", "ellipsoid_volume"):
-        if c not in regions.columns:
-            regions[c] = np.nan
         regions[c] = pd.to_numeric(regions[c], errors="coerce")
-    if "piece" not in regions.columns:
-        regions["piece"] = regions.groupby("case_id").cumcount()
-    boundary = frames["boundary"]
+    boundary = stored.boundary
     boundary["case_id"] = boundary["case_id"].astype(str)
-    axes = _detect_axes(frames["cases"], resolved)
-    return Dataset(path=path, manifest=manifest, cases=cases, regions=regions,
-                   boundary=boundary, metadata=metadata, config=config,
-                   resolved_config=resolved, sweep_axes=axes)
+    axes = _detect_axes(stored.cases, resolved)
+    return LoadedDataset(path=stored.path, manifest=stored.manifest, cases=cases,
+                         regions=regions, boundary=boundary, metadata=metadata, config=config,
+                         resolved_config=resolved, sweep_axes=axes)
 
 
-def provenance(ds: Dataset) -> dict:
+def provenance(ds: LoadedDataset) -> dict:
     """Provenance facts for the report (missing ones are 'unknown')."""
     md = ds.metadata
-    libs = _json(md.get("library_versions")) or {}
+    libs = _json(md.get(META_LIBRARY_VERSIONS)) or {}
     return {
         "dataset": str(ds.path),
         "name": ds.name,
-        "schema_version": md.get("schema_version") or str(ds.manifest.get("schema_version", "unknown")),
+        "schema_version": md.get(META_SCHEMA_VERSION)
+        or str(ds.manifest.get("schema_version", "unknown")),
         "config_hash": str(ds.manifest.get("config_hash", "unknown")),
-        "package_version": md.get("package_version", "unknown"),
-        "git_commit": md.get("git_commit", "unknown"),
-        "git_dirty": md.get("git_dirty", "unknown"),
+        "package_version": md.get(META_VERSION, "unknown"),
+        "git_commit": md.get(META_GIT_COMMIT, "unknown"),
+        "git_dirty": md.get(META_GIT_DIRTY, "unknown"),
         "complete": ds.manifest.get("complete", "unknown"),
         "library_versions": libs if isinstance(libs, dict) else {},
-        "config": md.get("config", ""),
+        "config": md.get(META_CONFIG_YAML, ""),
         "manifest": ds.manifest,
     }

@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 
 from pipeline.report.figures import policy_order
-from pipeline.report.load import Dataset
+from pipeline.report.load import LoadedDataset
 
 UNITS = {
     "area": "m^2/s^4", "volume": "m^2 rad/s^6", "alpha_min": "rad/s^2", "alpha_max": "rad/s^2",
@@ -25,7 +25,7 @@ UNITS = {
 }
 
 
-def _axis_cols(ds: Dataset) -> list[str]:
+def _axis_cols(ds: LoadedDataset) -> list[str]:
     """Other sweep axes that vary somewhere (shown as columns)."""
     out = []
     for a in ds.other_axes():
@@ -41,7 +41,7 @@ def _axis_value(v):
     return v
 
 
-def cases_table(ds: Dataset) -> pd.DataFrame:
+def cases_table(ds: LoadedDataset) -> pd.DataFrame:
     c = ds.cases
     df = pd.DataFrame({"case_id": c["case_id"], "system": c["system"],
                        "friction": c["friction"], "policy": c["policy"]})
@@ -56,7 +56,7 @@ def cases_table(ds: Dataset) -> pd.DataFrame:
     return df.reset_index(drop=True)
 
 
-def regions_table(ds: Dataset) -> pd.DataFrame:
+def regions_table(ds: LoadedDataset) -> pd.DataFrame:
     c = ds.cases.set_index("case_id")
     r = ds.regions.copy()
     r = r[r["case_id"].isin(c.index)]
@@ -79,7 +79,7 @@ def regions_table(ds: Dataset) -> pd.DataFrame:
     return out.sort_values(["_o", "piece"]).drop(columns="_o").reset_index(drop=True)
 
 
-def comparison_table(ds: Dataset) -> pd.DataFrame:
+def comparison_table(ds: LoadedDataset) -> pd.DataFrame:
     axes = _axis_cols(ds)
     c = ds.cases.copy()
     for a in axes:

@@ -68,11 +68,11 @@ def _list_array(values: np.ndarray) -> pa.Array:
     n = values.shape[0]
     width = values.shape[1] if values.ndim == 2 else 0
     offsets = pa.array(np.arange(n + 1, dtype=np.int32) * width)
-    return pa.ListArray.from_arrays(offsets, pa.array(values.reshape(-1), type=_F64))
+    return pa.ListArray.from_arrays(offsets, pa.array(values.reshape(-1), type=pa.float64()))
 
 
 def _strings(values) -> pa.Array:
-    return pa.array([str(v) for v in np.asarray(values).reshape(-1)], type=_STR)
+    return pa.array([str(v) for v in np.asarray(values).reshape(-1)], type=pa.string())
 
 
 def boundary_table(*, case_id: str, kind: str, boundary) -> pa.Table:
@@ -81,8 +81,8 @@ def boundary_table(*, case_id: str, kind: str, boundary) -> pa.Table:
     p = np.asarray(boundary.point, dtype=float).reshape(-1, 3)
     n = d.shape[0]
     cols = {
-        "case_id": pa.array([case_id] * n, type=_STR),
-        "kind": pa.array([kind] * n, type=_STR),
+        "case_id": pa.array([case_id] * n, type=pa.string()),
+        "kind": pa.array([kind] * n, type=pa.string()),
         "k": pa.array(np.arange(n, dtype=np.int32)),
         "dx": d[:, 0], "dy": d[:, 1], "dalpha": d[:, 2],
         "radius": np.asarray(boundary.radius, dtype=float),
