@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import re
+import shutil
 import subprocess
 from pathlib import Path
 
@@ -17,7 +18,7 @@ import pipeline
 from pipeline.config import case_id, config_hash, load_sweep, resolve_case
 from pipeline.errors import DatasetError, SingularArmError
 from pipeline.storage import parquet as storage
-from pipeline.storage import read_provenance, read_table
+from pipeline.storage import read_dataset, read_provenance, read_table
 from pipeline.storage.schema import BOUNDARY_SCHEMA, REGIONS_SCHEMA, TABLES, cases_schema
 from pipeline.sweep.runner import run_sweep
 
@@ -262,6 +263,29 @@ def test_read_table_errors(tmp_path):
         read_table(tmp_path, "nope")
     with pytest.raises(DatasetError):
         read_table(tmp_path, "cases")
+
+
+def test_read_dataset_gives_the_tables_manifest_and_provenance(dataset):
+    _, root = dataset
+    stored = read_dataset(root)
+    for table in TABLES:
+        pd.testing.assert_frame_equal(getattr(stored, table),
+                                      pd.read_parquet(root / f"{table}.parquet"))
+    assert stored.manifest == json.loads((root / "manifest.json").read_text())
+    first = pq.read_schema(parts(root, "cases")[0]).metadata
+    assert stored.provenance == {k.decode(): v.decode() for k, v in first.items()
+                                 if k.startswith(b"pipeline.")}
+    assert stored.provenance["pipeline.config_yaml"] == CONFIG
+
+
+def test_read_dataset_refuses_a_table_that_lacks_a_column(dataset, tmp_path):
+    _, root = dataset
+    copy = tmp_path / "d"
+    shutil.copytree(root, copy)
+    for part in parts(copy, "regions"):
+        pq.write_table(pq.read_table(part).drop_columns(["klass"]), part)
+    with pytest.raises(DatasetError, match="regions.parquet: foreign table, missing columns klass"):
+        read_dataset(copy)
 
 
 def test_damaged_manifest_is_a_dataset_error(tmp_path):
