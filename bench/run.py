@@ -290,7 +290,7 @@ def summary_md(res: dict) -> str:
                  "systems case-I and case-II x robot 1 joint 2 linspace(-170, -10) deg x mu "
                  "(0.5,0.5), (0.3,0.7), (0.1,0.9), (0.7,0.3) x the five policies, l2, batch size "
                  f"{sweep_bench.BATCH_SIZE}. Floor: the same rows written again with "
-                 "`Dataset.write_batch` alone (zstd, fsync, atomic rename), median of 3.\n")
+                 "`DatasetWriter.write_batch` alone (zstd, fsync, atomic rename), median of 3.\n")
         if sw.get("samples_note"):
             L.append(f"Samples: {sw['samples_note']}.\n")
         if sw.get("pilot"):

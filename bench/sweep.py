@@ -10,8 +10,8 @@ as a subprocess with 1 and 2 workers (loky); cases/s = cases / wall time of the 
 (start-up, imports, worker start-up and Parquet writing included).
 
 Floor: the same rows (every part of every table of the dataset just written, read back into
-memory first) are written again with the project's own ``Dataset.write_batch`` (zstd, fsync,
-atomic rename, as the runner does), batch by batch; cases/s = cases / median write time of
+memory first) are written again with the project's own ``DatasetWriter.write_batch`` (zstd,
+fsync, atomic rename, as the runner does), batch by batch; cases/s = cases / median write time of
 3 repeats. Breakdown: the same tables with plain ``pq.write_table`` (no fsync, no rename), and
 encoded to memory only. At full samples the rows come from the pilot sweep's cases, replicated to the
 benchmark's batch size and case count.
@@ -85,7 +85,7 @@ def run_cli(config: Path, out: Path, *, workers: int, timeout: float | None = No
 
 def _read_batches(data: Path) -> list[dict]:
     import pyarrow.parquet as pq
-    from pipeline.storage.parquet import TABLES
+    from pipeline.storage.schema import TABLES
 
     parts = sorted((data / "cases.parquet").glob("part-*.parquet"))
     out = []
@@ -100,12 +100,13 @@ def _meta(table) -> dict:
 
 
 def parquet_floor(batches: list[dict], n_cases: int, workdir: Path, *, repeats: int = 3) -> dict:
-    """Write ``batches`` (dicts table -> pyarrow Table) with ``Dataset.write_batch``; for a
+    """Write ``batches`` (dicts table -> pyarrow Table) with ``DatasetWriter.write_batch``; for a
     breakdown also the same tables with plain ``pq.write_table`` (zstd) to files without
     fsync or rename, and encoded into memory only (``pa.BufferOutputStream``)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
-    from pipeline.storage.parquet import Dataset, TABLES
+    from pipeline.storage.parquet import DatasetWriter
+    from pipeline.storage.schema import TABLES
 
     meta = _meta(batches[0]["cases"])
     times, plain, encode = [], [], []
@@ -113,7 +114,7 @@ def parquet_floor(batches: list[dict], n_cases: int, workdir: Path, *, repeats: 
     for k in range(repeats):
         target = workdir / f"floor-{k}"
         shutil.rmtree(target, ignore_errors=True)
-        ds = Dataset(target)
+        ds = DatasetWriter(target)
         for t in TABLES:
             ds.table_dir(t).mkdir(parents=True, exist_ok=True)
         t0 = time.perf_counter()

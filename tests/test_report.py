@@ -11,7 +11,6 @@ import subprocess
 import sys
 from html.parser import HTMLParser
 from pathlib import Path
-
 from types import SimpleNamespace
 
 import numpy as np
@@ -28,7 +27,12 @@ from pipeline.report.claims import check_claims, claim_class_a, identify_systems
 from pipeline.report.load import load_dataset
 from pipeline.storage import DatasetWriter, Manifest
 from pipeline.storage.parquet import boundary_table, concat, provenance, regions_table
-from pipeline.storage.schema import BOUNDARY_SCHEMA, REGIONS_SCHEMA, TABLES, cases_schema
+from pipeline.storage.schema import (
+    BOUNDARY_SCHEMA,
+    REGIONS_SCHEMA,
+    TABLES,
+    cases_schema,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 N_PLANAR, N_SECTION = 120, 60

@@ -19,7 +19,12 @@ from pipeline.config import case_id, config_hash, load_sweep, resolve_case
 from pipeline.errors import DatasetError, SingularArmError
 from pipeline.storage import parquet as storage
 from pipeline.storage import read_dataset, read_provenance, read_table
-from pipeline.storage.schema import BOUNDARY_SCHEMA, REGIONS_SCHEMA, TABLES, cases_schema
+from pipeline.storage.schema import (
+    BOUNDARY_SCHEMA,
+    REGIONS_SCHEMA,
+    TABLES,
+    cases_schema,
+)
 from pipeline.sweep.runner import run_sweep
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -284,7 +289,8 @@ def test_read_dataset_refuses_a_table_that_lacks_a_column(dataset, tmp_path):
     shutil.copytree(root, copy)
     for part in parts(copy, "regions"):
         pq.write_table(pq.read_table(part).drop_columns(["klass"]), part)
-    with pytest.raises(DatasetError, match="regions.parquet: foreign table, missing columns klass"):
+    with pytest.raises(DatasetError, match="regions.parquet: foreign table, missing columns "
+                                           "klass"):
         read_dataset(copy)
 
 
