@@ -6,7 +6,6 @@ The schema (tables, columns, metadata keys) is :mod:`pipeline.storage.schema`'s.
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -172,26 +171,15 @@ def _json(text: str | None):
         return None
 
 
-def _case_dict(v) -> dict:
-    if isinstance(v, dict):
-        return v
-    if isinstance(v, (bytes, bytearray)):
-        v = v.decode()
-    if isinstance(v, str):
-        d = _json(v)
-        return d if isinstance(d, dict) else {}
-    return {}
+def _case_dict(text: str) -> dict:
+    """The ``case`` column's JSON as a dict ({} if it is not a JSON object)."""
+    d = _json(text)
+    return d if isinstance(d, dict) else {}
 
 
-def _mu_tuple(v) -> tuple:
-    if v is None:
-        return ()
-    if isinstance(v, float) and math.isnan(v):
-        return ()
-    try:
-        return tuple(round(float(x), 6) for x in list(v))
-    except TypeError:
-        return (round(float(v), 6),)
+def _mu_tuple(mu) -> tuple:
+    """The ``mu`` column's list as a tuple of floats rounded to 6 decimals."""
+    return tuple(round(float(x), 6) for x in mu)
 
 
 def friction_label(mu: tuple) -> str:
