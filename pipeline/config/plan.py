@@ -18,7 +18,7 @@ from pipeline.config.axes import Axis, apply_axis
 from pipeline.config.system import plain_copy, resolve_case
 from pipeline.errors import ConfigError
 from pipeline.mechanics.spec import CaseSpec
-from pipeline.storage import SCHEMA_VERSION
+from pipeline.storage.schema import SCHEMA_VERSION
 
 #: joblib backends a sweep can run on (``parallel.backend``, ``--backend``)
 BACKENDS = ("loky", "threading", "dask")
