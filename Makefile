@@ -3,7 +3,8 @@
 PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
-STAMP  := $(VENV)/.installed
+STAMP  := $(VENV)/.installed-runtime
+TSTAMP := $(VENV)/.installed-test
 CONFIG ?= configs/paper.yaml
 DATA   ?= data/paper
 WORKERS ?= 2
@@ -14,15 +15,20 @@ WORKERS ?= 2
 help:  ## list the targets
 	@awk 'BEGIN{FS=":.*## "} /^[a-zA-Z_-]+:.*## /{printf "  %-10s %s\n", $$1, $$2}' $(MAKEFILE_LIST)
 
+# Two stamps: the runtime (sweep, report, validate) and, on top of it, the test tools.
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[test]'
+	$(PY) -m pip install --quiet -e .
 	@touch $(STAMP)
 
-env: $(STAMP)  ## create .venv and install the package with its test dependencies
+$(TSTAMP): $(STAMP)
+	$(PY) -m pip install --quiet -e '.[test]'
+	@touch $(TSTAMP)
 
-test: $(STAMP)  ## run the test suite (creates the environment if needed)
+env: $(STAMP)  ## create .venv with the runtime dependencies only (what sweep/report/validate need)
+
+test: $(TSTAMP)  ## run the test suite (adds the test tools to .venv if needed)
 	$(PY) -m pytest -n 2 tests
 
 sweep: $(STAMP)  ## run the sweep of CONFIG (default configs/paper.yaml), then its report
@@ -35,7 +41,7 @@ report: $(STAMP)  ## build the report of dataset DATA (default data/paper)
 validate: $(STAMP)  ## check CONFIG and print how many cases it makes
 	$(PY) -m pipeline validate $(CONFIG)
 
-bench: $(STAMP)  ## run the benchmarks; writes reports/bench/results.json and summary.md
+bench: $(TSTAMP)  ## run the benchmarks (needs the test tools: cvxpy); writes reports/bench/results.json and summary.md
 	$(PY) bench/run.py
 
 clean:  ## remove datasets, reports and caches (keeps .venv)
