@@ -1,5 +1,5 @@
 """Acceleration capability of an object carried by cooperating planar arms through frictional
-point contacts, under joint torque limits (the method of ../shared/method.md).
+point contacts, under joint torque limits (the method of docs/method.md).
 
 Notebook use::
 
