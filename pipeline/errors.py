@@ -8,6 +8,8 @@ Every error a user can cause is a :class:`PipelineError`. The command line maps
   - ``DatasetError``: a dataset directory is missing, foreign or damaged.
 - ``MechanicsError``: a valid input describes a system the method cannot evaluate.
   - ``SingularArmError``: an arm's tip Jacobian has rank < 2 (status ``singular`` in a sweep).
+  - ``SolverError``: an exact solver failed on the system (did not converge, or the system is
+    outside what the solver handles); status ``error``.
 """
 from __future__ import annotations
 
@@ -80,3 +82,10 @@ class SingularArmError(MechanicsError):
     """An arm's tip Jacobian has rank < 2 at the given posture."""
 
     status = "singular"
+
+
+class SolverError(MechanicsError):
+    """An exact solver failed on a valid system: it did not converge, or the system is
+    outside what the solver was built for. The message names the solver and the cause."""
+
+    status = "error"

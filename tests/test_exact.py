@@ -89,7 +89,7 @@ def test_four_robots_with_four_link_arms_against_clarabel(policy, norm):
 def test_linf_cutting_planes_equal_enumeration(policy, monkeypatch):
     """The dual vertices found by cutting planes give the same t*(u) as enumerating every
     dual-feasible basis, on every direction (and the same infeasible ones)."""
-    from pipeline.mechanics import exact
+    from pipeline.mechanics.exact.linf import LinfSolver
 
     @settings(max_examples=5, deadline=None)
     @given(S.spec_strategy(m=3, n_links=(2, 3)))
@@ -97,10 +97,10 @@ def test_linf_cutting_planes_equal_enumeration(policy, monkeypatch):
         spec = S.with_options(spec, policy=policy, torque_norm="linf")
         system = Case(spec).system
         balance = "force" if policy == "optimal_force" else "wrench"
-        enum = exact.LinfSolver(system, balance)
+        enum = LinfSolver(system, balance)
         with monkeypatch.context() as mp:
-            mp.setattr(exact.LinfSolver, "ENUMERATE_MAX", 0)
-            cuts = exact.LinfSolver(system, balance)
+            mp.setattr(LinfSolver, "ENUMERATE_MAX", 0)
+            cuts = LinfSolver(system, balance)
         assert len(cuts.h) <= len(enum.h)
         U = S.unit_dirs(np.random.default_rng(5), 3000)
         a, b = enum(U, details=False).norm, cuts(U, details=False).norm
@@ -113,10 +113,10 @@ def test_linf_cutting_planes_equal_enumeration(policy, monkeypatch):
 def test_per_robot_interior_point_solves_almost_every_direction_itself(monkeypatch):
     """Three robots, l2_per_robot: the batched interior-point method and polish solve the directions; the
     one-by-one Clarabel fallback is for the few without an interior or a clean active set."""
-    from pipeline.mechanics import exact
+    from pipeline.mechanics.exact.per_robot_conic import ConicPerRobotSolver
     calls = []
-    orig = exact.ConicPerRobotSolver._solve_one
-    monkeypatch.setattr(exact.ConicPerRobotSolver, "_solve_one",
+    orig = ConicPerRobotSolver._solve_one
+    monkeypatch.setattr(ConicPerRobotSolver, "_solve_one",
                         lambda self, d: calls.append(1) or orig(self, d))
     rng = np.random.default_rng(8)
     for policy in ("optimal_force", "optimal_wrench"):
@@ -225,10 +225,10 @@ def test_frictionless_contacts_l2_per_robot_three_robots(monkeypatch, frictionle
     become equalities of the parametrisation (with all three and wrench balance no internal
     force is left, p = 0), so the interior-point path solves the directions itself (few
     Clarabel fallbacks) and agrees with cvxpy + Clarabel."""
-    from pipeline.mechanics import exact
+    from pipeline.mechanics.exact.per_robot_conic import ConicPerRobotSolver
     calls = []
-    orig = exact.ConicPerRobotSolver._solve_one
-    monkeypatch.setattr(exact.ConicPerRobotSolver, "_solve_one",
+    orig = ConicPerRobotSolver._solve_one
+    monkeypatch.setattr(ConicPerRobotSolver, "_solve_one",
                         lambda self, d: calls.append(1) or orig(self, d))
     rng = np.random.default_rng(70 + frictionless)
     base = S.random_spec(rng, m=3, n_links=(2, 3))

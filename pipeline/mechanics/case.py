@@ -19,6 +19,7 @@ from pipeline.mechanics.sets import (ellipsoid_volume_by_meridians, integrate_ar
 from pipeline.mechanics.spec import PAPER_POLICIES, CaseSpec
 from pipeline.mechanics.system import System
 from pipeline.mechanics import policies as pol
+from pipeline.mechanics import selection
 from pipeline.mechanics import exact
 
 AREA_RTOL = 1e-12
@@ -81,25 +82,28 @@ class Case:
         self.system = System(spec)
         self._linear = exact.uses_linear_maps(spec)
         self._stages = pol.policy_stages(self.system) if self._linear else None
-        self._compiled = pol.compile_stages(self.system, self._stages) if self._linear else None
+        self._compiled = selection.compile_stages(self.system, self._stages) if self._linear else None
         self._solver = None if self._linear else exact.make_solver(self.system)
         # paper policies: a piece is an arc of one linear force map (one ellipsoid part);
         # exact sets: a piece is a region arc (no single ellipsoid exists)
         self._map_pieces = spec.policy in PAPER_POLICIES
 
     # ----- per direction ---------------------------------------------------------------
-    def _select(self, U: np.ndarray, *, details: bool = True, with_index: bool = True) -> pol.Selection:
-        """The policy at directions U (N, 3); the index may be None unless ``with_index``."""
+    def _select(self, U: np.ndarray, *, details: bool = True,
+                with_index: bool = True) -> selection.Selection:
+        """The policy at directions U (N, 3); index and piece may be None unless ``with_index``."""
         U = np.atleast_2d(np.asarray(U, float))
         if U.ndim != 2 or U.shape[1] != 3:
             raise ValueError(f"directions must have shape (N, 3), got {U.shape}")
         if self._linear:                                # blocked inside select
-            return pol.select(self.system, self._compiled, U, details=details, with_index=with_index)
+            return selection.select(self.system, self._compiled, U, details=details,
+                                    with_index=with_index)
         if U.shape[0] > CHUNK:                          # bound the memory of one evaluation
             parts = [self._select(U[k:k + CHUNK], details=details) for k in range(0, U.shape[0], CHUNK)]
             cat = lambda name: (None if getattr(parts[0], name) is None
                                 else np.concatenate([getattr(p, name) for p in parts]))
-            return pol.Selection(cat("index"), cat("forces"), cat("torques"), cat("norm"), parts[0].maps)
+            return selection.Selection(index=cat("index"), piece=cat("piece"), forces=cat("forces"),
+                                       torques=cat("torques"), norm=cat("norm"), maps=parts[0].maps)
         return self._solver(U, details=details)
 
     def radius(self, directions) -> np.ndarray:
@@ -122,7 +126,7 @@ class Case:
                         sel.torques * scale[:, None],
                         self.system.internal(forces, self.spec.balance))
 
-    def _labels(self, U: np.ndarray, sel: pol.Selection) -> tuple[np.ndarray, ...]:
+    def _labels(self, U: np.ndarray, sel: selection.Selection) -> tuple[np.ndarray, ...]:
         """Region, class and pusher (object arrays (N,)) of directions U and their selection;
         class "none" and pusher "" where no distribution is admissible."""
         klass = np.array([m.klass for m in sel.maps] + ["none"], dtype=object)
@@ -131,8 +135,10 @@ class Case:
         return region, klass[sel.index], pusher[sel.index]      # index -1: the appended entry
 
     def piece_key(self, directions) -> np.ndarray:
-        """Integer code of the realised force map at each direction (-1: none)."""
-        return self._select(directions, details=False).index
+        """Integer key of the smooth piece of r at each direction (-1: none): the realised
+        force map for linear-map policies, the solver's active-set code for exact sets; a
+        pure function of the direction (only equality between keys has a meaning)."""
+        return self._select(directions, details=False).piece
 
     # ----- alpha = 0 section -----------------------------------------------------------
     def regions(self) -> list[RegionArc]:
@@ -162,13 +168,12 @@ class Case:
         mid = 0.5 * (lo + hi)
         mid_u = self._planar(mid)
         sel = self._select(mid_u, details=False)
-        keys = sel.index
         regions, klasses, pushers = self._labels(mid_u, sel)
         f = lambda t: 0.5 * self.radius(self._planar(t)) ** 2
         sub_area, err = integrate_arcs(f, lo, hi, rtol=AREA_RTOL)
         # merge sub-arcs into pieces: same region and (for linear-map policies) same map
         pieces: list[dict] = []
-        for a, b, reg, k, kl, pu, ar in zip(lo, hi, regions, keys, klasses, pushers, sub_area):
+        for a, b, reg, k, kl, pu, ar in zip(lo, hi, regions, sel.index, klasses, pushers, sub_area):
             pk = (reg, int(k)) if self._map_pieces else (reg,)
             if pieces and pieces[-1]["key"] == pk:
                 pieces[-1]["end"] = b
@@ -226,13 +231,14 @@ class Case:
             return ellipsoid_volume_by_meridians(
                 self.piece_key, quad, self._section["breaks"], planes=self._jump_planes(),
                 quadrics=self._kink_quadrics(), rtol=VOLUME_RTOL_MERIDIAN)
-        if isinstance(self._solver, exact.LinfSolver):
-            return self._solver.volume(), 0.0            # a polytope: exact
+        if not self._linear:
+            closed = self._solver.exact_volume()        # e.g. linf: a polytope
+            if closed is not None:
+                return closed, 0.0
         return sphere_integral(lambda d: self.radius(d) ** 3 / 3.0, self._section["breaks"],
                                planes=self._jump_planes(), quadrics=self._kink_quadrics(),
                                rtol=VOLUME_RTOL, max_level=VOLUME_MAX_LEVEL,
-                               max_points=VOLUME_BUDGET if self._linear or isinstance(
-                                   self._solver, exact.LinfSolver) else VOLUME_BUDGET_SLOW)
+                               max_points=VOLUME_BUDGET if self._linear else VOLUME_BUDGET_SLOW)
 
     def _kink_quadrics(self) -> np.ndarray:
         """Quadric cones d^T D d = 0 where r kinks, for linear-map policies: ties between
@@ -245,7 +251,7 @@ class Case:
             c = len(cs.stage.maps)
             # the stage's compiled norm^2 forms: per robot (m, c, 6) or stacked (1, c, 6)
             coef = cs.quad_robot if cs.quad_robot is not None else cs.quad[None]
-            per_map = [[pol.quad_matrix(coef[i, k]) for i in range(coef.shape[0])]
+            per_map = [[selection.quad_matrix(coef[i, k]) for i in range(coef.shape[0])]
                        for k in range(c)]
             if self.spec.torque_norm == "l2_per_robot":
                 for qs in per_map:
@@ -277,11 +283,7 @@ class Case:
             kink = np.vstack(kinks) if kinks else np.zeros((0, 3))
         else:
             h = self._solver.feas
-            kink = np.zeros((0, 3))
-            if isinstance(self._solver, exact.LinfSolver):  # t* = max_k h_k . u kinks
-                hk = self._solver.h
-                j, k = np.triu_indices(len(hk), 1)
-                kink = hk[j] - hk[k]
+            kink = self._solver.kink_planes()
         h = self._normalise_planes(h)
         kink = self._normalise_planes(kink)
         # every plane adds a latitude panel on every meridian: kinks only while they are few

@@ -16,12 +16,12 @@ P_i = I - H_i H_i^+. For linf it is a Chebyshev (minimax) problem solved exactly
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 from functools import cached_property
 from itertools import combinations, product
 
 import numpy as np
 
-from pipeline.errors import ConfigError
 from pipeline.mechanics.arms import ArmState, arm_state
 from pipeline.mechanics.contacts import Contact
 from pipeline.mechanics.spec import CaseSpec
@@ -32,6 +32,58 @@ def null_basis(a: np.ndarray, *, rcond: float = 1e-12) -> np.ndarray:
     _, s, vt = np.linalg.svd(a)
     rank = int(np.sum(s > rcond * max(s.max(initial=0.0), 1e-300)))
     return vt[rank:].T.copy()
+
+
+@dataclass(frozen=True)
+class Parametrisation:
+    """The force distributions that satisfy a balance, F = F0 u + N lam (method.md 5).
+
+    Attributes:
+        F0: (2m, 3) = E^+ b, the least-norm distribution per unit acceleration.
+        N: (2m, p) orthonormal basis of null(E); lam (p,) are the internal forces.
+        K: (r, 2m) cone rows K F >= 0 (without the rows made equalities, see
+            :func:`parametrise`).
+        R: (e, 3) rows of R u = 0, needed for b u to be in the range of E (e = 0 unless the
+            contacts make E rank-deficient).
+    """
+
+    F0: np.ndarray
+    N: np.ndarray
+    K: np.ndarray
+    R: np.ndarray
+
+    @property
+    def p(self) -> int:
+        """Number of internal-force parameters, dim lam."""
+        return self.N.shape[1]
+
+
+def parametrise(system: "System", balance: str, *, equalities: bool = False) -> Parametrisation:
+    """Every F with E F = b u (``balance``: see :meth:`System.balance_matrix`) as
+    F = F0 u + N lam, F0 = E^+ b, N = null(E), with R u = 0 the condition for such F to
+    exist: R spans the rows of (I - E E^+) b. With ``equalities``, every pair of opposite
+    cone rows (a frictionless contact's +-t: K_j F >= 0 and -K_j F >= 0) is an equality
+    K_j F = 0 put into E and taken out of K, so that the admissible set of lam has an
+    interior wherever it is not empty (what an interior-point method needs)."""
+    E, b = system.balance_matrix(balance)
+    K, _ = system.cone_rows
+    if equalities and len(K):
+        Kn = K / np.maximum(np.linalg.norm(K, axis=1), 1e-300)[:, None]
+        j, k = np.triu_indices(len(K), 1)
+        pair = np.abs(Kn[j] + Kn[k]).max(axis=1) <= 1e-12
+        eq = np.unique(j[pair])
+        drop = np.union1d(j[pair], k[pair])
+        E = np.vstack([E, K[eq]])
+        b = np.vstack([b, np.zeros((eq.size, b.shape[1]))])
+        K = np.delete(K, drop, axis=0)
+    F0 = np.linalg.pinv(E) @ b
+    N = null_basis(E)
+    # b u must be in the range of E: (I - E E^+) b u = 0
+    resid = b - E @ F0
+    U_, sv, _ = np.linalg.svd(resid, full_matrices=False)
+    keep = sv > 1e-12 * max(1.0, float(np.abs(b).max()))
+    R = (U_[:, keep].T @ resid) if keep.any() else np.zeros((0, b.shape[1]))
+    return Parametrisation(F0, N, K, R)
 
 
 class System:
@@ -50,12 +102,6 @@ class System:
         self.m = spec.m
         self.contacts = [Contact.from_angle(point=r.point, normal_deg=r.normal_deg, mu=r.mu)
                          for r in spec.robots]
-        pts = np.array([c.point for c in self.contacts])
-        for i, j in combinations(range(self.m), 2):
-            if np.linalg.norm(pts[i] - pts[j]) < 1e-12:
-                raise ConfigError(f"robots.{j}.contact.point",
-                                  f"contact point {pts[j].tolist()} coincides with robot {i + 1}'s",
-                                  expected="distinct contact points")
         self.arms: list[ArmState] = [arm_state(r, index=i) for i, r in enumerate(spec.robots)]
         self.m0 = float(spec.object_mass)
         self.J0 = float(spec.object_inertia)
@@ -134,10 +180,17 @@ class System:
         linf = self.spec.torque_norm == "linf"
         for i, sl in enumerate(self.slices):
             if linf:
-                out[:, sl] = chebyshev(raw[:, sl], self.H[i])[1]
+                out[:, sl] = chebyshev(raw[:, sl], self.H[i], maps=self._chebyshev_maps[i])[1]
             else:
                 out[:, sl] = raw[:, sl] @ self.P[i].T
         return out
+
+    @cached_property
+    def _chebyshev_maps(self) -> list[np.ndarray]:
+        """Every robot's candidate vertex maps of its linf null-space problem
+        (:func:`chebyshev_maps`), built on the first linf torque evaluation and kept with the
+        system (they depend on H_i only)."""
+        return [chebyshev_maps(H) for H in self.H]
 
     def norm(self, W: np.ndarray) -> np.ndarray:
         """Torque norm (N,) of weighted torques W (N, nw): ||w||_2 stacked (l2),
@@ -157,13 +210,15 @@ class System:
         return np.linalg.norm(F @ proj.T, axis=-1)
 
 
-def _chebyshev_maps(n: int, H: np.ndarray) -> np.ndarray:
-    """Linear maps a -> z of every candidate vertex of min_z max_j |a_j + h_j . z|.
+def chebyshev_maps(H: np.ndarray) -> np.ndarray:
+    """Linear maps a -> z of every candidate vertex of min_z max_j |a_j + h_j . z|, H (n, k).
 
     A vertex has k+1 residuals of equal magnitude: a_R + H_R z = sigma t for a row set R
-    (|R| = k + 1) and signs sigma (sigma_0 = +1). Returns (ncand, k, n).
+    (|R| = k + 1) and signs sigma (sigma_0 = +1). Returns (ncand, k, n); (0, 0, n) for k = 0.
     """
-    k = H.shape[1]
+    n, k = H.shape
+    if k == 0:
+        return np.zeros((0, 0, n))
     maps = []
     for rows in combinations(range(n), k + 1):
         for tail in product((1.0, -1.0), repeat=k):
@@ -177,26 +232,20 @@ def _chebyshev_maps(n: int, H: np.ndarray) -> np.ndarray:
     return np.array(maps)
 
 
-_CHEB_CACHE: dict[bytes, np.ndarray] = {}
-
-
-def chebyshev(a: np.ndarray, H: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def chebyshev(a: np.ndarray, H: np.ndarray, *, maps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Exact min over z of max_j |a_j + (H z)_j| for each row of a, vectorised.
 
     Args:
         a: (N, n) residual offsets.  H: (n, k) with full column rank (k may be 0).
+        maps: :func:`chebyshev_maps` of H (the caller keeps them: they depend on H only).
     Returns:
         (value (N,), residual a + H z* (N, n)).
     The LP min t s.t. |a + H z| <= t has no lineality (H injective), so its optimum is a
-    vertex: one of the candidates of :func:`_chebyshev_maps`; all are evaluated and the best
+    vertex: one of the candidates of :func:`chebyshev_maps`; all are evaluated and the best
     kept, so the answer is exact up to rounding.
     """
     if H.shape[1] == 0:
         return np.max(np.abs(a), axis=-1), a
-    key = H.tobytes() + bytes(str(H.shape), "ascii")
-    maps = _CHEB_CACHE.get(key)
-    if maps is None:
-        maps = _CHEB_CACHE.setdefault(key, _chebyshev_maps(H.shape[0], H))
     z = np.einsum("ckn,Nn->Nck", maps, a)                    # (N, c, k)
     res = a[:, None, :] + z @ H.T                            # (N, c, n)
     val = np.max(np.abs(res), axis=-1)

@@ -1,0 +1,281 @@
+"""Exact sets under the ``linf`` norm: the dual vertices of the per-direction LP (method.md 3, 5).
+
+Notation as in common.py (F = F0 u + N lam, A = T + S F0, G = S N, C = K N). The problem
+at a direction u is the LP
+
+    t*(u) = min t  s.t.  -t <= A u + G lam + H z <= t,  C lam >= -K F0 u
+
+in x = (lam, z, t), written R x <= Cu u. Its dual, max -(Cu u)^T y s.t. R^T y = -e_t, y >= 0,
+has a feasible set that does not depend on u, so t*(u) = max_k h_k . u over the dual
+vertices (basic feasible y_B = R_B^{-T} (-e_t) >= 0, h_B = -Cu_B^T y_B), wherever the
+primal is feasible (common.py). The vertices are found once per case: by enumerating every
+basis when there are few candidates (:func:`_enumerate_dual_bases`), else by cutting planes
+on the unit ball {u : t*(u) <= 1}, a polytope (:func:`_dual_bases_by_cuts`). The radius is
+r = 1 / t*, piecewise linear in 1 / r with the vertex k as the piece; the primal point
+(forces, torques) at u comes from the basis of the maximising dual vertex, x = R_B^{-1} Cu_B u.
+The volume is that of the polytope {u : feas u >= 0, max_k h_k . u <= 1}.
+
+Where a new term goes: with a bias the right-hand side is affine, R x <= Cu u + c0, and the
+dual objective gains -c0^T y: t*(u) = max_k (h_k . u + g_k) over the same vertices, and the
+first exit along d solves max_k (h_k . d s + g_k) = 1 for s. A spatial system (6-D u) keeps
+the LP with pyramid cones (rows of K); circular cones make it a second-order cone program
+(per_robot_conic.py's path).
+"""
+from __future__ import annotations
+
+from itertools import combinations
+from math import comb
+
+import numpy as np
+
+from pipeline.errors import MechanicsError, SolverError
+from pipeline.mechanics.directions import spatial
+from pipeline.mechanics.exact.common import ExactSolver
+from pipeline.mechanics.selection import Selection
+from pipeline.mechanics.system import System
+
+
+def _basis_duals(R: np.ndarray, bases: np.ndarray) -> np.ndarray:
+    """Dual multipliers y_B = R_B^{-T} (-e_t) (nb, dim) of the linf LP for bases (nb, dim)
+    of invertible row sets; y_B >= 0 is dual feasibility, and h = -Cu_B^T y_B the vertex."""
+    RB = R[bases]
+    e_t = np.zeros(R.shape[1])
+    e_t[-1] = 1.0
+    return np.linalg.solve(np.transpose(RB, (0, 2, 1)),
+                           -np.broadcast_to(e_t, RB.shape[:2])[..., None])[..., 0]
+
+
+def _enumerate_dual_bases(R: np.ndarray, dim: int) -> np.ndarray:
+    """Every dual-feasible basis of the linf LP (module doc): row sets B (dim,) with R_B
+    invertible and y_B >= 0 (:func:`_basis_duals`). Shape (nb, dim)."""
+    found = []
+    combos = np.array(list(combinations(range(R.shape[0]), dim)))
+    for chunk in np.array_split(combos, max(1, len(combos) // 20000)):
+        ch = chunk[np.abs(np.linalg.det(R[chunk])) > 1e-10]
+        if len(ch):
+            found.append(ch[np.all(_basis_duals(R, ch) >= -1e-11, axis=1)])
+    return np.vstack(found) if found else np.zeros((0, dim), int)
+
+
+class _LinfLP:
+    """The linf LP  min t s.t. R x <= Cu u  at one direction, by HiGHS (scipy linprog, dual
+    simplex, so the solution is basic), and an optimal basis read off it."""
+
+    def __init__(self, R: np.ndarray, Cu: np.ndarray):
+        from scipy.optimize import linprog
+        self.R, self.Cu, self._linprog = R, Cu, linprog
+        self.dim = R.shape[1]
+        self.c = np.zeros(self.dim)
+        self.c[-1] = 1.0
+
+    def solve(self, u: np.ndarray):
+        """(t*, x*, y*) at u, or None where the LP is infeasible or fails."""
+        res = self._linprog(self.c, A_ub=self.R, b_ub=self.Cu @ u, bounds=(None, None),
+                            method="highs-ds")
+        if res.status != 0:
+            return None
+        return float(res.fun), np.asarray(res.x), -np.asarray(res.ineqlin.marginals)
+
+    def basis(self, u: np.ndarray):
+        """(t*, B): the optimal value and a dual-feasible basis B (dim rows: those with
+        positive multipliers first, then the tightest rows, as long as they stay independent),
+        or (t*, None) when no such basis is found, or None where the LP is infeasible."""
+        sol = self.solve(u)
+        if sol is None:
+            return None
+        t, x, y = sol
+        b = self.Cu @ u
+        slack = b - self.R @ x
+        tight = np.flatnonzero(slack <= 1e-9 * (1.0 + np.abs(b).max()))
+        order = sorted(tight, key=lambda j: (not y[j] > 1e-12, slack[j]))
+        B: list[int] = []
+        for j in order:
+            if np.linalg.matrix_rank(self.R[B + [j]], tol=1e-10) == len(B) + 1:
+                B.append(j)
+            if len(B) == self.dim:
+                break
+        if len(B) < self.dim:
+            return t, None
+        B = np.array(B)
+        return t, (B if np.all(_basis_duals(self.R, B[None]) >= -1e-9) else None)
+
+
+def _ball_vertices(h: np.ndarray, feas: np.ndarray, lim: float):
+    """Vertices (V, 3) of the polytope {u : h_k . u <= 1, feas_j . u >= 0, |u_i| <= lim}
+    (scipy HalfspaceIntersection, qhull, from its Chebyshev centre found by HiGHS), and that
+    centre; None where the polytope has no interior."""
+    from scipy.optimize import linprog
+    from scipy.spatial import HalfspaceIntersection
+
+    halfs = [np.c_[h, -np.ones(len(h))], np.c_[-feas, np.zeros(len(feas))],
+             np.c_[np.vstack([np.eye(3), -np.eye(3)]), -lim * np.ones(6)]]
+    Hs = np.vstack(halfs)
+    norms = np.linalg.norm(Hs[:, :3], axis=1)
+    cheb = linprog(np.r_[0, 0, 0, -1.0], A_ub=np.c_[Hs[:, :3], norms], b_ub=-Hs[:, 3],
+                   bounds=[(None, None)] * 3 + [(0, None)], method="highs")
+    if cheb.status != 0 or cheb.x[3] <= 1e-12 * lim:
+        return None
+    centre = cheb.x[:3]
+    return HalfspaceIntersection(Hs, centre).intersections, centre
+
+
+def _dual_bases_by_cuts(lp: _LinfLP, feas: np.ndarray, rtol: float = 1e-9,
+                        max_rounds: int = 200) -> np.ndarray:
+    """Dual-feasible bases of the linf LP found by cutting planes, for systems too large to
+    enumerate. The unit ball  A = {u : feas u >= 0, t*(u) <= 1}  is a polytope (t* = max_k
+    h_k . u over the dual vertices, module doc). Start from the cuts h . u <= 1 of LP bases at
+    directions spread over the sphere, inside a box; compute the vertices of the current
+    outer polytope (scipy HalfspaceIntersection, qhull); solve the LP at each vertex and add
+    the cut of its basis where t* > 1 + rtol. When every vertex has t* <= 1 + rtol (and none
+    lies on the box, which is then enlarged) the outer polytope is A: every dual vertex that
+    is maximal for some admissible direction has been found. Shape (nb, dim)."""
+    found: dict[tuple, np.ndarray] = {}
+    cuts: list[np.ndarray] = []
+
+    def add(u) -> float | None:
+        out = lp.basis(u)
+        if out is None:
+            return None
+        t, B = out
+        if B is not None and tuple(B) not in found:
+            found[tuple(B)] = B
+            cuts.append(-(_basis_duals(lp.R, B[None])[0] @ lp.Cu[B]))
+        return t
+
+    for u in spatial(64):
+        if np.all(feas @ u >= 0):
+            add(u)
+    if not cuts:
+        return np.zeros((0, lp.dim), int)
+    box = 10.0 / max(np.linalg.norm(c) for c in cuts)
+    verified: set[tuple] = set()
+    for _ in range(max_rounds):
+        lim = box * 1e3
+        ball = _ball_vertices(np.array(cuts), feas, lim)
+        if ball is None:
+            break                                 # the admissible cone has no interior
+        verts, centre = ball
+        new = on_box = 0
+        for v in np.unique(np.round(verts, 12), axis=0):
+            key = tuple(np.round(v, 10))
+            if key in verified or np.linalg.norm(v) < 1e-12:
+                continue
+            t = add(v)
+            if t is None:                          # on the feasibility edge: step inside
+                t = add(v + 1e-9 * (centre - v))
+            if t is not None and t <= 1.0 + rtol:
+                verified.add(key)
+                on_box += int(np.max(np.abs(v)) >= lim * (1 - 1e-9))
+            else:
+                new += 1
+        if on_box:
+            box *= 10.0
+            continue
+        if new == 0:
+            break
+    else:
+        raise SolverError(f"linf cutting planes did not converge in {max_rounds} rounds "
+                          f"({len(found)} dual vertices found)")
+    return np.array(list(found.values()))
+
+
+class LinfSolver(ExactSolver):
+    """Exact linf optimal sets from the dual vertices of the LP (see module doc): every
+    dual-feasible basis enumerated when there are at most ENUMERATE_MAX candidates, else
+    the bases that cutting planes on the unit ball find (:func:`_dual_bases_by_cuts`)."""
+
+    #: candidate row sets C(rows, dim) up to which the bases are enumerated
+    ENUMERATE_MAX = 200_000
+
+    def __init__(self, system: System, balance: str):
+        super().__init__(system, balance)
+        s = system
+        ks = [h.shape[1] for h in s.H]
+        dim = self.p + sum(ks) + 1
+        A = s.T + s.S @ self.F0                          # (nw, 3)
+        G = s.S @ self.N                                 # (nw, p)
+        Hz = np.zeros((s.nw, sum(ks)))
+        off = 0
+        for i, sl in enumerate(s.slices):
+            Hz[sl, off:off + ks[i]] = s.H[i]
+            off += ks[i]
+        one = np.ones((s.nw, 1))
+        C = self.K @ self.N
+        R = np.vstack([np.hstack([G, Hz, -one]), np.hstack([-G, -Hz, -one]),
+                       np.hstack([-C, np.zeros((C.shape[0], sum(ks) + 1))])])
+        Cu = np.vstack([-A, A, self.K @ self.F0])
+        self.R, self.Cu, self.dim, self.ks = R, Cu, dim, ks
+        self.lp = _LinfLP(R, Cu)
+        if comb(R.shape[0], dim) <= self.ENUMERATE_MAX:
+            bases = _enumerate_dual_bases(R, dim)
+        else:
+            bases = _dual_bases_by_cuts(self.lp, self.feas)
+        self.bases = bases
+        self.h_all = -np.einsum("kd,kdj->kj", _basis_duals(R, bases), Cu[bases])  # per basis
+        # t*(u) = max_k h_k . u over the distinct rows (degenerate bases repeat them)
+        self.h, owner = np.unique(np.round(self.h_all, 12), axis=0, return_inverse=True)
+        owner = owner.ravel()
+        self.vertex_bases = [np.flatnonzero(owner == v) for v in range(len(self.h))]
+        # primal point of each dual vertex's basis: x = X_k u
+        self.X = np.linalg.solve(R[bases], Cu[bases])    # (nb, dim, 3)
+
+    def exact_volume(self) -> float:
+        """Volume of the set {u : feas u >= 0, max_k h_k . u <= 1}, a polytope: the convex
+        hull of its vertices (scipy ConvexHull, qhull); 0 where it has no interior."""
+        from scipy.spatial import ConvexHull
+        if len(self.h) == 0:
+            return 0.0
+        lim = 1e3 / np.max(np.linalg.norm(self.h, axis=1))
+        for _ in range(6):                       # a box larger than the set, enlarged as needed
+            ball = _ball_vertices(self.h, self.feas, lim)
+            if ball is None:
+                return 0.0
+            verts = ball[0]
+            if np.max(np.abs(verts)) < lim * (1 - 1e-9):
+                break
+            lim *= 1e3
+        else:
+            raise MechanicsError("the linf set is unbounded: some direction needs no torque")
+        return float(ConvexHull(verts).volume)
+
+    def kink_planes(self) -> np.ndarray:
+        """Planes (h_j - h_k) . u = 0 between every two dual vertices, where t* may switch
+        from one to the other. Shape (nv (nv - 1) / 2, 3)."""
+        j, k = np.triu_indices(len(self.h), 1)
+        return self.h[j] - self.h[k]
+
+    def __call__(self, U: np.ndarray, *, details: bool = True) -> Selection:
+        """t*(u) and (with ``details``) the primal point at directions U (N, 3); the piece
+        key is the maximising dual vertex."""
+        s = self.system
+        n = U.shape[0]
+        feas = self.feasible(U)
+        vals = U @ self.h.T                              # (N, nv)
+        tmax = vals.max(axis=1)
+        if not details:
+            return self._selection(ok=feas, piece=np.argmax(vals, axis=1), forces=None,
+                                   torques=None, norm=np.where(feas, tmax, np.inf))
+        # primal point: among the bases of the maximising vertex, one whose x = X_k u is
+        # admissible (least violation of R x <= Cu u); grouped by vertex, not by direction
+        best = np.argmax(vals, axis=1)
+        lam = np.zeros((n, self.p))
+        viol = np.full(n, np.inf)
+        b = U @ self.Cu.T                                # (N, rows)
+        for v in np.unique(best[feas]):
+            rows = np.flatnonzero(feas & (best == v))
+            ks = self.vertex_bases[v]
+            x = np.einsum("kdj,nj->nkd", self.X[ks], U[rows])           # (n_v, k_v, dim)
+            vk = np.max(x @ self.R.T - b[rows, None, :], axis=2)
+            j = np.argmin(vk, axis=1)
+            lam[rows] = x[np.arange(rows.size), j, :self.p]
+            viol[rows] = vk[np.arange(rows.size), j]
+        # no known basis gives an admissible primal point (degenerate vertex): solve the LP
+        scale = 1.0 + np.abs(b).max(axis=1)
+        for j in np.flatnonzero(feas & ~(viol <= 1e-9 * scale)):
+            sol = self.lp.solve(U[j])
+            if sol is not None:
+                lam[j] = sol[1][:self.p]
+        F = U @ self.F0.T + lam @ self.N.T
+        W = s.torques(U, F)
+        return self._selection(ok=feas, piece=best, forces=F, torques=W,
+                               norm=np.where(feas, s.norm(W), np.inf))

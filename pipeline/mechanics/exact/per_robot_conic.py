@@ -1,0 +1,394 @@
+"""Exact sets under the ``l2_per_robot`` norm for m >= 3 robots: a batched cone program (method.md 3, 5).
+
+Notation as in common.py, with a_i = P_i A_i u and G_i := P_i G_i (the l2-optimal null-space
+motion folded in), c_u = K F0 u. A frictionless contact's opposite cone rows are taken as an
+equality of the parametrisation, so that the admissible set has an interior wherever it is
+not empty. The problem at u is the second-order cone program
+
+    t*(u) = min t  s.t.  ||a_i + G_i lam|| <= t (i = 1..m),  C lam + c_u >= 0,
+
+in x = (lam, t), solved for all directions at once in three exact steps:
+(1) phase I, the LP max sig s.t. C_j lam + c_j >= sig ||C_j||, sig <= 1, by enumerating its
+vertices (a strictly admissible start; sig* = 0 means the admissible set has no interior);
+(2) the batched primal-dual interior-point method of conic.py (Nesterov-Todd scaling,
+Mehrotra predictor-corrector) on the cone program, to a duality gap of 1e-10 and residuals
+of 1e-9; strict complementarity at its point (slack below multiplier) gives the tight robots
+and active cone rows; (3) Newton's method on the KKT equations of that active set, to a
+residual of 1e-11, accepted only if the multipliers are >= 0 and every constraint holds
+(else the set is corrected one constraint at a time); where it is not accepted the interior
+point is the solution. The few directions without an interior, or where the interior-point
+method does not converge, are solved one by one with Clarabel (tolerances 1e-10) and
+polished the same way.
+
+Piece keys: the active set as a bit code, bit i for robot i tight (i < m), bit m + j for
+cone row j active; -2 where only the fallback's own solution is known (no active set). The
+code is a pure function of the direction: the same direction has the same key whatever else
+was evaluated.
+
+Where a new term goes: a bias adds constants to a_i and c_u (h(u) of the cone program
+becomes affine, :meth:`ConicPerRobotSolver._ipm` and :meth:`_polish` take them as given);
+the first exit along d is then the largest s with t*(s d) <= 1, a scalar search on top of
+these programs. A spatial system with circular friction cones adds one second-order cone
+per contact to the same program (conic.Cones already mixes R_+ rows and SOC blocks); its
+rows here are the pyramid case.
+"""
+from __future__ import annotations
+
+from itertools import combinations
+
+import numpy as np
+
+from pipeline.errors import SolverError
+from pipeline.mechanics import conic
+from pipeline.mechanics.exact.common import ExactSolver
+from pipeline.mechanics.selection import Selection
+from pipeline.mechanics.system import System
+
+#: the piece key of a direction solved by the fallback alone (its active set is not known)
+UNKNOWN_SET = -2
+#: constraints an int64 bit code of an active set can hold
+MAX_CODE_BITS = 62
+
+
+class ConicPerRobotSolver(ExactSolver):
+    """Exact l2_per_robot optimal sets for any number of robots, batched over directions
+    (see module doc): an exact phase-I LP (is there an interior?), a batched primal-dual
+    interior-point method (conic.py), and Newton's method on the KKT equations of the
+    active set it identifies."""
+
+    #: the interior-point method's stopping tolerances and block size (directions per call)
+    IPM_GAP_RTOL, IPM_FEAS_TOL, IPM_BLOCK = 1e-10, 1e-9, 2048
+    #: Newton steps of the polish, and its acceptance tolerance (relative KKT residual)
+    POLISH_STEPS, POLISH_TOL, POLISH_ROUNDS = 8, 1e-11, 9
+    #: rounds that restart from a first active set with the threshold scaled by this
+    RESTARTS = {3: 1e-2, 6: 1e-4}
+    #: a phase-I margin below this (relative) means no interior: Clarabel solves that direction
+    INTERIOR_RTOL = 1e-9
+
+    def __init__(self, system: System, balance: str):
+        super().__init__(system, balance, equalities=True)
+        s = system
+        m, p = s.m, self.p
+        self.A = np.vstack([s.P[i] @ (s.T + s.S @ self.F0)[sl] for i, sl in enumerate(s.slices)])
+        self.G = np.vstack([s.P[i] @ (s.S @ self.N)[sl] for i, sl in enumerate(s.slices)])
+        self.slices = s.slices
+        self.C, self.KF0 = self.K @ self.N, self.K @ self.F0
+        r = self.C.shape[0]
+        self.nu = 2 * m + r       # 2 per squared cone constraint, 1 per row (Clarabel's polish)
+        d = p + 1
+        # robot sums as matrix products: ||w_i||^2 = (W * W) @ ind
+        self.ind = np.zeros((s.nw, m))
+        for i, sl in enumerate(s.slices):
+            self.ind[sl, i] = 1.0
+        # the cone program in x = (lam, t): min t s.t. C lam + c_u >= 0 (rows s_l = C lam
+        # + c_u) and (t, a_i + G_i lam) in Q per robot, i.e. G_c x + s = h(u)
+        blocks = [np.hstack([-self.C, np.zeros((r, 1))])]
+        for sl in s.slices:
+            blk = np.zeros((1 + sl.stop - sl.start, d))
+            blk[0, p] = -1.0
+            blk[1:, :p] = -self.G[sl]
+            blocks.append(blk)
+        self.conic_G = np.vstack(blocks)
+        self.cones = conic.Cones(r, tuple(1 + sl.stop - sl.start for sl in s.slices))
+        self.conic_c = np.zeros(d)
+        self.conic_c[p] = 1.0
+        # h(u) = (c_u, (0, a_1), (0, a_2), ...): a_i goes to the rows after each cone's first
+        self.soc_heads = self.cones.heads()
+        self.h_rows = np.setdiff1d(np.arange(r, self.cones.dim), self.soc_heads)
+        # phase I: max sig s.t. C_j lam - sig |C_j| >= -c_j, sig <= 1, in v = (lam, sig);
+        # every candidate vertex is v = Minv_B beta_B(u) for a basis B of p + 1 rows
+        M = np.vstack([np.hstack([self.C, -np.linalg.norm(self.C, axis=1)[:, None]]),
+                       np.append(np.zeros(p), -1.0)])
+        bases = [list(B) for B in combinations(range(r + 1), d)
+                 if abs(np.linalg.det(M[list(B)])) > 1e-12]
+        self.M = M
+        self.phase1_bases = np.array(bases, dtype=int).reshape(-1, d)
+        self.phase1_inv = np.linalg.inv(M[self.phase1_bases]) if bases else np.zeros((0, d, d))
+        if m + r > MAX_CODE_BITS:
+            raise SolverError(f"l2_per_robot: {m} robots and {r} cone rows are more than the "
+                              f"{MAX_CODE_BITS} constraints an active-set code holds")
+        self._conic = None               # Clarabel, imported on the first fallback
+
+    # ----- phase I ---------------------------------------------------------------------
+    def _interior_point(self, cu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Phase-I LP solved by enumerating its vertices: (lam (N, p), sig (N,)), the point
+        of the admissible polyhedron {lam : C lam + c_u >= 0} deepest inside it (slack
+        sig |C_j| in every row, sig <= 1); sig = -inf where it is empty."""
+        n, p = cu.shape[0], self.p
+        beta = np.hstack([-cu, -np.ones((n, 1))])                       # (N, r + 1)
+        best = np.full(n, -np.inf)
+        lam = np.zeros((n, p))
+        tol = 1e-12 * (1.0 + np.abs(cu).max(axis=1))
+        for B, Minv in zip(self.phase1_bases, self.phase1_inv):
+            v = beta[:, B] @ Minv.T                                     # (N, p + 1)
+            ok = np.all(v @ self.M.T >= beta - tol[:, None], axis=1)
+            better = ok & (v[:, -1] > best)
+            best = np.where(better, v[:, -1], best)
+            lam[better] = v[better, :p]
+        return lam, best
+
+    # ----- phase II --------------------------------------------------------------------
+    def _residuals(self, a: np.ndarray, cu: np.ndarray, x: np.ndarray):
+        """Torques W = a + lam G^T (N, nw), cone slacks s_i = t^2 - ||w_i||^2 (N, m) and
+        row slacks l = c_u + lam C^T (N, r) at x = (lam, t)."""
+        lam, t = x[:, :-1], x[:, -1]
+        W = a + lam @ self.G.T
+        s = (t * t)[:, None] - (W * W) @ self.ind
+        return W, s, cu + lam @ self.C.T
+
+    def _ipm(self, a: np.ndarray, cu: np.ndarray):
+        """The cone program at directions with a_i = A_i u (N, nw) and c_u (N, r), by the
+        batched interior-point method in blocks: (x = (lam, t) (N, p + 1), first multipliers
+        (N, m + r) for the polish, its first active-set threshold (N,), converged (N,))."""
+        n, r, m = a.shape[0], cu.shape[1], self.system.m
+        h = np.zeros((n, self.cones.dim))
+        h[:, :r] = cu
+        h[:, self.h_rows] = a
+        x = np.empty((n, self.p + 1))
+        k0 = np.empty((n, m + r))
+        gap = np.empty(n)
+        conv = np.empty(n, bool)
+        for b in range(0, n, self.IPM_BLOCK):
+            sl = slice(b, b + self.IPM_BLOCK)
+            res = conic.solve_conic(self.conic_c, self.conic_G, h[sl], self.cones,
+                                    gap_rtol=self.IPM_GAP_RTOL, feas_tol=self.IPM_FEAS_TOL)
+            x[sl], conv[sl] = res.x, res.converged
+            t = np.maximum(res.x[:, -1:], 1e-300)
+            # multipliers of the polish's constraints t^2 - ||w_i||^2 >= 0 and l_j >= 0:
+            # kappa_i = z_i0 / (2 t) (the SOC dual's first entry), mu_j = z_j
+            k0[sl] = np.hstack([res.z[:, self.soc_heads] / (2.0 * t), res.z[:, :r]])
+            gap[sl] = np.einsum("nk,nk->n", res.s, res.z)
+        thr = np.sqrt(np.maximum(gap, 1e-300) / np.maximum(x[:, -1], 1e-300))
+        return x, k0, thr, conv
+
+    def _complementary_set(self, a: np.ndarray, cu: np.ndarray, x: np.ndarray,
+                           k0: np.ndarray) -> np.ndarray:
+        """The active set (N, m + r) bool that an interior point x with multipliers k0 shows
+        by strict complementarity: a constraint is active where its relative slack is below
+        its relative multiplier, s_i / t^2 < k_i t (robots) and l_j / c < mu_j c / t (rows,
+        c = 1 + max |c_u|), both products being about gap / nu at the point."""
+        _, s, l = self._residuals(a, cu, x)
+        t = x[:, -1:]
+        c = 1.0 + np.abs(cu).max(axis=1, keepdims=True)
+        m = self.system.m
+        return np.hstack([s / (t * t) < k0[:, :m] * t, l / c < k0[:, m:] * (c / t)])
+
+    def _polish(self, a: np.ndarray, cu: np.ndarray, x: np.ndarray, k0: np.ndarray,
+                thr: np.ndarray, first: np.ndarray | None = None):
+        """Newton's method on the KKT equations of an active set: tight robots T
+        (s_i = t^2 - ||w_i||^2 = 0) and active cone rows A (l_j = 0),
+
+            2 sum_T k_i G_i^T w_i - C_A^T mu = 0,   2 t sum_T k_i = 1,   s_T = 0,   l_A = 0,
+
+        started from a point x = (lam, t) (N, p + 1) near the optimum and multipliers
+        k0 = (k, mu) (N, m + r). The first active set is ``first`` (N, m + r), else the
+        constraints whose relative slack is below ``thr`` (N,) (about sqrt(gap / t) for an
+        interior point at duality gap ``gap``). A direction is accepted when the residual is <= POLISH_TOL,
+        k, mu >= 0 and every constraint holds; otherwise its set is corrected by one
+        constraint (drop the most negative multiplier, else add the most violated constraint,
+        else drop the loosest one at the starting point) and Newton runs again, up to
+        POLISH_ROUNDS sets; RESTARTS start again from a smaller threshold (thin admissible
+        sets near the edge of feasibility, where every slack is small). Returns (lam (N, p),
+        accepted (N,), the accepted active set as a bit code (N,), -1 where not accepted). Directions are grouped by
+        active set: the Python loop runs over the distinct sets, not the directions."""
+        n, d = x.shape
+        p, m = d - 1, self.system.m
+        _, s, l = self._residuals(a, cu, x)
+        t = x[:, -1]
+        lscale = 1.0 + np.abs(cu).max(axis=1)
+        below = lambda rows, f: np.hstack([s[rows] < (f * thr * t * t)[rows, None],
+                                           l[rows] < (f * thr * lscale)[rows, None]])
+        active = below(slice(None), 1.0) if first is None else first.copy()
+        rel_slack = np.hstack([s / (t * t)[:, None], l / lscale[:, None]])
+        bits = 1 << np.arange(active.shape[1], dtype=np.int64)
+        lam_out = x[:, :p].copy()
+        accepted = np.zeros(n, bool)
+        code_out = np.full(n, -1, dtype=np.int64)
+        pending = np.arange(n)
+        tol = self.POLISH_TOL
+        for rnd in range(self.POLISH_ROUNDS):
+            if rnd in self.RESTARTS:     # thin admissible sets: a tighter first guess
+                fresh = np.flatnonzero(~accepted)
+                active[fresh] = below(fresh, self.RESTARTS[rnd])
+                pending = fresh
+            code = active[pending].astype(np.int64) @ bits
+            retry = []
+            for c in np.unique(code):
+                sel = pending[code == c]
+                T, A = np.flatnonzero(active[sel[0], :m]), np.flatnonzero(active[sel[0], m:])
+                if T.size == 0:
+                    continue
+                z = np.hstack([x[sel], k0[sel][:, T], k0[sel][:, m + A]])
+                ai, ci = a[sel], cu[sel]
+                with np.errstate(all="ignore"):
+                    rscale = tol * (lscale[sel] + z[:, p] ** 2)
+                    for _ in range(self.POLISH_STEPS):
+                        res, J = self._kkt(ai, ci, z, T, A)
+                        if np.all(np.abs(res).max(axis=1) <= 1e-3 * rscale):
+                            break                  # converged (quadratically) everywhere
+                        z = z - conic.solve_batched(J, res, least_squares=True)
+                    res, _ = self._kkt(ai, ci, z, T, A)
+                    tt, kap, mu = z[:, p], z[:, d:d + T.size], z[:, d + T.size:]
+                    _, sz, lz = self._residuals(ai, ci, z[:, :d])
+                    ok = ((np.max(np.abs(res), axis=1) <= tol * (lscale[sel] + tt * tt)) & (tt > 0)
+                          & np.all(kap >= -tol, axis=1) & np.all(mu >= -tol, axis=1)
+                          & np.all(sz >= -tol * (tt * tt)[:, None], axis=1)
+                          & np.all(lz >= -tol * lscale[sel, None], axis=1))
+                lam_out[sel[ok]] = z[ok, :p]
+                accepted[sel[ok]] = True
+                code_out[sel[ok]] = c
+                # correct the set of the rest, one constraint at a time: drop the most
+                # negative multiplier; else add the most violated constraint; else (Newton
+                # did not converge: too many constraints) drop the loosest at the start
+                bad = np.flatnonzero(~ok)
+                if bad.size:
+                    rows = sel[bad]
+                    q = active.shape[1]
+                    mult = np.full((bad.size, q), np.inf)
+                    mult[:, T], mult[:, m + A] = kap[bad], mu[bad]
+                    mult = np.where(np.isfinite(mult), mult, np.inf)
+                    with np.errstate(all="ignore"):
+                        viol = np.hstack([sz[bad] / (tt[bad] ** 2)[:, None],
+                                          lz[bad] / lscale[rows, None]])
+                    viol = np.where(active[rows] | ~np.isfinite(viol), np.inf, viol)
+                    loose = np.where(active[rows], rel_slack[rows], -np.inf)
+                    neg = mult.min(axis=1) < -tol
+                    add = ~neg & (viol.min(axis=1) < -tol)
+                    drop = ~neg & ~add
+                    r = np.arange(bad.size)
+                    new = active[rows].copy()
+                    new[r[neg], np.argmin(mult, axis=1)[neg]] = False
+                    new[r[add], np.argmin(viol, axis=1)[add]] = True
+                    new[r[drop], np.argmax(loose, axis=1)[drop]] = False
+                    changed = np.any(new != active[rows], axis=1)
+                    active[rows[changed]] = new[changed]
+                    retry.append(rows[changed])
+            pending = np.concatenate(retry) if retry else np.zeros(0, int)
+            if not pending.size and not any(r > rnd for r in self.RESTARTS):
+                break
+        return lam_out, accepted, code_out
+
+    def _kkt(self, a, cu, z, T, A):
+        """Residual (N, q) and Jacobian (N, q, q) of the polish's KKT equations in
+        z = (lam, t, k_T, mu_A), q = p + 1 + |T| + |A|."""
+        n, q = z.shape
+        p = self.p
+        d = p + 1
+        lam, t = z[:, :p], z[:, p]
+        kap, mu = z[:, d:d + T.size], z[:, d + T.size:]
+        res = np.zeros((n, q))
+        J = np.zeros((n, q, q))
+        CA = self.C[A]
+        W = a + lam @ self.G.T
+        res[:, :p] = -mu @ CA
+        J[:, :p, d + T.size:] = -CA.T[None]
+        for k, i in enumerate(T):
+            sl = self.slices[i]
+            w, Gi = W[:, sl], self.G[sl]
+            gw = w @ Gi                                                   # (N, p) = G_i^T w_i
+            res[:, :p] += 2.0 * kap[:, k:k + 1] * gw
+            J[:, :p, :p] += 2.0 * kap[:, k, None, None] * (Gi.T @ Gi)[None]
+            J[:, :p, d + k] = 2.0 * gw
+            res[:, d + k] = t * t - np.einsum("nk,nk->n", w, w)
+            J[:, d + k, :p] = -2.0 * gw
+            J[:, d + k, p] = 2.0 * t
+        res[:, p] = 1.0 - 2.0 * t * kap.sum(axis=1)
+        J[:, p, p] = -2.0 * kap.sum(axis=1)
+        J[:, p, d:d + T.size] = -2.0 * t[:, None]
+        res[:, d + T.size:] = cu[:, A] + lam @ CA.T
+        J[:, d + T.size:, :p] = CA[None]
+        return res, J
+
+    # ----- fallback and entry point ----------------------------------------------------
+    def _clarabel(self):
+        """Clarabel (module, scipy.sparse, settings), for the directions whose admissible
+        set has no interior or whose polish was not accepted."""
+        if self._conic is None:
+            import clarabel
+            from scipy import sparse
+            st = clarabel.DefaultSettings()
+            st.verbose = False
+            st.tol_gap_abs = st.tol_gap_rel = st.tol_feas = 1e-10
+            st.max_iter = 200
+            self._conic = (clarabel, sparse, st)
+        return self._conic
+
+    def _solve_one(self, d: np.ndarray) -> tuple[float, np.ndarray]:
+        """(s*, lam*) of max s s.t. C lam + K F0 d s >= 0, ||A_i d s + G_i lam|| <= 1, for
+        one direction d (3,)."""
+        cl, sp, settings = self._clarabel()
+        nx = 1 + self.p
+        rows = [np.hstack([-(self.KF0 @ d)[:, None], -self.C])]
+        b = [np.zeros(self.C.shape[0])]
+        cones = [cl.NonnegativeConeT(self.C.shape[0])]
+        for sl in self.slices:
+            blk = np.hstack([(self.A[sl] @ d)[:, None], self.G[sl]])
+            rows.append(np.vstack([np.zeros((1, nx)), -blk]))
+            b.append(np.concatenate([[1.0], np.zeros(blk.shape[0])]))
+            cones.append(cl.SecondOrderConeT(blk.shape[0] + 1))
+        q = np.zeros(nx)
+        q[0] = -1.0
+        sol = cl.DefaultSolver(sp.csc_matrix((nx, nx)), q, sp.csc_matrix(np.vstack(rows)),
+                               np.concatenate(b), cones, settings).solve()
+        x = np.asarray(sol.x)
+        return max(float(x[0]), 0.0), x[1:]
+
+    def __call__(self, U: np.ndarray, *, details: bool = True) -> Selection:
+        """t*(u), the forces and torques at directions U (N, 3) (always computed: the
+        polish needs them), and the active-set codes as piece keys (module doc)."""
+        s = self.system
+        n = U.shape[0]
+        F = np.zeros((n, 2 * s.m))
+        piece = np.full(n, -1, dtype=np.int64)
+        ok = self.feasible(U)
+        idx = np.flatnonzero(ok)
+        if idx.size:
+            Uf = U[idx]
+            cu, a = Uf @ self.KF0.T, Uf @ self.A.T
+            lam, sig = self._interior_point(cu)
+            inner = np.flatnonzero(sig > self.INTERIOR_RTOL * (1.0 + np.abs(cu).max(axis=1)))
+            code = np.full(idx.size, -1, dtype=np.int64)
+            if inner.size:
+                x, k0, thr, conv = self._ipm(a[inner], cu[inner])
+                first = self._complementary_set(a[inner], cu[inner], x, k0)
+                lam_p, polished, code_p = self._polish(a[inner], cu[inner], x, k0, thr, first)
+                # the piece code: the interior point's active set (one rule for every
+                # converged direction, polished or not: a code that changed with the polish's
+                # corrections next to a kink would make switches that are not there), else
+                # the polish's; neither (rounding, a thin admissible set): Clarabel below
+                bits = 1 << np.arange(first.shape[1], dtype=np.int64)
+                lam[inner] = lam_p                   # x's lam where not polished
+                code[inner] = np.where(conv, first.astype(np.int64) @ bits,
+                                       np.where(polished, code_p, -1))
+            # the rest (no interior, or the interior-point method did not converge):
+            # Clarabel, then the same polish from its solution, whose slacks separate
+            # the active set clearly (threshold 1e-5)
+            rest = np.flatnonzero(code == -1)
+            xs = np.zeros((rest.size, self.p + 1))
+            for j, k in enumerate(rest):
+                sk, lk = self._solve_one(Uf[k])
+                xs[j] = np.append(lk / sk, 1.0 / sk) if sk > 0 else np.nan
+                if sk > 0:
+                    lam[k] = lk / sk
+                else:
+                    ok[idx[k]] = False
+            good = np.all(np.isfinite(xs), axis=1)
+            if good.any():
+                r = rest[good]
+                _, sr, lr = self._residuals(a[r], cu[r], xs[good])
+                with np.errstate(all="ignore"):     # central-path multipliers at gap 1e-10 t
+                    tau = self.nu / (xs[good, -1] * 1e-10)
+                    k0 = np.hstack([1.0 / (tau[:, None] * sr), 1.0 / (tau[:, None] * lr)])
+                    lam_p, polished, code_p = self._polish(a[r], cu[r], xs[good], k0,
+                                                           np.full(r.size, 1e-5))
+                lam[r[polished]] = lam_p[polished]
+                code[r] = np.where(polished, code_p, UNKNOWN_SET)  # the solver's own solution
+            F[idx] = Uf @ self.F0.T + lam @ self.N.T
+            # the rest of the fallback's directions (no finite solution) are either
+            # infeasible (ok False, key -1 below) or keep the fallback's own point
+            piece[idx] = np.where(code == -1, UNKNOWN_SET, code)
+        F[~ok] = 0.0
+        W = s.torques(U, F)
+        # one smooth piece per active set; the label map is "opt"
+        return self._selection(ok=ok, piece=piece, forces=F, torques=W,
+                               norm=np.where(ok, s.norm(W), np.inf))
