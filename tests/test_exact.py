@@ -244,3 +244,33 @@ def test_frictionless_contacts_l2_per_robot_three_robots(monkeypatch, frictionle
         if frictionless == 3 and policy == "optimal_wrench":
             assert Case(spec)._solver.p == 0
     assert len(calls) <= 0.1 * n_dirs
+
+
+@pytest.mark.parametrize("norm", ["l2_per_robot", "linf"])
+def test_piece_keys_are_a_function_of_the_direction(norm):
+    """The piece key of a direction does not depend on what was evaluated before or next to
+    it: three robots, the keys of a set of directions, evaluated first on a fresh case, equal
+    those of the same directions shuffled, after other directions, on another case. Under
+    l2_per_robot the key is the optimum's active set: its robot bits are the robots whose
+    weighted torque norm is the maximum at the boundary point (checked where the norms are
+    clearly tied or clearly apart)."""
+    rng = np.random.default_rng(21)
+    spec = S.random_spec(rng, m=3, n_links=(2, 3), policy="optimal_force", torque_norm=norm)
+    U = S.unit_dirs(rng, 400)
+    first = Case(spec).piece_key(U)
+    case = Case(spec)
+    case.piece_key(S.unit_dirs(rng, 700))
+    perm = rng.permutation(len(U))
+    np.testing.assert_array_equal(case.piece_key(U[perm]), first[perm])
+    if norm != "l2_per_robot":
+        return
+    bd = case.boundary(U)
+    norms = np.column_stack([S.robot_torque_norms(spec, bd.point[k], bd.forces[k], "l2")
+                             for k in range(len(U))]).T                       # (N, m)
+    ok = first >= 0
+    assert ok.sum() > 100
+    tight = norms >= norms.max(axis=1, keepdims=True) * (1 - 1e-7)
+    loose = norms <= norms.max(axis=1, keepdims=True) * (1 - 1e-3)
+    bits = (first[:, None] >> np.arange(spec.m)) & 1
+    assert np.all(bits[ok[:, None] & tight] == 1)
+    assert np.all(bits[ok[:, None] & loose] == 0)

@@ -13,7 +13,7 @@ from functools import cached_property
 
 import numpy as np
 
-from pipeline.mechanics.regions import ZERO_FORCE, RegionArc, region_arcs, region_boundaries_deg, region_labels
+from pipeline.mechanics.regions import RegionArc, region_arcs, region_boundaries_deg, region_labels
 from pipeline.mechanics.sets import (ellipsoid_volume_by_meridians, integrate_arcs,
                                      locate_switches, sphere_integral)
 from pipeline.mechanics.spec import PAPER_POLICIES, CaseSpec

@@ -1,4 +1,5 @@
-"""Force-distribution policies as finite sets of linear force maps (method.md section 5).
+"""Force-distribution policies as finite sets of linear force maps (method.md section 5):
+the maps and the stages that say which rule applies where; selection.py applies them.
 
 Every policy used here realises, at each direction u, one of finitely many linear force maps
 F = phi u (phi of shape (2m, 3), stacked forces f_1x, f_1y, f_2x, ...), chosen by a rule:
@@ -29,7 +30,13 @@ equality-constrained minimiser for its active set, and for each candidate active
 
 So ``optimal_*`` = all these maps with rule ``best`` (the feasible candidate of least norm is the
 QP optimum), and ``min_squeeze`` = the same wrench-balance maps with rule ``least_squeeze``
-(an LP face's torque-least point is one of these candidates).
+(an LP face's torque-least point is one of these candidates). The other exact policies
+(``linf``, ``l2_per_robot``) are not a finite set of maps: exact/.
+
+Where a new term goes: a bias (E F = b u + b0, w = T u + w0 + S F) makes every map affine,
+F = phi u + f0 (f0 from the same KKT system with b0 and w0 on the right), so a ForceMap gains
+an offset and its admissibility rows a constant; the paper classes follow Q = m0 (a - g).
+Spatial systems: phi (3m, 6), K from pyramid cones; the classes stay planar.
 """
 from __future__ import annotations
 

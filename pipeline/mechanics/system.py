@@ -13,6 +13,14 @@ so the weighted torques are affine in the null-space motion z_i:
 For the l2 norms the best z_i is an orthogonal projection, w_i = P_i (T_i u + S_i f_i) with
 P_i = I - H_i H_i^+. For linf it is a Chebyshev (minimax) problem solved exactly by
 :func:`chebyshev`. Units: u in (m/s^2, m/s^2, rad/s^2), f in N, w dimensionless.
+
+The balance E F = b u (:meth:`System.balance_matrix`) is solved once for all directions:
+F = F0 u + N lam (:func:`parametrise`), the form every policy and exact solver starts from.
+
+Where a new term goes: bias terms (gravity, velocity; method-bias-spatial.md 1) are the
+constant parts w0_i = D_i (h_i + M_i J_i^+ (c_i - Jdot_i qd_i)) (next to T) and b0 (next to b, then
+F = F0 u + f0 + N lam, f0 = E^+ b0, a field of :class:`Parametrisation`); a spatial system
+changes the shapes only: u (6,), f_i (3,), B_i = [I_3, -[p_i]x], T (nw, 6), S (nw, 3m).
 """
 from __future__ import annotations
 
