@@ -5,6 +5,11 @@
 homogeneous of degree -1; for unit d it is the distance to the boundary in m/s^2 / rad/s^2
 units), the boundary details, the pieces and region arcs of the alpha = 0 section with their
 areas, the section's area, the 3-D volume and the radii along +-alpha.
+
+Without bias terms every policy's norm at s d is s times its norm at d, so r(d) = 1 / norm(d)
+(:meth:`Case.radius`); with a bias (method-bias-spatial.md 1) r(d) becomes the first exit
+along the ray, which the selection (selection.py) and each exact solver (exact/) must
+answer themselves, and :meth:`Case.radius` takes it from them instead of 1 / norm.
 """
 from __future__ import annotations
 
