@@ -1,4 +1,5 @@
-"""Force-distribution policies as finite sets of linear force maps (method.md section 5).
+"""Force-distribution policies as finite sets of linear force maps (method.md section 5):
+the maps and the stages that say which rule applies where; selection.py applies them.
 
 Every policy used here realises, at each direction u, one of finitely many linear force maps
 F = phi u (phi of shape (2m, 3), stacked forces f_1x, f_1y, f_2x, ...), chosen by a rule:
@@ -29,7 +30,13 @@ equality-constrained minimiser for its active set, and for each candidate active
 
 So ``optimal_*`` = all these maps with rule ``best`` (the feasible candidate of least norm is the
 QP optimum), and ``min_squeeze`` = the same wrench-balance maps with rule ``least_squeeze``
-(an LP face's torque-least point is one of these candidates).
+(an LP face's torque-least point is one of these candidates). The other exact policies
+(``linf``, ``l2_per_robot``) are not a finite set of maps: exact/.
+
+Where a new term goes: a bias (E F = b u + b0, w = T u + w0 + S F) makes every map affine,
+F = phi u + f0 (f0 from the same KKT system with b0 and w0 on the right), so a ForceMap gains
+an offset and its admissibility rows a constant; the paper classes follow Q = m0 (a - g).
+Spatial systems: phi (3m, 6), K from pyramid cones; the classes stay planar.
 """
 from __future__ import annotations
 
@@ -39,7 +46,7 @@ from itertools import combinations
 import numpy as np
 
 from pipeline.mechanics.contacts import in_cone
-from pipeline.mechanics.system import System, null_basis
+from pipeline.mechanics.system import System, parametrise
 
 
 @dataclass(frozen=True)
@@ -142,11 +149,8 @@ def class_c_maps(system: System) -> list[ForceMap]:
 
 def active_set_maps(system: System, *, balance: str, klass: str) -> list[ForceMap]:
     """The l2-optimal force map of every candidate active set (see module doc)."""
-    E, b = system.balance_matrix(balance)
-    F0 = np.linalg.pinv(E) @ b
-    N = null_basis(E)
-    p = N.shape[1]
-    K, _ = system.cone_rows
+    par = parametrise(system, balance)
+    F0, N, K, p = par.F0, par.N, par.K, par.p
     A = system.torque_map_l2(F0)
     G = np.vstack([system.P[i] @ (system.S @ N)[sl] for i, sl in enumerate(system.slices)])
     C = K @ N
@@ -189,249 +193,3 @@ def policy_stages(system: System) -> list[Stage]:
         return [Stage("all", active_set_maps(system, balance="wrench", klass="squeeze"), "least_squeeze")]
     balance = "force" if pol == "optimal_force" else "wrench"
     return [Stage("all", active_set_maps(system, balance=balance, klass="opt"), "best")]
-
-
-@dataclass
-class Selection:
-    """The realised force map at each of N directions.
-
-    Attributes: index (N,) int into ``maps`` (-1: no admissible map, radius 0),
-    forces (N, 2m) N and torques (N, nw) per unit direction (None when not requested),
-    norm (N,) torque norm of the unit-scaled direction (inf where inadmissible), maps.
-    """
-
-    index: np.ndarray
-    forces: np.ndarray | None
-    torques: np.ndarray | None
-    norm: np.ndarray
-    maps: list[ForceMap]
-
-
-SQUEEZE_RTOL = 1e-9
-ADMISSIBLE_TOL = 1e-10
-
-
-def monomials(ut: np.ndarray) -> np.ndarray:
-    """(6, n) monomials [x^2, y^2, a^2, 2xy, 2xa, 2ya] of directions ut = (x, y, a) (3, n):
-    u^T Q u = q(Q) @ mono for q from :func:`quad_coeffs`."""
-    out = np.empty((6, ut.shape[1]))
-    np.multiply(ut, ut, out=out[:3])
-    np.multiply(ut[0], ut[1], out=out[3])
-    np.multiply(ut[0], ut[2], out=out[4])
-    np.multiply(ut[1], ut[2], out=out[5])
-    out[3:] *= 2.0
-    return out
-
-
-def quad_coeffs(Q: np.ndarray) -> np.ndarray:
-    """Coefficients (6,) of u^T Q u in :func:`monomials` for a symmetric Q (3, 3)."""
-    return np.array([Q[0, 0], Q[1, 1], Q[2, 2], Q[0, 1], Q[0, 2], Q[1, 2]])
-
-
-def quad_matrix(q: np.ndarray) -> np.ndarray:
-    """The symmetric Q (3, 3) of coefficients q (6,) from :func:`quad_coeffs`."""
-    return np.array([[q[0], q[3], q[4]], [q[3], q[1], q[5]], [q[4], q[5], q[2]]])
-
-
-@dataclass
-class CompiledStage:
-    """A stage's maps as stacked arrays for vectorised evaluation.
-
-    adm (c, r, 3): unit rows; map c is admissible at u iff adm[c] @ u >= -tol |u|.
-    quad (c, 6) or per-robot (m, c, 6): torque norm^2 as a quadratic form (l2 norms),
-    coefficients of :func:`monomials`.
-    lin (c, nw, 3): torque maps for linf with non-redundant arms. squeeze (c, 3).
-    """
-
-    stage: Stage
-    offset: int
-    adm: np.ndarray
-    quad: np.ndarray | None
-    quad_robot: np.ndarray | None
-    lin: np.ndarray | None
-    squeeze: np.ndarray
-    adm_rows: np.ndarray | None = None        # (r c, 3): block j holds row j of every map
-
-
-def compile_stage(system: System, stage: Stage, offset: int) -> CompiledStage:
-    K, _ = system.cone_rows
-    rows = []
-    for mp in stage.maps:
-        r = np.vstack([K @ mp.phi, mp.guard])
-        nr = np.linalg.norm(r, axis=1)
-        # a row that vanishes identically (an active constraint of this map) is always met
-        live = nr > 1e-12 * max(1.0, system.m0, float(nr.max(initial=0.0)))
-        rows.append(np.where(live[:, None], r / np.where(live, nr, 1.0)[:, None], 0.0))
-    rmax = max((len(r) for r in rows), default=0)
-    adm = np.zeros((len(rows), rmax, 3))
-    for k, r in enumerate(rows):
-        adm[k, :len(r)] = r
-    norm = system.spec.torque_norm
-    quad = quad_robot = lin = None
-    redundant = any(h.shape[1] for h in system.H)
-    if norm in ("l2", "l2_per_robot"):
-        Ws = [system.torque_map_l2(mp.phi) for mp in stage.maps]
-        if norm == "l2":
-            quad = np.array([quad_coeffs(W.T @ W) for W in Ws]).reshape(-1, 6)
-        else:
-            # (m, c, 6); built with an explicit shape so that a stage without maps (c = 0) works
-            quad_robot = np.zeros((system.m, len(Ws), 6))
-            for i, sl in enumerate(system.slices):
-                for k, W in enumerate(Ws):
-                    quad_robot[i, k] = quad_coeffs(W[sl].T @ W[sl])
-    elif not redundant:
-        lin = np.array([system.T + system.S @ mp.phi for mp in stage.maps]).reshape(-1, system.nw, 3)
-    normals = np.concatenate([c.normal for c in system.contacts])
-    squeeze = np.array([normals @ mp.phi for mp in stage.maps]).reshape(-1, 3)
-    c, r = adm.shape[:2]
-    # row j of every map stacked: adm_rows @ ut is (r c, n), block j = row j of all maps
-    adm_rows = adm.transpose(1, 0, 2).reshape(r * c, 3).copy() if r else None
-    return CompiledStage(stage, offset, adm, quad, quad_robot, lin, squeeze, adm_rows)
-
-
-def compile_stages(system: System, stages: list[Stage]) -> list[CompiledStage]:
-    out, off = [], 0
-    for st in stages:
-        out.append(compile_stage(system, st, off))
-        off += len(st.maps)
-    return out
-
-
-BLOCK = 4096   # directions per evaluation block: a stage's (rows, BLOCK) arrays stay in cache
-
-
-def _stage_norms(system: System, cs: CompiledStage, ut: np.ndarray, mono: np.ndarray) -> np.ndarray:
-    """Squared torque norm (c, n) of every map of the stage at directions ut (3, n);
-    ``mono`` (6, n) = monomials of ut."""
-    if cs.quad is not None:
-        return cs.quad @ mono
-    if cs.quad_robot is not None:
-        out = cs.quad_robot[0] @ mono
-        for q in cs.quad_robot[1:]:
-            np.maximum(out, q @ mono, out=out)
-        return out
-    if cs.lin is not None:
-        c, w = cs.lin.shape[:2]
-        t = np.abs(cs.lin.reshape(c * w, 3) @ ut).reshape(c, w, -1).max(axis=1)
-        return np.multiply(t, t, out=t)
-    u = ut.T
-    out = np.empty((len(cs.stage.maps), ut.shape[1]))
-    for k, mp in enumerate(cs.stage.maps):
-        out[k] = system.norm(system.torques(u, u @ mp.phi.T)) ** 2
-    return out
-
-
-def _least_row(values: np.ndarray, c: int) -> np.ndarray:
-    """(c, n): the least admissibility row of each of the c maps; ``values`` (r c, n) holds
-    row j of every map in block j, so this is r - 1 elementwise minima of (c, n) blocks."""
-    if values.shape[0] == c:
-        return values
-    low = np.minimum(values[:c], values[c:2 * c])
-    for j in range(2 * c, values.shape[0], c):
-        np.minimum(low, values[j:j + c], out=low)
-    return low
-
-
-def _first_min(key: np.ndarray, best: np.ndarray) -> np.ndarray:
-    """(n,) index of the first row of key (c, n) equal to its column minimum ``best``
-    (-1 where best is inf): argmin along axis 0 without transposing the block."""
-    idx = np.zeros(key.shape[1], int)
-    for k in range(key.shape[0] - 1, 0, -1):
-        idx[key[k] == best] = k
-    idx[best == np.inf] = -1
-    return idx
-
-
-def _scopes(system: System, ut: np.ndarray, unorm: np.ndarray) -> dict:
-    """Boolean (n,) masks of the stage scopes at directions ut (3, n)."""
-    rho = np.hypot(ut[0], ut[1])                               # |(ax, ay)|
-    zero = rho <= 1e-12 * unorm
-    K, per = system.force_cone_rows                            # rows per contact
-    kq = K @ ut[:2]                                            # sign only: m0 > 0
-    qtol = -ADMISSIBLE_TOL * rho
-    incone = np.zeros(ut.shape[1], bool)
-    off = 0
-    for r in per:
-        incone |= kq[off:off + r].min(axis=0) >= qtol
-        off += r
-    return {"all": None, "zero": zero, "in_cone": ~zero & incone, "outside": ~zero & ~incone}
-
-
-def _select_block(system: System, compiled: list[CompiledStage], ut: np.ndarray, *,
-                  with_index: bool = True):
-    """(index, norm^2), both (n,), of the policy at the directions ut (3, n); index None
-    unless ``with_index``."""
-    n = ut.shape[1]
-    mono = monomials(ut)
-    unorm = np.sqrt(mono[0] + mono[1] + mono[2])
-    tol = ADMISSIBLE_TOL * unorm
-    scoped = any(cs.stage.scope != "all" for cs in compiled)
-    scopes = _scopes(system, ut, unorm) if scoped else {"all": None}
-    index = np.full(n, -1) if with_index else None
-    norm2 = np.full(n, np.inf)
-    for cs in compiled:
-        st = cs.stage
-        scope = scopes[st.scope]
-        if not st.maps or (scope is not None and not scope.any()):
-            continue
-        c = len(st.maps)
-        nm = _stage_norms(system, cs, ut, mono)
-        if cs.adm_rows is not None:                  # inadmissible maps: norm inf
-            low = _least_row(cs.adm_rows @ ut, c)
-            low += tol
-            nm = np.where(low < 0.0, np.inf, nm)
-        if st.rule == "best":
-            key = nm
-        else:
-            sq = np.where(nm == np.inf, np.inf, cs.squeeze @ ut)
-            smin = sq.min(axis=0)
-            stol = SQUEEZE_RTOL * (np.abs(np.where(np.isfinite(smin), smin, 0.0)) + system.m0 * unorm)
-            with np.errstate(invalid="ignore"):
-                tie = sq <= smin + stol
-            key = np.where(tie, nm, np.inf)
-        best = key.min(axis=0)
-        if scope is None:
-            norm2 = best
-        else:
-            np.copyto(norm2, best, where=scope)
-        if with_index:
-            k = _first_min(key, best)
-            chosen = np.where(k >= 0, cs.offset + k, -1)
-            if scope is None:
-                index = chosen
-            else:
-                np.copyto(index, chosen, where=scope)
-    return index, norm2
-
-
-def select(system: System, compiled: list[CompiledStage], U: np.ndarray, *,
-           details: bool = True, with_index: bool = True) -> Selection:
-    """Apply the policy's compiled stages to directions U (N, 3).
-
-    The directions are taken in blocks of ``BLOCK``, each as a (3, n) array, so that every
-    map's norms and admissibility rows are contiguous (c, n) arrays. Every stage is
-    evaluated on the whole block (a few matrix products) and its result kept where the
-    direction is in the stage's scope. With ``details`` the forces and weighted torques of
-    the chosen map are returned too; without ``with_index`` (and details) only the norm is
-    (index None), which saves the argmin.
-    """
-    U = np.asarray(U, float)
-    n = U.shape[0]
-    with_index = with_index or details
-    index = np.empty(n, int) if with_index else None
-    norm2 = np.empty(n)
-    for s in range(0, n, BLOCK):
-        ut = np.ascontiguousarray(U[s:s + BLOCK].T)
-        k, norm2[s:s + BLOCK] = _select_block(system, compiled, ut, with_index=with_index)
-        if with_index:
-            index[s:s + BLOCK] = k
-    norm = np.sqrt(np.maximum(norm2, 0.0))
-    maps = [mp for cs in compiled for mp in cs.stage.maps]
-    forces = torques = None
-    if details:
-        phis = np.array([mp.phi for mp in maps]) if maps else np.zeros((0, 2 * system.m, 3))
-        forces = np.zeros((n, 2 * system.m))
-        has = index >= 0
-        forces[has] = np.einsum("nfj,nj->nf", phis[index[has]], U[has])
-        torques = system.torques(U, forces)
-    return Selection(index, forces, torques, norm, maps)
