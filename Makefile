@@ -10,7 +10,7 @@ DATA   ?= data/paper
 WORKERS ?= 2
 
 .DEFAULT_GOAL := help
-.PHONY: help env test sweep report validate bench clean
+.PHONY: help env test lint sweep report validate bench clean
 
 help:  ## list the targets
 	@awk 'BEGIN{FS=":.*## "} /^[a-zA-Z_-]+:.*## /{printf "  %-10s %s\n", $$1, $$2}' $(MAKEFILE_LIST)
@@ -28,8 +28,11 @@ $(TSTAMP): $(STAMP)
 
 env: $(STAMP)  ## create .venv with the runtime dependencies only (what sweep/report/validate need)
 
-test: $(TSTAMP)  ## run the test suite (adds the test tools to .venv if needed)
+test: lint  ## run ruff, then the test suite (adds the test tools to .venv if needed)
 	$(PY) -m pytest -n 2 tests
+
+lint: $(TSTAMP)  ## ruff check of the whole tree (rules in pyproject.toml)
+	$(VENV)/bin/ruff check .
 
 sweep: $(STAMP)  ## run the sweep of CONFIG (default configs/paper.yaml), then its report
 	$(PY) -m pipeline sweep $(CONFIG) --workers $(WORKERS)

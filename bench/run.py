@@ -21,7 +21,8 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from bench import common, monitor, radial, throughput, memory as memory_bench  # noqa: E402
+from bench import common, monitor, radial, throughput  # noqa: E402
+from bench import memory as memory_bench  # noqa: E402
 from bench.common import fmt_rate  # noqa: E402
 
 PARTS = ("radial", "reference", "sweep", "memory")

@@ -85,6 +85,7 @@ def run_cli(config: Path, out: Path, *, workers: int, timeout: float | None = No
 
 def _read_batches(data: Path) -> list[dict]:
     import pyarrow.parquet as pq
+
     from pipeline.storage.schema import TABLES
 
     parts = sorted((data / "cases.parquet").glob("part-*.parquet"))
@@ -105,6 +106,7 @@ def parquet_floor(batches: list[dict], n_cases: int, workdir: Path, *, repeats: 
     fsync or rename, and encoded into memory only (``pa.BufferOutputStream``)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
+
     from pipeline.storage.parquet import DatasetWriter
     from pipeline.storage.schema import TABLES
 
@@ -179,7 +181,7 @@ def profile_sweep(config: Path, out: Path, *, top: int = 25) -> dict:
 
     def entries(key):
         rows = []
-        for (fn, line, name), (cc, nc, tt, ct, _) in st.stats.items():
+        for (fn, line, name), (_cc, nc, tt, ct, _) in st.stats.items():
             short = fn
             for root in (str(ROOT) + "/", str(Path(sys.prefix)) + "/"):
                 short = short.replace(root, "")

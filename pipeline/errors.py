@@ -56,12 +56,12 @@ class ConfigError(InputError):
                     msg += f" (did you mean '{near[0]}'?)"
         return msg
 
-    def with_source(self, source: str) -> "ConfigError":
+    def with_source(self, source: str) -> ConfigError:
         """Return a copy of this error that names ``source`` (a file path)."""
         return ConfigError(self.key, self.problem, expected=self.expected,
                            choices=self.choices, source=source, got=self.got)
 
-    def with_prefix(self, prefix: str) -> "ConfigError":
+    def with_prefix(self, prefix: str) -> ConfigError:
         """Return a copy whose key is prefixed by ``prefix`` (a dotted path)."""
         key = f"{prefix}.{self.key}" if self.key else prefix
         return ConfigError(key, self.problem, expected=self.expected,

@@ -386,7 +386,6 @@ class ExactReference:
         self.qp = cp.Problem(cp.Minimize(t), cons2)
 
     def _balance(self, F, u):
-        cp = self.cp
         spec = self.spec
         cons = [sum(F) == spec.object_mass * u[:2]]
         if self.balance == "wrench":

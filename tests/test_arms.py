@@ -5,9 +5,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
-
 import systems as S
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
 from pipeline.errors import SingularArmError
 from pipeline.mechanics.arms import arm_state
 from pipeline.mechanics.case import Case

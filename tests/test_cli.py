@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-
 import systems as S
+
 from pipeline import cli
 
 ROOT = Path(__file__).resolve().parents[1]

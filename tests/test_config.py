@@ -7,10 +7,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import systems as S
 import yaml
 
 import pipeline
-import systems as S
 from pipeline.config import (
     case_id,
     config_hash,

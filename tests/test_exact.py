@@ -7,9 +7,10 @@ import dataclasses
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
-
 import systems as S
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
 from pipeline.mechanics.case import Case
 
 HSET = settings(max_examples=6, deadline=None)

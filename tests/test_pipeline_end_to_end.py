@@ -6,9 +6,9 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import systems as S
 
 import pipeline
-import systems as S
 from pipeline.config import load_sweep
 from pipeline.report import build_report
 from pipeline.sweep.runner import run_sweep

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
-
 import systems as S
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
 from pipeline.mechanics.case import Case
 
 HSET = settings(max_examples=25, deadline=None)

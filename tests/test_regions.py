@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import systems as S
 from hypothesis import given, settings
 
-import systems as S
 from pipeline.mechanics.case import Case
 
 ATOL = 1e-9
@@ -88,7 +88,7 @@ def test_random_region_arcs_match_independent_flags(spec):
             assert np.min(np.abs(((cand - x + 180) % 360) - 180)) < 1e-9
     assert sum(e - s for _, s, e in got) == pytest.approx(360.0, abs=1e-9)
     # label at interior points = label from the definition; neighbours differ
-    for k, (lab, s, e) in enumerate(got):
+    for lab, s, e in got:
         for frac in (0.1, 0.5, 0.9):
             assert lab == ref_label(spec, s + frac * (e - s))
     # maximal arcs: the flags of neighbouring arcs differ

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 import scipy.integrate
 import scipy.spatial
-
 import systems as S
+
 from pipeline.mechanics.case import Case
 
 

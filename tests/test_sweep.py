@@ -13,15 +13,15 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 import pytest
-
 import systems as S
+
 from pipeline.config import load_sweep, parse_sweep
 from pipeline.errors import DatasetError, SingularArmError
+from pipeline.mechanics import directions as dirs
 from pipeline.mechanics.case import Boundary, Piece
 from pipeline.storage import parquet as storage
 from pipeline.storage import read_table
 from pipeline.storage.schema import TABLES
-from pipeline.mechanics import directions as dirs
 from pipeline.sweep.runner import make_batches, run_sweep
 
 ROOT = Path(__file__).resolve().parents[1]

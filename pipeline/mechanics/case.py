@@ -18,14 +18,17 @@ from functools import cached_property
 
 import numpy as np
 
+from pipeline.mechanics import exact, selection
+from pipeline.mechanics import policies as pol
 from pipeline.mechanics.regions import RegionArc, region_arcs, region_boundaries_deg, region_labels
-from pipeline.mechanics.sets import (ellipsoid_volume_by_meridians, integrate_arcs,
-                                     locate_switches, sphere_integral)
+from pipeline.mechanics.sets import (
+    ellipsoid_volume_by_meridians,
+    integrate_arcs,
+    locate_switches,
+    sphere_integral,
+)
 from pipeline.mechanics.spec import PAPER_POLICIES, CaseSpec
 from pipeline.mechanics.system import System
-from pipeline.mechanics import policies as pol
-from pipeline.mechanics import selection
-from pipeline.mechanics import exact
 
 AREA_RTOL = 1e-12
 VOLUME_RTOL = 1e-4

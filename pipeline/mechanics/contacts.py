@@ -37,7 +37,7 @@ class Contact:
     mu: float
 
     @classmethod
-    def from_angle(cls, *, point, normal_deg: float, mu: float) -> "Contact":
+    def from_angle(cls, *, point, normal_deg: float, mu: float) -> Contact:
         a = np.deg2rad(normal_deg)
         return cls(np.asarray(point, float), np.array([np.cos(a), np.sin(a)]), float(mu))
 

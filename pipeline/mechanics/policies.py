@@ -189,7 +189,7 @@ def policy_stages(system: System) -> list[Stage]:
                    else Stage("outside", class_c_maps(system), "least_squeeze"))
         return [Stage("zero", [zero_map(system)], "best"),
                 Stage("in_cone", class_a_maps(system), "best"), outside]
+    balance = system.spec.balance
     if pol == "min_squeeze":
-        return [Stage("all", active_set_maps(system, balance="wrench", klass="squeeze"), "least_squeeze")]
-    balance = "force" if pol == "optimal_force" else "wrench"
+        return [Stage("all", active_set_maps(system, balance=balance, klass="squeeze"), "least_squeeze")]
     return [Stage("all", active_set_maps(system, balance=balance, klass="opt"), "best")]

@@ -66,7 +66,7 @@ class Parametrisation:
         return self.N.shape[1]
 
 
-def parametrise(system: "System", balance: str, *, equalities: bool = False) -> Parametrisation:
+def parametrise(system: System, balance: str, *, equalities: bool = False) -> Parametrisation:
     """Every F with E F = b u (``balance``: see :meth:`System.balance_matrix`) as
     F = F0 u + N lam, F0 = E^+ b, N = null(E), with R u = 0 the condition for such F to
     exist: R spans the rows of (I - E E^+) b. With ``equalities``, every pair of opposite

@@ -150,7 +150,7 @@ def case_figure(ds: LoadedDataset, case_id: str, fig_id: str | None = None, *,
                      bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.7))
             if lab not in seen_regions:
                 seen_regions.append(lab)
-        for i, n, lo, hi in cone_edges(spec):
+        for i, _n, lo, hi in cone_edges(spec):
             col = ROBOT_COLOURS[i % len(ROBOT_COLOURS)]
             for ang in (lo, hi):
                 axl.plot([0, 1.5 * R * math.cos(math.radians(ang))],

@@ -29,6 +29,7 @@ import pyarrow.parquet as pq
 
 from pipeline.config.plan import BACKENDS, PlannedCase, Samples, SweepConfig, config_hash
 from pipeline.errors import ConfigError, SingularArmError
+from pipeline.mechanics.directions import sample_directions
 from pipeline.mechanics.spec import CaseSpec
 from pipeline.storage.parquet import (
     DatasetWriter,
@@ -40,7 +41,6 @@ from pipeline.storage.parquet import (
     regions_table,
 )
 from pipeline.storage.schema import BOUNDARY_SCHEMA, REGIONS_SCHEMA, SUMMARY_KEYS, cases_schema
-from pipeline.mechanics.directions import sample_directions
 
 if TYPE_CHECKING:
     import numpy as np
