@@ -3,7 +3,8 @@
 The input shape (every key but ``robots`` optional; built-in defaults fill the rest)::
 
     name: case-I
-    object: {mass: 1.0, inertia: 0.1666666667}
+    object: {mass: 1.0, inertia: 0.1666666667}   # optional: velocity: [vx, vy, omega]
+    gravity: [0.0, -9.81]           # optional, m/s^2 in world axes (default [0, 0])
     policy: class_B                 # see pipeline.mechanics.spec.POLICIES
     torque_norm: l2                 # l2 | l2_per_robot | linf
     class_b_pusher: best            # best | 1 | 2  (ints accepted, stored as str)
@@ -40,7 +41,8 @@ from pipeline.mechanics.spec import (
 DEFAULT_OBJECT = {"mass": 1.0, "inertia": 1.0 / 6.0}
 #: applied under every system before validation (system values win)
 BUILTIN_DEFAULTS = {
-    "object": DEFAULT_OBJECT,
+    "object": {**DEFAULT_OBJECT, "velocity": [0.0, 0.0, 0.0]},
+    "gravity": [0.0, 0.0],
     "policy": "class_B",
     "torque_norm": "l2",
     "class_b_pusher": "best",
@@ -48,8 +50,8 @@ BUILTIN_DEFAULTS = {
 }
 #: top-level keys that set one option of the case (sweepable without a dotted path)
 OPTION_KEYS = ("policy", "torque_norm", "class_b_pusher", "class_b_squeeze", "mu")
-SYSTEM_KEYS = ("name", "object", "robots", "balance") + OPTION_KEYS
-OBJECT_KEYS = ("mass", "inertia")
+SYSTEM_KEYS = ("name", "object", "robots", "balance", "gravity") + OPTION_KEYS
+OBJECT_KEYS = ("mass", "inertia", "velocity")
 ROBOT_KEYS = ("links", "q_deg", "contact")
 LINK_KEYS = ("length", "mass", "com", "inertia", "torque_limit")
 CONTACT_KEYS = ("point", "normal_deg", "mu")
@@ -185,12 +187,16 @@ def check_mapping(value: object, key: str, *, source: str | None,
 
 # ---------------------------------------------------------------------------------- parts
 
-def _object(value: object, key: str, source: str | None) -> tuple[float, float]:
+def _object(value: object, key: str,
+            source: str | None) -> tuple[float, float, tuple[float, ...]]:
+    """Mass (> 0), inertia (> 0) and twist (vx, vy, omega) at the mass centre."""
     obj = check_mapping(value, key, source=source, allowed=OBJECT_KEYS, required=OBJECT_KEYS)
     mass = check_number(obj["mass"], join_key(key, "mass"), source=source, lower=0, strict=True)
     inertia = check_number(obj["inertia"], join_key(key, "inertia"), source=source, lower=0,
                            strict=True)
-    return mass, inertia
+    velocity = check_number_list(obj["velocity"], join_key(key, "velocity"), source=source,
+                                 length=3, what=" (vx, vy, omega) in m/s and rad/s")
+    return mass, inertia, velocity
 
 
 def _pusher(value: object, key: str, source: str | None) -> str:
@@ -324,7 +330,9 @@ def resolve_case(d: Mapping, *, source: str | None = None, key: str = "") -> Cas
     """
     check_mapping(d, key, source=source, allowed=SYSTEM_KEYS, required=("robots",))
     full = merge_defaults(BUILTIN_DEFAULTS, d)
-    mass, inertia = _object(full["object"], join_key(key, "object"), source)
+    mass, inertia, velocity = _object(full["object"], join_key(key, "object"), source)
+    gravity = check_number_list(full["gravity"], join_key(key, "gravity"), source=source,
+                                length=2, what=" (gx, gy) in m/s^2")
     policy = check_choice(full["policy"], join_key(key, "policy"), POLICIES, source=source)
     if "balance" in full:                      # optional: must agree with the policy's
         balance = check_choice(full["balance"], join_key(key, "balance"), BALANCES, source=source)
@@ -349,4 +357,5 @@ def resolve_case(d: Mapping, *, source: str | None = None, key: str = "") -> Cas
         class_b_squeeze=check_choice(full["class_b_squeeze"], join_key(key, "class_b_squeeze"),
                                      CLASS_B_SQUEEZES, source=source),
         name=_name(full.get("name", "system"), join_key(key, "name"), source),
+        gravity=gravity, object_velocity=velocity,
     )

@@ -7,6 +7,13 @@ centre. The base is translated so that the tip of the last link lies on the cont
 
 Pinocchio gives the joint-space mass matrix M(q) (CRBA) and the tip Jacobian J(q)
 (LOCAL_WORLD_ALIGNED frame, rows x and y), so the same code can later load URDF arms.
+
+Bias terms (method-bias-spatial.md section 1), when the object moves or gravity acts:
+:func:`point_velocity` and :func:`point_bias_acceleration` give the velocity and the
+velocity-dependent acceleration of the object point a tip sticks to, :func:`arm_bias` the
+arm's minimum-norm joint velocity qd, its bias torque h(q, qd) = C(q, qd) qd + G(q) and the
+tip's bias acceleration Jdot qd. World axes: planar (x, y), spatial (x, y, z); the
+base frame of every arm is aligned with the world (it is only translated).
 """
 from __future__ import annotations
 
@@ -15,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from pipeline.errors import SingularArmError
+from pipeline.errors import MechanicsError, SingularArmError
 from pipeline.mechanics.spec import RobotSpec
 
 #: an arm is singular when sigma_min(J) / sigma_max(J) falls below this
@@ -70,6 +77,67 @@ class ArmState:
         return self.jacobian.shape[1]
 
 
+@dataclass(frozen=True)
+class ArmBias:
+    """An arm's velocity-dependent and gravity terms at the analysed instant.
+
+    Attributes (d = 2 planar, 3 spatial; n joints):
+        joint_velocity: qd = J^+ v_tip (n,), rad/s: the minimum-norm joint velocity that
+            moves the tip with the object (no null-space motion).
+        bias_torque: h(q, qd) = C(q, qd) qd + G(q) (n,), N m: the joint torque at qdd = 0
+            with no contact force, gravity included (Pinocchio's rnea(q, qd, 0)).
+        tip_bias_acceleration: Jdot(q, qd) qd (d,), m/s^2: the tip's classical
+            acceleration at qdd = 0, world axes.
+    """
+
+    joint_velocity: np.ndarray
+    bias_torque: np.ndarray
+    tip_bias_acceleration: np.ndarray
+
+
+def _cross_planar(omega: float, r: np.ndarray) -> np.ndarray:
+    """omega e_z x r for a planar r = (r_x, r_y): omega (-r_y, r_x)."""
+    return omega * np.array([-r[1], r[0]])
+
+
+def _split_twist(point: np.ndarray, twist: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(v, omega) of a twist, checked against the point's dimension: planar point (2,)
+    with twist (3,) = (vx, vy, omega); spatial point (3,) with twist (6,) = (v, omega)."""
+    d = point.shape[0]
+    if (d, twist.shape[0]) not in ((2, 3), (3, 6)):
+        raise MechanicsError(f"a point of shape {point.shape} and a twist of shape "
+                             f"{twist.shape}; expected (2,) with (3,) (planar) or (3,) with "
+                             f"(6,) (spatial)")
+    return twist[:d], twist[d:]
+
+
+def point_velocity(point, twist) -> np.ndarray:
+    """Velocity v + omega x r of the body point r (m, from the mass centre), in m/s.
+
+    Planar: point (2,), twist (vx, vy, omega) -> (2,), omega x r = omega (-r_y, r_x).
+    Spatial: point (3,), twist (v (3,), omega (3,)) -> (3,).
+    """
+    point = np.asarray(point, float)
+    v, omega = _split_twist(point, np.asarray(twist, float))
+    if point.shape[0] == 2:
+        return v + _cross_planar(omega[0], point)
+    return v + np.cross(omega, point)
+
+
+def point_bias_acceleration(point, twist) -> np.ndarray:
+    """Velocity-dependent acceleration omega x (omega x r) of the body point r, m/s^2.
+
+    The point's acceleration is a + alpha x r + omega x (omega x r); this is its last term
+    (c_i of method-bias-spatial.md). Planar: -omega^2 r, point (2,), twist (3,) -> (2,).
+    Spatial: point (3,), twist (6,) -> (3,).
+    """
+    point = np.asarray(point, float)
+    _, omega = _split_twist(point, np.asarray(twist, float))
+    if point.shape[0] == 2:
+        return -omega[0] ** 2 * point
+    return np.cross(omega, np.cross(omega, point))
+
+
 def arm_state(robot: RobotSpec, *, index: int = 0) -> ArmState:
     """Build robot ``index``'s Pinocchio model and evaluate M, J and the base placement.
 
@@ -96,3 +164,37 @@ def arm_state(robot: RobotSpec, *, index: int = 0) -> ArmState:
             f"(singular values {sv.tolist()}); the arm cannot follow the object")
     return ArmState(mass_matrix=M, jacobian=J, base=base, joints=joints,
                     torque_limit=np.asarray(robot.torque_limit, float))
+
+
+def arm_bias(robot: RobotSpec, state: ArmState, *, tip_velocity, gravity) -> ArmBias:
+    """Robot ``robot``'s bias terms when its tip moves with ``tip_velocity`` under ``gravity``.
+
+    Args:
+        robot: the arm (its posture q_deg).
+        state: its :func:`arm_state` (the tip Jacobian J).
+        tip_velocity: v_tip (2,), m/s, world axes: the contact point's velocity
+            (:func:`point_velocity`).
+        gravity: g (2,), m/s^2, world axes (= base axes): acts on every link.
+
+    Returns:
+        :class:`ArmBias` with qd = J^+ v_tip; h = rnea(q, qd, 0) with the model's gravity
+        set to g, i.e. C(q, qd) qd + G(q) where G(q) = -sum_k m_k J_com,k^T g; and
+        Jdot qd = the tip's classical acceleration at (q, qd, qdd = 0) in world axes (from
+        Pinocchio's forwardKinematics(q, qd, 0) and getFrameClassicalAcceleration,
+        LOCAL_WORLD_ALIGNED: the spatial acceleration would lack the omega x v term).
+    """
+    model, tip = planar_arm_model(length=robot.length, mass=robot.mass,
+                                  com=robot.com, inertia=robot.inertia)
+    data = model.createData()
+    q = np.deg2rad(np.asarray(robot.q_deg, float))
+    d = state.jacobian.shape[0]
+    g = np.zeros(3)
+    g[:d] = np.asarray(gravity, float)
+    model.gravity = pin.Motion(g, np.zeros(3))
+    qd = np.linalg.pinv(state.jacobian) @ np.asarray(tip_velocity, float)
+    zero = np.zeros(model.nv)
+    h = pin.rnea(model, data, q, qd, zero).copy()
+    pin.forwardKinematics(model, data, q, qd, zero)
+    jdot_qd = pin.getFrameClassicalAcceleration(model, data, tip,
+                                                pin.LOCAL_WORLD_ALIGNED).linear[:d].copy()
+    return ArmBias(joint_velocity=qd, bias_torque=h, tip_bias_acceleration=jdot_qd)

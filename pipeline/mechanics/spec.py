@@ -69,6 +69,10 @@ class CaseSpec:
         class_b_pusher: one of :data:`CLASS_B_PUSHERS` (class_B only).
         class_b_squeeze: one of :data:`CLASS_B_SQUEEZES` (class_B only).
         name: the system's name (for messages and tables).
+        gravity: g acting on the object and on every link, world axes (m/s^2); planar
+            (gx, gy). Default 0.
+        object_velocity: the object's twist at its mass centre, linear then angular
+            (m/s, rad/s); planar (vx, vy, omega). Default 0.
     """
 
     robots: tuple[RobotSpec, ...]
@@ -79,6 +83,14 @@ class CaseSpec:
     class_b_pusher: str = "best"
     class_b_squeeze: str = "contact_line"
     name: str = "system"
+    gravity: tuple[float, ...] = (0.0, 0.0)
+    object_velocity: tuple[float, ...] = (0.0, 0.0, 0.0)
+
+    @property
+    def has_bias(self) -> bool:
+        """Whether gravity or the object's velocity is non-zero (method-bias-spatial.md
+        section 1): the torques are then affine, not linear, in u."""
+        return any(self.gravity) or any(self.object_velocity)
 
     @property
     def balance(self) -> str:
@@ -89,11 +101,16 @@ class CaseSpec:
         return len(self.robots)
 
     def to_dict(self) -> dict:
-        """The case in the YAML input shape (every default written out); round-trips
-        through :func:`pipeline.case_from_dict`."""
-        return {
+        """The case in the YAML input shape (every default written out, except that
+        ``gravity`` and ``object.velocity`` appear only when non-zero, so that a case
+        without bias terms keeps the dict, and so the case id, it had before they
+        existed); round-trips through :func:`pipeline.case_from_dict`."""
+        obj: dict = {"mass": self.object_mass, "inertia": self.object_inertia}
+        if any(self.object_velocity):
+            obj["velocity"] = list(self.object_velocity)
+        out = {
             "name": self.name,
-            "object": {"mass": self.object_mass, "inertia": self.object_inertia},
+            "object": obj,
             "policy": self.policy,
             "torque_norm": self.torque_norm,
             "class_b_pusher": self.class_b_pusher,
@@ -110,3 +127,6 @@ class CaseSpec:
                 for r in self.robots
             ],
         }
+        if any(self.gravity):
+            out["gravity"] = list(self.gravity)
+        return out

@@ -13,6 +13,19 @@ so the weighted torques are affine in the null-space motion z_i:
 For the l2 norms the best z_i is an orthogonal projection, w_i = P_i (T_i u + S_i f_i) with
 P_i = I - H_i H_i^+. For linf it is a Chebyshev (minimax) problem solved exactly by
 :func:`chebyshev`. Units: u in (m/s^2, m/s^2, rad/s^2), f in N, w dimensionless.
+
+Bias terms (method-bias-spatial.md section 1): with gravity g and the object's twist
+(v, omega), robot i's joints move with qd_i = J_i^+ (v + omega x p_i), its tip
+acceleration is B_i u + c_i with c_i = omega x (omega x p_i) (planar -omega^2 p_i), and
+
+    qdd_i = J_i^+ (B_i u + c_i - Jdot_i qd_i) + N_i z_i,   tau_i = M_i qdd_i + h_i + J_i^T f_i
+
+so w_i = T_i u + w0_i + S_i f_i + H_i z_i with the offset
+w0_i = D_i (M_i J_i^+ (c_i - Jdot_i qd_i) + h_i), h_i = C_i qd_i + G_i. The balance becomes
+E F = b u + b0 with b0 = -m0 g in the force rows (and 0 in the planar moment row, since
+omega x I0 omega = 0 in the plane). T, S, H, P do not change; without bias w0 = 0, b0 = 0.
+The methods below (torque_map_l2, torques, balance_matrix) are the homogeneous parts;
+the offsets are the data :attr:`System.w0` and :meth:`System.balance_offset`.
 """
 from __future__ import annotations
 
@@ -22,7 +35,8 @@ from itertools import combinations, product
 import numpy as np
 
 from pipeline.errors import ConfigError
-from pipeline.mechanics.arms import ArmState, arm_state
+from pipeline.mechanics.arms import (ArmBias, ArmState, arm_bias, arm_state,
+                                     point_bias_acceleration, point_velocity)
 from pipeline.mechanics.contacts import Contact
 from pipeline.mechanics.spec import CaseSpec
 
@@ -43,6 +57,12 @@ class System:
         m: number of robots.  nw: total number of joints.
         slices: slice of each robot's joints in the stacked torque vector.
         T (nw, 3), S (nw, 2m), H list of (n_i, k_i), P list of (n_i, n_i): see module doc.
+        has_bias: whether gravity or the object's velocity is non-zero.
+        gravity: g (2,), m/s^2.  object_velocity: (vx, vy, omega) (3,), m/s and rad/s.
+        w0: weighted-torque offset (nw,) at u = 0, F = 0, z = 0 (zeros without bias).
+        contact_velocity: v + omega x p_i per robot (m, 2), m/s.
+        contact_bias: c_i = omega x (omega x p_i) per robot (m, 2), m/s^2.
+        bias: ArmBias per robot (qd_i, h_i, Jdot_i qd_i); empty without bias.
     """
 
     def __init__(self, spec: CaseSpec):
@@ -68,6 +88,13 @@ class System:
         self.S = np.zeros((self.nw, 2 * self.m))
         self.H: list[np.ndarray] = []
         self.P: list[np.ndarray] = []
+        self.has_bias = spec.has_bias
+        self.gravity = np.asarray(spec.gravity, float)
+        self.object_velocity = np.asarray(spec.object_velocity, float)
+        self.w0 = np.zeros(self.nw)
+        self.contact_velocity = np.zeros((self.m, 2))
+        self.contact_bias = np.zeros((self.m, 2))
+        self.bias: list[ArmBias] = []
         for i, (arm, c) in enumerate(zip(self.arms, self.contacts)):
             B = np.array([[1.0, 0.0, -c.point[1]], [0.0, 1.0, c.point[0]]])
             D = np.diag(1.0 / arm.torque_limit)
@@ -79,6 +106,14 @@ class System:
             H = D @ M @ N
             self.H.append(H)
             self.P.append(np.eye(arm.n) - H @ np.linalg.pinv(H) if H.shape[1] else np.eye(arm.n))
+            if self.has_bias:       # skipped without bias: no new operation on that path
+                self.contact_velocity[i] = point_velocity(c.point, self.object_velocity)
+                self.contact_bias[i] = point_bias_acceleration(c.point, self.object_velocity)
+                bias = arm_bias(spec.robots[i], arm, tip_velocity=self.contact_velocity[i],
+                                gravity=self.gravity)
+                self.bias.append(bias)
+                self.w0[sl] = D @ (M @ (np.linalg.pinv(J) @ (
+                    self.contact_bias[i] - bias.tip_bias_acceleration)) + bias.bias_torque)
 
     # ----- balance ---------------------------------------------------------------------
     def balance_matrix(self, balance: str) -> tuple[np.ndarray, np.ndarray]:
@@ -94,6 +129,19 @@ class System:
             E = np.vstack([E, mom])
             b = self.I0
         return E, b
+
+    def balance_offset(self, balance: str) -> np.ndarray:
+        """b0 of the balance E F = b u + b0 (rows as :meth:`balance_matrix`), N or N m.
+
+        force:  sum_i f_i = m0 (a - g)        -> b0 = -m0 g                   (2,)
+        wrench: also sum_i p_i x f_i = J0 alpha -> b0 = (-m0 g, 0)            (3,)
+        (the planar moment row has no offset: omega x I0 omega = 0 in the plane).
+        Zeros without gravity.
+        """
+        b0 = -self.m0 * self.gravity
+        if balance == "wrench":
+            b0 = np.append(b0, 0.0)
+        return b0
 
     @cached_property
     def cone_rows(self) -> tuple[np.ndarray, np.ndarray]:
