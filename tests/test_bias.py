@@ -1,0 +1,444 @@
+"""Bias terms (gravity, object velocity), stage 1: the arm terms from Pinocchio against hand-written
+closed forms and finite differences, the System offsets, the config keys, and the conic reference
+of tests/bias_reference.py against Case (no bias) and the static two-contact hand case."""
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.optimize
+from hypothesis import assume, given, settings, strategies as st
+
+import bias_reference as R
+import pipeline
+import systems as S
+from pipeline import cli
+from pipeline.config import case_id, parse_sweep, resolve_case
+from pipeline.config.sweep import Samples
+from pipeline.errors import ConfigError
+from pipeline.mechanics.arms import arm_bias, arm_state, point_bias_acceleration, point_velocity
+from pipeline.mechanics.case import Case
+from pipeline.mechanics.system import System
+
+ROOT = Path(__file__).resolve().parents[1]
+HSET = settings(max_examples=30, deadline=None)
+G0 = 9.81
+
+
+@st.composite
+def arms(draw, n_min=2, n_max=4):
+    n = draw(st.integers(n_min, n_max))
+    fl = lambda lo, hi: st.floats(lo, hi, allow_nan=False)
+    length = [draw(fl(0.3, 1.5)) for _ in range(n)]
+    mass = [draw(fl(0.1, 3.0)) for _ in range(n)]
+    com = [l * draw(fl(0.0, 1.0)) for l in length]
+    inertia = [draw(fl(0.01, 0.5)) for _ in range(n)]
+    tmax = [draw(fl(0.2, 5.0)) for _ in range(n)]
+    q = [draw(fl(-179.0, 179.0)) for _ in range(n)]
+    sv = np.linalg.svd(S.jacobian(length, np.deg2rad(q)), compute_uv=False)
+    assume(sv[-1] / sv[0] > 1e-2)
+    point = (draw(fl(-1.0, 1.0)), draw(fl(-1.0, 1.0)))
+    return S.robot(q, point, draw(fl(-180, 180)), draw(fl(0, 1.5)), length=length, mass=mass,
+                   com=com, inertia=inertia, torque_limit=tmax)
+
+
+vec = lambda n, lim: st.lists(st.floats(-lim, lim, allow_nan=False), min_size=n, max_size=n)
+
+
+def christoffel_torque(r, qd, h=1e-5) -> np.ndarray:
+    """C(q, qd) qd = Mdot qd - 1/2 d/dq (qd^T M qd), by central differences of the
+    kinetic-energy mass matrix (tests/systems.py): Mdot = sum_j dM/dq_j qd_j."""
+    q = np.deg2rad(r.q_deg)
+    Mq = lambda x: S.mass_matrix_energy(r.length, r.mass, r.com, r.inertia, x)
+    dM = [(Mq(q + h * e) - Mq(q - h * e)) / (2 * h) for e in np.eye(len(q))]
+    Mdot = sum(d * v for d, v in zip(dM, qd))
+    return Mdot @ qd - 0.5 * np.array([qd @ d @ qd for d in dM])
+
+
+# =========================================================================== arm terms
+
+def test_gravity_torque_two_link_case_I_by_hand():
+    """Case I robot 1 (q = 90, -90: link 1 up, link 2 along +x), unit rods, g = (0, -g0):
+    link 2's mass centre moves with (-1, 1/2) q1dot + (0, 1/2) q2dot, link 1's horizontally,
+    so G = g0 (1/2, 1/2); robot 2 (q = 90, 90: link 2 along -x) mirrors it."""
+    spec = S.case_I_spec()
+    g = (0.0, -G0)
+    for r, want in zip(spec.robots, [(0.5 * G0, 0.5 * G0), (-0.5 * G0, -0.5 * G0)]):
+        np.testing.assert_allclose(R.gravity_torque(r, g), want, atol=1e-12)
+        b = arm_bias(r, arm_state(r), tip_velocity=np.zeros(2), gravity=g)
+        np.testing.assert_allclose(b.bias_torque, want, atol=1e-12)
+        np.testing.assert_array_equal(b.joint_velocity, 0.0)
+        np.testing.assert_allclose(b.tip_bias_acceleration, 0.0, atol=1e-15)
+
+
+@HSET
+@given(arms(n_min=2, n_max=3), vec(2, 12.0))
+def test_gravity_torque_is_com_jacobian_transpose_of_g(r, g):
+    """h(q, 0) = G(q) = -sum_k m_k J_com,k^T g (2- and 3-link arms), and the closed-form
+    mass-centre Jacobians are central differences of the mass-centre positions."""
+    b = arm_bias(r, arm_state(r), tip_velocity=np.zeros(2), gravity=g)
+    np.testing.assert_allclose(b.bias_torque, R.gravity_torque(r, g), rtol=1e-10, atol=1e-10)
+    # G is the gradient of the potential V = -sum m_k g . p_k
+    q = np.deg2rad(r.q_deg)
+    th = lambda x: S.abs_angles(x)
+
+    def V(x):
+        pos = S.joint_positions(r.length, x)[:-1]
+        dirs = np.column_stack([np.cos(th(x)), np.sin(th(x))])
+        com = pos + np.asarray(r.com)[:, None] * dirs
+        return -sum(m * np.dot(g, p) for m, p in zip(r.mass, com))
+
+    eps = 1e-6
+    grad = np.array([(V(q + eps * e) - V(q - eps * e)) / (2 * eps) for e in np.eye(len(q))])
+    np.testing.assert_allclose(b.bias_torque, grad, atol=1e-7 * (1 + np.abs(grad).max()))
+
+
+@HSET
+@given(arms(), vec(2, 2.0))
+def test_jdot_qd_is_derivative_of_jacobian_along_the_motion(r, v_tip):
+    """Jdot qd = d/dt [J(q + t qd) qd] at t = 0 (central differences of the analytic
+    Jacobian), and the closed form -sum_i l_i w_i^2 e(th_i)."""
+    state = arm_state(r)
+    b = arm_bias(r, state, tip_velocity=v_tip, gravity=(0.0, 0.0))
+    qd = b.joint_velocity
+    q = np.deg2rad(r.q_deg)
+    h = 1e-5
+    fd = (S.jacobian(r.length, q + h * qd) @ qd - S.jacobian(r.length, q - h * qd) @ qd) / (2 * h)
+    scale = 1 + np.abs(fd).max()
+    np.testing.assert_allclose(b.tip_bias_acceleration, fd, atol=1e-7 * scale)
+    np.testing.assert_allclose(b.tip_bias_acceleration, R.tip_bias_acceleration(r.length, q, qd),
+                               rtol=1e-10, atol=1e-12 * scale)
+    # the tip's second derivative along q(t) = q + t qd is Jdot qd (qdd = 0)
+    p = lambda t: S.tip_position(r.length, q + t * qd)
+    h2 = 1e-4
+    np.testing.assert_allclose(b.tip_bias_acceleration, (p(h2) - 2 * p(0) + p(-h2)) / h2 ** 2,
+                               atol=1e-5 * scale)
+
+
+@HSET
+@given(arms(), vec(2, 2.0))
+def test_coriolis_torque_is_christoffel_form_of_mass_matrix(r, v_tip):
+    """h(q, qd) with g = 0 is C(q, qd) qd = Mdot qd - 1/2 d/dq (qd^T M qd), from finite
+    differences of the kinetic-energy mass matrix; and the closed form sum_k m_k J_k^T Jdot_k qd."""
+    b = arm_bias(r, arm_state(r), tip_velocity=v_tip, gravity=(0.0, 0.0))
+    ref = christoffel_torque(r, b.joint_velocity)
+    scale = 1 + np.abs(ref).max()
+    np.testing.assert_allclose(b.bias_torque, ref, atol=1e-7 * scale)
+    np.testing.assert_allclose(b.bias_torque, R.coriolis_torque(r, b.joint_velocity),
+                               rtol=1e-10, atol=1e-12 * scale)
+
+
+@HSET
+@given(arms(), vec(2, 2.0), vec(2, 12.0))
+def test_joint_velocity_moves_the_tip_with_least_norm(r, v_tip, g):
+    """J qd = v_tip (central differences of the tip position along q + t qd) and qd is the
+    least-norm solution (orthogonal to null(J)); gravity does not change qd or Jdot qd."""
+    state = arm_state(r)
+    b = arm_bias(r, state, tip_velocity=v_tip, gravity=g)
+    q = np.deg2rad(r.q_deg)
+    h = 1e-6
+    fd = (S.tip_position(r.length, q + h * b.joint_velocity)
+          - S.tip_position(r.length, q - h * b.joint_velocity)) / (2 * h)
+    np.testing.assert_allclose(fd, v_tip, atol=1e-7)
+    null = np.linalg.svd(S.jacobian(r.length, q))[2][2:]
+    np.testing.assert_allclose(null @ b.joint_velocity, 0.0, atol=1e-10)
+    b0 = arm_bias(r, state, tip_velocity=v_tip, gravity=(0.0, 0.0))
+    np.testing.assert_allclose(b.tip_bias_acceleration, b0.tip_bias_acceleration, atol=1e-14)
+    np.testing.assert_allclose(b.bias_torque - b0.bias_torque, R.gravity_torque(r, g),
+                               rtol=1e-10, atol=1e-10)
+
+
+@given(vec(2, 1.0), vec(3, 3.0))
+def test_contact_point_kinematics_of_a_rigid_body(p, twist):
+    """A body point p moving with the object: x(t) = v t + R(omega t) p (a = alpha = 0);
+    x'(0) = v + omega x p and x''(0) = omega x (omega x p) = -omega^2 p (central differences)."""
+    v, om = np.asarray(twist[:2]), twist[2]
+    rot = lambda a: np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+    x = lambda t: v * t + rot(om * t) @ np.asarray(p)
+    h = 1e-4
+    np.testing.assert_allclose(point_velocity(p, twist), (x(h) - x(-h)) / (2 * h), atol=1e-7)
+    np.testing.assert_allclose(point_bias_acceleration(p, twist),
+                               (x(h) - 2 * x(0) + x(-h)) / h ** 2, atol=1e-5)
+    # spatial shape: the planar twist embedded in 3-D gives the same answers
+    p3, tw6 = np.append(p, 0.0), np.array([*v, 0.0, 0.0, 0.0, om])
+    np.testing.assert_allclose(point_velocity(p3, tw6)[:2], point_velocity(p, twist), atol=1e-14)
+    np.testing.assert_allclose(point_bias_acceleration(p3, tw6)[:2],
+                               point_bias_acceleration(p, twist), atol=1e-14)
+
+
+# =========================================================================== System
+
+def biased(spec, gravity=(0.3, -G0), velocity=(0.2, -0.4, 0.7)):
+    return replace(spec, gravity=tuple(gravity), object_velocity=tuple(velocity))
+
+
+@pytest.mark.parametrize("make", [S.case_I_spec, S.case_II_spec, S.case_III_spec])
+def test_zero_bias_system_is_unchanged_and_bias_only_adds_offsets(make):
+    spec = make()
+    plain, moving = System(spec), System(biased(spec))
+    assert not plain.has_bias and moving.has_bias
+    np.testing.assert_array_equal(plain.w0, 0.0)
+    assert plain.bias == []
+    for balance in ("force", "wrench"):
+        np.testing.assert_array_equal(plain.balance_offset(balance), 0.0)
+        E, b = plain.balance_matrix(balance)
+        E2, b2 = moving.balance_matrix(balance)
+        np.testing.assert_array_equal(E, E2)
+        np.testing.assert_array_equal(b, b2)
+    # the homogeneous parts are bit for bit those of the unbiased system
+    np.testing.assert_array_equal(plain.T, moving.T)
+    np.testing.assert_array_equal(plain.S, moving.S)
+    for a, b in zip(plain.H + plain.P, moving.H + moving.P):
+        np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("make", [S.case_I_spec, S.case_II_spec, S.case_III_spec])
+def test_torque_offset_and_balance_offset_against_closed_forms(make):
+    """w0_i = D (M J^+ (c_i - Jdot qd) + h) and T, S, H from the hand-written closed forms;
+    b0 = -m0 g (force rows), 0 (moment row)."""
+    spec = biased(make())
+    sysm = System(spec)
+    for i, r in enumerate(spec.robots):
+        T, w0, S_, H = R.robot_affine(r, gravity=spec.gravity, velocity=spec.object_velocity)
+        sl = sysm.slices[i]
+        np.testing.assert_allclose(sysm.w0[sl], w0, rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(sysm.T[sl], T, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(sysm.contact_velocity[i],
+                                   R.contact_velocity(r.point, spec.object_velocity), atol=1e-15)
+        np.testing.assert_allclose(sysm.contact_bias[i],
+                                   R.contact_bias(r.point, spec.object_velocity), atol=1e-15)
+    g = np.asarray(spec.gravity)
+    np.testing.assert_allclose(sysm.balance_offset("force"), -spec.object_mass * g, atol=0)
+    np.testing.assert_allclose(sysm.balance_offset("wrench"), [*(-spec.object_mass * g), 0.0],
+                               atol=0)
+
+
+def test_affine_torques_are_the_inverse_dynamics_of_the_motion():
+    """For random u, f, z: w = T u + w0 + S f + H z equals D (M qdd + h + J^T f) with
+    qdd = J^+ (B u + c - Jdot qd) + N z from the closed forms, and that qdd moves the tip
+    with the object point: J qdd + Jdot qd = a + alpha x p - omega^2 p."""
+    rng = np.random.default_rng(7)
+    spec = biased(S.case_II_spec())
+    sysm = System(spec)
+    vel = np.asarray(spec.object_velocity)
+    for i, r in enumerate(spec.robots):
+        M, J, _, D = S.robot_dynamics(r)
+        q = np.deg2rad(r.q_deg)
+        Jp = np.linalg.pinv(J)
+        qd = Jp @ R.contact_velocity(r.point, vel)
+        jdq = R.tip_bias_acceleration(r.length, q, qd)
+        h = R.coriolis_torque(r, qd) + R.gravity_torque(r, spec.gravity)
+        N = np.linalg.svd(J)[2][2:].T
+        for _ in range(3):
+            u, f, z = rng.normal(size=3), rng.normal(size=2), rng.normal(size=N.shape[1])
+            tip_acc = u[:2] + u[2] * np.array([-r.point[1], r.point[0]]) - vel[2] ** 2 * np.asarray(r.point)
+            zz = np.linalg.lstsq(sysm.H[i], D @ M @ N @ z, rcond=None)[0]   # the same motion in H's basis
+            qdd = Jp @ (tip_acc - jdq) + N @ z
+            np.testing.assert_allclose(J @ qdd + jdq, tip_acc, atol=1e-12)
+            sl = sysm.slices[i]
+            w = sysm.T[sl] @ u + sysm.w0[sl] + sysm.S[sl, 2 * i:2 * i + 2] @ f + sysm.H[i] @ zz
+            np.testing.assert_allclose(w, D @ (M @ qdd + h + J.T @ f), rtol=1e-10, atol=1e-10)
+
+
+# =========================================================================== config
+
+def sys_dict(**extra) -> dict:
+    rob = lambda x, n, q: {"links": {"length": [1, 1], "mass": [1, 1]}, "q_deg": q,
+                           "contact": {"point": [x, 0.0], "normal_deg": n, "mu": 0.5}}
+    return {"robots": [rob(-0.5, 0, [90, -90]), rob(0.5, 180, [90, 90])], **extra}
+
+
+def test_config_reads_gravity_and_velocity_defaults_zero_and_round_trips():
+    plain = resolve_case(sys_dict())
+    assert plain.gravity == (0.0, 0.0) and plain.object_velocity == (0.0, 0.0, 0.0)
+    assert not plain.has_bias
+    assert "gravity" not in plain.to_dict() and "velocity" not in plain.to_dict()["object"]
+    # zeros written out give the same case (and case id) as no keys
+    zeros = resolve_case(sys_dict(gravity=[0, 0], object={"velocity": [0, 0, 0]}))
+    assert zeros == plain and zeros.to_dict() == plain.to_dict()
+    assert case_id(zeros, Samples()) == case_id(plain, Samples())
+    spec = resolve_case(sys_dict(gravity=[0.5, -9.81], object={"mass": 2.0, "velocity": [0.1, 0, 1.5]}))
+    assert spec.gravity == (0.5, -9.81) and spec.object_velocity == (0.1, 0.0, 1.5)
+    assert spec.object_mass == 2.0 and spec.has_bias
+    again = json.loads(json.dumps(spec.to_dict()))
+    assert resolve_case(again) == spec
+    assert pipeline.case_from_dict(again).spec == spec
+    assert case_id(spec, Samples()) != case_id(plain, Samples())
+    only_v = resolve_case(sys_dict(object={"velocity": [0, 0, -2.0]}))
+    assert only_v.has_bias and resolve_case(only_v.to_dict()) == only_v
+
+
+@pytest.mark.parametrize("extra, key, text", [
+    ({"gravity": [0, -9.81, 0]}, "gravity", "a list of 2 numbers"),
+    ({"gravity": -9.81}, "gravity", "a list of 2 numbers"),
+    ({"gravity": "down"}, "gravity", "a list of 2 numbers"),
+    ({"gravity": [0, "-9.81"]}, "gravity.1", "a finite number"),
+    ({"gravity": [0, True]}, "gravity.1", "a finite number"),
+    ({"gravity": [float("nan"), 0]}, "gravity.0", "not finite"),
+    ({"object": {"velocity": [0, 0]}}, "object.velocity", "a list of 3 numbers"),
+    ({"object": {"velocity": [0, 0, float("inf")]}}, "object.velocity.2", "not finite"),
+    ({"object": {"velocity": [0, "fast", 0]}}, "object.velocity.1", "a finite number"),
+    ({"object": {"velocity": [False, 0, 0]}}, "object.velocity.0", "a finite number"),
+])
+def test_bad_gravity_and_velocity_name_the_key(extra, key, text):
+    with pytest.raises(ConfigError) as exc:
+        resolve_case(sys_dict(**extra))
+    assert exc.value.key == key
+    assert text in str(exc.value)
+
+
+@pytest.mark.parametrize("name, key", [("bad_gravity_length", "systems.s.gravity"),
+                                       ("bad_velocity_nan", "systems.s.object.velocity.2"),
+                                       ("bad_gravity_string", "systems.s.gravity.1")])
+def test_validate_rejects_bad_bias_configs_with_exit_2(name, key, capsys):
+    path = ROOT / "tests" / "bad_configs" / f"{name}.yaml"
+    assert cli.main(["validate", str(path)]) == 2
+    assert f" {key}: " in capsys.readouterr().err
+
+
+def test_dotted_sweep_over_gravity_and_velocity_expands():
+    doc = {"name": "t", "samples": {"planar": 8},
+           "sweep": {"gravity.1": [0.0, -9.81, -1.62], "object.velocity.2": [0.0, 2.0]},
+           "systems": {"s": sys_dict()}}
+    cfg = parse_sweep(doc)
+    got = [(c.spec.gravity, c.spec.object_velocity) for c in cfg.cases]
+    assert got == [((0.0, g), (0.0, 0.0, w)) for g in (0.0, -9.81, -1.62) for w in (0.0, 2.0)]
+    assert len({c.case_id for c in cfg.cases}) == 6
+    # the all-zero case is the unbiased case of the same system
+    plain = parse_sweep({**doc, "sweep": {}})
+    assert cfg.cases[0].case_id == plain.cases[0].case_id
+    # and under defaults:
+    doc2 = {**doc, "defaults": {"gravity": [0.0, -9.81]}, "sweep": {"gravity.0": [0.0, 1.0]}}
+    assert [c.spec.gravity for c in parse_sweep(doc2).cases] == [(0.0, -9.81), (1.0, -9.81)]
+
+
+# =========================================================================== the reference
+
+@pytest.mark.parametrize("mus", [(0.5, 0.5), (0.1, 0.9)])
+def test_reference_without_bias_is_the_case_radius(mus):
+    """g = 0, v = 0: the reference's first exit is today's Case.radius (optimal_force, l2)."""
+    spec = S.case_I_spec(*mus, policy="optimal_force")
+    ref = R.BiasReference(spec, balance="force", norm="l2")
+    assert ref.hold_torque() == pytest.approx(0.0, abs=1e-8)
+    dirs = S.unit_dirs(np.random.default_rng(3), 8)
+    got = np.array([ref.radius(d) for d in dirs])
+    np.testing.assert_allclose(got, Case(spec).radius(dirs), rtol=1e-7)
+    # r(c d) = r(d) / c without bias
+    assert ref.radius(2.5 * dirs[0]) == pytest.approx(got[0] / 2.5, rel=1e-7)
+
+
+def _hand_hold(spec):
+    """Brute force of the two opposed horizontal contacts of case I holding the object:
+    f_1 = (N, t), f_2 = (-N, m0 g0 - t) (the only balancing forces; x-normals +x and -x),
+    friction |t| <= mu_1 N, |m0 g0 - t| <= mu_2 N; minimise ||(G_i + J_i^T f_i) / taumax||
+    over (N, t) by SLSQP from several starts (2-link arms: no null space, qd = 0)."""
+    m0 = spec.object_mass
+    r1, r2 = spec.robots
+    G = [R.gravity_torque(r, (0.0, -G0)) for r in spec.robots]
+    Js = [S.jacobian(r.length, np.deg2rad(r.q_deg)) for r in spec.robots]
+    tm = [np.asarray(r.torque_limit) for r in spec.robots]
+
+    def w(x):
+        f1, f2 = np.array([x[0], x[1]]), np.array([-x[0], m0 * G0 - x[1]])
+        return np.concatenate([(G[0] + Js[0].T @ f1) / tm[0], (G[1] + Js[1].T @ f2) / tm[1]])
+
+    cons = [{"type": "ineq", "fun": lambda x: r1.mu * x[0] - x[1]},
+            {"type": "ineq", "fun": lambda x: r1.mu * x[0] + x[1]},
+            {"type": "ineq", "fun": lambda x: r2.mu * x[0] - (m0 * G0 - x[1])},
+            {"type": "ineq", "fun": lambda x: r2.mu * x[0] + (m0 * G0 - x[1])}]
+    best = np.inf
+    for start in ([20.0, 0.0], [60.0, 5.0], [100.0, -5.0]):
+        res = scipy.optimize.minimize(lambda x: w(x) @ w(x), start, constraints=cons,
+                                      method="SLSQP", options=dict(ftol=1e-14, maxiter=500))
+        if res.success:
+            best = min(best, np.sqrt(res.fun))
+    return best
+
+
+@pytest.mark.parametrize("mus", [(0.5, 0.5), (0.3, 0.7), (0.1, 0.9)])
+def test_reference_static_hand_case(mus):
+    """Gravity (0, -g0) on case I's object held by two opposed horizontal contacts: the least
+    total normal force is N_1 + N_2 = 2 m0 g0 / (mu_1 + mu_2) (both contacts press with the
+    squeeze N, and the friction forces mu_1 N + mu_2 N must carry m0 g0); the hold torque is the brute-force minimum over the
+    balancing forces, and the reference's holding forces press at least that hard."""
+    spec = replace(S.case_I_spec(*mus, policy="optimal_force", object_mass=0.3),
+                   gravity=(0.0, -G0))
+    spec = replace(spec, robots=tuple(replace(r, torque_limit=(20.0, 15.0)) for r in spec.robots))
+    ref = R.BiasReference(spec, balance="force", norm="l2")
+    need = spec.object_mass * G0 / sum(mus)
+    assert ref.least_squeeze(np.zeros(3)) == pytest.approx(2 * need, rel=1e-9)
+    hold = ref.hold_torque()
+    assert 0 < hold < 1
+    assert hold == pytest.approx(_hand_hold(spec), rel=1e-6)
+    f1 = ref.hold_forces[0].value
+    assert f1[0] >= need * (1 - 1e-7)          # the squeeze N >= m0 g0 / (mu_1 + mu_2)
+    # cannot hold: with a heavy object the hold torque exceeds 1 and the radius is 0
+    heavy = replace(spec, object_mass=30.0)
+    ref_h = R.BiasReference(heavy, balance="force", norm="l2")
+    assert ref_h.hold_torque() > 1.0
+    assert ref_h.radius(np.array([1.0, 0.0, 0.0])) == 0.0
+
+
+def _hand_min_norm(spec, u):
+    """min over the balancing forces of case I (force balance: f_2 = m0 (a - g) - f_1, f_1 free
+    in its cone) of the stacked l2 weighted torque, SLSQP on (f_1x, f_1y); torques from
+    robot_affine (2-link arms: no null space)."""
+    maps = [R.robot_affine(r, gravity=spec.gravity, velocity=spec.object_velocity)
+            for r in spec.robots]
+    Q = spec.object_mass * (np.asarray(u)[:2] - np.asarray(spec.gravity))
+    K = [S.cone_matrix(r) for r in spec.robots]
+
+    def w(x):
+        f1, f2 = x, Q - x
+        return np.concatenate([T @ u + w0 + S_ @ f for (T, w0, S_, _), f in zip(maps, (f1, f2))])
+
+    cons = [{"type": "ineq", "fun": lambda x: K[0] @ x},
+            {"type": "ineq", "fun": lambda x: K[1] @ (Q - x)}]
+    best = np.inf
+    for start in (np.zeros(2), Q, 0.5 * Q + np.array([2.0, 0.0]), np.array([5.0, 1.0])):
+        res = scipy.optimize.minimize(lambda x: w(x) @ w(x), start, constraints=cons,
+                                      method="SLSQP", options=dict(ftol=1e-15, maxiter=500))
+        if res.success and np.all(K[0] @ res.x >= -1e-9) and np.all(K[1] @ (Q - res.x) >= -1e-9):
+            best = min(best, np.sqrt(res.fun))
+    return best
+
+
+def test_reference_first_exit_with_bias_by_bisection():
+    """With gravity and motion the reference's first exit along d is where the brute-force
+    least torque norm at s d crosses 1 (bisection on s; the set is convex and holds 0)."""
+    spec = replace(S.case_I_spec(0.5, 0.5, policy="optimal_force", object_mass=0.2),
+                   gravity=(0.0, -2.0), object_velocity=(0.1, -0.2, 0.4))
+    spec = replace(spec, robots=tuple(replace(r, torque_limit=(4.0, 3.0)) for r in spec.robots))
+    ref = R.BiasReference(spec, balance="force", norm="l2")
+    hold = ref.hold_torque()
+    assert 0 < hold < 1
+    assert hold == pytest.approx(_hand_min_norm(spec, np.zeros(3)), rel=1e-6)
+    for d in S.planar([0.0, 100.0, 200.0, 290.0], alpha=0.3):
+        lo, hi = 0.0, 1.0
+        while _hand_min_norm(spec, hi * d) <= 1:
+            hi *= 2
+        for _ in range(40):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if _hand_min_norm(spec, mid * d) <= 1 else (lo, mid)
+        assert ref.radius(d) == pytest.approx(lo, rel=1e-5)
+
+
+@pytest.mark.parametrize("policy, balance", [("optimal_force", "force"), ("optimal_wrench", "wrench")])
+@pytest.mark.parametrize("norm", ["l2", "l2_per_robot", "linf"])
+def test_reference_runs_every_norm_and_nests(policy, balance, norm):
+    """Every (balance, norm) program solves; wrench balance only adds constraints, so its
+    hold torque is no smaller and its radius no larger than force balance's."""
+    spec = biased(S.case_II_spec(policy=policy), gravity=(0.0, -1.0), velocity=(0.1, 0.0, 0.3))
+    spec = replace(spec, object_mass=0.2, robots=tuple(
+        replace(r, torque_limit=(4.0, 4.0, 4.0)) for r in spec.robots))
+    ref = R.BiasReference(spec, balance=balance, norm=norm)
+    force = R.BiasReference(spec, balance="force", norm=norm)
+    hold = ref.hold_torque()
+    assert 0 < hold < 1
+    assert hold >= force.hold_torque() - 1e-8
+    for d in S.planar([30.0, 210.0], alpha=0.2):
+        r = ref.radius(d)
+        assert 0 < r <= force.radius(d) * (1 + 1e-7)
