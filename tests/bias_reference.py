@@ -19,11 +19,13 @@ e(th) = (cos th, sin th), e'(th) = (-sin th, cos th):
 """
 from __future__ import annotations
 
+from typing import ClassVar
+
 import numpy as np
 import scipy.linalg
 import scipy.optimize
-
 import systems as S
+
 from pipeline.mechanics.spec import CaseSpec, RobotSpec
 
 
@@ -120,8 +122,8 @@ class BiasReference:
         balance: sum_i f_i = m0 (a - g)  [+ sum_i p_i x f_i = J0 alpha  (wrench)]
     """
 
-    SOLVER_OPTS = dict(tol_gap_abs=1e-11, tol_gap_rel=1e-11, tol_feas=1e-11, tol_ktratio=1e-9,
-                       max_iter=400)
+    SOLVER_OPTS: ClassVar[dict] = {"tol_gap_abs": 1e-11, "tol_gap_rel": 1e-11,
+                                   "tol_feas": 1e-11, "tol_ktratio": 1e-9, "max_iter": 400}
     S_MAX = 1e6
 
     def __init__(self, spec: CaseSpec, *, balance: str, norm: str):

@@ -7,19 +7,25 @@ import json
 from dataclasses import replace
 from pathlib import Path
 
+import bias_reference as R
 import numpy as np
 import pytest
 import scipy.optimize
-from hypothesis import assume, given, settings, strategies as st
-
-import bias_reference as R
-import pipeline
 import systems as S
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+
+import pipeline
 from pipeline import cli
 from pipeline.config import case_id, parse_sweep, resolve_case
 from pipeline.config.sweep import Samples
 from pipeline.errors import ConfigError
-from pipeline.mechanics.arms import arm_bias, arm_state, point_bias_acceleration, point_velocity
+from pipeline.mechanics.arms import (
+    arm_bias,
+    arm_state,
+    point_bias_acceleration,
+    point_velocity,
+)
 from pipeline.mechanics.case import Case
 from pipeline.mechanics.system import System
 
@@ -206,6 +212,9 @@ def test_torque_offset_and_balance_offset_against_closed_forms(make):
         sl = sysm.slices[i]
         np.testing.assert_allclose(sysm.w0[sl], w0, rtol=1e-10, atol=1e-10)
         np.testing.assert_allclose(sysm.T[sl], T, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(sysm.S[sl, 2 * i:2 * i + 2], S_, rtol=1e-12, atol=1e-14)
+        proj = lambda A: A @ np.linalg.pinv(A) if A.shape[1] else np.zeros((A.shape[0],) * 2)
+        np.testing.assert_allclose(proj(sysm.H[i]), proj(H), atol=1e-10)   # same span
         np.testing.assert_allclose(sysm.contact_velocity[i],
                                    R.contact_velocity(r.point, spec.object_velocity), atol=1e-15)
         np.testing.assert_allclose(sysm.contact_bias[i],
@@ -352,7 +361,7 @@ def _hand_hold(spec):
     best = np.inf
     for start in ([20.0, 0.0], [60.0, 5.0], [100.0, -5.0]):
         res = scipy.optimize.minimize(lambda x: w(x) @ w(x), start, constraints=cons,
-                                      method="SLSQP", options=dict(ftol=1e-14, maxiter=500))
+                                      method="SLSQP", options={"ftol": 1e-14, "maxiter": 500})
         if res.success:
             best = min(best, np.sqrt(res.fun))
     return best
@@ -400,7 +409,7 @@ def _hand_min_norm(spec, u):
     best = np.inf
     for start in (np.zeros(2), Q, 0.5 * Q + np.array([2.0, 0.0]), np.array([5.0, 1.0])):
         res = scipy.optimize.minimize(lambda x: w(x) @ w(x), start, constraints=cons,
-                                      method="SLSQP", options=dict(ftol=1e-15, maxiter=500))
+                                      method="SLSQP", options={"ftol": 1e-15, "maxiter": 500})
         if res.success and np.all(K[0] @ res.x >= -1e-9) and np.all(K[1] @ (Q - res.x) >= -1e-9):
             best = min(best, np.sqrt(res.fun))
     return best

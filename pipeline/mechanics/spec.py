@@ -6,7 +6,7 @@ kg, inertias in kg m^2, torques in N m, exactly as the user wrote them.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field, asdict
+from dataclasses import dataclass
 
 POLICIES = ("class_B", "class_C", "optimal_force", "optimal_wrench", "min_squeeze")
 PAPER_POLICIES = ("class_B", "class_C")

@@ -35,8 +35,14 @@ from itertools import combinations, product
 import numpy as np
 
 from pipeline.errors import ConfigError
-from pipeline.mechanics.arms import (ArmBias, ArmState, arm_bias, arm_state,
-                                     point_bias_acceleration, point_velocity)
+from pipeline.mechanics.arms import (
+    ArmBias,
+    ArmState,
+    arm_bias,
+    arm_state,
+    point_bias_acceleration,
+    point_velocity,
+)
 from pipeline.mechanics.contacts import Contact
 from pipeline.mechanics.spec import CaseSpec
 
