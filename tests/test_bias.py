@@ -392,17 +392,22 @@ def test_reference_static_hand_case(mus):
 
 
 def _hand_min_norm(spec, u):
-    """min over the balancing forces of case I (force balance: f_2 = m0 (a - g) - f_1, f_1 free
-    in its cone) of the stacked l2 weighted torque, SLSQP on (f_1x, f_1y); torques from
-    robot_affine (2-link arms: no null space)."""
+    """min over the balancing forces of two robots (force balance: f_2 = m0 (a - g) - f_1,
+    f_1 free in its cone) of the stacked l2 weighted torque, SLSQP on (f_1x, f_1y); torques
+    from robot_affine with the least-norm null-space motion (w minus its projection on the
+    span of H, by least squares)."""
     maps = [R.robot_affine(r, gravity=spec.gravity, velocity=spec.object_velocity)
             for r in spec.robots]
     Q = spec.object_mass * (np.asarray(u)[:2] - np.asarray(spec.gravity))
     K = [S.cone_matrix(r) for r in spec.robots]
 
+    def least(a, H):
+        return a - H @ np.linalg.lstsq(H, a, rcond=None)[0] if H.shape[1] else a
+
     def w(x):
         f1, f2 = x, Q - x
-        return np.concatenate([T @ u + w0 + S_ @ f for (T, w0, S_, _), f in zip(maps, (f1, f2))])
+        return np.concatenate([least(T @ u + w0 + S_ @ f, H)
+                               for (T, w0, S_, H), f in zip(maps, (f1, f2))])
 
     cons = [{"type": "ineq", "fun": lambda x: K[0] @ x},
             {"type": "ineq", "fun": lambda x: K[1] @ (Q - x)}]
@@ -415,12 +420,15 @@ def _hand_min_norm(spec, u):
     return best
 
 
-def test_reference_first_exit_with_bias_by_bisection():
+@pytest.mark.parametrize("make, tmax", [(S.case_I_spec, (4.0, 3.0)),
+                                        (S.case_II_spec, (4.0, 3.0, 2.0))])
+def test_reference_first_exit_with_bias_by_bisection(make, tmax):
     """With gravity and motion the reference's first exit along d is where the brute-force
-    least torque norm at s d crosses 1 (bisection on s; the set is convex and holds 0)."""
-    spec = replace(S.case_I_spec(0.5, 0.5, policy="optimal_force", object_mass=0.2),
+    least torque norm at s d crosses 1 (bisection on s; the set is convex and holds 0);
+    2-link arms (case I) and 3-link arms with a null space (case II)."""
+    spec = replace(make(0.5, 0.5, policy="optimal_force", object_mass=0.2),
                    gravity=(0.0, -2.0), object_velocity=(0.1, -0.2, 0.4))
-    spec = replace(spec, robots=tuple(replace(r, torque_limit=(4.0, 3.0)) for r in spec.robots))
+    spec = replace(spec, robots=tuple(replace(r, torque_limit=tmax) for r in spec.robots))
     ref = R.BiasReference(spec, balance="force", norm="l2")
     hold = ref.hold_torque()
     assert 0 < hold < 1
