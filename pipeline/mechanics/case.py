@@ -18,6 +18,7 @@ from functools import cached_property
 
 import numpy as np
 
+from pipeline.errors import MechanicsError
 from pipeline.mechanics import exact, selection
 from pipeline.mechanics import policies as pol
 from pipeline.mechanics.regions import RegionArc, region_arcs, region_boundaries_deg, region_labels
@@ -86,6 +87,8 @@ class Case:
     """A case's acceleration set. See the module docstring."""
 
     def __init__(self, spec: CaseSpec):
+        if spec.has_bias:  # the policies do not take the affine terms yet
+            raise MechanicsError("gravity and object velocity are not supported by the policies yet")
         self.spec = spec
         self.system = System(spec)
         self._linear = exact.uses_linear_maps(spec)
