@@ -24,10 +24,21 @@ def _module_name(path: Path) -> str:
     return ".".join(parts)
 
 
-def _imports(path: Path) -> set[str]:
-    """Project modules imported anywhere in the file (function bodies included)."""
+def _top_level(tree: ast.AST):
+    """The nodes of a module outside function bodies (imports there run at import time)."""
+    stack = [tree]
+    while stack:
+        node = stack.pop()
+        yield node
+        if not isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda)):
+            stack.extend(ast.iter_child_nodes(node))
+
+
+def _imports(path: Path, *, lazy: bool = True) -> set[str]:
+    """Project modules the file imports; with ``lazy``, imports inside functions too."""
     out = set()
-    for node in ast.walk(ast.parse(path.read_text())):
+    tree = ast.parse(path.read_text())
+    for node in (ast.walk(tree) if lazy else _top_level(tree)):
         if isinstance(node, ast.Import):
             out |= {a.name for a in node.names if a.name.startswith("pipeline")}
         elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0 \
@@ -37,11 +48,11 @@ def _imports(path: Path) -> set[str]:
     return out
 
 
-def _graph() -> dict[str, set[str]]:
+def _graph(*, lazy: bool = True) -> dict[str, set[str]]:
     files = {_module_name(p): p for p in PKG.rglob("*.py")}
     graph = {}
     for name, path in files.items():
-        graph[name] = {m for m in _imports(path) if m in files and m != name}
+        graph[name] = {m for m in _imports(path, lazy=lazy) if m in files and m != name}
     return graph
 
 
@@ -69,8 +80,10 @@ def test_no_import_cycles():
 
 
 def test_layers_import_only_what_comes_before_them():
+    """At import time; a convenience method may import a later layer lazily (``Case.plot``
+    draws with the report's drawing code), which the cycle test above still sees."""
     bad = []
-    for name, deps in _graph().items():
+    for name, deps in _graph(lazy=False).items():
         layer = name.split(".")[1] if "." in name else None
         allowed = LAYER_IMPORTS.get(layer)
         if allowed is None:
