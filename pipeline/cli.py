@@ -62,6 +62,9 @@ def cmd_report(args: argparse.Namespace) -> int:
     data = Path(args.data_dir)
     if not (data / "manifest.json").is_file():
         raise DatasetError(f"{data}: not a dataset directory (no manifest.json)")
+    import matplotlib
+
+    matplotlib.use("Agg")  # headless: the report only writes files
     try:
         module = importlib.import_module("pipeline.report")
         build_report = module.build_report

@@ -1,32 +1,34 @@
-"""Report figures (matplotlib, Agg backend), drawn from the dataset only.
+"""Report figures (matplotlib), drawn from the dataset only.
 
 - :func:`case_figure`: a paper-style figure of one case -- left, the alpha = 0 section in the
   (ax, ay) plane (boundary, shaded region wedges, friction cones from the origin, the full
-  ellipses of the pieces dashed); right, the (ax, alpha) and (ay, alpha) sections.
+  ellipses of the pieces dashed); right, the (ax, alpha) and (ay, alpha) sections. Its two
+  panels are drawn by :func:`draw_planar_section` and :func:`draw_alpha_sections`, which
+  draw on any Axes from arrays (``Case.plot`` uses them too).
 - :func:`overlay_figure`: every policy's alpha = 0 boundary of one system and friction pair.
 - :func:`sweep_figure`: area and volume against one numeric sweep axis, per policy.
 - :func:`friction_heatmaps`: area per policy, and policy ratios, over a (mu_1, mu_2) grid.
 - :func:`policy_bars`: area per policy and friction pair of one system.
 
-Every function returns the :class:`matplotlib.figure.Figure` (the caller saves and closes
-it). The plotted boundary lines carry gids (``boundary-planar``, ``boundary-ax_alpha``,
-``boundary-ay_alpha``, ``ellipse-<piece>``) so they can be read back.
+Every figure function returns the :class:`matplotlib.figure.Figure` (the caller saves and
+closes it); figures are made with pyplot under the active backend (the command line selects
+Agg), so importing this module changes no global state. The plotted boundary lines carry
+gids (``boundary-planar``, ``boundary-ax_alpha``, ``boundary-ay_alpha``, ``ellipse-<piece>``)
+so they can be read back.
 """
 from __future__ import annotations
 
 import math
 from pathlib import Path
 
-import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+from matplotlib.axes import Axes
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch, Wedge
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
-from matplotlib.lines import Line2D  # noqa: E402
-from matplotlib.patches import Patch, Wedge  # noqa: E402
-
-from pipeline.report.geometry import (  # noqa: E402
+from pipeline.report.geometry import (
     cone_edges,
     ellipse_xy,
     fit_ellipse,
@@ -34,7 +36,7 @@ from pipeline.report.geometry import (  # noqa: E402
     planar_samples,
     region_arcs,
 )
-from pipeline.report.load import OPTION_DEFAULTS, LoadedDataset  # noqa: E402
+from pipeline.report.load import OPTION_DEFAULTS, LoadedDataset
 
 DPI = 200
 FIGSIZE_CASE = (7.0, 3.6)
@@ -115,6 +117,137 @@ def case_title(row, fig_id: str | None = None) -> str:
     return f"{head}{row['system']}, {row['policy']}, {mus}"
 
 
+def draw_planar_section(ax: Axes, *, directions, radius, regions: pd.DataFrame | None = None,
+                        cones=(), palette: RegionPalette | None = None,
+                        show_ellipses: bool = True) -> list:
+    """Draw the alpha = 0 section of one case on ``ax``; return the legend handles.
+
+    The boundary is the closed polyline of the points r_k (d_x, d_y)_k (m/s^2, gid
+    ``boundary-planar``) of the directions ``directions`` (N, 3), in angle order, and their
+    radii ``radius`` (N,). ``regions``: the case's pieces (columns piece, region,
+    theta_start_deg, theta_end_deg, ellipse_area: the regions table's rows, or
+    :meth:`Case.pieces`), drawn as shaded region wedges (``palette``'s colours) and, where
+    ellipse_area is finite, the full ellipse fitted to the piece's samples (dashed, gid
+    ``ellipse-<piece>``). ``cones``: :func:`pipeline.report.geometry.cone_edges` rows, drawn
+    as friction-cone edges from the origin. Equal aspect, limits 1.2 max r.
+    """
+    palette = palette if palette is not None else RegionPalette()
+    regions = regions if regions is not None else pd.DataFrame()
+    U = np.asarray(directions, float).reshape(-1, 3)
+    r = np.asarray(radius, float)
+    theta = np.mod(np.degrees(np.arctan2(U[:, 1], U[:, 0])), 360.0)
+    handles: list = []
+    rmax = float(np.nanmax(r)) if len(r) else 1.0
+    if not np.isfinite(rmax) or rmax <= 0:
+        rmax = 1.0
+    R = 1.2 * rmax
+    seen_regions = []
+    for lab, a0, a1 in region_arcs(regions) if len(regions) else []:
+        ax.add_patch(Wedge((0, 0), R * 1.5, a0, a1, facecolor=palette.colour(lab),
+                           edgecolor="none", zorder=0))
+        ax.plot([0, R * 1.5 * math.cos(math.radians(a0))],
+                [0, R * 1.5 * math.sin(math.radians(a0))], color="#b0b0b0", lw=0.4, zorder=0.5)
+        mid = math.radians(0.5 * (a0 + a1))
+        # on a square at 0.9 R: outside the set (which reaches at most R / 1.2)
+        cx, cy = math.cos(mid), math.sin(mid)
+        scale = 0.9 * R / max(abs(cx), abs(cy))
+        ax.text(scale * cx, scale * cy, lab, ha="center", va="center", fontsize=7.5,
+                color="#333333", zorder=5,
+                bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.7))
+        if lab not in seen_regions:
+            seen_regions.append(lab)
+    for i, _n, lo, hi in cones:
+        col = ROBOT_COLOURS[i % len(ROBOT_COLOURS)]
+        for ang in (lo, hi):
+            ax.plot([0, 1.5 * R * math.cos(math.radians(ang))],
+                    [0, 1.5 * R * math.sin(math.radians(ang))], color=col, lw=0.9, zorder=2)
+        handles.append(Line2D([], [], color=col, lw=0.9, label=f"cone of robot {i + 1}"))
+    n_ell = 0
+    if show_ellipses and len(r) and len(regions):
+        for _, p in regions.iterrows():
+            if not np.isfinite(p.get("ellipse_area", np.nan)):
+                continue
+            m = in_arc(theta, p["theta_start_deg"], p["theta_end_deg"])
+            abc = fit_ellipse(theta[m], r[m])
+            if abc is None:
+                continue
+            ex, ey = ellipse_xy(abc)
+            ax.plot(ex, ey, color="#555555", lw=0.6, ls=(0, (4, 3)), zorder=3,
+                    gid=f"ellipse-{int(p['piece'])}")
+            n_ell += 1
+    if n_ell:
+        handles.append(Line2D([], [], color="#555555", lw=0.6, ls=(0, (4, 3)),
+                              label="full ellipses of the pieces"))
+    if len(r):
+        x, y = _closed(U[:, 0] * r, U[:, 1] * r)
+        ax.plot(x, y, color="black", lw=1.4, zorder=4, gid="boundary-planar")
+        handles.insert(0, Line2D([], [], color="black", lw=1.4, label=r"boundary ($\alpha$ = 0)"))
+    else:
+        ax.text(0, 0, "no planar boundary samples", ha="center", va="center")
+    ax.plot([0], [0], marker="+", color="black", ms=5, zorder=5)
+    ax.set_xlim(-R, R)
+    ax.set_ylim(-R, R)
+    ax.set_aspect("equal")
+    ax.set_xlabel(f"$a_x$ ({UNIT_A})")
+    ax.set_ylabel(f"$a_y$ ({UNIT_A})")
+    ax.set_title(r"linear acceleration, $\alpha$ = 0", fontsize=8.5)
+    return handles + [Patch(facecolor=palette.colour(l), edgecolor="#999999", lw=0.4,
+                            label=f"region {l}") for l in seen_regions]
+
+
+#: the two angular sections: the acceleration component each plots against alpha, and style
+ALPHA_SECTIONS = {
+    "ax_alpha": dict(column=0, name="$a_x$", color="#1f5fa8", ls="-"),
+    "ay_alpha": dict(column=1, name="$a_y$", color="#c0392b", ls="--"),
+}
+
+
+def draw_alpha_sections(ax: Axes, sections: dict) -> list:
+    """Draw angular sections of one case on ``ax``; return the legend handles.
+
+    ``sections`` maps a kind of :data:`ALPHA_SECTIONS` (``ax_alpha``: directions
+    (cos t, 0, sin t); ``ay_alpha``: (0, cos t, sin t)) to ``(directions (N, 3), radius
+    (N,))``; each is drawn as the closed polyline of the points r_k (d_a, d_alpha)_k (m/s^2
+    against rad/s^2, gid ``boundary-<kind>``). Each axis is scaled to its own data (the
+    units differ: no equal aspect).
+    """
+    handles: list = []
+    ext = []
+    for kind, (directions, radius) in sections.items():
+        U = np.asarray(directions, float).reshape(-1, 3)
+        r = np.asarray(radius, float)
+        if not len(r):
+            continue
+        st = ALPHA_SECTIONS[kind]
+        x, y = _closed(U[:, st["column"]] * r, U[:, 2] * r)
+        ax.plot(x, y, color=st["color"], lw=1.3, ls=st["ls"], gid=f"boundary-{kind}")
+        handles.append(Line2D([], [], color=st["color"], lw=1.3, ls=st["ls"],
+                              label=f"({st['name']}, $\\alpha$) section"))
+        ext += [np.nanmax(np.abs(x)), np.nanmax(np.abs(y))]
+    if not handles:
+        ax.text(0.5, 0.5, "no (a, $\\alpha$) section samples\nin this dataset",
+                ha="center", va="center", transform=ax.transAxes)
+    else:
+        ex = 1.12 * max([v for v in ext[0::2] if np.isfinite(v)] or [1.0])
+        ea = 1.12 * max([v for v in ext[1::2] if np.isfinite(v)] or [1.0])
+        ax.set_xlim(-ex, ex)
+        ax.set_ylim(-ea, ea)
+        ax.axhline(0, color="#999999", lw=0.4, zorder=0)
+        ax.axvline(0, color="#999999", lw=0.4, zorder=0)
+        ax.grid(alpha=0.25, lw=0.4)
+    one = ALPHA_SECTIONS[next(iter(sections))]["name"] if len(sections) == 1 else None
+    ax.set_xlabel(f"{one or '$a_x$ or $a_y$'} ({UNIT_A})")
+    ax.set_ylabel(rf"$\alpha$ ({UNIT_ALPHA})")
+    ax.set_title(f"({one}, $\\alpha$) section" if one else "angular acceleration sections",
+                 fontsize=8.5)
+    return handles
+
+
+def _samples(b: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
+    """Directions (N, 3) and radii (N,) of boundary rows."""
+    return b[["dx", "dy", "dalpha"]].to_numpy(float), b["radius"].to_numpy(float)
+
+
 def case_figure(ds: LoadedDataset, case_id: str, fig_id: str | None = None, *,
                 palette: RegionPalette, show_ellipses: bool = True) -> plt.Figure:
     """Paper-style figure of one ok case (see the module docstring); region wedges are filled
@@ -123,107 +256,21 @@ def case_figure(ds: LoadedDataset, case_id: str, fig_id: str | None = None, *,
     row = row.copy()
     row["case_id"] = case_id
     spec = _mu_override(row["spec"] if isinstance(row["spec"], dict) else {}, row["mu_pair"])
-    pb = ds.boundary_of(case_id, "planar")
-    regs = ds.regions_of(case_id)
+    d, r = _samples(ds.boundary_of(case_id, "planar"))
     with plt.rc_context(RC):
         fig, (axl, axr) = plt.subplots(1, 2, figsize=FIGSIZE_CASE, layout="constrained")
         fig.suptitle(case_title(row, fig_id))
-        handles: list = []
-        # ---- left: alpha = 0 section
-        s = planar_samples(pb) if len(pb) else None
-        rmax = float(np.nanmax(s["r"])) if s is not None and len(s["r"]) else 1.0
-        if not np.isfinite(rmax) or rmax <= 0:
-            rmax = 1.0
-        R = 1.2 * rmax
-        seen_regions = []
-        for lab, a0, a1 in region_arcs(regs) if len(regs) else []:
-            axl.add_patch(Wedge((0, 0), R * 1.5, a0, a1, facecolor=palette.colour(lab),
-                                edgecolor="none", zorder=0))
-            axl.plot([0, R * 1.5 * math.cos(math.radians(a0))],
-                     [0, R * 1.5 * math.sin(math.radians(a0))], color="#b0b0b0", lw=0.4, zorder=0.5)
-            mid = math.radians(0.5 * (a0 + a1))
-            # on a square at 0.9 R: outside the set (which reaches at most R / 1.2)
-            cx, cy = math.cos(mid), math.sin(mid)
-            scale = 0.9 * R / max(abs(cx), abs(cy))
-            axl.text(scale * cx, scale * cy, lab, ha="center", va="center", fontsize=7.5,
-                     color="#333333", zorder=5,
-                     bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.7))
-            if lab not in seen_regions:
-                seen_regions.append(lab)
-        for i, _n, lo, hi in cone_edges(spec):
-            col = ROBOT_COLOURS[i % len(ROBOT_COLOURS)]
-            for ang in (lo, hi):
-                axl.plot([0, 1.5 * R * math.cos(math.radians(ang))],
-                         [0, 1.5 * R * math.sin(math.radians(ang))], color=col, lw=0.9, zorder=2)
-            handles.append(Line2D([], [], color=col, lw=0.9, label=f"cone of robot {i + 1}"))
-        n_ell = 0
-        if show_ellipses and s is not None and len(regs):
-            for _, p in regs.iterrows():
-                if not np.isfinite(p.get("ellipse_area", np.nan)):
-                    continue
-                m = in_arc(s["theta"], p["theta_start_deg"], p["theta_end_deg"])
-                abc = fit_ellipse(s["theta"][m], s["r"][m])
-                if abc is None:
-                    continue
-                ex, ey = ellipse_xy(abc)
-                axl.plot(ex, ey, color="#555555", lw=0.6, ls=(0, (4, 3)), zorder=3,
-                         gid=f"ellipse-{int(p['piece'])}")
-                n_ell += 1
-        if n_ell:
-            handles.append(Line2D([], [], color="#555555", lw=0.6, ls=(0, (4, 3)),
-                                  label="full ellipses of the pieces"))
-        if s is not None:
-            x, y = _closed(s["ax"], s["ay"])
-            axl.plot(x, y, color="black", lw=1.4, zorder=4, gid="boundary-planar")
-            handles.insert(0, Line2D([], [], color="black", lw=1.4, label=r"boundary ($\alpha$ = 0)"))
-        else:
-            axl.text(0, 0, "no planar boundary samples", ha="center", va="center")
-        axl.plot([0], [0], marker="+", color="black", ms=5, zorder=5)
-        axl.set_xlim(-R, R)
-        axl.set_ylim(-R, R)
-        axl.set_aspect("equal")
-        axl.set_xlabel(f"$a_x$ ({UNIT_A})")
-        axl.set_ylabel(f"$a_y$ ({UNIT_A})")
-        axl.set_title(r"linear acceleration, $\alpha$ = 0", fontsize=8.5)
-        # ---- right: (ax, alpha) and (ay, alpha) sections
-        bx = ds.boundary_of(case_id, "ax_alpha")
-        by = ds.boundary_of(case_id, "ay_alpha")
-        drew = False
-        ext = []
-        if len(bx):
-            x, y = _closed(bx["ax"], bx["alpha"])
-            axr.plot(x, y, color="#1f5fa8", lw=1.3, gid="boundary-ax_alpha")
-            handles.append(Line2D([], [], color="#1f5fa8", lw=1.3, label=r"($a_x$, $\alpha$) section"))
-            drew = True
-            ext += [np.nanmax(np.abs(x)), np.nanmax(np.abs(y))]
-        if len(by):
-            x, y = _closed(by["ay"], by["alpha"])
-            axr.plot(x, y, color="#c0392b", lw=1.3, ls="--", gid="boundary-ay_alpha")
-            handles.append(Line2D([], [], color="#c0392b", lw=1.3, ls="--",
-                                  label=r"($a_y$, $\alpha$) section"))
-            drew = True
-            ext += [np.nanmax(np.abs(x)), np.nanmax(np.abs(y))]
-        if not drew:
-            axr.text(0.5, 0.5, "no (a, $\\alpha$) section samples\nin this dataset",
-                     ha="center", va="center", transform=axr.transAxes)
-        else:
-            # a_x, a_y and alpha have different units: no equal aspect here, each axis is
-            # scaled to its own data
-            ex = 1.12 * max([v for v in ext[0::2] if np.isfinite(v)] or [1.0])
-            ea = 1.12 * max([v for v in ext[1::2] if np.isfinite(v)] or [1.0])
-            axr.set_xlim(-ex, ex)
-            axr.set_ylim(-ea, ea)
-            axr.axhline(0, color="#999999", lw=0.4, zorder=0)
-            axr.axvline(0, color="#999999", lw=0.4, zorder=0)
-            axr.grid(alpha=0.25, lw=0.4)
-        axr.set_xlabel(f"$a_x$ or $a_y$ ({UNIT_A})")
-        axr.set_ylabel(rf"$\alpha$ ({UNIT_ALPHA})")
-        axr.set_title("angular acceleration sections", fontsize=8.5)
+        planar = draw_planar_section(axl, directions=d, radius=r, regions=ds.regions_of(case_id),
+                                     cones=cone_edges(spec), palette=palette,
+                                     show_ellipses=show_ellipses)
+        sections = {k: _samples(b) for k in ALPHA_SECTIONS
+                    if len(b := ds.boundary_of(case_id, k))}
+        alpha = draw_alpha_sections(axr, sections)
         # region swatches + lines in one legend below both panels
-        handles += [Patch(facecolor=palette.colour(l), edgecolor="#999999", lw=0.4,
-                          label=f"region {l}") for l in seen_regions]
-        fig.legend(handles=handles, loc="outside lower center", ncol=4, frameon=False,
-                   handlelength=2.2, columnspacing=1.2)
+        patches = [h for h in planar if isinstance(h, Patch)]
+        lines = [h for h in planar if not isinstance(h, Patch)]
+        fig.legend(handles=lines + alpha + patches, loc="outside lower center", ncol=4,
+                   frameon=False, handlelength=2.2, columnspacing=1.2)
     return fig
 
 
