@@ -13,12 +13,12 @@ answer themselves, and :meth:`Case.radius` takes it from them instead of 1 / nor
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from functools import cached_property
 
 import numpy as np
 
-from pipeline.errors import MechanicsError
+from pipeline.errors import InputError, MechanicsError
 from pipeline.mechanics import exact, selection
 from pipeline.mechanics import policies as pol
 from pipeline.mechanics.regions import RegionArc, region_arcs, region_boundaries_deg, region_labels
@@ -332,3 +332,66 @@ class Case:
         return dict(area=s["area"], area_error=s["area_error"], volume=v, volume_error=ve,
                     alpha_max=self.alpha_max, alpha_min=self.alpha_min,
                     r_min=s["r_min"], r_max=s["r_max"])
+
+    # ----- notebook --------------------------------------------------------------------
+    #: what :meth:`plot` can draw
+    PLOT_KINDS = ("planar", "ax_alpha", "ay_alpha", "scene")
+
+    def __repr__(self) -> str:
+        """System, policy, options and the results computed so far (never computes any)."""
+        s = self.spec
+        mu = ", ".join(f"{r.mu:g}" for r in s.robots)
+        parts = [f"{s.name!r}", f"policy={s.policy}", f"torque_norm={s.torque_norm}",
+                 f"balance={s.balance}", f"robots={s.m}", f"mu=({mu})"]
+        if s.policy == "class_B":
+            parts += [f"class_b_pusher={s.class_b_pusher}", f"class_b_squeeze={s.class_b_squeeze}"]
+        done = self.__dict__                             # the cached results, if computed
+        if "_section" in done:
+            sec = done["_section"]
+            parts += [f"area={sec['area']:.6g} m^2/s^4", f"pieces={len(sec['pieces'])}",
+                      f"r=[{sec['r_min']:.4g}, {sec['r_max']:.4g}] m/s^2"]
+        if "_volume" in done:
+            parts.append(f"volume={done['_volume'][0]:.6g} m^2 rad/s^6")
+        return f"Case({', '.join(parts)})"
+
+    def plot(self, ax=None, kind: str = "planar", *, n: int = 720):
+        """Draw the case on ``ax`` (a new figure if None) and return the Axes.
+
+        ``kind``: ``planar`` -- the alpha = 0 section over the region wedges, with the
+        friction-cone edges and the pieces' full ellipses (the report's left panel);
+        ``ax_alpha`` / ``ay_alpha`` -- the section through directions (cos t, 0, sin t) /
+        (0, cos t, sin t); ``scene`` -- the arms, object, contacts and friction cones. The
+        sections are drawn from :meth:`radius` at ``n`` directions t_k = 2 pi k / n, with the
+        report's drawing code (:mod:`pipeline.report.figures`, :mod:`pipeline.report.scene`).
+
+        Raises:
+            InputError: ``kind`` is not one of :attr:`PLOT_KINDS`.
+        """
+        if kind not in self.PLOT_KINDS:
+            raise InputError(f"unknown plot kind {kind!r}; valid kinds: {', '.join(self.PLOT_KINDS)}")
+        # lazily: the mechanics core imports neither matplotlib nor pandas
+        import matplotlib.pyplot as plt
+        import pandas as pd
+
+        from pipeline.report import figures, geometry, scene
+
+        if ax is None:
+            _, ax = plt.subplots(figsize=(6.0, 4.2) if kind == "planar" else (5.0, 4.0),
+                                 layout="constrained")
+        if kind == "scene":
+            return scene.draw_scene(ax, self.spec)
+        t = 2 * np.pi * np.arange(n) / n
+        c, s, z = np.cos(t), np.sin(t), np.zeros_like(t)
+        if kind == "planar":
+            d = np.column_stack([c, s, z])
+            pieces = pd.DataFrame([asdict(p) for p in self.pieces()])
+            handles = figures.draw_planar_section(
+                ax, directions=d, radius=self.radius(d), regions=pieces,
+                cones=geometry.cone_edges(self.spec.to_dict()))
+        else:
+            d = np.column_stack([c, z, s] if kind == "ax_alpha" else [z, c, s])
+            handles = figures.draw_alpha_sections(ax, {kind: (d, self.radius(d))})
+        if len(handles) > 1:                             # one line: the title names it
+            ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.02, 1.0),
+                      frameon=False, fontsize="small")
+        return ax

@@ -165,7 +165,8 @@ def draw_planar_section(ax: Axes, *, directions, radius, regions: pd.DataFrame |
     n_ell = 0
     if show_ellipses and len(r) and len(regions):
         for _, p in regions.iterrows():
-            if not np.isfinite(p.get("ellipse_area", np.nan)):
+            area = p.get("ellipse_area")
+            if area is None or not np.isfinite(area):      # None: Case.pieces() of no ellipse
                 continue
             m = in_arc(theta, p["theta_start_deg"], p["theta_end_deg"])
             abc = fit_ellipse(theta[m], r[m])
