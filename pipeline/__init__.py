@@ -7,6 +7,8 @@ Notebook use::
     case = pipeline.case_from_dict(system_dict)      # one system in the YAML shape
     r = case.radius(np.array([[1.0, 0.0, 0.0]]))     # radial function, (N, 3) -> (N,)
     case.pieces(), case.area(), case.volume(), case.alpha_max, case.boundary(dirs)
+    case.plot(kind="planar")                          # or ax_alpha, ay_alpha, scene; -> Axes
+    ds = pipeline.load("data/paper")                  # ds.cases, ds.regions, ds.boundary, ds.provenance
 """
 from __future__ import annotations
 
@@ -32,5 +34,20 @@ def case_from_dict(d: dict, *, source: str | None = None):
     return Case(resolve_case(d, source=source))
 
 
-__all__ = ["case_from_dict", "ConfigError", "InputError", "PipelineError", "SingularArmError",
+def load(data_dir):
+    """The dataset in ``data_dir`` (the output directory of ``pipeline sweep``), read with
+    :func:`pipeline.storage.read_dataset`: a :class:`pipeline.storage.StoredDataset` with the
+    tables ``cases``, ``regions`` and ``boundary`` as pandas DataFrames (each equal to
+    ``pandas.read_parquet`` of its directory), the ``manifest`` dict and the ``provenance``
+    dict (schema and package version, git commit, config text and hash, library versions:
+    the ``pipeline.*`` metadata of the parts, values as stored).
+
+    Raises DatasetError if the directory is missing, foreign or damaged.
+    """
+    from pipeline.storage import read_dataset
+
+    return read_dataset(data_dir)
+
+
+__all__ = ["case_from_dict", "load", "ConfigError", "InputError", "PipelineError", "SingularArmError",
            "__version__"]

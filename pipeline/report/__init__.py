@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from pipeline.config.system import resolve_case
 from pipeline.errors import DatasetError
 from pipeline.report import figures as F
 from pipeline.report import tables as T
@@ -36,6 +37,7 @@ from pipeline.report.document import (
 )
 from pipeline.report.html import render_html, render_markdown
 from pipeline.report.load import LoadedDataset, load_dataset, provenance
+from pipeline.report.scene import scene_figure
 
 __all__ = ["DatasetError", "build_report", "load_dataset"]
 
@@ -206,7 +208,23 @@ def _case_figures_section(ds: LoadedDataset, base_mask: pd.Series,
         cap = (f"{fid}. {row['system']}, {row['policy']}, mu = {row['friction']} (case "
                f"`{row['case_id']}`){more}: {_caption_numbers(row)}.")
         blocks.append(Figure(paths["png"], cap, {"pdf": paths["pdf"]}))
+        blocks += _scene_blocks(row, fid, fig_dir, notes)
     return blocks, notes
+
+
+def _scene_blocks(row: pd.Series, fid: str, fig_dir: Path, notes: list[str]) -> list[Block]:
+    """The scene of a case figure's case (its own small figure, next to the case figure);
+    a failure is a note, never an error."""
+    try:
+        fig = scene_figure(resolve_case(row["spec"]), f"{fid}: the scene, mu = {row['friction']}")
+        paths = F.save(fig, fig_dir, f"{_slug(fid)}-scene")
+    except Exception as exc:  # noqa: BLE001 - a figure must never break the report
+        notes.append(f"{fid}: scene failed ({type(exc).__name__}: {exc}).")
+        return []
+    cap = (f"{fid}, the scene: the arms (links from the forward kinematics of the stored "
+           "postures), the object, the contact points and the friction cones (edges at the "
+           "inward normal +- atan(mu)); lengths in m.")
+    return [Figure(paths["png"], cap, {"pdf": paths["pdf"]})]
 
 
 def _overlays_section(ds: LoadedDataset, base_mask: pd.Series, fig_dir: Path) -> list[Block]:

@@ -364,6 +364,10 @@ class StoredDataset:
     boundary: pd.DataFrame
     provenance: dict[str, str]
 
+    def __repr__(self) -> str:
+        rows = ", ".join(f"{t}: {len(getattr(self, t))} rows" for t in TABLES)
+        return f"StoredDataset({str(self.path)!r}, name={self.manifest.get('name')!r}, {rows})"
+
 
 def read_dataset(root: str | Path) -> StoredDataset:
     """Read the dataset in ``root``; DatasetError if it is missing, foreign or damaged (no
