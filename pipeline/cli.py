@@ -1,7 +1,8 @@
-"""Command line: ``python -m pipeline {sweep,validate,report} ...``.
+"""Command line: ``pipeline {sweep,validate,report} ...`` (also ``python -m pipeline``).
 
-Exit codes: 0 success; 2 bad input (config, paths, options -- the message names the file, key
-and what was expected, and nothing is written); 1 unexpected failure; 130 interrupted.
+Exit codes: 0 success; 2 bad input (config, paths, options, an unreachable dask scheduler --
+the message names the file, key or address and what was expected, and nothing is written);
+1 unexpected failure; 130 interrupted.
 """
 from __future__ import annotations
 
@@ -12,8 +13,19 @@ import traceback
 from collections.abc import Sequence
 from pathlib import Path
 
+from pipeline import __version__
 from pipeline.config.plan import BACKENDS
 from pipeline.errors import DatasetError, InputError
+
+PROG = "pipeline"
+DESCRIPTION = ("Acceleration sets of an object carried by cooperating robot arms through "
+               "frictional contacts: validate a sweep config, run the sweep into a Parquet "
+               "dataset, build the dataset's report.")
+EPILOG = ("Exit codes: 0 success; 2 bad input (the message names the file, key or address; "
+          "nothing is written); 1 unexpected failure; 130 interrupted (rerun to resume). "
+          "Run 'pipeline COMMAND --help' for a command's options.")
+#: seconds a dask scheduler has to answer before ``sweep`` gives up (exit 2)
+DASK_CONNECT_TIMEOUT = 3
 
 
 def _positive_int(text: str) -> int:
@@ -49,12 +61,34 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
     out = Path(args.out) if args.out else Path("data") / cfg.name
     check_out_dir(cfg, out, fresh=args.fresh)
-    result = run_sweep(cfg, out_dir=out, workers=args.workers, backend=args.backend,
-                       address=args.address, fresh=args.fresh, progress=not args.quiet)
+    backend = args.backend or cfg.parallel.backend
+    address = args.address if args.address is not None else cfg.parallel.address
+    if backend == "dask" and address:
+        check_scheduler(address, source="--address" if args.address is not None
+                        else f"{cfg.source}: parallel.address")
+    result = run_sweep(cfg, out_dir=out, workers=args.workers, backend=backend,
+                       address=address, fresh=args.fresh, progress=not args.quiet)
     counts = ", ".join(f"{v} {k}" for k, v in result.status_counts.items())
     print(f"{cfg.name}: {result.n_cases} cases ({counts}) in {out} "
           f"[{result.computed_batches} of {result.n_batches} batches computed now]")
     return 0
+
+
+def check_scheduler(address: str, *, source: str) -> None:
+    """Connect to the dask scheduler at ``address`` and disconnect; raise InputError (one
+    line naming the address and where it was given, ``source``) if it does not answer
+    within :data:`DASK_CONNECT_TIMEOUT` seconds or the address is malformed."""
+    try:
+        from distributed import Client
+    except ImportError:
+        raise InputError("backend dask needs the dask extra (pip install 'pipeline[dask]')") from None
+    try:
+        with Client(address, timeout=DASK_CONNECT_TIMEOUT):
+            pass
+    except Exception as exc:  # noqa: BLE001 - whatever the cause, the scheduler is unusable
+        cause = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise InputError(f"cannot reach the dask scheduler at {address} (from {source}): "
+                         f"{cause}; start it with 'dask scheduler' or fix the address") from None
 
 
 def cmd_report(args: argparse.Namespace) -> int:
@@ -78,7 +112,8 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (argparse errors exit with code 2)."""
-    parser = argparse.ArgumentParser(prog="python -m pipeline", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog=PROG, description=DESCRIPTION, epilog=EPILOG)
+    parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("sweep", help="run a sweep and write its dataset (resumable)")

@@ -172,3 +172,66 @@ def test_report_hook_calls_build_report(tmp_path, monkeypatch, capsys):
 def test_report_of_a_non_dataset_exits_2(tmp_path, capsys):
     assert cli.main(["report", str(tmp_path)]) == 2
     assert "not a dataset directory" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------ version, help, dask
+
+MARKUP = ("``", ":func:", ":mod:", ":class:", ":meth:", ":data:")
+
+
+def test_version_prints_the_package_version(tmp_path):
+    from importlib.metadata import version
+
+    res = run_cli("--version", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout == f"pipeline {version('pipeline')}\n"
+
+
+@pytest.mark.parametrize("command", [None, "sweep", "validate", "report"])
+def test_help_says_pipeline_and_has_no_docstring_markup(command, capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["--help"] if command is None else [command, "--help"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    assert out.startswith("usage: pipeline " + (f"{command} " if command else ""))
+    assert "python -m" not in out
+    assert not [m for m in MARKUP if m in out], out
+
+
+def test_module_entry_point_says_pipeline_too(tmp_path):
+    res = run_cli("--help", cwd=tmp_path)
+    assert res.returncode == 0 and res.stdout.startswith("usage: pipeline [-h] [--version]")
+
+
+def test_unreachable_dask_scheduler_is_a_one_line_error_and_writes_nothing(tmp_path):
+    pytest.importorskip("distributed")
+    import time
+
+    (tmp_path / "c.yaml").write_text(GOOD)
+    address = "tcp://127.0.0.1:9"                   # the discard port: nothing listens there
+    start = time.monotonic()
+    res = run_cli("sweep", "c.yaml", "--out", "out", "--backend", "dask", "--address", address,
+                  cwd=tmp_path)
+    elapsed = time.monotonic() - start
+    assert res.returncode == 2, res.stderr
+    assert res.stdout == ""
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1, res.stderr
+    assert lines[0].startswith(f"error: cannot reach the dask scheduler at {address} "
+                               "(from --address)")
+    assert elapsed < cli.DASK_CONNECT_TIMEOUT + 8   # the connection's own timeout, not 30 s
+    assert not (tmp_path / "out").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c.yaml"]
+
+
+def test_unreachable_scheduler_of_the_config_names_its_key(tmp_path, monkeypatch, capsys):
+    pytest.importorskip("distributed")
+    monkeypatch.setattr(cli, "DASK_CONNECT_TIMEOUT", 1)
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text(GOOD.replace("parallel: {workers: 1, batch_size: 2}",
+                                "parallel: {workers: 1, batch_size: 2, backend: dask, "
+                                "address: 'tcp://127.0.0.1:9'}"))
+    assert cli.main(["sweep", str(cfg), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert f"(from {cfg}: parallel.address)" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "out").exists()
