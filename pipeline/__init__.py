@@ -18,7 +18,13 @@ try:
 except Exception:  # pragma: no cover - running from a source tree without install
     __version__ = "0.1.0"
 
-from pipeline.errors import ConfigError, InputError, PipelineError, SingularArmError  # noqa: E402
+from pipeline.errors import (  # noqa: E402
+    ConfigError,
+    DatasetError,
+    InputError,
+    PipelineError,
+    SingularArmError,
+)
 
 
 def case_from_dict(d: dict, *, source: str | None = None):
@@ -49,5 +55,5 @@ def load(data_dir):
     return read_dataset(data_dir)
 
 
-__all__ = ["case_from_dict", "load", "ConfigError", "InputError", "PipelineError", "SingularArmError",
-           "__version__"]
+__all__ = ["case_from_dict", "load", "ConfigError", "DatasetError", "InputError", "PipelineError",
+           "SingularArmError", "__version__"]
