@@ -127,6 +127,8 @@ def test_plot_unknown_kind_lists_the_kinds():
     case = Case(S.case_I_spec())
     with pytest.raises(InputError, match="'3d'.*planar, ax_alpha, ay_alpha, scene"):
         case.plot(kind="3d")
+    with pytest.raises(InputError, match="n must be an integer >= 3"):
+        case.plot(kind="planar", n=2)
 
 
 def test_mechanics_imports_no_matplotlib():

@@ -13,6 +13,7 @@ import pytest
 import systems as S
 
 from pipeline import cli
+from pipeline.errors import InputError
 
 ROOT = Path(__file__).resolve().parents[1]
 BAD = sorted((ROOT / "tests" / "bad_configs").glob("*.yaml"))
@@ -219,9 +220,22 @@ def test_unreachable_dask_scheduler_is_a_one_line_error_and_writes_nothing(tmp_p
     assert len(lines) == 1, res.stderr
     assert lines[0].startswith(f"error: cannot reach the dask scheduler at {address} "
                                "(from --address)")
-    assert elapsed < cli.DASK_CONNECT_TIMEOUT + 8   # the connection's own timeout, not 30 s
+    assert elapsed < 25             # distributed's own connect timeout is 30 s (startup included)
     assert not (tmp_path / "out").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["c.yaml"]
+
+
+def test_scheduler_check_gives_up_after_its_timeout():
+    pytest.importorskip("distributed")
+    import time
+
+    start = time.monotonic()
+    with pytest.raises(InputError, match=r"^cannot reach the dask scheduler at tcp://127\.0\.0\.1:9 "
+                                         r"\(from here\): .*fix the address$"):
+        cli.check_scheduler("tcp://127.0.0.1:9", source="here")
+    assert time.monotonic() - start < cli.DASK_CONNECT_TIMEOUT + 5
+    with pytest.raises(InputError, match="at nonsense .*missing port"):
+        cli.check_scheduler("nonsense", source="here")
 
 
 def test_unreachable_scheduler_of_the_config_names_its_key(tmp_path, monkeypatch, capsys):

@@ -365,10 +365,12 @@ class Case:
         report's drawing code (:mod:`pipeline.report.figures`, :mod:`pipeline.report.scene`).
 
         Raises:
-            InputError: ``kind`` is not one of :attr:`PLOT_KINDS`.
+            InputError: ``kind`` is not one of :attr:`PLOT_KINDS`, or ``n`` < 3.
         """
         if kind not in self.PLOT_KINDS:
             raise InputError(f"unknown plot kind {kind!r}; valid kinds: {', '.join(self.PLOT_KINDS)}")
+        if int(n) != n or n < 3:
+            raise InputError(f"plot: n must be an integer >= 3 (directions per section), got {n!r}")
         # lazily: the mechanics core imports neither matplotlib nor pandas
         import matplotlib.pyplot as plt
         import pandas as pd
@@ -380,7 +382,7 @@ class Case:
                                  layout="constrained")
         if kind == "scene":
             return scene.draw_scene(ax, self.spec)
-        t = 2 * np.pi * np.arange(n) / n
+        t = 2 * np.pi * np.arange(int(n)) / n
         c, s, z = np.cos(t), np.sin(t), np.zeros_like(t)
         if kind == "planar":
             d = np.column_stack([c, s, z])
