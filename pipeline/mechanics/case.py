@@ -362,7 +362,8 @@ class Case:
         ``ax_alpha`` / ``ay_alpha`` -- the section through directions (cos t, 0, sin t) /
         (0, cos t, sin t); ``scene`` -- the arms, object, contacts and friction cones. The
         sections are drawn from :meth:`radius` at ``n`` directions t_k = 2 pi k / n, with the
-        report's drawing code (:mod:`pipeline.report.figures`, :mod:`pipeline.report.scene`).
+        report's drawing code (:mod:`pipeline.report.figures`, :mod:`pipeline.report.scene`);
+        ``planar`` also needs :meth:`pieces` (computed once, as for :meth:`area`).
 
         Raises:
             InputError: ``kind`` is not one of :attr:`PLOT_KINDS`, or ``n`` < 3.
