@@ -1,5 +1,7 @@
 """The report of a sweep dataset: paper-style figures, sweep figures, tables and, for the
-paper's dataset, the check of the paper's claims -- all read from the dataset, never recomputed.
+paper's dataset, the check of the paper's claims -- all read from the dataset; only the
+boundary lines add points between the stored samples, from the case rebuilt from its stored
+JSON (:mod:`pipeline.report.curves`).
 
 ``build_report(data_dir, out_dir=None)`` writes into ``out_dir`` (default
 ``reports/<manifest name>/``)::
@@ -24,6 +26,7 @@ from pipeline.errors import DatasetError
 from pipeline.report import figures as F
 from pipeline.report import tables as T
 from pipeline.report.claims import check_claims, is_paper_dataset
+from pipeline.report.curves import REFINE_MAX_POINTS, REFINE_TOL, REPRODUCE_RTOL, Curves
 from pipeline.report.document import (
     Block,
     BulletList,
@@ -118,9 +121,10 @@ def build_report(data_dir, out_dir=None) -> Path:
     files = {"cases": T.write_table(ct, tab_dir, "cases", "Cases"),
              "regions": T.write_table(rt, tab_dir, "regions", "Region pieces"),
              "comparison": T.write_table(pt, tab_dir, "policy_comparison", "Policy comparison")}
-    figures, notes = _case_figures_section(ds, base_mask, fig_dir)
+    curves = Curves(ds)
+    figures, notes = _case_figures_section(ds, base_mask, fig_dir, curves=curves)
     blocks = (_intro_section(ds) + _failed_section(ds) + figures
-              + _overlays_section(ds, base_mask, fig_dir)
+              + _overlays_section(ds, base_mask, fig_dir, curves=curves)
               + _comparison_section(pt, files["comparison"], fig_dir))
     sweeps = _sweep_section(ds, fig_dir)
     if sweeps:
@@ -139,7 +143,8 @@ def _intro_section(ds: LoadedDataset) -> list[Block]:
     return [Heading(1, f"Report: dataset `{ds.name}`"),
             Paragraph(f"{len(ds.cases)} cases ({n_ok} ok, {len(ds.cases) - n_ok} failed) in "
                       f"{len(set(ds.cases['system']))} systems; dataset `{ds.path}`. "
-                      "Everything below is read from the dataset; nothing is recomputed."),
+                      "Everything below is read from the dataset, except the points that the "
+                      "boundary lines add between the stored samples (see the figures)."),
             Paragraph("Units: accelerations a_x, a_y in m/s^2, angular acceleration alpha in "
                       "rad/s^2, areas of the alpha = 0 section in m^2/s^4, volumes in "
                       "m^2 rad/s^6; angles in degrees. Force-direction angles are measured "
@@ -160,8 +165,20 @@ def _failed_section(ds: LoadedDataset) -> list[Block]:
             Table(ft.reset_index(drop=True))]
 
 
-def _case_figures_section(ds: LoadedDataset, base_mask: pd.Series,
-                          fig_dir: Path) -> tuple[list[Block], list[str]]:
+def _refine_text(curves: Curves, case_ids) -> str:
+    """The captions' account of how the boundaries of ``case_ids`` were drawn."""
+    notes = {cid: curves.note(cid) for cid in case_ids}
+    left = [f"`{cid}` ({n})" for cid, n in notes.items() if n]
+    text = "" if len(left) == len(notes) else (
+        f" Boundaries refined adaptively between the stored samples, within "
+        f"{REFINE_TOL:g} of the panel width of the true curve.")
+    if left:
+        text += " Stored samples only for " + "; ".join(left) + "."
+    return text
+
+
+def _case_figures_section(ds: LoadedDataset, base_mask: pd.Series, fig_dir: Path, *,
+                          curves: Curves) -> tuple[list[Block], list[str]]:
     """The config's figures (or one per system, friction and policy), and the notes on the
     figures that were skipped."""
     base = ds.cases[base_mask]
@@ -175,7 +192,13 @@ def _case_figures_section(ds: LoadedDataset, base_mask: pd.Series,
                   "friction cones drawn from the origin (edges at normal +- atan(mu)) and, "
                   "for the paper policies, the full ellipse of each piece (dashed; fitted "
                   "exactly to the piece's boundary samples). Right: the sections in the "
-                  "(a_x, alpha) and (a_y, alpha) planes."
+                  "(a_x, alpha) and (a_y, alpha) planes. The boundaries are drawn through "
+                  "the stored samples and points added between them where the boundary "
+                  "turns or changes piece: the case is rebuilt from the cases table's "
+                  "`case` JSON (checked to reproduce every stored radius to "
+                  f"{REPRODUCE_RTOL:g}) and its radial function refined until the drawn "
+                  f"line is within {REFINE_TOL:g} of the panel's width of the true curve "
+                  f"(at most {REFINE_MAX_POINTS} points a curve)."
                   + ("" if origin == "config" else
                      f" (The config lists no figures; one figure per system, friction "
                      f"and policy, at most {MAX_AUTO_CASE_FIGURES}.)"))]
@@ -196,7 +219,7 @@ def _case_figures_section(ds: LoadedDataset, base_mask: pd.Series,
                                     "no figure."))
             continue
         try:
-            fig = F.case_figure(ds, row["case_id"], fid, palette=palette)
+            fig = F.case_figure(ds, row["case_id"], fid, palette=palette, curves=curves)
             paths = F.save(fig, fig_dir, _slug(fid))
         except Exception as exc:  # noqa: BLE001 - a figure must never break the report
             notes.append(f"{fid}: figure failed ({type(exc).__name__}: {exc}).")
@@ -204,12 +227,14 @@ def _case_figures_section(ds: LoadedDataset, base_mask: pd.Series,
             continue
         more = f" ({len(hit)} matching cases, the first shown)" if len(hit) > 1 else ""
         cap = (f"{fid}. {row['system']}, {row['policy']}, mu = {row['friction']} (case "
-               f"`{row['case_id']}`){more}: {_caption_numbers(row)}.")
+               f"`{row['case_id']}`){more}: {_caption_numbers(row)}."
+               + _refine_text(curves, [row["case_id"]]))
         blocks.append(Figure(paths["png"], cap, {"pdf": paths["pdf"]}))
     return blocks, notes
 
 
-def _overlays_section(ds: LoadedDataset, base_mask: pd.Series, fig_dir: Path) -> list[Block]:
+def _overlays_section(ds: LoadedDataset, base_mask: pd.Series, fig_dir: Path, *,
+                      curves: Curves) -> list[Block]:
     blocks: list[Block] = [
         Heading(2, "All policies, per system and friction pair"),
         Paragraph("The alpha = 0 boundaries of every policy of one system and friction pair. "
@@ -224,10 +249,11 @@ def _overlays_section(ds: LoadedDataset, base_mask: pd.Series, fig_dir: Path) ->
             continue
         ids = [cid for p in F.policy_order(ok["policy"])
                for cid in ok[ok["policy"] == p]["case_id"]]
-        fig = F.overlay_figure(ds, ids, title)
+        fig = F.overlay_figure(ds, ids, title, curves=curves)
         paths = F.save(fig, fig_dir, f"overlay-{_slug(system)}-{_slug(fr)}")
         cap = f"{system}, mu = {fr}: alpha = 0 boundaries of " + ", ".join(
             F.variant_label(r) for _, r in ok.set_index("case_id").loc[ids].iterrows()) + "."
+        cap += _refine_text(curves, ids)
         if len(bad):
             cap += " Not shown (failed): " + ", ".join(
                 f"{r['policy']} ({r['status']})" for _, r in bad.iterrows()) + "."

@@ -26,6 +26,7 @@ import pandas as pd  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Patch, Wedge  # noqa: E402
 
+from pipeline.report.curves import Curves  # noqa: E402
 from pipeline.report.geometry import (  # noqa: E402
     cone_edges,
     ellipse_xy,
@@ -84,13 +85,6 @@ class RegionPalette:
         return self._extra[label]
 
 
-def _closed(x, y):
-    x, y = np.asarray(x, float), np.asarray(y, float)
-    if len(x):
-        x, y = np.append(x, x[0]), np.append(y, y[0])
-    return x, y
-
-
 def _mu_override(spec: dict, mu: tuple) -> dict:
     """The case spec with each contact's mu set to the case's mu (the sweep's value wins)."""
     if not mu:
@@ -116,9 +110,12 @@ def case_title(row, fig_id: str | None = None) -> str:
 
 
 def case_figure(ds: LoadedDataset, case_id: str, fig_id: str | None = None, *,
-                palette: RegionPalette, show_ellipses: bool = True) -> plt.Figure:
+                palette: RegionPalette, curves: Curves | None = None,
+                show_ellipses: bool = True) -> plt.Figure:
     """Paper-style figure of one ok case (see the module docstring); region wedges are filled
-    with ``palette``'s colours."""
+    with ``palette``'s colours; boundaries from ``curves`` (default: a new
+    :class:`~pipeline.report.curves.Curves` of ``ds``)."""
+    curves = curves if curves is not None else Curves(ds)
     row = ds.cases.set_index("case_id").loc[case_id]
     row = row.copy()
     row["case_id"] = case_id
@@ -173,7 +170,7 @@ def case_figure(ds: LoadedDataset, case_id: str, fig_id: str | None = None, *,
             handles.append(Line2D([], [], color="#555555", lw=0.6, ls=(0, (4, 3)),
                                   label="full ellipses of the pieces"))
         if s is not None:
-            x, y = _closed(s["ax"], s["ay"])
+            x, y = curves.curve(case_id, "planar", span=(2 * R, 2 * R))
             axl.plot(x, y, color="black", lw=1.4, zorder=4, gid="boundary-planar")
             handles.insert(0, Line2D([], [], color="black", lw=1.4, label=r"boundary ($\alpha$ = 0)"))
         else:
@@ -190,14 +187,19 @@ def case_figure(ds: LoadedDataset, case_id: str, fig_id: str | None = None, *,
         by = ds.boundary_of(case_id, "ay_alpha")
         drew = False
         ext = []
+        # the panel's spans from the stored samples (the refined curves move them < 1 %)
+        stored = [(b[c].abs().max(), b["alpha"].abs().max()) for b, c in ((bx, "ax"), (by, "ay"))
+                  if len(b)]
+        span = (2.24 * max([v[0] for v in stored] + [1e-9]),
+                2.24 * max([v[1] for v in stored] + [1e-9]))
         if len(bx):
-            x, y = _closed(bx["ax"], bx["alpha"])
+            x, y = curves.curve(case_id, "ax_alpha", span=span)
             axr.plot(x, y, color="#1f5fa8", lw=1.3, gid="boundary-ax_alpha")
             handles.append(Line2D([], [], color="#1f5fa8", lw=1.3, label=r"($a_x$, $\alpha$) section"))
             drew = True
             ext += [np.nanmax(np.abs(x)), np.nanmax(np.abs(y))]
         if len(by):
-            x, y = _closed(by["ay"], by["alpha"])
+            x, y = curves.curve(case_id, "ay_alpha", span=span)
             axr.plot(x, y, color="#c0392b", lw=1.3, ls="--", gid="boundary-ay_alpha")
             handles.append(Line2D([], [], color="#c0392b", lw=1.3, ls="--",
                                   label=r"($a_y$, $\alpha$) section"))
@@ -239,19 +241,24 @@ def variant_label(row) -> str:
     return row["policy"] + (f" ({', '.join(extra)})" if extra else "")
 
 
-def overlay_figure(ds: LoadedDataset, case_ids: list[str], title: str) -> plt.Figure:
-    """alpha = 0 boundaries of several cases (one per policy) in one (ax, ay) plot."""
+def overlay_figure(ds: LoadedDataset, case_ids: list[str], title: str, *,
+                   curves: Curves | None = None) -> plt.Figure:
+    """alpha = 0 boundaries of several cases (one per policy) in one (ax, ay) plot;
+    boundaries from ``curves`` (default: a new :class:`~pipeline.report.curves.Curves`)."""
+    curves = curves if curves is not None else Curves(ds)
     rows = ds.cases.set_index("case_id").loc[case_ids]
     seen: dict[str, int] = {}
+    stored = [ds.boundary_of(cid, "planar") for cid in case_ids]
+    # the panel's span from the stored samples (the refined curves move it < 1 %)
+    ext = [float(np.nanmax(np.abs(b[["ax", "ay"]].to_numpy()))) for b in stored if len(b)]
+    span = 2.2 * max(ext + [1e-9])
     with plt.rc_context(RC):
         fig, ax = plt.subplots(figsize=(5.2, 3.8), layout="constrained")
         xs, ys = [0.0], [0.0]
         for cid, row in rows.iterrows():
-            b = ds.boundary_of(cid, "planar")
-            if not len(b):
+            if not len(ds.boundary_of(cid, "planar")):
                 continue
-            s = planar_samples(b)
-            x, y = _closed(s["ax"], s["ay"])
+            x, y = curves.curve(cid, "planar", span=(span, span))
             st = dict(POLICY_STYLE.get(row["policy"], dict(color="grey", ls="-")))
             label = variant_label(row)
             n_before = seen.setdefault(row["policy"], 0)

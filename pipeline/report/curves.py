@@ -1,0 +1,106 @@
+"""Boundary curves of the report's figures: a case's stored samples, refined between them
+by :func:`pipeline.report.refine.refine_curve` on the case's own radial function.
+
+The case is rebuilt from the cases table's ``case`` JSON (:func:`pipeline.case_from_dict`)
+and used only if it reproduces every stored boundary radius of the case to
+:data:`REPRODUCE_RTOL` (so a figure never mixes the dataset with a different code version's
+numbers); otherwise the curve is the stored samples alone and :meth:`Curves.note` says why.
+
+Section planes: ``planar`` (ax, ay) with d = (cos t, sin t, 0), ``ax_alpha`` (ax, alpha) with
+d = (cos t, 0, sin t), ``ay_alpha`` (ay, alpha) with d = (0, cos t, sin t); t in rad.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+import pipeline
+from pipeline.report.load import LoadedDataset
+from pipeline.report.refine import refine_curve
+
+#: largest distance of a drawn boundary from the true curve, as a fraction of the panel's
+#: axis span (at 200 dpi a 3.3 in panel is 660 px: 0.03 px)
+REFINE_TOL = 5e-5
+#: most points of one refined curve
+REFINE_MAX_POINTS = 20_000
+#: a rebuilt case must give the stored radii to this relative tolerance
+REPRODUCE_RTOL = 1e-9
+#: the direction components (dx, dy, dalpha) spanning each section plane
+PLANE_AXES = {"planar": (0, 1), "ax_alpha": (0, 2), "ay_alpha": (1, 2)}
+_DIR_COLUMNS = ["dx", "dy", "dalpha"]
+
+
+def plane_directions(t: np.ndarray, *, kind: str) -> np.ndarray:
+    """Unit directions (M, 3) at angles t (M,) rad in the section plane ``kind``."""
+    if kind not in PLANE_AXES:
+        raise ValueError(f"unknown section kind {kind!r}; expected one of {sorted(PLANE_AXES)}")
+    i, j = PLANE_AXES[kind]
+    d = np.zeros((len(t), 3))
+    d[:, i], d[:, j] = np.cos(t), np.sin(t)
+    return d
+
+
+class Curves:
+    """The boundary curves of the cases of one dataset; rebuilt cases are kept per instance
+    (one per report)."""
+
+    def __init__(self, ds: LoadedDataset, *, refine: bool = True):
+        self.ds = ds
+        self.refine = refine
+        self._cases: dict[str, object] = {}
+        self._notes: dict[str, str] = {}
+
+    def case(self, case_id: str):
+        """The rebuilt :class:`pipeline.mechanics.case.Case`, or None (see :meth:`note`)."""
+        if case_id not in self._cases:
+            self._cases[case_id] = self._rebuild(case_id)
+        return self._cases[case_id]
+
+    def note(self, case_id: str) -> str:
+        """Why the case's curves are the stored samples only ('' if they are refined)."""
+        self.case(case_id)
+        return self._notes.get(case_id, "")
+
+    def _rebuild(self, case_id: str):
+        if not self.refine:
+            self._notes[case_id] = "refinement off"
+            return None
+        row = self.ds.cases.set_index("case_id").loc[case_id]
+        try:
+            case = pipeline.case_from_dict(row["spec"])
+        except Exception as exc:  # noqa: BLE001 - any failure means: draw the samples
+            self._notes[case_id] = f"the case could not be rebuilt ({type(exc).__name__}: {exc})"
+            return None
+        stored = [self.ds.boundary_of(case_id, k) for k in ("planar", "spatial", "ax_alpha",
+                                                             "ay_alpha")]
+        b = pd.concat([s for s in stored if len(s)]) if any(len(s) for s in stored) else None
+        if b is not None:
+            r = case.radius(b[_DIR_COLUMNS].to_numpy(float))
+            ref = b["radius"].to_numpy(float)
+            if not np.allclose(r, ref, rtol=REPRODUCE_RTOL, atol=1e-12 * max(ref.max(), 1.0)):
+                self._notes[case_id] = ("the rebuilt case does not reproduce the stored radii "
+                                        f"(largest difference {np.max(np.abs(r - ref)):.3g})")
+                return None
+        return case
+
+    def curve(self, case_id: str, kind: str, *, span: tuple[float, float]
+              ) -> tuple[np.ndarray, np.ndarray]:
+        """The closed boundary (x, y) (each (K + 1,), first point repeated) of section
+        ``kind`` in its plane's coordinates; ``span`` (data units) is the panel's axis span
+        along x and y, to which :data:`REFINE_TOL` refers. Empty arrays without samples."""
+        b = self.ds.boundary_of(case_id, kind)
+        if not len(b):
+            return np.zeros(0), np.zeros(0)
+        i, j = PLANE_AXES[kind]
+        d = b[_DIR_COLUMNS].to_numpy(float)
+        case = self.case(case_id)
+        if case is None:
+            r = b["radius"].to_numpy(float)
+            x, y = r * d[:, i], r * d[:, j]
+        else:
+            t0 = np.arctan2(d[:, j], d[:, i])
+            t, r = refine_curve(lambda t: case.radius(plane_directions(t, kind=kind)), t0,
+                                tol=REFINE_TOL, max_points=REFINE_MAX_POINTS, scale=span,
+                                key_fn=lambda t: case.piece_key(plane_directions(t, kind=kind)))
+            x, y = r * np.cos(t), r * np.sin(t)
+        return np.append(x, x[0]), np.append(y, y[0])
