@@ -370,3 +370,36 @@ def test_cli_report_bad_dir_exits_2(tmp_path, dataset):
                         str(out)], capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 0, r.stderr
     assert (out / "index.html").is_file()
+
+
+def test_sweep_figure_plots_area_and_volume_and_tells_frictions_apart(dataset):
+    ds = load_dataset(dataset)
+    g = ds.cases[(ds.cases["status"] == "ok")
+                 & ds.cases["friction"].isin(["(0.3, 0.3)", "(0.6, 0.6)"])]
+    fig = F.sweep_figure(g, "object.mass", system="demo", fixed=["x = 1"])
+    area_ax, vol_ax = fig.axes[:2]
+    assert "area" in area_ax.get_ylabel() and "volume" in vol_ax.get_ylabel()
+    assert "area and volume" in fig._suptitle.get_text()
+    assert "held fixed: x = 1" in fig._suptitle.get_text()
+    lines = {ln.get_gid(): ln for ln in vol_ax.get_lines() if ln.get_gid()}
+    # the plotted volumes are the dataset's, per policy and friction pair
+    for (pol, fr), h in g.groupby(["policy", "friction"]):
+        ln = lines[f"sweep-volume-{pol}-{fr}"]
+        h = h.sort_values("object.mass")
+        np.testing.assert_allclose(ln.get_ydata(), h["volume"], rtol=1e-12)
+    # the two friction pairs of one policy differ in style; two policies differ in colour
+    a, b = lines["sweep-volume-class_B-(0.3, 0.3)"], lines["sweep-volume-class_B-(0.6, 0.6)"]
+    assert (a.get_linestyle(), a.get_marker()) != (b.get_linestyle(), b.get_marker())
+    assert a.get_color() == b.get_color()
+    assert a.get_color() != lines["sweep-volume-class_C-(0.3, 0.3)"].get_color()
+    import matplotlib.pyplot as plt
+    plt.close(fig)
+
+
+def test_sweep_caption_states_what_is_held_fixed(report):
+    md = (report / "index.md").read_text()
+    cap = next(line for line in md.splitlines()
+               if line.startswith("*demo: area of the alpha") and "against" in line)
+    assert "(left) and volume of the 3-D set (right) against object.mass" in cap
+    # four friction pairs are too many for one plot: one is kept, and the caption says so
+    assert "colour: policy, mu = (" in cap and "Held fixed: mu = (" in cap

@@ -36,9 +36,11 @@ from pipeline.report.document import (
     Preformatted,
     Table,
     Verdict,
+    View3D,
 )
 from pipeline.report.html import render_html, render_markdown
 from pipeline.report.load import LoadedDataset, load_dataset, provenance
+from pipeline.report.view3d import VIEW3D_POINTS, case_mesh, stored_mesh
 
 __all__ = ["DatasetError", "build_report", "load_dataset"]
 
@@ -230,7 +232,36 @@ def _case_figures_section(ds: LoadedDataset, base_mask: pd.Series, fig_dir: Path
                f"`{row['case_id']}`){more}: {_caption_numbers(row)}."
                + _refine_text(curves, [row["case_id"]]))
         blocks.append(Figure(paths["png"], cap, {"pdf": paths["pdf"]}))
+        blocks += _view3d_block(ds, row, fid, palette, curves=curves)
     return blocks, notes
+
+
+def _view3d_block(ds: LoadedDataset, row, fid: str, palette: F.RegionPalette, *,
+                  curves: Curves) -> list[Block]:
+    """The rotatable 3-D view of the case: recomputed along directions uniform in the
+    scaled view when the case is rebuilt, else its stored spatial samples ([] without
+    spatial samples)."""
+    stored = stored_mesh(ds.boundary_of(row["case_id"], "spatial"), colour_of=palette.colour)
+    if stored is None:
+        return []
+    case = curves.case(row["case_id"])
+    if case is not None:
+        mesh = case_mesh(case, scale=np.array(stored["scale"]), n=VIEW3D_POINTS,
+                         colour_of=palette.colour)
+        source = (f"{VIEW3D_POINTS} directions uniform in the scaled view (recomputed "
+                  "from the rebuilt case; the dataset stores "
+                  f"{len(stored['vertices'])} spatial samples)")
+    else:
+        mesh = stored
+        source = (f"its {len(stored['vertices'])} stored spatial samples (Fibonacci-sphere "
+                  f"directions; {curves.note(row['case_id'])})")
+    sx, sy, sa = mesh["scale"]
+    return [View3D(_slug(fid), mesh,
+                   f"{fid} in 3-D: the boundary of the acceleration set through {source}, "
+                   "triangulated as the convex hull of the unit sample directions, faces "
+                   "coloured by region. Drag to rotate, wheel to zoom, double-click to "
+                   f"reset. Each axis is scaled to the set's extent: a_x to {sx:.4g} m/s^2, "
+                   f"a_y to {sy:.4g} m/s^2, alpha to {sa:.4g} rad/s^2.")]
 
 
 def _overlays_section(ds: LoadedDataset, base_mask: pd.Series, fig_dir: Path, *,
@@ -347,8 +378,9 @@ def _sweep_section(ds: LoadedDataset, fig_dir: Path) -> list[Block]:
             x = pd.to_numeric(g[axis], errors="coerce")
             if x.nunique() < 2:
                 continue
-            # the other numeric axes at their base value
+            # the other numeric axes at their base value (or their most common one)
             m = pd.Series(True, index=g.index)
+            fixed = []
             for o in others:
                 bv = ds.base_value(str(system), o)
                 col = pd.to_numeric(g[o], errors="coerce")
@@ -357,18 +389,24 @@ def _sweep_section(ds: LoadedDataset, fig_dir: Path) -> list[Block]:
                     if hit is None or not hit.any():
                         hit = col == col.mode().iloc[0]
                     m &= hit
+                    fixed.append(f"{o} = {col[hit].iloc[0]:g}")
             g = g[m].copy()
-            nfr = g["friction"].nunique()
-            if nfr > 3:
+            if g["friction"].nunique() > 3:
                 keep = g["friction"].value_counts().index[0]
                 g = g[g["friction"] == keep]
-                nfr = 1
-            g["series"] = [p if nfr == 1 else f"{p}, mu = {f}"
-                           for p, f in zip(g["policy"], g["friction"])]
+                fixed.append(f"mu = {keep}")
             nbad = int((g["status"] != "ok").sum())
-            fig = F.sweep_figure(g, axis, f"{system}: area and volume against {axis}")
+            fig = F.sweep_figure(g, axis, system=str(system), fixed=fixed)
             paths = F.save(fig, fig_dir, f"sweep-{_slug(system)}-{_slug(axis)}")
-            cap = f"{system}: area (and volume) against {axis}, per policy."
+            has_vol = bool(g["volume"].notna().any())
+            cap = (f"{system}: area of the alpha = 0 section"
+                   + (" (left) and volume of the 3-D set (right)" if has_vol else "")
+                   + f" against {axis}; colour: policy, "
+                   + ("line style and marker: friction pair" if g["friction"].nunique() > 1
+                      else f"mu = {g['friction'].iloc[0]}") + ". "
+                   + (f"Held fixed: {', '.join(fixed)}." if fixed
+                      else "No other axis varies.")
+                   + ("" if has_vol else " No volume: the dataset has no spatial samples."))
             if nbad:
                 cap += f" {nbad} failed case(s) are marked x at zero and leave gaps."
             blocks.append(Figure(paths["png"], cap, {"pdf": paths["pdf"]}))

@@ -51,4 +51,11 @@ class Verdict:
     text: str
 
 
-Block = Heading | Paragraph | BulletList | Figure | Table | Preformatted | Verdict
+@dataclass(frozen=True)
+class View3D:
+    key: str  # unique in the page (an HTML id)
+    mesh: dict  # pipeline.report.view3d.spatial_mesh
+    caption: str
+
+
+Block = Heading | Paragraph | BulletList | Figure | Table | Preformatted | Verdict | View3D

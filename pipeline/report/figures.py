@@ -4,7 +4,8 @@
   (ax, ay) plane (boundary, shaded region wedges, friction cones from the origin, the full
   ellipses of the pieces dashed); right, the (ax, alpha) and (ay, alpha) sections.
 - :func:`overlay_figure`: every policy's alpha = 0 boundary of one system and friction pair.
-- :func:`sweep_figure`: area and volume against one numeric sweep axis, per policy.
+- :func:`sweep_figure`: area (and volume, when the dataset has it) against one numeric sweep
+  axis, per policy and friction pair.
 - :func:`friction_heatmaps`: area per policy, and policy ratios, over a (mu_1, mu_2) grid.
 - :func:`policy_bars`: area per policy and friction pair of one system.
 
@@ -293,36 +294,62 @@ def overlay_figure(ds: LoadedDataset, case_ids: list[str], title: str, *,
 
 # ------------------------------------------------------------------------------- sweeps
 
-def sweep_figure(df: pd.DataFrame, axis: str, title: str) -> plt.Figure:
-    """Area (and volume, when present) against one numeric axis; one line per series
-    (column ``series``) sorted by axis value. NaN values (failed cases) leave gaps."""
-    has_vol = df["volume"].notna().any()
+#: line style and marker of the friction pairs of one sweep figure, in order
+FRICTION_STYLES = [("-", "o"), ("--", "s"), (":", "^"), ("-.", "D")]
+
+
+def sweep_figure(df: pd.DataFrame, axis: str, *, system: str, fixed: list[str]) -> plt.Figure:
+    """Area of the alpha = 0 section, and volume when ``df`` has any, against the numeric
+    column ``axis`` (two panels then); one line per policy variant (colour of the policy)
+    and friction pair (line style and marker of the pair), sorted by axis value. NaN values
+    (failed cases) leave gaps, marked x at zero. The title says what is plotted and
+    ``fixed`` (texts like ``object.mass = 1``) the axes held fixed."""
+    has_vol = bool(df["volume"].notna().any())
+    frictions = list(dict.fromkeys(df["friction"]))
+    labels = {cid: variant_label(r) for cid, r in df.set_index("case_id").iterrows()}
+    df = df.assign(variant=df["case_id"].map(labels))
     with plt.rc_context(RC):
         ncols = 2 if has_vol else 1
-        fig, axes = plt.subplots(1, ncols, figsize=(7.0 if has_vol else 5.0, 3.2),
+        fig, axes = plt.subplots(1, ncols, figsize=(7.6 if has_vol else 5.2, 3.4),
                                  layout="constrained", squeeze=False)
-        for series, g in df.groupby("series", sort=False):
+        panels = [("area", axes[0, 0])] + ([("volume", axes[0, 1])] if has_vol else [])
+        handles: dict[str, Line2D] = {}
+        pols = policy_order(df["policy"])
+        groups = sorted(df.groupby(["variant", "friction"], sort=False),
+                        key=lambda kg: (frictions.index(kg[0][1]),
+                                        pols.index(kg[1]["policy"].iloc[0]), kg[0][0]))
+        for (variant, fr), g in groups:
             g = g.sort_values(axis)
             pol = g["policy"].iloc[0]
-            st = POLICY_STYLE.get(pol, dict(color="grey", ls="-"))
+            colour = POLICY_STYLE.get(pol, dict(color="grey"))["color"]
+            ls, marker = FRICTION_STYLES[frictions.index(fr) % len(FRICTION_STYLES)]
+            if len(frictions) == 1:                  # one pair: the policy's own style
+                ls = POLICY_STYLE.get(pol, dict(ls="-"))["ls"]
+            n_var = len({v for v in df.loc[df["policy"] == pol, "variant"]})
+            alpha = 1.0 if n_var == 1 or variant == pol else 0.65
             x = pd.to_numeric(g[axis], errors="coerce")
-            axes[0, 0].plot(x, g["area"], marker="o", ms=2.5, lw=1.1, label=series, **st)
-            if has_vol:
-                axes[0, 1].plot(x, g["volume"], marker="o", ms=2.5, lw=1.1, label=series, **st)
-            bad = g["status"] != "ok"
-            if bad.any():
-                axes[0, 0].plot(x[bad], np.zeros(int(bad.sum())), ls="none", marker="x",
-                                color=st["color"], ms=5)
+            label = variant if len(frictions) == 1 else f"{variant}, $\\mu$ = {fr}"
+            for col, a in panels:
+                a.plot(x, g[col], color=colour, ls=ls, marker=marker, ms=3, lw=1.1,
+                       alpha=alpha, label=label, gid=f"sweep-{col}-{variant}-{fr}")
+                bad = g["status"] != "ok"
+                if bad.any():
+                    a.plot(x[bad], np.zeros(int(bad.sum())), ls="none", marker="x",
+                           color=colour, ms=5)
+            handles[label] = Line2D([], [], color=colour, ls=ls, marker=marker, ms=3, lw=1.1,
+                                    alpha=alpha, label=label)
         axes[0, 0].set_ylabel(f"area of the $\\alpha$ = 0 section ({UNIT_AREA})")
         if has_vol:
-            axes[0, 1].set_ylabel(f"volume ({UNIT_VOLUME})")
+            axes[0, 1].set_ylabel(f"volume of the set ({UNIT_VOLUME})")
         for a in axes[0]:
             a.set_xlabel(axis_label(axis))
             a.grid(alpha=0.3, lw=0.4)
             a.set_ylim(bottom=0)
-        fig.suptitle(title)
-        h, l = axes[0, 0].get_legend_handles_labels()
-        fig.legend(h, l, loc="outside lower center", ncol=min(4, len(l)) or 1, frameon=False)
+        what = "area and volume" if has_vol else "area"
+        fig.suptitle(f"{system}: {what} against {axis}"
+                     + (f"\nheld fixed: {', '.join(fixed)}" if fixed else ""))
+        fig.legend(handles=list(handles.values()), loc="outside lower center",
+                   ncol=min(3, len(handles)) or 1, frameon=False)
     return fig
 
 

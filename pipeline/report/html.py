@@ -1,6 +1,6 @@
 """Render the report document (a list of :mod:`pipeline.report.document` blocks) as
 ``index.md`` and a self-contained ``index.html`` (figures embedded as base64 PNG, tables
-inline, no external resources).
+inline, 3-D views as an embedded mesh and renderer script, no external resources).
 """
 from __future__ import annotations
 
@@ -19,8 +19,10 @@ from pipeline.report.document import (
     Preformatted,
     Table,
     Verdict,
+    View3D,
 )
 from pipeline.report.tables import to_html, to_markdown
+from pipeline.report.view3d import RENDERER_JS, mesh_json
 
 CSS = """
 body { font-family: -apple-system, 'Segoe UI', Helvetica, Arial, sans-serif; max-width: 1100px;
@@ -37,6 +39,9 @@ pre { background: #f7f7f7; padding: .8em; overflow-x: auto; font-size: .8em; }
 code { background: #f3f3f3; padding: 0 .2em; }
 .verdict { font-weight: bold; } .v-shown { color: #17702b; } .v-not { color: #a61b1b; }
 .v-untestable { color: #8a6d00; } .links { font-size: .85em; }
+canvas.view3d { border: 1px solid #eee; max-width: 100%; cursor: grab; touch-action: none; }
+.swatch { display: inline-block; width: .9em; height: .9em; border: 1px solid #999;
+          vertical-align: -.1em; margin: 0 .25em 0 .6em; }
 """
 
 
@@ -80,6 +85,8 @@ def _markdown(b: Block, base: Path) -> list[str]:
         return ["```\n" + b.text.rstrip("\n") + "\n```\n"]
     if isinstance(b, Verdict):
         return [f"**Verdict: {b.verdict}.** {b.text}\n"]
+    if isinstance(b, View3D):
+        return [f"*{b.caption}* (Interactive 3-D view: open `index.html`.)\n"]
     raise TypeError(f"not a report block: {b!r}")
 
 
@@ -113,6 +120,15 @@ def _html(b: Block, base: Path) -> list[str]:
     if isinstance(b, Verdict):
         return [(f'<p><span class="verdict {_verdict_class(b.verdict)}">Verdict: '
                  f"{html.escape(b.verdict)}.</span> {_inline_html(b.text)}</p>")]
+    if isinstance(b, View3D):
+        key = html.escape(f"mesh-{b.key}")
+        legend = "".join(f'<span class="swatch" style="background:{html.escape(c)}"></span>'
+                         f"{html.escape(lab)}" for lab, c in b.mesh["legend"])
+        return [(f'<figure class="view3d"><canvas class="view3d" width="640" height="440" '
+                 f'data-mesh="{key}" aria-label="{html.escape(b.caption)}"></canvas>'
+                 f'<script type="application/json" id="{key}">{mesh_json(b.mesh)}</script>'
+                 f"<figcaption>{_inline_html(b.caption)} Regions:{legend}</figcaption>"
+                 "</figure>")]
     raise TypeError(f"not a report block: {b!r}")
 
 
@@ -126,5 +142,7 @@ def render_html(blocks: list[Block], base: Path, title: str) -> str:
     out = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
            f"<title>{html.escape(title)}</title>", f"<style>{CSS}</style></head><body>"]
     out += [line for b in blocks for line in _html(b, base)]
+    if any(isinstance(b, View3D) for b in blocks):
+        out.append(f"<script>{RENDERER_JS}</script>")
     out.append("</body></html>")
     return "\n".join(out) + "\n"
