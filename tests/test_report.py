@@ -20,9 +20,11 @@ import pytest
 import yaml
 
 from pipeline.errors import DatasetError
+from pipeline.mechanics.directions import spatial as spatial_directions
 from pipeline.report import build_report, claims
 from pipeline.report import figures as F
 from pipeline.report import geometry as G
+from pipeline.report import view3d as V
 from pipeline.report.claims import check_claims, claim_class_a, identify_systems
 from pipeline.report.load import load_dataset
 from pipeline.storage import DatasetWriter, Manifest
@@ -35,7 +37,9 @@ from pipeline.storage.schema import (
 )
 
 ROOT = Path(__file__).resolve().parents[1]
-N_PLANAR, N_SECTION = 120, 60
+N_PLANAR, N_SECTION, N_SPATIAL = 120, 60, 162
+#: the spatial samples' ellipsoid, 1/r^2 = sum SPATIAL_Q d^2 (mass 1): semi-axes 1/2, 1/3, 2
+SPATIAL_Q = (4.0, 9.0, 0.25)
 #: the quadratic form of each policy's ellipse in the (ax, ay) plane, 1/r^2 = a c^2 + 2b cs + c s^2
 ELLIPSES = {"class_B": (4.0, 0.5, 9.0), "class_C": (6.0, -0.8, 12.0),
             "optimal_force": (3.0, 0.2, 5.0), "optimal_wrench": (3.5, 0.2, 6.0)}
@@ -119,6 +123,12 @@ def make_dataset(root: Path, *, name="demo", figures=None) -> Path:
                     d = np.column_stack([c, zero, s] if kind == "ax_alpha" else [zero, c, s])
                     bnd.append(boundary_table(case_id=cid, kind=kind, boundary=_boundary(
                         d, rs, region=["P1"] * N_SECTION, klass=["B"] * N_SECTION)))
+                # spatial samples on the ellipsoid x^T diag(SPATIAL_Q) x = 1 / mass^2
+                ds_ = spatial_directions(N_SPATIAL)
+                rsp = 1.0 / (mass * np.sqrt(ds_ ** 2 @ np.array(SPATIAL_Q)))
+                bnd.append(boundary_table(case_id=cid, kind="spatial", boundary=_boundary(
+                    ds_, rsp, region=np.where(ds_[:, 1] >= 0, "P1", "P2"),
+                    klass=["B"] * N_SPATIAL)))
                 cases.append(_case_row(cid, i, pol, mu, mass, status="ok", message="",
                                        area=area, area_error=1e-12, volume=area * 3.0,
                                        alpha_max=2.0, alpha_min=2.0, r_min=float(r.min()),
@@ -403,3 +413,202 @@ def test_sweep_caption_states_what_is_held_fixed(report):
     assert "(left) and volume of the 3-D set (right) against object.mass" in cap
     # four friction pairs are too many for one plot: one is kept, and the caption says so
     assert "colour: policy, mu = (" in cap and "Held fixed: mu = (" in cap
+
+
+# ------------------------------------------------------------------- 3-D views
+
+
+def test_sphere_faces_close_the_sphere_outward():
+    d = spatial_directions(200)
+    f = V.sphere_faces(d)
+    assert len(f) == 2 * len(d) - 4                        # Euler: V - E + F = 2
+    det = np.einsum("ij,ij->i", d[f[:, 0]], np.cross(d[f[:, 1]], d[f[:, 2]]))
+    assert np.all(det > 0)                                 # counter-clockwise from outside
+    edges = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+    _, counts = np.unique(edges, axis=0, return_counts=True)
+    assert np.all(counts == 2)                             # closed: every edge in two faces
+    with pytest.raises(ValueError, match="not on the hull"):
+        V.sphere_faces(np.vstack([d, 0.5 * d[:1]]))
+
+
+def _mesh_volume(mesh) -> float:
+    """Volume of the closed outward mesh by the divergence theorem: sum det[a, b, c] / 6."""
+    v = np.array(mesh["vertices"]) * np.array(mesh["scale"])
+    f = np.array(mesh["faces"])
+    return float(np.einsum("ij,ij->i", v[f[:, 0]], np.cross(v[f[:, 1]], v[f[:, 2]])).sum() / 6)
+
+
+def test_meshes_enclose_the_ellipsoid_volume(dataset):
+    semi = 1.0 / np.sqrt(SPATIAL_Q)                        # mass 1
+    exact = 4 * np.pi / 3 * np.prod(semi)
+    ds = load_dataset(dataset)
+    mesh = V.stored_mesh(ds.boundary_of("demo-001", "spatial"), colour_of=F.RegionPalette().colour)
+    # inscribed; 162 raw Fibonacci directions miss much of the tips of a 6:1 ellipsoid
+    assert 0.75 * exact < _mesh_volume(mesh) < exact
+    assert np.all(np.array(mesh["scale"]) <= semi) and np.allclose(mesh["scale"], semi, rtol=0.1)
+    assert {lab for lab, _ in mesh["legend"]} == {"P1", "P2"}
+    assert dict(mesh["legend"])["P1"] == F.REGION_COLOURS["P1"]
+    assert len(mesh["face_colour"]) == len(mesh["faces"])
+
+    # directions uniform in the scaled view: the ellipsoid becomes a sphere there, and a
+    # 642-vertex sphere polyhedron holds > 99 % of the ball
+    def boundary(d):
+        r = 1.0 / np.sqrt(d ** 2 @ np.array(SPATIAL_Q))
+        return SimpleNamespace(point=r[:, None] * d, region=np.where(d[:, 2] >= 0, "up", "down"))
+
+    fine = V.case_mesh(SimpleNamespace(boundary=boundary), scale=semi, n=642,
+                       colour_of=F.RegionPalette().colour)
+    assert 0.99 * exact < _mesh_volume(fine) < exact
+    np.testing.assert_allclose(np.linalg.norm(fine["vertices"], axis=1), 1.0, rtol=3e-3)
+    np.testing.assert_allclose(fine["scale"], semi, rtol=3e-3)
+
+
+class _ViewParser(HTMLParser):
+    def __init__(self):
+        super().__init__()
+        self.canvases, self.scripts, self.external = [], [], []
+        self._in = None
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        if tag == "canvas":
+            self.canvases.append(a)
+        if tag == "script":
+            self._in = a
+            self.scripts.append([a, ""])
+            if a.get("src"):
+                self.external.append(a["src"])
+        if tag in ("link", "img") and (a.get("href") or a.get("src") or "").startswith("http"):
+            self.external.append(a.get("href") or a.get("src"))
+
+    def handle_data(self, data):
+        if self._in is not None:
+            self.scripts[-1][1] += data
+
+    def handle_endtag(self, tag):
+        if tag == "script":
+            self._in = None
+
+
+def test_html_embeds_the_3d_view_and_its_renderer(report):
+    p = _ViewParser()
+    p.feed((report / "index.html").read_text())
+    assert [c["data-mesh"] for c in p.canvases] == ["mesh-fig-a"]  # the one ok paper figure
+    assert p.external == []                                # nothing outside the page
+    data = {a.get("id"): text for a, text in p.scripts if a.get("type") == "application/json"}
+    mesh = json.loads(data["mesh-fig-a"])
+    assert len(mesh["vertices"]) == N_SPATIAL and len(mesh["faces"]) == 2 * N_SPATIAL - 4
+    renderer = [text for a, text in p.scripts if not a.get("type")]
+    assert len(renderer) == 1 and "getContext(\"2d\")" in renderer[0]
+    md = (report / "index.md").read_text()
+    assert "Fig. A in 3-D" in md and "stored spatial samples" in md
+
+
+# ------------------------------------------------- refined boundaries on a real sweep
+
+REAL_CONFIG = """\
+name: real
+samples: {planar: 72, spatial: 162, sections: 36}
+parallel: {workers: 1, batch_size: 2}
+sweep:
+  mu: [[0.5, 0.5]]
+  policy: [class_C, optimal_wrench]
+systems:
+  case-II:
+    object: {mass: 1.0, inertia: 0.16666666666666666}
+    robots:
+      - links: {length: [1, 1, 1], mass: [1, 1, 1]}
+        q_deg: [90, -45, -45]
+        contact: {point: [-0.5, 0.0], normal_deg: 0}
+      - links: {length: [1, 1, 1], mass: [1, 1, 1]}
+        q_deg: [90, 45, 45]
+        contact: {point: [0.5, 0.0], normal_deg: 180}
+report:
+  figures:
+    - {id: "Fig. 15a", system: case-II, policy: class_C, mu: [0.5, 0.5]}
+"""
+
+
+@pytest.fixture(scope="module")
+def real_dataset(tmp_path_factory) -> Path:
+    from pipeline.config import load_sweep
+    from pipeline.sweep.runner import run_sweep
+
+    root = tmp_path_factory.mktemp("real")
+    (root / "real.yaml").write_text(REAL_CONFIG)
+    run_sweep(load_sweep(root / "real.yaml"), out_dir=root / "data", workers=1, progress=False)
+    return root / "data"
+
+
+def _polyline_distance(p, x, y):
+    """Distance of points p (M, 2) from the closed polyline (x, y) (first point repeated)."""
+    a = np.column_stack([x[:-1], y[:-1]])
+    b = np.column_stack([x[1:], y[1:]])
+    out = np.empty(len(p))
+    for k in range(0, len(p), 200):
+        q = p[k:k + 200, None, :]
+        ab = b - a
+        s = np.clip(np.einsum("mij,ij->mi", q - a, ab) / np.einsum("ij,ij->i", ab, ab), 0, 1)
+        out[k:k + 200] = np.linalg.norm(q - (a + s[..., None] * ab), axis=2).min(axis=1)
+    return out
+
+
+def test_refined_sections_follow_the_true_boundary(real_dataset):
+    import matplotlib.pyplot as plt
+
+    import pipeline
+    from pipeline.report.curves import REFINE_TOL
+
+    ds = load_dataset(real_dataset)
+    cid = ds.cases[ds.cases["policy"] == "class_C"]["case_id"].iloc[0]
+    fig = F.case_figure(ds, cid, "Fig. 15a", palette=F.RegionPalette())
+    lines = {ln.get_gid(): ln for a in fig.axes for ln in a.get_lines() if ln.get_gid()}
+    axr = fig.axes[1]
+    span = np.array([np.diff(axr.get_xlim())[0], np.diff(axr.get_ylim())[0]])
+    plt.close(fig)
+    # an independent reference: the case built afresh from its JSON, 7200 directions
+    case = pipeline.case_from_dict(ds.cases.set_index("case_id").loc[cid, "spec"])
+    t = 2 * np.pi * np.arange(7200) / 7200
+    r = case.radius(np.column_stack([np.cos(t), np.zeros_like(t), np.sin(t)]))
+    ref = np.column_stack([r * np.cos(t), r * np.sin(t)])
+    ln = lines["boundary-ax_alpha"]
+    x, y = ln.get_xdata(), ln.get_ydata()
+    stored = ds.boundary_of(cid, "ax_alpha")
+    assert len(x) > len(stored) + 1                         # points were added
+    # every stored sample is a vertex of the line
+    d = np.hypot(x[:-1, None] - stored["ax"].to_numpy()[None],
+                 y[:-1, None] - stored["alpha"].to_numpy()[None])
+    assert d.min(axis=0).max() < 1e-12
+    # every vertex is on the boundary: its distance from the origin is r of its direction
+    th = np.arctan2(y, x)
+    np.testing.assert_allclose(np.hypot(x, y), case.radius(
+        np.column_stack([np.cos(th), np.zeros_like(th), np.sin(th)])), rtol=1e-9)
+    # the reference curve is within REFINE_TOL of the panel from the drawn line
+    dev = _polyline_distance(ref / span, x / span[0], y / span[1])
+    assert dev.max() < REFINE_TOL
+    # the alpha tip: reached by the refined line, not by the 36 stored samples
+    tip = ref[:, 1].max()
+    assert tip - y.max() < REFINE_TOL * span[1]
+    assert tip - stored["alpha"].max() > 10 * REFINE_TOL * span[1]
+
+
+def test_report_of_a_real_sweep_refines_and_recomputes_the_3d_view(real_dataset, tmp_path):
+    import pipeline
+    from pipeline.report.curves import Curves
+
+    ds = load_dataset(real_dataset)
+    cv = Curves(ds)
+    cid = ds.cases[ds.cases["policy"] == "class_C"]["case_id"].iloc[0]
+    assert cv.case(cid) is not None and cv.note(cid) == ""
+    stored = V.stored_mesh(ds.boundary_of(cid, "spatial"), colour_of=F.RegionPalette().colour)
+    mesh = V.case_mesh(cv.case(cid), scale=np.array(stored["scale"]), n=400,
+                       colour_of=F.RegionPalette().colour)
+    # the vertices are boundary points: |p| = r(p / |p|) of a case built afresh
+    case = pipeline.case_from_dict(ds.cases.set_index("case_id").loc[cid, "spec"])
+    p = np.array(mesh["vertices"]) * np.array(mesh["scale"])
+    n = np.linalg.norm(p, axis=1)
+    np.testing.assert_allclose(n, case.radius(p / n[:, None]), rtol=1e-4)   # 5 digits kept
+    out = build_report(real_dataset, tmp_path / "rep")
+    md = (out / "index.md").read_text()
+    assert "Boundaries refined adaptively between the stored samples" in md
+    assert "Fig. 15a in 3-D" in md and "2000 directions uniform in the scaled view" in md
