@@ -44,6 +44,15 @@
     this.ctx = canvas.getContext("2d");
     this.mesh = mesh;
     this.colours = mesh.legend.map(function (e) { return rgb(e[1]); });
+    // the set's extent along each axis: [[-x, -y, -alpha] magnitudes, [+x, +y, +alpha]]
+    this.extent = [[0, 0, 0], [0, 0, 0]];
+    for (var k = 0; k < mesh.vertices.length; k++) {
+      for (var i = 0; i < 3; i++) {
+        var c = mesh.vertices[k][i];
+        this.extent[0][i] = Math.max(this.extent[0][i], -c);
+        this.extent[1][i] = Math.max(this.extent[1][i], c);
+      }
+    }
     this.reset();
     this.listen();
     this.draw();
@@ -113,24 +122,29 @@
     this.drawAxes(s, cx, cy, 1);
     this.canvas.setAttribute("data-drawn-pixels", String(this.countPixels()));
   };
-  // the three axes from -1.25 to 1.25 (scaled units); side -1 draws the parts behind the
-  // origin's depth, side 1 the parts in front and the labels
+  // the three axes, -1.25 to 1.25 (scaled units). side -1 (before the surface): the
+  // half-axes pointing away from the viewer, whole; side 1 (after it): the half-axes
+  // pointing towards the viewer beyond the set's extent along them (inside it they are
+  // hidden by the surface), and the labels
   View.prototype.drawAxes = function (s, cx, cy, side) {
     var ctx = this.ctx, m = this.mesh, yaw = this.yaw, pitch = this.pitch;
     ctx.lineWidth = 1;
     ctx.font = "12px sans-serif";
+    ctx.strokeStyle = "#555";
     for (var i = 0; i < 3; i++) {
       var e = [0, 0, 0];
       e[i] = 1.25;
-      var p = camera(e, yaw, pitch), q = [-p[0], -p[1], -p[2]];
-      var ends = side < 0 ? [p[2] < 0 ? p : q] : [p[2] >= 0 ? p : q];
-      ctx.strokeStyle = "#555";
-      ends.forEach(function (t) {
+      var p = camera(e, yaw, pitch);
+      for (var sign = -1; sign <= 1; sign += 2) {
+        var tip = [sign * p[0], sign * p[1], sign * p[2]];
+        var front = tip[2] >= 0;
+        if ((side < 0) === front) { continue; }
+        var from = front ? this.extent[sign > 0 ? 1 : 0][i] / 1.25 : 0;
         ctx.beginPath();
-        ctx.moveTo(cx, cy);
-        ctx.lineTo(cx + s * t[0], cy - s * t[1]);
+        ctx.moveTo(cx + s * tip[0] * from, cy - s * tip[1] * from);
+        ctx.lineTo(cx + s * tip[0], cy - s * tip[1]);
         ctx.stroke();
-      });
+      }
       if (side > 0) {
         ctx.fillStyle = "#222";
         var label = m.axes[i][0] + " (" + m.scale[i] + " " + m.axes[i][1] + ")";
