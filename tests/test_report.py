@@ -612,3 +612,11 @@ def test_report_of_a_real_sweep_refines_and_recomputes_the_3d_view(real_dataset,
     md = (out / "index.md").read_text()
     assert "Boundaries refined adaptively between the stored samples" in md
     assert "Fig. 15a in 3-D" in md and "2000 directions uniform in the scaled view" in md
+
+
+def test_progress_bar_on_stderr_only_when_asked(dataset, tmp_path, capsys):
+    build_report(dataset, tmp_path / "a", progress=True)
+    err = capsys.readouterr().err
+    assert "report demo" in err and "7/7" in err
+    build_report(dataset, tmp_path / "b", progress=False)
+    assert capsys.readouterr().err == ""

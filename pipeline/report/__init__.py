@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import re
+import sys
 import time
 from pathlib import Path
 
@@ -106,37 +107,62 @@ def _caption_numbers(row) -> str:
     return "; ".join(parts)
 
 
-def build_report(data_dir, out_dir=None) -> Path:
+def build_report(data_dir, out_dir=None, *, progress: bool | None = None) -> Path:
     """Build the report of the dataset in ``data_dir``; return the output directory.
+
+    ``progress``: a progress bar on stderr (tqdm) through the build's stages and figures;
+    None (default) shows it when stderr is a terminal.
 
     Raises:
         DatasetError: ``data_dir`` is missing, not a dataset, or damaged.
     """
+    from tqdm import tqdm
+
     t0 = time.perf_counter()
     ds = load_dataset(data_dir)
     out = Path(out_dir) if out_dir is not None else Path("reports") / ds.name
     fig_dir, tab_dir = out / "figures", out / "tables"
     fig_dir.mkdir(parents=True, exist_ok=True)
     tab_dir.mkdir(parents=True, exist_ok=True)
+    stages = ["tables", "case figures", "overlays", "comparison", "sweeps", "claims", "pages"]
+    bar = tqdm(total=len(stages), desc=f"report {ds.name}", unit="stage", file=sys.stderr,
+               disable=None if progress is None else not progress, dynamic_ncols=True)
+
+    def stage(name: str) -> None:
+        if bar.n or name != stages[0]:
+            bar.update()
+        bar.set_postfix_str(name)
+
+    stage("tables")
     base_mask = ds.base_mask()
     ct, rt, pt = T.cases_table(ds), T.regions_table(ds), T.comparison_table(ds)
     files = {"cases": T.write_table(ct, tab_dir, "cases", "Cases"),
              "regions": T.write_table(rt, tab_dir, "regions", "Region pieces"),
              "comparison": T.write_table(pt, tab_dir, "policy_comparison", "Policy comparison")}
     curves = Curves(ds)
-    figures, notes = _case_figures_section(ds, base_mask, fig_dir, curves=curves)
+    stage("case figures")
+    figures, notes = _case_figures_section(
+        ds, base_mask, fig_dir, curves=curves,
+        tick=lambda fid: bar.set_postfix_str(f"case figures: {fid}"))
+    stage("overlays")
     blocks = (_intro_section(ds) + _failed_section(ds) + figures
-              + _overlays_section(ds, base_mask, fig_dir, curves=curves)
-              + _comparison_section(pt, files["comparison"], fig_dir))
+              + _overlays_section(ds, base_mask, fig_dir, curves=curves))
+    stage("comparison")
+    blocks += _comparison_section(pt, files["comparison"], fig_dir)
+    stage("sweeps")
     sweeps = _sweep_section(ds, fig_dir)
     if sweeps:
         blocks += [Heading(2, "Sweeps")] + sweeps
+    stage("claims")
     if is_paper_dataset(ds):
         blocks += _claims_section(ds, out, tab_dir)
+    stage("pages")
     blocks += _tables_section(ds, ct, rt, files)
     blocks += _provenance_section(ds, notes, elapsed=time.perf_counter() - t0)
     (out / "index.md").write_text(render_markdown(blocks, out))
     (out / "index.html").write_text(render_html(blocks, out, f"Report: {ds.name}"))
+    bar.update()
+    bar.close()
     return out
 
 
@@ -180,9 +206,9 @@ def _refine_text(curves: Curves, case_ids) -> str:
 
 
 def _case_figures_section(ds: LoadedDataset, base_mask: pd.Series, fig_dir: Path, *,
-                          curves: Curves) -> tuple[list[Block], list[str]]:
+                          curves: Curves, tick=lambda fid: None) -> tuple[list[Block], list[str]]:
     """The config's figures (or one per system, friction and policy), and the notes on the
-    figures that were skipped."""
+    figures that were skipped; ``tick(figure id)`` is called before each figure."""
     base = ds.cases[base_mask]
     specs, origin = _figure_specs(ds, base[base["status"] == "ok"])
     notes: list[str] = []
@@ -206,6 +232,7 @@ def _case_figures_section(ds: LoadedDataset, base_mask: pd.Series, fig_dir: Path
                      f"and policy, at most {MAX_AUTO_CASE_FIGURES}.)"))]
     for spec in specs:
         fid = str(spec.get("id", "figure"))
+        tick(fid)
         hit = _match_spec(ds, spec, base_mask)
         desc = ", ".join(f"{k}={v}" for k, v in spec.items() if k != "id")
         if not len(hit):
