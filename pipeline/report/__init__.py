@@ -101,7 +101,8 @@ def _caption_numbers(row) -> str:
     if pd.notna(row.get("volume")):
         parts.append(f"volume {row['volume']:.4g} m^2 rad/s^6")
     if pd.notna(row.get("alpha_max")):
-        parts.append(f"alpha in [-{row['alpha_min']:.4g}, {row['alpha_max']:.4g}] rad/s^2")
+        parts.append(f"alpha at a_x = a_y = 0 in [-{row['alpha_min']:.4g}, "
+                     f"{row['alpha_max']:.4g}] rad/s^2")
     if pd.notna(row.get("r_min")):
         parts.append(f"radius {row['r_min']:.4g}-{row['r_max']:.4g} m/s^2")
     return "; ".join(parts)

@@ -1,4 +1,6 @@
-"""Report figures (matplotlib, Agg backend), drawn from the dataset only.
+"""Report figures (matplotlib, Agg backend), drawn from the dataset; the boundary lines of
+case figures and overlays come from :class:`pipeline.report.curves.Curves` (the stored
+samples, refined between them on the rebuilt case when it reproduces them).
 
 - :func:`case_figure`: a paper-style figure of one case -- left, the alpha = 0 section in the
   (ax, ay) plane (boundary, shaded region wedges, friction cones from the origin, the full
