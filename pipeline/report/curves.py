@@ -44,9 +44,8 @@ class Curves:
     """The boundary curves of the cases of one dataset; rebuilt cases are kept per instance
     (one per report)."""
 
-    def __init__(self, ds: LoadedDataset, *, refine: bool = True):
+    def __init__(self, ds: LoadedDataset):
         self.ds = ds
-        self.refine = refine
         self._cases: dict[str, object] = {}
         self._notes: dict[str, str] = {}
 
@@ -62,9 +61,6 @@ class Curves:
         return self._notes.get(case_id, "")
 
     def _rebuild(self, case_id: str):
-        if not self.refine:
-            self._notes[case_id] = "refinement off"
-            return None
         row = self.ds.cases.set_index("case_id").loc[case_id]
         try:
             case = pipeline.case_from_dict(row["spec"])

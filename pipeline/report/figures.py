@@ -350,8 +350,10 @@ def sweep_figure(df: pd.DataFrame, axis: str, *, system: str, fixed: list[str]) 
         what = "area and volume" if has_vol else "area"
         fig.suptitle(f"{system}: {what} against {axis}"
                      + (f"\nheld fixed: {', '.join(fixed)}" if fixed else ""))
+        # one column per friction pair (the legend fills columns first)
+        ncol = len(frictions) if len(frictions) > 1 else min(3, len(handles))
         fig.legend(handles=list(handles.values()), loc="outside lower center",
-                   ncol=min(3, len(handles)) or 1, frameon=False)
+                   ncol=max(ncol, 1), frameon=False)
     return fig
 
 
