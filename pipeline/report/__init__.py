@@ -1,5 +1,7 @@
 """The report of a sweep dataset: paper-style figures, sweep figures, tables and, for the
-paper's dataset, the check of the paper's claims -- all read from the dataset, never recomputed.
+paper's dataset, the check of the paper's claims -- all read from the dataset; only the
+boundary lines add points between the stored samples, from the case rebuilt from its stored
+JSON (:mod:`pipeline.report.curves`).
 
 ``build_report(data_dir, out_dir=None)`` writes into ``out_dir`` (default
 ``reports/<manifest name>/``)::
@@ -14,6 +16,7 @@ from __future__ import annotations
 
 import json
 import re
+import sys
 import time
 from pathlib import Path
 
@@ -25,6 +28,7 @@ from pipeline.errors import DatasetError
 from pipeline.report import figures as F
 from pipeline.report import tables as T
 from pipeline.report.claims import check_claims, is_paper_dataset
+from pipeline.report.curves import REFINE_MAX_POINTS, REFINE_TOL, REPRODUCE_RTOL, Curves
 from pipeline.report.document import (
     Block,
     BulletList,
@@ -34,10 +38,12 @@ from pipeline.report.document import (
     Preformatted,
     Table,
     Verdict,
+    View3D,
 )
 from pipeline.report.html import render_html, render_markdown
 from pipeline.report.load import LoadedDataset, load_dataset, provenance
 from pipeline.report.scene import scene_figure
+from pipeline.report.view3d import VIEW3D_POINTS, case_mesh, stored_mesh
 
 __all__ = ["DatasetError", "build_report", "load_dataset"]
 
@@ -97,42 +103,69 @@ def _caption_numbers(row) -> str:
     if pd.notna(row.get("volume")):
         parts.append(f"volume {row['volume']:.4g} m^2 rad/s^6")
     if pd.notna(row.get("alpha_max")):
-        parts.append(f"alpha in [-{row['alpha_min']:.4g}, {row['alpha_max']:.4g}] rad/s^2")
+        parts.append(f"alpha at a_x = a_y = 0 in [-{row['alpha_min']:.4g}, "
+                     f"{row['alpha_max']:.4g}] rad/s^2")
     if pd.notna(row.get("r_min")):
         parts.append(f"radius {row['r_min']:.4g}-{row['r_max']:.4g} m/s^2")
     return "; ".join(parts)
 
 
-def build_report(data_dir, out_dir=None) -> Path:
+def build_report(data_dir, out_dir=None, *, progress: bool | None = None) -> Path:
     """Build the report of the dataset in ``data_dir``; return the output directory.
+
+    ``progress``: a progress bar on stderr (tqdm) through the build's stages and figures;
+    None (default) shows it when stderr is a terminal.
 
     Raises:
         DatasetError: ``data_dir`` is missing, not a dataset, or damaged.
     """
+    from tqdm import tqdm
+
     t0 = time.perf_counter()
     ds = load_dataset(data_dir)
     out = Path(out_dir) if out_dir is not None else Path("reports") / ds.name
     fig_dir, tab_dir = out / "figures", out / "tables"
     fig_dir.mkdir(parents=True, exist_ok=True)
     tab_dir.mkdir(parents=True, exist_ok=True)
+    stages = ["tables", "case figures", "overlays", "comparison", "sweeps", "claims", "pages"]
+    bar = tqdm(total=len(stages), desc=f"report {ds.name}", unit="stage", file=sys.stderr,
+               disable=None if progress is None else not progress, dynamic_ncols=True)
+
+    def stage(name: str) -> None:
+        if bar.n or name != stages[0]:
+            bar.update()
+        bar.set_postfix_str(name)
+
+    stage("tables")
     base_mask = ds.base_mask()
     ct, rt, pt = T.cases_table(ds), T.regions_table(ds), T.comparison_table(ds)
     files = {"cases": T.write_table(ct, tab_dir, "cases", "Cases"),
              "regions": T.write_table(rt, tab_dir, "regions", "Region pieces"),
              "comparison": T.write_table(pt, tab_dir, "policy_comparison", "Policy comparison")}
-    figures, notes = _case_figures_section(ds, base_mask, fig_dir)
+    curves = Curves(ds)
+    stage("case figures")
+    figures, notes = _case_figures_section(
+        ds, base_mask, fig_dir, curves=curves,
+        tick=lambda fid: bar.set_postfix_str(f"case figures: {fid}"))
+    stage("overlays")
     blocks = (_intro_section(ds) + _failed_section(ds) + figures
-              + _overlays_section(ds, base_mask, fig_dir)
-              + _comparison_section(pt, files["comparison"], fig_dir))
+              + _overlays_section(ds, base_mask, fig_dir, curves=curves))
+    stage("comparison")
+    blocks += _comparison_section(pt, files["comparison"], fig_dir)
+    stage("sweeps")
     sweeps = _sweep_section(ds, fig_dir)
     if sweeps:
         blocks += [Heading(2, "Sweeps")] + sweeps
+    stage("claims")
     if is_paper_dataset(ds):
         blocks += _claims_section(ds, out, tab_dir)
+    stage("pages")
     blocks += _tables_section(ds, ct, rt, files)
     blocks += _provenance_section(ds, notes, elapsed=time.perf_counter() - t0)
     (out / "index.md").write_text(render_markdown(blocks, out))
     (out / "index.html").write_text(render_html(blocks, out, f"Report: {ds.name}"))
+    bar.update()
+    bar.close()
     return out
 
 
@@ -141,7 +174,8 @@ def _intro_section(ds: LoadedDataset) -> list[Block]:
     return [Heading(1, f"Report: dataset `{ds.name}`"),
             Paragraph(f"{len(ds.cases)} cases ({n_ok} ok, {len(ds.cases) - n_ok} failed) in "
                       f"{len(set(ds.cases['system']))} systems; dataset `{ds.path}`. "
-                      "Everything below is read from the dataset; nothing is recomputed."),
+                      "Everything below is read from the dataset, except the points that the "
+                      "boundary lines add between the stored samples (see the figures)."),
             Paragraph("Units: accelerations a_x, a_y in m/s^2, angular acceleration alpha in "
                       "rad/s^2, areas of the alpha = 0 section in m^2/s^4, volumes in "
                       "m^2 rad/s^6; angles in degrees. Force-direction angles are measured "
@@ -162,10 +196,22 @@ def _failed_section(ds: LoadedDataset) -> list[Block]:
             Table(ft.reset_index(drop=True))]
 
 
-def _case_figures_section(ds: LoadedDataset, base_mask: pd.Series,
-                          fig_dir: Path) -> tuple[list[Block], list[str]]:
+def _refine_text(curves: Curves, case_ids) -> str:
+    """The captions' account of how the boundaries of ``case_ids`` were drawn."""
+    notes = {cid: curves.note(cid) for cid in case_ids}
+    left = [f"`{cid}` ({n})" for cid, n in notes.items() if n]
+    text = "" if len(left) == len(notes) else (
+        f" Boundaries refined adaptively between the stored samples, within "
+        f"{REFINE_TOL:g} of the panel width of the true curve.")
+    if left:
+        text += " Stored samples only for " + "; ".join(left) + "."
+    return text
+
+
+def _case_figures_section(ds: LoadedDataset, base_mask: pd.Series, fig_dir: Path, *,
+                          curves: Curves, tick=lambda fid: None) -> tuple[list[Block], list[str]]:
     """The config's figures (or one per system, friction and policy), and the notes on the
-    figures that were skipped."""
+    figures that were skipped; ``tick(figure id)`` is called before each figure."""
     base = ds.cases[base_mask]
     specs, origin = _figure_specs(ds, base[base["status"] == "ok"])
     notes: list[str] = []
@@ -177,12 +223,19 @@ def _case_figures_section(ds: LoadedDataset, base_mask: pd.Series,
                   "friction cones drawn from the origin (edges at normal +- atan(mu)) and, "
                   "for the paper policies, the full ellipse of each piece (dashed; fitted "
                   "exactly to the piece's boundary samples). Right: the sections in the "
-                  "(a_x, alpha) and (a_y, alpha) planes."
+                  "(a_x, alpha) and (a_y, alpha) planes. The boundaries are drawn through "
+                  "the stored samples and points added between them where the boundary "
+                  "turns or changes piece: the case is rebuilt from the cases table's "
+                  "`case` JSON (checked to reproduce every stored radius to "
+                  f"{REPRODUCE_RTOL:g}) and its radial function refined until the drawn "
+                  f"line is within {REFINE_TOL:g} of the panel's width of the true curve "
+                  f"(at most {REFINE_MAX_POINTS} points a curve)."
                   + ("" if origin == "config" else
                      f" (The config lists no figures; one figure per system, friction "
                      f"and policy, at most {MAX_AUTO_CASE_FIGURES}.)"))]
     for spec in specs:
         fid = str(spec.get("id", "figure"))
+        tick(fid)
         hit = _match_spec(ds, spec, base_mask)
         desc = ", ".join(f"{k}={v}" for k, v in spec.items() if k != "id")
         if not len(hit):
@@ -198,7 +251,7 @@ def _case_figures_section(ds: LoadedDataset, base_mask: pd.Series,
                                     "no figure."))
             continue
         try:
-            fig = F.case_figure(ds, row["case_id"], fid, palette=palette)
+            fig = F.case_figure(ds, row["case_id"], fid, palette=palette, curves=curves)
             paths = F.save(fig, fig_dir, _slug(fid))
         except Exception as exc:  # noqa: BLE001 - a figure must never break the report
             notes.append(f"{fid}: figure failed ({type(exc).__name__}: {exc}).")
@@ -206,9 +259,11 @@ def _case_figures_section(ds: LoadedDataset, base_mask: pd.Series,
             continue
         more = f" ({len(hit)} matching cases, the first shown)" if len(hit) > 1 else ""
         cap = (f"{fid}. {row['system']}, {row['policy']}, mu = {row['friction']} (case "
-               f"`{row['case_id']}`){more}: {_caption_numbers(row)}.")
+               f"`{row['case_id']}`){more}: {_caption_numbers(row)}."
+               + _refine_text(curves, [row["case_id"]]))
         blocks.append(Figure(paths["png"], cap, {"pdf": paths["pdf"]}))
         blocks += _scene_blocks(row, fid, fig_dir, notes)
+        blocks += _view3d_block(ds, row, fid, palette, curves=curves)
     return blocks, notes
 
 
@@ -227,7 +282,36 @@ def _scene_blocks(row: pd.Series, fid: str, fig_dir: Path, notes: list[str]) -> 
     return [Figure(paths["png"], cap, {"pdf": paths["pdf"]})]
 
 
-def _overlays_section(ds: LoadedDataset, base_mask: pd.Series, fig_dir: Path) -> list[Block]:
+def _view3d_block(ds: LoadedDataset, row, fid: str, palette: F.RegionPalette, *,
+                  curves: Curves) -> list[Block]:
+    """The rotatable 3-D view of the case: recomputed along directions uniform in the
+    scaled view when the case is rebuilt, else its stored spatial samples ([] without
+    spatial samples)."""
+    stored = stored_mesh(ds.boundary_of(row["case_id"], "spatial"), colour_of=palette.colour)
+    if stored is None:
+        return []
+    case = curves.case(row["case_id"])
+    if case is not None:
+        mesh = case_mesh(case, scale=np.array(stored["scale"]), n=VIEW3D_POINTS,
+                         colour_of=palette.colour)
+        source = (f"{VIEW3D_POINTS} directions uniform in the scaled view (recomputed "
+                  "from the rebuilt case; the dataset stores "
+                  f"{len(stored['vertices'])} spatial samples)")
+    else:
+        mesh = stored
+        source = (f"its {len(stored['vertices'])} stored spatial samples (Fibonacci-sphere "
+                  f"directions; {curves.note(row['case_id'])})")
+    sx, sy, sa = mesh["scale"]
+    return [View3D(_slug(fid), mesh,
+                   f"{fid} in 3-D: the boundary of the acceleration set through {source}, "
+                   "triangulated as the convex hull of the unit sample directions, faces "
+                   "coloured by region. Drag to rotate, wheel to zoom, double-click to "
+                   f"reset. Each axis is scaled to the set's extent: a_x to {sx:.4g} m/s^2, "
+                   f"a_y to {sy:.4g} m/s^2, alpha to {sa:.4g} rad/s^2.")]
+
+
+def _overlays_section(ds: LoadedDataset, base_mask: pd.Series, fig_dir: Path, *,
+                      curves: Curves) -> list[Block]:
     blocks: list[Block] = [
         Heading(2, "All policies, per system and friction pair"),
         Paragraph("The alpha = 0 boundaries of every policy of one system and friction pair. "
@@ -242,10 +326,11 @@ def _overlays_section(ds: LoadedDataset, base_mask: pd.Series, fig_dir: Path) ->
             continue
         ids = [cid for p in F.policy_order(ok["policy"])
                for cid in ok[ok["policy"] == p]["case_id"]]
-        fig = F.overlay_figure(ds, ids, title)
+        fig = F.overlay_figure(ds, ids, title, curves=curves)
         paths = F.save(fig, fig_dir, f"overlay-{_slug(system)}-{_slug(fr)}")
         cap = f"{system}, mu = {fr}: alpha = 0 boundaries of " + ", ".join(
             F.variant_label(r) for _, r in ok.set_index("case_id").loc[ids].iterrows()) + "."
+        cap += _refine_text(curves, ids)
         if len(bad):
             cap += " Not shown (failed): " + ", ".join(
                 f"{r['policy']} ({r['status']})" for _, r in bad.iterrows()) + "."
@@ -339,8 +424,9 @@ def _sweep_section(ds: LoadedDataset, fig_dir: Path) -> list[Block]:
             x = pd.to_numeric(g[axis], errors="coerce")
             if x.nunique() < 2:
                 continue
-            # the other numeric axes at their base value
+            # the other numeric axes at their base value (or their most common one)
             m = pd.Series(True, index=g.index)
+            fixed = []
             for o in others:
                 bv = ds.base_value(str(system), o)
                 col = pd.to_numeric(g[o], errors="coerce")
@@ -349,18 +435,24 @@ def _sweep_section(ds: LoadedDataset, fig_dir: Path) -> list[Block]:
                     if hit is None or not hit.any():
                         hit = col == col.mode().iloc[0]
                     m &= hit
+                    fixed.append(f"{o} = {col[hit].iloc[0]:g}")
             g = g[m].copy()
-            nfr = g["friction"].nunique()
-            if nfr > 3:
+            if g["friction"].nunique() > 3:
                 keep = g["friction"].value_counts().index[0]
                 g = g[g["friction"] == keep]
-                nfr = 1
-            g["series"] = [p if nfr == 1 else f"{p}, mu = {f}"
-                           for p, f in zip(g["policy"], g["friction"])]
+                fixed.append(f"mu = {keep}")
             nbad = int((g["status"] != "ok").sum())
-            fig = F.sweep_figure(g, axis, f"{system}: area and volume against {axis}")
+            fig = F.sweep_figure(g, axis, system=str(system), fixed=fixed)
             paths = F.save(fig, fig_dir, f"sweep-{_slug(system)}-{_slug(axis)}")
-            cap = f"{system}: area (and volume) against {axis}, per policy."
+            has_vol = bool(g["volume"].notna().any())
+            cap = (f"{system}: area of the alpha = 0 section"
+                   + (" (left) and volume of the 3-D set (right)" if has_vol else "")
+                   + f" against {axis}; colour: policy, "
+                   + ("line style and marker: friction pair" if g["friction"].nunique() > 1
+                      else f"mu = {g['friction'].iloc[0]}") + ". "
+                   + (f"Held fixed: {', '.join(fixed)}." if fixed
+                      else "No other axis varies.")
+                   + ("" if has_vol else " No volume: the dataset has no spatial samples."))
             if nbad:
                 cap += f" {nbad} failed case(s) are marked x at zero and leave gaps."
             blocks.append(Figure(paths["png"], cap, {"pdf": paths["pdf"]}))

@@ -1,4 +1,6 @@
-"""Report figures (matplotlib), drawn from the dataset only.
+"""Report figures (matplotlib), drawn from the dataset; the boundary lines of case
+figures and overlays come from :class:`pipeline.report.curves.Curves` (the stored
+samples, refined between them on the rebuilt case when it reproduces them).
 
 - :func:`case_figure`: a paper-style figure of one case -- left, the alpha = 0 section in the
   (ax, ay) plane (boundary, shaded region wedges, friction cones from the origin, the full
@@ -6,7 +8,8 @@
   panels are drawn by :func:`draw_planar_section` and :func:`draw_alpha_sections`, which
   draw on any Axes from arrays (``Case.plot`` uses them too).
 - :func:`overlay_figure`: every policy's alpha = 0 boundary of one system and friction pair.
-- :func:`sweep_figure`: area and volume against one numeric sweep axis, per policy.
+- :func:`sweep_figure`: area (and volume, when the dataset has it) against one numeric sweep
+  axis, per policy and friction pair.
 - :func:`friction_heatmaps`: area per policy, and policy ratios, over a (mu_1, mu_2) grid.
 - :func:`policy_bars`: area per policy and friction pair of one system.
 
@@ -28,12 +31,12 @@ from matplotlib.axes import Axes
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch, Wedge
 
+from pipeline.report.curves import Curves
 from pipeline.report.geometry import (
     cone_edges,
     ellipse_xy,
     fit_ellipse,
     in_arc,
-    planar_samples,
     region_arcs,
 )
 from pipeline.report.load import OPTION_DEFAULTS, LoadedDataset
@@ -86,13 +89,6 @@ class RegionPalette:
         return self._extra[label]
 
 
-def _closed(x, y):
-    x, y = np.asarray(x, float), np.asarray(y, float)
-    if len(x):
-        x, y = np.append(x, x[0]), np.append(y, y[0])
-    return x, y
-
-
 def _mu_override(spec: dict, mu: tuple) -> dict:
     """The case spec with each contact's mu set to the case's mu (the sweep's value wins)."""
     if not mu:
@@ -119,7 +115,7 @@ def case_title(row, fig_id: str | None = None) -> str:
 
 def draw_planar_section(ax: Axes, *, directions, radius, regions: pd.DataFrame | None = None,
                         cones=(), palette: RegionPalette | None = None,
-                        show_ellipses: bool = True) -> list:
+                        show_ellipses: bool = True, line=None) -> list:
     """Draw the alpha = 0 section of one case on ``ax``; return the legend handles.
 
     The boundary is the closed polyline of the points r_k (d_x, d_y)_k (m/s^2, gid
@@ -129,7 +125,8 @@ def draw_planar_section(ax: Axes, *, directions, radius, regions: pd.DataFrame |
     :meth:`Case.pieces`), drawn as shaded region wedges (``palette``'s colours) and, where
     ellipse_area is finite, the full ellipse fitted to the piece's samples (dashed, gid
     ``ellipse-<piece>``). ``cones``: :func:`pipeline.report.geometry.cone_edges` rows, drawn
-    as friction-cone edges from the origin. Equal aspect, limits 1.2 max r.
+    as friction-cone edges from the origin. Equal aspect, limits 1.2 max r. ``line``: the
+    boundary polyline ``(x, y)`` to draw instead of the samples' (e.g. refined between them).
     """
     palette = palette if palette is not None else RegionPalette()
     regions = regions if regions is not None else pd.DataFrame()
@@ -137,10 +134,7 @@ def draw_planar_section(ax: Axes, *, directions, radius, regions: pd.DataFrame |
     r = np.asarray(radius, float)
     theta = np.mod(np.degrees(np.arctan2(U[:, 1], U[:, 0])), 360.0)
     handles: list = []
-    rmax = float(np.nanmax(r)) if len(r) else 1.0
-    if not np.isfinite(rmax) or rmax <= 0:
-        rmax = 1.0
-    R = 1.2 * rmax
+    R = 1.2 * _finite_max(r)
     seen_regions = []
     for lab, a0, a1 in region_arcs(regions) if len(regions) else []:
         ax.add_patch(Wedge((0, 0), R * 1.5, a0, a1, facecolor=palette.colour(lab),
@@ -180,7 +174,7 @@ def draw_planar_section(ax: Axes, *, directions, radius, regions: pd.DataFrame |
         handles.append(Line2D([], [], color="#555555", lw=0.6, ls=(0, (4, 3)),
                               label="full ellipses of the pieces"))
     if len(r):
-        x, y = _closed(U[:, 0] * r, U[:, 1] * r)
+        x, y = line if line is not None else _closed(U[:, 0] * r, U[:, 1] * r)
         ax.plot(x, y, color="black", lw=1.4, zorder=4, gid="boundary-planar")
         handles.insert(0, Line2D([], [], color="black", lw=1.4, label=r"boundary ($\alpha$ = 0)"))
     else:
@@ -208,19 +202,20 @@ def draw_alpha_sections(ax: Axes, sections: dict) -> list:
 
     ``sections`` maps a kind of :data:`ALPHA_SECTIONS` (``ax_alpha``: directions
     (cos t, 0, sin t); ``ay_alpha``: (0, cos t, sin t)) to ``(directions (N, 3), radius
-    (N,))``; each is drawn as the closed polyline of the points r_k (d_a, d_alpha)_k (m/s^2
+    (N,))``, or ``(directions, radius, (x, y))`` with the polyline to draw instead of the
+    samples' (e.g. refined between them); each is drawn as the closed polyline of the points r_k (d_a, d_alpha)_k (m/s^2
     against rad/s^2, gid ``boundary-<kind>``). Each axis is scaled to its own data (the
     units differ: no equal aspect).
     """
     handles: list = []
     ext = []
-    for kind, (directions, radius) in sections.items():
+    for kind, (directions, radius, *line) in sections.items():
         U = np.asarray(directions, float).reshape(-1, 3)
         r = np.asarray(radius, float)
         if not len(r):
             continue
         st = ALPHA_SECTIONS[kind]
-        x, y = _closed(U[:, st["column"]] * r, U[:, 2] * r)
+        x, y = line[0] if line else _closed(U[:, st["column"]] * r, U[:, 2] * r)
         ax.plot(x, y, color=st["color"], lw=1.3, ls=st["ls"], gid=f"boundary-{kind}")
         handles.append(Line2D([], [], color=st["color"], lw=1.3, ls=st["ls"],
                               label=f"({st['name']}, $\\alpha$) section"))
@@ -244,15 +239,32 @@ def draw_alpha_sections(ax: Axes, sections: dict) -> list:
     return handles
 
 
+def _closed(x, y):
+    """The polyline (x, y) closed by repeating its first point."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    if len(x):
+        x, y = np.append(x, x[0]), np.append(y, y[0])
+    return x, y
+
+
+def _finite_max(r: np.ndarray) -> float:
+    """The largest finite radius, 1 when there is none (the panels' scale)."""
+    v = float(np.nanmax(r)) if len(r) else 1.0
+    return v if np.isfinite(v) and v > 0 else 1.0
+
+
 def _samples(b: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
     """Directions (N, 3) and radii (N,) of boundary rows."""
     return b[["dx", "dy", "dalpha"]].to_numpy(float), b["radius"].to_numpy(float)
 
 
 def case_figure(ds: LoadedDataset, case_id: str, fig_id: str | None = None, *,
-                palette: RegionPalette, show_ellipses: bool = True) -> plt.Figure:
+                palette: RegionPalette, curves: Curves | None = None,
+                show_ellipses: bool = True) -> plt.Figure:
     """Paper-style figure of one ok case (see the module docstring); region wedges are filled
-    with ``palette``'s colours."""
+    with ``palette``'s colours; boundaries from ``curves`` (default: a new
+    :class:`~pipeline.report.curves.Curves` of ``ds``)."""
+    curves = curves if curves is not None else Curves(ds)
     row = ds.cases.set_index("case_id").loc[case_id]
     row = row.copy()
     row["case_id"] = case_id
@@ -261,11 +273,18 @@ def case_figure(ds: LoadedDataset, case_id: str, fig_id: str | None = None, *,
     with plt.rc_context(RC):
         fig, (axl, axr) = plt.subplots(1, 2, figsize=FIGSIZE_CASE, layout="constrained")
         fig.suptitle(case_title(row, fig_id))
-        planar = draw_planar_section(axl, directions=d, radius=r, regions=ds.regions_of(case_id),
+        regions = ds.regions_of(case_id)
+        # the boundary lines: refined between the stored samples (spans from the stored
+        # samples; the refined curves move them < 1 %)
+        R = 1.2 * _finite_max(r)
+        line = curves.curve(case_id, "planar", span=(2 * R, 2 * R)) if len(r) else None
+        planar = draw_planar_section(axl, directions=d, radius=r, regions=regions,
                                      cones=cone_edges(spec), palette=palette,
-                                     show_ellipses=show_ellipses)
-        sections = {k: _samples(b) for k in ALPHA_SECTIONS
-                    if len(b := ds.boundary_of(case_id, k))}
+                                     show_ellipses=show_ellipses, line=line)
+        stored = {k: b for k in ALPHA_SECTIONS if len(b := ds.boundary_of(case_id, k))}
+        ext = [(b[["ax", "ay"]].abs().max().max(), b["alpha"].abs().max()) for b in stored.values()]
+        span = (2.24 * max([v[0] for v in ext] + [1e-9]), 2.24 * max([v[1] for v in ext] + [1e-9]))
+        sections = {k: (*_samples(b), curves.curve(case_id, k, span=span)) for k, b in stored.items()}
         alpha = draw_alpha_sections(axr, sections)
         # region swatches + lines in one legend below both panels
         patches = [h for h in planar if isinstance(h, Patch)]
@@ -287,19 +306,24 @@ def variant_label(row) -> str:
     return row["policy"] + (f" ({', '.join(extra)})" if extra else "")
 
 
-def overlay_figure(ds: LoadedDataset, case_ids: list[str], title: str) -> plt.Figure:
-    """alpha = 0 boundaries of several cases (one per policy) in one (ax, ay) plot."""
+def overlay_figure(ds: LoadedDataset, case_ids: list[str], title: str, *,
+                   curves: Curves | None = None) -> plt.Figure:
+    """alpha = 0 boundaries of several cases (one per policy) in one (ax, ay) plot;
+    boundaries from ``curves`` (default: a new :class:`~pipeline.report.curves.Curves`)."""
+    curves = curves if curves is not None else Curves(ds)
     rows = ds.cases.set_index("case_id").loc[case_ids]
     seen: dict[str, int] = {}
+    stored = [ds.boundary_of(cid, "planar") for cid in case_ids]
+    # the panel's span from the stored samples (the refined curves move it < 1 %)
+    ext = [float(np.nanmax(np.abs(b[["ax", "ay"]].to_numpy()))) for b in stored if len(b)]
+    span = 2.2 * max(ext + [1e-9])
     with plt.rc_context(RC):
         fig, ax = plt.subplots(figsize=(5.2, 3.8), layout="constrained")
         xs, ys = [0.0], [0.0]
         for cid, row in rows.iterrows():
-            b = ds.boundary_of(cid, "planar")
-            if not len(b):
+            if not len(ds.boundary_of(cid, "planar")):
                 continue
-            s = planar_samples(b)
-            x, y = _closed(s["ax"], s["ay"])
+            x, y = curves.curve(cid, "planar", span=(span, span))
             st = dict(POLICY_STYLE.get(row["policy"], dict(color="grey", ls="-")))
             label = variant_label(row)
             n_before = seen.setdefault(row["policy"], 0)
@@ -334,36 +358,64 @@ def overlay_figure(ds: LoadedDataset, case_ids: list[str], title: str) -> plt.Fi
 
 # ------------------------------------------------------------------------------- sweeps
 
-def sweep_figure(df: pd.DataFrame, axis: str, title: str) -> plt.Figure:
-    """Area (and volume, when present) against one numeric axis; one line per series
-    (column ``series``) sorted by axis value. NaN values (failed cases) leave gaps."""
-    has_vol = df["volume"].notna().any()
+#: line style and marker of the friction pairs of one sweep figure, in order
+FRICTION_STYLES = [("-", "o"), ("--", "s"), (":", "^"), ("-.", "D")]
+
+
+def sweep_figure(df: pd.DataFrame, axis: str, *, system: str, fixed: list[str]) -> plt.Figure:
+    """Area of the alpha = 0 section, and volume when ``df`` has any, against the numeric
+    column ``axis`` (two panels then); one line per policy variant (colour of the policy)
+    and friction pair (line style and marker of the pair), sorted by axis value. NaN values
+    (failed cases) leave gaps, marked x at zero. The title says what is plotted and
+    ``fixed`` (texts like ``object.mass = 1``) the axes held fixed."""
+    has_vol = bool(df["volume"].notna().any())
+    frictions = list(dict.fromkeys(df["friction"]))
+    labels = {cid: variant_label(r) for cid, r in df.set_index("case_id").iterrows()}
+    df = df.assign(variant=df["case_id"].map(labels))
     with plt.rc_context(RC):
         ncols = 2 if has_vol else 1
-        fig, axes = plt.subplots(1, ncols, figsize=(7.0 if has_vol else 5.0, 3.2),
+        fig, axes = plt.subplots(1, ncols, figsize=(7.6 if has_vol else 5.2, 3.4),
                                  layout="constrained", squeeze=False)
-        for series, g in df.groupby("series", sort=False):
+        panels = [("area", axes[0, 0])] + ([("volume", axes[0, 1])] if has_vol else [])
+        handles: dict[str, Line2D] = {}
+        pols = policy_order(df["policy"])
+        groups = sorted(df.groupby(["variant", "friction"], sort=False),
+                        key=lambda kg: (frictions.index(kg[0][1]),
+                                        pols.index(kg[1]["policy"].iloc[0]), kg[0][0]))
+        for (variant, fr), g in groups:
             g = g.sort_values(axis)
             pol = g["policy"].iloc[0]
-            st = POLICY_STYLE.get(pol, dict(color="grey", ls="-"))
+            colour = POLICY_STYLE.get(pol, dict(color="grey"))["color"]
+            ls, marker = FRICTION_STYLES[frictions.index(fr) % len(FRICTION_STYLES)]
+            if len(frictions) == 1:                  # one pair: the policy's own style
+                ls = POLICY_STYLE.get(pol, dict(ls="-"))["ls"]
+            n_var = len({v for v in df.loc[df["policy"] == pol, "variant"]})
+            alpha = 1.0 if n_var == 1 or variant == pol else 0.65
             x = pd.to_numeric(g[axis], errors="coerce")
-            axes[0, 0].plot(x, g["area"], marker="o", ms=2.5, lw=1.1, label=series, **st)
-            if has_vol:
-                axes[0, 1].plot(x, g["volume"], marker="o", ms=2.5, lw=1.1, label=series, **st)
-            bad = g["status"] != "ok"
-            if bad.any():
-                axes[0, 0].plot(x[bad], np.zeros(int(bad.sum())), ls="none", marker="x",
-                                color=st["color"], ms=5)
+            label = variant if len(frictions) == 1 else f"{variant}, $\\mu$ = {fr}"
+            for col, a in panels:
+                a.plot(x, g[col], color=colour, ls=ls, marker=marker, ms=3, lw=1.1,
+                       alpha=alpha, label=label, gid=f"sweep-{col}-{variant}-{fr}")
+                bad = g["status"] != "ok"
+                if bad.any():
+                    a.plot(x[bad], np.zeros(int(bad.sum())), ls="none", marker="x",
+                           color=colour, ms=5)
+            handles[label] = Line2D([], [], color=colour, ls=ls, marker=marker, ms=3, lw=1.1,
+                                    alpha=alpha, label=label)
         axes[0, 0].set_ylabel(f"area of the $\\alpha$ = 0 section ({UNIT_AREA})")
         if has_vol:
-            axes[0, 1].set_ylabel(f"volume ({UNIT_VOLUME})")
+            axes[0, 1].set_ylabel(f"volume of the set ({UNIT_VOLUME})")
         for a in axes[0]:
             a.set_xlabel(axis_label(axis))
             a.grid(alpha=0.3, lw=0.4)
             a.set_ylim(bottom=0)
-        fig.suptitle(title)
-        h, l = axes[0, 0].get_legend_handles_labels()
-        fig.legend(h, l, loc="outside lower center", ncol=min(4, len(l)) or 1, frameon=False)
+        what = "area and volume" if has_vol else "area"
+        fig.suptitle(f"{system}: {what} against {axis}"
+                     + (f"\nheld fixed: {', '.join(fixed)}" if fixed else ""))
+        # one column per friction pair (the legend fills columns first)
+        ncol = len(frictions) if len(frictions) > 1 else min(3, len(handles))
+        fig.legend(handles=list(handles.values()), loc="outside lower center",
+                   ncol=max(ncol, 1), frameon=False)
     return fig
 
 
