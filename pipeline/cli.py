@@ -26,6 +26,17 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _out_path(text: str | None) -> Path | None:
+    """The ``--out`` directory, None when not given; an empty path is refused (it would
+    silently mean the default)."""
+    if text is None:
+        return None
+    if not text.strip():
+        raise InputError(f"--out: empty path {text!r}; expected a directory (leave --out out "
+                         f"for the default)")
+    return Path(text)
+
+
 def cmd_validate(args: argparse.Namespace) -> int:
     """Validate a config and print how many cases it expands to."""
     from pipeline.config.load import load_sweep
@@ -47,7 +58,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     cfg = load_sweep(args.config)
     from pipeline.sweep.runner import check_out_dir, run_sweep  # after validation: fast errors
 
-    out = Path(args.out) if args.out else Path("data") / cfg.name
+    out = _out_path(args.out) or Path("data") / cfg.name
     check_out_dir(cfg, out, fresh=args.fresh)
     result = run_sweep(cfg, out_dir=out, workers=args.workers, backend=args.backend,
                        address=args.address, fresh=args.fresh, progress=not args.quiet)
@@ -58,18 +69,25 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    """Build the report of a dataset with ``pipeline.report.build_report`` (if installed)."""
+    """Build the report of a dataset with ``pipeline.report.build_report`` (if installed); an
+    incomplete dataset is reported with a warning here and a banner at the report's top."""
+    from pipeline.storage import completeness_warning, read_manifest
+
     data = Path(args.data_dir)
     if not (data / "manifest.json").is_file():
         raise DatasetError(f"{data}: not a dataset directory (no manifest.json)")
+    out_dir = _out_path(args.out)
     try:
         module = importlib.import_module("pipeline.report")
         build_report = module.build_report
     except (ImportError, AttributeError) as exc:
         print(f"error: the report builder is not available ({exc})", file=sys.stderr)
         return 1
-    out = build_report(data, Path(args.out) if args.out else None)
-    print(f"report of {data} written to {out or args.out}")
+    warning = completeness_warning(read_manifest(data), root=data)
+    if warning:
+        print(f"warning: {warning}", file=sys.stderr)
+    out = build_report(data, out_dir)
+    print(f"report of {data} written to {out or out_dir}")
     return 0
 
 

@@ -26,7 +26,7 @@ from pipeline.report import geometry as G
 from pipeline.report.claims import check_claims, claim_class_a, identify_systems
 from pipeline.report.load import load_dataset
 from pipeline.storage import DatasetWriter, Manifest
-from pipeline.storage.parquet import boundary_table, concat, provenance, regions_table
+from pipeline.storage.parquet import boundary_table, concat, part_metadata, regions_table
 from pipeline.storage.schema import (
     BOUNDARY_SCHEMA,
     REGIONS_SCHEMA,
@@ -130,20 +130,20 @@ def make_dataset(root: Path, *, name="demo", figures=None) -> Path:
     bnd.append(BOUNDARY_SCHEMA.empty_table())
     # two batches, written by storage's writer with its provenance metadata
     chash = hashlib.sha256(raw.encode()).hexdigest()
-    half = len(cases) // 2
+    size = -(-len(cases) // 2)
     writer = DatasetWriter(root)
     manifest = Manifest(name=name, config_hash=chash, n_cases=len(cases), n_batches=2,
-                        batch_size=half + 1)
-    writer.prepare(manifest, fresh=False)
-    meta = provenance(config_text=raw, resolved=resolved, config_hash=chash,
-                      code={"version": "0.1.0", "git_commit": "abc1234", "git_dirty": "false"})
+                        batch_size=size)
+    meta = part_metadata(config_hash=chash, code={"version": "0.1.0", "git_commit": "abc1234",
+                                                  "git_dirty": "false"})
     schema = cases_schema({"mu": "list", "policy": "string", "object.mass": "double"})
-    for batch, sl in enumerate((slice(0, half), slice(half, None))):
-        writer.write_batch(batch, {
-            "cases": pa.Table.from_pylist(cases[sl], schema=schema),
-            "regions": concat(regions[sl], REGIONS_SCHEMA),
-            "boundary": concat(bnd[sl], BOUNDARY_SCHEMA)}, meta)
-    writer.finish(manifest)
+    with writer.writing(manifest, fresh=False, config_text=raw, resolved=resolved):
+        for batch, sl in enumerate((slice(0, size), slice(size, None))):
+            writer.write_batch(batch, {
+                "cases": pa.Table.from_pylist(cases[sl], schema=schema),
+                "regions": concat(regions[sl], REGIONS_SCHEMA),
+                "boundary": concat(bnd[sl], BOUNDARY_SCHEMA)}, meta)
+        writer.finish()
     return root
 
 

@@ -2,6 +2,7 @@
 the ``case`` JSON round trip."""
 from __future__ import annotations
 
+import hashlib
 import json
 import re
 import shutil
@@ -189,11 +190,10 @@ def test_every_part_carries_provenance(dataset):
     for table in TABLES:
         for part in parts(root, table):
             meta = {k.decode(): v.decode() for k, v in pq.read_schema(part).metadata.items()}
-            assert meta["pipeline.schema_version"] == "1"
-            assert meta["pipeline.config_yaml"] == CONFIG
-            resolved = json.loads(meta["pipeline.config_resolved"])
-            assert set(resolved["systems"]) == {"pair", "trio"}
-            assert resolved["sweep"]["object.mass"] == [1.0, 2.0]
+            assert set(meta) == {"pipeline.schema_version", "pipeline.version",
+                                 "pipeline.git_commit", "pipeline.git_dirty",
+                                 "pipeline.config_hash", "pipeline.library_versions"}
+            assert meta["pipeline.schema_version"] == "2"
             assert meta["pipeline.version"] == pipeline.__version__
             assert meta["pipeline.config_hash"] == config_hash(cfg)
             if head.returncode == 0:
@@ -202,23 +202,46 @@ def test_every_part_carries_provenance(dataset):
             libs = json.loads(meta["pipeline.library_versions"])
             assert libs["numpy"] == np.__version__ and libs["pyarrow"] == pa.__version__
             assert {"pandas", "joblib", "pin"} <= set(libs)
-    assert read_provenance(root)["pipeline.config_yaml"] == CONFIG
+
+
+def test_the_config_is_kept_once_in_the_provenance_file(dataset):
+    cfg, root = dataset
+    kept = json.loads((root / "provenance.json").read_text())
+    assert kept["pipeline.config_yaml"] == CONFIG
+    assert kept["pipeline.config_hash"] == config_hash(cfg)
+    resolved = json.loads(kept["pipeline.config_resolved"])
+    assert set(resolved["systems"]) == {"pair", "trio"}
+    assert resolved["sweep"]["object.mass"] == [1.0, 2.0]
+    prov = read_provenance(root)
+    assert prov["pipeline.config_yaml"] == CONFIG
+    assert prov["pipeline.config_resolved"] == kept["pipeline.config_resolved"]
+    assert prov["pipeline.git_commit"] == pq.read_schema(
+        parts(root, "cases")[0]).metadata[b"pipeline.git_commit"].decode()
 
 
 def test_git_commit_is_unknown_without_git(monkeypatch):
     monkeypatch.setenv("PATH", "/nonexistent")
     assert storage.git_commit() == ("unknown", "unknown")
-    meta = storage.provenance(config_text="x", resolved={}, config_hash="h")
+    meta = storage.part_metadata(config_hash="h")
     assert meta["pipeline.git_commit"] == "unknown"
 
 
-def test_manifest_identifies_the_config(dataset):
+def test_manifest_identifies_the_config_and_records_every_part(dataset):
     cfg, root = dataset
     manifest = json.loads((root / "manifest.json").read_text())
-    assert manifest["format"] == "pipeline-dataset" and manifest["schema_version"] == "1"
+    assert manifest["format"] == "pipeline-dataset" and manifest["schema_version"] == "2"
     assert manifest["name"] == "storage-test" and manifest["config_hash"] == config_hash(cfg)
     assert (manifest["n_cases"], manifest["n_batches"], manifest["complete"]) == \
         (N_CASES, 4, True)
+    assert sorted(manifest["parts"], key=int) == ["0", "1", "2", "3"]
+    for batch, record in manifest["parts"].items():
+        for table in TABLES:
+            path = root / f"{table}.parquet" / f"part-{int(batch):05d}.parquet"
+            data = path.read_bytes()
+            assert record[table] == {"rows": pq.read_metadata(path).num_rows,
+                                     "bytes": len(data),
+                                     "sha256": hashlib.sha256(data).hexdigest()}
+    assert sum(r["cases"]["rows"] for r in manifest["parts"].values()) == N_CASES
 
 
 # ---------------------------------------------------------------------------------- round trip
@@ -250,13 +273,13 @@ def test_parts_are_written_outside_the_table_dirs_then_renamed(tmp_path, monkeyp
 
     monkeypatch.setattr(storage.pq, "write_table", spy)
     ds = storage.DatasetWriter(tmp_path / "d")
-    manifest = storage.Manifest(name="x", config_hash="h", n_cases=1, n_batches=1,
+    manifest = storage.Manifest(name="x", config_hash="h", n_cases=0, n_batches=1,
                                 batch_size=1)
-    ds.prepare(manifest, fresh=False)
     tables = {"cases": cases_schema({}).empty_table(),
               "regions": REGIONS_SCHEMA.empty_table(),
               "boundary": BOUNDARY_SCHEMA.empty_table()}
-    ds.write_batch(0, tables, {"k": "v"})
+    with ds.writing(manifest, fresh=False, config_text="x", resolved={}):
+        ds.write_batch(0, tables, {"k": "v"})
     assert [p.parent for p in written] == [tmp_path / "d" / ".tmp"] * 3
     assert [p.name.split(".")[0] for p in written] == ["boundary", "regions", "cases"]
     assert all(not p.exists() for p in written)
@@ -278,8 +301,9 @@ def test_read_dataset_gives_the_tables_manifest_and_provenance(dataset):
                                       pd.read_parquet(root / f"{table}.parquet"))
     assert stored.manifest == json.loads((root / "manifest.json").read_text())
     first = pq.read_schema(parts(root, "cases")[0]).metadata
+    kept = json.loads((root / "provenance.json").read_text())
     assert stored.provenance == {k.decode(): v.decode() for k, v in first.items()
-                                 if k.startswith(b"pipeline.")}
+                                 if k.startswith(b"pipeline.")} | kept
     assert stored.provenance["pipeline.config_yaml"] == CONFIG
 
 

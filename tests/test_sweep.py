@@ -2,6 +2,7 @@
 resume after a crash or SIGKILL."""
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -296,7 +297,8 @@ def test_truncated_cases_part_is_redone(fake_clean, tmp_path):
 
 def test_crash_between_parts_of_a_batch_leaves_a_resumable_dataset(fake_clean, tmp_path,
                                                                   monkeypatch):
-    """Fail while writing batch 3's regions part (its boundary part is already in place)."""
+    """Fail while writing batch 3's regions part (its boundary part is already in place): a
+    DatasetError naming the cause; the batch's parts and temp file are removed."""
     cfg = load_sweep(write_config(tmp_path))
     out = tmp_path / "d"
     real = storage.pq.write_table
@@ -309,11 +311,11 @@ def test_crash_between_parts_of_a_batch_leaves_a_resumable_dataset(fake_clean, t
         return real(table, path, **kw)
 
     monkeypatch.setattr(storage.pq, "write_table", failing)
-    with pytest.raises(OSError, match="disk on fire"):
+    with pytest.raises(DatasetError, match="part-00003.parquet: cannot write: disk on fire"):
         run_fake(cfg, out)
-    assert (out / "boundary.parquet" / "part-00003.parquet").exists()
-    assert not (out / "cases.parquet" / "part-00003.parquet").exists()
-    assert not (out / "regions.parquet" / "part-00003.parquet").exists()
+    for table in TABLES:
+        assert not (out / f"{table}.parquet" / "part-00003.parquet").exists()
+    assert not any((out / ".tmp").iterdir())
     monkeypatch.setattr(storage.pq, "write_table", real)
     summary = run_fake(cfg, out)
     assert summary.computed_batches == N_BATCHES - 3
@@ -362,24 +364,30 @@ def _run_killed(config: Path, out: Path, *, part: int, mode: str, workers: int) 
     return proc.returncode
 
 
+def _recorded(out: Path) -> int:
+    """The number of batches the manifest records as written."""
+    return len(json.loads((out / "manifest.json").read_text())["parts"])
+
+
 def test_sigkill_at_any_moment_then_rerun_equals_a_clean_run(tmp_path):
-    """Parts are written per batch in the order boundary, regions, cases; a batch counts only
-    once its cases part is in place, so after the K-th write exactly K // 3 batches are done
-    ((K - 1) // 3 when the K-th file was torn)."""
+    """Parts are written per batch in the order boundary, regions, cases, then the manifest
+    records the batch; a batch counts only once it is recorded, so a cases part killed before
+    its record is computed again."""
     config = write_config(tmp_path, KILL_CONFIG)
     reference = tmp_path / "reference"
     run_sweep(load_sweep(config), out_dir=reference, workers=1, progress=False)
     out = tmp_path / "d"
-    # kill 1: two workers, right after the first batch's cases part has landed
+    # kill 1: two workers, right after the first batch's cases part has landed, unrecorded
     assert _run_killed(config, out, part=3, mode="after", workers=2) == -signal.SIGKILL
-    assert _parts(out) == 1
-    # kill 2: the resume dies mid-batch, batch 3's regions part torn in .tmp (boundary in place)
+    assert (_parts(out), _recorded(out)) == (1, 0)
+    # kill 2: the resume redoes batch 0, does batch 1, dies with batch 2's regions part torn
+    # in .tmp (its boundary part in place)
     assert _run_killed(config, out, part=8, mode="torn", workers=1) == -signal.SIGKILL
-    assert _parts(out) == 1 + 2
+    assert (_parts(out), _recorded(out)) == (2, 2)
     assert any((out / ".tmp").iterdir())
     # kill 3: the next resume dies after a boundary part, before its batch's regions and cases
     assert _run_killed(config, out, part=4, mode="after", workers=2) == -signal.SIGKILL
-    assert _parts(out) == 1 + 2 + 1
+    assert (_parts(out), _recorded(out)) == (3, 3)
     rerun = subprocess.run(
         [sys.executable, "-m", "pipeline", "sweep", str(config), "--out", str(out), "--quiet",
          "--workers", "1"], env=subprocess_env(), cwd=tmp_path, capture_output=True, text=True,

@@ -121,11 +121,18 @@ def canonical_json(obj: object) -> str:
     return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False, default=str)
 
 
+#: version of the definition of a case id, hashed into every id. It changes only when what a
+#: case is changes (what ``CaseSpec.to_dict`` or the samples mean), never with the dataset's
+#: layout (``SCHEMA_VERSION``): the same case keeps its id across schema versions. (It was
+#: once the schema version "1", hence the key name ``schema_version`` in the hashed JSON.)
+CASE_ID_VERSION = "1"
+
+
 def case_id(spec: CaseSpec, samples: Samples) -> str:
-    """Stable id of a case: sha256 of the canonical JSON of the resolved case and the sample
-    counts (first 16 hex digits)."""
+    """Stable id of a case: sha256 of the canonical JSON of the resolved case, the sample
+    counts and :data:`CASE_ID_VERSION` (first 16 hex digits)."""
     text = canonical_json({"case": spec.to_dict(), "samples": samples.to_dict(),
-                           "schema_version": SCHEMA_VERSION})
+                           "schema_version": CASE_ID_VERSION})
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 

@@ -28,7 +28,8 @@ _UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG,
 
 
 def parse_yaml(text: str, *, source: str) -> dict:
-    """Parse ``text`` into a mapping, or raise ConfigError for syntax errors / empty files."""
+    """Parse ``text`` into a mapping, or raise ConfigError for syntax errors, empty files and
+    nesting too deep for the parser (Python's recursion limit)."""
     try:
         data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 (a SafeLoader)
     except yaml.YAMLError as exc:
@@ -37,6 +38,10 @@ def parse_yaml(text: str, *, source: str) -> dict:
         problem = getattr(exc, "problem", None) or str(exc)
         raise ConfigError("", f"YAML syntax error{where}: {problem}",
                           expected="a valid YAML mapping", source=source) from None
+    except RecursionError:
+        raise ConfigError("", "the YAML is nested too deeply to load (hundreds of levels of "
+                          "lists or mappings)", expected="a config nested a few levels deep",
+                          source=source) from None
     if data is None:
         raise ConfigError("", "the file is empty", expected="a mapping with at least "
                           "'name' and 'systems'", source=source)

@@ -25,6 +25,7 @@ from pipeline.report import figures as F
 from pipeline.report import tables as T
 from pipeline.report.claims import check_claims, is_paper_dataset
 from pipeline.report.document import (
+    Banner,
     Block,
     BulletList,
     Figure,
@@ -36,6 +37,7 @@ from pipeline.report.document import (
 )
 from pipeline.report.html import render_html, render_markdown
 from pipeline.report.load import LoadedDataset, load_dataset, provenance
+from pipeline.storage import completeness_warning
 
 __all__ = ["DatasetError", "build_report", "load_dataset"]
 
@@ -119,7 +121,7 @@ def build_report(data_dir, out_dir=None) -> Path:
              "regions": T.write_table(rt, tab_dir, "regions", "Region pieces"),
              "comparison": T.write_table(pt, tab_dir, "policy_comparison", "Policy comparison")}
     figures, notes = _case_figures_section(ds, base_mask, fig_dir)
-    blocks = (_intro_section(ds) + _failed_section(ds) + figures
+    blocks = (_completeness_banner(ds) + _intro_section(ds) + _failed_section(ds) + figures
               + _overlays_section(ds, base_mask, fig_dir)
               + _comparison_section(pt, files["comparison"], fig_dir))
     sweeps = _sweep_section(ds, fig_dir)
@@ -132,6 +134,13 @@ def build_report(data_dir, out_dir=None) -> Path:
     (out / "index.md").write_text(render_markdown(blocks, out))
     (out / "index.html").write_text(render_html(blocks, out, f"Report: {ds.name}"))
     return out
+
+
+def _completeness_banner(ds: LoadedDataset) -> list[Block]:
+    """A warning banner at the top when the dataset is incomplete (interrupted sweep)."""
+    warning = completeness_warning(ds.manifest, root=ds.path)
+    return [Banner(f"{warning}. This report shows only the {len(ds.cases)} cases written so "
+                   f"far.")] if warning else []
 
 
 def _intro_section(ds: LoadedDataset) -> list[Block]:

@@ -51,4 +51,9 @@ class Verdict:
     text: str
 
 
-Block = Heading | Paragraph | BulletList | Figure | Table | Preformatted | Verdict
+@dataclass(frozen=True)
+class Banner:
+    text: str  # a warning shown above everything (e.g. an incomplete dataset)
+
+
+Block = Heading | Paragraph | BulletList | Figure | Table | Preformatted | Verdict | Banner

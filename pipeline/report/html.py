@@ -11,6 +11,7 @@ import re
 from pathlib import Path
 
 from pipeline.report.document import (
+    Banner,
     Block,
     BulletList,
     Figure,
@@ -37,6 +38,7 @@ pre { background: #f7f7f7; padding: .8em; overflow-x: auto; font-size: .8em; }
 code { background: #f3f3f3; padding: 0 .2em; }
 .verdict { font-weight: bold; } .v-shown { color: #17702b; } .v-not { color: #a61b1b; }
 .v-untestable { color: #8a6d00; } .links { font-size: .85em; }
+.banner { background: #fff3cd; border: 2px solid #d39e00; padding: .6em 1em; font-weight: bold; }
 """
 
 
@@ -80,6 +82,8 @@ def _markdown(b: Block, base: Path) -> list[str]:
         return ["```\n" + b.text.rstrip("\n") + "\n```\n"]
     if isinstance(b, Verdict):
         return [f"**Verdict: {b.verdict}.** {b.text}\n"]
+    if isinstance(b, Banner):
+        return [f"> **Warning: {b.text}**\n"]
     raise TypeError(f"not a report block: {b!r}")
 
 
@@ -113,6 +117,8 @@ def _html(b: Block, base: Path) -> list[str]:
     if isinstance(b, Verdict):
         return [(f'<p><span class="verdict {_verdict_class(b.verdict)}">Verdict: '
                  f"{html.escape(b.verdict)}.</span> {_inline_html(b.text)}</p>")]
+    if isinstance(b, Banner):
+        return [f'<div class="banner" role="alert">Warning: {_inline_html(b.text)}</div>']
     raise TypeError(f"not a report block: {b!r}")
 
 

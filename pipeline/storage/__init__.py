@@ -7,6 +7,7 @@ from pipeline.storage.parquet import (
     DatasetWriter,
     Manifest,
     StoredDataset,
+    completeness_warning,
     read_dataset,
     read_manifest,
     read_provenance,
@@ -15,4 +16,4 @@ from pipeline.storage.parquet import (
 from pipeline.storage.schema import SCHEMA_VERSION, TABLES
 
 __all__ = ["SCHEMA_VERSION", "TABLES", "DatasetWriter", "Manifest", "StoredDataset",
-           "read_dataset", "read_manifest", "read_provenance", "read_table"]
+           "completeness_warning", "read_dataset", "read_manifest", "read_provenance", "read_table"]

@@ -2,28 +2,49 @@
 
 Layout of a dataset directory ``DIR``::
 
-    DIR/manifest.json                     # format, schema version, config hash (foreign check)
+    DIR/manifest.json                     # identity (config hash) and the record of every part
+    DIR/provenance.json                   # the config as written and resolved (once)
     DIR/cases.parquet/part-00000.parquet  # one part per batch and table
     DIR/regions.parquet/part-00000.parquet
     DIR/boundary.parquet/part-00000.parquet
     DIR/.tmp/                             # parts being written (never inside a table dir)
+    DIR/.lock                             # the writer's lock (fcntl.flock); stays after a run
 
-A part is written to ``DIR/.tmp`` and moved into its table directory with ``os.replace``
-(atomic), so a reader never sees a truncated file. Within a batch the boundary and regions
-parts are moved first and the cases part last: a batch is done exactly when its cases part
-exists. On resume, orphan parts (no cases part) and ``.tmp`` are deleted.
+A part is written to ``DIR/.tmp``, fsynced and moved into its table directory with
+``os.replace`` (atomic), so a reader never sees a truncated file. Within a batch the boundary
+and regions parts are moved first and the cases part last; then the manifest (rewritten
+atomically) records the batch: rows, bytes and sha256 of each of its three parts. A batch is
+done exactly when the manifest records it and its three files match the record. On resume every
+recorded batch is verified (size and sha256 of each part); a batch that does not match
+(truncated, overwritten or damaged parts) and parts that are not recorded are deleted and
+computed again; ``.tmp`` is deleted. The manifest says ``complete`` only once every batch is
+recorded and every table's parts read with the same schema.
 
-Every part file carries the provenance key-value metadata of :func:`provenance`. The tables'
-columns and types, and the metadata keys, are defined in :mod:`pipeline.storage.schema`;
-:class:`DatasetWriter` writes a dataset, :func:`read_dataset` reads one.
+One process writes a dataset at a time: :meth:`DatasetWriter.writing` holds an exclusive OS
+lock (``fcntl.flock`` on ``DIR/.lock``) for the whole run and refuses a second writer, naming
+the holder (pid, host, start time, written into the lock file).
+
+Every part file carries the provenance key-value metadata of :func:`part_metadata` (code and
+library versions, config hash); the config itself is kept once, in ``DIR/provenance.json``
+(:func:`config_provenance`). The tables' columns and types, and the metadata keys, are defined
+in :mod:`pipeline.storage.schema`; :class:`DatasetWriter` writes a dataset, :func:`read_dataset`
+reads one.
 """
 from __future__ import annotations
 
+import contextlib
+import errno
+import fcntl
+import hashlib
 import json
 import os
+import re
 import shutil
+import socket
 import subprocess
+from collections.abc import Iterator
 from dataclasses import dataclass, field
+from datetime import UTC, datetime
 from importlib import metadata as importlib_metadata
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -37,6 +58,7 @@ from pipeline.storage.schema import (
     BOUNDARY_SCHEMA,
     COLUMNS,
     FORMAT,
+    LOCK,
     MANIFEST,
     META_CONFIG_HASH,
     META_CONFIG_RESOLVED,
@@ -47,6 +69,8 @@ from pipeline.storage.schema import (
     META_PREFIX,
     META_SCHEMA_VERSION,
     META_VERSION,
+    PART_RECORD_KEYS,
+    PROVENANCE,
     REGIONS_SCHEMA,
     SCHEMA_VERSION,
     TABLES,
@@ -58,6 +82,8 @@ if TYPE_CHECKING:
     import pandas as pd
 
 LIBRARIES = ("numpy", "pandas", "pyarrow", "joblib", "pin", "scipy", "pyyaml", "dask")
+#: the name of a part file of batch ``b``: ``part-{b:05d}.parquet``
+PART_NAME = re.compile(r"part-(\d{5,})\.parquet")
 
 
 # ---------------------------------------------------------------------------------- tables
@@ -161,9 +187,10 @@ def code_version() -> dict[str, str]:
     return {"version": package_version(), "git_commit": commit, "git_dirty": dirty}
 
 
-def provenance(*, config_text: str, resolved: dict, config_hash: str,
-               code: dict[str, str] | None = None) -> dict[str, str]:
-    """Key-value metadata written into every part file (all values are strings)."""
+def part_metadata(*, config_hash: str, code: dict[str, str] | None = None) -> dict[str, str]:
+    """Key-value metadata written into every part file (all values are strings): schema,
+    code and library versions and the config hash. The config itself is kept once per
+    dataset (:func:`config_provenance`)."""
     code = code or code_version()
     return {
         META_SCHEMA_VERSION: SCHEMA_VERSION,
@@ -171,17 +198,23 @@ def provenance(*, config_text: str, resolved: dict, config_hash: str,
         META_GIT_COMMIT: code["git_commit"],
         META_GIT_DIRTY: code["git_dirty"],
         META_CONFIG_HASH: config_hash,
-        META_CONFIG_YAML: config_text,
-        META_CONFIG_RESOLVED: json.dumps(resolved, sort_keys=True, default=str),
         META_LIBRARY_VERSIONS: json.dumps({lib: _version(lib) for lib in LIBRARIES}),
     }
+
+
+def config_provenance(*, config_text: str, resolved: dict, config_hash: str) -> dict[str, str]:
+    """The dataset-wide provenance (``DIR/provenance.json``, all values strings): the config
+    hash, the sweep config as written (YAML text) and resolved (JSON)."""
+    return {META_CONFIG_HASH: config_hash, META_CONFIG_YAML: config_text,
+            META_CONFIG_RESOLVED: json.dumps(resolved, sort_keys=True, default=str)}
 
 
 # ---------------------------------------------------------------------------------- dataset
 
 @dataclass(frozen=True)
 class Manifest:
-    """What identifies a dataset: written to ``DIR/manifest.json`` before any part."""
+    """What identifies a dataset: written to ``DIR/manifest.json`` before any part (with the
+    record of the parts written so far, see :class:`DatasetWriter`)."""
 
     name: str
     config_hash: str
@@ -190,30 +223,136 @@ class Manifest:
     batch_size: int
     code: dict = field(default_factory=dict)  # see code_version(); informative only
 
-    def to_dict(self, *, complete: bool = False) -> dict:
+    def batch_sizes(self) -> list[int]:
+        """The number of cases of each batch (consecutive batches of ``batch_size``)."""
+        return [min(self.batch_size, self.n_cases - b * self.batch_size)
+                for b in range(self.n_batches)]
+
+    def to_dict(self, *, complete: bool = False, parts: dict | None = None) -> dict:
+        """The manifest's JSON; ``parts``: batch -> table -> record (see
+        :data:`~pipeline.storage.schema.PART_RECORD_KEYS`)."""
         return {"format": FORMAT, "schema_version": SCHEMA_VERSION, "name": self.name,
                 "config_hash": self.config_hash, "n_cases": self.n_cases,
                 "n_batches": self.n_batches, "batch_size": self.batch_size,
-                "tables": list(TABLES), "code": self.code, "complete": complete}
+                "tables": list(TABLES), "code": self.code, "complete": complete,
+                "parts": {str(b): rec for b, rec in sorted((parts or {}).items())}}
+
+
+@dataclass(frozen=True)
+class Prepared:
+    """What :meth:`DatasetWriter.writing` found: the manifest of the dataset it resumes (None
+    if new or wiped) and what ``--fresh`` removed (descriptions, empty if nothing)."""
+
+    previous: dict | None
+    removed: list[str]
+
+
+@contextlib.contextmanager
+def _os_errors(path: Path, doing: str, *, resume_hint: bool = False) -> Iterator[None]:
+    """Turn an OSError (disk full, permission denied, not a directory, ...) into a
+    DatasetError that names ``path`` and what was being done."""
+    try:
+        yield
+    except OSError as exc:
+        cause = exc.strerror or str(exc)
+        hint = ""
+        if resume_hint:
+            space = exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
+            hint = ("; free some space, then rerun the same command to resume (finished "
+                    "batches are kept)" if space else
+                    "; rerun the same command to resume (finished batches are kept)")
+        raise DatasetError(f"{path}: cannot {doing}: {cause}{hint}") from None
 
 
 def _write_atomic(path: Path, write, *, tmp_dir: Path) -> None:
-    """Write a file through ``write(tmp_path)`` in ``tmp_dir``, fsync it, then rename it."""
+    """Write a file through ``write(tmp_path)`` in ``tmp_dir``, fsync it, then rename it; on
+    failure the temp file is removed."""
     tmp_dir.mkdir(parents=True, exist_ok=True)
     tmp = tmp_dir / f"{path.parent.name}.{path.name}.{os.getpid()}.tmp"
-    write(tmp)
-    with open(tmp, "rb+") as fh:
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    try:
+        write(tmp)
+        with open(tmp, "rb+") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def _digest(path: Path) -> dict:
+    """``{"bytes": size, "sha256": hex digest}`` of a file."""
+    with open(path, "rb") as fh:
+        sha = hashlib.file_digest(fh, "sha256").hexdigest()
+    return {"bytes": path.stat().st_size, "sha256": sha}
+
+
+def _valid_record(rec: object) -> bool:
+    """A batch record: table -> {rows, bytes, sha256} for every table."""
+    return isinstance(rec, dict) and all(
+        isinstance(rec.get(t), dict) and set(PART_RECORD_KEYS) <= set(rec[t])
+        for t in TABLES)
+
+
+def _records(manifest: dict | None) -> dict[int, dict]:
+    """The manifest's record of written batches (malformed entries are left out, so that
+    their batches are computed again)."""
+    parts = (manifest or {}).get("parts")
+    if not isinstance(parts, dict):
+        return {}
+    return {int(b): rec for b, rec in parts.items()
+            if isinstance(b, str) and b.isdigit() and _valid_record(rec)}
+
+
+def _describe_holder(fd: int) -> str:
+    """The holder recorded in a lock file (pid, host, start time), or why it is unknown."""
+    try:
+        info = json.loads(os.pread(fd, 4096, 0).decode() or "null")
+        return (f"pid {int(info['pid'])} on host {info['host']}, started "
+                f"{info['started']}")
+    except (OSError, ValueError, TypeError, KeyError):
+        return "holder not recorded yet"
+
+
+@dataclass(frozen=True)
+class _Survey:
+    """What a directory holds, by the dataset's names."""
+
+    foreign: list[str]      # entries that are not part of a dataset
+    parts: dict[str, int]   # table -> number of part files
+    marks: list[str]        # entries only a dataset has (table dirs, provenance, lock)
+
+
+def _survey(root: Path) -> _Survey:
+    tables = {f"{t}.parquet": t for t in TABLES}
+    foreign, marks, parts = [], [], {}
+    for entry in sorted(root.iterdir()):
+        name = entry.name
+        if name in tables and entry.is_dir():
+            files = [p.name for p in entry.iterdir()]
+            foreign += [f"{name}/{f}" for f in files if not PART_NAME.fullmatch(f)]
+            parts[tables[name]] = sum(bool(PART_NAME.fullmatch(f)) for f in files)
+            marks.append(name)
+        elif name in (PROVENANCE, LOCK) and entry.is_file():
+            marks.append(name)
+        elif not ((name == MANIFEST and entry.is_file()) or (name == TMP_DIR and entry.is_dir())):
+            foreign.append(name)
+    return _Survey(foreign=foreign, parts=parts, marks=marks)
 
 
 class DatasetWriter:
     """A dataset directory being written (see the module docstring for the layout; the
-    reader is :func:`read_dataset`)."""
+    reader is :func:`read_dataset`).
+
+    Use: ``with writer.writing(manifest, fresh=..., config_text=..., resolved=...) as
+    prepared:`` then :meth:`verify`, :meth:`write_batch` for each missing batch, and
+    :meth:`finish`.
+    """
 
     def __init__(self, root: str | Path):
         self.root = Path(root)
         self.tmp = self.root / TMP_DIR
+        self.manifest: Manifest | None = None     # set while writing
+        self.records: dict[int, dict] = {}        # batch -> table -> record
 
     # -- paths
     def table_dir(self, table: str) -> Path:
@@ -222,96 +361,271 @@ class DatasetWriter:
     def part_path(self, table: str, batch: int) -> Path:
         return self.table_dir(table) / f"part-{batch:05d}.parquet"
 
-    # -- manifest
+    # -- checks (no writes)
     def read_manifest(self) -> dict | None:
         """The manifest, None if there is none; DatasetError if it is unreadable."""
         return read_manifest(self.root)
 
     def check(self, manifest: Manifest, *, fresh: bool) -> None:
-        """Refuse a directory that is not ours or holds another config's dataset.
+        """Raise DatasetError unless ``manifest``'s dataset may be written into the directory
+        (``fresh``: after deleting what is there). Writes nothing.
 
-        A directory without a manifest must be empty (or absent); it is never deleted, not
-        even with ``fresh``. A manifest of another config is refused unless ``fresh``.
+        - absent: its nearest existing parent must be a directory;
+        - an entry that is not a dataset's (e.g. ``thesis.tex``): refused, even with
+          ``fresh``; so is a foreign ``manifest.json`` with nothing else of a dataset;
+        - a dataset of another config or schema version, a damaged or missing manifest
+          beside part files: refused unless ``fresh``.
         """
-        if not self.root.exists():
+        root = self.root
+        if not root.exists():
+            parent = next((p for p in root.absolute().parents if p.exists()), None)
+            if parent is not None and not parent.is_dir():
+                raise DatasetError(f"{root}: cannot create the dataset directory: {parent} "
+                                   f"is a file, not a directory")
             return
-        if not self.root.is_dir():
-            raise DatasetError(f"{self.root}: exists and is not a directory")
-        found = self.read_manifest()
+        if not root.is_dir():
+            raise DatasetError(f"{root}: exists and is not a directory")
+        with _os_errors(root, "read the directory"):
+            survey = _survey(root)
+        if survey.foreign:
+            shown = ", ".join(survey.foreign[:5]) + (", ..." if len(survey.foreign) > 5 else "")
+            raise DatasetError(f"{root}: not empty and not a pipeline dataset (it holds "
+                               f"{shown}); refusing to write into it or delete anything in "
+                               f"it, even with --fresh")
+        n_parts = sum(survey.parts.values())
+        try:
+            found = self.read_manifest()
+        except DatasetError as exc:
+            if not survey.marks:
+                raise DatasetError(f"{exc}; nothing else of a pipeline dataset is there, so it "
+                                   f"is not deleted, even with --fresh") from None
+            if not fresh:
+                raise DatasetError(f"{exc}; the directory holds a pipeline dataset "
+                                   f"({n_parts} part files): use --fresh to delete it and start "
+                                   f"over, or --out to write elsewhere") from None
+            return
         if found is None:
-            if any(self.root.iterdir()):
-                raise DatasetError(f"{self.root}: not empty and not a pipeline dataset (no "
-                                   f"{MANIFEST}); refusing to write into it, even with --fresh")
+            if n_parts and not fresh:
+                raise DatasetError(f"{root}: a pipeline dataset without its {MANIFEST} "
+                                   f"({n_parts} part files that cannot be verified): use --fresh "
+                                   f"to delete it and start over, or --out to write elsewhere")
             return
-        same = (found.get("format") == FORMAT and found.get("schema_version") == SCHEMA_VERSION
-                and found.get("config_hash") == manifest.config_hash)
-        if not same and not fresh:
-            raise DatasetError(f"{self.root}: holds the dataset of another config (name "
+        if found.get("format") != FORMAT:
+            if not survey.marks:
+                raise DatasetError(f"{root}: not a pipeline dataset ({MANIFEST} is not one: "
+                                   f"format {found.get('format')!r}, expected {FORMAT!r}); "
+                                   f"refusing to write into it or delete it, even with --fresh")
+            if not fresh:
+                raise DatasetError(f"{root / MANIFEST}: not a pipeline manifest (format "
+                                   f"{found.get('format')!r}) beside a pipeline dataset: use "
+                                   f"--fresh to delete it and start over")
+            return
+        if fresh:
+            return
+        if found.get("schema_version") != SCHEMA_VERSION:
+            raise DatasetError(f"{root}: holds a dataset of schema version "
+                               f"{found.get('schema_version')!r}; this version of pipeline "
+                               f"writes schema {SCHEMA_VERSION!r} and cannot resume it: use "
+                               f"--fresh to recompute it, or --out to write elsewhere")
+        if found.get("config_hash") != manifest.config_hash:
+            raise DatasetError(f"{root}: holds the dataset of another config (name "
                                f"{found.get('name')!r}, config hash "
                                f"{str(found.get('config_hash'))[:12]}); use --fresh to replace "
                                f"it or --out to write elsewhere")
 
-    def prepare(self, manifest: Manifest, *, fresh: bool) -> dict | None:
-        """Check, optionally wipe (``fresh``), create the layout, clean up after a crash and
-        write the manifest. Return the manifest found before (None if new or wiped)."""
+    # -- writing
+    @contextlib.contextmanager
+    def writing(self, manifest: Manifest, *, fresh: bool, config_text: str,
+                resolved: dict) -> Iterator[Prepared]:
+        """Check the directory (:meth:`check`), create it, hold its lock for the block, and
+        prepare it: delete the old dataset if ``fresh``, create the layout, delete ``.tmp``,
+        write ``provenance.json`` and the manifest (keeping the record of a resumed
+        dataset's batches; :meth:`verify` checks them).
+
+        Raises DatasetError if the directory may not be written, or another process holds
+        its lock (the message names it)."""
         self.check(manifest, fresh=fresh)
-        previous = self.read_manifest()
-        if fresh and previous is not None:
-            self.delete()
+        with self._lock():
+            self.check(manifest, fresh=fresh)   # again, now that no one else writes
             previous = None
-        self.root.mkdir(parents=True, exist_ok=True)
-        shutil.rmtree(self.tmp, ignore_errors=True)
-        for table in TABLES:
-            self.table_dir(table).mkdir(exist_ok=True)
-        self.write_manifest(manifest, complete=False)
-        return previous
+            removed = self.delete() if fresh else []
+            if not fresh:
+                previous = self.read_manifest()
+            self.manifest, self.records = manifest, _records(previous)
+            text = json.dumps(config_provenance(config_text=config_text, resolved=resolved,
+                                                config_hash=manifest.config_hash)) + "\n"
+            with _os_errors(self.root, "prepare the dataset directory"):
+                shutil.rmtree(self.tmp, ignore_errors=True)
+                for table in TABLES:
+                    self.table_dir(table).mkdir(exist_ok=True)
+                _write_atomic(self.root / PROVENANCE, lambda p: p.write_text(text),
+                              tmp_dir=self.tmp)
+                self.write_manifest(complete=False)
+            try:
+                yield Prepared(previous=previous, removed=removed)
+            finally:
+                self.manifest, self.records = None, {}
 
-    def delete(self) -> None:
-        """Remove what a dataset consists of (tables, manifest, .tmp), nothing else."""
-        for table in TABLES:
-            shutil.rmtree(self.table_dir(table), ignore_errors=True)
-        shutil.rmtree(self.tmp, ignore_errors=True)
-        (self.root / MANIFEST).unlink(missing_ok=True)
+    @contextlib.contextmanager
+    def _lock(self) -> Iterator[None]:
+        """Create the directory and hold an exclusive ``fcntl.flock`` on ``DIR/.lock``; the
+        holder (pid, host, start time) is written into it. The lock file is never deleted
+        (a process waiting on a deleted lock file would lock a different file than the next
+        one)."""
+        with _os_errors(self.root, "create the dataset directory"):
+            self.root.mkdir(parents=True, exist_ok=True)
+            fd = os.open(self.root / LOCK, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                raise DatasetError(f"{self.root}: another sweep is writing into this "
+                                   f"directory ({_describe_holder(fd)}); wait for it to end, "
+                                   f"or use --out to write elsewhere") from None
+            except OSError as exc:
+                raise DatasetError(f"{self.root / LOCK}: cannot lock: {exc.strerror}") from None
+            holder = json.dumps({"pid": os.getpid(), "host": socket.gethostname(),
+                                 "started": datetime.now(UTC).isoformat(
+                                     timespec="seconds")})
+            with _os_errors(self.root / LOCK, "write"):
+                os.ftruncate(fd, 0)
+                os.pwrite(fd, holder.encode() + b"\n", 0)
+            yield
+        finally:
+            os.close(fd)    # releases the lock
 
-    def write_manifest(self, manifest: Manifest, *, complete: bool) -> None:
-        text = json.dumps(manifest.to_dict(complete=complete), indent=2) + "\n"
+    def delete(self) -> list[str]:
+        """Remove what a dataset consists of (tables, manifest, provenance, .tmp; not the
+        lock), nothing else; return a description of each thing removed."""
+        removed = []
+        manifest = self.root / MANIFEST
+        if manifest.is_file():
+            try:
+                read_manifest(self.root)
+                removed.append(MANIFEST)
+            except DatasetError:
+                removed.append(f"{MANIFEST} (damaged)")
+        if (self.root / PROVENANCE).is_file():
+            removed.append(PROVENANCE)
+        for table in TABLES:
+            if self.table_dir(table).is_dir():
+                n = sum(1 for _ in self.table_dir(table).iterdir())
+                removed.append(f"{table}.parquet ({n} part files)")
+        if self.tmp.is_dir():
+            removed.append(f"{TMP_DIR} (unfinished writes)")
+        with _os_errors(self.root, "delete the old dataset"):
+            for table in TABLES:
+                shutil.rmtree(self.table_dir(table), ignore_errors=True)
+            shutil.rmtree(self.tmp, ignore_errors=True)
+            manifest.unlink(missing_ok=True)
+            (self.root / PROVENANCE).unlink(missing_ok=True)
+        return removed
+
+    def write_manifest(self, *, complete: bool) -> None:
+        """Write the manifest with the record of the batches written so far (atomically)."""
+        text = json.dumps(self._active().to_dict(complete=complete, parts=self.records),
+                          indent=1) + "\n"
         _write_atomic(self.root / MANIFEST, lambda p: p.write_text(text), tmp_dir=self.tmp)
 
-    # -- batches
-    def _cases_part_ok(self, batch: int, n_rows: int) -> bool:
-        path = self.part_path("cases", batch)
-        if not path.exists():
-            return False
-        try:
-            return pq.read_metadata(path).num_rows == n_rows
-        except (OSError, pa.ArrowException):
-            return False
+    def _active(self) -> Manifest:
+        if self.manifest is None:
+            raise RuntimeError("DatasetWriter: not writing; use 'with writer.writing(...)'")
+        return self.manifest
 
-    def done_batches(self, sizes: list[int]) -> set[int]:
-        """Indices of finished batches (``sizes[b]`` = cases in batch b). Parts of unfinished
-        batches are deleted, so that they are rewritten whole."""
-        done = set()
-        for batch, n_rows in enumerate(sizes):
-            if self._cases_part_ok(batch, n_rows) and all(
-                    self.part_path(t, batch).exists() for t in TABLES):
-                done.add(batch)
-                continue
+    # -- batches
+    def _batch_problem(self, batch: int, rows: int, *, digest: bool) -> str | None:
+        """Why batch ``batch`` (``rows`` cases) is not done, None if it is: recorded, its
+        parts present with the recorded size and row count (footer), and, with ``digest``,
+        the recorded sha256."""
+        record = self.records.get(batch)
+        if record is None:
+            return "not recorded in the manifest"
+        if record["cases"]["rows"] != rows:
+            return f"the manifest records {record['cases']['rows']} cases, expected {rows}"
+        for table in TABLES:
+            path, rec = self.part_path(table, batch), record[table]
+            if not path.is_file():
+                return f"its {table} part is missing"
+            size = path.stat().st_size
+            if size != rec["bytes"]:
+                return f"its {table} part has {size} bytes, {rec['bytes']} were written"
+            if digest and _digest(path)["sha256"] != rec["sha256"]:
+                return f"its {table} part differs from what was written (sha256)"
+            try:
+                n = pq.read_metadata(path).num_rows
+            except (OSError, pa.ArrowException) as exc:
+                return f"its {table} part cannot be read ({exc})"
+            if n != rec["rows"]:
+                return f"its {table} part has {n} rows, {rec['rows']} were written"
+        return None
+
+    def verify(self) -> tuple[set[int], list[str]]:
+        """Check every recorded batch against its parts (size, sha256, footer row count):
+        return the finished batches and a description of each damaged one. The parts of
+        every other batch (damaged, or written but not recorded) and part files of no batch
+        are deleted, so that they are computed again whole."""
+        sizes = self._active().batch_sizes()
+        done, damaged = set(), []
+        with _os_errors(self.root, "verify the dataset", resume_hint=True):
+            for batch, rows in enumerate(sizes):
+                problem = self._batch_problem(batch, rows, digest=True)
+                if problem is None:
+                    done.add(batch)
+                    continue
+                if batch in self.records:
+                    damaged.append(f"batch {batch}: {problem}")
+                    del self.records[batch]
+                for table in TABLES:
+                    self.part_path(table, batch).unlink(missing_ok=True)
             for table in TABLES:
-                self.part_path(table, batch).unlink(missing_ok=True)
-        return done
+                for part in self.table_dir(table).glob("part-*.parquet"):
+                    m = PART_NAME.fullmatch(part.name)
+                    if m is None or int(m.group(1)) >= len(sizes):
+                        part.unlink()
+            self.records = {b: r for b, r in self.records.items() if b in done}
+            self.write_manifest(complete=False)
+        return done, damaged
 
     def write_batch(self, batch: int, tables: dict[str, pa.Table],
                     metadata: dict[str, str]) -> None:
-        """Write one batch's parts atomically, the cases part last."""
-        for name in WRITE_ORDER:
-            table = tables[name].replace_schema_metadata(metadata)
-            _write_atomic(self.part_path(name, batch),
-                          lambda p, t=table: pq.write_table(t, p, compression="zstd"),
-                          tmp_dir=self.tmp)
+        """Write one batch's parts atomically, the cases part last, then record them in the
+        manifest. On failure (e.g. disk full: DatasetError) the batch's parts are removed."""
+        self._active()
+        record = {}
+        try:
+            for name in WRITE_ORDER:
+                table = tables[name].replace_schema_metadata(metadata)
+                path = self.part_path(name, batch)
+                with _os_errors(path, "write", resume_hint=True):
+                    _write_atomic(path,
+                                  lambda p, t=table: pq.write_table(t, p, compression="zstd"),
+                                  tmp_dir=self.tmp)
+                    record[name] = {"rows": table.num_rows, **_digest(path)}
+            self.records[batch] = {t: record[t] for t in TABLES}
+            with _os_errors(self.root / MANIFEST, "write", resume_hint=True):
+                self.write_manifest(complete=False)
+        except BaseException:
+            self.records.pop(batch, None)
+            for name in TABLES:
+                self.part_path(name, batch).unlink(missing_ok=True)
+            raise
 
-    def finish(self, manifest: Manifest) -> None:
-        """Mark the dataset complete and remove ``.tmp``."""
-        self.write_manifest(manifest, complete=True)
+    def finish(self) -> None:
+        """Mark the dataset complete once every batch is recorded, its parts are in place as
+        recorded and each table's parts read with one schema; remove ``.tmp``. DatasetError
+        (and the dataset stays incomplete) otherwise."""
+        sizes = self._active().batch_sizes()
+        problems = [f"batch {b}: {p}" for b, rows in enumerate(sizes)
+                    if (p := self._batch_problem(b, rows, digest=False)) is not None]
+        for table in TABLES if not problems else ():
+            schemas = [pq.read_schema(self.part_path(table, b)) for b in range(len(sizes))]
+            if any(not s.equals(schemas[0], check_metadata=False) for s in schemas[1:]):
+                problems.append(f"the parts of {table} have different schemas")
+        if problems:
+            raise DatasetError(f"{self.root}: not complete: " + "; ".join(problems[:5])
+                               + "; rerun the same command to compute what is missing")
+        with _os_errors(self.root / MANIFEST, "write", resume_hint=True):
+            self.write_manifest(complete=True)
         shutil.rmtree(self.tmp, ignore_errors=True)
 
 
@@ -319,14 +633,34 @@ class DatasetWriter:
 
 def read_manifest(root: str | Path) -> dict | None:
     """The manifest of the dataset in ``root``, None if there is none; DatasetError if it is
-    not JSON."""
+    not a JSON object."""
     path = Path(root) / MANIFEST
     if not path.exists():
         return None
     try:
-        return json.loads(path.read_text())
+        data = json.loads(path.read_text())
     except (OSError, ValueError) as exc:
-        raise DatasetError(f"{path}: damaged manifest ({exc}); rerun with --fresh") from None
+        raise DatasetError(f"{path}: damaged manifest ({exc})") from None
+    if not isinstance(data, dict):
+        raise DatasetError(f"{path}: damaged or foreign manifest (a JSON "
+                           f"{type(data).__name__}, expected an object)")
+    return data
+
+
+def completeness_warning(manifest: dict, *, root: str | Path) -> str | None:
+    """None if ``manifest`` says its dataset is complete, else what is missing and how to
+    finish it (for the report's banner and the terminal)."""
+    if manifest.get("complete") is True:
+        return None
+    n_cases, n_batches = manifest.get("n_cases", "?"), manifest.get("n_batches", "?")
+    records = _records(manifest)
+    if records:
+        rows = sum(int(r["cases"]["rows"]) for r in records.values())
+        written = f"{rows} of {n_cases} cases ({len(records)} of {n_batches} batches) written"
+    else:
+        written = f"not every one of its {n_cases} cases written"
+    return (f"incomplete dataset: {written}; the sweep was interrupted, failed or is still "
+            f"running: rerun 'pipeline sweep' with its config and --out {root} to finish it")
 
 
 def read_table(root: str | Path, table: str) -> pd.DataFrame:
@@ -342,20 +676,35 @@ def read_table(root: str | Path, table: str) -> pd.DataFrame:
 
 
 def read_provenance(root: str | Path) -> dict[str, str]:
-    """The provenance metadata of a dataset's first cases part (the ``META_*`` keys of
-    :mod:`pipeline.storage.schema` that it has)."""
-    parts = sorted((Path(root) / "cases.parquet").glob("part-*.parquet"))
-    if not parts:
-        raise DatasetError(f"{root}: no cases parts")
-    meta = pq.read_schema(parts[0]).metadata or {}
-    prefix = META_PREFIX.encode()
-    return {k.decode(): v.decode() for k, v in meta.items() if k.startswith(prefix)}
+    """The provenance of a dataset, keys :mod:`pipeline.storage.schema`'s ``META_*``: the
+    metadata of its first cases part (code and library versions, config hash), and the config
+    as written and resolved from ``provenance.json`` (a schema-1 dataset has them in its
+    parts). DatasetError if there is neither, or ``provenance.json`` is damaged."""
+    root = Path(root)
+    found: dict[str, str] = {}
+    parts = sorted((root / "cases.parquet").glob("part-*.parquet"))
+    if parts:
+        meta = pq.read_schema(parts[0]).metadata or {}
+        prefix = META_PREFIX.encode()
+        found.update({k.decode(): v.decode() for k, v in meta.items() if k.startswith(prefix)})
+    path = root / PROVENANCE
+    if path.is_file():
+        try:
+            data = json.loads(path.read_text())
+        except (OSError, ValueError) as exc:
+            raise DatasetError(f"{path}: damaged provenance file ({exc})") from None
+        if not isinstance(data, dict):
+            raise DatasetError(f"{path}: damaged provenance file (expected a JSON object)")
+        found.update({str(k): str(v) for k, v in data.items() if str(k).startswith(META_PREFIX)})
+    if not found:
+        raise DatasetError(f"{root}: no provenance (no {PROVENANCE} and no cases parts)")
+    return found
 
 
 @dataclass(frozen=True)
 class StoredDataset:
-    """A dataset as read from disk: its manifest, its tables and the provenance metadata
-    of its first cases part (see :func:`read_provenance`)."""
+    """A dataset as read from disk: its manifest, its tables and its provenance (see
+    :func:`read_provenance`)."""
 
     path: Path
     manifest: dict
@@ -367,8 +716,8 @@ class StoredDataset:
 
 def read_dataset(root: str | Path) -> StoredDataset:
     """Read the dataset in ``root``; DatasetError if it is missing, foreign or damaged (no
-    manifest, a manifest without ``name``, a missing table, or a table that lacks a column
-    of :data:`pipeline.storage.schema.COLUMNS`)."""
+    manifest, a manifest without ``name``, a missing table, no batch written yet, or a table
+    that cannot be read or lacks a column of :data:`pipeline.storage.schema.COLUMNS`)."""
     path = Path(root)
     if not path.exists():
         raise DatasetError(f"{path}: no such dataset directory")
@@ -380,20 +729,26 @@ def read_dataset(root: str | Path) -> StoredDataset:
     if manifest is None:
         raise DatasetError(f"{path}: not a pipeline dataset (no {MANIFEST}); expected the "
                            f"output directory of 'pipeline sweep'")
-    if not isinstance(manifest, dict) or "name" not in manifest:
+    if "name" not in manifest:
         raise DatasetError(f"{path / MANIFEST}: foreign manifest (no 'name' key); expected a "
                            f"manifest written by 'pipeline sweep'")
     missing = [t for t in TABLES if not (path / f"{t}.parquet").exists()]
     if missing:
         raise DatasetError(f"{path}: dataset is missing "
                            + ", ".join(f"{t}.parquet" for t in missing))
+    if not any((path / "cases.parquet").glob("part-*.parquet")):
+        raise DatasetError(f"{path}: no batch written yet (0 of {manifest.get('n_cases', '?')} "
+                           f"cases): the sweep was interrupted before its first batch, or is "
+                           f"still running; rerun 'pipeline sweep' with its config and --out "
+                           f"{path} to resume it")
     frames = {}
     for table in TABLES:
         where = path / f"{table}.parquet"
         try:
             frames[table] = read_table(path, table)
         except (OSError, ValueError, pa.ArrowException) as exc:
-            raise DatasetError(f"{where}: cannot read ({exc})") from None
+            raise DatasetError(f"{where}: cannot read ({exc}); if the sweep was interrupted, "
+                               f"rerun it to repair the dataset") from None
         lacking = [c for c in COLUMNS[table] if c not in frames[table].columns]
         if lacking:
             raise DatasetError(f"{where}: foreign table, missing columns " + ", ".join(lacking))

@@ -9,8 +9,11 @@ from __future__ import annotations
 
 import pyarrow as pa
 
-#: version of the layout and columns below (hashed into every case id: changing it changes them)
-SCHEMA_VERSION = "1"
+#: version of the layout, columns and metadata below (hashed into the config hash, so a dataset
+#: of another schema version is refused on resume; case ids do not depend on it). "2": the
+#: config is kept once, in :data:`PROVENANCE`, instead of in every part; the manifest records
+#: every written part (:data:`PART_RECORD_KEYS`)
+SCHEMA_VERSION = "2"
 #: ``format`` of the manifest
 FORMAT = "pipeline-dataset"
 #: the tables of a dataset, each a directory ``<table>.parquet`` of part files
@@ -21,8 +24,18 @@ WRITE_ORDER = ("boundary", "regions", "cases")
 MANIFEST = "manifest.json"
 #: the directory of parts being written (never inside a table directory)
 TMP_DIR = ".tmp"
+#: the dataset-wide provenance file (a JSON object: ``META_CONFIG_HASH``, ``META_CONFIG_YAML``,
+#: ``META_CONFIG_RESOLVED``, all values strings), written by every run
+PROVENANCE = "provenance.json"
+#: the lock file (``fcntl.flock``, held by the writing process; JSON: pid, host, started)
+LOCK = ".lock"
+#: what the manifest records of each written part (under ``parts.<batch>.<table>``): row
+#: count, file size in bytes, sha256 of the file (hex)
+PART_RECORD_KEYS = ("rows", "bytes", "sha256")
 
-# key-value metadata of every part file (all values are strings)
+# provenance keys (all values are strings): every part file carries the keys other than
+# META_CONFIG_YAML and META_CONFIG_RESOLVED as Parquet key-value metadata; those two (and
+# META_CONFIG_HASH) are kept once per dataset, in PROVENANCE
 META_SCHEMA_VERSION = "pipeline.schema_version"
 META_VERSION = "pipeline.version"
 META_GIT_COMMIT = "pipeline.git_commit"

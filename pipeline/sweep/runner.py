@@ -9,7 +9,9 @@
   or not sampled; ``singular`` for :class:`~pipeline.errors.SingularArmError`; ``error`` for
   any other exception (message = exception text). Failed cases (singular, error) get a cases
   row with null numbers and no boundary or regions rows.
-- Resume: batches whose parts exist are skipped; see :mod:`pipeline.storage.parquet`.
+- Resume: batches recorded in the manifest whose parts verify (size, sha256) are skipped,
+  damaged ones are computed again (with a warning); one sweep at a time writes a directory
+  (a lock); see :mod:`pipeline.storage.parquet`.
 """
 from __future__ import annotations
 
@@ -37,7 +39,7 @@ from pipeline.storage.parquet import (
     boundary_table,
     code_version,
     concat,
-    provenance,
+    part_metadata,
     regions_table,
 )
 from pipeline.storage.schema import BOUNDARY_SCHEMA, REGIONS_SCHEMA, SUMMARY_KEYS, cases_schema
@@ -314,7 +316,8 @@ def run_sweep(cfg: SweepConfig, *, out_dir: str | Path, workers: int | None = No
 
     ``workers``, ``backend`` and ``address`` default to the config's ``parallel`` section.
     ``case_factory(spec)`` builds the case object (default: the mechanics core's ``Case``);
-    it must be picklable for process backends.
+    it must be picklable for process backends. Raises DatasetError if ``out_dir`` may not be
+    written (foreign, another config's, locked by another sweep, disk full).
     """
     workers = workers or cfg.parallel.workers
     backend = backend or cfg.parallel.backend
@@ -322,23 +325,30 @@ def run_sweep(cfg: SweepConfig, *, out_dir: str | Path, workers: int | None = No
     code = code_version()
     manifest = manifest_for(cfg, code=code)
     dataset = DatasetWriter(out_dir)
-    previous = dataset.prepare(manifest, fresh=fresh)
-    batches = make_batches(cfg.cases, batch_size=cfg.parallel.batch_size)
-    done = dataset.done_batches([b.size for b in batches])
-    _warn_if_code_changed(previous, code, n_done=len(done))
-    pending = [b for b in batches if b.index not in done]
-    meta = provenance(config_text=cfg.text, resolved=cfg.resolved(),
-                      config_hash=manifest.config_hash, code=code)
-    initial = sum(b.size for b in batches if b.index in done)
-    with _progress(total=len(cfg.cases), initial=initial, desc=cfg.name,
-                   enabled=progress) as bar:
-        if pending:
-            with parallel_backend(backend=backend, workers=workers, address=address) as n_jobs:
-                results = joblib.Parallel(n_jobs=n_jobs, return_as="generator_unordered")(
-                    joblib.delayed(run_batch)(b, samples=cfg.samples, factory=case_factory)
-                    for b in pending)
-                _write_results(results, cfg=cfg, pending=pending, dataset=dataset, meta=meta,
-                               bar=bar)
-    dataset.finish(manifest)
+    with dataset.writing(manifest, fresh=fresh, config_text=cfg.text,
+                         resolved=cfg.resolved()) as prepared:
+        if prepared.removed:
+            print(f"--fresh: deleted the old dataset in {out_dir}: "
+                  + ", ".join(prepared.removed), file=sys.stderr)
+        batches = make_batches(cfg.cases, batch_size=cfg.parallel.batch_size)
+        done, damaged = dataset.verify()
+        for problem in damaged:
+            print(f"warning: {out_dir}: {problem}; computing it again", file=sys.stderr)
+        _warn_if_code_changed(prepared.previous, code, n_done=len(done))
+        pending = [b for b in batches if b.index not in done]
+        meta = part_metadata(config_hash=manifest.config_hash, code=code)
+        initial = sum(b.size for b in batches if b.index in done)
+        with _progress(total=len(cfg.cases), initial=initial, desc=cfg.name,
+                       enabled=progress) as bar:
+            if pending:
+                with parallel_backend(backend=backend, workers=workers,
+                                      address=address) as n_jobs:
+                    results = joblib.Parallel(n_jobs=n_jobs, return_as="generator_unordered")(
+                        joblib.delayed(run_batch)(b, samples=cfg.samples, factory=case_factory)
+                        for b in pending)
+                    _write_results(results, cfg=cfg, pending=pending, dataset=dataset,
+                                   meta=meta, bar=bar)
+        dataset.finish()
+        counts = _status_counts(dataset)
     return RunSummary(out_dir=Path(out_dir), n_cases=len(cfg.cases), n_batches=len(batches),
-                      computed_batches=len(pending), status_counts=_status_counts(dataset))
+                      computed_batches=len(pending), status_counts=counts)
