@@ -11,8 +11,8 @@ as a subprocess with 1 and 2 workers (loky); cases/s = cases / wall time of the 
 
 Floor: the same rows (every part of every table of the dataset just written, read back into
 memory first) are written again with the project's own ``DatasetWriter.write_batch`` (zstd,
-fsync, atomic rename, as the runner does), batch by batch; cases/s = cases / median write time of
-3 repeats. Breakdown: the same tables with plain ``pq.write_table`` (no fsync, no rename), and
+fsync, atomic rename, sha256 and manifest record, as the runner does), batch by batch;
+cases/s = cases / median write time of 3 repeats. Breakdown: the same tables with plain ``pq.write_table`` (no fsync, no rename), and
 encoded to memory only. At full samples the rows come from the pilot sweep's cases, replicated to the
 benchmark's batch size and case count.
 
@@ -107,7 +107,7 @@ def parquet_floor(batches: list[dict], n_cases: int, workdir: Path, *, repeats: 
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from pipeline.storage.parquet import DatasetWriter
+    from pipeline.storage.parquet import DatasetWriter, Manifest
     from pipeline.storage.schema import TABLES
 
     meta = _meta(batches[0]["cases"])
@@ -117,12 +117,14 @@ def parquet_floor(batches: list[dict], n_cases: int, workdir: Path, *, repeats: 
         target = workdir / f"floor-{k}"
         shutil.rmtree(target, ignore_errors=True)
         ds = DatasetWriter(target)
-        for t in TABLES:
-            ds.table_dir(t).mkdir(parents=True, exist_ok=True)
-        t0 = time.perf_counter()
-        for i, b in enumerate(batches):
-            ds.write_batch(i, b, meta)
-        times.append(time.perf_counter() - t0)
+        manifest = Manifest(name="floor", config_hash="floor", n_cases=n_cases,
+                            n_batches=len(batches),
+                            batch_size=max(b["cases"].num_rows for b in batches))
+        with ds.writing(manifest, fresh=False, config_text="", resolved={}):
+            t0 = time.perf_counter()
+            for i, b in enumerate(batches):
+                ds.write_batch(i, b, meta)
+            times.append(time.perf_counter() - t0)
         bytes_ = sum(f.stat().st_size for f in target.rglob("*.parquet"))
         shutil.rmtree(target, ignore_errors=True)
         target.mkdir(parents=True)

@@ -642,8 +642,10 @@ def read_manifest(root: str | Path) -> dict | None:
     except (OSError, ValueError) as exc:
         raise DatasetError(f"{path}: damaged manifest ({exc})") from None
     if not isinstance(data, dict):
-        raise DatasetError(f"{path}: damaged or foreign manifest (a JSON "
-                           f"{type(data).__name__}, expected an object)")
+        kind = {list: "array", str: "string", bool: "boolean", type(None): "null"}.get(
+            type(data), "number")
+        raise DatasetError(f"{path}: damaged or foreign manifest (a JSON {kind}, expected "
+                           f"an object)")
     return data
 
 
@@ -653,11 +655,11 @@ def completeness_warning(manifest: dict, *, root: str | Path) -> str | None:
     if manifest.get("complete") is True:
         return None
     n_cases, n_batches = manifest.get("n_cases", "?"), manifest.get("n_batches", "?")
-    records = _records(manifest)
-    if records:
+    if isinstance(manifest.get("parts"), dict):
+        records = _records(manifest)
         rows = sum(int(r["cases"]["rows"]) for r in records.values())
         written = f"{rows} of {n_cases} cases ({len(records)} of {n_batches} batches) written"
-    else:
+    else:   # schema 1: no record of the parts
         written = f"not every one of its {n_cases} cases written"
     return (f"incomplete dataset: {written}; the sweep was interrupted, failed or is still "
             f"running: rerun 'pipeline sweep' with its config and --out {root} to finish it")
