@@ -446,3 +446,20 @@ def test_report_of_a_dataset_with_no_batch_yet_says_so(config, tmp_path, monkeyp
     capsys.readouterr()
     _exits_2(["report", str(out), "--out", str(tmp_path / "rep")], capsys,
              "no batch written yet (0 of 6 cases)", "rerun 'pipeline sweep'")
+
+
+@pytest.mark.parametrize("factor", [0, 1e12])
+def test_records_deferred_by_the_flush_rule_reach_the_manifest_on_interrupt(
+        config, reference, tmp_path, monkeypatch, factor):
+    """Whether the manifest is rewritten after every batch (factor 0) or never during the
+    run (a huge factor), an interrupted run leaves every written batch recorded, and the
+    resume computes only the rest."""
+    monkeypatch.setattr(storage, "MANIFEST_FLUSH_FACTOR", factor)
+    out = tmp_path / "d"
+    _interrupt_at_batch(monkeypatch, 2)
+    assert sweep(config, out) == 130
+    assert sorted(read_manifest(out)["parts"]) == ["0", "1"]
+    monkeypatch.undo()
+    assert sweep(config, out) == 0
+    assert_same_dataset(reference, out)
+    assert_records_match_files(out)

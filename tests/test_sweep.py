@@ -371,8 +371,8 @@ def _recorded(out: Path) -> int:
 
 def test_sigkill_at_any_moment_then_rerun_equals_a_clean_run(tmp_path):
     """Parts are written per batch in the order boundary, regions, cases, then the manifest
-    records the batch; a batch counts only once it is recorded, so a cases part killed before
-    its record is computed again."""
+    records the batch (it may wait for a later batch, see MANIFEST_FLUSH_FACTOR); a batch
+    counts only once it is recorded, so a part killed before its record is computed again."""
     config = write_config(tmp_path, KILL_CONFIG)
     reference = tmp_path / "reference"
     run_sweep(load_sweep(config), out_dir=reference, workers=1, progress=False)
@@ -383,11 +383,11 @@ def test_sigkill_at_any_moment_then_rerun_equals_a_clean_run(tmp_path):
     # kill 2: the resume redoes batch 0, does batch 1, dies with batch 2's regions part torn
     # in .tmp (its boundary part in place)
     assert _run_killed(config, out, part=8, mode="torn", workers=1) == -signal.SIGKILL
-    assert (_parts(out), _recorded(out)) == (2, 2)
+    assert _parts(out) == 2 and _recorded(out) <= 2
     assert any((out / ".tmp").iterdir())
     # kill 3: the next resume dies after a boundary part, before its batch's regions and cases
     assert _run_killed(config, out, part=4, mode="after", workers=2) == -signal.SIGKILL
-    assert (_parts(out), _recorded(out)) == (3, 3)
+    assert _recorded(out) <= _parts(out) <= 3
     rerun = subprocess.run(
         [sys.executable, "-m", "pipeline", "sweep", str(config), "--out", str(out), "--quiet",
          "--workers", "1"], env=subprocess_env(), cwd=tmp_path, capture_output=True, text=True,

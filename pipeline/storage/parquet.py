@@ -42,6 +42,7 @@ import re
 import shutil
 import socket
 import subprocess
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
@@ -84,6 +85,12 @@ if TYPE_CHECKING:
 LIBRARIES = ("numpy", "pandas", "pyarrow", "joblib", "pin", "scipy", "pyyaml", "dask")
 #: the name of a part file of batch ``b``: ``part-{b:05d}.parquet``
 PART_NAME = re.compile(r"part-(\d{5,})\.parquet")
+#: the manifest is rewritten after each batch, unless the time since its last rewrite is less
+#: than this many times that rewrite's duration (a manifest of thousands of batches takes
+#: ~0.1 s per write): then the batch's record waits for a later batch or the end of the run,
+#: which bounds the cost to about 1/10 of the run. A batch whose record was lost to a kill
+#: is computed again (its parts are not trusted without one).
+MANIFEST_FLUSH_FACTOR = 10
 
 
 # ---------------------------------------------------------------------------------- tables
@@ -353,6 +360,8 @@ class DatasetWriter:
         self.tmp = self.root / TMP_DIR
         self.manifest: Manifest | None = None     # set while writing
         self.records: dict[int, dict] = {}        # batch -> table -> record
+        self._flushed = self._flush_cost = 0.0    # monotonic time and duration of the last
+        self._unflushed = False                   # manifest write; records not in it yet
 
     # -- paths
     def table_dir(self, table: str) -> Path:
@@ -464,6 +473,9 @@ class DatasetWriter:
             try:
                 yield Prepared(previous=previous, removed=removed)
             finally:
+                if self._unflushed:     # records of batches written since the last rewrite
+                    with contextlib.suppress(OSError):
+                        self.write_manifest(complete=False)
                 self.manifest, self.records = None, {}
 
     @contextlib.contextmanager
@@ -522,10 +534,17 @@ class DatasetWriter:
         return removed
 
     def write_manifest(self, *, complete: bool) -> None:
-        """Write the manifest with the record of the batches written so far (atomically)."""
-        text = json.dumps(self._active().to_dict(complete=complete, parts=self.records),
-                          indent=1) + "\n"
+        """Write the manifest with the record of the batches written so far (atomically; one
+        line per batch)."""
+        start = time.monotonic()
+        data = self._active().to_dict(complete=complete, parts=self.records)
+        parts = ",\n".join(f"  {json.dumps(b)}: {json.dumps(r, separators=(',', ':'))}"
+                           for b, r in data.pop("parts").items())
+        text = json.dumps(data, indent=1)[:-2] + ',\n "parts": {\n' + parts + "\n }\n}\n"
         _write_atomic(self.root / MANIFEST, lambda p: p.write_text(text), tmp_dir=self.tmp)
+        self._flushed = time.monotonic()
+        self._flush_cost = self._flushed - start
+        self._unflushed = False
 
     def _active(self) -> Manifest:
         if self.manifest is None:
@@ -589,7 +608,8 @@ class DatasetWriter:
     def write_batch(self, batch: int, tables: dict[str, pa.Table],
                     metadata: dict[str, str]) -> None:
         """Write one batch's parts atomically, the cases part last, then record them in the
-        manifest. On failure (e.g. disk full: DatasetError) the batch's parts are removed."""
+        manifest (see :data:`MANIFEST_FLUSH_FACTOR`). On failure (e.g. disk full:
+        DatasetError) the batch's parts are removed."""
         self._active()
         record = {}
         try:
@@ -602,8 +622,10 @@ class DatasetWriter:
                                   tmp_dir=self.tmp)
                     record[name] = {"rows": table.num_rows, **_digest(path)}
             self.records[batch] = {t: record[t] for t in TABLES}
-            with _os_errors(self.root / MANIFEST, "write", resume_hint=True):
-                self.write_manifest(complete=False)
+            self._unflushed = True
+            if time.monotonic() - self._flushed >= MANIFEST_FLUSH_FACTOR * self._flush_cost:
+                with _os_errors(self.root / MANIFEST, "write", resume_hint=True):
+                    self.write_manifest(complete=False)
         except BaseException:
             self.records.pop(batch, None)
             for name in TABLES:
