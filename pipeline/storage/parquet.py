@@ -26,7 +26,8 @@ the holder (pid, host, start time, written into the lock file).
 
 Every part file carries the provenance key-value metadata of :func:`part_metadata` (code and
 library versions, config hash); the config itself is kept once, in ``DIR/provenance.json``
-(:func:`config_provenance`). The tables' columns and types, and the metadata keys, are defined
+(:func:`config_provenance`; written by every run into the directory: runs that resume one
+dataset share its config hash, and the file holds the latest run's text). The tables' columns and types, and the metadata keys, are defined
 in :mod:`pipeline.storage.schema`; :class:`DatasetWriter` writes a dataset, :func:`read_dataset`
 reads one.
 """
@@ -456,14 +457,12 @@ class DatasetWriter:
         self.check(manifest, fresh=fresh)
         with self._lock():
             self.check(manifest, fresh=fresh)   # again, now that no one else writes
-            previous = None
             removed = self.delete() if fresh else []
-            if not fresh:
-                previous = self.read_manifest()
+            previous = None if fresh else self.read_manifest()
             self.manifest, self.records = manifest, _records(previous)
             text = json.dumps(config_provenance(config_text=config_text, resolved=resolved,
                                                 config_hash=manifest.config_hash)) + "\n"
-            with _os_errors(self.root, "prepare the dataset directory"):
+            with _os_errors(self.root, "prepare the dataset directory", resume_hint=True):
                 shutil.rmtree(self.tmp, ignore_errors=True)
                 for table in TABLES:
                     self.table_dir(table).mkdir(exist_ok=True)
