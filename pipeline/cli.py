@@ -84,6 +84,12 @@ def cmd_report(args: argparse.Namespace) -> int:
         print(f"error: the report builder is not available ({exc})", file=sys.stderr)
         return 1
     warning = completeness_warning(read_manifest(data), root=data)
+    if out_dir is not None:
+        try:
+            out_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise InputError(f"{out_dir}: cannot create the report directory: "
+                             f"{exc.strerror or exc}") from None
     if warning:
         print(f"warning: {warning}", file=sys.stderr)
     out = build_report(data, out_dir)

@@ -305,12 +305,16 @@ def test_out_below_a_file_empty_or_under_proc_exits_2(config, reference, tmp_pat
              "is a file, not a directory")
     _exits_2(["sweep", str(config), "--out", "", "--quiet"], capsys, "--out: empty path")
     _exits_2(["report", str(reference), "--out", ""], capsys, "--out: empty path")
+    _exits_2(["report", str(reference), "--out", "afile/sub"], capsys,
+             "afile/sub: cannot create the report directory: Not a directory")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]     # no data/<name>
     if Path("/proc/self").is_dir():
         _exits_2(["sweep", str(config), "--out", "/proc/pipeline-test/d", "--quiet"], capsys,
                  "cannot create the dataset directory")
         _exits_2(["sweep", str(config), "--out", "/proc", "--quiet"], capsys,
                  "not a pipeline dataset")
+        _exits_2(["report", str(reference), "--out", "/proc/pipeline-test"], capsys,
+                 "cannot create the report directory")
 
 
 @pytest.mark.parametrize("nesting", ["[" * 600 + "]" * 600,
