@@ -38,6 +38,17 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _out_path(text: str | None) -> Path | None:
+    """The ``--out`` directory, None when not given; an empty path is refused (it would
+    silently mean the default)."""
+    if text is None:
+        return None
+    if not text.strip():
+        raise InputError(f"--out: empty path {text!r}; expected a directory (leave --out out "
+                         f"for the default)")
+    return Path(text)
+
+
 def cmd_validate(args: argparse.Namespace) -> int:
     """Validate a config and print how many cases it expands to."""
     from pipeline.config.load import load_sweep
@@ -59,7 +70,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     cfg = load_sweep(args.config)
     from pipeline.sweep.runner import check_out_dir, run_sweep  # after validation: fast errors
 
-    out = Path(args.out) if args.out else Path("data") / cfg.name
+    out = _out_path(args.out) or Path("data") / cfg.name
     check_out_dir(cfg, out, fresh=args.fresh)
     backend = args.backend or cfg.parallel.backend
     address = args.address if args.address is not None else cfg.parallel.address
@@ -92,21 +103,34 @@ def check_scheduler(address: str, *, source: str) -> None:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    """Build the report of a dataset with ``pipeline.report.build_report`` (if installed)."""
+    """Build the report of a dataset with ``pipeline.report.build_report`` (if installed); an
+    incomplete dataset is reported with a warning here and a banner at the report's top."""
+    from pipeline.storage import completeness_warning, read_manifest
+
     data = Path(args.data_dir)
     if not (data / "manifest.json").is_file():
         raise DatasetError(f"{data}: not a dataset directory (no manifest.json)")
     import matplotlib
 
     matplotlib.use("Agg")  # headless: the report only writes files
+    out_dir = _out_path(args.out)
     try:
         module = importlib.import_module("pipeline.report")
         build_report = module.build_report
     except (ImportError, AttributeError) as exc:
         print(f"error: the report builder is not available ({exc})", file=sys.stderr)
         return 1
-    out = build_report(data, Path(args.out) if args.out else None)
-    print(f"report of {data} written to {out or args.out}")
+    warning = completeness_warning(read_manifest(data), root=data)
+    if out_dir is not None:
+        try:
+            out_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise InputError(f"{out_dir}: cannot create the report directory: "
+                             f"{exc.strerror or exc}") from None
+    if warning:
+        print(f"warning: {warning}", file=sys.stderr)
+    out = build_report(data, out_dir)
+    print(f"report of {data} written to {out or out_dir}")
     return 0
 
 

@@ -30,6 +30,7 @@ from pipeline.report import tables as T
 from pipeline.report.claims import check_claims, is_paper_dataset
 from pipeline.report.curves import REFINE_MAX_POINTS, REFINE_TOL, REPRODUCE_RTOL, Curves
 from pipeline.report.document import (
+    Banner,
     Block,
     BulletList,
     Figure,
@@ -44,6 +45,7 @@ from pipeline.report.html import render_html, render_markdown
 from pipeline.report.load import LoadedDataset, load_dataset, provenance
 from pipeline.report.scene import scene_figure
 from pipeline.report.view3d import VIEW3D_POINTS, case_mesh, stored_mesh
+from pipeline.storage import completeness_warning
 
 __all__ = ["DatasetError", "build_report", "load_dataset"]
 
@@ -148,7 +150,7 @@ def build_report(data_dir, out_dir=None, *, progress: bool | None = None) -> Pat
         ds, base_mask, fig_dir, curves=curves,
         tick=lambda fid: bar.set_postfix_str(f"case figures: {fid}"))
     stage("overlays")
-    blocks = (_intro_section(ds) + _failed_section(ds) + figures
+    blocks = (_completeness_banner(ds) + _intro_section(ds) + _failed_section(ds) + figures
               + _overlays_section(ds, base_mask, fig_dir, curves=curves))
     stage("comparison")
     blocks += _comparison_section(pt, files["comparison"], fig_dir)
@@ -167,6 +169,13 @@ def build_report(data_dir, out_dir=None, *, progress: bool | None = None) -> Pat
     bar.update()
     bar.close()
     return out
+
+
+def _completeness_banner(ds: LoadedDataset) -> list[Block]:
+    """A warning banner at the top when the dataset is incomplete (interrupted sweep)."""
+    warning = completeness_warning(ds.manifest, root=ds.path)
+    return [Banner(f"{warning}. This report shows only the {len(ds.cases)} cases written so "
+                   f"far.")] if warning else []
 
 
 def _intro_section(ds: LoadedDataset) -> list[Block]:

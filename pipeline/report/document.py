@@ -58,4 +58,9 @@ class View3D:
     caption: str
 
 
-Block = Heading | Paragraph | BulletList | Figure | Table | Preformatted | Verdict | View3D
+@dataclass(frozen=True)
+class Banner:
+    text: str  # a warning shown above everything (e.g. an incomplete dataset)
+
+
+Block = Heading | Paragraph | BulletList | Figure | Table | Preformatted | Verdict | View3D | Banner

@@ -11,6 +11,7 @@ import re
 from pathlib import Path
 
 from pipeline.report.document import (
+    Banner,
     Block,
     BulletList,
     Figure,
@@ -42,6 +43,7 @@ code { background: #f3f3f3; padding: 0 .2em; }
 canvas.view3d { border: 1px solid #eee; max-width: 100%; cursor: grab; touch-action: none; }
 .swatch { display: inline-block; width: .9em; height: .9em; border: 1px solid #999;
           vertical-align: -.1em; margin: 0 .25em 0 .6em; }
+.banner { background: #fff3cd; border: 2px solid #d39e00; padding: .6em 1em; font-weight: bold; }
 """
 
 
@@ -87,6 +89,8 @@ def _markdown(b: Block, base: Path) -> list[str]:
         return [f"**Verdict: {b.verdict}.** {b.text}\n"]
     if isinstance(b, View3D):
         return [f"*{b.caption}* (Interactive 3-D view: open `index.html`.)\n"]
+    if isinstance(b, Banner):
+        return [f"> **Warning: {b.text}**\n"]
     raise TypeError(f"not a report block: {b!r}")
 
 
@@ -129,6 +133,8 @@ def _html(b: Block, base: Path) -> list[str]:
                  f'<script type="application/json" id="{key}">{mesh_json(b.mesh)}</script>'
                  f"<figcaption>{_inline_html(b.caption)} Regions:{legend}</figcaption>"
                  "</figure>")]
+    if isinstance(b, Banner):
+        return [f'<div class="banner" role="alert">Warning: {_inline_html(b.text)}</div>']
     raise TypeError(f"not a report block: {b!r}")
 
 
