@@ -69,14 +69,18 @@ class Parametrisation:
         N: (2m, p) orthonormal basis of null(E); lam (p,) are the internal forces.
         K: (r, 2m) cone rows K F >= 0 (without the rows made equalities, see
             :func:`parametrise`).
-        R: (e, 3) rows of R u = 0, needed for b u to be in the range of E (e = 0 unless the
-            contacts make E rank-deficient).
+        R: (e, 3) rows of R u + r0 = 0, needed for b u + b0 to be in the range of E (e = 0
+            unless the contacts make E rank-deficient).
+        f0: (2m,) = E^+ b0, the least-norm distribution at u = 0 (zeros without bias).
+        r0: (e,) offsets of the range condition (zeros without bias).
     """
 
     F0: np.ndarray
     N: np.ndarray
     K: np.ndarray
     R: np.ndarray
+    f0: np.ndarray
+    r0: np.ndarray
 
     @property
     def p(self) -> int:
@@ -85,13 +89,15 @@ class Parametrisation:
 
 
 def parametrise(system: System, balance: str, *, equalities: bool = False) -> Parametrisation:
-    """Every F with E F = b u (``balance``: see :meth:`System.balance_matrix`) as
-    F = F0 u + N lam, F0 = E^+ b, N = null(E), with R u = 0 the condition for such F to
-    exist: R spans the rows of (I - E E^+) b. With ``equalities``, every pair of opposite
+    """Every F with E F = b u + b0 (``balance``: see :meth:`System.balance_matrix` and
+    :meth:`System.balance_offset`) as F = F0 u + f0 + N lam, F0 = E^+ b, f0 = E^+ b0,
+    N = null(E), with R u + r0 = 0 the condition for such F to exist: (R, r0) spans the rows
+    of (I - E E^+) [b | b0] (of (I - E E^+) b, r0 = 0, without bias). With ``equalities``, every pair of opposite
     cone rows (a frictionless contact's +-t: K_j F >= 0 and -K_j F >= 0) is an equality
     K_j F = 0 put into E and taken out of K, so that the admissible set of lam has an
     interior wherever it is not empty (what an interior-point method needs)."""
     E, b = system.balance_matrix(balance)
+    b0 = system.balance_offset(balance)
     K, _ = system.cone_rows
     if equalities and len(K):
         Kn = K / np.maximum(np.linalg.norm(K, axis=1), 1e-300)[:, None]
@@ -101,15 +107,21 @@ def parametrise(system: System, balance: str, *, equalities: bool = False) -> Pa
         drop = np.union1d(j[pair], k[pair])
         E = np.vstack([E, K[eq]])
         b = np.vstack([b, np.zeros((eq.size, b.shape[1]))])
+        b0 = np.append(b0, np.zeros(eq.size))
         K = np.delete(K, drop, axis=0)
-    F0 = np.linalg.pinv(E) @ b
+    Ep = np.linalg.pinv(E)
+    F0, f0 = Ep @ b, Ep @ b0
     N = null_basis(E)
-    # b u must be in the range of E: (I - E E^+) b u = 0
-    resid = b - E @ F0
+    # b u + b0 must be in the range of E: (I - E E^+) (b u + b0) = 0
+    resid, big = b - E @ F0, float(np.abs(b).max())
+    if system.has_bias:
+        resid, big = np.c_[resid, b0 - E @ f0], max(big, float(np.abs(b0).max()))
     U_, sv, _ = np.linalg.svd(resid, full_matrices=False)
-    keep = sv > 1e-12 * max(1.0, float(np.abs(b).max()))
-    R = (U_[:, keep].T @ resid) if keep.any() else np.zeros((0, b.shape[1]))
-    return Parametrisation(F0, N, K, R)
+    keep = sv > 1e-12 * max(1.0, big)
+    Rr = (U_[:, keep].T @ resid) if keep.any() else np.zeros((0, resid.shape[1]))
+    nu = b.shape[1]
+    R, r0 = (Rr[:, :nu], Rr[:, nu]) if system.has_bias else (Rr, np.zeros(Rr.shape[0]))
+    return Parametrisation(F0, N, K, R, f0, r0)
 
 
 class System:
@@ -233,9 +245,12 @@ class System:
         return np.vstack([self.P[i] @ raw[sl] for i, sl in enumerate(self.slices)])
 
     def torques(self, U: np.ndarray, F: np.ndarray) -> np.ndarray:
-        """Weighted joint torques (N, nw) for directions U (N, 3) and forces F (N, 2m), with
-        the null-space motion chosen to minimise the configured torque norm."""
+        """Weighted joint torques (N, nw) at accelerations U (N, 3) with forces F (N, 2m),
+        offset w0 included, with the null-space motion chosen to minimise the configured
+        torque norm."""
         raw = U @ self.T.T + F @ self.S.T
+        if self.has_bias:
+            raw += self.w0
         out = np.empty_like(raw)
         linf = self.spec.torque_norm == "linf"
         for i, sl in enumerate(self.slices):

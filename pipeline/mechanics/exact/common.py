@@ -15,11 +15,16 @@ it holds iff y^T K F0 u >= 0 for every extreme ray y of {y >= 0 : C^T y = 0}
 condition). So the feasible directions are a polyhedral cone {u : feas u >= 0}, whose facets
 are known planes where r jumps to 0 (Case uses them as quadrature breaks).
 
-Where a new term goes: a bias (gravity, motion: E F = b u + b0, w = T u + w0 + S F + H z)
-makes F = F0 u + f0 + N lam and every solver's data affine in u, (A u + a0, K F0 u + K f0);
-this cone stops being a cone, so :meth:`ExactSolver.feasible` and the radius become a first
-exit along the ray (method-bias-spatial.md 1), which each solver answers from its own
-program (the largest feasible scale s of s u).
+Bias terms (gravity, motion; docs/method.md): E F = b u + b0 and w = T u + w0 + S F + H z
+make F = F0 u + f0 + N lam and every solver's data affine in u, (A u + a0, K F0 u + K f0),
+a0 = w0 + S f0; feasibility becomes feas u + feas0 >= 0 (feas0 = y^T K f0 per ray), a
+polyhedron that need not contain 0. The set is then read by its first exit along each ray
+(:meth:`ExactSolver.first_exit`): 0 where the policy cannot hold the object
+(``hold_torque`` = t*(0) > 1), else, the optimal sets being convex and containing 0, the
+largest s with t*(s d) <= 1, which each solver answers from its own program. Rows with
+feas0 = 0 stay cones through the origin across which r jumps (:meth:`ExactSolver.jump_planes`).
+Without bias f0 = 0, a0 = 0, feas0 = 0, hold_torque = 0, and every solver takes the
+homogeneous path: r = 1 / t*(d).
 """
 from __future__ import annotations
 
@@ -27,6 +32,7 @@ from itertools import combinations
 
 import numpy as np
 
+from pipeline.errors import SolverError
 from pipeline.mechanics.policies import ForceMap
 from pipeline.mechanics.selection import Selection
 from pipeline.mechanics.system import System, null_basis, parametrise
@@ -56,38 +62,99 @@ def feasibility_rays(KN: np.ndarray) -> np.ndarray:
 
 
 class ExactSolver:
-    """Base of the exact solvers: the parametrisation and the feasibility cone.
+    """Base of the exact solvers: the parametrisation and the feasibility polyhedron.
 
-    A solver is called as ``solver(U (N, 3), details=...)`` and returns a
-    :class:`~pipeline.mechanics.selection.Selection` whose maps are the one label map
-    ``opt`` (index 0 where feasible) and whose piece keys are the solver's own, each a pure
-    function of the direction.
+    A solver is called as ``solver(U (N, 3), details=...)`` at accelerations U and returns
+    a :class:`~pipeline.mechanics.selection.Selection` of the optimum there (norm t*(u),
+    forces and torques at u), whose maps are the one label map ``opt`` (index 0 where
+    feasible) and whose piece keys are the solver's own, each a pure function of u. The
+    first exit along directions is :meth:`first_exit`, the norm at u = 0 ``hold_torque``.
 
     Attributes:
-        system: the System.  F0 (2m, 3), N (2m, p), K (r, 2m): the parametrisation.
-        p: dim lam.  feas (k, 3): u is feasible iff feas @ u >= 0 (module doc).
+        system: the System.  F0 (2m, 3), f0 (2m,), N (2m, p), K (r, 2m): the
+            parametrisation F = F0 u + f0 + N lam.
+        p: dim lam.  feas (k, 3), feas0 (k,): u is feasible iff feas @ u + feas0 >= 0
+            (module doc; feas0 = 0 without bias).
+        has_bias: whether the system has bias terms (else every offset is 0).
+        hold_torque: t*(0), the least torque norm that holds the object (inf where no
+            distribution does; 0 without bias).
         map: the label map of every feasible direction.
     """
 
+    hold_torque: float = 0.0
+
     def __init__(self, system: System, balance: str, *, equalities: bool = False):
         self.system = system
+        self.has_bias = system.has_bias
         par = parametrise(system, balance, equalities=equalities)
         self.F0, self.N, self.K, self.p = par.F0, par.N, par.K, par.p
+        self.f0 = par.f0
         rays = feasibility_rays(self.K @ self.N)
-        feas = rays @ self.K @ self.F0                   # feasible iff feas @ u >= 0
+        feas = rays @ self.K @ self.F0                   # feasible iff feas @ u + feas0 >= 0
+        feas0 = rays @ self.K @ self.f0
         # a ray can give an identically zero row (a frictionless contact's opposite cone rows
         # +-t cancel): only rounding is left of it, and its sign is noise
         size = np.linalg.norm(feas, axis=1)
-        feas = feas[size > 1e-12 * max(1.0, float(np.abs(self.K @ self.F0).max(initial=0.0)))]
-        self.feas = np.vstack([feas, par.R, -par.R])     # R u = 0 as two inequalities
+        keep = size > 1e-12 * max(1.0, float(np.abs(self.K @ self.F0).max(initial=0.0)))
+        if self.has_bias:        # a row with feas = 0 but feas0 != 0 still decides holding
+            keep |= np.abs(feas0) > 1e-12 * max(1.0, float(np.abs(self.K @ self.f0).max(initial=0.0)))
+        self.feas = np.vstack([feas[keep], par.R, -par.R])     # R u + r0 = 0: two inequalities
+        self.feas0 = np.concatenate([feas0[keep], par.r0, -par.r0])
         self.map = ForceMap("opt", "opt", "", np.zeros((2 * system.m, 3)))
 
     def feasible(self, U: np.ndarray) -> np.ndarray:
-        """Whether an admissible force distribution exists at each direction (N,)."""
+        """Whether an admissible force distribution exists at each acceleration (N,)."""
         if self.feas.size == 0:
             return np.ones(U.shape[0], bool)
         scale = np.linalg.norm(U, axis=1)[:, None] * np.linalg.norm(self.feas, axis=1)[None, :]
-        return np.all(U @ self.feas.T >= -1e-10 * scale, axis=1)
+        if not self.has_bias:
+            return np.all(U @ self.feas.T >= -1e-10 * scale, axis=1)
+        return np.all(U @ self.feas.T + self.feas0 >= -1e-10 * (scale + np.abs(self.feas0)), axis=1)
+
+    def _homogeneous_rows(self) -> np.ndarray:
+        """Mask (k,) of the feasibility rows with feas0 = 0 (relative 1e-12): cones through
+        the origin (every row without bias)."""
+        size = np.linalg.norm(self.feas, axis=1)
+        return np.abs(self.feas0) <= 1e-12 * np.maximum(size, 1.0)
+
+    def _cone_blocked(self, U: np.ndarray) -> np.ndarray:
+        """Directions (N,) that leave the feasible set at once through a homogeneous row
+        (feas0 = 0, feas . d < 0): their first exit is 0."""
+        f = self.feas[self._homogeneous_rows()]
+        if not len(f):
+            return np.zeros(U.shape[0], bool)
+        scale = np.linalg.norm(U, axis=1)[:, None] * np.linalg.norm(f, axis=1)[None, :]
+        return np.any(U @ f.T < -1e-10 * scale, axis=1)
+
+    def jump_planes(self) -> np.ndarray:
+        """Planes through the origin (rows (k, 3)) across which the first exit jumps: the
+        homogeneous feasibility rows (all of feas without bias); empty where the object
+        cannot be held (r = 0 everywhere)."""
+        if self.hold_torque > 1.0:
+            return np.zeros((0, 3))
+        return self.feas[self._homogeneous_rows()]
+
+    def first_exit(self, U: np.ndarray, *, details: bool = False) -> tuple[np.ndarray, Selection]:
+        """First exit r(d) = sup{s >= 0 : s' d in A for all s' in [0, s]} along the rows of
+        U (N, 3) (any length), and the Selection at the boundary points r d: piece keys,
+        and with ``details`` the forces (N, 2m) and torques (N, nw) there. Without bias
+        r = 1 / t*(d) and the point is the scaled optimum at d; with bias each solver's
+        :meth:`_first_exit_biased`. r is 0 everywhere when hold_torque > 1, inf along a
+        direction that needs no torque."""
+        if self.has_bias:
+            return self._first_exit_biased(U, details=details)
+        sel = self(U, details=details)
+        with np.errstate(divide="ignore"):
+            r = 1.0 / sel.norm
+        if not details:
+            return r, sel
+        scale = np.where(np.isfinite(r), r, 0.0)[:, None]
+        norm = np.where(np.isfinite(sel.norm), sel.norm * scale[:, 0], np.inf)
+        return r, Selection(index=sel.index, piece=sel.piece, forces=sel.forces * scale,
+                            torques=sel.torques * scale, norm=norm, maps=sel.maps)
+
+    def _first_exit_biased(self, U: np.ndarray, *, details: bool) -> tuple[np.ndarray, Selection]:
+        raise SolverError(f"{type(self).__name__} does not take bias terms")
 
     def exact_volume(self) -> float | None:
         """The set's volume in closed form where the solver knows it, else None (Case then

@@ -15,11 +15,21 @@ r = 1 / t*, piecewise linear in 1 / r with the vertex k as the piece; the primal
 (forces, torques) at u comes from the basis of the maximising dual vertex, x = R_B^{-1} Cu_B u.
 The volume is that of the polytope {u : feas u >= 0, max_k h_k . u <= 1}.
 
-Where a new term goes: with a bias the right-hand side is affine, R x <= Cu u + c0, and the
-dual objective gains -c0^T y: t*(u) = max_k (h_k . u + g_k) over the same vertices, and the
-first exit along d solves max_k (h_k . d s + g_k) = 1 for s. A spatial system (6-D u) keeps
-the LP with pyramid cones (rows of K); circular cones make it a second-order cone program
-(per_robot_conic.py's path).
+Bias terms (common.py): the right-hand side is affine, R x <= Cu u + c0 with
+c0 = (-a0, a0, K f0), and the dual objective gains -c0^T y: t*(u) = max_k (h_k . u + g_k),
+g_k = -c0_B^T y_B, over the same vertices, so hold_torque = t*(0) = max_k g_k. The set
+{u : feas u + feas0 >= 0, h_k . u + g_k <= 1} is still a polytope, convex, and contains 0
+when hold_torque <= 1; its first exit along d is then in closed form,
+
+    r(d) = min( min_{k : h_k . d > 0} (1 - g_k) / (h_k . d),
+                min_{j : feas_j . d < 0} feas0_j / (-feas_j . d) ),
+
+(0 through a homogeneous feasibility row, feas0_j = 0), with the facet attaining it as the
+piece; r kinks across the planes c_k a_j - c_j a_k = 0 between two facets a . u <= c. The
+cutting planes work on the same polytope (cuts h . u <= 1 - g), and its volume is that of
+the star-shaped set of the first exit, since it is convex and contains 0. A spatial system
+(6-D u) keeps the LP with pyramid cones (rows of K); circular cones make it a second-order
+cone program (per_robot_conic.py's path).
 """
 from __future__ import annotations
 
@@ -58,23 +68,33 @@ def _enumerate_dual_bases(R: np.ndarray, dim: int) -> np.ndarray:
 
 
 class _LinfLP:
-    """The linf LP  min t s.t. R x <= Cu u  at one direction, by HiGHS (scipy linprog, dual
-    simplex, so the solution is basic), and an optimal basis read off it."""
+    """The linf LP  min t s.t. R x <= Cu u + c0  at one acceleration (c0 None: no offset),
+    by HiGHS (scipy linprog, dual simplex, so the solution is basic), and an optimal basis
+    read off it."""
 
-    def __init__(self, R: np.ndarray, Cu: np.ndarray):
+    def __init__(self, R: np.ndarray, Cu: np.ndarray, c0: np.ndarray | None = None):
         from scipy.optimize import linprog
-        self.R, self.Cu, self._linprog = R, Cu, linprog
+        self.R, self.Cu, self.c0, self._linprog = R, Cu, c0, linprog
         self.dim = R.shape[1]
         self.c = np.zeros(self.dim)
         self.c[-1] = 1.0
 
     def solve(self, u: np.ndarray):
         """(t*, x*, y*) at u, or None where the LP is infeasible or fails."""
-        res = self._linprog(self.c, A_ub=self.R, b_ub=self.Cu @ u, bounds=(None, None),
+        res = self._linprog(self.c, A_ub=self.R, b_ub=self.rhs(u), bounds=(None, None),
                             method="highs-ds")
         if res.status != 0:
             return None
         return float(res.fun), np.asarray(res.x), -np.asarray(res.ineqlin.marginals)
+
+    def rhs(self, u: np.ndarray) -> np.ndarray:
+        """The right-hand side Cu u + c0 (rows,)."""
+        return self.Cu @ u if self.c0 is None else self.Cu @ u + self.c0
+
+    def cut(self, B: np.ndarray) -> tuple[np.ndarray, float]:
+        """(h, g) of the dual vertex of basis B: its bound t*(u) >= h . u + g."""
+        y = _basis_duals(self.R, B[None])[0]
+        return -(y @ self.Cu[B]), (0.0 if self.c0 is None else float(-(y @ self.c0[B])))
 
     def basis(self, u: np.ndarray):
         """(t*, B): the optimal value and a dual-feasible basis B (dim rows: those with
@@ -84,7 +104,7 @@ class _LinfLP:
         if sol is None:
             return None
         t, x, y = sol
-        b = self.Cu @ u
+        b = self.rhs(u)
         slack = b - self.R @ x
         tight = np.flatnonzero(slack <= 1e-9 * (1.0 + np.abs(b).max()))
         order = sorted(tight, key=lambda j: (not y[j] > 1e-12, slack[j]))
@@ -100,14 +120,17 @@ class _LinfLP:
         return t, (B if np.all(_basis_duals(self.R, B[None]) >= -1e-9) else None)
 
 
-def _ball_vertices(h: np.ndarray, feas: np.ndarray, lim: float):
-    """Vertices (V, 3) of the polytope {u : h_k . u <= 1, feas_j . u >= 0, |u_i| <= lim}
-    (scipy HalfspaceIntersection, qhull, from its Chebyshev centre found by HiGHS), and that
-    centre; None where the polytope has no interior."""
+def _ball_vertices(h: np.ndarray, feas: np.ndarray, lim: float, *, c: np.ndarray | None = None,
+                   feas0: np.ndarray | None = None):
+    """Vertices (V, 3) of the polytope {u : h_k . u <= c_k, feas_j . u + feas0_j >= 0,
+    |u_i| <= lim} (c = 1, feas0 = 0 when None) (scipy HalfspaceIntersection, qhull, from its
+    Chebyshev centre found by HiGHS), and that centre; None where it has no interior."""
     from scipy.optimize import linprog
     from scipy.spatial import HalfspaceIntersection
 
-    halfs = [np.c_[h, -np.ones(len(h))], np.c_[-feas, np.zeros(len(feas))],
+    c = -np.ones(len(h)) if c is None else -c
+    f0 = np.zeros(len(feas)) if feas0 is None else -feas0
+    halfs = [np.c_[h, c], np.c_[-feas, f0],
              np.c_[np.vstack([np.eye(3), -np.eye(3)]), -lim * np.ones(6)]]
     Hs = np.vstack(halfs)
     norms = np.linalg.norm(Hs[:, :3], axis=1)
@@ -120,10 +143,11 @@ def _ball_vertices(h: np.ndarray, feas: np.ndarray, lim: float):
 
 
 def _dual_bases_by_cuts(lp: _LinfLP, feas: np.ndarray, rtol: float = 1e-9,
-                        max_rounds: int = 200) -> np.ndarray:
+                        max_rounds: int = 200, *, feas0: np.ndarray | None = None) -> np.ndarray:
     """Dual-feasible bases of the linf LP found by cutting planes, for systems too large to
-    enumerate. The unit ball  A = {u : feas u >= 0, t*(u) <= 1}  is a polytope (t* = max_k
-    h_k . u over the dual vertices, module doc). Start from the cuts h . u <= 1 of LP bases at
+    enumerate. The unit ball  A = {u : feas u + feas0 >= 0, t*(u) <= 1}  is a polytope
+    (t* = max_k h_k . u + g_k over the dual vertices, module doc; feas0 = 0, g = 0 without
+    bias). Start from the cuts h . u <= 1 - g of LP bases at u = 0 (with bias) and at
     directions spread over the sphere, inside a box; compute the vertices of the current
     outer polytope (scipy HalfspaceIntersection, qhull); solve the LP at each vertex and add
     the cut of its basis where t* > 1 + rtol. When every vertex has t* <= 1 + rtol (and none
@@ -131,6 +155,7 @@ def _dual_bases_by_cuts(lp: _LinfLP, feas: np.ndarray, rtol: float = 1e-9,
     is maximal for some admissible direction has been found. Shape (nb, dim)."""
     found: dict[tuple, np.ndarray] = {}
     cuts: list[np.ndarray] = []
+    rhs: list[float] = []
 
     def add(u) -> float | None:
         out = lp.basis(u)
@@ -139,26 +164,33 @@ def _dual_bases_by_cuts(lp: _LinfLP, feas: np.ndarray, rtol: float = 1e-9,
         t, B = out
         if B is not None and tuple(B) not in found:
             found[tuple(B)] = B
-            cuts.append(-(_basis_duals(lp.R, B[None])[0] @ lp.Cu[B]))
+            h, g = lp.cut(B)
+            cuts.append(h)
+            rhs.append(1.0 - g)
         return t
 
-    for u in spatial(64):
-        if np.all(feas @ u >= 0):
+    seeds = spatial(64) if feas0 is None else np.vstack([np.zeros((1, 3)), spatial(64)])
+    f0 = np.zeros(len(feas)) if feas0 is None else feas0
+    for u in seeds:
+        if np.all(feas @ u + f0 >= 0):
             add(u)
     if not cuts:
         return np.zeros((0, lp.dim), int)
     box = 10.0 / max(np.linalg.norm(c) for c in cuts)
+    if feas0 is not None:            # the biased ball reaches (1 - g) / |h| from the origin
+        box *= max(1.0, max(rhs))
     verified: set[tuple] = set()
     for _ in range(max_rounds):
         lim = box * 1e3
-        ball = _ball_vertices(np.array(cuts), feas, lim)
+        ball = _ball_vertices(np.array(cuts), feas, lim,
+                              c=None if feas0 is None else np.array(rhs), feas0=feas0)
         if ball is None:
             break                                 # the admissible cone has no interior
         verts, centre = ball
         new = on_box = 0
         for v in np.unique(np.round(verts, 12), axis=0):
             key = tuple(np.round(v, 10))
-            if key in verified or np.linalg.norm(v) < 1e-12:
+            if key in verified or (feas0 is None and np.linalg.norm(v) < 1e-12):
                 continue
             t = add(v)
             if t is None:                          # on the feasibility edge: step inside
@@ -205,29 +237,62 @@ class LinfSolver(ExactSolver):
                        np.hstack([-C, np.zeros((C.shape[0], sum(ks) + 1))])])
         Cu = np.vstack([-A, A, self.K @ self.F0])
         self.R, self.Cu, self.dim, self.ks = R, Cu, dim, ks
-        self.lp = _LinfLP(R, Cu)
-        if comb(R.shape[0], dim) <= self.ENUMERATE_MAX:
+        # the offsets (module doc): a0 = w0 + S f0, c0 = (-a0, a0, K f0)
+        self.c0 = None
+        if self.has_bias:
+            a0 = s.w0 + s.S @ self.f0
+            self.c0 = np.concatenate([-a0, a0, self.K @ self.f0])
+        self.lp = _LinfLP(R, Cu, self.c0)
+        enumerate_all = comb(R.shape[0], dim) <= self.ENUMERATE_MAX
+        hold = None                  # t*(0) by one LP where the vertices are not all known
+        if self.has_bias and not enumerate_all:
+            sol = self.lp.solve(np.zeros(3)) if self.feasible(np.zeros((1, 3)))[0] else None
+            hold = np.inf if sol is None else sol[0]
+        if enumerate_all:
             bases = _enumerate_dual_bases(R, dim)
-        else:
-            bases = _dual_bases_by_cuts(self.lp, self.feas)
+        elif hold is None or hold <= 1.0:
+            bases = _dual_bases_by_cuts(self.lp, self.feas,
+                                        feas0=self.feas0 if self.has_bias else None)
+        else:                        # cannot hold: the first exit is 0, no set to describe
+            bases = np.zeros((0, dim), int)
         self.bases = bases
-        self.h_all = -np.einsum("kd,kdj->kj", _basis_duals(R, bases), Cu[bases])  # per basis
-        # t*(u) = max_k h_k . u over the distinct rows (degenerate bases repeat them)
-        self.h, owner = np.unique(np.round(self.h_all, 12), axis=0, return_inverse=True)
+        y = _basis_duals(R, bases)
+        self.h_all = -np.einsum("kd,kdj->kj", y, Cu[bases])  # per basis
+        if not self.has_bias:
+            # t*(u) = max_k h_k . u over the distinct rows (degenerate bases repeat them)
+            self.h, owner = np.unique(np.round(self.h_all, 12), axis=0, return_inverse=True)
+            self.g = np.zeros(len(self.h))
+        else:
+            # t*(u) = max_k h_k . u + g_k over the distinct (h, g)
+            self.g_all = -np.einsum("kd,kd->k", y, self.c0[bases])
+            hg, owner = np.unique(np.round(np.c_[self.h_all, self.g_all], 12), axis=0,
+                                  return_inverse=True)
+            self.h, self.g = hg[:, :3], hg[:, 3]
         owner = owner.ravel()
         self.vertex_bases = [np.flatnonzero(owner == v) for v in range(len(self.h))]
-        # primal point of each dual vertex's basis: x = X_k u
+        # primal point of each dual vertex's basis: x = X_k u (+ x0_k with bias)
         self.X = np.linalg.solve(R[bases], Cu[bases])    # (nb, dim, 3)
+        if self.has_bias:
+            self.x0 = np.linalg.solve(R[bases], self.c0[bases][..., None])[..., 0]   # (nb, dim)
+            # hold_torque = t*(0) = max_k g_k over every dual vertex, where 0 is feasible
+            if hold is None:
+                hold = (float(self.g_all.max()) if len(self.g) and self.feasible(np.zeros((1, 3)))[0]
+                        else np.inf)
+            self.hold_torque = float(hold)
 
     def exact_volume(self) -> float:
-        """Volume of the set {u : feas u >= 0, max_k h_k . u <= 1}, a polytope: the convex
-        hull of its vertices (scipy ConvexHull, qhull); 0 where it has no interior."""
+        """Volume of the set {u : feas u + feas0 >= 0, max_k h_k . u + g_k <= 1}, a
+        polytope: the convex hull of its vertices (scipy ConvexHull, qhull); 0 where it has
+        no interior or where the object cannot be held (hold_torque > 1: first exit 0)."""
         from scipy.spatial import ConvexHull
-        if len(self.h) == 0:
+        if len(self.h) == 0 or self.hold_torque > 1.0:
             return 0.0
         lim = 1e3 / np.max(np.linalg.norm(self.h, axis=1))
+        if self.has_bias:
+            lim *= max(1.0, float(np.max(1.0 - self.g)))
+        bias = dict(c=1.0 - self.g, feas0=self.feas0) if self.has_bias else {}
         for _ in range(6):                       # a box larger than the set, enlarged as needed
-            ball = _ball_vertices(self.h, self.feas, lim)
+            ball = _ball_vertices(self.h, self.feas, lim, **bias)
             if ball is None:
                 return 0.0
             verts = ball[0]
@@ -238,19 +303,69 @@ class LinfSolver(ExactSolver):
             raise MechanicsError("the linf set is unbounded: some direction needs no torque")
         return float(ConvexHull(verts).volume)
 
+    def _facets(self) -> tuple[np.ndarray, np.ndarray]:
+        """The set as {u : a_k . u <= c_k}: (a (F, 3), c (F,)), the dual vertices
+        (a = h, c = 1 - g) then the feasibility rows with feas0 != 0 (a = -feas, c = feas0);
+        the homogeneous rows are cones (:meth:`ExactSolver._cone_blocked`)."""
+        inhom = ~self._homogeneous_rows()
+        return (np.vstack([self.h, -self.feas[inhom]]),
+                np.concatenate([1.0 - self.g, self.feas0[inhom]]))
+
     def kink_planes(self) -> np.ndarray:
-        """Planes (h_j - h_k) . u = 0 between every two dual vertices, where t* may switch
-        from one to the other. Shape (nv (nv - 1) / 2, 3)."""
-        j, k = np.triu_indices(len(self.h), 1)
-        return self.h[j] - self.h[k]
+        """Planes through the origin where r may kink: without bias (h_j - h_k) . u = 0
+        between every two dual vertices, where t* may switch from one to the other (shape
+        (nv (nv - 1) / 2, 3)); with bias (c_k a_j - c_j a_k) . u = 0 between every two
+        facets a . u <= c (:meth:`_facets`), where the first exit switches facet."""
+        if not self.has_bias:
+            j, k = np.triu_indices(len(self.h), 1)
+            return self.h[j] - self.h[k]
+        if self.hold_torque > 1.0:
+            return np.zeros((0, 3))
+        a, c = self._facets()
+        j, k = np.triu_indices(len(c), 1)
+        return c[k, None] * a[j] - c[j, None] * a[k]
+
+    def _first_exit_biased(self, U: np.ndarray, *, details: bool) -> tuple[np.ndarray, Selection]:
+        """The first exit in closed form (module doc): r (N,) and the Selection at r d; the
+        piece key is the facet attaining r (:meth:`_facets` order; F for an unbounded ray),
+        -1 where r = 0."""
+        n = U.shape[0]
+        if self.hold_torque > 1.0:
+            r, piece = np.zeros(n), np.full(n, -1)
+        else:
+            a, c = self._facets()
+            c = np.maximum(c, 0.0)                       # 0 holds: rounding only below 0
+            ad = U @ a.T                                 # (N, F)
+            tol = 1e-12 * np.linalg.norm(U, axis=1)[:, None] * np.linalg.norm(a, axis=1)[None, :]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                cand = np.where(ad > tol, c[None, :] / ad, np.inf)
+            piece = np.argmin(cand, axis=1) if len(c) else np.zeros(n, int)
+            r = cand[np.arange(n), piece] if len(c) else np.full(n, np.inf)
+            piece = np.where(np.isfinite(r), piece, len(c))
+            blocked = self._cone_blocked(U)
+            r, piece = np.where(blocked, 0.0, r), np.where(blocked, -1, piece)
+        if not details:
+            return r, self._selection(ok=r > 0, piece=piece, forces=None, torques=None,
+                                      norm=np.where(r > 0, 1.0, np.inf))
+        P = U * np.where(np.isfinite(r), r, 0.0)[:, None]
+        sel = self(P, details=True)
+        return r, Selection(index=np.where(r > 0, 0, -1), piece=piece, forces=sel.forces,
+                            torques=sel.torques, norm=sel.norm, maps=sel.maps)
 
     def __call__(self, U: np.ndarray, *, details: bool = True) -> Selection:
-        """t*(u) and (with ``details``) the primal point at directions U (N, 3); the piece
-        key is the maximising dual vertex."""
+        """t*(u) and (with ``details``) the primal point at accelerations U (N, 3); the
+        piece key is the maximising dual vertex."""
         s = self.system
         n = U.shape[0]
         feas = self.feasible(U)
+        if not len(self.h):                              # no vertex known: the object cannot be held
+            feas = np.zeros(n, bool)
+            zero = lambda k: np.zeros((n, k))
+            return self._selection(ok=feas, piece=np.full(n, -1), forces=zero(2 * s.m) if details else None,
+                                   torques=zero(s.nw) if details else None, norm=np.full(n, np.inf))
         vals = U @ self.h.T                              # (N, nv)
+        if self.has_bias:
+            vals += self.g
         tmax = vals.max(axis=1)
         if not details:
             return self._selection(ok=feas, piece=np.argmax(vals, axis=1), forces=None,
@@ -261,10 +376,14 @@ class LinfSolver(ExactSolver):
         lam = np.zeros((n, self.p))
         viol = np.full(n, np.inf)
         b = U @ self.Cu.T                                # (N, rows)
+        if self.has_bias:
+            b += self.c0
         for v in np.unique(best[feas]):
             rows = np.flatnonzero(feas & (best == v))
             ks = self.vertex_bases[v]
             x = np.einsum("kdj,nj->nkd", self.X[ks], U[rows])           # (n_v, k_v, dim)
+            if self.has_bias:
+                x += self.x0[ks][None]
             vk = np.max(x @ self.R.T - b[rows, None, :], axis=2)
             j = np.argmin(vk, axis=1)
             lam[rows] = x[np.arange(rows.size), j, :self.p]
@@ -276,6 +395,8 @@ class LinfSolver(ExactSolver):
             if sol is not None:
                 lam[j] = sol[1][:self.p]
         F = U @ self.F0.T + lam @ self.N.T
+        if self.has_bias:
+            F += self.f0
         W = s.torques(U, F)
         return self._selection(ok=feas, piece=best, forces=F, torques=W,
                                norm=np.where(feas, s.norm(W), np.inf))
