@@ -14,10 +14,13 @@ all built on common.py (parametrisation, feasibility cone, base class):
 - linf.py: ``linf`` (any m), an LP whose dual vertices give t*(u) = max_k h_k . u;
 - per_robot_pair.py: ``l2_per_robot``, m = 2, a minimax over one weight with closed-form
   inner problems;
-- per_robot_conic.py: ``l2_per_robot``, m >= 3, a batched second-order cone program
-  (interior point, KKT polish, Clarabel fallback).
+- per_robot_conic.py: ``l2_per_robot``, m >= 3 (and every m with bias terms), a batched
+  second-order cone program (interior point, KKT polish, Clarabel fallback).
 
-Every solver maps directions U (N, 3) to a :class:`~pipeline.mechanics.selection.Selection`.
+Every solver maps accelerations U (N, 3) to a :class:`~pipeline.mechanics.selection.Selection`
+of the optimum there, gives ``hold_torque`` (t*(0)) and the first exit along directions
+(``first_exit``); with bias terms (gravity, motion) the programs take the affine terms as
+data (common.py).
 """
 from __future__ import annotations
 
@@ -39,6 +42,6 @@ def make_solver(system: System) -> ExactSolver:
     balance = system.spec.balance
     if system.spec.torque_norm == "linf":
         return LinfSolver(system, balance)
-    if system.m != 2:
+    if system.m != 2 or system.has_bias:        # bias: the first-exit cone program
         return ConicPerRobotSolver(system, balance)
     return PerRobotSolver(system, balance)

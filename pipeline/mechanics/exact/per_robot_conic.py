@@ -25,10 +25,21 @@ cone row j active; -2 where only the fallback's own solution is known (no active
 code is a pure function of the direction: the same direction has the same key whatever else
 was evaluated.
 
-Where a new term goes: a bias adds constants to a_i and c_u (h(u) of the cone program
-becomes affine, :meth:`ConicPerRobotSolver._ipm` and :meth:`_polish` take them as given);
-the first exit along d is then the largest s with t*(s d) <= 1, a scalar search on top of
-these programs. A spatial system with circular friction cones adds one second-order cone
+Bias terms (common.py): a_i = A_i u + a0_i (a0_i = P_i (w0 + S f0)_i) and
+c_u = K F0 u + K f0; the three steps above take them as data, at points u, and
+hold_torque = t*(0) is one such program. The first exit along d is the largest s with
+||A_i d s + a0_i + G_i lam|| <= 1, C lam + K F0 d s + K f0 >= 0 (the set is convex and holds
+0 when hold_torque <= 1). Divided by s, with sig = 1 / s and lam' = lam / s, it is
+
+    min sig  s.t.  ||A_i d + G_i lam' + a0_i sig|| <= sig,  C lam' + K F0 d + K f0 sig >= 0,
+
+the unbiased program with h(d) unchanged and the offsets as a constant column of sig in G,
+so the same batched interior-point method solves every direction at once and r = 1 / sig*
+(:meth:`ConicPerRobotSolver._first_exit_biased`); its piece key is the interior point's
+active set, and the directions where it does not converge go to Clarabel (the program in
+(s, lam)). Directions through a homogeneous feasibility row (feas0 = 0) have r = 0 at once.
+The biased radii are the interior point's (duality gap 1e-10): the KKT polish is not applied
+to them. A spatial system with circular friction cones adds one second-order cone
 per contact to the same program (conic.Cones already mixes R_+ rows and SOC blocks); its
 rows here are the pyramid case.
 """
@@ -108,6 +119,20 @@ class ConicPerRobotSolver(ExactSolver):
             raise SolverError(f"l2_per_robot: {m} robots and {r} cone rows are more than the "
                               f"{MAX_CODE_BITS} constraints an active-set code holds")
         self._conic = None               # Clarabel, imported on the first fallback
+        # the offsets (module doc): zeros without bias
+        self.a0 = np.zeros(s.nw)
+        self.Kf0 = np.zeros(r)
+        if self.has_bias:
+            raw0 = s.w0 + s.S @ self.f0
+            self.a0 = np.concatenate([s.P[i] @ raw0[sl] for i, sl in enumerate(s.slices)])
+            self.Kf0 = self.K @ self.f0
+            # the first-exit program in (lam', sig): the offsets are sig's column of G
+            self.exit_G = self.conic_G.copy()
+            self.exit_G[:r, p] = -self.Kf0
+            self.exit_G[self.h_rows, p] = -self.a0
+            hold = self(np.zeros((1, 3)), details=True)      # t*(0): one program
+            self.hold_torque = float(hold.norm[0])
+            self.hold_forces = hold.forces[0]
 
     # ----- phase I ---------------------------------------------------------------------
     def _interior_point(self, cu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -136,10 +161,12 @@ class ConicPerRobotSolver(ExactSolver):
         s = (t * t)[:, None] - (W * W) @ self.ind
         return W, s, cu + lam @ self.C.T
 
-    def _ipm(self, a: np.ndarray, cu: np.ndarray):
+    def _ipm(self, a: np.ndarray, cu: np.ndarray, *, G: np.ndarray | None = None):
         """The cone program at directions with a_i = A_i u (N, nw) and c_u (N, r), by the
         batched interior-point method in blocks: (x = (lam, t) (N, p + 1), first multipliers
-        (N, m + r) for the polish, its first active-set threshold (N,), converged (N,))."""
+        (N, m + r) for the polish, its first active-set threshold (N,), converged (N,)).
+        ``G``: the program's constraint matrix (default conic_G; exit_G for the first exit)."""
+        G = self.conic_G if G is None else G
         n, r, m = a.shape[0], cu.shape[1], self.system.m
         h = np.zeros((n, self.cones.dim))
         h[:, :r] = cu
@@ -150,7 +177,7 @@ class ConicPerRobotSolver(ExactSolver):
         conv = np.empty(n, bool)
         for b in range(0, n, self.IPM_BLOCK):
             sl = slice(b, b + self.IPM_BLOCK)
-            res = conic.solve_conic(self.conic_c, self.conic_G, h[sl], self.cones,
+            res = conic.solve_conic(self.conic_c, G, h[sl], self.cones,
                                     gap_rtol=self.IPM_GAP_RTOL, feas_tol=self.IPM_FEAS_TOL)
             x[sl], conv[sl] = res.x, res.converged
             t = np.maximum(res.x[:, -1:], 1e-300)
@@ -313,18 +340,35 @@ class ConicPerRobotSolver(ExactSolver):
             self._conic = (clarabel, sparse, st)
         return self._conic
 
+    def _min_norm_one(self, a: np.ndarray, cu: np.ndarray) -> tuple[float, np.ndarray] | None:
+        """(t*, lam*) of the cone program min t s.t. C lam + c_u >= 0, ||a_i + G_i lam|| <= t
+        at one point's data a (nw,), c_u (r,) (conic_G with h = (c_u, (0, a_i))), by
+        Clarabel; None where it is infeasible."""
+        cl, sp, settings = self._clarabel()
+        h = np.zeros(self.cones.dim)
+        h[:cu.size] = cu
+        h[self.h_rows] = a
+        cones = [cl.NonnegativeConeT(self.cones.l)] + [cl.SecondOrderConeT(q) for q in self.cones.q]
+        nx = self.p + 1
+        sol = cl.DefaultSolver(sp.csc_matrix((nx, nx)), self.conic_c, sp.csc_matrix(self.conic_G),
+                               h, cones, settings).solve()
+        if "Solved" not in str(sol.status):
+            return None
+        x = np.asarray(sol.x)
+        return float(x[-1]), x[:-1]
+
     def _solve_one(self, d: np.ndarray) -> tuple[float, np.ndarray]:
-        """(s*, lam*) of max s s.t. C lam + K F0 d s >= 0, ||A_i d s + G_i lam|| <= 1, for
-        one direction d (3,)."""
+        """(s*, lam*) of max s s.t. C lam + K F0 d s + K f0 >= 0,
+        ||A_i d s + a0_i + G_i lam|| <= 1, for one direction d (3,) (offsets 0 without bias)."""
         cl, sp, settings = self._clarabel()
         nx = 1 + self.p
         rows = [np.hstack([-(self.KF0 @ d)[:, None], -self.C])]
-        b = [np.zeros(self.C.shape[0])]
+        b = [self.Kf0]
         cones = [cl.NonnegativeConeT(self.C.shape[0])]
         for sl in self.slices:
             blk = np.hstack([(self.A[sl] @ d)[:, None], self.G[sl]])
             rows.append(np.vstack([np.zeros((1, nx)), -blk]))
-            b.append(np.concatenate([[1.0], np.zeros(blk.shape[0])]))
+            b.append(np.concatenate([[1.0], self.a0[sl]]))
             cones.append(cl.SecondOrderConeT(blk.shape[0] + 1))
         q = np.zeros(nx)
         q[0] = -1.0
@@ -333,8 +377,45 @@ class ConicPerRobotSolver(ExactSolver):
         x = np.asarray(sol.x)
         return max(float(x[0]), 0.0), x[1:]
 
+    def _first_exit_biased(self, U: np.ndarray, *, details: bool) -> tuple[np.ndarray, Selection]:
+        """The first exit along the rows of U (N, 3) by the homogenised program (module
+        doc), all directions at once: r (N,) and the Selection at the points r d (forces and
+        torques with ``details``); piece keys the interior point's active set (UNKNOWN_SET
+        where Clarabel solved the direction), -1 where r = 0."""
+        s = self.system
+        n = U.shape[0]
+        r = np.zeros(n)
+        piece = np.full(n, -1, dtype=np.int64)
+        lam = np.zeros((n, self.p))
+        idx = (np.flatnonzero(~self._cone_blocked(U)) if self.hold_torque <= 1.0
+               else np.zeros(0, int))
+        if idx.size:
+            D = U[idx]
+            a, cu = D @ self.A.T, D @ self.KF0.T
+            x, k0, _, conv = self._ipm(a, cu, G=self.exit_G)
+            sig = x[:, -1]
+            good = conv & (sig > 0)
+            first = self._complementary_set(a + sig[:, None] * self.a0, cu + sig[:, None] * self.Kf0,
+                                            x, k0)
+            bits = 1 << np.arange(first.shape[1], dtype=np.int64)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                r[idx] = np.where(good, 1.0 / sig, 0.0)
+                lam[idx] = np.where(good[:, None], x[:, :self.p] / sig[:, None], 0.0)
+            piece[idx] = np.where(good, first.astype(np.int64) @ bits, UNKNOWN_SET)
+            for k in np.flatnonzero(~good):      # the interior point did not converge: Clarabel
+                r[idx[k]], lam[idx[k]] = self._solve_one(D[k])
+            piece[idx] = np.where(r[idx] > 0, piece[idx], -1)
+        if not details:
+            return r, self._selection(ok=r > 0, piece=piece, forces=None, torques=None,
+                                      norm=np.where(r > 0, 1.0, np.inf))
+        P = U * np.where(np.isfinite(r), r, 0.0)[:, None]
+        F = P @ self.F0.T + self.f0 + lam @ self.N.T
+        F[r == 0] = self.hold_forces                  # the boundary point is the origin
+        W = s.torques(P, F)
+        return r, self._selection(ok=r > 0, piece=piece, forces=F, torques=W, norm=s.norm(W))
+
     def __call__(self, U: np.ndarray, *, details: bool = True) -> Selection:
-        """t*(u), the forces and torques at directions U (N, 3) (always computed: the
+        """t*(u), the forces and torques at accelerations U (N, 3) (always computed: the
         polish needs them), and the active-set codes as piece keys (module doc)."""
         s = self.system
         n = U.shape[0]
@@ -345,6 +426,8 @@ class ConicPerRobotSolver(ExactSolver):
         if idx.size:
             Uf = U[idx]
             cu, a = Uf @ self.KF0.T, Uf @ self.A.T
+            if self.has_bias:
+                cu, a = cu + self.Kf0, a + self.a0
             lam, sig = self._interior_point(cu)
             inner = np.flatnonzero(sig > self.INTERIOR_RTOL * (1.0 + np.abs(cu).max(axis=1)))
             code = np.full(idx.size, -1, dtype=np.int64)
@@ -366,6 +449,14 @@ class ConicPerRobotSolver(ExactSolver):
             rest = np.flatnonzero(code == -1)
             xs = np.zeros((rest.size, self.p + 1))
             for j, k in enumerate(rest):
+                if self.has_bias:                   # at the point: min t directly
+                    sol = self._min_norm_one(a[k], cu[k])
+                    xs[j] = np.nan if sol is None else np.append(sol[1], sol[0])
+                    if sol is None:
+                        ok[idx[k]] = False
+                    else:
+                        lam[k] = sol[1]
+                    continue
                 sk, lk = self._solve_one(Uf[k])
                 xs[j] = np.append(lk / sk, 1.0 / sk) if sk > 0 else np.nan
                 if sk > 0:
@@ -384,6 +475,8 @@ class ConicPerRobotSolver(ExactSolver):
                 lam[r[polished]] = lam_p[polished]
                 code[r] = np.where(polished, code_p, UNKNOWN_SET)  # the solver's own solution
             F[idx] = Uf @ self.F0.T + lam @ self.N.T
+            if self.has_bias:
+                F[idx] += self.f0
             # the rest of the fallback's directions (no finite solution) are either
             # infeasible (ok False, key -1 below) or keep the fallback's own point
             piece[idx] = np.where(code == -1, UNKNOWN_SET, code)

@@ -16,9 +16,9 @@ vertex of the admissible polygon (p = 2), or the clipped minimiser (p = 1); the 
 objective among the admissible candidates. The piece key is the winning candidate (the
 inner problem's active set).
 
-Where a new term goes: a bias adds constants to a_i (w0) and to the cone offsets (K f0);
-the closed forms keep their shape with those offsets (:meth:`PerRobotSolver._prepare`). A
-spatial system has p > 2 and circular cones: per_robot_conic.py's path, not this one.
+With bias terms (gravity, motion) the first exit is not 1 / t* and exact.make_solver takes
+per_robot_conic.py's path for every m; this solver refuses a biased system. A spatial
+system has p > 2 and circular cones: per_robot_conic.py's path, not this one.
 """
 from __future__ import annotations
 
@@ -46,6 +46,9 @@ class PerRobotSolver(ExactSolver):
         self.G = [G[sl] for sl in s.slices]
         C = self.K @ self.N
         self.C, self.KF0 = C, self.K @ self.F0
+        if s.has_bias:
+            raise SolverError("the two-robot l2_per_robot solver takes no bias terms: "
+                              "use per_robot_conic.ConicPerRobotSolver (exact.make_solver)")
         if s.m != 2 or self.p not in (1, 2):
             raise SolverError(f"the two-robot l2_per_robot solver needs m = 2 robots and 1 or 2 "
                               f"internal-force parameters; got m = {s.m}, p = {self.p}")
