@@ -100,6 +100,8 @@ class ExactSolver:
             keep |= np.abs(feas0) > 1e-12 * max(1.0, float(np.abs(self.K @ self.f0).max(initial=0.0)))
         self.feas = np.vstack([feas[keep], par.R, -par.R])     # R u + r0 = 0: two inequalities
         self.feas0 = np.concatenate([feas0[keep], par.r0, -par.r0])
+        # the offsets' own size: a feas0 below 1e-10 of it is rounding
+        self._offset_scale = float(np.abs(np.concatenate([self.K @ self.f0, par.r0])).max(initial=0.0))
         self.map = ForceMap("opt", "opt", "", np.zeros((2 * system.m, 3)))
 
     def feasible(self, U: np.ndarray) -> np.ndarray:
@@ -109,7 +111,7 @@ class ExactSolver:
         scale = np.linalg.norm(U, axis=1)[:, None] * np.linalg.norm(self.feas, axis=1)[None, :]
         if not self.has_bias:
             return np.all(U @ self.feas.T >= -1e-10 * scale, axis=1)
-        return np.all(U @ self.feas.T + self.feas0 >= -1e-10 * (scale + np.abs(self.feas0)), axis=1)
+        return np.all(U @ self.feas.T + self.feas0 >= -1e-10 * (scale + self._offset_scale), axis=1)
 
     def _homogeneous_rows(self) -> np.ndarray:
         """Mask (k,) of the feasibility rows with feas0 = 0 (relative 1e-12): cones through

@@ -57,11 +57,16 @@ def _basis_duals(R: np.ndarray, bases: np.ndarray) -> np.ndarray:
 
 def _enumerate_dual_bases(R: np.ndarray, dim: int) -> np.ndarray:
     """Every dual-feasible basis of the linf LP (module doc): row sets B (dim,) with R_B
-    invertible and y_B >= 0 (:func:`_basis_duals`). Shape (nb, dim)."""
+    invertible and y_B >= 0 (:func:`_basis_duals`). Shape (nb, dim).
+
+    Invertible: |det R_B| > 1e-10, or the same of R with its columns scaled to unit norm
+    (the variables lam, z, t have their own units: large torque limits shrink the lam and
+    z columns, and with them every det, without making R_B any closer to singular)."""
     found = []
     combos = np.array(list(combinations(range(R.shape[0]), dim)))
+    Rs = R / np.maximum(np.linalg.norm(R, axis=0), 1e-300)
     for chunk in np.array_split(combos, max(1, len(combos) // 20000)):
-        ch = chunk[np.abs(np.linalg.det(R[chunk])) > 1e-10]
+        ch = chunk[(np.abs(np.linalg.det(R[chunk])) > 1e-10) | (np.abs(np.linalg.det(Rs[chunk])) > 1e-10)]
         if len(ch):
             found.append(ch[np.all(_basis_duals(R, ch) >= -1e-11, axis=1)])
     return np.vstack(found) if found else np.zeros((0, dim), int)
