@@ -33,6 +33,7 @@ cone program (per_robot_conic.py's path).
 """
 from __future__ import annotations
 
+from functools import cached_property
 from itertools import combinations
 from math import comb
 
@@ -308,6 +309,15 @@ class LinfSolver(ExactSolver):
             raise MechanicsError("the linf set is unbounded: some direction needs no torque")
         return float(ConvexHull(verts).volume)
 
+    @cached_property
+    def _exit_rows(self) -> tuple[np.ndarray, np.ndarray]:
+        """The facets a . u <= c of :meth:`_facets` as (a / c for c > 0 (F, 3), a for c = 0
+        (relative 1e-12) together with the homogeneous feasibility rows' -feas (G, 3))."""
+        a, c = self._facets()
+        zero = c <= 1e-12 * np.maximum(1.0, np.linalg.norm(a, axis=1))
+        cones = -self.feas[self._homogeneous_rows()]
+        return a[~zero] / c[~zero, None], np.vstack([a[zero], cones])
+
     def _facets(self) -> tuple[np.ndarray, np.ndarray]:
         """The set as {u : a_k . u <= c_k}: (a (F, 3), c (F,)), the dual vertices
         (a = h, c = 1 - g) then the feasibility rows with feas0 != 0 (a = -feas, c = feas0);
@@ -332,23 +342,25 @@ class LinfSolver(ExactSolver):
 
     def _first_exit_biased(self, U: np.ndarray, *, details: bool) -> tuple[np.ndarray, Selection]:
         """The first exit in closed form (module doc): r (N,) and the Selection at r d; the
-        piece key is the facet attaining r (:meth:`_facets` order; F for an unbounded ray),
-        -1 where r = 0."""
+        piece key is the facet attaining r (its row in :attr:`_exit_rows`; F for an unbounded
+        ray), -1 where r = 0."""
         n = U.shape[0]
         if self.hold_torque > 1.0:
             r, piece = np.zeros(n), np.full(n, -1)
         else:
-            a, c = self._facets()
-            c = np.maximum(c, 0.0)                       # 0 holds: rounding only below 0
-            ad = U @ a.T                                 # (N, F)
-            tol = 1e-12 * np.linalg.norm(U, axis=1)[:, None] * np.linalg.norm(a, axis=1)[None, :]
-            with np.errstate(divide="ignore", invalid="ignore"):
-                cand = np.where(ad > tol, c[None, :] / ad, np.inf)
-            piece = np.argmin(cand, axis=1) if len(c) else np.zeros(n, int)
-            r = cand[np.arange(n), piece] if len(c) else np.full(n, np.inf)
-            piece = np.where(np.isfinite(r), piece, len(c))
-            blocked = self._cone_blocked(U)
-            r, piece = np.where(blocked, 0.0, r), np.where(blocked, -1, piece)
+            # r = 1 / max_k (a_k / c_k) . d over the facets with c_k > 0 (one product, as
+            # without bias); a facet through the origin (c_k = 0) blocks d where a_k . d > 0
+            scaled, through = self._exit_rows
+            q = U @ scaled.T                             # (N, F)
+            piece = np.argmax(q, axis=1) if len(scaled) else np.zeros(n, int)
+            qmax = q[np.arange(n), piece] if len(scaled) else np.zeros(n)
+            with np.errstate(divide="ignore"):
+                r = np.where(qmax > 0, 1.0 / qmax, np.inf)
+            piece = np.where(qmax > 0, piece, len(scaled))
+            if len(through):
+                scale = np.linalg.norm(U, axis=1)[:, None] * np.linalg.norm(through, axis=1)[None, :]
+                blocked = np.any(U @ through.T > 1e-10 * scale, axis=1)
+                r, piece = np.where(blocked, 0.0, r), np.where(blocked, -1, piece)
         if not details:
             return r, self._selection(ok=r > 0, piece=piece, forces=None, torques=None,
                                       norm=np.where(r > 0, 1.0, np.inf))

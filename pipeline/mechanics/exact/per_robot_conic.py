@@ -389,7 +389,10 @@ class ConicPerRobotSolver(ExactSolver):
         lam = np.zeros((n, self.p))
         idx = (np.flatnonzero(~self._cone_blocked(U)) if self.hold_torque <= 1.0
                else np.zeros(0, int))
-        if idx.size:
+        if idx.size and self.p == 1:             # one internal force: bisection on s, exact
+            r[idx], lam[idx, 0], piece[idx] = self._first_exit_interval(U[idx])
+            piece[idx] = np.where(r[idx] > 0, piece[idx], -1)
+        elif idx.size:
             D = U[idx]
             a, cu = D @ self.A.T, D @ self.KF0.T
             x, k0, _, conv = self._ipm(a, cu, G=self.exit_G)
@@ -413,6 +416,102 @@ class ConicPerRobotSolver(ExactSolver):
         F[r == 0] = self.hold_forces                  # the boundary point is the origin
         W = s.torques(P, F)
         return r, self._selection(ok=r > 0, piece=piece, forces=F, torques=W, norm=s.norm(W))
+
+    #: doublings of the bracket before a ray counts as unbounded; root-finding steps at most
+    EXIT_DOUBLINGS, EXIT_STEPS = 64, 100
+
+    def _first_exit_interval(self, D: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """First exit along directions D (N, 3) for one internal-force parameter (p = 1): the
+        largest root of an exact, continuous feasibility margin of s. At a scale s every
+        constraint is an interval of lam: robot i, ||v_i + g_i lam|| <= 1 with
+        v_i = A_i d s + a0_i, is gg lam^2 + 2 b lam + cc <= 1 (gg = |g_i|^2, b = g_i . v_i,
+        cc = |v_i|^2), the roots' interval (-b -+ sqrt(disc)) / gg, disc = b^2 - gg (cc - 1),
+        continued past disc = 0 by sqrt(disc) -> -sqrt(-disc) (an interval of negative
+        length); cone row j, c_j lam + k_j s + e_j >= 0 (k = K F0 d, e = K f0), a half-line.
+        The margin L(s) = min hi - max lo (and the slacks 1 - cc, k_j s + e_j of the
+        constraints free of lam) is >= 0 exactly where s is feasible; the feasible s are
+        [0, r] (a convex set holding 0). The bracket is doubled from 1 / max_i |A_i d| until
+        L < 0, then r found by the Illinois variant of regula falsi, to a bracket of 1e-15
+        relative (the feasible end is kept). Returns r (N,) (inf past EXIT_DOUBLINGS), lam at
+        r (N,), and the piece key lo * q + hi, the constraints whose interval ends meet at r
+        (robots 0..m-1, rows m + j, q = m + r)."""
+        n, m = D.shape[0], self.system.m
+        g = self.G[:, 0]
+        a = D @ self.A.T                                   # (N, nw)
+        ind = self.ind
+        gg = (g * g) @ ind                                 # (m,)
+        ga, ga0 = (a * g) @ ind, (self.a0 * g) @ ind       # (N, m), (m,)
+        aa, aa0, a0a0 = (a * a) @ ind, (a * self.a0) @ ind, (self.a0 * self.a0) @ ind
+        c = self.C[:, 0]
+        k, e = D @ self.KF0.T, self.Kf0                     # (N, r), (r,)
+        flat_g = gg <= 1e-14 * max(1.0, float(gg.max(initial=0.0)))
+        flat_c = c == 0
+        ggs, cs = np.where(flat_g, 1.0, gg), np.where(flat_c, 1.0, c)
+        rows = np.arange(n)
+
+        def margin(sv, sel=slice(None)):
+            """(L, lo, hi, lo index, hi index) at scales sv of the directions ``sel``."""
+            s2 = sv[:, None]
+            b = s2 * ga[sel] + ga0
+            cc = s2 * s2 * aa[sel] + 2.0 * s2 * aa0[sel] + a0a0
+            disc = b * b - gg * (cc - 1.0)
+            root = np.sign(disc) * np.sqrt(np.abs(disc))
+            rlo = np.where(flat_g, -np.inf, (-b - root) / ggs)
+            rhi = np.where(flat_g, np.inf, (-b + root) / ggs)
+            cone = s2 * k[sel] + e
+            bound = -cone / cs
+            los = np.hstack([rlo, np.where(c > 0, bound, -np.inf)])
+            his = np.hstack([rhi, np.where(c < 0, bound, np.inf)])
+            jl, jh = np.argmax(los, axis=1), np.argmin(his, axis=1)
+            r_ = rows[:sv.size]
+            lo, hi = los[r_, jl], his[r_, jh]
+            free = np.hstack([np.where(flat_g, 1.0 - cc, np.inf), np.where(flat_c, cone, np.inf)])
+            return np.minimum(hi - lo, free.min(axis=1)), lo, hi, jl, jh
+
+        s_lo = np.zeros(n)
+        s_hi = 1.0 / np.maximum(np.sqrt(aa.max(axis=1)), 1e-300)
+        L_lo = margin(s_lo)[0]
+        feasible = L_lo >= 0
+        L_hi = np.full(n, -1.0)
+        grow = feasible.copy()
+        for _ in range(self.EXIT_DOUBLINGS):
+            j = np.flatnonzero(grow)
+            if not j.size:
+                break
+            L = margin(s_hi[j], j)[0]
+            up = L >= 0
+            s_lo[j[up]], L_lo[j[up]] = s_hi[j[up]], L[up]
+            L_hi[j[~up]] = L[~up]
+            s_hi[j[up]] *= 2.0
+            grow[j[~up]] = False
+        unbounded = grow
+        live = feasible & ~unbounded
+        side = np.zeros(n, int)
+        for _ in range(self.EXIT_STEPS):
+            live &= s_hi - s_lo > 1e-15 * s_hi
+            j = np.flatnonzero(live)
+            if not j.size:
+                break
+            fl, fh = L_lo[j], L_hi[j]
+            with np.errstate(all="ignore"):
+                x = (s_lo[j] * fh - s_hi[j] * fl) / (fh - fl)
+            x = np.where((x > s_lo[j]) & (x < s_hi[j]), x, 0.5 * (s_lo[j] + s_hi[j]))
+            L = margin(x, j)[0]
+            ok = L >= 0
+            # Illinois: halve the value kept at an end that stays twice in a row
+            L_hi[j] = np.where(ok, np.where(side[j] == 1, 0.5 * fh, fh), L)
+            L_lo[j] = np.where(ok, L, np.where(side[j] == -1, 0.5 * fl, fl))
+            s_lo[j], s_hi[j] = np.where(ok, x, s_lo[j]), np.where(ok, s_hi[j], x)
+            side[j] = np.where(ok, 1, -1)
+            live[j[L == 0]] = False
+        _, lo, hi, jl, jh = margin(s_lo)
+        r = np.where(feasible, np.where(unbounded, np.inf, s_lo), 0.0)
+        fin_lo, fin_hi = np.isfinite(lo), np.isfinite(hi)
+        with np.errstate(invalid="ignore"):
+            lam = np.where(fin_lo & fin_hi, 0.5 * (lo + hi), np.where(fin_lo, lo, np.where(fin_hi, hi, 0.0)))
+        lam = np.where(feasible, lam, 0.0)
+        q = m + c.size
+        return r, lam, np.where(feasible, jl * q + jh, -1)
 
     def __call__(self, U: np.ndarray, *, details: bool = True) -> Selection:
         """t*(u), the forces and torques at accelerations U (N, 3) (always computed: the
