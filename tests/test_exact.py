@@ -275,3 +275,23 @@ def test_piece_keys_are_a_function_of_the_direction(norm):
     bits = (first[:, None] >> np.arange(spec.m)) & 1
     assert np.all(bits[ok[:, None] & tight] == 1)
     assert np.all(bits[ok[:, None] & loose] == 0)
+
+
+def test_linf_enumeration_keeps_vertices_under_large_torque_limits(monkeypatch):
+    """Large torque limits shrink the lam and z columns of the linf LP and every basis
+    determinant with them: the enumeration still finds every dual vertex that matters (the
+    same t* as the cutting planes, which solve the LP itself; three robots, limits x 20)."""
+    from dataclasses import replace
+
+    from pipeline.mechanics.exact.linf import LinfSolver
+    spec = S.random_spec(np.random.default_rng(1), m=3, n_links=(2, 3), policy="optimal_force",
+                         torque_norm="linf")
+    spec = replace(spec, robots=tuple(replace(r, torque_limit=tuple(20 * t for t in r.torque_limit))
+                                      for r in spec.robots))
+    system = Case(spec).system
+    enum = LinfSolver(system, "force")
+    with monkeypatch.context() as mp:
+        mp.setattr(LinfSolver, "ENUMERATE_MAX", 0)
+        cuts = LinfSolver(system, "force")
+    U = S.unit_dirs(np.random.default_rng(6), 3000)
+    np.testing.assert_allclose(enum(U, details=False).norm, cuts(U, details=False).norm, rtol=1e-10)
