@@ -231,3 +231,42 @@ def test_boundary_point_balances_and_spends_the_budget(policy, balance, norm):
             worst = np.maximum(worst, np.linalg.norm(w, axis=1))
         np.testing.assert_allclose(worst, 1.0, rtol=1e-7)
     np.testing.assert_allclose(sel.norm, 1.0, rtol=1e-7)
+
+
+@pytest.mark.parametrize("norm", NORMS)
+@pytest.mark.parametrize("policy", ["optimal_force", "optimal_wrench"])
+def test_exit_piece_keys_are_a_function_of_the_direction(policy, norm):
+    """The same direction has the same first exit and piece key alone and in a batch."""
+    spec = vertical(strong(three_robot_spec(policy=policy, torque_norm=norm), 30.0),
+                    gravity=(1.0, -G0), velocity=(0.0, 0.1, 0.4))
+    solver = exact.make_solver(System(spec))
+    U = directions(np.random.default_rng(8), 60)
+    r, sel = solver.first_exit(U)
+    for j in (0, 7, 33, len(U) - 1):
+        rj, sj = solver.first_exit(U[j:j + 1])
+        assert sj.piece[0] == sel.piece[j]
+        assert rj[0] == pytest.approx(r[j], rel=1e-12)
+
+
+@pytest.mark.parametrize("policy", ["optimal_force", "optimal_wrench"])
+def test_linf_biased_exit_switches_facet_on_a_kink_plane(policy):
+    """Where the facet of the first exit changes along the alpha = 0 circle (located by
+    bisection on the piece key), the direction lies on one of kink_planes(), the planes
+    c_k a_j - c_j a_k = 0 between two facets a . u <= c."""
+    spec = vertical(strong(S.case_II_spec(policy=policy, torque_norm="linf"), 12.0),
+                    gravity=(2.0, -G0), velocity=(0.0, 0.3, 0.6))
+    solver = exact.make_solver(System(spec))
+    key = lambda t: solver.first_exit(S.planar(np.rad2deg(np.atleast_1d(t))))[1].piece
+    th = np.linspace(0, 2 * np.pi, 721)
+    k = key(th)
+    planes = solver.kink_planes()
+    planes = planes / np.linalg.norm(planes, axis=1, keepdims=True)
+    switches = np.flatnonzero(k[:-1] != k[1:])
+    assert switches.size >= 3
+    for j in switches:
+        lo, hi = th[j], th[j + 1]
+        for _ in range(45):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if key(mid)[0] == k[j] else (lo, mid)
+        d = S.planar(np.rad2deg([lo]))[0]
+        assert np.min(np.abs(planes @ d)) < 1e-8
