@@ -431,7 +431,7 @@ class ConicPerRobotSolver(ExactSolver):
         The margin L(s) = min hi - max lo (and the slacks 1 - cc, k_j s + e_j of the
         constraints free of lam) is >= 0 exactly where s is feasible; the feasible s are
         [0, r] (a convex set holding 0). The bracket is doubled from 1 / max_i |A_i d| until
-        L < 0, then r found by the Illinois variant of regula falsi, to a bracket of 1e-15
+        L < 0, then r found by the Illinois variant of regula falsi, to a bracket of 1e-13
         relative (the feasible end is kept). Returns r (N,) (inf past EXIT_DOUBLINGS), lam at
         r (N,), and the piece key lo * q + hi, the constraints whose interval ends meet at r
         (robots 0..m-1, rows m + j, q = m + r)."""
@@ -449,28 +449,54 @@ class ConicPerRobotSolver(ExactSolver):
         ggs, cs = np.where(flat_g, 1.0, gg), np.where(flat_c, 1.0, c)
         rows = np.arange(n)
 
-        def margin(sv, sel=slice(None)):
-            """(L, lo, hi, lo index, hi index) at scales sv of the directions ``sel``."""
+        def ends(sv):
+            """(lo, hi, lo index, hi index) of the intersected intervals at scales sv (N,)."""
             s2 = sv[:, None]
-            b = s2 * ga[sel] + ga0
-            cc = s2 * s2 * aa[sel] + 2.0 * s2 * aa0[sel] + a0a0
+            b = s2 * ga + ga0
+            cc = s2 * s2 * aa + 2.0 * s2 * aa0 + a0a0
             disc = b * b - gg * (cc - 1.0)
             root = np.sign(disc) * np.sqrt(np.abs(disc))
             rlo = np.where(flat_g, -np.inf, (-b - root) / ggs)
             rhi = np.where(flat_g, np.inf, (-b + root) / ggs)
-            cone = s2 * k[sel] + e
-            bound = -cone / cs
+            bound = -(s2 * k + e) / cs
             los = np.hstack([rlo, np.where(c > 0, bound, -np.inf)])
             his = np.hstack([rhi, np.where(c < 0, bound, np.inf)])
             jl, jh = np.argmax(los, axis=1), np.argmin(his, axis=1)
-            r_ = rows[:sv.size]
-            lo, hi = los[r_, jl], his[r_, jh]
-            free = np.hstack([np.where(flat_g, 1.0 - cc, np.inf), np.where(flat_c, cone, np.inf)])
-            return np.minimum(hi - lo, free.min(axis=1)), lo, hi, jl, jh
+            return los[rows, jl], his[rows, jh], jl, jh
+
+        # the margin's data per kind of constraint (robots with and without lam, cone rows
+        # bounding lam from below and above, cone rows without lam)
+        nf, pos, neg = ~flat_g, c > 0, c < 0
+        rob = (ga[:, nf], ga0[nf], aa[:, nf], aa0[:, nf], a0a0[nf], gg[nf])
+        free_rob = (aa[:, flat_g], aa0[:, flat_g], a0a0[flat_g]) if flat_g.any() else None
+        lo_rows = (-k[:, pos] / c[pos], -e[pos] / c[pos]) if pos.any() else None
+        hi_rows = (-k[:, neg] / c[neg], -e[neg] / c[neg]) if neg.any() else None
+        free_rows = (k[:, flat_c], e[flat_c]) if flat_c.any() else None
+
+        def margin(sv, sel=slice(None)):
+            """L(s) (module doc of this method) at scales sv of the directions ``sel``."""
+            s2 = sv[:, None]
+            g1, g0, q2, q1, q0, gn = rob
+            b = s2 * g1[sel] + g0
+            disc = b * b - gn * ((s2 * q2[sel] + 2.0 * q1[sel]) * s2 + q0 - 1.0)
+            root = np.copysign(np.sqrt(np.abs(disc)), disc)
+            lo = ((-b - root) / gn).max(axis=1, initial=-np.inf)
+            hi = ((-b + root) / gn).min(axis=1, initial=np.inf)
+            if lo_rows is not None:
+                lo = np.maximum(lo, (s2 * lo_rows[0][sel] + lo_rows[1]).max(axis=1))
+            if hi_rows is not None:
+                hi = np.minimum(hi, (s2 * hi_rows[0][sel] + hi_rows[1]).min(axis=1))
+            L = hi - lo
+            if free_rob is not None:
+                q2f, q1f, q0f = free_rob
+                L = np.minimum(L, (1.0 - (s2 * q2f[sel] + 2.0 * q1f[sel]) * s2 - q0f).min(axis=1))
+            if free_rows is not None:
+                L = np.minimum(L, (s2 * free_rows[0][sel] + free_rows[1]).min(axis=1))
+            return L
 
         s_lo = np.zeros(n)
         s_hi = 1.0 / np.maximum(np.sqrt(aa.max(axis=1)), 1e-300)
-        L_lo = margin(s_lo)[0]
+        L_lo = margin(s_lo)
         feasible = L_lo >= 0
         L_hi = np.full(n, -1.0)
         grow = feasible.copy()
@@ -478,7 +504,7 @@ class ConicPerRobotSolver(ExactSolver):
             j = np.flatnonzero(grow)
             if not j.size:
                 break
-            L = margin(s_hi[j], j)[0]
+            L = margin(s_hi[j], j)
             up = L >= 0
             s_lo[j[up]], L_lo[j[up]] = s_hi[j[up]], L[up]
             L_hi[j[~up]] = L[~up]
@@ -488,7 +514,7 @@ class ConicPerRobotSolver(ExactSolver):
         live = feasible & ~unbounded
         side = np.zeros(n, int)
         for _ in range(self.EXIT_STEPS):
-            live &= s_hi - s_lo > 1e-15 * s_hi
+            live &= s_hi - s_lo > 1e-13 * s_hi
             j = np.flatnonzero(live)
             if not j.size:
                 break
@@ -496,7 +522,7 @@ class ConicPerRobotSolver(ExactSolver):
             with np.errstate(all="ignore"):
                 x = (s_lo[j] * fh - s_hi[j] * fl) / (fh - fl)
             x = np.where((x > s_lo[j]) & (x < s_hi[j]), x, 0.5 * (s_lo[j] + s_hi[j]))
-            L = margin(x, j)[0]
+            L = margin(x, j)
             ok = L >= 0
             # Illinois: halve the value kept at an end that stays twice in a row
             L_hi[j] = np.where(ok, np.where(side[j] == 1, 0.5 * fh, fh), L)
@@ -504,7 +530,7 @@ class ConicPerRobotSolver(ExactSolver):
             s_lo[j], s_hi[j] = np.where(ok, x, s_lo[j]), np.where(ok, s_hi[j], x)
             side[j] = np.where(ok, 1, -1)
             live[j[L == 0]] = False
-        _, lo, hi, jl, jh = margin(s_lo)
+        lo, hi, jl, jh = ends(s_lo)
         r = np.where(feasible, np.where(unbounded, np.inf, s_lo), 0.0)
         fin_lo, fin_hi = np.isfinite(lo), np.isfinite(hi)
         with np.errstate(invalid="ignore"):
