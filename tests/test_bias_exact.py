@@ -270,3 +270,20 @@ def test_linf_biased_exit_switches_facet_on_a_kink_plane(policy):
             lo, hi = (mid, hi) if key(mid)[0] == k[j] else (lo, mid)
         d = S.planar(np.rad2deg([lo]))[0]
         assert np.min(np.abs(planes @ d)) < 1e-8
+
+
+@pytest.mark.parametrize("policy, balance", POLICIES)
+def test_l2_per_robot_clarabel_fallback_takes_the_offsets(policy, balance, monkeypatch):
+    """With the batched interior-point method made to fail everywhere, the one-by-one
+    Clarabel programs (first exit in (s, lam), least norm at a point for the hold torque)
+    give the reference's numbers: the fallback takes the affine terms too."""
+    from pipeline.mechanics.exact.per_robot_conic import ConicPerRobotSolver
+
+    def failed(self, a, cu, *, G=None):
+        n, q = a.shape[0], self.system.m + self.C.shape[0]
+        return np.zeros((n, self.p + 1)), np.ones((n, q)), np.ones(n), np.zeros(n, bool)
+
+    monkeypatch.setattr(ConicPerRobotSolver, "_ipm", failed)
+    spec = vertical(strong(three_robot_spec(policy=policy, torque_norm="l2_per_robot"), 30.0),
+                    gravity=(-1.0, -G0), velocity=(0.1, 0.0, -0.6))
+    check_against_reference(spec, balance, directions(np.random.default_rng(9), 6))

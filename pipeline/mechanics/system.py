@@ -244,12 +244,13 @@ class System:
         raw = self.T + self.S @ phi
         return np.vstack([self.P[i] @ raw[sl] for i, sl in enumerate(self.slices)])
 
-    def torques(self, U: np.ndarray, F: np.ndarray) -> np.ndarray:
-        """Weighted joint torques (N, nw) at accelerations U (N, 3) with forces F (N, 2m),
-        offset w0 included, with the null-space motion chosen to minimise the configured
-        torque norm."""
+    def torques(self, U: np.ndarray, F: np.ndarray, *, offset: bool = False) -> np.ndarray:
+        """Weighted joint torques (N, nw) for directions U (N, 3) and forces F (N, 2m), with
+        the null-space motion chosen to minimise the configured torque norm; with
+        ``offset``, plus the bias offset w0 before that choice (the torques at the
+        acceleration U itself: T u + w0 + S F + H z)."""
         raw = U @ self.T.T + F @ self.S.T
-        if self.has_bias:
+        if offset and self.has_bias:
             raw += self.w0
         out = np.empty_like(raw)
         linf = self.spec.torque_norm == "linf"

@@ -414,6 +414,6 @@ class LinfSolver(ExactSolver):
         F = U @ self.F0.T + lam @ self.N.T
         if self.has_bias:
             F += self.f0
-        W = s.torques(U, F)
+        W = s.torques(U, F, offset=True)
         return self._selection(ok=feas, piece=best, forces=F, torques=W,
                                norm=np.where(feas, s.norm(W), np.inf))

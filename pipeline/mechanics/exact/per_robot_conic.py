@@ -414,7 +414,7 @@ class ConicPerRobotSolver(ExactSolver):
         P = U * np.where(np.isfinite(r), r, 0.0)[:, None]
         F = P @ self.F0.T + self.f0 + lam @ self.N.T
         F[r == 0] = self.hold_forces                  # the boundary point is the origin
-        W = s.torques(P, F)
+        W = s.torques(P, F, offset=True)
         return r, self._selection(ok=r > 0, piece=piece, forces=F, torques=W, norm=s.norm(W))
 
     #: doublings of the bracket before a ray counts as unbounded; root-finding steps at most
@@ -606,7 +606,7 @@ class ConicPerRobotSolver(ExactSolver):
             # infeasible (ok False, key -1 below) or keep the fallback's own point
             piece[idx] = np.where(code == -1, UNKNOWN_SET, code)
         F[~ok] = 0.0
-        W = s.torques(U, F)
+        W = s.torques(U, F, offset=True)
         # one smooth piece per active set; the label map is "opt"
         return self._selection(ok=ok, piece=piece, forces=F, torques=W,
                                norm=np.where(ok, s.norm(W), np.inf))
