@@ -7,9 +7,15 @@ units), the boundary details, the pieces and region arcs of the alpha = 0 sectio
 areas, the section's area, the 3-D volume and the radii along +-alpha.
 
 Without bias terms every policy's norm at s d is s times its norm at d, so r(d) = 1 / norm(d)
-(:meth:`Case.radius`); with a bias (method-bias-spatial.md 1) r(d) becomes the first exit
-along the ray, which the selection (selection.py) and each exact solver (exact/) must
-answer themselves, and :meth:`Case.radius` takes it from them instead of 1 / norm.
+(:meth:`Case.radius`). With gravity or motion (docs/method.md, "Gravity and motion") r(d)
+is the first exit sup{s >= 0 : s' d in A for all s' in [0, s]}, not homogeneous; for the
+linear-map policies it is computed in closed form along each ray (first_exit.py). Then the
+hold torque (the policy's torque norm at u = 0) may exceed 1: the case cannot hold its
+object, every radius is 0 and so are the area and the volume. The area is that of the
+star-shaped set {s d : 0 <= s < r(d)} (the same adaptive quadrature), the volume comes from
+the general tensor quadrature on the sphere (sets.sphere_integral; the piecewise-ellipsoid
+closed form needs r homogeneous), and the boundary's forces, torques and region are those
+at the exit point r d, region by the object force Q = m0 (r d_xy - g).
 """
 from __future__ import annotations
 
@@ -19,9 +25,15 @@ from functools import cached_property
 import numpy as np
 
 from pipeline.errors import MechanicsError
-from pipeline.mechanics import exact, selection
+from pipeline.mechanics import exact, first_exit, selection
 from pipeline.mechanics import policies as pol
-from pipeline.mechanics.regions import RegionArc, region_arcs, region_boundaries_deg, region_labels
+from pipeline.mechanics.regions import (
+    RegionArc,
+    direction_flags,
+    region_arcs,
+    region_boundaries_deg,
+    region_labels,
+)
 from pipeline.mechanics.sets import (
     ellipsoid_volume_by_meridians,
     integrate_arcs,
@@ -87,25 +99,79 @@ class Case:
     """A case's acceleration set. See the module docstring."""
 
     def __init__(self, spec: CaseSpec):
-        if spec.has_bias:  # the policies do not take the affine terms yet
-            raise MechanicsError("gravity and object velocity are not supported by the policies yet")
         self.spec = spec
         self.system = System(spec)
         self._linear = exact.uses_linear_maps(spec)
+        self._biased = spec.has_bias
+        if self._biased and not self._linear:
+            raise MechanicsError(
+                f"gravity and object velocity are not supported yet for policy {spec.policy!r} "
+                f"with torque norm {spec.torque_norm!r}; supported: class_B, class_C and "
+                "min_squeeze with any norm, optimal_force and optimal_wrench with l2")
         self._stages = pol.policy_stages(self.system) if self._linear else None
         self._compiled = selection.compile_stages(self.system, self._stages) if self._linear else None
         self._solver = None if self._linear else exact.make_solver(self.system)
+        self._rays = (first_exit.compile_ray_stages(self.system, self._stages)
+                      if self._biased else None)
+        # at u = 0 without bias F = 0 is admissible and every torque is 0
+        self._hold = first_exit.hold(self.system, self._rays)[0] if self._biased else 0.0
         # paper policies: a piece is an arc of one linear force map (one ellipsoid part);
         # exact sets: a piece is a region arc (no single ellipsoid exists)
         self._map_pieces = spec.policy in PAPER_POLICIES
 
+    @property
+    def hold_torque(self) -> float:
+        """The policy's torque norm at u = 0 (dimensionless; 0 without bias, inf when no
+        admissible distribution holds the object)."""
+        return self._hold
+
+    @property
+    def cannot_hold(self) -> bool:
+        """Whether holding the object takes more than the torque budget (hold_torque > 1)."""
+        return self._hold > 1.0
+
     # ----- per direction ---------------------------------------------------------------
+    def _exit(self, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Biased cases: (first-exit radius (N,), global map index at the exit (N,), -1: none)."""
+        if self.cannot_hold:
+            return np.zeros(U.shape[0]), np.full(U.shape[0], -1)
+        return first_exit.first_exit(self.system, self._rays, U)
+
+    def _exit_selection(self, U: np.ndarray, *, details: bool) -> selection.Selection:
+        """Biased cases: the Selection at the exit points r d: norm = 1 / r, forces and
+        torques at the point itself (not per unit direction); piece keys combine the map
+        and the region flags of Q there, so both changes are pieces."""
+        r, index = self._exit(U)
+        maps = [mp for st in self._stages for mp in st.maps]
+        scale = np.where(np.isfinite(r), r, 0.0)
+        P = U * scale[:, None]
+        Q = self.system.object_force(P) + self.system.balance_offset("force")
+        Q = np.where(np.isfinite(r)[:, None], Q, self.system.object_force(U))
+        cones, pushes = direction_flags(self.system.contacts, Q)
+        bits = 1 << np.arange(2 * self.system.m)
+        code = np.concatenate([cones, pushes], axis=1).astype(np.int64) @ bits
+        piece = np.where(index >= 0, index * (1 << (2 * self.system.m)) + code, -1)
+        forces = torques = None
+        if details:
+            phis = np.array([mp.phi for mp in maps])
+            f0s = np.array([mp.offset for mp in maps])
+            forces = np.zeros((U.shape[0], 2 * self.system.m))
+            has = index >= 0
+            forces[has] = np.einsum("nfj,nj->nf", phis[index[has]], P[has]) + f0s[index[has]]
+            torques = self.system.torques(P, forces, offset=True)
+        with np.errstate(divide="ignore"):
+            norm = 1.0 / r
+        return selection.Selection(index=index, piece=piece, forces=forces, torques=torques,
+                                   norm=norm, maps=maps)
+
     def _select(self, U: np.ndarray, *, details: bool = True,
                 with_index: bool = True) -> selection.Selection:
         """The policy at directions U (N, 3); index and piece may be None unless ``with_index``."""
         U = np.atleast_2d(np.asarray(U, float))
         if U.ndim != 2 or U.shape[1] != 3:
             raise ValueError(f"directions must have shape (N, 3), got {U.shape}")
+        if self._biased:
+            return self._exit_selection(U, details=details)
         if self._linear:                                # blocked inside select
             return selection.select(self.system, self._compiled, U, details=details,
                                     with_index=with_index)
@@ -118,7 +184,13 @@ class Case:
         return self._solver(U, details=details)
 
     def radius(self, directions) -> np.ndarray:
-        """r(d) for directions (N, 3): (N,) radii; 0 where no admissible distribution."""
+        """r(d) for directions (N, 3): (N,) radii; 0 where no admissible distribution.
+        With bias the first exit along s d (in units of s for a d that is not unit)."""
+        if self._biased:
+            U = np.atleast_2d(np.asarray(directions, float))
+            if U.ndim != 2 or U.shape[1] != 3:
+                raise ValueError(f"directions must have shape (N, 3), got {U.shape}")
+            return self._exit(U)[0]
         sel = self._select(directions, details=False, with_index=False)
         with np.errstate(divide="ignore"):
             return 1.0 / sel.norm                  # norm inf (inadmissible) -> radius 0
@@ -132,17 +204,27 @@ class Case:
             r = np.where(ok, 1.0 / sel.norm, 0.0)
         scale = np.where(np.isfinite(r), r, 0.0)
         region, klass, pusher = self._labels(U, sel)
-        forces = sel.forces * scale[:, None]
-        return Boundary(U, r, U * r[:, None], region, klass, pusher, forces,
-                        sel.torques * scale[:, None],
+        if self._biased:                    # forces and torques are those at the point already
+            forces, torques = sel.forces, sel.torques
+        else:
+            forces, torques = sel.forces * scale[:, None], sel.torques * scale[:, None]
+        return Boundary(U, r, U * r[:, None], region, klass, pusher, forces, torques,
                         self.system.internal(forces, self.spec.balance))
 
     def _labels(self, U: np.ndarray, sel: selection.Selection) -> tuple[np.ndarray, ...]:
         """Region, class and pusher (object arrays (N,)) of directions U and their selection;
-        class "none" and pusher "" where no distribution is admissible."""
+        class "none" and pusher "" where no distribution is admissible. With bias the region
+        is that of Q = m0 (r d_xy - g) at the exit point (of d_xy where r is inf)."""
         klass = np.array([m.klass for m in sel.maps] + ["none"], dtype=object)
         pusher = np.array([m.pusher for m in sel.maps] + [""], dtype=object)
-        region = region_labels(self.system.contacts, self.system.object_force(U))
+        Q = self.system.object_force(U)
+        if self._biased:
+            with np.errstate(divide="ignore"):
+                r = 1.0 / sel.norm
+            fin = np.isfinite(r)
+            Q = np.where(fin[:, None], self.system.object_force(U * np.where(fin, r, 0.0)[:, None])
+                         + self.system.balance_offset("force"), Q)
+        region = region_labels(self.system.contacts, Q)
         return region, klass[sel.index], pusher[sel.index]      # index -1: the appended entry
 
     def piece_key(self, directions) -> np.ndarray:
@@ -195,7 +277,8 @@ class Case:
         out = []
         for n, p in enumerate(pieces):
             ell_a = ell_v = None
-            if self._map_pieces and self.spec.torque_norm == "l2" and p["map"] >= 0:
+            if (self._map_pieces and self.spec.torque_norm == "l2" and p["map"] >= 0
+                    and not self._biased):
                 ell_a, ell_v = self._ellipse_of(p["map"])
             s = float(np.mod(np.rad2deg(p["start"]), 360.0))
             out.append(Piece(n, str(p["region"]), s, s + float(np.rad2deg(p["end"] - p["start"])),
@@ -236,6 +319,13 @@ class Case:
 
     @cached_property
     def _volume(self) -> tuple[float, float]:
+        if self._biased:
+            # r is not homogeneous: no ellipsoid closed form, no switch planes through 0
+            if self.cannot_hold:
+                return 0.0, 0.0
+            return sphere_integral(lambda d: self.radius(d) ** 3 / 3.0, self._section["breaks"],
+                                   rtol=VOLUME_RTOL, max_level=VOLUME_MAX_LEVEL,
+                                   max_points=VOLUME_BUDGET)
         if self._linear and self.spec.torque_norm == "l2":
             # piecewise ellipsoidal: closed form in latitude between the switch surfaces
             quad = np.vstack([cs.quad for cs in self._compiled])
@@ -326,9 +416,9 @@ class Case:
 
     def summary(self, *, volume: bool = True) -> dict:
         """Scalar results: area, area_error, volume, volume_error, alpha_max, alpha_min,
-        r_min, r_max (extreme radii on the alpha = 0 section)."""
+        r_min, r_max (extreme radii on the alpha = 0 section), hold_torque."""
         s = self._section
         v, ve = self._volume if volume else (None, None)
         return dict(area=s["area"], area_error=s["area_error"], volume=v, volume_error=ve,
                     alpha_max=self.alpha_max, alpha_min=self.alpha_min,
-                    r_min=s["r_min"], r_max=s["r_max"])
+                    r_min=s["r_min"], r_max=s["r_max"], hold_torque=self.hold_torque)

@@ -33,9 +33,11 @@ QP optimum), and ``min_squeeze`` = the same wrench-balance maps with rule ``leas
 (an LP face's torque-least point is one of these candidates). The other exact policies
 (``linf``, ``l2_per_robot``) are not a finite set of maps: exact/.
 
-Where a new term goes: a bias (E F = b u + b0, w = T u + w0 + S F) makes every map affine,
-F = phi u + f0 (f0 from the same KKT system with b0 and w0 on the right), so a ForceMap gains
-an offset and its admissibility rows a constant; the paper classes follow Q = m0 (a - g).
+Bias terms (gravity, motion; docs/method.md "Gravity and motion"): with E F = b u + b0 and
+w = T u + w0 + S F every map is affine, F = phi u + f0, with guards guard @ u + guard0 >= 0:
+the paper classes follow the object force Q = L u + q0, q0 = -m0 g, in place of Q_lin, and
+the active-set maps take f0 from the same KKT system with b0 and w0 on the right. Without
+bias the offsets are None and nothing else changes (first_exit.py uses them).
 Spatial systems: phi (3m, 6), K from pyramid cones; the classes stay planar.
 """
 from __future__ import annotations
@@ -61,6 +63,8 @@ class ForceMap:
         guard: (g, 3) extra linear conditions guard @ u >= 0 for admissibility.
         switch: (s, 3) planes switch @ u = 0 where the policy may leave this map although it
             stays admissible (the KKT multipliers of an active set: nu = switch @ u).
+        offset: (2m,) f0 of the affine map F = phi u + f0, N (None: no bias, f0 = 0).
+        guard0: (g,) constants of the affine guards guard @ u + guard0 >= 0 (None: 0).
     """
 
     key: str
@@ -69,6 +73,8 @@ class ForceMap:
     phi: np.ndarray
     guard: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     switch: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    offset: np.ndarray | None = None
+    guard0: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -83,17 +89,28 @@ def _lin(system: System) -> np.ndarray:
     return system.m0 * np.eye(2, 3)
 
 
+def _q0(system: System) -> np.ndarray | None:
+    """q0 = -m0 g of the object force Q = L u + q0 (2,), N; None without bias."""
+    return system.balance_offset("force") if system.has_bias else None
+
+
 def zero_map(system: System) -> ForceMap:
-    return ForceMap("0", "A", "", np.zeros((2 * system.m, 3)))
+    f0 = np.zeros(2 * system.m) if system.has_bias else None
+    return ForceMap("0", "A", "", np.zeros((2 * system.m, 3)), offset=f0)
 
 
 def class_a_maps(system: System) -> list[ForceMap]:
-    """A_i: robot i applies the whole object force."""
+    """A_i: robot i applies the whole object force Q."""
     out = []
+    q0 = _q0(system)
     for i in range(system.m):
         phi = np.zeros((2 * system.m, 3))
         phi[2 * i:2 * i + 2] = _lin(system)
-        out.append(ForceMap(f"A{i + 1}", "A", str(i + 1), phi))
+        f0 = None
+        if q0 is not None:
+            f0 = np.zeros(2 * system.m)
+            f0[2 * i:2 * i + 2] = q0
+        out.append(ForceMap(f"A{i + 1}", "A", str(i + 1), phi, offset=f0))
     return out
 
 
@@ -111,6 +128,7 @@ def class_b_maps(system: System) -> list[ForceMap]:
     out = []
     allowed = [0, 1] if system.spec.class_b_pusher == "best" else [int(system.spec.class_b_pusher) - 1]
     L = _lin(system)
+    q0 = _q0(system)
     for i in allowed:
         j = 1 - i
         e = squeeze_direction(system, pusher=i, other=j)
@@ -126,7 +144,15 @@ def class_b_maps(system: System) -> list[ForceMap]:
             phi[2 * i:2 * i + 2] = L + np.outer(e, ell)
             phi[2 * j:2 * j + 2] = -np.outer(e, ell)
             guard = np.vstack([ell, system.contacts[i].normal @ L])
-            out.append(ForceMap(f"B{i + 1}{'+-'[k]}", "B", str(i + 1), phi, guard))
+            f0 = g0 = None
+            if q0 is not None:                          # lam = ell . u + ell0
+                ell0 = -(K[k] @ q0) / ke
+                f0 = np.zeros(4)
+                f0[2 * i:2 * i + 2] = q0 + e * ell0
+                f0[2 * j:2 * j + 2] = -e * ell0
+                g0 = np.array([ell0, system.contacts[i].normal @ q0])
+            out.append(ForceMap(f"B{i + 1}{'+-'[k]}", "B", str(i + 1), phi, guard,
+                                offset=f0, guard0=g0))
     return out
 
 
@@ -134,6 +160,7 @@ def class_c_maps(system: System) -> list[ForceMap]:
     """C_ss': both forces on edges of their cones, summing to Q_lin (m = 2)."""
     out = []
     L = _lin(system)
+    q0 = _q0(system)
     c1, c2 = system.contacts
     for s1 in (1, -1):
         for s2 in (1, -1):
@@ -143,7 +170,11 @@ def class_c_maps(system: System) -> list[ForceMap]:
             coef = np.linalg.solve(E, L)                # a = coef u, (2, 3)
             phi = np.vstack([np.outer(c1.edge(s1), coef[0]), np.outer(c2.edge(s2), coef[1])])
             name = f"1{'+-'[s1 < 0]}2{'+-'[s2 < 0]}"
-            out.append(ForceMap(f"C{name}", "C", name, phi, coef.copy()))
+            f0 = g0 = None
+            if q0 is not None:                          # a = coef u + coef0
+                g0 = np.linalg.solve(E, q0)
+                f0 = np.concatenate([c1.edge(s1) * g0[0], c2.edge(s2) * g0[1]])
+            out.append(ForceMap(f"C{name}", "C", name, phi, coef.copy(), offset=f0, guard0=g0))
     return out
 
 
@@ -155,6 +186,13 @@ def active_set_maps(system: System, *, balance: str, klass: str) -> list[ForceMa
     G = np.vstack([system.P[i] @ (system.S @ N)[sl] for i, sl in enumerate(system.slices)])
     C = K @ N
     GG, GA = G.T @ G, G.T @ A
+    bias = system.has_bias
+    if bias:      # F = F0 u + f00 + N lam, w = A u + a0 + G lam (l2-projected)
+        E, _ = system.balance_matrix(balance)
+        f00 = np.linalg.pinv(E) @ system.balance_offset(balance)
+        raw0 = system.w0 + system.S @ f00
+        a0 = np.concatenate([system.P[i] @ raw0[sl] for i, sl in enumerate(system.slices)])
+        Ga0 = G.T @ a0
     maps, seen = [], []
     for size in range(0, p + 1):
         for rows in combinations(range(K.shape[0]), size):
@@ -169,15 +207,20 @@ def active_set_maps(system: System, *, balance: str, klass: str) -> list[ForceMa
             except np.linalg.LinAlgError:
                 continue
             phi = F0 + N @ sol[:p]
-            same = [k for k, q in enumerate(seen) if np.allclose(phi, q, rtol=1e-12, atol=1e-12)]
+            f0 = None
+            if bias:
+                sol0 = np.linalg.solve(kkt, np.concatenate([-Ga0, -(K[rows] @ f00)]))
+                f0 = f00 + N @ sol0[:p]
+            ident = phi if f0 is None else np.column_stack([phi, f0])
+            same = [k for k, q in enumerate(seen) if np.allclose(ident, q, rtol=1e-12, atol=1e-12)]
             if same:          # one map, reached by several active sets: keep all their planes
                 k = same[0]
                 maps[k] = ForceMap(maps[k].key, klass, "", maps[k].phi,
-                                   switch=np.vstack([maps[k].switch, sol[p:]]))
+                                   switch=np.vstack([maps[k].switch, sol[p:]]), offset=f0)
                 continue
-            seen.append(phi)
+            seen.append(ident)
             maps.append(ForceMap("S" + ",".join(map(str, rows)), klass, "", phi,
-                                 switch=sol[p:].copy()))
+                                 switch=sol[p:].copy(), offset=f0))
     return maps
 
 

@@ -18,7 +18,7 @@ The balance E F = b u + b0 (:meth:`System.balance_matrix`, :meth:`System.balance
 solved once for all directions: F = F0 u + N lam (:func:`parametrise`), the form every policy
 and exact solver starts from.
 
-Bias terms (method-bias-spatial.md section 1): with gravity g and the object's twist
+Bias terms (docs/method.md, "Gravity and motion"): with gravity g and the object's twist
 (v, omega), robot i's joints move with qd_i = J_i^+ (v + omega x p_i), its tip
 acceleration is B_i u + c_i with c_i = omega x (omega x p_i) (planar -omega^2 p_i), and
 
@@ -232,10 +232,13 @@ class System:
         raw = self.T + self.S @ phi
         return np.vstack([self.P[i] @ raw[sl] for i, sl in enumerate(self.slices)])
 
-    def torques(self, U: np.ndarray, F: np.ndarray) -> np.ndarray:
+    def torques(self, U: np.ndarray, F: np.ndarray, *, offset: bool = False) -> np.ndarray:
         """Weighted joint torques (N, nw) for directions U (N, 3) and forces F (N, 2m), with
-        the null-space motion chosen to minimise the configured torque norm."""
+        the null-space motion chosen to minimise the configured torque norm; with ``offset``
+        the bias torques w0 are added (U then the accelerations themselves)."""
         raw = U @ self.T.T + F @ self.S.T
+        if offset:
+            raw = raw + self.w0
         out = np.empty_like(raw)
         linf = self.spec.torque_norm == "linf"
         for i, sl in enumerate(self.slices):

@@ -1,0 +1,338 @@
+"""First exit along rays for the linear-map policies with bias terms (docs/method.md,
+"Gravity and motion").
+
+With gravity or motion every force map of a policy (policies.py) is affine,
+F = phi u + f0, with affine guards, and the torques are affine, w = T u + w0 + S F. Along a
+ray u = s d (s >= 0, d fixed) everything a map needs is then closed form in s:
+
+- admissibility (cone rows K F >= 0 and guards): linear inequalities alpha s + beta >= 0,
+  with alpha = row_u . d, beta = row_0; so an interval [lo, hi] of s (possibly empty);
+  ADMISSIBLE_TOL enters as alpha + tol |alpha|, beta + tol |beta| (rows of unit length);
+- torque budget: l2, ||W s d + w0_c||^2 = a s^2 + 2 b s + c <= 1 (a = |W d|^2,
+  b = (W d) . w0_c, c = |w0_c|^2, W and w0_c l2-projected as in System): an interval
+  between the roots of a convex quadratic; l2_per_robot: one such quadratic per robot,
+  intersected; linf (arms without redundancy): -1 <= (L s d + l0_c)_j <= 1, linear rows;
+- the stage scopes of the paper policies follow Q = m0 (s d_xy - g): ``in_cone`` is the
+  union over contacts of the intervals where K_i Q >= 0, ``outside`` its complement (the
+  2^m intersections of the contacts' complements), ``zero`` the whole ray when Q vanishes
+  on it (g = 0 and d_xy = 0), else nothing.
+
+The rule then decides where a map counts. ``best``: the set at s is non-empty within the
+budget iff some admissible map of the stage is within it (the least norm is <= 1), so the
+stage contributes, for every scope piece p and map c, the interval
+scope_p cap adm_c cap budget_c. ``least_squeeze``: the chosen maps (least total normal
+force n . F, affine in s, among the admissible ones, ties within SQUEEZE_RTOL) only change
+at admissibility ends and where two maps' squeezes cross; between consecutive such events
+(the windows) the tie set is fixed and read off at the window's midpoint, so the stage
+contributes scope_p cap window_j cap adm_c cap budget_c for every tied c.
+
+The set along the ray is the union of these closed intervals (the atoms), and the first
+exit r(d) = sup{s : s' d in A for all s' in [0, s]} is the end of the connected part of
+that union which contains 0: starting from r = max hi over the atoms containing 0, r is
+extended to the largest hi of any atom with lo <= r until it stops growing (at most one
+pass per atom, a few in practice). No atom contains 0: r = 0. Everything is vectorised
+over the directions of a block, as arrays (atoms, n).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pipeline.errors import MechanicsError
+from pipeline.mechanics.policies import ForceMap, Stage
+from pipeline.mechanics.selection import (
+    ADMISSIBLE_TOL,
+    BLOCK,
+    SQUEEZE_RTOL,
+    monomials,
+    quad_coeffs,
+)
+from pipeline.mechanics.system import System
+
+#: relative (and absolute, in units of s) slack with which an atom starting at lo continues
+#: the connected part ending at r (roots of different rows that meet up to rounding)
+JOIN_RTOL = 1e-9
+
+
+@dataclass
+class RayStage:
+    """One stage compiled for rays (shapes: c maps, r rows, k quadratics per map).
+
+    adm_u (c, r, 3), adm_0 (c, r): admissibility rows (unit length, identically vanishing
+    rows zeroed) adm_u . u + adm_0 >= 0. bud_u (c, w, 3), bud_0 (c, w): linear budget rows
+    (linf), w = 0 otherwise. qa (k, c, 6), qb (k, c, 3), qc (k, c): budget quadratics
+    a s^2 + 2 b s + c <= 1 with a = qa . monomials(d), b = qb . d, c = qc (l2: k = 1,
+    l2_per_robot: k = m, linf: k = 0). sq_u (c, 3), sq_0 (c,): squeeze n . F.
+    """
+
+    stage: Stage
+    offset: int
+    adm_u: np.ndarray
+    adm_0: np.ndarray
+    bud_u: np.ndarray
+    bud_0: np.ndarray
+    qa: np.ndarray
+    qb: np.ndarray
+    qc: np.ndarray
+    sq_u: np.ndarray
+    sq_0: np.ndarray
+
+
+def _offset(mp: ForceMap, system: System) -> np.ndarray:
+    return mp.offset if mp.offset is not None else np.zeros(2 * system.m)
+
+
+def _projected(system: System, raw: np.ndarray) -> np.ndarray:
+    """The l2-optimal weighted torques P_i raw_i of raw torques (nw,) or (nw, 3)."""
+    return np.concatenate([system.P[i] @ raw[sl] for i, sl in enumerate(system.slices)])
+
+
+def compile_ray_stage(system: System, stage: Stage, offset: int) -> RayStage:
+    K, _ = system.cone_rows
+    c = len(stage.maps)
+    rows_u, rows_0 = [], []
+    for mp in stage.maps:
+        f0 = _offset(mp, system)
+        g0 = mp.guard0 if mp.guard0 is not None else np.zeros(len(mp.guard))
+        ru = np.vstack([K @ mp.phi, mp.guard])
+        r0 = np.concatenate([K @ f0, g0])
+        nr = np.sqrt(np.sum(ru * ru, axis=1) + r0 * r0)
+        live = nr > 1e-12 * max(1.0, system.m0, float(nr.max(initial=0.0)))
+        scale = np.where(live, nr, 1.0)
+        rows_u.append(np.where(live[:, None], ru / scale[:, None], 0.0))
+        rows_0.append(np.where(live, r0 / scale, 0.0))
+    r = max((len(x) for x in rows_u), default=0)
+    adm_u, adm_0 = np.zeros((c, r, 3)), np.zeros((c, r))
+    for k in range(c):
+        adm_u[k, :len(rows_u[k])] = rows_u[k]
+        adm_0[k, :len(rows_0[k])] = rows_0[k]
+    norm = system.spec.torque_norm
+    nw = system.nw
+    bud_u, bud_0 = np.zeros((c, 0, 3)), np.zeros((c, 0))
+    parts = [[sl] for sl in system.slices] if norm == "l2_per_robot" else [[slice(0, nw)]]
+    k = 0 if norm == "linf" else len(parts)
+    qa, qb, qc = np.zeros((k, c, 6)), np.zeros((k, c, 3)), np.zeros((k, c))
+    if norm == "linf":
+        if any(h.shape[1] for h in system.H):
+            raise MechanicsError("gravity and object velocity with the linf norm and redundant "
+                                 "arms are not supported yet; valid norms here: l2, l2_per_robot")
+        L = np.array([system.T + system.S @ mp.phi for mp in stage.maps]).reshape(c, nw, 3)
+        L0 = np.array([system.w0 + system.S @ _offset(mp, system)
+                       for mp in stage.maps]).reshape(c, nw)
+        bud_u = np.concatenate([-L, L], axis=1)         # 1 - w_j >= 0, 1 + w_j >= 0
+        bud_0 = np.concatenate([1.0 - L0, 1.0 + L0], axis=1)
+    else:
+        for j, mp in enumerate(stage.maps):
+            W = system.torque_map_l2(mp.phi)
+            w0c = _projected(system, system.w0 + system.S @ _offset(mp, system))
+            for i, (sl,) in enumerate(parts):
+                qa[i, j] = quad_coeffs(W[sl].T @ W[sl])
+                qb[i, j] = W[sl].T @ w0c[sl]
+                qc[i, j] = w0c[sl] @ w0c[sl]
+    normals = np.concatenate([ct.normal for ct in system.contacts])
+    sq_u = np.array([normals @ mp.phi for mp in stage.maps]).reshape(c, 3)
+    sq_0 = np.array([normals @ _offset(mp, system) for mp in stage.maps]).reshape(c)
+    return RayStage(stage, offset, adm_u, adm_0, bud_u, bud_0, qa, qb, qc, sq_u, sq_0)
+
+
+def compile_ray_stages(system: System, stages: list[Stage]) -> list[RayStage]:
+    out, off = [], 0
+    for st in stages:
+        out.append(compile_ray_stage(system, st, off))
+        off += len(st.maps)
+    return out
+
+
+# ----------------------------------------------------------------------------- intervals
+
+def linear_interval(alpha: np.ndarray, beta: np.ndarray, *, tol: float = 0.0):
+    """{s >= 0 : alpha_j s + beta_j >= 0 for all j} per column: alpha (..., r, n) and beta
+    broadcastable to it; returns (lo, hi) of shape (..., n), empty as lo > hi. With ``tol``
+    each row is relaxed to (alpha + tol |alpha|) s + beta + tol |beta| >= 0."""
+    if tol:
+        alpha = alpha + tol * np.abs(alpha)
+        beta = beta + tol * np.abs(beta)
+    beta = np.broadcast_to(beta, alpha.shape)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = -beta / alpha
+    lo = np.max(np.where(alpha > 0, ratio, 0.0), axis=-2, initial=0.0)
+    hi = np.min(np.where(alpha < 0, ratio, np.inf), axis=-2, initial=np.inf)
+    dead = np.any((alpha == 0) & (beta < 0), axis=-2)
+    return lo, np.where(dead, -np.inf, hi)
+
+
+def quadratic_interval(a: np.ndarray, b: np.ndarray, c: np.ndarray):
+    """{s >= 0 : a s^2 + 2 b s + c <= 1} for a convex quadratic (a >= 0, b^2 <= a c as for a
+    squared norm |s x + y|^2), elementwise: (lo, hi), empty as lo > hi. Roots in the stable
+    form q = -(b + sign(b) sqrt(disc)), s = q / a and (c - 1) / q."""
+    disc = b * b - a * (c - 1.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        q = -(b + np.copysign(np.sqrt(np.maximum(disc, 0.0)), b))
+        r1, r2 = q / a, (c - 1.0) / q
+    lo, hi = np.fmin(r1, r2), np.fmax(r1, r2)
+    flat = a <= 0.0                                  # then b = 0: all s or none
+    lo = np.where(flat, 0.0, np.maximum(lo, 0.0))
+    hi = np.where(flat, np.where(c <= 1.0, np.inf, -np.inf), hi)
+    return lo, np.where(~flat & (disc < 0.0), -np.inf, hi)
+
+
+def _map_intervals(rs: RayStage, dt: np.ndarray, mono: np.ndarray):
+    """(adm_lo, adm_hi, lo, hi), each (c, n): the admissible interval of every map on the
+    rays dt (3, n) and its part within the budget."""
+    alpha = np.einsum("crk,kn->crn", rs.adm_u, dt)
+    alo, ahi = linear_interval(alpha, rs.adm_0[..., None], tol=ADMISSIBLE_TOL)
+    lo, hi = alo, ahi
+    if rs.bud_u.shape[1]:
+        blo, bhi = linear_interval(np.einsum("crk,kn->crn", rs.bud_u, dt), rs.bud_0[..., None])
+        lo, hi = np.maximum(lo, blo), np.minimum(hi, bhi)
+    for qa, qb, qc in zip(rs.qa, rs.qb, rs.qc):
+        qlo, qhi = quadratic_interval(qa @ mono, qb @ dt, qc[:, None])
+        lo, hi = np.maximum(lo, qlo), np.minimum(hi, qhi)
+    return alo, ahi, lo, hi
+
+
+def _scope_pieces(system: System, scope: str, dt: np.ndarray):
+    """(lo, hi), each (P, n): the pieces of the ray on which the stage's scope holds."""
+    n = dt.shape[1]
+    if scope == "all":
+        return np.zeros((1, n)), np.full((1, n), np.inf)
+    q0 = system.balance_offset("force")
+    zero_ray = (not np.any(q0)) & (np.hypot(dt[0], dt[1]) <= 1e-12 * np.linalg.norm(dt, axis=0))
+    if scope == "zero":
+        return np.zeros((1, n)), np.where(zero_ray, np.inf, -np.inf)[None]
+    K, per = system.force_cone_rows
+    los, his, off = [], [], 0
+    for r in per:                                   # Q(s) = m0 s d_xy + q0 in cone i
+        Kn = K[off:off + r] / np.linalg.norm(K[off:off + r], axis=1)[:, None]
+        lo, hi = linear_interval(system.m0 * (Kn @ dt[:2]), (Kn @ q0)[:, None], tol=ADMISSIBLE_TOL)
+        los.append(lo)
+        his.append(hi)
+        off += r
+    lo, hi = np.array(los), np.array(his)
+    if scope == "outside":                          # complement of the union: 2^m pieces
+        m = len(per)
+        plo, phi = [], []
+        for mask in range(2 ** m):
+            pick = [(mask >> i) & 1 for i in range(m)]
+            # piece [0, lo_i] (pick 0) or [hi_i, inf] (pick 1) of each contact's complement
+            plo.append(np.max([np.where(p, his[i], 0.0) for i, p in enumerate(pick)], axis=0))
+            phi.append(np.min([np.where(p, np.inf, los[i]) for i, p in enumerate(pick)], axis=0))
+        lo, hi = np.maximum(np.array(plo), 0.0), np.array(phi)
+    return lo, np.where(zero_ray[None], -np.inf, hi)
+
+
+def _atoms(system: System, rs: RayStage, dt: np.ndarray, mono: np.ndarray, dnorm: np.ndarray):
+    """(lo, hi, index) of the stage's atoms, (A, n) each (index: global map per atom row)."""
+    c, n = len(rs.stage.maps), dt.shape[1]
+    alo, ahi, lo, hi = _map_intervals(rs, dt, mono)
+    plo, phi = _scope_pieces(system, rs.stage.scope, dt)
+    index = rs.offset + np.arange(c)
+    if rs.stage.rule == "best":
+        out_lo = np.maximum(plo[:, None], lo[None]).reshape(-1, n)
+        out_hi = np.minimum(phi[:, None], hi[None]).reshape(-1, n)
+        return out_lo, out_hi, np.tile(index, plo.shape[0])
+    # least_squeeze: windows between admissibility ends and squeeze crossings
+    su = rs.sq_u @ dt                                               # (c, n)
+    j, k = np.triu_indices(c, 1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cross = -(rs.sq_0[j] - rs.sq_0[k])[:, None] / (su[j] - su[k])
+    ev = np.concatenate([alo, ahi, cross])
+    ev = np.where(np.isfinite(ev) & (ev > 0.0), ev, np.inf)
+    t = np.sort(np.concatenate([np.zeros((1, n)), ev, np.full((1, n), np.inf)]), axis=0)
+    tl, th = t[:-1], t[1:]                                          # (W, n)
+    mid = np.where(np.isfinite(th), 0.5 * (tl + th), 2.0 * tl + 1.0)
+    adm = (alo[:, None] <= mid[None]) & (mid[None] <= ahi[:, None])  # (c, W, n)
+    sq = np.where(adm, su[:, None] * mid[None] + rs.sq_0[:, None, None], np.inf)
+    smin = sq.min(axis=0)
+    stol = SQUEEZE_RTOL * (np.abs(np.where(np.isfinite(smin), smin, 0.0))
+                           + system.m0 * (mid * dnorm + np.linalg.norm(system.gravity)))
+    with np.errstate(invalid="ignore"):
+        tie = adm & (sq <= smin + stol)
+    live = np.isfinite(tl)
+    wlo = np.maximum(tl, 0.0)
+    # atoms (P, W, c, n)
+    a_lo = np.maximum(np.maximum(plo[:, None, None], wlo[None, :, None]), lo[None, None])
+    a_hi = np.minimum(np.minimum(phi[:, None, None], th[None, :, None]), hi[None, None])
+    ok = (tie.transpose(1, 0, 2) & live[:, None])[None]
+    a_hi = np.where(ok, a_hi, -np.inf)
+    P, W = plo.shape[0], tl.shape[0]
+    return a_lo.reshape(-1, n), a_hi.reshape(-1, n), np.tile(index, P * W)
+
+
+def connected_exit(lo: np.ndarray, hi: np.ndarray, index: np.ndarray):
+    """(r, which), (n,) each: the end of the connected part containing 0 of the union of the
+    closed intervals [lo_a, hi_a] (atoms a, arrays (A, n)), and the ``index`` of the atom
+    reaching it (-1 and r = 0 when no atom contains 0)."""
+    n = lo.shape[1]
+    valid = lo <= hi
+    start = valid & (lo <= 0.0)
+    key = np.where(start, hi, -np.inf)
+    a = np.argmax(key, axis=0)
+    held = start.any(axis=0)
+    r = np.where(held, key[a, np.arange(n)], 0.0)
+    which = np.where(held, index[a], -1)
+    for _ in range(lo.shape[0]):
+        reach = r * (1.0 + JOIN_RTOL) + JOIN_RTOL
+        key = np.where(valid & (lo <= reach) & (hi > r), hi, -np.inf)
+        a = np.argmax(key, axis=0)
+        best = key[a, np.arange(n)]
+        grow = (best > r) & (which >= 0)
+        if not grow.any():
+            break
+        r = np.where(grow, best, r)
+        which = np.where(grow, index[a], which)
+    return r, which
+
+
+def first_exit(system: System, stages: list[RayStage], U: np.ndarray):
+    """First-exit radii r (N,) along the rays s U_k (U (N, 3), any length: r in units of
+    s) and the global index (N,) of the map realised at the exit (-1: none at s = 0, r = 0)."""
+    U = np.asarray(U, float)
+    N = U.shape[0]
+    r, which = np.empty(N), np.empty(N, int)
+    for s in range(0, N, BLOCK):
+        dt = np.ascontiguousarray(U[s:s + BLOCK].T)
+        mono = monomials(dt)
+        dnorm = np.sqrt(mono[0] + mono[1] + mono[2])
+        parts = [_atoms(system, rs, dt, mono, dnorm) for rs in stages if rs.stage.maps]
+        lo = np.concatenate([p[0] for p in parts])
+        hi = np.concatenate([p[1] for p in parts])
+        idx = np.concatenate([p[2] for p in parts])
+        r[s:s + BLOCK], which[s:s + BLOCK] = connected_exit(lo, hi, idx)
+    return r, which
+
+
+def hold(system: System, stages: list[RayStage]) -> tuple[float, int]:
+    """(hold torque, global map index) at u = 0: the policy's torque norm there (inf and -1
+    when no map of the stage in scope is admissible). Scope by Q = q0 = -m0 g; admissible:
+    every row adm_0 + tol |adm_0| >= 0; norm: sqrt(max_k qc) (l2 norms), max_j |l0_j| (linf)."""
+    q0 = system.balance_offset("force")
+    K, per = system.force_cone_rows
+    kq = K @ q0
+    incone, off = False, 0
+    for r in per:
+        incone |= bool(kq[off:off + r].min() >= -ADMISSIBLE_TOL * np.linalg.norm(q0))
+        off += r
+    scope = "zero" if not np.any(q0) else ("in_cone" if incone else "outside")
+    for rs in stages:
+        if rs.stage.scope not in ("all", scope) or not rs.stage.maps:
+            continue
+        adm = np.all(rs.adm_0 + ADMISSIBLE_TOL * np.abs(rs.adm_0) >= 0.0, axis=1)
+        if rs.bud_u.shape[1]:
+            nw = rs.bud_0.shape[1] // 2
+            norm = np.max(np.abs(rs.bud_0[:, nw:] - 1.0), axis=1)
+        else:
+            norm = np.sqrt(np.max(rs.qc, axis=0))
+        norm = np.where(adm, norm, np.inf)
+        if rs.stage.rule == "least_squeeze":
+            sq = np.where(adm, rs.sq_0, np.inf)
+            smin = sq.min()
+            stol = SQUEEZE_RTOL * ((abs(smin) if np.isfinite(smin) else 0.0)
+                                   + system.m0 * np.linalg.norm(system.gravity))
+            norm = np.where(sq <= smin + stol, norm, np.inf)
+        k = int(np.argmin(norm))
+        if not np.isfinite(norm[k]):
+            return float("inf"), -1
+        return float(norm[k]), rs.offset + k
+    return float("inf"), -1
