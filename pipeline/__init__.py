@@ -22,8 +22,9 @@ from pipeline.errors import ConfigError, InputError, PipelineError, SingularArmE
 def case_from_dict(d: dict, *, source: str | None = None):
     """Build a :class:`pipeline.mechanics.case.Case` from one system dict.
 
-    ``d`` has the YAML input shape (robots, object, policy, torque_norm, class_b_pusher,
-    class_b_squeeze); missing options take their defaults. Raises ConfigError for bad
+    ``d`` has the YAML input shape (robots, object with its optional velocity, gravity,
+    policy, torque_norm, class_b_pusher, class_b_squeeze); missing options take their
+    defaults. Raises ConfigError for bad
     input (naming the key) and SingularArmError for a singular arm posture.
     """
     from pipeline.config.system import resolve_case

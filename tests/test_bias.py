@@ -459,3 +459,262 @@ def test_reference_runs_every_norm_and_nests(policy, balance, norm):
     for d in S.planar([30.0, 210.0], alpha=0.2):
         r = ref.radius(d)
         assert 0 < r <= force.radius(d) * (1 + 1e-7)
+
+
+# =========================================================================== biased sets (Case)
+
+def _affine(spec):
+    """Per robot (T, w0, S, H) from the closed forms of the reference (not the System)."""
+    return [R.robot_affine(r, gravity=spec.gravity, velocity=spec.object_velocity)
+            for r in spec.robots]
+
+
+def _stacked_l2(maps, u, F):
+    """||w||_2 stacked, with each robot's best null-space motion (least squares)."""
+    out = []
+    for (T, w0, S_, H), f in zip(maps, F):
+        a = T @ u + w0 + S_ @ f
+        out.append(a - H @ np.linalg.lstsq(H, a, rcond=None)[0] if H.shape[1] else a)
+    return float(np.linalg.norm(np.concatenate(out)))
+
+
+def _in_cone(r, f, tol=1e-10):
+    return bool(np.all(S.cone_matrix(r) @ f >= -tol * max(np.linalg.norm(f), 1e-300)))
+
+
+def _edges(r):
+    """The two edge rays of r's cone: the normal turned by +-atan(mu)."""
+    a, h = np.deg2rad(r.normal_deg), np.arctan(r.mu)
+    return [np.array([np.cos(a + s * h), np.sin(a + s * h)]) for s in (1, -1)]
+
+
+def _paper_norm(spec, maps, u):
+    """The paper policies' torque norm at u, rules written out with Q = m0 (a - g)
+    (method.md section 5 with m0 a replaced by Q): Q = 0 -> no force; Q in some cone ->
+    one robot applies Q (least norm); else class_B: the pusher i applies Q + lam e on an edge
+    of its cone (e from p_i to p_j, -e in C_j, lam >= 0, n_i . Q >= 0), the other -lam e
+    (least norm); class_C: both forces on cone edges summing to Q (least total normal force,
+    then least norm). inf where no rule applies."""
+    r1, r2 = spec.robots
+    Q = spec.object_mass * (np.asarray(u[:2]) - np.asarray(spec.gravity))
+    z = np.zeros(2)
+    if not np.any(Q):
+        return _stacked_l2(maps, u, [z, z])
+    inside = [[Q, z], [z, Q]]
+    cand = [_stacked_l2(maps, u, F) for i, F in enumerate(inside) if _in_cone(spec.robots[i], Q)]
+    if cand:
+        return min(cand)
+    best = np.inf
+    if spec.policy == "class_B":
+        for i in (0, 1):
+            ri, rj = spec.robots[i], spec.robots[1 - i]
+            e = np.subtract(rj.point, ri.point)
+            e = e / np.linalg.norm(e)
+            if not _in_cone(rj, -e) or S.normal_vec(ri) @ Q < 0:
+                continue
+            for k in S.cone_matrix(ri)[:2]:
+                if k @ e <= 1e-12:
+                    continue
+                lam = -(k @ Q) / (k @ e)
+                fi, fj = Q + lam * e, -lam * e
+                if lam >= 0 and _in_cone(ri, fi) and _in_cone(rj, fj):
+                    best = min(best, _stacked_l2(maps, u, [fi, fj] if i == 0 else [fj, fi]))
+        return best
+    found = []
+    for e1 in _edges(r1):
+        for e2 in _edges(r2):
+            a = np.linalg.solve(np.column_stack([e1, e2]), Q)
+            if np.all(a >= -1e-10 * np.linalg.norm(Q)):
+                F = [a[0] * e1, a[1] * e2]
+                found.append((S.normal_vec(r1) @ F[0] + S.normal_vec(r2) @ F[1],
+                              _stacked_l2(maps, u, F)))
+    if found:
+        smin = min(f[0] for f in found)
+        best = min(n for s, n in found if s <= smin + 1e-9 * (abs(smin) + np.linalg.norm(Q)))
+    return best
+
+
+def _squeeze_norm(spec, maps, u):
+    """min_squeeze at u by two conic programs (cvxpy + Clarabel): the least total normal
+    force over the balancing cone forces (balance of the spec), then the least stacked l2
+    torque norm among those within 1e-7 of it (the solver's accuracy). inf if nothing
+    balances."""
+    import cvxpy as cp
+    F = [cp.Variable(2) for _ in spec.robots]
+    cons = [sum(F) == spec.object_mass * (np.asarray(u[:2]) - np.asarray(spec.gravity))]
+    if spec.balance == "wrench":
+        cons.append(sum(r.point[0] * f[1] - r.point[1] * f[0] for r, f in zip(spec.robots, F))
+                    == spec.object_inertia * u[2])
+    cons += [S.cone_matrix(r) @ f >= 0 for r, f in zip(spec.robots, F)]
+    sq = sum(S.normal_vec(r) @ f for r, f in zip(spec.robots, F))
+    lp = cp.Problem(cp.Minimize(sq), cons)
+    lp.solve(solver="CLARABEL")
+    if lp.status == "infeasible":
+        return np.inf
+    W = []
+    for (T, w0, S_, H), f in zip(maps, F):
+        w = T @ u + w0 + S_ @ f
+        W.append(w + H @ cp.Variable(H.shape[1]) if H.shape[1] else w)
+    qp = cp.Problem(cp.Minimize(cp.norm(cp.hstack(W), 2)),
+                    cons + [sq <= lp.value + 1e-7 * (abs(lp.value) + 1.0)])
+    qp.solve(solver="CLARABEL")
+    assert qp.status in ("optimal", "optimal_inaccurate"), qp.status
+    return float(qp.value)
+
+
+def _brute_exit(norm_at, d, s_max, n=400, iters=45):
+    """First s along d where norm_at(s d) > 1: dense sampling on [0, s_max], then bisection
+    between the last good and the first bad sample. 0 if s = 0 is already out."""
+    grid = np.linspace(0.0, s_max, n + 1)
+    if norm_at(0.0 * d) > 1:
+        return 0.0
+    for a, b in zip(grid[:-1], grid[1:]):
+        if norm_at(b * d) > 1:
+            for _ in range(iters):
+                mid = 0.5 * (a + b)
+                a, b = (mid, b) if norm_at(mid * d) <= 1 else (a, mid)
+            return a
+    raise AssertionError("no exit below s_max")
+
+
+def _vertical(spec, *, g=(0.0, -G0), v=(0.1, -0.2, 0.4), mass=0.3, tmax=None):
+    spec = replace(spec, gravity=tuple(g), object_velocity=tuple(v), object_mass=mass)
+    if tmax is not None:
+        spec = replace(spec, robots=tuple(replace(r, torque_limit=tuple(tmax[:len(r.length)]))
+                                          for r in spec.robots))
+    return spec
+
+
+@pytest.mark.parametrize("make", [S.case_I_spec, S.case_II_spec])
+@pytest.mark.parametrize("policy, balance", [("optimal_force", "force"),
+                                             ("optimal_wrench", "wrench")])
+def test_biased_exact_l2_matches_conic_reference(make, policy, balance):
+    """optimal_force / optimal_wrench under l2 with gravity and spin: hold torque and first
+    exit against the cvxpy + Clarabel programs of tests/bias_reference.py."""
+    spec = _vertical(make(0.5, 0.5, policy=policy), tmax=(20.0, 15.0, 10.0))
+    case, ref = Case(spec), R.BiasReference(spec, balance=balance, norm="l2")
+    assert case.hold_torque == pytest.approx(ref.hold_torque(), rel=1e-6)
+    dirs = np.vstack([S.unit_dirs(np.random.default_rng(5), 6), S.planar([0, 90, 180, 270]),
+                      [[0, 0, 1.0], [0, 0, -1.0]]])
+    got = case.radius(dirs)
+    want = [ref.radius(d) for d in dirs]
+    np.testing.assert_allclose(got, want, rtol=1e-6)
+    assert case.radius(2.0 * dirs[:1])[0] == pytest.approx(ref.radius(2.0 * dirs[0]), rel=1e-6)
+
+
+@settings(max_examples=12, deadline=None)
+@given(seed=st.integers(0, 2 ** 32 - 1), g=vec(2, 3.0), v=vec(3, 0.6),
+       policy=st.sampled_from(["optimal_force", "optimal_wrench"]))
+def test_biased_exact_l2_random_systems_match_reference(seed, g, v, policy):
+    """Random systems, gravity vectors and twists: Case's hold torque and first exits are the
+    conic programs' (cases that cannot hold: both say so and every radius is 0)."""
+    rng = np.random.default_rng(seed)
+    spec = replace(S.random_spec(rng, policy=policy), gravity=tuple(g), object_velocity=tuple(v))
+    spec = replace(spec, object_mass=0.2)
+    balance = "force" if policy == "optimal_force" else "wrench"
+    case, ref = Case(spec), R.BiasReference(spec, balance=balance, norm="l2")
+    hold = ref.hold_torque()
+    if not np.isfinite(hold):
+        assert case.hold_torque == np.inf
+        return
+    assume(abs(hold - 1.0) > 1e-4)
+    assert case.hold_torque == pytest.approx(hold, rel=1e-5, abs=1e-9)
+    dirs = S.unit_dirs(rng, 4)
+    got = case.radius(dirs)
+    want = np.array([ref.radius(d) for d in dirs])
+    np.testing.assert_allclose(got, want, rtol=2e-5, atol=1e-9)
+    assert case.cannot_hold == (hold > 1)
+
+
+@pytest.mark.parametrize("policy", ["class_B", "class_C"])
+@pytest.mark.parametrize("g", [(0.0, -G0), (3.0, -8.0), (0.0, 0.0)])
+def test_biased_paper_policies_first_exit_by_brute_force(policy, g):
+    """class_B / class_C with gravity and spin: the hold torque is the written-out rules'
+    norm at 0, and the first exit is where the rules' norm along s d first exceeds 1 (dense
+    sampling and bisection)."""
+    spec = _vertical(S.case_I_spec(0.5, 0.5, policy=policy), g=g, tmax=(20.0, 15.0))
+    maps = _affine(spec)
+    case = Case(spec)
+    norm_at = lambda u: _paper_norm(spec, maps, u)
+    assert case.hold_torque == pytest.approx(norm_at(np.zeros(3)), rel=1e-9)
+    dirs = np.vstack([S.planar([10.0, 75.0, 160.0, 250.0, 300.0], alpha=0.4),
+                      S.planar([45.0, 200.0])])
+    got = case.radius(dirs)
+    for d, r in zip(dirs, got):
+        assert r == pytest.approx(_brute_exit(norm_at, d, 2.0 * r + 1.0), rel=1e-7, abs=1e-9)
+
+
+@pytest.mark.parametrize("g", [(0.0, -G0), (2.0, -6.0)])
+def test_biased_min_squeeze_first_exit_by_brute_force(g):
+    """min_squeeze (wrench balance) with gravity and spin on case II (a null space): first
+    exit of the two-program rule (least squeeze, then least torque) by sampling and
+    bisection, hold torque at 0."""
+    spec = _vertical(S.case_II_spec(0.5, 0.5, policy="min_squeeze"), g=g, tmax=(20.0, 15.0, 10.0))
+    maps = _affine(spec)
+    case = Case(spec)
+    norm_at = lambda u: _squeeze_norm(spec, maps, u)
+    assert case.hold_torque == pytest.approx(norm_at(np.zeros(3)), rel=1e-6)
+    for d, r in zip(S.planar([30.0, 210.0], alpha=0.3), case.radius(S.planar([30.0, 210.0], alpha=0.3))):
+        assert r == pytest.approx(_brute_exit(norm_at, d, 2.0 * r + 1.0, n=60, iters=30),
+                                  rel=1e-5)
+
+
+@pytest.mark.parametrize("mus", [(0.5, 0.5), (0.3, 0.7)])
+def test_static_hand_case_through_case(mus):
+    """Object of weight m0 g0 held by the two opposed horizontal contacts of case I: class C
+    puts both forces on the upper cone edges with the least squeeze, normal force
+    N = m0 g0 / (mu_1 + mu_2) each, f_1 = (N, mu_1 N), f_2 = (-N, mu_2 N); its hold torque is
+    ||(G_i + J_i^T f_i) / taumax_i|| by hand; optimal_force's is the brute-force minimum. The
+    hold is feasible or not as the limits allow: cannot_hold with weak arms."""
+    base = _vertical(S.case_I_spec(*mus, policy="class_C"), v=(0, 0, 0), tmax=(20.0, 15.0))
+    m0, N = base.object_mass, base.object_mass * G0 / sum(mus)
+    F = [np.array([N, mus[0] * N]), np.array([-N, mus[1] * N])]
+    want = np.linalg.norm(np.concatenate([
+        (R.gravity_torque(r, (0.0, -G0)) + S.jacobian(r.length, np.deg2rad(r.q_deg)).T @ f)
+        / np.asarray(r.torque_limit) for r, f in zip(base.robots, F)]))
+    case = Case(base)
+    assert case.hold_torque == pytest.approx(want, rel=1e-10)
+    assert not case.cannot_hold and case.radius([[1.0, 0, 0]])[0] > 0
+    opt = Case(replace(base, policy="optimal_force"))
+    assert opt.hold_torque == pytest.approx(_hand_hold(replace(base, policy="optimal_force")), rel=1e-6)
+    assert opt.hold_torque <= case.hold_torque * (1 + 1e-12)
+    scale = 0.9 * want                                   # limits too weak: hold torque > 1
+    weak = replace(base, robots=tuple(replace(r, torque_limit=tuple(np.multiply(r.torque_limit, scale)))
+                                      for r in base.robots))
+    wk = Case(weak)
+    assert wk.hold_torque == pytest.approx(want / scale, rel=1e-10) and wk.cannot_hold
+    assert m0 > 0
+
+
+def test_cannot_hold_gives_zero_set_and_no_nan():
+    """A heavy object on weak arms: hold torque > 1, every radius 0, area and volume 0, and
+    the boundary rows carry no NaN."""
+    spec = _vertical(S.case_I_spec(policy="class_B"), mass=30.0, tmax=(1.0, 1.0))
+    case = Case(spec)
+    assert case.hold_torque > 1 and case.cannot_hold
+    dirs = S.unit_dirs(np.random.default_rng(0), 50)
+    np.testing.assert_array_equal(case.radius(dirs), 0.0)
+    s = case.summary()
+    assert s["area"] == 0 and s["volume"] == 0 and s["alpha_max"] == 0 and s["r_max"] == 0
+    assert not any(np.isnan(v) for v in s.values())
+    b = case.boundary(dirs)
+    for arr in (b.radius, b.point, b.forces, b.torques, b.internal):
+        assert np.all(np.isfinite(arr))
+
+
+@pytest.mark.parametrize("policy", ["class_B", "class_C", "optimal_force", "optimal_wrench",
+                                    "min_squeeze"])
+def test_zero_bias_keys_give_exactly_todays_case(policy):
+    """gravity [0, 0] and velocity [0, 0, 0] written in the config: the very numbers of a spec
+    without the keys (hold torque 0)."""
+    from pipeline import case_from_dict
+    d = S.case_I_dict(policy=policy)
+    plain = case_from_dict(d)
+    zero = case_from_dict({**d, "gravity": [0.0, 0.0],
+                           "object": {"mass": 1.0, "inertia": 1 / 6, "velocity": [0.0, 0.0, 0.0]}})
+    plain2 = case_from_dict({**d, "object": {"mass": 1.0, "inertia": 1 / 6}})
+    dirs = S.unit_dirs(np.random.default_rng(2), 200)
+    np.testing.assert_array_equal(zero.radius(dirs), plain2.radius(dirs))
+    assert zero.summary(volume=False) == plain2.summary(volume=False)
+    assert zero.hold_torque == 0.0 and plain.hold_torque == 0.0
+    assert [p.area for p in zero.pieces()] == [p.area for p in plain2.pieces()]
