@@ -2,7 +2,7 @@
 
 Nothing here calls the project's mechanics: the arm quantities are hand-written closed forms
 (on top of the textbook kinematics of ``tests/systems.py``) and the sets are conic programs
-(cvxpy + Clarabel) written from first principles (method-bias-spatial.md section 1).
+(cvxpy + Clarabel) written from first principles (docs/method.md section 10).
 
 Planar arm, absolute angles th_k = q_1 + ... + q_k, link rates w_k = qd_1 + ... + qd_k,
 e(th) = (cos th, sin th), e'(th) = (-sin th, cos th):

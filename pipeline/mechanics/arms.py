@@ -8,7 +8,7 @@ centre. The base is translated so that the tip of the last link lies on the cont
 Pinocchio gives the joint-space mass matrix M(q) (CRBA) and the tip Jacobian J(q)
 (LOCAL_WORLD_ALIGNED frame, rows x and y), so the same code can later load URDF arms.
 
-Bias terms (method-bias-spatial.md section 1), when the object moves or gravity acts:
+Bias terms (docs/method.md section 10), when the object moves or gravity acts:
 :func:`point_velocity` and :func:`point_bias_acceleration` give the velocity and the
 velocity-dependent acceleration of the object point a tip sticks to, :func:`arm_bias` the
 arm's minimum-norm joint velocity qd, its bias torque h(q, qd) = C(q, qd) qd + G(q) and the
@@ -128,7 +128,7 @@ def point_bias_acceleration(point, twist) -> np.ndarray:
     """Velocity-dependent acceleration omega x (omega x r) of the body point r, m/s^2.
 
     The point's acceleration is a + alpha x r + omega x (omega x r); this is its last term
-    (c_i of method-bias-spatial.md). Planar: -omega^2 r, point (2,), twist (3,) -> (2,).
+    (c_i of docs/method.md section 10). Planar: -omega^2 r, point (2,), twist (3,) -> (2,).
     Spatial: point (3,), twist (6,) -> (3,).
     """
     point = np.asarray(point, float)

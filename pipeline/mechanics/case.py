@@ -7,7 +7,7 @@ units), the boundary details, the pieces and region arcs of the alpha = 0 sectio
 areas, the section's area, the 3-D volume and the radii along +-alpha.
 
 Without bias terms every policy's norm at s d is s times its norm at d, so r(d) = 1 / norm(d)
-(:meth:`Case.radius`). With gravity or motion (docs/method.md, "Gravity and motion") r(d)
+(:meth:`Case.radius`). With gravity or motion (docs/method.md section 10) r(d)
 is the first exit sup{s >= 0 : s' d in A for all s' in [0, s]}, not homogeneous; for the
 linear-map policies it is computed in closed form along each ray (first_exit.py). Then the
 hold torque (the policy's torque norm at u = 0) may exceed 1: the case cannot hold its

@@ -1,5 +1,5 @@
-"""First exit along rays for the linear-map policies with bias terms (docs/method.md,
-"Gravity and motion").
+"""First exit along rays for the linear-map policies with bias terms (docs/method.md
+section 10).
 
 With gravity or motion every force map of a policy (policies.py) is affine,
 F = phi u + f0, with affine guards, and the torques are affine, w = T u + w0 + S F. Along a

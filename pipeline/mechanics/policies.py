@@ -33,7 +33,7 @@ QP optimum), and ``min_squeeze`` = the same wrench-balance maps with rule ``leas
 (an LP face's torque-least point is one of these candidates). The other exact policies
 (``linf``, ``l2_per_robot``) are not a finite set of maps: exact/.
 
-Bias terms (gravity, motion; docs/method.md "Gravity and motion"): with E F = b u + b0 and
+Bias terms (gravity, motion; docs/method.md section 10): with E F = b u + b0 and
 w = T u + w0 + S F every map is affine, F = phi u + f0, with guards guard @ u + guard0 >= 0:
 the paper classes follow the object force Q = L u + q0, q0 = -m0 g, in place of Q_lin, and
 the active-set maps take f0 from the same KKT system with b0 and w0 on the right. Without

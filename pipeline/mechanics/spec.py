@@ -88,8 +88,8 @@ class CaseSpec:
 
     @property
     def has_bias(self) -> bool:
-        """Whether gravity or the object's velocity is non-zero (method-bias-spatial.md
-        section 1): the torques are then affine, not linear, in u."""
+        """Whether gravity or the object's velocity is non-zero (docs/method.md
+        section 10): the torques are then affine, not linear, in u."""
         return any(self.gravity) or any(self.object_velocity)
 
     @property

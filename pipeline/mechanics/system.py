@@ -18,7 +18,7 @@ The balance E F = b u + b0 (:meth:`System.balance_matrix`, :meth:`System.balance
 solved once for all directions: F = F0 u + N lam (:func:`parametrise`), the form every policy
 and exact solver starts from.
 
-Bias terms (docs/method.md, "Gravity and motion"): with gravity g and the object's twist
+Bias terms (docs/method.md section 10): with gravity g and the object's twist
 (v, omega), robot i's joints move with qd_i = J_i^+ (v + omega x p_i), its tip
 acceleration is B_i u + c_i with c_i = omega x (omega x p_i) (planar -omega^2 p_i), and
 

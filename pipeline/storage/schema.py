@@ -10,7 +10,7 @@ from __future__ import annotations
 import pyarrow as pa
 
 #: version of the layout and columns below (hashed into every case id: changing it changes them)
-SCHEMA_VERSION = "1"
+SCHEMA_VERSION = "2"
 #: ``format`` of the manifest
 FORMAT = "pipeline-dataset"
 #: the tables of a dataset, each a directory ``<table>.parquet`` of part files
@@ -50,7 +50,7 @@ CASE_FIELDS = [
     ("class_b_squeeze", _STR), ("mu", _LIST), ("n_robots", pa.int32()), ("status", _STR),
     ("message", _STR), ("area", _F64), ("area_error", _F64), ("volume", _F64),
     ("volume_error", _F64), ("alpha_max", _F64), ("alpha_min", _F64), ("r_min", _F64),
-    ("r_max", _F64),
+    ("r_max", _F64), ("hold_torque", _F64),
 ]
 #: the last column of ``cases``: the resolved case as JSON
 CASE_JSON = "case"
@@ -58,7 +58,7 @@ CASE_JSON = "case"
 CASE_FIXED_COLUMNS = tuple(name for name, _ in CASE_FIELDS) + (CASE_JSON,)
 #: the summary numbers of a case (cases columns, null for a failed case)
 SUMMARY_KEYS = ("area", "area_error", "volume", "volume_error", "alpha_max", "alpha_min",
-                "r_min", "r_max")
+                "r_min", "r_max", "hold_torque")
 REGIONS_SCHEMA = pa.schema([
     ("case_id", _STR), ("piece", pa.int32()), ("region", _STR), ("theta_start_deg", _F64),
     ("theta_end_deg", _F64), ("klass", _STR), ("pusher", _STR), ("area", _F64),

@@ -5,8 +5,10 @@
 - Workers (:func:`run_batch`) compute a batch's boundary and regions tables and a small
   outcome per case; the parent writes each batch as it arrives (one part per table) and holds
   no more than the results in flight (``Parallel(return_as="generator_unordered")``).
-- A case's status: ``ok``; ``infeasible`` when it computes but its area is 0 and its volume 0
-  or not sampled; ``singular`` for :class:`~pipeline.errors.SingularArmError`; ``error`` for
+- A case's status: ``ok``; ``cannot_hold`` when its hold torque (the policy's torque norm at
+  u = 0, with gravity or motion) exceeds 1: every radius, the area and the volume are 0;
+  ``infeasible`` when it computes but its area is 0 and its volume 0 or not sampled;
+  ``singular`` for :class:`~pipeline.errors.SingularArmError`; ``error`` for
   any other exception (message = exception text). Failed cases (singular, error) get a cases
   row with null numbers and no boundary or regions rows.
 - Resume: batches whose parts exist are skipped; see :mod:`pipeline.storage.parquet`.
@@ -146,7 +148,10 @@ def _summary(case: SweepCase, *, spatial: bool) -> dict:
 
 
 def _status(summary: dict) -> str:
-    """``infeasible`` when the set is empty wherever sampled (area 0, volume 0 or absent)."""
+    """``cannot_hold`` when the hold torque exceeds 1, ``infeasible`` when the set is empty
+    wherever sampled (area 0, volume 0 or absent), else ``ok``."""
+    if (summary.get("hold_torque") or 0.0) > 1.0:
+        return "cannot_hold"
     empty = summary.get("area") == 0 and summary.get("volume") in (0, None)
     return "infeasible" if empty else "ok"
 
