@@ -602,8 +602,14 @@ def test_biased_exact_l2_matches_conic_reference(make, policy, balance):
     assert case.radius(2.0 * dirs[:1])[0] == pytest.approx(ref.radius(2.0 * dirs[0]), rel=1e-6)
 
 
+#: a bias component: 0 or at least 0.05 in size (the reference's absolute tolerances, 1e-11,
+#: cannot tell a weight of 1e-56 N from none; whether it can be held does not depend on its size)
+component = lambda lim: st.one_of(st.just(0.0), st.floats(0.05, lim), st.floats(-lim, -0.05))
+
+
 @settings(max_examples=12, deadline=None)
-@given(seed=st.integers(0, 2 ** 32 - 1), g=vec(2, 3.0), v=vec(3, 0.6),
+@given(seed=st.integers(0, 2 ** 32 - 1), g=st.tuples(component(3.0), component(3.0)),
+       v=st.tuples(component(0.6), component(0.6), component(0.6)),
        policy=st.sampled_from(["optimal_force", "optimal_wrench"]))
 def test_biased_exact_l2_random_systems_match_reference(seed, g, v, policy):
     """Random systems, gravity vectors and twists: Case's hold torque and first exits are the

@@ -131,11 +131,12 @@ class Case:
         return self._hold > 1.0
 
     # ----- per direction ---------------------------------------------------------------
-    def _exit(self, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Biased cases: (first-exit radius (N,), global map index at the exit (N,), -1: none)."""
+    def _exit(self, U: np.ndarray, *, with_index: bool = True):
+        """Biased cases: (first-exit radius (N,), global map index at the exit (N,), -1:
+        none; None unless ``with_index``)."""
         if self.cannot_hold:
             return np.zeros(U.shape[0]), np.full(U.shape[0], -1)
-        return first_exit.first_exit(self.system, self._rays, U)
+        return first_exit.first_exit(self.system, self._rays, U, with_index=with_index)
 
     def _exit_selection(self, U: np.ndarray, *, details: bool) -> selection.Selection:
         """Biased cases: the Selection at the exit points r d: norm = 1 / r, forces and
@@ -190,7 +191,7 @@ class Case:
             U = np.atleast_2d(np.asarray(directions, float))
             if U.ndim != 2 or U.shape[1] != 3:
                 raise ValueError(f"directions must have shape (N, 3), got {U.shape}")
-            return self._exit(U)[0]
+            return self._exit(U, with_index=False)[0]
         sel = self._select(directions, details=False, with_index=False)
         with np.errstate(divide="ignore"):
             return 1.0 / sel.norm                  # norm inf (inadmissible) -> radius 0

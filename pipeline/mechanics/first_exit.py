@@ -7,7 +7,8 @@ ray u = s d (s >= 0, d fixed) everything a map needs is then closed form in s:
 
 - admissibility (cone rows K F >= 0 and guards): linear inequalities alpha s + beta >= 0,
   with alpha = row_u . d, beta = row_0; so an interval [lo, hi] of s (possibly empty);
-  ADMISSIBLE_TOL enters as alpha + tol |alpha|, beta + tol |beta| (rows of unit length);
+  with rows of unit length (row_u, row_0), ADMISSIBLE_TOL relaxes them to
+  alpha s + beta >= -tol (s |d| + |K_j| |f0|), as the homogeneous rows a . u >= -tol |u|;
 - torque budget: l2, ||W s d + w0_c||^2 = a s^2 + 2 b s + c <= 1 (a = |W d|^2,
   b = (W d) . w0_c, c = |w0_c|^2, W and w0_c l2-projected as in System): an interval
   between the roots of a convex quadratic; l2_per_robot: one such quadratic per robot,
@@ -60,7 +61,9 @@ class RayStage:
     """One stage compiled for rays (shapes: c maps, r rows, k quadratics per map).
 
     adm_u (c, r, 3), adm_0 (c, r): admissibility rows (unit length, identically vanishing
-    rows zeroed) adm_u . u + adm_0 >= 0. bud_u (c, w, 3), bud_0 (c, w): linear budget rows
+    rows zeroed) adm_u . u + adm_0 >= 0; adm_tol = adm_0 relaxed by ADMISSIBLE_TOL times the
+    size of the constant (|K_j| |f0| for cone rows: K_j f0 may be a rounded 0); adm_hold, adm_fail
+    the same rows from :func:`split_rows` (bud_hold, bud_fail likewise, None without). bud_u (c, w, 3), bud_0 (c, w): linear budget rows
     (linf), w = 0 otherwise. qa (k, c, 6), qb (k, c, 3), qc (k, c): budget quadratics
     a s^2 + 2 b s + c <= 1 with a = qa . monomials(d), b = qb . d, c = qc (l2: k = 1,
     l2_per_robot: k = m, linf: k = 0). sq_u (c, 3), sq_0 (c,): squeeze n . F.
@@ -70,8 +73,13 @@ class RayStage:
     offset: int
     adm_u: np.ndarray
     adm_0: np.ndarray
+    adm_tol: np.ndarray
+    adm_hold: np.ndarray
+    adm_fail: np.ndarray
     bud_u: np.ndarray
     bud_0: np.ndarray
+    bud_hold: np.ndarray | None
+    bud_fail: np.ndarray | None
     qa: np.ndarray
     qb: np.ndarray
     qc: np.ndarray
@@ -91,22 +99,26 @@ def _projected(system: System, raw: np.ndarray) -> np.ndarray:
 def compile_ray_stage(system: System, stage: Stage, offset: int) -> RayStage:
     K, _ = system.cone_rows
     c = len(stage.maps)
-    rows_u, rows_0 = [], []
+    rows_u, rows_0, rows_s = [], [], []
     for mp in stage.maps:
         f0 = _offset(mp, system)
         g0 = mp.guard0 if mp.guard0 is not None else np.zeros(len(mp.guard))
         ru = np.vstack([K @ mp.phi, mp.guard])
         r0 = np.concatenate([K @ f0, g0])
+        # the size of each constant: |K_j| |f0| for cone rows (K_j f0 may be rounding of 0)
+        size = np.concatenate([np.linalg.norm(K, axis=1) * np.linalg.norm(f0), np.abs(g0)])
         nr = np.sqrt(np.sum(ru * ru, axis=1) + r0 * r0)
         live = nr > 1e-12 * max(1.0, system.m0, float(nr.max(initial=0.0)))
         scale = np.where(live, nr, 1.0)
         rows_u.append(np.where(live[:, None], ru / scale[:, None], 0.0))
         rows_0.append(np.where(live, r0 / scale, 0.0))
+        rows_s.append(np.where(live, np.maximum(size, np.abs(r0)) / scale, 0.0))
     r = max((len(x) for x in rows_u), default=0)
-    adm_u, adm_0 = np.zeros((c, r, 3)), np.zeros((c, r))
+    adm_u, adm_0, adm_s = np.zeros((c, r, 3)), np.zeros((c, r)), np.zeros((c, r))
     for k in range(c):
         adm_u[k, :len(rows_u[k])] = rows_u[k]
         adm_0[k, :len(rows_0[k])] = rows_0[k]
+        adm_s[k, :len(rows_s[k])] = rows_s[k]
     norm = system.spec.torque_norm
     nw = system.nw
     bud_u, bud_0 = np.zeros((c, 0, 3)), np.zeros((c, 0))
@@ -133,7 +145,11 @@ def compile_ray_stage(system: System, stage: Stage, offset: int) -> RayStage:
     normals = np.concatenate([ct.normal for ct in system.contacts])
     sq_u = np.array([normals @ mp.phi for mp in stage.maps]).reshape(c, 3)
     sq_0 = np.array([normals @ _offset(mp, system) for mp in stage.maps]).reshape(c)
-    return RayStage(stage, offset, adm_u, adm_0, bud_u, bud_0, qa, qb, qc, sq_u, sq_0)
+    adm_tol = adm_0 + ADMISSIBLE_TOL * adm_s
+    adm_hold, adm_fail = split_rows(adm_u, adm_tol, tol=ADMISSIBLE_TOL)
+    bud_hold, bud_fail = split_rows(bud_u, bud_0, tol=0.0) if bud_u.shape[1] else (None, None)
+    return RayStage(stage, offset, adm_u, adm_0, adm_tol, adm_hold, adm_fail, bud_u, bud_0,
+                    bud_hold, bud_fail, qa, qb, qc, sq_u, sq_0)
 
 
 def compile_ray_stages(system: System, stages: list[Stage]) -> list[RayStage]:
@@ -146,20 +162,48 @@ def compile_ray_stages(system: System, stages: list[Stage]) -> list[RayStage]:
 
 # ----------------------------------------------------------------------------- intervals
 
-def linear_interval(alpha: np.ndarray, beta: np.ndarray, *, tol: float = 0.0):
-    """{s >= 0 : alpha_j s + beta_j >= 0 for all j} per column: alpha (..., r, n) and beta
-    broadcastable to it; returns (lo, hi) of shape (..., n), empty as lo > hi. With ``tol``
-    each row is relaxed to (alpha + tol |alpha|) s + beta + tol |beta| >= 0."""
-    if tol:
-        alpha = alpha + tol * np.abs(alpha)
-        beta = beta + tol * np.abs(beta)
-    beta = np.broadcast_to(beta, alpha.shape)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ratio = -beta / alpha
-    lo = np.max(np.where(alpha > 0, ratio, 0.0), axis=-2, initial=0.0)
-    hi = np.min(np.where(alpha < 0, ratio, np.inf), axis=-2, initial=np.inf)
-    dead = np.any((alpha == 0) & (beta < 0), axis=-2)
-    return lo, np.where(dead, -np.inf, hi)
+#: the |u| coefficient of the padding row of the failing rows: lo = 1 / (PAD |d|) < 1e-290
+#: is read as 0 (a finite stand-in for inf keeps the products free of inf * 0)
+PAD = 1e300
+
+
+def split_rows(rows_u: np.ndarray, rows_0: np.ndarray, *, tol: float):
+    """Rows alpha . u + tol |u| + beta' >= 0 (rows_u (c, r, 3), beta' = rows_0 (c, r), the
+    caller's relaxed constants), prepared for :func:`ray_interval` as
+    (hold (c, rh, 4), fail (c, rf, 4)): the rows that hold at u = 0 (beta' >= 0) scaled by
+    -1 / beta', the others by 1 / -beta', each with the coefficient of |u| as a 4th column;
+    padded so that every map has at least one row of each kind (a zero row; a row
+    (0, 0, 0, PAD), whose v = PAD |d| gives lo = 0)."""
+    c, r = rows_0.shape
+    b = rows_0
+    full = np.concatenate([rows_u, np.full((c, r, 1), tol)], axis=2)       # (c, r, 4)
+    hold = b >= 0.0
+    rh = int(hold.sum(axis=1).max(initial=0)) + 1
+    rf = int((~hold).sum(axis=1).max(initial=0)) + 1
+    H, F = np.zeros((c, rh, 4)), np.zeros((c, rf, 4))
+    F[..., 3] = PAD
+    for k in range(c):
+        h = hold[k]
+        bh = np.maximum(b[k, h], 1e-300)                 # beta' = 0: the row binds at once
+        H[k, :h.sum()] = -full[k, h] / bh[:, None]
+        F[k, :(~h).sum()] = full[k, ~h] / -b[k, ~h][:, None]
+    return H, F
+
+
+def ray_interval(H: np.ndarray, F: np.ndarray, d4: np.ndarray):
+    """{s >= 0 : every row holds at s d} per map and ray, (lo, hi) each (c, n), empty as
+    lo > hi; d4 = (d, |d|) of the rays, (4, n). A row holding at 0 ends the interval at
+    s = 1 / v where v = -alpha' / beta' > 0; a failing row starts it at 1 / v where
+    v = alpha' / -beta' > 0, and never (lo = inf) where v <= 0. So hi = 1 / max v over the
+    holding rows and lo = 1 / min v over the failing ones: one product per row kind."""
+    c = H.shape[0]
+    with np.errstate(divide="ignore"):
+        vh = (H.reshape(-1, 4) @ d4).reshape(c, H.shape[1], -1).max(axis=1)
+        hi = 1.0 / vh                                    # vh >= 0 (the zero row): 1/0 = inf
+        vf = (F.reshape(-1, 4) @ d4).reshape(c, F.shape[1], -1).min(axis=1)
+        lo = np.where(vf > 0.0, 1.0 / vf, np.inf)
+    lo[lo < 1e-290] = 0.0
+    return lo, hi
 
 
 def quadratic_interval(a: np.ndarray, b: np.ndarray, c: np.ndarray):
@@ -177,39 +221,39 @@ def quadratic_interval(a: np.ndarray, b: np.ndarray, c: np.ndarray):
     return lo, np.where(~flat & (disc < 0.0), -np.inf, hi)
 
 
-def _map_intervals(rs: RayStage, dt: np.ndarray, mono: np.ndarray):
+def _map_intervals(rs: RayStage, d4: np.ndarray, mono: np.ndarray):
     """(adm_lo, adm_hi, lo, hi), each (c, n): the admissible interval of every map on the
-    rays dt (3, n) and its part within the budget."""
-    alpha = np.einsum("crk,kn->crn", rs.adm_u, dt)
-    alo, ahi = linear_interval(alpha, rs.adm_0[..., None], tol=ADMISSIBLE_TOL)
+    rays d4 = (d, |d|) (4, n) and its part within the budget."""
+    alo, ahi = ray_interval(rs.adm_hold, rs.adm_fail, d4)
     lo, hi = alo, ahi
-    if rs.bud_u.shape[1]:
-        blo, bhi = linear_interval(np.einsum("crk,kn->crn", rs.bud_u, dt), rs.bud_0[..., None])
+    if rs.bud_hold is not None:
+        blo, bhi = ray_interval(rs.bud_hold, rs.bud_fail, d4)
         lo, hi = np.maximum(lo, blo), np.minimum(hi, bhi)
+    dt = d4[:3]
     for qa, qb, qc in zip(rs.qa, rs.qb, rs.qc):
         qlo, qhi = quadratic_interval(qa @ mono, qb @ dt, qc[:, None])
         lo, hi = np.maximum(lo, qlo), np.minimum(hi, qhi)
     return alo, ahi, lo, hi
 
 
-def _scope_pieces(system: System, scope: str, dt: np.ndarray):
+def _scope_pieces(system: System, scope: str, d4: np.ndarray):
     """(lo, hi), each (P, n): the pieces of the ray on which the stage's scope holds."""
-    n = dt.shape[1]
+    n = d4.shape[1]
     if scope == "all":
         return np.zeros((1, n)), np.full((1, n), np.inf)
     q0 = system.balance_offset("force")
-    zero_ray = (not np.any(q0)) & (np.hypot(dt[0], dt[1]) <= 1e-12 * np.linalg.norm(dt, axis=0))
+    zero_ray = (not np.any(q0)) & (np.hypot(d4[0], d4[1]) <= 1e-12 * d4[3])
     if scope == "zero":
         return np.zeros((1, n)), np.where(zero_ray, np.inf, -np.inf)[None]
     K, per = system.force_cone_rows
-    los, his, off = [], [], 0
-    for r in per:                                   # Q(s) = m0 s d_xy + q0 in cone i
-        Kn = K[off:off + r] / np.linalg.norm(K[off:off + r], axis=1)[:, None]
-        lo, hi = linear_interval(system.m0 * (Kn @ dt[:2]), (Kn @ q0)[:, None], tol=ADMISSIBLE_TOL)
-        los.append(lo)
-        his.append(hi)
-        off += r
-    lo, hi = np.array(los), np.array(his)
+    cones, offs = [], np.cumsum([0] + list(per))
+    for i in range(len(per)):                       # Q(s) = m0 s d_xy + q0 in cone i
+        Kn = K[offs[i]:offs[i + 1]] / np.linalg.norm(K[offs[i]:offs[i + 1]], axis=1)[:, None]
+        rows = np.column_stack([system.m0 * Kn, np.zeros(len(Kn))])
+        b = Kn @ q0 + ADMISSIBLE_TOL * np.linalg.norm(q0)
+        cones.append(split_rows(rows[None], b[None], tol=ADMISSIBLE_TOL))
+    los, his = zip(*[ray_interval(h, f, d4) for h, f in cones])
+    lo, hi = np.concatenate(los), np.concatenate(his)
     if scope == "outside":                          # complement of the union: 2^m pieces
         m = len(per)
         plo, phi = [], []
@@ -222,11 +266,12 @@ def _scope_pieces(system: System, scope: str, dt: np.ndarray):
     return lo, np.where(zero_ray[None], -np.inf, hi)
 
 
-def _atoms(system: System, rs: RayStage, dt: np.ndarray, mono: np.ndarray, dnorm: np.ndarray):
+def _atoms(system: System, rs: RayStage, d4: np.ndarray, mono: np.ndarray):
     """(lo, hi, index) of the stage's atoms, (A, n) each (index: global map per atom row)."""
-    c, n = len(rs.stage.maps), dt.shape[1]
-    alo, ahi, lo, hi = _map_intervals(rs, dt, mono)
-    plo, phi = _scope_pieces(system, rs.stage.scope, dt)
+    c, n = len(rs.stage.maps), d4.shape[1]
+    dt, dnorm = d4[:3], d4[3]
+    alo, ahi, lo, hi = _map_intervals(rs, d4, mono)
+    plo, phi = _scope_pieces(system, rs.stage.scope, d4)
     index = rs.offset + np.arange(c)
     if rs.stage.rule == "best":
         out_lo = np.maximum(plo[:, None], lo[None]).reshape(-1, n)
@@ -241,65 +286,78 @@ def _atoms(system: System, rs: RayStage, dt: np.ndarray, mono: np.ndarray, dnorm
     ev = np.where(np.isfinite(ev) & (ev > 0.0), ev, np.inf)
     t = np.sort(np.concatenate([np.zeros((1, n)), ev, np.full((1, n), np.inf)]), axis=0)
     tl, th = t[:-1], t[1:]                                          # (W, n)
-    mid = np.where(np.isfinite(th), 0.5 * (tl + th), 2.0 * tl + 1.0)
-    adm = (alo[:, None] <= mid[None]) & (mid[None] <= ahi[:, None])  # (c, W, n)
+    live = np.isfinite(tl)
+    mid = np.where(np.isfinite(th), 0.5 * (tl + th), np.where(live, 2.0 * tl + 1.0, 0.0))
+    adm = (alo[:, None] <= mid[None]) & (mid[None] <= ahi[:, None]) & live  # (c, W, n)
     sq = np.where(adm, su[:, None] * mid[None] + rs.sq_0[:, None, None], np.inf)
     smin = sq.min(axis=0)
     stol = SQUEEZE_RTOL * (np.abs(np.where(np.isfinite(smin), smin, 0.0))
                            + system.m0 * (mid * dnorm + np.linalg.norm(system.gravity)))
     with np.errstate(invalid="ignore"):
         tie = adm & (sq <= smin + stol)
-    live = np.isfinite(tl)
-    wlo = np.maximum(tl, 0.0)
-    # atoms (P, W, c, n)
-    a_lo = np.maximum(np.maximum(plo[:, None, None], wlo[None, :, None]), lo[None, None])
-    a_hi = np.minimum(np.minimum(phi[:, None, None], th[None, :, None]), hi[None, None])
-    ok = (tie.transpose(1, 0, 2) & live[:, None])[None]
-    a_hi = np.where(ok, a_hi, -np.inf)
+    # a map tied on consecutive windows is one atom: carry its start across them, so that
+    # the exit needs no pass per window
+    a_lo = np.maximum(tl[None], lo[:, None])                        # (c, W, n)
+    a_hi = np.where(tie, np.minimum(th[None], hi[:, None]), -np.inf)
+    for j in range(1, a_lo.shape[1]):
+        on = tie[:, j] & tie[:, j - 1] & (a_hi[:, j - 1] >= tl[j]) & (a_lo[:, j] <= tl[j])
+        a_lo[:, j] = np.where(on, a_lo[:, j - 1], a_lo[:, j])
     P, W = plo.shape[0], tl.shape[0]
-    return a_lo.reshape(-1, n), a_hi.reshape(-1, n), np.tile(index, P * W)
+    a_lo = np.maximum(plo[:, None, None], a_lo[None])               # (P, c, W, n)
+    a_hi = np.minimum(phi[:, None, None], a_hi[None])
+    return a_lo.reshape(-1, n), a_hi.reshape(-1, n), np.tile(np.repeat(index, W), P)
 
 
-def connected_exit(lo: np.ndarray, hi: np.ndarray, index: np.ndarray):
+def connected_exit(lo: np.ndarray, hi: np.ndarray, index: np.ndarray, *,
+                   with_index: bool = True):
     """(r, which), (n,) each: the end of the connected part containing 0 of the union of the
-    closed intervals [lo_a, hi_a] (atoms a, arrays (A, n)), and the ``index`` of the atom
-    reaching it (-1 and r = 0 when no atom contains 0)."""
-    n = lo.shape[1]
-    valid = lo <= hi
-    start = valid & (lo <= 0.0)
-    key = np.where(start, hi, -np.inf)
-    a = np.argmax(key, axis=0)
-    held = start.any(axis=0)
-    r = np.where(held, key[a, np.arange(n)], 0.0)
-    which = np.where(held, index[a], -1)
-    for _ in range(lo.shape[0]):
-        reach = r * (1.0 + JOIN_RTOL) + JOIN_RTOL
-        key = np.where(valid & (lo <= reach) & (hi > r), hi, -np.inf)
-        a = np.argmax(key, axis=0)
-        best = key[a, np.arange(n)]
-        grow = (best > r) & (which >= 0)
-        if not grow.any():
-            break
-        r = np.where(grow, best, r)
-        which = np.where(grow, index[a], which)
-    return r, which
+    closed intervals [lo_a, hi_a] (atoms a, arrays (A, n), lo >= 0), and the ``index`` of
+    an atom reaching it (-1 and r = 0 when no atom contains 0; which None unless
+    ``with_index``). Each pass extends r over the atoms starting before it (JOIN_RTOL), on
+    the rays that grew in the previous pass only."""
+    hi = np.where(lo <= hi, hi, -np.inf)
+    r = np.max(np.where(lo <= 0.0, hi, -np.inf), axis=0)
+    held = r >= 0.0
+    r = np.where(held, r, 0.0)
+    active = np.flatnonzero(held & np.isfinite(r))
+    l, h = lo, hi
+    while active.size:
+        if active.size < l.shape[1]:
+            l, h = lo[:, active], hi[:, active]
+        ra = r[active]
+        cand = np.max(np.where(l <= ra * (1.0 + JOIN_RTOL) + JOIN_RTOL, h, -np.inf), axis=0)
+        grow = cand > ra
+        r[active[grow]] = cand[grow]
+        active = active[grow]
+        l, h = l[:, grow], h[:, grow]
+    if not with_index:
+        return r, None
+    reach = r * (1.0 + JOIN_RTOL) + JOIN_RTOL
+    match = (lo <= reach) & (hi >= r) & (hi > -np.inf)
+    return r, np.where(held, index[np.argmax(match, axis=0)], -1)
 
 
-def first_exit(system: System, stages: list[RayStage], U: np.ndarray):
+def first_exit(system: System, stages: list[RayStage], U: np.ndarray, *,
+               with_index: bool = True):
     """First-exit radii r (N,) along the rays s U_k (U (N, 3), any length: r in units of
-    s) and the global index (N,) of the map realised at the exit (-1: none at s = 0, r = 0)."""
+    s) and the global index (N,) of the map realised at the exit (-1: none at s = 0, r = 0;
+    None unless ``with_index``)."""
     U = np.asarray(U, float)
     N = U.shape[0]
-    r, which = np.empty(N), np.empty(N, int)
+    r = np.empty(N)
+    which = np.empty(N, int) if with_index else None
     for s in range(0, N, BLOCK):
-        dt = np.ascontiguousarray(U[s:s + BLOCK].T)
-        mono = monomials(dt)
-        dnorm = np.sqrt(mono[0] + mono[1] + mono[2])
-        parts = [_atoms(system, rs, dt, mono, dnorm) for rs in stages if rs.stage.maps]
+        d4 = np.empty((4, min(BLOCK, N - s)))
+        d4[:3] = U[s:s + BLOCK].T
+        mono = monomials(d4[:3])
+        d4[3] = np.sqrt(mono[0] + mono[1] + mono[2])
+        parts = [_atoms(system, rs, d4, mono) for rs in stages if rs.stage.maps]
         lo = np.concatenate([p[0] for p in parts])
         hi = np.concatenate([p[1] for p in parts])
         idx = np.concatenate([p[2] for p in parts])
-        r[s:s + BLOCK], which[s:s + BLOCK] = connected_exit(lo, hi, idx)
+        r[s:s + BLOCK], w = connected_exit(lo, hi, idx, with_index=with_index)
+        if with_index:
+            which[s:s + BLOCK] = w
     return r, which
 
 
@@ -318,7 +376,7 @@ def hold(system: System, stages: list[RayStage]) -> tuple[float, int]:
     for rs in stages:
         if rs.stage.scope not in ("all", scope) or not rs.stage.maps:
             continue
-        adm = np.all(rs.adm_0 + ADMISSIBLE_TOL * np.abs(rs.adm_0) >= 0.0, axis=1)
+        adm = np.all(rs.adm_tol >= 0.0, axis=1)
         if rs.bud_u.shape[1]:
             nw = rs.bud_0.shape[1] // 2
             norm = np.max(np.abs(rs.bud_0[:, nw:] - 1.0), axis=1)
