@@ -1,8 +1,9 @@
 """Sweep axes: parsing an axis (values, ``linspace``, one column type), the dotted paths an
 axis points at, and setting an axis value in a case dict.
 
-An axis key is an option key (:data:`~pipeline.config.system.OPTION_KEYS`) or a dotted path
-into the system (``robots.0.q_deg.1``); its values are a non-empty list of distinct values or
+An axis key is an option key (:data:`~pipeline.config.system.OPTION_KEYS`), a whole vector
+(:data:`VECTOR_KEYS`: ``gravity``, values [gx, gy]) or a dotted path into the system
+(``robots.0.q_deg.1``); its values are a non-empty list of distinct values or
 ``{linspace: [start, stop, num]}``.
 """
 from __future__ import annotations
@@ -14,6 +15,8 @@ from dataclasses import dataclass
 from pipeline.config.system import OPTION_KEYS, check_mapping, check_number, describe, plain_copy
 from pipeline.errors import ConfigError
 
+#: system keys that are swept as whole vectors (a path of one segment; values: lists)
+VECTOR_KEYS = ("gravity",)
 #: axis value kinds, each one column type in the cases table
 AXIS_KINDS = ("double", "list", "string")
 
@@ -105,9 +108,10 @@ def _axis(key: object, value: object, *, prefix: str, source: str) -> Axis:
     akey = f"{prefix}.{key}"
     if not isinstance(key, str) or not key:
         raise ConfigError(akey, "axis key must be a non-empty string", source=source)
-    if "." not in key and key not in OPTION_KEYS:
-        raise ConfigError(akey, "unknown sweep axis", choices=OPTION_KEYS,
-                          expected="an option key or a dotted path such as robots.0.q_deg.1",
+    if "." not in key and key not in OPTION_KEYS + VECTOR_KEYS:
+        raise ConfigError(akey, "unknown sweep axis", choices=OPTION_KEYS + VECTOR_KEYS,
+                          expected="an option key, a whole vector (gravity) or a dotted path "
+                                   "such as robots.0.q_deg.1",
                           source=source, got=key)
     values = _axis_values(value, akey, source)
     if key == "mu":

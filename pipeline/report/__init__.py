@@ -23,6 +23,7 @@ import pandas as pd
 from pipeline.errors import DatasetError
 from pipeline.report import figures as F
 from pipeline.report import tables as T
+from pipeline.report.bias import bias_section
 from pipeline.report.claims import check_claims, is_paper_dataset
 from pipeline.report.document import (
     Block,
@@ -125,6 +126,7 @@ def build_report(data_dir, out_dir=None) -> Path:
     sweeps = _sweep_section(ds, fig_dir)
     if sweeps:
         blocks += [Heading(2, "Sweeps")] + sweeps
+    blocks += bias_section(ds, fig_dir)           # empty without gravity and motion
     if is_paper_dataset(ds):
         blocks += _claims_section(ds, out, tab_dir)
     blocks += _tables_section(ds, ct, rt, files)

@@ -1,0 +1,165 @@
+"""The report's gravity-and-motion section (docs/method.md section 10), for datasets with
+biased cases: per system, the alpha = 0 boundaries under each gravity vector (how the set
+shifts and shrinks), and the hold torque and the area across the sweep of gravity and spin.
+Everything is read from the dataset (cases, boundary), never recomputed.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+
+from pipeline.report import figures as F
+from pipeline.report.document import Block, Figure, Heading, Paragraph, Table
+from pipeline.report.load import LoadedDataset
+
+
+def _gravity(spec: dict) -> tuple[float, float]:
+    g = spec.get("gravity") or (0.0, 0.0)
+    return float(g[0]), float(g[1])
+
+
+def _velocity(spec: dict) -> tuple[float, float, float]:
+    v = (spec.get("object") or {}).get("velocity") or (0.0, 0.0, 0.0)
+    return float(v[0]), float(v[1]), float(v[2])
+
+
+def bias_frame(ds: LoadedDataset) -> pd.DataFrame:
+    """The cases with their gravity (gx, gy), its size |g| and direction g_deg (deg, NaN for
+    g = 0), the object's twist (vx, vy, omega) and a label for each."""
+    c = ds.cases.copy()
+    g = np.array([_gravity(s) for s in c["spec"]]).reshape(-1, 2)
+    v = np.array([_velocity(s) for s in c["spec"]]).reshape(-1, 3)
+    c["gx"], c["gy"] = g[:, 0], g[:, 1]
+    c["g_norm"] = np.hypot(g[:, 0], g[:, 1])
+    c["g_deg"] = np.where(c["g_norm"] > 0, np.rad2deg(np.arctan2(g[:, 1], g[:, 0])), np.nan)
+    c["vx"], c["vy"], c["omega"] = v[:, 0], v[:, 1], v[:, 2]
+    c["gravity_label"] = [f"g = ({a:g}, {b:g})" for a, b in g]
+    c["hold_torque"] = pd.to_numeric(c["hold_torque"], errors="coerce")
+    return c
+
+
+def has_bias(ds: LoadedDataset) -> bool:
+    """Whether any case of the dataset has gravity or an object velocity."""
+    c = bias_frame(ds)
+    return bool(((c["g_norm"] > 0) | (c[["vx", "vy", "omega"]].abs().sum(axis=1) > 0)).any())
+
+
+def _boundaries_figure(ds: LoadedDataset, g: pd.DataFrame, title: str) -> plt.Figure:
+    """One panel per policy: the alpha = 0 boundary of every gravity vector (at the twist
+    group g holds), with an arrow of the gravity direction in the legend colour."""
+    pols = F.policy_order(g["policy"])
+    labels = list(dict.fromkeys(g.sort_values(["g_norm", "g_deg"])["gravity_label"]))
+    cycle = iter(plt.cm.tab10(np.arange(10)))
+    colours = ["black" if lab == "g = (0, 0)" else next(cycle, "grey") for lab in labels]
+    with plt.rc_context(F.RC):
+        fig, axes = plt.subplots(1, len(pols), figsize=(2.4 * len(pols) + 1.4, 2.8),
+                                 squeeze=False, layout="constrained")
+        for ax, pol in zip(axes[0], pols):
+            h = g[g["policy"] == pol]
+            for lab, col in zip(labels, colours):
+                row = h[h["gravity_label"] == lab]
+                if row.empty:
+                    continue
+                r = row.iloc[0]
+                b = ds.boundary_of(r["case_id"], "planar")
+                if r["status"] != "ok" or b.empty:
+                    ax.plot([0], [0], "x", color=col, ms=5)
+                    continue
+                b = b.sort_values("k")
+                ax.plot(np.append(b["ax"], b["ax"].iloc[0]), np.append(b["ay"], b["ay"].iloc[0]),
+                        color=col, lw=0.9, label=lab)
+                if r["g_norm"] > 0:
+                    scale = 0.3 * float(np.max(np.hypot(b["ax"], b["ay"])))
+                    ax.annotate("", xy=(scale * r["gx"] / r["g_norm"], scale * r["gy"] / r["g_norm"]),
+                                xytext=(0, 0), arrowprops=dict(arrowstyle="->", color=col, lw=0.8))
+            ax.plot([0], [0], "k+", ms=4)
+            ax.set_aspect("equal", adjustable="datalim")
+            ax.set_title(pol)
+            ax.set_xlabel(f"$a_x$ ({F.UNIT_A})")
+            ax.grid(alpha=0.3, lw=0.4)
+        axes[0][0].set_ylabel(f"$a_y$ ({F.UNIT_A})")
+        handles, names = axes[0][0].get_legend_handles_labels()
+        fig.legend(handles, names, loc="outside right upper", frameon=False, title="gravity (m/s$^2$)")
+        fig.suptitle(title)
+    return fig
+
+
+def _sweep_figure(g: pd.DataFrame, title: str) -> plt.Figure:
+    """Hold torque (left) and area (right) against the gravity direction, one line per policy
+    and spin (g = 0 drawn at its own tick, 'none')."""
+    dirs = sorted(g.loc[g["g_norm"] > 0, "g_deg"].round(6).unique())
+    xs = {d: i + 1 for i, d in enumerate(dirs)}
+    xpos = np.where(g["g_norm"] > 0, g["g_deg"].round(6).map(xs), 0.0)
+    g = g.assign(x=xpos)
+    spins = sorted(g["omega"].unique())
+    styles = ["-", "--", ":", "-."]
+    with plt.rc_context(F.RC):
+        fig, (a1, a2) = plt.subplots(1, 2, figsize=(8.0, 3.0), layout="constrained")
+        for pol in F.policy_order(g["policy"]):
+            col = F.POLICY_STYLE.get(pol, {}).get("color", "grey")
+            for k, om in enumerate(spins):
+                h = g[(g["policy"] == pol) & (g["omega"] == om)].sort_values("x")
+                lab = f"{pol}, $\\omega$ = {om:g}" if len(spins) > 1 else pol
+                a1.plot(h["x"], h["hold_torque"], styles[k % 4], color=col, marker="o", ms=2.5,
+                        lw=0.9, label=lab)
+                a2.plot(h["x"], h["area"].fillna(0.0), styles[k % 4], color=col, marker="o",
+                        ms=2.5, lw=0.9)
+        ticks = [0] + [xs[d] for d in dirs]
+        names = ["none"] + [f"{d:g}" for d in dirs]
+        for ax in (a1, a2):
+            ax.set_xticks(ticks, names)
+            ax.set_xlabel("gravity direction (deg from +x)")
+            ax.grid(alpha=0.3, lw=0.4)
+        a1.axhline(1.0, color="k", lw=0.6, ls=":")
+        a1.set_ylabel("hold torque (share of the budget)")
+        a2.set_ylabel(f"area ({F.UNIT_AREA})")
+        fig.legend(loc="outside right upper", frameon=False, fontsize=7)
+        fig.suptitle(title)
+    return fig
+
+
+def bias_section(ds: LoadedDataset, fig_dir: Path) -> list[Block]:
+    """The section's blocks (empty when no case has gravity or motion)."""
+    from pipeline.report import _slug  # the report's file-name stems (no import cycle)
+
+    if not has_bias(ds):
+        return []
+    c = bias_frame(ds)
+    blocks: list[Block] = [
+        Heading(2, "Gravity and motion"),
+        Paragraph("With gravity or a moving object the torques have a part that does not depend "
+                  "on the acceleration: the **hold torque** is the policy's torque norm at zero "
+                  "acceleration (the share of the budget spent just to hold the object; above 1 "
+                  "the status is `cannot_hold`), and each radius is the first exit along its "
+                  "direction, so the set shifts away from the origin and shrinks "
+                  "(docs/method.md section 10)."),
+    ]
+    counts = c["status"].value_counts()
+    if counts.get("cannot_hold", 0):
+        blocks.append(Paragraph(f"{int(counts['cannot_hold'])} case(s) cannot hold their object "
+                                "(hold torque > 1): radius, area and volume 0."))
+    for system, g in c.groupby("system", sort=False):
+        base_spin = g.loc[(g["omega"] - 0).abs().idxmin(), "omega"]
+        still = g[g["omega"] == base_spin]
+        fig = _boundaries_figure(ds, still, f"{system}: alpha = 0 boundary per gravity vector "
+                                 f"($\\omega$ = {base_spin:g} rad/s)")
+        paths = F.save(fig, fig_dir, f"bias-boundaries-{_slug(system)}")
+        blocks.append(Figure(paths["png"], f"{system}: the alpha = 0 section of every policy "
+                             "under each gravity vector (arrows from the origin +: its direction; "
+                             "black: no gravity). Gravity helps accelerations along its pull, "
+                             "so the set shifts that way; the hold torque it costs shrinks it.",
+                             {"pdf": paths["pdf"]}))
+        fig = _sweep_figure(g, f"{system}: hold torque and area across the sweep")
+        paths = F.save(fig, fig_dir, f"bias-hold-{_slug(system)}")
+        blocks.append(Figure(paths["png"], f"{system}: hold torque (dotted line: the budget) and "
+                             "area of the alpha = 0 section against the gravity direction, per "
+                             "policy and object spin.", {"pdf": paths["pdf"]}))
+    table = (c[["system", "policy", "gravity_label", "omega", "status", "hold_torque", "area"]]
+             .rename(columns={"gravity_label": "gravity", "omega": "omega (rad/s)"}))
+    blocks.append(Table(table.reset_index(drop=True), "Hold torque and area per biased case",
+                        max_rows=40))
+    return blocks
+
