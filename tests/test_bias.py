@@ -724,3 +724,52 @@ def test_zero_bias_keys_give_exactly_todays_case(policy):
     assert zero.summary(volume=False) == plain2.summary(volume=False)
     assert zero.hold_torque == 0.0 and plain.hold_torque == 0.0
     assert [p.area for p in zero.pieces()] == [p.area for p in plain2.pieces()]
+
+
+def test_sweep_writes_hold_torque_cannot_hold_and_singular_rows(tmp_path):
+    """A real sweep over gravity (whole vector), object mass and a singular posture with the
+    object moving: hold_torque in every computed row (0 without bias), cannot_hold rows with
+    zero numbers and no NaN, the singular posture a singular row; biased boundary rows are
+    finite."""
+    from pipeline.config import load_sweep
+    from pipeline.storage import read_table
+    from pipeline.sweep.runner import run_sweep
+
+    text = f"""
+name: bias-sweep
+samples: {{planar: 24, spatial: 10, sections: 0}}
+parallel: {{workers: 1, backend: loky, batch_size: 4}}
+sweep:
+  gravity: [[0.0, 0.0], [0.0, -9.81]]
+  object.mass: [0.3, 30.0]
+  robots.0.q_deg.1: [-90, 0]
+defaults:
+  gravity: [0.0, 0.0]
+  object: {{mass: 0.3, inertia: 0.05, velocity: [0.0, 0.0, 0.5]}}
+  policy: class_B
+systems:
+  case-I:
+{S.case_I_yaml(mu=0.5, indent=4)}"""
+    text = text.replace("mass: [1, 1]", "mass: [1, 1], torque_limit: [20, 15]")
+    cfg_path = tmp_path / "bias.yaml"
+    cfg_path.write_text(text)
+    cfg = load_sweep(cfg_path)
+    run_sweep(cfg, out_dir=tmp_path / "d", workers=1, progress=False)
+    cases = read_table(tmp_path / "d", "cases")
+    assert len(cases) == 8
+    sing = cases[cases["robots.0.q_deg.1"] == 0.0]
+    assert (sing["status"] == "singular").all()
+    done = cases[cases["robots.0.q_deg.1"] != 0.0]
+    assert done["hold_torque"].notna().all()
+    weighs = done["gravity"].map(lambda g: g[1] != 0)
+    heavy = done[(done["object.mass"] == 30.0) & weighs]
+    assert len(heavy) == 1
+    assert (heavy["status"] == "cannot_hold").all() and (heavy["hold_torque"] > 1).all()
+    nums = ["area", "volume", "alpha_max", "alpha_min", "r_min", "r_max"]
+    assert (heavy[nums] == 0).all().all()
+    rest = done.drop(heavy.index)          # spinning only, or a light object: held
+    assert (rest["status"] == "ok").all() and (rest["hold_torque"] < 1).all()
+    assert (rest["hold_torque"] > 0).all()
+    assert not done[nums + ["hold_torque", "area_error", "volume_error"]].isna().any().any()
+    bnd = read_table(tmp_path / "d", "boundary")
+    assert np.isfinite(bnd[["radius", "ax", "ay", "alpha", "internal"]].to_numpy()).all()
