@@ -6,7 +6,7 @@
     python bench/run.py --summary-only             # summary.md again from results.json
 
 Parts: ``radial`` (item 1), ``reference`` (item 2), ``sweep`` (items 3 and 5: throughput,
-floor, profile), ``memory`` (item 4). See bench/README.md for what is measured and how.
+floor, profile), ``memory`` (item 4), ``bias`` (radii with gravity against without). See bench/README.md for what is measured and how.
 """
 from __future__ import annotations
 
@@ -21,11 +21,12 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from bench import bias as bias_bench  # noqa: E402
 from bench import common, monitor, radial, throughput  # noqa: E402
 from bench import memory as memory_bench  # noqa: E402
 from bench.common import fmt_rate  # noqa: E402
 
-PARTS = ("radial", "reference", "sweep", "memory")
+PARTS = ("radial", "reference", "sweep", "memory", "bias")
 
 SMALL = {"planar": 90, "spatial": 0, "sections": 45}
 QUICK = dict(
@@ -35,12 +36,14 @@ QUICK = dict(
     sweep=dict(n_cases=20, samples=SMALL, mus=throughput.MUS[:2]),
     profile=dict(n_cases=10, samples=SMALL, mus=throughput.MUS[:1]),
     memory=dict(n_small=20, n_large=60, samples=SMALL, mus=throughput.MUS[:2]),
+    bias=dict(n=10_000),
 )
 FULL = dict(
     radial=dict(n_random=radial.N_RANDOM, call_cap_s=3.0),
     reference=dict(n_clarabel=200, n_cvxpy=100),
     sweep=dict(n_cases=2000, budget_s=900.0),
     memory=dict(n_small=2000, n_large=20000, budget_s=600.0),
+    bias=dict(n=100_000),
 )
 MEMORY_SCALED_SAMPLES = {"planar": 90, "spatial": 0, "sections": 45}
 
@@ -189,6 +192,10 @@ def targets(res: dict) -> list[dict]:
                     "value": f"{_f(None if g is None else 100 * g, '{:+.1f}')} % (process tree sum); "
                              f"{_f(None if mem.get('growth_rusage_maxrss') is None else 100 * mem['growth_rusage_maxrss'], '{:+.1f}')} % (rusage)",
                     "met": mem.get("target_within_10pct")})
+    for r in res.get("bias", []):
+        out.append({"target": f"case I {r['policy']} l2: radii with gravity within "
+                              f"{bias_bench.TARGET_RATIO:g}x of without (N = {r['n']})",
+                    "value": f"{r['ratio']:.2f}x", "met": r["ratio"] <= bias_bench.TARGET_RATIO})
     return out
 
 
@@ -361,6 +368,17 @@ def summary_md(res: dict) -> str:
                 L.append(f"| `{e['function']}` | {e['ncalls']} | {e['tottime_s']:.2f} | "
                          f"{e['cumtime_s']:.2f} |")
             L.append("")
+    if res.get("bias"):
+        L.append("## 6. Radii with gravity against without (case I, l2)\n")
+        L.append("`Case.radius(U)` at N random unit directions with gravity (0, -9.81) m/s^2 "
+                 "(first exit) and without, same policy, torque limits (40, 25) N m; median of "
+                 "5 calls after a warm-up (bench/bias.py). Target: ratio <= 2.\n")
+        L.append("| policy | N | without ms | with gravity ms | ratio | hold torque |\n"
+                 "|---|---|---|---|---|---|")
+        for r in res["bias"]:
+            L.append(f"| {r['policy']} | {r['n']} | {r['plain_s'] * 1e3:.1f} | "
+                     f"{r['biased_s'] * 1e3:.1f} | {r['ratio']:.2f} | {r['hold_torque']:.3f} |")
+        L.append("")
     if res.get("notes"):
         L.append("## Notes\n")
         L += [f"- {n}" for n in res["notes"]]
@@ -415,6 +433,9 @@ def main(argv=None) -> int:
             except Exception as exc:  # noqa: BLE001 -- report it, keep the other parts
                 res["errors"]["sweep"] = f"{type(exc).__name__}: {exc}"
                 log(f"  sweep failed: {exc}")
+        if "bias" in parts:
+            log("6. radii with gravity against without")
+            res["bias"] = bias_bench.bias_ratio(**cfg["bias"], log=log)
         if "memory" in parts:
             log("4. peak memory")
             try:
