@@ -469,12 +469,19 @@ def _affine(spec):
             for r in spec.robots]
 
 
-def _stacked_l2(maps, u, F):
-    """||w||_2 stacked, with each robot's best null-space motion (least squares)."""
+def _stacked_l2(maps, u, F, norm="l2"):
+    """The torque norm (l2: ||w||_2 stacked; l2_per_robot: max_i ||w_i||_2; linf, arms
+    without null space only: max_j |w_j|), each robot's best null-space motion by least
+    squares (l2 norms)."""
     out = []
     for (T, w0, S_, H), f in zip(maps, F):
         a = T @ u + w0 + S_ @ f
+        assert norm != "linf" or not H.shape[1]
         out.append(a - H @ np.linalg.lstsq(H, a, rcond=None)[0] if H.shape[1] else a)
+    if norm == "l2_per_robot":
+        return float(max(np.linalg.norm(w) for w in out))
+    if norm == "linf":
+        return float(np.max(np.abs(np.concatenate(out))))
     return float(np.linalg.norm(np.concatenate(out)))
 
 
@@ -498,10 +505,11 @@ def _paper_norm(spec, maps, u):
     r1, r2 = spec.robots
     Q = spec.object_mass * (np.asarray(u[:2]) - np.asarray(spec.gravity))
     z = np.zeros(2)
+    nrm = lambda F: _stacked_l2(maps, u, F, spec.torque_norm)
     if not np.any(Q):
-        return _stacked_l2(maps, u, [z, z])
+        return nrm([z, z])
     inside = [[Q, z], [z, Q]]
-    cand = [_stacked_l2(maps, u, F) for i, F in enumerate(inside) if _in_cone(spec.robots[i], Q)]
+    cand = [nrm(F) for i, F in enumerate(inside) if _in_cone(spec.robots[i], Q)]
     if cand:
         return min(cand)
     best = np.inf
@@ -518,7 +526,7 @@ def _paper_norm(spec, maps, u):
                 lam = -(k @ Q) / (k @ e)
                 fi, fj = Q + lam * e, -lam * e
                 if lam >= 0 and _in_cone(ri, fi) and _in_cone(rj, fj):
-                    best = min(best, _stacked_l2(maps, u, [fi, fj] if i == 0 else [fj, fi]))
+                    best = min(best, nrm([fi, fj] if i == 0 else [fj, fi]))
         return best
     found = []
     for e1 in _edges(r1):
@@ -526,8 +534,7 @@ def _paper_norm(spec, maps, u):
             a = np.linalg.solve(np.column_stack([e1, e2]), Q)
             if np.all(a >= -1e-10 * np.linalg.norm(Q)):
                 F = [a[0] * e1, a[1] * e2]
-                found.append((S.normal_vec(r1) @ F[0] + S.normal_vec(r2) @ F[1],
-                              _stacked_l2(maps, u, F)))
+                found.append((S.normal_vec(r1) @ F[0] + S.normal_vec(r2) @ F[1], nrm(F)))
     if found:
         smin = min(f[0] for f in found)
         best = min(n for s, n in found if s <= smin + 1e-9 * (abs(smin) + np.linalg.norm(Q)))
@@ -647,6 +654,22 @@ def test_biased_paper_policies_first_exit_by_brute_force(policy, g):
                       S.planar([45.0, 200.0])])
     got = case.radius(dirs)
     for d, r in zip(dirs, got):
+        assert r == pytest.approx(_brute_exit(norm_at, d, 2.0 * r + 1.0), rel=1e-7, abs=1e-9)
+
+
+@pytest.mark.parametrize("policy", ["class_B", "class_C"])
+@pytest.mark.parametrize("norm", ["l2_per_robot", "linf"])
+def test_biased_paper_policies_other_norms_by_brute_force(policy, norm):
+    """The same written-out rules under l2_per_robot and linf (case I: 2-link arms, no null
+    space): hold torque and first exits."""
+    spec = replace(_vertical(S.case_I_spec(0.5, 0.5, policy=policy), g=(1.0, -G0),
+                             tmax=(20.0, 15.0)), torque_norm=norm)
+    maps = _affine(spec)
+    case = Case(spec)
+    norm_at = lambda u: _paper_norm(spec, maps, u)
+    assert case.hold_torque == pytest.approx(norm_at(np.zeros(3)), rel=1e-9)
+    dirs = S.planar([20.0, 110.0, 200.0, 290.0], alpha=-0.3)
+    for d, r in zip(dirs, case.radius(dirs)):
         assert r == pytest.approx(_brute_exit(norm_at, d, 2.0 * r + 1.0), rel=1e-7, abs=1e-9)
 
 

@@ -189,7 +189,7 @@ def test_every_part_carries_provenance(dataset):
     for table in TABLES:
         for part in parts(root, table):
             meta = {k.decode(): v.decode() for k, v in pq.read_schema(part).metadata.items()}
-            assert meta["pipeline.schema_version"] == "1"
+            assert meta["pipeline.schema_version"] == "2"
             assert meta["pipeline.config_yaml"] == CONFIG
             resolved = json.loads(meta["pipeline.config_resolved"])
             assert set(resolved["systems"]) == {"pair", "trio"}
@@ -215,7 +215,7 @@ def test_git_commit_is_unknown_without_git(monkeypatch):
 def test_manifest_identifies_the_config(dataset):
     cfg, root = dataset
     manifest = json.loads((root / "manifest.json").read_text())
-    assert manifest["format"] == "pipeline-dataset" and manifest["schema_version"] == "1"
+    assert manifest["format"] == "pipeline-dataset" and manifest["schema_version"] == "2"
     assert manifest["name"] == "storage-test" and manifest["config_hash"] == config_hash(cfg)
     assert (manifest["n_cases"], manifest["n_batches"], manifest["complete"]) == \
         (N_CASES, 4, True)

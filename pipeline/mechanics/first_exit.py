@@ -282,9 +282,15 @@ def _atoms(system: System, rs: RayStage, d4: np.ndarray, mono: np.ndarray):
     j, k = np.triu_indices(c, 1)
     with np.errstate(divide="ignore", invalid="ignore"):
         cross = -(rs.sq_0[j] - rs.sq_0[k])[:, None] / (su[j] - su[k])
-    ev = np.concatenate([alo, ahi, cross])
-    ev = np.where(np.isfinite(ev) & (ev > 0.0), ev, np.inf)
+    # only events where some map is still within its budget can matter, and a crossing only
+    # inside both maps' admissible intervals
+    reach = np.max(np.where(lo <= hi, hi, -np.inf), axis=0)
+    inside = ((cross >= np.maximum(alo[j], alo[k])) & (cross <= np.minimum(ahi[j], ahi[k])))
+    ev = np.concatenate([alo, ahi, np.where(inside, cross, np.inf)])
+    ev = np.where((ev > 0.0) & (ev < reach), ev, np.inf)
     t = np.sort(np.concatenate([np.zeros((1, n)), ev, np.full((1, n), np.inf)]), axis=0)
+    used = int(np.isfinite(t).sum(axis=0).max())                    # rows not inf everywhere
+    t = t[:used + 1]
     tl, th = t[:-1], t[1:]                                          # (W, n)
     live = np.isfinite(tl)
     mid = np.where(np.isfinite(th), 0.5 * (tl + th), np.where(live, 2.0 * tl + 1.0, 0.0))
