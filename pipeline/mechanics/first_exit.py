@@ -266,18 +266,13 @@ def _scope_pieces(system: System, scope: str, d4: np.ndarray):
     return lo, np.where(zero_ray[None], -np.inf, hi)
 
 
-def _atoms(system: System, rs: RayStage, d4: np.ndarray, mono: np.ndarray):
-    """(lo, hi, index) of the stage's atoms, (A, n) each (index: global map per atom row)."""
+def _squeeze_windows(system: System, rs: RayStage, d4: np.ndarray, alo, ahi, lo, hi):
+    """A least-squeeze stage on the rays: (a_lo, a_hi) (c, W, n), the part of map c's
+    budget interval on window j where c is among the chosen maps (a_hi = -inf where not),
+    its start carried back over the windows before on which c is chosen too, and the
+    windows' ends th (W, n)."""
     c, n = len(rs.stage.maps), d4.shape[1]
     dt, dnorm = d4[:3], d4[3]
-    alo, ahi, lo, hi = _map_intervals(rs, d4, mono)
-    plo, phi = _scope_pieces(system, rs.stage.scope, d4)
-    index = rs.offset + np.arange(c)
-    if rs.stage.rule == "best":
-        out_lo = np.maximum(plo[:, None], lo[None]).reshape(-1, n)
-        out_hi = np.minimum(phi[:, None], hi[None]).reshape(-1, n)
-        return out_lo, out_hi, np.tile(index, plo.shape[0])
-    # least_squeeze: windows between admissibility ends and squeeze crossings
     su = rs.sq_u @ dt                                               # (c, n)
     j, k = np.triu_indices(c, 1)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -308,7 +303,21 @@ def _atoms(system: System, rs: RayStage, d4: np.ndarray, mono: np.ndarray):
     for j in range(1, a_lo.shape[1]):
         on = tie[:, j] & tie[:, j - 1] & (a_hi[:, j - 1] >= tl[j]) & (a_lo[:, j] <= tl[j])
         a_lo[:, j] = np.where(on, a_lo[:, j - 1], a_lo[:, j])
-    P, W = plo.shape[0], tl.shape[0]
+    return a_lo, a_hi, th
+
+
+def _atoms(system: System, rs: RayStage, d4: np.ndarray, mono: np.ndarray):
+    """(lo, hi, index) of the stage's atoms, (A, n) each (index: global map per atom row)."""
+    c, n = len(rs.stage.maps), d4.shape[1]
+    alo, ahi, lo, hi = _map_intervals(rs, d4, mono)
+    plo, phi = _scope_pieces(system, rs.stage.scope, d4)
+    index = rs.offset + np.arange(c)
+    if rs.stage.rule == "best":
+        out_lo = np.maximum(plo[:, None], lo[None]).reshape(-1, n)
+        out_hi = np.minimum(phi[:, None], hi[None]).reshape(-1, n)
+        return out_lo, out_hi, np.tile(index, plo.shape[0])
+    a_lo, a_hi, th = _squeeze_windows(system, rs, d4, alo, ahi, lo, hi)
+    P, W = plo.shape[0], th.shape[0]
     a_lo = np.maximum(plo[:, None, None], a_lo[None])               # (P, c, W, n)
     a_hi = np.minimum(phi[:, None, None], a_hi[None])
     return a_lo.reshape(-1, n), a_hi.reshape(-1, n), np.tile(np.repeat(index, W), P)
@@ -343,6 +352,36 @@ def connected_exit(lo: np.ndarray, hi: np.ndarray, index: np.ndarray, *,
     return r, np.where(held, index[np.argmax(match, axis=0)], -1)
 
 
+def _squeeze_scan(system: System, rs: RayStage, d4: np.ndarray, mono: np.ndarray):
+    """(r, which) of a policy that is one least-squeeze stage of scope ``all`` (min_squeeze):
+    the windows in order, r extended over the chosen maps' parts that start by r (twice per
+    window, for two chosen maps that meet inside it); a window not covered to its end ends
+    the scan. Exact as the atoms: a part that starts in a later window starts after r."""
+    alo, ahi, lo, hi = _map_intervals(rs, d4, mono)
+    a_lo, a_hi, th = _squeeze_windows(system, rs, d4, alo, ahi, lo, hi)
+    n = d4.shape[1]
+    r = np.zeros(n)
+    which = np.full(n, -1)
+    alive = np.ones(n, bool)
+    started = np.zeros(n, bool)
+    for j in range(th.shape[0]):
+        for _ in range(2):
+            reach = r * (1.0 + JOIN_RTOL) + JOIN_RTOL
+            key = np.where(a_lo[:, j] <= reach, a_hi[:, j], -np.inf)
+            k = np.argmax(key, axis=0)
+            ext = key[k, np.arange(n)]
+            if j == 0:
+                started |= ext >= 0.0
+            take = alive & (ext >= r) & ((ext > r) | (which < 0))
+            r = np.where(take, ext, r)
+            which = np.where(take, rs.offset + k, which)
+        alive &= r >= th[j] * (1.0 - JOIN_RTOL) - JOIN_RTOL
+        if not alive.any():
+            break
+    which = np.where(started, which, -1)
+    return np.where(started, r, 0.0), which
+
+
 def first_exit(system: System, stages: list[RayStage], U: np.ndarray, *,
                with_index: bool = True):
     """First-exit radii r (N,) along the rays s U_k (U (N, 3), any length: r in units of
@@ -357,6 +396,12 @@ def first_exit(system: System, stages: list[RayStage], U: np.ndarray, *,
         d4[:3] = U[s:s + BLOCK].T
         mono = monomials(d4[:3])
         d4[3] = np.sqrt(mono[0] + mono[1] + mono[2])
+        if len(stages) == 1 and stages[0].stage.scope == "all" and \
+                stages[0].stage.rule == "least_squeeze":
+            r[s:s + BLOCK], w = _squeeze_scan(system, stages[0], d4, mono)
+            if with_index:
+                which[s:s + BLOCK] = w
+            continue
         parts = [_atoms(system, rs, d4, mono) for rs in stages if rs.stage.maps]
         lo = np.concatenate([p[0] for p in parts])
         hi = np.concatenate([p[1] for p in parts])
