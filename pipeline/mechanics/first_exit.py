@@ -266,11 +266,12 @@ def _scope_pieces(system: System, scope: str, d4: np.ndarray):
     return lo, np.where(zero_ray[None], -np.inf, hi)
 
 
-def _squeeze_windows(system: System, rs: RayStage, d4: np.ndarray, alo, ahi, lo, hi):
+def _squeeze_windows(system: System, rs: RayStage, d4: np.ndarray, alo, ahi, lo, hi, *,
+                     carry: bool):
     """A least-squeeze stage on the rays: (a_lo, a_hi) (c, W, n), the part of map c's
     budget interval on window j where c is among the chosen maps (a_hi = -inf where not),
-    its start carried back over the windows before on which c is chosen too, and the
-    windows' ends th (W, n)."""
+    with ``carry`` its start carried back over the windows before on which c is chosen too,
+    and the windows' ends th (W, n)."""
     c, n = len(rs.stage.maps), d4.shape[1]
     dt, dnorm = d4[:3], d4[3]
     su = rs.sq_u @ dt                                               # (c, n)
@@ -300,7 +301,7 @@ def _squeeze_windows(system: System, rs: RayStage, d4: np.ndarray, alo, ahi, lo,
     # the exit needs no pass per window
     a_lo = np.maximum(tl[None], lo[:, None])                        # (c, W, n)
     a_hi = np.where(tie, np.minimum(th[None], hi[:, None]), -np.inf)
-    for j in range(1, a_lo.shape[1]):
+    for j in range(1, a_lo.shape[1] if carry else 0):
         on = tie[:, j] & tie[:, j - 1] & (a_hi[:, j - 1] >= tl[j]) & (a_lo[:, j] <= tl[j])
         a_lo[:, j] = np.where(on, a_lo[:, j - 1], a_lo[:, j])
     return a_lo, a_hi, th
@@ -316,7 +317,7 @@ def _atoms(system: System, rs: RayStage, d4: np.ndarray, mono: np.ndarray):
         out_lo = np.maximum(plo[:, None], lo[None]).reshape(-1, n)
         out_hi = np.minimum(phi[:, None], hi[None]).reshape(-1, n)
         return out_lo, out_hi, np.tile(index, plo.shape[0])
-    a_lo, a_hi, th = _squeeze_windows(system, rs, d4, alo, ahi, lo, hi)
+    a_lo, a_hi, th = _squeeze_windows(system, rs, d4, alo, ahi, lo, hi, carry=True)
     P, W = plo.shape[0], th.shape[0]
     a_lo = np.maximum(plo[:, None, None], a_lo[None])               # (P, c, W, n)
     a_hi = np.minimum(phi[:, None, None], a_hi[None])
@@ -358,7 +359,7 @@ def _squeeze_scan(system: System, rs: RayStage, d4: np.ndarray, mono: np.ndarray
     window, for two chosen maps that meet inside it); a window not covered to its end ends
     the scan. Exact as the atoms: a part that starts in a later window starts after r."""
     alo, ahi, lo, hi = _map_intervals(rs, d4, mono)
-    a_lo, a_hi, th = _squeeze_windows(system, rs, d4, alo, ahi, lo, hi)
+    a_lo, a_hi, th = _squeeze_windows(system, rs, d4, alo, ahi, lo, hi, carry=False)
     n = d4.shape[1]
     r = np.zeros(n)
     which = np.full(n, -1)
