@@ -236,8 +236,26 @@ def _map_intervals(rs: RayStage, d4: np.ndarray, mono: np.ndarray):
     return alo, ahi, lo, hi
 
 
-def _scope_pieces(system: System, scope: str, d4: np.ndarray):
-    """(lo, hi), each (P, n): the pieces of the ray on which the stage's scope holds."""
+def cone_rows(system: System) -> tuple[np.ndarray, np.ndarray]:
+    """The rows of "Q(s) = m0 s d_xy + q0 is in cone i", one "map" per contact, from
+    :func:`split_rows` ((m, ., 4) each): unit cone rows K_i, constants K_i q0 relaxed by
+    ADMISSIBLE_TOL |q0|."""
+    K, per = system.force_cone_rows
+    q0 = system.balance_offset("force")
+    r = max(per)
+    rows, b = np.zeros((len(per), r, 3)), np.zeros((len(per), r))
+    offs = np.cumsum([0] + list(per))
+    for i in range(len(per)):
+        Kn = K[offs[i]:offs[i + 1]] / np.linalg.norm(K[offs[i]:offs[i + 1]], axis=1)[:, None]
+        rows[i, :per[i], :2] = system.m0 * Kn
+        b[i, :per[i]] = Kn @ q0 + ADMISSIBLE_TOL * np.linalg.norm(q0)
+        b[i, per[i]:] = 1.0                         # padding: 0 . u + 1 >= 0 always holds
+    return split_rows(rows, b, tol=ADMISSIBLE_TOL)
+
+
+def _scope_pieces(system: System, scope: str, d4: np.ndarray, cones):
+    """(lo, hi), each (P, n): the pieces of the ray on which the stage's scope holds;
+    ``cones``: (lo, hi) (m, n) of every contact's cone along the rays (:func:`cone_rows`)."""
     n = d4.shape[1]
     if scope == "all":
         return np.zeros((1, n)), np.full((1, n), np.inf)
@@ -245,17 +263,10 @@ def _scope_pieces(system: System, scope: str, d4: np.ndarray):
     zero_ray = (not np.any(q0)) & (np.hypot(d4[0], d4[1]) <= 1e-12 * d4[3])
     if scope == "zero":
         return np.zeros((1, n)), np.where(zero_ray, np.inf, -np.inf)[None]
-    K, per = system.force_cone_rows
-    cones, offs = [], np.cumsum([0] + list(per))
-    for i in range(len(per)):                       # Q(s) = m0 s d_xy + q0 in cone i
-        Kn = K[offs[i]:offs[i + 1]] / np.linalg.norm(K[offs[i]:offs[i + 1]], axis=1)[:, None]
-        rows = np.column_stack([system.m0 * Kn, np.zeros(len(Kn))])
-        b = Kn @ q0 + ADMISSIBLE_TOL * np.linalg.norm(q0)
-        cones.append(split_rows(rows[None], b[None], tol=ADMISSIBLE_TOL))
-    los, his = zip(*[ray_interval(h, f, d4) for h, f in cones])
-    lo, hi = np.concatenate(los), np.concatenate(his)
+    los, his = cones
+    lo, hi = los, his
     if scope == "outside":                          # complement of the union: 2^m pieces
-        m = len(per)
+        m = len(los)
         plo, phi = [], []
         for mask in range(2 ** m):
             pick = [(mask >> i) & 1 for i in range(m)]
@@ -307,11 +318,11 @@ def _squeeze_windows(system: System, rs: RayStage, d4: np.ndarray, alo, ahi, lo,
     return a_lo, a_hi, th
 
 
-def _atoms(system: System, rs: RayStage, d4: np.ndarray, mono: np.ndarray):
+def _atoms(system: System, rs: RayStage, d4: np.ndarray, mono: np.ndarray, cones):
     """(lo, hi, index) of the stage's atoms, (A, n) each (index: global map per atom row)."""
     c, n = len(rs.stage.maps), d4.shape[1]
     alo, ahi, lo, hi = _map_intervals(rs, d4, mono)
-    plo, phi = _scope_pieces(system, rs.stage.scope, d4)
+    plo, phi = _scope_pieces(system, rs.stage.scope, d4, cones)
     index = rs.offset + np.arange(c)
     if rs.stage.rule == "best":
         out_lo = np.maximum(plo[:, None], lo[None]).reshape(-1, n)
@@ -390,6 +401,8 @@ def first_exit(system: System, stages: list[RayStage], U: np.ndarray, *,
     None unless ``with_index``)."""
     U = np.asarray(U, float)
     N = U.shape[0]
+    scoped = any(rs.stage.scope in ("in_cone", "outside") for rs in stages)
+    crows = cone_rows(system) if scoped else None
     r = np.empty(N)
     which = np.empty(N, int) if with_index else None
     for s in range(0, N, BLOCK):
@@ -403,7 +416,8 @@ def first_exit(system: System, stages: list[RayStage], U: np.ndarray, *,
             if with_index:
                 which[s:s + BLOCK] = w
             continue
-        parts = [_atoms(system, rs, d4, mono) for rs in stages if rs.stage.maps]
+        cones = ray_interval(*crows, d4) if scoped else None
+        parts = [_atoms(system, rs, d4, mono, cones) for rs in stages if rs.stage.maps]
         lo = np.concatenate([p[0] for p in parts])
         hi = np.concatenate([p[1] for p in parts])
         idx = np.concatenate([p[2] for p in parts])
