@@ -324,6 +324,17 @@ def test_dotted_sweep_over_gravity_and_velocity_expands():
     assert [c.spec.gravity for c in parse_sweep(doc2).cases] == [(0.0, -9.81), (1.0, -9.81)]
 
 
+def test_gravity_swept_as_a_whole_vector():
+    """``gravity`` as one axis of [gx, gy] vectors (written under defaults), a list column;
+    a bad vector is a ConfigError naming the key."""
+    doc = {"name": "t", "samples": {"planar": 8}, "defaults": {"gravity": [0.0, 0.0]},
+           "sweep": {"gravity": [[0.0, -9.81], [4.9, -8.5]]}, "systems": {"s": sys_dict()}}
+    cfg = parse_sweep(doc)
+    assert [c.spec.gravity for c in cfg.cases] == [(0.0, -9.81), (4.9, -8.5)]
+    with pytest.raises(ConfigError, match="gravity"):
+        parse_sweep({**doc, "sweep": {"gravity": [[0.0, -9.81, 1.0]]}})
+
+
 # =========================================================================== the reference
 
 @pytest.mark.parametrize("mus", [(0.5, 0.5), (0.1, 0.9)])
