@@ -807,3 +807,10 @@ systems:
     assert not done[nums + ["hold_torque", "area_error", "volume_error"]].isna().any().any()
     bnd = read_table(tmp_path / "d", "boundary")
     assert np.isfinite(bnd[["radius", "ax", "ay", "alpha", "internal"]].to_numpy()).all()
+    # the report has its gravity-and-motion section, with its figures
+    from pipeline.report import build_report
+    out = build_report(tmp_path / "d", tmp_path / "rep")
+    text = (out / "index.md").read_text()
+    assert "## Gravity and motion" in text and "cannot hold their object" in text
+    assert (out / "figures" / "bias-boundaries-case-i.png").stat().st_size > 0
+    assert (out / "figures" / "bias-hold-case-i.png").stat().st_size > 0

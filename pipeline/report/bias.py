@@ -1,6 +1,6 @@
 """The report's gravity-and-motion section (docs/method.md section 10), for datasets with
 biased cases: per system, the alpha = 0 boundaries under each gravity vector (how the set
-shifts and shrinks), and the hold torque and the area across the sweep of gravity and spin.
+shifts and changes size), and the hold torque and the area across the sweep of gravity and spin.
 Everything is read from the dataset (cases, boundary), never recomputed.
 """
 from __future__ import annotations
@@ -134,7 +134,7 @@ def bias_section(ds: LoadedDataset, fig_dir: Path) -> list[Block]:
                   "on the acceleration: the **hold torque** is the policy's torque norm at zero "
                   "acceleration (the share of the budget spent just to hold the object; above 1 "
                   "the status is `cannot_hold`), and each radius is the first exit along its "
-                  "direction, so the set shifts away from the origin and shrinks "
+                  "direction, so the set shifts off the origin and changes size "
                   "(docs/method.md section 10)."),
     ]
     counts = c["status"].value_counts()
@@ -150,7 +150,8 @@ def bias_section(ds: LoadedDataset, fig_dir: Path) -> list[Block]:
         blocks.append(Figure(paths["png"], f"{system}: the alpha = 0 section of every policy "
                              "under each gravity vector (arrows from the origin +: its direction; "
                              "black: no gravity). Gravity helps accelerations along its pull, "
-                             "so the set shifts that way; the hold torque it costs shrinks it.",
+                             "so the set shifts that way; the torque spent on holding and the "
+                             "moved friction cones change its size.",
                              {"pdf": paths["pdf"]}))
         fig = _sweep_figure(g, f"{system}: hold torque and area across the sweep")
         paths = F.save(fig, fig_dir, f"bias-hold-{_slug(system)}")
