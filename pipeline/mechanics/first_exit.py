@@ -8,7 +8,8 @@ ray u = s d (s >= 0, d fixed) everything a map needs is then closed form in s:
 - admissibility (cone rows K F >= 0 and guards): linear inequalities alpha s + beta >= 0,
   with alpha = row_u . d, beta = row_0; so an interval [lo, hi] of s (possibly empty);
   with rows of unit length (row_u, row_0), ADMISSIBLE_TOL relaxes them to
-  alpha s + beta >= -tol (s |d| + |K_j| |f0|), as the homogeneous rows a . u >= -tol |u|;
+  alpha s + beta >= -tol (s |d| + |K_j| f), f the stage's largest |f0|, as the homogeneous
+  rows a . u >= -tol |u|;
 - torque budget: l2, ||W s d + w0_c||^2 = a s^2 + 2 b s + c <= 1 (a = |W d|^2,
   b = (W d) . w0_c, c = |w0_c|^2, W and w0_c l2-projected as in System): an interval
   between the roots of a convex quadratic; l2_per_robot: one such quadratic per robot,
@@ -62,7 +63,8 @@ class RayStage:
 
     adm_u (c, r, 3), adm_0 (c, r): admissibility rows (unit length, identically vanishing
     rows zeroed) adm_u . u + adm_0 >= 0; adm_tol = adm_0 relaxed by ADMISSIBLE_TOL times the
-    size of the constant (|K_j| |f0| for cone rows: K_j f0 may be a rounded 0); adm_hold, adm_fail
+    size of the constant (|K_j| times the stage's largest |f0| for cone rows: K_j f0 may be
+    a rounded 0); adm_hold, adm_fail
     the same rows from :func:`split_rows` (bud_hold, bud_fail likewise, None without). bud_u (c, w, 3), bud_0 (c, w): linear budget rows
     (linf), w = 0 otherwise. qa (k, c, 6), qb (k, c, 3), qc (k, c): budget quadratics
     a s^2 + 2 b s + c <= 1 with a = qa . monomials(d), b = qb . d, c = qc (l2: k = 1,
@@ -100,13 +102,17 @@ def compile_ray_stage(system: System, stage: Stage, offset: int) -> RayStage:
     K, _ = system.cone_rows
     c = len(stage.maps)
     rows_u, rows_0, rows_s = [], [], []
+    # the stage's force scale: an offset that is 0 in exact arithmetic (an active set that
+    # fixes the internal forces) comes out as rounding of this size
+    fscale = max((float(np.linalg.norm(_offset(mp, system))) for mp in stage.maps), default=0.0)
     for mp in stage.maps:
         f0 = _offset(mp, system)
         g0 = mp.guard0 if mp.guard0 is not None else np.zeros(len(mp.guard))
         ru = np.vstack([K @ mp.phi, mp.guard])
         r0 = np.concatenate([K @ f0, g0])
-        # the size of each constant: |K_j| |f0| for cone rows (K_j f0 may be rounding of 0)
-        size = np.concatenate([np.linalg.norm(K, axis=1) * np.linalg.norm(f0), np.abs(g0)])
+        # the size of each constant: |K_j| fscale for cone rows, fscale for guards (forces)
+        size = np.concatenate([np.linalg.norm(K, axis=1) * fscale,
+                               np.maximum(np.abs(g0), fscale)])
         nr = np.sqrt(np.sum(ru * ru, axis=1) + r0 * r0)
         live = nr > 1e-12 * max(1.0, system.m0, float(nr.max(initial=0.0)))
         scale = np.where(live, nr, 1.0)
