@@ -133,8 +133,10 @@ def test_coriolis_torque_is_christoffel_form_of_mass_matrix(r, v_tip):
     ref = christoffel_torque(r, b.joint_velocity)
     scale = 1 + np.abs(ref).max()
     np.testing.assert_allclose(b.bias_torque, ref, atol=1e-7 * scale)
+    # the closed form sums terms of size ~|qd|^2 that cancel: rounding scales with them
+    qd2 = 1 + float(b.joint_velocity @ b.joint_velocity)
     np.testing.assert_allclose(b.bias_torque, R.coriolis_torque(r, b.joint_velocity),
-                               rtol=1e-10, atol=1e-12 * scale)
+                               rtol=1e-10, atol=1e-12 * scale * qd2)
 
 
 @HSET
@@ -646,7 +648,9 @@ def test_biased_exact_l2_random_systems_match_reference(seed, g, v, policy):
     dirs = S.unit_dirs(rng, 4)
     got = case.radius(dirs)
     want = np.array([ref.radius(d) for d in dirs])
-    np.testing.assert_allclose(got, want, rtol=2e-5, atol=1e-9)
+    # atol: both sides admit forces within ~1e-10 of a cone, which moves a radius that is
+    # nearly 0 (a hold on the edge of feasibility) by ~1e-9
+    np.testing.assert_allclose(got, want, rtol=2e-5, atol=1e-7)
     assert case.cannot_hold == (hold > 1)
 
 
