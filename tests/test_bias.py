@@ -667,6 +667,9 @@ def test_biased_paper_policies_first_exit_by_brute_force(policy, g):
     assert case.hold_torque == pytest.approx(norm_at(np.zeros(3)), rel=1e-9)
     dirs = np.vstack([S.planar([10.0, 75.0, 160.0, 250.0, 300.0], alpha=0.4),
                       S.planar([45.0, 200.0])])
+    if g[0]:        # along g the object force passes through 0 at s = |g| (every class meets);
+        # (not for a vertical g: there n_i . Q = 0 exactly, a tie the rules leave to rounding)
+        dirs = np.vstack([dirs, np.append(g, 0.0) / np.hypot(*g)])
     got = case.radius(dirs)
     for d, r in zip(dirs, got):
         assert r == pytest.approx(_brute_exit(norm_at, d, 2.0 * r + 1.0), rel=1e-7, abs=1e-9)
@@ -818,3 +821,19 @@ systems:
     assert "## Gravity and motion" in text and "cannot hold their object" in text
     assert (out / "figures" / "bias-boundaries-case-i.png").stat().st_size > 0
     assert (out / "figures" / "bias-hold-case-i.png").stat().st_size > 0
+
+
+@pytest.mark.parametrize("policy", ["class_B", "class_C"])
+def test_biased_paper_policies_through_zero_object_force(policy):
+    """Along d parallel to g the object force Q = m0 (s - |g|) d vanishes at s = |g|: the
+    in-cone rule holds there alone, the outside rule on both sides; the set goes on through
+    that point (no gap between the rules' tolerances), as the written-out rules say."""
+    g = 9.81 * np.array([np.cos(np.deg2rad(-30.0)), np.sin(np.deg2rad(-30.0))])
+    spec = _vertical(S.case_I_spec(0.5, 0.5, policy=policy), g=g, v=(0, 0, 0), mass=0.5,
+                     tmax=(40.0, 25.0))
+    maps = _affine(spec)
+    d = np.append(g / 9.81, 0.0)
+    r = Case(spec).radius(d[None])[0]
+    assert r > 9.81 * 1.01
+    assert r == pytest.approx(_brute_exit(lambda u: _paper_norm(spec, maps, u), d, 3 * r + 5),
+                              rel=1e-7)

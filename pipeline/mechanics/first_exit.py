@@ -242,10 +242,10 @@ def _map_intervals(rs: RayStage, d4: np.ndarray, mono: np.ndarray):
     return alo, ahi, lo, hi
 
 
-def cone_rows(system: System) -> tuple[np.ndarray, np.ndarray]:
+def cone_rows(system: System, *, tol: float) -> tuple[np.ndarray, np.ndarray]:
     """The rows of "Q(s) = m0 s d_xy + q0 is in cone i", one "map" per contact, from
-    :func:`split_rows` ((m, ., 4) each): unit cone rows K_i, constants K_i q0 relaxed by
-    ADMISSIBLE_TOL |q0|."""
+    :func:`split_rows` ((m, ., 4) each): unit cone rows K_i, constants K_i q0, relaxed by
+    ``tol`` (|u| and |q0|)."""
     K, per = system.force_cone_rows
     q0 = system.balance_offset("force")
     r = max(per)
@@ -254,14 +254,17 @@ def cone_rows(system: System) -> tuple[np.ndarray, np.ndarray]:
     for i in range(len(per)):
         Kn = K[offs[i]:offs[i + 1]] / np.linalg.norm(K[offs[i]:offs[i + 1]], axis=1)[:, None]
         rows[i, :per[i], :2] = system.m0 * Kn
-        b[i, :per[i]] = Kn @ q0 + ADMISSIBLE_TOL * np.linalg.norm(q0)
+        b[i, :per[i]] = Kn @ q0 + tol * np.linalg.norm(q0)
         b[i, per[i]:] = 1.0                         # padding: 0 . u + 1 >= 0 always holds
-    return split_rows(rows, b, tol=ADMISSIBLE_TOL)
+    return split_rows(rows, b, tol=tol)
 
 
 def _scope_pieces(system: System, scope: str, d4: np.ndarray, cones):
     """(lo, hi), each (P, n): the pieces of the ray on which the stage's scope holds;
-    ``cones``: (lo, hi) (m, n) of every contact's cone along the rays (:func:`cone_rows`)."""
+    ``cones``: ((lo, hi) relaxed, (lo, hi) exact), each (m, n), of every contact's cone along
+    the rays (:func:`cone_rows`). ``in_cone`` takes the relaxed intervals and ``outside``
+    the closed complement of the exact ones, so that the two overlap by the tolerance and
+    leave no gap between them."""
     n = d4.shape[1]
     if scope == "all":
         return np.zeros((1, n)), np.full((1, n), np.inf)
@@ -269,8 +272,7 @@ def _scope_pieces(system: System, scope: str, d4: np.ndarray, cones):
     zero_ray = (not np.any(q0)) & (np.hypot(d4[0], d4[1]) <= 1e-12 * d4[3])
     if scope == "zero":
         return np.zeros((1, n)), np.where(zero_ray, np.inf, -np.inf)[None]
-    los, his = cones
-    lo, hi = los, his
+    (lo, hi), (los, his) = cones
     if scope == "outside":                          # complement of the union: 2^m pieces
         m = len(los)
         plo, phi = [], []
@@ -301,6 +303,9 @@ def _squeeze_windows(system: System, rs: RayStage, d4: np.ndarray, alo, ahi, lo,
     inside = ((cross >= np.maximum(alo[j], alo[k])) & (cross <= np.minimum(ahi[j], ahi[k])))
     ev = np.concatenate([alo, ahi, np.where(inside, cross, np.inf)])
     ev = np.where((ev > 0.0) & (ev < reach), ev, np.inf)
+    # reach itself ends a window: the events dropped beyond it must not shift the last
+    # window's midpoint past them
+    ev = np.concatenate([ev, np.where(np.isfinite(reach) & (reach > 0.0), reach, np.inf)[None]])
     t = np.sort(np.concatenate([np.zeros((1, n)), ev, np.full((1, n), np.inf)]), axis=0)
     used = int(np.isfinite(t).sum(axis=0).max())                    # rows not inf everywhere
     t = t[:used + 1]
@@ -408,7 +413,8 @@ def first_exit(system: System, stages: list[RayStage], U: np.ndarray, *,
     U = np.asarray(U, float)
     N = U.shape[0]
     scoped = any(rs.stage.scope in ("in_cone", "outside") for rs in stages)
-    crows = cone_rows(system) if scoped else None
+    crows = ((cone_rows(system, tol=ADMISSIBLE_TOL), cone_rows(system, tol=0.0)) if scoped
+             else None)
     r = np.empty(N)
     which = np.empty(N, int) if with_index else None
     for s in range(0, N, BLOCK):
@@ -422,7 +428,7 @@ def first_exit(system: System, stages: list[RayStage], U: np.ndarray, *,
             if with_index:
                 which[s:s + BLOCK] = w
             continue
-        cones = ray_interval(*crows, d4) if scoped else None
+        cones = tuple(ray_interval(*rows, d4) for rows in crows) if scoped else None
         parts = [_atoms(system, rs, d4, mono, cones) for rs in stages if rs.stage.maps]
         lo = np.concatenate([p[0] for p in parts])
         hi = np.concatenate([p[1] for p in parts])
