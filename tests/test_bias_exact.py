@@ -4,8 +4,8 @@ reference of tests/bias_reference.py (cvxpy + Clarabel from hand-written closed 
 paper's cases I and II in a vertical plane with object spin, a three-robot system and random
 systems of 2-4 robots; zero bias gives today's radii exactly; a weak system cannot hold.
 
-The solvers are built from ``System(spec)`` with ``exact.make_solver`` (Case does not take a
-biased spec yet)."""
+The solvers are built from ``System(spec)`` with ``exact.make_solver``; the last tests go
+through ``Case`` (radius, boundary, hold torque, area and volume of a biased exact set)."""
 from __future__ import annotations
 
 from dataclasses import replace
@@ -287,3 +287,33 @@ def test_l2_per_robot_clarabel_fallback_takes_the_offsets(policy, balance, monke
     spec = vertical(strong(three_robot_spec(policy=policy, torque_norm="l2_per_robot"), 30.0),
                     gravity=(-1.0, -G0), velocity=(0.1, 0.0, -0.6))
     check_against_reference(spec, balance, directions(np.random.default_rng(9), 6))
+
+
+@pytest.mark.parametrize("norm", NORMS)
+@pytest.mark.parametrize("policy, balance", POLICIES)
+def test_case_takes_the_biased_exact_sets(policy, balance, norm):
+    """Case's radius and hold torque of a biased exact set are the reference's; its boundary
+    points spend the budget exactly (largest weighted torque 1 under linf, largest robot norm
+    1 under l2_per_robot, recomputed here from the reported torques); under linf the section
+    area is finite and positive (l2_per_robot's biased section integral is slow: left out)."""
+    spec = strong(vertical(replace(S.case_I_spec(), policy=policy, torque_norm=norm)), 20.0)
+    case = Case(spec)
+    ref = R.BiasReference(spec, balance=balance, norm=norm)
+    assert case.hold_torque == pytest.approx(ref.hold_torque(), rel=RTOL, abs=1e-9)
+    U = directions(np.random.default_rng(7), 12)
+    want = np.array([ref.radius(u) for u in U])
+    np.testing.assert_allclose(case.radius(U), want, rtol=RTOL, atol=1e-9)
+    b = case.boundary(U)
+    np.testing.assert_allclose(b.radius, want, rtol=RTOL, atol=1e-9)
+    w = b.torques
+    if norm == "linf":
+        spent = np.abs(w).max(axis=1)
+    else:
+        sl = np.cumsum([0] + [len(r.torque_limit) for r in spec.robots])
+        spent = np.max([np.linalg.norm(w[:, a:z], axis=1) for a, z in zip(sl[:-1], sl[1:])], axis=0)
+    fin = np.isfinite(want) & (want > 0)
+    np.testing.assert_allclose(spent[fin], 1.0, rtol=1e-6)
+    if norm == "linf":
+        summ = case.summary(volume=False)
+        assert np.isfinite(summ["area"]) and summ["area"] > 0
+        assert summ["hold_torque"] == case.hold_torque

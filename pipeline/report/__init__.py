@@ -27,6 +27,7 @@ from pipeline.config.system import resolve_case
 from pipeline.errors import DatasetError
 from pipeline.report import figures as F
 from pipeline.report import tables as T
+from pipeline.report.bias import bias_section
 from pipeline.report.claims import check_claims, is_paper_dataset
 from pipeline.report.curves import REFINE_MAX_POINTS, REFINE_TOL, REPRODUCE_RTOL, Curves
 from pipeline.report.document import (
@@ -158,6 +159,7 @@ def build_report(data_dir, out_dir=None, *, progress: bool | None = None) -> Pat
     sweeps = _sweep_section(ds, fig_dir)
     if sweeps:
         blocks += [Heading(2, "Sweeps")] + sweeps
+    blocks += bias_section(ds, fig_dir)           # empty without gravity and motion
     stage("claims")
     if is_paper_dataset(ds):
         blocks += _claims_section(ds, out, tab_dir)

@@ -1,0 +1,474 @@
+"""First exit along rays for the linear-map policies with bias terms (docs/method.md
+section 10).
+
+With gravity or motion every force map of a policy (policies.py) is affine,
+F = phi u + f0, with affine guards, and the torques are affine, w = T u + w0 + S F. Along a
+ray u = s d (s >= 0, d fixed) everything a map needs is then closed form in s:
+
+- admissibility (cone rows K F >= 0 and guards): linear inequalities alpha s + beta >= 0,
+  with alpha = row_u . d, beta = row_0; so an interval [lo, hi] of s (possibly empty);
+  with rows of unit length (row_u, row_0), ADMISSIBLE_TOL relaxes them to
+  alpha s + beta >= -tol (s |d| + |K_j| f), f the stage's largest |f0|, as the homogeneous
+  rows a . u >= -tol |u|;
+- torque budget: l2, ||W s d + w0_c||^2 = a s^2 + 2 b s + c <= 1 (a = |W d|^2,
+  b = (W d) . w0_c, c = |w0_c|^2, W and w0_c l2-projected as in System): an interval
+  between the roots of a convex quadratic; l2_per_robot: one such quadratic per robot,
+  intersected; linf (arms without redundancy): -1 <= (L s d + l0_c)_j <= 1, linear rows;
+- the stage scopes of the paper policies follow Q = m0 (s d_xy - g): ``in_cone`` is the
+  union over contacts of the intervals where K_i Q >= 0, ``outside`` its complement (the
+  2^m intersections of the contacts' complements), ``zero`` the whole ray when Q vanishes
+  on it (g = 0 and d_xy = 0), else nothing.
+
+The rule then decides where a map counts. ``best``: the set at s is non-empty within the
+budget iff some admissible map of the stage is within it (the least norm is <= 1), so the
+stage contributes, for every scope piece p and map c, the interval
+scope_p cap adm_c cap budget_c. ``least_squeeze``: the chosen maps (least total normal
+force n . F, affine in s, among the admissible ones, ties within SQUEEZE_RTOL) only change
+at admissibility ends and where two maps' squeezes cross; between consecutive such events
+(the windows) the tie set is fixed and read off at the window's midpoint, so the stage
+contributes scope_p cap window_j cap adm_c cap budget_c for every tied c.
+
+The set along the ray is the union of these closed intervals (the atoms), and the first
+exit r(d) = sup{s : s' d in A for all s' in [0, s]} is the end of the connected part of
+that union which contains 0: starting from r = max hi over the atoms containing 0, r is
+extended to the largest hi of any atom with lo <= r until it stops growing (at most one
+pass per atom, a few in practice). No atom contains 0: r = 0. Everything is vectorised
+over the directions of a block, as arrays (atoms, n).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pipeline.errors import MechanicsError
+from pipeline.mechanics.policies import ForceMap, Stage
+from pipeline.mechanics.selection import (
+    ADMISSIBLE_TOL,
+    BLOCK,
+    SQUEEZE_RTOL,
+    monomials,
+    quad_coeffs,
+)
+from pipeline.mechanics.system import System
+
+#: relative (and absolute, in units of s) slack with which an atom starting at lo continues
+#: the connected part ending at r (roots of different rows that meet up to rounding)
+JOIN_RTOL = 1e-9
+
+
+@dataclass
+class RayStage:
+    """One stage compiled for rays (shapes: c maps, r rows, k quadratics per map).
+
+    adm_u (c, r, 3), adm_0 (c, r): admissibility rows (unit length, identically vanishing
+    rows zeroed) adm_u . u + adm_0 >= 0; adm_tol = adm_0 relaxed by ADMISSIBLE_TOL times the
+    size of the constant (|K_j| times the stage's largest |f0| for cone rows: K_j f0 may be
+    a rounded 0); adm_hold, adm_fail
+    the same rows from :func:`split_rows` (bud_hold, bud_fail likewise, None without). bud_u (c, w, 3), bud_0 (c, w): linear budget rows
+    (linf), w = 0 otherwise. qa (k, c, 6), qb (k, c, 3), qc (k, c): budget quadratics
+    a s^2 + 2 b s + c <= 1 with a = qa . monomials(d), b = qb . d, c = qc (l2: k = 1,
+    l2_per_robot: k = m, linf: k = 0). sq_u (c, 3), sq_0 (c,): squeeze n . F.
+    """
+
+    stage: Stage
+    offset: int
+    adm_u: np.ndarray
+    adm_0: np.ndarray
+    adm_tol: np.ndarray
+    adm_hold: np.ndarray
+    adm_fail: np.ndarray
+    bud_u: np.ndarray
+    bud_0: np.ndarray
+    bud_hold: np.ndarray | None
+    bud_fail: np.ndarray | None
+    qa: np.ndarray
+    qb: np.ndarray
+    qc: np.ndarray
+    sq_u: np.ndarray
+    sq_0: np.ndarray
+
+
+def _offset(mp: ForceMap, system: System) -> np.ndarray:
+    return mp.offset if mp.offset is not None else np.zeros(2 * system.m)
+
+
+def _projected(system: System, raw: np.ndarray) -> np.ndarray:
+    """The l2-optimal weighted torques P_i raw_i of raw torques (nw,) or (nw, 3)."""
+    return np.concatenate([system.P[i] @ raw[sl] for i, sl in enumerate(system.slices)])
+
+
+def compile_ray_stage(system: System, stage: Stage, offset: int) -> RayStage:
+    K, _ = system.cone_rows
+    c = len(stage.maps)
+    rows_u, rows_0, rows_s = [], [], []
+    # the stage's force scale: an offset that is 0 in exact arithmetic (an active set that
+    # fixes the internal forces) comes out as rounding of this size
+    fscale = max((float(np.linalg.norm(_offset(mp, system))) for mp in stage.maps), default=0.0)
+    for mp in stage.maps:
+        f0 = _offset(mp, system)
+        g0 = mp.guard0 if mp.guard0 is not None else np.zeros(len(mp.guard))
+        ru = np.vstack([K @ mp.phi, mp.guard])
+        r0 = np.concatenate([K @ f0, g0])
+        # the size of each constant: |K_j| fscale for cone rows, fscale for guards (forces)
+        size = np.concatenate([np.linalg.norm(K, axis=1) * fscale,
+                               np.maximum(np.abs(g0), fscale)])
+        nr = np.sqrt(np.sum(ru * ru, axis=1) + r0 * r0)
+        live = nr > 1e-12 * max(1.0, system.m0, float(nr.max(initial=0.0)))
+        scale = np.where(live, nr, 1.0)
+        rows_u.append(np.where(live[:, None], ru / scale[:, None], 0.0))
+        rows_0.append(np.where(live, r0 / scale, 0.0))
+        rows_s.append(np.where(live, np.maximum(size, np.abs(r0)) / scale, 0.0))
+    r = max((len(x) for x in rows_u), default=0)
+    adm_u, adm_0, adm_s = np.zeros((c, r, 3)), np.zeros((c, r)), np.zeros((c, r))
+    for k in range(c):
+        adm_u[k, :len(rows_u[k])] = rows_u[k]
+        adm_0[k, :len(rows_0[k])] = rows_0[k]
+        adm_s[k, :len(rows_s[k])] = rows_s[k]
+    norm = system.spec.torque_norm
+    nw = system.nw
+    bud_u, bud_0 = np.zeros((c, 0, 3)), np.zeros((c, 0))
+    parts = [[sl] for sl in system.slices] if norm == "l2_per_robot" else [[slice(0, nw)]]
+    k = 0 if norm == "linf" else len(parts)
+    qa, qb, qc = np.zeros((k, c, 6)), np.zeros((k, c, 3)), np.zeros((k, c))
+    if norm == "linf":
+        if any(h.shape[1] for h in system.H):
+            raise MechanicsError("gravity and object velocity with the linf norm and redundant "
+                                 "arms are not supported yet; valid norms here: l2, l2_per_robot")
+        L = np.array([system.T + system.S @ mp.phi for mp in stage.maps]).reshape(c, nw, 3)
+        L0 = np.array([system.w0 + system.S @ _offset(mp, system)
+                       for mp in stage.maps]).reshape(c, nw)
+        bud_u = np.concatenate([-L, L], axis=1)         # 1 - w_j >= 0, 1 + w_j >= 0
+        bud_0 = np.concatenate([1.0 - L0, 1.0 + L0], axis=1)
+    else:
+        for j, mp in enumerate(stage.maps):
+            W = system.torque_map_l2(mp.phi)
+            w0c = _projected(system, system.w0 + system.S @ _offset(mp, system))
+            for i, (sl,) in enumerate(parts):
+                qa[i, j] = quad_coeffs(W[sl].T @ W[sl])
+                qb[i, j] = W[sl].T @ w0c[sl]
+                qc[i, j] = w0c[sl] @ w0c[sl]
+    normals = np.concatenate([ct.normal for ct in system.contacts])
+    sq_u = np.array([normals @ mp.phi for mp in stage.maps]).reshape(c, 3)
+    sq_0 = np.array([normals @ _offset(mp, system) for mp in stage.maps]).reshape(c)
+    adm_tol = adm_0 + ADMISSIBLE_TOL * adm_s
+    adm_hold, adm_fail = split_rows(adm_u, adm_tol, tol=ADMISSIBLE_TOL)
+    bud_hold, bud_fail = split_rows(bud_u, bud_0, tol=0.0) if bud_u.shape[1] else (None, None)
+    return RayStage(stage, offset, adm_u, adm_0, adm_tol, adm_hold, adm_fail, bud_u, bud_0,
+                    bud_hold, bud_fail, qa, qb, qc, sq_u, sq_0)
+
+
+def compile_ray_stages(system: System, stages: list[Stage]) -> list[RayStage]:
+    out, off = [], 0
+    for st in stages:
+        out.append(compile_ray_stage(system, st, off))
+        off += len(st.maps)
+    return out
+
+
+# ----------------------------------------------------------------------------- intervals
+
+#: the |u| coefficient of the padding row of the failing rows: lo = 1 / (PAD |d|) < 1e-290
+#: is read as 0 (a finite stand-in for inf keeps the products free of inf * 0)
+PAD = 1e300
+
+
+def split_rows(rows_u: np.ndarray, rows_0: np.ndarray, *, tol: float):
+    """Rows alpha . u + tol |u| + beta' >= 0 (rows_u (c, r, 3), beta' = rows_0 (c, r), the
+    caller's relaxed constants), prepared for :func:`ray_interval` as
+    (hold (c, rh, 4), fail (c, rf, 4)): the rows that hold at u = 0 (beta' >= 0) scaled by
+    -1 / beta', the others by 1 / -beta', each with the coefficient of |u| as a 4th column;
+    padded so that every map has at least one row of each kind (a zero row; a row
+    (0, 0, 0, PAD), whose v = PAD |d| gives lo = 0)."""
+    c, r = rows_0.shape
+    b = rows_0
+    full = np.concatenate([rows_u, np.full((c, r, 1), tol)], axis=2)       # (c, r, 4)
+    hold = b >= 0.0
+    rh = int(hold.sum(axis=1).max(initial=0)) + 1
+    rf = int((~hold).sum(axis=1).max(initial=0)) + 1
+    H, F = np.zeros((c, rh, 4)), np.zeros((c, rf, 4))
+    F[..., 3] = PAD
+    for k in range(c):
+        h = hold[k]
+        bh = np.maximum(b[k, h], 1e-300)                 # beta' = 0: the row binds at once
+        H[k, :h.sum()] = -full[k, h] / bh[:, None]
+        F[k, :(~h).sum()] = full[k, ~h] / -b[k, ~h][:, None]
+    return H, F
+
+
+def ray_interval(H: np.ndarray, F: np.ndarray, d4: np.ndarray):
+    """{s >= 0 : every row holds at s d} per map and ray, (lo, hi) each (c, n), empty as
+    lo > hi; d4 = (d, |d|) of the rays, (4, n). A row holding at 0 ends the interval at
+    s = 1 / v where v = -alpha' / beta' > 0; a failing row starts it at 1 / v where
+    v = alpha' / -beta' > 0, and never (lo = inf) where v <= 0. So hi = 1 / max v over the
+    holding rows and lo = 1 / min v over the failing ones: one product per row kind."""
+    c = H.shape[0]
+    with np.errstate(divide="ignore"):
+        vh = (H.reshape(-1, 4) @ d4).reshape(c, H.shape[1], -1).max(axis=1)
+        hi = 1.0 / vh                                    # vh >= 0 (the zero row): 1/0 = inf
+        vf = (F.reshape(-1, 4) @ d4).reshape(c, F.shape[1], -1).min(axis=1)
+        lo = np.where(vf > 0.0, 1.0 / vf, np.inf)
+    lo[lo < 1e-290] = 0.0
+    return lo, hi
+
+
+def quadratic_interval(a: np.ndarray, b: np.ndarray, c: np.ndarray):
+    """{s >= 0 : a s^2 + 2 b s + c <= 1} for a convex quadratic (a >= 0, b^2 <= a c as for a
+    squared norm |s x + y|^2), elementwise: (lo, hi), empty as lo > hi. Roots in the stable
+    form q = -(b + sign(b) sqrt(disc)), s = q / a and (c - 1) / q."""
+    disc = b * b - a * (c - 1.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        q = -(b + np.copysign(np.sqrt(np.maximum(disc, 0.0)), b))
+        r1, r2 = q / a, (c - 1.0) / q
+    lo, hi = np.fmin(r1, r2), np.fmax(r1, r2)
+    flat = a <= 0.0                                  # then b = 0: all s or none
+    lo = np.where(flat, 0.0, np.maximum(lo, 0.0))
+    hi = np.where(flat, np.where(c <= 1.0, np.inf, -np.inf), hi)
+    return lo, np.where(~flat & (disc < 0.0), -np.inf, hi)
+
+
+def _map_intervals(rs: RayStage, d4: np.ndarray, mono: np.ndarray):
+    """(adm_lo, adm_hi, lo, hi), each (c, n): the admissible interval of every map on the
+    rays d4 = (d, |d|) (4, n) and its part within the budget."""
+    alo, ahi = ray_interval(rs.adm_hold, rs.adm_fail, d4)
+    lo, hi = alo, ahi
+    if rs.bud_hold is not None:
+        blo, bhi = ray_interval(rs.bud_hold, rs.bud_fail, d4)
+        lo, hi = np.maximum(lo, blo), np.minimum(hi, bhi)
+    dt = d4[:3]
+    for qa, qb, qc in zip(rs.qa, rs.qb, rs.qc):
+        qlo, qhi = quadratic_interval(qa @ mono, qb @ dt, qc[:, None])
+        lo, hi = np.maximum(lo, qlo), np.minimum(hi, qhi)
+    return alo, ahi, lo, hi
+
+
+def cone_rows(system: System, *, tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """The rows of "Q(s) = m0 s d_xy + q0 is in cone i", one "map" per contact, from
+    :func:`split_rows` ((m, ., 4) each): unit cone rows K_i, constants K_i q0, relaxed by
+    ``tol`` (|u| and |q0|)."""
+    K, per = system.force_cone_rows
+    q0 = system.balance_offset("force")
+    r = max(per)
+    rows, b = np.zeros((len(per), r, 3)), np.zeros((len(per), r))
+    offs = np.cumsum([0] + list(per))
+    for i in range(len(per)):
+        Kn = K[offs[i]:offs[i + 1]] / np.linalg.norm(K[offs[i]:offs[i + 1]], axis=1)[:, None]
+        rows[i, :per[i], :2] = system.m0 * Kn
+        b[i, :per[i]] = Kn @ q0 + tol * np.linalg.norm(q0)
+        b[i, per[i]:] = 1.0                         # padding: 0 . u + 1 >= 0 always holds
+    return split_rows(rows, b, tol=tol)
+
+
+def _scope_pieces(system: System, scope: str, d4: np.ndarray, cones):
+    """(lo, hi), each (P, n): the pieces of the ray on which the stage's scope holds;
+    ``cones``: ((lo, hi) relaxed, (lo, hi) exact), each (m, n), of every contact's cone along
+    the rays (:func:`cone_rows`). ``in_cone`` takes the relaxed intervals and ``outside``
+    the closed complement of the exact ones, so that the two overlap by the tolerance and
+    leave no gap between them."""
+    n = d4.shape[1]
+    if scope == "all":
+        return np.zeros((1, n)), np.full((1, n), np.inf)
+    q0 = system.balance_offset("force")
+    zero_ray = (not np.any(q0)) & (np.hypot(d4[0], d4[1]) <= 1e-12 * d4[3])
+    if scope == "zero":
+        return np.zeros((1, n)), np.where(zero_ray, np.inf, -np.inf)[None]
+    (lo, hi), (los, his) = cones
+    if scope == "outside":                          # complement of the union: 2^m pieces
+        m = len(los)
+        plo, phi = [], []
+        for mask in range(2 ** m):
+            pick = [(mask >> i) & 1 for i in range(m)]
+            # piece [0, lo_i] (pick 0) or [hi_i, inf] (pick 1) of each contact's complement
+            plo.append(np.max([np.where(p, his[i], 0.0) for i, p in enumerate(pick)], axis=0))
+            phi.append(np.min([np.where(p, np.inf, los[i]) for i, p in enumerate(pick)], axis=0))
+        lo, hi = np.maximum(np.array(plo), 0.0), np.array(phi)
+    return lo, np.where(zero_ray[None], -np.inf, hi)
+
+
+def _squeeze_windows(system: System, rs: RayStage, d4: np.ndarray, alo, ahi, lo, hi, *,
+                     carry: bool):
+    """A least-squeeze stage on the rays: (a_lo, a_hi) (c, W, n), the part of map c's
+    budget interval on window j where c is among the chosen maps (a_hi = -inf where not),
+    with ``carry`` its start carried back over the windows before on which c is chosen too,
+    and the windows' ends th (W, n)."""
+    c, n = len(rs.stage.maps), d4.shape[1]
+    dt, dnorm = d4[:3], d4[3]
+    su = rs.sq_u @ dt                                               # (c, n)
+    j, k = np.triu_indices(c, 1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cross = -(rs.sq_0[j] - rs.sq_0[k])[:, None] / (su[j] - su[k])
+    # only events where some map is still within its budget can matter, and a crossing only
+    # inside both maps' admissible intervals
+    reach = np.max(np.where(lo <= hi, hi, -np.inf), axis=0)
+    inside = ((cross >= np.maximum(alo[j], alo[k])) & (cross <= np.minimum(ahi[j], ahi[k])))
+    ev = np.concatenate([alo, ahi, np.where(inside, cross, np.inf)])
+    ev = np.where((ev > 0.0) & (ev < reach), ev, np.inf)
+    # reach itself ends a window: the events dropped beyond it must not shift the last
+    # window's midpoint past them
+    ev = np.concatenate([ev, np.where(np.isfinite(reach) & (reach > 0.0), reach, np.inf)[None]])
+    t = np.sort(np.concatenate([np.zeros((1, n)), ev, np.full((1, n), np.inf)]), axis=0)
+    used = int(np.isfinite(t).sum(axis=0).max())                    # rows not inf everywhere
+    t = t[:used + 1]
+    tl, th = t[:-1], t[1:]                                          # (W, n)
+    live = np.isfinite(tl)
+    mid = np.where(np.isfinite(th), 0.5 * (tl + th), np.where(live, 2.0 * tl + 1.0, 0.0))
+    adm = (alo[:, None] <= mid[None]) & (mid[None] <= ahi[:, None]) & live  # (c, W, n)
+    sq = np.where(adm, su[:, None] * mid[None] + rs.sq_0[:, None, None], np.inf)
+    smin = sq.min(axis=0)
+    stol = SQUEEZE_RTOL * (np.abs(np.where(np.isfinite(smin), smin, 0.0))
+                           + system.m0 * (mid * dnorm + np.linalg.norm(system.gravity)))
+    with np.errstate(invalid="ignore"):
+        tie = adm & (sq <= smin + stol)
+    # a map tied on consecutive windows is one atom: carry its start across them, so that
+    # the exit needs no pass per window
+    a_lo = np.maximum(tl[None], lo[:, None])                        # (c, W, n)
+    a_hi = np.where(tie, np.minimum(th[None], hi[:, None]), -np.inf)
+    for j in range(1, a_lo.shape[1] if carry else 0):
+        on = tie[:, j] & tie[:, j - 1] & (a_hi[:, j - 1] >= tl[j]) & (a_lo[:, j] <= tl[j])
+        a_lo[:, j] = np.where(on, a_lo[:, j - 1], a_lo[:, j])
+    return a_lo, a_hi, th
+
+
+def _atoms(system: System, rs: RayStage, d4: np.ndarray, mono: np.ndarray, cones):
+    """(lo, hi, index) of the stage's atoms, (A, n) each (index: global map per atom row)."""
+    c, n = len(rs.stage.maps), d4.shape[1]
+    alo, ahi, lo, hi = _map_intervals(rs, d4, mono)
+    plo, phi = _scope_pieces(system, rs.stage.scope, d4, cones)
+    index = rs.offset + np.arange(c)
+    if rs.stage.rule == "best":
+        out_lo = np.maximum(plo[:, None], lo[None]).reshape(-1, n)
+        out_hi = np.minimum(phi[:, None], hi[None]).reshape(-1, n)
+        return out_lo, out_hi, np.tile(index, plo.shape[0])
+    a_lo, a_hi, th = _squeeze_windows(system, rs, d4, alo, ahi, lo, hi, carry=True)
+    P, W = plo.shape[0], th.shape[0]
+    a_lo = np.maximum(plo[:, None, None], a_lo[None])               # (P, c, W, n)
+    a_hi = np.minimum(phi[:, None, None], a_hi[None])
+    return a_lo.reshape(-1, n), a_hi.reshape(-1, n), np.tile(np.repeat(index, W), P)
+
+
+def connected_exit(lo: np.ndarray, hi: np.ndarray, index: np.ndarray, *,
+                   with_index: bool = True):
+    """(r, which), (n,) each: the end of the connected part containing 0 of the union of the
+    closed intervals [lo_a, hi_a] (atoms a, arrays (A, n), lo >= 0), and the ``index`` of
+    an atom reaching it (-1 and r = 0 when no atom contains 0; which None unless
+    ``with_index``). Each pass extends r over the atoms starting before it (JOIN_RTOL), on
+    the rays that grew in the previous pass only."""
+    hi = np.where(lo <= hi, hi, -np.inf)
+    r = np.max(np.where(lo <= 0.0, hi, -np.inf), axis=0)
+    held = r >= 0.0
+    r = np.where(held, r, 0.0)
+    active = np.flatnonzero(held & np.isfinite(r))
+    l, h = lo, hi
+    while active.size:
+        if active.size < l.shape[1]:
+            l, h = lo[:, active], hi[:, active]
+        ra = r[active]
+        cand = np.max(np.where(l <= ra * (1.0 + JOIN_RTOL) + JOIN_RTOL, h, -np.inf), axis=0)
+        grow = cand > ra
+        r[active[grow]] = cand[grow]
+        active = active[grow]
+        l, h = l[:, grow], h[:, grow]
+    if not with_index:
+        return r, None
+    reach = r * (1.0 + JOIN_RTOL) + JOIN_RTOL
+    match = (lo <= reach) & (hi >= r) & (hi > -np.inf)
+    return r, np.where(held, index[np.argmax(match, axis=0)], -1)
+
+
+def _squeeze_scan(system: System, rs: RayStage, d4: np.ndarray, mono: np.ndarray):
+    """(r, which) of a policy that is one least-squeeze stage of scope ``all`` (min_squeeze):
+    the windows in order, r extended over the chosen maps' parts that start by r (twice per
+    window, for two chosen maps that meet inside it); a window not covered to its end ends
+    the scan. Exact as the atoms: a part that starts in a later window starts after r."""
+    alo, ahi, lo, hi = _map_intervals(rs, d4, mono)
+    a_lo, a_hi, th = _squeeze_windows(system, rs, d4, alo, ahi, lo, hi, carry=False)
+    n = d4.shape[1]
+    r = np.zeros(n)
+    which = np.full(n, -1)
+    alive = np.ones(n, bool)
+    started = np.zeros(n, bool)
+    for j in range(th.shape[0]):
+        for _ in range(2):
+            reach = r * (1.0 + JOIN_RTOL) + JOIN_RTOL
+            key = np.where(a_lo[:, j] <= reach, a_hi[:, j], -np.inf)
+            k = np.argmax(key, axis=0)
+            ext = key[k, np.arange(n)]
+            if j == 0:
+                started |= ext >= 0.0
+            take = alive & (ext >= r) & ((ext > r) | (which < 0))
+            r = np.where(take, ext, r)
+            which = np.where(take, rs.offset + k, which)
+        alive &= r >= th[j] * (1.0 - JOIN_RTOL) - JOIN_RTOL
+        if not alive.any():
+            break
+    which = np.where(started, which, -1)
+    return np.where(started, r, 0.0), which
+
+
+def first_exit(system: System, stages: list[RayStage], U: np.ndarray, *,
+               with_index: bool = True):
+    """First-exit radii r (N,) along the rays s U_k (U (N, 3), any length: r in units of
+    s) and the global index (N,) of the map realised at the exit (-1: none at s = 0, r = 0;
+    None unless ``with_index``)."""
+    U = np.asarray(U, float)
+    N = U.shape[0]
+    scoped = any(rs.stage.scope in ("in_cone", "outside") for rs in stages)
+    crows = ((cone_rows(system, tol=ADMISSIBLE_TOL), cone_rows(system, tol=0.0)) if scoped
+             else None)
+    r = np.empty(N)
+    which = np.empty(N, int) if with_index else None
+    for s in range(0, N, BLOCK):
+        d4 = np.empty((4, min(BLOCK, N - s)))
+        d4[:3] = U[s:s + BLOCK].T
+        mono = monomials(d4[:3])
+        d4[3] = np.sqrt(mono[0] + mono[1] + mono[2])
+        if len(stages) == 1 and stages[0].stage.scope == "all" and \
+                stages[0].stage.rule == "least_squeeze":
+            r[s:s + BLOCK], w = _squeeze_scan(system, stages[0], d4, mono)
+            if with_index:
+                which[s:s + BLOCK] = w
+            continue
+        cones = tuple(ray_interval(*rows, d4) for rows in crows) if scoped else None
+        parts = [_atoms(system, rs, d4, mono, cones) for rs in stages if rs.stage.maps]
+        lo = np.concatenate([p[0] for p in parts])
+        hi = np.concatenate([p[1] for p in parts])
+        idx = np.concatenate([p[2] for p in parts])
+        r[s:s + BLOCK], w = connected_exit(lo, hi, idx, with_index=with_index)
+        if with_index:
+            which[s:s + BLOCK] = w
+    return r, which
+
+
+def hold(system: System, stages: list[RayStage]) -> tuple[float, int]:
+    """(hold torque, global map index) at u = 0: the policy's torque norm there (inf and -1
+    when no map of the stage in scope is admissible). Scope by Q = q0 = -m0 g; admissible:
+    every row adm_0 + tol |adm_0| >= 0; norm: sqrt(max_k qc) (l2 norms), max_j |l0_j| (linf)."""
+    q0 = system.balance_offset("force")
+    K, per = system.force_cone_rows
+    kq = K @ q0
+    incone, off = False, 0
+    for r in per:
+        incone |= bool(kq[off:off + r].min() >= -ADMISSIBLE_TOL * np.linalg.norm(q0))
+        off += r
+    scope = "zero" if not np.any(q0) else ("in_cone" if incone else "outside")
+    for rs in stages:
+        if rs.stage.scope not in ("all", scope) or not rs.stage.maps:
+            continue
+        adm = np.all(rs.adm_tol >= 0.0, axis=1)
+        if rs.bud_u.shape[1]:
+            nw = rs.bud_0.shape[1] // 2
+            norm = np.max(np.abs(rs.bud_0[:, nw:] - 1.0), axis=1)
+        else:
+            norm = np.sqrt(np.max(rs.qc, axis=0))
+        norm = np.where(adm, norm, np.inf)
+        if rs.stage.rule == "least_squeeze":
+            sq = np.where(adm, rs.sq_0, np.inf)
+            smin = sq.min()
+            stol = SQUEEZE_RTOL * ((abs(smin) if np.isfinite(smin) else 0.0)
+                                   + system.m0 * np.linalg.norm(system.gravity))
+            norm = np.where(sq <= smin + stol, norm, np.inf)
+        k = int(np.argmin(norm))
+        if not np.isfinite(norm[k]):
+            return float("inf"), -1
+        return float(norm[k]), rs.offset + k
+    return float("inf"), -1
