@@ -10,6 +10,11 @@ Every error a user can cause is a :class:`PipelineError`. The command line maps
   - ``SingularArmError``: an arm's tip Jacobian has rank < 2 (status ``singular`` in a sweep).
   - ``SolverError``: an exact solver failed on the system (did not converge, or the system is
     outside what the solver handles); status ``error``.
+  - ``CaseTimeoutError``: the case exceeded its time budget (``parallel.case_timeout_s``);
+    status ``error``.
+  - ``UnboundedError``: the set is unbounded (a radius is infinite); status ``unbounded``.
+
+Every ``MechanicsError`` class has a ``status``: the sweep's status of a case that raises it.
 """
 from __future__ import annotations
 
@@ -89,3 +94,16 @@ class SolverError(MechanicsError):
     outside what the solver was built for. The message names the solver and the cause."""
 
     status = "error"
+
+
+class CaseTimeoutError(MechanicsError):
+    """A case's computation exceeded its time budget (``parallel.case_timeout_s``)."""
+
+    status = "error"
+
+
+class UnboundedError(MechanicsError):
+    """The acceleration set is unbounded: some radius, area or volume is infinite (e.g. a
+    direction that needs no torque at all). The message names the unbounded quantities."""
+
+    status = "unbounded"

@@ -38,12 +38,14 @@ class Samples:
 
 @dataclass(frozen=True)
 class ParallelConfig:
-    """How to run: ``workers`` processes on ``backend``; ``batch_size`` cases per part file."""
+    """How to run: ``workers`` processes on ``backend``; ``batch_size`` cases per part file;
+    ``case_timeout_s``: each case's time budget in seconds (over it: an ``error`` row)."""
 
     workers: int = 2
     backend: str = "loky"
     address: str | None = None
     batch_size: int = 25
+    case_timeout_s: float = 600.0
 
 
 @dataclass(frozen=True)

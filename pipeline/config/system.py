@@ -23,6 +23,7 @@ from __future__ import annotations
 import copy
 import math
 import numbers
+import reprlib
 from collections.abc import Mapping, Sequence
 
 from pipeline.errors import ConfigError
@@ -96,10 +97,21 @@ def describe(value: object) -> str:
     kinds = {bool: "a boolean", str: "a string", list: "a list", dict: "a mapping",
              type(None): "null", int: "an integer", float: "a number"}
     kind = next((name for t, name in kinds.items() if type(value) is t), type(value).__name__)
-    text = repr(value)
+    text = _SHORT_REPR.repr(value)           # bounded work, however large the value
     if len(text) > 60:
-        text = text[:57] + "..."
+        text = text[:59] + "…"
     return f"{text} ({kind})"
+
+
+def _short_repr() -> reprlib.Repr:
+    """A repr that elides beyond 3 levels, 8 list items, 6 mapping items, 60 characters."""
+    r = reprlib.Repr()
+    r.maxlevel, r.maxlist, r.maxtuple, r.maxdict = 3, 8, 8, 6
+    r.maxstring = r.maxother = r.maxlong = 60
+    return r
+
+
+_SHORT_REPR = _short_repr()
 
 
 def _is_number(value: object) -> bool:

@@ -7,8 +7,46 @@ from pipeline.config.system import check_mapping
 from pipeline.errors import ConfigError
 
 
+#: most nodes a config may have with its aliases expanded (the paper's has a few hundred;
+#: an axis may have 100,000 values): an alias bomb is refused while it is being read
+MAX_NODES = 1_000_000
+
+
+class _TooLarge(Exception):
+    """The document has more than MAX_NODES nodes once its aliases are expanded."""
+
+
 class _UniqueKeyLoader(yaml.SafeLoader):
-    """A safe loader that refuses duplicate mapping keys (PyYAML silently keeps the last)."""
+    """A safe loader that refuses duplicate mapping keys (PyYAML silently keeps the last)
+    and documents larger than MAX_NODES nodes with their aliases expanded.
+
+    PyYAML builds an alias as a reference to the anchored node, so reading a "billion
+    laughs" is cheap, but every later copy, hash or message expands it. The composer here
+    counts each node as it is read: 1, or for an alias the expanded size of its anchor
+    (sizes kept per node, so the count costs O(nodes read))."""
+
+    def __init__(self, stream):
+        super().__init__(stream)
+        self._expanded = 0
+        self._sizes: dict[int, int] = {}
+
+    def compose_node(self, parent, index):
+        alias = self.check_event(yaml.AliasEvent)
+        node = super().compose_node(parent, index)
+        if alias:
+            size = self._sizes.get(id(node), 1)
+        elif isinstance(node, yaml.SequenceNode):
+            size = 1 + sum(self._sizes.get(id(n), 1) for n in node.value)
+        elif isinstance(node, yaml.MappingNode):
+            size = 1 + sum(self._sizes.get(id(k), 1) + self._sizes.get(id(v), 1)
+                           for k, v in node.value)
+        else:
+            size = 1
+        self._sizes[id(node)] = size
+        self._expanded += 1 if not alias else size
+        if self._expanded > MAX_NODES:
+            raise _TooLarge
+        return node
 
 
 def _construct_mapping(loader: yaml.SafeLoader, node: yaml.MappingNode, deep: bool = False):
@@ -31,6 +69,10 @@ def parse_yaml(text: str, *, source: str) -> dict:
     """Parse ``text`` into a mapping, or raise ConfigError for syntax errors / empty files."""
     try:
         data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 (a SafeLoader)
+    except _TooLarge:
+        raise ConfigError("", f"the document has more than {MAX_NODES:,} values with its "
+                          "aliases (*name) expanded", expected="a config that repeats "
+                          "anchored blocks a bounded number of times", source=source) from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""

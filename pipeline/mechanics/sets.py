@@ -19,6 +19,8 @@ from collections.abc import Callable
 
 import numpy as np
 
+from pipeline.mechanics.deadline import check_deadline
+
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(16)
 _GL8_X, _GL8_W = np.polynomial.legendre.leggauss(8)
 MAX_PANEL = 0.1  # rad
@@ -32,12 +34,19 @@ def _gl(f: Callable[[np.ndarray], np.ndarray], lo: np.ndarray, hi: np.ndarray) -
 
 
 def integrate_arcs(f: Callable[[np.ndarray], np.ndarray], starts: np.ndarray, ends: np.ndarray,
-                   *, rtol: float = 1e-12, max_iter: int = 60) -> tuple[np.ndarray, float]:
+                   *, rtol: float = 1e-12, max_iter: int = 60,
+                   max_points: int = 400_000) -> tuple[np.ndarray, float]:
     """Integrals of f over each arc [starts[i], ends[i]] (rad), f smooth inside each arc.
 
     Returns (integrals (K,), estimated absolute error of their sum). Panels are at most
     MAX_PANEL wide and bisected until each one's error estimate |I_1 - I_2| (one 16-point
-    rule against two) is below rtol |I| h / L, so the summed estimate is below rtol |I|.
+    rule against two) is below rtol |I| h / L, or until the estimates of all panels still
+    open plus those accepted sum to below rtol |I| / 1000: either way the summed estimate
+    is below rtol |I|. (The second test ends the refinement of tiny panels where f is known
+    only to a relative accuracy coarser than rtol, e.g. an iterative solver's: their
+    estimates stay at that noise times h, above rtol |I| h / L however small h gets, yet
+    add up to little.) Bounded: refinement also ends when the next level would evaluate f
+    at more than ``max_points`` points; the open panels then count with their estimates.
     """
     starts = np.asarray(starts, float)
     ends = np.asarray(ends, float)
@@ -59,6 +68,7 @@ def integrate_arcs(f: Callable[[np.ndarray], np.ndarray], starts: np.ndarray, en
     scale = None
     err_sum = 0.0
     for _ in range(max_iter):
+        check_deadline()
         mid = 0.5 * (lo + hi)
         whole = _gl(f, lo, hi)
         halves = _gl(f, lo, mid) + _gl(f, mid, hi)
@@ -72,6 +82,11 @@ def integrate_arcs(f: Callable[[np.ndarray], np.ndarray], starts: np.ndarray, en
         if done.all():
             return out, err_sum
         keep = ~done
+        open_err = float(np.sum(err[keep]))
+        if (err_sum + open_err <= 1e-3 * rtol * scale
+                or 2 * 48 * int(np.count_nonzero(keep)) > max_points):  # 3 rules of 16 a panel
+            np.add.at(out, owner[keep], halves[keep])
+            return out, err_sum + open_err
         owner = np.concatenate([owner[keep], owner[keep]])
         lo, hi = np.concatenate([lo[keep], mid[keep]]), np.concatenate([mid[keep], hi[keep]])
     np.add.at(out, owner, _gl(f, lo, hi))

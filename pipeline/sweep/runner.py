@@ -6,9 +6,19 @@
   outcome per case; the parent writes each batch as it arrives (one part per table) and holds
   no more than the results in flight (``Parallel(return_as="generator_unordered")``).
 - A case's status: ``ok``; ``infeasible`` when it computes but its area is 0 and its volume 0
-  or not sampled; ``singular`` for :class:`~pipeline.errors.SingularArmError`; ``error`` for
-  any other exception (message = exception text). Failed cases (singular, error) get a cases
-  row with null numbers and no boundary or regions rows.
+  or not sampled; for a :class:`~pipeline.errors.MechanicsError`, the class's ``status``
+  (``singular`` for a singular arm, ``unbounded`` when a radius, area or volume is infinite,
+  ``error`` for a solver failure or a case over its time budget); ``error`` for any other
+  exception (message = exception text). Cases other than ok and infeasible get a cases row
+  with null numbers and no boundary or regions rows, so an ok row has finite numbers only.
+- Time budget: every case runs under :func:`~pipeline.mechanics.deadline.case_deadline` with
+  ``parallel.case_timeout_s``; the mechanics check it in their long loops and raise
+  :class:`~pipeline.errors.CaseTimeoutError`, so a case over its budget stops computing
+  (on every backend) and becomes an ``error`` row while the sweep goes on.
+- Signals: SIGTERM is handled like SIGINT (KeyboardInterrupt: joblib stops the workers, the
+  command line says "interrupted" and exits 130, a rerun resumes). A loky worker also exits
+  by itself within a second once the sweep process is gone (SIGKILL leaves no handler),
+  which closes the loky resource tracker too.
 - Resume: batches whose parts exist are skipped; see :mod:`pipeline.storage.parquet`.
 """
 from __future__ import annotations
@@ -16,7 +26,12 @@ from __future__ import annotations
 import contextlib
 import json
 import logging
+import math
+import os
+import signal
 import sys
+import threading
+import time
 from collections import Counter
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -28,7 +43,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from pipeline.config.plan import BACKENDS, PlannedCase, Samples, SweepConfig, config_hash
-from pipeline.errors import ConfigError, SingularArmError
+from pipeline.errors import ConfigError, MechanicsError, SolverError, UnboundedError
+from pipeline.mechanics.deadline import case_deadline
 from pipeline.mechanics.directions import sample_directions
 from pipeline.mechanics.spec import CaseSpec
 from pipeline.storage.parquet import (
@@ -151,32 +167,73 @@ def _status(summary: dict) -> str:
     return "infeasible" if empty else "ok"
 
 
+def _check_finite(summary: dict) -> None:
+    """Raise UnboundedError naming the infinite results (a set that is unbounded in some
+    direction), SolverError for a NaN (a result the method could not give)."""
+    bad = {k: v for k, v in summary.items() if v is not None and not math.isfinite(v)}
+    if any(math.isnan(v) for v in bad.values()):
+        raise SolverError("the case gave undefined (NaN) results: " + ", ".join(bad))
+    if bad:
+        raise UnboundedError("the acceleration set is unbounded: "
+                             + ", ".join(f"{k} = {v}" for k, v in bad.items())
+                             + " (a direction needs no joint torque at all)")
+
+
 def evaluate_case(planned: PlannedCase, *, directions: list, spatial: bool,
-                  factory: CaseFactory) -> tuple[Outcome, list[pa.Table], list[pa.Table]]:
-    """Evaluate one case: ``(outcome, [regions table], [boundary tables])``; a failed case
-    returns its status and message with no tables."""
+                  factory: CaseFactory, timeout_s: float | None = None
+                  ) -> tuple[Outcome, list[pa.Table], list[pa.Table]]:
+    """Evaluate one case within ``timeout_s`` seconds: ``(outcome, [regions table],
+    [boundary tables])``; a failed case returns its status and message with no tables."""
     try:
-        case = factory(planned.spec)
-        summary = _summary(case, spatial=spatial)
-        regions = [regions_table(case_id=planned.case_id, pieces=case.pieces())]
-        bounds = [boundary_table(case_id=planned.case_id, kind=kind, boundary=case.boundary(d))
-                  for kind, d in directions]
-    except SingularArmError as exc:
-        return Outcome(status="singular", message=str(exc)), [], []
+        with case_deadline(timeout_s):
+            case = factory(planned.spec)
+            summary = _summary(case, spatial=spatial)
+            _check_finite(summary)
+            regions = [regions_table(case_id=planned.case_id, pieces=case.pieces())]
+            bounds = [boundary_table(case_id=planned.case_id, kind=kind,
+                                     boundary=case.boundary(d)) for kind, d in directions]
+    except MechanicsError as exc:
+        return Outcome(status=exc.status, message=str(exc)), [], []
     except Exception as exc:  # noqa: BLE001 -- any mechanics failure is a row, not a crash
         return Outcome(status="error", message=f"{type(exc).__name__}: {exc}"), [], []
     return Outcome(status=_status(summary), summary=summary), regions, bounds
 
 
+_watching_parent = threading.Event()
+
+
+def _exit_with_parent(parent_pid: int) -> None:
+    """In a worker process whose parent is the sweep process ``parent_pid``: start (once
+    per process) a daemon thread that ends the worker within a second of the sweep
+    process's death (it is then re-parented, so ``os.getppid()`` changes). Nothing in the
+    sweep process itself (threading backend) or under another parent (dask nannies)."""
+    if os.getpid() == parent_pid or os.getppid() != parent_pid or _watching_parent.is_set():
+        return
+    _watching_parent.set()
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="pipeline-parent-watch", daemon=True).start()
+
+
 def run_batch(batch: Batch, *, samples: Samples,
-              factory: CaseFactory = default_case_factory) -> BatchResult:
-    """Worker entry point: evaluate every case of ``batch``."""
+              factory: CaseFactory = default_case_factory, timeout_s: float | None = None,
+              parent_pid: int | None = None) -> BatchResult:
+    """Worker entry point: evaluate every case of ``batch``, each within ``timeout_s``
+    seconds; ``parent_pid``: the sweep process, which a worker process outlives by at most
+    a second (:func:`_exit_with_parent`)."""
+    if parent_pid is not None:
+        _exit_with_parent(parent_pid)
     directions = sample_directions(planar_n=samples.planar, spatial_n=samples.spatial,
                                    sections_n=samples.sections)
     outcomes, regions, bounds = [], [], []
     for planned in batch.cases:     # planned here, in the worker
         outcome, r, b = evaluate_case(planned, directions=directions,
-                                      spatial=samples.spatial > 0, factory=factory)
+                                      spatial=samples.spatial > 0, factory=factory,
+                                      timeout_s=timeout_s)
         outcomes.append(outcome)
         regions += r
         bounds += b
@@ -306,19 +363,49 @@ def _write_results(results, *, cfg: SweepConfig, pending: Sequence[Batch],
         bar.update(batch.size)
 
 
+@contextlib.contextmanager
+def sigterm_as_interrupt() -> Iterator[None]:
+    """In the main thread: SIGTERM raises KeyboardInterrupt, as SIGINT does, for the body
+    (the previous handler is restored after). Elsewhere a no-op (signals reach the main
+    thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def run_sweep(cfg: SweepConfig, *, out_dir: str | Path, workers: int | None = None,
               backend: str | None = None, address: str | None = None, fresh: bool = False,
-              progress: bool = True,
+              progress: bool = True, case_timeout_s: float | None = None,
               case_factory: CaseFactory = default_case_factory) -> RunSummary:
     """Evaluate every case of ``cfg`` not yet in ``out_dir`` and write the dataset.
 
-    ``workers``, ``backend`` and ``address`` default to the config's ``parallel`` section.
-    ``case_factory(spec)`` builds the case object (default: the mechanics core's ``Case``);
-    it must be picklable for process backends.
+    ``workers``, ``backend``, ``address`` and ``case_timeout_s`` default to the config's
+    ``parallel`` section. ``case_factory(spec)`` builds the case object (default: the
+    mechanics core's ``Case``); it must be picklable for process backends. SIGTERM is
+    handled as SIGINT (KeyboardInterrupt) while it runs.
     """
+    with sigterm_as_interrupt():
+        return _run_sweep(cfg, out_dir=out_dir, workers=workers, backend=backend,
+                          address=address, fresh=fresh, progress=progress,
+                          case_timeout_s=case_timeout_s, case_factory=case_factory)
+
+
+def _run_sweep(cfg: SweepConfig, *, out_dir, workers, backend, address, fresh, progress,
+               case_timeout_s, case_factory) -> RunSummary:
     workers = workers or cfg.parallel.workers
     backend = backend or cfg.parallel.backend
     address = address if address is not None else cfg.parallel.address
+    timeout_s = case_timeout_s or cfg.parallel.case_timeout_s
+    parent_pid = os.getpid() if backend == "loky" else None
     code = code_version()
     manifest = manifest_for(cfg, code=code)
     dataset = DatasetWriter(out_dir)
@@ -335,7 +422,8 @@ def run_sweep(cfg: SweepConfig, *, out_dir: str | Path, workers: int | None = No
         if pending:
             with parallel_backend(backend=backend, workers=workers, address=address) as n_jobs:
                 results = joblib.Parallel(n_jobs=n_jobs, return_as="generator_unordered")(
-                    joblib.delayed(run_batch)(b, samples=cfg.samples, factory=case_factory)
+                    joblib.delayed(run_batch)(b, samples=cfg.samples, factory=case_factory,
+                                              timeout_s=timeout_s, parent_pid=parent_pid)
                     for b in pending)
                 _write_results(results, cfg=cfg, pending=pending, dataset=dataset, meta=meta,
                                bar=bar)

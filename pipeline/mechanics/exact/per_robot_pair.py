@@ -27,6 +27,7 @@ from itertools import combinations
 import numpy as np
 
 from pipeline.errors import SolverError
+from pipeline.mechanics.deadline import check_deadline
 from pipeline.mechanics.exact.common import ExactSolver
 from pipeline.mechanics.selection import Selection
 from pipeline.mechanics.system import System
@@ -123,19 +124,34 @@ class PerRobotSolver(ExactSolver):
             code = np.where(better, j, code)
         return lam, code
 
+    def _slope(self, U: np.ndarray, pre: dict, theta: np.ndarray):
+        """g'(theta) = ||w1||^2 - ||w2||^2 at the inner optimum (N,), and its scale
+        ||w1||^2 + ||w2||^2."""
+        lam, _ = self._inner_explicit(pre, theta)
+        w1 = np.sum((U @ self.A[0].T + lam @ self.G[0].T) ** 2, axis=1)
+        w2 = np.sum((U @ self.A[1].T + lam @ self.G[1].T) ** 2, axis=1)
+        return w1 - w2, w1 + w2
+
+    def _bisect(self, U: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Bisect the brackets [lo, hi] (N,) of the root of the non-increasing g' at
+        directions U (N, 3) down to width 1e-16 (54 halvings of a bracket of width 1: the
+        resolution of theta, so max(||w1||, ||w2||) at the primal point meets g* to
+        rounding however steep g' is). Returns (lo, hi)."""
+        pre = self._prepare(U)
+        for _ in range(54):
+            check_deadline()
+            mid = 0.5 * (lo + hi)
+            pos = self._slope(U, pre, mid)[0] > 0
+            lo, hi = np.where(pos, mid, lo), np.where(pos, hi, mid)
+        return lo, hi
+
     def __call__(self, U: np.ndarray, *, details: bool = True) -> Selection:
         s = self.system
         n = U.shape[0]
         feas = self.feasible(U)
         pre = self._prepare(U)
         inner = lambda th: self._inner_explicit(pre, th)
-
-        def slope(th):
-            """g'(theta) = ||w1||^2 - ||w2||^2 at the inner optimum, and its scale."""
-            lam, _ = inner(th)
-            w1 = np.sum((U @ self.A[0].T + lam @ self.G[0].T) ** 2, axis=1)
-            w2 = np.sum((U @ self.A[1].T + lam @ self.G[1].T) ** 2, axis=1)
-            return w1 - w2, w1 + w2
+        slope = lambda th: self._slope(U, pre, th)
 
         # g' is continuous and non-increasing: theta* = 0 if g'(0) <= 0, 1 if g'(1) >= 0,
         # else its root, found by the Illinois variant of regula falsi inside a bracket
@@ -159,6 +175,14 @@ class PerRobotSolver(ExactSolver):
             side = np.where(pos, 1, -1)
             if np.all((hi - lo <= 1e-13) | (np.abs(fx) <= 1e-15 * sc)):
                 break
+        # regula falsi stalls where g' is nearly flat on one side of its root and steep on
+        # the other (both robots pushing the same way: g' is a tiny constant on a vertex of
+        # the admissible polygon, 1e5 times larger past it); finish those by bisection,
+        # which halves the bracket every step
+        slow = (hi - lo > 1e-13) & (np.abs(fx) > 1e-15 * sc)
+        if slow.any():
+            lo[slow], hi[slow] = self._bisect(U[slow], lo[slow], hi[slow])
+            x[slow] = 0.5 * (lo[slow] + hi[slow])
         # keep the best primal point among the bracket ends and the last iterate
         cands = [inner(lo), inner(hi), inner(x)]
         best_norm = np.full(n, np.inf)
