@@ -16,6 +16,8 @@ from pipeline.errors import ConfigError
 
 #: axis value kinds, each one column type in the cases table
 AXIS_KINDS = ("double", "list", "string")
+#: most values one axis may have (a list or a linspace)
+MAX_AXIS_VALUES = 100_000
 
 
 @dataclass(frozen=True)
@@ -47,6 +49,7 @@ def _axis_values(value: object, key: str, source: str) -> list:
         start = check_number(spec[0], f"{lkey}.0", source=source)
         stop = check_number(spec[1], f"{lkey}.1", source=source)
         num = check_int(spec[2], f"{lkey}.2", source=source, lower=1)
+        _check_length(num, f"{lkey}.2", source)
         import numpy as np  # here: keeps `validate` and error paths fast to start
 
         return [float(x) for x in np.linspace(start, stop, num)]
@@ -54,7 +57,14 @@ def _axis_values(value: object, key: str, source: str) -> list:
         raise ConfigError(key, f"got {describe(value)}",
                           expected="a non-empty list of values or {linspace: [start, stop, num]}",
                           source=source, got=value)
+    _check_length(len(value), key, source)
     return list(value)
+
+
+def _check_length(n: int, key: str, source: str) -> None:
+    if n > MAX_AXIS_VALUES:
+        raise ConfigError(key, f"an axis of {n:,} values", expected=f"at most "
+                          f"{MAX_AXIS_VALUES:,} values per axis", source=source)
 
 
 def _check_distinct(values: Sequence, key: str, source: str) -> None:
@@ -62,7 +72,7 @@ def _check_distinct(values: Sequence, key: str, source: str) -> None:
     for i, v in enumerate(values):
         text = json.dumps(v, sort_keys=True, default=str)
         if text in seen:
-            raise ConfigError(f"{key}.{i}", f"duplicate of entry {seen[text]} ({text})",
+            raise ConfigError(f"{key}.{i}", f"duplicate of entry {seen[text]} ({describe(v)})",
                               expected="distinct axis values", source=source, got=v)
         seen[text] = i
 

@@ -21,6 +21,7 @@ the run. The pieces: :mod:`.yaml_io` (text -> mapping), :mod:`.axes` (sweep axes
 """
 from __future__ import annotations
 
+import math
 import re
 from collections.abc import Mapping
 from pathlib import Path
@@ -40,6 +41,7 @@ from pipeline.config.system import (
     SYSTEM_KEYS,
     check_choice,
     check_mapping,
+    check_number,
     describe,
     merge_defaults,
 )
@@ -48,7 +50,9 @@ from pipeline.errors import ConfigError, InputError
 
 TOP_KEYS = ("name", "samples", "parallel", "sweep", "defaults", "systems", "report")
 SAMPLE_KEYS = ("planar", "spatial", "sections")
-PARALLEL_KEYS = ("workers", "backend", "address", "batch_size")
+PARALLEL_KEYS = ("workers", "backend", "address", "batch_size", "case_timeout_s")
+#: most cases a sweep may expand to (checked from the axis lengths, before expanding)
+MAX_CASES = 10_000_000
 NAME_RE = re.compile(r"^[A-Za-z0-9_-]+$")
 
 
@@ -84,7 +88,10 @@ def _parallel(value: object, source: str) -> ParallelConfig:
         raise ConfigError("parallel.address", f"got {describe(address)}",
                           expected="null or a dask scheduler address like tcp://host:8786",
                           source=source, got=address)
-    return ParallelConfig(workers=workers, backend=backend, address=address, batch_size=batch)
+    timeout = check_number(d.get("case_timeout_s", out.case_timeout_s),
+                           "parallel.case_timeout_s", source=source, lower=0.0, strict=True)
+    return ParallelConfig(workers=workers, backend=backend, address=address, batch_size=batch,
+                          case_timeout_s=timeout)
 
 
 # ---------------------------------------------------------------------------------- systems
@@ -129,6 +136,17 @@ def _check_axis_kinds(systems: Mapping[str, SystemEntry], source: str) -> None:
                                   expected="one value type per axis", source=source)
 
 
+def _check_case_count(systems: Mapping[str, SystemEntry], source: str) -> None:
+    """At most MAX_CASES cases: the product of each system's axis lengths, summed."""
+    sizes = {name: math.prod(len(a.values) for a in s.axes) for name, s in systems.items()}
+    total = sum(sizes.values())
+    if total > MAX_CASES:
+        per = ", ".join(f"{k}: {v:,}" for k, v in sizes.items())
+        raise ConfigError("sweep", f"the sweep expands to {total:,} cases ({per})",
+                          expected=f"at most {MAX_CASES:,} cases: shorter or fewer axes, or "
+                                   "several sweep files", source=source)
+
+
 # ---------------------------------------------------------------------------------- entry
 
 def _is_extension(key: object) -> bool:
@@ -144,6 +162,7 @@ def parse_sweep(data: Mapping, *, source: str = "<config>", text: str = "") -> S
     global_axes = parse_axes(data.get("sweep"), prefix="sweep", source=source)
     systems = _systems(data, global_axes, source)
     _check_axis_kinds(systems, source)
+    _check_case_count(systems, source)
     report = check_mapping({} if data.get("report") is None else data["report"], "report",
                            source=source)
     cfg = SweepConfig(name=_name(data["name"], source), samples=_samples(data.get("samples"),

@@ -192,12 +192,25 @@ class PlannedCases(Sequence):
             yield _plan_one(self.cfg, index, case, axis_values)
 
 
+#: from this many cases on, validating them shows a progress bar on stderr
+PROGRESS_FROM = 20_000
+
+
 def plan_cases(cfg: SweepConfig) -> PlannedCases:
     """Resolve every expanded case once (streaming); raise ConfigError for a bad one or for
-    duplicates. Returns the lazy sequence of planned cases."""
+    duplicates. Returns the lazy sequence of planned cases. A long sweep (PROGRESS_FROM
+    cases or more) shows its count and progress on stderr while it is checked."""
     seen: dict[str, str] = {}
     planned = PlannedCases(cfg)
-    for pc in planned:
+    cases = iter(planned)
+    if len(planned) >= PROGRESS_FROM:
+        import sys
+
+        from tqdm import tqdm
+
+        cases = tqdm(cases, total=len(planned), unit="case", file=sys.stderr,
+                     desc=f"{cfg.source}: checking {len(planned):,} cases", leave=False)
+    for pc in cases:
         if pc.case_id in seen:
             raise ConfigError("sweep", f"the cases '{pc.system}' {_describe_axes(pc.axis_values)} "
                               f"and {seen[pc.case_id]} are identical", expected="sweep axes that "

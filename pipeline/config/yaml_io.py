@@ -6,7 +6,6 @@ import yaml
 from pipeline.config.system import check_mapping
 from pipeline.errors import ConfigError
 
-
 #: most nodes a config may have with its aliases expanded (the paper's has a few hundred;
 #: an axis may have 100,000 values): an alias bomb is refused while it is being read
 MAX_NODES = 1_000_000

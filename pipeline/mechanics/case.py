@@ -21,6 +21,8 @@ import numpy as np
 from pipeline.errors import MechanicsError
 from pipeline.mechanics import exact, selection
 from pipeline.mechanics import policies as pol
+from pipeline.mechanics.deadline import check_deadline
+from pipeline.mechanics.directions import check_directions
 from pipeline.mechanics.regions import RegionArc, region_arcs, region_boundaries_deg, region_labels
 from pipeline.mechanics.sets import (
     ellipsoid_volume_by_meridians,
@@ -103,6 +105,7 @@ class Case:
     def _select(self, U: np.ndarray, *, details: bool = True,
                 with_index: bool = True) -> selection.Selection:
         """The policy at directions U (N, 3); index and piece may be None unless ``with_index``."""
+        check_deadline()                                # the sweep's case budget
         U = np.atleast_2d(np.asarray(U, float))
         if U.ndim != 2 or U.shape[1] != 3:
             raise ValueError(f"directions must have shape (N, 3), got {U.shape}")
@@ -118,21 +121,25 @@ class Case:
         return self._solver(U, details=details)
 
     def radius(self, directions) -> np.ndarray:
-        """r(d) for directions (N, 3): (N,) radii; 0 where no admissible distribution."""
-        sel = self._select(directions, details=False, with_index=False)
+        """r(d) for directions (N, 3): (N,) radii; 0 where no admissible distribution.
+        ValueError for rows that are not finite real numbers (check_directions)."""
+        U, s = check_directions(directions, homogeneous=not self.spec.has_bias)
+        sel = self._select(U / s[:, None], details=False, with_index=False)
         with np.errstate(divide="ignore"):
-            return 1.0 / sel.norm                  # norm inf (inadmissible) -> radius 0
+            return 1.0 / sel.norm / s              # norm inf (inadmissible) -> radius 0
 
     def boundary(self, directions) -> Boundary:
         """Radii and the boundary details at each direction (see :class:`Boundary`)."""
-        U = np.atleast_2d(np.asarray(directions, float))
-        sel = self._select(U)
+        U, s = check_directions(directions, homogeneous=not self.spec.has_bias)
+        unit = U / s[:, None]
+        sel = self._select(unit)
         ok = np.isfinite(sel.norm)
         with np.errstate(divide="ignore"):
             r = np.where(ok, 1.0 / sel.norm, 0.0)
         scale = np.where(np.isfinite(r), r, 0.0)
-        region, klass, pusher = self._labels(U, sel)
+        region, klass, pusher = self._labels(unit, sel)
         forces = sel.forces * scale[:, None]
+        r = r / s
         return Boundary(U, r, U * r[:, None], region, klass, pusher, forces,
                         sel.torques * scale[:, None],
                         self.system.internal(forces, self.spec.balance))

@@ -58,3 +58,44 @@ def sample_directions(*, planar_n: int, spatial_n: int, sections_n: int
             ("ax_alpha", section(sections_n, kind="ax_alpha")),
             ("ay_alpha", section(sections_n, kind="ay_alpha"))]
     return [(kind, d) for kind, d in sets if len(d)]
+
+
+#: directions whose length is outside [1 / SCALE_BOUND, SCALE_BOUND] are scaled to unit
+#: length before evaluation (their squares would overflow or underflow)
+SCALE_BOUND = 1e100
+
+
+def check_directions(directions, *, homogeneous: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """Directions given to ``Case.radius``/``boundary`` as ``(U (N, 3) float, s (N,))``,
+    with U / s[:, None] safe to evaluate: s = |d| where |d| is outside
+    [1e-100, 1e100] (so that row becomes a unit vector), else 1.0 (the row is unchanged,
+    bit for bit). Without bias terms r(c d) = r(d) / c, so r(d) = r(d / s) / s; with them
+    (``homogeneous=False``) r is not homogeneous and s is 1 everywhere.
+
+    Raises ValueError naming the rows that are not finite real numbers (NaN, inf, None,
+    complex, text) or when the shape is not (N, 3) / (3,).
+    """
+    raw = np.atleast_2d(np.asarray(directions))
+    if raw.ndim != 2 or raw.shape[1] != 3:
+        raise ValueError(f"directions must have shape (N, 3), got {raw.shape}")
+    if raw.dtype.kind in "fiu":                 # the fast path: a real array
+        U = raw.astype(float, copy=False)
+    else:                                       # objects, complex, text, booleans
+        raw = np.atleast_2d(np.asarray(directions, dtype=object))
+        real = np.vectorize(lambda x: isinstance(x, (int, float, np.integer, np.floating))
+                            and not isinstance(x, (bool, np.bool_)), otypes=[bool])(raw)
+        U = np.full(raw.shape, np.nan)
+        U[real] = raw[real].astype(float)
+    bad = np.flatnonzero(~np.all(np.isfinite(U), axis=1))
+    if bad.size:
+        shown = ", ".join(str(i) for i in bad[:10]) + (", …" if bad.size > 10 else "")
+        raise ValueError(f"directions must be finite real numbers; rows {shown} "
+                         f"({bad.size} of {len(U)}) are not, e.g. row {bad[0]} = "
+                         f"{raw[bad[0]].tolist()}")
+    length = np.max(np.abs(U), axis=1)        # within a factor sqrt(3) of |d|, never overflows
+    far = (length > SCALE_BOUND) | ((length < 1.0 / SCALE_BOUND) & (length > 0))
+    s = np.ones(len(U))
+    if homogeneous and far.any():
+        Uf = U[far] / length[far, None]
+        s[far] = length[far] * np.linalg.norm(Uf, axis=1)
+    return U, s

@@ -182,6 +182,7 @@ def ellipsoid_volume_by_meridians(choose: Callable[[np.ndarray], np.ndarray], qu
 def _meridian_levels(choose, quad, tb, ends, planes, quadrics, max_level):
     """Volume estimates of :func:`ellipsoid_volume_by_meridians`, one per refinement level."""
     for level in range(max_level + 1):
+        check_deadline()
         t, wt = _longitude_nodes(tb, ends, MAX_PANEL * 2.0 / 2 ** level)
         half = np.full((t.size, 1), np.pi / 2)
         edges = np.sort(np.concatenate([-half, half, latitude_breaks(t, planes, quadrics)], axis=1),
@@ -251,6 +252,7 @@ def _tensor_levels(f, tb, ends, planes, quadrics, max_level, max_points):
     """Integral estimates of :func:`sphere_integral`, one per refinement level, while the
     evaluation budget lasts."""
     for level in range(max_level + 1):
+        check_deadline()
         t, wt = _longitude_nodes(tb, ends, MAX_PANEL * 2.0 / 2 ** level)
         n_p = 8 * 2 ** level
         uniform = np.broadcast_to(np.linspace(-np.pi / 2, np.pi / 2, n_p + 1), (t.size, n_p + 1))
@@ -287,6 +289,7 @@ def locate_switches(key: Callable[[np.ndarray], np.ndarray], lo: np.ndarray, hi:
         a, b = lo.copy(), hi.copy()
         k_lo = key(a)
         for _ in range(iters):
+            check_deadline()
             pts = a[:, None] + (b - a)[:, None] * frac            # (n, split - 1)
             ks = key(pts.ravel()).reshape(pts.shape)
             diff = ks != k_lo[:, None]

@@ -28,7 +28,7 @@ from math import comb
 
 import numpy as np
 
-from pipeline.errors import MechanicsError, SolverError
+from pipeline.errors import SolverError, UnboundedError
 from pipeline.mechanics.directions import spatial
 from pipeline.mechanics.exact.common import ExactSolver
 from pipeline.mechanics.selection import Selection
@@ -222,21 +222,26 @@ class LinfSolver(ExactSolver):
     def exact_volume(self) -> float:
         """Volume of the set {u : feas u >= 0, max_k h_k . u <= 1}, a polytope: the convex
         hull of its vertices (scipy ConvexHull, qhull); 0 where it has no interior."""
-        from scipy.spatial import ConvexHull
+        from scipy.spatial import ConvexHull, QhullError
         if len(self.h) == 0:
             return 0.0
         lim = 1e3 / np.max(np.linalg.norm(self.h, axis=1))
-        for _ in range(6):                       # a box larger than the set, enlarged as needed
-            ball = _ball_vertices(self.h, self.feas, lim)
-            if ball is None:
-                return 0.0
-            verts = ball[0]
-            if np.max(np.abs(verts)) < lim * (1 - 1e-9):
-                break
-            lim *= 1e3
-        else:
-            raise MechanicsError("the linf set is unbounded: some direction needs no torque")
-        return float(ConvexHull(verts).volume)
+        try:
+            for _ in range(6):                   # a box larger than the set, enlarged as needed
+                ball = _ball_vertices(self.h, self.feas, lim)
+                if ball is None:
+                    return 0.0
+                verts = ball[0]
+                if np.max(np.abs(verts)) < lim * (1 - 1e-9):
+                    break
+                lim *= 1e3
+            else:
+                raise UnboundedError("the linf set is unbounded: some direction needs no torque")
+            return float(ConvexHull(verts).volume)
+        except QhullError as exc:
+            cause = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise SolverError(f"linf volume: qhull could not build the set's polytope "
+                              f"(badly scaled or flat; {cause})") from None
 
     def kink_planes(self) -> np.ndarray:
         """Planes (h_j - h_k) . u = 0 between every two dual vertices, where t* may switch
