@@ -153,9 +153,9 @@ def test_alias_bombs_are_refused_with_exit_2_under_a_memory_limit(tmp_path, wher
 
 
 def test_a_long_flow_list_is_refused_while_read(tmp_path):
-    numbers = ", ".join(["1.5"] * 1_500_000)
+    numbers = ", ".join(["1.5"] * 300_000)
     res = _validate_limited(tmp_path, f"name: b\nsweep: {{object.mass: [{numbers}]}}\n" + SYSTEM)
-    assert res.returncode == 2 and "more than 1,000,000 values" in res.stderr, res.stderr
+    assert res.returncode == 2 and "more than 250,000 values" in res.stderr, res.stderr
 
 
 def test_huge_linspace_is_refused_without_allocating(tmp_path):

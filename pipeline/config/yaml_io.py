@@ -8,7 +8,7 @@ from pipeline.errors import ConfigError
 
 #: most nodes a config may have with its aliases expanded (the paper's has a few hundred;
 #: an axis may have 100,000 values): an alias bomb is refused while it is being read
-MAX_NODES = 1_000_000
+MAX_NODES = 250_000
 
 
 class _TooLarge(Exception):

@@ -203,10 +203,9 @@ _watching_parent = threading.Event()
 
 
 def _exit_with_parent(parent_pid: int) -> None:
-    """In a worker process whose parent is the sweep process ``parent_pid``: start (once
-    per process) a daemon thread that ends the worker within a second of the sweep
-    process's death (it is then re-parented, so ``os.getppid()`` changes). Nothing in the
-    sweep process itself (threading backend) or under another parent (dask nannies)."""
+    """The loky workers' initializer: start (once per process) a daemon thread that ends
+    the worker within a second of the sweep process ``parent_pid``'s death (the worker is
+    then re-parented, so ``os.getppid()`` changes). Nothing if the parent is another."""
     if os.getpid() == parent_pid or os.getppid() != parent_pid or _watching_parent.is_set():
         return
     _watching_parent.set()
@@ -220,13 +219,10 @@ def _exit_with_parent(parent_pid: int) -> None:
 
 
 def run_batch(batch: Batch, *, samples: Samples,
-              factory: CaseFactory = default_case_factory, timeout_s: float | None = None,
-              parent_pid: int | None = None) -> BatchResult:
+              factory: CaseFactory = default_case_factory,
+              timeout_s: float | None = None) -> BatchResult:
     """Worker entry point: evaluate every case of ``batch``, each within ``timeout_s``
-    seconds; ``parent_pid``: the sweep process, which a worker process outlives by at most
-    a second (:func:`_exit_with_parent`)."""
-    if parent_pid is not None:
-        _exit_with_parent(parent_pid)
+    seconds."""
     directions = sample_directions(planar_n=samples.planar, spatial_n=samples.spatial,
                                    sections_n=samples.sections)
     outcomes, regions, bounds = [], [], []
@@ -291,8 +287,13 @@ def parallel_backend(*, backend: str, workers: int, address: str | None) -> Iter
     if backend not in BACKENDS:
         raise ConfigError("parallel.backend", f"unknown backend {backend!r}", choices=BACKENDS,
                           got=backend)
-    if backend != "dask":
+    if backend == "threading":
         with joblib.parallel_config(backend=backend, n_jobs=workers):
+            yield workers
+        return
+    if backend == "loky":       # workers that exit with the sweep process, even on SIGKILL
+        with joblib.parallel_config(backend=backend, n_jobs=workers,
+                                    initializer=_exit_with_parent, initargs=(os.getpid(),)):
             yield workers
         return
     from dask.distributed import Client, LocalCluster
@@ -405,7 +406,6 @@ def _run_sweep(cfg: SweepConfig, *, out_dir, workers, backend, address, fresh, p
     backend = backend or cfg.parallel.backend
     address = address if address is not None else cfg.parallel.address
     timeout_s = case_timeout_s or cfg.parallel.case_timeout_s
-    parent_pid = os.getpid() if backend == "loky" else None
     code = code_version()
     manifest = manifest_for(cfg, code=code)
     dataset = DatasetWriter(out_dir)
@@ -423,7 +423,7 @@ def _run_sweep(cfg: SweepConfig, *, out_dir, workers, backend, address, fresh, p
             with parallel_backend(backend=backend, workers=workers, address=address) as n_jobs:
                 results = joblib.Parallel(n_jobs=n_jobs, return_as="generator_unordered")(
                     joblib.delayed(run_batch)(b, samples=cfg.samples, factory=case_factory,
-                                              timeout_s=timeout_s, parent_pid=parent_pid)
+                                              timeout_s=timeout_s)
                     for b in pending)
                 _write_results(results, cfg=cfg, pending=pending, dataset=dataset, meta=meta,
                                bar=bar)
