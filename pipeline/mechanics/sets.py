@@ -35,7 +35,7 @@ def _gl(f: Callable[[np.ndarray], np.ndarray], lo: np.ndarray, hi: np.ndarray) -
 
 def integrate_arcs(f: Callable[[np.ndarray], np.ndarray], starts: np.ndarray, ends: np.ndarray,
                    *, rtol: float = 1e-12, max_iter: int = 60,
-                   max_points: int = 400_000) -> tuple[np.ndarray, float]:
+                   max_points: int = 100_000) -> tuple[np.ndarray, float]:
     """Integrals of f over each arc [starts[i], ends[i]] (rad), f smooth inside each arc.
 
     Returns (integrals (K,), estimated absolute error of their sum). Panels are at most
