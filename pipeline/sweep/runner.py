@@ -176,7 +176,8 @@ def _check_finite(summary: dict) -> None:
     if bad:
         raise UnboundedError("the acceleration set is unbounded: "
                              + ", ".join(f"{k} = {v}" for k, v in bad.items())
-                             + " (a direction needs no joint torque at all)")
+                             + " (a direction needs no joint torque, or less than the "
+                               "solver resolves)")
 
 
 def evaluate_case(planned: PlannedCase, *, directions: list, spatial: bool,
