@@ -38,12 +38,14 @@ class Samples:
 
 @dataclass(frozen=True)
 class ParallelConfig:
-    """How to run: ``workers`` processes on ``backend``; ``batch_size`` cases per part file."""
+    """How to run: ``workers`` processes on ``backend``; ``batch_size`` cases per part file;
+    ``case_timeout_s``: each case's time budget in seconds (over it: an ``error`` row)."""
 
     workers: int = 2
     backend: str = "loky"
     address: str | None = None
     batch_size: int = 25
+    case_timeout_s: float = 600.0
 
 
 @dataclass(frozen=True)
@@ -197,12 +199,25 @@ class PlannedCases(Sequence):
             yield _plan_one(self.cfg, index, case, axis_values)
 
 
+#: from this many cases on, validating them shows a progress bar on stderr
+PROGRESS_FROM = 20_000
+
+
 def plan_cases(cfg: SweepConfig) -> PlannedCases:
     """Resolve every expanded case once (streaming); raise ConfigError for a bad one or for
-    duplicates. Returns the lazy sequence of planned cases."""
+    duplicates. Returns the lazy sequence of planned cases. A long sweep (PROGRESS_FROM
+    cases or more) shows its count and progress on stderr while it is checked."""
     seen: dict[str, str] = {}
     planned = PlannedCases(cfg)
-    for pc in planned:
+    cases = iter(planned)
+    if len(planned) >= PROGRESS_FROM:
+        import sys
+
+        from tqdm import tqdm
+
+        cases = tqdm(cases, total=len(planned), unit="case", file=sys.stderr,
+                     desc=f"{cfg.source}: checking {len(planned):,} cases", leave=False)
+    for pc in cases:
         if pc.case_id in seen:
             raise ConfigError("sweep", f"the cases '{pc.system}' {_describe_axes(pc.axis_values)} "
                               f"and {seen[pc.case_id]} are identical", expected="sweep axes that "

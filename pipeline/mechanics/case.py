@@ -27,6 +27,8 @@ import numpy as np
 from pipeline.errors import InputError
 from pipeline.mechanics import exact, first_exit, selection
 from pipeline.mechanics import policies as pol
+from pipeline.mechanics.deadline import check_deadline
+from pipeline.mechanics.directions import check_directions
 from pipeline.mechanics.regions import (
     RegionArc,
     direction_flags,
@@ -136,6 +138,7 @@ class Case:
     def _exit(self, U: np.ndarray, *, with_index: bool = True):
         """Biased cases: (first-exit radius (N,), global map index at the exit (N,), -1:
         none; None unless ``with_index``)."""
+        check_deadline()                                # the sweep's case budget
         if self.cannot_hold:
             return np.zeros(U.shape[0]), np.full(U.shape[0], -1)
         if not self._linear:
@@ -204,6 +207,7 @@ class Case:
     def _select(self, U: np.ndarray, *, details: bool = True,
                 with_index: bool = True) -> selection.Selection:
         """The policy at directions U (N, 3); index and piece may be None unless ``with_index``."""
+        check_deadline()                                # the sweep's case budget
         U = np.atleast_2d(np.asarray(U, float))
         if U.ndim != 2 or U.shape[1] != 3:
             raise ValueError(f"directions must have shape (N, 3), got {U.shape}")
@@ -222,29 +226,30 @@ class Case:
 
     def radius(self, directions) -> np.ndarray:
         """r(d) for directions (N, 3): (N,) radii; 0 where no admissible distribution.
-        With bias the first exit along s d (in units of s for a d that is not unit)."""
-        if self._biased:
-            U = np.atleast_2d(np.asarray(directions, float))
-            if U.ndim != 2 or U.shape[1] != 3:
-                raise ValueError(f"directions must have shape (N, 3), got {U.shape}")
+        With bias the first exit along s d (in units of s for a d that is not unit).
+        ValueError for rows that are not finite real numbers (check_directions)."""
+        U, s = check_directions(directions, homogeneous=not self._biased)
+        if self._biased:                            # s = 1: r is not homogeneous
             return self._exit(U, with_index=False)[0]
-        sel = self._select(directions, details=False, with_index=False)
+        sel = self._select(U / s[:, None], details=False, with_index=False)
         with np.errstate(divide="ignore"):
-            return 1.0 / sel.norm                  # norm inf (inadmissible) -> radius 0
+            return 1.0 / sel.norm / s              # norm inf (inadmissible) -> radius 0
 
     def boundary(self, directions) -> Boundary:
         """Radii and the boundary details at each direction (see :class:`Boundary`)."""
-        U = np.atleast_2d(np.asarray(directions, float))
-        sel = self._select(U)
+        U, s = check_directions(directions, homogeneous=not self.spec.has_bias)
+        unit = U / s[:, None]
+        sel = self._select(unit)
         ok = np.isfinite(sel.norm)
         with np.errstate(divide="ignore"):
             r = np.where(ok, 1.0 / sel.norm, 0.0)
         scale = np.where(np.isfinite(r), r, 0.0)
-        region, klass, pusher = self._labels(U, sel)
+        region, klass, pusher = self._labels(unit, sel)
         if self._biased:                    # forces and torques are those at the point already
             forces, torques = sel.forces, sel.torques
         else:
             forces, torques = sel.forces * scale[:, None], sel.torques * scale[:, None]
+        r = r / s
         return Boundary(U, r, U * r[:, None], region, klass, pusher, forces, torques,
                         self.system.internal(forces, self.spec.balance))
 

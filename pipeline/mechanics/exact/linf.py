@@ -39,7 +39,7 @@ from math import comb
 
 import numpy as np
 
-from pipeline.errors import MechanicsError, SolverError
+from pipeline.errors import SolverError, UnboundedError
 from pipeline.mechanics.directions import spatial
 from pipeline.mechanics.exact.common import ExactSolver
 from pipeline.mechanics.selection import Selection
@@ -290,24 +290,29 @@ class LinfSolver(ExactSolver):
         """Volume of the set {u : feas u + feas0 >= 0, max_k h_k . u + g_k <= 1}, a
         polytope: the convex hull of its vertices (scipy ConvexHull, qhull); 0 where it has
         no interior or where the object cannot be held (hold_torque > 1: first exit 0)."""
-        from scipy.spatial import ConvexHull
+        from scipy.spatial import ConvexHull, QhullError
         if len(self.h) == 0 or self.hold_torque > 1.0:
             return 0.0
         lim = 1e3 / np.max(np.linalg.norm(self.h, axis=1))
         if self.has_bias:
             lim *= max(1.0, float(np.max(1.0 - self.g)))
         bias = dict(c=1.0 - self.g, feas0=self.feas0) if self.has_bias else {}
-        for _ in range(6):                       # a box larger than the set, enlarged as needed
-            ball = _ball_vertices(self.h, self.feas, lim, **bias)
-            if ball is None:
-                return 0.0
-            verts = ball[0]
-            if np.max(np.abs(verts)) < lim * (1 - 1e-9):
-                break
-            lim *= 1e3
-        else:
-            raise MechanicsError("the linf set is unbounded: some direction needs no torque")
-        return float(ConvexHull(verts).volume)
+        try:
+            for _ in range(6):                   # a box larger than the set, enlarged as needed
+                ball = _ball_vertices(self.h, self.feas, lim, **bias)
+                if ball is None:
+                    return 0.0
+                verts = ball[0]
+                if np.max(np.abs(verts)) < lim * (1 - 1e-9):
+                    break
+                lim *= 1e3
+            else:
+                raise UnboundedError("the linf set is unbounded: some direction needs no torque")
+            return float(ConvexHull(verts).volume)
+        except QhullError as exc:
+            cause = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise SolverError(f"linf volume: qhull could not build the set's polytope "
+                              f"(badly scaled or flat; {cause})") from None
 
     @cached_property
     def _exit_rows(self) -> tuple[np.ndarray, np.ndarray]:
