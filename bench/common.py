@@ -1,5 +1,5 @@
 """Shared helpers of the benchmarks: machine and library information, the git commit, a
-timing helper, the benchmark systems (method.md section 7 plus a three-robot system) and
+timing helper, the benchmark systems (docs/method.md section 7 plus a three-robot system) and
 direction sets.
 
 Timing convention (everywhere in bench/): wall-clock ``time.perf_counter`` around one call,
@@ -161,7 +161,7 @@ def robot(q_deg, point, normal_deg, mu, *, length=1.0, mass=1.0, torque_limit=1.
                      normal_deg=float(normal_deg), mu=float(mu))
 
 
-#: robots per system: (q_deg, point, normal_deg); method.md section 7 and a 3-robot system
+#: robots per system: (q_deg, point, normal_deg); docs/method.md section 7 and a 3-robot system
 SYSTEMS = {
     "case-I": [((90, -90), (-0.5, 0.0), 0.0), ((90, 90), (0.5, 0.0), 180.0)],
     "case-II": [((90, -45, -45), (-0.5, 0.0), 0.0), ((90, 45, 45), (0.5, 0.0), 180.0)],
@@ -170,8 +170,8 @@ SYSTEMS = {
                     ((0, 90), (0.0, -0.5), 90.0)],
 }
 SYSTEM_NOTES = {
-    "case-I": "method.md 7, case I: 2-link arms, q1 (90,-90), q2 (90,90), normals 0/180 deg",
-    "case-II": "method.md 7, case II: 3-link arms, q1 (90,-45,-45), q2 (90,45,45), normals 0/180 deg",
+    "case-I": "docs/method.md 7, case I: 2-link arms, q1 (90,-90), q2 (90,90), normals 0/180 deg",
+    "case-II": "docs/method.md 7, case II: 3-link arms, q1 (90,-45,-45), q2 (90,45,45), normals 0/180 deg",
     "three-robot": "case I plus robot 3: 2-link arm, q (0,90) deg, contact (0,-0.5), normal 90 deg "
                    "(pushes up on the bottom side); all links l=1, m=1, taumax=1",
 }

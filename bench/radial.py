@@ -18,7 +18,7 @@ Reference problems (all per direction d, variables f (2m), z (n_i - 2 per robot)
 - ``two-stage`` (``min_squeeze``): LP c* = min sum_i n_i . f s.t. E f = b d, K f >= 0 (wrench
   balance; infeasible: radius 0), then SOCP/LP min t s.t. the same constraints,
   sum_i n_i . f <= c* + 1e-9 (|c*| + m0) and ||w|| <= t; radius 1/t.
-- ``policy-rules`` (``class_B``, ``class_C``): the candidate distributions of method.md
+- ``policy-rules`` (``class_B``, ``class_C``): the candidate distributions of docs/method.md
   section 5 written out independently per direction (class A: f_i = Q_lin for each cone
   containing Q_lin; class B: per pusher the least squeeze lam from a Clarabel LP; class C: the
   four edge pairs by a 2x2 solve, least total normal force within 1e-9), then for every
@@ -57,7 +57,7 @@ def _na(system: str, policy: str, norm: str, reason: str) -> dict:
 def build_case(system: str, policy: str, norm: str, mu=(0.5, 0.5)):
     """(Case, None) or (None, reason) for combinations the core does not implement."""
     if len(SYSTEMS[system]) != 2 and policy in PAPER_POLICIES:
-        return None, f"{policy} is defined for 2 robots only (method.md 5)"
+        return None, f"{policy} is defined for 2 robots only (docs/method.md 5)"
     try:
         return Case(case_spec(system, policy=policy, torque_norm=norm, mu=mu)), None
     except PipelineError as exc:

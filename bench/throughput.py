@@ -1,6 +1,6 @@
 """End-to-end sweep benchmarks (issue items 3 and 5).
 
-Sweep shape (:func:`bench_config`): systems case-I and case-II (method.md 7), axes
+Sweep shape (:func:`bench_config`): systems case-I and case-II (docs/method.md 7), axes
 ``robots.0.q_deg.1`` (robot 1's second joint, a linspace over [-170, -10] deg whose length
 sets the case count) x ``mu`` (four friction pairs) x ``policy`` (all five), torque norm l2,
 ``batch_size`` 20; 40 cases per joint angle. The config is written to a temporary directory.

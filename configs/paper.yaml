@@ -1,4 +1,4 @@
-# The paper's three case studies (method.md section 7), under every policy.
+# The paper's three case studies (docs/method.md section 7), under every policy.
 #   python -m pipeline validate configs/paper.yaml
 #   python -m pipeline sweep configs/paper.yaml          # -> data/paper/
 name: paper
@@ -58,7 +58,7 @@ systems:
       - links: *three_links
         q_deg: [90, 45, 45]
         contact: {point: [0.5, 0.0], normal_deg: 180}
-  # Case III with the class-B squeeze along the other robot's normal (method.md section 5):
+  # Case III with the class-B squeeze along the other robot's normal (docs/method.md section 5):
   # the reading under which both robots can be class-B pushers in region P1P2. Pushers 1 and
   # 2 alone give the two class-B boundaries; best is their pointwise larger radius.
   case-III-normal-squeeze:

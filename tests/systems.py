@@ -47,7 +47,7 @@ def case_spec(robots, *, policy="class_B", torque_norm="l2", class_b_pusher="bes
 
 
 def case_I_spec(mu1=0.5, mu2=0.5, policy="class_B", **opts) -> CaseSpec:
-    """Paper case I (method.md section 7): 2-link arms, opposed normals."""
+    """Paper case I (docs/method.md section 7): 2-link arms, opposed normals."""
     return case_spec([robot((90, -90), (-0.5, 0.0), 0.0, mu1),
                       robot((90, 90), (0.5, 0.0), 180.0, mu2)], policy=policy, name="case-I", **opts)
 
@@ -454,7 +454,7 @@ def object_force(spec: CaseSpec, u) -> np.ndarray:
 def class_b_candidates(spec: CaseSpec, u):
     """Independent class-B distributions (list of (pusher 1-based, F (4,))) at direction u,
     for the pushers allowed by spec.class_b_pusher and spec.class_b_squeeze: f_i = Q + lam e,
-    f_j = -lam e with the least lam >= 0 putting f_i in C_i (method.md section 5)."""
+    f_j = -lam e with the least lam >= 0 putting f_i in C_i (docs/method.md section 5)."""
     Q = object_force(spec, u)
     pushers = [0, 1] if spec.class_b_pusher == "best" else [int(spec.class_b_pusher) - 1]
     out = []

@@ -1,4 +1,4 @@
-"""Arms (method.md section 2-3): Pinocchio's M(q), J(q) and base placement against textbook
+"""Arms (docs/method.md section 2-3): Pinocchio's M(q), J(q) and base placement against textbook
 closed forms, finite differences of an independent forward kinematics, the kinetic energy,
 and the classic dynamic manipulability ellipsoid (pycapacity)."""
 from __future__ import annotations

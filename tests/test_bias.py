@@ -510,7 +510,7 @@ def _edges(r):
 
 def _paper_norm(spec, maps, u):
     """The paper policies' torque norm at u, rules written out with Q = m0 (a - g)
-    (method.md section 5 with m0 a replaced by Q): Q = 0 -> no force; Q in some cone ->
+    (docs/method.md section 5 with m0 a replaced by Q): Q = 0 -> no force; Q in some cone ->
     one robot applies Q (least norm); else class_B: the pusher i applies Q + lam e on an edge
     of its cone (e from p_i to p_j, -e in C_j, lam >= 0, n_i . Q >= 0), the other -lam e
     (least norm); class_C: both forces on cone edges summing to Q (least total normal force,

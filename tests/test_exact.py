@@ -1,6 +1,6 @@
 """Exact policies (optimal_force, optimal_wrench, min_squeeze) against conic programs solved
 here with cvxpy + Clarabel from independent kinematics/dynamics (systems.ExactReference),
-and the containments between policies (method.md section 5)."""
+and the containments between policies (docs/method.md section 5)."""
 from __future__ import annotations
 
 import dataclasses

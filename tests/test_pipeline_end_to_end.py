@@ -37,7 +37,7 @@ def test_sweep_then_report_on_real_cases(tmp_path: Path):
     cases = pd.read_parquet(data / "cases.parquet")
     bnd = pd.read_parquet(data / "boundary.parquet")
     assert len(cases) == 8 and set(cases["status"]) == {"ok"}
-    # containment promised by method.md 5, read from the stored areas and volumes
+    # containment promised by docs/method.md 5, read from the stored areas and volumes
     for _, g in cases.groupby(cases["mu"].map(tuple)):
         a = g.set_index("policy")["area"]
         v = g.set_index("policy")["volume"]

@@ -1,4 +1,4 @@
-"""The paper's force-distribution policies (method.md section 5) against hand-worked examples
+"""The paper's force-distribution policies (docs/method.md section 5) against hand-worked examples
 on case I / case III and an independent re-derivation on random two-robot systems."""
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Regions of force direction (method.md section 6) at their exact angles, and the region
+"""Regions of force direction (docs/method.md section 6) at their exact angles, and the region
 labels of boundary points against flags computed here from |t.f| <= mu n.f and n.f >= 0."""
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Planar serial arms built as Pinocchio models (method.md section 2).
+"""Planar serial arms built as Pinocchio models (docs/method.md section 2).
 
 An arm with n >= 2 revolute joints about z moves in the (x, y) plane. Joint angles are
 relative: link k's absolute angle is q_1 + ... + q_k. Link k has length l_k (m), mass m_k (kg),

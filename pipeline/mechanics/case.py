@@ -277,7 +277,7 @@ class Case:
 
     # ----- alpha = 0 section -----------------------------------------------------------
     def regions(self) -> list[RegionArc]:
-        """Region arcs of force direction (method.md section 6)."""
+        """Region arcs of force direction (docs/method.md section 6)."""
         return region_arcs(self.system.contacts)
 
     @staticmethod

@@ -1,4 +1,4 @@
-"""Frictional point contacts: friction cones and push half-planes (method.md section 1).
+"""Frictional point contacts: friction cones and push half-planes (docs/method.md section 1).
 
 Contact i has point p_i (m, object frame = world frame), inward unit normal
 n_i = (cos a, sin a) with a = normal_deg, tangent t_i = R(+90 deg) n_i and friction

@@ -1,4 +1,4 @@
-"""Force-distribution policies as finite sets of linear force maps (method.md section 5):
+"""Force-distribution policies as finite sets of linear force maps (docs/method.md section 5):
 the maps and the stages that say which rule applies where; selection.py applies them.
 
 Every policy used here realises, at each direction u, one of finitely many linear force maps
@@ -115,7 +115,7 @@ def class_a_maps(system: System) -> list[ForceMap]:
 
 
 def squeeze_direction(system: System, *, pusher: int, other: int) -> np.ndarray:
-    """Unit direction e of the class-B squeeze on the pusher (method.md section 5)."""
+    """Unit direction e of the class-B squeeze on the pusher (docs/method.md section 5)."""
     ci, cj = system.contacts[pusher], system.contacts[other]
     if system.spec.class_b_squeeze == "normal":
         return -cj.normal

@@ -1,4 +1,4 @@
-"""Regions of force direction (method.md section 6).
+"""Regions of force direction (docs/method.md section 6).
 
 A region is a maximal arc of the force-direction angle theta (deg) on which the flags
 (in C_1, in P_1, ..., in C_m, in P_m) are constant. Its label names the cones it lies in

@@ -1,4 +1,4 @@
-"""Fast selection of a policy's force map at many directions (method.md section 5).
+"""Fast selection of a policy's force map at many directions (docs/method.md section 5).
 
 A policy (policies.py) is a list of stages, each a finite set of linear force maps F = phi u
 with a rule. Here the stages are compiled into stacked arrays and applied to directions in

@@ -1,4 +1,4 @@
-"""Integrals of a star-shaped set given by its radial function (method.md section 5).
+"""Integrals of a star-shaped set given by its radial function (docs/method.md section 5).
 
 For a set A = { s d : 0 <= s <= r(d) } in (ax, ay, alpha) space:
 

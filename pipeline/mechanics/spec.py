@@ -15,7 +15,7 @@ CLASS_B_PUSHERS = ("best", "1", "2")
 CLASS_B_SQUEEZES = ("contact_line", "normal")
 BALANCES = ("force", "wrench")
 
-#: balance model implied by each policy (method.md sections 4-5)
+#: balance model implied by each policy (docs/method.md sections 4-5)
 POLICY_BALANCE = {
     "class_B": "force",
     "class_C": "force",

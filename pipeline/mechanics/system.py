@@ -1,4 +1,4 @@
-"""The assembled system: arms, contacts, object, and its linear torque maps (method.md 1-3).
+"""The assembled system: arms, contacts, object, and its linear torque maps (docs/method.md 1-3).
 
 For robot i with n_i joints, at rest, with no slip at its contact:
 
@@ -62,7 +62,7 @@ def null_basis(a: np.ndarray, *, rcond: float = 1e-12) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Parametrisation:
-    """The force distributions that satisfy a balance, F = F0 u + N lam (method.md 5).
+    """The force distributions that satisfy a balance, F = F0 u + N lam (docs/method.md 5).
 
     Attributes:
         F0: (2m, 3) = E^+ b, the least-norm distribution per unit acceleration.

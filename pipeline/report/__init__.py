@@ -327,7 +327,7 @@ def _overlays_section(ds: LoadedDataset, base_mask: pd.Series, fig_dir: Path, *,
         Heading(2, "All policies, per system and friction pair"),
         Paragraph("The alpha = 0 boundaries of every policy of one system and friction pair. "
                   "optimal_force contains every force-balance policy; optimal_wrench is the "
-                  "physically consistent capability set (method.md section 5).")]
+                  "physically consistent capability set (docs/method.md section 5).")]
     for (system, fr), g in ds.cases[base_mask].groupby(["system", "friction"], sort=False):
         ok = g[g["status"] == "ok"]
         bad = g[g["status"] != "ok"]
@@ -370,7 +370,7 @@ def _claims_section(ds: LoadedDataset, out: Path, tab_dir: Path) -> list[Block]:
     and ``tables/claims.*``."""
     blocks: list[Block] = [
         Heading(2, "The paper's claims"),
-        Paragraph("Each claim of the paper's text (method.md section 7), checked from the "
+        Paragraph("Each claim of the paper's text (docs/method.md section 7), checked from the "
                   "stored results.")]
     rows = []
     for i, cl in enumerate(check_claims(ds), 1):

@@ -1,4 +1,4 @@
-"""Check the paper's claims (method.md section 7) against the dataset, with numbers.
+"""Check the paper's claims (docs/method.md section 7) against the dataset, with numbers.
 
 Each check returns a :class:`Claim` with a verdict: ``shown``, ``not shown`` or
 ``not testable from this dataset``. Only stored results are used (areas, region pieces,
@@ -114,7 +114,7 @@ def _reach(b: pd.DataFrame, lo: float, hi: float) -> float:
 
 def claim_regions(ds: LoadedDataset, ids: dict) -> Claim:
     stmt = ("With opposed normals (case I) the force directions split into six regions; with "
-            "the normals of case III into eight, including 'P1P2' and 'none' (method.md 6).")
+            "the normals of case III into eight, including 'P1P2' and 'none' (docs/method.md 6).")
     rows, ok = [], []
     for tag, expect in (("I", 6), ("III", 8)):
         s = ids.get(tag)
@@ -383,8 +383,8 @@ def claim_p1p2(ds: LoadedDataset, ids: dict) -> Claim:
 
 
 def claim_containment(ds: LoadedDataset, ids: dict) -> Claim:
-    """Consistency of the method (method.md 5), not a claim of the paper."""
-    stmt = ("Consistency check (method.md section 5, not a claim of the paper): optimal_force "
+    """Consistency of the method (docs/method.md 5), not a claim of the paper."""
+    stmt = ("Consistency check (docs/method.md section 5, not a claim of the paper): optimal_force "
             "contains the set of every force-balance policy (class_B, class_C), and "
             "optimal_wrench contains min_squeeze, so their radii are never smaller.")
     c = _base(ds)

@@ -1,4 +1,4 @@
-"""Exact sets that are not a finite choice of linear force maps (method.md 3, 5): the
+"""Exact sets that are not a finite choice of linear force maps (docs/method.md 3, 5): the
 ``optimal_force`` and ``optimal_wrench`` policies under the ``linf`` and ``l2_per_robot``
 norms. (Under ``l2``, and for the paper policies and ``min_squeeze``, the optimum is one of
 finitely many linear force maps: policies.py and selection.py.)

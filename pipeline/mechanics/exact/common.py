@@ -1,6 +1,6 @@
 """What the exact solvers share: the parametrised balance, its feasibility cone, a base class.
 
-Notation (method.md 3, 5). The forces satisfying the balance E F = b u are
+Notation (docs/method.md 3, 5). The forces satisfying the balance E F = b u are
 F = F0 u + N lam (:func:`pipeline.mechanics.system.parametrise`; lam (p,) the internal
 forces); the weighted torques of robot i are
 

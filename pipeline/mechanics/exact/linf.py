@@ -1,4 +1,4 @@
-"""Exact sets under the ``linf`` norm: the dual vertices of the per-direction LP (method.md 3, 5).
+"""Exact sets under the ``linf`` norm: the dual vertices of the per-direction LP (docs/method.md 3, 5).
 
 Notation as in common.py (F = F0 u + N lam, A = T + S F0, G = S N, C = K N). The problem
 at a direction u is the LP

@@ -1,4 +1,4 @@
-"""Exact sets under the ``l2_per_robot`` norm for m >= 3 robots: a batched cone program (method.md 3, 5).
+"""Exact sets under the ``l2_per_robot`` norm for m >= 3 robots: a batched cone program (docs/method.md 3, 5).
 
 Notation as in common.py, with a_i = P_i A_i u and G_i := P_i G_i (the l2-optimal null-space
 motion folded in), c_u = K F0 u. A frictionless contact's opposite cone rows are taken as an

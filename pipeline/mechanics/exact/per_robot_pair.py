@@ -1,4 +1,4 @@
-"""Exact sets under the ``l2_per_robot`` norm for two robots: a minimax over one weight (method.md 3, 5).
+"""Exact sets under the ``l2_per_robot`` norm for two robots: a minimax over one weight (docs/method.md 3, 5).
 
 Notation as in common.py, with the l2-optimal null-space motion folded in: a_i = P_i A_i u,
 G_i := P_i G_i. The problem at u is
