@@ -147,7 +147,7 @@ def test_joint_velocity_moves_the_tip_with_least_norm(r, v_tip, g):
     state = arm_state(r)
     b = arm_bias(r, state, tip_velocity=v_tip, gravity=g)
     q = np.deg2rad(r.q_deg)
-    h = 1e-6
+    h = 1e-6 / (1.0 + np.linalg.norm(b.joint_velocity))   # near-singular postures move fast
     fd = (S.tip_position(r.length, q + h * b.joint_velocity)
           - S.tip_position(r.length, q - h * b.joint_velocity)) / (2 * h)
     np.testing.assert_allclose(fd, v_tip, atol=1e-7)
