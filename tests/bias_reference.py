@@ -122,8 +122,7 @@ class BiasReference:
         balance: sum_i f_i = m0 (a - g)  [+ sum_i p_i x f_i = J0 alpha  (wrench)]
     """
 
-    SOLVER_OPTS: ClassVar[dict] = {"tol_gap_abs": 1e-11, "tol_gap_rel": 1e-11,
-                                   "tol_feas": 1e-11, "tol_ktratio": 1e-9, "max_iter": 400}
+    SOLVER_OPTS: ClassVar[dict] = S.CLARABEL_OPTS
     S_MAX = 1e6
 
     def __init__(self, spec: CaseSpec, *, balance: str, norm: str):
@@ -166,12 +165,7 @@ class BiasReference:
         return cons + [S.cone_matrix(r) @ f >= 0 for r, f in zip(spec.robots, F)]
 
     def _norm_cons(self, W, bound):
-        cp = self.cp
-        if self.norm == "l2":
-            return [cp.norm(cp.hstack(W), 2) <= bound]
-        if self.norm == "l2_per_robot":
-            return [cp.norm(w, 2) <= bound for w in W]
-        return [cp.norm(w, "inf") <= bound for w in W]
+        return S.norm_constraints(self.cp, self.norm, W, bound)
 
     def hold_torque(self) -> float:
         """The least torque norm at u = 0 (inf if no distribution balances the object)."""

@@ -15,6 +15,8 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg
 import scipy.optimize
+from hypothesis import assume
+from hypothesis import strategies as st
 
 from pipeline.mechanics.spec import CaseSpec, RobotSpec
 
@@ -331,6 +333,21 @@ def cone_matrix(r: RobotSpec) -> np.ndarray:
 
 # =========================================================================== exact reference
 
+#: Clarabel's tolerances for the reference programs of the tests
+CLARABEL_OPTS = dict(tol_gap_abs=1e-11, tol_gap_rel=1e-11, tol_feas=1e-11, tol_ktratio=1e-9,
+                     max_iter=400)
+
+
+def norm_constraints(cp, norm: str, W: list, bound) -> list:
+    """cvxpy constraints torque norm <= bound on the robots' weighted torques W (a list of
+    expressions, robot by robot): l2 over all joints, l2 per robot, or the largest |w|."""
+    if norm == "l2":
+        return [cp.norm(cp.hstack(W), 2) <= bound]
+    if norm == "l2_per_robot":
+        return [cp.norm(w, 2) <= bound for w in W]
+    return [cp.norm(w, "inf") <= bound for w in W]
+
+
 class ExactReference:
     """Exact radii by a conic program (cvxpy + Clarabel), built once per system with the
     direction as a Parameter:
@@ -394,15 +411,9 @@ class ExactReference:
         return cons
 
     def _norm_cons(self, W, bound):
-        cp = self.cp
-        if self.norm == "l2":
-            return [cp.norm(cp.hstack(W), 2) <= bound]
-        if self.norm == "l2_per_robot":
-            return [cp.norm(w, 2) <= bound for w in W]
-        return [cp.norm(w, "inf") <= bound for w in W]
+        return norm_constraints(self.cp, self.norm, W, bound)
 
-    SOLVER_OPTS = dict(tol_gap_abs=1e-11, tol_gap_rel=1e-11, tol_feas=1e-11, tol_ktratio=1e-9,
-                       max_iter=400)
+    SOLVER_OPTS = CLARABEL_OPTS
 
     def radius(self, d) -> float:
         self.d.value = np.asarray(d, float)
@@ -529,3 +540,23 @@ def paper_radius(spec: CaseSpec, u, norm: str | None = None) -> float:
     least = min(c[2] for c in cands)
     return max(1.0 / total_norm(spec, u, F, norm) for _, F, sq in cands
                if sq <= least + 1e-9 * (abs(least) + spec.object_mass))
+
+
+@st.composite
+def arm_specs(draw, n_min=2, n_max=4, *, min_rcond=1e-3):
+    """Hypothesis strategy: a random planar arm (RobotSpec) of n_min..n_max links with
+    positive masses and inertias, a random contact and mu, and a posture whose tip Jacobian
+    has sigma_min / sigma_max > ``min_rcond`` (away from singular postures)."""
+    n = draw(st.integers(n_min, n_max))
+    fl = lambda lo, hi: st.floats(lo, hi, allow_nan=False)
+    length = [draw(fl(0.3, 1.5)) for _ in range(n)]
+    mass = [draw(fl(0.1, 3.0)) for _ in range(n)]
+    com = [l * draw(fl(0.0, 1.0)) for l in length]
+    inertia = [draw(fl(0.01, 0.5)) for _ in range(n)]   # > 0, as the config requires
+    tmax = [draw(fl(0.2, 5.0)) for _ in range(n)]
+    q = [draw(fl(-179.0, 179.0)) for _ in range(n)]
+    sv = np.linalg.svd(jacobian(length, np.deg2rad(q)), compute_uv=False)
+    assume(sv[-1] / sv[0] > min_rcond)
+    point = (draw(fl(-1.0, 1.0)), draw(fl(-1.0, 1.0)))
+    return robot(q, point, draw(fl(-180, 180)), draw(fl(0, 1.5)), length=length, mass=mass,
+                 com=com, inertia=inertia, torque_limit=tmax)

@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 import systems as S
 from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from pipeline.errors import SingularArmError
 from pipeline.mechanics.arms import arm_state
@@ -15,24 +14,6 @@ from pipeline.mechanics.case import Case
 from pipeline.mechanics.system import System
 
 HSET = settings(max_examples=40, deadline=None)
-
-
-@st.composite
-def arms(draw, n_min=2, n_max=4):
-    n = draw(st.integers(n_min, n_max))
-    fl = lambda lo, hi: st.floats(lo, hi, allow_nan=False)
-    length = [draw(fl(0.3, 1.5)) for _ in range(n)]
-    mass = [draw(fl(0.1, 3.0)) for _ in range(n)]
-    com = [l * draw(fl(0.0, 1.0)) for l in length]
-    inertia = [draw(fl(0.01, 0.5)) for _ in range(n)]   # > 0, as the config requires
-    tmax = [draw(fl(0.2, 5.0)) for _ in range(n)]
-    q = [draw(fl(-179.0, 179.0)) for _ in range(n)]
-    sv = np.linalg.svd(S.jacobian(length, np.deg2rad(q)), compute_uv=False)
-    from hypothesis import assume
-    assume(sv[-1] / sv[0] > 1e-3)
-    point = (draw(fl(-1.0, 1.0)), draw(fl(-1.0, 1.0)))
-    return S.robot(q, point, draw(fl(-180, 180)), draw(fl(0, 1.5)), length=length, mass=mass,
-                   com=com, inertia=inertia, torque_limit=tmax)
 
 
 def test_two_link_closed_form_non_default_com_inertia():
@@ -49,7 +30,7 @@ def test_two_link_closed_form_non_default_com_inertia():
 
 
 @HSET
-@given(arms())
+@given(S.arm_specs())
 def test_jacobian_is_central_difference_of_forward_kinematics(r):
     q = np.deg2rad(r.q_deg)
     h = 1e-6
@@ -59,7 +40,7 @@ def test_jacobian_is_central_difference_of_forward_kinematics(r):
 
 
 @HSET
-@given(arms())
+@given(S.arm_specs())
 def test_mass_matrix_is_hessian_of_kinetic_energy(r):
     q = np.deg2rad(r.q_deg)
     M = arm_state(r).mass_matrix
@@ -74,7 +55,7 @@ def test_mass_matrix_is_hessian_of_kinetic_energy(r):
 
 
 @HSET
-@given(arms())
+@given(S.arm_specs())
 def test_base_placed_so_tip_lies_on_contact_point(r):
     st_ = arm_state(r)
     q = np.deg2rad(r.q_deg)
@@ -105,7 +86,7 @@ def test_redundant_arm_with_one_straight_joint_is_not_singular():
 
 
 @HSET
-@given(arms())
+@given(S.arm_specs())
 def test_inertia_part_is_dynamic_manipulability_ellipsoid(r):
     """With no contact force the weighted torque of the least-torque motion of tip
     acceleration a is ||P_i T_i (a, 0)||; the set {a: that <= 1} is the classic dynamic

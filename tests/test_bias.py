@@ -33,23 +33,6 @@ HSET = settings(max_examples=30, deadline=None)
 G0 = 9.81
 
 
-@st.composite
-def arms(draw, n_min=2, n_max=4):
-    n = draw(st.integers(n_min, n_max))
-    fl = lambda lo, hi: st.floats(lo, hi, allow_nan=False)
-    length = [draw(fl(0.3, 1.5)) for _ in range(n)]
-    mass = [draw(fl(0.1, 3.0)) for _ in range(n)]
-    com = [l * draw(fl(0.0, 1.0)) for l in length]
-    inertia = [draw(fl(0.01, 0.5)) for _ in range(n)]
-    tmax = [draw(fl(0.2, 5.0)) for _ in range(n)]
-    q = [draw(fl(-179.0, 179.0)) for _ in range(n)]
-    sv = np.linalg.svd(S.jacobian(length, np.deg2rad(q)), compute_uv=False)
-    assume(sv[-1] / sv[0] > 1e-2)
-    point = (draw(fl(-1.0, 1.0)), draw(fl(-1.0, 1.0)))
-    return S.robot(q, point, draw(fl(-180, 180)), draw(fl(0, 1.5)), length=length, mass=mass,
-                   com=com, inertia=inertia, torque_limit=tmax)
-
-
 vec = lambda n, lim: st.lists(st.floats(-lim, lim, allow_nan=False), min_size=n, max_size=n)
 
 
@@ -80,7 +63,7 @@ def test_gravity_torque_two_link_case_I_by_hand():
 
 
 @HSET
-@given(arms(n_min=2, n_max=3), vec(2, 12.0))
+@given(S.arm_specs(2, 3, min_rcond=1e-2), vec(2, 12.0))
 def test_gravity_torque_is_com_jacobian_transpose_of_g(r, g):
     """h(q, 0) = G(q) = -sum_k m_k J_com,k^T g (2- and 3-link arms), and the closed-form
     mass-centre Jacobians are central differences of the mass-centre positions."""
@@ -102,7 +85,7 @@ def test_gravity_torque_is_com_jacobian_transpose_of_g(r, g):
 
 
 @HSET
-@given(arms(), vec(2, 2.0))
+@given(S.arm_specs(min_rcond=1e-2), vec(2, 2.0))
 def test_jdot_qd_is_derivative_of_jacobian_along_the_motion(r, v_tip):
     """Jdot qd = d/dt [J(q + t qd) qd] at t = 0 (central differences of the analytic
     Jacobian), and the closed form -sum_i l_i w_i^2 e(th_i)."""
@@ -125,7 +108,7 @@ def test_jdot_qd_is_derivative_of_jacobian_along_the_motion(r, v_tip):
 
 
 @HSET
-@given(arms(), vec(2, 2.0))
+@given(S.arm_specs(min_rcond=1e-2), vec(2, 2.0))
 def test_coriolis_torque_is_christoffel_form_of_mass_matrix(r, v_tip):
     """h(q, qd) with g = 0 is C(q, qd) qd = Mdot qd - 1/2 d/dq (qd^T M qd), from finite
     differences of the kinetic-energy mass matrix; and the closed form sum_k m_k J_k^T Jdot_k qd."""
@@ -140,7 +123,7 @@ def test_coriolis_torque_is_christoffel_form_of_mass_matrix(r, v_tip):
 
 
 @HSET
-@given(arms(), vec(2, 2.0), vec(2, 12.0))
+@given(S.arm_specs(min_rcond=1e-2), vec(2, 2.0), vec(2, 12.0))
 def test_joint_velocity_moves_the_tip_with_least_norm(r, v_tip, g):
     """J qd = v_tip (central differences of the tip position along q + t qd) and qd is the
     least-norm solution (orthogonal to null(J)); gravity does not change qd or Jdot qd."""
