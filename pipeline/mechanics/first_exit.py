@@ -329,13 +329,19 @@ def _squeeze_windows(system: System, rs: RayStage, d4: np.ndarray, alo, ahi, lo,
     return a_lo, a_hi, th
 
 
-def _atoms(system: System, rs: RayStage, d4: np.ndarray, mono: np.ndarray, cones):
-    """(lo, hi, index) of the stage's atoms, (A, n) each (index: global map per atom row)."""
+def _atoms(system: System, rs: RayStage, d4: np.ndarray, mono: np.ndarray, cones, *,
+           with_index: bool = True):
+    """(lo, hi, index) of the stage's atoms, (A, n) each (index: global map per atom row).
+
+    A least-squeeze stage on a block where every map fits its budget
+    (:func:`_fits_budget`) and no index is wanted has the atoms of rule ``best``: their
+    union is that of the windows' atoms (every window's chosen maps are admissible, hence
+    within budget, throughout it), and the first exit depends on the union only."""
     c, n = len(rs.stage.maps), d4.shape[1]
     alo, ahi, lo, hi = _map_intervals(rs, d4, mono)
     plo, phi = _scope_pieces(system, rs.stage.scope, d4, cones)
     index = rs.offset + np.arange(c)
-    if rs.stage.rule == "best":
+    if rs.stage.rule == "best" or (not with_index and _fits_budget(alo, ahi, lo, hi)[0].all()):
         out_lo = np.maximum(plo[:, None], lo[None]).reshape(-1, n)
         out_hi = np.minimum(phi[:, None], hi[None]).reshape(-1, n)
         return out_lo, out_hi, np.tile(index, plo.shape[0])
@@ -375,12 +381,65 @@ def connected_exit(lo: np.ndarray, hi: np.ndarray, index: np.ndarray, *,
     return r, np.where(held, index[np.argmax(match, axis=0)], -1)
 
 
+def _fits_budget(alo, ahi, lo, hi):
+    """(fits (n,) bool, R (n,), h (c, n)) of a least-squeeze stage on the rays, from its
+    maps' admissible intervals [alo, ahi] and their parts within the budget [lo, hi]
+    (c, n): R = max hi over the maps within the budget somewhere (h = hi there, -inf
+    elsewhere); fits where every map's admissible part before R lies within its budget
+    ([alo, min(ahi, R)) in [lo, hi], so lo = alo) and every map within the budget somewhere
+    is admissible before R (alo < R). Then which of the admissible maps the rule chooses
+    does not matter up to R: on every window of :func:`_squeeze_windows` the chosen maps
+    are admissible throughout it (their admissibility ends are window ends), hence within
+    budget throughout it, and beyond R no map is."""
+    has = lo <= hi
+    h = np.where(has, hi, -np.inf)
+    R = h.max(axis=0)
+    end = np.minimum(ahi, R)
+    fits = (~((alo <= ahi) & (alo < end)) | ((lo <= alo) & (hi >= end))) & (~has | (alo < R))
+    return fits.all(axis=0), R, h
+
+
+def _within_budget_exit(alo, ahi, lo, hi):
+    """The rays on which a least-squeeze stage of scope ``all`` needs no windows, and their
+    exit: (ok (n,) bool, R (n,), c (n,) the map reaching R), from the maps' intervals as in
+    :func:`_fits_budget`. Where the maps fit their budget, the windows' scan reaches R
+    exactly (r is a window end every time) provided some map is admissible at every s in
+    [0, R]: the parts [lo, hi] joined strictly (no gap, no tolerance) from 0 reach R. Then
+    r = R, and the map of the last window is the one map with hi = R (ok is False where two
+    share it, R <= 0 or R = inf). Other rays (ok False) take the windows."""
+    ok, R, h = _fits_budget(alo, ahi, lo, hi)
+    ok &= (R > 0.0) & (R < np.inf)
+    r = np.max(np.where(lo <= 0.0, h, -np.inf), axis=0)
+    for _ in range(h.shape[0]):
+        grow = ok & (r < R)
+        if not grow.any():
+            break
+        nxt = np.max(np.where(lo <= r, h, -np.inf), axis=0)
+        ok &= (nxt > r) | (r >= R)
+        r = nxt
+    top = h == R
+    ok &= (r >= R) & (top.sum(axis=0) == 1)
+    return ok, R, np.argmax(top, axis=0)
+
+
 def _squeeze_scan(system: System, rs: RayStage, d4: np.ndarray, mono: np.ndarray):
     """(r, which) of a policy that is one least-squeeze stage of scope ``all`` (min_squeeze):
-    the windows in order, r extended over the chosen maps' parts that start by r (twice per
-    window, for two chosen maps that meet inside it); a window not covered to its end ends
-    the scan. Exact as the atoms: a part that starts in a later window starts after r."""
+    the rays of :func:`_within_budget_exit` take its exit; the others the windows in order,
+    r extended over the chosen maps' parts that start by r (twice per window, for two
+    chosen maps that meet inside it); a window not covered to its end ends the scan. Exact
+    as the atoms: a part that starts in a later window starts after r."""
     alo, ahi, lo, hi = _map_intervals(rs, d4, mono)
+    ok, r, k = _within_budget_exit(alo, ahi, lo, hi)
+    which = rs.offset + k
+    rest = np.flatnonzero(~ok)
+    if rest.size:
+        r[rest], which[rest] = _window_scan(system, rs, d4[:, rest], alo[:, rest],
+                                            ahi[:, rest], lo[:, rest], hi[:, rest])
+    return r, which
+
+
+def _window_scan(system: System, rs: RayStage, d4: np.ndarray, alo, ahi, lo, hi):
+    """(r, which) by the windows of :func:`_squeeze_windows` (see :func:`_squeeze_scan`)."""
     a_lo, a_hi, th = _squeeze_windows(system, rs, d4, alo, ahi, lo, hi, carry=False)
     n = d4.shape[1]
     r = np.zeros(n)
@@ -415,6 +474,9 @@ def first_exit(system: System, stages: list[RayStage], U: np.ndarray, *,
     scoped = any(rs.stage.scope in ("in_cone", "outside") for rs in stages)
     crows = ((cone_rows(system, tol=ADMISSIBLE_TOL), cone_rows(system, tol=0.0)) if scoped
              else None)
+    # a stage of scope ``zero`` holds on no ray when the object has weight (q0 != 0)
+    q0 = system.balance_offset("force")
+    live = [rs for rs in stages if rs.stage.maps and not (rs.stage.scope == "zero" and np.any(q0))]
     r = np.empty(N)
     which = np.empty(N, int) if with_index else None
     for s in range(0, N, BLOCK):
@@ -429,7 +491,12 @@ def first_exit(system: System, stages: list[RayStage], U: np.ndarray, *,
                 which[s:s + BLOCK] = w
             continue
         cones = tuple(ray_interval(*rows, d4) for rows in crows) if scoped else None
-        parts = [_atoms(system, rs, d4, mono, cones) for rs in stages if rs.stage.maps]
+        parts = [_atoms(system, rs, d4, mono, cones, with_index=with_index) for rs in live]
+        if not parts:
+            r[s:s + BLOCK] = 0.0
+            if with_index:
+                which[s:s + BLOCK] = -1
+            continue
         lo = np.concatenate([p[0] for p in parts])
         hi = np.concatenate([p[1] for p in parts])
         idx = np.concatenate([p[2] for p in parts])
