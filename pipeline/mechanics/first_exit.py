@@ -205,7 +205,7 @@ def ray_interval(H: np.ndarray, F: np.ndarray, d4: np.ndarray):
     c = H.shape[0]
     with np.errstate(divide="ignore"):
         vh = (H.reshape(-1, 4) @ d4).reshape(c, H.shape[1], -1).max(axis=1)
-        hi = 1.0 / vh                                    # vh >= 0 (the zero row): 1/0 = inf
+        hi = np.divide(1.0, vh, out=vh)                  # vh >= 0 (the zero row): 1/0 = inf
         vf = (F.reshape(-1, 4) @ d4).reshape(c, F.shape[1], -1).min(axis=1)
         lo = np.where(vf > 0.0, 1.0 / vf, np.inf)
     lo[lo < 1e-290] = 0.0
@@ -215,16 +215,29 @@ def ray_interval(H: np.ndarray, F: np.ndarray, d4: np.ndarray):
 def quadratic_interval(a: np.ndarray, b: np.ndarray, c: np.ndarray):
     """{s >= 0 : a s^2 + 2 b s + c <= 1} for a convex quadratic (a >= 0, b^2 <= a c as for a
     squared norm |s x + y|^2), elementwise: (lo, hi), empty as lo > hi. Roots in the stable
-    form q = -(b + sign(b) sqrt(disc)), s = q / a and (c - 1) / q."""
-    disc = b * b - a * (c - 1.0)
+    form q = -(b + sign(b) sqrt(disc)), s = q / a and (c - 1) / q; the flat (a = 0) and
+    empty (disc < 0) cases are patched only where they occur."""
+    cm1 = c - 1.0
+    disc = b * b - a * cm1
     with np.errstate(divide="ignore", invalid="ignore"):
-        q = -(b + np.copysign(np.sqrt(np.maximum(disc, 0.0)), b))
-        r1, r2 = q / a, (c - 1.0) / q
-    lo, hi = np.fmin(r1, r2), np.fmax(r1, r2)
+        q = np.maximum(disc, 0.0)
+        np.sqrt(q, out=q)
+        np.copysign(q, b, out=q)
+        q += b
+        np.negative(q, out=q)
+        r1, r2 = q / a, np.divide(cm1, q, out=q)
+    lo = np.fmin(r1, r2)
+    hi = np.fmax(r1, r2, out=r1)
+    np.maximum(lo, 0.0, out=lo)
     flat = a <= 0.0                                  # then b = 0: all s or none
-    lo = np.where(flat, 0.0, np.maximum(lo, 0.0))
-    hi = np.where(flat, np.where(c <= 1.0, np.inf, -np.inf), hi)
-    return lo, np.where(~flat & (disc < 0.0), -np.inf, hi)
+    empty = disc < 0.0
+    if flat.any():
+        lo = np.where(flat, 0.0, lo)
+        hi = np.where(flat, np.where(c <= 1.0, np.inf, -np.inf), hi)
+        empty &= ~flat
+    if empty.any():
+        hi = np.where(empty, -np.inf, hi)
+    return lo, hi
 
 
 def _map_intervals(rs: RayStage, d4: np.ndarray, mono: np.ndarray):
@@ -342,6 +355,8 @@ def _atoms(system: System, rs: RayStage, d4: np.ndarray, mono: np.ndarray, cones
     plo, phi = _scope_pieces(system, rs.stage.scope, d4, cones)
     index = rs.offset + np.arange(c)
     if rs.stage.rule == "best" or (not with_index and _fits_budget(alo, ahi, lo, hi)[0].all()):
+        if rs.stage.scope == "all":                 # the piece [0, inf): lo >= 0 already
+            return lo, hi, index
         out_lo = np.maximum(plo[:, None], lo[None]).reshape(-1, n)
         out_hi = np.minimum(phi[:, None], hi[None]).reshape(-1, n)
         return out_lo, out_hi, np.tile(index, plo.shape[0])
@@ -359,25 +374,34 @@ def connected_exit(lo: np.ndarray, hi: np.ndarray, index: np.ndarray, *,
     an atom reaching it (-1 and r = 0 when no atom contains 0; which None unless
     ``with_index``). Each pass extends r over the atoms starting before it (JOIN_RTOL), on
     the rays that grew in the previous pass only."""
-    hi = np.where(lo <= hi, hi, -np.inf)
-    r = np.max(np.where(lo <= 0.0, hi, -np.inf), axis=0)
-    held = r >= 0.0
-    r = np.where(held, r, 0.0)
-    active = np.flatnonzero(held & np.isfinite(r))
+    # masked maxima as products: an atom left out contributes 0 (or NaN, which fmax skips)
+    # in place of -inf, which changes no comparison with r >= 0 and no maximum above it
+    nonempty = lo <= hi
+    held = np.any((lo <= 0.0) & (hi >= 0.0), axis=0)          # lo >= 0: [0, hi] with hi >= 0
+    with np.errstate(invalid="ignore"):
+        r = np.fmax.reduce(hi * (lo <= 0.0), axis=0)
+        top = np.fmax.reduce(hi * nonempty, axis=0)
+    r = np.where(held, r, 0.0) + 0.0                          # + 0.0: no -0.0 from the products
+    # a ray already at the largest end of any atom cannot grow
+    active = np.flatnonzero(held & (r < top))
     l, h = lo, hi
     while active.size:
         if active.size < l.shape[1]:
-            l, h = lo[:, active], hi[:, active]
+            # take/compress keep the columns C-contiguous (fancy indexing along axis 1
+            # gives a Fortran-ordered copy, on which the reductions over axis 0 crawl)
+            l, h = np.take(lo, active, axis=1), np.take(hi, active, axis=1)
         ra = r[active]
-        cand = np.max(np.where(l <= ra * (1.0 + JOIN_RTOL) + JOIN_RTOL, h, -np.inf), axis=0)
+        reach = ra * (1.0 + JOIN_RTOL) + JOIN_RTOL
+        with np.errstate(invalid="ignore"):
+            cand = np.fmax.reduce(h * (l <= np.minimum(h, reach)), axis=0)
         grow = cand > ra
         r[active[grow]] = cand[grow]
         active = active[grow]
-        l, h = l[:, grow], h[:, grow]
+        l, h = np.compress(grow, l, axis=1), np.compress(grow, h, axis=1)
     if not with_index:
         return r, None
     reach = r * (1.0 + JOIN_RTOL) + JOIN_RTOL
-    match = (lo <= reach) & (hi >= r) & (hi > -np.inf)
+    match = (lo <= reach) & (hi >= r) & (hi > -np.inf) & nonempty
     return r, np.where(held, index[np.argmax(match, axis=0)], -1)
 
 
@@ -433,8 +457,8 @@ def _squeeze_scan(system: System, rs: RayStage, d4: np.ndarray, mono: np.ndarray
     which = rs.offset + k
     rest = np.flatnonzero(~ok)
     if rest.size:
-        r[rest], which[rest] = _window_scan(system, rs, d4[:, rest], alo[:, rest],
-                                            ahi[:, rest], lo[:, rest], hi[:, rest])
+        r[rest], which[rest] = _window_scan(system, rs, *(np.take(x, rest, axis=1)
+                                                          for x in (d4, alo, ahi, lo, hi)))
     return r, which
 
 
