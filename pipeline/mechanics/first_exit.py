@@ -282,20 +282,22 @@ def _scope_pieces(system: System, scope: str, d4: np.ndarray, cones):
     if scope == "all":
         return np.zeros((1, n)), np.full((1, n), np.inf)
     q0 = system.balance_offset("force")
-    zero_ray = (not np.any(q0)) & (np.hypot(d4[0], d4[1]) <= 1e-12 * d4[3])
+    # Q = m0 s d_xy + q0 vanishes along the whole ray only without weight and for d_xy = 0
+    zero_ray = (np.hypot(d4[0], d4[1]) <= 1e-12 * d4[3] if not np.any(q0)
+                else np.zeros(n, bool))
     if scope == "zero":
         return np.zeros((1, n)), np.where(zero_ray, np.inf, -np.inf)[None]
     (lo, hi), (los, his) = cones
     if scope == "outside":                          # complement of the union: 2^m pieces
         m = len(los)
-        plo, phi = [], []
+        lo, hi = np.empty((2 ** m, n)), np.empty((2 ** m, n))
         for mask in range(2 ** m):
-            pick = [(mask >> i) & 1 for i in range(m)]
-            # piece [0, lo_i] (pick 0) or [hi_i, inf] (pick 1) of each contact's complement
-            plo.append(np.max([np.where(p, his[i], 0.0) for i, p in enumerate(pick)], axis=0))
-            phi.append(np.min([np.where(p, np.inf, los[i]) for i, p in enumerate(pick)], axis=0))
-        lo, hi = np.maximum(np.array(plo), 0.0), np.array(phi)
-    return lo, np.where(zero_ray[None], -np.inf, hi)
+            # piece [0, lo_i] (bit i 0) or [hi_i, inf] (bit i 1) of each contact's complement
+            ones = [i for i in range(m) if (mask >> i) & 1]
+            zeros = [i for i in range(m) if not (mask >> i) & 1]
+            np.maximum.reduce([his[i] for i in ones] + [np.zeros(n)], out=lo[mask])
+            np.minimum.reduce([los[i] for i in zeros] + [np.full(n, np.inf)], out=hi[mask])
+    return lo, (np.where(zero_ray[None], -np.inf, hi) if np.any(zero_ray) else hi)
 
 
 def _squeeze_windows(system: System, rs: RayStage, d4: np.ndarray, alo, ahi, lo, hi, *,
