@@ -196,6 +196,22 @@ def split_rows(rows_u: np.ndarray, rows_0: np.ndarray, *, tol: float):
     return H, F
 
 
+def _inf_mask(keep: np.ndarray, *, sign: float) -> np.ndarray:
+    """sign * inf where ``keep``, -sign * inf elsewhere (float array of keep's shape): with
+    np.minimum (sign +1) or np.maximum (sign -1) it selects x where keep and -inf / +inf
+    elsewhere, like np.where but without a branch per element (np.where on a mask without
+    pattern costs several times a product here)."""
+    m = keep.astype(float)
+    m -= 0.5
+    m *= sign * np.inf
+    return m
+
+
+def _keep(x: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    """x where ``keep``, -inf elsewhere (np.where(keep, x, -inf) for x not NaN)."""
+    return np.minimum(x, _inf_mask(keep, sign=1.0))
+
+
 def ray_interval(H: np.ndarray, F: np.ndarray, d4: np.ndarray):
     """{s >= 0 : every row holds at s d} per map and ray, (lo, hi) each (c, n), empty as
     lo > hi; d4 = (d, |d|) of the rays, (4, n). A row holding at 0 ends the interval at
@@ -207,7 +223,8 @@ def ray_interval(H: np.ndarray, F: np.ndarray, d4: np.ndarray):
         vh = (H.reshape(-1, 4) @ d4).reshape(c, H.shape[1], -1).max(axis=1)
         hi = np.divide(1.0, vh, out=vh)                  # vh >= 0 (the zero row): 1/0 = inf
         vf = (F.reshape(-1, 4) @ d4).reshape(c, F.shape[1], -1).min(axis=1)
-        lo = np.where(vf > 0.0, 1.0 / vf, np.inf)
+        # 1 / vf where vf > 0, inf elsewhere (np.where without the branch)
+        lo = np.maximum(np.divide(1.0, vf), _inf_mask(vf > 0.0, sign=-1.0))
     lo[lo < 1e-290] = 0.0
     return lo, hi
 
@@ -418,7 +435,7 @@ def _fits_budget(alo, ahi, lo, hi):
     are admissible throughout it (their admissibility ends are window ends), hence within
     budget throughout it, and beyond R no map is."""
     has = lo <= hi
-    h = np.where(has, hi, -np.inf)
+    h = _keep(hi, has)
     R = h.max(axis=0)
     end = np.minimum(ahi, R)
     fits = (~((alo <= ahi) & (alo < end)) | ((lo <= alo) & (hi >= end))) & (~has | (alo < R))
@@ -431,19 +448,22 @@ def _within_budget_exit(alo, ahi, lo, hi):
     :func:`_fits_budget`. Where the maps fit their budget, the windows' scan reaches R
     exactly (r is a window end every time) provided some map is admissible at every s in
     [0, R]: the parts [lo, hi] joined strictly (no gap, no tolerance) from 0 reach R. Then
-    r = R, and the map of the last window is the one map with hi = R (ok is False where two
-    share it, R <= 0 or R = inf). Other rays (ok False) take the windows."""
+    r = R, and the map of the last window is the one map with hi = R (ok is False where
+    another map's hi, within budget somewhere or not, reaches R too, or R <= 0 or R = inf).
+    Other rays (ok False) take the windows."""
     ok, R, h = _fits_budget(alo, ahi, lo, hi)
     ok &= (R > 0.0) & (R < np.inf)
-    r = np.max(np.where(lo <= 0.0, h, -np.inf), axis=0)
+    r = np.max(_keep(h, lo <= 0.0), axis=0)
     for _ in range(h.shape[0]):
         grow = ok & (r < R)
         if not grow.any():
             break
-        nxt = np.max(np.where(lo <= r, h, -np.inf), axis=0)
+        nxt = np.max(_keep(h, lo <= r), axis=0)
         ok &= (nxt > r) | (r >= R)
         r = nxt
-    top = h == R
+    # no other map's hi reaches R, even one whose budget part is empty (lo > hi): the scan
+    # takes a chosen map's end once its start is within JOIN_RTOL of r, empty or not
+    top = hi >= R
     ok &= (r >= R) & (top.sum(axis=0) == 1)
     return ok, R, np.argmax(top, axis=0)
 
