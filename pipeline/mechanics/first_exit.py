@@ -219,14 +219,29 @@ def ray_interval(H: np.ndarray, F: np.ndarray, d4: np.ndarray):
     v = alpha' / -beta' > 0, and never (lo = inf) where v <= 0. So hi = 1 / max v over the
     holding rows and lo = 1 / min v over the failing ones: one product per row kind."""
     c = H.shape[0]
-    with np.errstate(divide="ignore"):
+    with np.errstate(divide="ignore", over="ignore"):
         vh = (H.reshape(-1, 4) @ d4).reshape(c, H.shape[1], -1).max(axis=1)
         hi = np.divide(1.0, vh, out=vh)                  # vh >= 0 (the zero row): 1/0 = inf
-        vf = (F.reshape(-1, 4) @ d4).reshape(c, F.shape[1], -1).min(axis=1)
-        # 1 / vf where vf > 0, inf elsewhere (np.where without the branch)
-        lo = np.maximum(np.divide(1.0, vf), _inf_mask(vf > 0.0, sign=-1.0))
-    lo[lo < 1e-290] = 0.0
+        # maps whose failing rows are all padding have v = PAD |d|: no product for them
+        real = (F[..., :3].any(axis=2) | (F[..., 3] != PAD)).any(axis=1)
+        if real.all():
+            lo = _fail_start(F, d4)
+        else:
+            lo = np.empty((c, d4.shape[1]))
+            lo[~real] = _fail_start(np.array([[[0.0, 0.0, 0.0, PAD]]]), d4)
+            if real.any():
+                lo[real] = _fail_start(F[real], d4)
     return lo, hi
+
+
+def _fail_start(F: np.ndarray, d4: np.ndarray) -> np.ndarray:
+    """lo (c, n) of :func:`ray_interval` from the failing rows F (c, rf, 4): 1 / min v
+    where that is > 0, inf elsewhere, and 0 below 1e-290 (the padding row)."""
+    vf = (F.reshape(-1, 4) @ d4).reshape(F.shape[0], F.shape[1], -1).min(axis=1)
+    # 1 / vf where vf > 0, inf elsewhere (np.where without the branch)
+    lo = np.maximum(np.divide(1.0, vf), _inf_mask(vf > 0.0, sign=-1.0))
+    lo[lo < 1e-290] = 0.0
+    return lo
 
 
 def quadratic_interval(a: np.ndarray, b: np.ndarray, c: np.ndarray):
