@@ -371,8 +371,9 @@ def summary_md(res: dict) -> str:
     if res.get("bias"):
         L.append("## 6. Radii with gravity against without (case I, l2)\n")
         L.append("`Case.radius(U)` at N random unit directions with gravity (0, -9.81) m/s^2 "
-                 "(first exit) and without, same policy, torque limits (40, 25) N m; median of "
-                 "5 calls after a warm-up (bench/bias.py). Target: ratio <= 2.\n")
+                 "(first exit) and without, same policy, torque limits (40, 25) N m; the two "
+                 "calls alternate after a warm-up, ratio = median of the per-round ratios "
+                 "(bench/bias.py). Target: ratio <= 2.\n")
         L.append("| policy | N | without ms | with gravity ms | ratio | hold torque |\n"
                  "|---|---|---|---|---|---|")
         for r in res["bias"]:
