@@ -464,8 +464,8 @@ def _within_budget_exit(alo, ahi, lo, hi):
     exactly (r is a window end every time) provided some map is admissible at every s in
     [0, R]: the parts [lo, hi] joined strictly (no gap, no tolerance) from 0 reach R. Then
     r = R, and the map of the last window is the one map with hi = R (ok is False where
-    another map's hi, within budget somewhere or not, reaches R too, or R <= 0 or R = inf).
-    Other rays (ok False) take the windows."""
+    another admissible map, within budget somewhere or not, has hi >= R and lo within
+    JOIN_RTOL of R, or R <= 0 or R = inf). Other rays (ok False) take the windows."""
     ok, R, h = _fits_budget(alo, ahi, lo, hi)
     ok &= (R > 0.0) & (R < np.inf)
     r = np.max(_keep(h, lo <= 0.0), axis=0)
@@ -476,9 +476,10 @@ def _within_budget_exit(alo, ahi, lo, hi):
         nxt = np.max(_keep(h, lo <= r), axis=0)
         ok &= (nxt > r) | (r >= R)
         r = nxt
-    # no other map's hi reaches R, even one whose budget part is empty (lo > hi): the scan
-    # takes a chosen map's end once its start is within JOIN_RTOL of r, empty or not
-    top = hi >= R
+    # no other admissible map's hi reaches R with its lo within JOIN_RTOL of R, even one
+    # whose budget part is empty (lo > hi): the scan takes a chosen map's end once its
+    # start is that close to r, empty or not
+    top = (hi >= R) & (lo <= R * (1.0 + JOIN_RTOL) + JOIN_RTOL) & (alo <= ahi)
     ok &= (r >= R) & (top.sum(axis=0) == 1)
     return ok, R, np.argmax(top, axis=0)
 
