@@ -430,6 +430,7 @@ def connected_exit(lo: np.ndarray, hi: np.ndarray, index: np.ndarray, *,
             cand = np.fmax.reduce(h * (l <= np.minimum(h, reach)), axis=0)
         grow = cand > ra
         r[active[grow]] = cand[grow]
+        grow &= cand < top[active]                    # those at the top are done
         active = active[grow]
         l, h = np.compress(grow, l, axis=1), np.compress(grow, h, axis=1)
     if not with_index:
@@ -554,14 +555,16 @@ def first_exit(system: System, stages: list[RayStage], U: np.ndarray, *,
             continue
         cones = tuple(ray_interval(*rows, d4) for rows in crows) if scoped else None
         parts = [_atoms(system, rs, d4, mono, cones, with_index=with_index) for rs in live]
-        if not parts:
+        lo, hi, idx = (np.concatenate(x) for x in zip(*parts)) if parts else (None,) * 3
+        # atoms empty on every ray of the block take part in nothing
+        some = (lo <= hi).any(axis=1) if parts else np.zeros(0, bool)
+        if not some.any():                          # no atom at all: r = 0 everywhere
             r[s:s + BLOCK] = 0.0
             if with_index:
                 which[s:s + BLOCK] = -1
             continue
-        lo = np.concatenate([p[0] for p in parts])
-        hi = np.concatenate([p[1] for p in parts])
-        idx = np.concatenate([p[2] for p in parts])
+        if not some.all():
+            lo, hi, idx = lo[some], hi[some], idx[some]
         r[s:s + BLOCK], w = connected_exit(lo, hi, idx, with_index=with_index)
         if with_index:
             which[s:s + BLOCK] = w
