@@ -34,6 +34,15 @@ that union which contains 0: starting from r = max hi over the atoms containing 
 extended to the largest hi of any atom with lo <= r until it stops growing (at most one
 pass per atom, a few in practice). No atom contains 0: r = 0. Everything is vectorised
 over the directions of a block, as arrays (atoms, n).
+
+Shortcuts that change no number (each is the general computation's result, bit for bit):
+a least-squeeze stage whose maps all fit their budget up to the stage's reach R (every map's
+admissible part before R within its budget) does not depend on which map the rule
+chooses, so it needs no windows: alone in the policy (min_squeeze) its exit is R where the
+fitting parts join from 0 (other rays take the windows), inside a policy (class_C, no
+index wanted) its atoms are those of rule ``best``, whose union is the same; the first
+exit depends on the union of the atoms only, so atoms empty on every ray of a block are
+dropped, and a ray at the largest atom end stops.
 """
 from __future__ import annotations
 
