@@ -291,9 +291,29 @@ def _map_intervals(rs: RayStage, d4: np.ndarray, mono: np.ndarray):
         lo, hi = np.maximum(lo, blo), np.minimum(hi, bhi)
     dt = d4[:3]
     for qa, qb, qc in zip(rs.qa, rs.qb, rs.qc):
-        qlo, qhi = quadratic_interval(qa @ mono, qb @ dt, qc[:, None])
+        a, b = qa @ mono, qb @ dt
+        if np.all(qc < 1.0) and np.all(a > 0.0):
+            # every map within budget at 0 (c < 1) and no flat ray: the roots have opposite
+            # signs, so quadratic_interval's lo is 0 (and lo >= 0 already) and its hi is
+            # the larger root, computed the same way
+            hi = np.minimum(hi, _positive_root(a, b, qc[:, None] - 1.0))
+            continue
+        qlo, qhi = quadratic_interval(a, b, qc[:, None])
         lo, hi = np.maximum(lo, qlo), np.minimum(hi, qhi)
     return alo, ahi, lo, hi
+
+
+def _positive_root(a: np.ndarray, b: np.ndarray, cm1: np.ndarray) -> np.ndarray:
+    """The hi of :func:`quadratic_interval` (same operations) where a > 0 and c - 1 = cm1
+    < 0: disc = b^2 - a (c - 1) > 0, q = -(b + sign(b) sqrt(disc)), hi = max(q / a,
+    (c - 1) / q)."""
+    q = b * b - a * cm1
+    np.sqrt(q, out=q)
+    np.copysign(q, b, out=q)
+    q += b
+    np.negative(q, out=q)
+    r1 = q / a
+    return np.fmax(r1, np.divide(cm1, q, out=q), out=r1)
 
 
 def cone_rows(system: System, *, tol: float) -> tuple[np.ndarray, np.ndarray]:
