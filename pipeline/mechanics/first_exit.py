@@ -34,6 +34,15 @@ that union which contains 0: starting from r = max hi over the atoms containing 
 extended to the largest hi of any atom with lo <= r until it stops growing (at most one
 pass per atom, a few in practice). No atom contains 0: r = 0. Everything is vectorised
 over the directions of a block, as arrays (atoms, n).
+
+Shortcuts that change no number (each is the general computation's result, bit for bit):
+a least-squeeze stage whose maps all fit their budget up to the stage's reach R (every map's
+admissible part before R within its budget) does not depend on which map the rule
+chooses, so it needs no windows: alone in the policy (min_squeeze) its exit is R where the
+fitting parts join from 0 (other rays take the windows), inside a policy (class_C, no
+index wanted) its atoms are those of rule ``best``, whose union is the same; the first
+exit depends on the union of the atoms only, so atoms empty on every ray of a block are
+dropped, and a ray at the largest atom end stops.
 """
 from __future__ import annotations
 
@@ -196,6 +205,22 @@ def split_rows(rows_u: np.ndarray, rows_0: np.ndarray, *, tol: float):
     return H, F
 
 
+def _inf_mask(keep: np.ndarray, *, sign: float) -> np.ndarray:
+    """sign * inf where ``keep``, -sign * inf elsewhere (float array of keep's shape): with
+    np.minimum (sign +1) or np.maximum (sign -1) it selects x where keep and -inf / +inf
+    elsewhere, like np.where but without a branch per element (np.where on a mask without
+    pattern costs several times a product here)."""
+    m = keep.astype(float)
+    m -= 0.5
+    m *= sign * np.inf
+    return m
+
+
+def _keep(x: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    """x where ``keep``, -inf elsewhere (np.where(keep, x, -inf) for x not NaN)."""
+    return np.minimum(x, _inf_mask(keep, sign=1.0))
+
+
 def ray_interval(H: np.ndarray, F: np.ndarray, d4: np.ndarray):
     """{s >= 0 : every row holds at s d} per map and ray, (lo, hi) each (c, n), empty as
     lo > hi; d4 = (d, |d|) of the rays, (4, n). A row holding at 0 ends the interval at
@@ -203,28 +228,57 @@ def ray_interval(H: np.ndarray, F: np.ndarray, d4: np.ndarray):
     v = alpha' / -beta' > 0, and never (lo = inf) where v <= 0. So hi = 1 / max v over the
     holding rows and lo = 1 / min v over the failing ones: one product per row kind."""
     c = H.shape[0]
-    with np.errstate(divide="ignore"):
+    with np.errstate(divide="ignore", over="ignore"):
         vh = (H.reshape(-1, 4) @ d4).reshape(c, H.shape[1], -1).max(axis=1)
-        hi = 1.0 / vh                                    # vh >= 0 (the zero row): 1/0 = inf
-        vf = (F.reshape(-1, 4) @ d4).reshape(c, F.shape[1], -1).min(axis=1)
-        lo = np.where(vf > 0.0, 1.0 / vf, np.inf)
-    lo[lo < 1e-290] = 0.0
+        hi = np.divide(1.0, vh, out=vh)                  # vh >= 0 (the zero row): 1/0 = inf
+        # maps whose failing rows are all padding have v = PAD |d|: no product for them
+        real = (F[..., :3].any(axis=2) | (F[..., 3] != PAD)).any(axis=1)
+        if real.all():
+            lo = _fail_start(F, d4)
+        else:
+            lo = np.empty((c, d4.shape[1]))
+            lo[~real] = _fail_start(np.array([[[0.0, 0.0, 0.0, PAD]]]), d4)
+            if real.any():
+                lo[real] = _fail_start(F[real], d4)
     return lo, hi
+
+
+def _fail_start(F: np.ndarray, d4: np.ndarray) -> np.ndarray:
+    """lo (c, n) of :func:`ray_interval` from the failing rows F (c, rf, 4): 1 / min v
+    where that is > 0, inf elsewhere, and 0 below 1e-290 (the padding row)."""
+    vf = (F.reshape(-1, 4) @ d4).reshape(F.shape[0], F.shape[1], -1).min(axis=1)
+    # 1 / vf where vf > 0, inf elsewhere (np.where without the branch)
+    lo = np.maximum(np.divide(1.0, vf), _inf_mask(vf > 0.0, sign=-1.0))
+    lo[lo < 1e-290] = 0.0
+    return lo
 
 
 def quadratic_interval(a: np.ndarray, b: np.ndarray, c: np.ndarray):
     """{s >= 0 : a s^2 + 2 b s + c <= 1} for a convex quadratic (a >= 0, b^2 <= a c as for a
     squared norm |s x + y|^2), elementwise: (lo, hi), empty as lo > hi. Roots in the stable
-    form q = -(b + sign(b) sqrt(disc)), s = q / a and (c - 1) / q."""
-    disc = b * b - a * (c - 1.0)
+    form q = -(b + sign(b) sqrt(disc)), s = q / a and (c - 1) / q; the flat (a = 0) and
+    empty (disc < 0) cases are patched only where they occur."""
+    cm1 = c - 1.0
+    disc = b * b - a * cm1
     with np.errstate(divide="ignore", invalid="ignore"):
-        q = -(b + np.copysign(np.sqrt(np.maximum(disc, 0.0)), b))
-        r1, r2 = q / a, (c - 1.0) / q
-    lo, hi = np.fmin(r1, r2), np.fmax(r1, r2)
+        q = np.maximum(disc, 0.0)
+        np.sqrt(q, out=q)
+        np.copysign(q, b, out=q)
+        q += b
+        np.negative(q, out=q)
+        r1, r2 = q / a, np.divide(cm1, q, out=q)
+    lo = np.fmin(r1, r2)
+    hi = np.fmax(r1, r2, out=r1)
+    np.maximum(lo, 0.0, out=lo)
     flat = a <= 0.0                                  # then b = 0: all s or none
-    lo = np.where(flat, 0.0, np.maximum(lo, 0.0))
-    hi = np.where(flat, np.where(c <= 1.0, np.inf, -np.inf), hi)
-    return lo, np.where(~flat & (disc < 0.0), -np.inf, hi)
+    empty = disc < 0.0
+    if flat.any():
+        lo = np.where(flat, 0.0, lo)
+        hi = np.where(flat, np.where(c <= 1.0, np.inf, -np.inf), hi)
+        empty &= ~flat
+    if empty.any():
+        hi = np.where(empty, -np.inf, hi)
+    return lo, hi
 
 
 def _map_intervals(rs: RayStage, d4: np.ndarray, mono: np.ndarray):
@@ -237,9 +291,29 @@ def _map_intervals(rs: RayStage, d4: np.ndarray, mono: np.ndarray):
         lo, hi = np.maximum(lo, blo), np.minimum(hi, bhi)
     dt = d4[:3]
     for qa, qb, qc in zip(rs.qa, rs.qb, rs.qc):
-        qlo, qhi = quadratic_interval(qa @ mono, qb @ dt, qc[:, None])
+        a, b = qa @ mono, qb @ dt
+        if np.all(qc < 1.0) and np.all(a > 0.0):
+            # every map within budget at 0 (c < 1) and no flat ray: the roots have opposite
+            # signs, so quadratic_interval's lo is 0 (and lo >= 0 already) and its hi is
+            # the larger root, computed the same way
+            hi = np.minimum(hi, _positive_root(a, b, qc[:, None] - 1.0))
+            continue
+        qlo, qhi = quadratic_interval(a, b, qc[:, None])
         lo, hi = np.maximum(lo, qlo), np.minimum(hi, qhi)
     return alo, ahi, lo, hi
+
+
+def _positive_root(a: np.ndarray, b: np.ndarray, cm1: np.ndarray) -> np.ndarray:
+    """The hi of :func:`quadratic_interval` (same operations) where a > 0 and c - 1 = cm1
+    < 0: disc = b^2 - a (c - 1) > 0, q = -(b + sign(b) sqrt(disc)), hi = max(q / a,
+    (c - 1) / q)."""
+    q = b * b - a * cm1
+    np.sqrt(q, out=q)
+    np.copysign(q, b, out=q)
+    q += b
+    np.negative(q, out=q)
+    r1 = q / a
+    return np.fmax(r1, np.divide(cm1, q, out=q), out=r1)
 
 
 def cone_rows(system: System, *, tol: float) -> tuple[np.ndarray, np.ndarray]:
@@ -269,20 +343,22 @@ def _scope_pieces(system: System, scope: str, d4: np.ndarray, cones):
     if scope == "all":
         return np.zeros((1, n)), np.full((1, n), np.inf)
     q0 = system.balance_offset("force")
-    zero_ray = (not np.any(q0)) & (np.hypot(d4[0], d4[1]) <= 1e-12 * d4[3])
+    # Q = m0 s d_xy + q0 vanishes along the whole ray only without weight and for d_xy = 0
+    zero_ray = (np.hypot(d4[0], d4[1]) <= 1e-12 * d4[3] if not np.any(q0)
+                else np.zeros(n, bool))
     if scope == "zero":
         return np.zeros((1, n)), np.where(zero_ray, np.inf, -np.inf)[None]
     (lo, hi), (los, his) = cones
     if scope == "outside":                          # complement of the union: 2^m pieces
         m = len(los)
-        plo, phi = [], []
+        lo, hi = np.empty((2 ** m, n)), np.empty((2 ** m, n))
         for mask in range(2 ** m):
-            pick = [(mask >> i) & 1 for i in range(m)]
-            # piece [0, lo_i] (pick 0) or [hi_i, inf] (pick 1) of each contact's complement
-            plo.append(np.max([np.where(p, his[i], 0.0) for i, p in enumerate(pick)], axis=0))
-            phi.append(np.min([np.where(p, np.inf, los[i]) for i, p in enumerate(pick)], axis=0))
-        lo, hi = np.maximum(np.array(plo), 0.0), np.array(phi)
-    return lo, np.where(zero_ray[None], -np.inf, hi)
+            # piece [0, lo_i] (bit i 0) or [hi_i, inf] (bit i 1) of each contact's complement
+            ones = [i for i in range(m) if (mask >> i) & 1]
+            zeros = [i for i in range(m) if not (mask >> i) & 1]
+            np.maximum.reduce([his[i] for i in ones] + [np.zeros(n)], out=lo[mask])
+            np.minimum.reduce([los[i] for i in zeros] + [np.full(n, np.inf)], out=hi[mask])
+    return lo, (np.where(zero_ray[None], -np.inf, hi) if np.any(zero_ray) else hi)
 
 
 def _squeeze_windows(system: System, rs: RayStage, d4: np.ndarray, alo, ahi, lo, hi, *,
@@ -329,13 +405,21 @@ def _squeeze_windows(system: System, rs: RayStage, d4: np.ndarray, alo, ahi, lo,
     return a_lo, a_hi, th
 
 
-def _atoms(system: System, rs: RayStage, d4: np.ndarray, mono: np.ndarray, cones):
-    """(lo, hi, index) of the stage's atoms, (A, n) each (index: global map per atom row)."""
+def _atoms(system: System, rs: RayStage, d4: np.ndarray, mono: np.ndarray, cones, *,
+           with_index: bool = True):
+    """(lo, hi, index) of the stage's atoms, (A, n) each (index: global map per atom row).
+
+    A least-squeeze stage on a block where every map fits its budget
+    (:func:`_fits_budget`) and no index is wanted has the atoms of rule ``best``: their
+    union is that of the windows' atoms (every window's chosen maps are admissible, hence
+    within budget, throughout it), and the first exit depends on the union only."""
     c, n = len(rs.stage.maps), d4.shape[1]
     alo, ahi, lo, hi = _map_intervals(rs, d4, mono)
     plo, phi = _scope_pieces(system, rs.stage.scope, d4, cones)
     index = rs.offset + np.arange(c)
-    if rs.stage.rule == "best":
+    if rs.stage.rule == "best" or (not with_index and _fits_budget(alo, ahi, lo, hi)[0].all()):
+        if rs.stage.scope == "all":                 # the piece [0, inf): lo >= 0 already
+            return lo, hi, index
         out_lo = np.maximum(plo[:, None], lo[None]).reshape(-1, n)
         out_hi = np.minimum(phi[:, None], hi[None]).reshape(-1, n)
         return out_lo, out_hi, np.tile(index, plo.shape[0])
@@ -353,34 +437,101 @@ def connected_exit(lo: np.ndarray, hi: np.ndarray, index: np.ndarray, *,
     an atom reaching it (-1 and r = 0 when no atom contains 0; which None unless
     ``with_index``). Each pass extends r over the atoms starting before it (JOIN_RTOL), on
     the rays that grew in the previous pass only."""
-    hi = np.where(lo <= hi, hi, -np.inf)
-    r = np.max(np.where(lo <= 0.0, hi, -np.inf), axis=0)
-    held = r >= 0.0
-    r = np.where(held, r, 0.0)
-    active = np.flatnonzero(held & np.isfinite(r))
+    # masked maxima as products: an atom left out contributes 0 (or NaN, which fmax skips)
+    # in place of -inf, which changes no comparison with r >= 0 and no maximum above it
+    nonempty = lo <= hi
+    held = np.any((lo <= 0.0) & (hi >= 0.0), axis=0)          # lo >= 0: [0, hi] with hi >= 0
+    with np.errstate(invalid="ignore"):
+        r = np.fmax.reduce(hi * (lo <= 0.0), axis=0)
+        top = np.fmax.reduce(hi * nonempty, axis=0)
+    r = np.where(held, r, 0.0) + 0.0                          # + 0.0: no -0.0 from the products
+    # a ray already at the largest end of any atom cannot grow
+    active = np.flatnonzero(held & (r < top))
     l, h = lo, hi
     while active.size:
         if active.size < l.shape[1]:
-            l, h = lo[:, active], hi[:, active]
+            # take/compress keep the columns C-contiguous (fancy indexing along axis 1
+            # gives a Fortran-ordered copy, on which the reductions over axis 0 crawl)
+            l, h = np.take(lo, active, axis=1), np.take(hi, active, axis=1)
         ra = r[active]
-        cand = np.max(np.where(l <= ra * (1.0 + JOIN_RTOL) + JOIN_RTOL, h, -np.inf), axis=0)
+        reach = ra * (1.0 + JOIN_RTOL) + JOIN_RTOL
+        with np.errstate(invalid="ignore"):
+            cand = np.fmax.reduce(h * (l <= np.minimum(h, reach)), axis=0)
         grow = cand > ra
         r[active[grow]] = cand[grow]
+        grow &= cand < top[active]                    # those at the top are done
         active = active[grow]
-        l, h = l[:, grow], h[:, grow]
+        l, h = np.compress(grow, l, axis=1), np.compress(grow, h, axis=1)
     if not with_index:
         return r, None
     reach = r * (1.0 + JOIN_RTOL) + JOIN_RTOL
-    match = (lo <= reach) & (hi >= r) & (hi > -np.inf)
+    match = (lo <= reach) & (hi >= r) & (hi > -np.inf) & nonempty
     return r, np.where(held, index[np.argmax(match, axis=0)], -1)
+
+
+def _fits_budget(alo, ahi, lo, hi):
+    """(fits (n,) bool, R (n,), h (c, n)) of a least-squeeze stage on the rays, from its
+    maps' admissible intervals [alo, ahi] and their parts within the budget [lo, hi]
+    (c, n): R = max hi over the maps within the budget somewhere (h = hi there, -inf
+    elsewhere); fits where every map's admissible part before R lies within its budget
+    ([alo, min(ahi, R)) in [lo, hi], so lo = alo) and every map within the budget somewhere
+    is admissible before R (alo < R). Then which of the admissible maps the rule chooses
+    does not matter up to R: on every window of :func:`_squeeze_windows` the chosen maps
+    are admissible throughout it (their admissibility ends are window ends), hence within
+    budget throughout it, and beyond R no map is."""
+    has = lo <= hi
+    h = _keep(hi, has)
+    R = h.max(axis=0)
+    end = np.minimum(ahi, R)
+    fits = (~((alo <= ahi) & (alo < end)) | ((lo <= alo) & (hi >= end))) & (~has | (alo < R))
+    return fits.all(axis=0), R, h
+
+
+def _within_budget_exit(alo, ahi, lo, hi):
+    """The rays on which a least-squeeze stage of scope ``all`` needs no windows, and their
+    exit: (ok (n,) bool, R (n,), c (n,) the map reaching R), from the maps' intervals as in
+    :func:`_fits_budget`. Where the maps fit their budget, the windows' scan reaches R
+    exactly (r is a window end every time) provided some map is admissible at every s in
+    [0, R]: the parts [lo, hi] joined strictly (no gap, no tolerance) from 0 reach R. Then
+    r = R, and the map of the last window is the one map with hi = R (ok is False where
+    another admissible map, within budget somewhere or not, has hi >= R and lo within
+    JOIN_RTOL of R, or R <= 0 or R = inf). Other rays (ok False) take the windows."""
+    ok, R, h = _fits_budget(alo, ahi, lo, hi)
+    ok &= (R > 0.0) & (R < np.inf)
+    r = np.max(_keep(h, lo <= 0.0), axis=0)
+    for _ in range(h.shape[0]):
+        grow = ok & (r < R)
+        if not grow.any():
+            break
+        nxt = np.max(_keep(h, lo <= r), axis=0)
+        ok &= (nxt > r) | (r >= R)
+        r = nxt
+    # no other admissible map's hi reaches R with its lo within JOIN_RTOL of R, even one
+    # whose budget part is empty (lo > hi): the scan takes a chosen map's end once its
+    # start is that close to r, empty or not
+    top = (hi >= R) & (lo <= R * (1.0 + JOIN_RTOL) + JOIN_RTOL) & (alo <= ahi)
+    ok &= (r >= R) & (top.sum(axis=0) == 1)
+    return ok, R, np.argmax(top, axis=0)
 
 
 def _squeeze_scan(system: System, rs: RayStage, d4: np.ndarray, mono: np.ndarray):
     """(r, which) of a policy that is one least-squeeze stage of scope ``all`` (min_squeeze):
-    the windows in order, r extended over the chosen maps' parts that start by r (twice per
-    window, for two chosen maps that meet inside it); a window not covered to its end ends
-    the scan. Exact as the atoms: a part that starts in a later window starts after r."""
+    the rays of :func:`_within_budget_exit` take its exit; the others the windows in order,
+    r extended over the chosen maps' parts that start by r (twice per window, for two
+    chosen maps that meet inside it); a window not covered to its end ends the scan. Exact
+    as the atoms: a part that starts in a later window starts after r."""
     alo, ahi, lo, hi = _map_intervals(rs, d4, mono)
+    ok, r, k = _within_budget_exit(alo, ahi, lo, hi)
+    which = rs.offset + k
+    rest = np.flatnonzero(~ok)
+    if rest.size:
+        r[rest], which[rest] = _window_scan(system, rs, *(np.take(x, rest, axis=1)
+                                                          for x in (d4, alo, ahi, lo, hi)))
+    return r, which
+
+
+def _window_scan(system: System, rs: RayStage, d4: np.ndarray, alo, ahi, lo, hi):
+    """(r, which) by the windows of :func:`_squeeze_windows` (see :func:`_squeeze_scan`)."""
     a_lo, a_hi, th = _squeeze_windows(system, rs, d4, alo, ahi, lo, hi, carry=False)
     n = d4.shape[1]
     r = np.zeros(n)
@@ -415,6 +566,9 @@ def first_exit(system: System, stages: list[RayStage], U: np.ndarray, *,
     scoped = any(rs.stage.scope in ("in_cone", "outside") for rs in stages)
     crows = ((cone_rows(system, tol=ADMISSIBLE_TOL), cone_rows(system, tol=0.0)) if scoped
              else None)
+    # a stage of scope ``zero`` holds on no ray when the object has weight (q0 != 0)
+    q0 = system.balance_offset("force")
+    live = [rs for rs in stages if rs.stage.maps and not (rs.stage.scope == "zero" and np.any(q0))]
     r = np.empty(N)
     which = np.empty(N, int) if with_index else None
     for s in range(0, N, BLOCK):
@@ -429,10 +583,17 @@ def first_exit(system: System, stages: list[RayStage], U: np.ndarray, *,
                 which[s:s + BLOCK] = w
             continue
         cones = tuple(ray_interval(*rows, d4) for rows in crows) if scoped else None
-        parts = [_atoms(system, rs, d4, mono, cones) for rs in stages if rs.stage.maps]
-        lo = np.concatenate([p[0] for p in parts])
-        hi = np.concatenate([p[1] for p in parts])
-        idx = np.concatenate([p[2] for p in parts])
+        parts = [_atoms(system, rs, d4, mono, cones, with_index=with_index) for rs in live]
+        lo, hi, idx = (np.concatenate(x) for x in zip(*parts)) if parts else (None,) * 3
+        # atoms empty on every ray of the block take part in nothing
+        some = (lo <= hi).any(axis=1) if parts else np.zeros(0, bool)
+        if not some.any():                          # no atom at all: r = 0 everywhere
+            r[s:s + BLOCK] = 0.0
+            if with_index:
+                which[s:s + BLOCK] = -1
+            continue
+        if not some.all():
+            lo, hi, idx = lo[some], hi[some], idx[some]
         r[s:s + BLOCK], w = connected_exit(lo, hi, idx, with_index=with_index)
         if with_index:
             which[s:s + BLOCK] = w
