@@ -6,6 +6,7 @@ Every error a user can cause is a :class:`PipelineError`. The command line maps
 - ``InputError``: the user's input is wrong; the message names where (file, key) and what was expected.
   - ``ConfigError``: a config value or key is wrong.
   - ``DatasetError``: a dataset directory is missing, foreign or damaged.
+  - ``UrdfError``: a URDF cannot be found, read or parsed.
 - ``MechanicsError``: a valid input describes a system the method cannot evaluate.
   - ``SingularArmError``: an arm's tip Jacobian has rank < 2 (status ``singular`` in a sweep).
   - ``SolverError``: an exact solver failed on the system (did not converge, or the system is
@@ -75,6 +76,11 @@ class ConfigError(InputError):
 
 class DatasetError(InputError):
     """A dataset directory is missing, belongs to another config, or is damaged."""
+
+
+class UrdfError(InputError):
+    """A URDF (a robot name or a file) cannot be found, read or parsed; the message names it
+    and lists the valid robot names."""
 
 
 class MechanicsError(PipelineError):
