@@ -6,8 +6,10 @@ Every error a user can cause is a :class:`PipelineError`. The command line maps
 - ``InputError``: the user's input is wrong; the message names where (file, key) and what was expected.
   - ``ConfigError``: a config value or key is wrong.
   - ``DatasetError``: a dataset directory is missing, foreign or damaged.
+  - ``UrdfError``: a URDF does not parse or cannot be found.
+    - ``UnknownFrameError``: a tip frame the URDF does not have.
 - ``MechanicsError``: a valid input describes a system the method cannot evaluate.
-  - ``SingularArmError``: an arm's tip Jacobian has rank < 2 (status ``singular`` in a sweep).
+  - ``SingularArmError``: an arm's tip Jacobian has rank < 2 (planar) or < 3 (spatial) (status ``singular`` in a sweep).
   - ``SolverError``: an exact solver failed on the system (did not converge, or the system is
     outside what the solver handles); status ``error``.
   - ``CaseTimeoutError``: the case exceeded its time budget (``parallel.case_timeout_s``);
@@ -77,6 +79,28 @@ class DatasetError(InputError):
     """A dataset directory is missing, belongs to another config, or is damaged."""
 
 
+class UrdfError(InputError):
+    """A URDF text does not parse, or a robot's URDF cannot be found."""
+
+
+class UnknownFrameError(UrdfError):
+    """A tip frame that the URDF does not have.
+
+    Attributes:
+        tip: the name asked for.
+        frames: every frame name of the model (for a did-you-mean).
+    """
+
+    def __init__(self, tip: str, frames: Iterable[str]):
+        self.tip = tip
+        self.frames = tuple(frames)
+        msg = f"no frame named '{tip}'; frames: " + ", ".join(self.frames)
+        near = difflib.get_close_matches(tip, self.frames, n=1)
+        if near:
+            msg += f" (did you mean '{near[0]}'?)"
+        super().__init__(msg)
+
+
 class MechanicsError(PipelineError):
     """A valid system that the method cannot evaluate."""
 
@@ -84,7 +108,7 @@ class MechanicsError(PipelineError):
 
 
 class SingularArmError(MechanicsError):
-    """An arm's tip Jacobian has rank < 2 at the given posture."""
+    """An arm's tip Jacobian has rank < 2 (planar) or < 3 (spatial) at the given posture."""
 
     status = "singular"
 

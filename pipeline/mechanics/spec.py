@@ -7,6 +7,7 @@ kg, inertias in kg m^2, torques in N m, exactly as the user wrote them.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 POLICIES = ("class_B", "class_C", "optimal_force", "optimal_wrench", "min_squeeze")
 PAPER_POLICIES = ("class_B", "class_C")
@@ -85,6 +86,7 @@ class CaseSpec:
     name: str = "system"
     gravity: tuple[float, ...] = (0.0, 0.0)
     object_velocity: tuple[float, ...] = (0.0, 0.0, 0.0)
+    space: ClassVar[str] = "planar"
 
     @property
     def has_bias(self) -> bool:
