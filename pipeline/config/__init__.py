@@ -12,7 +12,8 @@ from pipeline.config.plan import (
     config_hash,
     expand_cases,
 )
-from pipeline.config.system import BUILTIN_DEFAULTS, merge_defaults, resolve_case
+from pipeline.config.system import BUILTIN_DEFAULTS, resolve_case
+from pipeline.config.values import merge_defaults
 
 __all__ = [
     "Axis", "BUILTIN_DEFAULTS", "ParallelConfig", "PlannedCase", "Samples", "SweepConfig",

@@ -12,7 +12,8 @@ import json
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
-from pipeline.config.system import OPTION_KEYS, check_mapping, check_number, describe, plain_copy
+from pipeline.config.system import OPTION_KEYS
+from pipeline.config.values import check_int, check_mapping, check_number, describe, plain_copy
 from pipeline.errors import ConfigError
 
 #: system keys that are swept as whole vectors (a path of one segment; values: lists)
@@ -30,14 +31,6 @@ class Axis:
     key: str
     values: tuple
     kind: str  # one of AXIS_KINDS
-
-
-def check_int(value: object, key: str, *, source: str, lower: int) -> int:
-    """``value`` as an int >= ``lower``, or ConfigError naming ``key``."""
-    if isinstance(value, bool) or not isinstance(value, int) or value < lower:
-        raise ConfigError(key, f"got {describe(value)}", expected=f"an integer >= {lower}",
-                          source=source, got=value)
-    return int(value)
 
 
 def _axis_values(value: object, key: str, source: str) -> list:

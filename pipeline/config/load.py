@@ -26,7 +26,7 @@ import re
 from collections.abc import Mapping
 from pathlib import Path
 
-from pipeline.config.axes import Axis, check_int, check_path, parse_axes, system_axes
+from pipeline.config.axes import Axis, check_path, parse_axes, system_axes
 from pipeline.config.plan import (
     BACKENDS,
     ParallelConfig,
@@ -36,10 +36,10 @@ from pipeline.config.plan import (
     plan_cases,
 )
 from pipeline.config.report_figures import check_report
-from pipeline.config.system import (
-    BUILTIN_DEFAULTS,
-    SYSTEM_KEYS,
+from pipeline.config.system import SPACES, builtin_defaults, system_keys, system_space
+from pipeline.config.values import (
     check_choice,
+    check_int,
     check_mapping,
     check_number,
     describe,
@@ -98,8 +98,9 @@ def _parallel(value: object, source: str) -> ParallelConfig:
 
 def _systems(data: Mapping, global_axes: Mapping[str, Axis], source: str
              ) -> dict[str, SystemEntry]:
+    every_key = tuple(dict.fromkeys(k for space in SPACES for k in system_keys(space)))
     defaults = check_mapping({} if data.get("defaults") is None else data["defaults"],
-                             "defaults", source=source, allowed=SYSTEM_KEYS)
+                             "defaults", source=source, allowed=every_key)
     systems = check_mapping(data["systems"], "systems", source=source)
     if not systems:
         raise ConfigError("systems", "no systems", expected="at least one system",
@@ -111,11 +112,12 @@ def _systems(data: Mapping, global_axes: Mapping[str, Axis], source: str
             raise ConfigError(key, f"bad system name {describe(name)}",
                               expected="a non-empty string without '.'", source=source,
                               got=name)
-        raw = check_mapping(raw, key, source=source, allowed=SYSTEM_KEYS + ("sweep",))
+        raw = check_mapping(raw, key, source=source, allowed=every_key + ("sweep",))
         local = parse_axes(raw.get("sweep"), prefix=f"{key}.sweep", source=source)
         merged = merge_defaults(defaults, {k: v for k, v in raw.items() if k != "sweep"})
         merged["name"] = name
-        merged = merge_defaults(BUILTIN_DEFAULTS, merged)
+        space = system_space(merged, key=key, source=source)
+        merged = merge_defaults(builtin_defaults(space), merged)
         axes = system_axes(global_axes, local)
         for axis in axes:
             akey = f"{key}.sweep.{axis.key}" if axis.key in local else f"sweep.{axis.key}"
@@ -154,8 +156,11 @@ def _is_extension(key: object) -> bool:
     return isinstance(key, str) and key.startswith("x-")
 
 
-def parse_sweep(data: Mapping, *, source: str = "<config>", text: str = "") -> SweepConfig:
-    """Validate a parsed sweep mapping (see the module docstring) and plan every case."""
+def parse_sweep(data: Mapping, *, source: str = "<config>", text: str = "",
+                base_dir: Path | None = None) -> SweepConfig:
+    """Validate a parsed sweep mapping (see the module docstring) and plan every case;
+    relative URDF paths of spatial systems are relative to ``base_dir`` (default: the
+    working directory)."""
     check_mapping(data, "", source=source)
     data = {k: v for k, v in data.items() if not _is_extension(k)}
     check_mapping(data, "", source=source, allowed=TOP_KEYS, required=("name", "systems"))
@@ -168,7 +173,7 @@ def parse_sweep(data: Mapping, *, source: str = "<config>", text: str = "") -> S
     cfg = SweepConfig(name=_name(data["name"], source), samples=_samples(data.get("samples"),
                       source), parallel=_parallel(data.get("parallel"), source),
                       sweep=global_axes, systems=systems,  # type: ignore[arg-type]
-                      report=dict(report), source=source, text=text)
+                      report=dict(report), source=source, text=text, base_dir=base_dir)
     cfg.cases = plan_cases(cfg)
     check_report(report, cfg)
     return cfg
@@ -183,4 +188,5 @@ def load_sweep(path: str | Path) -> SweepConfig:
         raise InputError(f"{source}: no such config file") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(f"{source}: cannot read config file: {exc}") from None
-    return parse_sweep(parse_yaml(text, source=source), source=source, text=text)
+    return parse_sweep(parse_yaml(text, source=source), source=source, text=text,
+                       base_dir=Path(path).resolve().parent)

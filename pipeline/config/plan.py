@@ -13,10 +13,13 @@ import json
 import math
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from pipeline.config.axes import Axis, apply_axis
-from pipeline.config.system import plain_copy, resolve_case
+from pipeline.config.system import resolve_case
+from pipeline.config.values import plain_copy
 from pipeline.errors import ConfigError
+from pipeline.mechanics.spatial.spec import SpatialCaseSpec
 from pipeline.mechanics.spec import CaseSpec
 from pipeline.storage.schema import SCHEMA_VERSION
 
@@ -64,7 +67,7 @@ class PlannedCase:
     index: int
     system: str
     axis_values: dict
-    spec: CaseSpec
+    spec: CaseSpec | SpatialCaseSpec
     case_id: str
 
 
@@ -80,6 +83,7 @@ class SweepConfig:
     report: dict
     source: str = "<config>"
     text: str = ""
+    base_dir: Path | None = None    # the folder relative URDF paths are relative to
     cases: Sequence[PlannedCase] = field(default=(), repr=False)   # PlannedCases once planned
 
     @property
@@ -130,7 +134,7 @@ def canonical_json(obj: object) -> str:
 CASE_ID_VERSION = "1"
 
 
-def case_id(spec: CaseSpec, samples: Samples) -> str:
+def case_id(spec: CaseSpec | SpatialCaseSpec, samples: Samples) -> str:
     """Stable id of a case: sha256 of the canonical JSON of the resolved case, the sample
     counts and :data:`CASE_ID_VERSION` (first 16 hex digits)."""
     text = canonical_json({"case": spec.to_dict(), "samples": samples.to_dict(),
@@ -146,7 +150,8 @@ def _plan_one(cfg: SweepConfig, index: int, case: dict, axis_values: dict) -> Pl
     """Resolve one expanded case (ConfigError names the case's axis values)."""
     name = case["name"]
     try:
-        spec = resolve_case(case, source=cfg.source, key=f"systems.{name}")
+        spec = resolve_case(case, source=cfg.source, key=f"systems.{name}",
+                            base_dir=cfg.base_dir)
     except ConfigError as exc:
         where = f" (in the case {_describe_axes(axis_values)})" if axis_values else ""
         raise ConfigError(exc.key, f"{exc.problem}{where}",

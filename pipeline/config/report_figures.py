@@ -4,7 +4,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 from pipeline.config.plan import PlannedCase, SweepConfig, canonical_json
-from pipeline.config.system import OPTION_KEYS, check_choice, check_mapping, describe
+from pipeline.config.system import OPTION_KEYS
+from pipeline.config.values import check_choice, check_mapping, describe
 from pipeline.errors import ConfigError
 from pipeline.mechanics.spec import POLICIES, CaseSpec
 

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import yaml
 
-from pipeline.config.system import check_mapping
+from pipeline.config.values import check_mapping
 from pipeline.errors import ConfigError
 
 #: most nodes a config may have with its aliases expanded (the paper's has a few hundred;
