@@ -27,18 +27,20 @@ from pipeline.errors import (  # noqa: E402
 )
 
 
-def case_from_dict(d: dict, *, source: str | None = None):
-    """Build a :class:`pipeline.mechanics.case.Case` from one system dict.
+def case_from_dict(d: dict, *, source: str | None = None, base_dir=None):
+    """Build a :class:`pipeline.mechanics.case.Case` from one system dict, or a
+    :class:`pipeline.mechanics.spatial.case.SpatialCase` for ``space: spatial``.
 
     ``d`` has the YAML input shape (robots, object with its optional velocity, gravity,
-    policy, torque_norm, class_b_pusher, class_b_squeeze); missing options take their
-    defaults. Raises ConfigError for bad
-    input (naming the key) and SingularArmError for a singular arm posture.
+    policy, torque_norm, class_b_pusher, class_b_squeeze; spatial systems: see the README);
+    missing options take their defaults. Relative URDF paths are relative to ``base_dir``
+    (default: the working directory). Raises ConfigError for bad input (naming the key) and
+    SingularArmError for a singular arm posture.
     """
     from pipeline.config.system import resolve_case
-    from pipeline.mechanics.case import Case
+    from pipeline.sweep.runner import default_case_factory
 
-    return Case(resolve_case(d, source=source))
+    return default_case_factory(resolve_case(d, source=source, base_dir=base_dir))
 
 
 def load(data_dir):

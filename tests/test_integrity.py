@@ -199,13 +199,16 @@ def test_a_damaged_manifest_needs_fresh_which_recovers(copy, reference, config, 
     assert_records_match_files(copy)
 
 
-def test_a_schema_1_dataset_needs_fresh(copy, config, capsys):
+@pytest.mark.parametrize("old", ["1", "2"])
+def test_a_dataset_of_an_older_schema_needs_fresh(copy, config, capsys, old):
     manifest = json.loads((copy / "manifest.json").read_text())
-    manifest["schema_version"] = "1"
+    manifest["schema_version"] = old
     (copy / "manifest.json").write_text(json.dumps(manifest))
+    before = snapshot(copy)
     assert sweep(config, copy) == 2
     err = capsys.readouterr().err
-    assert "schema version '1'" in err and "writes schema '2'" in err and "--fresh" in err
+    assert f"schema version '{old}'" in err and "writes schema '3'" in err and "--fresh" in err
+    assert snapshot(copy) == before
 
 
 @pytest.mark.parametrize("manifest", ["garbage{", None, '{"format": "pipeline-dataset"}'])

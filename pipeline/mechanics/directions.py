@@ -10,12 +10,23 @@ rad/s^2 are mixed without scaling, exactly as ``Case.radius`` expects them.
   ``z_k = 1 - (2k + 1)/N``, ``rho_k = sqrt(1 - z_k^2)``, ``phi_k = k * pi (3 - sqrt 5)``
   (the golden angle), ``d_k = (rho_k cos phi_k, rho_k sin phi_k, z_k)``, with z the alpha
   axis. Every point gets an equal share 4 pi / N of the sphere's area.
+
+Spatial cases take 6-D directions u = (ax, ay, az, alpha_x, alpha_y, alpha_z), in their
+kinds :data:`SPATIAL_KINDS` (m/s^2 and rad/s^2 are not mixed within one set):
+
+- ``planar``  : (cos t_k, sin t_k, 0, 0, 0, 0), t_k = 360 k / N deg (the (ax, ay) circle at
+  az = 0, alpha = 0);
+- ``linear``  : (s_k, 0, 0, 0) with s_k the Fibonacci sphere above, in (ax, ay, az) at
+  alpha = 0;
+- ``angular`` : (0, 0, 0, s_k), the same sphere in (alpha_x, alpha_y, alpha_z) at a = 0.
 """
 from __future__ import annotations
 
 import numpy as np
 
 KINDS = ("planar", "spatial", "ax_alpha", "ay_alpha")
+#: the kinds of sample directions of a spatial case (6-D directions)
+SPATIAL_KINDS = ("planar", "linear", "angular")
 GOLDEN_ANGLE = np.pi * (3.0 - np.sqrt(5.0))
 
 
@@ -57,6 +68,39 @@ def sample_directions(*, planar_n: int, spatial_n: int, sections_n: int
     sets = [("planar", planar(planar_n)), ("spatial", spatial(spatial_n)),
             ("ax_alpha", section(sections_n, kind="ax_alpha")),
             ("ay_alpha", section(sections_n, kind="ay_alpha"))]
+    return [(kind, d) for kind, d in sets if len(d)]
+
+
+def planar_6d(n: int) -> np.ndarray:
+    """``(n, 6)`` directions (cos t_k, sin t_k, 0, 0, 0, 0): :func:`planar` in 6-D."""
+    out = np.zeros((n, 6))
+    out[:, :2] = planar(n)[:, :2]
+    return out
+
+
+def linear(n: int) -> np.ndarray:
+    """``(n, 6)`` directions (s_k, 0, 0, 0): the Fibonacci sphere :func:`spatial` in
+    (ax, ay, az), alpha = 0."""
+    out = np.zeros((n, 6))
+    out[:, :3] = spatial(n)
+    return out
+
+
+def angular(n: int) -> np.ndarray:
+    """``(n, 6)`` directions (0, 0, 0, s_k): the Fibonacci sphere :func:`spatial` in
+    (alpha_x, alpha_y, alpha_z), a = 0."""
+    out = np.zeros((n, 6))
+    out[:, 3:] = spatial(n)
+    return out
+
+
+def spatial_sample_directions(*, planar_n: int, spatial_n: int
+                              ) -> list[tuple[str, np.ndarray]]:
+    """The ``(kind, directions (N, 6))`` sets of a spatial case, in table order (kinds
+    :data:`SPATIAL_KINDS`; ``spatial_n`` directions for each sphere); empty sets are left
+    out."""
+    sets = [("planar", planar_6d(planar_n)), ("linear", linear(spatial_n)),
+            ("angular", angular(spatial_n))]
     return [(kind, d) for kind, d in sets if len(d)]
 
 

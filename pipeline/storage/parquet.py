@@ -59,6 +59,7 @@ from pipeline.errors import DatasetError
 from pipeline.storage.schema import (
     BOUNDARY_SCHEMA,
     COLUMNS,
+    DIRECTION_COLUMNS,
     FORMAT,
     LOCK,
     MANIFEST,
@@ -72,6 +73,7 @@ from pipeline.storage.schema import (
     META_SCHEMA_VERSION,
     META_VERSION,
     PART_RECORD_KEYS,
+    POINT_COLUMNS,
     PROVENANCE,
     REGIONS_SCHEMA,
     SCHEMA_VERSION,
@@ -109,23 +111,43 @@ def _strings(values) -> pa.Array:
     return pa.array([str(v) for v in np.asarray(values).reshape(-1)], type=pa.string())
 
 
+def _six(values, n: int) -> np.ndarray:
+    """``(n, 3)`` planar (ax, ay, alpha) or ``(n, 6)`` spatial (ax, ay, az, alpha_x,
+    alpha_y, alpha_z) -> ``(n, 6)`` in the spatial order (a planar row's az, alpha_x and
+    alpha_y are 0)."""
+    values = np.asarray(values, dtype=float)
+    if values.ndim != 2:
+        values = values.reshape(n, -1) if n else np.zeros((0, 3))
+    width = values.shape[1]
+    if width == 6:
+        return values
+    if width != 3:
+        raise ValueError(f"boundary directions and points must have 3 (planar) or 6 "
+                         f"(spatial) components, got {width}")
+    out = np.zeros((n, 6))
+    out[:, [0, 1, 5]] = values
+    return out
+
+
 def boundary_table(*, case_id: str, kind: str, boundary) -> pa.Table:
-    """Rows of one sampled boundary (a ``Case.boundary`` result) for one kind of sampling."""
-    d = np.asarray(boundary.directions, dtype=float).reshape(-1, 3)
-    p = np.asarray(boundary.point, dtype=float).reshape(-1, 3)
-    n = d.shape[0]
+    """Rows of one sampled boundary (a ``Case.boundary`` result) for one kind of sampling:
+    planar directions (N, 3) or spatial ones (N, 6), see
+    :data:`~pipeline.storage.schema.DIRECTION_COLUMNS`."""
+    n = len(np.asarray(boundary.radius).reshape(-1))
+    d = _six(boundary.directions, n)
+    p = _six(boundary.point, n)
     cols = {
         "case_id": pa.array([case_id] * n, type=pa.string()),
         "kind": pa.array([kind] * n, type=pa.string()),
         "k": pa.array(np.arange(n, dtype=np.int32)),
-        "dx": d[:, 0], "dy": d[:, 1], "dalpha": d[:, 2],
         "radius": np.asarray(boundary.radius, dtype=float),
-        "ax": p[:, 0], "ay": p[:, 1], "alpha": p[:, 2],
         "region": _strings(boundary.region), "klass": _strings(boundary.klass),
         "pusher": _strings(boundary.pusher),
         "forces": _list_array(boundary.forces), "torques": _list_array(boundary.torques),
         "internal": np.asarray(boundary.internal, dtype=float),
     }
+    cols.update({name: d[:, j] for j, name in enumerate(DIRECTION_COLUMNS)})
+    cols.update({name: p[:, j] for j, name in enumerate(POINT_COLUMNS)})
     return pa.Table.from_pydict(cols, schema=BOUNDARY_SCHEMA)
 
 

@@ -13,8 +13,13 @@ import pyarrow as pa
 #: of another schema version is refused on resume; case ids do not depend on it). "2": the
 #: config is kept once, in :data:`PROVENANCE`, instead of in every part; the manifest records
 #: every written part (:data:`PART_RECORD_KEYS`); the cases table gains ``hold_torque``
-#: and the status ``cannot_hold`` (gravity and motion)
-SCHEMA_VERSION = "2"
+#: and the status ``cannot_hold`` (gravity and motion). "3": spatial systems: cases gain
+#: ``space`` (planar | spatial) and ``volume_linear``, ``volume_angular`` with their errors
+#: (null for planar cases; ``volume`` is null for spatial ones); boundary gains ``dz``,
+#: ``dalpha_x``, ``dalpha_y``, ``az``, ``alpha_x``, ``alpha_y`` (0 for planar rows) and holds
+#: 3 force components per contact for spatial rows; spatial cases have the boundary kinds
+#: planar, linear and angular, and null ``class_b_pusher`` and ``class_b_squeeze``
+SCHEMA_VERSION = "3"
 #: ``format`` of the manifest
 FORMAT = "pipeline-dataset"
 #: the tables of a dataset, each a directory ``<table>.parquet`` of part files
@@ -64,7 +69,8 @@ CASE_FIELDS = [
     ("class_b_squeeze", _STR), ("mu", _LIST), ("n_robots", pa.int32()), ("status", _STR),
     ("message", _STR), ("area", _F64), ("area_error", _F64), ("volume", _F64),
     ("volume_error", _F64), ("alpha_max", _F64), ("alpha_min", _F64), ("r_min", _F64),
-    ("r_max", _F64), ("hold_torque", _F64),
+    ("r_max", _F64), ("hold_torque", _F64), ("space", _STR), ("volume_linear", _F64),
+    ("volume_linear_error", _F64), ("volume_angular", _F64), ("volume_angular_error", _F64),
 ]
 #: the last column of ``cases``: the resolved case as JSON
 CASE_JSON = "case"
@@ -72,7 +78,12 @@ CASE_JSON = "case"
 CASE_FIXED_COLUMNS = tuple(name for name, _ in CASE_FIELDS) + (CASE_JSON,)
 #: the summary numbers of a case (cases columns, null for a failed case)
 SUMMARY_KEYS = ("area", "area_error", "volume", "volume_error", "alpha_max", "alpha_min",
-                "r_min", "r_max", "hold_torque")
+                "r_min", "r_max", "hold_torque", "volume_linear", "volume_linear_error",
+                "volume_angular", "volume_angular_error")
+#: the summary numbers computed only with spatial samples (``samples.spatial > 0``), else null
+VOLUME_KEYS = ("volume", "volume_error", "volume_linear", "volume_linear_error",
+               "volume_angular", "volume_angular_error")
+
 REGIONS_SCHEMA = pa.schema([
     ("case_id", _STR), ("piece", pa.int32()), ("region", _STR), ("theta_start_deg", _F64),
     ("theta_end_deg", _F64), ("klass", _STR), ("pusher", _STR), ("area", _F64),
@@ -82,8 +93,13 @@ BOUNDARY_SCHEMA = pa.schema([
     ("case_id", _STR), ("kind", _STR), ("k", pa.int32()), ("dx", _F64), ("dy", _F64),
     ("dalpha", _F64), ("radius", _F64), ("ax", _F64), ("ay", _F64), ("alpha", _F64),
     ("region", _STR), ("klass", _STR), ("pusher", _STR), ("forces", _LIST), ("torques", _LIST),
-    ("internal", _F64),
+    ("internal", _F64), ("dz", _F64), ("dalpha_x", _F64), ("dalpha_y", _F64), ("az", _F64),
+    ("alpha_x", _F64), ("alpha_y", _F64),
 ])
+#: the boundary's direction and point columns in the order of a 6-D direction
+#: u = (ax, ay, az, alpha_x, alpha_y, alpha_z) (a planar row: (ax, ay, alpha), the rest 0)
+DIRECTION_COLUMNS = ("dx", "dy", "dz", "dalpha_x", "dalpha_y", "dalpha")
+POINT_COLUMNS = ("ax", "ay", "az", "alpha_x", "alpha_y", "alpha")
 
 
 def cases_schema(axis_kinds: dict[str, str]) -> pa.Schema:

@@ -49,7 +49,8 @@ import pyarrow.parquet as pq
 from pipeline.config.plan import BACKENDS, PlannedCase, Samples, SweepConfig, config_hash
 from pipeline.errors import ConfigError, MechanicsError, SolverError, UnboundedError
 from pipeline.mechanics.deadline import case_deadline
-from pipeline.mechanics.directions import sample_directions
+from pipeline.mechanics.directions import sample_directions, spatial_sample_directions
+from pipeline.mechanics.spatial.spec import SpatialCaseSpec
 from pipeline.mechanics.spec import CaseSpec
 from pipeline.storage.parquet import (
     DatasetWriter,
@@ -60,7 +61,13 @@ from pipeline.storage.parquet import (
     part_metadata,
     regions_table,
 )
-from pipeline.storage.schema import BOUNDARY_SCHEMA, REGIONS_SCHEMA, SUMMARY_KEYS, cases_schema
+from pipeline.storage.schema import (
+    BOUNDARY_SCHEMA,
+    REGIONS_SCHEMA,
+    SUMMARY_KEYS,
+    VOLUME_KEYS,
+    cases_schema,
+)
 
 if TYPE_CHECKING:
     import numpy as np
@@ -80,13 +87,14 @@ class SweepCase(Protocol):
         """The planar boundary's pieces (regions table rows)."""
 
     def boundary(self, directions: np.ndarray) -> Boundary:
-        """The boundary in ``directions`` (N, 3)."""
+        """The boundary in ``directions``: (N, 3) for a planar case, (N, 6) for a spatial
+        one."""
 
 
 class CaseFactory(Protocol):
     """Builds the case of a spec (must be picklable for process backends)."""
 
-    def __call__(self, spec: CaseSpec) -> SweepCase: ...
+    def __call__(self, spec: CaseSpec | SpatialCaseSpec) -> SweepCase: ...
 
 
 @dataclass(frozen=True)
@@ -146,8 +154,13 @@ def make_batches(cases: Sequence[PlannedCase], *, batch_size: int) -> list[Batch
             for i in range(0, n, batch_size)]
 
 
-def default_case_factory(spec: CaseSpec) -> SweepCase:
-    """The mechanics core's ``Case(spec)`` (imported lazily, in the worker)."""
+def default_case_factory(spec: CaseSpec | SpatialCaseSpec) -> SweepCase:
+    """The mechanics core's ``Case(spec)``, or ``SpatialCase(spec)`` for a spatial spec
+    (imported lazily, in the worker)."""
+    if isinstance(spec, SpatialCaseSpec):
+        from pipeline.mechanics.spatial.case import SpatialCase
+
+        return SpatialCase(spec)
     from pipeline.mechanics.case import Case
 
     return Case(spec)
@@ -156,21 +169,23 @@ def default_case_factory(spec: CaseSpec) -> SweepCase:
 # ---------------------------------------------------------------------------------- workers
 
 def _summary(case: SweepCase, *, spatial: bool) -> dict:
-    """The case's scalar results; the (costly) volume only when spatial samples are asked
-    for, else volume and volume_error are null."""
+    """The case's scalar results; the (costly) volumes only when spatial samples are asked
+    for, else they and their errors are null."""
     raw = case.summary(volume=spatial)
     summary = {k: raw.get(k) for k in SUMMARY_KEYS}
     if not spatial:
-        summary["volume"] = summary["volume_error"] = None
+        summary.update(dict.fromkeys(VOLUME_KEYS))
     return {k: None if v is None else float(v) for k, v in summary.items()}
 
 
 def _status(summary: dict) -> str:
     """``cannot_hold`` when the hold torque exceeds 1, ``infeasible`` when the set is empty
-    wherever sampled (area 0, volume 0 or absent), else ``ok``."""
+    wherever sampled (area 0, every volume 0 or absent), else ``ok``."""
     if (summary.get("hold_torque") or 0.0) > 1.0:
         return "cannot_hold"
-    empty = summary.get("area") == 0 and summary.get("volume") in (0, None)
+    empty = summary.get("area") == 0 and all(summary.get(k) in (0, None)
+                                             for k in ("volume", "volume_linear",
+                                                       "volume_angular"))
     return "infeasible" if empty else "ok"
 
 
@@ -229,16 +244,25 @@ def _exit_with_parent(parent_pid: int) -> None:
     threading.Thread(target=watch, name="pipeline-parent-watch", daemon=True).start()
 
 
+def batch_directions(samples: Samples) -> dict[str, list[tuple[str, np.ndarray]]]:
+    """The ``(kind, directions)`` sets of a case by its ``space``: planar cases (N, 3)
+    directions (kinds planar, spatial, ax_alpha, ay_alpha), spatial cases (N, 6) ones
+    (kinds planar, linear, angular; ``samples.sections`` is not used)."""
+    return {"planar": sample_directions(planar_n=samples.planar, spatial_n=samples.spatial,
+                                        sections_n=samples.sections),
+            "spatial": spatial_sample_directions(planar_n=samples.planar,
+                                                 spatial_n=samples.spatial)}
+
+
 def run_batch(batch: Batch, *, samples: Samples,
               factory: CaseFactory = default_case_factory,
               timeout_s: float | None = None) -> BatchResult:
     """Worker entry point: evaluate every case of ``batch``, each within ``timeout_s``
     seconds."""
-    directions = sample_directions(planar_n=samples.planar, spatial_n=samples.spatial,
-                                   sections_n=samples.sections)
+    directions = batch_directions(samples)
     outcomes, regions, bounds = [], [], []
     for planned in batch.cases:     # planned here, in the worker
-        outcome, r, b = evaluate_case(planned, directions=directions,
+        outcome, r, b = evaluate_case(planned, directions=directions[planned.spec.space],
                                       spatial=samples.spatial > 0, factory=factory,
                                       timeout_s=timeout_s)
         outcomes.append(outcome)
@@ -266,8 +290,10 @@ def case_row(planned: PlannedCase, outcome: Outcome, *, batch: int,
     row = {
         "case_id": planned.case_id, "case_index": planned.index, "batch": batch,
         "system": planned.system, "policy": spec.policy, "balance": spec.balance,
-        "torque_norm": spec.torque_norm, "class_b_pusher": spec.class_b_pusher,
-        "class_b_squeeze": spec.class_b_squeeze, "mu": [r.mu for r in spec.robots],
+        "torque_norm": spec.torque_norm, "space": spec.space,
+        "class_b_pusher": getattr(spec, "class_b_pusher", None),    # planar options: null
+        "class_b_squeeze": getattr(spec, "class_b_squeeze", None),  # for a spatial case
+        "mu": [r.mu for r in spec.robots],
         "n_robots": spec.m, "status": outcome.status, "message": outcome.message,
         "case": json.dumps(spec.to_dict()),
     }
