@@ -249,3 +249,24 @@ def test_a_mixed_dataset_reads_with_one_schema(mixed):
     ds = pipeline.load(out)
     assert ds.manifest["complete"] is True and ds.manifest["schema_version"] == "3"
     assert set(ds.cases["space"]) == {"planar", "spatial"}
+
+
+def test_readme_snippets_for_spatial_rows(mixed):
+    """The README's pandas, polars and DuckDB snippets for spatial rows run on a dataset and
+    select what they say."""
+    pytest.importorskip("polars")
+    pytest.importorskip("duckdb")
+    from pathlib import Path
+
+    _, out, _ = mixed
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    part = readme.split("Spatial rows (schema 3)")[1].split("Rebuild a case")[0]
+    blocks = [b.split("```", 1)[0] for b in part.split("```python\n")[1:]]
+    assert len(blocks) == 3
+    env: dict = {}
+    for code in blocks:
+        exec(code.replace("data/spatial", str(out)), env)  # noqa: S102 -- our own README
+    assert set(env["spatial"]["space"]) == {"spatial"}
+    ok = read_table(out, "cases").query("space == 'spatial' and status != 'singular'")
+    assert len(env["lin"]) == 10 * len(ok) and set(env["lin"]["system"]) == {"box"}
+    assert env["ang"].height == 10 * len(ok)
