@@ -463,12 +463,16 @@ class Case:
 
     def summary(self, *, volume: bool = True) -> dict:
         """Scalar results: area, area_error, volume, volume_error, alpha_max, alpha_min,
-        r_min, r_max (extreme radii on the alpha = 0 section), hold_torque."""
+        r_min, r_max (extreme radii on the alpha = 0 section), hold_torque; and the spatial
+        cases' volume_linear, volume_linear_error, volume_angular, volume_angular_error
+        (None for a planar case)."""
         s = self._section
         v, ve = self._volume if volume else (None, None)
         return dict(area=s["area"], area_error=s["area_error"], volume=v, volume_error=ve,
                     alpha_max=self.alpha_max, alpha_min=self.alpha_min,
-                    r_min=s["r_min"], r_max=s["r_max"], hold_torque=self.hold_torque)
+                    r_min=s["r_min"], r_max=s["r_max"], hold_torque=self.hold_torque,
+                    volume_linear=None, volume_linear_error=None,
+                    volume_angular=None, volume_angular_error=None)
 
     # ----- notebook --------------------------------------------------------------------
     #: what :meth:`plot` can draw

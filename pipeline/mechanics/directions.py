@@ -65,19 +65,20 @@ def sample_directions(*, planar_n: int, spatial_n: int, sections_n: int
 SCALE_BOUND = 1e100
 
 
-def check_directions(directions, *, homogeneous: bool = True) -> tuple[np.ndarray, np.ndarray]:
-    """Directions given to ``Case.radius``/``boundary`` as ``(U (N, 3) float, s (N,))``,
+def check_directions(directions, *, homogeneous: bool = True, dim: int = 3) -> tuple[np.ndarray, np.ndarray]:
+    """Directions given to ``Case.radius``/``boundary`` as ``(U (N, dim) float, s (N,))``
+    (dim = 3 planar (ax, ay, alpha), 6 spatial (a, alpha)),
     with U / s[:, None] safe to evaluate: s = |d| where |d| is outside
     [1e-100, 1e100] (so that row becomes a unit vector), else 1.0 (the row is unchanged,
     bit for bit). Without bias terms r(c d) = r(d) / c, so r(d) = r(d / s) / s; with them
     (``homogeneous=False``) r is not homogeneous and s is 1 everywhere.
 
     Raises ValueError naming the rows that are not finite real numbers (NaN, inf, None,
-    complex, text) or when the shape is not (N, 3) / (3,).
+    complex, text) or when the shape is not (N, dim) / (dim,).
     """
     raw = np.atleast_2d(np.asarray(directions))
-    if raw.ndim != 2 or raw.shape[1] != 3:
-        raise ValueError(f"directions must have shape (N, 3), got {raw.shape}")
+    if raw.ndim != 2 or raw.shape[1] != dim:
+        raise ValueError(f"directions must have shape (N, {dim}), got {raw.shape}")
     if raw.dtype.kind in "fiu":                 # the fast path: a real array
         U = raw.astype(float, copy=False)
     else:                                       # objects, complex, text, booleans
@@ -92,7 +93,7 @@ def check_directions(directions, *, homogeneous: bool = True) -> tuple[np.ndarra
         raise ValueError(f"directions must be finite real numbers; rows {shown} "
                          f"({bad.size} of {len(U)}) are not, e.g. row {bad[0]} = "
                          f"{raw[bad[0]].tolist()}")
-    length = np.max(np.abs(U), axis=1)        # within a factor sqrt(3) of |d|, never overflows
+    length = np.max(np.abs(U), axis=1)        # within a factor sqrt(dim) of |d|, never overflows
     far = (length > SCALE_BOUND) | ((length < 1.0 / SCALE_BOUND) & (length > 0))
     s = np.ones(len(U))
     if homogeneous and far.any():

@@ -282,7 +282,7 @@ class System:
         """Internal-force magnitude ||(I - W^+ W) F|| (N,) for forces F (N, 2m), N, with W
         the grasp matrix of the balance model (force: 2 x 2m, wrench: 3 x 2m)."""
         E, _ = self.balance_matrix(balance)
-        proj = np.eye(2 * self.m) - np.linalg.pinv(E) @ E
+        proj = np.eye(E.shape[1]) - np.linalg.pinv(E) @ E
         return np.linalg.norm(F @ proj.T, axis=-1)
 
 

@@ -10,7 +10,9 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from pipeline.errors import UnknownFrameError, UrdfError
+from pipeline.errors import InputError, SingularArmError, UnknownFrameError, UrdfError
+from pipeline.mechanics.arms import SINGULAR_RCOND, ArmBias
+from pipeline.mechanics.spatial.spec import SpatialRobotSpec
 
 
 @dataclass(frozen=True)
@@ -49,8 +51,8 @@ def chain_joint_ids(model: pin.Model, tip: str) -> tuple[int, list[int]]:
 
     Raises:
         UnknownFrameError: if ``tip`` is not a frame of the model.
-        UrdfError: if a chain joint has more than one degree of freedom (floating,
-            planar or spherical joints are not arm joints).
+        UrdfError: if a chain joint is not revolute or continuous (prismatic, floating,
+            planar or spherical joints are not arm joints here).
     """
     frames = tuple(f.name for f in model.frames)
     if not model.existFrame(tip):
@@ -58,10 +60,10 @@ def chain_joint_ids(model: pin.Model, tip: str) -> tuple[int, list[int]]:
     fid = model.getFrameId(tip)
     ids = [j for j in model.supports[model.frames[fid].parentJoint] if j != 0]
     for j in ids:
-        if model.joints[j].nv != 1:
-            raise UrdfError(f"joint '{model.names[j]}' on the chain to '{tip}' has "
-                            f"{model.joints[j].nv} degrees of freedom; expected revolute, "
-                            f"continuous or prismatic joints")
+        kind = model.joints[j].shortname()
+        if model.joints[j].nv != 1 or not kind.startswith("JointModelR"):
+            raise UrdfError(f"joint '{model.names[j]}' on the chain to '{tip}' is a {kind} "
+                            f"joint; expected revolute or continuous joints")
     return fid, ids
 
 
@@ -69,7 +71,7 @@ def read_chain(urdf_xml: str, *, tip: str) -> Chain:
     """The chain of joints carrying frame ``tip`` in a URDF text.
 
     Raises:
-        UrdfError: if the XML does not parse (or a chain joint is not one-degree-of-freedom).
+        UrdfError: if the XML does not parse (or a chain joint is not revolute/continuous).
         UnknownFrameError: if ``tip`` is not a frame (attributes ``tip``, ``frames``).
     """
     model = build_model(urdf_xml)
@@ -81,3 +83,125 @@ def read_chain(urdf_xml: str, *, tip: str) -> Chain:
     return Chain(joints=tuple(model.names[j] for j in ids), effort=tuple(effort),
                  continuous=tuple(model.joints[j].nq == 2 for j in ids),
                  frames=tuple(f.name for f in model.frames))
+
+
+def rpy_matrix(rpy_deg) -> np.ndarray:
+    """R = Rz(yaw) Ry(pitch) Rx(roll) (3, 3) for (roll, pitch, yaw) in degrees."""
+    r, p, y = np.deg2rad(np.asarray(rpy_deg, float))
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    Rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+    Ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
+    Rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
+    return Rz @ Ry @ Rx
+
+
+@dataclass(frozen=True)
+class SpatialArmModel:
+    """A robot's arm model: the chain to the tip (other joints locked at 0), with a frame
+    ``contact_tip`` at the tip point, and its configuration.
+
+    Attributes:
+        model: the reduced Pinocchio model (base axes). tip: id of the tip-point frame.
+        q: configuration (nq,) (continuous joints as (cos, sin)).
+        rotation: R (3, 3) base to world.  base: base position (3,) in world (m).
+    """
+
+    model: pin.Model
+    tip: int
+    q: np.ndarray
+    rotation: np.ndarray
+    base: np.ndarray
+
+
+def arm_model(robot: SpatialRobotSpec, *, index: int = 0) -> SpatialArmModel:
+    """Build robot ``index``'s reduced model and place its base (module doc)."""
+    full = build_model(robot.urdf_xml)
+    fid, ids = chain_joint_ids(full, robot.tip)
+    if len(robot.q_deg) != len(ids):
+        raise InputError(
+            f"robot {index + 1}: q_deg has {len(robot.q_deg)} angles, the chain to "
+            f"'{robot.tip}' has {len(ids)} joints ({', '.join(full.names[j] for j in ids)})")
+    lock = [j for j in range(1, full.njoints) if j not in ids]
+    frame = full.frames[fid]
+    model = pin.buildReducedModel(full, lock, pin.neutral(full)) if lock else full
+    # the tip frame's placement in its (kept) parent joint is unchanged by the reduction
+    parent = model.getJointId(full.names[frame.parentJoint]) if frame.parentJoint else 0
+    ftip = model.getFrameId(robot.tip)
+    placement = model.frames[ftip].placement * pin.SE3(np.eye(3), np.asarray(robot.tip_offset, float))
+    tip = model.addFrame(pin.Frame("contact_tip", parent, ftip, placement, pin.FrameType.OP_FRAME))
+    q = np.zeros(model.nq)
+    for k, j in enumerate(range(1, model.njoints)):
+        a = np.deg2rad(float(robot.q_deg[k]))
+        jm = model.joints[j]
+        if jm.nq == 2:
+            q[jm.idx_q:jm.idx_q + 2] = (np.cos(a), np.sin(a))
+        else:
+            q[jm.idx_q] = a
+    R = rpy_matrix(robot.base_rpy_deg)
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, q)
+    base = np.asarray(robot.point, float) - R @ data.oMf[tip].translation
+    return SpatialArmModel(model=model, tip=tip, q=q, rotation=R, base=base)
+
+
+@dataclass(frozen=True)
+class SpatialArmState:
+    """A spatial arm at the analysed instant.
+
+    Attributes:
+        arm: its :class:`SpatialArmModel`.
+        mass_matrix: M(q) (n, n), kg m^2 (rad).
+        jacobian: J (3, n) of the tip point, world axes, m/rad.
+        joints: world positions (n + 1, 3) of the chain joints, base to tip, then the tip point.
+        torque_limit: taumax (n,), N m.
+    """
+
+    arm: SpatialArmModel
+    mass_matrix: np.ndarray
+    jacobian: np.ndarray
+    joints: np.ndarray
+    torque_limit: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return self.jacobian.shape[1]
+
+
+def spatial_arm(robot: SpatialRobotSpec, *, index: int = 0) -> SpatialArmState:
+    """Robot ``index``'s M, J (world axes) and joint positions at its posture.
+
+    Raises:
+        SingularArmError: if rank J < 3 (sigma_min / sigma_max < SINGULAR_RCOND).
+    """
+    arm = arm_model(robot, index=index)
+    model, data, q, R = arm.model, arm.model.createData(), arm.q, arm.rotation
+    M = pin.crba(model, data, q)
+    M = np.triu(M) + np.triu(M, 1).T
+    pin.framesForwardKinematics(model, data, q)
+    J = R @ pin.computeFrameJacobian(model, data, q, arm.tip, pin.LOCAL_WORLD_ALIGNED)[:3, :]
+    joints = np.vstack([data.oMi[j].translation for j in range(1, model.njoints)]
+                       + [data.oMf[arm.tip].translation]) @ R.T + arm.base
+    sv = np.linalg.svd(J, compute_uv=False) if J.size else np.zeros(1)
+    if J.shape[1] < 3 or sv[0] == 0 or sv[-1] / sv[0] < SINGULAR_RCOND:
+        raise SingularArmError(
+            f"robot {index + 1}: tip Jacobian has rank < 3 at q_deg={list(robot.q_deg)} "
+            f"(singular values {sv.tolist()}); the arm cannot follow the object")
+    return SpatialArmState(arm=arm, mass_matrix=M, jacobian=J, joints=joints,
+                           torque_limit=np.asarray(robot.torque_limit, float))
+
+
+def spatial_arm_bias(state: SpatialArmState, *, tip_velocity, gravity) -> ArmBias:
+    """The arm's bias terms (world axes) when its tip point moves with ``tip_velocity``
+    (3,) m/s under ``gravity`` (3,) m/s^2: qd = J^+ v_tip, h = rnea(q, qd, 0) with the
+    model's gravity R^T g, Jdot qd = R a_cl with a_cl the tip point's classical
+    acceleration at qdd = 0 (LOCAL_WORLD_ALIGNED, base axes)."""
+    arm = state.arm
+    model, data, R = arm.model.copy(), None, arm.rotation
+    model.gravity = pin.Motion(R.T @ np.asarray(gravity, float), np.zeros(3))
+    data = model.createData()
+    qd = np.linalg.pinv(state.jacobian) @ np.asarray(tip_velocity, float)
+    zero = np.zeros(model.nv)
+    h = pin.rnea(model, data, arm.q, qd, zero).copy()
+    pin.forwardKinematics(model, data, arm.q, qd, zero)
+    acc = pin.getFrameClassicalAcceleration(model, data, arm.tip, pin.LOCAL_WORLD_ALIGNED).linear
+    return ArmBias(joint_velocity=qd, bias_torque=h, tip_bias_acceleration=R @ acc)

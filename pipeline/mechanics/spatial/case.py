@@ -1,0 +1,331 @@
+"""One spatial case: URDF arms, a 3-D object, and its acceleration set (docs/method.md,
+spatial systems). The spatial counterpart of :class:`pipeline.mechanics.case.Case`.
+
+``SpatialCase(spec)`` answers, for directions d (N, 6) in u = (ax, ay, az, alpha_x,
+alpha_y, alpha_z), the first exit r(d) = sup{ s >= 0 : s' d in A for all s' in [0, s] }
+(without bias terms the radial function, r(c d) = r(d) / c):
+
+- optimal_force / optimal_wrench: A is convex and holds 0 when hold_torque <= 1, so r is
+  the largest feasible s: the homogenised cone program of spatial/programs.py, all
+  directions in one batched interior-point solve;
+- min_squeeze: at u the distribution with the least total normal force (ties: the least
+  torque norm). Without bias it is homogeneous in u, so r(d) = 1 / norm(d). With bias the
+  exit along the ray is found by bracketing: s = 1, 4, 16, ... until the point s d is
+  outside A (its norm > 1 or no distribution; at most EXPAND_STEPS steps, else r = inf),
+  then BISECT_STEPS bisection steps between the last point inside and the first outside,
+  every step one batched solve for all directions. This finds an exit in that bracket,
+  the first one unless A is left and re-entered between two bracketing points.
+
+hold_torque is the policy's torque norm at u = 0 (0 without bias; inf when no
+distribution holds the object); above 1 the case cannot hold its object and every radius,
+the area and the volumes are 0. The area of the (ax, ay) section at az = alpha = 0 and the
+volumes of the linear set (ax, ay, az at alpha = 0) and angular set (alpha at a = 0) are
+those of the star-shaped sets {s d : 0 <= s < r(d)}: 1/2 int r^2 dt and 1/3 int r^3 dOmega
+(mechanics/sets.py quadratures, with their error estimates).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from pipeline.errors import InputError
+from pipeline.mechanics.case import Boundary, Case
+from pipeline.mechanics.directions import check_directions
+from pipeline.mechanics.sets import integrate_arcs, sphere_integral
+from pipeline.mechanics.spatial.programs import SpatialPrograms
+from pipeline.mechanics.spatial.spec import SPATIAL_POLICIES, SpatialCaseSpec
+from pipeline.mechanics.spatial.system import SpatialSystem
+from pipeline.mechanics.spec import TORQUE_NORMS
+
+#: area quadrature: relative tolerance and evaluation budget
+AREA_RTOL, AREA_POINTS = 1e-7, 40_000
+#: volume quadrature (sets.sphere_integral): relative tolerance, levels, evaluation budget
+VOLUME_RTOL, VOLUME_LEVEL, VOLUME_POINTS = 1e-3, 4, 120_000
+#: directions on the (ax, ay) circle for r_min / r_max
+EXTREME_N = 720
+#: min_squeeze with bias: bracket growth factor and steps, bisection steps
+EXPAND_FACTOR, EXPAND_STEPS, BISECT_STEPS = 4.0, 40, 36
+
+
+@dataclass(frozen=True)
+class SpatialScene:
+    """What the report draws of a spatial case (world axes, m).
+
+    Attributes:
+        joints: per robot the positions (k_i + 1, 3) of its chain joints, base first, and
+            its tip point last.
+        tips: (m, 3) tip points (= contact points).  points: (m, 3) contact points.
+        normals: (m, 3) inward unit normals.  mu: (m,).  cones: cone kind per robot
+            ("circular" or "pyramid:K").  edges: per robot the cone's edge rays (K, 3)
+            (24 samples of a circular cone), unit.
+        centre: (3,) the object's mass centre (the origin).
+    """
+
+    joints: tuple[np.ndarray, ...]
+    tips: np.ndarray
+    points: np.ndarray
+    normals: np.ndarray
+    mu: np.ndarray
+    cones: tuple[str, ...]
+    edges: tuple[np.ndarray, ...]
+    centre: np.ndarray
+
+
+def _embed(d3: np.ndarray, *, angular: bool) -> np.ndarray:
+    """(M, 6) directions from (M, 3): in the linear (a) or angular (alpha) half."""
+    out = np.zeros((d3.shape[0], 6))
+    if angular:
+        out[:, 3:] = d3
+    else:
+        out[:, :3] = d3
+    return out
+
+
+class SpatialCase:
+    """A spatial case's acceleration set. See the module docstring."""
+
+    def __init__(self, spec: SpatialCaseSpec):
+        if spec.policy not in SPATIAL_POLICIES:
+            raise InputError(f"policy {spec.policy!r} is not available for a spatial system; "
+                             f"valid policies: {', '.join(SPATIAL_POLICIES)}")
+        if spec.torque_norm not in TORQUE_NORMS:
+            raise InputError(f"unknown torque_norm {spec.torque_norm!r}; valid norms: "
+                             f"{', '.join(TORQUE_NORMS)}")
+        self.spec = spec
+        self.system = SpatialSystem(spec)
+        self.programs = SpatialPrograms(self.system, spec.balance)
+        self._biased = spec.has_bias
+        self._squeeze = spec.policy == "min_squeeze"
+        if not self._biased:
+            self._hold = 0.0
+            self._hold_forces = np.zeros(3 * spec.m)
+        else:
+            zero = np.zeros((1, 6))
+            val, x = (self.programs.squeeze_norm(zero) if self._squeeze
+                      else self.programs.norm_at(zero))
+            self._hold = float(val[0])
+            self._hold_forces = (self.programs.forces(zero, x, homogenised=False)[0]
+                                 if np.isfinite(val[0]) else np.zeros(3 * spec.m))
+
+    @property
+    def hold_torque(self) -> float:
+        """The policy's torque norm at u = 0 (0 without bias, inf when no admissible
+        distribution holds the object)."""
+        return self._hold
+
+    @property
+    def cannot_hold(self) -> bool:
+        """Whether holding the object takes more than the torque budget (hold_torque > 1)."""
+        return self._hold > 1.0
+
+    # ----- per direction ---------------------------------------------------------------
+    def _exit(self, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(r (N,), F (N, 3m)) along the rows of U: the first exit and the distribution at
+        the exit point (the hold distribution where r = 0, zeros where r = inf)."""
+        n = U.shape[0]
+        F = np.tile(self._hold_forces, (n, 1))
+        if self.cannot_hold:
+            return np.zeros(n), F
+        pr = self.programs
+        if not self._squeeze:
+            t, x = pr.exit_t(U)
+            with np.errstate(divide="ignore"):
+                r = 1.0 / t
+            ok = np.isfinite(r) & (r > 0)
+            F[ok] = pr.forces(U[ok], x[ok], homogenised=True)
+            F[np.isinf(r)] = 0.0
+            return r, F
+        if not self._biased:
+            val, x = pr.squeeze_norm(U)
+            with np.errstate(divide="ignore"):
+                r = 1.0 / val
+            ok = np.isfinite(r) & (r > 0)
+            F[ok] = pr.forces(U[ok] * r[ok, None], x[ok], homogenised=False) if ok.any() else F[ok]
+            F[np.isinf(r)] = 0.0
+            return r, F
+        return self._squeeze_exit(U, F)
+
+    def _squeeze_exit(self, U: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """min_squeeze with bias: bracket, then bisect (module doc)."""
+        pr = self.programs
+        n = U.shape[0]
+        lo, hi = np.zeros(n), np.full(n, np.inf)
+        s = np.ones(n)
+        open_ = np.any(U != 0, axis=1)
+        for _ in range(EXPAND_STEPS):
+            idx = np.flatnonzero(open_)
+            if not idx.size:
+                break
+            val, _ = pr.squeeze_norm(U[idx] * s[idx, None])
+            inside = val <= 1.0
+            lo[idx[inside]] = s[idx[inside]]
+            hi[idx[~inside]] = s[idx[~inside]]
+            s[idx[inside]] *= EXPAND_FACTOR
+            open_[idx[~inside]] = False
+        r = np.where(np.any(U != 0, axis=1), lo, np.inf)
+        fin = np.flatnonzero(np.isfinite(hi))
+        for _ in range(BISECT_STEPS):
+            if not fin.size:
+                break
+            mid = 0.5 * (lo[fin] + hi[fin])
+            val, _ = pr.squeeze_norm(U[fin] * mid[:, None])
+            inside = val <= 1.0
+            lo[fin] = np.where(inside, mid, lo[fin])
+            hi[fin] = np.where(inside, hi[fin], mid)
+        r[fin] = lo[fin]
+        r[open_] = np.inf                     # never left A within the bracket: unbounded
+        ok = np.flatnonzero(np.isfinite(r) & (r > 0))
+        if ok.size:
+            val, x = pr.squeeze_norm(U[ok] * r[ok, None])
+            good = np.isfinite(val)
+            F[ok[good]] = pr.forces(U[ok[good]] * r[ok[good], None], x[good], homogenised=False)
+        F[np.isinf(r)] = 0.0
+        return r, F
+
+    def radius(self, directions) -> np.ndarray:
+        """r(d) for directions (N, 6): (N,) radii (m/s^2 or rad/s^2 for unit d); 0 where no
+        admissible distribution, inf where the ray never leaves the set. With bias the first
+        exit along s d (in units of s for a d that is not unit). ValueError for rows that are
+        not finite real numbers or a shape other than (N, 6) (check_directions)."""
+        U, s = check_directions(directions, homogeneous=not self._biased, dim=6)
+        return self._exit(U / s[:, None])[0] / s
+
+    def boundary(self, directions) -> Boundary:
+        """Radii and the boundary details at each direction (N, 6): points r d, forces
+        (N, 3m) and weighted torques (N, nw) at the boundary point (with the best
+        null-space motion), internal = the total normal force sum_i n_i . f_i (N);
+        region/klass/pusher "spatial"/"exact"/""."""
+        U, s = check_directions(directions, homogeneous=not self._biased, dim=6)
+        unit = U / s[:, None]
+        r, F = self._exit(unit)
+        P = unit * np.where(np.isfinite(r), r, 0.0)[:, None]
+        W = self.system.torques(P, F, offset=True)
+        n = U.shape[0]
+        r = r / s
+        return Boundary(U, r, U * np.where(np.isfinite(r), r, 0.0)[:, None],
+                        np.full(n, "spatial", dtype=object), np.full(n, "exact", dtype=object),
+                        np.full(n, "", dtype=object), F, W, F @ self.system.normal_rows)
+
+    def pieces(self) -> list:
+        """No regions or pieces for spatial cases: []."""
+        return []
+
+    # ----- sets ------------------------------------------------------------------------
+    @staticmethod
+    def _planar(t: np.ndarray) -> np.ndarray:
+        out = np.zeros((t.size, 6))
+        out[:, 0], out[:, 1] = np.cos(t), np.sin(t)
+        return out
+
+    @cached_property
+    def _section(self) -> dict:
+        """The (ax, ay) section at az = alpha = 0: area 1/2 int r^2 dt (adaptive
+        Gauss-Legendre, rtol AREA_RTOL, budget AREA_POINTS) and r_min / r_max over
+        EXTREME_N directions."""
+        nodes_r = self.radius(self._planar(2 * np.pi * np.arange(EXTREME_N) / EXTREME_N))
+        if self.cannot_hold:
+            return dict(area=0.0, area_error=0.0, r_min=0.0, r_max=0.0)
+        f = lambda t: 0.5 * self.radius(self._planar(t)) ** 2
+        area, err = integrate_arcs(f, np.array([0.0]), np.array([2 * np.pi]), rtol=AREA_RTOL,
+                                   max_points=AREA_POINTS)
+        return dict(area=float(area.sum()), area_error=float(err),
+                    r_min=float(nodes_r.min()), r_max=float(nodes_r.max()))
+
+    def _volume(self, *, angular: bool) -> tuple[float, float]:
+        if self.cannot_hold:
+            return 0.0, 0.0
+        f = lambda d: self.radius(_embed(d, angular=angular)) ** 3 / 3.0
+        return sphere_integral(f, np.array([0.0]), rtol=VOLUME_RTOL, max_level=VOLUME_LEVEL,
+                               max_points=VOLUME_POINTS)
+
+    @cached_property
+    def _volume_linear(self) -> tuple[float, float]:
+        return self._volume(angular=False)
+
+    @cached_property
+    def _volume_angular(self) -> tuple[float, float]:
+        return self._volume(angular=True)
+
+    def area(self) -> float:
+        """Area of the (ax, ay) section at az = alpha = 0, m^2/s^4."""
+        return self._section["area"]
+
+    def volume_linear(self) -> float:
+        """Volume of the linear set (ax, ay, az) at alpha = 0, m^3/s^6: refined until two
+        levels agree to VOLUME_RTOL or the budget is spent; the error estimate (their
+        difference) is ``summary()['volume_linear_error']``."""
+        return self._volume_linear[0]
+
+    def volume_angular(self) -> float:
+        """Volume of the angular set (alpha_x, alpha_y, alpha_z) at a = 0, rad^3/s^6 (as
+        :meth:`volume_linear`)."""
+        return self._volume_angular[0]
+
+    @property
+    def alpha_max(self) -> float:
+        """Radius along +alpha_z, rad/s^2."""
+        return float(self.radius([[0, 0, 0, 0, 0, 1.0]])[0])
+
+    @property
+    def alpha_min(self) -> float:
+        """Radius along -alpha_z (a positive number)."""
+        return float(self.radius([[0, 0, 0, 0, 0, -1.0]])[0])
+
+    def summary(self, *, volume: bool = True) -> dict:
+        """Scalar results with the keys of the planar summary (volume, volume_error None;
+        r_min / r_max over the (ax, ay) section; alpha_max / alpha_min along +-alpha_z) plus
+        volume_linear, volume_linear_error, volume_angular, volume_angular_error (None
+        unless ``volume``)."""
+        s = self._section
+        vl, vle = self._volume_linear if volume else (None, None)
+        va, vae = self._volume_angular if volume else (None, None)
+        return dict(area=s["area"], area_error=s["area_error"], volume=None, volume_error=None,
+                    alpha_max=self.alpha_max, alpha_min=self.alpha_min, r_min=s["r_min"],
+                    r_max=s["r_max"], hold_torque=self.hold_torque,
+                    volume_linear=vl, volume_linear_error=vle,
+                    volume_angular=va, volume_angular_error=vae)
+
+    # ----- report ----------------------------------------------------------------------
+    def scene(self) -> SpatialScene:
+        """The arms (chain joints from Pinocchio's forward kinematics), contacts, cones and
+        the object's mass centre, world axes (see :class:`SpatialScene`)."""
+        sysm = self.system
+        cones, edges = [], []
+        for c in sysm.contacts:
+            cones.append("circular" if c.cone == "circular" else f"pyramid:{c.k}")
+            edges.append(c.edges(24 if c.cone == "circular" else c.k))
+        return SpatialScene(
+            joints=tuple(a.joints for a in sysm.arms),
+            tips=np.array([a.joints[-1] for a in sysm.arms]),
+            points=np.array([c.point for c in sysm.contacts]),
+            normals=np.array([c.normal for c in sysm.contacts]),
+            mu=np.array([c.mu for c in sysm.contacts]), cones=tuple(cones),
+            edges=tuple(edges), centre=np.zeros(3))
+
+    def __repr__(self) -> str:
+        """System, policy, options and the results computed so far (never computes any)."""
+        s = self.spec
+        mu = ", ".join(f"{r.mu:g}" for r in s.robots)
+        arms = ", ".join(f"{r.urdf}:{r.tip}" for r in s.robots)
+        parts = [f"{s.name!r}", "space=spatial", f"policy={s.policy}",
+                 f"torque_norm={s.torque_norm}", f"balance={s.balance}", f"robots=[{arms}]",
+                 f"mu=({mu})", f"hold_torque={self._hold:.4g}"]
+        done = self.__dict__
+        if "_section" in done:
+            sec = done["_section"]
+            parts += [f"area={sec['area']:.6g} m^2/s^4",
+                      f"r=[{sec['r_min']:.4g}, {sec['r_max']:.4g}] m/s^2"]
+        if "_volume_linear" in done:
+            parts.append(f"volume_linear={done['_volume_linear'][0]:.6g} m^3/s^6")
+        if "_volume_angular" in done:
+            parts.append(f"volume_angular={done['_volume_angular'][0]:.6g} rad^3/s^6")
+        return f"SpatialCase({', '.join(parts)})"
+
+
+def build_case(spec) -> SpatialCase | Case:
+    """The case object of a spec: SpatialCase for a SpatialCaseSpec, else the planar Case."""
+    if isinstance(spec, SpatialCaseSpec):
+        return SpatialCase(spec)
+    return Case(spec)

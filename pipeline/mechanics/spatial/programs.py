@@ -1,0 +1,363 @@
+"""The cone programs of a spatial case, batched over directions (docs/method.md, spatial systems).
+
+Notation of spatial/system.py. The balance is parametrised once (mechanics/system.py::
+parametrise, frictionless contacts' opposite rows as equalities): F = Fd u + Ft + N lam with
+Fd = E^+ b (3m, 6), Ft = E^+ b0, N = null(E) (3m, p), and R u + r0 = 0 the condition for a
+distribution to exist. Then the weighted torques are w = A u + a0 + G lam + Hb z with
+A = T + S Fd, a0 = w0 + S Ft, G = S N, Hb = blockdiag(H_i).
+
+Every constraint of every program is one stacked affine expression in the cone
+K = R_+^l x Q^q1 x ...,
+
+    e = hd * head + Pd u + P1 * one + Py y  in K,        y = (lam, z),
+
+with the rows, linear first:
+- each linear cone row k of F (pyramids, mu = 0):  k (Fd u + Ft one + N lam);
+- linf: head -+ w_j (2 nw rows; z is a variable only under linf);
+- each circular cone: (mu n.f_i, t1.f_i, t2.f_i) in Q^3, f_i = rows of (Fd u + Ft one + N lam);
+- l2: (head, Q^T P w) in Q^(1+rank) where P = blockdiag(P_i) removes the best null-space
+  motion (z eliminated) and Q (nw, rank) is an orthonormal basis of range(P [A | a0 | G]),
+  so ||Q^T P w|| = ||P w||; l2_per_robot: one such cone per robot with its own P_i, Q_i.
+
+Three programs are built from it, all min c^T x s.t. G x + s = h, s in K (conic.solve_conic):
+- the first exit along d (homogenised: t = 1/s, x = (t, y / s); head = one = t):
+  min t s.t. (hd + P1) t + Py y' + Pd d in K   ->  G = -[hd + P1 | Py], h = Pd d,
+  r(d) = 1 / t* (t* = 0: unbounded; infeasible: r = 0). Only d changes from one direction
+  to the next, and only in h: one batched interior-point solve for all directions.
+- the torque norm at a point u (head = t, one = 1): min t s.t. hd t + Py y + (Pd u + P1) in K,
+  G = -[hd | Py], h = Pd u + P1 (hold_torque is u = 0; min_squeeze's second stage).
+- min_squeeze's first stage at u: min n.F s.t. the cone rows of F only, over lam.
+The programs are jointly homogeneous in (d, x), so each direction is scaled to make t*
+about 1 (by the norm of its torque rows at lam = 0; a second solve where t* came out below
+1e-2): the interior point's gap tolerance is then relative.
+Programs the interior-point method does not solve are solved one by one with Clarabel
+(the first exit as max s s.t. hd + P1 + s Pd d + Py y in K, s >= 0, which holds s = 0
+whenever the object can be held, so only a true infeasibility is reported as such).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pipeline.mechanics import conic
+from pipeline.mechanics.deadline import check_deadline
+from pipeline.mechanics.spatial.system import SpatialSystem
+from pipeline.mechanics.system import parametrise
+
+#: interior-point tolerances (gap relative to max(1, t*), residuals) and block size
+GAP_RTOL, FEAS_TOL, BLOCK, MAX_ITER = 1e-11, 1e-10, 2000, 80
+#: t* at or below this (after scaling to t* ~ 1 is impossible): the ray is unbounded
+UNBOUNDED_T = 1e-9
+#: relative size of R u + r0 that counts as a violated range condition
+RANGE_TOL = 1e-9
+#: Clarabel tolerances of the fallback, tried in turn until one reports Solved
+CLARABEL_TOLS = (1e-10, 1e-8)
+
+
+@dataclass(frozen=True)
+class Rows:
+    """The stacked constraint expression e = hd head + Pd u + P1 one + Py y in cones."""
+
+    hd: np.ndarray       # (d,)
+    Pd: np.ndarray       # (d, 6)
+    P1: np.ndarray       # (d,)
+    Py: np.ndarray       # (d, ny)
+    cones: conic.Cones
+    force_rows: np.ndarray   # bool (d,): the rows of the F cones (min_squeeze stage 1)
+
+
+class SpatialPrograms:
+    """The cone programs of one spatial system under one balance and torque norm."""
+
+    def __init__(self, system: SpatialSystem, balance: str):
+        self.system = system
+        norm = system.spec.torque_norm
+        par = parametrise(system, balance, equalities=True)
+        self.par = par
+        self.Fd, self.Ft, self.N = par.F0, par.f0, par.N
+        self.p = par.N.shape[1]
+        S = system.S
+        self.A = system.T + S @ self.Fd
+        self.a0 = system.w0 + S @ self.Ft
+        self.G = S @ self.N
+        Hb = np.zeros((system.nw, sum(H.shape[1] for H in system.H)))
+        col = 0
+        for H, sl in zip(system.H, system.slices):
+            Hb[sl, col:col + H.shape[1]] = H
+            col += H.shape[1]
+        self.nz = Hb.shape[1] if norm == "linf" else 0
+        ny = self.p + self.nz
+        blocks_l, blocks_q, q = [], [], []
+
+        def block(hd, Pd, P1, Py, force):
+            return (np.asarray(hd, float), Pd, P1, Py, np.full(len(hd), force))
+
+        def fblock(K):     # rows K of F
+            Py = np.zeros((K.shape[0], ny))
+            Py[:, :self.p] = K @ self.N
+            return block(np.zeros(K.shape[0]), K @ self.Fd, K @ self.Ft, Py, True)
+
+        if par.K.shape[0]:
+            blocks_l.append(fblock(par.K))
+        if norm == "linf":
+            Pyw = np.hstack([self.G, Hb])
+            for sg in (-1.0, 1.0):
+                blocks_l.append(block(np.ones(system.nw), sg * self.A, sg * self.a0, sg * Pyw, False))
+        for C in system.soc_rows:
+            blocks_q.append(fblock(C))
+            q.append(3)
+        if norm in ("l2", "l2_per_robot"):
+            groups = [slice(0, system.nw)] if norm == "l2" else system.slices
+            Pfull = np.zeros((system.nw, system.nw))
+            for P, sl in zip(system.P, system.slices):
+                Pfull[sl, sl] = P
+            for sl in groups:
+                M = Pfull[sl] @ np.hstack([self.A, self.a0[:, None], self.G])
+                Qb = _range_basis(M)
+                body = Qb.T @ M
+                k = body.shape[0]
+                hd = np.zeros(k + 1)
+                hd[0] = 1.0
+                Py = np.zeros((k + 1, ny))
+                Py[1:, :self.p] = body[:, 7:]
+                blocks_q.append(block(hd, np.vstack([np.zeros(6), body[:, :6]]),
+                                      np.concatenate([[0.0], body[:, 6]]), Py, False))
+                q.append(k + 1)
+        blocks = blocks_l + blocks_q
+        cat = lambda i: np.concatenate([b[i] for b in blocks])
+        vcat = lambda i: np.vstack([b[i] for b in blocks])
+        self.rows = Rows(hd=cat(0), Pd=vcat(1), P1=cat(2), Py=vcat(3),
+                         cones=conic.Cones(l=sum(len(b[0]) for b in blocks_l), q=tuple(q)),
+                         force_rows=cat(4).astype(bool))
+        rw = self.rows
+        self.exit_G = -np.hstack([(rw.hd + rw.P1)[:, None], rw.Py])
+        self.at_G = -np.hstack([rw.hd[:, None], rw.Py])
+        self.c = np.zeros(1 + ny)
+        self.c[0] = 1.0
+        E, b = system.balance_matrix(balance)
+        self.range_scale = max(1.0, float(np.abs(b).max()), float(np.abs(system.balance_offset(balance)).max()))
+
+    # ----- range condition ----------------------------------------------------------------
+    def range_ok(self, U: np.ndarray, *, offset: float) -> np.ndarray:
+        """(N,) whether R u + offset r0 = 0 (a distribution can balance u at all)."""
+        R, r0 = self.par.R, self.par.r0
+        if R.shape[0] == 0:
+            return np.ones(U.shape[0], bool)
+        res = U @ R.T + offset * r0
+        return np.linalg.norm(res, axis=1) <= RANGE_TOL * self.range_scale * np.maximum(
+            1.0, np.linalg.norm(U, axis=1))
+
+    # ----- solvers --------------------------------------------------------------------------
+    def _ipm(self, c, G, h) -> tuple[np.ndarray, np.ndarray]:
+        """Batched interior point in blocks: (x (N, n), converged (N,))."""
+        n = h.shape[0]
+        x = np.zeros((n, G.shape[1]))
+        ok = np.zeros(n, bool)
+        for k in range(0, n, BLOCK):
+            check_deadline()
+            res = conic.solve_conic(c, G, h[k:k + BLOCK], self.rows.cones, gap_rtol=GAP_RTOL,
+                                    feas_tol=FEAS_TOL, max_iter=MAX_ITER)
+            x[k:k + BLOCK], ok[k:k + BLOCK] = res.x, res.converged
+        return x, ok
+
+    def exit_t(self, D: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(t* (N,), x* (N, 1 + ny)) of the homogenised first-exit program for directions
+        D (N, 6): r = 1 / t*. t* = inf where no distribution exists along the ray (r = 0),
+        0 where the ray is unbounded. Assumes the object can be held (hold_torque <= 1)."""
+        n = D.shape[0]
+        t = np.full(n, np.inf)
+        x = np.zeros((n, self.exit_G.shape[1]))
+        idx = np.flatnonzero(self.range_ok(D, offset=0.0) & np.any(D != 0, axis=1))
+        if not idx.size:
+            return t, x
+        Dk = D[idx]
+        # homogeneous in (d, x): scale d so that t* is about 1 (the gap tolerance is then
+        # relative), by the torque rows at lam = 0 (an estimate within a modest factor)
+        est = np.linalg.norm(Dk @ self.rows.Pd[~self.rows.force_rows].T, axis=1)
+        scale = 1.0 / np.where(est > 0, est, 1.0)
+        xk, okk = self._ipm(self.c, self.exit_G, (Dk * scale[:, None]) @ self.rows.Pd.T)
+        small = np.flatnonzero(okk & (xk[:, 0] < 1e-2) & (xk[:, 0] > UNBOUNDED_T))
+        if small.size:             # far from t* = 1: once more, scaled by that t*
+            scale[small] /= xk[small, 0]
+            xk[small], okk[small] = self._ipm(self.c, self.exit_G,
+                                              (Dk[small] * scale[small, None]) @ self.rows.Pd.T)
+        xk = xk / scale[:, None]
+        for j in np.flatnonzero(~okk):
+            check_deadline()
+            xk[j] = self._clarabel_exit(Dk[j])
+        tk = xk[:, 0]
+        tk = np.where(tk <= UNBOUNDED_T * np.linalg.norm(Dk, axis=1), 0.0, tk)
+        t[idx], x[idx] = tk, xk
+        return t, x
+
+    def norm_at(self, U: np.ndarray, *, extra: tuple[np.ndarray, np.ndarray] | None = None
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """(norm* (N,), x* (N, 1 + ny)) of min torque norm over distributions at points U
+        (N, 6); inf where none exists. ``extra`` = (row (1 + ny,) g, bounds (N,)) adds the
+        constraint g . x <= bound (min_squeeze's normal-force bound)."""
+        n = U.shape[0]
+        out = np.full(n, np.inf)
+        x = np.zeros((n, self.at_G.shape[1]))
+        idx = np.flatnonzero(self.range_ok(U, offset=1.0))
+        if not idx.size:
+            return out, x
+        rw = self.rows
+        h = U[idx] @ rw.Pd.T + rw.P1
+        G, cones = self.at_G, rw.cones
+        if extra is not None:
+            g, bound = extra
+            # the bound row is linear: put it first
+            G = np.vstack([g[None], G])
+            h = np.hstack([bound[idx, None], h])
+            cones = conic.Cones(l=cones.l + 1, q=cones.q)
+        xs = np.zeros((idx.size, G.shape[1]))
+        ok = np.zeros(idx.size, bool)
+        for k in range(0, idx.size, BLOCK):
+            check_deadline()
+            res = conic.solve_conic(self.c, G, h[k:k + BLOCK], cones, gap_rtol=GAP_RTOL,
+                                    feas_tol=FEAS_TOL, max_iter=MAX_ITER)
+            xs[k:k + BLOCK], ok[k:k + BLOCK] = res.x, res.converged
+        val = xs[:, 0].copy()
+        for j in np.flatnonzero(~ok):
+            check_deadline()
+            sol = clarabel_solve(self.c, G, h[j], cones)
+            val[j], xs[j] = (np.inf, 0.0) if sol is None else (sol[0], sol)
+        out[idx], x[idx] = val, xs
+        return out, x
+
+    def least_normal(self, U: np.ndarray) -> np.ndarray:
+        """(N,) the least total normal force sum_i n_i . f_i (N) over the distributions that
+        balance the points U (N, 6) (inf where none exists): min n.(Fd u + Ft + N lam) over
+        lam with the F cone rows."""
+        n = U.shape[0]
+        out = np.full(n, np.inf)
+        idx = np.flatnonzero(self.range_ok(U, offset=1.0))
+        if not idx.size:
+            return out
+        rw = self.rows
+        fr = rw.force_rows
+        nrm = self.system.normal_rows
+        c = self.N.T @ nrm
+        G = -rw.Py[fr][:, :self.p]
+        h = U[idx] @ rw.Pd[fr].T + rw.P1[fr]
+        cones = conic.Cones(l=int(fr[:rw.cones.l].sum()), q=(3,) * len(self.system.soc_rows))
+        lam = np.zeros((idx.size, self.p))
+        ok = np.zeros(idx.size, bool)
+        if self.p:
+            for k in range(0, idx.size, BLOCK):
+                check_deadline()
+                res = conic.solve_conic(c, G, h[k:k + BLOCK], cones, gap_rtol=GAP_RTOL,
+                                        feas_tol=FEAS_TOL, max_iter=MAX_ITER)
+                lam[k:k + BLOCK], ok[k:k + BLOCK] = res.x, res.converged
+        else:           # a unique distribution: is it in the cones?
+            ok = _in_cones(h, cones)
+        val = (U[idx] @ self.Fd.T + self.Ft) @ nrm + lam @ c
+        for j in np.flatnonzero(~ok):
+            check_deadline()
+            sol = clarabel_solve(c, G, h[j], cones) if self.p else None
+            val[j] = np.inf if sol is None else (U[idx[j]] @ self.Fd.T + self.Ft) @ nrm + sol @ c
+        out[idx] = val
+        return out
+
+    def squeeze_norm(self, U: np.ndarray, *, tie_rtol: float = 1e-9) -> tuple[np.ndarray, np.ndarray]:
+        """min_squeeze at points U (N, 6): the torque norm (N,) of the distribution with the
+        least total normal force (ties: the least torque norm among those within
+        tie_rtol of the least normal force), and its x (N, 1 + ny); inf: no distribution."""
+        sig = self.least_normal(U)
+        fin = np.isfinite(sig)
+        bound = np.where(fin, sig + tie_rtol * np.maximum(np.abs(sig), 1e-3), 0.0)
+        nrm = self.system.normal_rows
+        g = np.zeros(self.at_G.shape[1])
+        g[1:1 + self.p] = self.N.T @ nrm
+        # n.F = n.(Fd u + Ft) + (N^T n).lam <= bound  ->  g.x + s = bound - n.(Fd u + Ft)
+        rhs = bound - (U @ self.Fd.T + self.Ft) @ nrm
+        val = np.full(U.shape[0], np.inf)
+        x = np.zeros((U.shape[0], self.at_G.shape[1]))
+        if fin.any():
+            v, xx = self.norm_at(U[fin], extra=(g, rhs[fin]))
+            val[fin], x[fin] = v, xx
+        return val, x
+
+    def forces(self, U: np.ndarray, x: np.ndarray, *, homogenised: bool) -> np.ndarray:
+        """The distributions F (N, 3m) of solutions x at points U (homogenised: x of the
+        first exit along U, F = F' / t, at the point U / t)."""
+        lam = x[:, 1:1 + self.p]
+        if homogenised:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t = x[:, :1]
+                return np.where(t > 0, (U @ self.Fd.T + self.Ft * t + lam @ self.N.T) / t, 0.0)
+        return U @ self.Fd.T + self.Ft + lam @ self.N.T
+
+    # ----- one direction at a time (fallback) ------------------------------------------------
+    def _clarabel_exit(self, d: np.ndarray) -> np.ndarray:
+        """x = (t, y') of the first exit along d by Clarabel on max s s.t.
+        hd + P1 + s Pd d + Py y in K, s >= 0 (t = 1/s; t = inf when s* = 0 or infeasible)."""
+        rw = self.rows
+        ny = rw.Py.shape[1]
+        G = -np.hstack([(rw.Pd @ d)[:, None], rw.Py])
+        G = np.vstack([np.r_[-1.0, np.zeros(ny)][None], G])
+        h = np.concatenate([[0.0], rw.hd + rw.P1])
+        cones = conic.Cones(l=rw.cones.l + 1, q=rw.cones.q)
+        c = np.zeros(1 + ny)
+        c[0] = -1.0
+        sol = clarabel_solve(c, G, h, cones, unbounded_ok=True)
+        out = np.zeros(1 + ny)
+        if sol is None:
+            out[0] = np.inf
+        elif not np.isfinite(sol[0]):
+            out[0] = 0.0
+        elif sol[0] <= 0:
+            out[0] = np.inf
+        else:
+            out[0] = 1.0 / sol[0]
+            out[1:] = sol[1:] / sol[0]
+        return out
+
+
+def _range_basis(M: np.ndarray, *, rtol: float = 1e-12) -> np.ndarray:
+    """Orthonormal basis (columns) of range(M) by an SVD (rank-revealing QR)."""
+    U, s, _ = np.linalg.svd(M, full_matrices=False)
+    rank = int(np.sum(s > rtol * max(s.max(initial=0.0), 1e-300)))
+    return U[:, :rank]
+
+
+def _in_cones(h: np.ndarray, cones: conic.Cones, *, tol: float = 1e-10) -> np.ndarray:
+    """(N,) whether each row of h (N, d) lies in the cone (up to tol relative)."""
+    scale = tol * np.maximum(1.0, np.abs(h).max(axis=1))
+    ok = np.all(h[:, :cones.l] >= -scale[:, None], axis=1)
+    off = cones.l
+    for q in cones.q:
+        blk = h[:, off:off + q]
+        ok &= np.linalg.norm(blk[:, 1:], axis=1) <= blk[:, 0] + scale
+        off += q
+    return ok
+
+
+def clarabel_solve(c: np.ndarray, G: np.ndarray, h: np.ndarray, cones: conic.Cones, *,
+                   unbounded_ok: bool = False) -> np.ndarray | None:
+    """x of one program min c^T x s.t. G x + s = h, s in K by Clarabel (tolerances
+    CLARABEL_TOLS in turn); None when it is infeasible (or not solved at any of them), x
+    with x[0] = inf when it is unbounded and ``unbounded_ok``."""
+    import clarabel
+    from scipy import sparse
+    cl = ([clarabel.NonnegativeConeT(cones.l)] if cones.l else []) + [
+        clarabel.SecondOrderConeT(q) for q in cones.q]
+    n = G.shape[1]
+    P, A = sparse.csc_matrix((n, n)), sparse.csc_matrix(G)
+    for tol in CLARABEL_TOLS:     # a loose retry where the tight tolerance stalls
+        st = clarabel.DefaultSettings()
+        st.verbose = False
+        st.tol_gap_abs = st.tol_gap_rel = st.tol_feas = tol
+        st.max_iter = 200
+        sol = clarabel.DefaultSolver(P, np.asarray(c, float), A, np.asarray(h, float), cl, st).solve()
+        status = str(sol.status)
+        if "DualInfeasible" in status and unbounded_ok:
+            x = np.zeros(n)
+            x[0] = np.inf
+            return x
+        if "Infeasible" in status:
+            return None
+        if "Solved" in status:
+            return np.asarray(sol.x, float)
+    return None

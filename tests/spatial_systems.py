@@ -1,0 +1,154 @@
+"""Spatial test systems: small URDF arms written here, the example-robot-data Panda, and
+named builders of SpatialCaseSpec (two to four arms around a box)."""
+from __future__ import annotations
+
+import hashlib
+import importlib.metadata
+
+import numpy as np
+
+from pipeline.mechanics.spatial.spec import SpatialCaseSpec, SpatialRobotSpec
+
+
+def chain_urdf(name: str, joints: list[tuple[str, str, float, float]]) -> str:
+    """URDF text of a serial chain: per joint (type, axis "x"/"y"/"z", link length along the
+    link's local x (m), link mass (kg)); a fixed joint puts frame ``tool`` at the end of the
+    last link. Link k's mass centre is mid-link, its inertia that of a thin rod plus a small
+    isotropic part; joint k+1 sits at the end of link k, offset by 0.02 m in z."""
+    axes = {"x": "1 0 0", "y": "0 1 0", "z": "0 0 1"}
+    parts = [f'<robot name="{name}">', '<link name="base"/>']
+    parent, origin = "base", "0 0 0.05"
+    for k, (kind, axis, length, mass) in enumerate(joints):
+        i_rod = mass * length ** 2 / 12.0
+        parts.append(
+            f'<link name="link{k + 1}"><inertial><origin xyz="{length / 2} 0 0" rpy="0 0 0"/>'
+            f'<mass value="{mass}"/><inertia ixx="{1e-3 * mass}" iyy="{i_rod + 1e-3 * mass}" '
+            f'izz="{i_rod + 1e-3 * mass}" ixy="0" ixz="0" iyz="0"/></inertial></link>')
+        limit = '' if kind == "continuous" else '<limit lower="-3" upper="3" effort="40" velocity="2"/>'
+        if kind == "continuous":
+            limit = '<limit effort="30" velocity="2"/>'
+        parts.append(
+            f'<joint name="j{k + 1}" type="{kind}"><parent link="{parent}"/>'
+            f'<child link="link{k + 1}"/><origin xyz="{origin}" rpy="0 0 0"/>'
+            f'<axis xyz="{axes[axis]}"/>{limit}</joint>')
+        parent, origin = f"link{k + 1}", f"{length} 0 0.02"
+    parts.append('<link name="tool"/>')
+    parts.append(f'<joint name="tool_joint" type="fixed"><parent link="{parent}"/>'
+                 f'<child link="tool"/><origin xyz="{origin}" rpy="0 0 0"/></joint>')
+    parts.append("</robot>")
+    return "\n".join(parts)
+
+
+#: a 3-link arm: revolute about z, y, y (an elbow manipulator)
+ARM3 = chain_urdf("arm3", [("revolute", "z", 0.3, 2.0), ("revolute", "y", 0.35, 1.5),
+                           ("revolute", "y", 0.3, 1.0)])
+#: a 4-link arm with a continuous joint: z, continuous y, y, x
+ARM4 = chain_urdf("arm4", [("revolute", "z", 0.25, 2.0), ("continuous", "y", 0.3, 1.5),
+                           ("revolute", "y", 0.3, 1.0), ("revolute", "x", 0.15, 0.5)])
+
+
+def panda_urdf() -> str:
+    """The example-robot-data Panda's URDF text, found through the installed package."""
+    dist = importlib.metadata.distribution("example-robot-data")
+    rel = "cmeel.prefix/share/example-robot-data/robots/panda_description/urdf/panda.urdf"
+    return dist.locate_file(rel).read_text()
+
+
+def ur5_urdf() -> str:
+    dist = importlib.metadata.distribution("example-robot-data")
+    rel = "cmeel.prefix/share/example-robot-data/robots/ur_description/urdf/ur5_robot.urdf"
+    return dist.locate_file(rel).read_text()
+
+
+def robot(xml: str, *, tip: str, q_deg, torque_limit, point, normal, mu=0.5, cone="circular",
+          pyramid_k=0, tip_offset=(0.0, 0.0, 0.0), base_rpy_deg=(0.0, 0.0, 0.0),
+          name="test") -> SpatialRobotSpec:
+    return SpatialRobotSpec(
+        urdf=name, urdf_sha256=hashlib.sha256(xml.encode()).hexdigest(), urdf_xml=xml, tip=tip,
+        q_deg=tuple(float(v) for v in q_deg), torque_limit=tuple(float(v) for v in torque_limit),
+        point=tuple(float(v) for v in point), normal=tuple(float(v) for v in normal), mu=float(mu),
+        cone=cone, pyramid_k=int(pyramid_k), tip_offset=tuple(tip_offset),
+        base_rpy_deg=tuple(base_rpy_deg))
+
+
+def arm3(point, normal, *, q_deg=(20.0, 30.0, 60.0), **kw) -> SpatialRobotSpec:
+    return robot(ARM3, tip="tool", q_deg=q_deg, torque_limit=(40.0, 40.0, 25.0), point=point,
+                 normal=normal, name="arm3.urdf", **kw)
+
+
+def arm4(point, normal, *, q_deg=(-15.0, 40.0, 50.0, 30.0), **kw) -> SpatialRobotSpec:
+    return robot(ARM4, tip="tool", q_deg=q_deg, torque_limit=(40.0, 30.0, 25.0, 10.0),
+                 point=point, normal=normal, name="arm4.urdf", **kw)
+
+
+def panda(point, normal, *, q_deg=(0.0, -20.0, 0.0, -130.0, 0.0, 110.0, 45.0), **kw) -> SpatialRobotSpec:
+    return robot(panda_urdf(), tip="panda_link8", q_deg=q_deg,
+                 torque_limit=(87, 87, 87, 87, 12, 12, 12), point=point, normal=normal,
+                 name="panda", tip_offset=(0.0, 0.0, 0.1), **kw)
+
+
+def ur5(point, normal, *, q_deg=(0.0, -60.0, 90.0, -120.0, -90.0, 0.0), **kw) -> SpatialRobotSpec:
+    return robot(ur5_urdf(), tip="tool0", q_deg=q_deg, torque_limit=(150, 150, 150, 28, 28, 28),
+                 point=point, normal=normal, name="ur5", **kw)
+
+
+BOX_INERTIA = ((0.012, 0.0, 0.0), (0.0, 0.009, 0.0), (0.0, 0.0, 0.015))
+
+
+def case(robots, *, policy="optimal_wrench", torque_norm="l2", gravity=(0.0, 0.0, 0.0),
+         velocity=(0.0,) * 6, mass=1.2, inertia=BOX_INERTIA, name="spatial") -> SpatialCaseSpec:
+    return SpatialCaseSpec(robots=tuple(robots), object_mass=mass, object_inertia=inertia,
+                           policy=policy, torque_norm=torque_norm, name=name,
+                           gravity=tuple(gravity), object_velocity=tuple(velocity))
+
+
+def three_arms_box(**kw) -> SpatialCaseSpec:
+    """arm3, arm4 and arm3 pushing on three faces of a box (0.2 m cube)."""
+    return case([arm3((-0.1, 0.0, 0.0), (1.0, 0.0, 0.0)),
+                 arm4((0.1, 0.02, 0.01), (-1.0, 0.0, 0.0)),
+                 arm3((0.0, 0.1, -0.02), (0.0, -1.0, 0.0), q_deg=(-30.0, 45.0, 40.0))], **kw)
+
+
+def two_arms_squeeze(**kw) -> SpatialCaseSpec:
+    """arm3 and arm4 squeezing a box from opposite faces (contacts on the x axis)."""
+    return case([arm3((-0.1, 0.0, 0.0), (1.0, 0.0, 0.0)),
+                 arm4((0.1, 0.0, 0.0), (-1.0, 0.0, 0.0))], **kw)
+
+
+def panda_pair(**kw) -> SpatialCaseSpec:
+    """Two Pandas squeezing a box, the second with its base turned by 180 deg."""
+    return case([panda((-0.15, 0.0, 0.0), (1.0, 0.0, 0.0)),
+                 panda((0.15, 0.0, 0.0), (-1.0, 0.0, 0.0), base_rpy_deg=(0.0, 0.0, 180.0))], **kw)
+
+
+def bench_three(**kw) -> SpatialCaseSpec:
+    """A Panda, a UR5 and arm4 around a box (the benchmark system)."""
+    return case([panda((-0.15, 0.0, 0.0), (1.0, 0.0, 0.0)),
+                 ur5((0.15, 0.03, 0.0), (-1.0, 0.0, 0.0), base_rpy_deg=(0.0, 0.0, 180.0)),
+                 arm4((0.0, 0.15, 0.02), (0.0, -1.0, 0.0))], **kw)
+
+
+def random_system(rng: np.random.Generator, *, m: int, policy="optimal_wrench", torque_norm="l2",
+                  bias: bool = False, cones=("circular", "pyramid")) -> SpatialCaseSpec:
+    """m arms (arm3/arm4 at random postures) on random faces of a box, random friction and
+    cone kinds, optionally with gravity and a random twist."""
+    faces = [((-0.1, 0, 0), (1, 0, 0)), ((0.1, 0, 0), (-1, 0, 0)), ((0, -0.1, 0), (0, 1, 0)),
+             ((0, 0.1, 0), (0, -1, 0)), ((0, 0, -0.1), (0, 0, 1))]
+    robots = []
+    for i in range(m):
+        p, n = faces[(i + int(rng.integers(5))) % 5] if i else faces[0]
+        p = np.array(p, float) + rng.uniform(-0.04, 0.04, 3) * (np.array(n) == 0)
+        n = np.array(n, float) + rng.normal(0, 0.15, 3)
+        cone = str(rng.choice(cones))
+        kw = dict(mu=float(rng.uniform(0.3, 0.9)), cone=cone,
+                  pyramid_k=int(rng.integers(3, 7)) if cone == "pyramid" else 0,
+                  base_rpy_deg=tuple(rng.uniform(-30, 30, 3)))
+        if rng.random() < 0.5:
+            r = arm3(p, n, q_deg=tuple(rng.uniform([-60, 15, 30], [60, 60, 100])), **kw)
+        else:
+            r = arm4(p, n, q_deg=tuple(rng.uniform([-60, 15, 30, -40], [60, 60, 100, 40])), **kw)
+        robots.append(r)
+    g = (0.0, 0.0, -9.81) if bias else (0.0, 0.0, 0.0)
+    v = tuple(rng.normal(0, 0.3, 6)) if bias else (0.0,) * 6
+    return case(robots, policy=policy, torque_norm=torque_norm, gravity=g, velocity=v,
+                mass=float(rng.uniform(0.3, 1.5)))
