@@ -152,3 +152,121 @@ def random_system(rng: np.random.Generator, *, m: int, policy="optimal_wrench", 
     v = tuple(rng.normal(0, 0.3, 6)) if bias else (0.0,) * 6
     return case(robots, policy=policy, torque_norm=torque_norm, gravity=g, velocity=v,
                 mass=float(rng.uniform(0.3, 1.5)))
+
+
+# ----- an independent reference: cvxpy + Clarabel, one direction at a time --------------------
+def tangents(n) -> tuple[np.ndarray, np.ndarray]:
+    """t1 = unit projection of world z on the tangent plane (world x near the poles), t2 = n x t1."""
+    n = np.asarray(n, float)
+    a = np.array([1.0, 0, 0]) if abs(n[2]) > 1 - 1e-6 else np.array([0, 0, 1.0])
+    t1 = a - (a @ n) * n
+    t1 /= np.linalg.norm(t1)
+    return t1, np.cross(n, t1)
+
+
+def cross(r) -> np.ndarray:
+    x, y, z = r
+    return np.array([[0, -z, y], [z, 0, -x], [-y, x, 0.0]])
+
+
+class SpatialReference:
+    """The exact programs of a spatial case written out in the joint accelerations: for
+    each robot qdd_i (n_i), f_i (3), with J_i qdd_i + Jdot_i qd_i = B_i u + c_i,
+    tau_i = M_i qdd_i + h_i + J_i^T f_i, w_i = tau_i / taumax_i, the torque norm, the
+    balance and the cones (circular: ||(t1.f, t2.f)|| <= mu n.f; pyramid: f = sum_j c_j e_j,
+    c >= 0, edges e_j = n + mu (cos(2 pi j/K) t1 + sin(2 pi j/K) t2)). Arm data (M, J, h,
+    Jdot qd, the contact's c) from the system (checked against Pinocchio's aba and finite
+    differences in test_spatial_arms)."""
+
+    def __init__(self, case):
+        import cvxpy as cp
+        from systems import CLARABEL_OPTS, norm_constraints
+        self.cp, self.opts = cp, CLARABEL_OPTS
+        sysm = case.system
+        spec = case.spec
+        self.spec = spec
+        self.s = cp.Variable()
+        self.d = cp.Parameter(6)
+        self.u_fixed = cp.Parameter(6)
+        self.t = cp.Variable()
+        self.bound = cp.Parameter()
+        m = spec.m
+        g = np.asarray(spec.gravity, float)
+        om = np.asarray(spec.object_velocity, float)[3:]
+        self.f = [cp.Variable(3) for _ in range(m)]
+
+        def constraints(u, *, norm_bound):
+            cons, W = [], []
+            for i, (arm, r) in enumerate(zip(sysm.arms, spec.robots)):
+                qdd = cp.Variable(arm.n)
+                p = np.asarray(r.point, float)
+                B = np.hstack([np.eye(3), -cross(p)])
+                c_i = np.cross(om, np.cross(om, p))
+                if sysm.has_bias:
+                    qd_term, h = sysm.bias[i].tip_bias_acceleration, sysm.bias[i].bias_torque
+                else:
+                    qd_term, h = np.zeros(3), np.zeros(arm.n)
+                cons.append(arm.jacobian @ qdd + qd_term == B @ u + c_i)
+                tau = arm.mass_matrix @ qdd + h + arm.jacobian.T @ self.f[i]
+                W.append(cp.multiply(1.0 / arm.torque_limit, tau))
+                n = np.asarray(r.normal, float) / np.linalg.norm(r.normal)
+                t1, t2 = tangents(n)
+                if r.cone == "circular":
+                    cons.append(cp.norm(cp.hstack([t1 @ self.f[i], t2 @ self.f[i]])) <= r.mu * (n @ self.f[i]))
+                else:
+                    a = 2 * np.pi * np.arange(r.pyramid_k) / r.pyramid_k
+                    E = (n + r.mu * (np.cos(a)[:, None] * t1 + np.sin(a)[:, None] * t2)).T
+                    cc = cp.Variable(r.pyramid_k, nonneg=True)
+                    cons.append(self.f[i] == E @ cc)
+            cons += norm_constraints(cp, spec.torque_norm, W, norm_bound)
+            cons.append(sum(self.f) == spec.object_mass * (u[:3] - g))
+            if spec.balance == "wrench":
+                I0 = np.asarray(spec.object_inertia, float)
+                cons.append(sum(cross(np.asarray(r.point, float)) @ fi for r, fi in zip(spec.robots, self.f))
+                            == I0 @ u[3:] + np.cross(om, I0 @ om))
+            return cons
+
+        self.exit = cp.Problem(cp.Maximize(self.s), constraints(self.s * self.d, norm_bound=1.0) + [self.s >= 0])
+        self.at = cp.Problem(cp.Minimize(self.t), constraints(self.u_fixed, norm_bound=self.t))
+        normal = [np.asarray(r.normal, float) / np.linalg.norm(r.normal) for r in spec.robots]
+        total_n = sum(n @ fi for n, fi in zip(normal, self.f))
+        self.least = cp.Problem(cp.Minimize(total_n), constraints(self.u_fixed, norm_bound=self.t))
+        self.tied = cp.Problem(cp.Minimize(self.t), constraints(self.u_fixed, norm_bound=self.t)
+                               + [total_n <= self.bound])
+
+    def _solve(self, prob):
+        prob.solve(solver="CLARABEL", **self.opts)
+        return prob.status
+
+    def radius(self, d) -> float:
+        """The largest feasible s along d (0 when infeasible, inf when unbounded)."""
+        self.d.value = np.asarray(d, float)
+        status = self._solve(self.exit)
+        if status in ("infeasible", "infeasible_inaccurate"):
+            return 0.0
+        if status in ("unbounded", "unbounded_inaccurate"):
+            return np.inf
+        assert status in ("optimal", "optimal_inaccurate"), status
+        return max(float(self.s.value), 0.0)
+
+    def norm_at(self, u) -> float:
+        """The least torque norm at the point u (inf when no distribution exists)."""
+        self.u_fixed.value = np.asarray(u, float)
+        status = self._solve(self.at)
+        if status in ("infeasible", "infeasible_inaccurate"):
+            return np.inf
+        assert status in ("optimal", "optimal_inaccurate"), status
+        return float(self.t.value)
+
+    def squeeze_norm(self, u, *, tie_rtol=1e-9) -> float:
+        """min_squeeze at u: least total normal force, then the least norm among those."""
+        self.u_fixed.value = np.asarray(u, float)
+        self.t.value = None
+        status = self._solve(self.least)
+        if status in ("infeasible", "infeasible_inaccurate"):
+            return np.inf
+        sig = float(self.least.value)
+        self.bound.value = sig + tie_rtol * max(abs(sig), 1e-3)
+        status = self._solve(self.tied)
+        assert status in ("optimal", "optimal_inaccurate"), status
+        return float(self.t.value)

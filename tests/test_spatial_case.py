@@ -1,0 +1,213 @@
+"""SpatialCase against an independent reference (tests/spatial_systems.SpatialReference:
+cvxpy + Clarabel in the joint accelerations, one direction at a time) and against invariants:
+pyramids inside circular cones, containment of the policies, the contact line that cannot
+spin the object, the sets' integrals, the direction checks."""
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import spatial_systems as ss
+
+from pipeline.mechanics.directions import spatial as fibonacci
+from pipeline.mechanics.spatial.case import SpatialCase, build_case
+
+RTOL = 1e-6
+
+
+def unit(rng, n, dim=6):
+    d = rng.normal(size=(n, dim))
+    return d / np.linalg.norm(d, axis=1)[:, None]
+
+
+def assert_radii(r, ref, *, rtol=RTOL):
+    r, ref = np.asarray(r), np.asarray(ref)
+    assert np.all(np.isinf(r) == np.isinf(ref)), (r, ref)
+    fin = np.isfinite(ref)
+    assert np.allclose(r[fin], ref[fin], rtol=rtol, atol=1e-9 * max(1.0, np.abs(ref[fin]).max(initial=1))), (r, ref)
+
+
+CASES = [(policy, norm, bias) for policy in ("optimal_force", "optimal_wrench")
+         for norm in ("l2", "l2_per_robot", "linf") for bias in (False, True)]
+
+
+@pytest.mark.parametrize("policy,norm,bias", CASES)
+def test_radius_against_the_reference_on_random_systems(policy, norm, bias):
+    rng = np.random.default_rng(hash((policy, norm, bias)) % 2 ** 32)
+    # two contacts cannot spin the object about their line: under wrench balance nearly every
+    # 6-D direction has radius 0 there (test_two_contacts_...), so wrench systems have 3-4 arms
+    for m in ((2, 3, 4) if policy == "optimal_force" else (3, 4)):
+        spec = ss.random_system(rng, m=m, policy=policy, torque_norm=norm, bias=bias)
+        case = SpatialCase(spec)
+        ref = ss.SpatialReference(case)
+        if bias:
+            assert case.hold_torque == pytest.approx(ref.norm_at(np.zeros(6)), rel=RTOL, abs=1e-9)
+        D = unit(rng, 5)
+        r = case.radius(D)
+        if case.cannot_hold:
+            assert np.all(r == 0)
+            continue
+        assert_radii(r, [ref.radius(d) for d in D])
+
+
+def test_panda_pair_against_the_reference():
+    """Two Pandas on the x axis: force balance anywhere; wrench balance without spin about
+    the contact line (alpha_x = 0, and omega x I0 omega = 0 for omega along z)."""
+    rng = np.random.default_rng(7)
+    for kw in (dict(policy="optimal_force"),
+               dict(policy="optimal_force", gravity=(0, 0, -9.81), velocity=(0.05, 0, 0.1, 0.3, -0.2, 0.4)),
+               dict(policy="optimal_force", torque_norm="l2_per_robot", gravity=(0, 0, -9.81)),
+               dict(gravity=(0, 0, -9.81), velocity=(0.05, 0, 0.1, 0, 0, 0.4))):
+        case = SpatialCase(ss.panda_pair(**kw))
+        ref = ss.SpatialReference(case)
+        D = unit(rng, 6)
+        if case.spec.policy == "optimal_wrench":
+            D[:, 3] = 0.0
+        assert_radii(case.radius(D), [ref.radius(d) for d in D])
+        assert case.hold_torque == pytest.approx(ref.norm_at(np.zeros(6)), rel=RTOL, abs=1e-9)
+
+
+def test_bench_system_against_the_reference():
+    rng = np.random.default_rng(8)
+    case = SpatialCase(ss.bench_three(gravity=(0, 0, -9.81)))
+    ref = ss.SpatialReference(case)
+    D = unit(rng, 6)
+    assert_radii(case.radius(D), [ref.radius(d) for d in D])
+
+
+@pytest.mark.parametrize("bias", [False, True])
+def test_min_squeeze_against_the_reference(bias):
+    rng = np.random.default_rng(11 + bias)
+    spec = ss.three_arms_box(policy="min_squeeze",
+                             **(dict(gravity=(0, 0, -9.81), velocity=(0, 0, 0, 0.2, 0, 0.3)) if bias else {}))
+    case = SpatialCase(spec)
+    ref = ss.SpatialReference(case)
+    D = unit(rng, 4)
+    r = case.radius(D)
+    if not bias:                       # homogeneous: r = 1 / norm(d)
+        assert_radii(r, [1.0 / ref.squeeze_norm(d) for d in D])
+        return
+    assert case.hold_torque == pytest.approx(ref.squeeze_norm(np.zeros(6)), rel=RTOL)
+    for d, rr in zip(D, r):            # the exit: inside just before, norm 1 at the point
+        assert ref.squeeze_norm(rr * d) == pytest.approx(1.0, rel=1e-6)
+        assert ref.squeeze_norm(0.98 * rr * d) <= 1.0
+
+
+def test_pyramid_inside_the_circular_cone():
+    rng = np.random.default_rng(5)
+    for bias in (False, True):
+        circ = ss.random_system(np.random.default_rng(9), m=3, bias=bias, cones=("circular",))
+        pyr = replace(circ, robots=tuple(replace(r, cone="pyramid", pyramid_k=4) for r in circ.robots))
+        D = unit(rng, 40)
+        rc, rp = SpatialCase(circ).radius(D), SpatialCase(pyr).radius(D)
+        assert np.all(rp <= rc * (1 + 1e-7) + 1e-9)
+        assert np.any(rp < rc * (1 - 1e-3))
+
+
+@pytest.mark.parametrize("bias", [False, True])
+def test_containment_force_wrench_squeeze(bias):
+    rng = np.random.default_rng(21)
+    kw = dict(gravity=(0, 0, -9.81)) if bias else {}
+    D = unit(rng, 12)
+    r = {p: SpatialCase(ss.three_arms_box(policy=p, **kw)).radius(D)
+         for p in ("optimal_force", "optimal_wrench", "min_squeeze")}
+    tol = 1e-7
+    assert np.all(r["optimal_force"] >= r["optimal_wrench"] * (1 - tol))
+    assert np.all(r["optimal_wrench"] >= r["min_squeeze"] * (1 - tol))
+
+
+def test_two_contacts_on_a_line_through_the_mass_centre_cannot_spin_about_it():
+    spec = ss.two_arms_squeeze()           # contacts at (-0.1, 0, 0) and (0.1, 0, 0)
+    case = SpatialCase(spec)
+    spin = np.array([[0, 0, 0, 1.0, 0, 0], [0, 0, 0, -1.0, 0, 0], [0.3, 0.1, 0, 1.0, 0, 0]])
+    assert np.all(case.radius(spin) == 0)
+    # no interior in 6-D: random directions have radius 0 ...
+    rng = np.random.default_rng(2)
+    assert np.all(case.radius(unit(rng, 20)) == 0)
+    # ... but accelerations without spin about the line are reachable
+    assert np.all(case.radius([[1.0, 0, 0, 0, 0, 0], [0, 0.5, 0, 0, 0, 1.0]]) > 0)
+    # force balance ignores moments: it can
+    assert np.all(SpatialCase(replace(spec, policy="optimal_force")).radius(spin) > 0)
+
+
+def test_homogeneity_and_direction_checks():
+    case = SpatialCase(ss.three_arms_box())
+    d = unit(np.random.default_rng(1), 5)
+    assert np.allclose(case.radius(3.0 * d), case.radius(d) / 3.0, rtol=1e-9)
+    with pytest.raises(ValueError, match=r"\(N, 6\)"):
+        case.radius([[1.0, 0.0, 0.0]])
+    with pytest.raises(ValueError, match="finite"):
+        case.radius([[np.nan, 0, 0, 0, 0, 1.0]])
+
+
+def test_cannot_hold():
+    spec = ss.three_arms_box(gravity=(0, 0, -9.81), mass=200.0)
+    case = SpatialCase(spec)
+    assert case.cannot_hold and case.hold_torque > 1
+    assert np.all(case.radius(unit(np.random.default_rng(0), 4)) == 0)
+    s = case.summary(volume=True)
+    assert s["area"] == 0 and s["volume_linear"] == 0 and s["volume_angular"] == 0
+
+
+def test_boundary_balances_the_object_at_the_exit_point():
+    spec = ss.three_arms_box(gravity=(0, 0, -9.81), velocity=(0, 0, 0, 0.2, -0.1, 0.3))
+    case = SpatialCase(spec)
+    D = unit(np.random.default_rng(4), 6)
+    b = case.boundary(D)
+    assert np.allclose(b.radius, case.radius(D))
+    I0 = np.asarray(spec.object_inertia)
+    om = np.asarray(spec.object_velocity[3:])
+    for k in range(len(D)):
+        f = b.forces[k].reshape(-1, 3)
+        u = b.point[k]
+        assert np.allclose(f.sum(0), spec.object_mass * (u[:3] - np.asarray(spec.gravity)), atol=1e-6)
+        mom = sum(np.cross(r.point, fi) for r, fi in zip(spec.robots, f))
+        assert np.allclose(mom, I0 @ u[3:] + np.cross(om, I0 @ om), atol=1e-6)
+        assert np.linalg.norm(b.torques[k]) == pytest.approx(1.0, rel=1e-6)   # on the boundary
+        normals = [np.asarray(r.normal) / np.linalg.norm(r.normal) for r in spec.robots]
+        assert b.internal[k] == pytest.approx(sum(n @ fi for n, fi in zip(normals, f)))
+    assert set(b.region) == {"spatial"} and set(b.klass) == {"exact"}
+
+
+def test_area_and_volumes_against_plain_quadrature():
+    case = SpatialCase(ss.three_arms_box())
+    s = case.summary(volume=True)
+    t = 2 * np.pi * np.arange(4000) / 4000
+    d = np.zeros((t.size, 6))
+    d[:, 0], d[:, 1] = np.cos(t), np.sin(t)
+    area = 0.5 * np.mean(case.radius(d) ** 2) * 2 * np.pi      # periodic trapezoid
+    assert s["area"] == pytest.approx(area, rel=1e-4)
+    f = fibonacci(6000)
+    for key, half in (("volume_linear", slice(0, 3)), ("volume_angular", slice(3, 6))):
+        d = np.zeros((len(f), 6))
+        d[:, half] = f
+        vol = 4 * np.pi / 3 * np.mean(case.radius(d) ** 3)
+        assert s[key] == pytest.approx(vol, rel=1e-2)
+        assert 0 <= s[key + "_error"] < 1e-2 * s[key]
+    assert s["volume"] is None and s["alpha_max"] == pytest.approx(case.radius([[0, 0, 0, 0, 0, 1.0]])[0])
+    assert s["r_min"] <= s["r_max"]
+    assert "area=" in repr(case) and "volume_linear=" in repr(case)
+    assert case.pieces() == []
+
+
+def test_scene_and_dispatch():
+    spec = ss.three_arms_box()
+    case = build_case(spec)
+    assert isinstance(case, SpatialCase)
+    sc = case.scene()
+    assert np.allclose(sc.tips, [r.point for r in spec.robots], atol=1e-12)
+    assert [j.shape for j in sc.joints] == [(4, 3), (5, 3), (4, 3)]
+    assert sc.cones == ("circular",) * 3 and all(e.shape == (24, 3) for e in sc.edges)
+    half = np.degrees(np.arccos(sc.edges[0] @ sc.normals[0]))
+    assert np.allclose(half, np.degrees(np.arctan(0.5)))
+
+
+def test_to_dict_carries_no_urdf_text():
+    spec = ss.three_arms_box(gravity=(0, 0, -9.81))
+    d = spec.to_dict()
+    assert d["space"] == "spatial" and "urdf_xml" not in str(d.keys())
+    assert all("urdf_xml" not in r and r["urdf_sha256"] for r in d["robots"])
+    assert d["robots"][0]["contact"]["cone"] == "circular"
+    pyr = replace(spec.robots[0], cone="pyramid", pyramid_k=5)
+    assert pyr.to_dict()["contact"]["cone"] == {"pyramid": 5}
