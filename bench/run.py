@@ -6,7 +6,8 @@
     python bench/run.py --summary-only             # summary.md again from results.json
 
 Parts: ``radial`` (item 1), ``reference`` (item 2), ``sweep`` (items 3 and 5: throughput,
-floor, profile), ``memory`` (item 4), ``bias`` (radii with gravity against without). See bench/README.md for what is measured and how.
+floor, profile), ``memory`` (item 4), ``bias`` (radii with gravity against without), ``spatial`` (a
+three-arm spatial system against Clarabel). See bench/README.md for what is measured and how.
 """
 from __future__ import annotations
 
@@ -24,9 +25,10 @@ if str(ROOT) not in sys.path:
 from bench import bias as bias_bench  # noqa: E402
 from bench import common, monitor, radial, throughput  # noqa: E402
 from bench import memory as memory_bench  # noqa: E402
+from bench import spatial as spatial_bench  # noqa: E402
 from bench.common import fmt_rate  # noqa: E402
 
-PARTS = ("radial", "reference", "sweep", "memory", "bias")
+PARTS = ("radial", "reference", "sweep", "memory", "bias", "spatial")
 
 SMALL = {"planar": 90, "spatial": 0, "sections": 45}
 QUICK = dict(
@@ -37,6 +39,7 @@ QUICK = dict(
     profile=dict(n_cases=10, samples=SMALL, mus=throughput.MUS[:1]),
     memory=dict(n_small=20, n_large=60, samples=SMALL, mus=throughput.MUS[:2]),
     bias=dict(n=10_000),
+    spatial=dict(n=500, n_clarabel=50),
 )
 FULL = dict(
     radial=dict(n_random=radial.N_RANDOM, call_cap_s=3.0),
@@ -44,6 +47,7 @@ FULL = dict(
     sweep=dict(n_cases=2000, budget_s=900.0),
     memory=dict(n_small=2000, n_large=20000, budget_s=600.0),
     bias=dict(n=100_000),
+    spatial=dict(n=4000, n_clarabel=200),
 )
 MEMORY_SCALED_SAMPLES = {"planar": 90, "spatial": 0, "sections": 45}
 
@@ -196,6 +200,12 @@ def targets(res: dict) -> list[dict]:
         out.append({"target": f"case I {r['policy']} l2: radii with gravity within "
                               f"{bias_bench.TARGET_RATIO:g}x of without (N = {r['n']})",
                     "value": f"{r['ratio']:.2f}x", "met": r["ratio"] <= bias_bench.TARGET_RATIO})
+    for r in res.get("spatial", []):
+        out.append({"target": f"spatial three arms {r['policy']} l2: >= {spatial_bench.TARGET_RATIO:g}x "
+                              f"Clarabel per direction, radii within {spatial_bench.TARGET_RDIFF:g}",
+                    "value": f"{r['ratio']:.1f}x, max rel diff {r['max_rel_diff']:.1e}",
+                    "met": r["ratio"] >= spatial_bench.TARGET_RATIO
+                    and r["max_rel_diff"] <= spatial_bench.TARGET_RDIFF})
     return out
 
 
@@ -379,6 +389,18 @@ def summary_md(res: dict) -> str:
             L.append(f"| {r['policy']} | {r['n']} | {r['plain_s'] * 1e3:.1f} | "
                      f"{r['biased_s'] * 1e3:.1f} | {r['ratio']:.2f} | {r['hold_torque']:.3f} |")
         L.append("")
+    if res.get("spatial"):
+        L.append("## 7. Spatial radial function against Clarabel (Panda, UR5, Kinova; l2)\n")
+        L.append("`SpatialCase.radius(D)` at N random unit 6-D directions (median of 3 calls after "
+                 "a warm-up) against Clarabel one direction at a time on the same cone program "
+                 "(matrices built once), bench/spatial.py. Target: >= 20x (aim 100x), radii "
+                 "within 1e-6 relative.\n")
+        L.append("| policy | N | ours dirs/s | Clarabel dirs/s | ratio | max rel diff |\n"
+                 "|---|---|---|---|---|---|")
+        for r in res["spatial"]:
+            L.append(f"| {r['policy']} | {r['n']} | {r['ours_dirs_per_s']:,.0f} | "
+                     f"{r['clarabel_dirs_per_s']:,.0f} | {r['ratio']:.1f} | {r['max_rel_diff']:.1e} |")
+        L.append("")
     if res.get("notes"):
         L.append("## Notes\n")
         L += [f"- {n}" for n in res["notes"]]
@@ -436,6 +458,9 @@ def main(argv=None) -> int:
         if "bias" in parts:
             log("6. radii with gravity against without")
             res["bias"] = bias_bench.bias_ratio(**cfg["bias"], log=log)
+        if "spatial" in parts:
+            log("7. spatial radial function against Clarabel")
+            res["spatial"] = spatial_bench.run(**cfg["spatial"])
         if "memory" in parts:
             log("4. peak memory")
             try:

@@ -46,7 +46,7 @@ from pipeline.mechanics.spatial.system import SpatialSystem
 from pipeline.mechanics.system import parametrise
 
 #: interior-point tolerances (gap relative to max(1, t*), residuals) and block size
-GAP_RTOL, FEAS_TOL, BLOCK, MAX_ITER = 1e-11, 1e-10, 2000, 80
+GAP_RTOL, FEAS_TOL, BLOCK, MAX_ITER = 1e-10, 1e-9, 2000, 80
 #: t* at or below this (after scaling to t* ~ 1 is impossible): the ray is unbounded
 UNBOUNDED_T = 1e-9
 #: relative size of R u + r0 that counts as a violated range condition

@@ -1,0 +1,119 @@
+"""Spatial benchmark: the radial function of a three-arm spatial system against Clarabel.
+
+    python bench/spatial.py [--n 4000] [--n-clarabel 200] [--out results.json]
+
+System: a Panda, a UR5 and a Kinova (example-robot-data URDFs, found through the installed
+package) pushing on three faces of a 1.2 kg box with circular friction cones (mu 0.5),
+gravity (0, 0, -9.81) m/s^2; torque limits the URDFs' effort limits. For ``optimal_wrench``
+and ``optimal_force`` under ``l2``: SpatialCase is built once and ``radius(D)`` timed on N
+random unit 6-D directions (median of 3 calls after one warm-up, common.timeit); Clarabel
+(the ``clarabel`` package directly, default settings) solves the same homogenised cone
+program (spatial/programs.py: min t s.t. G x + s = h(d), s in K; G and the cost built once
+as sparse matrices, only h changes) one direction at a time on the first ``--n-clarabel``
+directions. Reported: directions/s of each, their ratio (target >= 20x, aim 100x) and the
+largest relative difference of the radii (target <= 1e-6).
+"""
+from __future__ import annotations
+
+import argparse
+import hashlib
+import importlib.metadata
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from bench.common import loadavg, timeit  # noqa: E402
+from pipeline.mechanics.spatial.arms import read_chain  # noqa: E402
+from pipeline.mechanics.spatial.case import SpatialCase  # noqa: E402
+from pipeline.mechanics.spatial.spec import SpatialCaseSpec, SpatialRobotSpec  # noqa: E402
+
+TARGET_RATIO, AIM_RATIO, TARGET_RDIFF = 20.0, 100.0, 1e-6
+ROBOTS = [  # (file under robots/, tip, q_deg, point, normal, base rpy)
+    ("panda_description/urdf/panda.urdf", "panda_link8", (0, -20, 0, -130, 0, 110, 45),
+     (-0.15, 0.0, 0.0), (1.0, 0.0, 0.0), (0.0, 0.0, 0.0)),
+    ("ur_description/urdf/ur5_robot.urdf", "tool0", (0, -60, 90, -120, -90, 0),
+     (0.15, 0.03, 0.0), (-1.0, 0.0, 0.0), (0.0, 0.0, 180.0)),
+    ("kinova_description/robots/kinova.urdf", "j2s6s200_end_effector", (0, 200, 60, 30, 40, 50),
+     (0.0, 0.15, 0.02), (0.0, -1.0, 0.0), (0.0, 0.0, -90.0)),
+]
+
+
+def bench_spec(policy: str) -> SpatialCaseSpec:
+    dist = importlib.metadata.distribution("example-robot-data")
+    robots = []
+    for rel, tip, q, point, normal, rpy in ROBOTS:
+        xml = dist.locate_file(f"cmeel.prefix/share/example-robot-data/robots/{rel}").read_text()
+        chain = read_chain(xml, tip=tip)
+        robots.append(SpatialRobotSpec(
+            urdf=rel.split("/")[-1], urdf_sha256=hashlib.sha256(xml.encode()).hexdigest(),
+            urdf_xml=xml, tip=tip, q_deg=tuple(map(float, q)), torque_limit=chain.effort,
+            point=point, normal=normal, mu=0.5, base_rpy_deg=rpy))
+    return SpatialCaseSpec(robots=tuple(robots), object_mass=1.2,
+                           object_inertia=((0.012, 0, 0), (0, 0.009, 0), (0, 0, 0.015)),
+                           policy=policy, torque_norm="l2", name="panda-ur5-kinova",
+                           gravity=(0.0, 0.0, -9.81))
+
+
+def clarabel_radii(case: SpatialCase, D: np.ndarray) -> tuple[np.ndarray, float]:
+    """Radii by Clarabel, one direction at a time (matrices built once), and the time (s)."""
+    import clarabel
+    from scipy import sparse
+    pr = case.programs
+    G, cones = pr.exit_G, pr.rows.cones
+    n = G.shape[1]
+    P, A, c = sparse.csc_matrix((n, n)), sparse.csc_matrix(G), pr.c.copy()
+    cl = ([clarabel.NonnegativeConeT(cones.l)] if cones.l else []) + [
+        clarabel.SecondOrderConeT(q) for q in cones.q]
+    st = clarabel.DefaultSettings()
+    st.verbose = False
+    H = D @ pr.rows.Pd.T
+    out = np.zeros(len(D))
+    t0 = time.perf_counter()
+    for k in range(len(D)):
+        sol = clarabel.DefaultSolver(P, c, A, H[k], cl, st).solve()
+        out[k] = 1.0 / sol.x[0] if "Solved" in str(sol.status) and sol.x[0] > 0 else 0.0
+    return out, time.perf_counter() - t0
+
+
+def run(*, n: int = 4000, n_clarabel: int = 200, seed: int = 5) -> list[dict]:
+    rows = []
+    D = np.random.default_rng(seed).standard_normal((n, 6))
+    D /= np.linalg.norm(D, axis=1, keepdims=True)
+    for policy in ("optimal_wrench", "optimal_force"):
+        t0 = time.perf_counter()
+        case = SpatialCase(bench_spec(policy))
+        build = time.perf_counter() - t0
+        tm = timeit(lambda: case.radius(D), repeats=3)
+        r = case.radius(D)
+        rc, tc = clarabel_radii(case, D[:n_clarabel])
+        ours = n / tm["median_s"]
+        theirs = n_clarabel / tc
+        rdiff = float(np.max(np.abs(r[:n_clarabel] - rc) / np.maximum(np.abs(rc), 1e-300)))
+        rows.append(dict(policy=policy, norm="l2", n=n, n_clarabel=n_clarabel, build_s=build,
+                         ours_dirs_per_s=ours, clarabel_dirs_per_s=theirs, ratio=ours / theirs,
+                         max_rel_diff=rdiff, load=loadavg()))
+        print(f"{policy}: SpatialCase.radius {ours:,.0f} dirs/s, Clarabel {theirs:,.0f} dirs/s, "
+              f"ratio {ours / theirs:.1f}x, max rel diff {rdiff:.2e} (build {build:.2f} s)", flush=True)
+    return rows
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=4000)
+    ap.add_argument("--n-clarabel", type=int, default=200)
+    ap.add_argument("--out", type=Path)
+    a = ap.parse_args()
+    rows = run(n=a.n, n_clarabel=a.n_clarabel)
+    if a.out:
+        a.out.write_text(json.dumps(rows, indent=2))
+
+
+if __name__ == "__main__":
+    main()
