@@ -38,9 +38,9 @@ def case_from_dict(d: dict, *, source: str | None = None, base_dir=None):
     SingularArmError for a singular arm posture.
     """
     from pipeline.config.system import resolve_case
-    from pipeline.sweep.runner import default_case_factory
+    from pipeline.mechanics.spatial.case import build_case
 
-    return default_case_factory(resolve_case(d, source=source, base_dir=base_dir))
+    return build_case(resolve_case(d, source=source, base_dir=base_dir))
 
 
 def load(data_dir):

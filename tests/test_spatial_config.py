@@ -374,13 +374,16 @@ def test_urdf_paths_are_relative_to_the_config_file(tmp_path, monkeypatch):
                     source="s.yaml")            # no base_dir: the working directory
 
 
-def test_case_from_dict_builds_a_spatial_spec(monkeypatch):
-    """``pipeline.case_from_dict`` resolves a spatial system (the case object is the
-    mechanics'; here its spec)."""
+def test_case_from_dict_builds_a_spatial_case(tmp_path):
+    """``pipeline.case_from_dict`` takes a spatial system (relative URDF paths from
+    ``base_dir``) and gives the mechanics' spatial case of the same spec."""
     import pipeline
+    from pipeline.mechanics.spatial.case import SpatialCase
 
-    seen = []
-    monkeypatch.setattr("pipeline.sweep.runner.default_case_factory",
-                        lambda spec: seen.append(spec) or spec)
-    spec = pipeline.case_from_dict(SS.two_arm3_dict())
-    assert isinstance(spec, SpatialCaseSpec) and seen == [spec]
+    case = pipeline.case_from_dict(SS.two_arm3_dict())
+    assert isinstance(case, SpatialCase) and case.spec == resolve_case(SS.two_arm3_dict())
+    (tmp_path / "a.urdf").write_text(SS.ARM3.read_text())
+    d = SS.two_arm3_dict()
+    d["robots"][1]["urdf"] = "a.urdf"
+    again = pipeline.case_from_dict(d, base_dir=tmp_path)
+    assert again.spec.robots[1].urdf_xml == SS.ARM3.read_text()

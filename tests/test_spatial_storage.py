@@ -270,3 +270,84 @@ def test_readme_snippets_for_spatial_rows(mixed):
     ok = read_table(out, "cases").query("space == 'spatial' and status != 'singular'")
     assert len(env["lin"]) == 10 * len(ok) and set(env["lin"]["system"]) == {"box"}
     assert env["ang"].height == 10 * len(ok)
+
+
+# ---------------------------------------------------------------------------------- real cases
+
+@pytest.fixture(scope="module")
+def real(tmp_path_factory):
+    """A small sweep of real spatial cases (two test arms squeezing a 1 kg box against
+    gravity): ok, cannot hold (a 200 kg box), singular (an arm stretched along its first
+    joint's axis)."""
+    tmp = tmp_path_factory.mktemp("real")
+    text = SS.sweep_yaml({"box": SS.two_arm3_dict()},
+                         sweep={"object.mass": [1.0, 200.0],
+                                "robots.0.q_deg": [[0.0, 30.0, 60.0], [0.0, 0.0, 0.0]]},
+                         samples={"planar": 12, "spatial": 8, "sections": 0}, batch_size=2)
+    cfg = parse_sweep(parse_yaml(text, source="s.yaml"), source="s.yaml", text=text)
+    summary = run_sweep(cfg, out_dir=tmp / "d", workers=1, progress=False)
+    return cfg, tmp / "d", summary
+
+
+def test_real_spatial_sweep_statuses(real):
+    cfg, out, summary = real
+    assert summary.status_counts == {"cannot_hold": 1, "ok": 1, "singular": 2}
+    cases = read_table(out, "cases")
+    ok = cases[cases.status == "ok"].iloc[0]
+    assert ok["object.mass"] == 1.0 and 0 < ok["hold_torque"] < 1
+    assert ok["area"] > 0 and ok["volume_linear"] > 0 and ok["r_max"] >= ok["r_min"] > 0
+    # two contacts on the x axis through the mass centre: no spin about x, a flat angular set
+    assert ok["volume_angular"] == 0.0
+    held = cases[cases.status == "cannot_hold"].iloc[0]
+    assert held["hold_torque"] > 1 and held["area"] == 0 and held["volume_linear"] == 0
+    singular = cases[cases.status == "singular"]
+    assert singular["message"].str.contains("rank < 3").all()
+    assert singular[["area", "hold_torque", "volume_linear"]].isna().all().all()
+    b = read_table(out, "boundary")
+    assert set(b["case_id"]) == {ok["case_id"], held["case_id"]}
+    assert (b[b.case_id == held["case_id"]]["radius"] == 0).all()
+
+
+def test_real_boundary_rows_satisfy_newton_euler_and_the_cones(real):
+    """At every stored boundary point of the ok case (optimal_wrench: wrench balance, no
+    velocity): sum f_i = m0 (a - g), sum r_i x f_i = I0 alpha; each f_i in its circular cone;
+    the weighted joint torques on the boundary of the l2 budget."""
+    _, out, _ = real
+    cases = read_table(out, "cases")
+    ok = cases[cases.status == "ok"].iloc[0]
+    spec = json.loads(ok["case"])
+    m0 = spec["object"]["mass"]
+    inertia = np.array(spec["object"]["inertia"])
+    g = np.array(spec["gravity"])
+    r = np.array([rb["contact"]["point"] for rb in spec["robots"]])
+    n = np.array([rb["contact"]["normal"] for rb in spec["robots"]])
+    mu = np.array([rb["contact"]["mu"] for rb in spec["robots"]])
+    b = read_table(out, "boundary")
+    b = b[b.case_id == ok["case_id"]]
+    assert b.groupby("kind").size().to_dict() == {"planar": 12, "linear": 8, "angular": 8}
+    u = b[["ax", "ay", "az", "alpha_x", "alpha_y", "alpha"]].to_numpy()
+    d = b[["dx", "dy", "dz", "dalpha_x", "dalpha_y", "dalpha"]].to_numpy()
+    assert np.allclose(u, b["radius"].to_numpy()[:, None] * d, rtol=1e-12, atol=1e-12)
+    for (_, row), ui in zip(b.iterrows(), u):
+        f = np.asarray(row["forces"]).reshape(2, 3)
+        scale = max(1.0, np.abs(f).max())
+        assert np.allclose(f.sum(axis=0), m0 * (ui[:3] - g), atol=1e-6 * scale)
+        assert np.allclose(np.cross(r, f).sum(axis=0), inertia @ ui[3:], atol=1e-6 * scale)
+        fn = (f * n).sum(axis=1)
+        tangential = np.linalg.norm(f - fn[:, None] * n, axis=1)
+        assert np.all(tangential <= mu * fn + 1e-6 * scale)
+        if row["radius"] > 0:
+            assert np.linalg.norm(row["torques"]) == pytest.approx(1.0, abs=1e-6)
+        assert len(row["torques"]) == 6
+
+
+def test_real_rows_rebuild_from_the_case_json(real):
+    _, out, _ = real
+    cases = read_table(out, "cases")
+    ok = cases[cases.status == "ok"].iloc[0]
+    case = pipeline.case_from_dict(json.loads(ok["case"]))
+    b = read_table(out, "boundary")
+    b = b[(b.case_id == ok["case_id"]) & (b.kind == "linear")].sort_values("k")
+    d = b[["dx", "dy", "dz", "dalpha_x", "dalpha_y", "dalpha"]].to_numpy()
+    assert np.allclose(case.radius(d), b["radius"].to_numpy(), rtol=1e-9, atol=0)
+    assert case.hold_torque == ok["hold_torque"]

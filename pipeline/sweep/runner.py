@@ -155,15 +155,11 @@ def make_batches(cases: Sequence[PlannedCase], *, batch_size: int) -> list[Batch
 
 
 def default_case_factory(spec: CaseSpec | SpatialCaseSpec) -> SweepCase:
-    """The mechanics core's ``Case(spec)``, or ``SpatialCase(spec)`` for a spatial spec
-    (imported lazily, in the worker)."""
-    if isinstance(spec, SpatialCaseSpec):
-        from pipeline.mechanics.spatial.case import SpatialCase
+    """The mechanics core's case of ``spec``: ``Case``, or ``SpatialCase`` for a spatial
+    spec (``build_case``, imported lazily, in the worker)."""
+    from pipeline.mechanics.spatial.case import build_case
 
-        return SpatialCase(spec)
-    from pipeline.mechanics.case import Case
-
-    return Case(spec)
+    return build_case(spec)
 
 
 # ---------------------------------------------------------------------------------- workers
