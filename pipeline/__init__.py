@@ -6,6 +6,7 @@ Notebook use::
     import numpy as np, pipeline
     case = pipeline.case_from_dict(system_dict)      # one system in the YAML shape
     r = case.radius(np.array([[1.0, 0.0, 0.0]]))     # radial function, (N, 3) -> (N,)
+    # a spatial system (space: spatial, URDF arms): radius takes (N, 6) directions
     case.pieces(), case.area(), case.volume(), case.alpha_max, case.boundary(dirs)
     case.plot(kind="planar")                          # or ax_alpha, ay_alpha, scene; -> Axes
     ds = pipeline.load("data/paper")                  # ds.cases, ds.regions, ds.boundary, ds.provenance

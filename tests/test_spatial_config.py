@@ -387,3 +387,13 @@ def test_case_from_dict_builds_a_spatial_case(tmp_path):
     d["robots"][1]["urdf"] = "a.urdf"
     again = pipeline.case_from_dict(d, base_dir=tmp_path)
     assert again.spec.robots[1].urdf_xml == SS.ARM3.read_text()
+
+
+def test_gravity_swept_as_a_whole_vector():
+    text = SS.sweep_yaml({"s": SS.two_arm3_dict()},
+                         sweep={"gravity": [[0.0, 0.0, -9.81], [0.0, -9.81, 0.0]]})
+    cfg = parse_sweep(parse_yaml(text, source="s.yaml"), source="s.yaml", text=text)
+    assert [c.spec.gravity for c in cfg.cases] == [(0.0, 0.0, -9.81), (0.0, -9.81, 0.0)]
+    text = SS.sweep_yaml({"s": SS.two_arm3_dict()}, sweep={"gravity": [[0.0, -9.81]]})
+    with pytest.raises(ConfigError, match="systems.s.gravity: has 2 entries"):
+        parse_sweep(parse_yaml(text, source="s.yaml"), source="s.yaml", text=text)

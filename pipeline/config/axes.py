@@ -2,7 +2,8 @@
 axis points at, and setting an axis value in a case dict.
 
 An axis key is an option key (:data:`~pipeline.config.system.OPTION_KEYS`), a whole vector
-(:data:`VECTOR_KEYS`: ``gravity``, values [gx, gy]) or a dotted path into the system
+(:data:`VECTOR_KEYS`: ``gravity``, values [gx, gy], or [gx, gy, gz] for a spatial system) or
+a dotted path into the system
 (``robots.0.q_deg.1``); its values are a non-empty list of distinct values or
 ``{linspace: [start, stop, num]}``.
 """

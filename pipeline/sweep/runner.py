@@ -5,12 +5,15 @@
 - Workers (:func:`run_batch`) compute a batch's boundary and regions tables and a small
   outcome per case; the parent writes each batch as it arrives (one part per table) and holds
   no more than the results in flight (``Parallel(return_as="generator_unordered")``).
+- Planar and spatial cases (``spec.space``) share the tables; a spatial case is evaluated
+  at 6-D directions (:func:`batch_directions`) and has no regions rows.
 - A case's status: ``ok``; ``cannot_hold`` when its hold torque (the policy's torque norm at
-  u = 0, with gravity or motion) exceeds 1: every radius, the area and the volume are 0;
-  ``infeasible`` when it computes but its area is 0 and its volume 0 or not sampled; for a
+  u = 0, with gravity or motion) exceeds 1: every radius, the area and the volumes are 0;
+  ``infeasible`` when it computes but its area is 0 and its volumes 0 or not sampled; for a
   :class:`~pipeline.errors.MechanicsError`, the class's ``status`` (``singular`` for a
-  singular arm, ``unbounded`` when a radius, area or volume is infinite, ``error`` for a
-  solver failure or a case over its time budget); ``error`` for any other exception (message
+  singular arm, a tip Jacobian of rank < 2 planar or < 3 spatial; ``unbounded`` when a
+  radius, area or volume is infinite; ``error`` for a solver failure or a case over its
+  time budget); ``error`` for any other exception (message
   = exception text). Cases other than ok, cannot_hold and infeasible get a cases row with null
   numbers and no boundary or regions rows, so an ok row has finite numbers only.
 - Time budget: every case runs under :func:`~pipeline.mechanics.deadline.case_deadline` with
@@ -80,8 +83,8 @@ class SweepCase(Protocol):
     inject doubles through ``case_factory``)."""
 
     def summary(self, *, volume: bool) -> Mapping[str, float | None]:
-        """The scalar results, keys :data:`~pipeline.storage.parquet.SUMMARY_KEYS`; the
-        volume only when ``volume``."""
+        """The scalar results, keys :data:`~pipeline.storage.schema.SUMMARY_KEYS`; the
+        volumes only when ``volume``."""
 
     def pieces(self) -> Sequence[Piece]:
         """The planar boundary's pieces (regions table rows)."""
