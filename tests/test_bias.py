@@ -726,7 +726,7 @@ def test_cannot_hold_gives_zero_set_and_no_nan():
     np.testing.assert_array_equal(case.radius(dirs), 0.0)
     s = case.summary()
     assert s["area"] == 0 and s["volume"] == 0 and s["alpha_max"] == 0 and s["r_max"] == 0
-    assert not any(np.isnan(v) for v in s.values())
+    assert not any(np.isnan(v) for v in s.values() if v is not None)
     b = case.boundary(dirs)
     for arr in (b.radius, b.point, b.forces, b.torques, b.internal):
         assert np.all(np.isfinite(arr))

@@ -196,11 +196,14 @@ def test_scene_and_dispatch():
     case = build_case(spec)
     assert isinstance(case, SpatialCase)
     sc = case.scene()
-    assert np.allclose(sc.tips, [r.point for r in spec.robots], atol=1e-12)
-    assert [j.shape for j in sc.joints] == [(4, 3), (5, 3), (4, 3)]
-    assert sc.cones == ("circular",) * 3 and all(e.shape == (24, 3) for e in sc.edges)
-    half = np.degrees(np.arccos(sc.edges[0] @ sc.normals[0]))
-    assert np.allclose(half, np.degrees(np.arctan(0.5)))
+    assert np.allclose([rb.joints[-1] for rb in sc.robots], [r.point for r in spec.robots], atol=1e-12)
+    assert [rb.joints.shape for rb in sc.robots] == [(5, 3), (6, 3), (5, 3)]
+    # the URDFs put joint 1 at 0.05 m above the base origin (the base is not rotated here)
+    assert np.allclose(sc.robots[0].joints[1] - sc.robots[0].joints[0], [0, 0, 0.05])
+    assert [rb.cone for rb in sc.robots] == ["circular"] * 3
+    rb = sc.robots[0]
+    assert rb.edges.shape == (24, 3)
+    assert np.allclose(np.arccos(rb.edges @ rb.normal), np.arctan(0.5))
 
 
 def test_to_dict_carries_no_urdf_text():

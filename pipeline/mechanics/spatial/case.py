@@ -50,26 +50,31 @@ EXPAND_FACTOR, EXPAND_STEPS, BISECT_STEPS = 4.0, 40, 36
 
 
 @dataclass(frozen=True)
-class SpatialScene:
-    """What the report draws of a spatial case (world axes, m).
+class SceneRobot:
+    """One robot of a :class:`SpatialScene` (world axes, m).
 
     Attributes:
-        joints: per robot the positions (k_i + 1, 3) of its chain joints, base first, and
-            its tip point last.
-        tips: (m, 3) tip points (= contact points).  points: (m, 3) contact points.
-        normals: (m, 3) inward unit normals.  mu: (m,).  cones: cone kind per robot
-            ("circular" or "pyramid:K").  edges: per robot the cone's edge rays (K, 3)
-            (24 samples of a circular cone), unit.
-        centre: (3,) the object's mass centre (the origin).
+        joints: (k + 2, 3) the base origin, the k chain joints (base to tip) and the tip
+            point last (= the contact point), from Pinocchio's forward kinematics.
+        point: (3,) contact point.  normal: (3,) inward unit normal.  mu: friction.
+        cone: "circular" or "pyramid:K".  edges: (K, 3) unit edge rays of the cone (24
+            samples of a circular cone).
     """
 
-    joints: tuple[np.ndarray, ...]
-    tips: np.ndarray
-    points: np.ndarray
-    normals: np.ndarray
-    mu: np.ndarray
-    cones: tuple[str, ...]
-    edges: tuple[np.ndarray, ...]
+    joints: np.ndarray
+    point: np.ndarray
+    normal: np.ndarray
+    mu: float
+    cone: str
+    edges: np.ndarray
+
+
+@dataclass(frozen=True)
+class SpatialScene:
+    """What the report draws of a spatial case: ``robots`` (one :class:`SceneRobot` per
+    robot, spec order) and ``centre`` (3,), the object's mass centre (the origin)."""
+
+    robots: tuple[SceneRobot, ...]
     centre: np.ndarray
 
 
@@ -291,18 +296,14 @@ class SpatialCase:
     def scene(self) -> SpatialScene:
         """The arms (chain joints from Pinocchio's forward kinematics), contacts, cones and
         the object's mass centre, world axes (see :class:`SpatialScene`)."""
-        sysm = self.system
-        cones, edges = [], []
-        for c in sysm.contacts:
-            cones.append("circular" if c.cone == "circular" else f"pyramid:{c.k}")
-            edges.append(c.edges(24 if c.cone == "circular" else c.k))
-        return SpatialScene(
-            joints=tuple(a.joints for a in sysm.arms),
-            tips=np.array([a.joints[-1] for a in sysm.arms]),
-            points=np.array([c.point for c in sysm.contacts]),
-            normals=np.array([c.normal for c in sysm.contacts]),
-            mu=np.array([c.mu for c in sysm.contacts]), cones=tuple(cones),
-            edges=tuple(edges), centre=np.zeros(3))
+        robots = []
+        for arm, c in zip(self.system.arms, self.system.contacts):
+            k = 24 if c.cone == "circular" else c.k
+            robots.append(SceneRobot(
+                joints=np.vstack([arm.arm.base, arm.joints]), point=c.point.copy(),
+                normal=c.normal.copy(), mu=c.mu,
+                cone="circular" if c.cone == "circular" else f"pyramid:{c.k}", edges=c.edges(k)))
+        return SpatialScene(robots=tuple(robots), centre=np.zeros(3))
 
     def __repr__(self) -> str:
         """System, policy, options and the results computed so far (never computes any)."""
