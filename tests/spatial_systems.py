@@ -60,6 +60,12 @@ def ur5_urdf() -> str:
     return dist.locate_file(rel).read_text()
 
 
+def kinova_urdf() -> str:
+    dist = importlib.metadata.distribution("example-robot-data")
+    rel = "cmeel.prefix/share/example-robot-data/robots/kinova_description/robots/kinova.urdf"
+    return dist.locate_file(rel).read_text()
+
+
 def robot(xml: str, *, tip: str, q_deg, torque_limit, point, normal, mu=0.5, cone="circular",
           pyramid_k=0, tip_offset=(0.0, 0.0, 0.0), base_rpy_deg=(0.0, 0.0, 0.0),
           name="test") -> SpatialRobotSpec:
@@ -90,6 +96,13 @@ def panda(point, normal, *, q_deg=(0.0, -20.0, 0.0, -130.0, 0.0, 110.0, 45.0), *
 def ur5(point, normal, *, q_deg=(0.0, -60.0, 90.0, -120.0, -90.0, 0.0), **kw) -> SpatialRobotSpec:
     return robot(ur5_urdf(), tip="tool0", q_deg=q_deg, torque_limit=(150, 150, 150, 28, 28, 28),
                  point=point, normal=normal, name="ur5", **kw)
+
+
+def kinova(point, normal, *, q_deg=(0.0, 200.0, 60.0, 30.0, 40.0, 50.0), **kw) -> SpatialRobotSpec:
+    """The Kinova arm: three of its six chain joints are continuous (nq = 9, nv = 6)."""
+    return robot(kinova_urdf(), tip="j2s6s200_end_effector", q_deg=q_deg,
+                 torque_limit=(40, 80, 40, 20, 20, 20), point=point, normal=normal,
+                 name="kinova", **kw)
 
 
 BOX_INERTIA = ((0.012, 0.0, 0.0), (0.0, 0.009, 0.0), (0.0, 0.0, 0.015))

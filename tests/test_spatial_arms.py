@@ -69,7 +69,11 @@ def _independent_model(r):
 
 
 SPECS = {"three": ss.three_arms_box(gravity=(0.3, -1.0, -9.81), velocity=(0.1, -0.2, 0.05, 0.4, -0.3, 0.6)),
-         "pandas": ss.panda_pair(gravity=(0.0, 0.0, -9.81), velocity=(0.0, 0.1, 0.0, 0.2, 0.0, -0.5))}
+         "pandas": ss.panda_pair(gravity=(0.0, 0.0, -9.81), velocity=(0.0, 0.1, 0.0, 0.2, 0.0, -0.5)),
+         "kinova-ur5": ss.case([ss.kinova((0.0, 0.15, 0.02), (0.0, -1.0, 0.0), base_rpy_deg=(5.0, -10.0, -90.0),
+                                          tip_offset=(0.0, 0.02, 0.05)),
+                                ss.ur5((0.15, 0.03, 0.0), (-1.0, 0.0, 0.0), base_rpy_deg=(0.0, 0.0, 180.0))],
+                               gravity=(0.0, 1.0, -9.81), velocity=(0.1, 0.0, -0.1, 0.0, 0.3, 0.2))}
 
 
 @pytest.mark.parametrize("name", sorted(SPECS))

@@ -9,6 +9,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import spatial_systems as ss
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from pipeline.mechanics.directions import spatial as fibonacci
 from pipeline.mechanics.spatial.case import SpatialCase, build_case
@@ -214,3 +216,20 @@ def test_to_dict_carries_no_urdf_text():
     assert d["robots"][0]["contact"]["cone"] == "circular"
     pyr = replace(spec.robots[0], cone="pyramid", pyramid_k=5)
     assert pyr.to_dict()["contact"]["cone"] == {"pyramid": 5}
+
+
+@settings(max_examples=6, deadline=None)
+@given(g=st.lists(st.floats(-12.0, 12.0), min_size=3, max_size=3),
+       twist=st.lists(st.floats(-0.6, 0.6), min_size=6, max_size=6),
+       seed=st.integers(0, 2 ** 16))
+def test_random_gravity_and_twist_against_the_reference(g, twist, seed):
+    spec = ss.three_arms_box(gravity=tuple(g), velocity=tuple(twist))
+    case = SpatialCase(spec)
+    ref = ss.SpatialReference(case)
+    assert case.hold_torque == pytest.approx(ref.norm_at(np.zeros(6)), rel=RTOL, abs=1e-9)
+    D = unit(np.random.default_rng(seed), 2)
+    r = case.radius(D)
+    if case.cannot_hold:
+        assert np.all(r == 0)
+    else:
+        assert_radii(r, [ref.radius(d) for d in D])
