@@ -6,6 +6,7 @@ Notebook use::
     import numpy as np, pipeline
     case = pipeline.case_from_dict(system_dict)      # one system in the YAML shape
     r = case.radius(np.array([[1.0, 0.0, 0.0]]))     # radial function, (N, 3) -> (N,)
+    # a spatial system (space: spatial, URDF arms): radius takes (N, 6) directions
     case.pieces(), case.area(), case.volume(), case.alpha_max, case.boundary(dirs)
     case.plot(kind="planar")                          # or ax_alpha, ay_alpha, scene; -> Axes
     ds = pipeline.load("data/paper")                  # ds.cases, ds.regions, ds.boundary, ds.provenance
@@ -27,18 +28,20 @@ from pipeline.errors import (  # noqa: E402
 )
 
 
-def case_from_dict(d: dict, *, source: str | None = None):
-    """Build a :class:`pipeline.mechanics.case.Case` from one system dict.
+def case_from_dict(d: dict, *, source: str | None = None, base_dir=None):
+    """Build a :class:`pipeline.mechanics.case.Case` from one system dict, or a
+    :class:`pipeline.mechanics.spatial.case.SpatialCase` for ``space: spatial``.
 
     ``d`` has the YAML input shape (robots, object with its optional velocity, gravity,
-    policy, torque_norm, class_b_pusher, class_b_squeeze); missing options take their
-    defaults. Raises ConfigError for bad
-    input (naming the key) and SingularArmError for a singular arm posture.
+    policy, torque_norm, class_b_pusher, class_b_squeeze; spatial systems: see the README);
+    missing options take their defaults. Relative URDF paths are relative to ``base_dir``
+    (default: the working directory). Raises ConfigError for bad input (naming the key) and
+    SingularArmError for a singular arm posture.
     """
     from pipeline.config.system import resolve_case
-    from pipeline.mechanics.case import Case
+    from pipeline.mechanics.spatial.case import build_case
 
-    return Case(resolve_case(d, source=source))
+    return build_case(resolve_case(d, source=source, base_dir=base_dir))
 
 
 def load(data_dir):

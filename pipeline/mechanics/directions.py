@@ -10,12 +10,23 @@ rad/s^2 are mixed without scaling, exactly as ``Case.radius`` expects them.
   ``z_k = 1 - (2k + 1)/N``, ``rho_k = sqrt(1 - z_k^2)``, ``phi_k = k * pi (3 - sqrt 5)``
   (the golden angle), ``d_k = (rho_k cos phi_k, rho_k sin phi_k, z_k)``, with z the alpha
   axis. Every point gets an equal share 4 pi / N of the sphere's area.
+
+Spatial cases take 6-D directions u = (ax, ay, az, alpha_x, alpha_y, alpha_z), in their
+kinds :data:`SPATIAL_KINDS` (m/s^2 and rad/s^2 are not mixed within one set):
+
+- ``planar``  : (cos t_k, sin t_k, 0, 0, 0, 0), t_k = 360 k / N deg (the (ax, ay) circle at
+  az = 0, alpha = 0);
+- ``linear``  : (s_k, 0, 0, 0) with s_k the Fibonacci sphere above, in (ax, ay, az) at
+  alpha = 0;
+- ``angular`` : (0, 0, 0, s_k), the same sphere in (alpha_x, alpha_y, alpha_z) at a = 0.
 """
 from __future__ import annotations
 
 import numpy as np
 
 KINDS = ("planar", "spatial", "ax_alpha", "ay_alpha")
+#: the kinds of sample directions of a spatial case (6-D directions)
+SPATIAL_KINDS = ("planar", "linear", "angular")
 GOLDEN_ANGLE = np.pi * (3.0 - np.sqrt(5.0))
 
 
@@ -60,24 +71,58 @@ def sample_directions(*, planar_n: int, spatial_n: int, sections_n: int
     return [(kind, d) for kind, d in sets if len(d)]
 
 
+def planar_6d(n: int) -> np.ndarray:
+    """``(n, 6)`` directions (cos t_k, sin t_k, 0, 0, 0, 0): :func:`planar` in 6-D."""
+    out = np.zeros((n, 6))
+    out[:, :2] = planar(n)[:, :2]
+    return out
+
+
+def linear(n: int) -> np.ndarray:
+    """``(n, 6)`` directions (s_k, 0, 0, 0): the Fibonacci sphere :func:`spatial` in
+    (ax, ay, az), alpha = 0."""
+    out = np.zeros((n, 6))
+    out[:, :3] = spatial(n)
+    return out
+
+
+def angular(n: int) -> np.ndarray:
+    """``(n, 6)`` directions (0, 0, 0, s_k): the Fibonacci sphere :func:`spatial` in
+    (alpha_x, alpha_y, alpha_z), a = 0."""
+    out = np.zeros((n, 6))
+    out[:, 3:] = spatial(n)
+    return out
+
+
+def spatial_sample_directions(*, planar_n: int, spatial_n: int
+                              ) -> list[tuple[str, np.ndarray]]:
+    """The ``(kind, directions (N, 6))`` sets of a spatial case, in table order (kinds
+    :data:`SPATIAL_KINDS`; ``spatial_n`` directions for each sphere); empty sets are left
+    out."""
+    sets = [("planar", planar_6d(planar_n)), ("linear", linear(spatial_n)),
+            ("angular", angular(spatial_n))]
+    return [(kind, d) for kind, d in sets if len(d)]
+
+
 #: directions whose length is outside [1 / SCALE_BOUND, SCALE_BOUND] are scaled to unit
 #: length before evaluation (their squares would overflow or underflow)
 SCALE_BOUND = 1e100
 
 
-def check_directions(directions, *, homogeneous: bool = True) -> tuple[np.ndarray, np.ndarray]:
-    """Directions given to ``Case.radius``/``boundary`` as ``(U (N, 3) float, s (N,))``,
+def check_directions(directions, *, homogeneous: bool = True, dim: int = 3) -> tuple[np.ndarray, np.ndarray]:
+    """Directions given to ``Case.radius``/``boundary`` as ``(U (N, dim) float, s (N,))``
+    (dim = 3 planar (ax, ay, alpha), 6 spatial (a, alpha)),
     with U / s[:, None] safe to evaluate: s = |d| where |d| is outside
     [1e-100, 1e100] (so that row becomes a unit vector), else 1.0 (the row is unchanged,
     bit for bit). Without bias terms r(c d) = r(d) / c, so r(d) = r(d / s) / s; with them
     (``homogeneous=False``) r is not homogeneous and s is 1 everywhere.
 
     Raises ValueError naming the rows that are not finite real numbers (NaN, inf, None,
-    complex, text) or when the shape is not (N, 3) / (3,).
+    complex, text) or when the shape is not (N, dim) / (dim,).
     """
     raw = np.atleast_2d(np.asarray(directions))
-    if raw.ndim != 2 or raw.shape[1] != 3:
-        raise ValueError(f"directions must have shape (N, 3), got {raw.shape}")
+    if raw.ndim != 2 or raw.shape[1] != dim:
+        raise ValueError(f"directions must have shape (N, {dim}), got {raw.shape}")
     if raw.dtype.kind in "fiu":                 # the fast path: a real array
         U = raw.astype(float, copy=False)
     else:                                       # objects, complex, text, booleans
@@ -92,7 +137,7 @@ def check_directions(directions, *, homogeneous: bool = True) -> tuple[np.ndarra
         raise ValueError(f"directions must be finite real numbers; rows {shown} "
                          f"({bad.size} of {len(U)}) are not, e.g. row {bad[0]} = "
                          f"{raw[bad[0]].tolist()}")
-    length = np.max(np.abs(U), axis=1)        # within a factor sqrt(3) of |d|, never overflows
+    length = np.max(np.abs(U), axis=1)        # within a factor sqrt(dim) of |d|, never overflows
     far = (length > SCALE_BOUND) | ((length < 1.0 / SCALE_BOUND) & (length > 0))
     s = np.ones(len(U))
     if homogeneous and far.any():

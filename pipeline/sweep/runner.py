@@ -5,12 +5,15 @@
 - Workers (:func:`run_batch`) compute a batch's boundary and regions tables and a small
   outcome per case; the parent writes each batch as it arrives (one part per table) and holds
   no more than the results in flight (``Parallel(return_as="generator_unordered")``).
+- Planar and spatial cases (``spec.space``) share the tables; a spatial case is evaluated
+  at 6-D directions (:func:`batch_directions`) and has no regions rows.
 - A case's status: ``ok``; ``cannot_hold`` when its hold torque (the policy's torque norm at
-  u = 0, with gravity or motion) exceeds 1: every radius, the area and the volume are 0;
-  ``infeasible`` when it computes but its area is 0 and its volume 0 or not sampled; for a
+  u = 0, with gravity or motion) exceeds 1: every radius, the area and the volumes are 0;
+  ``infeasible`` when it computes but its area is 0 and its volumes 0 or not sampled; for a
   :class:`~pipeline.errors.MechanicsError`, the class's ``status`` (``singular`` for a
-  singular arm, ``unbounded`` when a radius, area or volume is infinite, ``error`` for a
-  solver failure or a case over its time budget); ``error`` for any other exception (message
+  singular arm, a tip Jacobian of rank < 2 planar or < 3 spatial; ``unbounded`` when a
+  radius, area or volume is infinite; ``error`` for a solver failure or a case over its
+  time budget); ``error`` for any other exception (message
   = exception text). Cases other than ok, cannot_hold and infeasible get a cases row with null
   numbers and no boundary or regions rows, so an ok row has finite numbers only.
 - Time budget: every case runs under :func:`~pipeline.mechanics.deadline.case_deadline` with
@@ -49,7 +52,8 @@ import pyarrow.parquet as pq
 from pipeline.config.plan import BACKENDS, PlannedCase, Samples, SweepConfig, config_hash
 from pipeline.errors import ConfigError, MechanicsError, SolverError, UnboundedError
 from pipeline.mechanics.deadline import case_deadline
-from pipeline.mechanics.directions import sample_directions
+from pipeline.mechanics.directions import sample_directions, spatial_sample_directions
+from pipeline.mechanics.spatial.spec import SpatialCaseSpec
 from pipeline.mechanics.spec import CaseSpec
 from pipeline.storage.parquet import (
     DatasetWriter,
@@ -60,7 +64,13 @@ from pipeline.storage.parquet import (
     part_metadata,
     regions_table,
 )
-from pipeline.storage.schema import BOUNDARY_SCHEMA, REGIONS_SCHEMA, SUMMARY_KEYS, cases_schema
+from pipeline.storage.schema import (
+    BOUNDARY_SCHEMA,
+    REGIONS_SCHEMA,
+    SUMMARY_KEYS,
+    VOLUME_KEYS,
+    cases_schema,
+)
 
 if TYPE_CHECKING:
     import numpy as np
@@ -73,20 +83,21 @@ class SweepCase(Protocol):
     inject doubles through ``case_factory``)."""
 
     def summary(self, *, volume: bool) -> Mapping[str, float | None]:
-        """The scalar results, keys :data:`~pipeline.storage.parquet.SUMMARY_KEYS`; the
-        volume only when ``volume``."""
+        """The scalar results, keys :data:`~pipeline.storage.schema.SUMMARY_KEYS`; the
+        volumes only when ``volume``."""
 
     def pieces(self) -> Sequence[Piece]:
         """The planar boundary's pieces (regions table rows)."""
 
     def boundary(self, directions: np.ndarray) -> Boundary:
-        """The boundary in ``directions`` (N, 3)."""
+        """The boundary in ``directions``: (N, 3) for a planar case, (N, 6) for a spatial
+        one."""
 
 
 class CaseFactory(Protocol):
     """Builds the case of a spec (must be picklable for process backends)."""
 
-    def __call__(self, spec: CaseSpec) -> SweepCase: ...
+    def __call__(self, spec: CaseSpec | SpatialCaseSpec) -> SweepCase: ...
 
 
 @dataclass(frozen=True)
@@ -146,31 +157,34 @@ def make_batches(cases: Sequence[PlannedCase], *, batch_size: int) -> list[Batch
             for i in range(0, n, batch_size)]
 
 
-def default_case_factory(spec: CaseSpec) -> SweepCase:
-    """The mechanics core's ``Case(spec)`` (imported lazily, in the worker)."""
-    from pipeline.mechanics.case import Case
+def default_case_factory(spec: CaseSpec | SpatialCaseSpec) -> SweepCase:
+    """The mechanics core's case of ``spec``: ``Case``, or ``SpatialCase`` for a spatial
+    spec (``build_case``, imported lazily, in the worker)."""
+    from pipeline.mechanics.spatial.case import build_case
 
-    return Case(spec)
+    return build_case(spec)
 
 
 # ---------------------------------------------------------------------------------- workers
 
 def _summary(case: SweepCase, *, spatial: bool) -> dict:
-    """The case's scalar results; the (costly) volume only when spatial samples are asked
-    for, else volume and volume_error are null."""
+    """The case's scalar results; the (costly) volumes only when spatial samples are asked
+    for, else they and their errors are null."""
     raw = case.summary(volume=spatial)
     summary = {k: raw.get(k) for k in SUMMARY_KEYS}
     if not spatial:
-        summary["volume"] = summary["volume_error"] = None
+        summary.update(dict.fromkeys(VOLUME_KEYS))
     return {k: None if v is None else float(v) for k, v in summary.items()}
 
 
 def _status(summary: dict) -> str:
     """``cannot_hold`` when the hold torque exceeds 1, ``infeasible`` when the set is empty
-    wherever sampled (area 0, volume 0 or absent), else ``ok``."""
+    wherever sampled (area 0, every volume 0 or absent), else ``ok``."""
     if (summary.get("hold_torque") or 0.0) > 1.0:
         return "cannot_hold"
-    empty = summary.get("area") == 0 and summary.get("volume") in (0, None)
+    empty = summary.get("area") == 0 and all(summary.get(k) in (0, None)
+                                             for k in ("volume", "volume_linear",
+                                                       "volume_angular"))
     return "infeasible" if empty else "ok"
 
 
@@ -229,16 +243,25 @@ def _exit_with_parent(parent_pid: int) -> None:
     threading.Thread(target=watch, name="pipeline-parent-watch", daemon=True).start()
 
 
+def batch_directions(samples: Samples) -> dict[str, list[tuple[str, np.ndarray]]]:
+    """The ``(kind, directions)`` sets of a case by its ``space``: planar cases (N, 3)
+    directions (kinds planar, spatial, ax_alpha, ay_alpha), spatial cases (N, 6) ones
+    (kinds planar, linear, angular; ``samples.sections`` is not used)."""
+    return {"planar": sample_directions(planar_n=samples.planar, spatial_n=samples.spatial,
+                                        sections_n=samples.sections),
+            "spatial": spatial_sample_directions(planar_n=samples.planar,
+                                                 spatial_n=samples.spatial)}
+
+
 def run_batch(batch: Batch, *, samples: Samples,
               factory: CaseFactory = default_case_factory,
               timeout_s: float | None = None) -> BatchResult:
     """Worker entry point: evaluate every case of ``batch``, each within ``timeout_s``
     seconds."""
-    directions = sample_directions(planar_n=samples.planar, spatial_n=samples.spatial,
-                                   sections_n=samples.sections)
+    directions = batch_directions(samples)
     outcomes, regions, bounds = [], [], []
     for planned in batch.cases:     # planned here, in the worker
-        outcome, r, b = evaluate_case(planned, directions=directions,
+        outcome, r, b = evaluate_case(planned, directions=directions[planned.spec.space],
                                       spatial=samples.spatial > 0, factory=factory,
                                       timeout_s=timeout_s)
         outcomes.append(outcome)
@@ -266,8 +289,10 @@ def case_row(planned: PlannedCase, outcome: Outcome, *, batch: int,
     row = {
         "case_id": planned.case_id, "case_index": planned.index, "batch": batch,
         "system": planned.system, "policy": spec.policy, "balance": spec.balance,
-        "torque_norm": spec.torque_norm, "class_b_pusher": spec.class_b_pusher,
-        "class_b_squeeze": spec.class_b_squeeze, "mu": [r.mu for r in spec.robots],
+        "torque_norm": spec.torque_norm, "space": spec.space,
+        "class_b_pusher": getattr(spec, "class_b_pusher", None),    # planar options: null
+        "class_b_squeeze": getattr(spec, "class_b_squeeze", None),  # for a spatial case
+        "mu": [r.mu for r in spec.robots],
         "n_robots": spec.m, "status": outcome.status, "message": outcome.message,
         "case": json.dumps(spec.to_dict()),
     }
