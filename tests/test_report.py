@@ -24,6 +24,7 @@ from pipeline.mechanics.directions import spatial as spatial_directions
 from pipeline.report import build_report, claims
 from pipeline.report import figures as F
 from pipeline.report import geometry as G
+from pipeline.report import geometry3d as G3
 from pipeline.report import view3d as V
 from pipeline.report.claims import check_claims, claim_class_a, identify_systems
 from pipeline.report.load import load_dataset
@@ -420,7 +421,7 @@ def test_sweep_caption_states_what_is_held_fixed(report):
 
 def test_sphere_faces_close_the_sphere_outward():
     d = spatial_directions(200)
-    f = V.sphere_faces(d)
+    f = G3.sphere_faces(d)
     assert len(f) == 2 * len(d) - 4                        # Euler: V - E + F = 2
     det = np.einsum("ij,ij->i", d[f[:, 0]], np.cross(d[f[:, 1]], d[f[:, 2]]))
     assert np.all(det > 0)                                 # counter-clockwise from outside
@@ -428,7 +429,7 @@ def test_sphere_faces_close_the_sphere_outward():
     _, counts = np.unique(edges, axis=0, return_counts=True)
     assert np.all(counts == 2)                             # closed: every edge in two faces
     with pytest.raises(ValueError, match="not on the hull"):
-        V.sphere_faces(np.vstack([d, 0.5 * d[:1]]))
+        G3.sphere_faces(np.vstack([d, 0.5 * d[:1]]))
 
 
 def _mesh_volume(mesh) -> float:

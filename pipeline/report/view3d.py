@@ -27,9 +27,9 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from scipy.spatial import ConvexHull
 
 from pipeline.mechanics.directions import spatial
+from pipeline.report.geometry3d import sphere_faces
 
 #: the renderer (vanilla JavaScript, no dependencies), embedded once per page
 RENDERER_JS = (Path(__file__).with_name("view3d.js")).read_text()
@@ -38,21 +38,6 @@ VIEW3D_POINTS = 2000
 #: significant digits of the embedded coordinates
 DIGITS = 5
 AXES = (("a_x", "m/s^2"), ("a_y", "m/s^2"), ("alpha", "rad/s^2"))
-
-
-def sphere_faces(directions: np.ndarray) -> np.ndarray:
-    """Triangles (F, 3) of vertex indices triangulating the unit sphere through the unit
-    ``directions`` (N, 3), each ordered counter-clockwise seen from outside
-    (det[d_i, d_j, d_k] > 0). Raises ValueError if some direction is not a hull vertex."""
-    d = np.asarray(directions, float)
-    hull = ConvexHull(d)
-    if len(hull.vertices) != len(d):
-        raise ValueError(f"{len(d) - len(hull.vertices)} of {len(d)} directions are not on "
-                         "the hull (not unit or repeated)")
-    f = hull.simplices.copy()
-    flip = np.einsum("ij,ij->i", d[f[:, 0]], np.cross(d[f[:, 1]], d[f[:, 2]])) < 0
-    f[flip] = f[flip][:, [0, 2, 1]]
-    return f
 
 
 def surface_mesh(sphere: np.ndarray, points: np.ndarray, regions, *, colour_of,
