@@ -45,6 +45,7 @@ from pipeline.report.document import (
 from pipeline.report.html import render_html, render_markdown
 from pipeline.report.load import LoadedDataset, load_dataset, provenance
 from pipeline.report.scene import scene_figure
+from pipeline.report.spatial import spatial_case_blocks
 from pipeline.report.view3d import VIEW3D_POINTS, case_mesh, stored_mesh
 from pipeline.storage import completeness_warning
 
@@ -52,6 +53,13 @@ __all__ = ["DatasetError", "build_report", "load_dataset"]
 
 #: without a figures list in the config, at most this many case figures are drawn
 MAX_AUTO_CASE_FIGURES = 12
+#: the captions' words for the panels of a spatial system's sweep figure
+SPATIAL_SWEEP_TEXT = {
+    "area": "the area of the (a_x, a_y) section (m^2/s^4)",
+    "volume_linear": "the volume of the linear set (m^3/s^6)",
+    "volume_angular": "the volume of the angular set (rad^3/s^6)",
+    "hold_torque": "the hold torque (dotted: the budget, 1)",
+}
 
 
 def _slug(text: str) -> str:
@@ -190,7 +198,12 @@ def _intro_section(ds: LoadedDataset) -> list[Block]:
             Paragraph("Units: accelerations a_x, a_y in m/s^2, angular acceleration alpha in "
                       "rad/s^2, areas of the alpha = 0 section in m^2/s^4, volumes in "
                       "m^2 rad/s^6; angles in degrees. Force-direction angles are measured "
-                      "from +x, counter-clockwise.")]
+                      "from +x, counter-clockwise.")] + ([Paragraph(
+                "Spatial cases (docs/method.md section 11): u = (a_x, a_y, a_z, alpha_x, "
+                "alpha_y, alpha_z); area of the (a_x, a_y) section at a_z = 0, alpha = 0 in "
+                "m^2/s^4, volume of the linear set (alpha = 0) in m^3/s^6 and of the angular "
+                "set (a = 0) in rad^3/s^6; no volume of the whole 6-D set (it mixes units).")]
+                if (ds.cases["space"] == "spatial").any() else [])
 
 
 def _failed_section(ds: LoadedDataset) -> list[Block]:
@@ -255,6 +268,10 @@ def _case_figures_section(ds: LoadedDataset, base_mask: pd.Series, fig_dir: Path
                                     "skipped."))
             continue
         row = hit.iloc[0]
+        if row["status"] == "ok" and row["space"] == "spatial":
+            blocks += spatial_case_blocks(ds, row, fid, fig_dir, curves=curves, notes=notes,
+                                          stem=_slug(fid))
+            continue
         if row["status"] != "ok":
             notes.append(f"{fid}: case {row['case_id']} failed ({row['status']}); skipped.")
             blocks.append(Paragraph(f"**{fid}**: case `{row['case_id']}` has status "
@@ -453,17 +470,23 @@ def _sweep_section(ds: LoadedDataset, fig_dir: Path) -> list[Block]:
                 g = g[g["friction"] == keep]
                 fixed.append(f"mu = {keep}")
             nbad = int((g["status"] != "ok").sum())
-            fig = F.sweep_figure(g, axis, system=str(system), fixed=fixed)
+            spatial = bool((g["space"] == "spatial").all())
+            columns = tuple(k for k in F.SPATIAL_SWEEP if g[k].notna().any()) if spatial else None
+            fig = F.sweep_figure(g, axis, system=str(system), fixed=fixed, columns=columns)
             paths = F.save(fig, fig_dir, f"sweep-{_slug(system)}-{_slug(axis)}")
             has_vol = bool(g["volume"].notna().any())
-            cap = (f"{system}: area of the alpha = 0 section"
-                   + (" (left) and volume of the 3-D set (right)" if has_vol else "")
-                   + f" against {axis}; colour: policy, "
+            what = (f"{system}: area of the alpha = 0 section"
+                    + (" (left) and volume of the 3-D set (right)" if has_vol else ""))
+            if spatial:
+                what = (f"{system} (spatial): from left, "
+                        + ", ".join(SPATIAL_SWEEP_TEXT[k] for k in columns))
+            cap = (what + f" against {axis}; colour: policy, "
                    + ("line style and marker: friction pair" if g["friction"].nunique() > 1
                       else f"mu = {g['friction'].iloc[0]}") + ". "
                    + (f"Held fixed: {', '.join(fixed)}." if fixed
                       else "No other axis varies.")
-                   + ("" if has_vol else " No volume: the dataset has no spatial samples."))
+                   + ("" if has_vol or spatial
+                      else " No volume: the dataset has no spatial samples."))
             if nbad:
                 cap += f" {nbad} failed case(s) are marked x at zero and leave gaps."
             blocks.append(Figure(paths["png"], cap, {"pdf": paths["pdf"]}))

@@ -27,9 +27,10 @@ def _velocity(spec: dict) -> tuple[float, float, float]:
 
 
 def bias_frame(ds: LoadedDataset) -> pd.DataFrame:
-    """The cases with their gravity (gx, gy), its size |g| and direction g_deg (deg, NaN for
-    g = 0), the object's twist (vx, vy, omega) and a label for each."""
-    c = ds.cases.copy()
+    """The planar cases with their gravity (gx, gy), its size |g| and direction g_deg (deg,
+    NaN for g = 0), the object's twist (vx, vy, omega) and a label for each. (Spatial cases'
+    hold torques are in their sweep figures and tables, docs/method.md section 11.)"""
+    c = ds.cases[ds.cases["space"] == "planar"].copy()
     g = np.array([_gravity(s) for s in c["spec"]]).reshape(-1, 2)
     v = np.array([_velocity(s) for s in c["spec"]]).reshape(-1, 3)
     c["gx"], c["gy"] = g[:, 0], g[:, 1]
@@ -42,7 +43,7 @@ def bias_frame(ds: LoadedDataset) -> pd.DataFrame:
 
 
 def has_bias(ds: LoadedDataset) -> bool:
-    """Whether any case of the dataset has gravity or an object velocity."""
+    """Whether any planar case of the dataset has gravity or an object velocity."""
     c = bias_frame(ds)
     return bool(((c["g_norm"] > 0) | (c[["vx", "vy", "omega"]].abs().sum(axis=1) > 0)).any())
 

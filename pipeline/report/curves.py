@@ -7,7 +7,10 @@ and used only if it reproduces every stored boundary radius of the case to
 numbers); otherwise the curve is the stored samples alone and :meth:`Curves.note` says why.
 
 Section planes: ``planar`` (ax, ay) with d = (cos t, sin t, 0), ``ax_alpha`` (ax, alpha) with
-d = (cos t, 0, sin t), ``ay_alpha`` (ay, alpha) with d = (0, cos t, sin t); t in rad.
+d = (cos t, 0, sin t), ``ay_alpha`` (ay, alpha) with d = (0, cos t, sin t); t in rad. A spatial
+case (docs/method.md section 11) has 6-D directions (dx, dy, dz, dalpha_x, dalpha_y, dalpha);
+its ``planar`` section is d = (cos t, sin t, 0, 0, 0, 0), and its stored ``linear`` and
+``angular`` sphere samples take part in the reproduction check.
 """
 from __future__ import annotations
 
@@ -27,15 +30,22 @@ REFINE_MAX_POINTS = 20_000
 REPRODUCE_RTOL = 1e-9
 #: the direction components (dx, dy, dalpha) spanning each section plane
 PLANE_AXES = {"planar": (0, 1), "ax_alpha": (0, 2), "ay_alpha": (1, 2)}
-_DIR_COLUMNS = ["dx", "dy", "dalpha"]
+#: the boundary table's direction columns of a case, by its space
+DIRECTION_COLUMNS = {"planar": ["dx", "dy", "dalpha"],
+                     "spatial": ["dx", "dy", "dz", "dalpha_x", "dalpha_y", "dalpha"]}
+#: the stored kinds a rebuilt case must reproduce, by its space
+STORED_KINDS = {"planar": ("planar", "spatial", "ax_alpha", "ay_alpha"),
+                "spatial": ("planar", "linear", "angular")}
 
 
-def plane_directions(t: np.ndarray, *, kind: str) -> np.ndarray:
-    """Unit directions (M, 3) at angles t (M,) rad in the section plane ``kind``."""
-    if kind not in PLANE_AXES:
-        raise ValueError(f"unknown section kind {kind!r}; expected one of {sorted(PLANE_AXES)}")
+def plane_directions(t: np.ndarray, *, kind: str, dim: int = 3) -> np.ndarray:
+    """Unit directions (M, dim) at angles t (M,) rad in the section plane ``kind``
+    (dim 3: planar cases' (ax, ay, alpha); dim 6: spatial cases' u, planar section only)."""
+    if kind not in PLANE_AXES or (dim == 6 and kind != "planar") or dim not in (3, 6):
+        raise ValueError(f"unknown section kind {kind!r} for dim {dim}; expected one of "
+                         f"{sorted(PLANE_AXES) if dim == 3 else ['planar']}")
     i, j = PLANE_AXES[kind]
-    d = np.zeros((len(t), 3))
+    d = np.zeros((len(t), dim))
     d[:, i], d[:, j] = np.cos(t), np.sin(t)
     return d
 
@@ -49,8 +59,13 @@ class Curves:
         self._cases: dict[str, object] = {}
         self._notes: dict[str, str] = {}
 
+    def space(self, case_id: str) -> str:
+        """The case's space, ``planar`` or ``spatial`` (the cases table's ``space``)."""
+        return str(self.ds.cases.set_index("case_id").loc[case_id, "space"])
+
     def case(self, case_id: str):
-        """The rebuilt :class:`pipeline.mechanics.case.Case`, or None (see :meth:`note`)."""
+        """The rebuilt :class:`pipeline.mechanics.case.Case` (or
+        :class:`~pipeline.mechanics.spatial.case.SpatialCase`), or None (see :meth:`note`)."""
         if case_id not in self._cases:
             self._cases[case_id] = self._rebuild(case_id)
         return self._cases[case_id]
@@ -67,11 +82,16 @@ class Curves:
         except Exception as exc:  # noqa: BLE001 - any failure means: draw the samples
             self._notes[case_id] = f"the case could not be rebuilt ({type(exc).__name__}: {exc})"
             return None
-        stored = [self.ds.boundary_of(case_id, k) for k in ("planar", "spatial", "ax_alpha",
-                                                             "ay_alpha")]
+        space = str(row["space"])
+        if space == "spatial":
+            moved = _urdf_changes(row["spec"], case.spec.to_dict())
+            if moved:
+                self._notes[case_id] = moved
+                return None
+        stored = [self.ds.boundary_of(case_id, k) for k in STORED_KINDS[space]]
         b = pd.concat([s for s in stored if len(s)]) if any(len(s) for s in stored) else None
         if b is not None:
-            r = case.radius(b[_DIR_COLUMNS].to_numpy(float))
+            r = case.radius(b[DIRECTION_COLUMNS[space]].to_numpy(float))
             ref = b["radius"].to_numpy(float)
             if not np.allclose(r, ref, rtol=REPRODUCE_RTOL, atol=1e-12 * max(ref.max(), 1.0)):
                 self._notes[case_id] = ("the rebuilt case does not reproduce the stored radii "
@@ -88,15 +108,31 @@ class Curves:
         if not len(b):
             return np.zeros(0), np.zeros(0)
         i, j = PLANE_AXES[kind]
-        d = b[_DIR_COLUMNS].to_numpy(float)
+        space = self.space(case_id)
+        d = b[DIRECTION_COLUMNS[space]].to_numpy(float)
+        dim = d.shape[1]
         case = self.case(case_id)
         if case is None:
             r = b["radius"].to_numpy(float)
             x, y = r * d[:, i], r * d[:, j]
         else:
             t0 = np.arctan2(d[:, j], d[:, i])
-            t, r = refine_curve(lambda t: case.radius(plane_directions(t, kind=kind)), t0,
-                                tol=REFINE_TOL, max_points=REFINE_MAX_POINTS, scale=span,
-                                key_fn=lambda t: case.piece_key(plane_directions(t, kind=kind)))
+            key_fn = None if space == "spatial" else (
+                lambda t: case.piece_key(plane_directions(t, kind=kind)))
+            t, r = refine_curve(lambda t: case.radius(plane_directions(t, kind=kind, dim=dim)),
+                                t0, tol=REFINE_TOL, max_points=REFINE_MAX_POINTS, scale=span,
+                                key_fn=key_fn)
             x, y = r * np.cos(t), r * np.sin(t)
         return np.append(x, x[0]), np.append(y, y[0])
+
+
+def _urdf_changes(stored: dict, rebuilt: dict) -> str:
+    """Why a rebuilt spatial case is not the stored one: the robots whose URDF file now has
+    another sha256 than the stored ``urdf_sha256`` ('' if none)."""
+    out = []
+    for i, (a, b) in enumerate(zip(stored.get("robots") or [], rebuilt.get("robots") or [])):
+        if a.get("urdf_sha256") != b.get("urdf_sha256"):
+            out.append(f"robot {i + 1}: the URDF {a.get('urdf')!r} now has sha256 "
+                       f"{str(b.get('urdf_sha256'))[:12]}..., the dataset's "
+                       f"{str(a.get('urdf_sha256'))[:12]}...")
+    return "; ".join(out)

@@ -362,21 +362,37 @@ def overlay_figure(ds: LoadedDataset, case_ids: list[str], title: str, *,
 FRICTION_STYLES = [("-", "o"), ("--", "s"), (":", "^"), ("-.", "D")]
 
 
-def sweep_figure(df: pd.DataFrame, axis: str, *, system: str, fixed: list[str]) -> plt.Figure:
+#: the y label of each quantity a sweep figure can plot
+SWEEP_LABELS = {
+    "area": f"area of the $\\alpha$ = 0 section ({UNIT_AREA})",
+    "volume": f"volume of the set ({UNIT_VOLUME})",
+    "volume_linear": "volume of the linear set (m$^3$/s$^6$)",
+    "volume_angular": "volume of the angular set (rad$^3$/s$^6$)",
+    "hold_torque": "hold torque (share of the budget)",
+}
+#: what a spatial system's sweep figure plots (docs/method.md section 11), when present
+SPATIAL_SWEEP = ("area", "volume_linear", "volume_angular", "hold_torque")
+
+
+def sweep_figure(df: pd.DataFrame, axis: str, *, system: str, fixed: list[str],
+                 columns: tuple[str, ...] | None = None) -> plt.Figure:
     """Area of the alpha = 0 section, and volume when ``df`` has any, against the numeric
-    column ``axis`` (two panels then); one line per policy variant (colour of the policy)
+    column ``axis`` (two panels then); or one panel per column of ``columns`` (keys of
+    :data:`SWEEP_LABELS`, e.g. :data:`SPATIAL_SWEEP` for a spatial system, whose area is its
+    (ax, ay) section's). One line per policy variant (colour of the policy)
     and friction pair (line style and marker of the pair), sorted by axis value. NaN values
     (failed cases) leave gaps, marked x at zero. The title says what is plotted and
     ``fixed`` (texts like ``object.mass = 1``) the axes held fixed."""
-    has_vol = bool(df["volume"].notna().any())
+    if columns is None:
+        columns = ("area", "volume") if df["volume"].notna().any() else ("area",)
     frictions = list(dict.fromkeys(df["friction"]))
     labels = {cid: variant_label(r) for cid, r in df.set_index("case_id").iterrows()}
     df = df.assign(variant=df["case_id"].map(labels))
     with plt.rc_context(RC):
-        ncols = 2 if has_vol else 1
-        fig, axes = plt.subplots(1, ncols, figsize=(7.6 if has_vol else 5.2, 3.4),
+        ncols = len(columns)
+        fig, axes = plt.subplots(1, ncols, figsize=({1: 5.2, 2: 7.6}.get(ncols, 2.9 * ncols), 3.4),
                                  layout="constrained", squeeze=False)
-        panels = [("area", axes[0, 0])] + ([("volume", axes[0, 1])] if has_vol else [])
+        panels = list(zip(columns, axes[0]))
         handles: dict[str, Line2D] = {}
         pols = policy_order(df["policy"])
         groups = sorted(df.groupby(["variant", "friction"], sort=False),
@@ -402,14 +418,14 @@ def sweep_figure(df: pd.DataFrame, axis: str, *, system: str, fixed: list[str]) 
                            color=colour, ms=5)
             handles[label] = Line2D([], [], color=colour, ls=ls, marker=marker, ms=3, lw=1.1,
                                     alpha=alpha, label=label)
-        axes[0, 0].set_ylabel(f"area of the $\\alpha$ = 0 section ({UNIT_AREA})")
-        if has_vol:
-            axes[0, 1].set_ylabel(f"volume of the set ({UNIT_VOLUME})")
-        for a in axes[0]:
+        for col, a in panels:
+            a.set_ylabel(SWEEP_LABELS[col])
+            if col == "hold_torque":
+                a.axhline(1.0, color="k", lw=0.6, ls=":")
             a.set_xlabel(axis_label(axis))
             a.grid(alpha=0.3, lw=0.4)
             a.set_ylim(bottom=0)
-        what = "area and volume" if has_vol else "area"
+        what = " and ".join(", ".join(c.replace("_", " ") for c in columns).rsplit(", ", 1))
         fig.suptitle(f"{system}: {what} against {axis}"
                      + (f"\nheld fixed: {', '.join(fixed)}" if fixed else ""))
         # one column per friction pair (the legend fills columns first)

@@ -34,6 +34,9 @@ SPECIAL_AXES = ("mu", "policy")
 OPTION_AXES = ("class_b_squeeze", "class_b_pusher", "torque_norm")
 #: the value of each option axis when the config does not set it
 OPTION_DEFAULTS = {k: BUILTIN_DEFAULTS[k] for k in OPTION_AXES}
+#: the volumes of a spatial case's linear and angular sets (docs/method.md section 11)
+SPATIAL_VOLUMES = ("volume_linear", "volume_linear_error", "volume_angular",
+                   "volume_angular_error")
 
 
 @dataclass
@@ -220,8 +223,11 @@ def load_dataset(data_dir) -> LoadedDataset:
     mus = [_mu_tuple(v) for v in cases["mu"]]
     cases["mu_pair"] = mus
     cases["friction"] = [friction_label(m) for m in mus]
-    for c in ("area", "volume", "alpha_max", "alpha_min", "r_min", "r_max", "area_error"):
-        cases[c] = pd.to_numeric(cases[c], errors="coerce")
+    if "space" not in cases.columns:       # TODO(spatial-data): schema 3 has the column
+        cases["space"] = "planar"
+    for c in ("area", "volume", "alpha_max", "alpha_min", "r_min", "r_max", "area_error",
+              "hold_torque", *SPATIAL_VOLUMES):
+        cases[c] = pd.to_numeric(cases[c], errors="coerce") if c in cases.columns else np.nan
     cases["message"] = cases["message"].fillna("").astype(str)
     regions = stored.regions.copy()
     regions["case_id"] = regions["case_id"].astype(str)

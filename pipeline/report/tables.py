@@ -22,7 +22,14 @@ UNITS = {
     "area": "m^2/s^4", "volume": "m^2 rad/s^6", "alpha_min": "rad/s^2", "alpha_max": "rad/s^2",
     "r_min": "m/s^2", "r_max": "m/s^2", "ellipse_area": "m^2/s^4",
     "theta_start_deg": "deg", "theta_end_deg": "deg",
+    "volume_linear": "m^3/s^6", "volume_angular": "rad^3/s^6",
 }
+#: the columns a dataset with spatial cases adds to the tables (docs/method.md section 11)
+SPATIAL_COLUMNS = ("volume_linear", "volume_angular")
+
+
+def _has_spatial(ds: LoadedDataset) -> bool:
+    return bool((ds.cases["space"] == "spatial").any())
 
 
 def _axis_cols(ds: LoadedDataset) -> list[str]:
@@ -48,7 +55,10 @@ def cases_table(ds: LoadedDataset) -> pd.DataFrame:
     for a in _axis_cols(ds):
         df[a] = c[a].map(_axis_value)
     df["status"] = c["status"]
-    for k in ("area", "volume", "alpha_min", "alpha_max", "r_min", "r_max"):
+    if _has_spatial(ds):
+        df["space"] = c["space"]
+    for k in ("area", "volume") + (SPATIAL_COLUMNS + ("hold_torque",) if _has_spatial(ds)
+                                   else ()) + ("alpha_min", "alpha_max", "r_min", "r_max"):
         df[k] = c[k]
     with np.errstate(divide="ignore", invalid="ignore"):
         df["isotropy"] = np.where(c["r_max"] > 0, c["r_min"] / c["r_max"], np.nan)
@@ -91,17 +101,21 @@ def comparison_table(ds: LoadedDataset) -> pd.DataFrame:
         key = key if isinstance(key, tuple) else (key,)
         ref = g[(g["policy"] == "optimal_force") & (g["status"] == "ok")]
         ra = float(ref["area"].iloc[0]) if len(ref) else np.nan
-        rv = float(ref["volume"].iloc[0]) if len(ref) and pd.notna(ref["volume"].iloc[0]) else np.nan
+        vols = ("volume",) + (SPATIAL_COLUMNS if _has_spatial(ds) else ())
+        rv = {k: float(ref[k].iloc[0]) if len(ref) and pd.notna(ref[k].iloc[0]) else np.nan
+              for k in vols}
         for p in policy_order(g["policy"]):
             for _, row in g[g["policy"] == p].iterrows():
                 ok = row["status"] == "ok"
                 a = row["area"] if ok else np.nan
-                v = row["volume"] if ok else np.nan
-                rows.append(dict(zip(keys, key)) | {
-                    "policy": p, "status": row["status"], "area": a, "volume": v,
-                    "area_ratio_to_optimal_force": a / ra if ra and np.isfinite(ra) else np.nan,
-                    "volume_ratio_to_optimal_force": v / rv if rv and np.isfinite(rv) else np.nan,
-                })
+                out = dict(zip(keys, key)) | {
+                    "policy": p, "status": row["status"], "area": a,
+                    **{k: row[k] if ok else np.nan for k in vols},
+                    "area_ratio_to_optimal_force": a / ra if ra and np.isfinite(ra) else np.nan}
+                for k in vols:
+                    v, r = out[k], rv[k]
+                    out[f"{k}_ratio_to_optimal_force"] = v / r if r and np.isfinite(r) else np.nan
+                rows.append(out)
     df = pd.DataFrame(rows)
     if len(df):
         df["_s"] = df["system"].map({s: i for i, s in enumerate(sys_order)})

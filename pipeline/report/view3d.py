@@ -41,7 +41,7 @@ AXES = (("a_x", "m/s^2"), ("a_y", "m/s^2"), ("alpha", "rad/s^2"))
 
 
 def surface_mesh(sphere: np.ndarray, points: np.ndarray, regions, *, colour_of,
-                 scale: np.ndarray | None = None) -> dict:
+                 scale: np.ndarray | None = None, axes=AXES) -> dict:
     """The JSON-ready mesh of boundary ``points`` (N, 3) in (a_x, a_y, alpha), sampled along
     the unit vectors ``sphere`` (N, 3) (each point a positive multiple of its sphere vector,
     or of its image under a positive diagonal scaling), triangulated by
@@ -49,7 +49,7 @@ def surface_mesh(sphere: np.ndarray, points: np.ndarray, regions, *, colour_of,
     label -> CSS colour; ``scale`` (3,): the axis scales (default: the largest |coordinate|
     per axis). Keys: ``vertices`` (N, 3) = points / scale, ``faces`` (F, 3),
     ``face_colour`` (F,) indices into ``legend`` ([label, colour] pairs), ``scale`` and
-    ``axes`` ([name, unit] pairs)."""
+    ``axes`` ([name, unit] pairs; default :data:`AXES`, a planar case's (a_x, a_y, alpha))."""
     p = np.asarray(points, float)
     faces = sphere_faces(sphere)
     if scale is None:
@@ -68,7 +68,7 @@ def surface_mesh(sphere: np.ndarray, points: np.ndarray, regions, *, colour_of,
             "faces": faces.tolist(), "face_colour": face_colour,
             "legend": [[lab, colour_of(lab)] for lab in legend],
             "scale": [float(f"{s:.{DIGITS}g}") for s in scale],
-            "axes": [list(a) for a in AXES]}
+            "axes": [list(a) for a in axes]}
 
 
 def stored_mesh(b: pd.DataFrame, *, colour_of) -> dict | None:
