@@ -3,13 +3,23 @@ figures (pipeline.report.geometry3d) checked against closed forms and invariants
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
+import matplotlib.pyplot as plt
 import numpy as np
+import pandas as pd
 import pytest
 
+import pipeline
 from pipeline.errors import InputError
 from pipeline.mechanics.directions import spatial as fibonacci
+from pipeline.mechanics.spatial.spec import SpatialCaseSpec, SpatialRobotSpec
+from pipeline.report import figures as F
 from pipeline.report import geometry3d as G3
+from pipeline.report.curves import Curves
+from pipeline.report.load import LoadedDataset
+from pipeline.report.scene3d import draw_scene3d
+from pipeline.report.spatial import spatial_case_blocks, spatial_case_figure
 
 # ------------------------------------------------------------------- sphere surfaces
 
@@ -152,3 +162,202 @@ def test_box_edges_are_twelve_edges_of_the_right_lengths():
     lengths = np.sort(np.linalg.norm(e[:, 1] - e[:, 0], axis=1))
     np.testing.assert_allclose(lengths, np.repeat(np.sort(2 * h), 4))
     np.testing.assert_allclose(e.reshape(-1, 3).mean(axis=0), [1, 2, 3])
+
+
+# --------------------------------------------------------------- report blocks
+
+Q_LIN = np.array([[2.0, 0.3, 0.0], [0.3, 1.0, 0.2], [0.0, 0.2, 4.0]])   # (m/s^2)^-2
+Q_ANG = np.diag([0.05, 0.02, 0.5])                                     # (rad/s^2)^-2
+N_SPHERE, N_CIRCLE = 300, 96
+
+
+def _ellipsoid_r(d, Q):
+    return 1.0 / np.sqrt(np.einsum("ij,jk,ik->i", d, Q, d))
+
+
+def spatial_rows(case_id: str, *, scale: float = 1.0) -> pd.DataFrame:
+    """Boundary rows of a spatial case whose linear set is {a : a^T Q_LIN a <= scale^2} and
+    angular set {alpha : alpha^T Q_ANG alpha <= scale^2} (the planar rows: the linear set at
+    a_z = 0), in the schema's columns."""
+    frames = []
+    t = 2 * np.pi * np.arange(N_CIRCLE) / N_CIRCLE
+    dirs = {"planar": np.column_stack([np.cos(t), np.sin(t), 0 * t]),
+            "linear": fibonacci(N_SPHERE), "angular": fibonacci(N_SPHERE)}
+    for kind, d3 in dirs.items():
+        r = scale * _ellipsoid_r(d3, Q_ANG if kind == "angular" else Q_LIN)
+        d6 = np.zeros((len(d3), 6))
+        if kind == "angular":
+            d6[:, 3:] = d3
+        else:
+            d6[:, :3] = d3
+        cols = dict(zip(["dx", "dy", "dz", "dalpha_x", "dalpha_y", "dalpha"], d6.T))
+        cols |= dict(zip(["ax", "ay", "az", "alpha_x", "alpha_y", "alpha"], (r[:, None] * d6).T))
+        frames.append(pd.DataFrame({"case_id": case_id, "kind": kind, "k": np.arange(len(d3)),
+                                    "radius": r, "region": "spatial", **cols}))
+    return pd.concat(frames, ignore_index=True)
+
+
+def spatial_dataset(tmp_path, *, n: int = 3) -> LoadedDataset:
+    """An in-memory dataset of one spatial system swept over robots.0.q_deg.3 (n cases) with
+    the ellipsoid sets of :func:`spatial_rows` shrinking along the sweep."""
+    rows, bnd = [], []
+    for i in range(n):
+        cid, s = f"sp-{i}", 1.0 / (1 + i)
+        bnd.append(spatial_rows(cid, scale=s))
+        rows.append({
+            "case_id": cid, "system": "two-arms", "policy": "optimal_wrench", "status": "ok",
+            "message": "", "space": "spatial", "mu_pair": (0.5, 0.5), "friction": "(0.5, 0.5)",
+            "spec": {"space": "spatial", "robots": [{"urdf": "missing.urdf",
+                                                     "urdf_sha256": "0" * 64}]},
+            "robots.0.q_deg.3": -120.0 + 10 * i,
+            # the closed forms: the area of the a_z = 0 section is that of the ellipse
+            # {a : a^T Q_LIN a = s^2, a_z = 0}; volumes 4 pi / 3 s^3 / sqrt(det Q)
+            "area": math.pi * s ** 2 / math.sqrt(np.linalg.det(Q_LIN[:2, :2])),
+            "volume": np.nan,
+            "volume_linear": 4 / 3 * math.pi * s ** 3 / math.sqrt(np.linalg.det(Q_LIN)),
+            "volume_angular": 4 / 3 * math.pi * s ** 3 / math.sqrt(np.linalg.det(Q_ANG)),
+            "hold_torque": 0.2 + 0.1 * i, "alpha_max": s / math.sqrt(Q_ANG[2, 2]),
+            "alpha_min": s / math.sqrt(Q_ANG[2, 2]), "r_min": np.nan, "r_max": np.nan,
+        })
+    return LoadedDataset(path=tmp_path, manifest={"name": "spatial-demo"},
+                         cases=pd.DataFrame(rows), regions=pd.DataFrame(
+                             columns=["case_id", "piece", "region"]),
+                         boundary=pd.concat(bnd, ignore_index=True),
+                         sweep_axes=["robots.0.q_deg.3"])
+
+
+def _on_polyline(x, line, tol=1e-9) -> bool:
+    """Whether x lies on a segment of the polyline (distance to the segment <= tol)."""
+    a, b = line[:-1], line[1:]
+    s = np.clip(np.einsum("ij,ij->i", x - a, b - a) / np.einsum("ij,ij->i", b - a, b - a), 0, 1)
+    return bool(np.min(np.linalg.norm(a + s[:, None] * (b - a) - x, axis=1)) <= tol)
+
+
+def test_clip_polyline_keeps_exactly_the_part_inside_the_box():
+    """Against dense sampling: a point of the polyline is inside the box iff it lies on a kept
+    part; every kept point is inside."""
+    rng = np.random.default_rng(5)
+    P = rng.uniform(-2, 2, size=(7, 3))
+    lo, hi = np.array([-1.0, -0.8, -1.2]), np.array([1.0, 0.9, 0.7])
+    parts = G3.clip_polyline(P, lo, hi)
+    kept = np.vstack(parts) if parts else np.zeros((0, 3))
+    assert np.all((kept >= lo - 1e-12) & (kept <= hi + 1e-12))
+    s = np.linspace(0, 1, 2001)
+    for p, q in zip(P[:-1], P[1:]):
+        pts = p + s[:, None] * (q - p)
+        inside = np.all((pts > lo + 1e-9) & (pts < hi - 1e-9), axis=1)
+        for x in pts[inside]:                                  # each inside point is covered
+            assert any(_on_polyline(x, part) for part in parts)
+    whole = G3.clip_polyline(P, P.min(axis=0), P.max(axis=0))
+    assert len(whole) == 1 and np.allclose(whole[0], P)      # a box holding it all: unchanged
+
+
+def test_spatial_case_blocks_draw_the_sets_and_say_why_there_is_no_scene(tmp_path):
+    ds = spatial_dataset(tmp_path)
+    notes: list[str] = []
+    row = ds.cases.iloc[0]
+    blocks = spatial_case_blocks(ds, row, "Case 1", tmp_path, curves=Curves(ds), notes=notes,
+                                 stem="case-1")
+    kinds = [type(b).__name__ for b in blocks]
+    assert kinds == ["Figure", "View3D", "View3D", "Paragraph"]
+    assert blocks[0].png.exists() and f"{row['area']:.4g} m^2/s^4" in blocks[0].caption
+    assert "m^3/s^6" in blocks[0].caption and "rad^3/s^6" in blocks[0].caption
+    assert "could not be rebuilt" in blocks[3].text and notes
+    for view, Q, unit in ((blocks[1], Q_LIN, "m/s^2"), (blocks[2], Q_ANG, "rad/s^2")):
+        m = view.mesh
+        assert len(set(m["scale"])) == 1                      # one scale: the shape is kept
+        assert [a[1] for a in m["axes"]] == [unit] * 3
+        v = np.array(m["vertices"]) * m["scale"][0]
+        vol = G3.enclosed_volume(v, np.array(m["faces"]))
+        exact = 4 / 3 * math.pi / math.sqrt(np.linalg.det(Q))
+        # w = Q^(1/2) v maps the ellipsoid onto the unit sphere and the mesh onto a polyhedron
+        # inscribed in it, scaling volumes by sqrt(det Q): that polyhedron holds the ball of
+        # radius h = its faces' least distance from the origin (vertices rounded to 5 digits)
+        w = v @ np.linalg.cholesky(Q)
+        f = np.array(m["faces"])
+        a, b, c = w[f[:, 0]], w[f[:, 1]], w[f[:, 2]]
+        nrm = np.cross(b - a, c - a)
+        h = np.min(np.einsum("ij,ij->i", a, nrm) / np.linalg.norm(nrm, axis=1))
+        assert exact * h ** 3 * (1 - 1e-4) <= vol <= exact * (1 + 1e-4)
+
+
+def test_sphere_set_figure_has_equal_axes_and_units(tmp_path):
+    ds = spatial_dataset(tmp_path)
+    fig = spatial_case_figure(ds, "sp-0", "t", curves=Curves(ds))
+    a2, lin, ang = fig.axes
+    assert "m/s$^2$" in a2.get_xlabel() and "m/s$^2$" in a2.get_ylabel()
+    for ax, unit in ((lin, "m/s$^2$"), (ang, "rad/s$^2$")):
+        spans = [np.ptp(ax.get_xlim()), np.ptp(ax.get_ylim()), np.ptp(ax.get_zlim())]
+        np.testing.assert_allclose(spans, spans[0], rtol=1e-12)
+        assert all(unit in lab for lab in (ax.get_xlabel(), ax.get_ylabel(), ax.get_zlabel()))
+        fig.canvas.draw()
+        surf = [c for c in ax.collections if c.get_gid() and c.get_gid().startswith("set-")]
+        assert len(surf) == 1 and len(surf[0].get_paths()) == 2 * N_SPHERE - 4
+    plt.close(fig)
+
+
+def _spec(cones=(("circular", 0), ("pyramid", 4))):
+    robots = tuple(SpatialRobotSpec(
+        urdf="arm.urdf", urdf_sha256="0" * 64, urdf_xml="", tip="tip", q_deg=(0.0,) * 3,
+        torque_limit=(1.0,) * 3, point=(s * 0.15, 0.0, 0.0), normal=(-s, 0.0, 0.0), mu=0.4,
+        cone=c, pyramid_k=k) for s, (c, k) in zip((-1, 1), cones))
+    return SpatialCaseSpec(robots=robots, object_mass=1.2,
+                           object_inertia=((0.012, 0, 0), (0, 0.009, 0), (0, 0, 0.015)))
+
+
+JOINTS = [np.array([[-0.7, 0, -0.4], [-0.7, 0, 0.0], [-0.4, 0, 0.3], [-0.15, 0, 0]]),
+          np.array([[0.7, 0.1, -0.4], [0.6, 0.1, 0.1], [0.15, 0, 0]])]
+
+
+def test_scene3d_draws_the_given_arms_cones_and_the_equivalent_box():
+    spec = _spec()
+    fig = plt.figure()
+    ax = fig.add_subplot(projection="3d")
+    draw_scene3d(ax, spec, JOINTS)
+    for i, q in enumerate(JOINTS):
+        (line,) = [ln for ln in ax.lines if ln.get_gid() == f"arm-{i + 1}"]
+        np.testing.assert_allclose(np.column_stack(line.get_data_3d()), q)
+    fig.canvas.draw()                                         # 3-D collections project now
+    gids = {c.get_gid(): c for c in ax.collections if c.get_gid()}
+    # circular: rim (48 segments) + 8 generators; pyramid K = 4: rim (4) + 4 edges
+    assert len(gids["cone-1"].get_segments()) == 48 + 8
+    assert len(gids["cone-2"].get_segments()) == 4 + 4
+    assert len(gids["object"].get_segments()) == 12
+    spans = [np.ptp(ax.get_xlim()), np.ptp(ax.get_ylim()), np.ptp(ax.get_zlim())]
+    np.testing.assert_allclose(spans, spans[0])
+    plt.close(fig)
+
+
+def test_scene3d_close_up_clips_the_arms_to_its_limits():
+    fig = plt.figure()
+    ax = fig.add_subplot(projection="3d")
+    draw_scene3d(ax, _spec(), JOINTS, close_up=True)
+    lo = np.array([ax.get_xlim()[0], ax.get_ylim()[0], ax.get_zlim()[0]])
+    hi = np.array([ax.get_xlim()[1], ax.get_ylim()[1], ax.get_zlim()[1]])
+    arms = [np.column_stack(ln.get_data_3d()) for ln in ax.lines
+            if str(ln.get_gid()).startswith("arm-")]
+    assert arms and all(np.all((a >= lo - 1e-12) & (a <= hi + 1e-12)) for a in arms)
+    assert np.all(hi - lo < 1.0)                               # the object's scale, not the arms'
+    plt.close(fig)
+
+
+def test_rebuilt_case_with_another_urdf_is_not_drawn(tmp_path, monkeypatch):
+    """A rebuilt case whose URDF now hashes differently is refused, the note naming it."""
+    ds = spatial_dataset(tmp_path)
+    changed = SimpleNamespace(spec=SimpleNamespace(to_dict=lambda: {
+        "robots": [{"urdf": "missing.urdf", "urdf_sha256": "f" * 64}]}))
+    monkeypatch.setattr(pipeline, "case_from_dict", lambda d: changed)
+    curves = Curves(ds)
+    assert curves.case("sp-0") is None
+    assert "missing.urdf" in curves.note("sp-0") and "ffffffffffff" in curves.note("sp-0")
+
+
+def test_spatial_sweep_figure_plots_the_spatial_columns(tmp_path):
+    ds = spatial_dataset(tmp_path)
+    fig = F.sweep_figure(ds.cases, "robots.0.q_deg.3", system="two-arms", fixed=[],
+                         columns=F.SPATIAL_SWEEP)
+    assert [a.get_ylabel() for a in fig.axes] == [F.SWEEP_LABELS[c] for c in F.SPATIAL_SWEEP]
+    for ax, col in zip(fig.axes, F.SPATIAL_SWEEP):
+        (line,) = [ln for ln in ax.lines if str(ln.get_gid()).startswith(f"sweep-{col}-")]
+        np.testing.assert_allclose(line.get_ydata(), ds.cases[col])
+    plt.close(fig)

@@ -147,3 +147,31 @@ def box_edges(R: np.ndarray, half: np.ndarray, centre=(0.0, 0.0, 0.0)) -> np.nda
     pairs = [(i, j) for i in range(8) for j in range(i + 1, 8)
              if np.count_nonzero(corners[i] != corners[j]) == 1]
     return np.array([[pts[i], pts[j]] for i, j in pairs])
+
+
+def clip_polyline(points: np.ndarray, lo, hi) -> list[np.ndarray]:
+    """The parts (each (k, 3), k >= 2) of the polyline ``points`` (K, 3) inside the box
+    [lo, hi] (3,) each: every segment p + s (q - p), s in [0, 1], is cut to the s-interval
+    where lo <= p + s (q - p) <= hi (Liang-Barsky); consecutive kept pieces that meet are
+    joined into one polyline."""
+    P = np.asarray(points, float).reshape(-1, 3)
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    out: list[list[np.ndarray]] = []
+    for p, q in zip(P[:-1], P[1:]):
+        d = q - p
+        s0, s1 = 0.0, 1.0
+        for k in range(3):
+            if d[k] == 0:
+                if not lo[k] <= p[k] <= hi[k]:
+                    s0, s1 = 1.0, 0.0
+                continue
+            a, b = sorted(((lo[k] - p[k]) / d[k], (hi[k] - p[k]) / d[k]))
+            s0, s1 = max(s0, a), min(s1, b)
+        if s0 > s1:
+            continue
+        a, b = p + s0 * d, p + s1 * d
+        if out and s0 == 0.0 and np.array_equal(out[-1][-1], a):
+            out[-1].append(b)
+        else:
+            out.append([a, b])
+    return [np.array(x) for x in out]

@@ -17,34 +17,47 @@ from __future__ import annotations
 
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.ticker import MaxNLocator
 from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
 from pipeline.mechanics.spatial.spec import SpatialCaseSpec
 from pipeline.report.figures import RC, ROBOT_COLOURS
-from pipeline.report.geometry3d import box_edges, cone_wire, equivalent_box
+from pipeline.report.geometry3d import box_edges, clip_polyline, cone_wire, equivalent_box
 
-#: the cones' slant length and the normals' length as fractions of the scene's size
-CONE_LENGTH = 0.12
-NORMAL_LENGTH = 0.16
-FIGSIZE_SCENE3D = (4.6, 4.2)
+#: the cones' slant length and the normals' length as fractions of the object's size (the
+#: largest of its box's half sides and its contact points' distances from the mass centre)
+CONE_LENGTH = 0.6
+NORMAL_LENGTH = 0.8
+FIGSIZE_SCENE3D = (8.0, 4.6)
+#: margin of the close-up's cube, a fraction of its half side
+CLOSE_UP_PAD = 0.1
+
+
+def _cube(points: np.ndarray, *, pad: float) -> tuple[np.ndarray, np.ndarray]:
+    """Corners (lo, hi) of the cube around ``points`` (K, 3), its half side enlarged by the
+    fraction ``pad``."""
+    p = np.asarray(points, float).reshape(-1, 3)
+    lo, hi = p.min(axis=0), p.max(axis=0)
+    c, half = (lo + hi) / 2, max(float(np.max(hi - lo)) / 2, 1e-9) * (1 + pad)
+    return c - half, c + half
 
 
 def set_equal_3d(ax, points: np.ndarray, *, pad: float = 0.05) -> None:
     """Limits of the 3-D ``ax`` to the cube around ``points`` (K, 3), one scale on every axis
     (equal aspect), with ``pad`` of the cube's side as margin."""
-    p = np.asarray(points, float).reshape(-1, 3)
-    lo, hi = p.min(axis=0), p.max(axis=0)
-    c, half = (lo + hi) / 2, max(float(np.max(hi - lo)) / 2, 1e-9) * (1 + pad)
-    ax.set_xlim(c[0] - half, c[0] + half)
-    ax.set_ylim(c[1] - half, c[1] + half)
-    ax.set_zlim(c[2] - half, c[2] + half)
+    lo, hi = _cube(points, pad=pad)
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_zlim(lo[2], hi[2])
     ax.set_box_aspect((1, 1, 1))
 
 
 def draw_scene3d(ax, spec: SpatialCaseSpec, joints: list[np.ndarray], *,
-                 title: str | None = None):
+                 close_up: bool = False, title: str | None = None):
     """Draw the case on the 3-D ``ax`` (see the module docstring); ``joints[i]`` (k_i, 3): the
-    world positions of robot i's base, joints and tip point, base first (m). Return ``ax``.
+    world positions of robot i's base, joints and tip point, base first (m). The limits hold
+    everything, or with ``close_up`` only the object, its contacts and cones (the arms are
+    clipped there). Return ``ax``.
 
     Raises:
         InputError: the object's inertia is not that of a body (no equivalent box).
@@ -53,51 +66,67 @@ def draw_scene3d(ax, spec: SpatialCaseSpec, joints: list[np.ndarray], *,
     if len(joints) != spec.m:
         raise ValueError(f"{len(joints)} joint polylines for {spec.m} robots")
     R, half = equivalent_box(spec.object_mass, spec.object_inertia)
-    pts = [np.asarray(j, float).reshape(-1, 3) for j in joints]
-    pts += [np.asarray([r.point for r in spec.robots], float)]
-    size = float(np.ptp(np.vstack(pts + [np.zeros((1, 3))]), axis=0).max()) or 1.0
+    arms = [np.asarray(j, float).reshape(-1, 3) for j in joints]
+    contacts = np.asarray([r.point for r in spec.robots], float)
+    size = max(float(half.max()), float(np.linalg.norm(contacts, axis=1).max())) or 0.1
     edges = box_edges(R, half)
     ax.add_collection3d(Line3DCollection(edges, colors="#555555", linewidths=0.9,
-                                         gid="object"))
+                                         gid="object", axlim_clip=close_up))
     ax.scatter([0], [0], [0], marker="+", color="#333333", s=30)
-    for i, (robot, q) in enumerate(zip(spec.robots, pts)):
+    near = [edges.reshape(-1, 3), contacts]
+    for robot in spec.robots:
+        n = np.asarray(robot.normal, float) / np.linalg.norm(robot.normal)
+        near.append(np.asarray(robot.point, float) + NORMAL_LENGTH * size * n)
+    box = _cube(np.vstack(near), pad=CLOSE_UP_PAD)
+    for i, (robot, q) in enumerate(zip(spec.robots, arms)):
         col = ROBOT_COLOURS[i % len(ROBOT_COLOURS)]
-        ax.plot(q[:, 0], q[:, 1], q[:, 2], color=col, lw=2.2, gid=f"arm-{i + 1}",
-                label=f"robot {i + 1} ({robot.urdf})")
+        parts = clip_polyline(q, *box) if close_up else [q]
+        for k, part in enumerate(parts):
+            ax.plot(part[:, 0], part[:, 1], part[:, 2], color=col, lw=2.2,
+                    gid=f"arm-{i + 1}", label=None if k else f"robot {i + 1} ({robot.urdf})")
         ax.scatter(q[1:-1, 0], q[1:-1, 1], q[1:-1, 2], s=9, facecolor="white", edgecolor=col,
-                   linewidths=0.8, depthshade=False)
+                   linewidths=0.8, depthshade=False, axlim_clip=close_up)
         ax.scatter(q[:1, 0], q[:1, 1], q[:1, 2], s=30, marker="s", color=col,
-                   edgecolor="black", linewidths=0.5, depthshade=False)
-        p, n = np.asarray(robot.point, float), np.asarray(robot.normal, float)
+                   edgecolor="black", linewidths=0.5, depthshade=False, axlim_clip=close_up)
+        p, n = contacts[i], np.asarray(robot.normal, float)
         n = n / np.linalg.norm(n)
         ax.scatter(*p, s=16, color=col, edgecolor="black", linewidths=0.5, depthshade=False,
                    gid=f"contact-{i + 1}")
         tip = p + NORMAL_LENGTH * size * n
-        ax.plot(*np.vstack([p, tip]).T, color="black", lw=0.9, gid=f"normal-{i + 1}")
-        ax.scatter(*tip, s=10, marker="^", color="black", depthshade=False)
+        ax.quiver(*p, *(tip - p), color="black", lw=0.9, arrow_length_ratio=0.2,
+                  gid=f"normal-{i + 1}")
         wire = cone_wire(p, n, mu=robot.mu, length=CONE_LENGTH * size, cone=robot.cone,
                          pyramid_k=robot.pyramid_k)
         ax.add_collection3d(Line3DCollection(
             [seg for line in wire for seg in zip(line[:-1], line[1:])], colors=col,
-            linewidths=0.6, alpha=0.9, gid=f"cone-{i + 1}"))
-        pts.append(np.vstack(wire + [tip[None]]))
-    pts.append(edges.reshape(-1, 3))
-    set_equal_3d(ax, np.vstack(pts))
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.set_zlabel("z (m)")
+            linewidths=0.7, gid=f"cone-{i + 1}"))
+        near += wire + [tip[None]]
+    set_equal_3d(ax, np.vstack(near + ([] if close_up else arms)),
+                 pad=CLOSE_UP_PAD if close_up else 0.05)
+    ax.set_xlabel("x (m)", labelpad=-4)
+    ax.set_ylabel("y (m)", labelpad=-4)
+    ax.set_zlabel("z (m)", labelpad=-4)
+    ax.tick_params(labelsize=6, pad=-2)
+    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+        axis.set_major_locator(MaxNLocator(5))
     ax.set_title(title if title is not None else f"{spec.name}: arms, object, friction cones",
                  fontsize=8.5)
     return ax
 
 
 def scene3d_figure(spec: SpatialCaseSpec, joints: list[np.ndarray], title: str) -> plt.Figure:
-    """The report's figure of :func:`draw_scene3d` with a legend of the robots (the caller
-    saves and closes it)."""
+    """The report's figure of :func:`draw_scene3d`: the whole scene (left) and a close-up of
+    the object and its contacts (right), with a legend of the robots (the caller saves and
+    closes it)."""
     with plt.rc_context(RC):
         fig = plt.figure(figsize=FIGSIZE_SCENE3D, layout="constrained")
-        ax = fig.add_subplot(projection="3d")
-        draw_scene3d(ax, spec, joints, title=title)
-        ax.view_init(elev=22, azim=-60)
-        fig.legend(loc="outside lower center", ncol=min(spec.m, 3), frameon=False)
+        fig.suptitle(title)
+        for k, close in enumerate((False, True)):
+            ax = fig.add_subplot(1, 2, k + 1, projection="3d")
+            draw_scene3d(ax, spec, joints, close_up=close,
+                         title="the object, contacts and cones" if close else "arms and object")
+            ax.view_init(elev=22, azim=-60)
+        handles, labels = ax.get_legend_handles_labels()
+        fig.legend(handles, labels, loc="outside lower center", ncol=min(spec.m, 4),
+                   frameon=False)
     return fig

@@ -22,6 +22,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
+from matplotlib.ticker import MaxNLocator
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
 from pipeline.report import figures as F
@@ -90,6 +91,8 @@ def draw_sphere_set(ax, directions: np.ndarray, radius: np.ndarray, *, kind: str
     ax.set_ylabel(f"{y} ({unit})", labelpad=-2)
     ax.set_zlabel(f"{z} ({unit})", labelpad=-2)
     ax.tick_params(labelsize=6, pad=0)
+    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+        axis.set_major_locator(MaxNLocator(4, symmetric=True))
     return ax
 
 
