@@ -2,14 +2,15 @@
 
 A view is a triangulated surface of boundary points sampled along unit vectors of a sphere:
 the convex hull of the unit vectors is a triangulation of the sphere (every vector a hull
-vertex), and mapping each vertex radially onto the boundary keeps it a closed surface of
+vertex; :func:`pipeline.report.geometry3d.sphere_faces`), and mapping each vertex radially onto the boundary keeps it a closed surface of
 the star-shaped set (:func:`surface_mesh`). The points are either the stored ``spatial``
 samples (Fibonacci-sphere directions in the raw coordinates, :func:`stored_mesh`) or, when
 the report has rebuilt the case, :data:`VIEW3D_POINTS` directions uniform in the scaled
 view (:func:`case_mesh`; a set that is long in alpha and thin in a_x gets its tips and
 sides sampled alike). Each axis is scaled by the mesh's largest |coordinate| along it
 (a_x, a_y in m/s^2 and alpha in rad/s^2 have different units), so the view shows the cube
-[-1, 1]^3; the scales are in the mesh. Faces are coloured by the region most of their
+[-1, 1]^3; the scales are in the mesh. (A spatial case's linear or angular set has three
+axes of one unit and gets one common scale, :func:`pipeline.report.spatial.section_mesh`.) Faces are coloured by the region most of their
 three vertices have.
 
 The page embeds the mesh as JSON (``<script type="application/json">``) and the renderer
