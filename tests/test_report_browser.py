@@ -106,3 +106,32 @@ def test_screenshot_shows_the_projected_ellipsoid(tmp_path):
     # shaded: lit and shadowed sides differ (a flat fill would be one colour)
     shades = img[blue][:, 2]
     assert shades.max() - shades.min() > 0.15
+
+
+def test_spatial_views_render_with_one_scale(tmp_path):
+    """A spatial case's linear and angular views (report.spatial.section_mesh): a sphere of
+    radius 2 m/s^2 and an ellipsoid of semi-axes (1, 2, 4) rad/s^2 with one common scale. The
+    sphere is the unit sphere in the view (a disc of PX_PER_UNIT pixels at any rotation); the
+    ellipsoid, scaled by its longest semi-axis, covers less than that disc."""
+    import pandas as pd
+
+    from pipeline.report.spatial import section_mesh
+
+    u = spatial(800)
+    lin = pd.DataFrame({"dx": u[:, 0], "dy": u[:, 1], "dz": u[:, 2], "radius": 2.0})
+    r = 1.0 / np.sqrt((u ** 2) @ (1.0 / np.array([1.0, 2.0, 4.0]) ** 2))
+    ang = pd.DataFrame({"dalpha_x": u[:, 0], "dalpha_y": u[:, 1], "dalpha": u[:, 2],
+                        "radius": r})
+    views = [View3D("lin", section_mesh(lin, "linear"), "linear"),
+             View3D("ang", section_mesh(ang, "angular"), "angular")]
+    page = tmp_path / "views.html"
+    page.write_text(render_html(views, tmp_path, "views"))
+    res = _run(["--enable-logging=stderr", "--v=0", "--dump-dom", page.as_uri()])
+    assert res.returncode == 0, res.stderr[-2000:]
+    html_tag = re.search(r"<html[^>]*>", res.stdout).group(0)
+    assert "data-js-errors" not in html_tag and _console_errors(res.stderr) == []
+    sphere, ellipsoid = [int(v) for v in
+                         re.findall(r'<canvas[^>]*data-drawn-pixels="(\d+)"', res.stdout)]
+    disc = np.pi * PX_PER_UNIT ** 2
+    assert 0.85 * disc < sphere < 1.3 * disc
+    assert 0 < ellipsoid < 0.8 * sphere

@@ -257,6 +257,15 @@ def _case_figures_section(ds: LoadedDataset, base_mask: pd.Series, fig_dir: Path
                   + ("" if origin == "config" else
                      f" (The config lists no figures; one figure per system, friction "
                      f"and policy, at most {MAX_AUTO_CASE_FIGURES}.)"))]
+    if (base["space"] == "spatial").any():
+        blocks.append(Paragraph(
+            "A spatial case (docs/method.md section 11) has instead: its (a_x, a_y) section "
+            "at a_z = 0, alpha = 0 (from the stored `planar` samples, refined like a planar "
+            "case's when the case is rebuilt), its linear set (alpha = 0) and angular set "
+            "(a = 0) in 3-D as the surfaces through the stored `linear` and `angular` sphere "
+            "samples (a static figure and two rotatable views, one scale on the three axes "
+            "of each), and the scene of arms, object, contacts and cones, drawn from the case "
+            "rebuilt from its stored JSON -- or a note saying why it could not be rebuilt."))
     for spec in specs:
         fid = str(spec.get("id", "figure"))
         tick(fid)
@@ -410,7 +419,11 @@ def _tables_section(ds: LoadedDataset, ct: pd.DataFrame, rt: pd.DataFrame,
     return [Heading(2, "Cases"),
             Paragraph("One row per case. alpha_min/alpha_max: the set reaches alpha = "
                       "-alpha_min and +alpha_max (rad/s^2); r_min/r_max: smallest and largest "
-                      "radius of the alpha = 0 section (m/s^2); isotropy = r_min / r_max."),
+                      "radius of the alpha = 0 section (m/s^2); isotropy = r_min / r_max."
+                      + (" Spatial cases: alpha_min/alpha_max along -+alpha_z; r_min/r_max "
+                         "over the (a_x, a_y) section; volume_linear and volume_angular of "
+                         "the linear and angular sets; volume is empty."
+                         if (ds.cases["space"] == "spatial").any() else "")),
             Table(cases, "Cases", files["cases"]),
             Heading(2, "Region pieces"),
             Paragraph("One row per piece: a maximal arc of force direction with one region "
