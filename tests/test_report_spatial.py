@@ -16,6 +16,7 @@ from pipeline.mechanics.directions import spatial as fibonacci
 from pipeline.mechanics.spatial.spec import SpatialCaseSpec, SpatialRobotSpec
 from pipeline.report import figures as F
 from pipeline.report import geometry3d as G3
+from pipeline.report import tables as T
 from pipeline.report.curves import Curves
 from pipeline.report.load import LoadedDataset
 from pipeline.report.scene3d import draw_scene3d
@@ -361,3 +362,31 @@ def test_spatial_sweep_figure_plots_the_spatial_columns(tmp_path):
         (line,) = [ln for ln in ax.lines if str(ln.get_gid()).startswith(f"sweep-{col}-")]
         np.testing.assert_allclose(line.get_ydata(), ds.cases[col])
     plt.close(fig)
+
+
+def test_tables_add_the_spatial_volumes_and_their_ratios(tmp_path):
+    ds = spatial_dataset(tmp_path)
+    ref = ds.cases.iloc[[0]].assign(case_id="sp-ref", policy="optimal_force",
+                                    volume_linear=2.0, volume_angular=8.0, area=3.0)
+    ds.cases = pd.concat([ds.cases.iloc[[0]], ref], ignore_index=True)
+    ct = T.cases_table(ds)
+    assert {"space", "volume_linear", "volume_angular", "hold_torque"} <= set(ct.columns)
+    pt = T.comparison_table(ds)
+    row = pt[pt["policy"] == "optimal_wrench"].iloc[0]
+    c0 = ds.cases.iloc[0]
+    assert row["volume_linear_ratio_to_optimal_force"] == pytest.approx(c0["volume_linear"] / 2)
+    assert row["volume_angular_ratio_to_optimal_force"] == pytest.approx(c0["volume_angular"] / 8)
+    assert row["area_ratio_to_optimal_force"] == pytest.approx(c0["area"] / 3)
+    assert np.isnan(row["volume"])
+
+
+def test_sweep_section_of_a_spatial_system_plots_its_columns(tmp_path):
+    from pipeline.report import _sweep_section
+
+    blocks = _sweep_section(spatial_dataset(tmp_path), tmp_path)
+    (fig,) = [b for b in blocks if b.caption.startswith("two-arms (spatial)")]
+    assert fig.png.exists()
+    for words in ("volume of the linear set (m^3/s^6)", "volume of the angular set (rad^3/s^6)",
+                  "hold torque", "against robots.0.q_deg.3"):
+        assert words in fig.caption
+    assert "No volume" not in fig.caption

@@ -370,6 +370,9 @@ SWEEP_LABELS = {
     "volume_angular": "volume of the angular set (rad$^3$/s$^6$)",
     "hold_torque": "hold torque (share of the budget)",
 }
+#: the title's word for each quantity
+SWEEP_TITLES = {"area": "area", "volume": "volume", "volume_linear": "linear volume",
+                "volume_angular": "angular volume", "hold_torque": "hold torque"}
 #: what a spatial system's sweep figure plots (docs/method.md section 11), when present
 SPATIAL_SWEEP = ("area", "volume_linear", "volume_angular", "hold_torque")
 
@@ -425,7 +428,7 @@ def sweep_figure(df: pd.DataFrame, axis: str, *, system: str, fixed: list[str],
             a.set_xlabel(axis_label(axis))
             a.grid(alpha=0.3, lw=0.4)
             a.set_ylim(bottom=0)
-        what = " and ".join(", ".join(c.replace("_", " ") for c in columns).rsplit(", ", 1))
+        what = " and ".join(", ".join(SWEEP_TITLES[c] for c in columns).rsplit(", ", 1))
         fig.suptitle(f"{system}: {what} against {axis}"
                      + (f"\nheld fixed: {', '.join(fixed)}" if fixed else ""))
         # one column per friction pair (the legend fills columns first)
