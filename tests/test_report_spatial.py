@@ -155,6 +155,19 @@ def test_equivalent_box_refuses_impossible_moments():
         G3.equivalent_box(1.0, np.diag([1.0, 1.0, -0.1]))
 
 
+def test_object_box_keeps_the_proportions_and_reaches_the_farthest_contact():
+    m, I0 = 1.2, np.diag([0.012, 0.009, 0.015])
+    R0, h0 = G3.equivalent_box(m, I0)
+    pts = np.array([[-0.15, 0.0, 0.0], [0.15, 0.02, 0.03], [0.0, 0.05, 0.0]])
+    R, h = G3.object_box(m, I0, pts)
+    np.testing.assert_allclose(R, R0)
+    np.testing.assert_allclose(h / h0, h[0] / h0[0])             # same proportions
+    local = np.abs(pts @ R) / h                                  # in box units: |x_k| / h_k
+    assert local.max() == pytest.approx(1.0)                     # the farthest on a face
+    assert np.all(local <= 1 + 1e-12)                            # every one inside or on it
+    np.testing.assert_allclose(G3.object_box(m, I0, np.zeros((2, 3)))[1], h0)
+
+
 def test_box_edges_are_twelve_edges_of_the_right_lengths():
     R = np.linalg.qr(np.random.default_rng(1).normal(size=(3, 3)))[0]
     h = np.array([0.3, 0.2, 0.1])

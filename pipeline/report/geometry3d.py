@@ -139,6 +139,23 @@ def equivalent_box(mass: float, inertia) -> tuple[np.ndarray, np.ndarray]:
     return R, 0.5 * np.sqrt(np.clip(sq, 0.0, None))
 
 
+def object_box(mass: float, inertia, points) -> tuple[np.ndarray, np.ndarray]:
+    """The box drawn for the object: the axes R and the proportions of
+    :func:`equivalent_box`, its half sides h scaled by s so that every contact point
+    (``points`` (m, 3), m from the mass centre) lies inside or on it and the farthest on its
+    surface: s = max_i max_k |(R^T p_i)_k| / h_k over the sides h_k > 0 (s = 1 when every
+    point is the mass centre). Returns (R (3, 3), s h (3,)).
+
+    Raises:
+        InputError: as :func:`equivalent_box`.
+    """
+    R, half = equivalent_box(mass, inertia)
+    local = np.abs(np.asarray(points, float).reshape(-1, 3) @ R)
+    pos = half > 1e-12 * max(float(half.max()), 1e-300)
+    s = float(np.max(local[:, pos] / half[pos])) if pos.any() else 0.0
+    return R, half * (s if s > 0 else 1.0)
+
+
 def box_edges(R: np.ndarray, half: np.ndarray, centre=(0.0, 0.0, 0.0)) -> np.ndarray:
     """The 12 edges (12, 2, 3) of the box centre + R diag(half) [-1, 1]^3."""
     c = np.asarray(centre, float)

@@ -5,7 +5,8 @@ contact points, their inward normals and friction cones.
 at the origin (m): each arm as the polyline through the world positions of its joints, base
 to tip point, from Pinocchio's forward kinematics (the case's
 :meth:`~pipeline.mechanics.spatial.case.SpatialCase.scene`; here given as arrays), the object
-as the uniform box of its mass and inertia (:func:`pipeline.report.geometry3d.equivalent_box`),
+as a box with the axes and proportions of the uniform box of its mass and inertia, just large
+enough to reach the farthest contact point (:func:`pipeline.report.geometry3d.object_box`),
 each contact point, its inward normal as an arrow and its friction cone as a wireframe
 (:func:`pipeline.report.geometry3d.cone_wire`: circular, or the pyramid's edges), opening
 from the contact point along the normal. Equal scale on the three axes.
@@ -22,12 +23,13 @@ from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
 from pipeline.mechanics.spatial.spec import SpatialCaseSpec
 from pipeline.report.figures import RC, ROBOT_COLOURS
-from pipeline.report.geometry3d import box_edges, clip_polyline, cone_wire, equivalent_box
+from pipeline.report.geometry3d import box_edges, clip_polyline, cone_wire, object_box
 
 #: the cones' slant length and the normals' length as fractions of the object's size (the
-#: largest of its box's half sides and its contact points' distances from the mass centre)
-CONE_LENGTH = 0.6
-NORMAL_LENGTH = 0.8
+#: farthest contact point's distance from the mass centre; the box's largest half side if
+#: every contact is at the mass centre)
+CONE_LENGTH = 0.45
+NORMAL_LENGTH = 0.55
 FIGSIZE_SCENE3D = (8.0, 4.6)
 #: margin of the close-up's cube, a fraction of its half side
 CLOSE_UP_PAD = 0.1
@@ -65,10 +67,10 @@ def draw_scene3d(ax, spec: SpatialCaseSpec, joints: list[np.ndarray], *,
     """
     if len(joints) != spec.m:
         raise ValueError(f"{len(joints)} joint polylines for {spec.m} robots")
-    R, half = equivalent_box(spec.object_mass, spec.object_inertia)
     arms = [np.asarray(j, float).reshape(-1, 3) for j in joints]
     contacts = np.asarray([r.point for r in spec.robots], float)
-    size = max(float(half.max()), float(np.linalg.norm(contacts, axis=1).max())) or 0.1
+    R, half = object_box(spec.object_mass, spec.object_inertia, contacts)
+    size = float(np.linalg.norm(contacts, axis=1).max()) or float(half.max()) or 0.1
     edges = box_edges(R, half)
     ax.add_collection3d(Line3DCollection(edges, colors="#555555", linewidths=0.9,
                                          gid="object", axlim_clip=close_up))

@@ -205,7 +205,8 @@ def _scene_blocks(row, fid: str, fig_dir: Path, *, curves: Curves, notes: list[s
     return [Figure(paths["png"], (
         f"{fid}, the scene: the arms (links through the joint positions of Pinocchio's "
         "forward kinematics at the stored postures, base square, tip on the contact point), "
-        "the object as the uniform box of its mass and inertia, the contact points with their "
+        "the object as a box with the axes and proportions of the uniform box of its mass and "
+        "inertia, just reaching the farthest contact point, the contact points with their "
         "inward normals (black arrows) and friction cones (wireframes: circular, or the "
         "pyramid's edges; half-angle atan(mu)); lengths in m, one scale on every axis."),
         {"pdf": paths["pdf"]})]
