@@ -3,7 +3,7 @@ figures (pipeline.report.geometry3d) checked against closed forms and invariants
 from __future__ import annotations
 
 import math
-from types import SimpleNamespace
+import re
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -11,16 +11,20 @@ import pandas as pd
 import pytest
 
 import pipeline
+from pipeline.config import load_sweep
 from pipeline.errors import InputError
 from pipeline.mechanics.directions import spatial as fibonacci
 from pipeline.mechanics.spatial.spec import SpatialCaseSpec, SpatialRobotSpec
+from pipeline.report import build_report
 from pipeline.report import figures as F
 from pipeline.report import geometry3d as G3
 from pipeline.report import tables as T
 from pipeline.report.curves import Curves
-from pipeline.report.load import LoadedDataset
+from pipeline.report.document import Paragraph
+from pipeline.report.load import LoadedDataset, load_dataset
 from pipeline.report.scene3d import draw_scene3d
 from pipeline.report.spatial import spatial_case_blocks, spatial_case_figure
+from pipeline.sweep.runner import run_sweep
 
 # ------------------------------------------------------------------- sphere surfaces
 
@@ -355,17 +359,6 @@ def test_scene3d_close_up_clips_the_arms_to_its_limits():
     plt.close(fig)
 
 
-def test_rebuilt_case_with_another_urdf_is_not_drawn(tmp_path, monkeypatch):
-    """A rebuilt case whose URDF now hashes differently is refused, the note naming it."""
-    ds = spatial_dataset(tmp_path)
-    changed = SimpleNamespace(spec=SimpleNamespace(to_dict=lambda: {
-        "robots": [{"urdf": "missing.urdf", "urdf_sha256": "f" * 64}]}))
-    monkeypatch.setattr(pipeline, "case_from_dict", lambda d: changed)
-    curves = Curves(ds)
-    assert curves.case("sp-0") is None
-    assert "missing.urdf" in curves.note("sp-0") and "ffffffffffff" in curves.note("sp-0")
-
-
 def test_spatial_sweep_figure_plots_the_spatial_columns(tmp_path):
     ds = spatial_dataset(tmp_path)
     fig = F.sweep_figure(ds.cases, "robots.0.q_deg.3", system="two-arms", fixed=[],
@@ -403,3 +396,93 @@ def test_sweep_section_of_a_spatial_system_plots_its_columns(tmp_path):
                   "hold torque", "against robots.0.q_deg.3"):
         assert words in fig.caption
     assert "No volume" not in fig.caption
+
+
+# ------------------------------------------------------ a real spatial sweep, reported
+
+SPATIAL_CONFIG = """\
+name: spatial-report
+samples: {planar: 32, spatial: 42}
+sweep:
+  robots.0.q_deg.3: [-130, -115]
+systems:
+  two-pandas:
+    space: spatial
+    gravity: [0, 0, -9.81]
+    object: {mass: 1.2, inertia: [0.012, 0.009, 0.015]}
+    policy: optimal_wrench
+    robots:
+      - urdf: panda
+        tip: panda_link8
+        tip_offset: [0, 0, 0.1]
+        q_deg: [0, -20, 0, -130, 0, 110, 45]
+        contact: {point: [-0.15, 0, 0], normal: [1, 0, 0], mu: 0.5}
+      - urdf: panda
+        tip: panda_link8
+        tip_offset: [0, 0, 0.1]
+        base_rpy_deg: [0, 0, 180]
+        q_deg: [0, -20, 0, -130, 0, 110, 45]
+        contact: {point: [0.15, 0, 0], normal: [-1, 0, 0], mu: 0.5, cone: {pyramid: 4}}
+"""
+
+
+@pytest.fixture(scope="module")
+def spatial_sweep(tmp_path_factory):
+    root = tmp_path_factory.mktemp("spatial-sweep")
+    (root / "spatial.yaml").write_text(SPATIAL_CONFIG)
+    run_sweep(load_sweep(root / "spatial.yaml"), out_dir=root / "data", workers=1,
+              progress=False)
+    return root / "data", build_report(root / "data", root / "report", progress=False)
+
+
+def test_report_of_a_spatial_sweep_draws_sets_scene_and_sweep(spatial_sweep):
+    data, report = spatial_sweep
+    md = (report / "index.md").read_text()
+    cases = pd.read_parquet(data / "cases.parquet")
+    assert len(cases) == 2 and set(cases["status"]) == {"ok"} and set(cases["space"]) == {"spatial"}
+    figs = {p.name for p in (report / "figures").glob("*.png")}
+    assert {"case-1.png", "case-1-scene.png", "sweep-two-pandas-robots-0-q-deg-3.png",
+            "overlay-two-pandas-0-5-0-5.png"} <= figs
+    assert "Case 1, the linear set in 3-D" in md
+    # two contacts on the x axis exert no moment about it: the angular set is flat (method 11),
+    # every stored angular radius is 0, and the report says so instead of drawing a surface
+    b = pd.read_parquet(data / "boundary.parquet")
+    assert np.all(b.loc[b["kind"] == "angular", "radius"] == 0)
+    assert "the angular set has radius 0 along every stored direction" in md
+    assert "Case 1, the angular set in 3-D" not in md
+    assert "two-pandas (spatial): from left" in md and "the hold torque" in md
+    html = (report / "index.html").read_text()
+    assert len(re.findall(r'<canvas class="view3d"[^>]*data-mesh="mesh-', html)) == 1
+    ct = pd.read_csv(report / "tables" / "cases.csv")
+    np.testing.assert_allclose(ct["volume_linear"], cases["volume_linear"])
+    assert ct["volume"].isna().all()
+
+
+def test_drawn_cones_follow_the_mechanics_cone_edges(spatial_sweep):
+    """The report's cone rays (geometry3d, written from docs/method.md section 11) and the
+    mechanics' pyramid edges (SpatialCase.scene) are two codings of one convention."""
+    data, _ = spatial_sweep
+    ds = load_dataset(data)
+    case = pipeline.case_from_dict(ds.cases["spec"].iloc[0])
+    scene = case.scene()
+    for i, robot in enumerate(case.spec.robots):
+        np.testing.assert_allclose(scene.joints[i][-1], robot.point, atol=1e-9)
+        if robot.cone == "pyramid":
+            e = scene.edges[i] / np.linalg.norm(scene.edges[i], axis=1)[:, None]
+            np.testing.assert_allclose(e, G3.cone_rays(robot.normal, mu=robot.mu,
+                                                       k=robot.pyramid_k), atol=1e-12)
+
+
+def test_a_changed_urdf_is_named_instead_of_drawn(spatial_sweep, tmp_path):
+    data, _ = spatial_sweep
+    ds = load_dataset(data)
+    spec = dict(ds.cases["spec"].iloc[0])
+    spec["robots"] = [dict(r) for r in spec["robots"]]
+    spec["robots"][0]["urdf_sha256"] = "f" * 64
+    ds.cases.at[ds.cases.index[0], "spec"] = spec
+    notes: list[str] = []
+    blocks = spatial_case_blocks(ds, ds.cases.iloc[0], "Case X", tmp_path, curves=Curves(ds),
+                                 notes=notes, stem="x")
+    (para,) = [b for b in blocks if isinstance(b, Paragraph) and "the scene" in b.text]
+    assert "not drawn" in para.text and "changed since this case was written" in para.text
+    assert not (tmp_path / "x-scene.png").exists()

@@ -20,6 +20,7 @@ import pandas as pd
 import pipeline
 from pipeline.report.load import LoadedDataset
 from pipeline.report.refine import refine_curve
+from pipeline.storage.schema import DIRECTION_COLUMNS as SPATIAL_DIRECTIONS
 
 #: largest distance of a drawn boundary from the true curve, as a fraction of the panel's
 #: axis span (at 200 dpi a 3.3 in panel is 660 px: 0.03 px)
@@ -31,8 +32,7 @@ REPRODUCE_RTOL = 1e-9
 #: the direction components (dx, dy, dalpha) spanning each section plane
 PLANE_AXES = {"planar": (0, 1), "ax_alpha": (0, 2), "ay_alpha": (1, 2)}
 #: the boundary table's direction columns of a case, by its space
-DIRECTION_COLUMNS = {"planar": ["dx", "dy", "dalpha"],
-                     "spatial": ["dx", "dy", "dz", "dalpha_x", "dalpha_y", "dalpha"]}
+DIRECTION_COLUMNS = {"planar": ["dx", "dy", "dalpha"], "spatial": list(SPATIAL_DIRECTIONS)}
 #: the stored kinds a rebuilt case must reproduce, by its space
 STORED_KINDS = {"planar": ("planar", "spatial", "ax_alpha", "ay_alpha"),
                 "spatial": ("planar", "linear", "angular")}
@@ -83,11 +83,6 @@ class Curves:
             self._notes[case_id] = f"the case could not be rebuilt ({type(exc).__name__}: {exc})"
             return None
         space = str(row["space"])
-        if space == "spatial":
-            moved = _urdf_changes(row["spec"], case.spec.to_dict())
-            if moved:
-                self._notes[case_id] = moved
-                return None
         stored = [self.ds.boundary_of(case_id, k) for k in STORED_KINDS[space]]
         b = pd.concat([s for s in stored if len(s)]) if any(len(s) for s in stored) else None
         if b is not None:
@@ -125,14 +120,3 @@ class Curves:
             x, y = r * np.cos(t), r * np.sin(t)
         return np.append(x, x[0]), np.append(y, y[0])
 
-
-def _urdf_changes(stored: dict, rebuilt: dict) -> str:
-    """Why a rebuilt spatial case is not the stored one: the robots whose URDF file now has
-    another sha256 than the stored ``urdf_sha256`` ('' if none)."""
-    out = []
-    for i, (a, b) in enumerate(zip(stored.get("robots") or [], rebuilt.get("robots") or [])):
-        if a.get("urdf_sha256") != b.get("urdf_sha256"):
-            out.append(f"robot {i + 1}: the URDF {a.get('urdf')!r} now has sha256 "
-                       f"{str(b.get('urdf_sha256'))[:12]}..., the dataset's "
-                       f"{str(a.get('urdf_sha256'))[:12]}...")
-    return "; ".join(out)

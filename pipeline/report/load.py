@@ -25,6 +25,7 @@ from pipeline.storage.schema import (
     META_LIBRARY_VERSIONS,
     META_SCHEMA_VERSION,
     META_VERSION,
+    SUMMARY_KEYS,
 )
 
 #: axes that get their own treatment (friction pairs, policies) rather than sweep line plots
@@ -34,9 +35,6 @@ SPECIAL_AXES = ("mu", "policy")
 OPTION_AXES = ("class_b_squeeze", "class_b_pusher", "torque_norm")
 #: the value of each option axis when the config does not set it
 OPTION_DEFAULTS = {k: BUILTIN_DEFAULTS[k] for k in OPTION_AXES}
-#: the volumes of a spatial case's linear and angular sets (docs/method.md section 11)
-SPATIAL_VOLUMES = ("volume_linear", "volume_linear_error", "volume_angular",
-                   "volume_angular_error")
 
 
 @dataclass
@@ -223,11 +221,8 @@ def load_dataset(data_dir) -> LoadedDataset:
     mus = [_mu_tuple(v) for v in cases["mu"]]
     cases["mu_pair"] = mus
     cases["friction"] = [friction_label(m) for m in mus]
-    if "space" not in cases.columns:       # TODO(spatial-data): schema 3 has the column
-        cases["space"] = "planar"
-    for c in ("area", "volume", "alpha_max", "alpha_min", "r_min", "r_max", "area_error",
-              "hold_torque", *SPATIAL_VOLUMES):
-        cases[c] = pd.to_numeric(cases[c], errors="coerce") if c in cases.columns else np.nan
+    for c in SUMMARY_KEYS:
+        cases[c] = pd.to_numeric(cases[c], errors="coerce")
     cases["message"] = cases["message"].fillna("").astype(str)
     regions = stored.regions.copy()
     regions["case_id"] = regions["case_id"].astype(str)

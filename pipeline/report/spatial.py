@@ -92,8 +92,14 @@ def draw_sphere_set(ax, directions: np.ndarray, radius: np.ndarray, *, kind: str
     ax.set_zlabel(f"{z} ({unit})", labelpad=-2)
     ax.tick_params(labelsize=6, pad=0)
     for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
-        axis.set_major_locator(MaxNLocator(4, symmetric=True))
+        axis.set_major_locator(MaxNLocator(5))
     return ax
+
+
+def _has_interior(b: pd.DataFrame) -> bool:
+    """Whether sphere rows ``b`` (at least 4) have some radius > 0 (else the sampled set is
+    the origin alone: nothing to triangulate)."""
+    return len(b) >= 4 and bool(np.any(b["radius"].to_numpy(float) > 0))
 
 
 def spatial_case_figure(ds: LoadedDataset, case_id: str, title: str, *,
@@ -124,9 +130,14 @@ def spatial_case_figure(ds: LoadedDataset, case_id: str, title: str, *,
                                           ("angular", "angular set ($a = 0$)"))):
             ax = fig.add_subplot(1, 3, k + 2, projection="3d")
             b = ds.boundary_of(case_id, kind)
-            if len(b) >= 4:
+            if _has_interior(b):
                 draw_sphere_set(ax, *sphere_samples(b, kind), kind=kind)
                 ax.view_init(elev=20, azim=-60)
+            else:
+                ax.set_axis_off()
+                ax.text2D(0.5, 0.5, "radius 0 along every\nstored direction\n(no interior)"
+                          if len(b) else "no samples", transform=ax.transAxes, ha="center",
+                          va="center", fontsize=8.5, color="#555555", gid=f"empty-{kind}")
             ax.set_title(what, fontsize=8.5)
     return fig
 
@@ -172,8 +183,17 @@ def spatial_case_blocks(ds: LoadedDataset, row, fid: str, fig_dir: Path, *, curv
         "Middle and right: the linear set (alpha = 0) and the angular set (a = 0), the "
         "surfaces through the stored first-exit points on their Fibonacci-sphere directions "
         "(one scale on the three axes)." + how), {"pdf": paths["pdf"]}))
+    flat = [k for k in ("linear", "angular")
+            if len(ds.boundary_of(cid, k)) and not _has_interior(ds.boundary_of(cid, k))]
+    if flat:
+        out.append(Paragraph(
+            f"**{fid}**: the {' and the '.join(flat)} set{'s have' if len(flat) > 1 else ' has'} "
+            "radius 0 along every stored direction: no interior, so no surface to show (for "
+            "example, two point contacts exert no moment about the line through them, and under "
+            "wrench balance the set is then flat; docs/method.md section 11)."))
     for kind in ("linear", "angular"):
-        mesh = section_mesh(ds.boundary_of(cid, kind), kind)
+        b = ds.boundary_of(cid, kind)
+        mesh = section_mesh(b, kind) if _has_interior(b) else None
         if mesh is None:
             continue
         s = mesh["scale"][0]
@@ -196,7 +216,7 @@ def _scene_blocks(row, fid: str, fig_dir: Path, *, curves: Curves, notes: list[s
         return [Paragraph(f"**{fid}**, the scene: not drawn, since {why}.")]
     try:
         scene = case.scene()
-        fig = scene3d_figure(case.spec, [arm.joints for arm in scene.robots],
+        fig = scene3d_figure(case.spec, list(scene.joints),
                              f"{fid}: the scene, mu = {row['friction']}")
         paths = F.save(fig, fig_dir, stem)
     except Exception as exc:  # noqa: BLE001 - a figure must never break the report
