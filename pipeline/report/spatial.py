@@ -22,6 +22,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
+from matplotlib.colors import to_rgb
 from matplotlib.ticker import MaxNLocator
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
@@ -80,7 +81,7 @@ def draw_sphere_set(ax, directions: np.ndarray, radius: np.ndarray, *, kind: str
     size = np.linalg.norm(nrm, axis=1)
     shade = np.where(size > 0, nrm @ (LIGHT / np.linalg.norm(LIGHT)) / np.where(size > 0, size, 1),
                      0.0)
-    base = np.array(plt.matplotlib.colors.to_rgb(colour))
+    base = np.array(to_rgb(colour))
     rgb = np.clip(base[None] * (0.55 + 0.45 * shade[:, None]), 0, 1)
     ax.add_collection3d(Poly3DCollection(tri, facecolors=rgb, edgecolors=rgb * 0.85,
                                          linewidths=0.15, alpha=0.95, gid=f"set-{kind}"))
@@ -224,7 +225,8 @@ def _scene_blocks(row, fid: str, fig_dir: Path, *, curves: Curves, notes: list[s
         return [Paragraph(f"**{fid}**, the scene: could not be drawn ({exc}).")]
     return [Figure(paths["png"], (
         f"{fid}, the scene: the arms (links through the joint positions of Pinocchio's "
-        "forward kinematics at the stored postures, base square, tip on the contact point), "
+        "forward kinematics at the stored postures, the first joint a square, the tip point on "
+        "the contact point), "
         "the object as a box with the axes and proportions of the uniform box of its mass and "
         "inertia, just reaching the farthest contact point, the contact points with their "
         "inward normals (black arrows) and friction cones (wireframes: circular, or the "
