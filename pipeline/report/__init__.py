@@ -203,7 +203,7 @@ def _intro_section(ds: LoadedDataset) -> list[Block]:
                 "alpha_y, alpha_z); area of the (a_x, a_y) section at a_z = 0, alpha = 0 in "
                 "m^2/s^4, volume of the linear set (alpha = 0) in m^3/s^6 and of the angular "
                 "set (a = 0) in rad^3/s^6; no volume of the whole 6-D set (it mixes units).")]
-                if (ds.cases["space"] == "spatial").any() else [])
+                if ds.has_spatial else [])
 
 
 def _failed_section(ds: LoadedDataset) -> list[Block]:
@@ -423,7 +423,7 @@ def _tables_section(ds: LoadedDataset, ct: pd.DataFrame, rt: pd.DataFrame,
                       + (" Spatial cases: alpha_min/alpha_max along -+alpha_z; r_min/r_max "
                          "over the (a_x, a_y) section; volume_linear and volume_angular of "
                          "the linear and angular sets; volume is empty."
-                         if (ds.cases["space"] == "spatial").any() else "")),
+                         if ds.has_spatial else "")),
             Table(cases, "Cases", files["cases"]),
             Heading(2, "Region pieces"),
             Paragraph("One row per piece: a maximal arc of force direction with one region "

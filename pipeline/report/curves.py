@@ -119,4 +119,3 @@ class Curves:
                                 key_fn=key_fn)
             x, y = r * np.cos(t), r * np.sin(t)
         return np.append(x, x[0]), np.append(y, y[0])
-

@@ -58,6 +58,11 @@ class LoadedDataset:
         return str(self.manifest.get("name") or self.path.name)
 
     @property
+    def has_spatial(self) -> bool:
+        """Whether any case is spatial (docs/method.md section 11)."""
+        return bool((self.cases["space"] == "spatial").any())
+
+    @property
     def ok_cases(self) -> pd.DataFrame:
         return self.cases[self.cases["status"] == "ok"]
 

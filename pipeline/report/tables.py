@@ -28,9 +28,6 @@ UNITS = {
 SPATIAL_COLUMNS = ("volume_linear", "volume_angular")
 
 
-def _has_spatial(ds: LoadedDataset) -> bool:
-    return bool((ds.cases["space"] == "spatial").any())
-
 
 def _axis_cols(ds: LoadedDataset) -> list[str]:
     """Other sweep axes that vary somewhere (shown as columns)."""
@@ -55,9 +52,9 @@ def cases_table(ds: LoadedDataset) -> pd.DataFrame:
     for a in _axis_cols(ds):
         df[a] = c[a].map(_axis_value)
     df["status"] = c["status"]
-    if _has_spatial(ds):
+    if ds.has_spatial:
         df["space"] = c["space"]
-    for k in ("area", "volume") + (SPATIAL_COLUMNS + ("hold_torque",) if _has_spatial(ds)
+    for k in ("area", "volume") + (SPATIAL_COLUMNS + ("hold_torque",) if ds.has_spatial
                                    else ()) + ("alpha_min", "alpha_max", "r_min", "r_max"):
         df[k] = c[k]
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -101,7 +98,7 @@ def comparison_table(ds: LoadedDataset) -> pd.DataFrame:
         key = key if isinstance(key, tuple) else (key,)
         ref = g[(g["policy"] == "optimal_force") & (g["status"] == "ok")]
         ra = float(ref["area"].iloc[0]) if len(ref) else np.nan
-        vols = ("volume",) + (SPATIAL_COLUMNS if _has_spatial(ds) else ())
+        vols = ("volume",) + (SPATIAL_COLUMNS if ds.has_spatial else ())
         rv = {k: float(ref[k].iloc[0]) if len(ref) and pd.notna(ref[k].iloc[0]) else np.nan
               for k in vols}
         for p in policy_order(g["policy"]):
