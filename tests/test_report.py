@@ -169,7 +169,7 @@ def _boundary(d, r, *, region, klass):
 
 def _case_row(cid, index, policy, mu, mass, *, status, message, **summary):
     """A cases row of storage's schema (summary numbers null unless given)."""
-    row = dict(case_id=cid, case_index=index, batch=0, system="demo", policy=policy,
+    row = dict(case_id=cid, case_index=index, batch=0, system="demo", policy=policy, space="planar",
                balance="wrench" if policy == "optimal_wrench" else "force", torque_norm="l2",
                class_b_pusher="best", class_b_squeeze="contact_line", mu=mu, n_robots=2,
                status=status, message=message,
