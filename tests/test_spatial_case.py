@@ -9,6 +9,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import spatial_systems as ss
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from pipeline.mechanics.directions import spatial as fibonacci
 from pipeline.mechanics.spatial.case import SpatialCase, build_case
@@ -196,11 +198,14 @@ def test_scene_and_dispatch():
     case = build_case(spec)
     assert isinstance(case, SpatialCase)
     sc = case.scene()
-    assert np.allclose(sc.tips, [r.point for r in spec.robots], atol=1e-12)
-    assert [j.shape for j in sc.joints] == [(4, 3), (5, 3), (4, 3)]
-    assert sc.cones == ("circular",) * 3 and all(e.shape == (24, 3) for e in sc.edges)
-    half = np.degrees(np.arccos(sc.edges[0] @ sc.normals[0]))
-    assert np.allclose(half, np.degrees(np.arctan(0.5)))
+    assert np.allclose([rb.joints[-1] for rb in sc.robots], [r.point for r in spec.robots], atol=1e-12)
+    assert [rb.joints.shape for rb in sc.robots] == [(5, 3), (6, 3), (5, 3)]
+    # the URDFs put joint 1 at 0.05 m above the base origin (the base is not rotated here)
+    assert np.allclose(sc.robots[0].joints[1] - sc.robots[0].joints[0], [0, 0, 0.05])
+    assert [rb.cone for rb in sc.robots] == ["circular"] * 3
+    rb = sc.robots[0]
+    assert rb.edges.shape == (24, 3)
+    assert np.allclose(np.arccos(rb.edges @ rb.normal), np.arctan(0.5))
 
 
 def test_to_dict_carries_no_urdf_text():
@@ -211,3 +216,20 @@ def test_to_dict_carries_no_urdf_text():
     assert d["robots"][0]["contact"]["cone"] == "circular"
     pyr = replace(spec.robots[0], cone="pyramid", pyramid_k=5)
     assert pyr.to_dict()["contact"]["cone"] == {"pyramid": 5}
+
+
+@settings(max_examples=6, deadline=None)
+@given(g=st.lists(st.floats(-12.0, 12.0), min_size=3, max_size=3),
+       twist=st.lists(st.floats(-0.6, 0.6), min_size=6, max_size=6),
+       seed=st.integers(0, 2 ** 16))
+def test_random_gravity_and_twist_against_the_reference(g, twist, seed):
+    spec = ss.three_arms_box(gravity=tuple(g), velocity=tuple(twist))
+    case = SpatialCase(spec)
+    ref = ss.SpatialReference(case)
+    assert case.hold_torque == pytest.approx(ref.norm_at(np.zeros(6)), rel=RTOL, abs=1e-9)
+    D = unit(np.random.default_rng(seed), 2)
+    r = case.radius(D)
+    if case.cannot_hold:
+        assert np.all(r == 0)
+    else:
+        assert_radii(r, [ref.radius(d) for d in D])
