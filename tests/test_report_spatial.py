@@ -465,12 +465,13 @@ def test_drawn_cones_follow_the_mechanics_cone_edges(spatial_sweep):
     ds = load_dataset(data)
     case = pipeline.case_from_dict(ds.cases["spec"].iloc[0])
     scene = case.scene()
-    for i, robot in enumerate(case.spec.robots):
-        np.testing.assert_allclose(scene.joints[i][-1], robot.point, atol=1e-9)
+    for robot, drawn in zip(case.spec.robots, scene.robots):
+        np.testing.assert_allclose(drawn.joints[-1], robot.point, atol=1e-9)
+        e = drawn.edges / np.linalg.norm(drawn.edges, axis=1)[:, None]
+        np.testing.assert_allclose(e, G3.cone_rays(robot.normal, mu=robot.mu, k=len(e)),
+                                   atol=1e-12)
         if robot.cone == "pyramid":
-            e = scene.edges[i] / np.linalg.norm(scene.edges[i], axis=1)[:, None]
-            np.testing.assert_allclose(e, G3.cone_rays(robot.normal, mu=robot.mu,
-                                                       k=robot.pyramid_k), atol=1e-12)
+            assert len(e) == robot.pyramid_k
 
 
 def test_a_changed_urdf_is_named_instead_of_drawn(spatial_sweep, tmp_path):

@@ -2,8 +2,8 @@
 contact points, their inward normals and friction cones.
 
 :func:`draw_scene3d` draws on a matplotlib 3-D Axes, in world axes with the object's mass centre
-at the origin (m): each arm as the polyline through the world positions of its chain joints
-(the first marked by a square) to its tip point, from Pinocchio's forward kinematics (the case's
+at the origin (m): each arm as the polyline from its base origin (a square) through the world
+positions of its chain joints to its tip point, from Pinocchio's forward kinematics (the case's
 :meth:`~pipeline.mechanics.spatial.case.SpatialCase.scene`; here given as arrays), the object
 as a box with the axes and proportions of the uniform box of its mass and inertia, just large
 enough to reach the farthest contact point (:func:`pipeline.report.geometry3d.object_box`),
@@ -57,7 +57,7 @@ def set_equal_3d(ax, points: np.ndarray, *, pad: float = 0.05) -> None:
 def draw_scene3d(ax, spec: SpatialCaseSpec, joints: list[np.ndarray], *,
                  close_up: bool = False, title: str | None = None):
     """Draw the case on the 3-D ``ax`` (see the module docstring); ``joints[i]`` (k_i, 3): the
-    world positions of robot i's chain joints, first joint first, then its tip point (m). The limits hold
+    world positions of robot i's base origin, chain joints and tip point, in this order (m). The limits hold
     everything, or with ``close_up`` only the object, its contacts and cones (the arms are
     clipped there). Return ``ax``.
 

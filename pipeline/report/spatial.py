@@ -217,7 +217,7 @@ def _scene_blocks(row, fid: str, fig_dir: Path, *, curves: Curves, notes: list[s
         return [Paragraph(f"**{fid}**, the scene: not drawn, since {why}.")]
     try:
         scene = case.scene()
-        fig = scene3d_figure(case.spec, list(scene.joints),
+        fig = scene3d_figure(case.spec, [robot.joints for robot in scene.robots],
                              f"{fid}: the scene, mu = {row['friction']}")
         paths = F.save(fig, fig_dir, stem)
     except Exception as exc:  # noqa: BLE001 - a figure must never break the report
@@ -225,8 +225,8 @@ def _scene_blocks(row, fid: str, fig_dir: Path, *, curves: Curves, notes: list[s
         return [Paragraph(f"**{fid}**, the scene: could not be drawn ({exc}).")]
     return [Figure(paths["png"], (
         f"{fid}, the scene: the arms (links through the joint positions of Pinocchio's "
-        "forward kinematics at the stored postures, the first joint a square, the tip point on "
-        "the contact point), "
+        "forward kinematics at the stored postures, from the base origin (square) through the "
+        "chain joints to the tip point on the contact point), "
         "the object as a box with the axes and proportions of the uniform box of its mass and "
         "inertia, just reaching the farthest contact point, the contact points with their "
         "inward normals (black arrows) and friction cones (wireframes: circular, or the "
