@@ -1,7 +1,10 @@
 """The report of a sweep dataset: paper-style figures, sweep figures, tables and, for the
 paper's dataset, the check of the paper's claims -- all read from the dataset; only the
 boundary lines add points between the stored samples, from the case rebuilt from its stored
-JSON (:mod:`pipeline.report.curves`).
+JSON (:mod:`pipeline.report.curves`). A spatial case (docs/method.md section 11) gets its
+(ax, ay) section, its linear and angular sets in 3-D and its scene instead
+(:mod:`pipeline.report.spatial`), and its sweeps plot the area, both volumes and the hold
+torque.
 
 ``build_report(data_dir, out_dir=None)`` writes into ``out_dir`` (default
 ``reports/<manifest name>/``)::
