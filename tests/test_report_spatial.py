@@ -487,3 +487,16 @@ def test_a_changed_urdf_is_named_instead_of_drawn(spatial_sweep, tmp_path):
     (para,) = [b for b in blocks if isinstance(b, Paragraph) and "the scene" in b.text]
     assert "not drawn" in para.text and "changed since this case was written" in para.text
     assert not (tmp_path / "x-scene.png").exists()
+
+
+def test_an_axis_of_one_system_only_is_a_numeric_axis(tmp_path):
+    """configs/spatial.yaml sweeps the elbow of one system only: the other system's cases
+    leave the column empty, and the axis still gets its sweep figure."""
+    ds = spatial_dataset(tmp_path)
+    other = ds.cases.iloc[[0]].assign(case_id="other", system="three-arms",
+                                      **{"robots.0.q_deg.3": np.nan})
+    ds.cases = pd.concat([ds.cases, other], ignore_index=True)
+    assert ds.numeric_axes() == ["robots.0.q_deg.3"]
+    ds.cases["robots.0.q_deg.3"] = ds.cases["robots.0.q_deg.3"].astype(object)
+    ds.cases.at[0, "robots.0.q_deg.3"] = "elbow"              # not a number: no axis
+    assert ds.numeric_axes() == []

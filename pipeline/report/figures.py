@@ -384,7 +384,8 @@ def sweep_figure(df: pd.DataFrame, axis: str, *, system: str, fixed: list[str],
     :data:`SWEEP_LABELS`, e.g. :data:`SPATIAL_SWEEP` for a spatial system, whose area is its
     (ax, ay) section's). One line per policy variant (colour of the policy)
     and friction pair (line style and marker of the pair), sorted by axis value. NaN values
-    (failed cases) leave gaps, marked x at zero. The title says what is plotted and
+    (failed cases) leave gaps, marked x at zero (the hold torque of a cannot_hold case is a
+    number and is drawn). The title says what is plotted and
     ``fixed`` (texts like ``object.mass = 1``) the axes held fixed."""
     if columns is None:
         columns = ("area", "volume") if df["volume"].notna().any() else ("area",)
@@ -416,6 +417,8 @@ def sweep_figure(df: pd.DataFrame, axis: str, *, system: str, fixed: list[str],
                 a.plot(x, g[col], color=colour, ls=ls, marker=marker, ms=3, lw=1.1,
                        alpha=alpha, label=label, gid=f"sweep-{col}-{variant}-{fr}")
                 bad = g["status"] != "ok"
+                if col == "hold_torque":             # a cannot_hold case has its hold torque
+                    bad &= g[col].isna()
                 if bad.any():
                     a.plot(x[bad], np.zeros(int(bad.sum())), ls="none", marker="x",
                            color=colour, ms=5)

@@ -78,13 +78,15 @@ class LoadedDataset:
         return {}
 
     def numeric_axes(self) -> list[str]:
-        """Sweep axes (besides mu and policy) whose values are numbers and that vary."""
+        """Sweep axes (besides mu and policy) whose values are numbers and that vary (an axis
+        of some systems only is empty in the other systems' cases)."""
         out = []
         for ax in self.sweep_axes:
             if ax in SPECIAL_AXES or ax not in self.cases.columns:
                 continue
-            col = pd.to_numeric(self.cases[ax], errors="coerce")
-            if col.notna().all() and col.nunique() > 1:
+            given = self.cases[ax].dropna()
+            col = pd.to_numeric(given, errors="coerce")
+            if len(given) and col.notna().all() and col.nunique() > 1:
                 out.append(ax)
         return out
 
