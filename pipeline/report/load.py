@@ -25,6 +25,7 @@ from pipeline.storage.schema import (
     META_LIBRARY_VERSIONS,
     META_SCHEMA_VERSION,
     META_VERSION,
+    SUMMARY_KEYS,
 )
 
 #: axes that get their own treatment (friction pairs, policies) rather than sweep line plots
@@ -57,6 +58,11 @@ class LoadedDataset:
         return str(self.manifest.get("name") or self.path.name)
 
     @property
+    def has_spatial(self) -> bool:
+        """Whether any case is spatial (docs/method.md section 11)."""
+        return bool((self.cases["space"] == "spatial").any())
+
+    @property
     def ok_cases(self) -> pd.DataFrame:
         return self.cases[self.cases["status"] == "ok"]
 
@@ -72,13 +78,15 @@ class LoadedDataset:
         return {}
 
     def numeric_axes(self) -> list[str]:
-        """Sweep axes (besides mu and policy) whose values are numbers and that vary."""
+        """Sweep axes (besides mu and policy) whose values are numbers and that vary (an axis
+        of some systems only is empty in the other systems' cases)."""
         out = []
         for ax in self.sweep_axes:
             if ax in SPECIAL_AXES or ax not in self.cases.columns:
                 continue
-            col = pd.to_numeric(self.cases[ax], errors="coerce")
-            if col.notna().all() and col.nunique() > 1:
+            given = self.cases[ax].dropna()
+            col = pd.to_numeric(given, errors="coerce")
+            if len(given) and col.notna().all() and col.nunique() > 1:
                 out.append(ax)
         return out
 
@@ -220,7 +228,7 @@ def load_dataset(data_dir) -> LoadedDataset:
     mus = [_mu_tuple(v) for v in cases["mu"]]
     cases["mu_pair"] = mus
     cases["friction"] = [friction_label(m) for m in mus]
-    for c in ("area", "volume", "alpha_max", "alpha_min", "r_min", "r_max", "area_error"):
+    for c in SUMMARY_KEYS:
         cases[c] = pd.to_numeric(cases[c], errors="coerce")
     cases["message"] = cases["message"].fillna("").astype(str)
     regions = stored.regions.copy()

@@ -2,14 +2,15 @@
 
 A view is a triangulated surface of boundary points sampled along unit vectors of a sphere:
 the convex hull of the unit vectors is a triangulation of the sphere (every vector a hull
-vertex), and mapping each vertex radially onto the boundary keeps it a closed surface of
+vertex; :func:`pipeline.report.geometry3d.sphere_faces`), and mapping each vertex radially onto the boundary keeps it a closed surface of
 the star-shaped set (:func:`surface_mesh`). The points are either the stored ``spatial``
 samples (Fibonacci-sphere directions in the raw coordinates, :func:`stored_mesh`) or, when
 the report has rebuilt the case, :data:`VIEW3D_POINTS` directions uniform in the scaled
 view (:func:`case_mesh`; a set that is long in alpha and thin in a_x gets its tips and
 sides sampled alike). Each axis is scaled by the mesh's largest |coordinate| along it
 (a_x, a_y in m/s^2 and alpha in rad/s^2 have different units), so the view shows the cube
-[-1, 1]^3; the scales are in the mesh. Faces are coloured by the region most of their
+[-1, 1]^3; the scales are in the mesh. (A spatial case's linear or angular set has three
+axes of one unit and gets one common scale, :func:`pipeline.report.spatial.section_mesh`.) Faces are coloured by the region most of their
 three vertices have.
 
 The page embeds the mesh as JSON (``<script type="application/json">``) and the renderer
@@ -27,9 +28,9 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from scipy.spatial import ConvexHull
 
 from pipeline.mechanics.directions import spatial
+from pipeline.report.geometry3d import sphere_faces
 
 #: the renderer (vanilla JavaScript, no dependencies), embedded once per page
 RENDERER_JS = (Path(__file__).with_name("view3d.js")).read_text()
@@ -40,23 +41,8 @@ DIGITS = 5
 AXES = (("a_x", "m/s^2"), ("a_y", "m/s^2"), ("alpha", "rad/s^2"))
 
 
-def sphere_faces(directions: np.ndarray) -> np.ndarray:
-    """Triangles (F, 3) of vertex indices triangulating the unit sphere through the unit
-    ``directions`` (N, 3), each ordered counter-clockwise seen from outside
-    (det[d_i, d_j, d_k] > 0). Raises ValueError if some direction is not a hull vertex."""
-    d = np.asarray(directions, float)
-    hull = ConvexHull(d)
-    if len(hull.vertices) != len(d):
-        raise ValueError(f"{len(d) - len(hull.vertices)} of {len(d)} directions are not on "
-                         "the hull (not unit or repeated)")
-    f = hull.simplices.copy()
-    flip = np.einsum("ij,ij->i", d[f[:, 0]], np.cross(d[f[:, 1]], d[f[:, 2]])) < 0
-    f[flip] = f[flip][:, [0, 2, 1]]
-    return f
-
-
 def surface_mesh(sphere: np.ndarray, points: np.ndarray, regions, *, colour_of,
-                 scale: np.ndarray | None = None) -> dict:
+                 scale: np.ndarray | None = None, axes=AXES) -> dict:
     """The JSON-ready mesh of boundary ``points`` (N, 3) in (a_x, a_y, alpha), sampled along
     the unit vectors ``sphere`` (N, 3) (each point a positive multiple of its sphere vector,
     or of its image under a positive diagonal scaling), triangulated by
@@ -64,7 +50,7 @@ def surface_mesh(sphere: np.ndarray, points: np.ndarray, regions, *, colour_of,
     label -> CSS colour; ``scale`` (3,): the axis scales (default: the largest |coordinate|
     per axis). Keys: ``vertices`` (N, 3) = points / scale, ``faces`` (F, 3),
     ``face_colour`` (F,) indices into ``legend`` ([label, colour] pairs), ``scale`` and
-    ``axes`` ([name, unit] pairs)."""
+    ``axes`` ([name, unit] pairs; default :data:`AXES`, a planar case's (a_x, a_y, alpha))."""
     p = np.asarray(points, float)
     faces = sphere_faces(sphere)
     if scale is None:
@@ -83,7 +69,7 @@ def surface_mesh(sphere: np.ndarray, points: np.ndarray, regions, *, colour_of,
             "faces": faces.tolist(), "face_colour": face_colour,
             "legend": [[lab, colour_of(lab)] for lab in legend],
             "scale": [float(f"{s:.{DIGITS}g}") for s in scale],
-            "axes": [list(a) for a in AXES]}
+            "axes": [list(a) for a in axes]}
 
 
 def stored_mesh(b: pd.DataFrame, *, colour_of) -> dict | None:
