@@ -1,20 +1,42 @@
-"""Exact sets under the ``l2_per_robot`` norm for two robots: a minimax over one weight (docs/method.md 3, 5).
+"""Exact sets under the ``l2_per_robot`` norm for two robots: the minimax by faces, in closed form (docs/method.md 3, 5).
 
 Notation as in common.py, with the l2-optimal null-space motion folded in: a_i = P_i A_i u,
 G_i := P_i G_i. The problem at u is
 
-    min_lam max(||a_1 + G_1 lam||, ||a_2 + G_2 lam||)  s.t.  C lam + K F0 u >= 0.
+    min_lam h(lam) = max(f_1, f_2),  f_i = ||a_i + G_i lam||^2,  s.t.  C lam + K F0 u >= 0,
 
-It equals max over theta in [0, 1] of
-    g(theta) = min_lam theta ||w_1||^2 + (1 - theta) ||w_2||^2
-(a convex-concave minimax); g is concave with g'(theta) = ||w_1||^2 - ||w_2||^2 at the inner
-optimum (Danskin), so theta* is the root of g' (Illinois regula falsi in a bracket, to 1e-13),
-or an end of [0, 1]. Two robots leave p = 2 internal-force parameters under force balance
-and p = 1 under wrench balance, so the inner QP is solved in closed form, batched over
-directions: the unconstrained minimiser, the minimiser on each constraint line and each
-vertex of the admissible polygon (p = 2), or the clipped minimiser (p = 1); the least
-objective among the admissible candidates. The piece key is the winning candidate (the
-inner problem's active set).
+with lam of dimension p = 2 (force balance) or p = 1 (wrench balance). h is convex, so its
+minimum over the admissible polyhedron is the minimum of h on the polyhedron's interior
+when the unconstrained minimiser is admissible, else on its boundary; on every face it
+is the unconstrained minimiser of h on the face's affine hull, clipped for an edge to the
+edge's segment (h restricted to a line is a convex function of one variable). So the
+candidates are, batched over directions, all in closed form but one scalar root:
+
+- a line lam = l0 + s v (an edge, p = 2; or the whole lam axis, p = 1): f_i(s) =
+  alpha_i s^2 + 2 beta_i s + gamma_i, whose max is least at the minimiser s_i of one f_i
+  (where it is the larger) or at a root of f_1 = f_2 (a quadratic); the least h among
+  these, clipped to the segment [lo, hi] the other rows leave (:func:`line_minimax`);
+- the plane (p = 2): with lam = T y and T^T H_1 T = diag(mu), T^T H_2 T = I - diag(mu)
+  (H_i = G_i^T G_i, simultaneous diagonalisation, once per case), the minimiser of
+  theta f_1 + (1 - theta) f_2 is y_k(theta) = -(theta b1_k + (1 - theta) b2_k) /
+  (theta mu_k + (1 - theta)(1 - mu_k)) (b_i = T^T G_i^T a_i), and the minimax is at
+  theta = 1 (robot 1 alone tight), theta = 0 (robot 2), or at the root of the
+  non-increasing
+
+      d(theta) = f_1 - f_2 = sum_k (2 mu_k - 1) y_k^2 + 2 (b1_k - b2_k) y_k + c_1 - c_2,
+      d'(theta) = -2 sum_k ((2 mu_k - 1) y_k + b1_k - b2_k)^2 / (theta mu_k + (1 - theta)(1 - mu_k)),
+
+  found by Newton's method safeguarded by bisection to the resolution of theta (a convex-
+  concave minimax: g(theta) = min_lam theta f_1 + (1 - theta) f_2 is concave, g' = d).
+
+Every datum of these candidates is linear (b, beta, the segment ends) or quadratic (c,
+gamma) in u, so they are precomputed per case as small matrices and the directions cost
+a few products each; no loop runs over directions. The answer is the admissible candidate
+of least h, its forces and torques computed from lam; the piece key is the candidate's
+face and, inside a face, which robots are tight (0: robot 1, 1: robot 2, 2: both):
+key = tight on the plane (p = 2) or the lam axis (p = 1), 3 + 3 k + tight inside edge k,
+3 + 3 r + (j r + k) (j < k) at the vertex of rows j and k (p = 2), or 3 + j at row j's end
+of the lam axis (p = 1).
 
 With bias terms (gravity, motion) the first exit is not 1 / t* and exact.make_solver takes
 per_robot_conic.py's path for every m; this solver refuses a biased system. A spatial
@@ -22,184 +44,250 @@ system has p > 2 and circular cones: per_robot_conic.py's path, not this one.
 """
 from __future__ import annotations
 
-from itertools import combinations
-
 import numpy as np
 
 from pipeline.errors import SolverError
 from pipeline.mechanics.deadline import check_deadline
 from pipeline.mechanics.exact.common import ExactSolver
-from pipeline.mechanics.selection import Selection
+from pipeline.mechanics.selection import Selection, monomials, quad_coeffs
 from pipeline.mechanics.system import System
+
+#: a cone row or a segment direction below this (relative) counts as zero
+FLAT = 1e-14
+
+
+def line_minimax(alpha: np.ndarray, beta: np.ndarray, gamma: np.ndarray, lo: np.ndarray,
+                 hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """min over s in [lo, hi] of h(s) = max_i f_i(s), f_i = alpha_i s^2 + 2 beta_i s + gamma_i
+    (two convex quadratics, alpha_i >= 0), batched: alpha (2,) or (2, N), beta and gamma
+    (2, N), lo and hi (N,). Returns (s* (N,), h(s*) (N,), tight (N,): 0 robot 1's f alone
+    is the larger, 1 robot 2's, 2 both (a root of f_1 = f_2)).
+
+    The unconstrained minimiser of the convex h is one of: the minimiser -beta_i / alpha_i
+    of an f_i that is the larger there, or a root of (alpha_1 - alpha_2) s^2 +
+    2 (beta_1 - beta_2) s + gamma_1 - gamma_2 = 0; h is evaluated at each and the least
+    kept, then clipped to [lo, hi] (h convex in one variable). Where h has no minimiser
+    (both f linear and parallel) s = 0 is clipped."""
+    a = np.broadcast_to(alpha.reshape(2, -1), beta.shape)
+    h = lambda s: np.maximum((a[0] * s + 2 * beta[0]) * s + gamma[0],
+                             (a[1] * s + 2 * beta[1]) * s + gamma[1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s1 = np.where(a[0] > 0, -beta[0] / a[0], np.nan)
+        s2 = np.where(a[1] > 0, -beta[1] / a[1], np.nan)
+        da, db, dc = a[0] - a[1], beta[0] - beta[1], gamma[0] - gamma[1]
+        disc = db * db - da * dc
+        sq = np.sqrt(np.where(disc >= 0, disc, np.nan))
+        q = -(db + np.copysign(sq, db))                    # stable roots q / da, dc / q
+        lin = np.abs(da) <= FLAT * (np.abs(a[0]) + np.abs(a[1]))
+        r1 = np.where(lin, -dc / (2 * db), q / da)
+        r2 = np.where(lin, np.nan, dc / q)
+        cands = np.stack([s1, s2, r1, r2])                 # (4, N)
+        f1 = (a[0] * cands + 2 * beta[0]) * cands + gamma[0]
+        f2 = (a[1] * cands + 2 * beta[1]) * cands + gamma[1]
+        val = np.maximum(f1, f2)
+        # s_i only where its own f is the larger there
+        val[0] = np.where(f1[0] >= f2[0], val[0], np.nan)
+        val[1] = np.where(f2[1] >= f1[1], val[1], np.nan)
+        val = np.where(np.isfinite(val), val, np.inf)
+    j = np.argmin(val, axis=0)
+    cols = np.arange(beta.shape[1])
+    s = np.where(np.isfinite(val[j, cols]), cands[j, cols], 0.0)
+    tight = np.minimum(j, 2)
+    s = np.clip(s, lo, hi)
+    return s, h(s), tight
 
 
 class PerRobotSolver(ExactSolver):
     """Exact l2_per_robot optimal sets for two robots (see module doc)."""
 
-    ITERS = 60
+    #: Newton steps (with bisection safeguard) of the plane's theta root at most
+    NEWTON_STEPS = 80
 
     def __init__(self, system: System, balance: str):
         super().__init__(system, balance)
         s = system
-        A = np.vstack([s.P[i] @ (s.T + s.S @ self.F0)[sl] for i, sl in enumerate(s.slices)])
-        G = np.vstack([s.P[i] @ (s.S @ self.N)[sl] for i, sl in enumerate(s.slices)])
-        self.A = [A[sl] for sl in s.slices]
-        self.G = [G[sl] for sl in s.slices]
-        C = self.K @ self.N
-        self.C, self.KF0 = C, self.K @ self.F0
         if s.has_bias:
             raise SolverError("the two-robot l2_per_robot solver takes no bias terms: "
                               "use per_robot_conic.ConicPerRobotSolver (exact.make_solver)")
         if s.m != 2 or self.p not in (1, 2):
             raise SolverError(f"the two-robot l2_per_robot solver needs m = 2 robots and 1 or 2 "
                               f"internal-force parameters; got m = {s.m}, p = {self.p}")
-
-    def _prepare(self, U: np.ndarray) -> dict:
-        """Per-call data of the explicit inner solvers: b_i = G_i^T A_i u (N, p), the cone
-        offsets c_u = K F0 u (N, r) and, for p = 2, every vertex of the admissible polygon."""
-        pre = {"b": [U @ (self.G[i].T @ self.A[i]).T for i in range(2)],
-               "H": [self.G[i].T @ self.G[i] for i in range(2)], "c_u": U @ self.KF0.T}
-        if self.p == 2:
-            pairs = [(k, l) for k, l in combinations(range(self.C.shape[0]), 2)
-                     if abs(np.linalg.det(self.C[[k, l]])) > 1e-12]
-            pre["pairs"] = pairs
-            pre["vertex"] = [-(pre["c_u"][:, [k, l]] @ np.linalg.inv(self.C[[k, l]]).T)
-                             for k, l in pairs]
-        return pre
-
-    def _inner_explicit(self, pre: dict, theta: np.ndarray):
-        """min_lam theta||w1||^2 + (1-theta)||w2||^2 over admissible lam, for p = 1 or 2, in
-        closed form: (lam (N, p), code (N,) of the active set, -1 if infeasible).
-
-        Objective (up to a constant) phi = lam^T H lam + 2 b^T lam, H = theta H_1 + (1-theta) H_2.
-        p = 1: the unconstrained minimiser clipped to the admissible interval.
-        p = 2: the least phi over the feasible candidates: the unconstrained minimiser, the
-        minimiser on each constraint line, each vertex (the active-set enumeration)."""
-        t = theta[:, None]
-        b = t * pre["b"][0] + (1 - t) * pre["b"][1]                    # (N, p)
-        H1, H2 = pre["H"]
-        C, cu = self.C, pre["c_u"]
-        n = theta.size
-        scale = 1e-10 * (1.0 + np.abs(cu).max(axis=1))
+        A = np.vstack([s.P[i] @ (s.T + s.S @ self.F0)[sl] for i, sl in enumerate(s.slices)])
+        G = np.vstack([s.P[i] @ (s.S @ self.N)[sl] for i, sl in enumerate(s.slices)])
+        self.A = [A[sl] for sl in s.slices]
+        self.G = [G[sl] for sl in s.slices]
+        self.C, self.KF0 = self.K @ self.N, self.K @ self.F0
+        H = [g.T @ g for g in self.G]                      # (p, p)
+        Bm = [g.T @ a for g, a in zip(self.G, self.A)]     # b_i = Bm_i u (p, 3)
+        cq = [quad_coeffs(a.T @ a) for a in self.A]         # c_i = cq_i . monomials(u)
+        if np.linalg.eigvalsh(H[0] + H[1])[0] <= 1e-12 * max(1.0, np.trace(H[0] + H[1])):
+            raise SolverError("the two-robot l2_per_robot solver needs the internal forces to "
+                              "move some joint torque (G_1^T G_1 + G_2^T G_2 is singular)")
+        self.H, self.Bm, self.cq = H, Bm, cq
+        r = self.C.shape[0]
+        self.r = r
+        cn = np.linalg.norm(self.C, axis=1)
+        self.flat_rows = cn <= FLAT * max(1.0, float(cn.max(initial=0.0)))
         if self.p == 1:
-            h = theta * H1[0, 0] + (1 - theta) * H2[0, 0]
-            c = C[:, 0]
-            with np.errstate(divide="ignore", invalid="ignore"):
-                bound = -cu / np.where(c == 0, np.nan, c)               # (N, r)
-            lo = np.max(np.where(c > 0, bound, -np.inf), axis=1, initial=-np.inf)
-            hi = np.min(np.where(c < 0, bound, np.inf), axis=1, initial=np.inf)
-            flat_ok = np.all(np.where(c == 0, cu >= -scale[:, None], True), axis=1)
-            lam = np.clip(-b[:, 0] / h, lo, hi)
-            code = np.where(lam == lo, 1, np.where(lam == hi, 2, 0))
-            code = np.where(flat_ok & (lo <= hi + scale), code, -1)
-            return lam[:, None], code
-        h11 = theta * H1[0, 0] + (1 - theta) * H2[0, 0]
-        h12 = theta * H1[0, 1] + (1 - theta) * H2[0, 1]
-        h22 = theta * H1[1, 1] + (1 - theta) * H2[1, 1]
-        Hl = lambda x, y: (h11 * x + h12 * y, h12 * x + h22 * y)
-        cands = []
-        det = h11 * h22 - h12 * h12
-        cands.append((-(h22 * b[:, 0] - h12 * b[:, 1]) / det, -(-h12 * b[:, 0] + h11 * b[:, 1]) / det))
-        for k in range(C.shape[0]):
-            ck = C[k]
-            nk = ck @ ck
-            if nk < 1e-24:
-                cands.append((np.full(n, np.nan), np.full(n, np.nan)))
+            # the lam axis: alpha_i = H_i, beta_i = Bm_i u, gamma_i = c_i; bounds from each row
+            self.alpha = np.array([H[0][0, 0], H[1][0, 0]])
+            return
+        # the plane: simultaneous diagonalisation lam = T y
+        L = np.linalg.cholesky(H[0] + H[1])
+        Li = np.linalg.inv(L)
+        mu, V = np.linalg.eigh(Li @ H[0] @ Li.T)
+        self.T = Li.T @ V
+        self.mu = np.clip(mu, 0.0, 1.0)
+        # both H_i positive definite: h = max(f_1, f_2) is strictly convex (edge pruning)
+        self.strict = bool(1e-9 < self.mu.min() and self.mu.max() < 1 - 1e-9)
+        self.yB = [self.T.T @ b for b in Bm]               # b_i in y: (2, 3) per robot
+        self.dc = cq[0] - cq[1]
+        # edges: lam = l0_k + s v_k with l0_k = -c_k(u) C_k / |C_k|^2 (c_u = KF0 u)
+        edges = []
+        for k in range(r):
+            if self.flat_rows[k]:
                 continue
-            px, py = -cu[:, k] * ck[0] / nk, -cu[:, k] * ck[1] / nk
-            vx, vy = -ck[1] / np.sqrt(nk), ck[0] / np.sqrt(nk)
-            gx, gy = Hl(px, py)
-            tt = -(vx * (gx + b[:, 0]) + vy * (gy + b[:, 1])) / (h11 * vx * vx + 2 * h12 * vx * vy + h22 * vy * vy)
-            cands.append((px + tt * vx, py + tt * vy))
-        for v in pre["vertex"]:
-            cands.append((v[:, 0], v[:, 1]))
-        best = np.full(n, np.inf)
-        lam = np.zeros((n, 2))
-        code = np.full(n, -1)
-        for j, (x, y) in enumerate(cands):
-            slack = np.outer(x, C[:, 0]) + np.outer(y, C[:, 1]) + cu
-            ok = np.all(slack >= -scale[:, None], axis=1)
-            hx, hy = Hl(x, y)
-            phi = x * hx + y * hy + 2 * (b[:, 0] * x + b[:, 1] * y)
-            better = ok & (phi < best)
-            best = np.where(better, phi, best)
-            lam[better, 0], lam[better, 1] = x[better], y[better]
-            code = np.where(better, j, code)
-        return lam, code
+            ck = self.C[k]
+            n2 = ck @ ck
+            v = np.array([-ck[1], ck[0]]) / np.sqrt(n2)
+            L0 = -np.outer(ck, self.KF0[k]) / n2            # l0 = L0 u (2, 3)
+            alpha = np.array([v @ h @ v for h in H])
+            beta = np.array([v @ (h @ L0 + b) for h, b in zip(H, Bm)])      # (2, 3)
+            gamma = np.array([quad_coeffs(L0.T @ h @ L0 + L0.T @ b + b.T @ L0) + c
+                              for h, b, c in zip(H, Bm, cq)])              # (2, 6)
+            cv = self.C @ v                                  # (r,)
+            rhs = -(self.C @ L0 + self.KF0)                  # (C l0 + c_u) = -rhs u: cv s >= rhs u
+            edges.append((k, v, L0, alpha, beta, gamma, cv, rhs))
+        self.edges = edges
 
-    def _slope(self, U: np.ndarray, pre: dict, theta: np.ndarray):
-        """g'(theta) = ||w1||^2 - ||w2||^2 at the inner optimum (N,), and its scale
-        ||w1||^2 + ||w2||^2."""
-        lam, _ = self._inner_explicit(pre, theta)
-        w1 = np.sum((U @ self.A[0].T + lam @ self.G[0].T) ** 2, axis=1)
-        w2 = np.sum((U @ self.A[1].T + lam @ self.G[1].T) ** 2, axis=1)
-        return w1 - w2, w1 + w2
+    # ----- candidates ---------------------------------------------------------------------
+    def _bounds(self, cv: np.ndarray, rhs_u: np.ndarray, tol: np.ndarray, skip: int | None = None):
+        """Segment of s with cv_j s >= rhs_u_j for every row j (N, r) (``skip``: the edge's
+        own row): (lo, hi, lo row, hi row, ok (N,): the rows with cv_j = 0 hold)."""
+        n = rhs_u.shape[0]
+        scale = FLAT * max(1.0, float(np.abs(cv).max(initial=0.0)))
+        use = np.abs(cv) > scale
+        if skip is not None:
+            use[skip] = False
+        flat = ~use
+        if skip is not None:
+            flat[skip] = False
+        with np.errstate(divide="ignore", invalid="ignore"):
+            bound = rhs_u / np.where(use, cv, 1.0)
+        los = np.where(use & (cv > 0), bound, -np.inf)
+        his = np.where(use & (cv < 0), bound, np.inf)
+        jl, jh = np.argmax(los, axis=1), np.argmin(his, axis=1)
+        rows = np.arange(n)
+        lo, hi = los[rows, jl], his[rows, jh]
+        ok = np.all(np.where(flat, rhs_u <= tol[:, None], True), axis=1) & (lo <= hi + tol)
+        return lo, hi, jl, jh, ok
 
-    def _bisect(self, U: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, ...]:
-        """Bisect the brackets [lo, hi] (N,) of the root of the non-increasing g' at
-        directions U (N, 3) down to width 1e-16 (54 halvings of a bracket of width 1: the
-        resolution of theta, so max(||w1||, ||w2||) at the primal point meets g* to
-        rounding however steep g' is). Returns (lo, hi)."""
-        pre = self._prepare(U)
-        for _ in range(54):
-            check_deadline()
-            mid = 0.5 * (lo + hi)
-            pos = self._slope(U, pre, mid)[0] > 0
-            lo, hi = np.where(pos, mid, lo), np.where(pos, hi, mid)
-        return lo, hi
+    def _plane(self, U: np.ndarray, mono: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The unconstrained minimax on the plane (p = 2, module doc): (lam (N, 2),
+        tight (N,)). The two components of y are written out (rows of length N: no
+        reductions over a short axis in the Newton loop)."""
+        n = U.shape[0]
+        mu0, mu1 = float(self.mu[0]), float(self.mu[1])
+        w0, w1 = 2.0 * mu0 - 1.0, 2.0 * mu1 - 1.0
+        B1, B2 = U @ self.yB[0].T, U @ self.yB[1].T           # (N, 2)
+        p0, p1, q0, q1 = B1[:, 0], B1[:, 1], B2[:, 0], B2[:, 1]
+        e0, e1 = p0 - q0, p1 - q1                              # b1 - b2
+        dc = self.dc @ mono                                   # c_1 - c_2 (N,)
+
+        def y_of(th):
+            a0, a1 = th * mu0 + (1 - th) * (1 - mu0), th * mu1 + (1 - th) * (1 - mu1)
+            return -(q0 + th * e0) / a0, -(q1 + th * e1) / a1, a0, a1
+
+        def d_of(y0, y1):
+            return (w0 * y0 + 2.0 * e0) * y0 + (w1 * y1 + 2.0 * e1) * y1 + dc
+
+        with np.errstate(divide="ignore", invalid="ignore"):
+            d1 = d_of(*y_of(np.ones(n))[:2]) if min(mu0, mu1) > 0 else np.full(n, -np.inf)
+            d0 = d_of(*y_of(np.zeros(n))[:2]) if max(mu0, mu1) < 1 else np.full(n, np.inf)
+            theta = np.where(d1 >= 0, 1.0, 0.0)
+            tight = np.where(d1 >= 0, 0, 1)
+            root = (d1 < 0) & (d0 > 0)
+            if root.any():
+                lo, hi = np.zeros(n), np.ones(n)
+                th = np.where(np.isfinite(d0) & np.isfinite(d1), d0 / (d0 - d1), 0.5)
+                th = np.where(root, np.clip(th, 1e-6, 1 - 1e-6), 0.5)
+                done = ~root
+                for _ in range(self.NEWTON_STEPS):
+                    check_deadline()
+                    y0, y1, a0, a1 = y_of(th)
+                    d = d_of(y0, y1)
+                    g0, g1 = w0 * y0 + e0, w1 * y1 + e1
+                    dd = -2.0 * (g0 * g0 / a0 + g1 * g1 / a1)
+                    pos = d > 0
+                    lo = np.where(pos, th, lo)
+                    hi = np.where(pos, hi, th)
+                    nxt = th - d / dd
+                    nxt = np.where((nxt >= lo) & (nxt <= hi), nxt, 0.5 * (lo + hi))
+                    # d is zero to rounding once below the rounding of its own terms
+                    noise = 1e-15 * (np.abs(w0 * y0 * y0) + np.abs(w1 * y1 * y1) + np.abs(2 * e0 * y0)
+                                     + np.abs(2 * e1 * y1) + np.abs(dc))
+                    stop = (done | (np.abs(d) <= noise) | (np.abs(nxt - th) <= 1e-15 * th)
+                            | (hi - lo <= 1e-15))
+                    th = np.where(stop, th, nxt)
+                    done = stop
+                    if done.all():
+                        break
+                theta = np.where(root, th, theta)
+                tight = np.where(root, 2, tight)
+            y0, y1, _, _ = y_of(theta)
+        return np.column_stack([y0, y1]) @ self.T.T, tight
 
     def __call__(self, U: np.ndarray, *, details: bool = True) -> Selection:
         s = self.system
-        n = U.shape[0]
         feas = self.feasible(U)
-        pre = self._prepare(U)
-        inner = lambda th: self._inner_explicit(pre, th)
-        slope = lambda th: self._slope(U, pre, th)
-
-        # g' is continuous and non-increasing: theta* = 0 if g'(0) <= 0, 1 if g'(1) >= 0,
-        # else its root, found by the Illinois variant of regula falsi inside a bracket
-        lo, hi = np.zeros(n), np.ones(n)
-        f_lo, _ = slope(lo)
-        f_hi, _ = slope(hi)
-        at0, at1 = f_lo <= 0, (f_hi >= 0) & (f_lo > 0)
-        lo[at1], hi[at0] = 1.0, 0.0
-        side = np.zeros(n, int)
-        x = 0.5 * (lo + hi)
-        for _ in range(self.ITERS):
-            with np.errstate(divide="ignore", invalid="ignore"):
-                x = (lo * f_hi - hi * f_lo) / (f_hi - f_lo)
-            x = np.where((x > lo) & (x < hi), x, 0.5 * (lo + hi))
-            fx, sc = slope(x)
-            pos = fx > 0
-            lo, f_lo_new = np.where(pos, x, lo), np.where(pos, fx, f_lo)
-            hi, f_hi_new = np.where(pos, hi, x), np.where(pos, f_hi, fx)
-            f_hi = np.where(pos & (side == 1), 0.5 * f_hi_new, f_hi_new)
-            f_lo = np.where(~pos & (side == -1), 0.5 * f_lo_new, f_lo_new)
-            side = np.where(pos, 1, -1)
-            if np.all((hi - lo <= 1e-13) | (np.abs(fx) <= 1e-15 * sc)):
-                break
-        # regula falsi stalls where g' is nearly flat on one side of its root and steep on
-        # the other (both robots pushing the same way: g' is a tiny constant on a vertex of
-        # the admissible polygon, 1e5 times larger past it); finish those by bisection,
-        # which halves the bracket every step
-        slow = (hi - lo > 1e-13) & (np.abs(fx) > 1e-15 * sc)
-        if slow.any():
-            lo[slow], hi[slow] = self._bisect(U[slow], lo[slow], hi[slow])
-            x[slow] = 0.5 * (lo[slow] + hi[slow])
-        # keep the best primal point among the bracket ends and the last iterate
-        cands = [inner(lo), inner(hi), inner(x)]
-        best_norm = np.full(n, np.inf)
-        F_best = np.zeros((n, 2 * s.m))
-        W_best = np.zeros((n, s.nw))
-        idx = np.full(n, -1)
-        for lam, j in cands:
-            F = U @ self.F0.T + lam @ self.N.T
-            W = s.torques(U, F)
-            nm = np.where(j >= 0, s.norm(W), np.inf)
-            better = nm < best_norm
-            best_norm = np.where(better, nm, best_norm)
-            F_best[better], W_best[better] = F[better], W[better]
-            idx = np.where(better, j, idx)
+        mono = monomials(np.ascontiguousarray(U.T))          # (6, N)
+        cu = U @ self.KF0.T                                  # (N, r)
+        tol = 1e-10 * (1.0 + np.abs(cu).max(axis=1, initial=0.0))
+        f = lambda lam, i: np.sum((U @ self.A[i].T + lam @ self.G[i].T) ** 2, axis=1)
+        if self.p == 1:
+            lo, hi, jl, jh, ok = self._bounds(self.C[:, 0], -cu, tol)
+            beta = np.stack([U @ self.Bm[0][0], U @ self.Bm[1][0]])
+            gamma = np.stack([mono.T @ self.cq[0], mono.T @ self.cq[1]])
+            x, _, tight = line_minimax(self.alpha, beta, gamma, lo, hi)
+            lam = x[:, None]
+            piece = np.where(x == lo, 3 + jl, np.where(x == hi, 3 + jh, tight))
+            idx = np.where(ok, piece, -1)
+        else:
+            lam, tight = self._plane(U, mono)
+            slack = lam @ self.C.T + cu
+            best = np.where(np.all(slack >= -tol[:, None], axis=1) & np.all(np.isfinite(lam), axis=1),
+                            np.maximum(f(lam, 0), f(lam, 1)), np.inf)
+            idx = np.where(np.isfinite(best), tight, -1)
+            out = np.flatnonzero(~np.isfinite(best))           # the optimum is on an edge
+            if out.size:
+                best_o = np.full(out.size, np.inf)
+                lam_o = np.zeros((out.size, 2))
+                idx_o = np.full(out.size, -1)
+                r = self.r
+                for k, v, L0, alpha, beta, gamma, cv, rhs in self.edges:
+                    # h strictly convex: some row active at the optimum is violated at the
+                    # plane's minimiser, so edge k only serves the directions violating row k
+                    at = (np.flatnonzero(slack[out, k] < -tol[out]) if self.strict
+                          else np.arange(out.size))
+                    if not at.size:
+                        continue
+                    Uo, sub = U[out[at]], out[at]
+                    lo, hi, jl, jh, ok = self._bounds(cv, Uo @ rhs.T, tol[sub], skip=k)
+                    x, val, tt = line_minimax(alpha, beta @ Uo.T, gamma @ mono[:, sub], lo, hi)
+                    vj = np.where(x == lo, jl, np.where(x == hi, jh, -1))
+                    a, b = np.minimum(vj, k), np.maximum(vj, k)
+                    key = np.where(vj >= 0, 3 + 3 * r + a * r + b, 3 + 3 * k + tt)
+                    better = ok & (val < best_o[at])
+                    win = at[better]
+                    best_o[win] = val[better]
+                    lam_o[win] = Uo[better] @ L0.T + x[better, None] * v
+                    idx_o[win] = key[better]
+                lam[out] = lam_o
+                idx[out] = idx_o
+        lam = np.where(np.isfinite(lam), lam, 0.0)
+        F = U @ self.F0.T + lam @ self.N.T
+        W = s.torques(U, F)
+        nm = np.where(idx >= 0, s.norm(W), np.inf)
         ok = feas & (idx >= 0)
-        return self._selection(ok=ok, piece=idx, forces=F_best, torques=W_best,
-                               norm=np.where(feas, best_norm, np.inf))
+        return self._selection(ok=ok, piece=idx, forces=F, torques=W,
+                               norm=np.where(feas, nm, np.inf))
