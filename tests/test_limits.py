@@ -218,12 +218,45 @@ def _single_case_sweep(tmp_path, robots_yaml: str, **options) -> dict:
 
 
 def test_infinite_radius_is_status_unbounded_not_ok(tmp_path):
-    """Torque limits of 1e12 under linf: the radius along alpha is infinite in floating
-    point; the row says unbounded, with null numbers."""
-    robots = S.case_I_yaml(mu=0.5).replace("mass: [1, 1]}", "mass: [1, 1], torque_limit: [1.0e+12, 1.0e+12]}")
-    row = _single_case_sweep(tmp_path, robots, policy="optimal_force", torque_norm="linf")
+    """Robot 1 touches the object's centre, robot 2's links weigh 1e-320 kg: under force
+    balance a pure alpha moves robot 1's tip not at all and needs no force, and robot 2's
+    torques underflow to 0, so the radius along alpha is infinite in floating point; the
+    row says unbounded, with null numbers."""
+    light = "mass: [1.0e-320, 1.0e-320], inertia: [1.0e-320, 1.0e-320]}"
+    robots = S.case_I_yaml(mu=0.5).replace("[-0.5, 0.0]", "[0.0, 0.0]")
+    head, tail = robots.rsplit("mass: [1, 1]}", 1)
+    row = _single_case_sweep(tmp_path, head + light + tail, policy="optimal_force",
+                             torque_norm="linf")
     assert row["status"] == "unbounded" and "alpha_max = inf" in row["message"]
     assert row["alpha_max"] is None or np.isnan(row["alpha_max"])
+
+
+def _scaled_case_I(*, mass: float, limit: float, policy: str, norm: str):
+    """Case I with every mass and inertia (links and object) times ``mass`` and every
+    torque limit ``limit``."""
+    robots = [S.robot(q, p, nd, 0.5, mass=[mass] * 2, inertia=[mass / 12] * 2,
+                      torque_limit=[limit] * 2)
+              for q, p, nd in (((90, -90), (-0.5, 0.0), 0.0), ((90, 90), (0.5, 0.0), 180.0))]
+    return S.case_spec(robots, policy=policy, torque_norm=norm, object_mass=mass,
+                       object_inertia=mass * S.J0)
+
+
+@pytest.mark.parametrize("policy", ["optimal_force", "optimal_wrench"])
+@pytest.mark.parametrize(("mass", "limit"), [(1e-12, 1.0), (1e-6, 1.0), (1e6, 1.0), (1.0, 1e12),
+                                             (1e-12, 1e12), (1.0, 1e-12)])
+def test_linf_radii_scale_with_the_masses_and_torque_limits(policy, mass, limit):
+    """Every weighted torque is linear in the masses and in 1 / torque limit, so r scales
+    as limit / mass (linf: the dual vertices of masses 1e-12 were rounded to 0 at an
+    absolute 12 decimals, and those of limits 1e12 had multipliers below the dual
+    feasibility tolerance: bounded sets were marked unbounded, or radii 70 % off)."""
+    U = S.unit_dirs(np.random.default_rng(4), 400)
+    base = Case(_scaled_case_I(mass=1.0, limit=1.0, policy=policy, norm="linf"))
+    case = Case(_scaled_case_I(mass=mass, limit=limit, policy=policy, norm="linf"))
+    c = limit / mass
+    np.testing.assert_allclose(case.radius(U) / c, base.radius(U), rtol=1e-9)
+    assert case.alpha_max / c == pytest.approx(base.alpha_max, rel=1e-9)
+    if c <= 1e12:            # the polytope's vertices (qhull) at unit scale: not 1e24
+        assert case.volume() / c ** 3 == pytest.approx(base.volume(), rel=1e-9)
 
 
 def test_qhull_failure_is_a_solver_error_message(tmp_path):

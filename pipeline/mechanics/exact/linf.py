@@ -56,6 +56,18 @@ def _basis_duals(R: np.ndarray, bases: np.ndarray) -> np.ndarray:
                            -np.broadcast_to(e_t, RB.shape[:2])[..., None])[..., 0]
 
 
+def _distinct_rows(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct rows of a (k, j), and the index of each row's distinct row (k,): rows
+    are the same where they agree to 12 decimals relative to the array's largest entry
+    (degenerate bases repeat a dual vertex up to rounding); each distinct row is the first
+    of its rows, unrounded (rounding at an absolute 12 decimals made the vertices of tiny
+    torque maps, small masses or large torque limits, 0)."""
+    big = float(np.abs(a).max(initial=0.0))
+    key = np.round(a / big, 12) if big > 0 else a
+    _, first, owner = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    return a[first], owner.ravel()
+
+
 def _enumerate_dual_bases(R: np.ndarray, dim: int) -> np.ndarray:
     """Every dual-feasible basis of the linf LP (module doc): row sets B (dim,) with R_B
     invertible and y_B >= 0 (:func:`_basis_duals`). Shape (nb, dim).
@@ -224,6 +236,8 @@ class LinfSolver(ExactSolver):
 
     #: candidate row sets C(rows, dim) up to which the bases are enumerated
     ENUMERATE_MAX = 200_000
+    #: the cone rows keep weight 1 while |G| / |C| is within 2^+-this (see __init__)
+    KAPPA_FREE_BITS = 20
 
     def __init__(self, system: System, balance: str):
         super().__init__(system, balance)
@@ -238,16 +252,23 @@ class LinfSolver(ExactSolver):
             Hz[sl, off:off + ks[i]] = s.H[i]
             off += ks[i]
         one = np.ones((s.nw, 1))
-        C = self.K @ self.N
+        # the cone rows weighted by kappa (a power of 2, exact): their multipliers are about
+        # |G| / (kappa |C|) of the torque rows', and h, t* do not depend on kappa; so where
+        # the torque weights are far from the cones' scale (torque limits of 1e12: |G| ~
+        # 1e-12) kappa brings the multipliers to the scale of the dual-feasibility tests
+        ratio = float(np.abs(G).max(initial=0.0)) / max(float(np.abs(self.K @ self.N).max(initial=0.0)), 1e-300)
+        e = int(np.round(np.log2(ratio))) if ratio > 0 else 0
+        kappa = 2.0 ** e if abs(e) > self.KAPPA_FREE_BITS else 1.0
+        C = kappa * (self.K @ self.N)
         R = np.vstack([np.hstack([G, Hz, -one]), np.hstack([-G, -Hz, -one]),
                        np.hstack([-C, np.zeros((C.shape[0], sum(ks) + 1))])])
-        Cu = np.vstack([-A, A, self.K @ self.F0])
+        Cu = np.vstack([-A, A, kappa * (self.K @ self.F0)])
         self.R, self.Cu, self.dim, self.ks = R, Cu, dim, ks
         # the offsets (module doc): a0 = w0 + S f0, c0 = (-a0, a0, K f0)
         self.c0 = None
         if self.has_bias:
             a0 = s.w0 + s.S @ self.f0
-            self.c0 = np.concatenate([-a0, a0, self.K @ self.f0])
+            self.c0 = np.concatenate([-a0, a0, kappa * (self.K @ self.f0)])
         self.lp = _LinfLP(R, Cu, self.c0)
         enumerate_all = comb(R.shape[0], dim) <= self.ENUMERATE_MAX
         hold = None                  # t*(0) by one LP where the vertices are not all known
@@ -266,13 +287,12 @@ class LinfSolver(ExactSolver):
         self.h_all = -np.einsum("kd,kdj->kj", y, Cu[bases])  # per basis
         if not self.has_bias:
             # t*(u) = max_k h_k . u over the distinct rows (degenerate bases repeat them)
-            self.h, owner = np.unique(np.round(self.h_all, 12), axis=0, return_inverse=True)
+            self.h, owner = _distinct_rows(self.h_all)
             self.g = np.zeros(len(self.h))
         else:
             # t*(u) = max_k h_k . u + g_k over the distinct (h, g)
             self.g_all = -np.einsum("kd,kd->k", y, self.c0[bases])
-            hg, owner = np.unique(np.round(np.c_[self.h_all, self.g_all], 12), axis=0,
-                                  return_inverse=True)
+            hg, owner = _distinct_rows(np.c_[self.h_all, self.g_all])
             self.h, self.g = hg[:, :3], hg[:, 3]
         owner = owner.ravel()
         self.vertex_bases = [np.flatnonzero(owner == v) for v in range(len(self.h))]
