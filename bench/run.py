@@ -6,7 +6,8 @@
     python bench/run.py --summary-only             # summary.md again from results.json
 
 Parts: ``radial`` (item 1), ``reference`` (item 2), ``sweep`` (items 3 and 5: throughput,
-floor, profile), ``memory`` (item 4), ``bias`` (radii with gravity against without). See bench/README.md for what is measured and how.
+floor, profile), ``memory`` (item 4), ``bias`` (radii with gravity against without), ``corners`` (every exact
+policy x torque norm, bench/corners.py). See bench/README.md for what is measured and how.
 """
 from __future__ import annotations
 
@@ -22,11 +23,11 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from bench import bias as bias_bench  # noqa: E402
-from bench import common, monitor, radial, throughput  # noqa: E402
+from bench import common, corners, monitor, radial, throughput  # noqa: E402
 from bench import memory as memory_bench  # noqa: E402
 from bench.common import fmt_rate  # noqa: E402
 
-PARTS = ("radial", "reference", "sweep", "memory", "bias")
+PARTS = ("radial", "reference", "sweep", "memory", "bias", "corners")
 
 SMALL = {"planar": 90, "spatial": 0, "sections": 45}
 QUICK = dict(
@@ -37,6 +38,7 @@ QUICK = dict(
     profile=dict(n_cases=10, samples=SMALL, mus=throughput.MUS[:1]),
     memory=dict(n_small=20, n_large=60, samples=SMALL, mus=throughput.MUS[:2]),
     bias=dict(n=10_000),
+    corners=dict(systems=("case-I",), n=2_000, volume_cap_s=5.0),
 )
 FULL = dict(
     radial=dict(n_random=radial.N_RANDOM, call_cap_s=3.0),
@@ -44,6 +46,7 @@ FULL = dict(
     sweep=dict(n_cases=2000, budget_s=900.0),
     memory=dict(n_small=2000, n_large=20000, budget_s=600.0),
     bias=dict(n=100_000),
+    corners=dict(n=corners.N_DIRECTIONS, volume_cap_s=corners.VOLUME_CAP_S),
 )
 MEMORY_SCALED_SAMPLES = {"planar": 90, "spatial": 0, "sections": 45}
 
@@ -379,6 +382,9 @@ def summary_md(res: dict) -> str:
             L.append(f"| {r['policy']} | {r['n']} | {r['plain_s'] * 1e3:.1f} | "
                      f"{r['biased_s'] * 1e3:.1f} | {r['ratio']:.2f} | {r['hold_torque']:.3f} |")
         L.append("")
+    if res.get("corners"):
+        L.append("## 8. The slow corners (bench/corners.py)\n")
+        L.append(corners.table_md(res["corners"]))
     if res.get("notes"):
         L.append("## Notes\n")
         L += [f"- {n}" for n in res["notes"]]
@@ -436,6 +442,9 @@ def main(argv=None) -> int:
         if "bias" in parts:
             log("6. radii with gravity against without")
             res["bias"] = bias_bench.bias_ratio(**cfg["bias"], log=log)
+        if "corners" in parts:
+            log("8. the slow corners: exact policies x torque norms")
+            res["corners"] = corners.corners(**cfg["corners"], log=log)
         if "memory" in parts:
             log("4. peak memory")
             try:
