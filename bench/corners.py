@@ -108,6 +108,7 @@ def measure(system: str, policy: str, norm: str, *, n: int, volume_cap_s: float,
     t = timeit(lambda: case.radius(U), warmup=lambda: case.radius(U[:200]), repeats=repeats,
                budget_s=10.0)
     fresh = Case(spec)
+    c0 = time.process_time()
     t0 = time.perf_counter()
     volume = None
     capped = False
@@ -117,9 +118,11 @@ def measure(system: str, policy: str, norm: str, *, n: int, volume_cap_s: float,
     except CaseTimeoutError:
         capped = True
     vt = time.perf_counter() - t0
+    vc = time.process_time() - c0
     return {"system": system, "policy": policy, "torque_norm": norm, "m": spec.m,
             "n": n, "rate": n / t["median_s"], "radius_s": t["median_s"], "repeats": t["repeats"],
-            "volume": volume, "volume_s": vt, "volume_capped": capped,
+            "rate_cpu": n / max(t["cpu_median_s"], 1e-12),
+            "volume": volume, "volume_s": vt, "volume_cpu_s": vc, "volume_capped": capped,
             "volume_error": None if capped else fresh._volume[1],
             "loadavg_before": load0}
 
@@ -131,17 +134,19 @@ def corners(*, systems=SYSTEMS, n: int = N_DIRECTIONS, volume_cap_s: float = VOL
     for system, policy, norm in product(systems, POLICIES, NORMS):
         row = measure(system, policy, norm, n=n, volume_cap_s=volume_cap_s)
         rows.append(row)
-        vol = (f"> {volume_cap_s:.0f} s" if row["volume_capped"] else f"{row['volume_s']:.2f} s")
-        log(f"  corners {system:12s} {policy:14s} {norm:12s} {row['rate']:12.0f} dirs/s   "
-            f"volume {vol}")
-    base_rate = {r["policy"]: r["rate"] for r in rows
+        vol = (f"> {volume_cap_s:.0f} s" if row["volume_capped"]
+               else f"{row['volume_s']:.2f} s (CPU {row['volume_cpu_s']:.2f} s)")
+        log(f"  corners {system:12s} {policy:14s} {norm:12s} {row['rate']:10.0f} dirs/s "
+            f"(CPU {row['rate_cpu']:10.0f})  volume {vol}")
+    base_rate = {r["policy"]: r["rate_cpu"] for r in rows
                  if r["system"] == "case-I" and r["torque_norm"] == "l2"}
-    base_vol = {(r["system"], r["policy"]): r["volume_s"] for r in rows if r["torque_norm"] == "l2"}
+    base_vol = {(r["system"], r["policy"]): r["volume_cpu_s"] for r in rows
+                if r["torque_norm"] == "l2"}
     for r in rows:
-        r["rate_ratio_vs_case_I_l2"] = (r["rate"] / base_rate[r["policy"]]
+        r["rate_ratio_vs_case_I_l2"] = (r["rate_cpu"] / base_rate[r["policy"]]
                                         if r["policy"] in base_rate else None)
         b = base_vol.get((r["system"], r["policy"]))
-        r["volume_ratio_vs_l2"] = None if b is None else r["volume_s"] / b
+        r["volume_ratio_vs_l2"] = None if b is None else r["volume_cpu_s"] / max(b, 1e-9)
     return {"n": n, "volume_cap_s": volume_cap_s, "rows": rows}
 
 
@@ -155,18 +160,24 @@ def rate_str(x: float) -> str:
 def table_md(res: dict) -> str:
     """The table as Markdown: rate (ratio vs case-I l2), volume time (ratio vs its l2)."""
     L = [f"Rate: `Case.radius` on {res['n']} random unit directions in one call (median of "
-         f"3 after a warm-up), ratio to the same policy under l2 on case I. Volume: one "
-         f"`Case(spec).volume()` on a fresh case (section included), ratio to the same system "
-         f"and policy under l2; capped at {res['volume_cap_s']:.0f} s.\n",
-         "| system | policy | norm | rate (x case-I l2) | volume s (x l2) |",
-         "|---|---|---|---|---|"]
+         f"3 after a warm-up): directions per wall second and per CPU second of the process "
+         f"(the latter less affected by other load), ratio (CPU) to the same policy under l2 "
+         f"on case I. Volume: one `Case(spec).volume()` on a fresh case (section included), "
+         f"wall and CPU seconds, ratio (CPU) to the same system and policy under l2; capped "
+         f"at {res['volume_cap_s']:.0f} s wall.\n",
+         "| system | policy | norm | rate wall | rate CPU (x case-I l2) | volume wall s | "
+         "volume CPU s (x l2) | load |",
+         "|---|---|---|---|---|---|---|---|"]
     for r in res["rows"]:
         rr = r["rate_ratio_vs_case_I_l2"]
-        vol = (f"> {res['volume_cap_s']:.0f}" if r["volume_capped"] else f"{r['volume_s']:.2f}")
+        cap = f"> {res['volume_cap_s']:.0f}"
+        vol = cap if r["volume_capped"] else f"{r['volume_s']:.2f}"
+        vcpu = cap if r["volume_capped"] else f"{r['volume_cpu_s']:.2f}"
         vr = r["volume_ratio_vs_l2"]
-        L.append(f"| {r['system']} | {r['policy']} | {r['torque_norm']} | {rate_str(r['rate'])}"
-                 f"{'' if rr is None else f' ({rr:.2g})'} | {vol}"
-                 f"{'' if vr is None or r['torque_norm'] == 'l2' else f' ({vr:.2g})'} |")
+        L.append(f"| {r['system']} | {r['policy']} | {r['torque_norm']} | {rate_str(r['rate'])} | "
+                 f"{rate_str(r['rate_cpu'])}{'' if rr is None else f' ({rr:.2g})'} | {vol} | {vcpu}"
+                 f"{'' if vr is None or r['torque_norm'] == 'l2' or r['volume_capped'] else f' ({vr:.2g})'} | "
+                 f"{(r.get('loadavg_before') or ['?'])[0]} |")
     return "\n".join(L) + "\n"
 
 
