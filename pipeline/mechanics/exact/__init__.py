@@ -12,8 +12,8 @@ and the radius is r(u) = 1 / t*(u) (0 where no lam is admissible). One module pe
 all built on common.py (parametrisation, feasibility cone, base class):
 
 - linf.py: ``linf`` (any m), an LP whose dual vertices give t*(u) = max_k h_k . u;
-- per_robot_pair.py: ``l2_per_robot``, m = 2, a minimax over one weight with closed-form
-  inner problems;
+- per_robot_pair.py: ``l2_per_robot``, m = 2, the convex minimax by faces of the admissible
+  polygon, each in closed form (one scalar root on the plane);
 - per_robot_conic.py: ``l2_per_robot``, m >= 3 (and every m with bias terms), a batched
   second-order cone program (interior point, KKT polish, Clarabel fallback).
 
