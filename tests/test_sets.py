@@ -227,3 +227,19 @@ def test_linf_polytope_volume_against_dense_quadrature(m):
         pts = np.vstack([(r[:, None] * D)[r > 0], np.zeros((1, 3))])
         inner = scipy.spatial.ConvexHull(pts).volume
         assert inner <= vol * (1 + 1e-9) and inner == pytest.approx(vol, rel=2e-3), policy
+
+
+@pytest.mark.parametrize("policy", ["optimal_force", "optimal_wrench"])
+def test_two_robot_l2_per_robot_volume_against_dense_quadrature(policy):
+    """Two robots under l2_per_robot (the faces' kink cones and planes are quadrature
+    breaks, exact/per_robot_pair.py): the volume against the dense midpoint rule written
+    here, on the paper's three cases and a random system; the estimated error is below the
+    usual tolerance."""
+    D, w = midpoint_sphere(1200, 600)
+    for spec in (S.case_I_spec(), S.case_II_spec(), S.case_III_spec(),
+                 S.random_spec(np.random.default_rng(516), m=2)):
+        case = Case(dataclasses.replace(spec, policy=policy, torque_norm="l2_per_robot"))
+        dense = float(np.sum(case.radius(D) ** 3 * w) / 3.0)
+        summary = case.summary()
+        assert summary["volume"] == pytest.approx(dense, rel=2e-3)
+        assert summary["volume_error"] <= 1e-4 * summary["volume"]

@@ -391,8 +391,11 @@ class Case:
     def _kink_quadrics(self) -> np.ndarray:
         """Quadric cones d^T D d = 0 where r kinks, for linear-map policies: ties between
         the robots' norms of one map (l2_per_robot) and between the maps of a paper-policy
-        stage (l2 norms). Shape (Q, 3, 3)."""
-        if not self._linear or self.spec.torque_norm == "linf":
+        stage (l2 norms); for the exact solvers those they know in closed form
+        (ExactSolver.kink_quadrics). Shape (Q, 3, 3)."""
+        if not self._linear:
+            return self._solver.kink_quadrics()
+        if self.spec.torque_norm == "linf":
             return np.zeros((0, 3, 3))
         forms = []
         for cs in self._compiled:

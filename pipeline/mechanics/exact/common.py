@@ -168,6 +168,11 @@ class ExactSolver:
         knows them in closed form (quadrature breaks); none by default."""
         return np.zeros((0, 3))
 
+    def kink_quadrics(self) -> np.ndarray:
+        """Quadric cones d^T D d = 0 (symmetric D, (k, 3, 3)) across which r kinks, where
+        the solver knows them in closed form (quadrature breaks); none by default."""
+        return np.zeros((0, 3, 3))
+
     def _selection(self, *, ok: np.ndarray, piece: np.ndarray, forces, torques,
                    norm: np.ndarray) -> Selection:
         """The Selection with the label map ``opt`` where ``ok`` (N,) (an admissible

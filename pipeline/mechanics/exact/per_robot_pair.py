@@ -44,10 +44,13 @@ system has p > 2 and circular cones: per_robot_conic.py's path, not this one.
 """
 from __future__ import annotations
 
+from functools import cached_property
+
 import numpy as np
 
 from pipeline.errors import SolverError
 from pipeline.mechanics.deadline import check_deadline
+from pipeline.mechanics.directions import spatial
 from pipeline.mechanics.exact.common import ExactSolver
 from pipeline.mechanics.selection import Selection, monomials, quad_coeffs
 from pipeline.mechanics.system import System
@@ -159,6 +162,54 @@ class PerRobotSolver(ExactSolver):
             rhs = -(self.C @ L0 + self.KF0)                  # (C l0 + c_u) = -rhs u: cv s >= rhs u
             edges.append((k, v, L0, alpha, beta, gamma, cv, rhs))
         self.edges = edges
+
+    # ----- kinks --------------------------------------------------------------------------
+    #: directions (Fibonacci sphere) at which the pieces that occur are looked up
+    KINK_SAMPLE = 4000
+
+    @cached_property
+    def _linear_pieces(self) -> list[np.ndarray]:
+        """The candidates whose lam is linear in u, lam = L u (L (p, 3)), that are the
+        optimum at some of KINK_SAMPLE directions: one robot alone tight on the plane
+        (-H_i^-1 Bm_i u, key i) or on edge k's line (l0 + s_i v, key 3 + 3 k + i), a vertex
+        of the admissible polygon (p = 2); the lam axis' minimisers and ends (p = 1)."""
+        maps = {}
+        for i, (h, b) in enumerate(zip(self.H, self.Bm)):
+            if np.linalg.eigvalsh(h)[0] > 1e-12 * max(1.0, np.trace(h)):
+                maps[i] = -np.linalg.solve(h, b)
+        r = self.r
+        if self.p == 1:
+            c = self.C[:, 0]
+            maps.update({3 + j: -self.KF0[j][None] / c[j] for j in np.flatnonzero(~self.flat_rows)})
+        else:
+            for k, v, L0, alpha, beta, _, _, _ in self.edges:
+                maps.update({3 + 3 * k + i: L0 - np.outer(v, beta[i]) / alpha[i]
+                             for i in range(2) if alpha[i] > 0})
+            rows = np.flatnonzero(~self.flat_rows)
+            for a, j in enumerate(rows):
+                for k in rows[a + 1:]:
+                    Ck = self.C[[j, k]]
+                    if abs(np.linalg.det(Ck)) > 1e-12 * max(1.0, np.abs(Ck).max()) ** 2:
+                        maps[3 + 3 * r + j * r + k] = -np.linalg.solve(Ck, self.KF0[[j, k]])
+        seen = set(np.unique(self(spatial(self.KINK_SAMPLE), details=False).piece).tolist())
+        return [L for key, L in maps.items() if key in seen]
+
+    def kink_quadrics(self) -> np.ndarray:
+        """Where a candidate with lam = L u (:meth:`_linear_pieces`) switches its larger
+        robot: ||W_1 u|| = ||W_2 u||, W_i = A_i + G_i L, the cone u^T (W_1^T W_1 -
+        W_2^T W_2) u = 0 (k, 3, 3). (The kinks of the candidates with both robots tight
+        are not quadrics: the quadrature refines across them.)"""
+        out = []
+        for L in self._linear_pieces:
+            W = [a + g @ L for a, g in zip(self.A, self.G)]
+            out.append(W[0].T @ W[0] - W[1].T @ W[1])
+        return np.array(out).reshape(-1, 3, 3)
+
+    def kink_planes(self) -> np.ndarray:
+        """Where a candidate with lam = L u reaches a cone row: C_j L u + (K F0)_j u = 0
+        (rows (k, 3)), the ends of its face."""
+        return np.vstack([self.C @ L + self.KF0 for L in self._linear_pieces]
+                         or [np.zeros((0, 3))])
 
     # ----- candidates ---------------------------------------------------------------------
     def _bounds(self, cv: np.ndarray, rhs_u: np.ndarray, tol: np.ndarray, skip: int | None = None):
