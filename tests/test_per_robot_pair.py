@@ -19,9 +19,10 @@ from pipeline.mechanics.exact.per_robot_pair import PerRobotSolver, line_minimax
 @given(st.lists(st.floats(-3, 3, allow_nan=False), min_size=6, max_size=6),
        st.floats(-4, 0), st.floats(0, 4), st.booleans())
 def test_line_minimax_against_bounded_search(coef, lo, hi, flat):
-    """min over [lo, hi] of max(f_1, f_2), two convex quadratics (one of them linear when
-    ``flat``), against scipy's bounded scalar minimiser refined on a fine grid."""
-    a1, a2 = abs(coef[0]), 0.0 if flat else abs(coef[1])
+    """min over [lo, hi] of max(f_1, f_2), two convex quadratics (f_2 linear when ``flat``;
+    alpha_1 > 0, as in the solver, whose lam directions all move some torque), against
+    scipy's bounded scalar minimiser and a fine grid."""
+    a1, a2 = abs(coef[0]) + 1e-3, 0.0 if flat else abs(coef[1])
     b1, b2, g1, g2 = coef[2:]
     h = lambda s: max(a1 * s * s + 2 * b1 * s + g1, a2 * s * s + 2 * b2 * s + g2)
     s, val, _ = line_minimax(np.array([a1, a2]), np.array([[b1], [b2]]), np.array([[g1], [g2]]),

@@ -69,8 +69,9 @@ def line_minimax(alpha: np.ndarray, beta: np.ndarray, gamma: np.ndarray, lo: np.
     The unconstrained minimiser of the convex h is one of: the minimiser -beta_i / alpha_i
     of an f_i that is the larger there, or a root of (alpha_1 - alpha_2) s^2 +
     2 (beta_1 - beta_2) s + gamma_1 - gamma_2 = 0; h is evaluated at each and the least
-    kept, then clipped to [lo, hi] (h convex in one variable). Where h has no minimiser
-    (both f linear and parallel) s = 0 is clipped."""
+    kept, then clipped to [lo, hi] (h convex in one variable). alpha_1 + alpha_2 > 0 (the
+    solver's lam directions all move some torque) gives h a minimiser; without one
+    (both f linear) s = 0 is clipped."""
     a = np.broadcast_to(alpha.reshape(2, -1), beta.shape)
     h = lambda s: np.maximum((a[0] * s + 2 * beta[0]) * s + gamma[0],
                              (a[1] * s + 2 * beta[1]) * s + gamma[1])
