@@ -7,7 +7,8 @@
 
 Parts: ``radial`` (item 1), ``reference`` (item 2), ``sweep`` (items 3 and 5: throughput,
 floor, profile), ``memory`` (item 4), ``bias`` (radii with gravity against without), ``spatial`` (a
-three-arm spatial system against Clarabel). See bench/README.md for what is measured and how.
+three-arm spatial system against Clarabel), ``corners`` (every exact policy x torque norm,
+bench/corners.py). See bench/README.md for what is measured and how.
 """
 from __future__ import annotations
 
@@ -23,12 +24,12 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from bench import bias as bias_bench  # noqa: E402
-from bench import common, monitor, radial, throughput  # noqa: E402
+from bench import common, corners, monitor, radial, throughput  # noqa: E402
 from bench import memory as memory_bench  # noqa: E402
 from bench import spatial as spatial_bench  # noqa: E402
 from bench.common import fmt_rate  # noqa: E402
 
-PARTS = ("radial", "reference", "sweep", "memory", "bias", "spatial")
+PARTS = ("radial", "reference", "sweep", "memory", "bias", "spatial", "corners")
 
 SMALL = {"planar": 90, "spatial": 0, "sections": 45}
 QUICK = dict(
@@ -40,6 +41,7 @@ QUICK = dict(
     memory=dict(n_small=20, n_large=60, samples=SMALL, mus=throughput.MUS[:2]),
     bias=dict(n=10_000),
     spatial=dict(n=500, n_clarabel=50),
+    corners=dict(systems=("case-I",), n=2_000, volume_cap_s=5.0),
 )
 FULL = dict(
     radial=dict(n_random=radial.N_RANDOM, call_cap_s=3.0),
@@ -48,6 +50,7 @@ FULL = dict(
     memory=dict(n_small=2000, n_large=20000, budget_s=600.0),
     bias=dict(n=100_000),
     spatial=dict(n=4000, n_clarabel=200),
+    corners=dict(n=corners.N_DIRECTIONS, volume_cap_s=corners.VOLUME_CAP_S),
 )
 MEMORY_SCALED_SAMPLES = {"planar": 90, "spatial": 0, "sections": 45}
 
@@ -402,6 +405,9 @@ def summary_md(res: dict) -> str:
             L.append(f"| {r['policy']} | {r['n']} | {r['ours_dirs_per_s']:,.0f} | "
                      f"{r['clarabel_dirs_per_s']:,.0f} | {r['ratio']:.1f} | {r['max_rel_diff']:.1e} |")
         L.append("")
+    if res.get("corners"):
+        L.append("## 9. The slow corners (bench/corners.py)\n")
+        L.append(corners.table_md(res["corners"]))
     if res.get("notes"):
         L.append("## Notes\n")
         L += [f"- {n}" for n in res["notes"]]
@@ -462,6 +468,9 @@ def main(argv=None) -> int:
         if "spatial" in parts:
             log("7. spatial radial function against Clarabel")
             res["spatial"] = spatial_bench.run(**cfg["spatial"])
+        if "corners" in parts:
+            log("9. the slow corners: exact policies x torque norms")
+            res["corners"] = corners.corners(**cfg["corners"], log=log)
         if "memory" in parts:
             log("4. peak memory")
             try:
