@@ -23,6 +23,14 @@ system x policy) is timed with 1 and 2 workers, and the large sweeps run at redu
 
 Profile: ``cProfile`` of ``pipeline.sweep.runner.run_sweep`` in this process with one worker
 (joblib then runs batches sequentially in-process, so the profile sees the mechanics).
+
+Issue-15 sweep (:func:`issue_sweep`): the fixed config ``bench/sweep-1452.yaml`` (1452
+two-robot case-I cases with volumes: samples planar 360, spatial 200, sections 90; policies
+class_B, class_C, optimal_wrench), run with the CLI (2 workers) ``repeats`` times; its write
+floor is plain ``pq.write_table`` (zstd) of every part the sweep wrote, read back into memory
+first, to files without fsync or rename (pyarrow alone), median of 3; ratio = median sweep
+wall time / floor (the issue's target: <= 8). The ``DatasetWriter`` write (fsync, rename,
+sha256) of the same tables is reported next to it.
 """
 from __future__ import annotations
 
@@ -42,6 +50,10 @@ from bench.common import ROOT, system_yaml
 from bench.monitor import run_monitored
 from pipeline.mechanics.spec import POLICIES
 
+#: the issue-15 sweep config (module docstring)
+ISSUE_CONFIG = ROOT / "bench" / "sweep-1452.yaml"
+#: its target: the sweep within this many times its write floor
+ISSUE_RATIO_TARGET = 8.0
 FULL_SAMPLES = {"planar": 720, "spatial": 642, "sections": 360}
 REDUCED_SAMPLES = {"planar": 720, "spatial": 0, "sections": 360}
 MUS = [[0.5, 0.5], [0.3, 0.7], [0.1, 0.9], [0.7, 0.3]]
@@ -256,4 +268,30 @@ def throughput(*, workdir: Path, n_cases: int = 2000, workers=(1, 2), budget_s: 
         f"{out['floor']['cases_per_s']:.0f} cases/s")
     for w in workers:
         shutil.rmtree(workdir / f"sweep-data-{w}", ignore_errors=True)
+    return out
+
+
+def issue_sweep(*, workdir: Path, workers: int = 2, repeats: int = 3, log=print) -> dict:
+    """The issue-15 sweep against its write floor (module docstring)."""
+    out_dir = workdir / "issue-data"
+    runs = []
+    for _ in range(repeats):
+        runs.append(run_cli(ISSUE_CONFIG, out_dir, workers=workers))
+    walls = [r["wall_s"] for r in runs]
+    wall = statistics.median(walls)
+    batches = _read_batches(out_dir)
+    n_cases = sum(b["cases"].num_rows for b in batches)
+    floor = parquet_floor(batches, n_cases, workdir)
+    ratio = wall / floor["plain_write_s"]
+    out = {"config": str(ISSUE_CONFIG.relative_to(ROOT)), "workers": workers,
+           "n_cases": n_cases, "runs": runs, "wall_s": wall, "wall_s_all": walls,
+           "cases_per_s": n_cases / wall, "floor": floor,
+           "floor_cases_per_s": n_cases / floor["plain_write_s"], "ratio": ratio,
+           "ratio_vs_dataset_writer": wall / floor["write_s"],
+           "target_ratio": ISSUE_RATIO_TARGET}
+    log(f"  issue-15 sweep {n_cases} cases, {workers} workers: {wall:.1f} s "
+        f"(median of {repeats}) = {out['cases_per_s']:.0f} cases/s; floor (pq.write_table) "
+        f"{floor['plain_write_s']:.2f} s: ratio {ratio:.1f}x (DatasetWriter "
+        f"{floor['write_s']:.2f} s: {out['ratio_vs_dataset_writer']:.1f}x)")
+    shutil.rmtree(out_dir, ignore_errors=True)
     return out

@@ -109,15 +109,22 @@ def _strings(values) -> pa.Array:
     return pa.array([str(v) for v in np.asarray(values).reshape(-1)], type=pa.string())
 
 
-def boundary_table(*, case_id: str, kind: str, boundary) -> pa.Table:
-    """Rows of one sampled boundary (a ``Case.boundary`` result) for one kind of sampling."""
+def boundary_table(*, case_id: str, kind, boundary) -> pa.Table:
+    """Rows of one sampled boundary (a ``Case.boundary`` result). ``kind``: the kind of
+    sampling of every row (str), or the kinds of consecutive runs of rows as ``(kind, n)``
+    pairs in row order (the n sum to the rows); ``k`` counts from 0 in each run."""
     d = np.asarray(boundary.directions, dtype=float).reshape(-1, 3)
     p = np.asarray(boundary.point, dtype=float).reshape(-1, 3)
     n = d.shape[0]
+    runs = [(kind, n)] if isinstance(kind, str) else [(str(k), int(c)) for k, c in kind]
+    if sum(c for _, c in runs) != n:
+        raise ValueError(f"boundary_table: the kinds {runs} cover "
+                         f"{sum(c for _, c in runs)} rows, the boundary has {n}")
     cols = {
         "case_id": pa.array([case_id] * n, type=pa.string()),
-        "kind": pa.array([kind] * n, type=pa.string()),
-        "k": pa.array(np.arange(n, dtype=np.int32)),
+        "kind": pa.array([k for k, c in runs for _ in range(c)], type=pa.string()),
+        "k": pa.array(np.concatenate([np.arange(c, dtype=np.int32) for _, c in runs]
+                                     or [np.zeros(0, np.int32)])),
         "dx": d[:, 0], "dy": d[:, 1], "dalpha": d[:, 2],
         "radius": np.asarray(boundary.radius, dtype=float),
         "ax": p[:, 0], "ay": p[:, 1], "alpha": p[:, 2],

@@ -43,6 +43,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Protocol
 
 import joblib
+import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
@@ -63,8 +64,6 @@ from pipeline.storage.parquet import (
 from pipeline.storage.schema import BOUNDARY_SCHEMA, REGIONS_SCHEMA, SUMMARY_KEYS, cases_schema
 
 if TYPE_CHECKING:
-    import numpy as np
-
     from pipeline.mechanics.case import Boundary, Piece
 
 
@@ -201,8 +200,11 @@ def evaluate_case(planned: PlannedCase, *, directions: list, spatial: bool,
             summary = _summary(case, spatial=spatial)
             _check_finite(summary)
             regions = [regions_table(case_id=planned.case_id, pieces=case.pieces())]
-            bounds = [boundary_table(case_id=planned.case_id, kind=kind,
-                                     boundary=case.boundary(d)) for kind, d in directions]
+            # every sample set in one evaluation: one boundary table per case
+            bounds = [boundary_table(case_id=planned.case_id,
+                                     kind=[(kind, len(d)) for kind, d in directions],
+                                     boundary=case.boundary(np.vstack([d for _, d in directions])))
+                      ] if directions else []
     except MechanicsError as exc:
         return Outcome(status=exc.status, message=str(exc)), [], []
     except Exception as exc:  # noqa: BLE001 -- any mechanics failure is a row, not a crash
