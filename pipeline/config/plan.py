@@ -169,6 +169,9 @@ class PlannedCases(Sequence):
         self.entries = list(cfg.systems.values())
         sizes = [math.prod(len(a.values) for a in e.axes) for e in self.entries]
         self.offsets = [0] + list(itertools.accumulate(sizes))
+        #: (header, digest) of :func:`config_hash`, computed by :func:`plan_cases` while it
+        #: checks the cases (so the hash needs no second pass over them)
+        self.hashed: tuple[str, str] | None = None
 
     def __len__(self) -> int:
         return int(self.offsets[-1])
@@ -209,6 +212,8 @@ def plan_cases(cfg: SweepConfig) -> PlannedCases:
     cases or more) shows its count and progress on stderr while it is checked."""
     seen: dict[str, str] = {}
     planned = PlannedCases(cfg)
+    header = _hash_header(cfg)
+    h = hashlib.sha256(header.encode())
     cases = iter(planned)
     if len(planned) >= PROGRESS_FROM:
         import sys
@@ -223,16 +228,30 @@ def plan_cases(cfg: SweepConfig) -> PlannedCases:
                               f"and {seen[pc.case_id]} are identical", expected="sweep axes that "
                               "do not override each other", source=cfg.source)
         seen[pc.case_id] = f"'{pc.system}' {_describe_axes(pc.axis_values)}"
+        _hash_case(h, pc)
+    planned.hashed = (header, h.hexdigest())
     return planned
+
+
+def _hash_header(cfg: SweepConfig) -> str:
+    return canonical_json({"schema_version": SCHEMA_VERSION, "samples": cfg.samples.to_dict(),
+                           "batch_size": cfg.parallel.batch_size, "axes": cfg.axis_kinds})
+
+
+def _hash_case(h, c: PlannedCase) -> None:
+    h.update(canonical_json([c.case_id, c.system, c.axis_values]).encode())
 
 
 def config_hash(cfg: SweepConfig) -> str:
     """Hash of everything that defines the dataset's content and layout: the planned cases
     (ids, systems, axis values, in order), the samples and the batch size. Worker counts,
-    backends and the report section do not change it."""
-    h = hashlib.sha256(canonical_json({
-        "schema_version": SCHEMA_VERSION, "samples": cfg.samples.to_dict(),
-        "batch_size": cfg.parallel.batch_size, "axes": cfg.axis_kinds}).encode())
+    backends and the report section do not change it. Cases checked by :func:`plan_cases`
+    under the same samples, batch size and axes give the digest it computed then."""
+    header = _hash_header(cfg)
+    if isinstance(cfg.cases, PlannedCases) and cfg.cases.hashed is not None \
+            and cfg.cases.hashed[0] == header:
+        return cfg.cases.hashed[1]
+    h = hashlib.sha256(header.encode())
     for c in cfg.cases:                                   # streamed: one case at a time
-        h.update(canonical_json([c.case_id, c.system, c.axis_values]).encode())
+        _hash_case(h, c)
     return h.hexdigest()

@@ -235,6 +235,16 @@ class Case:
         with np.errstate(divide="ignore"):
             return 1.0 / sel.norm / s              # norm inf (inadmissible) -> radius 0
 
+    def _unit_radius(self, U: np.ndarray) -> np.ndarray:
+        """:meth:`radius` at directions U (N, 3) the case made itself: finite, unit length
+        (so check_directions would return them unchanged with s = 1, and dividing by s is
+        exact), hence the same numbers without the check and the scaling."""
+        if self._biased:
+            return self._exit(U, with_index=False)[0]
+        sel = self._select(U, details=False, with_index=False)
+        with np.errstate(divide="ignore"):
+            return 1.0 / sel.norm
+
     def boundary(self, directions) -> Boundary:
         """Radii and the boundary details at each direction (see :class:`Boundary`)."""
         U, s = check_directions(directions, homogeneous=not self.spec.has_bias)
@@ -304,7 +314,7 @@ class Case:
         mid_u = self._planar(mid)
         sel = self._select(mid_u, details=False)
         regions, klasses, pushers = self._labels(mid_u, sel)
-        f = lambda t: 0.5 * self.radius(self._planar(t)) ** 2
+        f = lambda t: 0.5 * self._unit_radius(self._planar(t)) ** 2
         sub_area, err = integrate_arcs(f, lo, hi, rtol=AREA_RTOL)
         # merge sub-arcs into pieces: same region and (for linear-map policies) same map
         pieces: list[dict] = []
@@ -326,7 +336,8 @@ class Case:
             out.append(Piece(n, str(p["region"]), s, s + float(np.rad2deg(p["end"] - p["start"])),
                              str(p["klass"]),
                              str(p["pusher"]), float(p["area"]), ell_a, ell_v))
-        nodes_r = self.radius(self._planar(np.linspace(b0, b0 + 2 * np.pi, 4 * SWITCH_GRID, endpoint=False)))
+        nodes_r = self._unit_radius(self._planar(np.linspace(b0, b0 + 2 * np.pi, 4 * SWITCH_GRID,
+                                                              endpoint=False)))
         return dict(pieces=out, area=float(np.sum(sub_area)), area_error=err, breaks=breaks,
                     r_min=float(np.min(nodes_r)), r_max=float(np.max(nodes_r)))
 
@@ -454,12 +465,12 @@ class Case:
     @property
     def alpha_max(self) -> float:
         """Radius along +alpha, rad/s^2."""
-        return float(self.radius([[0.0, 0.0, 1.0]])[0])
+        return float(self._unit_radius(np.array([[0.0, 0.0, 1.0]]))[0])
 
     @property
     def alpha_min(self) -> float:
         """Radius along -alpha (a positive number: the set reaches alpha = -alpha_min)."""
-        return float(self.radius([[0.0, 0.0, -1.0]])[0])
+        return float(self._unit_radius(np.array([[0.0, 0.0, -1.0]]))[0])
 
     def summary(self, *, volume: bool = True) -> dict:
         """Scalar results: area, area_error, volume, volume_error, alpha_max, alpha_min,

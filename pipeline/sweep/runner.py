@@ -2,9 +2,10 @@
 
 - Cases are assigned to batches in sweep order (``parallel.batch_size`` per batch), so the
   assignment depends on the config only, never on workers or backend.
-- Workers (:func:`run_batch`) compute a batch's boundary and regions tables and a small
-  outcome per case; the parent writes each batch as it arrives (one part per table) and holds
-  no more than the results in flight (``Parallel(return_as="generator_unordered")``).
+- Workers (:func:`run_batch`) plan a batch's cases, evaluate them and build its cases,
+  regions and boundary tables; the parent writes each batch as it arrives (one part per
+  table) and holds no more than the results in flight
+  (``Parallel(return_as="generator_unordered")``).
 - A case's status: ``ok``; ``cannot_hold`` when its hold torque (the policy's torque norm at
   u = 0, with gravity or motion) exceeds 1: every radius, the area and the volume are 0;
   ``infeasible`` when it computes but its area is 0 and its volume 0 or not sampled; for a
@@ -91,8 +92,8 @@ class CaseFactory(Protocol):
 @dataclass(frozen=True)
 class Batch:
     """Consecutive planned cases written together as one part per table: cases
-    ``start .. stop - 1`` of ``plan``, planned when asked for (in the worker, and again in the
-    parent when its result is written), so no process holds the whole sweep."""
+    ``start .. stop - 1`` of ``plan``, planned when asked for (in the worker that evaluates them),
+    so no process holds the whole sweep."""
 
     index: int
     plan: Sequence[PlannedCase]
@@ -119,10 +120,10 @@ class Outcome:
 
 @dataclass
 class BatchResult:
-    """A worker's result for one batch (outcomes in batch order)."""
+    """A worker's result for one batch: its three tables (cases rows in batch order)."""
 
     index: int
-    outcomes: list[Outcome]
+    cases: pa.Table
     regions: pa.Table
     boundary: pa.Table
 
@@ -231,22 +232,25 @@ def _exit_with_parent(parent_pid: int) -> None:
     threading.Thread(target=watch, name="pipeline-parent-watch", daemon=True).start()
 
 
-def run_batch(batch: Batch, *, samples: Samples,
+def run_batch(batch: Batch, *, samples: Samples, axis_kinds: dict[str, str],
               factory: CaseFactory = default_case_factory,
               timeout_s: float | None = None) -> BatchResult:
     """Worker entry point: evaluate every case of ``batch``, each within ``timeout_s``
-    seconds."""
+    seconds, and build the batch's tables (``axis_kinds``: the sweep's axis columns)."""
     directions = sample_directions(planar_n=samples.planar, spatial_n=samples.spatial,
                                    sections_n=samples.sections)
+    planned = batch.cases           # planned here, in the worker (and only here)
     outcomes, regions, bounds = [], [], []
-    for planned in batch.cases:     # planned here, in the worker
-        outcome, r, b = evaluate_case(planned, directions=directions,
+    for case in planned:
+        outcome, r, b = evaluate_case(case, directions=directions,
                                       spatial=samples.spatial > 0, factory=factory,
                                       timeout_s=timeout_s)
         outcomes.append(outcome)
         regions += r
         bounds += b
-    return BatchResult(index=batch.index, outcomes=outcomes,
+    return BatchResult(index=batch.index,
+                       cases=cases_table(batch.index, planned, outcomes,
+                                         schema=cases_schema(axis_kinds), axis_kinds=axis_kinds),
                        regions=concat(regions, REGIONS_SCHEMA),
                        boundary=concat(bounds, BOUNDARY_SCHEMA))
 
@@ -281,10 +285,11 @@ def case_row(planned: PlannedCase, outcome: Outcome, *, batch: int,
     return row
 
 
-def cases_table(batch: Batch, outcomes: Sequence[Outcome], *, schema: pa.Schema,
-                axis_kinds: dict[str, str]) -> pa.Table:
-    rows = [case_row(p, o, batch=batch.index, axis_kinds=axis_kinds)
-            for p, o in zip(batch.cases, outcomes, strict=True)]
+def cases_table(batch: int, planned: Sequence[PlannedCase], outcomes: Sequence[Outcome], *,
+                schema: pa.Schema, axis_kinds: dict[str, str]) -> pa.Table:
+    """The cases part of batch ``batch``: one row per planned case and its outcome."""
+    rows = [case_row(p, o, batch=batch, axis_kinds=axis_kinds)
+            for p, o in zip(planned, outcomes, strict=True)]
     return pa.Table.from_pylist(rows, schema=schema)
 
 
@@ -362,17 +367,14 @@ def check_out_dir(cfg: SweepConfig, out_dir: str | Path, *, fresh: bool) -> None
     DatasetWriter(out_dir).check(manifest_for(cfg), fresh=fresh)
 
 
-def _write_results(results, *, cfg: SweepConfig, pending: Sequence[Batch],
+def _write_results(results, *, pending: Sequence[Batch],
                    dataset: DatasetWriter, meta: dict[str, str], bar) -> None:
     """Write each batch's parts as its result arrives (memory: one batch at a time)."""
-    axis_kinds = cfg.axis_kinds
-    schema = cases_schema(axis_kinds)
     by_index = {b.index: b for b in pending}
     for result in results:
         batch = by_index[result.index]
-        tables = {"cases": cases_table(batch, result.outcomes, schema=schema,
-                                       axis_kinds=axis_kinds),
-                  "regions": result.regions, "boundary": result.boundary}
+        tables = {"cases": result.cases, "regions": result.regions,
+                  "boundary": result.boundary}
         dataset.write_batch(batch.index, tables, meta)
         bar.update(batch.size)
 
@@ -442,10 +444,11 @@ def _run_sweep(cfg: SweepConfig, *, out_dir, workers, backend, address, fresh, p
                 with parallel_backend(backend=backend, workers=workers,
                                       address=address) as n_jobs:
                     results = joblib.Parallel(n_jobs=n_jobs, return_as="generator_unordered")(
-                        joblib.delayed(run_batch)(b, samples=cfg.samples, factory=case_factory,
-                                                  timeout_s=timeout_s)
+                        joblib.delayed(run_batch)(b, samples=cfg.samples,
+                                                  axis_kinds=cfg.axis_kinds,
+                                                  factory=case_factory, timeout_s=timeout_s)
                         for b in pending)
-                    _write_results(results, cfg=cfg, pending=pending, dataset=dataset,
+                    _write_results(results, pending=pending, dataset=dataset,
                                    meta=meta, bar=bar)
         dataset.finish()
         counts = _status_counts(dataset)
