@@ -28,9 +28,10 @@ Issue-15 sweep (:func:`issue_sweep`): the fixed config ``bench/sweep-1452.yaml``
 two-robot case-I cases with volumes: samples planar 360, spatial 200, sections 90; policies
 class_B, class_C, optimal_wrench), run with the CLI (2 workers) ``repeats`` times; its write
 floor is plain ``pq.write_table`` (zstd) of every part the sweep wrote, read back into memory
-first, to files without fsync or rename (pyarrow alone), median of 3; ratio = median sweep
-wall time / floor (the issue's target: <= 8). The ``DatasetWriter`` write (fsync, rename,
-sha256) of the same tables is reported next to it.
+first, to files without fsync or rename (pyarrow alone, its default options), median of 3;
+ratio = median sweep wall time / floor (the issue's target: <= 8). Reported next to it: the
+same write with the dataset's options (dictionary encoding for string columns only, which
+the ``DatasetWriter`` uses) and the ``DatasetWriter`` write itself (fsync, rename, sha256).
 """
 from __future__ import annotations
 
@@ -114,16 +115,17 @@ def _meta(table) -> dict:
 
 def parquet_floor(batches: list[dict], n_cases: int, workdir: Path, *, repeats: int = 3) -> dict:
     """Write ``batches`` (dicts table -> pyarrow Table) with ``DatasetWriter.write_batch``; for a
-    breakdown also the same tables with plain ``pq.write_table`` (zstd) to files without
-    fsync or rename, and encoded into memory only (``pa.BufferOutputStream``)."""
+    breakdown also the same tables with plain ``pq.write_table`` (zstd, pyarrow's defaults
+    otherwise; and with the dataset's dictionary columns) to files without fsync or rename,
+    and encoded into memory only (``pa.BufferOutputStream``)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from pipeline.storage.parquet import DatasetWriter, Manifest
+    from pipeline.storage.parquet import DatasetWriter, Manifest, dictionary_columns
     from pipeline.storage.schema import TABLES
 
     meta = _meta(batches[0]["cases"])
-    times, plain, encode = [], [], []
+    times, plain, plain_opts, encode = [], [], [], []
     bytes_ = 0
     for k in range(repeats):
         target = workdir / f"floor-{k}"
@@ -147,6 +149,14 @@ def parquet_floor(batches: list[dict], n_cases: int, workdir: Path, *, repeats: 
                                compression="zstd")
         plain.append(time.perf_counter() - t0)
         shutil.rmtree(target, ignore_errors=True)
+        target.mkdir(parents=True)
+        t0 = time.perf_counter()
+        for i, b in enumerate(batches):
+            for t in TABLES:
+                pq.write_table(b[t].replace_schema_metadata(meta), target / f"{t}-{i}.parquet",
+                               compression="zstd", use_dictionary=dictionary_columns(b[t].schema))
+        plain_opts.append(time.perf_counter() - t0)
+        shutil.rmtree(target, ignore_errors=True)
         t0 = time.perf_counter()
         for b in batches:
             for t in TABLES:
@@ -156,7 +166,9 @@ def parquet_floor(batches: list[dict], n_cases: int, workdir: Path, *, repeats: 
     rows = {t: sum(b[t].num_rows for b in batches) for t in TABLES}
     med = statistics.median(times)
     return {"write_s": med, "write_s_min": min(times), "repeats": repeats,
-            "plain_write_s": statistics.median(plain), "encode_only_s": statistics.median(encode),
+            "plain_write_s": statistics.median(plain),
+            "plain_write_dataset_options_s": statistics.median(plain_opts),
+            "encode_only_s": statistics.median(encode),
             "n_cases": n_cases, "n_batches": len(batches), "rows": rows, "bytes": bytes_,
             "cases_per_s": n_cases / med}
 
@@ -288,10 +300,12 @@ def issue_sweep(*, workdir: Path, workers: int = 2, repeats: int = 3, log=print)
            "cases_per_s": n_cases / wall, "floor": floor,
            "floor_cases_per_s": n_cases / floor["plain_write_s"], "ratio": ratio,
            "ratio_vs_dataset_writer": wall / floor["write_s"],
+           "ratio_vs_dataset_options": wall / floor["plain_write_dataset_options_s"],
            "target_ratio": ISSUE_RATIO_TARGET}
     log(f"  issue-15 sweep {n_cases} cases, {workers} workers: {wall:.1f} s "
         f"(median of {repeats}) = {out['cases_per_s']:.0f} cases/s; floor (pq.write_table) "
-        f"{floor['plain_write_s']:.2f} s: ratio {ratio:.1f}x (DatasetWriter "
-        f"{floor['write_s']:.2f} s: {out['ratio_vs_dataset_writer']:.1f}x)")
+        f"{floor['plain_write_s']:.2f} s: ratio {ratio:.1f}x (with the dataset's options "
+        f"{floor['plain_write_dataset_options_s']:.2f} s: {out['ratio_vs_dataset_options']:.1f}x; "
+        f"DatasetWriter {floor['write_s']:.2f} s: {out['ratio_vs_dataset_writer']:.1f}x)")
     shutil.rmtree(out_dir, ignore_errors=True)
     return out

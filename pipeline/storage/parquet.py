@@ -10,7 +10,8 @@ Layout of a dataset directory ``DIR``::
     DIR/.tmp/                             # parts being written (never inside a table dir)
     DIR/.lock                             # the writer's lock (fcntl.flock); stays after a run
 
-A part is written to ``DIR/.tmp``, fsynced and moved into its table directory with
+A part (zstd; dictionary encoding for its string columns only, :func:`dictionary_columns`)
+is written to ``DIR/.tmp``, fsynced and moved into its table directory with
 ``os.replace`` (atomic), so a reader never sees a truncated file. Within a batch the boundary
 and regions parts are moved first and the cases part last; then the manifest (rewritten
 atomically) records the batch: rows, bytes and sha256 of each of its three parts. A batch is
@@ -148,6 +149,14 @@ def regions_table(*, case_id: str, pieces) -> pa.Table:
              "ellipse_area": _optional(p.ellipse_area),
              "ellipsoid_volume": _optional(p.ellipsoid_volume)} for p in pieces]
     return pa.Table.from_pylist(rows, schema=REGIONS_SCHEMA)
+
+
+def dictionary_columns(schema: pa.Schema) -> list[str]:
+    """The columns a part file dictionary-encodes: the string columns (ids and labels, a few
+    distinct values each). Numbers are written plain: their values rarely repeat, and trying
+    a dictionary first (pyarrow's default for every column) more than doubles the time a
+    boundary part takes to write, for a larger file."""
+    return [f.name for f in schema if pa.types.is_string(f.type)]
 
 
 def concat(tables: list[pa.Table], schema: pa.Schema) -> pa.Table:
@@ -623,9 +632,9 @@ class DatasetWriter:
                 table = tables[name].replace_schema_metadata(metadata)
                 path = self.part_path(name, batch)
                 with _os_errors(path, "write", resume_hint=True):
-                    _write_atomic(path,
-                                  lambda p, t=table: pq.write_table(t, p, compression="zstd"),
-                                  tmp_dir=self.tmp)
+                    _write_atomic(path, lambda p, t=table: pq.write_table(
+                        t, p, compression="zstd", use_dictionary=dictionary_columns(t.schema)),
+                        tmp_dir=self.tmp)
                     record[name] = {"rows": table.num_rows, **_digest(path)}
             self.records[batch] = {t: record[t] for t in TABLES}
             self._unflushed = True
