@@ -19,8 +19,9 @@ at the exit point r d, region by the object force Q = m0 (r d_xy - g).
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
-from functools import cached_property
+import copy
+from dataclasses import asdict, dataclass, fields, replace
+from functools import cached_property, lru_cache
 
 import numpy as np
 
@@ -57,6 +58,36 @@ VOLUME_BUDGET_SLOW = 400_000
 #: refinement levels of the tensor volume quadrature (each has 4x the points): the budget,
 #: not the level, is what ends a slowly converging volume
 VOLUME_MAX_LEVEL = 8
+
+
+#: the CaseSpec fields that ``System(spec)`` does not read (it reads the robots, the object
+#: and the bias terms): specs that differ only in these have equal systems
+SYSTEM_FREE_FIELDS = ("policy", "torque_norm", "class_b_pusher", "class_b_squeeze")
+#: systems kept by :func:`shared_system` (per process)
+SHARED_SYSTEMS = 16
+
+
+def system_key(spec: CaseSpec) -> CaseSpec:
+    """``spec`` with :data:`SYSTEM_FREE_FIELDS` at their defaults: specs with equal keys
+    have equal systems."""
+    defaults = {f.name: f.default for f in fields(CaseSpec) if f.name in SYSTEM_FREE_FIELDS}
+    return replace(spec, **defaults)
+
+
+@lru_cache(maxsize=SHARED_SYSTEMS)
+def _system_template(key: CaseSpec) -> System:
+    return System(key)
+
+
+def shared_system(spec: CaseSpec) -> System:
+    """``System(spec)``, built once per :func:`system_key` (e.g. for the policies and torque
+    norms a sweep evaluates at one posture; the last :data:`SHARED_SYSTEMS` keys are kept):
+    a shallow copy of that key's system with ``spec`` as its spec. The copies share the
+    arrays (arms, torque maps), which nothing modifies after construction; each computes
+    its own cached properties. Raises what ``System(spec)`` raises (nothing is kept then)."""
+    system = copy.copy(_system_template(system_key(spec)))
+    system.spec = spec
+    return system
 
 
 @dataclass(frozen=True)
@@ -100,9 +131,14 @@ class Piece:
 class Case:
     """A case's acceleration set. See the module docstring."""
 
-    def __init__(self, spec: CaseSpec):
+    def __init__(self, spec: CaseSpec, *, system: System | None = None):
+        """``system``: ``System(spec)`` built already (e.g. :func:`shared_system`), else
+        built here; InputError if its spec is not ``spec``."""
+        if system is not None and system.spec != spec:
+            raise InputError("Case(spec, system=...): the system was built for another spec "
+                             "(use System(spec) or shared_system(spec))")
         self.spec = spec
-        self.system = System(spec)
+        self.system = System(spec) if system is None else system
         self._linear = exact.uses_linear_maps(spec)
         self._biased = spec.has_bias
         self._stages = pol.policy_stages(self.system) if self._linear else None

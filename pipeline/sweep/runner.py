@@ -147,10 +147,11 @@ def make_batches(cases: Sequence[PlannedCase], *, batch_size: int) -> list[Batch
 
 
 def default_case_factory(spec: CaseSpec) -> SweepCase:
-    """The mechanics core's ``Case(spec)`` (imported lazily, in the worker)."""
-    from pipeline.mechanics.case import Case
+    """The mechanics core's ``Case(spec)`` (imported lazily, in the worker), its system
+    shared with the worker's other cases of the same posture (``shared_system``)."""
+    from pipeline.mechanics.case import Case, shared_system
 
-    return Case(spec)
+    return Case(spec, system=shared_system(spec))
 
 
 # ---------------------------------------------------------------------------------- workers
