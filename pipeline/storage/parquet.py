@@ -122,8 +122,8 @@ def boundary_table(*, case_id: str, kind, boundary) -> pa.Table:
         raise ValueError(f"boundary_table: the kinds {runs} cover "
                          f"{sum(c for _, c in runs)} rows, the boundary has {n}")
     cols = {
-        "case_id": pa.array([case_id] * n, type=pa.string()),
-        "kind": pa.array([k for k, c in runs for _ in range(c)], type=pa.string()),
+        "case_id": pa.repeat(pa.scalar(case_id, pa.string()), n),
+        "kind": pa.concat_arrays([pa.repeat(pa.scalar(k, pa.string()), c) for k, c in runs]),
         "k": pa.array(np.concatenate([np.arange(c, dtype=np.int32) for _, c in runs]
                                      or [np.zeros(0, np.int32)])),
         "dx": d[:, 0], "dy": d[:, 1], "dalpha": d[:, 2],

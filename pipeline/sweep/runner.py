@@ -340,7 +340,8 @@ def _status_counts(dataset: DatasetWriter) -> dict[str, int]:
     parts = sorted(dataset.table_dir("cases").glob("part-*.parquet"))
     counts: Counter = Counter()
     for part in parts:
-        counts.update(pq.read_table(part, columns=["status"]).column("status").to_pylist())
+        # ParquetFile: one file, without importing pyarrow.dataset (pq.read_table would)
+        counts.update(pq.ParquetFile(part).read(columns=["status"]).column("status").to_pylist())
     return dict(sorted(counts.items()))
 
 
