@@ -88,6 +88,7 @@ def run_sweep_part(quick: bool, workdir: Path) -> dict:
     profiles["sweep_samples_80"] = throughput.profile_sweep(pcfg["path"], workdir / "prof-red")
     log(f"  profile 80 cases {out['samples']}: {profiles['sweep_samples_80']['wall_s']:.1f} s")
     out["profiles"] = profiles
+    out["issue15"] = throughput.issue_sweep(workdir=workdir, log=log)
     return out
 
 
@@ -178,6 +179,13 @@ def targets(res: dict) -> list[dict]:
             out.append({"target": "sweep >= 1000 cases/s, 2 workers, full samples",
                         "value": f"{two['cases_per_s']:.1f} cases/s at {sw['samples']} (not full)",
                         "met": None})
+        iss = sw.get("issue15")
+        if iss:
+            out.append({"target": f"issue-15 sweep ({iss['n_cases']} cases, 2 workers) within "
+                                  f"{iss['target_ratio']:g}x of its pyarrow write floor",
+                        "value": f"{iss['ratio']:.1f}x ({iss['cases_per_s']:.0f} cases/s; floor "
+                                 f"{iss['floor']['plain_write_s']:.2f} s)",
+                        "met": iss["ratio"] <= iss["target_ratio"]})
         if sw.get("speedup_2_vs_1") is not None:
             out.append({"target": "2 workers >= 1.8x 1 worker",
                         "value": f"{sw['speedup_2_vs_1']:.2f}x ({sw['n_cases']} cases, {sw['samples']}; "
@@ -330,6 +338,19 @@ def summary_md(res: dict) -> str:
         L.append(f"Parquet floor (same rows, {fl['rows']['boundary']} boundary rows, "
                  f"{fl['bytes'] / 2**20:.1f} MiB in {fl['n_batches']} batches): {fl['write_s']:.2f} s "
                  f"= {fl['cases_per_s']:.0f} cases/s" + _floor_detail(fl) + ".\n")
+        iss = sw.get("issue15")
+        if iss:
+            f15 = iss["floor"]
+            L.append(f"Issue-15 sweep (`{iss['config']}`, {iss['n_cases']} cases, "
+                     f"{iss['workers']} workers): {iss['wall_s']:.1f} s median of "
+                     f"{len(iss['wall_s_all'])} = {iss['cases_per_s']:.0f} cases/s; write floor "
+                     f"(plain pq.write_table of its parts) {f15['plain_write_s']:.2f} s: "
+                     f"**{iss['ratio']:.1f}x** (target <= {iss['target_ratio']:g}x); with the "
+                     f"dataset's write options {f15['plain_write_dataset_options_s']:.2f} s "
+                     f"({iss['ratio_vs_dataset_options']:.1f}x), DatasetWriter "
+                     f"{f15['write_s']:.2f} s ({iss['ratio_vs_dataset_writer']:.1f}x); 1-min load "
+                     f"before the runs: "
+                     f"{'/'.join(str((r.get('loadavg_before') or ['?'])[0]) for r in iss['runs'])}.\n")
 
     mem = res.get("memory")
     if mem:

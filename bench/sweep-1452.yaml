@@ -1,5 +1,5 @@
 # The sweep of issue 15 ("Also"): 1452 two-robot cases with volumes, case-I-like arms.
-#   python bench/throughput_1452.py   (or: python -m pipeline sweep bench/sweep-1452.yaml ...)
+#   python -m pipeline sweep bench/sweep-1452.yaml --out DIR   (bench: throughput.issue_sweep)
 # 11 elbow angles of robot 1 x 11 of robot 2 x 4 friction pairs x 3 policies = 1452 cases.
 name: sweep-1452
 
