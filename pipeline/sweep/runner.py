@@ -2,9 +2,10 @@
 
 - Cases are assigned to batches in sweep order (``parallel.batch_size`` per batch), so the
   assignment depends on the config only, never on workers or backend.
-- Workers (:func:`run_batch`) compute a batch's boundary and regions tables and a small
-  outcome per case; the parent writes each batch as it arrives (one part per table) and holds
-  no more than the results in flight (``Parallel(return_as="generator_unordered")``).
+- Workers (:func:`run_batch`) plan a batch's cases, evaluate them and build its cases,
+  regions and boundary tables; the parent writes each batch as it arrives (one part per
+  table) and holds no more than the results in flight
+  (``Parallel(return_as="generator_unordered")``).
 - Planar and spatial cases (``spec.space``) share the tables; a spatial case is evaluated
   at 6-D directions (:func:`batch_directions`) and has no regions rows.
 - A case's status: ``ok``; ``cannot_hold`` when its hold torque (the policy's torque norm at
@@ -46,6 +47,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Protocol
 
 import joblib
+import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
@@ -73,8 +75,6 @@ from pipeline.storage.schema import (
 )
 
 if TYPE_CHECKING:
-    import numpy as np
-
     from pipeline.mechanics.case import Boundary, Piece
 
 
@@ -103,8 +103,8 @@ class CaseFactory(Protocol):
 @dataclass(frozen=True)
 class Batch:
     """Consecutive planned cases written together as one part per table: cases
-    ``start .. stop - 1`` of ``plan``, planned when asked for (in the worker, and again in the
-    parent when its result is written), so no process holds the whole sweep."""
+    ``start .. stop - 1`` of ``plan``, planned when asked for (in the worker that evaluates them),
+    so no process holds the whole sweep."""
 
     index: int
     plan: Sequence[PlannedCase]
@@ -131,10 +131,10 @@ class Outcome:
 
 @dataclass
 class BatchResult:
-    """A worker's result for one batch (outcomes in batch order)."""
+    """A worker's result for one batch: its three tables (cases rows in batch order)."""
 
     index: int
-    outcomes: list[Outcome]
+    cases: pa.Table
     regions: pa.Table
     boundary: pa.Table
 
@@ -158,11 +158,16 @@ def make_batches(cases: Sequence[PlannedCase], *, batch_size: int) -> list[Batch
 
 
 def default_case_factory(spec: CaseSpec | SpatialCaseSpec) -> SweepCase:
-    """The mechanics core's case of ``spec``: ``Case``, or ``SpatialCase`` for a spatial
-    spec (``build_case``, imported lazily, in the worker)."""
-    from pipeline.mechanics.spatial.case import build_case
+    """The mechanics core's case of ``spec`` (imported lazily, in the worker): a planar
+    ``Case`` with its system shared with the worker's other cases of the same posture
+    (``shared_system``), or a ``SpatialCase`` for a spatial spec."""
+    if spec.space == "spatial":
+        from pipeline.mechanics.spatial.case import SpatialCase
 
-    return build_case(spec)
+        return SpatialCase(spec)
+    from pipeline.mechanics.case import Case, shared_system
+
+    return Case(spec, system=shared_system(spec))
 
 
 # ---------------------------------------------------------------------------------- workers
@@ -215,8 +220,11 @@ def evaluate_case(planned: PlannedCase, *, directions: list, spatial: bool,
             summary = _summary(case, spatial=spatial)
             _check_finite(summary)
             regions = [regions_table(case_id=planned.case_id, pieces=case.pieces())]
-            bounds = [boundary_table(case_id=planned.case_id, kind=kind,
-                                     boundary=case.boundary(d)) for kind, d in directions]
+            # every sample set in one evaluation: one boundary table per case
+            bounds = [boundary_table(case_id=planned.case_id,
+                                     kind=[(kind, len(d)) for kind, d in directions],
+                                     boundary=case.boundary(np.vstack([d for _, d in directions])))
+                      ] if directions else []
     except MechanicsError as exc:
         return Outcome(status=exc.status, message=str(exc)), [], []
     except Exception as exc:  # noqa: BLE001 -- any mechanics failure is a row, not a crash
@@ -253,21 +261,24 @@ def batch_directions(samples: Samples) -> dict[str, list[tuple[str, np.ndarray]]
                                                  spatial_n=samples.spatial)}
 
 
-def run_batch(batch: Batch, *, samples: Samples,
+def run_batch(batch: Batch, *, samples: Samples, axis_kinds: dict[str, str],
               factory: CaseFactory = default_case_factory,
               timeout_s: float | None = None) -> BatchResult:
     """Worker entry point: evaluate every case of ``batch``, each within ``timeout_s``
-    seconds."""
+    seconds, and build the batch's tables (``axis_kinds``: the sweep's axis columns)."""
     directions = batch_directions(samples)
+    planned = batch.cases           # planned here, in the worker (and only here)
     outcomes, regions, bounds = [], [], []
-    for planned in batch.cases:     # planned here, in the worker
-        outcome, r, b = evaluate_case(planned, directions=directions[planned.spec.space],
+    for case in planned:
+        outcome, r, b = evaluate_case(case, directions=directions[case.spec.space],
                                       spatial=samples.spatial > 0, factory=factory,
                                       timeout_s=timeout_s)
         outcomes.append(outcome)
         regions += r
         bounds += b
-    return BatchResult(index=batch.index, outcomes=outcomes,
+    return BatchResult(index=batch.index,
+                       cases=cases_table(batch.index, planned, outcomes,
+                                         schema=cases_schema(axis_kinds), axis_kinds=axis_kinds),
                        regions=concat(regions, REGIONS_SCHEMA),
                        boundary=concat(bounds, BOUNDARY_SCHEMA))
 
@@ -304,10 +315,11 @@ def case_row(planned: PlannedCase, outcome: Outcome, *, batch: int,
     return row
 
 
-def cases_table(batch: Batch, outcomes: Sequence[Outcome], *, schema: pa.Schema,
-                axis_kinds: dict[str, str]) -> pa.Table:
-    rows = [case_row(p, o, batch=batch.index, axis_kinds=axis_kinds)
-            for p, o in zip(batch.cases, outcomes, strict=True)]
+def cases_table(batch: int, planned: Sequence[PlannedCase], outcomes: Sequence[Outcome], *,
+                schema: pa.Schema, axis_kinds: dict[str, str]) -> pa.Table:
+    """The cases part of batch ``batch``: one row per planned case and its outcome."""
+    rows = [case_row(p, o, batch=batch, axis_kinds=axis_kinds)
+            for p, o in zip(planned, outcomes, strict=True)]
     return pa.Table.from_pylist(rows, schema=schema)
 
 
@@ -357,7 +369,8 @@ def _status_counts(dataset: DatasetWriter) -> dict[str, int]:
     parts = sorted(dataset.table_dir("cases").glob("part-*.parquet"))
     counts: Counter = Counter()
     for part in parts:
-        counts.update(pq.read_table(part, columns=["status"]).column("status").to_pylist())
+        # ParquetFile: one file, without importing pyarrow.dataset (pq.read_table would)
+        counts.update(pq.ParquetFile(part).read(columns=["status"]).column("status").to_pylist())
     return dict(sorted(counts.items()))
 
 
@@ -385,17 +398,14 @@ def check_out_dir(cfg: SweepConfig, out_dir: str | Path, *, fresh: bool) -> None
     DatasetWriter(out_dir).check(manifest_for(cfg), fresh=fresh)
 
 
-def _write_results(results, *, cfg: SweepConfig, pending: Sequence[Batch],
+def _write_results(results, *, pending: Sequence[Batch],
                    dataset: DatasetWriter, meta: dict[str, str], bar) -> None:
     """Write each batch's parts as its result arrives (memory: one batch at a time)."""
-    axis_kinds = cfg.axis_kinds
-    schema = cases_schema(axis_kinds)
     by_index = {b.index: b for b in pending}
     for result in results:
         batch = by_index[result.index]
-        tables = {"cases": cases_table(batch, result.outcomes, schema=schema,
-                                       axis_kinds=axis_kinds),
-                  "regions": result.regions, "boundary": result.boundary}
+        tables = {"cases": result.cases, "regions": result.regions,
+                  "boundary": result.boundary}
         dataset.write_batch(batch.index, tables, meta)
         bar.update(batch.size)
 
@@ -465,10 +475,11 @@ def _run_sweep(cfg: SweepConfig, *, out_dir, workers, backend, address, fresh, p
                 with parallel_backend(backend=backend, workers=workers,
                                       address=address) as n_jobs:
                     results = joblib.Parallel(n_jobs=n_jobs, return_as="generator_unordered")(
-                        joblib.delayed(run_batch)(b, samples=cfg.samples, factory=case_factory,
-                                                  timeout_s=timeout_s)
+                        joblib.delayed(run_batch)(b, samples=cfg.samples,
+                                                  axis_kinds=cfg.axis_kinds,
+                                                  factory=case_factory, timeout_s=timeout_s)
                         for b in pending)
-                    _write_results(results, cfg=cfg, pending=pending, dataset=dataset,
+                    _write_results(results, pending=pending, dataset=dataset,
                                    meta=meta, bar=bar)
         dataset.finish()
         counts = _status_counts(dataset)
