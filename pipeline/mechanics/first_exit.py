@@ -229,7 +229,7 @@ def ray_interval(H: np.ndarray, F: np.ndarray, d4: np.ndarray):
     holding rows and lo = 1 / min v over the failing ones: one product per row kind."""
     c = H.shape[0]
     with np.errstate(divide="ignore", over="ignore"):
-        vh = (H.reshape(-1, 4) @ d4).reshape(c, H.shape[1], -1).max(axis=1)
+        vh = _row_extreme(H, d4, np.maximum)
         hi = np.divide(1.0, vh, out=vh)                  # vh >= 0 (the zero row): 1/0 = inf
         # maps whose failing rows are all padding have v = PAD |d|: no product for them
         real = (F[..., :3].any(axis=2) | (F[..., 3] != PAD)).any(axis=1)
@@ -243,12 +243,29 @@ def ray_interval(H: np.ndarray, F: np.ndarray, d4: np.ndarray):
     return lo, hi
 
 
+def _row_extreme(rows: np.ndarray, d4: np.ndarray, op) -> np.ndarray:
+    """op (np.maximum or np.minimum) over k of rows[:, k] @ d4, (c, n), for rows (c, r, 4):
+    one (c, 4) x (4, n) product per row into one buffer, so that no (c r, n) array is made
+    (fresh large arrays cost page faults, more than the products here)."""
+    per = np.ascontiguousarray(rows.transpose(1, 0, 2))
+    acc = per[0] @ d4
+    if len(per) > 1:
+        buf = np.empty_like(acc)
+        for row in per[1:]:
+            np.matmul(row, d4, out=buf)
+            op(acc, buf, out=acc)
+    return acc
+
+
 def _fail_start(F: np.ndarray, d4: np.ndarray) -> np.ndarray:
     """lo (c, n) of :func:`ray_interval` from the failing rows F (c, rf, 4): 1 / min v
     where that is > 0, inf elsewhere, and 0 below 1e-290 (the padding row)."""
-    vf = (F.reshape(-1, 4) @ d4).reshape(F.shape[0], F.shape[1], -1).min(axis=1)
-    # 1 / vf where vf > 0, inf elsewhere (np.where without the branch)
-    lo = np.maximum(np.divide(1.0, vf), _inf_mask(vf > 0.0, sign=-1.0))
+    vf = _row_extreme(F, d4, np.minimum)
+    # 1 / vf where vf > 0, inf elsewhere: vf <= 0 becomes +0 (max(vf, 0), then + 0.0 turns
+    # a -0.0 into +0.0), whose reciprocal is inf; vf > 0 is left as it is
+    np.maximum(vf, 0.0, out=vf)
+    vf += 0.0
+    lo = np.divide(1.0, vf, out=vf)
     lo[lo < 1e-290] = 0.0
     return lo
 
@@ -583,17 +600,22 @@ def first_exit(system: System, stages: list[RayStage], U: np.ndarray, *,
                 which[s:s + BLOCK] = w
             continue
         cones = tuple(ray_interval(*rows, d4) for rows in crows) if scoped else None
-        parts = [_atoms(system, rs, d4, mono, cones, with_index=with_index) for rs in live]
-        lo, hi, idx = (np.concatenate(x) for x in zip(*parts)) if parts else (None,) * 3
-        # atoms empty on every ray of the block take part in nothing
-        some = (lo <= hi).any(axis=1) if parts else np.zeros(0, bool)
-        if not some.any():                          # no atom at all: r = 0 everywhere
+        # atoms empty on every ray of the block take part in nothing: each stage's are
+        # dropped before the stages' atoms are stacked
+        parts = []
+        for rs in live:
+            a_lo, a_hi, a_idx = _atoms(system, rs, d4, mono, cones, with_index=with_index)
+            some = (a_lo <= a_hi).any(axis=1)
+            if some.all():
+                parts.append((a_lo, a_hi, a_idx))
+            elif some.any():
+                parts.append((a_lo[some], a_hi[some], a_idx[some]))
+        if not parts:                               # no atom at all: r = 0 everywhere
             r[s:s + BLOCK] = 0.0
             if with_index:
                 which[s:s + BLOCK] = -1
             continue
-        if not some.all():
-            lo, hi, idx = lo[some], hi[some], idx[some]
+        lo, hi, idx = (np.concatenate(x) if len(parts) > 1 else x[0] for x in zip(*parts))
         r[s:s + BLOCK], w = connected_exit(lo, hi, idx, with_index=with_index)
         if with_index:
             which[s:s + BLOCK] = w
