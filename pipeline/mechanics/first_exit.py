@@ -369,12 +369,15 @@ def _scope_pieces(system: System, scope: str, d4: np.ndarray, cones):
     if scope == "outside":                          # complement of the union: 2^m pieces
         m = len(los)
         lo, hi = np.empty((2 ** m, n)), np.empty((2 ** m, n))
+        lo[:], hi[:] = 0.0, np.inf
         for mask in range(2 ** m):
             # piece [0, lo_i] (bit i 0) or [hi_i, inf] (bit i 1) of each contact's complement
-            ones = [i for i in range(m) if (mask >> i) & 1]
-            zeros = [i for i in range(m) if not (mask >> i) & 1]
-            np.maximum.reduce([his[i] for i in ones] + [np.zeros(n)], out=lo[mask])
-            np.minimum.reduce([los[i] for i in zeros] + [np.full(n, np.inf)], out=hi[mask])
+            # (exact maxima and minima: the order of the terms changes nothing)
+            for i in range(m):
+                if (mask >> i) & 1:
+                    np.maximum(lo[mask], his[i], out=lo[mask])
+                else:
+                    np.minimum(hi[mask], los[i], out=hi[mask])
     return lo, (np.where(zero_ray[None], -np.inf, hi) if np.any(zero_ray) else hi)
 
 
@@ -433,6 +436,10 @@ def _atoms(system: System, rs: RayStage, d4: np.ndarray, mono: np.ndarray, cones
     c, n = len(rs.stage.maps), d4.shape[1]
     alo, ahi, lo, hi = _map_intervals(rs, d4, mono)
     plo, phi = _scope_pieces(system, rs.stage.scope, d4, cones)
+    # a piece empty on every ray of the block makes only empty atoms: none are made
+    some = (plo <= phi).any(axis=1)
+    if not some.all():
+        plo, phi = plo[some], phi[some]
     index = rs.offset + np.arange(c)
     if rs.stage.rule == "best" or (not with_index and _fits_budget(alo, ahi, lo, hi)[0].all()):
         if rs.stage.scope == "all":                 # the piece [0, inf): lo >= 0 already
@@ -457,9 +464,10 @@ def connected_exit(lo: np.ndarray, hi: np.ndarray, index: np.ndarray, *,
     # masked maxima as products: an atom left out contributes 0 (or NaN, which fmax skips)
     # in place of -inf, which changes no comparison with r >= 0 and no maximum above it
     nonempty = lo <= hi
-    held = np.any((lo <= 0.0) & (hi >= 0.0), axis=0)          # lo >= 0: [0, hi] with hi >= 0
+    at0 = lo <= 0.0
+    held = np.any(at0 & (hi >= 0.0), axis=0)                  # lo >= 0: [0, hi] with hi >= 0
     with np.errstate(invalid="ignore"):
-        r = np.fmax.reduce(hi * (lo <= 0.0), axis=0)
+        r = np.fmax.reduce(hi * at0, axis=0)
         top = np.fmax.reduce(hi * nonempty, axis=0)
     r = np.where(held, r, 0.0) + 0.0                          # + 0.0: no -0.0 from the products
     # a ray already at the largest end of any atom cannot grow
@@ -606,10 +614,9 @@ def first_exit(system: System, stages: list[RayStage], U: np.ndarray, *,
         for rs in live:
             a_lo, a_hi, a_idx = _atoms(system, rs, d4, mono, cones, with_index=with_index)
             some = (a_lo <= a_hi).any(axis=1)
-            if some.all():
-                parts.append((a_lo, a_hi, a_idx))
-            elif some.any():
-                parts.append((a_lo[some], a_hi[some], a_idx[some]))
+            if some.any():
+                parts.append((a_lo, a_hi, a_idx) if some.all()
+                             else (a_lo[some], a_hi[some], a_idx[some]))
         if not parts:                               # no atom at all: r = 0 everywhere
             r[s:s + BLOCK] = 0.0
             if with_index:
