@@ -188,7 +188,8 @@ def split_rows(rows_u: np.ndarray, rows_0: np.ndarray, *, tol: float):
     (hold (c, rh, 4), fail (c, rf, 4)): the rows that hold at u = 0 (beta' >= 0) scaled by
     -1 / beta', the others by 1 / -beta', each with the coefficient of |u| as a 4th column;
     padded so that every map has at least one row of each kind (a zero row; a row
-    (0, 0, 0, PAD), whose v = PAD |d| gives lo = 0)."""
+    (0, 0, 0, PAD), whose v = PAD |d| gives lo = 0): the last row of each kind is that
+    padding for every map (:func:`_row_extreme` takes it without a product)."""
     c, r = rows_0.shape
     b = rows_0
     full = np.concatenate([rows_u, np.full((c, r, 1), tol)], axis=2)       # (c, r, 4)
@@ -229,7 +230,7 @@ def ray_interval(H: np.ndarray, F: np.ndarray, d4: np.ndarray):
     holding rows and lo = 1 / min v over the failing ones: one product per row kind."""
     c = H.shape[0]
     with np.errstate(divide="ignore", over="ignore"):
-        vh = _row_extreme(H, d4, np.maximum)
+        vh = _row_extreme(H, d4, np.maximum, pad=0.0)
         hi = np.divide(1.0, vh, out=vh)                  # vh >= 0 (the zero row): 1/0 = inf
         # maps whose failing rows are all padding have v = PAD |d|: no product for them
         real = (F[..., :3].any(axis=2) | (F[..., 3] != PAD)).any(axis=1)
@@ -243,24 +244,30 @@ def ray_interval(H: np.ndarray, F: np.ndarray, d4: np.ndarray):
     return lo, hi
 
 
-def _row_extreme(rows: np.ndarray, d4: np.ndarray, op) -> np.ndarray:
-    """op (np.maximum or np.minimum) over k of rows[:, k] @ d4, (c, n), for rows (c, r, 4):
-    one (c, 4) x (4, n) product per row into one buffer, so that no (c r, n) array is made
-    (fresh large arrays cost page faults, more than the products here)."""
-    per = np.ascontiguousarray(rows.transpose(1, 0, 2))
+def _row_extreme(rows: np.ndarray, d4: np.ndarray, op, *, pad) -> np.ndarray:
+    """op (np.maximum or np.minimum) over k of rows[:, k] @ d4, (c, n), for rows (c, r, 4)
+    from :func:`split_rows`, whose last row is its padding for every map (a zero row: the
+    product is +0; the row (0, 0, 0, PAD): PAD |d|), given as ``pad`` (a scalar or (n,)) and
+    taken last, in its place, without a product. One (c, 4) x (4, n) product per other row
+    into one buffer, so that no (c r, n) array is made."""
+    per = np.ascontiguousarray(rows[:, :-1].transpose(1, 0, 2))
+    if not len(per):
+        acc = np.empty((rows.shape[0], d4.shape[1]))
+        acc[...] = pad
+        return acc
     acc = per[0] @ d4
     if len(per) > 1:
         buf = np.empty_like(acc)
         for row in per[1:]:
             np.matmul(row, d4, out=buf)
             op(acc, buf, out=acc)
-    return acc
+    return op(acc, pad, out=acc)
 
 
 def _fail_start(F: np.ndarray, d4: np.ndarray) -> np.ndarray:
     """lo (c, n) of :func:`ray_interval` from the failing rows F (c, rf, 4): 1 / min v
     where that is > 0, inf elsewhere, and 0 below 1e-290 (the padding row)."""
-    vf = _row_extreme(F, d4, np.minimum)
+    vf = _row_extreme(F, d4, np.minimum, pad=PAD * d4[3])
     # 1 / vf where vf > 0, inf elsewhere: vf <= 0 becomes +0 (max(vf, 0), then + 0.0 turns
     # a -0.0 into +0.0), whose reciprocal is inf; vf > 0 is left as it is
     np.maximum(vf, 0.0, out=vf)
