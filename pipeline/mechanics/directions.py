@@ -92,10 +92,12 @@ def check_directions(directions, *, homogeneous: bool = True) -> tuple[np.ndarra
         raise ValueError(f"directions must be finite real numbers; rows {shown} "
                          f"({bad.size} of {len(U)}) are not, e.g. row {bad[0]} = "
                          f"{raw[bad[0]].tolist()}")
+    s = np.ones(len(U))
+    if not homogeneous:                       # r is not homogeneous: nothing is rescaled
+        return U, s
     length = np.max(np.abs(U), axis=1)        # within a factor sqrt(3) of |d|, never overflows
     far = (length > SCALE_BOUND) | ((length < 1.0 / SCALE_BOUND) & (length > 0))
-    s = np.ones(len(U))
-    if homogeneous and far.any():
+    if far.any():
         Uf = U[far] / length[far, None]
         s[far] = length[far] * np.linalg.norm(Uf, axis=1)
     return U, s

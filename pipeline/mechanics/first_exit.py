@@ -61,6 +61,10 @@ from pipeline.mechanics.selection import (
 )
 from pipeline.mechanics.system import System
 
+#: directions per block of the first exit: a block takes some hundred array operations
+#: whatever its size, so it is larger than selection's BLOCK (its arrays still fit in cache)
+RAY_BLOCK = 2 * BLOCK
+
 #: relative (and absolute, in units of s) slack with which an atom starting at lo continues
 #: the connected part ending at r (roots of different rows that meet up to rounding)
 JOIN_RTOL = 1e-9
@@ -603,16 +607,16 @@ def first_exit(system: System, stages: list[RayStage], U: np.ndarray, *,
     live = [rs for rs in stages if rs.stage.maps and not (rs.stage.scope == "zero" and np.any(q0))]
     r = np.empty(N)
     which = np.empty(N, int) if with_index else None
-    for s in range(0, N, BLOCK):
-        d4 = np.empty((4, min(BLOCK, N - s)))
-        d4[:3] = U[s:s + BLOCK].T
+    for s in range(0, N, RAY_BLOCK):
+        d4 = np.empty((4, min(RAY_BLOCK, N - s)))
+        d4[:3] = U[s:s + RAY_BLOCK].T
         mono = monomials(d4[:3])
         d4[3] = np.sqrt(mono[0] + mono[1] + mono[2])
         if len(stages) == 1 and stages[0].stage.scope == "all" and \
                 stages[0].stage.rule == "least_squeeze":
-            r[s:s + BLOCK], w = _squeeze_scan(system, stages[0], d4, mono)
+            r[s:s + RAY_BLOCK], w = _squeeze_scan(system, stages[0], d4, mono)
             if with_index:
-                which[s:s + BLOCK] = w
+                which[s:s + RAY_BLOCK] = w
             continue
         cones = tuple(ray_interval(*rows, d4) for rows in crows) if scoped else None
         # atoms empty on every ray of the block take part in nothing: each stage's are
@@ -625,14 +629,14 @@ def first_exit(system: System, stages: list[RayStage], U: np.ndarray, *,
                 parts.append((a_lo, a_hi, a_idx) if some.all()
                              else (a_lo[some], a_hi[some], a_idx[some]))
         if not parts:                               # no atom at all: r = 0 everywhere
-            r[s:s + BLOCK] = 0.0
+            r[s:s + RAY_BLOCK] = 0.0
             if with_index:
-                which[s:s + BLOCK] = -1
+                which[s:s + RAY_BLOCK] = -1
             continue
         lo, hi, idx = (np.concatenate(x) if len(parts) > 1 else x[0] for x in zip(*parts))
-        r[s:s + BLOCK], w = connected_exit(lo, hi, idx, with_index=with_index)
+        r[s:s + RAY_BLOCK], w = connected_exit(lo, hi, idx, with_index=with_index)
         if with_index:
-            which[s:s + BLOCK] = w
+            which[s:s + RAY_BLOCK] = w
     return r, which
 
 
