@@ -436,9 +436,19 @@ def _squeeze_windows(system: System, rs: RayStage, d4: np.ndarray, alo, ahi, lo,
     return a_lo, a_hi, th
 
 
+def _nonempty(lo: np.ndarray, hi: np.ndarray, index: np.ndarray) -> list:
+    """[(lo, hi, index)] without the atoms (rows) empty on every ray, [] if none is left."""
+    some = (lo <= hi).any(axis=1)
+    if some.all():
+        return [(lo, hi, index)]
+    return [(lo[some], hi[some], index[some])] if some.any() else []
+
+
 def _atoms(system: System, rs: RayStage, d4: np.ndarray, mono: np.ndarray, cones, *,
-           with_index: bool = True):
-    """(lo, hi, index) of the stage's atoms, (A, n) each (index: global map per atom row).
+           with_index: bool = True) -> list:
+    """The stage's atoms as a list of parts (lo, hi, index), (A_k, n), (A_k, n), (A_k,)
+    (index: global map per atom row), in the order piece, map (, window), without the atoms
+    empty on every ray of the block (they take part in nothing).
 
     A least-squeeze stage on a block where every map fits its budget
     (:func:`_fits_budget`) and no index is wanted has the atoms of rule ``best``: their
@@ -454,15 +464,14 @@ def _atoms(system: System, rs: RayStage, d4: np.ndarray, mono: np.ndarray, cones
     index = rs.offset + np.arange(c)
     if rs.stage.rule == "best" or (not with_index and _fits_budget(alo, ahi, lo, hi)[0].all()):
         if rs.stage.scope == "all":                 # the piece [0, inf): lo >= 0 already
-            return lo, hi, index
-        out_lo = np.maximum(plo[:, None], lo[None]).reshape(-1, n)
-        out_hi = np.minimum(phi[:, None], hi[None]).reshape(-1, n)
-        return out_lo, out_hi, np.tile(index, plo.shape[0])
+            return _nonempty(lo, hi, index)
+        return [part for p in range(plo.shape[0])
+                for part in _nonempty(np.maximum(plo[p], lo), np.minimum(phi[p], hi), index)]
     a_lo, a_hi, th = _squeeze_windows(system, rs, d4, alo, ahi, lo, hi, carry=True)
     P, W = plo.shape[0], th.shape[0]
     a_lo = np.maximum(plo[:, None, None], a_lo[None])               # (P, c, W, n)
     a_hi = np.minimum(phi[:, None, None], a_hi[None])
-    return a_lo.reshape(-1, n), a_hi.reshape(-1, n), np.tile(np.repeat(index, W), P)
+    return _nonempty(a_lo.reshape(-1, n), a_hi.reshape(-1, n), np.tile(np.repeat(index, W), P))
 
 
 def connected_exit(lo: np.ndarray, hi: np.ndarray, index: np.ndarray, *,
@@ -476,7 +485,7 @@ def connected_exit(lo: np.ndarray, hi: np.ndarray, index: np.ndarray, *,
     # in place of -inf, which changes no comparison with r >= 0 and no maximum above it
     nonempty = lo <= hi
     at0 = lo <= 0.0
-    held = np.any(at0 & (hi >= 0.0), axis=0)                  # lo >= 0: [0, hi] with hi >= 0
+    held = np.any(at0 & nonempty, axis=0)                     # lo >= 0: [0, hi] with hi >= 0
     with np.errstate(invalid="ignore"):
         r = np.fmax.reduce(hi * at0, axis=0)
         top = np.fmax.reduce(hi * nonempty, axis=0)
@@ -619,15 +628,8 @@ def first_exit(system: System, stages: list[RayStage], U: np.ndarray, *,
                 which[s:s + RAY_BLOCK] = w
             continue
         cones = tuple(ray_interval(*rows, d4) for rows in crows) if scoped else None
-        # atoms empty on every ray of the block take part in nothing: each stage's are
-        # dropped before the stages' atoms are stacked
-        parts = []
-        for rs in live:
-            a_lo, a_hi, a_idx = _atoms(system, rs, d4, mono, cones, with_index=with_index)
-            some = (a_lo <= a_hi).any(axis=1)
-            if some.any():
-                parts.append((a_lo, a_hi, a_idx) if some.all()
-                             else (a_lo[some], a_hi[some], a_idx[some]))
+        parts = [part for rs in live
+                 for part in _atoms(system, rs, d4, mono, cones, with_index=with_index)]
         if not parts:                               # no atom at all: r = 0 everywhere
             r[s:s + RAY_BLOCK] = 0.0
             if with_index:
