@@ -42,7 +42,9 @@ chooses, so it needs no windows: alone in the policy (min_squeeze) its exit is R
 fitting parts join from 0 (other rays take the windows), inside a policy (class_C, no
 index wanted) its atoms are those of rule ``best``, whose union is the same; the first
 exit depends on the union of the atoms only, so atoms empty on every ray of a block are
-dropped, and a ray at the largest atom end stops.
+dropped (scope pieces empty on every ray of a block make none), and a ray at the largest
+atom end stops. The padding rows of :func:`split_rows` are taken without a product.
+tests/test_first_exit_paths.py checks all of it against a brute-force exit.
 """
 from __future__ import annotations
 
@@ -60,6 +62,10 @@ from pipeline.mechanics.selection import (
     quad_coeffs,
 )
 from pipeline.mechanics.system import System
+
+#: directions per block of the first exit: a block takes some hundred array operations
+#: whatever its size, so it is larger than selection's BLOCK (its arrays still fit in cache)
+RAY_BLOCK = 2 * BLOCK
 
 #: relative (and absolute, in units of s) slack with which an atom starting at lo continues
 #: the connected part ending at r (roots of different rows that meet up to rounding)
@@ -188,7 +194,8 @@ def split_rows(rows_u: np.ndarray, rows_0: np.ndarray, *, tol: float):
     (hold (c, rh, 4), fail (c, rf, 4)): the rows that hold at u = 0 (beta' >= 0) scaled by
     -1 / beta', the others by 1 / -beta', each with the coefficient of |u| as a 4th column;
     padded so that every map has at least one row of each kind (a zero row; a row
-    (0, 0, 0, PAD), whose v = PAD |d| gives lo = 0)."""
+    (0, 0, 0, PAD), whose v = PAD |d| gives lo = 0): the last row of each kind is that
+    padding for every map (:func:`_row_extreme` takes it without a product)."""
     c, r = rows_0.shape
     b = rows_0
     full = np.concatenate([rows_u, np.full((c, r, 1), tol)], axis=2)       # (c, r, 4)
@@ -229,7 +236,7 @@ def ray_interval(H: np.ndarray, F: np.ndarray, d4: np.ndarray):
     holding rows and lo = 1 / min v over the failing ones: one product per row kind."""
     c = H.shape[0]
     with np.errstate(divide="ignore", over="ignore"):
-        vh = (H.reshape(-1, 4) @ d4).reshape(c, H.shape[1], -1).max(axis=1)
+        vh = _row_extreme(H, d4, np.maximum, pad=0.0)
         hi = np.divide(1.0, vh, out=vh)                  # vh >= 0 (the zero row): 1/0 = inf
         # maps whose failing rows are all padding have v = PAD |d|: no product for them
         real = (F[..., :3].any(axis=2) | (F[..., 3] != PAD)).any(axis=1)
@@ -243,12 +250,35 @@ def ray_interval(H: np.ndarray, F: np.ndarray, d4: np.ndarray):
     return lo, hi
 
 
+def _row_extreme(rows: np.ndarray, d4: np.ndarray, op, *, pad) -> np.ndarray:
+    """op (np.maximum or np.minimum) over k of rows[:, k] @ d4, (c, n), for rows (c, r, 4)
+    from :func:`split_rows`, whose last row is its padding for every map (a zero row: the
+    product is +0; the row (0, 0, 0, PAD): PAD |d|), given as ``pad`` (a scalar or (n,)) and
+    taken last, in its place, without a product. One (c, 4) x (4, n) product per other row
+    into one buffer, so that no (c r, n) array is made."""
+    per = np.ascontiguousarray(rows[:, :-1].transpose(1, 0, 2))
+    if not len(per):
+        acc = np.empty((rows.shape[0], d4.shape[1]))
+        acc[...] = pad
+        return acc
+    acc = per[0] @ d4
+    if len(per) > 1:
+        buf = np.empty_like(acc)
+        for row in per[1:]:
+            np.matmul(row, d4, out=buf)
+            op(acc, buf, out=acc)
+    return op(acc, pad, out=acc)
+
+
 def _fail_start(F: np.ndarray, d4: np.ndarray) -> np.ndarray:
     """lo (c, n) of :func:`ray_interval` from the failing rows F (c, rf, 4): 1 / min v
     where that is > 0, inf elsewhere, and 0 below 1e-290 (the padding row)."""
-    vf = (F.reshape(-1, 4) @ d4).reshape(F.shape[0], F.shape[1], -1).min(axis=1)
-    # 1 / vf where vf > 0, inf elsewhere (np.where without the branch)
-    lo = np.maximum(np.divide(1.0, vf), _inf_mask(vf > 0.0, sign=-1.0))
+    vf = _row_extreme(F, d4, np.minimum, pad=PAD * d4[3])
+    # 1 / vf where vf > 0, inf elsewhere: vf <= 0 becomes +0 (max(vf, 0), then + 0.0 turns
+    # a -0.0 into +0.0), whose reciprocal is inf; vf > 0 is left as it is
+    np.maximum(vf, 0.0, out=vf)
+    vf += 0.0
+    lo = np.divide(1.0, vf, out=vf)
     lo[lo < 1e-290] = 0.0
     return lo
 
@@ -352,12 +382,15 @@ def _scope_pieces(system: System, scope: str, d4: np.ndarray, cones):
     if scope == "outside":                          # complement of the union: 2^m pieces
         m = len(los)
         lo, hi = np.empty((2 ** m, n)), np.empty((2 ** m, n))
+        lo[:], hi[:] = 0.0, np.inf
         for mask in range(2 ** m):
             # piece [0, lo_i] (bit i 0) or [hi_i, inf] (bit i 1) of each contact's complement
-            ones = [i for i in range(m) if (mask >> i) & 1]
-            zeros = [i for i in range(m) if not (mask >> i) & 1]
-            np.maximum.reduce([his[i] for i in ones] + [np.zeros(n)], out=lo[mask])
-            np.minimum.reduce([los[i] for i in zeros] + [np.full(n, np.inf)], out=hi[mask])
+            # (exact maxima and minima: the order of the terms changes nothing)
+            for i in range(m):
+                if (mask >> i) & 1:
+                    np.maximum(lo[mask], his[i], out=lo[mask])
+                else:
+                    np.minimum(hi[mask], los[i], out=hi[mask])
     return lo, (np.where(zero_ray[None], -np.inf, hi) if np.any(zero_ray) else hi)
 
 
@@ -405,9 +438,19 @@ def _squeeze_windows(system: System, rs: RayStage, d4: np.ndarray, alo, ahi, lo,
     return a_lo, a_hi, th
 
 
+def _nonempty(lo: np.ndarray, hi: np.ndarray, index: np.ndarray) -> list:
+    """[(lo, hi, index)] without the atoms (rows) empty on every ray, [] if none is left."""
+    some = (lo <= hi).any(axis=1)
+    if some.all():
+        return [(lo, hi, index)]
+    return [(lo[some], hi[some], index[some])] if some.any() else []
+
+
 def _atoms(system: System, rs: RayStage, d4: np.ndarray, mono: np.ndarray, cones, *,
-           with_index: bool = True):
-    """(lo, hi, index) of the stage's atoms, (A, n) each (index: global map per atom row).
+           with_index: bool = True) -> list:
+    """The stage's atoms as a list of parts (lo, hi, index), (A_k, n), (A_k, n), (A_k,)
+    (index: global map per atom row), in the order piece, map (, window), without the atoms
+    empty on every ray of the block (they take part in nothing).
 
     A least-squeeze stage on a block where every map fits its budget
     (:func:`_fits_budget`) and no index is wanted has the atoms of rule ``best``: their
@@ -416,18 +459,21 @@ def _atoms(system: System, rs: RayStage, d4: np.ndarray, mono: np.ndarray, cones
     c, n = len(rs.stage.maps), d4.shape[1]
     alo, ahi, lo, hi = _map_intervals(rs, d4, mono)
     plo, phi = _scope_pieces(system, rs.stage.scope, d4, cones)
+    # a piece empty on every ray of the block makes only empty atoms: none are made
+    some = (plo <= phi).any(axis=1)
+    if not some.all():
+        plo, phi = plo[some], phi[some]
     index = rs.offset + np.arange(c)
     if rs.stage.rule == "best" or (not with_index and _fits_budget(alo, ahi, lo, hi)[0].all()):
         if rs.stage.scope == "all":                 # the piece [0, inf): lo >= 0 already
-            return lo, hi, index
-        out_lo = np.maximum(plo[:, None], lo[None]).reshape(-1, n)
-        out_hi = np.minimum(phi[:, None], hi[None]).reshape(-1, n)
-        return out_lo, out_hi, np.tile(index, plo.shape[0])
+            return _nonempty(lo, hi, index)
+        return [part for p in range(plo.shape[0])
+                for part in _nonempty(np.maximum(plo[p], lo), np.minimum(phi[p], hi), index)]
     a_lo, a_hi, th = _squeeze_windows(system, rs, d4, alo, ahi, lo, hi, carry=True)
     P, W = plo.shape[0], th.shape[0]
     a_lo = np.maximum(plo[:, None, None], a_lo[None])               # (P, c, W, n)
     a_hi = np.minimum(phi[:, None, None], a_hi[None])
-    return a_lo.reshape(-1, n), a_hi.reshape(-1, n), np.tile(np.repeat(index, W), P)
+    return _nonempty(a_lo.reshape(-1, n), a_hi.reshape(-1, n), np.tile(np.repeat(index, W), P))
 
 
 def connected_exit(lo: np.ndarray, hi: np.ndarray, index: np.ndarray, *,
@@ -440,9 +486,10 @@ def connected_exit(lo: np.ndarray, hi: np.ndarray, index: np.ndarray, *,
     # masked maxima as products: an atom left out contributes 0 (or NaN, which fmax skips)
     # in place of -inf, which changes no comparison with r >= 0 and no maximum above it
     nonempty = lo <= hi
-    held = np.any((lo <= 0.0) & (hi >= 0.0), axis=0)          # lo >= 0: [0, hi] with hi >= 0
+    at0 = lo <= 0.0
+    held = np.any(at0 & nonempty, axis=0)                     # lo >= 0: [0, hi] with hi >= 0
     with np.errstate(invalid="ignore"):
-        r = np.fmax.reduce(hi * (lo <= 0.0), axis=0)
+        r = np.fmax.reduce(hi * at0, axis=0)
         top = np.fmax.reduce(hi * nonempty, axis=0)
     r = np.where(held, r, 0.0) + 0.0                          # + 0.0: no -0.0 from the products
     # a ray already at the largest end of any atom cannot grow
@@ -571,32 +618,29 @@ def first_exit(system: System, stages: list[RayStage], U: np.ndarray, *,
     live = [rs for rs in stages if rs.stage.maps and not (rs.stage.scope == "zero" and np.any(q0))]
     r = np.empty(N)
     which = np.empty(N, int) if with_index else None
-    for s in range(0, N, BLOCK):
-        d4 = np.empty((4, min(BLOCK, N - s)))
-        d4[:3] = U[s:s + BLOCK].T
+    for s in range(0, N, RAY_BLOCK):
+        d4 = np.empty((4, min(RAY_BLOCK, N - s)))
+        d4[:3] = U[s:s + RAY_BLOCK].T
         mono = monomials(d4[:3])
         d4[3] = np.sqrt(mono[0] + mono[1] + mono[2])
         if len(stages) == 1 and stages[0].stage.scope == "all" and \
                 stages[0].stage.rule == "least_squeeze":
-            r[s:s + BLOCK], w = _squeeze_scan(system, stages[0], d4, mono)
+            r[s:s + RAY_BLOCK], w = _squeeze_scan(system, stages[0], d4, mono)
             if with_index:
-                which[s:s + BLOCK] = w
+                which[s:s + RAY_BLOCK] = w
             continue
         cones = tuple(ray_interval(*rows, d4) for rows in crows) if scoped else None
-        parts = [_atoms(system, rs, d4, mono, cones, with_index=with_index) for rs in live]
-        lo, hi, idx = (np.concatenate(x) for x in zip(*parts)) if parts else (None,) * 3
-        # atoms empty on every ray of the block take part in nothing
-        some = (lo <= hi).any(axis=1) if parts else np.zeros(0, bool)
-        if not some.any():                          # no atom at all: r = 0 everywhere
-            r[s:s + BLOCK] = 0.0
+        parts = [part for rs in live
+                 for part in _atoms(system, rs, d4, mono, cones, with_index=with_index)]
+        if not parts:                               # no atom at all: r = 0 everywhere
+            r[s:s + RAY_BLOCK] = 0.0
             if with_index:
-                which[s:s + BLOCK] = -1
+                which[s:s + RAY_BLOCK] = -1
             continue
-        if not some.all():
-            lo, hi, idx = lo[some], hi[some], idx[some]
-        r[s:s + BLOCK], w = connected_exit(lo, hi, idx, with_index=with_index)
+        lo, hi, idx = (np.concatenate(x) if len(parts) > 1 else x[0] for x in zip(*parts))
+        r[s:s + RAY_BLOCK], w = connected_exit(lo, hi, idx, with_index=with_index)
         if with_index:
-            which[s:s + BLOCK] = w
+            which[s:s + RAY_BLOCK] = w
     return r, which
 
 
