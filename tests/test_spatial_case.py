@@ -13,7 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pipeline.mechanics.directions import spatial as fibonacci
-from pipeline.mechanics.spatial.case import SpatialCase, build_case
+from pipeline.mechanics.spatial.case import SpatialCase, build_case, sphere_levels
 
 RTOL = 1e-6
 
@@ -191,6 +191,29 @@ def test_area_and_volumes_against_plain_quadrature():
     assert s["r_min"] <= s["r_max"]
     assert "area=" in repr(case) and "volume_linear=" in repr(case)
     assert case.pieces() == []
+
+
+def test_sphere_levels_exact_for_polynomials_and_nested():
+    # closed forms: int x^2 = 4 pi / 3, int z^4 = 4 pi / 5, int x^2 y^2 z^2 = 4 pi / 105,
+    # and odd monomials vanish
+    seen = []
+
+    def f(d):
+        seen.append(d.copy())
+        x, y, z = d.T
+        return 1.0 + 3 * x ** 2 + 5 * z ** 4 + 105 * (x * y * z) ** 2 + x * z ** 3 + y ** 3
+    exact = 4 * np.pi * (1 + 1 + 1 + 1)
+    out = list(sphere_levels(f, max_points=10_000))
+    assert [k for k, _, _ in out] == [0, 1, 2, 3]
+    for _, _, val in out:
+        assert val == pytest.approx(exact, rel=1e-12)
+    allpts = np.vstack(seen)
+    assert len(allpts) == out[-1][1]                      # every node evaluated once only
+    assert len(np.unique(np.round(allpts, 12), axis=0)) == len(allpts)
+    assert np.allclose(np.linalg.norm(allpts, axis=1), 1.0)
+    # a kinked integrand converges to the closed form: int |z| = 2 pi
+    vals = [v for _, _, v in sphere_levels(lambda d: np.abs(d[:, 2]), max_points=40_000)]
+    assert abs(vals[-1] - 2 * np.pi) < abs(vals[0] - 2 * np.pi) and vals[-1] == pytest.approx(2 * np.pi, rel=1e-3)
 
 
 def test_scene_and_dispatch():

@@ -20,8 +20,9 @@ hold_torque is the policy's torque norm at u = 0 (0 without bias; inf when no
 distribution holds the object); above 1 the case cannot hold its object and every radius,
 the area and the volumes are 0. The area of the (ax, ay) section at az = alpha = 0 and the
 volumes of the linear set (ax, ay, az at alpha = 0) and angular set (alpha at a = 0) are
-those of the star-shaped sets {s d : 0 <= s < r(d)}: 1/2 int r^2 dt and 1/3 int r^3 dOmega
-(mechanics/sets.py quadratures, with their error estimates).
+those of the star-shaped sets {s d : 0 <= s < r(d)}: 1/2 int r^2 dt (mechanics/sets.py) and
+1/3 int r^3 dOmega (:func:`sphere_levels`, a nested rule: each level reuses every radius of
+the one before), with their error estimates.
 """
 from __future__ import annotations
 
@@ -32,8 +33,9 @@ import numpy as np
 
 from pipeline.errors import InputError
 from pipeline.mechanics.case import Boundary, Case
+from pipeline.mechanics.deadline import check_deadline
 from pipeline.mechanics.directions import check_directions
-from pipeline.mechanics.sets import integrate_arcs, sphere_integral
+from pipeline.mechanics.sets import integrate_arcs
 from pipeline.mechanics.spatial.programs import SpatialPrograms
 from pipeline.mechanics.spatial.spec import SPATIAL_POLICIES, SpatialCaseSpec
 from pipeline.mechanics.spatial.system import SpatialSystem
@@ -41,8 +43,9 @@ from pipeline.mechanics.spec import TORQUE_NORMS
 
 #: area quadrature: relative tolerance and evaluation budget
 AREA_RTOL, AREA_POINTS = 1e-7, 40_000
-#: volume quadrature (sets.sphere_integral): relative tolerance, levels, evaluation budget
-VOLUME_RTOL, VOLUME_LEVEL, VOLUME_POINTS = 1e-3, 4, 120_000
+#: volume quadrature (sphere_levels): relative tolerance, the first level whose agreement
+#: with the one before may end the refinement, evaluation budget
+VOLUME_RTOL, VOLUME_MIN_LEVEL, VOLUME_POINTS = 1e-3, 2, 120_000
 #: directions on the (ax, ay) circle for r_min / r_max
 EXTREME_N = 720
 #: min_squeeze with bias: bracket growth factor and steps, bisection steps
@@ -86,6 +89,58 @@ def _embed(d3: np.ndarray, *, angular: bool) -> np.ndarray:
     else:
         out[:, :3] = d3
     return out
+
+
+def _clenshaw_curtis(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Clenshaw-Curtis rule of n (even) intervals for int_{-1}^{1} g(z) dz at z = cos(phi):
+    (phi_j = j pi / n (n + 1,), w_j), w_j = (c_j / n) (1 - sum_{k=1}^{n/2} b_k cos(2 k phi_j)
+    / (4 k^2 - 1)), c_j = 1 at the ends else 2, b_k = 1 for k = n/2 else 2. Exact for
+    polynomials of degree n; the nodes of n are those of 2n with even j."""
+    phi = np.pi * np.arange(n + 1) / n
+    k = np.arange(1, n // 2 + 1)
+    b = np.where(k == n // 2, 1.0, 2.0)
+    w = 1.0 - (b / (4.0 * k ** 2 - 1.0)) @ np.cos(2.0 * np.outer(k, phi))
+    c = np.full(n + 1, 2.0)
+    c[0] = c[-1] = 1.0
+    return phi, c * w / n
+
+
+def sphere_levels(f, *, base: int = 8, max_points: int = VOLUME_POINTS):
+    """Estimates of int over S^2 of f(d) dOmega, one per level k = 0, 1, ...: the product of
+    the periodic trapezoid rule in longitude (2 base 2^k nodes) and Clenshaw-Curtis in
+    z = cos(polar angle) (base 2^k intervals; the two poles once each),
+
+        I_k = sum_j sum_i (2 pi / n_t) w_j f(sin p_j cos t_i, sin p_j sin t_i, cos p_j).
+
+    Both rules are nested under doubling, so level k + 1 evaluates f (unit directions
+    (M, 3) -> (M,)) only at its new nodes: the total count is that of the last level,
+    (2 base 2^k) (base 2^k - 1) + 2. Yields (level, evaluations so far, I_k) while the next
+    level fits in ``max_points`` evaluations (level 0 always)."""
+    vals = None
+    for k in range(64):
+        n, nt = base * 2 ** k, 2 * base * 2 ** k
+        count = nt * (n - 1) + 2
+        if k and count > max_points:
+            return
+        check_deadline()
+        phi, w = _clenshaw_curtis(n)
+        t = 2.0 * np.pi * np.arange(nt) / nt
+        new = np.ones((n - 1, nt), bool)
+        full = np.empty((n - 1, nt))
+        if vals is not None:      # interior row r of level k - 1 is row 2 r + 1 here
+            full[1::2, ::2] = vals[0]
+            new[1::2, ::2] = False
+        rows, cols = np.nonzero(new)
+        p = phi[1:-1][rows]
+        d = np.stack([np.sin(p) * np.cos(t[cols]), np.sin(p) * np.sin(t[cols]), np.cos(p)], axis=1)
+        if vals is None:
+            d = np.vstack([d, [[0.0, 0.0, 1.0], [0.0, 0.0, -1.0]]])
+        fv = f(d)
+        full[rows, cols] = fv[:rows.size]
+        poles = fv[rows.size:] if vals is None else vals[1]
+        vals = (full, poles)
+        yield k, count, float(2.0 * np.pi / nt * (w[1:-1] @ full.sum(axis=1))
+                              + 2.0 * np.pi * (w[0] * poles[0] + w[-1] * poles[1]))
 
 
 class SpatialCase:
@@ -239,11 +294,20 @@ class SpatialCase:
                     r_min=float(nodes_r.min()), r_max=float(nodes_r.max()))
 
     def _volume(self, *, angular: bool) -> tuple[float, float]:
+        """(1/3 int r^3 dOmega, |I_k - I_(k-1)|) at the first level k >= VOLUME_MIN_LEVEL
+        of :func:`sphere_levels` where two levels agree to VOLUME_RTOL (relative), else at
+        the last level within VOLUME_POINTS radii."""
         if self.cannot_hold:
             return 0.0, 0.0
         f = lambda d: self.radius(_embed(d, angular=angular)) ** 3 / 3.0
-        return sphere_integral(f, np.array([0.0]), rtol=VOLUME_RTOL, max_level=VOLUME_LEVEL,
-                               max_points=VOLUME_POINTS)
+        prev = val = err = None
+        for k, _, val in sphere_levels(f, max_points=VOLUME_POINTS):
+            if prev is not None:
+                err = abs(val - prev)
+                if k >= VOLUME_MIN_LEVEL and (err <= VOLUME_RTOL * abs(val) or val == prev):
+                    break
+            prev = val
+        return val, (float("inf") if err is None else float(err))
 
     @cached_property
     def _volume_linear(self) -> tuple[float, float]:
@@ -259,7 +323,8 @@ class SpatialCase:
 
     def volume_linear(self) -> float:
         """Volume of the linear set (ax, ay, az) at alpha = 0, m^3/s^6: refined until two
-        levels agree to VOLUME_RTOL or the budget is spent; the error estimate (their
+        levels of :func:`sphere_levels` agree to VOLUME_RTOL (from level VOLUME_MIN_LEVEL,
+        ~2000 radii) or the budget VOLUME_POINTS is spent; the error estimate (their
         difference) is ``summary()['volume_linear_error']``."""
         return self._volume_linear[0]
 
