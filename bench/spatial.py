@@ -5,13 +5,18 @@
 System: a Panda, a UR5 and a Kinova (example-robot-data URDFs, found through the installed
 package) pushing on three faces of a 1.2 kg box with circular friction cones (mu 0.5),
 gravity (0, 0, -9.81) m/s^2; torque limits the URDFs' effort limits. For ``optimal_wrench``
-and ``optimal_force`` under ``l2``: SpatialCase is built once and ``radius(D)`` timed on N
-random unit 6-D directions (median of 3 calls after one warm-up, common.timeit); Clarabel
-(the ``clarabel`` package directly, default settings) solves the same homogenised cone
-program (spatial/programs.py: min t s.t. G x + s = h(d), s in K; G and the cost built once
-as sparse matrices, only h changes) one direction at a time on the first ``--n-clarabel``
-directions. Reported: directions/s of each, their ratio (target >= 20x, aim 100x) and the
-largest relative difference of the radii (target <= 1e-6).
+and ``optimal_force`` under ``l2``: SpatialCase is built once and ``radius(D)`` timed
+(median of 3 calls after one warm-up, common.timeit) on two direction sets: ``random6d``, N
+random unit 6-D directions, and ``sphere3d``, the nodes of the linear-volume quadrature
+(case.sphere_levels up to level 3, 8066 directions in (ax, ay, az), the order the volume
+visits them). Also timed: the interior point alone on every direction
+(``programs.exit_t(fast=False)``). Clarabel (the ``clarabel`` package directly, default
+settings) solves the same homogenised cone program (spatial/programs.py: min t s.t.
+G x + s = h(d), s in K; G and the cost built once as sparse matrices, only h changes) one
+direction at a time on ``--n-clarabel`` of the directions. Reported per set: directions/s
+of each, the ratio ours / Clarabel (target >= 20x, aim 100x), the largest relative
+difference of the radii (target <= 1e-6), and the fraction of directions the active-set
+path certified (programs.SpatialPrograms.stats).
 """
 from __future__ import annotations
 
@@ -31,7 +36,7 @@ if str(ROOT) not in sys.path:
 
 from bench.common import loadavg, timeit  # noqa: E402
 from pipeline.mechanics.spatial.arms import read_chain  # noqa: E402
-from pipeline.mechanics.spatial.case import SpatialCase  # noqa: E402
+from pipeline.mechanics.spatial.case import SpatialCase, sphere_levels  # noqa: E402
 from pipeline.mechanics.spatial.spec import SpatialCaseSpec, SpatialRobotSpec  # noqa: E402
 
 TARGET_RATIO, AIM_RATIO, TARGET_RDIFF = 20.0, 100.0, 1e-6
@@ -82,25 +87,50 @@ def clarabel_radii(case: SpatialCase, D: np.ndarray) -> tuple[np.ndarray, float]
     return out, time.perf_counter() - t0
 
 
+def sphere_nodes(level: int = 3) -> np.ndarray:
+    """The (M, 6) directions a linear volume evaluates up to ``level``, in its order."""
+    seen = []
+
+    def f(d):
+        seen.append(d)
+        return np.zeros(len(d))
+    for k, _, _ in sphere_levels(f, max_points=10 ** 7):
+        if k == level:
+            break
+    out = np.zeros((sum(len(d) for d in seen), 6))
+    out[:, :3] = np.vstack(seen)
+    return out
+
+
 def run(*, n: int = 4000, n_clarabel: int = 200, seed: int = 5) -> list[dict]:
     rows = []
-    D = np.random.default_rng(seed).standard_normal((n, 6))
+    rng = np.random.default_rng(seed)
+    D = rng.standard_normal((n, 6))
     D /= np.linalg.norm(D, axis=1, keepdims=True)
+    sets = {"random6d": D, "sphere3d": sphere_nodes()}
     for policy in ("optimal_wrench", "optimal_force"):
         t0 = time.perf_counter()
         case = SpatialCase(bench_spec(policy))
         build = time.perf_counter() - t0
-        tm = timeit(lambda: case.radius(D), repeats=3)
-        r = case.radius(D)
-        rc, tc = clarabel_radii(case, D[:n_clarabel])
-        ours = n / tm["median_s"]
-        theirs = n_clarabel / tc
-        rdiff = float(np.max(np.abs(r[:n_clarabel] - rc) / np.maximum(np.abs(rc), 1e-300)))
-        rows.append(dict(policy=policy, norm="l2", n=n, n_clarabel=n_clarabel, build_s=build,
-                         ours_dirs_per_s=ours, clarabel_dirs_per_s=theirs, ratio=ours / theirs,
-                         max_rel_diff=rdiff, load=loadavg()))
-        print(f"{policy}: SpatialCase.radius {ours:,.0f} dirs/s, Clarabel {theirs:,.0f} dirs/s, "
-              f"ratio {ours / theirs:.1f}x, max rel diff {rdiff:.2e} (build {build:.2f} s)", flush=True)
+        for kind, Dk in sets.items():
+            nk = len(Dk)
+            tm = timeit(lambda: case.radius(Dk), repeats=3)
+            r = case.radius(Dk)
+            stats = dict(case.programs.stats)
+            ti = timeit(lambda: case.programs.exit_t(Dk, fast=False), repeats=1)
+            sub = rng.choice(nk, min(n_clarabel, nk), replace=False)
+            rc, tc = clarabel_radii(case, Dk[sub])
+            ours, ipm, theirs = nk / tm["median_s"], nk / ti["median_s"], len(sub) / tc
+            rdiff = float(np.max(np.abs(r[sub] - rc) / np.maximum(np.abs(rc), 1e-300)))
+            cert = stats["certified"] / stats["n"]
+            rows.append(dict(policy=policy, norm="l2", directions=kind, n=nk, n_clarabel=len(sub),
+                             build_s=build, ours_dirs_per_s=ours, ipm_dirs_per_s=ipm,
+                             clarabel_dirs_per_s=theirs, ratio=ours / theirs,
+                             max_rel_diff=rdiff, certified=cert, stats=stats, load=loadavg()))
+            print(f"{policy} {kind} (n {nk}): SpatialCase.radius {ours:,.0f} dirs/s (interior "
+                  f"point alone {ipm:,.0f}), Clarabel {theirs:,.0f} dirs/s, ratio "
+                  f"{ours / theirs:.1f}x, max rel diff {rdiff:.2e}, certified {cert:.1%} "
+                  f"(build {build:.2f} s, load {loadavg()})", flush=True)
     return rows
 
 

@@ -53,6 +53,41 @@ def test_radius_against_the_reference_on_random_systems(policy, norm, bias):
         assert_radii(r, [ref.radius(d) for d in D])
 
 
+# seed 35: a degenerate system (radius 0 on a third of the directions), where the
+# certificate fails nearly everywhere and the interior point answers instead
+@pytest.mark.parametrize("policy,norm,bias,seed", [("optimal_wrench", "l2", False, 32),
+                                                   ("optimal_wrench", "l2", True, 30),
+                                                   ("optimal_force", "l2", True, 32),
+                                                   ("optimal_force", "l2_per_robot", False, 33),
+                                                   ("optimal_wrench", "l2", False, 35)])
+def test_active_set_path_equals_the_interior_point_and_the_reference(policy, norm, bias, seed):
+    """The certified Newton path (programs._active_set) against the interior point on
+    every direction and against cvxpy + Clarabel on some: directions along a great circle
+    of the 6-D sphere in sample order (neighbours close, cone patterns changing along it)
+    and random ones."""
+    rng = np.random.default_rng(seed)
+    for _ in range(20):
+        case = SpatialCase(ss.random_system(rng, m=3, policy=policy, torque_norm=norm, bias=bias,
+                                            cones=("circular",)))
+        if not case.cannot_hold:
+            break
+    a, b = np.linalg.qr(rng.normal(size=(6, 2)))[0].T
+    t = np.linspace(0, 2 * np.pi, 240, endpoint=False)
+    D = np.vstack([np.cos(t)[:, None] * a + np.sin(t)[:, None] * b, unit(rng, 120)])
+    pr = case.programs
+    t_fast, _ = pr.exit_t(D, fast=True)
+    stats = dict(pr.stats)
+    t_ipm, _ = pr.exit_t(D, fast=False)
+    if seed != 35:                     # the path is taken, across patterns
+        assert stats["certified"] > 0.5 * len(D) and stats["patterns"] >= 2, stats
+    with np.errstate(divide="ignore"):
+        assert_radii(1.0 / t_fast, 1.0 / t_ipm, rtol=1e-8)
+    r = case.radius(D)
+    ref = ss.SpatialReference(case)
+    k = rng.choice(np.flatnonzero(np.arange(len(D)) % 8 != 0), 8, replace=False)   # no seeds
+    assert_radii(r[k], [ref.radius(d) for d in D[k]])
+
+
 def test_panda_pair_against_the_reference():
     """Two Pandas on the x axis: force balance anywhere; wrench balance without spin about
     the contact line (alpha_x = 0, and omega x I0 omega = 0 for omega along z)."""

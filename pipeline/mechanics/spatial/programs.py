@@ -136,6 +136,7 @@ class SpatialPrograms:
         self.c = np.zeros(1 + ny)
         self.c[0] = 1.0
         E, b = system.balance_matrix(balance)
+        self.stats: dict = {}      # counts of the last exit_t (see _active_set)
         self.range_scale = max(1.0, float(np.abs(b).max()), float(np.abs(system.balance_offset(balance)).max()))
 
     # ----- range condition ----------------------------------------------------------------
@@ -149,22 +150,99 @@ class SpatialPrograms:
             1.0, np.linalg.norm(U, axis=1))
 
     # ----- solvers --------------------------------------------------------------------------
-    def _ipm(self, c, G, h) -> tuple[np.ndarray, np.ndarray]:
-        """Batched interior point in blocks: (x (N, n), converged (N,))."""
+    def _ipm(self, c, G, h) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Batched interior point in blocks: (x (N, n), z (N, d), converged (N,))."""
         n = h.shape[0]
         x = np.zeros((n, G.shape[1]))
+        z = np.zeros_like(h)
         ok = np.zeros(n, bool)
         for k in range(0, n, BLOCK):
             check_deadline()
             res = conic.solve_conic(c, G, h[k:k + BLOCK], self.rows.cones, gap_rtol=GAP_RTOL,
                                     feas_tol=FEAS_TOL, max_iter=MAX_ITER)
-            x[k:k + BLOCK], ok[k:k + BLOCK] = res.x, res.converged
+            x[k:k + BLOCK], z[k:k + BLOCK], ok[k:k + BLOCK] = res.x, res.z, res.converged
+        return x, z, ok
+
+    def _active_set(self, c, G, h, D) -> tuple[np.ndarray, np.ndarray]:
+        """(x (N, n), solved (N,)) of the N programs min c^T x s.t. G x + s = h_k, s in K
+        (second-order cones only) for directions D (N, 6).
+
+        One direction in SEED_STRIDE (the seeds) is solved by the interior point. Then up
+        to PATTERN_ROUNDS rounds: every direction not yet solved takes, among the solved
+        ones whose cone states (:func:`cone_states`) it has not tried yet, the nearest
+        (largest cosine of the directions), and its states and primal-dual solution as
+        pattern and start; :func:`pattern_newton` runs batched per distinct pattern (a
+        sort by pattern, one batch each) and the result is kept where :func:`certify`
+        holds (about MAX_SOURCES solved directions are searched per round). What is left
+        goes to the interior point. ``self.stats``: n, seeds, certified (by Newton),
+        ipm_rest (the interior point after the rounds), patterns (distinct cone-state
+        patterns among the certified)."""
+        n = h.shape[0]
+        cones = self.rows.cones
+        x = np.zeros((n, G.shape[1]))
+        z = np.zeros_like(h)
+        ok = np.zeros(n, bool)
+        code = np.full(n, -1)
+        weights = 3 ** np.arange(len(cones.q))
+        seeds = np.arange(0, n, SEED_STRIDE)
+        x[seeds], z[seeds], ok[seeds] = self._ipm(c, G, h[seeds])
+        states = np.zeros((n, len(cones.q)), int)
+        states[seeds] = cone_states(h[seeds] - x[seeds] @ G.T, z[seeds], cones)
+        code[seeds] = states[seeds] @ weights
+        Dn = D / np.linalg.norm(D, axis=1, keepdims=True)
+        tried = np.full((n, PATTERN_ROUNDS), -2)
+        cert = 0
+        for rnd in range(PATTERN_ROUNDS):
+            todo = np.setdiff1d(np.flatnonzero(~ok), seeds)
+            src = np.flatnonzero(ok)
+            src = src[::max(1, src.size // MAX_SOURCES)]
+            if not todo.size or not src.size:
+                break
+            # per pattern of the solved: its nearest solved direction and the cosine
+            pats = np.unique(code[src])
+            best = np.full((todo.size, pats.size), -np.inf)
+            near = np.zeros((todo.size, pats.size), int)
+            for i, pc in enumerate(pats):
+                S = src[code[src] == pc]
+                for k in range(0, todo.size, BLOCK):
+                    cos = Dn[todo[k:k + BLOCK]] @ Dn[S].T
+                    j = np.argmax(cos, axis=1)
+                    best[k:k + BLOCK, i] = cos[np.arange(j.size), j]
+                    near[k:k + BLOCK, i] = S[j]
+            best[(pats[None, :, None] == tried[todo][:, None, :rnd]).any(axis=2)] = -np.inf
+            pick = np.argmax(best, axis=1)
+            nb = near[np.arange(todo.size), pick]
+            fresh = np.isfinite(best[np.arange(todo.size), pick])
+            todo, nb = todo[fresh], nb[fresh]
+            if not todo.size:
+                break
+            rc = code[nb]
+            tried[todo, rnd] = rc
+            order = np.argsort(rc, kind="stable")
+            for grp in np.split(order, np.flatnonzero(np.diff(rc[order])) + 1):
+                check_deadline()
+                idx, src_g = todo[grp], nb[grp]
+                st = tuple(int(v) for v in states[src_g[0]])
+                xr, zr = pattern_newton(c, G, h[idx], x[src_g], z[src_g], cones, st)
+                done = certify(c, G, h[idx], xr, zr, cones) & (xr[:, 0] >= 1e-2)
+                good = idx[done]
+                x[good], z[good], ok[good] = xr[done], zr[done], True
+                states[good], code[good] = st, code[src_g[0]]
+                cert += good.size
+        todo = np.setdiff1d(np.flatnonzero(~ok), seeds)
+        if todo.size:
+            x[todo], _, ok[todo] = self._ipm(c, G, h[todo])
+        solved = np.setdiff1d(np.flatnonzero(ok), seeds)
+        self.stats = dict(n=n, seeds=int(seeds.size), certified=cert, ipm_rest=int(todo.size),
+                          patterns=int(np.unique(code[solved[code[solved] >= 0]]).size))
         return x, ok
 
-    def exit_t(self, D: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def exit_t(self, D: np.ndarray, *, fast: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """(t* (N,), x* (N, 1 + ny)) of the homogenised first-exit program for directions
         D (N, 6): r = 1 / t*. t* = inf where no distribution exists along the ray (r = 0),
-        0 where the ray is unbounded. Assumes the object can be held (hold_torque <= 1)."""
+        0 where the ray is unbounded. Assumes the object can be held (hold_torque <= 1).
+        ``fast``: the active-set path (:meth:`_active_set`) where K has second-order cones
+        only, else (or with fast False) the interior point for every direction."""
         n = D.shape[0]
         t = np.full(n, np.inf)
         x = np.zeros((n, self.exit_G.shape[1]))
@@ -176,12 +254,18 @@ class SpatialPrograms:
         # relative), by the torque rows at lam = 0 (an estimate within a modest factor)
         est = np.linalg.norm(Dk @ self.rows.Pd[~self.rows.force_rows].T, axis=1)
         scale = 1.0 / np.where(est > 0, est, 1.0)
-        xk, okk = self._ipm(self.c, self.exit_G, (Dk * scale[:, None]) @ self.rows.Pd.T)
+        hk = (Dk * scale[:, None]) @ self.rows.Pd.T
+        if fast and not self.rows.cones.l and Dk.shape[0] >= 2 * SEED_STRIDE:
+            xk, okk = self._active_set(self.c, self.exit_G, hk, Dk)
+        else:
+            xk, _, okk = self._ipm(self.c, self.exit_G, hk)
+            self.stats = dict(n=Dk.shape[0], seeds=0, certified=0, ipm_rest=Dk.shape[0],
+                              patterns=0)
         small = np.flatnonzero(okk & (xk[:, 0] < 1e-2) & (xk[:, 0] > UNBOUNDED_T))
         if small.size:             # far from t* = 1: once more, scaled by that t*
             scale[small] /= xk[small, 0]
-            xk[small], okk[small] = self._ipm(self.c, self.exit_G,
-                                              (Dk[small] * scale[small, None]) @ self.rows.Pd.T)
+            xk[small], _, okk[small] = self._ipm(self.c, self.exit_G,
+                                                 (Dk[small] * scale[small, None]) @ self.rows.Pd.T)
         xk = xk / scale[:, None]
         for j in np.flatnonzero(~okk):
             check_deadline()
@@ -361,3 +445,138 @@ def clarabel_solve(c: np.ndarray, G: np.ndarray, h: np.ndarray, cones: conic.Con
         if "Solved" in status:
             return np.asarray(sol.x, float)
     return None
+
+
+# ----- the active-set path of the first exit ----------------------------------------------
+#: states of a second-order cone at an optimum: interior (z = 0), boundary (s and z on the
+#: boundary, s0 = ||s1||, z = mu (1, -s1 / ||s1||)), apex (s = 0)
+INTERIOR, BOUNDARY, APEX = 0, 1, 2
+#: one direction in SEED_STRIDE is solved by the interior point (the seeds); Newton steps
+#: per pattern; certificate tolerance (relative); a seed state's threshold z0 / s0
+SEED_STRIDE, NEWTON_STEPS, CERT_TOL, STATE_RATIO = 8, 6, 1e-9, 1e-5
+#: Newton stops early once every residual is below this (the programs are scaled to t* ~ 1)
+NEWTON_ATOL = 1e-14
+#: patterns tried per direction (the nearest solved direction of each not yet tried), and
+#: the solved directions searched for it per round (every k-th of them beyond this many)
+PATTERN_ROUNDS, MAX_SOURCES = 3, 1000
+
+
+def cone_states(s: np.ndarray, z: np.ndarray, cones: conic.Cones) -> np.ndarray:
+    """(N, len(q)) state of each second-order cone at primal-dual solutions s, z (N, d):
+    INTERIOR where z0 <= STATE_RATIO s0, APEX where s0 <= STATE_RATIO z0, else BOUNDARY."""
+    heads = cones.heads()
+    s0, z0 = s[:, heads], z[:, heads]
+    return np.where(z0 <= STATE_RATIO * s0, INTERIOR,
+                    np.where(s0 <= STATE_RATIO * z0, APEX, BOUNDARY))
+
+
+def pattern_newton(c: np.ndarray, G: np.ndarray, h: np.ndarray, x: np.ndarray,
+                   z: np.ndarray, cones: conic.Cones, states: tuple[int, ...], *,
+                   steps: int = NEWTON_STEPS) -> tuple[np.ndarray, np.ndarray]:
+    """Newton's method on the optimality conditions of min c^T x s.t. G x + s = h, s in K
+    (second-order cones only) for one pattern of cone states, batched over N programs.
+
+    With s = h - G x, s_j = (s0_j, s1_j) the rows of cone j, G_j = (g0_j; G1_j) its rows of
+    G and u_j = s1_j / ||s1_j||, the unknowns are x (n,), mu_j for each BOUNDARY cone and
+    z_j (q_j,) for each APEX cone, and the equations
+
+        c + sum_B mu_j G_j^T (1, -u_j) + sum_A G_j^T z_j = 0     (stationarity),
+        s0_j - ||s1_j|| = 0  (j in B),      s_j = 0  (j in A),
+
+    whose Jacobian is [[H, V, GA^T], [-V^T, 0, 0], [-GA, 0, 0]] with
+    H = sum_B mu_j G1_j^T (I - u_j u_j^T) G1_j / ||s1_j|| and V the columns G_j^T (1, -u_j).
+    x (N, n) and z (N, d) (the conic dual: mu_j (1, -u_j) on B, z_j on A, 0 on interior
+    cones) are the start; returns the final (x, z) after ``steps`` steps (fewer once every
+    residual is below NEWTON_ATOL). Rows whose system is singular or not
+    finite come back with nan."""
+    n_prog, n = x.shape
+    heads = cones.heads()
+    B = [j for j, st in enumerate(states) if st == BOUNDARY]
+    A = [j for j, st in enumerate(states) if st == APEX]
+    sl = [slice(int(h0), int(h0) + q) for h0, q in zip(heads, cones.q)]
+    k = n + len(B) + sum(cones.q[j] for j in A)
+    mu = np.stack([z[:, sl[j].start] for j in B], axis=1) if B else np.zeros((n_prog, 0))
+    za = [z[:, sl[j]].copy() for j in A]
+    x = x.copy()
+    for _ in range(steps):
+        s = h - x @ G.T
+        J = np.zeros((n_prog, k, k))
+        res = np.zeros((n_prog, k))
+        res[:, :n] = c
+        row = n
+        for b, j in enumerate(B):
+            s1 = s[:, sl[j]][:, 1:]
+            ns = np.linalg.norm(s1, axis=1)
+            u = s1 / ns[:, None]
+            G1 = G[sl[j]][1:]
+            gu = u @ G1                                  # (N, n) G1^T u
+            v = G[sl[j].start][None, :] - gu             # G_j^T (1, -u)
+            res[:, :n] += mu[:, b, None] * v
+            w = (mu[:, b] / ns)[:, None, None]
+            J[:, :n, :n] += w * ((G1.T @ G1)[None] - gu[:, :, None] * gu[:, None, :])
+            J[:, :n, row] = v
+            J[:, row, :n] = -v
+            res[:, row] = s[:, sl[j].start] - ns
+            row += 1
+        for a, j in enumerate(A):
+            q = cones.q[j]
+            Gj = G[sl[j]]
+            res[:, :n] += za[a] @ Gj
+            J[:, :n, row:row + q] = Gj.T[None]
+            J[:, row:row + q, :n] = -Gj[None]
+            res[:, row:row + q] = s[:, sl[j]]
+            row += q
+        with np.errstate(all="ignore"):
+            bad = ~np.isfinite(J).all(axis=(1, 2)) | ~np.isfinite(res).all(axis=1)
+            if np.all(bad | (np.abs(res).max(axis=1) <= NEWTON_ATOL)):
+                break               # every row solved to rounding (or lost)
+            J[bad] = np.eye(k)
+            res[bad] = np.nan
+            try:
+                dw = np.linalg.solve(J, -res[..., None])[..., 0]
+            except np.linalg.LinAlgError:
+                dw = np.full_like(res, np.nan)
+                for i in range(n_prog):      # the rare singular batch: row by row
+                    try:
+                        dw[i] = np.linalg.solve(J[i], -res[i])
+                    except np.linalg.LinAlgError:
+                        pass
+        x = x + dw[:, :n]
+        mu = mu + dw[:, n:n + len(B)]
+        row = n + len(B)
+        for a, j in enumerate(A):
+            za[a] = za[a] + dw[:, row:row + cones.q[j]]
+            row += cones.q[j]
+    s = h - x @ G.T
+    zout = np.zeros_like(h)
+    for b, j in enumerate(B):
+        s1 = s[:, sl[j]][:, 1:]
+        with np.errstate(all="ignore"):
+            u = s1 / np.linalg.norm(s1, axis=1)[:, None]
+        zout[:, sl[j].start] = mu[:, b]
+        zout[:, sl[j].start + 1:sl[j].stop] = -mu[:, b, None] * u
+    for a, j in enumerate(A):
+        zout[:, sl[j]] = za[a]
+    return x, zout
+
+
+def certify(c: np.ndarray, G: np.ndarray, h: np.ndarray, x: np.ndarray, z: np.ndarray,
+            cones: conic.Cones, *, tol: float = CERT_TOL) -> np.ndarray:
+    """(N,) whether (x, z) is a primal-dual solution of min c^T x s.t. G x + s = h, s in K
+    (second-order cones only) to the relative tolerance tol: s = h - G x in K and z in K up
+    to tol max(1, ||h||) resp. tol max(1, ||z||) per cone, ||G^T z + c|| <= tol max(1, ||z||)
+    and a duality gap |c^T x + h^T z| <= tol max(1, |c^T x|). Then c^T x is the optimum to
+    that accuracy (weak duality: c^T x >= opt >= -h^T z for exactly feasible points)."""
+    with np.errstate(all="ignore"):
+        s = h - x @ G.T
+        hs = tol * np.maximum(1.0, np.linalg.norm(h, axis=1))
+        zs = tol * np.maximum(1.0, np.linalg.norm(z, axis=1))
+        ok = np.isfinite(x).all(axis=1) & np.isfinite(z).all(axis=1)
+        for h0, q in zip(cones.heads(), cones.q):
+            sj, zj = s[:, h0:h0 + q], z[:, h0:h0 + q]
+            ok &= sj[:, 0] - np.linalg.norm(sj[:, 1:], axis=1) >= -hs
+            ok &= zj[:, 0] - np.linalg.norm(zj[:, 1:], axis=1) >= -zs
+        ok &= np.linalg.norm(z @ G + c, axis=1) <= zs
+        obj = x @ c
+        ok &= np.abs(obj + np.einsum("ij,ij->i", h, z)) <= tol * np.maximum(1.0, np.abs(obj))
+    return ok
