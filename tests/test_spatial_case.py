@@ -13,6 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pipeline.mechanics.directions import spatial as fibonacci
+from pipeline.mechanics.spatial import programs
 from pipeline.mechanics.spatial.case import SpatialCase, build_case, sphere_levels
 
 RTOL = 1e-6
@@ -84,7 +85,8 @@ def test_active_set_path_equals_the_interior_point_and_the_reference(policy, nor
         assert_radii(1.0 / t_fast, 1.0 / t_ipm, rtol=1e-8)
     r = case.radius(D)
     ref = ss.SpatialReference(case)
-    k = rng.choice(np.flatnonzero(np.arange(len(D)) % 8 != 0), 8, replace=False)   # no seeds
+    not_seed = np.arange(len(D)) % programs.SEED_STRIDE != 0
+    k = rng.choice(np.flatnonzero(not_seed), 8, replace=False)
     assert_radii(r[k], [ref.radius(d) for d in D[k]])
 
 

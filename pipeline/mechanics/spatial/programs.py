@@ -30,6 +30,13 @@ Three programs are built from it, all min c^T x s.t. G x + s = h, s in K (conic.
 The programs are jointly homogeneous in (d, x), so each direction is scaled to make t*
 about 1 (by the norm of its torque rows at lam = 0; a second solve where t* came out below
 1e-2): the interior point's gap tolerance is then relative.
+With second-order cones only (circular cones, l2 / l2_per_robot) the first exit has an
+active-set path (SpatialPrograms._active_set): the interior point solves one direction in
+SEED_STRIDE; every other direction takes the cone states (interior / boundary / apex) and
+the solution of its nearest solved direction, Newton's method on that pattern's optimality
+equations runs batched per distinct pattern, and the result counts only where a
+primal-dual certificate holds (s in K, z in K, G^T z + c = 0, gap c^T x + h^T z ~ 0, all to
+CERT_TOL); the others go to the interior point.
 Programs the interior-point method does not solve are solved one by one with Clarabel
 (the first exit as max s s.t. hd + P1 + s Pd d + Py y in K, s >= 0, which holds s = 0
 whenever the object can be held, so only a true infeasibility is reported as such).
@@ -453,7 +460,7 @@ def clarabel_solve(c: np.ndarray, G: np.ndarray, h: np.ndarray, cones: conic.Con
 INTERIOR, BOUNDARY, APEX = 0, 1, 2
 #: one direction in SEED_STRIDE is solved by the interior point (the seeds); Newton steps
 #: per pattern; certificate tolerance (relative); a seed state's threshold z0 / s0
-SEED_STRIDE, NEWTON_STEPS, CERT_TOL, STATE_RATIO = 8, 6, 1e-9, 1e-5
+SEED_STRIDE, NEWTON_STEPS, CERT_TOL, STATE_RATIO = 16, 6, 1e-9, 1e-5
 #: Newton stops early once every residual is below this (the programs are scaled to t* ~ 1)
 NEWTON_ATOL = 1e-14
 #: patterns tried per direction (the nearest solved direction of each not yet tried), and
@@ -495,58 +502,61 @@ def pattern_newton(c: np.ndarray, G: np.ndarray, h: np.ndarray, x: np.ndarray,
     A = [j for j, st in enumerate(states) if st == APEX]
     sl = [slice(int(h0), int(h0) + q) for h0, q in zip(heads, cones.q)]
     k = n + len(B) + sum(cones.q[j] for j in A)
-    mu = np.stack([z[:, sl[j].start] for j in B], axis=1) if B else np.zeros((n_prog, 0))
-    za = [z[:, sl[j]].copy() for j in A]
-    x = x.copy()
+    w = np.hstack([x] + [z[:, sl[j].start, None] for j in B] + [z[:, sl[j]] for j in A])
+    GG = [G[sl[j]][1:].T @ G[sl[j]][1:] for j in B]
+    act = np.arange(n_prog)
     for _ in range(steps):
-        s = h - x @ G.T
-        J = np.zeros((n_prog, k, k))
-        res = np.zeros((n_prog, k))
+        wa, ha = w[act], h[act]
+        s = ha - wa[:, :n] @ G.T
+        na = act.size
+        J = np.zeros((na, k, k))
+        res = np.zeros((na, k))
         res[:, :n] = c
         row = n
         for b, j in enumerate(B):
             s1 = s[:, sl[j]][:, 1:]
-            ns = np.linalg.norm(s1, axis=1)
-            u = s1 / ns[:, None]
-            G1 = G[sl[j]][1:]
-            gu = u @ G1                                  # (N, n) G1^T u
+            ns = np.sqrt(np.einsum("ij,ij->i", s1, s1))
+            mu = wa[:, n + b]
+            gu = (s1 / ns[:, None]) @ G[sl[j]][1:]      # (N, n) G1^T u
             v = G[sl[j].start][None, :] - gu             # G_j^T (1, -u)
-            res[:, :n] += mu[:, b, None] * v
-            w = (mu[:, b] / ns)[:, None, None]
-            J[:, :n, :n] += w * ((G1.T @ G1)[None] - gu[:, :, None] * gu[:, None, :])
+            res[:, :n] += mu[:, None] * v
+            J[:, :n, :n] += (mu / ns)[:, None, None] * (GG[b][None] - gu[:, :, None] * gu[:, None, :])
             J[:, :n, row] = v
             J[:, row, :n] = -v
             res[:, row] = s[:, sl[j].start] - ns
             row += 1
-        for a, j in enumerate(A):
+        for j in A:
             q = cones.q[j]
             Gj = G[sl[j]]
-            res[:, :n] += za[a] @ Gj
+            res[:, :n] += wa[:, row:row + q] @ Gj
             J[:, :n, row:row + q] = Gj.T[None]
             J[:, row:row + q, :n] = -Gj[None]
             res[:, row:row + q] = s[:, sl[j]]
             row += q
         with np.errstate(all="ignore"):
-            bad = ~np.isfinite(J).all(axis=(1, 2)) | ~np.isfinite(res).all(axis=1)
-            if np.all(bad | (np.abs(res).max(axis=1) <= NEWTON_ATOL)):
-                break               # every row solved to rounding (or lost)
-            J[bad] = np.eye(k)
-            res[bad] = np.nan
+            bad = ~np.isfinite(res).all(axis=1) | ~np.isfinite(J).all(axis=(1, 2))
+            done = np.abs(res).max(axis=1) <= NEWTON_ATOL
+            w[act[bad]] = np.nan
+            keep = ~(bad | done)
+            act, wa, J, res = act[keep], wa[keep], J[keep], res[keep]
+            if not act.size:
+                break
             try:
                 dw = np.linalg.solve(J, -res[..., None])[..., 0]
             except np.linalg.LinAlgError:
                 dw = np.full_like(res, np.nan)
-                for i in range(n_prog):      # the rare singular batch: row by row
+                for i in range(act.size):      # the rare singular batch: row by row
                     try:
                         dw[i] = np.linalg.solve(J[i], -res[i])
                     except np.linalg.LinAlgError:
                         pass
-        x = x + dw[:, :n]
-        mu = mu + dw[:, n:n + len(B)]
-        row = n + len(B)
-        for a, j in enumerate(A):
-            za[a] = za[a] + dw[:, row:row + cones.q[j]]
-            row += cones.q[j]
+        w[act] = wa + dw
+    x = w[:, :n]
+    mu = w[:, n:n + len(B)]
+    za, row = [], n + len(B)
+    for j in A:
+        za.append(w[:, row:row + cones.q[j]])
+        row += cones.q[j]
     s = h - x @ G.T
     zout = np.zeros_like(h)
     for b, j in enumerate(B):
