@@ -201,9 +201,10 @@ def targets(res: dict) -> list[dict]:
                               f"{bias_bench.TARGET_RATIO:g}x of without (N = {r['n']})",
                     "value": f"{r['ratio']:.2f}x", "met": r["ratio"] <= bias_bench.TARGET_RATIO})
     for r in res.get("spatial", []):
-        out.append({"target": f"spatial three arms {r['policy']} l2: >= {spatial_bench.TARGET_RATIO:g}x "
+        out.append({"target": f"spatial three arms {r['policy']} l2 ({r['directions']}): >= {spatial_bench.TARGET_RATIO:g}x "
                               f"Clarabel per direction, radii within {spatial_bench.TARGET_RDIFF:g}",
-                    "value": f"{r['ratio']:.1f}x, max rel diff {r['max_rel_diff']:.1e}",
+                    "value": f"{r['ratio']:.1f}x, max rel diff {r['max_rel_diff']:.1e}, "
+                             f"certified {r['certified']:.0%}",
                     "met": r["ratio"] >= spatial_bench.TARGET_RATIO
                     and r["max_rel_diff"] <= spatial_bench.TARGET_RDIFF})
     return out
