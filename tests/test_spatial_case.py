@@ -13,7 +13,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pipeline.mechanics.directions import spatial as fibonacci
-from pipeline.mechanics.spatial.case import SpatialCase, build_case
+from pipeline.mechanics.spatial import programs
+from pipeline.mechanics.spatial.case import SpatialCase, build_case, sphere_levels
 
 RTOL = 1e-6
 
@@ -51,6 +52,42 @@ def test_radius_against_the_reference_on_random_systems(policy, norm, bias):
             assert np.all(r == 0)
             continue
         assert_radii(r, [ref.radius(d) for d in D])
+
+
+# seed 35: a degenerate system (radius 0 on a third of the directions), where the
+# certificate fails nearly everywhere and the interior point answers instead
+@pytest.mark.parametrize("policy,norm,bias,seed", [("optimal_wrench", "l2", False, 32),
+                                                   ("optimal_wrench", "l2", True, 30),
+                                                   ("optimal_force", "l2", True, 32),
+                                                   ("optimal_force", "l2_per_robot", False, 33),
+                                                   ("optimal_wrench", "l2", False, 35)])
+def test_active_set_path_equals_the_interior_point_and_the_reference(policy, norm, bias, seed):
+    """The certified Newton path (programs._active_set) against the interior point on
+    every direction and against cvxpy + Clarabel on some: directions along a great circle
+    of the 6-D sphere in sample order (neighbours close, cone patterns changing along it)
+    and random ones."""
+    rng = np.random.default_rng(seed)
+    for _ in range(20):
+        case = SpatialCase(ss.random_system(rng, m=3, policy=policy, torque_norm=norm, bias=bias,
+                                            cones=("circular",)))
+        if not case.cannot_hold:
+            break
+    a, b = np.linalg.qr(rng.normal(size=(6, 2)))[0].T
+    t = np.linspace(0, 2 * np.pi, 240, endpoint=False)
+    D = np.vstack([np.cos(t)[:, None] * a + np.sin(t)[:, None] * b, unit(rng, 120)])
+    pr = case.programs
+    t_fast, _ = pr.exit_t(D, fast=True)
+    stats = dict(pr.stats)
+    t_ipm, _ = pr.exit_t(D, fast=False)
+    if seed != 35:                     # the path is taken, across patterns
+        assert stats["certified"] > 0.5 * len(D) and stats["patterns"] >= 2, stats
+    with np.errstate(divide="ignore"):
+        assert_radii(1.0 / t_fast, 1.0 / t_ipm, rtol=1e-8)
+    r = case.radius(D)
+    ref = ss.SpatialReference(case)
+    not_seed = np.arange(len(D)) % programs.SEED_STRIDE != 0
+    k = rng.choice(np.flatnonzero(not_seed), 8, replace=False)
+    assert_radii(r[k], [ref.radius(d) for d in D[k]])
 
 
 def test_panda_pair_against_the_reference():
@@ -191,6 +228,29 @@ def test_area_and_volumes_against_plain_quadrature():
     assert s["r_min"] <= s["r_max"]
     assert "area=" in repr(case) and "volume_linear=" in repr(case)
     assert case.pieces() == []
+
+
+def test_sphere_levels_exact_for_polynomials_and_nested():
+    # closed forms: int x^2 = 4 pi / 3, int z^4 = 4 pi / 5, int x^2 y^2 z^2 = 4 pi / 105,
+    # and odd monomials vanish
+    seen = []
+
+    def f(d):
+        seen.append(d.copy())
+        x, y, z = d.T
+        return 1.0 + 3 * x ** 2 + 5 * z ** 4 + 105 * (x * y * z) ** 2 + x * z ** 3 + y ** 3
+    exact = 4 * np.pi * (1 + 1 + 1 + 1)
+    out = list(sphere_levels(f, max_points=10_000))
+    assert [k for k, _, _ in out] == [0, 1, 2, 3]
+    for _, _, val in out:
+        assert val == pytest.approx(exact, rel=1e-12)
+    allpts = np.vstack(seen)
+    assert len(allpts) == out[-1][1]                      # every node evaluated once only
+    assert len(np.unique(np.round(allpts, 12), axis=0)) == len(allpts)
+    assert np.allclose(np.linalg.norm(allpts, axis=1), 1.0)
+    # a kinked integrand converges to the closed form: int |z| = 2 pi
+    vals = [v for _, _, v in sphere_levels(lambda d: np.abs(d[:, 2]), max_points=40_000)]
+    assert abs(vals[-1] - 2 * np.pi) < abs(vals[0] - 2 * np.pi) and vals[-1] == pytest.approx(2 * np.pi, rel=1e-3)
 
 
 def test_scene_and_dispatch():
