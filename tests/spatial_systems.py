@@ -182,6 +182,10 @@ def cross(r) -> np.ndarray:
     return np.array([[0, -z, y], [z, 0, -x], [-y, x, 0.0]])
 
 
+#: Clarabel's tolerances where the tight ones stall
+LOOSE = dict(tol_gap_abs=1e-9, tol_gap_rel=1e-9, tol_feas=1e-9)
+
+
 class SpatialReference:
     """The exact programs of a spatial case written out in the joint accelerations: for
     each robot qdd_i (n_i), f_i (3), with J_i qdd_i + Jdot_i qd_i = B_i u + c_i,
@@ -249,6 +253,10 @@ class SpatialReference:
 
     def _solve(self, prob):
         prob.solve(solver="CLARABEL", **self.opts)
+        if prob.status.endswith("_inaccurate"):
+            # Clarabel could not reach 1e-11 (it stalls on some of these programs): its
+            # solution at 1e-9 is accurate, its stalled one may be off by 1e-6
+            prob.solve(solver="CLARABEL", **{**self.opts, **LOOSE})
         return prob.status
 
     def radius(self, d) -> float:

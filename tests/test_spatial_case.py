@@ -4,6 +4,7 @@ pyramids inside circular cones, containment of the policies, the contact line th
 spin the object, the sets' integrals, the direction checks."""
 from __future__ import annotations
 
+import zlib
 from dataclasses import replace
 
 import numpy as np
@@ -37,7 +38,8 @@ CASES = [(policy, norm, bias) for policy in ("optimal_force", "optimal_wrench")
 
 @pytest.mark.parametrize("policy,norm,bias", CASES)
 def test_radius_against_the_reference_on_random_systems(policy, norm, bias):
-    rng = np.random.default_rng(hash((policy, norm, bias)) % 2 ** 32)
+    # a seed fixed by the parameters (str hashes change from process to process)
+    rng = np.random.default_rng(zlib.crc32(f"{policy}-{norm}-{bias}".encode()))
     # two contacts cannot spin the object about their line: under wrench balance nearly every
     # 6-D direction has radius 0 there (test_two_contacts_...), so wrench systems have 3-4 arms
     for m in ((2, 3, 4) if policy == "optimal_force" else (3, 4)):
