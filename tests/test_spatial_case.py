@@ -170,6 +170,9 @@ def test_two_contacts_on_a_line_through_the_mass_centre_cannot_spin_about_it():
     assert np.all(case.radius([[1.0, 0, 0, 0, 0, 0], [0, 0.5, 0, 0, 0, 1.0]]) > 0)
     # force balance ignores moments: it can
     assert np.all(SpatialCase(replace(spec, policy="optimal_force")).radius(spin) > 0)
+    # the angular set lies in the plane alpha_x = 0: its volume is 0, not the positive
+    # number a quadrature grid with nodes on that plane would give
+    assert case.summary(volume=True)["volume_angular"] == 0
 
 
 def test_homogeneity_and_direction_checks():

@@ -105,6 +105,22 @@ def _clenshaw_curtis(n: int) -> tuple[np.ndarray, np.ndarray]:
     return phi, c * w / n
 
 
+def _turn(axis, angle: float) -> np.ndarray:
+    """The rotation matrix (3, 3) of ``angle`` rad about ``axis`` (Rodrigues' formula,
+    R = I + sin(a) K + (1 - cos(a)) K^2, K the cross-product matrix of the unit axis)."""
+    k = np.asarray(axis, float) / np.linalg.norm(axis)
+    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * K @ K
+
+
+#: the fixed turn of the quadrature grid of :func:`sphere_levels` (1 rad about (1, 2, 3)):
+#: the integral does not depend on it, but without it nodes lie on the coordinate planes and
+#: axes (the poles, longitudes 0 and 90 deg), exactly where a flat set -- two contacts on the
+#: x axis cannot spin the object about x, so the angular set lies in alpha_x = 0 -- has its
+#: only positive radii, and such a set of volume 0 would get a positive one
+GRID_TURN = _turn((1.0, 2.0, 3.0), 1.0)
+
+
 def sphere_levels(f, *, base: int = 8, max_points: int = VOLUME_POINTS):
     """Estimates of int over S^2 of f(d) dOmega, one per level k = 0, 1, ...: the product of
     the periodic trapezoid rule in longitude (2 base 2^k nodes) and Clenshaw-Curtis in
@@ -115,7 +131,8 @@ def sphere_levels(f, *, base: int = 8, max_points: int = VOLUME_POINTS):
     Both rules are nested under doubling, so level k + 1 evaluates f (unit directions
     (M, 3) -> (M,)) only at its new nodes: the total count is that of the last level,
     (2 base 2^k) (base 2^k - 1) + 2. Yields (level, evaluations so far, I_k) while the next
-    level fits in ``max_points`` evaluations (level 0 always)."""
+    level fits in ``max_points`` evaluations (level 0 always). The grid is turned by
+    :data:`GRID_TURN` (f is evaluated at GRID_TURN d)."""
     vals = None
     for k in range(64):
         n, nt = base * 2 ** k, 2 * base * 2 ** k
@@ -135,7 +152,7 @@ def sphere_levels(f, *, base: int = 8, max_points: int = VOLUME_POINTS):
         d = np.stack([np.sin(p) * np.cos(t[cols]), np.sin(p) * np.sin(t[cols]), np.cos(p)], axis=1)
         if vals is None:
             d = np.vstack([d, [[0.0, 0.0, 1.0], [0.0, 0.0, -1.0]]])
-        fv = f(d)
+        fv = f(d @ GRID_TURN.T)
         full[rows, cols] = fv[:rows.size]
         poles = fv[rows.size:] if vals is None else vals[1]
         vals = (full, poles)
