@@ -57,8 +57,29 @@ class RobotSpec:
         return len(self.length)
 
 
+class SpecProperties:
+    """What a case spec (planar :class:`CaseSpec` or spatial ``SpatialCaseSpec``) derives
+    from its fields ``robots``, ``policy``, ``gravity`` and ``object_velocity``."""
+
+    @property
+    def has_bias(self) -> bool:
+        """Whether gravity or the object's velocity is non-zero (docs/method.md
+        section 10): the torques are then affine, not linear, in u."""
+        return any(self.gravity) or any(self.object_velocity)
+
+    @property
+    def balance(self) -> str:
+        """The balance model of the policy (:data:`POLICY_BALANCE`)."""
+        return POLICY_BALANCE[self.policy]
+
+    @property
+    def m(self) -> int:
+        """The number of robots."""
+        return len(self.robots)
+
+
 @dataclass(frozen=True)
-class CaseSpec:
+class CaseSpec(SpecProperties):
     """One fully resolved case: system, policy and options.
 
     Attributes:
@@ -87,20 +108,6 @@ class CaseSpec:
     gravity: tuple[float, ...] = (0.0, 0.0)
     object_velocity: tuple[float, ...] = (0.0, 0.0, 0.0)
     space: ClassVar[str] = "planar"
-
-    @property
-    def has_bias(self) -> bool:
-        """Whether gravity or the object's velocity is non-zero (docs/method.md
-        section 10): the torques are then affine, not linear, in u."""
-        return any(self.gravity) or any(self.object_velocity)
-
-    @property
-    def balance(self) -> str:
-        return POLICY_BALANCE[self.policy]
-
-    @property
-    def m(self) -> int:
-        return len(self.robots)
 
     def to_dict(self) -> dict:
         """The case in the YAML input shape (every default written out, except that

@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import ClassVar
 
-from pipeline.mechanics.spec import POLICY_BALANCE
+from pipeline.mechanics.spec import SpecProperties
 
 CONES = ("circular", "pyramid")
 SPATIAL_POLICIES = ("optimal_force", "optimal_wrench", "min_squeeze")
@@ -74,7 +74,7 @@ class SpatialRobotSpec:
 
 
 @dataclass(frozen=True)
-class SpatialCaseSpec:
+class SpatialCaseSpec(SpecProperties):
     """One fully resolved spatial case.
 
     Attributes:
@@ -99,20 +99,6 @@ class SpatialCaseSpec:
     gravity: tuple[float, float, float] = (0.0, 0.0, 0.0)
     object_velocity: tuple[float, ...] = (0.0,) * 6
     space: ClassVar[str] = "spatial"
-
-    @property
-    def has_bias(self) -> bool:
-        """Whether gravity or the object's velocity is non-zero: the torques are then
-        affine, not linear, in u."""
-        return any(self.gravity) or any(self.object_velocity)
-
-    @property
-    def balance(self) -> str:
-        return POLICY_BALANCE[self.policy]
-
-    @property
-    def m(self) -> int:
-        return len(self.robots)
 
     def to_dict(self) -> dict:
         """The case in the YAML input shape with ``space: spatial`` (every default written
