@@ -7,8 +7,9 @@ blocks:
 - admissibility of map c at u: every unit row a of [K phi; guard] has a . u >= -tol |u|
   (tol = ADMISSIBLE_TOL); an inadmissible map has norm inf;
 - torque norm^2 of map c: a quadratic form u^T Q_c u for l2 (Q_c = W_c^T W_c, W_c the
-  l2-optimal torque map of phi_c), max_i u^T Q_ci u for l2_per_robot, max_j (L_c u)_j^2 with
-  L_c = T + S phi_c for linf without redundant arms, else the system's own norm;
+  l2-optimal torque map of phi_c), max_i u^T Q_ci u for l2_per_robot, max_v (L_c u)_v^2 with
+  L_c = Y (T + S phi_c) for linf (Y = System.linf_rows: the dual vertices of every robot's
+  null-space minimax, the identity for arms without a null space);
 - rule ``best``: the admissible map of least norm; ``least_squeeze``: among the admissible
   maps of least total normal force n . (phi u) (relative tie tolerance SQUEEZE_RTOL), the one
   of least norm; ties keep the first map;
@@ -87,7 +88,9 @@ class CompiledStage:
     adm (c, r, 3): unit rows; map c is admissible at u iff adm[c] @ u >= -tol |u|.
     quad (c, 6) or per-robot (m, c, 6): torque norm^2 as a quadratic form (l2 norms),
     coefficients of :func:`monomials`.
-    lin (c, nw, 3): torque maps for linf with non-redundant arms. squeeze (c, 3).
+    lin (c, v, 3): linf norm rows, norm = max_v |lin[c, v] . u| (v = nw without redundant
+    arms: the torque maps themselves); lin_rows (v, c, 3) the same, row v of every map
+    together. squeeze (c, 3).
     """
 
     stage: Stage
@@ -98,6 +101,7 @@ class CompiledStage:
     lin: np.ndarray | None
     squeeze: np.ndarray
     adm_rows: np.ndarray | None = None        # (r c, 3): block j holds row j of every map
+    lin_rows: np.ndarray | None = None        # (v, c, 3): lin with its first two axes swapped
 
 
 def compile_stage(system: System, stage: Stage, offset: int) -> CompiledStage:
@@ -115,7 +119,6 @@ def compile_stage(system: System, stage: Stage, offset: int) -> CompiledStage:
         adm[k, :len(r)] = r
     norm = system.spec.torque_norm
     quad = quad_robot = lin = None
-    redundant = any(h.shape[1] for h in system.H)
     if norm in ("l2", "l2_per_robot"):
         Ws = [system.torque_map_l2(mp.phi) for mp in stage.maps]
         if norm == "l2":
@@ -126,14 +129,16 @@ def compile_stage(system: System, stage: Stage, offset: int) -> CompiledStage:
             for i, sl in enumerate(system.slices):
                 for k, W in enumerate(Ws):
                     quad_robot[i, k] = quad_coeffs(W[sl].T @ W[sl])
-    elif not redundant:
-        lin = np.array([system.T + system.S @ mp.phi for mp in stage.maps]).reshape(-1, system.nw, 3)
+    else:
+        raw = np.array([system.T + system.S @ mp.phi for mp in stage.maps]).reshape(-1, system.nw, 3)
+        lin = system.linf_rows @ raw
     normals = np.concatenate([c.normal for c in system.contacts])
     squeeze = np.array([normals @ mp.phi for mp in stage.maps]).reshape(-1, 3)
     c, r = adm.shape[:2]
     # row j of every map stacked: adm_rows @ ut is (r c, n), block j = row j of all maps
     adm_rows = adm.transpose(1, 0, 2).reshape(r * c, 3).copy() if r else None
-    return CompiledStage(stage, offset, adm, quad, quad_robot, lin, squeeze, adm_rows)
+    lin_rows = None if lin is None else np.ascontiguousarray(lin.transpose(1, 0, 2))
+    return CompiledStage(stage, offset, adm, quad, quad_robot, lin, squeeze, adm_rows, lin_rows)
 
 
 def compile_stages(system: System, stages: list[Stage]) -> list[CompiledStage]:
@@ -147,7 +152,7 @@ def compile_stages(system: System, stages: list[Stage]) -> list[CompiledStage]:
 BLOCK = 4096   # directions per evaluation block: a stage's (rows, BLOCK) arrays stay in cache
 
 
-def _stage_norms(system: System, cs: CompiledStage, ut: np.ndarray, mono: np.ndarray) -> np.ndarray:
+def _stage_norms(cs: CompiledStage, ut: np.ndarray, mono: np.ndarray) -> np.ndarray:
     """Squared torque norm (c, n) of every map of the stage at directions ut (3, n);
     ``mono`` (6, n) = monomials of ut."""
     if cs.quad is not None:
@@ -157,15 +162,12 @@ def _stage_norms(system: System, cs: CompiledStage, ut: np.ndarray, mono: np.nda
         for q in cs.quad_robot[1:]:
             np.maximum(out, q @ mono, out=out)
         return out
-    if cs.lin is not None:
-        c, w = cs.lin.shape[:2]
-        t = np.abs(cs.lin.reshape(c * w, 3) @ ut).reshape(c, w, -1).max(axis=1)
-        return np.multiply(t, t, out=t)
-    u = ut.T
-    out = np.empty((len(cs.stage.maps), ut.shape[1]))
-    for k, mp in enumerate(cs.stage.maps):
-        out[k] = system.norm(system.torques(u, u @ mp.phi.T)) ** 2
-    return out
+    # linf: max over the rows v of |lin[:, v] u|, one (c, n) block at a time (stays in cache)
+    out = np.abs(cs.lin_rows[0] @ ut)
+    for rows in cs.lin_rows[1:]:
+        t = rows @ ut
+        np.maximum(out, np.abs(t, out=t), out=out)
+    return np.multiply(out, out, out=out)
 
 
 def _least_row(values: np.ndarray, c: int) -> np.ndarray:
@@ -222,7 +224,7 @@ def _select_block(system: System, compiled: list[CompiledStage], ut: np.ndarray,
         if not st.maps or (scope is not None and not scope.any()):
             continue
         c = len(st.maps)
-        nm = _stage_norms(system, cs, ut, mono)
+        nm = _stage_norms(cs, ut, mono)
         if cs.adm_rows is not None:                  # inadmissible maps: norm inf
             low = _least_row(cs.adm_rows @ ut, c)
             low += tol

@@ -268,6 +268,20 @@ class System:
         system (they depend on H_i only)."""
         return [chebyshev_maps(H) for H in self.H]
 
+    @cached_property
+    def linf_rows(self) -> np.ndarray:
+        """Y (v, nw), block-diagonal over the robots: the linf norm of the weighted torques
+        with the best null-space motions is max_v |Y_v . raw| for the torques raw (nw,)
+        before that choice (T u + S F), robot by robot :func:`chebyshev_rows` of H_i
+        (the identity for an arm without a null space)."""
+        blocks = [chebyshev_rows(H) for H in self.H]
+        Y = np.zeros((sum(len(b) for b in blocks), self.nw))
+        row = 0
+        for b, sl in zip(blocks, self.slices):
+            Y[row:row + len(b), sl] = b
+            row += len(b)
+        return Y
+
     def norm(self, W: np.ndarray) -> np.ndarray:
         """Torque norm (N,) of weighted torques W (N, nw): ||w||_2 stacked (l2),
         max_i ||w_i||_2 (l2_per_robot), max_j |w_j| (linf)."""
@@ -306,6 +320,31 @@ def chebyshev_maps(H: np.ndarray) -> np.ndarray:
             sel[np.arange(k + 1), list(rows)] = 1.0
             maps.append((-np.linalg.solve(A, sel))[:k])
     return np.array(maps)
+
+
+def chebyshev_rows(H: np.ndarray) -> np.ndarray:
+    """Rows Y (v, n) with  min_z max_j |a_j + (H z)_j| = max_v |Y_v . a|  for every a (n,),
+    H (n, k) of full column rank; Y = I_n for k = 0.
+
+    LP duality: min_z ||a + H z||_inf = max { y . a : ||y||_1 <= 1, H^T y = 0 }, and the
+    dual's feasible set is a polytope symmetric under y -> -y, so the maximum is at one of
+    its vertices. A vertex y has a support S with null(H_S^T) one-dimensional (|S| <= k + 1),
+    and S extends to a row set R of k + 1 rows with rank H_R = k, whose null(H_R^T) is the
+    line through y. So the rows y_R spanning null(H_R^T) (the last left singular vector of
+    H_R, scaled to ||y_R||_1 = 1, zero outside R), one per (k+1)-subset R, contain every
+    vertex up to sign; for a subset with rank H_R < k, y_R is still dual feasible (H^T y = 0)
+    and so a valid lower bound, which keeps the maximum exact without a rank tolerance.
+    Returns (C(n, k+1), n).
+    """
+    n, k = H.shape
+    if k == 0:
+        return np.eye(n)
+    subsets = np.array(list(combinations(range(n), k + 1)))           # (v, k + 1)
+    left = np.linalg.svd(H[subsets])[0][:, :, k]                       # (v, k + 1): _|_ H_R
+    left /= np.abs(left).sum(axis=1, keepdims=True)
+    Y = np.zeros((len(subsets), n))
+    np.put_along_axis(Y, subsets, left, axis=1)
+    return Y
 
 
 def chebyshev(a: np.ndarray, H: np.ndarray, *, maps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
