@@ -1,7 +1,7 @@
 """Shared system builders and independent reference computations for the mechanics tests.
 
 Builders (plain functions, no downloads): :func:`robot`, :func:`case_I_spec`,
-:func:`case_II_spec`, :func:`case_III_spec`, :func:`random_spec` (numpy Generator) and the
+:func:`case_II_spec`, :func:`case_III_spec`, :func:`three_arm_spec`, :func:`random_spec` (numpy Generator) and the
 hypothesis strategy :func:`spec_strategy`; in the YAML input shape, :func:`robot_dict`,
 :func:`case_I_dict` (a dict) and :func:`case_I_yaml` (the text of its ``robots:`` block).
 
@@ -64,6 +64,15 @@ def case_III_spec(mu1=0.5, mu2=0.5, policy="class_B", **opts) -> CaseSpec:
     """Paper case III: robot 1 pushes along its last link at 45 deg."""
     return case_spec([robot((90, -90, 45), (-0.5, 0.0), 45.0, mu1),
                       robot((90, 45, 45), (0.5, 0.0), 180.0, mu2)], policy=policy, name="case-III", **opts)
+
+
+def three_arm_spec(policy="min_squeeze", **opts) -> CaseSpec:
+    """Case II plus a third 3-link arm at q = (0, 60, 30) deg touching (0, -0.5) with normal
+    90 deg, mu 0.5 everywhere (issue 15's three-robot system, bench/corners.py)."""
+    return case_spec([robot((90, -45, -45), (-0.5, 0.0), 0.0, 0.5),
+                      robot((90, 45, 45), (0.5, 0.0), 180.0, 0.5),
+                      robot((0, 60, 30), (0.0, -0.5), 90.0, 0.5)], policy=policy,
+                     name="three-3link", **opts)
 
 
 def robot_dict(x: float, normal: float, q=(90, -90), mu=0.5, **links) -> dict:

@@ -295,3 +295,54 @@ def test_linf_enumeration_keeps_vertices_under_large_torque_limits(monkeypatch):
         cuts = LinfSolver(system, "force")
     U = S.unit_dirs(np.random.default_rng(6), 3000)
     np.testing.assert_allclose(enum(U, details=False).norm, cuts(U, details=False).norm, rtol=1e-10)
+
+
+def _chebyshev_lp(a, H) -> float:
+    """min_z max_j |a_j + (H z)_j| by scipy linprog (HiGHS), written from the LP."""
+    import scipy.optimize
+    n, k = H.shape
+    c = np.zeros(k + 1)
+    c[-1] = 1.0
+    A = np.vstack([np.hstack([H, -np.ones((n, 1))]), np.hstack([-H, -np.ones((n, 1))])])
+    res = scipy.optimize.linprog(c, A_ub=A, b_ub=np.concatenate([-a, a]),
+                                 bounds=[(None, None)] * (k + 1), method="highs")
+    assert res.status == 0, res.message
+    return float(res.fun)
+
+
+def test_chebyshev_rows_against_linprog():
+    """max_v |Y_v . a| (system.chebyshev_rows) is the null-space minimax of the LP, for random
+    H (n, k) with k = 0..3, and for H with a zero row and with two equal rows (degenerate
+    row sets: a dual vertex of smaller support)."""
+    from pipeline.mechanics.system import chebyshev_rows
+    rng = np.random.default_rng(21)
+    cases = [rng.normal(size=(n, k)) for n in (2, 3, 4, 5) for k in range(min(n, 4))]
+    zero_row = rng.normal(size=(4, 2))
+    zero_row[1] = 0.0
+    equal_rows = rng.normal(size=(4, 1))
+    equal_rows[2] = equal_rows[0]
+    for H in cases + [zero_row, equal_rows]:
+        Y = chebyshev_rows(H)
+        for a in rng.normal(size=(20, H.shape[0])):
+            assert np.max(np.abs(Y @ a)) == pytest.approx(_chebyshev_lp(a, H), rel=1e-9, abs=1e-12)
+
+
+@pytest.mark.parametrize("m", [2, 3, 4])
+def test_min_squeeze_linf_redundant_against_two_stage_clarabel(m):
+    """min_squeeze under linf with redundant (3- and 4-link) arms, whose maps' norms are
+    evaluated all at once from the dual vertex rows (selection.py): the three-arm system of
+    issue 15 and random systems of m robots, against the two-stage cvxpy + Clarabel program;
+    the reported torques are those of the reported forces (linprog per robot)."""
+    rng = np.random.default_rng(40 + m)
+    specs = [S.random_spec(rng, m=m, n_links=(3, 4), policy="min_squeeze", torque_norm="linf")
+             for _ in range(2)]
+    if m == 3:
+        specs.append(S.three_arm_spec(torque_norm="linf"))
+    for spec in specs:
+        U = directions(spec, n=10, seed=m)
+        compare(spec, U, kind="squeeze")
+        bd = Case(spec).boundary(U)
+        for k, u in enumerate(U):
+            if bd.radius[k] > 0:
+                F = bd.forces[k] / bd.radius[k]
+                assert bd.radius[k] == pytest.approx(1 / S.total_norm(spec, u, F, "linf"), rel=1e-9)
