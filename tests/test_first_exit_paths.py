@@ -30,9 +30,35 @@ GRID, STEPS = 240, 40
 TOL = 1e-10
 
 
+def _minimax_1d(a, h):
+    """min over z of max_j |a_j + h_j z| (n,) for a (n, k), h (k,): the minimum of a convex
+    piecewise-linear function lies where two of the lines +-(a_j + h_j z) cross, so it is
+    the least of its values at all those crossings (a one-dimensional null space)."""
+    slope = np.concatenate([h, -h])
+    icpt = np.concatenate([a, -a], axis=1)
+    cands = []
+    for p in range(len(slope)):
+        for q in range(p + 1, len(slope)):
+            if slope[p] != slope[q]:
+                cands.append((icpt[:, q] - icpt[:, p]) / (slope[p] - slope[q]))
+    z = np.stack(cands, axis=1)                                  # (n, crossings)
+    return np.min(np.max(np.abs(a[:, :, None] + h[None, :, None] * z[:, None, :]), axis=1),
+                  axis=1)
+
+
 def _torque_norm(spec, P, F):
-    """Stacked l2 norm (n,) of the weighted torques at points P (n, 3) with forces F (n, 2m),
-    each robot's null-space motion chosen by least squares (projection onto range(H)^perp)."""
+    """Torque norm (n,) of the weighted torques at points P (n, 3) with forces F (n, 2m),
+    each robot's null-space motion chosen to minimise it: stacked l2 (projection onto
+    range(H)^perp), or linf (:func:`_minimax_1d`; arms of at most one redundant joint)."""
+    if spec.torque_norm == "linf":
+        worst = np.zeros(len(P))
+        for i, r in enumerate(spec.robots):
+            T, w0, S_, H = R.robot_affine(r, gravity=spec.gravity, velocity=spec.object_velocity)
+            a = P @ T.T + w0 + F[:, 2 * i:2 * i + 2] @ S_.T
+            assert H.shape[1] <= 1
+            worst = np.maximum(worst, _minimax_1d(a, H[:, 0]) if H.shape[1]
+                               else np.abs(a).max(axis=1))
+        return worst
     total = np.zeros(len(P))
     for i, r in enumerate(spec.robots):
         T, w0, S_, H = R.robot_affine(r, gravity=spec.gravity, velocity=spec.object_velocity)
@@ -134,3 +160,24 @@ def test_first_exit_against_brute_force(policy, case, g, v):
     want = _brute_exit(spec, policy_stages(System(spec)), U, r)
     assert np.all(np.isfinite(want)), "the set continues beyond 2 r + 1 on some ray"
     np.testing.assert_allclose(r, want, rtol=1e-7, atol=1e-9)
+
+
+@pytest.mark.parametrize("policy", ("class_B", "class_C", "min_squeeze"))
+def test_first_exit_linf_redundant_arms_against_brute_force(policy):
+    """linf with redundant (3-link) arms and gravity: the rows of System.linf_rows (the dual
+    form of the best null-space motion) give the exit that the point-by-point policy with a
+    direct one-dimensional minimax over the null-space motion gives."""
+    spec = S.case_II_spec(0.5, 0.5, policy=policy)
+    spec = replace(spec, gravity=(3.0, -9.81), object_velocity=(0.1, 0.0, 0.8), object_mass=0.3,
+                   torque_norm="linf",
+                   robots=tuple(replace(r, torque_limit=(50.0, 40.0, 25.0)) for r in spec.robots))
+    c = Case(spec)
+    assert c.hold_torque < 1.0
+    U = np.vstack([S.unit_dirs(np.random.default_rng(5), 200), np.eye(3), -np.eye(3)])
+    r = c.radius(U)
+    want = _brute_exit(spec, policy_stages(System(spec)), U, r)
+    assert np.all(np.isfinite(want))
+    np.testing.assert_allclose(r, want, rtol=1e-7, atol=1e-9)
+    # the hold torque is the policy's norm at u = 0
+    np.testing.assert_allclose(c.hold_torque, _policy_norm(spec, policy_stages(System(spec)),
+                                                           np.zeros((1, 3)))[0], rtol=1e-9)

@@ -13,7 +13,8 @@ ray u = s d (s >= 0, d fixed) everything a map needs is then closed form in s:
 - torque budget: l2, ||W s d + w0_c||^2 = a s^2 + 2 b s + c <= 1 (a = |W d|^2,
   b = (W d) . w0_c, c = |w0_c|^2, W and w0_c l2-projected as in System): an interval
   between the roots of a convex quadratic; l2_per_robot: one such quadratic per robot,
-  intersected; linf (arms without redundancy): -1 <= (L s d + l0_c)_j <= 1, linear rows;
+  intersected; linf: -1 <= (L s d + l0_c)_j <= 1, linear rows (redundant arms: the rows
+  Y (L s d + l0_c) with Y = System.linf_rows, the dual form of the best null-space motion);
 - the stage scopes of the paper policies follow Q = m0 (s d_xy - g): ``in_cone`` is the
   union over contacts of the intervals where K_i Q >= 0, ``outside`` its complement (the
   2^m intersections of the contacts' complements), ``zero`` the whole ray when Q vanishes
@@ -52,7 +53,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.errors import MechanicsError
 from pipeline.mechanics.policies import ForceMap, Stage
 from pipeline.mechanics.selection import (
     ADMISSIBLE_TOL,
@@ -147,12 +147,15 @@ def compile_ray_stage(system: System, stage: Stage, offset: int) -> RayStage:
     k = 0 if norm == "linf" else len(parts)
     qa, qb, qc = np.zeros((k, c, 6)), np.zeros((k, c, 3)), np.zeros((k, c))
     if norm == "linf":
-        if any(h.shape[1] for h in system.H):
-            raise MechanicsError("gravity and object velocity with the linf norm and redundant "
-                                 "arms are not supported yet; valid norms here: l2, l2_per_robot")
         L = np.array([system.T + system.S @ mp.phi for mp in stage.maps]).reshape(c, nw, 3)
         L0 = np.array([system.w0 + system.S @ _offset(mp, system)
                        for mp in stage.maps]).reshape(c, nw)
+        if any(h.shape[1] for h in system.H):
+            # redundant arms: with the best null-space motions the norm of the torques
+            # raw = L s + L0 is max_v |Y_v . raw| (System.linf_rows), the same linear rows
+            Y = system.linf_rows
+            L = np.einsum("vw,cwk->cvk", Y, L)
+            L0 = L0 @ Y.T
         bud_u = np.concatenate([-L, L], axis=1)         # 1 - w_j >= 0, 1 + w_j >= 0
         bud_0 = np.concatenate([1.0 - L0, 1.0 + L0], axis=1)
     else:
