@@ -446,6 +446,22 @@ def _nonempty(lo: np.ndarray, hi: np.ndarray, index: np.ndarray) -> list:
     return [(lo[some], hi[some], index[some])] if some.any() else []
 
 
+def _merge_from_zero(lo: np.ndarray, hi: np.ndarray, index: np.ndarray):
+    """(lo, hi, index) of the maps (c, n) with the maps whose interval starts at 0 on every
+    ray of the block merged into one, [0, max hi] (put first, with the index of the first of
+    them): [0, a] and [0, b] are [0, max(a, b)] together, empty where both are (hi < 0), so
+    every union with the pieces of the scope, hence the first exit, is the same."""
+    zero = ~np.any(lo, axis=1)                       # lo is +0 or -0 on every ray
+    if zero.sum() < 2:
+        return lo, hi, index
+    keep = np.flatnonzero(~zero)
+    first = np.flatnonzero(zero)
+    top = np.max(hi[first], axis=0)
+    return (np.concatenate([np.zeros((1, lo.shape[1])), lo[keep]]),
+            np.concatenate([top[None], hi[keep]]),
+            np.concatenate([index[first[:1]], index[keep]]))
+
+
 def _atoms(system: System, rs: RayStage, d4: np.ndarray, mono: np.ndarray, cones, *,
            with_index: bool = True) -> list:
     """The stage's atoms as a list of parts (lo, hi, index), (A_k, n), (A_k, n), (A_k,)
@@ -465,6 +481,8 @@ def _atoms(system: System, rs: RayStage, d4: np.ndarray, mono: np.ndarray, cones
         plo, phi = plo[some], phi[some]
     index = rs.offset + np.arange(c)
     if rs.stage.rule == "best" or (not with_index and _fits_budget(alo, ahi, lo, hi)[0].all()):
+        if not with_index:
+            lo, hi, index = _merge_from_zero(lo, hi, index)
         if rs.stage.scope == "all":                 # the piece [0, inf): lo >= 0 already
             return _nonempty(lo, hi, index)
         return [part for p in range(plo.shape[0])
@@ -486,10 +504,15 @@ def connected_exit(lo: np.ndarray, hi: np.ndarray, index: np.ndarray, *,
     # masked maxima as products: an atom left out contributes 0 (or NaN, which fmax skips)
     # in place of -inf, which changes no comparison with r >= 0 and no maximum above it
     nonempty = lo <= hi
-    at0 = lo <= 0.0
-    held = np.any(at0 & nonempty, axis=0)                     # lo >= 0: [0, hi] with hi >= 0
+    # only the atoms starting at 0 on some ray (lo >= 0: lo is +-0 there) can contain 0
+    z = np.flatnonzero(~np.all(lo, axis=1))
+    if not z.size:                                  # no atom contains 0 on any ray
+        z = np.zeros(1, int)
+    l0, h0 = (lo, hi) if z.size == lo.shape[0] else (lo[z], hi[z])
+    at0 = l0 <= 0.0
+    held = np.any(at0 & (l0 <= h0), axis=0)                   # lo >= 0: [0, hi] with hi >= 0
     with np.errstate(invalid="ignore"):
-        r = np.fmax.reduce(hi * at0, axis=0)
+        r = np.fmax.reduce(h0 * at0, axis=0)
         top = np.fmax.reduce(hi * nonempty, axis=0)
     r = np.where(held, r, 0.0) + 0.0                          # + 0.0: no -0.0 from the products
     # a ray already at the largest end of any atom cannot grow
