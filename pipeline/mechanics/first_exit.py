@@ -448,18 +448,20 @@ def _nonempty(lo: np.ndarray, hi: np.ndarray, index: np.ndarray) -> list:
 
 def _merge_from_zero(lo: np.ndarray, hi: np.ndarray, index: np.ndarray):
     """(lo, hi, index) of the maps (c, n) with the maps whose interval starts at 0 on every
-    ray of the block merged into one, [0, max hi] (put first, with the index of the first of
-    them): [0, a] and [0, b] are [0, max(a, b)] together, empty where both are (hi < 0), so
-    every union with the pieces of the scope, hence the first exit, is the same."""
+    ray of the block merged into one, [0, max hi] (in the place and with the index of the
+    first of them): [0, a] and [0, b] are [0, max(a, b)] together, empty where both are
+    (hi < 0), so every union with the pieces of the scope, hence the first exit, is the
+    same."""
     zero = ~np.any(lo, axis=1)                       # lo is +0 or -0 on every ray
     if zero.sum() < 2:
         return lo, hi, index
-    keep = np.flatnonzero(~zero)
     first = np.flatnonzero(zero)
-    top = np.max(hi[first], axis=0)
-    return (np.concatenate([np.zeros((1, lo.shape[1])), lo[keep]]),
-            np.concatenate([top[None], hi[keep]]),
-            np.concatenate([index[first[:1]], index[keep]]))
+    rows = np.flatnonzero(~zero)
+    j = int(np.searchsorted(rows, first[0]))
+    rows = np.insert(rows, j, first[0])
+    hi2 = hi[rows]
+    np.max(hi[first], axis=0, out=hi2[j])
+    return lo[rows], hi2, index[rows]
 
 
 def _atoms(system: System, rs: RayStage, d4: np.ndarray, mono: np.ndarray, cones, *,
@@ -513,20 +515,23 @@ def connected_exit(lo: np.ndarray, hi: np.ndarray, index: np.ndarray, *,
     held = np.any(at0 & (l0 <= h0), axis=0)                   # lo >= 0: [0, hi] with hi >= 0
     with np.errstate(invalid="ignore"):
         r = np.fmax.reduce(h0 * at0, axis=0)
-        top = np.fmax.reduce(hi * nonempty, axis=0)
+        # hi of the non-empty atoms (0 or NaN for the others): the scan below takes them
+        # as h * (l <= reach) = hi * (lo <= min(hi, reach)), the same products bit for bit
+        hn = hi * nonempty
+        top = np.fmax.reduce(hn, axis=0)
     r = np.where(held, r, 0.0) + 0.0                          # + 0.0: no -0.0 from the products
     # a ray already at the largest end of any atom cannot grow
     active = np.flatnonzero(held & (r < top))
-    l, h = lo, hi
+    l, h = lo, hn
     while active.size:
         if active.size < l.shape[1]:
             # take/compress keep the columns C-contiguous (fancy indexing along axis 1
             # gives a Fortran-ordered copy, on which the reductions over axis 0 crawl)
-            l, h = np.take(lo, active, axis=1), np.take(hi, active, axis=1)
+            l, h = np.take(lo, active, axis=1), np.take(hn, active, axis=1)
         ra = r[active]
         reach = ra * (1.0 + JOIN_RTOL) + JOIN_RTOL
         with np.errstate(invalid="ignore"):
-            cand = np.fmax.reduce(h * (l <= np.minimum(h, reach)), axis=0)
+            cand = np.fmax.reduce(h * (l <= reach), axis=0)
         grow = cand > ra
         r[active[grow]] = cand[grow]
         grow &= cand < top[active]                    # those at the top are done
