@@ -79,8 +79,8 @@ class RayStage:
     adm_u (c, r, 3), adm_0 (c, r): admissibility rows (unit length, identically vanishing
     rows zeroed) adm_u . u + adm_0 >= 0; adm_tol = adm_0 relaxed by ADMISSIBLE_TOL times the
     size of the constant (|K_j| times the stage's largest |f0| for cone rows: K_j f0 may be
-    a rounded 0); adm_hold, adm_fail
-    the same rows from :func:`split_rows` (bud_hold, bud_fail likewise, None without). bud_u (c, w, 3), bud_0 (c, w): linear budget rows
+    a rounded 0); adm: the same rows from :func:`split_rows` (bud likewise, None without).
+    bud_u (c, w, 3), bud_0 (c, w): linear budget rows
     (linf), w = 0 otherwise. qa (k, c, 6), qb (k, c, 3), qc (k, c): budget quadratics
     a s^2 + 2 b s + c <= 1 with a = qa . monomials(d), b = qb . d, c = qc (l2: k = 1,
     l2_per_robot: k = m, linf: k = 0). sq_u (c, 3), sq_0 (c,): squeeze n . F.
@@ -91,12 +91,10 @@ class RayStage:
     adm_u: np.ndarray
     adm_0: np.ndarray
     adm_tol: np.ndarray
-    adm_hold: np.ndarray
-    adm_fail: np.ndarray
+    adm: SplitRows
     bud_u: np.ndarray
     bud_0: np.ndarray
-    bud_hold: np.ndarray | None
-    bud_fail: np.ndarray | None
+    bud: SplitRows | None
     qa: np.ndarray
     qb: np.ndarray
     qc: np.ndarray
@@ -167,10 +165,10 @@ def compile_ray_stage(system: System, stage: Stage, offset: int) -> RayStage:
     sq_u = np.array([normals @ mp.phi for mp in stage.maps]).reshape(c, 3)
     sq_0 = np.array([normals @ _offset(mp, system) for mp in stage.maps]).reshape(c)
     adm_tol = adm_0 + ADMISSIBLE_TOL * adm_s
-    adm_hold, adm_fail = split_rows(adm_u, adm_tol, tol=ADMISSIBLE_TOL)
-    bud_hold, bud_fail = split_rows(bud_u, bud_0, tol=0.0) if bud_u.shape[1] else (None, None)
-    return RayStage(stage, offset, adm_u, adm_0, adm_tol, adm_hold, adm_fail, bud_u, bud_0,
-                    bud_hold, bud_fail, qa, qb, qc, sq_u, sq_0)
+    adm = split_rows(adm_u, adm_tol, tol=ADMISSIBLE_TOL)
+    bud = split_rows(bud_u, bud_0, tol=0.0) if bud_u.shape[1] else None
+    return RayStage(stage, offset, adm_u, adm_0, adm_tol, adm, bud_u, bud_0, bud, qa, qb,
+                    qc, sq_u, sq_0)
 
 
 def compile_ray_stages(system: System, stages: list[Stage]) -> list[RayStage]:
@@ -188,9 +186,29 @@ def compile_ray_stages(system: System, stages: list[Stage]) -> list[RayStage]:
 PAD = 1e300
 
 
-def split_rows(rows_u: np.ndarray, rows_0: np.ndarray, *, tol: float):
+@dataclass(frozen=True)
+class SplitRows:
+    """Rows of :func:`split_rows` for :func:`ray_interval`: hold (c, rh, 4), fail
+    (c, rf, 4); the same laid out for the products, row by row without the last
+    (padding) row, C-contiguous: hold_by_row (rh - 1, c, 4), fail_by_row (rf - 1, c, 4),
+    and real (c,) bool, the maps with a failing row that is not padding, whose rows alone
+    are real_by_row (rf - 1, c_real, 4)."""
+
+    hold: np.ndarray
+    fail: np.ndarray
+    hold_by_row: np.ndarray
+    fail_by_row: np.ndarray
+    real: np.ndarray
+    real_by_row: np.ndarray
+
+
+def _by_row(rows: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(rows[:, :-1].transpose(1, 0, 2))
+
+
+def split_rows(rows_u: np.ndarray, rows_0: np.ndarray, *, tol: float) -> SplitRows:
     """Rows alpha . u + tol |u| + beta' >= 0 (rows_u (c, r, 3), beta' = rows_0 (c, r), the
-    caller's relaxed constants), prepared for :func:`ray_interval` as
+    caller's relaxed constants), prepared for :func:`ray_interval` as :class:`SplitRows`
     (hold (c, rh, 4), fail (c, rf, 4)): the rows that hold at u = 0 (beta' >= 0) scaled by
     -1 / beta', the others by 1 / -beta', each with the coefficient of |u| as a 4th column;
     padded so that every map has at least one row of each kind (a zero row; a row
@@ -209,7 +227,8 @@ def split_rows(rows_u: np.ndarray, rows_0: np.ndarray, *, tol: float):
         bh = np.maximum(b[k, h], 1e-300)                 # beta' = 0: the row binds at once
         H[k, :h.sum()] = -full[k, h] / bh[:, None]
         F[k, :(~h).sum()] = full[k, ~h] / -b[k, ~h][:, None]
-    return H, F
+    real = (F[..., :3].any(axis=2) | (F[..., 3] != PAD)).any(axis=1)
+    return SplitRows(H, F, _by_row(H), _by_row(F), real, _by_row(F[real]))
 
 
 def _inf_mask(keep: np.ndarray, *, sign: float) -> np.ndarray:
@@ -228,37 +247,36 @@ def _keep(x: np.ndarray, keep: np.ndarray) -> np.ndarray:
     return np.minimum(x, _inf_mask(keep, sign=1.0))
 
 
-def ray_interval(H: np.ndarray, F: np.ndarray, d4: np.ndarray):
+def ray_interval(rows: SplitRows, d4: np.ndarray):
     """{s >= 0 : every row holds at s d} per map and ray, (lo, hi) each (c, n), empty as
     lo > hi; d4 = (d, |d|) of the rays, (4, n). A row holding at 0 ends the interval at
     s = 1 / v where v = -alpha' / beta' > 0; a failing row starts it at 1 / v where
     v = alpha' / -beta' > 0, and never (lo = inf) where v <= 0. So hi = 1 / max v over the
     holding rows and lo = 1 / min v over the failing ones: one product per row kind."""
-    c = H.shape[0]
+    c, real = rows.hold.shape[0], rows.real
     with np.errstate(divide="ignore", over="ignore"):
-        vh = _row_extreme(H, d4, np.maximum, pad=0.0)
+        vh = _row_extreme(rows.hold_by_row, c, d4, np.maximum, pad=0.0)
         hi = np.divide(1.0, vh, out=vh)                  # vh >= 0 (the zero row): 1/0 = inf
         # maps whose failing rows are all padding have v = PAD |d|: no product for them
-        real = (F[..., :3].any(axis=2) | (F[..., 3] != PAD)).any(axis=1)
         if real.all():
-            lo = _fail_start(F, d4)
+            lo = _fail_start(rows.fail_by_row, c, d4)
         else:
             lo = np.empty((c, d4.shape[1]))
-            lo[~real] = _fail_start(np.array([[[0.0, 0.0, 0.0, PAD]]]), d4)
+            lo[~real] = _fail_start(np.empty((0, 1, 4)), 1, d4)
             if real.any():
-                lo[real] = _fail_start(F[real], d4)
+                lo[real] = _fail_start(rows.real_by_row, int(real.sum()), d4)
     return lo, hi
 
 
-def _row_extreme(rows: np.ndarray, d4: np.ndarray, op, *, pad) -> np.ndarray:
+def _row_extreme(per: np.ndarray, c: int, d4: np.ndarray, op, *, pad) -> np.ndarray:
     """op (np.maximum or np.minimum) over k of rows[:, k] @ d4, (c, n), for rows (c, r, 4)
-    from :func:`split_rows`, whose last row is its padding for every map (a zero row: the
-    product is +0; the row (0, 0, 0, PAD): PAD |d|), given as ``pad`` (a scalar or (n,)) and
-    taken last, in its place, without a product. One (c, 4) x (4, n) product per other row
-    into one buffer, so that no (c r, n) array is made."""
-    per = np.ascontiguousarray(rows[:, :-1].transpose(1, 0, 2))
+    from :func:`split_rows`, given row by row without the last (per (r - 1, c, 4)), which
+    is its padding for every map (a zero row: the product is +0; the row (0, 0, 0, PAD):
+    PAD |d|), given as ``pad`` (a scalar or (n,)) and taken last, in its place, without a
+    product. One (c, 4) x (4, n) product per other row into one buffer, so that no
+    (c r, n) array is made."""
     if not len(per):
-        acc = np.empty((rows.shape[0], d4.shape[1]))
+        acc = np.empty((c, d4.shape[1]))
         acc[...] = pad
         return acc
     acc = per[0] @ d4
@@ -270,10 +288,11 @@ def _row_extreme(rows: np.ndarray, d4: np.ndarray, op, *, pad) -> np.ndarray:
     return op(acc, pad, out=acc)
 
 
-def _fail_start(F: np.ndarray, d4: np.ndarray) -> np.ndarray:
-    """lo (c, n) of :func:`ray_interval` from the failing rows F (c, rf, 4): 1 / min v
-    where that is > 0, inf elsewhere, and 0 below 1e-290 (the padding row)."""
-    vf = _row_extreme(F, d4, np.minimum, pad=PAD * d4[3])
+def _fail_start(per: np.ndarray, c: int, d4: np.ndarray) -> np.ndarray:
+    """lo (c, n) of :func:`ray_interval` from the failing rows of c maps, row by row as in
+    :func:`_row_extreme`: 1 / min v where that is > 0, inf elsewhere, and 0 below 1e-290
+    (the padding row)."""
+    vf = _row_extreme(per, c, d4, np.minimum, pad=PAD * d4[3])
     # 1 / vf where vf > 0, inf elsewhere: vf <= 0 becomes +0 (max(vf, 0), then + 0.0 turns
     # a -0.0 into +0.0), whose reciprocal is inf; vf > 0 is left as it is
     np.maximum(vf, 0.0, out=vf)
@@ -314,10 +333,10 @@ def quadratic_interval(a: np.ndarray, b: np.ndarray, c: np.ndarray):
 def _map_intervals(rs: RayStage, d4: np.ndarray, mono: np.ndarray):
     """(adm_lo, adm_hi, lo, hi), each (c, n): the admissible interval of every map on the
     rays d4 = (d, |d|) (4, n) and its part within the budget."""
-    alo, ahi = ray_interval(rs.adm_hold, rs.adm_fail, d4)
+    alo, ahi = ray_interval(rs.adm, d4)
     lo, hi = alo, ahi
-    if rs.bud_hold is not None:
-        blo, bhi = ray_interval(rs.bud_hold, rs.bud_fail, d4)
+    if rs.bud is not None:
+        blo, bhi = ray_interval(rs.bud, d4)
         lo, hi = np.maximum(lo, blo), np.minimum(hi, bhi)
     dt = d4[:3]
     for qa, qb, qc in zip(rs.qa, rs.qb, rs.qc):
@@ -346,9 +365,9 @@ def _positive_root(a: np.ndarray, b: np.ndarray, cm1: np.ndarray) -> np.ndarray:
     return np.fmax(r1, np.divide(cm1, q, out=q), out=r1)
 
 
-def cone_rows(system: System, *, tol: float) -> tuple[np.ndarray, np.ndarray]:
+def cone_rows(system: System, *, tol: float) -> SplitRows:
     """The rows of "Q(s) = m0 s d_xy + q0 is in cone i", one "map" per contact, from
-    :func:`split_rows` ((m, ., 4) each): unit cone rows K_i, constants K_i q0, relaxed by
+    :func:`split_rows` (m maps): unit cone rows K_i, constants K_i q0, relaxed by
     ``tol`` (|u| and |q0|)."""
     K, per = system.force_cone_rows
     q0 = system.balance_offset("force")
@@ -646,29 +665,32 @@ def first_exit(system: System, stages: list[RayStage], U: np.ndarray, *,
     live = [rs for rs in stages if rs.stage.maps and not (rs.stage.scope == "zero" and np.any(q0))]
     r = np.empty(N)
     which = np.empty(N, int) if with_index else None
-    for s in range(0, N, RAY_BLOCK):
-        d4 = np.empty((4, min(RAY_BLOCK, N - s)))
-        d4[:3] = U[s:s + RAY_BLOCK].T
+    # blocks of equal size near RAY_BLOCK (at most 1.5 RAY_BLOCK): a block's fixed cost is
+    # not spent on a short last one
+    size = max(1, -(-N // max(1, round(N / RAY_BLOCK))))
+    for s in range(0, N, size):
+        d4 = np.empty((4, min(size, N - s)))
+        d4[:3] = U[s:s + size].T
         mono = monomials(d4[:3])
         d4[3] = np.sqrt(mono[0] + mono[1] + mono[2])
         if len(stages) == 1 and stages[0].stage.scope == "all" and \
                 stages[0].stage.rule == "least_squeeze":
-            r[s:s + RAY_BLOCK], w = _squeeze_scan(system, stages[0], d4, mono)
+            r[s:s + size], w = _squeeze_scan(system, stages[0], d4, mono)
             if with_index:
-                which[s:s + RAY_BLOCK] = w
+                which[s:s + size] = w
             continue
-        cones = tuple(ray_interval(*rows, d4) for rows in crows) if scoped else None
+        cones = tuple(ray_interval(rows, d4) for rows in crows) if scoped else None
         parts = [part for rs in live
                  for part in _atoms(system, rs, d4, mono, cones, with_index=with_index)]
         if not parts:                               # no atom at all: r = 0 everywhere
-            r[s:s + RAY_BLOCK] = 0.0
+            r[s:s + size] = 0.0
             if with_index:
-                which[s:s + RAY_BLOCK] = -1
+                which[s:s + size] = -1
             continue
         lo, hi, idx = (np.concatenate(x) if len(parts) > 1 else x[0] for x in zip(*parts))
-        r[s:s + RAY_BLOCK], w = connected_exit(lo, hi, idx, with_index=with_index)
+        r[s:s + size], w = connected_exit(lo, hi, idx, with_index=with_index)
         if with_index:
-            which[s:s + RAY_BLOCK] = w
+            which[s:s + size] = w
     return r, which
 
 
