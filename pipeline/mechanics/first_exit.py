@@ -83,7 +83,9 @@ class RayStage:
     bud_u (c, w, 3), bud_0 (c, w): linear budget rows
     (linf), w = 0 otherwise. qa (k, c, 6), qb (k, c, 3), qc (k, c): budget quadratics
     a s^2 + 2 b s + c <= 1 with a = qa . monomials(d), b = qb . d, c = qc (l2: k = 1,
-    l2_per_robot: k = m, linf: k = 0). sq_u (c, 3), sq_0 (c,): squeeze n . F.
+    l2_per_robot: k = m, linf: k = 0). sq_u (c, 3), sq_0 (c,): squeeze n . F. cones: the
+    policy's cone rows (:func:`cone_rows`, relaxed and exact), shared by its stages, None
+    when no stage is scoped by Q.
     """
 
     stage: Stage
@@ -100,6 +102,7 @@ class RayStage:
     qc: np.ndarray
     sq_u: np.ndarray
     sq_0: np.ndarray
+    cones: tuple[SplitRows, SplitRows] | None
 
 
 def _offset(mp: ForceMap, system: System) -> np.ndarray:
@@ -111,7 +114,8 @@ def _projected(system: System, raw: np.ndarray) -> np.ndarray:
     return np.concatenate([system.P[i] @ raw[sl] for i, sl in enumerate(system.slices)])
 
 
-def compile_ray_stage(system: System, stage: Stage, offset: int) -> RayStage:
+def compile_ray_stage(system: System, stage: Stage, offset: int, *,
+                      cones: tuple[SplitRows, SplitRows] | None) -> RayStage:
     K, _ = system.cone_rows
     c = len(stage.maps)
     rows_u, rows_0, rows_s = [], [], []
@@ -168,13 +172,16 @@ def compile_ray_stage(system: System, stage: Stage, offset: int) -> RayStage:
     adm = split_rows(adm_u, adm_tol, tol=ADMISSIBLE_TOL)
     bud = split_rows(bud_u, bud_0, tol=0.0) if bud_u.shape[1] else None
     return RayStage(stage, offset, adm_u, adm_0, adm_tol, adm, bud_u, bud_0, bud, qa, qb,
-                    qc, sq_u, sq_0)
+                    qc, sq_u, sq_0, cones)
 
 
 def compile_ray_stages(system: System, stages: list[Stage]) -> list[RayStage]:
+    scoped = any(st.scope in ("in_cone", "outside") for st in stages)
+    cones = ((cone_rows(system, tol=ADMISSIBLE_TOL), cone_rows(system, tol=0.0)) if scoped
+             else None)
     out, off = [], 0
     for st in stages:
-        out.append(compile_ray_stage(system, st, off))
+        out.append(compile_ray_stage(system, st, off, cones=cones))
         off += len(st.maps)
     return out
 
@@ -658,8 +665,7 @@ def first_exit(system: System, stages: list[RayStage], U: np.ndarray, *,
     U = np.asarray(U, float)
     N = U.shape[0]
     scoped = any(rs.stage.scope in ("in_cone", "outside") for rs in stages)
-    crows = ((cone_rows(system, tol=ADMISSIBLE_TOL), cone_rows(system, tol=0.0)) if scoped
-             else None)
+    crows = stages[0].cones if scoped else None
     # a stage of scope ``zero`` holds on no ray when the object has weight (q0 != 0)
     q0 = system.balance_offset("force")
     live = [rs for rs in stages if rs.stage.maps and not (rs.stage.scope == "zero" and np.any(q0))]
