@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 import systems as S
 
+from pipeline.mechanics import first_exit
 from pipeline.mechanics.case import Case
 from pipeline.mechanics.policies import policy_stages
 from pipeline.mechanics.system import System
@@ -134,3 +135,24 @@ def test_first_exit_against_brute_force(policy, case, g, v):
     want = _brute_exit(spec, policy_stages(System(spec)), U, r)
     assert np.all(np.isfinite(want)), "the set continues beyond 2 r + 1 on some ray"
     np.testing.assert_allclose(r, want, rtol=1e-7, atol=1e-9)
+
+
+@pytest.mark.parametrize("policy", POLICIES)
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_exit_without_index_is_the_indexed_exit(policy, case):
+    """The shortcuts taken when no index is wanted (Case.radius: the maps starting at 0
+    merged, empty atoms dropped, block by block) give the exit of the scan that also finds
+    the index, bit for bit: on rays over several blocks, the axes and the zero direction."""
+    make, tmax = CASES[case]
+    spec = make(0.5, 0.5, policy=policy)
+    spec = replace(spec, gravity=(4.0, -8.0), object_velocity=(0.1, -0.2, 0.5), object_mass=0.3,
+                   robots=tuple(replace(r, torque_limit=tmax[:len(r.length)]) for r in spec.robots))
+    c = Case(spec)
+    rng = np.random.default_rng(5)
+    U = np.vstack([S.unit_dirs(rng, 3 * first_exit.RAY_BLOCK), np.eye(3), -np.eye(3),
+                   np.zeros((1, 3)), 3.0 * S.unit_dirs(rng, 50)])
+    rays = first_exit.compile_ray_stages(c.system, policy_stages(c.system))
+    plain = first_exit.first_exit(c.system, rays, U, with_index=False)[0]
+    indexed = first_exit.first_exit(c.system, rays, U, with_index=True)[0]
+    assert np.array_equal(plain, indexed)
+    assert np.array_equal(c.radius(U), plain)

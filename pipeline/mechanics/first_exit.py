@@ -42,7 +42,9 @@ chooses, so it needs no windows: alone in the policy (min_squeeze) its exit is R
 fitting parts join from 0 (other rays take the windows), inside a policy (class_C, no
 index wanted) its atoms are those of rule ``best``, whose union is the same; the first
 exit depends on the union of the atoms only, so atoms empty on every ray of a block are
-dropped (scope pieces empty on every ray of a block make none), and a ray at the largest
+dropped (scope pieces empty on every ray of a block make none), the maps of a stage whose
+intervals start at 0 on every ray of a block count as one, [0, max hi] (no index wanted),
+only atoms starting at 0 somewhere are looked at for the start, and a ray at the largest
 atom end stops. The padding rows of :func:`split_rows` are taken without a product.
 tests/test_first_exit_paths.py checks all of it against a brute-force exit.
 """
