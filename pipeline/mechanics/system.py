@@ -150,37 +150,50 @@ class System:
         self.m0 = float(spec.object_mass)
         self.J0 = float(spec.object_inertia)
         self.I0 = np.diag([self.m0, self.m0, self.J0])
+        self._assemble(2, [np.array([[1.0, 0.0, -c.point[1]], [0.0, 1.0, c.point[0]]])
+                           for c in self.contacts],
+                       bias_of=lambda i, arm, v: arm_bias(spec.robots[i], arm, tip_velocity=v,
+                                                          gravity=self.gravity))
+
+    def _assemble(self, k: int, B: list[np.ndarray], *, bias_of) -> None:
+        """The torque maps from ``self.arms`` and the contacts' point maps B_i (k, udim)
+        (k = 2 planar, 3 spatial): T (nw, udim), S (nw, k m), H, P, and with bias terms w0,
+        contact_velocity, contact_bias (m, k) and bias (``bias_of(i, arm, tip_velocity)`` ->
+        ArmBias), each robot i by
+
+            T_i = D M J^+ B_i,  S_i = D J^T,  H_i = D M N (N a basis of null J),
+            P_i = I - H_i H_i^+,  w0_i = D (M J^+ (c_i - Jdot_i qd_i) + h_i),
+
+        D = diag(1 / taumax) (docs/method.md sections 3 and 10)."""
         sizes = [a.n for a in self.arms]
         self.nw = int(sum(sizes))
         offs = np.concatenate([[0], np.cumsum(sizes)])
         self.slices = [slice(int(offs[i]), int(offs[i + 1])) for i in range(self.m)]
-        self.T = np.zeros((self.nw, 3))
-        self.S = np.zeros((self.nw, 2 * self.m))
+        self.T = np.zeros((self.nw, B[0].shape[1]))
+        self.S = np.zeros((self.nw, k * self.m))
         self.H: list[np.ndarray] = []
         self.P: list[np.ndarray] = []
-        self.has_bias = spec.has_bias
-        self.gravity = np.asarray(spec.gravity, float)
-        self.object_velocity = np.asarray(spec.object_velocity, float)
+        self.has_bias = self.spec.has_bias
+        self.gravity = np.asarray(self.spec.gravity, float)
+        self.object_velocity = np.asarray(self.spec.object_velocity, float)
         self.w0 = np.zeros(self.nw)
-        self.contact_velocity = np.zeros((self.m, 2))
-        self.contact_bias = np.zeros((self.m, 2))
+        self.contact_velocity = np.zeros((self.m, k))
+        self.contact_bias = np.zeros((self.m, k))
         self.bias: list[ArmBias] = []
         for i, (arm, c) in enumerate(zip(self.arms, self.contacts)):
-            B = np.array([[1.0, 0.0, -c.point[1]], [0.0, 1.0, c.point[0]]])
             D = np.diag(1.0 / arm.torque_limit)
             J, M = arm.jacobian, arm.mass_matrix
             N = null_basis(J)
             sl = self.slices[i]
-            self.T[sl] = D @ M @ np.linalg.pinv(J) @ B
-            self.S[sl, 2 * i:2 * i + 2] = D @ J.T
+            self.T[sl] = D @ M @ np.linalg.pinv(J) @ B[i]
+            self.S[sl, k * i:k * i + k] = D @ J.T
             H = D @ M @ N
             self.H.append(H)
             self.P.append(np.eye(arm.n) - H @ np.linalg.pinv(H) if H.shape[1] else np.eye(arm.n))
             if self.has_bias:       # skipped without bias: no new operation on that path
                 self.contact_velocity[i] = point_velocity(c.point, self.object_velocity)
                 self.contact_bias[i] = point_bias_acceleration(c.point, self.object_velocity)
-                bias = arm_bias(spec.robots[i], arm, tip_velocity=self.contact_velocity[i],
-                                gravity=self.gravity)
+                bias = bias_of(i, arm, self.contact_velocity[i])
                 self.bias.append(bias)
                 self.w0[sl] = D @ (M @ (np.linalg.pinv(J) @ (
                     self.contact_bias[i] - bias.tip_bias_acceleration)) + bias.bias_torque)

@@ -30,10 +30,9 @@ from functools import cached_property
 
 import numpy as np
 
-from pipeline.mechanics.arms import ArmBias, point_bias_acceleration, point_velocity
 from pipeline.mechanics.spatial.arms import SpatialArmState, spatial_arm, spatial_arm_bias
 from pipeline.mechanics.spatial.spec import SpatialCaseSpec
-from pipeline.mechanics.system import System, null_basis
+from pipeline.mechanics.system import System
 
 #: |n . z| above this: t1 is built from world x instead of world z
 POLE_TOL = 1e-6
@@ -118,40 +117,9 @@ class SpatialSystem(System):
         self.arms: list[SpatialArmState] = [spatial_arm(r, index=i) for i, r in enumerate(spec.robots)]
         self.m0 = float(spec.object_mass)
         self.I0 = np.asarray(spec.object_inertia, float)
-        sizes = [a.n for a in self.arms]
-        self.nw = int(sum(sizes))
-        offs = np.concatenate([[0], np.cumsum(sizes)])
-        self.slices = [slice(int(offs[i]), int(offs[i + 1])) for i in range(self.m)]
-        self.T = np.zeros((self.nw, 6))
-        self.S = np.zeros((self.nw, 3 * self.m))
-        self.H: list[np.ndarray] = []
-        self.P: list[np.ndarray] = []
-        self.has_bias = spec.has_bias
-        self.gravity = np.asarray(spec.gravity, float)
-        self.object_velocity = np.asarray(spec.object_velocity, float)
-        self.w0 = np.zeros(self.nw)
-        self.contact_velocity = np.zeros((self.m, 3))
-        self.contact_bias = np.zeros((self.m, 3))
-        self.bias: list[ArmBias] = []
-        for i, (arm, c) in enumerate(zip(self.arms, self.contacts)):
-            B = np.hstack([np.eye(3), -cross_matrix(c.point)])
-            D = np.diag(1.0 / arm.torque_limit)
-            J, M = arm.jacobian, arm.mass_matrix
-            Jp = np.linalg.pinv(J)
-            sl = self.slices[i]
-            self.T[sl] = D @ M @ Jp @ B
-            self.S[sl, 3 * i:3 * i + 3] = D @ J.T
-            H = D @ M @ null_basis(J)
-            self.H.append(H)
-            self.P.append(np.eye(arm.n) - H @ np.linalg.pinv(H) if H.shape[1] else np.eye(arm.n))
-            self.contact_velocity[i] = point_velocity(c.point, self.object_velocity)
-            self.contact_bias[i] = point_bias_acceleration(c.point, self.object_velocity)
-            if self.has_bias:
-                bias = spatial_arm_bias(arm, tip_velocity=self.contact_velocity[i],
-                                        gravity=self.gravity)
-                self.bias.append(bias)
-                self.w0[sl] = D @ (M @ (Jp @ (self.contact_bias[i] - bias.tip_bias_acceleration))
-                                   + bias.bias_torque)
+        self._assemble(3, [np.hstack([np.eye(3), -cross_matrix(c.point)]) for c in self.contacts],
+                       bias_of=lambda i, arm, v: spatial_arm_bias(arm, tip_velocity=v,
+                                                                  gravity=self.gravity))
 
     # ----- balance ---------------------------------------------------------------------
     def balance_matrix(self, balance: str) -> tuple[np.ndarray, np.ndarray]:
