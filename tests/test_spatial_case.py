@@ -18,6 +18,8 @@ from pipeline.mechanics.spatial import programs
 from pipeline.mechanics.spatial.case import SpatialCase, build_case, sphere_levels
 
 RTOL = 1e-6
+#: the accuracy of a biased min_squeeze norm with circular cones (test_min_squeeze_against_the_reference)
+SLAB_RTOL = 1e-4
 
 
 def unit(rng, n, dim=6):
@@ -129,9 +131,14 @@ def test_min_squeeze_against_the_reference(bias):
     if not bias:                       # homogeneous: r = 1 / norm(d)
         assert_radii(r, [1.0 / ref.squeeze_norm(d) for d in D])
         return
-    assert case.hold_torque == pytest.approx(ref.squeeze_norm(np.zeros(6)), rel=RTOL)
+    # With circular cones the distributions within tie_rtol (1e-9) of the least normal force
+    # form a slab of width ~ sqrt(tie_rtol) ~ 3e-5 around a unique least-force point, and both
+    # solvers place its edge only to their feasibility tolerance: the tied norm is determined
+    # to ~1e-5 (seen: the reference itself gives 0.4809107-0.4809139 for this hold, and is not
+    # monotone in tie_rtol over 1e-11..1e-7), so the comparison is to SLAB_RTOL.
+    assert case.hold_torque == pytest.approx(ref.squeeze_norm(np.zeros(6)), rel=SLAB_RTOL)
     for d, rr in zip(D, r):            # the exit: inside just before, norm 1 at the point
-        assert ref.squeeze_norm(rr * d) == pytest.approx(1.0, rel=1e-6)
+        assert ref.squeeze_norm(rr * d) == pytest.approx(1.0, rel=SLAB_RTOL)
         assert ref.squeeze_norm(0.98 * rr * d) <= 1.0
 
 
