@@ -259,10 +259,20 @@ def test_linf_radii_scale_with_the_masses_and_torque_limits(policy, mass, limit)
         assert case.volume() / c ** 3 == pytest.approx(base.volume(), rel=1e-9)
 
 
-def test_qhull_failure_is_a_solver_error_message(tmp_path):
-    robots = S.case_I_yaml(mu=0.5).replace("[-0.5, 0.0]", "[-0.5e-11, 0.0]").replace(
-        "[0.5, 0.0]", "[0.5e-11, 0.0]")
-    row = _single_case_sweep(tmp_path, robots, policy="optimal_wrench", torque_norm="linf")
+def test_qhull_failure_is_a_solver_error_message(tmp_path, monkeypatch):
+    """A qhull failure in the linf volume is the case's error row with a one-line message.
+    qhull is made to fail (its multi-line error text) rather than fed a bad polytope: which
+    inputs it refuses depends on the scipy version (contacts 1e-11 apart failed with older
+    scipy; scipy 1.17 builds that flat polytope, volume 3.5e-11 for a slab of area 1.16 and
+    half-thickness 2e-11)."""
+    import scipy.spatial
+
+    def failing_hull(points, *args, **kwargs):
+        raise scipy.spatial.QhullError("QH6154 Qhull precision error: initial simplex is flat\n"
+                                       "While executing:  | qhull i Qt")
+    monkeypatch.setattr(scipy.spatial, "ConvexHull", failing_hull)
+    row = _single_case_sweep(tmp_path, S.case_I_yaml(mu=0.5), policy="optimal_wrench",
+                             torque_norm="linf")
     assert row["status"] == "error"
     assert row["message"].startswith("linf volume: qhull could not build")
-    assert "\n" not in row["message"]
+    assert "QH6154" in row["message"] and "\n" not in row["message"]

@@ -48,12 +48,27 @@ from pipeline.mechanics.system import System
 
 def _basis_duals(R: np.ndarray, bases: np.ndarray) -> np.ndarray:
     """Dual multipliers y_B = R_B^{-T} (-e_t) (nb, dim) of the linf LP for bases (nb, dim)
-    of invertible row sets; y_B >= 0 is dual feasibility, and h = -Cu_B^T y_B the vertex."""
+    of invertible row sets; y_B >= 0 is dual feasibility, and h = -Cu_B^T y_B the vertex.
+
+    Where some R_B is singular in floating point (columns of very different scales, e.g.
+    torque limits 1e-12: LU finds an exact zero pivot), the whole batch is solved with the
+    columns of R scaled to unit norm, R = Rs D: y_B = Rs_B^{-T} (-e_t / D_t), the same
+    multipliers; a basis singular even so gets NaN (not dual feasible)."""
     RB = R[bases]
     e_t = np.zeros(R.shape[1])
     e_t[-1] = 1.0
-    return np.linalg.solve(np.transpose(RB, (0, 2, 1)),
-                           -np.broadcast_to(e_t, RB.shape[:2])[..., None])[..., 0]
+    rhs = -np.broadcast_to(e_t, RB.shape[:2])[..., None]
+    try:
+        return np.linalg.solve(np.transpose(RB, (0, 2, 1)), rhs)[..., 0]
+    except np.linalg.LinAlgError:
+        pass
+    nrm = np.maximum(np.linalg.norm(R, axis=0), 1e-300)
+    RsT = np.transpose((R / nrm)[bases], (0, 2, 1))
+    out = np.full(RB.shape[:2], np.nan)
+    sign, _ = np.linalg.slogdet(RsT)
+    ok = sign != 0
+    out[ok] = np.linalg.solve(RsT[ok], rhs[ok] / nrm[-1])[..., 0]
+    return out
 
 
 def _distinct_rows(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
