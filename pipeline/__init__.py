@@ -10,6 +10,7 @@ Notebook use::
     case.pieces(), case.area(), case.volume(), case.alpha_max, case.boundary(dirs)
     case.plot(kind="planar")                          # or ax_alpha, ay_alpha, scene; -> Axes
     ds = pipeline.load("data/paper")                  # ds.cases, ds.regions, ds.boundary, ds.provenance
+    case = pipeline.case_from_dataset(ds, ds.cases["case_id"][0])   # a stored case, rebuilt
 """
 from __future__ import annotations
 
@@ -28,20 +29,47 @@ from pipeline.errors import (  # noqa: E402
 )
 
 
-def case_from_dict(d: dict, *, source: str | None = None, base_dir=None):
+def case_from_dict(d: dict, *, source: str | None = None, base_dir=None, urdfs=None):
     """Build a :class:`pipeline.mechanics.case.Case` from one system dict, or a
     :class:`pipeline.mechanics.spatial.case.SpatialCase` for ``space: spatial``.
 
     ``d`` has the YAML input shape (robots, object with its optional velocity, gravity,
     policy, torque_norm, class_b_pusher, class_b_squeeze; spatial systems: see the README);
     missing options take their defaults. Relative URDF paths are relative to ``base_dir``
-    (default: the working directory). Raises ConfigError for bad input (naming the key) and
-    SingularArmError for a singular arm posture.
+    (default: the working directory). ``urdfs`` (sha256 -> URDF text, a dataset's
+    ``urdfs``) gives the text of each spatial robot whose ``urdf_sha256`` it holds, instead
+    of its file (:func:`case_from_dataset` passes it). Raises ConfigError for bad input
+    (naming the key) and SingularArmError for a singular arm posture.
     """
     from pipeline.config.system import resolve_case
     from pipeline.mechanics.spatial.case import build_case
 
-    return build_case(resolve_case(d, source=source, base_dir=base_dir))
+    return build_case(resolve_case(d, source=source, base_dir=base_dir, urdfs=urdfs))
+
+
+def case_from_dataset(ds, case_id: str):
+    """Rebuild the case ``case_id`` of a dataset ``ds`` (:func:`load`'s result) from its
+    stored JSON (the cases table's ``case`` column), with :func:`case_from_dict`.
+
+    A spatial robot's URDF is the text the dataset holds for its ``urdf_sha256``
+    (``ds.urdfs``: every URDF given by a path, schema 4), so the dataset may have moved and
+    the config's folder is not needed; a named example-robot-data robot is read from the
+    installed package, and a different file there (another package version) is refused,
+    saying so. Raises InputError if ``ds`` has no case ``case_id``; ConfigError if a URDF
+    cannot be found or its sha256 is not the recorded one (a dataset of schema < 4 holds no
+    URDF texts: rebuild its path-URDF cases with ``case_from_dict(json.loads(row.case),
+    base_dir=...)``); DatasetError for damaged stored texts; SingularArmError as
+    :func:`case_from_dict`.
+    """
+    import json
+
+    from pipeline.storage.schema import CASE_JSON
+
+    rows = ds.cases[ds.cases["case_id"] == case_id]
+    if not len(rows):
+        raise InputError(f"{ds.path}: no case {case_id!r} (the cases table's case_id)")
+    return case_from_dict(json.loads(rows[CASE_JSON].iloc[0]), urdfs=ds.urdfs,
+                          source=f"{ds.path}: case {case_id}")
 
 
 def load(data_dir):
@@ -59,5 +87,5 @@ def load(data_dir):
     return read_dataset(data_dir)
 
 
-__all__ = ["case_from_dict", "load", "ConfigError", "DatasetError", "InputError", "PipelineError",
+__all__ = ["case_from_dataset", "case_from_dict", "load", "ConfigError", "DatasetError", "InputError", "PipelineError",
            "SingularArmError", "__version__"]

@@ -199,7 +199,7 @@ def test_a_damaged_manifest_needs_fresh_which_recovers(copy, reference, config, 
     assert_records_match_files(copy)
 
 
-@pytest.mark.parametrize("old", ["1", "2"])
+@pytest.mark.parametrize("old", ["1", "2", "3"])
 def test_a_dataset_of_an_older_schema_needs_fresh(copy, config, capsys, old):
     manifest = json.loads((copy / "manifest.json").read_text())
     manifest["schema_version"] = old
@@ -207,7 +207,7 @@ def test_a_dataset_of_an_older_schema_needs_fresh(copy, config, capsys, old):
     before = snapshot(copy)
     assert sweep(config, copy) == 2
     err = capsys.readouterr().err
-    assert f"schema version '{old}'" in err and "writes schema '3'" in err and "--fresh" in err
+    assert f"schema version '{old}'" in err and "writes schema '4'" in err and "--fresh" in err
     assert snapshot(copy) == before
 
 

@@ -485,8 +485,12 @@ def test_a_changed_urdf_is_named_instead_of_drawn(spatial_sweep, tmp_path):
     blocks = spatial_case_blocks(ds, ds.cases.iloc[0], "Case X", tmp_path, curves=Curves(ds),
                                  notes=notes, stem="x")
     (para,) = [b for b in blocks if isinstance(b, Paragraph) and "the scene" in b.text]
-    assert "not drawn" in para.text and "changed since this case was written" in para.text
+    # the robots are example-robot-data Pandas, given by name: read from the installed
+    # package, whose file is then not the one the case records
+    assert "not drawn" in para.text and "the installed example-robot-data" in para.text
+    assert "differs from the one this case was computed with" in para.text
     assert not (tmp_path / "x-scene.png").exists()
+    assert ds.urdfs == {}        # robots given by name only: the dataset holds no URDF text
 
 
 def test_an_axis_of_one_system_only_is_a_numeric_axis(tmp_path):

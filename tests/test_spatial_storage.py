@@ -247,7 +247,7 @@ def test_volumes_are_null_without_spatial_samples(tmp_path):
 def test_a_mixed_dataset_reads_with_one_schema(mixed):
     _, out, _ = mixed
     ds = pipeline.load(out)
-    assert ds.manifest["complete"] is True and ds.manifest["schema_version"] == "3"
+    assert ds.manifest["complete"] is True and ds.manifest["schema_version"] == "4"
     assert set(ds.cases["space"]) == {"planar", "spatial"}
 
 

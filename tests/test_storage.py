@@ -193,7 +193,7 @@ def test_every_part_carries_provenance(dataset):
             assert set(meta) == {"pipeline.schema_version", "pipeline.version",
                                  "pipeline.git_commit", "pipeline.git_dirty",
                                  "pipeline.config_hash", "pipeline.library_versions"}
-            assert meta["pipeline.schema_version"] == "3"
+            assert meta["pipeline.schema_version"] == "4"
             assert meta["pipeline.version"] == pipeline.__version__
             assert meta["pipeline.config_hash"] == config_hash(cfg)
             if head.returncode == 0:
@@ -217,6 +217,8 @@ def test_the_config_is_kept_once_in_the_provenance_file(dataset):
     assert prov["pipeline.config_resolved"] == kept["pipeline.config_resolved"]
     assert prov["pipeline.git_commit"] == pq.read_schema(
         parts(root, "cases")[0]).metadata[b"pipeline.git_commit"].decode()
+    # a planar sweep gives no URDF by path: the (schema 4) key holds an empty object
+    assert kept["pipeline.urdfs"] == "{}" and read_dataset(root).urdfs == {}
 
 
 def test_git_commit_is_unknown_without_git(monkeypatch):
@@ -229,7 +231,7 @@ def test_git_commit_is_unknown_without_git(monkeypatch):
 def test_manifest_identifies_the_config_and_records_every_part(dataset):
     cfg, root = dataset
     manifest = json.loads((root / "manifest.json").read_text())
-    assert manifest["format"] == "pipeline-dataset" and manifest["schema_version"] == "3"
+    assert manifest["format"] == "pipeline-dataset" and manifest["schema_version"] == "4"
     assert manifest["name"] == "storage-test" and manifest["config_hash"] == config_hash(cfg)
     assert (manifest["n_cases"], manifest["n_batches"], manifest["complete"]) == \
         (N_CASES, 4, True)

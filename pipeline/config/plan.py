@@ -17,6 +17,7 @@ from pathlib import Path
 
 from pipeline.config.axes import Axis, apply_axis
 from pipeline.config.system import resolve_case
+from pipeline.config.urdf import is_robot_name
 from pipeline.config.values import plain_copy
 from pipeline.errors import ConfigError
 from pipeline.mechanics.spatial.spec import SpatialCaseSpec
@@ -177,6 +178,8 @@ class PlannedCases(Sequence):
         #: (header, digest) of :func:`config_hash`, computed by :func:`plan_cases` while it
         #: checks the cases (so the hash needs no second pass over them)
         self.hashed: tuple[str, str] | None = None
+        #: :func:`path_urdfs` of the cases, collected by :func:`plan_cases` as it checks them
+        self.urdfs: dict[str, str] | None = None
 
     def __len__(self) -> int:
         return int(self.offsets[-1])
@@ -216,6 +219,7 @@ def plan_cases(cfg: SweepConfig) -> PlannedCases:
     duplicates. Returns the lazy sequence of planned cases. A long sweep (PROGRESS_FROM
     cases or more) shows its count and progress on stderr while it is checked."""
     seen: dict[str, str] = {}
+    urdfs: dict[str, str] = {}
     planned = PlannedCases(cfg)
     header = _hash_header(cfg)
     h = hashlib.sha256(header.encode())
@@ -234,8 +238,30 @@ def plan_cases(cfg: SweepConfig) -> PlannedCases:
                               "do not override each other", source=cfg.source)
         seen[pc.case_id] = f"'{pc.system}' {_describe_axes(pc.axis_values)}"
         _hash_case(h, pc)
+        _add_urdfs(urdfs, pc)
     planned.hashed = (header, h.hexdigest())
+    planned.urdfs = urdfs
     return planned
+
+
+def _add_urdfs(out: dict[str, str], c: PlannedCase) -> None:
+    if isinstance(c.spec, SpatialCaseSpec):
+        for r in c.spec.robots:
+            if not is_robot_name(r.urdf):
+                out.setdefault(r.urdf_sha256, r.urdf_xml)
+
+
+def path_urdfs(cfg: SweepConfig) -> dict[str, str]:
+    """sha256 -> text of every URDF file the cases give by path (named example-robot-data
+    robots are not included): what a dataset stores so that its cases rebuild without the
+    config's folder (:data:`pipeline.storage.schema.META_URDFS`). Cases checked by
+    :func:`plan_cases` give what it collected then; other case lists are read once."""
+    if isinstance(cfg.cases, PlannedCases) and cfg.cases.urdfs is not None:
+        return cfg.cases.urdfs
+    out: dict[str, str] = {}
+    for c in cfg.cases:                                   # streamed: one case at a time
+        _add_urdfs(out, c)
+    return out
 
 
 def _hash_header(cfg: SweepConfig) -> str:

@@ -25,7 +25,8 @@ The input shape (``space``, ``object.mass``, ``object.inertia`` and ``robots`` r
 
 ``urdf`` paths are relative to ``base_dir`` (the config file's folder). A robot may also
 carry ``urdf_sha256`` (as :meth:`SpatialCaseSpec.to_dict` writes it): it must then be the
-file's. Every problem raises :class:`~pipeline.errors.ConfigError` naming the dotted key.
+file's. Rebuilding a stored case, ``urdfs`` (sha256 -> text, the dataset's URDF texts) gives
+the text of a robot whose ``urdf_sha256`` it holds, instead of the file. Every problem raises :class:`~pipeline.errors.ConfigError` naming the dotted key.
 """
 from __future__ import annotations
 
@@ -35,7 +36,7 @@ import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-from pipeline.config.urdf import resolve_urdf
+from pipeline.config.urdf import changed_problem, is_robot_name, resolve_urdf, stored_urdf
 from pipeline.config.values import (
     check_balance,
     check_choice,
@@ -143,16 +144,26 @@ def closest_first(name: str, names: Sequence[str]) -> list[str]:
     return sorted(names, key=lambda n: -ratio[n])
 
 
-def _urdf(robot: Mapping, key: str, *, base_dir: Path | None, source: str | None):
+def _urdf(robot: Mapping, key: str, *, base_dir: Path | None, urdfs: Mapping[str, str] | None,
+          source: str | None):
+    """The robot's URDF: from ``urdfs`` (a dataset's texts) when it holds the robot's
+    ``urdf_sha256``, else the named robot or the file; its sha256 must be ``urdf_sha256``."""
     ukey = join_key(key, "urdf")
+    want = robot.get("urdf_sha256")
     try:
-        urdf = resolve_urdf(robot["urdf"], base_dir=base_dir)
+        urdf = stored_urdf(robot["urdf"], want, urdfs) if urdfs else None
+        if urdf is None:
+            urdf = resolve_urdf(robot["urdf"], base_dir=base_dir)
     except UrdfError as exc:
-        raise ConfigError(ukey, str(exc), source=source) from None
-    if "urdf_sha256" in robot and robot["urdf_sha256"] != urdf.sha256:
+        hint = ""
+        if urdfs is not None and isinstance(want, str) and isinstance(robot["urdf"], str) \
+                and not is_robot_name(robot["urdf"]):
+            hint = (f"; the dataset holds no text of sha256 {want} (a dataset of schema < 4 "
+                    f"holds none: rebuild with base_dir= the config file's folder)")
+        raise ConfigError(ukey, f"{exc}{hint}", source=source) from None
+    if "urdf_sha256" in robot and want != urdf.sha256:
         raise ConfigError(join_key(key, "urdf_sha256"),
-                          f"got {describe(robot['urdf_sha256'])} but the file {robot['urdf']!r} "
-                          f"has sha256 {urdf.sha256}: it changed since this case was written",
+                          changed_problem(urdf.ref, recorded=describe(want), found=urdf.sha256),
                           expected="the sha256 of the URDF file, or no key", source=source)
     return urdf
 
@@ -237,11 +248,11 @@ def _contact(value: object, key: str, *, mu_given: bool, source: str | None) -> 
 
 
 def _robot(value: object, key: str, *, mu: float | None, base_dir: Path | None,
-           source: str | None) -> SpatialRobotSpec:
+           urdfs: Mapping[str, str] | None, source: str | None) -> SpatialRobotSpec:
     """One spatial robot; ``mu`` (from the system-level list) overrides ``contact.mu``."""
     robot = check_mapping(value, key, source=source, allowed=SPATIAL_ROBOT_KEYS,
                           required=("urdf", "tip", "q_deg", "contact"))
-    urdf = _urdf(robot, key, base_dir=base_dir, source=source)
+    urdf = _urdf(robot, key, base_dir=base_dir, urdfs=urdfs, source=source)
     chain = _read_chain(urdf.xml, robot["tip"], key, urdf=urdf.ref, source=source)
     n = len(chain.joints)
     qkey = join_key(key, "q_deg")
@@ -288,7 +299,8 @@ def _policy(value: object, key: str, source: str | None) -> str:
 
 
 def resolve_spatial_case(d: Mapping, *, source: str | None = None, key: str = "",
-                         base_dir: Path | None = None) -> SpatialCaseSpec:
+                         base_dir: Path | None = None,
+                         urdfs: Mapping[str, str] | None = None) -> SpatialCaseSpec:
     """Validate one spatial system (see the module docstring) and return its spec.
 
     Args:
@@ -298,6 +310,8 @@ def resolve_spatial_case(d: Mapping, *, source: str | None = None, key: str = ""
         key: dotted prefix of this system in the file (e.g. ``systems.two-pandas``).
         base_dir: the folder relative URDF paths are relative to (default: the working
             directory).
+        urdfs: sha256 -> URDF text (a dataset's, :func:`pipeline.storage.stored_urdfs`):
+            the text of each robot whose ``urdf_sha256`` it holds (checked against it).
 
     Raises:
         ConfigError: naming the dotted key, the bad value and what was expected.
@@ -316,7 +330,8 @@ def resolve_spatial_case(d: Mapping, *, source: str | None = None, key: str = ""
     mus = check_system_mu(full.get("mu"), join_key(key, "mu"), n_robots=len(robots),
                           source=source)
     specs = tuple(_robot(r, join_key(rkey, i), mu=None if mus is None else mus[i],
-                         base_dir=base_dir, source=source) for i, r in enumerate(robots))
+                         base_dir=base_dir, urdfs=urdfs, source=source)
+                  for i, r in enumerate(robots))
     check_distinct_points([r.point for r in specs], key, source)
     return SpatialCaseSpec(
         robots=specs, object_mass=mass, object_inertia=inertia, policy=policy,

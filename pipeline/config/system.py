@@ -193,7 +193,8 @@ def system_keys(space: str) -> tuple[str, ...]:
 
 
 def resolve_case(d: Mapping, *, source: str | None = None, key: str = "",
-                 base_dir: Path | None = None) -> CaseSpec | SpatialCaseSpec:
+                 base_dir: Path | None = None,
+                 urdfs: Mapping[str, str] | None = None) -> CaseSpec | SpatialCaseSpec:
     """Validate one system and return its :class:`CaseSpec` (``space: planar``, the
     default) or :class:`~pipeline.mechanics.spatial.spec.SpatialCaseSpec`
     (``space: spatial``, see :mod:`pipeline.config.spatial`).
@@ -205,12 +206,14 @@ def resolve_case(d: Mapping, *, source: str | None = None, key: str = "",
         key: dotted prefix of this system in the file (e.g. ``systems.case-I``).
         base_dir: the folder that relative URDF paths of a spatial system are relative to
             (the config file's; default the working directory).
+        urdfs: sha256 -> URDF text (a dataset's): spatial robots whose ``urdf_sha256`` it
+            holds are built from it instead of their file.
 
     Raises:
         ConfigError: naming the dotted key, the bad value and what was expected.
     """
     if system_space(d, key=key, source=source) == "spatial":
-        return resolve_spatial_case(d, source=source, key=key, base_dir=base_dir)
+        return resolve_spatial_case(d, source=source, key=key, base_dir=base_dir, urdfs=urdfs)
     check_mapping(d, key, source=source, allowed=SYSTEM_KEYS, required=("robots",))
     full = merge_defaults(BUILTIN_DEFAULTS, d)
     mass, inertia, velocity = _object(full["object"], join_key(key, "object"), source)

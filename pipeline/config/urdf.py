@@ -6,12 +6,17 @@ found through the installed distribution's file list (``importlib.metadata``), n
 a path of this machine. A name maps to one file of the package (:data:`ROBOT_FILES`, paths
 below its ``robots/`` folder). Meshes are not read (the mechanics needs the kinematic and
 inertial data only).
+
+A dataset holds the text of every URDF its cases give by path (keyed by its sha256,
+:data:`pipeline.storage.schema.META_URDFS`): :func:`stored_urdf` takes a case's URDF from
+there, checking the key; named robots are read from the installed package again.
 """
 from __future__ import annotations
 
 import difflib
 import functools
 import hashlib
+from collections.abc import Mapping
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path, PurePosixPath
@@ -44,6 +49,45 @@ class UrdfSource:
     ref: str
     xml: str
     sha256: str
+
+
+def is_robot_name(ref: str) -> bool:
+    """Whether ``ref`` names a robot of :data:`ROBOT_NAMES` (else it is a file path)."""
+    return ref in ROBOT_FILES
+
+
+def text_sha256(text: str) -> str:
+    """sha256 (hex) of the UTF-8 bytes of a URDF text: the file's sha256 when ``text`` is
+    the file decoded as UTF-8 (:func:`resolve_urdf`)."""
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def stored_urdf(ref: str, sha256: str, texts: Mapping[str, str]) -> UrdfSource | None:
+    """The URDF ``ref`` of sha256 ``sha256`` from ``texts`` (sha256 -> text, a dataset's
+    :data:`~pipeline.storage.schema.META_URDFS`), None if ``texts`` has no such key.
+
+    Raises UrdfError if the stored text's sha256 is not its key (a damaged dataset)."""
+    text = texts.get(sha256) if isinstance(sha256, str) else None
+    if text is None:
+        return None
+    actual = text_sha256(text)
+    if actual != sha256:
+        raise UrdfError(f"the dataset's stored text of {ref!r} (sha256 {sha256}) has sha256 "
+                        f"{actual}: the dataset is damaged")
+    return UrdfSource(ref=ref, xml=text, sha256=sha256)
+
+
+def changed_problem(ref: str, *, recorded: str, found: str) -> str:
+    """Why the URDF ``ref`` (sha256 ``found`` now) is not the one a case recorded
+    (``recorded``): a named robot of another installed package version, or a changed file."""
+    if is_robot_name(ref):
+        return (f"got {recorded}, but the installed {DISTRIBUTION} "
+                f"{metadata.version(DISTRIBUTION)} has a {ref!r} URDF of sha256 {found}: the "
+                f"installed {DISTRIBUTION} differs from the one this case was computed with "
+                f"(a dataset records that version in its provenance, "
+                f"pipeline.library_versions)")
+    return (f"got {recorded} but the file {ref!r} has sha256 {found}: it changed since this "
+            f"case was written")
 
 
 def _choices_hint(ref: str) -> str:
@@ -116,7 +160,7 @@ def resolve_urdf(ref: str, *, base_dir: Path | None = None) -> UrdfSource:
     if not isinstance(ref, str) or not ref.strip():
         raise UrdfError(f"got {ref!r}; expected a robot name or a .urdf path; "
                         f"{_choices_hint('')}")
-    if ref in ROBOT_FILES:
+    if is_robot_name(ref):
         path = robot_path(ref)
     else:
         path = Path(ref).expanduser()

@@ -268,7 +268,8 @@ def _case_figures_section(ds: LoadedDataset, base_mask: pd.Series, fig_dir: Path
             "(a = 0) in 3-D as the surfaces through the stored `linear` and `angular` sphere "
             "samples (a static figure and two rotatable views, one scale on the three axes "
             "of each), and the scene of arms, object, contacts and cones, drawn from the case "
-            "rebuilt from its stored JSON -- or a note saying why it could not be rebuilt."))
+            "rebuilt from its stored JSON and the URDF texts the dataset holds -- or a note "
+            "saying why it could not be rebuilt."))
     for spec in specs:
         fid = str(spec.get("id", "figure"))
         tick(fid)

@@ -1,8 +1,9 @@
 """Boundary curves of the report's figures: a case's stored samples, refined between them
 by :func:`pipeline.report.refine.refine_curve` on the case's own radial function.
 
-The case is rebuilt from the cases table's ``case`` JSON (:func:`pipeline.case_from_dict`)
-and used only if it reproduces every stored boundary radius of the case to
+The case is rebuilt from the cases table's ``case`` JSON (:func:`pipeline.case_from_dict`,
+with the URDF texts the dataset holds, as :func:`pipeline.case_from_dataset` does) and used
+only if it reproduces every stored boundary radius of the case to
 :data:`REPRODUCE_RTOL` (so a figure never mixes the dataset with a different code version's
 numbers); otherwise the curve is the stored samples alone and :meth:`Curves.note` says why.
 
@@ -78,7 +79,7 @@ class Curves:
     def _rebuild(self, case_id: str):
         row = self.ds.cases.set_index("case_id").loc[case_id]
         try:
-            case = pipeline.case_from_dict(row["spec"])
+            case = pipeline.case_from_dict(row["spec"], urdfs=self.ds.urdfs)
         except Exception as exc:  # noqa: BLE001 - any failure means: draw the samples
             self._notes[case_id] = f"the case could not be rebuilt ({type(exc).__name__}: {exc})"
             return None

@@ -5,6 +5,7 @@ The schema (tables, columns, metadata keys) is :mod:`pipeline.storage.schema`'s.
 """
 from __future__ import annotations
 
+import functools
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -14,7 +15,7 @@ import pandas as pd
 import yaml
 
 from pipeline.config import BUILTIN_DEFAULTS
-from pipeline.storage import read_dataset
+from pipeline.storage import read_dataset, stored_urdfs
 from pipeline.storage.schema import (
     CASE_FIXED_COLUMNS,
     CASE_JSON,
@@ -52,6 +53,12 @@ class LoadedDataset:
     config: dict | None = None  # raw YAML config, parsed
     resolved_config: dict | None = None
     sweep_axes: list[str] = field(default_factory=list)
+
+    @functools.cached_property
+    def urdfs(self) -> dict[str, str]:
+        """sha256 -> text of the URDF files the dataset holds (provenance
+        :data:`~pipeline.storage.schema.META_URDFS`, :func:`pipeline.storage.stored_urdfs`)."""
+        return stored_urdfs(self.metadata)
 
     @property
     def name(self) -> str:

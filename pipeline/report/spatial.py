@@ -10,9 +10,11 @@ its linear and angular sets in 3-D, and the scene.
   hull of the unit directions, each vertex moved out to its radius), in a static figure (one
   scale on the three axes, which share a unit) and as the interactive view
   (:mod:`pipeline.report.view3d`) with one scale for all three axes.
-- The scene (:mod:`pipeline.report.scene3d`), from the case rebuilt from its stored JSON
-  (:meth:`~pipeline.mechanics.spatial.case.SpatialCase.scene`); when the case cannot be
-  rebuilt (a URDF file missing or changed) the report says so instead.
+- The scene (:mod:`pipeline.report.scene3d`), from the case rebuilt from its stored JSON and
+  the URDF texts the dataset holds (:meth:`~pipeline.mechanics.spatial.case.SpatialCase.scene`);
+  when the case cannot be rebuilt (a named robot's file differs in the installed
+  example-robot-data, or a dataset of schema < 4 whose URDF file is not found) the report
+  says so instead.
 Everything else is read from the dataset.
 """
 from __future__ import annotations

@@ -12,8 +12,10 @@ from pipeline.storage.parquet import (
     read_manifest,
     read_provenance,
     read_table,
+    stored_urdfs,
 )
 from pipeline.storage.schema import SCHEMA_VERSION, TABLES
 
 __all__ = ["SCHEMA_VERSION", "TABLES", "DatasetWriter", "Manifest", "StoredDataset",
-           "completeness_warning", "read_dataset", "read_manifest", "read_provenance", "read_table"]
+           "completeness_warning", "read_dataset", "read_manifest", "read_provenance", "read_table",
+           "stored_urdfs"]

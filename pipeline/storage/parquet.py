@@ -3,7 +3,8 @@
 Layout of a dataset directory ``DIR``::
 
     DIR/manifest.json                     # identity (config hash) and the record of every part
-    DIR/provenance.json                   # the config as written and resolved (once)
+    DIR/provenance.json                   # the config as written and resolved, and the
+                                          # text of every URDF given by a path (once)
     DIR/cases.parquet/part-00000.parquet  # one part per batch and table
     DIR/regions.parquet/part-00000.parquet
     DIR/boundary.parquet/part-00000.parquet
@@ -37,6 +38,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import fcntl
+import functools
 import hashlib
 import json
 import os
@@ -72,6 +74,7 @@ from pipeline.storage.schema import (
     META_LIBRARY_VERSIONS,
     META_PREFIX,
     META_SCHEMA_VERSION,
+    META_URDFS,
     META_VERSION,
     PART_RECORD_KEYS,
     POINT_COLUMNS,
@@ -86,7 +89,8 @@ from pipeline.storage.schema import (
 if TYPE_CHECKING:
     import pandas as pd
 
-LIBRARIES = ("numpy", "pandas", "pyarrow", "joblib", "pin", "scipy", "pyyaml", "dask")
+LIBRARIES = ("numpy", "pandas", "pyarrow", "joblib", "pin", "scipy", "pyyaml", "dask",
+             "example-robot-data")
 #: the name of a part file of batch ``b``: ``part-{b:05d}.parquet``
 PART_NAME = re.compile(r"part-(\d{5,})\.parquet")
 #: the manifest is rewritten after each batch, unless the time since its last rewrite is less
@@ -248,11 +252,33 @@ def part_metadata(*, config_hash: str, code: dict[str, str] | None = None) -> di
     }
 
 
-def config_provenance(*, config_text: str, resolved: dict, config_hash: str) -> dict[str, str]:
+def config_provenance(*, config_text: str, resolved: dict, config_hash: str,
+                      urdfs: dict[str, str] | None = None) -> dict[str, str]:
     """The dataset-wide provenance (``DIR/provenance.json``, all values strings): the config
-    hash, the sweep config as written (YAML text) and resolved (JSON)."""
+    hash, the sweep config as written (YAML text) and resolved (JSON), and ``urdfs``
+    (sha256 -> text of every URDF the cases give by path, :data:`META_URDFS`)."""
     return {META_CONFIG_HASH: config_hash, META_CONFIG_YAML: config_text,
-            META_CONFIG_RESOLVED: json.dumps(resolved, sort_keys=True, default=str)}
+            META_CONFIG_RESOLVED: json.dumps(resolved, sort_keys=True, default=str),
+            META_URDFS: json.dumps(dict(sorted((urdfs or {}).items())))}
+
+
+def stored_urdfs(provenance: dict[str, str]) -> dict[str, str]:
+    """The URDF texts a dataset holds (:data:`META_URDFS` of its provenance): sha256 ->
+    text; empty for a dataset without them (schema < 4). The keys are checked against the
+    texts where they are used (:func:`pipeline.config.urdf.stored_urdf`). DatasetError if the
+    value is not a JSON object of strings."""
+    raw = provenance.get(META_URDFS)
+    if raw is None:
+        return {}
+    try:
+        data = json.loads(raw)
+    except ValueError as exc:
+        raise DatasetError(f"{PROVENANCE}: damaged {META_URDFS} ({exc})") from None
+    if not isinstance(data, dict) or not all(isinstance(k, str) and isinstance(v, str)
+                                             for k, v in data.items()):
+        raise DatasetError(f"{PROVENANCE}: damaged {META_URDFS} (expected a JSON object "
+                           f"of sha256 -> URDF text)")
+    return data
 
 
 # ---------------------------------------------------------------------------------- dataset
@@ -484,11 +510,12 @@ class DatasetWriter:
     # -- writing
     @contextlib.contextmanager
     def writing(self, manifest: Manifest, *, fresh: bool, config_text: str,
-                resolved: dict) -> Iterator[Prepared]:
+                resolved: dict, urdfs: dict[str, str] | None = None) -> Iterator[Prepared]:
         """Check the directory (:meth:`check`), create it, hold its lock for the block, and
         prepare it: delete the old dataset if ``fresh``, create the layout, delete ``.tmp``,
-        write ``provenance.json`` and the manifest (keeping the record of a resumed
-        dataset's batches; :meth:`verify` checks them).
+        write ``provenance.json`` (with ``urdfs``, see :func:`config_provenance`) and the
+        manifest (keeping the record of a resumed dataset's batches; :meth:`verify` checks
+        them).
 
         Raises DatasetError if the directory may not be written, or another process holds
         its lock (the message names it)."""
@@ -499,7 +526,8 @@ class DatasetWriter:
             previous = None if fresh else self.read_manifest()
             self.manifest, self.records = manifest, _records(previous)
             text = json.dumps(config_provenance(config_text=config_text, resolved=resolved,
-                                                config_hash=manifest.config_hash)) + "\n"
+                                                config_hash=manifest.config_hash,
+                                                urdfs=urdfs)) + "\n"
             with _os_errors(self.root, "prepare the dataset directory", resume_hint=True):
                 shutil.rmtree(self.tmp, ignore_errors=True)
                 for table in TABLES:
@@ -773,6 +801,11 @@ class StoredDataset:
     regions: pd.DataFrame
     boundary: pd.DataFrame
     provenance: dict[str, str]
+
+    @functools.cached_property
+    def urdfs(self) -> dict[str, str]:
+        """sha256 -> text of the URDF files the dataset holds (:func:`stored_urdfs`)."""
+        return stored_urdfs(self.provenance)
 
     def __repr__(self) -> str:
         rows = ", ".join(f"{t}: {len(getattr(self, t))} rows" for t in TABLES)

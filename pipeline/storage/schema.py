@@ -18,8 +18,10 @@ import pyarrow as pa
 #: (null for planar cases; ``volume`` is null for spatial ones); boundary gains ``dz``,
 #: ``dalpha_x``, ``dalpha_y``, ``az``, ``alpha_x``, ``alpha_y`` (0 for planar rows) and holds
 #: 3 force components per contact for spatial rows; spatial cases have the boundary kinds
-#: planar, linear and angular, and null ``class_b_pusher`` and ``class_b_squeeze``
-SCHEMA_VERSION = "3"
+#: planar, linear and angular, and null ``class_b_pusher`` and ``class_b_squeeze``. "4": the
+#: provenance holds the text of every URDF given by a path (:data:`META_URDFS`), so a spatial
+#: case rebuilds from the dataset alone; the tables' columns are those of "3"
+SCHEMA_VERSION = "4"
 #: ``format`` of the manifest
 FORMAT = "pipeline-dataset"
 #: the tables of a dataset, each a directory ``<table>.parquet`` of part files
@@ -31,7 +33,7 @@ MANIFEST = "manifest.json"
 #: the directory of parts being written (never inside a table directory)
 TMP_DIR = ".tmp"
 #: the dataset-wide provenance file (a JSON object: ``META_CONFIG_HASH``, ``META_CONFIG_YAML``,
-#: ``META_CONFIG_RESOLVED``, all values strings), written by every run
+#: ``META_CONFIG_RESOLVED``, ``META_URDFS``, all values strings), written by every run
 PROVENANCE = "provenance.json"
 #: the lock file (``fcntl.flock``, held by the writing process; JSON: pid, host, started)
 LOCK = ".lock"
@@ -40,8 +42,8 @@ LOCK = ".lock"
 PART_RECORD_KEYS = ("rows", "bytes", "sha256")
 
 # provenance keys (all values are strings): every part file carries the keys other than
-# META_CONFIG_YAML and META_CONFIG_RESOLVED as Parquet key-value metadata; those two (and
-# META_CONFIG_HASH) are kept once per dataset, in PROVENANCE
+# META_CONFIG_YAML, META_CONFIG_RESOLVED and META_URDFS as Parquet key-value metadata; those
+# three (and META_CONFIG_HASH) are kept once per dataset, in PROVENANCE
 META_SCHEMA_VERSION = "pipeline.schema_version"
 META_VERSION = "pipeline.version"
 META_GIT_COMMIT = "pipeline.git_commit"
@@ -53,6 +55,11 @@ META_CONFIG_YAML = "pipeline.config_yaml"
 META_CONFIG_RESOLVED = "pipeline.config_resolved"
 #: ``{library: version}`` (JSON)
 META_LIBRARY_VERSIONS = "pipeline.library_versions"
+#: ``{sha256: text}`` (JSON) of every URDF file that a spatial case of the dataset gives by
+#: path (not the example-robot-data robots given by name, which are read from the installed
+#: package): the key is the sha256 (hex) of the text's UTF-8 bytes, the ``urdf_sha256`` of
+#: the cases' robots; each distinct file once ("{}" without any)
+META_URDFS = "pipeline.urdfs"
 #: the prefix of every key above (other keys of a part file are not ours)
 META_PREFIX = "pipeline."
 

@@ -51,7 +51,14 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from pipeline.config.plan import BACKENDS, PlannedCase, Samples, SweepConfig, config_hash
+from pipeline.config.plan import (
+    BACKENDS,
+    PlannedCase,
+    Samples,
+    SweepConfig,
+    config_hash,
+    path_urdfs,
+)
 from pipeline.errors import ConfigError, MechanicsError, SolverError, UnboundedError
 from pipeline.mechanics.deadline import case_deadline
 from pipeline.mechanics.directions import sample_directions, spatial_sample_directions
@@ -457,7 +464,7 @@ def _run_sweep(cfg: SweepConfig, *, out_dir, workers, backend, address, fresh, p
     manifest = manifest_for(cfg, code=code)
     dataset = DatasetWriter(out_dir)
     with dataset.writing(manifest, fresh=fresh, config_text=cfg.text,
-                         resolved=cfg.resolved()) as prepared:
+                         resolved=cfg.resolved(), urdfs=path_urdfs(cfg)) as prepared:
         if prepared.removed:
             print(f"--fresh: deleted the old dataset in {out_dir}: "
                   + ", ".join(prepared.removed), file=sys.stderr)
