@@ -260,7 +260,7 @@ def test_readme_snippets_for_spatial_rows(mixed):
 
     _, out, _ = mixed
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    part = readme.split("Spatial rows (schema 3)")[1].split("Rebuild a case")[0]
+    part = readme.split("Spatial rows (schemas 3 and 4)")[1].split("Rebuild a case")[0]
     blocks = [b.split("```", 1)[0] for b in part.split("```python\n")[1:]]
     assert len(blocks) == 3
     env: dict = {}
