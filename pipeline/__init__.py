@@ -56,9 +56,10 @@ def case_from_dataset(ds, case_id: str):
     the config's folder is not needed; a named example-robot-data robot is read from the
     installed package, and a different file there (another package version) is refused,
     saying so. Raises InputError if ``ds`` has no case ``case_id``; ConfigError if a URDF
-    cannot be found or its sha256 is not the recorded one (a dataset of schema < 4 holds no
-    URDF texts: rebuild its path-URDF cases with ``case_from_dict(json.loads(row.case),
-    base_dir=...)``); DatasetError for damaged stored texts; SingularArmError as
+    cannot be found, its sha256 is not the recorded one, or a stored text's sha256 is not
+    its key (a damaged dataset) (a dataset of schema < 4 holds no URDF texts: rebuild its
+    path-URDF cases with ``case_from_dict(json.loads(row.case), base_dir=...)``);
+    DatasetError if the stored texts are not a JSON object of strings; SingularArmError as
     :func:`case_from_dict`.
     """
     import json
@@ -87,5 +88,5 @@ def load(data_dir):
     return read_dataset(data_dir)
 
 
-__all__ = ["case_from_dataset", "case_from_dict", "load", "ConfigError", "DatasetError", "InputError", "PipelineError",
-           "SingularArmError", "__version__"]
+__all__ = ["case_from_dataset", "case_from_dict", "load", "ConfigError", "DatasetError",
+           "InputError", "PipelineError", "SingularArmError", "__version__"]

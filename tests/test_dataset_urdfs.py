@@ -15,7 +15,7 @@ from spatial_systems import chain_urdf
 
 import pipeline
 from pipeline.cli import main
-from pipeline.errors import ConfigError, InputError
+from pipeline.errors import ConfigError, DatasetError, InputError
 from pipeline.report.curves import Curves
 from pipeline.report.load import load_dataset
 from pipeline.storage.schema import DIRECTION_COLUMNS, META_URDFS, PROVENANCE
@@ -130,6 +130,7 @@ def test_a_dataset_without_texts_says_so_and_rebuilds_with_base_dir(moved, tmp_p
     with pytest.raises(ConfigError, match="arms/tiny.urdf: no such file.*the dataset holds no "
                                           "text of sha256"):
         pipeline.case_from_dataset(ds, cid)
+    assert "the dataset holds no text" in Curves(load_dataset(tmp_path / "d")).note(cid)
     (tmp_path / "cfg" / "arms").mkdir(parents=True)
     (tmp_path / "cfg" / "arms" / "tiny.urdf").write_bytes(urdf_bytes)
     row = ds.cases.set_index("case_id").loc[cid]
@@ -137,6 +138,18 @@ def test_a_dataset_without_texts_says_so_and_rebuilds_with_base_dir(moved, tmp_p
     b = ds.boundary[(ds.boundary["case_id"] == cid) & (ds.boundary["kind"] == "linear")]
     np.testing.assert_allclose(case.radius(b[list(DIRECTION_COLUMNS)].to_numpy(float)),
                                b["radius"].to_numpy(), rtol=1e-9, atol=0)
+
+
+def test_stored_texts_that_are_not_an_object_of_strings_are_refused(moved, tmp_path):
+    data, _, _ = moved
+
+    def damage(prov):
+        prov[META_URDFS] = "[1, 2]"
+
+    _edit_provenance(data, tmp_path / "d", damage)
+    ds = pipeline.load(tmp_path / "d")                    # the tables still read
+    with pytest.raises(DatasetError, match="damaged pipeline.urdfs"):
+        pipeline.case_from_dataset(ds, ds.cases["case_id"].iloc[0])
 
 
 def test_an_unknown_case_id_is_an_input_error(moved):

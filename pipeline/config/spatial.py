@@ -26,7 +26,8 @@ The input shape (``space``, ``object.mass``, ``object.inertia`` and ``robots`` r
 ``urdf`` paths are relative to ``base_dir`` (the config file's folder). A robot may also
 carry ``urdf_sha256`` (as :meth:`SpatialCaseSpec.to_dict` writes it): it must then be the
 file's. Rebuilding a stored case, ``urdfs`` (sha256 -> text, the dataset's URDF texts) gives
-the text of a robot whose ``urdf_sha256`` it holds, instead of the file. Every problem raises :class:`~pipeline.errors.ConfigError` naming the dotted key.
+the text of a robot whose ``urdf_sha256`` it holds, instead of the file. Every problem raises
+:class:`~pipeline.errors.ConfigError` naming the dotted key.
 """
 from __future__ import annotations
 
@@ -159,7 +160,8 @@ def _urdf(robot: Mapping, key: str, *, base_dir: Path | None, urdfs: Mapping[str
         if urdfs is not None and isinstance(want, str) and isinstance(robot["urdf"], str) \
                 and not is_robot_name(robot["urdf"]):
             hint = (f"; the dataset holds no text of sha256 {want} (a dataset of schema < 4 "
-                    f"holds none: rebuild with base_dir= the config file's folder)")
+                    f"holds none: rebuild with pipeline.case_from_dict(json.loads(row.case), "
+                    f"base_dir=the config file's folder))")
         raise ConfigError(ukey, f"{exc}{hint}", source=source) from None
     if "urdf_sha256" in robot and want != urdf.sha256:
         raise ConfigError(join_key(key, "urdf_sha256"),
