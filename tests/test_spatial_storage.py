@@ -247,7 +247,7 @@ def test_volumes_are_null_without_spatial_samples(tmp_path):
 def test_a_mixed_dataset_reads_with_one_schema(mixed):
     _, out, _ = mixed
     ds = pipeline.load(out)
-    assert ds.manifest["complete"] is True and ds.manifest["schema_version"] == "3"
+    assert ds.manifest["complete"] is True and ds.manifest["schema_version"] == "4"
     assert set(ds.cases["space"]) == {"planar", "spatial"}
 
 
@@ -260,7 +260,7 @@ def test_readme_snippets_for_spatial_rows(mixed):
 
     _, out, _ = mixed
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    part = readme.split("Spatial rows (schema 3)")[1].split("Rebuild a case")[0]
+    part = readme.split("Spatial rows (schemas 3 and 4)")[1].split("Rebuild a case")[0]
     blocks = [b.split("```", 1)[0] for b in part.split("```python\n")[1:]]
     assert len(blocks) == 3
     env: dict = {}
