@@ -13,6 +13,7 @@ import spatial_systems as ss
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from pipeline.mechanics import conic
 from pipeline.mechanics.directions import spatial as fibonacci
 from pipeline.mechanics.spatial import programs
 from pipeline.mechanics.spatial.case import SpatialCase, build_case, sphere_levels
@@ -93,6 +94,34 @@ def test_active_set_path_equals_the_interior_point_and_the_reference(policy, nor
     k = rng.choice(np.flatnonzero(not_seed), 8, replace=False)
     assert_radii(r[k], [ref.radius(d) for d in D[k]])
 
+
+def test_small_batches_by_clarabel_equal_the_interior_point():
+    """solve_programs takes at most FEW_PROGRAMS programs one by one by Clarabel: the same
+    optima (the first-exit t*) and certified primal-dual pairs as the batched interior point
+    on the same programs, and more than FEW_PROGRAMS go to the interior point."""
+    rng = np.random.default_rng(40)
+    case = SpatialCase(ss.random_system(rng, m=3, policy="optimal_force", bias=True,
+                                        cones=("circular",)))
+    assert not case.cannot_hold
+    pr = case.programs
+    D = unit(rng, 40)                   # scaled as exit_t does: t* about 1
+    D /= np.linalg.norm(D @ pr.rows.Pd[~pr.rows.force_rows].T, axis=1)[:, None]
+    h = D @ pr.rows.Pd.T
+    x, z, ok = programs.solve_programs(pr.c, pr.exit_G, h, pr.rows.cones)
+    ref = conic.solve_conic(pr.c, pr.exit_G, h, pr.rows.cones, gap_rtol=1e-11, feas_tol=1e-10)
+    both = ok & ref.converged
+    assert both.sum() >= 30
+    np.testing.assert_allclose(x[both, 0], ref.x[both, 0], rtol=1e-8, atol=1e-12)
+    assert programs.certify(pr.c, pr.exit_G, h[both], x[both], z[both], pr.rows.cones,
+                            tol=1e-7).all()
+    calls = []
+    real = conic.solve_conic
+    try:
+        conic.solve_conic = lambda *a, **k: calls.append(len(a[2])) or real(*a, **k)
+        programs.solve_programs(pr.c, pr.exit_G, np.tile(h, (5, 1)), pr.rows.cones)
+    finally:
+        conic.solve_conic = real
+    assert calls == [200]
 
 def test_panda_pair_against_the_reference():
     """Two Pandas on the x axis: force balance anywhere; wrench balance without spin about

@@ -37,6 +37,13 @@ the solution of its nearest solved direction, Newton's method on that pattern's 
 equations runs batched per distinct pattern, and the result counts only where a
 primal-dual certificate holds (s in K, z in K, G^T z + c = 0, gap c^T x + h^T z ~ 0, all to
 CERT_TOL); the others go to the interior point.
+A batch of at most FEW_PROGRAMS programs (the seeds of a few hundred directions, the
+leftovers of the active-set path, the section's small refinement calls) is solved one by
+one by Clarabel instead of the batched interior point (:func:`solve_programs`): the batched
+method costs ~20 ms per call whatever the batch size (its ~20 iterations of ~100 array
+operations), Clarabel ~0.1 ms per program. The Newton path is damped so that no
+boundary cone's s0 turns negative (a step through a cone's apex diverged for ~20 % of the
+directions whose nearest solved direction had a near-apex friction cone).
 Programs the interior-point method does not solve are solved one by one with Clarabel
 (the first exit as max s s.t. hd + P1 + s Pd d + Py y in K, s >= 0, which holds s = 0
 whenever the object can be held, so only a true infeasibility is reported as such).
@@ -54,6 +61,8 @@ from pipeline.mechanics.system import parametrise
 
 #: interior-point tolerances (gap relative to max(1, t*), residuals) and block size
 GAP_RTOL, FEAS_TOL, BLOCK, MAX_ITER = 1e-10, 1e-9, 2000, 80
+#: batches of at most this many programs are solved by Clarabel one by one (solve_programs)
+FEW_PROGRAMS = 160
 #: t* at or below this (after scaling to t* ~ 1 is impossible): the ray is unbounded
 UNBOUNDED_T = 1e-9
 #: relative size of R u + r0 that counts as a violated range condition
@@ -158,17 +167,8 @@ class SpatialPrograms:
 
     # ----- solvers --------------------------------------------------------------------------
     def _ipm(self, c, G, h) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Batched interior point in blocks: (x (N, n), z (N, d), converged (N,))."""
-        n = h.shape[0]
-        x = np.zeros((n, G.shape[1]))
-        z = np.zeros_like(h)
-        ok = np.zeros(n, bool)
-        for k in range(0, n, BLOCK):
-            check_deadline()
-            res = conic.solve_conic(c, G, h[k:k + BLOCK], self.rows.cones, gap_rtol=GAP_RTOL,
-                                    feas_tol=FEAS_TOL, max_iter=MAX_ITER)
-            x[k:k + BLOCK], z[k:k + BLOCK], ok[k:k + BLOCK] = res.x, res.z, res.converged
-        return x, z, ok
+        """:func:`solve_programs` in the cone of the rows."""
+        return solve_programs(c, G, h, self.rows.cones)
 
     def _active_set(self, c, G, h, D) -> tuple[np.ndarray, np.ndarray]:
         """(x (N, n), solved (N,)) of the N programs min c^T x s.t. G x + s = h_k, s in K
@@ -206,16 +206,18 @@ class SpatialPrograms:
             if not todo.size or not src.size:
                 break
             # per pattern of the solved: its nearest solved direction and the cosine
-            pats = np.unique(code[src])
+            # (the solved sorted by pattern: each pattern's columns of one product are a slice)
+            src = src[np.argsort(code[src], kind="stable")]
+            pats, first = np.unique(code[src], return_index=True)
+            ends = np.append(first[1:], src.size)
             best = np.full((todo.size, pats.size), -np.inf)
             near = np.zeros((todo.size, pats.size), int)
-            for i, pc in enumerate(pats):
-                S = src[code[src] == pc]
-                for k in range(0, todo.size, BLOCK):
-                    cos = Dn[todo[k:k + BLOCK]] @ Dn[S].T
-                    j = np.argmax(cos, axis=1)
-                    best[k:k + BLOCK, i] = cos[np.arange(j.size), j]
-                    near[k:k + BLOCK, i] = S[j]
+            for k in range(0, todo.size, BLOCK):
+                cos = Dn[todo[k:k + BLOCK]] @ Dn[src].T
+                for i, (a, b) in enumerate(zip(first, ends)):
+                    j = np.argmax(cos[:, a:b], axis=1)
+                    best[k:k + BLOCK, i] = np.take_along_axis(cos[:, a:b], j[:, None], axis=1)[:, 0]
+                    near[k:k + BLOCK, i] = src[a + j]
             best[(pats[None, :, None] == tried[todo][:, None, :rnd]).any(axis=2)] = -np.inf
             pick = np.argmax(best, axis=1)
             nb = near[np.arange(todo.size), pick]
@@ -302,13 +304,7 @@ class SpatialPrograms:
             G = np.vstack([g[None], G])
             h = np.hstack([bound[idx, None], h])
             cones = conic.Cones(l=cones.l + 1, q=cones.q)
-        xs = np.zeros((idx.size, G.shape[1]))
-        ok = np.zeros(idx.size, bool)
-        for k in range(0, idx.size, BLOCK):
-            check_deadline()
-            res = conic.solve_conic(self.c, G, h[k:k + BLOCK], cones, gap_rtol=GAP_RTOL,
-                                    feas_tol=FEAS_TOL, max_iter=MAX_ITER)
-            xs[k:k + BLOCK], ok[k:k + BLOCK] = res.x, res.converged
+        xs, _, ok = solve_programs(self.c, G, h, cones)
         val = xs[:, 0].copy()
         for j in np.flatnonzero(~ok):
             check_deadline()
@@ -334,13 +330,8 @@ class SpatialPrograms:
         h = U[idx] @ rw.Pd[fr].T + rw.P1[fr]
         cones = conic.Cones(l=int(fr[:rw.cones.l].sum()), q=(3,) * len(self.system.soc_rows))
         lam = np.zeros((idx.size, self.p))
-        ok = np.zeros(idx.size, bool)
         if self.p:
-            for k in range(0, idx.size, BLOCK):
-                check_deadline()
-                res = conic.solve_conic(c, G, h[k:k + BLOCK], cones, gap_rtol=GAP_RTOL,
-                                        feas_tol=FEAS_TOL, max_iter=MAX_ITER)
-                lam[k:k + BLOCK], ok[k:k + BLOCK] = res.x, res.converged
+            lam, _, ok = solve_programs(c, G, h, cones)
         else:           # a unique distribution: is it in the cones?
             ok = _in_cones(h, cones)
         val = (U[idx] @ self.Fd.T + self.Ft) @ nrm + lam @ c
@@ -425,6 +416,60 @@ def _in_cones(h: np.ndarray, cones: conic.Cones, *, tol: float = 1e-10) -> np.nd
     return ok
 
 
+def solve_programs(c: np.ndarray, G: np.ndarray, h: np.ndarray, cones: conic.Cones
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(x (N, n), z (N, d), solved (N,)) of the N programs min c^T x s.t. G x + s = h_k,
+    s in K: the batched interior point of conic.py in blocks of BLOCK programs (gap
+    GAP_RTOL, residuals FEAS_TOL); at most FEW_PROGRAMS programs one by one by Clarabel
+    (:func:`clarabel_batch`) instead, since the batched method's cost has a fixed part (its
+    ~20 iterations of ~100 array operations, ~25 ms here) of about that many Clarabel solves.
+    Programs neither solves come back with solved False."""
+    n = h.shape[0]
+    if n <= FEW_PROGRAMS:
+        return clarabel_batch(c, G, h, cones)
+    x = np.zeros((n, G.shape[1]))
+    z = np.zeros_like(h)
+    ok = np.zeros(n, bool)
+    for k in range(0, n, BLOCK):
+        check_deadline()
+        res = conic.solve_conic(c, G, h[k:k + BLOCK], cones, gap_rtol=GAP_RTOL,
+                                feas_tol=FEAS_TOL, max_iter=MAX_ITER)
+        x[k:k + BLOCK], z[k:k + BLOCK], ok[k:k + BLOCK] = res.x, res.z, res.converged
+    return x, z, ok
+
+
+def clarabel_batch(c: np.ndarray, G: np.ndarray, h: np.ndarray, cones: conic.Cones
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(x (N, n), z (N, d), solved (N,)) of the N programs min c^T x s.t. G x + s = h_k,
+    s in K, one Clarabel solve each at the tolerance CLARABEL_TOLS[0] (the matrices built
+    once). A row counts as solved where Clarabel reports Solved, or AlmostSolved (it often
+    stalls just short of 1e-10) with a primal-dual certificate to CERT_TOL
+    (:func:`certify`); the others come back False (zeros)."""
+    import clarabel
+    from scipy import sparse
+    n, d = G.shape[1], G.shape[0]
+    cl = ([clarabel.NonnegativeConeT(cones.l)] if cones.l else []) + [
+        clarabel.SecondOrderConeT(q) for q in cones.q]
+    P, A, cc = sparse.csc_matrix((n, n)), sparse.csc_matrix(G), np.asarray(c, float)
+    st = clarabel.DefaultSettings()
+    st.verbose = False
+    st.tol_gap_abs = st.tol_gap_rel = st.tol_feas = CLARABEL_TOLS[0]
+    st.max_iter = 200
+    x, z = np.zeros((h.shape[0], n)), np.zeros((h.shape[0], d))
+    ok = np.zeros(h.shape[0], bool)
+    almost = np.zeros(h.shape[0], bool)
+    for k in range(h.shape[0]):
+        check_deadline()
+        sol = clarabel.DefaultSolver(P, cc, A, np.asarray(h[k], float), cl, st).solve()
+        status = str(sol.status)
+        if status.endswith("Solved"):
+            x[k], z[k] = sol.x, sol.z
+            ok[k], almost[k] = status == "Solved", status == "AlmostSolved"
+    if almost.any():
+        ok[almost] = certify(cc, G, h[almost], x[almost], z[almost], cones)
+    return x, z, ok
+
+
 def clarabel_solve(c: np.ndarray, G: np.ndarray, h: np.ndarray, cones: conic.Cones, *,
                    unbounded_ok: bool = False) -> np.ndarray | None:
     """x of one program min c^T x s.t. G x + s = h, s in K by Clarabel (tolerances
@@ -493,7 +538,9 @@ def pattern_newton(c: np.ndarray, G: np.ndarray, h: np.ndarray, x: np.ndarray,
     whose Jacobian is [[H, V, GA^T], [-V^T, 0, 0], [-GA, 0, 0]] with
     H = sum_B mu_j G1_j^T (I - u_j u_j^T) G1_j / ||s1_j|| and V the columns G_j^T (1, -u_j).
     x (N, n) and z (N, d) (the conic dual: mu_j (1, -u_j) on B, z_j on A, 0 on interior
-    cones) are the start; returns the final (x, z) after ``steps`` steps (fewer once every
+    cones) are the start; each step is shortened where it would take a BOUNDARY cone's s0
+    below 0.1 of its value (a step through the apex, where u_j flips, diverges); returns
+    the final (x, z) after ``steps`` steps (fewer once every
     residual is below NEWTON_ATOL). Rows whose system is singular or not
     finite come back with nan."""
     n_prog, n = x.shape
@@ -550,6 +597,14 @@ def pattern_newton(c: np.ndarray, G: np.ndarray, h: np.ndarray, x: np.ndarray,
                         dw[i] = np.linalg.solve(J[i], -res[i])
                     except np.linalg.LinAlgError:
                         pass
+        if B:      # keep each boundary cone's s0 positive (a step through the apex diverges)
+            heads_B = [sl[j].start for j in B]
+            s0 = h[act][:, heads_B] - wa[:, :n] @ G[heads_B].T
+            ds0 = -(dw[:, :n] @ G[heads_B].T)
+            with np.errstate(all="ignore"):
+                lim = np.where(ds0 < 0, -0.9 * s0 / ds0, np.inf)
+            alpha = np.minimum(1.0, lim.min(axis=1))
+            dw = dw * np.where(np.isfinite(alpha) & (alpha > 0), alpha, 1.0)[:, None]
         w[act] = wa + dw
     x = w[:, :n]
     mu = w[:, n:n + len(B)]
@@ -573,8 +628,8 @@ def pattern_newton(c: np.ndarray, G: np.ndarray, h: np.ndarray, x: np.ndarray,
 def certify(c: np.ndarray, G: np.ndarray, h: np.ndarray, x: np.ndarray, z: np.ndarray,
             cones: conic.Cones, *, tol: float = CERT_TOL) -> np.ndarray:
     """(N,) whether (x, z) is a primal-dual solution of min c^T x s.t. G x + s = h, s in K
-    (second-order cones only) to the relative tolerance tol: s = h - G x in K and z in K up
-    to tol max(1, ||h||) resp. tol max(1, ||z||) per cone, ||G^T z + c|| <= tol max(1, ||z||)
+    to the relative tolerance tol: s = h - G x in K and z in K up to tol max(1, ||h||) resp.
+    tol max(1, ||z||) per cone and per nonnegative row, ||G^T z + c|| <= tol max(1, ||z||)
     and a duality gap |c^T x + h^T z| <= tol max(1, |c^T x|). Then c^T x is the optimum to
     that accuracy (weak duality: c^T x >= opt >= -h^T z for exactly feasible points)."""
     with np.errstate(all="ignore"):
@@ -582,6 +637,8 @@ def certify(c: np.ndarray, G: np.ndarray, h: np.ndarray, x: np.ndarray, z: np.nd
         hs = tol * np.maximum(1.0, np.linalg.norm(h, axis=1))
         zs = tol * np.maximum(1.0, np.linalg.norm(z, axis=1))
         ok = np.isfinite(x).all(axis=1) & np.isfinite(z).all(axis=1)
+        ok &= np.all(s[:, :cones.l] >= -hs[:, None], axis=1)
+        ok &= np.all(z[:, :cones.l] >= -zs[:, None], axis=1)
         for h0, q in zip(cones.heads(), cones.q):
             sj, zj = s[:, h0:h0 + q], z[:, h0:h0 + q]
             ok &= sj[:, 0] - np.linalg.norm(sj[:, 1:], axis=1) >= -hs
