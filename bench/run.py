@@ -417,14 +417,16 @@ def summary_md(res: dict) -> str:
         L.append("")
     if res.get("spatial"):
         L.append("## 7. Spatial radial function against Clarabel (Panda, UR5, Kinova; l2)\n")
-        L.append("`SpatialCase.radius(D)` at N random unit 6-D directions (median of 3 calls after "
-                 "a warm-up) against Clarabel one direction at a time on the same cone program "
-                 "(matrices built once), bench/spatial.py. Target: >= 20x (aim 100x), radii "
-                 "within 1e-6 relative.\n")
-        L.append("| policy | N | ours dirs/s | Clarabel dirs/s | ratio | max rel diff |\n"
-                 "|---|---|---|---|---|---|")
+        L.append("`SpatialCase.radius(D)` at N random unit 6-D directions and at the volume's "
+                 "sphere nodes (median of 3 calls after a warm-up, each without earlier calls' "
+                 "solutions), and `case-work`: a fresh case's area and both volumes (their "
+                 "directions per second), against Clarabel one direction at a time on the same "
+                 "cone program (matrices built once), bench/spatial.py. Target: >= 20x (aim "
+                 "100x), radii within 1e-6 relative.\n")
+        L.append("| policy | directions | N | ours dirs/s | Clarabel dirs/s | ratio | max rel diff |\n"
+                 "|---|---|---|---|---|---|---|")
         for r in res["spatial"]:
-            L.append(f"| {r['policy']} | {r['n']} | {r['ours_dirs_per_s']:,.0f} | "
+            L.append(f"| {r['policy']} | {r['directions']} | {r['n']} | {r['ours_dirs_per_s']:,.0f} | "
                      f"{r['clarabel_dirs_per_s']:,.0f} | {r['ratio']:.1f} | {r['max_rel_diff']:.1e} |")
         L.append("")
     if res.get("corners"):

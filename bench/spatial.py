@@ -9,7 +9,12 @@ and ``optimal_force`` under ``l2``: SpatialCase is built once and ``radius(D)`` 
 (median of 3 calls after one warm-up, common.timeit) on two direction sets: ``random6d``, N
 random unit 6-D directions, and ``sphere3d``, the nodes of the linear-volume quadrature
 (case.sphere_levels up to level 3, 8066 directions in (ax, ay, az), the order the volume
-visits them). Also timed: the interior point alone on every direction
+visits them); each timed call starts without the sources of earlier calls
+(``programs.warm`` reset: the first call of a case). ``case-work``: the section's area and
+both volumes of a fresh case (one call each, so the volumes' nested levels and the
+section's refinements use the solutions of earlier calls as starts, as in a sweep), their
+directions counted, against Clarabel's per-direction rate of the random set; radii of
+``--n-clarabel`` of those directions checked against Clarabel. Also timed: the interior point alone on every direction
 (``programs.exit_t(fast=False)``). Clarabel (the ``clarabel`` package directly, default
 settings) solves the same homogenised cone program (spatial/programs.py: min t s.t.
 G x + s = h(d), s in K; G and the cost built once as sparse matrices, only h changes) one
@@ -87,6 +92,43 @@ def clarabel_radii(case: SpatialCase, D: np.ndarray) -> tuple[np.ndarray, float]
     return out, time.perf_counter() - t0
 
 
+def fresh_radius(case: SpatialCase, D: np.ndarray) -> np.ndarray:
+    """case.radius(D) without the sources of earlier calls (programs.warm): each timed call
+    starts as the first call of a case does."""
+    case.programs.warm = None
+    return case.radius(D)
+
+
+def case_work(policy: str, clarabel_rate: float, n_check: int, rng) -> dict:
+    """The directions a case's numbers take: the section's area and both volumes of a fresh
+    case, timed (one call each, wall and CPU), counted (every exit_t call), and the rate
+    against Clarabel's rate per direction measured in this run (``clarabel_rate``, dirs/s);
+    radii of n_check of those directions on another fresh case against Clarabel."""
+    case = SpatialCase(bench_spec(policy))
+    seen = []
+    exit_t = case.programs.exit_t
+
+    def spy(D, **kw):
+        seen.append(np.array(D))
+        return exit_t(D, **kw)
+    case.programs.exit_t = spy
+    t0, c0 = time.perf_counter(), time.process_time()
+    case.area()
+    case.volume_linear()
+    case.volume_angular()
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    D = np.vstack(seen)
+    sub = rng.choice(len(D), min(n_check, len(D)), replace=False)
+    check = SpatialCase(bench_spec(policy))
+    rc, _ = clarabel_radii(check, D[sub])
+    r = check.radius(D[sub])
+    rdiff = float(np.max(np.abs(r - rc) / np.maximum(np.abs(rc), 1e-300)))
+    return dict(policy=policy, norm="l2", directions="case-work", n=len(D), calls=len(seen),
+                wall_s=wall, cpu_s=cpu, ours_dirs_per_s=len(D) / wall,
+                clarabel_dirs_per_s=clarabel_rate, ratio=len(D) / wall / clarabel_rate,
+                max_rel_diff=rdiff, load=loadavg())
+
+
 def sphere_nodes(level: int = 3) -> np.ndarray:
     """The (M, 6) directions a linear volume evaluates up to ``level``, in its order."""
     seen = []
@@ -114,8 +156,8 @@ def run(*, n: int = 4000, n_clarabel: int = 200, seed: int = 5) -> list[dict]:
         build = time.perf_counter() - t0
         for kind, Dk in sets.items():
             nk = len(Dk)
-            tm = timeit(lambda: case.radius(Dk), repeats=3)
-            r = case.radius(Dk)
+            tm = timeit(lambda: fresh_radius(case, Dk), repeats=3)
+            r = fresh_radius(case, Dk)
             stats = dict(case.programs.stats)
             ti = timeit(lambda: case.programs.exit_t(Dk, fast=False), repeats=1)
             sub = rng.choice(nk, min(n_clarabel, nk), replace=False)
@@ -131,6 +173,15 @@ def run(*, n: int = 4000, n_clarabel: int = 200, seed: int = 5) -> list[dict]:
                   f"point alone {ipm:,.0f}), Clarabel {theirs:,.0f} dirs/s, ratio "
                   f"{ours / theirs:.1f}x, max rel diff {rdiff:.2e}, certified {cert:.1%} "
                   f"(build {build:.2f} s, load {loadavg()})", flush=True)
+        rate = next(r["clarabel_dirs_per_s"] for r in rows
+                    if r["policy"] == policy and r["directions"] == "random6d")
+        w = case_work(policy, rate, n_clarabel, rng)
+        rows.append(w)
+        print(f"{policy} case-work (area + both volumes of a fresh case: {w['n']} directions in "
+              f"{w['calls']} calls): {w['wall_s']:.3f} s wall, {w['cpu_s']:.3f} s CPU, "
+              f"{w['ours_dirs_per_s']:,.0f} dirs/s, ratio {w['ratio']:.1f}x Clarabel's "
+              f"{rate:,.0f} dirs/s, max rel diff {w['max_rel_diff']:.2e} (load {loadavg()})",
+              flush=True)
     return rows
 
 

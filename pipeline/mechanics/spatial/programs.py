@@ -31,12 +31,15 @@ The programs are jointly homogeneous in (d, x), so each direction is scaled to m
 about 1 (by the norm of its torque rows at lam = 0; a second solve where t* came out below
 1e-2): the interior point's gap tolerance is then relative.
 With second-order cones only (circular cones, l2 / l2_per_robot) the first exit has an
-active-set path (SpatialPrograms._active_set): the interior point solves one direction in
-SEED_STRIDE; every other direction takes the cone states (interior / boundary / apex) and
-the solution of its nearest solved direction, Newton's method on that pattern's optimality
-equations runs batched per distinct pattern, and the result counts only where a
+active-set path (SpatialPrograms._active_set): a few directions (the seeds) are solved
+directly; every other direction takes the cone states (interior / boundary / apex) and the
+solution of its nearest solved direction (of this call, or of an earlier call of the same
+programs: the volume's nested levels and the section's refinements start from the levels
+before), Newton's method on that pattern's optimality equations runs batched over all of
+them at once (one batch per set of apex cones), and the result counts only where a
 primal-dual certificate holds (s in K, z in K, G^T z + c = 0, gap c^T x + h^T z ~ 0, all to
-CERT_TOL); the others go to the interior point.
+CERT_TOL); the others go to the interior point. A direction's radius is the optimum to
+CERT_TOL whatever its start, so it may differ in the last ~9 digits with the history.
 A batch of at most FEW_PROGRAMS programs (the seeds of a few hundred directions, the
 leftovers of the active-set path, the section's small refinement calls) is solved one by
 one by Clarabel instead of the batched interior point (:func:`solve_programs`): the batched
@@ -53,6 +56,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from pipeline.mechanics import conic
 from pipeline.mechanics.deadline import check_deadline
@@ -153,6 +157,7 @@ class SpatialPrograms:
         self.c[0] = 1.0
         E, b = system.balance_matrix(balance)
         self.stats: dict = {}      # counts of the last exit_t (see _active_set)
+        self.warm: dict | None = None   # the first exit's solved directions (_active_set)
         self.range_scale = max(1.0, float(np.abs(b).max()), float(np.abs(system.balance_offset(balance)).max()))
 
     # ----- range condition ----------------------------------------------------------------
@@ -170,81 +175,104 @@ class SpatialPrograms:
         """:func:`solve_programs` in the cone of the rows."""
         return solve_programs(c, G, h, self.rows.cones)
 
-    def _active_set(self, c, G, h, D) -> tuple[np.ndarray, np.ndarray]:
+    def _active_set(self, c, G, h, D, unit) -> tuple[np.ndarray, np.ndarray]:
         """(x (N, n), solved (N,)) of the N programs min c^T x s.t. G x + s = h_k, s in K
-        (second-order cones only) for directions D (N, 6).
+        (second-order cones only) for directions D (N, 6); ``unit`` (N,): the factor of each
+        program's scaling (h_k = Pd D_k unit_k / |D_k|), by which the programs are
+        homogeneous (x of the program of a unit direction is x_k / unit_k).
 
-        One direction in SEED_STRIDE (the seeds) is solved by the interior point. Then up
-        to PATTERN_ROUNDS rounds: every direction not yet solved takes, among the solved
-        ones whose cone states (:func:`cone_states`) it has not tried yet, the nearest
-        (largest cosine of the directions), and its states and primal-dual solution as
-        pattern and start; :func:`pattern_newton` runs batched per distinct pattern (a
-        sort by pattern, one batch each) and the result is kept where :func:`certify`
-        holds (about MAX_SOURCES solved directions are searched per round). What is left
-        goes to the interior point. ``self.stats``: n, seeds, certified (by Newton),
-        ipm_rest (the interior point after the rounds), patterns (distinct cone-state
-        patterns among the certified)."""
+        Sources are solved directions with their cone states (:func:`cone_states`) and
+        primal-dual solutions: those of this program's earlier calls (``self.warm``, at most
+        WARM_MAX, the most recent; the volume's nested levels and the section's refinements
+        are such calls) and this call's. Seeds: one direction in SEED_STRIDE among those
+        with no earlier source within SEED_DEG degrees (all of them on a first call), solved
+        by :func:`solve_programs`. Then up to PATTERN_ROUNDS rounds: every direction not yet
+        solved takes the nearest source (a k-d tree, chord length; in later rounds, the
+        nearest of each pattern it has not tried yet), whose states are its pattern and whose
+        solution, scaled by unit_k, its start; :func:`pattern_newton` runs batched per
+        distinct pattern and the result counts where :func:`certify` holds. What is left
+        goes to :func:`solve_programs`. ``self.stats``: n, seeds, certified (by Newton),
+        ipm_rest (solved directly after the rounds), patterns (distinct cone-state patterns
+        among the certified), warm (earlier sources available)."""
         n = h.shape[0]
         cones = self.rows.cones
+        nq = len(cones.q)
         x = np.zeros((n, G.shape[1]))
         z = np.zeros_like(h)
         ok = np.zeros(n, bool)
-        code = np.full(n, -1)
-        weights = 3 ** np.arange(len(cones.q))
-        seeds = np.arange(0, n, SEED_STRIDE)
-        x[seeds], z[seeds], ok[seeds] = self._ipm(c, G, h[seeds])
-        states = np.zeros((n, len(cones.q)), int)
-        states[seeds] = cone_states(h[seeds] - x[seeds] @ G.T, z[seeds], cones)
-        code[seeds] = states[seeds] @ weights
+        states = np.zeros((n, nq), int)
+        weights = 3 ** np.arange(nq)
         Dn = D / np.linalg.norm(D, axis=1, keepdims=True)
-        tried = np.full((n, PATTERN_ROUNDS), -2)
+        warm = self.warm
+        if warm is None:
+            seeds = np.arange(0, n, SEED_STRIDE)
+        else:
+            dist, _ = cKDTree(warm["D"]).query(Dn, k=1)
+            seeds = np.flatnonzero(dist > 2.0 * np.sin(np.radians(SEED_DEG) / 2.0))[::SEED_STRIDE]
+        if seeds.size:
+            x[seeds], z[seeds], ok[seeds] = self._ipm(c, G, h[seeds])
+            states[seeds] = cone_states(h[seeds] - x[seeds] @ G.T, z[seeds], cones)
+        tried = np.full((n, PATTERN_ROUNDS), -1)
         cert = 0
         for rnd in range(PATTERN_ROUNDS):
             todo = np.setdiff1d(np.flatnonzero(~ok), seeds)
-            src = np.flatnonzero(ok)
-            src = src[::max(1, src.size // MAX_SOURCES)]
-            if not todo.size or not src.size:
+            mine = np.flatnonzero(ok)
+            if not todo.size or not (mine.size or warm is not None):
                 break
-            # per pattern of the solved: its nearest solved direction and the cosine
-            # (the solved sorted by pattern: each pattern's columns of one product are a slice)
-            src = src[np.argsort(code[src], kind="stable")]
-            pats, first = np.unique(code[src], return_index=True)
-            ends = np.append(first[1:], src.size)
-            best = np.full((todo.size, pats.size), -np.inf)
-            near = np.zeros((todo.size, pats.size), int)
-            for k in range(0, todo.size, BLOCK):
-                cos = Dn[todo[k:k + BLOCK]] @ Dn[src].T
-                for i, (a, b) in enumerate(zip(first, ends)):
-                    j = np.argmax(cos[:, a:b], axis=1)
-                    best[k:k + BLOCK, i] = np.take_along_axis(cos[:, a:b], j[:, None], axis=1)[:, 0]
-                    near[k:k + BLOCK, i] = src[a + j]
-            best[(pats[None, :, None] == tried[todo][:, None, :rnd]).any(axis=2)] = -np.inf
-            pick = np.argmax(best, axis=1)
-            nb = near[np.arange(todo.size), pick]
-            fresh = np.isfinite(best[np.arange(todo.size), pick])
-            todo, nb = todo[fresh], nb[fresh]
-            if not todo.size:
-                break
-            rc = code[nb]
-            tried[todo, rnd] = rc
-            order = np.argsort(rc, kind="stable")
-            for grp in np.split(order, np.flatnonzero(np.diff(rc[order])) + 1):
-                check_deadline()
-                idx, src_g = todo[grp], nb[grp]
-                st = tuple(int(v) for v in states[src_g[0]])
-                xr, zr = pattern_newton(c, G, h[idx], x[src_g], z[src_g], cones, st)
-                done = certify(c, G, h[idx], xr, zr, cones) & (xr[:, 0] >= 1e-2)
-                good = idx[done]
-                x[good], z[good], ok[good] = xr[done], zr[done], True
-                states[good], code[good] = st, code[src_g[0]]
-                cert += good.size
+            # the source pool: earlier calls' and this call's solved directions
+            pD, pX, pZ, pS = self._pool(warm, Dn[mine], x[mine] / unit[mine, None], z[mine],
+                                        states[mine])
+            pcode = pS @ weights
+            if rnd == 0:                       # the nearest source
+                _, nb = cKDTree(pD).query(Dn[todo], k=1)
+            else:                              # the nearest of each pattern not yet tried
+                srt = np.argsort(pcode, kind="stable")   # each pattern's sources: a slice
+                pats, first = np.unique(pcode[srt], return_index=True)
+                ends = np.append(first[1:], srt.size)
+                best = np.full((todo.size, pats.size), -np.inf)
+                near = np.zeros((todo.size, pats.size), int)
+                for k in range(0, todo.size, BLOCK):
+                    cos = Dn[todo[k:k + BLOCK]] @ pD[srt].T
+                    for i, (a, b) in enumerate(zip(first, ends)):
+                        j = np.argmax(cos[:, a:b], axis=1)
+                        best[k:k + BLOCK, i] = np.take_along_axis(cos[:, a:b], j[:, None], axis=1)[:, 0]
+                        near[k:k + BLOCK, i] = srt[a + j]
+                best[(pats[None, :, None] == tried[todo][:, None, :rnd]).any(axis=2)] = -np.inf
+                pick = np.argmax(best, axis=1)
+                fresh = np.isfinite(best[np.arange(todo.size), pick])
+                todo, nb = todo[fresh], near[np.arange(todo.size), pick][fresh]
+                if not todo.size:
+                    break
+            tried[todo, rnd] = pcode[nb]
+            check_deadline()
+            st = pS[nb]
+            xr, zr = pattern_newton(c, G, h[todo], pX[nb] * unit[todo, None], pZ[nb], cones, st)
+            done = certify(c, G, h[todo], xr, zr, cones) & (xr[:, 0] >= 1e-2)
+            good = todo[done]
+            x[good], z[good], ok[good] = xr[done], zr[done], True
+            states[good] = st[done]
+            cert += good.size
         todo = np.setdiff1d(np.flatnonzero(~ok), seeds)
         if todo.size:
-            x[todo], _, ok[todo] = self._ipm(c, G, h[todo])
-        solved = np.setdiff1d(np.flatnonzero(ok), seeds)
+            x[todo], z[todo], ok[todo] = self._ipm(c, G, h[todo])
+            states[todo] = cone_states(h[todo] - x[todo] @ G.T, z[todo], cones)
+        solved = np.setdiff1d(np.flatnonzero(ok), np.concatenate([seeds, todo]))
         self.stats = dict(n=n, seeds=int(seeds.size), certified=cert, ipm_rest=int(todo.size),
-                          patterns=int(np.unique(code[solved[code[solved] >= 0]]).size))
+                          patterns=int(np.unique(states[solved] @ weights).size),
+                          warm=0 if warm is None else int(len(warm["D"])))
+        keep = np.flatnonzero(ok)
+        pD, pX, pZ, pS = self._pool(warm, Dn[keep], x[keep] / unit[keep, None], z[keep],
+                                    states[keep])
+        self.warm = dict(D=pD[-WARM_MAX:], x=pX[-WARM_MAX:], z=pZ[-WARM_MAX:], states=pS[-WARM_MAX:])
         return x, ok
+
+    @staticmethod
+    def _pool(warm, D, x, z, states):
+        """The sources: ``warm``'s arrays followed by these (D, x per unit, z, states)."""
+        if warm is None:
+            return D, x, z, states
+        return (np.vstack([warm["D"], D]), np.vstack([warm["x"], x]), np.vstack([warm["z"], z]),
+                np.vstack([warm["states"], states]))
 
     def exit_t(self, D: np.ndarray, *, fast: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """(t* (N,), x* (N, 1 + ny)) of the homogenised first-exit program for directions
@@ -264,8 +292,10 @@ class SpatialPrograms:
         est = np.linalg.norm(Dk @ self.rows.Pd[~self.rows.force_rows].T, axis=1)
         scale = 1.0 / np.where(est > 0, est, 1.0)
         hk = (Dk * scale[:, None]) @ self.rows.Pd.T
-        if fast and not self.rows.cones.l and Dk.shape[0] >= 2 * SEED_STRIDE:
-            xk, okk = self._active_set(self.c, self.exit_G, hk, Dk)
+        if fast and not self.rows.cones.l and (Dk.shape[0] >= 2 * SEED_STRIDE
+                                               or self.warm is not None):
+            xk, okk = self._active_set(self.c, self.exit_G, hk, Dk,
+                                       scale * np.linalg.norm(Dk, axis=1))
         else:
             xk, _, okk = self._ipm(self.c, self.exit_G, hk)
             self.stats = dict(n=Dk.shape[0], seeds=0, certified=0, ipm_rest=Dk.shape[0],
@@ -508,9 +538,10 @@ INTERIOR, BOUNDARY, APEX = 0, 1, 2
 SEED_STRIDE, NEWTON_STEPS, CERT_TOL, STATE_RATIO = 16, 6, 1e-9, 1e-5
 #: Newton stops early once every residual is below this (the programs are scaled to t* ~ 1)
 NEWTON_ATOL = 1e-14
-#: patterns tried per direction (the nearest solved direction of each not yet tried), and
-#: the solved directions searched for it per round (every k-th of them beyond this many)
-PATTERN_ROUNDS, MAX_SOURCES = 3, 1000
+#: patterns tried per direction (the nearest source, then the nearest of each pattern not
+#: yet tried); sources kept from earlier calls; a direction with an earlier source within
+#: SEED_DEG degrees is no seed candidate
+PATTERN_ROUNDS, WARM_MAX, SEED_DEG = 3, 20000, 6.0
 
 
 def cone_states(s: np.ndarray, z: np.ndarray, cones: conic.Cones) -> np.ndarray:
@@ -523,69 +554,91 @@ def cone_states(s: np.ndarray, z: np.ndarray, cones: conic.Cones) -> np.ndarray:
 
 
 def pattern_newton(c: np.ndarray, G: np.ndarray, h: np.ndarray, x: np.ndarray,
-                   z: np.ndarray, cones: conic.Cones, states: tuple[int, ...], *,
+                   z: np.ndarray, cones: conic.Cones, states: np.ndarray, *,
                    steps: int = NEWTON_STEPS) -> tuple[np.ndarray, np.ndarray]:
     """Newton's method on the optimality conditions of min c^T x s.t. G x + s = h, s in K
-    (second-order cones only) for one pattern of cone states, batched over N programs.
+    (second-order cones only), each of the N programs with its own pattern of cone states
+    ``states`` (N, len(q)), batched: one batch per distinct set of APEX cones (usually one
+    or two), every pattern of INTERIOR / BOUNDARY cones in it at once.
 
     With s = h - G x, s_j = (s0_j, s1_j) the rows of cone j, G_j = (g0_j; G1_j) its rows of
-    G and u_j = s1_j / ||s1_j||, the unknowns are x (n,), mu_j for each BOUNDARY cone and
-    z_j (q_j,) for each APEX cone, and the equations
+    G and u_j = s1_j / ||s1_j||, the unknowns are x (n,), mu_j for every cone and z_j (q_j,)
+    for each APEX cone, and the equations
 
         c + sum_B mu_j G_j^T (1, -u_j) + sum_A G_j^T z_j = 0     (stationarity),
-        s0_j - ||s1_j|| = 0  (j in B),      s_j = 0  (j in A),
+        s0_j - ||s1_j|| = 0  (j in B),   mu_j = 0  (j not in B),   s_j = 0  (j in A),
 
-    whose Jacobian is [[H, V, GA^T], [-V^T, 0, 0], [-GA, 0, 0]] with
-    H = sum_B mu_j G1_j^T (I - u_j u_j^T) G1_j / ||s1_j|| and V the columns G_j^T (1, -u_j).
-    x (N, n) and z (N, d) (the conic dual: mu_j (1, -u_j) on B, z_j on A, 0 on interior
-    cones) are the start; each step is shortened where it would take a BOUNDARY cone's s0
-    below 0.1 of its value (a step through the apex, where u_j flips, diverges); returns
-    the final (x, z) after ``steps`` steps (fewer once every
-    residual is below NEWTON_ATOL). Rows whose system is singular or not
-    finite come back with nan."""
+    whose Jacobian is [[H, V, GA^T], [-V^T, D, 0], [-GA, 0, 0]] with
+    H = sum_B mu_j G1_j^T (I - u_j u_j^T) G1_j / ||s1_j||, V the columns G_j^T (1, -u_j) of
+    the BOUNDARY cones (0 for the others) and D = diag(j not in B). x (N, n) and z (N, d)
+    (the conic dual: mu_j (1, -u_j) on B, z_j on A, 0 on interior cones) are the start;
+    each step is shortened where it would take a BOUNDARY cone's s0 below 0.1 of its value
+    (a step through the apex, where u_j flips, diverges); returns the final (x, z) after
+    ``steps`` steps (fewer once every residual is below NEWTON_ATOL). Rows whose system is
+    singular or not finite come back with nan."""
+    states = np.asarray(states)
+    if states.ndim == 1:
+        states = np.broadcast_to(states, (x.shape[0], states.size))
+    xo, zo = np.full_like(x, np.nan), np.zeros_like(z)
+    apex = states == APEX
+    sig = apex @ (1 << np.arange(apex.shape[1]))
+    for a in np.unique(sig):
+        rows = np.flatnonzero(sig == a)
+        xo[rows], zo[rows] = _masked_newton(c, G, h[rows], x[rows], z[rows], cones,
+                                            states[rows] == BOUNDARY, apex[rows[0]], steps)
+    return xo, zo
+
+
+def _masked_newton(c, G, h, x, z, cones, bmask, amask, steps):
+    """:func:`pattern_newton` for programs with the same APEX cones ``amask`` (len(q),) and
+    BOUNDARY cones ``bmask`` (N, len(q)) of their own."""
     n_prog, n = x.shape
+    nq = len(cones.q)
     heads = cones.heads()
-    B = [j for j, st in enumerate(states) if st == BOUNDARY]
-    A = [j for j, st in enumerate(states) if st == APEX]
     sl = [slice(int(h0), int(h0) + q) for h0, q in zip(heads, cones.q)]
-    k = n + len(B) + sum(cones.q[j] for j in A)
-    w = np.hstack([x] + [z[:, sl[j].start, None] for j in B] + [z[:, sl[j]] for j in A])
-    GG = [G[sl[j]][1:].T @ G[sl[j]][1:] for j in B]
+    A = [j for j in range(nq) if amask[j]]
+    rows_A = np.concatenate([np.arange(sl[j].start, sl[j].stop) for j in A]) if A else np.zeros(0, int)
+    GA = G[rows_A]
+    k = n + nq + rows_A.size
+    bf = bmask.astype(float)
+    w = np.hstack([x, z[:, heads] * bf, z[:, rows_A]])
+    GG = [G[s][1:].T @ G[s][1:] for s in sl]
+    Jc = np.zeros((k, k))                                # the constant part
+    Jc[:n, n + nq:] = GA.T
+    Jc[n + nq:, :n] = -GA
     act = np.arange(n_prog)
     for _ in range(steps):
-        wa, ha = w[act], h[act]
+        wa, ha, ba = w[act], h[act], bf[act]
         s = ha - wa[:, :n] @ G.T
         na = act.size
-        J = np.zeros((na, k, k))
+        J = np.broadcast_to(Jc, (na, k, k)).copy()
         res = np.zeros((na, k))
         res[:, :n] = c
-        row = n
-        for b, j in enumerate(B):
-            s1 = s[:, sl[j]][:, 1:]
-            ns = np.sqrt(np.einsum("ij,ij->i", s1, s1))
-            mu = wa[:, n + b]
-            gu = (s1 / ns[:, None]) @ G[sl[j]][1:]      # (N, n) G1^T u
-            v = G[sl[j].start][None, :] - gu             # G_j^T (1, -u)
-            res[:, :n] += mu[:, None] * v
-            J[:, :n, :n] += (mu / ns)[:, None, None] * (GG[b][None] - gu[:, :, None] * gu[:, None, :])
-            J[:, :n, row] = v
-            J[:, row, :n] = -v
-            res[:, row] = s[:, sl[j].start] - ns
-            row += 1
-        for j in A:
-            q = cones.q[j]
-            Gj = G[sl[j]]
-            res[:, :n] += wa[:, row:row + q] @ Gj
-            J[:, :n, row:row + q] = Gj.T[None]
-            J[:, row:row + q, :n] = -Gj[None]
-            res[:, row:row + q] = s[:, sl[j]]
-            row += q
+        mu = wa[:, n:n + nq]
         with np.errstate(all="ignore"):
-            bad = ~np.isfinite(res).all(axis=1) | ~np.isfinite(J).all(axis=(1, 2))
+            for j in range(nq):
+                s1 = s[:, sl[j]][:, 1:]
+                ns = np.sqrt(np.einsum("ij,ij->i", s1, s1))
+                gu = (s1 / ns[:, None]) @ G[sl[j]][1:]       # (N, n) G1^T u
+                gu = np.where((ba[:, j, None] > 0) & np.isfinite(gu), gu, 0.0)
+                v = (G[sl[j].start][None, :] - gu) * ba[:, j, None]
+                mb = mu[:, j] * ba[:, j]
+                res[:, :n] += mb[:, None] * v
+                f = np.where(ba[:, j] > 0, mb / ns, 0.0)
+                J[:, :n, :n] += f[:, None, None] * (GG[j][None] - gu[:, :, None] * gu[:, None, :])
+                J[:, :n, n + j] = v
+                J[:, n + j, :n] = -v
+                J[:, n + j, n + j] = 1.0 - ba[:, j]
+                res[:, n + j] = np.where(ba[:, j] > 0, s[:, sl[j].start] - ns, mu[:, j])
+        if A:
+            res[:, :n] += wa[:, n + nq:] @ GA
+            res[:, n + nq:] = s[:, rows_A]
+        with np.errstate(all="ignore"):
+            bad = ~np.isfinite(res).all(axis=1)     # (a non-finite J gives a non-finite step)
             done = np.abs(res).max(axis=1) <= NEWTON_ATOL
             w[act[bad]] = np.nan
             keep = ~(bad | done)
-            act, wa, J, res = act[keep], wa[keep], J[keep], res[keep]
+            act, wa, J, res, ba = act[keep], wa[keep], J[keep], res[keep], ba[keep]
             if not act.size:
                 break
             try:
@@ -597,33 +650,26 @@ def pattern_newton(c: np.ndarray, G: np.ndarray, h: np.ndarray, x: np.ndarray,
                         dw[i] = np.linalg.solve(J[i], -res[i])
                     except np.linalg.LinAlgError:
                         pass
-        if B:      # keep each boundary cone's s0 positive (a step through the apex diverges)
-            heads_B = [sl[j].start for j in B]
-            s0 = h[act][:, heads_B] - wa[:, :n] @ G[heads_B].T
-            ds0 = -(dw[:, :n] @ G[heads_B].T)
-            with np.errstate(all="ignore"):
-                lim = np.where(ds0 < 0, -0.9 * s0 / ds0, np.inf)
+            # keep each boundary cone's s0 positive (a step through the apex diverges)
+            s0 = h[act][:, heads] - wa[:, :n] @ G[heads].T
+            ds0 = -(dw[:, :n] @ G[heads].T)
+            lim = np.where((ds0 < 0) & (ba > 0), -0.9 * s0 / ds0, np.inf)
             alpha = np.minimum(1.0, lim.min(axis=1))
             dw = dw * np.where(np.isfinite(alpha) & (alpha > 0), alpha, 1.0)[:, None]
         w[act] = wa + dw
     x = w[:, :n]
-    mu = w[:, n:n + len(B)]
-    za, row = [], n + len(B)
-    for j in A:
-        za.append(w[:, row:row + cones.q[j]])
-        row += cones.q[j]
+    mu = w[:, n:n + nq] * bf
     s = h - x @ G.T
     zout = np.zeros_like(h)
-    for b, j in enumerate(B):
-        s1 = s[:, sl[j]][:, 1:]
-        with np.errstate(all="ignore"):
+    with np.errstate(all="ignore"):
+        for j in range(nq):
+            s1 = s[:, sl[j]][:, 1:]
             u = s1 / np.linalg.norm(s1, axis=1)[:, None]
-        zout[:, sl[j].start] = mu[:, b]
-        zout[:, sl[j].start + 1:sl[j].stop] = -mu[:, b, None] * u
-    for a, j in enumerate(A):
-        zout[:, sl[j]] = za[a]
+            zj = np.column_stack([mu[:, j], -mu[:, j, None] * u])
+            zout[:, sl[j]] = np.where(bmask[:, j, None], zj, 0.0)
+    if A:
+        zout[:, rows_A] = w[:, n + nq:]
     return x, zout
-
 
 def certify(c: np.ndarray, G: np.ndarray, h: np.ndarray, x: np.ndarray, z: np.ndarray,
             cones: conic.Cones, *, tol: float = CERT_TOL) -> np.ndarray:
