@@ -123,6 +123,28 @@ def test_small_batches_by_clarabel_equal_the_interior_point():
         conic.solve_conic = real
     assert calls == [200]
 
+@pytest.mark.parametrize("policy", ["optimal_force", "optimal_wrench"])
+def test_later_calls_start_from_earlier_solutions(policy):
+    """The second call of a case's first exit starts from the first call's solutions (no
+    seed where an earlier solved direction is within SEED_DEG) and gives the interior point's
+    radii on a fresh case; the first call's radii are unchanged by the history."""
+    rng = np.random.default_rng(41)
+    spec = ss.random_system(rng, m=3, policy=policy, bias=True, cones=("circular",))
+    case = SpatialCase(spec)
+    D1 = unit(rng, 400)
+    D2 = D1 + 0.01 * rng.normal(size=D1.shape)          # each within ~3 deg of a D1 row
+    r1 = case.radius(D1)
+    r2 = case.radius(D2)
+    stats = dict(case.programs.stats)
+    # seeds only for the rows whose D1 neighbour was not kept (solved otherwise)
+    assert stats["warm"] >= 300 and stats["seeds"] <= len(D1) - stats["warm"], stats
+    assert stats["certified"] > 300, stats
+    fresh = SpatialCase(spec).programs
+    with np.errstate(divide="ignore"):
+        assert_radii(r2, 1.0 / fresh.exit_t(D2, fast=False)[0], rtol=1e-8)
+        assert_radii(r1, 1.0 / fresh.exit_t(D1, fast=False)[0], rtol=1e-8)
+        assert_radii(case.radius(D1), r1, rtol=1e-8)
+
 def test_panda_pair_against_the_reference():
     """Two Pandas on the x axis: force balance anywhere; wrench balance without spin about
     the contact line (alpha_x = 0, and omega x I0 omega = 0 for omega along z)."""
