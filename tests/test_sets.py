@@ -12,6 +12,8 @@ import scipy.spatial
 import systems as S
 
 from pipeline.mechanics.case import Case
+from pipeline.mechanics.selection import quad_coeffs
+from pipeline.mechanics.sets import ellipsoid_volume_by_meridians, sphere_integral
 
 
 def case_I_torque_map(spec, Phi):
@@ -243,3 +245,48 @@ def test_two_robot_l2_per_robot_volume_against_dense_quadrature(policy):
         summary = case.summary()
         assert summary["volume"] == pytest.approx(dense, rel=2e-3)
         assert summary["volume_error"] <= 1e-4 * summary["volume"]
+
+
+def test_meridian_rule_gauss_legendre_segments_against_ellipsoid_closed_form():
+    """ellipsoid_volume_by_meridians with segments marked -2 (not an ellipsoid: integrated by
+    Gauss-Legendre of the given r^3): an ellipsoid u^T Q u <= 1 whose pieces on one side of a
+    plane and inside a cone are declared numeric still has the volume 4 pi / 3 / sqrt(det Q);
+    every segment numeric too; a numeric segment without r^3 is an error."""
+    rng = np.random.default_rng(5)
+    X = rng.normal(size=(3, 3))
+    Q = X @ X.T + 0.5 * np.eye(3)
+    exact = 4 * np.pi / 3 / np.sqrt(np.linalg.det(Q))
+    h = np.array([0.3, -0.2, 1.0])
+    D = np.diag([1.0, 0.5, -0.4])
+    cubed = lambda d: np.einsum("ni,ij,nj->n", d, Q, d) ** -1.5
+    side = lambda d: np.where((d @ h > 0) | (np.einsum("ni,ij,nj->n", d, D, d) < 0), -2, 0)
+    for choose in (side, lambda d: np.full(d.shape[0], -2)):
+        v, err = ellipsoid_volume_by_meridians(choose, quad_coeffs(Q)[None], np.array([0.4, 2.0]),
+                                               planes=h[None], quadrics=D[None], rtol=1e-10,
+                                               cubed_radius=cubed)
+        assert v == pytest.approx(exact, rel=1e-9)
+    with pytest.raises(ValueError):
+        ellipsoid_volume_by_meridians(side, quad_coeffs(Q)[None], np.array([0.4]), planes=h[None],
+                                      quadrics=D[None])
+
+
+def tensor_volume(case, max_points=1_000_000):
+    """The volume by the plain tensor Gauss-Legendre rule of r^3 / 3 on the sphere
+    (sets.sphere_integral; no closed form, no piece choice), the case's breaks."""
+    return sphere_integral(lambda d: case.radius(d) ** 3 / 3.0, case._breaks[1],
+                           planes=case._jump_planes(), quadrics=case._kink_quadrics(), rtol=1e-9,
+                           max_level=8, max_points=max_points)
+
+
+@pytest.mark.parametrize("policy", ["optimal_force", "optimal_wrench", "min_squeeze"])
+def test_two_robot_l2_per_robot_meridian_volume_against_tensor_quadrature(policy):
+    """Two robots under l2_per_robot, volume by the meridian rule (closed form in latitude on
+    the ellipsoidal pieces, Gauss-Legendre on the others, case.py): against the tensor rule of
+    r^3 (tensor_volume) to 5e-5 relative, the tensor rule's own error estimate below 2e-5
+    (both converge in longitude alike; the dense midpoint test above is the coarser check
+    independent of the breaks)."""
+    for spec in (S.case_I_spec(), S.case_III_spec(), S.random_spec(np.random.default_rng(516), m=2)):
+        case = Case(dataclasses.replace(spec, policy=policy, torque_norm="l2_per_robot"))
+        ref, ref_err = tensor_volume(case)
+        assert ref_err <= 2e-5 * ref
+        assert case.volume() == pytest.approx(ref, rel=5e-5), spec.name

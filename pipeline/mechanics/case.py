@@ -331,7 +331,10 @@ class Case:
         return np.column_stack([np.cos(t), np.sin(t), np.zeros_like(t)])
 
     @cached_property
-    def _section(self):
+    def _breaks(self) -> tuple[float, np.ndarray]:
+        """(b0, breaks): the alpha = 0 circle's first region boundary b0 and every angle in
+        [b0, b0 + 2 pi] (both ends included, rad, sorted) where the region, the feasibility or
+        the piece key changes: the section's sub-arcs, and the volume's meridian breaks."""
         fixed = np.deg2rad(region_boundaries_deg(self.system.contacts))
         b0 = fixed[0]
         fixed = np.unique(np.concatenate([fixed, self._feasibility_edges(b0), [b0 + 2 * np.pi]]))
@@ -344,7 +347,11 @@ class Case:
         is_fixed = np.isin(pts[1:-1][change], fixed)
         change = change[~is_fixed]
         switches = locate_switches(keyf, mids[change], mids[change + 1]) if change.size else np.zeros(0)
-        breaks = np.unique(np.concatenate([fixed, switches]))
+        return float(b0), np.unique(np.concatenate([fixed, switches]))
+
+    @cached_property
+    def _section(self):
+        b0, breaks = self._breaks
         lo, hi = breaks[:-1], breaks[1:]
         mid = 0.5 * (lo + hi)
         mid_u = self._planar(mid)
@@ -417,20 +424,45 @@ class Case:
             closed = None if self._linear else self._solver.exact_volume()   # linf: a polytope
             if closed is not None:
                 return closed, 0.0
-            return sphere_integral(lambda d: self.radius(d) ** 3 / 3.0, self._section["breaks"],
+            return sphere_integral(lambda d: self.radius(d) ** 3 / 3.0, self._breaks[1],
                                    rtol=VOLUME_RTOL, max_level=VOLUME_MAX_LEVEL,
                                    max_points=VOLUME_BUDGET)
         if self._linear and self.spec.torque_norm == "l2":
             # piecewise ellipsoidal: closed form in latitude between the switch surfaces
             quad = np.vstack([cs.quad for cs in self._compiled])
             return ellipsoid_volume_by_meridians(
-                self.piece_key, quad, self._section["breaks"], planes=self._jump_planes(),
+                self.piece_key, quad, self._breaks[1], planes=self._jump_planes(),
                 quadrics=self._kink_quadrics(), rtol=VOLUME_RTOL_MERIDIAN)
+        if self._linear and self.spec.torque_norm == "l2_per_robot":
+            # r = 1 / max_i ||W_i u|| of the chosen map: between the per-robot tie cones
+            # (kink quadrics) one robot's ellipsoid, form g m + i of map g, robot i
+            quad_robot = np.concatenate([cs.quad_robot for cs in self._compiled], axis=1)
+            m = quad_robot.shape[0]
+
+            def choose(d: np.ndarray) -> np.ndarray:
+                k = self.piece_key(d)
+                mono = selection.monomials(np.ascontiguousarray(d.T))          # (6, N)
+                forms = np.einsum("ink,kn->ni", quad_robot[:, np.maximum(k, 0)], mono)
+                return np.where(k >= 0, k * m + np.argmax(forms, axis=1), -1)
+
+            return ellipsoid_volume_by_meridians(
+                choose, quad_robot.transpose(1, 0, 2).reshape(-1, 6), self._breaks[1],
+                planes=self._jump_planes(), quadrics=self._kink_quadrics(),
+                rtol=VOLUME_RTOL)
         if not self._linear:
             closed = self._solver.exact_volume()        # e.g. linf: a polytope
             if closed is not None:
                 return closed, 0.0
-        return sphere_integral(lambda d: self.radius(d) ** 3 / 3.0, self._section["breaks"],
+            pieces = self._solver.ellipsoid_pieces()
+            if pieces is not None:
+                # closed form in latitude on the ellipsoidal pieces, Gauss-Legendre elsewhere
+                quad, choice = pieces
+                return ellipsoid_volume_by_meridians(
+                    lambda d: choice(d, self.piece_key(d)), quad, self._breaks[1],
+                    planes=self._jump_planes(), quadrics=self._kink_quadrics(),
+                    rtol=VOLUME_RTOL, cubed_radius=lambda d: self._unit_radius(d) ** 3,
+                    max_points=VOLUME_BUDGET_SLOW)
+        return sphere_integral(lambda d: self.radius(d) ** 3 / 3.0, self._breaks[1],
                                planes=self._jump_planes(), quadrics=self._kink_quadrics(),
                                rtol=VOLUME_RTOL, max_level=VOLUME_MAX_LEVEL,
                                max_points=VOLUME_BUDGET if self._linear else VOLUME_BUDGET_SLOW)

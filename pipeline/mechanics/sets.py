@@ -155,10 +155,19 @@ def _until_converged(values, *, rtol: float) -> tuple[float, float]:
 def ellipsoid_volume_by_meridians(choose: Callable[[np.ndarray], np.ndarray], quad: np.ndarray,
                                   theta_breaks: np.ndarray, *, planes: np.ndarray,
                                   quadrics: np.ndarray, rtol: float = 1e-8,
-                                  max_level: int = 6) -> tuple[float, float]:
+                                  max_level: int = 6,
+                                  cubed_radius: Callable[[np.ndarray], np.ndarray] | None = None,
+                                  max_points: int = 4_000_000) -> tuple[float, float]:
     """Volume 1/3 int r^3 dOmega of a set that is, piece by piece, part of an ellipsoid:
     r(d) = (d^T Q_k d)^(-1/2) with k = choose(d) (-1: r = 0), the choice constant between
     the given meridians, planes and quadric cones.
+
+    Pieces that are not ellipsoidal: where choose gives -2 the segment is integrated by
+    8-point Gauss-Legendre of ``cubed_radius(d)`` = r(d)^3 (d (M, 3) unit) in latitude, on
+    equal panels at most pi / (8 2^level) wide (the tensor rule's latitude panels of
+    :func:`sphere_integral` at that level), so such segments converge with the levels too;
+    a level whose segments of this kind would take more than ``max_points`` evaluations is
+    not computed (the last two computed levels then give value and error).
 
     On a meridian at longitude t, with A = c^T Q_2 c, B = c . Q_12,3, C = Q_33, the latitude
     integral has the closed form
@@ -175,11 +184,34 @@ def ellipsoid_volume_by_meridians(choose: Callable[[np.ndarray], np.ndarray], qu
     ends = np.append(tb[1:], tb[0] + 2 * np.pi)
     planes = np.asarray(planes, float).reshape(-1, 3)
     quadrics = np.asarray(quadrics, float).reshape(-1, 3, 3)
-    return _until_converged(_meridian_levels(choose, quad, tb, ends, planes, quadrics, max_level),
-                            rtol=rtol)
+    return _until_converged(_meridian_levels(choose, quad, tb, ends, planes, quadrics, max_level,
+                                             cubed_radius, max_points), rtol=rtol)
 
 
-def _meridian_levels(choose, quad, tb, ends, planes, quadrics, max_level):
+def _latitude_gl(cubed_radius, t: np.ndarray, lo: np.ndarray, hi: np.ndarray, width: float,
+                 max_points: int | None) -> np.ndarray | None:
+    """int_lo^hi r^3 cos p dp on the meridians at longitudes t (all (S,)): 8-point
+    Gauss-Legendre on equal panels at most ``width`` wide; None if that takes more than
+    ``max_points`` evaluations of r."""
+    n_sub = np.maximum(1, np.ceil((hi - lo) / width)).astype(np.int64)
+    total = int(n_sub.sum())
+    if max_points is not None and 8 * total > max_points:
+        return None
+    seg = np.repeat(np.arange(lo.size), n_sub)
+    j = np.arange(total) - np.repeat(np.cumsum(n_sub) - n_sub, n_sub)
+    h = ((hi - lo) / n_sub)[seg]
+    a = lo[seg] + j * h
+    p = (a + 0.5 * h)[:, None] + 0.5 * h[:, None] * _GL8_X           # (M, 8)
+    cp = np.cos(p)
+    ts = t[seg][:, None]
+    d = np.stack([cp * np.cos(ts), cp * np.sin(ts), np.sin(p)], axis=-1)
+    vals = cubed_radius(d.reshape(-1, 3)).reshape(p.shape)
+    vals = np.where(np.isfinite(vals), vals, 0.0)
+    return np.bincount(seg, weights=0.5 * h * ((vals * cp) @ _GL8_W), minlength=lo.size)
+
+
+def _meridian_levels(choose, quad, tb, ends, planes, quadrics, max_level, cubed_radius=None,
+                     max_points=None):
     """Volume estimates of :func:`ellipsoid_volume_by_meridians`, one per refinement level."""
     for level in range(max_level + 1):
         check_deadline()
@@ -216,6 +248,17 @@ def _meridian_levels(choose, quad, tb, ends, planes, quadrics, max_level):
                 gl = np.sum(h2 * _GL_W * cp * np.maximum(qn, 1e-300) ** -1.5, axis=-1)
                 seg = np.where(flat, gl, seg)
             seg = np.where((k >= 0) & (hi > lo), seg, 0.0)
+        num = (k == -2) & (hi > lo)
+        if num.any():
+            if cubed_radius is None:
+                raise ValueError("choose gave -2 (not an ellipsoid) but no cubed_radius")
+            ti, si = np.nonzero(num)
+            part = _latitude_gl(cubed_radius, t[ti],
+                                lo[ti, si], hi[ti, si], np.pi / (8 * 2 ** level),
+                                max_points if level else None)
+            if part is None:
+                return
+            seg[ti, si] = part
         yield float(np.sum(seg, axis=1) @ wt) / 3.0
 
 

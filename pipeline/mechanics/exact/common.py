@@ -163,6 +163,13 @@ class ExactSolver:
         integrates r^3 / 3 over the sphere)."""
         return None
 
+    def ellipsoid_pieces(self):
+        """(quad (K, 6), choice(U, piece) -> index (N,)) where the solver knows pieces on
+        which r is part of an ellipsoid u^T Q_k u = 1 (quad: sets.ellipsoid_volume_by_meridians'
+        coefficients; index k, -1 where r = 0, -2 elsewhere), for the volume; None by
+        default."""
+        return None
+
     def kink_planes(self) -> np.ndarray:
         """Planes through the origin (rows (k, 3)) across which r kinks, where the solver
         knows them in closed form (quadrature breaks); none by default."""

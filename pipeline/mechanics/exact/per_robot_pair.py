@@ -169,11 +169,12 @@ class PerRobotSolver(ExactSolver):
     KINK_SAMPLE = 4000
 
     @cached_property
-    def _linear_pieces(self) -> list[np.ndarray]:
+    def _linear_pieces(self) -> dict[int, np.ndarray]:
         """The candidates whose lam is linear in u, lam = L u (L (p, 3)), that are the
-        optimum at some of KINK_SAMPLE directions: one robot alone tight on the plane
-        (-H_i^-1 Bm_i u, key i) or on edge k's line (l0 + s_i v, key 3 + 3 k + i), a vertex
-        of the admissible polygon (p = 2); the lam axis' minimisers and ends (p = 1)."""
+        optimum at some of KINK_SAMPLE directions, by piece key: one robot alone tight on
+        the plane (-H_i^-1 Bm_i u, key i) or on edge k's line (l0 + s_i v, key 3 + 3 k + i),
+        a vertex of the admissible polygon (p = 2); the lam axis' minimisers and ends
+        (p = 1)."""
         maps = {}
         for i, (h, b) in enumerate(zip(self.H, self.Bm)):
             if np.linalg.eigvalsh(h)[0] > 1e-12 * max(1.0, np.trace(h)):
@@ -193,7 +194,38 @@ class PerRobotSolver(ExactSolver):
                     if abs(np.linalg.det(Ck)) > 1e-12 * max(1.0, np.abs(Ck).max()) ** 2:
                         maps[3 + 3 * r + j * r + k] = -np.linalg.solve(Ck, self.KF0[[j, k]])
         seen = set(np.unique(self(spatial(self.KINK_SAMPLE), details=False).piece).tolist())
-        return [L for key, L in maps.items() if key in seen]
+        return {key: L for key, L in maps.items() if key in seen}
+
+    def ellipsoid_pieces(self):
+        """The pieces on which r is part of an ellipsoid, for the volume
+        (sets.ellipsoid_volume_by_meridians): on a piece of :meth:`_linear_pieces`, lam = L u,
+        and between the kink cones (:meth:`kink_quadrics`) one robot i is the larger, so
+        r(u) = (u^T W_i^T W_i u)^(-1/2) with W_i = A_i + G_i L. Returns (quad (2 K, 6):
+        rows 2 j + i the forms of piece j's robot i; choice(U (N, 3), piece (N,)) -> index
+        (N,): 2 j + i on piece j with robot i the larger at U, -1 where r = 0 (piece -1),
+        -2 on every other piece (both robots tight: lam not linear in u; or a linear
+        piece the sample did not see, whose kinks are no breaks)). The pieces' boundaries
+        are on the breaks Case gives the quadrature (feasibility facets, kink_planes,
+        kink_quadrics), so the choice is constant between them."""
+        keys = np.array(sorted(self._linear_pieces), dtype=np.int64)
+        quad = []
+        for key in keys:
+            L = self._linear_pieces[int(key)]
+            quad += [quad_coeffs(w.T @ w) for w in (a + g @ L for a, g in zip(self.A, self.G))]
+        quad = np.array(quad).reshape(-1, 6)
+
+        def choice(U: np.ndarray, piece: np.ndarray) -> np.ndarray:
+            if not keys.size:
+                return np.where(piece >= 0, -2, -1)
+            pos = np.minimum(np.searchsorted(keys, piece), keys.size - 1)
+            known = keys[pos] == piece
+            mono = monomials(np.ascontiguousarray(U.T))             # (6, N)
+            q1 = np.einsum("nk,kn->n", quad[2 * pos], mono)
+            q2 = np.einsum("nk,kn->n", quad[2 * pos + 1], mono)
+            k = 2 * pos + (q2 > q1)
+            return np.where(piece < 0, -1, np.where(known, k, -2))
+
+        return quad, choice
 
     def kink_quadrics(self) -> np.ndarray:
         """Where a candidate with lam = L u (:meth:`_linear_pieces`) switches its larger
@@ -201,7 +233,7 @@ class PerRobotSolver(ExactSolver):
         W_2^T W_2) u = 0 (k, 3, 3). (The kinks of the candidates with both robots tight
         are not quadrics: the quadrature refines across them.)"""
         out = []
-        for L in self._linear_pieces:
+        for L in self._linear_pieces.values():
             W = [a + g @ L for a, g in zip(self.A, self.G)]
             out.append(W[0].T @ W[0] - W[1].T @ W[1])
         return np.array(out).reshape(-1, 3, 3)
@@ -209,7 +241,7 @@ class PerRobotSolver(ExactSolver):
     def kink_planes(self) -> np.ndarray:
         """Where a candidate with lam = L u reaches a cone row: C_j L u + (K F0)_j u = 0
         (rows (k, 3)), the ends of its face."""
-        return np.vstack([self.C @ L + self.KF0 for L in self._linear_pieces]
+        return np.vstack([self.C @ L + self.KF0 for L in self._linear_pieces.values()]
                          or [np.zeros((0, 3))])
 
     # ----- candidates ---------------------------------------------------------------------
