@@ -290,3 +290,42 @@ def test_two_robot_l2_per_robot_meridian_volume_against_tensor_quadrature(policy
         ref, ref_err = tensor_volume(case)
         assert ref_err <= 2e-5 * ref
         assert case.volume() == pytest.approx(ref, rel=5e-5), spec.name
+
+
+@pytest.mark.parametrize("v", [3, 5, 9])
+def test_meridian_rule_polyhedral_pieces_against_qhull(v):
+    """ellipsoid_volume_by_meridians with polyhedral pieces (lin: r = 1 / max |lin . d|, the
+    max's kinks no breaks, sets._envelope_integral) on the polytope {u : |L u|_inf <= 1} of
+    random L (v, 3) against its volume by qhull (halfspace intersection); as two
+    pieces, either side of a random plane, whose rows are the same in another order."""
+    rng = np.random.default_rng(40 + v)
+    L = rng.normal(size=(v, 3))
+    hs = np.vstack([np.hstack([L, -np.ones((len(L), 1))]), np.hstack([-L, -np.ones((len(L), 1))])])
+    ref = scipy.spatial.ConvexHull(scipy.spatial.HalfspaceIntersection(hs, np.zeros(3)).intersections).volume
+    h = rng.normal(size=3)
+    # two "maps" with the same rows on either side of the plane h . u = 0
+    choose = lambda d: (d @ h > 0).astype(np.int64)
+    vol, err = ellipsoid_volume_by_meridians(choose, None, np.array([0.1, 3.0]), planes=h[None],
+                                             quadrics=np.zeros((0, 3, 3)), rtol=1e-11,
+                                             lin=np.stack([L, L[::-1]]))
+    assert vol == pytest.approx(ref, rel=1e-6)         # longitude quadrature across vertices
+
+
+@pytest.mark.parametrize("policy", ["class_C", "min_squeeze"])
+def test_linf_linear_map_volume_against_tensor_and_dense_quadrature(policy):
+    """Linear-map policies under linf (volume: the meridian rule with the max of |lin . u|
+    walked in closed form): against the tensor rule of r^3 (tensor_volume, 4 M points) to its
+    own error estimate (or 1e-5) and the dense midpoint rule to 2e-3, two robots and
+    (min_squeeze) three."""
+    D, w = midpoint_sphere(1000, 500)
+    specs = [S.random_spec(np.random.default_rng(61), m=2, policy=policy, torque_norm="linf")]
+    if policy == "min_squeeze":
+        specs.append(dataclasses.replace(S.three_arm_spec(), torque_norm="linf"))
+    for spec in specs:
+        case = Case(spec)
+        vol = case.volume()
+        ref, ref_err = tensor_volume(case, max_points=4_000_000)
+        assert ref_err <= 1e-3 * ref            # the kinks are no breaks of the tensor rule
+        assert abs(vol - ref) <= max(ref_err, 1e-5 * ref)
+        assert case.summary()["volume_error"] <= 1e-4 * vol
+        assert vol == pytest.approx(float(np.sum(case.radius(D) ** 3 * w) / 3.0), rel=2e-3)

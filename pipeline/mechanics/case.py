@@ -433,6 +433,13 @@ class Case:
             return ellipsoid_volume_by_meridians(
                 self.piece_key, quad, self._breaks[1], planes=self._jump_planes(),
                 quadrics=self._kink_quadrics(), rtol=VOLUME_RTOL_MERIDIAN)
+        if self._linear and self.spec.torque_norm == "linf":
+            # r = 1 / max_v |lin_v . u| of the chosen map: a polytope's piece, the max walked
+            # in closed form along each meridian (its kinks are no breaks)
+            lin = np.concatenate([cs.lin for cs in self._compiled], axis=0)
+            return ellipsoid_volume_by_meridians(
+                self.piece_key, None, self._breaks[1], planes=self._jump_planes(kinks=False),
+                quadrics=np.zeros((0, 3, 3)), rtol=VOLUME_RTOL, lin=lin)
         if self._linear and self.spec.torque_norm == "l2_per_robot":
             # r = 1 / max_i ||W_i u|| of the chosen map: between the per-robot tie cones
             # (kink quadrics) one robot's ellipsoid, form g m + i of map g, robot i
@@ -491,10 +498,11 @@ class Case:
                 forms += [a - b for k, a in enumerate(tot) for b in tot[k + 1:]]
         return np.array(forms).reshape(-1, 3, 3)
 
-    def _jump_planes(self) -> np.ndarray:
+    def _jump_planes(self, *, kinks: bool = True) -> np.ndarray:
         """Planes through the origin across which r may jump (or kink): admissibility rows
         of the linear maps and squeeze ties (linear-map policies), feasibility facets (exact
-        solvers). Rows (P, 3), deduplicated up to sign and scale."""
+        solvers); with ``kinks`` the kink planes too while they are few. Rows (P, 3),
+        deduplicated up to sign and scale."""
         if self._linear:
             rows = []
             for cs in self._compiled:
@@ -517,7 +525,7 @@ class Case:
         h = self._normalise_planes(h)
         kink = self._normalise_planes(kink)
         # every plane adds a latitude panel on every meridian: kinks only while they are few
-        return np.vstack([h, kink]) if len(kink) <= MAX_KINK_PLANES else h
+        return np.vstack([h, kink]) if kinks and len(kink) <= MAX_KINK_PLANES else h
 
     @staticmethod
     def _normalise_planes(h: np.ndarray) -> np.ndarray:

@@ -157,10 +157,15 @@ def ellipsoid_volume_by_meridians(choose: Callable[[np.ndarray], np.ndarray], qu
                                   quadrics: np.ndarray, rtol: float = 1e-8,
                                   max_level: int = 6,
                                   cubed_radius: Callable[[np.ndarray], np.ndarray] | None = None,
-                                  max_points: int = 4_000_000) -> tuple[float, float]:
+                                  max_points: int = 4_000_000,
+                                  lin: np.ndarray | None = None) -> tuple[float, float]:
     """Volume 1/3 int r^3 dOmega of a set that is, piece by piece, part of an ellipsoid:
     r(d) = (d^T Q_k d)^(-1/2) with k = choose(d) (-1: r = 0), the choice constant between
     the given meridians, planes and quadric cones.
+
+    Polyhedral pieces instead (``lin`` (K, V, 3) given, ``quad`` None): r(d) = 1 / max_v
+    |lin[k, v] . d|, the piece of a polytope; the kinks of the max need not be breaks, the
+    latitude integral follows the max line by line in closed form (:func:`_envelope_integral`).
 
     Pieces that are not ellipsoidal: where choose gives -2 the segment is integrated by
     8-point Gauss-Legendre of ``cubed_radius(d)`` = r(d)^3 (d (M, 3) unit) in latitude, on
@@ -185,7 +190,47 @@ def ellipsoid_volume_by_meridians(choose: Callable[[np.ndarray], np.ndarray], qu
     planes = np.asarray(planes, float).reshape(-1, 3)
     quadrics = np.asarray(quadrics, float).reshape(-1, 3, 3)
     return _until_converged(_meridian_levels(choose, quad, tb, ends, planes, quadrics, max_level,
-                                             cubed_radius, max_points), rtol=rtol)
+                                             cubed_radius, max_points, lin), rtol=rtol)
+
+
+def _envelope_integral(A: np.ndarray, B: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """int_lo^hi cos p / g(p)^3 dp with g(p) = max_v |A_v cos p + B_v sin p| > 0, for N
+    latitude intervals in [-pi/2, pi/2] at once: A, B (N, V), lo, hi (N,) (rad).
+
+    With x = tan p, g = cos p max_v |A_v + B_v x|, the upper envelope of the 2V lines
+    +-(A_v + B_v x): convex and piecewise linear in x, and cos p dp / g^3 = dx / (a + b x)^3
+    on each of its pieces. So the integral is walked from lo: the active line (a, b) is the
+    largest at p (ties: the larger slope b), it stays the largest until the first crossing
+    x = (a - A_w) / (B_w - b) of a line of larger slope B_w > b, and on [p_a, p_b] of one line
+        int cos p / (a cos p + b sin p)^3 dp = sin(p_b - p_a) (g_a cos p_b + g_b cos p_a)
+                                               / (2 g_a^2 g_b^2),   g = a cos p + b sin p,
+    (exact, also at the poles). At most 2V steps, each vectorised over the intervals."""
+    A2, B2 = np.concatenate([A, -A], axis=1), np.concatenate([B, -B], axis=1)
+    out = np.zeros(lo.size)
+    p0 = lo.astype(float).copy()
+    rows = np.arange(lo.size)
+    scale = np.abs(A2).max(axis=1) + np.abs(B2).max(axis=1)
+    for _ in range(A2.shape[1] + 1):
+        if not rows.size:
+            break
+        a2, b2, p, end = A2[rows], B2[rows], p0[rows], hi[rows]
+        cp, sp = np.cos(p)[:, None], np.sin(p)[:, None]
+        v = a2 * cp + b2 * sp
+        tie = v >= v.max(axis=1, keepdims=True) - 1e-13 * scale[rows, None]
+        j = np.argmax(np.where(tie, b2, -np.inf), axis=1)
+        a, b = a2[np.arange(rows.size), j], b2[np.arange(rows.size), j]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            pc = np.arctan((a[:, None] - a2) / (b2 - b[:, None]))
+        pc = np.where((b2 > b[:, None]) & (pc > p[:, None]), pc, np.inf)
+        p1 = np.minimum(pc.min(axis=1), end)
+        ga = a * np.cos(p) + b * np.sin(p)
+        gb = a * np.cos(p1) + b * np.sin(p1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            val = np.sin(p1 - p) * (ga * np.cos(p1) + gb * np.cos(p)) / (2 * ga * ga * gb * gb)
+        out[rows] += np.where(p1 > p, val, 0.0)
+        p0[rows] = p1
+        rows = rows[p1 < end]
+    return out
 
 
 def _latitude_gl(cubed_radius, t: np.ndarray, lo: np.ndarray, hi: np.ndarray, width: float,
@@ -211,7 +256,7 @@ def _latitude_gl(cubed_radius, t: np.ndarray, lo: np.ndarray, hi: np.ndarray, wi
 
 
 def _meridian_levels(choose, quad, tb, ends, planes, quadrics, max_level, cubed_radius=None,
-                     max_points=None):
+                     max_points=None, lin=None):
     """Volume estimates of :func:`ellipsoid_volume_by_meridians`, one per refinement level."""
     for level in range(max_level + 1):
         check_deadline()
@@ -224,6 +269,14 @@ def _meridian_levels(choose, quad, tb, ends, planes, quadrics, max_level, cubed_
         ct, st = np.cos(t)[:, None], np.sin(t)[:, None]
         d = np.stack([np.cos(mid) * ct, np.cos(mid) * st, np.sin(mid)], axis=-1)
         k = choose(d.reshape(-1, 3)).reshape(mid.shape)
+        if lin is not None:
+            seg = np.zeros(k.shape)
+            ti, si = np.nonzero((k >= 0) & (hi > lo))
+            rows = lin[k[ti, si]]                                    # (n, V, 3)
+            A = rows[..., 0] * ct[ti] + rows[..., 1] * st[ti]
+            seg[ti, si] = _envelope_integral(A, rows[..., 2], lo[ti, si], hi[ti, si])
+            yield float(np.sum(seg, axis=1) @ wt) / 3.0
+            continue
         q = quad[np.maximum(k, 0)]                                  # (T, S, 6)
         A = q[..., 0] * ct ** 2 + q[..., 1] * st ** 2 + 2 * q[..., 3] * ct * st
         B = q[..., 4] * ct + q[..., 5] * st
