@@ -292,14 +292,18 @@ def test_two_robot_l2_per_robot_meridian_volume_against_tensor_quadrature(policy
         assert case.volume() == pytest.approx(ref, rel=5e-5), spec.name
 
 
-@pytest.mark.parametrize("v", [3, 5, 9])
-def test_meridian_rule_polyhedral_pieces_against_qhull(v):
+@pytest.mark.parametrize(("v", "equal_z"), [(3, False), (5, False), (9, False), (4, True)])
+def test_meridian_rule_polyhedral_pieces_against_qhull(v, equal_z):
     """ellipsoid_volume_by_meridians with polyhedral pieces (lin: r = 1 / max |lin . d|, the
     max's kinks no breaks, sets._envelope_integral) on the polytope {u : |L u|_inf <= 1} of
     random L (v, 3) against its volume by qhull (halfspace intersection); as two
-    pieces, either side of a random plane, whose rows are the same in another order."""
+    pieces, either side of a random plane, whose rows are the same in another order.
+    ``equal_z``: every row with the same alpha component, so all rows tie at the poles
+    (case I's torque maps do)."""
     rng = np.random.default_rng(40 + v)
     L = rng.normal(size=(v, 3))
+    if equal_z:
+        L[:, 2] = L[0, 2]
     hs = np.vstack([np.hstack([L, -np.ones((len(L), 1))]), np.hstack([-L, -np.ones((len(L), 1))])])
     ref = scipy.spatial.ConvexHull(scipy.spatial.HalfspaceIntersection(hs, np.zeros(3)).intersections).volume
     h = rng.normal(size=3)
@@ -311,14 +315,16 @@ def test_meridian_rule_polyhedral_pieces_against_qhull(v):
     assert vol == pytest.approx(ref, rel=1e-6)         # longitude quadrature across vertices
 
 
-@pytest.mark.parametrize("policy", ["class_C", "min_squeeze"])
+@pytest.mark.parametrize("policy", ["class_B", "class_C", "min_squeeze"])
 def test_linf_linear_map_volume_against_tensor_and_dense_quadrature(policy):
     """Linear-map policies under linf (volume: the meridian rule with the max of |lin . u|
-    walked in closed form): against the tensor rule of r^3 (tensor_volume, 4 M points) to its
-    own error estimate (or 1e-5) and the dense midpoint rule to 2e-3, two robots and
-    (min_squeeze) three."""
+    walked in closed form; the paper policies' norm ties between maps are breaks): against the
+    tensor rule of r^3 (tensor_volume, 4 M points) to twice the larger of the two error
+    estimates (each below 1e-4 resp. 1e-3) and the dense midpoint rule to 2e-3, on case I (its
+    torque rows all tie at the poles), a random two-robot system and (min_squeeze) three."""
     D, w = midpoint_sphere(1000, 500)
-    specs = [S.random_spec(np.random.default_rng(61), m=2, policy=policy, torque_norm="linf")]
+    specs = [S.case_I_spec(policy=policy, torque_norm="linf"),
+             S.random_spec(np.random.default_rng(61), m=2, policy=policy, torque_norm="linf")]
     if policy == "min_squeeze":
         specs.append(dataclasses.replace(S.three_arm_spec(), torque_norm="linf"))
     for spec in specs:
@@ -326,6 +332,7 @@ def test_linf_linear_map_volume_against_tensor_and_dense_quadrature(policy):
         vol = case.volume()
         ref, ref_err = tensor_volume(case, max_points=4_000_000)
         assert ref_err <= 1e-3 * ref            # the kinks are no breaks of the tensor rule
-        assert abs(vol - ref) <= max(ref_err, 1e-5 * ref)
-        assert case.summary()["volume_error"] <= 1e-4 * vol
+        err = case.summary()["volume_error"]
+        assert err <= 1e-4 * vol
+        assert abs(vol - ref) <= 2 * max(ref_err, err) + 1e-6 * ref
         assert vol == pytest.approx(float(np.sum(case.radius(D) ** 3 * w) / 3.0), rel=2e-3)

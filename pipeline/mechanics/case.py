@@ -437,8 +437,10 @@ class Case:
             # r = 1 / max_v |lin_v . u| of the chosen map: a polytope's piece, the max walked
             # in closed form along each meridian (its kinks are no breaks)
             lin = np.concatenate([cs.lin for cs in self._compiled], axis=0)
+            planes = np.vstack([self._jump_planes(kinks=False),
+                                self._normalise_planes(self._linf_tie_planes())])
             return ellipsoid_volume_by_meridians(
-                self.piece_key, None, self._breaks[1], planes=self._jump_planes(kinks=False),
+                self.piece_key, None, self._breaks[1], planes=planes,
                 quadrics=np.zeros((0, 3, 3)), rtol=VOLUME_RTOL, lin=lin)
         if self._linear and self.spec.torque_norm == "l2_per_robot":
             # r = 1 / max_i ||W_i u|| of the chosen map: between the per-robot tie cones
@@ -526,6 +528,24 @@ class Case:
         kink = self._normalise_planes(kink)
         # every plane adds a latitude panel on every meridian: kinks only while they are few
         return np.vstack([h, kink]) if kinks and len(kink) <= MAX_KINK_PLANES else h
+
+    def _linf_tie_planes(self) -> np.ndarray:
+        """Linear-map policies under linf: the planes lin_a,v . u = +-lin_b,w . u on which
+        two maps a, b of a stage can tie in norm (max_v |lin_a,v . u| = max_w |lin_b,w . u|),
+        where the norm decides between them: every pair of a "best" stage, the pairs of a
+        least-squeeze stage whose squeeze rows are equal (relative 1e-9). Rows (P, 3)."""
+        out = [np.zeros((0, 3))]
+        for cs in self._compiled:
+            c = len(cs.stage.maps)
+            sq = cs.squeeze
+            for a in range(c):
+                for b in range(a + 1, c):
+                    if cs.stage.rule != "best" and (np.linalg.norm(sq[a] - sq[b])
+                                                    > 1e-9 * (np.linalg.norm(sq[a]) + np.linalg.norm(sq[b]))):
+                        continue
+                    la, lb = cs.lin[a][:, None, :], cs.lin[b][None, :, :]
+                    out += [(la - lb).reshape(-1, 3), (la + lb).reshape(-1, 3)]
+        return np.vstack(out)
 
     @staticmethod
     def _normalise_planes(h: np.ndarray) -> np.ndarray:

@@ -200,7 +200,7 @@ def _envelope_integral(A: np.ndarray, B: np.ndarray, lo: np.ndarray, hi: np.ndar
     With x = tan p, g = cos p max_v |A_v + B_v x|, the upper envelope of the 2V lines
     +-(A_v + B_v x): convex and piecewise linear in x, and cos p dp / g^3 = dx / (a + b x)^3
     on each of its pieces. So the integral is walked from lo: the active line (a, b) is the
-    largest at p (ties: the larger slope b), it stays the largest until the first crossing
+    largest at p (ties: the one growing fastest in p), it stays the largest until the first crossing
     x = (a - A_w) / (B_w - b) of a line of larger slope B_w > b, and on [p_a, p_b] of one line
         int cos p / (a cos p + b sin p)^3 dp = sin(p_b - p_a) (g_a cos p_b + g_b cos p_a)
                                                / (2 g_a^2 g_b^2),   g = a cos p + b sin p,
@@ -217,7 +217,9 @@ def _envelope_integral(A: np.ndarray, B: np.ndarray, lo: np.ndarray, hi: np.ndar
         cp, sp = np.cos(p)[:, None], np.sin(p)[:, None]
         v = a2 * cp + b2 * sp
         tie = v >= v.max(axis=1, keepdims=True) - 1e-13 * scale[rows, None]
-        j = np.argmax(np.where(tie, b2, -np.inf), axis=1)
+        # among the tied, the one growing fastest: dv/dp = -a sin p + b cos p (= the larger
+        # slope b at a finite x; the larger intercept a at the pole p = -pi/2)
+        j = np.argmax(np.where(tie, b2 * cp - a2 * sp, -np.inf), axis=1)
         a, b = a2[np.arange(rows.size), j], b2[np.arange(rows.size), j]
         with np.errstate(divide="ignore", invalid="ignore"):
             pc = np.arctan((a[:, None] - a2) / (b2 - b[:, None]))
