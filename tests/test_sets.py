@@ -336,3 +336,21 @@ def test_linf_linear_map_volume_against_tensor_and_dense_quadrature(policy):
         assert err <= 1e-4 * vol
         assert abs(vol - ref) <= 2 * max(ref_err, err) + 1e-6 * ref
         assert vol == pytest.approx(float(np.sum(case.radius(D) ** 3 * w) / 3.0), rel=2e-3)
+
+
+@pytest.mark.parametrize(("policy", "norm", "m"), [("min_squeeze", "l2_per_robot", 2),
+                                                   ("class_C", "l2_per_robot", 2),
+                                                   ("class_B", "linf", 2),
+                                                   ("min_squeeze", "linf", 3)])
+def test_conditional_breaks_give_the_volume_of_all_breaks(policy, norm, m, monkeypatch):
+    """The meridian rule drops a plane's (cone's) crossing where its condition fails (an
+    admissibility row of a map whose other rows fail there, a tie of maps not both
+    admissible: Case._conditional_planes / _conditional_quadrics): the volume equals the one
+    with every crossing a break (conditions emptied), to rounding."""
+    spec = (S.random_spec(np.random.default_rng(8), m=2, policy=policy, torque_norm=norm) if m == 2
+            else dataclasses.replace(S.three_arm_spec(), policy=policy, torque_norm=norm))
+    vol = Case(spec).volume()
+    for name in ("_conditional_planes", "_conditional_quadrics"):
+        orig = getattr(Case, name)
+        monkeypatch.setattr(Case, name, lambda self, _o=orig, **kw: (lambda h, g: (h, 0 * g))(*_o(self, **kw)))
+    assert Case(spec).volume() == pytest.approx(vol, rel=1e-10)

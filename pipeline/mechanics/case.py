@@ -437,11 +437,11 @@ class Case:
             # r = 1 / max_v |lin_v . u| of the chosen map: a polytope's piece, the max walked
             # in closed form along each meridian (its kinks are no breaks)
             lin = np.concatenate([cs.lin for cs in self._compiled], axis=0)
-            planes = np.vstack([self._jump_planes(kinks=False),
-                                self._normalise_planes(self._linf_tie_planes())])
+            planes, conditions = self._conditional_planes(linf_ties=True)
             return ellipsoid_volume_by_meridians(
                 self.piece_key, None, self._breaks[1], planes=planes,
-                quadrics=np.zeros((0, 3, 3)), rtol=VOLUME_RTOL, lin=lin)
+                quadrics=np.zeros((0, 3, 3)), rtol=VOLUME_RTOL, lin=lin,
+                plane_conditions=conditions)
         if self._linear and self.spec.torque_norm == "l2_per_robot":
             # r = 1 / max_i ||W_i u|| of the chosen map: between the per-robot tie cones
             # (kink quadrics) one robot's ellipsoid, form g m + i of map g, robot i
@@ -454,10 +454,12 @@ class Case:
                 forms = np.einsum("ink,kn->ni", quad_robot[:, np.maximum(k, 0)], mono)
                 return np.where(k >= 0, k * m + np.argmax(forms, axis=1), -1)
 
+            planes, conditions = self._conditional_planes()
+            quadrics, quadric_conditions = self._conditional_quadrics()
             return ellipsoid_volume_by_meridians(
                 choose, quad_robot.transpose(1, 0, 2).reshape(-1, 6), self._breaks[1],
-                planes=self._jump_planes(), quadrics=self._kink_quadrics(),
-                rtol=VOLUME_RTOL)
+                planes=planes, quadrics=quadrics, rtol=VOLUME_RTOL, plane_conditions=conditions,
+                quadric_conditions=quadric_conditions)
         if not self._linear:
             closed = self._solver.exact_volume()        # e.g. linf: a polytope
             if closed is not None:
@@ -483,9 +485,16 @@ class Case:
         (ExactSolver.kink_quadrics). Shape (Q, 3, 3)."""
         if not self._linear:
             return self._solver.kink_quadrics()
+        return self._conditional_quadrics()[0]
+
+    def _conditional_quadrics(self) -> tuple[np.ndarray, np.ndarray]:
+        """Linear-map policies: the kink cones of :meth:`_kink_quadrics` (Q, 3, 3) and, for
+        each, condition rows G (Q, q, 3) as in :meth:`_conditional_planes`: a tie between
+        the robots of map a only matters where a is admissible, a tie between maps a and b
+        (paper policies) where both are."""
+        forms, conds = [], []
         if self.spec.torque_norm == "linf":
-            return np.zeros((0, 3, 3))
-        forms = []
+            return np.zeros((0, 3, 3)), np.zeros((0, 0, 3))
         for cs in self._compiled:
             c = len(cs.stage.maps)
             # the stage's compiled norm^2 forms: per robot (m, c, 6) or stacked (1, c, 6)
@@ -493,12 +502,22 @@ class Case:
             per_map = [[selection.quad_matrix(coef[i, k]) for i in range(coef.shape[0])]
                        for k in range(c)]
             if self.spec.torque_norm == "l2_per_robot":
-                for qs in per_map:
-                    forms += [a - b for k, a in enumerate(qs) for b in qs[k + 1:]]
+                for k, qs in enumerate(per_map):
+                    ties = [a - b for j, a in enumerate(qs) for b in qs[j + 1:]]
+                    forms += ties
+                    conds += [cs.adm[k]] * len(ties)
             if self.spec.policy in PAPER_POLICIES and c > 1:
-                tot = [q for qs in per_map for q in qs]
-                forms += [a - b for k, a in enumerate(tot) for b in tot[k + 1:]]
-        return np.array(forms).reshape(-1, 3, 3)
+                tot = [(k, q) for k, qs in enumerate(per_map) for q in qs]
+                for j, (ka, a) in enumerate(tot):
+                    for kb, b in tot[j + 1:]:
+                        forms.append(a - b)
+                        conds.append(np.concatenate([cs.adm[ka], cs.adm[kb]]) if ka != kb
+                                     else cs.adm[ka])
+        if not forms:
+            return np.zeros((0, 3, 3)), np.zeros((0, 0, 3))
+        q = max(g.shape[0] for g in conds)
+        G = np.array([np.concatenate([g, np.zeros((q - g.shape[0], 3))]) for g in conds])
+        return np.array(forms).reshape(-1, 3, 3), G.reshape(len(forms), q, 3)
 
     def _jump_planes(self, *, kinks: bool = True) -> np.ndarray:
         """Planes through the origin across which r may jump (or kink): admissibility rows
@@ -529,23 +548,58 @@ class Case:
         # every plane adds a latitude panel on every meridian: kinks only while they are few
         return np.vstack([h, kink]) if kinks and len(kink) <= MAX_KINK_PLANES else h
 
-    def _linf_tie_planes(self) -> np.ndarray:
-        """Linear-map policies under linf: the planes lin_a,v . u = +-lin_b,w . u on which
-        two maps a, b of a stage can tie in norm (max_v |lin_a,v . u| = max_w |lin_b,w . u|),
-        where the norm decides between them: every pair of a "best" stage, the pairs of a
-        least-squeeze stage whose squeeze rows are equal (relative 1e-9). Rows (P, 3)."""
-        out = [np.zeros((0, 3))]
+    def _conditional_planes(self, *, linf_ties: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """Linear-map policies: the planes of :meth:`_jump_planes` (without kink planes) with,
+        for each, where it can be a break: plane h_i (P, 3), condition rows G_i (P, q, 3), a
+        crossing d of plane i changes the chosen map only if G_i d >= 0 (zero rows: padding).
+        Admissibility row j of map a: only where a's other rows hold (else a is inadmissible
+        on both sides); the squeeze tie of maps a, b (and, ``linf_ties``, their norm ties,
+        :meth:`_linf_tie_planes`): only where both are admissible (an inadmissible map's
+        order is never asked); a map's switch planes: only where it is admissible. Not
+        deduplicated (a plane with several conditions is several rows)."""
+        hs, gs = [np.zeros((0, 3))], [np.zeros((0, 0, 3))]
+
+        def add(h, g):
+            hs.append(np.asarray(h, float).reshape(-1, 3))
+            gs.append(np.broadcast_to(g, (hs[-1].shape[0],) + g.shape))
+
         for cs in self._compiled:
-            c = len(cs.stage.maps)
-            sq = cs.squeeze
+            adm = cs.adm                                         # (c, r, 3)
+            c, r = adm.shape[:2]
             for a in range(c):
-                for b in range(a + 1, c):
-                    if cs.stage.rule != "best" and (np.linalg.norm(sq[a] - sq[b])
-                                                    > 1e-9 * (np.linalg.norm(sq[a]) + np.linalg.norm(sq[b]))):
-                        continue
-                    la, lb = cs.lin[a][:, None, :], cs.lin[b][None, :, :]
-                    out += [(la - lb).reshape(-1, 3), (la + lb).reshape(-1, 3)]
-        return np.vstack(out)
+                for j in range(r):
+                    add(adm[a, j], np.delete(adm[a], j, axis=0))
+                mp = cs.stage.maps[a]
+                if mp.switch.size:
+                    add(mp.switch, adm[a])
+            pairs = [(a, b) for a in range(c) for b in range(a + 1, c)]
+            for a, b in pairs:
+                both = np.concatenate([adm[a], adm[b]])
+                if cs.stage.rule == "least_squeeze":
+                    add(cs.squeeze[a] - cs.squeeze[b], both)
+            if linf_ties:
+                for a, b in pairs:
+                    ties = self._linf_tie_planes(cs, a, b)
+                    if ties.size:
+                        add(ties, np.concatenate([adm[a], adm[b]]))
+        q = max(g.shape[1] for g in gs)
+        G = np.concatenate([np.concatenate([g, np.zeros((g.shape[0], q - g.shape[1], 3))], axis=1)
+                            for g in gs])
+        return np.vstack(hs), G
+
+    @staticmethod
+    def _linf_tie_planes(cs, a: int, b: int) -> np.ndarray:
+        """Linear-map policies under linf: the planes lin_a,v . u = +-lin_b,w . u on which
+        maps a, b of the compiled stage ``cs`` can tie in norm (max_v |lin_a,v . u| =
+        max_w |lin_b,w . u|), where the norm decides between them: any pair of a "best"
+        stage, a pair of a least-squeeze stage whose squeeze rows are equal (relative 1e-9);
+        no rows for the other pairs. Rows (P, 3)."""
+        sq = cs.squeeze
+        if cs.stage.rule != "best" and (np.linalg.norm(sq[a] - sq[b])
+                                        > 1e-9 * (np.linalg.norm(sq[a]) + np.linalg.norm(sq[b]))):
+            return np.zeros((0, 3))
+        la, lb = cs.lin[a][:, None, :], cs.lin[b][None, :, :]
+        return np.vstack([(la - lb).reshape(-1, 3), (la + lb).reshape(-1, 3)])
 
     @staticmethod
     def _normalise_planes(h: np.ndarray) -> np.ndarray:

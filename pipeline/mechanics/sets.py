@@ -158,7 +158,9 @@ def ellipsoid_volume_by_meridians(choose: Callable[[np.ndarray], np.ndarray], qu
                                   max_level: int = 6,
                                   cubed_radius: Callable[[np.ndarray], np.ndarray] | None = None,
                                   max_points: int = 4_000_000,
-                                  lin: np.ndarray | None = None) -> tuple[float, float]:
+                                  lin: np.ndarray | None = None,
+                                  plane_conditions: np.ndarray | None = None,
+                                  quadric_conditions: np.ndarray | None = None) -> tuple[float, float]:
     """Volume 1/3 int r^3 dOmega of a set that is, piece by piece, part of an ellipsoid:
     r(d) = (d^T Q_k d)^(-1/2) with k = choose(d) (-1: r = 0), the choice constant between
     the given meridians, planes and quadric cones.
@@ -166,6 +168,11 @@ def ellipsoid_volume_by_meridians(choose: Callable[[np.ndarray], np.ndarray], qu
     Polyhedral pieces instead (``lin`` (K, V, 3) given, ``quad`` None): r(d) = 1 / max_v
     |lin[k, v] . d|, the piece of a polytope; the kinks of the max need not be breaks, the
     latitude integral follows the max line by line in closed form (:func:`_envelope_integral`).
+
+    ``plane_conditions`` (P, q, 3): plane i's crossing of a meridian at d is a break only
+    where plane_conditions[i] @ d >= -1e-9 (every row; zero rows pad), elsewhere the caller
+    knows the choice does not change across it; ``quadric_conditions`` (Q, q, 3) the same
+    for the quadric cones' crossings. Segments of zero width are not chosen.
 
     Pieces that are not ellipsoidal: where choose gives -2 the segment is integrated by
     8-point Gauss-Legendre of ``cubed_radius(d)`` = r(d)^3 (d (M, 3) unit) in latitude, on
@@ -189,8 +196,19 @@ def ellipsoid_volume_by_meridians(choose: Callable[[np.ndarray], np.ndarray], qu
     ends = np.append(tb[1:], tb[0] + 2 * np.pi)
     planes = np.asarray(planes, float).reshape(-1, 3)
     quadrics = np.asarray(quadrics, float).reshape(-1, 3, 3)
+    conditions = None
+    if plane_conditions is not None or quadric_conditions is not None:
+        # one condition block per latitude_breaks column: planes, then both roots of each cone
+        P, Q = planes.shape[0], quadrics.shape[0]
+        block = lambda g, n: (np.zeros((n, 0, 3)) if g is None or np.size(g) == 0
+                              else np.asarray(g, float).reshape(n, -1, 3))
+        pc, qc = block(plane_conditions, P), block(quadric_conditions, Q)
+        q = max(pc.shape[1], qc.shape[1])
+        pad = lambda g: np.concatenate([g, np.zeros((g.shape[0], q - g.shape[1], 3))], axis=1)
+        conditions = np.concatenate([pad(pc), pad(qc), pad(qc)])
     return _until_converged(_meridian_levels(choose, quad, tb, ends, planes, quadrics, max_level,
-                                             cubed_radius, max_points, lin), rtol=rtol)
+                                             cubed_radius, max_points, lin, conditions),
+                            rtol=rtol)
 
 
 def _envelope_integral(A: np.ndarray, B: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -258,19 +276,27 @@ def _latitude_gl(cubed_radius, t: np.ndarray, lo: np.ndarray, hi: np.ndarray, wi
 
 
 def _meridian_levels(choose, quad, tb, ends, planes, quadrics, max_level, cubed_radius=None,
-                     max_points=None, lin=None):
+                     max_points=None, lin=None, conditions=None):
     """Volume estimates of :func:`ellipsoid_volume_by_meridians`, one per refinement level."""
     for level in range(max_level + 1):
         check_deadline()
         t, wt = _longitude_nodes(tb, ends, MAX_PANEL * 2.0 / 2 ** level)
         half = np.full((t.size, 1), np.pi / 2)
-        edges = np.sort(np.concatenate([-half, half, latitude_breaks(t, planes, quadrics)], axis=1),
-                        axis=1)
+        ct, st = np.cos(t)[:, None], np.sin(t)[:, None]
+        lat = latitude_breaks(t, planes, quadrics)
+        if conditions is not None and lat.shape[1] and conditions.shape[1]:
+            # a crossing whose condition fails is no break (an unneeded crossing of a cone
+            # is -pi/2 already, and its condition then tests the south pole: harmless)
+            x = np.stack([np.cos(lat) * ct, np.cos(lat) * st, np.sin(lat)], axis=-1)
+            held = np.einsum("pqk,tpk->tpq", conditions, x).min(axis=2) >= -1e-9
+            lat = np.where(held, lat, -np.pi / 2)
+        edges = np.sort(np.concatenate([-half, half, lat], axis=1), axis=1)
         lo, hi = edges[:, :-1], edges[:, 1:]
         mid = 0.5 * (lo + hi)
-        ct, st = np.cos(t)[:, None], np.sin(t)[:, None]
         d = np.stack([np.cos(mid) * ct, np.cos(mid) * st, np.sin(mid)], axis=-1)
-        k = choose(d.reshape(-1, 3)).reshape(mid.shape)
+        k = np.full(mid.shape, -1)
+        wide = hi > lo
+        k[wide] = choose(d[wide])
         if lin is not None:
             seg = np.zeros(k.shape)
             ti, si = np.nonzero((k >= 0) & (hi > lo))
@@ -295,14 +321,15 @@ def _meridian_levels(choose, quad, tb, ends, planes, quadrics, max_level, cubed_
             # a form of rank 1 on this meridian plane (AC = B^2): the closed form degenerates;
             # r = 1 / |linear| is smooth on the segment, so 16-point Gauss-Legendre serves
             flat = det <= 1e-9 * (np.abs(A) + np.abs(B) + np.abs(C)) ** 2
-            if flat.any():
-                h2 = 0.5 * (hi - lo)[..., None]
-                pn = 0.5 * (hi + lo)[..., None] + h2 * _GL_X
+            used = (k >= 0) & (hi > lo)
+            fi = np.nonzero(flat & used)
+            if fi[0].size:
+                h2 = 0.5 * (hi[fi] - lo[fi])[:, None]
+                pn = 0.5 * (hi[fi] + lo[fi])[:, None] + h2 * _GL_X
                 sp, cp = np.sin(pn), np.cos(pn)
-                qn = A[..., None] * cp * cp + 2 * B[..., None] * sp * cp + C[..., None] * sp * sp
-                gl = np.sum(h2 * _GL_W * cp * np.maximum(qn, 1e-300) ** -1.5, axis=-1)
-                seg = np.where(flat, gl, seg)
-            seg = np.where((k >= 0) & (hi > lo), seg, 0.0)
+                qn = A[fi][:, None] * cp * cp + 2 * B[fi][:, None] * sp * cp + C[fi][:, None] * sp * sp
+                seg[fi] = np.sum(h2 * _GL_W * cp * np.maximum(qn, 1e-300) ** -1.5, axis=-1)
+            seg = np.where(used, seg, 0.0)
         num = (k == -2) & (hi > lo)
         if num.any():
             if cubed_radius is None:
