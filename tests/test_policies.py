@@ -310,3 +310,38 @@ def test_linf_radius_is_brute_force_minimax(policy):
             assert np.max(np.abs(bd.torques[k])) == pytest.approx(1.0, rel=1e-9)
             assert bd.radius[k] >= r_l2[k] * (1 - 1e-12)
             assert bd.radius[k] == pytest.approx(S.paper_radius(spec, u), rel=1e-8)
+
+
+@pytest.mark.parametrize("norm", ["l2", "l2_per_robot", "linf"])
+def test_piece_key_without_norms_is_the_selected_map(norm):
+    """Case.piece_key of linear-map policies (selection.select_index: a least-squeeze stage
+    computes norms only where maps tie in squeeze) is the map index of the full selection
+    (select().index), on random directions and on directions exactly on every squeeze-tie
+    plane of min_squeeze (where the norm decides), two and three robots, and class_C."""
+    import dataclasses
+    rng = np.random.default_rng(12)
+    specs = [S.random_spec(rng, m=2, policy="min_squeeze", torque_norm=norm),
+             dataclasses.replace(S.three_arm_spec(), torque_norm=norm),
+             S.random_spec(rng, m=2, policy="class_C", torque_norm=norm)]
+    ties_seen = 0
+    for spec in specs:
+        case = Case(spec)
+        U = [S.unit_dirs(rng, 3000)]
+        for cs in case._compiled:
+            sq = cs.squeeze
+            for a in range(len(sq)):
+                for b in range(a + 1, len(sq)):
+                    h = sq[a] - sq[b]
+                    if np.linalg.norm(h) < 1e-12:
+                        continue
+                    # unit directions on the plane h . u = 0
+                    e1 = np.cross(h, rng.normal(size=3))
+                    e1 /= np.linalg.norm(e1)
+                    e2 = np.cross(h / np.linalg.norm(h), e1)
+                    ang = rng.uniform(0, 2 * np.pi, 8)
+                    U.append(np.outer(np.cos(ang), e1) + np.outer(np.sin(ang), e2))
+        U = np.vstack(U)
+        want = case._select(U, details=False).index
+        np.testing.assert_array_equal(case.piece_key(U), want)
+        ties_seen += len(U) - 3000
+    assert ties_seen > 100

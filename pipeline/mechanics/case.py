@@ -319,6 +319,12 @@ class Case:
         """Integer key of the smooth piece of r at each direction (-1: none): the realised
         force map for linear-map policies, the solver's active-set code for exact sets; a
         pure function of the direction (only equality between keys has a meaning)."""
+        if self._linear and not self._biased:           # the map index, without the norms
+            check_deadline()
+            U = np.atleast_2d(np.asarray(directions, float))
+            if U.ndim != 2 or U.shape[1] != 3:
+                raise ValueError(f"directions must have shape (N, 3), got {U.shape}")
+            return selection.select_index(self.system, self._compiled, U)
         return self._select(directions, details=False).piece
 
     # ----- alpha = 0 section -----------------------------------------------------------

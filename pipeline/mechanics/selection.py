@@ -206,10 +206,34 @@ def _scopes(system: System, ut: np.ndarray, unorm: np.ndarray) -> dict:
     return {"all": None, "zero": zero, "in_cone": ~zero & incone, "outside": ~zero & ~incone}
 
 
+def _least_squeeze_index(cs: CompiledStage, ut: np.ndarray, mono: np.ndarray, tol: np.ndarray,
+                         unorm: np.ndarray, m0: float) -> np.ndarray:
+    """The map (n,) a least-squeeze stage chooses at ut (3, n) (-1: none admissible), as
+    :func:`_select_block` chooses it, but with the norms computed only at the directions
+    where several admissible maps tie in squeeze (the norm decides only there)."""
+    sq = cs.squeeze @ ut                                       # (c, n)
+    if cs.adm_rows is not None:
+        low = _least_row(cs.adm_rows @ ut, sq.shape[0])
+        low += tol
+        sq = np.where(low < 0.0, np.inf, sq)
+    smin = sq.min(axis=0)
+    stol = SQUEEZE_RTOL * (np.abs(np.where(np.isfinite(smin), smin, 0.0)) + m0 * unorm)
+    with np.errstate(invalid="ignore"):
+        tie = sq <= smin + stol
+    idx = np.where(np.isfinite(smin), np.argmax(tie, axis=0), -1)
+    many = np.flatnonzero(np.isfinite(smin) & (np.count_nonzero(tie, axis=0) > 1))
+    if many.size:
+        nm = _stage_norms(cs, np.ascontiguousarray(ut[:, many]), np.ascontiguousarray(mono[:, many]))
+        key = np.where(tie[:, many] & np.isfinite(sq[:, many]), nm, np.inf)
+        idx[many] = _first_min(key, key.min(axis=0))
+    return idx
+
+
 def _select_block(system: System, compiled: list[CompiledStage], ut: np.ndarray, *,
-                  with_index: bool = True):
+                  with_index: bool = True, with_norm: bool = True):
     """(index, norm^2), both (n,), of the policy at the directions ut (3, n); index None
-    unless ``with_index``."""
+    unless ``with_index``; norm^2 None without ``with_norm`` (then least-squeeze stages
+    skip the norms where no tie needs them, :func:`_least_squeeze_index`)."""
     n = ut.shape[1]
     mono = monomials(ut)
     unorm = np.sqrt(mono[0] + mono[1] + mono[2])
@@ -224,6 +248,14 @@ def _select_block(system: System, compiled: list[CompiledStage], ut: np.ndarray,
         if not st.maps or (scope is not None and not scope.any()):
             continue
         c = len(st.maps)
+        if not with_norm and st.rule != "best":
+            chosen = _least_squeeze_index(cs, ut, mono, tol, unorm, system.m0)
+            chosen = np.where(chosen >= 0, cs.offset + chosen, -1)
+            if scope is None:
+                index = chosen
+            else:
+                np.copyto(index, chosen, where=scope)
+            continue
         nm = _stage_norms(cs, ut, mono)
         if cs.adm_rows is not None:                  # inadmissible maps: norm inf
             low = _least_row(cs.adm_rows @ ut, c)
@@ -250,7 +282,18 @@ def _select_block(system: System, compiled: list[CompiledStage], ut: np.ndarray,
                 index = chosen
             else:
                 np.copyto(index, chosen, where=scope)
-    return index, norm2
+    return index, (norm2 if with_norm else None)
+
+
+def select_index(system: System, compiled: list[CompiledStage], U: np.ndarray) -> np.ndarray:
+    """The index (N,) of the map the policy chooses at each direction of U (N, 3) (-1:
+    none), equal to ``select(...).index`` without computing the norms it does not need."""
+    U = np.asarray(U, float)
+    index = np.empty(U.shape[0], int)
+    for s in range(0, U.shape[0], BLOCK):
+        ut = np.ascontiguousarray(U[s:s + BLOCK].T)
+        index[s:s + BLOCK] = _select_block(system, compiled, ut, with_norm=False)[0]
+    return index
 
 
 def select(system: System, compiled: list[CompiledStage], U: np.ndarray, *,

@@ -275,6 +275,29 @@ def _latitude_gl(cubed_radius, t: np.ndarray, lo: np.ndarray, hi: np.ndarray, wi
     return np.bincount(seg, weights=0.5 * h * ((vals * cp) @ _GL8_W), minlength=lo.size)
 
 
+def _held_breaks(lat: np.ndarray, ct: np.ndarray, st: np.ndarray, conditions: np.ndarray,
+                 *, block: int = 2_000_000) -> np.ndarray:
+    """The crossing latitudes lat (T, B) of meridians at longitudes with cos, sin = ct, st
+    (T,) whose conditions hold (:func:`ellipsoid_volume_by_meridians`: conditions[b] @ x >=
+    -1e-9 at the crossing x of column b), the others moved to -pi/2 (zero-width segments),
+    then only as many columns kept as the meridian with the most held crossings needs
+    (sorted; the columns cut hold -pi/2 on every meridian). Meridians in blocks of about
+    ``block`` crossings (bounded memory)."""
+    out = lat.copy()
+    step = max(1, block // max(1, lat.shape[1]))
+    for a in range(0, lat.shape[0], step):
+        la = lat[a:a + step]
+        cp = np.cos(la)
+        x0, x1, x2 = cp * ct[a:a + step, None], cp * st[a:a + step, None], np.sin(la)
+        held = np.ones(la.shape, bool)
+        for g in np.moveaxis(conditions, 1, 0):               # row j of every condition (B, 3)
+            held &= x0 * g[:, 0] + x1 * g[:, 1] + x2 * g[:, 2] >= -1e-9
+        out[a:a + step] = np.where(held, la, -np.pi / 2)
+    out = np.sort(out, axis=1)
+    n_held = int(np.max(np.sum(out > -np.pi / 2, axis=1), initial=0))
+    return out[:, out.shape[1] - n_held:]
+
+
 def _meridian_levels(choose, quad, tb, ends, planes, quadrics, max_level, cubed_radius=None,
                      max_points=None, lin=None, conditions=None):
     """Volume estimates of :func:`ellipsoid_volume_by_meridians`, one per refinement level."""
@@ -285,11 +308,7 @@ def _meridian_levels(choose, quad, tb, ends, planes, quadrics, max_level, cubed_
         ct, st = np.cos(t)[:, None], np.sin(t)[:, None]
         lat = latitude_breaks(t, planes, quadrics)
         if conditions is not None and lat.shape[1] and conditions.shape[1]:
-            # a crossing whose condition fails is no break (an unneeded crossing of a cone
-            # is -pi/2 already, and its condition then tests the south pole: harmless)
-            x = np.stack([np.cos(lat) * ct, np.cos(lat) * st, np.sin(lat)], axis=-1)
-            held = np.einsum("pqk,tpk->tpq", conditions, x).min(axis=2) >= -1e-9
-            lat = np.where(held, lat, -np.pi / 2)
+            lat = _held_breaks(lat, ct[:, 0], st[:, 0], conditions)
         edges = np.sort(np.concatenate([-half, half, lat], axis=1), axis=1)
         lo, hi = edges[:, :-1], edges[:, 1:]
         mid = 0.5 * (lo + hi)
