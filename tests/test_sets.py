@@ -12,6 +12,8 @@ import scipy.spatial
 import systems as S
 
 from pipeline.mechanics.case import Case
+from pipeline.mechanics.selection import quad_coeffs
+from pipeline.mechanics.sets import ellipsoid_volume_by_meridians, sphere_integral
 
 
 def case_I_torque_map(spec, Phi):
@@ -243,3 +245,112 @@ def test_two_robot_l2_per_robot_volume_against_dense_quadrature(policy):
         summary = case.summary()
         assert summary["volume"] == pytest.approx(dense, rel=2e-3)
         assert summary["volume_error"] <= 1e-4 * summary["volume"]
+
+
+def test_meridian_rule_gauss_legendre_segments_against_ellipsoid_closed_form():
+    """ellipsoid_volume_by_meridians with segments marked -2 (not an ellipsoid: integrated by
+    Gauss-Legendre of the given r^3): an ellipsoid u^T Q u <= 1 whose pieces on one side of a
+    plane and inside a cone are declared numeric still has the volume 4 pi / 3 / sqrt(det Q);
+    every segment numeric too; a numeric segment without r^3 is an error."""
+    rng = np.random.default_rng(5)
+    X = rng.normal(size=(3, 3))
+    Q = X @ X.T + 0.5 * np.eye(3)
+    exact = 4 * np.pi / 3 / np.sqrt(np.linalg.det(Q))
+    h = np.array([0.3, -0.2, 1.0])
+    D = np.diag([1.0, 0.5, -0.4])
+    cubed = lambda d: np.einsum("ni,ij,nj->n", d, Q, d) ** -1.5
+    side = lambda d: np.where((d @ h > 0) | (np.einsum("ni,ij,nj->n", d, D, d) < 0), -2, 0)
+    for choose in (side, lambda d: np.full(d.shape[0], -2)):
+        v, err = ellipsoid_volume_by_meridians(choose, quad_coeffs(Q)[None], np.array([0.4, 2.0]),
+                                               planes=h[None], quadrics=D[None], rtol=1e-10,
+                                               cubed_radius=cubed)
+        assert v == pytest.approx(exact, rel=1e-9)
+    with pytest.raises(ValueError):
+        ellipsoid_volume_by_meridians(side, quad_coeffs(Q)[None], np.array([0.4]), planes=h[None],
+                                      quadrics=D[None])
+
+
+def tensor_volume(case, max_points=1_000_000):
+    """The volume by the plain tensor Gauss-Legendre rule of r^3 / 3 on the sphere
+    (sets.sphere_integral; no closed form, no piece choice), the case's breaks."""
+    return sphere_integral(lambda d: case.radius(d) ** 3 / 3.0, case._breaks[1],
+                           planes=case._jump_planes(), quadrics=case._kink_quadrics(), rtol=1e-9,
+                           max_level=8, max_points=max_points)
+
+
+@pytest.mark.parametrize("policy", ["optimal_force", "optimal_wrench", "min_squeeze"])
+def test_two_robot_l2_per_robot_meridian_volume_against_tensor_quadrature(policy):
+    """Two robots under l2_per_robot, volume by the meridian rule (closed form in latitude on
+    the ellipsoidal pieces, Gauss-Legendre on the others, case.py): against the tensor rule of
+    r^3 (tensor_volume) to 5e-5 relative, the tensor rule's own error estimate below 2e-5
+    (both converge in longitude alike; the dense midpoint test above is the coarser check
+    independent of the breaks)."""
+    for spec in (S.case_I_spec(), S.case_III_spec(), S.random_spec(np.random.default_rng(516), m=2)):
+        case = Case(dataclasses.replace(spec, policy=policy, torque_norm="l2_per_robot"))
+        ref, ref_err = tensor_volume(case)
+        assert ref_err <= 2e-5 * ref
+        assert case.volume() == pytest.approx(ref, rel=5e-5), spec.name
+
+
+@pytest.mark.parametrize(("v", "equal_z"), [(3, False), (5, False), (9, False), (4, True)])
+def test_meridian_rule_polyhedral_pieces_against_qhull(v, equal_z):
+    """ellipsoid_volume_by_meridians with polyhedral pieces (lin: r = 1 / max |lin . d|, the
+    max's kinks no breaks, sets._envelope_integral) on the polytope {u : |L u|_inf <= 1} of
+    random L (v, 3) against its volume by qhull (halfspace intersection); as two
+    pieces, either side of a random plane, whose rows are the same in another order.
+    ``equal_z``: every row with the same alpha component, so all rows tie at the poles
+    (case I's torque maps do)."""
+    rng = np.random.default_rng(40 + v)
+    L = rng.normal(size=(v, 3))
+    if equal_z:
+        L[:, 2] = L[0, 2]
+    hs = np.vstack([np.hstack([L, -np.ones((len(L), 1))]), np.hstack([-L, -np.ones((len(L), 1))])])
+    ref = scipy.spatial.ConvexHull(scipy.spatial.HalfspaceIntersection(hs, np.zeros(3)).intersections).volume
+    h = rng.normal(size=3)
+    # two "maps" with the same rows on either side of the plane h . u = 0
+    choose = lambda d: (d @ h > 0).astype(np.int64)
+    vol, err = ellipsoid_volume_by_meridians(choose, None, np.array([0.1, 3.0]), planes=h[None],
+                                             quadrics=np.zeros((0, 3, 3)), rtol=1e-11,
+                                             lin=np.stack([L, L[::-1]]))
+    assert vol == pytest.approx(ref, rel=1e-6)         # longitude quadrature across vertices
+
+
+@pytest.mark.parametrize("policy", ["class_B", "class_C", "min_squeeze"])
+def test_linf_linear_map_volume_against_tensor_and_dense_quadrature(policy):
+    """Linear-map policies under linf (volume: the meridian rule with the max of |lin . u|
+    walked in closed form; the paper policies' norm ties between maps are breaks): against the
+    tensor rule of r^3 (tensor_volume, 4 M points) to twice the larger of the two error
+    estimates (each below 1e-4 resp. 1e-3) and the dense midpoint rule to 2e-3, on case I (its
+    torque rows all tie at the poles), a random two-robot system and (min_squeeze) three."""
+    D, w = midpoint_sphere(1000, 500)
+    specs = [S.case_I_spec(policy=policy, torque_norm="linf"),
+             S.random_spec(np.random.default_rng(61), m=2, policy=policy, torque_norm="linf")]
+    if policy == "min_squeeze":
+        specs.append(dataclasses.replace(S.three_arm_spec(), torque_norm="linf"))
+    for spec in specs:
+        case = Case(spec)
+        vol = case.volume()
+        ref, ref_err = tensor_volume(case, max_points=4_000_000)
+        assert ref_err <= 1e-3 * ref            # the kinks are no breaks of the tensor rule
+        err = case.summary()["volume_error"]
+        assert err <= 1e-4 * vol
+        assert abs(vol - ref) <= 2 * max(ref_err, err) + 1e-6 * ref
+        assert vol == pytest.approx(float(np.sum(case.radius(D) ** 3 * w) / 3.0), rel=2e-3)
+
+
+@pytest.mark.parametrize(("policy", "norm", "m"), [("min_squeeze", "l2_per_robot", 2),
+                                                   ("class_C", "l2_per_robot", 2),
+                                                   ("class_B", "linf", 2),
+                                                   ("min_squeeze", "linf", 3)])
+def test_conditional_breaks_give_the_volume_of_all_breaks(policy, norm, m, monkeypatch):
+    """The meridian rule drops a plane's (cone's) crossing where its condition fails (an
+    admissibility row of a map whose other rows fail there, a tie of maps not both
+    admissible: Case._conditional_planes / _conditional_quadrics): the volume equals the one
+    with every crossing a break (conditions emptied), to rounding."""
+    spec = (S.random_spec(np.random.default_rng(8), m=2, policy=policy, torque_norm=norm) if m == 2
+            else dataclasses.replace(S.three_arm_spec(), policy=policy, torque_norm=norm))
+    vol = Case(spec).volume()
+    for name in ("_conditional_planes", "_conditional_quadrics"):
+        orig = getattr(Case, name)
+        monkeypatch.setattr(Case, name, lambda self, _o=orig, **kw: (lambda h, g: (h, 0 * g))(*_o(self, **kw)))
+    assert Case(spec).volume() == pytest.approx(vol, rel=1e-10)

@@ -155,10 +155,31 @@ def _until_converged(values, *, rtol: float) -> tuple[float, float]:
 def ellipsoid_volume_by_meridians(choose: Callable[[np.ndarray], np.ndarray], quad: np.ndarray,
                                   theta_breaks: np.ndarray, *, planes: np.ndarray,
                                   quadrics: np.ndarray, rtol: float = 1e-8,
-                                  max_level: int = 6) -> tuple[float, float]:
+                                  max_level: int = 6,
+                                  cubed_radius: Callable[[np.ndarray], np.ndarray] | None = None,
+                                  max_points: int = 4_000_000,
+                                  lin: np.ndarray | None = None,
+                                  plane_conditions: np.ndarray | None = None,
+                                  quadric_conditions: np.ndarray | None = None) -> tuple[float, float]:
     """Volume 1/3 int r^3 dOmega of a set that is, piece by piece, part of an ellipsoid:
     r(d) = (d^T Q_k d)^(-1/2) with k = choose(d) (-1: r = 0), the choice constant between
     the given meridians, planes and quadric cones.
+
+    Polyhedral pieces instead (``lin`` (K, V, 3) given, ``quad`` None): r(d) = 1 / max_v
+    |lin[k, v] . d|, the piece of a polytope; the kinks of the max need not be breaks, the
+    latitude integral follows the max line by line in closed form (:func:`_envelope_integral`).
+
+    ``plane_conditions`` (P, q, 3): plane i's crossing of a meridian at d is a break only
+    where plane_conditions[i] @ d >= -1e-9 (every row; zero rows pad), elsewhere the caller
+    knows the choice does not change across it; ``quadric_conditions`` (Q, q, 3) the same
+    for the quadric cones' crossings. Segments of zero width are not chosen.
+
+    Pieces that are not ellipsoidal: where choose gives -2 the segment is integrated by
+    8-point Gauss-Legendre of ``cubed_radius(d)`` = r(d)^3 (d (M, 3) unit) in latitude, on
+    equal panels at most pi / (8 2^level) wide (the tensor rule's latitude panels of
+    :func:`sphere_integral` at that level), so such segments converge with the levels too;
+    a level whose segments of this kind would take more than ``max_points`` evaluations is
+    not computed (the last two computed levels then give value and error).
 
     On a meridian at longitude t, with A = c^T Q_2 c, B = c . Q_12,3, C = Q_33, the latitude
     integral has the closed form
@@ -175,23 +196,134 @@ def ellipsoid_volume_by_meridians(choose: Callable[[np.ndarray], np.ndarray], qu
     ends = np.append(tb[1:], tb[0] + 2 * np.pi)
     planes = np.asarray(planes, float).reshape(-1, 3)
     quadrics = np.asarray(quadrics, float).reshape(-1, 3, 3)
-    return _until_converged(_meridian_levels(choose, quad, tb, ends, planes, quadrics, max_level),
+    conditions = None
+    if plane_conditions is not None or quadric_conditions is not None:
+        # one condition block per latitude_breaks column: planes, then both roots of each cone
+        P, Q = planes.shape[0], quadrics.shape[0]
+        block = lambda g, n: (np.zeros((n, 0, 3)) if g is None or np.size(g) == 0
+                              else np.asarray(g, float).reshape(n, -1, 3))
+        pc, qc = block(plane_conditions, P), block(quadric_conditions, Q)
+        q = max(pc.shape[1], qc.shape[1])
+        pad = lambda g: np.concatenate([g, np.zeros((g.shape[0], q - g.shape[1], 3))], axis=1)
+        conditions = np.concatenate([pad(pc), pad(qc), pad(qc)])
+    return _until_converged(_meridian_levels(choose, quad, tb, ends, planes, quadrics, max_level,
+                                             cubed_radius, max_points, lin, conditions),
                             rtol=rtol)
 
 
-def _meridian_levels(choose, quad, tb, ends, planes, quadrics, max_level):
+def _envelope_integral(A: np.ndarray, B: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """int_lo^hi cos p / g(p)^3 dp with g(p) = max_v |A_v cos p + B_v sin p| > 0, for N
+    latitude intervals in [-pi/2, pi/2] at once: A, B (N, V), lo, hi (N,) (rad).
+
+    With x = tan p, g = cos p max_v |A_v + B_v x|, the upper envelope of the 2V lines
+    +-(A_v + B_v x): convex and piecewise linear in x, and cos p dp / g^3 = dx / (a + b x)^3
+    on each of its pieces. So the integral is walked from lo: the active line (a, b) is the
+    largest at p (ties: the one growing fastest in p), it stays the largest until the first crossing
+    x = (a - A_w) / (B_w - b) of a line of larger slope B_w > b, and on [p_a, p_b] of one line
+        int cos p / (a cos p + b sin p)^3 dp = sin(p_b - p_a) (g_a cos p_b + g_b cos p_a)
+                                               / (2 g_a^2 g_b^2),   g = a cos p + b sin p,
+    (exact, also at the poles). At most 2V steps, each vectorised over the intervals."""
+    A2, B2 = np.concatenate([A, -A], axis=1), np.concatenate([B, -B], axis=1)
+    out = np.zeros(lo.size)
+    p0 = lo.astype(float).copy()
+    rows = np.arange(lo.size)
+    scale = np.abs(A2).max(axis=1) + np.abs(B2).max(axis=1)
+    for _ in range(A2.shape[1] + 1):
+        if not rows.size:
+            break
+        a2, b2, p, end = A2[rows], B2[rows], p0[rows], hi[rows]
+        cp, sp = np.cos(p)[:, None], np.sin(p)[:, None]
+        v = a2 * cp + b2 * sp
+        tie = v >= v.max(axis=1, keepdims=True) - 1e-13 * scale[rows, None]
+        # among the tied, the one growing fastest: dv/dp = -a sin p + b cos p (= the larger
+        # slope b at a finite x; the larger intercept a at the pole p = -pi/2)
+        j = np.argmax(np.where(tie, b2 * cp - a2 * sp, -np.inf), axis=1)
+        a, b = a2[np.arange(rows.size), j], b2[np.arange(rows.size), j]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            pc = np.arctan((a[:, None] - a2) / (b2 - b[:, None]))
+        pc = np.where((b2 > b[:, None]) & (pc > p[:, None]), pc, np.inf)
+        p1 = np.minimum(pc.min(axis=1), end)
+        ga = a * np.cos(p) + b * np.sin(p)
+        gb = a * np.cos(p1) + b * np.sin(p1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            val = np.sin(p1 - p) * (ga * np.cos(p1) + gb * np.cos(p)) / (2 * ga * ga * gb * gb)
+        out[rows] += np.where(p1 > p, val, 0.0)
+        p0[rows] = p1
+        rows = rows[p1 < end]
+    return out
+
+
+def _latitude_gl(cubed_radius, t: np.ndarray, lo: np.ndarray, hi: np.ndarray, width: float,
+                 max_points: int | None) -> np.ndarray | None:
+    """int_lo^hi r^3 cos p dp on the meridians at longitudes t (all (S,)): 8-point
+    Gauss-Legendre on equal panels at most ``width`` wide; None if that takes more than
+    ``max_points`` evaluations of r."""
+    n_sub = np.maximum(1, np.ceil((hi - lo) / width)).astype(np.int64)
+    total = int(n_sub.sum())
+    if max_points is not None and 8 * total > max_points:
+        return None
+    seg = np.repeat(np.arange(lo.size), n_sub)
+    j = np.arange(total) - np.repeat(np.cumsum(n_sub) - n_sub, n_sub)
+    h = ((hi - lo) / n_sub)[seg]
+    a = lo[seg] + j * h
+    p = (a + 0.5 * h)[:, None] + 0.5 * h[:, None] * _GL8_X           # (M, 8)
+    cp = np.cos(p)
+    ts = t[seg][:, None]
+    d = np.stack([cp * np.cos(ts), cp * np.sin(ts), np.sin(p)], axis=-1)
+    vals = cubed_radius(d.reshape(-1, 3)).reshape(p.shape)
+    vals = np.where(np.isfinite(vals), vals, 0.0)
+    return np.bincount(seg, weights=0.5 * h * ((vals * cp) @ _GL8_W), minlength=lo.size)
+
+
+def _held_breaks(lat: np.ndarray, ct: np.ndarray, st: np.ndarray, conditions: np.ndarray,
+                 *, block: int = 2_000_000) -> np.ndarray:
+    """The crossing latitudes lat (T, B) of meridians at longitudes with cos, sin = ct, st
+    (T,) whose conditions hold (:func:`ellipsoid_volume_by_meridians`: conditions[b] @ x >=
+    -1e-9 at the crossing x of column b), the others moved to -pi/2 (zero-width segments),
+    then only as many columns kept as the meridian with the most held crossings needs
+    (sorted; the columns cut hold -pi/2 on every meridian). Meridians in blocks of about
+    ``block`` crossings (bounded memory)."""
+    out = lat.copy()
+    step = max(1, block // max(1, lat.shape[1]))
+    for a in range(0, lat.shape[0], step):
+        la = lat[a:a + step]
+        cp = np.cos(la)
+        x0, x1, x2 = cp * ct[a:a + step, None], cp * st[a:a + step, None], np.sin(la)
+        held = np.ones(la.shape, bool)
+        for g in np.moveaxis(conditions, 1, 0):               # row j of every condition (B, 3)
+            held &= x0 * g[:, 0] + x1 * g[:, 1] + x2 * g[:, 2] >= -1e-9
+        out[a:a + step] = np.where(held, la, -np.pi / 2)
+    out = np.sort(out, axis=1)
+    n_held = int(np.max(np.sum(out > -np.pi / 2, axis=1), initial=0))
+    return out[:, out.shape[1] - n_held:]
+
+
+def _meridian_levels(choose, quad, tb, ends, planes, quadrics, max_level, cubed_radius=None,
+                     max_points=None, lin=None, conditions=None):
     """Volume estimates of :func:`ellipsoid_volume_by_meridians`, one per refinement level."""
     for level in range(max_level + 1):
         check_deadline()
         t, wt = _longitude_nodes(tb, ends, MAX_PANEL * 2.0 / 2 ** level)
         half = np.full((t.size, 1), np.pi / 2)
-        edges = np.sort(np.concatenate([-half, half, latitude_breaks(t, planes, quadrics)], axis=1),
-                        axis=1)
+        ct, st = np.cos(t)[:, None], np.sin(t)[:, None]
+        lat = latitude_breaks(t, planes, quadrics)
+        if conditions is not None and lat.shape[1] and conditions.shape[1]:
+            lat = _held_breaks(lat, ct[:, 0], st[:, 0], conditions)
+        edges = np.sort(np.concatenate([-half, half, lat], axis=1), axis=1)
         lo, hi = edges[:, :-1], edges[:, 1:]
         mid = 0.5 * (lo + hi)
-        ct, st = np.cos(t)[:, None], np.sin(t)[:, None]
         d = np.stack([np.cos(mid) * ct, np.cos(mid) * st, np.sin(mid)], axis=-1)
-        k = choose(d.reshape(-1, 3)).reshape(mid.shape)
+        k = np.full(mid.shape, -1)
+        wide = hi > lo
+        k[wide] = choose(d[wide])
+        if lin is not None:
+            seg = np.zeros(k.shape)
+            ti, si = np.nonzero((k >= 0) & (hi > lo))
+            rows = lin[k[ti, si]]                                    # (n, V, 3)
+            A = rows[..., 0] * ct[ti] + rows[..., 1] * st[ti]
+            seg[ti, si] = _envelope_integral(A, rows[..., 2], lo[ti, si], hi[ti, si])
+            yield float(np.sum(seg, axis=1) @ wt) / 3.0
+            continue
         q = quad[np.maximum(k, 0)]                                  # (T, S, 6)
         A = q[..., 0] * ct ** 2 + q[..., 1] * st ** 2 + 2 * q[..., 3] * ct * st
         B = q[..., 4] * ct + q[..., 5] * st
@@ -208,14 +340,26 @@ def _meridian_levels(choose, quad, tb, ends, planes, quadrics, max_level):
             # a form of rank 1 on this meridian plane (AC = B^2): the closed form degenerates;
             # r = 1 / |linear| is smooth on the segment, so 16-point Gauss-Legendre serves
             flat = det <= 1e-9 * (np.abs(A) + np.abs(B) + np.abs(C)) ** 2
-            if flat.any():
-                h2 = 0.5 * (hi - lo)[..., None]
-                pn = 0.5 * (hi + lo)[..., None] + h2 * _GL_X
+            used = (k >= 0) & (hi > lo)
+            fi = np.nonzero(flat & used)
+            if fi[0].size:
+                h2 = 0.5 * (hi[fi] - lo[fi])[:, None]
+                pn = 0.5 * (hi[fi] + lo[fi])[:, None] + h2 * _GL_X
                 sp, cp = np.sin(pn), np.cos(pn)
-                qn = A[..., None] * cp * cp + 2 * B[..., None] * sp * cp + C[..., None] * sp * sp
-                gl = np.sum(h2 * _GL_W * cp * np.maximum(qn, 1e-300) ** -1.5, axis=-1)
-                seg = np.where(flat, gl, seg)
-            seg = np.where((k >= 0) & (hi > lo), seg, 0.0)
+                qn = A[fi][:, None] * cp * cp + 2 * B[fi][:, None] * sp * cp + C[fi][:, None] * sp * sp
+                seg[fi] = np.sum(h2 * _GL_W * cp * np.maximum(qn, 1e-300) ** -1.5, axis=-1)
+            seg = np.where(used, seg, 0.0)
+        num = (k == -2) & (hi > lo)
+        if num.any():
+            if cubed_radius is None:
+                raise ValueError("choose gave -2 (not an ellipsoid) but no cubed_radius")
+            ti, si = np.nonzero(num)
+            part = _latitude_gl(cubed_radius, t[ti],
+                                lo[ti, si], hi[ti, si], np.pi / (8 * 2 ** level),
+                                max_points if level else None)
+            if part is None:
+                return
+            seg[ti, si] = part
         yield float(np.sum(seg, axis=1) @ wt) / 3.0
 
 
