@@ -72,9 +72,10 @@ def test_every_kind_of_candidate_against_clarabel():
 @given(S.spec_strategy(m=2, n_links=(2, 4)), st.sampled_from(["optimal_force", "optimal_wrench"]))
 def test_random_two_robot_systems_against_clarabel(spec, policy):
     """Random two-robot systems with 2-4-link arms: the radii at 24 random directions equal
-    the conic program's to 1e-7."""
+    the conic program's to 1e-7 (absolute 1e-8: where the radius is 0 the reference, solved
+    to 1e-9, returns up to ~2e-9, seen for random_spec(default_rng(377426)))."""
     spec = S.with_options(spec, policy=policy, torque_norm="l2_per_robot")
     U = S.unit_dirs(np.random.default_rng(9), 24)
     ref = S.ExactReference(spec, "force" if policy == "optimal_force" else "wrench", "l2_per_robot")
     want = np.array([ref.radius(u) for u in U])
-    np.testing.assert_allclose(Case(spec).radius(U), want, rtol=1e-7, atol=1e-9)
+    np.testing.assert_allclose(Case(spec).radius(U), want, rtol=1e-7, atol=1e-8)
