@@ -1,6 +1,7 @@
 """The slow corners: every exact policy under every torque norm (issue 15's table).
 
     python bench/corners.py [--n 20000] [--volume-cap 60] [--systems case-I,three-3link]
+                            [--policies optimal_force,...] [--norms l2_per_robot,...]
                             [--out FILE.json]
 
 For each system x policy (optimal_force, optimal_wrench, min_squeeze) x torque norm (l2,
@@ -128,10 +129,11 @@ def measure(system: str, policy: str, norm: str, *, n: int, volume_cap_s: float,
 
 
 def corners(*, systems=SYSTEMS, n: int = N_DIRECTIONS, volume_cap_s: float = VOLUME_CAP_S,
-            log=print) -> dict:
-    """Every row of the table (module doc) and the ratios against l2."""
+            policies=POLICIES, norms=NORMS, log=print) -> dict:
+    """Every row of the table (module doc), or those of the given systems, policies and
+    norms, and the ratios against l2 (None where the l2 row is not among them)."""
     rows = []
-    for system, policy, norm in product(systems, POLICIES, NORMS):
+    for system, policy, norm in product(systems, policies, norms):
         row = measure(system, policy, norm, n=n, volume_cap_s=volume_cap_s)
         rows.append(row)
         vol = (f"> {volume_cap_s:.0f} s" if row["volume_capped"]
@@ -186,9 +188,12 @@ def main(argv=None) -> int:
     ap.add_argument("--n", type=int, default=N_DIRECTIONS)
     ap.add_argument("--volume-cap", type=float, default=VOLUME_CAP_S)
     ap.add_argument("--systems", default=",".join(SYSTEMS))
+    ap.add_argument("--policies", default=",".join(POLICIES))
+    ap.add_argument("--norms", default=",".join(NORMS))
     ap.add_argument("--out", help="write the rows as JSON here")
     args = ap.parse_args(argv)
-    res = corners(systems=tuple(args.systems.split(",")), n=args.n, volume_cap_s=args.volume_cap)
+    res = corners(systems=tuple(args.systems.split(",")), n=args.n, volume_cap_s=args.volume_cap,
+                  policies=tuple(args.policies.split(",")), norms=tuple(args.norms.split(",")))
     print(table_md(res))
     if args.out:
         Path(args.out).write_text(json.dumps(res, indent=2, default=str) + "\n")

@@ -52,6 +52,7 @@ import numpy as np
 from pipeline.errors import SolverError
 from pipeline.mechanics import conic
 from pipeline.mechanics.exact.common import ExactSolver
+from pipeline.mechanics.exact.per_robot_active import ActiveSetPath
 from pipeline.mechanics.selection import Selection
 from pipeline.mechanics.system import System
 
@@ -83,6 +84,8 @@ class ConicPerRobotSolver(ExactSolver):
         self.A = np.vstack([s.P[i] @ (s.T + s.S @ self.F0)[sl] for i, sl in enumerate(s.slices)])
         self.G = np.vstack([s.P[i] @ (s.S @ self.N)[sl] for i, sl in enumerate(s.slices)])
         self.slices = s.slices
+        self._free: dict = {}            # _free_proj per active set
+        self.GtG = np.array([self.G[sl].T @ self.G[sl] for sl in s.slices])   # (m, p, p)
         self.C, self.KF0 = self.K @ self.N, self.K @ self.F0
         r = self.C.shape[0]
         self.nu = 2 * m + r       # 2 per squared cone constraint, 1 per row (Clarabel's polish)
@@ -119,6 +122,8 @@ class ConicPerRobotSolver(ExactSolver):
             raise SolverError(f"l2_per_robot: {m} robots and {r} cone rows are more than the "
                               f"{MAX_CODE_BITS} constraints an active-set code holds")
         self._conic = None               # Clarabel, imported on the first fallback
+        # without bias: most directions by the active-set path from anchors (per_robot_active)
+        self.active_path = None if s.has_bias else ActiveSetPath(self)
         # the offsets (module doc): zeros without bias
         self.a0 = np.zeros(s.nw)
         self.Kf0 = np.zeros(r)
@@ -201,7 +206,8 @@ class ConicPerRobotSolver(ExactSolver):
         return np.hstack([s / (t * t) < k0[:, :m] * t, l / c < k0[:, m:] * (c / t)])
 
     def _polish(self, a: np.ndarray, cu: np.ndarray, x: np.ndarray, k0: np.ndarray,
-                thr: np.ndarray, first: np.ndarray | None = None):
+                thr: np.ndarray, first: np.ndarray | None = None, *, rounds: int | None = None,
+                restarts: dict | None = None):
         """Newton's method on the KKT equations of an active set: tight robots T
         (s_i = t^2 - ||w_i||^2 = 0) and active cone rows A (l_j = 0),
 
@@ -214,10 +220,13 @@ class ConicPerRobotSolver(ExactSolver):
         k, mu >= 0 and every constraint holds; otherwise its set is corrected by one
         constraint (drop the most negative multiplier, else add the most violated constraint,
         else drop the loosest one at the starting point) and Newton runs again, up to
-        POLISH_ROUNDS sets; RESTARTS start again from a smaller threshold (thin admissible
-        sets near the edge of feasibility, where every slack is small). Returns (lam (N, p),
-        accepted (N,), the accepted active set as a bit code (N,), -1 where not accepted). Directions are grouped by
-        active set: the Python loop runs over the distinct sets, not the directions."""
+        ``rounds`` sets (default POLISH_ROUNDS); ``restarts`` (default RESTARTS) start again
+        from a smaller threshold (thin admissible sets near the edge of feasibility, where
+        every slack is small). The acceptance test is :meth:`_certify`. Returns (lam (N, p),
+        accepted (N,), the accepted active set as a bit code (N,), -1 where not accepted,
+        its multipliers (k, mu) (N, m + r), 0 off the set and where not accepted).
+        Directions are grouped by active set: the Python loop runs over the distinct sets,
+        not the directions."""
         n, d = x.shape
         p, m = d - 1, self.system.m
         _, s, l = self._residuals(a, cu, x)
@@ -231,12 +240,14 @@ class ConicPerRobotSolver(ExactSolver):
         lam_out = x[:, :p].copy()
         accepted = np.zeros(n, bool)
         code_out = np.full(n, -1, dtype=np.int64)
+        mult_out = np.zeros(active.shape)
         pending = np.arange(n)
         tol = self.POLISH_TOL
-        for rnd in range(self.POLISH_ROUNDS):
-            if rnd in self.RESTARTS:     # thin admissible sets: a tighter first guess
+        restarts = self.RESTARTS if restarts is None else restarts
+        for rnd in range(self.POLISH_ROUNDS if rounds is None else rounds):
+            if rnd in restarts:          # thin admissible sets: a tighter first guess
                 fresh = np.flatnonzero(~accepted)
-                active[fresh] = below(fresh, self.RESTARTS[rnd])
+                active[fresh] = below(fresh, restarts[rnd])
                 pending = fresh
             code = active[pending].astype(np.int64) @ bits
             retry = []
@@ -248,22 +259,23 @@ class ConicPerRobotSolver(ExactSolver):
                 z = np.hstack([x[sel], k0[sel][:, T], k0[sel][:, m + A]])
                 ai, ci = a[sel], cu[sel]
                 with np.errstate(all="ignore"):
-                    rscale = tol * (lscale[sel] + z[:, p] ** 2)
+                    rscale = 1e-3 * tol * (lscale[sel] + z[:, p] ** 2)
+                    act = np.arange(sel.size)      # rows still iterating
                     for _ in range(self.POLISH_STEPS):
-                        res, J = self._kkt(ai, ci, z, T, A)
-                        if np.all(np.abs(res).max(axis=1) <= 1e-3 * rscale):
-                            break                  # converged (quadratically) everywhere
-                        z = z - conic.solve_batched(J, res, least_squares=True)
-                    res, _ = self._kkt(ai, ci, z, T, A)
-                    tt, kap, mu = z[:, p], z[:, d:d + T.size], z[:, d + T.size:]
-                    _, sz, lz = self._residuals(ai, ci, z[:, :d])
-                    ok = ((np.max(np.abs(res), axis=1) <= tol * (lscale[sel] + tt * tt)) & (tt > 0)
-                          & np.all(kap >= -tol, axis=1) & np.all(mu >= -tol, axis=1)
-                          & np.all(sz >= -tol * (tt * tt)[:, None], axis=1)
-                          & np.all(lz >= -tol * lscale[sel, None], axis=1))
+                        res, J = self._kkt(ai[act], ci[act], z[act], T, A)
+                        # converged (quadratically) or not finite: stop that row
+                        go = (np.abs(res).max(axis=1) > rscale[act]) & np.isfinite(res).all(axis=1)
+                        act, J, res = act[go], J[go], res[go]
+                        if not act.size:
+                            break
+                        z[act] -= conic.solve_batched(J, res, least_squares=True)
+                    ok, sz, lz = self._certify(ai, ci, z, T, A, lscale[sel])
+                tt, kap, mu = z[:, p], z[:, d:d + T.size], z[:, d + T.size:]
                 lam_out[sel[ok]] = z[ok, :p]
                 accepted[sel[ok]] = True
                 code_out[sel[ok]] = c
+                mult_out[np.ix_(sel[ok], T)] = kap[ok]
+                mult_out[np.ix_(sel[ok], m + A)] = mu[ok]
                 # correct the set of the rest, one constraint at a time: drop the most
                 # negative multiplier; else add the most violated constraint; else (Newton
                 # did not converge: too many constraints) drop the loosest at the start
@@ -291,39 +303,78 @@ class ConicPerRobotSolver(ExactSolver):
                     active[rows[changed]] = new[changed]
                     retry.append(rows[changed])
             pending = np.concatenate(retry) if retry else np.zeros(0, int)
-            if not pending.size and not any(r > rnd for r in self.RESTARTS):
+            if not pending.size and not any(r > rnd for r in restarts):
                 break
-        return lam_out, accepted, code_out
+        return lam_out, accepted, code_out, mult_out
 
-    def _kkt(self, a, cu, z, T, A):
+    def _certify(self, a: np.ndarray, cu: np.ndarray, z: np.ndarray, T: np.ndarray,
+                 A: np.ndarray, lscale: np.ndarray):
+        """Whether z = (lam, t, k_T, mu_A) (N, q) is the optimum at data a (N, nw), c_u (N, r)
+        to POLISH_TOL: the KKT residual of the set (T, A) (:meth:`_kkt`) <= POLISH_TOL
+        (lscale + t^2) (lscale = 1 + max |c_u| (N,)), t > 0, k, mu >= -POLISH_TOL, and every
+        constraint holds (s_i >= -POLISH_TOL t^2, l_j >= -POLISH_TOL lscale). These are the
+        KKT conditions of the cone program with the dual z_i = 2 k_i (t, -w_i) in Q (the
+        gap sum 2 k_i s_i + mu . l_A is 0 on the set): primal and dual feasible with zero gap,
+        so t is t*(u) to that tolerance. Returns (ok (N,), s (N, m), l (N, r))."""
+        tol, p = self.POLISH_TOL, self.p
+        d = p + 1
+        with np.errstate(all="ignore"):
+            res, _ = self._kkt(a, cu, z, T, A, jacobian=False)
+            tt, kap, mu = z[:, p], z[:, d:d + T.size], z[:, d + T.size:]
+            _, sz, lz = self._residuals(a, cu, z[:, :d])
+            ok = ((np.max(np.abs(res), axis=1) <= tol * (lscale + tt * tt)) & (tt > 0)
+                  & np.all(kap >= -tol, axis=1) & np.all(mu >= -tol, axis=1)
+                  & np.all(sz >= -tol * (tt * tt)[:, None], axis=1)
+                  & np.all(lz >= -tol * lscale[:, None], axis=1))
+        return ok, sz, lz
+
+    def _free_proj(self, T: np.ndarray, A: np.ndarray) -> np.ndarray:
+        """V V^T (p, p) for an orthonormal basis V of the lam that change none of the set's
+        equations, null(C_A) and null(G_i) (i in T): the set's optimum is not unique along
+        them and its KKT Jacobian is singular. Added to the Jacobian's lam block (the
+        residual of the stationarity rows and every other lam column are orthogonal to
+        V), it keeps lam's component in V at its start: Newton's step is the one that does
+        not move along V. Cached per set."""
+        key = (tuple(int(i) for i in T), tuple(int(j) for j in A))
+        out = self._free.get(key)
+        if out is None:
+            M = np.vstack([self.C[A]] + [self.G[self.slices[i]] for i in T])
+            _, sv, vt = np.linalg.svd(M)
+            rank = int(np.sum(sv > 1e-10 * max(float(sv.max(initial=0.0)), 1e-300)))
+            V = vt[rank:].T
+            out = self._free[key] = V @ V.T
+        return out
+
+    def _kkt(self, a, cu, z, T, A, *, jacobian: bool = True):
         """Residual (N, q) and Jacobian (N, q, q) of the polish's KKT equations in
-        z = (lam, t, k_T, mu_A), q = p + 1 + |T| + |A|."""
+        z = (lam, t, k_T, mu_A), q = p + 1 + |T| + |A| (Jacobian None unless ``jacobian``;
+        its lam block has :meth:`_free_proj` added)."""
         n, q = z.shape
         p = self.p
         d = p + 1
+        nt = T.size
         lam, t = z[:, :p], z[:, p]
-        kap, mu = z[:, d:d + T.size], z[:, d + T.size:]
-        res = np.zeros((n, q))
-        J = np.zeros((n, q, q))
+        kap, mu = z[:, d:d + nt], z[:, d + nt:]
         CA = self.C[A]
         W = a + lam @ self.G.T
-        res[:, :p] = -mu @ CA
-        J[:, :p, d + T.size:] = -CA.T[None]
-        for k, i in enumerate(T):
-            sl = self.slices[i]
-            w, Gi = W[:, sl], self.G[sl]
-            gw = w @ Gi                                                   # (N, p) = G_i^T w_i
-            res[:, :p] += 2.0 * kap[:, k:k + 1] * gw
-            J[:, :p, :p] += 2.0 * kap[:, k, None, None] * (Gi.T @ Gi)[None]
-            J[:, :p, d + k] = 2.0 * gw
-            res[:, d + k] = t * t - np.einsum("nk,nk->n", w, w)
-            J[:, d + k, :p] = -2.0 * gw
-            J[:, d + k, p] = 2.0 * t
+        res = np.empty((n, q))
+        # G_i^T w_i of the tight robots (N, |T|, p)
+        gw = np.stack([W[:, self.slices[i]] @ self.G[self.slices[i]] for i in T], axis=1)
+        res[:, :p] = 2.0 * np.einsum("nk,nkp->np", kap, gw) - mu @ CA
         res[:, p] = 1.0 - 2.0 * t * kap.sum(axis=1)
+        res[:, d:d + nt] = (t * t)[:, None] - (W * W) @ self.ind[:, T]
+        res[:, d + nt:] = cu[:, A] + lam @ CA.T
+        if not jacobian:
+            return res, None
+        J = np.zeros((n, q, q))
+        J[:, :p, :p] = 2.0 * np.einsum("nk,kpq->npq", kap, self.GtG[T]) + self._free_proj(T, A)
+        J[:, :p, d:d + nt] = 2.0 * gw.transpose(0, 2, 1)
+        J[:, :p, d + nt:] = -CA.T[None]
         J[:, p, p] = -2.0 * kap.sum(axis=1)
-        J[:, p, d:d + T.size] = -2.0 * t[:, None]
-        res[:, d + T.size:] = cu[:, A] + lam @ CA.T
-        J[:, d + T.size:, :p] = CA[None]
+        J[:, p, d:d + nt] = -2.0 * t[:, None]
+        J[:, d:d + nt, :p] = -2.0 * gw
+        J[:, d:d + nt, p] = 2.0 * t[:, None]
+        J[:, d + nt:, :p] = CA[None]
         return res, J
 
     # ----- fallback and entry point ----------------------------------------------------
@@ -539,9 +590,73 @@ class ConicPerRobotSolver(ExactSolver):
         q = m + c.size
         return r, lam, np.where(feasible, jl * q + jh, -1)
 
+    def _solve_full(self, Uf: np.ndarray, a: np.ndarray, cu: np.ndarray):
+        """The three exact steps of the module doc at feasible accelerations Uf (N, 3) with
+        data a (N, nw), c_u (N, r): phase I, the interior point and its polish, and Clarabel
+        (then the polish) for the rest. Returns lam (N, p), the piece code (N,) (-1: no
+        solution found, UNKNOWN_SET: Clarabel's own), ok (N,) (False where Clarabel found
+        none), and the polish's accepted active set as a bit code (N,) (-1 where not
+        polished) with its multipliers (k, mu) (N, m + r) (0 off the set)."""
+        n = Uf.shape[0]
+        ok = np.ones(n, bool)
+        lam, sig = self._interior_point(cu)
+        inner = np.flatnonzero(sig > self.INTERIOR_RTOL * (1.0 + np.abs(cu).max(axis=1)))
+        code = np.full(n, -1, dtype=np.int64)
+        pset = np.full(n, -1, dtype=np.int64)
+        mult = np.zeros((n, self.system.m + self.C.shape[0]))
+        if inner.size:
+            x, k0, thr, conv = self._ipm(a[inner], cu[inner])
+            first = self._complementary_set(a[inner], cu[inner], x, k0)
+            lam_p, polished, code_p, mult[inner] = self._polish(a[inner], cu[inner], x, k0, thr,
+                                                                first)
+            # the piece code: the interior point's active set (one rule for every
+            # converged direction, polished or not: a code that changed with the polish's
+            # corrections next to a kink would make switches that are not there), else
+            # the polish's; neither (rounding, a thin admissible set): Clarabel below
+            bits = 1 << np.arange(first.shape[1], dtype=np.int64)
+            lam[inner] = lam_p                   # x's lam where not polished
+            code[inner] = np.where(conv, first.astype(np.int64) @ bits,
+                                   np.where(polished, code_p, -1))
+            pset[inner] = code_p
+        # the rest (no interior, or the interior-point method did not converge):
+        # Clarabel, then the same polish from its solution, whose slacks separate
+        # the active set clearly (threshold 1e-5)
+        rest = np.flatnonzero(code == -1)
+        xs = np.zeros((rest.size, self.p + 1))
+        for j, k in enumerate(rest):
+            if self.has_bias:                   # at the point: min t directly
+                sol = self._min_norm_one(a[k], cu[k])
+                xs[j] = np.nan if sol is None else np.append(sol[1], sol[0])
+                if sol is None:
+                    ok[k] = False
+                else:
+                    lam[k] = sol[1]
+                continue
+            sk, lk = self._solve_one(Uf[k])
+            xs[j] = np.append(lk / sk, 1.0 / sk) if sk > 0 else np.nan
+            if sk > 0:
+                lam[k] = lk / sk
+            else:
+                ok[k] = False
+        good = np.all(np.isfinite(xs), axis=1)
+        if good.any():
+            r = rest[good]
+            _, sr, lr = self._residuals(a[r], cu[r], xs[good])
+            with np.errstate(all="ignore"):     # central-path multipliers at gap 1e-10 t
+                tau = self.nu / (xs[good, -1] * 1e-10)
+                k0 = np.hstack([1.0 / (tau[:, None] * sr), 1.0 / (tau[:, None] * lr)])
+                lam_p, polished, code_p, mult[r] = self._polish(a[r], cu[r], xs[good], k0,
+                                                                np.full(r.size, 1e-5))
+            lam[r[polished]] = lam_p[polished]
+            code[r] = np.where(polished, code_p, UNKNOWN_SET)  # the solver's own solution
+            pset[r] = code_p
+        return lam, code, ok, pset, mult
+
     def __call__(self, U: np.ndarray, *, details: bool = True) -> Selection:
         """t*(u), the forces and torques at accelerations U (N, 3) (always computed: the
-        polish needs them), and the active-set codes as piece keys (module doc)."""
+        polish needs them), and the active-set codes as piece keys (module doc). Without
+        bias the active-set path (per_robot_active.py) solves most directions; the rest
+        take :meth:`_solve_full`."""
         s = self.system
         n = U.shape[0]
         F = np.zeros((n, 2 * s.m))
@@ -553,52 +668,16 @@ class ConicPerRobotSolver(ExactSolver):
             cu, a = Uf @ self.KF0.T, Uf @ self.A.T
             if self.has_bias:
                 cu, a = cu + self.Kf0, a + self.a0
-            lam, sig = self._interior_point(cu)
-            inner = np.flatnonzero(sig > self.INTERIOR_RTOL * (1.0 + np.abs(cu).max(axis=1)))
+            lam = np.zeros((idx.size, self.p))
             code = np.full(idx.size, -1, dtype=np.int64)
-            if inner.size:
-                x, k0, thr, conv = self._ipm(a[inner], cu[inner])
-                first = self._complementary_set(a[inner], cu[inner], x, k0)
-                lam_p, polished, code_p = self._polish(a[inner], cu[inner], x, k0, thr, first)
-                # the piece code: the interior point's active set (one rule for every
-                # converged direction, polished or not: a code that changed with the polish's
-                # corrections next to a kink would make switches that are not there), else
-                # the polish's; neither (rounding, a thin admissible set): Clarabel below
-                bits = 1 << np.arange(first.shape[1], dtype=np.int64)
-                lam[inner] = lam_p                   # x's lam where not polished
-                code[inner] = np.where(conv, first.astype(np.int64) @ bits,
-                                       np.where(polished, code_p, -1))
-            # the rest (no interior, or the interior-point method did not converge):
-            # Clarabel, then the same polish from its solution, whose slacks separate
-            # the active set clearly (threshold 1e-5)
-            rest = np.flatnonzero(code == -1)
-            xs = np.zeros((rest.size, self.p + 1))
-            for j, k in enumerate(rest):
-                if self.has_bias:                   # at the point: min t directly
-                    sol = self._min_norm_one(a[k], cu[k])
-                    xs[j] = np.nan if sol is None else np.append(sol[1], sol[0])
-                    if sol is None:
-                        ok[idx[k]] = False
-                    else:
-                        lam[k] = sol[1]
-                    continue
-                sk, lk = self._solve_one(Uf[k])
-                xs[j] = np.append(lk / sk, 1.0 / sk) if sk > 0 else np.nan
-                if sk > 0:
-                    lam[k] = lk / sk
-                else:
-                    ok[idx[k]] = False
-            good = np.all(np.isfinite(xs), axis=1)
-            if good.any():
-                r = rest[good]
-                _, sr, lr = self._residuals(a[r], cu[r], xs[good])
-                with np.errstate(all="ignore"):     # central-path multipliers at gap 1e-10 t
-                    tau = self.nu / (xs[good, -1] * 1e-10)
-                    k0 = np.hstack([1.0 / (tau[:, None] * sr), 1.0 / (tau[:, None] * lr)])
-                    lam_p, polished, code_p = self._polish(a[r], cu[r], xs[good], k0,
-                                                           np.full(r.size, 1e-5))
-                lam[r[polished]] = lam_p[polished]
-                code[r] = np.where(polished, code_p, UNKNOWN_SET)  # the solver's own solution
+            todo = np.arange(idx.size)
+            if self.active_path is not None:
+                done, lam_a, code_a = self.active_path.solve(Uf, a, cu)
+                lam[done], code[done] = lam_a[done], code_a[done]
+                todo = np.flatnonzero(~done)
+            if todo.size:
+                lam[todo], code[todo], ok_t, _, _ = self._solve_full(Uf[todo], a[todo], cu[todo])
+                ok[idx[todo[~ok_t]]] = False
             F[idx] = Uf @ self.F0.T + lam @ self.N.T
             if self.has_bias:
                 F[idx] += self.f0

@@ -1,0 +1,155 @@
+"""The active-set path of the ``l2_per_robot`` cone program (m >= 3, no bias terms).
+
+Notation of per_robot_conic.py: at an acceleration u the program is
+
+    t*(u) = min t  s.t.  ||a_i + G_i lam|| <= t (i = 1..m),  C lam + c_u >= 0,
+
+with a = A u and c_u = K F0 u linear in u, so t*(s u) = s t*(u) and lam*(s u) = s lam*(u)
+for s > 0: only the direction u / |u| matters. Its optimum is a smooth function of u on each
+region where one active set (T, A) is optimal (T the tight robots, A the active cone rows),
+and there it solves the KKT equations of :meth:`ConicPerRobotSolver._kkt` in
+z = (lam, t, k_T, mu_A). The regions are few (tens) and large, so instead of an interior
+point per direction:
+
+- anchors: the sphere of directions is cut into NZ x NPHI cells of equal area (z = u_3 / |u|
+  in NZ equal bands, the azimuth atan2(u_2, u_1) in NPHI equal sectors); the centre of each
+  cell is solved once per case by the exact path (ConicPerRobotSolver._solve_full: phase I,
+  interior point, polish), giving its certified active set and primal-dual solution;
+- every direction takes its cell's anchor: the anchor's active set as the first guess and
+  its solution (scaled by |u|: lam and t by |u|, k by 1 / |u|, mu unchanged) as the start of
+  Newton's method on the KKT equations, batched per distinct active set, with the polish's
+  corrections (one constraint dropped or added) for up to ROUNDS sets
+  (ConicPerRobotSolver._polish), each result accepted only where the primal-dual
+  certificate :meth:`ConicPerRobotSolver._certify` holds (primal and dual feasible, zero
+  gap, to POLISH_TOL);
+- what is not certified (the anchor not solved, or no set certified) goes to the exact path.
+
+The piece key of a certified direction is the bit code (bit i robot i, bit m + j row j) of
+the constraints whose multiplier exceeds POSITIVE (the strictly active set; the interior
+point's complementary set wherever complementarity is strict). Every step depends only on
+the direction and on the fixed anchor grid, so the key is a function of the direction.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+#: anchor cells: bands of equal area in u_3 / |u| and sectors in azimuth
+NZ, NPHI = 16, 32
+#: anchors (with distinct active sets) tried per direction: its cell's, then neighbours'
+CANDIDATES = 4
+#: a multiplier above this is strictly active (piece key)
+POSITIVE = 1e-9
+
+
+def cell_of(U: np.ndarray, nz: int = NZ, nphi: int = NPHI) -> np.ndarray:
+    """Cell index (N,) in [0, nz nphi) of directions U (N, 3) (any nonzero length): band
+    floor((u_3 / |u| + 1) nz / 2), sector floor(atan2(u_2, u_1) nphi / (2 pi)) mod nphi,
+    index band * nphi + sector."""
+    z = U[:, 2] / np.linalg.norm(U, axis=1)
+    band = np.clip(np.floor((z + 1.0) * (0.5 * nz)).astype(np.int64), 0, nz - 1)
+    sector = np.floor(np.arctan2(U[:, 1], U[:, 0]) * (nphi / (2.0 * np.pi))).astype(np.int64)
+    return band * nphi + np.mod(sector, nphi)
+
+
+def cell_centres(nz: int = NZ, nphi: int = NPHI) -> np.ndarray:
+    """Unit direction (nz nphi, 3) at the centre of each cell of :func:`cell_of` (mid band
+    in u_3, mid sector in azimuth)."""
+    band, sector = np.divmod(np.arange(nz * nphi), nphi)
+    z = -1.0 + (band + 0.5) * (2.0 / nz)
+    phi = (sector + 0.5) * (2.0 * np.pi / nphi)
+    rho = np.sqrt(1.0 - z * z)
+    return np.column_stack([rho * np.cos(phi), rho * np.sin(phi), z])
+
+
+class ActiveSetPath:
+    """The anchors of one solver (computed on the first call) and the certified Newton
+    solve of directions from them (module doc). ``stats``: counts of the last call (n,
+    certified, rest)."""
+
+    def __init__(self, solver):
+        self.solver = solver
+        self._anchors = None
+        self._cand = None
+        self.stats: dict = {}
+
+    def anchors(self):
+        """(usable (S,), active set (S, m + r) bool, lam (S, p), t (S,), multipliers
+        (S, m + r)) at the cell centres; usable where the exact path certified an active set."""
+        if self._anchors is None:
+            sv = self.solver
+            D = cell_centres()
+            q = sv.system.m + sv.C.shape[0]
+            usable = np.zeros(D.shape[0], bool)
+            active = np.zeros((D.shape[0], q), bool)
+            lam = np.zeros((D.shape[0], sv.p))
+            t = np.zeros(D.shape[0])
+            mult = np.zeros((D.shape[0], q))
+            f = np.flatnonzero(sv.feasible(D))
+            if f.size:
+                Df = D[f]
+                a, cu = Df @ sv.A.T, Df @ sv.KF0.T
+                lf, _, okf, pset, mf = sv._solve_full(Df, a, cu)
+                W, s, _ = sv._residuals(a, cu, np.hstack([lf, np.zeros((f.size, 1))]))
+                usable[f] = okf & (pset >= 0)
+                active[f] = (pset[:, None] >> np.arange(q)) & 1 == 1
+                lam[f], mult[f] = lf, mf
+                t[f] = np.sqrt(np.maximum(-s.min(axis=1), 0.0))     # max_i ||w_i||
+            self._anchors = (usable, active, lam, t, mult)
+        return self._anchors
+
+    def candidates(self) -> np.ndarray:
+        """(S, CANDIDATES) anchor indices to try per cell, -1 past the end: the cell's own
+        anchor, then those of the 3 x 3 neighbouring cells (bands clipped, sectors wrapped)
+        whose active set differs from every earlier one, nearest first (by the angle between
+        the cell centres). Only usable anchors."""
+        if self._cand is None:
+            usable, active = self.anchors()[:2]
+            q = active.shape[1]
+            code = active.astype(np.int64) @ (1 << np.arange(q, dtype=np.int64))
+            D = cell_centres()
+            out = np.full((D.shape[0], CANDIDATES), -1, dtype=np.int64)
+            for c in range(D.shape[0]):
+                b, s = divmod(c, NPHI)
+                nb = [bb * NPHI + (s + ds) % NPHI for bb in range(max(b - 1, 0), min(b + 2, NZ))
+                      for ds in (-1, 0, 1)]
+                nb = sorted(nb, key=lambda j: (j != c, -float(D[j] @ D[c])))
+                seen, k = set(), 0
+                for j in nb:
+                    if usable[j] and code[j] not in seen and k < CANDIDATES:
+                        out[c, k] = j
+                        seen.add(code[j])
+                        k += 1
+            self._cand = out
+        return self._cand
+
+    def solve(self, U: np.ndarray, a: np.ndarray, cu: np.ndarray):
+        """Directions U (N, 3) (feasible, nonzero) with data a = A u (N, nw), c_u (N, r):
+        (done (N,), lam (N, p), piece code (N,)) where the certificate holds (module doc):
+        round k tries each direction's k-th candidate anchor (:meth:`candidates`), its
+        active set and scaled solution, by one batched Newton solve per distinct set."""
+        sv = self.solver
+        n, m = U.shape[0], sv.system.m
+        usable, active, lam0, t0, mult0 = self.anchors()
+        cand = self.candidates()[cell_of(U)]                 # (N, CANDIDATES)
+        done = np.zeros(n, bool)
+        lam = np.zeros((n, sv.p))
+        code = np.full(n, -1, dtype=np.int64)
+        bits = 1 << np.arange(mult0.shape[1], dtype=np.int64)
+        scale = np.linalg.norm(U, axis=1)
+        for k in range(CANDIDATES):
+            idx = np.flatnonzero(~done & (cand[:, k] >= 0))
+            if not idx.size:
+                break
+            c = cand[idx, k]
+            sc = scale[idx]
+            x = np.hstack([lam0[c] * sc[:, None], (t0[c] * sc)[:, None]])
+            k0 = mult0[c].copy()
+            k0[:, :m] /= sc[:, None]
+            lam_p, ok, _, mult = sv._polish(a[idx], cu[idx], x, k0, np.zeros(idx.size),
+                                            active[c], rounds=1, restarts={})
+            good = idx[ok]
+            done[good] = True
+            lam[good] = lam_p[ok]
+            code[good] = (mult[ok] > POSITIVE).astype(np.int64) @ bits
+        self.stats = dict(n=n, certified=int(done.sum()), rest=int(n - done.sum()))
+        return done, lam, code
