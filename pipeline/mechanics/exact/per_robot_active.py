@@ -31,6 +31,8 @@ the direction and on the fixed anchor grid, so the key is a function of the dire
 """
 from __future__ import annotations
 
+from itertools import combinations
+
 import numpy as np
 
 #: anchor cells: bands of equal area in u_3 / |u| and sectors in azimuth
@@ -39,6 +41,33 @@ NZ, NPHI = 16, 32
 CANDIDATES = 4
 #: a multiplier above this is strictly active (piece key)
 POSITIVE = 1e-9
+
+
+def lp_bases(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The bases of the LP max y_last s.t. M y >= beta (M (k, e)): every set of e rows with
+    |det M_B| > 1e-12, as indices (B, e) and the inverses M_B^{-1} (B, e, e)."""
+    k, e = M.shape
+    bases = [list(B) for B in combinations(range(k), e) if abs(np.linalg.det(M[list(B)])) > 1e-12]
+    idx = np.array(bases, dtype=int).reshape(-1, e)
+    return idx, (np.linalg.inv(M[idx]) if bases else np.zeros((0, e, e)))
+
+
+def lp_vertex_max(M: np.ndarray, bases: np.ndarray, inv: np.ndarray, beta: np.ndarray,
+                  tol: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """max y_last s.t. M y >= beta (a bounded LP in y (e,), M (k, e)) at N right-hand sides
+    beta (N, k), by enumerating the vertices y = M_B^{-1} beta_B of the bases of
+    :func:`lp_bases`: (y (N, e), value (N,)), value -inf where no vertex is feasible (M y >=
+    beta - tol, tol (N,)). The Python loop runs over the bases, not the directions."""
+    n, e = beta.shape[0], M.shape[1]
+    best = np.full(n, -np.inf)
+    y = np.zeros((n, e))
+    for B, Minv in zip(bases, inv):
+        v = beta[:, B] @ Minv.T                                         # (N, e)
+        ok = np.all(v @ M.T >= beta - tol[:, None], axis=1)
+        better = ok & (v[:, -1] > best)
+        best = np.where(better, v[:, -1], best)
+        y[better] = v[better]
+    return y, best
 
 
 def cell_of(U: np.ndarray, nz: int = NZ, nphi: int = NPHI) -> np.ndarray:

@@ -52,7 +52,7 @@ import numpy as np
 from pipeline.errors import SolverError
 from pipeline.mechanics import conic
 from pipeline.mechanics.exact.common import ExactSolver
-from pipeline.mechanics.exact.per_robot_active import ActiveSetPath
+from pipeline.mechanics.exact.per_robot_active import ActiveSetPath, lp_bases, lp_vertex_max
 from pipeline.mechanics.selection import Selection
 from pipeline.mechanics.system import System
 
@@ -84,7 +84,7 @@ class ConicPerRobotSolver(ExactSolver):
         self.A = np.vstack([s.P[i] @ (s.T + s.S @ self.F0)[sl] for i, sl in enumerate(s.slices)])
         self.G = np.vstack([s.P[i] @ (s.S @ self.N)[sl] for i, sl in enumerate(s.slices)])
         self.slices = s.slices
-        self._free: dict = {}            # _free_proj per active set
+        self._free_sets: dict = {}       # _free per active set
         self.GtG = np.array([self.G[sl].T @ self.G[sl] for sl in s.slices])   # (m, p, p)
         self.C, self.KF0 = self.K @ self.N, self.K @ self.F0
         r = self.C.shape[0]
@@ -111,13 +111,9 @@ class ConicPerRobotSolver(ExactSolver):
         self.h_rows = np.setdiff1d(np.arange(r, self.cones.dim), self.soc_heads)
         # phase I: max sig s.t. C_j lam - sig |C_j| >= -c_j, sig <= 1, in v = (lam, sig);
         # every candidate vertex is v = Minv_B beta_B(u) for a basis B of p + 1 rows
-        M = np.vstack([np.hstack([self.C, -np.linalg.norm(self.C, axis=1)[:, None]]),
-                       np.append(np.zeros(p), -1.0)])
-        bases = [list(B) for B in combinations(range(r + 1), d)
-                 if abs(np.linalg.det(M[list(B)])) > 1e-12]
-        self.M = M
-        self.phase1_bases = np.array(bases, dtype=int).reshape(-1, d)
-        self.phase1_inv = np.linalg.inv(M[self.phase1_bases]) if bases else np.zeros((0, d, d))
+        self.M = np.vstack([np.hstack([self.C, -np.linalg.norm(self.C, axis=1)[:, None]]),
+                            np.append(np.zeros(p), -1.0)])
+        self.phase1_bases, self.phase1_inv = lp_bases(self.M)
         if m + r > MAX_CODE_BITS:
             raise SolverError(f"l2_per_robot: {m} robots and {r} cone rows are more than the "
                               f"{MAX_CODE_BITS} constraints an active-set code holds")
@@ -146,16 +142,9 @@ class ConicPerRobotSolver(ExactSolver):
         sig |C_j| in every row, sig <= 1); sig = -inf where it is empty."""
         n, p = cu.shape[0], self.p
         beta = np.hstack([-cu, -np.ones((n, 1))])                       # (N, r + 1)
-        best = np.full(n, -np.inf)
-        lam = np.zeros((n, p))
         tol = 1e-12 * (1.0 + np.abs(cu).max(axis=1))
-        for B, Minv in zip(self.phase1_bases, self.phase1_inv):
-            v = beta[:, B] @ Minv.T                                     # (N, p + 1)
-            ok = np.all(v @ self.M.T >= beta - tol[:, None], axis=1)
-            better = ok & (v[:, -1] > best)
-            best = np.where(better, v[:, -1], best)
-            lam[better] = v[better, :p]
-        return lam, best
+        v, best = lp_vertex_max(self.M, self.phase1_bases, self.phase1_inv, beta, tol)
+        return v[:, :p], best
 
     # ----- phase II --------------------------------------------------------------------
     def _residuals(self, a: np.ndarray, cu: np.ndarray, x: np.ndarray):
@@ -270,6 +259,15 @@ class ConicPerRobotSolver(ExactSolver):
                             break
                         z[act] -= conic.solve_batched(J, res, least_squares=True)
                     ok, sz, lz = self._certify(ai, ci, z, T, A, lscale[sel])
+                    redo = np.flatnonzero(~ok)
+                    if redo.size:                  # a face of optima: its deepest point
+                        z2 = z[redo].copy()
+                        z2[:, :p], moved = self._recentre(T, A, z2[:, :p], ai[redo], ci[redo])
+                        ok2, sz2, lz2 = self._certify(ai[redo], ci[redo], z2, T, A,
+                                                      lscale[sel][redo])
+                        ok2 &= moved
+                        fix = redo[ok2]
+                        z[fix], ok[fix], sz[fix], lz[fix] = z2[ok2], True, sz2[ok2], lz2[ok2]
                 tt, kap, mu = z[:, p], z[:, d:d + T.size], z[:, d + T.size:]
                 lam_out[sel[ok]] = z[ok, :p]
                 accepted[sel[ok]] = True
@@ -328,22 +326,87 @@ class ConicPerRobotSolver(ExactSolver):
                   & np.all(lz >= -tol * lscale[:, None], axis=1))
         return ok, sz, lz
 
-    def _free_proj(self, T: np.ndarray, A: np.ndarray) -> np.ndarray:
-        """V V^T (p, p) for an orthonormal basis V of the lam that change none of the set's
-        equations, null(C_A) and null(G_i) (i in T): the set's optimum is not unique along
-        them and its KKT Jacobian is singular. Added to the Jacobian's lam block (the
-        residual of the stationarity rows and every other lam column are orthogonal to
-        V), it keeps lam's component in V at its start: Newton's step is the one that does
-        not move along V. Cached per set."""
+    def _free(self, T: np.ndarray, A: np.ndarray):
+        """The lam that change none of the equations of the set (T, A): an orthonormal basis
+        V (p, f) of null(C_A) and null(G_i) (i in T) (f = 0: the set's optimum is unique),
+        V V^T (p, p), and for f > 0 the data of :meth:`_recentre`: the other robots' rows
+        (a slice mask (nw,) bool), H = G_o V, the cone rows j not in A that V moves (k,),
+        and per subset S of at most f of them (with C_S V of full row rank) the inverse of
+        the KKT matrix [[H^T H + eps I, (C_S V)^T], [C_S V, 0]]. Cached per set."""
         key = (tuple(int(i) for i in T), tuple(int(j) for j in A))
-        out = self._free.get(key)
+        out = self._free_sets.get(key)
         if out is None:
             M = np.vstack([self.C[A]] + [self.G[self.slices[i]] for i in T])
             _, sv, vt = np.linalg.svd(M)
             rank = int(np.sum(sv > 1e-10 * max(float(sv.max(initial=0.0)), 1e-300)))
             V = vt[rank:].T
-            out = self._free[key] = V @ V.T
+            qp = None
+            f = V.shape[1]
+            if f:
+                other = np.ones(self.G.shape[0], bool)
+                for i in T:
+                    other[self.slices[i]] = False
+                H = self.G[other] @ V
+                CV = self.C @ V
+                size = np.linalg.norm(CV, axis=1)
+                rows = np.flatnonzero(~np.isin(np.arange(self.C.shape[0]), A)
+                                      & (size > 1e-10 * max(1.0, float(size.max()))))
+                HH = H.T @ H
+                HH = HH + 1e-12 * max(1.0, float(np.trace(HH))) * np.eye(f)
+                subsets = []
+                for k in range(min(f, rows.size) + 1):
+                    for S in combinations(range(rows.size), k):
+                        CS = CV[rows[list(S)]]
+                        K = np.block([[HH, CS.T], [CS, np.zeros((k, k))]])
+                        if np.linalg.matrix_rank(K) == f + k:
+                            subsets.append((np.array(S, dtype=int), np.linalg.inv(K)))
+                qp = (other, H, rows, CV[rows], subsets)
+            out = self._free_sets[key] = (V, V @ V.T, qp)
         return out
+
+    def _free_proj(self, T: np.ndarray, A: np.ndarray) -> np.ndarray:
+        """V V^T (p, p) of :meth:`_free`: added to the KKT Jacobian's lam block (the
+        residual of the stationarity rows and every other lam column are orthogonal to V,
+        along which the set's optimum is not unique and its Jacobian singular), it keeps
+        lam's component in V at its start: Newton's step is the one that does not move
+        along V."""
+        return self._free(T, A)[1]
+
+    def _recentre(self, T: np.ndarray, A: np.ndarray, lam: np.ndarray, a: np.ndarray,
+                  cu: np.ndarray):
+        """Where the set's optimum is not unique (:meth:`_free`), lam (N, p) moved along V:
+        lam = lam_0 + V v with lam_0 = lam - V V^T lam (the set's equations do not see v),
+        v the least squared torque of the other robots on the face of the cone rows,
+
+            min ||w_o + H v||^2  s.t.  C_j (lam_0 + V v) + c_j >= 0  (j moved by V),
+
+        (w_o = a_o + G_o lam_0), a small QP solved exactly: its optimum solves the equality
+        QP of one subset S of its rows (a closed form by the subset's KKT inverse); of
+        the subsets' solutions that hold every row, the least torque. Returns (lam (N, p),
+        moved (N,)); unmoved rows (no such face, no candidate) keep their lam."""
+        V, VVt, qp = self._free(T, A)
+        moved = np.zeros(lam.shape[0], bool)
+        if qp is None:
+            return lam, moved
+        other, H, rows, CVr, subsets = qp
+        lam0 = lam - lam @ VVt
+        wo = a[:, other] + lam0 @ self.G[other].T                      # (N, no)
+        b = cu[:, rows] + lam0 @ self.C[rows].T                         # (N, k)
+        g = -wo @ H                                                     # -H^T w_o (N, f)
+        f = V.shape[1]
+        best = np.full(lam.shape[0], np.inf)
+        vbest = np.zeros((lam.shape[0], f))
+        tol = 1e-12 * (1.0 + np.abs(b).max(axis=1))
+        for S, Kinv in subsets:
+            v = np.hstack([g, -b[:, S]]) @ Kinv.T[:, :f] if S.size else g @ Kinv[:f, :f].T
+            ok = np.all(b + v @ CVr.T >= -tol[:, None], axis=1)
+            r = wo + v @ H.T
+            val = np.einsum("nk,nk->n", r, r)
+            better = ok & (val < best)
+            best = np.where(better, val, best)
+            vbest[better] = v[better]
+        moved = np.isfinite(best)
+        return np.where(moved[:, None], lam0 + vbest @ V.T, lam), moved
 
     def _kkt(self, a, cu, z, T, A, *, jacobian: bool = True):
         """Residual (N, q) and Jacobian (N, q, q) of the polish's KKT equations in
