@@ -35,6 +35,8 @@ from itertools import combinations
 
 import numpy as np
 
+from pipeline.mechanics import conic
+
 #: anchor cells: bands of equal area in u_3 / |u| and sectors in azimuth
 NZ, NPHI = 16, 32
 #: anchors (with distinct active sets) tried per direction: its cell's, then neighbours'
@@ -151,19 +153,111 @@ class ActiveSetPath:
             self._cand = out
         return self._cand
 
+    def _kkt(self, a, cu, z, tight, act, free, *, jacobian: bool = True):
+        """The KKT equations of ConicPerRobotSolver._kkt for a different active set per row,
+        in the full unknowns z = (lam (p), t, k (m), mu (r)) (N, q), q = p + 1 + m + r, the
+        constraints off the set held by k_i = 0 (robot i not in ``tight`` (N, m)) and
+        mu_j = 0 (row j not in ``act`` (N, r)); ``free`` (N, p, p) the set's V V^T
+        (ConicPerRobotSolver._free_proj) added to the lam block. Returns (residual (N, q),
+        Jacobian (N, q, q) or None, the slacks s = t^2 - ||w_i||^2 (N, m), l = c_u + C lam
+        (N, r))."""
+        sv = self.solver
+        p, m = sv.p, sv.system.m
+        d = p + 1
+        n, q = z.shape
+        lam, t, k, mu = z[:, :p], z[:, p], z[:, d:d + m], z[:, d + m:]
+        W = a + lam @ sv.G.T
+        gw = np.stack([W[:, sl] @ sv.G[sl] for sl in sv.slices], axis=1)   # (N, m, p)
+        s = (t * t)[:, None] - (W * W) @ sv.ind
+        lrow = cu + lam @ sv.C.T
+        res = np.empty((n, q))
+        res[:, :p] = 2.0 * np.einsum("nk,nkp->np", k, gw) - mu @ sv.C
+        res[:, p] = 1.0 - 2.0 * t * k.sum(axis=1)
+        res[:, d:d + m] = np.where(tight, s, k)
+        res[:, d + m:] = np.where(act, lrow, mu)
+        if not jacobian:
+            return res, None, s, lrow
+        J = np.zeros((n, q, q))
+        J[:, :p, :p] = 2.0 * np.einsum("nk,kpq->npq", k, sv.GtG) + free
+        J[:, :p, d:d + m] = 2.0 * gw.transpose(0, 2, 1)
+        J[:, :p, d + m:] = -sv.C.T[None]
+        J[:, p, p] = -2.0 * k.sum(axis=1)
+        J[:, p, d:d + m] = -2.0 * t[:, None]
+        J[:, d:d + m, :p] = np.where(tight[..., None], -2.0 * gw, 0.0)
+        J[:, d:d + m, p] = np.where(tight, 2.0 * t[:, None], 0.0)
+        rm = np.arange(d, d + m)
+        J[:, rm, rm] = np.where(tight, 0.0, 1.0)
+        J[:, d + m:, :p] = np.where(act[..., None], sv.C[None], 0.0)
+        rr = np.arange(d + m, q)
+        J[:, rr, rr] = np.where(act, 0.0, 1.0)
+        return res, J, s, lrow
+
+    def _certified(self, res, z, s, lrow, lscale):
+        """The certificate of ConicPerRobotSolver._certify on the full unknowns (N,)."""
+        sv = self.solver
+        tol, p = sv.POLISH_TOL, sv.p
+        t = z[:, p]
+        mults = z[:, p + 1:]
+        with np.errstate(invalid="ignore"):
+            return ((np.abs(res).max(axis=1) <= tol * (lscale + t * t)) & (t > 0)
+                    & np.all(mults >= -tol, axis=1)
+                    & np.all(s >= -tol * (t * t)[:, None], axis=1)
+                    & np.all(lrow >= -tol * lscale[:, None], axis=1))
+
+    def _newton(self, a, cu, z, tight, act, code):
+        """Newton's method on :meth:`_kkt` from z (N, q) for the sets (tight, act) with bit
+        codes ``code`` (N,), all rows at once (a row stops once converged or not finite),
+        then the certificate, and where it fails on a set whose optimum is not unique the
+        face's point of ConicPerRobotSolver._recentre and the certificate again. Returns
+        (z (N, q), certified (N,))."""
+        sv = self.solver
+        p = sv.p
+        tol = sv.POLISH_TOL
+        sets, inv = np.unique(code, return_inverse=True)
+        inv = inv.reshape(-1)
+        TA = [(np.flatnonzero(tight[np.argmax(inv == j)]), np.flatnonzero(act[np.argmax(inv == j)]))
+              for j in range(sets.size)]
+        free = np.array([sv._free_proj(T, A) for T, A in TA])[inv]       # (N, p, p)
+        lscale = 1.0 + np.abs(cu).max(axis=1)
+        live = np.arange(z.shape[0])
+        with np.errstate(all="ignore"):
+            rscale = 1e-3 * tol * (lscale + z[:, p] ** 2)
+            for _ in range(sv.POLISH_STEPS):
+                res, J, _, _ = self._kkt(a[live], cu[live], z[live], tight[live], act[live],
+                                         free[live])
+                go = (np.abs(res).max(axis=1) > rscale[live]) & np.isfinite(res).all(axis=1)
+                live, J, res = live[go], J[go], res[go]
+                if not live.size:
+                    break
+                z[live] -= conic.solve_batched(J, res)
+            res, _, s, lrow = self._kkt(a, cu, z, tight, act, free, jacobian=False)
+            ok = self._certified(res, z, s, lrow, lscale)
+            for j, (T, A) in enumerate(TA):
+                redo = np.flatnonzero(~ok & (inv == j))
+                if not redo.size or sv._free(T, A)[2] is None:
+                    continue
+                z2 = z[redo].copy()
+                z2[:, :p], moved = sv._recentre(T, A, z2[:, :p], a[redo], cu[redo])
+                r2, _, s2, l2 = self._kkt(a[redo], cu[redo], z2, tight[redo], act[redo],
+                                          free[redo], jacobian=False)
+                ok2 = moved & self._certified(r2, z2, s2, l2, lscale[redo])
+                z[redo[ok2]], ok[redo[ok2]] = z2[ok2], True
+        return z, ok
+
     def solve(self, U: np.ndarray, a: np.ndarray, cu: np.ndarray):
         """Directions U (N, 3) (feasible, nonzero) with data a = A u (N, nw), c_u (N, r):
         (done (N,), lam (N, p), piece code (N,)) where the certificate holds (module doc):
         round k tries each direction's k-th candidate anchor (:meth:`candidates`), its
-        active set and scaled solution, by one batched Newton solve per distinct set."""
+        active set and scaled solution, by one batched Newton solve (:meth:`_newton`)."""
         sv = self.solver
-        n, m = U.shape[0], sv.system.m
+        n, m, p = U.shape[0], sv.system.m, sv.p
         usable, active, lam0, t0, mult0 = self.anchors()
         cand = self.candidates()[cell_of(U)]                 # (N, CANDIDATES)
         done = np.zeros(n, bool)
-        lam = np.zeros((n, sv.p))
+        lam = np.zeros((n, p))
         code = np.full(n, -1, dtype=np.int64)
         bits = 1 << np.arange(mult0.shape[1], dtype=np.int64)
+        acode = active.astype(np.int64) @ bits
         scale = np.linalg.norm(U, axis=1)
         for k in range(CANDIDATES):
             idx = np.flatnonzero(~done & (cand[:, k] >= 0))
@@ -171,14 +265,12 @@ class ActiveSetPath:
                 break
             c = cand[idx, k]
             sc = scale[idx]
-            x = np.hstack([lam0[c] * sc[:, None], (t0[c] * sc)[:, None]])
-            k0 = mult0[c].copy()
-            k0[:, :m] /= sc[:, None]
-            lam_p, ok, _, mult = sv._polish(a[idx], cu[idx], x, k0, np.zeros(idx.size),
-                                            active[c], rounds=1, restarts={})
+            z = np.hstack([lam0[c] * sc[:, None], (t0[c] * sc)[:, None],
+                           mult0[c, :m] / sc[:, None], mult0[c, m:]])
+            z, ok = self._newton(a[idx], cu[idx], z, active[c, :m], active[c, m:], acode[c])
             good = idx[ok]
             done[good] = True
-            lam[good] = lam_p[ok]
-            code[good] = (mult[ok] > POSITIVE).astype(np.int64) @ bits
+            lam[good] = z[ok, :p]
+            code[good] = (z[ok, p + 1:] > POSITIVE).astype(np.int64) @ bits
         self.stats = dict(n=n, certified=int(done.sum()), rest=int(n - done.sum()))
         return done, lam, code
