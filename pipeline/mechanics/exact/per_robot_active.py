@@ -39,8 +39,12 @@ from pipeline.mechanics import conic
 
 #: anchor cells: bands of equal area in u_3 / |u| and sectors in azimuth
 NZ, NPHI = 16, 32
+#: the grid of learned anchors (solutions of the exact path, one per cell)
+LEARN_NZ, LEARN_NPHI = 64, 128
 #: anchors (with distinct active sets) tried per direction: its cell's, then neighbours'
 CANDIDATES = 4
+#: corrections of the own anchor's set (one constraint dropped or added) per direction
+CORRECTIONS = 3
 #: a multiplier above this is strictly active (piece key)
 POSITIVE = 1e-9
 
@@ -101,32 +105,96 @@ class ActiveSetPath:
         self.solver = solver
         self._anchors = None
         self._cand = None
+        self._learned = None
         self.stats: dict = {}
 
+    def _anchor_data(self, D, a, cu, lam, pset, mult, ok):
+        """Anchors from exact solutions at unit directions D (N, 3) (data a, c_u; lam (N, p),
+        the polished set's bit code pset (N,) (-1: none), its multipliers (N, m + r), ok
+        (N,)): (usable (N,), active set (N, m + r) bool, z = (lam, t, k, mu) (N, q), dz/du
+        (N, q, 3) by :meth:`_slope`)."""
+        sv = self.solver
+        q = sv.system.m + sv.C.shape[0]
+        _, s, _ = sv._residuals(a, cu, np.hstack([lam, np.zeros((lam.shape[0], 1))]))
+        usable = ok & (pset >= 0)
+        active = (pset[:, None] >> np.arange(q)) & 1 == 1
+        t = np.sqrt(np.maximum(-s.min(axis=1, initial=0.0), 0.0))        # max_i ||w_i||
+        z = np.hstack([lam, t[:, None], mult])
+        slope = np.zeros(z.shape + (3,))
+        u = np.flatnonzero(usable)
+        if u.size:
+            slope[u] = self._slope(D[u], z[u], active[u])
+        return usable, active & usable[:, None], z, slope
+
     def anchors(self):
-        """(usable (S,), active set (S, m + r) bool, lam (S, p), t (S,), multipliers
-        (S, m + r)) at the cell centres; usable where the exact path certified an active set."""
+        """(usable (S,), active set (S, m + r) bool, directions (S, 3), z = (lam, t, k, mu)
+        (S, q), dz/du (S, q, 3)) at the cell centres (computed on the first call); usable
+        where the exact path certified an active set."""
         if self._anchors is None:
             sv = self.solver
             D = cell_centres()
             q = sv.system.m + sv.C.shape[0]
             usable = np.zeros(D.shape[0], bool)
             active = np.zeros((D.shape[0], q), bool)
-            lam = np.zeros((D.shape[0], sv.p))
-            t = np.zeros(D.shape[0])
-            mult = np.zeros((D.shape[0], q))
+            z = np.zeros((D.shape[0], sv.p + 1 + q))
+            slope = np.zeros(z.shape + (3,))
             f = np.flatnonzero(sv.feasible(D))
             if f.size:
                 Df = D[f]
                 a, cu = Df @ sv.A.T, Df @ sv.KF0.T
                 lf, _, okf, pset, mf = sv._solve_full(Df, a, cu)
-                W, s, _ = sv._residuals(a, cu, np.hstack([lf, np.zeros((f.size, 1))]))
-                usable[f] = okf & (pset >= 0)
-                active[f] = (pset[:, None] >> np.arange(q)) & 1 == 1
-                lam[f], mult[f] = lf, mf
-                t[f] = np.sqrt(np.maximum(-s.min(axis=1), 0.0))     # max_i ||w_i||
-            self._anchors = (usable, active, lam, t, mult)
+                usable[f], active[f], z[f], slope[f] = self._anchor_data(Df, a, cu, lf, pset,
+                                                                         mf, okf)
+            self._anchors = (usable, active, D, z, slope)
+            nl = LEARN_NZ * LEARN_NPHI
+            self._learned = (np.zeros(nl, bool), np.zeros((nl, q), bool), np.zeros((nl, 3)),
+                             np.zeros((nl,) + z.shape[1:]), np.zeros((nl,) + slope.shape[1:]))
         return self._anchors
+
+    def learn(self, U, a, cu, lam, pset, mult, ok):
+        """Keep exact solutions of the exact path (at directions U (N, 3), any length, with
+        their data, lam (N, p), polished set codes pset (N,), multipliers (N, m + r), ok
+        (N,)) as anchors of their cells of the learning grid (LEARN_NZ x LEARN_NPHI, the last
+        one per cell kept): later directions there try them first."""
+        self.anchors()
+        sc = np.linalg.norm(U, axis=1)
+        m = self.solver.system.m
+        mult = mult.copy()
+        mult[:, :m] *= sc[:, None]
+        usable, active, z, slope = self._anchor_data(U / sc[:, None], a / sc[:, None],
+                                                     cu / sc[:, None], lam / sc[:, None],
+                                                     pset, mult, ok)
+        u = np.flatnonzero(usable)
+        cell = cell_of(U[u], LEARN_NZ, LEARN_NPHI)
+        has, lset, lu, lz, lslope = self._learned
+        has[cell], lset[cell], lu[cell] = True, active[u], U[u] / sc[u, None]
+        lz[cell], lslope[cell] = z[u], slope[u]
+
+    def _slope(self, D: np.ndarray, z: np.ndarray, active: np.ndarray) -> np.ndarray:
+        """dz/du (N, q, 3) of the solutions z (N, q) at directions D (N, 3) for their active
+        sets ``active`` (N, m + r), by the implicit function theorem on :meth:`_kkt`:
+        J dz = -dF/du du, with dF/du = (2 sum_T k_i G_i^T A_i, 0, -2 w_i^T A_i (i in T),
+        K F0_j (j in A)) (0 on the rows off the set). Rows with a singular J get 0."""
+        sv = self.solver
+        p, m = sv.p, sv.system.m
+        d = p + 1
+        tight, act = active[:, :m], active[:, m:]
+        free = np.array([sv._free_proj(np.flatnonzero(tight[k]), np.flatnonzero(act[k]))
+                         for k in range(D.shape[0])]).reshape(-1, p, p)
+        a, cu = D @ sv.A.T, D @ sv.KF0.T
+        _, J, _, _ = self._kkt(a, cu, z, tight, act, free)
+        W = a + z[:, :p] @ sv.G.T
+        dF = np.zeros(z.shape + (3,))
+        k = z[:, d:d + m]
+        for i, sl in enumerate(sv.slices):
+            GA = sv.G[sl].T @ sv.A[sl]                                  # (p, 3)
+            dF[:, :p] += 2.0 * k[:, i, None, None] * GA[None]
+            dF[:, d + i] = np.where(tight[:, i, None], -2.0 * W[:, sl] @ sv.A[sl], 0.0)
+        dF[:, d + m:] = np.where(act[..., None], sv.KF0[None], 0.0)
+        out = np.zeros_like(dF)
+        for j in range(3):
+            out[..., j] = -conic.solve_batched(J, dF[..., j])
+        return np.where(np.isfinite(out), out, 0.0)
 
     def candidates(self) -> np.ndarray:
         """(S, CANDIDATES) anchor indices to try per cell, -1 past the end: the cell's own
@@ -251,26 +319,82 @@ class ActiveSetPath:
         active set and scaled solution, by one batched Newton solve (:meth:`_newton`)."""
         sv = self.solver
         n, m, p = U.shape[0], sv.system.m, sv.p
-        usable, active, lam0, t0, mult0 = self.anchors()
+        usable, active, D, z0, slope = self.anchors()
+        mult0 = z0[:, p + 1:]
         cand = self.candidates()[cell_of(U)]                 # (N, CANDIDATES)
         done = np.zeros(n, bool)
         lam = np.zeros((n, p))
         code = np.full(n, -1, dtype=np.int64)
         bits = 1 << np.arange(mult0.shape[1], dtype=np.int64)
-        acode = active.astype(np.int64) @ bits
         scale = np.linalg.norm(U, axis=1)
-        for k in range(CANDIDATES):
-            idx = np.flatnonzero(~done & (cand[:, k] >= 0))
+        first = (np.zeros(0, int), np.zeros((0, p + 1 + mult0.shape[1])),
+                 np.zeros((0, mult0.shape[1]), bool))
+        has, lset, lu, lz, lslope = self._learned
+        lcell = cell_of(U, LEARN_NZ, LEARN_NPHI)
+        # round -1: the learned anchor of the direction's cell; round k: its k-th candidate
+        for k in range(-1, CANDIDATES):
+            if k < 0:
+                idx = np.flatnonzero(has[lcell])
+                src = (lu, lz, lslope, lset, lcell[idx])
+            else:
+                idx = np.flatnonzero(~done & (cand[:, k] >= 0))
+                src = (D, z0, slope, active, cand[idx, k])
             if not idx.size:
-                break
-            c = cand[idx, k]
+                continue
+            Da, za, sa, seta, c = src
             sc = scale[idx]
-            z = np.hstack([lam0[c] * sc[:, None], (t0[c] * sc)[:, None],
-                           mult0[c, :m] / sc[:, None], mult0[c, m:]])
-            z, ok = self._newton(a[idx], cu[idx], z, active[c, :m], active[c, m:], acode[c])
+            # the anchor's solution to first order in the unit direction, then scaled
+            z = za[c] + np.einsum("nqj,nj->nq", sa[c], U[idx] / sc[:, None] - Da[c])
+            z[:, :p + 1] *= sc[:, None]
+            z[:, p + 1:p + 1 + m] /= sc[:, None]
+            sets = seta[c]
+            z, ok = self._newton(a[idx], cu[idx], z, sets[:, :m], sets[:, m:],
+                                 sets.astype(np.int64) @ bits)
             good = idx[ok]
             done[good] = True
             lam[good] = z[ok, :p]
             code[good] = (z[ok, p + 1:] > POSITIVE).astype(np.int64) @ bits
-        self.stats = dict(n=n, certified=int(done.sum()), rest=int(n - done.sum()))
+            if k == 0:                   # the own anchor's attempt: corrected below
+                first = (idx[~ok], z[~ok], sets[~ok])
+        certified = int(done.sum())
+        # corrections of the first attempt, one constraint at a time (as the polish's):
+        # drop the most negative multiplier, else add the most violated constraint
+        idx, z, sets = first
+        keep = ~done[idx]
+        idx, z, sets = idx[keep], z[keep], sets[keep]
+        tol = sv.POLISH_TOL
+        for _ in range(CORRECTIONS):
+            if not idx.size:
+                break
+            ai, ci = a[idx], cu[idx]
+            lscale = 1.0 + np.abs(ci).max(axis=1)
+            t = z[:, p]
+            with np.errstate(all="ignore"):
+                _, _, sl, ll = self._kkt(ai, ci, z, sets[:, :m], sets[:, m:],
+                                         np.zeros((idx.size, p, p)), jacobian=False)
+                mult = np.where(sets, z[:, p + 1:], np.inf)
+                viol = np.where(sets, np.inf, np.hstack([sl / (t * t)[:, None],
+                                                         ll / lscale[:, None]]))
+            mult = np.where(np.isfinite(mult), mult, np.inf)
+            viol = np.where(np.isfinite(viol), viol, np.inf)
+            neg = mult.min(axis=1) < -tol
+            add = ~neg & (viol.min(axis=1) < -tol)
+            r = np.arange(idx.size)
+            sets = sets.copy()
+            sets[r[neg], np.argmin(mult, axis=1)[neg]] = False
+            sets[r[add], np.argmin(viol, axis=1)[add]] = True
+            z[:, p + 1:] = np.where(sets, z[:, p + 1:], 0.0)
+            live = (neg | add) & sets[:, :m].any(axis=1) & np.isfinite(z).all(axis=1)
+            idx, z, sets = idx[live], z[live], sets[live]
+            if not idx.size:
+                break
+            z, ok = self._newton(a[idx], cu[idx], z, sets[:, :m], sets[:, m:],
+                                 sets.astype(np.int64) @ bits)
+            good = idx[ok]
+            done[good] = True
+            lam[good] = z[ok, :p]
+            code[good] = (z[ok, p + 1:] > POSITIVE).astype(np.int64) @ bits
+            idx, z, sets = idx[~ok], z[~ok], sets[~ok]
+        self.stats = dict(n=n, certified=certified, corrected=int(done.sum()) - certified,
+                          rest=int(n - done.sum()))
         return done, lam, code

@@ -739,8 +739,12 @@ class ConicPerRobotSolver(ExactSolver):
                 lam[done], code[done] = lam_a[done], code_a[done]
                 todo = np.flatnonzero(~done)
             if todo.size:
-                lam[todo], code[todo], ok_t, _, _ = self._solve_full(Uf[todo], a[todo], cu[todo])
+                lam[todo], code[todo], ok_t, pset, mult = self._solve_full(Uf[todo], a[todo],
+                                                                           cu[todo])
                 ok[idx[todo[~ok_t]]] = False
+                if self.active_path is not None:     # later directions near these start there
+                    self.active_path.learn(Uf[todo], a[todo], cu[todo], lam[todo], pset, mult,
+                                           ok_t)
             F[idx] = Uf @ self.F0.T + lam @ self.N.T
             if self.has_bias:
                 F[idx] += self.f0
