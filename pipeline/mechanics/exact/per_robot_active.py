@@ -106,6 +106,7 @@ class ActiveSetPath:
         self._anchors = None
         self._cand = None
         self._learned = None
+        self._singles: dict = {}
         self.stats: dict = {}
 
     def _anchor_data(self, D, a, cu, lam, pset, mult, ok):
@@ -272,14 +273,42 @@ class ActiveSetPath:
                     & np.all(s >= -tol * (t * t)[:, None], axis=1)
                     & np.all(lrow >= -tol * lscale[:, None], axis=1))
 
-    def _newton(self, a, cu, z, tight, act, code):
-        """Newton's method on :meth:`_kkt` from z (N, q) for the sets (tight, act) with bit
-        codes ``code`` (N,), all rows at once (a row stops once converged or not finite),
-        then the certificate, and where it fails on a set whose optimum is not unique the
-        face's point of ConicPerRobotSolver._recentre and the certificate again. Returns
-        (z (N, q), certified (N,))."""
+    def _single(self, T: np.ndarray, A: np.ndarray):
+        """For a set with one tight robot i (T = (i,)), the closed form of its optimum:
+        lam and t minimise ||a_i + G_i lam|| s.t. C_A lam + c_A = 0, an equality-constrained
+        least-squares problem whose KKT system
+
+            [[G_i^T G_i, C_A^T], [C_A, 0]] (lam, nu) = (-G_i^T A_i u, -K F0_A u)
+
+        is linear in u: (lam, nu) = (Lam u, Nu u) by its pseudo-inverse (the least-norm
+        lam where the optimum is not unique). Then t = ||w_i||, k_i = 1 / (2 t) and
+        mu_A = -nu / t (stationarity 2 k_i G_i^T w_i = C_A^T mu). Returns (Lam (p, 3), Nu
+        (r, 3), 0 off A), or None where |T| != 1. Cached per set."""
+        key = (tuple(int(i) for i in T), tuple(int(j) for j in A))
+        if key not in self._singles:
+            out = None
+            if T.size == 1:
+                sv = self.solver
+                sl = sv.slices[int(T[0])]
+                Gi, CA = sv.G[sl], sv.C[A]
+                M = np.block([[Gi.T @ Gi, CA.T], [CA, np.zeros((A.size, A.size))]])
+                rhs = np.vstack([-Gi.T @ sv.A[sl], -sv.KF0[A]])
+                sol = np.linalg.pinv(M, rcond=1e-10) @ rhs
+                Nu = np.zeros((sv.C.shape[0], 3))
+                Nu[A] = sol[sv.p:]
+                out = (sol[:sv.p], Nu)
+            self._singles[key] = out
+        return self._singles[key]
+
+    def _newton(self, U, a, cu, z, tight, act, code):
+        """The optimum of the sets (tight, act) (bit codes ``code`` (N,)) at directions U
+        (N, 3) with data a, c_u: for one tight robot the closed form of :meth:`_single`,
+        else Newton's method on :meth:`_kkt` from z (N, q), all rows at once (a row stops
+        once converged or not finite); then the certificate, and where it fails on a set
+        whose optimum is not unique the face's point of ConicPerRobotSolver._recentre and
+        the certificate again. Returns (z (N, q), certified (N,))."""
         sv = self.solver
-        p = sv.p
+        p, m = sv.p, sv.system.m
         tol = sv.POLISH_TOL
         sets, inv = np.unique(code, return_inverse=True)
         inv = inv.reshape(-1)
@@ -287,8 +316,24 @@ class ActiveSetPath:
               for j in range(sets.size)]
         free = np.array([sv._free_proj(T, A) for T, A in TA])[inv]       # (N, p, p)
         lscale = 1.0 + np.abs(cu).max(axis=1)
-        live = np.arange(z.shape[0])
+        single = [self._single(T, A) for T, A in TA]
+        is_single = np.array([x is not None for x in single])[inv]
+        live = np.flatnonzero(~is_single)
         with np.errstate(all="ignore"):
+            one = np.flatnonzero(is_single)
+            if one.size:
+                Lam = np.array([x[0] if x is not None else np.zeros((p, 3)) for x in single])
+                Nu = np.array([x[1] if x is not None else np.zeros((sv.C.shape[0], 3))
+                               for x in single])
+                robot = np.array([T[0] if T.size else 0 for T, _ in TA])[inv[one]]
+                u = U[one]
+                lam = np.einsum("npj,nj->np", Lam[inv[one]], u)
+                W = a[one] + lam @ sv.G.T
+                t = np.sqrt(((W * W) @ sv.ind)[np.arange(one.size), robot])
+                z[one, :p], z[one, p] = lam, t
+                z[one, p + 1:] = 0.0
+                z[one, p + 1 + robot] = 0.5 / t
+                z[one, p + 1 + m:] = -np.einsum("nrj,nj->nr", Nu[inv[one]], u) / t[:, None]
             rscale = 1e-3 * tol * (lscale + z[:, p] ** 2)
             for _ in range(sv.POLISH_STEPS):
                 res, J, _, _ = self._kkt(a[live], cu[live], z[live], tight[live], act[live],
@@ -348,7 +393,7 @@ class ActiveSetPath:
             z[:, :p + 1] *= sc[:, None]
             z[:, p + 1:p + 1 + m] /= sc[:, None]
             sets = seta[c]
-            z, ok = self._newton(a[idx], cu[idx], z, sets[:, :m], sets[:, m:],
+            z, ok = self._newton(U[idx], a[idx], cu[idx], z, sets[:, :m], sets[:, m:],
                                  sets.astype(np.int64) @ bits)
             good = idx[ok]
             done[good] = True
@@ -388,7 +433,7 @@ class ActiveSetPath:
             idx, z, sets = idx[live], z[live], sets[live]
             if not idx.size:
                 break
-            z, ok = self._newton(a[idx], cu[idx], z, sets[:, :m], sets[:, m:],
+            z, ok = self._newton(U[idx], a[idx], cu[idx], z, sets[:, :m], sets[:, m:],
                                  sets.astype(np.int64) @ bits)
             good = idx[ok]
             done[good] = True

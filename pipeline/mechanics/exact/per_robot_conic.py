@@ -119,7 +119,8 @@ class ConicPerRobotSolver(ExactSolver):
                               f"{MAX_CODE_BITS} constraints an active-set code holds")
         self._conic = None               # Clarabel, imported on the first fallback
         # without bias: most directions by the active-set path from anchors (per_robot_active)
-        self.active_path = None if s.has_bias else ActiveSetPath(self)
+        # (p = 0: no internal force, nothing to choose)
+        self.active_path = None if s.has_bias or p == 0 else ActiveSetPath(self)
         # the offsets (module doc): zeros without bias
         self.a0 = np.zeros(s.nw)
         self.Kf0 = np.zeros(r)

@@ -1,0 +1,138 @@
+"""The active-set path of the l2_per_robot cone program for m >= 3 robots
+(pipeline/mechanics/exact/per_robot_active.py): its certified radii against cvxpy + Clarabel
+(systems.ExactReference, independent kinematics and dynamics), its boundary forces against
+the cones and torque norms computed here, its results independent of what was evaluated
+before (learned anchors), and its pieces (cells, the vertex LP) against direct computations."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import systems as S
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from pipeline.mechanics.case import Case
+from pipeline.mechanics.exact import per_robot_active as pa
+
+RTOL, ATOL = 1e-7, 1e-9
+
+
+def random_three_robots(seed: int, policy: str):
+    """Three random robots with 2-4-link arms under l2_per_robot."""
+    return S.random_spec(np.random.default_rng(seed), m=3, n_links=(2, 4), mu=(0.2, 1.2),
+                         policy=policy, torque_norm="l2_per_robot")
+
+
+def random_four_robots(seed: int, policy: str):
+    """Four random robots with 2-4-link arms under l2_per_robot."""
+    return S.random_spec(np.random.default_rng(seed), m=4, n_links=(2, 4), mu=(0.2, 1.2),
+                         policy=policy, torque_norm="l2_per_robot")
+
+
+def path_radii(case: Case, U: np.ndarray):
+    """(certified (N,), r (N,)) of the active-set path alone at feasible unit directions U:
+    r = 1 / max_i ||a_i + G_i lam|| at its lam."""
+    sv = case._solver
+    a, cu = U @ sv.A.T, U @ sv.KF0.T
+    done, lam, _ = sv.active_path.solve(U, a, cu)
+    W = a + lam @ sv.G.T
+    t = np.sqrt(((W * W) @ sv.ind).max(axis=1))
+    return done, 1.0 / t
+
+
+@settings(max_examples=4, deadline=None)
+@given(seed=st.integers(0, 2 ** 32 - 1), four=st.booleans(),
+       policy=st.sampled_from(["optimal_force", "optimal_wrench"]))
+def test_certified_radii_against_clarabel(seed, four, policy):
+    """Random 3- and 4-robot systems: after 1500 directions (anchors solved, some learned),
+    the directions the active-set path certifies have radii equal to cvxpy + Clarabel's
+    (1e-7), and it certifies most of them."""
+    spec = (random_four_robots if four else random_three_robots)(seed, policy)
+    case = Case(spec)
+    rng = np.random.default_rng(seed % 1000)
+    case.radius(S.unit_dirs(rng, 1500))
+    U = S.unit_dirs(rng, 400)
+    U = U[case._solver.feasible(U)]
+    if len(U) < 20:
+        return
+    done, r = path_radii(case, U)
+    assert done.mean() > 0.7
+    ref = S.ExactReference(spec, "force" if policy == "optimal_force" else "wrench",
+                           "l2_per_robot")
+    k = np.flatnonzero(done)[:25]
+    want = np.array([ref.radius(u) for u in U[k]])
+    np.testing.assert_allclose(r[k], want, rtol=RTOL, atol=ATOL)
+
+
+@pytest.mark.parametrize("make,seed", [(random_four_robots, 3), (random_four_robots, 11),
+                                       (random_three_robots, 5)])
+def test_boundary_forces_admissible_with_unit_norm(make, seed):
+    """At the boundary points r d (wrench balance, where the optimal forces are often not
+    unique and the path moves them on the face of optima), the forces the path returns lie
+    in the friction cones, balance the object and give a largest weighted torque norm of 1,
+    all computed here from the robots' own kinematics and dynamics."""
+    spec = make(seed, "optimal_wrench")
+    case = Case(spec)
+    rng = np.random.default_rng(seed)
+    U = S.unit_dirs(rng, 300)
+    case.radius(U)                                   # anchors and learned anchors
+    bd = case.boundary(U)
+    ok = bd.radius > 0
+    assert ok.sum() > 50
+    for k in np.flatnonzero(ok)[:120]:
+        F = bd.forces[k].reshape(-1, 2)
+        for rb, f in zip(spec.robots, F):
+            assert S.in_cone_ref(rb, f, tol=1e-7, scale=np.abs(F).max())
+        np.testing.assert_allclose(F.sum(axis=0), spec.object_mass * bd.point[k, :2],
+                                   atol=1e-8 * (1 + np.abs(F).max()))
+        norms = S.robot_torque_norms(spec, bd.point[k], bd.forces[k], "l2")
+        np.testing.assert_allclose(norms.max(), 1.0, rtol=1e-7)
+
+
+def test_results_do_not_depend_on_history():
+    """Radii and piece keys of a set of directions on a fresh case equal those on a case
+    that first evaluated (and learned from) other directions, shuffled."""
+    spec = random_four_robots(8, "optimal_force")
+    rng = np.random.default_rng(2)
+    U = S.unit_dirs(rng, 500)
+    fresh = Case(spec)
+    r0, k0 = fresh.radius(U), fresh.piece_key(U)
+    used = Case(spec)
+    used.radius(S.unit_dirs(rng, 3000))
+    perm = rng.permutation(len(U))
+    np.testing.assert_allclose(used.radius(U[perm]), r0[perm], rtol=1e-10)
+    np.testing.assert_array_equal(used.piece_key(U[perm]), k0[perm])
+
+
+def test_cells_and_centres():
+    """Every cell centre lies in its own cell; cells have equal area (equal counts of
+    uniformly random directions, within sampling error)."""
+    C = pa.cell_centres()
+    np.testing.assert_array_equal(pa.cell_of(C), np.arange(pa.NZ * pa.NPHI))
+    np.testing.assert_array_equal(pa.cell_of(3.0 * C), np.arange(pa.NZ * pa.NPHI))
+    U = S.unit_dirs(np.random.default_rng(0), 400_000)
+    counts = np.bincount(pa.cell_of(U), minlength=pa.NZ * pa.NPHI)
+    mean = len(U) / counts.size
+    assert np.all(np.abs(counts - mean) < 6 * np.sqrt(mean))
+
+
+def test_vertex_lp_against_linprog():
+    """lp_vertex_max (enumerated vertices) equals scipy's HiGHS on random bounded LPs
+    max y_last s.t. M y >= beta."""
+    from scipy.optimize import linprog
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        e = int(rng.integers(2, 4))
+        M = rng.normal(size=(7, e))
+        M = np.vstack([M, np.eye(e), -np.eye(e)])              # a box keeps it bounded
+        beta = np.concatenate([rng.normal(size=7) - 2.0, -3.0 * np.ones(2 * e)])
+        bases, inv = pa.lp_bases(M)
+        y, val = pa.lp_vertex_max(M, bases, inv, beta[None], np.array([1e-12]))
+        c = np.zeros(e)
+        c[-1] = -1.0
+        res = linprog(c, A_ub=-M, b_ub=-beta, bounds=[(None, None)] * e, method="highs")
+        if res.status == 2:
+            assert val[0] == -np.inf
+        else:
+            np.testing.assert_allclose(val[0], -res.fun, rtol=1e-9, atol=1e-9)
+            assert np.all(M @ y[0] >= beta - 1e-9)
