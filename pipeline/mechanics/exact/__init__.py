@@ -15,7 +15,9 @@ all built on common.py (parametrisation, feasibility cone, base class):
 - per_robot_pair.py: ``l2_per_robot``, m = 2, the convex minimax by faces of the admissible
   polygon, each in closed form (one scalar root on the plane);
 - per_robot_conic.py: ``l2_per_robot``, m >= 3 (and every m with bias terms), a batched
-  second-order cone program (interior point, KKT polish, Clarabel fallback).
+  second-order cone program (interior point, KKT polish, Clarabel fallback), most
+  directions by the active-set path of per_robot_active.py (certified KKT solutions from
+  solved anchors).
 
 Every solver maps accelerations U (N, 3) to a :class:`~pipeline.mechanics.selection.Selection`
 of the optimum there, gives ``hold_torque`` (t*(0)) and the first exit along directions

@@ -14,20 +14,32 @@ point per direction:
 - anchors: the sphere of directions is cut into NZ x NPHI cells of equal area (z = u_3 / |u|
   in NZ equal bands, the azimuth atan2(u_2, u_1) in NPHI equal sectors); the centre of each
   cell is solved once per case by the exact path (ConicPerRobotSolver._solve_full: phase I,
-  interior point, polish), giving its certified active set and primal-dual solution;
-- every direction takes its cell's anchor: the anchor's active set as the first guess and
-  its solution (scaled by |u|: lam and t by |u|, k by 1 / |u|, mu unchanged) as the start of
-  Newton's method on the KKT equations, batched per distinct active set, with the polish's
-  corrections (one constraint dropped or added) for up to ROUNDS sets
-  (ConicPerRobotSolver._polish), each result accepted only where the primal-dual
-  certificate :meth:`ConicPerRobotSolver._certify` holds (primal and dual feasible, zero
-  gap, to POLISH_TOL);
-- what is not certified (the anchor not solved, or no set certified) goes to the exact path.
+  interior point, polish), giving its certified active set, its primal-dual solution z_a
+  and, by the implicit function theorem on the KKT equations, dz/du there;
+- learned anchors: every direction the exact path solves later is kept as the anchor of
+  its cell of a finer grid (LEARN_NZ x LEARN_NPHI, the last one per cell), so that the
+  volume's quadrature, which visits ordered and clustered directions, meets them again;
+- rounds: a direction tries its learned anchor (if any), then its cell's anchor, then those
+  of the neighbouring cells with other active sets (CANDIDATES in all), then up to
+  CORRECTIONS corrections of its own anchor's set (drop the most negative multiplier, else
+  add the most violated constraint). Each try takes the anchor's active set and its
+  solution to first order, z_a + dz/du (u / |u| - u_a), scaled by |u| (lam and t by |u|,
+  k by 1 / |u|, mu unchanged); a set with one tight robot is solved in closed form (an
+  equality-constrained least-squares problem, linear in u: :meth:`ActiveSetPath._single`),
+  any other by Newton's method on its KKT equations, all directions of a round in one
+  batched solve (the constraints off each direction's set held at zero multipliers);
+  where a set's optimum is not unique (a face of optimal lam), lam is moved on that face
+  to the least torque of the other robots that keeps the cone rows
+  (ConicPerRobotSolver._recentre). A result counts only where the primal-dual certificate
+  holds (ConicPerRobotSolver._certify: primal and dual feasible, stationary, zero gap, to
+  POLISH_TOL = 1e-11 relative);
+- what is not certified goes to the exact path (and is learned).
 
 The piece key of a certified direction is the bit code (bit i robot i, bit m + j row j) of
 the constraints whose multiplier exceeds POSITIVE (the strictly active set; the interior
-point's complementary set wherever complementarity is strict). Every step depends only on
-the direction and on the fixed anchor grid, so the key is a function of the direction.
+point's complementary set wherever complementarity is strict), a function of the optimum
+alone: which anchor started the direction does not change it (nor t, to the certificate's
+tolerance), so radii and keys do not depend on what was evaluated before.
 """
 from __future__ import annotations
 

@@ -20,6 +20,16 @@ point is the solution. The few directions without an interior, or where the inte
 method does not converge, are solved one by one with Clarabel (tolerances 1e-10) and
 polished the same way.
 
+Without bias terms (and p > 0) most directions never reach these steps: the active-set
+path of per_robot_active.py predicts each direction's active set and solution from anchors
+solved by them, solves the set's KKT equations (closed form for one tight robot, else
+batched Newton) and keeps the result only where the same primal-dual certificate as the
+polish's holds (:meth:`ConicPerRobotSolver._certify`); the rest take the three steps.
+Where a set's optimum is not unique (lam free along V = null(C_A) and null(G_i), i in T),
+Newton keeps lam's V component (:meth:`ConicPerRobotSolver._free_proj`) and, where that
+point violates another constraint, lam is moved on the face of optima
+(:meth:`ConicPerRobotSolver._recentre`).
+
 Piece keys: the active set as a bit code, bit i for robot i tight (i < m), bit m + j for
 cone row j active; -2 where only the fallback's own solution is known (no active set). The
 code is a pure function of the direction: the same direction has the same key whatever else
