@@ -59,6 +59,8 @@ CANDIDATES = 4
 CORRECTIONS = 3
 #: a multiplier above this is strictly active (piece key)
 POSITIVE = 1e-9
+#: Newton stops a row once its KKT residual is below this fraction of the certificate's
+NEWTON_RTOL = 1e-2
 
 
 def lp_bases(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -119,6 +121,7 @@ class ActiveSetPath:
         self._cand = None
         self._learned = None
         self._singles: dict = {}
+        self._sets: dict = {}
         self.stats: dict = {}
 
     def _anchor_data(self, D, a, cu, lam, pset, mult, ok):
@@ -285,6 +288,18 @@ class ActiveSetPath:
                     & np.all(s >= -tol * (t * t)[:, None], axis=1)
                     & np.all(lrow >= -tol * lscale[:, None], axis=1))
 
+    def _set_info(self, code: int):
+        """(T, A, V V^T (:meth:`ConicPerRobotSolver._free_proj`), :meth:`_single`) of the
+        active set with bit code ``code``, cached per code."""
+        out = self._sets.get(code)
+        if out is None:
+            m = self.solver.system.m
+            q = m + self.solver.C.shape[0]
+            on = np.flatnonzero((code >> np.arange(q)) & 1)
+            T, A = on[on < m], on[on >= m] - m
+            out = self._sets[code] = (T, A, self.solver._free_proj(T, A), self._single(T, A))
+        return out
+
     def _single(self, T: np.ndarray, A: np.ndarray):
         """For a set with one tight robot i (T = (i,)), the closed form of its optimum:
         lam and t minimise ||a_i + G_i lam|| s.t. C_A lam + c_A = 0, an equality-constrained
@@ -324,11 +339,11 @@ class ActiveSetPath:
         tol = sv.POLISH_TOL
         sets, inv = np.unique(code, return_inverse=True)
         inv = inv.reshape(-1)
-        TA = [(np.flatnonzero(tight[np.argmax(inv == j)]), np.flatnonzero(act[np.argmax(inv == j)]))
-              for j in range(sets.size)]
-        free = np.array([sv._free_proj(T, A) for T, A in TA])[inv]       # (N, p, p)
+        info = [self._set_info(int(c)) for c in sets]
+        TA = [x[:2] for x in info]
+        free = np.array([x[2] for x in info])[inv]                          # (N, p, p)
         lscale = 1.0 + np.abs(cu).max(axis=1)
-        single = [self._single(T, A) for T, A in TA]
+        single = [x[3] for x in info]
         is_single = np.array([x is not None for x in single])[inv]
         live = np.flatnonzero(~is_single)
         with np.errstate(all="ignore"):
@@ -346,7 +361,7 @@ class ActiveSetPath:
                 z[one, p + 1:] = 0.0
                 z[one, p + 1 + robot] = 0.5 / t
                 z[one, p + 1 + m:] = -np.einsum("nrj,nj->nr", Nu[inv[one]], u) / t[:, None]
-            rscale = 1e-3 * tol * (lscale + z[:, p] ** 2)
+            rscale = NEWTON_RTOL * tol * (lscale + z[:, p] ** 2)
             for _ in range(sv.POLISH_STEPS):
                 res, J, _, _ = self._kkt(a[live], cu[live], z[live], tight[live], act[live],
                                          free[live])
@@ -359,7 +374,7 @@ class ActiveSetPath:
             ok = self._certified(res, z, s, lrow, lscale)
             for j, (T, A) in enumerate(TA):
                 redo = np.flatnonzero(~ok & (inv == j))
-                if not redo.size or sv._free(T, A)[2] is None:
+                if not redo.size or not sv._free(T, A)[0].shape[1]:
                     continue
                 z2 = z[redo].copy()
                 z2[:, :p], moved = sv._recentre(T, A, z2[:, :p], a[redo], cu[redo])

@@ -95,6 +95,7 @@ class ConicPerRobotSolver(ExactSolver):
         self.G = np.vstack([s.P[i] @ (s.S @ self.N)[sl] for i, sl in enumerate(s.slices)])
         self.slices = s.slices
         self._free_sets: dict = {}       # _free per active set
+        self._face_sets: dict = {}       # _face_qp per active set
         self.GtG = np.array([self.G[sl].T @ self.G[sl] for sl in s.slices])   # (m, p, p)
         self.C, self.KF0 = self.K @ self.N, self.K @ self.F0
         r = self.C.shape[0]
@@ -339,11 +340,8 @@ class ConicPerRobotSolver(ExactSolver):
 
     def _free(self, T: np.ndarray, A: np.ndarray):
         """The lam that change none of the equations of the set (T, A): an orthonormal basis
-        V (p, f) of null(C_A) and null(G_i) (i in T) (f = 0: the set's optimum is unique),
-        V V^T (p, p), and for f > 0 the data of :meth:`_recentre`: the other robots' rows
-        (a slice mask (nw,) bool), H = G_o V, the cone rows j not in A that V moves (k,),
-        and per subset S of at most f of them (with C_S V of full row rank) the inverse of
-        the KKT matrix [[H^T H + eps I, (C_S V)^T], [C_S V, 0]]. Cached per set."""
+        V (p, f) of null(C_A) and null(G_i) (i in T) (f = 0: the set's optimum is unique)
+        and V V^T (p, p). Cached per set."""
         key = (tuple(int(i) for i in T), tuple(int(j) for j in A))
         out = self._free_sets.get(key)
         if out is None:
@@ -351,28 +349,38 @@ class ConicPerRobotSolver(ExactSolver):
             _, sv, vt = np.linalg.svd(M)
             rank = int(np.sum(sv > 1e-10 * max(float(sv.max(initial=0.0)), 1e-300)))
             V = vt[rank:].T
-            qp = None
+            out = self._free_sets[key] = (V, V @ V.T)
+        return out
+
+    def _face_qp(self, T: np.ndarray, A: np.ndarray):
+        """The data of :meth:`_recentre` for a set with f = dim V > 0 (:meth:`_free`): the
+        other robots' rows (a mask (nw,) bool), H = G_o V, the cone rows j not in A that V
+        moves (k,) and C_j V there, and per subset S of at most f of them (with C_S V of
+        full row rank) the inverse of the KKT matrix [[H^T H + eps I, (C_S V)^T],
+        [C_S V, 0]]. Cached per set (built on the first use)."""
+        key = (tuple(int(i) for i in T), tuple(int(j) for j in A))
+        out = self._face_sets.get(key)
+        if out is None:
+            V = self._free(T, A)[0]
             f = V.shape[1]
-            if f:
-                other = np.ones(self.G.shape[0], bool)
-                for i in T:
-                    other[self.slices[i]] = False
-                H = self.G[other] @ V
-                CV = self.C @ V
-                size = np.linalg.norm(CV, axis=1)
-                rows = np.flatnonzero(~np.isin(np.arange(self.C.shape[0]), A)
-                                      & (size > 1e-10 * max(1.0, float(size.max()))))
-                HH = H.T @ H
-                HH = HH + 1e-12 * max(1.0, float(np.trace(HH))) * np.eye(f)
-                subsets = []
-                for k in range(min(f, rows.size) + 1):
-                    for S in combinations(range(rows.size), k):
-                        CS = CV[rows[list(S)]]
-                        K = np.block([[HH, CS.T], [CS, np.zeros((k, k))]])
-                        if np.linalg.matrix_rank(K) == f + k:
-                            subsets.append((np.array(S, dtype=int), np.linalg.inv(K)))
-                qp = (other, H, rows, CV[rows], subsets)
-            out = self._free_sets[key] = (V, V @ V.T, qp)
+            other = np.ones(self.G.shape[0], bool)
+            for i in T:
+                other[self.slices[i]] = False
+            H = self.G[other] @ V
+            CV = self.C @ V
+            size = np.linalg.norm(CV, axis=1)
+            rows = np.flatnonzero(~np.isin(np.arange(self.C.shape[0]), A)
+                                  & (size > 1e-10 * max(1.0, float(size.max()))))
+            HH = H.T @ H
+            HH = HH + 1e-12 * max(1.0, float(np.trace(HH))) * np.eye(f)
+            subsets = []
+            for k in range(min(f, rows.size) + 1):
+                for S in combinations(range(rows.size), k):
+                    CS = CV[rows[list(S)]]
+                    K = np.block([[HH, CS.T], [CS, np.zeros((k, k))]])
+                    if np.linalg.matrix_rank(K) == f + k:
+                        subsets.append((np.array(S, dtype=int), np.linalg.inv(K)))
+            out = self._face_sets[key] = (other, H, rows, CV[rows], subsets)
         return out
 
     def _free_proj(self, T: np.ndarray, A: np.ndarray) -> np.ndarray:
@@ -395,11 +403,11 @@ class ConicPerRobotSolver(ExactSolver):
         QP of one subset S of its rows (a closed form by the subset's KKT inverse); of
         the subsets' solutions that hold every row, the least torque. Returns (lam (N, p),
         moved (N,)); unmoved rows (no such face, no candidate) keep their lam."""
-        V, VVt, qp = self._free(T, A)
+        V, VVt = self._free(T, A)
         moved = np.zeros(lam.shape[0], bool)
-        if qp is None:
+        if not V.shape[1]:
             return lam, moved
-        other, H, rows, CVr, subsets = qp
+        other, H, rows, CVr, subsets = self._face_qp(T, A)
         lam0 = lam - lam @ VVt
         wo = a[:, other] + lam0 @ self.G[other].T                      # (N, no)
         b = cu[:, rows] + lam0 @ self.C[rows].T                         # (N, k)
