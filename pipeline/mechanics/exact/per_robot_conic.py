@@ -373,13 +373,17 @@ class ConicPerRobotSolver(ExactSolver):
                                   & (size > 1e-10 * max(1.0, float(size.max()))))
             HH = H.T @ H
             HH = HH + 1e-12 * max(1.0, float(np.trace(HH))) * np.eye(f)
-            subsets = []
+            subsets = []                 # per size k: (S (n_k, k), first f rows of K^-1)
             for k in range(min(f, rows.size) + 1):
+                idx, rows_f = [], []
                 for S in combinations(range(rows.size), k):
                     CS = CV[rows[list(S)]]
                     K = np.block([[HH, CS.T], [CS, np.zeros((k, k))]])
                     if np.linalg.matrix_rank(K) == f + k:
-                        subsets.append((np.array(S, dtype=int), np.linalg.inv(K)))
+                        idx.append(S)
+                        rows_f.append(np.linalg.inv(K)[:f])
+                if idx:
+                    subsets.append((np.array(idx, dtype=int).reshape(len(idx), k), np.array(rows_f)))
             out = self._face_sets[key] = (other, H, rows, CV[rows], subsets)
         return out
 
@@ -413,17 +417,23 @@ class ConicPerRobotSolver(ExactSolver):
         b = cu[:, rows] + lam0 @ self.C[rows].T                         # (N, k)
         g = -wo @ H                                                     # -H^T w_o (N, f)
         f = V.shape[1]
-        best = np.full(lam.shape[0], np.inf)
-        vbest = np.zeros((lam.shape[0], f))
+        n = lam.shape[0]
+        best = np.full(n, np.inf)
+        vbest = np.zeros((n, f))
         tol = 1e-12 * (1.0 + np.abs(b).max(axis=1))
-        for S, Kinv in subsets:
-            v = np.hstack([g, -b[:, S]]) @ Kinv.T[:, :f] if S.size else g @ Kinv[:f, :f].T
-            ok = np.all(b + v @ CVr.T >= -tol[:, None], axis=1)
-            r = wo + v @ H.T
-            val = np.einsum("nk,nk->n", r, r)
-            better = ok & (val < best)
-            best = np.where(better, val, best)
-            vbest[better] = v[better]
+        rows_n = np.arange(n)
+        for S, Kf in subsets:          # all subsets of one size at once: v (n_k, N, f)
+            rhs = np.concatenate([np.broadcast_to(g, (S.shape[0],) + g.shape),
+                                  -b[:, S].transpose(1, 0, 2)], axis=2)
+            v = np.einsum("snj,sfj->snf", rhs, Kf)
+            ok = np.all(b[None] + v @ CVr.T >= -tol[None, :, None], axis=2)
+            r = wo[None] + v @ H.T
+            val = np.where(ok, np.einsum("snk,snk->sn", r, r), np.inf)
+            j = np.argmin(val, axis=0)
+            vj = val[j, rows_n]
+            better = vj < best
+            best = np.where(better, vj, best)
+            vbest[better] = v[j[better], rows_n[better]]
         moved = np.isfinite(best)
         return np.where(moved[:, None], lam0 + vbest @ V.T, lam), moved
 
