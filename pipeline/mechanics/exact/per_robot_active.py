@@ -26,8 +26,11 @@ point per direction:
   solution to first order, z_a + dz/du (u / |u| - u_a), scaled by |u| (lam and t by |u|,
   k by 1 / |u|, mu unchanged); a set with one tight robot is solved in closed form (an
   equality-constrained least-squares problem, linear in u: :meth:`ActiveSetPath._single`),
-  any other by Newton's method on its KKT equations, all directions of a round in one
-  batched solve (the constraints off each direction's set held at zero multipliers);
+  one with two by the root of a scalar rational function (the derivative of the concave
+  dual in the weight theta between them, after diagonalising both robots' Hessians at
+  once: :meth:`ActiveSetPath._pair`), any other by Newton's method on its KKT equations,
+  all directions of a round in one batched solve (the constraints off each direction's
+  set held at zero multipliers);
   where a set's optimum is not unique (a face of optimal lam), lam is moved on that face
   to the least torque of the other robots that keeps the cone rows
   (ConicPerRobotSolver._recentre). A result counts only where the primal-dual certificate
@@ -56,9 +59,11 @@ LEARN_NZ, LEARN_NPHI = 64, 128
 #: anchors (with distinct active sets) tried per direction: its cell's, then neighbours'
 CANDIDATES = 4
 #: corrections of the own anchor's set (one constraint dropped or added) per direction
-CORRECTIONS = 3
+CORRECTIONS = 2
 #: a multiplier above this is strictly active (piece key)
 POSITIVE = 1e-9
+#: Newton steps of the two-robot closed form's root in theta
+PAIR_STEPS = 60
 #: Newton stops a row once its KKT residual is below this fraction of the certificate's
 NEWTON_RTOL = 1e-2
 
@@ -122,6 +127,7 @@ class ActiveSetPath:
         self._learned = None
         self._singles: dict = {}
         self._sets: dict = {}
+        self._pairs: dict = {}
         self.stats: dict = {}
 
     def _anchor_data(self, D, a, cu, lam, pset, mult, ok):
@@ -289,15 +295,16 @@ class ActiveSetPath:
                     & np.all(lrow >= -tol * lscale[:, None], axis=1))
 
     def _set_info(self, code: int):
-        """(T, A, V V^T (:meth:`ConicPerRobotSolver._free_proj`), :meth:`_single`) of the
-        active set with bit code ``code``, cached per code."""
+        """(T, A, V V^T (:meth:`ConicPerRobotSolver._free_proj`), :meth:`_single`,
+        :meth:`_pair`) of the active set with bit code ``code``, cached per code."""
         out = self._sets.get(code)
         if out is None:
             m = self.solver.system.m
             q = m + self.solver.C.shape[0]
             on = np.flatnonzero((code >> np.arange(q)) & 1)
             T, A = on[on < m], on[on >= m] - m
-            out = self._sets[code] = (T, A, self.solver._free_proj(T, A), self._single(T, A))
+            out = self._sets[code] = (T, A, self.solver._free_proj(T, A), self._single(T, A),
+                                      self._pair(T, A))
         return out
 
     def _single(self, T: np.ndarray, A: np.ndarray):
@@ -327,11 +334,106 @@ class ActiveSetPath:
             self._singles[key] = out
         return self._singles[key]
 
+    def _pair(self, T: np.ndarray, A: np.ndarray):
+        """For a set with two tight robots i, j (T = (i, j)), the data of the closed form
+        of :meth:`_pair_solve`. With lam = L u + Z eta (C_A L = -K F0_A, Z an orthonormal
+        basis of null(C_A) without the free directions V of ConicPerRobotSolver._free),
+        w_r = B_r u + G_r Z eta (B_r = A_r + G_r L), the minimax is the dual
+        max_theta g(theta), g = min_eta theta ||w_i||^2 + (1 - theta) ||w_j||^2, concave
+        with g' = ||w_i||^2 - ||w_j||^2. H_r = Z^T G_r^T G_r Z are diagonalised together,
+        X^T H_i X = diag(alpha), X^T H_j X = diag(1 - alpha) (Cholesky of H_i + H_j, then
+        an eigendecomposition), so that with y_r = X^T Z^T G_r^T B_r u the minimiser is
+        xi = X^-1 eta = -(theta y_i + (1 - theta) y_j) / (theta alpha + (1 - theta)(1 - alpha))
+        and ||w_r||^2 = ||B_r u||^2 + 2 y_r . xi + xi . diag(alpha or 1 - alpha) xi, all
+        in O(dim eta) per direction. Returns (i, j, alpha (e,), Y_i, Y_j (e, 3), the Gram
+        matrices B_r^T B_r (3, 3), L (p, 3), Z X (p, e), pinv(C_A^T) (|A|, p)), or None
+        where |T| != 2 or H_i + H_j is singular. Cached per set."""
+        key = (tuple(int(i) for i in T), tuple(int(j) for j in A))
+        if key not in self._pairs:
+            out = None
+            sv = self.solver
+            if T.size == 2:
+                i, j = int(T[0]), int(T[1])
+                CA = sv.C[A]
+                L = -np.linalg.pinv(CA, rcond=1e-10) @ sv.KF0[A] if A.size else np.zeros((sv.p, 3))
+                V = sv._free(T, A)[0]
+                M = np.vstack([CA, V.T])
+                _, svals, vt = np.linalg.svd(M) if M.shape[0] else (None, np.zeros(0), np.eye(sv.p))
+                rank = int(np.sum(svals > 1e-10 * max(float(svals.max(initial=0.0)), 1e-300)))
+                Z = vt[rank:].T
+                si, sj = sv.slices[i], sv.slices[j]
+                GZi, GZj = sv.G[si] @ Z, sv.G[sj] @ Z
+                Hi, Hj = GZi.T @ GZi, GZj.T @ GZj
+                try:
+                    R = np.linalg.cholesky(Hi + Hj).T                      # Hi + Hj = R^T R
+                    Rinv = np.linalg.inv(R)
+                    alpha, Q = np.linalg.eigh(Rinv.T @ Hi @ Rinv)
+                    X = Rinv @ Q
+                    Bi, Bj = sv.A[si] + sv.G[si] @ L, sv.A[sj] + sv.G[sj] @ L
+                    out = (i, j, np.clip(alpha, 0.0, 1.0), X.T @ GZi.T @ Bi, X.T @ GZj.T @ Bj,
+                           Bi.T @ Bi, Bj.T @ Bj, L, Z @ X,
+                           np.linalg.pinv(CA.T, rcond=1e-10) if A.size else np.zeros((0, sv.p)))
+                except np.linalg.LinAlgError:
+                    out = None
+            self._pairs[key] = out
+        return self._pairs[key]
+
+    def _pair_solve(self, data, U, a, A, theta0):
+        """The optimum of a two-robot set (:meth:`_pair`) at directions U (N, 3): the root
+        theta* in (0, 1) of g'(theta) = ||w_i||^2 - ||w_j||^2 (decreasing) by Newton's method
+        kept inside a bisection bracket, from theta0 (N,); then lam, t = ||w_i||,
+        k_i = theta / (2 t), k_j = (1 - theta) / (2 t) and mu_A = pinv(C_A^T) (2 k_i G_i^T w_i +
+        2 k_j G_j^T w_j). Returns (lam (N, p), t (N,), k_i, k_j (N,), mu_A (N, |A|))."""
+        sv = self.solver
+        i, j, al, Yi, Yj, BBi, BBj, L, ZX, Pmu = data
+        yi, yj = U @ Yi.T, U @ Yj.T                                        # (N, e)
+        dbb = np.einsum("nj,jk,nk->n", U, BBi - BBj, U)
+        dy, c2 = yi - yj, 2.0 * al - 1.0
+
+        def f(th, r=slice(None)):
+            """(g', g'', xi) at theta (n,) of the rows r."""
+            th, yr, dr = th[:, None], yj[r], dy[r]
+            d = th * al + (1.0 - th) * (1.0 - al)
+            xi = -(yr + th * dr) / d
+            dxi = -(dr + c2 * xi) / d
+            val = dbb[r] + 2.0 * np.einsum("ne,ne->n", dr, xi) + (xi * xi) @ c2
+            der = 2.0 * np.einsum("ne,ne->n", dr, dxi) + 2.0 * (xi * dxi) @ c2
+            return val, der, xi
+
+        n = U.shape[0]
+        lo, hi = np.zeros(n), np.ones(n)
+        th = np.clip(theta0, 1e-6, 1.0 - 1e-6)
+        # a root inside (0, 1) needs g' > 0 near 0 and g' < 0 near 1; else the set is not
+        # optimal here (one robot alone is): no step, the certificate fails
+        live = np.flatnonzero((f(np.full(n, 1e-12))[0] > 0) & (f(np.full(n, 1.0 - 1e-12))[0] < 0))
+        th[np.setdiff1d(np.arange(n), live)] = np.nan
+        for _step in range(PAIR_STEPS):
+            val, der, _ = f(th[live], live)
+            lo[live] = np.where(val > 0, th[live], lo[live])     # g' > 0: the root is above
+            hi[live] = np.where(val < 0, th[live], hi[live])
+            new = th[live] - val / der
+            new = np.where((new > lo[live]) & (new < hi[live]), new, 0.5 * (lo[live] + hi[live]))
+            moved = np.abs(new - th[live]) > 1e-14
+            th[live] = new
+            live = live[moved & (val != 0)]
+            if not live.size:
+                break
+        val, der, xi = f(th)
+        lam = U @ L.T + xi @ ZX.T
+        W = a + lam @ sv.G.T
+        si, sj = sv.slices[i], sv.slices[j]
+        t = np.sqrt(np.maximum(np.einsum("nk,nk->n", W[:, si], W[:, si]),
+                               np.einsum("nk,nk->n", W[:, sj], W[:, sj])))
+        ki, kj = th / (2.0 * t), (1.0 - th) / (2.0 * t)
+        stat = 2.0 * (ki[:, None] * (W[:, si] @ sv.G[si]) + kj[:, None] * (W[:, sj] @ sv.G[sj]))
+        return lam, t, ki, kj, stat @ Pmu.T
+
     def _newton(self, U, a, cu, z, tight, act, code):
         """The optimum of the sets (tight, act) (bit codes ``code`` (N,)) at directions U
         (N, 3) with data a, c_u: for one tight robot the closed form of :meth:`_single`,
-        else Newton's method on :meth:`_kkt` from z (N, q), all rows at once (a row stops
-        once converged or not finite); then the certificate, and where it fails on a set
+        for two that of :meth:`_pair_solve`, else Newton's method on :meth:`_kkt` from z
+        (N, q), all rows at once (a row stops once converged, not finite, or not halving
+        its residual from the third step on); then the certificate, and where it fails on a set
         whose optimum is not unique the face's point of ConicPerRobotSolver._recentre and
         the certificate again. Returns (z (N, q), certified (N,))."""
         sv = self.solver
@@ -361,11 +463,31 @@ class ActiveSetPath:
                 z[one, p + 1:] = 0.0
                 z[one, p + 1 + robot] = 0.5 / t
                 z[one, p + 1 + m:] = -np.einsum("nrj,nj->nr", Nu[inv[one]], u) / t[:, None]
+            for g, (T, A) in enumerate(TA):         # two tight robots: closed form
+                data = self._set_info(int(sets[g]))[4]
+                rows = np.flatnonzero(inv == g)
+                if data is None or not rows.size:
+                    continue
+                k0 = z[np.ix_(rows, p + 1 + T)]
+                th0 = k0[:, 0] / (k0[:, 0] + k0[:, 1])
+                th0 = np.where(np.isfinite(th0), th0, 0.5)
+                lam, t, ki, kj, mu = self._pair_solve(data, U[rows], a[rows], A, th0)
+                z[rows] = 0.0
+                z[rows, :p], z[rows, p] = lam, t
+                z[rows, p + 1 + T[0]], z[rows, p + 1 + T[1]] = ki, kj
+                z[np.ix_(rows, p + 1 + m + A)] = mu
+                is_single[rows] = True
+            live = np.flatnonzero(~is_single)
             rscale = NEWTON_RTOL * tol * (lscale + z[:, p] ** 2)
-            for _ in range(sv.POLISH_STEPS):
+            prev = np.full(z.shape[0], np.inf)
+            for step in range(sv.POLISH_STEPS):
                 res, J, _, _ = self._kkt(a[live], cu[live], z[live], tight[live], act[live],
                                          free[live])
-                go = (np.abs(res).max(axis=1) > rscale[live]) & np.isfinite(res).all(axis=1)
+                size = np.abs(res).max(axis=1)
+                go = (size > rscale[live]) & np.isfinite(res).all(axis=1)
+                if step >= 2:            # not converging (a wrong set): leave it
+                    go &= size < 0.5 * prev[live]
+                prev[live] = size
                 live, J, res = live[go], J[go], res[go]
                 if not live.size:
                     break
