@@ -472,12 +472,14 @@ class ActiveSetPath:
                 th0 = k0[:, 0] / (k0[:, 0] + k0[:, 1])
                 th0 = np.where(np.isfinite(th0), th0, 0.5)
                 lam, t, ki, kj, mu = self._pair_solve(data, U[rows], a[rows], A, th0)
-                z[rows] = 0.0
-                z[rows, :p], z[rows, p] = lam, t
-                z[rows, p + 1 + T[0]], z[rows, p + 1 + T[1]] = ki, kj
-                z[np.ix_(rows, p + 1 + m + A)] = mu
-                is_single[rows] = True
-            live = np.flatnonzero(~is_single)
+                zp = np.zeros((rows.size, z.shape[1]))
+                zp[:, :p], zp[:, p] = lam, t
+                zp[:, p + 1 + T[0]], zp[:, p + 1 + T[1]] = ki, kj
+                zp[:, p + 1 + m + A] = mu
+                # Newton below checks it (and polishes it where the root is not exact);
+                # where there is no root it starts from the anchor's prediction as before
+                fin = np.isfinite(zp).all(axis=1)
+                z[rows[fin]] = zp[fin]
             rscale = NEWTON_RTOL * tol * (lscale + z[:, p] ** 2)
             prev = np.full(z.shape[0], np.inf)
             for step in range(sv.POLISH_STEPS):
