@@ -483,16 +483,22 @@ class ActiveSetPath:
             rscale = NEWTON_RTOL * tol * (lscale + z[:, p] ** 2)
             prev = np.full(z.shape[0], np.inf)
             for step in range(sv.POLISH_STEPS):
+                # the first pass without the Jacobian: the closed forms' rows are done
                 res, J, _, _ = self._kkt(a[live], cu[live], z[live], tight[live], act[live],
-                                         free[live])
+                                         free[live], jacobian=step > 0)
                 size = np.abs(res).max(axis=1)
                 go = (size > rscale[live]) & np.isfinite(res).all(axis=1)
                 if step >= 2:            # not converging (a wrong set): leave it
                     go &= size < 0.5 * prev[live]
                 prev[live] = size
-                live, J, res = live[go], J[go], res[go]
+                live, res = live[go], res[go]
                 if not live.size:
                     break
+                if J is None:
+                    _, J, _, _ = self._kkt(a[live], cu[live], z[live], tight[live], act[live],
+                                           free[live])
+                else:
+                    J = J[go]
                 z[live] -= conic.solve_batched(J, res)
             res, _, s, lrow = self._kkt(a, cu, z, tight, act, free, jacobian=False)
             ok = self._certified(res, z, s, lrow, lscale)
