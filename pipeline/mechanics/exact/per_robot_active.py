@@ -506,12 +506,17 @@ class ActiveSetPath:
                 redo = np.flatnonzero(~ok & (inv == j))
                 if not redo.size or not sv._free(T, A)[0].shape[1]:
                     continue
-                z2 = z[redo].copy()
-                z2[:, :p], moved = sv._recentre(T, A, z2[:, :p], a[redo], cu[redo])
-                r2, _, s2, l2 = self._kkt(a[redo], cu[redo], z2, tight[redo], act[redo],
-                                          free[redo], jacobian=False)
-                ok2 = moved & self._certified(r2, z2, s2, l2, lscale[redo])
-                z[redo[ok2]], ok[redo[ok2]] = z2[ok2], True
+                for objective in ("closest", "torque"):   # least change first
+                    z2 = z[redo].copy()
+                    z2[:, :p], moved = sv._recentre(T, A, z2[:, :p], a[redo], cu[redo],
+                                                    objective=objective)
+                    r2, _, s2, l2 = self._kkt(a[redo], cu[redo], z2, tight[redo], act[redo],
+                                              free[redo], jacobian=False)
+                    ok2 = moved & self._certified(r2, z2, s2, l2, lscale[redo])
+                    z[redo[ok2]], ok[redo[ok2]] = z2[ok2], True
+                    redo = redo[~ok2]
+                    if not redo.size:
+                        break
         return z, ok
 
     def solve(self, U: np.ndarray, a: np.ndarray, cu: np.ndarray):

@@ -354,10 +354,12 @@ class ConicPerRobotSolver(ExactSolver):
 
     def _face_qp(self, T: np.ndarray, A: np.ndarray):
         """The data of :meth:`_recentre` for a set with f = dim V > 0 (:meth:`_free`): the
-        other robots' rows (a mask (nw,) bool), H = G_o V, the cone rows j not in A that V
-        moves (k,) and C_j V there, and per subset S of at most f of them (with C_S V of
-        full row rank) the inverse of the KKT matrix [[H^T H + eps I, (C_S V)^T],
-        [C_S V, 0]]. Cached per set (built on the first use)."""
+        other robots' rows (a mask (nw,) bool), the cone rows j not in A that V moves (k,)
+        and C_j V there, and per objective ||r + H v||^2 (H = G_o V, the other robots'
+        torque; H = I, the distance to the current v) H and, per subset S of at most f of
+        the rows (with C_S V of full row rank), the first f rows of the inverse of the KKT
+        matrix [[H^T H + eps I, (C_S V)^T], [C_S V, 0]], stacked per size of S. Cached per
+        set (built on the first use)."""
         key = (tuple(int(i) for i in T), tuple(int(j) for j in A))
         out = self._face_sets.get(key)
         if out is None:
@@ -366,25 +368,28 @@ class ConicPerRobotSolver(ExactSolver):
             other = np.ones(self.G.shape[0], bool)
             for i in T:
                 other[self.slices[i]] = False
-            H = self.G[other] @ V
             CV = self.C @ V
             size = np.linalg.norm(CV, axis=1)
             rows = np.flatnonzero(~np.isin(np.arange(self.C.shape[0]), A)
                                   & (size > 1e-10 * max(1.0, float(size.max()))))
-            HH = H.T @ H
-            HH = HH + 1e-12 * max(1.0, float(np.trace(HH))) * np.eye(f)
-            subsets = []                 # per size k: (S (n_k, k), first f rows of K^-1)
-            for k in range(min(f, rows.size) + 1):
-                idx, rows_f = [], []
-                for S in combinations(range(rows.size), k):
-                    CS = CV[rows[list(S)]]
-                    K = np.block([[HH, CS.T], [CS, np.zeros((k, k))]])
-                    if np.linalg.matrix_rank(K) == f + k:
-                        idx.append(S)
-                        rows_f.append(np.linalg.inv(K)[:f])
-                if idx:
-                    subsets.append((np.array(idx, dtype=int).reshape(len(idx), k), np.array(rows_f)))
-            out = self._face_sets[key] = (other, H, rows, CV[rows], subsets)
+            objectives = {}
+            for name, H in (("torque", self.G[other] @ V), ("closest", np.eye(f))):
+                HH = H.T @ H
+                HH = HH + 1e-12 * max(1.0, float(np.trace(HH))) * np.eye(f)
+                subsets = []             # per size k: (S (n_k, k), first f rows of K^-1)
+                for k in range(min(f, rows.size) + 1):
+                    idx, rows_f = [], []
+                    for S in combinations(range(rows.size), k):
+                        CS = CV[rows[list(S)]]
+                        K = np.block([[HH, CS.T], [CS, np.zeros((k, k))]])
+                        if np.linalg.matrix_rank(K) == f + k:
+                            idx.append(S)
+                            rows_f.append(np.linalg.inv(K)[:f])
+                    if idx:
+                        subsets.append((np.array(idx, dtype=int).reshape(len(idx), k),
+                                        np.array(rows_f)))
+                objectives[name] = (H, subsets)
+            out = self._face_sets[key] = (other, rows, CV[rows], objectives)
         return out
 
     def _free_proj(self, T: np.ndarray, A: np.ndarray) -> np.ndarray:
@@ -396,26 +401,29 @@ class ConicPerRobotSolver(ExactSolver):
         return self._free(T, A)[1]
 
     def _recentre(self, T: np.ndarray, A: np.ndarray, lam: np.ndarray, a: np.ndarray,
-                  cu: np.ndarray):
+                  cu: np.ndarray, *, objective: str = "torque"):
         """Where the set's optimum is not unique (:meth:`_free`), lam (N, p) moved along V:
         lam = lam_0 + V v with lam_0 = lam - V V^T lam (the set's equations do not see v),
-        v the least squared torque of the other robots on the face of the cone rows,
+        v the solution of a small QP on the face of the cone rows,
 
-            min ||w_o + H v||^2  s.t.  C_j (lam_0 + V v) + c_j >= 0  (j moved by V),
+            min ||r + H v||^2  s.t.  C_j (lam_0 + V v) + c_j >= 0  (j moved by V),
 
-        (w_o = a_o + G_o lam_0), a small QP solved exactly: its optimum solves the equality
-        QP of one subset S of its rows (a closed form by the subset's KKT inverse); of
-        the subsets' solutions that hold every row, the least torque. Returns (lam (N, p),
-        moved (N,)); unmoved rows (no such face, no candidate) keep their lam."""
+        with ``objective`` "torque": the other robots' squared torque (r = w_o = a_o +
+        G_o lam_0, H = G_o V), or "closest": the distance to lam's own v (r = -V^T lam,
+        H = I). Solved exactly: its optimum solves the equality QP of one subset S of its
+        rows (a closed form by the subset's KKT inverse); of the subsets' solutions that
+        hold every row, the least objective. Returns (lam (N, p), moved (N,)); unmoved rows
+        (no such face, no candidate) keep their lam."""
         V, VVt = self._free(T, A)
         moved = np.zeros(lam.shape[0], bool)
         if not V.shape[1]:
             return lam, moved
-        other, H, rows, CVr, subsets = self._face_qp(T, A)
+        other, rows, CVr, objectives = self._face_qp(T, A)
+        H, subsets = objectives[objective]
         lam0 = lam - lam @ VVt
-        wo = a[:, other] + lam0 @ self.G[other].T                      # (N, no)
+        r0 = (a[:, other] + lam0 @ self.G[other].T if objective == "torque" else -lam @ V)
         b = cu[:, rows] + lam0 @ self.C[rows].T                         # (N, k)
-        g = -wo @ H                                                     # -H^T w_o (N, f)
+        g = -r0 @ H                                                     # -H^T r (N, f)
         f = V.shape[1]
         n = lam.shape[0]
         best = np.full(n, np.inf)
@@ -427,7 +435,7 @@ class ConicPerRobotSolver(ExactSolver):
                                   -b[:, S].transpose(1, 0, 2)], axis=2)
             v = np.einsum("snj,sfj->snf", rhs, Kf)
             ok = np.all(b[None] + v @ CVr.T >= -tol[None, :, None], axis=2)
-            r = wo[None] + v @ H.T
+            r = r0[None] + v @ H.T
             val = np.where(ok, np.einsum("snk,snk->sn", r, r), np.inf)
             j = np.argmin(val, axis=0)
             vj = val[j, rows_n]
