@@ -62,8 +62,8 @@ CANDIDATES = 4
 CORRECTIONS = 2
 #: a multiplier above this is strictly active (piece key)
 POSITIVE = 1e-9
-#: Newton steps of the two-robot closed form's root in theta
-PAIR_STEPS = 60
+#: steps of the two-robot closed form's root in theta (Newton's check on the full KKT follows)
+PAIR_STEPS = 10
 #: Newton stops a row once its KKT residual is below this fraction of the certificate's
 NEWTON_RTOL = 1e-2
 
@@ -413,7 +413,7 @@ class ActiveSetPath:
             hi[live] = np.where(val < 0, th[live], hi[live])
             new = th[live] - val / der
             new = np.where((new > lo[live]) & (new < hi[live]), new, 0.5 * (lo[live] + hi[live]))
-            moved = np.abs(new - th[live]) > 1e-14
+            moved = np.abs(new - th[live]) > 1e-12
             th[live] = new
             live = live[moved & (val != 0)]
             if not live.size:
