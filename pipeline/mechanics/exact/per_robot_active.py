@@ -28,7 +28,9 @@ point per direction:
   equality-constrained least-squares problem, linear in u: :meth:`ActiveSetPath._single`),
   one with two by the root of a scalar rational function (the derivative of the concave
   dual in the weight theta between them, after diagonalising both robots' Hessians at
-  once: :meth:`ActiveSetPath._pair`), any other by Newton's method on its KKT equations,
+  once: :meth:`ActiveSetPath._pair`), a vertex (|T| >= 3, |T| + |A| = p + 1) by Newton's
+  method on its p + 1 primal equations and one linear solve for the multipliers
+  (:meth:`ActiveSetPath._vertex`), any other by Newton's method on its KKT equations,
   all directions of a round in one batched solve (the constraints off each direction's
   set held at zero multipliers);
   where a set's optimum is not unique (a face of optimal lam), lam is moved on that face
@@ -428,6 +430,68 @@ class ActiveSetPath:
         stat = 2.0 * (ki[:, None] * (W[:, si] @ sv.G[si]) + kj[:, None] * (W[:, sj] @ sv.G[sj]))
         return lam, t, ki, kj, stat @ Pmu.T
 
+    def _vertex(self, a, cu, z, tight, act):
+        """Sets whose p + 1 equations fix (lam, t) alone (a vertex: |T| + |A| = p + 1):
+        Newton's method on the primal equations F = (t^2 - ||w_i||^2 (i in T), c_j + C_j lam
+        (j in A)) = 0, Jacobian rows (-2 (G_i^T w_i)^T, 2 t) and (C_j, 0), a (p + 1) system
+        per direction whatever the set (rows gathered from the m + r constraints), from z's
+        (lam, t); then the multipliers y = (k_T, mu_A) from the linear stationarity
+        J^T y = (0, ..., 0, 1) (the gradient of t). Returns (z (N, q), converged (N,)); the
+        certificate is the caller's."""
+        sv = self.solver
+        p, m = sv.p, sv.system.m
+        n, d = z.shape[0], p + 1
+        on = np.hstack([tight, act])
+        idx = np.argsort(~on, axis=1, kind="stable")[:, :d]             # (N, p + 1)
+        x = z[:, :d].copy()
+        Crow = np.hstack([sv.C, np.zeros((sv.C.shape[0], 1))])           # (r, p + 1)
+        ok = np.zeros(n, bool)
+        live = np.arange(n)
+        scale = 1.0 + np.abs(cu).max(axis=1) + x[:, p] ** 2
+
+        def system(rows):
+            lam, t = x[rows, :p], x[rows, p]
+            W = a[rows] + lam @ sv.G.T
+            gw = np.stack([W[:, sl] @ sv.G[sl] for sl in sv.slices], axis=1)   # (n, m, p)
+            F = np.hstack([(t * t)[:, None] - (W * W) @ sv.ind, cu[rows] + lam @ sv.C.T])
+            Jall = np.concatenate([np.concatenate([-2.0 * gw, np.broadcast_to(
+                2.0 * t[:, None, None], (rows.size, m, 1))], axis=2),
+                np.broadcast_to(Crow, (rows.size,) + Crow.shape)], axis=1)     # (n, m + r, d)
+            sel = idx[rows]
+            return (np.take_along_axis(F, sel, axis=1),
+                    np.take_along_axis(Jall, sel[:, :, None], axis=1))
+
+        with np.errstate(all="ignore"):
+            prev = np.full(n, np.inf)
+            for step in range(sv.POLISH_STEPS):
+                F, J = system(live)
+                size = np.abs(F).max(axis=1)
+                conv = size <= NEWTON_RTOL * sv.POLISH_TOL * scale[live]
+                ok[live[conv]] = True
+                go = ~conv & np.isfinite(size)
+                if step >= 2:            # not converging (a wrong set): leave it
+                    go &= size < 0.5 * prev[live]
+                prev[live] = size
+                live, F, J = live[go], F[go], J[go]
+                if not live.size:
+                    break
+                x[live] -= conic.solve_batched(J, F)
+            good = np.flatnonzero(ok)
+            out = z.copy()
+            if good.size:
+                _, J = system(good)
+                e = np.zeros((good.size, d))
+                e[:, p] = 1.0
+                y = conic.solve_batched(J.transpose(0, 2, 1), e)          # (n, p + 1)
+                mult = np.zeros((good.size, z.shape[1] - d))
+                np.put_along_axis(mult, idx[good], y, axis=1)
+                # the constraint multipliers of t^2 - ||w_i||^2 >= 0 are k_i; of the rows,
+                # c + C lam >= 0, they are mu_j (stationarity 2 sum k G^T w - C^T mu = 0)
+                out[good, :d] = x[good]
+                out[good, d:] = mult
+                ok[good] &= np.isfinite(y).all(axis=1)
+        return out, ok
+
     def _newton(self, U, a, cu, z, tight, act, code):
         """The optimum of the sets (tight, act) (bit codes ``code`` (N,)) at directions U
         (N, 3) with data a, c_u: for one tight robot the closed form of :meth:`_single`,
@@ -480,6 +544,12 @@ class ActiveSetPath:
                 # where there is no root it starts from the anchor's prediction as before
                 fin = np.isfinite(zp).all(axis=1)
                 z[rows[fin]] = zp[fin]
+            # vertices (|T| >= 3 and |T| + |A| = p + 1): the primal equations alone
+            nt = tight.sum(axis=1)
+            vert = np.flatnonzero(~is_single & (nt >= 3) & (nt + act.sum(axis=1) == p + 1))
+            if vert.size:
+                zv, okv = self._vertex(a[vert], cu[vert], z[vert], tight[vert], act[vert])
+                z[vert[okv]] = zv[okv]
             rscale = NEWTON_RTOL * tol * (lscale + z[:, p] ** 2)
             prev = np.full(z.shape[0], np.inf)
             for step in range(sv.POLISH_STEPS):
