@@ -572,8 +572,12 @@ class ActiveSetPath:
                 z[live] -= conic.solve_batched(J, res)
             res, _, s, lrow = self._kkt(a, cu, z, tight, act, free, jacobian=False)
             ok = self._certified(res, z, s, lrow, lscale)
+            # moving on the face can only help where the set's own KKT conditions hold
+            # (stationary, multipliers >= 0) and another constraint does not
+            own = ((np.abs(res).max(axis=1) <= tol * (lscale + z[:, p] ** 2))
+                   & np.all(z[:, p + 1:] >= -tol, axis=1) & (z[:, p] > 0))
             for j, (T, A) in enumerate(TA):
-                redo = np.flatnonzero(~ok & (inv == j))
+                redo = np.flatnonzero(~ok & own & (inv == j))
                 if not redo.size or not sv._free(T, A)[0].shape[1]:
                     continue
                 for objective in ("closest", "torque"):   # least change first
