@@ -20,6 +20,16 @@ point is the solution. The few directions without an interior, or where the inte
 method does not converge, are solved one by one with Clarabel (tolerances 1e-10) and
 polished the same way.
 
+Without bias terms (and p > 0) most directions never reach these steps: the active-set
+path of per_robot_active.py predicts each direction's active set and solution from anchors
+solved by them, solves the set's KKT equations (closed form for one tight robot, else
+batched Newton) and keeps the result only where the same primal-dual certificate as the
+polish's holds (:meth:`ConicPerRobotSolver._certify`); the rest take the three steps.
+Where a set's optimum is not unique (lam free along V = null(C_A) and null(G_i), i in T),
+Newton keeps lam's V component (:meth:`ConicPerRobotSolver._free_proj`) and, where that
+point violates another constraint, lam is moved on the face of optima
+(:meth:`ConicPerRobotSolver._recentre`).
+
 Piece keys: the active set as a bit code, bit i for robot i tight (i < m), bit m + j for
 cone row j active; -2 where only the fallback's own solution is known (no active set). The
 code is a pure function of the direction: the same direction has the same key whatever else
@@ -52,6 +62,7 @@ import numpy as np
 from pipeline.errors import SolverError
 from pipeline.mechanics import conic
 from pipeline.mechanics.exact.common import ExactSolver
+from pipeline.mechanics.exact.per_robot_active import ActiveSetPath, lp_bases, lp_vertex_max
 from pipeline.mechanics.selection import Selection
 from pipeline.mechanics.system import System
 
@@ -83,6 +94,9 @@ class ConicPerRobotSolver(ExactSolver):
         self.A = np.vstack([s.P[i] @ (s.T + s.S @ self.F0)[sl] for i, sl in enumerate(s.slices)])
         self.G = np.vstack([s.P[i] @ (s.S @ self.N)[sl] for i, sl in enumerate(s.slices)])
         self.slices = s.slices
+        self._free_sets: dict = {}       # _free per active set
+        self._face_sets: dict = {}       # _face_qp per active set
+        self.GtG = np.array([self.G[sl].T @ self.G[sl] for sl in s.slices])   # (m, p, p)
         self.C, self.KF0 = self.K @ self.N, self.K @ self.F0
         r = self.C.shape[0]
         self.nu = 2 * m + r       # 2 per squared cone constraint, 1 per row (Clarabel's polish)
@@ -108,17 +122,16 @@ class ConicPerRobotSolver(ExactSolver):
         self.h_rows = np.setdiff1d(np.arange(r, self.cones.dim), self.soc_heads)
         # phase I: max sig s.t. C_j lam - sig |C_j| >= -c_j, sig <= 1, in v = (lam, sig);
         # every candidate vertex is v = Minv_B beta_B(u) for a basis B of p + 1 rows
-        M = np.vstack([np.hstack([self.C, -np.linalg.norm(self.C, axis=1)[:, None]]),
-                       np.append(np.zeros(p), -1.0)])
-        bases = [list(B) for B in combinations(range(r + 1), d)
-                 if abs(np.linalg.det(M[list(B)])) > 1e-12]
-        self.M = M
-        self.phase1_bases = np.array(bases, dtype=int).reshape(-1, d)
-        self.phase1_inv = np.linalg.inv(M[self.phase1_bases]) if bases else np.zeros((0, d, d))
+        self.M = np.vstack([np.hstack([self.C, -np.linalg.norm(self.C, axis=1)[:, None]]),
+                            np.append(np.zeros(p), -1.0)])
+        self.phase1_bases, self.phase1_inv = lp_bases(self.M)
         if m + r > MAX_CODE_BITS:
             raise SolverError(f"l2_per_robot: {m} robots and {r} cone rows are more than the "
                               f"{MAX_CODE_BITS} constraints an active-set code holds")
         self._conic = None               # Clarabel, imported on the first fallback
+        # without bias: most directions by the active-set path from anchors (per_robot_active)
+        # (p = 0: no internal force, nothing to choose)
+        self.active_path = None if s.has_bias or p == 0 else ActiveSetPath(self)
         # the offsets (module doc): zeros without bias
         self.a0 = np.zeros(s.nw)
         self.Kf0 = np.zeros(r)
@@ -141,16 +154,9 @@ class ConicPerRobotSolver(ExactSolver):
         sig |C_j| in every row, sig <= 1); sig = -inf where it is empty."""
         n, p = cu.shape[0], self.p
         beta = np.hstack([-cu, -np.ones((n, 1))])                       # (N, r + 1)
-        best = np.full(n, -np.inf)
-        lam = np.zeros((n, p))
         tol = 1e-12 * (1.0 + np.abs(cu).max(axis=1))
-        for B, Minv in zip(self.phase1_bases, self.phase1_inv):
-            v = beta[:, B] @ Minv.T                                     # (N, p + 1)
-            ok = np.all(v @ self.M.T >= beta - tol[:, None], axis=1)
-            better = ok & (v[:, -1] > best)
-            best = np.where(better, v[:, -1], best)
-            lam[better] = v[better, :p]
-        return lam, best
+        v, best = lp_vertex_max(self.M, self.phase1_bases, self.phase1_inv, beta, tol)
+        return v[:, :p], best
 
     # ----- phase II --------------------------------------------------------------------
     def _residuals(self, a: np.ndarray, cu: np.ndarray, x: np.ndarray):
@@ -201,7 +207,8 @@ class ConicPerRobotSolver(ExactSolver):
         return np.hstack([s / (t * t) < k0[:, :m] * t, l / c < k0[:, m:] * (c / t)])
 
     def _polish(self, a: np.ndarray, cu: np.ndarray, x: np.ndarray, k0: np.ndarray,
-                thr: np.ndarray, first: np.ndarray | None = None):
+                thr: np.ndarray, first: np.ndarray | None = None, *, rounds: int | None = None,
+                restarts: dict | None = None):
         """Newton's method on the KKT equations of an active set: tight robots T
         (s_i = t^2 - ||w_i||^2 = 0) and active cone rows A (l_j = 0),
 
@@ -214,10 +221,13 @@ class ConicPerRobotSolver(ExactSolver):
         k, mu >= 0 and every constraint holds; otherwise its set is corrected by one
         constraint (drop the most negative multiplier, else add the most violated constraint,
         else drop the loosest one at the starting point) and Newton runs again, up to
-        POLISH_ROUNDS sets; RESTARTS start again from a smaller threshold (thin admissible
-        sets near the edge of feasibility, where every slack is small). Returns (lam (N, p),
-        accepted (N,), the accepted active set as a bit code (N,), -1 where not accepted). Directions are grouped by
-        active set: the Python loop runs over the distinct sets, not the directions."""
+        ``rounds`` sets (default POLISH_ROUNDS); ``restarts`` (default RESTARTS) start again
+        from a smaller threshold (thin admissible sets near the edge of feasibility, where
+        every slack is small). The acceptance test is :meth:`_certify`. Returns (lam (N, p),
+        accepted (N,), the accepted active set as a bit code (N,), -1 where not accepted,
+        its multipliers (k, mu) (N, m + r), 0 off the set and where not accepted).
+        Directions are grouped by active set: the Python loop runs over the distinct sets,
+        not the directions."""
         n, d = x.shape
         p, m = d - 1, self.system.m
         _, s, l = self._residuals(a, cu, x)
@@ -231,12 +241,14 @@ class ConicPerRobotSolver(ExactSolver):
         lam_out = x[:, :p].copy()
         accepted = np.zeros(n, bool)
         code_out = np.full(n, -1, dtype=np.int64)
+        mult_out = np.zeros(active.shape)
         pending = np.arange(n)
         tol = self.POLISH_TOL
-        for rnd in range(self.POLISH_ROUNDS):
-            if rnd in self.RESTARTS:     # thin admissible sets: a tighter first guess
+        restarts = self.RESTARTS if restarts is None else restarts
+        for rnd in range(self.POLISH_ROUNDS if rounds is None else rounds):
+            if rnd in restarts:          # thin admissible sets: a tighter first guess
                 fresh = np.flatnonzero(~accepted)
-                active[fresh] = below(fresh, self.RESTARTS[rnd])
+                active[fresh] = below(fresh, restarts[rnd])
                 pending = fresh
             code = active[pending].astype(np.int64) @ bits
             retry = []
@@ -248,22 +260,32 @@ class ConicPerRobotSolver(ExactSolver):
                 z = np.hstack([x[sel], k0[sel][:, T], k0[sel][:, m + A]])
                 ai, ci = a[sel], cu[sel]
                 with np.errstate(all="ignore"):
-                    rscale = tol * (lscale[sel] + z[:, p] ** 2)
+                    rscale = 1e-3 * tol * (lscale[sel] + z[:, p] ** 2)
+                    act = np.arange(sel.size)      # rows still iterating
                     for _ in range(self.POLISH_STEPS):
-                        res, J = self._kkt(ai, ci, z, T, A)
-                        if np.all(np.abs(res).max(axis=1) <= 1e-3 * rscale):
-                            break                  # converged (quadratically) everywhere
-                        z = z - conic.solve_batched(J, res, least_squares=True)
-                    res, _ = self._kkt(ai, ci, z, T, A)
-                    tt, kap, mu = z[:, p], z[:, d:d + T.size], z[:, d + T.size:]
-                    _, sz, lz = self._residuals(ai, ci, z[:, :d])
-                    ok = ((np.max(np.abs(res), axis=1) <= tol * (lscale[sel] + tt * tt)) & (tt > 0)
-                          & np.all(kap >= -tol, axis=1) & np.all(mu >= -tol, axis=1)
-                          & np.all(sz >= -tol * (tt * tt)[:, None], axis=1)
-                          & np.all(lz >= -tol * lscale[sel, None], axis=1))
+                        res, J = self._kkt(ai[act], ci[act], z[act], T, A)
+                        # converged (quadratically) or not finite: stop that row
+                        go = (np.abs(res).max(axis=1) > rscale[act]) & np.isfinite(res).all(axis=1)
+                        act, J, res = act[go], J[go], res[go]
+                        if not act.size:
+                            break
+                        z[act] -= conic.solve_batched(J, res, least_squares=True)
+                    ok, sz, lz = self._certify(ai, ci, z, T, A, lscale[sel])
+                    redo = np.flatnonzero(~ok)
+                    if redo.size:                  # a face of optima: its deepest point
+                        z2 = z[redo].copy()
+                        z2[:, :p], moved = self._recentre(T, A, z2[:, :p], ai[redo], ci[redo])
+                        ok2, sz2, lz2 = self._certify(ai[redo], ci[redo], z2, T, A,
+                                                      lscale[sel][redo])
+                        ok2 &= moved
+                        fix = redo[ok2]
+                        z[fix], ok[fix], sz[fix], lz[fix] = z2[ok2], True, sz2[ok2], lz2[ok2]
+                tt, kap, mu = z[:, p], z[:, d:d + T.size], z[:, d + T.size:]
                 lam_out[sel[ok]] = z[ok, :p]
                 accepted[sel[ok]] = True
                 code_out[sel[ok]] = c
+                mult_out[np.ix_(sel[ok], T)] = kap[ok]
+                mult_out[np.ix_(sel[ok], m + A)] = mu[ok]
                 # correct the set of the rest, one constraint at a time: drop the most
                 # negative multiplier; else add the most violated constraint; else (Newton
                 # did not converge: too many constraints) drop the loosest at the start
@@ -291,39 +313,168 @@ class ConicPerRobotSolver(ExactSolver):
                     active[rows[changed]] = new[changed]
                     retry.append(rows[changed])
             pending = np.concatenate(retry) if retry else np.zeros(0, int)
-            if not pending.size and not any(r > rnd for r in self.RESTARTS):
+            if not pending.size and not any(r > rnd for r in restarts):
                 break
-        return lam_out, accepted, code_out
+        return lam_out, accepted, code_out, mult_out
 
-    def _kkt(self, a, cu, z, T, A):
+    def _certify(self, a: np.ndarray, cu: np.ndarray, z: np.ndarray, T: np.ndarray,
+                 A: np.ndarray, lscale: np.ndarray):
+        """Whether z = (lam, t, k_T, mu_A) (N, q) is the optimum at data a (N, nw), c_u (N, r)
+        to POLISH_TOL: the KKT residual of the set (T, A) (:meth:`_kkt`) <= POLISH_TOL
+        (lscale + t^2) (lscale = 1 + max |c_u| (N,)), t > 0, k, mu >= -POLISH_TOL, and every
+        constraint holds (s_i >= -POLISH_TOL t^2, l_j >= -POLISH_TOL lscale). These are the
+        KKT conditions of the cone program with the dual z_i = 2 k_i (t, -w_i) in Q (the
+        gap sum 2 k_i s_i + mu . l_A is 0 on the set): primal and dual feasible with zero gap,
+        so t is t*(u) to that tolerance. Returns (ok (N,), s (N, m), l (N, r))."""
+        tol, p = self.POLISH_TOL, self.p
+        d = p + 1
+        with np.errstate(all="ignore"):
+            res, _ = self._kkt(a, cu, z, T, A, jacobian=False)
+            tt, kap, mu = z[:, p], z[:, d:d + T.size], z[:, d + T.size:]
+            _, sz, lz = self._residuals(a, cu, z[:, :d])
+            ok = ((np.max(np.abs(res), axis=1) <= tol * (lscale + tt * tt)) & (tt > 0)
+                  & np.all(kap >= -tol, axis=1) & np.all(mu >= -tol, axis=1)
+                  & np.all(sz >= -tol * (tt * tt)[:, None], axis=1)
+                  & np.all(lz >= -tol * lscale[:, None], axis=1))
+        return ok, sz, lz
+
+    def _free(self, T: np.ndarray, A: np.ndarray):
+        """The lam that change none of the equations of the set (T, A): an orthonormal basis
+        V (p, f) of null(C_A) and null(G_i) (i in T) (f = 0: the set's optimum is unique)
+        and V V^T (p, p). Cached per set."""
+        key = (tuple(int(i) for i in T), tuple(int(j) for j in A))
+        out = self._free_sets.get(key)
+        if out is None:
+            M = np.vstack([self.C[A]] + [self.G[self.slices[i]] for i in T])
+            _, sv, vt = np.linalg.svd(M)
+            rank = int(np.sum(sv > 1e-10 * max(float(sv.max(initial=0.0)), 1e-300)))
+            V = vt[rank:].T
+            out = self._free_sets[key] = (V, V @ V.T)
+        return out
+
+    def _face_qp(self, T: np.ndarray, A: np.ndarray):
+        """The data of :meth:`_recentre` for a set with f = dim V > 0 (:meth:`_free`): the
+        other robots' rows (a mask (nw,) bool), the cone rows j not in A that V moves (k,)
+        and C_j V there, and per objective ||r + H v||^2 (H = G_o V, the other robots'
+        torque; H = I, the distance to the current v) H and, per subset S of at most f of
+        the rows (with C_S V of full row rank), the first f rows of the inverse of the KKT
+        matrix [[H^T H + eps I, (C_S V)^T], [C_S V, 0]], stacked per size of S. Cached per
+        set (built on the first use)."""
+        key = (tuple(int(i) for i in T), tuple(int(j) for j in A))
+        out = self._face_sets.get(key)
+        if out is None:
+            V = self._free(T, A)[0]
+            f = V.shape[1]
+            other = np.ones(self.G.shape[0], bool)
+            for i in T:
+                other[self.slices[i]] = False
+            CV = self.C @ V
+            size = np.linalg.norm(CV, axis=1)
+            rows = np.flatnonzero(~np.isin(np.arange(self.C.shape[0]), A)
+                                  & (size > 1e-10 * max(1.0, float(size.max()))))
+            objectives = {}
+            for name, H in (("torque", self.G[other] @ V), ("closest", np.eye(f))):
+                HH = H.T @ H
+                HH = HH + 1e-12 * max(1.0, float(np.trace(HH))) * np.eye(f)
+                subsets = []             # per size k: (S (n_k, k), first f rows of K^-1)
+                for k in range(min(f, rows.size) + 1):
+                    idx, rows_f = [], []
+                    for S in combinations(range(rows.size), k):
+                        CS = CV[rows[list(S)]]
+                        K = np.block([[HH, CS.T], [CS, np.zeros((k, k))]])
+                        if np.linalg.matrix_rank(K) == f + k:
+                            idx.append(S)
+                            rows_f.append(np.linalg.inv(K)[:f])
+                    if idx:
+                        subsets.append((np.array(idx, dtype=int).reshape(len(idx), k),
+                                        np.array(rows_f)))
+                objectives[name] = (H, subsets)
+            out = self._face_sets[key] = (other, rows, CV[rows], objectives)
+        return out
+
+    def _free_proj(self, T: np.ndarray, A: np.ndarray) -> np.ndarray:
+        """V V^T (p, p) of :meth:`_free`: added to the KKT Jacobian's lam block (the
+        residual of the stationarity rows and every other lam column are orthogonal to V,
+        along which the set's optimum is not unique and its Jacobian singular), it keeps
+        lam's component in V at its start: Newton's step is the one that does not move
+        along V."""
+        return self._free(T, A)[1]
+
+    def _recentre(self, T: np.ndarray, A: np.ndarray, lam: np.ndarray, a: np.ndarray,
+                  cu: np.ndarray, *, objective: str = "torque"):
+        """Where the set's optimum is not unique (:meth:`_free`), lam (N, p) moved along V:
+        lam = lam_0 + V v with lam_0 = lam - V V^T lam (the set's equations do not see v),
+        v the solution of a small QP on the face of the cone rows,
+
+            min ||r + H v||^2  s.t.  C_j (lam_0 + V v) + c_j >= 0  (j moved by V),
+
+        with ``objective`` "torque": the other robots' squared torque (r = w_o = a_o +
+        G_o lam_0, H = G_o V), or "closest": the distance to lam's own v (r = -V^T lam,
+        H = I). Solved exactly: its optimum solves the equality QP of one subset S of its
+        rows (a closed form by the subset's KKT inverse); of the subsets' solutions that
+        hold every row, the least objective. Returns (lam (N, p), moved (N,)); unmoved rows
+        (no such face, no candidate) keep their lam."""
+        V, VVt = self._free(T, A)
+        moved = np.zeros(lam.shape[0], bool)
+        if not V.shape[1]:
+            return lam, moved
+        other, rows, CVr, objectives = self._face_qp(T, A)
+        H, subsets = objectives[objective]
+        lam0 = lam - lam @ VVt
+        r0 = (a[:, other] + lam0 @ self.G[other].T if objective == "torque" else -lam @ V)
+        b = cu[:, rows] + lam0 @ self.C[rows].T                         # (N, k)
+        g = -r0 @ H                                                     # -H^T r (N, f)
+        f = V.shape[1]
+        n = lam.shape[0]
+        best = np.full(n, np.inf)
+        vbest = np.zeros((n, f))
+        tol = 1e-12 * (1.0 + np.abs(b).max(axis=1))
+        rows_n = np.arange(n)
+        for S, Kf in subsets:          # all subsets of one size at once: v (n_k, N, f)
+            rhs = np.concatenate([np.broadcast_to(g, (S.shape[0],) + g.shape),
+                                  -b[:, S].transpose(1, 0, 2)], axis=2)
+            v = np.einsum("snj,sfj->snf", rhs, Kf)
+            ok = np.all(b[None] + v @ CVr.T >= -tol[None, :, None], axis=2)
+            r = r0[None] + v @ H.T
+            val = np.where(ok, np.einsum("snk,snk->sn", r, r), np.inf)
+            j = np.argmin(val, axis=0)
+            vj = val[j, rows_n]
+            better = vj < best
+            best = np.where(better, vj, best)
+            vbest[better] = v[j[better], rows_n[better]]
+        moved = np.isfinite(best)
+        return np.where(moved[:, None], lam0 + vbest @ V.T, lam), moved
+
+    def _kkt(self, a, cu, z, T, A, *, jacobian: bool = True):
         """Residual (N, q) and Jacobian (N, q, q) of the polish's KKT equations in
-        z = (lam, t, k_T, mu_A), q = p + 1 + |T| + |A|."""
+        z = (lam, t, k_T, mu_A), q = p + 1 + |T| + |A| (Jacobian None unless ``jacobian``;
+        its lam block has :meth:`_free_proj` added)."""
         n, q = z.shape
         p = self.p
         d = p + 1
+        nt = T.size
         lam, t = z[:, :p], z[:, p]
-        kap, mu = z[:, d:d + T.size], z[:, d + T.size:]
-        res = np.zeros((n, q))
-        J = np.zeros((n, q, q))
+        kap, mu = z[:, d:d + nt], z[:, d + nt:]
         CA = self.C[A]
         W = a + lam @ self.G.T
-        res[:, :p] = -mu @ CA
-        J[:, :p, d + T.size:] = -CA.T[None]
-        for k, i in enumerate(T):
-            sl = self.slices[i]
-            w, Gi = W[:, sl], self.G[sl]
-            gw = w @ Gi                                                   # (N, p) = G_i^T w_i
-            res[:, :p] += 2.0 * kap[:, k:k + 1] * gw
-            J[:, :p, :p] += 2.0 * kap[:, k, None, None] * (Gi.T @ Gi)[None]
-            J[:, :p, d + k] = 2.0 * gw
-            res[:, d + k] = t * t - np.einsum("nk,nk->n", w, w)
-            J[:, d + k, :p] = -2.0 * gw
-            J[:, d + k, p] = 2.0 * t
+        res = np.empty((n, q))
+        # G_i^T w_i of the tight robots (N, |T|, p)
+        gw = np.stack([W[:, self.slices[i]] @ self.G[self.slices[i]] for i in T], axis=1)
+        res[:, :p] = 2.0 * np.einsum("nk,nkp->np", kap, gw) - mu @ CA
         res[:, p] = 1.0 - 2.0 * t * kap.sum(axis=1)
+        res[:, d:d + nt] = (t * t)[:, None] - (W * W) @ self.ind[:, T]
+        res[:, d + nt:] = cu[:, A] + lam @ CA.T
+        if not jacobian:
+            return res, None
+        J = np.zeros((n, q, q))
+        J[:, :p, :p] = 2.0 * np.einsum("nk,kpq->npq", kap, self.GtG[T]) + self._free_proj(T, A)
+        J[:, :p, d:d + nt] = 2.0 * gw.transpose(0, 2, 1)
+        J[:, :p, d + nt:] = -CA.T[None]
         J[:, p, p] = -2.0 * kap.sum(axis=1)
-        J[:, p, d:d + T.size] = -2.0 * t[:, None]
-        res[:, d + T.size:] = cu[:, A] + lam @ CA.T
-        J[:, d + T.size:, :p] = CA[None]
+        J[:, p, d:d + nt] = -2.0 * t[:, None]
+        J[:, d:d + nt, :p] = -2.0 * gw
+        J[:, d:d + nt, p] = 2.0 * t[:, None]
+        J[:, d + nt:, :p] = CA[None]
         return res, J
 
     # ----- fallback and entry point ----------------------------------------------------
@@ -539,9 +690,73 @@ class ConicPerRobotSolver(ExactSolver):
         q = m + c.size
         return r, lam, np.where(feasible, jl * q + jh, -1)
 
+    def _solve_full(self, Uf: np.ndarray, a: np.ndarray, cu: np.ndarray):
+        """The three exact steps of the module doc at feasible accelerations Uf (N, 3) with
+        data a (N, nw), c_u (N, r): phase I, the interior point and its polish, and Clarabel
+        (then the polish) for the rest. Returns lam (N, p), the piece code (N,) (-1: no
+        solution found, UNKNOWN_SET: Clarabel's own), ok (N,) (False where Clarabel found
+        none), and the polish's accepted active set as a bit code (N,) (-1 where not
+        polished) with its multipliers (k, mu) (N, m + r) (0 off the set)."""
+        n = Uf.shape[0]
+        ok = np.ones(n, bool)
+        lam, sig = self._interior_point(cu)
+        inner = np.flatnonzero(sig > self.INTERIOR_RTOL * (1.0 + np.abs(cu).max(axis=1)))
+        code = np.full(n, -1, dtype=np.int64)
+        pset = np.full(n, -1, dtype=np.int64)
+        mult = np.zeros((n, self.system.m + self.C.shape[0]))
+        if inner.size:
+            x, k0, thr, conv = self._ipm(a[inner], cu[inner])
+            first = self._complementary_set(a[inner], cu[inner], x, k0)
+            lam_p, polished, code_p, mult[inner] = self._polish(a[inner], cu[inner], x, k0, thr,
+                                                                first)
+            # the piece code: the interior point's active set (one rule for every
+            # converged direction, polished or not: a code that changed with the polish's
+            # corrections next to a kink would make switches that are not there), else
+            # the polish's; neither (rounding, a thin admissible set): Clarabel below
+            bits = 1 << np.arange(first.shape[1], dtype=np.int64)
+            lam[inner] = lam_p                   # x's lam where not polished
+            code[inner] = np.where(conv, first.astype(np.int64) @ bits,
+                                   np.where(polished, code_p, -1))
+            pset[inner] = code_p
+        # the rest (no interior, or the interior-point method did not converge):
+        # Clarabel, then the same polish from its solution, whose slacks separate
+        # the active set clearly (threshold 1e-5)
+        rest = np.flatnonzero(code == -1)
+        xs = np.zeros((rest.size, self.p + 1))
+        for j, k in enumerate(rest):
+            if self.has_bias:                   # at the point: min t directly
+                sol = self._min_norm_one(a[k], cu[k])
+                xs[j] = np.nan if sol is None else np.append(sol[1], sol[0])
+                if sol is None:
+                    ok[k] = False
+                else:
+                    lam[k] = sol[1]
+                continue
+            sk, lk = self._solve_one(Uf[k])
+            xs[j] = np.append(lk / sk, 1.0 / sk) if sk > 0 else np.nan
+            if sk > 0:
+                lam[k] = lk / sk
+            else:
+                ok[k] = False
+        good = np.all(np.isfinite(xs), axis=1)
+        if good.any():
+            r = rest[good]
+            _, sr, lr = self._residuals(a[r], cu[r], xs[good])
+            with np.errstate(all="ignore"):     # central-path multipliers at gap 1e-10 t
+                tau = self.nu / (xs[good, -1] * 1e-10)
+                k0 = np.hstack([1.0 / (tau[:, None] * sr), 1.0 / (tau[:, None] * lr)])
+                lam_p, polished, code_p, mult[r] = self._polish(a[r], cu[r], xs[good], k0,
+                                                                np.full(r.size, 1e-5))
+            lam[r[polished]] = lam_p[polished]
+            code[r] = np.where(polished, code_p, UNKNOWN_SET)  # the solver's own solution
+            pset[r] = code_p
+        return lam, code, ok, pset, mult
+
     def __call__(self, U: np.ndarray, *, details: bool = True) -> Selection:
         """t*(u), the forces and torques at accelerations U (N, 3) (always computed: the
-        polish needs them), and the active-set codes as piece keys (module doc)."""
+        polish needs them), and the active-set codes as piece keys (module doc). Without
+        bias the active-set path (per_robot_active.py) solves most directions; the rest
+        take :meth:`_solve_full`."""
         s = self.system
         n = U.shape[0]
         F = np.zeros((n, 2 * s.m))
@@ -553,52 +768,20 @@ class ConicPerRobotSolver(ExactSolver):
             cu, a = Uf @ self.KF0.T, Uf @ self.A.T
             if self.has_bias:
                 cu, a = cu + self.Kf0, a + self.a0
-            lam, sig = self._interior_point(cu)
-            inner = np.flatnonzero(sig > self.INTERIOR_RTOL * (1.0 + np.abs(cu).max(axis=1)))
+            lam = np.zeros((idx.size, self.p))
             code = np.full(idx.size, -1, dtype=np.int64)
-            if inner.size:
-                x, k0, thr, conv = self._ipm(a[inner], cu[inner])
-                first = self._complementary_set(a[inner], cu[inner], x, k0)
-                lam_p, polished, code_p = self._polish(a[inner], cu[inner], x, k0, thr, first)
-                # the piece code: the interior point's active set (one rule for every
-                # converged direction, polished or not: a code that changed with the polish's
-                # corrections next to a kink would make switches that are not there), else
-                # the polish's; neither (rounding, a thin admissible set): Clarabel below
-                bits = 1 << np.arange(first.shape[1], dtype=np.int64)
-                lam[inner] = lam_p                   # x's lam where not polished
-                code[inner] = np.where(conv, first.astype(np.int64) @ bits,
-                                       np.where(polished, code_p, -1))
-            # the rest (no interior, or the interior-point method did not converge):
-            # Clarabel, then the same polish from its solution, whose slacks separate
-            # the active set clearly (threshold 1e-5)
-            rest = np.flatnonzero(code == -1)
-            xs = np.zeros((rest.size, self.p + 1))
-            for j, k in enumerate(rest):
-                if self.has_bias:                   # at the point: min t directly
-                    sol = self._min_norm_one(a[k], cu[k])
-                    xs[j] = np.nan if sol is None else np.append(sol[1], sol[0])
-                    if sol is None:
-                        ok[idx[k]] = False
-                    else:
-                        lam[k] = sol[1]
-                    continue
-                sk, lk = self._solve_one(Uf[k])
-                xs[j] = np.append(lk / sk, 1.0 / sk) if sk > 0 else np.nan
-                if sk > 0:
-                    lam[k] = lk / sk
-                else:
-                    ok[idx[k]] = False
-            good = np.all(np.isfinite(xs), axis=1)
-            if good.any():
-                r = rest[good]
-                _, sr, lr = self._residuals(a[r], cu[r], xs[good])
-                with np.errstate(all="ignore"):     # central-path multipliers at gap 1e-10 t
-                    tau = self.nu / (xs[good, -1] * 1e-10)
-                    k0 = np.hstack([1.0 / (tau[:, None] * sr), 1.0 / (tau[:, None] * lr)])
-                    lam_p, polished, code_p = self._polish(a[r], cu[r], xs[good], k0,
-                                                           np.full(r.size, 1e-5))
-                lam[r[polished]] = lam_p[polished]
-                code[r] = np.where(polished, code_p, UNKNOWN_SET)  # the solver's own solution
+            todo = np.arange(idx.size)
+            if self.active_path is not None:
+                done, lam_a, code_a = self.active_path.solve(Uf, a, cu)
+                lam[done], code[done] = lam_a[done], code_a[done]
+                todo = np.flatnonzero(~done)
+            if todo.size:
+                lam[todo], code[todo], ok_t, pset, mult = self._solve_full(Uf[todo], a[todo],
+                                                                           cu[todo])
+                ok[idx[todo[~ok_t]]] = False
+                if self.active_path is not None:     # later directions near these start there
+                    self.active_path.learn(Uf[todo], a[todo], cu[todo], lam[todo], pset, mult,
+                                           ok_t)
             F[idx] = Uf @ self.F0.T + lam @ self.N.T
             if self.has_bias:
                 F[idx] += self.f0

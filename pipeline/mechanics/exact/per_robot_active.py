@@ -1,0 +1,681 @@
+"""The active-set path of the ``l2_per_robot`` cone program (m >= 3, no bias terms).
+
+Notation of per_robot_conic.py: at an acceleration u the program is
+
+    t*(u) = min t  s.t.  ||a_i + G_i lam|| <= t (i = 1..m),  C lam + c_u >= 0,
+
+with a = A u and c_u = K F0 u linear in u, so t*(s u) = s t*(u) and lam*(s u) = s lam*(u)
+for s > 0: only the direction u / |u| matters. Its optimum is a smooth function of u on each
+region where one active set (T, A) is optimal (T the tight robots, A the active cone rows),
+and there it solves the KKT equations of :meth:`ConicPerRobotSolver._kkt` in
+z = (lam, t, k_T, mu_A). The regions are few (tens) and large, so instead of an interior
+point per direction:
+
+- anchors: the sphere of directions is cut into NZ x NPHI cells of equal area (z = u_3 / |u|
+  in NZ equal bands, the azimuth atan2(u_2, u_1) in NPHI equal sectors); the centre of each
+  cell is solved once per case by the exact path (ConicPerRobotSolver._solve_full: phase I,
+  interior point, polish), giving its certified active set, its primal-dual solution z_a
+  and, by the implicit function theorem on the KKT equations, dz/du there;
+- learned anchors: every direction the exact path solves later is kept as the anchor of
+  its cell of a finer grid (LEARN_NZ x LEARN_NPHI, the last one per cell), so that the
+  volume's quadrature, which visits ordered and clustered directions, meets them again;
+- rounds: a direction tries its learned anchor (if any), then its cell's anchor, then those
+  of the neighbouring cells with other active sets (CANDIDATES in all), then up to
+  CORRECTIONS corrections of its own anchor's set (drop the most negative multiplier, else
+  add the most violated constraint). Each try takes the anchor's active set and its
+  solution to first order, z_a + dz/du (u / |u| - u_a), scaled by |u| (lam and t by |u|,
+  k by 1 / |u|, mu unchanged); a set with one tight robot is solved in closed form (an
+  equality-constrained least-squares problem, linear in u: :meth:`ActiveSetPath._single`),
+  one with two by the root of a scalar rational function (the derivative of the concave
+  dual in the weight theta between them, after diagonalising both robots' Hessians at
+  once: :meth:`ActiveSetPath._pair`), a vertex (|T| >= 3, |T| + |A| = p + 1) by Newton's
+  method on its p + 1 primal equations and one linear solve for the multipliers
+  (:meth:`ActiveSetPath._vertex`), any other by Newton's method on its KKT equations,
+  all directions of a round in one batched solve (the constraints off each direction's
+  set held at zero multipliers);
+  where a set's optimum is not unique (a face of optimal lam), lam is moved on that face
+  to the least torque of the other robots that keeps the cone rows
+  (ConicPerRobotSolver._recentre). A result counts only where the primal-dual certificate
+  holds (ConicPerRobotSolver._certify: primal and dual feasible, stationary, zero gap, to
+  POLISH_TOL = 1e-11 relative);
+- what is not certified goes to the exact path (and is learned).
+
+The piece key of a certified direction is the bit code (bit i robot i, bit m + j row j) of
+the constraints whose multiplier exceeds POSITIVE (the strictly active set; the interior
+point's complementary set wherever complementarity is strict), a function of the optimum
+alone: which anchor started the direction does not change it (nor t, to the certificate's
+tolerance), so radii and keys do not depend on what was evaluated before.
+"""
+from __future__ import annotations
+
+from itertools import combinations
+
+import numpy as np
+
+from pipeline.mechanics import conic
+
+#: anchor cells: bands of equal area in u_3 / |u| and sectors in azimuth
+NZ, NPHI = 16, 32
+#: the grid of learned anchors (solutions of the exact path, one per cell)
+LEARN_NZ, LEARN_NPHI = 64, 128
+#: anchors (with distinct active sets) tried per direction: its cell's, then neighbours'
+CANDIDATES = 4
+#: corrections of the own anchor's set (one constraint dropped or added) per direction
+CORRECTIONS = 2
+#: a multiplier above this is strictly active (piece key)
+POSITIVE = 1e-9
+#: steps of the two-robot closed form's root in theta (Newton's check on the full KKT follows)
+PAIR_STEPS = 10
+#: Newton stops a row once its KKT residual is below this fraction of the certificate's
+NEWTON_RTOL = 1e-2
+
+
+def lp_bases(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The bases of the LP max y_last s.t. M y >= beta (M (k, e)): every set of e rows with
+    |det M_B| > 1e-12, as indices (B, e) and the inverses M_B^{-1} (B, e, e)."""
+    k, e = M.shape
+    bases = [list(B) for B in combinations(range(k), e) if abs(np.linalg.det(M[list(B)])) > 1e-12]
+    idx = np.array(bases, dtype=int).reshape(-1, e)
+    return idx, (np.linalg.inv(M[idx]) if bases else np.zeros((0, e, e)))
+
+
+def lp_vertex_max(M: np.ndarray, bases: np.ndarray, inv: np.ndarray, beta: np.ndarray,
+                  tol: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """max y_last s.t. M y >= beta (a bounded LP in y (e,), M (k, e)) at N right-hand sides
+    beta (N, k), by enumerating the vertices y = M_B^{-1} beta_B of the bases of
+    :func:`lp_bases`: (y (N, e), value (N,)), value -inf where no vertex is feasible (M y >=
+    beta - tol, tol (N,)). The Python loop runs over the bases, not the directions."""
+    n, e = beta.shape[0], M.shape[1]
+    best = np.full(n, -np.inf)
+    y = np.zeros((n, e))
+    for B, Minv in zip(bases, inv):
+        v = beta[:, B] @ Minv.T                                         # (N, e)
+        ok = np.all(v @ M.T >= beta - tol[:, None], axis=1)
+        better = ok & (v[:, -1] > best)
+        best = np.where(better, v[:, -1], best)
+        y[better] = v[better]
+    return y, best
+
+
+def cell_of(U: np.ndarray, nz: int = NZ, nphi: int = NPHI) -> np.ndarray:
+    """Cell index (N,) in [0, nz nphi) of directions U (N, 3) (any nonzero length): band
+    floor((u_3 / |u| + 1) nz / 2), sector floor(atan2(u_2, u_1) nphi / (2 pi)) mod nphi,
+    index band * nphi + sector."""
+    z = U[:, 2] / np.linalg.norm(U, axis=1)
+    band = np.clip(np.floor((z + 1.0) * (0.5 * nz)).astype(np.int64), 0, nz - 1)
+    sector = np.floor(np.arctan2(U[:, 1], U[:, 0]) * (nphi / (2.0 * np.pi))).astype(np.int64)
+    return band * nphi + np.mod(sector, nphi)
+
+
+def cell_centres(nz: int = NZ, nphi: int = NPHI) -> np.ndarray:
+    """Unit direction (nz nphi, 3) at the centre of each cell of :func:`cell_of` (mid band
+    in u_3, mid sector in azimuth)."""
+    band, sector = np.divmod(np.arange(nz * nphi), nphi)
+    z = -1.0 + (band + 0.5) * (2.0 / nz)
+    phi = (sector + 0.5) * (2.0 * np.pi / nphi)
+    rho = np.sqrt(1.0 - z * z)
+    return np.column_stack([rho * np.cos(phi), rho * np.sin(phi), z])
+
+
+class ActiveSetPath:
+    """The anchors of one solver (computed on the first call) and the certified Newton
+    solve of directions from them (module doc). ``stats``: counts of the last call (n,
+    certified, rest)."""
+
+    def __init__(self, solver):
+        self.solver = solver
+        self._anchors = None
+        self._cand = None
+        self._learned = None
+        self._singles: dict = {}
+        self._sets: dict = {}
+        self._pairs: dict = {}
+        self.stats: dict = {}
+
+    def _anchor_data(self, D, a, cu, lam, pset, mult, ok):
+        """Anchors from exact solutions at unit directions D (N, 3) (data a, c_u; lam (N, p),
+        the polished set's bit code pset (N,) (-1: none), its multipliers (N, m + r), ok
+        (N,)): (usable (N,), active set (N, m + r) bool, z = (lam, t, k, mu) (N, q), dz/du
+        (N, q, 3) by :meth:`_slope`)."""
+        sv = self.solver
+        q = sv.system.m + sv.C.shape[0]
+        _, s, _ = sv._residuals(a, cu, np.hstack([lam, np.zeros((lam.shape[0], 1))]))
+        usable = ok & (pset >= 0)
+        active = (pset[:, None] >> np.arange(q)) & 1 == 1
+        t = np.sqrt(np.maximum(-s.min(axis=1, initial=0.0), 0.0))        # max_i ||w_i||
+        z = np.hstack([lam, t[:, None], mult])
+        slope = np.zeros(z.shape + (3,))
+        u = np.flatnonzero(usable)
+        if u.size:
+            slope[u] = self._slope(D[u], z[u], active[u])
+        return usable, active & usable[:, None], z, slope
+
+    def anchors(self):
+        """(usable (S,), active set (S, m + r) bool, directions (S, 3), z = (lam, t, k, mu)
+        (S, q), dz/du (S, q, 3)) at the cell centres (computed on the first call); usable
+        where the exact path certified an active set."""
+        if self._anchors is None:
+            sv = self.solver
+            D = cell_centres()
+            q = sv.system.m + sv.C.shape[0]
+            usable = np.zeros(D.shape[0], bool)
+            active = np.zeros((D.shape[0], q), bool)
+            z = np.zeros((D.shape[0], sv.p + 1 + q))
+            slope = np.zeros(z.shape + (3,))
+            f = np.flatnonzero(sv.feasible(D))
+            if f.size:
+                Df = D[f]
+                a, cu = Df @ sv.A.T, Df @ sv.KF0.T
+                lf, _, okf, pset, mf = sv._solve_full(Df, a, cu)
+                usable[f], active[f], z[f], slope[f] = self._anchor_data(Df, a, cu, lf, pset,
+                                                                         mf, okf)
+            self._anchors = (usable, active, D, z, slope)
+            nl = LEARN_NZ * LEARN_NPHI
+            self._learned = (np.zeros(nl, bool), np.zeros((nl, q), bool), np.zeros((nl, 3)),
+                             np.zeros((nl,) + z.shape[1:]), np.zeros((nl,) + slope.shape[1:]))
+        return self._anchors
+
+    def learn(self, U, a, cu, lam, pset, mult, ok):
+        """Keep exact solutions of the exact path (at directions U (N, 3), any length, with
+        their data, lam (N, p), polished set codes pset (N,), multipliers (N, m + r), ok
+        (N,)) as anchors of their cells of the learning grid (LEARN_NZ x LEARN_NPHI, the last
+        one per cell kept): later directions there try them first."""
+        self.anchors()
+        sc = np.linalg.norm(U, axis=1)
+        m = self.solver.system.m
+        mult = mult.copy()
+        mult[:, :m] *= sc[:, None]
+        usable, active, z, slope = self._anchor_data(U / sc[:, None], a / sc[:, None],
+                                                     cu / sc[:, None], lam / sc[:, None],
+                                                     pset, mult, ok)
+        u = np.flatnonzero(usable)
+        cell = cell_of(U[u], LEARN_NZ, LEARN_NPHI)
+        has, lset, lu, lz, lslope = self._learned
+        has[cell], lset[cell], lu[cell] = True, active[u], U[u] / sc[u, None]
+        lz[cell], lslope[cell] = z[u], slope[u]
+
+    def _slope(self, D: np.ndarray, z: np.ndarray, active: np.ndarray) -> np.ndarray:
+        """dz/du (N, q, 3) of the solutions z (N, q) at directions D (N, 3) for their active
+        sets ``active`` (N, m + r), by the implicit function theorem on :meth:`_kkt`:
+        J dz = -dF/du du, with dF/du = (2 sum_T k_i G_i^T A_i, 0, -2 w_i^T A_i (i in T),
+        K F0_j (j in A)) (0 on the rows off the set). Rows with a singular J get 0."""
+        sv = self.solver
+        p, m = sv.p, sv.system.m
+        d = p + 1
+        tight, act = active[:, :m], active[:, m:]
+        free = np.array([sv._free_proj(np.flatnonzero(tight[k]), np.flatnonzero(act[k]))
+                         for k in range(D.shape[0])]).reshape(-1, p, p)
+        a, cu = D @ sv.A.T, D @ sv.KF0.T
+        _, J, _, _ = self._kkt(a, cu, z, tight, act, free)
+        W = a + z[:, :p] @ sv.G.T
+        dF = np.zeros(z.shape + (3,))
+        k = z[:, d:d + m]
+        for i, sl in enumerate(sv.slices):
+            GA = sv.G[sl].T @ sv.A[sl]                                  # (p, 3)
+            dF[:, :p] += 2.0 * k[:, i, None, None] * GA[None]
+            dF[:, d + i] = np.where(tight[:, i, None], -2.0 * W[:, sl] @ sv.A[sl], 0.0)
+        dF[:, d + m:] = np.where(act[..., None], sv.KF0[None], 0.0)
+        out = np.zeros_like(dF)
+        for j in range(3):
+            out[..., j] = -conic.solve_batched(J, dF[..., j])
+        return np.where(np.isfinite(out), out, 0.0)
+
+    def candidates(self) -> np.ndarray:
+        """(S, CANDIDATES) anchor indices to try per cell, -1 past the end: the cell's own
+        anchor, then those of the 3 x 3 neighbouring cells (bands clipped, sectors wrapped)
+        whose active set differs from every earlier one, nearest first (by the angle between
+        the cell centres). Only usable anchors."""
+        if self._cand is None:
+            usable, active = self.anchors()[:2]
+            q = active.shape[1]
+            code = active.astype(np.int64) @ (1 << np.arange(q, dtype=np.int64))
+            D = cell_centres()
+            out = np.full((D.shape[0], CANDIDATES), -1, dtype=np.int64)
+            for c in range(D.shape[0]):
+                b, s = divmod(c, NPHI)
+                nb = [bb * NPHI + (s + ds) % NPHI for bb in range(max(b - 1, 0), min(b + 2, NZ))
+                      for ds in (-1, 0, 1)]
+                nb = sorted(nb, key=lambda j: (j != c, -float(D[j] @ D[c])))
+                seen, k = set(), 0
+                for j in nb:
+                    if usable[j] and code[j] not in seen and k < CANDIDATES:
+                        out[c, k] = j
+                        seen.add(code[j])
+                        k += 1
+            self._cand = out
+        return self._cand
+
+    def _kkt(self, a, cu, z, tight, act, free, *, jacobian: bool = True):
+        """The KKT equations of ConicPerRobotSolver._kkt for a different active set per row,
+        in the full unknowns z = (lam (p), t, k (m), mu (r)) (N, q), q = p + 1 + m + r, the
+        constraints off the set held by k_i = 0 (robot i not in ``tight`` (N, m)) and
+        mu_j = 0 (row j not in ``act`` (N, r)); ``free`` (N, p, p) the set's V V^T
+        (ConicPerRobotSolver._free_proj) added to the lam block. Returns (residual (N, q),
+        Jacobian (N, q, q) or None, the slacks s = t^2 - ||w_i||^2 (N, m), l = c_u + C lam
+        (N, r))."""
+        sv = self.solver
+        p, m = sv.p, sv.system.m
+        d = p + 1
+        n, q = z.shape
+        lam, t, k, mu = z[:, :p], z[:, p], z[:, d:d + m], z[:, d + m:]
+        W = a + lam @ sv.G.T
+        gw = np.stack([W[:, sl] @ sv.G[sl] for sl in sv.slices], axis=1)   # (N, m, p)
+        s = (t * t)[:, None] - (W * W) @ sv.ind
+        lrow = cu + lam @ sv.C.T
+        res = np.empty((n, q))
+        res[:, :p] = 2.0 * np.einsum("nk,nkp->np", k, gw) - mu @ sv.C
+        res[:, p] = 1.0 - 2.0 * t * k.sum(axis=1)
+        res[:, d:d + m] = np.where(tight, s, k)
+        res[:, d + m:] = np.where(act, lrow, mu)
+        if not jacobian:
+            return res, None, s, lrow
+        J = np.zeros((n, q, q))
+        J[:, :p, :p] = 2.0 * np.einsum("nk,kpq->npq", k, sv.GtG) + free
+        J[:, :p, d:d + m] = 2.0 * gw.transpose(0, 2, 1)
+        J[:, :p, d + m:] = -sv.C.T[None]
+        J[:, p, p] = -2.0 * k.sum(axis=1)
+        J[:, p, d:d + m] = -2.0 * t[:, None]
+        J[:, d:d + m, :p] = np.where(tight[..., None], -2.0 * gw, 0.0)
+        J[:, d:d + m, p] = np.where(tight, 2.0 * t[:, None], 0.0)
+        rm = np.arange(d, d + m)
+        J[:, rm, rm] = np.where(tight, 0.0, 1.0)
+        J[:, d + m:, :p] = np.where(act[..., None], sv.C[None], 0.0)
+        rr = np.arange(d + m, q)
+        J[:, rr, rr] = np.where(act, 0.0, 1.0)
+        return res, J, s, lrow
+
+    def _certified(self, res, z, s, lrow, lscale):
+        """The certificate of ConicPerRobotSolver._certify on the full unknowns (N,)."""
+        sv = self.solver
+        tol, p = sv.POLISH_TOL, sv.p
+        t = z[:, p]
+        mults = z[:, p + 1:]
+        with np.errstate(invalid="ignore"):
+            return ((np.abs(res).max(axis=1) <= tol * (lscale + t * t)) & (t > 0)
+                    & np.all(mults >= -tol, axis=1)
+                    & np.all(s >= -tol * (t * t)[:, None], axis=1)
+                    & np.all(lrow >= -tol * lscale[:, None], axis=1))
+
+    def _set_info(self, code: int):
+        """(T, A, V V^T (:meth:`ConicPerRobotSolver._free_proj`), :meth:`_single`,
+        :meth:`_pair`) of the active set with bit code ``code``, cached per code."""
+        out = self._sets.get(code)
+        if out is None:
+            m = self.solver.system.m
+            q = m + self.solver.C.shape[0]
+            on = np.flatnonzero((code >> np.arange(q)) & 1)
+            T, A = on[on < m], on[on >= m] - m
+            out = self._sets[code] = (T, A, self.solver._free_proj(T, A), self._single(T, A),
+                                      self._pair(T, A))
+        return out
+
+    def _single(self, T: np.ndarray, A: np.ndarray):
+        """For a set with one tight robot i (T = (i,)), the closed form of its optimum:
+        lam and t minimise ||a_i + G_i lam|| s.t. C_A lam + c_A = 0, an equality-constrained
+        least-squares problem whose KKT system
+
+            [[G_i^T G_i, C_A^T], [C_A, 0]] (lam, nu) = (-G_i^T A_i u, -K F0_A u)
+
+        is linear in u: (lam, nu) = (Lam u, Nu u) by its pseudo-inverse (the least-norm
+        lam where the optimum is not unique). Then t = ||w_i||, k_i = 1 / (2 t) and
+        mu_A = -nu / t (stationarity 2 k_i G_i^T w_i = C_A^T mu). Returns (Lam (p, 3), Nu
+        (r, 3), 0 off A), or None where |T| != 1. Cached per set."""
+        key = (tuple(int(i) for i in T), tuple(int(j) for j in A))
+        if key not in self._singles:
+            out = None
+            if T.size == 1:
+                sv = self.solver
+                sl = sv.slices[int(T[0])]
+                Gi, CA = sv.G[sl], sv.C[A]
+                M = np.block([[Gi.T @ Gi, CA.T], [CA, np.zeros((A.size, A.size))]])
+                rhs = np.vstack([-Gi.T @ sv.A[sl], -sv.KF0[A]])
+                sol = np.linalg.pinv(M, rcond=1e-10) @ rhs
+                Nu = np.zeros((sv.C.shape[0], 3))
+                Nu[A] = sol[sv.p:]
+                out = (sol[:sv.p], Nu)
+            self._singles[key] = out
+        return self._singles[key]
+
+    def _pair(self, T: np.ndarray, A: np.ndarray):
+        """For a set with two tight robots i, j (T = (i, j)), the data of the closed form
+        of :meth:`_pair_solve`. With lam = L u + Z eta (C_A L = -K F0_A, Z an orthonormal
+        basis of null(C_A) without the free directions V of ConicPerRobotSolver._free),
+        w_r = B_r u + G_r Z eta (B_r = A_r + G_r L), the minimax is the dual
+        max_theta g(theta), g = min_eta theta ||w_i||^2 + (1 - theta) ||w_j||^2, concave
+        with g' = ||w_i||^2 - ||w_j||^2. H_r = Z^T G_r^T G_r Z are diagonalised together,
+        X^T H_i X = diag(alpha), X^T H_j X = diag(1 - alpha) (Cholesky of H_i + H_j, then
+        an eigendecomposition), so that with y_r = X^T Z^T G_r^T B_r u the minimiser is
+        xi = X^-1 eta = -(theta y_i + (1 - theta) y_j) / (theta alpha + (1 - theta)(1 - alpha))
+        and ||w_r||^2 = ||B_r u||^2 + 2 y_r . xi + xi . diag(alpha or 1 - alpha) xi, all
+        in O(dim eta) per direction. Returns (i, j, alpha (e,), Y_i, Y_j (e, 3), the Gram
+        matrices B_r^T B_r (3, 3), L (p, 3), Z X (p, e), pinv(C_A^T) (|A|, p)), or None
+        where |T| != 2 or H_i + H_j is singular. Cached per set."""
+        key = (tuple(int(i) for i in T), tuple(int(j) for j in A))
+        if key not in self._pairs:
+            out = None
+            sv = self.solver
+            if T.size == 2:
+                i, j = int(T[0]), int(T[1])
+                CA = sv.C[A]
+                L = -np.linalg.pinv(CA, rcond=1e-10) @ sv.KF0[A] if A.size else np.zeros((sv.p, 3))
+                V = sv._free(T, A)[0]
+                M = np.vstack([CA, V.T])
+                _, svals, vt = np.linalg.svd(M) if M.shape[0] else (None, np.zeros(0), np.eye(sv.p))
+                rank = int(np.sum(svals > 1e-10 * max(float(svals.max(initial=0.0)), 1e-300)))
+                Z = vt[rank:].T
+                si, sj = sv.slices[i], sv.slices[j]
+                GZi, GZj = sv.G[si] @ Z, sv.G[sj] @ Z
+                Hi, Hj = GZi.T @ GZi, GZj.T @ GZj
+                try:
+                    R = np.linalg.cholesky(Hi + Hj).T                      # Hi + Hj = R^T R
+                    Rinv = np.linalg.inv(R)
+                    alpha, Q = np.linalg.eigh(Rinv.T @ Hi @ Rinv)
+                    X = Rinv @ Q
+                    Bi, Bj = sv.A[si] + sv.G[si] @ L, sv.A[sj] + sv.G[sj] @ L
+                    out = (i, j, np.clip(alpha, 0.0, 1.0), X.T @ GZi.T @ Bi, X.T @ GZj.T @ Bj,
+                           Bi.T @ Bi, Bj.T @ Bj, L, Z @ X,
+                           np.linalg.pinv(CA.T, rcond=1e-10) if A.size else np.zeros((0, sv.p)))
+                except np.linalg.LinAlgError:
+                    out = None
+            self._pairs[key] = out
+        return self._pairs[key]
+
+    def _pair_solve(self, data, U, a, A, theta0):
+        """The optimum of a two-robot set (:meth:`_pair`) at directions U (N, 3): the root
+        theta* in (0, 1) of g'(theta) = ||w_i||^2 - ||w_j||^2 (decreasing) by Newton's method
+        kept inside a bisection bracket, from theta0 (N,); then lam, t = ||w_i||,
+        k_i = theta / (2 t), k_j = (1 - theta) / (2 t) and mu_A = pinv(C_A^T) (2 k_i G_i^T w_i +
+        2 k_j G_j^T w_j). Returns (lam (N, p), t (N,), k_i, k_j (N,), mu_A (N, |A|))."""
+        sv = self.solver
+        i, j, al, Yi, Yj, BBi, BBj, L, ZX, Pmu = data
+        yi, yj = U @ Yi.T, U @ Yj.T                                        # (N, e)
+        dbb = np.einsum("nj,jk,nk->n", U, BBi - BBj, U)
+        dy, c2 = yi - yj, 2.0 * al - 1.0
+
+        def f(th, r=slice(None)):
+            """(g', g'', xi) at theta (n,) of the rows r."""
+            th, yr, dr = th[:, None], yj[r], dy[r]
+            d = th * al + (1.0 - th) * (1.0 - al)
+            xi = -(yr + th * dr) / d
+            dxi = -(dr + c2 * xi) / d
+            val = dbb[r] + 2.0 * np.einsum("ne,ne->n", dr, xi) + (xi * xi) @ c2
+            der = 2.0 * np.einsum("ne,ne->n", dr, dxi) + 2.0 * (xi * dxi) @ c2
+            return val, der, xi
+
+        n = U.shape[0]
+        lo, hi = np.zeros(n), np.ones(n)
+        th = np.clip(theta0, 1e-6, 1.0 - 1e-6)
+        # a root inside (0, 1) needs g' > 0 near 0 and g' < 0 near 1; else the set is not
+        # optimal here (one robot alone is): no step, the certificate fails
+        live = np.flatnonzero((f(np.full(n, 1e-12))[0] > 0) & (f(np.full(n, 1.0 - 1e-12))[0] < 0))
+        th[np.setdiff1d(np.arange(n), live)] = np.nan
+        for _step in range(PAIR_STEPS):
+            val, der, _ = f(th[live], live)
+            lo[live] = np.where(val > 0, th[live], lo[live])     # g' > 0: the root is above
+            hi[live] = np.where(val < 0, th[live], hi[live])
+            new = th[live] - val / der
+            new = np.where((new > lo[live]) & (new < hi[live]), new, 0.5 * (lo[live] + hi[live]))
+            moved = np.abs(new - th[live]) > 1e-12
+            th[live] = new
+            live = live[moved & (val != 0)]
+            if not live.size:
+                break
+        val, der, xi = f(th)
+        lam = U @ L.T + xi @ ZX.T
+        W = a + lam @ sv.G.T
+        si, sj = sv.slices[i], sv.slices[j]
+        t = np.sqrt(np.maximum(np.einsum("nk,nk->n", W[:, si], W[:, si]),
+                               np.einsum("nk,nk->n", W[:, sj], W[:, sj])))
+        ki, kj = th / (2.0 * t), (1.0 - th) / (2.0 * t)
+        stat = 2.0 * (ki[:, None] * (W[:, si] @ sv.G[si]) + kj[:, None] * (W[:, sj] @ sv.G[sj]))
+        return lam, t, ki, kj, stat @ Pmu.T
+
+    def _vertex(self, a, cu, z, tight, act):
+        """Sets whose p + 1 equations fix (lam, t) alone (a vertex: |T| + |A| = p + 1):
+        Newton's method on the primal equations F = (t^2 - ||w_i||^2 (i in T), c_j + C_j lam
+        (j in A)) = 0, Jacobian rows (-2 (G_i^T w_i)^T, 2 t) and (C_j, 0), a (p + 1) system
+        per direction whatever the set (rows gathered from the m + r constraints), from z's
+        (lam, t); then the multipliers y = (k_T, mu_A) from the linear stationarity
+        J^T y = (0, ..., 0, 1) (the gradient of t). Returns (z (N, q), converged (N,)); the
+        certificate is the caller's."""
+        sv = self.solver
+        p, m = sv.p, sv.system.m
+        n, d = z.shape[0], p + 1
+        on = np.hstack([tight, act])
+        idx = np.argsort(~on, axis=1, kind="stable")[:, :d]             # (N, p + 1)
+        x = z[:, :d].copy()
+        Crow = np.hstack([sv.C, np.zeros((sv.C.shape[0], 1))])           # (r, p + 1)
+        ok = np.zeros(n, bool)
+        live = np.arange(n)
+        scale = 1.0 + np.abs(cu).max(axis=1) + x[:, p] ** 2
+
+        def system(rows):
+            lam, t = x[rows, :p], x[rows, p]
+            W = a[rows] + lam @ sv.G.T
+            gw = np.stack([W[:, sl] @ sv.G[sl] for sl in sv.slices], axis=1)   # (n, m, p)
+            F = np.hstack([(t * t)[:, None] - (W * W) @ sv.ind, cu[rows] + lam @ sv.C.T])
+            Jall = np.concatenate([np.concatenate([-2.0 * gw, np.broadcast_to(
+                2.0 * t[:, None, None], (rows.size, m, 1))], axis=2),
+                np.broadcast_to(Crow, (rows.size,) + Crow.shape)], axis=1)     # (n, m + r, d)
+            sel = idx[rows]
+            return (np.take_along_axis(F, sel, axis=1),
+                    np.take_along_axis(Jall, sel[:, :, None], axis=1))
+
+        with np.errstate(all="ignore"):
+            prev = np.full(n, np.inf)
+            for step in range(sv.POLISH_STEPS):
+                F, J = system(live)
+                size = np.abs(F).max(axis=1)
+                conv = size <= NEWTON_RTOL * sv.POLISH_TOL * scale[live]
+                ok[live[conv]] = True
+                go = ~conv & np.isfinite(size)
+                if step >= 2:            # not converging (a wrong set): leave it
+                    go &= size < 0.5 * prev[live]
+                prev[live] = size
+                live, F, J = live[go], F[go], J[go]
+                if not live.size:
+                    break
+                x[live] -= conic.solve_batched(J, F)
+            good = np.flatnonzero(ok)
+            out = z.copy()
+            if good.size:
+                _, J = system(good)
+                e = np.zeros((good.size, d))
+                e[:, p] = 1.0
+                y = conic.solve_batched(J.transpose(0, 2, 1), e)          # (n, p + 1)
+                mult = np.zeros((good.size, z.shape[1] - d))
+                np.put_along_axis(mult, idx[good], y, axis=1)
+                # the constraint multipliers of t^2 - ||w_i||^2 >= 0 are k_i; of the rows,
+                # c + C lam >= 0, they are mu_j (stationarity 2 sum k G^T w - C^T mu = 0)
+                out[good, :d] = x[good]
+                out[good, d:] = mult
+                ok[good] &= np.isfinite(y).all(axis=1)
+        return out, ok
+
+    def _newton(self, U, a, cu, z, tight, act, code):
+        """The optimum of the sets (tight, act) (bit codes ``code`` (N,)) at directions U
+        (N, 3) with data a, c_u: for one tight robot the closed form of :meth:`_single`,
+        for two that of :meth:`_pair_solve`, else Newton's method on :meth:`_kkt` from z
+        (N, q), all rows at once (a row stops once converged, not finite, or not halving
+        its residual from the third step on); then the certificate, and where it fails on a set
+        whose optimum is not unique the face's point of ConicPerRobotSolver._recentre and
+        the certificate again. Returns (z (N, q), certified (N,))."""
+        sv = self.solver
+        p, m = sv.p, sv.system.m
+        tol = sv.POLISH_TOL
+        sets, inv = np.unique(code, return_inverse=True)
+        inv = inv.reshape(-1)
+        info = [self._set_info(int(c)) for c in sets]
+        TA = [x[:2] for x in info]
+        free = np.array([x[2] for x in info])[inv]                          # (N, p, p)
+        lscale = 1.0 + np.abs(cu).max(axis=1)
+        single = [x[3] for x in info]
+        is_single = np.array([x is not None for x in single])[inv]
+        live = np.flatnonzero(~is_single)
+        with np.errstate(all="ignore"):
+            one = np.flatnonzero(is_single)
+            if one.size:
+                Lam = np.array([x[0] if x is not None else np.zeros((p, 3)) for x in single])
+                Nu = np.array([x[1] if x is not None else np.zeros((sv.C.shape[0], 3))
+                               for x in single])
+                robot = np.array([T[0] if T.size else 0 for T, _ in TA])[inv[one]]
+                u = U[one]
+                lam = np.einsum("npj,nj->np", Lam[inv[one]], u)
+                W = a[one] + lam @ sv.G.T
+                t = np.sqrt(((W * W) @ sv.ind)[np.arange(one.size), robot])
+                z[one, :p], z[one, p] = lam, t
+                z[one, p + 1:] = 0.0
+                z[one, p + 1 + robot] = 0.5 / t
+                z[one, p + 1 + m:] = -np.einsum("nrj,nj->nr", Nu[inv[one]], u) / t[:, None]
+            for g, (T, A) in enumerate(TA):         # two tight robots: closed form
+                data = self._set_info(int(sets[g]))[4]
+                rows = np.flatnonzero(inv == g)
+                if data is None or not rows.size:
+                    continue
+                k0 = z[np.ix_(rows, p + 1 + T)]
+                th0 = k0[:, 0] / (k0[:, 0] + k0[:, 1])
+                th0 = np.where(np.isfinite(th0), th0, 0.5)
+                lam, t, ki, kj, mu = self._pair_solve(data, U[rows], a[rows], A, th0)
+                zp = np.zeros((rows.size, z.shape[1]))
+                zp[:, :p], zp[:, p] = lam, t
+                zp[:, p + 1 + T[0]], zp[:, p + 1 + T[1]] = ki, kj
+                zp[:, p + 1 + m + A] = mu
+                # Newton below checks it (and polishes it where the root is not exact);
+                # where there is no root it starts from the anchor's prediction as before
+                fin = np.isfinite(zp).all(axis=1)
+                z[rows[fin]] = zp[fin]
+            # vertices (|T| >= 3 and |T| + |A| = p + 1): the primal equations alone
+            nt = tight.sum(axis=1)
+            vert = np.flatnonzero(~is_single & (nt >= 3) & (nt + act.sum(axis=1) == p + 1))
+            if vert.size:
+                zv, okv = self._vertex(a[vert], cu[vert], z[vert], tight[vert], act[vert])
+                z[vert[okv]] = zv[okv]
+            rscale = NEWTON_RTOL * tol * (lscale + z[:, p] ** 2)
+            prev = np.full(z.shape[0], np.inf)
+            for step in range(sv.POLISH_STEPS):
+                # the first pass without the Jacobian: the closed forms' rows are done
+                res, J, _, _ = self._kkt(a[live], cu[live], z[live], tight[live], act[live],
+                                         free[live], jacobian=step > 0)
+                size = np.abs(res).max(axis=1)
+                go = (size > rscale[live]) & np.isfinite(res).all(axis=1)
+                if step >= 2:            # not converging (a wrong set): leave it
+                    go &= size < 0.5 * prev[live]
+                prev[live] = size
+                live, res = live[go], res[go]
+                if not live.size:
+                    break
+                if J is None:
+                    _, J, _, _ = self._kkt(a[live], cu[live], z[live], tight[live], act[live],
+                                           free[live])
+                else:
+                    J = J[go]
+                z[live] -= conic.solve_batched(J, res)
+            res, _, s, lrow = self._kkt(a, cu, z, tight, act, free, jacobian=False)
+            ok = self._certified(res, z, s, lrow, lscale)
+            # moving on the face can only help where the set's own KKT conditions hold
+            # (stationary, multipliers >= 0) and another constraint does not
+            own = ((np.abs(res).max(axis=1) <= tol * (lscale + z[:, p] ** 2))
+                   & np.all(z[:, p + 1:] >= -tol, axis=1) & (z[:, p] > 0))
+            for j, (T, A) in enumerate(TA):
+                redo = np.flatnonzero(~ok & own & (inv == j))
+                if not redo.size or not sv._free(T, A)[0].shape[1]:
+                    continue
+                for objective in ("closest", "torque"):   # least change first
+                    z2 = z[redo].copy()
+                    z2[:, :p], moved = sv._recentre(T, A, z2[:, :p], a[redo], cu[redo],
+                                                    objective=objective)
+                    r2, _, s2, l2 = self._kkt(a[redo], cu[redo], z2, tight[redo], act[redo],
+                                              free[redo], jacobian=False)
+                    ok2 = moved & self._certified(r2, z2, s2, l2, lscale[redo])
+                    z[redo[ok2]], ok[redo[ok2]] = z2[ok2], True
+                    redo = redo[~ok2]
+                    if not redo.size:
+                        break
+        return z, ok
+
+    def solve(self, U: np.ndarray, a: np.ndarray, cu: np.ndarray):
+        """Directions U (N, 3) (feasible, nonzero) with data a = A u (N, nw), c_u (N, r):
+        (done (N,), lam (N, p), piece code (N,)) where the certificate holds (module doc):
+        round k tries each direction's k-th candidate anchor (:meth:`candidates`), its
+        active set and scaled solution, by one batched Newton solve (:meth:`_newton`)."""
+        sv = self.solver
+        n, m, p = U.shape[0], sv.system.m, sv.p
+        usable, active, D, z0, slope = self.anchors()
+        mult0 = z0[:, p + 1:]
+        cand = self.candidates()[cell_of(U)]                 # (N, CANDIDATES)
+        done = np.zeros(n, bool)
+        lam = np.zeros((n, p))
+        code = np.full(n, -1, dtype=np.int64)
+        bits = 1 << np.arange(mult0.shape[1], dtype=np.int64)
+        scale = np.linalg.norm(U, axis=1)
+        first = (np.zeros(0, int), np.zeros((0, p + 1 + mult0.shape[1])),
+                 np.zeros((0, mult0.shape[1]), bool))
+        has, lset, lu, lz, lslope = self._learned
+        lcell = cell_of(U, LEARN_NZ, LEARN_NPHI)
+        # round -1: the learned anchor of the direction's cell; round k: its k-th candidate
+        for k in range(-1, CANDIDATES):
+            if k < 0:
+                idx = np.flatnonzero(has[lcell])
+                src = (lu, lz, lslope, lset, lcell[idx])
+            else:
+                idx = np.flatnonzero(~done & (cand[:, k] >= 0))
+                src = (D, z0, slope, active, cand[idx, k])
+            if not idx.size:
+                continue
+            Da, za, sa, seta, c = src
+            sc = scale[idx]
+            # the anchor's solution to first order in the unit direction, then scaled
+            z = za[c] + np.einsum("nqj,nj->nq", sa[c], U[idx] / sc[:, None] - Da[c])
+            z[:, :p + 1] *= sc[:, None]
+            z[:, p + 1:p + 1 + m] /= sc[:, None]
+            sets = seta[c]
+            z, ok = self._newton(U[idx], a[idx], cu[idx], z, sets[:, :m], sets[:, m:],
+                                 sets.astype(np.int64) @ bits)
+            good = idx[ok]
+            done[good] = True
+            lam[good] = z[ok, :p]
+            code[good] = (z[ok, p + 1:] > POSITIVE).astype(np.int64) @ bits
+            if k == 0:                   # the own anchor's attempt: corrected below
+                first = (idx[~ok], z[~ok], sets[~ok])
+        certified = int(done.sum())
+        # corrections of the first attempt, one constraint at a time (as the polish's):
+        # drop the most negative multiplier, else add the most violated constraint
+        idx, z, sets = first
+        keep = ~done[idx]
+        idx, z, sets = idx[keep], z[keep], sets[keep]
+        tol = sv.POLISH_TOL
+        for _ in range(CORRECTIONS):
+            if not idx.size:
+                break
+            ai, ci = a[idx], cu[idx]
+            lscale = 1.0 + np.abs(ci).max(axis=1)
+            t = z[:, p]
+            with np.errstate(all="ignore"):
+                _, _, sl, ll = self._kkt(ai, ci, z, sets[:, :m], sets[:, m:],
+                                         np.zeros((idx.size, p, p)), jacobian=False)
+                mult = np.where(sets, z[:, p + 1:], np.inf)
+                viol = np.where(sets, np.inf, np.hstack([sl / (t * t)[:, None],
+                                                         ll / lscale[:, None]]))
+            mult = np.where(np.isfinite(mult), mult, np.inf)
+            viol = np.where(np.isfinite(viol), viol, np.inf)
+            neg = mult.min(axis=1) < -tol
+            add = ~neg & (viol.min(axis=1) < -tol)
+            r = np.arange(idx.size)
+            sets = sets.copy()
+            sets[r[neg], np.argmin(mult, axis=1)[neg]] = False
+            sets[r[add], np.argmin(viol, axis=1)[add]] = True
+            z[:, p + 1:] = np.where(sets, z[:, p + 1:], 0.0)
+            live = (neg | add) & sets[:, :m].any(axis=1) & np.isfinite(z).all(axis=1)
+            idx, z, sets = idx[live], z[live], sets[live]
+            if not idx.size:
+                break
+            z, ok = self._newton(U[idx], a[idx], cu[idx], z, sets[:, :m], sets[:, m:],
+                                 sets.astype(np.int64) @ bits)
+            good = idx[ok]
+            done[good] = True
+            lam[good] = z[ok, :p]
+            code[good] = (z[ok, p + 1:] > POSITIVE).astype(np.int64) @ bits
+            idx, z, sets = idx[~ok], z[~ok], sets[~ok]
+        self.stats = dict(n=n, certified=certified, corrected=int(done.sum()) - certified,
+                          rest=int(n - done.sum()))
+        return done, lam, code
