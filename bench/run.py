@@ -214,8 +214,8 @@ def targets(res: dict) -> list[dict]:
     for r in res.get("spatial", []):
         out.append({"target": f"spatial three arms {r['policy']} l2 ({r['directions']}): >= {spatial_bench.TARGET_RATIO:g}x "
                               f"Clarabel per direction, radii within {spatial_bench.TARGET_RDIFF:g}",
-                    "value": f"{r['ratio']:.1f}x, max rel diff {r['max_rel_diff']:.1e}, "
-                             f"certified {r['certified']:.0%}",
+                    "value": f"{r['ratio']:.1f}x, max rel diff {r['max_rel_diff']:.1e}"
+                             + (f", certified {r['certified']:.0%}" if "certified" in r else ""),
                     "met": r["ratio"] >= spatial_bench.TARGET_RATIO
                     and r["max_rel_diff"] <= spatial_bench.TARGET_RDIFF})
     return out
