@@ -612,6 +612,17 @@ class ActiveSetPath:
                  np.zeros((0, mult0.shape[1]), bool))
         has, lset, lu, lz, lslope = self._learned
         lcell = cell_of(U, LEARN_NZ, LEARN_NPHI)
+
+        def attempt(idx, z, sets):
+            """Newton from z on the sets of directions idx; keep what is certified."""
+            z, ok = self._newton(U[idx], a[idx], cu[idx], z, sets[:, :m], sets[:, m:],
+                                 sets.astype(np.int64) @ bits)
+            good = idx[ok]
+            done[good] = True
+            lam[good] = z[ok, :p]
+            code[good] = (z[ok, p + 1:] > POSITIVE).astype(np.int64) @ bits
+            return z, ok
+
         # round -1: the learned anchor of the direction's cell; round k: its k-th candidate
         for k in range(-1, CANDIDATES):
             if k < 0:
@@ -629,12 +640,7 @@ class ActiveSetPath:
             z[:, :p + 1] *= sc[:, None]
             z[:, p + 1:p + 1 + m] /= sc[:, None]
             sets = seta[c]
-            z, ok = self._newton(U[idx], a[idx], cu[idx], z, sets[:, :m], sets[:, m:],
-                                 sets.astype(np.int64) @ bits)
-            good = idx[ok]
-            done[good] = True
-            lam[good] = z[ok, :p]
-            code[good] = (z[ok, p + 1:] > POSITIVE).astype(np.int64) @ bits
+            z, ok = attempt(idx, z, sets)
             if k == 0:                   # the own anchor's attempt: corrected below
                 first = (idx[~ok], z[~ok], sets[~ok])
         certified = int(done.sum())
@@ -669,12 +675,7 @@ class ActiveSetPath:
             idx, z, sets = idx[live], z[live], sets[live]
             if not idx.size:
                 break
-            z, ok = self._newton(U[idx], a[idx], cu[idx], z, sets[:, :m], sets[:, m:],
-                                 sets.astype(np.int64) @ bits)
-            good = idx[ok]
-            done[good] = True
-            lam[good] = z[ok, :p]
-            code[good] = (z[ok, p + 1:] > POSITIVE).astype(np.int64) @ bits
+            z, ok = attempt(idx, z, sets)
             idx, z, sets = idx[~ok], z[~ok], sets[~ok]
         self.stats = dict(n=n, certified=certified, corrected=int(done.sum()) - certified,
                           rest=int(n - done.sum()))
