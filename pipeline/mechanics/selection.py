@@ -206,6 +206,16 @@ def _scopes(system: System, ut: np.ndarray, unorm: np.ndarray) -> dict:
     return {"all": None, "zero": zero, "in_cone": ~zero & incone, "outside": ~zero & ~incone}
 
 
+def _squeeze_ties(sq: np.ndarray, unorm: np.ndarray, m0: float) -> tuple[np.ndarray, np.ndarray]:
+    """(smin (n,), tie (c, n)): the least squeeze of each direction over the maps (inf:
+    none admissible) and the maps within SQUEEZE_RTOL (|smin| + m0 |u|) of it."""
+    smin = sq.min(axis=0)
+    stol = SQUEEZE_RTOL * (np.abs(np.where(np.isfinite(smin), smin, 0.0)) + m0 * unorm)
+    with np.errstate(invalid="ignore"):
+        tie = sq <= smin + stol
+    return smin, tie
+
+
 def _least_squeeze_index(cs: CompiledStage, ut: np.ndarray, mono: np.ndarray, tol: np.ndarray,
                          unorm: np.ndarray, m0: float) -> np.ndarray:
     """The map (n,) a least-squeeze stage chooses at ut (3, n) (-1: none admissible), as
@@ -216,10 +226,7 @@ def _least_squeeze_index(cs: CompiledStage, ut: np.ndarray, mono: np.ndarray, to
         low = _least_row(cs.adm_rows @ ut, sq.shape[0])
         low += tol
         sq = np.where(low < 0.0, np.inf, sq)
-    smin = sq.min(axis=0)
-    stol = SQUEEZE_RTOL * (np.abs(np.where(np.isfinite(smin), smin, 0.0)) + m0 * unorm)
-    with np.errstate(invalid="ignore"):
-        tie = sq <= smin + stol
+    smin, tie = _squeeze_ties(sq, unorm, m0)
     idx = np.where(np.isfinite(smin), np.argmax(tie, axis=0), -1)
     many = np.flatnonzero(np.isfinite(smin) & (np.count_nonzero(tie, axis=0) > 1))
     if many.size:
@@ -227,6 +234,14 @@ def _least_squeeze_index(cs: CompiledStage, ut: np.ndarray, mono: np.ndarray, to
         key = np.where(tie[:, many] & np.isfinite(sq[:, many]), nm, np.inf)
         idx[many] = _first_min(key, key.min(axis=0))
     return idx
+
+
+def _scoped(out: np.ndarray, value: np.ndarray, scope: np.ndarray | None) -> np.ndarray:
+    """``value`` where the stage's ``scope`` (n,) holds (all of it for None), ``out`` elsewhere."""
+    if scope is None:
+        return value
+    np.copyto(out, value, where=scope)
+    return out
 
 
 def _select_block(system: System, compiled: list[CompiledStage], ut: np.ndarray, *,
@@ -250,11 +265,7 @@ def _select_block(system: System, compiled: list[CompiledStage], ut: np.ndarray,
         c = len(st.maps)
         if not with_norm and st.rule != "best":
             chosen = _least_squeeze_index(cs, ut, mono, tol, unorm, system.m0)
-            chosen = np.where(chosen >= 0, cs.offset + chosen, -1)
-            if scope is None:
-                index = chosen
-            else:
-                np.copyto(index, chosen, where=scope)
+            index = _scoped(index, np.where(chosen >= 0, cs.offset + chosen, -1), scope)
             continue
         nm = _stage_norms(cs, ut, mono)
         if cs.adm_rows is not None:                  # inadmissible maps: norm inf
@@ -265,23 +276,12 @@ def _select_block(system: System, compiled: list[CompiledStage], ut: np.ndarray,
             key = nm
         else:
             sq = np.where(nm == np.inf, np.inf, cs.squeeze @ ut)
-            smin = sq.min(axis=0)
-            stol = SQUEEZE_RTOL * (np.abs(np.where(np.isfinite(smin), smin, 0.0)) + system.m0 * unorm)
-            with np.errstate(invalid="ignore"):
-                tie = sq <= smin + stol
-            key = np.where(tie, nm, np.inf)
+            key = np.where(_squeeze_ties(sq, unorm, system.m0)[1], nm, np.inf)
         best = key.min(axis=0)
-        if scope is None:
-            norm2 = best
-        else:
-            np.copyto(norm2, best, where=scope)
+        norm2 = _scoped(norm2, best, scope)
         if with_index:
             k = _first_min(key, best)
-            chosen = np.where(k >= 0, cs.offset + k, -1)
-            if scope is None:
-                index = chosen
-            else:
-                np.copyto(index, chosen, where=scope)
+            index = _scoped(index, np.where(k >= 0, cs.offset + k, -1), scope)
     return index, (norm2 if with_norm else None)
 
 

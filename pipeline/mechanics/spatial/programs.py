@@ -468,6 +468,27 @@ def solve_programs(c: np.ndarray, G: np.ndarray, h: np.ndarray, cones: conic.Con
     return x, z, ok
 
 
+def _clarabel_data(G: np.ndarray, cones: conic.Cones):
+    """(P, A, cones) of Clarabel's form of min c^T x s.t. G x + s = h, s in K: the zero
+    quadratic term, G as sparse matrices, and K as Clarabel's cone list."""
+    import clarabel
+    from scipy import sparse
+    n = G.shape[1]
+    cl = ([clarabel.NonnegativeConeT(cones.l)] if cones.l else []) + [
+        clarabel.SecondOrderConeT(q) for q in cones.q]
+    return sparse.csc_matrix((n, n)), sparse.csc_matrix(G), cl
+
+
+def _clarabel_settings(tol: float):
+    """Clarabel's settings: quiet, gap and feasibility tolerances tol, 200 iterations."""
+    import clarabel
+    st = clarabel.DefaultSettings()
+    st.verbose = False
+    st.tol_gap_abs = st.tol_gap_rel = st.tol_feas = tol
+    st.max_iter = 200
+    return st
+
+
 def clarabel_batch(c: np.ndarray, G: np.ndarray, h: np.ndarray, cones: conic.Cones
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(x (N, n), z (N, d), solved (N,)) of the N programs min c^T x s.t. G x + s = h_k,
@@ -476,15 +497,9 @@ def clarabel_batch(c: np.ndarray, G: np.ndarray, h: np.ndarray, cones: conic.Con
     stalls just short of 1e-10) with a primal-dual certificate to CERT_TOL
     (:func:`certify`); the others come back False (zeros)."""
     import clarabel
-    from scipy import sparse
     n, d = G.shape[1], G.shape[0]
-    cl = ([clarabel.NonnegativeConeT(cones.l)] if cones.l else []) + [
-        clarabel.SecondOrderConeT(q) for q in cones.q]
-    P, A, cc = sparse.csc_matrix((n, n)), sparse.csc_matrix(G), np.asarray(c, float)
-    st = clarabel.DefaultSettings()
-    st.verbose = False
-    st.tol_gap_abs = st.tol_gap_rel = st.tol_feas = CLARABEL_TOLS[0]
-    st.max_iter = 200
+    P, A, cl = _clarabel_data(G, cones)
+    cc, st = np.asarray(c, float), _clarabel_settings(CLARABEL_TOLS[0])
     x, z = np.zeros((h.shape[0], n)), np.zeros((h.shape[0], d))
     ok = np.zeros(h.shape[0], bool)
     almost = np.zeros(h.shape[0], bool)
@@ -506,17 +521,11 @@ def clarabel_solve(c: np.ndarray, G: np.ndarray, h: np.ndarray, cones: conic.Con
     CLARABEL_TOLS in turn); None when it is infeasible (or not solved at any of them), x
     with x[0] = inf when it is unbounded and ``unbounded_ok``."""
     import clarabel
-    from scipy import sparse
-    cl = ([clarabel.NonnegativeConeT(cones.l)] if cones.l else []) + [
-        clarabel.SecondOrderConeT(q) for q in cones.q]
     n = G.shape[1]
-    P, A = sparse.csc_matrix((n, n)), sparse.csc_matrix(G)
+    P, A, cl = _clarabel_data(G, cones)
     for tol in CLARABEL_TOLS:     # a loose retry where the tight tolerance stalls
-        st = clarabel.DefaultSettings()
-        st.verbose = False
-        st.tol_gap_abs = st.tol_gap_rel = st.tol_feas = tol
-        st.max_iter = 200
-        sol = clarabel.DefaultSolver(P, np.asarray(c, float), A, np.asarray(h, float), cl, st).solve()
+        sol = clarabel.DefaultSolver(P, np.asarray(c, float), A, np.asarray(h, float), cl,
+                                     _clarabel_settings(tol)).solve()
         status = str(sol.status)
         if "DualInfeasible" in status and unbounded_ok:
             x = np.zeros(n)
