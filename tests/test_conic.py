@@ -1,4 +1,4 @@
-"""The batched interior-point method (mechanics/conic.py) against Clarabel on random cone
+"""The interior-point method (mechanics/conic.py, compiled in conic_kernels.py) against Clarabel on random cone
 programs, and the Jordan-algebra and scaling identities it is built on."""
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pipeline.mechanics import conic
+from pipeline.mechanics import conic_kernels as ck
 
 HSET = settings(max_examples=12, deadline=None)
 
@@ -97,36 +98,58 @@ def test_converged_points_satisfy_kkt():
     assert np.all(np.abs(pcost - dcost) <= 1e-8 * np.maximum(1.0, np.abs(pcost)))
 
 
+def _cone_args(cones: conic.Cones):
+    """(l, heads, qs) of the compiled kernels."""
+    return cones.l, cones.heads().astype(np.int64), np.asarray(cones.q, np.int64)
+
+
 @pytest.mark.parametrize("q", [(3,), (2, 4), (3, 3, 3)])
 def test_jordan_and_scaling_identities(q):
+    """The kernels' Jordan product, its inverse and the Nesterov-Todd scaling, per vector."""
     rng = np.random.default_rng(1)
     cones = conic.Cones(3, q)
-    s, z = interior_point(rng, cones, 50), interior_point(rng, cones, 50)
-    st_, zt = s.T.copy(), z.T.copy()
-    # lam o (lam <> r) = r
-    r = rng.normal(size=st_.shape)
-    np.testing.assert_allclose(conic.jordan(cones, st_, conic.jordan_solve(cones, st_, r)), r,
-                               atol=1e-10)
-    # Nesterov-Todd: W z = W^{-1} s, and W W^{-1} = I
-    W = conic._Scaling(cones, st_.copy(), zt.copy())
-    np.testing.assert_allclose(W.apply(zt), W.apply(st_, inverse=True), rtol=1e-10, atol=1e-12)
-    y = rng.normal(size=st_.shape)
-    np.testing.assert_allclose(W.apply(W.apply(y), inverse=True), y, atol=1e-10)
-    # the normal matrix against G^T W^{-1} W^{-1} G built column by column
-    G = rng.normal(size=(cones.dim, 4))
-    GG = (G[:cones.l, :, None] * G[:cones.l, None, :]).reshape(cones.l, 16)
-    WiG = np.stack([W.apply(np.repeat(G[:, j:j + 1], 50, axis=1), inverse=True) for j in range(4)], 1)
-    ref = np.einsum("din,djn->nij", WiG, WiG)
-    np.testing.assert_allclose(W.normal_matrix(G, GG), ref, rtol=1e-9, atol=1e-9)
+    args = _cone_args(cones)
+    d, nq = cones.dim, len(q)
+    for s, z in zip(interior_point(rng, cones, 50), interior_point(rng, cones, 50)):
+        r, y = rng.normal(size=d), rng.normal(size=d)
+        x, back = np.empty(d), np.empty(d)
+        ck.jordan_solve(*args, s, r, x)                          # s o (s <> r) = r
+        ck.jordan(*args, s, x, back)
+        np.testing.assert_allclose(back, r, atol=1e-10)
+        # the Jordan product by its definition: u_j v_j on R_+, (u.v, u0 v1 + v0 u1) on Q
+        ref, off = s[:3] * y[:3], 3
+        ref = list(ref)
+        for qq in q:
+            u, v = s[off:off + qq], y[off:off + qq]
+            ref += [u @ v] + list(u[0] * v[1:] + v[0] * u[1:])
+            off += qq
+        ck.jordan(*args, s, y, back)
+        np.testing.assert_allclose(back, ref, rtol=1e-12, atol=1e-12)
+        dd, beta, v = np.empty(d), np.empty(nq), np.empty(d)
+        assert ck.nt_scaling(*args, s, z, dd, beta, v)
+        wz, wis = np.empty(d), np.empty(d)                       # W z = W^{-1} s
+        ck.apply_w(*args, dd, beta, v, z, wz, False)
+        ck.apply_w(*args, dd, beta, v, s, wis, True)
+        np.testing.assert_allclose(wz, wis, rtol=1e-10, atol=1e-12)
+        ck.apply_w(*args, dd, beta, v, y, x, False)              # W^{-1} W = I
+        ck.apply_w(*args, dd, beta, v, x, back, True)
+        np.testing.assert_allclose(back, y, atol=1e-10)
+        # W is symmetric positive definite and maps K onto K: W built column by column
+        W = np.empty((d, d))
+        for j in range(d):
+            ck.apply_w(*args, dd, beta, v, np.eye(d)[j], W[:, j], False)
+        np.testing.assert_allclose(W, W.T, atol=1e-10)
+        assert np.linalg.eigvalsh(W).min() > 0
 
 
 def test_max_step_is_the_cone_boundary():
     """x + a dx is on the boundary of K at a = max_step (one cone tight), inside before."""
     rng = np.random.default_rng(2)
     cones = conic.Cones(2, (3, 4))
+    args = _cone_args(cones)
     x = interior_point(rng, cones, 200).T.copy()
     dx = rng.normal(size=x.shape) * 3
-    a = conic.max_step(cones, x, dx)
+    a = np.array([ck.max_step(*args, x[:, k].copy(), dx[:, k].copy()) for k in range(200)])
     fin = np.isfinite(a)
     assert fin.mean() > 0.5
 

@@ -90,15 +90,14 @@ def test_active_set_path_equals_the_interior_point_and_the_reference(policy, nor
         assert_radii(1.0 / t_fast, 1.0 / t_ipm, rtol=1e-8)
     r = case.radius(D)
     ref = ss.SpatialReference(case)
-    not_seed = np.arange(len(D)) % programs.SEED_STRIDE != 0
-    k = rng.choice(np.flatnonzero(not_seed), 8, replace=False)
+    k = rng.choice(len(D), 8, replace=False)
     assert_radii(r[k], [ref.radius(d) for d in D[k]])
 
 
-def test_small_batches_by_clarabel_equal_the_interior_point():
-    """solve_programs takes at most FEW_PROGRAMS programs one by one by Clarabel: the same
-    optima (the first-exit t*) and certified primal-dual pairs as the batched interior point
-    on the same programs, and more than FEW_PROGRAMS go to the interior point."""
+def test_programs_the_interior_point_leaves_go_to_clarabel():
+    """solve_programs: the compiled interior point's optima (the first-exit t*) are
+    Clarabel's on the same programs (cvxpy-free: Clarabel called directly), every pair
+    it returns is certified, and programs it does not converge are solved by Clarabel."""
     rng = np.random.default_rng(40)
     case = SpatialCase(ss.random_system(rng, m=3, policy="optimal_force", bias=True,
                                         cones=("circular",)))
@@ -108,20 +107,26 @@ def test_small_batches_by_clarabel_equal_the_interior_point():
     D /= np.linalg.norm(D @ pr.rows.Pd[~pr.rows.force_rows].T, axis=1)[:, None]
     h = D @ pr.rows.Pd.T
     x, z, ok = programs.solve_programs(pr.c, pr.exit_G, h, pr.rows.cones)
-    ref = conic.solve_conic(pr.c, pr.exit_G, h, pr.rows.cones, gap_rtol=1e-11, feas_tol=1e-10)
-    both = ok & ref.converged
+    xc, zc, okc = programs.clarabel_batch(pr.c, pr.exit_G, h, pr.rows.cones)
+    both = ok & okc
     assert both.sum() >= 30
-    np.testing.assert_allclose(x[both, 0], ref.x[both, 0], rtol=1e-8, atol=1e-12)
-    assert programs.certify(pr.c, pr.exit_G, h[both], x[both], z[both], pr.rows.cones,
+    np.testing.assert_allclose(x[both, 0], xc[both, 0], rtol=1e-8, atol=1e-12)
+    assert programs.certify(pr.c, pr.exit_G, h[ok], x[ok], z[ok], pr.rows.cones,
                             tol=1e-7).all()
-    calls = []
     real = conic.solve_conic
+
+    def half(*a, **k):                  # the interior point "fails" on every other program
+        res = real(*a, **k)
+        res.converged[::2] = False
+        return res
     try:
-        conic.solve_conic = lambda *a, **k: calls.append(len(a[2])) or real(*a, **k)
-        programs.solve_programs(pr.c, pr.exit_G, np.tile(h, (5, 1)), pr.rows.cones)
+        conic.solve_conic = half
+        x2, z2, ok2 = programs.solve_programs(pr.c, pr.exit_G, h, pr.rows.cones)
     finally:
         conic.solve_conic = real
-    assert calls == [200]
+    assert np.array_equal(ok2[::2], okc[::2])
+    np.testing.assert_allclose(x2[::2][okc[::2], 0], xc[::2][okc[::2], 0], rtol=1e-12)
+
 
 @pytest.mark.parametrize("policy", ["optimal_force", "optimal_wrench"])
 def test_later_calls_start_from_earlier_solutions(policy):

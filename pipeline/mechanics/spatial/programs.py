@@ -59,14 +59,13 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from pipeline.mechanics import conic
+from pipeline.mechanics import conic_kernels as kern
 from pipeline.mechanics.deadline import check_deadline
 from pipeline.mechanics.spatial.system import SpatialSystem
 from pipeline.mechanics.system import parametrise
 
 #: interior-point tolerances (gap relative to max(1, t*), residuals) and block size
 GAP_RTOL, FEAS_TOL, BLOCK, MAX_ITER = 1e-10, 1e-9, 2000, 80
-#: batches of at most this many programs are solved by Clarabel one by one (solve_programs)
-FEW_PROGRAMS = 160
 #: t* at or below this (after scaling to t* ~ 1 is impossible): the ray is unbounded
 UNBOUNDED_T = 1e-9
 #: relative size of R u + r0 that counts as a violated range condition
@@ -181,98 +180,59 @@ class SpatialPrograms:
         program's scaling (h_k = Pd D_k unit_k / |D_k|), by which the programs are
         homogeneous (x of the program of a unit direction is x_k / unit_k).
 
-        Sources are solved directions with their cone states (:func:`cone_states`) and
-        primal-dual solutions: those of this program's earlier calls (``self.warm``, at most
-        WARM_MAX, the most recent; the volume's nested levels and the section's refinements
-        are such calls) and this call's. Seeds: one direction in SEED_STRIDE among those
-        with no earlier source within SEED_DEG degrees (all of them on a first call), solved
-        by :func:`solve_programs`. Then up to PATTERN_ROUNDS rounds: every direction not yet
-        solved takes the nearest source (a k-d tree, chord length; in later rounds, the
-        nearest of each pattern it has not tried yet), whose states are its pattern and whose
-        solution, scaled by unit_k, its start; :func:`pattern_newton` runs batched per
-        distinct pattern and the result counts where :func:`certify` holds. What is left
-        goes to :func:`solve_programs`. ``self.stats``: n, seeds, certified (by Newton),
-        ipm_rest (solved directly after the rounds), patterns (distinct cone-state patterns
-        among the certified), warm (earlier sources available)."""
+        Sources are solved directions with their cone states and primal-dual solutions:
+        those of this program's earlier calls (``self.warm``, at most WARM_MAX, the most
+        recent; the volume's nested levels and the section's refinements are such calls)
+        and the directions of this call solved before. Each direction's candidates are its
+        NEIGHBOURS nearest sources and directions (a k-d tree on the unit directions, chord
+        length); the directions are taken in an order in which each comes close to one
+        solved before it (conic_kernels.nearest_first_order: Prim's algorithm on that
+        graph). A direction tries the patterns of up to ATTEMPTS of its solved candidates
+        (nearest first, each pattern once): Newton's method on that pattern's optimality
+        equations from the candidate's solution scaled by unit_k
+        (conic_kernels.pattern_newton_one), accepted where the primal-dual certificate
+        holds (:func:`certify`, CERT_TOL) and t >= 1e-2 (else the rescaled solve of exit_t
+        follows); otherwise, and where no candidate is solved yet, the interior point
+        (conic_kernels.continuation, compiled, one direction after the other).
+        ``self.stats``: n, seeds (directions that started a tree: no solved candidate),
+        certified (by Newton), ipm_rest (solved directly otherwise), patterns (distinct
+        cone-state patterns among the certified), warm (earlier sources available)."""
         n = h.shape[0]
         cones = self.rows.cones
         nq = len(cones.q)
-        x = np.zeros((n, G.shape[1]))
-        z = np.zeros_like(h)
-        ok = np.zeros(n, bool)
-        states = np.zeros((n, nq), int)
-        weights = 3 ** np.arange(nq)
         Dn = D / np.linalg.norm(D, axis=1, keepdims=True)
         warm = self.warm
-        if warm is None:
-            seeds = np.arange(0, n, SEED_STRIDE)
-        else:
-            dist, _ = cKDTree(warm["D"]).query(Dn, k=1)
-            seeds = np.flatnonzero(dist > 2.0 * np.sin(np.radians(SEED_DEG) / 2.0))[::SEED_STRIDE]
-        if seeds.size:
-            x[seeds], z[seeds], ok[seeds] = self._ipm(c, G, h[seeds])
-            states[seeds] = cone_states(h[seeds] - x[seeds] @ G.T, z[seeds], cones)
-        tried = np.full((n, PATTERN_ROUNDS), -1)
-        cert = 0
-        for rnd in range(PATTERN_ROUNDS):
-            todo = np.setdiff1d(np.flatnonzero(~ok), seeds)
-            mine = np.flatnonzero(ok)
-            if not todo.size or not (mine.size or warm is not None):
-                break
-            # the source pool: earlier calls' and this call's solved directions
-            pD, pX, pZ, pS = self._pool(warm, Dn[mine], x[mine] / unit[mine, None], z[mine],
-                                        states[mine])
-            pcode = pS @ weights
-            if rnd == 0:                       # the nearest source
-                _, nb = cKDTree(pD).query(Dn[todo], k=1)
-            else:                              # the nearest of each pattern not yet tried
-                srt = np.argsort(pcode, kind="stable")   # each pattern's sources: a slice
-                pats, first = np.unique(pcode[srt], return_index=True)
-                ends = np.append(first[1:], srt.size)
-                best = np.full((todo.size, pats.size), -np.inf)
-                near = np.zeros((todo.size, pats.size), int)
-                for k in range(0, todo.size, BLOCK):
-                    cos = Dn[todo[k:k + BLOCK]] @ pD[srt].T
-                    for i, (a, b) in enumerate(zip(first, ends)):
-                        j = np.argmax(cos[:, a:b], axis=1)
-                        best[k:k + BLOCK, i] = np.take_along_axis(cos[:, a:b], j[:, None], axis=1)[:, 0]
-                        near[k:k + BLOCK, i] = srt[a + j]
-                best[(pats[None, :, None] == tried[todo][:, None, :rnd]).any(axis=2)] = -np.inf
-                pick = np.argmax(best, axis=1)
-                fresh = np.isfinite(best[np.arange(todo.size), pick])
-                todo, nb = todo[fresh], near[np.arange(todo.size), pick][fresh]
-                if not todo.size:
-                    break
-            tried[todo, rnd] = pcode[nb]
-            check_deadline()
-            st = pS[nb]
-            xr, zr = pattern_newton(c, G, h[todo], pX[nb] * unit[todo, None], pZ[nb], cones, st)
-            done = certify(c, G, h[todo], xr, zr, cones) & (xr[:, 0] >= 1e-2)
-            good = todo[done]
-            x[good], z[good], ok[good] = xr[done], zr[done], True
-            states[good] = st[done]
-            cert += good.size
-        todo = np.setdiff1d(np.flatnonzero(~ok), seeds)
-        if todo.size:
-            x[todo], z[todo], ok[todo] = self._ipm(c, G, h[todo])
-            states[todo] = cone_states(h[todo] - x[todo] @ G.T, z[todo], cones)
-        solved = np.setdiff1d(np.flatnonzero(ok), np.concatenate([seeds, todo]))
-        self.stats = dict(n=n, seeds=int(seeds.size), certified=cert, ipm_rest=int(todo.size),
-                          patterns=int(np.unique(states[solved] @ weights).size),
-                          warm=0 if warm is None else int(len(warm["D"])))
-        keep = np.flatnonzero(ok)
-        pD, pX, pZ, pS = self._pool(warm, Dn[keep], x[keep] / unit[keep, None], z[keep],
-                                    states[keep])
-        self.warm = dict(D=pD[-WARM_MAX:], x=pX[-WARM_MAX:], z=pZ[-WARM_MAX:], states=pS[-WARM_MAX:])
+        n_warm = 0 if warm is None else len(warm["D"])
+        pD = Dn if warm is None else np.vstack([warm["D"], Dn])
+        k = min(NEIGHBOURS + 1, len(pD))
+        dist, nb = cKDTree(pD).query(Dn, k=k)
+        dist, nb = dist.reshape(n, k), nb.reshape(n, k)
+        self_ = nb == (n_warm + np.arange(n))[:, None]       # a direction is not its own candidate
+        nb = np.where(self_, -1, nb)
+        order, roots = kern.nearest_first_order(nb, dist, n_warm)
+        dims = G.shape
+        PX, PZ = np.zeros((n_warm + n, dims[1])), np.zeros((n_warm + n, dims[0]))
+        PS = np.zeros((n_warm + n, nq), np.int64)
+        psolved = np.zeros(n_warm + n, bool)
+        if warm is not None:
+            PX[:n_warm], PZ[:n_warm], PS[:n_warm], psolved[:n_warm] = (
+                warm["x"], warm["z"], warm["states"], True)
+        cd = _cone_data(G, cones)
+        check_deadline()
+        x, _, how = kern.continuation(
+            c, G, cd["GG"], cd["Gp"], -(cd["Gp"].T @ c), np.ascontiguousarray(h),
+            np.ascontiguousarray(unit, dtype=float), order, nb, PX, PZ, PS, psolved, n_warm,
+            cones.l, cd["heads"], cd["qs"], GAP_RTOL, FEAS_TOL, MAX_ITER, NEWTON_STEPS,
+            NEWTON_ATOL, CERT_TOL, STATE_RATIO, 1e-2, ATTEMPTS)
+        ok = how > 0
+        mine = n_warm + np.flatnonzero(ok)
+        self.stats = dict(n=n, seeds=int(roots), certified=int((how == 1).sum()),
+                          ipm_rest=int((how == 2).sum()) - int(roots),
+                          patterns=int(np.unique(PS[n_warm:][how == 1] @ 3 ** np.arange(nq)).size),
+                          warm=n_warm)
+        keep = np.concatenate([np.arange(n_warm), mine])[-WARM_MAX:]
+        self.warm = dict(D=pD[keep], x=PX[keep], z=PZ[keep], states=PS[keep])
         return x, ok
-
-    @staticmethod
-    def _pool(warm, D, x, z, states):
-        """The sources: ``warm``'s arrays followed by these (D, x per unit, z, states)."""
-        if warm is None:
-            return D, x, z, states
-        return (np.vstack([warm["D"], D]), np.vstack([warm["x"], x]), np.vstack([warm["z"], z]),
-                np.vstack([warm["states"], states]))
 
     def exit_t(self, D: np.ndarray, *, fast: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """(t* (N,), x* (N, 1 + ny)) of the homogenised first-exit program for directions
@@ -292,8 +252,7 @@ class SpatialPrograms:
         est = np.linalg.norm(Dk @ self.rows.Pd[~self.rows.force_rows].T, axis=1)
         scale = 1.0 / np.where(est > 0, est, 1.0)
         hk = (Dk * scale[:, None]) @ self.rows.Pd.T
-        if fast and not self.rows.cones.l and (Dk.shape[0] >= 2 * SEED_STRIDE
-                                               or self.warm is not None):
+        if fast and not self.rows.cones.l:
             xk, okk = self._active_set(self.c, self.exit_G, hk, Dk,
                                        scale * np.linalg.norm(Dk, axis=1))
         else:
@@ -446,17 +405,25 @@ def _in_cones(h: np.ndarray, cones: conic.Cones, *, tol: float = 1e-10) -> np.nd
     return ok
 
 
+def _cone_data(G: np.ndarray, cones: conic.Cones) -> dict:
+    """What the compiled kernels need of G and K: Gp = G^+ (n, d), GG (len(q), n, n) the
+    Gram matrices G1_j^T G1_j of each second-order cone's rows but its first, heads and
+    sizes of the cones (int64)."""
+    heads = cones.heads().astype(np.int64)
+    qs = np.asarray(cones.q, np.int64)
+    GG = np.stack([G[h0 + 1:h0 + q].T @ G[h0 + 1:h0 + q] for h0, q in zip(heads, qs)]) \
+        if qs.size else np.zeros((0, G.shape[1], G.shape[1]))
+    return dict(Gp=np.linalg.pinv(G), GG=GG, heads=heads, qs=qs)
+
+
 def solve_programs(c: np.ndarray, G: np.ndarray, h: np.ndarray, cones: conic.Cones
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(x (N, n), z (N, d), solved (N,)) of the N programs min c^T x s.t. G x + s = h_k,
-    s in K: the batched interior point of conic.py in blocks of BLOCK programs (gap
-    GAP_RTOL, residuals FEAS_TOL); at most FEW_PROGRAMS programs one by one by Clarabel
-    (:func:`clarabel_batch`) instead, since the batched method's cost has a fixed part (its
-    ~20 iterations of ~100 array operations, ~25 ms here) of about that many Clarabel solves.
-    Programs neither solves come back with solved False."""
+    s in K: the interior point of conic.py (compiled, one program after the other) in
+    blocks of BLOCK programs (gap GAP_RTOL, residuals FEAS_TOL), then those it does not
+    solve one by one by Clarabel (:func:`clarabel_batch`). Programs neither solves come
+    back with solved False."""
     n = h.shape[0]
-    if n <= FEW_PROGRAMS:
-        return clarabel_batch(c, G, h, cones)
     x = np.zeros((n, G.shape[1]))
     z = np.zeros_like(h)
     ok = np.zeros(n, bool)
@@ -465,6 +432,9 @@ def solve_programs(c: np.ndarray, G: np.ndarray, h: np.ndarray, cones: conic.Con
         res = conic.solve_conic(c, G, h[k:k + BLOCK], cones, gap_rtol=GAP_RTOL,
                                 feas_tol=FEAS_TOL, max_iter=MAX_ITER)
         x[k:k + BLOCK], z[k:k + BLOCK], ok[k:k + BLOCK] = res.x, res.z, res.converged
+    rest = np.flatnonzero(~ok)
+    if rest.size:
+        x[rest], z[rest], ok[rest] = clarabel_batch(c, G, h[rest], cones)
     return x, z, ok
 
 
@@ -541,144 +511,16 @@ def clarabel_solve(c: np.ndarray, G: np.ndarray, h: np.ndarray, cones: conic.Con
 # ----- the active-set path of the first exit ----------------------------------------------
 #: states of a second-order cone at an optimum: interior (z = 0), boundary (s and z on the
 #: boundary, s0 = ||s1||, z = mu (1, -s1 / ||s1||)), apex (s = 0)
-INTERIOR, BOUNDARY, APEX = 0, 1, 2
-#: one direction in SEED_STRIDE is solved by the interior point (the seeds); Newton steps
-#: per pattern; certificate tolerance (relative); a seed state's threshold z0 / s0
-SEED_STRIDE, NEWTON_STEPS, CERT_TOL, STATE_RATIO = 16, 6, 1e-9, 1e-5
+INTERIOR, BOUNDARY, APEX = kern.INTERIOR, kern.BOUNDARY, kern.APEX
+#: Newton steps per pattern; certificate tolerance (relative); a solved state's threshold
+#: z0 / s0 (conic_kernels.cone_states_one)
+NEWTON_STEPS, CERT_TOL, STATE_RATIO = 6, 1e-9, 1e-5
 #: Newton stops early once every residual is below this (the programs are scaled to t* ~ 1)
 NEWTON_ATOL = 1e-14
-#: patterns tried per direction (the nearest source, then the nearest of each pattern not
-#: yet tried); sources kept from earlier calls; a direction with an earlier source within
-#: SEED_DEG degrees is no seed candidate
-PATTERN_ROUNDS, WARM_MAX, SEED_DEG = 3, 20000, 6.0
+#: candidates per direction (nearest sources and directions); patterns tried per direction;
+#: sources kept from earlier calls
+NEIGHBOURS, ATTEMPTS, WARM_MAX = 8, 3, 20000
 
-
-def cone_states(s: np.ndarray, z: np.ndarray, cones: conic.Cones) -> np.ndarray:
-    """(N, len(q)) state of each second-order cone at primal-dual solutions s, z (N, d):
-    INTERIOR where z0 <= STATE_RATIO s0, APEX where s0 <= STATE_RATIO z0, else BOUNDARY."""
-    heads = cones.heads()
-    s0, z0 = s[:, heads], z[:, heads]
-    return np.where(z0 <= STATE_RATIO * s0, INTERIOR,
-                    np.where(s0 <= STATE_RATIO * z0, APEX, BOUNDARY))
-
-
-def pattern_newton(c: np.ndarray, G: np.ndarray, h: np.ndarray, x: np.ndarray,
-                   z: np.ndarray, cones: conic.Cones, states: np.ndarray, *,
-                   steps: int = NEWTON_STEPS) -> tuple[np.ndarray, np.ndarray]:
-    """Newton's method on the optimality conditions of min c^T x s.t. G x + s = h, s in K
-    (second-order cones only), each of the N programs with its own pattern of cone states
-    ``states`` (N, len(q)), batched: one batch per distinct set of APEX cones (usually one
-    or two), every pattern of INTERIOR / BOUNDARY cones in it at once.
-
-    With s = h - G x, s_j = (s0_j, s1_j) the rows of cone j, G_j = (g0_j; G1_j) its rows of
-    G and u_j = s1_j / ||s1_j||, the unknowns are x (n,), mu_j for every cone and z_j (q_j,)
-    for each APEX cone, and the equations
-
-        c + sum_B mu_j G_j^T (1, -u_j) + sum_A G_j^T z_j = 0     (stationarity),
-        s0_j - ||s1_j|| = 0  (j in B),   mu_j = 0  (j not in B),   s_j = 0  (j in A),
-
-    whose Jacobian is [[H, V, GA^T], [-V^T, D, 0], [-GA, 0, 0]] with
-    H = sum_B mu_j G1_j^T (I - u_j u_j^T) G1_j / ||s1_j||, V the columns G_j^T (1, -u_j) of
-    the BOUNDARY cones (0 for the others) and D = diag(j not in B). x (N, n) and z (N, d)
-    (the conic dual: mu_j (1, -u_j) on B, z_j on A, 0 on interior cones) are the start;
-    each step is shortened where it would take a BOUNDARY cone's s0 below 0.1 of its value
-    (a step through the apex, where u_j flips, diverges); returns the final (x, z) after
-    ``steps`` steps (fewer once every residual is below NEWTON_ATOL). Rows whose system is
-    singular or not finite come back with nan."""
-    states = np.asarray(states)
-    if states.ndim == 1:
-        states = np.broadcast_to(states, (x.shape[0], states.size))
-    xo, zo = np.full_like(x, np.nan), np.zeros_like(z)
-    apex = states == APEX
-    sig = apex @ (1 << np.arange(apex.shape[1]))
-    for a in np.unique(sig):
-        rows = np.flatnonzero(sig == a)
-        xo[rows], zo[rows] = _masked_newton(c, G, h[rows], x[rows], z[rows], cones,
-                                            states[rows] == BOUNDARY, apex[rows[0]], steps)
-    return xo, zo
-
-
-def _masked_newton(c, G, h, x, z, cones, bmask, amask, steps):
-    """:func:`pattern_newton` for programs with the same APEX cones ``amask`` (len(q),) and
-    BOUNDARY cones ``bmask`` (N, len(q)) of their own."""
-    n_prog, n = x.shape
-    nq = len(cones.q)
-    heads = cones.heads()
-    sl = [slice(int(h0), int(h0) + q) for h0, q in zip(heads, cones.q)]
-    A = [j for j in range(nq) if amask[j]]
-    rows_A = np.concatenate([np.arange(sl[j].start, sl[j].stop) for j in A]) if A else np.zeros(0, int)
-    GA = G[rows_A]
-    k = n + nq + rows_A.size
-    bf = bmask.astype(float)
-    w = np.hstack([x, z[:, heads] * bf, z[:, rows_A]])
-    GG = [G[s][1:].T @ G[s][1:] for s in sl]
-    Jc = np.zeros((k, k))                                # the constant part
-    Jc[:n, n + nq:] = GA.T
-    Jc[n + nq:, :n] = -GA
-    act = np.arange(n_prog)
-    for _ in range(steps):
-        wa, ha, ba = w[act], h[act], bf[act]
-        s = ha - wa[:, :n] @ G.T
-        na = act.size
-        J = np.broadcast_to(Jc, (na, k, k)).copy()
-        res = np.zeros((na, k))
-        res[:, :n] = c
-        mu = wa[:, n:n + nq]
-        with np.errstate(all="ignore"):
-            for j in range(nq):
-                s1 = s[:, sl[j]][:, 1:]
-                ns = np.sqrt(np.einsum("ij,ij->i", s1, s1))
-                gu = (s1 / ns[:, None]) @ G[sl[j]][1:]       # (N, n) G1^T u
-                gu = np.where((ba[:, j, None] > 0) & np.isfinite(gu), gu, 0.0)
-                v = (G[sl[j].start][None, :] - gu) * ba[:, j, None]
-                mb = mu[:, j] * ba[:, j]
-                res[:, :n] += mb[:, None] * v
-                f = np.where(ba[:, j] > 0, mb / ns, 0.0)
-                J[:, :n, :n] += f[:, None, None] * (GG[j][None] - gu[:, :, None] * gu[:, None, :])
-                J[:, :n, n + j] = v
-                J[:, n + j, :n] = -v
-                J[:, n + j, n + j] = 1.0 - ba[:, j]
-                res[:, n + j] = np.where(ba[:, j] > 0, s[:, sl[j].start] - ns, mu[:, j])
-        if A:
-            res[:, :n] += wa[:, n + nq:] @ GA
-            res[:, n + nq:] = s[:, rows_A]
-        with np.errstate(all="ignore"):
-            bad = ~np.isfinite(res).all(axis=1)     # (a non-finite J gives a non-finite step)
-            done = np.abs(res).max(axis=1) <= NEWTON_ATOL
-            w[act[bad]] = np.nan
-            keep = ~(bad | done)
-            act, wa, J, res, ba = act[keep], wa[keep], J[keep], res[keep], ba[keep]
-            if not act.size:
-                break
-            try:
-                dw = np.linalg.solve(J, -res[..., None])[..., 0]
-            except np.linalg.LinAlgError:
-                dw = np.full_like(res, np.nan)
-                for i in range(act.size):      # the rare singular batch: row by row
-                    try:
-                        dw[i] = np.linalg.solve(J[i], -res[i])
-                    except np.linalg.LinAlgError:
-                        pass
-            # keep each boundary cone's s0 positive (a step through the apex diverges)
-            s0 = h[act][:, heads] - wa[:, :n] @ G[heads].T
-            ds0 = -(dw[:, :n] @ G[heads].T)
-            lim = np.where((ds0 < 0) & (ba > 0), -0.9 * s0 / ds0, np.inf)
-            alpha = np.minimum(1.0, lim.min(axis=1))
-            dw = dw * np.where(np.isfinite(alpha) & (alpha > 0), alpha, 1.0)[:, None]
-        w[act] = wa + dw
-    x = w[:, :n]
-    mu = w[:, n:n + nq] * bf
-    s = h - x @ G.T
-    zout = np.zeros_like(h)
-    with np.errstate(all="ignore"):
-        for j in range(nq):
-            s1 = s[:, sl[j]][:, 1:]
-            u = s1 / np.linalg.norm(s1, axis=1)[:, None]
-            zj = np.column_stack([mu[:, j], -mu[:, j, None] * u])
-            zout[:, sl[j]] = np.where(bmask[:, j, None], zj, 0.0)
-    if A:
-        zout[:, rows_A] = w[:, n + nq:]
-    return x, zout
 
 def certify(c: np.ndarray, G: np.ndarray, h: np.ndarray, x: np.ndarray, z: np.ndarray,
             cones: conic.Cones, *, tol: float = CERT_TOL) -> np.ndarray:
@@ -686,19 +528,8 @@ def certify(c: np.ndarray, G: np.ndarray, h: np.ndarray, x: np.ndarray, z: np.nd
     to the relative tolerance tol: s = h - G x in K and z in K up to tol max(1, ||h||) resp.
     tol max(1, ||z||) per cone and per nonnegative row, ||G^T z + c|| <= tol max(1, ||z||)
     and a duality gap |c^T x + h^T z| <= tol max(1, |c^T x|). Then c^T x is the optimum to
-    that accuracy (weak duality: c^T x >= opt >= -h^T z for exactly feasible points)."""
-    with np.errstate(all="ignore"):
-        s = h - x @ G.T
-        hs = tol * np.maximum(1.0, np.linalg.norm(h, axis=1))
-        zs = tol * np.maximum(1.0, np.linalg.norm(z, axis=1))
-        ok = np.isfinite(x).all(axis=1) & np.isfinite(z).all(axis=1)
-        ok &= np.all(s[:, :cones.l] >= -hs[:, None], axis=1)
-        ok &= np.all(z[:, :cones.l] >= -zs[:, None], axis=1)
-        for h0, q in zip(cones.heads(), cones.q):
-            sj, zj = s[:, h0:h0 + q], z[:, h0:h0 + q]
-            ok &= sj[:, 0] - np.linalg.norm(sj[:, 1:], axis=1) >= -hs
-            ok &= zj[:, 0] - np.linalg.norm(zj[:, 1:], axis=1) >= -zs
-        ok &= np.linalg.norm(z @ G + c, axis=1) <= zs
-        obj = x @ c
-        ok &= np.abs(obj + np.einsum("ij,ij->i", h, z)) <= tol * np.maximum(1.0, np.abs(obj))
-    return ok
+    that accuracy (weak duality: c^T x >= opt >= -h^T z for exactly feasible points).
+    (conic_kernels.certify_one per program.)"""
+    f = lambda a: np.ascontiguousarray(a, dtype=float)
+    return kern.certify_batch(f(c), f(G), f(h), f(x), f(z), cones.l,
+                              cones.heads().astype(np.int64), np.asarray(cones.q, np.int64), tol)

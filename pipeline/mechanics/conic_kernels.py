@@ -1,0 +1,695 @@
+"""Compiled (numba) kernels of the cone-program solvers: one small dense program at a time,
+in a compiled loop over the programs of a batch.
+
+Every kernel works on one program's vectors: a cone vector y (d,) of K = R_+^l x Q^q1 x ...
+is addressed through ``l`` and ``heads`` (the index of each second-order cone's first row)
+and ``qs`` (its size). The mathematics is that of conic.py's module docstring (CVXOPT's
+``coneqp`` with Nesterov-Todd scaling and Mehrotra's predictor-corrector); this module only
+makes it fast where the programs are tiny (a few variables, a few dozen rows), so that the
+cost of a program is its arithmetic, not the interpreter's.
+
+Functions are compiled on first use and cached on disk (numba ``cache=True``); floating
+point follows IEEE (``error_model="numpy"``: x / 0 is inf or nan, never an exception).
+"""
+from __future__ import annotations
+
+import heapq
+
+import numpy as np
+from numba import njit
+
+_JIT = dict(cache=True, error_model="numpy", nogil=True)
+
+
+@njit(**_JIT)
+def jordan(l, heads, qs, u, v, out):
+    """out = u o v: u_j v_j on R_+; (u^T v, u0 v1 + v0 u1) on each Q."""
+    for j in range(l):
+        out[j] = u[j] * v[j]
+    for c in range(heads.size):
+        h, q = heads[c], qs[c]
+        acc = 0.0
+        for i in range(q):
+            acc += u[h + i] * v[h + i]
+        for i in range(1, q):
+            out[h + i] = u[h] * v[h + i] + v[h] * u[h + i]
+        out[h] = acc
+
+
+@njit(**_JIT)
+def jordan_solve(l, heads, qs, lam, r, out):
+    """out = x with lam o x = r (lam interior): r_j / lam_j on R_+; on each Q
+    x0 = (lam0 r0 - lam1.r1) / (lam0^2 - ||lam1||^2), x1 = (r1 - x0 lam1) / lam0."""
+    for j in range(l):
+        out[j] = r[j] / lam[j]
+    for c in range(heads.size):
+        h, q = heads[c], qs[c]
+        lr, ll = 0.0, 0.0
+        for i in range(1, q):
+            lr += lam[h + i] * r[h + i]
+            ll += lam[h + i] * lam[h + i]
+        x0 = (lam[h] * r[h] - lr) / (lam[h] * lam[h] - ll)
+        for i in range(1, q):
+            out[h + i] = (r[h + i] - x0 * lam[h + i]) / lam[h]
+        out[h] = x0
+
+
+@njit(**_JIT)
+def max_step(l, heads, qs, x, dx):
+    """Largest a with x + a dx in K, for x interior (inf if the whole ray is): the ratio
+    test on R_+ and Q^1; on Q the least positive root of (x0 + a dx0)^2 - ||x1 + a dx1||^2,
+    a quadratic A a^2 + B a + C with C > 0 (roots qq / A and C / qq, qq = -(B + sign(B)
+    sqrt(B^2 - 4 A C)) / 2, the stable pair)."""
+    out = np.inf
+    for j in range(l):
+        if dx[j] < 0:
+            out = min(out, -x[j] / dx[j])
+    for c in range(heads.size):
+        h, q = heads[c], qs[c]
+        if q == 1:
+            if dx[h] < 0:
+                out = min(out, -x[h] / dx[h])
+            continue
+        A = dx[h] * dx[h]
+        B = x[h] * dx[h]
+        C = x[h] * x[h]
+        for i in range(1, q):
+            A -= dx[h + i] * dx[h + i]
+            B -= x[h + i] * dx[h + i]
+            C -= x[h + i] * x[h + i]
+        B *= 2.0
+        disc = B * B - 4.0 * A * C
+        if disc >= 0:
+            sq = np.sqrt(disc)
+            qq = -0.5 * (B + (sq if B >= 0 else -sq))
+            r1, r2 = qq / A, C / qq
+            if r1 > 0:
+                out = min(out, r1)
+            if r2 > 0:
+                out = min(out, r2)
+    return out
+
+
+@njit(**_JIT)
+def interior_shift(l, heads, qs, x):
+    """x + (1 + t) e in place where t = max(-min_j x_j, ||x1|| - x0 per Q) >= -1e-8 max(1,
+    max |x|) (x not interior); else x unchanged."""
+    t = -np.inf
+    big = 1.0
+    for j in range(x.size):
+        big = max(big, abs(x[j]))
+    for j in range(l):
+        t = max(t, -x[j])
+    for c in range(heads.size):
+        h, q = heads[c], qs[c]
+        n1 = 0.0
+        for i in range(1, q):
+            n1 += x[h + i] * x[h + i]
+        t = max(t, np.sqrt(n1) - x[h])
+    if t >= -1e-8 * big:
+        for j in range(l):
+            x[j] += 1.0 + t
+        for c in range(heads.size):
+            x[heads[c]] += 1.0 + t
+
+
+@njit(**_JIT)
+def nt_scaling(l, heads, qs, s, z, d, beta, v):
+    """Nesterov-Todd scaling of interior (s, z): W = diag(d) on R_+ (d = sqrt(s / z)); on
+    each Q, W = beta (2 v v^T - J) with beta = (|s|_J / |z|_J)^(1/2), v = (w + e) /
+    sqrt(2 (w0 + 1)), w = (s / |s|_J + J z / |z|_J) / (2 gamma), gamma^2 = (1 + s^T z /
+    (|s|_J |z|_J)) / 2 (v is stored in the cone's rows of ``v``). Returns False where a
+    J-norm is not positive."""
+    for j in range(l):
+        d[j] = np.sqrt(s[j] / z[j])
+    for c in range(heads.size):
+        h, q = heads[c], qs[c]
+        ss, zz = s[h] * s[h], z[h] * z[h]
+        for i in range(1, q):
+            ss -= s[h + i] * s[h + i]
+            zz -= z[h + i] * z[h + i]
+        if not (ss > 0 and zz > 0):
+            return False
+        sj, zj = np.sqrt(ss), np.sqrt(zz)
+        dot = 0.0
+        for i in range(q):
+            dot += s[h + i] * z[h + i]
+        gamma = np.sqrt(0.5 * (1.0 + dot / (sj * zj)))
+        v[h] = (s[h] / sj + z[h] / zj) / (2.0 * gamma) + 1.0
+        for i in range(1, q):
+            v[h + i] = (s[h + i] / sj - z[h + i] / zj) / (2.0 * gamma)
+        nv = 1.0 / np.sqrt(2.0 * v[h])
+        for i in range(q):
+            v[h + i] *= nv
+        beta[c] = np.sqrt(sj / zj)
+    return True
+
+
+@njit(**_JIT)
+def apply_w(l, heads, qs, d, beta, v, y, out, inverse):
+    """out = W y, or W^{-1} y with ``inverse``: on Q, W y = beta (2 (v.y) v - J y) and
+    W^{-1} y = (2 ((J v).y) J v - J y) / beta; on R_+ d y resp. y / d."""
+    for j in range(l):
+        out[j] = y[j] / d[j] if inverse else y[j] * d[j]
+    for c in range(heads.size):
+        h, q = heads[c], qs[c]
+        sg = -1.0 if inverse else 1.0
+        dot = v[h] * y[h]
+        for i in range(1, q):
+            dot += sg * v[h + i] * y[h + i]
+        sc = 1.0 / beta[c] if inverse else beta[c]
+        out[h] = sc * (2.0 * dot * v[h] - y[h])
+        for i in range(1, q):
+            out[h + i] = sc * (2.0 * dot * sg * v[h + i] + y[h + i])
+
+
+@njit(**_JIT)
+def lu_factor(A, piv):
+    """LU with partial pivoting of the square A in place; False if a pivot is 0 or not finite."""
+    n = A.shape[0]
+    for k in range(n):
+        p, best = k, abs(A[k, k])
+        for i in range(k + 1, n):
+            if abs(A[i, k]) > best:
+                p, best = i, abs(A[i, k])
+        if not (best > 0) or not np.isfinite(best):
+            return False
+        piv[k] = p
+        if p != k:
+            for j in range(n):
+                A[k, j], A[p, j] = A[p, j], A[k, j]
+        inv = 1.0 / A[k, k]
+        for i in range(k + 1, n):
+            f = A[i, k] * inv
+            A[i, k] = f
+            if f != 0.0:
+                for j in range(k + 1, n):
+                    A[i, j] -= f * A[k, j]
+    return True
+
+
+@njit(**_JIT)
+def lu_solve(A, piv, b):
+    """b = A^{-1} b in place from :func:`lu_factor`'s factors."""
+    n = A.shape[0]
+    for k in range(n):
+        p = piv[k]
+        if p != k:
+            b[k], b[p] = b[p], b[k]
+    for i in range(n):
+        acc = b[i]
+        for j in range(i):
+            acc -= A[i, j] * b[j]
+        b[i] = acc
+    for i in range(n - 1, -1, -1):
+        acc = b[i]
+        for j in range(i + 1, n):
+            acc -= A[i, j] * b[j]
+        b[i] = acc / A[i, i]
+
+
+@njit(**_JIT)
+def ipm_batch(c, G, Gp, z0, H, l, heads, qs, gap_rtol, feas_tol, max_iter):
+    """conic.solve_conic for the N programs min c^T x s.t. G x + s = H[k], s in K, one
+    after the other: x (N, n), s (N, d), z (N, d), converged (N,), the most iterations.
+
+    Start: x = G^+ h (Gp = G^+), s = h - G x and z = z0 (= -G^+^T c) shifted into K. Each
+    step: residuals r_x = G^T z + c, r_z = s + G x - h, gap s^T z; stop when ||r_z|| <=
+    feas_tol max(1, ||h||), ||r_x|| <= feas_tol, gap <= gap_rtol max(1, |c^T x|). Else the
+    scaling W, lam = W z, the normal matrix G^T W^{-2} G (LU), the predictor (r_c = -lam o
+    lam), sigma = (1 - a)^3, the corrector (r_c = -lam o lam - (W^{-1} ds_a) o (W dz_a) +
+    sigma mu e), a step 0.99 of the way to the boundary (at most 1). A singular system or
+    a non-finite step ends that program unconverged."""
+    N, d = H.shape
+    n = G.shape[1]
+    nu = l + heads.size
+    X = np.zeros((N, n))
+    S = np.zeros((N, d))
+    Z = np.zeros((N, d))
+    conv = np.zeros(N, np.bool_)
+    e = np.zeros(d)
+    e[:l] = 1.0
+    for c_ in range(heads.size):
+        e[heads[c_]] = 1.0
+    dd, beta, v = np.empty(d), np.empty(heads.size), np.empty(d)
+    rx, rz, lam, wirz, y, t1, t2 = (np.empty(n), np.empty(d), np.empty(d), np.empty(d),
+                                    np.empty(d), np.empty(d), np.empty(d))
+    WiG = np.empty((d, n))
+    M = np.empty((n, n))
+    piv = np.empty(n, np.int64)
+    dx, ds, dz, dss, dzs, ll, rc, col = (np.empty(n), np.empty(d), np.empty(d), np.empty(d),
+                                         np.empty(d), np.empty(d), np.empty(d), np.empty(d))
+    rhs = np.empty(n)
+    most = 0
+    for k in range(N):
+        h = H[k]
+        x, s, z = X[k], S[k], Z[k]
+        for i in range(n):
+            acc = 0.0
+            for j in range(d):
+                acc += Gp[i, j] * h[j]
+            x[i] = acc
+        for j in range(d):
+            acc = h[j]
+            for i in range(n):
+                acc -= G[j, i] * x[i]
+            s[j] = acc
+            z[j] = z0[j]
+        interior_shift(l, heads, qs, s)
+        interior_shift(l, heads, qs, z)
+        hn = 0.0
+        for j in range(d):
+            hn += h[j] * h[j]
+        hn = max(1.0, np.sqrt(hn))
+        for it in range(max_iter + 1):
+            most = max(most, it)
+            nrx, nrz, gap, cx = 0.0, 0.0, 0.0, 0.0
+            for i in range(n):
+                acc = c[i]
+                for j in range(d):
+                    acc += G[j, i] * z[j]
+                rx[i] = acc
+                nrx += acc * acc
+                cx += c[i] * x[i]
+            for j in range(d):
+                acc = s[j] - h[j]
+                for i in range(n):
+                    acc += G[j, i] * x[i]
+                rz[j] = acc
+                nrz += acc * acc
+                gap += s[j] * z[j]
+            if (np.sqrt(nrz) <= feas_tol * hn and np.sqrt(nrx) <= feas_tol
+                    and gap <= gap_rtol * max(1.0, abs(cx))):
+                conv[k] = True
+                break
+            if it == max_iter:
+                break
+            if not nt_scaling(l, heads, qs, s, z, dd, beta, v):
+                break
+            apply_w(l, heads, qs, dd, beta, v, z, lam, False)
+            for i in range(n):                          # W^{-1} G, column by column
+                for j in range(d):
+                    col[j] = G[j, i]
+                apply_w(l, heads, qs, dd, beta, v, col, t1, True)
+                for j in range(d):
+                    WiG[j, i] = t1[j]
+            for a_ in range(n):
+                for b_ in range(a_, n):
+                    acc = 0.0
+                    for j in range(d):
+                        acc += WiG[j, a_] * WiG[j, b_]
+                    M[a_, b_] = acc
+                    M[b_, a_] = acc
+            if not lu_factor(M, piv):
+                break
+            apply_w(l, heads, qs, dd, beta, v, rz, wirz, True)
+            jordan(l, heads, qs, lam, lam, ll)
+            ok = True
+            a = 0.0
+            for corr in range(2):
+                if corr == 0:                           # predictor: lam <> (-lam o lam) = -lam
+                    for j in range(d):
+                        t2[j] = -lam[j]
+                else:
+                    jordan(l, heads, qs, dss, dzs, t1)
+                    sigma = (1.0 - a) ** 3
+                    for j in range(d):
+                        rc[j] = -ll[j] - t1[j] + e[j] * sigma * gap / nu
+                    jordan_solve(l, heads, qs, lam, rc, t2)
+                for j in range(d):                      # y = W^{-1} r_z + lam <> r_c
+                    y[j] = wirz[j] + t2[j]
+                apply_w(l, heads, qs, dd, beta, v, y, t1, True)
+                for i in range(n):
+                    acc = -rx[i]
+                    for j in range(d):
+                        acc -= G[j, i] * t1[j]
+                    rhs[i] = acc
+                lu_solve(M, piv, rhs)
+                for i in range(n):
+                    dx[i] = rhs[i]
+                for j in range(d):                      # W^{-1} G dx = (W^{-1} G) dx
+                    acc = y[j]
+                    for i in range(n):
+                        acc += WiG[j, i] * dx[i]
+                    dzs[j] = acc
+                    dss[j] = t2[j] - acc
+                apply_w(l, heads, qs, dd, beta, v, dss, ds, False)
+                apply_w(l, heads, qs, dd, beta, v, dzs, dz, True)
+                a = min(max_step(l, heads, qs, s, ds), max_step(l, heads, qs, z, dz))
+                a = min(1.0, a) if corr == 0 else min(1.0, 0.99 * a)
+            if not np.isfinite(a):
+                ok = False
+            for i in range(n):
+                if not np.isfinite(dx[i]):
+                    ok = False
+            for j in range(d):
+                if not (np.isfinite(ds[j]) and np.isfinite(dz[j])):
+                    ok = False
+            if not ok:
+                break
+            for i in range(n):
+                x[i] += a * dx[i]
+            for j in range(d):
+                s[j] += a * ds[j]
+                z[j] += a * dz[j]
+    return X, S, Z, conv, most
+
+
+INTERIOR, BOUNDARY, APEX = 0, 1, 2
+
+
+@njit(**_JIT)
+def cone_states_one(heads, s, z, ratio, out):
+    """out[j]: INTERIOR where z0 <= ratio s0, APEX where s0 <= ratio z0, else BOUNDARY."""
+    for j in range(heads.size):
+        s0, z0 = s[heads[j]], z[heads[j]]
+        out[j] = INTERIOR if z0 <= ratio * s0 else (APEX if s0 <= ratio * z0 else BOUNDARY)
+
+
+@njit(**_JIT)
+def certify_one(c, G, h, x, z, l, heads, qs, tol):
+    """Whether (x, z) solves min c^T x s.t. G x + s = h, s in K to the relative tolerance
+    tol (programs.certify for one program)."""
+    d, n = G.shape
+    hn, zn = 0.0, 0.0
+    for j in range(d):
+        hn += h[j] * h[j]
+        zn += z[j] * z[j]
+    hs, zs = tol * max(1.0, np.sqrt(hn)), tol * max(1.0, np.sqrt(zn))
+    for i in range(n):
+        if not np.isfinite(x[i]):
+            return False
+    for j in range(d):
+        if not np.isfinite(z[j]):
+            return False
+    s = np.empty(d)
+    hz = 0.0
+    for j in range(d):
+        acc = h[j]
+        for i in range(n):
+            acc -= G[j, i] * x[i]
+        s[j] = acc
+        hz += h[j] * z[j]
+    for j in range(l):
+        if s[j] < -hs or z[j] < -zs:
+            return False
+    for c_ in range(heads.size):
+        h0, q = heads[c_], qs[c_]
+        ns, nz = 0.0, 0.0
+        for i in range(1, q):
+            ns += s[h0 + i] * s[h0 + i]
+            nz += z[h0 + i] * z[h0 + i]
+        if s[h0] - np.sqrt(ns) < -hs or z[h0] - np.sqrt(nz) < -zs:
+            return False
+    r2, obj = 0.0, 0.0
+    for i in range(n):
+        acc = c[i]
+        for j in range(d):
+            acc += G[j, i] * z[j]
+        r2 += acc * acc
+        obj += c[i] * x[i]
+    if np.sqrt(r2) > zs:
+        return False
+    return abs(obj + hz) <= tol * max(1.0, abs(obj))
+
+
+@njit(**_JIT)
+def pattern_newton_one(c, G, GG, h, x, z, heads, qs, states, steps, atol, xo, zo):
+    """programs.pattern_newton for one program (second-order cones only): Newton's method
+    on the optimality equations of the cone-state pattern ``states`` from (x, z); writes
+    the result to (xo, zo); False where a system is singular or not finite."""
+    d, n = G.shape
+    nq = heads.size
+    na = 0
+    for j in range(nq):
+        if states[j] == APEX:
+            na += qs[j]
+    k = n + nq + na
+    w = np.empty(k)
+    for i in range(n):
+        w[i] = x[i]
+    for j in range(nq):
+        w[n + j] = z[heads[j]] if states[j] == BOUNDARY else 0.0
+    r = n + nq
+    for j in range(nq):
+        if states[j] == APEX:
+            for i in range(qs[j]):
+                w[r] = z[heads[j] + i]
+                r += 1
+    J = np.empty((k, k))
+    res = np.empty(k)
+    s = np.empty(d)
+    gu = np.empty(n)
+    piv = np.empty(k, np.int64)
+    ns_ = np.empty(nq)
+    for it in range(steps + 1):
+        for j in range(d):
+            acc = h[j]
+            for i in range(n):
+                acc -= G[j, i] * w[i]
+            s[j] = acc
+        J[:, :] = 0.0
+        for i in range(n):
+            res[i] = c[i]
+        r = n + nq
+        for j in range(nq):
+            h0, q = heads[j], qs[j]
+            st = states[j]
+            if st == BOUNDARY:
+                nsq = 0.0
+                for i in range(1, q):
+                    nsq += s[h0 + i] * s[h0 + i]
+                ns = np.sqrt(nsq)
+                ns_[j] = ns
+                mu = w[n + j]
+                for a in range(n):
+                    acc = 0.0
+                    for i in range(1, q):
+                        acc += G[h0 + i, a] * s[h0 + i]
+                    gu[a] = acc / ns if ns > 0 else 0.0
+                    if not np.isfinite(gu[a]):
+                        gu[a] = 0.0
+                f = mu / ns
+                for a in range(n):
+                    va = G[h0, a] - gu[a]
+                    res[a] += mu * va
+                    J[a, n + j] = va
+                    J[n + j, a] = -va
+                    for b in range(n):
+                        J[a, b] += f * (GG[j, a, b] - gu[a] * gu[b])
+                res[n + j] = s[h0] - ns
+            else:
+                J[n + j, n + j] = 1.0
+                res[n + j] = w[n + j]
+                if st == APEX:
+                    for i in range(q):
+                        zr = w[r + i]
+                        for a in range(n):
+                            res[a] += G[h0 + i, a] * zr
+                            J[a, r + i] = G[h0 + i, a]
+                            J[r + i, a] = -G[h0 + i, a]
+                        res[r + i] = s[h0 + i]
+                    r += q
+        big = 0.0
+        for i in range(k):
+            if not np.isfinite(res[i]):
+                return False
+            big = max(big, abs(res[i]))
+        if big <= atol or it == steps:
+            break
+        if not lu_factor(J, piv):
+            return False
+        for i in range(k):
+            res[i] = -res[i]
+        lu_solve(J, piv, res)
+        alpha = 1.0                 # keep each boundary cone's s0 positive
+        for j in range(nq):
+            if states[j] == BOUNDARY:
+                ds0 = 0.0
+                for i in range(n):
+                    ds0 -= G[heads[j], i] * res[i]
+                if ds0 < 0:
+                    alpha = min(alpha, -0.9 * s[heads[j]] / ds0)
+        if not (np.isfinite(alpha) and alpha > 0):
+            alpha = 1.0
+        for i in range(k):
+            w[i] += alpha * res[i]
+    for i in range(n):
+        xo[i] = w[i]
+    for j in range(d):
+        zo[j] = 0.0
+    r = n + nq
+    for j in range(nq):
+        h0, q = heads[j], qs[j]
+        if states[j] == BOUNDARY:
+            nsq = 0.0
+            for i in range(1, q):
+                nsq += s[h0 + i] * s[h0 + i]
+            ns = np.sqrt(nsq)
+            mu = w[n + j]
+            zo[h0] = mu
+            for i in range(1, q):
+                zo[h0 + i] = -mu * s[h0 + i] / ns
+        elif states[j] == APEX:
+            for i in range(q):
+                zo[h0 + i] = w[r + i]
+            r += q
+    return True
+
+
+@njit(**_JIT)
+def ipm_into(c, G, Gp, z0, h, l, heads, qs, gap_rtol, feas_tol, max_iter, x, s, z):
+    """One program of :func:`ipm_batch`, solved into x, s, z; whether it converged."""
+    X, S, Z, conv, _ = ipm_batch(c, G, Gp, z0, h.reshape(1, h.size), l, heads, qs,
+                                 gap_rtol, feas_tol, max_iter)
+    x[:] = X[0]
+    s[:] = S[0]
+    z[:] = Z[0]
+    return conv[0]
+
+
+@njit(**_JIT)
+def continuation(c, G, GG, Gp, z0, H, unit, order, cand, PX, PZ, PS, psolved, n_warm,
+                 l, heads, qs, gap_rtol, feas_tol, max_iter, steps, atol, cert_tol,
+                 state_ratio, min_t, attempts):
+    """The first exits H (N, d) in the order ``order``. Direction k tries the candidates
+    cand[k] (pool indices, nearest first: an earlier call's source below n_warm, else
+    n_warm + a direction of this call, usable once solved earlier in the order): from each
+    solved candidate whose cone-state pattern it has not tried yet (at most ``attempts``),
+    Newton on that pattern from the candidate's solution, accepted where the certificate
+    holds and x0 >= min_t; else the interior point. The pool PX (per unit direction:
+    x / unit), PZ, PS (states), psolved is filled in for this call's directions. Returns
+    X (N, n), Z (N, d), how (N,): 0 unsolved, 1 Newton, 2 interior point."""
+    N, d = H.shape
+    n = G.shape[1]
+    nq = heads.size
+    X = np.zeros((N, n))
+    Z = np.zeros((N, d))
+    how = np.zeros(N, np.int64)
+    xs, s = np.empty(n), np.empty(d)
+    st = np.empty(nq, np.int64)
+    tried = np.empty((attempts, nq), np.int64)
+    for kk in range(N):
+        k = order[kk]
+        h = H[k]
+        done = False
+        nt = 0
+        for ci in range(cand.shape[1]):
+            if nt >= attempts:
+                break
+            p = cand[k, ci]
+            if p < 0 or not psolved[p]:
+                continue
+            seen = False
+            for t in range(nt):
+                same = True
+                for j in range(nq):
+                    if tried[t, j] != PS[p, j]:
+                        same = False
+                        break
+                if same:
+                    seen = True
+                    break
+            if seen:
+                continue
+            for j in range(nq):
+                tried[nt, j] = PS[p, j]
+            nt += 1
+            for i in range(n):
+                xs[i] = PX[p, i] * unit[k]
+            if pattern_newton_one(c, G, GG, h, xs, PZ[p], heads, qs, PS[p], steps, atol,
+                                  X[k], Z[k]):
+                if X[k, 0] >= min_t and certify_one(c, G, h, X[k], Z[k], l, heads, qs,
+                                                    cert_tol):
+                    done = True
+                    how[k] = 1
+                    for j in range(nq):
+                        st[j] = PS[p, j]
+                    break
+        if not done:
+            if ipm_into(c, G, Gp, z0, h, l, heads, qs, gap_rtol, feas_tol, max_iter,
+                        X[k], s, Z[k]):
+                done = True
+                how[k] = 2
+                cone_states_one(heads, s, Z[k], state_ratio, st)
+        q_ = n_warm + k
+        psolved[q_] = done
+        if done:
+            for i in range(n):
+                PX[q_, i] = X[k, i] / unit[k]
+            for j in range(d):
+                PZ[q_, j] = Z[k, j]
+            for j in range(nq):
+                PS[q_, j] = st[j]
+    return X, Z, how
+
+
+@njit(**_JIT)
+def nearest_first_order(cand, cdist, n_warm):
+    """An order of the N directions of a call in which each comes as close as the k-NN
+    graph allows to one solved before it (Prim's algorithm on the graph whose edges join
+    each direction to its candidates cand (N, K), pool indices with n_warm earlier
+    sources first, at chord lengths cdist; the earlier sources are in the tree from the
+    start; a direction no edge reaches starts a new tree). Returns (order (N,), roots:
+    how many directions started a tree)."""
+    N, K = cand.shape
+    # reverse edges: for each direction u of this call, the directions having u as candidate
+    cnt = np.zeros(N + 1, np.int64)
+    for v in range(N):
+        for j in range(K):
+            u = cand[v, j] - n_warm
+            if u >= 0:
+                cnt[u + 1] += 1
+    for u in range(N):
+        cnt[u + 1] += cnt[u]
+    rev = np.empty(cnt[N], np.int64)
+    rdist = np.empty(cnt[N])
+    fill = cnt[:N].copy()
+    for v in range(N):
+        for j in range(K):
+            u = cand[v, j] - n_warm
+            if u >= 0:
+                rev[fill[u]] = v
+                rdist[fill[u]] = cdist[v, j]
+                fill[u] += 1
+    intree = np.zeros(N, np.bool_)
+    heap = [(0.0, np.int64(0))]
+    heap.pop()
+    for v in range(N):
+        for j in range(K):
+            if 0 <= cand[v, j] < n_warm:
+                heapq.heappush(heap, (cdist[v, j], np.int64(v)))
+                break
+    order = np.empty(N, np.int64)
+    no = 0
+    roots = 0
+    nxt = 0
+    while no < N:
+        if len(heap) == 0:
+            while intree[nxt]:
+                nxt += 1
+            heapq.heappush(heap, (0.0, np.int64(nxt)))
+            roots += 1
+        _, v = heapq.heappop(heap)
+        if intree[v]:
+            continue
+        intree[v] = True
+        order[no] = v
+        no += 1
+        for j in range(K):
+            u = cand[v, j] - n_warm
+            if u >= 0 and not intree[u]:
+                heapq.heappush(heap, (cdist[v, j], u))
+        for r in range(cnt[v], cnt[v + 1]):
+            if not intree[rev[r]]:
+                heapq.heappush(heap, (rdist[r], rev[r]))
+    return order, roots
+
+
+@njit(**_JIT)
+def certify_batch(c, G, H, X, Z, l, heads, qs, tol):
+    """:func:`certify_one` for the N programs of rows H, X, Z: (N,) bool."""
+    out = np.zeros(H.shape[0], np.bool_)
+    for k in range(H.shape[0]):
+        out[k] = certify_one(c, G, H[k], X[k], Z[k], l, heads, qs, tol)
+    return out
