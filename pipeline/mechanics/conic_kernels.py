@@ -441,7 +441,6 @@ def pattern_newton_one(c, G, GG, h, x, z, heads, qs, states, steps, atol, xo, zo
     s = np.empty(d)
     gu = np.empty(n)
     piv = np.empty(k, np.int64)
-    ns_ = np.empty(nq)
     for it in range(steps + 1):
         for j in range(d):
             acc = h[j]
@@ -460,7 +459,6 @@ def pattern_newton_one(c, G, GG, h, x, z, heads, qs, states, steps, atol, xo, zo
                 for i in range(1, q):
                     nsq += s[h0 + i] * s[h0 + i]
                 ns = np.sqrt(nsq)
-                ns_[j] = ns
                 mu = w[n + j]
                 for a in range(n):
                     acc = 0.0
@@ -549,15 +547,56 @@ def ipm_into(c, G, Gp, z0, h, l, heads, qs, gap_rtol, feas_tol, max_iter, x, s, 
 
 
 @njit(**_JIT)
+def repair_pattern(G, h, x, z, heads, qs, st):
+    """One active-set change of the pattern st from a Newton result (x, z) that failed its
+    certificate, in place: a BOUNDARY cone whose multiplier mu = z0 < 0 becomes INTERIOR,
+    an INTERIOR cone whose slack s = h - G x left it (s0 < ||s1||) becomes BOUNDARY, an
+    APEX cone whose z left the cone becomes BOUNDARY. Returns whether anything changed."""
+    d, n = G.shape
+    changed = False
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(z))):
+        return False
+    for j in range(heads.size):
+        h0, q = heads[j], qs[j]
+        if st[j] == BOUNDARY:
+            if z[h0] < 0:
+                st[j] = INTERIOR
+                changed = True
+        elif st[j] == INTERIOR:
+            s0, n1 = 0.0, 0.0
+            for i in range(q):
+                acc = h[h0 + i]
+                for a in range(n):
+                    acc -= G[h0 + i, a] * x[a]
+                if i == 0:
+                    s0 = acc
+                else:
+                    n1 += acc * acc
+            if s0 < np.sqrt(n1):
+                st[j] = BOUNDARY
+                changed = True
+        else:
+            n1 = 0.0
+            for i in range(1, q):
+                n1 += z[h0 + i] * z[h0 + i]
+            if z[h0] < np.sqrt(n1):
+                st[j] = BOUNDARY
+                changed = True
+    return changed
+
+
+@njit(**_JIT)
 def continuation(c, G, GG, Gp, z0, H, unit, order, cand, PX, PZ, PS, psolved, n_warm,
                  l, heads, qs, gap_rtol, feas_tol, max_iter, steps, atol, cert_tol,
-                 state_ratio, min_t, attempts):
+                 state_ratio, min_t, attempts, repairs):
     """The first exits H (N, d) in the order ``order``. Direction k tries the candidates
     cand[k] (pool indices, nearest first: an earlier call's source below n_warm, else
     n_warm + a direction of this call, usable once solved earlier in the order): from each
     solved candidate whose cone-state pattern it has not tried yet (at most ``attempts``),
     Newton on that pattern from the candidate's solution, accepted where the certificate
-    holds and x0 >= min_t; else the interior point. The pool PX (per unit direction:
+    holds and x0 >= min_t; then up to ``repairs`` changes of the last try's pattern read
+    off its result (:func:`repair_pattern`), Newton from the same start each; else the
+    interior point. The pool PX (per unit direction:
     x / unit), PZ, PS (states), psolved is filled in for this call's directions. Returns
     X (N, n), Z (N, d), how (N,): 0 unsolved, 1 Newton, 2 interior point."""
     N, d = H.shape
@@ -569,6 +608,7 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, PX, PZ, PS, psolved, n_
     xs, s = np.empty(n), np.empty(d)
     st = np.empty(nq, np.int64)
     tried = np.empty((attempts, nq), np.int64)
+    last = 0
     for kk in range(N):
         k = order[kk]
         h = H[k]
@@ -594,6 +634,7 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, PX, PZ, PS, psolved, n_
                 continue
             for j in range(nq):
                 tried[nt, j] = PS[p, j]
+            last = p
             nt += 1
             for i in range(n):
                 xs[i] = PX[p, i] * unit[k]
@@ -606,6 +647,22 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, PX, PZ, PS, psolved, n_
                     for j in range(nq):
                         st[j] = PS[p, j]
                     break
+        if not done and nt > 0:        # active-set repairs from the last try's result
+            p = last
+            for j in range(nq):
+                st[j] = tried[nt - 1, j]
+            for _rep in range(repairs):
+                if not repair_pattern(G, H[k], X[k], Z[k], heads, qs, st):
+                    break
+                for i in range(n):
+                    xs[i] = PX[p, i] * unit[k]
+                if pattern_newton_one(c, G, GG, h, xs, PZ[p], heads, qs, st, steps, atol,
+                                      X[k], Z[k]):
+                    if X[k, 0] >= min_t and certify_one(c, G, h, X[k], Z[k], l, heads, qs,
+                                                        cert_tol):
+                        done = True
+                        how[k] = 3
+                        break
         if not done:
             if ipm_into(c, G, Gp, z0, h, l, heads, qs, gap_rtol, feas_tol, max_iter,
                         X[k], s, Z[k]):
@@ -615,6 +672,8 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, PX, PZ, PS, psolved, n_
         q_ = n_warm + k
         psolved[q_] = done
         if done:
+            if how[k] == 3:
+                how[k] = 1
             for i in range(n):
                 PX[q_, i] = X[k, i] / unit[k]
             for j in range(d):

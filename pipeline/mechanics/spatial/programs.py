@@ -190,7 +190,10 @@ class SpatialPrograms:
         graph). A direction tries the patterns of up to ATTEMPTS of its solved candidates
         (nearest first, each pattern once): Newton's method on that pattern's optimality
         equations from the candidate's solution scaled by unit_k
-        (conic_kernels.pattern_newton_one), accepted where the primal-dual certificate
+        (conic_kernels.pattern_newton_one), then up to REPAIRS active-set changes of the
+        last tried pattern read off the failed result (a boundary cone with a
+        negative multiplier leaves, a violated interior cone enters: conic_kernels.
+        repair_pattern), each accepted where the primal-dual certificate
         holds (:func:`certify`, CERT_TOL) and t >= 1e-2 (else the rescaled solve of exit_t
         follows); otherwise, and where no candidate is solved yet, the interior point
         (conic_kernels.continuation, compiled, one direction after the other).
@@ -223,7 +226,7 @@ class SpatialPrograms:
             c, G, cd["GG"], cd["Gp"], -(cd["Gp"].T @ c), np.ascontiguousarray(h),
             np.ascontiguousarray(unit, dtype=float), order, nb, PX, PZ, PS, psolved, n_warm,
             cones.l, cd["heads"], cd["qs"], GAP_RTOL, FEAS_TOL, MAX_ITER, NEWTON_STEPS,
-            NEWTON_ATOL, CERT_TOL, STATE_RATIO, 1e-2, ATTEMPTS)
+            NEWTON_ATOL, CERT_TOL, STATE_RATIO, 1e-2, ATTEMPTS, REPAIRS)
         ok = how > 0
         mine = n_warm + np.flatnonzero(ok)
         self.stats = dict(n=n, seeds=int(roots), certified=int((how == 1).sum()),
@@ -520,6 +523,8 @@ NEWTON_ATOL = 1e-14
 #: candidates per direction (nearest sources and directions); patterns tried per direction;
 #: sources kept from earlier calls
 NEIGHBOURS, ATTEMPTS, WARM_MAX = 8, 3, 20000
+#: active-set repairs (conic_kernels.repair_pattern) after the attempts fail
+REPAIRS = 2
 
 
 def certify(c: np.ndarray, G: np.ndarray, h: np.ndarray, x: np.ndarray, z: np.ndarray,
