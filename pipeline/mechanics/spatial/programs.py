@@ -23,7 +23,7 @@ Three programs are built from it, all min c^T x s.t. G x + s = h, s in K (conic.
 - the first exit along d (homogenised: t = 1/s, x = (t, y / s); head = one = t):
   min t s.t. (hd + P1) t + Py y' + Pd d in K   ->  G = -[hd + P1 | Py], h = Pd d,
   r(d) = 1 / t* (t* = 0: unbounded; infeasible: r = 0). Only d changes from one direction
-  to the next, and only in h: one batched interior-point solve for all directions.
+  to the next, and only in h: the programs of all directions share c, G and K.
 - the torque norm at a point u (head = t, one = 1): min t s.t. hd t + Py y + (Pd u + P1) in K,
   G = -[hd | Py], h = Pd u + P1 (hold_torque is u = 0; min_squeeze's second stage).
 - min_squeeze's first stage at u: min n.F s.t. the cone rows of F only, over lam.
@@ -31,23 +31,21 @@ The programs are jointly homogeneous in (d, x), so each direction is scaled to m
 about 1 (by the norm of its torque rows at lam = 0; a second solve where t* came out below
 1e-2): the interior point's gap tolerance is then relative.
 With second-order cones only (circular cones, l2 / l2_per_robot) the first exit has an
-active-set path (SpatialPrograms._active_set): a few directions (the seeds) are solved
-directly; every other direction takes the cone states (interior / boundary / apex) and the
-solution of its nearest solved direction (of this call, or of an earlier call of the same
-programs: the volume's nested levels and the section's refinements start from the levels
-before), Newton's method on that pattern's optimality equations runs batched over all of
-them at once (one batch per set of apex cones), and the result counts only where a
-primal-dual certificate holds (s in K, z in K, G^T z + c = 0, gap c^T x + h^T z ~ 0, all to
-CERT_TOL); the others go to the interior point. A direction's radius is the optimum to
-CERT_TOL whatever its start, so it may differ in the last ~9 digits with the history.
-A batch of at most FEW_PROGRAMS programs (the seeds of a few hundred directions, the
-leftovers of the active-set path, the section's small refinement calls) is solved one by
-one by Clarabel instead of the batched interior point (:func:`solve_programs`): the batched
-method costs ~20 ms per call whatever the batch size (its ~20 iterations of ~100 array
-operations), Clarabel ~0.1 ms per program. The Newton path is damped so that no
-boundary cone's s0 turns negative (a step through a cone's apex diverged for ~20 % of the
-directions whose nearest solved direction had a near-apex friction cone).
-Programs the interior-point method does not solve are solved one by one with Clarabel
+active-set path (SpatialPrograms._active_set, compiled in conic_kernels.continuation): the
+directions of a call are taken one after the other in the order of Prim's algorithm on
+their k-NN graph (sources of earlier calls of the same programs count as solved: the
+volume's nested levels and the section's refinements start from the levels before); each
+takes the cone states (interior / boundary / apex) and the solution of its nearest solved
+neighbours in turn, Newton's method on that pattern's optimality equations, then a few
+active-set repairs read off a failed result, and a result counts only where a primal-dual
+certificate holds (s in K, z in K, G^T z + c = 0, gap c^T x + h^T z ~ 0, all to CERT_TOL);
+the others, and directions with no solved neighbour, take the interior point. A
+direction's radius is the optimum to CERT_TOL whatever its start, so it may differ in the
+last ~9 digits with the history. The Newton step is damped so that no boundary cone's s0
+turns negative (a step through a cone's apex diverged for ~20 % of the directions whose
+nearest solved direction had a near-apex friction cone).
+The interior point (conic.solve_conic, compiled: one program after the other) takes every
+program of :func:`solve_programs`; those it does not solve go to Clarabel one by one
 (the first exit as max s s.t. hd + P1 + s Pd d + Py y in K, s >= 0, which holds s = 0
 whenever the object can be held, so only a true infeasibility is reported as such).
 """
