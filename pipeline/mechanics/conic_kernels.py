@@ -13,8 +13,6 @@ point follows IEEE (``error_model="numpy"``: x / 0 is inf or nan, never an excep
 """
 from __future__ import annotations
 
-import heapq
-
 import numpy as np
 from numba import njit
 
@@ -598,13 +596,15 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, PX, PZ, PS, psolved, n_
     off its result (:func:`repair_pattern`), Newton from the same start each; else the
     interior point. The pool PX (per unit direction:
     x / unit), PZ, PS (states), psolved is filled in for this call's directions. Returns
-    X (N, n), Z (N, d), how (N,): 0 unsolved, 1 Newton, 2 interior point."""
+    X (N, n), Z (N, d), how (N,): 0 unsolved, 1 Newton, 2 interior point, runs (N,): the
+    Newton runs each direction took."""
     N, d = H.shape
     n = G.shape[1]
     nq = heads.size
     X = np.zeros((N, n))
     Z = np.zeros((N, d))
     how = np.zeros(N, np.int64)
+    runs = np.zeros(N, np.int64)
     xs, s = np.empty(n), np.empty(d)
     st = np.empty(nq, np.int64)
     tried = np.empty((attempts, nq), np.int64)
@@ -638,6 +638,7 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, PX, PZ, PS, psolved, n_
             nt += 1
             for i in range(n):
                 xs[i] = PX[p, i] * unit[k]
+            runs[k] += 1
             if pattern_newton_one(c, G, GG, h, xs, PZ[p], heads, qs, PS[p], steps, atol,
                                   X[k], Z[k]):
                 if X[k, 0] >= min_t and certify_one(c, G, h, X[k], Z[k], l, heads, qs,
@@ -656,6 +657,7 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, PX, PZ, PS, psolved, n_
                     break
                 for i in range(n):
                     xs[i] = PX[p, i] * unit[k]
+                runs[k] += 1
                 if pattern_newton_one(c, G, GG, h, xs, PZ[p], heads, qs, st, steps, atol,
                                       X[k], Z[k]):
                     if X[k, 0] >= min_t and certify_one(c, G, h, X[k], Z[k], l, heads, qs,
@@ -680,7 +682,42 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, PX, PZ, PS, psolved, n_
                 PZ[q_, j] = Z[k, j]
             for j in range(nq):
                 PS[q_, j] = st[j]
-    return X, Z, how
+    return X, Z, how, runs
+
+
+@njit(**_JIT)
+def _heap_push(hk, hv, size, key, val):
+    """Push (key, val) on the binary min-heap hk, hv of ``size`` entries; the new size."""
+    i = size
+    while i > 0:
+        parent = (i - 1) // 2
+        if hk[parent] <= key:
+            break
+        hk[i], hv[i] = hk[parent], hv[parent]
+        i = parent
+    hk[i], hv[i] = key, val
+    return size + 1
+
+
+@njit(**_JIT)
+def _heap_pop(hk, hv, size):
+    """Remove the least entry of the heap (read it at index 0 first); the new size."""
+    size -= 1
+    key, val = hk[size], hv[size]
+    i = 0
+    while True:
+        c = 2 * i + 1
+        if c >= size:
+            break
+        if c + 1 < size and hk[c + 1] < hk[c]:
+            c += 1
+        if hk[c] >= key:
+            break
+        hk[i], hv[i] = hk[c], hv[c]
+        i = c
+    if size > 0:
+        hk[i], hv[i] = key, val
+    return size
 
 
 @njit(**_JIT)
@@ -712,24 +749,26 @@ def nearest_first_order(cand, cdist, n_warm):
                 rdist[fill[u]] = cdist[v, j]
                 fill[u] += 1
     intree = np.zeros(N, np.bool_)
-    heap = [(0.0, np.int64(0))]
-    heap.pop()
+    cap = 2 * N * K + N + 1
+    hk, hv = np.empty(cap), np.empty(cap, np.int64)       # a binary min-heap of (key, v)
+    size = 0
     for v in range(N):
         for j in range(K):
             if 0 <= cand[v, j] < n_warm:
-                heapq.heappush(heap, (cdist[v, j], np.int64(v)))
+                size = _heap_push(hk, hv, size, cdist[v, j], v)
                 break
     order = np.empty(N, np.int64)
     no = 0
     roots = 0
     nxt = 0
     while no < N:
-        if len(heap) == 0:
+        if size == 0:
             while intree[nxt]:
                 nxt += 1
-            heapq.heappush(heap, (0.0, np.int64(nxt)))
+            size = _heap_push(hk, hv, size, 0.0, nxt)
             roots += 1
-        _, v = heapq.heappop(heap)
+        v = hv[0]
+        size = _heap_pop(hk, hv, size)
         if intree[v]:
             continue
         intree[v] = True
@@ -738,10 +777,10 @@ def nearest_first_order(cand, cdist, n_warm):
         for j in range(K):
             u = cand[v, j] - n_warm
             if u >= 0 and not intree[u]:
-                heapq.heappush(heap, (cdist[v, j], u))
+                size = _heap_push(hk, hv, size, cdist[v, j], u)
         for r in range(cnt[v], cnt[v + 1]):
             if not intree[rev[r]]:
-                heapq.heappush(heap, (rdist[r], rev[r]))
+                size = _heap_push(hk, hv, size, rdist[r], rev[r])
     return order, roots
 
 

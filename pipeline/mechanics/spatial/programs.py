@@ -197,7 +197,7 @@ class SpatialPrograms:
         (conic_kernels.continuation, compiled, one direction after the other).
         ``self.stats``: n, seeds (directions that started a tree: no solved candidate),
         certified (by Newton), ipm_rest (solved directly otherwise), patterns (distinct
-        cone-state patterns among the certified), warm (earlier sources available)."""
+        cone-state patterns among the certified), warm (earlier sources available), newton_runs."""
         n = h.shape[0]
         cones = self.rows.cones
         nq = len(cones.q)
@@ -220,7 +220,7 @@ class SpatialPrograms:
                 warm["x"], warm["z"], warm["states"], True)
         cd = _cone_data(G, cones)
         check_deadline()
-        x, _, how = kern.continuation(
+        x, _, how, runs = kern.continuation(
             c, G, cd["GG"], cd["Gp"], -(cd["Gp"].T @ c), np.ascontiguousarray(h),
             np.ascontiguousarray(unit, dtype=float), order, nb, PX, PZ, PS, psolved, n_warm,
             cones.l, cd["heads"], cd["qs"], GAP_RTOL, FEAS_TOL, MAX_ITER, NEWTON_STEPS,
@@ -230,7 +230,7 @@ class SpatialPrograms:
         self.stats = dict(n=n, seeds=int(roots), certified=int((how == 1).sum()),
                           ipm_rest=int((how == 2).sum()) - int(roots),
                           patterns=int(np.unique(PS[n_warm:][how == 1] @ 3 ** np.arange(nq)).size),
-                          warm=n_warm)
+                          warm=n_warm, newton_runs=int(runs.sum()))
         keep = np.concatenate([np.arange(n_warm), mine])[-WARM_MAX:]
         self.warm = dict(D=pD[keep], x=PX[keep], z=PZ[keep], states=PS[keep])
         return x, ok
