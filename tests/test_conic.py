@@ -170,48 +170,46 @@ def test_max_step_is_the_cone_boundary():
         assert np.all(margin(y) >= -1e-12 * np.abs(y).max(initial=1.0))
 
 
-@pytest.mark.parametrize("n,k,n_warm", [(300, 4, 0), (500, 8, 0), (400, 6, 50)])
-def test_nearest_first_order_is_prims_tree(n, k, n_warm):
-    """conic_kernels.nearest_first_order against scipy: a permutation, as many trees as the
-    k-NN graph (earlier sources joined into one) has components, and the edges by which
-    the directions join weigh as much as scipy's minimum spanning tree of that graph."""
+@pytest.mark.parametrize("n,k,n_warm", [(300, 4, 0), (500, 8, 0), (400, 6, 50), (200, 2, 30)])
+def test_neighbour_order_reaches_each_direction_from_a_solved_one(n, k, n_warm):
+    """conic_kernels.neighbour_order against scipy's components of the k-NN graph: a
+    permutation; as many trees as the graph (earlier sources joined into one) has
+    components without an earlier source; every direction but a tree's first has a graph
+    neighbour (an earlier source, or a direction) before it in the order, and each tree's
+    first is the least index of its component."""
     from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components, minimum_spanning_tree
+    from scipy.sparse.csgraph import connected_components
     from scipy.spatial import cKDTree
     rng = np.random.default_rng(n + k)
     P = rng.normal(size=(n_warm + n, 6))
     P /= np.linalg.norm(P, axis=1)[:, None]
     dist, nb = cKDTree(P).query(P[n_warm:], k=k + 1)
     nb = np.where(nb == (n_warm + np.arange(n))[:, None], -1, nb)
-    order, roots = ck.nearest_first_order(nb, dist, n_warm)
+    order, roots = ck.neighbour_order(nb, n_warm)
     assert np.array_equal(np.sort(order), np.arange(n))
-    # the graph: pool nodes, a super-node 0 joined to every earlier source at weight ~0
-    rows, cols, w = [], [], []
+    # the graph: pool nodes, a super-node 0 joined to every earlier source
+    rows, cols = [], []
     for v in range(n):
         for j in range(k + 1):
             if nb[v, j] >= 0:
                 rows.append(1 + n_warm + v)
                 cols.append(1 + nb[v, j])
-                w.append(dist[v, j] + 1e-300)
     rows += [0] * n_warm
     cols += list(range(1, 1 + n_warm))
-    w += [1e-300] * n_warm
-    g = coo_matrix((w, (rows, cols)), shape=(1 + n_warm + n,) * 2).tocsr()
-    ncomp, _ = connected_components(g, directed=False)
+    g = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(1 + n_warm + n,) * 2).tocsr()
+    ncomp, label = connected_components(g, directed=False)
     assert roots == ncomp - 1          # the super-node's component needs none (or is alone)
-    # Prim's join edges: each direction's nearest neighbour among those in the tree before it
     pos = np.empty(n, int)
     pos[order] = np.arange(n)
-    total = 0.0
+    firsts = []
     for v in order:
-        best = np.inf
-        for j in range(k + 1):                               # its own candidates
-            u = nb[v, j]
-            if u >= 0 and (u < n_warm or pos[u - n_warm] < pos[v]):
-                best = min(best, dist[v, j])
-        earlier = np.flatnonzero((nb == n_warm + v).any(axis=1) & (pos < pos[v]))
-        for u in earlier:                                    # directions having it as candidate
-            best = min(best, dist[u][nb[u] == n_warm + v][0])
-        total += best if np.isfinite(best) else 0.0
-    mst = minimum_spanning_tree(g).sum()
-    assert total == pytest.approx(mst, rel=1e-9, abs=1e-9)
+        mine = [u for u in nb[v] if u >= 0]
+        back = np.flatnonzero((nb == n_warm + v).any(axis=1))
+        reached = any(u < n_warm or pos[u - n_warm] < pos[v] for u in mine) or \
+            any(pos[u] < pos[v] for u in back)
+        if not reached:
+            firsts.append(v)
+    assert len(firsts) == roots
+    for v in firsts:
+        comp = np.flatnonzero(label[1 + n_warm:] == label[1 + n_warm + v])
+        assert v == comp.min()

@@ -686,48 +686,15 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, PX, PZ, PS, psolved, n_
 
 
 @njit(**_JIT)
-def _heap_push(hk, hv, size, key, val):
-    """Push (key, val) on the binary min-heap hk, hv of ``size`` entries; the new size."""
-    i = size
-    while i > 0:
-        parent = (i - 1) // 2
-        if hk[parent] <= key:
-            break
-        hk[i], hv[i] = hk[parent], hv[parent]
-        i = parent
-    hk[i], hv[i] = key, val
-    return size + 1
-
-
-@njit(**_JIT)
-def _heap_pop(hk, hv, size):
-    """Remove the least entry of the heap (read it at index 0 first); the new size."""
-    size -= 1
-    key, val = hk[size], hv[size]
-    i = 0
-    while True:
-        c = 2 * i + 1
-        if c >= size:
-            break
-        if c + 1 < size and hk[c + 1] < hk[c]:
-            c += 1
-        if hk[c] >= key:
-            break
-        hk[i], hv[i] = hk[c], hv[c]
-        i = c
-    if size > 0:
-        hk[i], hv[i] = key, val
-    return size
-
-
-@njit(**_JIT)
-def nearest_first_order(cand, cdist, n_warm):
-    """An order of the N directions of a call in which each comes as close as the k-NN
-    graph allows to one solved before it (Prim's algorithm on the graph whose edges join
-    each direction to its candidates cand (N, K), pool indices with n_warm earlier
-    sources first, at chord lengths cdist; the earlier sources are in the tree from the
-    start; a direction no edge reaches starts a new tree). Returns (order (N,), roots:
-    how many directions started a tree)."""
+def neighbour_order(cand, n_warm):
+    """An order of the N directions of a call in which each (but the first of each tree)
+    has a neighbour solved before it: breadth first on the graph whose edges join each
+    direction to its candidates cand (N, K) (pool indices, the n_warm earlier sources
+    first; -1 none), both ways. The directions having an earlier source as a candidate
+    come first, in their index order; where the queue runs dry, the unvisited direction
+    of least index starts a new tree. A direction's neighbours enter the queue in the
+    order of its candidate row (nearest first), then the directions having it as a
+    candidate. Returns (order (N,), roots: how many directions started a tree)."""
     N, K = cand.shape
     # reverse edges: for each direction u of this call, the directions having u as candidate
     cnt = np.zeros(N + 1, np.int64)
@@ -739,48 +706,48 @@ def nearest_first_order(cand, cdist, n_warm):
     for u in range(N):
         cnt[u + 1] += cnt[u]
     rev = np.empty(cnt[N], np.int64)
-    rdist = np.empty(cnt[N])
     fill = cnt[:N].copy()
     for v in range(N):
         for j in range(K):
             u = cand[v, j] - n_warm
             if u >= 0:
                 rev[fill[u]] = v
-                rdist[fill[u]] = cdist[v, j]
                 fill[u] += 1
-    intree = np.zeros(N, np.bool_)
-    cap = 2 * N * K + N + 1
-    hk, hv = np.empty(cap), np.empty(cap, np.int64)       # a binary min-heap of (key, v)
-    size = 0
+    seen = np.zeros(N, np.bool_)
+    order = np.empty(N, np.int64)
+    tail = 0
     for v in range(N):
         for j in range(K):
             if 0 <= cand[v, j] < n_warm:
-                size = _heap_push(hk, hv, size, cdist[v, j], v)
+                seen[v] = True
+                order[tail] = v
+                tail += 1
                 break
-    order = np.empty(N, np.int64)
-    no = 0
+    head = 0
     roots = 0
     nxt = 0
-    while no < N:
-        if size == 0:
-            while intree[nxt]:
+    while head < N:
+        if head == tail:
+            while seen[nxt]:
                 nxt += 1
-            size = _heap_push(hk, hv, size, 0.0, nxt)
+            seen[nxt] = True
+            order[tail] = nxt
+            tail += 1
             roots += 1
-        v = hv[0]
-        size = _heap_pop(hk, hv, size)
-        if intree[v]:
-            continue
-        intree[v] = True
-        order[no] = v
-        no += 1
+        v = order[head]
+        head += 1
         for j in range(K):
             u = cand[v, j] - n_warm
-            if u >= 0 and not intree[u]:
-                size = _heap_push(hk, hv, size, cdist[v, j], u)
+            if u >= 0 and not seen[u]:
+                seen[u] = True
+                order[tail] = u
+                tail += 1
         for r in range(cnt[v], cnt[v + 1]):
-            if not intree[rev[r]]:
-                size = _heap_push(hk, hv, size, rdist[r], rev[r])
+            u = rev[r]
+            if not seen[u]:
+                seen[u] = True
+                order[tail] = u
+                tail += 1
     return order, roots
 
 

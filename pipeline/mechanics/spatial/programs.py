@@ -32,8 +32,8 @@ about 1 (by the norm of its torque rows at lam = 0; a second solve where t* came
 1e-2): the interior point's gap tolerance is then relative.
 With second-order cones only (circular cones, l2 / l2_per_robot) the first exit has an
 active-set path (SpatialPrograms._active_set, compiled in conic_kernels.continuation): the
-directions of a call are taken one after the other in the order of Prim's algorithm on
-their k-NN graph (sources of earlier calls of the same programs count as solved: the
+directions of a call are taken one after the other, breadth first on their k-NN graph
+(sources of earlier calls of the same programs count as solved: the
 volume's nested levels and the section's refinements start from the levels before); each
 takes the cone states (interior / boundary / apex) and the solution of its nearest solved
 neighbours in turn, Newton's method on that pattern's optimality equations, then a few
@@ -183,10 +183,10 @@ class SpatialPrograms:
         recent; the volume's nested levels and the section's refinements are such calls)
         and the directions of this call solved before. Each direction's candidates are its
         NEIGHBOURS nearest sources and directions (a k-d tree on the unit directions, chord
-        length); the directions are taken in an order in which each comes close to one
-        solved before it (conic_kernels.nearest_first_order: Prim's algorithm on that
-        graph). A direction tries the patterns of up to ATTEMPTS of its solved candidates
-        (nearest first, each pattern once): Newton's method on that pattern's optimality
+        length); the directions are taken in an order in which each has a neighbour
+        solved before it (conic_kernels.neighbour_order: breadth first on that graph). A
+        direction tries the patterns of up to ATTEMPTS of its solved candidates (nearest
+        first, each pattern once): Newton's method on that pattern's optimality
         equations from the candidate's solution scaled by unit_k
         (conic_kernels.pattern_newton_one), then up to REPAIRS active-set changes of the
         last tried pattern read off the failed result (a boundary cone with a
@@ -210,7 +210,7 @@ class SpatialPrograms:
         dist, nb = dist.reshape(n, k), nb.reshape(n, k)
         self_ = nb == (n_warm + np.arange(n))[:, None]       # a direction is not its own candidate
         nb = np.where(self_, -1, nb)
-        order, roots = kern.nearest_first_order(nb, dist, n_warm)
+        order, roots = kern.neighbour_order(nb, n_warm)
         dims = G.shape
         PX, PZ = np.zeros((n_warm + n, dims[1])), np.zeros((n_warm + n, dims[0]))
         PS = np.zeros((n_warm + n, nq), np.int64)
