@@ -412,10 +412,14 @@ def certify_one(c, G, h, x, z, l, heads, qs, tol):
 
 
 @njit(**_JIT)
-def pattern_newton_one(c, G, GG, h, x, z, heads, qs, states, steps, atol, xo, zo):
+def pattern_newton_one(c, G, GG, h, x, z, heads, qs, states, steps, atol, step_rtol, xo, zo):
     """programs.pattern_newton for one program (second-order cones only): Newton's method
-    on the optimality equations of the cone-state pattern ``states`` from (x, z); writes
-    the result to (xo, zo); False where a system is singular or not finite."""
+    on the optimality equations of the cone-state pattern ``states`` from (x, z), at most
+    ``steps`` steps; it stops early where the residual's largest entry is <= atol, or
+    after a full step whose largest entry is <= step_rtol max(1, |w|_inf) (w the unknowns:
+    Newton converges quadratically, so the error left is of the order of that step
+    squared). Writes the result to (xo, zo); False where a system is singular or not
+    finite."""
     d, n = G.shape
     nq = heads.size
     na = 0
@@ -439,12 +443,15 @@ def pattern_newton_one(c, G, GG, h, x, z, heads, qs, states, steps, atol, xo, zo
     s = np.empty(d)
     gu = np.empty(n)
     piv = np.empty(k, np.int64)
+    small = False
     for it in range(steps + 1):
         for j in range(d):
             acc = h[j]
             for i in range(n):
                 acc -= G[j, i] * w[i]
             s[j] = acc
+        if small:
+            break
         J[:, :] = 0.0
         for i in range(n):
             res[i] = c[i]
@@ -508,8 +515,12 @@ def pattern_newton_one(c, G, GG, h, x, z, heads, qs, states, steps, atol, xo, zo
                     alpha = min(alpha, -0.9 * s[heads[j]] / ds0)
         if not (np.isfinite(alpha) and alpha > 0):
             alpha = 1.0
+        wmax, dmax = 1.0, 0.0
         for i in range(k):
             w[i] += alpha * res[i]
+            wmax = max(wmax, abs(w[i]))
+            dmax = max(dmax, abs(res[i]))
+        small = alpha == 1.0 and dmax <= step_rtol * wmax
     for i in range(n):
         xo[i] = w[i]
     for j in range(d):
@@ -585,8 +596,8 @@ def repair_pattern(G, h, x, z, heads, qs, st):
 
 @njit(**_JIT)
 def continuation(c, G, GG, Gp, z0, H, unit, order, cand, PX, PZ, PS, psolved, n_warm,
-                 l, heads, qs, gap_rtol, feas_tol, max_iter, steps, atol, cert_tol,
-                 state_ratio, min_t, attempts, repairs):
+                 l, heads, qs, gap_rtol, feas_tol, max_iter, steps, atol, step_rtol,
+                 cert_tol, state_ratio, min_t, attempts, repairs):
     """The first exits H (N, d) in the order ``order``. Direction k tries the candidates
     cand[k] (pool indices, nearest first: an earlier call's source below n_warm, else
     n_warm + a direction of this call, usable once solved earlier in the order): from each
@@ -640,7 +651,7 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, PX, PZ, PS, psolved, n_
                 xs[i] = PX[p, i] * unit[k]
             runs[k] += 1
             if pattern_newton_one(c, G, GG, h, xs, PZ[p], heads, qs, PS[p], steps, atol,
-                                  X[k], Z[k]):
+                                  step_rtol, X[k], Z[k]):
                 if X[k, 0] >= min_t and certify_one(c, G, h, X[k], Z[k], l, heads, qs,
                                                     cert_tol):
                     done = True
@@ -659,7 +670,7 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, PX, PZ, PS, psolved, n_
                     xs[i] = PX[p, i] * unit[k]
                 runs[k] += 1
                 if pattern_newton_one(c, G, GG, h, xs, PZ[p], heads, qs, st, steps, atol,
-                                      X[k], Z[k]):
+                                      step_rtol, X[k], Z[k]):
                     if X[k, 0] >= min_t and certify_one(c, G, h, X[k], Z[k], l, heads, qs,
                                                         cert_tol):
                         done = True

@@ -183,7 +183,7 @@ class SpatialPrograms:
         recent; the volume's nested levels and the section's refinements are such calls)
         and the directions of this call solved before. Each direction's candidates are its
         NEIGHBOURS nearest sources and directions (a k-d tree on the unit directions, chord
-        length); the directions are taken in an order in which each has a neighbour
+        length, approximate to NEIGHBOUR_EPS); the directions are taken in an order in which each has a neighbour
         solved before it (conic_kernels.neighbour_order: breadth first on that graph). A
         direction tries the patterns of up to ATTEMPTS of its solved candidates (nearest
         first, each pattern once): Newton's method on that pattern's optimality
@@ -206,7 +206,7 @@ class SpatialPrograms:
         n_warm = 0 if warm is None else len(warm["D"])
         pD = Dn if warm is None else np.vstack([warm["D"], Dn])
         k = min(NEIGHBOURS + 1, len(pD))
-        dist, nb = cKDTree(pD).query(Dn, k=k)
+        dist, nb = cKDTree(pD).query(Dn, k=k, eps=NEIGHBOUR_EPS)
         dist, nb = dist.reshape(n, k), nb.reshape(n, k)
         self_ = nb == (n_warm + np.arange(n))[:, None]       # a direction is not its own candidate
         nb = np.where(self_, -1, nb)
@@ -224,7 +224,7 @@ class SpatialPrograms:
             c, G, cd["GG"], cd["Gp"], -(cd["Gp"].T @ c), np.ascontiguousarray(h),
             np.ascontiguousarray(unit, dtype=float), order, nb, PX, PZ, PS, psolved, n_warm,
             cones.l, cd["heads"], cd["qs"], GAP_RTOL, FEAS_TOL, MAX_ITER, NEWTON_STEPS,
-            NEWTON_ATOL, CERT_TOL, STATE_RATIO, 1e-2, ATTEMPTS, REPAIRS)
+            NEWTON_ATOL, NEWTON_STEP_RTOL, CERT_TOL, STATE_RATIO, 1e-2, ATTEMPTS, REPAIRS)
         ok = how > 0
         mine = n_warm + np.flatnonzero(ok)
         self.stats = dict(n=n, seeds=int(roots), certified=int((how == 1).sum()),
@@ -516,11 +516,17 @@ INTERIOR, BOUNDARY, APEX = kern.INTERIOR, kern.BOUNDARY, kern.APEX
 #: Newton steps per pattern; certificate tolerance (relative); a solved state's threshold
 #: z0 / s0 (conic_kernels.cone_states_one)
 NEWTON_STEPS, CERT_TOL, STATE_RATIO = 6, 1e-9, 1e-5
-#: Newton stops early once every residual is below this (the programs are scaled to t* ~ 1)
-NEWTON_ATOL = 1e-14
+#: Newton stops early once every residual is below NEWTON_ATOL (the programs are scaled to
+#: t* ~ 1), or after a full step no larger than NEWTON_STEP_RTOL max(1, |unknowns|_inf) (the
+#: error left is then of the order of its square; the certificate decides either way)
+NEWTON_ATOL, NEWTON_STEP_RTOL = 1e-14, 1e-8
 #: candidates per direction (nearest sources and directions); patterns tried per direction;
 #: sources kept from earlier calls
 NEIGHBOURS, ATTEMPTS, WARM_MAX = 8, 3, 20000
+#: the candidates are approximate nearest neighbours: the k-th is within a factor
+#: 1 + NEIGHBOUR_EPS of the true k-th distance (cKDTree.query's eps; a near candidate is
+#: all a start needs, and in 6-D the exact search costs twice as much)
+NEIGHBOUR_EPS = 1.0
 #: active-set repairs (conic_kernels.repair_pattern) after the attempts fail
 REPAIRS = 2
 
