@@ -412,14 +412,24 @@ def certify_one(c, G, h, x, z, l, heads, qs, tol):
 
 
 @njit(**_JIT)
-def pattern_newton_one(c, G, GG, h, x, z, heads, qs, states, steps, atol, step_rtol, xo, zo):
+def newton_work(G, qs):
+    """Work arrays for :func:`pattern_newton_one` of programs with constraint matrix G and
+    second-order cones of dimensions qs, any pattern: (floats, pivots)."""
+    d, n = G.shape
+    kmax = n + qs.size + int(qs.sum())
+    return np.empty(kmax * kmax + 2 * kmax + d + n), np.empty(kmax, np.int64)
+
+
+@njit(**_JIT)
+def pattern_newton_one(c, G, GG, h, x, z, heads, qs, states, steps, atol, step_rtol, xo, zo,
+                       fwork, piv):
     """programs.pattern_newton for one program (second-order cones only): Newton's method
     on the optimality equations of the cone-state pattern ``states`` from (x, z), at most
     ``steps`` steps; it stops early where the residual's largest entry is <= atol, or
     after a full step whose largest entry is <= step_rtol max(1, |w|_inf) (w the unknowns:
     Newton converges quadratically, so the error left is of the order of that step
     squared). Writes the result to (xo, zo); False where a system is singular or not
-    finite."""
+    finite. fwork, piv: :func:`newton_work`'s arrays (reused between calls)."""
     d, n = G.shape
     nq = heads.size
     na = 0
@@ -427,7 +437,11 @@ def pattern_newton_one(c, G, GG, h, x, z, heads, qs, states, steps, atol, step_r
         if states[j] == APEX:
             na += qs[j]
     k = n + nq + na
-    w = np.empty(k)
+    w = fwork[:k]
+    J = fwork[k:k + k * k].reshape((k, k))
+    res = fwork[k + k * k:2 * k + k * k]
+    s = fwork[2 * k + k * k:2 * k + k * k + d]
+    gu = fwork[2 * k + k * k + d:2 * k + k * k + d + n]
     for i in range(n):
         w[i] = x[i]
     for j in range(nq):
@@ -438,11 +452,6 @@ def pattern_newton_one(c, G, GG, h, x, z, heads, qs, states, steps, atol, step_r
             for i in range(qs[j]):
                 w[r] = z[heads[j] + i]
                 r += 1
-    J = np.empty((k, k))
-    res = np.empty(k)
-    s = np.empty(d)
-    gu = np.empty(n)
-    piv = np.empty(k, np.int64)
     small = False
     for it in range(steps + 1):
         for j in range(d):
@@ -619,6 +628,7 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, PX, PZ, PS, psolved, n_
     xs, s = np.empty(n), np.empty(d)
     st = np.empty(nq, np.int64)
     tried = np.empty((attempts, nq), np.int64)
+    fwork, piv = newton_work(G, qs)
     last = 0
     for kk in range(N):
         k = order[kk]
@@ -651,7 +661,7 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, PX, PZ, PS, psolved, n_
                 xs[i] = PX[p, i] * unit[k]
             runs[k] += 1
             if pattern_newton_one(c, G, GG, h, xs, PZ[p], heads, qs, PS[p], steps, atol,
-                                  step_rtol, X[k], Z[k]):
+                                  step_rtol, X[k], Z[k], fwork, piv):
                 if X[k, 0] >= min_t and certify_one(c, G, h, X[k], Z[k], l, heads, qs,
                                                     cert_tol):
                     done = True
@@ -670,7 +680,7 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, PX, PZ, PS, psolved, n_
                     xs[i] = PX[p, i] * unit[k]
                 runs[k] += 1
                 if pattern_newton_one(c, G, GG, h, xs, PZ[p], heads, qs, st, steps, atol,
-                                      step_rtol, X[k], Z[k]):
+                                      step_rtol, X[k], Z[k], fwork, piv):
                     if X[k, 0] >= min_t and certify_one(c, G, h, X[k], Z[k], l, heads, qs,
                                                         cert_tol):
                         done = True

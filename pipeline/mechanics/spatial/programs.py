@@ -519,7 +519,7 @@ NEWTON_STEPS, CERT_TOL, STATE_RATIO = 6, 1e-9, 1e-5
 #: Newton stops early once every residual is below NEWTON_ATOL (the programs are scaled to
 #: t* ~ 1), or after a full step no larger than NEWTON_STEP_RTOL max(1, |unknowns|_inf) (the
 #: error left is then of the order of its square; the certificate decides either way)
-NEWTON_ATOL, NEWTON_STEP_RTOL = 1e-14, 1e-8
+NEWTON_ATOL, NEWTON_STEP_RTOL = 1e-14, 1e-6
 #: candidates per direction (nearest sources and directions); patterns tried per direction;
 #: sources kept from earlier calls
 NEIGHBOURS, ATTEMPTS, WARM_MAX = 8, 3, 20000
