@@ -515,7 +515,7 @@ def clarabel_solve(c: np.ndarray, G: np.ndarray, h: np.ndarray, cones: conic.Con
 INTERIOR, BOUNDARY, APEX = kern.INTERIOR, kern.BOUNDARY, kern.APEX
 #: Newton steps per pattern; certificate tolerance (relative); a solved state's threshold
 #: z0 / s0 (conic_kernels.cone_states_one)
-NEWTON_STEPS, CERT_TOL, STATE_RATIO = 6, 1e-9, 1e-5
+NEWTON_STEPS, CERT_TOL, STATE_RATIO = 10, 1e-9, 1e-5
 #: Newton stops early once every residual is below NEWTON_ATOL (the programs are scaled to
 #: t* ~ 1), or after a full step no larger than NEWTON_STEP_RTOL max(1, |unknowns|_inf) (the
 #: error left is then of the order of its square; the certificate decides either way)
