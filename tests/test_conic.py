@@ -213,3 +213,36 @@ def test_neighbour_order_reaches_each_direction_from_a_solved_one(n, k, n_warm):
     for v in firsts:
         comp = np.flatnonzero(label[1 + n_warm:] == label[1 + n_warm + v])
         assert v == comp.min()
+
+
+@pytest.mark.parametrize("n,nb,seed", [(7, 4, 0), (4, 4, 1), (10, 3, 2), (1, 0, 3)])
+def test_ldl_and_lu_solve_like_numpy(n, nb, seed):
+    """conic_kernels.ldl_factor/ldl_solve (no pivoting) and lu_factor/lu_solve on the
+    symmetric saddle-point matrices Newton builds, [[H, V], [V^T, 0]] with H positive
+    definite, against numpy.linalg.solve; the LDL factors rebuild A; a zero leading pivot
+    is refused by LDL (pivoting needed) but solved by LU."""
+    rng = np.random.default_rng(seed)
+    M = rng.normal(size=(n, n))
+    V = rng.normal(size=(n, nb))
+    A = np.block([[M @ M.T + 0.1 * np.eye(n), V], [V.T, np.zeros((nb, nb))]])
+    b = rng.normal(size=n + nb)
+    ref = np.linalg.solve(A, b)
+    F = A.copy()
+    assert ck.ldl_factor(F, 1e-12)
+    L = np.tril(F, -1) + np.eye(n + nb)
+    np.testing.assert_allclose(L @ np.diag(np.diag(F)) @ L.T, A, atol=1e-10 * np.abs(A).max())
+    x = b.copy()
+    ck.ldl_solve(F, x)
+    np.testing.assert_allclose(x, ref, rtol=1e-9, atol=1e-12 * np.abs(ref).max())
+    F2, piv, y = A.copy(), np.zeros(n + nb, np.int64), b.copy()
+    assert ck.lu_factor(F2, piv)
+    ck.lu_solve(F2, piv, y)
+    np.testing.assert_allclose(y, ref, rtol=1e-9, atol=1e-12 * np.abs(ref).max())
+    P = np.roll(np.eye(n + nb), nb, axis=0)          # the zero block first: a zero pivot
+    B = P @ A @ P.T
+    if nb:
+        assert not ck.ldl_factor(B.copy(), 1e-12)
+    F3, y3 = B.copy(), P @ b
+    assert ck.lu_factor(F3, piv)
+    ck.lu_solve(F3, piv, y3)
+    np.testing.assert_allclose(P.T @ y3, ref, rtol=1e-9, atol=1e-12 * np.abs(ref).max())

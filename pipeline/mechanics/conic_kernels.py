@@ -207,6 +207,54 @@ def lu_solve(A, piv, b):
 
 
 @njit(**_JIT)
+def ldl_factor(A, rtol):
+    """A = L D L^T of the symmetric A (its lower triangle) in place, without pivoting: L
+    unit lower triangular below the diagonal, D on it. False where a pivot d_j is not
+    finite or |d_j| <= rtol max_i |A_ji| (the matrix then needs pivoting: use
+    :func:`lu_factor` on a copy). Cost n^3 / 6, against n^3 / 3 and a pivot search for LU.
+
+        d_j = A_jj - sum_k<j L_jk^2 d_k,   L_ij = (A_ij - sum_k<j L_ik L_jk d_k) / d_j."""
+    n = A.shape[0]
+    for j in range(n):
+        big = 0.0
+        for i in range(j, n):
+            big = max(big, abs(A[i, j]))
+        for i in range(j):
+            big = max(big, abs(A[j, i]))
+        d = A[j, j]
+        for k in range(j):
+            d -= A[j, k] * A[j, k] * A[k, k]
+        if not np.isfinite(d) or not (abs(d) > rtol * big):
+            return False
+        A[j, j] = d
+        inv = 1.0 / d
+        for i in range(j + 1, n):
+            acc = A[i, j]
+            for k in range(j):
+                acc -= A[i, k] * A[j, k] * A[k, k]
+            A[i, j] = acc * inv
+    return True
+
+
+@njit(**_JIT)
+def ldl_solve(A, b):
+    """b = A^{-1} b in place from :func:`ldl_factor`'s factors."""
+    n = A.shape[0]
+    for i in range(n):
+        acc = b[i]
+        for k in range(i):
+            acc -= A[i, k] * b[k]
+        b[i] = acc
+    for i in range(n):
+        b[i] /= A[i, i]
+    for i in range(n - 1, -1, -1):
+        acc = b[i]
+        for k in range(i + 1, n):
+            acc -= A[k, i] * b[k]
+        b[i] = acc
+
+
+@njit(**_JIT)
 def ipm_batch(c, G, Gp, z0, H, l, heads, qs, gap_rtol, feas_tol, max_iter):
     """conic.solve_conic for the N programs min c^T x s.t. G x + s = H[k], s in K, one
     after the other: x (N, n), s (N, d), z (N, d), converged (N,), the most iterations.
@@ -417,7 +465,7 @@ def newton_work(G, qs):
     second-order cones of dimensions qs, any pattern: (floats, pivots)."""
     d, n = G.shape
     kmax = n + qs.size + int(qs.sum())
-    return np.empty(kmax * kmax + 2 * kmax + d + n), np.empty(kmax, np.int64)
+    return np.empty(2 * kmax * kmax + 2 * kmax + d + n), np.empty(kmax, np.int64)
 
 
 @njit(**_JIT)
@@ -428,8 +476,10 @@ def pattern_newton_one(c, G, GG, h, x, z, heads, qs, states, steps, atol, step_r
     ``steps`` steps; it stops early where the residual's largest entry is <= atol, or
     after a full step whose largest entry is <= step_rtol max(1, |w|_inf) (w the unknowns:
     Newton converges quadratically, so the error left is of the order of that step
-    squared). Writes the result to (xo, zo); False where a system is singular or not
-    finite. fwork, piv: :func:`newton_work`'s arrays (reused between calls)."""
+    squared). The equations' Jacobian is symmetric (the cone rows signed so), solved by
+    :func:`ldl_factor` where its pivots allow, else by :func:`lu_factor`. Writes the
+    result to (xo, zo); False where a system is singular or not finite. fwork, piv:
+    :func:`newton_work`'s arrays (reused between calls)."""
     d, n = G.shape
     nq = heads.size
     na = 0
@@ -442,6 +492,7 @@ def pattern_newton_one(c, G, GG, h, x, z, heads, qs, states, steps, atol, step_r
     res = fwork[k + k * k:2 * k + k * k]
     s = fwork[2 * k + k * k:2 * k + k * k + d]
     gu = fwork[2 * k + k * k + d:2 * k + k * k + d + n]
+    Jf = fwork[2 * k + k * k + d + n:2 * k + 2 * k * k + d + n].reshape((k, k))
     for i in range(n):
         w[i] = x[i]
     for j in range(nq):
@@ -486,10 +537,10 @@ def pattern_newton_one(c, G, GG, h, x, z, heads, qs, states, steps, atol, step_r
                     va = G[h0, a] - gu[a]
                     res[a] += mu * va
                     J[a, n + j] = va
-                    J[n + j, a] = -va
+                    J[n + j, a] = va
                     for b in range(n):
                         J[a, b] += f * (GG[j, a, b] - gu[a] * gu[b])
-                res[n + j] = s[h0] - ns
+                res[n + j] = ns - s[h0]
             else:
                 J[n + j, n + j] = 1.0
                 res[n + j] = w[n + j]
@@ -499,8 +550,8 @@ def pattern_newton_one(c, G, GG, h, x, z, heads, qs, states, steps, atol, step_r
                         for a in range(n):
                             res[a] += G[h0 + i, a] * zr
                             J[a, r + i] = G[h0 + i, a]
-                            J[r + i, a] = -G[h0 + i, a]
-                        res[r + i] = s[h0 + i]
+                            J[r + i, a] = G[h0 + i, a]
+                        res[r + i] = -s[h0 + i]
                     r += q
         big = 0.0
         for i in range(k):
@@ -509,11 +560,16 @@ def pattern_newton_one(c, G, GG, h, x, z, heads, qs, states, steps, atol, step_r
             big = max(big, abs(res[i]))
         if big <= atol or it == steps:
             break
-        if not lu_factor(J, piv):
-            return False
         for i in range(k):
             res[i] = -res[i]
-        lu_solve(J, piv, res)
+            for j in range(i + 1):
+                Jf[i, j] = J[i, j]
+        if ldl_factor(Jf, 1e-12):
+            ldl_solve(Jf, res)
+        elif lu_factor(J, piv):
+            lu_solve(J, piv, res)
+        else:
+            return False
         alpha = 1.0                 # keep each boundary cone's s0 positive
         for j in range(nq):
             if states[j] == BOUNDARY:
