@@ -361,3 +361,36 @@ def test_random_gravity_and_twist_against_the_reference(g, twist, seed):
         assert np.all(r == 0)
     else:
         assert_radii(r, [ref.radius(d) for d in D])
+
+
+@pytest.mark.parametrize("eps", [0.0, 1.0])
+def test_source_pool_candidates_are_the_nearest_rows(monkeypatch, eps):
+    """SourcePool.candidates through a sequence of calls of mixed sizes (so both the
+    rebuilt tree and the direct comparison with the rows after it serve, and the oldest
+    rows drop past WARM_MAX) against brute force over the pool's rows: no row is its own
+    candidate, nearest first; with eps 0 the k nearest distances exactly, with eps the
+    i-th within a factor 1 + eps of the true i-th (cKDTree's guarantee for each)."""
+    monkeypatch.setattr(programs, "NEIGHBOUR_EPS", eps)
+    monkeypatch.setattr(programs, "WARM_MAX", 900)
+    rng = np.random.default_rng(3)
+    pool = programs.SourcePool(4, 7, 2)
+    k = 6
+    for n in (300, 5, 40, 1, 200, 8, 500, 3, 64):
+        first = pool.append(unit(rng, n))
+        assert pool.size <= 900 and first == pool.size - n
+        dist, rows = pool.candidates(first, k)
+        assert dist.shape == rows.shape == (n, k)
+        Q, P = pool.D[first:pool.size], pool.D[:pool.size]
+        true = np.linalg.norm(Q[:, None, :] - P[None, :, :], axis=2)
+        true[np.arange(n), first + np.arange(n)] = np.inf
+        ref = np.sort(true, axis=1)[:, :k]
+        fin = rows >= 0
+        assert np.all(rows[fin] != (first + np.arange(n))[:, None].repeat(k, 1)[fin])
+        np.testing.assert_allclose(dist[fin], np.take_along_axis(true, np.maximum(rows, 0), 1)[fin],
+                                   atol=1e-7)
+        assert np.all(np.diff(dist, axis=1)[np.isfinite(dist[:, 1:])] >= -1e-12)
+        assert np.array_equal(fin, np.isfinite(ref))
+        if eps == 0.0:
+            np.testing.assert_allclose(dist[fin], ref[fin], atol=1e-7)
+        else:
+            assert np.all(dist[fin] <= (1 + eps) * ref[fin] + 1e-7)

@@ -154,7 +154,8 @@ class SpatialPrograms:
         self.c[0] = 1.0
         E, b = system.balance_matrix(balance)
         self.stats: dict = {}      # counts of the last exit_t (see _active_set)
-        self.warm: dict | None = None   # the first exit's solved directions (_active_set)
+        self.warm: SourcePool | None = None   # the first exit's sources (_active_set)
+        self._cones: tuple | None = None          # (G, _cone_data(G)) of the last _active_set
         self.range_scale = max(1.0, float(np.abs(b).max()), float(np.abs(system.balance_offset(balance)).max()))
 
     # ----- range condition ----------------------------------------------------------------
@@ -179,11 +180,11 @@ class SpatialPrograms:
         homogeneous (x of the program of a unit direction is x_k / unit_k).
 
         Sources are solved directions with their cone states and primal-dual solutions:
-        those of this program's earlier calls (``self.warm``, at most WARM_MAX, the most
-        recent; the volume's nested levels and the section's refinements are such calls)
-        and the directions of this call solved before. Each direction's candidates are its
-        NEIGHBOURS nearest sources and directions (a k-d tree on the unit directions, chord
-        length, approximate to NEIGHBOUR_EPS); the directions are taken in an order in which each has a neighbour
+        those of this program's earlier calls (``self.warm``, a :class:`SourcePool`; the
+        volume's nested levels and the section's refinements are such calls) and the
+        directions of this call solved before. Each direction's candidates are its
+        NEIGHBOURS nearest sources and directions (:meth:`SourcePool.candidates`: chord
+        length of the unit directions); the directions are taken in an order in which each has a neighbour
         solved before it (conic_kernels.neighbour_order: breadth first on that graph). A
         direction tries the patterns of up to ATTEMPTS of its solved candidates (nearest
         first, each pattern once): Newton's method on that pattern's optimality
@@ -202,37 +203,29 @@ class SpatialPrograms:
         cones = self.rows.cones
         nq = len(cones.q)
         Dn = D / np.linalg.norm(D, axis=1, keepdims=True)
-        warm = self.warm
-        n_warm = 0 if warm is None else len(warm["D"])
-        pD = Dn if warm is None else np.vstack([warm["D"], Dn])
-        k = min(NEIGHBOURS + 1, len(pD))
-        dist, nb = cKDTree(pD).query(Dn, k=k, eps=NEIGHBOUR_EPS)
-        dist, nb = dist.reshape(n, k), nb.reshape(n, k)
-        self_ = nb == (n_warm + np.arange(n))[:, None]       # a direction is not its own candidate
-        nb = np.where(self_, -1, nb)
+        if self.warm is None:
+            self.warm = SourcePool(G.shape[1], G.shape[0], nq)
+        pool = self.warm
+        n_warm = pool.append(Dn)
+        _, nb = pool.candidates(n_warm, NEIGHBOURS)
+        nb = np.where((nb >= 0) & (nb < n_warm) & ~pool.solved[np.maximum(nb, 0)], -1, nb)
         order, roots = kern.neighbour_order(nb, n_warm)
-        dims = G.shape
-        PX, PZ = np.zeros((n_warm + n, dims[1])), np.zeros((n_warm + n, dims[0]))
-        PS = np.zeros((n_warm + n, nq), np.int64)
-        psolved = np.zeros(n_warm + n, bool)
-        if warm is not None:
-            PX[:n_warm], PZ[:n_warm], PS[:n_warm], psolved[:n_warm] = (
-                warm["x"], warm["z"], warm["states"], True)
-        cd = _cone_data(G, cones)
+        if self._cones is None or self._cones[0] is not G:
+            self._cones = (G, _cone_data(G, cones))
+        cd = self._cones[1]
         check_deadline()
         x, _, how, runs = kern.continuation(
             c, G, cd["GG"], cd["Gp"], -(cd["Gp"].T @ c), np.ascontiguousarray(h),
-            np.ascontiguousarray(unit, dtype=float), order, nb, PX, PZ, PS, psolved, n_warm,
+            np.ascontiguousarray(unit, dtype=float), order, nb, pool.X, pool.Z, pool.S,
+            pool.solved, n_warm,
             cones.l, cd["heads"], cd["qs"], GAP_RTOL, FEAS_TOL, MAX_ITER, NEWTON_STEPS,
             NEWTON_ATOL, NEWTON_STEP_RTOL, CERT_TOL, STATE_RATIO, 1e-2, ATTEMPTS, REPAIRS)
         ok = how > 0
-        mine = n_warm + np.flatnonzero(ok)
+        mine = pool.S[n_warm:n_warm + n][how == 1]
         self.stats = dict(n=n, seeds=int(roots), certified=int((how == 1).sum()),
                           ipm_rest=int((how == 2).sum()) - int(roots),
-                          patterns=int(np.unique(PS[n_warm:][how == 1] @ 3 ** np.arange(nq)).size),
+                          patterns=int(np.unique(mine @ 3 ** np.arange(nq)).size),
                           warm=n_warm, newton_runs=int(runs.sum()))
-        keep = np.concatenate([np.arange(n_warm), mine])[-WARM_MAX:]
-        self.warm = dict(D=pD[keep], x=PX[keep], z=PZ[keep], states=PS[keep])
         return x, ok
 
     def exit_t(self, D: np.ndarray, *, fast: bool = True) -> tuple[np.ndarray, np.ndarray]:
@@ -406,6 +399,88 @@ def _in_cones(h: np.ndarray, cones: conic.Cones, *, tol: float = 1e-10) -> np.nd
     return ok
 
 
+class SourcePool:
+    """The solved directions a program's first exits start from (:meth:`SpatialPrograms.
+    _active_set`): an append-only log of every direction of its calls, at most WARM_MAX
+    of the most recent kept, as rows of arrays with spare capacity: D (unit directions (N, 6)), X (x
+    per unit direction, (N, n)), Z (N, d), S (cone states, (N, nq)), solved (N,), and a
+    k-d tree of its first ``indexed`` rows. A call's candidates (:meth:`candidates`) come
+    from that tree and from the rows after it; where those are few (their count times the
+    call's at most DIRECT_MAX, and at most a quarter of the tree's) they are compared
+    directly, else one tree over every row is built (and kept for the calls after)."""
+
+    def __init__(self, n: int, d: int, nq: int):
+        self.size, self.indexed, self.tree = 0, 0, None
+        self.D, self.X, self.Z = np.zeros((0, 6)), np.zeros((0, n)), np.zeros((0, d))
+        self.S, self.solved = np.zeros((0, nq), np.int64), np.zeros(0, bool)
+
+    def append(self, Dn: np.ndarray) -> int:
+        """Rows for the unit directions Dn (N, 6) of a call (unsolved); returns the index of
+        the first. Where the rows would pass WARM_MAX, the oldest are dropped (and the tree
+        with them) down to 3/4 of it (so that a run of small calls rebuilds rarely)."""
+        n = Dn.shape[0]
+        if self.size + n > WARM_MAX and self.size:
+            drop = min(self.size, self.size + n - 3 * WARM_MAX // 4)
+            for name in ("D", "X", "Z", "S", "solved"):
+                a = getattr(self, name)
+                a[:self.size - drop] = a[drop:self.size]
+            self.size -= drop
+            self.indexed, self.tree = 0, None
+        if self.size + n > len(self.D):
+            cap = max(2 * len(self.D), self.size + n)
+            for name in ("D", "X", "Z", "S", "solved"):
+                a = getattr(self, name)
+                b = np.zeros((cap,) + a.shape[1:], a.dtype)
+                b[:self.size] = a[:self.size]
+                setattr(self, name, b)
+        first = self.size
+        self.D[first:first + n] = Dn
+        self.solved[first:first + n] = False
+        self.size += n
+        return first
+
+    def candidates(self, first: int, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """(dist (N, k), rows (N, k)): for each of the rows first.. of the last call (N of
+        them), its k nearest other rows (chord length of the unit directions; nearest
+        first; -1 and inf where there are fewer), approximate to NEIGHBOUR_EPS through the
+        tree, exact among the rows after it."""
+        Q = self.D[first:self.size]
+        n, tail = Q.shape[0], self.size - self.indexed
+        if self.tree is None or n * tail > DIRECT_MAX or 4 * tail > self.indexed:
+            self.tree, self.indexed = cKDTree(self.D[:self.size]), self.size
+            parts = [self._query(Q, k + 1, first)]
+        else:
+            parts = [self._query(Q, k, None)]
+            T = self.D[self.indexed:self.size]                  # the rows after the tree
+            dd = np.sqrt(np.maximum(2.0 - 2.0 * (Q @ T.T), 0.0))
+            own = first - self.indexed + np.arange(n)            # a row is not its own candidate
+            dd[np.arange(n), own] = np.inf
+            kk = min(k, T.shape[0])
+            idx = np.argpartition(dd, kk - 1, axis=1)[:, :kk] if kk < T.shape[0] else \
+                np.broadcast_to(np.arange(T.shape[0]), (n, T.shape[0]))
+            parts.append((np.take_along_axis(dd, idx, axis=1), self.indexed + idx))
+        dist = np.hstack([p[0] for p in parts])
+        rows = np.hstack([p[1] for p in parts])
+        pick = np.argsort(dist, axis=1, kind="stable")[:, :k]
+        dist, rows = np.take_along_axis(dist, pick, axis=1), np.take_along_axis(rows, pick, axis=1)
+        rows = np.where(np.isfinite(dist), rows, -1)
+        if rows.shape[1] < k:
+            pad = k - rows.shape[1]
+            dist = np.hstack([dist, np.full((n, pad), np.inf)])
+            rows = np.hstack([rows, np.full((n, pad), -1)])
+        return dist, rows
+
+    def _query(self, Q: np.ndarray, k: int, first: int | None) -> tuple[np.ndarray, np.ndarray]:
+        """The tree's k nearest rows of each of Q (its rows first.. excluded where given)."""
+        k = min(k, self.indexed)
+        dist, rows = self.tree.query(Q, k=k, eps=NEIGHBOUR_EPS)
+        dist, rows = dist.reshape(len(Q), k), rows.reshape(len(Q), k)
+        dist = np.where(rows < self.indexed, dist, np.inf)
+        if first is not None:
+            dist = np.where(rows == (first + np.arange(len(Q)))[:, None], np.inf, dist)
+        return dist, rows
+
+
 def _cone_data(G: np.ndarray, cones: conic.Cones) -> dict:
     """What the compiled kernels need of G and K: Gp = G^+ (n, d), GG (len(q), n, n) the
     Gram matrices G1_j^T G1_j of each second-order cone's rows but its first, heads and
@@ -527,6 +602,9 @@ NEIGHBOURS, ATTEMPTS, WARM_MAX = 8, 3, 20000
 #: 1 + NEIGHBOUR_EPS of the true k-th distance (cKDTree.query's eps; a near candidate is
 #: all a start needs, and in 6-D the exact search costs twice as much)
 NEIGHBOUR_EPS = 1.0
+#: SourcePool.candidates compares a call's directions with the rows after its tree directly
+#: while (call's count) x (rows after the tree) is at most this
+DIRECT_MAX = 1 << 18
 #: active-set repairs (conic_kernels.repair_pattern) after the attempts fail
 REPAIRS = 2
 
