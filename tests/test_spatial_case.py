@@ -61,20 +61,26 @@ def test_radius_against_the_reference_on_random_systems(policy, norm, bias):
 
 # seed 35: a degenerate system (radius 0 on a third of the directions), where the
 # certificate fails nearly everywhere and the interior point answers instead
-@pytest.mark.parametrize("policy,norm,bias,seed", [("optimal_wrench", "l2", False, 32),
-                                                   ("optimal_wrench", "l2", True, 30),
-                                                   ("optimal_force", "l2", True, 32),
-                                                   ("optimal_force", "l2_per_robot", False, 33),
-                                                   ("optimal_wrench", "l2", False, 35)])
-def test_active_set_path_equals_the_interior_point_and_the_reference(policy, norm, bias, seed):
+CIRC, MIXED, PYR = ("circular",), ("circular", "pyramid"), ("pyramid",)
+
+
+@pytest.mark.parametrize("policy,norm,bias,seed,cones", [
+    ("optimal_wrench", "l2", False, 32, CIRC), ("optimal_wrench", "l2", True, 30, CIRC),
+    ("optimal_force", "l2", True, 32, CIRC), ("optimal_force", "l2_per_robot", False, 33, CIRC),
+    ("optimal_wrench", "l2", False, 35, CIRC),
+    ("optimal_wrench", "l2", True, 36, MIXED), ("optimal_force", "l2", False, 38, MIXED),
+    ("optimal_wrench", "linf", True, 36, CIRC), ("optimal_force", "linf", True, 36, MIXED),
+    ("optimal_wrench", "l2_per_robot", False, 37, PYR)])
+def test_active_set_path_equals_the_interior_point_and_the_reference(policy, norm, bias, seed,
+                                                                     cones):
     """The certified Newton path (programs._active_set) against the interior point on
     every direction and against cvxpy + Clarabel on some: directions along a great circle
     of the 6-D sphere in sample order (neighbours close, cone patterns changing along it)
-    and random ones."""
+    and random ones; circular cones, pyramids (linear rows) and linf (linear rows)."""
     rng = np.random.default_rng(seed)
     for _ in range(20):
         case = SpatialCase(ss.random_system(rng, m=3, policy=policy, torque_norm=norm, bias=bias,
-                                            cones=("circular",)))
+                                            cones=cones))
         if not case.cannot_hold:
             break
     a, b = np.linalg.qr(rng.normal(size=(6, 2)))[0].T

@@ -405,11 +405,17 @@ INTERIOR, BOUNDARY, APEX = 0, 1, 2
 
 
 @njit(**_JIT)
-def cone_states_one(heads, s, z, ratio, out):
-    """out[j]: INTERIOR where z0 <= ratio s0, APEX where s0 <= ratio z0, else BOUNDARY."""
+def cone_states_one(l, heads, s, z, ratio, out):
+    """The cone-state pattern of a solved program: out[j] for linear row j < l APEX
+    (active: s_j = 0) where s_j <= ratio z_j, else INTERIOR (a weakly active row, s_j and
+    z_j both small, is left out: its multiplier is 0 and Newton's equations stay regular
+    where the active rows are more than the unknowns); out[l + j] for second-order cone j
+    INTERIOR where z0 <= ratio s0, APEX where s0 <= ratio z0, else BOUNDARY."""
+    for j in range(l):
+        out[j] = APEX if s[j] <= ratio * z[j] else INTERIOR
     for j in range(heads.size):
         s0, z0 = s[heads[j]], z[heads[j]]
-        out[j] = INTERIOR if z0 <= ratio * s0 else (APEX if s0 <= ratio * z0 else BOUNDARY)
+        out[l + j] = INTERIOR if z0 <= ratio * s0 else (APEX if s0 <= ratio * z0 else BOUNDARY)
 
 
 @njit(**_JIT)
@@ -460,33 +466,48 @@ def certify_one(c, G, h, x, z, l, heads, qs, tol):
 
 
 @njit(**_JIT)
-def newton_work(G, qs):
-    """Work arrays for :func:`pattern_newton_one` of programs with constraint matrix G and
-    second-order cones of dimensions qs, any pattern: (floats, pivots)."""
+def newton_work(G, l, qs):
+    """Work arrays for :func:`pattern_newton_one` of programs with constraint matrix G, l
+    linear rows and second-order cones of dimensions qs, any pattern: (floats, pivots)."""
     d, n = G.shape
-    kmax = n + qs.size + int(qs.sum())
+    kmax = n + l + qs.size + int(qs.sum())
     return np.empty(2 * kmax * kmax + 2 * kmax + d + n), np.empty(kmax, np.int64)
 
 
 @njit(**_JIT)
-def pattern_newton_one(c, G, GG, h, x, z, heads, qs, states, steps, atol, step_rtol, xo, zo,
-                       fwork, piv):
-    """programs.pattern_newton for one program (second-order cones only): Newton's method
-    on the optimality equations of the cone-state pattern ``states`` from (x, z), at most
+def pattern_newton_one(c, G, GG, h, x, z, l, heads, qs, states, steps, atol, step_rtol, xo,
+                       zo, fwork, piv):
+    """Newton's method for one program min c^T x s.t. G x + s = h, s in K (l linear rows,
+    then second-order cones) on the optimality equations of the cone-state pattern
+    ``states`` (l + len(qs): each linear row's, then each cone's) from (x, z):
+
+        c + sum_boundary mu_j (G_j0 - G_j1^T u_j) + sum_apex G_j^T z_j = 0,
+        s_j0 = ||s_j1|| (boundary, u_j = s_j1 / ||s_j1||),  s_j = 0 (apex, active rows),
+
+    with z = 0 on interior cones and inactive rows, z_j = mu_j (1, -u_j) on boundary
+    cones; unknowns x, mu, the apex cones' and active rows' z. At most
+    ``steps`` steps; it stops early where the residual's largest entry is <= atol, or
     ``steps`` steps; it stops early where the residual's largest entry is <= atol, or
     after a full step whose largest entry is <= step_rtol max(1, |w|_inf) (w the unknowns:
     Newton converges quadratically, so the error left is of the order of that step
     squared). The equations' Jacobian is symmetric (the cone rows signed so), solved by
-    :func:`ldl_factor` where its pivots allow, else by :func:`lu_factor`. Writes the
+    :func:`ldl_factor` where its pivots allow, else by :func:`lu_factor`, else (singular)
+    made quasi-definite by +-1e-10 max|J| on the diagonal. Writes the
     result to (xo, zo); False where a system is singular or not finite. fwork, piv:
     :func:`newton_work`'s arrays (reused between calls)."""
     d, n = G.shape
     nq = heads.size
+    lst = states[:l]
+    states = states[l:]
     na = 0
     for j in range(nq):
         if states[j] == APEX:
             na += qs[j]
-    k = n + nq + na
+    nl = 0
+    for j in range(l):
+        if lst[j] == APEX:
+            nl += 1
+    k = n + nq + na + nl
     w = fwork[:k]
     J = fwork[k:k + k * k].reshape((k, k))
     res = fwork[k + k * k:2 * k + k * k]
@@ -503,6 +524,10 @@ def pattern_newton_one(c, G, GG, h, x, z, heads, qs, states, steps, atol, step_r
             for i in range(qs[j]):
                 w[r] = z[heads[j] + i]
                 r += 1
+    for j in range(l):
+        if lst[j] == APEX:
+            w[r] = z[j]
+            r += 1
     small = False
     for it in range(steps + 1):
         for j in range(d):
@@ -553,6 +578,15 @@ def pattern_newton_one(c, G, GG, h, x, z, heads, qs, states, steps, atol, step_r
                             J[r + i, a] = G[h0 + i, a]
                         res[r + i] = -s[h0 + i]
                     r += q
+        for j in range(l):
+            if lst[j] == APEX:
+                zr = w[r]
+                for a in range(n):
+                    res[a] += G[j, a] * zr
+                    J[a, r] = G[j, a]
+                    J[r, a] = G[j, a]
+                res[r] = -s[j]
+                r += 1
         big = 0.0
         for i in range(k):
             if not np.isfinite(res[i]):
@@ -566,10 +600,28 @@ def pattern_newton_one(c, G, GG, h, x, z, heads, qs, states, steps, atol, step_r
                 Jf[i, j] = J[i, j]
         if ldl_factor(Jf, 1e-12):
             ldl_solve(Jf, res)
-        elif lu_factor(J, piv):
-            lu_solve(J, piv, res)
         else:
-            return False
+            Jf[:, :] = J
+            if lu_factor(Jf, piv):
+                lu_solve(Jf, piv, res)
+            else:
+                # singular: the x-block has no curvature along directions no active row
+                # fixes (a linear program's optimal face is not a vertex there), or the
+                # active rows are dependent (a pyramid's facets at its apex); Newton on the
+                # same equations with the Jacobian made quasi-definite, +delta I on the
+                # x-block and -delta I on the constraint rows (an inexact step)
+                big = 1.0
+                for i in range(k):
+                    for j in range(i + 1):
+                        big = max(big, abs(J[i, j]))
+                for i in range(n):
+                    J[i, i] += 1e-10 * big
+                for i in range(n, k):
+                    if J[i, i] == 0.0:
+                        J[i, i] = -1e-10 * big
+                if not ldl_factor(J, 0.0):      # quasi-definite: no pivot is 0
+                    return False
+                ldl_solve(J, res)
         alpha = 1.0                 # keep each boundary cone's s0 positive
         for j in range(nq):
             if states[j] == BOUNDARY:
@@ -606,6 +658,10 @@ def pattern_newton_one(c, G, GG, h, x, z, heads, qs, states, steps, atol, step_r
             for i in range(q):
                 zo[h0 + i] = w[r + i]
             r += q
+    for j in range(l):
+        if lst[j] == APEX:
+            zo[j] = w[r]
+            r += 1
     return True
 
 
@@ -621,22 +677,36 @@ def ipm_into(c, G, Gp, z0, h, l, heads, qs, gap_rtol, feas_tol, max_iter, x, s, 
 
 
 @njit(**_JIT)
-def repair_pattern(G, h, x, z, heads, qs, st):
+def repair_pattern(G, h, x, z, l, heads, qs, st):
     """One active-set change of the pattern st from a Newton result (x, z) that failed its
     certificate, in place: a BOUNDARY cone whose multiplier mu = z0 < 0 becomes INTERIOR,
     an INTERIOR cone whose slack s = h - G x left it (s0 < ||s1||) becomes BOUNDARY, an
-    APEX cone whose z left the cone becomes BOUNDARY. Returns whether anything changed."""
+    APEX cone whose z left the cone becomes BOUNDARY; an active linear row (APEX) whose z_j
+    < 0 becomes INTERIOR, an inactive one whose s_j < 0 APEX. ``st``: l + len(qs) states
+    (the rows', then the cones'). Returns whether anything changed."""
     d, n = G.shape
     changed = False
     if not (np.all(np.isfinite(x)) and np.all(np.isfinite(z))):
         return False
-    for j in range(heads.size):
-        h0, q = heads[j], qs[j]
-        if st[j] == BOUNDARY:
-            if z[h0] < 0:
+    for j in range(l):
+        if st[j] == APEX:
+            if z[j] < 0:
                 st[j] = INTERIOR
                 changed = True
-        elif st[j] == INTERIOR:
+        else:
+            acc = h[j]
+            for a in range(n):
+                acc -= G[j, a] * x[a]
+            if acc < 0:
+                st[j] = APEX
+                changed = True
+    for j in range(heads.size):
+        h0, q = heads[j], qs[j]
+        if st[l + j] == BOUNDARY:
+            if z[h0] < 0:
+                st[l + j] = INTERIOR
+                changed = True
+        elif st[l + j] == INTERIOR:
             s0, n1 = 0.0, 0.0
             for i in range(q):
                 acc = h[h0 + i]
@@ -647,14 +717,14 @@ def repair_pattern(G, h, x, z, heads, qs, st):
                 else:
                     n1 += acc * acc
             if s0 < np.sqrt(n1):
-                st[j] = BOUNDARY
+                st[l + j] = BOUNDARY
                 changed = True
         else:
             n1 = 0.0
             for i in range(1, q):
                 n1 += z[h0 + i] * z[h0 + i]
             if z[h0] < np.sqrt(n1):
-                st[j] = BOUNDARY
+                st[l + j] = BOUNDARY
                 changed = True
     return changed
 
@@ -676,7 +746,7 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, PX, PZ, PS, psolved, n_
     Newton runs each direction took."""
     N, d = H.shape
     n = G.shape[1]
-    nq = heads.size
+    nq = l + heads.size             # states per program: the linear rows', then the cones'
     X = np.zeros((N, n))
     Z = np.zeros((N, d))
     how = np.zeros(N, np.int64)
@@ -684,7 +754,7 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, PX, PZ, PS, psolved, n_
     xs, s = np.empty(n), np.empty(d)
     st = np.empty(nq, np.int64)
     tried = np.empty((attempts, nq), np.int64)
-    fwork, piv = newton_work(G, qs)
+    fwork, piv = newton_work(G, l, qs)
     last = 0
     for kk in range(N):
         k = order[kk]
@@ -716,7 +786,7 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, PX, PZ, PS, psolved, n_
             for i in range(n):
                 xs[i] = PX[p, i] * unit[k]
             runs[k] += 1
-            if pattern_newton_one(c, G, GG, h, xs, PZ[p], heads, qs, PS[p], steps, atol,
+            if pattern_newton_one(c, G, GG, h, xs, PZ[p], l, heads, qs, PS[p], steps, atol,
                                   step_rtol, X[k], Z[k], fwork, piv):
                 if X[k, 0] >= min_t and certify_one(c, G, h, X[k], Z[k], l, heads, qs,
                                                     cert_tol):
@@ -730,12 +800,12 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, PX, PZ, PS, psolved, n_
             for j in range(nq):
                 st[j] = tried[nt - 1, j]
             for _rep in range(repairs):
-                if not repair_pattern(G, H[k], X[k], Z[k], heads, qs, st):
+                if not repair_pattern(G, H[k], X[k], Z[k], l, heads, qs, st):
                     break
                 for i in range(n):
                     xs[i] = PX[p, i] * unit[k]
                 runs[k] += 1
-                if pattern_newton_one(c, G, GG, h, xs, PZ[p], heads, qs, st, steps, atol,
+                if pattern_newton_one(c, G, GG, h, xs, PZ[p], l, heads, qs, st, steps, atol,
                                       step_rtol, X[k], Z[k], fwork, piv):
                     if X[k, 0] >= min_t and certify_one(c, G, h, X[k], Z[k], l, heads, qs,
                                                         cert_tol):
@@ -747,7 +817,7 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, PX, PZ, PS, psolved, n_
                         X[k], s, Z[k]):
                 done = True
                 how[k] = 2
-                cone_states_one(heads, s, Z[k], state_ratio, st)
+                cone_states_one(l, heads, s, Z[k], state_ratio, st)
         q_ = n_warm + k
         psolved[q_] = done
         if done:

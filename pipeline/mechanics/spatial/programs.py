@@ -30,12 +30,13 @@ Three programs are built from it, all min c^T x s.t. G x + s = h, s in K (conic.
 The programs are jointly homogeneous in (d, x), so each direction is scaled to make t*
 about 1 (by the norm of its torque rows at lam = 0; a second solve where t* came out below
 1e-2): the interior point's gap tolerance is then relative.
-With second-order cones only (circular cones, l2 / l2_per_robot) the first exit has an
-active-set path (SpatialPrograms._active_set, compiled in conic_kernels.continuation): the
+The first exit has an active-set path (SpatialPrograms._active_set, compiled in
+conic_kernels.continuation; any cones: circular and pyramid, l2, l2_per_robot, linf): the
 directions of a call are taken one after the other, breadth first on their k-NN graph
 (sources of earlier calls of the same programs count as solved: the
 volume's nested levels and the section's refinements start from the levels before); each
-takes the cone states (interior / boundary / apex) and the solution of its nearest solved
+takes the cone states (interior / boundary / apex; a linear row's active or not) and the
+solution of its nearest solved
 neighbours in turn, Newton's method on that pattern's optimality equations, then a few
 active-set repairs read off a failed result, and a result counts only where a primal-dual
 certificate holds (s in K, z in K, G^T z + c = 0, gap c^T x + h^T z ~ 0, all to CERT_TOL);
@@ -175,7 +176,8 @@ class SpatialPrograms:
 
     def _active_set(self, c, G, h, D, unit) -> tuple[np.ndarray, np.ndarray]:
         """(x (N, n), solved (N,)) of the N programs min c^T x s.t. G x + s = h_k, s in K
-        (second-order cones only) for directions D (N, 6); ``unit`` (N,): the factor of each
+        (l linear rows, then second-order cones) for directions D (N, 6); ``unit`` (N,): the
+        factor of each
         program's scaling (h_k = Pd D_k unit_k / |D_k|), by which the programs are
         homogeneous (x of the program of a unit direction is x_k / unit_k).
 
@@ -201,7 +203,7 @@ class SpatialPrograms:
         cone-state patterns among the certified), warm (earlier sources available), newton_runs."""
         n = h.shape[0]
         cones = self.rows.cones
-        nq = len(cones.q)
+        nq = cones.l + len(cones.q)            # states: each linear row's, each cone's
         Dn = D / np.linalg.norm(D, axis=1, keepdims=True)
         if self.warm is None:
             self.warm = SourcePool(G.shape[1], G.shape[0], nq)
@@ -224,7 +226,7 @@ class SpatialPrograms:
         mine = pool.S[n_warm:n_warm + n][how == 1]
         self.stats = dict(n=n, seeds=int(roots), certified=int((how == 1).sum()),
                           ipm_rest=int((how == 2).sum()) - int(roots),
-                          patterns=int(np.unique(mine @ 3 ** np.arange(nq)).size),
+                          patterns=int(np.unique(mine, axis=0).shape[0]),
                           warm=n_warm, newton_runs=int(runs.sum()))
         return x, ok
 
@@ -232,8 +234,8 @@ class SpatialPrograms:
         """(t* (N,), x* (N, 1 + ny)) of the homogenised first-exit program for directions
         D (N, 6): r = 1 / t*. t* = inf where no distribution exists along the ray (r = 0),
         0 where the ray is unbounded. Assumes the object can be held (hold_torque <= 1).
-        ``fast``: the active-set path (:meth:`_active_set`) where K has second-order cones
-        only, else (or with fast False) the interior point for every direction."""
+        ``fast``: the active-set path (:meth:`_active_set`), else the interior point for
+        every direction."""
         n = D.shape[0]
         t = np.full(n, np.inf)
         x = np.zeros((n, self.exit_G.shape[1]))
@@ -246,7 +248,7 @@ class SpatialPrograms:
         est = np.linalg.norm(Dk @ self.rows.Pd[~self.rows.force_rows].T, axis=1)
         scale = 1.0 / np.where(est > 0, est, 1.0)
         hk = (Dk * scale[:, None]) @ self.rows.Pd.T
-        if fast and not self.rows.cones.l:
+        if fast:
             xk, okk = self._active_set(self.c, self.exit_G, hk, Dk,
                                        scale * np.linalg.norm(Dk, axis=1))
         else:
