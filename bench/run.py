@@ -212,6 +212,8 @@ def targets(res: dict) -> list[dict]:
                               f"{bias_bench.TARGET_RATIO:g}x of without (N = {r['n']})",
                     "value": f"{r['ratio']:.2f}x", "met": r["ratio"] <= bias_bench.TARGET_RATIO})
     for r in res.get("spatial", []):
+        if r.get("variant", "circular") != "circular":
+            continue
         out.append({"target": f"spatial three arms {r['policy']} l2 ({r['directions']}): >= {spatial_bench.TARGET_RATIO:g}x "
                               f"Clarabel per direction, radii within {spatial_bench.TARGET_RDIFF:g}",
                     "value": f"{r['ratio']:.1f}x, max rel diff {r['max_rel_diff']:.1e}"
@@ -423,10 +425,11 @@ def summary_md(res: dict) -> str:
                  "directions per second), against Clarabel one direction at a time on the same "
                  "cone program (matrices built once), bench/spatial.py. Target: >= 20x (aim "
                  "100x), radii within 1e-6 relative.\n")
-        L.append("| policy | directions | N | ours dirs/s | Clarabel dirs/s | ratio | max rel diff |\n"
-                 "|---|---|---|---|---|---|---|")
+        L.append("| policy | cones, norm | directions | N | ours dirs/s | Clarabel dirs/s | ratio | max rel diff |\n"
+                 "|---|---|---|---|---|---|---|---|")
         for r in res["spatial"]:
-            L.append(f"| {r['policy']} | {r['directions']} | {r['n']} | {r['ours_dirs_per_s']:,.0f} | "
+            cones = "circular, l2" if r.get("variant", "circular") == "circular" else "one pyramid, linf"
+            L.append(f"| {r['policy']} | {cones} | {r['directions']} | {r['n']} | {r['ours_dirs_per_s']:,.0f} | "
                      f"{r['clarabel_dirs_per_s']:,.0f} | {r['ratio']:.1f} | {r['max_rel_diff']:.1e} |")
         L.append("")
     if res.get("corners"):

@@ -21,7 +21,9 @@ G x + s = h(d), s in K; G and the cost built once as sparse matrices, only h cha
 direction at a time on ``--n-clarabel`` of the directions. Reported per set: directions/s
 of each, the ratio ours / Clarabel (target >= 20x, aim 100x), the largest relative
 difference of the radii (target <= 1e-6), and the fraction of directions the active-set
-path certified (programs.SpatialPrograms.stats).
+path certified (programs.SpatialPrograms.stats). The same two direction sets also for the
+``pyramid-linf`` variant (the Kinova's contact a four-sided pyramid, torque norm linf: the
+programs have linear rows; not part of the target), without case-work.
 """
 from __future__ import annotations
 
@@ -55,19 +57,24 @@ ROBOTS = [  # (file under robots/, tip, q_deg, point, normal, base rpy)
 ]
 
 
-def bench_spec(policy: str) -> SpatialCaseSpec:
+def bench_spec(policy: str, *, variant: str = "circular") -> SpatialCaseSpec:
+    """The bench system: ``variant`` "circular" (circular cones, l2) or "pyramid-linf" (the
+    Kinova's contact a four-sided pyramid, torque norm linf: linear rows)."""
     dist = importlib.metadata.distribution("example-robot-data")
     robots = []
-    for rel, tip, q, point, normal, rpy in ROBOTS:
+    for i, (rel, tip, q, point, normal, rpy) in enumerate(ROBOTS):
+        pyramid = variant == "pyramid-linf" and i == 2
         xml = dist.locate_file(f"cmeel.prefix/share/example-robot-data/robots/{rel}").read_text()
         chain = read_chain(xml, tip=tip)
         robots.append(SpatialRobotSpec(
             urdf=rel.split("/")[-1], urdf_sha256=hashlib.sha256(xml.encode()).hexdigest(),
             urdf_xml=xml, tip=tip, q_deg=tuple(map(float, q)), torque_limit=chain.effort,
-            point=point, normal=normal, mu=0.5, base_rpy_deg=rpy))
+            point=point, normal=normal, mu=0.5, base_rpy_deg=rpy,
+            cone="pyramid" if pyramid else "circular", pyramid_k=4 if pyramid else 0))
     return SpatialCaseSpec(robots=tuple(robots), object_mass=1.2,
                            object_inertia=((0.012, 0, 0), (0, 0.009, 0), (0, 0, 0.015)),
-                           policy=policy, torque_norm="l2", name="panda-ur5-kinova",
+                           policy=policy, torque_norm="linf" if variant == "pyramid-linf" else "l2",
+                           name="panda-ur5-kinova",
                            gravity=(0.0, 0.0, -9.81))
 
 
@@ -123,7 +130,8 @@ def case_work(policy: str, clarabel_rate: float, n_check: int, rng) -> dict:
     rc, _ = clarabel_radii(check, D[sub])
     r = check.radius(D[sub])
     rdiff = float(np.max(np.abs(r - rc) / np.maximum(np.abs(rc), 1e-300)))
-    return dict(policy=policy, norm="l2", directions="case-work", n=len(D), calls=len(seen),
+    return dict(policy=policy, norm="l2", variant="circular", directions="case-work", n=len(D),
+                calls=len(seen),
                 wall_s=wall, cpu_s=cpu, ours_dirs_per_s=len(D) / wall,
                 clarabel_dirs_per_s=clarabel_rate, ratio=len(D) / wall / clarabel_rate,
                 max_rel_diff=rdiff, load=loadavg())
@@ -150,9 +158,11 @@ def run(*, n: int = 4000, n_clarabel: int = 200, seed: int = 5) -> list[dict]:
     D = rng.standard_normal((n, 6))
     D /= np.linalg.norm(D, axis=1, keepdims=True)
     sets = {"random6d": D, "sphere3d": sphere_nodes()}
-    for policy in ("optimal_wrench", "optimal_force"):
+    for policy, variant in (("optimal_wrench", "circular"), ("optimal_force", "circular"),
+                            ("optimal_wrench", "pyramid-linf"), ("optimal_force", "pyramid-linf")):
+        norm = "linf" if variant == "pyramid-linf" else "l2"
         t0 = time.perf_counter()
-        case = SpatialCase(bench_spec(policy))
+        case = SpatialCase(bench_spec(policy, variant=variant))
         build = time.perf_counter() - t0
         for kind, Dk in sets.items():
             nk = len(Dk)
@@ -165,14 +175,17 @@ def run(*, n: int = 4000, n_clarabel: int = 200, seed: int = 5) -> list[dict]:
             ours, ipm, theirs = nk / tm["median_s"], nk / ti["median_s"], len(sub) / tc
             rdiff = float(np.max(np.abs(r[sub] - rc) / np.maximum(np.abs(rc), 1e-300)))
             cert = stats["certified"] / stats["n"]
-            rows.append(dict(policy=policy, norm="l2", directions=kind, n=nk, n_clarabel=len(sub),
+            rows.append(dict(policy=policy, norm=norm, variant=variant, directions=kind, n=nk,
+                             n_clarabel=len(sub),
                              build_s=build, ours_dirs_per_s=ours, ipm_dirs_per_s=ipm,
                              clarabel_dirs_per_s=theirs, ratio=ours / theirs,
                              max_rel_diff=rdiff, certified=cert, stats=stats, load=loadavg()))
-            print(f"{policy} {kind} (n {nk}): SpatialCase.radius {ours:,.0f} dirs/s (interior "
+            print(f"{policy} {variant} {kind} (n {nk}): SpatialCase.radius {ours:,.0f} dirs/s (interior "
                   f"point alone {ipm:,.0f}), Clarabel {theirs:,.0f} dirs/s, ratio "
                   f"{ours / theirs:.1f}x, max rel diff {rdiff:.2e}, certified {cert:.1%} "
                   f"(build {build:.2f} s, load {loadavg()})", flush=True)
+        if variant != "circular":
+            continue
         rate = next(r["clarabel_dirs_per_s"] for r in rows
                     if r["policy"] == policy and r["directions"] == "random6d")
         w = case_work(policy, rate, n_clarabel, rng)

@@ -529,6 +529,7 @@ def pattern_newton_one(c, G, GG, h, x, z, l, heads, qs, states, steps, atol, ste
             w[r] = z[j]
             r += 1
     small = False
+    reg = False
     for it in range(steps + 1):
         for j in range(d):
             acc = h[j]
@@ -598,30 +599,27 @@ def pattern_newton_one(c, G, GG, h, x, z, l, heads, qs, states, steps, atol, ste
             res[i] = -res[i]
             for j in range(i + 1):
                 Jf[i, j] = J[i, j]
-        if ldl_factor(Jf, 1e-12):
+        if not reg and ldl_factor(Jf, 1e-12):
             ldl_solve(Jf, res)
         else:
-            Jf[:, :] = J
-            if lu_factor(Jf, piv):
-                lu_solve(Jf, piv, res)
-            else:
-                # singular: the x-block has no curvature along directions no active row
-                # fixes (a linear program's optimal face is not a vertex there), or the
-                # active rows are dependent (a pyramid's facets at its apex); Newton on the
-                # same equations with the Jacobian made quasi-definite, +delta I on the
-                # x-block and -delta I on the constraint rows (an inexact step)
-                big = 1.0
-                for i in range(k):
-                    for j in range(i + 1):
-                        big = max(big, abs(J[i, j]))
-                for i in range(n):
-                    J[i, i] += 1e-10 * big
-                for i in range(n, k):
-                    if J[i, i] == 0.0:
-                        J[i, i] = -1e-10 * big
-                if not ldl_factor(J, 0.0):      # quasi-definite: no pivot is 0
-                    return False
-                ldl_solve(J, res)
+            # LDL^T needs pivoting (a zero diagonal: rows of a linear program) or J is
+            # singular (an LP's optimal face that is not a vertex; a pyramid's facets,
+            # dependent at its apex): the same equations with J made quasi-definite, +delta
+            # on the x-block's diagonal and -delta on the constraint rows' (an inexact
+            # Newton step; always factorisable without pivoting), for the rest of the run
+            reg = True
+            big = 1.0
+            for i in range(k):
+                for j in range(i + 1):
+                    big = max(big, abs(J[i, j]))
+            for i in range(n):
+                J[i, i] += 1e-10 * big
+            for i in range(n, k):
+                if J[i, i] == 0.0:
+                    J[i, i] = -1e-10 * big
+            if not ldl_factor(J, 0.0):
+                return False
+            ldl_solve(J, res)
         alpha = 1.0                 # keep each boundary cone's s0 positive
         for j in range(nq):
             if states[j] == BOUNDARY:
@@ -756,13 +754,18 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, PX, PZ, PS, psolved, n_
     tried = np.empty((attempts, nq), np.int64)
     fwork, piv = newton_work(G, l, qs)
     last = 0
+    n_runs, n_ok = 0, 0
     for kk in range(N):
         k = order[kk]
         h = H[k]
         done = False
         nt = 0
+        # where Newton rarely succeeds (after 64 runs, under a quarter certified: many
+        # distinct patterns), one try per direction before the interior point
+        frugal = n_runs >= 64 and 4 * n_ok < n_runs
+        n_att, n_rep = (1, 0) if frugal else (attempts, repairs)
         for ci in range(cand.shape[1]):
-            if nt >= attempts:
+            if nt >= n_att:
                 break
             p = cand[k, ci]
             if p < 0 or not psolved[p]:
@@ -786,10 +789,12 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, PX, PZ, PS, psolved, n_
             for i in range(n):
                 xs[i] = PX[p, i] * unit[k]
             runs[k] += 1
+            n_runs += 1
             if pattern_newton_one(c, G, GG, h, xs, PZ[p], l, heads, qs, PS[p], steps, atol,
                                   step_rtol, X[k], Z[k], fwork, piv):
                 if X[k, 0] >= min_t and certify_one(c, G, h, X[k], Z[k], l, heads, qs,
                                                     cert_tol):
+                    n_ok += 1
                     done = True
                     how[k] = 1
                     for j in range(nq):
@@ -799,16 +804,18 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, PX, PZ, PS, psolved, n_
             p = last
             for j in range(nq):
                 st[j] = tried[nt - 1, j]
-            for _rep in range(repairs):
+            for _rep in range(n_rep):
                 if not repair_pattern(G, H[k], X[k], Z[k], l, heads, qs, st):
                     break
                 for i in range(n):
                     xs[i] = PX[p, i] * unit[k]
                 runs[k] += 1
+                n_runs += 1
                 if pattern_newton_one(c, G, GG, h, xs, PZ[p], l, heads, qs, st, steps, atol,
                                       step_rtol, X[k], Z[k], fwork, piv):
                     if X[k, 0] >= min_t and certify_one(c, G, h, X[k], Z[k], l, heads, qs,
                                                         cert_tol):
+                        n_ok += 1
                         done = True
                         how[k] = 3
                         break

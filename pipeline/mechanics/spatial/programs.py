@@ -450,9 +450,15 @@ class SourcePool:
         n, tail = Q.shape[0], self.size - self.indexed
         if self.tree is None or n * tail > DIRECT_MAX or 4 * tail > self.indexed:
             self.tree, self.indexed = cKDTree(self.D[:self.size]), self.size
-            parts = [self._query(Q, k + 1, first)]
+            dist, rows = self._query(Q, k + 1)
+            # drop each row's own entry (else, where the search missed it, the farthest)
+            own = rows == (first + np.arange(n))[:, None]
+            keep = np.ones(rows.shape, bool)
+            keep[np.arange(n), np.where(own.any(axis=1), own.argmax(axis=1), rows.shape[1] - 1)] = False
+            m = rows.shape[1] - 1
+            dist, rows = dist[keep].reshape(n, m), rows[keep].reshape(n, m)
         else:
-            parts = [self._query(Q, k, None)]
+            dA, rA = self._query(Q, k)
             T = self.D[self.indexed:self.size]                  # the rows after the tree
             dd = np.sqrt(np.maximum(2.0 - 2.0 * (Q @ T.T), 0.0))
             own = first - self.indexed + np.arange(n)            # a row is not its own candidate
@@ -460,11 +466,10 @@ class SourcePool:
             kk = min(k, T.shape[0])
             idx = np.argpartition(dd, kk - 1, axis=1)[:, :kk] if kk < T.shape[0] else \
                 np.broadcast_to(np.arange(T.shape[0]), (n, T.shape[0]))
-            parts.append((np.take_along_axis(dd, idx, axis=1), self.indexed + idx))
-        dist = np.hstack([p[0] for p in parts])
-        rows = np.hstack([p[1] for p in parts])
-        pick = np.argsort(dist, axis=1, kind="stable")[:, :k]
-        dist, rows = np.take_along_axis(dist, pick, axis=1), np.take_along_axis(rows, pick, axis=1)
+            dist = np.hstack([dA, np.take_along_axis(dd, idx, axis=1)])
+            rows = np.hstack([rA, self.indexed + idx])
+            pick = np.argsort(dist, axis=1, kind="stable")[:, :k]
+            dist, rows = np.take_along_axis(dist, pick, axis=1), np.take_along_axis(rows, pick, axis=1)
         rows = np.where(np.isfinite(dist), rows, -1)
         if rows.shape[1] < k:
             pad = k - rows.shape[1]
@@ -472,15 +477,12 @@ class SourcePool:
             rows = np.hstack([rows, np.full((n, pad), -1)])
         return dist, rows
 
-    def _query(self, Q: np.ndarray, k: int, first: int | None) -> tuple[np.ndarray, np.ndarray]:
-        """The tree's k nearest rows of each of Q (its rows first.. excluded where given)."""
+    def _query(self, Q: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """The tree's k nearest rows of each of Q, nearest first (inf where fewer)."""
         k = min(k, self.indexed)
         dist, rows = self.tree.query(Q, k=k, eps=NEIGHBOUR_EPS)
         dist, rows = dist.reshape(len(Q), k), rows.reshape(len(Q), k)
-        dist = np.where(rows < self.indexed, dist, np.inf)
-        if first is not None:
-            dist = np.where(rows == (first + np.arange(len(Q)))[:, None], np.inf, dist)
-        return dist, rows
+        return np.where(rows < self.indexed, dist, np.inf), rows
 
 
 def _cone_data(G: np.ndarray, cones: conic.Cones) -> dict:
