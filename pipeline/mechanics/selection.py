@@ -236,11 +236,16 @@ def _least_squeeze_index(cs: CompiledStage, ut: np.ndarray, mono: np.ndarray, to
     return idx
 
 
-def _scoped(out: np.ndarray, value: np.ndarray, scope: np.ndarray | None) -> np.ndarray:
-    """``value`` where the stage's ``scope`` (n,) holds (all of it for None), ``out`` elsewhere."""
+def _store(out: np.ndarray | None, value: np.ndarray, cols: np.ndarray | None,
+           scope: np.ndarray | None) -> np.ndarray:
+    """Where the stage's ``scope`` (n,) holds (all of it for None), ``value`` in ``out``:
+    ``value`` (n,) at the block's directions, or only at the scope's columns ``cols``."""
     if scope is None:
         return value
-    np.copyto(out, value, where=scope)
+    if cols is not None:
+        out[cols] = value
+    else:
+        np.copyto(out, value, where=scope)
     return out
 
 
@@ -248,7 +253,15 @@ def _select_block(system: System, compiled: list[CompiledStage], ut: np.ndarray,
                   with_index: bool = True, with_norm: bool = True):
     """(index, norm^2), both (n,), of the policy at the directions ut (3, n); index None
     unless ``with_index``; norm^2 None without ``with_norm`` (then least-squeeze stages
-    skip the norms where no tie needs them, :func:`_least_squeeze_index`)."""
+    skip the norms where no tie needs them, :func:`_least_squeeze_index`).
+
+    A stage of several maps is evaluated at the columns of its scope only (gathered), when
+    they are at least 2 and not the whole block: each column of a matrix product
+    (c >= 2, n >= 2) and every elementwise step is computed from that direction alone, so
+    the numbers are those of the whole block. (A product with one row or one column is a
+    matrix-vector product, whose rounding depends on the length: such stages and scopes
+    are evaluated on the whole block; so is a least-squeeze stage's index without norms,
+    which gathers the tied directions itself.)"""
     n = ut.shape[1]
     mono = monomials(ut)
     unorm = np.sqrt(mono[0] + mono[1] + mono[2])
@@ -263,25 +276,33 @@ def _select_block(system: System, compiled: list[CompiledStage], ut: np.ndarray,
         if not st.maps or (scope is not None and not scope.any()):
             continue
         c = len(st.maps)
-        if not with_norm and st.rule != "best":
+        if not with_norm and st.rule != "best":      # its own gather: the whole block
             chosen = _least_squeeze_index(cs, ut, mono, tol, unorm, system.m0)
-            index = _scoped(index, np.where(chosen >= 0, cs.offset + chosen, -1), scope)
+            index = _store(index, np.where(chosen >= 0, cs.offset + chosen, -1), None, scope)
             continue
-        nm = _stage_norms(cs, ut, mono)
+        cols = None
+        u, mo, tl, un = ut, mono, tol, unorm
+        if scope is not None and c >= 2:
+            cols = np.flatnonzero(scope)
+            if 2 <= cols.size < n:
+                u, mo, tl, un = ut[:, cols], mono[:, cols], tol[cols], unorm[cols]
+            else:
+                cols = None
+        nm = _stage_norms(cs, u, mo)
         if cs.adm_rows is not None:                  # inadmissible maps: norm inf
-            low = _least_row(cs.adm_rows @ ut, c)
-            low += tol
+            low = _least_row(cs.adm_rows @ u, c)
+            low += tl
             nm = np.where(low < 0.0, np.inf, nm)
         if st.rule == "best":
             key = nm
         else:
-            sq = np.where(nm == np.inf, np.inf, cs.squeeze @ ut)
-            key = np.where(_squeeze_ties(sq, unorm, system.m0)[1], nm, np.inf)
+            sq = np.where(nm == np.inf, np.inf, cs.squeeze @ u)
+            key = np.where(_squeeze_ties(sq, un, system.m0)[1], nm, np.inf)
         best = key.min(axis=0)
-        norm2 = _scoped(norm2, best, scope)
+        norm2 = _store(norm2, best, cols, scope)
         if with_index:
             k = _first_min(key, best)
-            index = _scoped(index, np.where(k >= 0, cs.offset + k, -1), scope)
+            index = _store(index, np.where(k >= 0, cs.offset + k, -1), cols, scope)
     return index, (norm2 if with_norm else None)
 
 

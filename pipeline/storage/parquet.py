@@ -103,17 +103,34 @@ MANIFEST_FLUSH_FACTOR = 10
 
 # ---------------------------------------------------------------------------------- tables
 
-def _list_array(values: np.ndarray) -> pa.Array:
-    """``(N, w)`` floats -> a list<double> array of N rows of w values."""
-    values = np.asarray(values, dtype=float)
-    n = values.shape[0]
-    width = values.shape[1] if values.ndim == 2 else 0
-    offsets = pa.array(np.arange(n + 1, dtype=np.int32) * width)
-    return pa.ListArray.from_arrays(offsets, pa.array(values.reshape(-1), type=pa.float64()))
+def _list_array(blocks) -> pa.Array:
+    """Float blocks ``(N_i, w_i)``, one after the other (or one ``(N, w)`` array) -> a
+    list<double> array of sum N_i rows, row r of block i holding its w_i values (a block
+    that is not 2-D gives N_i empty lists)."""
+    blocks = [np.asarray(b, dtype=float) for b in
+              ([blocks] if isinstance(blocks, np.ndarray) else blocks)]
+    flat = [b.reshape(-1) if b.ndim == 2 else np.zeros(0) for b in blocks]
+    starts = np.cumsum([0] + [f.size for f in flat])
+    offsets = np.concatenate([np.arange(b.shape[0], dtype=np.int64)
+                              * (b.shape[1] if b.ndim == 2 else 0) + s
+                              for b, s in zip(blocks, starts)] + [starts[-1:]])
+    return pa.ListArray.from_arrays(pa.array(offsets.astype(np.int32)),
+                                    pa.array(np.concatenate(flat + [np.zeros(0)]),
+                                             type=pa.float64()))
 
 
 def _strings(values) -> pa.Array:
-    return pa.array([str(v) for v in np.asarray(values).reshape(-1)], type=pa.string())
+    """Labels (any shape) -> a string array of ``str(v)`` of each, in order; str values
+    (the mechanics core's labels) go to Arrow without a Python loop."""
+    flat = np.asarray(values).reshape(-1)
+    if flat.dtype == object:
+        try:
+            out = pa.array(flat, type=pa.string(), from_pandas=False)
+        except (pa.ArrowTypeError, pa.ArrowInvalid):
+            out = None
+        if out is not None and out.null_count == 0:        # None is "None", not a null
+            return out
+    return pa.array([str(v) for v in flat], type=pa.string())
 
 
 def _six(values, n: int) -> np.ndarray:
@@ -140,23 +157,48 @@ def boundary_table(*, case_id: str, kind, boundary) -> pa.Table:
     ``kind``: the kind of sampling of every row (str), or the kinds of consecutive runs of
     rows as ``(kind, n)`` pairs in row order (the n sum to the rows); ``k`` counts from 0 in
     each run."""
+    return boundaries_table([boundary_columns(case_id=case_id, kind=kind, boundary=boundary)])
+
+
+def boundary_columns(*, case_id: str, kind, boundary) -> dict:
+    """The rows of :func:`boundary_table` as NumPy columns, checked (ValueError), not yet
+    Arrow: a batch's cases are joined by :func:`boundaries_table` into one table."""
     n = len(np.asarray(boundary.radius).reshape(-1))
-    d = _six(boundary.directions, n)
-    p = _six(boundary.point, n)
     runs = [(kind, n)] if isinstance(kind, str) else [(str(k), int(c)) for k, c in kind]
     if sum(c for _, c in runs) != n:
         raise ValueError(f"boundary_table: the kinds {runs} cover "
                          f"{sum(c for _, c in runs)} rows, the boundary has {n}")
+    labels = lambda v: np.asarray(v).reshape(-1)
+    return {"case_id": case_id, "n": n, "runs": runs,
+            "directions": _six(boundary.directions, n), "point": _six(boundary.point, n),
+            "radius": np.asarray(boundary.radius, dtype=float).reshape(-1),
+            "region": labels(boundary.region), "klass": labels(boundary.klass),
+            "pusher": labels(boundary.pusher),
+            "forces": np.asarray(boundary.forces, dtype=float),
+            "torques": np.asarray(boundary.torques, dtype=float),
+            "internal": np.asarray(boundary.internal, dtype=float).reshape(-1)}
+
+
+def boundaries_table(parts: list[dict]) -> pa.Table:
+    """The boundary rows of ``parts`` (:func:`boundary_columns`), one after the other, as one
+    table built column by column (the rows of their tables concatenated)."""
+    cat = lambda key, empty: np.concatenate([c[key] for c in parts] or [empty])
+    runs = [run for c in parts for run in c["runs"]]
+    d, p = cat("directions", np.zeros((0, 6))), cat("point", np.zeros((0, 6)))
     cols = {
-        "case_id": pa.repeat(pa.scalar(case_id, pa.string()), n),
-        "kind": pa.concat_arrays([pa.repeat(pa.scalar(k, pa.string()), c) for k, c in runs]),
-        "k": pa.array(np.concatenate([np.arange(c, dtype=np.int32) for _, c in runs]
+        "case_id": pa.array(np.repeat(np.array([c["case_id"] for c in parts], dtype=object),
+                                      [c["n"] for c in parts]), type=pa.string()),
+        "kind": pa.array(np.repeat(np.array([k for k, _ in runs], dtype=object),
+                                   [n for _, n in runs]), type=pa.string()),
+        "k": pa.array(np.concatenate([np.arange(n, dtype=np.int32) for _, n in runs]
                                      or [np.zeros(0, np.int32)])),
-        "radius": np.asarray(boundary.radius, dtype=float),
-        "region": _strings(boundary.region), "klass": _strings(boundary.klass),
-        "pusher": _strings(boundary.pusher),
-        "forces": _list_array(boundary.forces), "torques": _list_array(boundary.torques),
-        "internal": np.asarray(boundary.internal, dtype=float),
+        "radius": cat("radius", np.zeros(0)),
+        "region": _strings(cat("region", np.zeros(0, object))),
+        "klass": _strings(cat("klass", np.zeros(0, object))),
+        "pusher": _strings(cat("pusher", np.zeros(0, object))),
+        "forces": _list_array([c["forces"] for c in parts]),
+        "torques": _list_array([c["torques"] for c in parts]),
+        "internal": cat("internal", np.zeros(0)),
     }
     cols.update({name: d[:, j] for j, name in enumerate(DIRECTION_COLUMNS)})
     cols.update({name: p[:, j] for j, name in enumerate(POINT_COLUMNS)})
@@ -169,12 +211,18 @@ def _optional(x) -> float | None:
 
 def regions_table(*, case_id: str, pieces) -> pa.Table:
     """Rows of one case's pieces (``Case.pieces()``)."""
-    rows = [{"case_id": case_id, "piece": int(p.piece), "region": str(p.region),
+    return pa.Table.from_pylist(region_rows(case_id=case_id, pieces=pieces),
+                                schema=REGIONS_SCHEMA)
+
+
+def region_rows(*, case_id: str, pieces) -> list[dict]:
+    """The rows of :func:`regions_table` as dicts (a batch's cases make one table of them,
+    ``pa.Table.from_pylist(rows, schema=REGIONS_SCHEMA)``)."""
+    return [{"case_id": case_id, "piece": int(p.piece), "region": str(p.region),
              "theta_start_deg": float(p.theta_start_deg), "theta_end_deg": float(p.theta_end_deg),
              "klass": str(p.klass), "pusher": str(p.pusher), "area": float(p.area),
              "ellipse_area": _optional(p.ellipse_area),
              "ellipsoid_volume": _optional(p.ellipsoid_volume)} for p in pieces]
-    return pa.Table.from_pylist(rows, schema=REGIONS_SCHEMA)
 
 
 def dictionary_columns(schema: pa.Schema) -> list[str]:

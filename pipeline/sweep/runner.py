@@ -67,14 +67,13 @@ from pipeline.mechanics.spec import CaseSpec
 from pipeline.storage.parquet import (
     DatasetWriter,
     Manifest,
-    boundary_table,
+    boundaries_table,
+    boundary_columns,
     code_version,
-    concat,
     part_metadata,
-    regions_table,
+    region_rows,
 )
 from pipeline.storage.schema import (
-    BOUNDARY_SCHEMA,
     REGIONS_SCHEMA,
     SUMMARY_KEYS,
     VOLUME_KEYS,
@@ -218,19 +217,21 @@ def _check_finite(summary: dict) -> None:
 
 def evaluate_case(planned: PlannedCase, *, directions: list, spatial: bool,
                   factory: CaseFactory, timeout_s: float | None = None
-                  ) -> tuple[Outcome, list[pa.Table], list[pa.Table]]:
-    """Evaluate one case within ``timeout_s`` seconds: ``(outcome, [regions table],
-    [boundary tables])``; a failed case returns its status and message with no tables."""
+                  ) -> tuple[Outcome, list[dict], list[dict]]:
+    """Evaluate one case within ``timeout_s`` seconds: ``(outcome, regions rows
+    (:func:`~pipeline.storage.parquet.region_rows`), [boundary columns]
+    (:func:`~pipeline.storage.parquet.boundary_columns`))``, which :func:`run_batch` makes
+    into the batch's tables; a failed case returns its status and message with no rows."""
     try:
         with case_deadline(timeout_s):
             case = factory(planned.spec)
             summary = _summary(case, spatial=spatial)
             _check_finite(summary)
-            regions = [regions_table(case_id=planned.case_id, pieces=case.pieces())]
-            # every sample set in one evaluation: one boundary table per case
-            bounds = [boundary_table(case_id=planned.case_id,
-                                     kind=[(kind, len(d)) for kind, d in directions],
-                                     boundary=case.boundary(np.vstack([d for _, d in directions])))
+            regions = region_rows(case_id=planned.case_id, pieces=case.pieces())
+            # every sample set in one evaluation: one boundary part per case
+            bounds = [boundary_columns(case_id=planned.case_id,
+                                       kind=[(kind, len(d)) for kind, d in directions],
+                                       boundary=case.boundary(np.vstack([d for _, d in directions])))
                       ] if directions else []
     except MechanicsError as exc:
         return Outcome(status=exc.status, message=str(exc)), [], []
@@ -283,11 +284,12 @@ def run_batch(batch: Batch, *, samples: Samples, axis_kinds: dict[str, str],
         outcomes.append(outcome)
         regions += r
         bounds += b
+    # each table built once, column by column, from every case's rows
     return BatchResult(index=batch.index,
                        cases=cases_table(batch.index, planned, outcomes,
                                          schema=cases_schema(axis_kinds), axis_kinds=axis_kinds),
-                       regions=concat(regions, REGIONS_SCHEMA),
-                       boundary=concat(bounds, BOUNDARY_SCHEMA))
+                       regions=pa.Table.from_pylist(regions, schema=REGIONS_SCHEMA),
+                       boundary=boundaries_table(bounds))
 
 
 # ---------------------------------------------------------------------------------- cases rows
