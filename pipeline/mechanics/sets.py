@@ -50,20 +50,12 @@ def integrate_arcs(f: Callable[[np.ndarray], np.ndarray], starts: np.ndarray, en
     """
     starts = np.asarray(starts, float)
     ends = np.asarray(ends, float)
-    owner, lo, hi = [], [], []
-    for k, (a, b) in enumerate(zip(starts, ends)):
-        if b <= a:
-            continue
-        n = max(1, int(np.ceil((b - a) / MAX_PANEL)))
-        edges = np.linspace(a, b, n + 1)
-        owner += [k] * n
-        lo.append(edges[:-1])
-        hi.append(edges[1:])
+    arcs = np.flatnonzero(~(ends <= starts))                   # empty arcs: no panels
     out = np.zeros(len(starts))
-    if not owner:
+    if not arcs.size:
         return out, 0.0
-    owner = np.array(owner)
-    lo, hi = np.concatenate(lo), np.concatenate(hi)
+    owner, lo, hi = _panels(starts[arcs], ends[arcs], MAX_PANEL)
+    owner = arcs[owner]
     total_len = float(np.sum(hi - lo))
     scale = None
     err_sum = 0.0
@@ -124,16 +116,27 @@ def latitude_breaks(t: np.ndarray, planes: np.ndarray, quadrics: np.ndarray) -> 
     return np.concatenate(out, axis=1)
 
 
+def _panels(starts: np.ndarray, ends: np.ndarray, panel: float) -> tuple[np.ndarray, ...]:
+    """Split each interval [starts[i], ends[i]] into n_i = max(1, ceil(len / panel)) equal
+    panels: (owner (M,) int, lo (M,), hi (M,)), interval after interval, the edges those of
+    ``np.linspace(a, b, n + 1)`` (k step + a, step = (b - a) / n, the last edge b itself)."""
+    starts, ends = np.asarray(starts, float), np.asarray(ends, float)
+    n = np.maximum(1, np.ceil((ends - starts) / panel)).astype(np.int64)
+    owner = np.repeat(np.arange(starts.size), n)
+    k = (np.arange(owner.size) - np.repeat(np.cumsum(n) - n, n)).astype(float)
+    step = ((ends - starts) / n)[owner]
+    a = starts[owner]
+    lo = k * step + a
+    hi = (k + 1.0) * step + a
+    last = np.cumsum(n) - 1
+    hi[last] = ends
+    return owner, lo, hi
+
+
 def _longitude_nodes(tb: np.ndarray, ends: np.ndarray, panel: float) -> tuple[np.ndarray, np.ndarray]:
     """8-point Gauss-Legendre nodes and weights in longitude, panels <= ``panel`` wide
     between consecutive breaks."""
-    t_lo, t_hi = [], []
-    for a, b in zip(tb, ends):
-        n = max(1, int(np.ceil((b - a) / panel)))
-        e = np.linspace(a, b, n + 1)
-        t_lo.append(e[:-1])
-        t_hi.append(e[1:])
-    t_lo, t_hi = np.concatenate(t_lo), np.concatenate(t_hi)
+    _, t_lo, t_hi = _panels(tb, ends, panel)
     t = ((0.5 * (t_lo + t_hi))[:, None] + 0.5 * (t_hi - t_lo)[:, None] * _GL8_X).ravel()
     wt = (0.5 * (t_hi - t_lo)[:, None] * _GL8_W).ravel()
     return t, wt
@@ -312,7 +315,8 @@ def _meridian_levels(choose, quad, tb, ends, planes, quadrics, max_level, cubed_
         edges = np.sort(np.concatenate([-half, half, lat], axis=1), axis=1)
         lo, hi = edges[:, :-1], edges[:, 1:]
         mid = 0.5 * (lo + hi)
-        d = np.stack([np.cos(mid) * ct, np.cos(mid) * st, np.sin(mid)], axis=-1)
+        cm = np.cos(mid)
+        d = np.stack([cm * ct, cm * st, np.sin(mid)], axis=-1)
         k = np.full(mid.shape, -1)
         wide = hi > lo
         k[wide] = choose(d[wide])
@@ -330,13 +334,13 @@ def _meridian_levels(choose, quad, tb, ends, planes, quadrics, max_level, cubed_
         C = q[..., 2]
         det = A * C - B * B
 
-        def prim(p):
-            sp, cp = np.sin(p), np.cos(p)
+        def prim(sp, cp):                   # at latitudes p with sin p, cos p = sp, cp
             qq = np.maximum(A * cp * cp + 2 * B * sp * cp + C * sp * sp, 1e-300)
             return (C * sp + B * cp) / (det * np.sqrt(qq))
 
+        se, ce = np.sin(edges), np.cos(edges)           # of every edge once: hi, lo are views
         with np.errstate(divide="ignore", invalid="ignore"):
-            seg = prim(hi) - prim(lo)
+            seg = prim(se[:, 1:], ce[:, 1:]) - prim(se[:, :-1], ce[:, :-1])
             # a form of rank 1 on this meridian plane (AC = B^2): the closed form degenerates;
             # r = 1 / |linear| is smooth on the segment, so 16-point Gauss-Legendre serves
             flat = det <= 1e-9 * (np.abs(A) + np.abs(B) + np.abs(C)) ** 2
