@@ -26,11 +26,16 @@ _GL8_X, _GL8_W = np.polynomial.legendre.leggauss(8)
 MAX_PANEL = 0.1  # rad
 
 
-def _gl(f: Callable[[np.ndarray], np.ndarray], lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    half = 0.5 * (hi - lo)
-    nodes = (0.5 * (hi + lo))[:, None] + half[:, None] * _GL_X[None, :]
-    vals = f(nodes.ravel()).reshape(nodes.shape)
-    return half * (vals @ _GL_W)
+def _gl(f: Callable[[np.ndarray], np.ndarray], *intervals: tuple[np.ndarray, np.ndarray]
+        ) -> list[np.ndarray]:
+    """16-point Gauss-Legendre integrals of f on panels [lo, hi] (rad), for each (lo, hi)
+    of ``intervals`` (arrays of panels), f evaluated once at the nodes of all of them."""
+    halves = [0.5 * (hi - lo) for lo, hi in intervals]
+    nodes = [(0.5 * (hi + lo))[:, None] + h[:, None] * _GL_X[None, :]
+             for (lo, hi), h in zip(intervals, halves)]
+    vals = np.split(f(np.concatenate([x.ravel() for x in nodes])),
+                    np.cumsum([x.size for x in nodes])[:-1])
+    return [h * (v.reshape(x.shape) @ _GL_W) for h, v, x in zip(halves, vals, nodes)]
 
 
 def integrate_arcs(f: Callable[[np.ndarray], np.ndarray], starts: np.ndarray, ends: np.ndarray,
@@ -62,8 +67,8 @@ def integrate_arcs(f: Callable[[np.ndarray], np.ndarray], starts: np.ndarray, en
     for _ in range(max_iter):
         check_deadline()
         mid = 0.5 * (lo + hi)
-        whole = _gl(f, lo, hi)
-        halves = _gl(f, lo, mid) + _gl(f, mid, hi)
+        whole, left, right = _gl(f, (lo, hi), (lo, mid), (mid, hi))
+        halves = left + right
         if scale is None:
             scale = abs(float(np.sum(halves)))
         err = np.abs(whole - halves)
@@ -81,7 +86,7 @@ def integrate_arcs(f: Callable[[np.ndarray], np.ndarray], starts: np.ndarray, en
             return out, err_sum + open_err
         owner = np.concatenate([owner[keep], owner[keep]])
         lo, hi = np.concatenate([lo[keep], mid[keep]]), np.concatenate([mid[keep], hi[keep]])
-    np.add.at(out, owner, _gl(f, lo, hi))
+    np.add.at(out, owner, _gl(f, (lo, hi))[0])
     return out, float("inf")
 
 
