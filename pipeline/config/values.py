@@ -20,12 +20,20 @@ from pipeline.errors import ConfigError
 def plain_copy(value: object) -> object:
     """A deep copy that shares nothing: unlike ``copy.deepcopy`` it also unshares objects
     that appear several times (YAML aliases such as ``links: *two_links``), so that setting
-    one robot's value never changes another's."""
-    if isinstance(value, Mapping):
+    one robot's value never changes another's. (The plain YAML types are told by their type
+    first: the abstract ``Mapping`` check was most of a sweep's planning time.)"""
+    kind = type(value)
+    if kind in _IMMUTABLE:                      # copy.copy returns these themselves
+        return value
+    if kind is dict or (kind is not list and isinstance(value, Mapping)):
         return {k: plain_copy(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
+    if kind is list or isinstance(value, (list, tuple)):
         return [plain_copy(v) for v in value]
     return copy.copy(value)
+
+
+#: the scalar types YAML gives, which ``copy.copy`` returns unchanged
+_IMMUTABLE = frozenset({int, float, str, bool, type(None)})
 
 
 def merge_defaults(defaults: Mapping | None, system: Mapping | None) -> dict:
@@ -69,7 +77,9 @@ _SHORT_REPR = _short_repr()
 
 
 def is_number(value: object) -> bool:
-    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+    kind = type(value)
+    return kind is float or kind is int or (isinstance(value, numbers.Real)
+                                            and not isinstance(value, bool))
 
 
 def _number_hint(value: object) -> str:
@@ -90,17 +100,18 @@ def check_number(value: object, key: str, *, source: str | None, lower: float | 
     ``lower`` is a bound: ``value > lower`` if ``strict`` else ``value >= lower``.
     Booleans are rejected although Python counts them as integers.
     """
-    bound = "" if lower is None else f" {'>' if strict else '>='} {lower:g}"
-    expected = f"a finite number{bound}"
+    def fail(problem: str) -> ConfigError:
+        bound = "" if lower is None else f" {'>' if strict else '>='} {lower:g}"
+        return ConfigError(key, problem, expected=f"a finite number{bound}", source=source,
+                           got=value)
+
     if not is_number(value):
-        raise ConfigError(key, f"got {describe(value)}{_number_hint(value)}",
-                          expected=expected, source=source, got=value)
+        raise fail(f"got {describe(value)}{_number_hint(value)}")
     x = float(value)
     if not math.isfinite(x):
-        raise ConfigError(key, f"got {value!r}, not finite", expected=expected, source=source,
-                          got=value)
+        raise fail(f"got {value!r}, not finite")
     if lower is not None and (x <= lower if strict else x < lower):
-        raise ConfigError(key, f"got {value!r}", expected=expected, source=source, got=value)
+        raise fail(f"got {value!r}")
     return x
 
 

@@ -26,12 +26,13 @@ data (common.py).
 """
 from __future__ import annotations
 
-from pipeline.mechanics.exact.common import ExactSolver
-from pipeline.mechanics.exact.linf import LinfSolver
-from pipeline.mechanics.exact.per_robot_conic import ConicPerRobotSolver
-from pipeline.mechanics.exact.per_robot_pair import PerRobotSolver
+from typing import TYPE_CHECKING
+
 from pipeline.mechanics.spec import CaseSpec
-from pipeline.mechanics.system import System
+
+if TYPE_CHECKING:
+    from pipeline.mechanics.exact.common import ExactSolver
+    from pipeline.mechanics.system import System
 
 
 def uses_linear_maps(spec: CaseSpec) -> bool:
@@ -40,7 +41,13 @@ def uses_linear_maps(spec: CaseSpec) -> bool:
 
 
 def make_solver(system: System) -> ExactSolver:
-    """The exact solver of the case's policy and norm (module doc); call it on U (N, 3)."""
+    """The exact solver of the case's policy and norm (module doc); call it on U (N, 3).
+    The solvers are imported here, when a case needs one: a sweep of linear-map policies
+    only never imports them (nor numba, which the cone program's kernels compile with)."""
+    from pipeline.mechanics.exact.linf import LinfSolver
+    from pipeline.mechanics.exact.per_robot_conic import ConicPerRobotSolver
+    from pipeline.mechanics.exact.per_robot_pair import PerRobotSolver
+
     balance = system.spec.balance
     if system.spec.torque_norm == "linf":
         return LinfSolver(system, balance)
