@@ -1,5 +1,5 @@
 """The sweep's shared work gives the numbers of the unshared path: systems shared between the
-policies of one posture, all of a case's sample sets in one boundary evaluation, the config
+policies of one posture, arm states between the friction pairs of one posture, all of a case's sample sets in one boundary evaluation, the config
 hash taken while the cases are checked, the section's own directions without the check."""
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ from pipeline.config import load_sweep
 from pipeline.config.plan import config_hash
 from pipeline.errors import InputError
 from pipeline.mechanics import directions as dirs
+from pipeline.mechanics.arms import arm_state, shared_arm_state
 from pipeline.mechanics.case import Case, shared_system, system_key
 from pipeline.mechanics.regions import region_boundaries_deg
 from pipeline.mechanics.spec import POLICIES, TORQUE_NORMS
@@ -55,6 +56,27 @@ def test_a_shared_system_gives_the_numbers_of_its_own(make):
         _same(shared.radius(U), own.radius(U))
         assert shared.summary(volume=False) == own.summary(volume=False)
     assert len({system_key(s) for s in specs}) == 2
+
+
+def test_a_shared_arm_state_is_that_of_its_own_robot():
+    """Robots that differ in friction and normal only share one arm state (read only),
+    equal bit for bit to arm_state of each; another posture or contact point has its own."""
+    base = S.case_I_spec().robots[0]
+    variants = [dataclasses.replace(base, mu=mu, normal_deg=nd)
+                for mu in (0.1, 0.5, 0.9) for nd in (0.0, 30.0)]
+    shared = [shared_arm_state(r, index=0) for r in variants]
+    assert all(a is shared[0] for a in shared)
+    for r, a in zip(variants, shared):
+        own = arm_state(r, index=0)
+        for f in dataclasses.fields(own):
+            _same(getattr(a, f.name), getattr(own, f.name))
+            assert not getattr(a, f.name).flags.writeable
+    moved = dataclasses.replace(base, q_deg=(90.0, -60.0))
+    shifted = dataclasses.replace(base, point=(-0.5, 0.25))
+    for r in (moved, shifted):
+        a = shared_arm_state(r, index=0)
+        assert a is not shared[0]
+        _same(a.joints, arm_state(r, index=0).joints)
 
 
 def test_a_system_of_another_spec_is_refused():

@@ -17,7 +17,8 @@ base frame of every arm is aligned with the world (it is only translated).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from functools import lru_cache
 
 import numpy as np
 import pinocchio as pin
@@ -164,6 +165,29 @@ def arm_state(robot: RobotSpec, *, index: int = 0) -> ArmState:
             f"(singular values {sv.tolist()}); the arm cannot follow the object")
     return ArmState(mass_matrix=M, jacobian=J, base=base, joints=joints,
                     torque_limit=np.asarray(robot.torque_limit, float))
+
+
+#: the RobotSpec fields that :func:`arm_state` does not read (the contact's normal and
+#: friction): robots that differ only in these have equal arm states
+ARM_FREE_FIELDS = ("normal_deg", "mu")
+#: arm states kept by :func:`shared_arm_state` (per process)
+SHARED_ARMS = 64
+
+
+@lru_cache(maxsize=SHARED_ARMS)
+def _arm_state_template(key: RobotSpec, index: int) -> ArmState:
+    state = arm_state(key, index=index)
+    for a in (state.mass_matrix, state.jacobian, state.base, state.joints, state.torque_limit):
+        a.setflags(write=False)         # shared between systems: read only
+    return state
+
+
+def shared_arm_state(robot: RobotSpec, *, index: int = 0) -> ArmState:
+    """``arm_state(robot, index=index)``, built once per robot without its
+    :data:`ARM_FREE_FIELDS` (e.g. for the friction coefficients a sweep evaluates at one
+    posture; the last :data:`SHARED_ARMS` are kept): the same object, its arrays read only.
+    Raises what ``arm_state`` raises (nothing is kept then)."""
+    return _arm_state_template(replace(robot, **dict.fromkeys(ARM_FREE_FIELDS, 0.0)), index)
 
 
 def arm_bias(robot: RobotSpec, state: ArmState, *, tip_velocity, gravity) -> ArmBias:

@@ -90,6 +90,16 @@ def shared_system(spec: CaseSpec) -> System:
     return system
 
 
+@lru_cache(maxsize=SHARED_SYSTEMS)
+def _circle_nodes(b0: float, n: int) -> np.ndarray:
+    """(n, 3) directions (cos t, sin t, 0) of the alpha = 0 circle at the n angles
+    t = linspace(b0, b0 + 2 pi, n, endpoint=False) (rad), read only: computed once per
+    first region boundary b0 (cases of equal contacts share it)."""
+    nodes = Case._planar(np.linspace(b0, b0 + 2 * np.pi, n, endpoint=False))
+    nodes.setflags(write=False)
+    return nodes
+
+
 @dataclass(frozen=True)
 class Boundary:
     """Boundary points of N directions. Arrays: directions (N, 3) as given, radius (N,),
@@ -385,8 +395,7 @@ class Case:
             out.append(Piece(n, str(p["region"]), s, s + float(np.rad2deg(p["end"] - p["start"])),
                              str(p["klass"]),
                              str(p["pusher"]), float(p["area"]), ell_a, ell_v))
-        nodes_r = self._unit_radius(self._planar(np.linspace(b0, b0 + 2 * np.pi, 4 * SWITCH_GRID,
-                                                              endpoint=False)))
+        nodes_r = self._unit_radius(_circle_nodes(b0, 4 * SWITCH_GRID))
         return dict(pieces=out, area=float(np.sum(sub_area)), area_error=err, breaks=breaks,
                     r_min=float(np.min(nodes_r)), r_max=float(np.max(nodes_r)))
 

@@ -45,9 +45,9 @@ from pipeline.mechanics.arms import (
     ArmBias,
     ArmState,
     arm_bias,
-    arm_state,
     point_bias_acceleration,
     point_velocity,
+    shared_arm_state,
 )
 from pipeline.mechanics.contacts import Contact
 from pipeline.mechanics.spec import CaseSpec
@@ -146,7 +146,8 @@ class System:
         self.m = spec.m
         self.contacts = [Contact.from_angle(point=r.point, normal_deg=r.normal_deg, mu=r.mu)
                          for r in spec.robots]
-        self.arms: list[ArmState] = [arm_state(r, index=i) for i, r in enumerate(spec.robots)]
+        self.arms: list[ArmState] = [shared_arm_state(r, index=i)
+                                     for i, r in enumerate(spec.robots)]
         self.m0 = float(spec.object_mass)
         self.J0 = float(spec.object_inertia)
         self.I0 = np.diag([self.m0, self.m0, self.J0])
