@@ -400,3 +400,13 @@ def test_source_pool_candidates_are_the_nearest_rows(monkeypatch, eps):
             np.testing.assert_allclose(dist[fin], ref[fin], atol=1e-7)
         else:
             assert np.all(dist[fin] <= (1 + eps) * ref[fin] + 1e-7)
+
+
+@pytest.mark.parametrize("m", [1, 4, 39, 44])
+def test_distinct_state_rows_like_numpy_unique(m):
+    """programs._distinct_rows (base-3 codes up to 39 states) against np.unique over rows."""
+    rng = np.random.default_rng(m)
+    S = rng.integers(0, 3, (3000, m))
+    S[::3] = S[0]
+    S[1::7] = 2
+    assert programs._distinct_rows(S) == np.unique(S, axis=0).shape[0]

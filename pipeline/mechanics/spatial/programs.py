@@ -226,7 +226,7 @@ class SpatialPrograms:
         mine = pool.S[n_warm:n_warm + n][how == 1]
         self.stats = dict(n=n, seeds=int(roots), certified=int((how == 1).sum()),
                           ipm_rest=int((how == 2).sum()) - int(roots),
-                          patterns=int(np.unique(mine, axis=0).shape[0]),
+                          patterns=_distinct_rows(mine),
                           warm=n_warm, newton_runs=int(runs.sum()))
         return x, ok
 
@@ -483,6 +483,14 @@ class SourcePool:
         dist, rows = self.tree.query(Q, k=k, eps=NEIGHBOUR_EPS)
         dist, rows = dist.reshape(len(Q), k), rows.reshape(len(Q), k)
         return np.where(rows < self.indexed, dist, np.inf), rows
+
+
+def _distinct_rows(S: np.ndarray) -> int:
+    """How many distinct rows the (N, m) int array of cone states (values 0, 1, 2) has: as
+    base-3 numbers where they fit in int64 (m <= 39; np.unique over rows is ~100x slower)."""
+    if S.shape[1] <= 39:
+        return int(np.unique(S @ 3 ** np.arange(S.shape[1], dtype=np.int64)).size)
+    return int(np.unique(S, axis=0).shape[0])
 
 
 def _cone_data(G: np.ndarray, cones: conic.Cones) -> dict:
