@@ -410,3 +410,32 @@ def test_distinct_state_rows_like_numpy_unique(m):
     S[::3] = S[0]
     S[1::7] = 2
     assert programs._distinct_rows(S) == np.unique(S, axis=0).shape[0]
+
+
+@settings(max_examples=10, deadline=None)
+@given(seed=st.integers(0, 2 ** 31 - 1), m=st.integers(2, 4),
+       policy=st.sampled_from(["optimal_force", "optimal_wrench"]),
+       norm=st.sampled_from(["l2", "l2_per_robot", "linf"]),
+       cones=st.sampled_from([("circular",), ("pyramid",), ("circular", "pyramid")]),
+       bias=st.booleans())
+def test_active_set_path_equals_the_interior_point_on_random_systems(seed, m, policy, norm,
+                                                                      cones, bias):
+    """On random systems of 2-4 arms with any cones and torque norm: the first exits of the
+    active-set path (three calls: a great circle in sample order, random directions, then
+    the circle again shifted, so the later calls start from the kept sources) equal the
+    interior point's on every direction (a different algorithm: no pattern, no start)."""
+    rng = np.random.default_rng(seed)
+    case = SpatialCase(ss.random_system(rng, m=m, policy=policy, torque_norm=norm, bias=bias,
+                                        cones=cones))
+    if case.cannot_hold:
+        return
+    a, b = np.linalg.qr(rng.normal(size=(6, 2)))[0].T
+    t = np.linspace(0, 2 * np.pi, 120, endpoint=False)
+    calls = [np.cos(t)[:, None] * a + np.sin(t)[:, None] * b, unit(rng, 80),
+             np.cos(t + 0.013)[:, None] * a + np.sin(t + 0.013)[:, None] * b]
+    pr = case.programs
+    for D in calls:
+        t_fast, _ = pr.exit_t(D, fast=True)
+        t_ipm, _ = pr.exit_t(D, fast=False)
+        with np.errstate(divide="ignore"):
+            assert_radii(1.0 / t_fast, 1.0 / t_ipm, rtol=1e-8)
