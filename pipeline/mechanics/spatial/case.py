@@ -198,9 +198,11 @@ class SpatialCase:
         return self._hold > 1.0
 
     # ----- per direction ---------------------------------------------------------------
-    def _exit(self, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _exit(self, U: np.ndarray, *, forces: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """(r (N,), F (N, 3m)) along the rows of U: the first exit and the distribution at
-        the exit point (the hold distribution where r = 0, zeros where r = inf)."""
+        the exit point (the hold distribution where r = 0, zeros where r = inf); with
+        ``forces`` False (radii only) F is the hold distribution where the first exit is
+        one cone program per direction (not min_squeeze)."""
         n = U.shape[0]
         F = np.tile(self._hold_forces, (n, 1))
         if self.cannot_hold:
@@ -210,6 +212,8 @@ class SpatialCase:
             t, x = pr.exit_t(U)
             with np.errstate(divide="ignore"):
                 r = 1.0 / t
+            if not forces:
+                return r, F
             ok = np.isfinite(r) & (r > 0)
             F[ok] = pr.forces(U[ok], x[ok], homogenised=True)
             F[np.isinf(r)] = 0.0
@@ -267,7 +271,7 @@ class SpatialCase:
         exit along s d (in units of s for a d that is not unit). ValueError for rows that are
         not finite real numbers or a shape other than (N, 6) (check_directions)."""
         U, s = check_directions(directions, homogeneous=not self._biased, dim=6)
-        return self._exit(U / s[:, None])[0] / s
+        return self._exit(U / s[:, None], forces=False)[0] / s
 
     def boundary(self, directions) -> Boundary:
         """Radii and the boundary details at each direction (N, 6): points r d, forces
