@@ -346,3 +346,38 @@ def test_min_squeeze_linf_redundant_against_two_stage_clarabel(m):
             if bd.radius[k] > 0:
                 F = bd.forces[k] / bd.radius[k]
                 assert bd.radius[k] == pytest.approx(1 / S.total_norm(spec, u, F, "linf"), rel=1e-9)
+
+
+@pytest.mark.parametrize("policy", ["optimal_force", "optimal_wrench"])
+def test_four_robot_l2_pruned_maps_against_clarabel_and_the_full_set(policy, monkeypatch):
+    """Four robots under l2: more candidate active sets than policies.PRUNE_CANDIDATES, so
+    only those with a critical region are kept. Their radii are cvxpy + Clarabel's, and with
+    and without gravity and spin the radii, forces and pieces equal those of every candidate
+    (the pruning switched off) on random directions."""
+    from pipeline.mechanics import policies
+    from pipeline.mechanics.system import System
+
+    @settings(max_examples=3, deadline=None)
+    @given(S.spec_strategy(m=4, n_links=(2, 3)), st.booleans())
+    def run(spec, bias):
+        spec = S.with_options(spec, policy=policy, torque_norm="l2")
+        n_full = sum(len(st_.maps) for st_ in policies.policy_stages(System(spec)))
+        compare(spec, directions(spec, n=6))
+        if bias:
+            spec = dataclasses.replace(spec, gravity=(0.4, -2.0), object_velocity=(0.1, 0.0, 0.6),
+                                       robots=tuple(dataclasses.replace(
+                                           r, torque_limit=tuple(30.0 * t for t in r.torque_limit))
+                                           for r in spec.robots))
+        U = S.unit_dirs(np.random.default_rng(7), 300)
+        case = Case(spec)
+        got = case.boundary(U)
+        n_kept = sum(len(st_.maps) for st_ in policies.policy_stages(System(spec)))
+        monkeypatch.setattr(policies, "PRUNE_CANDIDATES", 10 ** 9)
+        full = Case(spec).boundary(U)
+        n_all = sum(len(st_.maps) for st_ in policies.policy_stages(System(spec)))
+        monkeypatch.setattr(policies, "PRUNE_CANDIDATES", 64)
+        assert n_kept < n_all and n_full <= n_all
+        np.testing.assert_allclose(got.radius, full.radius, rtol=1e-12, atol=0)
+        np.testing.assert_allclose(got.forces, full.forces, rtol=1e-9, atol=1e-9)
+        assert np.array_equal(got.region, full.region)
+    run()

@@ -44,6 +44,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from itertools import combinations
+from math import comb
 
 import numpy as np
 
@@ -178,8 +179,38 @@ def class_c_maps(system: System) -> list[ForceMap]:
     return out
 
 
+#: with more candidate active sets than this (four robots and more), rule ``best`` keeps only
+#: the candidates whose critical region has an interior (:func:`_has_interior`)
+PRUNE_CANDIDATES = 64
+
+
+def _has_interior(A: np.ndarray, b: np.ndarray) -> bool:
+    """Whether {u in R^3 : A u + b >= 0} has an interior point: the LP max s s.t.
+    A_i u + b_i >= s |A_i| (rows with A_i = 0: b_i >= 0), s <= 1, |u|_inf <= 1e6, by
+    scipy's HiGHS; True where s* > 1e-9 (or the LP fails: keep)."""
+    from scipy.optimize import linprog
+
+    nrm = np.linalg.norm(A, axis=1)
+    flat = nrm <= 1e-14
+    if np.any(b[flat] < -1e-12):
+        return False
+    A, b, nrm = A[~flat], b[~flat], nrm[~flat]
+    if not len(A):
+        return True
+    # variables (u, s): minimise -s subject to -A u + |A| s <= b
+    res = linprog(np.r_[np.zeros(A.shape[1]), -1.0], A_ub=np.hstack([-A, nrm[:, None]]), b_ub=b,
+                  bounds=[(-1e6, 1e6)] * A.shape[1] + [(None, 1.0)], method="highs")
+    return not res.success or -res.fun > 1e-9
+
+
 def active_set_maps(system: System, *, balance: str, klass: str) -> list[ForceMap]:
-    """The l2-optimal force map of every candidate active set (see module doc)."""
+    """The l2-optimal force map of every candidate active set (see module doc). For rule
+    ``best`` (klass "opt") with more than PRUNE_CANDIDATES candidates, a candidate is kept
+    only where its critical region, the u at which it is the QP optimum, has an interior:
+    its inactive rows K F >= 0 and its multipliers nu <= 0 (KKT with the sign of the block
+    system above). Every other candidate is the optimum on a set of measure zero at most,
+    where a kept one attains the same optimum (the QP is strictly convex), so the radius,
+    the forces and the selected piece are those of the full set."""
     par = parametrise(system, balance)
     F0, N, K, p = par.F0, par.N, par.K, par.p
     A = system.torque_map_l2(F0)
@@ -194,6 +225,7 @@ def active_set_maps(system: System, *, balance: str, klass: str) -> list[ForceMa
         a0 = np.concatenate([system.P[i] @ raw0[sl] for i, sl in enumerate(system.slices)])
         Ga0 = G.T @ a0
     maps, seen = [], []
+    prune = klass == "opt" and sum(comb(K.shape[0], s) for s in range(p + 1)) > PRUNE_CANDIDATES
     for size in range(0, p + 1):
         for rows in combinations(range(K.shape[0]), size):
             rows = list(rows)
@@ -211,6 +243,12 @@ def active_set_maps(system: System, *, balance: str, klass: str) -> list[ForceMa
             if bias:
                 sol0 = np.linalg.solve(kkt, np.concatenate([-Ga0, -(K[rows] @ f00)]))
                 f0 = f00 + N @ sol0[:p]
+            if prune:
+                free = np.setdiff1d(np.arange(K.shape[0]), rows)
+                Ar = np.vstack([K[free] @ phi, -sol[p:]])
+                br = np.concatenate([K[free] @ f0, -sol0[p:]]) if bias else np.zeros(len(Ar))
+                if not _has_interior(Ar, br):
+                    continue
             ident = phi if f0 is None else np.column_stack([phi, f0])
             same = [k for k, q in enumerate(seen) if np.allclose(ident, q, rtol=1e-12, atol=1e-12)]
             if same:          # one map, reached by several active sets: keep all their planes
