@@ -348,12 +348,14 @@ def test_min_squeeze_linf_redundant_against_two_stage_clarabel(m):
                 assert bd.radius[k] == pytest.approx(1 / S.total_norm(spec, u, F, "linf"), rel=1e-9)
 
 
-@pytest.mark.parametrize("policy", ["optimal_force", "optimal_wrench"])
+@pytest.mark.parametrize("policy", ["optimal_force", "optimal_wrench", "min_squeeze"])
 def test_four_robot_l2_pruned_maps_against_clarabel_and_the_full_set(policy, monkeypatch):
     """Four robots under l2: more candidate active sets than policies.PRUNE_CANDIDATES, so
-    only those with a critical region are kept. Their radii are cvxpy + Clarabel's, and with
-    and without gravity and spin the radii, forces and pieces equal those of every candidate
-    (the pruning switched off) on random directions."""
+    only those that can be chosen are kept (optimal_*: a critical region; min_squeeze: the
+    least squeeze attainable on their active rows). Their radii are cvxpy + Clarabel's
+    (min_squeeze: the two-stage reference), and with and without gravity and spin the radii,
+    forces and pieces equal those of every candidate (the pruning switched off) on random
+    directions."""
     from pipeline.mechanics import policies
     from pipeline.mechanics.system import System
 
@@ -362,13 +364,13 @@ def test_four_robot_l2_pruned_maps_against_clarabel_and_the_full_set(policy, mon
     def run(spec, bias):
         spec = S.with_options(spec, policy=policy, torque_norm="l2")
         n_full = sum(len(st_.maps) for st_ in policies.policy_stages(System(spec)))
-        compare(spec, directions(spec, n=6))
+        compare(spec, directions(spec, n=6), kind="squeeze" if policy == "min_squeeze" else "max")
         if bias:
             spec = dataclasses.replace(spec, gravity=(0.4, -2.0), object_velocity=(0.1, 0.0, 0.6),
                                        robots=tuple(dataclasses.replace(
                                            r, torque_limit=tuple(30.0 * t for t in r.torque_limit))
                                            for r in spec.robots))
-        U = S.unit_dirs(np.random.default_rng(7), 300)
+        U = S.unit_dirs(np.random.default_rng(7), 120 if bias else 300)   # the full biased set is slow
         case = Case(spec)
         got = case.boundary(U)
         n_kept = sum(len(st_.maps) for st_ in policies.policy_stages(System(spec)))

@@ -180,7 +180,8 @@ def class_c_maps(system: System) -> list[ForceMap]:
 
 
 #: with more candidate active sets than this (four robots and more), rule ``best`` keeps only
-#: the candidates whose critical region has an interior (:func:`_has_interior`)
+#: the candidates whose critical region has an interior (:func:`_has_interior`), rule
+#: ``least_squeeze`` those that can attain the least squeeze (:func:`_dual_support`)
 PRUNE_CANDIDATES = 64
 
 
@@ -203,6 +204,18 @@ def _has_interior(A: np.ndarray, b: np.ndarray) -> bool:
     return not res.success or -res.fun > 1e-9
 
 
+def _dual_support(Cs: np.ndarray, c: np.ndarray) -> bool:
+    """Whether c = Cs^T mu for some mu >= 0 (scipy's NNLS; residual <= 1e-9 max(1, |c|)):
+    the LP min c.lam s.t. Cs lam >= b has an optimum at a point where the rows Cs are
+    active (its dual is supported on them)."""
+    from scipy.optimize import nnls
+
+    tol = 1e-9 * max(1.0, float(np.linalg.norm(c)))
+    if not len(Cs):
+        return float(np.linalg.norm(c)) <= tol
+    return nnls(Cs.T, c)[1] <= tol
+
+
 def active_set_maps(system: System, *, balance: str, klass: str) -> list[ForceMap]:
     """The l2-optimal force map of every candidate active set (see module doc). For rule
     ``best`` (klass "opt") with more than PRUNE_CANDIDATES candidates, a candidate is kept
@@ -210,7 +223,13 @@ def active_set_maps(system: System, *, balance: str, klass: str) -> list[ForceMa
     its inactive rows K F >= 0 and its multipliers nu <= 0 (KKT with the sign of the block
     system above). Every other candidate is the optimum on a set of measure zero at most,
     where a kept one attains the same optimum (the QP is strictly convex), so the radius,
-    the forces and the selected piece are those of the full set."""
+    the forces and the selected piece are those of the full set. For rule
+    ``least_squeeze`` (klass "squeeze") likewise a candidate is kept only where the least
+    total normal force n.F can be attained with its active rows (those it holds as
+    equalities and those identically 0 on it): the LP over lam, min (N^T n).lam, has a dual
+    mu >= 0 supported on them (:func:`_dual_support`); elsewhere its squeeze exceeds the
+    least one on an open set, so it is chosen only within the squeeze-tie tolerance of a
+    set of measure zero."""
     par = parametrise(system, balance)
     F0, N, K, p = par.F0, par.N, par.K, par.p
     A = system.torque_map_l2(F0)
@@ -225,7 +244,9 @@ def active_set_maps(system: System, *, balance: str, klass: str) -> list[ForceMa
         a0 = np.concatenate([system.P[i] @ raw0[sl] for i, sl in enumerate(system.slices)])
         Ga0 = G.T @ a0
     maps, seen = [], []
-    prune = klass == "opt" and sum(comb(K.shape[0], s) for s in range(p + 1)) > PRUNE_CANDIDATES
+    prune = sum(comb(K.shape[0], s) for s in range(p + 1)) > PRUNE_CANDIDATES
+    if klass == "squeeze":
+        cvec = N.T @ np.concatenate([c.normal for c in system.contacts])
     for size in range(0, p + 1):
         for rows in combinations(range(K.shape[0]), size):
             rows = list(rows)
@@ -243,11 +264,18 @@ def active_set_maps(system: System, *, balance: str, klass: str) -> list[ForceMa
             if bias:
                 sol0 = np.linalg.solve(kkt, np.concatenate([-Ga0, -(K[rows] @ f00)]))
                 f0 = f00 + N @ sol0[:p]
-            if prune:
+            if prune and klass == "opt":
                 free = np.setdiff1d(np.arange(K.shape[0]), rows)
                 Ar = np.vstack([K[free] @ phi, -sol[p:]])
                 br = np.concatenate([K[free] @ f0, -sol0[p:]]) if bias else np.zeros(len(Ar))
                 if not _has_interior(Ar, br):
+                    continue
+            if prune and klass == "squeeze":
+                free = np.setdiff1d(np.arange(K.shape[0]), rows)
+                zero = np.linalg.norm(K[free] @ phi, axis=1) <= 1e-12
+                if bias:
+                    zero &= np.abs(K[free] @ f0) <= 1e-12
+                if not _dual_support(C[np.concatenate([rows, free[zero]]).astype(int)], cvec):
                     continue
             ident = phi if f0 is None else np.column_stack([phi, f0])
             same = [k for k, q in enumerate(seen) if np.allclose(ident, q, rtol=1e-12, atol=1e-12)]
