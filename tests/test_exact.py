@@ -129,7 +129,7 @@ def test_per_robot_interior_point_solves_almost_every_direction_itself(monkeypat
 
 
 @pytest.mark.parametrize("norm", NORMS)
-@pytest.mark.parametrize("m", [2, 3])
+@pytest.mark.parametrize("m", [2, 3, 4])
 def test_min_squeeze_against_two_stage_clarabel(norm, m):
     @HSET
     @given(S.spec_strategy(m=m, n_links=(2, 4)))
