@@ -383,3 +383,44 @@ def test_four_robot_l2_pruned_maps_against_clarabel_and_the_full_set(policy, mon
         np.testing.assert_allclose(got.forces, full.forces, rtol=1e-9, atol=1e-9)
         assert np.array_equal(got.region, full.region)
     run()
+
+
+@pytest.mark.parametrize("policy", ["optimal_force", "optimal_wrench"])
+def test_linf_hull_vertices_against_clarabel_and_every_vertex(policy, monkeypatch):
+    """linf on four robots: t* = max_k h_k . u evaluated over the dual vertices on their
+    convex hull only (exact.linf._hull_vertices, where there are more than LIVE_MIN). The
+    radii are cvxpy + Clarabel's, and with and without gravity and spin the radii, pieces
+    and forces equal those over every vertex (LIVE_MIN raised past their count): on a
+    system with 1404 distinct dual vertices (75 on the hull) and on random ones."""
+    from pipeline.mechanics.exact import linf
+    from pipeline.mechanics.system import System
+
+    def check(spec, bias):
+        spec = S.with_options(spec, policy=policy, torque_norm="linf")
+        compare(spec, directions(spec, n=6))
+        if bias:
+            spec = dataclasses.replace(spec, gravity=(0.4, -2.0), object_velocity=(0.1, 0.0, 0.6),
+                                       robots=tuple(dataclasses.replace(
+                                           r, torque_limit=tuple(30.0 * t for t in r.torque_limit))
+                                           for r in spec.robots))
+        U = S.unit_dirs(np.random.default_rng(8), 400)
+        got = Case(spec).boundary(U)
+        monkeypatch.setattr(linf, "LIVE_MIN", 10 ** 9)
+        full = Case(spec).boundary(U)
+        monkeypatch.setattr(linf, "LIVE_MIN", 64)
+        np.testing.assert_allclose(got.radius, full.radius, rtol=1e-12, atol=0)
+        np.testing.assert_allclose(got.forces, full.forces, rtol=1e-9, atol=1e-9)
+        assert np.array_equal(got.region, full.region)
+
+    many = S.random_spec(np.random.default_rng(5), m=4, n_links=(2, 3))
+    sv = linf.LinfSolver(System(S.with_options(many, policy="optimal_wrench", torque_norm="linf")),
+                         "wrench")
+    assert len(sv.live) < len(sv.h) / 5
+    for bias in (False, True):
+        check(many, bias)
+
+    @settings(max_examples=3, deadline=None)
+    @given(S.spec_strategy(m=4, n_links=(2, 3)), st.booleans())
+    def run(spec, bias):
+        check(spec, bias)
+    run()

@@ -244,6 +244,31 @@ def _dual_bases_by_cuts(lp: _LinfLP, feas: np.ndarray, rtol: float = 1e-9,
     return np.array(list(found.values()))
 
 
+#: with more distinct dual vertices than this, t* is evaluated over those on their convex hull
+LIVE_MIN = 64
+
+
+def _hull_vertices(P: np.ndarray) -> np.ndarray:
+    """The indices (sorted) of the rows of P (k, 3), or of (h, g) rows (k, 4), that are
+    vertices of their convex hull (scipy ConvexHull, qhull), and of every row within
+    1e-9 max|P| of one (the same vertex from other bases, apart by rounding: qhull keeps
+    one of them, the maximiser may be another, and its bases give the primal point):
+    max_k P_k . (u[, 1]) is attained at one of them for every u, so t*(u) = max_k h_k . u
+    (+ g_k) and its maximising vertex are those over every row (a row inside the hull, or
+    inside a face, is never the only maximiser). All rows where there are at most LIVE_MIN
+    or qhull fails (a flat set)."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    if len(P) <= LIVE_MIN:
+        return np.arange(len(P))
+    try:
+        V = ConvexHull(P).vertices
+    except (QhullError, ValueError):
+        return np.arange(len(P))
+    near = np.linalg.norm(P[:, None, :] - P[V][None, :, :], axis=2).min(axis=1)
+    return np.flatnonzero(near <= 1e-9 * max(1.0, float(np.abs(P).max())))
+
+
 class LinfSolver(ExactSolver):
     """Exact linf optimal sets from the dual vertices of the LP (see module doc): every
     dual-feasible basis enumerated when there are at most ENUMERATE_MAX candidates, else
@@ -311,6 +336,7 @@ class LinfSolver(ExactSolver):
             self.h, self.g = hg[:, :3], hg[:, 3]
         owner = owner.ravel()
         self.vertex_bases = [np.flatnonzero(owner == v) for v in range(len(self.h))]
+        self.live = _hull_vertices(self.h if not self.has_bias else np.c_[self.h, self.g])
         # primal point of each dual vertex's basis: x = X_k u (+ x0_k with bias)
         self.X = np.linalg.solve(R[bases], Cu[bases])    # (nb, dim, 3)
         if self.has_bias:
@@ -420,16 +446,16 @@ class LinfSolver(ExactSolver):
             zero = lambda k: np.zeros((n, k))
             return self._selection(ok=feas, piece=np.full(n, -1), forces=zero(2 * s.m) if details else None,
                                    torques=zero(s.nw) if details else None, norm=np.full(n, np.inf))
-        vals = U @ self.h.T                              # (N, nv)
+        vals = U @ self.h[self.live].T                   # (N, live vertices)
         if self.has_bias:
-            vals += self.g
+            vals += self.g[self.live]
         tmax = vals.max(axis=1)
+        best = self.live[np.argmax(vals, axis=1)]
         if not details:
-            return self._selection(ok=feas, piece=np.argmax(vals, axis=1), forces=None,
+            return self._selection(ok=feas, piece=best, forces=None,
                                    torques=None, norm=np.where(feas, tmax, np.inf))
         # primal point: among the bases of the maximising vertex, one whose x = X_k u is
         # admissible (least violation of R x <= Cu u); grouped by vertex, not by direction
-        best = np.argmax(vals, axis=1)
         lam = np.zeros((n, self.p))
         viol = np.full(n, np.inf)
         b = U @ self.Cu.T                                # (N, rows)
