@@ -264,14 +264,13 @@ def active_set_maps(system: System, *, balance: str, klass: str) -> list[ForceMa
             if bias:
                 sol0 = np.linalg.solve(kkt, np.concatenate([-Ga0, -(K[rows] @ f00)]))
                 f0 = f00 + N @ sol0[:p]
+            free = np.setdiff1d(np.arange(K.shape[0]), rows)     # the inactive rows
             if prune and klass == "opt":
-                free = np.setdiff1d(np.arange(K.shape[0]), rows)
                 Ar = np.vstack([K[free] @ phi, -sol[p:]])
                 br = np.concatenate([K[free] @ f0, -sol0[p:]]) if bias else np.zeros(len(Ar))
                 if not _has_interior(Ar, br):
                     continue
             if prune and klass == "squeeze":
-                free = np.setdiff1d(np.arange(K.shape[0]), rows)
                 zero = np.linalg.norm(K[free] @ phi, axis=1) <= 1e-12
                 if bias:
                     zero &= np.abs(K[free] @ f0) <= 1e-12
