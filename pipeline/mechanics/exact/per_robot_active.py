@@ -53,6 +53,7 @@ from itertools import combinations
 import numpy as np
 
 from pipeline.mechanics import conic
+from pipeline.mechanics.exact import per_robot_kernels as pk
 
 #: anchor cells: bands of equal area in u_3 / |u| and sectors in azimuth
 NZ, NPHI = 16, 32
@@ -130,6 +131,11 @@ class ActiveSetPath:
         self._singles: dict = {}
         self._sets: dict = {}
         self._pairs: dict = {}
+        self._table = None               # the compiled kernel's set table (_table_rows)
+        self._table_row: dict = {}       # set code -> its row there
+        # the rows of robot i's torques in w: starts[i]:starts[i + 1]
+        self._starts = np.array([sl.start for sl in solver.slices] + [solver.slices[-1].stop],
+                                dtype=np.int64)
         self.stats: dict = {}
 
     def _anchor_data(self, D, a, cu, lam, pset, mult, ok):
@@ -380,217 +386,102 @@ class ActiveSetPath:
             self._pairs[key] = out
         return self._pairs[key]
 
-    def _pair_solve(self, data, U, a, A, theta0):
-        """The optimum of a two-robot set (:meth:`_pair`) at directions U (N, 3): the root
-        theta* in (0, 1) of g'(theta) = ||w_i||^2 - ||w_j||^2 (decreasing) by Newton's method
-        kept inside a bisection bracket, from theta0 (N,); then lam, t = ||w_i||,
-        k_i = theta / (2 t), k_j = (1 - theta) / (2 t) and mu_A = pinv(C_A^T) (2 k_i G_i^T w_i +
-        2 k_j G_j^T w_j). Returns (lam (N, p), t (N,), k_i, k_j (N,), mu_A (N, |A|))."""
-        sv = self.solver
-        i, j, al, Yi, Yj, BBi, BBj, L, ZX, Pmu = data
-        yi, yj = U @ Yi.T, U @ Yj.T                                        # (N, e)
-        dbb = np.einsum("nj,jk,nk->n", U, BBi - BBj, U)
-        dy, c2 = yi - yj, 2.0 * al - 1.0
-
-        def f(th, r=slice(None)):
-            """(g', g'', xi) at theta (n,) of the rows r."""
-            th, yr, dr = th[:, None], yj[r], dy[r]
-            d = th * al + (1.0 - th) * (1.0 - al)
-            xi = -(yr + th * dr) / d
-            dxi = -(dr + c2 * xi) / d
-            val = dbb[r] + 2.0 * np.einsum("ne,ne->n", dr, xi) + (xi * xi) @ c2
-            der = 2.0 * np.einsum("ne,ne->n", dr, dxi) + 2.0 * (xi * dxi) @ c2
-            return val, der, xi
-
-        n = U.shape[0]
-        lo, hi = np.zeros(n), np.ones(n)
-        th = np.clip(theta0, 1e-6, 1.0 - 1e-6)
-        # a root inside (0, 1) needs g' > 0 near 0 and g' < 0 near 1; else the set is not
-        # optimal here (one robot alone is): no step, the certificate fails
-        live = np.flatnonzero((f(np.full(n, 1e-12))[0] > 0) & (f(np.full(n, 1.0 - 1e-12))[0] < 0))
-        th[np.setdiff1d(np.arange(n), live)] = np.nan
-        for _step in range(PAIR_STEPS):
-            val, der, _ = f(th[live], live)
-            lo[live] = np.where(val > 0, th[live], lo[live])     # g' > 0: the root is above
-            hi[live] = np.where(val < 0, th[live], hi[live])
-            new = th[live] - val / der
-            new = np.where((new > lo[live]) & (new < hi[live]), new, 0.5 * (lo[live] + hi[live]))
-            moved = np.abs(new - th[live]) > 1e-12
-            th[live] = new
-            live = live[moved & (val != 0)]
-            if not live.size:
-                break
-        val, der, xi = f(th)
-        lam = U @ L.T + xi @ ZX.T
-        W = a + lam @ sv.G.T
-        si, sj = sv.slices[i], sv.slices[j]
-        t = np.sqrt(np.maximum(np.einsum("nk,nk->n", W[:, si], W[:, si]),
-                               np.einsum("nk,nk->n", W[:, sj], W[:, sj])))
-        ki, kj = th / (2.0 * t), (1.0 - th) / (2.0 * t)
-        stat = 2.0 * (ki[:, None] * (W[:, si] @ sv.G[si]) + kj[:, None] * (W[:, sj] @ sv.G[sj]))
-        return lam, t, ki, kj, stat @ Pmu.T
-
-    def _vertex(self, a, cu, z, tight, act):
-        """Sets whose p + 1 equations fix (lam, t) alone (a vertex: |T| + |A| = p + 1):
-        Newton's method on the primal equations F = (t^2 - ||w_i||^2 (i in T), c_j + C_j lam
-        (j in A)) = 0, Jacobian rows (-2 (G_i^T w_i)^T, 2 t) and (C_j, 0), a (p + 1) system
-        per direction whatever the set (rows gathered from the m + r constraints), from z's
-        (lam, t); then the multipliers y = (k_T, mu_A) from the linear stationarity
-        J^T y = (0, ..., 0, 1) (the gradient of t). Returns (z (N, q), converged (N,)); the
-        certificate is the caller's."""
-        sv = self.solver
-        p, m = sv.p, sv.system.m
-        n, d = z.shape[0], p + 1
-        on = np.hstack([tight, act])
-        idx = np.argsort(~on, axis=1, kind="stable")[:, :d]             # (N, p + 1)
-        x = z[:, :d].copy()
-        Crow = np.hstack([sv.C, np.zeros((sv.C.shape[0], 1))])           # (r, p + 1)
-        ok = np.zeros(n, bool)
-        live = np.arange(n)
-        scale = 1.0 + np.abs(cu).max(axis=1) + x[:, p] ** 2
-
-        def system(rows):
-            lam, t = x[rows, :p], x[rows, p]
-            W = a[rows] + lam @ sv.G.T
-            gw = np.stack([W[:, sl] @ sv.G[sl] for sl in sv.slices], axis=1)   # (n, m, p)
-            F = np.hstack([(t * t)[:, None] - (W * W) @ sv.ind, cu[rows] + lam @ sv.C.T])
-            Jall = np.concatenate([np.concatenate([-2.0 * gw, np.broadcast_to(
-                2.0 * t[:, None, None], (rows.size, m, 1))], axis=2),
-                np.broadcast_to(Crow, (rows.size,) + Crow.shape)], axis=1)     # (n, m + r, d)
-            sel = idx[rows]
-            return (np.take_along_axis(F, sel, axis=1),
-                    np.take_along_axis(Jall, sel[:, :, None], axis=1))
-
-        with np.errstate(all="ignore"):
-            prev = np.full(n, np.inf)
-            for step in range(sv.POLISH_STEPS):
-                F, J = system(live)
-                size = np.abs(F).max(axis=1)
-                conv = size <= NEWTON_RTOL * sv.POLISH_TOL * scale[live]
-                ok[live[conv]] = True
-                go = ~conv & np.isfinite(size)
-                if step >= 2:            # not converging (a wrong set): leave it
-                    go &= size < 0.5 * prev[live]
-                prev[live] = size
-                live, F, J = live[go], F[go], J[go]
-                if not live.size:
-                    break
-                x[live] -= conic.solve_batched(J, F)
-            good = np.flatnonzero(ok)
-            out = z.copy()
-            if good.size:
-                _, J = system(good)
-                e = np.zeros((good.size, d))
-                e[:, p] = 1.0
-                y = conic.solve_batched(J.transpose(0, 2, 1), e)          # (n, p + 1)
-                mult = np.zeros((good.size, z.shape[1] - d))
-                np.put_along_axis(mult, idx[good], y, axis=1)
-                # the constraint multipliers of t^2 - ||w_i||^2 >= 0 are k_i; of the rows,
-                # c + C lam >= 0, they are mu_j (stationarity 2 sum k G^T w - C^T mu = 0)
-                out[good, :d] = x[good]
-                out[good, d:] = mult
-                ok[good] &= np.isfinite(y).all(axis=1)
-        return out, ok
+    def _table_rows(self, code: np.ndarray) -> np.ndarray:
+        """The rows (N,) of the compiled kernel's set table (:attr:`_table`) of the active
+        sets with bit codes ``code`` (N,), adding the sets not in it yet: kind (SINGLE,
+        PAIR: closed forms of :meth:`_single`, :meth:`_pair`; else GENERAL), V V^T, the
+        single form's robot, Lam, Nu and the pair's data, zero-padded to p (dim eta) and r
+        (|A|)."""
+        sets, inv = np.unique(code, return_inverse=True)
+        new = [int(c) for c in sets if int(c) not in self._table_row]
+        if new:
+            sv = self.solver
+            p, r = sv.p, sv.C.shape[0]
+            n0 = len(self._table_row)
+            size = n0 + len(new)
+            t = self._table
+            if t is None or t["kind"].shape[0] < size:
+                cap = max(64, 2 * size)
+                shapes = dict(kind=(), free=(p, p), robot=(), Lam=(p, 3), Nu=(r, 3), pi=(),
+                              pj=(), pe=(), alpha=(p,), Yi=(p, 3), Yj=(p, 3), BBi=(3, 3),
+                              BBj=(3, 3), Lp=(p, 3), ZX=(p, p), nA=(), Aidx=(r,), Pmu=(r, p))
+                grown = {k: np.zeros((cap,) + sh, dtype=np.int64 if sh == () or k == "Aidx"
+                                     else float) for k, sh in shapes.items()}
+                if t is not None:
+                    for k in grown:
+                        grown[k][:n0] = t[k][:n0]
+                t = self._table = grown
+            for row, c in enumerate(new, start=n0):
+                T, A, free, single, pair = self._set_info(c)
+                t["free"][row] = free
+                if single is not None:
+                    t["kind"][row] = pk.SINGLE
+                    t["robot"][row] = T[0]
+                    t["Lam"][row], t["Nu"][row] = single
+                elif pair is not None:
+                    i, j, al, Yi, Yj, BBi, BBj, L, ZX, Pmu = pair
+                    e = al.size
+                    t["kind"][row] = pk.PAIR
+                    t["pi"][row], t["pj"][row], t["pe"][row] = i, j, e
+                    t["alpha"][row, :e], t["Yi"][row, :e], t["Yj"][row, :e] = al, Yi, Yj
+                    t["BBi"][row], t["BBj"][row], t["Lp"][row] = BBi, BBj, L
+                    t["ZX"][row, :, :e] = ZX
+                    t["nA"][row] = A.size
+                    t["Aidx"][row, :A.size] = A
+                    t["Pmu"][row, :A.size] = Pmu
+                else:
+                    t["kind"][row] = pk.GENERAL
+                self._table_row[c] = row
+        rows = np.array([self._table_row[int(c)] for c in sets], dtype=np.int64)
+        return rows[inv.reshape(-1)]
 
     def _newton(self, U, a, cu, z, tight, act, code):
         """The optimum of the sets (tight, act) (bit codes ``code`` (N,)) at directions U
-        (N, 3) with data a, c_u: for one tight robot the closed form of :meth:`_single`,
-        for two that of :meth:`_pair_solve`, else Newton's method on :meth:`_kkt` from z
-        (N, q), all rows at once (a row stops once converged, not finite, or not halving
-        its residual from the third step on); then the certificate, and where it fails on a set
-        whose optimum is not unique the face's point of ConicPerRobotSolver._recentre and
-        the certificate again. Returns (z (N, q), certified (N,))."""
+        (N, 3) with data a, c_u, from z (N, q), by the compiled kernel
+        (per_robot_kernels.newton_sets: the closed form of :meth:`_single` for one tight
+        robot, the root of :meth:`_pair` for two, a vertex's primal Newton, else Newton's
+        method on :meth:`_kkt`; then the certificate); where it fails on a set whose optimum
+        is not unique but whose own KKT conditions hold, the face's point of
+        ConicPerRobotSolver._recentre and the certificate again. Returns (z (N, q),
+        certified (N,))."""
         sv = self.solver
-        p, m = sv.p, sv.system.m
+        p = sv.p
         tol = sv.POLISH_TOL
-        sets, inv = np.unique(code, return_inverse=True)
-        inv = inv.reshape(-1)
-        info = [self._set_info(int(c)) for c in sets]
-        TA = [x[:2] for x in info]
-        free = np.array([x[2] for x in info])[inv]                          # (N, p, p)
-        lscale = 1.0 + np.abs(cu).max(axis=1)
-        single = [x[3] for x in info]
-        is_single = np.array([x is not None for x in single])[inv]
-        live = np.flatnonzero(~is_single)
-        with np.errstate(all="ignore"):
-            one = np.flatnonzero(is_single)
-            if one.size:
-                Lam = np.array([x[0] if x is not None else np.zeros((p, 3)) for x in single])
-                Nu = np.array([x[1] if x is not None else np.zeros((sv.C.shape[0], 3))
-                               for x in single])
-                robot = np.array([T[0] if T.size else 0 for T, _ in TA])[inv[one]]
-                u = U[one]
-                lam = np.einsum("npj,nj->np", Lam[inv[one]], u)
-                W = a[one] + lam @ sv.G.T
-                t = np.sqrt(((W * W) @ sv.ind)[np.arange(one.size), robot])
-                z[one, :p], z[one, p] = lam, t
-                z[one, p + 1:] = 0.0
-                z[one, p + 1 + robot] = 0.5 / t
-                z[one, p + 1 + m:] = -np.einsum("nrj,nj->nr", Nu[inv[one]], u) / t[:, None]
-            for g, (T, A) in enumerate(TA):         # two tight robots: closed form
-                data = self._set_info(int(sets[g]))[4]
-                rows = np.flatnonzero(inv == g)
-                if data is None or not rows.size:
-                    continue
-                k0 = z[np.ix_(rows, p + 1 + T)]
-                th0 = k0[:, 0] / (k0[:, 0] + k0[:, 1])
-                th0 = np.where(np.isfinite(th0), th0, 0.5)
-                lam, t, ki, kj, mu = self._pair_solve(data, U[rows], a[rows], A, th0)
-                zp = np.zeros((rows.size, z.shape[1]))
-                zp[:, :p], zp[:, p] = lam, t
-                zp[:, p + 1 + T[0]], zp[:, p + 1 + T[1]] = ki, kj
-                zp[:, p + 1 + m + A] = mu
-                # Newton below checks it (and polishes it where the root is not exact);
-                # where there is no root it starts from the anchor's prediction as before
-                fin = np.isfinite(zp).all(axis=1)
-                z[rows[fin]] = zp[fin]
-            # vertices (|T| >= 3 and |T| + |A| = p + 1): the primal equations alone
-            nt = tight.sum(axis=1)
-            vert = np.flatnonzero(~is_single & (nt >= 3) & (nt + act.sum(axis=1) == p + 1))
-            if vert.size:
-                zv, okv = self._vertex(a[vert], cu[vert], z[vert], tight[vert], act[vert])
-                z[vert[okv]] = zv[okv]
-            rscale = NEWTON_RTOL * tol * (lscale + z[:, p] ** 2)
-            prev = np.full(z.shape[0], np.inf)
-            for step in range(sv.POLISH_STEPS):
-                # the first pass without the Jacobian: the closed forms' rows are done
-                res, J, _, _ = self._kkt(a[live], cu[live], z[live], tight[live], act[live],
-                                         free[live], jacobian=step > 0)
-                size = np.abs(res).max(axis=1)
-                go = (size > rscale[live]) & np.isfinite(res).all(axis=1)
-                if step >= 2:            # not converging (a wrong set): leave it
-                    go &= size < 0.5 * prev[live]
-                prev[live] = size
-                live, res = live[go], res[go]
-                if not live.size:
-                    break
-                if J is None:
-                    _, J, _, _ = self._kkt(a[live], cu[live], z[live], tight[live], act[live],
-                                           free[live])
-                else:
-                    J = J[go]
-                z[live] -= conic.solve_batched(J, res)
-            res, _, s, lrow = self._kkt(a, cu, z, tight, act, free, jacobian=False)
-            ok = self._certified(res, z, s, lrow, lscale)
-            # moving on the face can only help where the set's own KKT conditions hold
-            # (stationary, multipliers >= 0) and another constraint does not
-            own = ((np.abs(res).max(axis=1) <= tol * (lscale + z[:, p] ** 2))
-                   & np.all(z[:, p + 1:] >= -tol, axis=1) & (z[:, p] > 0))
-            for j, (T, A) in enumerate(TA):
-                redo = np.flatnonzero(~ok & own & (inv == j))
-                if not redo.size or not sv._free(T, A)[0].shape[1]:
-                    continue
-                for objective in ("closest", "torque"):   # least change first
-                    z2 = z[redo].copy()
-                    z2[:, :p], moved = sv._recentre(T, A, z2[:, :p], a[redo], cu[redo],
-                                                    objective=objective)
-                    r2, _, s2, l2 = self._kkt(a[redo], cu[redo], z2, tight[redo], act[redo],
-                                              free[redo], jacobian=False)
-                    ok2 = moved & self._certified(r2, z2, s2, l2, lscale[redo])
-                    z[redo[ok2]], ok[redo[ok2]] = z2[ok2], True
-                    redo = redo[~ok2]
-                    if not redo.size:
-                        break
+        rows = self._table_rows(code)
+        t = self._table
+        f = lambda x: np.ascontiguousarray(x, dtype=float)
+        z = f(z).copy()
+        n = z.shape[0]
+        ok, own = np.zeros(n, bool), np.zeros(n, bool)
+        tight, act = np.ascontiguousarray(tight, bool), np.ascontiguousarray(act, bool)
+        pk.newton_sets(f(U), f(a), f(cu), z, tight, act, rows, t["kind"], t["free"],
+                       t["robot"], t["Lam"], t["Nu"], t["pi"], t["pj"], t["pe"], t["alpha"],
+                       t["Yi"], t["Yj"], t["BBi"], t["BBj"], t["Lp"], t["ZX"], t["nA"],
+                       t["Aidx"], t["Pmu"], sv.G, sv.C, sv.GtG, self._starts, tol,
+                       sv.POLISH_STEPS, NEWTON_RTOL, PAIR_STEPS, ok, own)
+        # moving on the face can only help where the set's own KKT conditions hold
+        # (stationary, multipliers >= 0) and another constraint does not
+        redo_all = np.flatnonzero(~ok & own)
+        if redo_all.size:
+            lscale = 1.0 + np.abs(cu).max(axis=1)
+            free = t["free"][rows]
+            with np.errstate(all="ignore"):
+                for c in np.unique(code[redo_all]):
+                    T, A = self._set_info(int(c))[:2]
+                    redo = redo_all[code[redo_all] == c]
+                    if not sv._free(T, A)[0].shape[1]:
+                        continue
+                    for objective in ("closest", "torque"):   # least change first
+                        z2 = z[redo].copy()
+                        z2[:, :p], moved = sv._recentre(T, A, z2[:, :p], a[redo], cu[redo],
+                                                        objective=objective)
+                        r2, _, s2, l2 = self._kkt(a[redo], cu[redo], z2, tight[redo],
+                                                  act[redo], free[redo], jacobian=False)
+                        ok2 = moved & self._certified(r2, z2, s2, l2, lscale[redo])
+                        z[redo[ok2]], ok[redo[ok2]] = z2[ok2], True
+                        redo = redo[~ok2]
+                        if not redo.size:
+                            break
         return z, ok
 
     def solve(self, U: np.ndarray, a: np.ndarray, cu: np.ndarray):

@@ -1,0 +1,431 @@
+"""Compiled (numba) kernel of the l2_per_robot active-set path: the solve of one active set
+per direction and its primal-dual certificate, one direction at a time in a compiled loop.
+
+The mathematics is that of per_robot_active.py (:meth:`ActiveSetPath._newton`), in the
+notation of per_robot_conic.py: at a direction u (data a = A u (nw,), c_u (r,)) and for an
+active set (T tight robots, A active cone rows) the unknowns z = (lam (p), t, k (m), mu (r))
+solve the KKT equations
+
+    2 sum_i k_i G_i^T w_i - C^T mu = 0,   1 - 2 t sum_i k_i = 0,
+    t^2 - ||w_i||^2 = 0 (i in T),  k_i = 0 (i not in T),
+    c_j + C_j lam = 0 (j in A),    mu_j = 0 (j not in A),       w = a + G lam,
+
+by, per set kind: one tight robot, the closed form lam = Lam u (an equality-constrained
+least-squares problem, linear in u), t = ||w_i||, k_i = 1 / (2 t), mu = -Nu u / t; two tight
+robots, the root theta* of the concave dual's derivative g'(theta) = ||w_i||^2 - ||w_j||^2
+(Newton inside a bisection bracket, after both robots' Hessians were diagonalised at once);
+a vertex (|T| >= 3, |T| + |A| = p + 1), Newton's method on its p + 1 primal equations and
+one linear solve of J^T y = e_t for the multipliers; then, for every kind but the first,
+Newton's method on the KKT equations above (the set's V V^T added to the lam block where
+its optimum is not unique), a row stopping once its residual is below NEWTON_RTOL of the
+certificate's tolerance, not finite, or not halving from the third step on. A result is
+certified where |residual| <= tol (1 + max|c_u| + t^2), t > 0, k, mu >= -tol,
+t^2 - ||w_i||^2 >= -tol t^2 and c_u + C lam >= -tol (1 + max|c_u|).
+
+Functions are compiled on first use and cached on disk (numba ``cache=True``).
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from pipeline.mechanics.conic_kernels import lu_factor, lu_solve
+
+_JIT = dict(cache=True, error_model="numpy", nogil=True)
+
+#: set kinds of the table (per_robot_active.ActiveSetPath._table)
+GENERAL, SINGLE, PAIR = 0, 1, 2
+
+
+@njit(**_JIT)
+def _residual(a, cu, z, tight, act, G, C, starts, W, gw, s, lrow, res):
+    """The KKT residual res (q,) at z, with w = a + G lam in W (nw,), G_i^T w_i in gw (m, p),
+    s_i = t^2 - ||w_i||^2 in s (m,), c_u + C lam in lrow (r,). Returns max |res| (inf if
+    any entry is not finite)."""
+    nw, p = G.shape
+    m, r = starts.size - 1, C.shape[0]
+    d = p + 1
+    t = z[p]
+    for k in range(nw):
+        acc = a[k]
+        for c in range(p):
+            acc += G[k, c] * z[c]
+        W[k] = acc
+    for c in range(p):
+        res[c] = 0.0
+    ksum = 0.0
+    for i in range(m):
+        nn = 0.0
+        for c in range(p):
+            gw[i, c] = 0.0
+        for k in range(starts[i], starts[i + 1]):
+            nn += W[k] * W[k]
+            for c in range(p):
+                gw[i, c] += W[k] * G[k, c]
+        s[i] = t * t - nn
+        ki = z[d + i]
+        ksum += ki
+        for c in range(p):
+            res[c] += 2.0 * ki * gw[i, c]
+        res[d + i] = s[i] if tight[i] else ki
+    for j in range(r):
+        acc = cu[j]
+        mu = z[d + m + j]
+        for c in range(p):
+            acc += C[j, c] * z[c]
+            res[c] -= mu * C[j, c]
+        lrow[j] = acc
+        res[d + m + j] = acc if act[j] else mu
+    res[p] = 1.0 - 2.0 * t * ksum
+    big = 0.0
+    for k in range(res.size):
+        v = abs(res[k])
+        if not (v <= big):
+            if not np.isfinite(v):
+                return np.inf
+            big = v
+    return big
+
+
+@njit(**_JIT)
+def _jacobian(z, tight, act, C, GtG, free, gw, J):
+    """The KKT Jacobian J (q, q) at z (after :func:`_residual`, whose gw it reads)."""
+    p = C.shape[1]
+    m, r = gw.shape[0], C.shape[0]
+    d = p + 1
+    t = z[p]
+    J[:, :] = 0.0
+    ksum = 0.0
+    for i in range(m):
+        ksum += z[d + i]
+    for c in range(p):
+        for e in range(p):
+            acc = free[c, e]
+            for i in range(m):
+                acc += 2.0 * z[d + i] * GtG[i, c, e]
+            J[c, e] = acc
+        for i in range(m):
+            J[c, d + i] = 2.0 * gw[i, c]
+        for j in range(r):
+            J[c, d + m + j] = -C[j, c]
+    J[p, p] = -2.0 * ksum
+    for i in range(m):
+        J[p, d + i] = -2.0 * t
+        if tight[i]:
+            for c in range(p):
+                J[d + i, c] = -2.0 * gw[i, c]
+            J[d + i, p] = 2.0 * t
+        else:
+            J[d + i, d + i] = 1.0
+    for j in range(r):
+        if act[j]:
+            for c in range(p):
+                J[d + m + j, c] = C[j, c]
+        else:
+            J[d + m + j, d + m + j] = 1.0
+
+
+@njit(**_JIT)
+def _pair_g(th, al, yj, dy, dbb, e, xi, dxi):
+    """(g'(theta), g''(theta)) of the two-robot dual, xi (e,) its minimiser (module doc of
+    per_robot_active, ActiveSetPath._pair)."""
+    val, der = dbb, 0.0
+    for k in range(e):
+        c2 = 2.0 * al[k] - 1.0
+        dk = th * al[k] + (1.0 - th) * (1.0 - al[k])
+        xi[k] = -(yj[k] + th * dy[k]) / dk
+        dxi[k] = -(dy[k] + c2 * xi[k]) / dk
+        val += 2.0 * dy[k] * xi[k] + c2 * xi[k] * xi[k]
+        der += 2.0 * dy[k] * dxi[k] + 2.0 * c2 * xi[k] * dxi[k]
+    return val, der
+
+
+@njit(**_JIT)
+def _pair(u, a, z, sid, G, starts, pi, pj, pe, alpha, Yi, Yj, BBi, BBj, Lp, ZX, nA, Aidx, Pmu,
+          pair_steps, W, zp, work):
+    """The two-robot closed form into z where it is finite (True), else z is kept (False)."""
+    nw, p = G.shape
+    m = starts.size - 1
+    i, j, e = pi[sid], pj[sid], pe[sid]
+    d = p + 1
+    yi, yj, dy = work[0], work[1], work[2]
+    xi, dxi = work[3], work[4]
+    for k in range(e):
+        ai = 0.0
+        aj = 0.0
+        for c in range(3):
+            ai += Yi[sid, k, c] * u[c]
+            aj += Yj[sid, k, c] * u[c]
+        yi[k], yj[k] = ai, aj
+        dy[k] = ai - aj
+    dbb = 0.0
+    for c in range(3):
+        for c2 in range(3):
+            dbb += u[c] * (BBi[sid, c, c2] - BBj[sid, c, c2]) * u[c2]
+    al = alpha[sid]
+    k0i, k0j = z[d + i], z[d + j]
+    th = k0i / (k0i + k0j)
+    if not np.isfinite(th):
+        th = 0.5
+    th = min(max(th, 1e-6), 1.0 - 1e-6)
+    g0, _ = _pair_g(1e-12, al, yj, dy, dbb, e, xi, dxi)
+    g1, _ = _pair_g(1.0 - 1e-12, al, yj, dy, dbb, e, xi, dxi)
+    if not (g0 > 0.0 and g1 < 0.0):
+        return False
+    lo, hi = 0.0, 1.0
+    for _step in range(pair_steps):
+        val, der = _pair_g(th, al, yj, dy, dbb, e, xi, dxi)
+        if val > 0:
+            lo = th
+        if val < 0:
+            hi = th
+        new = th - val / der
+        if not (new > lo and new < hi):
+            new = 0.5 * (lo + hi)
+        moved = abs(new - th) > 1e-12
+        th = new
+        if not moved or val == 0:
+            break
+    _pair_g(th, al, yj, dy, dbb, e, xi, dxi)
+    zp[:] = 0.0
+    for c in range(p):
+        acc = 0.0
+        for c2 in range(3):
+            acc += Lp[sid, c, c2] * u[c2]
+        for k in range(e):
+            acc += ZX[sid, c, k] * xi[k]
+        zp[c] = acc
+    for k in range(nw):
+        acc = a[k]
+        for c in range(p):
+            acc += G[k, c] * zp[c]
+        W[k] = acc
+    ni = 0.0
+    for k in range(starts[i], starts[i + 1]):
+        ni += W[k] * W[k]
+    nj = 0.0
+    for k in range(starts[j], starts[j + 1]):
+        nj += W[k] * W[k]
+    t = np.sqrt(max(ni, nj))
+    ki, kj = th / (2.0 * t), (1.0 - th) / (2.0 * t)
+    zp[p] = t
+    zp[d + i] = ki
+    zp[d + j] = kj
+    stat = work[5]
+    for c in range(p):
+        acc = 0.0
+        for k in range(starts[i], starts[i + 1]):
+            acc += ki * W[k] * G[k, c]
+        for k in range(starts[j], starts[j + 1]):
+            acc += kj * W[k] * G[k, c]
+        stat[c] = 2.0 * acc
+    for jj in range(nA[sid]):
+        acc = 0.0
+        for c in range(p):
+            acc += Pmu[sid, jj, c] * stat[c]
+        zp[d + m + Aidx[sid, jj]] = acc
+    for k in range(zp.size):
+        if not np.isfinite(zp[k]):
+            return False
+    z[:] = zp
+    return True
+
+
+@njit(**_JIT)
+def _vertex(a, cu, z, tight, act, G, C, starts, steps, ftol, W, x, F, Jv, JT, piv, idx, y):
+    """A vertex set's primal Newton and multipliers into z (True where it converged and the
+    multipliers are finite; z kept otherwise)."""
+    nw, p = G.shape
+    m, r = starts.size - 1, C.shape[0]
+    d = p + 1
+    nidx = 0
+    for i in range(m):
+        if tight[i]:
+            idx[nidx] = i
+            nidx += 1
+    for j in range(r):
+        if act[j]:
+            idx[nidx] = m + j
+            nidx += 1
+    for c in range(d):
+        x[c] = z[c]
+    amax = 0.0
+    for j in range(r):
+        amax = max(amax, abs(cu[j]))
+    scale = 1.0 + amax + x[p] * x[p]
+    prev = np.inf
+    ok = False
+    for step in range(steps):
+        # F (the set's p + 1 primal equations) and its Jacobian Jv at x
+        t = x[p]
+        for k in range(nw):
+            acc = a[k]
+            for c in range(p):
+                acc += G[k, c] * x[c]
+            W[k] = acc
+        size = 0.0
+        finite = True
+        for row in range(d):
+            cn = idx[row]
+            if cn < m:
+                nn = 0.0
+                for c in range(p):
+                    Jv[row, c] = 0.0
+                for k in range(starts[cn], starts[cn + 1]):
+                    nn += W[k] * W[k]
+                    for c in range(p):
+                        Jv[row, c] -= 2.0 * W[k] * G[k, c]
+                F[row] = t * t - nn
+                Jv[row, p] = 2.0 * t
+            else:
+                jr = cn - m
+                acc = cu[jr]
+                for c in range(p):
+                    acc += C[jr, c] * x[c]
+                    Jv[row, c] = C[jr, c]
+                F[row] = acc
+                Jv[row, p] = 0.0
+            v = abs(F[row])
+            finite = finite and np.isfinite(v)
+            size = max(size, v)
+        if not finite:
+            break
+        if size <= ftol * scale:
+            ok = True
+            break
+        if step >= 2 and not (size < 0.5 * prev):
+            break
+        prev = size
+        if not lu_factor(Jv, piv):
+            break
+        lu_solve(Jv, piv, F)
+        for c in range(d):
+            x[c] -= F[c]
+    if not ok:
+        return False
+    # the multipliers: J^T y = e_t with J at x (Jv, not factorised: the loop stopped first)
+    for row in range(d):
+        for c in range(d):
+            JT[c, row] = Jv[row, c]
+        y[row] = 0.0
+    y[p] = 1.0
+    if not lu_factor(JT, piv):
+        return False
+    lu_solve(JT, piv, y)
+    for c in range(d):
+        if not np.isfinite(y[c]):
+            return False
+    for c in range(d):
+        z[c] = x[c]
+    for k in range(d, z.size):
+        z[k] = 0.0
+    for row in range(d):
+        z[d + idx[row]] = y[row]
+    return True
+
+
+@njit(**_JIT)
+def newton_sets(U, a, cu, z, tight, act, sid, kind, free, robot, Lam, Nu, pi, pj, pe, alpha,
+                Yi, Yj, BBi, BBj, Lp, ZX, nA, Aidx, Pmu, G, C, GtG, starts, tol, steps, rtol,
+                pair_steps, ok, own):
+    """Per direction n (of U (N, 3), a (N, nw), c_u (N, r)): the optimum of the active set
+    (tight (N, m), act (N, r)) with table row sid[n] (kind, V V^T free (S, p, p), the single
+    closed form's robot, Lam (S, p, 3), Nu (S, r, 3), the pair's data) from z[n] (N, q), in
+    place (module doc), then the certificate ok[n] and own[n] (the set's own KKT conditions:
+    stationary, multipliers >= -tol, t > 0)."""
+    n = U.shape[0]
+    nw, p = G.shape
+    m, r = starts.size - 1, C.shape[0]
+    d = p + 1
+    q = d + m + r
+    W = np.empty(nw)
+    gw = np.empty((m, p))
+    s = np.empty(m)
+    lrow = np.empty(r)
+    res = np.empty(q)
+    J = np.empty((q, q))
+    piv = np.empty(q, np.int64)
+    zp = np.empty(q)
+    work = np.empty((6, max(p, 1)))
+    x = np.empty(d)
+    F = np.empty(d)
+    Jv = np.empty((d, d))
+    JT = np.empty((d, d))
+    idx = np.empty(m + r, np.int64)
+    y = np.empty(d)
+    for row in range(n):
+        u, zr = U[row], z[row]
+        st = sid[row]
+        kd = kind[st]
+        amax = 0.0
+        for j in range(r):
+            amax = max(amax, abs(cu[row, j]))
+        lscale = 1.0 + amax
+        if kd == SINGLE:
+            i0 = robot[st]
+            for c in range(p):
+                acc = 0.0
+                for c2 in range(3):
+                    acc += Lam[st, c, c2] * u[c2]
+                zr[c] = acc
+            nn = 0.0
+            for k in range(starts[i0], starts[i0 + 1]):
+                acc = a[row, k]
+                for c in range(p):
+                    acc += G[k, c] * zr[c]
+                nn += acc * acc
+            t = np.sqrt(nn)
+            zr[p] = t
+            for k in range(d, q):
+                zr[k] = 0.0
+            zr[d + i0] = 0.5 / t
+            for j in range(r):
+                acc = 0.0
+                for c2 in range(3):
+                    acc += Nu[st, j, c2] * u[c2]
+                zr[d + m + j] = -acc / t
+        else:
+            if kd == PAIR:
+                _pair(u, a[row], zr, st, G, starts, pi, pj, pe, alpha, Yi, Yj, BBi, BBj, Lp, ZX,
+                      nA, Aidx, Pmu, pair_steps, W, zp, work)
+            nt, na = 0, 0
+            for i in range(m):
+                nt += tight[row, i]
+            for j in range(r):
+                na += act[row, j]
+            if nt >= 3 and nt + na == d:
+                _vertex(a[row], cu[row], zr, tight[row], act[row], G, C, starts, steps,
+                        rtol * tol, W, x, F, Jv, JT, piv, idx, y)
+            rscale = rtol * tol * (lscale + zr[p] * zr[p])
+            prev = np.inf
+            for step in range(steps):
+                size = _residual(a[row], cu[row], zr, tight[row], act[row], G, C, starts, W,
+                                 gw, s, lrow, res)
+                if not (size > rscale) or not np.isfinite(size):
+                    break
+                if step >= 2 and not (size < 0.5 * prev):
+                    break
+                prev = size
+                _jacobian(zr, tight[row], act[row], C, GtG, free[st], gw, J)
+                if not lu_factor(J, piv):
+                    for k in range(q):
+                        zr[k] = np.nan
+                    break
+                lu_solve(J, piv, res)
+                for k in range(q):
+                    zr[k] -= res[k]
+        size = _residual(a[row], cu[row], zr, tight[row], act[row], G, C, starts, W, gw, s,
+                         lrow, res)
+        t = zr[p]
+        good = size <= tol * (lscale + t * t) and t > 0
+        for k in range(d, q):
+            if not (zr[k] >= -tol):
+                good = False
+        own[row] = good
+        for i in range(m):
+            if not (s[i] >= -tol * t * t):
+                good = False
+        for j in range(r):
+            if not (lrow[j] >= -tol * lscale):
+                good = False
+        ok[row] = good
