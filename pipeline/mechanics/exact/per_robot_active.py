@@ -17,9 +17,11 @@ point per direction:
   interior point, polish), giving its certified active set, its primal-dual solution z_a
   and, by the implicit function theorem on the KKT equations, dz/du there;
 - learned anchors: every direction the exact path solves later is kept as the anchor of
-  its cell of a finer grid (LEARN_NZ x LEARN_NPHI, the last one per cell), so that the
-  volume's quadrature, which visits ordered and clustered directions, meets them again;
-- rounds: a direction tries its learned anchor (if any), then its cell's anchor, then those
+  its cell in each of two finer grids (LEARN_GRIDS: 256 x 512 and 64 x 128 cells, the last
+  one per cell), so that the volume's quadrature, which visits ordered and clustered
+  directions, and later calls at nearby directions meet them again;
+- rounds: a direction tries its learned anchors (the finer grid's first, if any), then its
+  cell's anchor, then those
   of the neighbouring cells with other active sets (CANDIDATES in all), then up to
   CORRECTIONS corrections of its own anchor's set (drop the most negative multiplier, else
   add the most violated constraint). Each try takes the anchor's active set and its
@@ -57,8 +59,10 @@ from pipeline.mechanics.exact import per_robot_kernels as pk
 
 #: anchor cells: bands of equal area in u_3 / |u| and sectors in azimuth
 NZ, NPHI = 16, 32
-#: the grid of learned anchors (solutions of the exact path, one per cell)
-LEARN_NZ, LEARN_NPHI = 64, 128
+#: the grids of learned anchors (solutions of the exact path, the last one per cell),
+#: finest first, and the pool size beyond which anchors no cell holds are dropped
+LEARN_GRIDS = ((256, 512), (64, 128))
+LEARN_POOL = 1 << 16
 #: anchors (with distinct active sets) tried per direction: its cell's, then neighbours'
 CANDIDATES = 4
 #: corrections of the own anchor's set (one constraint dropped or added) per direction
@@ -133,6 +137,9 @@ class ActiveSetPath:
         self._pairs: dict = {}
         self._table = None               # the compiled kernel's set table (_table_rows)
         self._table_row: dict = {}       # set code -> its row there
+        self._table_code: list = []      # and back
+        self._subsets = dict(n=0, k=np.zeros(0, np.int64), S=np.zeros((0, solver.p), np.int64),
+                             K=np.zeros((0, solver.p, solver.p + solver.C.shape[0])))
         # the rows of robot i's torques in w: starts[i]:starts[i + 1]
         self._starts = np.array([sl.start for sl in solver.slices] + [solver.slices[-1].stop],
                                 dtype=np.int64)
@@ -176,16 +183,20 @@ class ActiveSetPath:
                 usable[f], active[f], z[f], slope[f] = self._anchor_data(Df, a, cu, lf, pset,
                                                                          mf, okf)
             self._anchors = (usable, active, D, z, slope)
-            nl = LEARN_NZ * LEARN_NPHI
-            self._learned = (np.zeros(nl, bool), np.zeros((nl, q), bool), np.zeros((nl, 3)),
-                             np.zeros((nl,) + z.shape[1:]), np.zeros((nl,) + slope.shape[1:]))
+            self._learned = dict(n=0, set=np.zeros((0, q), bool), u=np.zeros((0, 3)),
+                                 z=np.zeros((0,) + z.shape[1:]),
+                                 slope=np.zeros((0,) + slope.shape[1:]),
+                                 grids=[np.full(nz * nphi, -1, dtype=np.int64)
+                                        for nz, nphi in LEARN_GRIDS])
         return self._anchors
 
     def learn(self, U, a, cu, lam, pset, mult, ok):
         """Keep exact solutions of the exact path (at directions U (N, 3), any length, with
         their data, lam (N, p), polished set codes pset (N,), multipliers (N, m + r), ok
-        (N,)) as anchors of their cells of the learning grid (LEARN_NZ x LEARN_NPHI, the last
-        one per cell kept): later directions there try them first."""
+        (N,)) as learned anchors: appended to a pool, and the anchor of their cell of each
+        learning grid (LEARN_GRIDS, the last one per cell): later directions in those cells
+        try them first. The pool keeps only the anchors some cell holds once it outgrows
+        LEARN_POOL."""
         self.anchors()
         sc = np.linalg.norm(U, axis=1)
         m = self.solver.system.m
@@ -195,10 +206,30 @@ class ActiveSetPath:
                                                      cu / sc[:, None], lam / sc[:, None],
                                                      pset, mult, ok)
         u = np.flatnonzero(usable)
-        cell = cell_of(U[u], LEARN_NZ, LEARN_NPHI)
-        has, lset, lu, lz, lslope = self._learned
-        has[cell], lset[cell], lu[cell] = True, active[u], U[u] / sc[u, None]
-        lz[cell], lslope[cell] = z[u], slope[u]
+        if not u.size:
+            return
+        L = self._learned
+        n0 = L["n"]
+        if n0 + u.size > LEARN_POOL:                    # keep what a cell still holds
+            keep = np.unique(np.concatenate([g[g >= 0] for g in L["grids"]]))
+            new_of = np.full(n0, -1, dtype=np.int64)
+            new_of[keep] = np.arange(keep.size)
+            for key in ("set", "u", "z", "slope"):
+                L[key][:keep.size] = L[key][keep]
+            L["grids"] = [np.where(g >= 0, new_of[np.maximum(g, 0)], -1) for g in L["grids"]]
+            n0 = L["n"] = keep.size
+        if n0 + u.size > L["u"].shape[0]:               # capacity
+            cap = max(256, 2 * (n0 + u.size))
+            for key in ("set", "u", "z", "slope"):
+                grown = np.zeros((cap,) + L[key].shape[1:], dtype=L[key].dtype)
+                grown[:n0] = L[key][:n0]
+                L[key] = grown
+        rows = np.arange(n0, n0 + u.size)
+        L["set"][rows], L["u"][rows] = active[u], U[u] / sc[u, None]
+        L["z"][rows], L["slope"][rows] = z[u], slope[u]
+        L["n"] = n0 + u.size
+        for grid, (nz, nphi) in zip(L["grids"], LEARN_GRIDS):
+            grid[cell_of(U[u], nz, nphi)] = rows
 
     def _slope(self, D: np.ndarray, z: np.ndarray, active: np.ndarray) -> np.ndarray:
         """dz/du (N, q, 3) of the solutions z (N, q) at directions D (N, 3) for their active
@@ -289,18 +320,6 @@ class ActiveSetPath:
         rr = np.arange(d + m, q)
         J[:, rr, rr] = np.where(act, 0.0, 1.0)
         return res, J, s, lrow
-
-    def _certified(self, res, z, s, lrow, lscale):
-        """The certificate of ConicPerRobotSolver._certify on the full unknowns (N,)."""
-        sv = self.solver
-        tol, p = sv.POLISH_TOL, sv.p
-        t = z[:, p]
-        mults = z[:, p + 1:]
-        with np.errstate(invalid="ignore"):
-            return ((np.abs(res).max(axis=1) <= tol * (lscale + t * t)) & (t > 0)
-                    & np.all(mults >= -tol, axis=1)
-                    & np.all(s >= -tol * (t * t)[:, None], axis=1)
-                    & np.all(lrow >= -tol * lscale[:, None], axis=1))
 
     def _set_info(self, code: int):
         """(T, A, V V^T (:meth:`ConicPerRobotSolver._free_proj`), :meth:`_single`,
@@ -402,11 +421,16 @@ class ActiveSetPath:
             t = self._table
             if t is None or t["kind"].shape[0] < size:
                 cap = max(64, 2 * size)
+                nw = sv.G.shape[0]
                 shapes = dict(kind=(), free=(p, p), robot=(), Lam=(p, 3), Nu=(r, 3), pi=(),
                               pj=(), pe=(), alpha=(p,), Yi=(p, 3), Yj=(p, 3), BBi=(3, 3),
-                              BBj=(3, 3), Lp=(p, 3), ZX=(p, p), nA=(), Aidx=(r,), Pmu=(r, p))
-                grown = {k: np.zeros((cap,) + sh, dtype=np.int64 if sh == () or k == "Aidx"
-                                     else float) for k, sh in shapes.items()}
+                              BBj=(3, 3), Lp=(p, 3), ZX=(p, p), nA=(), Aidx=(r,), Pmu=(r, p),
+                              fdim=(), face=(), Vp=(p, p), HG=(nw, p), other=(nw,), nrow=(),
+                              rowidx=(r,), CVr=(r, p), sub_start=(2,), sub_count=(2,))
+                ints = {"Aidx", "rowidx", "sub_start", "sub_count"}
+                grown = {k: np.zeros((cap,) + sh, dtype=bool if k == "other" else np.int64
+                                     if sh == () or k in ints else float)
+                         for k, sh in shapes.items()}
                 if t is not None:
                     for k in grown:
                         grown[k][:n0] = t[k][:n0]
@@ -414,6 +438,7 @@ class ActiveSetPath:
             for row, c in enumerate(new, start=n0):
                 T, A, free, single, pair = self._set_info(c)
                 t["free"][row] = free
+                t["fdim"][row] = sv._free(T, A)[0].shape[1]
                 if single is not None:
                     t["kind"][row] = pk.SINGLE
                     t["robot"][row] = T[0]
@@ -432,8 +457,51 @@ class ActiveSetPath:
                 else:
                     t["kind"][row] = pk.GENERAL
                 self._table_row[c] = row
+                self._table_code.append(c)
         rows = np.array([self._table_row[int(c)] for c in sets], dtype=np.int64)
         return rows[inv.reshape(-1)]
+
+    def _face_data(self, row: int) -> None:
+        """The data of ConicPerRobotSolver._face_qp (the face QP of a set whose optimum is
+        not unique) in the kernel's table row ``row`` and the subset arrays
+        (:attr:`_subsets`: per subset its size k, its rows S (positions among the set's
+        moved rows) and the first f rows of its KKT inverse), built on the first use."""
+        t = self._table
+        if t["face"][row]:
+            return
+        sv = self.solver
+        p, r = sv.p, sv.C.shape[0]
+        T, A = self._set_info(self._table_code[row])[:2]
+        V = sv._free(T, A)[0]
+        f = V.shape[1]
+        other, rws, CVr, objectives = sv._face_qp(T, A)
+        t["Vp"][row, :, :f] = V
+        t["HG"][row, :, :f] = np.where(other[:, None], sv.G @ V, 0.0)
+        t["other"][row] = other
+        t["nrow"][row] = rws.size
+        t["rowidx"][row, :rws.size] = rws
+        t["CVr"][row, :rws.size, :f] = CVr
+        sub = self._subsets
+        for o, name in enumerate(("closest", "torque")):
+            groups = objectives[name][1]
+            count = sum(S.shape[0] for S, _ in groups)
+            n0 = sub["n"]
+            if n0 + count > sub["k"].shape[0]:
+                cap = max(256, 2 * (n0 + count))
+                for key, shape in (("k", ()), ("S", (p,)), ("K", (p, p + r))):
+                    grown = np.zeros((cap,) + shape, dtype=sub[key].dtype)
+                    grown[:n0] = sub[key][:n0]
+                    sub[key] = grown
+            k0 = n0
+            for S, Kf in groups:
+                nk, k = S.shape
+                sub["k"][k0:k0 + nk] = k
+                sub["S"][k0:k0 + nk, :k] = S
+                sub["K"][k0:k0 + nk, :f, :f + k] = Kf
+                k0 += nk
+            t["sub_start"][row, o], t["sub_count"][row, o] = n0, count
+            sub["n"] = n0 + count
+        t["face"][row] = True
 
     def _newton(self, U, a, cu, z, tight, act, code):
         """The optimum of the sets (tight, act) (bit codes ``code`` (N,)) at directions U
@@ -445,7 +513,6 @@ class ActiveSetPath:
         ConicPerRobotSolver._recentre and the certificate again. Returns (z (N, q),
         certified (N,))."""
         sv = self.solver
-        p = sv.p
         tol = sv.POLISH_TOL
         rows = self._table_rows(code)
         t = self._table
@@ -461,27 +528,15 @@ class ActiveSetPath:
                        sv.POLISH_STEPS, NEWTON_RTOL, PAIR_STEPS, ok, own)
         # moving on the face can only help where the set's own KKT conditions hold
         # (stationary, multipliers >= 0) and another constraint does not
-        redo_all = np.flatnonzero(~ok & own)
-        if redo_all.size:
-            lscale = 1.0 + np.abs(cu).max(axis=1)
-            free = t["free"][rows]
-            with np.errstate(all="ignore"):
-                for c in np.unique(code[redo_all]):
-                    T, A = self._set_info(int(c))[:2]
-                    redo = redo_all[code[redo_all] == c]
-                    if not sv._free(T, A)[0].shape[1]:
-                        continue
-                    for objective in ("closest", "torque"):   # least change first
-                        z2 = z[redo].copy()
-                        z2[:, :p], moved = sv._recentre(T, A, z2[:, :p], a[redo], cu[redo],
-                                                        objective=objective)
-                        r2, _, s2, l2 = self._kkt(a[redo], cu[redo], z2, tight[redo],
-                                                  act[redo], free[redo], jacobian=False)
-                        ok2 = moved & self._certified(r2, z2, s2, l2, lscale[redo])
-                        z[redo[ok2]], ok[redo[ok2]] = z2[ok2], True
-                        redo = redo[~ok2]
-                        if not redo.size:
-                            break
+        redo = np.flatnonzero(~ok & own & (t["fdim"][rows] > 0))
+        if redo.size:
+            for row in np.unique(rows[redo]):
+                self._face_data(int(row))
+            t, sub = self._table, self._subsets
+            pk.recentre_rows(redo, f(a), f(cu), z, tight, act, rows, t["fdim"], t["Vp"],
+                             t["HG"], t["other"], t["nrow"], t["rowidx"], t["CVr"], t["sub_start"],
+                             t["sub_count"], sub["k"], sub["S"], sub["K"], sv.G, sv.C,
+                             self._starts, tol, ok)
         return z, ok
 
     def solve(self, U: np.ndarray, a: np.ndarray, cu: np.ndarray):
@@ -501,8 +556,9 @@ class ActiveSetPath:
         scale = np.linalg.norm(U, axis=1)
         first = (np.zeros(0, int), np.zeros((0, p + 1 + mult0.shape[1])),
                  np.zeros((0, mult0.shape[1]), bool))
-        has, lset, lu, lz, lslope = self._learned
-        lcell = cell_of(U, LEARN_NZ, LEARN_NPHI)
+        L = self._learned
+        learned = [grid[cell_of(U, nz, nphi)] for grid, (nz, nphi) in zip(L["grids"],
+                                                                           LEARN_GRIDS)]
 
         def attempt(idx, z, sets):
             """Newton from z on the sets of directions idx; keep what is certified."""
@@ -514,11 +570,15 @@ class ActiveSetPath:
             code[good] = (z[ok, p + 1:] > POSITIVE).astype(np.int64) @ bits
             return z, ok
 
-        # round -1: the learned anchor of the direction's cell; round k: its k-th candidate
-        for k in range(-1, CANDIDATES):
+        # rounds -G..-1: the learned anchor of the direction's cell in each learning grid,
+        # finest first (where it is not the one just tried); round k: its k-th candidate
+        nl = len(LEARN_GRIDS)
+        for k in range(-nl, CANDIDATES):
             if k < 0:
-                idx = np.flatnonzero(has[lcell])
-                src = (lu, lz, lslope, lset, lcell[idx])
+                g = nl + k
+                prev = learned[g - 1] if g else np.full(n, -1)
+                idx = np.flatnonzero(~done & (learned[g] >= 0) & (learned[g] != prev))
+                src = (L["u"], L["z"], L["slope"], L["set"], learned[g][idx])
             else:
                 idx = np.flatnonzero(~done & (cand[:, k] >= 0))
                 src = (D, z0, slope, active, cand[idx, k])

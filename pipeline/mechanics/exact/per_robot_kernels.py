@@ -10,10 +10,13 @@ solve the KKT equations
     t^2 - ||w_i||^2 = 0 (i in T),  k_i = 0 (i not in T),
     c_j + C_j lam = 0 (j in A),    mu_j = 0 (j not in A),       w = a + G lam,
 
-by, per set kind: one tight robot, the closed form lam = Lam u (an equality-constrained
-least-squares problem, linear in u), t = ||w_i||, k_i = 1 / (2 t), mu = -Nu u / t; two tight
+by, per set kind: one tight robot, the closed form lam = Lam u + V V^T lam_0 (an
+equality-constrained least-squares problem, linear in u: its least-norm solution, plus the
+start lam_0's component along the free directions V of a set whose optimum is not unique,
+which no equation of the set sees), t = ||w_i||, k_i = 1 / (2 t), mu = -Nu u / t; two tight
 robots, the root theta* of the concave dual's derivative g'(theta) = ||w_i||^2 - ||w_j||^2
-(Newton inside a bisection bracket, after both robots' Hessians were diagonalised at once);
+(Newton inside a bisection bracket, after both robots' Hessians were diagonalised at once;
+lam's component along V is the start's, as for one robot);
 a vertex (|T| >= 3, |T| + |A| = p + 1), Newton's method on its p + 1 primal equations and
 one linear solve of J^T y = e_t for the multipliers; then, for every kind but the first,
 Newton's method on the KKT equations above (the set's V V^T added to the lam block where
@@ -141,9 +144,10 @@ def _pair_g(th, al, yj, dy, dbb, e, xi, dxi):
 
 
 @njit(**_JIT)
-def _pair(u, a, z, sid, G, starts, pi, pj, pe, alpha, Yi, Yj, BBi, BBj, Lp, ZX, nA, Aidx, Pmu,
-          pair_steps, W, zp, work):
-    """The two-robot closed form into z where it is finite (True), else z is kept (False)."""
+def _pair(u, a, z, sid, G, starts, free, pi, pj, pe, alpha, Yi, Yj, BBi, BBj, Lp, ZX, nA, Aidx,
+          Pmu, pair_steps, W, zp, work):
+    """The two-robot closed form into z where it is finite (True), else z is kept (False);
+    lam's component along the set's free directions V (V V^T = free[sid]) is z's."""
     nw, p = G.shape
     m = starts.size - 1
     i, j, e = pi[sid], pj[sid], pe[sid]
@@ -194,6 +198,8 @@ def _pair(u, a, z, sid, G, starts, pi, pj, pe, alpha, Yi, Yj, BBi, BBj, Lp, ZX, 
             acc += Lp[sid, c, c2] * u[c2]
         for k in range(e):
             acc += ZX[sid, c, k] * xi[k]
+        for c2 in range(p):
+            acc += free[sid, c, c2] * z[c2]
         zp[c] = acc
     for k in range(nw):
         acc = a[k]
@@ -367,7 +373,11 @@ def newton_sets(U, a, cu, z, tight, act, sid, kind, free, robot, Lam, Nu, pi, pj
                 acc = 0.0
                 for c2 in range(3):
                     acc += Lam[st, c, c2] * u[c2]
-                zr[c] = acc
+                for c2 in range(p):
+                    acc += free[st, c, c2] * zr[c2]
+                zp[c] = acc
+            for c in range(p):
+                zr[c] = zp[c]
             nn = 0.0
             for k in range(starts[i0], starts[i0 + 1]):
                 acc = a[row, k]
@@ -386,7 +396,7 @@ def newton_sets(U, a, cu, z, tight, act, sid, kind, free, robot, Lam, Nu, pi, pj
                 zr[d + m + j] = -acc / t
         else:
             if kd == PAIR:
-                _pair(u, a[row], zr, st, G, starts, pi, pj, pe, alpha, Yi, Yj, BBi, BBj, Lp, ZX,
+                _pair(u, a[row], zr, st, G, starts, free, pi, pj, pe, alpha, Yi, Yj, BBi, BBj, Lp, ZX,
                       nA, Aidx, Pmu, pair_steps, W, zp, work)
             nt, na = 0, 0
             for i in range(m):
@@ -414,18 +424,159 @@ def newton_sets(U, a, cu, z, tight, act, sid, kind, free, robot, Lam, Nu, pi, pj
                 lu_solve(J, piv, res)
                 for k in range(q):
                     zr[k] -= res[k]
-        size = _residual(a[row], cu[row], zr, tight[row], act[row], G, C, starts, W, gw, s,
-                         lrow, res)
-        t = zr[p]
-        good = size <= tol * (lscale + t * t) and t > 0
-        for k in range(d, q):
-            if not (zr[k] >= -tol):
-                good = False
-        own[row] = good
-        for i in range(m):
-            if not (s[i] >= -tol * t * t):
-                good = False
+        own[row], ok[row] = _certify(a[row], cu[row], zr, tight[row], act[row], G, C, starts,
+                                     tol, lscale, W, gw, s, lrow, res)
+
+
+@njit(**_JIT)
+def _certify(a, cu, z, tight, act, G, C, starts, tol, lscale, W, gw, s, lrow, res):
+    """(own, certified) at z (module doc): own the set's own KKT conditions (stationary,
+    multipliers >= -tol, t > 0), certified also every constraint off the set."""
+    p = G.shape[1]
+    m, r = starts.size - 1, C.shape[0]
+    size = _residual(a, cu, z, tight, act, G, C, starts, W, gw, s, lrow, res)
+    t = z[p]
+    own = size <= tol * (lscale + t * t) and t > 0
+    for k in range(p + 1, z.size):
+        if not (z[k] >= -tol):
+            own = False
+    good = own
+    for i in range(m):
+        if not (s[i] >= -tol * t * t):
+            good = False
+    for j in range(r):
+        if not (lrow[j] >= -tol * lscale):
+            good = False
+    return own, good
+
+
+@njit(**_JIT)
+def recentre_rows(rows, a, cu, z, tight, act, sid, fdim, Vp, HG, other, nrow, rowidx, CVr,
+                  sub_start, sub_count, sub_k, sub_S, sub_K, G, C, starts, tol, ok):
+    """Where a set's optimum is not unique (f = fdim[sid] > 0 free directions V = Vp[sid,
+    :, :f]) and z's lam violates a constraint off the set: lam moved on the face of optima,
+    lam = lam_0 + V v with lam_0 = lam - V V^T lam and v the solution of the QP
+
+        min ||r + H v||^2  s.t.  C_j (lam_0 + V v) + c_j >= 0  (the rows j V moves),
+
+    for objective o = 0 ("closest": r = -V^T lam, H = I) then o = 1 ("torque": r = w_o =
+    a_o + G_o lam_0 on the other robots' rows, H = G_o V = HG[sid]): of the solutions
+    v = K_S (-H^T r, -b_S) of the equality QPs of the row subsets S (sub_k, sub_S and the
+    first f rows of their KKT inverses sub_K, sub_start[sid, o] ... + sub_count[sid, o]),
+    the one of least objective that holds every row (to 1e-12 (1 + max|b|)); the moved z is
+    kept where it is certified (ok[row] then True). Rows: the indices ``rows`` of the
+    directions; as ConicPerRobotSolver._recentre."""
+    nw, p = G.shape
+    m, r = starts.size - 1, C.shape[0]
+    W = np.empty(nw)
+    gw = np.empty((m, p))
+    s = np.empty(m)
+    lrow = np.empty(r)
+    res = np.empty(z.shape[1])
+    z2 = np.empty(z.shape[1])
+    lam0 = np.empty(p)
+    r0 = np.empty(max(nw, p))
+    b = np.empty(r)
+    g = np.empty(p)
+    rhs = np.empty(p + r)
+    v = np.empty(p)
+    vbest = np.empty(p)
+    for row in rows:
+        st = sid[row]
+        f, nr = fdim[st], nrow[st]
+        zr = z[row]
+        amax = 0.0
         for j in range(r):
-            if not (lrow[j] >= -tol * lscale):
-                good = False
-        ok[row] = good
+            amax = max(amax, abs(cu[row, j]))
+        lscale = 1.0 + amax
+        for o in range(2):
+            # lam_0 = lam - V V^T lam
+            for c in range(p):
+                lam0[c] = zr[c]
+            for e in range(f):
+                dot = 0.0
+                for c in range(p):
+                    dot += Vp[st, c, e] * zr[c]
+                for c in range(p):
+                    lam0[c] -= dot * Vp[st, c, e]
+            nres = f if o == 0 else nw
+            if o == 0:
+                for e in range(f):
+                    acc = 0.0
+                    for c in range(p):
+                        acc -= Vp[st, c, e] * zr[c]
+                    r0[e] = acc
+                    g[e] = -acc
+            else:
+                for k in range(nw):
+                    acc = 0.0
+                    if other[st, k]:
+                        acc = a[row, k]
+                        for c in range(p):
+                            acc += G[k, c] * lam0[c]
+                    r0[k] = acc
+                for e in range(f):
+                    acc = 0.0
+                    for k in range(nw):
+                        acc += HG[st, k, e] * r0[k]
+                    g[e] = -acc
+            bmax = 0.0
+            for kk in range(nr):
+                j = rowidx[st, kk]
+                acc = cu[row, j]
+                for c in range(p):
+                    acc += C[j, c] * lam0[c]
+                b[kk] = acc
+                bmax = max(bmax, abs(acc))
+            btol = 1e-12 * (1.0 + bmax)
+            best = np.inf
+            for n in range(sub_start[st, o], sub_start[st, o] + sub_count[st, o]):
+                k = sub_k[n]
+                for e in range(f):
+                    rhs[e] = g[e]
+                for kk in range(k):
+                    rhs[f + kk] = -b[sub_S[n, kk]]
+                for e in range(f):
+                    acc = 0.0
+                    for c in range(f + k):
+                        acc += sub_K[n, e, c] * rhs[c]
+                    v[e] = acc
+                holds = True
+                for kk in range(nr):
+                    acc = b[kk]
+                    for e in range(f):
+                        acc += CVr[st, kk, e] * v[e]
+                    if not (acc >= -btol):
+                        holds = False
+                        break
+                if not holds:
+                    continue
+                val = 0.0
+                for k2 in range(nres):
+                    acc = r0[k2]
+                    if o == 0:
+                        acc += v[k2]
+                    else:
+                        for e in range(f):
+                            acc += HG[st, k2, e] * v[e]
+                    val += acc * acc
+                if val < best:
+                    best = val
+                    for e in range(f):
+                        vbest[e] = v[e]
+            if not np.isfinite(best):
+                continue
+            for k in range(z2.size):
+                z2[k] = zr[k]
+            for c in range(p):
+                acc = lam0[c]
+                for e in range(f):
+                    acc += Vp[st, c, e] * vbest[e]
+                z2[c] = acc
+            _, good = _certify(a[row], cu[row], z2, tight[row], act[row], G, C, starts, tol,
+                               lscale, W, gw, s, lrow, res)
+            if good:
+                for k in range(z2.size):
+                    zr[k] = z2[k]
+                ok[row] = True
+                break
