@@ -185,7 +185,7 @@ def test_neighbour_order_reaches_each_direction_from_a_solved_one(n, k, n_warm):
     P /= np.linalg.norm(P, axis=1)[:, None]
     dist, nb = cKDTree(P).query(P[n_warm:], k=k + 1)
     nb = np.where(nb == (n_warm + np.arange(n))[:, None], -1, nb)
-    order, roots = ck.neighbour_order(nb, n_warm)
+    order, roots, parent = ck.neighbour_order(nb, n_warm)
     assert np.array_equal(np.sort(order), np.arange(n))
     # the graph: pool nodes, a super-node 0 joined to every earlier source
     rows, cols = [], []
@@ -210,6 +210,15 @@ def test_neighbour_order_reaches_each_direction_from_a_solved_one(n, k, n_warm):
         if not reached:
             firsts.append(v)
     assert len(firsts) == roots
+    # each direction but the first group and the trees' first was queued by one before it,
+    # joined to it in the graph
+    for v in range(n):
+        u = parent[v] - n_warm
+        if v in firsts or any(0 <= w < n_warm for w in nb[v]):
+            assert parent[v] == -1
+        else:
+            assert 0 <= u < n and pos[u] < pos[v]
+            assert n_warm + u in nb[v] or n_warm + v in nb[u]
     for v in firsts:
         comp = np.flatnonzero(label[1 + n_warm:] == label[1 + n_warm + v])
         assert v == comp.min()

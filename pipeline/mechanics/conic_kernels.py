@@ -257,9 +257,21 @@ def ldl_solve(A, b):
 @njit(**_JIT)
 def ipm_batch(c, G, Gp, z0, H, l, heads, qs, gap_rtol, feas_tol, max_iter):
     """conic.solve_conic for the N programs min c^T x s.t. G x + s = H[k], s in K, one
+    after the other (:func:`ipm_from`, from the start below): x (N, n), s (N, d), z (N, d),
+    converged (N,), the most iterations."""
+    return ipm_from(c, G, Gp, z0, H, l, heads, qs, gap_rtol, feas_tol, max_iter,
+                    np.zeros((0, G.shape[1])), np.zeros((0, H.shape[1])))
+
+
+@njit(**_JIT)
+def ipm_from(c, G, Gp, z0, H, l, heads, qs, gap_rtol, feas_tol, max_iter, X0, Z0):
+    """conic.solve_conic for the N programs min c^T x s.t. G x + s = H[k], s in K, one
     after the other: x (N, n), s (N, d), z (N, d), converged (N,), the most iterations.
 
-    Start: x = G^+ h (Gp = G^+), s = h - G x and z = z0 (= -G^+^T c) shifted into K. Each
+    Start: x = G^+ h (Gp = G^+), s = h - G x and z = z0 (= -G^+^T c) shifted into K; where
+    X0, Z0 have N rows, x = X0[k], s = h - G x and z = Z0[k] shifted into K instead (a warm
+    start from a nearby program's solution: 10-11 iterations instead of 14-15 for the first
+    exits of nearest random 6-D directions of the bench's spatial system). Each
     step: residuals r_x = G^T z + c, r_z = s + G x - h, gap s^T z; stop when ||r_z|| <=
     feas_tol max(1, ||h||), ||r_x|| <= feas_tol, gap <= gap_rtol max(1, |c^T x|). Else the
     scaling W, lam = W z, the normal matrix G^T W^{-2} G (LU), the predictor (r_c = -lam o
@@ -290,17 +302,21 @@ def ipm_batch(c, G, Gp, z0, H, l, heads, qs, gap_rtol, feas_tol, max_iter):
     for k in range(N):
         h = H[k]
         x, s, z = X[k], S[k], Z[k]
+        warm = X0.shape[0] == N
         for i in range(n):
             acc = 0.0
-            for j in range(d):
-                acc += Gp[i, j] * h[j]
+            if warm:
+                acc = X0[k, i]
+            else:
+                for j in range(d):
+                    acc += Gp[i, j] * h[j]
             x[i] = acc
         for j in range(d):
             acc = h[j]
             for i in range(n):
                 acc -= G[j, i] * x[i]
             s[j] = acc
-            z[j] = z0[j]
+            z[j] = Z0[k, j] if warm else z0[j]
         interior_shift(l, heads, qs, s)
         interior_shift(l, heads, qs, z)
         hn = 0.0
@@ -475,8 +491,8 @@ def newton_work(G, l, qs):
 
 
 @njit(**_JIT)
-def pattern_newton_one(c, G, GG, h, x, z, l, heads, qs, states, steps, atol, step_rtol, xo,
-                       zo, fwork, piv):
+def pattern_newton_one(c, G, GG, h, x, z, l, heads, qs, states, steps, atol, step_rtol, stall,
+                       xo, zo, fwork, piv):
     """Newton's method for one program min c^T x s.t. G x + s = h, s in K (l linear rows,
     then second-order cones) on the optimality equations of the cone-state pattern
     ``states`` (l + len(qs): each linear row's, then each cone's) from (x, z):
@@ -487,10 +503,13 @@ def pattern_newton_one(c, G, GG, h, x, z, l, heads, qs, states, steps, atol, ste
     with z = 0 on interior cones and inactive rows, z_j = mu_j (1, -u_j) on boundary
     cones; unknowns x, mu, the apex cones' and active rows' z. At most
     ``steps`` steps; it stops early where the residual's largest entry is <= atol, or
-    ``steps`` steps; it stops early where the residual's largest entry is <= atol, or
     after a full step whose largest entry is <= step_rtol max(1, |w|_inf) (w the unknowns:
     Newton converges quadratically, so the error left is of the order of that step
-    squared). The equations' Jacobian is symmetric (the cone rows signed so), solved by
+    squared), or where it stalls: the residual's largest entry r_i >= stall r_(i-1) and
+    r_(i-1) >= stall r_(i-2) (two steps in a row that gained less than a factor 1 /
+    stall: the damping holds it at a boundary cone's apex, or the pattern's equations have
+    no solution near; the result then almost never passes a certificate, and the caller
+    decides by the certificate either way). The equations' Jacobian is symmetric (the cone rows signed so), solved by
     :func:`ldl_factor` where its pivots allow, else by :func:`lu_factor`, else (singular)
     made quasi-definite by +-1e-10 max|J| on the diagonal. Writes the
     result to (xo, zo); False where a system is singular or not finite. fwork, piv:
@@ -530,6 +549,7 @@ def pattern_newton_one(c, G, GG, h, x, z, l, heads, qs, states, steps, atol, ste
             r += 1
     small = False
     reg = False
+    b1, b2 = np.inf, np.inf         # the residual's largest entry one and two steps before
     for it in range(steps + 1):
         for j in range(d):
             acc = h[j]
@@ -593,8 +613,9 @@ def pattern_newton_one(c, G, GG, h, x, z, l, heads, qs, states, steps, atol, ste
             if not np.isfinite(res[i]):
                 return False
             big = max(big, abs(res[i]))
-        if big <= atol or it == steps:
+        if big <= atol or it == steps or (big >= stall * b1 and b1 >= stall * b2):
             break
+        b1, b2 = big, b1
         for i in range(k):
             res[i] = -res[i]
             for j in range(i + 1):
@@ -664,10 +685,13 @@ def pattern_newton_one(c, G, GG, h, x, z, l, heads, qs, states, steps, atol, ste
 
 
 @njit(**_JIT)
-def ipm_into(c, G, Gp, z0, h, l, heads, qs, gap_rtol, feas_tol, max_iter, x, s, z):
-    """One program of :func:`ipm_batch`, solved into x, s, z; whether it converged."""
-    X, S, Z, conv, _ = ipm_batch(c, G, Gp, z0, h.reshape(1, h.size), l, heads, qs,
-                                 gap_rtol, feas_tol, max_iter)
+def ipm_into(c, G, Gp, z0, h, l, heads, qs, gap_rtol, feas_tol, max_iter, x, s, z, warm):
+    """One program of :func:`ipm_batch`, solved into x, s, z; whether it converged. With
+    ``warm``, from x and z as given (:func:`ipm_from`'s warm start)."""
+    X0, Z0 = (x.reshape(1, x.size), z.reshape(1, z.size)) if warm else (
+        np.zeros((0, x.size)), np.zeros((0, z.size)))
+    X, S, Z, conv, _ = ipm_from(c, G, Gp, z0, h.reshape(1, h.size), l, heads, qs,
+                                gap_rtol, feas_tol, max_iter, X0, Z0)
     x[:] = X[0]
     s[:] = S[0]
     z[:] = Z[0]
@@ -728,17 +752,19 @@ def repair_pattern(G, h, x, z, l, heads, qs, st):
 
 
 @njit(**_JIT)
-def continuation(c, G, GG, Gp, z0, H, unit, order, cand, PX, PZ, PS, psolved, n_warm,
-                 l, heads, qs, gap_rtol, feas_tol, max_iter, steps, atol, step_rtol,
+def continuation(c, G, GG, Gp, z0, H, unit, order, cand, parent, PX, PZ, PS, psolved, n_warm,
+                 l, heads, qs, gap_rtol, feas_tol, max_iter, steps, atol, step_rtol, stall,
                  cert_tol, state_ratio, min_t, attempts, repairs):
     """The first exits H (N, d) in the order ``order``. Direction k tries the candidates
     cand[k] (pool indices, nearest first: an earlier call's source below n_warm, else
-    n_warm + a direction of this call, usable once solved earlier in the order): from each
-    solved candidate whose cone-state pattern it has not tried yet (at most ``attempts``),
+    n_warm + a direction of this call, usable once solved earlier in the order; where none
+    of them is solved, parent[k], the pool index of the direction that queued it in
+    :func:`neighbour_order`, -1 none): from each solved candidate whose cone-state pattern it has not tried yet (at most ``attempts``),
     Newton on that pattern from the candidate's solution, accepted where the certificate
     holds and x0 >= min_t; then up to ``repairs`` changes of the last try's pattern read
     off its result (:func:`repair_pattern`), Newton from the same start each; else the
-    interior point. The pool PX (per unit direction:
+    interior point, from the nearest tried candidate's solution where there is one
+    (:func:`ipm_from`'s warm start). The pool PX (per unit direction:
     x / unit), PZ, PS (states), psolved is filled in for this call's directions. Returns
     X (N, n), Z (N, d), how (N,): 0 unsolved, 1 Newton, 2 interior point, runs (N,): the
     Newton runs each direction took."""
@@ -753,7 +779,7 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, PX, PZ, PS, psolved, n_
     st = np.empty(nq, np.int64)
     tried = np.empty((attempts, nq), np.int64)
     fwork, piv = newton_work(G, l, qs)
-    last = 0
+    last, near = 0, 0
     n_runs, n_ok = 0, 0
     for kk in range(N):
         k = order[kk]
@@ -764,10 +790,10 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, PX, PZ, PS, psolved, n_
         # distinct patterns), one try per direction before the interior point
         frugal = n_runs >= 64 and 4 * n_ok < n_runs
         n_att, n_rep = (1, 0) if frugal else (attempts, repairs)
-        for ci in range(cand.shape[1]):
+        for ci in range(cand.shape[1] + 1):
             if nt >= n_att:
                 break
-            p = cand[k, ci]
+            p = cand[k, ci] if ci < cand.shape[1] else (parent[k] if nt == 0 else -1)
             if p < 0 or not psolved[p]:
                 continue
             seen = False
@@ -785,13 +811,15 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, PX, PZ, PS, psolved, n_
             for j in range(nq):
                 tried[nt, j] = PS[p, j]
             last = p
+            if nt == 0:
+                near = p
             nt += 1
             for i in range(n):
                 xs[i] = PX[p, i] * unit[k]
             runs[k] += 1
             n_runs += 1
             if pattern_newton_one(c, G, GG, h, xs, PZ[p], l, heads, qs, PS[p], steps, atol,
-                                  step_rtol, X[k], Z[k], fwork, piv):
+                                  step_rtol, stall, X[k], Z[k], fwork, piv):
                 if X[k, 0] >= min_t and certify_one(c, G, h, X[k], Z[k], l, heads, qs,
                                                     cert_tol):
                     n_ok += 1
@@ -812,7 +840,7 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, PX, PZ, PS, psolved, n_
                 runs[k] += 1
                 n_runs += 1
                 if pattern_newton_one(c, G, GG, h, xs, PZ[p], l, heads, qs, st, steps, atol,
-                                      step_rtol, X[k], Z[k], fwork, piv):
+                                      step_rtol, stall, X[k], Z[k], fwork, piv):
                     if X[k, 0] >= min_t and certify_one(c, G, h, X[k], Z[k], l, heads, qs,
                                                         cert_tol):
                         n_ok += 1
@@ -820,8 +848,13 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, PX, PZ, PS, psolved, n_
                         how[k] = 3
                         break
         if not done:
+            if nt > 0:             # warm start from the nearest solved candidate's solution
+                for i in range(n):
+                    X[k, i] = PX[near, i] * unit[k]
+                for j in range(d):
+                    Z[k, j] = PZ[near, j]
             if ipm_into(c, G, Gp, z0, h, l, heads, qs, gap_rtol, feas_tol, max_iter,
-                        X[k], s, Z[k]):
+                        X[k], s, Z[k], nt > 0):
                 done = True
                 how[k] = 2
                 cone_states_one(l, heads, s, Z[k], state_ratio, st)
@@ -848,7 +881,10 @@ def neighbour_order(cand, n_warm):
     come first, in their index order; where the queue runs dry, the unvisited direction
     of least index starts a new tree. A direction's neighbours enter the queue in the
     order of its candidate row (nearest first), then the directions having it as a
-    candidate. Returns (order (N,), roots: how many directions started a tree)."""
+    candidate. Returns (order (N,), roots: how many directions started a tree, parent (N,):
+    the pool index n_warm + v of the direction v that queued each, -1 for the first group
+    and the trees' first; a parent comes before its direction in the order, and it need not
+    be among that direction's candidates: a direction queued as another's candidate)."""
     N, K = cand.shape
     # reverse edges: for each direction u of this call, the directions having u as candidate
     cnt = np.zeros(N + 1, np.int64)
@@ -869,6 +905,7 @@ def neighbour_order(cand, n_warm):
                 fill[u] += 1
     seen = np.zeros(N, np.bool_)
     order = np.empty(N, np.int64)
+    parent = np.full(N, -1, np.int64)
     tail = 0
     for v in range(N):
         for j in range(K):
@@ -895,14 +932,16 @@ def neighbour_order(cand, n_warm):
             if u >= 0 and not seen[u]:
                 seen[u] = True
                 order[tail] = u
+                parent[u] = n_warm + v
                 tail += 1
         for r in range(cnt[v], cnt[v + 1]):
             u = rev[r]
             if not seen[u]:
                 seen[u] = True
                 order[tail] = u
+                parent[u] = n_warm + v
                 tail += 1
-    return order, roots
+    return order, roots, parent
 
 
 @njit(**_JIT)

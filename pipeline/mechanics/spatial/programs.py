@@ -211,17 +211,18 @@ class SpatialPrograms:
         n_warm = pool.append(Dn)
         _, nb = pool.candidates(n_warm, NEIGHBOURS)
         nb = np.where((nb >= 0) & (nb < n_warm) & ~pool.solved[np.maximum(nb, 0)], -1, nb)
-        order, roots = kern.neighbour_order(nb, n_warm)
+        order, roots, parent = kern.neighbour_order(nb, n_warm)
         if self._cones is None or self._cones[0] is not G:
             self._cones = (G, _cone_data(G, cones))
         cd = self._cones[1]
         check_deadline()
         x, _, how, runs = kern.continuation(
             c, G, cd["GG"], cd["Gp"], -(cd["Gp"].T @ c), np.ascontiguousarray(h),
-            np.ascontiguousarray(unit, dtype=float), order, nb, pool.X, pool.Z, pool.S,
+            np.ascontiguousarray(unit, dtype=float), order, nb, parent, pool.X, pool.Z, pool.S,
             pool.solved, n_warm,
             cones.l, cd["heads"], cd["qs"], GAP_RTOL, FEAS_TOL, MAX_ITER, NEWTON_STEPS,
-            NEWTON_ATOL, NEWTON_STEP_RTOL, CERT_TOL, STATE_RATIO, 1e-2, ATTEMPTS, REPAIRS)
+            NEWTON_ATOL, NEWTON_STEP_RTOL, NEWTON_STALL, CERT_TOL, STATE_RATIO, 1e-2, ATTEMPTS,
+            REPAIRS)
         ok = how > 0
         mine = pool.S[n_warm:n_warm + n][how == 1]
         self.stats = dict(n=n, seeds=int(roots), certified=int((how == 1).sum()),
@@ -607,6 +608,11 @@ NEWTON_STEPS, CERT_TOL, STATE_RATIO = 10, 1e-9, 1e-5
 #: t* ~ 1), or after a full step no larger than NEWTON_STEP_RTOL max(1, |unknowns|_inf) (the
 #: error left is then of the order of its square; the certificate decides either way)
 NEWTON_ATOL, NEWTON_STEP_RTOL = 1e-14, 1e-6
+#: Newton gives up on a pattern after two steps in a row that reduced the residual's
+#: largest entry by less than this factor (conic_kernels.pattern_newton_one's ``stall``): on
+#: random 6-D directions ~45 % of the failing runs stalled for their last 5-8 steps, while
+#: 0.5 % of the runs certified later had such two steps
+NEWTON_STALL = 0.95
 #: candidates per direction (nearest sources and directions); patterns tried per direction;
 #: sources kept from earlier calls
 NEIGHBOURS, ATTEMPTS, WARM_MAX = 8, 3, 20000
