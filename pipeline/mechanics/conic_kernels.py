@@ -509,9 +509,10 @@ def pattern_newton_one(c, G, GG, h, x, z, l, heads, qs, states, steps, atol, ste
     r_(i-1) >= stall r_(i-2) (two steps in a row that gained less than a factor 1 /
     stall: the damping holds it at a boundary cone's apex, or the pattern's equations have
     no solution near; the result then almost never passes a certificate, and the caller
-    decides by the certificate either way). The equations' Jacobian is symmetric (the cone rows signed so), solved by
-    :func:`ldl_factor` where its pivots allow, else by :func:`lu_factor`, else (singular)
-    made quasi-definite by +-1e-10 max|J| on the diagonal. Writes the
+    decides by the certificate either way). The equations' Jacobian is symmetric (the cone
+    rows signed so), solved by :func:`ldl_factor` where its pivots allow, else by
+    :func:`lu_factor`, else (singular) made quasi-definite by +-1e-10 max|J| on the
+    diagonal. Writes the
     result to (xo, zo); False where a system is singular or not finite. fwork, piv:
     :func:`newton_work`'s arrays (reused between calls)."""
     d, n = G.shape
@@ -759,7 +760,8 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, parent, PX, PZ, PS, pso
     cand[k] (pool indices, nearest first: an earlier call's source below n_warm, else
     n_warm + a direction of this call, usable once solved earlier in the order; where none
     of them is solved, parent[k], the pool index of the direction that queued it in
-    :func:`neighbour_order`, -1 none): from each solved candidate whose cone-state pattern it has not tried yet (at most ``attempts``),
+    :func:`neighbour_order`, -1 none): from each solved candidate whose cone-state pattern
+    it has not tried yet (at most ``attempts``),
     Newton on that pattern from the candidate's solution, accepted where the certificate
     holds and x0 >= min_t; then up to ``repairs`` changes of the last try's pattern read
     off its result (:func:`repair_pattern`), Newton from the same start each; else the

@@ -396,8 +396,8 @@ def newton_sets(U, a, cu, z, tight, act, sid, kind, free, robot, Lam, Nu, pi, pj
                 zr[d + m + j] = -acc / t
         else:
             if kd == PAIR:
-                _pair(u, a[row], zr, st, G, starts, free, pi, pj, pe, alpha, Yi, Yj, BBi, BBj, Lp, ZX,
-                      nA, Aidx, Pmu, pair_steps, W, zp, work)
+                _pair(u, a[row], zr, st, G, starts, free, pi, pj, pe, alpha, Yi, Yj, BBi, BBj,
+                      Lp, ZX, nA, Aidx, Pmu, pair_steps, W, zp, work)
             nt, na = 0, 0
             for i in range(m):
                 nt += tight[row, i]
