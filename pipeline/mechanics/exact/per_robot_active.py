@@ -138,6 +138,7 @@ class ActiveSetPath:
         self._table = None               # the compiled kernel's set table (_table_rows)
         self._table_row: dict = {}       # set code -> its row there
         self._table_code: list = []      # and back
+        self._anchor_rows = None         # the anchors' rows there
         self._subsets = dict(n=0, k=np.zeros(0, np.int64), S=np.zeros((0, solver.p), np.int64),
                              K=np.zeros((0, solver.p, solver.p + solver.C.shape[0])))
         # the rows of robot i's torques in w: starts[i]:starts[i + 1]
@@ -184,6 +185,7 @@ class ActiveSetPath:
                                                                          mf, okf)
             self._anchors = (usable, active, D, z, slope)
             self._learned = dict(n=0, set=np.zeros((0, q), bool), u=np.zeros((0, 3)),
+                                 row=np.zeros(0, np.int64),
                                  z=np.zeros((0,) + z.shape[1:]),
                                  slope=np.zeros((0,) + slope.shape[1:]),
                                  grids=[np.full(nz * nphi, -1, dtype=np.int64)
@@ -214,19 +216,21 @@ class ActiveSetPath:
             keep = np.unique(np.concatenate([g[g >= 0] for g in L["grids"]]))
             new_of = np.full(n0, -1, dtype=np.int64)
             new_of[keep] = np.arange(keep.size)
-            for key in ("set", "u", "z", "slope"):
+            for key in ("set", "u", "z", "slope", "row"):
                 L[key][:keep.size] = L[key][keep]
             L["grids"] = [np.where(g >= 0, new_of[np.maximum(g, 0)], -1) for g in L["grids"]]
             n0 = L["n"] = keep.size
         if n0 + u.size > L["u"].shape[0]:               # capacity
             cap = max(256, 2 * (n0 + u.size))
-            for key in ("set", "u", "z", "slope"):
+            for key in ("set", "u", "z", "slope", "row"):
                 grown = np.zeros((cap,) + L[key].shape[1:], dtype=L[key].dtype)
                 grown[:n0] = L[key][:n0]
                 L[key] = grown
         rows = np.arange(n0, n0 + u.size)
         L["set"][rows], L["u"][rows] = active[u], U[u] / sc[u, None]
         L["z"][rows], L["slope"][rows] = z[u], slope[u]
+        L["row"][rows] = self._table_rows(active[u].astype(np.int64)
+                                          @ (1 << np.arange(active.shape[1], dtype=np.int64)))
         L["n"] = n0 + u.size
         for grid, (nz, nphi) in zip(L["grids"], LEARN_GRIDS):
             grid[cell_of(U[u], nz, nphi)] = rows
@@ -240,8 +244,9 @@ class ActiveSetPath:
         p, m = sv.p, sv.system.m
         d = p + 1
         tight, act = active[:, :m], active[:, m:]
-        free = np.array([sv._free_proj(np.flatnonzero(tight[k]), np.flatnonzero(act[k]))
-                         for k in range(D.shape[0])]).reshape(-1, p, p)
+        codes = active.astype(np.int64) @ (1 << np.arange(active.shape[1], dtype=np.int64))
+        rows = self._table_rows(codes)
+        free = self._table["free"][rows] if codes.size else np.zeros((0, p, p))
         a, cu = D @ sv.A.T, D @ sv.KF0.T
         _, J, _, _ = self._kkt(a, cu, z, tight, act, free)
         W = a + z[:, :p] @ sv.G.T
@@ -503,38 +508,39 @@ class ActiveSetPath:
             sub["n"] = n0 + count
         t["face"][row] = True
 
-    def _newton(self, U, a, cu, z, tight, act, code):
-        """The optimum of the sets (tight, act) (bit codes ``code`` (N,)) at directions U
-        (N, 3) with data a, c_u, from z (N, q), by the compiled kernel
-        (per_robot_kernels.newton_sets: the closed form of :meth:`_single` for one tight
-        robot, the root of :meth:`_pair` for two, a vertex's primal Newton, else Newton's
-        method on :meth:`_kkt`; then the certificate); where it fails on a set whose optimum
-        is not unique but whose own KKT conditions hold, the face's point of
-        ConicPerRobotSolver._recentre and the certificate again. Returns (z (N, q),
-        certified (N,))."""
+    def _newton(self, U, a, cu, rows, src, source, z=None):
+        """The optimum of the active sets of sources src (n,) at the directions rows (n,) of
+        U (N, 3) with data a, c_u, by the compiled kernel (per_robot_kernels.newton_sets: the
+        closed form of :meth:`_single` for one tight robot, the root of :meth:`_pair` for
+        two, a vertex's primal Newton, else Newton's method on :meth:`_kkt`; then the
+        certificate), from each source's solution to first order in the direction, or from
+        z (n, q) where given; where it fails on a set whose optimum is not unique but whose
+        own KKT conditions hold, the face's point of ConicPerRobotSolver._recentre and the
+        certificate again. ``source`` = (directions (S, 3), z (S, q), dz/du (S, q, 3), active
+        sets (S, m + r) bool, set-table rows (S,)). Returns (z (n, q), certified (n,))."""
         sv = self.solver
         tol = sv.POLISH_TOL
-        rows = self._table_rows(code)
         t = self._table
-        f = lambda x: np.ascontiguousarray(x, dtype=float)
-        z = f(z).copy()
-        n = z.shape[0]
+        su, sz, sslope, sset, srow = source
+        n = rows.size
+        predict = z is None
+        z = np.zeros((n, sz.shape[1])) if predict else np.ascontiguousarray(z, dtype=float)
         ok, own = np.zeros(n, bool), np.zeros(n, bool)
-        tight, act = np.ascontiguousarray(tight, bool), np.ascontiguousarray(act, bool)
-        pk.newton_sets(f(U), f(a), f(cu), z, tight, act, rows, t["kind"], t["free"],
-                       t["robot"], t["Lam"], t["Nu"], t["pi"], t["pj"], t["pe"], t["alpha"],
-                       t["Yi"], t["Yj"], t["BBi"], t["BBj"], t["Lp"], t["ZX"], t["nA"],
-                       t["Aidx"], t["Pmu"], sv.G, sv.C, sv.GtG, self._starts, tol,
-                       sv.POLISH_STEPS, NEWTON_RTOL, PAIR_STEPS, ok, own)
+        rows, src = rows.astype(np.int64), src.astype(np.int64)
+        pk.newton_sets(U, a, cu, rows, src, su, sz, sslope, sset, srow, predict, t["kind"],
+                       t["free"], t["robot"], t["Lam"], t["Nu"], t["pi"], t["pj"], t["pe"],
+                       t["alpha"], t["Yi"], t["Yj"], t["BBi"], t["BBj"], t["Lp"], t["ZX"],
+                       t["nA"], t["Aidx"], t["Pmu"], sv.G, sv.C, sv.GtG, self._starts, tol,
+                       sv.POLISH_STEPS, NEWTON_RTOL, PAIR_STEPS, z, ok, own)
         # moving on the face can only help where the set's own KKT conditions hold
         # (stationary, multipliers >= 0) and another constraint does not
-        redo = np.flatnonzero(~ok & own & (t["fdim"][rows] > 0))
+        redo = np.flatnonzero(~ok & own & (t["fdim"][srow[src]] > 0))
         if redo.size:
-            for row in np.unique(rows[redo]):
+            for row in np.unique(srow[src[redo]]):
                 self._face_data(int(row))
             t, sub = self._table, self._subsets
-            pk.recentre_rows(redo, f(a), f(cu), z, tight, act, rows, t["fdim"], t["Vp"],
-                             t["HG"], t["other"], t["nrow"], t["rowidx"], t["CVr"], t["sub_start"],
+            pk.recentre_rows(redo, rows, src, a, cu, z, sset, srow, t["fdim"], t["Vp"], t["HG"],
+                             t["other"], t["nrow"], t["rowidx"], t["CVr"], t["sub_start"],
                              t["sub_count"], sub["k"], sub["S"], sub["K"], sv.G, sv.C,
                              self._starts, tol, ok)
         return z, ok
@@ -542,8 +548,10 @@ class ActiveSetPath:
     def solve(self, U: np.ndarray, a: np.ndarray, cu: np.ndarray):
         """Directions U (N, 3) (feasible, nonzero) with data a = A u (N, nw), c_u (N, r):
         (done (N,), lam (N, p), piece code (N,)) where the certificate holds (module doc):
-        round k tries each direction's k-th candidate anchor (:meth:`candidates`), its
-        active set and scaled solution, by one batched Newton solve (:meth:`_newton`)."""
+        the learned anchors first, then round k tries each direction's k-th candidate anchor
+        (:meth:`candidates`), its active set and scaled solution, by one call of the
+        compiled kernel over the round's directions (:meth:`_newton`); then the
+        corrections of the own anchor's set."""
         sv = self.solver
         n, m, p = U.shape[0], sv.system.m, sv.p
         usable, active, D, z0, slope = self.anchors()
@@ -553,23 +561,29 @@ class ActiveSetPath:
         lam = np.zeros((n, p))
         code = np.full(n, -1, dtype=np.int64)
         bits = 1 << np.arange(mult0.shape[1], dtype=np.int64)
-        scale = np.linalg.norm(U, axis=1)
         first = (np.zeros(0, int), np.zeros((0, p + 1 + mult0.shape[1])),
                  np.zeros((0, mult0.shape[1]), bool))
         L = self._learned
         learned = [grid[cell_of(U, nz, nphi)] for grid, (nz, nphi) in zip(L["grids"],
                                                                            LEARN_GRIDS)]
+        f = lambda x: np.ascontiguousarray(x, dtype=float)
+        U, a, cu = f(U), f(a), f(cu)
+        q = mult0.shape[1]
 
-        def attempt(idx, z, sets):
-            """Newton from z on the sets of directions idx; keep what is certified."""
-            z, ok = self._newton(U[idx], a[idx], cu[idx], z, sets[:, :m], sets[:, m:],
-                                 sets.astype(np.int64) @ bits)
+        def attempt(idx, src, source, z=None):
+            """The sets of sources src at the directions idx; keep what is certified."""
+            z, ok = self._newton(U, a, cu, idx, src, source, z)
             good = idx[ok]
             done[good] = True
             lam[good] = z[ok, :p]
             code[good] = (z[ok, p + 1:] > POSITIVE).astype(np.int64) @ bits
             return z, ok
 
+        if self._anchor_rows is None:       # the anchors' rows of the set table
+            self._anchor_rows = np.full(D.shape[0], -1, dtype=np.int64)
+            self._anchor_rows[usable] = self._table_rows(active[usable].astype(np.int64) @ bits)
+        anchors = (D, z0, slope, active, self._anchor_rows)
+        pool = (L["u"], L["z"], L["slope"], L["set"], L["row"])
         # rounds -G..-1: the learned anchor of the direction's cell in each learning grid,
         # finest first (where it is not the one just tried); round k: its k-th candidate
         nl = len(LEARN_GRIDS)
@@ -578,22 +592,15 @@ class ActiveSetPath:
                 g = nl + k
                 prev = learned[g - 1] if g else np.full(n, -1)
                 idx = np.flatnonzero(~done & (learned[g] >= 0) & (learned[g] != prev))
-                src = (L["u"], L["z"], L["slope"], L["set"], learned[g][idx])
+                src, source = learned[g][idx], pool
             else:
                 idx = np.flatnonzero(~done & (cand[:, k] >= 0))
-                src = (D, z0, slope, active, cand[idx, k])
+                src, source = cand[idx, k], anchors
             if not idx.size:
                 continue
-            Da, za, sa, seta, c = src
-            sc = scale[idx]
-            # the anchor's solution to first order in the unit direction, then scaled
-            z = za[c] + np.einsum("nqj,nj->nq", sa[c], U[idx] / sc[:, None] - Da[c])
-            z[:, :p + 1] *= sc[:, None]
-            z[:, p + 1:p + 1 + m] /= sc[:, None]
-            sets = seta[c]
-            z, ok = attempt(idx, z, sets)
+            z, ok = attempt(idx, src, source)
             if k == 0:                   # the own anchor's attempt: corrected below
-                first = (idx[~ok], z[~ok], sets[~ok])
+                first = (idx[~ok], z[~ok], active[src[~ok]])
         certified = int(done.sum())
         # corrections of the first attempt, one constraint at a time (as the polish's):
         # drop the most negative multiplier, else add the most violated constraint
@@ -626,7 +633,10 @@ class ActiveSetPath:
             idx, z, sets = idx[live], z[live], sets[live]
             if not idx.size:
                 break
-            z, ok = attempt(idx, z, sets)
+            own_sets = (np.zeros((idx.size, 3)), np.zeros((idx.size, q + p + 1)),
+                        np.zeros((idx.size, q + p + 1, 3)), np.ascontiguousarray(sets),
+                        self._table_rows(sets.astype(np.int64) @ bits))
+            z, ok = attempt(idx, np.arange(idx.size), own_sets, z)
             idx, z, sets = idx[~ok], z[~ok], sets[~ok]
         self.stats = dict(n=n, certified=certified, corrected=int(done.sum()) - certified,
                           rest=int(n - done.sum()))

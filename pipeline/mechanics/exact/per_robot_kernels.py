@@ -331,15 +331,21 @@ def _vertex(a, cu, z, tight, act, G, C, starts, steps, ftol, W, x, F, Jv, JT, pi
 
 
 @njit(**_JIT)
-def newton_sets(U, a, cu, z, tight, act, sid, kind, free, robot, Lam, Nu, pi, pj, pe, alpha,
-                Yi, Yj, BBi, BBj, Lp, ZX, nA, Aidx, Pmu, G, C, GtG, starts, tol, steps, rtol,
-                pair_steps, ok, own):
-    """Per direction n (of U (N, 3), a (N, nw), c_u (N, r)): the optimum of the active set
-    (tight (N, m), act (N, r)) with table row sid[n] (kind, V V^T free (S, p, p), the single
-    closed form's robot, Lam (S, p, 3), Nu (S, r, 3), the pair's data) from z[n] (N, q), in
-    place (module doc), then the certificate ok[n] and own[n] (the set's own KKT conditions:
-    stationary, multipliers >= -tol, t > 0)."""
-    n = U.shape[0]
+def newton_sets(U, a, cu, rows, src, src_u, src_z, src_slope, src_set, src_row, predict, kind,
+                free, robot, Lam, Nu, pi, pj, pe, alpha, Yi, Yj, BBi, BBj, Lp, ZX, nA, Aidx,
+                Pmu, G, C, GtG, starts, tol, steps, rtol, pair_steps, z, ok, own):
+    """Attempt n: the direction rows[n] (of U (N, 3), a (N, nw), c_u (N, r)) from source
+    s = src[n]: the active set src_set[s] (m + r,) (tight robots, then active rows), whose
+    row of the set table is src_row[s] (kind, V V^T free (S, p, p), the single closed
+    form's robot, Lam (S, p, 3), Nu (S, r, 3), the pair's data). With ``predict`` the start
+    is the source's solution to first order in the unit direction, then scaled by |u|,
+
+        z = src_z[s] + src_slope[s] (u / |u| - src_u[s]),  (lam, t) *= |u|,  k /= |u|,
+
+    else z[n] as given. The optimum of the set (module doc) goes to z[n] (attempts, q), the
+    certificate to ok[n] and own[n] (the set's own KKT conditions: stationary, multipliers
+    >= -tol, t > 0)."""
+    n_att = rows.size
     nw, p = G.shape
     m, r = starts.size - 1, C.shape[0]
     d = p + 1
@@ -357,12 +363,28 @@ def newton_sets(U, a, cu, z, tight, act, sid, kind, free, robot, Lam, Nu, pi, pj
     F = np.empty(d)
     Jv = np.empty((d, d))
     JT = np.empty((d, d))
-    idx = np.empty(m + r, np.int64)
+    vidx = np.empty(m + r, np.int64)
     y = np.empty(d)
-    for row in range(n):
-        u, zr = U[row], z[row]
-        st = sid[row]
+    du = np.empty(3)
+    for at in range(n_att):
+        row, so = rows[at], src[at]
+        u, zr = U[row], z[at]
+        tight, act = src_set[so, :m], src_set[so, m:]
+        st = src_row[so]
         kd = kind[st]
+        if predict:
+            sc = np.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
+            for c2 in range(3):
+                du[c2] = u[c2] / sc - src_u[so, c2]
+            for k in range(q):
+                acc = src_z[so, k]
+                for c2 in range(3):
+                    acc += src_slope[so, k, c2] * du[c2]
+                zr[k] = acc
+            for k in range(d):
+                zr[k] *= sc
+            for k in range(d, d + m):
+                zr[k] /= sc
         amax = 0.0
         for j in range(r):
             amax = max(amax, abs(cu[row, j]))
@@ -400,23 +422,23 @@ def newton_sets(U, a, cu, z, tight, act, sid, kind, free, robot, Lam, Nu, pi, pj
                       Lp, ZX, nA, Aidx, Pmu, pair_steps, W, zp, work)
             nt, na = 0, 0
             for i in range(m):
-                nt += tight[row, i]
+                nt += tight[i]
             for j in range(r):
-                na += act[row, j]
+                na += act[j]
             if nt >= 3 and nt + na == d:
-                _vertex(a[row], cu[row], zr, tight[row], act[row], G, C, starts, steps,
-                        rtol * tol, W, x, F, Jv, JT, piv, idx, y)
+                _vertex(a[row], cu[row], zr, tight, act, G, C, starts, steps,
+                        rtol * tol, W, x, F, Jv, JT, piv, vidx, y)
             rscale = rtol * tol * (lscale + zr[p] * zr[p])
             prev = np.inf
             for step in range(steps):
-                size = _residual(a[row], cu[row], zr, tight[row], act[row], G, C, starts, W,
+                size = _residual(a[row], cu[row], zr, tight, act, G, C, starts, W,
                                  gw, s, lrow, res)
                 if not (size > rscale) or not np.isfinite(size):
                     break
                 if step >= 2 and not (size < 0.5 * prev):
                     break
                 prev = size
-                _jacobian(zr, tight[row], act[row], C, GtG, free[st], gw, J)
+                _jacobian(zr, tight, act, C, GtG, free[st], gw, J)
                 if not lu_factor(J, piv):
                     for k in range(q):
                         zr[k] = np.nan
@@ -424,7 +446,7 @@ def newton_sets(U, a, cu, z, tight, act, sid, kind, free, robot, Lam, Nu, pi, pj
                 lu_solve(J, piv, res)
                 for k in range(q):
                     zr[k] -= res[k]
-        own[row], ok[row] = _certify(a[row], cu[row], zr, tight[row], act[row], G, C, starts,
+        own[at], ok[at] = _certify(a[row], cu[row], zr, tight, act, G, C, starts,
                                      tol, lscale, W, gw, s, lrow, res)
 
 
@@ -451,8 +473,9 @@ def _certify(a, cu, z, tight, act, G, C, starts, tol, lscale, W, gw, s, lrow, re
 
 
 @njit(**_JIT)
-def recentre_rows(rows, a, cu, z, tight, act, sid, fdim, Vp, HG, other, nrow, rowidx, CVr,
-                  sub_start, sub_count, sub_k, sub_S, sub_K, G, C, starts, tol, ok):
+def recentre_rows(todo, rows, src, a, cu, z, src_set, src_row, fdim, Vp, HG, other, nrow,
+                  rowidx, CVr, sub_start, sub_count, sub_k, sub_S, sub_K, G, C, starts, tol,
+                  ok):
     """Where a set's optimum is not unique (f = fdim[sid] > 0 free directions V = Vp[sid,
     :, :f]) and z's lam violates a constraint off the set: lam moved on the face of optima,
     lam = lam_0 + V v with lam_0 = lam - V V^T lam and v the solution of the QP
@@ -464,8 +487,9 @@ def recentre_rows(rows, a, cu, z, tight, act, sid, fdim, Vp, HG, other, nrow, ro
     v = K_S (-H^T r, -b_S) of the equality QPs of the row subsets S (sub_k, sub_S and the
     first f rows of their KKT inverses sub_K, sub_start[sid, o] ... + sub_count[sid, o]),
     the one of least objective that holds every row (to 1e-12 (1 + max|b|)); the moved z is
-    kept where it is certified (ok[row] then True). Rows: the indices ``rows`` of the
-    directions; as ConicPerRobotSolver._recentre."""
+    kept where it is certified (ok[at] then True). For the attempts ``todo`` of
+    :func:`newton_sets` (its rows, src, src_set, src_row, z and ok); as
+    ConicPerRobotSolver._recentre."""
     nw, p = G.shape
     m, r = starts.size - 1, C.shape[0]
     W = np.empty(nw)
@@ -481,10 +505,12 @@ def recentre_rows(rows, a, cu, z, tight, act, sid, fdim, Vp, HG, other, nrow, ro
     rhs = np.empty(p + r)
     v = np.empty(p)
     vbest = np.empty(p)
-    for row in rows:
-        st = sid[row]
+    for at in todo:
+        row, so = rows[at], src[at]
+        tight, act = src_set[so, :m], src_set[so, m:]
+        st = src_row[so]
         f, nr = fdim[st], nrow[st]
-        zr = z[row]
+        zr = z[at]
         amax = 0.0
         for j in range(r):
             amax = max(amax, abs(cu[row, j]))
@@ -573,10 +599,10 @@ def recentre_rows(rows, a, cu, z, tight, act, sid, fdim, Vp, HG, other, nrow, ro
                 for e in range(f):
                     acc += Vp[st, c, e] * vbest[e]
                 z2[c] = acc
-            _, good = _certify(a[row], cu[row], z2, tight[row], act[row], G, C, starts, tol,
-                               lscale, W, gw, s, lrow, res)
+            _, good = _certify(a[row], cu[row], z2, tight, act, G, C, starts, tol, lscale, W,
+                               gw, s, lrow, res)
             if good:
                 for k in range(z2.size):
                     zr[k] = z2[k]
-                ok[row] = True
+                ok[at] = True
                 break
