@@ -53,6 +53,7 @@ from __future__ import annotations
 from itertools import combinations
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from pipeline.mechanics import conic
 from pipeline.mechanics.exact import per_robot_kernels as pk
@@ -65,6 +66,8 @@ LEARN_GRIDS = ((256, 512), (64, 128))
 LEARN_POOL = 1 << 16
 #: anchors (with distinct active sets) tried per direction: its cell's, then neighbours'
 CANDIDATES = 4
+#: learned anchors (nearest first) tried where the grids' and the cells' anchors fail
+NEAREST_LEARNED = 3
 #: corrections of the own anchor's set (one constraint dropped or added) per direction
 CORRECTIONS = 2
 #: a multiplier above this is strictly active (piece key)
@@ -139,6 +142,7 @@ class ActiveSetPath:
         self._table_row: dict = {}       # set code -> its row there
         self._table_code: list = []      # and back
         self._anchor_rows = None         # the anchors' rows there
+        self._pool_tree = None           # a k-d tree of the learned anchors' directions
         self._subsets = dict(n=0, k=np.zeros(0, np.int64), S=np.zeros((0, solver.p), np.int64),
                              K=np.zeros((0, solver.p, solver.p + solver.C.shape[0])))
         # the rows of robot i's torques in w: starts[i]:starts[i + 1]
@@ -601,6 +605,22 @@ class ActiveSetPath:
             z, ok = attempt(idx, src, source)
             if k == 0:                   # the own anchor's attempt: corrected below
                 first = (idx[~ok], z[~ok], active[src[~ok]])
+        # then the nearest learned anchors (a k-d tree over the pool, rebuilt when the
+        # pool has grown by a quarter since the last build)
+        rest = np.flatnonzero(~done)
+        if rest.size and L["n"]:
+            tree = self._pool_tree
+            if tree is None or L["n"] > 1.25 * tree.n:
+                tree = self._pool_tree = cKDTree(L["u"][:L["n"]])
+            k = min(NEAREST_LEARNED, tree.n)
+            _, near = tree.query(U[rest] / np.linalg.norm(U[rest], axis=1)[:, None], k=k)
+            near = near.reshape(rest.size, k)
+            for j in range(k):
+                idx = rest[~done[rest]]
+                src = near[~done[rest], j]
+                if not idx.size:
+                    break
+                attempt(idx, src, pool)
         certified = int(done.sum())
         # corrections of the first attempt, one constraint at a time (as the polish's):
         # drop the most negative multiplier, else add the most violated constraint
