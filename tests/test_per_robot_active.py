@@ -104,6 +104,24 @@ def test_results_do_not_depend_on_history():
     np.testing.assert_array_equal(used.piece_key(U[perm]), k0[perm])
 
 
+@pytest.mark.parametrize("policy", ["optimal_force", "optimal_wrench"])
+def test_directions_solved_by_the_exact_path_are_certified_next_time(policy):
+    """What the exact path solved once (interior point, polish) comes back as a learned
+    anchor: a second call on the same directions certifies every direction the first call
+    certified or solved exactly, with the same radii (1e-10), even where the optimum is
+    not unique (a face: the start's position on it is kept, not the least-norm point)."""
+    spec = random_four_robots(5, policy)
+    case = Case(spec)
+    U = S.unit_dirs(np.random.default_rng(4), 4000)
+    U = U[case._solver.feasible(U)]
+    assert not path_radii(Case(spec), U)[0].all()     # the exact path is needed at first
+    r1 = case.radius(U)
+    done, r2 = path_radii(case, U)
+    solved = r1 > 0
+    assert done[solved].mean() > 0.998
+    np.testing.assert_allclose(r2[done], r1[done], rtol=1e-10)
+
+
 def test_cells_and_centres():
     """Every cell centre lies in its own cell; cells have equal area (equal counts of
     uniformly random directions, within sampling error)."""
