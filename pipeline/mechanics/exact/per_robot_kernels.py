@@ -20,7 +20,8 @@ lam's component along V is the start's, as for one robot);
 a vertex (|T| >= 3, |T| + |A| = p + 1), Newton's method on its p + 1 primal equations and
 one linear solve of J^T y = e_t for the multipliers; then, for every kind but the first,
 Newton's method on the KKT equations above (the set's V V^T added to the lam block where
-its optimum is not unique), a row stopping once its residual is below NEWTON_RTOL of the
+its optimum is not unique; in the set's own unknowns, the multipliers off the set set to
+0), a row stopping once its residual is below NEWTON_RTOL of the
 certificate's tolerance, not finite, or not halving from the third step on. A result is
 certified where |residual| <= tol (1 + max|c_u| + t^2), t > 0, k, mu >= -tol,
 t^2 - ||w_i||^2 >= -tol t^2 and c_u + C lam >= -tol (1 + max|c_u|).
@@ -366,6 +367,9 @@ def newton_sets(U, a, cu, rows, src, src_u, src_z, src_slope, src_set, src_row, 
     vidx = np.empty(m + r, np.int64)
     y = np.empty(d)
     du = np.empty(3)
+    uidx = np.empty(q, np.int64)
+    Jbuf = np.empty((q, q))
+    rr = np.empty(q)
     for at in range(n_att):
         row, so = rows[at], src[at]
         u, zr = U[row], z[at]
@@ -428,6 +432,25 @@ def newton_sets(U, a, cu, rows, src, src_u, src_z, src_slope, src_set, src_row, 
             if nt >= 3 and nt + na == d:
                 _vertex(a[row], cu[row], zr, tight, act, G, C, starts, steps,
                         rtol * tol, W, x, F, Jv, JT, piv, vidx, y)
+            # Newton on the set's own unknowns (lam, t, k_T, mu_A): the multipliers off
+            # the set are 0 (their equations k_i = 0, mu_j = 0 decouple)
+            nu = 0
+            for k in range(d):
+                uidx[nu] = k
+                nu += 1
+            for i in range(m):
+                if tight[i]:
+                    uidx[nu] = d + i
+                    nu += 1
+                else:
+                    zr[d + i] = 0.0
+            for j in range(r):
+                if act[j]:
+                    uidx[nu] = d + m + j
+                    nu += 1
+                else:
+                    zr[d + m + j] = 0.0
+            Jr = Jbuf[:nu, :nu]
             rscale = rtol * tol * (lscale + zr[p] * zr[p])
             prev = np.inf
             for step in range(steps):
@@ -439,13 +462,17 @@ def newton_sets(U, a, cu, rows, src, src_u, src_z, src_slope, src_set, src_row, 
                     break
                 prev = size
                 _jacobian(zr, tight, act, C, GtG, free[st], gw, J)
-                if not lu_factor(J, piv):
+                for i2 in range(nu):
+                    rr[i2] = res[uidx[i2]]
+                    for j2 in range(nu):
+                        Jr[i2, j2] = J[uidx[i2], uidx[j2]]
+                if not lu_factor(Jr, piv):
                     for k in range(q):
                         zr[k] = np.nan
                     break
-                lu_solve(J, piv, res)
-                for k in range(q):
-                    zr[k] -= res[k]
+                lu_solve(Jr, piv, rr[:nu])
+                for i2 in range(nu):
+                    zr[uidx[i2]] -= rr[i2]
         own[at], ok[at] = _certify(a[row], cu[row], zr, tight, act, G, C, starts,
                                      tol, lscale, W, gw, s, lrow, res)
 
