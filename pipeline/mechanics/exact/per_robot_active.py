@@ -75,7 +75,8 @@ POSITIVE = 1e-9
 #: steps of the two-robot closed form's root in theta (Newton's check on the full KKT follows)
 PAIR_STEPS = 10
 #: Newton stops a row once its KKT residual is below this fraction of the certificate's
-NEWTON_RTOL = 1e-2
+#: tolerance (the certificate decides; 1e-2 took a step more on many rows: 15 % more time)
+NEWTON_RTOL = 0.25
 
 
 def lp_bases(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -42,6 +42,18 @@ GENERAL, SINGLE, PAIR = 0, 1, 2
 
 
 @njit(**_JIT)
+def _torques(a, G, lam, W):
+    """w = a + G lam (the weighted torques of every robot) into W (nw,); lam (>= p,), its
+    first p entries used."""
+    nw, p = G.shape
+    for k in range(nw):
+        acc = a[k]
+        for c in range(p):
+            acc += G[k, c] * lam[c]
+        W[k] = acc
+
+
+@njit(**_JIT)
 def _residual(a, cu, z, tight, act, G, C, starts, W, gw, s, lrow, res):
     """The KKT residual res (q,) at z, with w = a + G lam in W (nw,), G_i^T w_i in gw (m, p),
     s_i = t^2 - ||w_i||^2 in s (m,), c_u + C lam in lrow (r,). Returns max |res| (inf if
@@ -50,11 +62,7 @@ def _residual(a, cu, z, tight, act, G, C, starts, W, gw, s, lrow, res):
     m, r = starts.size - 1, C.shape[0]
     d = p + 1
     t = z[p]
-    for k in range(nw):
-        acc = a[k]
-        for c in range(p):
-            acc += G[k, c] * z[c]
-        W[k] = acc
+    _torques(a, G, z, W)
     for c in range(p):
         res[c] = 0.0
     ksum = 0.0
@@ -202,11 +210,7 @@ def _pair(u, a, z, sid, G, starts, free, pi, pj, pe, alpha, Yi, Yj, BBi, BBj, Lp
         for c2 in range(p):
             acc += free[sid, c, c2] * z[c2]
         zp[c] = acc
-    for k in range(nw):
-        acc = a[k]
-        for c in range(p):
-            acc += G[k, c] * zp[c]
-        W[k] = acc
+    _torques(a, G, zp, W)
     ni = 0.0
     for k in range(starts[i], starts[i + 1]):
         ni += W[k] * W[k]
@@ -265,11 +269,7 @@ def _vertex(a, cu, z, tight, act, G, C, starts, steps, ftol, W, x, F, Jv, JT, pi
     for step in range(steps):
         # F (the set's p + 1 primal equations) and its Jacobian Jv at x
         t = x[p]
-        for k in range(nw):
-            acc = a[k]
-            for c in range(p):
-                acc += G[k, c] * x[c]
-            W[k] = acc
+        _torques(a, G, x, W)
         size = 0.0
         finite = True
         for row in range(d):
