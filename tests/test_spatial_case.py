@@ -369,7 +369,7 @@ def test_random_gravity_and_twist_against_the_reference(g, twist, seed):
         assert_radii(r, [ref.radius(d) for d in D])
 
 
-@pytest.mark.parametrize("eps", [0.0, 1.0])
+@pytest.mark.parametrize("eps", [0.0, 1.0, 2.0])
 def test_source_pool_candidates_are_the_nearest_rows(monkeypatch, eps):
     """SourcePool.candidates through a sequence of calls of mixed sizes (so both the
     rebuilt tree and the direct comparison with the rows after it serve, and the oldest

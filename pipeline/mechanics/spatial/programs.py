@@ -618,8 +618,10 @@ NEWTON_STALL = 0.95
 NEIGHBOURS, ATTEMPTS, WARM_MAX = 8, 3, 20000
 #: the candidates are approximate nearest neighbours: the k-th is within a factor
 #: 1 + NEIGHBOUR_EPS of the true k-th distance (cKDTree.query's eps; a near candidate is
-#: all a start needs, and in 6-D the exact search costs twice as much)
-NEIGHBOUR_EPS = 1.0
+#: all a start needs, and in 6-D the exact search costs twice as much). 2 against 1: the
+#: query of the bench's 4000 random 6-D directions (k 9) 6.6 -> 5.0 us/direction CPU, the
+#: continuation's counts barely change (optimal_wrench 366 -> 376 interior points of 4000)
+NEIGHBOUR_EPS = 2.0
 #: SourcePool.candidates compares a call's directions with the rows after its tree directly
 #: while (call's count) x (rows after the tree) is at most this
 DIRECT_MAX = 1 << 18
