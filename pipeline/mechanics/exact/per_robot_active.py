@@ -21,25 +21,26 @@ point per direction:
   one per cell), so that the volume's quadrature, which visits ordered and clustered
   directions, and later calls at nearby directions meet them again;
 - rounds: a direction tries its learned anchors (the finer grid's first, if any), then its
-  cell's anchor, then those
-  of the neighbouring cells with other active sets (CANDIDATES in all), then up to
+  cell's anchor, then those of the neighbouring cells with other active sets (CANDIDATES
+  in all), then the NEAREST_LEARNED nearest learned anchors (a k-d tree), then up to
   CORRECTIONS corrections of its own anchor's set (drop the most negative multiplier, else
   add the most violated constraint). Each try takes the anchor's active set and its
   solution to first order, z_a + dz/du (u / |u| - u_a), scaled by |u| (lam and t by |u|,
-  k by 1 / |u|, mu unchanged); a set with one tight robot is solved in closed form (an
-  equality-constrained least-squares problem, linear in u: :meth:`ActiveSetPath._single`),
+  k by 1 / |u|, mu unchanged), and solves the set's equations in the compiled kernel of
+  per_robot_kernels.py, one direction at a time: a set with one tight robot in closed form
+  (an equality-constrained least-squares problem, linear in u: :meth:`ActiveSetPath._single`),
   one with two by the root of a scalar rational function (the derivative of the concave
   dual in the weight theta between them, after diagonalising both robots' Hessians at
   once: :meth:`ActiveSetPath._pair`), a vertex (|T| >= 3, |T| + |A| = p + 1) by Newton's
-  method on its p + 1 primal equations and one linear solve for the multipliers
-  (:meth:`ActiveSetPath._vertex`), any other by Newton's method on its KKT equations,
-  all directions of a round in one batched solve (the constraints off each direction's
-  set held at zero multipliers);
-  where a set's optimum is not unique (a face of optimal lam), lam is moved on that face
-  to the least torque of the other robots that keeps the cone rows
-  (ConicPerRobotSolver._recentre). A result counts only where the primal-dual certificate
-  holds (ConicPerRobotSolver._certify: primal and dual feasible, stationary, zero gap, to
-  POLISH_TOL = 1e-11 relative);
+  method on its p + 1 primal equations and one linear solve for the multipliers, any
+  other by Newton's method on its KKT equations in the set's own unknowns (the
+  constraints off the set held at zero multipliers). Where a set's optimum is not unique
+  (a face of optimal lam), lam keeps the start's component along the face; where that
+  breaks another constraint it is moved on the face to the nearest point that keeps the
+  cone rows, else to the least torque of the other robots
+  (ConicPerRobotSolver._recentre, compiled as per_robot_kernels.recentre_rows). A result
+  counts only where the primal-dual certificate holds (ConicPerRobotSolver._certify:
+  primal and dual feasible, stationary, zero gap, to POLISH_TOL = 1e-11 relative);
 - what is not certified goes to the exact path (and is learned).
 
 The piece key of a certified direction is the bit code (bit i robot i, bit m + j row j) of
