@@ -54,6 +54,20 @@ def _torques(a, G, lam, W):
 
 
 @njit(**_JIT)
+def _robot_norm(W, G, starts, i, g):
+    """||w_i||^2 of robot i's rows starts[i]:starts[i + 1] of W, and G_i^T w_i into g (p,)."""
+    p = G.shape[1]
+    nn = 0.0
+    for c in range(p):
+        g[c] = 0.0
+    for k in range(starts[i], starts[i + 1]):
+        nn += W[k] * W[k]
+        for c in range(p):
+            g[c] += W[k] * G[k, c]
+    return nn
+
+
+@njit(**_JIT)
 def _residual(a, cu, z, tight, act, G, C, starts, W, gw, s, lrow, res):
     """The KKT residual res (q,) at z, with w = a + G lam in W (nw,), G_i^T w_i in gw (m, p),
     s_i = t^2 - ||w_i||^2 in s (m,), c_u + C lam in lrow (r,). Returns max |res| (inf if
@@ -67,14 +81,7 @@ def _residual(a, cu, z, tight, act, G, C, starts, W, gw, s, lrow, res):
         res[c] = 0.0
     ksum = 0.0
     for i in range(m):
-        nn = 0.0
-        for c in range(p):
-            gw[i, c] = 0.0
-        for k in range(starts[i], starts[i + 1]):
-            nn += W[k] * W[k]
-            for c in range(p):
-                gw[i, c] += W[k] * G[k, c]
-        s[i] = t * t - nn
+        s[i] = t * t - _robot_norm(W, G, starts, i, gw[i])
         ki = z[d + i]
         ksum += ki
         for c in range(p):
@@ -211,25 +218,16 @@ def _pair(u, a, z, sid, G, starts, free, pi, pj, pe, alpha, Yi, Yj, BBi, BBj, Lp
             acc += free[sid, c, c2] * z[c2]
         zp[c] = acc
     _torques(a, G, zp, W)
-    ni = 0.0
-    for k in range(starts[i], starts[i + 1]):
-        ni += W[k] * W[k]
-    nj = 0.0
-    for k in range(starts[j], starts[j + 1]):
-        nj += W[k] * W[k]
+    gi, gj, stat = work[3], work[4], work[5]          # xi, dxi no longer needed
+    ni = _robot_norm(W, G, starts, i, gi)
+    nj = _robot_norm(W, G, starts, j, gj)
     t = np.sqrt(max(ni, nj))
     ki, kj = th / (2.0 * t), (1.0 - th) / (2.0 * t)
     zp[p] = t
     zp[d + i] = ki
     zp[d + j] = kj
-    stat = work[5]
     for c in range(p):
-        acc = 0.0
-        for k in range(starts[i], starts[i + 1]):
-            acc += ki * W[k] * G[k, c]
-        for k in range(starts[j], starts[j + 1]):
-            acc += kj * W[k] * G[k, c]
-        stat[c] = 2.0 * acc
+        stat[c] = 2.0 * (ki * gi[c] + kj * gj[c])
     for jj in range(nA[sid]):
         acc = 0.0
         for c in range(p):
@@ -275,14 +273,9 @@ def _vertex(a, cu, z, tight, act, G, C, starts, steps, ftol, W, x, F, Jv, JT, pi
         for row in range(d):
             cn = idx[row]
             if cn < m:
-                nn = 0.0
+                F[row] = t * t - _robot_norm(W, G, starts, cn, Jv[row])
                 for c in range(p):
-                    Jv[row, c] = 0.0
-                for k in range(starts[cn], starts[cn + 1]):
-                    nn += W[k] * W[k]
-                    for c in range(p):
-                        Jv[row, c] -= 2.0 * W[k] * G[k, c]
-                F[row] = t * t - nn
+                    Jv[row, c] *= -2.0
                 Jv[row, p] = 2.0 * t
             else:
                 jr = cn - m
