@@ -574,7 +574,7 @@ class ActiveSetPath:
                                                                            LEARN_GRIDS)]
         f = lambda x: np.ascontiguousarray(x, dtype=float)
         U, a, cu = f(U), f(a), f(cu)
-        q = mult0.shape[1]
+        nc = mult0.shape[1]                   # constraints: m robots, r cone rows
 
         def attempt(idx, src, source, z=None):
             """The sets of sources src at the directions idx; keep what is certified."""
@@ -655,8 +655,8 @@ class ActiveSetPath:
             idx, z, sets = idx[live], z[live], sets[live]
             if not idx.size:
                 break
-            own_sets = (np.zeros((idx.size, 3)), np.zeros((idx.size, q + p + 1)),
-                        np.zeros((idx.size, q + p + 1, 3)), np.ascontiguousarray(sets),
+            own_sets = (np.zeros((idx.size, 3)), np.zeros((idx.size, p + 1 + nc)),
+                        np.zeros((idx.size, p + 1 + nc, 3)), np.ascontiguousarray(sets),
                         self._table_rows(sets.astype(np.int64) @ bits))
             z, ok = attempt(idx, np.arange(idx.size), own_sets, z)
             idx, z, sets = idx[~ok], z[~ok], sets[~ok]

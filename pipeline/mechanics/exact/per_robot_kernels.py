@@ -42,6 +42,20 @@ GENERAL, SINGLE, PAIR = 0, 1, 2
 
 
 @njit(**_JIT)
+def _closed_lam(M, sid, u, free, z, out):
+    """out[:p] = M[sid] u + free[sid] z[:p]: a closed form's lam, linear in u (M (S, p, 3)),
+    with the start z's component along the set's free directions (free = V V^T)."""
+    p = free.shape[1]
+    for c in range(p):
+        acc = 0.0
+        for c2 in range(3):
+            acc += M[sid, c, c2] * u[c2]
+        for c2 in range(p):
+            acc += free[sid, c, c2] * z[c2]
+        out[c] = acc
+
+
+@njit(**_JIT)
 def _torques(a, G, lam, W):
     """w = a + G lam (the weighted torques of every robot) into W (nw,); lam (>= p,), its
     first p entries used."""
@@ -208,15 +222,10 @@ def _pair(u, a, z, sid, G, starts, free, pi, pj, pe, alpha, Yi, Yj, BBi, BBj, Lp
             break
     _pair_g(th, al, yj, dy, dbb, e, xi, dxi)
     zp[:] = 0.0
+    _closed_lam(Lp, sid, u, free, z, zp)
     for c in range(p):
-        acc = 0.0
-        for c2 in range(3):
-            acc += Lp[sid, c, c2] * u[c2]
         for k in range(e):
-            acc += ZX[sid, c, k] * xi[k]
-        for c2 in range(p):
-            acc += free[sid, c, c2] * z[c2]
-        zp[c] = acc
+            zp[c] += ZX[sid, c, k] * xi[k]
     _torques(a, G, zp, W)
     gi, gj, stat = work[3], work[4], work[5]          # xi, dxi no longer needed
     ni = _robot_norm(W, G, starts, i, gi)
@@ -388,13 +397,7 @@ def newton_sets(U, a, cu, rows, src, src_u, src_z, src_slope, src_set, src_row, 
         lscale = 1.0 + amax
         if kd == SINGLE:
             i0 = robot[st]
-            for c in range(p):
-                acc = 0.0
-                for c2 in range(3):
-                    acc += Lam[st, c, c2] * u[c2]
-                for c2 in range(p):
-                    acc += free[st, c, c2] * zr[c2]
-                zp[c] = acc
+            _closed_lam(Lam, st, u, free, zr, zp)
             for c in range(p):
                 zr[c] = zp[c]
             nn = 0.0
