@@ -52,6 +52,7 @@ from pipeline.errors import SolverError
 from pipeline.mechanics.deadline import check_deadline
 from pipeline.mechanics.directions import spatial
 from pipeline.mechanics.exact.common import ExactSolver
+from pipeline.mechanics.exact.per_robot_pair_kernels import plane_theta
 from pipeline.mechanics.selection import Selection, monomials, quad_coeffs
 from pipeline.mechanics.system import System
 
@@ -268,58 +269,21 @@ class PerRobotSolver(ExactSolver):
 
     def _plane(self, U: np.ndarray, mono: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The unconstrained minimax on the plane (p = 2, module doc): (lam (N, 2),
-        tight (N,)). The two components of y are written out (rows of length N: no
-        reductions over a short axis in the Newton loop)."""
+        tight (N,)). The root theta* per direction is per_robot_pair_kernels.plane_theta's
+        (compiled, one direction at a time); lam = T y(theta*)."""
         n = U.shape[0]
-        mu0, mu1 = float(self.mu[0]), float(self.mu[1])
-        w0, w1 = 2.0 * mu0 - 1.0, 2.0 * mu1 - 1.0
+        mu = np.ascontiguousarray(self.mu, dtype=float)
         B1, B2 = U @ self.yB[0].T, U @ self.yB[1].T           # (N, 2)
-        p0, p1, q0, q1 = B1[:, 0], B1[:, 1], B2[:, 0], B2[:, 1]
-        e0, e1 = p0 - q0, p1 - q1                              # b1 - b2
         dc = self.dc @ mono                                   # c_1 - c_2 (N,)
-
-        def y_of(th):
-            a0, a1 = th * mu0 + (1 - th) * (1 - mu0), th * mu1 + (1 - th) * (1 - mu1)
-            return -(q0 + th * e0) / a0, -(q1 + th * e1) / a1, a0, a1
-
-        def d_of(y0, y1):
-            return (w0 * y0 + 2.0 * e0) * y0 + (w1 * y1 + 2.0 * e1) * y1 + dc
-
+        theta, tight = np.empty(n), np.empty(n, dtype=np.int64)
+        check_deadline()
+        plane_theta(np.ascontiguousarray(B1), np.ascontiguousarray(B2),
+                    np.ascontiguousarray(dc), mu, self.NEWTON_STEPS, theta, tight)
+        e = B1 - B2
         with np.errstate(divide="ignore", invalid="ignore"):
-            d1 = d_of(*y_of(np.ones(n))[:2]) if min(mu0, mu1) > 0 else np.full(n, -np.inf)
-            d0 = d_of(*y_of(np.zeros(n))[:2]) if max(mu0, mu1) < 1 else np.full(n, np.inf)
-            theta = np.where(d1 >= 0, 1.0, 0.0)
-            tight = np.where(d1 >= 0, 0, 1)
-            root = (d1 < 0) & (d0 > 0)
-            if root.any():
-                lo, hi = np.zeros(n), np.ones(n)
-                th = np.where(np.isfinite(d0) & np.isfinite(d1), d0 / (d0 - d1), 0.5)
-                th = np.where(root, np.clip(th, 1e-6, 1 - 1e-6), 0.5)
-                done = ~root
-                for _ in range(self.NEWTON_STEPS):
-                    check_deadline()
-                    y0, y1, a0, a1 = y_of(th)
-                    d = d_of(y0, y1)
-                    g0, g1 = w0 * y0 + e0, w1 * y1 + e1
-                    dd = -2.0 * (g0 * g0 / a0 + g1 * g1 / a1)
-                    pos = d > 0
-                    lo = np.where(pos, th, lo)
-                    hi = np.where(pos, hi, th)
-                    nxt = th - d / dd
-                    nxt = np.where((nxt >= lo) & (nxt <= hi), nxt, 0.5 * (lo + hi))
-                    # d is zero to rounding once below the rounding of its own terms
-                    noise = 1e-15 * (np.abs(w0 * y0 * y0) + np.abs(w1 * y1 * y1) + np.abs(2 * e0 * y0)
-                                     + np.abs(2 * e1 * y1) + np.abs(dc))
-                    stop = (done | (np.abs(d) <= noise) | (np.abs(nxt - th) <= 1e-15 * th)
-                            | (hi - lo <= 1e-15))
-                    th = np.where(stop, th, nxt)
-                    done = stop
-                    if done.all():
-                        break
-                theta = np.where(root, th, theta)
-                tight = np.where(root, 2, tight)
-            y0, y1, _, _ = y_of(theta)
-        return np.column_stack([y0, y1]) @ self.T.T, tight
+            a = theta[:, None] * mu + (1 - theta[:, None]) * (1 - mu)
+            y = -(B2 + theta[:, None] * e) / a
+        return y @ self.T.T, tight
 
     def __call__(self, U: np.ndarray, *, details: bool = True) -> Selection:
         s = self.system
