@@ -52,12 +52,15 @@ from pipeline.errors import SolverError
 from pipeline.mechanics.deadline import check_deadline
 from pipeline.mechanics.directions import spatial
 from pipeline.mechanics.exact.common import ExactSolver
-from pipeline.mechanics.exact.per_robot_pair_kernels import plane_theta
+from pipeline.mechanics.exact.per_robot_pair_kernels import (
+    FLAT,
+    axis_minimax,
+    edge_minimax,
+    line_batch,
+    plane_theta,
+)
 from pipeline.mechanics.selection import Selection, monomials, quad_coeffs
 from pipeline.mechanics.system import System
-
-#: a cone row or a segment direction below this (relative) counts as zero
-FLAT = 1e-14
 
 
 def line_minimax(alpha: np.ndarray, beta: np.ndarray, gamma: np.ndarray, lo: np.ndarray,
@@ -72,34 +75,17 @@ def line_minimax(alpha: np.ndarray, beta: np.ndarray, gamma: np.ndarray, lo: np.
     2 (beta_1 - beta_2) s + gamma_1 - gamma_2 = 0; h is evaluated at each and the least
     kept, then clipped to [lo, hi] (h convex in one variable). alpha_1 + alpha_2 > 0 (the
     solver's lam directions all move some torque) gives h a minimiser; without one
-    (both f linear) s = 0 is clipped."""
-    a = np.broadcast_to(alpha.reshape(2, -1), beta.shape)
-    h = lambda s: np.maximum((a[0] * s + 2 * beta[0]) * s + gamma[0],
-                             (a[1] * s + 2 * beta[1]) * s + gamma[1])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s1 = np.where(a[0] > 0, -beta[0] / a[0], np.nan)
-        s2 = np.where(a[1] > 0, -beta[1] / a[1], np.nan)
-        da, db, dc = a[0] - a[1], beta[0] - beta[1], gamma[0] - gamma[1]
-        disc = db * db - da * dc
-        sq = np.sqrt(np.where(disc >= 0, disc, np.nan))
-        q = -(db + np.copysign(sq, db))                    # stable roots q / da, dc / q
-        lin = np.abs(da) <= FLAT * (np.abs(a[0]) + np.abs(a[1]))
-        r1 = np.where(lin, -dc / (2 * db), q / da)
-        r2 = np.where(lin, np.nan, dc / q)
-        cands = np.stack([s1, s2, r1, r2])                 # (4, N)
-        f1 = (a[0] * cands + 2 * beta[0]) * cands + gamma[0]
-        f2 = (a[1] * cands + 2 * beta[1]) * cands + gamma[1]
-        val = np.maximum(f1, f2)
-        # s_i only where its own f is the larger there
-        val[0] = np.where(f1[0] >= f2[0], val[0], np.nan)
-        val[1] = np.where(f2[1] >= f1[1], val[1], np.nan)
-        val = np.where(np.isfinite(val), val, np.inf)
-    j = np.argmin(val, axis=0)
-    cols = np.arange(beta.shape[1])
-    s = np.where(np.isfinite(val[j, cols]), cands[j, cols], 0.0)
-    tight = np.minimum(j, 2)
-    s = np.clip(s, lo, hi)
-    return s, h(s), tight
+    (both f linear) s = 0 is clipped. Per direction by per_robot_pair_kernels' compiled
+    line minimax, the one the solver's edges and lam axis use."""
+    beta = np.ascontiguousarray(beta, dtype=float)
+    n = beta.shape[1]
+    a = np.ascontiguousarray(np.broadcast_to(np.asarray(alpha, dtype=float).reshape(2, -1), (2, n)))
+    s, h = np.empty(n), np.empty(n)
+    tight = np.empty(n, dtype=np.int64)
+    line_batch(a, beta, np.ascontiguousarray(gamma, dtype=float),
+               np.ascontiguousarray(lo, dtype=float), np.ascontiguousarray(hi, dtype=float),
+               s, h, tight)
+    return s, h, tight
 
 
 class PerRobotSolver(ExactSolver):
@@ -136,6 +122,7 @@ class PerRobotSolver(ExactSolver):
         if self.p == 1:
             # the lam axis: alpha_i = H_i, beta_i = Bm_i u, gamma_i = c_i; bounds from each row
             self.alpha = np.array([H[0][0, 0], H[1][0, 0]])
+            self.axis_rows = self._rows(self.C[:, 0])
             return
         # the plane: simultaneous diagonalisation lam = T y
         L = np.linalg.cholesky(H[0] + H[1])
@@ -164,6 +151,15 @@ class PerRobotSolver(ExactSolver):
             rhs = -(self.C @ L0 + self.KF0)                  # (C l0 + c_u) = -rhs u: cv s >= rhs u
             edges.append((k, v, L0, alpha, beta, gamma, cv, rhs))
         self.edges = edges
+        # the edges stacked for per_robot_pair_kernels.edge_minimax
+        E = len(edges)
+        stack = lambda j, shape: np.array([e[j] for e in edges]).reshape((E,) + shape)
+        masks = [self._rows(e[6], skip=e[0]) for e in edges]
+        self.edge_arrays = (np.array([e[0] for e in edges], dtype=np.int64), stack(1, (2,)),
+                            stack(2, (2, 3)), stack(3, (2,)), stack(4, (2, 3)), stack(5, (2, 6)),
+                            stack(6, (r,)), stack(7, (r, 3)),
+                            np.array([m[0] for m in masks], dtype=bool).reshape(E, r),
+                            np.array([m[1] for m in masks], dtype=bool).reshape(E, r))
 
     # ----- kinks --------------------------------------------------------------------------
     #: directions (Fibonacci sphere) at which the pieces that occur are looked up
@@ -246,26 +242,17 @@ class PerRobotSolver(ExactSolver):
                          or [np.zeros((0, 3))])
 
     # ----- candidates ---------------------------------------------------------------------
-    def _bounds(self, cv: np.ndarray, rhs_u: np.ndarray, tol: np.ndarray, skip: int | None = None):
-        """Segment of s with cv_j s >= rhs_u_j for every row j (N, r) (``skip``: the edge's
-        own row): (lo, hi, lo row, hi row, ok (N,): the rows with cv_j = 0 hold)."""
-        n = rhs_u.shape[0]
+    @staticmethod
+    def _rows(cv: np.ndarray, skip: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The rows that bound a segment cv_j s >= rhs_j (|cv_j| above FLAT of the largest;
+        ``skip``: the edge's own row) and the flat rows that must hold on their own
+        (rhs_j <= tol): two boolean (r,) masks."""
         scale = FLAT * max(1.0, float(np.abs(cv).max(initial=0.0)))
         use = np.abs(cv) > scale
-        if skip is not None:
-            use[skip] = False
         flat = ~use
         if skip is not None:
-            flat[skip] = False
-        with np.errstate(divide="ignore", invalid="ignore"):
-            bound = rhs_u / np.where(use, cv, 1.0)
-        los = np.where(use & (cv > 0), bound, -np.inf)
-        his = np.where(use & (cv < 0), bound, np.inf)
-        jl, jh = np.argmax(los, axis=1), np.argmin(his, axis=1)
-        rows = np.arange(n)
-        lo, hi = los[rows, jl], his[rows, jh]
-        ok = np.all(np.where(flat, rhs_u <= tol[:, None], True), axis=1) & (lo <= hi + tol)
-        return lo, hi, jl, jh, ok
+            use[skip] = flat[skip] = False
+        return use, flat
 
     def _plane(self, U: np.ndarray, mono: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The unconstrained minimax on the plane (p = 2, module doc): (lam (N, 2),
@@ -292,14 +279,13 @@ class PerRobotSolver(ExactSolver):
         cu = U @ self.KF0.T                                  # (N, r)
         tol = 1e-10 * (1.0 + np.abs(cu).max(axis=1, initial=0.0))
         f = lambda lam, i: np.sum((U @ self.A[i].T + lam @ self.G[i].T) ** 2, axis=1)
+        check_deadline()
         if self.p == 1:
-            lo, hi, jl, jh, ok = self._bounds(self.C[:, 0], -cu, tol)
-            beta = np.stack([U @ self.Bm[0][0], U @ self.Bm[1][0]])
-            gamma = np.stack([mono.T @ self.cq[0], mono.T @ self.cq[1]])
-            x, _, tight = line_minimax(self.alpha, beta, gamma, lo, hi)
+            x, idx = np.empty(U.shape[0]), np.empty(U.shape[0], dtype=np.int64)
+            axis_minimax(U, mono, self.alpha, np.vstack([self.Bm[0], self.Bm[1]]),
+                         np.vstack([self.cq[0], self.cq[1]]), np.ascontiguousarray(self.C[:, 0]),
+                         self.KF0, *self.axis_rows, tol, x, idx)
             lam = x[:, None]
-            piece = np.where(x == lo, 3 + jl, np.where(x == hi, 3 + jh, tight))
-            idx = np.where(ok, piece, -1)
         else:
             lam, tight = self._plane(U, mono)
             slack = lam @ self.C.T + cu
@@ -307,31 +293,17 @@ class PerRobotSolver(ExactSolver):
                             np.maximum(f(lam, 0), f(lam, 1)), np.inf)
             idx = np.where(np.isfinite(best), tight, -1)
             out = np.flatnonzero(~np.isfinite(best))           # the optimum is on an edge
-            if out.size:
-                best_o = np.full(out.size, np.inf)
-                lam_o = np.zeros((out.size, 2))
-                idx_o = np.full(out.size, -1)
-                r = self.r
-                for k, v, L0, alpha, beta, gamma, cv, rhs in self.edges:
-                    # h strictly convex: some row active at the optimum is violated at the
-                    # plane's minimiser, so edge k only serves the directions violating row k
-                    at = (np.flatnonzero(slack[out, k] < -tol[out]) if self.strict
-                          else np.arange(out.size))
-                    if not at.size:
-                        continue
-                    Uo, sub = U[out[at]], out[at]
-                    lo, hi, jl, jh, ok = self._bounds(cv, Uo @ rhs.T, tol[sub], skip=k)
-                    x, val, tt = line_minimax(alpha, beta @ Uo.T, gamma @ mono[:, sub], lo, hi)
-                    vj = np.where(x == lo, jl, np.where(x == hi, jh, -1))
-                    a, b = np.minimum(vj, k), np.maximum(vj, k)
-                    key = np.where(vj >= 0, 3 + 3 * r + a * r + b, 3 + 3 * k + tt)
-                    better = ok & (val < best_o[at])
-                    win = at[better]
-                    best_o[win] = val[better]
-                    lam_o[win] = Uo[better] @ L0.T + x[better, None] * v
-                    idx_o[win] = key[better]
+            if out.size and self.edges:
+                # h strictly convex: some row active at the optimum is violated at the
+                # plane's minimiser, so edge k only serves the directions violating row k
+                lam_o, idx_o = np.zeros((out.size, 2)), np.empty(out.size, dtype=np.int64)
+                edge_minimax(U[out], np.ascontiguousarray(mono[:, out]), slack[out], tol[out],
+                             self.strict, *self.edge_arrays, self.r, lam_o, idx_o)
                 lam[out] = lam_o
                 idx[out] = idx_o
+            elif out.size:
+                lam[out] = 0.0
+                idx[out] = -1
         lam = np.where(np.isfinite(lam), lam, 0.0)
         F = U @ self.F0.T + lam @ self.N.T
         W = s.torques(U, F)

@@ -29,6 +29,9 @@ from numba import njit
 
 _JIT = dict(cache=True, error_model="numpy", nogil=True)
 
+#: a cone row or a segment direction below this (relative) counts as zero
+FLAT = 1e-14
+
 
 @njit(**_JIT)
 def _y(th, mu, b2, e):
@@ -106,3 +109,163 @@ def plane_theta(B1, B2, dc, mu, steps, theta, tight):
             th = nxt
         theta[i] = th
         tight[i] = 2
+
+
+@njit(**_JIT)
+def _nanmax(x, y):
+    """max(x, y), nan if either is nan (numpy's maximum)."""
+    if x != x or y != y:
+        return np.nan
+    return x if x >= y else y
+
+
+@njit(**_JIT)
+def _quad(a, b, g, s):
+    """f(s) = a s^2 + 2 b s + g."""
+    return (a * s + 2 * b) * s + g
+
+
+@njit(**_JIT)
+def _line(a0, a1, b0, b1, g0, g1, lo, hi):
+    """min over s in [lo, hi] of h(s) = max(f_1(s), f_2(s)), f_i = a_i s^2 + 2 b_i s + g_i
+    (two convex quadratics, a_i >= 0), for one direction: (s*, h(s*), tight: 0 robot 1's f
+    alone is the larger, 1 robot 2's, 2 both).
+
+    The unconstrained minimiser of the convex h is one of: the minimiser -b_i / a_i of an
+    f_i that is the larger there, or a root of (a_1 - a_2) s^2 + 2 (b_1 - b_2) s + g_1 - g_2
+    = 0 (the stable pair q / da, dc / q; -dc / (2 db) where the quadratic is linear to
+    FLAT); h is evaluated at each and the least kept (the first of equals), then clipped to
+    [lo, hi] (h convex in one variable). Without any finite candidate (both f linear and
+    equal slopes) s = 0 is clipped."""
+    cand = np.empty(4)
+    cand[0] = -b0 / a0 if a0 > 0 else np.nan
+    cand[1] = -b1 / a1 if a1 > 0 else np.nan
+    da, db, dc = a0 - a1, b0 - b1, g0 - g1
+    disc = db * db - da * dc
+    sq = np.sqrt(disc) if disc >= 0 else np.nan
+    q = -(db + np.copysign(sq, db))
+    if abs(da) <= FLAT * (abs(a0) + abs(a1)):
+        cand[2] = -dc / (2 * db)
+        cand[3] = np.nan
+    else:
+        cand[2] = q / da
+        cand[3] = dc / q
+    best, j = np.inf, 0
+    for c in range(4):
+        f1 = _quad(a0, b0, g0, cand[c])
+        f2 = _quad(a1, b1, g1, cand[c])
+        val = _nanmax(f1, f2)
+        if (c == 0 and not f1 >= f2) or (c == 1 and not f2 >= f1) or not np.isfinite(val):
+            val = np.inf
+        if val < best:
+            best, j = val, c
+    s = cand[j] if np.isfinite(best) else 0.0
+    s = min(max(s, lo), hi)
+    return s, _nanmax(_quad(a0, b0, g0, s), _quad(a1, b1, g1, s)), min(j, 2)
+
+
+@njit(**_JIT)
+def line_batch(alpha, beta, gamma, lo, hi, s, h, tight):
+    """:func:`_line` per column: alpha, beta, gamma (2, N), lo, hi (N,) -> s, h, tight (N,)."""
+    for i in range(beta.shape[1]):
+        s[i], h[i], tight[i] = _line(alpha[0, i], alpha[1, i], beta[0, i], beta[1, i],
+                                     gamma[0, i], gamma[1, i], lo[i], hi[i])
+
+
+@njit(**_JIT)
+def _segment(cv, rhs, use, flat, tol):
+    """The segment of s with cv_j s >= rhs_j for the rows j in ``use`` (one direction;
+    cv, rhs (r,)), and the rows in ``flat`` (cv_j = 0) holding, rhs_j <= tol: (lo, hi, lo's
+    row, hi's row (the first of equal bounds; 0 where unbounded), ok: the flat rows hold
+    and lo <= hi + tol)."""
+    lo, hi, jl, jh, ok = -np.inf, np.inf, 0, 0, True
+    for j in range(cv.shape[0]):
+        if use[j]:
+            b = rhs[j] / cv[j]
+            if cv[j] > 0:
+                if b > lo:
+                    lo, jl = b, j
+            elif b < hi:
+                hi, jh = b, j
+        elif flat[j] and not rhs[j] <= tol:
+            ok = False
+    return lo, hi, jl, jh, ok and lo <= hi + tol
+
+
+@njit(**_JIT)
+def axis_minimax(U, mono, alpha, Bm, cq, C, KF0, use, flat, tol, lam, piece):
+    """The lam axis (p = 1) per direction u (U (N, 3), mono (6, N) its monomials): the
+    segment C lam + KF0 u >= 0 (C (r,), use/flat (r,) the rows that bound it / that must
+    hold), then :func:`_line` with a_i = alpha_i, b_i = Bm_i . u (Bm (2, 3)), g_i = cq_i .
+    mono (cq (2, 6)). Writes lam (N,) and piece (N,): 3 + j at row j's end, else the
+    tight robots, -1 where the segment is empty."""
+    r = C.shape[0]
+    rhs = np.empty(r)
+    for i in range(U.shape[0]):
+        for j in range(r):
+            rhs[j] = -(KF0[j, 0] * U[i, 0] + KF0[j, 1] * U[i, 1] + KF0[j, 2] * U[i, 2])
+        lo, hi, jl, jh, ok = _segment(C, rhs, use, flat, tol[i])
+        b0 = Bm[0, 0] * U[i, 0] + Bm[0, 1] * U[i, 1] + Bm[0, 2] * U[i, 2]
+        b1 = Bm[1, 0] * U[i, 0] + Bm[1, 1] * U[i, 1] + Bm[1, 2] * U[i, 2]
+        g0, g1 = 0.0, 0.0
+        for c in range(6):
+            g0 += cq[0, c] * mono[c, i]
+            g1 += cq[1, c] * mono[c, i]
+        x, _, tt = _line(alpha[0], alpha[1], b0, b1, g0, g1, lo, hi)
+        lam[i] = x
+        if not ok:
+            piece[i] = -1
+        elif x == lo:
+            piece[i] = 3 + jl
+        elif x == hi:
+            piece[i] = 3 + jh
+        else:
+            piece[i] = tt
+
+
+@njit(**_JIT)
+def edge_minimax(U, mono, slack, tol, strict, rowk, V, L0, AL, BE, GA, CV, RHS, USE, FLATM, r,
+                 lam, piece):
+    """The optimum on the admissible polygon's edges (p = 2) per direction u whose plane
+    minimiser is not admissible (U (N, 3), mono (6, N), slack (N, r) of the plane's
+    minimiser, tol (N,)). Edge e lies on row k = rowk[e]: lam = L0_e u + s V_e, f_i(s) =
+    AL_ei s^2 + 2 (BE_ei . u) s + GA_ei . mono, the other rows bound s (CV_e s >= RHS_e u,
+    USE/FLATM the rows that bound it / that must hold). With ``strict`` (h strictly
+    convex) an edge serves only the directions whose plane minimiser violates its row.
+    The least h of the admissible edges' minimax wins (the first of equals); writes lam
+    (N, 2) and piece (N,): 3 + 3 r + a r + b at the vertex of rows a < b, 3 + 3 k + tight
+    inside edge k, -1 where no edge is admissible."""
+    E = rowk.shape[0]
+    nr = CV.shape[1]
+    rhs = np.empty(nr)
+    for i in range(U.shape[0]):
+        u0, u1, u2 = U[i, 0], U[i, 1], U[i, 2]
+        best = np.inf
+        lam[i, 0] = 0.0
+        lam[i, 1] = 0.0
+        piece[i] = -1
+        for e in range(E):
+            k = rowk[e]
+            if strict and not slack[i, k] < -tol[i]:
+                continue
+            for j in range(nr):
+                rhs[j] = RHS[e, j, 0] * u0 + RHS[e, j, 1] * u1 + RHS[e, j, 2] * u2
+            lo, hi, jl, jh, ok = _segment(CV[e], rhs, USE[e], FLATM[e], tol[i])
+            b0 = BE[e, 0, 0] * u0 + BE[e, 0, 1] * u1 + BE[e, 0, 2] * u2
+            b1 = BE[e, 1, 0] * u0 + BE[e, 1, 1] * u1 + BE[e, 1, 2] * u2
+            g0, g1 = 0.0, 0.0
+            for c in range(6):
+                g0 += GA[e, 0, c] * mono[c, i]
+                g1 += GA[e, 1, c] * mono[c, i]
+            x, val, tt = _line(AL[e, 0], AL[e, 1], b0, b1, g0, g1, lo, hi)
+            if not (ok and val < best):
+                continue
+            best = val
+            vj = jl if x == lo else (jh if x == hi else -1)
+            if vj >= 0:
+                a, b = min(vj, k), max(vj, k)
+                piece[i] = 3 + 3 * r + a * r + b
+            else:
+                piece[i] = 3 + 3 * k + tt
+            for c in range(2):
+                lam[i, c] = (L0[e, c, 0] * u0 + L0[e, c, 1] * u1 + L0[e, c, 2] * u2) + x * V[e, c]
