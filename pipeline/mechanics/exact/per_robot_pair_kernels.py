@@ -1,5 +1,10 @@
-"""Compiled (numba) kernel of the two-robot l2_per_robot solver: the plane's minimax root,
-one direction at a time in a compiled loop (per_robot_pair.py, :meth:`PerRobotSolver._plane`).
+"""Compiled (numba) kernels of the two-robot l2_per_robot solver (per_robot_pair.py), one
+direction at a time in a compiled loop: the plane's minimax root (:func:`plane_theta`), the
+one-variable minimax on a segment (:func:`_line`, :func:`_segment`) and with them the lam
+axis of wrench balance (:func:`axis_minimax`) and the admissible polygon's edges of force
+balance (:func:`edge_minimax`).
+
+The plane.
 
 In the simultaneously diagonalised coordinates y of lam (T^T H_1 T = diag(mu),
 T^T H_2 T = I - diag(mu)), with b_i = T^T G_i^T a_i and e = b_1 - b_2 at a direction u, the
@@ -17,8 +22,12 @@ found by Newton's method kept inside a bisection bracket [lo, hi] (a step leavin
 bracket is replaced by its midpoint), started at the secant d(0) / (d(0) - d(1)) clipped to
 [1e-6, 1 - 1e-6], and stopped once |d| is below the rounding of its own terms (1e-15 times
 the sum of their magnitudes), the step is below 1e-15 theta, the bracket is below 1e-15,
-or after ``steps`` steps. Each direction's iteration is the one the batched numpy version
-ran for that row (the rows never interact), so the results are the same.
+or after ``steps`` steps.
+
+A line lam = l0 + s v: f_i(s) = alpha_i s^2 + 2 beta_i s + gamma_i, the minimax of the two
+convex quadratics at a robot's own minimiser or a root of f_1 = f_2, clipped to the
+segment the cone rows leave (:func:`_line`); beta is linear and gamma quadratic in u, so
+each direction costs a few products per edge.
 
 Functions are compiled on first use and cached on disk (numba ``cache=True``).
 """
