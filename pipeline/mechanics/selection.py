@@ -1,8 +1,10 @@
 """Fast selection of a policy's force map at many directions (docs/method.md section 5).
 
 A policy (policies.py) is a list of stages, each a finite set of linear force maps F = phi u
-with a rule. Here the stages are compiled into stacked arrays and applied to directions in
-blocks:
+with a rule. Here the stages are compiled into stacked arrays (:class:`CompiledStage`, whose
+quadratic forms and rows the volume and the switch location use too) and packed into flat
+arrays (:class:`PackedPolicy`) for the compiled kernel (selection_kernels.select_maps) that
+applies them to directions one at a time:
 
 - admissibility of map c at u: every unit row a of [K phi; guard] has a . u >= -tol |u|
   (tol = ADMISSIBLE_TOL); an inadmissible map has norm inf;
@@ -16,16 +18,18 @@ blocks:
 - scope: a direction is handled by the stage whose scope it is in (``zero``: ax = ay = 0,
   ``in_cone``: Q_lin in some friction cone, ``outside``, ``all``).
 
-The quadratic forms are stored as the coefficients of :func:`monomials`, so that a block of
-n directions costs one (c, 6) x (6, n) product per stage. The result of a selection (this
-one or an exact solver's, exact/) is a :class:`Selection`.
+The quadratic forms are stored as the coefficients of :func:`monomials`. The result of a
+selection (this one or an exact solver's, exact/) is a :class:`Selection`.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
+from pipeline.mechanics import selection_kernels as K
+from pipeline.mechanics.deadline import check_deadline
 from pipeline.mechanics.policies import ForceMap, Stage
 from pipeline.mechanics.system import System
 
@@ -141,179 +145,127 @@ def compile_stage(system: System, stage: Stage, offset: int) -> CompiledStage:
     return CompiledStage(stage, offset, adm, quad, quad_robot, lin, squeeze, adm_rows, lin_rows)
 
 
-def compile_stages(system: System, stages: list[Stage]) -> list[CompiledStage]:
+class CompiledStages(list):
+    """A policy's compiled stages (a list of :class:`CompiledStage`), with their packed
+    arrays for the compiled selection kernel (:attr:`packed`, built once)."""
+
+    def __init__(self, system: System, stages):
+        super().__init__(stages)
+        self.system = system
+
+    @cached_property
+    def packed(self) -> PackedPolicy:
+        return pack(self.system, self)
+
+
+def compile_stages(system: System, stages: list[Stage]) -> CompiledStages:
     out, off = [], 0
     for st in stages:
         out.append(compile_stage(system, st, off))
         off += len(st.maps)
-    return out
+    return CompiledStages(system, out)
 
 
-BLOCK = 4096   # directions per evaluation block: a stage's (rows, BLOCK) arrays stay in cache
+@dataclass
+class PackedPolicy:
+    """The stages as the flat arrays of selection_kernels.select_maps (its module doc):
+    stage_lo, stage_hi (S,) their maps' range, stage_rule, stage_scope (S,) codes; rows
+    (R, 3) every map's live admissibility rows, map c's at row_start[c]:row_start[c + 1];
+    kind the torque norm's code, Q (C, k, 6) its quadratic forms (k = 1 for l2, m for
+    l2_per_robot; k = 0 for linf), L (C, v, 3) its linf rows (v = 0 otherwise), SQ (C, 3)
+    the squeeze rows; scoped: some stage's scope is not ``all``."""
+
+    stage_lo: np.ndarray
+    stage_hi: np.ndarray
+    stage_rule: np.ndarray
+    stage_scope: np.ndarray
+    rows: np.ndarray
+    row_start: np.ndarray
+    kind: int
+    Q: np.ndarray
+    L: np.ndarray
+    SQ: np.ndarray
+    scoped: bool
 
 
-def _stage_norms(cs: CompiledStage, ut: np.ndarray, mono: np.ndarray) -> np.ndarray:
-    """Squared torque norm (c, n) of every map of the stage at directions ut (3, n);
-    ``mono`` (6, n) = monomials of ut."""
-    if cs.quad is not None:
-        return cs.quad @ mono
-    if cs.quad_robot is not None:
-        out = cs.quad_robot[0] @ mono
-        for q in cs.quad_robot[1:]:
-            np.maximum(out, q @ mono, out=out)
-        return out
-    # linf: max over the rows v of |lin[:, v] u|, one (c, n) block at a time (stays in cache)
-    out = np.abs(cs.lin_rows[0] @ ut)
-    for rows in cs.lin_rows[1:]:
-        t = rows @ ut
-        np.maximum(out, np.abs(t, out=t), out=out)
-    return np.multiply(out, out, out=out)
+def pack(system: System, compiled: list[CompiledStage]) -> PackedPolicy:
+    """The :class:`PackedPolicy` of compiled stages (their maps in order)."""
+    maps_rows, lo, hi, rule, scope = [], [], [], [], []
+    for cs in compiled:
+        lo.append(cs.offset)
+        hi.append(cs.offset + len(cs.stage.maps))
+        rule.append(K.LEAST_SQUEEZE if cs.stage.rule == "least_squeeze" else K.BEST)
+        scope.append(SCOPE_CODES[cs.stage.scope])
+        for a in cs.adm[:len(cs.stage.maps)]:
+            maps_rows.append(a[np.any(a != 0.0, axis=1)])
+    counts = [len(r) for r in maps_rows]
+    row_start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    rows = np.ascontiguousarray(np.vstack(maps_rows) if sum(counts) else np.zeros((0, 3)))
+    n_maps = int(row_start.size - 1)
+    norm = system.spec.torque_norm
+    Q, L = np.zeros((n_maps, 0, 6)), np.zeros((n_maps, 0, 3))
+    if norm == "l2":
+        kind = K.L2
+        Q = np.concatenate([cs.quad for cs in compiled], axis=0).reshape(n_maps, 1, 6)
+    elif norm == "l2_per_robot":
+        kind = K.L2_PER_ROBOT
+        Q = np.concatenate([cs.quad_robot.transpose(1, 0, 2) for cs in compiled], axis=0)
+    else:
+        kind = K.LINF
+        L = np.concatenate([cs.lin for cs in compiled], axis=0)
+    SQ = np.concatenate([cs.squeeze for cs in compiled], axis=0).reshape(n_maps, 3)
+    as_int = lambda x: np.array(x, dtype=np.int64)
+    return PackedPolicy(as_int(lo), as_int(hi), as_int(rule), as_int(scope), rows, row_start,
+                        kind, np.ascontiguousarray(Q), np.ascontiguousarray(L),
+                        np.ascontiguousarray(SQ), any(cs.stage.scope != "all" for cs in compiled))
 
 
-def _least_row(values: np.ndarray, c: int) -> np.ndarray:
-    """(c, n): the least admissibility row of each of the c maps; ``values`` (r c, n) holds
-    row j of every map in block j, so this is r - 1 elementwise minima of (c, n) blocks."""
-    if values.shape[0] == c:
-        return values
-    low = np.minimum(values[:c], values[c:2 * c])
-    for j in range(2 * c, values.shape[0], c):
-        np.minimum(low, values[j:j + c], out=low)
-    return low
+#: directions per block: the scopes are computed (numpy) and the kernel called per block
+BLOCK = 4096
+
+SCOPE_CODES = {"zero": K.ZERO, "in_cone": K.IN_CONE, "outside": K.OUTSIDE, "all": K.ALL}
 
 
-def _first_min(key: np.ndarray, best: np.ndarray) -> np.ndarray:
-    """(n,) index of the first row of key (c, n) equal to its column minimum ``best``
-    (-1 where best is inf): argmin along axis 0 without transposing the block."""
-    idx = np.zeros(key.shape[1], int)
-    for k in range(key.shape[0] - 1, 0, -1):
-        idx[key[k] == best] = k
-    idx[best == np.inf] = -1
-    return idx
-
-
-def _scopes(system: System, ut: np.ndarray, unorm: np.ndarray) -> dict:
-    """Boolean (n,) masks of the stage scopes at directions ut (3, n)."""
+def _scopes(system: System, ut: np.ndarray) -> np.ndarray:
+    """The scope code (n,) of directions ut (3, n): ``zero`` (ax = ay = 0 to 1e-12 |u|),
+    ``in_cone`` (Q_lin in some friction cone, within ADMISSIBLE_TOL |(ax, ay)|) or
+    ``outside``."""
+    mono = monomials(ut)
+    unorm = np.sqrt(mono[0] + mono[1] + mono[2])
     rho = np.hypot(ut[0], ut[1])                               # |(ax, ay)|
     zero = rho <= 1e-12 * unorm
-    K, per = system.force_cone_rows                            # rows per contact
-    kq = K @ ut[:2]                                            # sign only: m0 > 0
+    Kf, per = system.force_cone_rows                           # rows per contact
+    kq = Kf @ ut[:2]                                           # sign only: m0 > 0
     qtol = -ADMISSIBLE_TOL * rho
     incone = np.zeros(ut.shape[1], bool)
     off = 0
     for r in per:
         incone |= kq[off:off + r].min(axis=0) >= qtol
         off += r
-    return {"all": None, "zero": zero, "in_cone": ~zero & incone, "outside": ~zero & ~incone}
+    return np.where(zero, K.ZERO, np.where(incone, K.IN_CONE, K.OUTSIDE)).astype(np.int64)
 
 
-def _squeeze_ties(sq: np.ndarray, unorm: np.ndarray, m0: float) -> tuple[np.ndarray, np.ndarray]:
-    """(smin (n,), tie (c, n)): the least squeeze of each direction over the maps (inf:
-    none admissible) and the maps within SQUEEZE_RTOL (|smin| + m0 |u|) of it."""
-    smin = sq.min(axis=0)
-    stol = SQUEEZE_RTOL * (np.abs(np.where(np.isfinite(smin), smin, 0.0)) + m0 * unorm)
-    with np.errstate(invalid="ignore"):
-        tie = sq <= smin + stol
-    return smin, tie
-
-
-def _least_squeeze_index(cs: CompiledStage, ut: np.ndarray, mono: np.ndarray, tol: np.ndarray,
-                         unorm: np.ndarray, m0: float) -> np.ndarray:
-    """The map (n,) a least-squeeze stage chooses at ut (3, n) (-1: none admissible), as
-    :func:`_select_block` chooses it, but with the norms computed only at the directions
-    where several admissible maps tie in squeeze (the norm decides only there)."""
-    sq = cs.squeeze @ ut                                       # (c, n)
-    if cs.adm_rows is not None:
-        low = _least_row(cs.adm_rows @ ut, sq.shape[0])
-        low += tol
-        sq = np.where(low < 0.0, np.inf, sq)
-    smin, tie = _squeeze_ties(sq, unorm, m0)
-    idx = np.where(np.isfinite(smin), np.argmax(tie, axis=0), -1)
-    many = np.flatnonzero(np.isfinite(smin) & (np.count_nonzero(tie, axis=0) > 1))
-    if many.size:
-        nm = _stage_norms(cs, np.ascontiguousarray(ut[:, many]), np.ascontiguousarray(mono[:, many]))
-        key = np.where(tie[:, many] & np.isfinite(sq[:, many]), nm, np.inf)
-        idx[many] = _first_min(key, key.min(axis=0))
-    return idx
-
-
-def _store(out: np.ndarray | None, value: np.ndarray, cols: np.ndarray | None,
-           scope: np.ndarray | None) -> np.ndarray:
-    """Where the stage's ``scope`` (n,) holds (all of it for None), ``value`` in ``out``:
-    ``value`` (n,) at the block's directions, or only at the scope's columns ``cols``."""
-    if scope is None:
-        return value
-    if cols is not None:
-        out[cols] = value
-    else:
-        np.copyto(out, value, where=scope)
-    return out
-
-
-def _select_block(system: System, compiled: list[CompiledStage], ut: np.ndarray, *,
-                  with_index: bool = True, with_norm: bool = True):
-    """(index, norm^2), both (n,), of the policy at the directions ut (3, n); index None
-    unless ``with_index``; norm^2 None without ``with_norm`` (then least-squeeze stages
-    skip the norms where no tie needs them, :func:`_least_squeeze_index`).
-
-    A stage of several maps is evaluated at the columns of its scope only (gathered), when
-    they are at least 2 and not the whole block: each column of a matrix product
-    (c >= 2, n >= 2) and every elementwise step is computed from that direction alone, so
-    the numbers are those of the whole block. (A product with one row or one column is a
-    matrix-vector product, whose rounding depends on the length: such stages and scopes
-    are evaluated on the whole block; so is a least-squeeze stage's index without norms,
-    which gathers the tied directions itself.)"""
+def _select_block(system: System, compiled: list[CompiledStage], U: np.ndarray):
+    """(index, norm^2), both (n,), of the policy at the directions U (n, 3): the compiled
+    kernel (selection_kernels.select_maps) on the packed stages."""
+    pk = compiled.packed if isinstance(compiled, CompiledStages) else pack(system, compiled)
+    ut = np.ascontiguousarray(np.asarray(U, dtype=float).T)
     n = ut.shape[1]
-    mono = monomials(ut)
-    unorm = np.sqrt(mono[0] + mono[1] + mono[2])
-    tol = ADMISSIBLE_TOL * unorm
-    scoped = any(cs.stage.scope != "all" for cs in compiled)
-    scopes = _scopes(system, ut, unorm) if scoped else {"all": None}
-    index = np.full(n, -1) if with_index else None
-    norm2 = np.full(n, np.inf)
-    for cs in compiled:
-        st = cs.stage
-        scope = scopes[st.scope]
-        if not st.maps or (scope is not None and not scope.any()):
-            continue
-        c = len(st.maps)
-        if not with_norm and st.rule != "best":      # its own gather: the whole block
-            chosen = _least_squeeze_index(cs, ut, mono, tol, unorm, system.m0)
-            index = _store(index, np.where(chosen >= 0, cs.offset + chosen, -1), None, scope)
-            continue
-        cols = None
-        u, mo, tl, un = ut, mono, tol, unorm
-        if scope is not None and c >= 2:
-            cols = np.flatnonzero(scope)
-            if 2 <= cols.size < n:
-                u, mo, tl, un = ut[:, cols], mono[:, cols], tol[cols], unorm[cols]
-            else:
-                cols = None
-        nm = _stage_norms(cs, u, mo)
-        if cs.adm_rows is not None:                  # inadmissible maps: norm inf
-            low = _least_row(cs.adm_rows @ u, c)
-            low += tl
-            nm = np.where(low < 0.0, np.inf, nm)
-        if st.rule == "best":
-            key = nm
-        else:
-            sq = np.where(nm == np.inf, np.inf, cs.squeeze @ u)
-            key = np.where(_squeeze_ties(sq, un, system.m0)[1], nm, np.inf)
-        best = key.min(axis=0)
-        norm2 = _store(norm2, best, cols, scope)
-        if with_index:
-            k = _first_min(key, best)
-            index = _store(index, np.where(k >= 0, cs.offset + k, -1), cols, scope)
-    return index, (norm2 if with_norm else None)
+    scope = _scopes(system, ut) if pk.scoped else np.zeros(n, dtype=np.int64)
+    index, norm2 = np.empty(n, dtype=np.int64), np.empty(n)
+    K.select_maps(ut, scope, pk.stage_lo, pk.stage_hi, pk.stage_rule, pk.stage_scope, pk.rows,
+                  pk.row_start, pk.kind, pk.Q, pk.L, pk.SQ, float(system.m0), ADMISSIBLE_TOL,
+                  SQUEEZE_RTOL, index, norm2)
+    return index, norm2
 
 
 def select_index(system: System, compiled: list[CompiledStage], U: np.ndarray) -> np.ndarray:
     """The index (N,) of the map the policy chooses at each direction of U (N, 3) (-1:
-    none), equal to ``select(...).index`` without computing the norms it does not need."""
+    none), equal to ``select(...).index``."""
     U = np.asarray(U, float)
-    index = np.empty(U.shape[0], int)
+    index = np.empty(U.shape[0], np.int64)
     for s in range(0, U.shape[0], BLOCK):
-        ut = np.ascontiguousarray(U[s:s + BLOCK].T)
-        index[s:s + BLOCK] = _select_block(system, compiled, ut, with_norm=False)[0]
+        index[s:s + BLOCK] = _select_block(system, compiled, U[s:s + BLOCK])[0]
     return index
 
 
@@ -321,23 +273,22 @@ def select(system: System, compiled: list[CompiledStage], U: np.ndarray, *,
            details: bool = True, with_index: bool = True) -> Selection:
     """Apply the policy's compiled stages to directions U (N, 3).
 
-    The directions are taken in blocks of ``BLOCK``, each as a (3, n) array, so that every
-    map's norms and admissibility rows are contiguous (c, n) arrays. Every stage is
-    evaluated on the whole block (a few matrix products) and its result kept where the
-    direction is in the stage's scope. With ``details`` the forces and weighted torques of
+    The directions are taken in blocks of ``BLOCK``; in each the compiled kernel chooses
+    every direction's map (selection_kernels.select_maps: admissibility row by row, the
+    norms where the rule needs them). With ``details`` the forces and weighted torques of
     the chosen map are returned too; without ``with_index`` (and details) only the norm is
-    (index None), which saves the argmin.
+    (index None).
     """
     U = np.asarray(U, float)
     n = U.shape[0]
     with_index = with_index or details
-    index = np.empty(n, int) if with_index else None
+    index = np.empty(n, np.int64)
     norm2 = np.empty(n)
     for s in range(0, n, BLOCK):
-        ut = np.ascontiguousarray(U[s:s + BLOCK].T)
-        k, norm2[s:s + BLOCK] = _select_block(system, compiled, ut, with_index=with_index)
-        if with_index:
-            index[s:s + BLOCK] = k
+        check_deadline()
+        index[s:s + BLOCK], norm2[s:s + BLOCK] = _select_block(system, compiled, U[s:s + BLOCK])
+    if not with_index:
+        index = None
     norm = np.sqrt(np.maximum(norm2, 0.0))
     maps = [mp for cs in compiled for mp in cs.stage.maps]
     forces = torques = None
