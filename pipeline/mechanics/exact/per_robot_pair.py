@@ -55,9 +55,8 @@ from pipeline.mechanics.exact.common import ExactSolver
 from pipeline.mechanics.exact.per_robot_pair_kernels import (
     FLAT,
     axis_minimax,
-    edge_minimax,
     line_batch,
-    plane_theta,
+    pair_minimax,
 )
 from pipeline.mechanics.selection import Selection, monomials, quad_coeffs
 from pipeline.mechanics.system import System
@@ -151,7 +150,7 @@ class PerRobotSolver(ExactSolver):
             rhs = -(self.C @ L0 + self.KF0)                  # (C l0 + c_u) = -rhs u: cv s >= rhs u
             edges.append((k, v, L0, alpha, beta, gamma, cv, rhs))
         self.edges = edges
-        # the edges stacked for per_robot_pair_kernels.edge_minimax
+        # the edges stacked for per_robot_pair_kernels.pair_minimax
         E = len(edges)
         stack = lambda j, shape: np.array([e[j] for e in edges]).reshape((E,) + shape)
         masks = [self._rows(e[6], skip=e[0]) for e in edges]
@@ -160,6 +159,9 @@ class PerRobotSolver(ExactSolver):
                             stack(6, (r,)), stack(7, (r, 3)),
                             np.array([m[0] for m in masks], dtype=bool).reshape(E, r),
                             np.array([m[1] for m in masks], dtype=bool).reshape(E, r))
+        # the plane for per_robot_pair_kernels.pair_minimax: yB (2, 2, 3), dc (6,), mu, T, C
+        self.pair_arrays = tuple(np.ascontiguousarray(x, dtype=float) for x in
+                                 (np.array(self.yB), self.dc, self.mu, self.T, self.C))
 
     # ----- kinks --------------------------------------------------------------------------
     #: directions (Fibonacci sphere) at which the pieces that occur are looked up
@@ -254,56 +256,25 @@ class PerRobotSolver(ExactSolver):
             use[skip] = flat[skip] = False
         return use, flat
 
-    def _plane(self, U: np.ndarray, mono: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The unconstrained minimax on the plane (p = 2, module doc): (lam (N, 2),
-        tight (N,)). The root theta* per direction is per_robot_pair_kernels.plane_theta's
-        (compiled, one direction at a time); lam = T y(theta*)."""
-        n = U.shape[0]
-        mu = np.ascontiguousarray(self.mu, dtype=float)
-        B1, B2 = U @ self.yB[0].T, U @ self.yB[1].T           # (N, 2)
-        dc = self.dc @ mono                                   # c_1 - c_2 (N,)
-        theta, tight = np.empty(n), np.empty(n, dtype=np.int64)
-        check_deadline()
-        plane_theta(np.ascontiguousarray(B1), np.ascontiguousarray(B2),
-                    np.ascontiguousarray(dc), mu, self.NEWTON_STEPS, theta, tight)
-        e = B1 - B2
-        with np.errstate(divide="ignore", invalid="ignore"):
-            a = theta[:, None] * mu + (1 - theta[:, None]) * (1 - mu)
-            y = -(B2 + theta[:, None] * e) / a
-        return y @ self.T.T, tight
-
     def __call__(self, U: np.ndarray, *, details: bool = True) -> Selection:
         s = self.system
+        U = np.ascontiguousarray(U, dtype=float)
         feas = self.feasible(U)
         mono = monomials(np.ascontiguousarray(U.T))          # (6, N)
         cu = U @ self.KF0.T                                  # (N, r)
-        tol = 1e-10 * (1.0 + np.abs(cu).max(axis=1, initial=0.0))
-        f = lambda lam, i: np.sum((U @ self.A[i].T + lam @ self.G[i].T) ** 2, axis=1)
         check_deadline()
         if self.p == 1:
+            tol = 1e-10 * (1.0 + np.abs(cu).max(axis=1, initial=0.0))
             x, idx = np.empty(U.shape[0]), np.empty(U.shape[0], dtype=np.int64)
             axis_minimax(U, mono, self.alpha, np.vstack([self.Bm[0], self.Bm[1]]),
                          np.vstack([self.cq[0], self.cq[1]]), np.ascontiguousarray(self.C[:, 0]),
                          self.KF0, *self.axis_rows, tol, x, idx)
             lam = x[:, None]
         else:
-            lam, tight = self._plane(U, mono)
-            slack = lam @ self.C.T + cu
-            best = np.where(np.all(slack >= -tol[:, None], axis=1) & np.all(np.isfinite(lam), axis=1),
-                            np.maximum(f(lam, 0), f(lam, 1)), np.inf)
-            idx = np.where(np.isfinite(best), tight, -1)
-            out = np.flatnonzero(~np.isfinite(best))           # the optimum is on an edge
-            if out.size and self.edges:
-                # h strictly convex: some row active at the optimum is violated at the
-                # plane's minimiser, so edge k only serves the directions violating row k
-                lam_o, idx_o = np.zeros((out.size, 2)), np.empty(out.size, dtype=np.int64)
-                edge_minimax(U[out], np.ascontiguousarray(mono[:, out]), slack[out], tol[out],
-                             self.strict, *self.edge_arrays, self.r, lam_o, idx_o)
-                lam[out] = lam_o
-                idx[out] = idx_o
-            elif out.size:
-                lam[out] = 0.0
-                idx[out] = -1
+            lam, idx = np.empty((U.shape[0], 2)), np.empty(U.shape[0], dtype=np.int64)
+            pair_minimax(U, mono, np.ascontiguousarray(cu), self.pair_arrays[0], self.pair_arrays[1],
+                         self.pair_arrays[2], self.pair_arrays[3], self.pair_arrays[4],
+                         self.NEWTON_STEPS, self.strict, *self.edge_arrays, lam, idx)
         lam = np.where(np.isfinite(lam), lam, 0.0)
         F = U @ self.F0.T + lam @ self.N.T
         W = s.torques(U, F)

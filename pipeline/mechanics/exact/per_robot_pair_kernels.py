@@ -1,8 +1,8 @@
 """Compiled (numba) kernels of the two-robot l2_per_robot solver (per_robot_pair.py), one
-direction at a time in a compiled loop: the plane's minimax root (:func:`plane_theta`), the
-one-variable minimax on a segment (:func:`_line`, :func:`_segment`) and with them the lam
-axis of wrench balance (:func:`axis_minimax`) and the admissible polygon's edges of force
-balance (:func:`edge_minimax`).
+direction at a time in a compiled loop: the plane's minimax root (:func:`_theta`), the
+one-variable minimax on a segment (:func:`_line`, :func:`_segment`), and with them the lam
+axis of wrench balance (:func:`axis_minimax`) and the plane with the admissible polygon's
+edges of force balance (:func:`pair_minimax`, :func:`_edges`).
 
 The plane.
 
@@ -57,67 +57,49 @@ def _d(y0, y1, w, e, dc):
 
 
 @njit(**_JIT)
-def plane_theta(B1, B2, dc, mu, steps, theta, tight):
-    """The plane's minimax weight per direction: B1, B2 (N, 2) the b_i in y, dc (N,) the
-    c_1 - c_2, mu (2,) in [0, 1], steps the Newton steps at most. Writes theta (N,) in
-    [0, 1] and tight (N,): 0 robot 1 alone tight (theta = 1), 1 robot 2 (theta = 0), 2 both
-    (the root of d)."""
-    n = B1.shape[0]
-    w = np.empty(2)
-    w[0] = 2.0 * mu[0] - 1.0
-    w[1] = 2.0 * mu[1] - 1.0
-    b2 = np.empty(2)
-    e = np.empty(2)
-    has1 = min(mu[0], mu[1]) > 0
-    has0 = max(mu[0], mu[1]) < 1
-    for i in range(n):
-        b2[0] = B2[i, 0]
-        b2[1] = B2[i, 1]
-        e[0] = B1[i, 0] - B2[i, 0]
-        e[1] = B1[i, 1] - B2[i, 1]
-        if has1:
-            y0, y1, _, _ = _y(1.0, mu, b2, e)
-            d1 = _d(y0, y1, w, e, dc[i])
+def _theta(mu, w, b2, e, dc, steps):
+    """The plane's minimax weight at one direction (module doc): mu (2,) in [0, 1], w = 2 mu
+    - 1, b2 and e = b1 - b2 (2,) in y, dc = c_1 - c_2, steps the Newton steps at most.
+    Returns (theta in [0, 1], tight: 0 robot 1 alone tight (theta = 1), 1 robot 2
+    (theta = 0), 2 both (the root of d))."""
+    if min(mu[0], mu[1]) > 0:
+        y0, y1, _, _ = _y(1.0, mu, b2, e)
+        d1 = _d(y0, y1, w, e, dc)
+    else:
+        d1 = -np.inf
+    if max(mu[0], mu[1]) < 1:
+        y0, y1, _, _ = _y(0.0, mu, b2, e)
+        d0 = _d(y0, y1, w, e, dc)
+    else:
+        d0 = np.inf
+    if d1 >= 0:
+        return 1.0, 0
+    if not (d1 < 0 and d0 > 0):                     # no root in (0, 1): robot 2 alone
+        return 0.0, 1
+    if np.isfinite(d0) and np.isfinite(d1):
+        th = min(max(d0 / (d0 - d1), 1e-6), 1 - 1e-6)
+    else:
+        th = 0.5
+    lo, hi = 0.0, 1.0
+    for _ in range(steps):
+        y0, y1, a0, a1 = _y(th, mu, b2, e)
+        d = _d(y0, y1, w, e, dc)
+        g0 = w[0] * y0 + e[0]
+        g1 = w[1] * y1 + e[1]
+        dd = -2.0 * (g0 * g0 / a0 + g1 * g1 / a1)
+        if d > 0:
+            lo = th
         else:
-            d1 = -np.inf
-        if has0:
-            y0, y1, _, _ = _y(0.0, mu, b2, e)
-            d0 = _d(y0, y1, w, e, dc[i])
-        else:
-            d0 = np.inf
-        if d1 >= 0:
-            theta[i] = 1.0
-            tight[i] = 0
-            continue
-        if not (d1 < 0 and d0 > 0):                 # no root in (0, 1): robot 2 alone
-            theta[i] = 0.0
-            tight[i] = 1
-            continue
-        if np.isfinite(d0) and np.isfinite(d1):
-            th = min(max(d0 / (d0 - d1), 1e-6), 1 - 1e-6)
-        else:
-            th = 0.5
-        lo, hi = 0.0, 1.0
-        for _ in range(steps):
-            y0, y1, a0, a1 = _y(th, mu, b2, e)
-            d = _d(y0, y1, w, e, dc[i])
-            g0 = w[0] * y0 + e[0]
-            g1 = w[1] * y1 + e[1]
-            dd = -2.0 * (g0 * g0 / a0 + g1 * g1 / a1)
-            if d > 0:
-                lo = th
-            else:
-                hi = th
-            nxt = th - d / dd
-            if not (nxt >= lo and nxt <= hi):
-                nxt = 0.5 * (lo + hi)
-            noise = 1e-15 * (abs(w[0] * y0 * y0) + abs(w[1] * y1 * y1) + abs(2 * e[0] * y0)
-                             + abs(2 * e[1] * y1) + abs(dc[i]))
-            if abs(d) <= noise or abs(nxt - th) <= 1e-15 * th or hi - lo <= 1e-15:
-                break
-            th = nxt
-        theta[i] = th
-        tight[i] = 2
+            hi = th
+        nxt = th - d / dd
+        if not (nxt >= lo and nxt <= hi):
+            nxt = 0.5 * (lo + hi)
+        noise = 1e-15 * (abs(w[0] * y0 * y0) + abs(w[1] * y1 * y1) + abs(2 * e[0] * y0)
+                         + abs(2 * e[1] * y1) + abs(dc))
+        if abs(d) <= noise or abs(nxt - th) <= 1e-15 * th or hi - lo <= 1e-15:
+            break
+        th = nxt
+    return th, 2
 
 
 @njit(**_JIT)
@@ -233,48 +215,96 @@ def axis_minimax(U, mono, alpha, Bm, cq, C, KF0, use, flat, tol, lam, piece):
 
 
 @njit(**_JIT)
-def edge_minimax(U, mono, slack, tol, strict, rowk, V, L0, AL, BE, GA, CV, RHS, USE, FLATM, r,
-                 lam, piece):
-    """The optimum on the admissible polygon's edges (p = 2) per direction u whose plane
-    minimiser is not admissible (U (N, 3), mono (6, N), slack (N, r) of the plane's
-    minimiser, tol (N,)). Edge e lies on row k = rowk[e]: lam = L0_e u + s V_e, f_i(s) =
-    AL_ei s^2 + 2 (BE_ei . u) s + GA_ei . mono, the other rows bound s (CV_e s >= RHS_e u,
-    USE/FLATM the rows that bound it / that must hold). With ``strict`` (h strictly
-    convex) an edge serves only the directions whose plane minimiser violates its row.
-    The least h of the admissible edges' minimax wins (the first of equals); writes lam
-    (N, 2) and piece (N,): 3 + 3 r + a r + b at the vertex of rows a < b, 3 + 3 k + tight
-    inside edge k, -1 where no edge is admissible."""
-    E = rowk.shape[0]
-    nr = CV.shape[1]
-    rhs = np.empty(nr)
+def _edges(u, mono, slack, tol, strict, rowk, V, L0, AL, BE, GA, CV, RHS, USE, FLATM, r, rhs,
+           lam):
+    """The optimum on the admissible polygon's edges (p = 2) at one direction u (3,) whose
+    plane minimiser is not admissible (mono (6,) u's monomials, slack (r,) the plane
+    minimiser's, tol the rows' tolerance; rhs (r,) work space). Edge e lies on row
+    k = rowk[e]: lam = L0_e u + s V_e, f_i(s) = AL_ei s^2 + 2 (BE_ei . u) s + GA_ei . mono,
+    the other rows bound s (CV_e s >= RHS_e u, USE/FLATM the rows that bound it / that must
+    hold). With ``strict`` (h strictly convex) an edge serves only where the plane
+    minimiser violates its row. The least h of the admissible edges' minimax wins (the
+    first of equals); writes lam (2,) (0 where no edge is admissible) and returns the
+    piece: 3 + 3 r + a r + b at the vertex of rows a < b, 3 + 3 k + tight inside edge k,
+    -1 where no edge is admissible."""
+    best = np.inf
+    lam[0] = 0.0
+    lam[1] = 0.0
+    piece = -1
+    for e in range(rowk.shape[0]):
+        k = rowk[e]
+        if strict and not slack[k] < -tol:
+            continue
+        for j in range(CV.shape[1]):
+            rhs[j] = RHS[e, j, 0] * u[0] + RHS[e, j, 1] * u[1] + RHS[e, j, 2] * u[2]
+        lo, hi, jl, jh, ok = _segment(CV[e], rhs, USE[e], FLATM[e], tol)
+        b0 = BE[e, 0, 0] * u[0] + BE[e, 0, 1] * u[1] + BE[e, 0, 2] * u[2]
+        b1 = BE[e, 1, 0] * u[0] + BE[e, 1, 1] * u[1] + BE[e, 1, 2] * u[2]
+        g0, g1 = 0.0, 0.0
+        for c in range(6):
+            g0 += GA[e, 0, c] * mono[c]
+            g1 += GA[e, 1, c] * mono[c]
+        x, val, tt = _line(AL[e, 0], AL[e, 1], b0, b1, g0, g1, lo, hi)
+        if not (ok and val < best):
+            continue
+        best = val
+        vj = jl if x == lo else (jh if x == hi else -1)
+        if vj >= 0:
+            a, b = min(vj, k), max(vj, k)
+            piece = 3 + 3 * r + a * r + b
+        else:
+            piece = 3 + 3 * k + tt
+        for c in range(2):
+            lam[c] = (L0[e, c, 0] * u[0] + L0[e, c, 1] * u[1] + L0[e, c, 2] * u[2]) + x * V[e, c]
+    return piece
+
+
+@njit(**_JIT)
+def pair_minimax(U, mono, cu, yB, dcq, mu, T, C, steps, strict, rowk, V, L0, AL, BE, GA, CV,
+                 RHS, USE, FLATM, lam, piece):
+    """The two-robot minimax under force balance (p = 2) per direction u (U (N, 3), mono
+    (6, N) its monomials, cu (N, r) = (K F0 u) the cone rows' offsets): the plane's
+    minimiser lam = T y(theta*) (b_i = yB_i u, c_1 - c_2 = dcq . mono; :func:`_theta`),
+    kept where every row holds, C lam + c_u >= -tol (tol = 1e-10 (1 + max |c_u|)), with
+    the tight robots as its piece; else the edges' optimum (:func:`_edges`, the edge data
+    as there). Writes lam (N, 2) (0 where nothing is admissible) and piece (N,)."""
+    r = C.shape[0]
+    w = np.empty(2)
+    w[0] = 2.0 * mu[0] - 1.0
+    w[1] = 2.0 * mu[1] - 1.0
+    b2, e = np.empty(2), np.empty(2)
+    slack, rhs, out, mo = np.empty(r), np.empty(max(r, 1)), np.empty(2), np.empty(6)
     for i in range(U.shape[0]):
-        u0, u1, u2 = U[i, 0], U[i, 1], U[i, 2]
-        best = np.inf
-        lam[i, 0] = 0.0
-        lam[i, 1] = 0.0
-        piece[i] = -1
-        for e in range(E):
-            k = rowk[e]
-            if strict and not slack[i, k] < -tol[i]:
-                continue
-            for j in range(nr):
-                rhs[j] = RHS[e, j, 0] * u0 + RHS[e, j, 1] * u1 + RHS[e, j, 2] * u2
-            lo, hi, jl, jh, ok = _segment(CV[e], rhs, USE[e], FLATM[e], tol[i])
-            b0 = BE[e, 0, 0] * u0 + BE[e, 0, 1] * u1 + BE[e, 0, 2] * u2
-            b1 = BE[e, 1, 0] * u0 + BE[e, 1, 1] * u1 + BE[e, 1, 2] * u2
-            g0, g1 = 0.0, 0.0
-            for c in range(6):
-                g0 += GA[e, 0, c] * mono[c, i]
-                g1 += GA[e, 1, c] * mono[c, i]
-            x, val, tt = _line(AL[e, 0], AL[e, 1], b0, b1, g0, g1, lo, hi)
-            if not (ok and val < best):
-                continue
-            best = val
-            vj = jl if x == lo else (jh if x == hi else -1)
-            if vj >= 0:
-                a, b = min(vj, k), max(vj, k)
-                piece[i] = 3 + 3 * r + a * r + b
-            else:
-                piece[i] = 3 + 3 * k + tt
-            for c in range(2):
-                lam[i, c] = (L0[e, c, 0] * u0 + L0[e, c, 1] * u1 + L0[e, c, 2] * u2) + x * V[e, c]
+        u = U[i]
+        big = 0.0
+        for j in range(r):
+            big = max(big, abs(cu[i, j]))
+        tol = 1e-10 * (1.0 + big)
+        for c in range(2):
+            b1c = yB[0, c, 0] * u[0] + yB[0, c, 1] * u[1] + yB[0, c, 2] * u[2]
+            b2[c] = yB[1, c, 0] * u[0] + yB[1, c, 1] * u[1] + yB[1, c, 2] * u[2]
+            e[c] = b1c - b2[c]
+        dc = 0.0
+        for c in range(6):
+            mo[c] = mono[c, i]
+            dc += dcq[c] * mo[c]
+        th, tight = _theta(mu, w, b2, e, dc, steps)
+        y0, y1, _, _ = _y(th, mu, b2, e)
+        l0 = T[0, 0] * y0 + T[0, 1] * y1
+        l1 = T[1, 0] * y0 + T[1, 1] * y1
+        ok = np.isfinite(l0) and np.isfinite(l1)
+        for j in range(r):
+            slack[j] = C[j, 0] * l0 + C[j, 1] * l1 + cu[i, j]
+            if not slack[j] >= -tol:
+                ok = False
+        if ok:
+            lam[i, 0], lam[i, 1] = l0, l1
+            piece[i] = tight
+            continue
+        if rowk.shape[0] == 0:
+            lam[i, 0], lam[i, 1] = 0.0, 0.0
+            piece[i] = -1
+            continue
+        piece[i] = _edges(u, mo, slack, tol, strict, rowk, V, L0, AL, BE, GA, CV, RHS, USE,
+                          FLATM, r, rhs, out)
+        lam[i, 0], lam[i, 1] = out[0], out[1]
