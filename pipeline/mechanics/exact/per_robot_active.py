@@ -416,6 +416,29 @@ class ActiveSetPath:
             self._pairs[key] = out
         return self._pairs[key]
 
+    def _vertex(self, T: np.ndarray, A: np.ndarray):
+        """For a vertex set (|T| >= 3 tight robots, |T| + |A| = p + 1 equations in (lam, t))
+        whose cone rows C_A have full row rank and whose optimum is unique, the data of its
+        Newton's method in the null space of C_A: lam = L u + Z eta (C_A L = -K F0_A, Z an
+        orthonormal basis of null(C_A), dim eta = |T| - 1), so that the cone rows hold
+        exactly and the |T| equations t^2 = ||w_i||^2, w = (A + G L) u + G Z eta, remain in
+        (eta, t). Returns (L (p, 3), Z (p, e), G Z (nw, e), G L (nw, 3), pinv(C_A^T) (|A|,
+        p), for mu from the stationarity), or None for any other set."""
+        sv = self.solver
+        p = sv.p
+        if T.size < 3 or T.size + A.size != p + 1 or sv._free(T, A)[0].shape[1]:
+            return None
+        CA = sv.C[A]
+        if A.size:
+            _, svals, vt = np.linalg.svd(CA)
+            if svals.min() <= 1e-10 * svals.max():
+                return None
+            Z = vt[A.size:].T
+            L = -np.linalg.pinv(CA) @ sv.KF0[A]
+        else:
+            Z, L = np.eye(p), np.zeros((p, 3))
+        return L, Z, sv.G @ Z, sv.G @ L, np.linalg.pinv(CA.T) if A.size else np.zeros((0, p))
+
     def _table_rows(self, code: np.ndarray) -> np.ndarray:
         """The rows (N,) of the compiled kernel's set table (:attr:`_table`) of the active
         sets with bit codes ``code`` (N,), adding the sets not in it yet: kind (SINGLE,
@@ -437,7 +460,8 @@ class ActiveSetPath:
                               pj=(), pe=(), alpha=(p,), Yi=(p, 3), Yj=(p, 3), BBi=(3, 3),
                               BBj=(3, 3), Lp=(p, 3), ZX=(p, p), nA=(), Aidx=(r,), Pmu=(r, p),
                               fdim=(), face=(), Vp=(p, p), HG=(nw, p), other=(nw,), nrow=(),
-                              rowidx=(r,), CVr=(r, p), sub_start=(2,), sub_count=(2,))
+                              rowidx=(r,), CVr=(r, p), sub_start=(2,), sub_count=(2,),
+                              GZ=(nw, p), GL=(nw, 3))
                 ints = {"Aidx", "rowidx", "sub_start", "sub_count"}
                 grown = {k: np.zeros((cap,) + sh, dtype=bool if k == "other" else np.int64
                                      if sh == () or k in ints else float)
@@ -462,6 +486,16 @@ class ActiveSetPath:
                     t["alpha"][row, :e], t["Yi"][row, :e], t["Yj"][row, :e] = al, Yi, Yj
                     t["BBi"][row], t["BBj"][row], t["Lp"][row] = BBi, BBj, L
                     t["ZX"][row, :, :e] = ZX
+                    t["nA"][row] = A.size
+                    t["Aidx"][row, :A.size] = A
+                    t["Pmu"][row, :A.size] = Pmu
+                elif (vertex := self._vertex(T, A)) is not None:
+                    L, Z, GZ, GL, Pmu = vertex
+                    e = Z.shape[1]
+                    t["kind"][row] = pk.VERTEX
+                    t["pe"][row] = e
+                    t["Lp"][row], t["ZX"][row, :, :e] = L, Z
+                    t["GZ"][row, :, :e], t["GL"][row] = GZ, GL
                     t["nA"][row] = A.size
                     t["Aidx"][row, :A.size] = A
                     t["Pmu"][row, :A.size] = Pmu
@@ -536,7 +570,8 @@ class ActiveSetPath:
         pk.newton_sets(U, a, cu, rows, src, su, sz, sslope, sset, srow, predict, t["kind"],
                        t["free"], t["robot"], t["Lam"], t["Nu"], t["pi"], t["pj"], t["pe"],
                        t["alpha"], t["Yi"], t["Yj"], t["BBi"], t["BBj"], t["Lp"], t["ZX"],
-                       t["nA"], t["Aidx"], t["Pmu"], sv.G, sv.C, sv.GtG, self._starts, tol,
+                       t["nA"], t["Aidx"], t["Pmu"], t["GZ"], t["GL"], sv.G, sv.C, sv.GtG,
+                       self._starts, tol,
                        sv.POLISH_STEPS, NEWTON_RTOL, PAIR_STEPS, z, ok, own)
         # moving on the face can only help where the set's own KKT conditions hold
         # (stationary, multipliers >= 0) and another constraint does not

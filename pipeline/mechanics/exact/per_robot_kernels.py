@@ -38,7 +38,7 @@ from pipeline.mechanics.conic_kernels import lu_factor, lu_solve
 _JIT = dict(cache=True, error_model="numpy", nogil=True)
 
 #: set kinds of the table (per_robot_active.ActiveSetPath._table)
-GENERAL, SINGLE, PAIR = 0, 1, 2
+GENERAL, SINGLE, PAIR, VERTEX = 0, 1, 2, 3
 
 
 @njit(**_JIT)
@@ -334,9 +334,134 @@ def _vertex(a, cu, z, tight, act, G, C, starts, steps, ftol, W, x, F, Jv, JT, pi
 
 
 @njit(**_JIT)
+def _vertex_null(u, a, cu, z, sid, tight, G, starts, Lp, ZX, pe, GZ, GL, nA, Aidx, Pmu, steps,
+                 ftol, W, w0, x, F, Jv, JT, piv, tidx, y, g):
+    """A vertex set's Newton in the null space of its cone rows (ActiveSetPath._vertex:
+    lam = L u + Z eta, unknowns x = (eta, t), the |T| equations t^2 - ||w_i||^2 = 0) from
+    z's lam and t, then its multipliers k_T (J^T k = e_t with J the reduced Jacobian) and
+    mu_A = pinv(C_A^T) 2 sum k_i G_i^T w_i, into z (True where it converged and every
+    entry is finite; z kept otherwise)."""
+    nw, p = G.shape
+    m = starts.size - 1
+    d = p + 1
+    e = pe[sid]
+    nt = e + 1
+    k = 0
+    for i in range(m):
+        if tight[i]:
+            tidx[k] = i
+            k += 1
+    for kk in range(nw):                       # w0 = a + G L u
+        acc = a[kk]
+        for c in range(3):
+            acc += GL[sid, kk, c] * u[c]
+        w0[kk] = acc
+    for c in range(p):                         # z's lam - L u into y (scratch)
+        acc = z[c]
+        for c2 in range(3):
+            acc -= Lp[sid, c, c2] * u[c2]
+        y[c] = acc
+    for j in range(e):                         # eta = Z^T (lam - L u)
+        acc = 0.0
+        for c in range(p):
+            acc += ZX[sid, c, j] * y[c]
+        x[j] = acc
+    x[e] = z[p]
+    amax = 0.0
+    for j in range(cu.size):
+        amax = max(amax, abs(cu[j]))
+    scale = 1.0 + amax + x[e] * x[e]
+    prev = np.inf
+    ok = False
+    for step in range(steps):
+        t = x[e]
+        for kk in range(nw):
+            acc = w0[kk]
+            for j in range(e):
+                acc += GZ[sid, kk, j] * x[j]
+            W[kk] = acc
+        size = 0.0
+        finite = True
+        for row in range(nt):
+            i = tidx[row]
+            nn = 0.0
+            for j in range(e):
+                Jv[row, j] = 0.0
+            for kk in range(starts[i], starts[i + 1]):
+                nn += W[kk] * W[kk]
+                for j in range(e):
+                    Jv[row, j] -= 2.0 * W[kk] * GZ[sid, kk, j]
+            Jv[row, e] = 2.0 * t
+            F[row] = t * t - nn
+            v = abs(F[row])
+            finite = finite and np.isfinite(v)
+            size = max(size, v)
+        if not finite:
+            break
+        if size <= ftol * scale:
+            ok = True
+            break
+        if step >= 2 and not (size < 0.5 * prev):
+            break
+        prev = size
+        if not lu_factor(Jv[:nt, :nt], piv):
+            break
+        lu_solve(Jv[:nt, :nt], piv, F[:nt])
+        for j in range(nt):
+            x[j] -= F[j]
+    if not ok:
+        return False
+    for row in range(nt):                      # the multipliers: J^T k = e_t
+        for c in range(nt):
+            JT[c, row] = Jv[row, c]
+        y[row] = 0.0
+    y[e] = 1.0
+    if not lu_factor(JT[:nt, :nt], piv):
+        return False
+    lu_solve(JT[:nt, :nt], piv, y[:nt])
+    t = x[e]
+    for c in range(p):                         # g = 2 sum k_i G_i^T w_i
+        g[c] = 0.0
+    for row in range(nt):
+        i = tidx[row]
+        for kk in range(starts[i], starts[i + 1]):
+            f = 2.0 * y[row] * W[kk]
+            for c in range(p):
+                g[c] += f * G[kk, c]
+    for c in range(p):                         # lam = L u + Z eta
+        acc = 0.0
+        for c2 in range(3):
+            acc += Lp[sid, c, c2] * u[c2]
+        for j in range(e):
+            acc += ZX[sid, c, j] * x[j]
+        F[c] = acc
+    for c in range(F.size):
+        if not np.isfinite(F[c]):
+            return False
+    for row in range(nt):
+        if not np.isfinite(y[row]):
+            return False
+    for c in range(p):
+        z[c] = F[c]
+    z[p] = t
+    for kk in range(d, z.size):
+        z[kk] = 0.0
+    for row in range(nt):
+        z[d + tidx[row]] = y[row]
+    for jj in range(nA[sid]):
+        acc = 0.0
+        for c in range(p):
+            acc += Pmu[sid, jj, c] * g[c]
+        if not np.isfinite(acc):
+            return False
+        z[d + m + Aidx[sid, jj]] = acc
+    return True
+
+
+@njit(**_JIT)
 def newton_sets(U, a, cu, rows, src, src_u, src_z, src_slope, src_set, src_row, predict, kind,
                 free, robot, Lam, Nu, pi, pj, pe, alpha, Yi, Yj, BBi, BBj, Lp, ZX, nA, Aidx,
-                Pmu, G, C, GtG, starts, tol, steps, rtol, pair_steps, z, ok, own):
+                Pmu, GZ, GL, G, C, GtG, starts, tol, steps, rtol, pair_steps, z, ok, own):
     """Attempt n: the direction rows[n] (of U (N, 3), a (N, nw), c_u (N, r)) from source
     s = src[n]: the active set src_set[s] (m + r,) (tight robots, then active rows), whose
     row of the set table is src_row[s] (kind, V V^T free (S, p, p), the single closed
@@ -372,6 +497,8 @@ def newton_sets(U, a, cu, rows, src, src_u, src_z, src_slope, src_set, src_row, 
     uidx = np.empty(q, np.int64)
     Jbuf = np.empty((q, q))
     rr = np.empty(q)
+    w0 = np.empty(nw)
+    g = np.empty(p)
     for at in range(n_att):
         row, so = rows[at], src[at]
         u, zr = U[row], z[at]
@@ -425,7 +552,11 @@ def newton_sets(U, a, cu, rows, src, src_u, src_z, src_slope, src_set, src_row, 
                 nt += tight[i]
             for j in range(r):
                 na += act[j]
-            if nt >= 3 and nt + na == d:
+            if kd == VERTEX:
+                _vertex_null(u, a[row], cu[row], zr, st, tight, G, starts, Lp, ZX, pe, GZ, GL,
+                             nA, Aidx, Pmu, steps, rtol * tol, W, w0, x, F, Jv, JT, piv, vidx,
+                             y, g)
+            elif nt >= 3 and nt + na == d:
                 _vertex(a[row], cu[row], zr, tight, act, G, C, starts, steps,
                         rtol * tol, W, x, F, Jv, JT, piv, vidx, y)
             # Newton on the set's own unknowns (lam, t, k_T, mu_A): the multipliers off
