@@ -586,6 +586,31 @@ class ActiveSetPath:
                              self._starts, tol, ok)
         return z, ok
 
+    def polish(self, U, a, cu, x, k0, first):
+        """The first round of ConicPerRobotSolver._polish by the compiled kernel: at
+        directions U (N, 3) with data a, c_u, the KKT equations of the active sets ``first``
+        (N, m + r) bool solved from the interior point x = (lam, t) (N, p + 1) with
+        multipliers k0 (N, m + r) (:meth:`_newton`, which also moves lam on a face of
+        optima), kept where the certificate holds. Returns (certified (N,), z = (lam, t, k,
+        mu) (N, q), 0 off the set). Sets without a tight robot are not tried."""
+        sv = self.solver
+        n, m = U.shape[0], sv.system.m
+        nc = first.shape[1]
+        ok = np.zeros(n, bool)
+        z = np.zeros((n, sv.p + 1 + nc))
+        use = np.flatnonzero(first[:, :m].any(axis=1))
+        if use.size:
+            f = lambda v: np.ascontiguousarray(v, dtype=float)
+            sets = np.ascontiguousarray(first[use])
+            bits = 1 << np.arange(nc, dtype=np.int64)
+            own = (np.zeros((use.size, 3)), np.zeros((use.size, z.shape[1])),
+                   np.zeros((use.size, z.shape[1], 3)), sets,
+                   self._table_rows(sets.astype(np.int64) @ bits))
+            zu, oku = self._newton(f(U), f(a), f(cu), use, np.arange(use.size), own,
+                                   np.hstack([x[use], k0[use]]))
+            ok[use], z[use] = oku, zu
+        return ok, z
+
     def solve(self, U: np.ndarray, a: np.ndarray, cu: np.ndarray):
         """Directions U (N, 3) (feasible, nonzero) with data a = A u (N, nw), c_u (N, r):
         (done (N,), lam (N, p), piece code (N,)) where the certificate holds (module doc):

@@ -707,13 +707,24 @@ class ConicPerRobotSolver(ExactSolver):
         if inner.size:
             x, k0, thr, conv = self._ipm(a[inner], cu[inner])
             first = self._complementary_set(a[inner], cu[inner], x, k0)
-            lam_p, polished, code_p, mult[inner] = self._polish(a[inner], cu[inner], x, k0, thr,
-                                                                first)
+            bits = 1 << np.arange(first.shape[1], dtype=np.int64)
+            lam_p, polished = x[:, :self.p].copy(), np.zeros(inner.size, bool)
+            code_p = np.full(inner.size, -1, dtype=np.int64)
+            mult_p = np.zeros((inner.size, mult.shape[1]))
+            if self.active_path is not None:     # the first set's Newton, compiled
+                polished, z = self.active_path.polish(Uf[inner], a[inner], cu[inner], x, k0,
+                                                      first)
+                lam_p[polished], mult_p[polished] = z[polished, :self.p], z[polished, self.p + 1:]
+                code_p[polished] = first[polished].astype(np.int64) @ bits
+            rest = np.flatnonzero(~polished)     # the polish, from the same start
+            if rest.size:
+                lam_p[rest], polished[rest], code_p[rest], mult_p[rest] = self._polish(
+                    a[inner[rest]], cu[inner[rest]], x[rest], k0[rest], thr[rest], first[rest])
+            mult[inner] = mult_p
             # the piece code: the interior point's active set (one rule for every
             # converged direction, polished or not: a code that changed with the polish's
             # corrections next to a kink would make switches that are not there), else
             # the polish's; neither (rounding, a thin admissible set): Clarabel below
-            bits = 1 << np.arange(first.shape[1], dtype=np.int64)
             lam[inner] = lam_p                   # x's lam where not polished
             code[inner] = np.where(conv, first.astype(np.int64) @ bits,
                                    np.where(polished, code_p, -1))
