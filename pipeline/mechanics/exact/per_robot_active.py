@@ -32,7 +32,8 @@ point per direction:
   one with two by the root of a scalar rational function (the derivative of the concave
   dual in the weight theta between them, after diagonalising both robots' Hessians at
   once: :meth:`ActiveSetPath._pair`), a vertex (|T| >= 3, |T| + |A| = p + 1) by Newton's
-  method on its p + 1 primal equations and one linear solve for the multipliers, any
+  method on its primal equations (in the null space of its cone rows, |T| unknowns:
+  :meth:`ActiveSetPath._vertex`) and one linear solve for the multipliers, any
   other by Newton's method on its KKT equations in the set's own unknowns (the
   constraints off the set held at zero multipliers). Where a set's optimum is not unique
   (a face of optimal lam), lam keeps the start's component along the face; where that
@@ -41,7 +42,10 @@ point per direction:
   (ConicPerRobotSolver._recentre, compiled as per_robot_kernels.recentre_rows). A result
   counts only where the primal-dual certificate holds (ConicPerRobotSolver._certify:
   primal and dual feasible, stationary, zero gap, to POLISH_TOL = 1e-11 relative);
-- what is not certified goes to the exact path (and is learned).
+- what is not certified goes to the exact path (and is learned); there, the first active
+  set of the polish (the interior point's complementary set) is solved by the same kernel
+  from the interior point (:meth:`ActiveSetPath.polish`), the numpy polish corrects the
+  rest.
 
 The piece key of a certified direction is the bit code (bit i robot i, bit m + j row j) of
 the constraints whose multiplier exceeds POSITIVE (the strictly active set; the interior

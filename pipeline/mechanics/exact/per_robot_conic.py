@@ -16,7 +16,9 @@ of 1e-9; strict complementarity at its point (slack below multiplier) gives the 
 and active cone rows; (3) Newton's method on the KKT equations of that active set, to a
 residual of 1e-11, accepted only if the multipliers are >= 0 and every constraint holds
 (else the set is corrected one constraint at a time); where it is not accepted the interior
-point is the solution. The few directions without an interior, or where the interior-point
+point is the solution. Without bias the first set's Newton runs in the compiled kernel of the
+active-set path (ActiveSetPath.polish, the same certificate), the numpy polish only where
+that set is not certified. The few directions without an interior, or where the interior-point
 method does not converge, are solved one by one with Clarabel (tolerances 1e-10) and
 polished the same way.
 

@@ -17,8 +17,11 @@ which no equation of the set sees), t = ||w_i||, k_i = 1 / (2 t), mu = -Nu u / t
 robots, the root theta* of the concave dual's derivative g'(theta) = ||w_i||^2 - ||w_j||^2
 (Newton inside a bisection bracket, after both robots' Hessians were diagonalised at once;
 lam's component along V is the start's, as for one robot);
-a vertex (|T| >= 3, |T| + |A| = p + 1), Newton's method on its p + 1 primal equations and
-one linear solve of J^T y = e_t for the multipliers; then, for every kind but the first,
+a vertex (|T| >= 3, |T| + |A| = p + 1), Newton's method on its primal equations and one
+linear solve of J^T y = e_t for the multipliers: where C_A has full row rank and the optimum
+is unique (kind VERTEX) in the null space of the cone rows, lam = L u + Z eta, on the |T|
+equations t^2 = ||w_i||^2 in (eta, t) (mu_A then from the stationarity, by pinv(C_A^T)),
+else on all p + 1 equations in (lam, t); then, for every kind but the first,
 Newton's method on the KKT equations above (the set's V V^T added to the lam block where
 its optimum is not unique; in the set's own unknowns, the multipliers off the set set to
 0), a row stopping once its residual is below NEWTON_RTOL of the
@@ -465,7 +468,8 @@ def newton_sets(U, a, cu, rows, src, src_u, src_z, src_slope, src_set, src_row, 
     """Attempt n: the direction rows[n] (of U (N, 3), a (N, nw), c_u (N, r)) from source
     s = src[n]: the active set src_set[s] (m + r,) (tight robots, then active rows), whose
     row of the set table is src_row[s] (kind, V V^T free (S, p, p), the single closed
-    form's robot, Lam (S, p, 3), Nu (S, r, 3), the pair's data). With ``predict`` the start
+    form's robot, Lam (S, p, 3), Nu (S, r, 3), the pair's data, a VERTEX set's L, Z (in Lp,
+    ZX, pe), G Z (GZ (S, nw, p)), G L (GL (S, nw, 3)), pinv(C_A^T) (Pmu)). With ``predict`` the start
     is the source's solution to first order in the unit direction, then scaled by |u|,
 
         z = src_z[s] + src_slope[s] (u / |u| - src_u[s]),  (lam, t) *= |u|,  k /= |u|,
