@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 
 from pipeline.mechanics.case import Case
 from pipeline.mechanics.exact import per_robot_active as pa
+from pipeline.mechanics.exact import per_robot_kernels as pk
 
 RTOL, ATOL = 1e-7, 1e-9
 
@@ -154,3 +155,50 @@ def test_vertex_lp_against_linprog():
         else:
             np.testing.assert_allclose(val[0], -res.fun, rtol=1e-9, atol=1e-9)
             assert np.all(M @ y[0] >= beta - 1e-9)
+
+
+@pytest.mark.parametrize("seed,policy", [(3, "optimal_force"), (13, "optimal_wrench")])
+def test_null_space_sets_against_clarabel(seed, policy):
+    """Random 4-robot systems: the directions the path certifies on a set solved in the null
+    space of its cone rows (a vertex: three or more tight robots, |T| + |A| = p + 1, Newton
+    on the primal equations; other sets: Newton on the reduced KKT equations) have radii
+    equal to cvxpy + Clarabel's (1e-7), for both kinds."""
+    spec = random_four_robots(seed, policy)
+    case = Case(spec)
+    rng = np.random.default_rng(seed)
+    case.radius(S.unit_dirs(rng, 1500))
+    U = S.unit_dirs(rng, 600)
+    U = U[case._solver.feasible(U)]
+    done, r = path_radii(case, U)
+    path = case._solver.active_path
+    code = case.piece_key(U)
+    rows = path._table_rows(np.maximum(code, 0))
+    ref = S.ExactReference(spec, "force" if policy == "optimal_force" else "wrench",
+                           "l2_per_robot")
+    for kind, least in ((pk.VERTEX, 5), (pk.NULL, 5)):
+        sel = np.flatnonzero(done & (code >= 0) & (path._table["kind"][rows] == kind))
+        assert sel.size >= least
+        k = sel[:12]
+        np.testing.assert_allclose(r[k], [ref.radius(u) for u in U[k]], rtol=RTOL, atol=ATOL)
+
+
+@pytest.mark.parametrize("four", [False, True])
+def test_exact_path_against_clarabel(four):
+    """The exact path alone (phase I, interior point, the first set's Newton in the compiled
+    kernel, the numpy polish for the rest) on random 3- and 4-robot systems: radii equal to
+    cvxpy + Clarabel's (1e-7), and the compiled first set certifies most directions."""
+    spec = (random_four_robots if four else random_three_robots)(7, "optimal_force")
+    case = Case(spec)
+    sv = case._solver
+    U = S.unit_dirs(np.random.default_rng(9), 200)
+    U = U[sv.feasible(U)]
+    a, cu = U @ sv.A.T, U @ sv.KF0.T
+    lam, _, ok, pset, _ = sv._solve_full(U, a, cu)
+    assert ok.all()
+    x, k0, _, _ = sv._ipm(a, cu)
+    first = sv._complementary_set(a, cu, x, k0)
+    assert sv.active_path.polish(U, a, cu, x, k0, first)[0].mean() > 0.9
+    W = a + lam @ sv.G.T
+    r = 1.0 / np.sqrt(((W * W) @ sv.ind).max(axis=1))
+    ref = S.ExactReference(spec, "force", "l2_per_robot")
+    np.testing.assert_allclose(r[:25], [ref.radius(u) for u in U[:25]], rtol=RTOL, atol=ATOL)

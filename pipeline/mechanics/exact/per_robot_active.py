@@ -35,8 +35,9 @@ point per direction:
   method on its primal equations (in the null space of its cone rows, |T| unknowns:
   :meth:`ActiveSetPath._vertex`) and one linear solve for the multipliers, any
   other by Newton's method on its KKT equations in the set's own unknowns (the
-  constraints off the set held at zero multipliers). Where a set's optimum is not unique
-  (a face of optimal lam), lam keeps the start's component along the face; where that
+  constraints off the set held at zero multipliers; in the null space of its cone rows
+  where they have full rank, :meth:`ActiveSetPath._null`, mu from the stationarity).
+  Where a set's optimum is not unique (a face of optimal lam), lam keeps the start's component along the face; where that
   breaks another constraint it is moved on the face to the nearest point that keeps the
   cone rows, else to the least torque of the other robots
   (ConicPerRobotSolver._recentre, compiled as per_robot_kernels.recentre_rows). A result
@@ -144,6 +145,7 @@ class ActiveSetPath:
         self._singles: dict = {}
         self._sets: dict = {}
         self._pairs: dict = {}
+        self._nulls: dict = {}
         self._table = None               # the compiled kernel's set table (_table_rows)
         self._table_row: dict = {}       # set code -> its row there
         self._table_code: list = []      # and back
@@ -420,28 +422,42 @@ class ActiveSetPath:
             self._pairs[key] = out
         return self._pairs[key]
 
+    def _null(self, T: np.ndarray, A: np.ndarray):
+        """For a set with at least one tight robot whose cone rows C_A have full row rank,
+        the data of Newton's method in the null space of C_A: lam = L u + Z eta (C_A L =
+        -K F0_A, Z an orthonormal basis of null(C_A), dim eta = p - |A|), on which the cone
+        rows hold exactly. Returns (L (p, 3), Z (p, e), G Z (nw, e), G L (nw, 3),
+        pinv(C_A^T) (|A|, p), for mu from the stationarity, Z^T V V^T Z (e, e), the free
+        directions of :meth:`ConicPerRobotSolver._free` in eta), or None (no tight robot,
+        C_A rank-deficient). Cached per set."""
+        key = (tuple(int(i) for i in T), tuple(int(j) for j in A))
+        if key not in self._nulls:
+            sv = self.solver
+            p = sv.p
+            out = None
+            CA = sv.C[A]
+            if A.size:
+                _, svals, vt = np.linalg.svd(CA)
+                full = svals.min() > 1e-10 * svals.max()
+                Z, L = vt[A.size:].T, -np.linalg.pinv(CA) @ sv.KF0[A]
+            else:
+                full, Z, L = True, np.eye(p), np.zeros((p, 3))
+            if T.size and full:
+                out = (L, Z, sv.G @ Z, sv.G @ L,
+                       np.linalg.pinv(CA.T) if A.size else np.zeros((0, p)),
+                       Z.T @ sv._free_proj(T, A) @ Z)
+            self._nulls[key] = out
+        return self._nulls[key]
+
     def _vertex(self, T: np.ndarray, A: np.ndarray):
         """For a vertex set (|T| >= 3 tight robots, |T| + |A| = p + 1 equations in (lam, t))
-        whose cone rows C_A have full row rank and whose optimum is unique, the data of its
-        Newton's method in the null space of C_A: lam = L u + Z eta (C_A L = -K F0_A, Z an
-        orthonormal basis of null(C_A), dim eta = |T| - 1), so that the cone rows hold
-        exactly and the |T| equations t^2 = ||w_i||^2, w = (A + G L) u + G Z eta, remain in
-        (eta, t). Returns (L (p, 3), Z (p, e), G Z (nw, e), G L (nw, 3), pinv(C_A^T) (|A|,
-        p), for mu from the stationarity), or None for any other set."""
+        whose cone rows C_A have full row rank and whose optimum is unique, :meth:`_null`'s
+        data: Newton's method on the |T| equations t^2 = ||w_i||^2 in (eta, t), dim eta =
+        |T| - 1, w = (A + G L) u + G Z eta; None for any other set."""
         sv = self.solver
-        p = sv.p
-        if T.size < 3 or T.size + A.size != p + 1 or sv._free(T, A)[0].shape[1]:
+        if T.size < 3 or T.size + A.size != sv.p + 1 or sv._free(T, A)[0].shape[1]:
             return None
-        CA = sv.C[A]
-        if A.size:
-            _, svals, vt = np.linalg.svd(CA)
-            if svals.min() <= 1e-10 * svals.max():
-                return None
-            Z = vt[A.size:].T
-            L = -np.linalg.pinv(CA) @ sv.KF0[A]
-        else:
-            Z, L = np.eye(p), np.zeros((p, 3))
-        return L, Z, sv.G @ Z, sv.G @ L, np.linalg.pinv(CA.T) if A.size else np.zeros((0, p))
+        return self._null(T, A)
 
     def _table_rows(self, code: np.ndarray) -> np.ndarray:
         """The rows (N,) of the compiled kernel's set table (:attr:`_table`) of the active
@@ -465,7 +481,7 @@ class ActiveSetPath:
                               BBj=(3, 3), Lp=(p, 3), ZX=(p, p), nA=(), Aidx=(r,), Pmu=(r, p),
                               fdim=(), face=(), Vp=(p, p), HG=(nw, p), other=(nw,), nrow=(),
                               rowidx=(r,), CVr=(r, p), sub_start=(2,), sub_count=(2,),
-                              GZ=(nw, p), GL=(nw, 3))
+                              GZ=(nw, p), GL=(nw, 3), Fz=(p, p))
                 ints = {"Aidx", "rowidx", "sub_start", "sub_count"}
                 grown = {k: np.zeros((cap,) + sh, dtype=bool if k == "other" else np.int64
                                      if sh == () or k in ints else float)
@@ -493,13 +509,14 @@ class ActiveSetPath:
                     t["nA"][row] = A.size
                     t["Aidx"][row, :A.size] = A
                     t["Pmu"][row, :A.size] = Pmu
-                elif (vertex := self._vertex(T, A)) is not None:
-                    L, Z, GZ, GL, Pmu = vertex
+                elif (null := self._null(T, A)) is not None:
+                    L, Z, GZ, GL, Pmu, Fz = null
                     e = Z.shape[1]
-                    t["kind"][row] = pk.VERTEX
+                    t["kind"][row] = pk.VERTEX if self._vertex(T, A) is not None else pk.NULL
                     t["pe"][row] = e
                     t["Lp"][row], t["ZX"][row, :, :e] = L, Z
                     t["GZ"][row, :, :e], t["GL"][row] = GZ, GL
+                    t["Fz"][row, :e, :e] = Fz
                     t["nA"][row] = A.size
                     t["Aidx"][row, :A.size] = A
                     t["Pmu"][row, :A.size] = Pmu
@@ -574,7 +591,7 @@ class ActiveSetPath:
         pk.newton_sets(U, a, cu, rows, src, su, sz, sslope, sset, srow, predict, t["kind"],
                        t["free"], t["robot"], t["Lam"], t["Nu"], t["pi"], t["pj"], t["pe"],
                        t["alpha"], t["Yi"], t["Yj"], t["BBi"], t["BBj"], t["Lp"], t["ZX"],
-                       t["nA"], t["Aidx"], t["Pmu"], t["GZ"], t["GL"], sv.G, sv.C, sv.GtG,
+                       t["nA"], t["Aidx"], t["Pmu"], t["GZ"], t["GL"], t["Fz"], sv.G, sv.C, sv.GtG,
                        self._starts, tol,
                        sv.POLISH_STEPS, NEWTON_RTOL, PAIR_STEPS, z, ok, own)
         # moving on the face can only help where the set's own KKT conditions hold

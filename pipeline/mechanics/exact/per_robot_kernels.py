@@ -24,7 +24,8 @@ equations t^2 = ||w_i||^2 in (eta, t) (mu_A then from the stationarity, by pinv(
 else on all p + 1 equations in (lam, t); then, for every kind but the first,
 Newton's method on the KKT equations above (the set's V V^T added to the lam block where
 its optimum is not unique; in the set's own unknowns, the multipliers off the set set to
-0), a row stopping once its residual is below NEWTON_RTOL of the
+0; where C_A has full row rank, in the null space of the cone rows, lam = L u + Z eta, in
+(eta, t, k_T) with mu_A from the stationarity afterwards: kinds VERTEX and NULL), a row stopping once its residual is below NEWTON_RTOL of the
 certificate's tolerance, not finite, or not halving from the third step on. A result is
 certified where |residual| <= tol (1 + max|c_u| + t^2), t > 0, k, mu >= -tol,
 t^2 - ||w_i||^2 >= -tol t^2 and c_u + C lam >= -tol (1 + max|c_u|).
@@ -41,7 +42,7 @@ from pipeline.mechanics.conic_kernels import lu_factor, lu_solve
 _JIT = dict(cache=True, error_model="numpy", nogil=True)
 
 #: set kinds of the table (per_robot_active.ActiveSetPath._table)
-GENERAL, SINGLE, PAIR, VERTEX = 0, 1, 2, 3
+GENERAL, SINGLE, PAIR, VERTEX, NULL = 0, 1, 2, 3, 4
 
 
 @njit(**_JIT)
@@ -462,9 +463,143 @@ def _vertex_null(u, a, cu, z, sid, tight, G, starts, Lp, ZX, pe, GZ, GL, nA, Aid
 
 
 @njit(**_JIT)
+def _newton_null(u, a, z, sid, tight, G, starts, Lp, ZX, pe, GZ, GL, Fz, nA, Aidx, Pmu, steps,
+                 rscale, W, w0, x, R, Jr, piv, tidx, gz, g):
+    """Newton's method on a set's KKT equations in the null space of its cone rows
+    (ActiveSetPath._null: lam = L u + Z eta), in x = (eta, t, k_T):
+
+        2 sum_T k_i Z^T G_i^T w_i = 0,  1 - 2 t sum_T k_i = 0,  t^2 - ||w_i||^2 = 0 (i in T),
+
+    (Z^T V V^T Z added to the eta block where the optimum is not unique), from z, the same
+    stopping rule as the full Newton of :func:`newton_sets`; then mu_A = pinv(C_A^T) 2
+    sum_T k_i G_i^T w_i (the stationarity's part in the range of C_A^T). The result goes to
+    z (lam, t, k, mu; 0 off the set), NaN where a Jacobian was singular."""
+    nw, p = G.shape
+    m = starts.size - 1
+    d = p + 1
+    e = pe[sid]
+    nt = 0
+    for i in range(m):
+        if tight[i]:
+            tidx[nt] = i
+            nt += 1
+    n = e + 1 + nt
+    for kk in range(nw):                       # w0 = a + G L u
+        acc = a[kk]
+        for c in range(3):
+            acc += GL[sid, kk, c] * u[c]
+        w0[kk] = acc
+    for c in range(p):                         # z's lam - L u into g (scratch)
+        acc = z[c]
+        for c2 in range(3):
+            acc -= Lp[sid, c, c2] * u[c2]
+        g[c] = acc
+    for j in range(e):                         # eta = Z^T (lam - L u)
+        acc = 0.0
+        for c in range(p):
+            acc += ZX[sid, c, j] * g[c]
+        x[j] = acc
+    x[e] = z[p]
+    for r in range(nt):
+        x[e + 1 + r] = z[d + tidx[r]]
+    J = Jr[:n, :n]
+    prev = np.inf
+    singular = False
+    for step in range(steps):
+        t = x[e]
+        for kk in range(nw):
+            acc = w0[kk]
+            for j in range(e):
+                acc += GZ[sid, kk, j] * x[j]
+            W[kk] = acc
+        J[:, :] = 0.0
+        ksum = 0.0
+        for j in range(e):
+            R[j] = 0.0
+        for r in range(nt):
+            i = tidx[r]
+            kr = x[e + 1 + r]
+            ksum += kr
+            nn = 0.0
+            for j in range(e):
+                gz[r, j] = 0.0
+            for kk in range(starts[i], starts[i + 1]):
+                nn += W[kk] * W[kk]
+                for j in range(e):
+                    gz[r, j] += W[kk] * GZ[sid, kk, j]
+            for j in range(e):
+                R[j] += 2.0 * kr * gz[r, j]
+                J[j, e + 1 + r] = 2.0 * gz[r, j]
+                J[e + 1 + r, j] = -2.0 * gz[r, j]
+                for j2 in range(e):
+                    acc = 0.0
+                    for kk in range(starts[i], starts[i + 1]):
+                        acc += GZ[sid, kk, j] * GZ[sid, kk, j2]
+                    J[j, j2] += 2.0 * kr * acc
+            R[e + 1 + r] = t * t - nn
+            J[e, e + 1 + r] = -2.0 * t
+            J[e + 1 + r, e] = 2.0 * t
+        R[e] = 1.0 - 2.0 * t * ksum
+        J[e, e] = -2.0 * ksum
+        for j in range(e):
+            for j2 in range(e):
+                J[j, j2] += Fz[sid, j, j2]
+        size = 0.0
+        for k in range(n):
+            v = abs(R[k])
+            if not (v <= size):
+                size = v if np.isfinite(v) else np.inf
+        if not (size > rscale) or not np.isfinite(size):
+            break
+        if step >= 2 and not (size < 0.5 * prev):
+            break
+        prev = size
+        if not lu_factor(J, piv):
+            singular = True
+            break
+        lu_solve(J, piv, R[:n])
+        for k in range(n):
+            x[k] -= R[k]
+    t = x[e]
+    for kk in range(nw):                       # w at the final x
+        acc = w0[kk]
+        for j in range(e):
+            acc += GZ[sid, kk, j] * x[j]
+        W[kk] = acc
+    for c in range(p):                         # g = 2 sum k_i G_i^T w_i
+        g[c] = 0.0
+    for r in range(nt):
+        i = tidx[r]
+        for kk in range(starts[i], starts[i + 1]):
+            f = 2.0 * x[e + 1 + r] * W[kk]
+            for c in range(p):
+                g[c] += f * G[kk, c]
+    for c in range(p):                         # lam = L u + Z eta
+        acc = 0.0
+        for c2 in range(3):
+            acc += Lp[sid, c, c2] * u[c2]
+        for j in range(e):
+            acc += ZX[sid, c, j] * x[j]
+        z[c] = acc
+    z[p] = t
+    for k in range(d, z.size):
+        z[k] = 0.0
+    for r in range(nt):
+        z[d + tidx[r]] = x[e + 1 + r]
+    for jj in range(nA[sid]):
+        acc = 0.0
+        for c in range(p):
+            acc += Pmu[sid, jj, c] * g[c]
+        z[d + m + Aidx[sid, jj]] = acc
+    if singular:
+        for k in range(z.size):
+            z[k] = np.nan
+
+
+@njit(**_JIT)
 def newton_sets(U, a, cu, rows, src, src_u, src_z, src_slope, src_set, src_row, predict, kind,
                 free, robot, Lam, Nu, pi, pj, pe, alpha, Yi, Yj, BBi, BBj, Lp, ZX, nA, Aidx,
-                Pmu, GZ, GL, G, C, GtG, starts, tol, steps, rtol, pair_steps, z, ok, own):
+                Pmu, GZ, GL, Fz, G, C, GtG, starts, tol, steps, rtol, pair_steps, z, ok, own):
     """Attempt n: the direction rows[n] (of U (N, 3), a (N, nw), c_u (N, r)) from source
     s = src[n]: the active set src_set[s] (m + r,) (tight robots, then active rows), whose
     row of the set table is src_row[s] (kind, V V^T free (S, p, p), the single closed
@@ -503,6 +638,7 @@ def newton_sets(U, a, cu, rows, src, src_u, src_z, src_slope, src_set, src_row, 
     rr = np.empty(q)
     w0 = np.empty(nw)
     g = np.empty(p)
+    gzw = np.empty((m, p))
     for at in range(n_att):
         row, so = rows[at], src[at]
         u, zr = U[row], z[at]
@@ -563,6 +699,13 @@ def newton_sets(U, a, cu, rows, src, src_u, src_z, src_slope, src_set, src_row, 
             elif nt >= 3 and nt + na == d:
                 _vertex(a[row], cu[row], zr, tight, act, G, C, starts, steps,
                         rtol * tol, W, x, F, Jv, JT, piv, vidx, y)
+            if kd == NULL:
+                _newton_null(u, a[row], zr, st, tight, G, starts, Lp, ZX, pe, GZ, GL, Fz, nA,
+                             Aidx, Pmu, steps, rtol * tol * (lscale + zr[p] * zr[p]), W, w0,
+                             rr, res, Jbuf, piv, vidx, gzw, g)
+                own[at], ok[at] = _certify(a[row], cu[row], zr, tight, act, G, C, starts,
+                                           tol, lscale, W, gw, s, lrow, res)
+                continue
             # Newton on the set's own unknowns (lam, t, k_T, mu_A): the multipliers off
             # the set are 0 (their equations k_i = 0, mu_j = 0 decouple)
             nu = 0
