@@ -152,7 +152,8 @@ class ActiveSetPath:
         self._anchor_rows = None         # the anchors' rows there
         self._pool_tree = None           # a k-d tree of the learned anchors' directions
         self._subsets = dict(n=0, k=np.zeros(0, np.int64), S=np.zeros((0, solver.p), np.int64),
-                             K=np.zeros((0, solver.p, solver.p + solver.C.shape[0])))
+                             K=np.zeros((0, solver.p + solver.C.shape[0],
+                                         solver.p + solver.C.shape[0])))
         # the rows of robot i's torques in w: starts[i]:starts[i + 1]
         self._starts = np.array([sl.start for sl in solver.slices] + [solver.slices[-1].stop],
                                 dtype=np.int64)
@@ -531,7 +532,7 @@ class ActiveSetPath:
         """The data of ConicPerRobotSolver._face_qp (the face QP of a set whose optimum is
         not unique) in the kernel's table row ``row`` and the subset arrays
         (:attr:`_subsets`: per subset its size k, its rows S (positions among the set's
-        moved rows) and the first f rows of its KKT inverse), built on the first use."""
+        moved rows) and its KKT inverse), built on the first use."""
         t = self._table
         if t["face"][row]:
             return
@@ -554,7 +555,7 @@ class ActiveSetPath:
             n0 = sub["n"]
             if n0 + count > sub["k"].shape[0]:
                 cap = max(256, 2 * (n0 + count))
-                for key, shape in (("k", ()), ("S", (p,)), ("K", (p, p + r))):
+                for key, shape in (("k", ()), ("S", (p,)), ("K", (p + r, p + r))):
                     grown = np.zeros((cap,) + shape, dtype=sub[key].dtype)
                     grown[:n0] = sub[key][:n0]
                     sub[key] = grown
@@ -563,7 +564,7 @@ class ActiveSetPath:
                 nk, k = S.shape
                 sub["k"][k0:k0 + nk] = k
                 sub["S"][k0:k0 + nk, :k] = S
-                sub["K"][k0:k0 + nk, :f, :f + k] = Kf
+                sub["K"][k0:k0 + nk, :f + k, :f + k] = Kf
                 k0 += nk
             t["sub_start"][row, o], t["sub_count"][row, o] = n0, count
             sub["n"] = n0 + count

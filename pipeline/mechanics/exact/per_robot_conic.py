@@ -359,9 +359,10 @@ class ConicPerRobotSolver(ExactSolver):
         other robots' rows (a mask (nw,) bool), the cone rows j not in A that V moves (k,)
         and C_j V there, and per objective ||r + H v||^2 (H = G_o V, the other robots'
         torque; H = I, the distance to the current v) H and, per subset S of at most f of
-        the rows (with C_S V of full row rank), the first f rows of the inverse of the KKT
-        matrix [[H^T H + eps I, (C_S V)^T], [C_S V, 0]], stacked per size of S. Cached per
-        set (built on the first use)."""
+        the rows (with C_S V of full row rank), the inverse of the KKT matrix
+        [[H^T H + eps I, (C_S V)^T], [C_S V, 0]] (its first f rows give v, the others the
+        multipliers of S's rows), stacked per size of S. Cached per set (built on the first
+        use)."""
         key = (tuple(int(i) for i in T), tuple(int(j) for j in A))
         out = self._face_sets.get(key)
         if out is None:
@@ -386,7 +387,7 @@ class ConicPerRobotSolver(ExactSolver):
                         K = np.block([[HH, CS.T], [CS, np.zeros((k, k))]])
                         if np.linalg.matrix_rank(K) == f + k:
                             idx.append(S)
-                            rows_f.append(np.linalg.inv(K)[:f])
+                            rows_f.append(np.linalg.inv(K))
                     if idx:
                         subsets.append((np.array(idx, dtype=int).reshape(len(idx), k),
                                         np.array(rows_f)))
@@ -435,7 +436,7 @@ class ConicPerRobotSolver(ExactSolver):
         for S, Kf in subsets:          # all subsets of one size at once: v (n_k, N, f)
             rhs = np.concatenate([np.broadcast_to(g, (S.shape[0],) + g.shape),
                                   -b[:, S].transpose(1, 0, 2)], axis=2)
-            v = np.einsum("snj,sfj->snf", rhs, Kf)
+            v = np.einsum("snj,sfj->snf", rhs, Kf[:, :f])
             ok = np.all(b[None] + v @ CVr.T >= -tol[None, :, None], axis=2)
             r = r0[None] + v @ H.T
             val = np.where(ok, np.einsum("snk,snk->sn", r, r), np.inf)

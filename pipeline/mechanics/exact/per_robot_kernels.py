@@ -787,7 +787,9 @@ def recentre_rows(todo, rows, src, a, cu, z, src_set, src_row, fdim, Vp, HG, oth
     a_o + G_o lam_0 on the other robots' rows, H = G_o V = HG[sid]): of the solutions
     v = K_S (-H^T r, -b_S) of the equality QPs of the row subsets S (sub_k, sub_S and the
     first f rows of their KKT inverses sub_K, sub_start[sid, o] ... + sub_count[sid, o]),
-    the one of least objective that holds every row (to 1e-12 (1 + max|b|)); the moved z is
+    the one of least objective that holds every row (to 1e-12 (1 + max|b|)), the scan
+    stopping at the first (by size of S) whose multipliers are >= 0 too, the optimum of the
+    strictly convex QP; the moved z is
     kept where it is certified (ok[at] then True). For the attempts ``todo`` of
     :func:`newton_sets` (its rows, src, src_set, src_row, z and ok); as
     ConicPerRobotSolver._recentre."""
@@ -878,6 +880,19 @@ def recentre_rows(todo, rows, src, a, cu, z, src_set, src_row, fdim, Vp, HG, oth
                         break
                 if not holds:
                     continue
+                # S's multipliers -nu (nu the rows f.. of the solution): all >= 0 means
+                # v is the QP's optimum (a KKT point of a strictly convex QP)
+                rmax = 0.0
+                for c in range(f + k):
+                    rmax = max(rmax, abs(rhs[c]))
+                kkt = True
+                for kk in range(k):
+                    acc = 0.0
+                    for c in range(f + k):
+                        acc += sub_K[n, f + kk, c] * rhs[c]
+                    if not (acc <= 1e-12 * (1.0 + rmax)):
+                        kkt = False
+                        break
                 val = 0.0
                 for k2 in range(nres):
                     acc = r0[k2]
@@ -887,10 +902,12 @@ def recentre_rows(todo, rows, src, a, cu, z, src_set, src_row, fdim, Vp, HG, oth
                         for e in range(f):
                             acc += HG[st, k2, e] * v[e]
                     val += acc * acc
-                if val < best:
+                if val < best or kkt:
                     best = val
                     for e in range(f):
                         vbest[e] = v[e]
+                if kkt:
+                    break
             if not np.isfinite(best):
                 continue
             for k in range(z2.size):
@@ -907,3 +924,4 @@ def recentre_rows(todo, rows, src, a, cu, z, src_set, src_row, fdim, Vp, HG, oth
                     zr[k] = z2[k]
                 ok[at] = True
                 break
+
