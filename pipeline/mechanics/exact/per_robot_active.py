@@ -99,16 +99,13 @@ def lp_vertex_max(M: np.ndarray, bases: np.ndarray, inv: np.ndarray, beta: np.nd
     """max y_last s.t. M y >= beta (a bounded LP in y (e,), M (k, e)) at N right-hand sides
     beta (N, k), by enumerating the vertices y = M_B^{-1} beta_B of the bases of
     :func:`lp_bases`: (y (N, e), value (N,)), value -inf where no vertex is feasible (M y >=
-    beta - tol, tol (N,)). The Python loop runs over the bases, not the directions."""
+    beta - tol, tol (N,)), in the compiled kernel per_robot_kernels.lp_vertex_max."""
     n, e = beta.shape[0], M.shape[1]
-    best = np.full(n, -np.inf)
-    y = np.zeros((n, e))
-    for B, Minv in zip(bases, inv):
-        v = beta[:, B] @ Minv.T                                         # (N, e)
-        ok = np.all(v @ M.T >= beta - tol[:, None], axis=1)
-        better = ok & (v[:, -1] > best)
-        best = np.where(better, v[:, -1], best)
-        y[better] = v[better]
+    best = np.empty(n)
+    y = np.empty((n, e))
+    f = lambda x: np.ascontiguousarray(x, dtype=float)
+    pk.lp_vertex_max(f(M), np.ascontiguousarray(bases, dtype=np.int64), f(inv).reshape(-1, e, e),
+                     f(beta), f(tol), y, best)
     return y, best
 
 

@@ -925,3 +925,37 @@ def recentre_rows(todo, rows, src, a, cu, z, src_set, src_row, fdim, Vp, HG, oth
                 ok[at] = True
                 break
 
+
+@njit(**_JIT)
+def lp_vertex_max(M, bases, inv, beta, tol, y, best):
+    """max y_last s.t. M y >= beta - tol at each right-hand side beta[n] (per_robot_active.
+    lp_vertex_max): the vertices v = M_B^{-1} beta_B of the bases B = bases[b] (inverses
+    inv[b]), in order, the first of the largest feasible v_last kept in y[n], best[n]
+    (-inf where none is feasible)."""
+    n, k = beta.shape
+    e = M.shape[1]
+    v = np.empty(e)
+    for i in range(n):
+        best[i] = -np.inf
+        for c in range(e):
+            y[i, c] = 0.0
+        for b in range(bases.shape[0]):
+            for c in range(e):
+                acc = 0.0
+                for c2 in range(e):
+                    acc += inv[b, c, c2] * beta[i, bases[b, c2]]
+                v[c] = acc
+            if not (v[e - 1] > best[i]):
+                continue
+            ok = True
+            for j in range(k):
+                acc = 0.0
+                for c in range(e):
+                    acc += M[j, c] * v[c]
+                if not (acc >= beta[i, j] - tol[i]):
+                    ok = False
+                    break
+            if ok:
+                best[i] = v[e - 1]
+                for c in range(e):
+                    y[i, c] = v[c]
