@@ -113,10 +113,20 @@ def cell_of(U: np.ndarray, nz: int = NZ, nphi: int = NPHI) -> np.ndarray:
     """Cell index (N,) in [0, nz nphi) of directions U (N, 3) (any nonzero length): band
     floor((u_3 / |u| + 1) nz / 2), sector floor(atan2(u_2, u_1) nphi / (2 pi)) mod nphi,
     index band * nphi + sector."""
+    return cells_of(U, ((nz, nphi),))[0]
+
+
+def cells_of(U: np.ndarray, grids) -> list:
+    """:func:`cell_of` of directions U (N, 3) in each grid (nz, nphi) of ``grids``, from one
+    u_3 / |u| and one azimuth."""
     z = U[:, 2] / np.linalg.norm(U, axis=1)
-    band = np.clip(np.floor((z + 1.0) * (0.5 * nz)).astype(np.int64), 0, nz - 1)
-    sector = np.floor(np.arctan2(U[:, 1], U[:, 0]) * (nphi / (2.0 * np.pi))).astype(np.int64)
-    return band * nphi + np.mod(sector, nphi)
+    phi = np.arctan2(U[:, 1], U[:, 0])
+    out = []
+    for nz, nphi in grids:
+        band = np.clip(np.floor((z + 1.0) * (0.5 * nz)).astype(np.int64), 0, nz - 1)
+        sector = np.floor(phi * (nphi / (2.0 * np.pi))).astype(np.int64)
+        out.append(band * nphi + np.mod(sector, nphi))
+    return out
 
 
 def cell_centres(nz: int = NZ, nphi: int = NPHI) -> np.ndarray:
@@ -641,16 +651,16 @@ class ActiveSetPath:
         n, m, p = U.shape[0], sv.system.m, sv.p
         usable, active, D, z0, slope = self.anchors()
         mult0 = z0[:, p + 1:]
-        cand = self.candidates()[cell_of(U)]                 # (N, CANDIDATES)
+        L = self._learned
+        own, *fine = cells_of(U, ((NZ, NPHI),) + LEARN_GRIDS)
+        cand = self.candidates()[own]                        # (N, CANDIDATES)
         done = np.zeros(n, bool)
         lam = np.zeros((n, p))
         code = np.full(n, -1, dtype=np.int64)
         bits = 1 << np.arange(mult0.shape[1], dtype=np.int64)
         first = (np.zeros(0, int), np.zeros((0, p + 1 + mult0.shape[1])),
                  np.zeros((0, mult0.shape[1]), bool))
-        L = self._learned
-        learned = [grid[cell_of(U, nz, nphi)] for grid, (nz, nphi) in zip(L["grids"],
-                                                                           LEARN_GRIDS)]
+        learned = [grid[c] for grid, c in zip(L["grids"], fine)]
         f = lambda x: np.ascontiguousarray(x, dtype=float)
         U, a, cu = f(U), f(a), f(cu)
         nc = mult0.shape[1]                   # constraints: m robots, r cone rows
