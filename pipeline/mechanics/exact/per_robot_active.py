@@ -37,9 +37,10 @@ point per direction:
   other by Newton's method on its KKT equations in the set's own unknowns (the
   constraints off the set held at zero multipliers; in the null space of its cone rows
   where they have full rank, :meth:`ActiveSetPath._null`, mu from the stationarity).
-  Where a set's optimum is not unique (a face of optimal lam), lam keeps the start's component along the face; where that
-  breaks another constraint it is moved on the face to the nearest point that keeps the
-  cone rows, else to the least torque of the other robots
+  Where a set's optimum is not unique (a face of optimal lam), lam keeps the start's
+  component along the face; where that breaks another constraint it is moved on the face
+  to the nearest point that keeps the cone rows, else to the least torque of the other
+  robots
   (ConicPerRobotSolver._recentre, compiled as per_robot_kernels.recentre_rows). A result
   counts only where the primal-dual certificate holds (ConicPerRobotSolver._certify:
   primal and dual feasible, stationary, zero gap, to POLISH_TOL = 1e-11 relative);

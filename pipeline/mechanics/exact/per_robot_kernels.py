@@ -25,8 +25,9 @@ else on all p + 1 equations in (lam, t); then, for every kind but the first,
 Newton's method on the KKT equations above (the set's V V^T added to the lam block where
 its optimum is not unique; in the set's own unknowns, the multipliers off the set set to
 0; where C_A has full row rank, in the null space of the cone rows, lam = L u + Z eta, in
-(eta, t, k_T) with mu_A from the stationarity afterwards: kinds VERTEX and NULL), a row stopping once its residual is below NEWTON_RTOL of the
-certificate's tolerance, not finite, or not halving from the third step on. A result is
+(eta, t, k_T) with mu_A from the stationarity afterwards: kinds VERTEX and NULL), a row
+stopping once its residual is below NEWTON_RTOL of the certificate's tolerance, not finite,
+or not halving from the third step on. A result is
 certified where |residual| <= tol (1 + max|c_u| + t^2), t > 0, k, mu >= -tol,
 t^2 - ||w_i||^2 >= -tol t^2 and c_u + C lam >= -tol (1 + max|c_u|).
 
@@ -603,9 +604,10 @@ def newton_sets(U, a, cu, rows, src, src_u, src_z, src_slope, src_set, src_row, 
     """Attempt n: the direction rows[n] (of U (N, 3), a (N, nw), c_u (N, r)) from source
     s = src[n]: the active set src_set[s] (m + r,) (tight robots, then active rows), whose
     row of the set table is src_row[s] (kind, V V^T free (S, p, p), the single closed
-    form's robot, Lam (S, p, 3), Nu (S, r, 3), the pair's data, a VERTEX set's L, Z (in Lp,
-    ZX, pe), G Z (GZ (S, nw, p)), G L (GL (S, nw, 3)), pinv(C_A^T) (Pmu)). With ``predict`` the start
-    is the source's solution to first order in the unit direction, then scaled by |u|,
+    form's robot, Lam (S, p, 3), Nu (S, r, 3), the pair's data, a VERTEX or NULL set's L,
+    Z (in Lp, ZX, pe), G Z (GZ (S, nw, p)), G L (GL (S, nw, 3)), pinv(C_A^T) (Pmu), Z^T V
+    V^T Z (Fz (S, p, p))). With ``predict`` the start is the source's solution to first
+    order in the unit direction, then scaled by |u|,
 
         z = src_z[s] + src_slope[s] (u / |u| - src_u[s]),  (lam, t) *= |u|,  k /= |u|,
 
