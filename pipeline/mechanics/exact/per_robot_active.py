@@ -32,16 +32,22 @@ point per direction:
   one with two by the root of a scalar rational function (the derivative of the concave
   dual in the weight theta between them, after diagonalising both robots' Hessians at
   once: :meth:`ActiveSetPath._pair`), a vertex (|T| >= 3, |T| + |A| = p + 1) by Newton's
-  method on its p + 1 primal equations and one linear solve for the multipliers, any
+  method on its primal equations (in the null space of its cone rows, |T| unknowns:
+  :meth:`ActiveSetPath._vertex`) and one linear solve for the multipliers, any
   other by Newton's method on its KKT equations in the set's own unknowns (the
-  constraints off the set held at zero multipliers). Where a set's optimum is not unique
-  (a face of optimal lam), lam keeps the start's component along the face; where that
-  breaks another constraint it is moved on the face to the nearest point that keeps the
-  cone rows, else to the least torque of the other robots
+  constraints off the set held at zero multipliers; in the null space of its cone rows
+  where they have full rank, :meth:`ActiveSetPath._null`, mu from the stationarity).
+  Where a set's optimum is not unique (a face of optimal lam), lam keeps the start's
+  component along the face; where that breaks another constraint it is moved on the face
+  to the nearest point that keeps the cone rows, else to the least torque of the other
+  robots
   (ConicPerRobotSolver._recentre, compiled as per_robot_kernels.recentre_rows). A result
   counts only where the primal-dual certificate holds (ConicPerRobotSolver._certify:
   primal and dual feasible, stationary, zero gap, to POLISH_TOL = 1e-11 relative);
-- what is not certified goes to the exact path (and is learned).
+- what is not certified goes to the exact path (and is learned); there, the first active
+  set of the polish (the interior point's complementary set) is solved by the same kernel
+  from the interior point (:meth:`ActiveSetPath.polish`), the numpy polish corrects the
+  rest.
 
 The piece key of a certified direction is the bit code (bit i robot i, bit m + j row j) of
 the constraints whose multiplier exceeds POSITIVE (the strictly active set; the interior
@@ -94,16 +100,13 @@ def lp_vertex_max(M: np.ndarray, bases: np.ndarray, inv: np.ndarray, beta: np.nd
     """max y_last s.t. M y >= beta (a bounded LP in y (e,), M (k, e)) at N right-hand sides
     beta (N, k), by enumerating the vertices y = M_B^{-1} beta_B of the bases of
     :func:`lp_bases`: (y (N, e), value (N,)), value -inf where no vertex is feasible (M y >=
-    beta - tol, tol (N,)). The Python loop runs over the bases, not the directions."""
+    beta - tol, tol (N,)), in the compiled kernel per_robot_kernels.lp_vertex_max."""
     n, e = beta.shape[0], M.shape[1]
-    best = np.full(n, -np.inf)
-    y = np.zeros((n, e))
-    for B, Minv in zip(bases, inv):
-        v = beta[:, B] @ Minv.T                                         # (N, e)
-        ok = np.all(v @ M.T >= beta - tol[:, None], axis=1)
-        better = ok & (v[:, -1] > best)
-        best = np.where(better, v[:, -1], best)
-        y[better] = v[better]
+    best = np.empty(n)
+    y = np.empty((n, e))
+    f = lambda x: np.ascontiguousarray(x, dtype=float)
+    pk.lp_vertex_max(f(M), np.ascontiguousarray(bases, dtype=np.int64), f(inv).reshape(-1, e, e),
+                     f(beta), f(tol), y, best)
     return y, best
 
 
@@ -111,10 +114,20 @@ def cell_of(U: np.ndarray, nz: int = NZ, nphi: int = NPHI) -> np.ndarray:
     """Cell index (N,) in [0, nz nphi) of directions U (N, 3) (any nonzero length): band
     floor((u_3 / |u| + 1) nz / 2), sector floor(atan2(u_2, u_1) nphi / (2 pi)) mod nphi,
     index band * nphi + sector."""
+    return cells_of(U, ((nz, nphi),))[0]
+
+
+def cells_of(U: np.ndarray, grids) -> list:
+    """:func:`cell_of` of directions U (N, 3) in each grid (nz, nphi) of ``grids``, from one
+    u_3 / |u| and one azimuth."""
     z = U[:, 2] / np.linalg.norm(U, axis=1)
-    band = np.clip(np.floor((z + 1.0) * (0.5 * nz)).astype(np.int64), 0, nz - 1)
-    sector = np.floor(np.arctan2(U[:, 1], U[:, 0]) * (nphi / (2.0 * np.pi))).astype(np.int64)
-    return band * nphi + np.mod(sector, nphi)
+    phi = np.arctan2(U[:, 1], U[:, 0])
+    out = []
+    for nz, nphi in grids:
+        band = np.clip(np.floor((z + 1.0) * (0.5 * nz)).astype(np.int64), 0, nz - 1)
+        sector = np.floor(phi * (nphi / (2.0 * np.pi))).astype(np.int64)
+        out.append(band * nphi + np.mod(sector, nphi))
+    return out
 
 
 def cell_centres(nz: int = NZ, nphi: int = NPHI) -> np.ndarray:
@@ -140,13 +153,15 @@ class ActiveSetPath:
         self._singles: dict = {}
         self._sets: dict = {}
         self._pairs: dict = {}
+        self._nulls: dict = {}
         self._table = None               # the compiled kernel's set table (_table_rows)
         self._table_row: dict = {}       # set code -> its row there
         self._table_code: list = []      # and back
         self._anchor_rows = None         # the anchors' rows there
         self._pool_tree = None           # a k-d tree of the learned anchors' directions
         self._subsets = dict(n=0, k=np.zeros(0, np.int64), S=np.zeros((0, solver.p), np.int64),
-                             K=np.zeros((0, solver.p, solver.p + solver.C.shape[0])))
+                             K=np.zeros((0, solver.p + solver.C.shape[0],
+                                         solver.p + solver.C.shape[0])))
         # the rows of robot i's torques in w: starts[i]:starts[i + 1]
         self._starts = np.array([sl.start for sl in solver.slices] + [solver.slices[-1].stop],
                                 dtype=np.int64)
@@ -416,6 +431,43 @@ class ActiveSetPath:
             self._pairs[key] = out
         return self._pairs[key]
 
+    def _null(self, T: np.ndarray, A: np.ndarray):
+        """For a set with at least one tight robot whose cone rows C_A have full row rank,
+        the data of Newton's method in the null space of C_A: lam = L u + Z eta (C_A L =
+        -K F0_A, Z an orthonormal basis of null(C_A), dim eta = p - |A|), on which the cone
+        rows hold exactly. Returns (L (p, 3), Z (p, e), G Z (nw, e), G L (nw, 3),
+        pinv(C_A^T) (|A|, p), for mu from the stationarity, Z^T V V^T Z (e, e), the free
+        directions of :meth:`ConicPerRobotSolver._free` in eta), or None (no tight robot,
+        C_A rank-deficient). Cached per set."""
+        key = (tuple(int(i) for i in T), tuple(int(j) for j in A))
+        if key not in self._nulls:
+            sv = self.solver
+            p = sv.p
+            out = None
+            CA = sv.C[A]
+            if A.size:
+                _, svals, vt = np.linalg.svd(CA)
+                full = svals.min() > 1e-10 * svals.max()
+                Z, L = vt[A.size:].T, -np.linalg.pinv(CA) @ sv.KF0[A]
+            else:
+                full, Z, L = True, np.eye(p), np.zeros((p, 3))
+            if T.size and full:
+                out = (L, Z, sv.G @ Z, sv.G @ L,
+                       np.linalg.pinv(CA.T) if A.size else np.zeros((0, p)),
+                       Z.T @ sv._free_proj(T, A) @ Z)
+            self._nulls[key] = out
+        return self._nulls[key]
+
+    def _vertex(self, T: np.ndarray, A: np.ndarray):
+        """For a vertex set (|T| >= 3 tight robots, |T| + |A| = p + 1 equations in (lam, t))
+        whose cone rows C_A have full row rank and whose optimum is unique, :meth:`_null`'s
+        data: Newton's method on the |T| equations t^2 = ||w_i||^2 in (eta, t), dim eta =
+        |T| - 1, w = (A + G L) u + G Z eta; None for any other set."""
+        sv = self.solver
+        if T.size < 3 or T.size + A.size != sv.p + 1 or sv._free(T, A)[0].shape[1]:
+            return None
+        return self._null(T, A)
+
     def _table_rows(self, code: np.ndarray) -> np.ndarray:
         """The rows (N,) of the compiled kernel's set table (:attr:`_table`) of the active
         sets with bit codes ``code`` (N,), adding the sets not in it yet: kind (SINGLE,
@@ -437,7 +489,8 @@ class ActiveSetPath:
                               pj=(), pe=(), alpha=(p,), Yi=(p, 3), Yj=(p, 3), BBi=(3, 3),
                               BBj=(3, 3), Lp=(p, 3), ZX=(p, p), nA=(), Aidx=(r,), Pmu=(r, p),
                               fdim=(), face=(), Vp=(p, p), HG=(nw, p), other=(nw,), nrow=(),
-                              rowidx=(r,), CVr=(r, p), sub_start=(2,), sub_count=(2,))
+                              rowidx=(r,), CVr=(r, p), sub_start=(2,), sub_count=(2,),
+                              GZ=(nw, p), GL=(nw, 3), Fz=(p, p))
                 ints = {"Aidx", "rowidx", "sub_start", "sub_count"}
                 grown = {k: np.zeros((cap,) + sh, dtype=bool if k == "other" else np.int64
                                      if sh == () or k in ints else float)
@@ -465,6 +518,17 @@ class ActiveSetPath:
                     t["nA"][row] = A.size
                     t["Aidx"][row, :A.size] = A
                     t["Pmu"][row, :A.size] = Pmu
+                elif (null := self._null(T, A)) is not None:
+                    L, Z, GZ, GL, Pmu, Fz = null
+                    e = Z.shape[1]
+                    t["kind"][row] = pk.VERTEX if self._vertex(T, A) is not None else pk.NULL
+                    t["pe"][row] = e
+                    t["Lp"][row], t["ZX"][row, :, :e] = L, Z
+                    t["GZ"][row, :, :e], t["GL"][row] = GZ, GL
+                    t["Fz"][row, :e, :e] = Fz
+                    t["nA"][row] = A.size
+                    t["Aidx"][row, :A.size] = A
+                    t["Pmu"][row, :A.size] = Pmu
                 else:
                     t["kind"][row] = pk.GENERAL
                 self._table_row[c] = row
@@ -476,7 +540,7 @@ class ActiveSetPath:
         """The data of ConicPerRobotSolver._face_qp (the face QP of a set whose optimum is
         not unique) in the kernel's table row ``row`` and the subset arrays
         (:attr:`_subsets`: per subset its size k, its rows S (positions among the set's
-        moved rows) and the first f rows of its KKT inverse), built on the first use."""
+        moved rows) and its KKT inverse), built on the first use."""
         t = self._table
         if t["face"][row]:
             return
@@ -499,7 +563,7 @@ class ActiveSetPath:
             n0 = sub["n"]
             if n0 + count > sub["k"].shape[0]:
                 cap = max(256, 2 * (n0 + count))
-                for key, shape in (("k", ()), ("S", (p,)), ("K", (p, p + r))):
+                for key, shape in (("k", ()), ("S", (p,)), ("K", (p + r, p + r))):
                     grown = np.zeros((cap,) + shape, dtype=sub[key].dtype)
                     grown[:n0] = sub[key][:n0]
                     sub[key] = grown
@@ -508,7 +572,7 @@ class ActiveSetPath:
                 nk, k = S.shape
                 sub["k"][k0:k0 + nk] = k
                 sub["S"][k0:k0 + nk, :k] = S
-                sub["K"][k0:k0 + nk, :f, :f + k] = Kf
+                sub["K"][k0:k0 + nk, :f + k, :f + k] = Kf
                 k0 += nk
             t["sub_start"][row, o], t["sub_count"][row, o] = n0, count
             sub["n"] = n0 + count
@@ -536,7 +600,8 @@ class ActiveSetPath:
         pk.newton_sets(U, a, cu, rows, src, su, sz, sslope, sset, srow, predict, t["kind"],
                        t["free"], t["robot"], t["Lam"], t["Nu"], t["pi"], t["pj"], t["pe"],
                        t["alpha"], t["Yi"], t["Yj"], t["BBi"], t["BBj"], t["Lp"], t["ZX"],
-                       t["nA"], t["Aidx"], t["Pmu"], sv.G, sv.C, sv.GtG, self._starts, tol,
+                       t["nA"], t["Aidx"], t["Pmu"], t["GZ"], t["GL"], t["Fz"], sv.G, sv.C, sv.GtG,
+                       self._starts, tol,
                        sv.POLISH_STEPS, NEWTON_RTOL, PAIR_STEPS, z, ok, own)
         # moving on the face can only help where the set's own KKT conditions hold
         # (stationary, multipliers >= 0) and another constraint does not
@@ -551,6 +616,31 @@ class ActiveSetPath:
                              self._starts, tol, ok)
         return z, ok
 
+    def polish(self, U, a, cu, x, k0, first):
+        """The first round of ConicPerRobotSolver._polish by the compiled kernel: at
+        directions U (N, 3) with data a, c_u, the KKT equations of the active sets ``first``
+        (N, m + r) bool solved from the interior point x = (lam, t) (N, p + 1) with
+        multipliers k0 (N, m + r) (:meth:`_newton`, which also moves lam on a face of
+        optima), kept where the certificate holds. Returns (certified (N,), z = (lam, t, k,
+        mu) (N, q), 0 off the set). Sets without a tight robot are not tried."""
+        sv = self.solver
+        n, m = U.shape[0], sv.system.m
+        nc = first.shape[1]
+        ok = np.zeros(n, bool)
+        z = np.zeros((n, sv.p + 1 + nc))
+        use = np.flatnonzero(first[:, :m].any(axis=1))
+        if use.size:
+            f = lambda v: np.ascontiguousarray(v, dtype=float)
+            sets = np.ascontiguousarray(first[use])
+            bits = 1 << np.arange(nc, dtype=np.int64)
+            own = (np.zeros((use.size, 3)), np.zeros((use.size, z.shape[1])),
+                   np.zeros((use.size, z.shape[1], 3)), sets,
+                   self._table_rows(sets.astype(np.int64) @ bits))
+            zu, oku = self._newton(f(U), f(a), f(cu), use, np.arange(use.size), own,
+                                   np.hstack([x[use], k0[use]]))
+            ok[use], z[use] = oku, zu
+        return ok, z
+
     def solve(self, U: np.ndarray, a: np.ndarray, cu: np.ndarray):
         """Directions U (N, 3) (feasible, nonzero) with data a = A u (N, nw), c_u (N, r):
         (done (N,), lam (N, p), piece code (N,)) where the certificate holds (module doc):
@@ -562,16 +652,16 @@ class ActiveSetPath:
         n, m, p = U.shape[0], sv.system.m, sv.p
         usable, active, D, z0, slope = self.anchors()
         mult0 = z0[:, p + 1:]
-        cand = self.candidates()[cell_of(U)]                 # (N, CANDIDATES)
+        L = self._learned
+        own, *fine = cells_of(U, ((NZ, NPHI),) + LEARN_GRIDS)
+        cand = self.candidates()[own]                        # (N, CANDIDATES)
         done = np.zeros(n, bool)
         lam = np.zeros((n, p))
         code = np.full(n, -1, dtype=np.int64)
         bits = 1 << np.arange(mult0.shape[1], dtype=np.int64)
         first = (np.zeros(0, int), np.zeros((0, p + 1 + mult0.shape[1])),
                  np.zeros((0, mult0.shape[1]), bool))
-        L = self._learned
-        learned = [grid[cell_of(U, nz, nphi)] for grid, (nz, nphi) in zip(L["grids"],
-                                                                           LEARN_GRIDS)]
+        learned = [grid[c] for grid, c in zip(L["grids"], fine)]
         f = lambda x: np.ascontiguousarray(x, dtype=float)
         U, a, cu = f(U), f(a), f(cu)
         nc = mult0.shape[1]                   # constraints: m robots, r cone rows

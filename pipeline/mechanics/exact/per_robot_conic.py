@@ -16,7 +16,9 @@ of 1e-9; strict complementarity at its point (slack below multiplier) gives the 
 and active cone rows; (3) Newton's method on the KKT equations of that active set, to a
 residual of 1e-11, accepted only if the multipliers are >= 0 and every constraint holds
 (else the set is corrected one constraint at a time); where it is not accepted the interior
-point is the solution. The few directions without an interior, or where the interior-point
+point is the solution. Without bias the first set's Newton runs in the compiled kernel of the
+active-set path (ActiveSetPath.polish, the same certificate), the numpy polish only where
+that set is not certified. The few directions without an interior, or where the interior-point
 method does not converge, are solved one by one with Clarabel (tolerances 1e-10) and
 polished the same way.
 
@@ -357,9 +359,10 @@ class ConicPerRobotSolver(ExactSolver):
         other robots' rows (a mask (nw,) bool), the cone rows j not in A that V moves (k,)
         and C_j V there, and per objective ||r + H v||^2 (H = G_o V, the other robots'
         torque; H = I, the distance to the current v) H and, per subset S of at most f of
-        the rows (with C_S V of full row rank), the first f rows of the inverse of the KKT
-        matrix [[H^T H + eps I, (C_S V)^T], [C_S V, 0]], stacked per size of S. Cached per
-        set (built on the first use)."""
+        the rows (with C_S V of full row rank), the inverse of the KKT matrix
+        [[H^T H + eps I, (C_S V)^T], [C_S V, 0]] (its first f rows give v, the others the
+        multipliers of S's rows), stacked per size of S. Cached per set (built on the first
+        use)."""
         key = (tuple(int(i) for i in T), tuple(int(j) for j in A))
         out = self._face_sets.get(key)
         if out is None:
@@ -384,7 +387,7 @@ class ConicPerRobotSolver(ExactSolver):
                         K = np.block([[HH, CS.T], [CS, np.zeros((k, k))]])
                         if np.linalg.matrix_rank(K) == f + k:
                             idx.append(S)
-                            rows_f.append(np.linalg.inv(K)[:f])
+                            rows_f.append(np.linalg.inv(K))
                     if idx:
                         subsets.append((np.array(idx, dtype=int).reshape(len(idx), k),
                                         np.array(rows_f)))
@@ -433,7 +436,7 @@ class ConicPerRobotSolver(ExactSolver):
         for S, Kf in subsets:          # all subsets of one size at once: v (n_k, N, f)
             rhs = np.concatenate([np.broadcast_to(g, (S.shape[0],) + g.shape),
                                   -b[:, S].transpose(1, 0, 2)], axis=2)
-            v = np.einsum("snj,sfj->snf", rhs, Kf)
+            v = np.einsum("snj,sfj->snf", rhs, Kf[:, :f])
             ok = np.all(b[None] + v @ CVr.T >= -tol[None, :, None], axis=2)
             r = r0[None] + v @ H.T
             val = np.where(ok, np.einsum("snk,snk->sn", r, r), np.inf)
@@ -707,13 +710,24 @@ class ConicPerRobotSolver(ExactSolver):
         if inner.size:
             x, k0, thr, conv = self._ipm(a[inner], cu[inner])
             first = self._complementary_set(a[inner], cu[inner], x, k0)
-            lam_p, polished, code_p, mult[inner] = self._polish(a[inner], cu[inner], x, k0, thr,
-                                                                first)
+            bits = 1 << np.arange(first.shape[1], dtype=np.int64)
+            lam_p, polished = x[:, :self.p].copy(), np.zeros(inner.size, bool)
+            code_p = np.full(inner.size, -1, dtype=np.int64)
+            mult_p = np.zeros((inner.size, mult.shape[1]))
+            if self.active_path is not None:     # the first set's Newton, compiled
+                polished, z = self.active_path.polish(Uf[inner], a[inner], cu[inner], x, k0,
+                                                      first)
+                lam_p[polished], mult_p[polished] = z[polished, :self.p], z[polished, self.p + 1:]
+                code_p[polished] = first[polished].astype(np.int64) @ bits
+            rest = np.flatnonzero(~polished)     # the polish, from the same start
+            if rest.size:
+                lam_p[rest], polished[rest], code_p[rest], mult_p[rest] = self._polish(
+                    a[inner[rest]], cu[inner[rest]], x[rest], k0[rest], thr[rest], first[rest])
+            mult[inner] = mult_p
             # the piece code: the interior point's active set (one rule for every
             # converged direction, polished or not: a code that changed with the polish's
             # corrections next to a kink would make switches that are not there), else
             # the polish's; neither (rounding, a thin admissible set): Clarabel below
-            bits = 1 << np.arange(first.shape[1], dtype=np.int64)
             lam[inner] = lam_p                   # x's lam where not polished
             code[inner] = np.where(conv, first.astype(np.int64) @ bits,
                                    np.where(polished, code_p, -1))

@@ -17,12 +17,17 @@ which no equation of the set sees), t = ||w_i||, k_i = 1 / (2 t), mu = -Nu u / t
 robots, the root theta* of the concave dual's derivative g'(theta) = ||w_i||^2 - ||w_j||^2
 (Newton inside a bisection bracket, after both robots' Hessians were diagonalised at once;
 lam's component along V is the start's, as for one robot);
-a vertex (|T| >= 3, |T| + |A| = p + 1), Newton's method on its p + 1 primal equations and
-one linear solve of J^T y = e_t for the multipliers; then, for every kind but the first,
+a vertex (|T| >= 3, |T| + |A| = p + 1), Newton's method on its primal equations and one
+linear solve of J^T y = e_t for the multipliers: where C_A has full row rank and the optimum
+is unique (kind VERTEX) in the null space of the cone rows, lam = L u + Z eta, on the |T|
+equations t^2 = ||w_i||^2 in (eta, t) (mu_A then from the stationarity, by pinv(C_A^T)),
+else on all p + 1 equations in (lam, t); then, for every kind but the first,
 Newton's method on the KKT equations above (the set's V V^T added to the lam block where
 its optimum is not unique; in the set's own unknowns, the multipliers off the set set to
-0), a row stopping once its residual is below NEWTON_RTOL of the
-certificate's tolerance, not finite, or not halving from the third step on. A result is
+0; where C_A has full row rank, in the null space of the cone rows, lam = L u + Z eta, in
+(eta, t, k_T) with mu_A from the stationarity afterwards: kinds VERTEX and NULL), a row
+stopping once its residual is below NEWTON_RTOL of the certificate's tolerance, not finite,
+or not halving from the third step on. A result is
 certified where |residual| <= tol (1 + max|c_u| + t^2), t > 0, k, mu >= -tol,
 t^2 - ||w_i||^2 >= -tol t^2 and c_u + C lam >= -tol (1 + max|c_u|).
 
@@ -38,7 +43,7 @@ from pipeline.mechanics.conic_kernels import lu_factor, lu_solve
 _JIT = dict(cache=True, error_model="numpy", nogil=True)
 
 #: set kinds of the table (per_robot_active.ActiveSetPath._table)
-GENERAL, SINGLE, PAIR = 0, 1, 2
+GENERAL, SINGLE, PAIR, VERTEX, NULL = 0, 1, 2, 3, 4
 
 
 @njit(**_JIT)
@@ -334,14 +339,275 @@ def _vertex(a, cu, z, tight, act, G, C, starts, steps, ftol, W, x, F, Jv, JT, pi
 
 
 @njit(**_JIT)
+def _vertex_null(u, a, cu, z, sid, tight, G, starts, Lp, ZX, pe, GZ, GL, nA, Aidx, Pmu, steps,
+                 ftol, W, w0, x, F, Jv, JT, piv, tidx, y, g):
+    """A vertex set's Newton in the null space of its cone rows (ActiveSetPath._vertex:
+    lam = L u + Z eta, unknowns x = (eta, t), the |T| equations t^2 - ||w_i||^2 = 0) from
+    z's lam and t, then its multipliers k_T (J^T k = e_t with J the reduced Jacobian) and
+    mu_A = pinv(C_A^T) 2 sum k_i G_i^T w_i, into z (True where it converged and every
+    entry is finite; z kept otherwise)."""
+    nw, p = G.shape
+    m = starts.size - 1
+    d = p + 1
+    e = pe[sid]
+    nt = e + 1
+    k = 0
+    for i in range(m):
+        if tight[i]:
+            tidx[k] = i
+            k += 1
+    for kk in range(nw):                       # w0 = a + G L u
+        acc = a[kk]
+        for c in range(3):
+            acc += GL[sid, kk, c] * u[c]
+        w0[kk] = acc
+    for c in range(p):                         # z's lam - L u into y (scratch)
+        acc = z[c]
+        for c2 in range(3):
+            acc -= Lp[sid, c, c2] * u[c2]
+        y[c] = acc
+    for j in range(e):                         # eta = Z^T (lam - L u)
+        acc = 0.0
+        for c in range(p):
+            acc += ZX[sid, c, j] * y[c]
+        x[j] = acc
+    x[e] = z[p]
+    amax = 0.0
+    for j in range(cu.size):
+        amax = max(amax, abs(cu[j]))
+    scale = 1.0 + amax + x[e] * x[e]
+    prev = np.inf
+    ok = False
+    for step in range(steps):
+        t = x[e]
+        for kk in range(nw):
+            acc = w0[kk]
+            for j in range(e):
+                acc += GZ[sid, kk, j] * x[j]
+            W[kk] = acc
+        size = 0.0
+        finite = True
+        for row in range(nt):
+            i = tidx[row]
+            nn = 0.0
+            for j in range(e):
+                Jv[row, j] = 0.0
+            for kk in range(starts[i], starts[i + 1]):
+                nn += W[kk] * W[kk]
+                for j in range(e):
+                    Jv[row, j] -= 2.0 * W[kk] * GZ[sid, kk, j]
+            Jv[row, e] = 2.0 * t
+            F[row] = t * t - nn
+            v = abs(F[row])
+            finite = finite and np.isfinite(v)
+            size = max(size, v)
+        if not finite:
+            break
+        if size <= ftol * scale:
+            ok = True
+            break
+        if step >= 2 and not (size < 0.5 * prev):
+            break
+        prev = size
+        if not lu_factor(Jv[:nt, :nt], piv):
+            break
+        lu_solve(Jv[:nt, :nt], piv, F[:nt])
+        for j in range(nt):
+            x[j] -= F[j]
+    if not ok:
+        return False
+    for row in range(nt):                      # the multipliers: J^T k = e_t
+        for c in range(nt):
+            JT[c, row] = Jv[row, c]
+        y[row] = 0.0
+    y[e] = 1.0
+    if not lu_factor(JT[:nt, :nt], piv):
+        return False
+    lu_solve(JT[:nt, :nt], piv, y[:nt])
+    t = x[e]
+    for c in range(p):                         # g = 2 sum k_i G_i^T w_i
+        g[c] = 0.0
+    for row in range(nt):
+        i = tidx[row]
+        for kk in range(starts[i], starts[i + 1]):
+            f = 2.0 * y[row] * W[kk]
+            for c in range(p):
+                g[c] += f * G[kk, c]
+    for c in range(p):                         # lam = L u + Z eta
+        acc = 0.0
+        for c2 in range(3):
+            acc += Lp[sid, c, c2] * u[c2]
+        for j in range(e):
+            acc += ZX[sid, c, j] * x[j]
+        F[c] = acc
+    for c in range(F.size):
+        if not np.isfinite(F[c]):
+            return False
+    for row in range(nt):
+        if not np.isfinite(y[row]):
+            return False
+    for c in range(p):
+        z[c] = F[c]
+    z[p] = t
+    for kk in range(d, z.size):
+        z[kk] = 0.0
+    for row in range(nt):
+        z[d + tidx[row]] = y[row]
+    for jj in range(nA[sid]):
+        acc = 0.0
+        for c in range(p):
+            acc += Pmu[sid, jj, c] * g[c]
+        if not np.isfinite(acc):
+            return False
+        z[d + m + Aidx[sid, jj]] = acc
+    return True
+
+
+@njit(**_JIT)
+def _newton_null(u, a, z, sid, tight, G, starts, Lp, ZX, pe, GZ, GL, Fz, nA, Aidx, Pmu, steps,
+                 rscale, W, w0, x, R, Jr, piv, tidx, gz, g):
+    """Newton's method on a set's KKT equations in the null space of its cone rows
+    (ActiveSetPath._null: lam = L u + Z eta), in x = (eta, t, k_T):
+
+        2 sum_T k_i Z^T G_i^T w_i = 0,  1 - 2 t sum_T k_i = 0,  t^2 - ||w_i||^2 = 0 (i in T),
+
+    (Z^T V V^T Z added to the eta block where the optimum is not unique), from z, the same
+    stopping rule as the full Newton of :func:`newton_sets`; then mu_A = pinv(C_A^T) 2
+    sum_T k_i G_i^T w_i (the stationarity's part in the range of C_A^T). The result goes to
+    z (lam, t, k, mu; 0 off the set), NaN where a Jacobian was singular."""
+    nw, p = G.shape
+    m = starts.size - 1
+    d = p + 1
+    e = pe[sid]
+    nt = 0
+    for i in range(m):
+        if tight[i]:
+            tidx[nt] = i
+            nt += 1
+    n = e + 1 + nt
+    for kk in range(nw):                       # w0 = a + G L u
+        acc = a[kk]
+        for c in range(3):
+            acc += GL[sid, kk, c] * u[c]
+        w0[kk] = acc
+    for c in range(p):                         # z's lam - L u into g (scratch)
+        acc = z[c]
+        for c2 in range(3):
+            acc -= Lp[sid, c, c2] * u[c2]
+        g[c] = acc
+    for j in range(e):                         # eta = Z^T (lam - L u)
+        acc = 0.0
+        for c in range(p):
+            acc += ZX[sid, c, j] * g[c]
+        x[j] = acc
+    x[e] = z[p]
+    for r in range(nt):
+        x[e + 1 + r] = z[d + tidx[r]]
+    J = Jr[:n, :n]
+    prev = np.inf
+    singular = False
+    for step in range(steps):
+        t = x[e]
+        for kk in range(nw):
+            acc = w0[kk]
+            for j in range(e):
+                acc += GZ[sid, kk, j] * x[j]
+            W[kk] = acc
+        J[:, :] = 0.0
+        ksum = 0.0
+        for j in range(e):
+            R[j] = 0.0
+        for r in range(nt):
+            i = tidx[r]
+            kr = x[e + 1 + r]
+            ksum += kr
+            nn = 0.0
+            for j in range(e):
+                gz[r, j] = 0.0
+            for kk in range(starts[i], starts[i + 1]):
+                nn += W[kk] * W[kk]
+                for j in range(e):
+                    gz[r, j] += W[kk] * GZ[sid, kk, j]
+            for j in range(e):
+                R[j] += 2.0 * kr * gz[r, j]
+                J[j, e + 1 + r] = 2.0 * gz[r, j]
+                J[e + 1 + r, j] = -2.0 * gz[r, j]
+                for j2 in range(e):
+                    acc = 0.0
+                    for kk in range(starts[i], starts[i + 1]):
+                        acc += GZ[sid, kk, j] * GZ[sid, kk, j2]
+                    J[j, j2] += 2.0 * kr * acc
+            R[e + 1 + r] = t * t - nn
+            J[e, e + 1 + r] = -2.0 * t
+            J[e + 1 + r, e] = 2.0 * t
+        R[e] = 1.0 - 2.0 * t * ksum
+        J[e, e] = -2.0 * ksum
+        for j in range(e):
+            for j2 in range(e):
+                J[j, j2] += Fz[sid, j, j2]
+        size = 0.0
+        for k in range(n):
+            v = abs(R[k])
+            if not (v <= size):
+                size = v if np.isfinite(v) else np.inf
+        if not (size > rscale) or not np.isfinite(size):
+            break
+        if step >= 2 and not (size < 0.5 * prev):
+            break
+        prev = size
+        if not lu_factor(J, piv):
+            singular = True
+            break
+        lu_solve(J, piv, R[:n])
+        for k in range(n):
+            x[k] -= R[k]
+    t = x[e]
+    for kk in range(nw):                       # w at the final x
+        acc = w0[kk]
+        for j in range(e):
+            acc += GZ[sid, kk, j] * x[j]
+        W[kk] = acc
+    for c in range(p):                         # g = 2 sum k_i G_i^T w_i
+        g[c] = 0.0
+    for r in range(nt):
+        i = tidx[r]
+        for kk in range(starts[i], starts[i + 1]):
+            f = 2.0 * x[e + 1 + r] * W[kk]
+            for c in range(p):
+                g[c] += f * G[kk, c]
+    for c in range(p):                         # lam = L u + Z eta
+        acc = 0.0
+        for c2 in range(3):
+            acc += Lp[sid, c, c2] * u[c2]
+        for j in range(e):
+            acc += ZX[sid, c, j] * x[j]
+        z[c] = acc
+    z[p] = t
+    for k in range(d, z.size):
+        z[k] = 0.0
+    for r in range(nt):
+        z[d + tidx[r]] = x[e + 1 + r]
+    for jj in range(nA[sid]):
+        acc = 0.0
+        for c in range(p):
+            acc += Pmu[sid, jj, c] * g[c]
+        z[d + m + Aidx[sid, jj]] = acc
+    if singular:
+        for k in range(z.size):
+            z[k] = np.nan
+
+
+@njit(**_JIT)
 def newton_sets(U, a, cu, rows, src, src_u, src_z, src_slope, src_set, src_row, predict, kind,
                 free, robot, Lam, Nu, pi, pj, pe, alpha, Yi, Yj, BBi, BBj, Lp, ZX, nA, Aidx,
-                Pmu, G, C, GtG, starts, tol, steps, rtol, pair_steps, z, ok, own):
+                Pmu, GZ, GL, Fz, G, C, GtG, starts, tol, steps, rtol, pair_steps, z, ok, own):
     """Attempt n: the direction rows[n] (of U (N, 3), a (N, nw), c_u (N, r)) from source
     s = src[n]: the active set src_set[s] (m + r,) (tight robots, then active rows), whose
     row of the set table is src_row[s] (kind, V V^T free (S, p, p), the single closed
-    form's robot, Lam (S, p, 3), Nu (S, r, 3), the pair's data). With ``predict`` the start
-    is the source's solution to first order in the unit direction, then scaled by |u|,
+    form's robot, Lam (S, p, 3), Nu (S, r, 3), the pair's data, a VERTEX or NULL set's L,
+    Z (in Lp, ZX, pe), G Z (GZ (S, nw, p)), G L (GL (S, nw, 3)), pinv(C_A^T) (Pmu), Z^T V
+    V^T Z (Fz (S, p, p))). With ``predict`` the start is the source's solution to first
+    order in the unit direction, then scaled by |u|,
 
         z = src_z[s] + src_slope[s] (u / |u| - src_u[s]),  (lam, t) *= |u|,  k /= |u|,
 
@@ -372,6 +638,9 @@ def newton_sets(U, a, cu, rows, src, src_u, src_z, src_slope, src_set, src_row, 
     uidx = np.empty(q, np.int64)
     Jbuf = np.empty((q, q))
     rr = np.empty(q)
+    w0 = np.empty(nw)
+    g = np.empty(p)
+    gzw = np.empty((m, p))
     for at in range(n_att):
         row, so = rows[at], src[at]
         u, zr = U[row], z[at]
@@ -425,9 +694,20 @@ def newton_sets(U, a, cu, rows, src, src_u, src_z, src_slope, src_set, src_row, 
                 nt += tight[i]
             for j in range(r):
                 na += act[j]
-            if nt >= 3 and nt + na == d:
+            if kd == VERTEX:
+                _vertex_null(u, a[row], cu[row], zr, st, tight, G, starts, Lp, ZX, pe, GZ, GL,
+                             nA, Aidx, Pmu, steps, rtol * tol, W, w0, x, F, Jv, JT, piv, vidx,
+                             y, g)
+            elif nt >= 3 and nt + na == d:
                 _vertex(a[row], cu[row], zr, tight, act, G, C, starts, steps,
                         rtol * tol, W, x, F, Jv, JT, piv, vidx, y)
+            if kd == NULL:
+                _newton_null(u, a[row], zr, st, tight, G, starts, Lp, ZX, pe, GZ, GL, Fz, nA,
+                             Aidx, Pmu, steps, rtol * tol * (lscale + zr[p] * zr[p]), W, w0,
+                             rr, res, Jbuf, piv, vidx, gzw, g)
+                own[at], ok[at] = _certify(a[row], cu[row], zr, tight, act, G, C, starts,
+                                           tol, lscale, W, gw, s, lrow, res)
+                continue
             # Newton on the set's own unknowns (lam, t, k_T, mu_A): the multipliers off
             # the set are 0 (their equations k_i = 0, mu_j = 0 decouple)
             nu = 0
@@ -509,7 +789,9 @@ def recentre_rows(todo, rows, src, a, cu, z, src_set, src_row, fdim, Vp, HG, oth
     a_o + G_o lam_0 on the other robots' rows, H = G_o V = HG[sid]): of the solutions
     v = K_S (-H^T r, -b_S) of the equality QPs of the row subsets S (sub_k, sub_S and the
     first f rows of their KKT inverses sub_K, sub_start[sid, o] ... + sub_count[sid, o]),
-    the one of least objective that holds every row (to 1e-12 (1 + max|b|)); the moved z is
+    the one of least objective that holds every row (to 1e-12 (1 + max|b|)), the scan
+    stopping at the first (by size of S) whose multipliers are >= 0 too, the optimum of the
+    strictly convex QP; the moved z is
     kept where it is certified (ok[at] then True). For the attempts ``todo`` of
     :func:`newton_sets` (its rows, src, src_set, src_row, z and ok); as
     ConicPerRobotSolver._recentre."""
@@ -600,6 +882,19 @@ def recentre_rows(todo, rows, src, a, cu, z, src_set, src_row, fdim, Vp, HG, oth
                         break
                 if not holds:
                     continue
+                # S's multipliers -nu (nu the rows f.. of the solution): all >= 0 means
+                # v is the QP's optimum (a KKT point of a strictly convex QP)
+                rmax = 0.0
+                for c in range(f + k):
+                    rmax = max(rmax, abs(rhs[c]))
+                kkt = True
+                for kk in range(k):
+                    acc = 0.0
+                    for c in range(f + k):
+                        acc += sub_K[n, f + kk, c] * rhs[c]
+                    if not (acc <= 1e-12 * (1.0 + rmax)):
+                        kkt = False
+                        break
                 val = 0.0
                 for k2 in range(nres):
                     acc = r0[k2]
@@ -609,10 +904,12 @@ def recentre_rows(todo, rows, src, a, cu, z, src_set, src_row, fdim, Vp, HG, oth
                         for e in range(f):
                             acc += HG[st, k2, e] * v[e]
                     val += acc * acc
-                if val < best:
+                if val < best or kkt:
                     best = val
                     for e in range(f):
                         vbest[e] = v[e]
+                if kkt:
+                    break
             if not np.isfinite(best):
                 continue
             for k in range(z2.size):
@@ -629,3 +926,38 @@ def recentre_rows(todo, rows, src, a, cu, z, src_set, src_row, fdim, Vp, HG, oth
                     zr[k] = z2[k]
                 ok[at] = True
                 break
+
+
+@njit(**_JIT)
+def lp_vertex_max(M, bases, inv, beta, tol, y, best):
+    """max y_last s.t. M y >= beta - tol at each right-hand side beta[n] (per_robot_active.
+    lp_vertex_max): the vertices v = M_B^{-1} beta_B of the bases B = bases[b] (inverses
+    inv[b]), in order, the first of the largest feasible v_last kept in y[n], best[n]
+    (-inf where none is feasible)."""
+    n, k = beta.shape
+    e = M.shape[1]
+    v = np.empty(e)
+    for i in range(n):
+        best[i] = -np.inf
+        for c in range(e):
+            y[i, c] = 0.0
+        for b in range(bases.shape[0]):
+            for c in range(e):
+                acc = 0.0
+                for c2 in range(e):
+                    acc += inv[b, c, c2] * beta[i, bases[b, c2]]
+                v[c] = acc
+            if not (v[e - 1] > best[i]):
+                continue
+            ok = True
+            for j in range(k):
+                acc = 0.0
+                for c in range(e):
+                    acc += M[j, c] * v[c]
+                if not (acc >= beta[i, j] - tol[i]):
+                    ok = False
+                    break
+            if ok:
+                best[i] = v[e - 1]
+                for c in range(e):
+                    y[i, c] = v[c]
