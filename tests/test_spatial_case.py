@@ -439,3 +439,53 @@ def test_active_set_path_equals_the_interior_point_on_random_systems(seed, m, po
         t_ipm, _ = pr.exit_t(D, fast=False)
         with np.errstate(divide="ignore"):
             assert_radii(1.0 / t_fast, 1.0 / t_ipm, rtol=1e-8)
+
+
+@pytest.mark.parametrize("policy", ["optimal_force", "optimal_wrench"])
+def test_newton_cone_switches_reach_clarabels_optimum(policy):
+    """conic_kernels.pattern_newton_one's cone switches (a boundary cone whose damped steps
+    stall at its apex becomes apex; a converged point that contradicts its pattern changes
+    the cone it points to), as the continuation uses them: each direction starts from its
+    nearest neighbour's solution and cone states, the neighbours solved by Clarabel directly.
+    Some runs switch and certify, some certify only with the switches, and every certified
+    run (with or without) has Clarabel's optimum t* on its own program."""
+    from pipeline.mechanics import conic_kernels as ck
+    rng = np.random.default_rng(3)
+    case = SpatialCase(ss.bench_three(gravity=(0, 0, -9.81), policy=policy))
+    pr, cones = case.programs, case.programs.rows.cones
+    D = unit(rng, 500)
+    scale = 1.0 / np.linalg.norm(D @ pr.rows.Pd[~pr.rows.force_rows].T, axis=1)
+    H = (D * scale[:, None]) @ pr.rows.Pd.T              # exit_t's scaled programs
+    G, c = pr.exit_G, pr.c
+    X, Z, ok = programs.clarabel_batch(c, G, H, cones)
+    assert ok.mean() > 0.9                                 # (the others left out)
+    D, H, X, Z, scale = D[ok], H[ok], X[ok], Z[ok], scale[ok]
+    cd = programs._cone_data(G, cones)
+    l, heads, qs = cones.l, cd["heads"], cd["qs"]
+    nq = l + len(qs)
+    dist = D @ D.T
+    np.fill_diagonal(dist, -np.inf)
+    nearest = dist.argmax(axis=1)
+    fwork, piv = ck.newton_work(G, l, qs)
+    counts = dict(switched=0, only_with=0, certified=0)
+    for k, p in enumerate(nearest):
+        st0 = np.empty(nq, np.int64)
+        ck.cone_states_one(l, heads, H[p] - G @ X[p], Z[p], programs.STATE_RATIO, st0)
+        xs = X[p] * scale[k] / scale[p]
+        cert = []
+        for sw in (0, programs.APEX_SWITCHES):
+            xo, zo, so = np.zeros(G.shape[1]), np.zeros(G.shape[0]), np.empty(nq, np.int64)
+            run = ck.pattern_newton_one(
+                c, G, cd["GG"], H[k], xs, Z[p], l, heads, qs, st0, programs.NEWTON_STEPS,
+                programs.NEWTON_ATOL, programs.NEWTON_STEP_RTOL, programs.NEWTON_STALL, sw,
+                xo, zo, so, fwork, piv)
+            good = bool(run and xo[0] >= 1e-2 and ck.certify_one(c, G, H[k], xo, zo, l, heads,
+                                                               qs, programs.CERT_TOL))
+            cert.append(good)
+            if good:
+                counts["certified"] += 1
+                assert xo[0] == pytest.approx(X[k, 0], rel=1e-8)
+                if sw and not np.array_equal(so, st0):
+                    counts["switched"] += 1
+        counts["only_with"] += cert == [False, True]
+    assert counts["switched"] >= 5 and counts["only_with"] >= 5, counts

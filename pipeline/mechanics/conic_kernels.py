@@ -418,6 +418,8 @@ def ipm_from(c, G, Gp, z0, H, l, heads, qs, gap_rtol, feas_tol, max_iter, X0, Z0
 
 
 INTERIOR, BOUNDARY, APEX = 0, 1, 2
+#: pattern_newton_one's steps after a cone switch, from the point reached
+SWITCH_STEPS = 6
 
 
 @njit(**_JIT)
@@ -487,15 +489,123 @@ def newton_work(G, l, qs):
     linear rows and second-order cones of dimensions qs, any pattern: (floats, pivots)."""
     d, n = G.shape
     kmax = n + l + qs.size + int(qs.sum())
-    return np.empty(2 * kmax * kmax + 2 * kmax + d + n), np.empty(kmax, np.int64)
+    return np.empty(2 * kmax * kmax + 2 * kmax + 2 * d + n), np.empty(kmax, np.int64)
+
+
+@njit(**_JIT)
+def _newton_pack(n, l, heads, qs, states, x, z, w):
+    """:func:`pattern_newton_one`'s unknowns w of the pattern ``states`` (l + len(qs)) from
+    (x, z): x, then the BOUNDARY cones' mu = z0, then the APEX cones' z, then the active
+    rows' z (interior cones and inactive rows have none: their z is 0). Returns their count."""
+    nq = heads.size
+    for i in range(n):
+        w[i] = x[i]
+    r = n
+    for j in range(nq):
+        if states[l + j] == BOUNDARY:
+            w[r] = z[heads[j]]
+            r += 1
+    for j in range(nq):
+        if states[l + j] == APEX:
+            for i in range(qs[j]):
+                w[r] = z[heads[j] + i]
+                r += 1
+    for j in range(l):
+        if states[j] == APEX:
+            w[r] = z[j]
+            r += 1
+    return r
+
+
+@njit(**_JIT)
+def _newton_unpack(n, l, heads, qs, states, w, s, uh, tiny, xo, zo):
+    """(xo, zo) from :func:`pattern_newton_one`'s unknowns w of the pattern ``states`` at
+    the slack s = h - G x: z_j = mu_j (1, -u_j) on BOUNDARY cones (u_j = s_j1 / ||s_j1||, or
+    the cone's direction in uh where ||s_j1|| <= tiny and uh has one), the unknowns' z on
+    APEX cones and active rows, 0 elsewhere."""
+    nq = heads.size
+    for i in range(n):
+        xo[i] = w[i]
+    for j in range(zo.size):
+        zo[j] = 0.0
+    rb = n
+    for j in range(nq):
+        if states[l + j] == BOUNDARY:
+            rb += 1
+    r, rb = rb, n
+    for j in range(nq):
+        h0, q = heads[j], qs[j]
+        if states[l + j] == BOUNDARY:
+            nsq = 0.0
+            for i in range(1, q):
+                nsq += s[h0 + i] * s[h0 + i]
+            ns = np.sqrt(nsq)
+            mu = w[rb]
+            rb += 1
+            zo[h0] = mu
+            hint = ns <= tiny and uh[h0] > 0
+            for i in range(1, q):
+                zo[h0 + i] = -mu * (uh[h0 + i] if hint else s[h0 + i] / ns)
+        elif states[l + j] == APEX:
+            for i in range(q):
+                zo[h0 + i] = w[r + i]
+            r += q
+    for j in range(l):
+        if states[j] == APEX:
+            zo[j] = w[r]
+            r += 1
+
+
+@njit(**_JIT)
+def _newton_leave(l, heads, qs, states, s, z, uh, tol):
+    """At a converged point (s, z) of :func:`pattern_newton_one` (z as :func:`_newton_unpack`
+    gives it), the first second-order cone whose state the point contradicts, changed in
+    place: an APEX cone whose z left the cone (z0 < ||z1|| - tol max(1, |z|)) becomes
+    BOUNDARY, its direction u = -z1 / ||z1|| kept in uh (s is at its apex, where s1 gives
+    none) and mu = (z0 + ||z1||) / 2 in z0 (the nearest point of that ray), or INTERIOR where
+    z0 <= -||z1||; a BOUNDARY cone with mu = z0 < -tol becomes INTERIOR; an INTERIOR cone
+    whose s left the cone (s0 < ||s1|| - tol max(1, |s|)) becomes BOUNDARY. Returns the
+    cone's index, -1 where none changed."""
+    nq = heads.size
+    for j in range(nq):
+        h0, q = heads[j], qs[j]
+        st = states[l + j]
+        if st == APEX:
+            n1, n0 = 0.0, z[h0] * z[h0]
+            for i in range(1, q):
+                n1 += z[h0 + i] * z[h0 + i]
+            n1 = np.sqrt(n1)
+            if z[h0] < n1 - tol * max(1.0, np.sqrt(n0 + n1 * n1)):
+                if z[h0] <= -n1:
+                    states[l + j] = INTERIOR
+                else:
+                    states[l + j] = BOUNDARY
+                    uh[h0] = 1.0
+                    for i in range(1, q):
+                        uh[h0 + i] = -z[h0 + i] / n1
+                    z[h0] = 0.5 * (z[h0] + n1)
+                return j
+        elif st == BOUNDARY:
+            if z[h0] < -tol:
+                states[l + j] = INTERIOR
+                return j
+        else:
+            n1, n0 = 0.0, s[h0] * s[h0]
+            for i in range(1, q):
+                n1 += s[h0 + i] * s[h0 + i]
+            n1 = np.sqrt(n1)
+            if s[h0] < n1 - tol * max(1.0, np.sqrt(n0 + n1 * n1)):
+                states[l + j] = BOUNDARY
+                return j
+    return -1
 
 
 @njit(**_JIT)
 def pattern_newton_one(c, G, GG, h, x, z, l, heads, qs, states, steps, atol, step_rtol, stall,
-                       xo, zo, fwork, piv):
+                       switches, xo, zo, so, fwork, piv):
     """Newton's method for one program min c^T x s.t. G x + s = h, s in K (l linear rows,
-    then second-order cones) on the optimality equations of the cone-state pattern
-    ``states`` (l + len(qs): each linear row's, then each cone's) from (x, z):
+    then second-order cones) on the optimality equations of a cone-state pattern (l +
+    len(qs): each linear row's, then each cone's), starting with ``states``, from (x, z):
 
         c + sum_boundary mu_j (G_j0 - G_j1^T u_j) + sum_apex G_j^T z_j = 0,
         s_j0 = ||s_j1|| (boundary, u_j = s_j1 / ||s_j1||),  s_j = 0 (apex, active rows),
@@ -509,89 +619,106 @@ def pattern_newton_one(c, G, GG, h, x, z, l, heads, qs, states, steps, atol, ste
     r_(i-1) >= stall r_(i-2) (two steps in a row that gained less than a factor 1 /
     stall: the damping holds it at a boundary cone's apex, or the pattern's equations have
     no solution near; the result then almost never passes a certificate, and the caller
-    decides by the certificate either way). The equations' Jacobian is symmetric (the cone
-    rows signed so), solved by :func:`ldl_factor` where its pivots allow, else by
-    :func:`lu_factor`, else (singular) made quasi-definite by +-1e-10 max|J| on the
-    diagonal. Writes the
+    decides by the certificate either way). The step is damped so that no boundary cone's
+    s0 turns negative (0.9 of the way to its apex at most).
+
+    Cone switches (at most ``switches`` per run, each followed by up to SWITCH_STEPS more
+    steps from the point reached, on the equations of the changed pattern): where the run
+    stalls or runs out of steps and its last step was damped at a boundary cone's apex, that
+    cone becomes APEX (z_j = mu_j (1, -u_j) at the current point); where it converged (atol
+    or the small step) to a point that contradicts its pattern, the cone that
+    :func:`_newton_leave` finds changes (an apex cone whose z left the cone to boundary, with
+    the direction of z1 for u while s_j is still at the apex; a boundary cone with mu < 0 to
+    interior; an interior cone left by s to boundary). A friction force that turns through
+    zero so passes boundary, apex, boundary; the pattern written to ``so`` is the last one.
+
+    The equations' Jacobian is symmetric (the cone
+    rows signed so), solved by :func:`ldl_factor` where its pivots allow, else (pivoting
+    needed, or singular) made quasi-definite by +-1e-10 max|J| on the diagonal. Writes the
     result to (xo, zo); False where a system is singular or not finite. fwork, piv:
     :func:`newton_work`'s arrays (reused between calls)."""
     d, n = G.shape
     nq = heads.size
-    lst = states[:l]
-    states = states[l:]
-    na = 0
+    for j in range(l + nq):
+        so[j] = states[j]
+    lst = so[:l]
+    states = so[l:]
+    uh = fwork[fwork.size - d:]     # boundary cones' directions u at their apex (uh[h0] = 1: set)
     for j in range(nq):
-        if states[j] == APEX:
-            na += qs[j]
-    nl = 0
-    for j in range(l):
-        if lst[j] == APEX:
-            nl += 1
-    k = n + nq + na + nl
+        uh[heads[j]] = 0.0
+    hn = 0.0
+    for j in range(d):
+        hn += h[j] * h[j]
+    tiny = 1e-9 * max(1.0, np.sqrt(hn))
+    k = _newton_pack(n, l, heads, qs, so, x, z, fwork)
     w = fwork[:k]
     J = fwork[k:k + k * k].reshape((k, k))
     res = fwork[k + k * k:2 * k + k * k]
     s = fwork[2 * k + k * k:2 * k + k * k + d]
     gu = fwork[2 * k + k * k + d:2 * k + k * k + d + n]
     Jf = fwork[2 * k + k * k + d + n:2 * k + 2 * k * k + d + n].reshape((k, k))
-    for i in range(n):
-        w[i] = x[i]
-    for j in range(nq):
-        w[n + j] = z[heads[j]] if states[j] == BOUNDARY else 0.0
-    r = n + nq
-    for j in range(nq):
-        if states[j] == APEX:
-            for i in range(qs[j]):
-                w[r] = z[heads[j] + i]
-                r += 1
-    for j in range(l):
-        if lst[j] == APEX:
-            w[r] = z[j]
-            r += 1
+    nsw = 0
+    jd = -1                         # the boundary cone that damped the last step, -1 none
+    limit = steps
     small = False
     reg = False
     b1, b2 = np.inf, np.inf         # the residual's largest entry one and two steps before
-    for it in range(steps + 1):
+    it = -1
+    while it < limit:
+        it += 1
         for j in range(d):
             acc = h[j]
             for i in range(n):
                 acc -= G[j, i] * w[i]
             s[j] = acc
-        if small:
-            break
-        J[:, :] = 0.0
-        for i in range(n):
-            res[i] = c[i]
-        r = n + nq
-        for j in range(nq):
-            h0, q = heads[j], qs[j]
-            st = states[j]
-            if st == BOUNDARY:
-                nsq = 0.0
-                for i in range(1, q):
-                    nsq += s[h0 + i] * s[h0 + i]
-                ns = np.sqrt(nsq)
-                mu = w[n + j]
-                for a in range(n):
-                    acc = 0.0
+        big = 0.0
+        if not small:               # (after a small full step: converged, no residual needed)
+            J[:, :] = 0.0
+            for i in range(n):
+                res[i] = c[i]
+            rb = n
+            for j in range(nq):
+                if states[j] == BOUNDARY:
+                    rb += 1
+            r, rb = rb, n               # the apex cones' z after the boundary cones' mu
+            for j in range(nq):
+                h0, q = heads[j], qs[j]
+                st = states[j]
+                if st == BOUNDARY:
+                    nsq = 0.0
                     for i in range(1, q):
-                        acc += G[h0 + i, a] * s[h0 + i]
-                    gu[a] = acc / ns if ns > 0 else 0.0
-                    if not np.isfinite(gu[a]):
-                        gu[a] = 0.0
-                f = mu / ns
-                for a in range(n):
-                    va = G[h0, a] - gu[a]
-                    res[a] += mu * va
-                    J[a, n + j] = va
-                    J[n + j, a] = va
-                    for b in range(n):
-                        J[a, b] += f * (GG[j, a, b] - gu[a] * gu[b])
-                res[n + j] = ns - s[h0]
-            else:
-                J[n + j, n + j] = 1.0
-                res[n + j] = w[n + j]
-                if st == APEX:
+                        nsq += s[h0 + i] * s[h0 + i]
+                    ns = np.sqrt(nsq)
+                    mu = w[rb]
+                    if ns <= tiny and uh[h0] > 0:
+                        # at the apex with a direction from a switch: the supporting plane
+                        # s0 = u.s1 (no curvature term) for this step
+                        for a in range(n):
+                            acc = 0.0
+                            for i in range(1, q):
+                                acc += G[h0 + i, a] * uh[h0 + i]
+                            gu[a] = acc
+                        f = 0.0
+                    else:
+                        for a in range(n):
+                            acc = 0.0
+                            for i in range(1, q):
+                                acc += G[h0 + i, a] * s[h0 + i]
+                            gu[a] = acc / ns if ns > 0 else 0.0
+                            if not np.isfinite(gu[a]):
+                                gu[a] = 0.0
+                        f = mu / ns
+                    for a in range(n):
+                        va = G[h0, a] - gu[a]
+                        res[a] += mu * va
+                        J[a, rb] = va
+                        J[rb, a] = va
+                        if f != 0.0:
+                            for b in range(n):
+                                J[a, b] += f * (GG[j, a, b] - gu[a] * gu[b])
+                    res[rb] = ns - s[h0]
+                    rb += 1
+                elif st == APEX:
                     for i in range(q):
                         zr = w[r + i]
                         for a in range(n):
@@ -600,21 +727,46 @@ def pattern_newton_one(c, G, GG, h, x, z, l, heads, qs, states, steps, atol, ste
                             J[r + i, a] = G[h0 + i, a]
                         res[r + i] = -s[h0 + i]
                     r += q
-        for j in range(l):
-            if lst[j] == APEX:
-                zr = w[r]
-                for a in range(n):
-                    res[a] += G[j, a] * zr
-                    J[a, r] = G[j, a]
-                    J[r, a] = G[j, a]
-                res[r] = -s[j]
-                r += 1
-        big = 0.0
-        for i in range(k):
-            if not np.isfinite(res[i]):
-                return False
-            big = max(big, abs(res[i]))
-        if big <= atol or it == steps or (big >= stall * b1 and b1 >= stall * b2):
+            for j in range(l):
+                if lst[j] == APEX:
+                    zr = w[r]
+                    for a in range(n):
+                        res[a] += G[j, a] * zr
+                        J[a, r] = G[j, a]
+                        J[r, a] = G[j, a]
+                    res[r] = -s[j]
+                    r += 1
+            for i in range(k):
+                if not np.isfinite(res[i]):
+                    return False
+                big = max(big, abs(res[i]))
+        conv = small or big <= atol
+        stop = conv or it == limit or (big >= stall * b1 and b1 >= stall * b2)
+        if stop and nsw < switches:
+            jc = -1
+            if conv:
+                _newton_unpack(n, l, heads, qs, so, w, s, uh, tiny, xo, zo)
+                jc = _newton_leave(l, heads, qs, so, s, zo, uh, 1e-7)
+            elif jd >= 0 and k - n + qs[jd] - 1 <= n:
+                # (the apex's q equations in place of the boundary's one: at most n active
+                # equations, else the new pattern's point is degenerate and J singular)
+                _newton_unpack(n, l, heads, qs, so, w, s, uh, tiny, xo, zo)
+                states[jd] = APEX
+                jc = jd
+            if jc >= 0:             # the changed pattern's equations from this point
+                nsw += 1
+                k = _newton_pack(n, l, heads, qs, so, xo, zo, fwork)
+                w = fwork[:k]
+                J = fwork[k:k + k * k].reshape((k, k))
+                res = fwork[k + k * k:2 * k + k * k]
+                s = fwork[2 * k + k * k:2 * k + k * k + d]
+                gu = fwork[2 * k + k * k + d:2 * k + k * k + d + n]
+                Jf = fwork[2 * k + k * k + d + n:2 * k + 2 * k * k + d + n].reshape((k, k))
+                b1, b2 = np.inf, np.inf
+                reg, small, jd = False, False, -1
+                limit = it + SWITCH_STEPS
+                continue
+        if stop:
             break
         b1, b2 = big, b1
         for i in range(k):
@@ -643,45 +795,25 @@ def pattern_newton_one(c, G, GG, h, x, z, l, heads, qs, states, steps, atol, ste
                 return False
             ldl_solve(J, res)
         alpha = 1.0                 # keep each boundary cone's s0 positive
+        jd = -1
         for j in range(nq):
             if states[j] == BOUNDARY:
                 ds0 = 0.0
                 for i in range(n):
                     ds0 -= G[heads[j], i] * res[i]
                 if ds0 < 0:
-                    alpha = min(alpha, -0.9 * s[heads[j]] / ds0)
+                    aj = -0.9 * s[heads[j]] / ds0
+                    if aj < alpha:
+                        jd, alpha = j, aj
         if not (np.isfinite(alpha) and alpha > 0):
-            alpha = 1.0
+            alpha, jd = 1.0, -1
         wmax, dmax = 1.0, 0.0
         for i in range(k):
             w[i] += alpha * res[i]
             wmax = max(wmax, abs(w[i]))
             dmax = max(dmax, abs(res[i]))
         small = alpha == 1.0 and dmax <= step_rtol * wmax
-    for i in range(n):
-        xo[i] = w[i]
-    for j in range(d):
-        zo[j] = 0.0
-    r = n + nq
-    for j in range(nq):
-        h0, q = heads[j], qs[j]
-        if states[j] == BOUNDARY:
-            nsq = 0.0
-            for i in range(1, q):
-                nsq += s[h0 + i] * s[h0 + i]
-            ns = np.sqrt(nsq)
-            mu = w[n + j]
-            zo[h0] = mu
-            for i in range(1, q):
-                zo[h0 + i] = -mu * s[h0 + i] / ns
-        elif states[j] == APEX:
-            for i in range(q):
-                zo[h0 + i] = w[r + i]
-            r += q
-    for j in range(l):
-        if lst[j] == APEX:
-            zo[j] = w[r]
-            r += 1
+    _newton_unpack(n, l, heads, qs, so, w, s, uh, tiny, xo, zo)
     return True
 
 
@@ -755,7 +887,7 @@ def repair_pattern(G, h, x, z, l, heads, qs, st):
 @njit(**_JIT)
 def continuation(c, G, GG, Gp, z0, H, unit, order, cand, parent, PX, PZ, PS, psolved, n_warm,
                  l, heads, qs, gap_rtol, feas_tol, max_iter, steps, atol, step_rtol, stall,
-                 cert_tol, state_ratio, min_t, attempts, repairs):
+                 cert_tol, state_ratio, min_t, attempts, repairs, switches):
     """The first exits H (N, d) in the order ``order``. Direction k tries the candidates
     cand[k] (pool indices, nearest first: an earlier call's source below n_warm, else
     n_warm + a direction of this call, usable once solved earlier in the order; where none
@@ -821,19 +953,15 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, parent, PX, PZ, PS, pso
             runs[k] += 1
             n_runs += 1
             if pattern_newton_one(c, G, GG, h, xs, PZ[p], l, heads, qs, PS[p], steps, atol,
-                                  step_rtol, stall, X[k], Z[k], fwork, piv):
+                                  step_rtol, stall, switches, X[k], Z[k], st, fwork, piv):
                 if X[k, 0] >= min_t and certify_one(c, G, h, X[k], Z[k], l, heads, qs,
                                                     cert_tol):
                     n_ok += 1
                     done = True
                     how[k] = 1
-                    for j in range(nq):
-                        st[j] = PS[p, j]
                     break
         if not done and nt > 0:        # active-set repairs from the last try's result
             p = last
-            for j in range(nq):
-                st[j] = tried[nt - 1, j]
             for _rep in range(n_rep):
                 if not repair_pattern(G, H[k], X[k], Z[k], l, heads, qs, st):
                     break
@@ -842,7 +970,7 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, parent, PX, PZ, PS, pso
                 runs[k] += 1
                 n_runs += 1
                 if pattern_newton_one(c, G, GG, h, xs, PZ[p], l, heads, qs, st, steps, atol,
-                                      step_rtol, stall, X[k], Z[k], fwork, piv):
+                                      step_rtol, stall, switches, X[k], Z[k], st, fwork, piv):
                     if X[k, 0] >= min_t and certify_one(c, G, h, X[k], Z[k], l, heads, qs,
                                                         cert_tol):
                         n_ok += 1

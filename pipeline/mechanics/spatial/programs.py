@@ -222,7 +222,7 @@ class SpatialPrograms:
             pool.solved, n_warm,
             cones.l, cd["heads"], cd["qs"], GAP_RTOL, FEAS_TOL, MAX_ITER, NEWTON_STEPS,
             NEWTON_ATOL, NEWTON_STEP_RTOL, NEWTON_STALL, CERT_TOL, STATE_RATIO, 1e-2, ATTEMPTS,
-            REPAIRS)
+            REPAIRS, APEX_SWITCHES)
         ok = how > 0
         mine = pool.S[n_warm:n_warm + n][how == 1]
         self.stats = dict(n=n, seeds=int(roots), certified=int((how == 1).sum()),
@@ -627,6 +627,8 @@ NEIGHBOUR_EPS = 2.0
 DIRECT_MAX = 1 << 18
 #: active-set repairs (conic_kernels.repair_pattern) after the attempts fail
 REPAIRS = 2
+#: apex switches per Newton run (conic_kernels.pattern_newton_one's ``switches``)
+APEX_SWITCHES = 2
 
 
 def certify(c: np.ndarray, G: np.ndarray, h: np.ndarray, x: np.ndarray, z: np.ndarray,
