@@ -895,8 +895,10 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, parent, PX, PZ, PS, pso
     :func:`neighbour_order`, -1 none): from each solved candidate whose cone-state pattern
     it has not tried yet (at most ``attempts``),
     Newton on that pattern from the candidate's solution, accepted where the certificate
-    holds and x0 >= min_t; then up to ``repairs`` changes of the last try's pattern read
-    off its result (:func:`repair_pattern`), Newton from the same start each; else the
+    holds and x0 >= min_t (each run may switch up to ``switches`` cones' states:
+    :func:`pattern_newton_one`); then up to ``repairs`` changes of the last run's final
+    pattern read off its result (:func:`repair_pattern`), Newton from the same start each;
+    else the
     interior point, from the nearest tried candidate's solution where there is one
     (:func:`ipm_from`'s warm start). The pool PX (per unit direction:
     x / unit), PZ, PS (states), psolved is filled in for this call's directions. Returns

@@ -44,7 +44,15 @@ the others, and directions with no solved neighbour, take the interior point. A
 direction's radius is the optimum to CERT_TOL whatever its start, so it may differ in the
 last ~9 digits with the history. The Newton step is damped so that no boundary cone's s0
 turns negative (a step through a cone's apex diverged for ~20 % of the directions whose
-nearest solved direction had a near-apex friction cone).
+nearest solved direction had a near-apex friction cone). Within a Newton run the pattern
+may change (at most APEX_SWITCHES times, conic_kernels.pattern_newton_one): a boundary cone
+whose damped steps stall at its apex becomes apex (where the active equations stay at most
+the unknowns), and a converged point that contradicts its pattern changes the cone it
+points to (an apex cone whose z left the cone becomes boundary, with the direction of z1,
+so that a friction force turning through zero passes boundary, apex, boundary; a boundary
+cone with a negative multiplier becomes interior, an interior cone left by s boundary):
+on the bench's 4000 random 6-D directions the interior points went from 393 to 179
+(optimal_force) and from 376 to 340 (optimal_wrench).
 The interior point (conic.solve_conic, compiled: one program after the other) takes every
 program of :func:`solve_programs`; those it does not solve go to Clarabel one by one
 (the first exit as max s s.t. hd + P1 + s Pd d + Py y in K, s >= 0, which holds s = 0
@@ -191,8 +199,9 @@ class SpatialPrograms:
         direction tries the patterns of up to ATTEMPTS of its solved candidates (nearest
         first, each pattern once): Newton's method on that pattern's optimality
         equations from the candidate's solution scaled by unit_k
-        (conic_kernels.pattern_newton_one), then up to REPAIRS active-set changes of the
-        last tried pattern read off the failed result (a boundary cone with a
+        (conic_kernels.pattern_newton_one, which may switch up to APEX_SWITCHES cones'
+        states within the run), then up to REPAIRS active-set changes of the
+        last run's pattern read off the failed result (a boundary cone with a
         negative multiplier leaves, a violated interior cone enters: conic_kernels.
         repair_pattern), each accepted where the primal-dual certificate
         holds (:func:`certify`, CERT_TOL) and t >= 1e-2 (else the rescaled solve of exit_t
@@ -627,7 +636,9 @@ NEIGHBOUR_EPS = 2.0
 DIRECT_MAX = 1 << 18
 #: active-set repairs (conic_kernels.repair_pattern) after the attempts fail
 REPAIRS = 2
-#: apex switches per Newton run (conic_kernels.pattern_newton_one's ``switches``)
+#: cone-state switches per Newton run (conic_kernels.pattern_newton_one's ``switches``):
+#: 1 or 3 instead of 2 gave the same interior-point counts within 20 and times within the
+#: noise on the bench's random 6-D directions
 APEX_SWITCHES = 2
 
 
