@@ -418,8 +418,10 @@ def ipm_from(c, G, Gp, z0, H, l, heads, qs, gap_rtol, feas_tol, max_iter, X0, Z0
 
 
 INTERIOR, BOUNDARY, APEX = 0, 1, 2
-#: pattern_newton_one's steps after a cone switch, from the point reached
-SWITCH_STEPS = 6
+#: pattern_newton_one's steps after a cone switch, from the point reached (bench system,
+#: 4000 random 6-D directions, interior points wrench / force: 4 -> 430 / 353, 6 -> 340 /
+#: 179, 8 -> 309 / 160, 10 -> 303 / 152; the continuation's time fell with them)
+SWITCH_STEPS = 10
 
 
 @njit(**_JIT)

@@ -51,8 +51,8 @@ the unknowns), and a converged point that contradicts its pattern changes the co
 points to (an apex cone whose z left the cone becomes boundary, with the direction of z1,
 so that a friction force turning through zero passes boundary, apex, boundary; a boundary
 cone with a negative multiplier becomes interior, an interior cone left by s boundary):
-on the bench's 4000 random 6-D directions the interior points went from 393 to 179
-(optimal_force) and from 376 to 340 (optimal_wrench).
+on the bench's 4000 random 6-D directions the interior points went from 393 to 152
+(optimal_force) and from 376 to 303 (optimal_wrench).
 The interior point (conic.solve_conic, compiled: one program after the other) takes every
 program of :func:`solve_programs`; those it does not solve go to Clarabel one by one
 (the first exit as max s s.t. hd + P1 + s Pd d + Py y in K, s >= 0, which holds s = 0
@@ -637,7 +637,8 @@ DIRECT_MAX = 1 << 18
 #: active-set repairs (conic_kernels.repair_pattern) after the attempts fail
 REPAIRS = 2
 #: cone-state switches per Newton run (conic_kernels.pattern_newton_one's ``switches``):
-#: 1 or 3 instead of 2 gave the same interior-point counts within 20 and times within the
+#: 1 or 3 instead of 2 (with 6 steps after a switch) gave the same interior-point counts
+#: within 20 and times within the
 #: noise on the bench's random 6-D directions
 APEX_SWITCHES = 2
 
