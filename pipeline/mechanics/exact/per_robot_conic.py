@@ -767,14 +767,16 @@ class ConicPerRobotSolver(ExactSolver):
         return lam, code, ok, pset, mult
 
     def __call__(self, U: np.ndarray, *, details: bool = True) -> Selection:
-        """t*(u), the forces and torques at accelerations U (N, 3) (always computed: the
-        polish needs them), and the active-set codes as piece keys (module doc). Without
-        bias the active-set path (per_robot_active.py) solves most directions; the rest
-        take :meth:`_solve_full`."""
+        """t*(u) at accelerations U (N, 3), the forces and torques there with ``details``,
+        and the active-set codes as piece keys (module doc). Without bias the active-set
+        path (per_robot_active.py) solves most directions; the rest take
+        :meth:`_solve_full`. The norm is max_i ||a_i + G_i lam|| at the solution's lam
+        (:meth:`_residuals`' torques, whatever ``details``: radius and boundary agree to
+        the last bit)."""
         s = self.system
         n = U.shape[0]
-        F = np.zeros((n, 2 * s.m))
         piece = np.full(n, -1, dtype=np.int64)
+        norm = np.full(n, np.inf)
         ok = self.feasible(U)
         idx = np.flatnonzero(ok)
         if idx.size:
@@ -796,14 +798,19 @@ class ConicPerRobotSolver(ExactSolver):
                 if self.active_path is not None:     # later directions near these start there
                     self.active_path.learn(Uf[todo], a[todo], cu[todo], lam[todo], pset, mult,
                                            ok_t)
-            F[idx] = Uf @ self.F0.T + lam @ self.N.T
-            if self.has_bias:
-                F[idx] += self.f0
+            W = a + lam @ self.G.T
+            norm[idx] = np.sqrt(((W * W) @ self.ind).max(axis=1))
             # the rest of the fallback's directions (no finite solution) are either
             # infeasible (ok False, key -1 below) or keep the fallback's own point
             piece[idx] = np.where(code == -1, UNKNOWN_SET, code)
+        norm[~ok] = np.inf
+        if not details:          # one smooth piece per active set; the label map is "opt"
+            return self._selection(ok=ok, piece=piece, forces=None, torques=None, norm=norm)
+        F = np.zeros((n, 2 * s.m))
+        if idx.size:
+            F[idx] = Uf @ self.F0.T + lam @ self.N.T
+            if self.has_bias:
+                F[idx] += self.f0
         F[~ok] = 0.0
-        W = s.torques(U, F, offset=True)
-        # one smooth piece per active set; the label map is "opt"
-        return self._selection(ok=ok, piece=piece, forces=F, torques=W,
-                               norm=np.where(ok, s.norm(W), np.inf))
+        return self._selection(ok=ok, piece=piece, forces=F, torques=s.torques(U, F, offset=True),
+                               norm=norm)
