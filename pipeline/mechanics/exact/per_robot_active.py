@@ -594,9 +594,10 @@ class ActiveSetPath:
         su, sz, sslope, sset, srow = source
         n = rows.size
         predict = z is None
-        z = np.zeros((n, sz.shape[1])) if predict else np.ascontiguousarray(z, dtype=float)
-        ok, own = np.zeros(n, bool), np.zeros(n, bool)
-        rows, src = rows.astype(np.int64), src.astype(np.int64)
+        # the kernel writes every attempt's z (with predict), ok and own
+        z = np.empty((n, sz.shape[1])) if predict else np.ascontiguousarray(z, dtype=float)
+        ok, own = np.empty(n, bool), np.empty(n, bool)
+        rows, src = np.asarray(rows, dtype=np.int64), np.asarray(src, dtype=np.int64)
         pk.newton_sets(U, a, cu, rows, src, su, sz, sslope, sset, srow, predict, t["kind"],
                        t["free"], t["robot"], t["Lam"], t["Nu"], t["pi"], t["pj"], t["pe"],
                        t["alpha"], t["Yi"], t["Yj"], t["BBi"], t["BBj"], t["Lp"], t["ZX"],
@@ -605,9 +606,11 @@ class ActiveSetPath:
                        sv.POLISH_STEPS, NEWTON_RTOL, PAIR_STEPS, z, ok, own)
         # moving on the face can only help where the set's own KKT conditions hold
         # (stationary, multipliers >= 0) and another constraint does not
-        redo = np.flatnonzero(~ok & own & (t["fdim"][srow[src]] > 0))
+        redo = np.flatnonzero(~ok & own)
+        redo = redo[t["fdim"][srow[src[redo]]] > 0]
         if redo.size:
-            for row in np.unique(srow[src[redo]]):
+            face_rows = srow[src[redo]]
+            for row in np.unique(face_rows[t["face"][face_rows] == 0]):   # built once per set
                 self._face_data(int(row))
             t, sub = self._table, self._subsets
             pk.recentre_rows(redo, rows, src, a, cu, z, sset, srow, t["fdim"], t["Vp"], t["HG"],
@@ -643,7 +646,8 @@ class ActiveSetPath:
 
     def solve(self, U: np.ndarray, a: np.ndarray, cu: np.ndarray):
         """Directions U (N, 3) (feasible, nonzero) with data a = A u (N, nw), c_u (N, r):
-        (done (N,), lam (N, p), piece code (N,)) where the certificate holds (module doc):
+        (done (N,), lam (N, p), piece code (N,); 0 and -1 where not done) where the
+        certificate holds (module doc):
         the learned anchors first, then round k tries each direction's k-th candidate anchor
         (:meth:`candidates`), its active set and scaled solution, by one call of the
         compiled kernel over the round's directions (:meth:`_newton`); then the
@@ -669,10 +673,10 @@ class ActiveSetPath:
         def attempt(idx, src, source, z=None):
             """The sets of sources src at the directions idx; keep what is certified."""
             z, ok = self._newton(U, a, cu, idx, src, source, z)
-            good = idx[ok]
+            good, zg = idx[ok], z[ok]
             done[good] = True
-            lam[good] = z[ok, :p]
-            code[good] = (z[ok, p + 1:] > POSITIVE).astype(np.int64) @ bits
+            lam[good] = zg[:, :p]
+            code[good] = (zg[:, p + 1:] > POSITIVE).astype(np.int64) @ bits
             return z, ok
 
         if self._anchor_rows is None:       # the anchors' rows of the set table

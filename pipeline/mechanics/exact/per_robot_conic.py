@@ -780,17 +780,17 @@ class ConicPerRobotSolver(ExactSolver):
         ok = self.feasible(U)
         idx = np.flatnonzero(ok)
         if idx.size:
-            Uf = U[idx]
+            Uf = U if idx.size == n else U[idx]
             cu, a = Uf @ self.KF0.T, Uf @ self.A.T
             if self.has_bias:
                 cu, a = cu + self.Kf0, a + self.a0
-            lam = np.zeros((idx.size, self.p))
-            code = np.full(idx.size, -1, dtype=np.int64)
-            todo = np.arange(idx.size)
-            if self.active_path is not None:
-                done, lam_a, code_a = self.active_path.solve(Uf, a, cu)
-                lam[done], code[done] = lam_a[done], code_a[done]
+            if self.active_path is not None:     # lam 0 and code -1 where not done
+                done, lam, code = self.active_path.solve(Uf, a, cu)
                 todo = np.flatnonzero(~done)
+            else:
+                lam = np.zeros((idx.size, self.p))
+                code = np.full(idx.size, -1, dtype=np.int64)
+                todo = np.arange(idx.size)
             if todo.size:
                 lam[todo], code[todo], ok_t, pset, mult = self._solve_full(Uf[todo], a[todo],
                                                                            cu[todo])
