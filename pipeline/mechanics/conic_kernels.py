@@ -603,6 +603,16 @@ def _newton_leave(l, heads, qs, states, s, z, uh, tol):
 
 
 @njit(**_JIT)
+def _newton_views(fwork, k, d, n):
+    """The pattern Newton's work arrays in fwork for k unknowns (d slacks, n primal
+    variables): (w (k,), J (k, k), res (k,), s (d,), gu (n,), Jf (k, k))."""
+    a = k + k * k
+    return (fwork[:k], fwork[k:a].reshape((k, k)), fwork[a:a + k], fwork[a + k:a + k + d],
+            fwork[a + k + d:a + k + d + n],
+            fwork[a + k + d + n:a + k + d + n + k * k].reshape((k, k)))
+
+
+@njit(**_JIT)
 def pattern_newton_one(c, G, GG, h, x, z, l, heads, qs, states, steps, atol, step_rtol, stall,
                        switches, xo, zo, so, fwork, piv):
     """Newton's method for one program min c^T x s.t. G x + s = h, s in K (l linear rows,
@@ -653,12 +663,7 @@ def pattern_newton_one(c, G, GG, h, x, z, l, heads, qs, states, steps, atol, ste
         hn += h[j] * h[j]
     tiny = 1e-9 * max(1.0, np.sqrt(hn))
     k = _newton_pack(n, l, heads, qs, so, x, z, fwork)
-    w = fwork[:k]
-    J = fwork[k:k + k * k].reshape((k, k))
-    res = fwork[k + k * k:2 * k + k * k]
-    s = fwork[2 * k + k * k:2 * k + k * k + d]
-    gu = fwork[2 * k + k * k + d:2 * k + k * k + d + n]
-    Jf = fwork[2 * k + k * k + d + n:2 * k + 2 * k * k + d + n].reshape((k, k))
+    w, J, res, s, gu, Jf = _newton_views(fwork, k, d, n)
     nsw = 0
     jd = -1                         # the boundary cone that damped the last step, -1 none
     limit = steps
@@ -758,12 +763,7 @@ def pattern_newton_one(c, G, GG, h, x, z, l, heads, qs, states, steps, atol, ste
             if jc >= 0:             # the changed pattern's equations from this point
                 nsw += 1
                 k = _newton_pack(n, l, heads, qs, so, xo, zo, fwork)
-                w = fwork[:k]
-                J = fwork[k:k + k * k].reshape((k, k))
-                res = fwork[k + k * k:2 * k + k * k]
-                s = fwork[2 * k + k * k:2 * k + k * k + d]
-                gu = fwork[2 * k + k * k + d:2 * k + k * k + d + n]
-                Jf = fwork[2 * k + k * k + d + n:2 * k + 2 * k * k + d + n].reshape((k, k))
+                w, J, res, s, gu, Jf = _newton_views(fwork, k, d, n)
                 b1, b2 = np.inf, np.inf
                 reg, small, jd = False, False, -1
                 limit = it + SWITCH_STEPS

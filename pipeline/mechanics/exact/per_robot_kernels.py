@@ -339,6 +339,36 @@ def _vertex(a, cu, z, tight, act, G, C, starts, steps, ftol, W, x, F, Jv, JT, pi
 
 
 @njit(**_JIT)
+def _null_start(u, a, z, sid, tight, Lp, ZX, GL, nw, p, m, e, tidx, w0, scratch, x):
+    """The start of a set solved in the null space of its cone rows (lam = L u + Z eta):
+    the tight robots' indices (of m) into tidx, w0 = a + G L u (nw,), x[:e] = eta =
+    Z^T (lam - L u) from z's lam (p,) (scratch (p,) holds lam - L u) and x[e] = z's t.
+    Returns |T|."""
+    nt = 0
+    for i in range(m):
+        if tight[i]:
+            tidx[nt] = i
+            nt += 1
+    for kk in range(nw):                       # w0 = a + G L u
+        acc = a[kk]
+        for c in range(3):
+            acc += GL[sid, kk, c] * u[c]
+        w0[kk] = acc
+    for c in range(p):                         # lam - L u
+        acc = z[c]
+        for c2 in range(3):
+            acc -= Lp[sid, c, c2] * u[c2]
+        scratch[c] = acc
+    for j in range(e):                         # eta = Z^T (lam - L u)
+        acc = 0.0
+        for c in range(p):
+            acc += ZX[sid, c, j] * scratch[c]
+        x[j] = acc
+    x[e] = z[p]
+    return nt
+
+
+@njit(**_JIT)
 def _vertex_null(u, a, cu, z, sid, tight, G, starts, Lp, ZX, pe, GZ, GL, nA, Aidx, Pmu, steps,
                  ftol, W, w0, x, F, Jv, JT, piv, tidx, y, g):
     """A vertex set's Newton in the null space of its cone rows (ActiveSetPath._vertex:
@@ -351,27 +381,7 @@ def _vertex_null(u, a, cu, z, sid, tight, G, starts, Lp, ZX, pe, GZ, GL, nA, Aid
     d = p + 1
     e = pe[sid]
     nt = e + 1
-    k = 0
-    for i in range(m):
-        if tight[i]:
-            tidx[k] = i
-            k += 1
-    for kk in range(nw):                       # w0 = a + G L u
-        acc = a[kk]
-        for c in range(3):
-            acc += GL[sid, kk, c] * u[c]
-        w0[kk] = acc
-    for c in range(p):                         # z's lam - L u into y (scratch)
-        acc = z[c]
-        for c2 in range(3):
-            acc -= Lp[sid, c, c2] * u[c2]
-        y[c] = acc
-    for j in range(e):                         # eta = Z^T (lam - L u)
-        acc = 0.0
-        for c in range(p):
-            acc += ZX[sid, c, j] * y[c]
-        x[j] = acc
-    x[e] = z[p]
+    _null_start(u, a, z, sid, tight, Lp, ZX, GL, nw, p, m, e, tidx, w0, y, x)
     amax = 0.0
     for j in range(cu.size):
         amax = max(amax, abs(cu[j]))
@@ -479,28 +489,8 @@ def _newton_null(u, a, z, sid, tight, G, starts, Lp, ZX, pe, GZ, GL, Fz, nA, Aid
     m = starts.size - 1
     d = p + 1
     e = pe[sid]
-    nt = 0
-    for i in range(m):
-        if tight[i]:
-            tidx[nt] = i
-            nt += 1
+    nt = _null_start(u, a, z, sid, tight, Lp, ZX, GL, nw, p, m, e, tidx, w0, g, x)
     n = e + 1 + nt
-    for kk in range(nw):                       # w0 = a + G L u
-        acc = a[kk]
-        for c in range(3):
-            acc += GL[sid, kk, c] * u[c]
-        w0[kk] = acc
-    for c in range(p):                         # z's lam - L u into g (scratch)
-        acc = z[c]
-        for c2 in range(3):
-            acc -= Lp[sid, c, c2] * u[c2]
-        g[c] = acc
-    for j in range(e):                         # eta = Z^T (lam - L u)
-        acc = 0.0
-        for c in range(p):
-            acc += ZX[sid, c, j] * g[c]
-        x[j] = acc
-    x[e] = z[p]
     for r in range(nt):
         x[e + 1 + r] = z[d + tidx[r]]
     J = Jr[:n, :n]
