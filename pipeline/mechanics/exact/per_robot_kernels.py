@@ -255,6 +255,20 @@ def _pair(u, a, z, sid, G, starts, free, pi, pj, pe, alpha, Yi, Yj, BBi, BBj, Lp
 
 
 @njit(**_JIT)
+def _vertex_verdict(finite, size, tol, step, prev):
+    """A vertex Newton's step verdict from its residual's largest entry ``size``: 1
+    converged (size <= tol), -1 failed (not finite, or from the third step on not halving
+    the previous size ``prev``), 0 go on."""
+    if not finite:
+        return -1
+    if size <= tol:
+        return 1
+    if step >= 2 and not (size < 0.5 * prev):
+        return -1
+    return 0
+
+
+@njit(**_JIT)
 def _vertex(a, cu, z, tight, act, G, C, starts, steps, ftol, W, x, F, Jv, JT, piv, idx, y):
     """A vertex set's primal Newton and multipliers into z (True where it converged and the
     multipliers are finite; z kept otherwise)."""
@@ -302,12 +316,9 @@ def _vertex(a, cu, z, tight, act, G, C, starts, steps, ftol, W, x, F, Jv, JT, pi
             v = abs(F[row])
             finite = finite and np.isfinite(v)
             size = max(size, v)
-        if not finite:
-            break
-        if size <= ftol * scale:
-            ok = True
-            break
-        if step >= 2 and not (size < 0.5 * prev):
+        verdict = _vertex_verdict(finite, size, ftol * scale, step, prev)
+        if verdict != 0:
+            ok = verdict > 0
             break
         prev = size
         if not lu_factor(Jv, piv):
@@ -369,6 +380,38 @@ def _null_start(u, a, z, sid, tight, Lp, ZX, GL, nw, p, m, e, tidx, w0, scratch,
 
 
 @njit(**_JIT)
+def _null_torques(w0, GZ, sid, x, e, nw, W):
+    """W = w0 + G Z eta (the torques at lam = L u + Z eta, eta = x[:e]) into W[:nw]."""
+    for kk in range(nw):
+        acc = w0[kk]
+        for j in range(e):
+            acc += GZ[sid, kk, j] * x[j]
+        W[kk] = acc
+
+
+@njit(**_JIT)
+def _null_lam_g(u, x, k, sid, G, starts, Lp, ZX, tidx, nt, e, p, W, g, lam):
+    """At a null-space set's solution: g = 2 sum_T k_i G_i^T w_i (p,) (k (|T|,) the tight
+    robots' multipliers in tidx order, W the torques) and lam = L u + Z eta (eta = x[:e])
+    into lam[:p]."""
+    for c in range(p):                         # g = 2 sum k_i G_i^T w_i
+        g[c] = 0.0
+    for r in range(nt):
+        i = tidx[r]
+        for kk in range(starts[i], starts[i + 1]):
+            f = 2.0 * k[r] * W[kk]
+            for c in range(p):
+                g[c] += f * G[kk, c]
+    for c in range(p):                         # lam = L u + Z eta
+        acc = 0.0
+        for c2 in range(3):
+            acc += Lp[sid, c, c2] * u[c2]
+        for j in range(e):
+            acc += ZX[sid, c, j] * x[j]
+        lam[c] = acc
+
+
+@njit(**_JIT)
 def _vertex_null(u, a, cu, z, sid, tight, G, starts, Lp, ZX, pe, GZ, GL, nA, Aidx, Pmu, steps,
                  ftol, W, w0, x, F, Jv, JT, piv, tidx, y, g):
     """A vertex set's Newton in the null space of its cone rows (ActiveSetPath._vertex:
@@ -390,11 +433,7 @@ def _vertex_null(u, a, cu, z, sid, tight, G, starts, Lp, ZX, pe, GZ, GL, nA, Aid
     ok = False
     for step in range(steps):
         t = x[e]
-        for kk in range(nw):
-            acc = w0[kk]
-            for j in range(e):
-                acc += GZ[sid, kk, j] * x[j]
-            W[kk] = acc
+        _null_torques(w0, GZ, sid, x, e, nw, W)
         size = 0.0
         finite = True
         for row in range(nt):
@@ -411,12 +450,9 @@ def _vertex_null(u, a, cu, z, sid, tight, G, starts, Lp, ZX, pe, GZ, GL, nA, Aid
             v = abs(F[row])
             finite = finite and np.isfinite(v)
             size = max(size, v)
-        if not finite:
-            break
-        if size <= ftol * scale:
-            ok = True
-            break
-        if step >= 2 and not (size < 0.5 * prev):
+        verdict = _vertex_verdict(finite, size, ftol * scale, step, prev)
+        if verdict != 0:
+            ok = verdict > 0
             break
         prev = size
         if not lu_factor(Jv[:nt, :nt], piv):
@@ -435,21 +471,7 @@ def _vertex_null(u, a, cu, z, sid, tight, G, starts, Lp, ZX, pe, GZ, GL, nA, Aid
         return False
     lu_solve(JT[:nt, :nt], piv, y[:nt])
     t = x[e]
-    for c in range(p):                         # g = 2 sum k_i G_i^T w_i
-        g[c] = 0.0
-    for row in range(nt):
-        i = tidx[row]
-        for kk in range(starts[i], starts[i + 1]):
-            f = 2.0 * y[row] * W[kk]
-            for c in range(p):
-                g[c] += f * G[kk, c]
-    for c in range(p):                         # lam = L u + Z eta
-        acc = 0.0
-        for c2 in range(3):
-            acc += Lp[sid, c, c2] * u[c2]
-        for j in range(e):
-            acc += ZX[sid, c, j] * x[j]
-        F[c] = acc
+    _null_lam_g(u, x, y[:nt], sid, G, starts, Lp, ZX, tidx, nt, e, p, W, g, F)
     for c in range(F.size):
         if not np.isfinite(F[c]):
             return False
@@ -498,11 +520,7 @@ def _newton_null(u, a, z, sid, tight, G, starts, Lp, ZX, pe, GZ, GL, Fz, nA, Aid
     singular = False
     for step in range(steps):
         t = x[e]
-        for kk in range(nw):
-            acc = w0[kk]
-            for j in range(e):
-                acc += GZ[sid, kk, j] * x[j]
-            W[kk] = acc
+        _null_torques(w0, GZ, sid, x, e, nw, W)
         J[:, :] = 0.0
         ksum = 0.0
         for j in range(e):
@@ -557,21 +575,7 @@ def _newton_null(u, a, z, sid, tight, G, starts, Lp, ZX, pe, GZ, GL, Fz, nA, Aid
         for j in range(e):
             acc += GZ[sid, kk, j] * x[j]
         W[kk] = acc
-    for c in range(p):                         # g = 2 sum k_i G_i^T w_i
-        g[c] = 0.0
-    for r in range(nt):
-        i = tidx[r]
-        for kk in range(starts[i], starts[i + 1]):
-            f = 2.0 * x[e + 1 + r] * W[kk]
-            for c in range(p):
-                g[c] += f * G[kk, c]
-    for c in range(p):                         # lam = L u + Z eta
-        acc = 0.0
-        for c2 in range(3):
-            acc += Lp[sid, c, c2] * u[c2]
-        for j in range(e):
-            acc += ZX[sid, c, j] * x[j]
-        z[c] = acc
+    _null_lam_g(u, x, x[e + 1:e + 1 + nt], sid, G, starts, Lp, ZX, tidx, nt, e, p, W, g, z)
     z[p] = t
     for k in range(d, z.size):
         z[k] = 0.0
