@@ -87,14 +87,14 @@ def quad_matrix(q: np.ndarray) -> np.ndarray:
 
 @dataclass
 class CompiledStage:
-    """A stage's maps as stacked arrays for vectorised evaluation.
+    """A stage's maps as stacked arrays (packed for the kernel by :func:`pack`; the volume
+    and the switch location read the quadratic forms and squeeze rows).
 
     adm (c, r, 3): unit rows; map c is admissible at u iff adm[c] @ u >= -tol |u|.
     quad (c, 6) or per-robot (m, c, 6): torque norm^2 as a quadratic form (l2 norms),
     coefficients of :func:`monomials`.
     lin (c, v, 3): linf norm rows, norm = max_v |lin[c, v] . u| (v = nw without redundant
-    arms: the torque maps themselves); lin_rows (v, c, 3) the same, row v of every map
-    together. squeeze (c, 3).
+    arms: the torque maps themselves). squeeze (c, 3).
     """
 
     stage: Stage
@@ -104,8 +104,6 @@ class CompiledStage:
     quad_robot: np.ndarray | None
     lin: np.ndarray | None
     squeeze: np.ndarray
-    adm_rows: np.ndarray | None = None        # (r c, 3): block j holds row j of every map
-    lin_rows: np.ndarray | None = None        # (v, c, 3): lin with its first two axes swapped
 
 
 def compile_stage(system: System, stage: Stage, offset: int) -> CompiledStage:
@@ -138,11 +136,7 @@ def compile_stage(system: System, stage: Stage, offset: int) -> CompiledStage:
         lin = system.linf_rows @ raw
     normals = np.concatenate([c.normal for c in system.contacts])
     squeeze = np.array([normals @ mp.phi for mp in stage.maps]).reshape(-1, 3)
-    c, r = adm.shape[:2]
-    # row j of every map stacked: adm_rows @ ut is (r c, n), block j = row j of all maps
-    adm_rows = adm.transpose(1, 0, 2).reshape(r * c, 3).copy() if r else None
-    lin_rows = None if lin is None else np.ascontiguousarray(lin.transpose(1, 0, 2))
-    return CompiledStage(stage, offset, adm, quad, quad_robot, lin, squeeze, adm_rows, lin_rows)
+    return CompiledStage(stage, offset, adm, quad, quad_robot, lin, squeeze)
 
 
 class CompiledStages(list):
