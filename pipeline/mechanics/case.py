@@ -41,6 +41,7 @@ from pipeline.mechanics.sets import (
     ellipsoid_volume_by_meridians,
     integrate_arcs,
     locate_switches,
+    piecewise_sphere_integral,
     sphere_integral,
 )
 from pipeline.mechanics.spec import PAPER_POLICIES, CaseSpec
@@ -488,10 +489,25 @@ class Case:
                     planes=self._jump_planes(), quadrics=self._kink_quadrics(),
                     rtol=VOLUME_RTOL, cubed_radius=lambda d: self._unit_radius(d) ** 3,
                     max_points=VOLUME_BUDGET_SLOW)
+            # piecewise smooth between switches of the solver's active set, the switch
+            # curves unknown: nested adaptive Gauss-Kronrod, each switch located from the
+            # piece keys the solver returns with the radii (one call for both)
+            return piecewise_sphere_integral(self._cubed_radius_and_key, self._breaks[1],
+                                             planes=self._jump_planes(),
+                                             quadrics=self._kink_quadrics(), rtol=VOLUME_RTOL,
+                                             max_points=VOLUME_BUDGET_SLOW)
         return sphere_integral(lambda d: self.radius(d) ** 3 / 3.0, self._breaks[1],
                                planes=self._jump_planes(), quadrics=self._kink_quadrics(),
                                rtol=VOLUME_RTOL, max_level=VOLUME_MAX_LEVEL,
-                               max_points=VOLUME_BUDGET if self._linear else VOLUME_BUDGET_SLOW)
+                               max_points=VOLUME_BUDGET)
+
+    def _cubed_radius_and_key(self, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """r(d)^3 / 3 and the piece key at unit directions U (N, 3) the case made itself
+        (:meth:`_unit_radius`, :meth:`piece_key`), from one evaluation of the policy."""
+        sel = self._select(U, details=False)
+        with np.errstate(divide="ignore"):
+            r = 1.0 / sel.norm
+        return r ** 3 / 3.0, sel.piece
 
     def _kink_quadrics(self) -> np.ndarray:
         """Quadric cones d^T D d = 0 where r kinks, for linear-map policies: ties between

@@ -454,3 +454,292 @@ def locate_switches(key: Callable[[np.ndarray], np.ndarray], lo: np.ndarray, hi:
         more = (key(b) != k_end) & (b < hi)
         lo, hi, k_end = b[more], hi[more], k_end[more]
     return np.sort(np.concatenate(found)) if found else np.zeros(0)
+
+
+# 15-point Gauss-Kronrod rule (QUADPACK qk15) on [-1, 1], nodes ascending; the 7-point
+# Gauss rule is embedded at the odd positions (its weights there, 0 elsewhere)
+_K15_POS = np.array([0.991455371120812639206854697526329, 0.949107912342758524526189684047851,
+                     0.864864423359769072789712788640926, 0.741531185599394439863864773280788,
+                     0.586087235467691130294144845693013, 0.405845151377397166906606412076961,
+                     0.207784955007898467600689403773245])
+_K15_WPOS = np.array([0.022935322010529224963732008058970, 0.063092092629978553290700663189204,
+                      0.104790010322250183839876322541518, 0.140653259715525918745189590510238,
+                      0.169004726639267902826583426598550, 0.190350578064785409913256402421014,
+                      0.204432940075298892414161999234649])
+_G7_WPOS = np.array([0.0, 0.129484966168869693270611432679082, 0.0,
+                     0.279705391489276667901467771423780, 0.0,
+                     0.381830050505118944950369775488975, 0.0])
+GK15_X = np.concatenate([-_K15_POS, [0.0], _K15_POS[::-1]])
+GK15_WK = np.concatenate([_K15_WPOS, [0.209482141084727828012999174891714], _K15_WPOS[::-1]])
+GK15_WG = np.concatenate([_G7_WPOS, [0.417959183673469387755102040816327], _G7_WPOS[::-1]])
+#: widest initial panel of :func:`piecewise_sphere_integral`: longitude, latitude (rad)
+KINK_PANEL_T = 0.5
+KINK_PANEL_P = np.pi / 4
+#: multisection of a key switch: interior points per step, and the bracket width (rad) at
+#: which it ends (the solver is slow within ~1e-6 of a switch, so no closer)
+SWITCH_SPLIT, SWITCH_WIDTH = 2, 1e-4
+#: the meridians' and the longitude integral's tolerances, fractions of rtol
+INNER_RTOL, OUTER_RTOL = 0.125, 0.5
+#: refinement rounds of one :func:`_adaptive_lines` at most
+MAX_ROUNDS = 60
+
+
+class _Budget:
+    """Evaluations of the integrand left (shared by the longitude and latitude passes)."""
+
+    def __init__(self, max_points: int):
+        self.left = int(max_points)
+
+    def take(self, n: int) -> bool:
+        """Whether n more evaluations fit; if so they are counted."""
+        if n > self.left:
+            return False
+        self.left -= n
+        return True
+
+
+def _gk_rules(vals: np.ndarray, half: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(Kronrod integrals, |Kronrod - Gauss|) of panels with node values vals (n, 15)."""
+    k = half * (vals @ GK15_WK)
+    return k, np.abs(k - half * (vals @ GK15_WG))
+
+
+def _split_panels(g, lo, hi, brk_lo, brk_hi, cut_panel, cut_at, cut_brk, cut_drop):
+    """Panels (group g, [lo, hi], whether each edge is a break) with the panels cut_panel cut
+    at cut_at (several cuts of one panel allowed; cut_brk: whether the new edge is a break;
+    cut_drop: the piece starting at that cut is dropped). Returns the new panel arrays,
+    kept panels first in their order, then the new ones, and the number kept."""
+    cut = np.zeros(g.size, bool)
+    cut[cut_panel] = True
+    keep = ~cut
+    pc = np.flatnonzero(cut)
+    # edges of the cut panels: their lo and the cuts, sorted per panel; each starts a piece
+    own = np.concatenate([pc, cut_panel])
+    val = np.concatenate([lo[pc], cut_at])
+    bl = np.concatenate([brk_lo[pc], cut_brk])
+    drop = np.concatenate([np.zeros(pc.size, bool), cut_drop])
+    order = np.lexsort((val, own))
+    own, val, bl, drop = own[order], val[order], bl[order], drop[order]
+    last = np.append(own[1:] != own[:-1], True)
+    end = np.where(last, hi[own], np.append(val[1:], 0.0))
+    end_b = np.where(last, brk_hi[own], np.append(bl[1:], False))
+    piece = (end > val) & ~drop
+    own, val, end, bl, end_b = own[piece], val[piece], end[piece], bl[piece], end_b[piece]
+    cat = lambda a, b: np.concatenate([a[keep], b])
+    return (cat(g, g[own]), cat(lo, val), cat(hi, end), cat(brk_lo, bl), cat(brk_hi, end_b),
+            int(np.count_nonzero(keep)))
+
+
+def _to_refine(g: np.ndarray, err: np.ndarray, tol: np.ndarray, n_groups: int) -> np.ndarray:
+    """Panels to bisect: in each group whose summed error exceeds its tol, the fewest panels
+    of largest error whose errors leave at most tol / 2 for the others. (M,) bool."""
+    total = np.bincount(g, weights=err, minlength=n_groups)
+    order = np.lexsort((-err, g))
+    gs, es = g[order], err[order]
+    start = np.concatenate([[0.0], np.cumsum(total)])[gs]
+    rest = total[gs] - (np.cumsum(es) - es - start)     # this panel's error and the smaller ones
+    pick = np.zeros(g.size, bool)
+    pick[order] = (total[gs] > tol[gs]) & (rest > 0.5 * tol[gs])
+    return pick
+
+
+def _switch_steps(width: np.ndarray) -> int:
+    """Multisection steps that shrink brackets of these widths below SWITCH_WIDTH."""
+    top = float(np.max(width, initial=0.0))
+    return max(0, int(np.ceil(np.log(max(top, SWITCH_WIDTH) / SWITCH_WIDTH) / np.log(SWITCH_SPLIT))))
+
+
+def _locate_key_switches(fun, g, a, b, fa, fb, ka):
+    """Brackets narrower than SWITCH_WIDTH around one point where the key changes inside each
+    bracket [a, b] of group g (key ka at a, another at b; values fa, fb), by multisection with
+    SWITCH_SPLIT - 1 interior points a step. fun(g, x) as in :func:`_adaptive_lines`.
+    Returns (a, b, f(a), f(b)) of the final brackets: key ka at a, another at b."""
+    a, b, fa, fb = a.copy(), b.copy(), fa.copy(), fb.copy()
+    frac = np.arange(1, SWITCH_SPLIT) / SWITCH_SPLIT
+    act = np.flatnonzero(b - a > SWITCH_WIDTH)
+    while act.size:
+        check_deadline()
+        pts = a[act, None] + (b - a)[act, None] * frac
+        vals, ks, _ = fun(np.repeat(g[act], frac.size), pts.ravel())
+        vals, ks = vals.reshape(pts.shape), np.asarray(ks).reshape(pts.shape)
+        diff = ks != ka[act, None]
+        first = np.where(diff.any(axis=1), np.argmax(diff, axis=1), frac.size)
+        rows = np.arange(act.size)
+        grid = np.concatenate([a[act, None], pts, b[act, None]], axis=1)
+        gval = np.concatenate([fa[act, None], vals, fb[act, None]], axis=1)
+        a[act], b[act] = grid[rows, first], grid[rows, first + 1]
+        fa[act], fb[act] = gval[rows, first], gval[rows, first + 1]
+        act = act[b[act] - a[act] > SWITCH_WIDTH]
+    return a, b, fa, fb
+
+
+def _key_brackets(fun, g, lo, hi, brk_hi, X, V, KK, picked):
+    """Brackets of key switches in the panels ``picked`` of :func:`_adaptive_lines` (nodes X,
+    values V, keys KK (n, 15) of every panel): between two nodes with different keys, and
+    between a picked panel's end node and the next panel's first across an edge that is no
+    break (the edge itself is evaluated then, so that every bracket lies inside one panel).
+    Returns (panel, group, a, b, f(a), f(b), key at a) of each bracket."""
+    pk = np.flatnonzero(picked)
+    pi, ni = np.nonzero(KK[pk, 1:] != KK[pk, :-1])
+    pi = pk[pi]
+    out = [(pi, g[pi], X[pi, ni], X[pi, ni + 1], V[pi, ni], V[pi, ni + 1], KK[pi, ni])]
+    order = np.lexsort((lo, g))
+    A, B = order[:-1], order[1:]
+    across = ((g[A] == g[B]) & (hi[A] == lo[B]) & ~brk_hi[A] & (KK[A, -1] != KK[B, 0])
+              & (picked[A] | picked[B]))
+    A, B = A[across], B[across]
+    if A.size:
+        e = hi[A]
+        fe, ke, _ = fun(g[A], e)
+        ke = np.asarray(ke)
+        in_a = ke != KK[A, -1]                  # the switch is before the edge: in panel A
+        out.append((np.where(in_a, A, B), g[A], np.where(in_a, X[A, -1], e),
+                    np.where(in_a, e, X[B, 0]), np.where(in_a, V[A, -1], fe),
+                    np.where(in_a, fe, V[B, 0]), np.where(in_a, KK[A, -1], ke)))
+    return [np.concatenate(parts) for parts in zip(*out)]
+
+
+def _adaptive_lines(fun, g, lo, hi, brk_lo, brk_hi, n_groups, rtol, budget, *, keys: bool):
+    """Integrals of piecewise smooth functions along n_groups lines, by adaptive 15-point
+    Gauss-Kronrod panels, starting from the panels [lo, hi] of group g (edges flagged as
+    breaks or not).
+
+    fun(g, x) (x (M,) points of groups g (M,)) returns (values, keys or None, node errors or
+    None): the values' own absolute errors (e.g. inner integrals) are added to each panel's
+    error |Kronrod - Gauss| with the Kronrod weights. While a group's summed error exceeds
+    rtol times its summed |integral|, its panels of largest error are refined
+    (:func:`_to_refine`): bisected, or, with ``keys`` (the function is smooth where the key
+    is constant), cut at the key switches seen between their nodes (:func:`_key_brackets`):
+    each is bracketed to below SWITCH_WIDTH (:func:`_locate_key_switches`), the bracket
+    [a, b] taken out of the panel and integrated by the trapezoid rule, error estimate
+    (b - a) |f(b) - f(a)| / 2 (a bound where f is monotone on [a, b]), and the panel's two
+    parts, smooth, get GK rules of their own. Ends when nothing is refined, or when the
+    budget cannot pay the next round (the estimates then are those of the panels evaluated
+    so far, errors included). Returns (integrals (n_groups,), errors (n_groups,))."""
+    K = E = np.zeros(0)
+    X = V = np.zeros((0, 15))
+    KK = np.zeros((0, 15), np.int64)
+    gap_k, gap_e = np.zeros(n_groups), np.zeros(n_groups)
+    n_old = 0
+    budget.take(15 * g.size)                  # the first round is paid even past the budget
+    for _ in range(MAX_ROUNDS):
+        check_deadline()
+        half = 0.5 * (hi[n_old:] - lo[n_old:])
+        x = (0.5 * (hi[n_old:] + lo[n_old:]))[:, None] + half[:, None] * GK15_X
+        vals, kk, node_err = fun(np.repeat(g[n_old:], 15), x.ravel())
+        vals = vals.reshape(x.shape)
+        k_new, e_new = _gk_rules(vals, half)
+        if node_err is not None:
+            e_new = e_new + half * (node_err.reshape(x.shape) @ GK15_WK)
+        K, E = np.concatenate([K[:n_old], k_new]), np.concatenate([E[:n_old], e_new])
+        n = g.size
+        scale = rtol * (np.bincount(g, weights=np.abs(K), minlength=n_groups) + np.abs(gap_k))
+        tol = np.maximum(np.maximum(scale - gap_e, 0.25 * scale), 1e-300)
+        pick = _to_refine(g, E, tol, n_groups) & (hi - lo > 1e-9)
+        cuts = [(np.zeros(0, np.int64), np.zeros(0), np.zeros(0, bool), np.zeros(0, bool))]
+        switched = np.zeros(n, bool)
+        if keys:
+            X, V = np.concatenate([X[:n_old], x]), np.concatenate([V[:n_old], vals])
+            KK = np.concatenate([KK[:n_old], np.asarray(kk).reshape(x.shape)])
+            p, bg, ba, bb, bfa, bfb, bk = _key_brackets(fun, g, lo, hi, brk_hi, X, V, KK, pick)
+            ok = (hi[p] - lo[p] > 2 * SWITCH_WIDTH) & (bb > ba)
+            p, bg, ba, bb, bfa, bfb, bk = (v[ok] for v in (p, bg, ba, bb, bfa, bfb, bk))
+            if p.size:
+                steps = _switch_steps(bb - ba)
+                if not budget.take(p.size * steps * (SWITCH_SPLIT - 1)):
+                    break
+                a, b, fa, fb = _locate_key_switches(fun, bg, ba, bb, bfa, bfb, bk)
+                gap_k += np.bincount(bg, weights=0.5 * (b - a) * (fa + fb), minlength=n_groups)
+                gap_e += np.bincount(bg, weights=0.5 * (b - a) * np.abs(fb - fa), minlength=n_groups)
+                switched[p] = True
+                one = np.ones(p.size, bool)
+                cuts.append((np.concatenate([p, p]), np.concatenate([a, b]),
+                             np.concatenate([one, one]), np.concatenate([one, ~one])))
+        pb = np.flatnonzero(pick & ~switched)
+        cuts.append((pb, 0.5 * (lo[pb] + hi[pb]), np.zeros(pb.size, bool), np.zeros(pb.size, bool)))
+        cp, at, brk, drop = (np.concatenate(c) for c in zip(*cuts))
+        if not cp.size:
+            break
+        new = _split_panels(g, lo, hi, brk_lo, brk_hi, cp, at, brk, drop)
+        if not budget.take(15 * (new[0].size - new[-1])):
+            if not switched.any():
+                break
+            # the switches' cuts only (their brackets are paid and integrated already)
+            sp = np.flatnonzero(np.isin(cp, np.flatnonzero(switched)))
+            cp, at, brk, drop = cp[sp], at[sp], brk[sp], drop[sp]
+            new = _split_panels(g, lo, hi, brk_lo, brk_hi, cp, at, brk, drop)
+            budget.left = 0
+        keep = np.ones(n, bool)
+        keep[cp] = False
+        K, E = K[keep], E[keep]
+        if keys:
+            X, V, KK = X[keep], V[keep], KK[keep]
+        g, lo, hi, brk_lo, brk_hi, n_old = new
+    m = K.size
+    return (np.bincount(g[:m], weights=K, minlength=n_groups) + gap_k,
+            np.bincount(g[:m], weights=E, minlength=n_groups) + gap_e)
+
+
+def piecewise_sphere_integral(f: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
+                              theta_breaks: np.ndarray, *, planes: np.ndarray | None = None,
+                              quadrics: np.ndarray | None = None, rtol: float = 1e-4,
+                              max_points: int = 400_000) -> tuple[float, float]:
+    """int over S^2 of a function that is smooth between switches of a known key, with the
+    switch curves unknown: f(d) (d (M, 3) unit) returns (values (M,), integer keys (M,)),
+    the value smooth where the key is constant (continuous or not across a switch).
+
+    Nested adaptive Gauss-Kronrod (docs/method.md section 5): along each meridian at
+    longitude t, g(t) = int f cos p dp by 15-point Gauss-Kronrod panels (first: at most
+    KINK_PANEL_P wide between the latitudes where the ``planes`` and ``quadrics`` cross the
+    meridian, :func:`latitude_breaks`), each key switch between two nodes located by
+    multisection and made a panel edge (so each panel is smooth: spectral convergence),
+    panels bisected while the meridian's error estimate exceeds rtol / 8 of |g(t)|; then
+    int g(t) dt the same way over longitude panels (first: at most KINK_PANEL_T wide between
+    ``theta_breaks``), the meridians' errors weighted in, bisected while the summed error
+    exceeds rtol / 2 of the integral (g has weak singularities where a switch curve is
+    tangent to a meridian). Bounded: about ``max_points`` evaluations of f (switch location
+    included); a pass the budget cannot pay is not made. Returns (value, error estimate):
+    the summed |Kronrod - Gauss| of the panels of both directions, also when rtol was not
+    reached.
+    """
+    tb = np.sort(np.mod(np.asarray(theta_breaks, float), 2 * np.pi))
+    if tb.size == 0:
+        tb = np.array([0.0])
+    ends = np.append(tb[1:], tb[0] + 2 * np.pi)
+    planes = np.zeros((0, 3)) if planes is None else np.asarray(planes, float).reshape(-1, 3)
+    quadrics = (np.zeros((0, 3, 3)) if quadrics is None
+                else np.asarray(quadrics, float).reshape(-1, 3, 3))
+    budget = _Budget(max_points)
+
+    def meridians(_, t):
+        """(g(t), None, error of g(t)) at longitudes t (T,)."""
+        half = np.full((t.size, 1), np.pi / 2)
+        quarter = np.linspace(-np.pi / 2, np.pi / 2, int(np.ceil(np.pi / KINK_PANEL_P)) + 1)
+        lat = np.clip(latitude_breaks(t, planes, quadrics), -np.pi / 2, np.pi / 2)
+        edges = np.concatenate([-half, half, lat, np.broadcast_to(quarter[1:-1], (t.size, quarter.size - 2))],
+                               axis=1)
+        is_brk = np.concatenate([np.ones((t.size, 2 + lat.shape[1]), bool),
+                                 np.zeros((t.size, quarter.size - 2), bool)], axis=1)
+        order = np.argsort(edges, axis=1, kind="stable")
+        edges = np.take_along_axis(edges, order, axis=1)
+        is_brk = np.take_along_axis(is_brk, order, axis=1)
+        lo, hi = edges[:, :-1], edges[:, 1:]
+        wide = hi > lo
+        g = np.broadcast_to(np.arange(t.size)[:, None], lo.shape)[wide]
+        ct, st = np.cos(t), np.sin(t)
+
+        def line(gi, p):
+            cp = np.cos(p)
+            vals, keys = f(np.column_stack([cp * ct[gi], cp * st[gi], np.sin(p)]))
+            return vals * cp, np.asarray(keys), None
+
+        v, e = _adaptive_lines(line, g, lo[wide], hi[wide], is_brk[:, :-1][wide],
+                               is_brk[:, 1:][wide], t.size, rtol * INNER_RTOL, budget, keys=True)
+        return v, None, e
+
+    _, t_lo, t_hi = _panels(tb, ends, KINK_PANEL_T)
+    first = np.isin(t_lo, tb)
+    last = np.isin(t_hi, ends)
+    v, e = _adaptive_lines(meridians, np.zeros(t_lo.size, np.int64), t_lo, t_hi, first, last, 1,
+                           rtol * OUTER_RTOL, budget, keys=False)
+    return float(v[0]), float(e[0])
