@@ -479,7 +479,7 @@ KINK_PANEL_P = np.pi / 4
 #: which it ends (the solver is slow within ~1e-6 of a switch, so no closer)
 SWITCH_SPLIT, SWITCH_WIDTH = 2, 1e-4
 #: the meridians' and the longitude integral's tolerances, fractions of rtol
-INNER_RTOL, OUTER_RTOL = 0.125, 0.5
+INNER_RTOL, OUTER_RTOL = 0.25, 1.0
 #: refinement rounds of one :func:`_adaptive_lines` at most
 MAX_ROUNDS = 60
 
