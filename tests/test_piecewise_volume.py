@@ -107,7 +107,7 @@ def test_three_robot_l2_per_robot_volume_against_dense_quadrature():
     assert vol == pytest.approx(dense, rel=2e-3)
     assert vol_err <= 1e-4 * vol
     fine, fine_err = sets.piecewise_sphere_integral(
-        case._cubed_radius_and_key, case._breaks[1], planes=case._jump_planes(),
+        case._cubed_radius_and_key, case._feasibility_edges(case._breaks[0]), planes=case._jump_planes(),
         quadrics=case._kink_quadrics(), rtol=1e-5, max_points=1_000_000)
     assert fine_err <= 1e-5 * fine
     assert abs(vol - fine) <= vol_err + fine_err

@@ -492,7 +492,12 @@ class Case:
             # piecewise smooth between switches of the solver's active set, the switch
             # curves unknown: nested adaptive Gauss-Kronrod, each switch located from the
             # piece keys the solver returns with the radii (one call for both)
-            return piecewise_sphere_integral(self._cubed_radius_and_key, self._breaks[1],
+            # meridian breaks: only where r may jump (the feasible cone's facets through
+            # the alpha axis); the section's key switches are no singularity of the
+            # meridians' integrals, which the longitude quadrature refines where it needs
+            b0 = self._breaks[0]
+            return piecewise_sphere_integral(self._cubed_radius_and_key,
+                                             np.append(self._feasibility_edges(b0), b0),
                                              planes=self._jump_planes(),
                                              quadrics=self._kink_quadrics(), rtol=VOLUME_RTOL,
                                              max_points=VOLUME_BUDGET_SLOW)
