@@ -646,9 +646,12 @@ class Case:
         return np.unique(np.round(h, 12), axis=0)
 
     def volume(self) -> float:
-        """Volume of the 3-D set (m^2 rad / s^6): refined until two successive levels agree to
-        1e-4 relative or the evaluation budget is spent; ``summary()['volume_error']`` is the
-        last difference either way (see sets.sphere_integral)."""
+        """Volume of the 3-D set (m^2 rad / s^6), to 1e-4 relative unless the evaluation budget
+        ends it first; ``summary()['volume_error']`` is the error estimate either way: the
+        last difference of two refinement levels (sets.sphere_integral,
+        sets.ellipsoid_volume_by_meridians) or the summed panel estimates of the kink-aware
+        quadrature of the exact l2_per_robot sets of m >= 3 robots
+        (sets.piecewise_sphere_integral)."""
         return self._volume[0]
 
     @property

@@ -11,7 +11,9 @@ r is smooth between breakpoints (piece boundaries), so both are computed by comp
 Gauss-Legendre quadrature: adaptive bisection of panels for the area (stops when the
 summed panel error estimates are below the requested relative tolerance), and a
 tensor-product rule refined globally for the volume (the difference between the last two
-refinements is the error estimate).
+refinements is the error estimate), or, where r is smooth between switches of a known
+piece key on unknown curves, nested adaptive Gauss-Kronrod panels cut at the located
+switches (:func:`piecewise_sphere_integral`).
 """
 from __future__ import annotations
 
@@ -475,9 +477,11 @@ GK15_WG = np.concatenate([_G7_WPOS, [0.417959183673469387755102040816327], _G7_W
 #: widest initial panel of :func:`piecewise_sphere_integral`: longitude, latitude (rad)
 KINK_PANEL_T = 0.5
 KINK_PANEL_P = np.pi / 4
-#: multisection of a key switch: interior points per step, and the bracket width (rad) at
-#: which it ends (the solver is slow within ~1e-6 of a switch, so no closer)
-SWITCH_SPLIT, SWITCH_WIDTH = 2, 1e-4
+#: bracket width (rad) at which the location of a key switch ends (the exact solvers are
+#: slow within ~1e-6 of a switch, so no closer)
+SWITCH_WIDTH = 3e-4
+#: half-width of the two points around a predicted switch, a fraction of the bracket
+SWITCH_EPS = 0.1
 #: the meridians' and the longitude integral's tolerances, fractions of rtol
 INNER_RTOL, OUTER_RTOL = 0.25, 1.0
 #: refinement rounds of one :func:`_adaptive_lines` at most
@@ -544,31 +548,64 @@ def _to_refine(g: np.ndarray, err: np.ndarray, tol: np.ndarray, n_groups: int) -
 
 
 def _switch_steps(width: np.ndarray) -> int:
-    """Multisection steps that shrink brackets of these widths below SWITCH_WIDTH."""
+    """Trisection steps that shrink brackets of these widths below SWITCH_WIDTH (a bound of
+    :func:`_locate_key_switches`' steps while its predictions hit, charged to the budget)."""
     top = float(np.max(width, initial=0.0))
-    return max(0, int(np.ceil(np.log(max(top, SWITCH_WIDTH) / SWITCH_WIDTH) / np.log(SWITCH_SPLIT))))
+    return max(0, int(np.ceil(np.log(max(top, SWITCH_WIDTH) / SWITCH_WIDTH) / np.log(3.0))))
 
 
-def _locate_key_switches(fun, g, a, b, fa, fb, ka):
+def _locate_key_switches(fun, g, a, b, fa, fb, ka, a2, fa2, b2, fb2):
     """Brackets narrower than SWITCH_WIDTH around one point where the key changes inside each
-    bracket [a, b] of group g (key ka at a, another at b; values fa, fb), by multisection with
-    SWITCH_SPLIT - 1 interior points a step. fun(g, x) as in :func:`_adaptive_lines`.
-    Returns (a, b, f(a), f(b)) of the final brackets: key ka at a, another at b."""
+    bracket [a, b] of group g (key ka at a, another at b; values fa, fb). a2 < a and b2 > b
+    (NaN: unknown) are further points of the two sides, values fa2, fb2. fun(g, x) as in
+    :func:`_adaptive_lines`.
+
+    Each step evaluates two points of every open bracket and keeps the sub-bracket of the
+    first change after a. Where both sides have two points, the function is continuous and
+    its two branches cross at an angle (a kink), the crossing of the two sides' secant lines
+    predicts the switch: the points are the prediction -+ eps (eps a fraction of the
+    bracket, first SWITCH_EPS, quartered after a hit and doubled after a miss; at least
+    0.45 SWITCH_WIDTH), so a good prediction shrinks the bracket by 1 / (2 eps); without
+    one the points trisect it. Every step keeps a valid bracket, so a wrong prediction only
+    costs a step. Returns (a, b, f(a), f(b)) of the final
+    brackets: key ka at a, another at b."""
     a, b, fa, fb = a.copy(), b.copy(), fa.copy(), fb.copy()
-    frac = np.arange(1, SWITCH_SPLIT) / SWITCH_SPLIT
+    a2, fa2, b2, fb2 = a2.copy(), fa2.copy(), b2.copy(), fb2.copy()
+    frac = np.full(a.size, SWITCH_EPS)
     act = np.flatnonzero(b - a > SWITCH_WIDTH)
-    while act.size:
+    for _ in range(MAX_ROUNDS):
+        if not act.size:
+            break
         check_deadline()
-        pts = a[act, None] + (b - a)[act, None] * frac
-        vals, ks, _ = fun(np.repeat(g[act], frac.size), pts.ravel())
-        vals, ks = vals.reshape(pts.shape), np.asarray(ks).reshape(pts.shape)
+        A, B, FA, FB = a[act], b[act], fa[act], fb[act]
+        w = B - A
+        with np.errstate(divide="ignore", invalid="ignore"):
+            sl = (FA - fa2[act]) / (A - a2[act])
+            sr = (fb2[act] - FB) / (b2[act] - B)
+            xs = (FB - FA + sl * A - sr * B) / (sl - sr)       # FA + sl (x - A) = FB + sr (x - B)
+        good = np.isfinite(xs) & (xs > A) & (xs < B)
+        eps = np.maximum(0.45 * SWITCH_WIDTH, frac[act] * w)
+        x1 = np.where(good, np.maximum(xs - eps, A + 1e-3 * w), A + w / 3)
+        x2 = np.where(good, np.minimum(xs + eps, B - 1e-3 * w), A + 2 * w / 3)
+        x2 = np.maximum(x2, x1 + 1e-3 * w)
+        vals, ks, _ = fun(np.repeat(g[act], 2), np.column_stack([x1, x2]).ravel())
+        vals, ks = vals.reshape(-1, 2), np.asarray(ks).reshape(-1, 2)
         diff = ks != ka[act, None]
-        first = np.where(diff.any(axis=1), np.argmax(diff, axis=1), frac.size)
+        j = np.where(diff[:, 0], 0, np.where(diff[:, 1], 1, 2))
         rows = np.arange(act.size)
-        grid = np.concatenate([a[act, None], pts, b[act, None]], axis=1)
-        gval = np.concatenate([fa[act, None], vals, fb[act, None]], axis=1)
-        a[act], b[act] = grid[rows, first], grid[rows, first + 1]
-        fa[act], fb[act] = gval[rows, first], gval[rows, first + 1]
+        grid = np.column_stack([A, x1, x2, B])
+        gval = np.column_stack([FA, vals, FB])
+        left = j >= 1                                    # grid[j - 1]: another point of a's side
+        a2[act] = np.where(left, grid[rows, np.maximum(j - 1, 0)], a2[act])
+        fa2[act] = np.where(left, gval[rows, np.maximum(j - 1, 0)], fa2[act])
+        right = j <= 1                                   # grid[j + 2]: another point of b's side
+        b2[act] = np.where(right, grid[rows, np.minimum(j + 2, 3)], b2[act])
+        fb2[act] = np.where(right, gval[rows, np.minimum(j + 2, 3)], fb2[act])
+        a[act], b[act] = grid[rows, j], grid[rows, j + 1]
+        fa[act], fb[act] = gval[rows, j], gval[rows, j + 1]
+        # a hit narrows the next window, a miss widens it
+        frac[act] = np.where(good & (j == 1), np.maximum(0.25 * frac[act], 0.005),
+                             np.where(good, np.minimum(2 * frac[act], 0.3), frac[act]))
         act = act[b[act] - a[act] > SWITCH_WIDTH]
     return a, b, fa, fb
 
@@ -578,11 +615,18 @@ def _key_brackets(fun, g, lo, hi, brk_hi, X, V, KK, picked):
     values V, keys KK (n, 15) of every panel): between two nodes with different keys, and
     between a picked panel's end node and the next panel's first across an edge that is no
     break (the edge itself is evaluated then, so that every bracket lies inside one panel).
-    Returns (panel, group, a, b, f(a), f(b), key at a) of each bracket."""
+    Returns (panel, group, a, b, f(a), f(b), key at a, a2, f(a2), b2, f(b2)) of each bracket:
+    a2, b2 the neighbouring nodes of the same keys as a, b (NaN where there is none)."""
     pk = np.flatnonzero(picked)
     pi, ni = np.nonzero(KK[pk, 1:] != KK[pk, :-1])
     pi = pk[pi]
-    out = [(pi, g[pi], X[pi, ni], X[pi, ni + 1], V[pi, ni], V[pi, ni + 1], KK[pi, ni])]
+    nan = np.full(pi.size, np.nan)
+    lm, rm = np.maximum(ni - 1, 0), np.minimum(ni + 2, 14)
+    has_l = (ni >= 1) & (KK[pi, lm] == KK[pi, ni])
+    has_r = (ni + 2 <= 14) & (KK[pi, rm] == KK[pi, ni + 1])
+    out = [(pi, g[pi], X[pi, ni], X[pi, ni + 1], V[pi, ni], V[pi, ni + 1], KK[pi, ni],
+            np.where(has_l, X[pi, lm], nan), np.where(has_l, V[pi, lm], nan),
+            np.where(has_r, X[pi, rm], nan), np.where(has_r, V[pi, rm], nan))]
     order = np.lexsort((lo, g))
     A, B = order[:-1], order[1:]
     across = ((g[A] == g[B]) & (hi[A] == lo[B]) & ~brk_hi[A] & (KK[A, -1] != KK[B, 0])
@@ -593,9 +637,11 @@ def _key_brackets(fun, g, lo, hi, brk_hi, X, V, KK, picked):
         fe, ke, _ = fun(g[A], e)
         ke = np.asarray(ke)
         in_a = ke != KK[A, -1]                  # the switch is before the edge: in panel A
+        nan = np.full(A.size, np.nan)
         out.append((np.where(in_a, A, B), g[A], np.where(in_a, X[A, -1], e),
                     np.where(in_a, e, X[B, 0]), np.where(in_a, V[A, -1], fe),
-                    np.where(in_a, fe, V[B, 0]), np.where(in_a, KK[A, -1], ke)))
+                    np.where(in_a, fe, V[B, 0]), np.where(in_a, KK[A, -1], ke),
+                    nan, nan, nan, nan))
     return [np.concatenate(parts) for parts in zip(*out)]
 
 
@@ -606,16 +652,17 @@ def _adaptive_lines(fun, g, lo, hi, brk_lo, brk_hi, n_groups, rtol, budget, *, k
 
     fun(g, x) (x (M,) points of groups g (M,)) returns (values, keys or None, node errors or
     None): the values' own absolute errors (e.g. inner integrals) are added to each panel's
-    error |Kronrod - Gauss| with the Kronrod weights. While a group's summed error exceeds
-    rtol times its summed |integral|, its panels of largest error are refined
-    (:func:`_to_refine`): bisected, or, with ``keys`` (the function is smooth where the key
-    is constant), cut at the key switches seen between their nodes (:func:`_key_brackets`):
-    each is bracketed to below SWITCH_WIDTH (:func:`_locate_key_switches`), the bracket
-    [a, b] taken out of the panel and integrated by the trapezoid rule, error estimate
-    (b - a) |f(b) - f(a)| / 2 (a bound where f is monotone on [a, b]), and the panel's two
-    parts, smooth, get GK rules of their own. Ends when nothing is refined, or when the
-    budget cannot pay the next round (the estimates then are those of the panels evaluated
-    so far, errors included). Returns (integrals (n_groups,), errors (n_groups,))."""
+    error |Kronrod - Gauss| with the Kronrod weights. With ``keys`` (the function is smooth
+    where the key is constant) every panel with a key switch seen between its nodes
+    (:func:`_key_brackets`) is cut there: the switch is bracketed to below SWITCH_WIDTH
+    (:func:`_locate_key_switches`), the bracket [a, b] taken out of the panel and integrated
+    by the trapezoid rule, error estimate (b - a) |f(b) - f(a)| / 2 (a bound where f is
+    monotone on [a, b]), and the panel's two parts, smooth, get rules of their own. Other
+    panels are bisected while their group's summed error exceeds rtol times its summed
+    |integral| (the fewest of largest error, :func:`_to_refine`). Ends when nothing is cut,
+    or when the budget cannot pay the next round (the estimates then are those of the panels
+    evaluated so far, errors included). Returns (integrals (n_groups,), errors (n_groups,)).
+    """
     K = E = np.zeros(0)
     X = V = np.zeros((0, 15))
     KK = np.zeros((0, 15), np.int64)
@@ -641,14 +688,16 @@ def _adaptive_lines(fun, g, lo, hi, brk_lo, brk_hi, n_groups, rtol, budget, *, k
         if keys:
             X, V = np.concatenate([X[:n_old], x]), np.concatenate([V[:n_old], vals])
             KK = np.concatenate([KK[:n_old], np.asarray(kk).reshape(x.shape)])
-            p, bg, ba, bb, bfa, bfb, bk = _key_brackets(fun, g, lo, hi, brk_hi, X, V, KK, pick)
+            # every panel with a switch seen between its nodes: |K - G| may be small by
+            # chance on a kinked panel (and kinks of one sign add up over the meridians)
+            br = _key_brackets(fun, g, lo, hi, brk_hi, X, V, KK, np.ones(n, bool))
+            p, ba, bb = br[0], br[2], br[3]
             ok = (hi[p] - lo[p] > 2 * SWITCH_WIDTH) & (bb > ba)
-            p, bg, ba, bb, bfa, bfb, bk = (v[ok] for v in (p, bg, ba, bb, bfa, bfb, bk))
+            p, bg, *rest = (v[ok] for v in br)
             if p.size:
-                steps = _switch_steps(bb - ba)
-                if not budget.take(p.size * steps * (SWITCH_SPLIT - 1)):
+                if not budget.take(p.size * 2 * _switch_steps(rest[1] - rest[0])):
                     break
-                a, b, fa, fb = _locate_key_switches(fun, bg, ba, bb, bfa, bfb, bk)
+                a, b, fa, fb = _locate_key_switches(fun, bg, *rest)
                 gap_k += np.bincount(bg, weights=0.5 * (b - a) * (fa + fb), minlength=n_groups)
                 gap_e += np.bincount(bg, weights=0.5 * (b - a) * np.abs(fb - fa), minlength=n_groups)
                 switched[p] = True
@@ -688,19 +737,19 @@ def piecewise_sphere_integral(f: Callable[[np.ndarray], tuple[np.ndarray, np.nda
     switch curves unknown: f(d) (d (M, 3) unit) returns (values (M,), integer keys (M,)),
     the value smooth where the key is constant (continuous or not across a switch).
 
-    Nested adaptive Gauss-Kronrod (docs/method.md section 5): along each meridian at
-    longitude t, g(t) = int f cos p dp by 15-point Gauss-Kronrod panels (first: at most
-    KINK_PANEL_P wide between the latitudes where the ``planes`` and ``quadrics`` cross the
-    meridian, :func:`latitude_breaks`), each key switch between two nodes located by
-    multisection and made a panel edge (so each panel is smooth: spectral convergence),
-    panels bisected while the meridian's error estimate exceeds rtol / 8 of |g(t)|; then
+    Nested adaptive Gauss-Kronrod (docs/method.md section 8, :func:`_adaptive_lines`): along
+    each meridian at longitude t, g(t) = int f cos p dp by 15-point Gauss-Kronrod panels
+    (first: at most KINK_PANEL_P wide between the latitudes where the ``planes`` and
+    ``quadrics`` cross the meridian, :func:`latitude_breaks`), every key switch seen between
+    two nodes located and cut out (so each panel is smooth: spectral convergence), panels
+    bisected while the meridian's error estimate exceeds INNER_RTOL rtol |g(t)|; then
     int g(t) dt the same way over longitude panels (first: at most KINK_PANEL_T wide between
-    ``theta_breaks``), the meridians' errors weighted in, bisected while the summed error
-    exceeds rtol / 2 of the integral (g has weak singularities where a switch curve is
-    tangent to a meridian). Bounded: about ``max_points`` evaluations of f (switch location
-    included); a pass the budget cannot pay is not made. Returns (value, error estimate):
-    the summed |Kronrod - Gauss| of the panels of both directions, also when rtol was not
-    reached.
+    ``theta_breaks``, where f may jump), the meridians' errors weighted in, bisected while
+    the summed error exceeds OUTER_RTOL rtol of the integral (g has weak singularities where
+    a switch curve is tangent to a meridian). Bounded: about ``max_points`` evaluations of f
+    (switch location included); a pass the budget cannot pay is not made. Returns (value,
+    error estimate): the summed estimates of every panel and switch bracket of both
+    directions, also when rtol was not reached.
     """
     tb = np.sort(np.mod(np.asarray(theta_breaks, float), 2 * np.pi))
     if tb.size == 0:
