@@ -374,6 +374,19 @@ def _meridian_levels(choose, quad, tb, ends, planes, quadrics, max_level, cubed_
         yield float(np.sum(seg, axis=1) @ wt) / 3.0
 
 
+def _sphere_breaks(theta_breaks, planes, quadrics):
+    """(meridian breaks sorted in [0, 2 pi) (at least one), the end of each one's longitude
+    interval, planes (P, 3), quadrics (Q, 3, 3)) of a sphere quadrature's arguments."""
+    tb = np.sort(np.mod(np.asarray(theta_breaks, float), 2 * np.pi))
+    if tb.size == 0:
+        tb = np.array([0.0])
+    ends = np.append(tb[1:], tb[0] + 2 * np.pi)
+    planes = np.zeros((0, 3)) if planes is None else np.asarray(planes, float).reshape(-1, 3)
+    quadrics = (np.zeros((0, 3, 3)) if quadrics is None
+                else np.asarray(quadrics, float).reshape(-1, 3, 3))
+    return tb, ends, planes, quadrics
+
+
 def sphere_integral(f: Callable[[np.ndarray], np.ndarray], theta_breaks: np.ndarray, *,
                     planes: np.ndarray | None = None, quadrics: np.ndarray | None = None,
                     rtol: float = 1e-5, max_level: int = 4,
@@ -392,13 +405,7 @@ def sphere_integral(f: Callable[[np.ndarray], np.ndarray], theta_breaks: np.ndar
     need more than ``max_points`` evaluations of f. Returns (value, |last - previous|): the
     second number is the error estimate, also when rtol was not reached.
     """
-    tb = np.sort(np.mod(np.asarray(theta_breaks, float), 2 * np.pi))
-    if tb.size == 0:
-        tb = np.array([0.0])
-    ends = np.append(tb[1:], tb[0] + 2 * np.pi)
-    planes = np.zeros((0, 3)) if planes is None else np.asarray(planes, float).reshape(-1, 3)
-    quadrics = (np.zeros((0, 3, 3)) if quadrics is None
-                else np.asarray(quadrics, float).reshape(-1, 3, 3))
+    tb, ends, planes, quadrics = _sphere_breaks(theta_breaks, planes, quadrics)
     return _until_converged(_tensor_levels(f, tb, ends, planes, quadrics, max_level, max_points),
                             rtol=rtol)
 
@@ -751,13 +758,7 @@ def piecewise_sphere_integral(f: Callable[[np.ndarray], tuple[np.ndarray, np.nda
     error estimate): the summed estimates of every panel and switch bracket of both
     directions, also when rtol was not reached.
     """
-    tb = np.sort(np.mod(np.asarray(theta_breaks, float), 2 * np.pi))
-    if tb.size == 0:
-        tb = np.array([0.0])
-    ends = np.append(tb[1:], tb[0] + 2 * np.pi)
-    planes = np.zeros((0, 3)) if planes is None else np.asarray(planes, float).reshape(-1, 3)
-    quadrics = (np.zeros((0, 3, 3)) if quadrics is None
-                else np.asarray(quadrics, float).reshape(-1, 3, 3))
+    tb, ends, planes, quadrics = _sphere_breaks(theta_breaks, planes, quadrics)
     budget = _Budget(max_points)
 
     def meridians(_, t):
