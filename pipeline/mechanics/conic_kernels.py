@@ -422,6 +422,7 @@ INTERIOR, BOUNDARY, APEX = 0, 1, 2
 #: 4000 random 6-D directions, interior points wrench / force: 4 -> 430 / 353, 6 -> 340 /
 #: 179, 8 -> 309 / 160, 10 -> 303 / 152; the continuation's time fell with them)
 SWITCH_STEPS = 10
+PARENT_FIRST = True
 
 
 @njit(**_JIT)
@@ -889,7 +890,8 @@ def repair_pattern(G, h, x, z, l, heads, qs, st):
 @njit(**_JIT)
 def continuation(c, G, GG, Gp, z0, H, unit, order, cand, parent, PX, PZ, PS, psolved, n_warm,
                  l, heads, qs, gap_rtol, feas_tol, max_iter, steps, atol, step_rtol, stall,
-                 cert_tol, state_ratio, min_t, attempts, repairs, switches):
+                 cert_tol, state_ratio, min_t, attempts, repairs, switches, cross_iter=0,
+                 cross_ratio=1e-2, cross_steps=6):
     """The first exits H (N, d) in the order ``order``. Direction k tries the candidates
     cand[k] (pool indices, nearest first: an earlier call's source below n_warm, else
     n_warm + a direction of this call, usable once solved earlier in the order; where none
@@ -913,7 +915,7 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, parent, PX, PZ, PS, pso
     Z = np.zeros((N, d))
     how = np.zeros(N, np.int64)
     runs = np.zeros(N, np.int64)
-    xs, s = np.empty(n), np.empty(d)
+    xs, s, zs = np.empty(n), np.empty(d), np.empty(d)
     st = np.empty(nq, np.int64)
     tried = np.empty((attempts, nq), np.int64)
     fwork, piv = newton_work(G, l, qs)
@@ -928,10 +930,10 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, parent, PX, PZ, PS, pso
         # distinct patterns), one try per direction before the interior point
         frugal = n_runs >= 64 and 4 * n_ok < n_runs
         n_att, n_rep = (1, 0) if frugal else (attempts, repairs)
-        for ci in range(cand.shape[1] + 1):
+        for ci in range(cand.shape[1] + 2):
             if nt >= n_att:
                 break
-            p = cand[k, ci] if ci < cand.shape[1] else (parent[k] if nt == 0 else -1)
+            p = (parent[k] if PARENT_FIRST else -1) if ci == 0 else (cand[k, ci - 1] if ci <= cand.shape[1] else (parent[k] if nt == 0 else -1))
             if p < 0 or not psolved[p]:
                 continue
             seen = False
@@ -987,8 +989,38 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, parent, PX, PZ, PS, pso
                     X[k, i] = PX[near, i] * unit[k]
                 for j in range(d):
                     Z[k, j] = PZ[near, j]
-            if ipm_into(c, G, Gp, z0, h, l, heads, qs, gap_rtol, feas_tol, max_iter,
-                        X[k], s, Z[k], nt > 0):
+            warm = nt > 0
+            rest = max_iter
+            if cross_iter > 0:
+                # a few interior-point steps, then Newton on the pattern read off them
+                if ipm_into(c, G, Gp, z0, h, l, heads, qs, gap_rtol, feas_tol, cross_iter,
+                            X[k], s, Z[k], warm):
+                    done = True
+                    how[k] = 2
+                    cone_states_one(l, heads, s, Z[k], state_ratio, st)
+                else:
+                    warm = True
+                    rest = max_iter - cross_iter
+                    for i in range(n):
+                        xs[i] = X[k, i]
+                    for j in range(d):
+                        zs[j] = Z[k, j]
+                    cone_states_one(l, heads, s, zs, cross_ratio, st)
+                    runs[k] += 1
+                    if pattern_newton_one(c, G, GG, h, xs, zs, l, heads, qs, st, cross_steps,
+                                          atol, step_rtol, stall, switches, X[k], Z[k], st,
+                                          fwork, piv):
+                        if X[k, 0] >= min_t and certify_one(c, G, h, X[k], Z[k], l, heads,
+                                                            qs, cert_tol):
+                            done = True
+                            how[k] = 4
+                    if not done:    # the interior point on from where it stopped
+                        for i in range(n):
+                            X[k, i] = xs[i]
+                        for j in range(d):
+                            Z[k, j] = zs[j]
+            if not done and ipm_into(c, G, Gp, z0, h, l, heads, qs, gap_rtol, feas_tol, rest,
+                                     X[k], s, Z[k], warm):
                 done = True
                 how[k] = 2
                 cone_states_one(l, heads, s, Z[k], state_ratio, st)
@@ -1075,6 +1107,115 @@ def neighbour_order(cand, n_warm):
                 order[tail] = u
                 parent[u] = n_warm + v
                 tail += 1
+    return order, roots, parent
+
+
+@njit(**_JIT)
+def _heap_push(key, val, par, size, k, v, p):
+    """Push (k, v, p) onto the binary min-heap of keys key[:size] (values val, par); the new size."""
+    i = size
+    while i > 0:
+        up = (i - 1) // 2
+        if key[up] <= k:
+            break
+        key[i], val[i], par[i] = key[up], val[up], par[up]
+        i = up
+    key[i], val[i], par[i] = k, v, p
+    return size + 1
+
+
+@njit(**_JIT)
+def _heap_pop(key, val, par, size):
+    """Remove the least key of the binary min-heap key[:size] (size > 0): (key, val, par, new size)."""
+    k0, v0, p0 = key[0], val[0], par[0]
+    size -= 1
+    k, v, p = key[size], val[size], par[size]
+    i = 0
+    while True:
+        ch = 2 * i + 1
+        if ch >= size:
+            break
+        if ch + 1 < size and key[ch + 1] < key[ch]:
+            ch += 1
+        if key[ch] >= k:
+            break
+        key[i], val[i], par[i] = key[ch], val[ch], par[ch]
+        i = ch
+    if size > 0:
+        key[i], val[i], par[i] = k, v, p
+    return k0, v0, p0, size
+
+
+@njit(**_JIT)
+def nearest_order(cand, dist, n_warm):
+    """An order of the N directions of a call in which each (but the first of each tree)
+    has a neighbour solved before it, and is taken where it is nearest to one: Prim's
+    order on the graph whose edges join each direction to its candidates cand (N, K)
+    (pool indices, the n_warm earlier sources first; -1 none) at their distances dist
+    (N, K), both ways. Next is always the direction of least distance to a direction
+    taken before or to an earlier source (its key: the least distance of its edges to
+    those); where none is left, the unvisited direction of least index starts a new tree.
+    (Against a breadth-first order on the bench's 4000 random 6-D directions, K 8: the
+    distance of each direction to its nearest solved neighbour 0.297 -> 0.279 on average,
+    its 90th percentile 0.391 -> 0.343; the nearest possible, the nearest neighbour, 0.255.)
+    Returns (order (N,), roots: how many directions started a tree, parent (N,): the pool
+    index n_warm + v of the direction v whose edge took each, -1 for those taken at an
+    earlier source and the trees' first; a parent comes before its direction in the order,
+    and it need not be among that direction's candidates: a direction having it as one)."""
+    N, K = cand.shape
+    cnt = np.zeros(N + 1, np.int64)       # reverse edges, as in neighbour_order
+    for v in range(N):
+        for j in range(K):
+            u = cand[v, j] - n_warm
+            if u >= 0:
+                cnt[u + 1] += 1
+    for u in range(N):
+        cnt[u + 1] += cnt[u]
+    rev = np.empty(cnt[N], np.int64)
+    rdist = np.empty(cnt[N])
+    fill = cnt[:N].copy()
+    for v in range(N):
+        for j in range(K):
+            u = cand[v, j] - n_warm
+            if u >= 0:
+                rev[fill[u]] = v
+                rdist[fill[u]] = dist[v, j]
+                fill[u] += 1
+    cap = N + 2 * N * K + 1
+    key, val, par = np.empty(cap), np.empty(cap, np.int64), np.empty(cap, np.int64)
+    size = 0
+    for v in range(N):
+        best = np.inf
+        for j in range(K):
+            if 0 <= cand[v, j] < n_warm and dist[v, j] < best:
+                best = dist[v, j]
+        if best < np.inf:
+            size = _heap_push(key, val, par, size, best, v, -1)
+    seen = np.zeros(N, np.bool_)
+    order = np.empty(N, np.int64)
+    parent = np.full(N, -1, np.int64)
+    tail, roots, nxt = 0, 0, 0
+    while tail < N:
+        if size == 0:
+            while seen[nxt]:
+                nxt += 1
+            size = _heap_push(key, val, par, size, 0.0, nxt, -1)
+            roots += 1
+        _, v, p, size = _heap_pop(key, val, par, size)
+        if seen[v]:
+            continue
+        seen[v] = True
+        order[tail] = v
+        parent[v] = p
+        tail += 1
+        for j in range(K):
+            u = cand[v, j] - n_warm
+            if u >= 0 and not seen[u]:
+                size = _heap_push(key, val, par, size, dist[v, j], u, n_warm + v)
+        for r in range(cnt[v], cnt[v + 1]):
+            u = rev[r]
+            if not seen[u]:
+                size = _heap_push(key, val, par, size, rdist[r], u, n_warm + v)
     return order, roots, parent
 
 

@@ -218,9 +218,9 @@ class SpatialPrograms:
             self.warm = SourcePool(G.shape[1], G.shape[0], nq)
         pool = self.warm
         n_warm = pool.append(Dn)
-        _, nb = pool.candidates(n_warm, NEIGHBOURS)
+        dist, nb = pool.candidates(n_warm, NEIGHBOURS)
         nb = np.where((nb >= 0) & (nb < n_warm) & ~pool.solved[np.maximum(nb, 0)], -1, nb)
-        order, roots, parent = kern.neighbour_order(nb, n_warm)
+        order, roots, parent = kern.nearest_order(nb, np.ascontiguousarray(dist), n_warm)
         if self._cones is None or self._cones[0] is not G:
             self._cones = (G, _cone_data(G, cones))
         cd = self._cones[1]
@@ -231,11 +231,12 @@ class SpatialPrograms:
             pool.solved, n_warm,
             cones.l, cd["heads"], cd["qs"], GAP_RTOL, FEAS_TOL, MAX_ITER, NEWTON_STEPS,
             NEWTON_ATOL, NEWTON_STEP_RTOL, NEWTON_STALL, CERT_TOL, STATE_RATIO, 1e-2, ATTEMPTS,
-            REPAIRS, APEX_SWITCHES)
+            REPAIRS, APEX_SWITCHES, CROSS_ITER, CROSS_RATIO, CROSS_STEPS)
         ok = how > 0
         mine = pool.S[n_warm:n_warm + n][how == 1]
         self.stats = dict(n=n, seeds=int(roots), certified=int((how == 1).sum()),
                           ipm_rest=int((how == 2).sum()) - int(roots),
+                          crossover=int((how == 4).sum()),
                           patterns=_distinct_rows(mine),
                           warm=n_warm, newton_runs=int(runs.sum()))
         return x, ok
@@ -624,7 +625,7 @@ NEWTON_ATOL, NEWTON_STEP_RTOL = 1e-14, 1e-6
 NEWTON_STALL = 0.95
 #: candidates per direction (nearest sources and directions); patterns tried per direction;
 #: sources kept from earlier calls
-NEIGHBOURS, ATTEMPTS, WARM_MAX = 8, 3, 20000
+NEIGHBOURS, ATTEMPTS, WARM_MAX = 4, 3, 20000
 #: the candidates are approximate nearest neighbours: the k-th is within a factor
 #: 1 + NEIGHBOUR_EPS of the true k-th distance (cKDTree.query's eps; a near candidate is
 #: all a start needs, and in 6-D the exact search costs twice as much). 2 against 1: the
@@ -641,6 +642,10 @@ REPAIRS = 2
 #: within 20 and times within the
 #: noise on the bench's random 6-D directions
 APEX_SWITCHES = 2
+#: crossover: where no candidate's pattern certifies, CROSS_ITER interior-point steps, then
+#: Newton (at most CROSS_STEPS steps) on the pattern read off that point (cone states at
+#: the ratio CROSS_RATIO), then the interior point on where that fails (0: off)
+CROSS_ITER, CROSS_RATIO, CROSS_STEPS = 6, 1e-4, 4
 
 
 def certify(c: np.ndarray, G: np.ndarray, h: np.ndarray, x: np.ndarray, z: np.ndarray,
