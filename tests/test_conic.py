@@ -171,12 +171,14 @@ def test_max_step_is_the_cone_boundary():
 
 
 @pytest.mark.parametrize("n,k,n_warm", [(300, 4, 0), (500, 8, 0), (400, 6, 50), (200, 2, 30)])
-def test_neighbour_order_reaches_each_direction_from_a_solved_one(n, k, n_warm):
-    """conic_kernels.neighbour_order against scipy's components of the k-NN graph: a
-    permutation; as many trees as the graph (earlier sources joined into one) has
-    components without an earlier source; every direction but a tree's first has a graph
-    neighbour (an earlier source, or a direction) before it in the order, and each tree's
-    first is the least index of its component."""
+def test_nearest_order_takes_each_direction_nearest_to_a_solved_one(n, k, n_warm):
+    """conic_kernels.nearest_order against scipy's components of the k-NN graph and a
+    direct check of Prim's rule: a permutation; as many trees as the graph (earlier sources
+    joined into one) has components without an earlier source, each tree's first the least
+    index of its component; every direction but a tree's first is taken at the least
+    distance of an edge between a direction not yet taken and the directions taken before
+    or the earlier sources (no direction left then was nearer), and its parent is the
+    direction of that edge (-1 where it is an earlier source)."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
     from scipy.spatial import cKDTree
@@ -185,9 +187,9 @@ def test_neighbour_order_reaches_each_direction_from_a_solved_one(n, k, n_warm):
     P /= np.linalg.norm(P, axis=1)[:, None]
     dist, nb = cKDTree(P).query(P[n_warm:], k=k + 1)
     nb = np.where(nb == (n_warm + np.arange(n))[:, None], -1, nb)
-    order, roots, parent = ck.neighbour_order(nb, n_warm)
+    dist = np.where(nb >= 0, dist, np.inf)
+    order, roots, parent = ck.nearest_order(nb, np.ascontiguousarray(dist), n_warm)
     assert np.array_equal(np.sort(order), np.arange(n))
-    # the graph: pool nodes, a super-node 0 joined to every earlier source
     rows, cols = [], []
     for v in range(n):
         for j in range(k + 1):
@@ -198,30 +200,37 @@ def test_neighbour_order_reaches_each_direction_from_a_solved_one(n, k, n_warm):
     cols += list(range(1, 1 + n_warm))
     g = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(1 + n_warm + n,) * 2).tocsr()
     ncomp, label = connected_components(g, directed=False)
-    assert roots == ncomp - 1          # the super-node's component needs none (or is alone)
-    pos = np.empty(n, int)
-    pos[order] = np.arange(n)
-    firsts = []
-    for v in order:
-        mine = [u for u in nb[v] if u >= 0]
-        back = np.flatnonzero((nb == n_warm + v).any(axis=1))
-        reached = any(u < n_warm or pos[u - n_warm] < pos[v] for u in mine) or \
-            any(pos[u] < pos[v] for u in back)
-        if not reached:
-            firsts.append(v)
-    assert len(firsts) == roots
-    # each direction but the first group and the trees' first was queued by one before it,
-    # joined to it in the graph
+    assert roots == ncomp - 1
+    # the edges, both ways: pool index pairs (direction v, other end) with their distance
+    edges = [[] for _ in range(n)]
     for v in range(n):
-        u = parent[v] - n_warm
-        if v in firsts or any(0 <= w < n_warm for w in nb[v]):
-            assert parent[v] == -1
+        for j in range(k + 1):
+            u = nb[v, j]
+            if u >= 0:
+                edges[v].append((dist[v, j], u))
+                if u >= n_warm:
+                    edges[u - n_warm].append((dist[v, j], n_warm + v))
+    taken = np.zeros(n_warm + n, bool)
+    taken[:n_warm] = True
+    firsts = 0
+    for v in order:
+        keys = np.array([min([d for d, u in edges[w] if taken[u]], default=np.inf)
+                         for w in range(n)])
+        keys[taken[n_warm:]] = np.inf
+        if np.isinf(keys[v]):               # a tree's first: nothing left is joined to the taken
+            assert np.isinf(keys).all() and parent[v] == -1
+            comp = np.flatnonzero(label[1 + n_warm:] == label[1 + n_warm + v])
+            assert v == comp[~taken[n_warm + comp]].min()
+            firsts += 1
         else:
-            assert 0 <= u < n and pos[u] < pos[v]
-            assert n_warm + u in nb[v] or n_warm + v in nb[u]
-    for v in firsts:
-        comp = np.flatnonzero(label[1 + n_warm:] == label[1 + n_warm + v])
-        assert v == comp.min()
+            assert keys[v] == keys.min()
+            p = parent[v]
+            if p == -1:
+                assert any(d == keys[v] and u < n_warm for d, u in edges[v])
+            else:
+                assert taken[p] and p >= n_warm and (keys[v], p) in edges[v]
+        taken[n_warm + v] = True
+    assert firsts == roots
 
 
 @pytest.mark.parametrize("n,nb,seed", [(7, 4, 0), (4, 4, 1), (10, 3, 2), (1, 0, 3)])

@@ -489,3 +489,25 @@ def test_newton_cone_switches_reach_clarabels_optimum(policy):
                     counts["switched"] += 1
         counts["only_with"] += cert == [False, True]
     assert counts["switched"] >= 5 and counts["only_with"] >= 5, counts
+
+
+@pytest.mark.parametrize("policy", ["optimal_force", "optimal_wrench"])
+def test_crossover_reaches_clarabels_optimum(policy, monkeypatch):
+    """The continuation's crossover (programs.CROSS_ITER interior-point steps, then Newton on
+    the cone states read off that point, the interior point on where it does not certify):
+    with no candidate's pattern tried (ATTEMPTS 0) every direction takes it; some certify
+    by its Newton, and every radius is Clarabel's on the same program (cvxpy-free: Clarabel
+    called directly)."""
+    rng = np.random.default_rng(12)
+    case = SpatialCase(ss.bench_three(gravity=(0, 0, -9.81), policy=policy))
+    pr = case.programs
+    D = unit(rng, 200)
+    monkeypatch.setattr(programs, "ATTEMPTS", 0)
+    t, _ = pr.exit_t(D)
+    stats = dict(pr.stats)
+    assert stats["certified"] == 0 and stats["crossover"] >= 50, stats
+    scale = 1.0 / np.linalg.norm(D @ pr.rows.Pd[~pr.rows.force_rows].T, axis=1)
+    X, _, ok = programs.clarabel_batch(pr.c, pr.exit_G, (D * scale[:, None]) @ pr.rows.Pd.T,
+                                       pr.rows.cones)
+    assert ok.mean() > 0.9
+    np.testing.assert_allclose(t[ok], X[ok, 0] / scale[ok], rtol=1e-8)

@@ -422,7 +422,6 @@ INTERIOR, BOUNDARY, APEX = 0, 1, 2
 #: 4000 random 6-D directions, interior points wrench / force: 4 -> 430 / 353, 6 -> 340 /
 #: 179, 8 -> 309 / 160, 10 -> 303 / 152; the continuation's time fell with them)
 SWITCH_STEPS = 10
-PARENT_FIRST = True
 
 
 @njit(**_JIT)
@@ -892,22 +891,25 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, parent, PX, PZ, PS, pso
                  l, heads, qs, gap_rtol, feas_tol, max_iter, steps, atol, step_rtol, stall,
                  cert_tol, state_ratio, min_t, attempts, repairs, switches, cross_iter=0,
                  cross_ratio=1e-2, cross_steps=6):
-    """The first exits H (N, d) in the order ``order``. Direction k tries the candidates
-    cand[k] (pool indices, nearest first: an earlier call's source below n_warm, else
-    n_warm + a direction of this call, usable once solved earlier in the order; where none
-    of them is solved, parent[k], the pool index of the direction that queued it in
-    :func:`neighbour_order`, -1 none): from each solved candidate whose cone-state pattern
+    """The first exits H (N, d) in the order ``order``. Direction k tries parent[k] (the
+    pool index of the direction whose edge took it in :func:`nearest_order`: its nearest
+    solved neighbour then; -1 none), then the candidates cand[k] (pool indices, nearest
+    first: an earlier call's source below n_warm, else n_warm + a direction of this call,
+    usable once solved earlier in the order): from each solved one whose cone-state pattern
     it has not tried yet (at most ``attempts``),
     Newton on that pattern from the candidate's solution, accepted where the certificate
     holds and x0 >= min_t (each run may switch up to ``switches`` cones' states:
     :func:`pattern_newton_one`); then up to ``repairs`` changes of the last run's final
     pattern read off its result (:func:`repair_pattern`), Newton from the same start each;
-    else the
-    interior point, from the nearest tried candidate's solution where there is one
-    (:func:`ipm_from`'s warm start). The pool PX (per unit direction:
+    else the interior point, from the first tried candidate's solution where there is one
+    (:func:`ipm_from`'s warm start): with ``cross_iter`` > 0 a crossover first, that many
+    interior-point steps, then Newton (at most ``cross_steps`` steps) on the cone states of
+    the point reached (:func:`cone_states_one` at ``cross_ratio``), accepted on the same
+    certificate, and where it is not, the interior point on from that point (at most
+    max_iter steps in all). The pool PX (per unit direction:
     x / unit), PZ, PS (states), psolved is filled in for this call's directions. Returns
-    X (N, n), Z (N, d), how (N,): 0 unsolved, 1 Newton, 2 interior point, runs (N,): the
-    Newton runs each direction took."""
+    X (N, n), Z (N, d), how (N,): 0 unsolved, 1 Newton, 2 interior point, 4 crossover,
+    runs (N,): the Newton runs each direction took."""
     N, d = H.shape
     n = G.shape[1]
     nq = l + heads.size             # states per program: the linear rows', then the cones'
@@ -930,10 +932,10 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, parent, PX, PZ, PS, pso
         # distinct patterns), one try per direction before the interior point
         frugal = n_runs >= 64 and 4 * n_ok < n_runs
         n_att, n_rep = (1, 0) if frugal else (attempts, repairs)
-        for ci in range(cand.shape[1] + 2):
+        for ci in range(cand.shape[1] + 1):
             if nt >= n_att:
                 break
-            p = (parent[k] if PARENT_FIRST else -1) if ci == 0 else (cand[k, ci - 1] if ci <= cand.shape[1] else (parent[k] if nt == 0 else -1))
+            p = parent[k] if ci == 0 else cand[k, ci - 1]
             if p < 0 or not psolved[p]:
                 continue
             seen = False
@@ -1039,78 +1041,6 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, parent, PX, PZ, PS, pso
 
 
 @njit(**_JIT)
-def neighbour_order(cand, n_warm):
-    """An order of the N directions of a call in which each (but the first of each tree)
-    has a neighbour solved before it: breadth first on the graph whose edges join each
-    direction to its candidates cand (N, K) (pool indices, the n_warm earlier sources
-    first; -1 none), both ways. The directions having an earlier source as a candidate
-    come first, in their index order; where the queue runs dry, the unvisited direction
-    of least index starts a new tree. A direction's neighbours enter the queue in the
-    order of its candidate row (nearest first), then the directions having it as a
-    candidate. Returns (order (N,), roots: how many directions started a tree, parent (N,):
-    the pool index n_warm + v of the direction v that queued each, -1 for the first group
-    and the trees' first; a parent comes before its direction in the order, and it need not
-    be among that direction's candidates: a direction queued as another's candidate)."""
-    N, K = cand.shape
-    # reverse edges: for each direction u of this call, the directions having u as candidate
-    cnt = np.zeros(N + 1, np.int64)
-    for v in range(N):
-        for j in range(K):
-            u = cand[v, j] - n_warm
-            if u >= 0:
-                cnt[u + 1] += 1
-    for u in range(N):
-        cnt[u + 1] += cnt[u]
-    rev = np.empty(cnt[N], np.int64)
-    fill = cnt[:N].copy()
-    for v in range(N):
-        for j in range(K):
-            u = cand[v, j] - n_warm
-            if u >= 0:
-                rev[fill[u]] = v
-                fill[u] += 1
-    seen = np.zeros(N, np.bool_)
-    order = np.empty(N, np.int64)
-    parent = np.full(N, -1, np.int64)
-    tail = 0
-    for v in range(N):
-        for j in range(K):
-            if 0 <= cand[v, j] < n_warm:
-                seen[v] = True
-                order[tail] = v
-                tail += 1
-                break
-    head = 0
-    roots = 0
-    nxt = 0
-    while head < N:
-        if head == tail:
-            while seen[nxt]:
-                nxt += 1
-            seen[nxt] = True
-            order[tail] = nxt
-            tail += 1
-            roots += 1
-        v = order[head]
-        head += 1
-        for j in range(K):
-            u = cand[v, j] - n_warm
-            if u >= 0 and not seen[u]:
-                seen[u] = True
-                order[tail] = u
-                parent[u] = n_warm + v
-                tail += 1
-        for r in range(cnt[v], cnt[v + 1]):
-            u = rev[r]
-            if not seen[u]:
-                seen[u] = True
-                order[tail] = u
-                parent[u] = n_warm + v
-                tail += 1
-    return order, roots, parent
-
-
-@njit(**_JIT)
 def _heap_push(key, val, par, size, k, v, p):
     """Push (k, v, p) onto the binary min-heap of keys key[:size] (values val, par); the new size."""
     i = size
@@ -1163,7 +1093,8 @@ def nearest_order(cand, dist, n_warm):
     earlier source and the trees' first; a parent comes before its direction in the order,
     and it need not be among that direction's candidates: a direction having it as one)."""
     N, K = cand.shape
-    cnt = np.zeros(N + 1, np.int64)       # reverse edges, as in neighbour_order
+    # reverse edges: for each direction u of this call, the directions having u as candidate
+    cnt = np.zeros(N + 1, np.int64)
     for v in range(N):
         for j in range(K):
             u = cand[v, j] - n_warm

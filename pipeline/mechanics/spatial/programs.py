@@ -32,15 +32,17 @@ about 1 (by the norm of its torque rows at lam = 0; a second solve where t* came
 1e-2): the interior point's gap tolerance is then relative.
 The first exit has an active-set path (SpatialPrograms._active_set, compiled in
 conic_kernels.continuation; any cones: circular and pyramid, l2, l2_per_robot, linf): the
-directions of a call are taken one after the other, breadth first on their k-NN graph
-(sources of earlier calls of the same programs count as solved: the
-volume's nested levels and the section's refinements start from the levels before); each
-takes the cone states (interior / boundary / apex; a linear row's active or not) and the
-solution of its nearest solved
-neighbours in turn, Newton's method on that pattern's optimality equations, then a few
-active-set repairs read off a failed result, and a result counts only where a primal-dual
-certificate holds (s in K, z in K, G^T z + c = 0, gap c^T x + h^T z ~ 0, all to CERT_TOL);
-the others, and directions with no solved neighbour, take the interior point. A
+directions of a call are taken one after the other in Prim's order on their k-NN graph
+(next the direction nearest to one solved before; sources of earlier calls of the same
+programs count as solved: the volume's nested levels and the section's refinements start
+from the levels before); each takes the cone states (interior / boundary / apex; a linear
+row's active or not) and the solution of that nearest solved direction, then of its
+nearest solved neighbours in turn, Newton's method on that pattern's optimality
+equations, then a few active-set repairs read off a failed result, and a result counts
+only where a primal-dual certificate holds (s in K, z in K, G^T z + c = 0, gap c^T x +
+h^T z ~ 0, all to CERT_TOL); the others, and directions with no solved neighbour, take
+a crossover (a few interior-point steps, Newton on the cone states read off that point,
+the same certificate) and the interior point on from there where it fails. A
 direction's radius is the optimum to CERT_TOL whatever its start, so it may differ in the
 last ~9 digits with the history. The Newton step is damped so that no boundary cone's s0
 turns negative (a step through a cone's apex diverged for ~20 % of the directions whose
@@ -52,7 +54,10 @@ points to (an apex cone whose z left the cone becomes boundary, with the directi
 so that a friction force turning through zero passes boundary, apex, boundary; a boundary
 cone with a negative multiplier becomes interior, an interior cone left by s boundary):
 on the bench's 4000 random 6-D directions the interior points went from 393 to 152
-(optimal_force) and from 376 to 303 (optimal_wrench).
+(optimal_force) and from 376 to 303 (optimal_wrench). Prim's order in place of a
+breadth-first one (with the direction that took it tried first) brought the
+optimal_wrench's to 237 (optimal_force 149), and the crossover (CROSS_ITER) certifies
+nearly all of them: 9 (wrench) and 19 (force) interior points left with 4 candidates.
 The interior point (conic.solve_conic, compiled: one program after the other) takes every
 program of :func:`solve_programs`; those it does not solve go to Clarabel one by one
 (the first exit as max s s.t. hd + P1 + s Pd d + Py y in K, s >= 0, which holds s = 0
@@ -195,9 +200,10 @@ class SpatialPrograms:
         directions of this call solved before. Each direction's candidates are its
         NEIGHBOURS nearest sources and directions (:meth:`SourcePool.candidates`: chord
         length of the unit directions); the directions are taken in an order in which each has a neighbour
-        solved before it (conic_kernels.neighbour_order: breadth first on that graph). A
-        direction tries the patterns of up to ATTEMPTS of its solved candidates (nearest
-        first, each pattern once): Newton's method on that pattern's optimality
+        solved before it, each where it is nearest to one (conic_kernels.nearest_order:
+        Prim's order on that graph, both ways). A direction tries the patterns of up to
+        ATTEMPTS of the direction that took it and its solved candidates (nearest first,
+        each pattern once): Newton's method on that pattern's optimality
         equations from the candidate's solution scaled by unit_k
         (conic_kernels.pattern_newton_one, which may switch up to APEX_SWITCHES cones'
         states within the run), then up to REPAIRS active-set changes of the
@@ -205,10 +211,12 @@ class SpatialPrograms:
         negative multiplier leaves, a violated interior cone enters: conic_kernels.
         repair_pattern), each accepted where the primal-dual certificate
         holds (:func:`certify`, CERT_TOL) and t >= 1e-2 (else the rescaled solve of exit_t
-        follows); otherwise, and where no candidate is solved yet, the interior point
-        (conic_kernels.continuation, compiled, one direction after the other).
-        ``self.stats``: n, seeds (directions that started a tree: no solved candidate),
-        certified (by Newton), ipm_rest (solved directly otherwise), patterns (distinct
+        follows); otherwise, and where no candidate is solved yet, the crossover
+        (CROSS_ITER interior-point steps, Newton on the cone states there) and the interior
+        point on where it fails (conic_kernels.continuation, compiled, one direction after
+        the other). ``self.stats``: n, seeds (directions that started a tree: no solved
+        candidate), certified (by Newton), ipm_rest (solved by the interior point
+        otherwise), crossover (certified by the crossover's Newton), patterns (distinct
         cone-state patterns among the certified), warm (earlier sources available), newton_runs."""
         n = h.shape[0]
         cones = self.rows.cones
@@ -624,7 +632,9 @@ NEWTON_ATOL, NEWTON_STEP_RTOL = 1e-14, 1e-6
 #: 0.5 % of the runs certified later had such two steps
 NEWTON_STALL = 0.95
 #: candidates per direction (nearest sources and directions); patterns tried per direction;
-#: sources kept from earlier calls
+#: sources kept from earlier calls. 4 against 8 candidates (Prim's order, crossover):
+#: the bench's 4000 random 6-D directions' Newton and interior-point steps within 1 %,
+#: the k-d tree's query (k 5 instead of 9) ~1 us/direction less
 NEIGHBOURS, ATTEMPTS, WARM_MAX = 4, 3, 20000
 #: the candidates are approximate nearest neighbours: the k-th is within a factor
 #: 1 + NEIGHBOUR_EPS of the true k-th distance (cKDTree.query's eps; a near candidate is
@@ -644,7 +654,12 @@ REPAIRS = 2
 APEX_SWITCHES = 2
 #: crossover: where no candidate's pattern certifies, CROSS_ITER interior-point steps, then
 #: Newton (at most CROSS_STEPS steps) on the pattern read off that point (cone states at
-#: the ratio CROSS_RATIO), then the interior point on where that fails (0: off)
+#: the ratio CROSS_RATIO), then the interior point on where that fails (0: off). On the
+#: bench's 4000 random 6-D directions (warm interior point: ~10-12 steps to converge),
+#: optimal_wrench / optimal_force: (6, 1e-4, 4) certified 248 of 257 / 166 of 185 that
+#: way (interior-point steps of the call, the crossover's included, 3330 -> 1602 / 1881 ->
+#: 1266 against no crossover and the breadth-first order); with the ratio 1e-3 (6 steps
+#: after) 188 of 236 (wrench), 1e-2 90, 1e-1 21; 8 steps before it saved fewer steps
 CROSS_ITER, CROSS_RATIO, CROSS_STEPS = 6, 1e-4, 4
 
 
