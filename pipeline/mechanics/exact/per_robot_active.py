@@ -578,45 +578,68 @@ class ActiveSetPath:
             sub["n"] = n0 + count
         t["face"][row] = True
 
+    def _tab(self) -> tuple:
+        """The set table's arrays in the order of per_robot_kernels._attempt's ``tab``."""
+        t = self._table
+        return tuple(t[k] for k in ("kind", "free", "robot", "Lam", "Nu", "pi", "pj", "pe",
+                                    "alpha", "Yi", "Yj", "BBi", "BBj", "Lp", "ZX", "nA", "Aidx",
+                                    "Pmu", "GZ", "GL", "Fz"))
+
+    def _face(self) -> tuple:
+        """The face data (table and subsets) in the order of per_robot_kernels._recentre's
+        ``face``, then the table's built flags (per_robot_kernels.solve_rounds)."""
+        t, sub = self._table, self._subsets
+        return (t["fdim"], t["Vp"], t["HG"], t["other"], t["nrow"], t["rowidx"], t["CVr"],
+                t["sub_start"], t["sub_count"], sub["k"], sub["S"], sub["K"], t["face"])
+
+    def _rounds(self, U, a, cu, rows, slots, npool, pool, anchors, z=None):
+        """The compiled attempts (per_robot_kernels.attempt_rounds) at the directions rows
+        (n,) of U (N, 3) with data a, c_u: row n tries the sources slots[n] (n, k) (-1: none)
+        in order, the first npool of them from ``pool``, the rest from ``anchors`` (each =
+        (directions (S, 3), z (S, q), dz/du (S, q, 3), active sets (S, m + r) bool, set-table
+        rows (S,))), from each source's solution to first order in the direction, or from z
+        (n, q) where given. The faces of optima that an attempt needs are built here
+        (:meth:`_face_data`, once per set) and its row run again. Returns (z (n, q): the
+        certified attempt's, else the last one's; certified (n,); zfirst (n, q), first (n,):
+        the failed attempt of slot npool)."""
+        sv = self.solver
+        n = rows.size
+        q = (z if z is not None else pool[1]).shape[1]
+        predict = z is None
+        z = np.empty((n, q)) if predict else np.array(z, dtype=float, order="C")
+        done, first = np.empty(n, bool), np.empty(n, bool)
+        zfirst, need = np.empty((n, q)), np.empty(n, np.int64)
+        c = np.ascontiguousarray
+        rows, slots = c(rows, dtype=np.int64), c(slots, dtype=np.int64)
+        pool, anchors = tuple(c(x) for x in pool), tuple(c(x) for x in anchors)
+        todo = np.arange(n)
+        while todo.size:            # again where a face's data had to be built first
+            sub = (lambda x: x) if todo.size == n else (lambda x: c(x[todo]))
+            zs, ds, zf, fs, ns = sub(z), sub(done), sub(zfirst), sub(first), sub(need)
+            pk.attempt_rounds(U, a, cu, sub(rows), sub(slots), npool, predict, pool, anchors,
+                              self._tab(), self._face(), sv.G, sv.C, sv.GtG, self._starts,
+                              sv.POLISH_TOL, sv.POLISH_STEPS, NEWTON_RTOL, PAIR_STEPS, zs, ds,
+                              zf, fs, ns)
+            if todo.size != n:
+                z[todo], done[todo], zfirst[todo], first[todo], need[todo] = zs, ds, zf, fs, ns
+            for row in np.unique(ns[ns >= 0]):
+                self._face_data(int(row))
+            todo = todo[ns >= 0]
+        return z, done, zfirst, first
+
     def _newton(self, U, a, cu, rows, src, source, z=None):
         """The optimum of the active sets of sources src (n,) at the directions rows (n,) of
-        U (N, 3) with data a, c_u, by the compiled kernel (per_robot_kernels.newton_sets: the
-        closed form of :meth:`_single` for one tight robot, the root of :meth:`_pair` for
+        U (N, 3) with data a, c_u, by the compiled kernel (per_robot_kernels.attempt_rounds:
+        the closed form of :meth:`_single` for one tight robot, the root of :meth:`_pair` for
         two, a vertex's primal Newton, else Newton's method on :meth:`_kkt`; then the
-        certificate), from each source's solution to first order in the direction, or from
-        z (n, q) where given; where it fails on a set whose optimum is not unique but whose
-        own KKT conditions hold, the face's point of ConicPerRobotSolver._recentre and the
-        certificate again. ``source`` = (directions (S, 3), z (S, q), dz/du (S, q, 3), active
-        sets (S, m + r) bool, set-table rows (S,)). Returns (z (n, q), certified (n,))."""
-        sv = self.solver
-        tol = sv.POLISH_TOL
-        t = self._table
-        su, sz, sslope, sset, srow = source
-        n = rows.size
-        predict = z is None
-        # the kernel writes every attempt's z (with predict), ok and own
-        z = np.empty((n, sz.shape[1])) if predict else np.ascontiguousarray(z, dtype=float)
-        ok, own = np.empty(n, bool), np.empty(n, bool)
-        rows, src = np.asarray(rows, dtype=np.int64), np.asarray(src, dtype=np.int64)
-        pk.newton_sets(U, a, cu, rows, src, su, sz, sslope, sset, srow, predict, t["kind"],
-                       t["free"], t["robot"], t["Lam"], t["Nu"], t["pi"], t["pj"], t["pe"],
-                       t["alpha"], t["Yi"], t["Yj"], t["BBi"], t["BBj"], t["Lp"], t["ZX"],
-                       t["nA"], t["Aidx"], t["Pmu"], t["GZ"], t["GL"], t["Fz"], sv.G, sv.C, sv.GtG,
-                       self._starts, tol,
-                       sv.POLISH_STEPS, NEWTON_RTOL, PAIR_STEPS, z, ok, own)
-        # moving on the face can only help where the set's own KKT conditions hold
-        # (stationary, multipliers >= 0) and another constraint does not
-        redo = np.flatnonzero(~ok & own)
-        redo = redo[t["fdim"][srow[src[redo]]] > 0]
-        if redo.size:
-            face_rows = srow[src[redo]]
-            for row in np.unique(face_rows[t["face"][face_rows] == 0]):   # built once per set
-                self._face_data(int(row))
-            t, sub = self._table, self._subsets
-            pk.recentre_rows(redo, rows, src, a, cu, z, sset, srow, t["fdim"], t["Vp"], t["HG"],
-                             t["other"], t["nrow"], t["rowidx"], t["CVr"], t["sub_start"],
-                             t["sub_count"], sub["k"], sub["S"], sub["K"], sv.G, sv.C,
-                             self._starts, tol, ok)
+        certificate; where it fails on a set whose optimum is not unique but whose own KKT
+        conditions hold, the face's point of ConicPerRobotSolver._recentre and the
+        certificate again), from each source's solution to first order in the direction, or
+        from z (n, q) where given. ``source`` = (directions (S, 3), z (S, q), dz/du (S, q, 3),
+        active sets (S, m + r) bool, set-table rows (S,)). Returns (z (n, q), certified
+        (n,))."""
+        src = np.asarray(src, dtype=np.int64).reshape(-1, 1)
+        z, ok, _, _ = self._rounds(U, a, cu, rows, src, 1, source, source, z)
         return z, ok
 
     def polish(self, U, a, cu, x, k0, first):
@@ -684,23 +707,26 @@ class ActiveSetPath:
             self._anchor_rows[usable] = self._table_rows(active[usable].astype(np.int64) @ bits)
         anchors = (D, z0, slope, active, self._anchor_rows)
         pool = (L["u"], L["z"], L["slope"], L["set"], L["row"])
-        # rounds -G..-1: the learned anchor of the direction's cell in each learning grid,
-        # finest first (where it is not the one just tried); round k: its k-th candidate
+        # the sources of the rounds before the nearest learned anchors, per direction: the
+        # learned anchor of its cell in each learning grid, finest first (where it is not
+        # the one just tried), then its cell's candidates; one compiled call tries them in
+        # order (per_robot_kernels.solve_rounds), the corrections start from the attempt of
+        # the first candidate (the own cell's anchor)
         nl = len(LEARN_GRIDS)
-        for k in range(-nl, CANDIDATES):
-            if k < 0:
-                g = nl + k
-                prev = learned[g - 1] if g else np.full(n, -1)
-                idx = np.flatnonzero(~done & (learned[g] >= 0) & (learned[g] != prev))
-                src, source = learned[g][idx], pool
-            else:
-                idx = np.flatnonzero(~done & (cand[:, k] >= 0))
-                src, source = cand[idx, k], anchors
-            if not idx.size:
-                continue
-            z, ok = attempt(idx, src, source)
-            if k == 0:                   # the own anchor's attempt: corrected below
-                first = (idx[~ok], z[~ok], active[src[~ok]])
+        slots = np.full((n, nl + CANDIDATES), -1, dtype=np.int64)
+        for g in range(nl):
+            keep = learned[g] >= 0
+            if g:
+                keep &= learned[g] != learned[g - 1]
+            slots[:, g] = np.where(keep, learned[g], -1)
+        slots[:, nl:] = cand
+        zd, done[:], zfirst, has_first = self._rounds(U, a, cu, np.arange(n), slots, nl, pool,
+                                                      anchors)
+        good = np.flatnonzero(done)
+        lam[good] = zd[good, :p]
+        code[good] = (zd[good, p + 1:] > POSITIVE).astype(np.int64) @ bits
+        fi = np.flatnonzero(has_first)
+        first = (fi, zfirst[fi], active[cand[fi, 0]])
         # then the nearest learned anchors (a k-d tree over the pool, rebuilt when the
         # pool has grown by a quarter since the last build)
         rest = np.flatnonzero(~done)

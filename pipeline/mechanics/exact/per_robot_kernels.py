@@ -472,7 +472,7 @@ def _vertex_null(u, a, cu, z, sid, tight, G, starts, Lp, ZX, pe, GZ, GL, nA, Aid
     lu_solve(JT[:nt, :nt], piv, y[:nt])
     t = x[e]
     _null_lam_g(u, x, y[:nt], sid, G, starts, Lp, ZX, tidx, nt, e, p, W, g, F)
-    for c in range(F.size):
+    for c in range(p):                         # lam (F[p] is not written here)
         if not np.isfinite(F[c]):
             return False
     for row in range(nt):
@@ -592,23 +592,34 @@ def _newton_null(u, a, z, sid, tight, G, starts, Lp, ZX, pe, GZ, GL, Fz, nA, Aid
 
 
 @njit(**_JIT)
-def newton_sets(U, a, cu, rows, src, src_u, src_z, src_slope, src_set, src_row, predict, kind,
-                free, robot, Lam, Nu, pi, pj, pe, alpha, Yi, Yj, BBi, BBj, Lp, ZX, nA, Aidx,
-                Pmu, GZ, GL, Fz, G, C, GtG, starts, tol, steps, rtol, pair_steps, z, ok, own):
-    """Attempt n: the direction rows[n] (of U (N, 3), a (N, nw), c_u (N, r)) from source
-    s = src[n]: the active set src_set[s] (m + r,) (tight robots, then active rows), whose
-    row of the set table is src_row[s] (kind, V V^T free (S, p, p), the single closed
-    form's robot, Lam (S, p, 3), Nu (S, r, 3), the pair's data, a VERTEX or NULL set's L,
-    Z (in Lp, ZX, pe), G Z (GZ (S, nw, p)), G L (GL (S, nw, 3)), pinv(C_A^T) (Pmu), Z^T V
-    V^T Z (Fz (S, p, p))). With ``predict`` the start is the source's solution to first
-    order in the unit direction, then scaled by |u|,
+def attempt_rounds(U, a, cu, rows, slots, npool, predict, pool, anchors, tab, face, G, C, GtG,
+                   starts, tol, steps, rtol, pair_steps, z, done, zfirst, first, need):
+    """Attempts at the directions rows[n] (of U (N, 3), a (N, nw), c_u (N, r)), one row n
+    at a time: row n tries the sources slots[n, k] (k = 0, 1, ..., -1: none) in order until
+    one is certified, the first npool slots from ``pool``, the rest from ``anchors``, each
+    source = (directions, z, dz/du, active sets (m + r,) bool (tight robots, then active
+    rows), rows of the set table). The set table ``tab`` = (kind, V V^T free (S, p, p), the
+    single closed form's robot, Lam (S, p, 3), Nu (S, r, 3), the pair's data pi, pj, pe,
+    alpha, Yi, Yj, BBi, BBj, a VERTEX or NULL set's L, Z (in Lp, ZX, pe), nA, Aidx,
+    pinv(C_A^T) (Pmu), G Z (GZ (S, nw, p)), G L (GL (S, nw, 3)), Z^T V V^T Z (Fz (S, p, p))).
+    With ``predict`` an attempt starts from the source's solution s to first order in the
+    unit direction, then scaled by |u|,
 
         z = src_z[s] + src_slope[s] (u / |u| - src_u[s]),  (lam, t) *= |u|,  k /= |u|,
 
-    else z[n] as given. The optimum of the set (module doc) goes to z[n] (attempts, q), the
-    certificate to ok[n] and own[n] (the set's own KKT conditions: stationary, multipliers
-    >= -tol, t > 0)."""
-    n_att = rows.size
+    else from z[n] as given. The optimum of the set (module doc) and its certificate; where
+    it is not certified on a set whose optimum is not unique but whose own KKT conditions
+    hold (stationary, multipliers >= -tol, t > 0), :func:`_recentre` on its face (``face``
+    as there, then the table's flags of built face data) and the certificate again. z[n]
+    gets the certified attempt's z (done[n] True), else the last attempt's; zfirst[n] the
+    attempt of slot npool where it fails (first[n] True; for the corrections of the own
+    cell's anchor). Where a face is needed whose data are not built, the row stops with
+    need[n] = its table row (else -1): the caller builds it and runs the row again (the
+    same attempts, so the same result)."""
+    (kind, free, robot, Lam, Nu, pi, pj, pe, alpha, Yi, Yj, BBi, BBj, Lp, ZX, nA, Aidx, Pmu,
+     GZ, GL, Fz) = tab
+    fdim, built = face[0], face[12]
+    fdata = face[:12]
     nw, p = G.shape
     m, r = starts.size - 1, C.shape[0]
     d = p + 1
@@ -635,116 +646,139 @@ def newton_sets(U, a, cu, rows, src, src_u, src_z, src_slope, src_set, src_row, 
     w0 = np.empty(nw)
     g = np.empty(p)
     gzw = np.empty((m, p))
-    for at in range(n_att):
-        row, so = rows[at], src[at]
-        u, zr = U[row], z[at]
-        tight, act = src_set[so, :m], src_set[so, m:]
-        st = src_row[so]
-        kd = kind[st]
-        if predict:
-            sc = np.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
-            for c2 in range(3):
-                du[c2] = u[c2] / sc - src_u[so, c2]
-            for k in range(q):
-                acc = src_z[so, k]
-                for c2 in range(3):
-                    acc += src_slope[so, k, c2] * du[c2]
-                zr[k] = acc
-            for k in range(d):
-                zr[k] *= sc
-            for k in range(d, d + m):
-                zr[k] /= sc
-        amax = 0.0
-        for j in range(r):
-            amax = max(amax, abs(cu[row, j]))
-        lscale = 1.0 + amax
-        if kd == SINGLE:
-            i0 = robot[st]
-            _closed_lam(Lam, st, u, free, zr, zp)
-            for c in range(p):
-                zr[c] = zp[c]
-            nn = 0.0
-            for k in range(starts[i0], starts[i0 + 1]):
-                acc = a[row, k]
-                for c in range(p):
-                    acc += G[k, c] * zr[c]
-                nn += acc * acc
-            t = np.sqrt(nn)
-            zr[p] = t
-            for k in range(d, q):
-                zr[k] = 0.0
-            zr[d + i0] = 0.5 / t
-            for j in range(r):
-                acc = 0.0
-                for c2 in range(3):
-                    acc += Nu[st, j, c2] * u[c2]
-                zr[d + m + j] = -acc / t
-        else:
-            if kd == PAIR:
-                _pair(u, a[row], zr, st, G, starts, free, pi, pj, pe, alpha, Yi, Yj, BBi, BBj,
-                      Lp, ZX, nA, Aidx, Pmu, pair_steps, W, zp, work)
-            nt, na = 0, 0
-            for i in range(m):
-                nt += tight[i]
-            for j in range(r):
-                na += act[j]
-            if kd == VERTEX:
-                _vertex_null(u, a[row], cu[row], zr, st, tight, G, starts, Lp, ZX, pe, GZ, GL,
-                             nA, Aidx, Pmu, steps, rtol * tol, W, w0, x, F, Jv, JT, piv, vidx,
-                             y, g)
-            elif nt >= 3 and nt + na == d:
-                _vertex(a[row], cu[row], zr, tight, act, G, C, starts, steps,
-                        rtol * tol, W, x, F, Jv, JT, piv, vidx, y)
-            if kd == NULL:
-                _newton_null(u, a[row], zr, st, tight, G, starts, Lp, ZX, pe, GZ, GL, Fz, nA,
-                             Aidx, Pmu, steps, rtol * tol * (lscale + zr[p] * zr[p]), W, w0,
-                             rr, res, Jbuf, piv, vidx, gzw, g)
-                own[at], ok[at] = _certify(a[row], cu[row], zr, tight, act, G, C, starts,
-                                           tol, lscale, W, gw, s, lrow, res)
+    rscr = _recentre_scratch(nw, p, m, r)
+    zr = np.empty(q)
+    for n in range(slots.shape[0]):
+        done[n], first[n], need[n] = False, False, -1
+        row = rows[n]
+        u, ar, cur = U[row], a[row], cu[row]
+        for kslot in range(slots.shape[1]):
+            so = slots[n, kslot]
+            if so < 0:
                 continue
-            # Newton on the set's own unknowns (lam, t, k_T, mu_A): the multipliers off
-            # the set are 0 (their equations k_i = 0, mu_j = 0 decouple)
-            nu = 0
-            for k in range(d):
-                uidx[nu] = k
-                nu += 1
-            for i in range(m):
-                if tight[i]:
-                    uidx[nu] = d + i
-                    nu += 1
-                else:
-                    zr[d + i] = 0.0
+            su, sz, sslope, sset, srow = pool if kslot < npool else anchors
+            if not predict:
+                for k in range(q):
+                    zr[k] = z[n, k]
+            tight, act = sset[so, :m], sset[so, m:]
+            st = srow[so]
+            kd = kind[st]
+            if predict:
+                sc = np.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
+                for c2 in range(3):
+                    du[c2] = u[c2] / sc - su[so, c2]
+                for k in range(q):
+                    acc = sz[so, k]
+                    for c2 in range(3):
+                        acc += sslope[so, k, c2] * du[c2]
+                    zr[k] = acc
+                for k in range(d):
+                    zr[k] *= sc
+                for k in range(d, d + m):
+                    zr[k] /= sc
+            amax = 0.0
             for j in range(r):
-                if act[j]:
-                    uidx[nu] = d + m + j
-                    nu += 1
+                amax = max(amax, abs(cur[j]))
+            lscale = 1.0 + amax
+            if kd == SINGLE:
+                i0 = robot[st]
+                _closed_lam(Lam, st, u, free, zr, zp)
+                for c in range(p):
+                    zr[c] = zp[c]
+                nn = 0.0
+                for k in range(starts[i0], starts[i0 + 1]):
+                    acc = ar[k]
+                    for c in range(p):
+                        acc += G[k, c] * zr[c]
+                    nn += acc * acc
+                t = np.sqrt(nn)
+                zr[p] = t
+                for k in range(d, q):
+                    zr[k] = 0.0
+                zr[d + i0] = 0.5 / t
+                for j in range(r):
+                    acc = 0.0
+                    for c2 in range(3):
+                        acc += Nu[st, j, c2] * u[c2]
+                    zr[d + m + j] = -acc / t
+            else:
+                if kd == PAIR:
+                    _pair(u, ar, zr, st, G, starts, free, pi, pj, pe, alpha, Yi, Yj, BBi, BBj,
+                          Lp, ZX, nA, Aidx, Pmu, pair_steps, W, zp, work)
+                nt, na = 0, 0
+                for i in range(m):
+                    nt += tight[i]
+                for j in range(r):
+                    na += act[j]
+                if kd == VERTEX:
+                    _vertex_null(u, ar, cur, zr, st, tight, G, starts, Lp, ZX, pe, GZ, GL,
+                                 nA, Aidx, Pmu, steps, rtol * tol, W, w0, x, F, Jv, JT, piv, vidx,
+                                 y, g)
+                elif nt >= 3 and nt + na == d:
+                    _vertex(ar, cur, zr, tight, act, G, C, starts, steps,
+                            rtol * tol, W, x, F, Jv, JT, piv, vidx, y)
+                if kd == NULL:
+                    _newton_null(u, ar, zr, st, tight, G, starts, Lp, ZX, pe, GZ, GL, Fz, nA,
+                                 Aidx, Pmu, steps, rtol * tol * (lscale + zr[p] * zr[p]), W, w0,
+                                 rr, res, Jbuf, piv, vidx, gzw, g)
                 else:
-                    zr[d + m + j] = 0.0
-            Jr = Jbuf[:nu, :nu]
-            rscale = rtol * tol * (lscale + zr[p] * zr[p])
-            prev = np.inf
-            for step in range(steps):
-                size = _residual(a[row], cu[row], zr, tight, act, G, C, starts, W,
-                                 gw, s, lrow, res)
-                if not (size > rscale) or not np.isfinite(size):
+                    # Newton on the set's own unknowns (lam, t, k_T, mu_A): the multipliers off
+                    # the set are 0 (their equations k_i = 0, mu_j = 0 decouple)
+                    nu = 0
+                    for k in range(d):
+                        uidx[nu] = k
+                        nu += 1
+                    for i in range(m):
+                        if tight[i]:
+                            uidx[nu] = d + i
+                            nu += 1
+                        else:
+                            zr[d + i] = 0.0
+                    for j in range(r):
+                        if act[j]:
+                            uidx[nu] = d + m + j
+                            nu += 1
+                        else:
+                            zr[d + m + j] = 0.0
+                    Jr = Jbuf[:nu, :nu]
+                    rscale = rtol * tol * (lscale + zr[p] * zr[p])
+                    prev = np.inf
+                    for step in range(steps):
+                        size = _residual(ar, cur, zr, tight, act, G, C, starts, W,
+                                         gw, s, lrow, res)
+                        if not (size > rscale) or not np.isfinite(size):
+                            break
+                        if step >= 2 and not (size < 0.5 * prev):
+                            break
+                        prev = size
+                        _jacobian(zr, tight, act, C, GtG, free[st], gw, J)
+                        for i2 in range(nu):
+                            rr[i2] = res[uidx[i2]]
+                            for j2 in range(nu):
+                                Jr[i2, j2] = J[uidx[i2], uidx[j2]]
+                        if not lu_factor(Jr, piv):
+                            for k in range(q):
+                                zr[k] = np.nan
+                            break
+                        lu_solve(Jr, piv, rr[:nu])
+                        for i2 in range(nu):
+                            zr[uidx[i2]] -= rr[i2]
+            own, ok = _certify(ar, cur, zr, tight, act, G, C, starts, tol, lscale, W, gw, s,
+                               lrow, res)
+            if not ok and own and fdim[st] > 0:
+                if not built[st]:
+                    need[n] = st
                     break
-                if step >= 2 and not (size < 0.5 * prev):
-                    break
-                prev = size
-                _jacobian(zr, tight, act, C, GtG, free[st], gw, J)
-                for i2 in range(nu):
-                    rr[i2] = res[uidx[i2]]
-                    for j2 in range(nu):
-                        Jr[i2, j2] = J[uidx[i2], uidx[j2]]
-                if not lu_factor(Jr, piv):
-                    for k in range(q):
-                        zr[k] = np.nan
-                    break
-                lu_solve(Jr, piv, rr[:nu])
-                for i2 in range(nu):
-                    zr[uidx[i2]] -= rr[i2]
-        own[at], ok[at] = _certify(a[row], cu[row], zr, tight, act, G, C, starts,
-                                     tol, lscale, W, gw, s, lrow, res)
+                ok = _recentre(ar, cur, zr, tight, act, st, fdata, G, C, starts, tol, rscr)
+            for k in range(q):
+                z[n, k] = zr[k]
+            if ok:
+                done[n] = True
+                break
+            if kslot == npool:
+                for k in range(q):
+                    zfirst[n, k] = zr[k]
+                first[n] = True
 
 
 @njit(**_JIT)
@@ -770,156 +804,135 @@ def _certify(a, cu, z, tight, act, G, C, starts, tol, lscale, W, gw, s, lrow, re
 
 
 @njit(**_JIT)
-def recentre_rows(todo, rows, src, a, cu, z, src_set, src_row, fdim, Vp, HG, other, nrow,
-                  rowidx, CVr, sub_start, sub_count, sub_k, sub_S, sub_K, G, C, starts, tol,
-                  ok):
-    """Where a set's optimum is not unique (f = fdim[sid] > 0 free directions V = Vp[sid,
-    :, :f]) and z's lam violates a constraint off the set: lam moved on the face of optima,
-    lam = lam_0 + V v with lam_0 = lam - V V^T lam and v the solution of the QP
+def _recentre_scratch(nw, p, m, r):
+    """The work arrays of :func:`_recentre` (one set of them per kernel call)."""
+    q = p + 1 + m + r
+    return (np.empty(nw), np.empty((m, p)), np.empty(m), np.empty(r), np.empty(q),
+            np.empty(q), np.empty(p), np.empty(max(nw, p)), np.empty(r), np.empty(p),
+            np.empty(p + r), np.empty(p), np.empty(p))
 
-        min ||r + H v||^2  s.t.  C_j (lam_0 + V v) + c_j >= 0  (the rows j V moves),
 
-    for objective o = 0 ("closest": r = -V^T lam, H = I) then o = 1 ("torque": r = w_o =
-    a_o + G_o lam_0 on the other robots' rows, H = G_o V = HG[sid]): of the solutions
-    v = K_S (-H^T r, -b_S) of the equality QPs of the row subsets S (sub_k, sub_S and the
-    first f rows of their KKT inverses sub_K, sub_start[sid, o] ... + sub_count[sid, o]),
-    the one of least objective that holds every row (to 1e-12 (1 + max|b|)), the scan
-    stopping at the first (by size of S) whose multipliers are >= 0 too, the optimum of the
-    strictly convex QP; the moved z is
-    kept where it is certified (ok[at] then True). For the attempts ``todo`` of
-    :func:`newton_sets` (its rows, src, src_set, src_row, z and ok); as
-    ConicPerRobotSolver._recentre."""
+@njit(**_JIT)
+def _recentre(ar, cur, zr, tight, act, st, face, G, C, starts, tol, rscr):
+    """:func:`recentre_rows` of one attempt (data ar, cur; z in zr; set tight, act of table
+    row st; ``face`` = (fdim, Vp, HG, other, nrow, rowidx, CVr, sub_start, sub_count, sub_k,
+    sub_S, sub_K); ``rscr``: :func:`_recentre_scratch`): True where the moved z (then in zr)
+    is certified."""
+    fdim, Vp, HG, other, nrow, rowidx, CVr, sub_start, sub_count, sub_k, sub_S, sub_K = face
+    W, gw, s, lrow, res, z2, lam0, r0, b, g, rhs, v, vbest = rscr
     nw, p = G.shape
-    m, r = starts.size - 1, C.shape[0]
-    W = np.empty(nw)
-    gw = np.empty((m, p))
-    s = np.empty(m)
-    lrow = np.empty(r)
-    res = np.empty(z.shape[1])
-    z2 = np.empty(z.shape[1])
-    lam0 = np.empty(p)
-    r0 = np.empty(max(nw, p))
-    b = np.empty(r)
-    g = np.empty(p)
-    rhs = np.empty(p + r)
-    v = np.empty(p)
-    vbest = np.empty(p)
-    for at in todo:
-        row, so = rows[at], src[at]
-        tight, act = src_set[so, :m], src_set[so, m:]
-        st = src_row[so]
-        f, nr = fdim[st], nrow[st]
-        zr = z[at]
-        amax = 0.0
-        for j in range(r):
-            amax = max(amax, abs(cu[row, j]))
-        lscale = 1.0 + amax
-        for o in range(2):
-            # lam_0 = lam - V V^T lam
+    r = C.shape[0]
+    f, nr = fdim[st], nrow[st]
+    amax = 0.0
+    for j in range(r):
+        amax = max(amax, abs(cur[j]))
+    lscale = 1.0 + amax
+    for o in range(2):
+        # lam_0 = lam - V V^T lam
+        for c in range(p):
+            lam0[c] = zr[c]
+        for e in range(f):
+            dot = 0.0
             for c in range(p):
-                lam0[c] = zr[c]
+                dot += Vp[st, c, e] * zr[c]
+            for c in range(p):
+                lam0[c] -= dot * Vp[st, c, e]
+        nres = f if o == 0 else nw
+        if o == 0:
             for e in range(f):
-                dot = 0.0
+                acc = 0.0
                 for c in range(p):
-                    dot += Vp[st, c, e] * zr[c]
-                for c in range(p):
-                    lam0[c] -= dot * Vp[st, c, e]
-            nres = f if o == 0 else nw
-            if o == 0:
-                for e in range(f):
-                    acc = 0.0
+                    acc -= Vp[st, c, e] * zr[c]
+                r0[e] = acc
+                g[e] = -acc
+        else:
+            for k in range(nw):
+                acc = 0.0
+                if other[st, k]:
+                    acc = ar[k]
                     for c in range(p):
-                        acc -= Vp[st, c, e] * zr[c]
-                    r0[e] = acc
-                    g[e] = -acc
-            else:
+                        acc += G[k, c] * lam0[c]
+                r0[k] = acc
+            for e in range(f):
+                acc = 0.0
                 for k in range(nw):
-                    acc = 0.0
-                    if other[st, k]:
-                        acc = a[row, k]
-                        for c in range(p):
-                            acc += G[k, c] * lam0[c]
-                    r0[k] = acc
-                for e in range(f):
-                    acc = 0.0
-                    for k in range(nw):
-                        acc += HG[st, k, e] * r0[k]
-                    g[e] = -acc
-            bmax = 0.0
-            for kk in range(nr):
-                j = rowidx[st, kk]
-                acc = cu[row, j]
-                for c in range(p):
-                    acc += C[j, c] * lam0[c]
-                b[kk] = acc
-                bmax = max(bmax, abs(acc))
-            btol = 1e-12 * (1.0 + bmax)
-            best = np.inf
-            for n in range(sub_start[st, o], sub_start[st, o] + sub_count[st, o]):
-                k = sub_k[n]
-                for e in range(f):
-                    rhs[e] = g[e]
-                for kk in range(k):
-                    rhs[f + kk] = -b[sub_S[n, kk]]
-                for e in range(f):
-                    acc = 0.0
-                    for c in range(f + k):
-                        acc += sub_K[n, e, c] * rhs[c]
-                    v[e] = acc
-                holds = True
-                for kk in range(nr):
-                    acc = b[kk]
-                    for e in range(f):
-                        acc += CVr[st, kk, e] * v[e]
-                    if not (acc >= -btol):
-                        holds = False
-                        break
-                if not holds:
-                    continue
-                # S's multipliers -nu (nu the rows f.. of the solution): all >= 0 means
-                # v is the QP's optimum (a KKT point of a strictly convex QP)
-                rmax = 0.0
-                for c in range(f + k):
-                    rmax = max(rmax, abs(rhs[c]))
-                kkt = True
-                for kk in range(k):
-                    acc = 0.0
-                    for c in range(f + k):
-                        acc += sub_K[n, f + kk, c] * rhs[c]
-                    if not (acc <= 1e-12 * (1.0 + rmax)):
-                        kkt = False
-                        break
-                val = 0.0
-                for k2 in range(nres):
-                    acc = r0[k2]
-                    if o == 0:
-                        acc += v[k2]
-                    else:
-                        for e in range(f):
-                            acc += HG[st, k2, e] * v[e]
-                    val += acc * acc
-                if val < best or kkt:
-                    best = val
-                    for e in range(f):
-                        vbest[e] = v[e]
-                if kkt:
-                    break
-            if not np.isfinite(best):
-                continue
-            for k in range(z2.size):
-                z2[k] = zr[k]
+                    acc += HG[st, k, e] * r0[k]
+                g[e] = -acc
+        bmax = 0.0
+        for kk in range(nr):
+            j = rowidx[st, kk]
+            acc = cur[j]
             for c in range(p):
-                acc = lam0[c]
+                acc += C[j, c] * lam0[c]
+            b[kk] = acc
+            bmax = max(bmax, abs(acc))
+        btol = 1e-12 * (1.0 + bmax)
+        best = np.inf
+        for n in range(sub_start[st, o], sub_start[st, o] + sub_count[st, o]):
+            k = sub_k[n]
+            for e in range(f):
+                rhs[e] = g[e]
+            for kk in range(k):
+                rhs[f + kk] = -b[sub_S[n, kk]]
+            for e in range(f):
+                acc = 0.0
+                for c in range(f + k):
+                    acc += sub_K[n, e, c] * rhs[c]
+                v[e] = acc
+            holds = True
+            for kk in range(nr):
+                acc = b[kk]
                 for e in range(f):
-                    acc += Vp[st, c, e] * vbest[e]
-                z2[c] = acc
-            _, good = _certify(a[row], cu[row], z2, tight, act, G, C, starts, tol, lscale, W,
-                               gw, s, lrow, res)
-            if good:
-                for k in range(z2.size):
-                    zr[k] = z2[k]
-                ok[at] = True
+                    acc += CVr[st, kk, e] * v[e]
+                if not (acc >= -btol):
+                    holds = False
+                    break
+            if not holds:
+                continue
+            # S's multipliers -nu (nu the rows f.. of the solution): all >= 0 means
+            # v is the QP's optimum (a KKT point of a strictly convex QP)
+            rmax = 0.0
+            for c in range(f + k):
+                rmax = max(rmax, abs(rhs[c]))
+            kkt = True
+            for kk in range(k):
+                acc = 0.0
+                for c in range(f + k):
+                    acc += sub_K[n, f + kk, c] * rhs[c]
+                if not (acc <= 1e-12 * (1.0 + rmax)):
+                    kkt = False
+                    break
+            val = 0.0
+            for k2 in range(nres):
+                acc = r0[k2]
+                if o == 0:
+                    acc += v[k2]
+                else:
+                    for e in range(f):
+                        acc += HG[st, k2, e] * v[e]
+                val += acc * acc
+            if val < best or kkt:
+                best = val
+                for e in range(f):
+                    vbest[e] = v[e]
+            if kkt:
                 break
+        if not np.isfinite(best):
+            continue
+        for k in range(z2.size):
+            z2[k] = zr[k]
+        for c in range(p):
+            acc = lam0[c]
+            for e in range(f):
+                acc += Vp[st, c, e] * vbest[e]
+            z2[c] = acc
+        _, good = _certify(ar, cur, z2, tight, act, G, C, starts, tol, lscale, W,
+                           gw, s, lrow, res)
+        if good:
+            for k in range(z2.size):
+                zr[k] = z2[k]
+            return True
+    return False
 
 
 @njit(**_JIT)
