@@ -663,19 +663,26 @@ def attempt_rounds(U, a, cu, rows, slots, npool, predict, pool, anchors, tab, fa
             tight, act = sset[so, :m], sset[so, m:]
             st = srow[so]
             kd = kind[st]
+            fresh = False
+            size = np.inf
             if predict:
+                # a single robot's closed form reads the start's lam only along its free
+                # directions (none: not at all)
+                npred = q if kd != SINGLE else (p if fdim[st] > 0 else 0)
                 sc = np.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
                 for c2 in range(3):
                     du[c2] = u[c2] / sc - su[so, c2]
-                for k in range(q):
+                for k in range(npred):
                     acc = sz[so, k]
                     for c2 in range(3):
                         acc += sslope[so, k, c2] * du[c2]
                     zr[k] = acc
-                for k in range(d):
+                for k in range(min(d, npred)):
                     zr[k] *= sc
-                for k in range(d, d + m):
+                for k in range(d, min(d + m, npred)):
                     zr[k] /= sc
+                for k in range(npred, p):
+                    zr[k] = 0.0
             amax = 0.0
             for j in range(r):
                 amax = max(amax, abs(cur[j]))
@@ -746,10 +753,12 @@ def attempt_rounds(U, a, cu, rows, slots, npool, predict, pool, anchors, tab, fa
                     for step in range(steps):
                         size = _residual(ar, cur, zr, tight, act, G, C, starts, W,
                                          gw, s, lrow, res)
+                        fresh = True
                         if not (size > rscale) or not np.isfinite(size):
                             break
                         if step >= 2 and not (size < 0.5 * prev):
                             break
+                        fresh = False
                         prev = size
                         _jacobian(zr, tight, act, C, GtG, free[st], gw, J)
                         for i2 in range(nu):
@@ -763,8 +772,11 @@ def attempt_rounds(U, a, cu, rows, slots, npool, predict, pool, anchors, tab, fa
                         lu_solve(Jr, piv, rr[:nu])
                         for i2 in range(nu):
                             zr[uidx[i2]] -= rr[i2]
-            own, ok = _certify(ar, cur, zr, tight, act, G, C, starts, tol, lscale, W, gw, s,
-                               lrow, res)
+            if fresh:       # the Newton's last residual is zr's: the certificate's too
+                own, ok = _verdict(size, zr, tol, lscale, s, lrow)
+            else:
+                own, ok = _certify(ar, cur, zr, tight, act, G, C, starts, tol, lscale, W, gw, s,
+                                   lrow, res)
             if not ok and own and fdim[st] > 0:
                 if not built[st]:
                     need[n] = st
@@ -785,19 +797,25 @@ def attempt_rounds(U, a, cu, rows, slots, npool, predict, pool, anchors, tab, fa
 def _certify(a, cu, z, tight, act, G, C, starts, tol, lscale, W, gw, s, lrow, res):
     """(own, certified) at z (module doc): own the set's own KKT conditions (stationary,
     multipliers >= -tol, t > 0), certified also every constraint off the set."""
-    p = G.shape[1]
-    m, r = starts.size - 1, C.shape[0]
     size = _residual(a, cu, z, tight, act, G, C, starts, W, gw, s, lrow, res)
+    return _verdict(size, z, tol, lscale, s, lrow)
+
+
+@njit(**_JIT)
+def _verdict(size, z, tol, lscale, s, lrow):
+    """:func:`_certify`'s verdict from the residual's largest entry ``size`` and the slacks
+    s (m,), lrow (r,) of :func:`_residual` at z."""
+    p = z.size - s.size - lrow.size - 1
     t = z[p]
     own = size <= tol * (lscale + t * t) and t > 0
     for k in range(p + 1, z.size):
         if not (z[k] >= -tol):
             own = False
     good = own
-    for i in range(m):
+    for i in range(s.size):
         if not (s[i] >= -tol * t * t):
             good = False
-    for j in range(r):
+    for j in range(lrow.size):
         if not (lrow[j] >= -tol * lscale):
             good = False
     return own, good
