@@ -600,14 +600,14 @@ class ActiveSetPath:
         rows (S,))), from each source's solution to first order in the direction, or from z
         (n, q) where given. The faces of optima that an attempt needs are built here
         (:meth:`_face_data`, once per set) and its row run again. Returns (z (n, q): the
-        certified attempt's, else the last one's; certified (n,); zfirst (n, q), first (n,):
-        the failed attempt of slot npool)."""
+        certified attempt's, else the last one's; certified (n,); the certified attempt's piece
+        code (n,) (-1: none); zfirst (n, q), first (n,): the failed attempt of slot npool)."""
         sv = self.solver
         n = rows.size
         q = (z if z is not None else pool[1]).shape[1]
         predict = z is None
         z = np.empty((n, q)) if predict else np.array(z, dtype=float, order="C")
-        done, first = np.empty(n, bool), np.empty(n, bool)
+        done, first, code = np.empty(n, bool), np.empty(n, bool), np.empty(n, np.int64)
         zfirst, need = np.empty((n, q)), np.empty(n, np.int64)
         c = np.ascontiguousarray
         rows, slots = c(rows, dtype=np.int64), c(slots, dtype=np.int64)
@@ -615,17 +615,21 @@ class ActiveSetPath:
         todo = np.arange(n)
         while todo.size:            # again where a face's data had to be built first
             sub = (lambda x: x) if todo.size == n else (lambda x: c(x[todo]))
-            zs, ds, zf, fs, ns = sub(z), sub(done), sub(zfirst), sub(first), sub(need)
+            zs, ds, cs, zf, fs, ns = (sub(z), sub(done), sub(code), sub(zfirst), sub(first),
+                                      sub(need))
             pk.attempt_rounds(U, a, cu, sub(rows), sub(slots), npool, predict, pool, anchors,
                               self._tab(), self._face(), sv.G, sv.C, sv.GtG, self._starts,
-                              sv.POLISH_TOL, sv.POLISH_STEPS, NEWTON_RTOL, PAIR_STEPS, zs, ds,
-                              zf, fs, ns)
+                              sv.POLISH_TOL, sv.POLISH_STEPS, NEWTON_RTOL, PAIR_STEPS, POSITIVE,
+                              zs, ds, cs, zf, fs, ns)
             if todo.size != n:
-                z[todo], done[todo], zfirst[todo], first[todo], need[todo] = zs, ds, zf, fs, ns
+                z[todo], done[todo], code[todo] = zs, ds, cs
+                zfirst[todo], first[todo], need[todo] = zf, fs, ns
+            if ns.max(initial=-1) < 0:
+                break
             for row in np.unique(ns[ns >= 0]):
                 self._face_data(int(row))
             todo = todo[ns >= 0]
-        return z, done, zfirst, first
+        return z, done, code, zfirst, first
 
     def _newton(self, U, a, cu, rows, src, source, z=None):
         """The optimum of the active sets of sources src (n,) at the directions rows (n,) of
@@ -639,7 +643,7 @@ class ActiveSetPath:
         active sets (S, m + r) bool, set-table rows (S,)). Returns (z (n, q), certified
         (n,))."""
         src = np.asarray(src, dtype=np.int64).reshape(-1, 1)
-        z, ok, _, _ = self._rounds(U, a, cu, rows, src, 1, source, source, z)
+        z, ok, _, _, _ = self._rounds(U, a, cu, rows, src, 1, source, source, z)
         return z, ok
 
     def polish(self, U, a, cu, x, k0, first):
@@ -670,25 +674,18 @@ class ActiveSetPath:
     def solve(self, U: np.ndarray, a: np.ndarray, cu: np.ndarray):
         """Directions U (N, 3) (feasible, nonzero) with data a = A u (N, nw), c_u (N, r):
         (done (N,), lam (N, p), piece code (N,); 0 and -1 where not done) where the
-        certificate holds (module doc):
-        the learned anchors first, then round k tries each direction's k-th candidate anchor
-        (:meth:`candidates`), its active set and scaled solution, by one call of the
-        compiled kernel over the round's directions (:meth:`_newton`); then the
-        corrections of the own anchor's set."""
+        certificate holds (module doc): the learned anchors of the direction's cells first,
+        then its cell's candidate anchors (:meth:`candidates`), each with its active set and
+        scaled solution, in one call of the compiled kernel over the chunk (:meth:`_rounds`);
+        then the nearest learned anchors and the corrections of the own anchor's set, on
+        what is left (:meth:`_newton`)."""
         sv = self.solver
         n, m, p = U.shape[0], sv.system.m, sv.p
         usable, active, D, z0, slope = self.anchors()
         mult0 = z0[:, p + 1:]
         L = self._learned
-        own, *fine = cells_of(U, ((NZ, NPHI),) + LEARN_GRIDS)
-        cand = self.candidates()[own]                        # (N, CANDIDATES)
-        done = np.zeros(n, bool)
         lam = np.zeros((n, p))
-        code = np.full(n, -1, dtype=np.int64)
         bits = 1 << np.arange(mult0.shape[1], dtype=np.int64)
-        first = (np.zeros(0, int), np.zeros((0, p + 1 + mult0.shape[1])),
-                 np.zeros((0, mult0.shape[1]), bool))
-        learned = [grid[c] for grid, c in zip(L["grids"], fine)]
         f = lambda x: np.ascontiguousarray(x, dtype=float)
         U, a, cu = f(U), f(a), f(cu)
         nc = mult0.shape[1]                   # constraints: m robots, r cone rows
@@ -707,26 +704,23 @@ class ActiveSetPath:
             self._anchor_rows[usable] = self._table_rows(active[usable].astype(np.int64) @ bits)
         anchors = (D, z0, slope, active, self._anchor_rows)
         pool = (L["u"], L["z"], L["slope"], L["set"], L["row"])
-        # the sources of the rounds before the nearest learned anchors, per direction: the
+        # the sources of the rounds before the nearest learned anchors, per direction
+        # (compiled: per_robot_kernels.direction_slots, from the cells of cell_of): the
         # learned anchor of its cell in each learning grid, finest first (where it is not
         # the one just tried), then its cell's candidates; one compiled call tries them in
-        # order (per_robot_kernels.solve_rounds), the corrections start from the attempt of
-        # the first candidate (the own cell's anchor)
+        # order (per_robot_kernels.attempt_rounds), the corrections start from the attempt
+        # of the first candidate (the own cell's anchor)
         nl = len(LEARN_GRIDS)
-        slots = np.full((n, nl + CANDIDATES), -1, dtype=np.int64)
-        for g in range(nl):
-            keep = learned[g] >= 0
-            if g:
-                keep &= learned[g] != learned[g - 1]
-            slots[:, g] = np.where(keep, learned[g], -1)
-        slots[:, nl:] = cand
-        zd, done[:], zfirst, has_first = self._rounds(U, a, cu, np.arange(n), slots, nl, pool,
-                                                      anchors)
+        slots = np.empty((n, nl + CANDIDATES), dtype=np.int64)
+        pk.direction_slots(U[:, 2] / np.linalg.norm(U, axis=1), np.arctan2(U[:, 1], U[:, 0]),
+                           NZ, NPHI, self.candidates(), tuple(L["grids"]),
+                           np.array(LEARN_GRIDS, dtype=np.int64), slots)
+        zd, done, code, zfirst, has_first = self._rounds(U, a, cu, np.arange(n), slots, nl, pool,
+                                                         anchors)
         good = np.flatnonzero(done)
         lam[good] = zd[good, :p]
-        code[good] = (zd[good, p + 1:] > POSITIVE).astype(np.int64) @ bits
         fi = np.flatnonzero(has_first)
-        first = (fi, zfirst[fi], active[cand[fi, 0]])
+        first = (fi, zfirst[fi], active[slots[fi, nl]])
         # then the nearest learned anchors (a k-d tree over the pool, rebuilt when the
         # pool has grown by a quarter since the last build)
         rest = np.flatnonzero(~done)

@@ -592,8 +592,35 @@ def _newton_null(u, a, z, sid, tight, G, starts, Lp, ZX, pe, GZ, GL, Fz, nA, Aid
 
 
 @njit(**_JIT)
+def _cell(zn, phi, nz, nphi):
+    """per_robot_active.cell_of of one direction from its u_3 / |u| (zn) and azimuth (phi)."""
+    band = min(max(int(np.floor((zn + 1.0) * (0.5 * nz))), 0), nz - 1)
+    sector = int(np.floor(phi * (nphi / (2.0 * np.pi)))) % nphi
+    return band * nphi + sector
+
+
+@njit(**_JIT)
+def direction_slots(zn, phi, nz, nphi, cand, grids, shapes, slots):
+    """The sources of ActiveSetPath.solve's rounds per direction (u_3 / |u| zn (N,), azimuth
+    phi (N,)): slots[n, g] the learned anchor of its cell in grid g (grids[g] (nz_g nphi_g,),
+    shapes[g] = (nz_g, nphi_g)), -1 where none or the one of grid g - 1; then slots[n, G:]
+    its anchor cell's candidates cand[cell] (the grid nz x nphi)."""
+    ng = len(grids)
+    for n in range(zn.size):
+        prev = -1
+        for g in range(ng):
+            v = grids[g][_cell(zn[n], phi[n], shapes[g, 0], shapes[g, 1])]
+            slots[n, g] = v if v >= 0 and v != prev else -1
+            prev = v
+        own = _cell(zn[n], phi[n], nz, nphi)
+        for k in range(cand.shape[1]):
+            slots[n, ng + k] = cand[own, k]
+
+
+@njit(**_JIT)
 def attempt_rounds(U, a, cu, rows, slots, npool, predict, pool, anchors, tab, face, G, C, GtG,
-                   starts, tol, steps, rtol, pair_steps, z, done, zfirst, first, need):
+                   starts, tol, steps, rtol, pair_steps, positive, z, done, code, zfirst, first,
+                   need):
     """Attempts at the directions rows[n] (of U (N, 3), a (N, nw), c_u (N, r)), one row n
     at a time: row n tries the sources slots[n, k] (k = 0, 1, ..., -1: none) in order until
     one is certified, the first npool slots from ``pool``, the rest from ``anchors``, each
@@ -611,7 +638,8 @@ def attempt_rounds(U, a, cu, rows, slots, npool, predict, pool, anchors, tab, fa
     it is not certified on a set whose optimum is not unique but whose own KKT conditions
     hold (stationary, multipliers >= -tol, t > 0), :func:`_recentre` on its face (``face``
     as there, then the table's flags of built face data) and the certificate again. z[n]
-    gets the certified attempt's z (done[n] True), else the last attempt's; zfirst[n] the
+    gets the certified attempt's z (done[n] True; code[n] the bit code of its multipliers
+    above ``positive``, -1 where not done), else the last attempt's; zfirst[n] the
     attempt of slot npool where it fails (first[n] True; for the corrections of the own
     cell's anchor). Where a face is needed whose data are not built, the row stops with
     need[n] = its table row (else -1): the caller builds it and runs the row again (the
@@ -649,7 +677,7 @@ def attempt_rounds(U, a, cu, rows, slots, npool, predict, pool, anchors, tab, fa
     rscr = _recentre_scratch(nw, p, m, r)
     zr = np.empty(q)
     for n in range(slots.shape[0]):
-        done[n], first[n], need[n] = False, False, -1
+        done[n], first[n], need[n], code[n] = False, False, -1, -1
         row = rows[n]
         u, ar, cur = U[row], a[row], cu[row]
         for kslot in range(slots.shape[1]):
@@ -786,6 +814,11 @@ def attempt_rounds(U, a, cu, rows, slots, npool, predict, pool, anchors, tab, fa
                 z[n, k] = zr[k]
             if ok:
                 done[n] = True
+                cd = 0
+                for k in range(m + r):
+                    if zr[d + k] > positive:
+                        cd |= 1 << k
+                code[n] = cd
                 break
             if kslot == npool:
                 for k in range(q):
