@@ -730,13 +730,11 @@ class ActiveSetPath:
                 tree = self._pool_tree = cKDTree(L["u"][:L["n"]])
             k = min(NEAREST_LEARNED, tree.n)
             _, near = tree.query(U[rest] / np.linalg.norm(U[rest], axis=1)[:, None], k=k)
-            near = near.reshape(rest.size, k)
-            for j in range(k):
-                idx = rest[~done[rest]]
-                src = near[~done[rest], j]
-                if not idx.size:
-                    break
-                attempt(idx, src, pool)
+            # the k nearest, nearest first, in one compiled call
+            zn, ok, cn, _, _ = self._rounds(U, a, cu, rest, near.reshape(rest.size, k), k, pool,
+                                            pool)
+            good = rest[ok]
+            done[good], lam[good], code[good] = True, zn[ok, :p], cn[ok]
         certified = int(done.sum())
         # corrections of the first attempt, one constraint at a time (as the polish's):
         # drop the most negative multiplier, else add the most violated constraint

@@ -709,17 +709,19 @@ def attempt_rounds(U, a, cu, rows, slots, npool, predict, pool, anchors, tab, fa
                     zr[k] *= sc
                 for k in range(d, min(d + m, npred)):
                     zr[k] /= sc
-                for k in range(npred, p):
-                    zr[k] = 0.0
             amax = 0.0
             for j in range(r):
                 amax = max(amax, abs(cur[j]))
             lscale = 1.0 + amax
             if kd == SINGLE:
                 i0 = robot[st]
-                _closed_lam(Lam, st, u, free, zr, zp)
-                for c in range(p):
-                    zr[c] = zp[c]
+                if fdim[st] > 0:
+                    _closed_lam(Lam, st, u, free, zr, zp)
+                    for c in range(p):
+                        zr[c] = zp[c]
+                else:               # lam = Lam u (no free directions)
+                    for c in range(p):
+                        zr[c] = Lam[st, c, 0] * u[0] + Lam[st, c, 1] * u[1] + Lam[st, c, 2] * u[2]
                 nn = 0.0
                 for k in range(starts[i0], starts[i0 + 1]):
                     acc = ar[k]
