@@ -88,9 +88,10 @@ def _robot_norm(W, G, starts, i, g):
 
 @njit(**_JIT)
 def _residual(a, cu, z, tight, act, G, C, starts, W, gw, s, lrow, res):
-    """The KKT residual res (q,) at z, with w = a + G lam in W (nw,), G_i^T w_i in gw (m, p),
-    s_i = t^2 - ||w_i||^2 in s (m,), c_u + C lam in lrow (r,). Returns max |res| (inf if
-    any entry is not finite)."""
+    """The KKT residual res (q,) at z, with w = a + G lam in W (nw,), G_i^T w_i in gw (m, p)
+    (not for a robot off the set with k_i = 0, which the residual and the set's Jacobian do
+    not read), s_i = t^2 - ||w_i||^2 in s (m,), c_u + C lam in lrow (r,). Returns max |res|
+    (inf if any entry is not finite)."""
     nw, p = G.shape
     m, r = starts.size - 1, C.shape[0]
     d = p + 1
@@ -100,11 +101,17 @@ def _residual(a, cu, z, tight, act, G, C, starts, W, gw, s, lrow, res):
         res[c] = 0.0
     ksum = 0.0
     for i in range(m):
-        s[i] = t * t - _robot_norm(W, G, starts, i, gw[i])
         ki = z[d + i]
         ksum += ki
-        for c in range(p):
-            res[c] += 2.0 * ki * gw[i, c]
+        if ki != 0.0 or tight[i]:
+            s[i] = t * t - _robot_norm(W, G, starts, i, gw[i])
+            for c in range(p):
+                res[c] += 2.0 * ki * gw[i, c]
+        else:               # a robot off the set at k_i = 0: its slack only (gw[i] unused)
+            nn = 0.0
+            for k in range(starts[i], starts[i + 1]):
+                nn += W[k] * W[k]
+            s[i] = t * t - nn
         res[d + i] = s[i] if tight[i] else ki
     for j in range(r):
         acc = cu[j]
