@@ -116,9 +116,13 @@ def _residual(a, cu, z, tight, act, G, C, starts, W, gw, s, lrow, res):
     for j in range(r):
         acc = cu[j]
         mu = z[d + m + j]
-        for c in range(p):
-            acc += C[j, c] * z[c]
-            res[c] -= mu * C[j, c]
+        if mu != 0.0:
+            for c in range(p):
+                acc += C[j, c] * z[c]
+                res[c] -= mu * C[j, c]
+        else:               # a row off the set (mu_j = 0): no stationarity term
+            for c in range(p):
+                acc += C[j, c] * z[c]
         lrow[j] = acc
         res[d + m + j] = acc if act[j] else mu
     res[p] = 1.0 - 2.0 * t * ksum
