@@ -41,12 +41,15 @@ from numba import njit
 from pipeline.mechanics.conic_kernels import lu_factor, lu_solve
 
 _JIT = dict(cache=True, error_model="numpy", nogil=True)
+#: the small helpers called per attempt or per Newton step: inlined where they are called
+#: (a call between compiled functions cost more than the work of _residual, 2.6 x)
+_INLINE = dict(_JIT, inline="always")
 
 #: set kinds of the table (per_robot_active.ActiveSetPath._table)
 GENERAL, SINGLE, PAIR, VERTEX, NULL = 0, 1, 2, 3, 4
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def _closed_lam(M, sid, u, free, z, out):
     """out[:p] = M[sid] u + free[sid] z[:p]: a closed form's lam, linear in u (M (S, p, 3)),
     with the start z's component along the set's free directions (free = V V^T)."""
@@ -60,7 +63,7 @@ def _closed_lam(M, sid, u, free, z, out):
         out[c] = acc
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def _torques(a, G, lam, W):
     """w = a + G lam (the weighted torques of every robot) into W (nw,); lam (>= p,), its
     first p entries used."""
@@ -72,7 +75,7 @@ def _torques(a, G, lam, W):
         W[k] = acc
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def _robot_norm(W, G, starts, i, g):
     """||w_i||^2 of robot i's rows starts[i]:starts[i + 1] of W, and G_i^T w_i into g (p,)."""
     p = G.shape[1]
@@ -86,7 +89,7 @@ def _robot_norm(W, G, starts, i, g):
     return nn
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def _residual(a, cu, z, tight, act, G, C, starts, W, gw, s, lrow, res):
     """The KKT residual res (q,) at z, with w = a + G lam in W (nw,), G_i^T w_i in gw (m, p)
     (not for a robot off the set with k_i = 0, which the residual and the set's Jacobian do
@@ -136,7 +139,7 @@ def _residual(a, cu, z, tight, act, G, C, starts, W, gw, s, lrow, res):
     return big
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def _jacobian(z, tight, act, C, GtG, free, gw, J):
     """The KKT Jacobian J (q, q) at z (after :func:`_residual`, whose gw it reads)."""
     p = C.shape[1]
@@ -174,7 +177,7 @@ def _jacobian(z, tight, act, C, GtG, free, gw, J):
             J[d + m + j, d + m + j] = 1.0
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def _pair_g(th, al, yj, dy, dbb, e, xi, dxi):
     """(g'(theta), g''(theta)) of the two-robot dual, xi (e,) its minimiser (module doc of
     per_robot_active, ActiveSetPath._pair)."""
@@ -265,7 +268,7 @@ def _pair(u, a, z, sid, G, starts, free, pi, pj, pe, alpha, Yi, Yj, BBi, BBj, Lp
     return True
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def _vertex_verdict(finite, size, tol, step, prev):
     """A vertex Newton's step verdict from its residual's largest entry ``size``: 1
     converged (size <= tol), -1 failed (not finite, or from the third step on not halving
@@ -360,7 +363,7 @@ def _vertex(a, cu, z, tight, act, G, C, starts, steps, ftol, W, x, F, Jv, JT, pi
     return True
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def _null_start(u, a, z, sid, tight, Lp, ZX, GL, nw, p, m, e, tidx, w0, scratch, x):
     """The start of a set solved in the null space of its cone rows (lam = L u + Z eta):
     the tight robots' indices (of m) into tidx, w0 = a + G L u (nw,), x[:e] = eta =
@@ -390,7 +393,7 @@ def _null_start(u, a, z, sid, tight, Lp, ZX, GL, nw, p, m, e, tidx, w0, scratch,
     return nt
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def _null_torques(w0, GZ, sid, x, e, nw, W):
     """W = w0 + G Z eta (the torques at lam = L u + Z eta, eta = x[:e]) into W[:nw]."""
     for kk in range(nw):
@@ -400,7 +403,7 @@ def _null_torques(w0, GZ, sid, x, e, nw, W):
         W[kk] = acc
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def _null_lam_g(u, x, k, sid, G, starts, Lp, ZX, tidx, nt, e, p, W, g, lam):
     """At a null-space set's solution: g = 2 sum_T k_i G_i^T w_i (p,) (k (|T|,) the tight
     robots' multipliers in tidx order, W the torques) and lam = L u + Z eta (eta = x[:e])
@@ -602,7 +605,7 @@ def _newton_null(u, a, z, sid, tight, G, starts, Lp, ZX, pe, GZ, GL, Fz, nA, Aid
             z[k] = np.nan
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def _cell(zn, phi, nz, nphi):
     """per_robot_active.cell_of of one direction from its u_3 / |u| (zn) and azimuth (phi)."""
     band = min(max(int(np.floor((zn + 1.0) * (0.5 * nz))), 0), nz - 1)
@@ -839,7 +842,7 @@ def attempt_rounds(U, a, cu, rows, slots, npool, predict, pool, anchors, tab, fa
                 first[n] = True
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def _certify(a, cu, z, tight, act, G, C, starts, tol, lscale, W, gw, s, lrow, res):
     """(own, certified) at z (module doc): own the set's own KKT conditions (stationary,
     multipliers >= -tol, t > 0), certified also every constraint off the set."""
@@ -847,7 +850,7 @@ def _certify(a, cu, z, tight, act, G, C, starts, tol, lscale, W, gw, s, lrow, re
     return _verdict(size, z, tol, lscale, s, lrow)
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def _verdict(size, z, tol, lscale, s, lrow):
     """:func:`_certify`'s verdict from the residual's largest entry ``size`` and the slacks
     s (m,), lrow (r,) of :func:`_residual` at z."""
