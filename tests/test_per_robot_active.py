@@ -202,3 +202,69 @@ def test_exact_path_against_clarabel(four):
     r = 1.0 / np.sqrt(((W * W) @ sv.ind).max(axis=1))
     ref = S.ExactReference(spec, "force", "l2_per_robot")
     np.testing.assert_allclose(r[:25], [ref.radius(u) for u in U[:25]], rtol=RTOL, atol=ATOL)
+
+
+def test_direction_slots_against_cells():
+    """The compiled sources of the rounds (per_robot_kernels.direction_slots) equal their
+    direct construction from cell_of: per direction the learned anchor of its cell in each
+    grid (-1 where none or the previous grid's), then its anchor cell's candidates, on
+    random directions, the cell centres and directions on the cells' edges."""
+    rng = np.random.default_rng(6)
+    grids = ((8, 16), (4, 8))
+    nz, nphi = 4, 8
+    band = rng.integers(0, 3, size=40)
+    edge = np.column_stack([np.cos(2 * np.pi * rng.integers(0, 16, 40) / 16),
+                            np.sin(2 * np.pi * rng.integers(0, 16, 40) / 16),
+                            np.zeros(40)]) * np.sqrt(1 - ((band - 1) / 2.0) ** 2)[:, None]
+    edge[:, 2] = (band - 1) / 2.0
+    U = np.vstack([S.unit_dirs(rng, 3000), pa.cell_centres(nz, nphi), edge, np.eye(3), -np.eye(3),
+                   2.5 * S.unit_dirs(rng, 50)])
+    # learned anchors: some cells empty, some sharing the previous grid's anchor
+    tables = [rng.integers(-1, 5, size=gz * gp) for gz, gp in grids]
+    cand = rng.integers(-1, 50, size=(nz * nphi, 3))
+    slots = np.empty((len(U), len(grids) + 3), dtype=np.int64)
+    pk.direction_slots(U[:, 2] / np.linalg.norm(U, axis=1), np.arctan2(U[:, 1], U[:, 0]), nz,
+                       nphi, cand, tuple(tables), np.array(grids, dtype=np.int64), slots)
+    want = np.full_like(slots, -1)
+    prev = np.full(len(U), -1)
+    for g, (gz, gp) in enumerate(grids):
+        v = tables[g][pa.cell_of(U, gz, gp)]
+        want[:, g] = np.where((v >= 0) & (v != prev), v, -1)
+        prev = v
+    want[:, len(grids):] = cand[pa.cell_of(U, nz, nphi)]
+    np.testing.assert_array_equal(slots, want)
+
+
+@pytest.mark.parametrize("seed,policy", [(3, "optimal_force"), (11, "optimal_wrench")])
+def test_later_candidates_against_clarabel(seed, policy):
+    """The compiled rounds (per_robot_kernels.attempt_rounds) with the learned anchors and
+    each direction's own cell anchor taken out: what the neighbouring cells' anchors (other
+    active sets, tried in order in one call, the face recentring included) certify has radii
+    equal to cvxpy + Clarabel's (1e-7)."""
+    spec = random_four_robots(seed, policy)
+    case = Case(spec)
+    rng = np.random.default_rng(seed)
+    case.radius(S.unit_dirs(rng, 1000))
+    sv = case._solver
+    path = sv.active_path
+    U = S.unit_dirs(rng, 1500)
+    U = np.ascontiguousarray(U[sv.feasible(U)])
+    a, cu = U @ sv.A.T, U @ sv.KF0.T
+    usable, active, D, z0, slope = path.anchors()
+    cand = path.candidates()[pa.cell_of(U)]
+    slots = np.ascontiguousarray(cand[:, 1:])            # the neighbours' anchors only
+    has = (slots >= 0).any(axis=1)
+    anchors = (D, z0, slope, active, path._anchor_rows)
+    z, done, code, _, _ = path._rounds(U, a, cu, np.flatnonzero(has), slots[has], 0, anchors,
+                                       anchors)
+    assert done.sum() >= 10
+    k = np.flatnonzero(has)[done][:15]
+    lam = z[done][:15, :sv.p]
+    W = a[k] + lam @ sv.G.T
+    r = 1.0 / np.sqrt(((W * W) @ sv.ind).max(axis=1))
+    ref = S.ExactReference(spec, "force" if policy == "optimal_force" else "wrench",
+                           "l2_per_robot")
+    np.testing.assert_allclose(r, [ref.radius(u) for u in U[k]], rtol=RTOL, atol=ATOL)
+    # the piece code is the multipliers' above POSITIVE, as the rest of the path's
+    bits = 1 << np.arange(z.shape[1] - sv.p - 1)
+    np.testing.assert_array_equal(code[done], (z[done, sv.p + 1:] > pa.POSITIVE) @ bits)
