@@ -27,7 +27,10 @@ point per direction:
   add the most violated constraint). Each try takes the anchor's active set and its
   solution to first order, z_a + dz/du (u / |u| - u_a), scaled by |u| (lam and t by |u|,
   k by 1 / |u|, mu unchanged), and solves the set's equations in the compiled kernel of
-  per_robot_kernels.py, one direction at a time: a set with one tight robot in closed form
+  per_robot_kernels.py (attempt_rounds: one direction at a time, each trying its sources in
+  the order above until one is certified, the learned grids' and the cells' anchors of a
+  whole chunk in one call, the nearest learned anchors in a second; the sources themselves
+  by direction_slots): a set with one tight robot in closed form
   (an equality-constrained least-squares problem, linear in u: :meth:`ActiveSetPath._single`),
   one with two by the root of a scalar rational function (the derivative of the concave
   dual in the weight theta between them, after diagonalising both robots' Hessians at
@@ -41,7 +44,9 @@ point per direction:
   component along the face; where that breaks another constraint it is moved on the face
   to the nearest point that keeps the cone rows, else to the least torque of the other
   robots
-  (ConicPerRobotSolver._recentre, compiled as per_robot_kernels.recentre_rows). A result
+  (ConicPerRobotSolver._recentre, compiled as per_robot_kernels._recentre, inside the same
+  call: a face's data are built on its first use, and the directions that needed it run
+  again, with the same attempts). A result
   counts only where the primal-dual certificate holds (ConicPerRobotSolver._certify:
   primal and dual feasible, stationary, zero gap, to POLISH_TOL = 1e-11 relative);
 - what is not certified goes to the exact path (and is learned); there, the first active
@@ -587,7 +592,7 @@ class ActiveSetPath:
 
     def _face(self) -> tuple:
         """The face data (table and subsets) in the order of per_robot_kernels._recentre's
-        ``face``, then the table's built flags (per_robot_kernels.solve_rounds)."""
+        ``face``, then the table's built flags (per_robot_kernels.attempt_rounds)."""
         t, sub = self._table, self._subsets
         return (t["fdim"], t["Vp"], t["HG"], t["other"], t["nrow"], t["rowidx"], t["CVr"],
                 t["sub_start"], t["sub_count"], sub["k"], sub["S"], sub["K"], t["face"])

@@ -31,7 +31,12 @@ or not halving from the third step on. A result is
 certified where |residual| <= tol (1 + max|c_u| + t^2), t > 0, k, mu >= -tol,
 t^2 - ||w_i||^2 >= -tol t^2 and c_u + C lam >= -tol (1 + max|c_u|).
 
-Functions are compiled on first use and cached on disk (numba ``cache=True``).
+The driver, :func:`attempt_rounds`, runs every attempt of a chunk of directions in one
+call: a direction tries its sources (anchors) in order until one is certified, with the
+face recentring (:func:`_recentre`) inside; the small helpers it calls per attempt and per
+Newton step are inlined into it (a call between compiled functions cost more than the work
+of a residual). Functions are compiled on first use and cached on disk (numba
+``cache=True``).
 """
 from __future__ import annotations
 
@@ -518,7 +523,7 @@ def _newton_null(u, a, z, sid, tight, G, starts, Lp, ZX, pe, GZ, GL, Fz, nA, Aid
         2 sum_T k_i Z^T G_i^T w_i = 0,  1 - 2 t sum_T k_i = 0,  t^2 - ||w_i||^2 = 0 (i in T),
 
     (Z^T V V^T Z added to the eta block where the optimum is not unique), from z, the same
-    stopping rule as the full Newton of :func:`newton_sets`; then mu_A = pinv(C_A^T) 2
+    stopping rule as the full Newton of :func:`attempt_rounds`; then mu_A = pinv(C_A^T) 2
     sum_T k_i G_i^T w_i (the stationarity's part in the range of C_A^T). The result goes to
     z (lam, t, k, mu; 0 off the set), NaN where a Jacobian was singular."""
     nw, p = G.shape
@@ -881,10 +886,23 @@ def _recentre_scratch(nw, p, m, r):
 
 @njit(**_JIT)
 def _recentre(ar, cur, zr, tight, act, st, face, G, C, starts, tol, rscr):
-    """:func:`recentre_rows` of one attempt (data ar, cur; z in zr; set tight, act of table
-    row st; ``face`` = (fdim, Vp, HG, other, nrow, rowidx, CVr, sub_start, sub_count, sub_k,
-    sub_S, sub_K); ``rscr``: :func:`_recentre_scratch`): True where the moved z (then in zr)
-    is certified."""
+    """Where a set's optimum is not unique (f = fdim[st] > 0 free directions V = Vp[st,
+    :, :f]) and z's lam (zr, at the data ar = a(u), cur = c_u; the set tight, act of table
+    row st) violates a constraint off the set: lam moved on the face of optima,
+    lam = lam_0 + V v with lam_0 = lam - V V^T lam and v the solution of the QP
+
+        min ||r + H v||^2  s.t.  C_j (lam_0 + V v) + c_j >= 0  (the rows j V moves),
+
+    for objective o = 0 ("closest": r = -V^T lam, H = I) then o = 1 ("torque": r = w_o =
+    a_o + G_o lam_0 on the other robots' rows, H = G_o V = HG[st]): of the solutions
+    v = K_S (-H^T r, -b_S) of the equality QPs of the row subsets S (sub_k, sub_S and the
+    first f rows of their KKT inverses sub_K, sub_start[st, o] ... + sub_count[st, o]),
+    the one of least objective that holds every row (to 1e-12 (1 + max|b|)), the scan
+    stopping at the first (by size of S) whose multipliers are >= 0 too, the optimum of the
+    strictly convex QP. ``face`` = (fdim, Vp, HG, other, nrow, rowidx, CVr, sub_start,
+    sub_count, sub_k, sub_S, sub_K); ``rscr``: :func:`_recentre_scratch`. Returns True where
+    the moved z is certified (it is then in zr; zr is kept otherwise); as
+    ConicPerRobotSolver._recentre."""
     fdim, Vp, HG, other, nrow, rowidx, CVr, sub_start, sub_count, sub_k, sub_S, sub_K = face
     W, gw, s, lrow, res, z2, lam0, r0, b, g, rhs, v, vbest = rscr
     nw, p = G.shape
