@@ -55,17 +55,24 @@ GENERAL, SINGLE, PAIR, VERTEX, NULL = 0, 1, 2, 3, 4
 
 
 @njit(**_INLINE)
-def _closed_lam(M, sid, u, free, z, out):
-    """out[:p] = M[sid] u + free[sid] z[:p]: a closed form's lam, linear in u (M (S, p, 3)),
-    with the start z's component along the set's free directions (free = V V^T)."""
-    p = free.shape[1]
+def _affine_lam(M, X, sid, u, y, p, q, out):
+    """out[:p] = M[sid] u + X[sid, :p, :q] y[:q]: a set's lam, linear in the direction u
+    (M (S, >= p, 3)) plus its part along the set's own coordinates y (X (S, >= p, >= q))."""
     for c in range(p):
         acc = 0.0
         for c2 in range(3):
             acc += M[sid, c, c2] * u[c2]
-        for c2 in range(p):
-            acc += free[sid, c, c2] * z[c2]
+        for j in range(q):
+            acc += X[sid, c, j] * y[j]
         out[c] = acc
+
+
+@njit(**_INLINE)
+def _closed_lam(M, sid, u, free, z, out):
+    """out[:p] = M[sid] u + free[sid] z[:p]: a closed form's lam, linear in u (M (S, p, 3)),
+    with the start z's component along the set's free directions (free = V V^T)."""
+    p = free.shape[1]
+    _affine_lam(M, free, sid, u, z, p, p, out)
 
 
 @njit(**_INLINE)
@@ -421,13 +428,7 @@ def _null_lam_g(u, x, k, sid, G, starts, Lp, ZX, tidx, nt, e, p, W, g, lam):
             f = 2.0 * k[r] * W[kk]
             for c in range(p):
                 g[c] += f * G[kk, c]
-    for c in range(p):                         # lam = L u + Z eta
-        acc = 0.0
-        for c2 in range(3):
-            acc += Lp[sid, c, c2] * u[c2]
-        for j in range(e):
-            acc += ZX[sid, c, j] * x[j]
-        lam[c] = acc
+    _affine_lam(Lp, ZX, sid, u, x, p, e, lam)  # lam = L u + Z eta
 
 
 @njit(**_JIT)
