@@ -187,20 +187,6 @@ class BiasReference:
         return s
 
     def least_squeeze(self, u) -> float | None:
-        """Least total normal force sum_i n_i . f_i over the balancing cone forces at u
-        (scipy HiGHS); None if no cone forces balance the object."""
-        spec = self.spec
-        m = spec.m
-        c = np.concatenate([S.normal_vec(r) for r in spec.robots])
-        Aeq = np.hstack([np.eye(2)] * m)
-        beq = spec.object_mass * (np.asarray(u, float)[:2] - np.asarray(spec.gravity, float))
-        if self.balance == "wrench":
-            Aeq = np.vstack([Aeq, np.concatenate([[-r.point[1], r.point[0]] for r in spec.robots])])
-            beq = np.append(beq, spec.object_inertia * u[2])
-        Aub = scipy.linalg.block_diag(*[-S.cone_matrix(r) for r in spec.robots])
-        res = scipy.optimize.linprog(c, A_ub=Aub, b_ub=np.zeros(Aub.shape[0]), A_eq=Aeq, b_eq=beq,
-                                     bounds=[(None, None)] * (2 * m), method="highs")
-        if res.status == 2:
-            return None
-        assert res.status == 0, res.message
-        return float(res.fun)
+        """Least total normal force sum_i n_i . f_i over the balancing cone forces at u, gravity
+        included (:func:`systems.least_squeeze_lp`); None if no cone forces balance the object."""
+        return S.least_squeeze_lp(self.spec, self.balance, u)

@@ -347,6 +347,26 @@ CLARABEL_OPTS = dict(tol_gap_abs=1e-11, tol_gap_rel=1e-11, tol_feas=1e-11, tol_k
                      max_iter=400)
 
 
+def least_squeeze_lp(spec: CaseSpec, balance: str, u) -> float | None:
+    """Least total normal force sum_i n_i . f_i over the cone forces that balance the object
+    at u = (ax, ay, alpha) (m0 (a - g) = sum_i f_i; under wrench balance also
+    J0 alpha = sum_i p_i x f_i), by scipy linprog (HiGHS); None if no cone forces balance it."""
+    m = spec.m
+    c = np.concatenate([normal_vec(r) for r in spec.robots])
+    Aeq = np.hstack([np.eye(2)] * m)
+    beq = spec.object_mass * (np.asarray(u, float)[:2] - np.asarray(spec.gravity, float))
+    if balance == "wrench":
+        Aeq = np.vstack([Aeq, np.concatenate([[-r.point[1], r.point[0]] for r in spec.robots])])
+        beq = np.append(beq, spec.object_inertia * u[2])
+    Aub = scipy.linalg.block_diag(*[-cone_matrix(r) for r in spec.robots])
+    res = scipy.optimize.linprog(c, A_ub=Aub, b_ub=np.zeros(Aub.shape[0]), A_eq=Aeq, b_eq=beq,
+                                 bounds=[(None, None)] * (2 * m), method="highs")
+    if res.status == 2:
+        return None
+    assert res.status == 0, res.message
+    return float(res.fun)
+
+
 def norm_constraints(cp, norm: str, W: list, bound) -> list:
     """cvxpy constraints torque norm <= bound on the robots' weighted torques W (a list of
     expressions, robot by robot): l2 over all joints, l2 per robot, or the largest |w|."""
@@ -431,22 +451,8 @@ class ExactReference:
         return float(self.s.value)
 
     def least_squeeze(self, d) -> float | None:
-        """Stage 1: least total normal force at u = d by scipy linprog (HiGHS); None if infeasible."""
-        spec = self.spec
-        m = spec.m
-        c = np.concatenate([normal_vec(r) for r in spec.robots])
-        Aeq = np.hstack([np.eye(2)] * m)
-        beq = spec.object_mass * np.asarray(d)[:2]
-        if self.balance == "wrench":
-            Aeq = np.vstack([Aeq, np.concatenate([[-r.point[1], r.point[0]] for r in spec.robots])])
-            beq = np.append(beq, spec.object_inertia * d[2])
-        Aub = scipy.linalg.block_diag(*[-cone_matrix(r) for r in spec.robots])
-        res = scipy.optimize.linprog(c, A_ub=Aub, b_ub=np.zeros(Aub.shape[0]), A_eq=Aeq, b_eq=beq,
-                                     bounds=[(None, None)] * (2 * m), method="highs")
-        if res.status == 2:
-            return None
-        assert res.status == 0, res.message
-        return float(res.fun)
+        """Stage 1: least total normal force at u = d (:func:`least_squeeze_lp`)."""
+        return least_squeeze_lp(self.spec, self.balance, d)
 
     def min_squeeze_radius(self, d) -> float:
         cp = self.cp
