@@ -113,6 +113,27 @@ def _meta(table) -> dict:
     return {k.decode(): v.decode() for k, v in md.items()}
 
 
+def plain_write(batches: list[dict], meta: dict, target: Path, *, dictionary: bool = False) -> float:
+    """Seconds to write every table of ``batches`` with plain ``pq.write_table`` (zstd; with
+    ``dictionary`` the dataset's dictionary columns) into a fresh ``target`` (removed after)."""
+    import pyarrow.parquet as pq
+
+    from pipeline.storage.parquet import dictionary_columns
+    from pipeline.storage.schema import TABLES
+
+    shutil.rmtree(target, ignore_errors=True)
+    target.mkdir(parents=True)
+    t0 = time.perf_counter()
+    for i, b in enumerate(batches):
+        for t in TABLES:
+            opts = {"use_dictionary": dictionary_columns(b[t].schema)} if dictionary else {}
+            pq.write_table(b[t].replace_schema_metadata(meta), target / f"{t}-{i}.parquet",
+                           compression="zstd", **opts)
+    seconds = time.perf_counter() - t0
+    shutil.rmtree(target, ignore_errors=True)
+    return seconds
+
+
 def parquet_floor(batches: list[dict], n_cases: int, workdir: Path, *, repeats: int = 3) -> dict:
     """Write ``batches`` (dicts table -> pyarrow Table) with ``DatasetWriter.write_batch``; for a
     breakdown also the same tables with plain ``pq.write_table`` (zstd, pyarrow's defaults
@@ -121,7 +142,7 @@ def parquet_floor(batches: list[dict], n_cases: int, workdir: Path, *, repeats: 
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from pipeline.storage.parquet import DatasetWriter, Manifest, dictionary_columns
+    from pipeline.storage.parquet import DatasetWriter, Manifest
     from pipeline.storage.schema import TABLES
 
     meta = _meta(batches[0]["cases"])
@@ -140,23 +161,8 @@ def parquet_floor(batches: list[dict], n_cases: int, workdir: Path, *, repeats: 
                 ds.write_batch(i, b, meta)
             times.append(time.perf_counter() - t0)
         bytes_ = sum(f.stat().st_size for f in target.rglob("*.parquet"))
-        shutil.rmtree(target, ignore_errors=True)
-        target.mkdir(parents=True)
-        t0 = time.perf_counter()
-        for i, b in enumerate(batches):
-            for t in TABLES:
-                pq.write_table(b[t].replace_schema_metadata(meta), target / f"{t}-{i}.parquet",
-                               compression="zstd")
-        plain.append(time.perf_counter() - t0)
-        shutil.rmtree(target, ignore_errors=True)
-        target.mkdir(parents=True)
-        t0 = time.perf_counter()
-        for i, b in enumerate(batches):
-            for t in TABLES:
-                pq.write_table(b[t].replace_schema_metadata(meta), target / f"{t}-{i}.parquet",
-                               compression="zstd", use_dictionary=dictionary_columns(b[t].schema))
-        plain_opts.append(time.perf_counter() - t0)
-        shutil.rmtree(target, ignore_errors=True)
+        plain.append(plain_write(batches, meta, target))
+        plain_opts.append(plain_write(batches, meta, target, dictionary=True))
         t0 = time.perf_counter()
         for b in batches:
             for t in TABLES:
