@@ -209,21 +209,28 @@ def lu_solve(A, piv, b):
 @njit(**_JIT)
 def ldl_factor(A, rtol):
     """A = L D L^T of the symmetric A (its lower triangle) in place, without pivoting: L
-    unit lower triangular below the diagonal, D on it. False where a pivot d_j is not
-    finite or |d_j| <= rtol max_i |A_ji| (the matrix then needs pivoting: use
-    :func:`lu_factor` on a copy). Cost n^3 / 6, against n^3 / 3 and a pivot search for LU.
+    unit lower triangular below the diagonal, D on it; the strict upper triangle is
+    overwritten (scratch: column j above the diagonal holds L_jk d_k while row j is
+    factored). False where a pivot d_j is not finite or |d_j| <= rtol max_i |A_ji| (the
+    matrix then needs pivoting: use :func:`lu_factor` on a copy). Cost n^3 / 6, against
+    n^3 / 3 and a pivot search for LU.
 
-        d_j = A_jj - sum_k<j L_jk^2 d_k,   L_ij = (A_ij - sum_k<j L_ik L_jk d_k) / d_j."""
+        d_j = A_jj - sum_k<j L_jk (L_jk d_k),   L_ij = (A_ij - sum_k<j L_ik (L_jk d_k)) / d_j
+
+    (the products L_jk d_k of row j formed once: one multiplication per term fewer than
+    L_ik L_jk d_k; the factors agree with that form to rounding)."""
     n = A.shape[0]
     for j in range(n):
         big = 0.0
         for i in range(j, n):
             big = max(big, abs(A[i, j]))
-        for i in range(j):
-            big = max(big, abs(A[j, i]))
         d = A[j, j]
         for k in range(j):
-            d -= A[j, k] * A[j, k] * A[k, k]
+            a = A[j, k]
+            big = max(big, abs(a))
+            t = a * A[k, k]
+            A[k, j] = t
+            d -= a * t
         if not np.isfinite(d) or not (abs(d) > rtol * big):
             return False
         A[j, j] = d
@@ -231,7 +238,7 @@ def ldl_factor(A, rtol):
         for i in range(j + 1, n):
             acc = A[i, j]
             for k in range(j):
-                acc -= A[i, k] * A[j, k] * A[k, k]
+                acc -= A[i, k] * A[k, j]
             A[i, j] = acc * inv
     return True
 
@@ -454,24 +461,28 @@ def certify_one(c, G, h, x, z, l, heads, qs, tol):
     for j in range(d):
         if not np.isfinite(z[j]):
             return False
-    s = np.empty(d)
     hz = 0.0
     for j in range(d):
+        hz += h[j] * z[j]
+    for j in range(l):
         acc = h[j]
         for i in range(n):
             acc -= G[j, i] * x[i]
-        s[j] = acc
-        hz += h[j] * z[j]
-    for j in range(l):
-        if s[j] < -hs or z[j] < -zs:
+        if acc < -hs or z[j] < -zs:
             return False
     for c_ in range(heads.size):
         h0, q = heads[c_], qs[c_]
-        ns, nz = 0.0, 0.0
-        for i in range(1, q):
-            ns += s[h0 + i] * s[h0 + i]
-            nz += z[h0 + i] * z[h0 + i]
-        if s[h0] - np.sqrt(ns) < -hs or z[h0] - np.sqrt(nz) < -zs:
+        ns, nz, s0 = 0.0, 0.0, 0.0
+        for r in range(q):
+            acc = h[h0 + r]
+            for i in range(n):
+                acc -= G[h0 + r, i] * x[i]
+            if r == 0:
+                s0 = acc
+            else:
+                ns += acc * acc
+                nz += z[h0 + r] * z[h0 + r]
+        if s0 - np.sqrt(ns) < -hs or z[h0] - np.sqrt(nz) < -zs:
             return False
     r2, obj = 0.0, 0.0
     for i in range(n):
@@ -645,7 +656,8 @@ def pattern_newton_one(c, G, GG, h, x, z, l, heads, qs, states, steps, atol, ste
     zero so passes boundary, apex, boundary; the pattern written to ``so`` is the last one.
 
     The equations' Jacobian is symmetric (the cone
-    rows signed so), solved by :func:`ldl_factor` where its pivots allow, else (pivoting
+    rows signed so; only its lower triangle is assembled, all the factorisation reads),
+    solved by :func:`ldl_factor` where its pivots allow, else (pivoting
     needed, or singular) made quasi-definite by +-1e-10 max|J| on the diagonal. Writes the
     result to (xo, zo); False where a system is singular or not finite. fwork, piv:
     :func:`newton_work`'s arrays (reused between calls)."""
@@ -680,7 +692,9 @@ def pattern_newton_one(c, G, GG, h, x, z, l, heads, qs, states, steps, atol, ste
             s[j] = acc
         big = 0.0
         if not small:               # (after a small full step: converged, no residual needed)
-            J[:, :] = 0.0
+            for i in range(k):          # (the lower triangle: all the LDL^T reads)
+                for j in range(i + 1):
+                    J[i, j] = 0.0
             for i in range(n):
                 res[i] = c[i]
             rb = n
@@ -718,11 +732,11 @@ def pattern_newton_one(c, G, GG, h, x, z, l, heads, qs, states, steps, atol, ste
                     for a in range(n):
                         va = G[h0, a] - gu[a]
                         res[a] += mu * va
-                        J[a, rb] = va
                         J[rb, a] = va
                         if f != 0.0:
-                            for b in range(n):
-                                J[a, b] += f * (GG[j, a, b] - gu[a] * gu[b])
+                            ga = gu[a]
+                            for b in range(a + 1):
+                                J[a, b] += f * (GG[j, a, b] - ga * gu[b])
                     res[rb] = ns - s[h0]
                     rb += 1
                 elif st == APEX:
@@ -730,7 +744,6 @@ def pattern_newton_one(c, G, GG, h, x, z, l, heads, qs, states, steps, atol, ste
                         zr = w[r + i]
                         for a in range(n):
                             res[a] += G[h0 + i, a] * zr
-                            J[a, r + i] = G[h0 + i, a]
                             J[r + i, a] = G[h0 + i, a]
                         res[r + i] = -s[h0 + i]
                     r += q
@@ -739,7 +752,6 @@ def pattern_newton_one(c, G, GG, h, x, z, l, heads, qs, states, steps, atol, ste
                     zr = w[r]
                     for a in range(n):
                         res[a] += G[j, a] * zr
-                        J[a, r] = G[j, a]
                         J[r, a] = G[j, a]
                     res[r] = -s[j]
                     r += 1
