@@ -1163,6 +1163,66 @@ def nearest_order(cand, dist, n_warm):
 
 
 @njit(**_JIT)
+def knn_drop_own(dist, rows, first):
+    """The rows first + i (i < n) of a pool queried in a k-d tree of all its rows, dist and
+    rows (n, m) nearest first: each without its own entry (first + i), or without its last
+    where the search missed it; (dist, rows) (n, m - 1)."""
+    n, m = rows.shape
+    od = np.empty((n, m - 1))
+    orow = np.empty((n, m - 1), np.int64)
+    for i in range(n):
+        drop = m - 1
+        for j in range(m):
+            if rows[i, j] == first + i:
+                drop = j
+                break
+        c = 0
+        for j in range(m):
+            if j != drop:
+                od[i, c] = dist[i, j]
+                orow[i, c] = rows[i, j]
+                c += 1
+    return od, orow
+
+
+@njit(**_JIT)
+def knn_merge_tail(Q, T, own, k, dA, rA, base):
+    """For each row q_i of Q (n, 6) (unit vectors): its k nearest, nearest first, among the
+    k-d tree's candidates dA[i], rA[i] (nearest first; inf where none) and the rows T (t, 6)
+    of the pool after the tree (pool rows base + j; T's row own[i] is q_i itself, skipped),
+    those at the chord length sqrt(max(2 - 2 q_i.t_j, 0)); of equal distances the tree's
+    and then the lower row come first. Returns (dist (n, k), rows (n, k)), inf and -1
+    where there are fewer."""
+    n, t, ka = Q.shape[0], T.shape[0], dA.shape[1]
+    dim = Q.shape[1]
+    dist = np.full((n, k), np.inf)
+    rows = np.full((n, k), -1, np.int64)
+    for i in range(n):
+        di, ri = dist[i], rows[i]
+        for j in range(ka + t):
+            if j < ka:
+                v, r = dA[i, j], rA[i, j]
+            else:
+                jt = j - ka
+                if jt == own[i]:
+                    continue
+                dot = 0.0
+                for a in range(dim):
+                    dot += Q[i, a] * T[jt, a]
+                v, r = np.sqrt(max(2.0 - 2.0 * dot, 0.0)), base + jt
+            if not v < di[k - 1]:
+                continue
+            m = k - 1
+            while m > 0 and di[m - 1] > v:
+                di[m] = di[m - 1]
+                ri[m] = ri[m - 1]
+                m -= 1
+            di[m] = v
+            ri[m] = r
+    return dist, rows
+
+
+@njit(**_JIT)
 def certify_batch(c, G, H, X, Z, l, heads, qs, tol):
     """:func:`certify_one` for the N programs of rows H, X, Z: (N,) bool."""
     out = np.zeros(H.shape[0], np.bool_)

@@ -471,24 +471,12 @@ class SourcePool:
             self.tree, self.indexed = cKDTree(self.D[:self.size]), self.size
             dist, rows = self._query(Q, k + 1)
             # drop each row's own entry (else, where the search missed it, the farthest)
-            own = rows == (first + np.arange(n))[:, None]
-            keep = np.ones(rows.shape, bool)
-            keep[np.arange(n), np.where(own.any(axis=1), own.argmax(axis=1), rows.shape[1] - 1)] = False
-            m = rows.shape[1] - 1
-            dist, rows = dist[keep].reshape(n, m), rows[keep].reshape(n, m)
+            dist, rows = kern.knn_drop_own(dist, rows.astype(np.int64), first)
         else:
             dA, rA = self._query(Q, k)
-            T = self.D[self.indexed:self.size]                  # the rows after the tree
-            dd = np.sqrt(np.maximum(2.0 - 2.0 * (Q @ T.T), 0.0))
             own = first - self.indexed + np.arange(n)            # a row is not its own candidate
-            dd[np.arange(n), own] = np.inf
-            kk = min(k, T.shape[0])
-            idx = np.argpartition(dd, kk - 1, axis=1)[:, :kk] if kk < T.shape[0] else \
-                np.broadcast_to(np.arange(T.shape[0]), (n, T.shape[0]))
-            dist = np.hstack([dA, np.take_along_axis(dd, idx, axis=1)])
-            rows = np.hstack([rA, self.indexed + idx])
-            pick = np.argsort(dist, axis=1, kind="stable")[:, :k]
-            dist, rows = np.take_along_axis(dist, pick, axis=1), np.take_along_axis(rows, pick, axis=1)
+            dist, rows = kern.knn_merge_tail(Q, self.D[self.indexed:self.size], own, k,
+                                             dA, rA.astype(np.int64), self.indexed)
         rows = np.where(np.isfinite(dist), rows, -1)
         if rows.shape[1] < k:
             pad = k - rows.shape[1]
