@@ -1053,39 +1053,51 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, parent, PX, PZ, PS, pso
 
 
 @njit(**_JIT)
-def _heap_push(key, val, par, size, k, v, p):
-    """Push (k, v, p) onto the binary min-heap of keys key[:size] (values val, par); the new size."""
-    i = size
+def _iheap_lower(heap, pos, key, size, v):
+    """Insert v into the indexed binary min-heap heap[:size] (pos[v]: its place, -1 out;
+    ordered by key[v]), or move it up after key[v] was lowered; the new size."""
+    i = pos[v]
+    if i < 0:
+        i = size
+        size += 1
+    kv = key[v]
     while i > 0:
         up = (i - 1) // 2
-        if key[up] <= k:
+        if key[heap[up]] <= kv:
             break
-        key[i], val[i], par[i] = key[up], val[up], par[up]
+        heap[i] = heap[up]
+        pos[heap[i]] = i
         i = up
-    key[i], val[i], par[i] = k, v, p
-    return size + 1
+    heap[i] = v
+    pos[v] = i
+    return size
 
 
 @njit(**_JIT)
-def _heap_pop(key, val, par, size):
-    """Remove the least key of the binary min-heap key[:size] (size > 0): (key, val, par, new size)."""
-    k0, v0, p0 = key[0], val[0], par[0]
+def _iheap_pop(heap, pos, key, size):
+    """Remove the least key's entry heap[0] of the indexed min-heap heap[:size] (size > 0);
+    the new size."""
+    pos[heap[0]] = -1
     size -= 1
-    k, v, p = key[size], val[size], par[size]
+    if size == 0:
+        return 0
+    v = heap[size]
+    kv = key[v]
     i = 0
     while True:
         ch = 2 * i + 1
         if ch >= size:
             break
-        if ch + 1 < size and key[ch + 1] < key[ch]:
+        if ch + 1 < size and key[heap[ch + 1]] < key[heap[ch]]:
             ch += 1
-        if key[ch] >= k:
+        if key[heap[ch]] >= kv:
             break
-        key[i], val[i], par[i] = key[ch], val[ch], par[ch]
+        heap[i] = heap[ch]
+        pos[heap[i]] = i
         i = ch
-    if size > 0:
-        key[i], val[i], par[i] = k, v, p
-    return k0, v0, p0, size
+    heap[i] = v
+    pos[v] = i
+    return size
 
 
 @njit(**_JIT)
@@ -1124,8 +1136,13 @@ def nearest_order(cand, dist, n_warm):
                 rev[fill[u]] = v
                 rdist[fill[u]] = dist[v, j]
                 fill[u] += 1
-    cap = N + 2 * N * K + 1
-    key, val, par = np.empty(cap), np.empty(cap, np.int64), np.empty(cap, np.int64)
+    # Prim's order with an indexed heap (each direction in it at most once, its key
+    # lowered where a shorter edge reaches it: at most N entries, against N + 2 N K pushes
+    # of a heap that keeps the stale ones)
+    key = np.full(N, np.inf)
+    parent = np.full(N, -1, np.int64)
+    heap = np.empty(N, np.int64)
+    pos = np.full(N, -1, np.int64)
     size = 0
     for v in range(N):
         best = np.inf
@@ -1133,32 +1150,32 @@ def nearest_order(cand, dist, n_warm):
             if 0 <= cand[v, j] < n_warm and dist[v, j] < best:
                 best = dist[v, j]
         if best < np.inf:
-            size = _heap_push(key, val, par, size, best, v, -1)
+            key[v] = best
+            size = _iheap_lower(heap, pos, key, size, v)
     seen = np.zeros(N, np.bool_)
     order = np.empty(N, np.int64)
-    parent = np.full(N, -1, np.int64)
     tail, roots, nxt = 0, 0, 0
     while tail < N:
         if size == 0:
             while seen[nxt]:
                 nxt += 1
-            size = _heap_push(key, val, par, size, 0.0, nxt, -1)
+            key[nxt] = 0.0
+            size = _iheap_lower(heap, pos, key, size, nxt)
             roots += 1
-        _, v, p, size = _heap_pop(key, val, par, size)
-        if seen[v]:
-            continue
+        v = heap[0]
+        size = _iheap_pop(heap, pos, key, size)
         seen[v] = True
         order[tail] = v
-        parent[v] = p
         tail += 1
-        for j in range(K):
-            u = cand[v, j] - n_warm
-            if u >= 0 and not seen[u]:
-                size = _heap_push(key, val, par, size, dist[v, j], u, n_warm + v)
-        for r in range(cnt[v], cnt[v + 1]):
-            u = rev[r]
-            if not seen[u]:
-                size = _heap_push(key, val, par, size, rdist[r], u, n_warm + v)
+        for j in range(K + cnt[v + 1] - cnt[v]):
+            if j < K:
+                u, w = cand[v, j] - n_warm, dist[v, j]
+            else:
+                u, w = rev[cnt[v] + j - K], rdist[cnt[v] + j - K]
+            if u >= 0 and not seen[u] and w < key[u]:
+                key[u] = w
+                parent[u] = n_warm + v
+                size = _iheap_lower(heap, pos, key, size, u)
     return order, roots, parent
 
 
