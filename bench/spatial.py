@@ -18,7 +18,9 @@ directions counted, against Clarabel's per-direction rate of the random set; rad
 (``programs.exit_t(fast=False)``). Clarabel (the ``clarabel`` package directly, default
 settings) solves the same homogenised cone program (spatial/programs.py: min t s.t.
 G x + s = h(d), s in K; G and the cost built once as sparse matrices, only h changes) one
-direction at a time on ``--n-clarabel`` of the directions. Reported per set: directions/s
+direction at a time on ``--n-clarabel`` of the directions, timed as the median of 3 passes
+over them (the same rule as ours; one pass let the load of a moment decide the ratio).
+Reported per set: directions/s
 of each, the ratio ours / Clarabel (target >= 20x, aim 100x), the largest relative
 difference of the radii (target <= 1e-6), and the fraction of directions the active-set
 path certified (programs.SpatialPrograms.stats). The same two direction sets also for the
@@ -78,8 +80,9 @@ def bench_spec(policy: str, *, variant: str = "circular") -> SpatialCaseSpec:
                            gravity=(0.0, 0.0, -9.81))
 
 
-def clarabel_radii(case: SpatialCase, D: np.ndarray) -> tuple[np.ndarray, float]:
-    """Radii by Clarabel, one direction at a time (matrices built once), and the time (s)."""
+def clarabel_radii(case: SpatialCase, D: np.ndarray, *, passes: int = 3) -> tuple[np.ndarray, float]:
+    """Radii by Clarabel, one direction at a time (matrices built once), and the time (s) of
+    a pass over D: the median of ``passes`` passes (as ours is the median of 3 calls)."""
     import clarabel
     from scipy import sparse
     pr = case.programs
@@ -92,11 +95,14 @@ def clarabel_radii(case: SpatialCase, D: np.ndarray) -> tuple[np.ndarray, float]
     st.verbose = False
     H = D @ pr.rows.Pd.T
     out = np.zeros(len(D))
-    t0 = time.perf_counter()
-    for k in range(len(D)):
-        sol = clarabel.DefaultSolver(P, c, A, H[k], cl, st).solve()
-        out[k] = 1.0 / sol.x[0] if "Solved" in str(sol.status) and sol.x[0] > 0 else 0.0
-    return out, time.perf_counter() - t0
+    times = []
+    for _ in range(passes):
+        t0 = time.perf_counter()
+        for k in range(len(D)):
+            sol = clarabel.DefaultSolver(P, c, A, H[k], cl, st).solve()
+            out[k] = 1.0 / sol.x[0] if "Solved" in str(sol.status) and sol.x[0] > 0 else 0.0
+        times.append(time.perf_counter() - t0)
+    return out, float(np.median(times))
 
 
 def fresh_radius(case: SpatialCase, D: np.ndarray) -> np.ndarray:
@@ -127,7 +133,7 @@ def case_work(policy: str, clarabel_rate: float, n_check: int, rng) -> dict:
     D = np.vstack(seen)
     sub = rng.choice(len(D), min(n_check, len(D)), replace=False)
     check = SpatialCase(bench_spec(policy))
-    rc, _ = clarabel_radii(check, D[sub])
+    rc, _ = clarabel_radii(check, D[sub], passes=1)
     r = check.radius(D[sub])
     rdiff = float(np.max(np.abs(r - rc) / np.maximum(np.abs(rc), 1e-300)))
     return dict(policy=policy, norm="l2", variant="circular", directions="case-work", n=len(D),

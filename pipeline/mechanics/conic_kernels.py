@@ -721,13 +721,14 @@ def pattern_newton_one(c, G, GG, h, x, z, l, heads, qs, states, steps, atol, ste
                             gu[a] = acc
                         f = 0.0
                     else:
+                        # (one reciprocal; gu is finite where s is, and a non-finite s
+                        # ends the run at the residual's check below)
+                        inv = 1.0 / ns if ns > 0 else 0.0
                         for a in range(n):
                             acc = 0.0
                             for i in range(1, q):
                                 acc += G[h0 + i, a] * s[h0 + i]
-                            gu[a] = acc / ns if ns > 0 else 0.0
-                            if not np.isfinite(gu[a]):
-                                gu[a] = 0.0
+                            gu[a] = acc * inv
                         f = mu / ns
                     for a in range(n):
                         va = G[h0, a] - gu[a]
