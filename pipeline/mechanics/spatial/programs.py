@@ -428,7 +428,9 @@ class SourcePool:
     k-d tree of its first ``indexed`` rows. A call's candidates (:meth:`candidates`) come
     from that tree and from the rows after it; where those are few (their count times the
     call's at most DIRECT_MAX, and at most a quarter of the tree's) they are compared
-    directly, else one tree over every row is built (and kept for the calls after)."""
+    directly (compiled: conic_kernels.knn_merge_tail merges them with the tree's), else one
+    tree over every row is built (and kept for the calls after; each row's own entry dropped
+    by conic_kernels.knn_drop_own)."""
 
     def __init__(self, n: int, d: int, nq: int):
         self.size, self.indexed, self.tree = 0, 0, None
@@ -614,6 +616,10 @@ NEWTON_STEPS, CERT_TOL, STATE_RATIO = 10, 1e-9, 1e-5
 #: t* ~ 1), or after a full step no larger than NEWTON_STEP_RTOL max(1, |unknowns|_inf) (the
 #: error left is then of the order of its square; the certificate decides either way)
 NEWTON_ATOL, NEWTON_STEP_RTOL = 1e-14, 1e-6
+#: (Tried and dropped: chord steps, a step's factorisation reused for the next with only
+#: the residual new, after every full step or once a full step was below 1e-1 / 1e-2 /
+#: 1e-3 of the unknowns: on the bench's 4000 random 6-D directions (optimal_force) the
+#: Newton runs from the parents took as long or longer, and up to 166 fewer certified.)
 #: Newton gives up on a pattern after two steps in a row that reduced the residual's
 #: largest entry by less than this factor (conic_kernels.pattern_newton_one's ``stall``): on
 #: random 6-D directions ~45 % of the failing runs stalled for their last 5-8 steps, while
