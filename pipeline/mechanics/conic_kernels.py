@@ -209,21 +209,28 @@ def lu_solve(A, piv, b):
 @njit(**_JIT)
 def ldl_factor(A, rtol):
     """A = L D L^T of the symmetric A (its lower triangle) in place, without pivoting: L
-    unit lower triangular below the diagonal, D on it. False where a pivot d_j is not
-    finite or |d_j| <= rtol max_i |A_ji| (the matrix then needs pivoting: use
-    :func:`lu_factor` on a copy). Cost n^3 / 6, against n^3 / 3 and a pivot search for LU.
+    unit lower triangular below the diagonal, D on it; the strict upper triangle is
+    overwritten (scratch: column j above the diagonal holds L_jk d_k while row j is
+    factored). False where a pivot d_j is not finite or |d_j| <= rtol max_i |A_ji| (the
+    matrix then needs pivoting: use :func:`lu_factor` on a copy). Cost n^3 / 6, against
+    n^3 / 3 and a pivot search for LU.
 
-        d_j = A_jj - sum_k<j L_jk^2 d_k,   L_ij = (A_ij - sum_k<j L_ik L_jk d_k) / d_j."""
+        d_j = A_jj - sum_k<j L_jk (L_jk d_k),   L_ij = (A_ij - sum_k<j L_ik (L_jk d_k)) / d_j
+
+    (the products L_jk d_k of row j formed once: one multiplication per term fewer than
+    L_ik L_jk d_k; the factors agree with that form to rounding)."""
     n = A.shape[0]
     for j in range(n):
         big = 0.0
         for i in range(j, n):
             big = max(big, abs(A[i, j]))
-        for i in range(j):
-            big = max(big, abs(A[j, i]))
         d = A[j, j]
         for k in range(j):
-            d -= A[j, k] * A[j, k] * A[k, k]
+            a = A[j, k]
+            big = max(big, abs(a))
+            t = a * A[k, k]
+            A[k, j] = t
+            d -= a * t
         if not np.isfinite(d) or not (abs(d) > rtol * big):
             return False
         A[j, j] = d
@@ -231,7 +238,7 @@ def ldl_factor(A, rtol):
         for i in range(j + 1, n):
             acc = A[i, j]
             for k in range(j):
-                acc -= A[i, k] * A[j, k] * A[k, k]
+                acc -= A[i, k] * A[k, j]
             A[i, j] = acc * inv
     return True
 
@@ -454,24 +461,28 @@ def certify_one(c, G, h, x, z, l, heads, qs, tol):
     for j in range(d):
         if not np.isfinite(z[j]):
             return False
-    s = np.empty(d)
     hz = 0.0
     for j in range(d):
+        hz += h[j] * z[j]
+    for j in range(l):
         acc = h[j]
         for i in range(n):
             acc -= G[j, i] * x[i]
-        s[j] = acc
-        hz += h[j] * z[j]
-    for j in range(l):
-        if s[j] < -hs or z[j] < -zs:
+        if acc < -hs or z[j] < -zs:
             return False
     for c_ in range(heads.size):
         h0, q = heads[c_], qs[c_]
-        ns, nz = 0.0, 0.0
-        for i in range(1, q):
-            ns += s[h0 + i] * s[h0 + i]
-            nz += z[h0 + i] * z[h0 + i]
-        if s[h0] - np.sqrt(ns) < -hs or z[h0] - np.sqrt(nz) < -zs:
+        ns, nz, s0 = 0.0, 0.0, 0.0
+        for r in range(q):
+            acc = h[h0 + r]
+            for i in range(n):
+                acc -= G[h0 + r, i] * x[i]
+            if r == 0:
+                s0 = acc
+            else:
+                ns += acc * acc
+                nz += z[h0 + r] * z[h0 + r]
+        if s0 - np.sqrt(ns) < -hs or z[h0] - np.sqrt(nz) < -zs:
             return False
     r2, obj = 0.0, 0.0
     for i in range(n):
@@ -645,7 +656,8 @@ def pattern_newton_one(c, G, GG, h, x, z, l, heads, qs, states, steps, atol, ste
     zero so passes boundary, apex, boundary; the pattern written to ``so`` is the last one.
 
     The equations' Jacobian is symmetric (the cone
-    rows signed so), solved by :func:`ldl_factor` where its pivots allow, else (pivoting
+    rows signed so; only its lower triangle is assembled, all the factorisation reads),
+    solved by :func:`ldl_factor` where its pivots allow, else (pivoting
     needed, or singular) made quasi-definite by +-1e-10 max|J| on the diagonal. Writes the
     result to (xo, zo); False where a system is singular or not finite. fwork, piv:
     :func:`newton_work`'s arrays (reused between calls)."""
@@ -680,7 +692,9 @@ def pattern_newton_one(c, G, GG, h, x, z, l, heads, qs, states, steps, atol, ste
             s[j] = acc
         big = 0.0
         if not small:               # (after a small full step: converged, no residual needed)
-            J[:, :] = 0.0
+            for i in range(k):          # (the lower triangle: all the LDL^T reads)
+                for j in range(i + 1):
+                    J[i, j] = 0.0
             for i in range(n):
                 res[i] = c[i]
             rb = n
@@ -707,22 +721,23 @@ def pattern_newton_one(c, G, GG, h, x, z, l, heads, qs, states, steps, atol, ste
                             gu[a] = acc
                         f = 0.0
                     else:
+                        # (one reciprocal; gu is finite where s is, and a non-finite s
+                        # ends the run at the residual's check below)
+                        inv = 1.0 / ns if ns > 0 else 0.0
                         for a in range(n):
                             acc = 0.0
                             for i in range(1, q):
                                 acc += G[h0 + i, a] * s[h0 + i]
-                            gu[a] = acc / ns if ns > 0 else 0.0
-                            if not np.isfinite(gu[a]):
-                                gu[a] = 0.0
+                            gu[a] = acc * inv
                         f = mu / ns
                     for a in range(n):
                         va = G[h0, a] - gu[a]
                         res[a] += mu * va
-                        J[a, rb] = va
                         J[rb, a] = va
                         if f != 0.0:
-                            for b in range(n):
-                                J[a, b] += f * (GG[j, a, b] - gu[a] * gu[b])
+                            ga = gu[a]
+                            for b in range(a + 1):
+                                J[a, b] += f * (GG[j, a, b] - ga * gu[b])
                     res[rb] = ns - s[h0]
                     rb += 1
                 elif st == APEX:
@@ -730,7 +745,6 @@ def pattern_newton_one(c, G, GG, h, x, z, l, heads, qs, states, steps, atol, ste
                         zr = w[r + i]
                         for a in range(n):
                             res[a] += G[h0 + i, a] * zr
-                            J[a, r + i] = G[h0 + i, a]
                             J[r + i, a] = G[h0 + i, a]
                         res[r + i] = -s[h0 + i]
                     r += q
@@ -739,7 +753,6 @@ def pattern_newton_one(c, G, GG, h, x, z, l, heads, qs, states, steps, atol, ste
                     zr = w[r]
                     for a in range(n):
                         res[a] += G[j, a] * zr
-                        J[a, r] = G[j, a]
                         J[r, a] = G[j, a]
                     res[r] = -s[j]
                     r += 1
@@ -1041,39 +1054,51 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, parent, PX, PZ, PS, pso
 
 
 @njit(**_JIT)
-def _heap_push(key, val, par, size, k, v, p):
-    """Push (k, v, p) onto the binary min-heap of keys key[:size] (values val, par); the new size."""
-    i = size
+def _iheap_lower(heap, pos, key, size, v):
+    """Insert v into the indexed binary min-heap heap[:size] (pos[v]: its place, -1 out;
+    ordered by key[v]), or move it up after key[v] was lowered; the new size."""
+    i = pos[v]
+    if i < 0:
+        i = size
+        size += 1
+    kv = key[v]
     while i > 0:
         up = (i - 1) // 2
-        if key[up] <= k:
+        if key[heap[up]] <= kv:
             break
-        key[i], val[i], par[i] = key[up], val[up], par[up]
+        heap[i] = heap[up]
+        pos[heap[i]] = i
         i = up
-    key[i], val[i], par[i] = k, v, p
-    return size + 1
+    heap[i] = v
+    pos[v] = i
+    return size
 
 
 @njit(**_JIT)
-def _heap_pop(key, val, par, size):
-    """Remove the least key of the binary min-heap key[:size] (size > 0): (key, val, par, new size)."""
-    k0, v0, p0 = key[0], val[0], par[0]
+def _iheap_pop(heap, pos, key, size):
+    """Remove the least key's entry heap[0] of the indexed min-heap heap[:size] (size > 0);
+    the new size."""
+    pos[heap[0]] = -1
     size -= 1
-    k, v, p = key[size], val[size], par[size]
+    if size == 0:
+        return 0
+    v = heap[size]
+    kv = key[v]
     i = 0
     while True:
         ch = 2 * i + 1
         if ch >= size:
             break
-        if ch + 1 < size and key[ch + 1] < key[ch]:
+        if ch + 1 < size and key[heap[ch + 1]] < key[heap[ch]]:
             ch += 1
-        if key[ch] >= k:
+        if key[heap[ch]] >= kv:
             break
-        key[i], val[i], par[i] = key[ch], val[ch], par[ch]
+        heap[i] = heap[ch]
+        pos[heap[i]] = i
         i = ch
-    if size > 0:
-        key[i], val[i], par[i] = k, v, p
-    return k0, v0, p0, size
+    heap[i] = v
+    pos[v] = i
+    return size
 
 
 @njit(**_JIT)
@@ -1112,8 +1137,13 @@ def nearest_order(cand, dist, n_warm):
                 rev[fill[u]] = v
                 rdist[fill[u]] = dist[v, j]
                 fill[u] += 1
-    cap = N + 2 * N * K + 1
-    key, val, par = np.empty(cap), np.empty(cap, np.int64), np.empty(cap, np.int64)
+    # Prim's order with an indexed heap (each direction in it at most once, its key
+    # lowered where a shorter edge reaches it: at most N entries, against N + 2 N K pushes
+    # of a heap that keeps the stale ones)
+    key = np.full(N, np.inf)
+    parent = np.full(N, -1, np.int64)
+    heap = np.empty(N, np.int64)
+    pos = np.full(N, -1, np.int64)
     size = 0
     for v in range(N):
         best = np.inf
@@ -1121,33 +1151,93 @@ def nearest_order(cand, dist, n_warm):
             if 0 <= cand[v, j] < n_warm and dist[v, j] < best:
                 best = dist[v, j]
         if best < np.inf:
-            size = _heap_push(key, val, par, size, best, v, -1)
+            key[v] = best
+            size = _iheap_lower(heap, pos, key, size, v)
     seen = np.zeros(N, np.bool_)
     order = np.empty(N, np.int64)
-    parent = np.full(N, -1, np.int64)
     tail, roots, nxt = 0, 0, 0
     while tail < N:
         if size == 0:
             while seen[nxt]:
                 nxt += 1
-            size = _heap_push(key, val, par, size, 0.0, nxt, -1)
+            key[nxt] = 0.0
+            size = _iheap_lower(heap, pos, key, size, nxt)
             roots += 1
-        _, v, p, size = _heap_pop(key, val, par, size)
-        if seen[v]:
-            continue
+        v = heap[0]
+        size = _iheap_pop(heap, pos, key, size)
         seen[v] = True
         order[tail] = v
-        parent[v] = p
         tail += 1
-        for j in range(K):
-            u = cand[v, j] - n_warm
-            if u >= 0 and not seen[u]:
-                size = _heap_push(key, val, par, size, dist[v, j], u, n_warm + v)
-        for r in range(cnt[v], cnt[v + 1]):
-            u = rev[r]
-            if not seen[u]:
-                size = _heap_push(key, val, par, size, rdist[r], u, n_warm + v)
+        for j in range(K + cnt[v + 1] - cnt[v]):
+            if j < K:
+                u, w = cand[v, j] - n_warm, dist[v, j]
+            else:
+                u, w = rev[cnt[v] + j - K], rdist[cnt[v] + j - K]
+            if u >= 0 and not seen[u] and w < key[u]:
+                key[u] = w
+                parent[u] = n_warm + v
+                size = _iheap_lower(heap, pos, key, size, u)
     return order, roots, parent
+
+
+@njit(**_JIT)
+def knn_drop_own(dist, rows, first):
+    """The rows first + i (i < n) of a pool queried in a k-d tree of all its rows, dist and
+    rows (n, m) nearest first: each without its own entry (first + i), or without its last
+    where the search missed it; (dist, rows) (n, m - 1)."""
+    n, m = rows.shape
+    od = np.empty((n, m - 1))
+    orow = np.empty((n, m - 1), np.int64)
+    for i in range(n):
+        drop = m - 1
+        for j in range(m):
+            if rows[i, j] == first + i:
+                drop = j
+                break
+        c = 0
+        for j in range(m):
+            if j != drop:
+                od[i, c] = dist[i, j]
+                orow[i, c] = rows[i, j]
+                c += 1
+    return od, orow
+
+
+@njit(**_JIT)
+def knn_merge_tail(Q, T, own, k, dA, rA, base):
+    """For each row q_i of Q (n, 6) (unit vectors): its k nearest, nearest first, among the
+    k-d tree's candidates dA[i], rA[i] (nearest first; inf where none) and the rows T (t, 6)
+    of the pool after the tree (pool rows base + j; T's row own[i] is q_i itself, skipped),
+    those at the chord length sqrt(max(2 - 2 q_i.t_j, 0)); of equal distances the tree's
+    and then the lower row come first. Returns (dist (n, k), rows (n, k)), inf and -1
+    where there are fewer."""
+    n, t, ka = Q.shape[0], T.shape[0], dA.shape[1]
+    dim = Q.shape[1]
+    dist = np.full((n, k), np.inf)
+    rows = np.full((n, k), -1, np.int64)
+    for i in range(n):
+        di, ri = dist[i], rows[i]
+        for j in range(ka + t):
+            if j < ka:
+                v, r = dA[i, j], rA[i, j]
+            else:
+                jt = j - ka
+                if jt == own[i]:
+                    continue
+                dot = 0.0
+                for a in range(dim):
+                    dot += Q[i, a] * T[jt, a]
+                v, r = np.sqrt(max(2.0 - 2.0 * dot, 0.0)), base + jt
+            if not v < di[k - 1]:
+                continue
+            m = k - 1
+            while m > 0 and di[m - 1] > v:
+                di[m] = di[m - 1]
+                ri[m] = ri[m - 1]
+                m -= 1
+            di[m] = v
+            ri[m] = r
+    return dist, rows
 
 
 @njit(**_JIT)

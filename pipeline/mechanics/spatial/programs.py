@@ -428,7 +428,9 @@ class SourcePool:
     k-d tree of its first ``indexed`` rows. A call's candidates (:meth:`candidates`) come
     from that tree and from the rows after it; where those are few (their count times the
     call's at most DIRECT_MAX, and at most a quarter of the tree's) they are compared
-    directly, else one tree over every row is built (and kept for the calls after)."""
+    directly (compiled: conic_kernels.knn_merge_tail merges them with the tree's), else one
+    tree over every row is built (and kept for the calls after; each row's own entry dropped
+    by conic_kernels.knn_drop_own)."""
 
     def __init__(self, n: int, d: int, nq: int):
         self.size, self.indexed, self.tree = 0, 0, None
@@ -471,24 +473,12 @@ class SourcePool:
             self.tree, self.indexed = cKDTree(self.D[:self.size]), self.size
             dist, rows = self._query(Q, k + 1)
             # drop each row's own entry (else, where the search missed it, the farthest)
-            own = rows == (first + np.arange(n))[:, None]
-            keep = np.ones(rows.shape, bool)
-            keep[np.arange(n), np.where(own.any(axis=1), own.argmax(axis=1), rows.shape[1] - 1)] = False
-            m = rows.shape[1] - 1
-            dist, rows = dist[keep].reshape(n, m), rows[keep].reshape(n, m)
+            dist, rows = kern.knn_drop_own(dist, rows.astype(np.int64), first)
         else:
             dA, rA = self._query(Q, k)
-            T = self.D[self.indexed:self.size]                  # the rows after the tree
-            dd = np.sqrt(np.maximum(2.0 - 2.0 * (Q @ T.T), 0.0))
             own = first - self.indexed + np.arange(n)            # a row is not its own candidate
-            dd[np.arange(n), own] = np.inf
-            kk = min(k, T.shape[0])
-            idx = np.argpartition(dd, kk - 1, axis=1)[:, :kk] if kk < T.shape[0] else \
-                np.broadcast_to(np.arange(T.shape[0]), (n, T.shape[0]))
-            dist = np.hstack([dA, np.take_along_axis(dd, idx, axis=1)])
-            rows = np.hstack([rA, self.indexed + idx])
-            pick = np.argsort(dist, axis=1, kind="stable")[:, :k]
-            dist, rows = np.take_along_axis(dist, pick, axis=1), np.take_along_axis(rows, pick, axis=1)
+            dist, rows = kern.knn_merge_tail(Q, self.D[self.indexed:self.size], own, k,
+                                             dA, rA.astype(np.int64), self.indexed)
         rows = np.where(np.isfinite(dist), rows, -1)
         if rows.shape[1] < k:
             pad = k - rows.shape[1]
@@ -626,6 +616,10 @@ NEWTON_STEPS, CERT_TOL, STATE_RATIO = 10, 1e-9, 1e-5
 #: t* ~ 1), or after a full step no larger than NEWTON_STEP_RTOL max(1, |unknowns|_inf) (the
 #: error left is then of the order of its square; the certificate decides either way)
 NEWTON_ATOL, NEWTON_STEP_RTOL = 1e-14, 1e-6
+#: (Tried and dropped: chord steps, a step's factorisation reused for the next with only
+#: the residual new, after every full step or once a full step was below 1e-1 / 1e-2 /
+#: 1e-3 of the unknowns: on the bench's 4000 random 6-D directions (optimal_force) the
+#: Newton runs from the parents took as long or longer, and up to 166 fewer certified.)
 #: Newton gives up on a pattern after two steps in a row that reduced the residual's
 #: largest entry by less than this factor (conic_kernels.pattern_newton_one's ``stall``): on
 #: random 6-D directions ~45 % of the failing runs stalled for their last 5-8 steps, while
