@@ -43,7 +43,6 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from pipeline.mechanics.conic_kernels import lu_factor, lu_solve
 
 _JIT = dict(cache=True, error_model="numpy", nogil=True)
 #: the small helpers called per attempt or per Newton step: inlined where they are called
@@ -52,6 +51,52 @@ _INLINE = dict(_JIT, inline="always")
 
 #: set kinds of the table (per_robot_active.ActiveSetPath._table)
 GENERAL, SINGLE, PAIR, VERTEX, NULL = 0, 1, 2, 3, 4
+
+
+@njit(**_INLINE)
+def _lu_factor(A, n, piv):
+    """conic_kernels.lu_factor on the leading n x n block of A (in place, the same
+    operations in the same order), without a view of it: False if a pivot is 0 or not
+    finite."""
+    for k in range(n):
+        pk, best = k, abs(A[k, k])
+        for i in range(k + 1, n):
+            if abs(A[i, k]) > best:
+                pk, best = i, abs(A[i, k])
+        if not (best > 0) or not np.isfinite(best):
+            return False
+        piv[k] = pk
+        if pk != k:
+            for j in range(n):
+                A[k, j], A[pk, j] = A[pk, j], A[k, j]
+        inv = 1.0 / A[k, k]
+        for i in range(k + 1, n):
+            f = A[i, k] * inv
+            A[i, k] = f
+            if f != 0.0:
+                for j in range(k + 1, n):
+                    A[i, j] -= f * A[k, j]
+    return True
+
+
+@njit(**_INLINE)
+def _lu_solve(A, n, piv, b):
+    """b[:n] = A^{-1} b[:n] from :func:`_lu_factor`'s factors of A's leading n x n block
+    (conic_kernels.lu_solve, the same operations), without views."""
+    for k in range(n):
+        pk = piv[k]
+        if pk != k:
+            b[k], b[pk] = b[pk], b[k]
+    for i in range(n):
+        acc = b[i]
+        for j in range(i):
+            acc -= A[i, j] * b[j]
+        b[i] = acc
+    for i in range(n - 1, -1, -1):
+        acc = b[i]
+        for j in range(i + 1, n):
+            acc -= A[i, j] * b[j]
+        b[i] = acc / A[i, i]
 
 
 @njit(**_INLINE)
@@ -88,16 +133,17 @@ def _torques(a, G, lam, W):
 
 
 @njit(**_INLINE)
-def _robot_norm(W, G, starts, i, g):
-    """||w_i||^2 of robot i's rows starts[i]:starts[i + 1] of W, and G_i^T w_i into g (p,)."""
+def _robot_norm(W, G, starts, i, g, gr):
+    """||w_i||^2 of robot i's rows starts[i]:starts[i + 1] of W, and G_i^T w_i into row gr
+    of g (., >= p) (no view of it: a view costs a reference count)."""
     p = G.shape[1]
     nn = 0.0
     for c in range(p):
-        g[c] = 0.0
+        g[gr, c] = 0.0
     for k in range(starts[i], starts[i + 1]):
         nn += W[k] * W[k]
         for c in range(p):
-            g[c] += W[k] * G[k, c]
+            g[gr, c] += W[k] * G[k, c]
     return nn
 
 
@@ -119,7 +165,7 @@ def _residual(a, cu, z, tight, act, G, C, starts, W, gw, s, lrow, res):
         ki = z[d + i]
         ksum += ki
         if ki != 0.0 or tight[i]:
-            s[i] = t * t - _robot_norm(W, G, starts, i, gw[i])
+            s[i] = t * t - _robot_norm(W, G, starts, i, gw, i)
             for c in range(p):
                 res[c] += 2.0 * ki * gw[i, c]
         else:               # a robot off the set at k_i = 0: its slack only (gw[i] unused)
@@ -152,19 +198,22 @@ def _residual(a, cu, z, tight, act, G, C, starts, W, gw, s, lrow, res):
 
 
 @njit(**_INLINE)
-def _jacobian(z, tight, act, C, GtG, free, gw, J):
-    """The KKT Jacobian J (q, q) at z (after :func:`_residual`, whose gw it reads)."""
+def _jacobian(z, tight, act, C, GtG, free, st, gw, J):
+    """The KKT Jacobian J (q, q) at z (after :func:`_residual`, whose gw it reads), the
+    set's V V^T free[st] added to the lam block."""
     p = C.shape[1]
     m, r = gw.shape[0], C.shape[0]
     d = p + 1
     t = z[p]
-    J[:, :] = 0.0
+    for k in range(J.shape[0]):
+        for k2 in range(J.shape[1]):
+            J[k, k2] = 0.0
     ksum = 0.0
     for i in range(m):
         ksum += z[d + i]
     for c in range(p):
         for e in range(p):
-            acc = free[c, e]
+            acc = free[st, c, e]
             for i in range(m):
                 acc += 2.0 * z[d + i] * GtG[i, c, e]
             J[c, e] = acc
@@ -190,17 +239,21 @@ def _jacobian(z, tight, act, C, GtG, free, gw, J):
 
 
 @njit(**_INLINE)
-def _pair_g(th, al, yj, dy, dbb, e, xi, dxi):
-    """(g'(theta), g''(theta)) of the two-robot dual, xi (e,) its minimiser (module doc of
-    per_robot_active, ActiveSetPath._pair)."""
+def _pair_g(th, alpha, sid, work, dbb, e):
+    """(g'(theta), g''(theta)) of the two-robot dual (alpha[sid] its alpha, y_j and dy in
+    rows 1, 2 of work), xi (e,) its minimiser into row 3 of work, dxi / dtheta into row 4
+    (module doc of per_robot_active, ActiveSetPath._pair)."""
     val, der = dbb, 0.0
     for k in range(e):
-        c2 = 2.0 * al[k] - 1.0
-        dk = th * al[k] + (1.0 - th) * (1.0 - al[k])
-        xi[k] = -(yj[k] + th * dy[k]) / dk
-        dxi[k] = -(dy[k] + c2 * xi[k]) / dk
-        val += 2.0 * dy[k] * xi[k] + c2 * xi[k] * xi[k]
-        der += 2.0 * dy[k] * dxi[k] + 2.0 * c2 * xi[k] * dxi[k]
+        al = alpha[sid, k]
+        dy = work[2, k]
+        c2 = 2.0 * al - 1.0
+        dk = th * al + (1.0 - th) * (1.0 - al)
+        xi = -(work[1, k] + th * dy) / dk
+        dxi = -(dy + c2 * xi) / dk
+        work[3, k], work[4, k] = xi, dxi
+        val += 2.0 * dy * xi + c2 * xi * xi
+        der += 2.0 * dy * dxi + 2.0 * c2 * xi * dxi
     return val, der
 
 
@@ -213,33 +266,32 @@ def _pair(u, a, z, sid, G, starts, free, pi, pj, pe, alpha, Yi, Yj, BBi, BBj, Lp
     m = starts.size - 1
     i, j, e = pi[sid], pj[sid], pe[sid]
     d = p + 1
-    yi, yj, dy = work[0], work[1], work[2]
-    xi, dxi = work[3], work[4]
+    # rows of work: 0 y_i, 1 y_j, 2 dy = y_i - y_j, 3 xi, 4 dxi (no views: a view costs
+    # a reference count)
     for k in range(e):
         ai = 0.0
         aj = 0.0
         for c in range(3):
             ai += Yi[sid, k, c] * u[c]
             aj += Yj[sid, k, c] * u[c]
-        yi[k], yj[k] = ai, aj
-        dy[k] = ai - aj
+        work[0, k], work[1, k] = ai, aj
+        work[2, k] = ai - aj
     dbb = 0.0
     for c in range(3):
         for c2 in range(3):
             dbb += u[c] * (BBi[sid, c, c2] - BBj[sid, c, c2]) * u[c2]
-    al = alpha[sid]
     k0i, k0j = z[d + i], z[d + j]
     th = k0i / (k0i + k0j)
     if not np.isfinite(th):
         th = 0.5
     th = min(max(th, 1e-6), 1.0 - 1e-6)
-    g0, _ = _pair_g(1e-12, al, yj, dy, dbb, e, xi, dxi)
-    g1, _ = _pair_g(1.0 - 1e-12, al, yj, dy, dbb, e, xi, dxi)
+    g0, _ = _pair_g(1e-12, alpha, sid, work, dbb, e)
+    g1, _ = _pair_g(1.0 - 1e-12, alpha, sid, work, dbb, e)
     if not (g0 > 0.0 and g1 < 0.0):
         return False
     lo, hi = 0.0, 1.0
     for _step in range(pair_steps):
-        val, der = _pair_g(th, al, yj, dy, dbb, e, xi, dxi)
+        val, der = _pair_g(th, alpha, sid, work, dbb, e)
         if val > 0:
             lo = th
         if val < 0:
@@ -251,32 +303,34 @@ def _pair(u, a, z, sid, G, starts, free, pi, pj, pe, alpha, Yi, Yj, BBi, BBj, Lp
         th = new
         if not moved or val == 0:
             break
-    _pair_g(th, al, yj, dy, dbb, e, xi, dxi)
-    zp[:] = 0.0
+    _pair_g(th, alpha, sid, work, dbb, e)
+    for k in range(zp.size):
+        zp[k] = 0.0
     _closed_lam(Lp, sid, u, free, z, zp)
     for c in range(p):
         for k in range(e):
-            zp[c] += ZX[sid, c, k] * xi[k]
+            zp[c] += ZX[sid, c, k] * work[3, k]
     _torques(a, G, zp, W)
-    gi, gj, stat = work[3], work[4], work[5]          # xi, dxi no longer needed
-    ni = _robot_norm(W, G, starts, i, gi)
-    nj = _robot_norm(W, G, starts, j, gj)
+    # G_i^T w_i, G_j^T w_j into rows 3, 4 of work (xi, dxi no longer needed)
+    ni = _robot_norm(W, G, starts, i, work, 3)
+    nj = _robot_norm(W, G, starts, j, work, 4)
     t = np.sqrt(max(ni, nj))
     ki, kj = th / (2.0 * t), (1.0 - th) / (2.0 * t)
     zp[p] = t
     zp[d + i] = ki
     zp[d + j] = kj
     for c in range(p):
-        stat[c] = 2.0 * (ki * gi[c] + kj * gj[c])
+        work[5, c] = 2.0 * (ki * work[3, c] + kj * work[4, c])
     for jj in range(nA[sid]):
         acc = 0.0
         for c in range(p):
-            acc += Pmu[sid, jj, c] * stat[c]
+            acc += Pmu[sid, jj, c] * work[5, c]
         zp[d + m + Aidx[sid, jj]] = acc
     for k in range(zp.size):
         if not np.isfinite(zp[k]):
             return False
-    z[:] = zp
+    for k in range(zp.size):
+        z[k] = zp[k]
     return True
 
 
@@ -327,7 +381,7 @@ def _vertex(a, cu, z, tight, act, G, C, starts, steps, ftol, W, x, F, Jv, JT, pi
         for row in range(d):
             cn = idx[row]
             if cn < m:
-                F[row] = t * t - _robot_norm(W, G, starts, cn, Jv[row])
+                F[row] = t * t - _robot_norm(W, G, starts, cn, Jv, row)
                 for c in range(p):
                     Jv[row, c] *= -2.0
                 Jv[row, p] = 2.0 * t
@@ -347,9 +401,9 @@ def _vertex(a, cu, z, tight, act, G, C, starts, steps, ftol, W, x, F, Jv, JT, pi
             ok = verdict > 0
             break
         prev = size
-        if not lu_factor(Jv, piv):
+        if not _lu_factor(Jv, d, piv):
             break
-        lu_solve(Jv, piv, F)
+        _lu_solve(Jv, d, piv, F)
         for c in range(d):
             x[c] -= F[c]
     if not ok:
@@ -360,9 +414,9 @@ def _vertex(a, cu, z, tight, act, G, C, starts, steps, ftol, W, x, F, Jv, JT, pi
             JT[c, row] = Jv[row, c]
         y[row] = 0.0
     y[p] = 1.0
-    if not lu_factor(JT, piv):
+    if not _lu_factor(JT, d, piv):
         return False
-    lu_solve(JT, piv, y)
+    _lu_solve(JT, d, piv, y)
     for c in range(d):
         if not np.isfinite(y[c]):
             return False
@@ -416,16 +470,16 @@ def _null_torques(w0, GZ, sid, x, e, nw, W):
 
 
 @njit(**_INLINE)
-def _null_lam_g(u, x, k, sid, G, starts, Lp, ZX, tidx, nt, e, p, W, g, lam):
-    """At a null-space set's solution: g = 2 sum_T k_i G_i^T w_i (p,) (k (|T|,) the tight
-    robots' multipliers in tidx order, W the torques) and lam = L u + Z eta (eta = x[:e])
-    into lam[:p]."""
+def _null_lam_g(u, x, k, k0, sid, G, starts, Lp, ZX, tidx, nt, e, p, W, g, lam):
+    """At a null-space set's solution: g = 2 sum_T k_i G_i^T w_i (p,) (k[k0:k0 + |T|] the
+    tight robots' multipliers in tidx order, W the torques) and lam = L u + Z eta (eta =
+    x[:e]) into lam[:p]."""
     for c in range(p):                         # g = 2 sum k_i G_i^T w_i
         g[c] = 0.0
     for r in range(nt):
         i = tidx[r]
         for kk in range(starts[i], starts[i + 1]):
-            f = 2.0 * k[r] * W[kk]
+            f = 2.0 * k[k0 + r] * W[kk]
             for c in range(p):
                 g[c] += f * G[kk, c]
     _affine_lam(Lp, ZX, sid, u, x, p, e, lam)  # lam = L u + Z eta
@@ -475,9 +529,9 @@ def _vertex_null(u, a, cu, z, sid, tight, G, starts, Lp, ZX, pe, GZ, GL, nA, Aid
             ok = verdict > 0
             break
         prev = size
-        if not lu_factor(Jv[:nt, :nt], piv):
+        if not _lu_factor(Jv, nt, piv):
             break
-        lu_solve(Jv[:nt, :nt], piv, F[:nt])
+        _lu_solve(Jv, nt, piv, F)
         for j in range(nt):
             x[j] -= F[j]
     if not ok:
@@ -487,11 +541,11 @@ def _vertex_null(u, a, cu, z, sid, tight, G, starts, Lp, ZX, pe, GZ, GL, nA, Aid
             JT[c, row] = Jv[row, c]
         y[row] = 0.0
     y[e] = 1.0
-    if not lu_factor(JT[:nt, :nt], piv):
+    if not _lu_factor(JT, nt, piv):
         return False
-    lu_solve(JT[:nt, :nt], piv, y[:nt])
+    _lu_solve(JT, nt, piv, y)
     t = x[e]
-    _null_lam_g(u, x, y[:nt], sid, G, starts, Lp, ZX, tidx, nt, e, p, W, g, F)
+    _null_lam_g(u, x, y, 0, sid, G, starts, Lp, ZX, tidx, nt, e, p, W, g, F)
     for c in range(p):                         # lam (F[p] is not written here)
         if not np.isfinite(F[c]):
             return False
@@ -535,13 +589,15 @@ def _newton_null(u, a, z, sid, tight, G, starts, Lp, ZX, pe, GZ, GL, Fz, nA, Aid
     n = e + 1 + nt
     for r in range(nt):
         x[e + 1 + r] = z[d + tidx[r]]
-    J = Jr[:n, :n]
+    J = Jr                          # its leading n x n block (no view: a reference count)
     prev = np.inf
     singular = False
     for step in range(steps):
         t = x[e]
         _null_torques(w0, GZ, sid, x, e, nw, W)
-        J[:, :] = 0.0
+        for k in range(n):
+            for k2 in range(n):
+                J[k, k2] = 0.0
         ksum = 0.0
         for j in range(e):
             R[j] = 0.0
@@ -583,10 +639,10 @@ def _newton_null(u, a, z, sid, tight, G, starts, Lp, ZX, pe, GZ, GL, Fz, nA, Aid
         if step >= 2 and not (size < 0.5 * prev):
             break
         prev = size
-        if not lu_factor(J, piv):
+        if not _lu_factor(J, n, piv):
             singular = True
             break
-        lu_solve(J, piv, R[:n])
+        _lu_solve(J, n, piv, R)
         for k in range(n):
             x[k] -= R[k]
     t = x[e]
@@ -595,7 +651,7 @@ def _newton_null(u, a, z, sid, tight, G, starts, Lp, ZX, pe, GZ, GL, Fz, nA, Aid
         for j in range(e):
             acc += GZ[sid, kk, j] * x[j]
         W[kk] = acc
-    _null_lam_g(u, x, x[e + 1:e + 1 + nt], sid, G, starts, Lp, ZX, tidx, nt, e, p, W, g, z)
+    _null_lam_g(u, x, x, e + 1, sid, G, starts, Lp, ZX, tidx, nt, e, p, W, g, z)
     z[p] = t
     for k in range(d, z.size):
         z[k] = 0.0
@@ -696,20 +752,34 @@ def attempt_rounds(U, a, cu, rows, slots, npool, predict, pool, anchors, tab, fa
     gzw = np.empty((m, p))
     rscr = _recentre_scratch(nw, p, m, r)
     zr = np.empty(q)
+    # the direction's data and the source's set are copied into these (a view of a row
+    # costs two atomic reference counts, more than the copy)
+    u, ar, cur = np.empty(3), np.empty(nw), np.empty(r)
+    tight, act = np.empty(m, np.bool_), np.empty(r, np.bool_)
+    pu, pz, pslope, pset, prow = pool
+    au, az, aslope, aset, arow = anchors
     for n in range(slots.shape[0]):
         done[n], first[n], need[n], code[n] = False, False, -1, -1
         row = rows[n]
-        u, ar, cur = U[row], a[row], cu[row]
+        for c in range(3):
+            u[c] = U[row, c]
+        for k in range(nw):
+            ar[k] = a[row, k]
+        for j in range(r):
+            cur[j] = cu[row, j]
         for kslot in range(slots.shape[1]):
             so = slots[n, kslot]
             if so < 0:
                 continue
-            su, sz, sslope, sset, srow = pool if kslot < npool else anchors
+            frompool = kslot < npool
             if not predict:
                 for k in range(q):
                     zr[k] = z[n, k]
-            tight, act = sset[so, :m], sset[so, m:]
-            st = srow[so]
+            for i in range(m):
+                tight[i] = pset[so, i] if frompool else aset[so, i]
+            for j in range(r):
+                act[j] = pset[so, m + j] if frompool else aset[so, m + j]
+            st = prow[so] if frompool else arow[so]
             kd = kind[st]
             fresh = False
             size = np.inf
@@ -718,13 +788,22 @@ def attempt_rounds(U, a, cu, rows, slots, npool, predict, pool, anchors, tab, fa
                 # directions (none: not at all)
                 npred = q if kd != SINGLE else (p if fdim[st] > 0 else 0)
                 sc = np.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
-                for c2 in range(3):
-                    du[c2] = u[c2] / sc - su[so, c2]
-                for k in range(npred):
-                    acc = sz[so, k]
+                if frompool:
                     for c2 in range(3):
-                        acc += sslope[so, k, c2] * du[c2]
-                    zr[k] = acc
+                        du[c2] = u[c2] / sc - pu[so, c2]
+                    for k in range(npred):
+                        acc = pz[so, k]
+                        for c2 in range(3):
+                            acc += pslope[so, k, c2] * du[c2]
+                        zr[k] = acc
+                else:
+                    for c2 in range(3):
+                        du[c2] = u[c2] / sc - au[so, c2]
+                    for k in range(npred):
+                        acc = az[so, k]
+                        for c2 in range(3):
+                            acc += aslope[so, k, c2] * du[c2]
+                        zr[k] = acc
                 for k in range(min(d, npred)):
                     zr[k] *= sc
                 for k in range(d, min(d + m, npred)):
@@ -797,7 +876,6 @@ def attempt_rounds(U, a, cu, rows, slots, npool, predict, pool, anchors, tab, fa
                             nu += 1
                         else:
                             zr[d + m + j] = 0.0
-                    Jr = Jbuf[:nu, :nu]
                     rscale = rtol * tol * (lscale + zr[p] * zr[p])
                     prev = np.inf
                     for step in range(steps):
@@ -810,16 +888,16 @@ def attempt_rounds(U, a, cu, rows, slots, npool, predict, pool, anchors, tab, fa
                             break
                         fresh = False
                         prev = size
-                        _jacobian(zr, tight, act, C, GtG, free[st], gw, J)
+                        _jacobian(zr, tight, act, C, GtG, free, st, gw, J)
                         for i2 in range(nu):
                             rr[i2] = res[uidx[i2]]
                             for j2 in range(nu):
-                                Jr[i2, j2] = J[uidx[i2], uidx[j2]]
-                        if not lu_factor(Jr, piv):
+                                Jbuf[i2, j2] = J[uidx[i2], uidx[j2]]
+                        if not _lu_factor(Jbuf, nu, piv):
                             for k in range(q):
                                 zr[k] = np.nan
                             break
-                        lu_solve(Jr, piv, rr[:nu])
+                        _lu_solve(Jbuf, nu, piv, rr)
                         for i2 in range(nu):
                             zr[uidx[i2]] -= rr[i2]
             if fresh:       # the Newton's last residual is zr's: the certificate's too
