@@ -41,13 +41,38 @@ of a residual). Functions are compiled on first use and cached on disk (numba
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 
 _JIT = dict(cache=True, error_model="numpy", nogil=True)
 #: the small helpers called per attempt or per Newton step: inlined where they are called
 #: (a call between compiled functions cost more than the work of _residual, 2.6 x)
 _INLINE = dict(_JIT, inline="always")
+
+@intrinsic
+def _borrowed(typingctx, x):
+    """x (an array, or a tuple of arrays and tuples of them) with every array's meminfo
+    null: a borrowed reference, which numba's reference counting skips (an inlined helper
+    counts each array it is given, two atomic operations, more than the work of a residual
+    at these sizes). Only for arrays some caller holds for as long as the result is used
+    (the arguments of a compiled function)."""
+    def fix(context, builder, ty, val):
+        if isinstance(ty, types.Array):
+            ary = context.make_array(ty)(context, builder, value=val)
+            ary.meminfo = cgutils.get_null_value(ary.meminfo.type)
+            return ary._getvalue()
+        if isinstance(ty, types.BaseTuple):
+            return context.make_tuple(builder, ty, [fix(context, builder, t,
+                                                        builder.extract_value(val, i))
+                                                    for i, t in enumerate(ty)])
+        return val
+
+    def codegen(context, builder, sig, args):
+        return fix(context, builder, sig.args[0], args[0])
+    return x(x), codegen
+
 
 #: set kinds of the table (per_robot_active.ActiveSetPath._table)
 GENERAL, SINGLE, PAIR, VERTEX, NULL = 0, 1, 2, 3, 4
@@ -257,7 +282,7 @@ def _pair_g(th, alpha, sid, work, dbb, e):
     return val, der
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def _pair(u, a, z, sid, G, starts, free, pi, pj, pe, alpha, Yi, Yj, BBi, BBj, Lp, ZX, nA, Aidx,
           Pmu, pair_steps, W, zp, work):
     """The two-robot closed form into z where it is finite (True), else z is kept (False);
@@ -348,7 +373,7 @@ def _vertex_verdict(finite, size, tol, step, prev):
     return 0
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def _vertex(a, cu, z, tight, act, G, C, starts, steps, ftol, W, x, F, Jv, JT, piv, idx, y):
     """A vertex set's primal Newton and multipliers into z (True where it converged and the
     multipliers are finite; z kept otherwise)."""
@@ -485,7 +510,7 @@ def _null_lam_g(u, x, k, k0, sid, G, starts, Lp, ZX, tidx, nt, e, p, W, g, lam):
     _affine_lam(Lp, ZX, sid, u, x, p, e, lam)  # lam = L u + Z eta
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def _vertex_null(u, a, cu, z, sid, tight, G, starts, Lp, ZX, pe, GZ, GL, nA, Aidx, Pmu, steps,
                  ftol, W, w0, x, F, Jv, JT, piv, tidx, y, g):
     """A vertex set's Newton in the null space of its cone rows (ActiveSetPath._vertex:
@@ -569,7 +594,7 @@ def _vertex_null(u, a, cu, z, sid, tight, G, starts, Lp, ZX, pe, GZ, GL, nA, Aid
     return True
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def _newton_null(u, a, z, sid, tight, G, starts, Lp, ZX, pe, GZ, GL, Fz, nA, Aidx, Pmu, steps,
                  rscale, W, w0, x, R, Jr, piv, tidx, gz, g):
     """Newton's method on a set's KKT equations in the null space of its cone rows
@@ -720,6 +745,38 @@ def attempt_rounds(U, a, cu, rows, slots, npool, predict, pool, anchors, tab, fa
     cell's anchor). Where a face is needed whose data are not built, the row stops with
     need[n] = its table row (else -1): the caller builds it and runs the row again (the
     same attempts, so the same result)."""
+    nw, p = G.shape
+    m, r = starts.size - 1, C.shape[0]
+    _attempt_rounds(U, a, cu, rows, slots, npool, predict, pool, anchors, tab, face, G, C, GtG,
+                    starts, tol, steps, rtol, pair_steps, positive, z, done, code, zfirst,
+                    first, need, _rounds_scratch(nw, p, m, r), _recentre_scratch(nw, p, m, r))
+
+
+@njit(**_JIT)
+def _rounds_scratch(nw, p, m, r):
+    """The work arrays of :func:`_attempt_rounds` (one set of them per kernel call)."""
+    d = p + 1
+    q = d + m + r
+    return (np.empty(nw), np.empty((m, p)), np.empty(m), np.empty(r), np.empty(q),
+            np.empty((q, q)), np.empty(q, np.int64), np.empty(q), np.empty((6, max(p, 1))),
+            np.empty(d), np.empty(d), np.empty((d, d)), np.empty((d, d)),
+            np.empty(m + r, np.int64), np.empty(d), np.empty(3), np.empty(q, np.int64),
+            np.empty((q, q)), np.empty(q), np.empty(nw), np.empty(p), np.empty((m, p)),
+            np.empty(q), np.empty(3), np.empty(nw), np.empty(r), np.empty(m, np.bool_),
+            np.empty(r, np.bool_))
+
+
+@njit(**_JIT)
+def _attempt_rounds(U, a, cu, rows, slots, npool, predict, pool, anchors, tab, face, G, C, GtG,
+                    starts, tol, steps, rtol, pair_steps, positive, z, done, code, zfirst,
+                    first, need, scr, rscr):
+    """:func:`attempt_rounds` with its work arrays scr (:func:`_rounds_scratch`) and rscr
+    (:func:`_recentre_scratch`), every array borrowed (:func:`_borrowed`: held by the
+    caller for the call)."""
+    (U, a, cu, rows, slots, pool, anchors, tab, face, G, C, GtG, starts, z, done, code, zfirst,
+     first, need, scr, rscr) = _borrowed((U, a, cu, rows, slots, pool, anchors, tab, face, G, C,
+                                          GtG, starts, z, done, code, zfirst, first, need, scr,
+                                          rscr))
     (kind, free, robot, Lam, Nu, pi, pj, pe, alpha, Yi, Yj, BBi, BBj, Lp, ZX, nA, Aidx, Pmu,
      GZ, GL, Fz) = tab
     fdim, built = face[0], face[12]
@@ -728,34 +785,8 @@ def attempt_rounds(U, a, cu, rows, slots, npool, predict, pool, anchors, tab, fa
     m, r = starts.size - 1, C.shape[0]
     d = p + 1
     q = d + m + r
-    W = np.empty(nw)
-    gw = np.empty((m, p))
-    s = np.empty(m)
-    lrow = np.empty(r)
-    res = np.empty(q)
-    J = np.empty((q, q))
-    piv = np.empty(q, np.int64)
-    zp = np.empty(q)
-    work = np.empty((6, max(p, 1)))
-    x = np.empty(d)
-    F = np.empty(d)
-    Jv = np.empty((d, d))
-    JT = np.empty((d, d))
-    vidx = np.empty(m + r, np.int64)
-    y = np.empty(d)
-    du = np.empty(3)
-    uidx = np.empty(q, np.int64)
-    Jbuf = np.empty((q, q))
-    rr = np.empty(q)
-    w0 = np.empty(nw)
-    g = np.empty(p)
-    gzw = np.empty((m, p))
-    rscr = _recentre_scratch(nw, p, m, r)
-    zr = np.empty(q)
-    # the direction's data and the source's set are copied into these (a view of a row
-    # costs two atomic reference counts, more than the copy)
-    u, ar, cur = np.empty(3), np.empty(nw), np.empty(r)
-    tight, act = np.empty(m, np.bool_), np.empty(r, np.bool_)
+    (W, gw, s, lrow, res, J, piv, zp, work, x, F, Jv, JT, vidx, y, du, uidx, Jbuf, rr, w0, g,
+     gzw, zr, u, ar, cur, tight, act) = scr
     pu, pz, pslope, pset, prow = pool
     au, az, aslope, aset, arow = anchors
     for n in range(slots.shape[0]):
