@@ -268,3 +268,43 @@ def test_later_candidates_against_clarabel(seed, policy):
     # the piece code is the multipliers' above POSITIVE, as the rest of the path's
     bits = 1 << np.arange(z.shape[1] - sv.p - 1)
     np.testing.assert_array_equal(code[done], (z[done, sv.p + 1:] > pa.POSITIVE) @ bits)
+
+
+@pytest.mark.parametrize("seed,policy", [(5, "optimal_force"), (11, "optimal_wrench")])
+def test_anchors_learned_from_certified_directions_against_clarabel(seed, policy):
+    """Directions the rounds certify only after their own cell's anchor failed are learned
+    (ActiveSetPath.solve): the anchors they leave, tried alone at nearby directions (a
+    first-order start from them, not their own solution), certify radii equal to cvxpy +
+    Clarabel's (1e-7), with piece keys equal to a fresh case's."""
+    spec = random_four_robots(seed, policy)
+    case = Case(spec)
+    rng = np.random.default_rng(seed)
+    sv = case._solver
+    path = sv.active_path
+    learned = []
+    learn = path.learn
+    path.learn = lambda U, *args: (learned.append(U.copy()), learn(U, *args))
+    U = S.unit_dirs(rng, 3000)
+    U = np.ascontiguousarray(U[sv.feasible(U)])
+    a, cu = U @ sv.A.T, U @ sv.KF0.T
+    case.radius(U[:500])                             # anchors, some learned by the exact path
+    learned.clear()
+    done, _, _ = path.solve(U, a, cu)                # the active path alone: what it learns
+    assert learned and sum(len(x) for x in learned) >= 5
+    L = path._learned
+    src = L["n"] - np.arange(1, min(sum(len(x) for x in learned), 20) + 1)   # the newest
+    V = L["u"][src] + 1e-3 * S.unit_dirs(rng, src.size)
+    V = np.ascontiguousarray(V / np.linalg.norm(V, axis=1)[:, None])
+    V_ok = sv.feasible(V)
+    V, src = np.ascontiguousarray(V[V_ok]), src[V_ok]
+    av, cv = V @ sv.A.T, V @ sv.KF0.T
+    pool = (L["u"], L["z"], L["slope"], L["set"], L["row"])
+    z, ok, code, _, _ = path._rounds(V, av, cv, np.arange(V.shape[0]), src.reshape(-1, 1), 1,
+                                     pool, pool)
+    assert ok.sum() >= 3
+    W = av[ok] + z[ok, :sv.p] @ sv.G.T
+    r = 1.0 / np.sqrt(((W * W) @ sv.ind).max(axis=1))
+    ref = S.ExactReference(spec, "force" if policy == "optimal_force" else "wrench",
+                           "l2_per_robot")
+    np.testing.assert_allclose(r, [ref.radius(v) for v in V[ok]], rtol=RTOL, atol=ATOL)
+    np.testing.assert_array_equal(code[ok], Case(spec).piece_key(V[ok]))

@@ -16,10 +16,14 @@ point per direction:
   cell is solved once per case by the exact path (ConicPerRobotSolver._solve_full: phase I,
   interior point, polish), giving its certified active set, its primal-dual solution z_a
   and, by the implicit function theorem on the KKT equations, dz/du there;
-- learned anchors: every direction the exact path solves later is kept as the anchor of
-  its cell in each of two finer grids (LEARN_GRIDS: 256 x 512 and 64 x 128 cells, the last
-  one per cell), so that the volume's quadrature, which visits ordered and clustered
-  directions, and later calls at nearby directions meet them again;
+- learned anchors: every direction the exact path solves later, and every direction the
+  rounds below certify only after its own cell's anchor failed (or by the nearest learned
+  anchors or the corrections; its anchor set the constraints of nonzero multiplier, the set
+  solved), is kept as the anchor of its cell in each of two finer grids (LEARN_GRIDS:
+  256 x 512 and 64 x 128 cells, the last one per cell), so that the volume's quadrature,
+  which visits ordered and clustered directions, later chunks and later calls at nearby
+  directions meet them again (a direction that needed several attempts once needs one
+  there);
 - rounds: a direction tries its learned anchors (the finer grid's first, if any), then its
   cell's anchor, then those of the neighbouring cells with other active sets (CANDIDATES
   in all), then the NEAREST_LEARNED nearest learned anchors (a k-d tree), then up to
@@ -702,6 +706,7 @@ class ActiveSetPath:
             done[good] = True
             lam[good] = zg[:, :p]
             code[good] = (zg[:, p + 1:] > POSITIVE).astype(np.int64) @ bits
+            zc[good] = zg
             return z, ok
 
         if self._anchor_rows is None:       # the anchors' rows of the set table
@@ -724,6 +729,8 @@ class ActiveSetPath:
                                                          anchors)
         good = np.flatnonzero(done)
         lam[good] = zd[good, :p]
+        zc = zd                   # the certified solutions (rows where done)
+        first_done = done.copy()  # certified by the grids' or the cells' anchors
         fi = np.flatnonzero(has_first)
         first = (fi, zfirst[fi], active[slots[fi, nl]])
         # then the nearest learned anchors (a k-d tree over the pool, rebuilt when the
@@ -740,6 +747,7 @@ class ActiveSetPath:
                                             pool)
             good = rest[ok]
             done[good], lam[good], code[good] = True, zn[ok, :p], cn[ok]
+            zc[good] = zn[ok]
         certified = int(done.sum())
         # corrections of the first attempt, one constraint at a time (as the polish's):
         # drop the most negative multiplier, else add the most violated constraint
@@ -779,4 +787,15 @@ class ActiveSetPath:
             idx, z, sets = idx[~ok], z[~ok], sets[~ok]
         self.stats = dict(n=n, certified=certified, corrected=int(done.sum()) - certified,
                           rest=int(n - done.sum()))
+        # learned anchors from the certified directions whose own cell's anchor failed
+        # (has_first) or that had none of the rounds' sources certify (the nearest learned
+        # anchors, the corrections): later directions near them start there. The set of an
+        # anchor is the one solved: the constraints with a nonzero multiplier (every kernel
+        # attempt holds the multipliers off its set at exactly 0)
+        hard = np.flatnonzero(done & (has_first | ~first_done))
+        if hard.size:
+            zh = zc[hard]
+            self.learn(U[hard], a[hard], cu[hard], zh[:, :p],
+                       (zh[:, p + 1:] != 0.0).astype(np.int64) @ bits, zh[:, p + 1:],
+                       np.ones(hard.size, bool))
         return done, lam, code

@@ -33,9 +33,13 @@ t^2 - ||w_i||^2 >= -tol t^2 and c_u + C lam >= -tol (1 + max|c_u|).
 
 The driver, :func:`attempt_rounds`, runs every attempt of a chunk of directions in one
 call: a direction tries its sources (anchors) in order until one is certified, with the
-face recentring (:func:`_recentre`) inside; the small helpers it calls per attempt and per
-Newton step are inlined into it (a call between compiled functions cost more than the work
-of a residual). Functions are compiled on first use and cached on disk (numba
+face recentring (:func:`_recentre`) inside; the helpers it calls per attempt and per
+Newton step (the set solvers included) are inlined into it (a call between compiled
+functions cost more than the work of a residual), and it works on borrowed arrays
+(:func:`_borrowed`: meminfo null, so that numba counts no references inside the loop: an
+inlined helper counted each array it was given, two atomic operations each, 15-20 % of
+the whole radius call on random-4) and makes no views of them (row copies and row
+indices instead). Functions are compiled on first use and cached on disk (numba
 ``cache=True``).
 """
 from __future__ import annotations
