@@ -49,7 +49,6 @@ from numba import njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-
 _JIT = dict(cache=True, error_model="numpy", nogil=True)
 #: the small helpers called per attempt or per Newton step: inlined where they are called
 #: (a call between compiled functions cost more than the work of _residual, 2.6 x)
