@@ -80,6 +80,8 @@ NZ, NPHI = 16, 32
 #: finest first, and the pool size beyond which anchors no cell holds are dropped
 LEARN_GRIDS = ((256, 512), (64, 128))
 LEARN_POOL = 1 << 16
+#: certified directions (their own cell's anchor failed) are learned once this many wait
+LEARN_BATCH = 32
 #: anchors (with distinct active sets) tried per direction: its cell's, then neighbours'
 CANDIDATES = 4
 #: learned anchors (nearest first) tried where the grids' and the cells' anchors fail
@@ -168,6 +170,7 @@ class ActiveSetPath:
         self._table_code: list = []      # and back
         self._anchor_rows = None         # the anchors' rows there
         self._pool_tree = None           # a k-d tree of the learned anchors' directions
+        self._hard: list = []            # certified directions still to learn (LEARN_BATCH)
         self._subsets = dict(n=0, k=np.zeros(0, np.int64), S=np.zeros((0, solver.p), np.int64),
                              K=np.zeros((0, solver.p + solver.C.shape[0],
                                          solver.p + solver.C.shape[0])))
@@ -791,11 +794,14 @@ class ActiveSetPath:
         # (has_first) or that had none of the rounds' sources certify (the nearest learned
         # anchors, the corrections): later directions near them start there. The set of an
         # anchor is the one solved: the constraints with a nonzero multiplier (every kernel
-        # attempt holds the multipliers off its set at exactly 0)
+        # attempt holds the multipliers off its set at exactly 0), in batches of at least
+        # LEARN_BATCH (a learning call costs about a millisecond whatever its size)
         hard = np.flatnonzero(done & (has_first | ~first_done))
         if hard.size:
-            zh = zc[hard]
-            self.learn(U[hard], a[hard], cu[hard], zh[:, :p],
-                       (zh[:, p + 1:] != 0.0).astype(np.int64) @ bits, zh[:, p + 1:],
-                       np.ones(hard.size, bool))
+            self._hard.append((U[hard], a[hard], cu[hard], zc[hard]))
+            if sum(h[0].shape[0] for h in self._hard) >= LEARN_BATCH:
+                Uh, ah, ch, zh = (np.concatenate(x) for x in zip(*self._hard))
+                self._hard = []
+                self.learn(Uh, ah, ch, zh[:, :p], (zh[:, p + 1:] != 0.0).astype(np.int64) @ bits,
+                           zh[:, p + 1:], np.ones(Uh.shape[0], bool))
         return done, lam, code
