@@ -221,7 +221,9 @@ class ActiveSetPath:
                                  row=np.zeros(0, np.int64),
                                  z=np.zeros((0,) + z.shape[1:]),
                                  slope=np.zeros((0,) + slope.shape[1:]),
-                                 grids=[np.full(nz * nphi, -1, dtype=np.int64)
+                                 # int32: the finest grid's random look-ups (one per
+                                 # direction) miss the cache less at half the size
+                                 grids=[np.full(nz * nphi, -1, dtype=np.int32)
                                         for nz, nphi in LEARN_GRIDS])
         return self._anchors
 
@@ -251,7 +253,8 @@ class ActiveSetPath:
             new_of[keep] = np.arange(keep.size)
             for key in ("set", "u", "z", "slope", "row"):
                 L[key][:keep.size] = L[key][keep]
-            L["grids"] = [np.where(g >= 0, new_of[np.maximum(g, 0)], -1) for g in L["grids"]]
+            L["grids"] = [np.where(g >= 0, new_of[np.maximum(g, 0)], -1).astype(np.int32)
+                          for g in L["grids"]]
             n0 = L["n"] = keep.size
         if n0 + u.size > L["u"].shape[0]:               # capacity
             cap = max(256, 2 * (n0 + u.size))
