@@ -274,8 +274,8 @@ def test_later_candidates_against_clarabel(seed, policy):
 def test_anchors_learned_from_certified_directions_against_clarabel(seed, policy):
     """Directions the rounds certify only after their own cell's anchor failed are learned
     (ActiveSetPath.solve): the anchors they leave, tried alone at nearby directions (a
-    first-order start from them, not their own solution), certify radii equal to cvxpy +
-    Clarabel's (1e-7), with piece keys equal to a fresh case's."""
+    start from their scaled solution, not the nearby direction's own), certify radii equal
+    to cvxpy + Clarabel's (1e-7), with piece keys equal to a fresh case's."""
     spec = random_four_robots(seed, policy)
     case = Case(spec)
     rng = np.random.default_rng(seed)
@@ -283,7 +283,7 @@ def test_anchors_learned_from_certified_directions_against_clarabel(seed, policy
     path = sv.active_path
     learned = []
     learn = path.learn
-    path.learn = lambda U, *args: (learned.append(U.copy()), learn(U, *args))
+    path.learn = lambda U, *args, **kw: (learned.append(U.copy()), learn(U, *args, **kw))
     U = S.unit_dirs(rng, 3000)
     U = np.ascontiguousarray(U[sv.feasible(U)])
     a, cu = U @ sv.A.T, U @ sv.KF0.T

@@ -169,7 +169,8 @@ class ActiveSetPath:
         self._table_row: dict = {}       # set code -> its row there
         self._table_code: list = []      # and back
         self._anchor_rows = None         # the anchors' rows there
-        self._pool_tree = None           # a k-d tree of the learned anchors' directions
+        self._pool_tree = None           # a k-d tree of the exact path's learned anchors
+        self._tree_rows = np.zeros(0, np.int64)  # their rows of the pool
         self._hard: list = []            # certified directions still to learn (LEARN_BATCH)
         self._subsets = dict(n=0, k=np.zeros(0, np.int64), S=np.zeros((0, solver.p), np.int64),
                              K=np.zeros((0, solver.p + solver.C.shape[0],
@@ -179,11 +180,11 @@ class ActiveSetPath:
                                 dtype=np.int64)
         self.stats: dict = {}
 
-    def _anchor_data(self, D, a, cu, lam, pset, mult, ok):
+    def _anchor_data(self, D, a, cu, lam, pset, mult, ok, slopes: bool = True):
         """Anchors from exact solutions at unit directions D (N, 3) (data a, c_u; lam (N, p),
         the polished set's bit code pset (N,) (-1: none), its multipliers (N, m + r), ok
         (N,)): (usable (N,), active set (N, m + r) bool, z = (lam, t, k, mu) (N, q), dz/du
-        (N, q, 3) by :meth:`_slope`)."""
+        (N, q, 3) by :meth:`_slope`, 0 without ``slopes``)."""
         sv = self.solver
         q = sv.system.m + sv.C.shape[0]
         _, s, _ = sv._residuals(a, cu, np.hstack([lam, np.zeros((lam.shape[0], 1))]))
@@ -193,7 +194,7 @@ class ActiveSetPath:
         z = np.hstack([lam, t[:, None], mult])
         slope = np.zeros(z.shape + (3,))
         u = np.flatnonzero(usable)
-        if u.size:
+        if u.size and slopes:
             slope[u] = self._slope(D[u], z[u], active[u])
         return usable, active & usable[:, None], z, slope
 
@@ -218,7 +219,7 @@ class ActiveSetPath:
                                                                          mf, okf)
             self._anchors = (usable, active, D, z, slope)
             self._learned = dict(n=0, set=np.zeros((0, q), bool), u=np.zeros((0, 3)),
-                                 row=np.zeros(0, np.int64),
+                                 row=np.zeros(0, np.int64), exact=np.zeros(0, bool),
                                  z=np.zeros((0,) + z.shape[1:]),
                                  slope=np.zeros((0,) + slope.shape[1:]),
                                  # int32: the finest grid's random look-ups (one per
@@ -227,13 +228,15 @@ class ActiveSetPath:
                                         for nz, nphi in LEARN_GRIDS])
         return self._anchors
 
-    def learn(self, U, a, cu, lam, pset, mult, ok):
+    def learn(self, U, a, cu, lam, pset, mult, ok, exact: bool = True):
         """Keep exact solutions of the exact path (at directions U (N, 3), any length, with
         their data, lam (N, p), polished set codes pset (N,), multipliers (N, m + r), ok
         (N,)) as learned anchors: appended to a pool, and the anchor of their cell of each
         learning grid (LEARN_GRIDS, the last one per cell): later directions in those cells
         try them first. The pool keeps only the anchors some cell holds once it outgrows
-        LEARN_POOL."""
+        LEARN_POOL. Without ``exact`` (directions the active path certified: ActiveSetPath.
+        solve) their slopes are 0 (a start from the scaled solution itself: its slope cost
+        more than the attempts it saved) and the nearest-anchor round leaves them out."""
         self.anchors()
         sc = np.linalg.norm(U, axis=1)
         m = self.solver.system.m
@@ -241,7 +244,7 @@ class ActiveSetPath:
         mult[:, :m] *= sc[:, None]
         usable, active, z, slope = self._anchor_data(U / sc[:, None], a / sc[:, None],
                                                      cu / sc[:, None], lam / sc[:, None],
-                                                     pset, mult, ok)
+                                                     pset, mult, ok, slopes=exact)
         u = np.flatnonzero(usable)
         if not u.size:
             return
@@ -251,14 +254,15 @@ class ActiveSetPath:
             keep = np.unique(np.concatenate([g[g >= 0] for g in L["grids"]]))
             new_of = np.full(n0, -1, dtype=np.int64)
             new_of[keep] = np.arange(keep.size)
-            for key in ("set", "u", "z", "slope", "row"):
+            for key in ("set", "u", "z", "slope", "row", "exact"):
                 L[key][:keep.size] = L[key][keep]
+            self._pool_tree = None                      # its indices are the old ones
             L["grids"] = [np.where(g >= 0, new_of[np.maximum(g, 0)], -1).astype(np.int32)
                           for g in L["grids"]]
             n0 = L["n"] = keep.size
         if n0 + u.size > L["u"].shape[0]:               # capacity
             cap = max(256, 2 * (n0 + u.size))
-            for key in ("set", "u", "z", "slope", "row"):
+            for key in ("set", "u", "z", "slope", "row", "exact"):
                 grown = np.zeros((cap,) + L[key].shape[1:], dtype=L[key].dtype)
                 grown[:n0] = L[key][:n0]
                 L[key] = grown
@@ -267,6 +271,7 @@ class ActiveSetPath:
         L["z"][rows], L["slope"][rows] = z[u], slope[u]
         L["row"][rows] = self._table_rows(active[u].astype(np.int64)
                                           @ (1 << np.arange(active.shape[1], dtype=np.int64)))
+        L["exact"][rows] = exact
         L["n"] = n0 + u.size
         for grid, (nz, nphi) in zip(L["grids"], LEARN_GRIDS):
             grid[cell_of(U[u], nz, nphi)] = rows
@@ -739,18 +744,21 @@ class ActiveSetPath:
         first_done = done.copy()  # certified by the grids' or the cells' anchors
         fi = np.flatnonzero(has_first)
         first = (fi, zfirst[fi], active[slots[fi, nl]])
-        # then the nearest learned anchors (a k-d tree over the pool, rebuilt when the
-        # pool has grown by a quarter since the last build)
+        # then the nearest learned anchors of the exact path (a k-d tree over those of the
+        # pool, rebuilt when they have grown by a quarter since the last build; the anchors
+        # learned from certified directions are left out: near them the grids have them)
         rest = np.flatnonzero(~done)
-        if rest.size and L["n"]:
+        ex = np.flatnonzero(L["exact"][:L["n"]]) if rest.size else np.zeros(0, np.int64)
+        if ex.size:
             tree = self._pool_tree
-            if tree is None or L["n"] > 1.25 * tree.n:
-                tree = self._pool_tree = cKDTree(L["u"][:L["n"]])
+            if tree is None or ex.size > 1.25 * tree.n:
+                tree = self._pool_tree = cKDTree(L["u"][ex])
+                self._tree_rows = ex
             k = min(NEAREST_LEARNED, tree.n)
             _, near = tree.query(U[rest] / np.linalg.norm(U[rest], axis=1)[:, None], k=k)
+            near = self._tree_rows[near.reshape(rest.size, k)]
             # the k nearest, nearest first, in one compiled call
-            zn, ok, cn, _, _ = self._rounds(U, a, cu, rest, near.reshape(rest.size, k), k, pool,
-                                            pool)
+            zn, ok, cn, _, _ = self._rounds(U, a, cu, rest, near, k, pool, pool)
             good = rest[ok]
             done[good], lam[good], code[good] = True, zn[ok, :p], cn[ok]
             zc[good] = zn[ok]
@@ -806,5 +814,5 @@ class ActiveSetPath:
                 Uh, ah, ch, zh = (np.concatenate(x) for x in zip(*self._hard))
                 self._hard = []
                 self.learn(Uh, ah, ch, zh[:, :p], (zh[:, p + 1:] != 0.0).astype(np.int64) @ bits,
-                           zh[:, p + 1:], np.ones(Uh.shape[0], bool))
+                           zh[:, p + 1:], np.ones(Uh.shape[0], bool), exact=False)
         return done, lam, code
