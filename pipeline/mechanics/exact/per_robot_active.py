@@ -19,14 +19,15 @@ point per direction:
 - learned anchors: every direction the exact path solves later, and every direction the
   rounds below certify only after its own cell's anchor failed (or by the nearest learned
   anchors or the corrections; its anchor set the constraints of nonzero multiplier, the set
-  solved), is kept as the anchor of its cell in each of two finer grids (LEARN_GRIDS:
+  solved, and its slope 0: the slope's linear solves cost more than the attempts they
+  saved), is kept as the anchor of its cell in each of two finer grids (LEARN_GRIDS:
   256 x 512 and 64 x 128 cells, the last one per cell), so that the volume's quadrature,
   which visits ordered and clustered directions, later chunks and later calls at nearby
   directions meet them again (a direction that needed several attempts once needs one
   there);
 - rounds: a direction tries its learned anchors (the finer grid's first, if any), then its
   cell's anchor, then those of the neighbouring cells with other active sets (CANDIDATES
-  in all), then the NEAREST_LEARNED nearest learned anchors (a k-d tree), then up to
+  in all), then the NEAREST_LEARNED nearest anchors the exact path left (a k-d tree), then up to
   CORRECTIONS corrections of its own anchor's set (drop the most negative multiplier, else
   add the most violated constraint). Each try takes the anchor's active set and its
   solution to first order, z_a + dz/du (u / |u| - u_a), scaled by |u| (lam and t by |u|,
