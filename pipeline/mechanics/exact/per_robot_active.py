@@ -16,13 +16,18 @@ point per direction:
   cell is solved once per case by the exact path (ConicPerRobotSolver._solve_full: phase I,
   interior point, polish), giving its certified active set, its primal-dual solution z_a
   and, by the implicit function theorem on the KKT equations, dz/du there;
-- learned anchors: every direction the exact path solves later is kept as the anchor of
-  its cell in each of two finer grids (LEARN_GRIDS: 256 x 512 and 64 x 128 cells, the last
-  one per cell), so that the volume's quadrature, which visits ordered and clustered
-  directions, and later calls at nearby directions meet them again;
+- learned anchors: every direction the exact path solves later, and every direction the
+  rounds below certify only after its own cell's anchor failed (or by the nearest learned
+  anchors or the corrections; its anchor set the constraints of nonzero multiplier, the set
+  solved, and its slope 0: the slope's linear solves cost more than the attempts they
+  saved), is kept as the anchor of its cell in each of two finer grids (LEARN_GRIDS:
+  256 x 512 and 64 x 128 cells, the last one per cell), so that the volume's quadrature,
+  which visits ordered and clustered directions, later chunks and later calls at nearby
+  directions meet them again (a direction that needed several attempts once needs one
+  there);
 - rounds: a direction tries its learned anchors (the finer grid's first, if any), then its
   cell's anchor, then those of the neighbouring cells with other active sets (CANDIDATES
-  in all), then the NEAREST_LEARNED nearest learned anchors (a k-d tree), then up to
+  in all), then the NEAREST_LEARNED nearest anchors the exact path left (a k-d tree), then up to
   CORRECTIONS corrections of its own anchor's set (drop the most negative multiplier, else
   add the most violated constraint). Each try takes the anchor's active set and its
   solution to first order, z_a + dz/du (u / |u| - u_a), scaled by |u| (lam and t by |u|,
@@ -76,6 +81,8 @@ NZ, NPHI = 16, 32
 #: finest first, and the pool size beyond which anchors no cell holds are dropped
 LEARN_GRIDS = ((256, 512), (64, 128))
 LEARN_POOL = 1 << 16
+#: certified directions (their own cell's anchor failed) are learned once this many wait
+LEARN_BATCH = 32
 #: anchors (with distinct active sets) tried per direction: its cell's, then neighbours'
 CANDIDATES = 4
 #: learned anchors (nearest first) tried where the grids' and the cells' anchors fail
@@ -163,7 +170,9 @@ class ActiveSetPath:
         self._table_row: dict = {}       # set code -> its row there
         self._table_code: list = []      # and back
         self._anchor_rows = None         # the anchors' rows there
-        self._pool_tree = None           # a k-d tree of the learned anchors' directions
+        self._pool_tree = None           # a k-d tree of the exact path's learned anchors
+        self._tree_rows = np.zeros(0, np.int64)  # their rows of the pool
+        self._hard: list = []            # certified directions still to learn (LEARN_BATCH)
         self._subsets = dict(n=0, k=np.zeros(0, np.int64), S=np.zeros((0, solver.p), np.int64),
                              K=np.zeros((0, solver.p + solver.C.shape[0],
                                          solver.p + solver.C.shape[0])))
@@ -172,11 +181,11 @@ class ActiveSetPath:
                                 dtype=np.int64)
         self.stats: dict = {}
 
-    def _anchor_data(self, D, a, cu, lam, pset, mult, ok):
+    def _anchor_data(self, D, a, cu, lam, pset, mult, ok, slopes: bool = True):
         """Anchors from exact solutions at unit directions D (N, 3) (data a, c_u; lam (N, p),
         the polished set's bit code pset (N,) (-1: none), its multipliers (N, m + r), ok
         (N,)): (usable (N,), active set (N, m + r) bool, z = (lam, t, k, mu) (N, q), dz/du
-        (N, q, 3) by :meth:`_slope`)."""
+        (N, q, 3) by :meth:`_slope`, 0 without ``slopes``)."""
         sv = self.solver
         q = sv.system.m + sv.C.shape[0]
         _, s, _ = sv._residuals(a, cu, np.hstack([lam, np.zeros((lam.shape[0], 1))]))
@@ -186,7 +195,7 @@ class ActiveSetPath:
         z = np.hstack([lam, t[:, None], mult])
         slope = np.zeros(z.shape + (3,))
         u = np.flatnonzero(usable)
-        if u.size:
+        if u.size and slopes:
             slope[u] = self._slope(D[u], z[u], active[u])
         return usable, active & usable[:, None], z, slope
 
@@ -211,20 +220,24 @@ class ActiveSetPath:
                                                                          mf, okf)
             self._anchors = (usable, active, D, z, slope)
             self._learned = dict(n=0, set=np.zeros((0, q), bool), u=np.zeros((0, 3)),
-                                 row=np.zeros(0, np.int64),
+                                 row=np.zeros(0, np.int64), exact=np.zeros(0, bool),
                                  z=np.zeros((0,) + z.shape[1:]),
                                  slope=np.zeros((0,) + slope.shape[1:]),
-                                 grids=[np.full(nz * nphi, -1, dtype=np.int64)
+                                 # int32: the finest grid's random look-ups (one per
+                                 # direction) miss the cache less at half the size
+                                 grids=[np.full(nz * nphi, -1, dtype=np.int32)
                                         for nz, nphi in LEARN_GRIDS])
         return self._anchors
 
-    def learn(self, U, a, cu, lam, pset, mult, ok):
+    def learn(self, U, a, cu, lam, pset, mult, ok, exact: bool = True):
         """Keep exact solutions of the exact path (at directions U (N, 3), any length, with
         their data, lam (N, p), polished set codes pset (N,), multipliers (N, m + r), ok
         (N,)) as learned anchors: appended to a pool, and the anchor of their cell of each
         learning grid (LEARN_GRIDS, the last one per cell): later directions in those cells
         try them first. The pool keeps only the anchors some cell holds once it outgrows
-        LEARN_POOL."""
+        LEARN_POOL. Without ``exact`` (directions the active path certified: ActiveSetPath.
+        solve) their slopes are 0 (a start from the scaled solution itself: its slope cost
+        more than the attempts it saved) and the nearest-anchor round leaves them out."""
         self.anchors()
         sc = np.linalg.norm(U, axis=1)
         m = self.solver.system.m
@@ -232,7 +245,7 @@ class ActiveSetPath:
         mult[:, :m] *= sc[:, None]
         usable, active, z, slope = self._anchor_data(U / sc[:, None], a / sc[:, None],
                                                      cu / sc[:, None], lam / sc[:, None],
-                                                     pset, mult, ok)
+                                                     pset, mult, ok, slopes=exact)
         u = np.flatnonzero(usable)
         if not u.size:
             return
@@ -242,13 +255,15 @@ class ActiveSetPath:
             keep = np.unique(np.concatenate([g[g >= 0] for g in L["grids"]]))
             new_of = np.full(n0, -1, dtype=np.int64)
             new_of[keep] = np.arange(keep.size)
-            for key in ("set", "u", "z", "slope", "row"):
+            for key in ("set", "u", "z", "slope", "row", "exact"):
                 L[key][:keep.size] = L[key][keep]
-            L["grids"] = [np.where(g >= 0, new_of[np.maximum(g, 0)], -1) for g in L["grids"]]
+            self._pool_tree = None                      # its indices are the old ones
+            L["grids"] = [np.where(g >= 0, new_of[np.maximum(g, 0)], -1).astype(np.int32)
+                          for g in L["grids"]]
             n0 = L["n"] = keep.size
         if n0 + u.size > L["u"].shape[0]:               # capacity
             cap = max(256, 2 * (n0 + u.size))
-            for key in ("set", "u", "z", "slope", "row"):
+            for key in ("set", "u", "z", "slope", "row", "exact"):
                 grown = np.zeros((cap,) + L[key].shape[1:], dtype=L[key].dtype)
                 grown[:n0] = L[key][:n0]
                 L[key] = grown
@@ -257,6 +272,7 @@ class ActiveSetPath:
         L["z"][rows], L["slope"][rows] = z[u], slope[u]
         L["row"][rows] = self._table_rows(active[u].astype(np.int64)
                                           @ (1 << np.arange(active.shape[1], dtype=np.int64)))
+        L["exact"][rows] = exact
         L["n"] = n0 + u.size
         for grid, (nz, nphi) in zip(L["grids"], LEARN_GRIDS):
             grid[cell_of(U[u], nz, nphi)] = rows
@@ -702,6 +718,7 @@ class ActiveSetPath:
             done[good] = True
             lam[good] = zg[:, :p]
             code[good] = (zg[:, p + 1:] > POSITIVE).astype(np.int64) @ bits
+            zc[good] = zg
             return z, ok
 
         if self._anchor_rows is None:       # the anchors' rows of the set table
@@ -724,22 +741,28 @@ class ActiveSetPath:
                                                          anchors)
         good = np.flatnonzero(done)
         lam[good] = zd[good, :p]
+        zc = zd                   # the certified solutions (rows where done)
+        first_done = done.copy()  # certified by the grids' or the cells' anchors
         fi = np.flatnonzero(has_first)
         first = (fi, zfirst[fi], active[slots[fi, nl]])
-        # then the nearest learned anchors (a k-d tree over the pool, rebuilt when the
-        # pool has grown by a quarter since the last build)
+        # then the nearest learned anchors of the exact path (a k-d tree over those of the
+        # pool, rebuilt when they have grown by a quarter since the last build; the anchors
+        # learned from certified directions are left out: near them the grids have them)
         rest = np.flatnonzero(~done)
-        if rest.size and L["n"]:
+        ex = np.flatnonzero(L["exact"][:L["n"]]) if rest.size else np.zeros(0, np.int64)
+        if ex.size:
             tree = self._pool_tree
-            if tree is None or L["n"] > 1.25 * tree.n:
-                tree = self._pool_tree = cKDTree(L["u"][:L["n"]])
+            if tree is None or ex.size > 1.25 * tree.n:
+                tree = self._pool_tree = cKDTree(L["u"][ex])
+                self._tree_rows = ex
             k = min(NEAREST_LEARNED, tree.n)
             _, near = tree.query(U[rest] / np.linalg.norm(U[rest], axis=1)[:, None], k=k)
+            near = self._tree_rows[near.reshape(rest.size, k)]
             # the k nearest, nearest first, in one compiled call
-            zn, ok, cn, _, _ = self._rounds(U, a, cu, rest, near.reshape(rest.size, k), k, pool,
-                                            pool)
+            zn, ok, cn, _, _ = self._rounds(U, a, cu, rest, near, k, pool, pool)
             good = rest[ok]
             done[good], lam[good], code[good] = True, zn[ok, :p], cn[ok]
+            zc[good] = zn[ok]
         certified = int(done.sum())
         # corrections of the first attempt, one constraint at a time (as the polish's):
         # drop the most negative multiplier, else add the most violated constraint
@@ -779,4 +802,18 @@ class ActiveSetPath:
             idx, z, sets = idx[~ok], z[~ok], sets[~ok]
         self.stats = dict(n=n, certified=certified, corrected=int(done.sum()) - certified,
                           rest=int(n - done.sum()))
+        # learned anchors from the certified directions whose own cell's anchor failed
+        # (has_first) or that had none of the rounds' sources certify (the nearest learned
+        # anchors, the corrections): later directions near them start there. The set of an
+        # anchor is the one solved: the constraints with a nonzero multiplier (every kernel
+        # attempt holds the multipliers off its set at exactly 0), in batches of at least
+        # LEARN_BATCH (a learning call costs about a millisecond whatever its size)
+        hard = np.flatnonzero(done & (has_first | ~first_done))
+        if hard.size:
+            self._hard.append((U[hard], a[hard], cu[hard], zc[hard]))
+            if sum(h[0].shape[0] for h in self._hard) >= LEARN_BATCH:
+                Uh, ah, ch, zh = (np.concatenate(x) for x in zip(*self._hard))
+                self._hard = []
+                self.learn(Uh, ah, ch, zh[:, :p], (zh[:, p + 1:] != 0.0).astype(np.int64) @ bits,
+                           zh[:, p + 1:], np.ones(Uh.shape[0], bool), exact=False)
         return done, lam, code
