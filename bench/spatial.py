@@ -22,7 +22,8 @@ direction at a time on ``--n-clarabel`` of the directions, timed as the median o
 over them (the same rule as ours; one pass let the load of a moment decide the ratio).
 Reported per set: directions/s
 of each, the ratio ours / Clarabel (target >= 20x, aim 100x), the largest relative
-difference of the radii (target <= 1e-6), and the fraction of directions the active-set
+difference of the radii (target <= 1e-6; also against Clarabel at tolerances 1e-12, untimed,
+``max_rel_diff_tight``: Clarabel's defaults leave about 1e-6 on the linear rows), and the fraction of directions the active-set
 path certified (programs.SpatialPrograms.stats). The same two direction sets also for the
 ``pyramid-linf`` variant (the Kinova's contact a four-sided pyramid, torque norm linf: the
 programs have linear rows; not part of the target), without case-work.
@@ -80,9 +81,16 @@ def bench_spec(policy: str, *, variant: str = "circular") -> SpatialCaseSpec:
                            gravity=(0.0, 0.0, -9.81))
 
 
-def clarabel_radii(case: SpatialCase, D: np.ndarray, *, passes: int = 3) -> tuple[np.ndarray, float]:
+#: Clarabel's tolerances for the untimed accuracy check (its defaults stop at a relative gap
+#: of 1e-8, which leaves radii about 1e-6 off on the programs with linear rows)
+TIGHT = dict(tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12, tol_ktratio=1e-10, max_iter=500)
+
+
+def clarabel_radii(case: SpatialCase, D: np.ndarray, *, passes: int = 3,
+                   tight: bool = False) -> tuple[np.ndarray, float]:
     """Radii by Clarabel, one direction at a time (matrices built once), and the time (s) of
-    a pass over D: the median of ``passes`` passes (as ours is the median of 3 calls)."""
+    a pass over D: the median of ``passes`` passes (as ours is the median of 3 calls).
+    Default settings (those timed), or with ``tight`` the tolerances :data:`TIGHT`."""
     import clarabel
     from scipy import sparse
     pr = case.programs
@@ -93,6 +101,8 @@ def clarabel_radii(case: SpatialCase, D: np.ndarray, *, passes: int = 3) -> tupl
         clarabel.SecondOrderConeT(q) for q in cones.q]
     st = clarabel.DefaultSettings()
     st.verbose = False
+    for key, value in (TIGHT.items() if tight else ()):
+        setattr(st, key, value)
     H = D @ pr.rows.Pd.T
     out = np.zeros(len(D))
     times = []
@@ -180,15 +190,19 @@ def run(*, n: int = 4000, n_clarabel: int = 200, seed: int = 5) -> list[dict]:
             rc, tc = clarabel_radii(case, Dk[sub])
             ours, ipm, theirs = nk / tm["median_s"], nk / ti["median_s"], len(sub) / tc
             rdiff = float(np.max(np.abs(r[sub] - rc) / np.maximum(np.abs(rc), 1e-300)))
+            rt, _ = clarabel_radii(case, Dk[sub], passes=1, tight=True)
+            rdiff_tight = float(np.max(np.abs(r[sub] - rt) / np.maximum(np.abs(rt), 1e-300)))
             cert = stats["certified"] / stats["n"]
             rows.append(dict(policy=policy, norm=norm, variant=variant, directions=kind, n=nk,
                              n_clarabel=len(sub),
                              build_s=build, ours_dirs_per_s=ours, ipm_dirs_per_s=ipm,
                              clarabel_dirs_per_s=theirs, ratio=ours / theirs,
-                             max_rel_diff=rdiff, certified=cert, stats=stats, load=loadavg()))
+                             max_rel_diff=rdiff, max_rel_diff_tight=rdiff_tight,
+                             certified=cert, stats=stats, load=loadavg()))
             print(f"{policy} {variant} {kind} (n {nk}): SpatialCase.radius {ours:,.0f} dirs/s (interior "
                   f"point alone {ipm:,.0f}), Clarabel {theirs:,.0f} dirs/s, ratio "
-                  f"{ours / theirs:.1f}x, max rel diff {rdiff:.2e}, certified {cert:.1%} "
+                  f"{ours / theirs:.1f}x, max rel diff {rdiff:.2e} ({rdiff_tight:.1e} against Clarabel "
+                  f"at tolerances 1e-12), certified {cert:.1%} "
                   f"(build {build:.2f} s, load {loadavg()})", flush=True)
         if variant != "circular":
             continue
