@@ -17,6 +17,8 @@ import numpy as np
 from numba import njit
 
 _JIT = dict(cache=True, error_model="numpy", nogil=True)
+#: small helpers inlined where they are called
+_INLINE = dict(_JIT, inline="always")
 
 
 @njit(**_JIT)
@@ -161,10 +163,11 @@ def apply_w(l, heads, qs, d, beta, v, y, out, inverse):
             out[h + i] = sc * (2.0 * dot * sg * v[h + i] + y[h + i])
 
 
-@njit(**_JIT)
-def lu_factor(A, piv):
-    """LU with partial pivoting of the square A in place; False if a pivot is 0 or not finite."""
-    n = A.shape[0]
+@njit(**_INLINE)
+def lu_factor_block(A, n, piv):
+    """LU with partial pivoting of the leading n x n block of A in place, without a view of
+    it (inlined where called: a compiled caller that counts no references keeps counting
+    none); False if a pivot is 0 or not finite."""
     for k in range(n):
         p, best = k, abs(A[k, k])
         for i in range(k + 1, n):
@@ -186,10 +189,10 @@ def lu_factor(A, piv):
     return True
 
 
-@njit(**_JIT)
-def lu_solve(A, piv, b):
-    """b = A^{-1} b in place from :func:`lu_factor`'s factors."""
-    n = A.shape[0]
+@njit(**_INLINE)
+def lu_solve_block(A, n, piv, b):
+    """b[:n] = A^{-1} b[:n] in place from :func:`lu_factor_block`'s factors of A's leading
+    n x n block, without views (inlined where called)."""
     for k in range(n):
         p = piv[k]
         if p != k:
@@ -204,6 +207,18 @@ def lu_solve(A, piv, b):
         for j in range(i + 1, n):
             acc -= A[i, j] * b[j]
         b[i] = acc / A[i, i]
+
+
+@njit(**_JIT)
+def lu_factor(A, piv):
+    """LU with partial pivoting of the square A in place; False if a pivot is 0 or not finite."""
+    return lu_factor_block(A, A.shape[0], piv)
+
+
+@njit(**_JIT)
+def lu_solve(A, piv, b):
+    """b = A^{-1} b in place from :func:`lu_factor`'s factors."""
+    lu_solve_block(A, A.shape[0], piv, b)
 
 
 @njit(**_JIT)

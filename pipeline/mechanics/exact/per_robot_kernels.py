@@ -49,6 +49,8 @@ from numba import njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
+from pipeline.mechanics.conic_kernels import lu_factor_block, lu_solve_block
+
 _JIT = dict(cache=True, error_model="numpy", nogil=True)
 #: the small helpers called per attempt or per Newton step: inlined where they are called
 #: (a call between compiled functions cost more than the work of _residual, 2.6 x)
@@ -79,52 +81,6 @@ def _borrowed(typingctx, x):
 
 #: set kinds of the table (per_robot_active.ActiveSetPath._table)
 GENERAL, SINGLE, PAIR, VERTEX, NULL = 0, 1, 2, 3, 4
-
-
-@njit(**_INLINE)
-def _lu_factor(A, n, piv):
-    """conic_kernels.lu_factor on the leading n x n block of A (in place, the same
-    operations in the same order), without a view of it: False if a pivot is 0 or not
-    finite."""
-    for k in range(n):
-        pk, best = k, abs(A[k, k])
-        for i in range(k + 1, n):
-            if abs(A[i, k]) > best:
-                pk, best = i, abs(A[i, k])
-        if not (best > 0) or not np.isfinite(best):
-            return False
-        piv[k] = pk
-        if pk != k:
-            for j in range(n):
-                A[k, j], A[pk, j] = A[pk, j], A[k, j]
-        inv = 1.0 / A[k, k]
-        for i in range(k + 1, n):
-            f = A[i, k] * inv
-            A[i, k] = f
-            if f != 0.0:
-                for j in range(k + 1, n):
-                    A[i, j] -= f * A[k, j]
-    return True
-
-
-@njit(**_INLINE)
-def _lu_solve(A, n, piv, b):
-    """b[:n] = A^{-1} b[:n] from :func:`_lu_factor`'s factors of A's leading n x n block
-    (conic_kernels.lu_solve, the same operations), without views."""
-    for k in range(n):
-        pk = piv[k]
-        if pk != k:
-            b[k], b[pk] = b[pk], b[k]
-    for i in range(n):
-        acc = b[i]
-        for j in range(i):
-            acc -= A[i, j] * b[j]
-        b[i] = acc
-    for i in range(n - 1, -1, -1):
-        acc = b[i]
-        for j in range(i + 1, n):
-            acc -= A[i, j] * b[j]
-        b[i] = acc / A[i, i]
 
 
 @njit(**_INLINE)
@@ -429,9 +385,9 @@ def _vertex(a, cu, z, tight, act, G, C, starts, steps, ftol, W, x, F, Jv, JT, pi
             ok = verdict > 0
             break
         prev = size
-        if not _lu_factor(Jv, d, piv):
+        if not lu_factor_block(Jv, d, piv):
             break
-        _lu_solve(Jv, d, piv, F)
+        lu_solve_block(Jv, d, piv, F)
         for c in range(d):
             x[c] -= F[c]
     if not ok:
@@ -442,9 +398,9 @@ def _vertex(a, cu, z, tight, act, G, C, starts, steps, ftol, W, x, F, Jv, JT, pi
             JT[c, row] = Jv[row, c]
         y[row] = 0.0
     y[p] = 1.0
-    if not _lu_factor(JT, d, piv):
+    if not lu_factor_block(JT, d, piv):
         return False
-    _lu_solve(JT, d, piv, y)
+    lu_solve_block(JT, d, piv, y)
     for c in range(d):
         if not np.isfinite(y[c]):
             return False
@@ -557,9 +513,9 @@ def _vertex_null(u, a, cu, z, sid, tight, G, starts, Lp, ZX, pe, GZ, GL, nA, Aid
             ok = verdict > 0
             break
         prev = size
-        if not _lu_factor(Jv, nt, piv):
+        if not lu_factor_block(Jv, nt, piv):
             break
-        _lu_solve(Jv, nt, piv, F)
+        lu_solve_block(Jv, nt, piv, F)
         for j in range(nt):
             x[j] -= F[j]
     if not ok:
@@ -569,9 +525,9 @@ def _vertex_null(u, a, cu, z, sid, tight, G, starts, Lp, ZX, pe, GZ, GL, nA, Aid
             JT[c, row] = Jv[row, c]
         y[row] = 0.0
     y[e] = 1.0
-    if not _lu_factor(JT, nt, piv):
+    if not lu_factor_block(JT, nt, piv):
         return False
-    _lu_solve(JT, nt, piv, y)
+    lu_solve_block(JT, nt, piv, y)
     t = x[e]
     _null_lam_g(u, x, y, 0, sid, G, starts, Lp, ZX, tidx, nt, e, p, W, g, F)
     for c in range(p):                         # lam (F[p] is not written here)
@@ -667,10 +623,10 @@ def _newton_null(u, a, z, sid, tight, G, starts, Lp, ZX, pe, GZ, GL, Fz, nA, Aid
         if step >= 2 and not (size < 0.5 * prev):
             break
         prev = size
-        if not _lu_factor(J, n, piv):
+        if not lu_factor_block(J, n, piv):
             singular = True
             break
-        _lu_solve(J, n, piv, R)
+        lu_solve_block(J, n, piv, R)
         for k in range(n):
             x[k] -= R[k]
     t = x[e]
@@ -927,11 +883,11 @@ def _attempt_rounds(U, a, cu, rows, slots, npool, predict, pool, anchors, tab, f
                             rr[i2] = res[uidx[i2]]
                             for j2 in range(nu):
                                 Jbuf[i2, j2] = J[uidx[i2], uidx[j2]]
-                        if not _lu_factor(Jbuf, nu, piv):
+                        if not lu_factor_block(Jbuf, nu, piv):
                             for k in range(q):
                                 zr[k] = np.nan
                             break
-                        _lu_solve(Jbuf, nu, piv, rr)
+                        lu_solve_block(Jbuf, nu, piv, rr)
                         for i2 in range(nu):
                             zr[uidx[i2]] -= rr[i2]
             if fresh:       # the Newton's last residual is zr's: the certificate's too
