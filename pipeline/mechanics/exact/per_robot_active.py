@@ -631,6 +631,9 @@ class ActiveSetPath:
         done, first, code = np.empty(n, bool), np.empty(n, bool), np.empty(n, np.int64)
         zfirst, need = np.empty((n, q)), np.empty(n, np.int64)
         c = np.ascontiguousarray
+        # one compiled signature: a read-only U (shared section nodes) is copied, not
+        # compiled for a second time (minutes of a cold compile)
+        U = c(U) if U.flags.writeable else np.array(U, order="C")
         rows, slots = c(rows, dtype=np.int64), c(slots, dtype=np.int64)
         pool, anchors = tuple(c(x) for x in pool), tuple(c(x) for x in anchors)
         todo = np.arange(n)
