@@ -734,13 +734,15 @@ class ActiveSetPath:
         # of the first candidate (the own cell's anchor)
         nl = len(LEARN_GRIDS)
         slots = np.empty((n, nl + CANDIDATES), dtype=np.int64)
-        pk.direction_slots(U[:, 2] / np.linalg.norm(U, axis=1), np.arctan2(U[:, 1], U[:, 0]),
+        # |u| as np.linalg.norm(U, axis=1) (the same sum, in the same order), without its
+        # reduction along the short axis
+        ulen = np.sqrt(U[:, 0] * U[:, 0] + U[:, 1] * U[:, 1] + U[:, 2] * U[:, 2])
+        pk.direction_slots(U[:, 2] / ulen, np.arctan2(U[:, 1], U[:, 0]),
                            NZ, NPHI, self.candidates(), tuple(L["grids"]),
                            np.array(LEARN_GRIDS, dtype=np.int64), slots)
         zd, done, code, zfirst, has_first = self._rounds(U, a, cu, np.arange(n), slots, nl, pool,
                                                          anchors)
-        good = np.flatnonzero(done)
-        lam[good] = zd[good, :p]
+        np.copyto(lam, zd[:, :p], where=done[:, None])
         zc = zd                   # the certified solutions (rows where done)
         first_done = done.copy()  # certified by the grids' or the cells' anchors
         fi = np.flatnonzero(has_first)

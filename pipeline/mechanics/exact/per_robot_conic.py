@@ -799,7 +799,13 @@ class ConicPerRobotSolver(ExactSolver):
                     self.active_path.learn(Uf[todo], a[todo], cu[todo], lam[todo], pset, mult,
                                            ok_t)
             W = a + lam @ self.G.T
-            norm[idx] = np.sqrt(((W * W) @ self.ind).max(axis=1))
+            # max over the robots column by column (the same maximum as .max(axis=1),
+            # whose reduction along the short axis cost more than the product)
+            sq = (W * W) @ self.ind
+            big = sq[:, 0].copy()
+            for i in range(1, sq.shape[1]):
+                np.maximum(big, sq[:, i], out=big)
+            norm[idx] = np.sqrt(big)
             # the rest of the fallback's directions (no finite solution) are either
             # infeasible (ok False, key -1 below) or keep the fallback's own point
             piece[idx] = np.where(code == -1, UNKNOWN_SET, code)
