@@ -705,7 +705,6 @@ class ActiveSetPath:
         usable, active, D, z0, slope = self.anchors()
         mult0 = z0[:, p + 1:]
         L = self._learned
-        lam = np.zeros((n, p))
         bits = 1 << np.arange(mult0.shape[1], dtype=np.int64)
         f = lambda x: np.ascontiguousarray(x, dtype=float)
         U, a, cu = f(U), f(a), f(cu)
@@ -742,7 +741,8 @@ class ActiveSetPath:
                            np.array(LEARN_GRIDS, dtype=np.int64), slots)
         zd, done, code, zfirst, has_first = self._rounds(U, a, cu, np.arange(n), slots, nl, pool,
                                                          anchors)
-        np.copyto(lam, zd[:, :p], where=done[:, None])
+        lam = zd[:, :p].copy()                 # 0 where not certified (as before the rounds)
+        lam[np.flatnonzero(~done)] = 0.0
         zc = zd                   # the certified solutions (rows where done)
         first_done = done.copy()  # certified by the grids' or the cells' anchors
         fi = np.flatnonzero(has_first)
