@@ -47,23 +47,23 @@ ARM4 = chain_urdf("arm4", [("revolute", "z", 0.25, 2.0), ("continuous", "y", 0.3
                            ("revolute", "y", 0.3, 1.0), ("revolute", "x", 0.15, 0.5)])
 
 
-def panda_urdf() -> str:
-    """The example-robot-data Panda's URDF text, found through the installed package."""
+def robot_urdf(rel: str) -> str:
+    """The text of an example-robot-data URDF (``rel`` below its robots folder), found
+    through the installed package."""
     dist = importlib.metadata.distribution("example-robot-data")
-    rel = "cmeel.prefix/share/example-robot-data/robots/panda_description/urdf/panda.urdf"
-    return dist.locate_file(rel).read_text()
+    return dist.locate_file(f"cmeel.prefix/share/example-robot-data/robots/{rel}").read_text()
+
+
+def panda_urdf() -> str:
+    return robot_urdf("panda_description/urdf/panda.urdf")
 
 
 def ur5_urdf() -> str:
-    dist = importlib.metadata.distribution("example-robot-data")
-    rel = "cmeel.prefix/share/example-robot-data/robots/ur_description/urdf/ur5_robot.urdf"
-    return dist.locate_file(rel).read_text()
+    return robot_urdf("ur_description/urdf/ur5_robot.urdf")
 
 
 def kinova_urdf() -> str:
-    dist = importlib.metadata.distribution("example-robot-data")
-    rel = "cmeel.prefix/share/example-robot-data/robots/kinova_description/robots/kinova.urdf"
-    return dist.locate_file(rel).read_text()
+    return robot_urdf("kinova_description/robots/kinova.urdf")
 
 
 def robot(xml: str, *, tip: str, q_deg, torque_limit, point, normal, mu=0.5, cone="circular",

@@ -9,7 +9,7 @@ import pytest
 import spatial_systems as ss
 
 from pipeline.errors import InputError, UnknownFrameError, UrdfError
-from pipeline.mechanics.spatial.arms import read_chain, rpy_matrix
+from pipeline.mechanics.spatial.arms import read_chain, rpy_matrix, spatial_arm
 from pipeline.mechanics.spatial.system import SpatialSystem
 
 
@@ -37,6 +37,27 @@ def test_read_chain_errors():
     assert isinstance(e.value, UrdfError) and isinstance(e.value, InputError)
     with pytest.raises(UrdfError, match="does not parse"):
         read_chain("<robot name='x'><link", tip="tool")
+
+
+def test_a_tip_named_like_its_joint_is_the_link():
+    """A URDF may name a joint like its child link (example-robot-data's z1: a fixed joint
+    ``gripperStator``; its so100: a revolute ``gripper``): Pinocchio then holds two frames
+    of that name, and the tip is the link's. Checked against the same arm with distinct
+    names: the same chain and the same tip position at a posture."""
+    named = ss.ARM3.replace('joint name="tool_joint"', 'joint name="tool"').replace(
+        'joint name="j3"', 'joint name="link3"')
+    assert named != ss.ARM3
+    assert read_chain(named, tip="tool").joints == ("j1", "j2", "link3")
+    assert read_chain(named, tip="link3").joints == ("j1", "j2", "link3")
+    a = ss.arm3((0.1, 0.0, 0.0), (1.0, 0.0, 0.0), q_deg=(20.0, 30.0, 60.0))
+    kw = dict(q_deg=a.q_deg, torque_limit=a.torque_limit, point=a.point, normal=a.normal)
+    got = spatial_arm(ss.robot(named, tip="tool", **kw))
+    want = spatial_arm(ss.robot(ss.ARM3, tip="tool", **kw))
+    assert np.allclose(got.joints, want.joints, atol=1e-12)
+    assert np.allclose(got.jacobian, want.jacobian, atol=1e-12)
+    # the example-robot-data z1 ships such a tip
+    chain = read_chain(ss.robot_urdf("z1_description/urdf/z1.urdf"), tip="gripperStator")
+    assert len(chain.joints) == 6 and chain.frames.count("gripperStator") == 1
 
 
 def test_rpy_matrix_is_z_y_x():

@@ -204,6 +204,31 @@ def test_min_squeeze_against_the_reference(bias):
         assert ref.squeeze_norm(0.98 * rr * d) <= 1.0
 
 
+@pytest.mark.parametrize("norm", ["l2", "l2_per_robot", "linf"])
+def test_biased_min_squeeze_exit_on_random_systems(norm):
+    """The biased min_squeeze exit (a root of norm - 1 bracketed by the wrench exit) on
+    random three- and four-arm systems with circular and pyramid cones: inside the
+    optimal_wrench exit, and against the reference's norms along the ray: the point is on
+    the budget (or at the wrench exit, which ends every distribution within it), and the
+    ray is inside before it."""
+    rng = np.random.default_rng({"l2": 1, "l2_per_robot": 2, "linf": 3}[norm])
+    for m in (3, 4):
+        spec = ss.random_system(rng, m=m, policy="min_squeeze", torque_norm=norm, bias=True)
+        case = SpatialCase(spec)
+        if case.cannot_hold:
+            continue
+        D = unit(rng, 3)
+        r = case.radius(D)
+        rw = SpatialCase(replace(spec, policy="optimal_wrench")).radius(D)
+        assert np.all(r <= rw * (1 + 1e-7) + 1e-9)
+        ref = ss.SpatialReference(case)
+        for d, rr, rrw in zip(D, r, rw):
+            assert np.isfinite(rr) and rr > 0
+            on = ref.squeeze_norm(rr * d)
+            assert on == pytest.approx(1.0, rel=SLAB_RTOL) or rr == pytest.approx(rrw, rel=1e-6)
+            assert ref.squeeze_norm(0.98 * rr * d) <= 1.0 + SLAB_RTOL
+
+
 def test_pyramid_inside_the_circular_cone():
     rng = np.random.default_rng(5)
     for bias in (False, True):

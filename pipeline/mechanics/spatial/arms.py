@@ -46,18 +46,32 @@ def build_model(urdf_xml: str) -> pin.Model:
         raise UrdfError(f"the URDF does not parse: {first}") from None
 
 
+def frame_id(model: pin.Model, name: str) -> int:
+    """The id of the frame called ``name``. A URDF may give a link and a joint one name (a
+    fixed joint named after its child link, as in example-robot-data's z1, or a revolute one,
+    as in its so100); Pinocchio then holds several frames of that name, and this takes the
+    link's (the BODY frame: a tip names a link), else the first.
+
+    Raises:
+        UnknownFrameError: if no frame is called ``name``.
+    """
+    ids = [i for i, f in enumerate(model.frames) if f.name == name]
+    if not ids:
+        raise UnknownFrameError(name, dict.fromkeys(f.name for f in model.frames))
+    body = [i for i in ids if model.frames[i].type == pin.FrameType.BODY]
+    return (body or ids)[0]
+
+
 def chain_joint_ids(model: pin.Model, tip: str) -> tuple[int, list[int]]:
-    """(tip frame id, ids of the joints carrying it, base to tip, universe excluded).
+    """(tip frame id (:func:`frame_id`), ids of the joints carrying it, base to tip,
+    universe excluded).
 
     Raises:
         UnknownFrameError: if ``tip`` is not a frame of the model.
         UrdfError: if a chain joint is not revolute or continuous (prismatic, floating,
             planar or spherical joints are not arm joints here).
     """
-    frames = tuple(f.name for f in model.frames)
-    if not model.existFrame(tip):
-        raise UnknownFrameError(tip, frames)
-    fid = model.getFrameId(tip)
+    fid = frame_id(model, tip)
     ids = [j for j in model.supports[model.frames[fid].parentJoint] if j != 0]
     for j in ids:
         kind = model.joints[j].shortname()
@@ -82,7 +96,7 @@ def read_chain(urdf_xml: str, *, tip: str) -> Chain:
         effort.append(e if np.isfinite(e) else float("nan"))
     return Chain(joints=tuple(model.names[j] for j in ids), effort=tuple(effort),
                  continuous=tuple(model.joints[j].nq == 2 for j in ids),
-                 frames=tuple(f.name for f in model.frames))
+                 frames=tuple(dict.fromkeys(f.name for f in model.frames)))
 
 
 def rpy_matrix(rpy_deg) -> np.ndarray:
@@ -126,7 +140,7 @@ def arm_model(robot: SpatialRobotSpec, *, index: int = 0) -> SpatialArmModel:
     model = pin.buildReducedModel(full, lock, pin.neutral(full)) if lock else full
     # the tip frame's placement in its (kept) parent joint is unchanged by the reduction
     parent = model.getJointId(full.names[frame.parentJoint]) if frame.parentJoint else 0
-    ftip = model.getFrameId(robot.tip)
+    ftip = frame_id(model, robot.tip)
     placement = model.frames[ftip].placement * pin.SE3(np.eye(3), np.asarray(robot.tip_offset, float))
     tip = model.addFrame(pin.Frame("contact_tip", parent, ftip, placement, pin.FrameType.OP_FRAME))
     q = np.zeros(model.nq)

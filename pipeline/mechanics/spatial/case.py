@@ -10,11 +10,22 @@ alpha_y, alpha_z), the first exit r(d) = sup{ s >= 0 : s' d in A for all s' in [
   directions in one batched interior-point solve;
 - min_squeeze: at u the distribution with the least total normal force (ties: the least
   torque norm). Without bias it is homogeneous in u, so r(d) = 1 / norm(d). With bias the
-  exit along the ray is found by bracketing: s = 1, 4, 16, ... until the point s d is
-  outside A (its norm > 1 or no distribution; at most EXPAND_STEPS steps, else r = inf),
-  then BISECT_STEPS bisection steps between the last point inside and the first outside,
-  every step one batched solve for all directions. This finds an exit in that bracket,
-  the first one unless A is left and re-entered between two bracketing points.
+  exit along the ray is a root of g(s) = norm(s d) - 1 (g = inf where no distribution):
+  g(0) = hold_torque - 1 <= 0, and the wrench first exit r_w (one active-set solve of the
+  first-exit program, the policy's balance being the wrench) bounds it, because the norm
+  of min_squeeze's distribution at u is at least the least norm of any distribution there,
+  which is 1 at r_w d and above 1 (or no distribution) beyond: g(r_w) >= 0. Where g(r_w)
+  <= 0, r = r_w; where the ray never leaves the wrench set (r_w = inf), the bracket comes
+  from s = 1, 4, 16, ... until the point s d is outside A (at most EXPAND_STEPS steps,
+  else r = inf). In the bracket [lo, hi] (g(lo) <= 0 < g(hi)), Illinois' regula falsi
+  (the secant of the two ends, the value of an end kept twice in a row halved), a
+  bisection where g(hi) is not finite or the bracket did not halve in two steps, until
+  hi - lo <= EXIT_RTOL hi (at most ROOT_STEPS steps); r = lo, the last point inside. Every
+  step is one batched solve for all open directions: about 10 norms per direction in all,
+  against ~40 for bisection from the growing bracket. g is only piecewise smooth (and,
+  with circular cones, the tie-broken norm is determined to ~1e-5 relative: the
+  distributions within the tie tolerance form a thin slab), so this finds an exit in the
+  bracket, the first one unless A is left and re-entered within it.
 
 hold_torque is the policy's torque norm at u = 0 (0 without bias; inf when no
 distribution holds the object); above 1 the case cannot hold its object and every radius,
@@ -48,8 +59,9 @@ AREA_RTOL, AREA_POINTS = 1e-7, 40_000
 VOLUME_RTOL, VOLUME_MIN_LEVEL, VOLUME_POINTS = 1e-3, 2, 120_000
 #: directions on the (ax, ay) circle for r_min / r_max
 EXTREME_N = 720
-#: min_squeeze with bias: bracket growth factor and steps, bisection steps
-EXPAND_FACTOR, EXPAND_STEPS, BISECT_STEPS = 4.0, 40, 36
+#: min_squeeze with bias: bracket growth factor and steps (rays the wrench set never
+#: leaves), root steps and the relative bracket width that ends them
+EXPAND_FACTOR, EXPAND_STEPS, ROOT_STEPS, EXIT_RTOL = 4.0, 40, 80, 1e-11
 
 
 @dataclass(frozen=True)
@@ -229,39 +241,85 @@ class SpatialCase:
         return self._squeeze_exit(U, F)
 
     def _squeeze_exit(self, U: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """min_squeeze with bias: bracket, then bisect (module doc)."""
+        """min_squeeze with bias: the bracket [0, r_w] of the wrench exit (or bracketing
+        where r_w = inf), then the safeguarded root step (module doc), all directions of U
+        (N, 6) at once."""
         pr = self.programs
         n = U.shape[0]
+        live = np.flatnonzero(np.any(U != 0, axis=1))
+        r = np.full(n, np.inf)
         lo, hi = np.zeros(n), np.full(n, np.inf)
-        s = np.ones(n)
-        open_ = np.any(U != 0, axis=1)
+        glo, ghi = np.full(n, self._hold - 1.0), np.full(n, np.inf)
+        xlo = np.zeros((n, pr.at_G.shape[1]))
+        if not live.size:
+            return r, F
+
+        def g(idx, s):              # the squeeze norm minus the budget at s U[idx]
+            val, x = pr.squeeze_norm(U[idx] * s[:, None])
+            return val - 1.0, x
+
+        def inside(idx, s, gs, x):  # the points s U[idx] with gs <= 0 are the new lo
+            keep = gs <= 0.0
+            k = idx[keep]
+            lo[k], glo[k], xlo[k] = s[keep], gs[keep], x[keep]
+            k = idx[~keep]
+            hi[k], ghi[k] = s[~keep], gs[~keep]
+            return keep
+
+        # the wrench exit bounds this one: min_squeeze's norm at u is at least the least norm
+        # of any distribution there, which is 1 at r_w and above 1 (or none) beyond it
+        t, _ = pr.exit_t(U[live])
+        with np.errstate(divide="ignore"):
+            rw = 1.0 / t
+        done = live[rw == 0.0]
+        r[done] = 0.0
+        have = np.isfinite(rw) & (rw > 0.0)
+        fin = live[have]
+        if fin.size:
+            hi[fin] = rw[have]              # (where g(r_w) <= 0, lo = hi = r_w: r = r_w)
+            gs, x = g(fin, rw[have])
+            inside(fin, rw[have], gs, x)
+        # no wrench exit (the ray never leaves that set): s = 1, 4, 16, ... until outside
+        open_ = live[np.isinf(rw)]
+        s = np.ones(open_.size)
         for _ in range(EXPAND_STEPS):
-            idx = np.flatnonzero(open_)
-            if not idx.size:
+            if not open_.size:
                 break
-            val, _ = pr.squeeze_norm(U[idx] * s[idx, None])
-            inside = val <= 1.0
-            lo[idx[inside]] = s[idx[inside]]
-            hi[idx[~inside]] = s[idx[~inside]]
-            s[idx[inside]] *= EXPAND_FACTOR
-            open_[idx[~inside]] = False
-        r = np.where(np.any(U != 0, axis=1), lo, np.inf)
-        fin = np.flatnonzero(np.isfinite(hi))
-        for _ in range(BISECT_STEPS):
-            if not fin.size:
+            gs, x = g(open_, s)
+            keep = inside(open_, s, gs, x)
+            open_, s = open_[keep], s[keep] * EXPAND_FACTOR
+        root = live[np.isfinite(hi[live])]
+        # Illinois' regula falsi on g in [lo, hi] (g(lo) <= 0 < g(hi)), a bisection where
+        # g(hi) is not finite or the bracket did not halve in two steps
+        side = np.zeros(n, np.int8)          # +1: lo moved last, -1: hi moved last
+        w2, w1 = np.full(n, np.inf), np.full(n, np.inf)
+        for _ in range(ROOT_STEPS):
+            w = hi[root] - lo[root]
+            root = root[w > EXIT_RTOL * hi[root]]
+            if not root.size:
                 break
-            mid = 0.5 * (lo[fin] + hi[fin])
-            val, _ = pr.squeeze_norm(U[fin] * mid[:, None])
-            inside = val <= 1.0
-            lo[fin] = np.where(inside, mid, lo[fin])
-            hi[fin] = np.where(inside, hi[fin], mid)
-        r[fin] = lo[fin]
-        r[open_] = np.inf                     # never left A within the bracket: unbounded
+            a, b, ga, gb = lo[root], hi[root], glo[root], ghi[root]
+            w = b - a
+            with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+                sec = a - ga * w / (gb - ga)
+            slow = w > 0.5 * w2[root]
+            sec = np.where(np.isfinite(sec) & ~slow, sec, a + 0.5 * w)
+            pad = 0.25 * EXIT_RTOL * b
+            sec = np.clip(sec, a + pad, b - pad)
+            w2[root], w1[root] = w1[root], w
+            gs, x = g(root, sec)
+            keep = inside(root, sec, gs, x)
+            # Illinois: the end kept twice in a row has its value halved
+            again_lo = ~keep & (side[root] == -1)        # hi moved twice: halve g(lo)
+            again_hi = keep & (side[root] == 1)          # lo moved twice: halve g(hi)
+            glo[root[again_lo]] *= 0.5
+            ghi[root[again_hi]] *= 0.5
+            side[root] = np.where(keep, 1, -1)
+        ends = live[np.isfinite(hi[live])]
+        r[ends] = lo[ends]
         ok = np.flatnonzero(np.isfinite(r) & (r > 0))
         if ok.size:
-            val, x = pr.squeeze_norm(U[ok] * r[ok, None])
-            good = np.isfinite(val)
-            F[ok[good]] = pr.forces(U[ok[good]] * r[ok[good], None], x[good], homogenised=False)
+            F[ok] = pr.forces(U[ok] * r[ok, None], xlo[ok], homogenised=False)
         F[np.isinf(r)] = 0.0
         return r, F
 
