@@ -329,6 +329,21 @@ def test_area_and_volumes_against_plain_quadrature():
     assert case.pieces() == []
 
 
+def test_biased_min_squeeze_area_against_plain_quadrature():
+    """The area of a biased min_squeeze section (quadrature tolerance SQUEEZE_AREA_RTOL: its
+    exit is determined to ~1e-5) against the periodic trapezoid of 2000 radii."""
+    spec = ss.two_arms_squeeze(policy="min_squeeze", gravity=(0, 0, -9.81),
+                               velocity=(0, 0, 0, 0.2, 0, 0.3))
+    case = SpatialCase(spec)
+    s = case.summary(volume=False)
+    t = 2 * np.pi * np.arange(2000) / 2000
+    d = np.zeros((t.size, 6))
+    d[:, 0], d[:, 1] = np.cos(t), np.sin(t)
+    area = 0.5 * np.mean(case.radius(d) ** 2) * 2 * np.pi
+    assert s["area"] == pytest.approx(area, rel=1e-4)
+    assert 0 <= s["area_error"] <= 1e-5 * s["area"]
+
+
 def test_sphere_levels_exact_for_polynomials_and_nested():
     # closed forms: int x^2 = 4 pi / 3, int z^4 = 4 pi / 5, int x^2 y^2 z^2 = 4 pi / 105,
     # and odd monomials vanish

@@ -54,6 +54,9 @@ from pipeline.mechanics.spec import TORQUE_NORMS
 
 #: area quadrature: relative tolerance and evaluation budget
 AREA_RTOL, AREA_POINTS = 1e-7, 40_000
+#: the area's relative tolerance for min_squeeze with bias, whose exit is determined to about
+#: 1e-5 (module doc): at AREA_RTOL the quadrature spent its whole budget on that noise
+SQUEEZE_AREA_RTOL = 1e-5
 #: volume quadrature (sphere_levels): relative tolerance, the first level whose agreement
 #: with the one before may end the refinement, evaluation budget
 VOLUME_RTOL, VOLUME_MIN_LEVEL, VOLUME_POINTS = 1e-3, 2, 120_000
@@ -361,13 +364,14 @@ class SpatialCase:
     @cached_property
     def _section(self) -> dict:
         """The (ax, ay) section at az = alpha = 0: area 1/2 int r^2 dt (adaptive
-        Gauss-Legendre, rtol AREA_RTOL, budget AREA_POINTS) and r_min / r_max over
-        EXTREME_N directions."""
+        Gauss-Legendre, rtol AREA_RTOL (SQUEEZE_AREA_RTOL for min_squeeze with bias),
+        budget AREA_POINTS) and r_min / r_max over EXTREME_N directions."""
         nodes_r = self.radius(self._planar(2 * np.pi * np.arange(EXTREME_N) / EXTREME_N))
         if self.cannot_hold:
             return dict(area=0.0, area_error=0.0, r_min=0.0, r_max=0.0)
         f = lambda t: 0.5 * self.radius(self._planar(t)) ** 2
-        area, err = integrate_arcs(f, np.array([0.0]), np.array([2 * np.pi]), rtol=AREA_RTOL,
+        rtol = SQUEEZE_AREA_RTOL if self._squeeze and self._biased else AREA_RTOL
+        area, err = integrate_arcs(f, np.array([0.0]), np.array([2 * np.pi]), rtol=rtol,
                                    max_points=AREA_POINTS)
         return dict(area=float(area.sum()), area_error=float(err),
                     r_min=float(nodes_r.min()), r_max=float(nodes_r.max()))
