@@ -327,6 +327,27 @@ def test_chebyshev_rows_against_linprog():
             assert np.max(np.abs(Y @ a)) == pytest.approx(_chebyshev_lp(a, H), rel=1e-9, abs=1e-12)
 
 
+def test_chebyshev_against_linprog_at_every_scale():
+    """system.chebyshev (the vertex maps of chebyshev_maps) is the null-space minimax of the
+    LP, value and residual, for random H (n, k) at scales 1 and 1e-4 (the weighted torques of
+    light arms with large limits: a spatial 7-joint arm's H had |H| ~ 2e-3 and every vertex
+    system below the old absolute determinant threshold)."""
+    from pipeline.mechanics.system import chebyshev, chebyshev_maps
+    rng = np.random.default_rng(22)
+    for n, k in ((3, 1), (5, 2), (6, 3), (7, 4)):
+        for scale in (1.0, 1e-4):
+            H = scale * rng.normal(size=(n, k))
+            a = scale * rng.normal(size=(10, n))
+            val, res = chebyshev(a, H, maps=chebyshev_maps(H))
+            for ai, v, r in zip(a, val, res):
+                ref = _chebyshev_lp(ai, H)
+                assert v == pytest.approx(ref, rel=1e-9, abs=1e-15)
+                assert np.max(np.abs(r)) == pytest.approx(v, rel=1e-12)
+                # the residual is a + H z for some z
+                z = np.linalg.lstsq(H, r - ai, rcond=None)[0]
+                assert np.allclose(H @ z, r - ai, rtol=0, atol=1e-9 * max(scale, np.abs(r).max()))
+
+
 @pytest.mark.parametrize("m", [2, 3, 4])
 def test_min_squeeze_linf_redundant_against_two_stage_clarabel(m):
     """min_squeeze under linf with redundant (3- and 4-link) arms, whose maps' norms are

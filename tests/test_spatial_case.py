@@ -329,6 +329,18 @@ def test_area_and_volumes_against_plain_quadrature():
     assert case.pieces() == []
 
 
+def test_linf_boundary_torques_are_on_the_budget():
+    """Under linf the boundary's torques (each redundant arm's null-space motion by the exact
+    minimax of system.chebyshev) have max |w_j| = 1 at the exit point: the Panda's 7 x 4
+    null-space map has entries ~1e-2, whose vertex systems an absolute determinant threshold
+    once dropped (a torque of 1.0044 was stored)."""
+    case = SpatialCase(ss.bench_three(torque_norm="linf", gravity=(0, 0, -9.81)))
+    D = unit(np.random.default_rng(4), 8)
+    b = case.boundary(D)
+    assert np.all(b.radius > 0)
+    np.testing.assert_allclose(np.max(np.abs(b.torques), axis=1), 1.0, rtol=1e-6)
+
+
 def test_biased_min_squeeze_area_against_plain_quadrature():
     """The area of a biased min_squeeze section (quadrature tolerance SQUEEZE_AREA_RTOL: its
     exit is determined to ~1e-5) against the periodic trapezoid of 2000 radii."""

@@ -318,22 +318,27 @@ def chebyshev_maps(H: np.ndarray) -> np.ndarray:
     """Linear maps a -> z of every candidate vertex of min_z max_j |a_j + h_j . z|, H (n, k).
 
     A vertex has k+1 residuals of equal magnitude: a_R + H_R z = sigma t for a row set R
-    (|R| = k + 1) and signs sigma (sigma_0 = +1). Returns (ncand, k, n); (0, 0, n) for k = 0.
+    (|R| = k + 1) and signs sigma (sigma_0 = +1). The systems are set up in H / max|H| (the
+    vertices do not depend on the scale of z; weighted torques of light arms with large
+    limits have |H| ~ 1e-4), a row set whose system has |det| < 1e-12 skipped as singular.
+    Returns (ncand, k, n); (0, 0, n) for k = 0.
     """
     n, k = H.shape
     if k == 0:
         return np.zeros((0, 0, n))
+    scale = float(np.abs(H).max())
+    Hs = H / scale if scale > 0 else H
     maps = []
     for rows in combinations(range(n), k + 1):
         for tail in product((1.0, -1.0), repeat=k):
             sigma = np.array((1.0,) + tail)
-            A = np.hstack([H[list(rows)], -sigma[:, None]])
-            if abs(np.linalg.det(A)) < 1e-12 * max(1.0, np.abs(A).max()) ** (k + 1):
+            A = np.hstack([Hs[list(rows)], -sigma[:, None]])
+            if abs(np.linalg.det(A)) < 1e-12:
                 continue
             sel = np.zeros((k + 1, n))
             sel[np.arange(k + 1), list(rows)] = 1.0
-            maps.append((-np.linalg.solve(A, sel))[:k])
-    return np.array(maps)
+            maps.append((-np.linalg.solve(A, sel))[:k] / (scale if scale > 0 else 1.0))
+    return np.array(maps).reshape(len(maps), k, n)
 
 
 def chebyshev_rows(H: np.ndarray) -> np.ndarray:
