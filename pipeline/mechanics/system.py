@@ -326,8 +326,8 @@ def chebyshev_maps(H: np.ndarray) -> np.ndarray:
     n, k = H.shape
     if k == 0:
         return np.zeros((0, 0, n))
-    scale = float(np.abs(H).max())
-    Hs = H / scale if scale > 0 else H
+    scale = float(np.abs(H).max()) or 1.0
+    Hs = H / scale
     maps = []
     for rows in combinations(range(n), k + 1):
         for tail in product((1.0, -1.0), repeat=k):
@@ -337,7 +337,7 @@ def chebyshev_maps(H: np.ndarray) -> np.ndarray:
                 continue
             sel = np.zeros((k + 1, n))
             sel[np.arange(k + 1), list(rows)] = 1.0
-            maps.append((-np.linalg.solve(A, sel))[:k] / (scale if scale > 0 else 1.0))
+            maps.append((-np.linalg.solve(A, sel))[:k] / scale)
     return np.array(maps).reshape(len(maps), k, n)
 
 

@@ -277,11 +277,10 @@ class SpatialCase:
         done = live[rw == 0.0]
         r[done] = 0.0
         have = np.isfinite(rw) & (rw > 0.0)
-        fin = live[have]
+        fin, s = live[have], rw[have]
         if fin.size:
-            hi[fin] = rw[have]              # (where g(r_w) <= 0, lo = hi = r_w: r = r_w)
-            gs, x = g(fin, rw[have])
-            inside(fin, rw[have], gs, x)
+            hi[fin] = s                     # (where g(r_w) <= 0, lo = hi = r_w: r = r_w)
+            inside(fin, s, *g(fin, s))
         # no wrench exit (the ray never leaves that set): s = 1, 4, 16, ... until outside
         open_ = live[np.isinf(rw)]
         s = np.ones(open_.size)
