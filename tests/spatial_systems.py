@@ -252,8 +252,12 @@ class SpatialReference:
                                + [total_n <= self.bound])
 
     def _solve(self, prob):
-        prob.solve(solver="CLARABEL", **self.opts)
-        if prob.status.endswith("_inaccurate"):
+        try:
+            prob.solve(solver="CLARABEL", **self.opts)
+            again = prob.status.endswith("_inaccurate")
+        except self.cp.error.SolverError:    # Clarabel gave up at 1e-11 (pyramid rows)
+            again = True
+        if again:
             # Clarabel could not reach 1e-11 (it stalls on some of these programs): its
             # solution at 1e-9 is accurate, its stalled one may be off by 1e-6
             prob.solve(solver="CLARABEL", **{**self.opts, **LOOSE})

@@ -504,3 +504,47 @@ def test_an_axis_of_one_system_only_is_a_numeric_axis(tmp_path):
     ds.cases["robots.0.q_deg.3"] = ds.cases["robots.0.q_deg.3"].astype(object)
     ds.cases.at[0, "robots.0.q_deg.3"] = "elbow"              # not a number: no axis
     assert ds.numeric_axes() == []
+
+
+PYRAMID_LINF_CONFIG = """\
+name: pyramid-linf
+samples: {planar: 72, spatial: 64}
+systems:
+  pair:
+    space: spatial
+    gravity: [0, 0, -9.81]
+    object: {mass: 0.8, inertia: [0.01, 0.01, 0.01]}
+    policy: optimal_wrench
+    torque_norm: linf
+    robots:
+      - urdf: ur5
+        tip: tool0
+        q_deg: [0, -60, 90, -120, -90, 0]
+        contact: {point: [-0.1, 0, 0], normal: [1, 0, 0.2], mu: 0.7, cone: {pyramid: 6}}
+      - urdf: kinova
+        tip: j2s6s200_end_effector
+        q_deg: [0, 200, 60, 30, 40, 50]
+        contact: {point: [0.1, 0, 0], normal: [-1, 0, 0], mu: 0.7}
+"""
+
+
+def test_a_rebuilt_spatial_case_is_refined_though_its_last_digits_differ(tmp_path):
+    """A spatial radius is a certified optimum to about 1e-9 whose last digits depend on the
+    directions solved before (docs/method.md section 11): the sweep solves the stored kinds
+    one call each, the report's rebuilt case all of them in one call. On a pyramid cone
+    under linf (many directions left to the interior point) the two differed by 4e-9, and
+    the report drew the stored samples only. Now the case is refined, and at its stored
+    boundary points the least torque norm by cvxpy + Clarabel is 1 (Clarabel's own exit
+    program fails on some of these directions; the norm program at a point does not)."""
+    from spatial_systems import SpatialReference
+    (tmp_path / "c.yaml").write_text(PYRAMID_LINF_CONFIG)
+    run_sweep(load_sweep(tmp_path / "c.yaml"), out_dir=tmp_path / "data", workers=1,
+              progress=False)
+    ds = load_dataset(tmp_path / "data")
+    (cid,) = ds.cases["case_id"]
+    assert Curves(ds).note(cid) == ""
+    b = ds.boundary_of(cid, "planar")
+    ref = SpatialReference(pipeline.case_from_dict(ds.cases["spec"].iloc[0], urdfs=ds.urdfs))
+    rows = np.linspace(0, len(b) - 1, 8).astype(int)
+    points = b[["ax", "ay", "az", "alpha_x", "alpha_y", "alpha"]].to_numpy(float)[rows]
+    np.testing.assert_allclose([ref.norm_at(u) for u in points], 1.0, rtol=1e-7)

@@ -32,7 +32,13 @@ from pipeline.report import figures as F
 from pipeline.report import tables as T
 from pipeline.report.bias import bias_section
 from pipeline.report.claims import check_claims, is_paper_dataset
-from pipeline.report.curves import REFINE_MAX_POINTS, REFINE_TOL, REPRODUCE_RTOL, Curves
+from pipeline.report.curves import (
+    REFINE_MAX_POINTS,
+    REFINE_TOL,
+    REPRODUCE_RTOL,
+    SPATIAL_REPRODUCE_RTOL,
+    Curves,
+)
 from pipeline.report.document import (
     Banner,
     Block,
@@ -254,7 +260,8 @@ def _case_figures_section(ds: LoadedDataset, base_mask: pd.Series, fig_dir: Path
                   "the stored samples and points added between them where the boundary "
                   "turns or changes piece: the case is rebuilt from the cases table's "
                   "`case` JSON (checked to reproduce every stored radius to "
-                  f"{REPRODUCE_RTOL:g}) and its radial function refined until the drawn "
+                  f"{REPRODUCE_RTOL:g}; a spatial case's to {SPATIAL_REPRODUCE_RTOL:g}) and "
+                  "its radial function refined until the drawn "
                   f"line is within {REFINE_TOL:g} of the panel's width of the true curve "
                   f"(at most {REFINE_MAX_POINTS} points a curve)."
                   + ("" if origin == "config" else

@@ -43,8 +43,9 @@ only where a primal-dual certificate holds (s in K, z in K, G^T z + c = 0, gap c
 h^T z ~ 0, all to CERT_TOL); the others, and directions with no solved neighbour, take
 a crossover (a few interior-point steps, Newton on the cone states read off that point,
 the same certificate) and the interior point on from there where it fails. A
-direction's radius is the optimum to CERT_TOL whatever its start, so it may differ in the
-last ~9 digits with the history. The Newton step is damped so that no boundary cone's s0
+direction's radius is the optimum to CERT_TOL whatever its start, so its digits beyond
+about the ninth may differ with the history (up to 4e-9 relative measured on a pyramid
+cone under linf). The Newton step is damped so that no boundary cone's s0
 turns negative (a step through a cone's apex diverged for ~20 % of the directions whose
 nearest solved direction had a near-apex friction cone). Within a Newton run the pattern
 may change (at most APEX_SWITCHES times, conic_kernels.pattern_newton_one): a boundary cone
