@@ -278,9 +278,11 @@ class Case:
         U, s = check_directions(directions, homogeneous=not self._biased)
         if self._biased:                            # s = 1: r is not homogeneous
             return self._exit(U, with_index=False)[0]
-        sel = self._select(U / s[:, None], details=False, with_index=False)
+        scaled = bool((s != 1.0).any())             # else U / s and r / s are U and r exactly
+        sel = self._select(U / s[:, None] if scaled else U, details=False, with_index=False)
         with np.errstate(divide="ignore"):
-            return 1.0 / sel.norm / s              # norm inf (inadmissible) -> radius 0
+            r = 1.0 / sel.norm                      # norm inf (inadmissible) -> radius 0
+        return r / s if scaled else r
 
     def _unit_radius(self, U: np.ndarray) -> np.ndarray:
         """:meth:`radius` at directions U (N, 3) the case made itself: finite, unit length

@@ -131,7 +131,10 @@ def check_directions(directions, *, homogeneous: bool = True, dim: int = 3) -> t
                             and not isinstance(x, (bool, np.bool_)), otypes=[bool])(raw)
         U = np.full(raw.shape, np.nan)
         U[real] = raw[real].astype(float)
-    bad = np.flatnonzero(~np.all(np.isfinite(U), axis=1))
+    # one reduction over the whole array first (the rows only when some entry is not
+    # finite): np.all(..., axis=1) along the short axis costs ~20x more
+    bad = (np.zeros(0, np.int64) if np.isfinite(U).all()
+           else np.flatnonzero(~np.all(np.isfinite(U), axis=1)))
     if bad.size:
         shown = ", ".join(str(i) for i in bad[:10]) + (", …" if bad.size > 10 else "")
         raise ValueError(f"directions must be finite real numbers; rows {shown} "
@@ -140,7 +143,11 @@ def check_directions(directions, *, homogeneous: bool = True, dim: int = 3) -> t
     s = np.ones(len(U))
     if not homogeneous:                       # r is not homogeneous: nothing is rescaled
         return U, s
-    length = np.max(np.abs(U), axis=1)        # within a factor sqrt(dim) of |d|, never overflows
+    # max_j |d_j|, within a factor sqrt(dim) of |d|, never overflows: column by column
+    # (the same maximum as np.max(np.abs(U), axis=1), without its short-axis reduction)
+    length = np.abs(U[:, 0])
+    for j in range(1, dim):
+        np.maximum(length, np.abs(U[:, j]), out=length)
     far = (length > SCALE_BOUND) | ((length < 1.0 / SCALE_BOUND) & (length > 0))
     if far.any():
         Uf = U[far] / length[far, None]

@@ -63,6 +63,7 @@ import numpy as np
 
 from pipeline.errors import SolverError
 from pipeline.mechanics import conic
+from pipeline.mechanics.exact import per_robot_kernels as pk
 from pipeline.mechanics.exact.common import ExactSolver
 from pipeline.mechanics.exact.per_robot_active import ActiveSetPath, lp_bases, lp_vertex_max
 from pipeline.mechanics.selection import Selection
@@ -107,6 +108,8 @@ class ConicPerRobotSolver(ExactSolver):
         self.ind = np.zeros((s.nw, m))
         for i, sl in enumerate(s.slices):
             self.ind[sl, i] = 1.0
+        # the robots' torque slices offs[i]:offs[i + 1] (per_robot_kernels.robot_norms)
+        self._offs = np.array([0] + [sl.stop for sl in s.slices], dtype=np.int64)
         # the cone program in x = (lam, t): min t s.t. C lam + c_u >= 0 (rows s_l = C lam
         # + c_u) and (t, a_i + G_i lam) in Q per robot, i.e. G_c x + s = h(u)
         blocks = [np.hstack([-self.C, np.zeros((r, 1))])]
@@ -798,14 +801,13 @@ class ConicPerRobotSolver(ExactSolver):
                 if self.active_path is not None:     # later directions near these start there
                     self.active_path.learn(Uf[todo], a[todo], cu[todo], lam[todo], pset, mult,
                                            ok_t)
-            W = a + lam @ self.G.T
-            # max over the robots column by column (the same maximum as .max(axis=1),
-            # whose reduction along the short axis cost more than the product)
-            sq = (W * W) @ self.ind
-            big = sq[:, 0].copy()
-            for i in range(1, sq.shape[1]):
-                np.maximum(big, sq[:, i], out=big)
-            norm[idx] = np.sqrt(big)
+            # max_i ||a_i + G_i lam|| in one compiled pass (the operations of
+            # sqrt(max_i ((W * W) @ ind)_i), W = a + lam G^T, without their temporaries)
+            out = norm if idx.size == n else np.empty(idx.size)
+            pk.robot_norms(np.ascontiguousarray(a), np.ascontiguousarray(lam @ self.G.T),
+                           self._offs, out)
+            if idx.size != n:
+                norm[idx] = out
             # the rest of the fallback's directions (no finite solution) are either
             # infeasible (ok False, key -1 below) or keep the fallback's own point
             piece[idx] = np.where(code == -1, UNKNOWN_SET, code)

@@ -1122,3 +1122,22 @@ def lp_vertex_max(M, bases, inv, beta, tol, y, best):
                 best[i] = v[e - 1]
                 for c in range(e):
                     y[i, c] = v[c]
+
+
+@njit(**_JIT)
+def robot_norms(a, lg, offs, out):
+    """out[n] = max_i ||a[n, s_i] + lg[n, s_i]|| over the robots' torque slices s_i =
+    offs[i]:offs[i + 1] of a, lg (N, nw): ConicPerRobotSolver's norm, the same operations
+    as sqrt of the column-wise np.maximum of ((a + lg) ** 2) @ ind (each robot's squares
+    summed in column order; NaN propagates as np.maximum's)."""
+    m = offs.size - 1
+    for n in range(a.shape[0]):
+        big = 0.0
+        for i in range(m):
+            acc = 0.0
+            for k in range(offs[i], offs[i + 1]):
+                w = a[n, k] + lg[n, k]
+                acc += w * w
+            if i == 0 or acc > big or acc != acc:
+                big = acc
+        out[n] = np.sqrt(big)
