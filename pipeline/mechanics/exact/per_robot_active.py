@@ -274,8 +274,8 @@ class ActiveSetPath:
                                           @ (1 << np.arange(active.shape[1], dtype=np.int64)))
         L["exact"][rows] = exact
         L["n"] = n0 + u.size
-        for grid, (nz, nphi) in zip(L["grids"], LEARN_GRIDS):
-            grid[cell_of(U[u], nz, nphi)] = rows
+        for grid, cells in zip(L["grids"], cells_of(U[u], LEARN_GRIDS)):
+            grid[cells] = rows
 
     def _slope(self, D: np.ndarray, z: np.ndarray, active: np.ndarray) -> np.ndarray:
         """dz/du (N, q, 3) of the solutions z (N, q) at directions D (N, 3) for their active
@@ -341,11 +341,9 @@ class ActiveSetPath:
         p, m = sv.p, sv.system.m
         d = p + 1
         n, q = z.shape
-        lam, t, k, mu = z[:, :p], z[:, p], z[:, d:d + m], z[:, d + m:]
-        W = a + lam @ sv.G.T
+        t, k, mu = z[:, p], z[:, d:d + m], z[:, d + m:]
+        W, s, lrow = self._slacks(a, cu, z)
         gw = np.stack([W[:, sl] @ sv.G[sl] for sl in sv.slices], axis=1)   # (N, m, p)
-        s = (t * t)[:, None] - (W * W) @ sv.ind
-        lrow = cu + lam @ sv.C.T
         res = np.empty((n, q))
         res[:, :p] = 2.0 * np.einsum("nk,nkp->np", k, gw) - mu @ sv.C
         res[:, p] = 1.0 - 2.0 * t * k.sum(axis=1)
@@ -367,6 +365,14 @@ class ActiveSetPath:
         rr = np.arange(d + m, q)
         J[:, rr, rr] = np.where(act, 0.0, 1.0)
         return res, J, s, lrow
+
+    def _slacks(self, a, cu, z):
+        """W = a + lam G^T (N, nw) and :meth:`_kkt`'s slacks s = t^2 - ||w_i||^2 (N, m), l =
+        c_u + C lam (N, r) at z = (lam, t, ...) (N, q): all the corrections use of it."""
+        sv = self.solver
+        lam, t = z[:, :sv.p], z[:, sv.p]
+        W = a + lam @ sv.G.T
+        return W, (t * t)[:, None] - (W * W) @ sv.ind, cu + lam @ sv.C.T
 
     def _set_info(self, code: int):
         """(T, A, V V^T (:meth:`ConicPerRobotSolver._free_proj`), :meth:`_single`,
@@ -782,8 +788,7 @@ class ActiveSetPath:
             lscale = 1.0 + np.abs(ci).max(axis=1)
             t = z[:, p]
             with np.errstate(all="ignore"):
-                _, _, sl, ll = self._kkt(ai, ci, z, sets[:, :m], sets[:, m:],
-                                         np.zeros((idx.size, p, p)), jacobian=False)
+                _, sl, ll = self._slacks(ai, ci, z)     # the slacks of _kkt's residual
                 mult = np.where(sets, z[:, p + 1:], np.inf)
                 viol = np.where(sets, np.inf, np.hstack([sl / (t * t)[:, None],
                                                          ll / lscale[:, None]]))

@@ -655,7 +655,13 @@ def _newton_null(u, a, z, sid, tight, G, starts, Lp, ZX, pe, GZ, GL, Fz, nA, Aid
 def _cell(zn, phi, nz, nphi):
     """per_robot_active.cell_of of one direction from its u_3 / |u| (zn) and azimuth (phi)."""
     band = min(max(int(np.floor((zn + 1.0) * (0.5 * nz))), 0), nz - 1)
-    sector = int(np.floor(phi * (nphi / (2.0 * np.pi)))) % nphi
+    sector = int(np.floor(phi * (nphi / (2.0 * np.pi))))
+    # sector mod nphi: an azimuth in [-pi, pi] is at most one turn off, so a shift does
+    # it without the integer division (~15 ns, most of the function's time)
+    if sector < 0:
+        sector += nphi
+    if sector < 0 or sector >= nphi:
+        sector %= nphi
     return band * nphi + sector
 
 
