@@ -660,7 +660,13 @@ def _newton_null(u, a, z, sid, tight, G, starts, Lp, ZX, pe, GZ, GL, Fz, nA, Aid
 def _cell(zn, phi, nz, nphi):
     """per_robot_active.cell_of of one direction from its u_3 / |u| (zn) and azimuth (phi)."""
     band = min(max(int(np.floor((zn + 1.0) * (0.5 * nz))), 0), nz - 1)
-    sector = int(np.floor(phi * (nphi / (2.0 * np.pi)))) % nphi
+    sector = int(np.floor(phi * (nphi / (2.0 * np.pi))))
+    # sector mod nphi: an azimuth in [-pi, pi] is at most one turn off, so a shift does
+    # it without the integer division (~15 ns, most of the function's time)
+    if sector < 0:
+        sector += nphi
+    if sector < 0 or sector >= nphi:
+        sector %= nphi
     return band * nphi + sector
 
 
@@ -1127,3 +1133,22 @@ def lp_vertex_max(M, bases, inv, beta, tol, y, best):
                 best[i] = v[e - 1]
                 for c in range(e):
                     y[i, c] = v[c]
+
+
+@njit(**_JIT)
+def robot_norms(a, lg, offs, out):
+    """out[n] = max_i ||a[n, s_i] + lg[n, s_i]|| over the robots' torque slices s_i =
+    offs[i]:offs[i + 1] of a, lg (N, nw): ConicPerRobotSolver's norm, the same operations
+    as sqrt of the column-wise np.maximum of ((a + lg) ** 2) @ ind (each robot's squares
+    summed in column order; NaN propagates as np.maximum's)."""
+    m = offs.size - 1
+    for n in range(a.shape[0]):
+        big = 0.0
+        for i in range(m):
+            acc = 0.0
+            for k in range(offs[i], offs[i + 1]):
+                w = a[n, k] + lg[n, k]
+                acc += w * w
+            if i == 0 or acc > big or acc != acc:
+                big = acc
+        out[n] = np.sqrt(big)
