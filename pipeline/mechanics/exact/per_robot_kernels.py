@@ -34,12 +34,8 @@ t^2 - ||w_i||^2 >= -tol t^2 and c_u + C lam >= -tol (1 + max|c_u|).
 The driver, :func:`attempt_rounds`, runs every attempt of a chunk of directions in one
 call: a direction tries its sources (anchors) in order until one is certified, with the
 face recentring (:func:`_recentre`) inside; the helpers it calls per attempt and per
-Newton step are inlined into it (a call between compiled functions cost more than the work
-of a residual), and so is the vertex solver (:func:`_vertex`, in 44 % of the attempts);
-the rarer solvers (two tight robots :func:`_pair`, the null-space ones :func:`_vertex_null`
-and :func:`_newton_null`, about a tenth of the attempts) are called out of line,
-which cost no measurable time and shortened a cold compile of the kernel from about 183 s
-to about 136 s of CPU (bench/HISTORY.md). It works on borrowed arrays
+Newton step (the set solvers included) are inlined into it (a call between compiled
+functions cost more than the work of a residual), and it works on borrowed arrays
 (:func:`_borrowed`: meminfo null, so that numba counts no references inside the loop: an
 inlined helper counted each array it was given, two atomic operations each, 15-20 % of
 the whole radius call on random-4) and makes no views of them (row copies and row
@@ -56,9 +52,8 @@ from numba.extending import intrinsic
 from pipeline.mechanics.conic_kernels import lu_factor_block, lu_solve_block
 
 _JIT = dict(cache=True, error_model="numpy", nogil=True)
-#: the small helpers called per attempt or per Newton step, and the vertex solver: inlined
-#: where they are called (a call between compiled functions cost more than the work of
-#: _residual, 2.6 x); each inlined copy is typed again, which is most of a cold compile
+#: the small helpers called per attempt or per Newton step: inlined where they are called
+#: (a call between compiled functions cost more than the work of _residual, 2.6 x)
 _INLINE = dict(_JIT, inline="always")
 
 @intrinsic
@@ -246,7 +241,7 @@ def _pair_g(th, alpha, sid, work, dbb, e):
     return val, der
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def _pair(u, a, z, sid, G, starts, free, pi, pj, pe, alpha, Yi, Yj, BBi, BBj, Lp, ZX, nA, Aidx,
           Pmu, pair_steps, W, zp, work):
     """The two-robot closed form into z where it is finite (True), else z is kept (False);
@@ -474,7 +469,7 @@ def _null_lam_g(u, x, k, k0, sid, G, starts, Lp, ZX, tidx, nt, e, p, W, g, lam):
     _affine_lam(Lp, ZX, sid, u, x, p, e, lam)  # lam = L u + Z eta
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def _vertex_null(u, a, cu, z, sid, tight, G, starts, Lp, ZX, pe, GZ, GL, nA, Aidx, Pmu, steps,
                  ftol, W, w0, x, F, Jv, JT, piv, tidx, y, g):
     """A vertex set's Newton in the null space of its cone rows (ActiveSetPath._vertex:
@@ -558,7 +553,7 @@ def _vertex_null(u, a, cu, z, sid, tight, G, starts, Lp, ZX, pe, GZ, GL, nA, Aid
     return True
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def _newton_null(u, a, z, sid, tight, G, starts, Lp, ZX, pe, GZ, GL, Fz, nA, Aidx, Pmu, steps,
                  rscale, W, w0, x, R, Jr, piv, tidx, gz, g):
     """Newton's method on a set's KKT equations in the null space of its cone rows
