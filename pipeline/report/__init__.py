@@ -36,7 +36,6 @@ from pipeline.report.curves import (
     REFINE_MAX_POINTS,
     REFINE_TOL,
     REPRODUCE_RTOL,
-    SPATIAL_REPRODUCE_RTOL,
     Curves,
 )
 from pipeline.report.document import (
@@ -260,7 +259,7 @@ def _case_figures_section(ds: LoadedDataset, base_mask: pd.Series, fig_dir: Path
                   "the stored samples and points added between them where the boundary "
                   "turns or changes piece: the case is rebuilt from the cases table's "
                   "`case` JSON (checked to reproduce every stored radius to "
-                  f"{REPRODUCE_RTOL:g}; a spatial case's to {SPATIAL_REPRODUCE_RTOL:g}) and "
+                  f"{REPRODUCE_RTOL['planar']:g}; a spatial case's to {REPRODUCE_RTOL['spatial']:g}) and "
                   "its radial function refined until the drawn "
                   f"line is within {REFINE_TOL:g} of the panel's width of the true curve "
                   f"(at most {REFINE_MAX_POINTS} points a curve)."

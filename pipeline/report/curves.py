@@ -4,8 +4,9 @@ by :func:`pipeline.report.refine.refine_curve` on the case's own radial function
 The case is rebuilt from the cases table's ``case`` JSON (:func:`pipeline.case_from_dict`,
 with the URDF texts the dataset holds, as :func:`pipeline.case_from_dataset` does) and used
 only if it reproduces every stored boundary radius of the case to
-:data:`REPRODUCE_RTOL` (a spatial case to :data:`SPATIAL_REPRODUCE_RTOL`), so that a figure
-never mixes the dataset with a different code version's numbers; otherwise the curve is the stored samples alone and :meth:`Curves.note` says why.
+:data:`REPRODUCE_RTOL` of its space, so that a figure never mixes the dataset with a
+different code version's numbers; otherwise the curve is the stored samples alone and
+:meth:`Curves.note` says why.
 
 Section planes: ``planar`` (ax, ay) with d = (cos t, sin t, 0), ``ax_alpha`` (ax, alpha) with
 d = (cos t, 0, sin t), ``ay_alpha`` (ay, alpha) with d = (0, cos t, sin t); t in rad. A spatial
@@ -28,14 +29,12 @@ from pipeline.storage.schema import DIRECTION_COLUMNS as SPATIAL_DIRECTIONS
 REFINE_TOL = 5e-5
 #: most points of one refined curve
 REFINE_MAX_POINTS = 20_000
-#: a rebuilt planar case must give the stored radii to this relative tolerance
-REPRODUCE_RTOL = 1e-9
-#: and a rebuilt spatial case to this one: a spatial radius is a certified optimum to about
-#: 1e-9 whose last digits depend on the directions solved before it (docs/method.md, section
-#: 11); the rebuild solves every stored kind in one call where the sweep solved them kind by
-#: kind, and a case with pyramid cones under linf (many of its directions left to the
-#: interior point) then differed by up to 4e-9
-SPATIAL_REPRODUCE_RTOL = 1e-7
+#: a rebuilt case must give the stored radii to this relative tolerance, by its space: a
+#: spatial radius is a certified optimum to about 1e-9 whose last digits depend on the
+#: directions solved before it (docs/method.md, section 11); the rebuild solves every stored
+#: kind in one call where the sweep solved them kind by kind, and a case with pyramid cones
+#: under linf (many of its directions left to the interior point) then differed by 4e-9
+REPRODUCE_RTOL = {"planar": 1e-9, "spatial": 1e-7}
 #: the direction components (dx, dy, dalpha) spanning each section plane
 PLANE_AXES = {"planar": (0, 1), "ax_alpha": (0, 2), "ay_alpha": (1, 2)}
 #: the boundary table's direction columns of a case, by its space
@@ -95,8 +94,7 @@ class Curves:
         if b is not None:
             r = case.radius(b[DIRECTION_COLUMNS[space]].to_numpy(float))
             ref = b["radius"].to_numpy(float)
-            rtol = SPATIAL_REPRODUCE_RTOL if space == "spatial" else REPRODUCE_RTOL
-            if not np.allclose(r, ref, rtol=rtol, atol=1e-12 * max(ref.max(), 1.0)):
+            if not np.allclose(r, ref, rtol=REPRODUCE_RTOL[space], atol=1e-12 * max(ref.max(), 1.0)):
                 self._notes[case_id] = ("the rebuilt case does not reproduce the stored radii "
                                         f"(largest difference {np.max(np.abs(r - ref)):.3g})")
                 return None
