@@ -3,7 +3,9 @@ timing helper, the benchmark systems (docs/method.md section 7 plus a three-robo
 direction sets.
 
 Timing convention (everywhere in bench/): wall-clock ``time.perf_counter`` around one call,
-one untimed warm-up call first, then the median of ``repeats`` timed calls.
+one untimed warm-up call first, then the median of ``repeats`` timed calls (:func:`timeit`);
+where a ratio of two speeds is the result (the spatial bench against Clarabel, the corners
+against case I's l2), the two are timed alternately in one process (:func:`alternated`).
 """
 from __future__ import annotations
 
@@ -140,6 +142,32 @@ def timeit(fn: Callable[[], object], *, repeats: int = 5, warmup: Callable[[], o
             break
     return {"median_s": statistics.median(times), "min_s": min(times), "max_s": max(times),
             "cpu_median_s": statistics.median(cpu), "repeats": len(times)}
+
+
+def alternated(fns: dict[str, Callable[[], object]], *, rounds: int = 5) -> dict[str, dict]:
+    """Time several functions against each other: one untimed call of each, then ``rounds``
+    rounds that call every function once, in turn. Per function: the least and the median of
+    its process CPU times (``time.process_time``) and wall times (``time.perf_counter``).
+
+    A shared virtual machine's CPU changes speed between levels ~1.6x apart from one minute
+    to the next; timed one after the other, two functions can each be measured in a
+    different phase, so the ratio of their medians moved by up to 1.45x between runs here.
+    Alternated, both see the same phases, and the ratio of their least CPU times (each one's
+    speed in the fastest phase seen) is the one to read.
+    """
+    for fn in fns.values():
+        fn()
+    cpu: dict[str, list[float]] = {k: [] for k in fns}
+    wall: dict[str, list[float]] = {k: [] for k in fns}
+    for _ in range(rounds):
+        for name, fn in fns.items():
+            c0, t0 = time.process_time(), time.perf_counter()
+            fn()
+            wall[name].append(time.perf_counter() - t0)
+            cpu[name].append(time.process_time() - c0)
+    return {k: {"cpu_min_s": min(cpu[k]), "cpu_median_s": statistics.median(cpu[k]),
+                "wall_min_s": min(wall[k]), "wall_median_s": statistics.median(wall[k]),
+                "rounds": rounds} for k in fns}
 
 
 def loadavg() -> list[float] | None:
