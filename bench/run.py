@@ -420,10 +420,11 @@ def summary_md(res: dict) -> str:
     if res.get("spatial"):
         L.append("## 7. Spatial radial function against Clarabel (Panda, UR5, Kinova; l2)\n")
         L.append("`SpatialCase.radius(D)` at N random unit 6-D directions and at the volume's "
-                 "sphere nodes (median of 3 calls after a warm-up, each without earlier calls' "
-                 "solutions), and `case-work`: a fresh case's area and both volumes (their "
-                 "directions per second), against Clarabel one direction at a time on the same "
-                 "cone program (matrices built once), bench/spatial.py. Target: >= 20x (aim "
+                 "sphere nodes (each call without earlier calls' solutions), and `case-work`: a "
+                 "fresh case's area and both volumes (their directions per second), against "
+                 "Clarabel one direction at a time on the same cone program (matrices built "
+                 "once), the two timed alternately in one process and each rate from its least "
+                 "CPU time, bench/spatial.py. Target: >= 20x (aim "
                  "100x), radii within 1e-6 relative.\n")
         L.append("| policy | cones, norm | directions | N | ours dirs/s | Clarabel dirs/s | ratio | max rel diff |\n"
                  "|---|---|---|---|---|---|---|---|")
