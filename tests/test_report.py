@@ -621,3 +621,99 @@ def test_progress_bar_on_stderr_only_when_asked(dataset, tmp_path, capsys):
     assert "report demo" in err and "7/7" in err
     build_report(dataset, tmp_path / "b", progress=False)
     assert capsys.readouterr().err == ""
+
+
+# --------------------------------------- a policy's variants under several torque norms
+
+NORMS_CONFIG = """\
+name: norms
+samples: {planar: 72, spatial: 0, sections: 0}
+parallel: {workers: 1, batch_size: 4}
+sweep:
+  mu: [[0.5, 0.5], [0.3, 0.7]]
+  policy: [optimal_force, optimal_wrench, min_squeeze]
+  torque_norm: [l2, linf]
+systems:
+  case-I:
+    object: {mass: 1.0, inertia: 0.16666666666666666}
+    robots:
+      - links: {length: [1, 1], mass: [1, 1]}
+        q_deg: [90, -90]
+        contact: {point: [-0.5, 0.0], normal_deg: 0}
+      - links: {length: [1, 1], mass: [1, 1]}
+        q_deg: [90, 90]
+        contact: {point: [0.5, 0.0], normal_deg: 180}
+"""
+
+
+@pytest.fixture(scope="module")
+def norms_dataset(tmp_path_factory) -> Path:
+    from pipeline.config import load_sweep
+    from pipeline.sweep.runner import run_sweep
+
+    root = tmp_path_factory.mktemp("norms")
+    (root / "norms.yaml").write_text(NORMS_CONFIG)
+    run_sweep(load_sweep(root / "norms.yaml"), out_dir=root / "data", workers=1, progress=False)
+    return root / "data"
+
+
+def _raw_cases(data: Path):
+    import pandas as pd
+    raw = pd.read_parquet(data / "cases.parquet")
+    assert (raw["status"] == "ok").all() and len(raw) == 12
+    raw["mu_key"] = raw["mu"].map(lambda m: tuple(float(x) for x in m))
+    return raw
+
+
+def test_comparison_rows_keep_torque_norms_apart(norms_dataset):
+    """Every case is one row of the policy comparison, told apart by its torque norm, and
+    its ratio is to optimal_force under the same norm and friction (read from the raw
+    cases table): a linf set is not compared with an l2 one."""
+    from pipeline.report.tables import comparison_table
+    raw = _raw_cases(norms_dataset)
+    t = comparison_table(load_dataset(norms_dataset))
+    assert len(t) == len(raw) and "torque_norm" in t.columns
+    assert not t.duplicated(["friction", "policy", "torque_norm"]).any()
+    for _, row in t.iterrows():
+        hit = raw[(raw["policy"] == row["policy"]) & (raw["torque_norm"] == row["torque_norm"])
+                  & np.isclose(raw["area"], row["area"], rtol=1e-12)]
+        assert len(hit) == 1
+        ref = raw[(raw["policy"] == "optimal_force") & (raw["torque_norm"] == row["torque_norm"])
+                  & (raw["mu_key"] == hit["mu_key"].iloc[0])]
+        assert row["area_ratio_to_optimal_force"] == pytest.approx(
+            hit["area"].iloc[0] / ref["area"].iloc[0], rel=1e-12)
+    # the sets grow with the norm's box: linf contains l2 (|w_j| <= ||w||_2)
+    lin = t[t["torque_norm"] == "linf"].set_index(["friction", "policy"])["area"]
+    l2 = t[t["torque_norm"] == "l2"].set_index(["friction", "policy"])["area"]
+    assert (lin >= l2 * (1 - 1e-9)).all()
+
+
+def test_containment_claim_pairs_policies_under_one_norm(norms_dataset):
+    """min_squeeze is checked inside optimal_wrench once per friction pair and torque norm,
+    and each area ratio is that of the raw cases of that norm."""
+    raw = _raw_cases(norms_dataset)
+    cl = next(c for c in check_claims(load_dataset(norms_dataset)) if c.key == "containment")
+    t = cl.table
+    assert cl.verdict == claims.SHOWN and len(t) == 4
+    assert sorted(t["torque_norm"]) == ["l2", "l2", "linf", "linf"]
+    want = sorted(float(raw[(raw["policy"] == "min_squeeze") & (raw["torque_norm"] == n)
+                            & (raw["mu_key"] == m)]["area"].iloc[0]
+                        / raw[(raw["policy"] == "optimal_wrench") & (raw["torque_norm"] == n)
+                              & (raw["mu_key"] == m)]["area"].iloc[0])
+                  for n in ("l2", "linf") for m in set(raw["mu_key"]))
+    assert sorted(t["area ratio"]) == pytest.approx(want, rel=1e-12)
+
+
+def test_policy_bars_draw_one_bar_per_variant(norms_dataset):
+    """The bars figure has a bar for every case (policy x torque norm x friction pair),
+    each as high as that case's area, and a legend entry per variant."""
+    from pipeline.report.tables import comparison_table
+    raw = _raw_cases(norms_dataset)
+    fig = F.policy_bars(comparison_table(load_dataset(norms_dataset)), "norms")
+    ax = fig.axes[0]
+    heights = sorted(p.get_height() for p in ax.patches)
+    assert heights == pytest.approx(sorted(raw["area"]), rel=1e-12)
+    labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert len(labels) == 6 and "optimal_wrench (torque_norm linf)" in labels
+    import matplotlib.pyplot as plt
+    plt.close(fig)

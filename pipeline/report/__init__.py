@@ -219,8 +219,9 @@ def _failed_section(ds: LoadedDataset) -> list[Block]:
     if not len(failed):
         return []
     ft = pd.DataFrame({"case_id": failed["case_id"], "system": failed["system"],
-                       "friction": failed["friction"], "policy": failed["policy"],
-                       "status": failed["status"], "message": failed["message"]})
+                       "friction": failed["friction"], "policy": failed["policy"]}
+                      | {k: T.option_values(failed, k) for k in T.option_cols(ds)}
+                      | {"status": failed["status"], "message": failed["message"]})
     return [Heading(2, "Failed cases"),
             Paragraph(f"{len(failed)} case(s) did not produce a set (status != ok). They "
                       "appear in the tables with their status and are left out of every "
@@ -305,7 +306,7 @@ def _case_figures_section(ds: LoadedDataset, base_mask: pd.Series, fig_dir: Path
             blocks.append(Paragraph(f"**{fid}**: the figure could not be drawn ({exc})."))
             continue
         more = f" ({len(hit)} matching cases, the first shown)" if len(hit) > 1 else ""
-        cap = (f"{fid}. {row['system']}, {row['policy']}, mu = {row['friction']} (case "
+        cap = (f"{fid}. {row['system']}, {F.variant_label(row)}, mu = {row['friction']} (case "
                f"`{row['case_id']}`){more}: {_caption_numbers(row)}."
                + _refine_text(curves, [row["case_id"]]))
         blocks.append(Figure(paths["png"], cap, {"pdf": paths["pdf"]}))
@@ -380,7 +381,7 @@ def _overlays_section(ds: LoadedDataset, base_mask: pd.Series, fig_dir: Path, *,
         cap += _refine_text(curves, ids)
         if len(bad):
             cap += " Not shown (failed): " + ", ".join(
-                f"{r['policy']} ({r['status']})" for _, r in bad.iterrows()) + "."
+                f"{F.variant_label(r)} ({r['status']})" for _, r in bad.iterrows()) + "."
         blocks.append(Figure(paths["png"], cap, {"pdf": paths["pdf"]}))
     return blocks
 
@@ -389,14 +390,19 @@ def _comparison_section(pt: pd.DataFrame, files: dict, fig_dir: Path) -> list[Bl
     blocks: list[Block] = [
         Heading(2, "Policy comparison"),
         Paragraph("Area of the alpha = 0 section and volume of the 3-D set per system, "
-                  "friction pair and policy, with their ratios to optimal_force of the same "
-                  "system and friction (1 = as large as the optimal force distribution).")]
+                  "friction pair and policy (and each policy option that varies: the variants "
+                  "of a policy are rows of their own and bars of their own, hatched), with "
+                  "their ratios to optimal_force of the same system, friction and torque norm "
+                  "(1 = as large as the optimal force distribution).")]
     for system, g in pt.groupby("system", sort=False):
-        if g["area"].notna().sum() and (g["friction"].nunique() > 1 or g["policy"].nunique() > 1):
+        n_bars = len({F.variant_label(r) for _, r in g.iterrows()})
+        if g["area"].notna().sum() and (g["friction"].nunique() > 1 or n_bars > 1):
             fig = F.policy_bars(g, f"{system}: area per policy")
             paths = F.save(fig, fig_dir, f"bars-{_slug(system)}")
             blocks.append(Figure(paths["png"], f"{system}: area of the alpha = 0 section per "
-                                 "friction pair and policy.", {"pdf": paths["pdf"]}))
+                                 "friction pair and policy"
+                                 + (" variant" if n_bars > g["policy"].nunique() else "")
+                                 + ".", {"pdf": paths["pdf"]}))
     blocks.append(Table(pt, "Policy comparison", dict(files)))
     return blocks
 
@@ -513,9 +519,13 @@ def _sweep_section(ds: LoadedDataset, fig_dir: Path) -> list[Block]:
             if nbad:
                 cap += f" {nbad} failed case(s) are marked x at zero and leave gaps."
             blocks.append(Figure(paths["png"], cap, {"pdf": paths["pdf"]}))
-    # friction grids
+    # friction grids: one per system (and torque norm, where it varies: a grid's cells
+    # compare policies under one norm)
     ok = c[ds.base_mask() & (c["status"] == "ok")]
-    for system, g in ok.groupby("system", sort=False):
+    by_norm = "torque_norm" in T.option_cols(ds)
+    for key, g in ok.groupby(["system"] + (["torque_norm"] if by_norm else []), sort=False):
+        key = key if isinstance(key, tuple) else (key,)
+        system, norm = key[0], (key[1] if by_norm else None)
         mus = g["mu_pair"].map(tuple)
         if not len(mus) or any(len(m) != 2 for m in mus):
             continue
@@ -536,9 +546,11 @@ def _sweep_section(ds: LoadedDataset, fig_dir: Path) -> list[Block]:
                 if num in grid:
                     ratios[f"{num} / optimal_force"] = (grid[num] / ref).reindex(
                         index=ref.index, columns=ref.columns)
-        fig = F.friction_heatmaps(grid, ratios, f"{system}: area over the friction grid")
-        paths = F.save(fig, fig_dir, f"friction-grid-{_slug(system)}")
-        blocks.append(Figure(paths["png"], f"{system}: area of the alpha = 0 section over "
+        under = f" (torque_norm {norm})" if norm is not None else ""
+        fig = F.friction_heatmaps(grid, ratios, f"{system}{under}: area over the friction grid")
+        paths = F.save(fig, fig_dir, f"friction-grid-{_slug(system)}"
+                       + (f"-{_slug(str(norm))}" if norm is not None else ""))
+        blocks.append(Figure(paths["png"], f"{system}{under}: area of the alpha = 0 section over "
                              "(mu_1, mu_2) per policy, and the ratios class_C / optimal_force "
                              "and optimal_wrench / optimal_force.", {"pdf": paths["pdf"]}))
     return blocks

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
+from pipeline.report.figures import variant_label
 from pipeline.report.geometry import in_arc, planar_samples, region_arcs
 from pipeline.report.load import LoadedDataset
 
@@ -69,9 +70,15 @@ def identify_systems(ds: LoadedDataset) -> dict[str, str]:
     return out
 
 
-def _base(ds: LoadedDataset) -> pd.DataFrame:
-    c = ds.cases[ds.base_mask()]
-    return c[c["status"] == "ok"]
+def _base(ds: LoadedDataset, *, any_norm: bool = False) -> pd.DataFrame:
+    """The ok cases at their system's base values of the other sweep axes; unless
+    ``any_norm``, also at the system's base torque norm (the paper's claims are under its
+    norm, l2 unless the config sets another), where the dataset sweeps the norm."""
+    c = ds.cases[ds.base_mask() & (ds.cases["status"] == "ok")]
+    if any_norm or "torque_norm" not in c.columns or c["torque_norm"].nunique() <= 1:
+        return c
+    base = c["system"].map(lambda s: ds.base_value(str(s), "torque_norm"))
+    return c[c["torque_norm"] == base]
 
 
 def _pick(c: pd.DataFrame, system: str, policy: str, mu: tuple | None = None,
@@ -382,31 +389,41 @@ def claim_p1p2(ds: LoadedDataset, ids: dict) -> Claim:
     return Claim("p1p2", stmt, verdict, summ, table=t.drop(columns=["both"]))
 
 
+def _contained_row(ds: LoadedDataset, ra, rb, sub: str, sup: str, norm: str) -> dict:
+    """One row of the containment table: case ``ra`` (policy ``sub``) against ``rb`` (its
+    containing policy ``sup``, same system, friction and torque norm): the area ratio and how
+    far ra's stored alpha = 0 radii exceed rb's at the same directions."""
+    pa_, pb_ = ds.boundary_of(ra["case_id"], "planar"), ds.boundary_of(rb["case_id"], "planar")
+    worst, frac = float("nan"), float("nan")
+    if len(pa_) and len(pa_) == len(pb_):
+        r1, r2 = pa_["radius"].to_numpy(float), pb_["radius"].to_numpy(float)
+        worst = float(np.max(r1 - r2))
+        frac = float(np.mean(r1 > r2 * (1 + 1e-6) + 1e-9))
+    return {"system": ra["system"], "friction": ra["friction"], "torque_norm": norm,
+            "policy": variant_label(ra), "contained in": sup,
+            "area ratio": ra["area"] / rb["area"] if rb["area"] else np.nan,
+            "max radius excess (m/s^2)": worst, "share of directions exceeding": frac}
+
+
 def claim_containment(ds: LoadedDataset, ids: dict) -> Claim:
     """Consistency of the method (docs/method.md 5), not a claim of the paper."""
     stmt = ("Consistency check (docs/method.md section 5, not a claim of the paper): optimal_force "
             "contains the set of every force-balance policy (class_B, class_C), and "
             "optimal_wrench contains min_squeeze, so their radii are never smaller.")
-    c = _base(ds)
+    c = _base(ds, any_norm=True)
     rows = []
     pairs = (("class_B", "optimal_force"), ("class_C", "optimal_force"),
              ("min_squeeze", "optimal_wrench"))
-    for (system, fr), g in c.groupby(["system", "friction"], sort=False):
+    # a set is compared with the containing policy's under the same torque norm; every
+    # variant of the contained policy (class_B's options) with it
+    for (_, _, norm), g in c.groupby(["system", "friction", "torque_norm"], sort=False):
         for sub, sup in pairs:
             a, b = g[g["policy"] == sub], g[g["policy"] == sup]
             if not len(a) or not len(b):
                 continue
-            ra, rb = a.iloc[0], b.iloc[0]
-            pa_, pb_ = ds.boundary_of(ra["case_id"], "planar"), ds.boundary_of(rb["case_id"], "planar")
-            worst, frac = float("nan"), float("nan")
-            if len(pa_) and len(pa_) == len(pb_):
-                r1, r2 = pa_["radius"].to_numpy(float), pb_["radius"].to_numpy(float)
-                worst = float(np.max(r1 - r2))
-                frac = float(np.mean(r1 > r2 * (1 + 1e-6) + 1e-9))
-            rows.append({"system": system, "friction": fr, "policy": sub, "contained in": sup,
-                         "area ratio": ra["area"] / rb["area"] if rb["area"] else np.nan,
-                         "max radius excess (m/s^2)": worst,
-                         "share of directions exceeding": frac})
+            rb = b.iloc[0]
+            for _, ra in a.iterrows():
+                rows.append(_contained_row(ds, ra, rb, sub, sup, norm))
     if not rows:
         return Claim("containment", stmt, NOT_TESTABLE, "no pair of policies to compare.")
     t = pd.DataFrame(rows)

@@ -489,18 +489,32 @@ def friction_heatmaps(grid: dict[str, pd.DataFrame], ratios: dict[str, pd.DataFr
     return fig
 
 
+#: hatches of a policy's second, third, ... variant in :func:`policy_bars` (the first: none)
+VARIANT_HATCHES = ("//", "..", "xx", "\\\\", "++", "oo")
+
+
 def policy_bars(table: pd.DataFrame, title: str) -> plt.Figure:
-    """Grouped bars: area per friction pair (groups) and policy (bars)."""
+    """Grouped bars: area per friction pair (groups) and policy variant (bars; the policy
+    and the options of :func:`variant_label` that ``table`` has as columns): the policy's
+    colour, its second and further variants hatched."""
     fr = list(dict.fromkeys(table["friction"]))
     pols = policy_order(table["policy"])
-    w = 0.8 / max(len(pols), 1)
+    table = table.assign(_v=[variant_label(r) for _, r in table.iterrows()])
+    policy_of = dict(zip(table["_v"], table["policy"]))
+    variants = sorted(dict.fromkeys(table["_v"]), key=lambda v: pols.index(policy_of[v]))
+    w = 0.8 / max(len(variants), 1)
     with plt.rc_context(RC):
-        fig, ax = plt.subplots(figsize=(6.0, 3.0), layout="constrained")
-        for j, p in enumerate(pols):
-            g = table[table["policy"] == p].groupby("friction", sort=False)["area"].first()
+        fig, ax = plt.subplots(figsize=(6.0 + 0.3 * max(0, len(variants) - 5), 3.0),
+                               layout="constrained")
+        for j, v in enumerate(variants):
+            p = policy_of[v]
+            k = [u for u in variants if policy_of[u] == p].index(v)
+            g = table[table["_v"] == v].groupby("friction", sort=False)["area"].first()
             vals = [float(g.get(f, np.nan)) for f in fr]
-            ax.bar(np.arange(len(fr)) + (j - (len(pols) - 1) / 2) * w, vals, width=w,
-                   color=POLICY_STYLE.get(p, {}).get("color", "grey"), label=p)
+            ax.bar(np.arange(len(fr)) + (j - (len(variants) - 1) / 2) * w, vals, width=w,
+                   color=POLICY_STYLE.get(p, {}).get("color", "grey"), label=v,
+                   hatch=VARIANT_HATCHES[(k - 1) % len(VARIANT_HATCHES)] if k else None,
+                   edgecolor="white" if k else None, linewidth=0)
         ax.set_xticks(range(len(fr)), [f"$\\mu$ = {f}" for f in fr])
         ax.set_ylabel(f"area ({UNIT_AREA})")
         ax.set_title(title)

@@ -4,7 +4,12 @@
   volume, alpha range, smallest and largest alpha = 0 radius, isotropy r_min / r_max).
 - :func:`regions_table`: one row per piece of every case (region, arc, class, pusher, area).
 - :func:`comparison_table`: area and volume per system x friction x (other axes) x policy with
-  the ratios to optimal_force of the same system, friction and axes.
+  the ratios to optimal_force of the same system, friction, axes and torque norm.
+
+The policy options (``class_b_squeeze``, ``class_b_pusher``, ``torque_norm``) that differ
+between a dataset's cases are columns of every table, so that the variants of one policy are
+told apart; a ratio to optimal_force is always to optimal_force under the same torque norm (a
+set under another norm is bounded by other torque limits, not a larger distribution's set).
 """
 from __future__ import annotations
 
@@ -16,7 +21,7 @@ import numpy as np
 import pandas as pd
 
 from pipeline.report.figures import policy_order
-from pipeline.report.load import LoadedDataset
+from pipeline.report.load import OPTION_AXES, LoadedDataset
 
 UNITS = {
     "area": "m^2/s^4", "volume": "m^2 rad/s^6", "alpha_min": "rad/s^2", "alpha_max": "rad/s^2",
@@ -39,6 +44,21 @@ def _axis_cols(ds: LoadedDataset) -> list[str]:
     return out
 
 
+def option_cols(ds: LoadedDataset) -> list[str]:
+    """The policy options (:data:`~pipeline.report.load.OPTION_AXES`) whose value differs
+    between the dataset's cases, in that order."""
+    return [k for k in OPTION_AXES
+            if k in ds.cases.columns and ds.cases[k].astype(str).nunique() > 1]
+
+
+def option_values(c: pd.DataFrame, key: str) -> pd.Series:
+    """Column ``key`` (a policy option) of cases ``c`` for a table: the class_B options
+    blank on the rows of other policies, which they do not apply to."""
+    if key.startswith("class_b_"):
+        return c[key].where(c["policy"] == "class_B", "")
+    return c[key]
+
+
 def _axis_value(v):
     if isinstance(v, (list, tuple, np.ndarray)):
         return "(" + ", ".join(f"{float(x):g}" for x in v) + ")"
@@ -51,6 +71,8 @@ def cases_table(ds: LoadedDataset) -> pd.DataFrame:
                        "friction": c["friction"], "policy": c["policy"]})
     for a in _axis_cols(ds):
         df[a] = c[a].map(_axis_value)
+    for k in option_cols(ds):
+        df[k] = option_values(c, k)
     df["status"] = c["status"]
     if ds.has_spatial:
         df["space"] = c["space"]
@@ -87,26 +109,34 @@ def regions_table(ds: LoadedDataset) -> pd.DataFrame:
 
 
 def comparison_table(ds: LoadedDataset) -> pd.DataFrame:
+    """One row per case: system, friction, the other varying axes, the torque norm where it
+    varies, policy and its other varying options, status, area and volumes, and their ratios
+    to the ok optimal_force case of the same system, friction, axes and torque norm (NaN
+    without one)."""
     axes = _axis_cols(ds)
+    opts = option_cols(ds)
     c = ds.cases.copy()
     for a in axes:
         c[a] = c[a].map(_axis_value)
-    keys = ["system", "friction"] + axes
+    keys = ["system", "friction"] + axes + [k for k in opts if k == "torque_norm"]
+    variants = [k for k in opts if k not in keys]
+    for k in variants:
+        c[k] = option_values(c, k)
+    vols = ("volume",) + (SPATIAL_COLUMNS if ds.has_spatial else ())
     rows = []
     sys_order = list(dict.fromkeys(c["system"]))
     for key, g in c.groupby(keys, sort=False):
         key = key if isinstance(key, tuple) else (key,)
         ref = g[(g["policy"] == "optimal_force") & (g["status"] == "ok")]
         ra = float(ref["area"].iloc[0]) if len(ref) else np.nan
-        vols = ("volume",) + (SPATIAL_COLUMNS if ds.has_spatial else ())
         rv = {k: float(ref[k].iloc[0]) if len(ref) and pd.notna(ref[k].iloc[0]) else np.nan
               for k in vols}
         for p in policy_order(g["policy"]):
             for _, row in g[g["policy"] == p].iterrows():
                 ok = row["status"] == "ok"
                 a = row["area"] if ok else np.nan
-                out = dict(zip(keys, key)) | {
-                    "policy": p, "status": row["status"], "area": a,
+                out = dict(zip(keys, key)) | {"policy": p} | {k: row[k] for k in variants} | {
+                    "status": row["status"], "area": a,
                     **{k: row[k] if ok else np.nan for k in vols},
                     "area_ratio_to_optimal_force": a / ra if ra and np.isfinite(ra) else np.nan}
                 for k in vols:
