@@ -717,3 +717,14 @@ def test_policy_bars_draw_one_bar_per_variant(norms_dataset):
     assert len(labels) == 6 and "optimal_wrench (torque_norm linf)" in labels
     import matplotlib.pyplot as plt
     plt.close(fig)
+
+
+def test_paper_claims_read_the_cases_of_the_systems_own_norm(norms_dataset):
+    """The paper's claims are under its norm: with torque_norm swept they read the l2 cases
+    only (the config sets no other), the containment check every norm."""
+    ds = load_dataset(norms_dataset)
+    raw = _raw_cases(norms_dataset)
+    paper = claims._base(ds)
+    assert set(paper["torque_norm"]) == {"l2"}
+    assert sorted(paper["case_id"]) == sorted(raw.loc[raw["torque_norm"] == "l2", "case_id"])
+    assert len(claims._base(ds, any_norm=True)) == len(raw)
