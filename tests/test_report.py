@@ -728,3 +728,39 @@ def test_paper_claims_read_the_cases_of_the_systems_own_norm(norms_dataset):
     assert set(paper["torque_norm"]) == {"l2"}
     assert sorted(paper["case_id"]) == sorted(raw.loc[raw["torque_norm"] == "l2", "case_id"])
     assert len(claims._base(ds, any_norm=True)) == len(raw)
+
+
+def test_gravity_figures_draw_each_torque_norm_apart(tmp_path):
+    """The gravity section's boundary figure has a panel per policy variant, and each panel
+    draws the stored boundary of the case of its own torque norm (read from the raw table)."""
+    import matplotlib.pyplot as plt
+    import pandas as pd
+
+    from pipeline.config import load_sweep
+    from pipeline.report import bias
+    from pipeline.sweep.runner import run_sweep
+    text = NORMS_CONFIG.replace("name: norms", "name: norms-g").replace(
+        "  mu: [[0.5, 0.5], [0.3, 0.7]]\n  policy: [optimal_force, optimal_wrench, min_squeeze]\n",
+        "  gravity: [[0.0, 0.0], [0.0, -9.81]]\n  policy: [optimal_wrench]\n").replace(
+        "    object: {mass: 1.0,", "    mu: [0.5, 0.5]\n    object: {mass: 0.2,").replace(
+        "mass: [1, 1]}", "mass: [1, 1], torque_limit: [40, 30]}")
+    (tmp_path / "g.yaml").write_text(text)
+    run_sweep(load_sweep(tmp_path / "g.yaml"), out_dir=tmp_path / "d", workers=1, progress=False)
+    raw = pd.read_parquet(tmp_path / "d" / "cases.parquet")
+    bnd = pd.read_parquet(tmp_path / "d" / "boundary.parquet")
+    assert len(raw) == 4 and (raw["status"] == "ok").all()
+    ds = load_dataset(tmp_path / "d")
+    frame = bias.bias_frame(ds)
+    fig = bias._boundaries_figure(ds, frame, "t")
+    axes = [a for a in fig.axes if a.get_title()]
+    assert [a.get_title() for a in axes] == ["optimal_wrench", "optimal_wrench (torque_norm linf)"]
+    for a, norm in zip(axes, ("l2", "linf")):
+        lines = [ln for ln in a.get_lines() if len(ln.get_xdata()) > 2]
+        assert len(lines) == 2                          # one per gravity vector
+        want = set()
+        for cid in raw.loc[raw["torque_norm"] == norm, "case_id"]:
+            b = bnd[(bnd["case_id"] == cid) & (bnd["kind"] == "planar")].sort_values("k")
+            want.add(round(float(b["ax"].sum()), 9))
+        got = {round(float(np.sum(ln.get_xdata()[:-1])), 9) for ln in lines}
+        assert got == want
+    plt.close(fig)

@@ -28,8 +28,10 @@ def _velocity(spec: dict) -> tuple[float, float, float]:
 
 def bias_frame(ds: LoadedDataset) -> pd.DataFrame:
     """The planar cases with their gravity (gx, gy), its size |g| and direction g_deg (deg,
-    NaN for g = 0), the object's twist (vx, vy, omega) and a label for each. (Spatial cases'
-    hold torques are in their sweep figures and tables, docs/method.md section 11.)"""
+    NaN for g = 0), the object's twist (vx, vy, omega), a label for each, and the policy
+    variant (:func:`~pipeline.report.figures.variant_label`: the policy and its options that
+    differ from their defaults, such as the torque norm). (Spatial cases' hold torques are in
+    their sweep figures and tables, docs/method.md section 11.)"""
     c = ds.cases[ds.cases["space"] == "planar"].copy()
     g = np.array([_gravity(s) for s in c["spec"]]).reshape(-1, 2)
     v = np.array([_velocity(s) for s in c["spec"]]).reshape(-1, 3)
@@ -38,6 +40,7 @@ def bias_frame(ds: LoadedDataset) -> pd.DataFrame:
     c["g_deg"] = np.where(c["g_norm"] > 0, np.rad2deg(np.arctan2(g[:, 1], g[:, 0])), np.nan)
     c["vx"], c["vy"], c["omega"] = v[:, 0], v[:, 1], v[:, 2]
     c["gravity_label"] = [f"g = ({a:g}, {b:g})" for a, b in g]
+    c["variant"] = [F.variant_label(r) for _, r in c.iterrows()]
     c["hold_torque"] = pd.to_numeric(c["hold_torque"], errors="coerce")
     return c
 
@@ -48,10 +51,17 @@ def has_bias(ds: LoadedDataset) -> bool:
     return bool(((c["g_norm"] > 0) | (c[["vx", "vy", "omega"]].abs().sum(axis=1) > 0)).any())
 
 
+def _variants(g: pd.DataFrame) -> list[str]:
+    """The policy variants of ``g`` (bias_frame rows) in policy order."""
+    order = F.policy_order(g["policy"])
+    first = dict(zip(g["variant"], g["policy"]))
+    return sorted(dict.fromkeys(g["variant"]), key=lambda v: (order.index(first[v]), v))
+
+
 def _boundaries_figure(ds: LoadedDataset, g: pd.DataFrame, title: str) -> plt.Figure:
-    """One panel per policy: the alpha = 0 boundary of every gravity vector (at the twist
-    group g holds), with an arrow of the gravity direction in the legend colour."""
-    pols = F.policy_order(g["policy"])
+    """One panel per policy variant: the alpha = 0 boundary of every gravity vector (at the
+    twist group g holds), with an arrow of the gravity direction in the legend colour."""
+    pols = _variants(g)
     labels = list(dict.fromkeys(g.sort_values(["g_norm", "g_deg"])["gravity_label"]))
     cycle = iter(plt.cm.tab10(np.arange(10)))
     colours = ["black" if lab == "g = (0, 0)" else next(cycle, "grey") for lab in labels]
@@ -59,7 +69,7 @@ def _boundaries_figure(ds: LoadedDataset, g: pd.DataFrame, title: str) -> plt.Fi
         fig, axes = plt.subplots(1, len(pols), figsize=(2.4 * len(pols) + 1.4, 2.8),
                                  squeeze=False, layout="constrained")
         for ax, pol in zip(axes[0], pols):
-            h = g[g["policy"] == pol]
+            h = g[g["variant"] == pol]
             for lab, col in zip(labels, colours):
                 row = h[h["gravity_label"] == lab]
                 if row.empty:
@@ -90,7 +100,7 @@ def _boundaries_figure(ds: LoadedDataset, g: pd.DataFrame, title: str) -> plt.Fi
 
 def _sweep_figure(g: pd.DataFrame, title: str) -> plt.Figure:
     """Hold torque (left) and area (right) against the gravity direction, one line per policy
-    and spin (g = 0 drawn at its own tick, 'none')."""
+    variant and spin (g = 0 drawn at its own tick, 'none')."""
     dirs = sorted(g.loc[g["g_norm"] > 0, "g_deg"].round(6).unique())
     xs = {d: i + 1 for i, d in enumerate(dirs)}
     xpos = np.where(g["g_norm"] > 0, g["g_deg"].round(6).map(xs), 0.0)
@@ -99,10 +109,11 @@ def _sweep_figure(g: pd.DataFrame, title: str) -> plt.Figure:
     styles = ["-", "--", ":", "-."]
     with plt.rc_context(F.RC):
         fig, (a1, a2) = plt.subplots(1, 2, figsize=(8.0, 3.0), layout="constrained")
-        for pol in F.policy_order(g["policy"]):
-            col = F.POLICY_STYLE.get(pol, {}).get("color", "grey")
+        for pol in _variants(g):
+            col = F.POLICY_STYLE.get(g.loc[g["variant"] == pol, "policy"].iloc[0],
+                                     {}).get("color", "grey")
             for k, om in enumerate(spins):
-                h = g[(g["policy"] == pol) & (g["omega"] == om)].sort_values("x")
+                h = g[(g["variant"] == pol) & (g["omega"] == om)].sort_values("x")
                 lab = f"{pol}, $\\omega$ = {om:g}" if len(spins) > 1 else pol
                 a1.plot(h["x"], h["hold_torque"], styles[k % 4], color=col, marker="o", ms=2.5,
                         lw=0.9, label=lab)
@@ -159,8 +170,9 @@ def bias_section(ds: LoadedDataset, fig_dir: Path) -> list[Block]:
         blocks.append(Figure(paths["png"], f"{system}: hold torque (dotted line: the budget) and "
                              "area of the alpha = 0 section against the gravity direction, per "
                              "policy and object spin.", {"pdf": paths["pdf"]}))
-    table = (c[["system", "policy", "gravity_label", "omega", "status", "hold_torque", "area"]]
-             .rename(columns={"gravity_label": "gravity", "omega": "omega (rad/s)"}))
+    table = (c[["system", "variant", "gravity_label", "omega", "status", "hold_torque", "area"]]
+             .rename(columns={"variant": "policy", "gravity_label": "gravity",
+                              "omega": "omega (rad/s)"}))
     blocks.append(Table(table.reset_index(drop=True), "Hold torque and area per biased case",
                         max_rows=40))
     return blocks
