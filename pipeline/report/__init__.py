@@ -87,9 +87,10 @@ def _figure_specs(ds: LoadedDataset, base: pd.DataFrame) -> tuple[list[dict], st
     if specs:
         return specs, "config"
     out = []
-    for _, r in base.drop_duplicates(["system", "friction", "policy"]).iterrows():
+    opts = T.option_cols(ds)          # (a policy's variants are figures of their own)
+    for _, r in base.drop_duplicates(["system", "friction", "policy"] + opts).iterrows():
         out.append({"id": f"Case {len(out) + 1}", "system": r["system"],
-                    "mu": list(r["mu_pair"]), "policy": r["policy"]})
+                    "mu": list(r["mu_pair"]), "policy": r["policy"]} | {k: r[k] for k in opts})
         if len(out) >= MAX_AUTO_CASE_FIGURES:
             break
     return out, "auto"

@@ -352,7 +352,11 @@ def overlay_figure(ds: LoadedDataset, case_ids: list[str], title: str, *,
         ax.set_xlabel(f"$a_x$ ({UNIT_A})")
         ax.set_ylabel(f"$a_y$ ({UNIT_A})")
         ax.set_title(title)
-        fig.legend(loc="outside right upper", frameon=False, title="policy")
+        # the policies beside the panel; variants' long labels below it, in two columns (a
+        # tall legend beside the panel ran into the title)
+        long = max((len(t) for t in ax.get_legend_handles_labels()[1]), default=0) > 24
+        fig.legend(loc="outside lower center" if long else "outside right upper",
+                   ncol=2 if long else 1, frameon=False, title="policy")
     return fig
 
 

@@ -171,7 +171,7 @@ def spatial_case_blocks(ds: LoadedDataset, row, fid: str, fig_dir: Path, *, curv
     cid = row["case_id"]
     out: list[Block] = []
     try:
-        fig = spatial_case_figure(ds, cid, f"{fid}: {row['system']}, {row['policy']}, "
+        fig = spatial_case_figure(ds, cid, f"{fid}: {row['system']}, {F.variant_label(row)}, "
                                   f"$\\mu$ = {row['friction']}", curves=curves)
         paths = F.save(fig, fig_dir, stem)
     except Exception as exc:  # noqa: BLE001 - a figure must never break the report
@@ -181,7 +181,7 @@ def spatial_case_blocks(ds: LoadedDataset, row, fid: str, fig_dir: Path, *, curv
     how = (" The section's boundary is refined between the stored samples." if not note
            else f" Stored samples only ({note}).")
     out.append(Figure(paths["png"], (
-        f"{fid}. {row['system']}, {row['policy']}, mu = {row['friction']} (case `{cid}`, "
+        f"{fid}. {row['system']}, {F.variant_label(row)}, mu = {row['friction']} (case `{cid}`, "
         f"spatial): {numbers_text(row)}. Left: the (a_x, a_y) section at a_z = 0, alpha = 0. "
         "Middle and right: the linear set (alpha = 0) and the angular set (a = 0), the "
         "surfaces through the stored first-exit points on their Fibonacci-sphere directions "
