@@ -244,6 +244,8 @@ def _select_block(system: System, compiled: list[CompiledStage], U: np.ndarray):
     kernel (selection_kernels.select_maps) on the packed stages."""
     pk = compiled.packed if isinstance(compiled, CompiledStages) else pack(system, compiled)
     ut = np.ascontiguousarray(np.asarray(U, dtype=float).T)
+    if not ut.flags.writeable:      # one compiled signature: a read-only U (a dataset's
+        ut = ut.copy()              # columns) is copied, not compiled a second time
     n = ut.shape[1]
     scope = _scopes(system, ut) if pk.scoped else np.zeros(n, dtype=np.int64)
     index, norm2 = np.empty(n, dtype=np.int64), np.empty(n)

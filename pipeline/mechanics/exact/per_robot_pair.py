@@ -259,6 +259,8 @@ class PerRobotSolver(ExactSolver):
     def __call__(self, U: np.ndarray, *, details: bool = True) -> Selection:
         s = self.system
         U = np.ascontiguousarray(U, dtype=float)
+        if not U.flags.writeable:   # one compiled signature: a read-only U (shared section
+            U = U.copy()            # nodes, a dataset's columns) is copied, not compiled twice
         feas = self.feasible(U)
         mono = monomials(np.ascontiguousarray(U.T))          # (6, N)
         cu = U @ self.KF0.T                                  # (N, r)
