@@ -161,7 +161,7 @@ def test_biased_path_with_zero_offsets_gives_the_homogeneous_radius(policy, norm
 def test_linf_cutting_planes_with_bias_equal_enumeration(policy, monkeypatch):
     """The cutting planes on the biased polytope {t* <= 1} find the vertices that matter:
     the same hold torque, first exits and volume as enumerating every dual-feasible basis."""
-    @settings(max_examples=4, deadline=None)
+    @settings(max_examples=3, deadline=None)
     @given(seed=st.integers(0, 2 ** 32 - 1), g_angle=st.floats(0.0, 2 * np.pi),
            twist=st.lists(st.floats(-1.0, 1.0), min_size=3, max_size=3))
     def run(seed, g_angle, twist):

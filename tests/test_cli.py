@@ -5,7 +5,6 @@ import os
 import subprocess
 import sys
 import types
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pandas as pd
@@ -55,28 +54,19 @@ def test_corpus_is_there():
         assert kind in names
 
 
-@pytest.fixture(scope="module")
-def corpus_runs(tmp_path_factory) -> dict:
-    """``sweep BAD --out DIR/out`` for every bad config, run concurrently in subprocesses,
-    each in its own empty working directory: path -> (CompletedProcess, working dir)."""
-    # the directories are made here, one at a time: mktemp is not thread-safe
-    cwds = {path: tmp_path_factory.mktemp(path.stem) for path in BAD}
-
-    def one(path: Path):
-        cwd = cwds[path]
-        return path, (run_cli("sweep", path, "--out", cwd / "out", cwd=cwd), cwd)
-
-    with ThreadPoolExecutor(max_workers=4) as pool:
-        return dict(pool.map(one, BAD))
-
-
 @pytest.mark.parametrize("path", BAD, ids=[p.stem for p in BAD])
-def test_bad_config_exits_2_names_the_key_and_writes_nothing(path, corpus_runs):
+def test_bad_config_exits_2_names_the_key_and_writes_nothing(path, tmp_path, monkeypatch, capfd):
+    """``sweep BAD --out DIR/out`` from an empty working directory, through ``cli.main`` in
+    this process (its exit code is what ``python -m pipeline`` exits with; real processes
+    exit 2 on bad input in test_foreign_dataset_exits_2_unless_fresh and test_limits)."""
     key, text = expectations(path)
-    res, cwd = corpus_runs[path]
-    assert res.returncode == 2, res.stderr
-    assert res.stdout == ""
-    msg = res.stderr.strip()
+    cwd = tmp_path / "cwd"
+    cwd.mkdir()
+    monkeypatch.chdir(cwd)
+    assert cli.main(["sweep", str(path), "--out", str(cwd / "out")]) == 2
+    res = capfd.readouterr()
+    assert res.out == ""
+    msg = res.err.strip()
     assert msg.startswith(f"error: {path}: "), msg  # names the file
     assert f" {key}: " in msg, msg                  # names the dotted key
     if text:

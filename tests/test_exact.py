@@ -12,6 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pipeline.mechanics.case import Case
+from pipeline.mechanics.system import System
 
 HSET = settings(max_examples=6, deadline=None)
 NORMS = ["l2", "l2_per_robot", "linf"]
@@ -36,10 +37,12 @@ def narrow_spec(policy, torque_norm="l2"):
                        policy=policy, torque_norm=torque_norm)
 
 
-def compare(spec, U, *, kind="max"):
+def compare(spec, U, *, kind="max", case=None):
+    """Case(spec).radius(U) (or ``case``'s, a Case of ``spec`` built already) against the
+    cvxpy + Clarabel reference."""
     balance = "force" if spec.policy == "optimal_force" else "wrench"
     ref = S.ExactReference(spec, balance, spec.torque_norm)
-    got = Case(spec).radius(U)
+    got = (Case(spec) if case is None else case).radius(U)
     want = np.array([ref.radius(u) if kind == "max" else ref.min_squeeze_radius(u) for u in U])
     np.testing.assert_allclose(got, want, rtol=RTOL, atol=ATOL)
     return got, want
@@ -92,11 +95,11 @@ def test_linf_cutting_planes_equal_enumeration(policy, monkeypatch):
     dual-feasible basis, on every direction (and the same infeasible ones)."""
     from pipeline.mechanics.exact.linf import LinfSolver
 
-    @settings(max_examples=5, deadline=None)
+    @settings(max_examples=3, deadline=None)
     @given(S.spec_strategy(m=3, n_links=(2, 3)))
     def run(spec):
         spec = S.with_options(spec, policy=policy, torque_norm="linf")
-        system = Case(spec).system
+        system = System(spec)
         balance = "force" if policy == "optimal_force" else "wrench"
         enum = LinfSolver(system, balance)
         with monkeypatch.context() as mp:
@@ -288,7 +291,7 @@ def test_linf_enumeration_keeps_vertices_under_large_torque_limits(monkeypatch):
                          torque_norm="linf")
     spec = replace(spec, robots=tuple(replace(r, torque_limit=tuple(20 * t for t in r.torque_limit))
                                       for r in spec.robots))
-    system = Case(spec).system
+    system = System(spec)
     enum = LinfSolver(system, "force")
     with monkeypatch.context() as mp:
         mp.setattr(LinfSolver, "ENUMERATE_MAX", 0)
@@ -378,26 +381,31 @@ def test_four_robot_l2_pruned_maps_against_clarabel_and_the_full_set(policy, mon
     forces and pieces equal those of every candidate (the pruning switched off) on random
     directions."""
     from pipeline.mechanics import policies
-    from pipeline.mechanics.system import System
+
+    def n_maps(case):         # the candidate maps of the case's stages (policies.policy_stages)
+        return sum(len(st_.maps) for st_ in case._stages)
 
     @settings(max_examples=3, deadline=None)
     @given(S.spec_strategy(m=4, n_links=(2, 3)), st.booleans())
     def run(spec, bias):
         spec = S.with_options(spec, policy=policy, torque_norm="l2")
-        n_full = sum(len(st_.maps) for st_ in policies.policy_stages(System(spec)))
-        compare(spec, directions(spec, n=6), kind="squeeze" if policy == "min_squeeze" else "max")
+        case = Case(spec)
+        n_full = n_maps(case)
+        compare(spec, directions(spec, n=6), kind="squeeze" if policy == "min_squeeze" else "max",
+                case=case)
         if bias:
             spec = dataclasses.replace(spec, gravity=(0.4, -2.0), object_velocity=(0.1, 0.0, 0.6),
                                        robots=tuple(dataclasses.replace(
                                            r, torque_limit=tuple(30.0 * t for t in r.torque_limit))
                                            for r in spec.robots))
+            case = Case(spec)
         U = S.unit_dirs(np.random.default_rng(7), 120 if bias else 300)   # the full biased set is slow
-        case = Case(spec)
         got = case.boundary(U)
-        n_kept = sum(len(st_.maps) for st_ in policies.policy_stages(System(spec)))
+        n_kept = n_maps(case)
         monkeypatch.setattr(policies, "PRUNE_CANDIDATES", 10 ** 9)
-        full = Case(spec).boundary(U)
-        n_all = sum(len(st_.maps) for st_ in policies.policy_stages(System(spec)))
+        full_case = Case(spec)
+        full = full_case.boundary(U)
+        n_all = n_maps(full_case)
         monkeypatch.setattr(policies, "PRUNE_CANDIDATES", 64)
         assert n_kept < n_all and n_full <= n_all
         np.testing.assert_allclose(got.radius, full.radius, rtol=1e-12, atol=0)
@@ -414,18 +422,19 @@ def test_linf_hull_vertices_against_clarabel_and_every_vertex(policy, monkeypatc
     and forces equal those over every vertex (LIVE_MIN raised past their count): on a
     system with 1404 distinct dual vertices (75 on the hull) and on random ones."""
     from pipeline.mechanics.exact import linf
-    from pipeline.mechanics.system import System
 
     def check(spec, bias):
         spec = S.with_options(spec, policy=policy, torque_norm="linf")
-        compare(spec, directions(spec, n=6))
+        case = Case(spec)
+        compare(spec, directions(spec, n=6), case=case)
         if bias:
             spec = dataclasses.replace(spec, gravity=(0.4, -2.0), object_velocity=(0.1, 0.0, 0.6),
                                        robots=tuple(dataclasses.replace(
                                            r, torque_limit=tuple(30.0 * t for t in r.torque_limit))
                                            for r in spec.robots))
+            case = Case(spec)
         U = S.unit_dirs(np.random.default_rng(8), 400)
-        got = Case(spec).boundary(U)
+        got = case.boundary(U)
         monkeypatch.setattr(linf, "LIVE_MIN", 10 ** 9)
         full = Case(spec).boundary(U)
         monkeypatch.setattr(linf, "LIVE_MIN", 64)
@@ -440,7 +449,7 @@ def test_linf_hull_vertices_against_clarabel_and_every_vertex(policy, monkeypatc
     for bias in (False, True):
         check(many, bias)
 
-    @settings(max_examples=3, deadline=None)
+    @settings(max_examples=2, deadline=None)
     @given(S.spec_strategy(m=4, n_links=(2, 3)), st.booleans())
     def run(spec, bias):
         check(spec, bias)

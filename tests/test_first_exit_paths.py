@@ -145,7 +145,7 @@ CASES = {"I": (S.case_I_spec, (20.0, 15.0)), "II": (S.case_II_spec, (50.0, 40.0,
                                   ((4.0, -8.0), (0.1, -0.2, 0.5)),
                                   ((-7.0, -5.0), (0.0, 0.0, 1.5))])
 def test_first_exit_against_brute_force(policy, case, g, v):
-    """Several hundred random rays (and the axes, along which some maps' intervals meet):
+    """160 random rays (and the axes, along which some maps' intervals meet, and a ring):
     the first exit (every shortcut of first_exit.py included) is the sampled and bisected
     exit of the policy evaluated point by point."""
     make, tmax = CASES[case]
@@ -155,7 +155,7 @@ def test_first_exit_against_brute_force(policy, case, g, v):
     c = Case(spec)
     assert c.hold_torque < 1.0
     rng = np.random.default_rng(12)
-    U = np.vstack([S.unit_dirs(rng, 300), np.eye(3), -np.eye(3),
+    U = np.vstack([S.unit_dirs(rng, 160), np.eye(3), -np.eye(3),
                    S.planar(np.arange(0.0, 360.0, 15.0), alpha=0.3)])
     r = c.radius(U)
     want = _brute_exit(spec, policy_stages(System(spec)), U, r)

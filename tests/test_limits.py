@@ -152,10 +152,21 @@ def test_alias_bombs_are_refused_with_exit_2_under_a_memory_limit(tmp_path, wher
     assert len(res.stderr) < 1000
 
 
-def test_a_long_flow_list_is_refused_while_read(tmp_path):
-    numbers = ", ".join(["1.5"] * 300_000)
-    res = _validate_limited(tmp_path, f"name: b\nsweep: {{object.mass: [{numbers}]}}\n" + SYSTEM)
-    assert res.returncode == 2 and "more than 250,000 values" in res.stderr, res.stderr
+def test_a_long_flow_list_is_refused_while_read(tmp_path, monkeypatch, capsys):
+    """A flow list (no aliases) of more values than MAX_NODES is refused by the node count
+    while it is composed. MAX_NODES is lowered to 2,500 here (3,000 values; the real
+    250,000 takes PyYAML's pure-Python scanner ~10 s); the alias-bomb tests above run
+    against the real limit in a real process."""
+    from pipeline.cli import main
+    from pipeline.config import yaml_io
+
+    monkeypatch.setattr(yaml_io, "MAX_NODES", 2_500)
+    numbers = ", ".join(["1.5"] * 3_000)
+    path = tmp_path / "long.yaml"
+    path.write_text(f"name: b\nsweep: {{object.mass: [{numbers}]}}\n" + SYSTEM)
+    assert main(["validate", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "more than 2,500 values" in err, err
 
 
 def test_huge_linspace_is_refused_without_allocating(tmp_path):

@@ -4,9 +4,12 @@ the plot can be checked against them), a friction grid, one numeric sweep axis a
 case."""
 from __future__ import annotations
 
+import contextlib
 import hashlib
+import io
 import json
 import math
+import os
 import subprocess
 import sys
 from html.parser import HTMLParser
@@ -185,8 +188,34 @@ def dataset(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="module")
-def report(dataset, tmp_path_factory) -> Path:
-    return build_report(dataset, tmp_path_factory.mktemp("rep") / "out")
+def report_and_stderr(dataset, tmp_path_factory) -> tuple[Path, str]:
+    """The report of ``dataset`` built with ``progress=False``, and what it wrote to stderr."""
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        out = build_report(dataset, tmp_path_factory.mktemp("rep") / "out", progress=False)
+    return out, err.getvalue()
+
+
+@pytest.fixture(scope="module")
+def report(report_and_stderr) -> Path:
+    return report_and_stderr[0]
+
+
+@pytest.fixture(scope="module")
+def default_report(dataset, tmp_path_factory) -> tuple[Path, Path, Path, str]:
+    """The report of ``dataset`` built with no ``out_dir`` from a fresh working directory,
+    with ``progress=True``: (returned path, working directory, the report's directory
+    there, what the build wrote to stderr)."""
+    cwd = tmp_path_factory.mktemp("cwd")
+    err = io.StringIO()
+    old = os.getcwd()
+    os.chdir(cwd)
+    try:
+        with contextlib.redirect_stderr(err):
+            out = build_report(dataset, progress=True)
+    finally:
+        os.chdir(old)
+    return out, cwd, cwd / out, err.getvalue()
 
 
 class _Parser(HTMLParser):
@@ -301,11 +330,10 @@ def test_failed_cases_are_listed_not_crashing(report):
     assert 'class="failed"' in html
 
 
-def test_default_out_dir_uses_manifest_name(dataset, tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
-    out = build_report(dataset)
+def test_default_out_dir_uses_manifest_name(default_report):
+    out, cwd, _, _ = default_report
     assert out == Path("reports") / "demo"
-    assert (tmp_path / "reports" / "demo" / "index.html").is_file()
+    assert (cwd / "reports" / "demo" / "index.html").is_file()
 
 
 def test_claims_on_synthetic_dataset(dataset):
@@ -615,9 +643,7 @@ def test_report_of_a_real_sweep_refines_and_recomputes_the_3d_view(real_dataset,
     assert "Fig. 15a in 3-D" in md and "2000 directions uniform in the scaled view" in md
 
 
-def test_progress_bar_on_stderr_only_when_asked(dataset, tmp_path, capsys):
-    build_report(dataset, tmp_path / "a", progress=True)
-    err = capsys.readouterr().err
+def test_progress_bar_on_stderr_only_when_asked(default_report, report_and_stderr):
+    err = default_report[3]                     # progress=True
     assert "report demo" in err and "7/7" in err
-    build_report(dataset, tmp_path / "b", progress=False)
-    assert capsys.readouterr().err == ""
+    assert report_and_stderr[1] == ""           # progress=False
