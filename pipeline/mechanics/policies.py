@@ -277,9 +277,13 @@ def active_set_maps(system: System, *, balance: str, klass: str) -> list[ForceMa
                 if not _dual_support(C[np.concatenate([rows, free[zero]]).astype(int)], cvec):
                     continue
             ident = phi if f0 is None else np.column_stack([phi, f0])
-            same = [k for k, q in enumerate(seen) if np.allclose(ident, q, rtol=1e-12, atol=1e-12)]
-            if same:          # one map, reached by several active sets: keep all their planes
-                k = same[0]
+            # the maps kept so far that equal this one (np.allclose's test, rtol = atol =
+            # 1e-12, against all of them in one comparison)
+            Q = np.asarray(seen) if seen else np.empty((0,) + ident.shape)
+            same = np.flatnonzero(np.all(np.abs(ident - Q) <= 1e-12 + 1e-12 * np.abs(Q),
+                                         axis=(1, 2)))
+            if len(same):     # one map, reached by several active sets: keep all their planes
+                k = int(same[0])
                 maps[k] = ForceMap(maps[k].key, klass, "", maps[k].phi,
                                    switch=np.vstack([maps[k].switch, sol[p:]]), offset=f0)
                 continue
