@@ -20,6 +20,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
+import systems as S
 import yaml
 
 from pipeline.errors import DatasetError
@@ -558,15 +559,19 @@ report:
 """
 
 
-@pytest.fixture(scope="module")
-def real_dataset(tmp_path_factory) -> Path:
+def _swept(root: Path, config: str) -> Path:
+    """The dataset of a real sweep of the YAML text ``config`` (one worker), in root/data."""
     from pipeline.config import load_sweep
     from pipeline.sweep.runner import run_sweep
 
-    root = tmp_path_factory.mktemp("real")
-    (root / "real.yaml").write_text(REAL_CONFIG)
-    run_sweep(load_sweep(root / "real.yaml"), out_dir=root / "data", workers=1, progress=False)
+    (root / "sweep.yaml").write_text(config)
+    run_sweep(load_sweep(root / "sweep.yaml"), out_dir=root / "data", workers=1, progress=False)
     return root / "data"
+
+
+@pytest.fixture(scope="module")
+def real_dataset(tmp_path_factory) -> Path:
+    return _swept(tmp_path_factory.mktemp("real"), REAL_CONFIG)
 
 
 def _polyline_distance(p, x, y):
@@ -662,25 +667,12 @@ sweep:
 systems:
   case-I:
     object: {mass: 1.0, inertia: 0.16666666666666666}
-    robots:
-      - links: {length: [1, 1], mass: [1, 1]}
-        q_deg: [90, -90]
-        contact: {point: [-0.5, 0.0], normal_deg: 0}
-      - links: {length: [1, 1], mass: [1, 1]}
-        q_deg: [90, 90]
-        contact: {point: [0.5, 0.0], normal_deg: 180}
-"""
+""" + S.case_I_yaml()
 
 
 @pytest.fixture(scope="module")
 def norms_dataset(tmp_path_factory) -> Path:
-    from pipeline.config import load_sweep
-    from pipeline.sweep.runner import run_sweep
-
-    root = tmp_path_factory.mktemp("norms")
-    (root / "norms.yaml").write_text(NORMS_CONFIG)
-    run_sweep(load_sweep(root / "norms.yaml"), out_dir=root / "data", workers=1, progress=False)
-    return root / "data"
+    return _swept(tmp_path_factory.mktemp("norms"), NORMS_CONFIG)
 
 
 def _raw_cases(data: Path):
@@ -762,20 +754,17 @@ def test_gravity_figures_draw_each_torque_norm_apart(tmp_path):
     import matplotlib.pyplot as plt
     import pandas as pd
 
-    from pipeline.config import load_sweep
     from pipeline.report import bias
-    from pipeline.sweep.runner import run_sweep
     text = NORMS_CONFIG.replace("name: norms", "name: norms-g").replace(
         "  mu: [[0.5, 0.5], [0.3, 0.7]]\n  policy: [optimal_force, optimal_wrench, min_squeeze]\n",
         "  gravity: [[0.0, 0.0], [0.0, -9.81]]\n  policy: [optimal_wrench]\n").replace(
         "    object: {mass: 1.0,", "    mu: [0.5, 0.5]\n    object: {mass: 0.2,").replace(
         "mass: [1, 1]}", "mass: [1, 1], torque_limit: [40, 30]}")
-    (tmp_path / "g.yaml").write_text(text)
-    run_sweep(load_sweep(tmp_path / "g.yaml"), out_dir=tmp_path / "d", workers=1, progress=False)
-    raw = pd.read_parquet(tmp_path / "d" / "cases.parquet")
-    bnd = pd.read_parquet(tmp_path / "d" / "boundary.parquet")
+    data = _swept(tmp_path, text)
+    raw = pd.read_parquet(data / "cases.parquet")
+    bnd = pd.read_parquet(data / "boundary.parquet")
     assert len(raw) == 4 and (raw["status"] == "ok").all()
-    ds = load_dataset(tmp_path / "d")
+    ds = load_dataset(data)
     frame = bias.bias_frame(ds)
     fig = bias._boundaries_figure(ds, frame, "t")
     axes = [a for a in fig.axes if a.get_title()]
