@@ -779,3 +779,13 @@ def test_gravity_figures_draw_each_torque_norm_apart(tmp_path):
         got = {round(float(np.sum(ln.get_xdata()[:-1])), 9) for ln in lines}
         assert got == want
     plt.close(fig)
+
+
+def test_case_titles_name_the_variant(norms_dataset):
+    """A case figure's title names the torque norm of a non-default variant (the raw
+    table's torque_norm), so that two figures of one policy are told apart."""
+    ds = load_dataset(norms_dataset)
+    raw = _raw_cases(norms_dataset).set_index("case_id")
+    for cid, row in ds.cases.set_index("case_id").iterrows():
+        title = F.case_title(row.rename(cid))
+        assert ("(torque_norm linf)" in title) == (raw.loc[cid, "torque_norm"] == "linf")

@@ -110,7 +110,7 @@ def case_title(row, fig_id: str | None = None) -> str:
     head = f"{fig_id}: " if fig_id else ""
     mu = row["mu_pair"]
     mus = ", ".join(f"$\\mu_{i + 1}$ = {m:g}" for i, m in enumerate(mu))
-    return f"{head}{row['system']}, {row['policy']}, {mus}"
+    return f"{head}{row['system']}, {variant_label(row)}, {mus}"
 
 
 def draw_planar_section(ax: Axes, *, directions, radius, regions: pd.DataFrame | None = None,
