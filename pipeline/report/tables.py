@@ -94,6 +94,7 @@ def regions_table(ds: LoadedDataset) -> pd.DataFrame:
         "system": r["case_id"].map(c["system"]),
         "friction": r["case_id"].map(c["friction"]),
         "policy": r["case_id"].map(c["policy"]),
+        **{k: r["case_id"].map(option_values(c, k)) for k in option_cols(ds)},
         "piece": r["piece"].astype(int),
         "region": r["region"],
         "theta_start_deg": r["theta_start_deg"].astype(float),
