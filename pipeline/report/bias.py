@@ -51,17 +51,10 @@ def has_bias(ds: LoadedDataset) -> bool:
     return bool(((c["g_norm"] > 0) | (c[["vx", "vy", "omega"]].abs().sum(axis=1) > 0)).any())
 
 
-def _variants(g: pd.DataFrame) -> list[str]:
-    """The policy variants of ``g`` (bias_frame rows) in policy order."""
-    order = F.policy_order(g["policy"])
-    first = dict(zip(g["variant"], g["policy"]))
-    return sorted(dict.fromkeys(g["variant"]), key=lambda v: (order.index(first[v]), v))
-
-
 def _boundaries_figure(ds: LoadedDataset, g: pd.DataFrame, title: str) -> plt.Figure:
     """One panel per policy variant: the alpha = 0 boundary of every gravity vector (at the
     twist group g holds), with an arrow of the gravity direction in the legend colour."""
-    pols = _variants(g)
+    pols = F.variant_order(g["variant"], g["policy"])
     labels = list(dict.fromkeys(g.sort_values(["g_norm", "g_deg"])["gravity_label"]))
     cycle = iter(plt.cm.tab10(np.arange(10)))
     colours = ["black" if lab == "g = (0, 0)" else next(cycle, "grey") for lab in labels]
@@ -109,7 +102,7 @@ def _sweep_figure(g: pd.DataFrame, title: str) -> plt.Figure:
     styles = ["-", "--", ":", "-."]
     with plt.rc_context(F.RC):
         fig, (a1, a2) = plt.subplots(1, 2, figsize=(8.0, 3.0), layout="constrained")
-        for pol in _variants(g):
+        for pol in F.variant_order(g["variant"], g["policy"]):
             col = F.POLICY_STYLE.get(g.loc[g["variant"] == pol, "policy"].iloc[0],
                                      {}).get("color", "grey")
             for k, om in enumerate(spins):

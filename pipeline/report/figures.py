@@ -306,6 +306,15 @@ def variant_label(row) -> str:
     return row["policy"] + (f" ({', '.join(extra)})" if extra else "")
 
 
+def variant_order(variants, policies) -> list[str]:
+    """The distinct variant labels of ``variants`` (pairwise with ``policies``, the policy of
+    each) in :func:`policy_order` of their policies, in order of first appearance within a
+    policy."""
+    policy_of = dict(zip(variants, policies))
+    order = policy_order(policy_of.values())
+    return sorted(policy_of, key=lambda v: order.index(policy_of[v]))
+
+
 def overlay_figure(ds: LoadedDataset, case_ids: list[str], title: str, *,
                    curves: Curves | None = None) -> plt.Figure:
     """alpha = 0 boundaries of several cases (one per policy) in one (ax, ay) plot;
@@ -502,10 +511,9 @@ def policy_bars(table: pd.DataFrame, title: str) -> plt.Figure:
     and the options of :func:`variant_label` that ``table`` has as columns): the policy's
     colour, its second and further variants hatched."""
     fr = list(dict.fromkeys(table["friction"]))
-    pols = policy_order(table["policy"])
     table = table.assign(_v=[variant_label(r) for _, r in table.iterrows()])
     policy_of = dict(zip(table["_v"], table["policy"]))
-    variants = sorted(dict.fromkeys(table["_v"]), key=lambda v: pols.index(policy_of[v]))
+    variants = variant_order(table["_v"], table["policy"])
     w = 0.8 / max(len(variants), 1)
     with plt.rc_context(RC):
         fig, ax = plt.subplots(figsize=(6.0 + 0.3 * max(0, len(variants) - 5), 3.0),
