@@ -389,9 +389,9 @@ def claim_p1p2(ds: LoadedDataset, ids: dict) -> Claim:
     return Claim("p1p2", stmt, verdict, summ, table=t.drop(columns=["both"]))
 
 
-def _contained_row(ds: LoadedDataset, ra, rb, sub: str, sup: str, norm: str) -> dict:
-    """One row of the containment table: case ``ra`` (policy ``sub``) against ``rb`` (its
-    containing policy ``sup``, same system, friction and torque norm): the area ratio and how
+def _contained_row(ds: LoadedDataset, ra, rb, sup: str, norm: str) -> dict:
+    """One row of the containment table: case ``ra`` against ``rb`` (of its containing
+    policy ``sup``, same system, friction and torque norm): the area ratio and how
     far ra's stored alpha = 0 radii exceed rb's at the same directions."""
     pa_, pb_ = ds.boundary_of(ra["case_id"], "planar"), ds.boundary_of(rb["case_id"], "planar")
     worst, frac = float("nan"), float("nan")
@@ -423,7 +423,7 @@ def claim_containment(ds: LoadedDataset, ids: dict) -> Claim:
                 continue
             rb = b.iloc[0]
             for _, ra in a.iterrows():
-                rows.append(_contained_row(ds, ra, rb, sub, sup, norm))
+                rows.append(_contained_row(ds, ra, rb, sup, norm))
     if not rows:
         return Claim("containment", stmt, NOT_TESTABLE, "no pair of policies to compare.")
     t = pd.DataFrame(rows)
