@@ -52,6 +52,9 @@ NORMS = ("l2", "l2_per_robot", "linf")
 SYSTEMS = ("case-I", "three-3link", "random-2", "random-3", "random-4")
 N_DIRECTIONS = 20_000
 VOLUME_CAP_S = 60.0
+#: issue 15's targets: rate >= TARGET_RATE_RATIO x case I's l2 rate of the same policy;
+#: volume CPU time <= TARGET_VOLUME_RATIO x its l2 time and "never above a few seconds"
+TARGET_RATE_RATIO, TARGET_VOLUME_RATIO, TARGET_VOLUME_S = 0.1, 10.0, 5.0
 RANDOM_SEEDS = {2: 7, 3: 11, 4: 5}
 
 

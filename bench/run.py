@@ -220,6 +220,33 @@ def targets(res: dict) -> list[dict]:
                              + (f", certified {r['certified']:.0%}" if "certified" in r else ""),
                     "met": r["ratio"] >= spatial_bench.TARGET_RATIO
                     and r["max_rel_diff"] <= spatial_bench.TARGET_RDIFF})
+    rows = (res.get("corners") or {}).get("rows", [])
+    exact = [r for r in rows if r["torque_norm"] != "l2"]
+    rated = [r for r in rows if r.get("rate_ratio_vs_case_I_l2") is not None
+             and not (r["system"] == "case-I" and r["torque_norm"] == "l2")]
+    if rated:
+        low = sorted((r for r in rated if r["rate_ratio_vs_case_I_l2"] < corners.TARGET_RATE_RATIO),
+                     key=lambda r: r["rate_ratio_vs_case_I_l2"])
+        worst = min(rated, key=lambda r: r["rate_ratio_vs_case_I_l2"])
+        out.append({"target": f"corners: every row's rate >= {corners.TARGET_RATE_RATIO:g}x case I's "
+                              f"l2 rate of its policy ({len(rated)} rows)",
+                    "value": (f"{len(low)} below: " + "; ".join(
+                        f"{r['system']} {r['policy']} {r['torque_norm']} "
+                        f"{r['rate_ratio_vs_case_I_l2']:.3g}x" for r in low)) if low
+                    else f"least {worst['rate_ratio_vs_case_I_l2']:.3g}x "
+                         f"({worst['system']} {worst['policy']} {worst['torque_norm']})",
+                    "met": not low})
+    vols = [r for r in exact if r.get("volume_ratio_vs_l2") is not None]
+    if vols:
+        bad = [r for r in vols if r["volume_capped"]
+               or r["volume_ratio_vs_l2"] > corners.TARGET_VOLUME_RATIO
+               or r["volume_cpu_s"] > corners.TARGET_VOLUME_S]
+        out.append({"target": f"corners: every non-l2 volume within {corners.TARGET_VOLUME_RATIO:g}x "
+                              f"its l2 time and <= {corners.TARGET_VOLUME_S:g} s CPU ({len(vols)} rows)",
+                    "value": f"at most {max(r['volume_ratio_vs_l2'] for r in vols):.2g}x, "
+                             f"{max(r['volume_cpu_s'] for r in vols):.2f} s"
+                             + (f"; {len(bad)} beyond" if bad else ""),
+                    "met": not bad})
     return out
 
 
