@@ -172,6 +172,8 @@ class SpatialPrograms:
         self.warm: SourcePool | None = None   # the first exit's sources (_active_set)
         self._cones: tuple | None = None          # (G, _cone_data(G)) of the last _active_set
         self.range_scale = max(1.0, float(np.abs(b).max()), float(np.abs(system.balance_offset(balance)).max()))
+        #: the metric of the sources' neighbour search (_active_set): ||W d|| ~ ||T_w d||
+        self.metric = source_metric(rw.Pd[~rw.force_rows])
 
     # ----- range condition ----------------------------------------------------------------
     def range_ok(self, U: np.ndarray, *, offset: float) -> np.ndarray:
@@ -222,7 +224,8 @@ class SpatialPrograms:
         n = h.shape[0]
         cones = self.rows.cones
         nq = cones.l + len(cones.q)            # states: each linear row's, each cone's
-        Dn = D / np.linalg.norm(D, axis=1, keepdims=True)
+        Dn = D @ self.metric.T
+        Dn /= np.linalg.norm(Dn, axis=1, keepdims=True)
         if self.warm is None:
             self.warm = SourcePool(G.shape[1], G.shape[0], nq)
         pool = self.warm
@@ -495,6 +498,21 @@ class SourcePool:
         return np.where(rows < self.indexed, dist, np.inf), rows
 
 
+def source_metric(T: np.ndarray) -> np.ndarray:
+    """W (6, 6), upper triangular, with ||W d||^2 = ||T d||^2 + (METRIC_FLOOR ||T||_2)^2
+    ||d||^2: the metric in which the first exit's sources are searched (T: the torque rows
+    of Pd, those of the torque-norm cones; :meth:`SpatialPrograms._active_set` takes the
+    candidates nearest in the chord length of W d / ||W d||). The programs are homogeneous,
+    so a solution per unit direction depends on d only through h / ||h||, and its torque
+    rows T d (the norm that reaches 1 at the exit) vary with d far more in some directions
+    than in others (on the bench system their singular values span 0.0018-0.050): nearest in
+    that metric is a nearer start. The floor keeps W regular where T is rank-deficient."""
+    big = float(np.linalg.norm(T, 2)) if T.size else 0.0
+    if not big > 0:
+        return np.eye(6)
+    return np.linalg.qr(np.vstack([T, METRIC_FLOOR * big * np.eye(6)]), mode="r")
+
+
 def _distinct_rows(S: np.ndarray) -> int:
     """How many distinct rows the (N, m) int array of cone states (values 0, 1, 2) has: as
     base-3 numbers where they fit in int64 (m <= 39; np.unique over rows is ~100x slower)."""
@@ -637,6 +655,8 @@ NEIGHBOURS, ATTEMPTS, WARM_MAX = 4, 3, 20000
 #: query of the bench's 4000 random 6-D directions (k 9) 6.6 -> 5.0 us/direction CPU, the
 #: continuation's counts barely change (optimal_wrench 366 -> 376 interior points of 4000)
 NEIGHBOUR_EPS = 2.0
+#: the floor of :func:`source_metric` (relative to the torque rows' largest singular value)
+METRIC_FLOOR = 1e-3
 #: SourcePool.candidates compares a call's directions with the rows after its tree directly
 #: while (call's count) x (rows after the tree) is at most this
 DIRECT_MAX = 1 << 18
