@@ -914,8 +914,26 @@ def repair_pattern(G, h, x, z, l, heads, qs, st):
     return changed
 
 
+@njit(**_INLINE)
+def _start_scale(h, PH, p, unit):
+    """The factor of source p's solution per unit direction as a start for the program of
+    h (:func:`continuation`): the programs are homogeneous of degree 1 in h, so the source's
+    solution scaled by a = h.h_p / h_p.h_p (h_p = PH[p], the source's h per unit direction)
+    solves the program of a h_p, the multiple of h_p nearest h; ``unit`` (the old factor)
+    where PH is empty or a <= 0."""
+    if PH.shape[0] == 0:
+        return unit
+    num, den = 0.0, 0.0
+    for j in range(h.size):
+        num += h[j] * PH[p, j]
+        den += PH[p, j] * PH[p, j]
+    if den > 0 and num > 0:
+        return num / den
+    return unit
+
+
 @njit(**_JIT)
-def continuation(c, G, GG, Gp, z0, H, unit, order, cand, parent, PX, PZ, PS, psolved, n_warm,
+def continuation(c, G, GG, Gp, z0, H, unit, order, cand, parent, PX, PZ, PS, PH, psolved, n_warm,
                  l, heads, qs, gap_rtol, feas_tol, max_iter, steps, atol, step_rtol, stall,
                  cert_tol, state_ratio, min_t, attempts, repairs, switches, cross_iter=0,
                  cross_ratio=1e-2, cross_steps=6):
@@ -984,8 +1002,9 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, parent, PX, PZ, PS, pso
             if nt == 0:
                 near = p
             nt += 1
+            sc = _start_scale(h, PH, p, unit[k])
             for i in range(n):
-                xs[i] = PX[p, i] * unit[k]
+                xs[i] = PX[p, i] * sc
             runs[k] += 1
             n_runs += 1
             if pattern_newton_one(c, G, GG, h, xs, PZ[p], l, heads, qs, PS[p], steps, atol,
@@ -998,11 +1017,12 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, parent, PX, PZ, PS, pso
                     break
         if not done and nt > 0:        # active-set repairs from the last try's result
             p = last
+            sc = _start_scale(h, PH, p, unit[k])
             for _rep in range(n_rep):
                 if not repair_pattern(G, H[k], X[k], Z[k], l, heads, qs, st):
                     break
                 for i in range(n):
-                    xs[i] = PX[p, i] * unit[k]
+                    xs[i] = PX[p, i] * sc
                 runs[k] += 1
                 n_runs += 1
                 if pattern_newton_one(c, G, GG, h, xs, PZ[p], l, heads, qs, st, steps, atol,
@@ -1015,8 +1035,9 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, parent, PX, PZ, PS, pso
                         break
         if not done:
             if nt > 0:             # warm start from the nearest solved candidate's solution
+                sc = _start_scale(h, PH, near, unit[k])
                 for i in range(n):
-                    X[k, i] = PX[near, i] * unit[k]
+                    X[k, i] = PX[near, i] * sc
                 for j in range(d):
                     Z[k, j] = PZ[near, j]
             warm = nt > 0
@@ -1056,6 +1077,9 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, parent, PX, PZ, PS, pso
                 cone_states_one(l, heads, s, Z[k], state_ratio, st)
         q_ = n_warm + k
         psolved[q_] = done
+        if PH.shape[0]:
+            for j in range(d):
+                PH[q_, j] = h[j] / unit[k]
         if done:
             if how[k] == 3:
                 how[k] = 1

@@ -240,7 +240,7 @@ class SpatialPrograms:
         x, _, how, runs = kern.continuation(
             c, G, cd["GG"], cd["Gp"], -(cd["Gp"].T @ c), np.ascontiguousarray(h),
             np.ascontiguousarray(unit, dtype=float), order, nb, parent, pool.X, pool.Z, pool.S,
-            pool.solved, n_warm,
+            pool.H, pool.solved, n_warm,
             cones.l, cd["heads"], cd["qs"], GAP_RTOL, FEAS_TOL, MAX_ITER, NEWTON_STEPS,
             NEWTON_ATOL, NEWTON_STEP_RTOL, NEWTON_STALL, CERT_TOL, STATE_RATIO, 1e-2, ATTEMPTS,
             REPAIRS, APEX_SWITCHES, CROSS_ITER, CROSS_RATIO, CROSS_STEPS)
@@ -439,6 +439,7 @@ class SourcePool:
     def __init__(self, n: int, d: int, nq: int):
         self.size, self.indexed, self.tree = 0, 0, None
         self.D, self.X, self.Z = np.zeros((0, 6)), np.zeros((0, n)), np.zeros((0, d))
+        self.H = np.zeros((0, d))
         self.S, self.solved = np.zeros((0, nq), np.int64), np.zeros(0, bool)
 
     def append(self, Dn: np.ndarray) -> int:
@@ -448,14 +449,14 @@ class SourcePool:
         n = Dn.shape[0]
         if self.size + n > WARM_MAX and self.size:
             drop = min(self.size, self.size + n - 3 * WARM_MAX // 4)
-            for name in ("D", "X", "Z", "S", "solved"):
+            for name in ("D", "X", "Z", "S", "H", "solved"):
                 a = getattr(self, name)
                 a[:self.size - drop] = a[drop:self.size]
             self.size -= drop
             self.indexed, self.tree = 0, None
         if self.size + n > len(self.D):
             cap = max(2 * len(self.D), self.size + n)
-            for name in ("D", "X", "Z", "S", "solved"):
+            for name in ("D", "X", "Z", "S", "H", "solved"):
                 a = getattr(self, name)
                 b = np.zeros((cap,) + a.shape[1:], a.dtype)
                 b[:self.size] = a[:self.size]
