@@ -454,6 +454,48 @@ def test_source_pool_candidates_are_the_nearest_rows(monkeypatch, eps):
             assert np.all(dist[fin] <= (1 + eps) * ref[fin] + 1e-7)
 
 
+def test_source_metric_is_the_floored_torque_metric():
+    """programs.source_metric: W upper triangular with W^T W = T^T T + (METRIC_FLOOR
+    ||T||_2)^2 I (so ||W d|| follows the torque rows, and W is regular where T is not);
+    the identity without torque rows."""
+    rng = np.random.default_rng(8)
+    for T in (rng.normal(size=(9, 6)) * np.r_[1.0, 1.0, 1.0, 1e-2, 1e-2, 1e-3],
+              rng.normal(size=(3, 2)) @ rng.normal(size=(2, 6))):       # rank 2
+        W = programs.source_metric(T)
+        assert W.shape == (6, 6) and np.allclose(np.tril(W, -1), 0.0)
+        floor = programs.METRIC_FLOOR * np.linalg.svd(T, compute_uv=False)[0]
+        np.testing.assert_allclose(W.T @ W, T.T @ T + floor ** 2 * np.eye(6),
+                                   atol=1e-12 * np.abs(T.T @ T).max())
+        assert np.linalg.svd(W, compute_uv=False)[-1] >= 0.99 * floor
+    assert np.array_equal(programs.source_metric(np.zeros((0, 6))), np.eye(6))
+
+
+def test_start_scale_solves_the_nearest_multiple_of_the_source():
+    """The continuation's start factor (conic_kernels._start_scale): for h = a h_p + e with
+    e orthogonal to h_p it is a, and a times the source's solution at h_p solves the program
+    of a h_p (Clarabel on both: the first-exit programs are homogeneous in h); where h.h_p
+    <= 0, or without the pool's h, the old factor."""
+    from pipeline.mechanics import conic_kernels as kern
+    rng = np.random.default_rng(12)
+    spec = ss.random_system(rng, m=3, policy="optimal_force", cones=("circular",))
+    pr = SpatialCase(spec).programs
+    for d in unit(rng, 50):               # a direction with an exit (a solvable program)
+        hp = pr.rows.Pd @ d
+        xp = programs.clarabel_solve(pr.c, pr.exit_G, hp, pr.rows.cones)
+        if xp is not None and np.isfinite(xp[0]) and xp[0] > 0:
+            break
+    e = rng.normal(size=hp.size)
+    e -= (e @ hp) / (hp @ hp) * hp
+    PH = np.vstack([np.zeros_like(hp), hp])
+    for a in (0.3, 1.0, 2.5):
+        assert kern._start_scale(a * hp + 0.1 * e, PH, 1, 7.0) == pytest.approx(a, rel=1e-12)
+    assert kern._start_scale(-hp + e, PH, 1, 7.0) == 7.0
+    assert kern._start_scale(hp, PH[:0], 1, 7.0) == 7.0
+    xa = programs.clarabel_solve(pr.c, pr.exit_G, 2.5 * hp, pr.rows.cones)
+    assert xp[0] > 0 and xa is not None
+    np.testing.assert_allclose(xa[0], 2.5 * xp[0], rtol=1e-6)
+
+
 @pytest.mark.parametrize("m", [1, 4, 39, 44])
 def test_distinct_state_rows_like_numpy_unique(m):
     """programs._distinct_rows (base-3 codes up to 39 states) against np.unique over rows."""
