@@ -943,7 +943,8 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, parent, PX, PZ, PS, PH,
     first: an earlier call's source below n_warm, else n_warm + a direction of this call,
     usable once solved earlier in the order): from each solved one whose cone-state pattern
     it has not tried yet (at most ``attempts``),
-    Newton on that pattern from the candidate's solution, accepted where the certificate
+    Newton on that pattern from the candidate's solution (times :func:`_start_scale`),
+    accepted where the certificate
     holds and x0 >= min_t (each run may switch up to ``switches`` cones' states:
     :func:`pattern_newton_one`); then up to ``repairs`` changes of the last run's final
     pattern read off its result (:func:`repair_pattern`), Newton from the same start each;
@@ -953,7 +954,8 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, parent, PX, PZ, PS, PH,
     the point reached (:func:`cone_states_one` at ``cross_ratio``), accepted on the same
     certificate, and where it is not, the interior point on from that point (at most
     max_iter steps in all). The pool PX (per unit direction:
-    x / unit), PZ, PS (states), psolved is filled in for this call's directions. Returns
+    x / unit), PZ, PS (states), PH (h / unit; empty: the starts scaled by unit), psolved is
+    filled in for this call's directions. Returns
     X (N, n), Z (N, d), how (N,): 0 unsolved, 1 Newton, 2 interior point, 4 crossover,
     runs (N,): the Newton runs each direction took."""
     N, d = H.shape

@@ -33,10 +33,11 @@ about 1 (by the norm of its torque rows at lam = 0; a second solve where t* came
 The first exit has an active-set path (SpatialPrograms._active_set, compiled in
 conic_kernels.continuation; any cones: circular and pyramid, l2, l2_per_robot, linf): the
 directions of a call are taken one after the other in Prim's order on their k-NN graph
-(next the direction nearest to one solved before; sources of earlier calls of the same
+(in the torque rows' metric, :func:`source_metric`; next the direction nearest to one solved before; sources of earlier calls of the same
 programs count as solved: the volume's nested levels and the section's refinements start
 from the levels before); each takes the cone states (interior / boundary / apex; a linear
-row's active or not) and the solution of that nearest solved direction, then of its
+row's active or not) and the solution of that nearest solved direction (times h.h_p /
+h_p.h_p: conic_kernels._start_scale), then of its
 nearest solved neighbours in turn, Newton's method on that pattern's optimality
 equations, then a few active-set repairs read off a failed result, and a result counts
 only where a primal-dual certificate holds (s in K, z in K, G^T z + c = 0, gap c^T x +
@@ -202,12 +203,13 @@ class SpatialPrograms:
         volume's nested levels and the section's refinements are such calls) and the
         directions of this call solved before. Each direction's candidates are its
         NEIGHBOURS nearest sources and directions (:meth:`SourcePool.candidates`: chord
-        length of the unit directions); the directions are taken in an order in which each has a neighbour
+        length of W d / ||W d||, W = ``self.metric``, :func:`source_metric`); the directions are taken in an order in which each has a neighbour
         solved before it, each where it is nearest to one (conic_kernels.nearest_order:
         Prim's order on that graph, both ways). A direction tries the patterns of up to
         ATTEMPTS of the direction that took it and its solved candidates (nearest first,
         each pattern once): Newton's method on that pattern's optimality
-        equations from the candidate's solution scaled by unit_k
+        equations from the candidate's solution scaled by h_k.h_p / h_p.h_p (h_p its h per
+        unit direction; conic_kernels._start_scale)
         (conic_kernels.pattern_newton_one, which may switch up to APEX_SWITCHES cones'
         states within the run), then up to REPAIRS active-set changes of the
         last run's pattern read off the failed result (a boundary cone with a
@@ -427,8 +429,9 @@ def _in_cones(h: np.ndarray, cones: conic.Cones, *, tol: float = 1e-10) -> np.nd
 class SourcePool:
     """The solved directions a program's first exits start from (:meth:`SpatialPrograms.
     _active_set`): an append-only log of every direction of its calls, at most WARM_MAX
-    of the most recent kept, as rows of arrays with spare capacity: D (unit directions (N, 6)), X (x
-    per unit direction, (N, n)), Z (N, d), S (cone states, (N, nq)), solved (N,), and a
+    of the most recent kept, as rows of arrays with spare capacity: D (the directions in the
+    search's metric, W d / ||W d|| (N, 6)), X (x per unit direction, (N, n)), Z (N, d), S
+    (cone states, (N, nq)), H (h per unit direction, (N, d)), solved (N,), and a
     k-d tree of its first ``indexed`` rows. A call's candidates (:meth:`candidates`) come
     from that tree and from the rows after it; where those are few (their count times the
     call's at most DIRECT_MAX, and at most a quarter of the tree's) they are compared
