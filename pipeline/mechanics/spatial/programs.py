@@ -657,8 +657,11 @@ NEIGHBOURS, ATTEMPTS, WARM_MAX = 4, 3, 20000
 #: 1 + NEIGHBOUR_EPS of the true k-th distance (cKDTree.query's eps; a near candidate is
 #: all a start needs, and in 6-D the exact search costs twice as much). 2 against 1: the
 #: query of the bench's 4000 random 6-D directions (k 9) 6.6 -> 5.0 us/direction CPU, the
-#: continuation's counts barely change (optimal_wrench 366 -> 376 interior points of 4000)
-NEIGHBOUR_EPS = 2.0
+#: continuation's counts barely change (optimal_wrench 366 -> 376 interior points of 4000);
+#: 4 against 2 (in source_metric's metric, k 5): that query 9.1 -> 7.3 ms, Newton runs
+#: 4236 -> 4240 (optimal_force) and 4265 -> 4268 (optimal_wrench), crossovers 72 -> 77
+#: and 89 -> 92; the sphere nodes' 8265 -> 8248 and 8235 -> 8206 runs
+NEIGHBOUR_EPS = 4.0
 #: the floor of :func:`source_metric` (relative to the torque rows' largest singular value)
 METRIC_FLOOR = 1e-3
 #: SourcePool.candidates compares a call's directions with the rows after its tree directly
