@@ -918,7 +918,7 @@ def repair_pattern(G, h, x, z, l, heads, qs, st):
 def continuation(c, G, GG, Gp, z0, H, unit, order, cand, parent, PX, PZ, PS, psolved, n_warm,
                  l, heads, qs, gap_rtol, feas_tol, max_iter, steps, atol, step_rtol, stall,
                  cert_tol, state_ratio, min_t, attempts, repairs, switches, cross_iter=0,
-                 cross_ratio=1e-2, cross_steps=6):
+                 cross_ratio=1e-2, cross_steps=6, polish=False):
     """The first exits H (N, d) in the order ``order``. Direction k tries parent[k] (the
     pool index of the direction whose edge took it in :func:`nearest_order`: its nearest
     solved neighbour then; -1 none), then the candidates cand[k] (pool indices, nearest
@@ -934,10 +934,14 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, parent, PX, PZ, PS, pso
     interior-point steps, then Newton (at most ``cross_steps`` steps) on the cone states of
     the point reached (:func:`cone_states_one` at ``cross_ratio``), accepted on the same
     certificate, and where it is not, the interior point on from that point (at most
-    max_iter steps in all). The pool PX (per unit direction:
+    max_iter steps in all). With ``polish``, where the interior point stops unconverged
+    (mostly a cone's J-norm of s or z rounded to 0 near a degenerate optimum, the residuals
+    ~1e-8 short of its tolerances), Newton (at most ``steps`` steps) on the cone states of
+    its last point (:func:`cone_states_one` at ``state_ratio``), accepted on the same
+    certificate. The pool PX (per unit direction:
     x / unit), PZ, PS (states), psolved is filled in for this call's directions. Returns
     X (N, n), Z (N, d), how (N,): 0 unsolved, 1 Newton, 2 interior point, 4 crossover,
-    runs (N,): the Newton runs each direction took."""
+    5 polish, runs (N,): the Newton runs each direction took."""
     N, d = H.shape
     n = G.shape[1]
     nq = l + heads.size             # states per program: the linear rows', then the cones'
@@ -1054,6 +1058,20 @@ def continuation(c, G, GG, Gp, z0, H, unit, order, cand, parent, PX, PZ, PS, pso
                 done = True
                 how[k] = 2
                 cone_states_one(l, heads, s, Z[k], state_ratio, st)
+            if not done and polish:
+                # Newton on the cone states of the interior point's last point
+                cone_states_one(l, heads, s, Z[k], state_ratio, st)
+                for i in range(n):
+                    xs[i] = X[k, i]
+                for j in range(d):
+                    zs[j] = Z[k, j]
+                runs[k] += 1
+                if pattern_newton_one(c, G, GG, h, xs, zs, l, heads, qs, st, steps, atol,
+                                      step_rtol, stall, switches, X[k], Z[k], st, fwork, piv):
+                    if X[k, 0] >= min_t and certify_one(c, G, h, X[k], Z[k], l, heads, qs,
+                                                        cert_tol):
+                        done = True
+                        how[k] = 5
         q_ = n_warm + k
         psolved[q_] = done
         if done:

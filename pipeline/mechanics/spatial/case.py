@@ -64,7 +64,10 @@ VOLUME_RTOL, VOLUME_MIN_LEVEL, VOLUME_POINTS = 1e-3, 2, 120_000
 EXTREME_N = 720
 #: min_squeeze with bias: bracket growth factor and steps (rays the wrench set never
 #: leaves), root steps and the relative bracket width that ends them
-EXPAND_FACTOR, EXPAND_STEPS, ROOT_STEPS, EXIT_RTOL = 4.0, 40, 80, 1e-11
+EXPAND_FACTOR, EXPAND_STEPS, ROOT_STEPS, EXIT_RTOL = 4.0, 40, 80, 1e-9
+#: min_squeeze with bias: each step's two programs of a ray start from that ray's last
+#: solutions (SpatialPrograms.squeeze_norm's warm; False: every program from cold)
+WARM_SQUEEZE = True
 
 
 @dataclass(frozen=True)
@@ -257,8 +260,11 @@ class SpatialCase:
         if not live.size:
             return r, F
 
+        store = pr.warm_starts(n) if WARM_SQUEEZE else None
+
         def g(idx, s):              # the squeeze norm minus the budget at s U[idx]
-            val, x = pr.squeeze_norm(U[idx] * s[:, None])
+            val, x = pr.squeeze_norm(U[idx] * s[:, None],
+                                     warm=None if store is None else (store, idx))
             return val - 1.0, x
 
         def inside(idx, s, gs, x):  # the points s U[idx] with gs <= 0 are the new lo

@@ -171,6 +171,10 @@ class SpatialPrograms:
         self.stats: dict = {}      # counts of the last exit_t (see _active_set)
         self.warm: SourcePool | None = None   # the first exit's sources (_active_set)
         self._cones: tuple | None = None          # (G, _cone_data(G)) of the last _active_set
+        self._tied: tuple | None = None     # (g, G) of min_squeeze's second stage
+        self._least: tuple | None = None    # (G, cones) of min_squeeze's first stage
+        self._warm_data: dict = {}          # _cone_data of the programs of _warm_solve
+        self.stats_warm: dict = {}          # counts of _warm_solve, per program
         self.range_scale = max(1.0, float(np.abs(b).max()), float(np.abs(system.balance_offset(balance)).max()))
 
     # ----- range condition ----------------------------------------------------------------
@@ -289,11 +293,14 @@ class SpatialPrograms:
         t[idx], x[idx] = tk, xk
         return t, x
 
-    def norm_at(self, U: np.ndarray, *, extra: tuple[np.ndarray, np.ndarray] | None = None
+    def norm_at(self, U: np.ndarray, *, extra: tuple[np.ndarray, np.ndarray] | None = None,
+                warm: tuple[WarmStarts, np.ndarray] | None = None
                 ) -> tuple[np.ndarray, np.ndarray]:
         """(norm* (N,), x* (N, 1 + ny)) of min torque norm over distributions at points U
         (N, 6); inf where none exists. ``extra`` = (row (1 + ny,) g, bounds (N,)) adds the
-        constraint g . x <= bound (min_squeeze's normal-force bound)."""
+        constraint g . x <= bound (min_squeeze's normal-force bound; the row g is the same
+        for every call). ``warm`` = (store, rows): the programs are min_squeeze's second
+        stage, solved from the store's solutions of rows ``rows`` (:meth:`_warm_solve`)."""
         n = U.shape[0]
         out = np.full(n, np.inf)
         x = np.zeros((n, self.at_G.shape[1]))
@@ -306,10 +313,15 @@ class SpatialPrograms:
         if extra is not None:
             g, bound = extra
             # the bound row is linear: put it first
-            G = np.vstack([g[None], G])
+            if self._tied is None or not np.array_equal(self._tied[0], g):
+                self._tied = (g.copy(), np.vstack([g[None], G]))
+            G = self._tied[1]
             h = np.hstack([bound[idx, None], h])
             cones = conic.Cones(l=cones.l + 1, q=cones.q)
-        xs, _, ok = solve_programs(self.c, G, h, cones)
+        if warm is None:
+            xs, _, ok = solve_programs(self.c, G, h, cones)
+        else:
+            xs, ok = self._warm_solve("tied", self.c, G, cones, h, warm[0].tied, warm[1][idx])
         val = xs[:, 0].copy()
         for j in np.flatnonzero(~ok):
             check_deadline()
@@ -318,10 +330,12 @@ class SpatialPrograms:
         out[idx], x[idx] = val, xs
         return out, x
 
-    def least_normal(self, U: np.ndarray) -> np.ndarray:
+    def least_normal(self, U: np.ndarray, *, warm: tuple[WarmStarts, np.ndarray] | None = None
+                     ) -> np.ndarray:
         """(N,) the least total normal force sum_i n_i . f_i (N) over the distributions that
         balance the points U (N, 6) (inf where none exists): min n.(Fd u + Ft + N lam) over
-        lam with the F cone rows."""
+        lam with the F cone rows. ``warm`` = (store, rows): from the store's solutions of
+        rows ``rows`` (:meth:`_warm_solve`)."""
         n = U.shape[0]
         out = np.full(n, np.inf)
         idx = np.flatnonzero(self.range_ok(U, offset=1.0))
@@ -331,14 +345,18 @@ class SpatialPrograms:
         fr = rw.force_rows
         nrm = self.system.normal_rows
         c = self.N.T @ nrm
-        G = -rw.Py[fr][:, :self.p]
+        if self._least is None:
+            self._least = (-rw.Py[fr][:, :self.p],
+                           conic.Cones(l=int(fr[:rw.cones.l].sum()), q=(3,) * len(self.system.soc_rows)))
+        G, cones = self._least
         h = U[idx] @ rw.Pd[fr].T + rw.P1[fr]
-        cones = conic.Cones(l=int(fr[:rw.cones.l].sum()), q=(3,) * len(self.system.soc_rows))
         lam = np.zeros((idx.size, self.p))
-        if self.p:
-            lam, _, ok = solve_programs(c, G, h, cones)
-        else:           # a unique distribution: is it in the cones?
+        if not self.p:      # a unique distribution: is it in the cones?
             ok = _in_cones(h, cones)
+        elif warm is None:
+            lam, _, ok = solve_programs(c, G, h, cones)
+        else:
+            lam, ok = self._warm_solve("least", c, G, cones, h, warm[0].least, warm[1][idx])
         val = (U[idx] @ self.Fd.T + self.Ft) @ nrm + lam @ c
         for j in np.flatnonzero(~ok):
             check_deadline()
@@ -347,11 +365,16 @@ class SpatialPrograms:
         out[idx] = val
         return out
 
-    def squeeze_norm(self, U: np.ndarray, *, tie_rtol: float = 1e-9) -> tuple[np.ndarray, np.ndarray]:
+    def squeeze_norm(self, U: np.ndarray, *, tie_rtol: float = 1e-9,
+                     warm: tuple[WarmStarts, np.ndarray] | None = None
+                     ) -> tuple[np.ndarray, np.ndarray]:
         """min_squeeze at points U (N, 6): the torque norm (N,) of the distribution with the
         least total normal force (ties: the least torque norm among those within
-        tie_rtol of the least normal force), and its x (N, 1 + ny); inf: no distribution."""
-        sig = self.least_normal(U)
+        tie_rtol of the least normal force), and its x (N, 1 + ny); inf: no distribution.
+        ``warm`` = (store, rows (N,)): both programs of point k start from the store's
+        solutions of row rows[k] (the last point of the same ray, min_squeeze's first
+        exit), which this call replaces by its own (:meth:`_warm_solve`)."""
+        sig = self.least_normal(U, warm=warm)
         fin = np.isfinite(sig)
         bound = np.where(fin, sig + tie_rtol * np.maximum(np.abs(sig), 1e-3), 0.0)
         nrm = self.system.normal_rows
@@ -362,9 +385,69 @@ class SpatialPrograms:
         val = np.full(U.shape[0], np.inf)
         x = np.zeros((U.shape[0], self.at_G.shape[1]))
         if fin.any():
-            v, xx = self.norm_at(U[fin], extra=(g, rhs[fin]))
+            v, xx = self.norm_at(U[fin], extra=(g, rhs[fin]),
+                                 warm=None if warm is None else (warm[0], warm[1][fin]))
             val[fin], x[fin] = v, xx
         return val, x
+
+    def _warm_solve(self, key: str, c: np.ndarray, G: np.ndarray, cones: conic.Cones,
+                    h: np.ndarray, pool: WarmPool, rows: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray]:
+        """(x (N, n), solved (N,)) of the N programs min c^T x s.t. G x + s = h_k, s in K
+        (G and K the same on every call with this ``key``), program k from the solution of
+        row rows[k] of ``pool`` (x, z and cone states of the last program solved for that
+        row: the same program at a nearby h), which it then replaces. Where that row holds a
+        solution: Newton's method on its cone-state pattern from it, at most ATTEMPTS tries
+        and REPAIRS repairs as in :meth:`_active_set` (here one candidate: the row's own
+        solution), accepted where the primal-dual certificate holds (CERT_TOL); otherwise,
+        and for rows without a solution, the crossover and the interior point from there
+        (warm from the row's solution where there is one), and where that stops short,
+        Newton on the cone states of its last point (the polish): conic_kernels.continuation
+        with each program its own parent. Those it leaves go to Clarabel one by one
+        (:func:`clarabel_solve`: what :func:`solve_programs` and the callers' own Clarabel
+        retry accept, without solving a program twice at the same tolerance); the rest
+        come back solved False. ``self.stats_warm[key]``
+        counts n, newton (certified by Newton), crossover, ipm, clarabel, unsolved."""
+        n = h.shape[0]
+        if key not in self._warm_data:
+            self._warm_data[key] = _cone_data(G, cones)
+        cd = self._warm_data[key]
+        nx = G.shape[1]
+        old = pool.solved[rows]
+        PX = np.vstack([pool.X[rows], np.zeros((n, nx))])
+        PZ = np.vstack([pool.Z[rows], np.zeros(h.shape)])
+        PS = np.vstack([pool.S[rows], np.zeros((n, pool.S.shape[1]), np.int64)])
+        psolved = np.concatenate([old, np.zeros(n, bool)])
+        parent = np.where(old, np.arange(n), -1).astype(np.int64)
+        cand = np.full((n, 1), -1, np.int64)
+        check_deadline()
+        x, z, how, _ = kern.continuation(
+            c, G, cd["GG"], cd["Gp"], -(cd["Gp"].T @ c), np.ascontiguousarray(h),
+            np.ones(n), np.arange(n, dtype=np.int64), cand, parent, PX, PZ, PS, psolved, n,
+            cones.l, cd["heads"], cd["qs"], GAP_RTOL, FEAS_TOL, MAX_ITER, NEWTON_STEPS,
+            NEWTON_ATOL, NEWTON_STEP_RTOL, NEWTON_STALL, CERT_TOL, STATE_RATIO, -np.inf,
+            ATTEMPTS, REPAIRS, APEX_SWITCHES, CROSS_ITER, CROSS_RATIO, CROSS_STEPS, True)
+        ok = how > 0
+        S = PS[n:]
+        st = self.stats_warm.setdefault(key, dict(n=0, newton=0, crossover=0, ipm=0,
+                                                  polish=0, clarabel=0, unsolved=0))
+        st["n"] += n
+        st["newton"] += int((how == 1).sum())
+        st["crossover"] += int((how == 4).sum())
+        st["ipm"] += int((how == 2).sum())
+        st["polish"] += int((how == 5).sum())
+        for k in np.flatnonzero(~ok):
+            check_deadline()
+            sol = clarabel_solve(c, G, h[k], cones, dual=True)
+            if sol is not None:
+                x[k], z[k] = sol
+                ok[k] = True
+                st["clarabel"] += 1
+                kern.cone_states_one(cones.l, cd["heads"], h[k] - G @ x[k], z[k],
+                                     STATE_RATIO, S[k])   # its cone states, for the next start
+        st["unsolved"] += int((~ok).sum())
+        pool.X[rows], pool.Z[rows], pool.S[rows], pool.solved[rows] = x, z, S, ok
+        return x, ok
 
     def forces(self, U: np.ndarray, x: np.ndarray, *, homogenised: bool) -> np.ndarray:
         """The distributions F (N, 3m) of solutions x at points U (homogenised: x of the
@@ -375,6 +458,17 @@ class SpatialPrograms:
                 t = x[:, :1]
                 return np.where(t > 0, (U @ self.Fd.T + self.Ft * t + lam @ self.N.T) / t, 0.0)
         return U @ self.Fd.T + self.Ft + lam @ self.N.T
+
+    def warm_starts(self, rows: int) -> WarmStarts:
+        """Empty :class:`WarmStarts` for ``rows`` rays (squeeze_norm's ``warm``)."""
+        rw = self.rows
+        fr = rw.force_rows
+        ql = int(fr[:rw.cones.l].sum())
+        nsoc = len(self.system.soc_rows)
+        return WarmStarts(
+            least=WarmPool.empty(rows, self.p, int(fr.sum()), ql + nsoc),
+            tied=WarmPool.empty(rows, self.at_G.shape[1], self.at_G.shape[0] + 1,
+                                rw.cones.l + 1 + len(rw.cones.q)))
 
     # ----- one direction at a time (fallback) ------------------------------------------------
     def _clarabel_exit(self, d: np.ndarray) -> np.ndarray:
@@ -400,6 +494,31 @@ class SpatialPrograms:
             out[0] = 1.0 / sol[0]
             out[1:] = sol[1:] / sol[0]
         return out
+
+
+@dataclass
+class WarmPool:
+    """The last solution of one program per row (a ray of min_squeeze's first exit): x
+    (N, n), z (N, d), cone states S (N, l + len(q)), solved (N,)."""
+
+    X: np.ndarray
+    Z: np.ndarray
+    S: np.ndarray
+    solved: np.ndarray
+
+    @classmethod
+    def empty(cls, rows: int, n: int, d: int, nq: int) -> WarmPool:
+        return cls(np.zeros((rows, n)), np.zeros((rows, d)), np.zeros((rows, nq), np.int64),
+                   np.zeros(rows, bool))
+
+
+@dataclass
+class WarmStarts:
+    """min_squeeze's warm starts (SpatialPrograms.squeeze_norm): the pools of its first
+    stage (least normal force) and second (least norm within the tie)."""
+
+    least: WarmPool
+    tied: WarmPool
 
 
 def _range_basis(M: np.ndarray, *, rtol: float = 1e-12) -> np.ndarray:
@@ -584,10 +703,10 @@ def clarabel_batch(c: np.ndarray, G: np.ndarray, h: np.ndarray, cones: conic.Con
 
 
 def clarabel_solve(c: np.ndarray, G: np.ndarray, h: np.ndarray, cones: conic.Cones, *,
-                   unbounded_ok: bool = False) -> np.ndarray | None:
+                   unbounded_ok: bool = False, dual: bool = False):
     """x of one program min c^T x s.t. G x + s = h, s in K by Clarabel (tolerances
     CLARABEL_TOLS in turn); None when it is infeasible (or not solved at any of them), x
-    with x[0] = inf when it is unbounded and ``unbounded_ok``."""
+    with x[0] = inf when it is unbounded and ``unbounded_ok``. With ``dual``: (x, z)."""
     import clarabel
     n = G.shape[1]
     P, A, cl = _clarabel_data(G, cones)
@@ -602,7 +721,8 @@ def clarabel_solve(c: np.ndarray, G: np.ndarray, h: np.ndarray, cones: conic.Con
         if "Infeasible" in status:
             return None
         if "Solved" in status:
-            return np.asarray(sol.x, float)
+            return (np.asarray(sol.x, float), np.asarray(sol.z, float)) if dual else \
+                np.asarray(sol.x, float)
     return None
 
 
