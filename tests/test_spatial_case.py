@@ -563,3 +563,46 @@ def test_crossover_reaches_clarabels_optimum(policy, monkeypatch):
                                        pr.rows.cones)
     assert ok.mean() > 0.9
     np.testing.assert_allclose(t[ok], X[ok, 0] / scale[ok], rtol=1e-8)
+
+
+@pytest.mark.parametrize("norm", ["l2", "linf"])
+def test_warm_started_squeeze_exit_against_cold_solves_and_the_reference(norm, monkeypatch):
+    """min_squeeze with bias solves each root step's two programs from the same ray's last
+    solutions (Newton on their cone-state pattern, the polish, certified; case.WARM_SQUEEZE):
+    along random rays of random biased three- and four-arm systems its norms are those of
+    the cold solves and of the reference (cvxpy + Clarabel), and its exits those of the cold
+    root search and on the reference's budget."""
+    from pipeline.mechanics.spatial import case as case_mod
+    rng = np.random.default_rng({"l2": 21, "linf": 22}[norm])
+    done, newton = 0, 0
+    while done < 2:
+        spec = ss.random_system(rng, m=3 + done, policy="min_squeeze", torque_norm=norm, bias=True)
+        case = SpatialCase(spec)
+        if case.cannot_hold:
+            continue
+        done += 1
+        pr = case.programs
+        ref = ss.SpatialReference(case)
+        D = unit(rng, 3)
+        # the norms along each ray, warm from the point before (as the root steps are)
+        store = pr.warm_starts(D.shape[0])
+        rows = np.arange(D.shape[0])
+        for s in (0.3, 0.6, 0.65, 0.651):
+            U = s * D
+            warm, _ = pr.squeeze_norm(U, warm=(store, rows))
+            cold, _ = pr.squeeze_norm(U)
+            assert np.allclose(warm, cold, rtol=SLAB_RTOL, atol=0)
+            for u, w in zip(U, warm):
+                assert w == pytest.approx(ref.squeeze_norm(u), rel=SLAB_RTOL)
+        newton += pr.stats_warm["tied"]["newton"] + pr.stats_warm["least"]["newton"]
+        r = case.radius(D)
+        monkeypatch.setattr(case_mod, "WARM_SQUEEZE", False)
+        r_cold = SpatialCase(spec).radius(D)
+        monkeypatch.setattr(case_mod, "WARM_SQUEEZE", True)
+        assert np.allclose(r, r_cold, rtol=SLAB_RTOL, atol=0)
+        rw = SpatialCase(replace(spec, policy="optimal_wrench")).radius(D)
+        for d, rr, rrw in zip(D, r, rw):
+            on = ref.squeeze_norm(rr * d)
+            assert on == pytest.approx(1.0, rel=SLAB_RTOL) or rr == pytest.approx(rrw, rel=1e-6)
+            assert ref.squeeze_norm(0.98 * rr * d) <= 1.0 + SLAB_RTOL
+    assert newton > 0                   # the warm path ran (not only its fallbacks)

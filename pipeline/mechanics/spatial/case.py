@@ -21,8 +21,11 @@ alpha_y, alpha_z), the first exit r(d) = sup{ s >= 0 : s' d in A for all s' in [
   (the secant of the two ends, the value of an end kept twice in a row halved), a
   bisection where g(hi) is not finite or the bracket did not halve in two steps, until
   hi - lo <= EXIT_RTOL hi (at most ROOT_STEPS steps); r = lo, the last point inside. Every
-  step is one batched solve for all open directions: about 10 norms per direction in all,
-  against ~40 for bisection from the growing bracket. g is only piecewise smooth (and,
+  step is one batched solve for all open directions: about 9 norms per direction in all,
+  against ~40 for bisection from the growing bracket. Each step's two programs of a ray
+  start from that ray's last solutions (WARM_SQUEEZE; SpatialPrograms.squeeze_norm's
+  ``warm``: Newton on their cone-state pattern, certified, else the interior point and its
+  polish, then Clarabel). g is only piecewise smooth (and,
   with circular cones, the tie-broken norm is determined to ~1e-5 relative: the
   distributions within the tie tolerance form a thin slab), so this finds an exit in the
   bracket, the first one unless A is left and re-entered within it.
@@ -63,7 +66,8 @@ VOLUME_RTOL, VOLUME_MIN_LEVEL, VOLUME_POINTS = 1e-3, 2, 120_000
 #: directions on the (ax, ay) circle for r_min / r_max
 EXTREME_N = 720
 #: min_squeeze with bias: bracket growth factor and steps (rays the wrench set never
-#: leaves), root steps and the relative bracket width that ends them
+#: leaves), root steps and the relative bracket width that ends them (1e-9: the exit is
+#: determined to ~1e-5 only, module doc; 1e-11 took ~2 more steps per direction)
 EXPAND_FACTOR, EXPAND_STEPS, ROOT_STEPS, EXIT_RTOL = 4.0, 40, 80, 1e-9
 #: min_squeeze with bias: each step's two programs of a ray start from that ray's last
 #: solutions (SpatialPrograms.squeeze_norm's warm; False: every program from cold)

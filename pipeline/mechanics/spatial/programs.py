@@ -63,6 +63,13 @@ The interior point (conic.solve_conic, compiled: one program after the other) ta
 program of :func:`solve_programs`; those it does not solve go to Clarabel one by one
 (the first exit as max s s.t. hd + P1 + s Pd d + Py y in K, s >= 0, which holds s = 0
 whenever the object can be held, so only a true infeasibility is reported as such).
+min_squeeze's first exit with bias (spatial/case.py) solves its two programs at points that
+move along each ray only: :meth:`SpatialPrograms.squeeze_norm` with ``warm`` starts each
+from the same ray's last solution (:meth:`SpatialPrograms._warm_solve`: the active-set
+kernel with the ray's own solution as the one candidate, and a polish, Newton on the cone
+states of the interior point's last point where it stops short: the second stage's optimum
+is degenerate and the interior point stops there with a cone's s or z rounded onto the
+boundary, ~1e-8 short of its tolerances), Clarabel only after that.
 """
 from __future__ import annotations
 
