@@ -737,6 +737,47 @@ def test_policy_bars_draw_one_bar_per_variant(norms_dataset):
     plt.close(fig)
 
 
+SYSTEM_AXIS_CONFIG = """\
+name: system-axis
+samples: {planar: 36, spatial: 0, sections: 0}
+parallel: {workers: 1, batch_size: 10}
+sweep:
+  policy: [class_C, optimal_force]
+systems:
+  with-axis:
+""" + S.case_I_yaml(mu=0.5) + """\
+    sweep:
+      robots.0.q_deg.1: [-90.0, -60.0]
+  without:
+""" + S.case_I_yaml(mu=0.3)
+
+
+def test_comparison_keeps_the_systems_without_an_axis(tmp_path):
+    """An axis of one system only is null in the other system's cases; the comparison table
+    still has one row per case (its docstring), each with the raw case's area, and its
+    ratio to optimal_force of the same system and axis value. (It grouped with pandas'
+    default dropna=True and lost every case of the system without the axis; a dataset of
+    a planar and a spatial system with their own axes lost all rows and the report failed
+    with KeyError 'system'.)"""
+    import pandas as pd
+    from pipeline.report.tables import comparison_table
+    data = _swept(tmp_path, SYSTEM_AXIS_CONFIG)
+    raw = pd.read_parquet(data / "cases.parquet")
+    t = comparison_table(load_dataset(data))
+    assert len(t) == len(raw) == 6
+    assert t["system"].value_counts().to_dict() == {"with-axis": 4, "without": 2}
+    for _, row in t.iterrows():
+        same = raw[(raw["system"] == row["system"])]
+        if row["system"] == "with-axis":
+            same = same[same["robots.0.q_deg.1"] == row["robots.0.q_deg.1"]]
+        hit = same[same["policy"] == row["policy"]]
+        ref = same[same["policy"] == "optimal_force"]
+        assert len(hit) == 1 and len(ref) == 1
+        assert row["area"] == hit["area"].iloc[0]
+        assert row["area_ratio_to_optimal_force"] == pytest.approx(
+            hit["area"].iloc[0] / ref["area"].iloc[0], rel=1e-12)
+
+
 def test_paper_claims_read_the_cases_of_the_systems_own_norm(norms_dataset):
     """The paper's claims are under its norm: with torque_norm swept they read the l2 cases
     only (the config sets no other), the containment check every norm."""

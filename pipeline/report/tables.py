@@ -126,7 +126,9 @@ def comparison_table(ds: LoadedDataset) -> pd.DataFrame:
     vols = ("volume",) + (SPATIAL_COLUMNS if ds.has_spatial else ())
     rows = []
     sys_order = list(dict.fromkeys(c["system"]))
-    for key, g in c.groupby(keys, sort=False):
+    # dropna=False: an axis of some systems only is null in the other systems' cases, whose
+    # rows groupby would otherwise drop (the table lost those systems)
+    for key, g in c.groupby(keys, sort=False, dropna=False):
         key = key if isinstance(key, tuple) else (key,)
         ref = g[(g["policy"] == "optimal_force") & (g["status"] == "ok")]
         ra = float(ref["area"].iloc[0]) if len(ref) else np.nan
