@@ -548,3 +548,57 @@ def test_a_rebuilt_spatial_case_is_refined_though_its_last_digits_differ(tmp_pat
     rows = np.linspace(0, len(b) - 1, 8).astype(int)
     points = b[["ax", "ay", "az", "alpha_x", "alpha_y", "alpha"]].to_numpy(float)[rows]
     np.testing.assert_allclose([ref.norm_at(u) for u in points], 1.0, rtol=1e-7)
+
+
+SQUEEZE_GRAVITY_CONFIG = """\
+name: squeeze-gravity
+samples: {planar: 24, spatial: 0}
+sweep:
+  policy: [min_squeeze, optimal_wrench]
+systems:
+  pair:
+    space: spatial
+    gravity: [0, 0, -9.81]
+    object: {mass: 1.0, inertia: [0.01, 0.01, 0.01]}
+    robots:
+      - urdf: ARM3
+        tip: tool
+        q_deg: [0, 30, 60]
+        contact: {point: [-0.15, 0, 0], normal: [1, 0, 0], mu: 0.8}
+      - urdf: ARM3
+        tip: tool
+        base_rpy_deg: [0, 0, 180]
+        q_deg: [0, 30, 60]
+        contact: {point: [0.15, 0, 0], normal: [-1, 0, 0], mu: 0.8, cone: {pyramid: 5}}
+"""
+
+
+def test_a_spatial_min_squeeze_case_with_gravity_is_rebuilt_to_its_own_accuracy(tmp_path):
+    """min_squeeze's exit under gravity or motion is determined to about 1e-5 relative
+    (docs/method.md section 11: the tie-broken norm): a three-arm case rebuilt by the report
+    differed from its sweep by 2e-7 to 1.1e-5, so at the spatial 1e-7 such cases never got a
+    refined section or a scene. Now they are held to SQUEEZE_BIAS_RTOL (5e-5), the other
+    policies still to 1e-7; and the points of the stored radii so perturbed are within that of the
+    boundary by cvxpy + Clarabel (the two-stage norm of min_squeeze is 1 there)."""
+    from spatial_config_systems import ARM3
+    from spatial_systems import SpatialReference
+
+    (tmp_path / "c.yaml").write_text(SQUEEZE_GRAVITY_CONFIG.replace("ARM3", str(ARM3)))
+    run_sweep(load_sweep(tmp_path / "c.yaml"), out_dir=tmp_path / "data", workers=1,
+              progress=False)
+    ds = load_dataset(tmp_path / "data")
+    assert set(ds.cases["status"]) == {"ok"}
+    ids = dict(zip(ds.cases["policy"], ds.cases["case_id"]))
+    # the stored radii moved by 2e-5 relative (within min_squeeze's accuracy, 200x the
+    # other policies' tolerance)
+    moved = 2e-5
+    ds.boundary["radius"] *= 1 + moved
+    curves = Curves(ds)
+    assert curves.note(ids["min_squeeze"]) == ""
+    assert "does not reproduce" in curves.note(ids["optimal_wrench"])
+    case = curves.case(ids["min_squeeze"])
+    ref = SpatialReference(case)
+    b = ds.boundary_of(ids["min_squeeze"], "planar")
+    points = b[["ax", "ay", "az", "alpha_x", "alpha_y", "alpha"]].to_numpy(float)
+    for u in points[::6] * (1 + moved):
+        assert ref.squeeze_norm(u) == pytest.approx(1.0, abs=1e-4)

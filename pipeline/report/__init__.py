@@ -36,6 +36,7 @@ from pipeline.report.curves import (
     REFINE_MAX_POINTS,
     REFINE_TOL,
     REPRODUCE_RTOL,
+    SQUEEZE_BIAS_RTOL,
     Curves,
 )
 from pipeline.report.document import (
@@ -261,7 +262,9 @@ def _case_figures_section(ds: LoadedDataset, base_mask: pd.Series, fig_dir: Path
                   "the stored samples and points added between them where the boundary "
                   "turns or changes piece: the case is rebuilt from the cases table's "
                   "`case` JSON (checked to reproduce every stored radius to "
-                  f"{REPRODUCE_RTOL['planar']:g}; a spatial case's to {REPRODUCE_RTOL['spatial']:g}) and "
+                  f"{REPRODUCE_RTOL['planar']:g}; a spatial case's to {REPRODUCE_RTOL['spatial']:g}, "
+                  f"{SQUEEZE_BIAS_RTOL:g} under min_squeeze with gravity or motion, whose exit "
+                  "is determined to about 1e-5) and "
                   "its radial function refined until the drawn "
                   f"line is within {REFINE_TOL:g} of the panel's width of the true curve "
                   f"(at most {REFINE_MAX_POINTS} points a curve)."

@@ -35,6 +35,11 @@ REFINE_MAX_POINTS = 20_000
 #: kind in one call where the sweep solved them kind by kind, and a case with pyramid cones
 #: under linf (many of its directions left to the interior point) then differed by 4e-9
 REPRODUCE_RTOL = {"planar": 1e-9, "spatial": 1e-7}
+#: the same for a spatial min_squeeze case with gravity or motion, whose exit is determined to
+#: about 1e-5 only (the tie-broken norm, docs/method.md section 11; a rebuilt three-arm case
+#: differed from its sweep by up to 1.1e-5, and no such case was ever refined or got a scene
+#: at 1e-7); 5e-5 of a radius is at most REFINE_TOL of its panel's span, so invisible
+SQUEEZE_BIAS_RTOL = 5e-5
 #: the direction components (dx, dy, dalpha) spanning each section plane
 PLANE_AXES = {"planar": (0, 1), "ax_alpha": (0, 2), "ay_alpha": (1, 2)}
 #: the boundary table's direction columns of a case, by its space
@@ -42,6 +47,17 @@ DIRECTION_COLUMNS = {"planar": ["dx", "dy", "dalpha"], "spatial": list(SPATIAL_D
 #: the stored kinds a rebuilt case must reproduce, by its space
 STORED_KINDS = {"planar": ("planar", "spatial", "ax_alpha", "ay_alpha"),
                 "spatial": ("planar", "linear", "angular")}
+
+
+def reproduce_rtol(case) -> float:
+    """The relative tolerance to which a rebuilt ``case`` must give its stored radii:
+    :data:`REPRODUCE_RTOL` of its space, :data:`SQUEEZE_BIAS_RTOL` for a spatial min_squeeze
+    case with gravity or motion."""
+    spec = case.spec
+    spatial = spec.space == "spatial"
+    if spatial and spec.policy == "min_squeeze" and spec.has_bias:
+        return SQUEEZE_BIAS_RTOL
+    return REPRODUCE_RTOL["spatial" if spatial else "planar"]
 
 
 def plane_directions(t: np.ndarray, *, kind: str, dim: int = 3) -> np.ndarray:
@@ -94,7 +110,7 @@ class Curves:
         if b is not None:
             r = case.radius(b[DIRECTION_COLUMNS[space]].to_numpy(float))
             ref = b["radius"].to_numpy(float)
-            if not np.allclose(r, ref, rtol=REPRODUCE_RTOL[space], atol=1e-12 * max(ref.max(), 1.0)):
+            if not np.allclose(r, ref, rtol=reproduce_rtol(case), atol=1e-12 * max(ref.max(), 1.0)):
                 self._notes[case_id] = ("the rebuilt case does not reproduce the stored radii "
                                         f"(largest difference {np.max(np.abs(r - ref)):.3g})")
                 return None
