@@ -760,6 +760,7 @@ def test_comparison_keeps_the_systems_without_an_axis(tmp_path):
     a planar and a spatial system with their own axes lost all rows and the report failed
     with KeyError 'system'.)"""
     import pandas as pd
+
     from pipeline.report.tables import comparison_table
     data = _swept(tmp_path, SYSTEM_AXIS_CONFIG)
     raw = pd.read_parquet(data / "cases.parquet")
@@ -820,6 +821,57 @@ def test_gravity_figures_draw_each_torque_norm_apart(tmp_path):
         got = {round(float(np.sum(ln.get_xdata()[:-1])), 9) for ln in lines}
         assert got == want
     plt.close(fig)
+
+
+def test_gravity_figures_hold_the_other_axes_fixed(tmp_path, monkeypatch):
+    """With a posture axis and two friction pairs beside the gravity axis, the gravity
+    section's figures draw the cases at the posture's base value and the first friction
+    pair only (one point per gravity direction on each line, the panel's boundaries those
+    of exactly those cases, read from the raw tables) and say so; the table keeps every
+    case with the posture and friction as columns. (Before, a line ran through all postures
+    and frictions at one gravity direction, and a panel drew whichever case came first.)"""
+    import matplotlib.pyplot as plt
+    import pandas as pd
+
+    from pipeline.report import bias
+    from pipeline.report.document import Figure, Table
+    text = NORMS_CONFIG.replace("name: norms", "name: held").replace(
+        "  policy: [optimal_force, optimal_wrench, min_squeeze]\n  torque_norm: [l2, linf]\n",
+        "  gravity: [[0.0, -2.0], [2.0, 0.0]]\n  robots.0.q_deg.1: [-90.0, -60.0]\n"
+        "  policy: [optimal_force]\n").replace(
+        "mass: [1, 1]}", "mass: [1, 1], torque_limit: [40, 30]}")
+    data = _swept(tmp_path, text)
+    raw = pd.read_parquet(data / "cases.parquet")
+    assert len(raw) == 8 and (raw["status"] == "ok").all()
+    shown = raw[(raw["robots.0.q_deg.1"] == -90.0)
+                & raw["mu"].map(lambda m: list(m) == [0.5, 0.5])]
+    assert len(shown) == 2                              # one per gravity vector
+    ds = load_dataset(data)
+    drawn = {}
+    for name in ("_sweep_figure", "_boundaries_figure"):
+        orig = getattr(bias, name)
+
+        def spy(*args, _orig=orig, _name=name):
+            drawn[_name] = set(args[-2]["case_id"])     # the cases frame the figure gets
+            return _orig(*args)
+        monkeypatch.setattr(bias, name, spy)
+    blocks = bias.bias_section(ds, tmp_path / "fig")
+    assert drawn == {"_sweep_figure": set(shown["case_id"]),
+                     "_boundaries_figure": set(shown["case_id"])}
+    figs = [b for b in blocks if isinstance(b, Figure)]
+    assert len(figs) == 2
+    assert all("Held fixed: robots.0.q_deg.1 = -90, mu = (0.5, 0.5)." in f.caption for f in figs)
+    (table,) = [b for b in blocks if isinstance(b, Table)]
+    assert len(table.frame) == len(raw)
+    assert {"friction", "robots.0.q_deg.1"} <= set(table.frame.columns)
+    # each line of the hold-torque figure: one point per gravity direction
+    frame = bias.bias_frame(ds)
+    fig = bias._sweep_figure(frame[frame["case_id"].isin(shown["case_id"])], "t")
+    for ax in fig.axes[:2]:
+        for ln in ax.get_lines():
+            x = np.asarray(ln.get_xdata(), float)
+            assert len(x) in (0, 2) and len(set(x)) == len(x)
+    plt.close("all")
 
 
 def test_case_titles_name_the_variant(norms_dataset):

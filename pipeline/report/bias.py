@@ -12,6 +12,7 @@ import numpy as np
 import pandas as pd
 
 from pipeline.report import figures as F
+from pipeline.report import tables as T
 from pipeline.report.document import Block, Figure, Heading, Paragraph, Table
 from pipeline.report.load import LoadedDataset
 
@@ -43,6 +44,13 @@ def bias_frame(ds: LoadedDataset) -> pd.DataFrame:
     c["variant"] = [F.variant_label(r) for _, r in c.iterrows()]
     c["hold_torque"] = pd.to_numeric(c["hold_torque"], errors="coerce")
     return c
+
+
+def is_bias_axis(axis: str) -> bool:
+    """Whether sweep axis ``axis`` sets the gravity or the object's velocity (the section's
+    own axes: gravity, gravity.1, object.velocity, object.velocity.2, ...)."""
+    return axis.split(".")[0] == "gravity" or axis.startswith(("object.velocity.", )) \
+        or axis == "object.velocity"
 
 
 def has_bias(ds: LoadedDataset) -> bool:
@@ -133,6 +141,12 @@ def bias_section(ds: LoadedDataset, fig_dir: Path) -> list[Block]:
     if not has_bias(ds):
         return []
     c = bias_frame(ds)
+    # the figures draw one case per policy variant, gravity and spin: the other sweep axes
+    # held at their base value and one friction pair per system (else a line ran through
+    # the cases of every posture or friction at one gravity direction, and a panel drew the
+    # first of them); the table keeps every case, with those axes as columns
+    base = ds.base_mask(free=is_bias_axis).loc[c.index]
+    held = [a for a in T.axis_columns(ds) if not is_bias_axis(a)]
     blocks: list[Block] = [
         Heading(2, "Gravity and motion"),
         Paragraph("With gravity or a moving object the torques have a part that does not depend "
@@ -146,7 +160,13 @@ def bias_section(ds: LoadedDataset, fig_dir: Path) -> list[Block]:
     if counts.get("cannot_hold", 0):
         blocks.append(Paragraph(f"{int(counts['cannot_hold'])} case(s) cannot hold their object "
                                 "(hold torque > 1): radius, area and volume 0."))
-    for system, g in c.groupby("system", sort=False):
+    for system, g in c[base].groupby("system", sort=False):
+        fixed = [f"{a} = {T.fmt(T.axis_value(g[a].iloc[0]))}" for a in held
+                 if c.loc[c["system"] == system, a].astype(str).nunique() > 1]
+        if g["friction"].nunique() > 1:
+            g = g[g["friction"] == g["friction"].iloc[0]]
+            fixed.append(f"mu = {g['friction'].iloc[0]}")
+        held_text = f" Held fixed: {', '.join(fixed)}." if fixed else ""
         base_spin = g.loc[(g["omega"] - 0).abs().idxmin(), "omega"]
         still = g[g["omega"] == base_spin]
         fig = _boundaries_figure(ds, still, f"{system}: alpha = 0 boundary per gravity vector "
@@ -156,14 +176,17 @@ def bias_section(ds: LoadedDataset, fig_dir: Path) -> list[Block]:
                              "under each gravity vector (arrows from the origin +: its direction; "
                              "black: no gravity). Gravity helps accelerations along its pull, "
                              "so the set shifts that way; the torque spent on holding and the "
-                             "moved friction cones change its size.",
+                             "moved friction cones change its size." + held_text,
                              {"pdf": paths["pdf"]}))
         fig = _sweep_figure(g, f"{system}: hold torque and area across the sweep")
         paths = F.save(fig, fig_dir, f"bias-hold-{_slug(system)}")
         blocks.append(Figure(paths["png"], f"{system}: hold torque (dotted line: the budget) and "
                              "area of the alpha = 0 section against the gravity direction, per "
-                             "policy and object spin.", {"pdf": paths["pdf"]}))
-    table = (c[["system", "variant", "gravity_label", "omega", "status", "hold_torque", "area"]]
+                             "policy and object spin." + held_text, {"pdf": paths["pdf"]}))
+    for a in held:
+        c[a] = c[a].map(T.axis_value)
+    table = (c[["system", "friction"] + held + ["variant", "gravity_label", "omega", "status",
+                                                 "hold_torque", "area"]]
              .rename(columns={"variant": "policy", "gravity_label": "gravity",
                               "omega": "omega (rad/s)"}))
     blocks.append(Table(table.reset_index(drop=True), "Hold torque and area per biased case",

@@ -119,12 +119,15 @@ class LoadedDataset:
             return OPTION_DEFAULTS.get(axis)
         return node
 
-    def base_mask(self) -> pd.Series:
-        """True for the cases whose other sweep axes (besides mu and policy) are at their
-        system's base value -- the representative case of each system, friction and policy.
-        Without a base value the most common value of the system's cases is used."""
+    def base_mask(self, free=lambda axis: False) -> pd.Series:
+        """True for the cases whose other sweep axes (besides mu and policy, and those for
+        which ``free(axis)`` is true) are at their system's base value -- the representative
+        case of each system, friction and policy. Without a base value the most common value
+        of the system's cases is used."""
         mask = pd.Series(True, index=self.cases.index)
         for ax in self.other_axes():
+            if free(ax):
+                continue
             col = self.cases[ax].map(_hashable)
             for system, idx in self.cases.groupby("system").groups.items():
                 vals = col.loc[idx]

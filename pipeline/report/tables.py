@@ -34,7 +34,7 @@ SPATIAL_COLUMNS = ("volume_linear", "volume_angular")
 
 
 
-def _axis_cols(ds: LoadedDataset) -> list[str]:
+def axis_columns(ds: LoadedDataset) -> list[str]:
     """Other sweep axes that vary somewhere (shown as columns)."""
     out = []
     for a in ds.other_axes():
@@ -59,7 +59,8 @@ def option_values(c: pd.DataFrame, key: str) -> pd.Series:
     return c[key]
 
 
-def _axis_value(v):
+def axis_value(v):
+    """A sweep axis value as a table shows it (a list as '(a, b)')."""
     if isinstance(v, (list, tuple, np.ndarray)):
         return "(" + ", ".join(f"{float(x):g}" for x in v) + ")"
     return v
@@ -69,8 +70,8 @@ def cases_table(ds: LoadedDataset) -> pd.DataFrame:
     c = ds.cases
     df = pd.DataFrame({"case_id": c["case_id"], "system": c["system"],
                        "friction": c["friction"], "policy": c["policy"]})
-    for a in _axis_cols(ds):
-        df[a] = c[a].map(_axis_value)
+    for a in axis_columns(ds):
+        df[a] = c[a].map(axis_value)
     for k in option_cols(ds):
         df[k] = option_values(c, k)
     df["status"] = c["status"]
@@ -114,11 +115,11 @@ def comparison_table(ds: LoadedDataset) -> pd.DataFrame:
     varies, policy and its other varying options, status, area and volumes, and their ratios
     to the ok optimal_force case of the same system, friction, axes and torque norm (NaN
     without one)."""
-    axes = _axis_cols(ds)
+    axes = axis_columns(ds)
     opts = option_cols(ds)
     c = ds.cases.copy()
     for a in axes:
-        c[a] = c[a].map(_axis_value)
+        c[a] = c[a].map(axis_value)
     keys = ["system", "friction"] + axes + [k for k in opts if k == "torque_norm"]
     variants = [k for k in opts if k not in keys]
     for k in variants:
