@@ -810,7 +810,8 @@ def test_gravity_figures_draw_each_torque_norm_apart(tmp_path):
     frame = bias.bias_frame(ds)
     fig = bias._boundaries_figure(ds, frame, "t")
     axes = [a for a in fig.axes if a.get_title()]
-    assert [a.get_title() for a in axes] == ["optimal_wrench", "optimal_wrench (torque_norm linf)"]
+    assert [a.get_title().replace("\n", " ") for a in axes] == [
+        "optimal_wrench", "optimal_wrench (torque_norm linf)"]
     for a, norm in zip(axes, ("l2", "linf")):
         lines = [ln for ln in a.get_lines() if len(ln.get_xdata()) > 2]
         assert len(lines) == 2                          # one per gravity vector
@@ -872,6 +873,30 @@ def test_gravity_figures_hold_the_other_axes_fixed(tmp_path, monkeypatch):
             x = np.asarray(ln.get_xdata(), float)
             assert len(x) in (0, 2) and len(set(x)) == len(x)
     plt.close("all")
+
+
+def test_gravity_legend_names_the_vectors_when_the_first_panel_failed(tmp_path):
+    """The boundary figure's legend lists the gravity vectors drawn in any panel: under l2
+    case I cannot hold its object (the first panel draws no line) while under linf it can.
+    (The legend took the first panel's lines only, and was an empty title.)"""
+    import matplotlib.pyplot as plt
+    import pandas as pd
+
+    from pipeline.report import bias
+    text = NORMS_CONFIG.replace("name: norms", "name: norms-g1").replace(
+        "  mu: [[0.5, 0.5], [0.3, 0.7]]\n  policy: [optimal_force, optimal_wrench, min_squeeze]\n",
+        "  policy: [optimal_wrench]\n").replace(
+        "    object: {mass: 1.0,", "    mu: [0.5, 0.5]\n    gravity: [0.0, -9.81]\n"
+        "    object: {mass: 0.2,").replace(
+        "mass: [1, 1]}", "mass: [1, 1], torque_limit: [10, 7.5]}")
+    data = _swept(tmp_path, text)
+    raw = pd.read_parquet(data / "cases.parquet").set_index("torque_norm")
+    assert raw.loc["l2", "status"] == "cannot_hold" and raw.loc["linf", "status"] == "ok"
+    ds = load_dataset(data)
+    fig = bias._boundaries_figure(ds, bias.bias_frame(ds), "t")
+    (legend,) = fig.legends
+    assert [t.get_text() for t in legend.get_texts()] == ["g = (0, -9.81)"]
+    plt.close(fig)
 
 
 def test_case_titles_name_the_variant(norms_dataset):

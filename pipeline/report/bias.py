@@ -89,12 +89,18 @@ def _boundaries_figure(ds: LoadedDataset, g: pd.DataFrame, title: str) -> plt.Fi
                                 xytext=(0, 0), arrowprops=dict(arrowstyle="->", color=col, lw=0.8))
             ax.plot([0], [0], "k+", ms=4)
             ax.set_aspect("equal", adjustable="datalim")
-            ax.set_title(pol)
+            ax.set_title(pol.replace(" (", "\n("))      # a variant's options on a line of their own
             ax.set_xlabel(f"$a_x$ ({F.UNIT_A})")
             ax.grid(alpha=0.3, lw=0.4)
         axes[0][0].set_ylabel(f"$a_y$ ({F.UNIT_A})")
-        handles, names = axes[0][0].get_legend_handles_labels()
-        fig.legend(handles, names, loc="outside right upper", frameon=False, title="gravity (m/s$^2$)")
+        # every panel's lines (the first panel's case may have failed and drawn none)
+        legend = {}
+        for ax in axes[0]:
+            for handle, name in zip(*ax.get_legend_handles_labels()):
+                legend.setdefault(name, handle)
+        names = [lab for lab in labels if lab in legend]
+        fig.legend([legend[n] for n in names], names, loc="outside right upper", frameon=False,
+                   title="gravity (m/s$^2$)")
         fig.suptitle(title)
     return fig
 
