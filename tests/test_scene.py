@@ -124,3 +124,15 @@ def test_report_draws_the_scene_next_to_each_case_figure(tmp_path: Path):
     case_at, scene_at = md.index("(figures/fig-a.png)"), md.index("(figures/fig-a-scene.png)")
     assert case_at < scene_at                                  # right after the case figure
     assert "Notes" not in md                                   # no figure failed
+
+
+def test_five_robots_are_drawn_in_five_colours():
+    """Each arm of a five-robot system has a colour of its own, its cone the same (the
+    palette had four colours, so robot 5 was drawn in robot 1's, planar and spatial)."""
+    from matplotlib.colors import to_hex
+    spec = S.random_spec(np.random.default_rng(5), m=5, n_links=(2, 3))
+    _, ax = drawn(spec)
+    arms = {ln.get_gid(): to_hex(ln.get_color()) for ln in ax.get_lines()
+            if (ln.get_gid() or "").startswith(("arm-", "cone-"))}
+    assert len({arms[f"arm-{i}"] for i in range(1, 6)}) == 5
+    assert all(arms[f"cone-{i}"] == arms[f"arm-{i}"] for i in range(1, 6))

@@ -53,7 +53,10 @@ REGION_COLOURS = {
     "P1P2": "#e6dcf3", "none": "#e4e4e4", "zero": "#ffffff",
 }
 _EXTRA = ["#f3f0c8", "#cdeeee", "#f0d9c8", "#dfe9c6"]
-ROBOT_COLOURS = ["#1f5fa8", "#c0392b", "#2e8b57", "#8e44ad"]
+#: one colour per robot of a scene or cone plot, distinct up to eight robots (four before:
+#: robot 5 of a five-arm system took robot 1's colour)
+ROBOT_COLOURS = ["#1f5fa8", "#c0392b", "#2e8b57", "#8e44ad", "#d35400", "#17a2b8",
+                 "#7f6000", "#e84393"]
 POLICY_STYLE = {
     "class_B": dict(color="#1f77b4", ls="-"),
     "class_C": dict(color="#d62728", ls="--"),
