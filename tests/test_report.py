@@ -737,6 +737,48 @@ def test_policy_bars_draw_one_bar_per_variant(norms_dataset):
     plt.close(fig)
 
 
+SYSTEM_AXIS_CONFIG = """\
+name: system-axis
+samples: {planar: 36, spatial: 0, sections: 0}
+parallel: {workers: 1, batch_size: 10}
+sweep:
+  policy: [class_C, optimal_force]
+systems:
+  with-axis:
+""" + S.case_I_yaml(mu=0.5) + """\
+    sweep:
+      robots.0.q_deg.1: [-90.0, -60.0]
+  without:
+""" + S.case_I_yaml(mu=0.3)
+
+
+def test_comparison_keeps_the_systems_without_an_axis(tmp_path):
+    """An axis of one system only is null in the other system's cases; the comparison table
+    still has one row per case (its docstring), each with the raw case's area, and its
+    ratio to optimal_force of the same system and axis value. (It grouped with pandas'
+    default dropna=True and lost every case of the system without the axis; a dataset of
+    a planar and a spatial system with their own axes lost all rows and the report failed
+    with KeyError 'system'.)"""
+    import pandas as pd
+
+    from pipeline.report.tables import comparison_table
+    data = _swept(tmp_path, SYSTEM_AXIS_CONFIG)
+    raw = pd.read_parquet(data / "cases.parquet")
+    t = comparison_table(load_dataset(data))
+    assert len(t) == len(raw) == 6
+    assert t["system"].value_counts().to_dict() == {"with-axis": 4, "without": 2}
+    for _, row in t.iterrows():
+        same = raw[(raw["system"] == row["system"])]
+        if row["system"] == "with-axis":
+            same = same[same["robots.0.q_deg.1"] == row["robots.0.q_deg.1"]]
+        hit = same[same["policy"] == row["policy"]]
+        ref = same[same["policy"] == "optimal_force"]
+        assert len(hit) == 1 and len(ref) == 1
+        assert row["area"] == hit["area"].iloc[0]
+        assert row["area_ratio_to_optimal_force"] == pytest.approx(
+            hit["area"].iloc[0] / ref["area"].iloc[0], rel=1e-12)
+
+
 def test_paper_claims_read_the_cases_of_the_systems_own_norm(norms_dataset):
     """The paper's claims are under its norm: with torque_norm swept they read the l2 cases
     only (the config sets no other), the containment check every norm."""
@@ -768,7 +810,8 @@ def test_gravity_figures_draw_each_torque_norm_apart(tmp_path):
     frame = bias.bias_frame(ds)
     fig = bias._boundaries_figure(ds, frame, "t")
     axes = [a for a in fig.axes if a.get_title()]
-    assert [a.get_title() for a in axes] == ["optimal_wrench", "optimal_wrench (torque_norm linf)"]
+    assert [a.get_title().replace("\n", " ") for a in axes] == [
+        "optimal_wrench", "optimal_wrench (torque_norm linf)"]
     for a, norm in zip(axes, ("l2", "linf")):
         lines = [ln for ln in a.get_lines() if len(ln.get_xdata()) > 2]
         assert len(lines) == 2                          # one per gravity vector
@@ -778,6 +821,81 @@ def test_gravity_figures_draw_each_torque_norm_apart(tmp_path):
             want.add(round(float(b["ax"].sum()), 9))
         got = {round(float(np.sum(ln.get_xdata()[:-1])), 9) for ln in lines}
         assert got == want
+    plt.close(fig)
+
+
+def test_gravity_figures_hold_the_other_axes_fixed(tmp_path, monkeypatch):
+    """With a posture axis and two friction pairs beside the gravity axis, the gravity
+    section's figures draw the cases at the posture's base value and the first friction
+    pair only (one point per gravity direction on each line, the panel's boundaries those
+    of exactly those cases, read from the raw tables) and say so; the table keeps every
+    case with the posture and friction as columns. (Before, a line ran through all postures
+    and frictions at one gravity direction, and a panel drew whichever case came first.)"""
+    import matplotlib.pyplot as plt
+    import pandas as pd
+
+    from pipeline.report import bias
+    from pipeline.report.document import Figure, Table
+    text = NORMS_CONFIG.replace("name: norms", "name: held").replace(
+        "  policy: [optimal_force, optimal_wrench, min_squeeze]\n  torque_norm: [l2, linf]\n",
+        "  gravity: [[0.0, -2.0], [2.0, 0.0]]\n  robots.0.q_deg.1: [-90.0, -60.0]\n"
+        "  policy: [optimal_force]\n").replace(
+        "mass: [1, 1]}", "mass: [1, 1], torque_limit: [40, 30]}")
+    data = _swept(tmp_path, text)
+    raw = pd.read_parquet(data / "cases.parquet")
+    assert len(raw) == 8 and (raw["status"] == "ok").all()
+    shown = raw[(raw["robots.0.q_deg.1"] == -90.0)
+                & raw["mu"].map(lambda m: list(m) == [0.5, 0.5])]
+    assert len(shown) == 2                              # one per gravity vector
+    ds = load_dataset(data)
+    drawn = {}
+    for name in ("_sweep_figure", "_boundaries_figure"):
+        orig = getattr(bias, name)
+
+        def spy(*args, _orig=orig, _name=name):
+            drawn[_name] = set(args[-2]["case_id"])     # the cases frame the figure gets
+            return _orig(*args)
+        monkeypatch.setattr(bias, name, spy)
+    blocks = bias.bias_section(ds, tmp_path / "fig")
+    assert drawn == {"_sweep_figure": set(shown["case_id"]),
+                     "_boundaries_figure": set(shown["case_id"])}
+    figs = [b for b in blocks if isinstance(b, Figure)]
+    assert len(figs) == 2
+    assert all("Held fixed: robots.0.q_deg.1 = -90, mu = (0.5, 0.5)." in f.caption for f in figs)
+    (table,) = [b for b in blocks if isinstance(b, Table)]
+    assert len(table.frame) == len(raw)
+    assert {"friction", "robots.0.q_deg.1"} <= set(table.frame.columns)
+    # each line of the hold-torque figure: one point per gravity direction
+    frame = bias.bias_frame(ds)
+    fig = bias._sweep_figure(frame[frame["case_id"].isin(shown["case_id"])], "t")
+    for ax in fig.axes[:2]:
+        for ln in ax.get_lines():
+            x = np.asarray(ln.get_xdata(), float)
+            assert len(x) in (0, 2) and len(set(x)) == len(x)
+    plt.close("all")
+
+
+def test_gravity_legend_names_the_vectors_when_the_first_panel_failed(tmp_path):
+    """The boundary figure's legend lists the gravity vectors drawn in any panel: under l2
+    case I cannot hold its object (the first panel draws no line) while under linf it can.
+    (The legend took the first panel's lines only, and was an empty title.)"""
+    import matplotlib.pyplot as plt
+    import pandas as pd
+
+    from pipeline.report import bias
+    text = NORMS_CONFIG.replace("name: norms", "name: norms-g1").replace(
+        "  mu: [[0.5, 0.5], [0.3, 0.7]]\n  policy: [optimal_force, optimal_wrench, min_squeeze]\n",
+        "  policy: [optimal_wrench]\n").replace(
+        "    object: {mass: 1.0,", "    mu: [0.5, 0.5]\n    gravity: [0.0, -9.81]\n"
+        "    object: {mass: 0.2,").replace(
+        "mass: [1, 1]}", "mass: [1, 1], torque_limit: [10, 7.5]}")
+    data = _swept(tmp_path, text)
+    raw = pd.read_parquet(data / "cases.parquet").set_index("torque_norm")
+    assert raw.loc["l2", "status"] == "cannot_hold" and raw.loc["linf", "status"] == "ok"
+    ds = load_dataset(data)
+    fig = bias._boundaries_figure(ds, bias.bias_frame(ds), "t")
+    (legend,) = fig.legends
+    assert [t.get_text() for t in legend.get_texts()] == ["g = (0, -9.81)"]
     plt.close(fig)
 
 
