@@ -256,7 +256,7 @@ class SpatialPrograms:
             pool.H, pool.solved, n_warm,
             cones.l, cd["heads"], cd["qs"], GAP_RTOL, FEAS_TOL, MAX_ITER, NEWTON_STEPS,
             NEWTON_ATOL, NEWTON_STEP_RTOL, NEWTON_STALL, CERT_TOL, STATE_RATIO, 1e-2, ATTEMPTS,
-            REPAIRS, APEX_SWITCHES, CROSS_ITER, CROSS_RATIO, CROSS_STEPS)
+            REPAIRS, APEX_SWITCHES, CROSS_ITER, CROSS_RATIO, CROSS_STEPS, False)
         ok = how > 0
         mine = pool.S[n_warm:n_warm + n][how == 1]
         self.stats = dict(n=n, seeds=int(roots), certified=int((how == 1).sum()),
