@@ -49,8 +49,7 @@ def bias_frame(ds: LoadedDataset) -> pd.DataFrame:
 def is_bias_axis(axis: str) -> bool:
     """Whether sweep axis ``axis`` sets the gravity or the object's velocity (the section's
     own axes: gravity, gravity.1, object.velocity, object.velocity.2, ...)."""
-    return axis.split(".")[0] == "gravity" or axis.startswith(("object.velocity.", )) \
-        or axis == "object.velocity"
+    return axis.split(".")[0] == "gravity" or axis.split(".")[:2] == ["object", "velocity"]
 
 
 def has_bias(ds: LoadedDataset) -> bool:
