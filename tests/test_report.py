@@ -875,7 +875,20 @@ def test_gravity_figures_hold_the_other_axes_fixed(tmp_path, monkeypatch):
     plt.close("all")
 
 
-def test_gravity_legend_names_the_vectors_when_the_first_panel_failed(tmp_path):
+@pytest.fixture(scope="module")
+def hold_dataset(tmp_path_factory) -> Path:
+    """Case I under gravity, optimal_wrench, l2 and linf: under l2 it cannot hold its
+    object (hold torque > 1), under linf it can."""
+    text = NORMS_CONFIG.replace("name: norms", "name: norms-g1").replace(
+        "  mu: [[0.5, 0.5], [0.3, 0.7]]\n  policy: [optimal_force, optimal_wrench, min_squeeze]\n",
+        "  policy: [optimal_wrench]\n").replace(
+        "    object: {mass: 1.0,", "    mu: [0.5, 0.5]\n    gravity: [0.0, -9.81]\n"
+        "    object: {mass: 0.2,").replace(
+        "mass: [1, 1]}", "mass: [1, 1], torque_limit: [10, 7.5]}")
+    return _swept(tmp_path_factory.mktemp("hold"), text)
+
+
+def test_gravity_legend_names_the_vectors_when_the_first_panel_failed(hold_dataset):
     """The boundary figure's legend lists the gravity vectors drawn in any panel: under l2
     case I cannot hold its object (the first panel draws no line) while under linf it can.
     (The legend took the first panel's lines only, and was an empty title.)"""
@@ -883,13 +896,7 @@ def test_gravity_legend_names_the_vectors_when_the_first_panel_failed(tmp_path):
     import pandas as pd
 
     from pipeline.report import bias
-    text = NORMS_CONFIG.replace("name: norms", "name: norms-g1").replace(
-        "  mu: [[0.5, 0.5], [0.3, 0.7]]\n  policy: [optimal_force, optimal_wrench, min_squeeze]\n",
-        "  policy: [optimal_wrench]\n").replace(
-        "    object: {mass: 1.0,", "    mu: [0.5, 0.5]\n    gravity: [0.0, -9.81]\n"
-        "    object: {mass: 0.2,").replace(
-        "mass: [1, 1]}", "mass: [1, 1], torque_limit: [10, 7.5]}")
-    data = _swept(tmp_path, text)
+    data = hold_dataset
     raw = pd.read_parquet(data / "cases.parquet").set_index("torque_norm")
     assert raw.loc["l2", "status"] == "cannot_hold" and raw.loc["linf", "status"] == "ok"
     ds = load_dataset(data)
@@ -897,6 +904,31 @@ def test_gravity_legend_names_the_vectors_when_the_first_panel_failed(tmp_path):
     (legend,) = fig.legends
     assert [t.get_text() for t in legend.get_texts()] == ["g = (0, -9.81)"]
     plt.close(fig)
+
+
+def test_an_empty_set_is_a_result_not_a_failure(hold_dataset, tmp_path):
+    """A cannot_hold case is computed (its area and volume are 0 in the cases table, as the
+    runner documents): the report lists it under the cases with an empty set, not under the
+    failed cases, and the comparison table shows its 0 area and volume, not blanks."""
+    import pandas as pd
+
+    from pipeline.report import tables as T
+    raw = pd.read_parquet(hold_dataset / "cases.parquet").set_index("torque_norm")
+    assert raw.loc["l2", "status"] == "cannot_hold"
+    assert raw.loc["l2", "area"] == 0.0 and raw.loc["l2", "hold_torque"] > 1.0
+    ds = load_dataset(hold_dataset)
+    assert list(ds.empty_cases["case_id"]) == [raw.loc["l2", "case_id"]]
+    assert not len(ds.failed_cases)
+    ct = T.comparison_table(ds).set_index("torque_norm")
+    assert ct.loc["l2", "area"] == 0.0
+    np.testing.assert_equal(ct.loc["l2", "volume"], raw.loc["l2", "volume"])   # 0, or NaN
+    assert ct.loc["linf", "area"] == pytest.approx(raw.loc["linf", "area"], rel=1e-12)
+    out = build_report(hold_dataset, tmp_path / "out", progress=False)
+    md = (out / "index.md").read_text()
+    assert "Failed cases" not in md and "## Cases with an empty set" in md
+    assert "2 cases (1 ok, 1 with an empty set, 0 failed)" in md
+    html = (out / "index.html").read_text()
+    assert 'class="failed"' not in html
 
 
 def test_case_titles_name_the_variant(norms_dataset):

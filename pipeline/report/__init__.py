@@ -57,6 +57,7 @@ from pipeline.report.scene import scene_figure
 from pipeline.report.spatial import spatial_case_blocks
 from pipeline.report.view3d import VIEW3D_POINTS, case_mesh, stored_mesh
 from pipeline.storage import completeness_warning
+from pipeline.storage.schema import EMPTY_STATUSES, RESULT_STATUSES
 
 __all__ = ["DatasetError", "build_report", "load_dataset"]
 
@@ -200,8 +201,11 @@ def _completeness_banner(ds: LoadedDataset) -> list[Block]:
 
 def _intro_section(ds: LoadedDataset) -> list[Block]:
     n_ok = int((ds.cases["status"] == "ok").sum())
+    n_empty, n_failed = len(ds.empty_cases), len(ds.failed_cases)
+    counts = f"{n_ok} ok, " + (f"{n_empty} with an empty set, " if n_empty else "") + \
+        f"{n_failed} failed"
     return [Heading(1, f"Report: dataset `{ds.name}`"),
-            Paragraph(f"{len(ds.cases)} cases ({n_ok} ok, {len(ds.cases) - n_ok} failed) in "
+            Paragraph(f"{len(ds.cases)} cases ({counts}) in "
                       f"{len(set(ds.cases['system']))} systems; dataset `{ds.path}`. "
                       "Everything below is read from the dataset, except the points that the "
                       "boundary lines add between the stored samples (see the figures)."),
@@ -216,19 +220,34 @@ def _intro_section(ds: LoadedDataset) -> list[Block]:
                 if ds.has_spatial else [])
 
 
+def _status_table(ds: LoadedDataset, cases: pd.DataFrame, last: str) -> Table:
+    """The cases' ids, system, friction, policy, options, status and column ``last``."""
+    return Table(pd.DataFrame({"case_id": cases["case_id"], "system": cases["system"],
+                               "friction": cases["friction"], "policy": cases["policy"]}
+                              | {k: T.option_values(cases, k) for k in T.option_cols(ds)}
+                              | {"status": cases["status"], last: cases[last]}
+                              ).reset_index(drop=True))
+
+
 def _failed_section(ds: LoadedDataset) -> list[Block]:
-    failed = ds.failed_cases
-    if not len(failed):
-        return []
-    ft = pd.DataFrame({"case_id": failed["case_id"], "system": failed["system"],
-                       "friction": failed["friction"], "policy": failed["policy"]}
-                      | {k: T.option_values(failed, k) for k in T.option_cols(ds)}
-                      | {"status": failed["status"], "message": failed["message"]})
-    return [Heading(2, "Failed cases"),
-            Paragraph(f"{len(failed)} case(s) did not produce a set (status != ok). They "
-                      "appear in the tables with their status and are left out of every "
-                      "figure."),
-            Table(ft.reset_index(drop=True))]
+    """The failed cases (no result), then the cases with an empty set (a result: 0)."""
+    failed, empty = ds.failed_cases, ds.empty_cases
+    blocks = []
+    if len(failed):
+        blocks += [Heading(2, "Failed cases"),
+                   Paragraph(f"{len(failed)} case(s) gave no result (status singular, "
+                             "unbounded or error). They appear in the tables with their status "
+                             "and empty numbers and are left out of every figure."),
+                   _status_table(ds, failed, "message")]
+    if len(empty):
+        blocks += [Heading(2, "Cases with an empty set"),
+                   Paragraph(f"{len(empty)} case(s) computed an empty acceleration set: "
+                             "cannot_hold (the hold torque, the torque norm needed at zero "
+                             "acceleration, exceeds 1) or infeasible (no admissible "
+                             "distribution in any sampled direction). Their areas and volumes "
+                             "are 0 in the tables; no boundary is drawn."),
+                   _status_table(ds, empty, "hold_torque")]
+    return blocks
 
 
 def _refine_text(curves: Curves, case_ids) -> str:
@@ -502,7 +521,8 @@ def _sweep_section(ds: LoadedDataset, fig_dir: Path) -> list[Block]:
                 keep = g["friction"].value_counts().index[0]
                 g = g[g["friction"] == keep]
                 fixed.append(f"mu = {keep}")
-            nbad = int((g["status"] != "ok").sum())
+            nbad = int((~g["status"].isin(RESULT_STATUSES)).sum())
+            nempty = int(g["status"].isin(EMPTY_STATUSES).sum())
             spatial = bool((g["space"] == "spatial").all())
             columns = tuple(k for k in F.SPATIAL_SWEEP if g[k].notna().any()) if spatial else None
             fig = F.sweep_figure(g, axis, system=str(system), fixed=fixed, columns=columns)
@@ -522,6 +542,9 @@ def _sweep_section(ds: LoadedDataset, fig_dir: Path) -> list[Block]:
                       else " No volume: the dataset has no spatial samples."))
             if nbad:
                 cap += f" {nbad} failed case(s) are marked x at zero and leave gaps."
+            if nempty:
+                cap += (f" {nempty} case(s) with an empty set (cannot_hold, infeasible) are "
+                        "drawn at 0.")
             blocks.append(Figure(paths["png"], cap, {"pdf": paths["pdf"]}))
     # friction grids: one per system (and torque norm, where it varies: a grid's cells
     # compare policies under one norm)

@@ -40,6 +40,7 @@ from pipeline.report.geometry import (
     region_arcs,
 )
 from pipeline.report.load import OPTION_DEFAULTS, LoadedDataset
+from pipeline.storage.schema import RESULT_STATUSES
 
 DPI = 200
 FIGSIZE_CASE = (7.0, 3.6)
@@ -400,8 +401,9 @@ def sweep_figure(df: pd.DataFrame, axis: str, *, system: str, fixed: list[str],
     :data:`SWEEP_LABELS`, e.g. :data:`SPATIAL_SWEEP` for a spatial system, whose area is its
     (ax, ay) section's). One line per policy variant (colour of the policy)
     and friction pair (line style and marker of the pair), sorted by axis value. NaN values
-    (failed cases) leave gaps, marked x at zero (the hold torque of a cannot_hold case is a
-    number and is drawn). The title says what is plotted and
+    (failed cases: status singular, unbounded, error) leave gaps, marked x at zero; a case
+    with an empty set (cannot_hold, infeasible) is drawn at its 0 (its hold torque at its
+    value). The title says what is plotted and
     ``fixed`` (texts like ``object.mass = 1``) the axes held fixed."""
     if columns is None:
         columns = ("area", "volume") if df["volume"].notna().any() else ("area",)
@@ -432,9 +434,8 @@ def sweep_figure(df: pd.DataFrame, axis: str, *, system: str, fixed: list[str],
             for col, a in panels:
                 a.plot(x, g[col], color=colour, ls=ls, marker=marker, ms=3, lw=1.1,
                        alpha=alpha, label=label, gid=f"sweep-{col}-{variant}-{fr}")
-                bad = g["status"] != "ok"
-                if col == "hold_torque":             # a cannot_hold case has its hold torque
-                    bad &= g[col].isna()
+                # failures only: an empty set's 0 (cannot_hold, infeasible) is on the line
+                bad = ~g["status"].isin(RESULT_STATUSES)
                 if bad.any():
                     a.plot(x[bad], np.zeros(int(bad.sum())), ls="none", marker="x",
                            color=colour, ms=5)

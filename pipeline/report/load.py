@@ -19,6 +19,7 @@ from pipeline.storage import read_dataset, stored_urdfs
 from pipeline.storage.schema import (
     CASE_FIXED_COLUMNS,
     CASE_JSON,
+    EMPTY_STATUSES,
     META_CONFIG_RESOLVED,
     META_CONFIG_YAML,
     META_GIT_COMMIT,
@@ -26,6 +27,7 @@ from pipeline.storage.schema import (
     META_LIBRARY_VERSIONS,
     META_SCHEMA_VERSION,
     META_VERSION,
+    RESULT_STATUSES,
     SUMMARY_KEYS,
 )
 
@@ -74,8 +76,14 @@ class LoadedDataset:
         return self.cases[self.cases["status"] == "ok"]
 
     @property
+    def empty_cases(self) -> pd.DataFrame:
+        """Cases computed with an empty set (``cannot_hold``, ``infeasible``): results, 0."""
+        return self.cases[self.cases["status"].isin(EMPTY_STATUSES)]
+
+    @property
     def failed_cases(self) -> pd.DataFrame:
-        return self.cases[self.cases["status"] != "ok"]
+        """Cases that gave no result (``singular``, ``unbounded``, ``error``): null numbers."""
+        return self.cases[~self.cases["status"].isin(RESULT_STATUSES)]
 
     def report_section(self) -> dict:
         """The config's ``report:`` section (raw YAML first, then the resolved config)."""

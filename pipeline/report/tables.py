@@ -22,6 +22,7 @@ import pandas as pd
 
 from pipeline.report.figures import policy_order
 from pipeline.report.load import OPTION_AXES, LoadedDataset
+from pipeline.storage.schema import RESULT_STATUSES
 
 UNITS = {
     "area": "m^2/s^4", "volume": "m^2 rad/s^6", "alpha_min": "rad/s^2", "alpha_max": "rad/s^2",
@@ -137,7 +138,8 @@ def comparison_table(ds: LoadedDataset) -> pd.DataFrame:
               for k in vols}
         for p in policy_order(g["policy"]):
             for _, row in g[g["policy"] == p].iterrows():
-                ok = row["status"] == "ok"
+                # an empty set's 0 is a result (cannot_hold, infeasible); a failure has none
+                ok = row["status"] in RESULT_STATUSES
                 a = row["area"] if ok else np.nan
                 out = dict(zip(keys, key)) | {"policy": p} | {k: row[k] for k in variants} | {
                     "status": row["status"], "area": a,
@@ -219,7 +221,7 @@ def to_html(df: pd.DataFrame, max_rows: int | None = None) -> str:
     body = df if max_rows is None else df.head(max_rows)
     for _, r in body.iterrows():
         cls = ""
-        if "status" in cols and r["status"] != "ok":
+        if "status" in cols and r["status"] not in RESULT_STATUSES:
             cls = ' class="failed"'
         out.append(f"<tr{cls}>" + "".join(f"<td>{html.escape(fmt(r[c]))}</td>" for c in cols)
                    + "</tr>")

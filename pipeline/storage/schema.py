@@ -22,6 +22,11 @@ import pyarrow as pa
 #: provenance holds the text of every URDF given by a path (:data:`META_URDFS`), so a spatial
 #: case rebuilds from the dataset alone; the tables' columns are those of "3"
 SCHEMA_VERSION = "4"
+#: the statuses of a case whose numbers are results: ``ok``, and the two whose acceleration
+#: set is empty (:data:`EMPTY_STATUSES`: every radius, area and volume is 0); any other status
+#: is a failure (null numbers, no boundary or regions rows)
+RESULT_STATUSES = ("ok", "cannot_hold", "infeasible")
+EMPTY_STATUSES = RESULT_STATUSES[1:]
 #: ``format`` of the manifest
 FORMAT = "pipeline-dataset"
 #: the tables of a dataset, each a directory ``<table>.parquet`` of part files
