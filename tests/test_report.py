@@ -939,3 +939,25 @@ def test_case_titles_name_the_variant(norms_dataset):
     for cid, row in ds.cases.set_index("case_id").iterrows():
         title = F.case_title(row.rename(cid))
         assert ("(torque_norm linf)" in title) == (raw.loc[cid, "torque_norm"] == "linf")
+
+
+def test_gravity_ticks_tell_two_sizes_along_one_direction_apart():
+    """The hold-torque figure's x axis: one tick per gravity vector, g = 0 first; by
+    direction (deg from +x, atan2) where every nonzero vector has one size, else by the
+    vectors (two sizes along -y shared the tick -90 and drew a vertical line)."""
+    import pandas as pd
+
+    from pipeline.report.bias import gravity_ticks
+
+    def frame(vectors):
+        g = np.array(vectors, float)
+        n = np.hypot(g[:, 0], g[:, 1])
+        deg = np.where(n > 0, np.degrees(np.arctan2(g[:, 1], g[:, 0])), np.nan)
+        return pd.DataFrame({"gx": g[:, 0], "gy": g[:, 1], "g_norm": n, "g_deg": deg})
+
+    x, names, label = gravity_ticks(frame([(0, -9.81), (0, 0), (0, -4), (0, -9.81)]))
+    assert names == ["(0, 0)", "(0, -4)", "(0, -9.81)"] and "vector" in label
+    assert list(x) == [2, 0, 1, 2]
+    x, names, label = gravity_ticks(frame([(9.81, 0), (0, -9.81), (0, 0)]))
+    assert names == ["none", "-90", "0"] and "direction" in label
+    assert list(x) == [2, 1, 0]

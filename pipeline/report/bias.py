@@ -104,32 +104,54 @@ def _boundaries_figure(ds: LoadedDataset, g: pd.DataFrame, title: str) -> plt.Fi
     return fig
 
 
+def gravity_ticks(g: pd.DataFrame) -> tuple[pd.Series, list[str], str]:
+    """The x positions of :func:`_sweep_figure`: one per distinct gravity vector of ``g``
+    (a :func:`bias_frame`), g = 0 first, then by direction and size. Returns (x per row,
+    tick names, axis label): the directions in degrees where every nonzero vector has one
+    size, else the vectors themselves (two sizes along one direction would share a tick)."""
+    key = list(zip(g["gx"].round(9), g["gy"].round(9)))
+    rows = g.assign(_key=key)
+    vec = rows.drop_duplicates("_key")
+    vec = vec.assign(_zero=vec["g_norm"] == 0).sort_values(["_zero", "g_deg", "g_norm"],
+                                                           ascending=[False, True, True])
+    pos = {k: i for i, k in enumerate(vec["_key"])}
+    one_size = vec.loc[vec["g_norm"] > 0, "g_norm"].round(9).nunique() <= 1
+    if one_size:
+        names = ["none" if r["g_norm"] == 0 else f"{r['g_deg']:g}" for _, r in vec.iterrows()]
+        label = "gravity direction (deg from +x; none: g = 0)"
+    else:
+        names = [f"({r['gx']:g}, {r['gy']:g})" for _, r in vec.iterrows()]
+        label = "gravity vector (m/s$^2$)"
+    return rows["_key"].map(pos).astype(float), names, label
+
+
 def _sweep_figure(g: pd.DataFrame, title: str) -> plt.Figure:
-    """Hold torque (left) and area (right) against the gravity direction, one line per policy
-    variant and spin (g = 0 drawn at its own tick, 'none')."""
-    dirs = sorted(g.loc[g["g_norm"] > 0, "g_deg"].round(6).unique())
-    xs = {d: i + 1 for i, d in enumerate(dirs)}
-    xpos = np.where(g["g_norm"] > 0, g["g_deg"].round(6).map(xs), 0.0)
-    g = g.assign(x=xpos)
+    """Hold torque (left) and area (right) at each gravity vector (:func:`gravity_ticks`),
+    one line per policy variant (the policy's colour; a marker per variant of one policy)
+    and spin (line style)."""
+    x, names, xlabel = gravity_ticks(g)
+    g = g.assign(x=x)
     spins = sorted(g["omega"].unique())
     styles = ["-", "--", ":", "-."]
+    markers = ["o", "s", "^", "D", "v"]
     with plt.rc_context(F.RC):
         fig, (a1, a2) = plt.subplots(1, 2, figsize=(8.0, 3.0), layout="constrained")
+        seen: dict[str, int] = {}
         for pol in F.variant_order(g["variant"], g["policy"]):
-            col = F.POLICY_STYLE.get(g.loc[g["variant"] == pol, "policy"].iloc[0],
-                                     {}).get("color", "grey")
+            policy = g.loc[g["variant"] == pol, "policy"].iloc[0]
+            col = F.POLICY_STYLE.get(policy, {}).get("color", "grey")
+            mk = markers[seen.get(policy, 0) % len(markers)]
+            seen[policy] = seen.get(policy, 0) + 1
             for k, om in enumerate(spins):
                 h = g[(g["variant"] == pol) & (g["omega"] == om)].sort_values("x")
                 lab = f"{pol}, $\\omega$ = {om:g}" if len(spins) > 1 else pol
-                a1.plot(h["x"], h["hold_torque"], styles[k % 4], color=col, marker="o", ms=2.5,
+                a1.plot(h["x"], h["hold_torque"], styles[k % 4], color=col, marker=mk, ms=3,
                         lw=0.9, label=lab)
-                a2.plot(h["x"], h["area"].fillna(0.0), styles[k % 4], color=col, marker="o",
-                        ms=2.5, lw=0.9)
-        ticks = [0] + [xs[d] for d in dirs]
-        names = ["none"] + [f"{d:g}" for d in dirs]
+                a2.plot(h["x"], h["area"].fillna(0.0), styles[k % 4], color=col, marker=mk,
+                        ms=3, lw=0.9)
         for ax in (a1, a2):
-            ax.set_xticks(ticks, names)
-            ax.set_xlabel("gravity direction (deg from +x)")
+            ax.set_xticks(range(len(names)), names)
+            ax.set_xlabel(xlabel)
             ax.grid(alpha=0.3, lw=0.4)
         a1.axhline(1.0, color="k", lw=0.6, ls=":")
         a1.set_ylabel("hold torque (share of the budget)")
@@ -186,8 +208,10 @@ def bias_section(ds: LoadedDataset, fig_dir: Path) -> list[Block]:
         fig = _sweep_figure(g, f"{system}: hold torque and area across the sweep")
         paths = F.save(fig, fig_dir, f"bias-hold-{_slug(system)}")
         blocks.append(Figure(paths["png"], f"{system}: hold torque (dotted line: the budget) and "
-                             "area of the alpha = 0 section against the gravity direction, per "
-                             "policy and object spin." + held_text, {"pdf": paths["pdf"]}))
+                             "area of the alpha = 0 section at each gravity vector (by its "
+                             "direction where all have one size), per policy (colour; a marker "
+                             "per variant) and object spin (line style); an area of 0 is a case "
+                             "that cannot hold its object." + held_text, {"pdf": paths["pdf"]}))
     for a in held:
         c[a] = c[a].map(T.axis_value)
     table = (c[["system", "friction"] + held + ["variant", "gravity_label", "omega", "status",
