@@ -961,3 +961,24 @@ def test_gravity_ticks_tell_two_sizes_along_one_direction_apart():
     x, names, label = gravity_ticks(frame([(9.81, 0), (0, -9.81), (0, 0)]))
     assert names == ["none", "-90", "0"] and "direction" in label
     assert list(x) == [2, 1, 0]
+
+
+def test_policy_bars_show_each_system_at_its_base_case(dataset, tmp_path, monkeypatch):
+    """The bars hold the other sweep axes at the system's base value (object.mass = 1, the
+    resolved config's) and say so: one bar per friction pair and policy, each the area of
+    that case in the cases table (the bars took the first row of each pair, whatever its
+    mass, without saying which)."""
+    from pipeline import report as R
+    from pipeline.report import tables as T
+    ds = load_dataset(dataset)
+    seen = []
+    real = F.policy_bars
+    monkeypatch.setattr(F, "policy_bars", lambda g, title: seen.append(g) or real(g, title))
+    blocks = R._comparison_section(ds, T.comparison_table(ds), {}, tmp_path)
+    (g,) = seen
+    base = ds.cases[(ds.cases["object.mass"] == 1.0) & (ds.cases["status"] == "ok")]
+    want = sorted(zip(base["friction"].astype(str), base["policy"], base["area"]))
+    got = g[g["status"] == "ok"]
+    assert sorted(zip(got["friction"].astype(str), got["policy"], got["area"])) == want
+    (fig,) = [b for b in blocks if isinstance(b, R.Figure)]
+    assert "Held fixed: object.mass = 1" in fig.caption

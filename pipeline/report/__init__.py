@@ -173,7 +173,7 @@ def build_report(data_dir, out_dir=None, *, progress: bool | None = None) -> Pat
     blocks = (_completeness_banner(ds) + _intro_section(ds) + _failed_section(ds) + figures
               + _overlays_section(ds, base_mask, fig_dir, curves=curves))
     stage("comparison")
-    blocks += _comparison_section(pt, files["comparison"], fig_dir)
+    blocks += _comparison_section(ds, pt, files["comparison"], fig_dir)
     stage("sweeps")
     sweeps = _sweep_section(ds, fig_dir)
     if sweeps:
@@ -412,7 +412,13 @@ def _overlays_section(ds: LoadedDataset, base_mask: pd.Series, fig_dir: Path, *,
     return blocks
 
 
-def _comparison_section(pt: pd.DataFrame, files: dict, fig_dir: Path) -> list[Block]:
+def _comparison_section(ds: LoadedDataset, pt: pd.DataFrame, files: dict,
+                        fig_dir: Path) -> list[Block]:
+    """The policy comparison: per system a bar figure of its cases at the base value of
+    every other sweep axis (:meth:`LoadedDataset.base_mask`; the caption names them), then
+    the comparison table of every case."""
+    base = ds.cases[ds.base_mask()]
+    axes = T.axis_columns(ds)
     blocks: list[Block] = [
         Heading(2, "Policy comparison"),
         Paragraph("Area of the alpha = 0 section and volume of the 3-D set per system, "
@@ -421,6 +427,13 @@ def _comparison_section(pt: pd.DataFrame, files: dict, fig_dir: Path) -> list[Bl
                   "their ratios to optimal_force of the same system, friction and torque norm "
                   "(1 = as large as the optimal force distribution).")]
     for system, g in pt.groupby("system", sort=False):
+        fixed = []
+        for a in axes:              # the rows at the system's base case (bars: one per cell)
+            vals = g[a].astype(str)
+            if vals.nunique() > 1:
+                keep = set(base.loc[base["system"] == system, a].map(T.axis_value).astype(str))
+                g = g[vals.isin(keep)]
+                fixed.append(f"{a} = {', '.join(sorted(keep))}")
         n_bars = len({F.variant_label(r) for _, r in g.iterrows()})
         if g["area"].notna().sum() and (g["friction"].nunique() > 1 or n_bars > 1):
             fig = F.policy_bars(g, f"{system}: area per policy")
@@ -428,7 +441,10 @@ def _comparison_section(pt: pd.DataFrame, files: dict, fig_dir: Path) -> list[Bl
             blocks.append(Figure(paths["png"], f"{system}: area of the alpha = 0 section per "
                                  "friction pair and policy"
                                  + (" variant" if n_bars > g["policy"].nunique() else "")
-                                 + ".", {"pdf": paths["pdf"]}))
+                                 + "." + (f" Held fixed: {'; '.join(fixed)}." if fixed else "")
+                                 + (" An x at 0: an empty set (cannot_hold, "
+                                    "infeasible)." if (g["area"] == 0).any() else ""),
+                                 {"pdf": paths["pdf"]}))
     blocks.append(Table(pt, "Policy comparison", dict(files)))
     return blocks
 

@@ -513,7 +513,7 @@ VARIANT_HATCHES = ("//", "..", "xx", "\\\\", "++", "oo")
 def policy_bars(table: pd.DataFrame, title: str) -> plt.Figure:
     """Grouped bars: area per friction pair (groups) and policy variant (bars; the policy
     and the options of :func:`variant_label` that ``table`` has as columns): the policy's
-    colour, its second and further variants hatched."""
+    colour, its second and further variants hatched; an area of 0 (an empty set) marked x."""
     fr = list(dict.fromkeys(table["friction"]))
     table = table.assign(_v=[variant_label(r) for _, r in table.iterrows()])
     policy_of = dict(zip(table["_v"], table["policy"]))
@@ -527,10 +527,14 @@ def policy_bars(table: pd.DataFrame, title: str) -> plt.Figure:
             k = [u for u in variants if policy_of[u] == p].index(v)
             g = table[table["_v"] == v].groupby("friction", sort=False)["area"].first()
             vals = [float(g.get(f, np.nan)) for f in fr]
-            ax.bar(np.arange(len(fr)) + (j - (len(variants) - 1) / 2) * w, vals, width=w,
-                   color=POLICY_STYLE.get(p, {}).get("color", "grey"), label=v,
+            xb = np.arange(len(fr)) + (j - (len(variants) - 1) / 2) * w
+            colour = POLICY_STYLE.get(p, {}).get("color", "grey")
+            ax.bar(xb, vals, width=w, color=colour, label=v,
                    hatch=VARIANT_HATCHES[(k - 1) % len(VARIANT_HATCHES)] if k else None,
                    edgecolor="white" if k else None, linewidth=0)
+            zero = np.asarray(vals) == 0          # an empty set: a bar of no height, marked
+            ax.plot(xb[zero], np.zeros(int(zero.sum())), ls="none", marker="x", ms=6,
+                    color=colour, clip_on=False)
         ax.set_xticks(range(len(fr)), [f"$\\mu$ = {f}" for f in fr])
         ax.set_ylabel(f"area ({UNIT_AREA})")
         ax.set_title(title)
