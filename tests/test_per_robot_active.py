@@ -308,3 +308,124 @@ def test_anchors_learned_from_certified_directions_against_clarabel(seed, policy
                            "l2_per_robot")
     np.testing.assert_allclose(r, [ref.radius(v) for v in V[ok]], rtol=RTOL, atol=ATOL)
     np.testing.assert_array_equal(code[ok], Case(spec).piece_key(V[ok]))
+
+
+def _kkt_verdict(sv, i0, A, u, z, tol):
+    """(own, certified, margin) of z = (lam, t, k, mu) for the one-robot set (i0, A) at u,
+    from the KKT residual and the slacks in plain numpy (the module doc of
+    per_robot_kernels; data a = A u, c_u = K F0 u): margin the least distance of a
+    slack to its threshold, relative (tiny: the verdict is a rounding's)."""
+    p, m, r = sv.p, sv.system.m, sv.C.shape[0]
+    d = p + 1
+    lam, t, k, mu = z[:p], z[p], z[d:d + m], z[d + m:]
+    a, cu = sv.A @ u, sv.KF0 @ u
+    w = a + sv.G @ lam
+    nn = np.array([w[sl] @ w[sl] for sl in sv.slices])
+    lrow = cu + sv.C @ lam
+    act = np.zeros(r, bool)
+    act[A] = True
+    tight = np.arange(m) == i0
+    stat = 2.0 * sum(k[i] * sv.G[sl].T @ w[sl] for i, sl in enumerate(sv.slices)) - sv.C.T @ mu
+    res = np.concatenate([stat, [1.0 - 2.0 * t * k.sum()], np.where(tight, t * t - nn, k),
+                          np.where(act, lrow, mu)])
+    lscale = 1.0 + np.abs(cu).max()
+    own = bool(np.abs(res).max() <= tol * (lscale + t * t) and t > 0
+               and (z[d:] >= -tol).all())
+    slack = np.concatenate([(t * t - nn + tol * t * t) / (t * t),
+                            (lrow + tol * lscale) / lscale])
+    good = own and bool((slack >= 0).all())
+    # the set's own rows sit at their thresholds' distance tol: the margin is the others'
+    off = np.concatenate([~tight, ~act])
+    return own, good, np.abs(slack[off]).min(initial=np.inf)
+
+
+def _least_squares_lam(sv, i0, A, u):
+    """The least-norm lam of min ||a_i + G_i lam|| s.t. C_A lam + c_A = 0 (robot i0, rows A)
+    at u, by the null space of C_A (singular values of G_i Z below 1e-10 ||G_i|| dropped:
+    G_i Z vanishes where the cone rows leave the robot nothing to move)."""
+    from scipy.linalg import null_space
+    sl, CA = sv.slices[i0], sv.C[A]
+    lp = np.linalg.lstsq(CA, -sv.KF0[A] @ u, rcond=None)[0] if A.size else np.zeros(sv.p)
+    Z = null_space(CA) if A.size else np.eye(sv.p)
+    Ub, sb, Vb = np.linalg.svd(sv.G[sl] @ Z, full_matrices=False)
+    keep = sb > 1e-10 * np.linalg.norm(sv.G[sl], 2)
+    y = Vb[keep].T @ ((Ub[:, keep].T @ -(sv.A[sl] @ u + sv.G[sl] @ lp)) / sb[keep])
+    return lp + Z @ y
+
+
+def test_single_verdict_against_numpy_kkt():
+    """The one-robot sets' closed form and certificate from their affine form
+    (per_robot_kernels._single_verdict, ActiveSetPath._single_form) on random 3- and
+    4-robot systems: at the path's certified directions of one tight robot (started at
+    their solution), and for every set of one tight robot and at most two active cone rows
+    at random directions (of random length) and random starts, lam minimises the robot's
+    torque on the set's cone rows (:func:`_least_squares_lam`; lam's component along the
+    free directions the start's) and the verdict (own KKT conditions; certified) equals the
+    one of the KKT residual and slacks computed here (:func:`_kkt_verdict`): optima, sets
+    that hold their own conditions but break another constraint, and sets that do not."""
+    from itertools import combinations
+    counts = np.zeros(3, int)
+    for make, seed in ((random_four_robots, 3), (random_three_robots, 5),
+                       (random_four_robots, 8)):
+        case = Case(make(seed, "optimal_force"))
+        sv = case._solver
+        path = sv.active_path
+        p, m, r, nw = sv.p, sv.system.m, sv.C.shape[0], sv.G.shape[0]
+        q = p + 1 + m + r
+        rng = np.random.default_rng(seed)
+        U = S.unit_dirs(rng, 400)
+        U = U[sv.feasible(U)]
+        done, lam, code = path.solve(U, U @ sv.A.T, U @ sv.KF0.T)
+        bits = (code[:, None] >> np.arange(m + r)) & 1
+        opt = np.flatnonzero(done & (bits[:, :m].sum(axis=1) == 1))
+        # (robot, rows, starts: (u, lam_0) pairs or None for 25 random ones)
+        sets = [(int(np.flatnonzero(bits[n, :m])[0]), tuple(np.flatnonzero(bits[n, m:])),
+                 [(U[n], lam[n])]) for n in opt[:60]]
+        sets += [(i0, A, None) for i0 in range(m) for size in range(3)
+                 for A in combinations(range(r), size)]
+        for i0, A, starts in sets:
+            T, A = np.array([i0]), np.array(A, dtype=np.int64)
+            Lam, Nu = path._single(T, A)
+            form, free = path._single_form(T, A, Lam, Nu)
+            V = sv._free(T, A)[0]
+            act = np.isin(np.arange(r), A)
+            for k in range(25 if starts is None else len(starts)):
+                z = rng.normal(size=q)
+                if starts is None:
+                    u = S.unit_dirs(rng, 1)[0] * rng.uniform(0.1, 10.0)
+                else:
+                    u, z[:p] = starts[k]
+                lam0 = z[:p].copy()
+                own, good = pk._single_verdict(
+                    u, z, 0, i0, V.shape[1], act, form[None], free[None], Nu[None],
+                    path._starts, sv.POLISH_TOL, 1.0 + np.abs(sv.KF0 @ u).max(), np.empty(q),
+                    np.empty(nw), np.empty(r), np.empty(q))
+                own_ref, good_ref, margin = _kkt_verdict(sv, i0, A, u, z, sv.POLISH_TOL)
+                if margin < 1e-9:
+                    continue
+                assert (own, good) == (own_ref, good_ref)
+                counts += [good, own and not good, not own]
+                if own:
+                    ref = _least_squares_lam(sv, i0, A, u)
+                    P = V @ V.T
+                    np.testing.assert_allclose(z[:p] - P @ z[:p], ref - P @ ref, rtol=1e-8,
+                                               atol=1e-9 * np.abs(u).max())
+                    np.testing.assert_allclose(V.T @ z[:p], V.T @ lam0, atol=1e-9)
+    assert (counts > 50).all(), counts
+
+
+@pytest.mark.parametrize("make,seed,policy", [(random_four_robots, 3, "optimal_force"),
+                                              (random_three_robots, 5, "optimal_wrench")])
+def test_single_affine_verdict_as_full_certificate(make, seed, policy, monkeypatch):
+    """Radii and piece keys with the one-robot sets certified from their affine form equal
+    those with the full KKT residual (FAST_SINGLE off), on fresh cases."""
+    spec = make(seed, policy)
+    U = S.unit_dirs(np.random.default_rng(seed), 2000)
+    fast = Case(spec)
+    r0, k0 = fast.radius(U), fast.piece_key(U)
+    monkeypatch.setattr(pa, "FAST_SINGLE", False)
+    full = Case(spec)
+    np.testing.assert_allclose(full.radius(U), r0, rtol=1e-12)
+    np.testing.assert_array_equal(full.piece_key(U), k0)
+    rows = full._solver.active_path._table
+    assert not rows["sfast"][rows["kind"] == pk.SINGLE].any()

@@ -96,6 +96,9 @@ PAIR_STEPS = 10
 #: Newton stops a row once its KKT residual is below this fraction of the certificate's
 #: tolerance (the certificate decides; 1e-2 took a step more on many rows: 15 % more time)
 NEWTON_RTOL = 0.25
+#: one-robot sets certified from their affine form (per_robot_kernels._single_verdict)
+#: instead of the full KKT residual (set per table row when the row is built)
+FAST_SINGLE = True
 
 
 def lp_bases(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -414,6 +417,41 @@ class ActiveSetPath:
             self._singles[key] = out
         return self._singles[key]
 
+    def _single_form(self, T: np.ndarray, A: np.ndarray, Lam: np.ndarray, Nu: np.ndarray):
+        """The certificate of a one-robot set (T = (i,), :meth:`_single`'s Lam, Nu) as an
+        affine map of (u, v): at lam = Lam u + V v (V (p, f) the set's free directions,
+        ConicPerRobotSolver._free; v = V^T lam_0 the start's coordinates along them), with
+        k_i = 1 / (2 t), mu = -Nu u / t,
+
+            lam               = Lam u + V v,
+            w = a + G lam     = (A + G Lam) u + G V v,                      (every robot)
+            c_u + C lam       = (K F0 + C Lam) u + C V v,                   (every row)
+            t (2 k_i G_i^T w_i - C^T mu) = (G_i^T (A_i + G_i Lam) + C^T Nu) u + G_i^T G_i V v,
+
+        (a = A u and c_u = K F0 u: the path runs without bias), so that the kernel's one
+        matrix-vector product gives every quantity of the certificate
+        (per_robot_kernels._single_verdict). Returns (Sform (2 p + nw + r, 3 + p): the rows
+        lam, w, c_u + C lam, t * stationarity; the columns u, then v zero-padded to p;
+        Sfree (p, p): V zero-padded)."""
+        sv = self.solver
+        p, nw, r = sv.p, sv.G.shape[0], sv.C.shape[0]
+        sl = sv.slices[int(T[0])]
+        V = sv._free(T, A)[0]
+        f = V.shape[1]
+        GV, Gi = sv.G @ V, sv.G[sl]
+        B = sv.A + sv.G @ Lam
+        form = np.zeros((2 * p + nw + r, 3 + p))
+        blocks = ((Lam, V), (B, GV), (sv.KF0 + sv.C @ Lam, sv.C @ V),
+                  (Gi.T @ B[sl] + sv.C.T @ Nu, Gi.T @ GV[sl]))
+        k = 0
+        for Mu, Mv in blocks:
+            form[k:k + Mu.shape[0], :3] = Mu
+            form[k:k + Mu.shape[0], 3:3 + f] = Mv
+            k += Mu.shape[0]
+        free = np.zeros((p, p))
+        free[:, :f] = V
+        return form, free
+
     def _pair(self, T: np.ndarray, A: np.ndarray):
         """For a set with two tight robots i, j (T = (i, j)), the data of the closed form
         of :meth:`_pair_solve`. With lam = L u + Z eta (C_A L = -K F0_A, Z an orthonormal
@@ -517,9 +555,11 @@ class ActiveSetPath:
                               BBj=(3, 3), Lp=(p, 3), ZX=(p, p), nA=(), Aidx=(r,), Pmu=(r, p),
                               fdim=(), face=(), Vp=(p, p), HG=(nw, p), other=(nw,), nrow=(),
                               rowidx=(r,), CVr=(r, p), sub_start=(2,), sub_count=(2,),
-                              GZ=(nw, p), GL=(nw, 3), Fz=(p, p))
+                              GZ=(nw, p), GL=(nw, 3), Fz=(p, p), Sform=(2 * p + nw + r, 3 + p),
+                              Sfree=(p, p), sfast=())
                 ints = {"Aidx", "rowidx", "sub_start", "sub_count"}
-                grown = {k: np.zeros((cap,) + sh, dtype=bool if k == "other" else np.int64
+                grown = {k: np.zeros((cap,) + sh, dtype=bool if k in ("other", "sfast")
+                                     else np.int64
                                      if sh == () or k in ints else float)
                          for k, sh in shapes.items()}
                 if t is not None:
@@ -534,6 +574,8 @@ class ActiveSetPath:
                     t["kind"][row] = pk.SINGLE
                     t["robot"][row] = T[0]
                     t["Lam"][row], t["Nu"][row] = single
+                    t["Sform"][row], t["Sfree"][row] = self._single_form(T, A, *single)
+                    t["sfast"][row] = FAST_SINGLE
                 elif pair is not None:
                     i, j, al, Yi, Yj, BBi, BBj, L, ZX, Pmu = pair
                     e = al.size
@@ -610,7 +652,7 @@ class ActiveSetPath:
         t = self._table
         return tuple(t[k] for k in ("kind", "free", "robot", "Lam", "Nu", "pi", "pj", "pe",
                                     "alpha", "Yi", "Yj", "BBi", "BBj", "Lp", "ZX", "nA", "Aidx",
-                                    "Pmu", "GZ", "GL", "Fz"))
+                                    "Pmu", "GZ", "GL", "Fz", "Sform", "Sfree", "sfast"))
 
     def _face(self) -> tuple:
         """The face data (table and subsets) in the order of per_robot_kernels._recentre's

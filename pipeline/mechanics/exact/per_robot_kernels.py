@@ -13,7 +13,10 @@ solve the KKT equations
 by, per set kind: one tight robot, the closed form lam = Lam u + V V^T lam_0 (an
 equality-constrained least-squares problem, linear in u: its least-norm solution, plus the
 start lam_0's component along the free directions V of a set whose optimum is not unique,
-which no equation of the set sees), t = ||w_i||, k_i = 1 / (2 t), mu = -Nu u / t; two tight
+which no equation of the set sees), t = ||w_i||, k_i = 1 / (2 t), mu = -Nu u / t, and its
+certificate from the set's affine form in (u, V^T lam_0) (:func:`_single_verdict`: one
+matrix-vector product gives lam, every robot's torques, the cone rows and t times the
+stationarity, the entries the full residual computes as sums over lam); two tight
 robots, the root theta* of the concave dual's derivative g'(theta) = ||w_i||^2 - ||w_j||^2
 (Newton inside a bisection bracket, after both robots' Hessians were diagonalised at once;
 lam's component along V is the start's, as for one robot);
@@ -694,7 +697,10 @@ def attempt_rounds(U, a, cu, rows, slots, npool, predict, pool, anchors, tab, fa
     rows), rows of the set table). The set table ``tab`` = (kind, V V^T free (S, p, p), the
     single closed form's robot, Lam (S, p, 3), Nu (S, r, 3), the pair's data pi, pj, pe,
     alpha, Yi, Yj, BBi, BBj, a VERTEX or NULL set's L, Z (in Lp, ZX, pe), nA, Aidx,
-    pinv(C_A^T) (Pmu), G Z (GZ (S, nw, p)), G L (GL (S, nw, 3)), Z^T V V^T Z (Fz (S, p, p))).
+    pinv(C_A^T) (Pmu), G Z (GZ (S, nw, p)), G L (GL (S, nw, 3)), Z^T V V^T Z (Fz (S, p, p)),
+    the single set's affine form and free directions (Sform, Sfree: :func:`_single_verdict`)
+    and whether it is used (sfast, per_robot_active.FAST_SINGLE; else the closed form and
+    the full certificate)).
     With ``predict`` an attempt starts from the source's solution s to first order in the
     unit direction, then scaled by |u|,
 
@@ -743,7 +749,7 @@ def _attempt_rounds(U, a, cu, rows, slots, npool, predict, pool, anchors, tab, f
                                           GtG, starts, z, done, code, zfirst, first, need, scr,
                                           rscr))
     (kind, free, robot, Lam, Nu, pi, pj, pe, alpha, Yi, Yj, BBi, BBj, Lp, ZX, nA, Aidx, Pmu,
-     GZ, GL, Fz) = tab
+     GZ, GL, Fz, Sform, Sfree, sfast) = tab
     fdim, built = face[0], face[12]
     fdata = face[:12]
     nw, p = G.shape
@@ -808,7 +814,12 @@ def _attempt_rounds(U, a, cu, rows, slots, npool, predict, pool, anchors, tab, f
             for j in range(r):
                 amax = max(amax, abs(cur[j]))
             lscale = 1.0 + amax
-            if kd == SINGLE:
+            sverd = False
+            if kd == SINGLE and sfast[st]:
+                own, ok = _single_verdict(u, zr, st, robot[st], fdim[st], act, Sform, Sfree, Nu,
+                                          starts, tol, lscale, zp, W, lrow, res)
+                sverd = True
+            elif kd == SINGLE:
                 i0 = robot[st]
                 if fdim[st] > 0:
                     _closed_lam(Lam, st, u, free, zr, zp)
@@ -896,7 +907,9 @@ def _attempt_rounds(U, a, cu, rows, slots, npool, predict, pool, anchors, tab, f
                         lu_solve_block(Jbuf, nu, piv, rr)
                         for i2 in range(nu):
                             zr[uidx[i2]] -= rr[i2]
-            if fresh:       # the Newton's last residual is zr's: the certificate's too
+            if sverd:       # a one-robot set's, from its affine form
+                pass
+            elif fresh:     # the Newton's last residual is zr's: the certificate's too
                 own, ok = _verdict(size, zr, tol, lscale, s, lrow)
             else:
                 own, ok = _certify(ar, cur, zr, tight, act, G, C, starts, tol, lscale, W, gw, s,
@@ -920,6 +933,111 @@ def _attempt_rounds(U, a, cu, rows, slots, npool, predict, pool, anchors, tab, f
                 for k in range(q):
                     zfirst[n, k] = zr[k]
                 first[n] = True
+
+
+@njit(**_INLINE)
+def _single_verdict(u, z, st, i0, f, act, Sform, Sfree, Nu, starts, tol, lscale, v, W, lrow,
+                    stat):
+    """A one-robot set's closed form (T = (i0,), table row st, f free directions) and its
+    certificate, as (own, certified) of :func:`_certify` at the same z (module doc), from
+    the set's affine form (per_robot_active.ActiveSetPath._single_form, Sform[st] rows lam,
+    w, c_u + C lam, t * stationarity; columns u, then v = V^T lam_0, V = Sfree[st, :, :f],
+    lam_0 = z's lam, the start): z = (lam, t = ||w_i0||, k = e_i0 / (2 t), mu = -Nu u / t)
+    with w (nw) into W, c_u + C lam (r) into lrow, t * stationarity (p) into stat, v (f)
+    into v.
+
+    The entries of the KKT residual (module doc) are then: stationarity
+    stat / t; 1 - 2 t k_i0 and t^2 - ||w_i0||^2, zero to rounding by the choice of t and
+    k_i0; k_i = 0 and mu_j = 0 off the set, zero by construction; c_j + C_j lam on the
+    active rows A. The form only regroups the sums of the full residual (w = a + G lam at
+    lam = Lam u + V v, a = A u, c_u = K F0 u), so stationarity and the rows of A are
+    checked, not assumed: in exact arithmetic they vanish where the set's equality-
+    constrained least-squares problem (ActiveSetPath._single) is consistent (then
+    G_i^T G_i Lam + C_A^T Nu_A = -G_i^T A_i and C_A Lam = -K F0_A: both
+    rows zero; G_i V and C_A V are zero to the rank cut of ConicPerRobotSolver._free),
+    and not where C_A lam + c_A = 0 has no solution. Certified as :func:`_verdict`:
+    max |residual| <= tol (lscale + t^2), t > 0, k_i0, mu_A >= -tol, every robot's
+    t^2 - ||w_i||^2 >= -tol t^2 and every row's c_u + C lam >= -tol lscale."""
+    p = Sfree.shape[1]
+    nw, r = W.size, lrow.size
+    m = starts.size - 1
+    d = p + 1
+    for e in range(f):                  # v = V^T lam_0
+        acc = 0.0
+        for c in range(p):
+            acc += Sfree[st, c, e] * z[c]
+        v[e] = acc
+    u0, u1, u2 = u[0], u[1], u[2]
+    for c in range(p):                  # lam
+        acc = Sform[st, c, 0] * u0 + Sform[st, c, 1] * u1 + Sform[st, c, 2] * u2
+        for e in range(f):
+            acc += Sform[st, c, 3 + e] * v[e]
+        z[c] = acc
+    for k in range(nw):                 # w
+        acc = Sform[st, p + k, 0] * u0 + Sform[st, p + k, 1] * u1 + Sform[st, p + k, 2] * u2
+        for e in range(f):
+            acc += Sform[st, p + k, 3 + e] * v[e]
+        W[k] = acc
+    o = p + nw
+    for j in range(r):                  # c_u + C lam
+        acc = Sform[st, o + j, 0] * u0 + Sform[st, o + j, 1] * u1 + Sform[st, o + j, 2] * u2
+        for e in range(f):
+            acc += Sform[st, o + j, 3 + e] * v[e]
+        lrow[j] = acc
+    o += r
+    for c in range(p):                  # t * stationarity
+        acc = Sform[st, o + c, 0] * u0 + Sform[st, o + c, 1] * u1 + Sform[st, o + c, 2] * u2
+        for e in range(f):
+            acc += Sform[st, o + c, 3 + e] * v[e]
+        stat[c] = acc
+    nn = 0.0
+    for k in range(starts[i0], starts[i0 + 1]):
+        nn += W[k] * W[k]
+    t = np.sqrt(nn)
+    ki = 0.5 / t
+    z[p] = t
+    for k in range(d, z.size):
+        z[k] = 0.0
+    z[d + i0] = ki
+    own = t > 0 and ki >= -tol
+    for j in range(r):
+        if act[j]:
+            mu = -(Nu[st, j, 0] * u0 + Nu[st, j, 1] * u1 + Nu[st, j, 2] * u2) / t
+            z[d + m + j] = mu
+            if not (mu >= -tol):
+                own = False
+    # the residual's largest entry (NaN or inf: not certified)
+    big = abs(t * t - nn)
+    if not np.isfinite(big):
+        big = np.inf
+    v0 = abs(1.0 - 2.0 * t * ki)
+    if not (v0 <= big):
+        big = v0 if np.isfinite(v0) else np.inf
+    for c in range(p):
+        v0 = abs(stat[c] / t)
+        if not (v0 <= big):
+            big = v0 if np.isfinite(v0) else np.inf
+    for j in range(r):
+        if act[j]:
+            v0 = abs(lrow[j])
+            if not (v0 <= big):
+                big = v0 if np.isfinite(v0) else np.inf
+    if not (big <= tol * (lscale + t * t)):
+        own = False
+    good = own
+    tt = tol * t * t
+    for i in range(m):
+        if i != i0:
+            nn = 0.0
+            for k in range(starts[i], starts[i + 1]):
+                nn += W[k] * W[k]
+            if not (t * t - nn >= -tt):
+                good = False
+    ltol = tol * lscale
+    for j in range(r):
+        if not (lrow[j] >= -ltol):
+            good = False
+    return own, good
 
 
 @njit(**_INLINE)
