@@ -308,3 +308,73 @@ def test_anchors_learned_from_certified_directions_against_clarabel(seed, policy
                            "l2_per_robot")
     np.testing.assert_allclose(r, [ref.radius(v) for v in V[ok]], rtol=RTOL, atol=ATOL)
     np.testing.assert_array_equal(code[ok], Case(spec).piece_key(V[ok]))
+
+
+@pytest.mark.parametrize("seed,policy", [(3, "optimal_force"), (13, "optimal_wrench"),
+                                         (21, "optimal_force")])
+def test_null_space_certificates_against_numpy_kkt(seed, policy):
+    """Random 4-robot systems: every solution the compiled rounds certify on a set solved in
+    the null space of its cone rows (kinds VERTEX and NULL, whose certificate's residual is
+    evaluated from the null-space solve's own torques: per_robot_kernels._null_residual)
+    satisfies the KKT conditions of the cone program, evaluated here in plain numpy from
+    w = a + G lam: stationarity 2 sum_i k_i G_i^T w_i = C^T mu and 2 t sum_i k_i = 1, primal
+    feasibility (||w_i|| <= t, C lam + c_u >= 0), dual feasibility (k, mu >= 0) and
+    complementarity (each constraint tight or its multiplier 0), to twice the certificate's
+    tolerance (POLISH_TOL relative); and its radius equals cvxpy + Clarabel's (1e-7)."""
+    spec = random_four_robots(seed, policy)
+    case = Case(spec)
+    sv = case._solver
+    path = sv.active_path
+    rng = np.random.default_rng(seed)
+    case.radius(S.unit_dirs(rng, 1500))
+    seen = []
+    rounds = path._rounds
+
+    def spy(U, a, cu, rows, *args, **kw):
+        out = rounds(U, a, cu, rows, *args, **kw)
+        seen.append((U[rows], a[rows], cu[rows], out[0].copy(), out[1].copy()))
+        return out
+
+    path._rounds = spy
+    try:
+        U = S.unit_dirs(rng, 800)
+        U = U[sv.feasible(U)]
+        path.solve(U, U @ sv.A.T, U @ sv.KF0.T)
+    finally:
+        del path._rounds
+    p, m = sv.p, sv.system.m
+    d = p + 1
+    tol = 2.0 * sv.POLISH_TOL
+    bits = 1 << np.arange(m + sv.C.shape[0], dtype=np.int64)
+    checked = {pk.VERTEX: 0, pk.NULL: 0}
+    picked = []
+    for Ur, a, cu, z, done in seen:
+        code = (z[:, d:] > pa.POSITIVE).astype(np.int64) @ bits
+        kind = path._table["kind"][path._table_rows(np.where(done, code, 0))]
+        sel = np.flatnonzero(done & np.isin(kind, [pk.VERTEX, pk.NULL]))
+        for kd in checked:
+            checked[kd] += int((kind[sel] == kd).sum())
+        z, a, cu = z[sel], a[sel], cu[sel]
+        lam, t, k, mu = z[:, :p], z[:, p], z[:, d:d + m], z[:, d + m:]
+        W = a + lam @ sv.G.T
+        norm2 = np.stack([(W[:, sl] ** 2).sum(axis=1) for sl in sv.slices], axis=1)
+        grad = sum(2.0 * k[:, i, None] * (W[:, sl] @ sv.G[sl])
+                   for i, sl in enumerate(sv.slices))
+        lrow = cu + lam @ sv.C.T
+        scale = 1.0 + np.abs(cu).max(axis=1) + t * t
+        assert np.all(t > 0)
+        assert np.all(np.abs(grad - mu @ sv.C).max(axis=1) <= tol * scale)
+        assert np.all(np.abs(1.0 - 2.0 * t * k.sum(axis=1)) <= tol * scale)
+        s = (t * t)[:, None] - norm2
+        assert np.all(s >= -tol * (t * t)[:, None])
+        assert np.all(lrow >= -tol * (scale - t * t)[:, None])
+        assert np.all(k >= -tol) and np.all(mu >= -tol)
+        assert np.all((np.abs(s) <= tol * scale[:, None]) | (np.abs(k) <= tol * scale[:, None]))
+        assert np.all((np.abs(lrow) <= tol * scale[:, None])
+                      | (np.abs(mu) <= tol * scale[:, None]))
+        picked += [(u, tt) for u, tt in zip(Ur[sel], t)]
+    assert checked[pk.VERTEX] >= 5
+    ref = S.ExactReference(spec, "force" if policy == "optimal_force" else "wrench",
+                           "l2_per_robot")
+    for u, tt in picked[:10]:
+        np.testing.assert_allclose(1.0 / tt, ref.radius(u), rtol=RTOL, atol=ATOL)

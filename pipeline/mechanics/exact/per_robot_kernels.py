@@ -27,7 +27,10 @@ its optimum is not unique; in the set's own unknowns, the multipliers off the se
 0; where C_A has full row rank, in the null space of the cone rows, lam = L u + Z eta, in
 (eta, t, k_T) with mu_A from the stationarity afterwards: kinds VERTEX and NULL), a row
 stopping once its residual is below NEWTON_RTOL of the certificate's tolerance, not finite,
-or not halving from the third step on. A result is
+or not halving from the third step on (after a converged vertex solve, and after the
+null-space Newton, the residual is evaluated from that solve's own torques,
+:func:`_null_residual`: every entry as :func:`_residual` has it, without a second
+w = a + G lam). A result is
 certified where |residual| <= tol (1 + max|c_u| + t^2), t > 0, k, mu >= -tol,
 t^2 - ||w_i||^2 >= -tol t^2 and c_u + C lam >= -tol (1 + max|c_u|).
 
@@ -458,14 +461,13 @@ def _null_lam_g(u, x, k, k0, sid, G, starts, Lp, ZX, tidx, nt, e, p, W, g, lam):
     """At a null-space set's solution: g = 2 sum_T k_i G_i^T w_i (p,) (k[k0:k0 + |T|] the
     tight robots' multipliers in tidx order, W the torques) and lam = L u + Z eta (eta =
     x[:e]) into lam[:p]."""
-    for c in range(p):                         # g = 2 sum k_i G_i^T w_i
-        g[c] = 0.0
-    for r in range(nt):
-        i = tidx[r]
-        for kk in range(starts[i], starts[i + 1]):
-            f = 2.0 * k[k0 + r] * W[kk]
-            for c in range(p):
-                g[c] += f * G[kk, c]
+    for c in range(p):                         # g = 2 sum k_i G_i^T w_i, in a scalar
+        acc = 0.0                              # (the same terms in the same order)
+        for r in range(nt):
+            i = tidx[r]
+            for kk in range(starts[i], starts[i + 1]):
+                acc += 2.0 * k[k0 + r] * W[kk] * G[kk, c]
+        g[c] = acc
     _affine_lam(Lp, ZX, sid, u, x, p, e, lam)  # lam = L u + Z eta
 
 
@@ -497,12 +499,15 @@ def _vertex_null(u, a, cu, z, sid, tight, G, starts, Lp, ZX, pe, GZ, GL, nA, Aid
         for row in range(nt):
             i = tidx[row]
             nn = 0.0
-            for j in range(e):
-                Jv[row, j] = 0.0
             for kk in range(starts[i], starts[i + 1]):
                 nn += W[kk] * W[kk]
-                for j in range(e):
-                    Jv[row, j] -= 2.0 * W[kk] * GZ[sid, kk, j]
+            # -2 w_i^T G_i Z a column at a time in a scalar (not in place in Jv: a store and
+            # a load per term); the same sums (times 2 is exact)
+            for j in range(e):
+                acc = 0.0
+                for kk in range(starts[i], starts[i + 1]):
+                    acc -= 2.0 * W[kk] * GZ[sid, kk, j]
+                Jv[row, j] = acc
             Jv[row, e] = 2.0 * t
             F[row] = t * t - nn
             v = abs(F[row])
@@ -649,6 +654,56 @@ def _newton_null(u, a, z, sid, tight, G, starts, Lp, ZX, pe, GZ, GL, Fz, nA, Aid
     if singular:
         for k in range(z.size):
             z[k] = np.nan
+
+
+@njit(**_INLINE)
+def _null_residual(cu, z, tight, act, C, starts, W, g, s, lrow, res):
+    """:func:`_residual` at z right after :func:`_vertex_null` (where it converged) or
+    :func:`_newton_null`, from their torques W (nw,) at z's lam (w0 + G Z eta, lam = L u +
+    Z eta) and g = 2 sum_T k_i G_i^T w_i (p,) from the same W, instead of a second
+    w = a + G lam and G_i^T w_i: the same entries, each evaluated (the stationarity
+    g - C^T mu, 1 - 2 t sum k, every robot's slack s_i = t^2 - ||w_i||^2, k_i off T, every
+    row's c_u + C lam, mu_j off A), so the certificate checks what it checked; only w is
+    rounded differently (G L u + G Z eta against G (L u + Z eta)). The range part of the
+    stationarity is not zero by construction (mu_A = pinv(C_A^T) g solves it only where g
+    is in the range of C_A^T, i.e. where Z^T g = 0, which J^T k = e_t gives to its solve's
+    rounding, as the null space's KKT Newton does to its tolerance): it is evaluated like
+    the rest. Returns max |res| (inf if any entry is not finite); s, lrow as
+    :func:`_residual`'s, for :func:`_verdict`."""
+    p = C.shape[1]
+    m, r = starts.size - 1, C.shape[0]
+    d = p + 1
+    t = z[p]
+    for c in range(p):
+        res[c] = g[c]
+    ksum = 0.0
+    for i in range(m):
+        ki = z[d + i]
+        ksum += ki
+        nn = 0.0
+        for k in range(starts[i], starts[i + 1]):
+            nn += W[k] * W[k]
+        s[i] = t * t - nn
+        res[d + i] = s[i] if tight[i] else ki
+    for j in range(r):
+        acc = cu[j]
+        mu = z[d + m + j]
+        for c in range(p):
+            acc += C[j, c] * z[c]
+        if mu != 0.0:
+            for c in range(p):
+                res[c] -= mu * C[j, c]
+        lrow[j] = acc
+        res[d + m + j] = acc if act[j] else mu
+    res[p] = 1.0 - 2.0 * t * ksum
+    big = 0.0
+    for k in range(res.size):
+        v = abs(res[k])
+        if not (v <= big):
+            if not np.isfinite(v):
+                return np.inf
+            big = v
+    return big
 
 
 @njit(**_INLINE)
@@ -842,10 +897,18 @@ def _attempt_rounds(U, a, cu, rows, slots, npool, predict, pool, anchors, tab, f
                     nt += tight[i]
                 for j in range(r):
                     na += act[j]
+                vdone = False
                 if kd == VERTEX:
-                    _vertex_null(u, ar, cur, zr, st, tight, G, starts, Lp, ZX, pe, GZ, GL,
-                                 nA, Aidx, Pmu, steps, rtol * tol, W, w0, x, F, Jv, JT, piv, vidx,
-                                 y, g)
+                    if _vertex_null(u, ar, cur, zr, st, tight, G, starts, Lp, ZX, pe, GZ, GL,
+                                    nA, Aidx, Pmu, steps, rtol * tol, W, w0, x, F, Jv, JT, piv,
+                                    vidx, y, g):
+                        # the KKT Newton's first residual, from the vertex solve's torques:
+                        # below its stopping size, no Newton step (as there) and no second
+                        # residual for the certificate
+                        size = _null_residual(cur, zr, tight, act, C, starts, W, g, s, lrow,
+                                              res)
+                        fresh = True
+                        vdone = size <= rtol * tol * (lscale + zr[p] * zr[p])
                 elif nt >= 3 and nt + na == d:
                     _vertex(ar, cur, zr, tight, act, G, C, starts, steps,
                             rtol * tol, W, x, F, Jv, JT, piv, vidx, y)
@@ -853,7 +916,10 @@ def _attempt_rounds(U, a, cu, rows, slots, npool, predict, pool, anchors, tab, f
                     _newton_null(u, ar, zr, st, tight, G, starts, Lp, ZX, pe, GZ, GL, Fz, nA,
                                  Aidx, Pmu, steps, rtol * tol * (lscale + zr[p] * zr[p]), W, w0,
                                  rr, res, Jbuf, piv, vidx, gzw, g)
-                else:
+                    # the certificate's residual from the solve's own torques
+                    size = _null_residual(cur, zr, tight, act, C, starts, W, g, s, lrow, res)
+                    fresh = True
+                elif not vdone:
                     # Newton on the set's own unknowns (lam, t, k_T, mu_A): the multipliers off
                     # the set are 0 (their equations k_i = 0, mu_j = 0 decouple)
                     nu = 0
@@ -896,7 +962,8 @@ def _attempt_rounds(U, a, cu, rows, slots, npool, predict, pool, anchors, tab, f
                         lu_solve_block(Jbuf, nu, piv, rr)
                         for i2 in range(nu):
                             zr[uidx[i2]] -= rr[i2]
-            if fresh:       # the Newton's last residual is zr's: the certificate's too
+            if fresh:       # the last residual (Newton's, _null_residual's) is zr's: the
+                            # certificate's too
                 own, ok = _verdict(size, zr, tol, lscale, s, lrow)
             else:
                 own, ok = _certify(ar, cur, zr, tight, act, G, C, starts, tol, lscale, W, gw, s,
