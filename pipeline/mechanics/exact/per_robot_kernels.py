@@ -742,6 +742,20 @@ def direction_slots(zn, phi, nz, nphi, cand, grids, shapes, slots):
 
 
 @njit(**_JIT)
+def _rounds_scratch(nw, p, m, r):
+    """The work arrays of :func:`attempt_rounds` (one set of them per kernel call)."""
+    d = p + 1
+    q = d + m + r
+    return (np.empty(nw), np.empty((m, p)), np.empty(m), np.empty(r), np.empty(q),
+            np.empty((q, q)), np.empty(q, np.int64), np.empty(q), np.empty((6, max(p, 1))),
+            np.empty(d), np.empty(d), np.empty((d, d)), np.empty((d, d)),
+            np.empty(m + r, np.int64), np.empty(d), np.empty(3), np.empty(q, np.int64),
+            np.empty((q, q)), np.empty(q), np.empty(nw), np.empty(p), np.empty((m, p)),
+            np.empty(q), np.empty(3), np.empty(nw), np.empty(r), np.empty(m, np.bool_),
+            np.empty(r, np.bool_))
+
+
+@njit(**_JIT)
 def attempt_rounds(U, a, cu, rows, slots, npool, predict, pool, anchors, tab, face, G, C, GtG,
                    starts, tol, steps, rtol, pair_steps, positive, z, done, code, zfirst, first,
                    need):
@@ -770,35 +784,18 @@ def attempt_rounds(U, a, cu, rows, slots, npool, predict, pool, anchors, tab, fa
     attempt of slot npool where it fails (first[n] True; for the corrections of the own
     cell's anchor). Where a face is needed whose data are not built, the row stops with
     need[n] = its table row (else -1): the caller builds it and runs the row again (the
-    same attempts, so the same result)."""
+    same attempts, so the same result).
+
+    Every array is borrowed (:func:`_borrowed`: meminfo null, no reference counting in the
+    loop); the work arrays (:func:`_rounds_scratch`, :func:`_recentre_scratch`) are held by
+    ``scr_own`` and ``rscr_own``, which a store after the loop keeps alive to its end. (A
+    compiled wrapper that allocated them and called this as a second compiled function was
+    the old layout: numba links a callee's code into its caller and optimises it again, which
+    cost 33-51 s more of the cold compile.)"""
     nw, p = G.shape
     m, r = starts.size - 1, C.shape[0]
-    _attempt_rounds(U, a, cu, rows, slots, npool, predict, pool, anchors, tab, face, G, C, GtG,
-                    starts, tol, steps, rtol, pair_steps, positive, z, done, code, zfirst,
-                    first, need, _rounds_scratch(nw, p, m, r), _recentre_scratch(nw, p, m, r))
-
-
-@njit(**_JIT)
-def _rounds_scratch(nw, p, m, r):
-    """The work arrays of :func:`_attempt_rounds` (one set of them per kernel call)."""
-    d = p + 1
-    q = d + m + r
-    return (np.empty(nw), np.empty((m, p)), np.empty(m), np.empty(r), np.empty(q),
-            np.empty((q, q)), np.empty(q, np.int64), np.empty(q), np.empty((6, max(p, 1))),
-            np.empty(d), np.empty(d), np.empty((d, d)), np.empty((d, d)),
-            np.empty(m + r, np.int64), np.empty(d), np.empty(3), np.empty(q, np.int64),
-            np.empty((q, q)), np.empty(q), np.empty(nw), np.empty(p), np.empty((m, p)),
-            np.empty(q), np.empty(3), np.empty(nw), np.empty(r), np.empty(m, np.bool_),
-            np.empty(r, np.bool_))
-
-
-@njit(**_JIT)
-def _attempt_rounds(U, a, cu, rows, slots, npool, predict, pool, anchors, tab, face, G, C, GtG,
-                    starts, tol, steps, rtol, pair_steps, positive, z, done, code, zfirst,
-                    first, need, scr, rscr):
-    """:func:`attempt_rounds` with its work arrays scr (:func:`_rounds_scratch`) and rscr
-    (:func:`_recentre_scratch`), every array borrowed (:func:`_borrowed`: held by the
-    caller for the call)."""
+    scr_own, rscr_own = _rounds_scratch(nw, p, m, r), _recentre_scratch(nw, p, m, r)
+    scr, rscr = scr_own, rscr_own
     (U, a, cu, rows, slots, pool, anchors, tab, face, G, C, GtG, starts, z, done, code, zfirst,
      first, need, scr, rscr) = _borrowed((U, a, cu, rows, slots, pool, anchors, tab, face, G, C,
                                           GtG, starts, z, done, code, zfirst, first, need, scr,
@@ -807,8 +804,6 @@ def _attempt_rounds(U, a, cu, rows, slots, npool, predict, pool, anchors, tab, f
      GZ, GL, Fz, Sform, Sfree, sfast) = tab
     fdim, built = face[0], face[12]
     fdata = face[:12]
-    nw, p = G.shape
-    m, r = starts.size - 1, C.shape[0]
     d = p + 1
     q = d + m + r
     (W, gw, s, lrow, res, J, piv, zp, work, x, F, Jv, JT, vidx, y, du, uidx, Jbuf, rr, w0, g,
@@ -1000,6 +995,9 @@ def _attempt_rounds(U, a, cu, rows, slots, npool, predict, pool, anchors, tab, f
                 for k in range(q):
                     zfirst[n, k] = zr[k]
                 first[n] = True
+    # the work arrays' owners live to here (their borrowed copies count no references)
+    scr_own[0][0] = 0.0
+    rscr_own[0][0] = 0.0
 
 
 @njit(**_INLINE)
