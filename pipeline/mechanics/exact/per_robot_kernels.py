@@ -138,6 +138,19 @@ def _robot_norm(W, G, starts, i, g, gr):
 
 
 @njit(**_INLINE)
+def _max_abs(res):
+    """max |res_k| of a residual (inf if any entry is not finite)."""
+    big = 0.0
+    for k in range(res.size):
+        v = abs(res[k])
+        if not (v <= big):
+            if not np.isfinite(v):
+                return np.inf
+            big = v
+    return big
+
+
+@njit(**_INLINE)
 def _residual(a, cu, z, tight, act, G, C, starts, W, gw, s, lrow, res):
     """The KKT residual res (q,) at z, with w = a + G lam in W (nw,), G_i^T w_i in gw (m, p)
     (not for a robot off the set with k_i = 0, which the residual and the set's Jacobian do
@@ -177,14 +190,7 @@ def _residual(a, cu, z, tight, act, G, C, starts, W, gw, s, lrow, res):
         lrow[j] = acc
         res[d + m + j] = acc if act[j] else mu
     res[p] = 1.0 - 2.0 * t * ksum
-    big = 0.0
-    for k in range(res.size):
-        v = abs(res[k])
-        if not (v <= big):
-            if not np.isfinite(v):
-                return np.inf
-            big = v
-    return big
+    return _max_abs(res)
 
 
 @njit(**_INLINE)
@@ -699,14 +705,7 @@ def _null_residual(cu, z, tight, act, C, starts, W, g, s, lrow, res):
         lrow[j] = acc
         res[d + m + j] = acc if act[j] else mu
     res[p] = 1.0 - 2.0 * t * ksum
-    big = 0.0
-    for k in range(res.size):
-        v = abs(res[k])
-        if not (v <= big):
-            if not np.isfinite(v):
-                return np.inf
-            big = v
-    return big
+    return _max_abs(res)
 
 
 @njit(**_INLINE)
