@@ -403,9 +403,9 @@ def _overlays_section(ds: LoadedDataset, base_mask: pd.Series, fig_dir: Path, *,
             F.variant_label(r) for _, r in ok.set_index("case_id").loc[ids].iterrows()) + "."
         cap += _refine_text(curves, ids)
         if len(bad):
-            why = "empty set" if bad["status"].isin(EMPTY_STATUSES).all() else (
-                "failed" if not bad["status"].isin(EMPTY_STATUSES).any() else
-                "failed or empty set")
+            empty = bad["status"].isin(EMPTY_STATUSES)
+            why = ("empty set" if empty.all() else "failed" if not empty.any()
+                   else "failed or empty set")
             cap += f" Not shown ({why}): " + ", ".join(
                 f"{F.variant_label(r)} ({r['status']})" for _, r in bad.iterrows()) + "."
         blocks.append(Figure(paths["png"], cap, {"pdf": paths["pdf"]}))

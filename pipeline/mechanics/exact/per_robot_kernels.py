@@ -123,6 +123,15 @@ def _torques(a, G, lam, W):
 
 
 @njit(**_INLINE)
+def _robot_sq(W, starts, i):
+    """||w_i||^2: the squares of robot i's rows starts[i]:starts[i + 1] of W, summed in order."""
+    nn = 0.0
+    for k in range(starts[i], starts[i + 1]):
+        nn += W[k] * W[k]
+    return nn
+
+
+@njit(**_INLINE)
 def _robot_norm(W, G, starts, i, g, gr):
     """||w_i||^2 of robot i's rows starts[i]:starts[i + 1] of W, and G_i^T w_i into row gr
     of g (., >= p) (no view of it: a view costs a reference count)."""
@@ -172,10 +181,7 @@ def _residual(a, cu, z, tight, act, G, C, starts, W, gw, s, lrow, res):
             for c in range(p):
                 res[c] += 2.0 * ki * gw[i, c]
         else:               # a robot off the set at k_i = 0: its slack only (gw[i] unused)
-            nn = 0.0
-            for k in range(starts[i], starts[i + 1]):
-                nn += W[k] * W[k]
-            s[i] = t * t - nn
+            s[i] = t * t - _robot_sq(W, starts, i)
         res[d + i] = s[i] if tight[i] else ki
     for j in range(r):
         acc = cu[j]
@@ -507,9 +513,7 @@ def _vertex_null(u, a, cu, z, sid, tight, G, starts, Lp, ZX, pe, GZ, GL, nA, Aid
         finite = True
         for row in range(nt):
             i = tidx[row]
-            nn = 0.0
-            for kk in range(starts[i], starts[i + 1]):
-                nn += W[kk] * W[kk]
+            nn = _robot_sq(W, starts, i)
             # -2 w_i^T G_i Z a column at a time in a scalar (not in place in Jv: a store and
             # a load per term); the same sums (times 2 is exact)
             for j in range(e):
@@ -689,10 +693,7 @@ def _null_residual(cu, z, tight, act, C, starts, W, g, s, lrow, res):
     for i in range(m):
         ki = z[d + i]
         ksum += ki
-        nn = 0.0
-        for k in range(starts[i], starts[i + 1]):
-            nn += W[k] * W[k]
-        s[i] = t * t - nn
+        s[i] = t * t - _robot_sq(W, starts, i)
         res[d + i] = s[i] if tight[i] else ki
     for j in range(r):
         acc = cu[j]
@@ -1054,9 +1055,7 @@ def _single_verdict(u, z, st, i0, f, act, Sform, Sfree, Nu, starts, tol, lscale,
         for e in range(f):
             acc += Sform[st, o + c, 3 + e] * v[e]
         stat[c] = acc
-    nn = 0.0
-    for k in range(starts[i0], starts[i0 + 1]):
-        nn += W[k] * W[k]
+    nn = _robot_sq(W, starts, i0)
     t = np.sqrt(nn)
     ki = 0.5 / t
     z[p] = t
@@ -1092,10 +1091,7 @@ def _single_verdict(u, z, st, i0, f, act, Sform, Sfree, Nu, starts, tol, lscale,
     tt = tol * t * t
     for i in range(m):
         if i != i0:
-            nn = 0.0
-            for k in range(starts[i], starts[i + 1]):
-                nn += W[k] * W[k]
-            if not (t * t - nn >= -tt):
+            if not (t * t - _robot_sq(W, starts, i) >= -tt):
                 good = False
     ltol = tol * lscale
     for j in range(r):
