@@ -106,6 +106,9 @@ class PerRobotSolver(ExactSolver):
         G = np.vstack([s.P[i] @ (s.S @ self.N)[sl] for i, sl in enumerate(s.slices)])
         self.A = [A[sl] for sl in s.slices]
         self.G = [G[sl] for sl in s.slices]
+        # the torque norm's data for the kernels: w_i = A_i u + G_i lam, slices offs
+        self._norm_arrays = (np.ascontiguousarray(A), np.ascontiguousarray(G),
+                             np.array([0] + [sl.stop for sl in s.slices], dtype=np.int64))
         self.C, self.KF0 = self.K @ self.N, self.K @ self.F0
         H = [g.T @ g for g in self.G]                      # (p, p)
         Bm = [g.T @ a for g, a in zip(self.G, self.A)]     # b_i = Bm_i u (p, 3)
@@ -265,22 +268,29 @@ class PerRobotSolver(ExactSolver):
         mono = monomials(np.ascontiguousarray(U.T))          # (6, N)
         cu = U @ self.KF0.T                                  # (N, r)
         check_deadline()
+        n = U.shape[0]
+        idx, nm = np.empty(n, dtype=np.int64), np.empty(n)
         if self.p == 1:
             tol = 1e-10 * (1.0 + np.abs(cu).max(axis=1, initial=0.0))
-            x, idx = np.empty(U.shape[0]), np.empty(U.shape[0], dtype=np.int64)
+            x = np.empty(n)
             axis_minimax(U, mono, self.alpha, np.vstack([self.Bm[0], self.Bm[1]]),
                          np.vstack([self.cq[0], self.cq[1]]), np.ascontiguousarray(self.C[:, 0]),
-                         self.KF0, *self.axis_rows, tol, x, idx)
+                         self.KF0, *self.axis_rows, tol, *self._norm_arrays, x, idx, nm)
             lam = x[:, None]
         else:
-            lam, idx = np.empty((U.shape[0], 2)), np.empty(U.shape[0], dtype=np.int64)
+            lam = np.empty((n, 2))
             pair_minimax(U, mono, np.ascontiguousarray(cu), self.pair_arrays[0], self.pair_arrays[1],
                          self.pair_arrays[2], self.pair_arrays[3], self.pair_arrays[4],
-                         self.NEWTON_STEPS, self.strict, *self.edge_arrays, lam, idx)
+                         self.NEWTON_STEPS, self.strict, *self.edge_arrays, *self._norm_arrays,
+                         lam, idx, nm)
+        # nm: max_i ||A_i u + G_i lam|| at the kernel's lam (non-finite entries as 0), the
+        # torques of the forces below (w_i = P_i (T u + S F)_i), computed in one compiled
+        # pass whatever ``details`` (radius and boundary agree to the last bit)
+        ok = feas & (idx >= 0)
+        nm = np.where(feas, nm, np.inf)
+        if not details:
+            return self._selection(ok=ok, piece=idx, forces=None, torques=None, norm=nm)
         lam = np.where(np.isfinite(lam), lam, 0.0)
         F = U @ self.F0.T + lam @ self.N.T
         W = s.torques(U, F)
-        nm = np.where(idx >= 0, s.norm(W), np.inf)
-        ok = feas & (idx >= 0)
-        return self._selection(ok=ok, piece=idx, forces=F, torques=W,
-                               norm=np.where(feas, nm, np.inf))
+        return self._selection(ok=ok, piece=idx, forces=F, torques=W, norm=nm)

@@ -37,12 +37,15 @@ import numpy as np
 from numba import njit
 
 _JIT = dict(cache=True, error_model="numpy", nogil=True)
+#: the helpers called per direction: inlined where they are called (numba's inliner, so
+#: that no array argument is reference-counted per call)
+_INLINE = dict(_JIT, inline="always")
 
 #: a cone row or a segment direction below this (relative) counts as zero
 FLAT = 1e-14
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def _y(th, mu, b2, e):
     """(y_0, y_1, a_0, a_1) at theta for one direction (module doc)."""
     a0 = th * mu[0] + (1 - th) * (1 - mu[0])
@@ -50,13 +53,13 @@ def _y(th, mu, b2, e):
     return -(b2[0] + th * e[0]) / a0, -(b2[1] + th * e[1]) / a1, a0, a1
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def _d(y0, y1, w, e, dc):
     """d = f_1 - f_2 at y for one direction (module doc)."""
     return (w[0] * y0 + 2.0 * e[0]) * y0 + (w[1] * y1 + 2.0 * e[1]) * y1 + dc
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def _theta(mu, w, b2, e, dc, steps):
     """The plane's minimax weight at one direction (module doc): mu (2,) in [0, 1], w = 2 mu
     - 1, b2 and e = b1 - b2 (2,) in y, dc = c_1 - c_2, steps the Newton steps at most.
@@ -102,7 +105,7 @@ def _theta(mu, w, b2, e, dc, steps):
     return th, 2
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def _nanmax(x, y):
     """max(x, y), nan if either is nan (numpy's maximum)."""
     if x != x or y != y:
@@ -110,13 +113,13 @@ def _nanmax(x, y):
     return x if x >= y else y
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def _quad(a, b, g, s):
     """f(s) = a s^2 + 2 b s + g."""
     return (a * s + 2 * b) * s + g
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def _line(a0, a1, b0, b1, g0, g1, lo, hi):
     """min over s in [lo, hi] of h(s) = max(f_1(s), f_2(s)), f_i = a_i s^2 + 2 b_i s + g_i
     (two convex quadratics, a_i >= 0), for one direction: (s*, h(s*), tight: 0 robot 1's f
@@ -128,29 +131,30 @@ def _line(a0, a1, b0, b1, g0, g1, lo, hi):
     FLAT); h is evaluated at each and the least kept (the first of equals), then clipped to
     [lo, hi] (h convex in one variable). Without any finite candidate (both f linear and
     equal slopes) s = 0 is clipped."""
-    cand = np.empty(4)
-    cand[0] = -b0 / a0 if a0 > 0 else np.nan
-    cand[1] = -b1 / a1 if a1 > 0 else np.nan
+    c0 = -b0 / a0 if a0 > 0 else np.nan
+    c1 = -b1 / a1 if a1 > 0 else np.nan
     da, db, dc = a0 - a1, b0 - b1, g0 - g1
     disc = db * db - da * dc
     sq = np.sqrt(disc) if disc >= 0 else np.nan
     q = -(db + np.copysign(sq, db))
     if abs(da) <= FLAT * (abs(a0) + abs(a1)):
-        cand[2] = -dc / (2 * db)
-        cand[3] = np.nan
+        c2 = -dc / (2 * db)
+        c3 = np.nan
     else:
-        cand[2] = q / da
-        cand[3] = dc / q
-    best, j = np.inf, 0
+        c2 = q / da
+        c3 = dc / q
+    # the candidates in order, scalars (no array per call): the least h, the first of equals
+    best, j, sbest = np.inf, 0, 0.0
     for c in range(4):
-        f1 = _quad(a0, b0, g0, cand[c])
-        f2 = _quad(a1, b1, g1, cand[c])
+        x = c0 if c == 0 else (c1 if c == 1 else (c2 if c == 2 else c3))
+        f1 = _quad(a0, b0, g0, x)
+        f2 = _quad(a1, b1, g1, x)
         val = _nanmax(f1, f2)
         if (c == 0 and not f1 >= f2) or (c == 1 and not f2 >= f1) or not np.isfinite(val):
             val = np.inf
         if val < best:
-            best, j = val, c
-    s = cand[j] if np.isfinite(best) else 0.0
+            best, j, sbest = val, c, x
+    s = sbest if np.isfinite(best) else 0.0
     s = min(max(s, lo), hi)
     return s, _nanmax(_quad(a0, b0, g0, s), _quad(a1, b1, g1, s)), min(j, 2)
 
@@ -163,7 +167,7 @@ def line_batch(alpha, beta, gamma, lo, hi, s, h, tight):
                                      gamma[0, i], gamma[1, i], lo[i], hi[i])
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def _segment(cv, rhs, use, flat, tol):
     """The segment of s with cv_j s >= rhs_j for the rows j in ``use`` (one direction;
     cv, rhs (r,)), and the rows in ``flat`` (cv_j = 0) holding, rhs_j <= tol: (lo, hi, lo's
@@ -183,15 +187,42 @@ def _segment(cv, rhs, use, flat, tol):
     return lo, hi, jl, jh, ok and lo <= hi + tol
 
 
+@njit(**_INLINE)
+def _norm(U, i, lam, A, G, offs):
+    """max_k ||A_k u + G_k lam|| over the robots' torque slices offs[k]:offs[k + 1] of A
+    (nw, 3), G (nw, p) at u = U[i] (each robot's squares summed in row order; NaN
+    propagates): the solver's torque norm at its lam (p,), non-finite entries of lam taken
+    as 0."""
+    p = G.shape[1]
+    for c in range(p):
+        if not np.isfinite(lam[c]):
+            lam[c] = 0.0
+    big = 0.0
+    for k in range(offs.size - 1):
+        acc = 0.0
+        for j in range(offs[k], offs[k + 1]):
+            w = A[j, 0] * U[i, 0] + A[j, 1] * U[i, 1] + A[j, 2] * U[i, 2]
+            for c in range(p):
+                w += G[j, c] * lam[c]
+            acc += w * w
+        if k == 0 or acc > big or acc != acc:
+            big = acc
+    return np.sqrt(big)
+
+
 @njit(**_JIT)
-def axis_minimax(U, mono, alpha, Bm, cq, C, KF0, use, flat, tol, lam, piece):
+def axis_minimax(U, mono, alpha, Bm, cq, C, KF0, use, flat, tol, A, G, offs, lam, piece,
+                 norm):
     """The lam axis (p = 1) per direction u (U (N, 3), mono (6, N) its monomials): the
     segment C lam + KF0 u >= 0 (C (r,), use/flat (r,) the rows that bound it / that must
     hold), then :func:`_line` with a_i = alpha_i, b_i = Bm_i . u (Bm (2, 3)), g_i = cq_i .
     mono (cq (2, 6)). Writes lam (N,) and piece (N,): 3 + j at row j's end, else the
-    tight robots, -1 where the segment is empty."""
+    tight robots, -1 where the segment is empty; norm (N,) the torque norm there
+    (:func:`_norm`, A (nw, 3), G (nw, 1), offs the robots' slices; inf where the piece is
+    -1)."""
     r = C.shape[0]
     rhs = np.empty(r)
+    x1 = np.empty(1)
     for i in range(U.shape[0]):
         for j in range(r):
             rhs[j] = -(KF0[j, 0] * U[i, 0] + KF0[j, 1] * U[i, 1] + KF0[j, 2] * U[i, 2])
@@ -212,9 +243,11 @@ def axis_minimax(U, mono, alpha, Bm, cq, C, KF0, use, flat, tol, lam, piece):
             piece[i] = 3 + jh
         else:
             piece[i] = tt
+        x1[0] = x
+        norm[i] = _norm(U, i, x1, A, G, offs) if ok else np.inf
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def _edges(u, mono, slack, tol, strict, rowk, V, L0, AL, BE, GA, CV, RHS, USE, FLATM, r, rhs,
            lam):
     """The optimum on the admissible polygon's edges (p = 2) at one direction u (3,) whose
@@ -261,13 +294,15 @@ def _edges(u, mono, slack, tol, strict, rowk, V, L0, AL, BE, GA, CV, RHS, USE, F
 
 @njit(**_JIT)
 def pair_minimax(U, mono, cu, yB, dcq, mu, T, C, steps, strict, rowk, V, L0, AL, BE, GA, CV,
-                 RHS, USE, FLATM, lam, piece):
+                 RHS, USE, FLATM, A, G, offs, lam, piece, norm):
     """The two-robot minimax under force balance (p = 2) per direction u (U (N, 3), mono
     (6, N) its monomials, cu (N, r) = (K F0 u) the cone rows' offsets): the plane's
     minimiser lam = T y(theta*) (b_i = yB_i u, c_1 - c_2 = dcq . mono; :func:`_theta`),
     kept where every row holds, C lam + c_u >= -tol (tol = 1e-10 (1 + max |c_u|)), with
     the tight robots as its piece; else the edges' optimum (:func:`_edges`, the edge data
-    as there). Writes lam (N, 2) (0 where nothing is admissible) and piece (N,)."""
+    as there). Writes lam (N, 2) (0 where nothing is admissible), piece (N,) and norm (N,),
+    the torque norm at lam (:func:`_norm`, A (nw, 3), G (nw, 2), offs the robots' slices;
+    inf where the piece is -1)."""
     r = C.shape[0]
     w = np.empty(2)
     w[0] = 2.0 * mu[0] - 1.0
@@ -298,13 +333,13 @@ def pair_minimax(U, mono, cu, yB, dcq, mu, T, C, steps, strict, rowk, V, L0, AL,
             if not slack[j] >= -tol:
                 ok = False
         if ok:
-            lam[i, 0], lam[i, 1] = l0, l1
+            out[0], out[1] = l0, l1
             piece[i] = tight
-            continue
-        if rowk.shape[0] == 0:
-            lam[i, 0], lam[i, 1] = 0.0, 0.0
+        elif rowk.shape[0] == 0:
+            out[0], out[1] = 0.0, 0.0
             piece[i] = -1
-            continue
-        piece[i] = _edges(u, mo, slack, tol, strict, rowk, V, L0, AL, BE, GA, CV, RHS, USE,
-                          FLATM, r, rhs, out)
+        else:
+            piece[i] = _edges(u, mo, slack, tol, strict, rowk, V, L0, AL, BE, GA, CV, RHS, USE,
+                              FLATM, r, rhs, out)
         lam[i, 0], lam[i, 1] = out[0], out[1]
+        norm[i] = _norm(U, i, out, A, G, offs) if piece[i] >= 0 else np.inf
