@@ -8,17 +8,46 @@ and ``qs`` (its size). The mathematics is that of conic.py's module docstring (C
 makes it fast where the programs are tiny (a few variables, a few dozen rows), so that the
 cost of a program is its arithmetic, not the interpreter's.
 
+It also holds :func:`borrowed`, with which the compiled loops of the exact solvers
+(exact/per_robot_kernels.py, exact/per_robot_pair_kernels.py) drop the reference counting
+of the arrays they hand to their inlined helpers.
+
 Functions are compiled on first use and cached on disk (numba ``cache=True``); floating
 point follows IEEE (``error_model="numpy"``: x / 0 is inf or nan, never an exception).
 """
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 _JIT = dict(cache=True, error_model="numpy", nogil=True)
 #: small helpers inlined where they are called
 _INLINE = dict(_JIT, inline="always")
+
+
+@intrinsic
+def borrowed(typingctx, x):
+    """x (an array, or a tuple of arrays and tuples of them) with every array's meminfo
+    null: a borrowed reference, which numba's reference counting skips (an inlined helper
+    counts each array it is given, two atomic operations, more than the work of a residual
+    at these sizes). Only for arrays some caller holds for as long as the result is used
+    (the arguments of a compiled function)."""
+    def fix(context, builder, ty, val):
+        if isinstance(ty, types.Array):
+            ary = context.make_array(ty)(context, builder, value=val)
+            ary.meminfo = cgutils.get_null_value(ary.meminfo.type)
+            return ary._getvalue()
+        if isinstance(ty, types.BaseTuple):
+            return context.make_tuple(builder, ty, [fix(context, builder, t,
+                                                        builder.extract_value(val, i))
+                                                    for i, t in enumerate(ty)])
+        return val
+
+    def codegen(context, builder, sig, args):
+        return fix(context, builder, sig.args[0], args[0])
+    return x(x), codegen
 
 
 @njit(**_JIT)

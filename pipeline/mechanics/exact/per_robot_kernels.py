@@ -42,7 +42,7 @@ call: a direction tries its sources (anchors) in order until one is certified, w
 face recentring (:func:`_recentre`) inside; the helpers it calls per attempt and per
 Newton step (the set solvers included) are inlined into it (a call between compiled
 functions cost more than the work of a residual), and it works on borrowed arrays
-(:func:`_borrowed`: meminfo null, so that numba counts no references inside the loop: an
+(conic_kernels.borrowed: meminfo null, so that numba counts no references inside the loop: an
 inlined helper counted each array it was given, two atomic operations each, 15-20 % of
 the whole radius call on random-4) and makes no views of them (row copies and row
 indices instead). Functions are compiled on first use and cached on disk (numba
@@ -51,39 +51,14 @@ indices instead). Functions are compiled on first use and cached on disk (numba
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, types
-from numba.core import cgutils
-from numba.extending import intrinsic
+from numba import njit
 
-from pipeline.mechanics.conic_kernels import lu_factor_block, lu_solve_block
+from pipeline.mechanics.conic_kernels import borrowed, lu_factor_block, lu_solve_block
 
 _JIT = dict(cache=True, error_model="numpy", nogil=True)
 #: the small helpers called per attempt or per Newton step: inlined where they are called
 #: (a call between compiled functions cost more than the work of _residual, 2.6 x)
 _INLINE = dict(_JIT, inline="always")
-
-@intrinsic
-def _borrowed(typingctx, x):
-    """x (an array, or a tuple of arrays and tuples of them) with every array's meminfo
-    null: a borrowed reference, which numba's reference counting skips (an inlined helper
-    counts each array it is given, two atomic operations, more than the work of a residual
-    at these sizes). Only for arrays some caller holds for as long as the result is used
-    (the arguments of a compiled function)."""
-    def fix(context, builder, ty, val):
-        if isinstance(ty, types.Array):
-            ary = context.make_array(ty)(context, builder, value=val)
-            ary.meminfo = cgutils.get_null_value(ary.meminfo.type)
-            return ary._getvalue()
-        if isinstance(ty, types.BaseTuple):
-            return context.make_tuple(builder, ty, [fix(context, builder, t,
-                                                        builder.extract_value(val, i))
-                                                    for i, t in enumerate(ty)])
-        return val
-
-    def codegen(context, builder, sig, args):
-        return fix(context, builder, sig.args[0], args[0])
-    return x(x), codegen
-
 
 #: set kinds of the table (per_robot_active.ActiveSetPath._table)
 GENERAL, SINGLE, PAIR, VERTEX, NULL = 0, 1, 2, 3, 4
@@ -786,7 +761,7 @@ def attempt_rounds(U, a, cu, rows, slots, npool, predict, pool, anchors, tab, fa
     need[n] = its table row (else -1): the caller builds it and runs the row again (the
     same attempts, so the same result).
 
-    Every array is borrowed (:func:`_borrowed`: meminfo null, no reference counting in the
+    Every array is borrowed (conic_kernels.borrowed: meminfo null, no reference counting in the
     loop); the work arrays (:func:`_rounds_scratch`, :func:`_recentre_scratch`) are held by
     ``scr_own`` and ``rscr_own``, which a store after the loop keeps alive to its end. (A
     compiled wrapper that allocated them and called this as a second compiled function was
@@ -797,7 +772,7 @@ def attempt_rounds(U, a, cu, rows, slots, npool, predict, pool, anchors, tab, fa
     scr_own, rscr_own = _rounds_scratch(nw, p, m, r), _recentre_scratch(nw, p, m, r)
     scr, rscr = scr_own, rscr_own
     (U, a, cu, rows, slots, pool, anchors, tab, face, G, C, GtG, starts, z, done, code, zfirst,
-     first, need, scr, rscr) = _borrowed((U, a, cu, rows, slots, pool, anchors, tab, face, G, C,
+     first, need, scr, rscr) = borrowed((U, a, cu, rows, slots, pool, anchors, tab, face, G, C,
                                           GtG, starts, z, done, code, zfirst, first, need, scr,
                                           rscr))
     (kind, free, robot, Lam, Nu, pi, pj, pe, alpha, Yi, Yj, BBi, BBj, Lp, ZX, nA, Aidx, Pmu,

@@ -36,6 +36,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from pipeline.mechanics.conic_kernels import borrowed
+
 _JIT = dict(cache=True, error_model="numpy", nogil=True)
 #: the helpers called per direction: inlined where they are called (numba's inliner, so
 #: that no array argument is reference-counted per call)
@@ -221,8 +223,10 @@ def axis_minimax(U, mono, alpha, Bm, cq, C, KF0, use, flat, tol, A, G, offs, lam
     (:func:`_norm`, A (nw, 3), G (nw, 1), offs the robots' slices; inf where the piece is
     -1)."""
     r = C.shape[0]
-    rhs = np.empty(r)
-    x1 = np.empty(1)
+    scr_own = (np.empty(r), np.empty(1))
+    U, mono, Bm, cq, C, KF0, use, flat, tol, A, G, offs, lam, piece, norm, scr = borrowed(
+        (U, mono, Bm, cq, C, KF0, use, flat, tol, A, G, offs, lam, piece, norm, scr_own))
+    rhs, x1 = scr
     for i in range(U.shape[0]):
         for j in range(r):
             rhs[j] = -(KF0[j, 0] * U[i, 0] + KF0[j, 1] * U[i, 1] + KF0[j, 2] * U[i, 2])
@@ -245,6 +249,8 @@ def axis_minimax(U, mono, alpha, Bm, cq, C, KF0, use, flat, tol, A, G, offs, lam
             piece[i] = tt
         x1[0] = x
         norm[i] = _norm(U, i, x1, A, G, offs) if ok else np.inf
+    # the work arrays' owners live to here (their borrowed copies count no references)
+    scr_own[0][0] = 0.0
 
 
 @njit(**_INLINE)
@@ -304,11 +310,15 @@ def pair_minimax(U, mono, cu, yB, dcq, mu, T, C, steps, strict, rowk, V, L0, AL,
     the torque norm at lam (:func:`_norm`, A (nw, 3), G (nw, 2), offs the robots' slices;
     inf where the piece is -1)."""
     r = C.shape[0]
-    w = np.empty(2)
+    scr_own = (np.empty(2), np.empty(2), np.empty(2), np.empty(r), np.empty(max(r, 1)),
+               np.empty(2), np.empty(6))
+    (U, mono, cu, yB, dcq, mu, T, C, rowk, V, L0, AL, BE, GA, CV, RHS, USE, FLATM, A, G, offs,
+     lam, piece, norm, scr) = borrowed((U, mono, cu, yB, dcq, mu, T, C, rowk, V, L0, AL, BE,
+                                         GA, CV, RHS, USE, FLATM, A, G, offs, lam, piece, norm,
+                                         scr_own))
+    w, b2, e, slack, rhs, out, mo = scr
     w[0] = 2.0 * mu[0] - 1.0
     w[1] = 2.0 * mu[1] - 1.0
-    b2, e = np.empty(2), np.empty(2)
-    slack, rhs, out, mo = np.empty(r), np.empty(max(r, 1)), np.empty(2), np.empty(6)
     for i in range(U.shape[0]):
         u = U[i]
         big = 0.0
@@ -343,3 +353,5 @@ def pair_minimax(U, mono, cu, yB, dcq, mu, T, C, steps, strict, rowk, V, L0, AL,
                               FLATM, r, rhs, out)
         lam[i, 0], lam[i, 1] = out[0], out[1]
         norm[i] = _norm(U, i, out, A, G, offs) if piece[i] >= 0 else np.inf
+    # the work arrays' owners live to here (their borrowed copies count no references)
+    scr_own[0][0] = 0.0
