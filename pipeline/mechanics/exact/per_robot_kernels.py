@@ -704,6 +704,7 @@ def direction_slots(zn, phi, nz, nphi, cand, grids, shapes, slots):
     phi (N,)): slots[n, g] the learned anchor of its cell in grid g (grids[g] (nz_g nphi_g,),
     shapes[g] = (nz_g, nphi_g)), -1 where none or the one of grid g - 1; then slots[n, G:]
     its anchor cell's candidates cand[cell] (the grid nz x nphi)."""
+    zn, phi, cand, grids, shapes, slots = borrowed((zn, phi, cand, grids, shapes, slots))
     ng = len(grids)
     for n in range(zn.size):
         prev = -1
