@@ -105,6 +105,35 @@ def test_results_do_not_depend_on_history():
     np.testing.assert_array_equal(used.piece_key(U[perm]), k0[perm])
 
 
+def test_many_directions_come_back_in_the_callers_order():
+    """Case solves ORDER_MIN or more directions of the active-set path in the solver's order
+    (ConicPerRobotSolver.direction_order) and returns them in the caller's. The order is a
+    permutation that keeps each cube of a 16^3 grid over [-1, 1]^3 in one run, the given
+    order inside it; radii, piece keys and boundary points of 900 random directions in one
+    call equal those of the same directions in calls of 300 (below ORDER_MIN: no
+    reordering), each on a fresh case."""
+    spec = random_three_robots(4, "optimal_wrench")
+    U = S.unit_dirs(np.random.default_rng(4), 900)
+    one, parts = Case(spec), Case(spec)
+    order = one._solver.direction_order(U)
+    np.testing.assert_array_equal(np.sort(order), np.arange(len(U)))
+    c = np.minimum(np.floor((U[order] + 1.0) * 8.0).astype(int), 15)
+    cube = (c[:, 0] * 16 + c[:, 1]) * 16 + c[:, 2]
+    runs = np.flatnonzero(np.diff(cube) != 0)
+    assert len(runs) + 1 == len(np.unique(cube))        # every cube in one run
+    inside = np.diff(cube) == 0
+    assert np.all(np.diff(order)[inside] > 0)            # the given order inside a cube
+    assert parts._solver.direction_order(U[:300]) is None
+    r1 = one.radius(U)
+    r2 = np.concatenate([parts.radius(U[k:k + 300]) for k in range(0, len(U), 300)])
+    assert (r1 > 0).sum() > 200
+    np.testing.assert_allclose(r1, r2, rtol=1e-10)
+    np.testing.assert_array_equal(
+        one.piece_key(U), np.concatenate([parts.piece_key(U[k:k + 300])
+                                          for k in range(0, len(U), 300)]))
+    np.testing.assert_allclose(one.boundary(U).point, r1[:, None] * U, rtol=1e-10, atol=1e-12)
+
+
 @pytest.mark.parametrize("policy", ["optimal_force", "optimal_wrench"])
 def test_directions_solved_by_the_exact_path_are_certified_next_time(policy):
     """What the exact path solved once (interior point, polish) comes back as a learned

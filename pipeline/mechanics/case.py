@@ -263,13 +263,30 @@ class Case:
         if self._linear:                                # blocked inside select
             return selection.select(self.system, self._compiled, U, details=details,
                                     with_index=with_index)
-        if U.shape[0] > CHUNK:                          # bound the memory of one evaluation
-            parts = [self._select(U[k:k + CHUNK], details=details) for k in range(0, U.shape[0], CHUNK)]
-            cat = lambda name: (None if getattr(parts[0], name) is None
-                                else np.concatenate([getattr(p, name) for p in parts]))
-            return selection.Selection(index=cat("index"), piece=cat("piece"), forces=cat("forces"),
-                                       torques=cat("torques"), norm=cat("norm"), maps=parts[0].maps)
-        return self._solver(U, details=details)
+        order = self._solver.direction_order(U)
+        if order is None:
+            return self._select_chunks(U, details=details)
+        sel = self._select_chunks(U[order], details=details)    # the solver's order (its doc)
+        inv = np.empty_like(order)
+        inv[order] = np.arange(order.size)
+        back = lambda x: None if x is None else x[inv]
+        return selection.Selection(index=back(sel.index), piece=back(sel.piece),
+                                   forces=back(sel.forces), torques=back(sel.torques),
+                                   norm=back(sel.norm), maps=sel.maps)
+
+    def _select_chunks(self, U: np.ndarray, *, details: bool) -> selection.Selection:
+        """The exact solver at directions U (N, 3), CHUNK at a time (bounds the memory of one
+        evaluation)."""
+        if U.shape[0] <= CHUNK:
+            return self._solver(U, details=details)
+        parts = []
+        for k in range(0, U.shape[0], CHUNK):
+            check_deadline()
+            parts.append(self._solver(U[k:k + CHUNK], details=details))
+        cat = lambda name: (None if getattr(parts[0], name) is None
+                            else np.concatenate([getattr(p, name) for p in parts]))
+        return selection.Selection(index=cat("index"), piece=cat("piece"), forces=cat("forces"),
+                                   torques=cat("torques"), norm=cat("norm"), maps=parts[0].maps)
 
     def radius(self, directions) -> np.ndarray:
         """r(d) for directions (N, 3): (N,) radii; 0 where no admissible distribution.

@@ -158,6 +158,13 @@ class ExactSolver:
     def _first_exit_biased(self, U: np.ndarray, *, details: bool) -> tuple[np.ndarray, Selection]:
         raise SolverError(f"{type(self).__name__} does not take bias terms")
 
+    def direction_order(self, U: np.ndarray) -> np.ndarray | None:
+        """A permutation (N,) of the directions U (N, 3) in which this solver evaluates them
+        faster (Case evaluates U[order] and returns the results in U's order), or None: the
+        given order. A solver's result at a direction must not depend on this order beyond
+        its certificate's tolerance."""
+        return None
+
     def exact_volume(self) -> float | None:
         """The set's volume in closed form where the solver knows it, else None (Case then
         integrates r^3 / 3 over the sphere)."""
