@@ -108,10 +108,22 @@ class ExactSolver:
         """Whether an admissible force distribution exists at each acceleration (N,)."""
         if self.feas.size == 0:
             return np.ones(U.shape[0], bool)
-        scale = np.linalg.norm(U, axis=1)[:, None] * np.linalg.norm(self.feas, axis=1)[None, :]
-        if not self.has_bias:
-            return np.all(U @ self.feas.T >= -1e-10 * scale, axis=1)
-        return np.all(U @ self.feas.T + self.feas0 >= -1e-10 * (scale + self._offset_scale), axis=1)
+        # every row k: feas_k . u (+ feas0_k) >= -1e-10 (|u| |feas_k| (+ offset scale)), the
+        # rows one column at a time (a reduction along the short axis costs more than the
+        # products); |u| as np.linalg.norm(U, axis=1), the same sum in the same order
+        sq = U[:, 0] * U[:, 0]
+        for c in range(1, U.shape[1]):
+            sq = sq + U[:, c] * U[:, c]
+        ulen = np.sqrt(sq)
+        fn = np.linalg.norm(self.feas, axis=1)
+        prod = U @ self.feas.T
+        ok = np.ones(U.shape[0], bool)
+        for k in range(self.feas.shape[0]):
+            if not self.has_bias:
+                ok &= prod[:, k] >= -1e-10 * (ulen * fn[k])
+            else:
+                ok &= prod[:, k] + self.feas0[k] >= -1e-10 * (ulen * fn[k] + self._offset_scale)
+        return ok
 
     def _homogeneous_rows(self) -> np.ndarray:
         """Mask (k,) of the feasibility rows with feas0 = 0 (relative 1e-12): cones through

@@ -449,8 +449,9 @@ class LinfSolver(ExactSolver):
         vals = U @ self.h[self.live].T                   # (N, live vertices)
         if self.has_bias:
             vals += self.g[self.live]
-        tmax = vals.max(axis=1)
-        best = self.live[np.argmax(vals, axis=1)]
+        arg = np.argmax(vals, axis=1)
+        tmax = np.take_along_axis(vals, arg[:, None], axis=1)[:, 0]     # = vals.max(axis=1)
+        best = self.live[arg]
         if not details:
             return self._selection(ok=feas, piece=best, forces=None,
                                    torques=None, norm=np.where(feas, tmax, np.inf))
