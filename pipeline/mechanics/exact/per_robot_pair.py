@@ -271,11 +271,11 @@ class PerRobotSolver(ExactSolver):
         n = U.shape[0]
         idx, nm = np.empty(n, dtype=np.int64), np.empty(n)
         if self.p == 1:
-            tol = 1e-10 * (1.0 + np.abs(cu).max(axis=1, initial=0.0))
             x = np.empty(n)
-            axis_minimax(U, mono, self.alpha, np.vstack([self.Bm[0], self.Bm[1]]),
-                         np.vstack([self.cq[0], self.cq[1]]), np.ascontiguousarray(self.C[:, 0]),
-                         self.KF0, *self.axis_rows, tol, *self._norm_arrays, x, idx, nm)
+            axis_minimax(U, mono, np.ascontiguousarray(cu), self.alpha,
+                         np.vstack([self.Bm[0], self.Bm[1]]), np.vstack([self.cq[0], self.cq[1]]),
+                         np.ascontiguousarray(self.C[:, 0]), self.KF0, *self.axis_rows,
+                         *self._norm_arrays, x, idx, nm)
             lam = x[:, None]
         else:
             lam = np.empty((n, 2))

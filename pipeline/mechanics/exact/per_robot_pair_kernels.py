@@ -213,24 +213,27 @@ def _norm(U, i, lam, A, G, offs):
 
 
 @njit(**_JIT)
-def axis_minimax(U, mono, alpha, Bm, cq, C, KF0, use, flat, tol, A, G, offs, lam, piece,
-                 norm):
-    """The lam axis (p = 1) per direction u (U (N, 3), mono (6, N) its monomials): the
-    segment C lam + KF0 u >= 0 (C (r,), use/flat (r,) the rows that bound it / that must
-    hold), then :func:`_line` with a_i = alpha_i, b_i = Bm_i . u (Bm (2, 3)), g_i = cq_i .
+def axis_minimax(U, mono, cu, alpha, Bm, cq, C, KF0, use, flat, A, G, offs, lam, piece, norm):
+    """The lam axis (p = 1) per direction u (U (N, 3), mono (6, N) its monomials, cu (N, r)
+    = (K F0 u)): the segment C lam + KF0 u >= 0 (C (r,), use/flat (r,) the rows that bound
+    it / that must hold, to tol = 1e-10 (1 + max |c_u|)), then :func:`_line` with a_i = alpha_i, b_i = Bm_i . u (Bm (2, 3)), g_i = cq_i .
     mono (cq (2, 6)). Writes lam (N,) and piece (N,): 3 + j at row j's end, else the
     tight robots, -1 where the segment is empty; norm (N,) the torque norm there
     (:func:`_norm`, A (nw, 3), G (nw, 1), offs the robots' slices; inf where the piece is
     -1)."""
     r = C.shape[0]
     scr_own = (np.empty(r), np.empty(1))
-    U, mono, Bm, cq, C, KF0, use, flat, tol, A, G, offs, lam, piece, norm, scr = borrowed(
-        (U, mono, Bm, cq, C, KF0, use, flat, tol, A, G, offs, lam, piece, norm, scr_own))
+    U, mono, cu, Bm, cq, C, KF0, use, flat, A, G, offs, lam, piece, norm, scr = borrowed(
+        (U, mono, cu, Bm, cq, C, KF0, use, flat, A, G, offs, lam, piece, norm, scr_own))
     rhs, x1 = scr
     for i in range(U.shape[0]):
+        big = 0.0
+        for j in range(r):
+            big = max(big, abs(cu[i, j]))
+        tol = 1e-10 * (1.0 + big)
         for j in range(r):
             rhs[j] = -(KF0[j, 0] * U[i, 0] + KF0[j, 1] * U[i, 1] + KF0[j, 2] * U[i, 2])
-        lo, hi, jl, jh, ok = _segment(C, rhs, use, flat, tol[i])
+        lo, hi, jl, jh, ok = _segment(C, rhs, use, flat, tol)
         b0 = Bm[0, 0] * U[i, 0] + Bm[0, 1] * U[i, 1] + Bm[0, 2] * U[i, 2]
         b1 = Bm[1, 0] * U[i, 0] + Bm[1, 1] * U[i, 1] + Bm[1, 2] * U[i, 2]
         g0, g1 = 0.0, 0.0
