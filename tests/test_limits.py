@@ -60,12 +60,13 @@ def test_same_way_pushers_area_is_finite_and_equals_a_simple_quadrature():
 # ---------------------------------------------------------------------------------- budget
 
 def test_deadline_stops_the_computation_with_case_timeout_error():
-    """A spent budget raises in the long loops; the error is a MechanicsError with status
-    error, and nothing is left armed after the block."""
+    """A spent budget raises (here at once: 1 ns is over before the first check, where 0.01 s
+    was not once the area took less); the error is a MechanicsError with status error, and
+    nothing is left armed after the block."""
     case = Case(SAME_WAY)
     start = time.monotonic()
-    with pytest.raises(CaseTimeoutError, match="time budget of 0.01 s") as info:
-        with case_deadline(0.01):
+    with pytest.raises(CaseTimeoutError, match="time budget of 1e-09 s") as info:
+        with case_deadline(1e-9):
             case.area()
     assert isinstance(info.value, MechanicsError) and info.value.status == "error"
     assert time.monotonic() - start < 30
