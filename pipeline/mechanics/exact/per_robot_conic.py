@@ -778,7 +778,7 @@ class ConicPerRobotSolver(ExactSolver):
         [-1, 1]^3 that their unit vectors fall in (cubes in lexicographic order, the given
         order inside a cube; one radix sort of uint16 keys), so that neighbouring
         directions, which start from the same anchors and learned anchors of the active-set
-        path, are solved one after another and find those anchors' data in cache (1.05-1.2x
+        path, are solved one after another and find those anchors' data in cache (1.00-1.20x
         on 2e4 random directions of three and four robots, bench/HISTORY.md); None without
         the active-set path or for fewer than ORDER_MIN directions. A direction's result
         depends on the order only through the learned anchors it starts from: the same to
