@@ -79,3 +79,24 @@ def test_random_two_robot_systems_against_clarabel(spec, policy):
     ref = S.ExactReference(spec, "force" if policy == "optimal_force" else "wrench", "l2_per_robot")
     want = np.array([ref.radius(u) for u in U])
     np.testing.assert_allclose(Case(spec).radius(U), want, rtol=1e-7, atol=1e-8)
+
+
+@pytest.mark.parametrize("make", [S.case_I_spec, S.case_II_spec])
+def test_many_directions_in_the_solvers_order_come_back_in_the_callers(make):
+    """900 random directions in one call (grouped by cube, each plane root's Newton started
+    from the previous direction's: PerRobotSolver.direction_order, CARRY_ROOT) come back in
+    the caller's order: radii equal those of the same directions one call each (started at
+    the secant) to 1e-12 and the conic program's to 1e-7 at 30 of them; piece keys equal."""
+    spec = make(policy="optimal_force", torque_norm="l2_per_robot")
+    case = Case(spec)
+    U = S.unit_dirs(np.random.default_rng(5), 900)
+    assert case._solver.direction_order(U) is not None
+    r, keys = case.radius(U), case.piece_key(U)
+    assert (r > 0).sum() > 300
+    alone = np.array([case.radius(u[None])[0] for u in U[:150]])
+    np.testing.assert_allclose(r[:150], alone, rtol=1e-12)
+    np.testing.assert_array_equal(keys[:150], [case.piece_key(u[None])[0] for u in U[:150]])
+    ref = S.ExactReference(spec, "force", "l2_per_robot")
+    pick = np.arange(0, 900, 30)
+    want = np.array([ref.radius(u) for u in U[pick]])
+    np.testing.assert_allclose(r[pick], want, rtol=1e-7, atol=1e-9)

@@ -266,7 +266,7 @@ class Case:
         order = self._solver.direction_order(U)
         if order is None:
             return self._select_chunks(U, details=details)
-        sel = self._select_chunks(U[order], details=details)    # the solver's order (its doc)
+        sel = self._select_chunks(np.take(U, order, axis=0), details=details)  # its order
         inv = np.empty_like(order)
         inv[order] = np.arange(order.size)
         back = lambda x: None if x is None else x[inv]

@@ -61,6 +61,29 @@ def feasibility_rays(KN: np.ndarray) -> np.ndarray:
     return np.array(rays).reshape(-1, r)
 
 
+#: cube_order: cubes per axis of the grid over [-1, 1]^3 (q^3 <= 65536: uint16 keys); the
+#: fewest directions a solver's direction_order reorders
+ORDER_CUBES = 16
+ORDER_MIN = 512
+
+
+def cube_order(U: np.ndarray, q: int = ORDER_CUBES) -> np.ndarray:
+    """A permutation (N,) of the directions U (N, 3) (nonzero, finite) that groups them by
+    the cube of a q x q x q grid over [-1, 1]^3 that u / |u| falls in, cube (i, j, k) =
+    floor((u / |u| + 1) q / 2) clipped to [0, q - 1], cubes in lexicographic order, the given
+    order inside a cube (a stable radix sort of uint16 keys): neighbouring directions end up
+    next to each other."""
+    ulen = np.sqrt(U[:, 0] * U[:, 0] + U[:, 1] * U[:, 1] + U[:, 2] * U[:, 2])
+    scale = (0.5 * q) / ulen
+    key = np.zeros(U.shape[0], np.uint16)
+    for c in range(3):      # u_c (q / 2) / |u| + q / 2 >= 0 up to rounding: truncation floors
+        v = (U[:, c] * scale + 0.5 * q).astype(np.uint16)
+        np.minimum(v, q - 1, out=v)
+        key *= q
+        key += v
+    return np.argsort(key, kind="stable")
+
+
 class ExactSolver:
     """Base of the exact solvers: the parametrisation and the feasibility polyhedron.
 

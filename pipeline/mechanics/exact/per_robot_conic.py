@@ -64,17 +64,13 @@ import numpy as np
 from pipeline.errors import SolverError
 from pipeline.mechanics import conic
 from pipeline.mechanics.exact import per_robot_kernels as pk
-from pipeline.mechanics.exact.common import ExactSolver
+from pipeline.mechanics.exact.common import ORDER_MIN, ExactSolver, cube_order
 from pipeline.mechanics.exact.per_robot_active import ActiveSetPath, lp_bases, lp_vertex_max
 from pipeline.mechanics.selection import Selection
 from pipeline.mechanics.system import System
 
 #: the piece key of a direction solved by the fallback alone (its active set is not known)
 UNKNOWN_SET = -2
-#: direction_order: the cubes per axis of the grid that groups the unit directions, and the
-#: fewest directions that are reordered
-ORDER_CUBES = 16
-ORDER_MIN = 512
 #: constraints an int64 bit code of an active set can hold
 MAX_CODE_BITS = 62
 
@@ -774,9 +770,7 @@ class ConicPerRobotSolver(ExactSolver):
         return lam, code, ok, pset, mult
 
     def direction_order(self, U: np.ndarray) -> np.ndarray | None:
-        """The directions U (N, 3) grouped by cube of a grid of ORDER_CUBES^3 cubes over
-        [-1, 1]^3 that their unit vectors fall in (cubes in lexicographic order, the given
-        order inside a cube; one radix sort of uint16 keys), so that neighbouring
+        """The directions U (N, 3) grouped by cube (common.cube_order), so that neighbouring
         directions, which start from the same anchors and learned anchors of the active-set
         path, are solved one after another and find those anchors' data in cache (1.00-1.20x
         on 2e4 random directions of three and four robots, bench/HISTORY.md); None without
@@ -785,11 +779,7 @@ class ConicPerRobotSolver(ExactSolver):
         the certificate's tolerance."""
         if self.active_path is None or U.shape[0] < ORDER_MIN:
             return None
-        ulen = np.sqrt(U[:, 0] * U[:, 0] + U[:, 1] * U[:, 1] + U[:, 2] * U[:, 2])
-        q = ORDER_CUBES
-        cube = np.clip(((U / ulen[:, None] + 1.0) * (0.5 * q)).astype(np.int64), 0, q - 1)
-        key = ((cube[:, 0] * q + cube[:, 1]) * q + cube[:, 2]).astype(np.uint16)
-        return np.argsort(key, kind="stable")       # a radix sort of uint16 keys
+        return cube_order(U)
 
     def __call__(self, U: np.ndarray, *, details: bool = True) -> Selection:
         """t*(u) at accelerations U (N, 3), the forces and torques there with ``details``,

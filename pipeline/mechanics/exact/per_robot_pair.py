@@ -51,7 +51,7 @@ import numpy as np
 from pipeline.errors import SolverError
 from pipeline.mechanics.deadline import check_deadline
 from pipeline.mechanics.directions import spatial
-from pipeline.mechanics.exact.common import ExactSolver
+from pipeline.mechanics.exact.common import ORDER_MIN, ExactSolver, cube_order
 from pipeline.mechanics.exact.per_robot_pair_kernels import (
     FLAT,
     axis_minimax,
@@ -92,6 +92,9 @@ class PerRobotSolver(ExactSolver):
 
     #: Newton steps (with bisection safeguard) of the plane's theta root at most
     NEWTON_STEPS = 80
+    #: Newton of the plane's root starts at the previous direction's root (in the order of
+    #: :meth:`direction_order`), else at the secant of d(0), d(1)
+    CARRY_ROOT = True
 
     def __init__(self, system: System, balance: str):
         super().__init__(system, balance)
@@ -259,6 +262,17 @@ class PerRobotSolver(ExactSolver):
             use[skip] = flat[skip] = False
         return use, flat
 
+    def direction_order(self, U: np.ndarray) -> np.ndarray | None:
+        """Under force balance (p = 2) the directions U (N, 3) grouped by cube
+        (common.cube_order), where the plane's Newton starts from the previous direction's
+        root (CARRY_ROOT: 4.3 steps instead of 6.7 on case I; 1.3-1.7x with the two robot
+        systems of bench/corners.py, bench/HISTORY.md); None for p = 1 or fewer than
+        ORDER_MIN directions. The root, and so r, is the same to its rounding (1e-14
+        relative) from either start."""
+        if self.p != 2 or U.shape[0] < ORDER_MIN:
+            return None
+        return cube_order(U)
+
     def __call__(self, U: np.ndarray, *, details: bool = True) -> Selection:
         s = self.system
         U = np.ascontiguousarray(U, dtype=float)
@@ -281,7 +295,8 @@ class PerRobotSolver(ExactSolver):
             lam = np.empty((n, 2))
             pair_minimax(U, mono, np.ascontiguousarray(cu), self.pair_arrays[0], self.pair_arrays[1],
                          self.pair_arrays[2], self.pair_arrays[3], self.pair_arrays[4],
-                         self.NEWTON_STEPS, self.strict, *self.edge_arrays, *self._norm_arrays,
+                         self.NEWTON_STEPS, self.CARRY_ROOT, self.strict, *self.edge_arrays,
+                         *self._norm_arrays,
                          lam, idx, nm)
         # nm: max_i ||A_i u + G_i lam|| at the kernel's lam (non-finite entries as 0), the
         # torques of the forces below (w_i = P_i (T u + S F)_i), computed in one compiled

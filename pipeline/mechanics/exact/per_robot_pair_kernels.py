@@ -19,8 +19,9 @@ theta = 0 where d(0) <= 0 (robot 2), else at the root in (0, 1) of the non-incre
     d'(theta) = -2 sum_k ((2 mu_k - 1) y_k + e_k)^2 / a_k(theta),
 
 found by Newton's method kept inside a bisection bracket [lo, hi] (a step leaving the
-bracket is replaced by its midpoint), started at the secant d(0) / (d(0) - d(1)) clipped to
-[1e-6, 1 - 1e-6], and stopped once |d| is below the rounding of its own terms (1e-15 times
+bracket is replaced by its midpoint), started at the root of the previous direction that
+had one (the solver orders neighbouring directions next to each other) or at the secant
+d(0) / (d(0) - d(1)), clipped to [1e-6, 1 - 1e-6], and stopped once |d| is below the rounding of its own terms (1e-15 times
 the sum of their magnitudes), the step is below 1e-15 theta, the bracket is below 1e-15,
 or after ``steps`` steps.
 
@@ -62,10 +63,12 @@ def _d(y0, y1, w, e, dc):
 
 
 @njit(**_INLINE)
-def _theta(mu, w, b2, e, dc, steps):
+def _theta(mu, w, b2, e, dc, steps, start):
     """The plane's minimax weight at one direction (module doc): mu (2,) in [0, 1], w = 2 mu
-    - 1, b2 and e = b1 - b2 (2,) in y, dc = c_1 - c_2, steps the Newton steps at most.
-    Returns (theta in [0, 1], tight: 0 robot 1 alone tight (theta = 1), 1 robot 2
+    - 1, b2 and e = b1 - b2 (2,) in y, dc = c_1 - c_2, steps the Newton steps at most;
+    Newton starts at ``start`` (clipped to [1e-6, 1 - 1e-6]) where it is in (0, 1) (the
+    previous direction's root: neighbouring directions have nearby roots), else at the
+    secant. Returns (theta in [0, 1], tight: 0 robot 1 alone tight (theta = 1), 1 robot 2
     (theta = 0), 2 both (the root of d))."""
     if min(mu[0], mu[1]) > 0:
         y0, y1, _, _ = _y(1.0, mu, b2, e)
@@ -81,7 +84,9 @@ def _theta(mu, w, b2, e, dc, steps):
         return 1.0, 0
     if not (d1 < 0 and d0 > 0):                     # no root in (0, 1): robot 2 alone
         return 0.0, 1
-    if np.isfinite(d0) and np.isfinite(d1):
+    if start > 0 and start < 1:
+        th = min(max(start, 1e-6), 1 - 1e-6)
+    elif np.isfinite(d0) and np.isfinite(d1):
         th = min(max(d0 / (d0 - d1), 1e-6), 1 - 1e-6)
     else:
         th = 0.5
@@ -302,11 +307,12 @@ def _edges(u, mono, slack, tol, strict, rowk, V, L0, AL, BE, GA, CV, RHS, USE, F
 
 
 @njit(**_JIT)
-def pair_minimax(U, mono, cu, yB, dcq, mu, T, C, steps, strict, rowk, V, L0, AL, BE, GA, CV,
-                 RHS, USE, FLATM, A, G, offs, lam, piece, norm):
+def pair_minimax(U, mono, cu, yB, dcq, mu, T, C, steps, carry, strict, rowk, V, L0, AL, BE, GA,
+                 CV, RHS, USE, FLATM, A, G, offs, lam, piece, norm):
     """The two-robot minimax under force balance (p = 2) per direction u (U (N, 3), mono
     (6, N) its monomials, cu (N, r) = (K F0 u) the cone rows' offsets): the plane's
-    minimiser lam = T y(theta*) (b_i = yB_i u, c_1 - c_2 = dcq . mono; :func:`_theta`),
+    minimiser lam = T y(theta*) (b_i = yB_i u, c_1 - c_2 = dcq . mono; :func:`_theta`, from
+    the last root found at an earlier direction where ``carry``, else from the secant),
     kept where every row holds, C lam + c_u >= -tol (tol = 1e-10 (1 + max |c_u|)), with
     the tight robots as its piece; else the edges' optimum (:func:`_edges`, the edge data
     as there). Writes lam (N, 2) (0 where nothing is admissible), piece (N,) and norm (N,),
@@ -322,6 +328,7 @@ def pair_minimax(U, mono, cu, yB, dcq, mu, T, C, steps, strict, rowk, V, L0, AL,
     w, b2, e, slack, rhs, out, mo = scr
     w[0] = 2.0 * mu[0] - 1.0
     w[1] = 2.0 * mu[1] - 1.0
+    prev = -1.0
     for i in range(U.shape[0]):
         u = U[i]
         big = 0.0
@@ -336,7 +343,9 @@ def pair_minimax(U, mono, cu, yB, dcq, mu, T, C, steps, strict, rowk, V, L0, AL,
         for c in range(6):
             mo[c] = mono[c, i]
             dc += dcq[c] * mo[c]
-        th, tight = _theta(mu, w, b2, e, dc, steps)
+        th, tight = _theta(mu, w, b2, e, dc, steps, prev if carry else -1.0)
+        if tight == 2:
+            prev = th
         y0, y1, _, _ = _y(th, mu, b2, e)
         l0 = T[0, 0] * y0 + T[0, 1] * y1
         l1 = T[1, 0] * y0 + T[1, 1] * y1
