@@ -100,3 +100,20 @@ def test_many_directions_in_the_solvers_order_come_back_in_the_callers(make):
     pick = np.arange(0, 900, 30)
     want = np.array([ref.radius(u) for u in U[pick]])
     np.testing.assert_allclose(r[pick], want, rtol=1e-7, atol=1e-9)
+
+
+@settings(max_examples=8, deadline=None)
+@given(S.spec_strategy(m=2, n_links=(2, 4)))
+def test_vertex_first_gives_the_full_scans_optima(spec):
+    """Random two-robot systems under force balance: the previous direction's vertex, kept
+    where its KKT certificate holds (VERTEX_FIRST), gives the same radii (1e-12) and piece
+    keys as the plane's root and the edges' scan at every one of 700 random directions."""
+    spec = S.with_options(spec, policy="optimal_force", torque_norm="l2_per_robot")
+    U = S.unit_dirs(np.random.default_rng(2), 700)
+    got = {}
+    for first in (False, True):
+        case = Case(spec)
+        case._solver.VERTEX_FIRST = first
+        got[first] = case.radius(U), case.piece_key(U)
+    np.testing.assert_allclose(got[True][0], got[False][0], rtol=1e-12, atol=1e-14)
+    np.testing.assert_array_equal(got[True][1], got[False][1])

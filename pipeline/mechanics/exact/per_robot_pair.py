@@ -38,6 +38,13 @@ key = tight on the plane (p = 2) or the lam axis (p = 1), 3 + 3 k + tight inside
 3 + 3 r + (j r + k) (j < k) at the vertex of rows j and k (p = 2), or 3 + j at row j's end
 of the lam axis (p = 1).
 
+Shortcut (strictly convex h, force balance): the vertex that was optimal at the previous
+direction is tried first; where every row holds there, one robot's f_i is the larger (by a
+relative 1e-9) and its gradient 2 (H_i lam + b_i) = a C_j + b C_k with a, b > 0 (relative
+1e-9), the KKT conditions hold, so it is the unique optimum and the plane and the edges
+are not computed (per_robot_pair_kernels._vertex_certified; same radii and keys as the
+scan).
+
 With bias terms (gravity, motion) the first exit is not 1 / t* and exact.make_solver takes
 per_robot_conic.py's path for every m; this solver refuses a biased system. A spatial
 system has p > 2 and circular cones: per_robot_conic.py's path, not this one.
@@ -95,6 +102,9 @@ class PerRobotSolver(ExactSolver):
     #: Newton of the plane's root starts at the previous direction's root (in the order of
     #: :meth:`direction_order`), else at the secant of d(0), d(1)
     CARRY_ROOT = True
+    #: where h is strictly convex, try the previous direction's optimal vertex first and keep
+    #: it where its certificate holds (per_robot_pair_kernels._vertex_certified)
+    VERTEX_FIRST = True
 
     def __init__(self, system: System, balance: str):
         super().__init__(system, balance)
@@ -165,6 +175,23 @@ class PerRobotSolver(ExactSolver):
                             stack(6, (r,)), stack(7, (r, 3)),
                             np.array([m[0] for m in masks], dtype=bool).reshape(E, r),
                             np.array([m[1] for m in masks], dtype=bool).reshape(E, r))
+        # the polygon's vertices for pair_minimax's shortcut: rows j < k (not flat, C_jk
+        # invertible), lam_v = Lv u, the multipliers (of rows j, k) of robot i's gradient
+        # 2 (H_i lam_v + Bm_i u) = C_jk^T (a, b): (a, b) = Mv[v, i] u, and the piece key
+        rows = np.flatnonzero(~self.flat_rows)
+        Lv, Mv, vkey = [], [], []
+        for a_, j in enumerate(rows):
+            for k in rows[a_ + 1:]:
+                Cjk = self.C[[j, k]]
+                if abs(np.linalg.det(Cjk)) <= 1e-12 * max(1.0, np.abs(Cjk).max()) ** 2:
+                    continue
+                L = -np.linalg.solve(Cjk, self.KF0[[j, k]])             # (2, 3)
+                Lv.append(L)
+                Mv.append([np.linalg.solve(Cjk.T, 2.0 * (h @ L + b)) for h, b in zip(H, Bm)])
+                vkey.append(3 + 3 * r + j * r + k)
+        self.vertex_arrays = (np.array(Lv, dtype=float).reshape(-1, 2, 3),
+                              np.array(Mv, dtype=float).reshape(-1, 2, 2, 3),
+                              np.array(vkey, dtype=np.int64))
         # the plane for per_robot_pair_kernels.pair_minimax: yB (2, 2, 3), dc (6,), mu, T, C
         self.pair_arrays = tuple(np.ascontiguousarray(x, dtype=float) for x in
                                  (np.array(self.yB), self.dc, self.mu, self.T, self.C))
@@ -296,6 +323,7 @@ class PerRobotSolver(ExactSolver):
             pair_minimax(U, mono, np.ascontiguousarray(cu), self.pair_arrays[0], self.pair_arrays[1],
                          self.pair_arrays[2], self.pair_arrays[3], self.pair_arrays[4],
                          self.NEWTON_STEPS, self.CARRY_ROOT, self.strict, *self.edge_arrays,
+                         *self.vertex_arrays, self.VERTEX_FIRST and self.strict,
                          *self._norm_arrays,
                          lam, idx, nm)
         # nm: max_i ||A_i u + G_i lam|| at the kernel's lam (non-finite entries as 0), the

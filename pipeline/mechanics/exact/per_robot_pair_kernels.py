@@ -306,9 +306,42 @@ def _edges(u, mono, slack, tol, strict, rowk, V, L0, AL, BE, GA, CV, RHS, USE, F
     return piece
 
 
+@njit(**_INLINE)
+def _vertex_certified(U, i, cu, vx, Lv, Mv, C, A, G, offs, tol, lam):
+    """Whether vertex vx of the admissible polygon (rows j < k: lam_v = Lv[vx] u) is the
+    optimum at direction u = U[i] (cu (N, r) = K F0 u), a sufficient condition: every row
+    holds there (C lam_v + c_u >= -tol), one robot's ||w_i||^2 exceeds the other's by a
+    relative 1e-9 (so h is differentiable there, gradient g = 2 (H_i lam_v + b_i)), and
+    g = a C_j + b C_k with a, b > 1e-9 (|a| + |b|) ((a, b) = Mv[vx, i] u): the KKT conditions
+    of the convex program min h over the polygon, strictly. Writes lam_v into lam (2,)."""
+    u0, u1, u2 = U[i, 0], U[i, 1], U[i, 2]
+    for c in range(2):
+        lam[c] = Lv[vx, c, 0] * u0 + Lv[vx, c, 1] * u1 + Lv[vx, c, 2] * u2
+    for j in range(C.shape[0]):
+        if not (C[j, 0] * lam[0] + C[j, 1] * lam[1] + cu[i, j] >= -tol):
+            return False
+    f0, f1 = 0.0, 0.0
+    for q in range(offs[0], offs[2]):
+        w = A[q, 0] * u0 + A[q, 1] * u1 + A[q, 2] * u2 + G[q, 0] * lam[0] + G[q, 1] * lam[1]
+        if q < offs[1]:
+            f0 += w * w
+        else:
+            f1 += w * w
+    if f0 > f1 * (1.0 + 1e-9):
+        t = 0
+    elif f1 > f0 * (1.0 + 1e-9):
+        t = 1
+    else:
+        return False
+    a = Mv[vx, t, 0, 0] * u0 + Mv[vx, t, 0, 1] * u1 + Mv[vx, t, 0, 2] * u2
+    b = Mv[vx, t, 1, 0] * u0 + Mv[vx, t, 1, 1] * u1 + Mv[vx, t, 1, 2] * u2
+    eps = 1e-9 * (abs(a) + abs(b))
+    return a > eps and b > eps
+
+
 @njit(**_JIT)
 def pair_minimax(U, mono, cu, yB, dcq, mu, T, C, steps, carry, strict, rowk, V, L0, AL, BE, GA,
-                 CV, RHS, USE, FLATM, A, G, offs, lam, piece, norm):
+                 CV, RHS, USE, FLATM, Lv, Mv, vkey, vfirst, A, G, offs, lam, piece, norm):
     """The two-robot minimax under force balance (p = 2) per direction u (U (N, 3), mono
     (6, N) its monomials, cu (N, r) = (K F0 u) the cone rows' offsets): the plane's
     minimiser lam = T y(theta*) (b_i = yB_i u, c_1 - c_2 = dcq . mono; :func:`_theta`, from
@@ -317,24 +350,34 @@ def pair_minimax(U, mono, cu, yB, dcq, mu, T, C, steps, carry, strict, rowk, V, 
     the tight robots as its piece; else the edges' optimum (:func:`_edges`, the edge data
     as there). Writes lam (N, 2) (0 where nothing is admissible), piece (N,) and norm (N,),
     the torque norm at lam (:func:`_norm`, A (nw, 3), G (nw, 2), offs the robots' slices;
-    inf where the piece is -1)."""
+    inf where the piece is -1). With ``vfirst`` the last optimal vertex is tried first
+    (:func:`_vertex_certified`, the vertices' Lv (V, 2, 3), Mv (V, 2, 2, 3) and piece keys
+    vkey (V,)) and kept where certified."""
     r = C.shape[0]
     scr_own = (np.empty(2), np.empty(2), np.empty(2), np.empty(r), np.empty(max(r, 1)),
                np.empty(2), np.empty(6))
-    (U, mono, cu, yB, dcq, mu, T, C, rowk, V, L0, AL, BE, GA, CV, RHS, USE, FLATM, A, G, offs,
-     lam, piece, norm, scr) = borrowed((U, mono, cu, yB, dcq, mu, T, C, rowk, V, L0, AL, BE,
-                                         GA, CV, RHS, USE, FLATM, A, G, offs, lam, piece, norm,
-                                         scr_own))
+    (U, mono, cu, yB, dcq, mu, T, C, rowk, V, L0, AL, BE, GA, CV, RHS, USE, FLATM, Lv, Mv, vkey,
+     A, G, offs, lam, piece, norm, scr) = borrowed((U, mono, cu, yB, dcq, mu, T, C, rowk, V, L0,
+                                                     AL, BE, GA, CV, RHS, USE, FLATM, Lv, Mv,
+                                                     vkey, A, G, offs, lam, piece, norm,
+                                                     scr_own))
     w, b2, e, slack, rhs, out, mo = scr
     w[0] = 2.0 * mu[0] - 1.0
     w[1] = 2.0 * mu[1] - 1.0
     prev = -1.0
+    pv = -1                         # the last optimal vertex (index into Lv), -1: none
     for i in range(U.shape[0]):
         u = U[i]
         big = 0.0
         for j in range(r):
             big = max(big, abs(cu[i, j]))
         tol = 1e-10 * (1.0 + big)
+        if vfirst and pv >= 0 and _vertex_certified(U, i, cu, pv, Lv, Mv, C, A, G, offs, tol,
+                                                    out):
+            lam[i, 0], lam[i, 1] = out[0], out[1]
+            piece[i] = vkey[pv]
+            norm[i] = _norm(U, i, out, A, G, offs)
+            continue
         for c in range(2):
             b1c = yB[0, c, 0] * u[0] + yB[0, c, 1] * u[1] + yB[0, c, 2] * u[2]
             b2[c] = yB[1, c, 0] * u[0] + yB[1, c, 1] * u[1] + yB[1, c, 2] * u[2]
@@ -365,5 +408,9 @@ def pair_minimax(U, mono, cu, yB, dcq, mu, T, C, steps, carry, strict, rowk, V, 
                               FLATM, r, rhs, out)
         lam[i, 0], lam[i, 1] = out[0], out[1]
         norm[i] = _norm(U, i, out, A, G, offs) if piece[i] >= 0 else np.inf
+        if vfirst and piece[i] >= 3 + 3 * r:             # a vertex: tried first next time
+            for v in range(vkey.size):
+                if vkey[v] == piece[i]:
+                    pv = v
     # the work arrays' owners live to here (their borrowed copies count no references)
     scr_own[0][0] = 0.0
