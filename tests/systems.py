@@ -460,7 +460,10 @@ class ExactReference:
         opt = self.least_squeeze(d)
         if opt is None:
             return 0.0
-        for slack in (1e-10, 1e-9, 1e-8):
+        # the least slack first: where the torque norm falls steeply as the squeeze bound is
+        # relaxed, 1e-10 moved the radius by 1.2e-7 (random_spec(default_rng(950457)), m = 4,
+        # linf; 1e-12 gave the solver's value to 1.2e-9)
+        for slack in (1e-12, 1e-11, 1e-10, 1e-9, 1e-8):
             self.sq_bound.value = opt + slack * (abs(opt) + self.spec.object_mass)
             try:
                 self.qp.solve(solver="CLARABEL", **self.SOLVER_OPTS)
