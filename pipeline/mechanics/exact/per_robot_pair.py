@@ -179,19 +179,19 @@ class PerRobotSolver(ExactSolver):
         # invertible), lam_v = Lv u, the multipliers (of rows j, k) of robot i's gradient
         # 2 (H_i lam_v + Bm_i u) = C_jk^T (a, b): (a, b) = Mv[v, i] u, and the piece key
         rows = np.flatnonzero(~self.flat_rows)
-        Lv, Mv, vkey = [], [], []
+        self.vertex_maps = {}                   # piece key -> Lv (2, 3)
+        Mv = []
         for a_, j in enumerate(rows):
             for k in rows[a_ + 1:]:
                 Cjk = self.C[[j, k]]
                 if abs(np.linalg.det(Cjk)) <= 1e-12 * max(1.0, np.abs(Cjk).max()) ** 2:
                     continue
                 L = -np.linalg.solve(Cjk, self.KF0[[j, k]])             # (2, 3)
-                Lv.append(L)
+                self.vertex_maps[3 + 3 * r + j * r + k] = L
                 Mv.append([np.linalg.solve(Cjk.T, 2.0 * (h @ L + b)) for h, b in zip(H, Bm)])
-                vkey.append(3 + 3 * r + j * r + k)
-        self.vertex_arrays = (np.array(Lv, dtype=float).reshape(-1, 2, 3),
+        self.vertex_arrays = (np.array(list(self.vertex_maps.values()), dtype=float).reshape(-1, 2, 3),
                               np.array(Mv, dtype=float).reshape(-1, 2, 2, 3),
-                              np.array(vkey, dtype=np.int64))
+                              np.array(list(self.vertex_maps), dtype=np.int64))
         # the plane for per_robot_pair_kernels.pair_minimax: yB (2, 2, 3), dc (6,), mu, T, C
         self.pair_arrays = tuple(np.ascontiguousarray(x, dtype=float) for x in
                                  (np.array(self.yB), self.dc, self.mu, self.T, self.C))
@@ -211,7 +211,6 @@ class PerRobotSolver(ExactSolver):
         for i, (h, b) in enumerate(zip(self.H, self.Bm)):
             if np.linalg.eigvalsh(h)[0] > 1e-12 * max(1.0, np.trace(h)):
                 maps[i] = -np.linalg.solve(h, b)
-        r = self.r
         if self.p == 1:
             c = self.C[:, 0]
             maps.update({3 + j: -self.KF0[j][None] / c[j] for j in np.flatnonzero(~self.flat_rows)})
@@ -219,12 +218,7 @@ class PerRobotSolver(ExactSolver):
             for k, v, L0, alpha, beta, _, _, _ in self.edges:
                 maps.update({3 + 3 * k + i: L0 - np.outer(v, beta[i]) / alpha[i]
                              for i in range(2) if alpha[i] > 0})
-            rows = np.flatnonzero(~self.flat_rows)
-            for a, j in enumerate(rows):
-                for k in rows[a + 1:]:
-                    Ck = self.C[[j, k]]
-                    if abs(np.linalg.det(Ck)) > 1e-12 * max(1.0, np.abs(Ck).max()) ** 2:
-                        maps[3 + 3 * r + j * r + k] = -np.linalg.solve(Ck, self.KF0[[j, k]])
+            maps.update(self.vertex_maps)
         seen = set(np.unique(self(spatial(self.KINK_SAMPLE), details=False).piece).tolist())
         return {key: L for key, L in maps.items() if key in seen}
 
@@ -292,8 +286,9 @@ class PerRobotSolver(ExactSolver):
     def direction_order(self, U: np.ndarray) -> np.ndarray | None:
         """Under force balance (p = 2) the directions U (N, 3) grouped by cube
         (common.cube_order), where the plane's Newton starts from the previous direction's
-        root (CARRY_ROOT: 4.3 steps instead of 6.7 on case I; 1.3-1.7x with the two robot
-        systems of bench/corners.py, bench/HISTORY.md); None for p = 1 or fewer than
+        root (CARRY_ROOT: 4.3 steps instead of 6.7 on case I; 1.15-1.22x on 2e4 random
+        directions of the two-robot systems of bench/corners.py, bench/HISTORY.md, before
+        VERTEX_FIRST, which it feeds too); None for p = 1 or fewer than
         ORDER_MIN directions. The root, and so r, is the same to its rounding (1e-14
         relative) from either start."""
         if self.p != 2 or U.shape[0] < ORDER_MIN:
