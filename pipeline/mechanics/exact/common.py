@@ -67,14 +67,23 @@ ORDER_CUBES = 16
 ORDER_MIN = 512
 
 
+def row_norms(U: np.ndarray) -> np.ndarray:
+    """|u| of each row of U (N, k): np.linalg.norm(U, axis=1), the same sum in the same
+    order (bit for bit), one column at a time instead of numpy's reduction along the short
+    axis (which costs more than the products)."""
+    sq = U[:, 0] * U[:, 0]
+    for c in range(1, U.shape[1]):
+        sq = sq + U[:, c] * U[:, c]
+    return np.sqrt(sq)
+
+
 def cube_order(U: np.ndarray, q: int = ORDER_CUBES) -> np.ndarray:
     """A permutation (N,) of the directions U (N, 3) (nonzero, finite) that groups them by
     the cube of a q x q x q grid over [-1, 1]^3 that u / |u| falls in, cube (i, j, k) =
     floor((u / |u| + 1) q / 2) clipped to [0, q - 1], cubes in lexicographic order, the given
     order inside a cube (a stable radix sort of uint16 keys): neighbouring directions end up
     next to each other."""
-    ulen = np.sqrt(U[:, 0] * U[:, 0] + U[:, 1] * U[:, 1] + U[:, 2] * U[:, 2])
-    scale = (0.5 * q) / ulen
+    scale = (0.5 * q) / row_norms(U)
     key = np.zeros(U.shape[0], np.uint16)
     for c in range(3):      # u_c (q / 2) / |u| + q / 2 >= 0 up to rounding: truncation floors
         v = (U[:, c] * scale + 0.5 * q).astype(np.uint16)
@@ -131,13 +140,9 @@ class ExactSolver:
         """Whether an admissible force distribution exists at each acceleration (N,)."""
         if self.feas.size == 0:
             return np.ones(U.shape[0], bool)
-        # every row k: feas_k . u (+ feas0_k) >= -1e-10 (|u| |feas_k| (+ offset scale)), the
-        # rows one column at a time (a reduction along the short axis costs more than the
-        # products); |u| as np.linalg.norm(U, axis=1), the same sum in the same order
-        sq = U[:, 0] * U[:, 0]
-        for c in range(1, U.shape[1]):
-            sq = sq + U[:, c] * U[:, c]
-        ulen = np.sqrt(sq)
+        # every row k: feas_k . u (+ feas0_k) >= -1e-10 (|u| |feas_k| (+ offset scale)), one
+        # row at a time (a reduction along the short axis costs more than the products)
+        ulen = row_norms(U)
         fn = np.linalg.norm(self.feas, axis=1)
         prod = U @ self.feas.T
         ok = np.ones(U.shape[0], bool)

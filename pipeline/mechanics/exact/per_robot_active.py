@@ -74,6 +74,7 @@ from scipy.spatial import cKDTree
 
 from pipeline.mechanics import conic
 from pipeline.mechanics.exact import per_robot_kernels as pk
+from pipeline.mechanics.exact.common import row_norms
 
 #: anchor cells: bands of equal area in u_3 / |u| and sectors in azimuth
 NZ, NPHI = 16, 32
@@ -784,9 +785,7 @@ class ActiveSetPath:
         # of the first candidate (the own cell's anchor)
         nl = len(LEARN_GRIDS)
         slots = np.empty((n, nl + CANDIDATES), dtype=np.int64)
-        # |u| as np.linalg.norm(U, axis=1) (the same sum, in the same order), without its
-        # reduction along the short axis
-        ulen = np.sqrt(U[:, 0] * U[:, 0] + U[:, 1] * U[:, 1] + U[:, 2] * U[:, 2])
+        ulen = row_norms(U)
         pk.direction_slots(U[:, 2] / ulen, np.arctan2(U[:, 1], U[:, 0]),
                            NZ, NPHI, self.candidates(), tuple(L["grids"]),
                            np.array(LEARN_GRIDS, dtype=np.int64), slots)

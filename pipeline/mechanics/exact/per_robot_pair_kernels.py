@@ -21,8 +21,8 @@ theta = 0 where d(0) <= 0 (robot 2), else at the root in (0, 1) of the non-incre
 found by Newton's method kept inside a bisection bracket [lo, hi] (a step leaving the
 bracket is replaced by its midpoint), started at the root of the previous direction that
 had one (the solver orders neighbouring directions next to each other) or at the secant
-d(0) / (d(0) - d(1)), clipped to [1e-6, 1 - 1e-6], and stopped once |d| is below the rounding of its own terms (1e-15 times
-the sum of their magnitudes), the step is below 1e-15 theta, the bracket is below 1e-15,
+d(0) / (d(0) - d(1)), clipped to [1e-6, 1 - 1e-6], and stopped once |d| is below the
+rounding of its own terms (1e-15 times the sum of their magnitudes), the step is below 1e-15 theta, the bracket is below 1e-15,
 or after ``steps`` steps.
 
 A line lam = l0 + s v: f_i(s) = alpha_i s^2 + 2 beta_i s + gamma_i, the minimax of the two
@@ -221,8 +221,8 @@ def _norm(U, i, lam, A, G, offs):
 def axis_minimax(U, mono, cu, alpha, Bm, cq, C, KF0, use, flat, A, G, offs, lam, piece, norm):
     """The lam axis (p = 1) per direction u (U (N, 3), mono (6, N) its monomials, cu (N, r)
     = (K F0 u)): the segment C lam + KF0 u >= 0 (C (r,), use/flat (r,) the rows that bound
-    it / that must hold, to tol = 1e-10 (1 + max |c_u|)), then :func:`_line` with a_i = alpha_i, b_i = Bm_i . u (Bm (2, 3)), g_i = cq_i .
-    mono (cq (2, 6)). Writes lam (N,) and piece (N,): 3 + j at row j's end, else the
+    it / that must hold, to tol = 1e-10 (1 + max |c_u|)), then :func:`_line` with
+    a_i = alpha_i, b_i = Bm_i . u (Bm (2, 3)), g_i = cq_i . mono (cq (2, 6)). Writes lam (N,) and piece (N,): 3 + j at row j's end, else the
     tight robots, -1 where the segment is empty; norm (N,) the torque norm there
     (:func:`_norm`, A (nw, 3), G (nw, 1), offs the robots' slices; inf where the piece is
     -1)."""
@@ -313,13 +313,14 @@ def _vertex_certified(U, i, cu, vx, Lv, Mv, C, A, G, offs, tol, lam):
     holds there (C lam_v + c_u >= -tol), one robot's ||w_i||^2 exceeds the other's by a
     relative 1e-9 (so h is differentiable there, gradient g = 2 (H_i lam_v + b_i)), and
     g = a C_j + b C_k with a, b > 1e-9 (|a| + |b|) ((a, b) = Mv[vx, i] u): the KKT conditions
-    of the convex program min h over the polygon, strictly. Writes lam_v into lam (2,)."""
+    of the convex program min h over the polygon, strictly. Writes lam_v into lam (2,);
+    returns (certified, the torque norm sqrt(max_i ||w_i||^2) there, as :func:`_norm`)."""
     u0, u1, u2 = U[i, 0], U[i, 1], U[i, 2]
     for c in range(2):
         lam[c] = Lv[vx, c, 0] * u0 + Lv[vx, c, 1] * u1 + Lv[vx, c, 2] * u2
     for j in range(C.shape[0]):
         if not (C[j, 0] * lam[0] + C[j, 1] * lam[1] + cu[i, j] >= -tol):
-            return False
+            return False, 0.0
     f0, f1 = 0.0, 0.0
     for q in range(offs[0], offs[2]):
         w = A[q, 0] * u0 + A[q, 1] * u1 + A[q, 2] * u2 + G[q, 0] * lam[0] + G[q, 1] * lam[1]
@@ -328,15 +329,15 @@ def _vertex_certified(U, i, cu, vx, Lv, Mv, C, A, G, offs, tol, lam):
         else:
             f1 += w * w
     if f0 > f1 * (1.0 + 1e-9):
-        t = 0
+        t, big = 0, f0
     elif f1 > f0 * (1.0 + 1e-9):
-        t = 1
+        t, big = 1, f1
     else:
-        return False
+        return False, 0.0
     a = Mv[vx, t, 0, 0] * u0 + Mv[vx, t, 0, 1] * u1 + Mv[vx, t, 0, 2] * u2
     b = Mv[vx, t, 1, 0] * u0 + Mv[vx, t, 1, 1] * u1 + Mv[vx, t, 1, 2] * u2
     eps = 1e-9 * (abs(a) + abs(b))
-    return a > eps and b > eps
+    return a > eps and b > eps, np.sqrt(big)
 
 
 @njit(**_JIT)
@@ -372,12 +373,12 @@ def pair_minimax(U, mono, cu, yB, dcq, mu, T, C, steps, carry, strict, rowk, V, 
         for j in range(r):
             big = max(big, abs(cu[i, j]))
         tol = 1e-10 * (1.0 + big)
-        if vfirst and pv >= 0 and _vertex_certified(U, i, cu, pv, Lv, Mv, C, A, G, offs, tol,
-                                                    out):
-            lam[i, 0], lam[i, 1] = out[0], out[1]
-            piece[i] = vkey[pv]
-            norm[i] = _norm(U, i, out, A, G, offs)
-            continue
+        if vfirst and pv >= 0:
+            ok, nv = _vertex_certified(U, i, cu, pv, Lv, Mv, C, A, G, offs, tol, out)
+            if ok:
+                lam[i, 0], lam[i, 1] = out[0], out[1]
+                piece[i], norm[i] = vkey[pv], nv
+                continue
         for c in range(2):
             b1c = yB[0, c, 0] * u[0] + yB[0, c, 1] * u[1] + yB[0, c, 2] * u[2]
             b2[c] = yB[1, c, 0] * u[0] + yB[1, c, 1] * u[1] + yB[1, c, 2] * u[2]
