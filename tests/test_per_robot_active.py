@@ -58,8 +58,7 @@ def test_certified_radii_against_clarabel(seed, four, policy):
         return
     done, r = path_radii(case, U)
     assert done.mean() > 0.7
-    ref = S.ExactReference(spec, "force" if policy == "optimal_force" else "wrench",
-                           "l2_per_robot")
+    ref = S.ExactReference(spec, "wrench", "l2_per_robot")
     k = np.flatnonzero(done)[:25]
     want = np.array([ref.radius(u) for u in U[k]])
     np.testing.assert_allclose(r[k], want, rtol=RTOL, atol=ATOL)
@@ -152,6 +151,30 @@ def test_directions_solved_by_the_exact_path_are_certified_next_time(policy):
     np.testing.assert_allclose(r2[done], r1[done], rtol=1e-10)
 
 
+def test_no_feasible_cell_centre_against_clarabel():
+    """A near-frictionless contact (mu = 0.007, found by hypothesis: random_spec(
+    default_rng(11603), m = 3), optimal_wrench) leaves no cell centre feasible, so the path
+    has no anchor and no set table: its directions go to the exact path (a first call used
+    to fail on the missing table), radii against Clarabel, and a second call certifies
+    them from what the first learned."""
+    spec = S.random_spec(np.random.default_rng(11603), m=3, n_links=(2, 4),
+                         policy="optimal_wrench", torque_norm="l2_per_robot")
+    case = Case(spec)
+    assert not case._solver.feasible(pa.cell_centres()).any()
+    nsum = -sum(S.normal_vec(r) for r in spec.robots)
+    U = np.vstack([S.unit_dirs(np.random.default_rng(1), 8),
+                   [[0.0, 0.0, 1.0], [0.0, 0.0, -1.0], [*nsum, 0.0], [*nsum, 0.3]]])
+    U /= np.linalg.norm(U, axis=1, keepdims=True)
+    ref = S.ExactReference(spec, "wrench", "l2_per_robot")
+    want = np.array([ref.radius(u) for u in U])
+    assert (want > 1e-3).any()                  # some direction is feasible (pure rotation)
+    np.testing.assert_allclose(case.radius(U), want, rtol=RTOL, atol=ATOL)
+    feas = case._solver.feasible(U)
+    done, r2 = path_radii(case, U[feas])
+    assert done.all()
+    np.testing.assert_allclose(r2, want[feas], rtol=RTOL, atol=ATOL)
+
+
 def test_cells_and_centres():
     """Every cell centre lies in its own cell; cells have equal area (equal counts of
     uniformly random directions, within sampling error)."""
@@ -202,8 +225,7 @@ def test_null_space_sets_against_clarabel(seed, policy):
     path = case._solver.active_path
     code = case.piece_key(U)
     rows = path._table_rows(np.maximum(code, 0))
-    ref = S.ExactReference(spec, "force" if policy == "optimal_force" else "wrench",
-                           "l2_per_robot")
+    ref = S.ExactReference(spec, "wrench", "l2_per_robot")
     for kind, least in ((pk.VERTEX, 5), (pk.NULL, 5)):
         sel = np.flatnonzero(done & (code >= 0) & (path._table["kind"][rows] == kind))
         assert sel.size >= least
@@ -291,8 +313,7 @@ def test_later_candidates_against_clarabel(seed, policy):
     lam = z[done][:15, :sv.p]
     W = a[k] + lam @ sv.G.T
     r = 1.0 / np.sqrt(((W * W) @ sv.ind).max(axis=1))
-    ref = S.ExactReference(spec, "force" if policy == "optimal_force" else "wrench",
-                           "l2_per_robot")
+    ref = S.ExactReference(spec, "wrench", "l2_per_robot")
     np.testing.assert_allclose(r, [ref.radius(u) for u in U[k]], rtol=RTOL, atol=ATOL)
     # the piece code is the multipliers' above POSITIVE, as the rest of the path's
     bits = 1 << np.arange(z.shape[1] - sv.p - 1)
@@ -333,8 +354,7 @@ def test_anchors_learned_from_certified_directions_against_clarabel(seed, policy
     assert ok.sum() >= 3
     W = av[ok] + z[ok, :sv.p] @ sv.G.T
     r = 1.0 / np.sqrt(((W * W) @ sv.ind).max(axis=1))
-    ref = S.ExactReference(spec, "force" if policy == "optimal_force" else "wrench",
-                           "l2_per_robot")
+    ref = S.ExactReference(spec, "wrench", "l2_per_robot")
     np.testing.assert_allclose(r, [ref.radius(v) for v in V[ok]], rtol=RTOL, atol=ATOL)
     np.testing.assert_array_equal(code[ok], Case(spec).piece_key(V[ok]))
 
@@ -524,7 +544,6 @@ def test_null_space_certificates_against_numpy_kkt(seed, policy):
                       | (np.abs(mu) <= tol * scale[:, None]))
         picked += [(u, tt) for u, tt in zip(Ur[sel], t)]
     assert checked[pk.VERTEX] >= 5
-    ref = S.ExactReference(spec, "force" if policy == "optimal_force" else "wrench",
-                           "l2_per_robot")
+    ref = S.ExactReference(spec, "wrench", "l2_per_robot")
     for u, tt in picked[:10]:
         np.testing.assert_allclose(1.0 / tt, ref.radius(u), rtol=RTOL, atol=ATOL)

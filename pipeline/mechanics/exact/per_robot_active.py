@@ -676,6 +676,10 @@ class ActiveSetPath:
         n = rows.size
         q = (z if z is not None else pool[1]).shape[1]
         predict = z is None
+        if self._table is None:     # no active set known yet (no usable anchor, nothing
+            # learned: every cell centre infeasible), so no source to try
+            return (np.zeros((n, q)), np.zeros(n, bool), np.full(n, -1, np.int64),
+                    np.zeros((n, q)), np.zeros(n, bool))
         z = np.empty((n, q)) if predict else np.array(z, dtype=float, order="C")
         done, first, code = np.empty(n, bool), np.empty(n, bool), np.empty(n, np.int64)
         zfirst, need = np.empty((n, q)), np.empty(n, np.int64)

@@ -871,15 +871,24 @@ def attempt_rounds(U, a, cu, rows, slots, npool, predict, pool, anchors, tab, fa
                         acc += Nu[st, j, c2] * u[c2]
                     zr[d + m + j] = -acc / t
             else:
+                vdone = False
                 if kd == PAIR:
-                    _pair(u, ar, zr, st, G, starts, free, pi, pj, pe, alpha, Yi, Yj, BBi, BBj,
-                          Lp, ZX, nA, Aidx, Pmu, pair_steps, W, zp, work)
+                    if _pair(u, ar, zr, st, G, starts, free, pi, pj, pe, alpha, Yi, Yj, BBi,
+                             BBj, Lp, ZX, nA, Aidx, Pmu, pair_steps, W, zp, work):
+                        # the KKT Newton's first residual, from the closed form's torques W
+                        # and its g = 2 (k_i G_i^T w_i + k_j G_j^T w_j) (work's row 5): below
+                        # its stopping size, no Newton step and no second residual
+                        for c in range(p):
+                            g[c] = work[5, c]
+                        size = _null_residual(cur, zr, tight, act, C, starts, W, g, s, lrow,
+                                              res)
+                        fresh = True
+                        vdone = size <= rtol * tol * (lscale + zr[p] * zr[p])
                 nt, na = 0, 0
                 for i in range(m):
                     nt += tight[i]
                 for j in range(r):
                     na += act[j]
-                vdone = False
                 if kd == VERTEX:
                     if _vertex_null(u, ar, cur, zr, st, tight, G, starts, Lp, ZX, pe, GZ, GL,
                                     nA, Aidx, Pmu, steps, rtol * tol, W, w0, x, F, Jv, JT, piv,
