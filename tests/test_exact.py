@@ -79,6 +79,22 @@ def test_exact_paper_cases_with_infeasible_directions(policy, norm):
     assert zeros > 0
 
 
+@pytest.mark.parametrize("seed, m, policy, norm", [
+    (1068, 4, "min_squeeze", "l2"),       # a map's active rows left at 2e-12 by one solve
+    (1068, 4, "min_squeeze", "l2_per_robot"),
+    (51, 3, "optimal_wrench", "linf"),    # no cutting-plane seed in the admissible cone
+    (123, 3, "optimal_wrench", "linf"),
+])
+def test_nearly_frictionless_contacts_against_clarabel(seed, m, policy, norm):
+    """Random systems with mu < 0.05 at every contact (found by random search: nearly
+    parallel cone rows, admissible cones that hold little more than pure rotations)."""
+    spec = S.random_spec(np.random.default_rng(seed), m=m, n_links=(2, 4), mu=(0.0, 0.05),
+                         policy=policy, torque_norm=norm)
+    got, want = compare(spec, directions(spec),
+                        kind="squeeze" if policy == "min_squeeze" else "max")
+    assert (want > 1e-3).any()
+
+
 @pytest.mark.parametrize("norm", ["l2_per_robot", "linf"])
 @pytest.mark.parametrize("policy", ["optimal_force", "optimal_wrench"])
 def test_four_robots_with_four_link_arms_against_clarabel(policy, norm):

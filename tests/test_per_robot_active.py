@@ -58,7 +58,8 @@ def test_certified_radii_against_clarabel(seed, four, policy):
         return
     done, r = path_radii(case, U)
     assert done.mean() > 0.7
-    ref = S.ExactReference(spec, "wrench", "l2_per_robot")
+    ref = S.ExactReference(spec, "force" if policy == "optimal_force" else "wrench",
+                           "l2_per_robot")
     k = np.flatnonzero(done)[:25]
     want = np.array([ref.radius(u) for u in U[k]])
     np.testing.assert_allclose(r[k], want, rtol=RTOL, atol=ATOL)
@@ -225,7 +226,8 @@ def test_null_space_sets_against_clarabel(seed, policy):
     path = case._solver.active_path
     code = case.piece_key(U)
     rows = path._table_rows(np.maximum(code, 0))
-    ref = S.ExactReference(spec, "wrench", "l2_per_robot")
+    ref = S.ExactReference(spec, "force" if policy == "optimal_force" else "wrench",
+                           "l2_per_robot")
     for kind, least in ((pk.VERTEX, 5), (pk.NULL, 5)):
         sel = np.flatnonzero(done & (code >= 0) & (path._table["kind"][rows] == kind))
         assert sel.size >= least
@@ -313,7 +315,8 @@ def test_later_candidates_against_clarabel(seed, policy):
     lam = z[done][:15, :sv.p]
     W = a[k] + lam @ sv.G.T
     r = 1.0 / np.sqrt(((W * W) @ sv.ind).max(axis=1))
-    ref = S.ExactReference(spec, "wrench", "l2_per_robot")
+    ref = S.ExactReference(spec, "force" if policy == "optimal_force" else "wrench",
+                           "l2_per_robot")
     np.testing.assert_allclose(r, [ref.radius(u) for u in U[k]], rtol=RTOL, atol=ATOL)
     # the piece code is the multipliers' above POSITIVE, as the rest of the path's
     bits = 1 << np.arange(z.shape[1] - sv.p - 1)
@@ -354,7 +357,8 @@ def test_anchors_learned_from_certified_directions_against_clarabel(seed, policy
     assert ok.sum() >= 3
     W = av[ok] + z[ok, :sv.p] @ sv.G.T
     r = 1.0 / np.sqrt(((W * W) @ sv.ind).max(axis=1))
-    ref = S.ExactReference(spec, "wrench", "l2_per_robot")
+    ref = S.ExactReference(spec, "force" if policy == "optimal_force" else "wrench",
+                           "l2_per_robot")
     np.testing.assert_allclose(r, [ref.radius(v) for v in V[ok]], rtol=RTOL, atol=ATOL)
     np.testing.assert_array_equal(code[ok], Case(spec).piece_key(V[ok]))
 
@@ -544,6 +548,7 @@ def test_null_space_certificates_against_numpy_kkt(seed, policy):
                       | (np.abs(mu) <= tol * scale[:, None]))
         picked += [(u, tt) for u, tt in zip(Ur[sel], t)]
     assert checked[pk.VERTEX] >= 5
-    ref = S.ExactReference(spec, "wrench", "l2_per_robot")
+    ref = S.ExactReference(spec, "force" if policy == "optimal_force" else "wrench",
+                           "l2_per_robot")
     for u, tt in picked[:10]:
         np.testing.assert_allclose(1.0 / tt, ref.radius(u), rtol=RTOL, atol=ATOL)

@@ -216,6 +216,18 @@ def _dual_support(Cs: np.ndarray, c: np.ndarray) -> bool:
     return nnls(Cs.T, c)[1] <= tol
 
 
+def _refined_solve(M: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """x with M x = b (M (n, n), b (n,) or (n, k)): numpy's solve and one step of iterative
+    refinement, x += M^-1 (b - M x). The refinement brings the residual b - M x to the
+    rounding of its own evaluation; for the KKT systems below that is what keeps a map's
+    active rows K_A phi identically zero (below the 1e-12 cut of selection.compile_stage):
+    with nearly frictionless contacts (mu ~ 1e-3, nearly parallel cone rows) one solve left
+    them at up to 2e-12 and a wrong map was chosen (random_spec(default_rng(1068)), m = 4,
+    min_squeeze)."""
+    x = np.linalg.solve(M, b)
+    return x + np.linalg.solve(M, b - M @ x)
+
+
 def active_set_maps(system: System, *, balance: str, klass: str) -> list[ForceMap]:
     """The l2-optimal force map of every candidate active set (see module doc). For rule
     ``best`` (klass "opt") with more than PRUNE_CANDIDATES candidates, a candidate is kept
@@ -256,13 +268,13 @@ def active_set_maps(system: System, *, balance: str, klass: str) -> list[ForceMa
             kkt = np.block([[GG, Cs.T], [Cs, np.zeros((size, size))]])
             rhs = np.vstack([-GA, -(K[rows] @ F0)])
             try:
-                sol = np.linalg.solve(kkt, rhs)
+                sol = _refined_solve(kkt, rhs)
             except np.linalg.LinAlgError:
                 continue
             phi = F0 + N @ sol[:p]
             f0 = None
             if bias:
-                sol0 = np.linalg.solve(kkt, np.concatenate([-Ga0, -(K[rows] @ f00)]))
+                sol0 = _refined_solve(kkt, np.concatenate([-Ga0, -(K[rows] @ f00)]))
                 f0 = f00 + N @ sol0[:p]
             free = np.setdiff1d(np.arange(K.shape[0]), rows)     # the inactive rows
             if prune and klass == "opt":

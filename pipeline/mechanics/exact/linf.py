@@ -208,6 +208,13 @@ def _dual_bases_by_cuts(lp: _LinfLP, feas: np.ndarray, rtol: float = 1e-9,
         if np.all(feas @ u + f0 >= 0):
             add(u)
     if not cuts:
+        # no seed admissible: a thin admissible cone (nearly frictionless contacts, e.g.
+        # random_spec(default_rng(51)), m = 3, mu < 0.05, admits little more than pure
+        # rotations): start from its Chebyshev centre in the unit box
+        cone = _ball_vertices(np.zeros((0, 3)), feas, 1.0, feas0=feas0)
+        if cone is not None:
+            add(cone[1])
+    if not cuts:
         return np.zeros((0, lp.dim), int)
     box = 10.0 / max(np.linalg.norm(c) for c in cuts)
     if feas0 is not None:            # the biased ball reaches (1 - g) / |h| from the origin
