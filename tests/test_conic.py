@@ -264,3 +264,27 @@ def test_ldl_and_lu_solve_like_numpy(n, nb, seed):
     assert ck.lu_factor(F3, piv)
     ck.lu_solve(F3, piv, y3)
     np.testing.assert_allclose(P.T @ y3, ref, rtol=1e-9, atol=1e-12 * np.abs(ref).max())
+
+
+def test_solve_batched_one_and_several_right_hand_sides():
+    """conic.solve_batched against the equations themselves: H x = g for every member (one
+    right-hand side (N, n) or k of them (N, n, k), the columns as separate calls), NaN for a
+    non-finite or (LU) exactly singular member, and with ``least_squares`` the normal
+    equations H^T H x = H^T g of a singular one."""
+    rng = np.random.default_rng(5)
+    H = rng.normal(size=(7, 4, 4)) + 4.0 * np.eye(4)
+    g = rng.normal(size=(7, 4, 3))
+    H[2, :, 3] = 0.0                                # exactly singular
+    H[2, 3, 3] = 0.0
+    g[4, 1, 0] = np.nan                             # a member with a non-finite right-hand side
+    x = conic.solve_batched(H, g)
+    ok = np.array([True, True, False, True, False, True, True])
+    assert np.isnan(x[~ok]).all() and np.isfinite(x[ok]).all()
+    np.testing.assert_allclose(H[ok] @ x[ok], g[ok], atol=1e-12)
+    for j in range(3):
+        np.testing.assert_allclose(conic.solve_batched(H, g[..., j])[ok], x[ok, :, j],
+                                   rtol=1e-13, atol=1e-14)
+    y = conic.solve_batched(H, g, least_squares=True)
+    Ht = np.transpose(H, (0, 2, 1))
+    np.testing.assert_allclose((Ht @ H @ y)[ok | (np.arange(7) == 2)],
+                               (Ht @ g)[ok | (np.arange(7) == 2)], atol=1e-10)

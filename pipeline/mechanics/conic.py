@@ -115,25 +115,28 @@ def solve_conic(c: np.ndarray, G: np.ndarray, h: np.ndarray, cones: Cones, *,
 
 
 def solve_batched(H: np.ndarray, g: np.ndarray, *, least_squares: bool = False) -> np.ndarray:
-    """x (N, n) with H x = g for a stack H (N, n, n), g (N, n), by LU; NaN rows where H or g
-    is not finite. If some H is exactly singular: NaN for those, or with ``least_squares``
-    the least-squares solution (SVD) of the whole stack (the KKT systems of a polish, whose
+    """x with H x = g for a stack H (N, n, n) and g (N, n), or g (N, n, k) (k right-hand
+    sides, one factorisation each: x (N, n, k)), by LU; NaN rows where H or g is not
+    finite. If some H is exactly singular: NaN for those, or with ``least_squares`` the
+    least-squares solution (SVD) of the whole stack (the KKT systems of a polish, whose
     near-singular members are better served by it than by LU)."""
+    vector = g.ndim == 2
+    g = g[..., None] if vector else g
     out = np.full(g.shape, np.nan)
-    good = np.all(np.isfinite(H), axis=(1, 2)) & np.all(np.isfinite(g), axis=1)
+    good = np.all(np.isfinite(H), axis=(1, 2)) & np.all(np.isfinite(g), axis=(1, 2))
     try:
-        out[good] = np.linalg.solve(H[good], g[good][..., None])[..., 0]
-        return out
+        out[good] = np.linalg.solve(H[good], g[good])
+        return out[..., 0] if vector else out
     except np.linalg.LinAlgError:
         pass
     idx = np.flatnonzero(good)
     if least_squares:
         try:
-            out[idx] = np.einsum("nij,nj->ni", np.linalg.pinv(H[idx]), g[idx])
+            out[idx] = np.linalg.pinv(H[idx]) @ g[idx]
         except np.linalg.LinAlgError:
             pass
-        return out
+        return out[..., 0] if vector else out
     sign, _ = np.linalg.slogdet(H[idx])                # LU for the invertible ones only
     idx = idx[sign != 0]
-    out[idx] = np.linalg.solve(H[idx], g[idx][..., None])[..., 0]
-    return out
+    out[idx] = np.linalg.solve(H[idx], g[idx])
+    return out[..., 0] if vector else out

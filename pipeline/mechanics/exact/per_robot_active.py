@@ -303,9 +303,7 @@ class ActiveSetPath:
             dF[:, :p] += 2.0 * k[:, i, None, None] * GA[None]
             dF[:, d + i] = np.where(tight[:, i, None], -2.0 * W[:, sl] @ sv.A[sl], 0.0)
         dF[:, d + m:] = np.where(act[..., None], sv.KF0[None], 0.0)
-        out = np.zeros_like(dF)
-        for j in range(3):
-            out[..., j] = -conic.solve_batched(J, dF[..., j])
+        out = -conic.solve_batched(J, dF)               # the three columns of du at once
         return np.where(np.isfinite(out), out, 0.0)
 
     def candidates(self) -> np.ndarray:
