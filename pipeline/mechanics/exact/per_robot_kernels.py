@@ -273,13 +273,18 @@ def _pair(u, a, z, sid, G, starts, free, pi, pj, pe, alpha, Yi, Yj, BBi, BBj, Lp
             lo = th
         if val < 0:
             hi = th
-        new = th - val / der
+        step = val / der
+        if val == 0 or abs(step) <= 1e-12:
+            # converged: the root is within the step of th, an end of the bracket now;
+            # the safeguard below would take th - step, equal to that end in floating
+            # point, for a step outside the bracket and bisect away from the root
+            if th - step >= lo and th - step <= hi:
+                th -= step
+            break
+        new = th - step
         if not (new > lo and new < hi):
             new = 0.5 * (lo + hi)
-        moved = abs(new - th) > 1e-12
         th = new
-        if not moved or val == 0:
-            break
     _pair_g(th, alpha, sid, work, dbb, e)
     for k in range(zp.size):
         zp[k] = 0.0
