@@ -79,6 +79,50 @@ def test_exact_paper_cases_with_infeasible_directions(policy, norm):
     assert zeros > 0
 
 
+@pytest.mark.parametrize("norm", NORMS)
+@pytest.mark.parametrize("policy", ["optimal_wrench", "min_squeeze"])
+def test_contacts_at_one_point_balance_the_object_on_a_plane_only(policy, norm):
+    """Both contacts at one point p: their forces have no moment about p, so the wrench
+    balance holds only where J0 alpha = m0 p x a, a plane of directions (the balance matrix
+    has rank 2). Off it the radius is 0, on it Clarabel's, and the area and volume are 0
+    (under l2 the active-set maps once ignored the condition: positive radii everywhere,
+    forces that did not balance the object)."""
+    spec = S.random_spec(np.random.default_rng(12), m=2, n_links=(2, 3), policy=policy,
+                         torque_norm=norm)
+    p0 = spec.robots[0].point
+    spec = dataclasses.replace(spec, robots=tuple(dataclasses.replace(r, point=p0)
+                                                  for r in spec.robots))
+    th = np.linspace(0.0, 2 * np.pi, 7)[:-1]
+    a = np.column_stack([np.cos(th), np.sin(th)])
+    alpha = spec.object_mass * (p0[0] * a[:, 1] - p0[1] * a[:, 0]) / spec.object_inertia
+    on = np.column_stack([a, alpha])
+    U = np.vstack([on / np.linalg.norm(on, axis=1)[:, None], directions(spec, n=6)])
+    got, want = compare(spec, U, kind="squeeze" if policy == "min_squeeze" else "max")
+    assert np.all(want[:6] > 0.1) and np.all(want[6:] < 1e-9)
+    case = Case(spec)
+    assert case.area() == pytest.approx(0.0, abs=1e-12)
+    assert case.volume() == pytest.approx(0.0, abs=1e-12)
+
+
+@pytest.mark.parametrize("norm", NORMS)
+@pytest.mark.parametrize("policy", ["optimal_wrench", "min_squeeze"])
+def test_two_frictionless_contacts_under_wrench_balance_hold_nothing(policy, norm):
+    """mu = 0 at both contacts: two normal force magnitudes cannot meet the three equations
+    of the wrench balance but on a set of measure zero, so Clarabel's radii are 0 (to its
+    tolerance) and so are the case's radii, area and volume (the volume's quadrature once
+    failed on a policy without any map ever chosen: IndexError)."""
+    spec = S.random_spec(np.random.default_rng(2), m=2, n_links=(2, 3), policy=policy,
+                         torque_norm=norm)
+    spec = dataclasses.replace(spec, robots=tuple(dataclasses.replace(r, mu=0.0)
+                                                  for r in spec.robots))
+    got, want = compare(spec, directions(spec),
+                        kind="squeeze" if policy == "min_squeeze" else "max")
+    assert np.all(want < 1e-9) and np.all(got == 0.0)
+    case = Case(spec)
+    assert case.area() == pytest.approx(0.0, abs=1e-12)
+    assert case.volume() == pytest.approx(0.0, abs=1e-12)
+
+
 @pytest.mark.parametrize("seed, m, policy, norm", [
     (1068, 4, "min_squeeze", "l2"),       # a map's active rows left at 2e-12 by one solve
     (1068, 4, "min_squeeze", "l2_per_robot"),

@@ -256,6 +256,11 @@ def active_set_maps(system: System, *, balance: str, klass: str) -> list[ForceMa
         a0 = np.concatenate([system.P[i] @ raw0[sl] for i, sl in enumerate(system.slices)])
         Ga0 = G.T @ a0
     maps, seen = [], []
+    # contacts that make the balance matrix rank-deficient (e.g. every contact at one point
+    # under the wrench balance) balance the object only where R u + r0 = 0: every map
+    # carries that condition as the guards R u + r0 >= 0 and -(R u + r0) >= 0
+    guard = np.vstack([par.R, -par.R])
+    guard0 = np.concatenate([par.r0, -par.r0]) if bias else None
     prune = sum(comb(K.shape[0], s) for s in range(p + 1)) > PRUNE_CANDIDATES
     if klass == "squeeze":
         cvec = N.T @ np.concatenate([c.normal for c in system.contacts])
@@ -296,12 +301,13 @@ def active_set_maps(system: System, *, balance: str, klass: str) -> list[ForceMa
                                          axis=(1, 2)))
             if len(same):     # one map, reached by several active sets: keep all their planes
                 k = int(same[0])
-                maps[k] = ForceMap(maps[k].key, klass, "", maps[k].phi,
-                                   switch=np.vstack([maps[k].switch, sol[p:]]), offset=f0)
+                maps[k] = ForceMap(maps[k].key, klass, "", maps[k].phi, guard,
+                                   switch=np.vstack([maps[k].switch, sol[p:]]), offset=f0,
+                                   guard0=guard0)
                 continue
             seen.append(ident)
-            maps.append(ForceMap("S" + ",".join(map(str, rows)), klass, "", phi,
-                                 switch=sol[p:].copy(), offset=f0))
+            maps.append(ForceMap("S" + ",".join(map(str, rows)), klass, "", phi, guard,
+                                 switch=sol[p:].copy(), offset=f0, guard0=guard0))
     return maps
 
 

@@ -335,7 +335,9 @@ def _meridian_levels(choose, quad, tb, ends, planes, quadrics, max_level, cubed_
             seg[ti, si] = _envelope_integral(A, rows[..., 2], lo[ti, si], hi[ti, si])
             yield float(np.sum(seg, axis=1) @ wt) / 3.0
             continue
-        q = quad[np.maximum(k, 0)]                                  # (T, S, 6)
+        # (T, S, 6); no forms at all where no map is ever chosen (every k < 0: e.g. two
+        # frictionless contacts under wrench balance, an empty set)
+        q = quad[np.maximum(k, 0)] if len(quad) else np.zeros(k.shape + (6,))
         A = q[..., 0] * ct ** 2 + q[..., 1] * st ** 2 + 2 * q[..., 3] * ct * st
         B = q[..., 4] * ct + q[..., 5] * st
         C = q[..., 2]
