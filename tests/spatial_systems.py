@@ -230,6 +230,8 @@ class SpatialReference:
                 t1, t2 = tangents(n)
                 if r.cone == "circular":
                     cons.append(cp.norm(cp.hstack([t1 @ self.f[i], t2 @ self.f[i]])) <= r.mu * (n @ self.f[i]))
+                    # implied for mu > 0; at mu = 0 the norm row alone lets the contact pull
+                    cons.append(n @ self.f[i] >= 0)
                 else:
                     a = 2 * np.pi * np.arange(r.pyramid_k) / r.pyramid_k
                     E = (n + r.mu * (np.cos(a)[:, None] * t1 + np.sin(a)[:, None] * t2)).T
