@@ -982,3 +982,24 @@ def test_policy_bars_show_each_system_at_its_base_case(dataset, tmp_path, monkey
     assert sorted(zip(got["friction"].astype(str), got["policy"], got["area"])) == want
     (fig,) = [b for b in blocks if isinstance(b, R.Figure)]
     assert "Held fixed: object.mass = 1" in fig.caption
+
+
+def test_alpha_sections_of_an_empty_set_keep_unit_axes():
+    """Every radius 0 (an empty set, e.g. two frictionless contacts under the wrench
+    balance): the angular sections are drawn on axes of +-1.12, not a singular range
+    (matplotlib warned and picked one itself)."""
+    import warnings
+
+    import matplotlib.pyplot as plt
+
+    from pipeline.report import figures
+
+    t = np.linspace(0.0, 2 * np.pi, 24, endpoint=False)
+    d = np.column_stack([np.cos(t), np.zeros_like(t), np.sin(t)])
+    fig, ax = plt.subplots()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        figures.draw_alpha_sections(ax, {"ax_alpha": (d, np.zeros(t.size))})
+    assert ax.get_xlim() == pytest.approx((-1.12, 1.12))
+    assert ax.get_ylim() == pytest.approx((-1.12, 1.12))
+    plt.close(fig)

@@ -228,8 +228,9 @@ def draw_alpha_sections(ax: Axes, sections: dict) -> list:
         ax.text(0.5, 0.5, "no (a, $\\alpha$) section samples\nin this dataset",
                 ha="center", va="center", transform=ax.transAxes)
     else:
-        ex = 1.12 * max([v for v in ext[0::2] if np.isfinite(v)] or [1.0])
-        ea = 1.12 * max([v for v in ext[1::2] if np.isfinite(v)] or [1.0])
+        # an empty set (every radius 0) keeps unit axes, not a singular range
+        ex = 1.12 * (max([v for v in ext[0::2] if np.isfinite(v)], default=0.0) or 1.0)
+        ea = 1.12 * (max([v for v in ext[1::2] if np.isfinite(v)], default=0.0) or 1.0)
         ax.set_xlim(-ex, ex)
         ax.set_ylim(-ea, ea)
         ax.axhline(0, color="#999999", lw=0.4, zorder=0)
