@@ -820,3 +820,34 @@ def test_biased_paper_policies_through_zero_object_force(policy):
     assert r > 9.81 * 1.01
     assert r == pytest.approx(_brute_exit(lambda u: _paper_norm(spec, maps, u), d, 3 * r + 5),
                               rel=1e-7)
+
+
+def _nearly_frictionless_biased(seed: int, policy: str):
+    """A random system with mu < 0.05 at every contact and a random gravity and twist,
+    drawn from default_rng(seed + 10**6) (the search that found the cases below)."""
+    rng = np.random.default_rng(seed + 10 ** 6)
+    m = int(rng.integers(2, 5))
+    spec = S.random_spec(np.random.default_rng(seed), m=m, n_links=(2, 4), mu=(0.0, 0.05),
+                         policy=policy, torque_norm="l2")
+    ga, gs = rng.uniform(0, 2 * np.pi), round(rng.uniform(0.05, 9.81), 2)
+    tw = tuple(np.round(rng.uniform(-1, 1, 3), 2))
+    factor = rng.uniform(3, 30)
+    spec = replace(spec, robots=tuple(replace(r, torque_limit=tuple(factor * t for t in r.torque_limit))
+                                      for r in spec.robots))
+    return replace(spec, gravity=(gs * np.cos(ga), gs * np.sin(ga)), object_velocity=tw)
+
+
+@pytest.mark.parametrize("seed, policy, balance", [(49, "optimal_force", "force"),
+                                                   (7, "optimal_wrench", "wrench"),
+                                                   (34, "optimal_wrench", "wrench")])
+def test_biased_l2_nearly_frictionless_against_reference(seed, policy, balance):
+    """Maps whose offsets are ~1e3 N (nearly parallel cone rows): the admissibility rows'
+    constants are relaxed by their rounding (first_exit.OFFSET_TOL), not by 1e-10 of that
+    size, which let a contact carry ~1e-7 N outside its cone and put first exits up to
+    5e-5 too far. Hold torque and first exits against the conic reference."""
+    spec = _nearly_frictionless_biased(seed, policy)
+    case, ref = Case(spec), R.BiasReference(spec, balance=balance, norm="l2")
+    assert case.hold_torque == pytest.approx(ref.hold_torque(), rel=1e-6) and case.hold_torque < 1
+    rng = np.random.default_rng(seed % 97)
+    U = np.vstack([S.unit_dirs(rng, 6), [[0, 0, 1.0], [0, 0, -1.0], [0, 1.0, 0], [0, -1.0, 0]]])
+    np.testing.assert_allclose(case.radius(U), [ref.radius(u) for u in U], rtol=1e-6, atol=1e-9)

@@ -7,9 +7,10 @@ ray u = s d (s >= 0, d fixed) everything a map needs is then closed form in s:
 
 - admissibility (cone rows K F >= 0 and guards): linear inequalities alpha s + beta >= 0,
   with alpha = row_u . d, beta = row_0; so an interval [lo, hi] of s (possibly empty);
-  with rows of unit length (row_u, row_0), ADMISSIBLE_TOL relaxes them to
-  alpha s + beta >= -tol (s |d| + |K_j| f), f the stage's largest |f0|, as the homogeneous
-  rows a . u >= -tol |u|;
+  with rows of unit length (row_u, row_0), they are relaxed to
+  alpha s + beta >= -(tol s |d| + tol0 |K_j| f), f the stage's largest |f0|, tol =
+  ADMISSIBLE_TOL as for the homogeneous rows a . u >= -tol |u|, tol0 = OFFSET_TOL the
+  rounding of a constant;
 - torque budget: l2, ||W s d + w0_c||^2 = a s^2 + 2 b s + c <= 1 (a = |W d|^2,
   b = (W d) . w0_c, c = |w0_c|^2, W and w0_c l2-projected as in System): an interval
   between the roots of a convex quadratic; l2_per_robot: one such quadratic per robot,
@@ -65,6 +66,12 @@ from pipeline.mechanics.selection import (
 )
 from pipeline.mechanics.system import System
 
+#: the relaxation of an admissibility row's constant K_j f0, relative to its size |K_j| f
+#: (f the stage's largest |f0|): the rounding of an offset that is 0 in exact arithmetic.
+#: ADMISSIBLE_TOL (1e-10) there admitted ~1e-7 N outside a nearly frictionless cone where
+#: a map's offset is ~1e3 N, and first exits 5e-5 too far (random_spec(default_rng(49)),
+#: mu < 0.05, gravity and spin, l2)
+OFFSET_TOL = 1e-12
 #: directions per block of the first exit: a block takes some hundred array operations
 #: whatever its size, so it is larger than selection's BLOCK (its arrays still fit in cache)
 RAY_BLOCK = 2 * BLOCK
@@ -79,7 +86,7 @@ class RayStage:
     """One stage compiled for rays (shapes: c maps, r rows, k quadratics per map).
 
     adm_u (c, r, 3), adm_0 (c, r): admissibility rows (unit length, identically vanishing
-    rows zeroed) adm_u . u + adm_0 >= 0; adm_tol = adm_0 relaxed by ADMISSIBLE_TOL times the
+    rows zeroed) adm_u . u + adm_0 >= 0; adm_tol = adm_0 relaxed by OFFSET_TOL times the
     size of the constant (|K_j| times the stage's largest |f0| for cone rows: K_j f0 may be
     a rounded 0); adm: the same rows from :func:`split_rows` (bud likewise, None without).
     bud_u (c, w, 3), bud_0 (c, w): linear budget rows
@@ -173,7 +180,7 @@ def compile_ray_stage(system: System, stage: Stage, offset: int, *,
     normals = np.concatenate([ct.normal for ct in system.contacts])
     sq_u = np.array([normals @ mp.phi for mp in stage.maps]).reshape(c, 3)
     sq_0 = np.array([normals @ _offset(mp, system) for mp in stage.maps]).reshape(c)
-    adm_tol = adm_0 + ADMISSIBLE_TOL * adm_s
+    adm_tol = adm_0 + OFFSET_TOL * adm_s
     adm = split_rows(adm_u, adm_tol, tol=ADMISSIBLE_TOL)
     bud = split_rows(bud_u, bud_0, tol=0.0) if bud_u.shape[1] else None
     return RayStage(stage, offset, adm_u, adm_0, adm_tol, adm, bud_u, bud_0, bud, qa, qb,
