@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from pipeline import __version__
-from pipeline.config.plan import BACKENDS
+from pipeline.config.plan import BACKENDS, MAX_WORKERS
 from pipeline.errors import DatasetError, InputError
 
 PROG = "pipeline"
@@ -28,13 +28,15 @@ EPILOG = ("Exit codes: 0 success; 2 bad input (the message names the file, key o
 DASK_CONNECT_TIMEOUT = 3
 
 
-def _positive_int(text: str) -> int:
+def _workers(text: str) -> int:
     try:
         value = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
+        raise argparse.ArgumentTypeError(f"expected an integer from 1 to {MAX_WORKERS}, got "
+                                         f"{text!r}") from None
+    if not 1 <= value <= MAX_WORKERS:
+        raise argparse.ArgumentTypeError(f"expected an integer from 1 to {MAX_WORKERS}, got "
+                                         f"{value}")
     return value
 
 
@@ -121,12 +123,6 @@ def cmd_report(args: argparse.Namespace) -> int:
         print(f"error: the report builder is not available ({exc})", file=sys.stderr)
         return 1
     warning = completeness_warning(read_manifest(data), root=data)
-    if out_dir is not None:
-        try:
-            out_dir.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise InputError(f"{out_dir}: cannot create the report directory: "
-                             f"{exc.strerror or exc}") from None
     if warning:
         print(f"warning: {warning}", file=sys.stderr)
     out = build_report(data, out_dir)
@@ -143,7 +139,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("sweep", help="run a sweep and write its dataset (resumable)")
     p.add_argument("config", help="sweep YAML file")
     p.add_argument("--out", help="dataset directory (default data/<name>)")
-    p.add_argument("--workers", type=_positive_int, help="worker processes (default: config)")
+    p.add_argument("--workers", type=_workers, help="worker processes (default: config)")
     p.add_argument("--backend", choices=BACKENDS, help="joblib backend (default: config)")
     p.add_argument("--address", help="dask scheduler address (backend dask; default: config, "
                                      "else a local cluster)")

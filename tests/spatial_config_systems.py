@@ -54,7 +54,9 @@ def two_pandas_dict(**extra) -> dict:
 
 def sweep_yaml(systems: dict, *, name: str = "spatial-test", sweep: dict | None = None,
                samples: dict | None = None, batch_size: int = 2) -> str:
-    """A sweep file holding ``systems`` (name -> system dict)."""
+    """A sweep file holding ``systems`` (name -> system dict; a system's own ``name`` is
+    left out: in a sweep file the key names it)."""
+    systems = {key: {k: v for k, v in d.items() if k != "name"} for key, d in systems.items()}
     doc = {"name": name, "samples": samples or {"planar": 8, "spatial": 0, "sections": 0},
            "parallel": {"workers": 1, "batch_size": batch_size}, "systems": systems}
     if sweep:

@@ -239,3 +239,52 @@ def test_unreachable_scheduler_of_the_config_names_its_key(tmp_path, monkeypatch
     err = capsys.readouterr().err
     assert f"(from {cfg}: parallel.address)" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "out").exists()
+
+
+def test_report_refuses_unsafe_names_and_a_directory_inside_the_dataset(tmp_path, capsys,
+                                                                        monkeypatch):
+    """The default report directory is reports/<the manifest's name>: a name that is not one
+    safe path component (a traversal, an absolute path, a list) is refused before anything is
+    written, and so is --out at or inside the dataset; a damaged dataset leaves no --out."""
+    import json
+
+    (tmp_path / "c.yaml").write_text(GOOD)
+    data = tmp_path / "d"
+    assert cli.main(["sweep", str(tmp_path / "c.yaml"), "--out", str(data), "--quiet"]) == 0
+    capsys.readouterr()
+    monkeypatch.chdir(tmp_path)
+    for out in (data, data / "r"):
+        assert cli.main(["report", str(data), "--out", str(out)]) == 2
+        assert "is the dataset directory" in capsys.readouterr().err
+    assert not (data / "r").exists() and not (data / "figures").exists()
+    path = data / "manifest.json"
+    good = path.read_text()
+    for name in ("../../escaped", str(tmp_path / "escaped"), ["a", "b"]):
+        manifest = json.loads(good)
+        manifest["name"] = name
+        path.write_text(json.dumps(manifest))
+        assert cli.main(["report", str(data)]) == 2
+        assert "not a safe directory name" in capsys.readouterr().err
+    path.write_text(good)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c.yaml", "d"]
+    next((data / "cases.parquet").glob("part-*.parquet")).unlink()
+    assert cli.main(["report", str(data), "--out", str(tmp_path / "r")]) == 2
+    assert "damaged dataset" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c.yaml", "d"]
+
+
+def test_sweep_out_with_a_name_too_long_exits_2_and_creates_nothing(tmp_path, capsys):
+    (tmp_path / "c.yaml").write_text(GOOD)
+    for out in (tmp_path / ("x" * 300), tmp_path / "deep" / "x" / ("y" * 300)):
+        assert cli.main(["sweep", str(tmp_path / "c.yaml"), "--out", str(out)]) == 2
+        assert "expected names of at most 255 bytes" in capsys.readouterr().err
+    assert [p.name for p in tmp_path.iterdir()] == ["c.yaml"]
+
+
+def test_workers_option_is_bounded(tmp_path, capsys):
+    (tmp_path / "c.yaml").write_text(GOOD)
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["sweep", str(tmp_path / "c.yaml"), "--workers", "1000001"])
+    assert exc.value.code == 2
+    assert "expected an integer from 1 to 1024" in capsys.readouterr().err
+    assert [p.name for p in tmp_path.iterdir()] == ["c.yaml"]

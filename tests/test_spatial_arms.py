@@ -9,7 +9,7 @@ import pytest
 import spatial_systems as ss
 
 from pipeline.errors import InputError, UnknownFrameError, UrdfError
-from pipeline.mechanics.spatial.arms import read_chain, rpy_matrix, spatial_arm
+from pipeline.mechanics.spatial.arms import check_inertials, read_chain, rpy_matrix, spatial_arm
 from pipeline.mechanics.spatial.system import SpatialSystem
 
 
@@ -27,6 +27,33 @@ def test_read_chain_of_the_panda():
     c = read_chain(ss.panda_urdf(), tip="panda_link8")
     assert c.joints == tuple(f"panda_joint{k}" for k in range(1, 8))
     assert c.effort == (87.0,) * 4 + (12.0,) * 3
+
+
+def test_inertials_that_are_not_a_body_are_refused():
+    """urdfdom reads a mass that is not a number as a link without inertia (a warning on
+    stderr only) and takes negative masses and inertias: each is a UrdfError naming the
+    link; the written arms and the named robots' URDFs pass."""
+    import re
+
+    first = re.search(r'<mass value="([^"]+)"/>', ss.ARM3)
+    assert first is not None
+    at = lambda text: ss.ARM3[:first.start()] + text + ss.ARM3[first.end():]
+    link = re.findall(r'<link name="([^"]+)">', ss.ARM3[:first.start()])[-1]
+    for mass, problem in (('"abc"', "expected a finite number"), ('"nan"', "finite number"),
+                          ('"-1"', "expected a mass >= 0")):
+        with pytest.raises(UrdfError, match=rf"link '{link}': inertial mass.*{problem}"):
+            read_chain(at(f"<mass value={mass}/>"), tip="tool")
+    inertia = re.search(r"<inertia [^>]*/>", ss.ARM3[first.end():])
+    assert inertia is not None
+    i0, i1 = first.end() + inertia.start(), first.end() + inertia.end()
+    bad = '<inertia ixx="1" ixy="2" ixz="0" iyy="1" iyz="0" izz="1"/>'   # eigenvalue -1
+    with pytest.raises(UrdfError, match=rf"link '{link}': inertia .* not positive "
+                                        r"semidefinite \(least eigenvalue -1"):
+        read_chain(ss.ARM3[:i0] + bad + ss.ARM3[i1:], tip="tool")
+    from pipeline.config.urdf import ROBOT_NAMES, resolve_urdf
+
+    for xml in [ss.ARM3, ss.ARM4] + [resolve_urdf(name).xml for name in ROBOT_NAMES]:
+        check_inertials(xml)
 
 
 def test_read_chain_errors():

@@ -82,6 +82,19 @@ def parts(root: Path, table: str) -> list[Path]:
     return sorted((root / f"{table}.parquet").glob("part-*.parquet"))
 
 
+def rerecord(root: Path, table: str) -> None:
+    """Record the parts of ``table`` as they are now in the manifest (rows from the footer,
+    size, sha256 by hashlib), as a writer that wrote them so would have."""
+    path = root / "manifest.json"
+    manifest = json.loads(path.read_text())
+    for part in parts(root, table):
+        batch = str(int(part.stem.split("-")[1]))
+        manifest["parts"][batch][table] = {
+            "rows": pq.read_metadata(part).num_rows, "bytes": part.stat().st_size,
+            "sha256": hashlib.sha256(part.read_bytes()).hexdigest()}
+    path.write_text(json.dumps(manifest))
+
+
 # ---------------------------------------------------------------------------------- readers
 
 def test_pandas_polars_and_duckdb_read_the_same_tables(dataset):
@@ -315,9 +328,72 @@ def test_read_dataset_refuses_a_table_that_lacks_a_column(dataset, tmp_path):
     shutil.copytree(root, copy)
     for part in parts(copy, "regions"):
         pq.write_table(pq.read_table(part).drop_columns(["klass"]), part)
+    rerecord(copy, "regions")
     with pytest.raises(DatasetError, match="regions.parquet: foreign table, missing columns "
                                            "klass"):
         read_dataset(copy)
+
+
+def test_read_dataset_refuses_parts_that_do_not_match_the_manifest(dataset, tmp_path):
+    """A complete dataset whose parts are not the ones its manifest records (a part deleted,
+    one truncated, one copied in) is damaged: the reader names the batch and what differs,
+    instead of reading fewer (or twice the same) cases."""
+    _, root = dataset
+    cases = lambda d: parts(d, "cases")
+    deleted = tmp_path / "deleted"
+    shutil.copytree(root, deleted)
+    cases(deleted)[1].unlink()
+    with pytest.raises(DatasetError, match=r"damaged dataset: batch 1: its cases part is missing"):
+        read_dataset(deleted)
+    cut = tmp_path / "cut"
+    shutil.copytree(root, cut)
+    part = parts(cut, "boundary")[0]
+    part.write_bytes(part.read_bytes()[:-10])
+    with pytest.raises(DatasetError, match=r"batch 0: its boundary part has \d+ bytes, \d+ were"):
+        read_dataset(cut)
+    extra = tmp_path / "extra"
+    shutil.copytree(root, extra)
+    n = len(cases(extra))
+    shutil.copy(cases(extra)[0], extra / "cases.parquet" / f"part-{n + 3:05d}.parquet")
+    with pytest.raises(DatasetError, match=rf"part-{n + 3:05d}.parquet: a part the manifest "
+                                           r"does not record"):
+        read_dataset(extra)
+
+
+def test_read_dataset_refuses_a_case_stored_twice(dataset, tmp_path):
+    """A part copied over another, with the manifest re-recorded to match: every part is as
+    recorded, but the cases table holds one case_id twice, which the report's joins would
+    double; refused, naming a repeated id."""
+    _, root = dataset
+    copy = tmp_path / "d"
+    shutil.copytree(root, copy)
+    first, second = parts(copy, "cases")[:2]
+    shutil.copy(first, second)
+    rerecord(copy, "cases")
+    twice = str(pq.read_table(first).column("case_id")[0])
+    with pytest.raises(DatasetError, match=rf"case_id .*{twice}.* stored more than once"):
+        read_dataset(copy)
+
+
+def test_malformed_part_records_do_not_count(dataset, tmp_path):
+    """A record whose row count is not a count (text, null, a bool, negative, a fraction) is
+    not a record: the batch counts as not written (the reader's warning and a resume agree),
+    no exception."""
+    _, root = dataset
+    copy = tmp_path / "d"
+    shutil.copytree(root, copy)
+    good = json.loads((copy / "manifest.json").read_text())
+    n_batches = len(good["parts"])
+    assert n_batches >= 2
+    for value in ("abc", None, True, -1, 2.5):
+        manifest = json.loads(json.dumps(good))
+        manifest["complete"] = False
+        manifest["parts"]["0"]["cases"]["rows"] = value
+        recorded = storage._records(manifest)
+        assert sorted(recorded) == list(range(1, n_batches))
+        warning = storage.completeness_warning(manifest, root=copy)
+        rows = sum(good["parts"][str(b)]["cases"]["rows"] for b in range(1, n_batches))
+        assert f"{rows} of {good['n_cases']} cases ({n_batches - 1} of" in warning
 
 
 def test_damaged_manifest_is_a_dataset_error(tmp_path):

@@ -64,10 +64,22 @@ def _check_length(n: int, key: str, source: str) -> None:
                           f"{MAX_AXIS_VALUES:,} values per axis", source=source)
 
 
+def _same_number(v: object) -> object:
+    """``v`` with each number (not a bool) as a float and -0.0 as 0.0: values that make the
+    same case compare equal (``1`` and ``1.0``, ``0.0`` and ``-0.0``)."""
+    if isinstance(v, (list, tuple)):
+        return [_same_number(x) for x in v]
+    if isinstance(v, dict):
+        return {k: _same_number(x) for k, x in v.items()}
+    if isinstance(v, (int, float)) and not isinstance(v, bool):
+        return float(v) + 0.0
+    return v
+
+
 def _check_distinct(values: Sequence, key: str, source: str) -> None:
     seen: dict[str, int] = {}
     for i, v in enumerate(values):
-        text = json.dumps(v, sort_keys=True, default=str)
+        text = json.dumps(_same_number(v), sort_keys=True, default=str)
         if text in seen:
             raise ConfigError(f"{key}.{i}", f"duplicate of entry {seen[text]} ({describe(v)})",
                               expected="distinct axis values", source=source, got=v)
@@ -154,7 +166,7 @@ def walk_path(system: Mapping, path: str) -> tuple[object, object]:
                                   seg)
             key: object = seg
         elif isinstance(node, list):
-            if not seg.isdigit() or int(seg) >= len(node):
+            if not (seg.isascii() and seg.isdigit()) or int(seg) >= len(node):
                 raise LookupError(f"'{seg}' is not an index of {where} "
                                   f"(a list of {len(node)})", [str(i) for i in range(len(node))],
                                   seg)

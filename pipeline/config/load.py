@@ -22,13 +22,13 @@ the run. The pieces: :mod:`.yaml_io` (text -> mapping), :mod:`.axes` (sweep axes
 from __future__ import annotations
 
 import math
-import re
 from collections.abc import Mapping
 from pathlib import Path
 
 from pipeline.config.axes import Axis, check_path, parse_axes, system_axes
 from pipeline.config.plan import (
     BACKENDS,
+    MAX_WORKERS,
     ParallelConfig,
     Samples,
     SweepConfig,
@@ -47,19 +47,22 @@ from pipeline.config.values import (
 )
 from pipeline.config.yaml_io import parse_yaml
 from pipeline.errors import ConfigError, InputError
+from pipeline.storage.schema import DATASET_NAME_RE
 
 TOP_KEYS = ("name", "samples", "parallel", "sweep", "defaults", "systems", "report")
 SAMPLE_KEYS = ("planar", "spatial", "sections")
 PARALLEL_KEYS = ("workers", "backend", "address", "batch_size", "case_timeout_s")
 #: most cases a sweep may expand to (checked from the axis lengths, before expanding)
 MAX_CASES = 10_000_000
-NAME_RE = re.compile(r"^[A-Za-z0-9_-]+$")
+#: most directions of one sample kind per case (a case's boundary rows, held in memory
+#: while its batch is computed)
+MAX_SAMPLES = 100_000
 
 
 # ---------------------------------------------------------------------------------- sections
 
 def _name(value: object, source: str) -> str:
-    if not isinstance(value, str) or not NAME_RE.match(value):
+    if not isinstance(value, str) or not DATASET_NAME_RE.match(value):
         raise ConfigError("name", f"unsafe or empty dataset name {describe(value)}",
                           expected="letters, digits, '-' and '_' only (it names data/<name>/)",
                           source=source, got=value)
@@ -69,7 +72,8 @@ def _name(value: object, source: str) -> str:
 def _samples(value: object, source: str) -> Samples:
     d = check_mapping({} if value is None else value, "samples", source=source,
                       allowed=SAMPLE_KEYS)
-    ints = {k: check_int(v, f"samples.{k}", source=source, lower=0) for k, v in d.items()}
+    ints = {k: check_int(v, f"samples.{k}", source=source, lower=0, upper=MAX_SAMPLES)
+            for k, v in d.items()}
     return Samples(**ints)
 
 
@@ -78,7 +82,7 @@ def _parallel(value: object, source: str) -> ParallelConfig:
                       allowed=PARALLEL_KEYS)
     out = ParallelConfig()
     workers = check_int(d.get("workers", out.workers), "parallel.workers", source=source,
-                        lower=1)
+                        lower=1, upper=MAX_WORKERS)
     batch = check_int(d.get("batch_size", out.batch_size), "parallel.batch_size",
                       source=source, lower=1)
     backend = check_choice(d.get("backend", out.backend), "parallel.backend", BACKENDS,
@@ -100,7 +104,8 @@ def _systems(data: Mapping, global_axes: Mapping[str, Axis], source: str
              ) -> dict[str, SystemEntry]:
     every_key = tuple(dict.fromkeys(k for space in SPACES for k in system_keys(space)))
     defaults = check_mapping({} if data.get("defaults") is None else data["defaults"],
-                             "defaults", source=source, allowed=every_key)
+                             "defaults", source=source,
+                             allowed=tuple(k for k in every_key if k != "name"))
     systems = check_mapping(data["systems"], "systems", source=source)
     if not systems:
         raise ConfigError("systems", "no systems", expected="at least one system",
@@ -113,6 +118,10 @@ def _systems(data: Mapping, global_axes: Mapping[str, Axis], source: str
                               expected="a non-empty string without '.'", source=source,
                               got=name)
         raw = check_mapping(raw, key, source=source, allowed=every_key + ("sweep",))
+        if "name" in raw and raw["name"] != name:
+            raise ConfigError(f"{key}.name", f"got {describe(raw['name'])}; a system is named "
+                              f"by its key under systems", expected=f"'{name}' or no 'name' "
+                              f"key", source=source, got=raw["name"])
         local = parse_axes(raw.get("sweep"), prefix=f"{key}.sweep", source=source)
         merged = merge_defaults(defaults, {k: v for k, v in raw.items() if k != "sweep"})
         merged["name"] = name

@@ -40,6 +40,11 @@ class Samples:
         return {"planar": self.planar, "spatial": self.spatial, "sections": self.sections}
 
 
+#: most worker processes of a sweep (``parallel.workers``, ``--workers``): joblib refuses
+#: more than 1e6, and each is a process (or a dask worker slot) of its own
+MAX_WORKERS = 1024
+
+
 @dataclass(frozen=True)
 class ParallelConfig:
     """How to run: ``workers`` processes on ``backend``; ``batch_size`` cases per part file;

@@ -1,6 +1,7 @@
 """Light checks of a sweep file's ``report`` section against the planned cases."""
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 
 from pipeline.config.plan import PlannedCase, SweepConfig, canonical_json
@@ -39,6 +40,19 @@ def _figure_matches(fig: Mapping, case: PlannedCase) -> bool:
     return True
 
 
+def _check_finite(value: object, key: str, source: str) -> None:
+    """A figure's value: no NaN or infinite number anywhere in it (lists included)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        raise ConfigError(key, f"got {value!r}, not finite", expected="finite numbers",
+                          source=source, got=value)
+    if isinstance(value, (list, tuple)):
+        for i, v in enumerate(value):
+            _check_finite(v, f"{key}.{i}", source)
+    elif isinstance(value, Mapping):
+        for k, v in value.items():
+            _check_finite(v, f"{key}.{k}", source)
+
+
 def check_report(report: Mapping, cfg: SweepConfig) -> None:
     """Light checks: figures are mappings with a unique string ``id``; a figure naming a
     ``system`` must match at least one case of the sweep (by the options and axis keys it
@@ -57,6 +71,8 @@ def check_report(report: Mapping, cfg: SweepConfig) -> None:
             raise ConfigError(f"{key}.id", f"missing, non-string or duplicate id {fig['id']!r}",
                               expected="a unique string", source=cfg.source)
         ids.add(fig["id"])
+        for k, v in fig.items():
+            _check_finite(v, f"{key}.{k}", cfg.source)
         if "policy" in fig:
             check_choice(fig["policy"], f"{key}.policy", POLICIES, source=cfg.source)
         if "system" not in fig:

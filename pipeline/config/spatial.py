@@ -106,8 +106,8 @@ def _inertia(value: object, key: str, source: str | None) -> tuple[tuple[float, 
         scale = float(np.max(np.abs(m)))
         if np.max(np.abs(m - m.T)) > SYMMETRY_TOL * scale:
             raise ConfigError(key, f"not symmetric: {rows}", expected=expected, source=source)
-        m = (m + m.T) / 2.0
-        low = float(np.linalg.eigvalsh(m)[0]) if scale > 0 else 0.0
+        m = 0.5 * m + 0.5 * m.T                 # (I + I^T) / 2 without overflow
+        low = float(np.linalg.eigvalsh(m / scale)[0]) * scale if scale > 0 else 0.0
         if not low > 0.0:
             raise ConfigError(key, f"not positive definite (smallest eigenvalue {low:.6g})",
                               expected=expected, source=source)

@@ -22,6 +22,7 @@ Every problem raises :class:`~pipeline.errors.ConfigError` naming the dotted key
 """
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -112,8 +113,15 @@ def _links(value: object, key: str, *, n: int, source: str | None) -> dict[str, 
     out = {"length": length, "mass": mass}
     out["com"] = get("com", lower=0, strict=False) if "com" in links else \
         tuple(l / 2 for l in length)
-    out["inertia"] = get("inertia", lower=0, strict=True) if "inertia" in links else \
-        tuple(m * l * l / 12 for m, l in zip(mass, length))
+    if "inertia" in links:
+        out["inertia"] = get("inertia", lower=0, strict=True)
+    else:
+        out["inertia"] = tuple(m * l * l / 12 for m, l in zip(mass, length))
+        if not all(math.isfinite(i) for i in out["inertia"]):
+            raise ConfigError(join_key(key, "length"), "the default inertia m l^2 / 12 of a "
+                              f"link overflows (lengths {length}, masses {mass})",
+                              expected="link lengths and masses whose m l^2 / 12 is a finite "
+                              "number, or give links.inertia", source=source)
     out["torque_limit"] = get("torque_limit", lower=0, strict=True) \
         if "torque_limit" in links else (1.0,) * n
     return out

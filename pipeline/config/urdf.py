@@ -163,11 +163,18 @@ def resolve_urdf(ref: str, *, base_dir: Path | None = None) -> UrdfSource:
     if is_robot_name(ref):
         path = robot_path(ref)
     else:
-        path = Path(ref).expanduser()
-        if not path.is_absolute() and base_dir is not None:
-            path = Path(base_dir) / path
-        if not path.is_file():
-            what = "no such file" if not path.exists() else "not a file"
+        try:    # ~user of no user, a name too long: the path cannot be looked up
+            path = Path(ref).expanduser()
+            if not path.is_absolute() and base_dir is not None:
+                path = Path(base_dir) / path
+            is_file, exists = path.is_file(), path.exists()
+        except (OSError, RuntimeError) as exc:
+            cause = getattr(exc, "strerror", None) or str(exc)
+            raise UrdfError(f"{ref[:80]}{'...' if len(ref) > 80 else ''}: cannot look up the "
+                            f"URDF path: {cause}; expected a path to a .urdf file (relative "
+                            f"to the config file's folder) or a robot name") from None
+        if not is_file:
+            what = "no such file" if not exists else "not a file"
             looks_like_name = "/" not in ref and not ref.endswith(".urdf")
             problem = f"unknown robot {ref!r}" if looks_like_name else f"{path}: {what}"
             raise UrdfError(f"{problem}; {_choices_hint(ref)}")

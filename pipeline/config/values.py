@@ -161,10 +161,14 @@ def check_mapping(value: object, key: str, *, source: str | None,
     return value
 
 
-def check_int(value: object, key: str, *, source: str, lower: int) -> int:
-    """``value`` as an int >= ``lower``, or ConfigError naming ``key``."""
-    if isinstance(value, bool) or not isinstance(value, int) or value < lower:
-        raise ConfigError(key, f"got {describe(value)}", expected=f"an integer >= {lower}",
+def check_int(value: object, key: str, *, source: str, lower: int,
+              upper: int | None = None) -> int:
+    """``value`` as an int >= ``lower`` (and <= ``upper`` if given), or ConfigError naming
+    ``key``."""
+    if (isinstance(value, bool) or not isinstance(value, int) or value < lower
+            or (upper is not None and value > upper)):
+        bound = f">= {lower}" if upper is None else f"from {lower} to {upper:,}"
+        raise ConfigError(key, f"got {describe(value)}", expected=f"an integer {bound}",
                           source=source, got=value)
     return int(value)
 

@@ -27,7 +27,7 @@ import numpy as np
 import pandas as pd
 
 from pipeline.config.system import resolve_case
-from pipeline.errors import DatasetError
+from pipeline.errors import DatasetError, InputError
 from pipeline.report import figures as F
 from pipeline.report import tables as T
 from pipeline.report.bias import bias_section
@@ -57,7 +57,8 @@ from pipeline.report.scene import scene_figure
 from pipeline.report.spatial import spatial_case_blocks
 from pipeline.report.view3d import VIEW3D_POINTS, case_mesh, stored_mesh
 from pipeline.storage import completeness_warning
-from pipeline.storage.schema import EMPTY_STATUSES, RESULT_STATUSES
+from pipeline.storage.parquet import check_dir_name
+from pipeline.storage.schema import DATASET_NAME_RE, EMPTY_STATUSES, MANIFEST, RESULT_STATUSES
 
 __all__ = ["DatasetError", "build_report", "load_dataset"]
 
@@ -132,6 +133,28 @@ def _caption_numbers(row) -> str:
     return "; ".join(parts)
 
 
+def report_dir(data_dir, name: str, out_dir=None) -> Path:
+    """The directory of a dataset's report: ``out_dir``, else reports/<name> (``name`` the
+    dataset's, which must then be one safe path component: storage.schema.DATASET_NAME_RE).
+    InputError if it is the dataset directory or inside it, or a name in it is too long
+    (checked before anything is created)."""
+    data = Path(data_dir).resolve()
+    if out_dir is None:
+        if not isinstance(name, str) or not DATASET_NAME_RE.match(name):
+            raise DatasetError(f"{Path(data_dir) / MANIFEST}: the dataset's name {name!r} is "
+                               f"not a safe directory name (letters, digits, '-' and '_'); "
+                               f"give the report directory with --out")
+        out = Path("reports") / name
+    else:
+        out = Path(out_dir)
+    where = out.resolve()
+    if where == data or data in where.parents:
+        raise InputError(f"{out}: the report directory is the dataset directory {data_dir} "
+                         f"or inside it; expected a directory outside the dataset")
+    check_dir_name(out)
+    return out
+
+
 def build_report(data_dir, out_dir=None, *, progress: bool | None = None) -> Path:
     """Build the report of the dataset in ``data_dir``; return the output directory.
 
@@ -145,10 +168,14 @@ def build_report(data_dir, out_dir=None, *, progress: bool | None = None) -> Pat
 
     t0 = time.perf_counter()
     ds = load_dataset(data_dir)
-    out = Path(out_dir) if out_dir is not None else Path("reports") / ds.name
+    out = report_dir(data_dir, ds.name, out_dir)
     fig_dir, tab_dir = out / "figures", out / "tables"
-    fig_dir.mkdir(parents=True, exist_ok=True)
-    tab_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        fig_dir.mkdir(parents=True, exist_ok=True)
+        tab_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"{out}: cannot create the report directory: "
+                         f"{exc.strerror or exc}") from None
     stages = ["tables", "case figures", "overlays", "comparison", "sweeps", "claims", "pages"]
     bar = tqdm(total=len(stages), desc=f"report {ds.name}", unit="stage", file=sys.stderr,
                disable=None if progress is None else not progress, dynamic_ncols=True)

@@ -406,11 +406,57 @@ def _digest(path: Path) -> dict:
     return {"bytes": path.stat().st_size, "sha256": sha}
 
 
+def _count(value: object) -> bool:
+    """A count of a record (rows, bytes): an int >= 0, not a bool."""
+    return isinstance(value, int) and not isinstance(value, bool) and value >= 0
+
+
 def _valid_record(rec: object) -> bool:
-    """A batch record: table -> {rows, bytes, sha256} for every table."""
+    """A batch record: table -> {rows, bytes (ints >= 0), sha256 (str)} for every table."""
     return isinstance(rec, dict) and all(
         isinstance(rec.get(t), dict) and set(PART_RECORD_KEYS) <= set(rec[t])
+        and _count(rec[t]["rows"]) and _count(rec[t]["bytes"]) and isinstance(rec[t]["sha256"], str)
         for t in TABLES)
+
+
+#: longest file or directory name (bytes) of the file systems datasets are written to
+NAME_MAX = 255
+
+
+def check_dir_name(path: Path) -> None:
+    """DatasetError if a component of the directory ``path`` is longer than NAME_MAX bytes
+    (checked before anything is created: ``mkdir(parents=True)`` would leave the parents
+    it made before failing on that component)."""
+    long = [part for part in path.parts if len(os.fsencode(part)) > NAME_MAX]
+    if long:
+        raise DatasetError(f"{path}: a directory name of {len(os.fsencode(long[0]))} bytes "
+                           f"({long[0][:40]}...); expected names of at most {NAME_MAX} bytes")
+
+
+def part_path(root: str | Path, table: str, batch: int) -> Path:
+    """The part file of batch ``batch`` of ``table`` in the dataset ``root``."""
+    return Path(root) / f"{table}.parquet" / f"part-{batch:05d}.parquet"
+
+
+def _part_problem(path: Path, rec: dict, *, digest: bool) -> str | None:
+    """Why the part file ``path`` is not the one its record ``rec`` ({rows, bytes, sha256})
+    describes, None if it is: present, the recorded size and footer row count and, with
+    ``digest``, the recorded sha256."""
+    table = path.parent.name.removesuffix(".parquet")
+    if not path.is_file():
+        return f"its {table} part is missing"
+    size = path.stat().st_size
+    if size != rec["bytes"]:
+        return f"its {table} part has {size} bytes, {rec['bytes']} were written"
+    if digest and _digest(path)["sha256"] != rec["sha256"]:
+        return f"its {table} part differs from what was written (sha256)"
+    try:
+        n = pq.read_metadata(path).num_rows
+    except (OSError, pa.ArrowException) as exc:
+        return f"its {table} part cannot be read ({exc})"
+    if n != rec["rows"]:
+        return f"its {table} part has {n} rows, {rec['rows']} were written"
+    return None
 
 
 def _records(manifest: dict | None) -> dict[int, dict]:
@@ -420,7 +466,7 @@ def _records(manifest: dict | None) -> dict[int, dict]:
     if not isinstance(parts, dict):
         return {}
     return {int(b): rec for b, rec in parts.items()
-            if isinstance(b, str) and b.isdigit() and _valid_record(rec)}
+            if isinstance(b, str) and b.isascii() and b.isdigit() and _valid_record(rec)}
 
 
 def _describe_holder(fd: int) -> str:
@@ -481,7 +527,7 @@ class DatasetWriter:
         return self.root / f"{table}.parquet"
 
     def part_path(self, table: str, batch: int) -> Path:
-        return self.table_dir(table) / f"part-{batch:05d}.parquet"
+        return part_path(self.root, table, batch)
 
     # -- checks (no writes)
     def read_manifest(self) -> dict | None:
@@ -499,7 +545,10 @@ class DatasetWriter:
           beside part files: refused unless ``fresh``.
         """
         root = self.root
-        if not root.exists():
+        check_dir_name(root)
+        with _os_errors(root, "look up the directory"):
+            exists = root.exists()
+        if not exists:
             parent = next((p for p in root.absolute().parents if p.exists()), None)
             if parent is not None and not parent.is_dir():
                 raise DatasetError(f"{root}: cannot create the dataset directory: {parent} "
@@ -675,20 +724,9 @@ class DatasetWriter:
         if record["cases"]["rows"] != rows:
             return f"the manifest records {record['cases']['rows']} cases, expected {rows}"
         for table in TABLES:
-            path, rec = self.part_path(table, batch), record[table]
-            if not path.is_file():
-                return f"its {table} part is missing"
-            size = path.stat().st_size
-            if size != rec["bytes"]:
-                return f"its {table} part has {size} bytes, {rec['bytes']} were written"
-            if digest and _digest(path)["sha256"] != rec["sha256"]:
-                return f"its {table} part differs from what was written (sha256)"
-            try:
-                n = pq.read_metadata(path).num_rows
-            except (OSError, pa.ArrowException) as exc:
-                return f"its {table} part cannot be read ({exc})"
-            if n != rec["rows"]:
-                return f"its {table} part has {n} rows, {rec['rows']} were written"
+            problem = _part_problem(self.part_path(table, batch), record[table], digest=digest)
+            if problem is not None:
+                return problem
         return None
 
     def verify(self) -> tuple[set[int], list[str]]:
@@ -887,6 +925,12 @@ def read_dataset(root: str | Path) -> StoredDataset:
                            f"cases): the sweep was interrupted before its first batch, or is "
                            f"still running; rerun 'pipeline sweep' with its config and --out "
                            f"{path} to resume it")
+    problems = _stored_part_problems(path, manifest)
+    if problems:
+        raise DatasetError(f"{path}: damaged dataset: " + "; ".join(problems[:5])
+                           + ("; ..." if len(problems) > 5 else "")
+                           + f"; rerun 'pipeline sweep' with its config and --out {path} to "
+                           f"repair it")
     frames = {}
     for table in TABLES:
         where = path / f"{table}.parquet"
@@ -898,5 +942,36 @@ def read_dataset(root: str | Path) -> StoredDataset:
         lacking = [c for c in COLUMNS[table] if c not in frames[table].columns]
         if lacking:
             raise DatasetError(f"{where}: foreign table, missing columns " + ", ".join(lacking))
+    ids = frames["cases"]["case_id"]
+    if ids.duplicated().any():
+        twice = sorted(set(ids[ids.duplicated()].astype(str)))
+        raise DatasetError(f"{path / 'cases.parquet'}: damaged dataset: case_id "
+                           + ", ".join(twice[:3]) + (" ..." if len(twice) > 3 else "")
+                           + " stored more than once (a part copied or written twice); rerun "
+                           f"'pipeline sweep' with --fresh and --out {path} to rebuild it")
     return StoredDataset(path=path, manifest=manifest, provenance=read_provenance(path),
                          **frames)
+
+
+def _stored_part_problems(root: Path, manifest: dict) -> list[str]:
+    """What does not match the manifest's record of the parts (schema 2 and later, whose
+    manifest records them): every recorded part present with its recorded size, sha256 and
+    footer row count (:func:`_part_problem`); a dataset marked complete also has every batch
+    recorded and no other part file. A dataset still being written may hold a part whose
+    record is not written yet (it is read)."""
+    if not isinstance(manifest.get("parts"), dict):
+        return []
+    records = _records(manifest)
+    problems = [f"batch {b}: {p}" for b, rec in sorted(records.items()) for t in TABLES
+                if (p := _part_problem(part_path(root, t, b), rec[t], digest=True)) is not None]
+    n_batches = manifest.get("n_batches")
+    if manifest.get("complete") is True and isinstance(n_batches, int):
+        problems += [f"batch {b}: not recorded in the manifest" for b in range(n_batches)
+                     if b not in records]
+        for t in TABLES:
+            for part in sorted((root / f"{t}.parquet").glob("part-*.parquet")):
+                m = PART_NAME.fullmatch(part.name)
+                if m is None or int(m.group(1)) not in records:
+                    problems.append(f"{t}.parquet/{part.name}: a part the manifest does not "
+                                    f"record")
+    return problems

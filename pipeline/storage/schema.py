@@ -7,7 +7,13 @@ nothing heavier than pyarrow.
 """
 from __future__ import annotations
 
+import re
+
 import pyarrow as pa
+
+#: a dataset's name (the config's ``name``): it names the directories data/<name>/ and
+#: reports/<name>/, so one path component of letters, digits, '-' and '_'
+DATASET_NAME_RE = re.compile(r"^[A-Za-z0-9_-]+$")
 
 #: version of the layout, columns and metadata below (hashed into the config hash, so a dataset
 #: of another schema version is refused on resume; case ids do not depend on it). "2": the

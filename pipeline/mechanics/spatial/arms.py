@@ -5,6 +5,8 @@ defaults). The arm of a spatial robot is that chain; every other joint is locked
 """
 from __future__ import annotations
 
+import math
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 
 import numpy as np
@@ -39,11 +41,58 @@ def build_model(urdf_xml: str) -> pin.Model:
     Raises:
         UrdfError: if the text is not a URDF Pinocchio can read.
     """
+    check_inertials(urdf_xml)      # first: urdfdom prints its own warnings on stderr
     try:
         return pin.buildModelFromXML(urdf_xml)
     except (ValueError, RuntimeError) as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise UrdfError(f"the URDF does not parse: {first}") from None
+
+
+#: a link's 3 x 3 inertia is positive semidefinite when its least eigenvalue is >= -this
+#: times its largest |entry| (URDFs round their moments)
+INERTIA_PSD_TOL = 1e-9
+INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+
+
+def check_inertials(urdf_xml: str) -> None:
+    """UrdfError naming the link unless every link's ``<inertial>`` has a finite mass >= 0
+    and a finite, positive semidefinite inertia (urdfdom reads an entry that is not a number
+    as a link without inertia and only prints a warning; it takes negative masses)."""
+    try:
+        root = ET.fromstring(urdf_xml)
+    except ET.ParseError:
+        return                                  # Pinocchio read it: leave it to Pinocchio
+    for link in root.iter("link"):
+        inertial = link.find("inertial")
+        if inertial is None:
+            continue
+        name = link.get("name", "?")
+        mass, inertia = inertial.find("mass"), inertial.find("inertia")
+        given = {"mass": None if mass is None else mass.get("value", "0")}
+        given.update({k: inertia.get(k, "0") for k in INERTIA_KEYS} if inertia is not None
+                     else {})
+        values = {}
+        for k, text in given.items():
+            try:
+                values[k] = float(text) if text is not None else 0.0
+            except ValueError:
+                values[k] = math.nan
+            if not math.isfinite(values[k]):
+                raise UrdfError(f"link {name!r}: inertial {k} = {text!r}; expected a finite "
+                                f"number")
+        if values["mass"] < 0:
+            raise UrdfError(f"link {name!r}: inertial mass {values['mass']:g}; expected a "
+                            f"mass >= 0 (kg)")
+        if inertia is not None:
+            xx, xy, xz, yy, yz, zz = (values[k] for k in INERTIA_KEYS)
+            m = np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+            scale = float(np.max(np.abs(m)))
+            low = float(np.linalg.eigvalsh(m / scale)[0]) if scale > 0 else 0.0
+            if low < -INERTIA_PSD_TOL:
+                raise UrdfError(f"link {name!r}: inertia {m.tolist()} is not positive "
+                                f"semidefinite (least eigenvalue {low * scale:.6g}); expected "
+                                f"the 3 x 3 inertia of a body (kg m^2)")
 
 
 def frame_id(model: pin.Model, name: str) -> int:

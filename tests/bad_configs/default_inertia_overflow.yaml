@@ -1,0 +1,12 @@
+# expect-key: systems.s.robots.0.links.length
+# expect-text: default inertia
+name: bad
+systems:
+  s:
+    robots:
+      - links: {length: [1.0e+200, 1], mass: [1, 1]}
+        q_deg: [90, -90]
+        contact: {point: [-0.5, 0.0], normal_deg: 0, mu: 0.5}
+      - links: {length: [1, 1], mass: [1, 1]}
+        q_deg: [90, 90]
+        contact: {point: [0.5, 0.0], normal_deg: 180, mu: 0.5}

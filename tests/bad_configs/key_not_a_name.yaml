@@ -1,0 +1,14 @@
+# expect-key: <top>
+# expect-text: a mapping key that is a list
+name: bad
+? [a]
+: 1
+systems:
+  s:
+    robots:
+      - links: {length: [1, 1], mass: [1, 1]}
+        q_deg: [90, -90]
+        contact: {point: [-0.5, 0.0], normal_deg: 0, mu: 0.5}
+      - links: {length: [1, 1], mass: [1, 1]}
+        q_deg: [90, 90]
+        contact: {point: [0.5, 0.0], normal_deg: 180, mu: 0.5}

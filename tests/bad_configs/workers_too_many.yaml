@@ -1,0 +1,13 @@
+# expect-key: parallel.workers
+# expect-text: from 1 to 1,024
+name: bad
+parallel: {workers: 1000001}
+systems:
+  s:
+    robots:
+      - links: {length: [1, 1], mass: [1, 1]}
+        q_deg: [90, -90]
+        contact: {point: [-0.5, 0.0], normal_deg: 0, mu: 0.5}
+      - links: {length: [1, 1], mass: [1, 1]}
+        q_deg: [90, 90]
+        contact: {point: [0.5, 0.0], normal_deg: 180, mu: 0.5}
