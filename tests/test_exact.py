@@ -149,6 +149,25 @@ def test_four_robots_with_four_link_arms_against_clarabel(policy, norm):
     compare(spec, directions(spec, n=12, seed=3))
 
 
+@pytest.mark.parametrize("seed, m, policy", [(4, 3, "optimal_force"), (0, 4, "optimal_wrench")])
+def test_linf_radii_scale_with_the_torque_limits(seed, m, policy):
+    """Without bias t*(u) is homogeneous in the torque limits: limits times c make every
+    radius c times as large (the balance and cones do not see the limits). Small limits
+    made the cutting planes' vertices violate their own cuts (absolute tolerances), found
+    by random search: seed 4, m = 3 raised SolverError at c = 3e-3."""
+    base = S.random_spec(np.random.default_rng(seed), m=m, n_links=(2, 4), policy=policy,
+                         torque_norm="linf")
+    U = S.unit_dirs(np.random.default_rng(2), 400)
+    r1 = Case(base).radius(U)
+    assert (r1 > 0).any()
+    for c in (3e-3, 1e-4, 1e3):
+        spec = dataclasses.replace(base, robots=tuple(
+            dataclasses.replace(r, torque_limit=tuple(c * t for t in r.torque_limit))
+            for r in base.robots))
+        np.testing.assert_allclose(Case(spec).radius(U), c * r1, rtol=1e-9,
+                                   atol=1e-12 * c * r1.max())
+
+
 @pytest.mark.parametrize("policy", ["optimal_force", "optimal_wrench"])
 def test_linf_cutting_planes_equal_enumeration(policy, monkeypatch):
     """The dual vertices found by cutting planes give the same t*(u) as enumerating every

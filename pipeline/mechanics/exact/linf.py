@@ -216,14 +216,20 @@ def _dual_bases_by_cuts(lp: _LinfLP, feas: np.ndarray, rtol: float = 1e-9,
             add(cone[1])
     if not cuts:
         return np.zeros((0, lp.dim), int)
-    box = 10.0 / max(np.linalg.norm(c) for c in cuts)
+    # the polytope is handled in x = u / scale, scale = 1 / max |h| (the ball's size): the
+    # ball scales with the torque limits, and the vertices' rounding below and qhull's and
+    # HiGHS's tolerances are absolute (limits 1e-3 of random_spec's made the vertices of a
+    # ball of radius ~1e-2 violate their own cuts by more than rtol, every round)
+    scale = 1.0 / max(np.linalg.norm(c) for c in cuts)
+    box = 10.0
     if feas0 is not None:            # the biased ball reaches (1 - g) / |h| from the origin
         box *= max(1.0, max(rhs))
     verified: set[tuple] = set()
     for _ in range(max_rounds):
         lim = box * 1e3
-        ball = _ball_vertices(np.array(cuts), feas, lim,
-                              c=None if feas0 is None else np.array(rhs), feas0=feas0)
+        ball = _ball_vertices(np.array(cuts) * scale, feas, lim,
+                              c=None if feas0 is None else np.array(rhs),
+                              feas0=None if feas0 is None else feas0 / scale)
         if ball is None:
             break                                 # the admissible cone has no interior
         verts, centre = ball
@@ -232,9 +238,9 @@ def _dual_bases_by_cuts(lp: _LinfLP, feas: np.ndarray, rtol: float = 1e-9,
             key = tuple(np.round(v, 10))
             if key in verified or (feas0 is None and np.linalg.norm(v) < 1e-12):
                 continue
-            t = add(v)
+            t = add(v * scale)
             if t is None:                          # on the feasibility edge: step inside
-                t = add(v + 1e-9 * (centre - v))
+                t = add((v + 1e-9 * (centre - v)) * scale)
             if t is not None and t <= 1.0 + rtol:
                 verified.add(key)
                 on_box += int(np.max(np.abs(v)) >= lim * (1 - 1e-9))
