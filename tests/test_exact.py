@@ -149,18 +149,25 @@ def test_four_robots_with_four_link_arms_against_clarabel(policy, norm):
     compare(spec, directions(spec, n=12, seed=3))
 
 
-@pytest.mark.parametrize("seed, m, policy", [(4, 3, "optimal_force"), (0, 4, "optimal_wrench")])
-def test_linf_radii_scale_with_the_torque_limits(seed, m, policy):
+@pytest.mark.parametrize("seed, m, policy, norm", [
+    (4, 3, "optimal_force", "linf"),       # cutting planes: SolverError at limits x 3e-3
+    (0, 4, "optimal_wrench", "linf"),
+    (0, 2, "optimal_wrench", "linf"),      # enumerated bases: radii 0.92 off at x 1e-4
+    (1, 2, "optimal_force", "linf"),       # 0.11 off at x 1e4
+    (0, 4, "optimal_force", "l2"),         # 15 of 59 maps pruned at x 1e4, radii 5 % off
+    (4, 3, "optimal_force", "l2_per_robot"),   # certificates 4e-5 loose at x 1e4
+])
+def test_radii_scale_with_the_torque_limits(seed, m, policy, norm):
     """Without bias t*(u) is homogeneous in the torque limits: limits times c make every
-    radius c times as large (the balance and cones do not see the limits). Small limits
-    made the cutting planes' vertices violate their own cuts (absolute tolerances), found
-    by random search: seed 4, m = 3 raised SolverError at c = 3e-3."""
+    radius c times as large (the balance and cones do not see the limits). Absolute
+    tolerances broke this at limits 1e-4 or 1e4 times a random system's (found by random
+    search; each case here failed before its fix)."""
     base = S.random_spec(np.random.default_rng(seed), m=m, n_links=(2, 4), policy=policy,
-                         torque_norm="linf")
+                         torque_norm=norm)
     U = S.unit_dirs(np.random.default_rng(2), 400)
     r1 = Case(base).radius(U)
     assert (r1 > 0).any()
-    for c in (3e-3, 1e-4, 1e3):
+    for c in (1e-4, 1e4):
         spec = dataclasses.replace(base, robots=tuple(
             dataclasses.replace(r, torque_limit=tuple(c * t for t in r.torque_limit))
             for r in base.robots))

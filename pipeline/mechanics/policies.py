@@ -198,9 +198,13 @@ def _has_interior(A: np.ndarray, b: np.ndarray) -> bool:
     A, b, nrm = A[~flat], b[~flat], nrm[~flat]
     if not len(A):
         return True
-    # variables (u, s): minimise -s subject to -A u + |A| s <= b
-    res = linprog(np.r_[np.zeros(A.shape[1]), -1.0], A_ub=np.hstack([-A, nrm[:, None]]), b_ub=b,
-                  bounds=[(-1e6, 1e6)] * A.shape[1] + [(None, 1.0)], method="highs")
+    # each row divided by its norm (the same LP): HiGHS drops matrix entries below 1e-9, and
+    # the multiplier rows scale with the inverse square of the torque limits (limits x 1e4
+    # pruned 15 of 59 maps of a four-robot system that have an interior)
+    A, b = A / nrm[:, None], b / nrm
+    # variables (u, s): minimise -s subject to -A u + s <= b
+    res = linprog(np.r_[np.zeros(A.shape[1]), -1.0], A_ub=np.hstack([-A, np.ones((len(A), 1))]),
+                  b_ub=b, bounds=[(-1e6, 1e6)] * A.shape[1] + [(None, 1.0)], method="highs")
     return not res.success or -res.fun > 1e-9
 
 

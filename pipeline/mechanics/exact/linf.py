@@ -176,7 +176,8 @@ def _ball_vertices(h: np.ndarray, feas: np.ndarray, lim: float, *, c: np.ndarray
 
 
 def _dual_bases_by_cuts(lp: _LinfLP, feas: np.ndarray, rtol: float = 1e-9,
-                        max_rounds: int = 200, *, feas0: np.ndarray | None = None) -> np.ndarray:
+                        max_rounds: int = 200, *, feas0: np.ndarray | None = None,
+                        level: float = 1.0) -> np.ndarray:
     """Dual-feasible bases of the linf LP found by cutting planes, for systems too large to
     enumerate. The unit ball  A = {u : feas u + feas0 >= 0, t*(u) <= 1}  is a polytope
     (t* = max_k h_k . u + g_k over the dual vertices, module doc; feas0 = 0, g = 0 without
@@ -185,7 +186,9 @@ def _dual_bases_by_cuts(lp: _LinfLP, feas: np.ndarray, rtol: float = 1e-9,
     outer polytope (scipy HalfspaceIntersection, qhull); solve the LP at each vertex and add
     the cut of its basis where t* > 1 + rtol. When every vertex has t* <= 1 + rtol (and none
     lies on the box, which is then enlarged) the outer polytope is A: every dual vertex that
-    is maximal for some admissible direction has been found. Shape (nb, dim)."""
+    is maximal for some admissible direction has been found. ``level``: the ball is
+    {t* <= level} (the LP's t is ``level`` times t* where its torque rows are scaled,
+    LinfSolver.torque_scale). Shape (nb, dim)."""
     found: dict[tuple, np.ndarray] = {}
     cuts: list[np.ndarray] = []
     rhs: list[float] = []
@@ -199,8 +202,8 @@ def _dual_bases_by_cuts(lp: _LinfLP, feas: np.ndarray, rtol: float = 1e-9,
             found[tuple(B)] = B
             h, g = lp.cut(B)
             cuts.append(h)
-            rhs.append(1.0 - g)
-        return t
+            rhs.append(level - g)
+        return None if t is None else t / level
 
     seeds = spatial(64) if feas0 is None else np.vstack([np.zeros((1, 3)), spatial(64)])
     f0 = np.zeros(len(feas)) if feas0 is None else feas0
@@ -216,19 +219,20 @@ def _dual_bases_by_cuts(lp: _LinfLP, feas: np.ndarray, rtol: float = 1e-9,
             add(cone[1])
     if not cuts:
         return np.zeros((0, lp.dim), int)
-    # the polytope is handled in x = u / scale, scale = 1 / max |h| (the ball's size): the
+    # the polytope is handled in x = u / scale, scale = level / max |h| (the ball's size): the
     # ball scales with the torque limits, and the vertices' rounding below and qhull's and
     # HiGHS's tolerances are absolute (limits 1e-3 of random_spec's made the vertices of a
     # ball of radius ~1e-2 violate their own cuts by more than rtol, every round)
-    scale = 1.0 / max(np.linalg.norm(c) for c in cuts)
+    scale = level / max(np.linalg.norm(c) for c in cuts)
     box = 10.0
     if feas0 is not None:            # the biased ball reaches (1 - g) / |h| from the origin
-        box *= max(1.0, max(rhs))
+        box *= max(1.0, max(rhs) / level)
     verified: set[tuple] = set()
     for _ in range(max_rounds):
         lim = box * 1e3
-        ball = _ball_vertices(np.array(cuts) * scale, feas, lim,
-                              c=None if feas0 is None else np.array(rhs),
+        # the cuts h . u <= level - g as (h scale / level) . x <= 1 - g / level
+        ball = _ball_vertices(np.array(cuts) * (scale / level), feas, lim,
+                              c=np.array(rhs) / level,
                               feas0=None if feas0 is None else feas0 / scale)
         if ball is None:
             break                                 # the admissible cone has no interior
@@ -291,19 +295,30 @@ class LinfSolver(ExactSolver):
     ENUMERATE_MAX = 200_000
     #: the cone rows keep weight 1 while |G| / |C| is within 2^+-this (see __init__)
     KAPPA_FREE_BITS = 20
+    #: the torque rows keep weight 1 while their largest entry is within 2^+-this of 1
+    TORQUE_FREE_BITS = 6
 
     def __init__(self, system: System, balance: str):
         super().__init__(system, balance)
         s = system
         ks = [h.shape[1] for h in s.H]
         dim = self.p + sum(ks) + 1
-        A = s.T + s.S @ self.F0                          # (nw, 3)
-        G = s.S @ self.N                                 # (nw, p)
         Hz = np.zeros((s.nw, sum(ks)))
         off = 0
         for i, sl in enumerate(s.slices):
             Hz[sl, off:off + ks[i]] = s.H[i]
             off += ks[i]
+        G = s.S @ self.N                                 # (nw, p)
+        # the torque rows times ts (a power of 2, exact) where their scale is far from 1:
+        # the LP's t is then ts t*, its dual vertices ts h, ts g (divided by ts below); the
+        # tolerances of the dual-feasibility and determinant tests, HiGHS's and qhull's are
+        # absolute, and torque limits 1e4 or 1e-4 times those of a random system moved radii
+        # by up to 0.9 (the cone rows and the t column are of scale 1)
+        big = float(max(np.abs(G).max(initial=0.0), np.abs(Hz).max(initial=0.0)))
+        e = int(np.round(np.log2(big))) if big > 0 else 0
+        ts = self.torque_scale = 2.0 ** -e if abs(e) > self.TORQUE_FREE_BITS else 1.0
+        A = ts * (s.T + s.S @ self.F0)                   # (nw, 3)
+        G, Hz = ts * G, ts * Hz
         one = np.ones((s.nw, 1))
         # the cone rows weighted by kappa (a power of 2, exact): their multipliers are about
         # |G| / (kappa |C|) of the torque rows', and h, t* do not depend on kappa; so where
@@ -320,31 +335,31 @@ class LinfSolver(ExactSolver):
         # the offsets (module doc): a0 = w0 + S f0, c0 = (-a0, a0, K f0)
         self.c0 = None
         if self.has_bias:
-            a0 = s.w0 + s.S @ self.f0
+            a0 = ts * (s.w0 + s.S @ self.f0)
             self.c0 = np.concatenate([-a0, a0, kappa * (self.K @ self.f0)])
         self.lp = _LinfLP(R, Cu, self.c0)
         enumerate_all = comb(R.shape[0], dim) <= self.ENUMERATE_MAX
         hold = None                  # t*(0) by one LP where the vertices are not all known
         if self.has_bias and not enumerate_all:
             sol = self.lp.solve(np.zeros(3)) if self.feasible(np.zeros((1, 3)))[0] else None
-            hold = np.inf if sol is None else sol[0]
+            hold = np.inf if sol is None else sol[0] / ts
         if enumerate_all:
             bases = _enumerate_dual_bases(R, dim)
         elif hold is None or hold <= 1.0:
-            bases = _dual_bases_by_cuts(self.lp, self.feas,
+            bases = _dual_bases_by_cuts(self.lp, self.feas, level=ts,
                                         feas0=self.feas0 if self.has_bias else None)
         else:                        # cannot hold: the first exit is 0, no set to describe
             bases = np.zeros((0, dim), int)
         self.bases = bases
         y = _basis_duals(R, bases)
-        self.h_all = -np.einsum("kd,kdj->kj", y, Cu[bases])  # per basis
+        self.h_all = -np.einsum("kd,kdj->kj", y, Cu[bases]) / ts  # per basis
         if not self.has_bias:
             # t*(u) = max_k h_k . u over the distinct rows (degenerate bases repeat them)
             self.h, owner = _distinct_rows(self.h_all)
             self.g = np.zeros(len(self.h))
         else:
             # t*(u) = max_k h_k . u + g_k over the distinct (h, g)
-            self.g_all = -np.einsum("kd,kd->k", y, self.c0[bases])
+            self.g_all = -np.einsum("kd,kd->k", y, self.c0[bases]) / ts
             hg, owner = _distinct_rows(np.c_[self.h_all, self.g_all])
             self.h, self.g = hg[:, :3], hg[:, 3]
         owner = owner.ravel()

@@ -89,6 +89,8 @@ class ConicPerRobotSolver(ExactSolver):
     RESTARTS = {3: 1e-2, 6: 1e-4}
     #: a phase-I margin below this (relative) means no interior: Clarabel solves that direction
     INTERIOR_RTOL = 1e-9
+    #: the torque rows keep weight 1 while their largest entry is within 2^+-this of 1
+    TORQUE_FREE_BITS = 6
 
     def __init__(self, system: System, balance: str):
         super().__init__(system, balance, equalities=True)
@@ -96,6 +98,16 @@ class ConicPerRobotSolver(ExactSolver):
         m, p = s.m, self.p
         self.A = np.vstack([s.P[i] @ (s.T + s.S @ self.F0)[sl] for i, sl in enumerate(s.slices)])
         self.G = np.vstack([s.P[i] @ (s.S @ self.N)[sl] for i, sl in enumerate(s.slices)])
+        # without bias, the torque rows times ts (a power of 2, exact) where their scale is
+        # far from 1: the program's t is then ts t* (divided by ts in __call__), its lam the
+        # same. The certificate's tolerances tol (1 + max|c_u| + t^2) hold t^2 against 1:
+        # torque limits 1e4 times those of a random system (t* ~ 1e-4) certified radii
+        # 4e-5 off. (With bias the first exit's level 1 would move with ts.)
+        big = float(np.abs(self.G).max(initial=0.0))
+        e = int(np.round(np.log2(big))) if big > 0 else 0
+        self.torque_scale = (2.0 ** -e if abs(e) > self.TORQUE_FREE_BITS and not s.has_bias
+                             else 1.0)
+        self.A, self.G = self.torque_scale * self.A, self.torque_scale * self.G
         self.slices = s.slices
         self._free_sets: dict = {}       # _free per active set
         self._face_sets: dict = {}       # _face_qp per active set
@@ -818,6 +830,8 @@ class ConicPerRobotSolver(ExactSolver):
             out = norm if idx.size == n else np.empty(idx.size)
             pk.robot_norms(np.ascontiguousarray(a), np.ascontiguousarray(lam @ self.G.T),
                            self._offs, out)
+            if self.torque_scale != 1.0:
+                out /= self.torque_scale
             if idx.size != n:
                 norm[idx] = out
             # the rest of the fallback's directions (no finite solution) are either
