@@ -851,3 +851,28 @@ def test_biased_l2_nearly_frictionless_against_reference(seed, policy, balance):
     rng = np.random.default_rng(seed % 97)
     U = np.vstack([S.unit_dirs(rng, 6), [[0, 0, 1.0], [0, 0, -1.0], [0, 1.0, 0], [0, -1.0, 0]]])
     np.testing.assert_allclose(case.radius(U), [ref.radius(u) for u in U], rtol=1e-6, atol=1e-9)
+
+
+@pytest.mark.parametrize("norm", ["l2", "linf"])
+@pytest.mark.parametrize("policy", ["class_B", "class_C", "optimal_force"])
+def test_first_exits_scale_with_limits_gravity_and_velocity(policy, norm):
+    """Torque limits x c, gravity x c and velocities x sqrt(c) scale every torque, force
+    and acceleration by c (the torques are linear in the accelerations, in g and in the
+    velocities squared), so every first exit is c times as far. The admissibility rows'
+    relaxation tol |u|, not relative to the u-part of rows whose constant dominates, made
+    class_B's exits drift by 2.6e-5 at c = 1e4 and 2.6e-7 at c = 1e2 (found by a search)."""
+    rng = np.random.default_rng(779)
+    g, v = tuple(rng.normal(size=2) * 3.0), tuple(rng.normal(size=3) * 0.5)
+    base = S.random_spec(np.random.default_rng(2), m=2, n_links=(2, 4), policy=policy,
+                         torque_norm=norm)
+    base = replace(base, robots=tuple(replace(r, torque_limit=tuple(8 * t for t in r.torque_limit))
+                                      for r in base.robots), gravity=g, object_velocity=v)
+    U = S.unit_dirs(np.random.default_rng(1), 200)
+    r1 = Case(base).radius(U)
+    assert np.isfinite(r1).all() and (r1 > 0).all()
+    for c in (1e-2, 1e2, 1e4):
+        spec = replace(base, robots=tuple(replace(r, torque_limit=tuple(c * t for t in r.torque_limit))
+                                          for r in base.robots),
+                       gravity=tuple(c * x for x in g),
+                       object_velocity=tuple(np.sqrt(c) * x for x in v))
+        np.testing.assert_allclose(Case(spec).radius(U), c * r1, rtol=1e-9)

@@ -226,8 +226,11 @@ def _by_row(rows: np.ndarray) -> np.ndarray:
 
 
 def split_rows(rows_u: np.ndarray, rows_0: np.ndarray, *, tol: float) -> SplitRows:
-    """Rows alpha . u + tol |u| + beta' >= 0 (rows_u (c, r, 3), beta' = rows_0 (c, r), the
-    caller's relaxed constants), prepared for :func:`ray_interval` as :class:`SplitRows`
+    """Rows alpha . u + tol |alpha| |u| + beta' >= 0 (rows_u (c, r, 3), beta' = rows_0 (c,
+    r), the caller's relaxed constants; the u-part's relaxation relative to its own size, as
+    a . u >= -tol |a| |u| for homogeneous rows: rows of unit length (alpha, beta) whose
+    constant dominates have |alpha| << 1, and tol |u| alone let first exits with gravity
+    drift with the scale, by 2.6e-5 relative at torque limits and gravity x 1e4), prepared for :func:`ray_interval` as :class:`SplitRows`
     (hold (c, rh, 4), fail (c, rf, 4)): the rows that hold at u = 0 (beta' >= 0) scaled by
     -1 / beta', the others by 1 / -beta', each with the coefficient of |u| as a 4th column;
     padded so that every map has at least one row of each kind (a zero row; a row
@@ -235,7 +238,8 @@ def split_rows(rows_u: np.ndarray, rows_0: np.ndarray, *, tol: float) -> SplitRo
     padding for every map (:func:`_row_extreme` takes it without a product)."""
     c, r = rows_0.shape
     b = rows_0
-    full = np.concatenate([rows_u, np.full((c, r, 1), tol)], axis=2)       # (c, r, 4)
+    full = np.concatenate([rows_u, tol * np.linalg.norm(rows_u, axis=2)[..., None]],
+                          axis=2)                                           # (c, r, 4)
     hold = b >= 0.0
     rh = int(hold.sum(axis=1).max(initial=0)) + 1
     rf = int((~hold).sum(axis=1).max(initial=0)) + 1
