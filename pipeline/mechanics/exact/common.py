@@ -67,6 +67,24 @@ ORDER_CUBES = 16
 ORDER_MIN = 512
 
 
+#: the torque rows of an exact solver's program keep weight 1 while their largest entry is
+#: within 2^+-this of 1 (:func:`torque_scale`)
+TORQUE_FREE_BITS = 6
+
+
+def torque_scale(rows: np.ndarray) -> float:
+    """The weight ts = 2^-e (a power of 2: the scaling is exact) that brings the largest
+    |entry| of the torque rows ``rows`` (torques per unit internal force, over the torque
+    limits) within a factor 2 of 1, e = round(log2 max |rows|); 1 where |e| <= TORQUE_FREE_BITS
+    (so that ordinary systems are computed bit for bit as before) or the rows are 0. The
+    programs' t is then ts t*. Their tolerances are partly absolute (HiGHS, qhull, the
+    determinant and certificate tests): torque limits 1e4 or 1e-4 times those of a random
+    system moved radii by up to 0.9 before."""
+    big = float(np.abs(rows).max(initial=0.0))
+    e = int(np.round(np.log2(big))) if big > 0 else 0
+    return 2.0 ** -e if abs(e) > TORQUE_FREE_BITS else 1.0
+
+
 def row_norms(U: np.ndarray) -> np.ndarray:
     """|u| of each row of U (N, k): np.linalg.norm(U, axis=1), the same sum in the same
     order (bit for bit), one column at a time instead of numpy's reduction along the short

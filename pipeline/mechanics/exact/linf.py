@@ -41,7 +41,7 @@ import numpy as np
 
 from pipeline.errors import SolverError, UnboundedError
 from pipeline.mechanics.directions import spatial
-from pipeline.mechanics.exact.common import ExactSolver
+from pipeline.mechanics.exact.common import ExactSolver, torque_scale
 from pipeline.mechanics.selection import Selection
 from pipeline.mechanics.system import System
 
@@ -295,8 +295,6 @@ class LinfSolver(ExactSolver):
     ENUMERATE_MAX = 200_000
     #: the cone rows keep weight 1 while |G| / |C| is within 2^+-this (see __init__)
     KAPPA_FREE_BITS = 20
-    #: the torque rows keep weight 1 while their largest entry is within 2^+-this of 1
-    TORQUE_FREE_BITS = 6
 
     def __init__(self, system: System, balance: str):
         super().__init__(system, balance)
@@ -309,14 +307,10 @@ class LinfSolver(ExactSolver):
             Hz[sl, off:off + ks[i]] = s.H[i]
             off += ks[i]
         G = s.S @ self.N                                 # (nw, p)
-        # the torque rows times ts (a power of 2, exact) where their scale is far from 1:
-        # the LP's t is then ts t*, its dual vertices ts h, ts g (divided by ts below); the
-        # tolerances of the dual-feasibility and determinant tests, HiGHS's and qhull's are
-        # absolute, and torque limits 1e4 or 1e-4 times those of a random system moved radii
-        # by up to 0.9 (the cone rows and the t column are of scale 1)
-        big = float(max(np.abs(G).max(initial=0.0), np.abs(Hz).max(initial=0.0)))
-        e = int(np.round(np.log2(big))) if big > 0 else 0
-        ts = self.torque_scale = 2.0 ** -e if abs(e) > self.TORQUE_FREE_BITS else 1.0
+        # the torque rows times ts (common.torque_scale; the cone rows and the t column are
+        # of scale 1): the LP's t is then ts t*, its dual vertices ts h, ts g (divided by ts
+        # below)
+        ts = self.torque_scale = torque_scale(np.hstack([G, Hz]))
         A = ts * (s.T + s.S @ self.F0)                   # (nw, 3)
         G, Hz = ts * G, ts * Hz
         one = np.ones((s.nw, 1))

@@ -64,7 +64,7 @@ import numpy as np
 from pipeline.errors import SolverError
 from pipeline.mechanics import conic
 from pipeline.mechanics.exact import per_robot_kernels as pk
-from pipeline.mechanics.exact.common import ORDER_MIN, ExactSolver, cube_order
+from pipeline.mechanics.exact.common import ORDER_MIN, ExactSolver, cube_order, torque_scale
 from pipeline.mechanics.exact.per_robot_active import ActiveSetPath, lp_bases, lp_vertex_max
 from pipeline.mechanics.selection import Selection
 from pipeline.mechanics.system import System
@@ -89,8 +89,6 @@ class ConicPerRobotSolver(ExactSolver):
     RESTARTS = {3: 1e-2, 6: 1e-4}
     #: a phase-I margin below this (relative) means no interior: Clarabel solves that direction
     INTERIOR_RTOL = 1e-9
-    #: the torque rows keep weight 1 while their largest entry is within 2^+-this of 1
-    TORQUE_FREE_BITS = 6
 
     def __init__(self, system: System, balance: str):
         super().__init__(system, balance, equalities=True)
@@ -98,15 +96,12 @@ class ConicPerRobotSolver(ExactSolver):
         m, p = s.m, self.p
         self.A = np.vstack([s.P[i] @ (s.T + s.S @ self.F0)[sl] for i, sl in enumerate(s.slices)])
         self.G = np.vstack([s.P[i] @ (s.S @ self.N)[sl] for i, sl in enumerate(s.slices)])
-        # without bias, the torque rows times ts (a power of 2, exact) where their scale is
-        # far from 1: the program's t is then ts t* (divided by ts in __call__), its lam the
-        # same. The certificate's tolerances tol (1 + max|c_u| + t^2) hold t^2 against 1:
-        # torque limits 1e4 times those of a random system (t* ~ 1e-4) certified radii
-        # 4e-5 off. (With bias the first exit's level 1 would move with ts.)
-        big = float(np.abs(self.G).max(initial=0.0))
-        e = int(np.round(np.log2(big))) if big > 0 else 0
-        self.torque_scale = (2.0 ** -e if abs(e) > self.TORQUE_FREE_BITS and not s.has_bias
-                             else 1.0)
+        # without bias, the torque rows times ts (common.torque_scale): the program's t is
+        # then ts t* (divided by ts in __call__), its lam the same. The certificate's
+        # tolerances tol (1 + max|c_u| + t^2) hold t^2 against 1: torque limits 1e4 times
+        # those of a random system (t* ~ 1e-4) certified radii 4e-5 off. (With bias the
+        # first exit's level 1 would move with ts.)
+        self.torque_scale = 1.0 if s.has_bias else torque_scale(self.G)
         self.A, self.G = self.torque_scale * self.A, self.torque_scale * self.G
         self.slices = s.slices
         self._free_sets: dict = {}       # _free per active set
