@@ -128,3 +128,21 @@ def test_sigterm_and_sigkill_leave_no_workers_and_the_rerun_resumes(tmp_path):
     reference = tmp_path / "reference"
     run_sweep(load_sweep(config), out_dir=reference, progress=False)
     assert_same_dataset(reference, out)
+
+
+def test_a_worker_whose_sweep_died_before_it_started_exits_at_once(tmp_path):
+    """The loky workers' initializer (runner._exit_with_parent) in a process whose sweep
+    process is already gone (killed by SIGKILL while the workers started: the worker was
+    re-parented before its initializer ran, and used to stay, idle, holding the caller's
+    pipes) exits with status 1; one whose given parent is another, living process returns
+    and the process goes on."""
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    code = ("import sys; from pipeline.sweep import runner; runner._exit_with_parent({pid}); "
+            "print('returned'); sys.exit(0)")
+    gone = subprocess.run([sys.executable, "-c", code.format(pid=dead.pid)],
+                          env=subprocess_env(), capture_output=True, text=True, timeout=120)
+    assert gone.returncode == 1 and "returned" not in gone.stdout, gone.stderr
+    alive = subprocess.run([sys.executable, "-c", code.format(pid=1)], env=subprocess_env(),
+                           capture_output=True, text=True, timeout=120)
+    assert alive.returncode == 0 and "returned" in alive.stdout, alive.stderr

@@ -243,11 +243,29 @@ def evaluate_case(planned: PlannedCase, *, directions: list, spatial: bool,
 _watching_parent = threading.Event()
 
 
+def _pid_alive(pid: int) -> bool:
+    """Whether a process ``pid`` exists (signal 0; another user's process counts)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
 def _exit_with_parent(parent_pid: int) -> None:
     """The loky workers' initializer: start (once per process) a daemon thread that ends
     the worker within a second of the sweep process ``parent_pid``'s death (the worker is
-    then re-parented, so ``os.getppid()`` changes). Nothing if the parent is another."""
-    if os.getpid() == parent_pid or os.getppid() != parent_pid or _watching_parent.is_set():
+    then re-parented, so ``os.getppid()`` changes). A worker whose sweep process died
+    before this ran (a SIGKILL in the first second, while the workers start: they were left
+    idle, re-parented to init, holding the caller's pipes) exits at once. Nothing if the
+    parent is another, living process."""
+    if os.getpid() == parent_pid or _watching_parent.is_set():
+        return
+    if os.getppid() != parent_pid:
+        if not _pid_alive(parent_pid):
+            os._exit(1)
         return
     _watching_parent.set()
 
