@@ -433,9 +433,14 @@ def check_dir_name(path: Path) -> None:
                            f"({long[0][:40]}...); expected names of at most {NAME_MAX} bytes")
 
 
+def table_dir(root: str | Path, table: str) -> Path:
+    """The directory of ``table``'s part files in the dataset ``root``."""
+    return Path(root) / f"{table}.parquet"
+
+
 def part_path(root: str | Path, table: str, batch: int) -> Path:
     """The part file of batch ``batch`` of ``table`` in the dataset ``root``."""
-    return Path(root) / f"{table}.parquet" / f"part-{batch:05d}.parquet"
+    return table_dir(root, table) / f"part-{batch:05d}.parquet"
 
 
 def _part_problem(path: Path, rec: dict, *, digest: bool) -> str | None:
@@ -524,7 +529,7 @@ class DatasetWriter:
 
     # -- paths
     def table_dir(self, table: str) -> Path:
-        return self.root / f"{table}.parquet"
+        return table_dir(self.root, table)
 
     def part_path(self, table: str, batch: int) -> Path:
         return part_path(self.root, table, batch)
@@ -844,7 +849,7 @@ def read_table(root: str | Path, table: str) -> pd.DataFrame:
 
     if table not in TABLES:
         raise ValueError(f"unknown table {table!r}; expected one of {TABLES}")
-    path = Path(root) / f"{table}.parquet"
+    path = table_dir(root, table)
     if not path.is_dir():
         raise DatasetError(f"{path}: no such table directory")
     return pd.read_parquet(path)
@@ -916,7 +921,7 @@ def read_dataset(root: str | Path) -> StoredDataset:
     if "name" not in manifest:
         raise DatasetError(f"{path / MANIFEST}: foreign manifest (no 'name' key); expected a "
                            f"manifest written by 'pipeline sweep'")
-    missing = [t for t in TABLES if not (path / f"{t}.parquet").exists()]
+    missing = [t for t in TABLES if not table_dir(path, t).exists()]
     if missing:
         raise DatasetError(f"{path}: dataset is missing "
                            + ", ".join(f"{t}.parquet" for t in missing))
@@ -933,7 +938,7 @@ def read_dataset(root: str | Path) -> StoredDataset:
                            f"repair it")
     frames = {}
     for table in TABLES:
-        where = path / f"{table}.parquet"
+        where = table_dir(path, table)
         try:
             frames[table] = read_table(path, table)
         except (OSError, ValueError, pa.ArrowException) as exc:
@@ -969,7 +974,7 @@ def _stored_part_problems(root: Path, manifest: dict) -> list[str]:
         problems += [f"batch {b}: not recorded in the manifest" for b in range(n_batches)
                      if b not in records]
         for t in TABLES:
-            for part in sorted((root / f"{t}.parquet").glob("part-*.parquet")):
+            for part in sorted(table_dir(root, t).glob("part-*.parquet")):
                 m = PART_NAME.fullmatch(part.name)
                 if m is None or int(m.group(1)) not in records:
                     problems.append(f"{t}.parquet/{part.name}: a part the manifest does not "
