@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import bias_reference as R
 import numpy as np
 import pytest
 import systems as S
@@ -12,6 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pipeline.mechanics.case import Case
+from pipeline.mechanics.regions import region_labels
 from pipeline.mechanics.system import System
 
 HSET = settings(max_examples=6, deadline=None)
@@ -463,9 +465,18 @@ def test_four_robot_l2_pruned_maps_against_clarabel_and_the_full_set(policy, mon
     """Four robots under l2: more candidate active sets than policies.PRUNE_CANDIDATES, so
     only those that can be chosen are kept (optimal_*: a critical region; min_squeeze: the
     least squeeze attainable on their active rows). Their radii are cvxpy + Clarabel's
-    (min_squeeze: the two-stage reference), and with and without gravity and spin the radii,
-    forces and pieces equal those of every candidate (the pruning switched off) on random
-    directions."""
+    (min_squeeze: the two-stage reference; with gravity and spin, optimal_*: the biased
+    reference), and with and without gravity and spin the radii, forces and regions equal
+    those of every candidate (the pruning switched off) on random directions.
+
+    Equal to the exactness tolerance RTOL, not to rounding: a pruned candidate is optimal on
+    a set of measure zero only, but where it nearly duplicates a kept one (forces 1e-9
+    apart), the selection, which admits a map whose cone rows are off by up to
+    selection.ADMISSIBLE_TOL = 1e-10 |u|, can choose it on a whole region, for a larger
+    radius: over 600 biased random systems (seeds 0-24 and 100-299, each policy) up to
+    9.3e-9 above, the pruned set's radii the nearer to Clarabel's (random_spec(
+    default_rng(244)), optimal_wrench: 1.7e-9 against the full set's 1.1e-8). A pruned map
+    that matters moves radii by far more."""
     from pipeline.mechanics import policies
 
     def n_maps(case):         # the candidate maps of the case's stages (policies.policy_stages)
@@ -487,6 +498,11 @@ def test_four_robot_l2_pruned_maps_against_clarabel_and_the_full_set(policy, mon
             case = Case(spec)
         U = S.unit_dirs(np.random.default_rng(7), 120 if bias else 300)   # the full biased set is slow
         got = case.boundary(U)
+        if bias and policy != "min_squeeze":
+            ref = R.BiasReference(spec, balance="force" if policy == "optimal_force" else "wrench",
+                                  norm="l2")
+            np.testing.assert_allclose(got.radius[:6], [ref.radius(u) for u in U[:6]],
+                                       rtol=RTOL, atol=ATOL)
         n_kept = n_maps(case)
         monkeypatch.setattr(policies, "PRUNE_CANDIDATES", 10 ** 9)
         full_case = Case(spec)
@@ -494,9 +510,22 @@ def test_four_robot_l2_pruned_maps_against_clarabel_and_the_full_set(policy, mon
         n_all = n_maps(full_case)
         monkeypatch.setattr(policies, "PRUNE_CANDIDATES", 64)
         assert n_kept < n_all and n_full <= n_all
-        np.testing.assert_allclose(got.radius, full.radius, rtol=1e-12, atol=0)
-        np.testing.assert_allclose(got.forces, full.forces, rtol=1e-9, atol=1e-9)
-        assert np.array_equal(got.region, full.region)
+        np.testing.assert_allclose(got.radius, full.radius, rtol=RTOL, atol=0)
+        scale = np.abs(full.forces).max(axis=1, keepdims=True) + 1.0
+        assert np.all(np.abs(got.forces - full.forces) <= 1e-7 * scale)
+        # the region is that of the object force at the exit point: where it sits on a cone
+        # edge (random_spec(default_rng(168)), optimal_force, biased: radii 1.5e-11 apart,
+        # labels C2 and P2) the labels may differ, but only where moving the exit point by
+        # 1e-8 of its radius changes the label
+        differ = np.flatnonzero(got.region != full.region)
+        if bias and differ.size:
+            sysm = full_case.system
+            label = lambda r: region_labels(sysm.contacts, sysm.object_force(
+                U[differ] * r[:, None]) + sysm.balance_offset("force"))
+            r = full.radius[differ]
+            assert np.all(label(r * (1 - 1e-8)) != label(r * (1 + 1e-8)))
+        else:
+            assert not differ.size
     run()
 
 

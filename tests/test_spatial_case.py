@@ -134,6 +134,37 @@ def test_programs_the_interior_point_leaves_go_to_clarabel():
     np.testing.assert_allclose(x2[::2][okc[::2], 0], xc[::2][okc[::2], 0], rtol=1e-12)
 
 
+def test_clarabel_answers_that_fail_the_certificate_are_polished():
+    """Clarabel's answers at its tight tolerance can be Solved and still 1e-7 off the
+    optimum (degenerate linf vertices, active rows at s ~ 1e-7): on such a system,
+    clarabel_solve and clarabel_batch replace an answer that fails the certificate by
+    Newton's method on its cone states (programs.polish). The polished optima are the
+    active-set path's (exit_t: its own patterns from neighbouring directions, a different
+    algorithm) to 1e-9 where raw Clarabel was more than 1e-8 off, and certified."""
+    import clarabel
+    rng = np.random.default_rng(24)     # three arms, optimal_force, linf, pyramids, bias
+    case = SpatialCase(ss.random_system(rng, m=3, policy="optimal_force", torque_norm="linf",
+                                        bias=True, cones=("pyramid",)))
+    pr = case.programs
+    D = unit(rng, 150)
+    t_fast, _ = pr.exit_t(D)
+    scale = np.linalg.norm(D @ pr.rows.Pd[~pr.rows.force_rows].T, axis=1)
+    H = (D / scale[:, None]) @ pr.rows.Pd.T
+    c, G, cones = pr.c, pr.exit_G, pr.rows.cones
+    P, A, cl = programs._clarabel_data(G, cones)
+    raw = np.array([clarabel.DefaultSolver(P, c, A, h, cl, programs._clarabel_settings(
+        programs.CLARABEL_TOLS[0])).solve().x[0] for h in H]) * scale
+    off = np.abs(raw - t_fast) / t_fast > 1e-8
+    assert off.sum() >= 3
+    X, Z, ok = programs.clarabel_batch(c, G, H[off], cones)
+    cert = programs.certify(c, G, H[off], X, Z, cones)
+    assert ok.all() and cert.sum() >= off.sum() - 2
+    np.testing.assert_allclose(X[cert, 0] * scale[off][cert], t_fast[off][cert], rtol=1e-9)
+    for k in np.flatnonzero(off)[:3]:
+        x = programs.clarabel_solve(c, G, H[k], cones)
+        assert x[0] * scale[k] == pytest.approx(t_fast[k], rel=1e-9)
+
+
 @pytest.mark.parametrize("policy", ["optimal_force", "optimal_wrench"])
 def test_later_calls_start_from_earlier_solutions(policy):
     """The second call of a case's first exit starts from the first call's solutions (no

@@ -706,13 +706,52 @@ def _clarabel_settings(tol: float):
     return st
 
 
+def polish(c: np.ndarray, G: np.ndarray, h: np.ndarray, x: np.ndarray, z: np.ndarray,
+           cones: conic.Cones) -> tuple[np.ndarray, np.ndarray] | None:
+    """(x, z) of the program min c^T x s.t. G x + s = h, s in K polished from a near
+    solution (x (n,), z (d,)): Newton's method on the cone-state pattern read off it
+    (conic_kernels.cone_states_one at each ratio of POLISH_RATIOS in turn, then
+    pattern_newton_one: NEWTON_STEPS steps, APEX_SWITCHES switches), the first result
+    where the primal-dual certificate holds to CERT_TOL (:func:`certify`), else None.
+
+    Clarabel's answers at its looser tolerance (or AlmostSolved) can be 1e-7 off the optimum
+    where the dual is large against the gap tolerance (h ~ 15, t* ~ 0.7: random_system(
+    default_rng(4)), m = 4, optimal_force, l2_per_robot, pyramids, bias, where an active
+    row stood at s = 2.9e-7, z = 1.4e-3: read as active at the ratio 1e-3 only); Newton
+    from there meets the optimum to rounding."""
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(z))):
+        return None
+    cd = _cone_data(G, cones)
+    l, heads, qs = cones.l, cd["heads"], cd["qs"]
+    G, h = np.ascontiguousarray(G, dtype=float), np.ascontiguousarray(h, dtype=float)
+    c, x, z = (np.ascontiguousarray(a, dtype=float) for a in (c, x, z))
+    fwork, piv = kern.newton_work(G, l, qs)
+    s = h - G @ x
+    tried = []
+    for ratio in POLISH_RATIOS:
+        st = np.empty(l + qs.size, np.int64)
+        kern.cone_states_one(l, heads, s, z, ratio, st)
+        if any(np.array_equal(st, t) for t in tried):
+            continue
+        tried.append(st.copy())
+        xo, zo, so = np.zeros_like(x), np.zeros_like(z), np.empty_like(st)
+        if kern.pattern_newton_one(c, G, cd["GG"], h, x.copy(), z.copy(), l, heads, qs, st,
+                                   NEWTON_STEPS, NEWTON_ATOL, NEWTON_STEP_RTOL, NEWTON_STALL,
+                                   APEX_SWITCHES, xo, zo, so, fwork, piv) and \
+                kern.certify_one(c, G, h, xo, zo, l, heads, qs, CERT_TOL):
+            return xo, zo
+    return None
+
+
 def clarabel_batch(c: np.ndarray, G: np.ndarray, h: np.ndarray, cones: conic.Cones
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(x (N, n), z (N, d), solved (N,)) of the N programs min c^T x s.t. G x + s = h_k,
     s in K, one Clarabel solve each at the tolerance CLARABEL_TOLS[0] (the matrices built
     once). A row counts as solved where Clarabel reports Solved, or AlmostSolved (it often
     stalls just short of 1e-10) with a primal-dual certificate to CERT_TOL
-    (:func:`certify`); the others come back False (zeros)."""
+    (:func:`certify`); a row whose answer fails the certificate (Solved ones too: 1.2e-7
+    off the optimum on random_system(default_rng(24)), linf) is replaced by its
+    :func:`polish` where that certifies. The others come back False."""
     import clarabel
     n, d = G.shape[1], G.shape[0]
     P, A, cl = _clarabel_data(G, cones)
@@ -727,8 +766,15 @@ def clarabel_batch(c: np.ndarray, G: np.ndarray, h: np.ndarray, cones: conic.Con
         if status.endswith("Solved"):
             x[k], z[k] = sol.x, sol.z
             ok[k], almost[k] = status == "Solved", status == "AlmostSolved"
-    if almost.any():
-        ok[almost] = certify(cc, G, h[almost], x[almost], z[almost], cones)
+    found = ok | almost
+    if found.any():
+        idx = np.flatnonzero(found)
+        cert = certify(cc, G, h[idx], x[idx], z[idx], cones)
+        ok[idx[cert]] = True
+        for k in idx[~cert]:
+            better = polish(cc, G, h[k], x[k], z[k], cones)
+            if better is not None:
+                (x[k], z[k]), ok[k] = better, True
     return x, z, ok
 
 
@@ -736,7 +782,9 @@ def clarabel_solve(c: np.ndarray, G: np.ndarray, h: np.ndarray, cones: conic.Con
                    unbounded_ok: bool = False, dual: bool = False):
     """x of one program min c^T x s.t. G x + s = h, s in K by Clarabel (tolerances
     CLARABEL_TOLS in turn); None when it is infeasible (or not solved at any of them), x
-    with x[0] = inf when it is unbounded and ``unbounded_ok``. With ``dual``: (x, z)."""
+    with x[0] = inf when it is unbounded and ``unbounded_ok``. With ``dual``: (x, z). An
+    answer that fails the primal-dual certificate (:func:`certify`, CERT_TOL) is replaced
+    by its :func:`polish` where that certifies."""
     import clarabel
     n = G.shape[1]
     P, A, cl = _clarabel_data(G, cones)
@@ -751,8 +799,10 @@ def clarabel_solve(c: np.ndarray, G: np.ndarray, h: np.ndarray, cones: conic.Con
         if "Infeasible" in status:
             return None
         if "Solved" in status:
-            return (np.asarray(sol.x, float), np.asarray(sol.z, float)) if dual else \
-                np.asarray(sol.x, float)
+            x, z = np.asarray(sol.x, float), np.asarray(sol.z, float)
+            if not certify(c, G, h[None], x[None], z[None], cones)[0]:
+                x, z = polish(c, G, h, x, z, cones) or (x, z)
+            return (x, z) if dual else x
     return None
 
 
@@ -797,6 +847,8 @@ METRIC_FLOOR = 1e-3
 DIRECT_MAX = 1 << 18
 #: active-set repairs (conic_kernels.repair_pattern) after the attempts fail
 REPAIRS = 2
+#: the cone-state ratios :func:`polish` reads a near solution's pattern at, in turn
+POLISH_RATIOS = (STATE_RATIO, 1e-3, 1e-2, 1e-1)
 #: cone-state switches per Newton run (conic_kernels.pattern_newton_one's ``switches``):
 #: 1 or 3 instead of 2 (with 6 steps after a switch) gave the same interior-point counts
 #: within 20 and times within the
