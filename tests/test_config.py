@@ -406,10 +406,20 @@ def test_typos_in_system_and_defaults_keys_are_caught_where_they_are():
 def test_report_figures_select_cases_by_options_and_axes():
     doc = sweep_doc(sweep={"mu": [[1, 1], [0.5, 0.5]], "object.mass": [1, 2]})
     ok = [{"id": "a", "system": "s", "mu": [1.0, 1.0]},
-          {"id": "b", "system": "s", "object.mass": 2.0, "policy": "class_B", "colour": "red"},
-          {"id": "c", "title": "no system: not checked against cases"}]
+          {"id": "b", "system": "s", "object.mass": 2.0, "policy": "class_B"},
+          {"id": "c", "policy": "class_C"}]           # no system: not checked against cases
     cfg = parse_sweep({**doc, "report": {"figures": ok}})
-    assert cfg.report["figures"][1]["colour"] == "red"  # kept raw
+    assert cfg.report["figures"][1] == ok[1]            # kept as given
+    # a key that is neither an option nor an axis of the sweep (a misspelt one would select
+    # more cases than meant), and a report key other than figures
+    for fig, key in (({"id": "x", "system": "s", "colour": "red"}, "report.figures.0.colour"),
+                     ({"id": "x", "object.mas": 2.0}, "report.figures.0.object.mas")):
+        with pytest.raises(ConfigError, match="unknown key") as err:
+            parse_sweep({**doc, "report": {"figures": [fig]}})
+        assert err.value.key == key and "object.mass" in str(err.value)
+    with pytest.raises(ConfigError, match="valid choices: figures") as err:
+        parse_sweep({**doc, "report": {"figures": ok, "title": "x"}})
+    assert err.value.key == "report.title"
     for bad in ({"id": "x", "system": "s", "object.mass": 3.0},
                 {"id": "x", "system": "s", "policy": "class_C"},
                 {"id": "x", "system": "s", "mu": [0.5, 1.0]}):

@@ -12,7 +12,7 @@ A sweep file (see the README for the full reference)::
     defaults: {...}                # merged under every system
     systems:
       case-I: {..., sweep: {mu: [[0.5, 0.5]]}}   # per-system override of global axes
-    report: {figures: [...]}       # kept raw, validated lightly
+    report: {figures: [...]}       # kept raw, checked by report_figures.check_report
 
 :func:`load_sweep` validates the whole file, including every expanded case (so that
 ``validate`` catches a bad combination); only mechanical failures (a singular arm) are left to

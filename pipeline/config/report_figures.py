@@ -53,10 +53,21 @@ def _check_finite(value: object, key: str, source: str) -> None:
             _check_finite(v, f"{key}.{k}", source)
 
 
+#: the keys of the ``report`` section, and a figure's keys besides the options and the
+#: sweep's axis keys
+REPORT_KEYS = ("figures",)
+FIGURE_KEYS = ("id", "system")
+
+
 def check_report(report: Mapping, cfg: SweepConfig) -> None:
-    """Light checks: figures are mappings with a unique string ``id``; a figure naming a
-    ``system`` must match at least one case of the sweep (by the options and axis keys it
-    gives; other keys are left to the report)."""
+    """Checks of the ``report`` section: only REPORT_KEYS; figures are mappings with a
+    unique string ``id`` and keys among FIGURE_KEYS, the options (OPTION_KEYS) and the
+    sweep's axis keys (a misspelt key would otherwise be ignored by the report's matching);
+    a figure naming a ``system`` must match at least one case of the sweep (by the options
+    and axis keys it gives)."""
+    check_mapping(report, "report", source=cfg.source, allowed=REPORT_KEYS)
+    axis_keys = sorted({k for c in cfg.cases for k in c.axis_values})
+    figure_keys = FIGURE_KEYS + OPTION_KEYS + tuple(k for k in axis_keys if k not in OPTION_KEYS)
     figures = report.get("figures")
     if figures is None:
         return
@@ -66,7 +77,7 @@ def check_report(report: Mapping, cfg: SweepConfig) -> None:
     ids = set()
     for i, fig in enumerate(figures):
         key = f"report.figures.{i}"
-        check_mapping(fig, key, source=cfg.source, required=("id",))
+        check_mapping(fig, key, source=cfg.source, required=("id",), allowed=figure_keys)
         if not isinstance(fig["id"], str) or fig["id"] in ids:
             raise ConfigError(f"{key}.id", f"missing, non-string or duplicate id {fig['id']!r}",
                               expected="a unique string", source=cfg.source)

@@ -103,7 +103,7 @@ def _match_spec(ds: LoadedDataset, spec: dict, base_mask: pd.Series) -> pd.DataF
     c = ds.cases
     m = pd.Series(True, index=c.index)
     for key, val in spec.items():
-        if key in ("id", "title", "caption"):
+        if key == "id":
             continue
         if key == "mu":
             m &= c["mu_pair"].map(lambda v: _mu_match(v, val))
