@@ -219,6 +219,50 @@ def test_per_robot_interior_point_solves_almost_every_direction_itself(monkeypat
     assert len(calls) <= 0.02 * 4000
 
 
+def parallel_normals_spec(seed: int, m: int):
+    """random_spec's arms with every contact normal at 90 deg (pushing up) and random mu:
+    every balancing distribution has the same total normal force m0 a_y."""
+    rng = np.random.default_rng(seed)
+    spec = S.random_spec(rng, m=m, n_links=(2, 4))
+    return dataclasses.replace(spec, robots=tuple(
+        dataclasses.replace(r, normal_deg=90.0, mu=float(rng.uniform(0.3, 0.9)))
+        for r in spec.robots))
+
+
+@pytest.mark.parametrize("norm", NORMS)
+def test_min_squeeze_with_every_distribution_tied_against_two_stage_clarabel(norm):
+    """Parallel normals: the total normal force is the same for every distribution, so the
+    tie-break, the least torque norm, runs over every admissible distribution. Under
+    l2_per_robot and linf the l2 program's candidate maps gave radii 1.6 % and 8.7 % below
+    the two-stage reference (parallel_normals_spec(3, 3)); the radii are the reference's,
+    with and without gravity and spin (then against the biased cone program under the
+    wrench balance, the same optimum), and the boundary's class is still ``squeeze``."""
+    from pipeline.mechanics import exact
+    rng = np.random.default_rng(3)
+    for seed, m in ((3, 3), (3, 2), (0, 4)):
+        spec = S.with_options(parallel_normals_spec(seed, m), policy="min_squeeze",
+                              torque_norm=norm)
+        case = Case(spec)
+        assert exact.squeeze_is_constant(case.system)
+        U = np.column_stack([rng.normal(0, 0.3, 8), np.ones(8), rng.normal(0, 0.3, 8)])
+        U /= np.linalg.norm(U, axis=1, keepdims=True)        # mostly upwards: pushed up
+        got, want = compare(spec, U, kind="squeeze", case=case)
+        assert np.count_nonzero(want) >= 4
+        assert set(case.boundary(U).klass[got > 0]) == {"squeeze"}
+        biased = dataclasses.replace(spec, gravity=(0.0, -2.0), object_velocity=(0.1, 0.0, 0.3),
+                                     robots=tuple(dataclasses.replace(
+                                         r, torque_limit=tuple(30.0 * t for t in r.torque_limit))
+                                         for r in spec.robots))
+        ref = R.BiasReference(biased, balance="wrench", norm=norm)
+        np.testing.assert_allclose(Case(biased).radius(U[:4]), [ref.radius(u) for u in U[:4]],
+                                   rtol=RTOL, atol=ATOL)
+    # normals that are not all parallel: the squeeze varies, the linear maps decide
+    spec = parallel_normals_spec(3, 3)
+    spec = dataclasses.replace(spec, robots=(dataclasses.replace(spec.robots[0], normal_deg=80.0),)
+                               + spec.robots[1:])
+    assert not exact.squeeze_is_constant(Case(S.with_options(spec, policy="min_squeeze")).system)
+
+
 @pytest.mark.parametrize("norm", NORMS)
 @pytest.mark.parametrize("m", [2, 3, 4])
 def test_min_squeeze_against_two_stage_clarabel(norm, m):

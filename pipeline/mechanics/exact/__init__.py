@@ -28,6 +28,8 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+import numpy as np
+
 from pipeline.mechanics.spec import CaseSpec
 
 if TYPE_CHECKING:
@@ -35,8 +37,36 @@ if TYPE_CHECKING:
     from pipeline.mechanics.system import System
 
 
-def uses_linear_maps(spec: CaseSpec) -> bool:
-    """Whether the case's policy is a finite choice of linear force maps (policies.py)."""
+#: the total normal force sum_i n_i . f_i counts as the same for every balancing
+#: distribution where its gradient in the free coordinates, N^T n, is at most this
+#: fraction of |n| (N orthonormal; exactly parallel normals leave rounding, ~1e-16)
+SQUEEZE_CONSTANT_RTOL = 1e-12
+
+
+def squeeze_is_constant(system: System) -> bool:
+    """Whether every distribution that balances the object (wrench balance) has the same
+    total normal force sum_i n_i . f_i: the stacked normals n lie in the row space of the
+    balance matrix E (n = E^T y), as with parallel normals (n . F = n_1 . sum_i f_i, which
+    the balance fixes), so that N^T n = 0 for the null-space basis N of E. Then
+    ``min_squeeze``'s tie covers every admissible distribution and its tie-break, the
+    least torque norm, is ``optimal_wrench``'s optimum."""
+    from pipeline.mechanics.system import parametrise
+
+    nu = np.concatenate([c.normal for c in system.contacts])
+    N = parametrise(system, "wrench").N
+    return bool(np.linalg.norm(N.T @ nu) <= SQUEEZE_CONSTANT_RTOL * np.linalg.norm(nu))
+
+
+def uses_linear_maps(spec: CaseSpec, system: System | None = None) -> bool:
+    """Whether the case's policy is a finite choice of linear force maps (policies.py).
+    ``min_squeeze`` under ``l2_per_robot`` or ``linf`` is not where the total normal force
+    is the same for every distribution (:func:`squeeze_is_constant`, ``system`` given):
+    its least torque norm over that whole tie is the exact solver's (the l2 program's
+    candidate maps hold only some of the tie's distributions: 1.6 % (l2_per_robot) and
+    8.7 % (linf) smaller radii with three parallel normals)."""
+    if (spec.policy == "min_squeeze" and spec.torque_norm != "l2" and system is not None
+            and squeeze_is_constant(system)):
+        return False
     return spec.policy in ("class_B", "class_C", "min_squeeze") or spec.torque_norm == "l2"
 
 
@@ -47,10 +77,15 @@ def make_solver(system: System) -> ExactSolver:
     from pipeline.mechanics.exact.linf import LinfSolver
     from pipeline.mechanics.exact.per_robot_conic import ConicPerRobotSolver
     from pipeline.mechanics.exact.per_robot_pair import PerRobotSolver
+    from pipeline.mechanics.policies import ForceMap
 
     balance = system.spec.balance
     if system.spec.torque_norm == "linf":
-        return LinfSolver(system, balance)
-    if system.m != 2 or system.has_bias:        # bias: the first-exit cone program
-        return ConicPerRobotSolver(system, balance)
-    return PerRobotSolver(system, balance)
+        solver = LinfSolver(system, balance)
+    elif system.m != 2 or system.has_bias:        # bias: the first-exit cone program
+        solver = ConicPerRobotSolver(system, balance)
+    else:
+        solver = PerRobotSolver(system, balance)
+    if system.spec.policy == "min_squeeze":       # (squeeze_is_constant): labelled as such
+        solver.map = ForceMap(solver.map.key, "squeeze", "", solver.map.phi)
+    return solver
