@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import systems as S
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from pipeline.mechanics import sets
@@ -64,6 +64,7 @@ def cubed_max_radius(Q):
 
 @settings(max_examples=12, deadline=None)
 @given(seed=st.integers(0, 2 ** 32 - 1), n=st.integers(2, 4))
+@example(seed=3765, n=2)      # a kink where r peaks: the trapezoid's bound alone was 1.3x short
 def test_intersection_of_ellipsoids_against_closed_form_meridians(seed, n):
     """Kinks where the largest form changes (the key), not given to the quadrature: the
     volume to the requested 1e-4, the error estimate below it and above the actual error."""

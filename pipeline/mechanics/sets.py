@@ -665,8 +665,12 @@ def _adaptive_lines(fun, g, lo, hi, brk_lo, brk_hi, n_groups, rtol, budget, *, k
     where the key is constant) every panel with a key switch seen between its nodes
     (:func:`_key_brackets`) is cut there: the switch is bracketed to below SWITCH_WIDTH
     (:func:`_locate_key_switches`), the bracket [a, b] taken out of the panel and integrated
-    by the trapezoid rule, error estimate (b - a) |f(b) - f(a)| / 2 (a bound where f is
-    monotone on [a, b]), and the panel's two parts, smooth, get rules of their own. Other
+    by the trapezoid rule, error estimate (b - a) max(|f(b) - f(a)| / 2, |f(m) - (f(a) +
+    f(b)) / 2|), m the bracket's midpoint (a bound where f is monotone on [a, b], and where
+    f is two lines meeting at the switch: the trapezoid's error is then (b - a) / 2 times
+    the kink's height above the chord, at most twice the midpoint's; the first term alone
+    missed kinks where f peaks, as the least of two radii does: 1.3x below the actual error
+    on two random ellipsoids), and the panel's two parts, smooth, get rules of their own. Other
     panels are bisected while their group's summed error exceeds rtol times its summed
     |integral| (the fewest of largest error, :func:`_to_refine`). Ends when nothing is cut,
     or when the budget cannot pay the next round (the estimates then are those of the panels
@@ -704,11 +708,13 @@ def _adaptive_lines(fun, g, lo, hi, brk_lo, brk_hi, n_groups, rtol, budget, *, k
             ok = (hi[p] - lo[p] > 2 * SWITCH_WIDTH) & (bb > ba)
             p, bg, *rest = (v[ok] for v in br)
             if p.size:
-                if not budget.take(p.size * 2 * _switch_steps(rest[1] - rest[0])):
+                if not budget.take(p.size * (2 * _switch_steps(rest[1] - rest[0]) + 1)):
                     break
                 a, b, fa, fb = _locate_key_switches(fun, bg, *rest)
+                fm = fun(bg, 0.5 * (a + b))[0]
                 gap_k += np.bincount(bg, weights=0.5 * (b - a) * (fa + fb), minlength=n_groups)
-                gap_e += np.bincount(bg, weights=0.5 * (b - a) * np.abs(fb - fa), minlength=n_groups)
+                gap_e += np.bincount(bg, weights=(b - a) * np.maximum(
+                    0.5 * np.abs(fb - fa), np.abs(fm - 0.5 * (fa + fb))), minlength=n_groups)
                 switched[p] = True
                 one = np.ones(p.size, bool)
                 cuts.append((np.concatenate([p, p]), np.concatenate([a, b]),
