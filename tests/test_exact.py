@@ -141,6 +141,17 @@ def test_nearly_frictionless_contacts_against_clarabel(seed, m, policy, norm):
     assert (want > 1e-3).any()
 
 
+def test_linf_cutting_planes_close_where_highs_default_tolerance_left_a_vertex_open():
+    """A three-robot linf system (found by hypothesis locally) whose cutting planes, with
+    HiGHS's default feasibility tolerance 1e-7, kept a vertex whose LP value stayed above
+    1 + 1e-9 with a basis already cut: Case raised SolverError after 200 rounds. Its radii
+    are Clarabel's."""
+    spec = S.random_spec(np.random.default_rng(8749), m=3, n_links=(2, 4),
+                         policy="optimal_force", torque_norm="linf")
+    got, want = compare(spec, directions(spec))
+    assert (want > 1e-3).sum() >= 5
+
+
 @pytest.mark.parametrize("norm", ["l2_per_robot", "linf"])
 @pytest.mark.parametrize("policy", ["optimal_force", "optimal_wrench"])
 def test_four_robots_with_four_link_arms_against_clarabel(policy, norm):

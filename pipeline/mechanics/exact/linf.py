@@ -100,6 +100,10 @@ def _enumerate_dual_bases(R: np.ndarray, dim: int) -> np.ndarray:
     return np.vstack(found) if found else np.zeros((0, dim), int)
 
 
+#: HiGHS's primal and dual feasibility tolerances in the LP of :class:`_LinfLP`
+FEAS_TOL = 1e-10
+
+
 class _LinfLP:
     """The linf LP  min t s.t. R x <= Cu u + c0  at one acceleration (c0 None: no offset),
     by HiGHS (scipy linprog, dual simplex, so the solution is basic), and an optimal basis
@@ -113,9 +117,18 @@ class _LinfLP:
         self.c[-1] = 1.0
 
     def solve(self, u: np.ndarray):
-        """(t*, x*, y*) at u, or None where the LP is infeasible or fails."""
-        res = self._linprog(self.c, A_ub=self.R, b_ub=self.rhs(u), bounds=(None, None),
-                            method="highs-ds")
+        """(t*, x*, y*) at u, or None where the LP is infeasible or fails. HiGHS's primal
+        and dual feasibility tolerances are FEAS_TOL (its default, 1e-7, where that fails):
+        at its default a vertex of the cutting planes could keep an LP value above
+        1 + 1e-9 with a basis already cut, and the planes never closed
+        (random_spec(default_rng(8749)), m = 3, optimal_force)."""
+        b = self.rhs(u)
+        res = self._linprog(self.c, A_ub=self.R, b_ub=b, bounds=(None, None), method="highs-ds",
+                            options=dict(primal_feasibility_tolerance=FEAS_TOL,
+                                         dual_feasibility_tolerance=FEAS_TOL))
+        if res.status not in (0, 2):         # 2: infeasible, whatever the tolerance
+            res = self._linprog(self.c, A_ub=self.R, b_ub=b, bounds=(None, None),
+                                method="highs-ds")
         if res.status != 0:
             return None
         return float(res.fun), np.asarray(res.x), -np.asarray(res.ineqlin.marginals)
