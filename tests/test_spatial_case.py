@@ -10,7 +10,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import spatial_systems as ss
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from pipeline.mechanics import conic
@@ -103,7 +103,8 @@ def test_active_set_path_equals_the_interior_point_and_the_reference(policy, nor
 def test_programs_the_interior_point_leaves_go_to_clarabel():
     """solve_programs: the compiled interior point's optima (the first-exit t*) are
     Clarabel's on the same programs (cvxpy-free: Clarabel called directly), every pair
-    it returns is certified, and programs it does not converge are solved by Clarabel."""
+    it returns is certified, programs it does not converge are taken from its last point
+    where that certifies (polished), else solved by Clarabel."""
     rng = np.random.default_rng(40)
     case = SpatialCase(ss.random_system(rng, m=3, policy="optimal_force", bias=True,
                                         cones=("circular",)))
@@ -121,15 +122,27 @@ def test_programs_the_interior_point_leaves_go_to_clarabel():
                             tol=1e-7).all()
     real = conic.solve_conic
 
-    def half(*a, **k):                  # the interior point "fails" on every other program
-        res = real(*a, **k)
-        res.converged[::2] = False
-        return res
+    def half(lost):                     # the interior point "fails" on every other program
+        def run(*a, **k):
+            res = real(*a, **k)
+            res.converged[::2] = False
+            if lost:                    # ... and its last point is lost
+                res.x[::2] = np.nan
+            return res
+        return run
     try:
-        conic.solve_conic = half
+        # where it stops short its last point is polished (or certified as it is): here
+        # the converged points, so the same optima
+        conic.solve_conic = half(False)
+        x1, z1, ok1 = programs.solve_programs(pr.c, pr.exit_G, h, pr.rows.cones)
+        conic.solve_conic = half(True)
         x2, z2, ok2 = programs.solve_programs(pr.c, pr.exit_G, h, pr.rows.cones)
     finally:
         conic.solve_conic = real
+    assert np.array_equal(ok1, ok)
+    np.testing.assert_allclose(x1[ok, 0], x[ok, 0], rtol=1e-9)
+    assert programs.certify(pr.c, pr.exit_G, h[ok1], x1[ok1], z1[ok1], pr.rows.cones).all()
+    # without a point, Clarabel's
     assert np.array_equal(ok2[::2], okc[::2])
     np.testing.assert_allclose(x2[::2][okc[::2], 0], xc[::2][okc[::2], 0], rtol=1e-12)
 
@@ -543,6 +556,12 @@ def test_distinct_state_rows_like_numpy_unique(m):
        norm=st.sampled_from(["l2", "l2_per_robot", "linf"]),
        cones=st.sampled_from([("circular",), ("pyramid",), ("circular", "pyramid")]),
        bias=st.booleans())
+# the interior point's side off by 1.5e-7 (Clarabel's loose retry) and 1.8e-8 (Clarabel's
+# uncertified Solved, where the interior point's own last point certified)
+@example(seed=4, m=4, policy="optimal_force", norm="l2_per_robot", cones=("pyramid",),
+         bias=True)
+@example(seed=1578, m=4, policy="optimal_force", norm="linf", cones=("circular", "pyramid"),
+         bias=False)
 def test_active_set_path_equals_the_interior_point_on_random_systems(seed, m, policy, norm,
                                                                       cones, bias):
     """On random systems of 2-4 arms with any cones and torque norm: the first exits of the

@@ -667,9 +667,11 @@ def solve_programs(c: np.ndarray, G: np.ndarray, h: np.ndarray, cones: conic.Con
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(x (N, n), z (N, d), solved (N,)) of the N programs min c^T x s.t. G x + s = h_k,
     s in K: the interior point of conic.py (compiled, one program after the other) in
-    blocks of BLOCK programs (gap GAP_RTOL, residuals FEAS_TOL), then those it does not
-    solve one by one by Clarabel (:func:`clarabel_batch`). Programs neither solves come
-    back with solved False."""
+    blocks of BLOCK programs (gap GAP_RTOL, residuals FEAS_TOL); where it stops short, its
+    last point polished (:func:`polish`), else as it is, where that passes the primal-dual
+    certificate (:func:`certify`; it was 2e-10 from the optimum where Clarabel's answer was
+    1.8e-8: random_system(default_rng(1578)), m = 4, linf); the rest one by one by Clarabel
+    (:func:`clarabel_batch`). Programs none of these solves come back with solved False."""
     n = h.shape[0]
     x = np.zeros((n, G.shape[1]))
     z = np.zeros_like(h)
@@ -679,6 +681,14 @@ def solve_programs(c: np.ndarray, G: np.ndarray, h: np.ndarray, cones: conic.Con
         res = conic.solve_conic(c, G, h[k:k + BLOCK], cones, gap_rtol=GAP_RTOL,
                                 feas_tol=FEAS_TOL, max_iter=MAX_ITER)
         x[k:k + BLOCK], z[k:k + BLOCK], ok[k:k + BLOCK] = res.x, res.z, res.converged
+    rest = np.flatnonzero(~ok & np.all(np.isfinite(x), axis=1) & np.all(np.isfinite(z), axis=1))
+    if rest.size:
+        for k in rest:
+            better = polish(c, G, h[k], x[k], z[k], cones)
+            if better is not None:
+                (x[k], z[k]), ok[k] = better, True
+        rest = rest[~ok[rest]]
+        ok[rest] = certify(c, G, h[rest], x[rest], z[rest], cones)
     rest = np.flatnonzero(~ok)
     if rest.size:
         x[rest], z[rest], ok[rest] = clarabel_batch(c, G, h[rest], cones)
