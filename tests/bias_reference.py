@@ -169,10 +169,10 @@ class BiasReference:
 
     def hold_torque(self) -> float:
         """The least torque norm at u = 0 (inf if no distribution balances the object)."""
-        self.hold_prob.solve(solver="CLARABEL", **self.SOLVER_OPTS)
-        if self.hold_prob.status == "infeasible":
+        status = S.solve_clarabel(self.cp, self.hold_prob, self.SOLVER_OPTS)
+        if status == "infeasible":
             return np.inf
-        assert self.hold_prob.status in ("optimal", "optimal_inaccurate"), self.hold_prob.status
+        assert status in ("optimal", "optimal_inaccurate"), status
         return float(self.hold_prob.value)
 
     def radius(self, d) -> float:
@@ -180,8 +180,8 @@ class BiasReference:
         if self.hold_torque() > 1.0:
             return 0.0
         self.d.value = np.asarray(d, float)
-        self.prob.solve(solver="CLARABEL", **self.SOLVER_OPTS)
-        assert self.prob.status in ("optimal", "optimal_inaccurate"), self.prob.status
+        status = S.solve_clarabel(self.cp, self.prob, self.SOLVER_OPTS)
+        assert status in ("optimal", "optimal_inaccurate"), status
         s = float(self.s.value)
         assert s < 0.5 * self.S_MAX, "unbounded along d"
         return s

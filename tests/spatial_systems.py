@@ -6,6 +6,7 @@ import hashlib
 import importlib.metadata
 
 import numpy as np
+import systems as S
 
 from pipeline.mechanics.spatial.spec import SpatialCaseSpec, SpatialRobotSpec
 
@@ -182,10 +183,6 @@ def cross(r) -> np.ndarray:
     return np.array([[0, -z, y], [z, 0, -x], [-y, x, 0.0]])
 
 
-#: Clarabel's tolerances where the tight ones stall
-LOOSE = dict(tol_gap_abs=1e-9, tol_gap_rel=1e-9, tol_feas=1e-9)
-
-
 class SpatialReference:
     """The exact programs of a spatial case written out in the joint accelerations: for
     each robot qdd_i (n_i), f_i (3), with J_i qdd_i + Jdot_i qd_i = B_i u + c_i,
@@ -254,16 +251,7 @@ class SpatialReference:
                                + [total_n <= self.bound])
 
     def _solve(self, prob):
-        try:
-            prob.solve(solver="CLARABEL", **self.opts)
-            again = prob.status.endswith("_inaccurate")
-        except self.cp.error.SolverError:    # Clarabel gave up at 1e-11 (pyramid rows)
-            again = True
-        if again:
-            # Clarabel could not reach 1e-11 (it stalls on some of these programs): its
-            # solution at 1e-9 is accurate, its stalled one may be off by 1e-6
-            prob.solve(solver="CLARABEL", **{**self.opts, **LOOSE})
-        return prob.status
+        return S.solve_clarabel(self.cp, prob, self.opts)
 
     def radius(self, d) -> float:
         """The largest feasible s along d (0 when infeasible, inf when unbounded)."""

@@ -345,6 +345,24 @@ def cone_matrix(r: RobotSpec) -> np.ndarray:
 #: Clarabel's tolerances for the reference programs of the tests
 CLARABEL_OPTS = dict(tol_gap_abs=1e-11, tol_gap_rel=1e-11, tol_feas=1e-11, tol_ktratio=1e-9,
                      max_iter=400)
+#: the references' retry where Clarabel cannot reach CLARABEL_OPTS' 1e-11
+LOOSE = dict(tol_gap_abs=1e-9, tol_gap_rel=1e-9, tol_feas=1e-9)
+
+
+def solve_clarabel(cp, prob, opts=CLARABEL_OPTS) -> str:
+    """prob.solve by Clarabel at ``opts``, again at LOOSE where that fails or ends
+    inaccurate (Clarabel stalls on some programs at 1e-11: its solution at 1e-9 is
+    accurate, its stalled one may be off by 1e-6; on random_spec(default_rng(68399))'s
+    hold program with gravity its dual residual climbed to 3.7e-4, a SolverError).
+    Returns prob.status."""
+    try:
+        prob.solve(solver="CLARABEL", **opts)
+        again = prob.status.endswith("_inaccurate")
+    except cp.error.SolverError:
+        again = True
+    if again:
+        prob.solve(solver="CLARABEL", **{**opts, **LOOSE})
+    return prob.status
 
 
 def least_squeeze_lp(spec: CaseSpec, balance: str, u) -> float | None:
@@ -446,8 +464,8 @@ class ExactReference:
 
     def radius(self, d) -> float:
         self.d.value = np.asarray(d, float)
-        self.prob.solve(solver="CLARABEL", **self.SOLVER_OPTS)
-        assert self.prob.status in ("optimal", "optimal_inaccurate"), self.prob.status
+        status = solve_clarabel(self.cp, self.prob, self.SOLVER_OPTS)
+        assert status in ("optimal", "optimal_inaccurate"), status
         return float(self.s.value)
 
     def least_squeeze(self, d) -> float | None:

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import scipy.optimize
 import systems as S
-from hypothesis import assume, given, settings
+from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 
 from pipeline import cli
@@ -614,6 +614,8 @@ component = lambda lim: st.one_of(st.just(0.0), st.floats(0.05, lim), st.floats(
 @given(seed=st.integers(0, 2 ** 32 - 1), g=st.tuples(component(3.0), component(3.0)),
        v=st.tuples(component(0.6), component(0.6), component(0.6)),
        policy=st.sampled_from(["optimal_force", "optimal_wrench"]))
+# the reference's hold program failed at 1e-11 (systems.solve_clarabel's retry)
+@example(seed=68399, g=(0.0, 0.0), v=(-0.6, 0.0, 0.0), policy="optimal_force")
 def test_biased_exact_l2_random_systems_match_reference(seed, g, v, policy):
     """Random systems, gravity vectors and twists: Case's hold torque and first exits are the
     conic programs' (cases that cannot hold: both say so and every radius is 0)."""
