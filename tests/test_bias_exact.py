@@ -317,3 +317,31 @@ def test_case_takes_the_biased_exact_sets(policy, balance, norm):
         summ = case.summary(volume=False)
         assert np.isfinite(summ["area"]) and summ["area"] > 0
         assert summ["hold_torque"] == case.hold_torque
+
+
+def test_stalled_exits_are_refined_on_the_point_program_not_by_clarabel(monkeypatch):
+    """Four robots, optimal_force, l2_per_robot, gravity and motion: the homogenised
+    exit program's interior point stalls (gap ~1e-9, a degenerate optimum) on 40 % of the
+    directions. Those exits are the root of t*(s d) = 1 from its last point (exact, polished
+    t*) instead of one Clarabel call each, which was up to 1.2e-7 off (six robots). Checks:
+    no Clarabel call, radii against the reference, and the containment r(optimal_wrench) <=
+    r(optimal_force) (the wrench balance adds a constraint) to 1e-8 on 4000 directions (it
+    was broken by 5.4e-8 on random_spec(default_rng(5)), m = 4)."""
+    from pipeline.mechanics.exact import per_robot_conic as PC
+    calls = []
+    real = PC.ConicPerRobotSolver._solve_one
+    monkeypatch.setattr(PC.ConicPerRobotSolver, "_solve_one",
+                        lambda self, d: calls.append(d) or real(self, d))
+    rng = np.random.default_rng(777)
+    U = S.unit_dirs(rng, 4000)
+    for seed in (2, 5):
+        base = strong(vertical(S.random_spec(np.random.default_rng(seed), m=4, n_links=(2, 4)),
+                               gravity=(0.4, -2.0), velocity=(0.1, 0.0, 0.6)), 30.0)
+        force = S.with_options(base, policy="optimal_force", torque_norm="l2_per_robot")
+        rf = Case(force).radius(U)
+        assert not calls and (rf > 0).mean() > 0.9, len(calls)
+        rw = Case(S.with_options(base, policy="optimal_wrench", torque_norm="l2_per_robot")
+                  ).radius(U)
+        assert np.all(rw <= rf * (1 + 1e-8))
+        ref = R.BiasReference(force, balance="force", norm="l2_per_robot")
+        np.testing.assert_allclose(rf[:8], [ref.radius(u) for u in U[:8]], rtol=1e-7)

@@ -48,10 +48,13 @@ hold_torque = t*(0) is one such program. The first exit along d is the largest s
 the unbiased program with h(d) unchanged and the offsets as a constant column of sig in G,
 so the same batched interior-point method solves every direction at once and r = 1 / sig*
 (:meth:`ConicPerRobotSolver._first_exit_biased`); its piece key is the interior point's
-active set, and the directions where it does not converge go to Clarabel (the program in
-(s, lam)). Directions through a homogeneous feasibility row (feas0 = 0) have r = 0 at once.
-The biased radii are the interior point's (duality gap 1e-10): the KKT polish is not applied
-to them. A spatial system with circular friction cones adds one second-order cone
+active set. Where it stalls short of its tolerance (a degenerate optimum: gap ~1e-9, on up
+to 40 % of the directions of random four-robot systems), the exit is the root of
+t*(s d) = 1 by the secant method from its last point, t* the polished program at the
+point s d (:meth:`ConicPerRobotSolver._refine_exits`); the directions left go to Clarabel
+(the program in (s, lam)), whose answers were up to 1.2e-7 off. Directions through a homogeneous feasibility row (feas0 = 0) have r = 0 at once.
+The other biased radii are the interior point's (duality gap 1e-10): the KKT polish is not
+applied to them (1e-9 of the reference on random four- and six-robot systems). A spatial system with circular friction cones adds one second-order cone
 per contact to the same program (conic.Cones already mixes R_+ rows and SOC blocks); its
 rows here are the pyramid case.
 """
@@ -569,6 +572,15 @@ class ConicPerRobotSolver(ExactSolver):
                 r[idx] = np.where(good, 1.0 / sig, 0.0)
                 lam[idx] = np.where(good[:, None], x[:, :self.p] / sig[:, None], 0.0)
             piece[idx] = np.where(good, first.astype(np.int64) @ bits, UNKNOWN_SET)
+            # the interior point stopped short (it stalls on degenerate optima, gap ~1e-9):
+            # from its last point, the root of t*(s d) = 1 (:meth:`_refine_exits`), else
+            # Clarabel
+            stalled = np.flatnonzero(~good & np.isfinite(sig) & (sig > 0))
+            if stalled.size:
+                rs, ls, cs, fixed = self._refine_exits(D[stalled], 1.0 / sig[stalled])
+                k = idx[stalled[fixed]]
+                r[k], lam[k], piece[k] = rs[fixed], ls[fixed], cs[fixed]
+                good[stalled[fixed]] = True
             for k in np.flatnonzero(~good):      # the interior point did not converge: Clarabel
                 r[idx[k]], lam[idx[k]] = self._solve_one(D[k])
             piece[idx] = np.where(r[idx] > 0, piece[idx], -1)
@@ -583,6 +595,50 @@ class ConicPerRobotSolver(ExactSolver):
 
     #: doublings of the bracket before a ray counts as unbounded; root-finding steps at most
     EXIT_DOUBLINGS, EXIT_STEPS = 64, 100
+    #: :meth:`_refine_exits`: the secant's first step (relative), steps at most, and the
+    #: accepted |t* - 1| at the root
+    REFINE_H, REFINE_STEPS, REFINE_TOL = 1e-6, 3, 1e-12
+
+    def _norm_at(self, P: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The least torque norm t*(u) (N,) at points P (N, 3), gravity and motion included,
+        by the exact steps of :meth:`_solve_full` (inf where no distribution exists), with
+        lam (N, p) and the piece code (N,) there."""
+        a, cu = P @ self.A.T + self.a0, P @ self.KF0.T + self.Kf0
+        lam, code, ok, _, _ = self._solve_full(P, a, cu)
+        t = np.empty(P.shape[0])
+        pk.robot_norms(np.ascontiguousarray(a), np.ascontiguousarray(lam @ self.G.T), self._offs,
+                       t)
+        return np.where(ok, t, np.inf), lam, code
+
+    def _refine_exits(self, D: np.ndarray, s0: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """First exits along directions D (N, 3) from estimates s0 (N,) (the interior point's
+        1 / sig where it stalled): the root of t*(s d) = 1, t* the least torque norm at the
+        point s d (:meth:`_norm_at`, polished: exact), by the secant method from s0 (1 -
+        REFINE_H) and s0 (t* is convex in s and 1 at the exit, which the estimates are within
+        ~1e-8 of, so a step or two). Returns (r, lam, piece code, accepted) (N,), accepted
+        where |t* - 1| <= REFINE_TOL within REFINE_STEPS steps, the secant's slope positive."""
+        n = D.shape[0]
+        s_prev, s = s0 * (1.0 - self.REFINE_H), s0.copy()
+        t_prev = self._norm_at(D * s_prev[:, None])[0]
+        t, lam, code = self._norm_at(D * s[:, None])
+        live = np.arange(n)
+        done = np.zeros(n, bool)
+        for _ in range(self.REFINE_STEPS):
+            with np.errstate(divide="ignore", invalid="ignore"):
+                slope = (t[live] - t_prev[live]) / (s[live] - s_prev[live])
+                step = (1.0 - t[live]) / slope
+            go = np.isfinite(step) & (slope > 0) & np.isfinite(t[live])
+            live = live[go]
+            if not live.size:
+                break
+            s_prev[live], t_prev[live] = s[live], t[live]
+            s[live] = s[live] + step[go]
+            t[live], lam[live], code[live] = self._norm_at(D[live] * s[live, None])
+            ok = np.abs(t[live] - 1.0) <= self.REFINE_TOL
+            done[live[ok]] = True
+            live = live[~ok]
+        return s, lam, code, done & (s > 0)
 
     def _first_exit_interval(self, D: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """First exit along directions D (N, 3) for one internal-force parameter (p = 1): the
