@@ -52,11 +52,12 @@ active set. Where it stalls short of its tolerance (a degenerate optimum: gap ~1
 to 40 % of the directions of random four-robot systems), the exit is the root of
 t*(s d) = 1 by the secant method from its last point, t* the polished program at the
 point s d (:meth:`ConicPerRobotSolver._refine_exits`); the directions left go to Clarabel
-(the program in (s, lam)), whose answers were up to 1.2e-7 off. Directions through a homogeneous feasibility row (feas0 = 0) have r = 0 at once.
-The other biased radii are the interior point's (duality gap 1e-10): the KKT polish is not
-applied to them (1e-9 of the reference on random four- and six-robot systems). A spatial system with circular friction cones adds one second-order cone
-per contact to the same program (conic.Cones already mixes R_+ rows and SOC blocks); its
-rows here are the pyramid case.
+(the program in (s, lam)), whose answers were up to 1.2e-7 off. Directions through a
+homogeneous feasibility row (feas0 = 0) have r = 0 at once. The other biased radii are the
+interior point's (duality gap 1e-10): the KKT polish is not applied to them (1e-9 of the
+reference on random four- and six-robot systems). A spatial system with circular
+friction cones adds one second-order cone per contact to the same program (conic.Cones
+already mixes R_+ rows and SOC blocks); its rows here are the pyramid case.
 """
 from __future__ import annotations
 

@@ -683,8 +683,9 @@ def solve_programs(c: np.ndarray, G: np.ndarray, h: np.ndarray, cones: conic.Con
         x[k:k + BLOCK], z[k:k + BLOCK], ok[k:k + BLOCK] = res.x, res.z, res.converged
     rest = np.flatnonzero(~ok & np.all(np.isfinite(x), axis=1) & np.all(np.isfinite(z), axis=1))
     if rest.size:
+        cd = _cone_data(G, cones)
         for k in rest:
-            better = polish(c, G, h[k], x[k], z[k], cones)
+            better = polish(c, G, h[k], x[k], z[k], cones, cd)
             if better is not None:
                 (x[k], z[k]), ok[k] = better, True
         rest = rest[~ok[rest]]
@@ -717,12 +718,13 @@ def _clarabel_settings(tol: float):
 
 
 def polish(c: np.ndarray, G: np.ndarray, h: np.ndarray, x: np.ndarray, z: np.ndarray,
-           cones: conic.Cones) -> tuple[np.ndarray, np.ndarray] | None:
+           cones: conic.Cones, cd: dict | None = None) -> tuple[np.ndarray, np.ndarray] | None:
     """(x, z) of the program min c^T x s.t. G x + s = h, s in K polished from a near
     solution (x (n,), z (d,)): Newton's method on the cone-state pattern read off it
     (conic_kernels.cone_states_one at each ratio of POLISH_RATIOS in turn, then
     pattern_newton_one: NEWTON_STEPS steps, APEX_SWITCHES switches), the first result
     where the primal-dual certificate holds to CERT_TOL (:func:`certify`), else None.
+    ``cd``: :func:`_cone_data` of (G, cones) where the caller has it.
 
     Clarabel's answers at its looser tolerance (or AlmostSolved) can be 1e-7 off the optimum
     where the dual is large against the gap tolerance (h ~ 15, t* ~ 0.7: random_system(
@@ -731,7 +733,7 @@ def polish(c: np.ndarray, G: np.ndarray, h: np.ndarray, x: np.ndarray, z: np.nda
     from there meets the optimum to rounding."""
     if not (np.all(np.isfinite(x)) and np.all(np.isfinite(z))):
         return None
-    cd = _cone_data(G, cones)
+    cd = _cone_data(G, cones) if cd is None else cd
     l, heads, qs = cones.l, cd["heads"], cd["qs"]
     G, h = np.ascontiguousarray(G, dtype=float), np.ascontiguousarray(h, dtype=float)
     c, x, z = (np.ascontiguousarray(a, dtype=float) for a in (c, x, z))
@@ -759,9 +761,9 @@ def clarabel_batch(c: np.ndarray, G: np.ndarray, h: np.ndarray, cones: conic.Con
     s in K, one Clarabel solve each at the tolerance CLARABEL_TOLS[0] (the matrices built
     once). A row counts as solved where Clarabel reports Solved, or AlmostSolved (it often
     stalls just short of 1e-10) with a primal-dual certificate to CERT_TOL
-    (:func:`certify`); a row whose answer fails the certificate (Solved ones too: 1.2e-7
-    off the optimum on random_system(default_rng(24)), linf) is replaced by its
-    :func:`polish` where that certifies. The others come back False."""
+    (:func:`certify`); a row whose answer fails the certificate (Solved ones too: 1e-8 to
+    1.2e-7 off the optimum at degenerate linf vertices of random systems) is replaced by
+    its :func:`polish` where that certifies. The others come back False."""
     import clarabel
     n, d = G.shape[1], G.shape[0]
     P, A, cl = _clarabel_data(G, cones)
@@ -781,8 +783,9 @@ def clarabel_batch(c: np.ndarray, G: np.ndarray, h: np.ndarray, cones: conic.Con
         idx = np.flatnonzero(found)
         cert = certify(cc, G, h[idx], x[idx], z[idx], cones)
         ok[idx[cert]] = True
+        cd = _cone_data(G, cones) if not cert.all() else None
         for k in idx[~cert]:
-            better = polish(cc, G, h[k], x[k], z[k], cones)
+            better = polish(cc, G, h[k], x[k], z[k], cones, cd)
             if better is not None:
                 (x[k], z[k]), ok[k] = better, True
     return x, z, ok
