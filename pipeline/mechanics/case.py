@@ -150,7 +150,7 @@ class Case:
                              "(use System(spec) or shared_system(spec))")
         self.spec = spec
         self.system = System(spec) if system is None else system
-        self._linear = exact.uses_linear_maps(spec, self.system)
+        self._linear = exact.uses_linear_maps(self.system)
         self._biased = spec.has_bias
         self._stages = pol.policy_stages(self.system) if self._linear else None
         self._compiled = selection.compile_stages(self.system, self._stages) if self._linear else None

@@ -30,8 +30,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pipeline.mechanics.spec import CaseSpec
-
 if TYPE_CHECKING:
     from pipeline.mechanics.exact.common import ExactSolver
     from pipeline.mechanics.system import System
@@ -57,15 +55,15 @@ def squeeze_is_constant(system: System) -> bool:
     return bool(np.linalg.norm(N.T @ nu) <= SQUEEZE_CONSTANT_RTOL * np.linalg.norm(nu))
 
 
-def uses_linear_maps(spec: CaseSpec, system: System | None = None) -> bool:
+def uses_linear_maps(system: System) -> bool:
     """Whether the case's policy is a finite choice of linear force maps (policies.py).
     ``min_squeeze`` under ``l2_per_robot`` or ``linf`` is not where the total normal force
-    is the same for every distribution (:func:`squeeze_is_constant`, ``system`` given):
+    is the same for every distribution (:func:`squeeze_is_constant`):
     its least torque norm over that whole tie is the exact solver's (the l2 program's
     candidate maps hold only some of the tie's distributions: 1.6 % (l2_per_robot) and
     8.7 % (linf) smaller radii with three parallel normals)."""
-    if (spec.policy == "min_squeeze" and spec.torque_norm != "l2" and system is not None
-            and squeeze_is_constant(system)):
+    spec = system.spec
+    if spec.policy == "min_squeeze" and spec.torque_norm != "l2" and squeeze_is_constant(system):
         return False
     return spec.policy in ("class_B", "class_C", "min_squeeze") or spec.torque_norm == "l2"
 
